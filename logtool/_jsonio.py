@@ -1,0 +1,130 @@
+"""JSON files with a schema version, written atomically.
+
+Results are frozen dataclasses with ``to_dict()`` / ``from_dict()``; this module
+puts them on disk as JSON (never pickle) with ``{"schema": NAME, "schema_version":
+N}`` at the top, and reads them back refusing another schema or version.
+Writes go to a temporary file in the same folder, renamed into place, so a
+failed write never leaves a half file over a good one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from .errors import LogFormatError, OutputError, SchemaError
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Convert numpy scalars/arrays, paths and non-finite floats for ``json``.
+
+    NaN and infinities become ``None`` (JSON has no NaN).
+    """
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
+
+    On any exception the temporary file is removed and ``path`` is untouched.
+    """
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise OutputError(f"cannot write {path}: folder {folder} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix + ".tmp", dir=folder)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp_path.unlink()
+        raise
+
+
+@contextlib.contextmanager
+def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary folder beside ``path``; swap it into place on success."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    try:
+        yield tmp
+        old = None
+        if path.exists():
+            old = parent / f".{path.name}.old.{os.getpid()}"
+            os.replace(path, old)
+        os.replace(tmp, path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def write_json(path: str | os.PathLike, payload: dict, schema: str, version: int) -> Path:
+    """Write ``payload`` as JSON with its schema name and version, atomically."""
+    doc = {"schema": schema, "schema_version": version, **to_jsonable(payload)}
+    text = json.dumps(doc, indent=2, allow_nan=False)
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        try:
+            tmp.write_text(text + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    return path
+
+
+def read_json(path: str | os.PathLike, schema: str, version: int) -> dict:
+    """Read a file written by :func:`write_json`, refusing another schema or version."""
+    path = Path(path)
+    if not path.exists():
+        raise LogFormatError(f"{path}: no such file (expected a {schema} file)")
+    if path.is_dir():
+        raise LogFormatError(f"{path}: is a directory, expected a {schema} JSON file")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SchemaError(f"{path}: not a JSON {schema} file ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("schema") != schema:
+        got = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
+        raise SchemaError(f"{path}: schema is {got!r}, expected {schema!r}")
+    if doc.get("schema_version") != version:
+        raise SchemaError(
+            f"{path}: {schema} schema version {doc.get('schema_version')!r}, "
+            f"this logtool reads version {version}"
+        )
+    return doc

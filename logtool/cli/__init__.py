@@ -1,0 +1,13 @@
+"""Command-line interface: one module per command, registered on :data:`app`."""
+
+from __future__ import annotations
+
+from .app import app
+
+# Each command module registers itself on ``app`` when imported.
+from . import inspect as _inspect  # noqa: F401,E402
+
+
+def main() -> None:
+    """Console-script entry point."""
+    app(prog_name="logtool")

@@ -1,0 +1,89 @@
+"""The typer application and the boundary between logtool and its user.
+
+Every command runs inside :class:`_Group.invoke`, which turns a
+:class:`~logtool.errors.LogtoolError` (and an ``OSError`` from the file system)
+into one line on stderr and exit code 1, and prints each warning the numerics
+raised as one ``logtool: warning:`` line on stderr.  Set ``LOGTOOL_DEBUG=1``
+to get the traceback instead.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import warnings
+
+import click
+import typer
+import typer.core
+
+from ..errors import LogtoolError
+
+PREFIX = "logtool"
+
+
+def error_line(message: str) -> None:
+    """Print one diagnostic line on stderr."""
+    text = " ".join(str(message).split())  # one line, whatever the message held
+    click.echo(f"{PREFIX}: error: {text}", err=True)
+
+
+def warning_line(message: str) -> None:
+    text = " ".join(str(message).split())
+    click.echo(f"{PREFIX}: warning: {text}", err=True)
+
+
+class _Group(typer.core.TyperGroup):
+    def invoke(self, ctx: click.Context):
+        debug = os.environ.get("LOGTOOL_DEBUG") == "1"
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("default")
+            # Warnings from third-party numerics stay quiet unless they are ours.
+            warnings.filterwarnings("ignore", category=DeprecationWarning)
+            warnings.filterwarnings("ignore", category=FutureWarning)
+            try:
+                return super().invoke(ctx)
+            except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
+                raise
+            except LogtoolError as exc:
+                if debug:
+                    raise
+                error_line(str(exc))
+                raise typer.Exit(1) from None
+            except OSError as exc:
+                if debug:
+                    raise
+                name = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+                error_line(f"{name}{exc.strerror or exc}")
+                raise typer.Exit(1) from None
+            except KeyboardInterrupt:
+                error_line("interrupted")
+                raise typer.Exit(130) from None
+            except Exception as exc:  # a bug: still one line, with a way to see more
+                if debug:
+                    raise
+                error_line(
+                    f"internal error: {type(exc).__name__}: {exc} "
+                    "(set LOGTOOL_DEBUG=1 for the traceback and please report it)"
+                )
+                raise typer.Exit(2) from None
+            finally:
+                seen = set()
+                for w in caught:
+                    msg = str(w.message)
+                    if msg not in seen:
+                        seen.add(msg)
+                        warning_line(msg)
+
+
+app = typer.Typer(
+    cls=_Group,
+    help="Post-flight review of ArduPilot delivery-quadrotor flights.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def stderr_is_terminal() -> bool:
+    return sys.stderr.isatty()

@@ -1,0 +1,27 @@
+"""The controller interface shared by the simulator and the offline replay.
+
+A controller is the outer altitude loop (see ``docs/replay.md``): every
+``ts_s`` seconds it receives the altitude reference and the measured altitude,
+both in metres, and returns the altitude command in metres that the vehicle's
+stabilised inner loop follows (ArduPilot's ``CTUN.DAlt``).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Outer-loop altitude controller: ``step(reference_m, measurement_m) -> command_m``."""
+
+    #: Sample time in seconds; ``step`` is called once per sample.
+    ts_s: float
+    #: Short name used in results and figures (``pid``, ``mrac``, ``dmc``, ...).
+    name: str
+
+    def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
+        """Clear the internal state, starting bumpless at the given operating point."""
+
+    def step(self, reference_m: float, measurement_m: float) -> float:
+        """Advance one sample and return the command (metres)."""
