@@ -5,7 +5,7 @@ from __future__ import annotations
 from .app import app
 
 # Each command module registers itself on ``app`` when imported.
-from . import inspect as _inspect  # noqa: F401,E402
+# (command modules are imported here as they land)
 
 
 def main() -> None:
