@@ -1,0 +1,36 @@
+"""Shared test fixtures: where the real logs and the sample logs are."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED_LOGS = ROOT.parent / "shared" / "logs"
+SAMPLE_LOGS = ROOT / "sample_logs"
+REAL_LOGS = [
+    "copter-3.3-althold.bin",
+    "copter-3.4.4-rc1.bin",
+    "copter-3.6.4-auto-mission.bin",
+    "copter-4.6.2-short.bin",
+]
+
+
+def real_log(name: str) -> Path:
+    """Path of a real log in ../shared/logs, or skip the test with the reason."""
+    path = SHARED_LOGS / name
+    if not path.exists():
+        pytest.skip(f"real log {path} is absent (../shared/logs is not part of a user's clone)")
+    return path
+
+
+def sample_log_paths() -> list[Path]:
+    return sorted(SAMPLE_LOGS.glob("*.bin"))
+
+
+@pytest.fixture
+def shared_logs() -> Path:
+    if not SHARED_LOGS.is_dir():
+        pytest.skip(f"{SHARED_LOGS} is absent (real logs are not part of a user's clone)")
+    return SHARED_LOGS
