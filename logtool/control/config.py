@@ -1,0 +1,273 @@
+"""Every controller parameter in one place, with its default and its source.
+
+Each controller takes a frozen config dataclass; :func:`make_config` builds
+one from keyword overrides (the ``--config`` JSON of ``logtool evaluate`` or
+the ``**params`` of :func:`logtool.control.registry.make_controller`) and
+validates it, raising :class:`~logtool.errors.ConfigError` with the value
+received and what was expected.
+
+Common to all controllers (the outer altitude loop of ``docs/replay.md``):
+
+``max_correction_m`` (2.0)
+    The command is saturated to ``[r - max_correction_m, r + max_correction_m]``
+    around the reference ``r`` (metres).  It plays the part of the seed's
+    saturation block (Figure 2.4) and of ArduPilot's position-error leash; it
+    is also the "allowed range" that the tanh smoothing of eq. 4.4 maps onto
+    the 1000..2000 us scale (:mod:`logtool.control.smoothing`).
+``u_min_m`` / ``u_max_m`` (-inf / inf)
+    Absolute bounds on the altitude command (for instance 0 for the ground).
+
+PID (eq. 2.46, Table 2.1): ``kp`` 8.15, ``ki`` 3.4 (1/s), ``kd`` 0.28 (s),
+``tau_d_s`` derivative filter time constant (None: one sample time),
+``antiwindup`` ``"conditional"`` (default) or ``"back-calculation"``,
+``tt_s`` back-calculation tracking time constant (None: sqrt(kd/ki) clipped
+to at least one sample, the usual Astrom-Hagglund choice).
+
+DMC (section 3.2, defaults of section 3.2.10): ``p`` 5 (prediction horizon),
+``c`` 5 (control horizon, c <= p), ``r`` 0.5 (move suppression), ``alpha``
+0.7 (reference-trajectory aggression, eq. 3.55), ``n_model`` number of
+step-response coefficients (None: until the step response has settled, at most
+400), ``constrained`` False, ``du_max_m`` bound on each move (inf),
+``qp`` ``"osqp"`` or ``"clip"`` (how bounds are enforced when constrained).
+
+MRAC (section 4.1.2): the PID gains above, ``gamma`` 0.1 (the seed's
+adaptation gain C), ``theta0`` 1.0 initial adaptive gain, ``theta_min`` /
+``theta_max`` 0.2 / 5.0 projection bounds.
+
+ADMC (sections 3.3, 4.1.1): the DMC fields, ``lam`` 0.98 and ``rho`` 1000 (RLS,
+eq. 3.41-3.45), ``mode`` ``"supervisor"`` (eq. 4.1 scaling) or ``"full"``
+(step response recomputed from the RLS model), ``k_gain`` 10.0 (the
+slope of the a1 -> k map, see :mod:`logtool.control.admc`), ``k_min`` /
+``k_max`` 0.5 / 2.0, ``deadband_a1`` 0.002, ``warmup`` 20 samples before the
+supervisor acts, ``update_every`` 1 (full mode: recompute every N samples).
+
+Smoothed ADMC (section 4.4.2, Table 4.2): as ADMC with ``p`` 4, ``c`` 2,
+``r`` 0.5, ``alpha`` 0.82, ``n_model`` 8, and ``tanh_k`` 1.0 (the k of
+eq. 4.4 on the normalised command).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+from ..errors import ConfigError
+
+CONTROLLER_NAMES = ("pid", "mrac", "dmc", "admc", "admc-smooth")
+
+
+def check_ts(ts_s: Any) -> float:
+    """Return ``ts_s`` as a float, refusing a non-positive or non-finite sample time."""
+    try:
+        value = float(ts_s)
+    except (TypeError, ValueError):
+        raise ConfigError(f"sample time ts_s={ts_s!r}: expected a positive number of seconds") from None
+    if not math.isfinite(value) or value <= 0.0:
+        raise ConfigError(f"sample time ts_s={ts_s!r}: expected a positive number of seconds")
+    return value
+
+
+def _num(name: str, value: Any) -> float:
+    if isinstance(value, bool):
+        raise ConfigError(f"{name}={value!r}: expected a number")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name}={value!r}: expected a number") from None
+
+
+def _int(name: str, value: Any, lo: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+        raise ConfigError(f"{name}={value!r}: expected an integer >= {lo}")
+    if int(value) < lo:
+        raise ConfigError(f"{name}={value!r}: expected an integer >= {lo}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class CommonConfig:
+    """Saturation of the altitude command, shared by every controller."""
+
+    max_correction_m: float = 2.0
+    u_min_m: float = -math.inf
+    u_max_m: float = math.inf
+
+    def _validate_common(self) -> None:
+        if not (_num("max_correction_m", self.max_correction_m) > 0.0):
+            raise ConfigError(f"max_correction_m={self.max_correction_m!r}: expected > 0 metres")
+        if not (_num("u_min_m", self.u_min_m) < _num("u_max_m", self.u_max_m)):
+            raise ConfigError(
+                f"u_min_m={self.u_min_m!r}, u_max_m={self.u_max_m!r}: expected u_min_m < u_max_m"
+            )
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class PidConfig(CommonConfig):
+    """PID of eq. 2.46 with the gains of Table 2.1."""
+
+    kp: float = 8.15
+    ki: float = 3.4
+    kd: float = 0.28
+    tau_d_s: float | None = None
+    antiwindup: str = "conditional"
+    tt_s: float | None = None
+
+    def validate(self) -> "PidConfig":
+        self._validate_common()
+        for name in ("kp", "ki", "kd"):
+            if _num(name, getattr(self, name)) < 0.0:
+                raise ConfigError(f"{name}={getattr(self, name)!r}: expected a gain >= 0")
+        if self.tau_d_s is not None and not (_num("tau_d_s", self.tau_d_s) > 0.0):
+            raise ConfigError(f"tau_d_s={self.tau_d_s!r}: expected a positive time constant (s) or null")
+        if self.tt_s is not None and not (_num("tt_s", self.tt_s) > 0.0):
+            raise ConfigError(f"tt_s={self.tt_s!r}: expected a positive time constant (s) or null")
+        if self.antiwindup not in ("conditional", "back-calculation"):
+            raise ConfigError(
+                f"antiwindup={self.antiwindup!r}: expected 'conditional' or 'back-calculation'"
+            )
+        return self
+
+
+@dataclass(frozen=True)
+class MracConfig(PidConfig):
+    """MRAC of section 4.1.2: a PID whose output gain is adapted by the MIT rule."""
+
+    gamma: float = 0.1
+    theta0: float = 1.0
+    theta_min: float = 0.2
+    theta_max: float = 5.0
+
+    def validate(self) -> "MracConfig":
+        super().validate()
+        if _num("gamma", self.gamma) < 0.0:
+            raise ConfigError(f"gamma={self.gamma!r}: expected an adaptation gain >= 0")
+        if not (0.0 < _num("theta_min", self.theta_min) <= _num("theta0", self.theta0)
+                <= _num("theta_max", self.theta_max)):
+            raise ConfigError(
+                f"theta_min={self.theta_min!r}, theta0={self.theta0!r}, theta_max={self.theta_max!r}:"
+                " expected 0 < theta_min <= theta0 <= theta_max"
+            )
+        return self
+
+
+@dataclass(frozen=True)
+class DmcConfig(CommonConfig):
+    """DMC of section 3.2 with the defaults of section 3.2.10."""
+
+    p: int = 5
+    c: int = 5
+    r: float = 0.5
+    alpha: float = 0.7
+    n_model: int | None = None
+    constrained: bool = False
+    du_max_m: float = math.inf
+    qp: str = "osqp"
+
+    def validate(self) -> "DmcConfig":
+        self._validate_common()
+        p = _int("p", self.p)
+        c = _int("c", self.c)
+        if c > p:
+            raise ConfigError(f"control horizon c={self.c!r} > prediction horizon p={self.p!r}: expected c <= p")
+        if _num("r", self.r) < 0.0 or not math.isfinite(self.r):
+            raise ConfigError(f"move suppression r={self.r!r}: expected a finite number >= 0")
+        a = _num("alpha", self.alpha)
+        if not (0.0 <= a < 1.0):
+            raise ConfigError(f"aggression factor alpha={self.alpha!r}: expected 0 <= alpha < 1")
+        if self.n_model is not None:
+            n = _int("n_model", self.n_model)
+            if n < p:
+                raise ConfigError(f"n_model={self.n_model!r}: expected at least p={p} step-response points")
+        if not (_num("du_max_m", self.du_max_m) > 0.0):
+            raise ConfigError(f"du_max_m={self.du_max_m!r}: expected a positive move bound (m)")
+        if self.qp not in ("osqp", "clip"):
+            raise ConfigError(f"qp={self.qp!r}: expected 'osqp' or 'clip'")
+        if not isinstance(self.constrained, bool):
+            raise ConfigError(f"constrained={self.constrained!r}: expected true or false")
+        return self
+
+
+@dataclass(frozen=True)
+class AdmcConfig(DmcConfig):
+    """ADMC of sections 3.3 and 4.1.1: DMC, RLS and the eq. 4.1 supervisor."""
+
+    lam: float = 0.98
+    rho: float = 1000.0
+    mode: str = "supervisor"
+    k_gain: float = 10.0
+    k_min: float = 0.5
+    k_max: float = 2.0
+    deadband_a1: float = 0.002
+    warmup: int = 20
+    update_every: int = 1
+    smooth: bool = False
+    tanh_k: float = 1.0
+
+    def validate(self) -> "AdmcConfig":
+        super().validate()
+        lam = _num("lam", self.lam)
+        if not (0.0 < lam <= 1.0):
+            raise ConfigError(f"forgetting factor lambda={self.lam!r}: expected 0 < lambda <= 1")
+        if not (_num("rho", self.rho) > 0.0):
+            raise ConfigError(f"rho={self.rho!r}: expected a positive initial covariance scale")
+        if self.mode not in ("supervisor", "full"):
+            raise ConfigError(f"mode={self.mode!r}: expected 'supervisor' or 'full'")
+        if _num("k_gain", self.k_gain) < 0.0:
+            raise ConfigError(f"k_gain={self.k_gain!r}: expected >= 0")
+        if not (0.0 < _num("k_min", self.k_min) <= 1.0 <= _num("k_max", self.k_max)):
+            raise ConfigError(
+                f"k_min={self.k_min!r}, k_max={self.k_max!r}: expected 0 < k_min <= 1 <= k_max"
+            )
+        if _num("deadband_a1", self.deadband_a1) < 0.0:
+            raise ConfigError(f"deadband_a1={self.deadband_a1!r}: expected >= 0")
+        _int("warmup", self.warmup, lo=0)
+        _int("update_every", self.update_every)
+        if not (_num("tanh_k", self.tanh_k) > 0.0):
+            raise ConfigError(f"tanh_k={self.tanh_k!r}: expected > 0")
+        return self
+
+
+#: Table 4.2 (section 4.4.2): the smoothed ADMC's own defaults.
+SMOOTH_DEFAULTS = {"p": 4, "c": 2, "r": 0.5, "alpha": 0.82, "n_model": 8, "smooth": True}
+
+_CLASSES: dict[str, type] = {
+    "pid": PidConfig,
+    "mrac": MracConfig,
+    "dmc": DmcConfig,
+    "admc": AdmcConfig,
+    "admc-smooth": AdmcConfig,
+}
+
+
+def check_name(name: str) -> str:
+    if name not in CONTROLLER_NAMES:
+        raise ConfigError(f"unknown controller {name!r}: expected one of {', '.join(CONTROLLER_NAMES)}")
+    return name
+
+
+def make_config(name: str, **params: Any):
+    """The validated config of controller ``name`` with ``params`` overriding the defaults."""
+    cls = _CLASSES[check_name(name)]
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(params) - known)
+    if unknown:
+        raise ConfigError(
+            f"unknown parameter(s) {', '.join(unknown)} for controller {name!r}: expected some of "
+            f"{', '.join(sorted(known))}"
+        )
+    base = dict(SMOOTH_DEFAULTS) if name == "admc-smooth" else {}
+    base.update(params)
+    for key, value in list(base.items()):
+        if value is None and key not in ("tau_d_s", "tt_s", "n_model"):
+            raise ConfigError(f"{key}=null for controller {name!r}: expected a value")
+    return cls(**base).validate()
+
+
+def default_config() -> dict[str, dict]:
+    """Every controller's default parameters (for ``results.json``'s ``config``)."""
+    return {name: make_config(name).to_dict() for name in CONTROLLER_NAMES}
