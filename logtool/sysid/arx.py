@@ -1,0 +1,462 @@
+"""ARX(na, nb, nk) models and their least-squares estimation (seed ch. 2, eq. 2.47-2.57).
+
+Convention (the seed's eq. 2.56-2.57, MATLAB's ``arx``)::
+
+    y(t) + a1 y(t-1) + ... + a_na y(t-na)
+        = b1 u(t-nk) + ... + b_nb u(t-nk-nb+1) + offset + e(t)
+
+so that ``A(q) = 1 + a1 q^-1 + ...`` and ``B(q) = q^-nk (b1 + b2 q^-1 + ...)``.
+The seed's plant (eq. 2.54-2.55), ``A = 1 - 1.8 z^-1 + 0.81 z^-2``,
+``B = 0.01 z^-2``, is ``ArxModel(2, 2, 1, a=(-1.8, 0.81), b=(0.0, 0.01))``.
+
+``offset`` is the constant term of the difference equation in the units of
+``y``; it lets a command-to-altitude model on raw (non-detrended) values keep
+its static relation ``y = dc_gain * u + offset / A(1)``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+from scipy import signal
+
+from ..errors import ConfigError, IdentificationError, NumericalWarning
+
+#: Scaled condition number of the regressor matrix above which the input is
+#: judged not persistently exciting (seed section 3.1.5) and estimation refused.
+COND_REFUSE = 1e10
+#: Above this the estimate is returned with a :class:`NumericalWarning`.
+COND_WARN = 1e7
+
+
+def _check_orders(na: int, nb: int, nk: int) -> None:
+    for name, val, low in (("na", na, 0), ("nb", nb, 1), ("nk", nk, 0)):
+        if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < low:
+            raise ConfigError(f"{name} = {val!r}: expected an integer >= {low}")
+
+
+@dataclass(frozen=True)
+class ArxModel:
+    """A discrete-time ARX model; see the module docstring for the convention.
+
+    Parameters
+    ----------
+    na, nb, nk : int
+        Orders of A, of B and the input delay in samples.
+    a : tuple of float
+        ``a1 .. a_na``.
+    b : tuple of float
+        ``b1 .. b_nb``.
+    ts_s : float
+        Sample time in seconds.
+    offset : float
+        Constant term of the difference equation (units of ``y``).
+    """
+
+    na: int
+    nb: int
+    nk: int
+    a: tuple
+    b: tuple
+    ts_s: float = 1.0
+    offset: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_orders(self.na, self.nb, self.nk)
+        object.__setattr__(self, "a", tuple(float(x) for x in self.a))
+        object.__setattr__(self, "b", tuple(float(x) for x in self.b))
+        object.__setattr__(self, "ts_s", float(self.ts_s))
+        object.__setattr__(self, "offset", float(self.offset))
+        if len(self.a) != self.na:
+            raise ConfigError(f"a has {len(self.a)} coefficients, expected na = {self.na}")
+        if len(self.b) != self.nb:
+            raise ConfigError(f"b has {len(self.b)} coefficients, expected nb = {self.nb}")
+        if not (self.ts_s > 0 and math.isfinite(self.ts_s)):
+            raise ConfigError(f"ts_s = {self.ts_s!r}: expected a positive sample time in seconds")
+
+    # ------------------------------------------------------------------ polynomials
+    @property
+    def a_poly(self) -> np.ndarray:
+        """``[1, a1, ..., a_na]`` (coefficients of z^0, z^-1, ...)."""
+        return np.concatenate(([1.0], np.asarray(self.a, dtype=float)))
+
+    @property
+    def b_poly(self) -> np.ndarray:
+        """``[0]*nk + [b1, ..., b_nb]`` (coefficients of z^0, z^-1, ...)."""
+        return np.concatenate((np.zeros(self.nk), np.asarray(self.b, dtype=float)))
+
+    @property
+    def n_params(self) -> int:
+        return self.na + self.nb
+
+    @property
+    def max_lag(self) -> int:
+        """Samples of history a prediction needs: ``max(na, nk + nb - 1)``."""
+        return max(self.na, self.nk + self.nb - 1)
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def dc_gain(self) -> float:
+        """Static gain ``B(1) / A(1)`` (``inf`` for a pole at z = 1)."""
+        den = float(np.sum(self.a_poly))
+        num = float(np.sum(self.b))
+        if den == 0.0:
+            return math.copysign(math.inf, num) if num else math.nan
+        return num / den
+
+    @property
+    def static_offset(self) -> float:
+        """Output at zero input in steady state, ``offset / A(1)``."""
+        den = float(np.sum(self.a_poly))
+        return self.offset / den if den else (0.0 if self.offset == 0 else math.inf)
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Roots of ``z^na A(z)`` (``numpy.roots``)."""
+        if self.na == 0:
+            return np.zeros(0, dtype=complex)
+        return np.roots(self.a_poly).astype(complex)
+
+    @property
+    def zeros(self) -> np.ndarray:
+        bb = np.trim_zeros(np.asarray(self.b, dtype=float), "f")
+        return np.roots(bb).astype(complex) if bb.size > 1 else np.zeros(0, dtype=complex)
+
+    @property
+    def is_stable(self) -> bool:
+        """All poles strictly inside the unit circle."""
+        p = self.poles
+        return bool(np.all(np.abs(p) < 1.0)) if p.size else True
+
+    @property
+    def dominant_time_constant_s(self) -> float:
+        """``-ts / ln|p|`` for the pole of largest modulus (``inf`` if |p| >= 1)."""
+        p = self.poles
+        if p.size == 0:
+            return 0.0
+        r = float(np.max(np.abs(p)))
+        if r >= 1.0:
+            return math.inf
+        if r == 0.0:
+            return 0.0
+        return -self.ts_s / math.log(r)
+
+    # ------------------------------------------------------------------ simulation
+    def equilibrium(self, u0: float) -> float:
+        """Steady-state output for a constant input ``u0``."""
+        return self.dc_gain * float(u0) + self.static_offset
+
+    def simulate(self, u: Sequence[float], y0: Sequence[float] | float | None = None) -> np.ndarray:
+        """Free-run (simulation) output for the input ``u``; no measured output is used.
+
+        Initial conditions: with ``y0=None`` the model starts at rest at the
+        equilibrium of ``u[0]`` (past inputs equal ``u[0]``); a scalar ``y0`` means
+        at rest with past outputs ``y0``; an array ``y0`` gives the first
+        ``len(y0)`` (>= na) outputs, e.g. the measured ones, and the run continues
+        from there.  The first case is what a control engineer expects of hover data.
+        """
+        u = np.asarray(u, dtype=float).ravel()
+        n = u.size
+        if n == 0:
+            return np.zeros(0)
+        A, B = self.a_poly, self.b_poly
+        if y0 is None or np.ndim(y0) == 0:
+            if y0 is None:
+                y_rest = self.equilibrium(u[0])
+                if not math.isfinite(y_rest):  # integrator: no equilibrium
+                    y_rest = 0.0
+            else:
+                y_rest = float(y0)
+            start = 0
+            head = np.zeros(0)
+            y_past = np.full(self.na, y_rest)
+        else:
+            head = np.asarray(y0, dtype=float).ravel()
+            if head.size < self.na:
+                raise ConfigError(f"y0 has {head.size} values, expected at least na = {self.na}")
+            start = min(head.size, n)
+            head = head[:start]
+            y_past = head[::-1][: self.na]
+        # x(t) = B(q) u(t) + offset, inputs before the data equal to u[0].
+        m = B.size - 1
+        up = np.concatenate((np.full(m, u[0]), u))
+        x = np.convolve(up, B, mode="valid")[start:] + self.offset
+        if self.na:
+            zi = signal.lfiltic([1.0], A, y_past)
+            ys, _ = signal.lfilter([1.0], A, x, zi=zi)
+        else:
+            ys = x
+        return np.concatenate((head, ys))
+
+    def predict(self, u: Sequence[float], y: Sequence[float]) -> np.ndarray:
+        """One-step-ahead prediction ``yhat(t | t-1)`` from measured ``y`` and ``u``.
+
+        Samples before the start are taken equal to the first sample (the
+        same at-rest assumption as :meth:`simulate`).
+        """
+        u = np.asarray(u, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if u.shape != y.shape:
+            raise ConfigError(f"u has {u.size} samples and y {y.size}: expected the same length")
+        n = u.size
+        if n == 0:
+            return np.zeros(0)
+        m = self.max_lag
+        up = np.concatenate((np.full(m, u[0]), u))
+        yp = np.concatenate((np.full(m, y[0]), y))
+        out = np.full(n, self.offset)
+        for i, ai in enumerate(self.a, start=1):
+            out -= ai * yp[m - i : m - i + n]
+        for j, bj in enumerate(self.b):
+            lag = self.nk + j
+            out += bj * up[m - lag : m - lag + n]
+        return out
+
+    def step_response(self, n: int) -> np.ndarray:
+        """Response to a unit step at t = 0 from rest, without the offset (``n`` samples)."""
+        n = int(n)
+        if n < 0:
+            raise ConfigError(f"n = {n}: expected a number of samples >= 0")
+        return signal.lfilter(self.b_poly, self.a_poly, np.ones(n))
+
+    # ------------------------------------------------------------------ I/O
+    def to_dict(self) -> dict:
+        return {
+            "na": int(self.na),
+            "nb": int(self.nb),
+            "nk": int(self.nk),
+            "a": [float(x) for x in self.a],
+            "b": [float(x) for x in self.b],
+            "ts_s": float(self.ts_s),
+            "offset": float(self.offset),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ArxModel":
+        try:
+            return cls(
+                na=int(d["na"]),
+                nb=int(d["nb"]),
+                nk=int(d["nk"]),
+                a=tuple(d["a"]),
+                b=tuple(d["b"]),
+                ts_s=float(d.get("ts_s", 1.0)),
+                offset=float(d.get("offset", 0.0) or 0.0),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ConfigError(f"not an ARX model dictionary ({exc!r}): expected na, nb, nk, a, b, ts_s") from None
+
+
+#: The seed's altitude plant, eq. 2.54-2.55 (DC gain exactly 1).
+SEED_PLANT = ArxModel(2, 2, 1, a=(-1.8, 0.81), b=(0.0, 0.01), ts_s=1.0)
+
+
+# ---------------------------------------------------------------------- estimation
+@dataclass(frozen=True)
+class ArxFit:
+    """Least-squares ARX estimate with its diagnostics.
+
+    ``condition_number`` is that of the column-scaled regressor matrix;
+    ``n_rows`` the number of equations used (inside segments only).
+    """
+
+    model: ArxModel
+    n_rows: int
+    condition_number: float
+    rank: int
+    residual_rms: float
+    covariance: np.ndarray = field(repr=False, compare=False, default=None)
+
+    def to_dict(self) -> dict:
+        return {
+            "model": self.model.to_dict(),
+            "n_rows": int(self.n_rows),
+            "condition_number": float(self.condition_number),
+            "rank": int(self.rank),
+            "residual_rms": float(self.residual_rms),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ArxFit":
+        return cls(
+            model=ArxModel.from_dict(d["model"]),
+            n_rows=int(d["n_rows"]),
+            condition_number=float(d["condition_number"]),
+            rank=int(d["rank"]),
+            residual_rms=float(d["residual_rms"]),
+        )
+
+
+def _as_segments(u, y=None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Normalise ``(u, y)`` or a list of ``(u, y)`` pairs into float arrays."""
+    if y is not None:
+        segs = [(u, y)]
+    else:
+        segs = list(u)
+    out = []
+    for k, (uu, yy) in enumerate(segs):
+        uu = np.asarray(uu, dtype=float).ravel()
+        yy = np.asarray(yy, dtype=float).ravel()
+        if uu.shape != yy.shape:
+            raise IdentificationError(
+                f"segment {k}: u has {uu.size} samples and y {yy.size}; expected the same length"
+            )
+        if not (np.all(np.isfinite(uu)) and np.all(np.isfinite(yy))):
+            raise IdentificationError(
+                f"segment {k}: {int(np.sum(~np.isfinite(uu)) + np.sum(~np.isfinite(yy)))} "
+                "non-finite samples (NaN/inf); expected finite data (drop them first)"
+            )
+        out.append((uu, yy))
+    return out
+
+
+def regressors(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int, constant: bool = False):
+    """Regressor matrix ``Phi`` and target ``Y`` of one contiguous segment.
+
+    Row for time t (t = max_lag .. N-1): ``[-y(t-1) .. -y(t-na), u(t-nk) ..
+    u(t-nk-nb+1), (1)]`` (eq. 3.42 with d = nk - 1).
+    """
+    m = max(na, nk + nb - 1)
+    n = u.size
+    rows = n - m
+    cols = na + nb + (1 if constant else 0)
+    phi = np.empty((max(rows, 0), cols))
+    if rows <= 0:
+        return phi, np.zeros(0)
+    for i in range(1, na + 1):
+        np.negative(y[m - i : n - i], out=phi[:, i - 1])
+    for j in range(nb):
+        lag = nk + j
+        phi[:, na + j] = u[m - lag : n - lag]
+    if constant:
+        phi[:, -1] = 1.0
+    return phi, y[m:]
+
+
+def min_samples(na: int, nb: int, nk: int, constant: bool = True) -> int:
+    """Fewest samples (one segment) that give at least 2 x n_params equations.
+
+    A square system fits the noise exactly; twice the number of parameters
+    is the least that leaves degrees of freedom for a residual test.
+    """
+    n_par = na + nb + (1 if constant else 0)
+    return max(na, nk + nb - 1) + 2 * n_par
+
+
+def fit_arx(
+    u,
+    y=None,
+    na: int = 2,
+    nb: int = 2,
+    nk: int = 1,
+    ts_s: float = 1.0,
+    constant: bool = True,
+) -> ArxFit:
+    """Least-squares ARX estimate (eq. 3.29-3.30 in batch form) via ``numpy.linalg.lstsq``.
+
+    Parameters
+    ----------
+    u, y : array_like, or ``u`` a list of ``(u, y)`` segments and ``y=None``
+        Several segments are merged as MATLAB merges experiments: the
+        regressors are built inside each segment and never across a gap.
+    na, nb, nk : int
+        Orders (default ARX221).
+    constant : bool
+        Estimate the constant term (``offset``) of the difference equation.
+
+    Raises
+    ------
+    IdentificationError
+        Too few samples, or a regressor matrix that is rank-deficient or too
+        badly conditioned (the input is not persistently exciting, seed 3.1.5).
+
+    Warns
+    -----
+    NumericalWarning
+        Poor conditioning short of refusal, or an unstable estimated model.
+    """
+    _check_orders(na, nb, nk)
+    segs = _as_segments(u, y)
+    need = min_samples(na, nb, nk, constant)
+    n_par = na + nb + (1 if constant else 0)
+    blocks = []
+    for uu, yy in segs:
+        phi, tgt = regressors(uu, yy, na, nb, nk, constant)
+        if tgt.size:
+            blocks.append((phi, tgt))
+    n_rows = sum(t.size for _, t in blocks)
+    if n_rows < 2 * n_par:
+        total = sum(s[0].size for s in segs)
+        raise IdentificationError(
+            f"{total} samples in {len(segs)} segment(s) give {n_rows} equations for ARX{na}{nb}{nk}: "
+            f"need at least {need} samples in one segment ({2 * n_par} equations for {n_par} parameters)"
+        )
+    if len(blocks) == 1:
+        phi, tgt = blocks[0]
+    else:
+        phi = np.concatenate([b[0] for b in blocks])
+        tgt = np.concatenate([b[1] for b in blocks])
+    scale = np.sqrt(np.einsum("ij,ij->j", phi, phi))
+    if np.any(scale == 0):
+        zero = [i for i in np.flatnonzero(scale == 0)]
+        raise IdentificationError(
+            f"regressor column(s) {zero} are identically zero: the input has no excitation "
+            "(seed section 3.1.5: the regressor matrix must have full rank)"
+        )
+    phis = phi / scale
+    theta_s, _res, rank, sv = np.linalg.lstsq(phis, tgt, rcond=None)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    if rank < n_par or cond > COND_REFUSE:
+        raise IdentificationError(
+            f"regressor matrix has rank {rank} of {n_par} and scaled condition number {cond:.3g} "
+            f"(expected full rank and below {COND_REFUSE:.0e}): the input is not persistently "
+            "exciting (seed section 3.1.5); choose a segment where the command moves"
+        )
+    if cond > COND_WARN:
+        warnings.warn(
+            f"ARX regressors are badly conditioned (scaled condition number {cond:.3g}); "
+            "the estimate may be unreliable (weak excitation, section 3.1.5)",
+            NumericalWarning,
+            stacklevel=2,
+        )
+    theta = theta_s / scale
+    resid = tgt - phi @ theta
+    dof = max(n_rows - n_par, 1)
+    sigma2 = float(resid @ resid) / dof
+    try:
+        cov = sigma2 * np.linalg.inv((phis.T @ phis)) / np.outer(scale, scale)
+    except np.linalg.LinAlgError:
+        cov = None
+    model = ArxModel(
+        na,
+        nb,
+        nk,
+        a=tuple(theta[:na]),
+        b=tuple(theta[na : na + nb]),
+        ts_s=ts_s,
+        offset=float(theta[-1]) if constant else 0.0,
+    )
+    if not model.is_stable:
+        warnings.warn(
+            f"identified ARX{na}{nb}{nk} model is unstable: pole moduli "
+            f"{', '.join(f'{abs(p):.4f}' for p in model.poles)} (expected all < 1)",
+            NumericalWarning,
+            stacklevel=2,
+        )
+    return ArxFit(
+        model=model,
+        n_rows=int(n_rows),
+        condition_number=cond,
+        rank=int(rank),
+        residual_rms=math.sqrt(float(resid @ resid) / n_rows),
+        covariance=cov,
+    )
+
+
+def arx(u, y=None, na: int = 2, nb: int = 2, nk: int = 1, ts_s: float = 1.0, constant: bool = True) -> ArxModel:
+    """Least-squares ARX model; :func:`fit_arx` without the diagnostics."""
+    return fit_arx(u, y, na=na, nb=nb, nk=nk, ts_s=ts_s, constant=constant).model
