@@ -1,0 +1,88 @@
+"""Indices of section 4.5.2 on hand-made signals whose values are known by construction."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from logtool.errors import ConfigError
+from logtool.metrics import Indices, compute_indices
+
+
+def dropoff_signal():
+    """Hover at 2 m, disturbance at t = 1 s: ramp to 3.5 m at t = 2 s, down to 3.0 m by 2.5 s."""
+    t = np.round(np.arange(0, 101) * 0.1, 10)
+    y = np.full(t.size, 2.0)
+    rise = (t >= 1.0) & (t <= 2.0)
+    y[rise] = 2.0 + 1.5 * (t[rise] - 1.0)
+    fall = (t > 2.0) & (t <= 2.5)
+    y[fall] = 3.5 - 1.0 * (t[fall] - 2.0)
+    y[t > 2.5] = 3.0
+    return t, y
+
+
+def test_dropoff_indices_by_construction():
+    t, y = dropoff_signal()
+    u = np.zeros_like(t)
+    u[t >= 1.0] = -1.0  # one command move of 1 m
+    ix = compute_indices(t, y, 2.0, t0_s=1.0, u=u)
+    # y_ss = 3.0 (flat over the last 2 s), E_SS = |2 - 3| = 1.0.
+    assert ix.steady_state_m == pytest.approx(3.0)
+    assert ix.steady_state_error_m == pytest.approx(1.0)
+    # Outside the +/-0.15 m band of 3.0 for the last time at t = 2.3 s (y = 3.2),
+    # inside from t = 2.4 s (y = 3.1): T_C = 2.4 - 1.0 = 1.4 s.
+    assert ix.compensation_time_s == pytest.approx(1.4)
+    assert ix.settled
+    # E_M: the peak |r - y| = |2 - 3.5| = 1.5 m before steady state.
+    assert ix.max_error_m == pytest.approx(1.5)
+    # O_V (seed's definition): (3.5 - 3.0) / 3.0 = 16.67 percent.
+    assert ix.overshoot_pct == pytest.approx(100 * 0.5 / 3.0)
+    assert ix.control_effort == pytest.approx(1.0)
+
+
+def test_integrals_of_a_constant_error():
+    t = np.arange(0, 101) * 0.1
+    y = np.full(t.size, 2.5)
+    ix = compute_indices(t, y, 2.0)
+    # e = -0.5 over 101 samples of 0.1 s (rectangle rule):
+    assert ix.iae == pytest.approx(0.5 * 101 * 0.1)
+    assert ix.ise == pytest.approx(0.25 * 101 * 0.1)
+    # ITAE = sum(k dt * 0.5) dt = 0.5 * dt^2 * sum(k) = 0.5 * 0.01 * 5050
+    assert ix.itae == pytest.approx(0.5 * 0.01 * 5050)
+    assert ix.compensation_time_s == 0.0 and ix.steady_state_error_m == pytest.approx(0.5)
+    assert ix.overshoot_pct == 0.0
+    assert math.isnan(ix.control_effort)
+
+
+def test_reference_step_overshoot():
+    # Reference 0 -> 1 m at t = 0; the output jumps to 1.2 m then settles at 1.0 m.
+    t = np.arange(0, 51) * 0.1
+    y = np.where(t < 0.5, 1.2, 1.0)
+    y[0] = 0.0
+    ix = compute_indices(t, y, np.where(t >= 0, 1.0, 0.0), t0_s=0.0)
+    assert ix.overshoot_pct == pytest.approx(20.0)
+    assert ix.compensation_time_s == pytest.approx(0.5)
+    assert ix.max_error_m == pytest.approx(1.0)
+
+
+def test_never_settles():
+    t = np.arange(0, 101) * 0.1
+    y = 2.0 + 0.5 * np.sin(2 * np.pi * t / 1.37)
+    y[-1] = 2.6
+    ix = compute_indices(t, y, 2.0)
+    assert not ix.settled and math.isnan(ix.compensation_time_s)
+    assert ix.max_error_m == pytest.approx(np.max(np.abs(y - 2.0)))
+
+
+def test_roundtrip_and_errors():
+    t, y = dropoff_signal()
+    ix = compute_indices(t, y, 2.0, t0_s=1.0)
+    assert Indices.from_dict(ix.to_dict()) == Indices.from_dict(ix.to_dict())
+    with pytest.raises(ConfigError):
+        compute_indices(t, y[:-1], 2.0)
+    with pytest.raises(ConfigError):
+        compute_indices(t, y, 2.0, t0_s=100.0)
+    with pytest.raises(ConfigError):
+        compute_indices(t, y, 2.0, band_m=0.0)
