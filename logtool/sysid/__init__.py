@@ -1,11 +1,16 @@
 """System identification: ARX221, FOPTD, RLS, validation and the model file.
 
-The public entry points are re-exported here: :class:`ArxModel`,
-:func:`fit_arx`, :class:`RecursiveLeastSquares`, :func:`rls_arx`.
+Public entry points: :class:`ArxModel`, :func:`fit_arx`,
+:func:`refine_output_error`, :class:`RecursiveLeastSquares`, :func:`rls_arx`,
+:class:`Foptd`, :func:`two_point`, :func:`fit_foptd`, :func:`foptd_from_arx`,
+:func:`dmc_tuning`, :func:`fit_percent`, :func:`residual_analysis`,
+:func:`static_baseline`.
 """
 
-from .arx import SEED_PLANT, ArxFit, ArxModel, arx, fit_arx
+from .arx import SEED_PLANT, ArxFit, ArxModel, RefineResult, arx, fit_arx, refine_output_error
+from .foptd import DmcTuning, Foptd, dmc_tuning, fit_foptd, foptd_from_arx, two_point
 from .rls import RecursiveLeastSquares, RlsResult, rls_arx
+from .validation import ResidualAnalysis, StaticModel, fit_percent, residual_analysis, score, static_baseline
 
 __all__ = [
     "ArxModel",
@@ -13,7 +18,21 @@ __all__ = [
     "SEED_PLANT",
     "arx",
     "fit_arx",
+    "refine_output_error",
+    "RefineResult",
     "RecursiveLeastSquares",
     "RlsResult",
     "rls_arx",
+    "Foptd",
+    "DmcTuning",
+    "dmc_tuning",
+    "two_point",
+    "fit_foptd",
+    "foptd_from_arx",
+    "fit_percent",
+    "residual_analysis",
+    "ResidualAnalysis",
+    "score",
+    "static_baseline",
+    "StaticModel",
 ]

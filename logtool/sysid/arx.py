@@ -460,3 +460,81 @@ def fit_arx(
 def arx(u, y=None, na: int = 2, nb: int = 2, nk: int = 1, ts_s: float = 1.0, constant: bool = True) -> ArxModel:
     """Least-squares ARX model; :func:`fit_arx` without the diagnostics."""
     return fit_arx(u, y, na=na, nb=nb, nk=nk, ts_s=ts_s, constant=constant).model
+
+
+# ---------------------------------------------------------------------- output error
+@dataclass(frozen=True)
+class RefineResult:
+    """Output-error refinement of an ARX estimate (the seed's "optimised" model, Table 2.3)."""
+
+    model: ArxModel
+    converged: bool
+    improved: bool
+    cost_initial: float
+    cost_final: float
+    nfev: int
+    message: str
+
+
+def refine_output_error(model: ArxModel, u, y=None, max_nfev: int = 200, fit_offset: bool = True) -> RefineResult:
+    """Minimise the free-run simulation error over ``a``, ``b`` (and ``offset``), from ``model``.
+
+    ``scipy.optimize.least_squares`` on ``y - simulate(u, y0=y[:max_lag])``
+    over every segment (first ``max_lag`` samples left out), i.e. an
+    output-error model with the ARX structure.  Unlike the ARX equation-error
+    estimate it is unbiased under white *measurement* noise, and it optimises
+    what the percentage fit scores.  An unstable trial model is given a
+    large constant residual so the optimiser steps back.  If the result is not
+    better than ``model`` (or not stable) ``model`` is returned with
+    ``improved=False``.
+    """
+    from scipy import optimize
+
+    segs = _as_segments(u, y)
+    m = max(model.max_lag, model.na, 1)
+    segs = [s for s in segs if s[0].size > m + 1]
+    if not segs:
+        raise IdentificationError(f"output-error refinement needs segments longer than {m + 1} samples")
+    na, nb, nk = model.na, model.nb, model.nk
+    use_off = fit_offset
+
+    def build(p):
+        off = p[na + nb] if use_off else model.offset
+        return ArxModel(na, nb, nk, a=tuple(p[:na]), b=tuple(p[na : na + nb]), ts_s=model.ts_s, offset=off)
+
+    n_res = sum(s[0].size - m for s in segs)
+    scale_y = max(float(np.std(np.concatenate([s[1] for s in segs]))), 1e-12)
+    big = None
+
+    def resid(p):
+        mod = build(p)
+        if not mod.is_stable:
+            return big
+        r = np.concatenate([(mod.simulate(uu, y0=yy[:m]) - yy)[m:] for uu, yy in segs])
+        if not np.all(np.isfinite(r)):
+            return big
+        return r / scale_y
+
+    p0 = np.array(list(model.a) + list(model.b) + ([model.offset] if use_off else []))
+    with np.errstate(all="ignore"):
+        if model.is_stable:
+            r0 = resid(p0)
+        else:
+            r0 = np.full(n_res, 1e3)
+        big = np.full(n_res, max(10.0 * float(np.sqrt(np.mean(r0**2))), 1e3))
+        cost0 = 0.5 * float(r0 @ r0)
+        try:
+            res = optimize.least_squares(resid, p0, method="trf", x_scale="jac", max_nfev=max_nfev)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            return RefineResult(model, False, False, cost0, cost0, 0, f"refinement failed: {exc}")
+    new = build(res.x)
+    improved = bool(new.is_stable and res.cost < cost0)
+    return RefineResult(
+        model=new if improved else model,
+        converged=bool(res.status > 0),
+        improved=improved,
+        cost_initial=cost0 * scale_y**2 * 2 / n_res,
+        cost_final=(res.cost if improved else cost0) * scale_y**2 * 2 / n_res,
+        nfev=int(res.nfev),
+        message=str(res.message),
+    )

@@ -1,0 +1,306 @@
+"""Model validation as MATLAB's System Identification Toolbox does it (seed Table 2.4, Fig. 2.24).
+
+* :func:`fit_percent` is ``compare``'s NRMSE fit,
+  ``100 (1 - ||y - y_hat|| / ||y - mean(y)||)``; it can be negative.
+* :func:`residual_analysis` is ``resid``: one-step prediction errors, biased
+  (1/N) covariances, M = 25 lags by default, the residual autocorrelation for
+  lags 0..M-1 with the 99 % bound ``2.58 / sqrt(N)``, and the input-residual
+  cross-correlation for lags -(M-1)..(M-1) with the bound widened for a
+  coloured input, ``2.58 sqrt(1 + 2 sum_{k=1}^{M-1} rho_e(k) rho_u(k)) / sqrt(N)``.
+  Positive lags (residual now vs. input in the past) are the test of the
+  model; negative lags show feedback, which closed-loop flight data always
+  has, and are reported as such rather than failed.
+* :func:`static_baseline` is the model every dynamic fit is put beside:
+  ``y = g u + c`` by least squares on the estimation data.
+
+Free-run simulation (``simulate``) and one-step prediction (``predict``) are
+kept apart and labelled everywhere.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import IdentificationError
+from .arx import ArxModel
+
+#: Normal quantile of the 99 % two-sided band MATLAB's resid draws.
+Z99 = 2.58
+
+
+def fit_percent(y, y_hat) -> float:
+    """NRMSE fit in percent, as MATLAB's ``compare``: ``100 (1 - ||y - yhat|| / ||y - mean y||)``.
+
+    Several segments may be given as lists; they are concatenated (MATLAB
+    reports one fit per experiment; one pooled figure is what a summary needs).
+    """
+    y = _cat(y)
+    y_hat = _cat(y_hat)
+    if y.shape != y_hat.shape:
+        raise IdentificationError(f"fit: y has {y.size} samples and y_hat {y_hat.size}; expected the same")
+    den = float(np.linalg.norm(y - np.mean(y)))
+    if den == 0.0:
+        return math.nan
+    return 100.0 * (1.0 - float(np.linalg.norm(y - y_hat)) / den)
+
+
+def _cat(x) -> np.ndarray:
+    if isinstance(x, (list, tuple)) and x and np.ndim(x[0]) > 0:
+        return np.concatenate([np.asarray(v, dtype=float).ravel() for v in x])
+    return np.asarray(x, dtype=float).ravel()
+
+
+def _segments(u, y):
+    if y is None:
+        return [(np.asarray(a, dtype=float), np.asarray(b, dtype=float)) for a, b in u]
+    return [(np.asarray(u, dtype=float), np.asarray(y, dtype=float))]
+
+
+def simulate_segments(model: ArxModel, segments, initial: str = "measured") -> list[np.ndarray]:
+    """Free-run outputs, one per ``(u, y)`` segment.
+
+    ``initial="measured"`` starts each run from the first ``max_lag``
+    measured outputs (as ``compare`` does when it estimates the initial
+    state); ``"rest"`` from the equilibrium of the first input.
+    """
+    out = []
+    m = max(model.max_lag, model.na)
+    for u, y in segments:
+        if initial == "measured" and m and y.size > m:
+            out.append(model.simulate(u, y0=y[:m]))
+        else:
+            out.append(model.simulate(u))
+    return out
+
+
+def predict_segments(model: ArxModel, segments) -> list[np.ndarray]:
+    """One-step predictions, one per segment."""
+    return [model.predict(u, y) for u, y in segments]
+
+
+def _skip(model: ArxModel) -> int:
+    return max(model.max_lag, model.na)
+
+
+def score(model: ArxModel, u, y=None) -> dict:
+    """Free-run (``simulation``) and one-step (``prediction``) fit percent on the data.
+
+    The first ``max_lag`` samples of each segment (the initial condition) are
+    left out of both, so that the free run is not credited with measured values.
+    """
+    segs = _segments(u, y)
+    k = _skip(model)
+    sims = simulate_segments(model, segs)
+    preds = predict_segments(model, segs)
+    ym = [s[1][k:] for s in segs]
+    return {
+        "simulation": fit_percent(ym, [s[k:] for s in sims]),
+        "one_step_prediction": fit_percent(ym, [p[k:] for p in preds]),
+    }
+
+
+@dataclass(frozen=True)
+class StaticModel:
+    """``y = gain * u + offset`` (the baseline beside every dynamic fit)."""
+
+    gain: float
+    offset: float
+
+    def simulate(self, u) -> np.ndarray:
+        return self.gain * np.asarray(u, dtype=float) + self.offset
+
+    def to_dict(self) -> dict:
+        return {"gain": self.gain, "offset": self.offset}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "StaticModel":
+        return cls(float(d["gain"]), float(d["offset"]))
+
+
+def static_baseline(u, y=None) -> StaticModel:
+    """Least-squares ``y = g u + c`` on (all segments of) the estimation data."""
+    segs = _segments(u, y)
+    uu = np.concatenate([s[0] for s in segs])
+    yy = np.concatenate([s[1] for s in segs])
+    X = np.column_stack((uu, np.ones_like(uu)))
+    (g, c), *_ = np.linalg.lstsq(X, yy, rcond=None)
+    return StaticModel(float(g), float(c))
+
+
+def static_fit(model: StaticModel, u, y=None, skip: int = 0) -> float:
+    segs = _segments(u, y)
+    return fit_percent([s[1][skip:] for s in segs], [model.simulate(s[0][skip:]) for s in segs])
+
+
+def identity_fit(u, y=None, skip: int = 0) -> float:
+    """Fit of ``y = u`` (the command is followed exactly)."""
+    segs = _segments(u, y)
+    return fit_percent([s[1][skip:] for s in segs], [s[0][skip:] for s in segs])
+
+
+def steady_state_error(model: ArxModel, u, y=None, tail: float = 0.1) -> float:
+    """Mean of ``y - y_sim`` over the last ``tail`` fraction of the (last) segment, units of y."""
+    segs = _segments(u, y)
+    uu, yy = segs[-1]
+    sim = simulate_segments(model, [(uu, yy)])[0]
+    n = max(int(round(tail * yy.size)), 1)
+    return float(np.mean(yy[-n:] - sim[-n:]))
+
+
+# ---------------------------------------------------------------------- resid
+def _xcov(a: np.ndarray, b: np.ndarray, maxlag: int) -> np.ndarray:
+    """Biased cross-covariance ``R_ab(k) = 1/N sum_t a(t+k) b(t)`` for k = 0..maxlag."""
+    n = a.size
+    out = np.empty(maxlag + 1)
+    for k in range(maxlag + 1):
+        out[k] = float(a[k:] @ b[: n - k]) / n if k < n else 0.0
+    return out
+
+
+@dataclass(frozen=True)
+class ResidualAnalysis:
+    """Result of :func:`residual_analysis` (MATLAB ``resid``)."""
+
+    n: int
+    lags_auto: np.ndarray
+    autocorrelation: np.ndarray
+    auto_bound: float
+    auto_outside: int
+    lags_cross: np.ndarray
+    cross_correlation: np.ndarray
+    cross_bound: float
+    cross_outside_positive: int
+    cross_outside_negative: int
+    whiteness_verdict: str
+    independence_verdict: str
+    feedback_note: str
+
+    @property
+    def white(self) -> bool:
+        return self.auto_outside == 0
+
+    @property
+    def independent(self) -> bool:
+        return self.cross_outside_positive == 0
+
+    def to_dict(self) -> dict:
+        return {
+            "n": self.n,
+            "method": "one-step prediction errors, biased 1/N covariances (MATLAB resid)",
+            "autocorrelation": {
+                "lags": self.lags_auto.tolist(),
+                "values": self.autocorrelation.tolist(),
+                "bound": self.auto_bound,
+                "outside": self.auto_outside,
+                "pass": self.white,
+                "verdict": self.whiteness_verdict,
+            },
+            "cross_correlation": {
+                "lags": self.lags_cross.tolist(),
+                "values": self.cross_correlation.tolist(),
+                "bound": self.cross_bound,
+                "outside_positive_lags": self.cross_outside_positive,
+                "outside_negative_lags": self.cross_outside_negative,
+                "pass": self.independent,
+                "verdict": self.independence_verdict,
+                "feedback_note": self.feedback_note,
+            },
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ResidualAnalysis":
+        a, c = d["autocorrelation"], d["cross_correlation"]
+        return cls(
+            n=int(d["n"]),
+            lags_auto=np.asarray(a["lags"]),
+            autocorrelation=np.asarray(a["values"], dtype=float),
+            auto_bound=float(a["bound"]),
+            auto_outside=int(a["outside"]),
+            lags_cross=np.asarray(c["lags"]),
+            cross_correlation=np.asarray(c["values"], dtype=float),
+            cross_bound=float(c["bound"]),
+            cross_outside_positive=int(c["outside_positive_lags"]),
+            cross_outside_negative=int(c["outside_negative_lags"]),
+            whiteness_verdict=a["verdict"],
+            independence_verdict=c["verdict"],
+            feedback_note=c.get("feedback_note", ""),
+        )
+
+
+def residual_analysis(model: ArxModel, u, y=None, lags: int = 25) -> ResidualAnalysis:
+    """Residual tests as MATLAB's ``resid`` (see the module docstring).
+
+    Residuals are the one-step prediction errors of each segment (its first
+    ``max_lag`` samples dropped), means removed, segments concatenated.
+    Lag 0 of the autocorrelation is 1 by construction and not tested.
+    """
+    segs = _segments(u, y)
+    k0 = _skip(model)
+    es, us = [], []
+    for (uu, yy), p in zip(segs, predict_segments(model, segs)):
+        es.append((yy - p)[k0:])
+        us.append(uu[k0:])
+    e = np.concatenate(es)
+    uu = np.concatenate(us)
+    n = e.size
+    M = int(lags)
+    if n <= M:
+        raise IdentificationError(f"residual analysis with {lags} lags needs more than {lags} residuals, got {n}")
+    e = e - e.mean()
+    uu = uu - uu.mean()
+    ree = _xcov(e, e, M - 1)
+    ruu = _xcov(uu, uu, M - 1)
+    if ree[0] == 0:
+        rho_e = np.zeros(M)
+        rho_e[0] = 1.0
+    else:
+        rho_e = ree / ree[0]
+    rho_u = ruu / ruu[0] if ruu[0] > 0 else np.zeros(M)
+    norm = math.sqrt(ree[0] * ruu[0]) if ree[0] > 0 and ruu[0] > 0 else math.inf
+    pos = _xcov(e, uu, M - 1) / norm  # e(t+k) vs u(t), k >= 0
+    neg = _xcov(uu, e, M - 1) / norm  # u(t+k) vs e(t) = e(t-k) vs u(t)
+    cross = np.concatenate((neg[:0:-1], pos))
+    lags_cross = np.arange(-(M - 1), M)
+    auto_bound = Z99 / math.sqrt(n)
+    widen = 1.0 + 2.0 * float(np.sum(rho_e[1:] * rho_u[1:]))
+    cross_bound = Z99 * math.sqrt(max(widen, 1e-12)) / math.sqrt(n)
+    auto_out = int(np.sum(np.abs(rho_e[1:]) > auto_bound))
+    out_pos = int(np.sum(np.abs(pos) > cross_bound))
+    out_neg = int(np.sum(np.abs(neg[1:]) > cross_bound))
+    white = (
+        "residuals are white: autocorrelation inside the 99% bound at every lag 1.."
+        f"{M - 1}"
+        if auto_out == 0
+        else f"residuals are not white: {auto_out} of {M - 1} lags outside the 99% bound "
+        f"+-{auto_bound:.3g} (dynamics or disturbance left unmodelled)"
+    )
+    indep = (
+        f"residuals are independent of past inputs: cross-correlation inside +-{cross_bound:.3g} at lags 0..{M - 1}"
+        if out_pos == 0
+        else f"residuals correlate with past inputs at {out_pos} of {M} non-negative lags "
+        f"(bound +-{cross_bound:.3g}): the model misses part of the input-output dynamics"
+    )
+    fb = (
+        f"{out_neg} negative lags outside the bound: the input depends on past output errors, "
+        "i.e. the data are closed-loop (feedback); expected for flight data, not a model defect"
+        if out_neg
+        else "no correlation at negative lags (no sign of feedback)"
+    )
+    return ResidualAnalysis(
+        n=n,
+        lags_auto=np.arange(M),
+        autocorrelation=rho_e,
+        auto_bound=auto_bound,
+        auto_outside=auto_out,
+        lags_cross=lags_cross,
+        cross_correlation=cross,
+        cross_bound=cross_bound,
+        cross_outside_positive=out_pos,
+        cross_outside_negative=out_neg,
+        whiteness_verdict=white,
+        independence_verdict=indep,
+        feedback_note=fb,
+    )
