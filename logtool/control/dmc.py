@@ -1,0 +1,271 @@
+"""Dynamic matrix control (section 3.2) on the identified command -> altitude model.
+
+The pieces, with the seed's equations:
+
+* **step-response model** ``s(1..n)``: the identified ARX model's response to a
+  unit step of the command (``ArxModel.step_response``), ``s(i)`` the output
+  ``i`` samples after the move; ``n = n_model`` or, by default, until it has
+  settled (within 0.1 percent of its final value, at most 400 points).  The
+  transient is assumed over after ``n`` samples (eq. 3.77).
+* **dynamic matrix** ``G`` (eq. 3.71), ``p x c``, ``G[i, j] = s(i - j + 1)``
+  (``s(i) = s(n)`` for ``i > n``).
+* **free response** ``f(k) = [f(k|k) .. f(k+n-1|k)]`` (eq. 3.76), updated by the
+  shift-and-repeat recursion ``f(k+1) = M f(k) + s^u du(k) + s^d dd(k)``
+  (eq. 3.79 / 3.87-3.88) with the move actually *applied* (after saturation
+  or smoothing), so the model never winds up.
+* **prediction** ``y_p(k+i) = f(k+i|k) + s^d(i) dd(k) + (y(k) - f(k|k))``
+  (eq. 3.82 / 3.91): the unmeasured-disturbance correction ``y(k) - f(k|k)``
+  held constant over the horizon gives DMC its integral action; the
+  measured-disturbance feed-forward term is used when a disturbance step
+  response and a disturbance signal are given.
+* **reference trajectory** (eq. 3.55) from the measured output to the set
+  point, ``y_ref(k+i) = alpha y_ref(k+i-1) + (1 - alpha) y_sp``, ``y_ref(k) = y(k)``.
+* **move law** (eq. 3.100) ``du = (G'G + r I)^-1 G' (y_ref - y_p)``; only the
+  first move is applied.  ``H``'s first row is precomputed, so a step is a
+  handful of length-p vector operations.
+
+Constrained mode (``constrained=True``): bounds on the command
+``[max(u_min, r - max_correction_m), min(u_max, r + max_correction_m)]`` and on
+each move ``|du| <= du_max_m`` over the whole control horizon, solved each step
+as the quadratic program ``min 1/2 du' (G'G + rI) du - (G'e)' du`` by OSQP
+(``qp="osqp"``, warm-started; the seed names qpOASES, section 4.2), or by
+plain clipping of the unconstrained first move (``qp="clip"``).  Unconstrained
+mode still saturates the applied command to the allowed range (as every
+controller does).
+
+The command is absolute (metres); :meth:`DMC.reset` starts with ``u = r`` and
+a flat free response at the measured altitude (bumpless for a DC-gain-1 inner
+loop).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from ..errors import ConfigError, NumericalWarning
+from .config import DmcConfig, check_ts, make_config
+
+N_MAX = 400
+
+
+def settled_length(s_full: np.ndarray, rel_tol: float = 1e-3) -> int:
+    """Smallest n with ``|s(j) - s(end)| <= rel_tol |s(end)|`` for all j >= n (1-based)."""
+    final = s_full[-1]
+    tol = rel_tol * max(abs(final), 1e-12)
+    outside = np.flatnonzero(np.abs(s_full - final) > tol)
+    return int(outside[-1] + 2) if outside.size else 1
+
+
+def step_coefficients(model, n_model: int | None, p: int) -> np.ndarray:
+    """``s(1..n)`` of ``model`` (see the module docstring)."""
+    if n_model is None:
+        full = np.asarray(model.step_response(N_MAX + 1), dtype=float)[1:]
+        if not (model.is_stable and np.all(np.isfinite(full))):
+            raise ConfigError(
+                f"identified model with poles {np.round(model.poles, 4).tolist()} is not stable: "
+                "expected a stable command -> altitude model for DMC (or give n_model)"
+            )
+        n = settled_length(full)
+        if n >= N_MAX:
+            warnings.warn(
+                f"step response of the model has not settled in {N_MAX} samples; truncated",
+                NumericalWarning,
+                stacklevel=3,
+            )
+        s = full[: max(n, p, 3)]
+    else:
+        s = np.asarray(model.step_response(int(n_model) + 1), dtype=float)[1:]
+    if not np.all(np.isfinite(s)) or not np.any(np.abs(s) > 1e-12):
+        raise ConfigError("the model's step response is zero or not finite: expected a model whose command moves the altitude")
+    return s
+
+
+def dynamic_matrix(s: np.ndarray, p: int, c: int) -> np.ndarray:
+    """``G`` of eq. 3.71 (``p x c``) from ``s(1..n)``, repeating ``s(n)`` beyond n."""
+    n = s.size
+    G = np.zeros((p, c))
+    for i in range(p):
+        for j in range(min(i + 1, c)):
+            G[i, j] = s[min(i - j, n - 1)]
+    return G
+
+
+class DMC:
+    """Dynamic matrix controller; ``step(reference_m, measurement_m, disturbance=None) -> command_m``.
+
+    Parameters
+    ----------
+    ts_s : float
+        Sample time (s); should be the model's.
+    model : ArxModel
+        Identified command -> altitude model.
+    config : DmcConfig, optional
+    disturbance_step : array_like, optional
+        Step response ``s^d(1..)`` of the output to a unit step of a measured
+        disturbance (eq. 3.87); with it, ``step(..., disturbance=d)`` feeds the
+        disturbance forward.
+    """
+
+    name = "dmc"
+
+    def __init__(self, ts_s: float, model, config: DmcConfig | None = None, disturbance_step=None, **params):
+        self.ts_s = check_ts(ts_s)
+        self.config = config if config is not None else make_config("dmc", **params)
+        c = self.config
+        self.model = model
+        self.p, self.c = int(c.p), int(c.c)
+        self._r = float(c.r)
+        self._span = float(c.max_correction_m)
+        self._umin, self._umax = float(c.u_min_m), float(c.u_max_m)
+        self._dumax = float(c.du_max_m)
+        self._apow = float(c.alpha) ** np.arange(1, self.p + 1)
+        self._constrained = bool(c.constrained)
+        self._use_qp = self._constrained and c.qp == "osqp"
+        self.s_nominal = step_coefficients(model, c.n_model, self.p)
+        self.n = self.s_nominal.size
+        self._idx = np.minimum(np.arange(1, self.p + 1), self.n - 1)
+        self._sd = None
+        if disturbance_step is not None:
+            sd = np.asarray(disturbance_step, dtype=float).ravel()
+            if sd.size < 1 or not np.all(np.isfinite(sd)):
+                raise ConfigError("disturbance_step: expected a finite step response")
+            full = np.full(self.n, sd[-1])
+            full[: min(sd.size, self.n)] = sd[: self.n]
+            self._sd = full
+            self._sd_pred = full[np.minimum(np.arange(self.p), self.n - 1)]
+        self._qp = None
+        self.set_step_response(self.s_nominal)
+        # preallocated work arrays
+        self._f = np.empty(self.n)
+        self._f2 = np.empty(self.n)
+        self._e = np.empty(self.p)
+        self.reset()
+
+    # ------------------------------------------------------------------ model
+    def set_step_response(self, s: np.ndarray) -> None:
+        """Use step response ``s(1..n)`` from now on (eq. 4.1 scaling, full RLS update)."""
+        s = np.asarray(s, dtype=float)
+        if s.size != self.n:
+            raise ConfigError(f"step response has {s.size} points, expected n = {self.n}")
+        self.s = s
+        G = dynamic_matrix(s, self.p, self.c)
+        self.G = G
+        Hm = G.T @ G + self._r * np.eye(self.c)
+        try:
+            self.H = np.linalg.solve(Hm, G.T)  # (G'G + rI)^-1 G', eq. 3.100
+        except np.linalg.LinAlgError:
+            raise ConfigError("G'G + rI is singular: expected r > 0 or a non-zero step response") from None
+        self._h0 = self.H[0].copy()
+        if self._use_qp:
+            self._setup_qp(Hm)
+
+    def _setup_qp(self, Hm: np.ndarray) -> None:
+        import osqp
+        from scipy import sparse
+
+        cc = self.c
+        L = np.tril(np.ones((cc, cc)))
+        A = sparse.csc_matrix(np.vstack([L, np.eye(cc)]))
+        P = sparse.csc_matrix(np.triu(Hm))
+        big = 1e20
+        lo = np.full(2 * cc, -big)
+        hi = np.full(2 * cc, big)
+        if self._qp is None:
+            self._qp = osqp.OSQP()
+            self._qp.setup(P, np.zeros(cc), A, lo, hi, verbose=False, warm_starting=True,
+                           polishing=False, eps_abs=1e-8, eps_rel=1e-8, max_iter=4000)
+        else:
+            self._qp.update(Px=sparse.triu(P).tocsc().data)
+        self._qp_l = lo
+        self._qp_u = hi
+        self._steps = np.arange(1, cc + 1, dtype=float)
+
+    # ------------------------------------------------------------------ loop
+    def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
+        """Flat free response at the measurement, ``u = r``, no disturbance history."""
+        self._f.fill(float(measurement_m))
+        self.u_prev = float(reference_m)
+        self._d_prev = None
+        self.last_move = 0.0
+
+    def _bounds(self, r: float) -> tuple[float, float]:
+        lo = r - self._span
+        if self._umin > lo:
+            lo = self._umin
+        hi = r + self._span
+        if self._umax < hi:
+            hi = self._umax
+        return lo, hi
+
+    def _shape(self, u: float, r: float, lo: float, hi: float) -> float:
+        """The command actually applied (saturation; ADMC-smooth adds eq. 4.4)."""
+        return hi if u > hi else (lo if u < lo else u)
+
+    def step(self, reference_m: float, measurement_m: float, disturbance: float | None = None) -> float:
+        """One sample: measure, predict, optimise, apply the first move (metres)."""
+        f = self._f
+        y = measurement_m
+        r = reference_m
+        e = self._e
+        # e = y_ref - y_p,  y_ref(k+i) = r + alpha^i (y - r),  y_p = f(k+i|k) + (y - f(k|k))
+        np.take(f, self._idx, out=e)
+        corr = y - f[0]
+        np.subtract(self._apow * (y - r) + (r - corr), e, out=e)
+        dd = 0.0
+        if self._sd is not None and disturbance is not None:
+            dd = 0.0 if self._d_prev is None else float(disturbance) - self._d_prev
+            self._d_prev = float(disturbance)
+            if dd:
+                e -= self._sd_pred * dd
+        lo, hi = self._bounds(r)
+        if self._use_qp:
+            du = self._solve_qp(e, lo, hi)
+        else:
+            du = float(self._h0 @ e)
+            if self._constrained:
+                du = min(max(du, -self._dumax), self._dumax)
+        u = self._shape(self.u_prev + du, r, lo, hi)
+        du = u - self.u_prev
+        self.u_prev = u
+        self.last_move = du
+        # f(k+1) = M f(k) + s du + s^d dd   (eq. 3.79, 3.88)
+        f2 = self._f2
+        f2[:-1] = f[1:]
+        f2[-1] = f[-1]
+        if du:
+            f2 += self.s * du
+        if dd:
+            f2 += self._sd * dd
+        self._f, self._f2 = f2, f
+        return u
+
+    def _solve_qp(self, e: np.ndarray, lo: float, hi: float) -> float:
+        cc = self.c
+        q = -(self.G.T @ e)
+        big = 1e20
+        l = self._qp_l
+        h = self._qp_u
+        dm = self._dumax if math.isfinite(self._dumax) else big
+        # Cumulative command bounds, relaxed to what the move bound can reach so
+        # the QP stays feasible when u(k-1) is outside the range (a reference jump).
+        reach = dm * self._steps
+        l[:cc] = np.minimum(lo - self.u_prev, reach) if math.isfinite(lo) else -big
+        h[:cc] = np.maximum(hi - self.u_prev, -reach) if math.isfinite(hi) else big
+        l[cc:] = -dm
+        h[cc:] = dm
+        self._qp.update(q=q, l=l, u=h)
+        res = self._qp.solve(raise_error=False)
+        x = res.x
+        if x is None or not np.all(np.isfinite(x)) or "solved" not in str(res.info.status).lower():
+            warnings.warn(f"OSQP did not solve the DMC step ({res.info.status}); clipped move used",
+                          NumericalWarning, stacklevel=3)
+            du = float(self._h0 @ e)
+            return min(max(du, -self._dumax), self._dumax)
+        return float(x[0])
+
+    def predicted_output(self, measurement_m: float) -> np.ndarray:
+        """``y_p(k+1..k+p)`` with no further moves (for tests and figures)."""
+        return self._f[self._idx] + (measurement_m - self._f[0])
