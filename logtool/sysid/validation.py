@@ -7,8 +7,8 @@
   lags 0..M-1 with the 99 % bound ``2.58 / sqrt(N)``, and the input-residual
   cross-correlation for lags -(M-1)..(M-1) with the bound widened for a
   coloured input, ``2.58 sqrt(1 + 2 sum_{k=1}^{M-1} rho_e(k) rho_u(k)) / sqrt(N)``.
-  Positive lags (residual now vs. input in the past) are the test of the
-  model; negative lags show feedback, which closed-loop flight data always
+  Positive lags (residual now vs. input in the past; lag 0 too when nk = 0)
+  are the test of the model; negative lags (and lag 0 when nk >= 1) show feedback, which closed-loop flight data always
   has, and are reported as such rather than failed.
 * :func:`static_baseline` is the model every dynamic fit is put beside:
   ``y = g u + c`` by least squares on the estimation data.
@@ -151,6 +151,18 @@ def steady_state_error(model: ArxModel, u, y=None, tail: float = 0.1) -> float:
 
 
 # ---------------------------------------------------------------------- resid
+def chance_outside(n_lags: int) -> int:
+    """Lags a white residual leaves outside the 99 % band by chance, at most (99 % quantile).
+
+    Each lag falls outside with probability 0.01, so of 24 lags up to 2 may
+    (binomial 99 % quantile); a verdict that failed on one stray lag would
+    fail a correct model one time in five.
+    """
+    from scipy.stats import binom
+
+    return int(binom.ppf(0.99, max(int(n_lags), 0), 0.01))
+
+
 def _xcov(a: np.ndarray, b: np.ndarray, maxlag: int) -> np.ndarray:
     """Biased cross-covariance ``R_ab(k) = 1/N sum_t a(t+k) b(t)`` for k = 0..maxlag."""
     n = a.size
@@ -180,11 +192,12 @@ class ResidualAnalysis:
 
     @property
     def white(self) -> bool:
-        return self.auto_outside == 0
+        return self.auto_outside <= chance_outside(len(self.lags_auto) - 1)
 
     @property
     def independent(self) -> bool:
-        return self.cross_outside_positive == 0
+        n_tested = int(np.sum(self.lags_cross >= 1))
+        return self.cross_outside_positive <= chance_outside(n_tested)
 
     def to_dict(self) -> dict:
         return {
@@ -268,26 +281,34 @@ def residual_analysis(model: ArxModel, u, y=None, lags: int = 25) -> ResidualAna
     widen = 1.0 + 2.0 * float(np.sum(rho_e[1:] * rho_u[1:]))
     cross_bound = Z99 * math.sqrt(max(widen, 1e-12)) / math.sqrt(n)
     auto_out = int(np.sum(np.abs(rho_e[1:]) > auto_bound))
-    out_pos = int(np.sum(np.abs(pos) > cross_bound))
-    out_neg = int(np.sum(np.abs(neg[1:]) > cross_bound))
+    # Lag 0 can only come from the model when it has direct feedthrough (nk = 0);
+    # otherwise e(t) vs u(t) correlation is a controller reacting to y(t), i.e. feedback.
+    first = 0 if model.nk == 0 else 1
+    out_pos = int(np.sum(np.abs(pos[first:]) > cross_bound))
+    out_neg = int(np.sum(np.abs(neg[1:]) > cross_bound)) + (
+        int(abs(pos[0]) > cross_bound) if first == 1 else 0
+    )
+    allow_a = chance_outside(M - 1)
+    allow_c = chance_outside(M - first)
     white = (
-        "residuals are white: autocorrelation inside the 99% bound at every lag 1.."
-        f"{M - 1}"
-        if auto_out == 0
+        f"residuals are white: {auto_out} of lags 1..{M - 1} outside the 99% bound +-{auto_bound:.3g} "
+        f"(up to {allow_a} expected by chance)"
+        if auto_out <= allow_a
         else f"residuals are not white: {auto_out} of {M - 1} lags outside the 99% bound "
         f"+-{auto_bound:.3g} (dynamics or disturbance left unmodelled)"
     )
     indep = (
-        f"residuals are independent of past inputs: cross-correlation inside +-{cross_bound:.3g} at lags 0..{M - 1}"
-        if out_pos == 0
-        else f"residuals correlate with past inputs at {out_pos} of {M} non-negative lags "
+        f"residuals are independent of past inputs: {out_pos} of lags {first}..{M - 1} outside "
+        f"+-{cross_bound:.3g} (up to {allow_c} expected by chance)"
+        if out_pos <= allow_c
+        else f"residuals correlate with past inputs at {out_pos} of {M - first} lags {first}..{M - 1} "
         f"(bound +-{cross_bound:.3g}): the model misses part of the input-output dynamics"
     )
     fb = (
-        f"{out_neg} negative lags outside the bound: the input depends on past output errors, "
+        f"{out_neg} lags <= {0 if first else -1} outside the bound: the input depends on past output errors, "
         "i.e. the data are closed-loop (feedback); expected for flight data, not a model defect"
-        if out_neg
-        else "no correlation at negative lags (no sign of feedback)"
+        if out_neg > chance_outside(M)
+        else f"{out_neg} lags <= 0 outside the bound, within chance: no sign of feedback"
     )
     return ResidualAnalysis(
         n=n,
