@@ -1,0 +1,273 @@
+"""The per-type message offsets of a DataFlash log, and the damage they reveal.
+
+pymavlink's compiled indexer (``pymavlink.dfindexer.build_offsets``, what
+``DFReader_binary`` calls) finds every message of a whole log fast, but it
+prints (from C, on file descriptor 2) for every byte it cannot place, and
+records a message cut off at the end or an id that has no FMT as if they were
+whole.  We run it with the standard streams silenced and then check, from the
+counts alone, whether the walk was clean: in a sequential walk that never
+skipped a byte, the lengths of the whole messages add up exactly to the end of
+the last one.  Only when they do not (garbage, an id without FMT, a damaged
+FMT) do we build the offsets ourselves with :func:`walk_offsets`, a vectorised
+header search plus one pass along the chain of message lengths, which skips
+what cannot be read and counts the bytes it dropped.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import struct
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink import DFReader as _dfr
+from pymavlink import dfindexer
+
+HEAD1, HEAD2 = 0xA3, 0x95
+FMT_TYPE = 0x80
+FMT_LEN = 89  # the FMT message's own length, as DFReader_binary defines it
+PADDING_LEN = 528  # pymavlink's tolerance for garbage at the end of block logs
+
+
+@contextlib.contextmanager
+def quiet_stdio():
+    """Silence stdout and stderr, at the file-descriptor level too.
+
+    pymavlink prints from Python and from its compiled indexer (``fprintf``);
+    logtool's library never prints, so both are sent to ``/dev/null`` for the
+    duration.  (File descriptors are process-wide: do not read logs from two
+    threads while another thread prints.)
+    """
+    saved = []
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(contextlib.redirect_stdout(io.StringIO()))
+        stack.enter_context(contextlib.redirect_stderr(io.StringIO()))
+        try:
+            for f in (sys.__stdout__, sys.__stderr__):
+                if f is not None:
+                    with contextlib.suppress(Exception):
+                        f.flush()
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            try:
+                for fd in (1, 2):
+                    with contextlib.suppress(OSError):
+                        saved.append((fd, os.dup(fd)))
+                        os.dup2(devnull, fd)
+            finally:
+                os.close(devnull)
+            yield
+        finally:
+            for fd, copy in saved:
+                os.dup2(copy, fd)
+                os.close(copy)
+
+
+@dataclass
+class Index:
+    """Offsets of every whole message, by type id, and what was dropped."""
+
+    offsets: list  # 256 lists of int offsets (DFReader_binary's layout)
+    lengths: dict  # type id -> message length in bytes (header included)
+    dropped_bytes: int = 0
+    notes: list = field(default_factory=list)  # what the dropped bytes were
+
+
+def _fmt_lengths(data: memoryview, fmt_offsets) -> dict:
+    lengths = {}
+    size = len(data)
+    for ofs in fmt_offsets:
+        if ofs + FMT_LEN <= size:
+            lengths[data[ofs + 3]] = data[ofs + 4]
+    return lengths
+
+
+def build_index(data: memoryview, progress=None) -> Index:
+    """Index ``data`` with pymavlink's indexer; fall back to our walk on damage."""
+    size = len(data)
+    cb = None
+    if progress is not None:
+        def cb(pct):  # dfindexer reports whole percents
+            progress(pct / 100.0)
+    with quiet_stdio():
+        offsets = dfindexer.build_offsets(data, FMT_TYPE, FMT_LEN, 3, 4, HEAD1, HEAD2,
+                                          progress_callback=cb)
+    lengths = _fmt_lengths(data, offsets[FMT_TYPE])
+    lengths[FMT_TYPE] = FMT_LEN
+    whole_sum = 0
+    end = 0
+    clean = True
+    for t in range(256):
+        o = offsets[t]
+        if not o:
+            continue
+        n = lengths.get(t)
+        if n is None or n < 3:
+            clean = False
+            break
+        if o[-1] + n > size:  # a message cut off by the end of the file
+            o.pop()
+            if o and o[-1] + n > size:
+                clean = False
+                break
+        if o:
+            whole_sum += len(o) * n
+            end = max(end, o[-1] + n)
+    if clean and whole_sum == end:
+        index = Index(offsets, lengths)
+        if end < size:
+            index.dropped_bytes = size - end
+            index.notes.append(f"{size - end} bytes at the end (a message cut off)")
+        return index
+    return walk_offsets(data)
+
+
+def walk_offsets(data: memoryview) -> Index:
+    """Offsets of the whole, readable messages of a damaged log.
+
+    Vectorised: every ``A3 95`` pair is a candidate header; a candidate is
+    *chained* when its type has an FMT length and the next header (or the end
+    of the file) starts exactly where the message ends.  FMT definitions are
+    taken from chained FMT candidates, so a definition found later in the log
+    still counts.  Then one pass follows the chain from the first chained
+    candidate; where the chain breaks (garbage, an id without FMT, a cut-off
+    message) it resumes at the next chained candidate and counts the bytes in
+    between as dropped.
+    """
+    buf = np.frombuffer(data, dtype=np.uint8)
+    size = buf.size
+    offsets: list = [[] for _ in range(256)]
+    if size < 3:
+        return Index(offsets, {FMT_TYPE: FMT_LEN}, size, [f"{size} bytes that hold no message"])
+    cand = np.flatnonzero((buf[:-2] == HEAD1) & (buf[1:-1] == HEAD2)).astype(np.int64)
+    cand = cand[cand + 3 <= size]
+    types = buf[cand + 2].astype(np.int64)
+
+    def chained(lens):
+        ends = cand + lens
+        pos = np.searchsorted(cand, ends)
+        pos_c = np.minimum(pos, max(cand.size - 1, 0))
+        hit = (cand.size > 0) & (cand[pos_c] == ends) if cand.size else np.zeros(0, bool)
+        return (lens >= 3) & ((ends == size) | hit), pos
+
+    # FMT lengths first: the FMT message's length is fixed, so its chain test needs nothing else.
+    fmt_idx = np.flatnonzero(types == FMT_TYPE)
+    fmt_idx = fmt_idx[cand[fmt_idx] + FMT_LEN <= size]
+    table = np.zeros(256, dtype=np.int64)
+    table[FMT_TYPE] = FMT_LEN
+    ok_fmt, _ = chained(np.where(types == FMT_TYPE, FMT_LEN, 0))
+    for i in fmt_idx[ok_fmt[fmt_idx]]:
+        c = int(cand[i])
+        t, n = buf[c + 3], buf[c + 4]
+        if t != FMT_TYPE and table[t] == 0 and n >= 3:
+            table[t] = n
+    lens = table[types]
+    ok, nxt = chained(lens)
+    ok_idx = np.flatnonzero(ok)
+
+    ok_l = ok.tolist()
+    nxt_l = nxt.tolist()
+    cand_l = cand.tolist()
+    types_l = types.tolist()
+    lens_l = lens.tolist()
+    dropped = 0
+    notes = []
+    i = int(ok_idx[0]) if ok_idx.size else cand.size
+    pos = 0  # first byte not yet accounted for
+    ncand = len(cand_l)
+    while i < ncand:
+        c = cand_l[i]
+        if c > pos:
+            dropped += c - pos
+            notes.append(f"{c - pos} bytes at offset {pos}")
+        t = types_l[i]
+        offsets[t].append(c)
+        pos = c + lens_l[i]
+        j = nxt_l[i]
+        if j < ncand and cand_l[j] == pos and ok_l[j]:
+            i = j
+            continue
+        # chain broken after this message: resume at the next chained candidate
+        k = int(np.searchsorted(ok_idx, np.searchsorted(cand, pos)))
+        if k >= ok_idx.size:
+            break
+        i = int(ok_idx[k])
+    if pos < size:
+        what = "a message cut off" if size - pos < 256 else "unreadable"
+        dropped += size - pos
+        notes.append(f"{size - pos} bytes at the end ({what})")
+    unknown = sorted({t for t in set(types_l) if table[t] == 0})
+    if unknown and dropped:
+        notes.append("message ids without FMT: " + ", ".join(str(t) for t in unknown[:8]))
+    lengths = {t: int(table[t]) for t in range(256) if table[t]}
+    return Index(offsets, lengths, dropped, notes)
+
+
+def make_reader(path: str, index_fn=build_index, progress=None):
+    """A ``DFReader_binary`` whose formats, units and instances come from pymavlink.
+
+    pymavlink's constructor also works out a wall clock by reading messages
+    one by one (``init_clock``), which logtool does not need; this sets up the
+    same attributes as ``DFReader_binary.__init__`` and runs only its
+    ``init_arrays_fast``, fed with our (possibly repaired) offsets.
+    """
+    reader = _LogtoolReader.__new__(_LogtoolReader)
+    reader._setup(path, index_fn, progress)
+    return reader
+
+
+class _Shim:
+    available = True
+
+    def __init__(self, offsets):
+        self._offsets = offsets
+
+    def build_offsets(self, *args, **kwargs):
+        return self._offsets
+
+
+class _LogtoolReader(_dfr.DFReader_binary):
+    def _setup(self, path, index_fn, progress):
+        import mmap
+
+        _dfr.DFReader.__init__(self)
+        self.filehandle = open(path, "rb")
+        self.filehandle.seek(0, 2)
+        self.data_len = self.filehandle.tell()
+        self.filehandle.seek(0)
+        self.data_map = mmap.mmap(self.filehandle.fileno(), self.data_len, access=mmap.ACCESS_READ)
+        self.HEAD1, self.HEAD2 = HEAD1, HEAD2
+        self.unpackers = {}
+        self.formats = {
+            FMT_TYPE: _dfr.DFFormat(FMT_TYPE, "FMT", FMT_LEN, "BBnNZ", "Type,Length,Name,Format,Columns")
+        }
+        self._zero_time_base = True
+        self.prev_type = None
+        view = memoryview(self.data_map)
+        try:
+            self.index = index_fn(view, progress)
+        finally:
+            view.release()
+        # init_arrays_fast calls dfindexer.build_offsets through the module
+        # global; hand it the offsets we already have (checked or repaired).
+        real = _dfr.dfindexer
+        _dfr.dfindexer = _Shim(self.index.offsets)
+        try:
+            with quiet_stdio():
+                self.init_arrays_fast()
+        finally:
+            _dfr.dfindexer = real
+        self.clock = None
+        self._rewind(keep_messages=True)
+
+    def close(self):
+        with contextlib.suppress(Exception):
+            self.data_map.close()
+        with contextlib.suppress(Exception):
+            self.filehandle.close()
+
+
+def struct_size(fmt) -> int:
+    return struct.calcsize(fmt.msg_struct)

@@ -1,0 +1,157 @@
+"""DataFlash text logs (``.log``) and MAVLink telemetry logs (``.tlog``) through pymavlink.
+
+These formats have no byte index to gather from, so they are read message by
+message with pymavlink's own readers (``DFReader_text``, ``mavutil``'s tlog
+reader) and turned into the same :class:`~logtool.io.dataflash.Log` tables.
+They are slow next to ``.bin``; ArduPilot writes ``.bin`` on the SD card.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..errors import LogFormatError
+from ._index import quiet_stdio
+from .dataflash import _FIRMWARE_RE, Log
+
+
+def _frames(rows: dict) -> dict:
+    out = {}
+    for name, recs in rows.items():
+        out[name] = pd.DataFrame.from_records(recs)
+    return out
+
+
+def read_text(path: Path, types=None, progress=None) -> Log:
+    """A DataFlash text log (``FMT, ...`` lines) via ``pymavlink.DFReader.DFReader_text``."""
+    from pymavlink import DFReader
+
+    try:
+        with quiet_stdio():
+            reader = DFReader.DFReader_text(str(path), zero_time_base=True)
+    except Exception as exc:
+        raise LogFormatError(f"{path}: not a readable DataFlash text log ({exc})") from None
+    rows = defaultdict(list)
+    units = {}
+    counts = defaultdict(int)
+    with quiet_stdio():
+        while True:
+            try:
+                m = reader.recv_msg()
+            except Exception:
+                continue
+            if m is None:
+                break
+            name = m.get_type()
+            counts[name] += 1
+            if types is not None and name not in types and name not in ("PARM", "MSG", "MODE"):
+                continue
+            d = m.to_dict()
+            d.pop("mavpackettype", None)
+            if "TimeUS" in d:
+                d = {"t": d["TimeUS"] / 1e6, **d}
+            elif "TimeMS" in d and name not in ("GPS", "GPS2"):
+                d = {"t": d["TimeMS"] / 1e3, **d}
+            else:
+                d = {"t": np.nan, **d}
+            rows[name].append(d)
+            if name not in units:
+                units[name] = {"t": "s", **{c: m.fmt.get_unit(c) if m.fmt.units else ""
+                                            for c in m.fmt.columns}}
+    if not counts or "FMT" not in counts:
+        raise LogFormatError(f"{path}: no DataFlash text messages found (expected lines 'FMT, ...')")
+    return _finish(path, _frames(rows), dict(counts), units)
+
+
+def read_tlog(path: Path, types=None, progress=None) -> Log:
+    """A MAVLink telemetry log via ``pymavlink.mavutil``: MAVLink message types as tables.
+
+    ``t`` is ``time_boot_ms``/``time_usec`` where the message has it, else the
+    tlog's receive time since the first message.  DataFlash types (CTUN, BARO,
+    ...) are not in a tlog, so most channels of :mod:`logtool.channels` are
+    unavailable from one.
+    """
+    from pymavlink import mavutil
+
+    try:
+        with quiet_stdio():
+            conn = mavutil.mavlink_connection(str(path), notimestamps=False)
+    except Exception as exc:
+        raise LogFormatError(f"{path}: not a readable MAVLink telemetry log ({exc})") from None
+    rows = defaultdict(list)
+    counts = defaultdict(int)
+    t0 = None
+    with quiet_stdio():
+        while True:
+            try:
+                m = conn.recv_match()
+            except Exception:
+                continue
+            if m is None:
+                break
+            name = m.get_type()
+            if name == "BAD_DATA":
+                continue
+            counts[name] += 1
+            if types is not None and name not in types and name not in ("PARAM_VALUE", "STATUSTEXT"):
+                continue
+            d = m.to_dict()
+            d.pop("mavpackettype", None)
+            ts = getattr(m, "_timestamp", None)
+            if t0 is None and ts is not None:
+                t0 = ts
+            if "time_boot_ms" in d:
+                t = d["time_boot_ms"] / 1e3
+            elif "time_usec" in d:
+                t = d["time_usec"] / 1e6
+            else:
+                t = (ts - t0) if ts is not None and t0 is not None else np.nan
+            rows[name].append({"t": t, **d})
+    if not counts:
+        raise LogFormatError(f"{path}: no MAVLink messages found (expected a .tlog telemetry log)")
+    tables = _frames(rows)
+    params = {}
+    if "PARAM_VALUE" in tables:
+        pv = tables["PARAM_VALUE"]
+        params = {str(n): float(v) for n, v in zip(pv["param_id"], pv["param_value"])}
+    firmware = None
+    if "STATUSTEXT" in tables:
+        for text in tables["STATUSTEXT"]["text"]:
+            if _FIRMWARE_RE.search(str(text)):
+                firmware = str(text).strip()
+                break
+    log = Log(path, None, tables, counts=dict(counts), units={}, firmware=firmware, params=params)
+    log.duration_s = _span(tables)
+    return log
+
+
+def _span(tables) -> float | None:
+    lo, hi = [], []
+    for df in tables.values():
+        t = df["t"].to_numpy(dtype=float) if "t" in df else np.zeros(0)
+        t = t[np.isfinite(t)]
+        if t.size:
+            lo.append(t.min())
+            hi.append(t.max())
+    return float(max(hi) - min(lo)) if lo else None
+
+
+def _finish(path, tables, counts, units) -> Log:
+    params = {}
+    if "PARM" in tables:
+        p = tables["PARM"]
+        params = {str(n): float(v) for n, v in zip(p["Name"], p["Value"])}
+    firmware = None
+    if "MSG" in tables:
+        for text in tables["MSG"]["Message"]:
+            if _FIRMWARE_RE.search(str(text)):
+                firmware = str(text).strip()
+                break
+    log = Log(path, None, tables, counts=counts, units=units, firmware=firmware, params=params)
+    log.duration_s = _span(tables)
+    return log
+

@@ -1,0 +1,456 @@
+"""Columnar decoding of DataFlash binary logs on pymavlink's per-type index.
+
+Each message type is decoded with one numpy structured dtype built from the
+log's own FMT definition (pymavlink's :class:`~pymavlink.DFReader.DFFormat`
+and ``FORMAT_TO_STRUCT`` give the struct characters and multipliers), by
+gathering the bytes of that type's messages at their offsets, in chunks so that
+memory stays close to the size of the result.  Values are converted exactly as
+``DFMessage.__getattr__`` converts them: integers stay integers, floats become
+float64, the ``c/C/e/E/L`` scalings use pymavlink's divide-by-``1/mult``,
+strings are decoded as UTF-8 falling back to ISO-8859-1 and cut at the first
+NUL, ``a`` fields become arrays of 32 int16.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+import weakref
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from pymavlink import DFReader as _dfr
+from pymavlink import mavutil
+
+from ..errors import ChannelError, LogDamageWarning, LogFormatError
+from . import _index
+
+CHUNK_BYTES = 8 << 20  # message bytes gathered per step
+
+_STRUCT_TO_NUMPY = {
+    "b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4",
+    "q": "<i8", "Q": "<u8", "f": "<f4", "d": "<f8", "e": "<f2",
+    "4s": "S4", "16s": "S16", "64s": "S64",
+}
+_FIRMWARE_RE = re.compile(
+    r"\b(ArduCopter|APM:Copter|ArduPlane|APM:Plane|ArduRover|APM:Rover|Rover|ArduSub|"
+    r"Blimp|AntennaTracker|ArduHeli|Copter|Plane)\s+V?\d", re.IGNORECASE
+)
+_INSTANCE_RE = re.compile(r"^([A-Za-z0-9_]+)\[(\d+)\]$")
+_GPS_TYPES = {"GPS", "GPS2", "GPA", "GPA2"}
+
+
+def _decode_str(raw: bytes) -> str:
+    """pymavlink's decoding: whole field as UTF-8, else ISO-8859-1, then cut at NUL."""
+    try:
+        v = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        v = raw.decode("ISO-8859-1")
+    i = v.find("\0")
+    return v if i < 0 else v[:i]
+
+
+class _Plan:
+    """How to decode one message type: dtype and per-column conversions."""
+
+    def __init__(self, fmt):
+        self.fmt = fmt
+        self.payload = fmt.len - 3
+        names, formats = [], []
+        size = 0
+        ncol = min(len(fmt.columns), len(fmt.msg_fmts))
+        self.columns = list(fmt.columns[:ncol])
+        for i, c in enumerate(fmt.msg_fmts):
+            s = _dfr.FORMAT_TO_STRUCT[c][0]
+            if c == "a":
+                np_fmt = ("<i2", (32,))
+            else:
+                np_fmt = _STRUCT_TO_NUMPY[s]
+            names.append(f"f{i}")
+            formats.append(np_fmt)
+            size += np.dtype(np_fmt).itemsize
+        self.struct_size = size
+        self.dtype = np.dtype({"names": names, "formats": formats})
+        self.ok = size == self.payload
+
+
+class DataflashFile:
+    """An open, indexed DataFlash binary log (formats from pymavlink)."""
+
+    def __init__(self, path: Path, progress=None):
+        self.path = Path(path)
+        try:
+            self.reader = _index.make_reader(str(self.path), progress=progress)
+        except LogFormatError:
+            raise
+        except Exception as exc:  # a FMT pymavlink cannot accept: not a usable log
+            raise LogFormatError(f"{self.path}: not a readable DataFlash log ({exc})") from None
+        r = self.reader
+        weakref.finalize(self, r.close)
+        self.index = r.index
+        self.size = r.data_len
+        self.formats = {t: f for t, f in r.formats.items() if t in self.index.lengths or t == 0x80}
+        self.name_to_id = {f.name: t for t, f in self.formats.items()}
+        self.counts = {f.name: len(self.index.offsets[t]) for t, f in self.formats.items()
+                       if self.index.offsets[t]}
+        self._np_offsets: dict[int, np.ndarray] = {}
+        self.mult_lookup = dict(r.mult_lookup)
+        self.unit_lookup = dict(r.unit_lookup)
+        covered = sum(self.index.lengths.get(t, 0) * len(o) for t, o in enumerate(self.index.offsets))
+        if not self.counts.get("FMT") or covered < 0.5 * self.size:
+            self.close()
+            raise LogFormatError(
+                f"{self.path}: not a DataFlash log (expected FMT messages with header "
+                f"0xA3 0x95; {covered} of {self.size} bytes look like messages)"
+            )
+        if self.index.dropped_bytes:
+            warnings.warn(
+                f"{self.path}: damaged log, dropped {self.index.dropped_bytes} bytes "
+                f"({'; '.join(self.index.notes[:4])})",
+                LogDamageWarning,
+                stacklevel=3,
+            )
+
+    def close(self):
+        self.reader.close()
+
+    def offsets(self, type_id: int) -> np.ndarray:
+        o = self._np_offsets.get(type_id)
+        if o is None:
+            lst = self.index.offsets[type_id]
+            o = np.fromiter(lst, dtype=np.int64, count=len(lst))
+            self._np_offsets[type_id] = o
+        return o
+
+    def decode(self, name: str, fields=None, rows=None) -> pd.DataFrame:
+        """Decode one message type (optionally only some fields / rows) as columns."""
+        type_id = self.name_to_id[name]
+        fmt = self.formats[type_id]
+        plan = _Plan(fmt)
+        offs = self.offsets(type_id)
+        count = offs.size if rows is None else len(np.arange(offs.size)[rows])
+        wanted = plan.columns if fields is None else [c for c in plan.columns if c in fields]
+        if not plan.ok:
+            warnings.warn(
+                f"{self.path}: {name} FMT says {fmt.len} bytes but its format {fmt.format!r} "
+                f"holds {plan.struct_size + 3}; pymavlink cannot read it either, skipped",
+                LogDamageWarning,
+                stacklevel=3,
+            )
+            return pd.DataFrame({c: np.zeros(0) for c in wanted})
+        out = {}
+        for col in wanted:
+            i = fmt.colhash[col]
+            out[col] = self._alloc(fmt, i, count)
+        pos = 0
+        data = np.frombuffer(self.reader.data_map, dtype=np.uint8)
+        n = plan.payload
+        window = np.lib.stride_tricks.as_strided(
+            data, shape=(data.size - n + 1, n), strides=(1, 1), writeable=False
+        )
+        sel = offs if rows is None else offs[rows]
+        step = max(1, CHUNK_BYTES // max(n, 1))
+        try:
+            for start in range(0, sel.size, step):
+                rec = window[sel[start:start + step] + 3].view(plan.dtype).reshape(-1)
+                k = rec.size
+                for col in wanted:
+                    i = fmt.colhash[col]
+                    self._convert(fmt, i, rec[f"f{i}"], out[col], pos, k)
+                pos += k
+                del rec
+        finally:
+            del window, data
+        return pd.DataFrame(out, copy=False)
+
+    @staticmethod
+    def _alloc(fmt, i, count):
+        c = fmt.msg_fmts[i]
+        if c in "nNZa":
+            return np.empty(count, dtype=object)
+        if c in "fdgcCeEL":
+            return np.empty(count, dtype=np.float64)
+        if c == "Q":
+            return np.empty(count, dtype=np.uint64)
+        return np.empty(count, dtype=np.int64)
+
+    @staticmethod
+    def _convert(fmt, i, raw, out, pos, k):
+        c = fmt.msg_fmts[i]
+        dst = out[pos:pos + k]
+        if c == "a":
+            for j in range(k):
+                dst[j] = raw[j].copy()
+            return
+        if c in "nNZ":
+            if fmt.name == "FILE" and c == "Z":
+                # pymavlink hands FILE contents over as the raw 64 bytes
+                full = raw.view(np.dtype("V64"))
+                for j in range(k):
+                    dst[j] = full[j].tobytes()
+                return
+            uniq, inv = np.unique(raw, return_inverse=True)
+            # numpy drops trailing NULs, which changes neither decoding nor the NUL cut
+            decoded = np.array([_decode_str(bytes(u)) for u in uniq], dtype=object)
+            dst[:] = decoded[inv.reshape(-1)]
+            return
+        mult = fmt.msg_mults[i]
+        if mult is not None:
+            v = raw.astype(np.float64)
+            if 0.0 < mult < 1.0:
+                v /= 1 / mult  # pymavlink divides by 1/mult for accuracy
+            else:
+                v *= mult
+            dst[:] = v
+        else:
+            dst[:] = raw
+
+
+class Log:
+    """A DataFlash log: message tables, parameters, firmware, units.
+
+    ``log["CTUN"]`` is a :class:`pandas.DataFrame` with a float64 column ``t``
+    (seconds since boot, from ``TimeUS`` or ``TimeMS``; for messages without a
+    time field, the time of the latest timestamped message before them in the
+    file) and the log's own field names; ``log["BARO[1]"]`` one instance.
+    Types are decoded when first asked for and kept.
+    """
+
+    def __init__(self, path, source: DataflashFile | None, tables=None, *,
+                 counts=None, units=None, firmware=None, params=None, duration_s=None,
+                 instance_fields=None):
+        self.path = Path(path)
+        self._file = source
+        self._tables: dict[str, pd.DataFrame] = dict(tables or {})
+        if source is not None:
+            self.counts = dict(source.counts)
+            self._instance = {f.name: f.instance_field for f in source.formats.values()}
+            self._time_index = None
+        else:
+            self.counts = dict(counts or {})
+            self._instance = dict(instance_fields or {})
+        self._units = dict(units or {})
+        self.params = dict(params or {})
+        self.firmware = firmware
+        self.duration_s = duration_s
+
+    # -- construction helpers -------------------------------------------------------
+    def _finish(self):
+        if "PARM" in self:
+            parm = self["PARM"]
+            if "Name" in parm and "Value" in parm:
+                self.params = {str(n): float(v) for n, v in zip(parm["Name"], parm["Value"])}
+        if "MSG" in self:
+            for text in self["MSG"].get("Message", []):
+                if _FIRMWARE_RE.search(str(text)):
+                    self.firmware = str(text).strip()
+                    break
+        self.duration_s = self._duration()
+
+    def _time_field(self, name):
+        fmt = self._file.formats[self._file.name_to_id[name]]
+        cols = fmt.columns
+        if "TimeUS" in cols:
+            return "TimeUS", 1e6
+        if name in _GPS_TYPES:
+            return ("T", 1e3) if "T" in cols else (None, None)
+        if "TimeMS" in cols:
+            return "TimeMS", 1e3
+        return None, None
+
+    def _duration(self):
+        if self._file is None:
+            return self.duration_s
+        first, last = [], []
+        for name, n in self.counts.items():
+            col, div = self._time_field(name)
+            if col is None or n == 0:
+                continue
+            ends = self._file.decode(name, fields=[col], rows=[0, n - 1])[col].to_numpy()
+            first.append(ends[0] / div)
+            last.append(ends[-1] / div)
+        if not first:
+            return None
+        return float(max(0.0, np.median(last) - np.median(first))) if len(first) > 2 else \
+            float(max(0.0, max(last) - min(first)))
+
+    def _times_for_offsets(self, offs: np.ndarray) -> np.ndarray:
+        """Time of the latest timestamped message at or before each offset."""
+        if self._time_index is None:
+            best = sorted(
+                (n for n in self.counts if self._time_field(n)[0] is not None),
+                key=lambda n: -self.counts[n],
+            )[:3]
+            o_all, t_all = [], []
+            for name in best:
+                col, div = self._time_field(name)
+                o_all.append(self._file.offsets(self._file.name_to_id[name]))
+                t_all.append(self._file.decode(name, fields=[col])[col].to_numpy() / div)
+            if o_all:
+                o = np.concatenate(o_all)
+                t = np.concatenate(t_all)
+                order = np.argsort(o, kind="stable")
+                self._time_index = (o[order], t[order])
+            else:
+                self._time_index = (np.zeros(0, np.int64), np.zeros(0))
+        o, t = self._time_index
+        if o.size == 0:
+            return np.full(offs.size, np.nan)
+        pos = np.searchsorted(o, offs, side="right") - 1
+        res = t[np.maximum(pos, 0)].astype(np.float64)
+        res[pos < 0] = t[0] if t.size else np.nan
+        return res
+
+    # -- public API -----------------------------------------------------------------
+    @property
+    def types(self) -> list[str]:
+        """Message types present in the log (with at least one message)."""
+        return sorted(n for n, c in self.counts.items() if c > 0)
+
+    def __contains__(self, name: str) -> bool:
+        m = _INSTANCE_RE.match(name)
+        base = m.group(1) if m else name
+        return self.counts.get(base, 0) > 0
+
+    def _load(self, name: str) -> pd.DataFrame:
+        df = self._tables.get(name)
+        if df is not None:
+            return df
+        if name not in self or self._file is None:
+            raise ChannelError(
+                f"{self.path.name}: no {name!r} messages in this log; it has: "
+                + ", ".join(self.types)
+            )
+        df = self._file.decode(name)
+        col, div = self._time_field(name)
+        if col is not None:
+            t = df[col].to_numpy(dtype=np.float64) / div
+        else:
+            t = self._times_for_offsets(self._file.offsets(self._file.name_to_id[name]))
+        df.insert(0, "t", t)
+        self._tables[name] = df
+        return df
+
+    def __getitem__(self, name: str) -> pd.DataFrame:
+        m = _INSTANCE_RE.match(name)
+        if not m:
+            return self._load(name)
+        base, inst = m.group(1), int(m.group(2))
+        df = self._load(base)
+        field = self._instance.get(base)
+        if field is None or field not in df:
+            raise ChannelError(
+                f"{self.path.name}: {base} has no instance field in this log, so {name!r} "
+                f"cannot be selected; use {base!r}"
+            )
+        sub = df[df[field] == inst]
+        if sub.empty:
+            have = sorted(set(df[field].tolist()))
+            raise ChannelError(f"{self.path.name}: no {name!r}; {base} instances are {have}")
+        return sub.reset_index(drop=True)
+
+    def instance_field(self, name: str) -> str | None:
+        """The instance column of a multi-instance message type (from FMTU), or None."""
+        return self._instance.get(name)
+
+    def units(self, name: str) -> dict[str, str]:
+        """Column -> unit as the log declares it (pymavlink's ``get_unit``); ``t`` is s."""
+        m = _INSTANCE_RE.match(name)
+        base = m.group(1) if m else name
+        if base in self._units:
+            return dict(self._units[base])
+        if self._file is None or base not in self._file.name_to_id:
+            raise ChannelError(f"{self.path.name}: no {base!r} messages in this log")
+        fmt = self._file.formats[self._file.name_to_id[base]]
+        out = {"t": "s"}
+        for col in fmt.columns:
+            out[col] = fmt.get_unit(col) if fmt.units is not None else ""
+        return out
+
+    def field_scale(self, name: str, column: str) -> tuple[float | None, str, bool]:
+        """How to put a decoded column in SI: (multiplier or None, base unit, format-scaled).
+
+        ``format-scaled`` is True for ``c/C/e/E/L`` fields, which pymavlink (and
+        so :meth:`__getitem__`) has already scaled: their MULT must not be
+        applied again.  The multiplier is the log's MULT for the field (FMTU),
+        or None when the log declares none.
+        """
+        if self._file is None or name not in self._file.name_to_id:
+            return None, "", False
+        fmt = self._file.formats[self._file.name_to_id[name]]
+        i = fmt.colhash.get(column)
+        if i is None:
+            return None, "", False
+        if fmt.msg_mults[i] is not None:
+            return None, "", True
+        ids = self._fmtu().get(fmt.type)
+        if ids is None:
+            return None, "", False
+        unit_ids, mult_ids = ids
+        unit = self._file.unit_lookup.get(unit_ids[i], "") if i < len(unit_ids) else ""
+        mult = self._file.mult_lookup.get(mult_ids[i]) if i < len(mult_ids) else None
+        if mult is not None and mult == 0:
+            mult = None
+        return mult, unit, False
+
+    def _fmtu(self) -> dict:
+        cache = getattr(self, "_fmtu_cache", None)
+        if cache is None:
+            cache = {}
+            if "FMTU" in self:
+                fm = self["FMTU"]
+                if {"FmtType", "UnitIds", "MultIds"} <= set(fm.columns):
+                    for t, u, m in zip(fm["FmtType"], fm["UnitIds"], fm["MultIds"]):
+                        cache[int(t)] = (str(u), str(m))
+            self._fmtu_cache = cache
+        return cache
+
+    @property
+    def vehicle(self) -> str | None:
+        """Vehicle kind named by the firmware string (copter, plane, rover, sub...)."""
+        fw = (self.firmware or "").lower()
+        for key, kind in (("copter", "copter"), ("heli", "copter"), ("plane", "plane"),
+                          ("rover", "rover"), ("sub", "sub"), ("blimp", "blimp"),
+                          ("tracker", "antenna tracker")):
+            if key in fw:
+                return kind
+        return None
+
+    @property
+    def mav_type(self) -> int:
+        kind = self.vehicle
+        return {
+            "plane": mavutil.mavlink.MAV_TYPE_FIXED_WING,
+            "rover": mavutil.mavlink.MAV_TYPE_GROUND_ROVER,
+            "sub": mavutil.mavlink.MAV_TYPE_SUBMARINE,
+        }.get(kind, mavutil.mavlink.MAV_TYPE_QUADROTOR)
+
+    def close(self):
+        if self._file is not None:
+            self._file.close()
+
+    def __repr__(self):
+        return f"Log({str(self.path)!r}, firmware={self.firmware!r}, types={len(self.types)})"
+
+
+def read_binary(path: Path, types=None, progress=None) -> Log:
+    """Open a DataFlash ``.bin`` log; decode ``types`` now, others when asked."""
+    index_progress = None
+    if progress is not None:
+        def index_progress(f):
+            progress(0.5 * f)
+    src = DataflashFile(path, progress=index_progress)
+    log = Log(path, src)
+    log._finish()
+    wanted = [t for t in (types or []) if t in log]
+    for k, name in enumerate(wanted):
+        log[name]
+        if progress is not None:
+            progress(0.5 + 0.5 * (k + 1) / len(wanted))
+    if progress is not None:
+        progress(1.0)
+    return log
+
+
+__all__ = ["Log", "read_binary", "DataflashFile"]
