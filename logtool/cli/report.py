@@ -1,0 +1,35 @@
+"""``logtool report``: results and model files to one HTML page with its figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+from rich.console import Console
+
+from .app import app
+
+
+@app.command("report")
+def report(
+    inputs: Optional[List[Path]] = typer.Argument(
+        None, help="Results files (logtool evaluate; a folder stands for its results.json) "
+                   "and model files (logtool identify).", show_default=False),
+    out: Path = typer.Option(..., "--out", "-o", help="Report folder: index.html, figures/*.png, CSV."),
+    all_flights: bool = typer.Option(
+        False, "--all-flights", help="Draw the four-panel figure and release zoom for every flight "
+                                     "(default: the first flight of each controller and load)."),
+    dpi: int = typer.Option(80, "--dpi", min=30, max=300, help="Resolution of the PNG figures."),
+) -> None:
+    """Write the post-flight review: overview, box plots, flights, identification, replay."""
+    from ..report import build_report
+
+    paths = list(inputs or [])
+    command = ["logtool", "report", *map(str, paths), "--out", str(out)]
+    if all_flights:
+        command.append("--all-flights")
+    if dpi != 80:
+        command += ["--dpi", str(dpi)]
+    index = build_report(paths, out, command=command, all_flights=all_flights, dpi=dpi)
+    Console(soft_wrap=True).print(f"report written: {index}")

@@ -1,0 +1,401 @@
+"""Put the report together: read the inputs, draw, compose the page, write the folder.
+
+What a report holds and why (choices for a small, readable page):
+
+* Every flight gets its rows (flights, releases, Table 4.3) and counts in the
+  box plots.  The seed's four-panel figure and the full-size release zoom are
+  drawn for the first flight of each controller x load (``all_flights=True``
+  draws them for every flight); every other flight gets a small release-zoom
+  thumbnail.  That keeps a 24-flight demo report to a few megabytes.
+* At most ``max_replays`` replay figures (Figure 4.17) are drawn, one per
+  (log, scenario, load) in the order of the results files; the indices of
+  every replay are in the replay table.
+* The page has no date in it, so the same inputs give the same page.
+
+Output folder: ``index.html``, ``figures/*.png`` (the same images as the page),
+``results.csv`` (every record of every results file, with ``results_file``),
+``table_4_3.csv``, ``flights.csv``, ``compute_cost.csv``.  It is written with
+:func:`logtool._jsonio.atomic_dir`: a failed run leaves the previous report
+untouched.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import pandas as pd
+
+from .. import __version__
+from .._jsonio import atomic_dir
+from ..errors import LogtoolError, OutputError
+from . import data as D
+from . import figures as F
+from . import html as H
+
+BOX_METRICS = ("steady_state_error_m", "max_error_m", "compensation_time_s")
+_METRIC_HEADERS = {"max_error_m": "E_M (m)", "steady_state_error_m": "E_SS (m)",
+                   "compensation_time_s": "T_C (s)", "overshoot_pct": "O_V (%)"}
+
+
+@dataclass
+class _Figures:
+    """The figures drawn so far: file name -> PNG bytes, names kept unique."""
+
+    dpi: int
+    files: dict[str, bytes] = field(default_factory=dict)
+
+    def add(self, fig, stem: str, *, alt: str, caption: str, dpi: int | None = None,
+            width_px: int | None = None) -> str:
+        stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", stem).strip("_") or "figure"
+        name, i = f"{stem}.png", 2
+        while name in self.files:
+            name, i = f"{stem}_{i}.png", i + 1
+        png = F.to_png(fig, dpi=dpi or self.dpi)
+        self.files[name] = png
+        return H.figure(png, alt=alt, caption=caption, filename=name, width_px=width_px)
+
+
+def _legend_html(controllers) -> str:
+    return "<p>Colours: " + " ".join(H.swatch(F.controller_colour(c), c)
+                                      for c in F.controller_order(controllers)) + "</p>"
+
+
+def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict]) -> str:
+    body = []
+    rows = [(H.Raw(f'<a href="#flight-{i}">{H.esc(f.name)}</a>'), f.firmware or "n/a",
+             f.duration_s, f.controller or "n/a", f.load_kg, len(f.release_events),
+             "yes" if f.log_path else "no (not at recorded path)")
+            for i, f in enumerate(flights)]
+    body.append(H.table(["Flight log", "Firmware", "Duration (s)", "Controller", "Load (kg)",
+                         "Releases", "Log found"], rows,
+                        caption=f"Flights reviewed ({len(flights)})", table_id="flights",
+                        text_columns=(0, 1, 3, 6)))
+    rel_rows = [(f.name, ev.get("source", "n/a"), D.num(ev.get("t_s")), D.num(ev.get("pwm_before")),
+                 D.num(ev.get("pwm_after")), D.num(ev.get("altitude_m")))
+                for f in flights for ev in f.release_events]
+    if rel_rows:
+        body.append(H.table(["Flight log", "Source", "Time (s)", "PWM before (us)", "PWM after (us)",
+                             "Altitude (m)"], rel_rows, caption="Release events found",
+                            table_id="releases", text_columns=(0, 1)))
+    else:
+        body.append(H.note("No load release was found in any flight."))
+    if frecs:
+        body.append(_legend_html({r.get("controller") for r in frecs}))
+        t43 = D.table_4_3(frecs)
+        body.append(H.table(
+            ["Controller", "Load (kg)", "Flights"] + [_METRIC_HEADERS[m] for m in D.METRICS],
+            [(H.swatch(F.controller_colour(r["controller"]), r["controller"]), r["load_kg"], r["n"])
+             + tuple(H.mean_sd(r[f"{m}_mean"], r[f"{m}_sd"], r[f"{m}_missing"]) for m in D.METRICS)
+             for r in t43],
+            caption="Final evaluation, flights (layout of the seed's Table 4.3): mean \u00b1 sample "
+                    "standard deviation over the flights", table_id="table-4-3"))
+    else:
+        body.append(H.note("The results files hold no flight records (only replays): "
+                           "Table 4.3 and the box plots need flights."))
+    return H.section("overview", "Overview", body)
+
+
+def _boxplots(frecs: list[dict], figs: _Figures) -> str:
+    body = []
+    for m in BOX_METRICS:
+        fig = F.box_plot(D.box_values(frecs, m), m)
+        body.append(figs.add(fig, f"boxplot_{m}", alt=f"box plot of {m}",
+                             caption=f"{F.METRIC_LABELS[m]}: one box per load, flights as points, "
+                                     "mean per load as a line (seed's Figure 4.48)."))
+    return H.section("boxplots", "Box plots", body)
+
+
+def _flight_sections(flights: list[D.Flight], frecs: list[dict], figs: _Figures,
+                     all_flights: bool) -> str:
+    by_log = {(str(r.get("results_file")), r.get("log")): r for r in frecs}
+    seen_groups: set = set()
+    body = []
+    thumbs = []
+    for i, f in enumerate(flights):
+        rec = by_log.get((str(f.results_file), f.log), {})
+        group = (f.controller, f.load_kg)
+        full = all_flights or group not in seen_groups
+        seen_groups.add(group)
+        head = (f'<h3 id="flight-{i}">{H.esc(f.name)}: {H.esc(f.controller or "n/a")}, '
+                f'{H.esc(H.fmt(f.load_kg))} kg</h3>')
+        idx = H.table(["E_M (m)", "E_SS (m)", "T_C (s)", "O_V (%)", "IAE (m s)", "Signal"],
+                      [(D.num(rec.get("max_error_m")), D.num(rec.get("steady_state_error_m")),
+                        D.num(rec.get("compensation_time_s")), D.num(rec.get("overshoot_pct")),
+                        D.num(rec.get("iae")), rec.get("signal", "n/a"))],
+                      text_columns=(5,)) if rec else H.note("No flight record for this log.")
+        if f.log_path is None:
+            body.append(head + idx + H.note(
+                f"Time-series figure not drawn: the log is no longer at its recorded path {f.log}."))
+            continue
+        try:
+            s = D.flight_series(f.log_path)
+        except LogtoolError as exc:
+            body.append(head + idx + H.note(f"Time-series figure not drawn: {exc}"))
+            continue
+        rel_t = D.num(rec.get("release_t_s"))
+        if rel_t is None and f.release_events:
+            rel_t = D.num(f.release_events[0].get("t_s"))
+        ref = D.num(rec.get("reference_m"))
+        alt = s["altitude"]
+        parts = []
+        title = f"{f.name} ({f.controller or 'n/a'}, {H.fmt(f.load_kg)} kg)"
+        if full:
+            ch = {k: s[k] for k in ("altitude", "filtered", "load", "pilot")}
+            fig = F.flight_panels(
+                {k: (c.t_s if c is not None else None) for k, c in ch.items()},
+                *(c.values if c is not None else None for c in ch.values()),
+                release_t_s=rel_t, reference_m=ref, controller=f.controller or "", title=title,
+                altitude_label=f"measured ({alt.source})" if alt is not None else "measured",
+                filtered_label=f"filtered ({s['filtered'].source})" if s["filtered"] is not None
+                else "filtered")
+            parts.append(figs.add(fig, f"flight_{Path(f.name).stem}", alt=f"flight {f.name}",
+                                  caption="Altitude with the reference from the release, filtered "
+                                          "altitude, load PWM and pilot PWM (seed's Figures 4.39-4.47)."))
+        if alt is not None and rel_t is not None and ref is not None:
+            kw = dict(release_t_s=rel_t, reference_m=ref, max_error_m=D.num(rec.get("max_error_m")),
+                      steady_state_error_m=D.num(rec.get("steady_state_error_m")),
+                      compensation_time_s=D.num(rec.get("compensation_time_s")),
+                      controller=f.controller or "")
+            if full:
+                fig = F.release_zoom(alt.t_s, alt.values, title=f"Release window: {title}", **kw)
+                parts.append(figs.add(fig, f"release_{Path(f.name).stem}", alt=f"release {f.name}",
+                                      caption="E_M, E_SS, T_C and the \u00b10.15 m band "
+                                              "(seed's Figure 4.41)."))
+            else:
+                fig = F.release_zoom(alt.t_s, alt.values, title=title, width_in=4.5,
+                                     height_in=2.8, legend=False, **kw)
+                thumbs.append(figs.add(fig, f"thumb_{Path(f.name).stem}", alt=f"release {f.name}",
+                                       caption=H.Raw(f'<a href="#flight-{i}">{H.esc(f.name)}</a>'), dpi=64))
+        elif rel_t is None:
+            parts.append(H.note("No release in this flight: no release-window figure."))
+        if full:
+            body.append(head + idx + "\n".join(parts))
+        else:
+            body.append(head + idx + H.note("Release window shown as a thumbnail below; "
+                                            "run with --all-flights for every flight's figures."))
+    if thumbs:
+        body.append('<h3>Release windows of the other flights</h3><div class="thumbs">'
+                    + "\n".join(thumbs) + "</div>")
+    return H.section("flights-detail", "Flights", body)
+
+
+def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
+    v = D.model_views(mf.doc)
+    stem = f"model{k}_{mf.path.stem}"
+    body = [f"<h3>{H.esc(mf.path.name)}</h3>"]
+    src = mf.doc.get("source") or {}
+    logs = ", ".join(Path(str(l.get("path", ""))).name for l in src.get("logs") or [])
+    body.append(H.table(["Logs", "Input", "Output", "Sample time (s)", "Segments"],
+                        [(logs or "n/a", str(src.get("input", "n/a")), str(src.get("output", "n/a")),
+                          D.num(src.get("ts_s")), str(len(src.get("segments") or [])))],
+                        text_columns=(0, 1, 2, 4)))
+    arx = v["arx"] or {}
+    if arx:
+        body.append(H.table(["na", "nb", "nk", "a", "b", "Sample time (s)", "Offset (m)"],
+                            [(str(arx.get("na")), str(arx.get("nb")), str(arx.get("nk")),
+                              ", ".join(H.fmt(x, 4) for x in arx.get("a") or []),
+                              ", ".join(H.fmt(x, 4) for x in arx.get("b") or []),
+                              D.num(arx.get("ts_s")), D.num(arx.get("offset")))],
+                            caption="ARX model (refined when refined)", text_columns=(3, 4)))
+    if v["fits"]:
+        body.append(H.table(["Fit", "Percent"], list(v["fits"].items()), caption="Fit percentages",
+                            table_id=f"fits-{k}"))
+    if v["validation"]:
+        d = v["validation"]
+        body.append(figs.add(F.validation_fit(d["t_s"], d["y_measured"], d["y_simulated"],
+                                              fit_percent=d["fit_percent"]),
+                             f"{stem}_validation", alt="validation",
+                             caption="Measured and simulated (free-run) output (seed's Figure 2.23)."))
+    else:
+        body.append(H.note("The model file has no validation data."))
+    if v["residuals"]:
+        a, c = v["residuals"]["auto"], v["residuals"]["cross"]
+        body.append(figs.add(F.residual_correlations(
+            a["lags"], a["values"], a["bound"], c["lags"], c["values"], c["bound"],
+            auto_verdict=_verdict(a["verdict"]), cross_verdict=_verdict(c["verdict"])),
+            f"{stem}_residuals", alt="residual correlations",
+            caption="Residual tests with their confidence bounds (seed's Figure 2.24)."))
+    if v["step"]:
+        d = v["step"]
+        body.append(figs.add(F.foptd_step(d["t_s"], d["y"], K=d["K"], tau_s=d["tau_s"],
+                                          delay_s=d["delay_s"], t1_s=d["t1_s"], t2_s=d["t2_s"]),
+                             f"{stem}_step", alt="step response",
+                             caption="Step response, FOPTD fit and the two-point marks (seed's "
+                                     "Figure 3.13, eq. 3.108-3.109)."))
+    if v["rls"]:
+        d = v["rls"]
+        body.append(figs.add(F.rls_trajectories(d["t_s"], d["params"],
+                                                release_times_s=d["release_times_s"]),
+                             f"{stem}_rls", alt="rls trajectories",
+                             caption=f"RLS estimates (lambda={H.fmt(d['lam'])}, rho={H.fmt(d['rho'], 0)}) "
+                                     "with the releases marked (seed's Figure 4.2)."))
+        if d["releases"]:
+            body.append(H.table(["Release (s)", "a1 before", "a1 after", "delta a1"],
+                                [(D.num(r.get("t_s")), D.num(r.get("a1_before")), D.num(r.get("a1_after")),
+                                  D.num(r.get("delta_a1"))) for r in d["releases"]],
+                                caption="a1 across each release", text_columns=()))
+    dmc, fo = v["dmc"] or {}, v["foptd"] or {}
+    if dmc or fo:
+        body.append(H.table(
+            ["K (m/m)", "tau (s)", "delay (s)", "Method", "p", "c", "k", "Sample time (s)"],
+            [(D.num(fo.get("K")), D.num(fo.get("tau_s")), D.num(fo.get("delay_s")),
+              str(fo.get("method", "n/a")), _int(dmc.get("p")), _int(dmc.get("c")), _int(dmc.get("k")),
+              D.num(dmc.get("ts_s")))],
+            caption="FOPTD model and the DMC horizons its tuning rules give (seed's Table 3.1)",
+            table_id=f"dmc-{k}", text_columns=(3,)))
+    return "\n".join(body)
+
+
+def _verdict(v) -> str:
+    if isinstance(v, bool):
+        return "inside the bounds" if v else "outside the bounds"
+    return "" if v is None else str(v)
+
+
+def _int(v):
+    f = D.num(v)
+    return "n/a" if f is None else str(int(round(f)))
+
+
+def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
+                    max_replays: int) -> str:
+    body = []
+    groups = D.replay_groups(inputs)
+    for g in groups[:max_replays]:
+        title = f"Replay: {Path(str(g['log'])).name}, scenario {g['scenario']}, {H.fmt(g['load_kg'])} kg"
+        body.append(figs.add(F.replay_responses(g["traces"], release_t_s=g["release_t_s"], title=title),
+                             f"replay_{Path(str(g['log'])).stem}_{g['scenario']}",
+                             alt="replay", caption="Each controller's response and command on the "
+                                                   "identified plant (seed's Figure 4.17)."))
+    if len(groups) > max_replays:
+        body.append(H.note(f"{len(groups) - max_replays} more replay figures not drawn "
+                           f"(at most {max_replays}); their indices are in the table below."))
+    rrecs = D.replay_records(records)
+    if rrecs:
+        rows = [(Path(str(r.get("log"))).name, str(r.get("scenario")),
+                 H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
+                 D.num(r.get("load_kg")), D.num(r.get("max_error_m")), D.num(r.get("steady_state_error_m")),
+                 D.num(r.get("compensation_time_s")), D.num(r.get("overshoot_pct")), D.num(r.get("iae")),
+                 "yes" if r.get("stable") else "no")
+                for r in sorted(rrecs, key=lambda r: (str(r.get("log")), str(r.get("scenario")),
+                                                      F.controller_order([str(x.get("controller")) for x in rrecs])
+                                                      .index(str(r.get("controller")))))]
+        body.append(H.table(["Log", "Scenario", "Controller", "Load (kg)", "E_M (m)", "E_SS (m)",
+                             "T_C (s)", "O_V (%)", "IAE (m s)", "Stable"], rows,
+                            caption="Replay indices", table_id="replays", text_columns=(0, 1, 2, 9)))
+    cost = D.compute_cost(records)
+    if cost:
+        body.append(H.table(["Controller", "Median time per step (us)", "Ratio to PID", "Records"],
+                            [(H.swatch(F.controller_colour(c["controller"]), c["controller"]),
+                              c["median_step_time_us"], c["ratio_to_pid"], c["records"]) for c in cost],
+                            caption="Compute cost (layout of the seed's Table 4.4), measured on "
+                                    "the machine that ran logtool evaluate", table_id="compute-cost"))
+    if not body:
+        body.append(H.note("No replay in the results files."))
+    return H.section("replay", "Replay", body)
+
+
+def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
+    rows = [(str(f.path), f.kind, H.Raw(f"<code>{f.sha256}</code>"), "computed") for f in inputs.files]
+    for f in inputs.results:
+        for item in f.doc.get("inputs") or []:
+            rows.append((str(item.get("path")), str(item.get("kind", "log")),
+                         H.Raw(f"<code>{H.esc(item.get('sha256') or 'n/a')}</code>"),
+                         f"recorded in {f.path.name}"))
+    for f in inputs.models:
+        for item in (f.doc.get("source") or {}).get("logs") or []:
+            rows.append((str(item.get("path")), "log",
+                         H.Raw(f"<code>{H.esc(item.get('sha256') or 'n/a')}</code>"),
+                         f"recorded in {f.path.name}"))
+    cmds = [f"<li><code>{H.esc(' '.join(map(str, f.doc['command'])))}</code> ({H.esc(f.path.name)})</li>"
+            for f in inputs.files if isinstance(f.doc.get("command"), list)]
+    return (f"<p>logtool {H.esc(__version__)}. Report command: <code>{H.esc(' '.join(command))}</code></p>"
+            + (f"<p>Commands that made the inputs:</p><ul>{''.join(cmds)}</ul>" if cmds else "")
+            + H.table(["File", "Kind", "SHA-256", "Hash"], rows, caption="Input files",
+                      table_id="inputs", text_columns=(0, 1, 2, 3)))
+
+
+def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool = False,
+           dpi: int = 80, max_replays: int = 6) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
+    """The page, its figures (file name -> PNG) and its CSV tables, all in memory."""
+    figs = _Figures(dpi=dpi)
+    records = D.all_records(inputs)
+    frecs = D.flight_records(records)
+    flights = D.flights(inputs)
+    sections = [("overview", "Overview", _overview(inputs, flights, frecs))]
+    if frecs:
+        sections.append(("boxplots", "Box plots", _boxplots(frecs, figs)))
+    if flights:
+        sections.append(("flights-detail", "Flights", _flight_sections(flights, frecs, figs, all_flights)))
+    if inputs.models:
+        body = [_model_section(m, k, figs) for k, m in enumerate(inputs.models)]
+        sections.append(("identification", "Identification", H.section("identification",
+                                                                         "Identification", body)))
+    if inputs.results:
+        sections.append(("replay", "Replay", _replay_section(inputs, records, figs, max_replays)))
+    n_flights = len(flights)
+    subtitle = (f"{n_flights} flight{'s' * (n_flights != 1)}, {len(inputs.models)} model "
+                f"file{'s' * (len(inputs.models) != 1)}, {len(inputs.results)} results "
+                f"file{'s' * (len(inputs.results) != 1)}")
+    page = H.page(title="logtool post-flight review", subtitle=subtitle, sections=sections,
+                  footer=_footer(inputs, command))
+    tables = {
+        "results.csv": pd.DataFrame(records),
+        "table_4_3.csv": pd.DataFrame(D.table_4_3(frecs)),
+        "flights.csv": pd.DataFrame([{"results_file": str(f.results_file), "log": f.log,
+                                      "sha256": f.sha256, "firmware": f.firmware,
+                                      "duration_s": f.duration_s, "controller": f.controller,
+                                      "load_kg": f.load_kg, "releases": len(f.release_events),
+                                      "log_found": f.log_path is not None} for f in flights]),
+        "compute_cost.csv": pd.DataFrame(D.compute_cost(records)),
+    }
+    return page, figs.files, tables
+
+
+def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
+                 command: Sequence[str] | None = None, all_flights: bool = False, dpi: int = 80,
+                 max_replays: int = 6) -> Path:
+    """Write ``out_dir/index.html``, ``out_dir/figures/*.png`` and the CSV tables.
+
+    Parameters
+    ----------
+    paths
+        Results files (``logtool evaluate``; a folder stands for its
+        ``results.json``) and model files (``logtool identify``), any mix.
+    out_dir
+        The report folder, replaced as a whole only when everything is written.
+    command
+        The command line to record in the footer (default: ``logtool report`` +
+        the paths).
+
+    Returns the path of ``index.html``.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"cannot write report to {out}: it is a file, expected a folder")
+    inputs = D.load_inputs(paths)
+    if command is None:
+        command = ["logtool", "report", *map(str, paths), "--out", str(out)]
+    with warnings.catch_warnings():
+        # Our figures are small; matplotlib's layout notes are not the user's business.
+        warnings.filterwarnings("ignore", module="matplotlib")
+        page, figures, tables = render(inputs, command=command, all_flights=all_flights, dpi=dpi,
+                                       max_replays=max_replays)
+    try:
+        with atomic_dir(out) as tmp:
+            (tmp / "figures").mkdir()
+            for name, png in figures.items():
+                (tmp / "figures" / name).write_bytes(png)
+            for name, df in tables.items():
+                df.to_csv(tmp / name, index=False)
+            (tmp / "index.html").write_text(page, encoding="utf-8")
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(f"cannot write report to {out}: {exc.strerror or exc}") from None
+    return out / "index.html"

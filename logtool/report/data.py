@@ -1,0 +1,408 @@
+"""What the report reads, and what each table and figure needs from it.
+
+:func:`load_inputs` reads results files (schema ``logtool.results``, written by
+``logtool evaluate``) and model files (schema ``logtool.model``, written by
+``logtool identify``), refusing any other schema or version, and hashes each
+file.  The ``gather_*`` / ``*_rows`` functions turn those documents into plain
+rows and arrays; nothing here draws (that is :mod:`logtool.report.figures`).
+
+Choices where the seed leaves room:
+
+* Table 4.3 and the box plots use the *flight* records (``source == "flight"``).
+  When a flight has records for several signals, the ``measured`` one is used
+  (the seed evaluates the measured altitude, section 4.5.2), else ``filtered``,
+  else whichever there is.
+* The spread in Table 4.3 is the sample standard deviation (ddof = 1) over the
+  flights of a controller and load, with the count ``n`` beside it; an index
+  that could not be computed (``None``, e.g. a flight that never settled) is
+  left out of the mean and counted in ``n/a``.
+* The compute cost (Table 4.4 layout) is the median of ``step_time_us`` over
+  every record of a controller that has one, and its ratio to PID's median.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from .._jsonio import read_json
+from ..errors import LogFormatError, LogtoolError, SchemaError
+from .figures import controller_order
+
+RESULTS_SCHEMA = ("logtool.results", 1)
+MODEL_SCHEMA = ("logtool.model", 1)
+METRICS = ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct")
+_SIGNAL_PREFERENCE = {"measured": 0, "filtered": 1, "simulated": 2}
+
+
+@dataclass(frozen=True)
+class InputFile:
+    """One file given to ``logtool report``: its path, kind, SHA-256 and document."""
+
+    path: Path
+    kind: str  # "results" or "model"
+    sha256: str
+    doc: dict = field(repr=False)
+
+
+@dataclass(frozen=True)
+class ReportInputs:
+    results: tuple[InputFile, ...]
+    models: tuple[InputFile, ...]
+
+    @property
+    def files(self) -> tuple[InputFile, ...]:
+        return self.results + self.models
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _resolve(path: Path) -> Path:
+    """A folder written by ``logtool evaluate --out DIR`` stands for its results.json."""
+    if path.is_dir():
+        candidate = path / "results.json"
+        if candidate.is_file():
+            return candidate
+        raise LogFormatError(f"{path}: is a folder without results.json, expected a results "
+                             "file (logtool evaluate) or a model file (logtool identify)")
+    return path
+
+
+def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
+    """Read every results/model file, checking schema, version and content.
+
+    Raises
+    ------
+    LogtoolError
+        No input at all; a file missing or not JSON; a schema other than
+        ``logtool.results`` / ``logtool.model``; a schema version this logtool
+        does not read; a results file without flights.
+    """
+    if not paths:
+        raise LogFormatError("no input files: give one or more results files (logtool evaluate) "
+                             "or model files (logtool identify)")
+    results, models = [], []
+    for raw in paths:
+        path = _resolve(Path(raw))
+        if not path.exists():
+            raise LogFormatError(f"{path}: no such file (expected a results or model file)")
+        try:
+            peek = json.loads(path.read_text(encoding="utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            raise SchemaError(f"{path}: not a JSON file, expected a logtool.results or "
+                              "logtool.model file") from None
+        except OSError as exc:
+            raise LogFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        schema = peek.get("schema") if isinstance(peek, dict) else None
+        if schema == RESULTS_SCHEMA[0]:
+            doc = read_json(path, *RESULTS_SCHEMA)
+            if not doc.get("flights"):
+                raise SchemaError(f"{path}: results file has no flights (its 'flights' list is "
+                                  "empty); expected the results of logtool evaluate on at least one log")
+            results.append(InputFile(path, "results", sha256_file(path), doc))
+        elif schema == MODEL_SCHEMA[0]:
+            doc = read_json(path, *MODEL_SCHEMA)
+            models.append(InputFile(path, "model", sha256_file(path), doc))
+        else:
+            raise SchemaError(f"{path}: schema is {schema!r}, expected 'logtool.results' "
+                              "(logtool evaluate) or 'logtool.model' (logtool identify)")
+    return ReportInputs(tuple(results), tuple(models))
+
+
+# --------------------------------------------------------------------------- helpers
+def num(value: Any) -> float | None:
+    """A float from a number, or from a labelled entry ``{"value": x, ...}``; else None."""
+    if isinstance(value, dict):
+        for key in ("value", "percent", "fit_percent"):
+            if key in value:
+                return num(value[key])
+        return None
+    if value is None or isinstance(value, bool):
+        return None
+    try:
+        f = float(value)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def _load_key(load) -> float:
+    f = num(load)
+    return 0.0 if f is None else f
+
+
+def all_records(inputs: ReportInputs) -> list[dict]:
+    """Every record of every results file, with ``results_file`` added."""
+    rows = []
+    for rf in inputs.results:
+        for rec in rf.doc.get("records", []):
+            rows.append({**rec, "results_file": str(rf.path)})
+    return rows
+
+
+def flight_records(records: Iterable[dict]) -> list[dict]:
+    """One record per (flight log, controller): the measured signal when there is one."""
+    best: dict[tuple, dict] = {}
+    for rec in records:
+        if rec.get("source") != "flight":
+            continue
+        key = (rec.get("results_file"), rec.get("log"), rec.get("controller"), rec.get("scenario"))
+        rank = _SIGNAL_PREFERENCE.get(rec.get("signal"), 9)
+        if key not in best or rank < _SIGNAL_PREFERENCE.get(best[key].get("signal"), 9):
+            best[key] = rec
+    return list(best.values())
+
+
+def replay_records(records: Iterable[dict]) -> list[dict]:
+    return [r for r in records if r.get("source") == "replay"]
+
+
+# --------------------------------------------------------------------------- tables
+@dataclass(frozen=True)
+class Flight:
+    """One flight of a results file, with where its log is now (or why not)."""
+
+    results_file: Path
+    log: str
+    sha256: str | None
+    firmware: str | None
+    duration_s: float | None
+    controller: str | None
+    load_kg: float | None
+    release_events: tuple[dict, ...]
+    log_path: Path | None  # None when the log is no longer at its recorded path
+
+    @property
+    def name(self) -> str:
+        return Path(self.log).name
+
+
+def locate_log(recorded: str, results_file: Path) -> Path | None:
+    """The flight's log: at its recorded path, else relative to the results file's folder."""
+    p = Path(recorded)
+    if p.is_file():
+        return p
+    if not p.is_absolute():
+        q = results_file.parent / p
+        if q.is_file():
+            return q
+    return None
+
+
+def flights(inputs: ReportInputs) -> list[Flight]:
+    out = []
+    for rf in inputs.results:
+        for f in rf.doc.get("flights", []):
+            log = str(f.get("log", ""))
+            out.append(Flight(
+                results_file=rf.path, log=log, sha256=f.get("sha256"),
+                firmware=f.get("firmware"), duration_s=num(f.get("duration_s")),
+                controller=f.get("controller"), load_kg=num(f.get("load_kg")),
+                release_events=tuple(f.get("release_events") or ()),
+                log_path=locate_log(log, rf.path) if log else None,
+            ))
+    return out
+
+
+def _mean_sd(values: Sequence[float | None]) -> tuple[float | None, float | None, int, int]:
+    arr = np.asarray([np.nan if v is None else float(v) for v in values], dtype=float)
+    ok = arr[np.isfinite(arr)]
+    missing = int(arr.size - ok.size)
+    if ok.size == 0:
+        return None, None, 0, missing
+    sd = float(np.std(ok, ddof=1)) if ok.size > 1 else None
+    return float(np.mean(ok)), sd, int(ok.size), missing
+
+
+def table_4_3(records: Iterable[dict]) -> list[dict]:
+    """Rows controller x load with mean and spread of E_M, E_SS, T_C, O_V (Table 4.3 layout).
+
+    Each row: ``controller``, ``load_kg``, ``n`` (flights), and for each metric
+    ``<metric>_mean``, ``<metric>_sd``, ``<metric>_n``, ``<metric>_missing``.
+    """
+    groups: dict[tuple[str, float], list[dict]] = {}
+    for rec in records:
+        groups.setdefault((str(rec.get("controller")), _load_key(rec.get("load_kg"))), []).append(rec)
+    order = controller_order({c for c, _ in groups})
+    rows = []
+    for ctrl, load in sorted(groups, key=lambda k: (order.index(k[0]), k[1])):
+        recs = groups[(ctrl, load)]
+        row: dict[str, Any] = {"controller": ctrl, "load_kg": load, "n": len(recs)}
+        for m in METRICS:
+            mean, sd, n, missing = _mean_sd([num(r.get(m)) for r in recs])
+            row.update({f"{m}_mean": mean, f"{m}_sd": sd, f"{m}_n": n, f"{m}_missing": missing})
+        rows.append(row)
+    return rows
+
+
+def box_values(records: Iterable[dict], metric: str) -> dict[tuple[str, float], list[float | None]]:
+    """``{(controller, load_kg): [metric per flight]}`` for :func:`figures.box_plot`."""
+    out: dict[tuple[str, float], list[float | None]] = {}
+    for rec in records:
+        out.setdefault((str(rec.get("controller")), _load_key(rec.get("load_kg"))), []).append(
+            num(rec.get(metric)))
+    return out
+
+
+def compute_cost(records: Iterable[dict]) -> list[dict]:
+    """Median microseconds per controller step and ratio to PID (Table 4.4 layout)."""
+    times: dict[str, list[float]] = {}
+    for rec in records:
+        v = num(rec.get("step_time_us"))
+        if v is not None:
+            times.setdefault(str(rec.get("controller")), []).append(v)
+    medians = {c: float(np.median(v)) for c, v in times.items()}
+    pid = medians.get("pid")
+    return [{"controller": c, "median_step_time_us": medians[c], "records": len(times[c]),
+             "ratio_to_pid": (medians[c] / pid) if pid else None}
+            for c in controller_order(medians)]
+
+
+def replay_groups(inputs: ReportInputs) -> list[dict]:
+    """Replay traces grouped by (results file, log, scenario, load): one Figure 4.17 each.
+
+    Each group: ``log``, ``scenario``, ``load_kg``, ``traces`` (list of dicts
+    with ``controller``, ``t_s``, ``reference_m``, ``output_m``, ``command_m``),
+    and ``release_t_s`` from the matching replay record when there is one.
+    """
+    groups: dict[tuple, dict] = {}
+    for rf in inputs.results:
+        rel = {}
+        for rec in rf.doc.get("records", []):
+            if rec.get("source") == "replay":
+                rel[(rec.get("log"), rec.get("scenario"), _load_key(rec.get("load_kg")))] = \
+                    num(rec.get("release_t_s"))
+        for tr in rf.doc.get("traces", []):
+            key = (str(rf.path), tr.get("log"), tr.get("scenario"), _load_key(tr.get("load_kg")))
+            g = groups.setdefault(key, {"log": tr.get("log"), "scenario": tr.get("scenario"),
+                                        "load_kg": _load_key(tr.get("load_kg")), "traces": [],
+                                        "release_t_s": rel.get(key[1:])})
+            if tr.get("t_s") and tr.get("output_m"):
+                g["traces"].append({k: tr.get(k) for k in
+                                    ("controller", "t_s", "reference_m", "output_m", "command_m")})
+    return [g for g in groups.values() if g["traces"]]
+
+
+# --------------------------------------------------------------------------- models
+def _arr(value) -> np.ndarray | None:
+    if value is None:
+        return None
+    try:
+        a = np.asarray([np.nan if v is None else v for v in value], dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return a if a.size else None
+
+
+def _find(d: dict, *names):
+    for n in names:
+        if isinstance(d, dict) and n in d and d[n] is not None:
+            return d[n]
+    return None
+
+
+def model_views(doc: dict) -> dict:
+    """What the identification figures and tables need from one model document.
+
+    Keys (each ``None`` when the model file lacks it): ``validation``
+    (t_s, y_measured, y_simulated, fit_percent), ``residuals`` (auto / cross
+    lags, values, bound, verdict), ``step`` (t_s, y, K, tau_s, delay_s, t1_s,
+    t2_s), ``rls`` (t_s, params, release_times_s), ``dmc`` (p, c, k, ts_s),
+    ``fits`` (label -> percent), ``arx`` and ``foptd`` (as stored).
+    """
+    out: dict[str, Any] = {"validation": None, "residuals": None, "step": None, "rls": None,
+                           "dmc": doc.get("dmc_tuning"), "arx": doc.get("refined") or doc.get("arx"),
+                           "foptd": doc.get("foptd"), "fits": {}}
+    fits = doc.get("fit_percent") or {}
+    if isinstance(fits, dict):
+        for label, value in fits.items():
+            v = num(value)
+            if v is not None:
+                out["fits"][label] = v
+    vd = doc.get("validation_data") or {}
+    t, ym, ys = _arr(vd.get("t_s")), _arr(vd.get("y_measured")), _arr(vd.get("y_simulated"))
+    if t is not None and ym is not None and ys is not None:
+        out["validation"] = {"t_s": t, "y_measured": ym, "y_simulated": ys,
+                             "fit_percent": num(fits.get("validation")) if isinstance(fits, dict) else None}
+    res = doc.get("residuals") or {}
+    if isinstance(res, dict):
+        auto = _find(res, "autocorrelation", "auto", "residual_autocorrelation")
+        cross = _find(res, "cross_correlation", "crosscorrelation", "cross",
+                      "input_residual_cross_correlation")
+        if isinstance(auto, dict) and isinstance(cross, dict):
+            def part(d):
+                return {"lags": _arr(_find(d, "lags", "lag")),
+                        "values": _arr(_find(d, "values", "r", "correlation", "value")),
+                        "bound": num(_find(d, "bound", "bounds", "confidence_bound")),
+                        "verdict": _find(d, "verdict", "passed", "white")}
+            a, c = part(auto), part(cross)
+            if all(x["lags"] is not None and x["values"] is not None for x in (a, c)):
+                out["residuals"] = {"auto": a, "cross": c}
+    sr = doc.get("step_response") or {}
+    fo = doc.get("foptd") or {}
+    st, sy = _arr(sr.get("t_s")), _arr(sr.get("y"))
+    if st is not None and sy is not None and num(fo.get("K")) is not None:
+        out["step"] = {"t_s": st, "y": sy, "K": num(fo.get("K")), "tau_s": num(fo.get("tau_s")) or 0.0,
+                       "delay_s": num(fo.get("delay_s")) or 0.0,
+                       "t1_s": num(_find(fo, "t1_s")), "t2_s": num(_find(fo, "t2_s"))}
+    rls = doc.get("rls") or {}
+    rt = _arr(rls.get("t_s"))
+    if rt is not None:
+        params = {k: _arr(rls.get(k)) for k in ("a1", "a2", "b1", "b2")}
+        params = {k: v for k, v in params.items() if v is not None and v.size == rt.size}
+        if params:
+            out["rls"] = {"t_s": rt, "params": params,
+                          "release_times_s": [num(r.get("t_s")) for r in rls.get("releases") or []
+                                              if num(r.get("t_s")) is not None],
+                          "releases": list(rls.get("releases") or []),
+                          "lam": num(rls.get("lam")), "rho": num(rls.get("rho"))}
+    return out
+
+
+# --------------------------------------------------------------------------- logs
+def flight_series(log_path: Path) -> dict:
+    """The four signals of the seed's flight figure, read from a log.
+
+    ``altitude``: the measured altitude (the rangefinder or barometer, as
+    :func:`logtool.channels.get` picks it); ``filtered``: the flight
+    controller's own estimate ``CTUN.Alt`` when the measured one is another
+    source, else nothing; ``load``: the load servo PWM; ``pilot``: the pilot's
+    throttle PWM.  A signal the log lacks is ``None``.
+    """
+    from .. import channels, read_log
+
+    log = read_log(log_path)
+    out: dict[str, Any] = {}
+
+    def get(name, **kw):
+        try:
+            return channels.get(log, name, **kw)
+        except LogtoolError:
+            return None
+
+    alt = get("altitude")
+    out["altitude"] = alt
+    filt = None
+    try:
+        cand = channels.field(log, "CTUN.Alt")
+        if alt is None or alt.source != "CTUN.Alt":
+            filt = cand
+    except LogtoolError:
+        filt = None
+    out["filtered"] = filt
+    out["load"] = get("load_pwm")
+    out["pilot"] = get("pilot_throttle_pwm")
+    return out

@@ -1,0 +1,452 @@
+"""The report's figures: the only place in logtool that draws.
+
+Every function takes plain arrays and dicts (never a log or a results file) and
+returns a :class:`matplotlib.figure.Figure` built without :mod:`matplotlib.pyplot`,
+so drawing never touches the global backend of a user's session; figures are
+rendered by the Agg canvas (:func:`to_png`).  The artists a test may count carry
+a ``gid``: box-plot boxes are ``"box|<controller>|<load_kg>"``, the flights shown
+as points ``"points|<controller>|<load_kg>"`` and the mean lines ``"mean|<load_kg>"``.
+
+Conventions kept across every figure: units on every axis, a legend wherever
+more than one line shares an axis, and one colour per controller
+(:func:`controller_colour`), the same in the box plots, the replay and the
+flight figures.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+
+#: One fixed colour per controller (matplotlib's tab10 entries), used by every figure.
+CONTROLLER_COLOURS: dict[str, str] = {
+    "pid": "#1f77b4",
+    "mrac": "#ff7f0e",
+    "dmc": "#2ca02c",
+    "admc": "#d62728",
+    "admc-smooth": "#9467bd",
+}
+#: Colours for names outside :data:`CONTROLLER_COLOURS`, assigned in sorted order.
+_SPARE_COLOURS = ["#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"]
+#: Order of controllers in tables and figures (the seed's order, Table 4.3).
+CONTROLLER_ORDER = ["pid", "mrac", "dmc", "admc", "admc-smooth"]
+#: The seed's steady-state band, +/-0.15 m (section 4.5.1, Figure 4.38).
+BAND_M = 0.15
+
+_LOAD_MARKERS = ["o", "s", "^", "D", "v", "P", "X"]
+_LOAD_LINESTYLES = [":", "--", "-.", (0, (1, 1)), (0, (5, 1)), (0, (3, 1, 1, 1)), "-"]
+_LOAD_HATCHES = ["", "//", "..", "xx", "\\\\", "++", "oo"]
+
+METRIC_LABELS = {
+    "steady_state_error_m": "Steady-state error E_SS (m)",
+    "max_error_m": "Maximum error E_M (m)",
+    "compensation_time_s": "Compensation time T_C (s)",
+    "overshoot_pct": "Overshoot O_V (%)",
+}
+
+
+def controller_order(names) -> list[str]:
+    """Controller names in the seed's order, unknown names after, sorted."""
+    names = set(names)
+    known = [n for n in CONTROLLER_ORDER if n in names]
+    return known + sorted(names - set(known))
+
+
+def controller_colour(name: str) -> str:
+    """The colour of controller ``name`` in every figure of the report."""
+    if name in CONTROLLER_COLOURS:
+        return CONTROLLER_COLOURS[name]
+    # Stable for a given name whatever else is in the report.
+    return _SPARE_COLOURS[sum(name.encode()) % len(_SPARE_COLOURS)]
+
+
+def _new_figure(width_in: float, height_in: float) -> Figure:
+    fig = Figure(figsize=(width_in, height_in), layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def to_png(fig: Figure, dpi: int = 80) -> bytes:
+    """Render ``fig`` with the Agg canvas to a palette PNG.
+
+    The image is quantised to 256 colours: line plots lose nothing visible and
+    the file is three to four times smaller, which keeps the report small.
+    No software version or date is written into the file, so the same figure
+    gives the same bytes.
+    """
+    from PIL import Image
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
+    buf.seek(0)
+    img = Image.open(buf).convert("RGB").quantize(colors=256)
+    out = io.BytesIO()
+    img.save(out, format="PNG", optimize=True)
+    return out.getvalue()
+
+
+def _finite(values) -> np.ndarray:
+    arr = np.asarray([np.nan if v is None else float(v) for v in values], dtype=float)
+    return arr[np.isfinite(arr)]
+
+
+def _load_label(load_kg: float) -> str:
+    return f"{load_kg:g} kg"
+
+
+# --------------------------------------------------------------------------- box plots
+def box_plot(values: Mapping[tuple[str, float], Sequence[float]], metric: str,
+             title: str | None = None) -> Figure:
+    """Box plot of one index per controller, one box per load (the seed's Figure 4.48).
+
+    Parameters
+    ----------
+    values
+        ``{(controller, load_kg): [value per flight, ...]}``; ``None``/NaN values
+        (an index that could not be computed, e.g. a flight that never settled)
+        are left out of the box and counted in the tick label.
+    metric
+        Record key, e.g. ``"steady_state_error_m"``; gives the axis label.
+
+    Each controller is a group on the x axis with one box per load present; the
+    individual flights are drawn as points over the box (the seed draws three
+    flights per box) and the mean of each load is a line across the controllers
+    (the seed's dotted red and blue lines).  Boxes take the controller's colour,
+    loads are told apart by hatching and by the mean line's marker and style.
+    """
+    fig = _new_figure(7.0, 3.6)
+    ax = fig.add_subplot()
+    controllers = controller_order({c for c, _ in values})
+    loads = sorted({float(l) for _, l in values})
+    n_loads = max(len(loads), 1)
+    width = 0.8 / n_loads
+    rng = np.random.default_rng(0)  # deterministic jitter of the points
+    means: dict[float, list[tuple[float, float]]] = {l: [] for l in loads}
+    tick_labels = []
+    for ci, ctrl in enumerate(controllers):
+        missing = 0
+        for li, load in enumerate(loads):
+            key = next((k for k in values if k[0] == ctrl and float(k[1]) == load), None)
+            if key is None:
+                continue
+            raw = list(values[key])
+            data = _finite(raw)
+            missing += len(raw) - data.size
+            if data.size == 0:
+                continue
+            x = ci + (li - (n_loads - 1) / 2) * width
+            bp = ax.boxplot([data], positions=[x], widths=width * 0.8, patch_artist=True,
+                            showfliers=False, manage_ticks=False)
+            for box in bp["boxes"]:
+                box.set_facecolor(controller_colour(ctrl))
+                box.set_alpha(0.55)
+                box.set_hatch(_LOAD_HATCHES[li % len(_LOAD_HATCHES)])
+                box.set_gid(f"box|{ctrl}|{load:g}")
+            for med in bp["medians"]:
+                med.set_color("black")
+            jitter = rng.uniform(-width * 0.2, width * 0.2, size=data.size)
+            pts = ax.scatter(x + jitter, data, s=14, color="black", zorder=3,
+                             marker=_LOAD_MARKERS[li % len(_LOAD_MARKERS)])
+            pts.set_gid(f"points|{ctrl}|{load:g}")
+            means[load].append((x, float(np.mean(data))))
+        tick_labels.append(ctrl if not missing else f"{ctrl}\n({missing} n/a)")
+    for li, load in enumerate(loads):
+        if means[load]:
+            xs, ys = zip(*means[load])
+            (line,) = ax.plot(xs, ys, linestyle=_LOAD_LINESTYLES[li % len(_LOAD_LINESTYLES)],
+                              marker=_LOAD_MARKERS[li % len(_LOAD_MARKERS)], color="0.25",
+                              label=f"mean, {_load_label(load)}")
+            line.set_gid(f"mean|{load:g}")
+    ax.set_xticks(range(len(controllers)), tick_labels)
+    ax.set_xlim(-0.6, len(controllers) - 0.4)
+    ax.set_xlabel("Controller")
+    ax.set_ylabel(METRIC_LABELS.get(metric, metric))
+    ax.grid(axis="y", alpha=0.3)
+    handles, _ = ax.get_legend_handles_labels()
+    handles += [Patch(facecolor="white", edgecolor="black",
+                      hatch=_LOAD_HATCHES[li % len(_LOAD_HATCHES)], label=f"box, {_load_label(l)}")
+                for li, l in enumerate(loads)]
+    if handles:
+        ax.legend(handles=handles, fontsize="small", ncols=2)
+    ax.set_title(title or f"{METRIC_LABELS.get(metric, metric)} per controller and load")
+    return fig
+
+
+# --------------------------------------------------------------------------- one flight
+def flight_panels(t_s, altitude_m, filtered_m, load_pwm, pilot_pwm, *,
+                  release_t_s: float | None, reference_m: float | None,
+                  controller: str = "", title: str = "",
+                  altitude_label: str = "measured", filtered_label: str = "filtered") -> Figure:
+    """The seed's four-panel flight figure (Figures 4.39-4.47).
+
+    ``t_s`` is a dict of time arrays keyed ``"altitude"``, ``"filtered"``,
+    ``"load"``, ``"pilot"`` (each signal keeps its own sample times) or one
+    array shared by all four.  A signal given as ``None`` is left out and its
+    panel says so.  The reference is drawn from the release to the end of the
+    flight at ``reference_m`` (the hover altitude at the release), and the
+    release is a vertical line through all panels.
+    """
+    times = t_s if isinstance(t_s, Mapping) else {k: t_s for k in ("altitude", "filtered", "load", "pilot")}
+    fig = _new_figure(8.0, 6.4)
+    axes = fig.subplots(4, 1, sharex=True)
+    colour = controller_colour(controller) if controller else "#1f77b4"
+    panels = [
+        ("altitude", altitude_m, "Altitude (m)", f"altitude, {altitude_label}", colour),
+        ("filtered", filtered_m, "Filtered alt. (m)", f"altitude, {filtered_label}", colour),
+        ("load", load_pwm, "Load PWM (us)", "load servo", "0.3"),
+        ("pilot", pilot_pwm, "Pilot PWM (us)", "pilot throttle", "0.3"),
+    ]
+    t_end = max((float(np.max(times[k])) for k, v, *_ in panels
+                 if v is not None and len(v)), default=None)
+    for ax, (key, y, ylabel, label, col) in zip(axes, panels):
+        if y is None or len(y) == 0:
+            ax.text(0.5, 0.5, f"no {label} in this log", transform=ax.transAxes,
+                    ha="center", va="center", color="0.4")
+        else:
+            ax.plot(times[key], y, color=col, linewidth=1.0, label=label)
+        if key in ("altitude", "filtered") and reference_m is not None and release_t_s is not None \
+                and t_end is not None:
+            ax.hlines(reference_m, release_t_s, t_end, colors="black", linestyles="--",
+                      linewidth=1.0, label="reference (altitude at release)")
+        if release_t_s is not None:
+            ax.axvline(release_t_s, color="#d62728", linewidth=0.9, alpha=0.8,
+                       label="load release")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize="x-small", loc="upper left")
+    axes[-1].set_xlabel("Time since boot (s)")
+    fig.suptitle(title or "Flight", fontsize="medium")
+    return fig
+
+
+def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
+                 max_error_m: float | None, steady_state_error_m: float | None,
+                 compensation_time_s: float | None, band_m: float = BAND_M,
+                 controller: str = "", title: str = "", before_s: float = 2.0,
+                 after_s: float | None = None, width_in: float = 6.0,
+                 height_in: float = 3.4, legend: bool = True) -> Figure:
+    """The release window with the seed's indices drawn as in Figure 4.41.
+
+    Marks: the reference (altitude at the release, dashed); the +/-``band_m``
+    steady-state band (shaded) around the steady-state level
+    ``reference_m + steady_state_error_m`` from ``release + T_C`` on; E_M as a
+    vertical arrow from the reference to the largest deviation between the
+    release and ``release + T_C``; E_SS as a vertical arrow from the reference
+    to the steady-state level; T_C as a horizontal arrow from the release to
+    the time the output stays inside the band.
+
+    ``steady_state_error_m`` and ``max_error_m`` are read as output minus
+    reference when signed; when the sign is not known (a non-negative value)
+    the side is taken from the data (the mean of the output after ``T_C``).
+    """
+    t = np.asarray(t_s, dtype=float)
+    y = np.asarray(altitude_m, dtype=float)
+    tc = compensation_time_s if compensation_time_s is not None and math.isfinite(compensation_time_s) else None
+    if after_s is None:
+        after_s = max(8.0, (tc or 0.0) + 4.0)
+    t0, t1 = release_t_s - before_s, release_t_s + after_s
+    sel = (t >= t0) & (t <= t1)
+    fig = _new_figure(width_in, height_in)
+    ax = fig.add_subplot()
+    colour = controller_colour(controller) if controller else "#1f77b4"
+    ax.plot(t[sel] - release_t_s, y[sel], color=colour, linewidth=1.1, label="altitude, measured")
+    ax.axhline(reference_m, color="black", linestyle="--", linewidth=1.0, label="reference")
+    ax.axvline(0.0, color="#d62728", linewidth=0.9, label="load release")
+
+    after = sel & (t >= release_t_s + (tc or 0.0))
+    side = 1.0
+    if after.any():
+        side = 1.0 if np.mean(y[after]) >= reference_m else -1.0
+    if steady_state_error_m is not None and math.isfinite(steady_state_error_m):
+        ess = float(steady_state_error_m)
+        level = reference_m + (ess if ess < 0 else side * ess)
+        x_band0 = tc if tc is not None else 0.0
+        ax.fill_between([x_band0, after_s], level - band_m, level + band_m, color=colour,
+                        alpha=0.15, linewidth=0, label=f"steady-state band +/-{band_m:g} m")
+        ax.annotate("", xy=(after_s * 0.92, level), xytext=(after_s * 0.92, reference_m),
+                    arrowprops=dict(arrowstyle="<->", color="0.2"))
+        ax.text(after_s * 0.92, (level + reference_m) / 2, f" E_SS={abs(ess):.2f} m",
+                fontsize="small", va="center", ha="right")
+    if max_error_m is not None and math.isfinite(max_error_m):
+        window = sel & (t >= release_t_s) & (t <= release_t_s + (tc if tc is not None else after_s))
+        if window.any():
+            dev = y[window] - reference_m
+            i = int(np.argmax(np.abs(dev)))
+            t_peak = float(t[window][i] - release_t_s)
+            y_peak = reference_m + float(np.sign(dev[i]) or side) * abs(float(max_error_m))
+            ax.annotate("", xy=(t_peak, y_peak), xytext=(t_peak, reference_m),
+                        arrowprops=dict(arrowstyle="<->", color="#d62728"))
+            ax.text(t_peak, y_peak, f" E_M={abs(float(max_error_m)):.2f} m", fontsize="small",
+                    color="#d62728", va="bottom" if y_peak >= reference_m else "top")
+    y_lo, y_hi = ax.get_ylim()
+    if tc is not None:
+        y_arrow = y_lo + 0.08 * (y_hi - y_lo)
+        ax.annotate("", xy=(tc, y_arrow), xytext=(0.0, y_arrow),
+                    arrowprops=dict(arrowstyle="<->", color="0.2"))
+        ax.text(tc / 2, y_arrow, f"T_C={tc:.2f} s", fontsize="small", ha="center", va="bottom")
+    else:
+        ax.text(0.02, 0.04, "T_C: not settled in the log", transform=ax.transAxes,
+                fontsize="small", color="0.3")
+    ax.set_xlim(-before_s, after_s)
+    ax.set_xlabel("Time from release (s)")
+    ax.set_ylabel("Altitude (m)")
+    ax.grid(alpha=0.3)
+    if legend:
+        ax.legend(fontsize="x-small", loc="best")
+    ax.set_title(title or "Release window", fontsize="medium" if legend else "small")
+    return fig
+
+
+# --------------------------------------------------------------------------- identification
+def validation_fit(t_s, y_measured, y_simulated, *, fit_percent: float | None,
+                   title: str = "") -> Figure:
+    """Measured against simulated (free-run) output with the fit %, the seed's Figure 2.23."""
+    fig = _new_figure(7.0, 3.2)
+    ax = fig.add_subplot()
+    ax.plot(t_s, y_measured, color="0.25", linewidth=1.0, label="measured")
+    fit = "" if fit_percent is None else f" (fit {fit_percent:.1f} %)"
+    ax.plot(t_s, y_simulated, color="#1f77b4", linewidth=1.2, linestyle="--",
+            label=f"simulated, free run{fit}")
+    ax.set_xlabel("Time (s)")
+    ax.set_ylabel("Altitude (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="small")
+    ax.set_title(title or f"Validation: measured and simulated output{fit}", fontsize="medium")
+    return fig
+
+
+def residual_correlations(auto_lags, auto_values, auto_bound, cross_lags, cross_values,
+                          cross_bound, *, auto_verdict: str = "", cross_verdict: str = "",
+                          title: str = "") -> Figure:
+    """Residual autocorrelation and input-residual cross-correlation, the seed's Figure 2.24.
+
+    ``*_bound`` is the half-width of the confidence band (e.g. 2.58/sqrt(N) for
+    99 %), drawn as a shaded band; a scalar or one value per lag.
+    """
+    fig = _new_figure(7.0, 4.4)
+    axes = fig.subplots(2, 1)
+    for ax, lags, vals, bound, name, verdict in (
+        (axes[0], auto_lags, auto_values, auto_bound, "Autocorrelation of residuals e", auto_verdict),
+        (axes[1], cross_lags, cross_values, cross_bound, "Cross-correlation of input u and residuals e",
+         cross_verdict),
+    ):
+        lags = np.asarray(lags, dtype=float)
+        vals = np.asarray(vals, dtype=float)
+        bnd = np.broadcast_to(np.asarray(bound, dtype=float), lags.shape) if bound is not None else None
+        ax.vlines(lags, 0.0, vals, color="#1f77b4", linewidth=1.0)
+        ax.plot(lags, vals, "o", color="#1f77b4", markersize=2.5, label="correlation")
+        if bnd is not None:
+            ax.fill_between(lags, -bnd, bnd, color="#ffbb78", alpha=0.5, linewidth=0,
+                            label="confidence bound")
+        ax.axhline(0.0, color="0.3", linewidth=0.6)
+        ax.set_ylabel("Correlation (1)")
+        ax.set_title(name + (f": {verdict}" if verdict else ""), fontsize="small")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="x-small", loc="upper right")
+    axes[1].set_xlabel("Lag (samples)")
+    if title:
+        fig.suptitle(title, fontsize="medium")
+    return fig
+
+
+def foptd_step(t_s, y, *, K: float, tau_s: float, delay_s: float,
+               t1_s: float | None = None, t2_s: float | None = None, title: str = "") -> Figure:
+    """The model's step response with the FOPTD fit and the two-point marks (Figure 3.13).
+
+    The two points are where the FOPTD response reaches 1 - exp(-0.4) (33 %) and
+    1 - exp(-1.1) (67 %) of K, which is what eq. 3.108-3.109 invert:
+    tau = (t2 - t1)/0.7, t_d = t1 - 0.4 tau.  When ``t1_s``/``t2_s`` are not
+    given they are computed from K, tau_s, delay_s.
+    """
+    t = np.asarray(t_s, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t1_s is None:
+        t1_s = delay_s + 0.4 * tau_s
+    if t2_s is None:
+        t2_s = t1_s + 0.7 * tau_s
+    tt = np.linspace(0.0, float(t.max()) if t.size else 1.0, 400)
+    fo = np.where(tt >= delay_s, K * (1.0 - np.exp(-(tt - delay_s) / max(tau_s, 1e-12))), 0.0)
+    fig = _new_figure(6.0, 3.4)
+    ax = fig.add_subplot()
+    ax.step(t, y, where="post", color="#1f77b4", linewidth=1.2, label="ARX model step response")
+    ax.plot(tt, fo, color="#d62728", linestyle="--", linewidth=1.1,
+            label=f"FOPTD: K={K:.3f}, tau={tau_s:.3f} s, t_d={delay_s:.3f} s")
+    for tm, frac, name in ((t1_s, 1 - math.exp(-0.4), "t1"), (t2_s, 1 - math.exp(-1.1), "t2")):
+        ax.plot([tm, tm], [0, frac * K], color="0.3", linestyle=":", linewidth=1.0)
+        ax.plot([0, tm], [frac * K, frac * K], color="0.3", linestyle=":", linewidth=1.0)
+        ax.plot([tm], [frac * K], "ko", markersize=4)
+        ax.annotate(f"{name}={tm:.3f} s ({frac * 100:.0f} %)", (tm, frac * K),
+                    textcoords="offset points", xytext=(6, -10), fontsize="x-small")
+    ax.axhline(K, color="0.5", linewidth=0.6)
+    ax.set_xlabel("Time (s)")
+    ax.set_ylabel("Altitude per unit command (m/m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize="x-small", loc="lower right")
+    ax.set_title(title or "Step response and FOPTD fit", fontsize="medium")
+    return fig
+
+
+def rls_trajectories(t_s, params: Mapping[str, Sequence[float]], *,
+                     release_times_s: Sequence[float] = (), title: str = "") -> Figure:
+    """RLS parameter estimates against time with the releases marked (Figure 4.2).
+
+    ``params`` maps a name (``a1``, ``a2``, ``b1``, ``b2``) to its trajectory;
+    the a's and b's get their own panels since they differ by orders of magnitude.
+    """
+    fig = _new_figure(7.0, 4.4)
+    axes = fig.subplots(2, 1, sharex=True)
+    groups = (("a", axes[0]), ("b", axes[1]))
+    styles = ["-", "--", "-.", ":"]
+    for prefix, ax in groups:
+        names = sorted(k for k in params if k.startswith(prefix))
+        for i, name in enumerate(names):
+            ax.plot(t_s, params[name], linestyle=styles[i % len(styles)], linewidth=1.1,
+                    color="0.15" if i == 0 else "#1f77b4", label=name)
+        for j, tr in enumerate(release_times_s):
+            ax.axvline(tr, color="#d62728", linewidth=0.9, label="load release" if j == 0 else None)
+        ax.set_ylabel(f"{prefix} parameters (1)")
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize="x-small", loc="best")
+    axes[1].set_xlabel("Time (s)")
+    fig.suptitle(title or "Recursive least squares estimates", fontsize="medium")
+    return fig
+
+
+# --------------------------------------------------------------------------- replay
+def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = None,
+                     title: str = "") -> Figure:
+    """Each controller's response and command on the identified plant (Figure 4.17).
+
+    ``traces``: one dict per controller with ``controller``, ``t_s``,
+    ``reference_m``, ``output_m``, ``command_m``.
+    """
+    fig = _new_figure(7.5, 5.0)
+    axes = fig.subplots(2, 1, sharex=True)
+    ref_drawn = False
+    order = controller_order({tr["controller"] for tr in traces})
+    for tr in sorted(traces, key=lambda d: order.index(d["controller"])):
+        col = controller_colour(tr["controller"])
+        if not ref_drawn and tr.get("reference_m") is not None:
+            axes[0].plot(tr["t_s"], tr["reference_m"], color="black", linestyle="--",
+                         linewidth=1.0, label="reference")
+            ref_drawn = True
+        axes[0].plot(tr["t_s"], tr["output_m"], color=col, linewidth=1.1, label=tr["controller"])
+        axes[1].plot(tr["t_s"], tr["command_m"], color=col, linewidth=1.0, label=tr["controller"])
+    for ax in axes:
+        if release_t_s is not None:
+            ax.axvline(release_t_s, color="0.4", linewidth=0.8, linestyle=":", label="load change")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize="x-small", loc="best", ncols=2)
+    axes[0].set_ylabel("Altitude (m)")
+    axes[1].set_ylabel("Altitude command (m)")
+    axes[1].set_xlabel("Time (s)")
+    fig.suptitle(title or "Replay on the identified plant", fontsize="medium")
+    return fig

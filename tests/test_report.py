@@ -1,0 +1,344 @@
+"""logtool report on synthetic results and model files (schemas.md keys), figure by figure.
+
+The files here are built by hand with the keys the lead fixed in schemas.md, so
+these tests do not depend on identify/evaluate; tests/test_report_pipeline.py
+runs the real commands on sample logs.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from io import StringIO
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from matplotlib.colors import to_rgba
+
+from logtool._jsonio import write_json
+from logtool.errors import OutputError, SchemaError, LogFormatError
+from logtool.report import build_report, figures as F, data as D
+
+CONTROLLERS = ["pid", "mrac", "admc", "admc-smooth"]
+LOADS = [0.3, 0.4]
+
+
+def make_results(folder: Path, *, n_per_group: int = 3, seed: int = 1, log_paths=None,
+                 name: str = "results.json", controllers=CONTROLLERS) -> Path:
+    """A results file with flights controller x load x n, plus replays and traces."""
+    rng = np.random.default_rng(seed)
+    records, flights, inputs, traces = [], [], [], []
+    k = 0
+    for ctrl in controllers:
+        for load in LOADS:
+            for j in range(n_per_group):
+                log = str(log_paths[k % len(log_paths)]) if log_paths else f"/nonexistent/{ctrl}_{load}_{j}.bin"
+                k += 1
+                rel = 30.0 + j
+                flights.append({"log": log, "sha256": f"{k:064x}", "firmware": "ArduCopter V4.6.2",
+                                "duration_s": 60.0 + j, "controller": ctrl, "load_kg": load,
+                                "release_events": [{"t_s": rel, "source": "RCOU.C9", "pwm_before": 1100.0,
+                                                    "pwm_after": 1900.0, "altitude_m": 5.0}]})
+                inputs.append({"path": log, "sha256": f"{k:064x}", "kind": "log"})
+                for signal in ("measured", "filtered"):
+                    records.append({
+                        "source": "flight", "log": log, "model": None, "controller": ctrl,
+                        "load_kg": load, "scenario": "flight", "signal": signal, "release_t_s": rel,
+                        "reference_m": 5.0, "max_error_m": float(rng.uniform(0.2, 1.4)),
+                        "steady_state_error_m": float(rng.uniform(0.0, 1.0)),
+                        "compensation_time_s": None if (ctrl == "pid" and j == 2 and load == 0.4)
+                        else float(rng.uniform(0.3, 5.0)),
+                        "overshoot_pct": float(rng.uniform(0, 25)), "iae": float(rng.uniform(1, 3)),
+                        "ise": 1.0, "itae": 2.0, "control_effort": 0.5, "step_time_us": None,
+                        "stable": True, "diverged_at_s": None, "note": ""})
+    t = np.arange(0, 20, 0.1)
+    for ctrl in CONTROLLERS:
+        for rep in range(4):
+            records.append({
+                "source": "replay", "log": "/nonexistent/pid_0.3_0.bin", "model": "m.json",
+                "controller": ctrl, "load_kg": 0.3, "scenario": "drop", "signal": "simulated",
+                "release_t_s": 5.0, "reference_m": 5.0, "max_error_m": 0.3, "steady_state_error_m": 0.01,
+                "compensation_time_s": 1.5, "overshoot_pct": 3.0, "iae": 0.4, "ise": 0.1, "itae": 0.9,
+                "control_effort": 0.2, "step_time_us": {"pid": 10.0, "mrac": 15.0, "admc": 80.0,
+                                                        "admc-smooth": 85.0}[ctrl] + rep,
+                "stable": True, "diverged_at_s": None, "note": ""})
+        y = 5.0 + 0.4 * np.exp(-(t - 5) / (1 + CONTROLLERS.index(ctrl))) * (t >= 5)
+        traces.append({"log": "/nonexistent/pid_0.3_0.bin", "controller": ctrl, "scenario": "drop",
+                       "load_kg": 0.3, "t_s": t.tolist(), "reference_m": [5.0] * t.size,
+                       "output_m": y.tolist(), "command_m": (10 - y).tolist()})
+    payload = {"logtool_version": "0.1.0", "command": ["logtool", "evaluate", "x.bin"],
+               "inputs": inputs, "config": {"pid": {"kp": 1.0}}, "records": records,
+               "flights": flights, "traces": traces}
+    return write_json(folder / name, payload, "logtool.results", 1)
+
+
+def make_model(folder: Path, name: str = "model.json") -> Path:
+    """A model file with the seed's plant (eq. 2.54-2.55) and made-up diagnostics."""
+    n = 300
+    t = np.arange(n) * 0.02
+    lags = np.arange(0, 26)
+    rng = np.random.default_rng(2)
+    auto = np.r_[1.0, rng.normal(0, 0.03, 25)]
+    cross_lags = np.arange(-25, 26)
+    step_t = np.arange(60) * 0.02
+    step_y = 1 - np.exp(-np.maximum(step_t - 0.05, 0) / 0.144)
+    rls_t = np.arange(0, 60, 0.1)
+    a1 = np.where(rls_t < 30, -1.8, -1.7)
+    payload = {
+        "source": {"logs": [{"path": "/nonexistent/flight.bin", "sha256": "ab" * 32}],
+                   "input": "CTUN.DAlt", "output": "CTUN.Alt", "segments": [[10.0, 50.0]],
+                   "ts_s": 0.02, "options": {}},
+        "arx": {"na": 2, "nb": 2, "nk": 1, "a": [-1.8, 0.81], "b": [0.0, 0.01], "ts_s": 0.02, "offset": 0.0},
+        "refined": {"na": 2, "nb": 2, "nk": 1, "a": [-1.8, 0.81], "b": [0.0, 0.01], "ts_s": 0.02,
+                    "offset": 0.0},
+        "fit_percent": {"estimation": 91.5, "validation": 88.12, "validation_static_baseline": 10.0},
+        "residuals": {"autocorrelation": {"lags": lags.tolist(), "values": auto.tolist(),
+                                          "bound": 0.1, "verdict": True},
+                      "cross_correlation": {"lags": cross_lags.tolist(),
+                                            "values": rng.normal(0, 0.03, 51).tolist(),
+                                            "bound": 0.1, "verdict": True}},
+        "foptd": {"K": 1.002, "tau_s": 0.14436, "delay_s": 0.0484, "method": "two-point"},
+        "dmc_tuning": {"p": 78, "c": 5, "k": 3, "ts_s": 0.02},
+        "step_response": {"t_s": step_t.tolist(), "y": step_y.tolist()},
+        "rls": {"lam": 0.98, "rho": 1000.0, "t_s": rls_t.tolist(), "a1": a1.tolist(),
+                "a2": (-a1 - 1.0).tolist(), "b1": [0.0] * rls_t.size, "b2": [0.01] * rls_t.size,
+                "releases": [{"t_s": 30.0, "a1_before": -1.8, "a1_after": -1.7, "delta_a1": 0.1}]},
+        "validation_data": {"t_s": t.tolist(), "y_measured": np.sin(t).tolist(),
+                            "y_simulated": (0.95 * np.sin(t)).tolist()},
+    }
+    return write_json(folder / name, payload, "logtool.model", 1)
+
+
+def _tables(html_text: str) -> dict[str, pd.DataFrame]:
+    ids = re.findall(r'<table id="([^"]+)"', html_text)
+    frames = pd.read_html(StringIO(html_text), attrs=None)
+    # read_html keeps table order; map ids onto the tables that have one
+    all_ids = re.findall(r"<table(?: id=\"([^\"]*)\")?>", html_text)
+    assert len(all_ids) == len(frames)
+    return {i: f for i, f in zip(all_ids, frames) if i and i in ids}
+
+
+def _mean_of(cell: str) -> float | None:
+    m = re.match(r"\s*(-?\d+\.\d+)", str(cell))
+    return float(m.group(1)) if m else None
+
+
+# --------------------------------------------------------------------------- figures
+def test_box_plot_has_one_box_per_controller_and_load():
+    values = {(c, l): [0.1 * i + l, 0.2 * i + l, 0.3] for i, c in enumerate(CONTROLLERS) for l in LOADS}
+    values[("dmc", 0.3)] = [0.5]  # a controller with only one load
+    values[("pid", 0.4)] = [1.0, None, 1.2]  # one flight without the index
+    fig = F.box_plot(values, "steady_state_error_m")
+    ax = fig.axes[0]
+    boxes = sorted(p.get_gid() for p in ax.patches if (p.get_gid() or "").startswith("box|"))
+    expected = sorted(f"box|{c}|{l:g}" for c, l in values)
+    assert boxes == expected
+    pts = {c.get_gid(): len(c.get_offsets()) for c in ax.collections if (c.get_gid() or "").startswith("points|")}
+    assert pts["points|pid|0.4"] == 2 and pts["points|dmc|0.3"] == 1
+    means = [l for l in ax.lines if (l.get_gid() or "").startswith("mean|")]
+    assert sorted(l.get_gid() for l in means) == ["mean|0.3", "mean|0.4"]
+    # the mean line of 0.4 kg passes through pid's mean of its two finite flights
+    m04 = next(l for l in means if l.get_gid() == "mean|0.4")
+    assert np.isclose(m04.get_ydata()[0], 1.1)
+    assert ax.get_ylabel() == "Steady-state error E_SS (m)"
+    # tick labels in the seed's order, dmc before admc
+    labels = [t.get_text().split("\n")[0] for t in ax.get_xticklabels()]
+    assert labels == ["pid", "mrac", "dmc", "admc", "admc-smooth"]
+    # box colour is the controller's colour everywhere
+    box = next(p for p in ax.patches if p.get_gid() == "box|mrac|0.3")
+    assert np.allclose(box.get_facecolor()[:3], to_rgba(F.controller_colour("mrac"))[:3])
+
+
+def test_every_figure_has_axis_labels_with_units():
+    t = np.linspace(0, 60, 600)
+    y = 5 + 0.5 * (t > 30)
+    figs = [
+        F.flight_panels(t, y, y, 1000 + 800 * (t > 30), 1500 + 0 * t, release_t_s=30.0, reference_m=5.0,
+                        controller="pid"),
+        F.release_zoom(t, y, release_t_s=30.0, reference_m=5.0, max_error_m=0.5, steady_state_error_m=0.5,
+                       compensation_time_s=1.0),
+        F.validation_fit(t, y, y, fit_percent=90.0),
+        F.residual_correlations(np.arange(5), np.ones(5), 0.1, np.arange(-2, 3), np.zeros(5), 0.1),
+        F.foptd_step(t[:50] / 10, 1 - np.exp(-t[:50] / 10), K=1.0, tau_s=0.144, delay_s=0.05),
+        F.rls_trajectories(t, {"a1": -1.8 + 0 * t, "a2": 0.8 + 0 * t, "b1": 0 * t, "b2": 0.01 + 0 * t},
+                           release_times_s=[30.0]),
+        F.replay_responses([{"controller": c, "t_s": t, "reference_m": 5 + 0 * t, "output_m": y,
+                             "command_m": y} for c in CONTROLLERS], release_t_s=30.0),
+        F.box_plot({("pid", 0.3): [1.0]}, "compensation_time_s"),
+    ]
+    for fig in figs:
+        for ax in fig.axes:
+            assert re.search(r"\(.+\)", ax.get_ylabel()), (fig, ax.get_ylabel())
+        # the box plot's x axis is categorical (controllers); every other x axis is a time or lag
+        assert any(re.search(r"\(.+\)", ax.get_xlabel()) or ax.get_xlabel() == "Controller"
+                   for ax in fig.axes)
+        png = F.to_png(fig, dpi=50)
+        assert png[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_replay_uses_the_controller_colours():
+    t = np.linspace(0, 10, 50)
+    fig = F.replay_responses([{"controller": c, "t_s": t, "reference_m": t, "output_m": t, "command_m": t}
+                              for c in ["admc", "pid"]])
+    lines = {l.get_label(): l.get_color() for l in fig.axes[0].lines}
+    assert lines["pid"] == F.CONTROLLER_COLOURS["pid"] and lines["admc"] == F.CONTROLLER_COLOURS["admc"]
+
+
+def test_release_zoom_marks_the_indices():
+    # A step of +0.6 m at the release, settling: E_SS 0.6 m above the reference.
+    t = np.arange(20, 45, 0.05)
+    y = 5 + 0.6 * (1 - np.exp(-np.clip(t - 30, 0, None) / 0.5)) + 0.2 * np.exp(-((t - 31) ** 2))
+    fig = F.release_zoom(t, y, release_t_s=30.0, reference_m=5.0, max_error_m=0.75,
+                         steady_state_error_m=0.6, compensation_time_s=2.5)
+    ax = fig.axes[0]
+    texts = " ".join(tx.get_text() for tx in ax.texts)
+    assert "E_M=0.75 m" in texts and "E_SS=0.60 m" in texts and "T_C=2.50 s" in texts
+    # the band is +/-0.15 m around the steady-state level 5.6 m
+    band = next(c for c in ax.collections if "band" in str(c.get_label()))
+    ys = band.get_paths()[0].vertices[:, 1]
+    assert np.isclose(ys.min(), 5.45) and np.isclose(ys.max(), 5.75)
+
+
+def test_png_is_small_and_deterministic():
+    t = np.linspace(0, 60, 3000)
+    fig = F.flight_panels(t, np.sin(t), np.sin(t), np.cos(t), np.cos(t), release_t_s=30.0, reference_m=0.0)
+    a, b = F.to_png(fig), F.to_png(fig)
+    assert a == b
+    assert len(a) < 120_000, len(a)
+
+
+# --------------------------------------------------------------------------- the page
+def test_report_tables_equal_the_results(tmp_path):
+    res = make_results(tmp_path)
+    model = make_model(tmp_path)
+    index = build_report([res, model], tmp_path / "rep")
+    text = index.read_text()
+    doc = json.loads(res.read_text())
+    tables = _tables(text)
+
+    # Table 4.3: the mean of each cell equals the mean over the measured flight records
+    t43 = tables["table-4-3"]
+    measured = [r for r in doc["records"] if r["source"] == "flight" and r["signal"] == "measured"]
+    assert len(t43) == len(CONTROLLERS) * len(LOADS)
+    for _, row in t43.iterrows():
+        ctrl = row["Controller"].strip()
+        recs = [r for r in measured if r["controller"] == ctrl and r["load_kg"] == row["Load (kg)"]]
+        assert row["Flights"] == len(recs) == 3
+        for metric, header in [("max_error_m", "E_M (m)"), ("steady_state_error_m", "E_SS (m)"),
+                               ("compensation_time_s", "T_C (s)"), ("overshoot_pct", "O_V (%)")]:
+            vals = [r[metric] for r in recs if r[metric] is not None]
+            np.testing.assert_allclose(_mean_of(row[header]), np.mean(vals), atol=6e-4,
+                                       err_msg=f"{ctrl} {row['Load (kg)']} {metric}")
+            sd = re.search(r"\u00b1\s*(\d+\.\d+)", row[header])
+            np.testing.assert_allclose(float(sd.group(1)), np.std(vals, ddof=1), atol=6e-4)
+    pid04 = t43[(t43["Controller"].str.strip() == "pid") & (t43["Load (kg)"] == 0.4)]
+    assert "(1 n/a)" in pid04["T_C (s)"].iloc[0]
+
+    # Flights and releases
+    fl = tables["flights"]
+    assert list(fl["Flight log"]) == [Path(f["log"]).name for f in doc["flights"]]
+    np.testing.assert_allclose(fl["Duration (s)"], [f["duration_s"] for f in doc["flights"]])
+    rel = tables["releases"]
+    np.testing.assert_allclose(rel["Time (s)"], [f["release_events"][0]["t_s"] for f in doc["flights"]])
+
+    # Compute cost: median per controller, ratio to PID (Table 4.4 layout)
+    cost = tables["compute-cost"]
+    med = {c: np.median([r["step_time_us"] for r in doc["records"] if r["controller"] == c
+                         and r["step_time_us"] is not None]) for c in CONTROLLERS}
+    for _, row in cost.iterrows():
+        c = row["Controller"].strip()
+        np.testing.assert_allclose(row["Median time per step (us)"], med[c], atol=6e-4)
+        np.testing.assert_allclose(row["Ratio to PID"], med[c] / med["pid"], atol=6e-4)
+
+    # Identification: fits and the DMC horizons of the model file
+    fits = tables["fits-0"]
+    assert dict(zip(fits["Fit"], fits["Percent"]))["validation"] == pytest.approx(88.12, abs=6e-4)
+    dmc = tables["dmc-0"]
+    assert (dmc["p"].iloc[0], dmc["c"].iloc[0]) == (78, 5)  # seed's Table 3.1
+
+    # Footer: version, command, hashes of both inputs
+    assert D.sha256_file(res) in text and D.sha256_file(model) in text
+    assert "logtool report" in text and "logtool evaluate x.bin" in text
+
+    # Figures: files beside the page, the same bytes embedded
+    files = sorted(p.name for p in (tmp_path / "rep" / "figures").glob("*.png"))
+    for name in ["boxplot_steady_state_error_m.png", "boxplot_max_error_m.png",
+                 "boxplot_compensation_time_s.png", "model0_model_validation.png",
+                 "model0_model_residuals.png", "model0_model_step.png", "model0_model_rls.png"]:
+        assert name in files
+    assert any(n.startswith("replay_") for n in files)
+    assert text.count("<img ") == len(files)
+
+    # CSV of the records
+    csv = pd.read_csv(tmp_path / "rep" / "results.csv")
+    assert len(csv) == len(doc["records"])
+    t43csv = pd.read_csv(tmp_path / "rep" / "table_4_3.csv")
+    assert len(t43csv) == len(t43)
+
+
+def test_flight_without_its_log_keeps_its_rows(tmp_path):
+    res = make_results(tmp_path, n_per_group=1)
+    index = build_report([res], tmp_path / "rep")
+    text = index.read_text()
+    assert text.count("no longer at its recorded path") == len(CONTROLLERS) * len(LOADS)
+    tables = _tables(text)
+    assert len(tables["flights"]) == len(CONTROLLERS) * len(LOADS)
+    assert (tables["flights"]["Log found"].str.startswith("no")).all()
+    assert (tmp_path / "rep" / "figures" / "boxplot_max_error_m.png").exists()
+
+
+def test_flight_figures_when_the_log_is_there(tmp_path, monkeypatch):
+    """Full figures for the first flight of each controller x load, thumbnails for the rest."""
+    from types import SimpleNamespace
+
+    logs = [tmp_path / f"f{i}.bin" for i in range(3)]
+    for p in logs:
+        p.write_bytes(b"never read: flight_series is replaced below")
+    t = np.arange(0, 60, 0.05)
+
+    def fake_series(path):
+        ch = lambda v, src: SimpleNamespace(t_s=t, values=v, source=src)  # noqa: E731
+        alt = 5 + 0.6 * (1 - np.exp(-np.clip(t - 30, 0, None) / 0.5))
+        return {"altitude": ch(alt, "RFND.Dist"), "filtered": ch(alt, "CTUN.Alt"),
+                "load": ch(1100 + 800 * (t > 30), "RCOU.C9"), "pilot": None}
+
+    monkeypatch.setattr(D, "flight_series", fake_series)
+    res = make_results(tmp_path, n_per_group=2, log_paths=logs, controllers=["pid", "admc"])
+    index = build_report([res], tmp_path / "rep", dpi=40)
+    names = {p.name for p in (tmp_path / "rep" / "figures").glob("*.png")}
+    groups = 2 * len(LOADS)
+    assert sum(n.startswith("flight_") for n in names) == groups
+    assert sum(n.startswith("release_") for n in names) == groups
+    assert sum(n.startswith("thumb_") for n in names) == groups
+    text = index.read_text()
+    assert "no pilot throttle in this log" not in text  # drawn into the PNG, not the page
+    assert "no longer at its recorded path" not in text
+
+    res = make_results(tmp_path, n_per_group=2, log_paths=logs, controllers=["pid"], name="one.json")
+    index = build_report([res], tmp_path / "rep_all", all_flights=True, dpi=40)
+    names = {p.name for p in (tmp_path / "rep_all" / "figures").glob("*.png")}
+    assert sum(n.startswith("flight_") for n in names) == len(LOADS) * 2
+    assert not any(n.startswith("thumb_") for n in names)
+
+
+def test_models_only(tmp_path):
+    index = build_report([make_model(tmp_path)], tmp_path / "rep")
+    text = index.read_text()
+    assert "Identification" in text and "Box plots" not in text
+
+
+def test_report_replaces_a_good_report_only_on_success(tmp_path):
+    res = make_results(tmp_path, n_per_group=1)
+    out = tmp_path / "rep"
+    build_report([res], out)
+    before = (out / "index.html").read_bytes()
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"schema": "logtool.results", "schema_version": 99}))
+    with pytest.raises(SchemaError):
+        build_report([res, bad], out)
+    assert (out / "index.html").read_bytes() == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".rep")]
+
+
