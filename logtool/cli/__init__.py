@@ -6,6 +6,7 @@ from .app import app
 
 # Each command module registers itself on ``app`` when imported.
 # (command modules are imported here as they land)
+from . import report  # noqa: E402,F401
 
 
 def main() -> None:
