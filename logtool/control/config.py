@@ -32,14 +32,16 @@ step-response coefficients (None: until the step response has settled, at most
 
 MRAC (section 4.1.2): the PID gains above, ``gamma`` 0.1 (the seed's
 adaptation gain C), ``theta0`` 1.0 initial adaptive gain, ``theta_min`` /
-``theta_max`` 0.2 / 5.0 projection bounds.
+``theta_max`` 0.2 / 5.0 projection bounds, ``norm_m2`` 0.01 (m^2, the
+normalisation of the MIT rule, see :mod:`logtool.control.mrac`).
 
 ADMC (sections 3.3, 4.1.1): the DMC fields, ``lam`` 0.98 and ``rho`` 1000 (RLS,
 eq. 3.41-3.45), ``mode`` ``"supervisor"`` (eq. 4.1 scaling) or ``"full"``
-(step response recomputed from the RLS model), ``k_gain`` 10.0 (the
-slope of the a1 -> k map, see :mod:`logtool.control.admc`), ``k_min`` /
-``k_max`` 0.5 / 2.0, ``deadband_a1`` 0.002, ``warmup`` 20 samples before the
-supervisor acts, ``update_every`` 1 (full mode: recompute every N samples).
+(step response recomputed from the RLS model), ``k_gain`` None (the
+slope of the a1 -> k map; None derives it from the model, see
+:mod:`logtool.control.admc`), ``k_min`` / ``k_max`` 0.5 / 2.0,
+``deadband_a1`` 0.002, ``warmup`` 50 samples before the supervisor acts,
+``update_every`` 1 (full mode: recompute every N samples).
 
 Smoothed ADMC (section 4.4.2, Table 4.2): as ADMC with ``p`` 4, ``c`` 2,
 ``r`` 0.5, ``alpha`` 0.82, ``n_model`` 8, and ``tanh_k`` 1.0 (the k of
@@ -141,11 +143,14 @@ class MracConfig(PidConfig):
     theta0: float = 1.0
     theta_min: float = 0.2
     theta_max: float = 5.0
+    norm_m2: float = 0.01
 
     def validate(self) -> "MracConfig":
         super().validate()
         if _num("gamma", self.gamma) < 0.0:
             raise ConfigError(f"gamma={self.gamma!r}: expected an adaptation gain >= 0")
+        if not (_num("norm_m2", self.norm_m2) > 0.0):
+            raise ConfigError(f"norm_m2={self.norm_m2!r}: expected a positive normalisation (m^2)")
         if not (0.0 < _num("theta_min", self.theta_min) <= _num("theta0", self.theta0)
                 <= _num("theta_max", self.theta_max)):
             raise ConfigError(
@@ -199,11 +204,11 @@ class AdmcConfig(DmcConfig):
     lam: float = 0.98
     rho: float = 1000.0
     mode: str = "supervisor"
-    k_gain: float = 10.0
+    k_gain: float | None = None
     k_min: float = 0.5
     k_max: float = 2.0
     deadband_a1: float = 0.002
-    warmup: int = 20
+    warmup: int = 50
     update_every: int = 1
     smooth: bool = False
     tanh_k: float = 1.0
@@ -217,8 +222,8 @@ class AdmcConfig(DmcConfig):
             raise ConfigError(f"rho={self.rho!r}: expected a positive initial covariance scale")
         if self.mode not in ("supervisor", "full"):
             raise ConfigError(f"mode={self.mode!r}: expected 'supervisor' or 'full'")
-        if _num("k_gain", self.k_gain) < 0.0:
-            raise ConfigError(f"k_gain={self.k_gain!r}: expected >= 0")
+        if self.k_gain is not None:
+            _num("k_gain", self.k_gain)
         if not (0.0 < _num("k_min", self.k_min) <= 1.0 <= _num("k_max", self.k_max)):
             raise ConfigError(
                 f"k_min={self.k_min!r}, k_max={self.k_max!r}: expected 0 < k_min <= 1 <= k_max"
@@ -263,7 +268,7 @@ def make_config(name: str, **params: Any):
     base = dict(SMOOTH_DEFAULTS) if name == "admc-smooth" else {}
     base.update(params)
     for key, value in list(base.items()):
-        if value is None and key not in ("tau_d_s", "tt_s", "n_model"):
+        if value is None and key not in ("tau_d_s", "tt_s", "n_model", "k_gain"):
             raise ConfigError(f"{key}=null for controller {name!r}: expected a value")
     return cls(**base).validate()
 

@@ -1,0 +1,186 @@
+"""Adaptive DMC (sections 3.3, 4.1.1) and its tanh-smoothed variant (section 4.4.2).
+
+ADMC is :class:`~logtool.control.dmc.DMC` plus
+
+* **the RLS estimator** of :mod:`logtool.sysid.rls` (``RecursiveLeastSquares``,
+  lambda 0.98, rho 1000, eq. 3.32-3.46) running on the loop's own command and
+  measured altitude, in deviations from the operating point of
+  :meth:`ADMC.reset`, with the identified model's parameters as ``theta(0)``
+  and the identified model's orders (ARX221: ``[a1, a2, b1, b2]``);
+* **an estimator-based supervisor** (section 4.1.1) that scales the DMC's
+  step-response model by a factor ``k`` (eq. 4.1,
+  ``Response_step = k [0, s(1), s(2), ...]``) set from the change of the
+  estimated ``a1``.
+
+**The a1 -> k mapping** (``mode="supervisor"``, the default).  After
+``warmup`` samples the estimate ``a1_ref`` is frozen as the hover reference.
+Each sample, ``delta = a1_hat - a1_ref`` is shrunk by a dead band
+(``|delta| <= deadband_a1`` -> 0, else reduced by ``deadband_a1``) and
+
+``k = clip(1 + g * delta, k_min, k_max)``.
+
+``g`` (``k_gain``) is by default derived from the identified model itself: the
+relative sensitivity of the step-response mass over the prediction horizon to
+``a1``, ``g = (dS_p / da1) / S_p`` with ``S_p = s(1) + ... + s(p)`` and the
+other parameters held (central difference).  So ``k`` is the first-order
+estimate of how much larger the plant's response over the horizon has become
+when only ``a1`` moved, which is what the seed's "sign for drop-off or pick-up,
+size for the load" asks: the sign of ``delta`` decides whether ``k`` goes above
+or below 1 and its size how far.  (A literally negative ``k`` would invert the
+model and destabilise the loop, so ``k`` stays in ``[k_min, k_max]``, positive.)
+``G`` and the first row of ``(G'G + rI)^-1 G'`` are recomputed only when ``k``
+moved by more than 1e-3.
+
+**Full update** (``mode="full"``): every ``update_every`` samples after the
+warm-up the step response is recomputed from the RLS model
+(``ArxModel(a_hat, b_hat)``); estimates that are unstable, not finite or whose
+static gain has the wrong sign are ignored (the previous model is kept).
+
+**Smoothed ADMC** (``smooth=True``, the ``admc-smooth`` controller, Table 4.2
+defaults p 4, c 2, r 0.5, alpha 0.82, 8-point step response): the command
+passes the tanh smoothing of eq. 4.4 on the 1000..2000 us scale
+(:func:`logtool.control.smoothing.smooth_command`) before it is applied; the
+DMC's free response is updated with the smoothed (applied) move.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import signal
+
+from ..sysid.rls import RecursiveLeastSquares
+from .config import AdmcConfig, make_config
+from .dmc import DMC
+from .smoothing import smooth_command
+
+
+def a1_sensitivity(model, p: int, h: float = 1e-4) -> float:
+    """``(dS_p/da1) / S_p`` of ``model`` (``S_p`` the sum of the first p step-response points)."""
+
+    def mass(a1: float) -> float:
+        a = np.concatenate(([1.0, a1], np.asarray(model.a[1:], dtype=float)))
+        b = np.concatenate((np.zeros(int(model.nk)), np.asarray(model.b, dtype=float)))
+        s = signal.lfilter(b, a, np.ones(p + 1))[1:]
+        return float(np.sum(s))
+
+    a1 = float(model.a[0])
+    s0 = mass(a1)
+    if s0 == 0.0:
+        # Horizon shorter than the delay: fall back to the step response's first p+nk points.
+        return 0.0
+    return (mass(a1 + h) - mass(a1 - h)) / (2.0 * h) / s0
+
+
+class ADMC(DMC):
+    """DMC + RLS + supervisor (eq. 4.1), optionally tanh-smoothed (eq. 4.4)."""
+
+    name = "admc"
+
+    def __init__(self, ts_s: float, model, config: AdmcConfig | None = None, name: str = "admc", **params):
+        if config is None:
+            config = make_config(name, **params)
+        super().__init__(ts_s, model, config=config)
+        self.name = name
+        c = self.config
+        self._na, self._nb, self._nk = int(model.na), int(model.nb), int(model.nk)
+        if self._na < 1:
+            from ..errors import ConfigError
+
+            raise ConfigError(f"ADMC needs a model with na >= 1 (a1 drives the supervisor), got na={model.na}")
+        self._theta0 = np.array(list(model.a) + list(model.b), dtype=float)
+        self.rls = RecursiveLeastSquares(self._na + self._nb, lam=float(c.lam), rho=float(c.rho),
+                                         theta0=self._theta0)
+        self._full = c.mode == "full"
+        self._gain = float(c.k_gain) if c.k_gain is not None else a1_sensitivity(model, self.p)
+        self._kmin, self._kmax = float(c.k_min), float(c.k_max)
+        self._db = float(c.deadband_a1)
+        self._warmup = int(c.warmup)
+        self._every = int(c.update_every)
+        self._smooth = bool(c.smooth)
+        self._tanh_k = float(c.tanh_k)
+        self._dc_sign = math.copysign(1.0, float(np.sum(self.s_nominal[-1:])))
+        self._phi = np.zeros(self._na + self._nb)
+        self._reset_adaptive()
+
+    def _reset_adaptive(self) -> None:
+        self.rls.reset(self._theta0)
+        self.k = 1.0
+        self.a1_ref = float(self._theta0[0])
+        self._seen = 0
+        m = max(self._na, self._nk + self._nb - 1, 1)
+        self._yh = [0.0] * m  # y(k-1), y(k-2), ... (deviations)
+        self._uh = [0.0] * (self._nk + self._nb)  # u(k-1), u(k-2), ...
+        if hasattr(self, "s"):
+            self.set_step_response(self.s_nominal)
+
+    def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
+        super().reset(reference_m, measurement_m)
+        self._y0 = float(measurement_m)
+        self._u0 = float(reference_m)
+        if hasattr(self, "rls"):
+            self._reset_adaptive()
+
+    @property
+    def a1_hat(self) -> float:
+        return float(self.rls.theta[0])
+
+    def _shape(self, u: float, r: float, lo: float, hi: float) -> float:
+        if self._smooth:
+            u = smooth_command(u, r, self._span, self._tanh_k)
+        return hi if u > hi else (lo if u < lo else u)
+
+    def step(self, reference_m: float, measurement_m: float, disturbance: float | None = None) -> float:
+        """RLS update on (u, y), supervisor or full model update, then the DMC move."""
+        yd = measurement_m - self._y0
+        phi = self._phi
+        na, nb, nk = self._na, self._nb, self._nk
+        yh, uh = self._yh, self._uh
+        for i in range(na):
+            phi[i] = -yh[i]
+        for j in range(nb):
+            phi[na + j] = uh[nk + j - 1] if nk + j >= 1 else 0.0
+        self.rls.update(phi, yd)
+        yh.insert(0, yd)
+        yh.pop()
+        self._seen += 1
+        if self._seen == self._warmup:
+            self.a1_ref = self.a1_hat
+        elif self._seen > self._warmup:
+            if self._full:
+                if (self._seen - self._warmup) % self._every == 0:
+                    self._full_update()
+            else:
+                self._supervise()
+        u = super().step(reference_m, measurement_m, disturbance)
+        uh.insert(0, u - self._u0)
+        uh.pop()
+        return u
+
+    def _supervise(self) -> None:
+        delta = self.a1_hat - self.a1_ref
+        if delta > self._db:
+            delta -= self._db
+        elif delta < -self._db:
+            delta += self._db
+        else:
+            delta = 0.0
+        k = 1.0 + self._gain * delta
+        k = self._kmin if k < self._kmin else (self._kmax if k > self._kmax else k)
+        if abs(k - self.k) > 1e-3:
+            self.k = k
+            self.set_step_response(k * self.s_nominal)
+
+    def _full_update(self) -> None:
+        th = self.rls.theta
+        na = self._na
+        a = np.concatenate(([1.0], th[:na]))
+        if np.any(np.abs(np.roots(a)) >= 1.0):
+            return
+        b = np.concatenate((np.zeros(self._nk), th[na:]))
+        s = signal.lfilter(b, a, np.ones(self.n + 1))[1:]
+        if not np.all(np.isfinite(s)) or s[-1] * self._dc_sign <= 0.0:
+            return
+        self.k = float(s[-1] / self.s_nominal[-1]) if self.s_nominal[-1] else 1.0
+        self.set_step_response(s)

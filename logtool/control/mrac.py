@@ -1,0 +1,113 @@
+"""Model reference adaptive control: the PID with an adapted gain (section 4.1.2, eq. 4.2).
+
+The seed's law is ``U = e * U_PID`` (eq. 4.2): a gain on the PID output adapted
+from the plant-model error, with adaptation gain C = 0.1 (Figure 4.10), and
+the identified ARX model as reference model; it leaves the adaptation law
+open.  logtool uses the normalised MIT rule (Astrom & Wittenmark, *Adaptive
+Control*, section 5.2):
+
+* **control law.**  ``u(k) = r(k) + theta(k) v(k)``, ``v`` the PID correction
+  of :class:`~logtool.control.pid.PID` (eq. 2.46 with the gains of Table 2.1:
+  ``kP e + I - kD yd``).  The reference feed-forward is not adapted, so the
+  start is bumpless like the PID's.
+* **reference model.**  ``y_m = G_m(q) r``: the identified command -> altitude
+  model driven by the reference, run in deviations from the operating point
+  of :meth:`MRAC.reset` (so the model's offset cancels).  It is the response
+  the vehicle's own stabilised loop would give to the reference alone.
+* **plant-model error.**  ``e_m(k) = y(k) - y_m(k)``.
+* **MIT rule.**  ``dtheta/dt = -gamma e_m sigma / (norm + sigma^2)`` with the
+  sensitivity ``sigma = dy/dtheta ~= G_m(q) v`` (the model driven by the PID
+  correction) and ``norm = norm_m2`` (m^2), discretised by forward Euler
+  ``theta(k+1) = theta(k) - ts gamma e_m sigma / (norm + sigma^2)`` and
+  projected onto ``[theta_min, theta_max]``.  ``gamma`` is the seed's C.
+
+With a drop-off the vehicle climbs (``e_m > 0``) while the PID pushes down
+(``v < 0``, so ``sigma < 0``): ``theta`` grows and the correction becomes more
+aggressive, the behaviour the seed reports (shorter compensation, more
+overshoot, section 4.5.3).
+"""
+
+from __future__ import annotations
+
+from .config import MracConfig, make_config
+from .pid import PID
+
+
+class ArxRunner:
+    """A scalar ARX recursion on plain floats, one sample at a time.
+
+    ``output()`` gives ``y(k)`` from the inputs up to ``k - 1`` (and the past
+    outputs); ``push(u)`` then adds ``u(k)`` (for ``nk = 0`` its direct term is
+    added to ``y(k)``).  Starts at rest at zero (deviation variables).
+    """
+
+    def __init__(self, model) -> None:
+        self.a = [float(x) for x in model.a]
+        lags = [0.0] * int(model.nk) + [float(x) for x in model.b]
+        self.b0 = lags[0]
+        self.b = lags[1:]  # b for lags 1, 2, ...
+        self.reset()
+
+    def reset(self) -> None:
+        self.y = [0.0] * len(self.a)
+        self.u = [0.0] * len(self.b)
+        self.last = 0.0
+
+    def output(self) -> float:
+        out = 0.0
+        for bj, uj in zip(self.b, self.u):
+            out += bj * uj
+        for ai, yi in zip(self.a, self.y):
+            out -= ai * yi
+        self.last = out
+        return out
+
+    def push(self, u: float) -> None:
+        if self.b0:
+            self.last += self.b0 * u
+        if self.y:
+            self.y.insert(0, self.last)
+            self.y.pop()
+        if self.u:
+            self.u.insert(0, u)
+            self.u.pop()
+
+
+class MRAC(PID):
+    """Adaptive-gain PID (eq. 4.2) with the normalised MIT rule; see the module docstring."""
+
+    name = "mrac"
+
+    def __init__(self, ts_s: float, model, config: MracConfig | None = None, **params) -> None:
+        config = config if config is not None else make_config("mrac", **params)
+        self.model = model
+        self._ref_model = ArxRunner(model)
+        self._sens_model = ArxRunner(model)
+        super().__init__(ts_s, config=config)
+        c = self.config
+        self._gts = float(c.gamma) * self.ts_s
+        self._norm = float(c.norm_m2)
+        self._tmin, self._tmax = float(c.theta_min), float(c.theta_max)
+
+    def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
+        super().reset(reference_m, measurement_m)
+        self.theta = float(self.config.theta0)
+        self._r0 = float(reference_m)
+        self._y0 = float(measurement_m)
+        self._ref_model.reset()
+        self._sens_model.reset()
+        self.plant_model_error = 0.0
+
+    def step(self, reference_m: float, measurement_m: float) -> float:
+        """One sample: adapt theta from the plant-model error, then the PID with gain theta."""
+        ym = self._ref_model.output()
+        s = self._sens_model.output()
+        e_m = (measurement_m - self._y0) - ym
+        th = self.theta - self._gts * e_m * s / (self._norm + s * s)
+        self.theta = self._tmin if th < self._tmin else (self._tmax if th > self._tmax else th)
+        pd, e = self.correction(reference_m, measurement_m)
+        u = self._finish(reference_m, pd, e, self.theta)
+        self._ref_model.push(reference_m - self._r0)
+        self._sens_model.push(pd + self.integral)
+        self.plant_model_error = e_m
+        return u
