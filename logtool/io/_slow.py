@@ -125,11 +125,11 @@ def read_tlog(path: Path, types=None, progress=None) -> Log:
                 firmware = str(text).strip()
                 break
     log = Log(path, None, tables, counts=dict(counts), units={}, firmware=firmware, params=params)
-    log.duration_s = _span(tables)
+    _span(log, tables)
     return log
 
 
-def _span(tables) -> float | None:
+def _span(log, tables) -> None:
     lo, hi = [], []
     for df in tables.values():
         t = df["t"].to_numpy(dtype=float) if "t" in df else np.zeros(0)
@@ -137,7 +137,9 @@ def _span(tables) -> float | None:
         if t.size:
             lo.append(t.min())
             hi.append(t.max())
-    return float(max(hi) - min(lo)) if lo else None
+    if lo:
+        log.t_start_s, log.t_end_s = float(min(lo)), float(max(hi))
+        log.duration_s = log.t_end_s - log.t_start_s
 
 
 def _finish(path, tables, counts, units) -> Log:
@@ -152,6 +154,6 @@ def _finish(path, tables, counts, units) -> Log:
                 firmware = str(text).strip()
                 break
     log = Log(path, None, tables, counts=counts, units=units, firmware=firmware, params=params)
-    log.duration_s = _span(tables)
+    _span(log, tables)
     return log
 

@@ -234,6 +234,8 @@ class Log:
         self.params = dict(params or {})
         self.firmware = firmware
         self.duration_s = duration_s
+        self.t_start_s: float | None = None  # first and last time stamp (s since boot)
+        self.t_end_s: float | None = None
 
     # -- construction helpers -------------------------------------------------------
     def _finish(self):
@@ -272,8 +274,12 @@ class Log:
             last.append(ends[-1] / div)
         if not first:
             return None
-        return float(max(0.0, np.median(last) - np.median(first))) if len(first) > 2 else \
-            float(max(0.0, max(last) - min(first)))
+        if len(first) > 2:  # a median is robust to one type with odd stamps
+            self.t_start_s, self.t_end_s = float(np.median(first)), float(np.median(last))
+        else:
+            self.t_start_s, self.t_end_s = float(min(first)), float(max(last))
+        self.t_end_s = max(self.t_end_s, self.t_start_s)
+        return self.t_end_s - self.t_start_s
 
     def _times_for_offsets(self, offs: np.ndarray) -> np.ndarray:
         """Time of the latest timestamped message at or before each offset."""
