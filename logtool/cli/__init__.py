@@ -5,7 +5,7 @@ from __future__ import annotations
 from .app import app
 
 # Each command module registers itself on ``app`` when imported.
-# (command modules are imported here as they land)
+from . import inspect as _inspect  # noqa: F401,E402
 from . import report  # noqa: E402,F401
 
 
