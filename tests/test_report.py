@@ -255,6 +255,11 @@ def test_report_tables_equal_the_results(tmp_path):
     # Identification: fits and the DMC horizons of the model file
     fits = tables["fits-0"]
     assert dict(zip(fits["Fit"], fits["Percent"]))["validation"] == pytest.approx(88.12, abs=6e-4)
+    models = tables["models"]
+    mdoc = json.loads(model.read_text())
+    assert models["Fit, validation (%)"].iloc[0] == pytest.approx(mdoc["fit_percent"]["validation"], abs=6e-4)
+    assert models["K (m/m)"].iloc[0] == pytest.approx(mdoc["foptd"]["K"], abs=6e-4)
+    assert models["tau (s)"].iloc[0] == pytest.approx(mdoc["foptd"]["tau_s"], abs=6e-4)
     dmc = tables["dmc-0"]
     assert (dmc["p"].iloc[0], dmc["c"].iloc[0]) == (78, 5)  # seed's Table 3.1
 

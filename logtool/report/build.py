@@ -7,6 +7,8 @@ What a report holds and why (choices for a small, readable page):
   drawn for the first flight of each controller x load (``all_flights=True``
   draws them for every flight); every other flight gets a small release-zoom
   thumbnail.  That keeps a 24-flight demo report to a few megabytes.
+* Every model file is a row of the models table; the identification figures
+  are drawn for the first ``max_models`` (3) model files.
 * At most ``max_replays`` replay figures (Figure 4.17) are drawn, one per
   (log, scenario, load) in the order of the results files; the indices of
   every replay are in the replay table.
@@ -67,23 +69,6 @@ def _legend_html(controllers) -> str:
 
 def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict]) -> str:
     body = []
-    rows = [(H.Raw(f'<a href="#flight-{i}">{H.esc(f.name)}</a>'), f.firmware or "n/a",
-             f.duration_s, f.controller or "n/a", f.load_kg, len(f.release_events),
-             "yes" if f.log_path else "no (not at recorded path)")
-            for i, f in enumerate(flights)]
-    body.append(H.table(["Flight log", "Firmware", "Duration (s)", "Controller", "Load (kg)",
-                         "Releases", "Log found"], rows,
-                        caption=f"Flights reviewed ({len(flights)})", table_id="flights",
-                        text_columns=(0, 1, 3, 6)))
-    rel_rows = [(f.name, ev.get("source", "n/a"), D.num(ev.get("t_s")), D.num(ev.get("pwm_before")),
-                 D.num(ev.get("pwm_after")), D.num(ev.get("altitude_m")))
-                for f in flights for ev in f.release_events]
-    if rel_rows:
-        body.append(H.table(["Flight log", "Source", "Time (s)", "PWM before (us)", "PWM after (us)",
-                             "Altitude (m)"], rel_rows, caption="Release events found",
-                            table_id="releases", text_columns=(0, 1)))
-    else:
-        body.append(H.note("No load release was found in any flight."))
     if frecs:
         body.append(_legend_html({r.get("controller") for r in frecs}))
         t43 = D.table_4_3(frecs)
@@ -92,11 +77,30 @@ def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict]
             [(H.swatch(F.controller_colour(r["controller"]), r["controller"]), r["load_kg"], r["n"])
              + tuple(H.mean_sd(r[f"{m}_mean"], r[f"{m}_sd"], r[f"{m}_missing"]) for m in D.METRICS)
              for r in t43],
-            caption="Final evaluation, flights (layout of the seed's Table 4.3): mean \u00b1 sample "
-                    "standard deviation over the flights", table_id="table-4-3"))
+            caption="Final evaluation of the flights (layout of the seed's Table 4.3): mean \u00b1 "
+                    "sample standard deviation over the flights of each controller and load",
+            table_id="table-4-3"))
     else:
         body.append(H.note("The results files hold no flight records (only replays): "
                            "Table 4.3 and the box plots need flights."))
+    rows = [(H.Raw(f'<a href="#flight-{i}">{H.esc(f.name)}</a>'), f.firmware or "n/a",
+             H.fmt(f.duration_s, 1), f.controller or "n/a", f.load_kg, len(f.release_events),
+             "yes" if f.log_path else "no (not at recorded path)")
+            for i, f in enumerate(flights)]
+    body.append(H.table(["Flight log", "Firmware", "Duration (s)", "Controller", "Load (kg)",
+                         "Releases", "Log found"], rows,
+                        caption=f"Flights reviewed ({len(flights)})", table_id="flights",
+                        text_columns=(0, 1, 3, 6)))
+    rel_rows = [(f.name, ev.get("source", "n/a"), D.num(ev.get("t_s")),
+                 H.fmt(D.num(ev.get("pwm_before")), 0), H.fmt(D.num(ev.get("pwm_after")), 0),
+                 D.num(ev.get("altitude_m")))
+                for f in flights for ev in f.release_events]
+    if rel_rows:
+        body.append(H.table(["Flight log", "Source", "Time (s)", "PWM before (us)", "PWM after (us)",
+                             "Altitude (m)"], rel_rows, caption="Release events found",
+                            table_id="releases", text_columns=(0, 1)))
+    else:
+        body.append(H.note("No load release was found in any flight."))
     return H.section("overview", "Overview", body)
 
 
@@ -251,6 +255,22 @@ def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
     return "\n".join(body)
 
 
+def _models_table(models) -> str:
+    rows = []
+    for m in models:
+        v = D.model_views(m.doc)
+        src = m.doc.get("source") or {}
+        fo, dmc, arx = v["foptd"] or {}, v["dmc"] or {}, v["arx"] or {}
+        logs = ", ".join(Path(str(l.get("path", ""))).name for l in src.get("logs") or [])
+        rows.append((m.path.name, logs or "n/a", D.num(arx.get("ts_s")),
+                     v["fits"].get("estimation"), v["fits"].get("validation"),
+                     D.num(fo.get("K")), D.num(fo.get("tau_s")), D.num(fo.get("delay_s")),
+                     _int(dmc.get("p")), _int(dmc.get("c"))))
+    return H.table(["Model file", "Logs", "Sample time (s)", "Fit, estimation (%)",
+                    "Fit, validation (%)", "K (m/m)", "tau (s)", "delay (s)", "p", "c"], rows,
+                   caption=f"Identified models ({len(models)})", table_id="models", text_columns=(0, 1))
+
+
 def _verdict(v) -> str:
     if isinstance(v, bool):
         return "inside the bounds" if v else "outside the bounds"
@@ -321,7 +341,7 @@ def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
 
 
 def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool = False,
-           dpi: int = 80, max_replays: int = 6) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
+           dpi: int = 80, max_replays: int = 6, max_models: int = 3) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
     """The page, its figures (file name -> PNG) and its CSV tables, all in memory."""
     figs = _Figures(dpi=dpi)
     records = D.all_records(inputs)
@@ -333,7 +353,11 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     if flights:
         sections.append(("flights-detail", "Flights", _flight_sections(flights, frecs, figs, all_flights)))
     if inputs.models:
-        body = [_model_section(m, k, figs) for k, m in enumerate(inputs.models)]
+        body = [_models_table(inputs.models)]
+        body += [_model_section(m, k, figs) for k, m in enumerate(inputs.models[:max_models])]
+        if len(inputs.models) > max_models:
+            body.append(H.note(f"Figures drawn for the first {max_models} of {len(inputs.models)} model "
+                               "files; every model is in the table above."))
         sections.append(("identification", "Identification", H.section("identification",
                                                                          "Identification", body)))
     if inputs.results:
@@ -388,6 +412,9 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
                                        max_replays=max_replays)
     try:
         with atomic_dir(out) as tmp:
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report is for reading
             (tmp / "figures").mkdir()
             for name, png in figures.items():
                 (tmp / "figures" / name).write_bytes(png)

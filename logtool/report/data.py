@@ -354,10 +354,21 @@ def model_views(doc: dict) -> dict:
     sr = doc.get("step_response") or {}
     fo = doc.get("foptd") or {}
     st, sy = _arr(sr.get("t_s")), _arr(sr.get("y"))
-    if st is not None and sy is not None and num(fo.get("K")) is not None:
-        out["step"] = {"t_s": st, "y": sy, "K": num(fo.get("K")), "tau_s": num(fo.get("tau_s")) or 0.0,
-                       "delay_s": num(fo.get("delay_s")) or 0.0,
-                       "t1_s": num(_find(fo, "t1_s")), "t2_s": num(_find(fo, "t2_s"))}
+    if st is not None and sy is not None and st.size == sy.size and num(fo.get("K")) is not None:
+        K = num(fo.get("K"))
+        t1, t2 = num(_find(fo, "t1_s")), num(_find(fo, "t2_s"))
+        if t1 is None or t2 is None:
+            # The two-point marks are where the step response itself crosses 33 % and
+            # 67 % of K (eq. 3.108-3.109 invert them), whatever method gave the FOPTD.
+            from ..sysid.foptd import crossing_times
+
+            try:
+                t1, t2 = crossing_times(st, sy, 0.0, K)
+            except LogtoolError:
+                t1 = t2 = None
+        out["step"] = {"t_s": st, "y": sy, "K": K, "tau_s": num(fo.get("tau_s")) or 0.0,
+                       "delay_s": num(fo.get("delay_s")) or 0.0, "t1_s": t1, "t2_s": t2,
+                       "method": fo.get("method")}
     rls = doc.get("rls") or {}
     rt = _arr(rls.get("t_s"))
     if rt is not None:

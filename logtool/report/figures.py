@@ -242,9 +242,10 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
     to the steady-state level; T_C as a horizontal arrow from the release to
     the time the output stays inside the band.
 
-    ``steady_state_error_m`` and ``max_error_m`` are read as output minus
-    reference when signed; when the sign is not known (a non-negative value)
-    the side is taken from the data (the mean of the output after ``T_C``).
+    ``steady_state_error_m`` and ``max_error_m`` are magnitudes (as
+    :mod:`logtool.metrics` gives them and Table 4.3 lists them); the side of the
+    reference they are drawn on is taken from the data: the mean output after
+    ``release + T_C`` for E_SS, the sample of largest deviation for E_M.
     """
     t = np.asarray(t_s, dtype=float)
     y = np.asarray(altitude_m, dtype=float)
