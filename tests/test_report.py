@@ -347,3 +347,29 @@ def test_report_replaces_a_good_report_only_on_success(tmp_path):
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".rep")]
 
 
+
+
+@pytest.mark.filterwarnings("ignore::logtool.errors.LogDamageWarning")
+def test_flight_figure_from_a_real_log(tmp_path):
+    """The reader path end to end on a real ALT_HOLD log (no release in it: no zoom, a note)."""
+    from conftest import real_log
+
+    log = real_log("copter-3.3-althold.bin")
+    series = D.flight_series(log)
+    # ../shared/logs/README.md: BARO 2396, CTUN 2396, RCIN 2395 messages, RCMAP_THROTTLE=3
+    assert series["altitude"].source == "BARO.Alt" and len(series["altitude"].t_s) == 2396
+    assert series["filtered"].source == "CTUN.Alt"
+    assert series["pilot"].source == "RCIN.C3" and len(series["pilot"].t_s) == 2395
+    assert series["load"] is None
+    res = make_results(tmp_path, n_per_group=1, log_paths=[log], controllers=["pid"])
+    doc = json.loads(res.read_text())
+    for f in doc["flights"]:
+        f["release_events"] = []
+    for r in doc["records"]:
+        r["release_t_s"] = None
+    write_json(res, {k: v for k, v in doc.items() if k not in ("schema", "schema_version")},
+               "logtool.results", 1)
+    index = build_report([res], tmp_path / "rep", dpi=40)
+    text = index.read_text()
+    assert "No release in this flight" in text
+    assert (tmp_path / "rep" / "figures" / "flight_copter-3.3-althold.png").exists()

@@ -395,7 +395,8 @@ def flight_series(log_path: Path) -> dict:
     """
     from .. import channels, read_log
 
-    log = read_log(log_path)
+    # Only the messages the four panels can come from are decoded up front.
+    log = read_log(log_path, types=("BARO", "CTUN", "RCIN", "RCOU", "RFND", "GPS", "PARM"))
     out: dict[str, Any] = {}
 
     def get(name, **kw):

@@ -208,6 +208,7 @@ def flight_panels(t_s, altitude_m, filtered_m, load_pwm, pilot_pwm, *,
         if y is None or len(y) == 0:
             ax.text(0.5, 0.5, f"no {label} in this log", transform=ax.transAxes,
                     ha="center", va="center", color="0.4")
+            ax.set_yticks([])
         else:
             ax.plot(times[key], y, color=col, linewidth=1.0, label=label)
         if key in ("altitude", "filtered") and reference_m is not None and release_t_s is not None \
