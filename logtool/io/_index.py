@@ -115,6 +115,14 @@ def build_index(data: memoryview, progress=None) -> Index:
         if o:
             whole_sum += len(o) * n
             end = max(end, o[-1] + n)
+    tail = size - end
+    if clean and tail > 0:
+        # what the indexer left at the end must be one message cut short;
+        # anything else (it stops at an id without FMT) needs the walk
+        head = bytes(data[end:end + 3])
+        if not (HEAD1 == head[0] and (tail < 3 and head[1:2] in (b"", bytes([HEAD2]))
+                                      or head[1] == HEAD2 and lengths.get(head[2], 0) > tail)):
+            clean = False
     if clean and whole_sum == end:
         index = Index(offsets, lengths)
         if end < size:
@@ -166,14 +174,15 @@ def walk_offsets(data: memoryview) -> Index:
     lens = table[types]
     ok, nxt = chained(lens)
     ok_idx = np.flatnonzero(ok)
+    whole = ((lens >= 3) & (cand + lens <= size)).tolist()
 
-    ok_l = ok.tolist()
     nxt_l = nxt.tolist()
     cand_l = cand.tolist()
     types_l = types.tolist()
     lens_l = lens.tolist()
     dropped = 0
     notes = []
+    unknown = []
     i = int(ok_idx[0]) if ok_idx.size else cand.size
     pos = 0  # first byte not yet accounted for
     ncand = len(cand_l)
@@ -182,14 +191,15 @@ def walk_offsets(data: memoryview) -> Index:
         if c > pos:
             dropped += c - pos
             notes.append(f"{c - pos} bytes at offset {pos}")
-        t = types_l[i]
-        offsets[t].append(c)
+        offsets[types_l[i]].append(c)
         pos = c + lens_l[i]
         j = nxt_l[i]
-        if j < ncand and cand_l[j] == pos and ok_l[j]:
-            i = j
+        if j < ncand and cand_l[j] == pos and whole[j]:
+            i = j  # the next message starts where this one ends and is whole
             continue
-        # chain broken after this message: resume at the next chained candidate
+        if j < ncand and cand_l[j] == pos and table[types_l[j]] == 0:
+            unknown.append(types_l[j])
+        # the chain breaks here: resume at the next candidate whose own chain holds
         k = int(np.searchsorted(ok_idx, np.searchsorted(cand, pos)))
         if k >= ok_idx.size:
             break
@@ -198,9 +208,8 @@ def walk_offsets(data: memoryview) -> Index:
         what = "a message cut off" if size - pos < 256 else "unreadable"
         dropped += size - pos
         notes.append(f"{size - pos} bytes at the end ({what})")
-    unknown = sorted({t for t in set(types_l) if table[t] == 0})
-    if unknown and dropped:
-        notes.append("message ids without FMT: " + ", ".join(str(t) for t in unknown[:8]))
+    if unknown:
+        notes.append("message ids without FMT: " + ", ".join(str(t) for t in sorted(set(unknown))))
     lengths = {t: int(table[t]) for t in range(256) if table[t]}
     return Index(offsets, lengths, dropped, notes)
 

@@ -274,10 +274,7 @@ class Log:
             last.append(ends[-1] / div)
         if not first:
             return None
-        if len(first) > 2:  # a median is robust to one type with odd stamps
-            self.t_start_s, self.t_end_s = float(np.median(first)), float(np.median(last))
-        else:
-            self.t_start_s, self.t_end_s = float(min(first)), float(max(last))
+        self.t_start_s, self.t_end_s = float(min(first)), float(max(last))
         self.t_end_s = max(self.t_end_s, self.t_start_s)
         return self.t_end_s - self.t_start_s
 
