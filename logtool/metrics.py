@@ -16,9 +16,11 @@ release, or the reference change) to the end of the window:
     inside it to the end of the window.  0 if it never leaves the band; NaN
     if it is outside the band at the last sample (never settled).
 ``max_error_m`` (E_M)
-    Largest ``|r - y|`` from ``t0_s`` until steady state is reached, i.e. over
-    ``[t0, t0 + T_C]`` (the whole window when T_C is NaN; the sample at
-    ``t0`` alone when T_C is 0).
+    Largest ``|r - y|`` from ``t0_s`` to the end of the window.  The seed
+    takes it "until steady-state is reached"; for a disturbance response the
+    peak comes before steady state, where the two agree, and taking the whole
+    window keeps E_M meaningful when the output never leaves the band (T_C = 0)
+    or never settles.
 ``overshoot_pct`` (O_V)
     The seed's definition taken literally: "the difference between
     steady-state measured output and the maximum measured output reached after
@@ -126,13 +128,13 @@ def compute_indices(
     e = r - y
     outside = np.abs(y - y_ss) > band_m
     if not outside.any():
-        tc, settled, k_end = 0.0, True, 0
+        tc, settled = 0.0, True
     elif outside[-1]:
-        tc, settled, k_end = math.nan, False, y.size - 1
+        tc, settled = math.nan, False
     else:
         k_last = int(np.flatnonzero(outside)[-1]) + 1
-        tc, settled, k_end = float(t[k_last] - t0), True, k_last
-    e_max = float(np.max(np.abs(e[: k_end + 1])))
+        tc, settled = float(t[k_last] - t0), True
+    e_max = float(np.max(np.abs(e)))
     ess = abs(float(r[-1]) - y_ss)
     if direction is None:
         moved = y_ss - float(y[0])

@@ -40,7 +40,10 @@ static gain has the wrong sign are ignored (the previous model is kept).
 defaults p 4, c 2, r 0.5, alpha 0.82, 8-point step response): the command
 passes the tanh smoothing of eq. 4.4 on the 1000..2000 us scale
 (:func:`logtool.control.smoothing.smooth_command`) before it is applied; the
-DMC's free response is updated with the smoothed (applied) move.
+DMC's free response is updated with the smoothed (applied) move, while the
+next move is added to the DMC's own unsmoothed command (otherwise the tanh
+inside the loop would leave a steady-state error for any offset it must
+hold).
 """
 
 from __future__ import annotations
@@ -130,6 +133,16 @@ class ADMC(DMC):
         if self._smooth:
             u = smooth_command(u, r, self._span, self._tanh_k)
         return hi if u > hi else (lo if u < lo else u)
+
+    def _next_base(self, u_cmd: float, u_applied: float, r: float) -> float:
+        # Smoothed: the DMC integrates its own (unsmoothed) command, so the tanh
+        # bends the output without leaving a steady-state error; kept within
+        # r +/- 3 span against wind-up.  The free response still uses the
+        # applied (smoothed) moves.
+        if not self._smooth:
+            return u_applied
+        lim = 3.0 * self._span
+        return r + lim if u_cmd > r + lim else (r - lim if u_cmd < r - lim else u_cmd)
 
     def step(self, reference_m: float, measurement_m: float, disturbance: float | None = None) -> float:
         """RLS update on (u, y), supervisor or full model update, then the DMC move."""

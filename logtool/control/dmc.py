@@ -188,6 +188,7 @@ class DMC:
         """Flat free response at the measurement, ``u = r``, no disturbance history."""
         self._f.fill(float(measurement_m))
         self.u_prev = float(reference_m)
+        self._base = self.u_prev
         self._d_prev = None
         self.last_move = 0.0
 
@@ -203,6 +204,10 @@ class DMC:
     def _shape(self, u: float, r: float, lo: float, hi: float) -> float:
         """The command actually applied (saturation; ADMC-smooth adds eq. 4.4)."""
         return hi if u > hi else (lo if u < lo else u)
+
+    def _next_base(self, u_cmd: float, u_applied: float, r: float) -> float:
+        """What the next move is added to: the applied command (ADMC-smooth keeps its own)."""
+        return u_applied
 
     def step(self, reference_m: float, measurement_m: float, disturbance: float | None = None) -> float:
         """One sample: measure, predict, optimise, apply the first move (metres)."""
@@ -227,7 +232,9 @@ class DMC:
             du = float(self._h0 @ e)
             if self._constrained:
                 du = min(max(du, -self._dumax), self._dumax)
-        u = self._shape(self.u_prev + du, r, lo, hi)
+        u_cmd = self._base + du
+        u = self._shape(u_cmd, r, lo, hi)
+        self._base = self._next_base(u_cmd, u, r)
         du = u - self.u_prev
         self.u_prev = u
         self.last_move = du

@@ -1,0 +1,160 @@
+"""The closed loop of ``docs/replay.md``: a controller under test on the identified model.
+
+One run = one controller, one scenario, one plant description, at the model's
+sample time ``ts_s``.  Each sample ``k``:
+
+1. the plant (an ARX command -> altitude model, possibly switched at the
+   load release) gives the altitude ``y(k)`` from past commands (``nk >= 1``);
+2. the measurement is ``y_m(k) = y(k) + n(k)``, white Gaussian noise of
+   standard deviation ``noise_m`` drawn from ``numpy.random.default_rng(seed)``:
+   the *same* sequence for every controller of a batch;
+3. the controller returns the command ``u(k) = step(r(k), y_m(k))`` (timed
+   with ``time.perf_counter_ns``);
+4. the plant input is ``u(k) + d(k)``, ``d`` the input disturbance of the
+   scenario (the load mapped to an equivalent command offset, see
+   :mod:`logtool.replay.scenarios`).
+
+The plant starts in equilibrium at the operating altitude (past outputs equal
+to it, past inputs equal to the command that holds it); the controller is
+reset at (reference, altitude).  A run whose output leaves ``r +/-
+divergence_m`` or stops being finite is cut there: ``stable = False`` with
+``diverged_at_s``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class SwitchedArxPlant:
+    """ARX plant stepping one sample at a time; ``switch(model)`` changes its coefficients.
+
+    The signal histories are kept across a switch (the vehicle's state does
+    not jump when the load leaves; its dynamics do).
+    """
+
+    def __init__(self, model, y0: float, u0: float) -> None:
+        self._set(model)
+        m = 8
+        self.y_hist = [float(y0)] * m  # y(k-1), y(k-2), ...
+        self.u_hist = [float(u0)] * (m + 8)  # u(k-1), u(k-2), ...
+
+    def _set(self, model) -> None:
+        self.model = model
+        self.a = [float(x) for x in model.a]
+        self.b = [float(x) for x in model.b]
+        self.nk = int(model.nk)
+        self.offset = float(model.offset)
+        n_need = max(len(self.a), self.nk + len(self.b))
+        if hasattr(self, "y_hist"):
+            while len(self.y_hist) < n_need:
+                self.y_hist.append(self.y_hist[-1])
+            while len(self.u_hist) < n_need:
+                self.u_hist.append(self.u_hist[-1])
+
+    def switch(self, model) -> None:
+        self._set(model)
+
+    def output(self) -> float:
+        """``y(k)`` from ``u(k-nk)...`` and ``y(k-1)...`` (requires nk >= 1)."""
+        out = self.offset
+        yh, uh = self.y_hist, self.u_hist
+        for i, ai in enumerate(self.a):
+            out -= ai * yh[i]
+        base = self.nk - 1
+        for j, bj in enumerate(self.b):
+            out += bj * uh[base + j]
+        yh.insert(0, out)
+        yh.pop()
+        return out
+
+    def push(self, u: float) -> None:
+        uh = self.u_hist
+        uh.insert(0, u)
+        uh.pop()
+
+
+def equilibrium_input(model, y0: float) -> float:
+    """The constant command that holds ``model`` at ``y0`` (y0 itself if the DC gain is 0/inf)."""
+    g = model.dc_gain
+    if not math.isfinite(g) or abs(g) < 1e-9:
+        return float(y0)
+    return (float(y0) - model.static_offset) / g
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """Time series and timing of one closed-loop run."""
+
+    t_s: np.ndarray
+    reference_m: np.ndarray
+    output_m: np.ndarray
+    measured_m: np.ndarray
+    command_m: np.ndarray
+    step_time_us: float
+    stable: bool
+    diverged_at_s: float | None
+    extra: dict = field(default_factory=dict, compare=False)
+
+
+def run_loop(
+    controller,
+    plant_model,
+    reference_m: np.ndarray,
+    ts_s: float,
+    y0_m: float,
+    disturbance_m: np.ndarray | None = None,
+    switches: list[tuple[int, object]] | None = None,
+    noise: np.ndarray | None = None,
+    divergence_m: float = 50.0,
+) -> LoopResult:
+    """Run ``controller`` against ``plant_model`` for ``len(reference_m)`` samples.
+
+    ``switches``: ``[(sample index, model), ...]`` plant switches;
+    ``disturbance_m``: input disturbance per sample; ``noise``: measurement
+    noise per sample (metres).
+    """
+    r = np.asarray(reference_m, dtype=float)
+    n = r.size
+    d = np.zeros(n) if disturbance_m is None else np.asarray(disturbance_m, dtype=float)
+    nz = np.zeros(n) if noise is None else np.asarray(noise, dtype=float)
+    if plant_model.nk < 1:
+        from ..errors import ConfigError
+
+        raise ConfigError(f"plant model nk={plant_model.nk}: the replay needs nk >= 1 (a one-sample delay)")
+    plant = SwitchedArxPlant(plant_model, y0_m, equilibrium_input(plant_model, y0_m))
+    sw = dict(switches or [])
+    controller.reset(float(r[0]), float(y0_m))
+    y = np.full(n, np.nan)
+    ym = np.full(n, np.nan)
+    u = np.full(n, np.nan)
+    times = np.empty(n, dtype=np.int64)
+    rl, dl, nl = r.tolist(), d.tolist(), nz.tolist()
+    step = controller.step
+    clock = time.perf_counter_ns
+    stable, diverged_at, k_end = True, None, n
+    for k in range(n):
+        if k in sw:
+            plant.switch(sw[k])
+        yk = plant.output()
+        if not math.isfinite(yk) or abs(yk - rl[k]) > divergence_m:
+            stable, diverged_at, k_end = False, k * ts_s, k
+            break
+        mk = yk + nl[k]
+        t0 = clock()
+        uk = step(rl[k], mk)
+        times[k] = clock() - t0
+        if not math.isfinite(uk):
+            stable, diverged_at, k_end = False, k * ts_s, k
+            break
+        plant.push(uk + dl[k])
+        y[k], ym[k], u[k] = yk, mk, uk
+    t = np.arange(n) * ts_s
+    step_us = float(np.median(times[:k_end])) / 1000.0 if k_end else math.nan
+    return LoopResult(t_s=t[:k_end] if not stable else t, reference_m=r[:k_end] if not stable else r,
+                      output_m=y[:k_end], measured_m=ym[:k_end], command_m=u[:k_end],
+                      step_time_us=step_us, stable=stable, diverged_at_s=diverged_at)
