@@ -39,6 +39,7 @@ CONTROLLER_ORDER = ["pid", "mrac", "dmc", "admc", "admc-smooth"]
 #: The seed's steady-state band, +/-0.15 m (section 4.5.1, Figure 4.38).
 BAND_M = 0.15
 
+_LABEL_BOX = dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.8)
 _LOAD_MARKERS = ["o", "s", "^", "D", "v", "P", "X"]
 _LOAD_LINESTYLES = [":", "--", "-.", (0, (1, 1)), (0, (5, 1)), (0, (3, 1, 1, 1)), "-"]
 _LOAD_HATCHES = ["", "//", "..", "xx", "\\\\", "++", "oo"]
@@ -238,8 +239,8 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
     Marks: the reference (altitude at the release, dashed); the +/-``band_m``
     steady-state band (shaded) around the steady-state level
     ``reference_m + steady_state_error_m`` from ``release + T_C`` on; E_M as a
-    vertical arrow from the reference to the largest deviation between the
-    release and ``release + T_C``; E_SS as a vertical arrow from the reference
+    vertical arrow from the reference, ``max_error_m`` long, at the sample of
+    largest deviation after the release in the window drawn; E_SS as a vertical arrow from the reference
     to the steady-state level; T_C as a horizontal arrow from the release to
     the time the output stays inside the band.
 
@@ -274,10 +275,10 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
                         alpha=0.15, linewidth=0, label=f"steady-state band +/-{band_m:g} m")
         ax.annotate("", xy=(after_s * 0.92, level), xytext=(after_s * 0.92, reference_m),
                     arrowprops=dict(arrowstyle="<->", color="0.2"))
-        ax.text(after_s * 0.92, (level + reference_m) / 2, f" E_SS={abs(ess):.2f} m",
-                fontsize="small", va="center", ha="right")
+        ax.text(after_s * 0.90, (level + reference_m) / 2, f"E_SS={abs(ess):.2f} m",
+                fontsize="small", va="center", ha="right", bbox=_LABEL_BOX)
     if max_error_m is not None and math.isfinite(max_error_m):
-        window = sel & (t >= release_t_s) & (t <= release_t_s + (tc if tc is not None else after_s))
+        window = sel & (t >= release_t_s)
         if window.any():
             dev = y[window] - reference_m
             i = int(np.argmax(np.abs(dev)))
@@ -285,23 +286,33 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
             y_peak = reference_m + float(np.sign(dev[i]) or side) * abs(float(max_error_m))
             ax.annotate("", xy=(t_peak, y_peak), xytext=(t_peak, reference_m),
                         arrowprops=dict(arrowstyle="<->", color="#d62728"))
-            ax.text(t_peak, y_peak, f" E_M={abs(float(max_error_m)):.2f} m", fontsize="small",
-                    color="#d62728", va="bottom" if y_peak >= reference_m else "top")
+            ax.text(t_peak - 0.05 * (after_s + before_s), (y_peak + reference_m) / 2,
+                    f"E_M={abs(float(max_error_m)):.2f} m", fontsize="small", color="#d62728",
+                    va="center", ha="right", bbox=_LABEL_BOX)
+    # Room under the curves for the T_C arrow, clear of the reference line.
     y_lo, y_hi = ax.get_ylim()
+    span = y_hi - y_lo
+    side_down = side >= 0
+    if side_down:
+        ax.set_ylim(y_lo - 0.18 * span, y_hi)
+        y_arrow = y_lo - 0.09 * span
+    else:
+        ax.set_ylim(y_lo, y_hi + 0.18 * span)
+        y_arrow = y_hi + 0.09 * span
     if tc is not None:
-        y_arrow = y_lo + 0.08 * (y_hi - y_lo)
         ax.annotate("", xy=(tc, y_arrow), xytext=(0.0, y_arrow),
                     arrowprops=dict(arrowstyle="<->", color="0.2"))
-        ax.text(tc / 2, y_arrow, f"T_C={tc:.2f} s", fontsize="small", ha="center", va="bottom")
+        ax.text(tc + 0.1, y_arrow, f"T_C={tc:.2f} s", fontsize="small", ha="left", va="center",
+                bbox=_LABEL_BOX)
     else:
-        ax.text(0.02, 0.04, "T_C: not settled in the log", transform=ax.transAxes,
-                fontsize="small", color="0.3")
+        ax.text(0.1, y_arrow, "T_C: not settled in the log", fontsize="small", color="0.3",
+                va="center", bbox=_LABEL_BOX)
     ax.set_xlim(-before_s, after_s)
     ax.set_xlabel("Time from release (s)")
     ax.set_ylabel("Altitude (m)")
     ax.grid(alpha=0.3)
     if legend:
-        ax.legend(fontsize="x-small", loc="best")
+        ax.legend(fontsize="x-small", loc="upper left" if side >= 0 else "lower left")
     ax.set_title(title or "Release window", fontsize="medium" if legend else "small")
     return fig
 
