@@ -358,7 +358,10 @@ def test_flight_figure_from_a_real_log(tmp_path):
     series = D.flight_series(log)
     # ../shared/logs/README.md: BARO 2396, CTUN 2396, RCIN 2395 messages, RCMAP_THROTTLE=3
     assert series["altitude"].source == "BARO.Alt" and len(series["altitude"].t_s) == 2396
-    assert series["filtered"].source == "CTUN.Alt"
+    assert series["filtered"].source == "BARO.Alt, 1 Hz low-pass"
+    # the low-pass keeps the level and removes the barometer's sample-to-sample noise
+    assert abs(np.mean(series["filtered"].values) - np.mean(series["altitude"].values)) < 0.05
+    assert np.std(np.diff(series["filtered"].values)) < 0.5 * np.std(np.diff(series["altitude"].values))
     assert series["pilot"].source == "RCIN.C3" and len(series["pilot"].t_s) == 2395
     assert series["load"] is None
     res = make_results(tmp_path, n_per_group=1, log_paths=[log], controllers=["pid"])

@@ -387,17 +387,18 @@ def model_views(doc: dict) -> dict:
 def flight_series(log_path: Path) -> dict:
     """The four signals of the seed's flight figure, read from a log.
 
-    ``altitude``: the measured altitude (the rangefinder or barometer, as
-    :func:`logtool.channels.get` picks it); ``filtered``: the flight
-    controller's own estimate ``CTUN.Alt`` when the measured one is another
-    source, else nothing; ``load``: the load servo PWM; ``pilot``: the pilot's
-    throttle PWM.  A signal the log lacks is ``None``.
+    ``altitude``: the measured altitude (:func:`logtool.channels.get`,
+    ``BARO.Alt`` first); ``filtered``: that altitude through the same zero-phase
+    1 Hz low-pass that ``logtool evaluate`` computes the ``filtered`` indices on
+    (:func:`logtool.replay.flight.lowpass`), here over the whole flight;
+    ``load``: the load servo PWM; ``pilot``: the pilot's throttle PWM.  A signal
+    the log lacks is ``None``.
     """
     from .. import channels, read_log
+    from ..replay.flight import CUTOFF_HZ, lowpass
 
     # Only the messages the four panels can come from are decoded up front.
     log = read_log(log_path, types=("BARO", "CTUN", "RCIN", "RCOU", "RFND", "GPS", "PARM"))
-    out: dict[str, Any] = {}
 
     def get(name, **kw):
         try:
@@ -406,15 +407,10 @@ def flight_series(log_path: Path) -> dict:
             return None
 
     alt = get("altitude")
-    out["altitude"] = alt
     filt = None
-    try:
-        cand = channels.field(log, "CTUN.Alt")
-        if alt is None or alt.source != "CTUN.Alt":
-            filt = cand
-    except LogtoolError:
-        filt = None
-    out["filtered"] = filt
-    out["load"] = get("load_pwm")
-    out["pilot"] = get("pilot_throttle_pwm")
-    return out
+    if alt is not None and len(alt.t_s) > 3:
+        tf, yf = lowpass(np.asarray(alt.t_s, dtype=float), np.asarray(alt.values, dtype=float), CUTOFF_HZ)
+        filt = channels.Channel(name="altitude", source=f"{alt.source}, {CUTOFF_HZ:g} Hz low-pass",
+                                unit="m", t_s=tf, values=yf)
+    return {"altitude": alt, "filtered": filt, "load": get("load_pwm"),
+            "pilot": get("pilot_throttle_pwm")}
