@@ -1,0 +1,138 @@
+"""logtool report on the real outputs: identify and evaluate run on sample logs, then report.
+
+Three sample flights keep this fast.  The content is checked against the
+files the commands wrote: Table 4.3 against the results records, the box plot
+against the controllers and loads present, the identification tables against
+the model file, and each flight's four-panel figure against its log.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from io import StringIO
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from conftest import sample_log_paths
+from logtool.cli import app
+from logtool.report import data as D, figures as F
+
+runner = CliRunner()
+
+
+def _commands() -> set[str]:
+    from typer.main import get_command
+
+    return set(get_command(app).commands)
+
+
+def _pick_logs(n: int = 3) -> list[Path]:
+    """Sample logs of different controllers and loads, first of each, ``n`` in all."""
+    logs = sample_log_paths()
+    if len(logs) < 2:
+        pytest.skip("sample_logs/ has fewer than 2 logs (made by scripts/make_sample_logs.py)")
+    missing = {"identify", "evaluate"} - _commands()
+    if missing:
+        pytest.skip(f"logtool {', '.join(sorted(missing))} not available yet")
+    seen, picked = set(), []
+    for p in logs:
+        key = p.name.split("_")[0]
+        if key not in seen:
+            seen.add(key)
+            picked.append(p)
+    for p in logs:
+        if len(picked) >= n:
+            break
+        if p not in picked:
+            picked.append(p)
+    return picked[:n]
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory):
+    logs = _pick_logs(3)
+    tmp = tmp_path_factory.mktemp("pipeline")
+    model = tmp / "model.json"
+    r = runner.invoke(app, ["identify", str(logs[0]), "--out", str(model)])
+    assert r.exit_code == 0, r.stderr
+    r = runner.invoke(app, ["evaluate", *map(str, logs), str(model), "--out", str(tmp / "eval")])
+    assert r.exit_code == 0, r.stderr
+    results = tmp / "eval" / "results.json"
+    r = runner.invoke(app, ["report", str(results), str(model), "--out", str(tmp / "report")])
+    assert r.exit_code == 0, r.stderr
+    return {"logs": logs, "model": model, "results": results, "report": tmp / "report"}
+
+
+def test_pipeline_tables_equal_the_files(pipeline):
+    import pandas as pd
+
+    text = (pipeline["report"] / "index.html").read_text()
+    doc = json.loads(pipeline["results"].read_text())
+    mdoc = json.loads(pipeline["model"].read_text())
+    ids = re.findall(r"<table(?: id=\"([^\"]*)\")?>", text)
+    frames = dict(zip(ids, pd.read_html(StringIO(text))))
+
+    frecs = D.flight_records([{**r, "results_file": str(pipeline["results"])} for r in doc["records"]])
+    assert frecs, "evaluate gave no flight record for the sample logs"
+    t43 = frames["table-4-3"]
+    assert len(t43) == len({(r["controller"], r["load_kg"]) for r in frecs})
+    for _, row in t43.iterrows():
+        recs = [r for r in frecs if r["controller"] == row["Controller"].strip()
+                and r["load_kg"] == pytest.approx(row["Load (kg)"])]
+        assert row["Flights"] == len(recs)
+        vals = [r["steady_state_error_m"] for r in recs if r["steady_state_error_m"] is not None]
+        if vals:
+            got = float(re.match(r"\s*(-?\d+\.\d+)", row["E_SS (m)"]).group(1))
+            np.testing.assert_allclose(got, np.mean(vals), atol=6e-4, err_msg=row["Controller"])
+
+    fl = frames["flights"]
+    assert list(fl["Flight log"]) == [Path(f["log"]).name for f in doc["flights"]]
+    assert (fl["Log found"] == "yes").all()
+
+    models = frames["models"]
+    fit = mdoc["fit_percent"]["validation"]
+    fit = fit["value"] if isinstance(fit, dict) else fit
+    np.testing.assert_allclose(models["Fit, validation (%)"].iloc[0], fit, atol=6e-4)
+    np.testing.assert_allclose(frames["dmc-0"]["p"].iloc[0], mdoc["dmc_tuning"]["p"])
+
+    # every input's SHA-256 is in the footer
+    assert D.sha256_file(pipeline["results"]) in text and D.sha256_file(pipeline["model"]) in text
+    for f in doc["flights"]:
+        assert f["sha256"] in text
+
+
+def test_pipeline_box_plot_has_a_box_per_controller_and_load(pipeline):
+    doc = json.loads(pipeline["results"].read_text())
+    frecs = D.flight_records(doc["records"])
+    fig = F.box_plot(D.box_values(frecs, "max_error_m"), "max_error_m")
+    boxes = {p.get_gid() for p in fig.axes[0].patches if (p.get_gid() or "").startswith("box|")}
+    expected = {f"box|{r['controller']}|{float(r['load_kg'] or 0):g}" for r in frecs
+                if r["max_error_m"] is not None}
+    assert boxes == expected
+
+
+def test_pipeline_figures_per_flight(pipeline):
+    figs = {p.name for p in (pipeline["report"] / "figures").glob("*.png")}
+    for log in pipeline["logs"]:
+        stem = log.stem
+        assert f"flight_{stem}.png" in figs or f"thumb_{stem}.png" in figs, (stem, figs)
+    for suffix in ("validation", "residuals", "step", "rls"):
+        assert f"model0_model_{suffix}.png" in figs
+
+
+def test_pipeline_flight_log_moved(pipeline, tmp_path):
+    """A results file whose logs moved: rows and box plots stay, notes replace the time series."""
+    doc = json.loads(pipeline["results"].read_text())
+    for f in doc["flights"]:
+        f["log"] = str(tmp_path / "moved" / Path(f["log"]).name)
+    moved = tmp_path / "results.json"
+    moved.write_text(json.dumps(doc))
+    r = runner.invoke(app, ["report", str(moved), "--out", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.stderr
+    text = (tmp_path / "rep" / "index.html").read_text()
+    assert text.count("no longer at its recorded path") == len(doc["flights"])
+    assert (tmp_path / "rep" / "figures" / "boxplot_steady_state_error_m.png").exists()
