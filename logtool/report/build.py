@@ -205,16 +205,21 @@ def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
                               ", ".join(H.fmt(x, 4) for x in arx.get("a") or []),
                               ", ".join(H.fmt(x, 4) for x in arx.get("b") or []),
                               D.num(arx.get("ts_s")), D.num(arx.get("offset")))],
-                            caption="ARX model (refined when refined)", text_columns=(3, 4)))
+                            caption=f"ARX model used ({v['preferred']})", text_columns=(3, 4)))
     if v["fits"]:
-        body.append(H.table(["Fit", "Percent"], list(v["fits"].items()), caption="Fit percentages",
-                            table_id=f"fits-{k}"))
+        body.append(H.table(["Fit", "Percent", "What it is"],
+                            [(name, value, v["fit_labels"].get(name, "")) for name, value in v["fits"].items()],
+                            caption="Fit percentages, 100 (1 - |y - y_hat| / |y - mean y|)",
+                            table_id=f"fits-{k}", text_columns=(0, 2)))
+    if v["verdict"]:
+        body.append(f"<p><b>Verdict:</b> {H.esc(v['verdict'])}</p>")
     if v["validation"]:
         d = v["validation"]
         body.append(figs.add(F.validation_fit(d["t_s"], d["y_measured"], d["y_simulated"],
                                               fit_percent=d["fit_percent"]),
                              f"{stem}_validation", alt="validation",
-                             caption="Measured and simulated (free-run) output (seed's Figure 2.23)."))
+                             caption=f"Measured and simulated (free-run, {d['model']} model) output "
+                                     "on the validation data (seed's Figure 2.23)."))
     else:
         body.append(H.note("The model file has no validation data."))
     if v["residuals"]:

@@ -323,20 +323,31 @@ def model_views(doc: dict) -> dict:
     t2_s), ``rls`` (t_s, params, release_times_s), ``dmc`` (p, c, k, ts_s),
     ``fits`` (label -> percent), ``arx`` and ``foptd`` (as stored).
     """
+    preferred = doc.get("preferred") if doc.get("preferred") in ("arx", "refined") else None
+    if preferred is None:
+        preferred = "refined" if doc.get("refined") else "arx"
     out: dict[str, Any] = {"validation": None, "residuals": None, "step": None, "rls": None,
-                           "dmc": doc.get("dmc_tuning"), "arx": doc.get("refined") or doc.get("arx"),
-                           "foptd": doc.get("foptd"), "fits": {}}
+                           "dmc": doc.get("dmc_tuning"), "arx": doc.get(preferred) or doc.get("arx"),
+                           "preferred": preferred, "foptd": doc.get("foptd"), "fits": {},
+                           "fit_labels": {}, "verdict": doc.get("verdict")}
     fits = doc.get("fit_percent") or {}
-    if isinstance(fits, dict):
-        for label, value in fits.items():
-            v = num(value)
-            if v is not None:
-                out["fits"][label] = v
+    if not isinstance(fits, dict):
+        fits = {}
+    labels = fits.get("labels") if isinstance(fits.get("labels"), dict) else {}
+    for key, value in fits.items():
+        v = num(value)
+        if v is not None:
+            out["fits"][key] = v
+            label = labels.get(key) or (value.get("label") if isinstance(value, dict) else None)
+            out["fit_labels"][key] = str(label) if label else ""
     vd = doc.get("validation_data") or {}
     t, ym, ys = _arr(vd.get("t_s")), _arr(vd.get("y_measured")), _arr(vd.get("y_simulated"))
     if t is not None and ym is not None and ys is not None:
-        out["validation"] = {"t_s": t, "y_measured": ym, "y_simulated": ys,
-                             "fit_percent": num(fits.get("validation")) if isinstance(fits, dict) else None}
+        # The simulated curve is the model named in validation_data (the preferred one).
+        which = vd.get("model") or preferred
+        fit = out["fits"].get("refined_validation") if which == "refined" else None
+        out["validation"] = {"t_s": t, "y_measured": ym, "y_simulated": ys, "model": which,
+                             "fit_percent": fit if fit is not None else out["fits"].get("validation")}
     res = doc.get("residuals") or {}
     if isinstance(res, dict):
         auto = _find(res, "autocorrelation", "auto", "residual_autocorrelation")
