@@ -69,7 +69,12 @@ def _arx(d, where: str) -> ArxModel:
 def load_replay_models(path: str | Path) -> ReplayModels:
     """Read a ``logtool.model`` file for the replay (refusing another schema or version)."""
     path = Path(path)
-    doc = read_json(path, *MODEL_SCHEMA)
+    try:
+        from ..sysid.model import load_model
+    except ImportError:  # the identification package without its model-file module
+        doc = read_json(path, *MODEL_SCHEMA)
+    else:
+        doc = load_model(path).doc
     main = doc.get("refined") or doc.get("arx")
     if not isinstance(main, dict):
         raise SchemaError(f"{path}: model file has no 'arx' model; expected the output of logtool identify")
@@ -122,7 +127,9 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
         models.altitude_m if models.altitude_m is not None else DEFAULT_ALTITUDE_M)
     noise_m = rcfg.noise_m if rcfg.noise_m is not None else (
         models.noise_m if models.noise_m is not None else DEFAULT_NOISE_M)
-    sp = plan(scenario, ts, alt, load_kg, rcfg, models.can_switch)
+    if load_kg is None and not models.can_switch and scenario in ("dropoff", "pick-and-place"):
+        raise ConfigError(f"{models.path}: scenario {scenario!r} without before/after-release models needs a load (--load)")
+    sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, models.can_switch)
     plants = {"nominal": models.nominal, "before": models.before, "after": models.after}
     start_model = plants[sp.start_plant]
     switches = [(k, plants[name]) for k, name in sp.switches]
@@ -144,7 +151,7 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
         k_eval = int(round(sp.t_eval_s / ts))
         rec = {
             "source": "replay", "log": models.log or models.path, "model": models.path,
-            "controller": name, "load_kg": float(load_kg), "scenario": scenario, "signal": "simulated",
+            "controller": name, "load_kg": None if load_kg is None else float(load_kg), "scenario": scenario, "signal": "simulated",
             "release_t_s": sp.release_t_s, "reference_m": float(sp.reference_m[min(k_eval, sp.reference_m.size - 1)]),
             "max_error_m": _num(ix.max_error_m) if ix else None,
             "steady_state_error_m": _num(ix.steady_state_error_m) if ix else None,
@@ -159,7 +166,7 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
         records.append(rec)
         m = rcfg.trace_points
         traces.append({
-            "log": rec["log"], "controller": name, "scenario": scenario, "load_kg": float(load_kg),
+            "log": rec["log"], "controller": name, "scenario": scenario, "load_kg": rec["load_kg"],
             "t_s": _decimate(res.t_s, m), "reference_m": _decimate(res.reference_m, m),
             "output_m": _decimate(res.output_m, m), "command_m": _decimate(res.command_m, m),
         })

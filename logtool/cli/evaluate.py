@@ -1,0 +1,96 @@
+"""``logtool evaluate``: replay the controllers on identified models and score real flights."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from ..replay.batch import Settings, parse_controllers, read_config, run_batch, table_rows, write_results
+from ..replay.scenarios import SCENARIOS, check_scenario
+from .app import app, stderr_is_terminal
+
+
+def _fmt(v, nd=2):
+    return "-" if v is None else f"{v:.{nd}f}"
+
+
+def print_table(rows: list[dict], console: Console) -> None:
+    """The seed's Table 4.3 layout: rows controller x load, columns E_M, E_SS, T_C, O_V."""
+    by_section: dict = {}
+    for r in rows:
+        by_section.setdefault((r["source"], r["scenario"]), []).append(r)
+    for (source, scenario), rs in by_section.items():
+        title = ("Flights" if source == "flight" else "Replay") + f": {scenario} (Table 4.3 layout)"
+        t = Table(title=title, caption="E_M maximum error, E_SS steady-state error, T_C compensation "
+                                       "time (+/-0.15 m), O_V percentage overshoot")
+        t.add_column("Controller (load)")
+        t.add_column("E_M (m)", justify="right")
+        t.add_column("E_SS (m)", justify="right")
+        t.add_column("T_C (s)", justify="right")
+        t.add_column("O_V (%)", justify="right")
+        t.add_column("n", justify="right")
+        if source == "replay":
+            t.add_column("step (us)", justify="right")
+        for r in rs:
+            load = "?" if r["load_kg"] is None else f"{r['load_kg']:g} kg"
+            cells = [f"{r['controller']} ({load})", _fmt(r["max_error_m"]), _fmt(r["steady_state_error_m"]),
+                     _fmt(r["compensation_time_s"], 1), _fmt(r["overshoot_pct"], 0),
+                     f"{r['n']}" + (f" ({r['unstable']} unstable)" if r["unstable"] else "")]
+            if source == "replay":
+                cells.append(_fmt(r["step_time_us"], 1))
+            t.add_row(*cells)
+        console.print(t)
+
+
+@app.command("evaluate")
+def evaluate(
+    inputs: List[Path] = typer.Argument(..., help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
+    controllers: str = typer.Option("pid,mrac,dmc,admc,admc-smooth", "--controllers",
+                                    help="Comma-separated controllers to replay."),
+    scenario: str = typer.Option("dropoff", "--scenario", help=f"Replay scenario: {', '.join(SCENARIOS)}."),
+    load: Optional[List[float]] = typer.Option(None, "--load",
+                                               help="Load mass (kg) for replays (repeatable; default 0.3 and "
+                                                    "0.4); for logs, the load label when given once."),
+    config: Optional[Path] = typer.Option(None, "--config", help="JSON of controller parameters and a 'replay' section."),
+    jobs: int = typer.Option(1, "--jobs", help="Parallel processes."),
+    out: Path = typer.Option(Path("evaluation"), "--out", help="Output folder for results.json and results.csv."),
+    controller: Optional[str] = typer.Option(None, "--controller", help="Controller label for the flight logs."),
+    load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM field, e.g. RCIN.C7."),
+) -> None:
+    """Replay PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and score flights (Table 4.3)."""
+    names = parse_controllers(controllers)
+    check_scenario(scenario)
+    if controller is not None:
+        from ..control.config import check_name
+
+        check_name(controller)
+    params, rcfg = read_config(config)
+    loads = tuple(float(x) for x in (load or ()))
+    for x in loads:
+        if not (x >= 0.0):
+            from ..errors import ConfigError
+
+            raise ConfigError(f"--load {x!r}: expected a mass >= 0 kg")
+    s = Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
+                 controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
+                 load_channel=load_channel)
+    err = Console(stderr=True)
+    with Progress(TextColumn("evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=err, transient=True, disable=not stderr_is_terminal()) as bar:
+        task = bar.add_task("runs", total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        doc = run_batch([str(p) for p in inputs], s, jobs=jobs, progress=progress,
+                        argv=["logtool", *sys.argv[1:]])
+    jpath, cpath = write_results(doc, out)
+    console = Console()
+    print_table(table_rows(doc["records"]), console)
+    console.print(f"wrote {jpath} and {cpath} ({len(doc['records'])} records)")

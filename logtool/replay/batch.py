@@ -1,0 +1,258 @@
+"""The ``logtool evaluate`` batch: model files are replayed, logs are scored, results written.
+
+Inputs ending in ``.json`` are model files (``logtool identify``) and are
+replayed with every requested controller for the scenario (and each
+``--load`` when the load is an input step; once, labelled, when the model
+file switches the plant at its own release).  Other inputs are flight logs,
+scored at each load release (:mod:`logtool.replay.flight`).  Every input is
+checked before any run: a missing model file, a model file of another schema
+or version, an unknown controller, an invalid parameter or scenario raise
+:class:`~logtool.errors.LogtoolError` and nothing is written.  A log without
+a release event (or that cannot be read) is skipped with its reason (a
+:class:`~logtool.errors.LogtoolWarning`) and the others go on; a replay that
+diverges is a record with ``stable = false``.
+
+Results: ``DIR/results.json`` (schema ``logtool.results`` v1) and
+``DIR/results.csv`` (the records), both written atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import sys
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+from .. import __version__
+from .._jsonio import atomic_path, to_jsonable, write_json
+from ..control.config import CONTROLLER_NAMES, check_name, make_config
+from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, OutputError
+from .flight import evaluate_log, sha256_file, sidecar_labels
+from .run import load_replay_models, replay
+from .scenarios import ReplayConfig, check_scenario
+
+RESULTS_SCHEMA = ("logtool.results", 1)
+RECORD_KEYS = ("source", "log", "model", "controller", "load_kg", "scenario", "signal", "release_t_s",
+               "reference_m", "max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct",
+               "iae", "ise", "itae", "control_effort", "step_time_us", "stable", "diverged_at_s", "note")
+DEFAULT_LOADS = (0.3, 0.4)
+
+
+class SkipWarning(LogtoolWarning):
+    """An input of the batch was skipped (the reason is the message)."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    controllers: tuple
+    scenario: str
+    loads: tuple
+    params: dict
+    rcfg: ReplayConfig
+    controller_label: str | None = None
+    load_label: float | None = None
+    load_channel: str | None = None
+
+
+def parse_controllers(text: str | Sequence[str]) -> tuple:
+    items = text.split(",") if isinstance(text, str) else [p for t in text for p in t.split(",")]
+    names = tuple(dict.fromkeys(s.strip() for s in items if s.strip()))
+    if not names:
+        raise ConfigError(f"--controllers {text!r}: expected names from {', '.join(CONTROLLER_NAMES)}")
+    for n in names:
+        check_name(n)
+    return names
+
+
+def read_config(path: str | os.PathLike | None) -> tuple[dict, ReplayConfig]:
+    """``--config`` JSON: ``{"pid": {...}, ..., "replay": {...}}``, validated."""
+    if path is None:
+        return {}, ReplayConfig()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"--config {p}: no such file (expected a JSON object of controller parameters)")
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"--config {p}: not a JSON file ({exc})") from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"--config {p}: expected a JSON object, got {type(doc).__name__}")
+    params = {}
+    for key, value in doc.items():
+        if key == "replay":
+            continue
+        if key not in CONTROLLER_NAMES:
+            raise ConfigError(f"--config {p}: unknown section {key!r}: expected 'replay' or one of "
+                              f"{', '.join(CONTROLLER_NAMES)}")
+        if not isinstance(value, dict):
+            raise ConfigError(f"--config {p}: section {key!r} must be an object of parameters")
+        make_config(key, **value)  # validates
+        params[key] = value
+    return params, ReplayConfig.from_dict(doc.get("replay"))
+
+
+def _is_model(path: Path) -> bool:
+    return path.suffix.lower() == ".json"
+
+
+def _task_model(path: str, s: Settings, load: float | None) -> dict:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        models = load_replay_models(path)
+        recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
+    return {"records": recs, "traces": traces, "warnings": [str(w.message) for w in caught]}
+
+
+def _task_log(path: str, s: Settings) -> dict:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            flight, recs, skip = evaluate_log(path, s.controller_label, s.load_label, s.load_channel)
+        except LogtoolError as exc:
+            return {"records": [], "traces": [], "flight": None, "skip": f"{path}: {exc} (skipped)",
+                    "warnings": [str(w.message) for w in caught]}
+    return {"records": recs, "traces": [], "flight": flight, "skip": skip,
+            "warnings": [str(w.message) for w in caught]}
+
+
+def _run(task):
+    kind, path, s, load = task
+    return _task_model(path, s, load) if kind == "model" else _task_log(path, s)
+
+
+def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, list]:
+    """Check every input and list the tasks ``(kind, path, settings, load)`` and input entries."""
+    if not inputs:
+        raise LogFormatError("no inputs: give model files (logtool identify) and/or flight logs")
+    tasks, entries = [], []
+    for raw in inputs:
+        p = Path(raw)
+        if not p.exists():
+            kind = "model" if _is_model(p) else "log"
+            raise LogFormatError(f"{p}: no such file (expected a {'logtool.model file' if kind == 'model' else 'flight log'})")
+        if p.is_dir():
+            raise LogFormatError(f"{p}: is a directory, expected a model file or a flight log")
+        if _is_model(p):
+            models = load_replay_models(p)  # schema and version checked here
+            entries.append({"path": str(p), "sha256": sha256_file(p), "kind": "model"})
+            if models.can_switch:
+                load = s.loads[0] if s.loads else _source_load(models.log)
+                tasks.append(("model", str(p), s, load))
+            else:
+                for load in (s.loads or DEFAULT_LOADS):
+                    tasks.append(("model", str(p), s, float(load)))
+        else:
+            entries.append({"path": str(p), "sha256": sha256_file(p), "kind": "log"})
+            tasks.append(("log", str(p), s, None))
+    return tasks, entries
+
+
+def _source_load(log: str | None):
+    if not log:
+        return None
+    return sidecar_labels(Path(log)).get("load_kg")
+
+
+def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int], None] | None = None,
+              argv: Sequence[str] | None = None) -> dict:
+    """Run everything; return the results document (not yet written)."""
+    if not isinstance(jobs, int) or jobs < 1:
+        raise ConfigError(f"--jobs {jobs!r}: expected a positive number of processes")
+    check_scenario(s.scenario)
+    tasks, entries = plan_tasks(inputs, s)
+    weights = [len(s.controllers) if t[0] == "model" else 1 for t in tasks]
+    total = sum(weights)
+    done = 0
+    results: list = [None] * len(tasks)
+    if progress:
+        progress(0, total)
+    if jobs > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
+            futs = {pool.submit(_run, t): i for i, t in enumerate(tasks)}
+            for f in as_completed(futs):
+                i = futs[f]
+                results[i] = f.result()
+                done += weights[i]
+                if progress:
+                    progress(done, total)
+    else:
+        for i, t in enumerate(tasks):
+            results[i] = _run(t)
+            done += weights[i]
+            if progress:
+                progress(done, total)
+    records, traces, flights, skipped = [], [], [], []
+    for res in results:
+        for msg in res.get("warnings", []):
+            warnings.warn(msg, LogtoolWarning, stacklevel=2)
+        if res.get("skip"):
+            skipped.append(res["skip"])
+            warnings.warn(res["skip"], SkipWarning, stacklevel=2)
+        records.extend(res["records"])
+        traces.extend(res["traces"])
+        if res.get("flight"):
+            flights.append(res["flight"])
+    if not records:
+        why = "; ".join(skipped) if skipped else "no runs"
+        raise LogFormatError(f"nothing to evaluate: {why}")
+    config = {name: make_config(name, **s.params.get(name, {})).to_dict() for name in s.controllers}
+    config["replay"] = s.rcfg.to_dict()
+    config["scenario"] = s.scenario
+    return {
+        "logtool_version": __version__,
+        "command": list(argv) if argv is not None else list(sys.argv),
+        "inputs": entries,
+        "config": config,
+        "records": [{k: r.get(k) for k in RECORD_KEYS} for r in records],
+        "flights": flights,
+        "traces": traces,
+        "skipped": skipped,
+    }
+
+
+def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
+    """``results.json`` and ``results.csv`` in ``out_dir``, each atomically."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create {out}: {exc.strerror or exc}") from None
+    jpath, cpath = out / "results.json", out / "results.csv"
+    with atomic_path(cpath) as tmp:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=list(RECORD_KEYS))
+            w.writeheader()
+            for r in doc["records"]:
+                w.writerow({k: ("" if to_jsonable(r.get(k)) is None else to_jsonable(r.get(k))) for k in RECORD_KEYS})
+        write_json(jpath, doc, *RESULTS_SCHEMA)
+    return jpath, cpath
+
+
+def table_rows(records: Sequence[dict]) -> list[dict]:
+    """Table 4.3 layout: mean E_M, E_SS, T_C, O_V per (source, scenario, controller, load)."""
+    order = {n: i for i, n in enumerate(CONTROLLER_NAMES)}
+    groups: dict = {}
+    for r in records:
+        if r["source"] == "flight" and r.get("signal") != "measured":
+            continue
+        key = (r["source"], r["scenario"], r["controller"], r.get("load_kg"))
+        groups.setdefault(key, []).append(r)
+    rows = []
+    for key in sorted(groups, key=lambda k: (k[0], k[1], order.get(k[2], 99), k[2],
+                                             -1 if k[3] is None else k[3])):
+        recs = groups[key]
+        row = {"source": key[0], "scenario": key[1], "controller": key[2], "load_kg": key[3], "n": len(recs),
+               "unstable": sum(1 for r in recs if not r.get("stable", True))}
+        for m in ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct", "step_time_us"):
+            vals = [r[m] for r in recs if isinstance(r.get(m), (int, float)) and math.isfinite(r[m])]
+            row[m] = sum(vals) / len(vals) if vals else None
+        rows.append(row)
+    return rows

@@ -1,0 +1,182 @@
+"""The seed's indices on real flights, at each load release of a log (section 4.5.1-4.5.2).
+
+For each release event (:func:`logtool.events.load_releases`):
+
+* window: from the release to ``post_s`` seconds later (default 10 s), cut
+  0.5 s before the next release and at the end of the altitude data;
+* reference: the altitude at the release (the event's ``altitude_m``, else the
+  altitude interpolated there), the seed's reference (section 4.5.1);
+* signals: the ``measured`` altitude (``channels.get(log, "altitude")``, as
+  logged) and the ``filtered`` altitude: resampled on a uniform grid at the
+  median sample spacing and passed through a zero-phase 2nd-order Butterworth
+  low-pass (``scipy.signal.filtfilt``) at ``cutoff_hz`` (1 Hz, under the
+  altitude loop's bandwidth, over the barometer noise), with the data from 5 s
+  before the release to the window's end so the filter has settled;
+* control effort from the altitude command (``desired_altitude``) when logged.
+
+Labels: ``controller`` and ``load_kg`` from the log's simulator sidecar
+``<log>.truth.json`` (``<name>.truth.json`` beside ``<name>.bin``, or
+``<name>.bin.truth.json``) when it has them, overridden by ``--controller`` /
+``--load``; else ``"unknown"`` and None.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+from scipy import signal
+
+from .. import channels, events
+from ..errors import ChannelError, LogtoolError
+from ..metrics import compute_indices
+
+POST_S = 10.0
+CUTOFF_HZ = 1.0
+PRE_FILTER_S = 5.0
+
+
+def sha256_file(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def sidecar_path(path: Path) -> Path | None:
+    for cand in (path.with_suffix(".truth.json"), Path(str(path) + ".truth.json")):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def _find_key(doc, names):
+    """First value of one of ``names`` at the top level or one level down."""
+    if not isinstance(doc, dict):
+        return None
+    for n in names:
+        if n in doc and doc[n] is not None and not isinstance(doc[n], dict):
+            return doc[n]
+    for v in doc.values():
+        if isinstance(v, dict):
+            for n in names:
+                if n in v and v[n] is not None and not isinstance(v[n], dict):
+                    return v[n]
+    return None
+
+
+def sidecar_labels(path: Path) -> dict:
+    """``controller`` and ``load_kg`` from the sidecar (empty dict when absent or unreadable)."""
+    sc = sidecar_path(path)
+    if sc is None:
+        return {}
+    try:
+        doc = json.loads(sc.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+    out = {}
+    ctrl = doc.get("controller") if isinstance(doc, dict) else None
+    if isinstance(ctrl, dict):  # the simulator's sidecar: {"name": ..., "params": ..., "ts_s": ...}
+        ctrl = ctrl.get("name")
+    if not isinstance(ctrl, str):
+        ctrl = _find_key(doc, ("controller", "controller_name"))
+    if isinstance(ctrl, str):
+        out["controller"] = ctrl
+    load = _find_key(doc, ("load_kg",))
+    if isinstance(load, (int, float)) and not isinstance(load, bool):
+        out["load_kg"] = float(load)
+    return out
+
+
+def lowpass(t: np.ndarray, y: np.ndarray, cutoff_hz: float = CUTOFF_HZ) -> tuple[np.ndarray, np.ndarray]:
+    """Uniform resampling and a zero-phase Butterworth low-pass; returns (t, y_filtered)."""
+    dt = float(np.median(np.diff(t)))
+    tu = np.arange(t[0], t[-1] + 0.5 * dt, dt)
+    yu = np.interp(tu, t, y)
+    nyq = 0.5 / dt
+    wn = min(cutoff_hz / nyq, 0.9)
+    b, a = signal.butter(2, wn)
+    if yu.size <= 3 * max(len(a), len(b)):
+        return tu, yu
+    return tu, signal.filtfilt(b, a, yu)
+
+
+def _num(x):
+    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
+
+
+def evaluate_log(path, controller: str | None = None, load_kg: float | None = None,
+                 load_channel: str | None = None, post_s: float = POST_S,
+                 cutoff_hz: float = CUTOFF_HZ) -> tuple[dict, list[dict], str | None]:
+    """Flight entry, records and a skip reason (None when evaluated) for one log."""
+    from .. import read_log
+
+    path = Path(path)
+    log = read_log(path)
+    labels = sidecar_labels(path)
+    ctrl = controller or labels.get("controller") or "unknown"
+    load = load_kg if load_kg is not None else labels.get("load_kg")
+    rel = events.load_releases(log, load_channel=load_channel)
+    flight = {
+        "log": str(path), "sha256": sha256_file(path), "firmware": log.firmware,
+        "duration_s": _num(log.duration_s), "controller": ctrl, "load_kg": load,
+        "release_events": [{"t_s": e.t_s, "source": e.source, "pwm_before": _num(e.pwm_before),
+                            "pwm_after": _num(e.pwm_after), "altitude_m": _num(e.altitude_m)} for e in rel],
+    }
+    if not rel:
+        return flight, [], f"{path}: no load-release event in the log (drop-off evaluation skipped)"
+    try:
+        alt = channels.get(log, "altitude")
+    except ChannelError as exc:
+        return flight, [], f"{path}: {exc} (drop-off evaluation skipped)"
+    try:
+        cmd = channels.get(log, "desired_altitude")
+    except (ChannelError, LogtoolError):
+        cmd = None
+    records = []
+    t_all, y_all = alt.t_s, alt.values
+    ok = np.isfinite(t_all) & np.isfinite(y_all)
+    t_all, y_all = t_all[ok], y_all[ok]
+    for i, ev in enumerate(rel):
+        t_end = min(ev.t_s + post_s, (rel[i + 1].t_s - 0.5) if i + 1 < len(rel) else math.inf,
+                    float(t_all[-1]) if t_all.size else -math.inf)
+        sel = (t_all >= ev.t_s) & (t_all <= t_end)
+        if np.count_nonzero(sel) < 5:
+            records.append(_skipped(flight, ev, "too few altitude samples after the release"))
+            continue
+        ref = ev.altitude_m if ev.altitude_m is not None and math.isfinite(ev.altitude_m) else \
+            float(np.interp(ev.t_s, t_all, y_all))
+        fsel = (t_all >= ev.t_s - PRE_FILTER_S) & (t_all <= t_end)
+        tf, yf = lowpass(t_all[fsel], y_all[fsel], cutoff_hz)
+        for sig, (tt, yy) in (("measured", (t_all[sel], y_all[sel])), ("filtered", (tf, yf))):
+            u = np.interp(tt, cmd.t_s, cmd.values) if cmd is not None and cmd.t_s.size else None
+            try:
+                ix = compute_indices(tt, yy, ref, t0_s=ev.t_s, u=u)
+            except LogtoolError as exc:
+                records.append(_skipped(flight, ev, str(exc), sig))
+                continue
+            note = "" if ix.settled else "never settled inside +/-0.15 m"
+            records.append({
+                "source": "flight", "log": str(path), "model": None, "controller": ctrl, "load_kg": load,
+                "scenario": "dropoff", "signal": sig, "release_t_s": ev.t_s, "reference_m": ref,
+                "max_error_m": _num(ix.max_error_m), "steady_state_error_m": _num(ix.steady_state_error_m),
+                "compensation_time_s": _num(ix.compensation_time_s), "overshoot_pct": _num(ix.overshoot_pct),
+                "iae": _num(ix.iae), "ise": _num(ix.ise), "itae": _num(ix.itae),
+                "control_effort": _num(ix.control_effort), "step_time_us": None, "stable": True,
+                "diverged_at_s": None, "note": note,
+            })
+    return flight, records, None
+
+
+def _skipped(flight, ev, why, sig="measured") -> dict:
+    keys = ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct", "iae", "ise",
+            "itae", "control_effort", "step_time_us", "diverged_at_s")
+    rec = {"source": "flight", "log": flight["log"], "model": None, "controller": flight["controller"],
+           "load_kg": flight["load_kg"], "scenario": "dropoff", "signal": sig, "release_t_s": ev.t_s,
+           "reference_m": _num(ev.altitude_m), "stable": True, "note": why}
+    rec.update({k: None for k in keys})
+    return rec
