@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import mmap
 import os
 import struct
 import sys
@@ -69,67 +70,107 @@ def quiet_stdio():
 class Index:
     """Offsets of every whole message, by type id, and what was dropped."""
 
-    offsets: list  # 256 lists of int offsets (DFReader_binary's layout)
+    offsets: list  # 256 int64 arrays (or empty lists) of offsets, DFReader_binary's layout
     lengths: dict  # type id -> message length in bytes (header included)
     dropped_bytes: int = 0
     notes: list = field(default_factory=list)  # what the dropped bytes were
 
 
-def _fmt_lengths(data: memoryview, fmt_offsets) -> dict:
-    lengths = {}
-    size = len(data)
-    for ofs in fmt_offsets:
-        if ofs + FMT_LEN <= size:
-            lengths[data[ofs + 3]] = data[ofs + 4]
-    return lengths
+CHUNK_BYTES = 32 << 20  # bytes of log handed to the indexer at a time
 
 
-def build_index(data: memoryview, progress=None) -> Index:
-    """Index ``data`` with pymavlink's indexer; fall back to our walk on damage."""
+def _cut_short(buf, end: int, rest: int, lengths: dict) -> bool:
+    """Are the ``rest`` bytes at ``end`` the start of one message cut short?"""
+    head = bytes(buf[end:end + 3])
+    if head[:1] != bytes([HEAD1]):
+        return False
+    if rest < 3:
+        return head[1:2] in (b"", bytes([HEAD2]))
+    return head[1] == HEAD2 and lengths.get(head[2], 0) > rest
+
+
+def build_index(data: memoryview, progress=None, release=None) -> Index:
+    """Index ``data`` with pymavlink's indexer; fall back to our walk on damage.
+
+    A large log goes to the indexer in pieces of :data:`CHUNK_BYTES`, each
+    preceded by the FMT messages seen so far (the indexer learns message
+    lengths only from FMTs it reads), so that its Python lists of offsets
+    never hold more than one piece: they are turned into int64 arrays as
+    they come.  ``release(start, stop)`` is told which bytes are done with,
+    so the caller can drop their pages.  A piece ends at the end of its last
+    whole message; the next one starts there.
+    """
     size = len(data)
-    cb = None
-    if progress is not None:
-        def cb(pct):  # dfindexer reports whole percents
-            progress(pct / 100.0)
-    with quiet_stdio():
-        offsets = dfindexer.build_offsets(data, FMT_TYPE, FMT_LEN, 3, 4, HEAD1, HEAD2,
-                                          progress_callback=cb)
-    lengths = _fmt_lengths(data, offsets[FMT_TYPE])
-    lengths[FMT_TYPE] = FMT_LEN
-    whole_sum = 0
-    end = 0
-    clean = True
-    for t in range(256):
-        o = offsets[t]
-        if not o:
-            continue
-        n = lengths.get(t)
-        if n is None or n < 3:
-            clean = False
-            break
-        if o[-1] + n > size:  # a message cut off by the end of the file
-            o.pop()
-            if o and o[-1] + n > size:
+    lengths = {FMT_TYPE: FMT_LEN}
+    parts: list = [[] for _ in range(256)]
+    prefix = bytearray()
+    fmt_bytes: dict = {}
+    start = 0
+    while True:
+        stop = min(size, start + CHUNK_BYTES)
+        if start == 0 and stop == size:
+            buf, base = data, 0
+        else:
+            buf = bytearray(prefix)
+            buf += data[start:stop]
+            base = len(prefix)
+        n = stop - start
+        view = buf if isinstance(buf, memoryview) else memoryview(buf)
+        with quiet_stdio():
+            offs = dfindexer.build_offsets(view, FMT_TYPE, FMT_LEN, 3, 4, HEAD1, HEAD2)
+        if view is not buf:
+            view.release()
+        for o in offs[FMT_TYPE]:
+            if o >= base and o + FMT_LEN <= base + n:
+                t, length = buf[o + 3], buf[o + 4]
+                lengths[t] = length  # the indexer, too, uses the latest definition
+                rec = bytes(buf[o:o + FMT_LEN])
+                if t != FMT_TYPE and fmt_bytes.get(t) != rec:
+                    fmt_bytes[t] = rec
+                    prefix += rec
+        whole_sum, end, clean = 0, base, True
+        got = {}
+        for t in range(256):
+            if not offs[t]:
+                continue
+            arr = np.array(offs[t], dtype=np.int64)
+            offs[t] = None
+            arr = arr[arr >= base]
+            if arr.size == 0:
+                continue
+            length = lengths.get(t)
+            if length is None or length < 3:
                 clean = False
                 break
-        if o:
-            whole_sum += len(o) * n
-            end = max(end, o[-1] + n)
-    tail = size - end
-    if clean and tail > 0:
-        # what the indexer left at the end must be one message cut short;
-        # anything else (it stops at an id without FMT) needs the walk
-        head = bytes(data[end:end + 3])
-        if not (HEAD1 == head[0] and (tail < 3 and head[1:2] in (b"", bytes([HEAD2]))
-                                      or head[1] == HEAD2 and lengths.get(head[2], 0) > tail)):
-            clean = False
-    if clean and whole_sum == end:
-        index = Index(offsets, lengths)
-        if end < size:
-            index.dropped_bytes = size - end
-            index.notes.append(f"{size - end} bytes at the end (a message cut off)")
-        return index
-    return walk_offsets(data)
+            whole = arr[arr + length <= base + n]
+            if arr.size - whole.size > 1:
+                clean = False
+                break
+            whole_sum += whole.size * length
+            if whole.size:
+                end = max(end, int(whole[-1]) + length)
+            got[t] = whole
+        del offs
+        rest = base + n - end
+        if not clean or whole_sum != end - base or (rest > 0 and not _cut_short(buf, end, rest, lengths)):
+            del buf
+            return walk_offsets(data)
+        for t, whole in got.items():
+            parts[t].append(whole + (start - base))
+        if progress is not None:
+            progress(stop / size)
+        if stop == size or end == base:
+            break
+        if release is not None:
+            release(start, start + end - base)
+        start += end - base
+    offsets = [np.concatenate(p) if len(p) > 1 else (p[0] if p else []) for p in parts]
+    index = Index(offsets, lengths)
+    tail = size - (start + end - base)
+    if tail > 0:
+        index.dropped_bytes = tail
+        index.notes.append(f"{tail} bytes at the end (a message cut off)")
+    return index
 
 
 def walk_offsets(data: memoryview) -> Index:
@@ -211,6 +252,7 @@ def walk_offsets(data: memoryview) -> Index:
     if unknown:
         notes.append("message ids without FMT: " + ", ".join(str(t) for t in sorted(set(unknown))))
     lengths = {t: int(table[t]) for t in range(256) if table[t]}
+    offsets = [np.array(o, dtype=np.int64) if o else [] for o in offsets]
     return Index(offsets, lengths, dropped, notes)
 
 
@@ -239,8 +281,6 @@ class _Shim:
 
 class _LogtoolReader(_dfr.DFReader_binary):
     def _setup(self, path, index_fn, progress):
-        import mmap
-
         _dfr.DFReader.__init__(self)
         self.filehandle = open(path, "rb")
         self.filehandle.seek(0, 2)
@@ -256,7 +296,7 @@ class _LogtoolReader(_dfr.DFReader_binary):
         self.prev_type = None
         view = memoryview(self.data_map)
         try:
-            self.index = index_fn(view, progress)
+            self.index = index_fn(view, progress, self.release_pages)
         finally:
             view.release()
         # init_arrays_fast calls dfindexer.build_offsets through the module
@@ -270,6 +310,19 @@ class _LogtoolReader(_dfr.DFReader_binary):
             _dfr.dfindexer = real
         self.clock = None
         self._rewind(keep_messages=True)
+
+    def release_pages(self, start: int, stop: int) -> None:
+        """Drop the resident pages of bytes [start, stop) of the mapped log.
+
+        They stay in the page cache and come back on the next access; this
+        only keeps the process's resident set near what it is working on.
+        """
+        advice = getattr(mmap, "MADV_DONTNEED", None)
+        if advice is None or stop <= start:
+            return
+        lo = (start // mmap.PAGESIZE) * mmap.PAGESIZE
+        with contextlib.suppress(Exception):
+            self.data_map.madvise(advice, lo, stop - lo)
 
     def close(self):
         with contextlib.suppress(Exception):

@@ -27,6 +27,7 @@ from ..errors import ChannelError, LogDamageWarning, LogFormatError
 from . import _index
 
 CHUNK_BYTES = 8 << 20  # message bytes gathered per step
+SPAN_BYTES = 16 << 20  # bytes of file gathered from per step
 
 _STRUCT_TO_NUMPY = {
     "b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4",
@@ -93,7 +94,7 @@ class DataflashFile:
         self.formats = {t: f for t, f in r.formats.items() if t in self.index.lengths or t == 0x80}
         self.name_to_id = {f.name: t for t, f in self.formats.items()}
         self.counts = {f.name: len(self.index.offsets[t]) for t, f in self.formats.items()
-                       if self.index.offsets[t]}
+                       if len(self.index.offsets[t])}
         self._np_offsets: dict[int, np.ndarray] = {}
         self.mult_lookup = dict(r.mult_lookup)
         self.unit_lookup = dict(r.unit_lookup)
@@ -118,8 +119,7 @@ class DataflashFile:
     def offsets(self, type_id: int) -> np.ndarray:
         o = self._np_offsets.get(type_id)
         if o is None:
-            lst = self.index.offsets[type_id]
-            o = np.fromiter(lst, dtype=np.int64, count=len(lst))
+            o = np.asarray(self.index.offsets[type_id], dtype=np.int64)
             self._np_offsets[type_id] = o
         return o
 
@@ -150,16 +150,25 @@ class DataflashFile:
             data, shape=(data.size - n + 1, n), strides=(1, 1), writeable=False
         )
         sel = offs if rows is None else offs[rows]
+        # Gather in steps of at most CHUNK_BYTES of message bytes and
+        # SPAN_BYTES of file, dropping each span's pages when done, so that
+        # memory stays near the size of the result (offsets are sorted).
         step = max(1, CHUNK_BYTES // max(n, 1))
+        bounds = np.searchsorted(sel, np.arange(SPAN_BYTES, self.size, SPAN_BYTES)).tolist()
+        cuts = sorted(set([0, sel.size] + bounds + list(range(0, sel.size, step))))
         try:
-            for start in range(0, sel.size, step):
-                rec = window[sel[start:start + step] + 3].view(plan.dtype).reshape(-1)
+            for lo, hi in zip(cuts[:-1], cuts[1:]):
+                if hi <= lo:
+                    continue
+                rec = window[sel[lo:hi] + 3].view(plan.dtype).reshape(-1)
                 k = rec.size
                 for col in wanted:
                     i = fmt.colhash[col]
                     self._convert(fmt, i, rec[f"f{i}"], out[col], pos, k)
                 pos += k
                 del rec
+                if rows is None:
+                    self.reader.release_pages(int(sel[lo]), int(sel[hi - 1]) + fmt.len)
         finally:
             del window, data
         return pd.DataFrame(out, copy=False)
