@@ -4,12 +4,13 @@ Public entry points: :class:`ArxModel`, :func:`fit_arx`,
 :func:`refine_output_error`, :class:`RecursiveLeastSquares`, :func:`rls_arx`,
 :class:`Foptd`, :func:`two_point`, :func:`fit_foptd`, :func:`foptd_from_arx`,
 :func:`dmc_tuning`, :func:`fit_percent`, :func:`residual_analysis`,
-:func:`static_baseline`.
+:func:`static_baseline`, :func:`identify`, :func:`load_model`.
 """
 
 from .arx import SEED_PLANT, ArxFit, ArxModel, RefineResult, arx, fit_arx, refine_output_error
 from .foptd import DmcTuning, Foptd, dmc_tuning, fit_foptd, foptd_from_arx, two_point
 from .rls import RecursiveLeastSquares, RlsResult, rls_arx
+from .model import IdentifiedModel, identify, load_model, write_model
 from .validation import ResidualAnalysis, StaticModel, fit_percent, residual_analysis, score, static_baseline
 
 __all__ = [
@@ -35,4 +36,8 @@ __all__ = [
     "score",
     "static_baseline",
     "StaticModel",
+    "IdentifiedModel",
+    "identify",
+    "load_model",
+    "write_model",
 ]

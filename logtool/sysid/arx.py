@@ -270,6 +270,7 @@ class ArxFit:
     rank: int
     residual_rms: float
     covariance: np.ndarray = field(repr=False, compare=False, default=None)
+    segment_offsets: tuple = ()
 
     def to_dict(self) -> dict:
         return {
@@ -278,6 +279,7 @@ class ArxFit:
             "condition_number": float(self.condition_number),
             "rank": int(self.rank),
             "residual_rms": float(self.residual_rms),
+            "segment_offsets": [float(x) for x in self.segment_offsets],
         }
 
     @classmethod
@@ -354,7 +356,7 @@ def fit_arx(
     nb: int = 2,
     nk: int = 1,
     ts_s: float = 1.0,
-    constant: bool = True,
+    constant: bool | str = True,
 ) -> ArxFit:
     """Least-squares ARX estimate (eq. 3.29-3.30 in batch form) via ``numpy.linalg.lstsq``.
 
@@ -365,8 +367,12 @@ def fit_arx(
         regressors are built inside each segment and never across a gap.
     na, nb, nk : int
         Orders (default ARX221).
-    constant : bool
-        Estimate the constant term (``offset``) of the difference equation.
+    constant : bool or ``"per-segment"``
+        Estimate the constant term (``offset``) of the difference equation:
+        one for all data (``True``), none (``False``), or one per segment
+        (``"per-segment"``: each experiment keeps its own offset, as when the
+        barometric zero drifts between segments; ``model.offset`` is then the
+        last segment's and :attr:`ArxFit.segment_offsets` holds them all).
 
     Raises
     ------
@@ -380,29 +386,41 @@ def fit_arx(
         Poor conditioning short of refusal, or an unstable estimated model.
     """
     _check_orders(na, nb, nk)
+    if constant not in (True, False, "per-segment"):
+        raise ConfigError(f"constant = {constant!r}: expected True, False or 'per-segment'")
     segs = _as_segments(u, y)
-    need = min_samples(na, nb, nk, constant)
-    n_par = na + nb + (1 if constant else 0)
+    per_seg = constant == "per-segment"
+    need = min_samples(na, nb, nk, bool(constant))
     blocks = []
     for uu, yy in segs:
-        phi, tgt = regressors(uu, yy, na, nb, nk, constant)
-        if tgt.size:
-            blocks.append((phi, tgt))
-    n_rows = sum(t.size for _, t in blocks)
-    if n_rows < 2 * n_par:
+        phi, tgt = regressors(uu, yy, na, nb, nk, constant=False)
+        blocks.append((phi, tgt))
+    used = [k for k, (_, t) in enumerate(blocks) if t.size]
+    n_const = (len(used) if per_seg else 1) if constant else 0
+    n_par = na + nb + n_const
+    n_rows = sum(blocks[k][1].size for k in used)
+    if n_rows < 2 * n_par or not used:
         total = sum(s[0].size for s in segs)
         raise IdentificationError(
             f"{total} samples in {len(segs)} segment(s) give {n_rows} equations for ARX{na}{nb}{nk}: "
             f"need at least {need} samples in one segment ({2 * n_par} equations for {n_par} parameters)"
         )
-    if len(blocks) == 1:
-        phi, tgt = blocks[0]
-    else:
-        phi = np.concatenate([b[0] for b in blocks])
-        tgt = np.concatenate([b[1] for b in blocks])
+    phi = np.concatenate([blocks[k][0] for k in used]) if len(used) > 1 else blocks[used[0]][0]
+    tgt = np.concatenate([blocks[k][1] for k in used]) if len(used) > 1 else blocks[used[0]][1]
+    if n_const:
+        ind = np.zeros((n_rows, n_const))
+        if per_seg:
+            row = 0
+            for j, k in enumerate(used):
+                m = blocks[k][1].size
+                ind[row : row + m, j] = 1.0
+                row += m
+        else:
+            ind[:, 0] = 1.0
+        phi = np.hstack((phi, ind))
     scale = np.sqrt(np.einsum("ij,ij->j", phi, phi))
     if np.any(scale == 0):
-        zero = [i for i in np.flatnonzero(scale == 0)]
+        zero = [int(i) for i in np.flatnonzero(scale == 0)]
         raise IdentificationError(
             f"regressor column(s) {zero} are identically zero: the input has no excitation "
             "(seed section 3.1.5: the regressor matrix must have full rank)"
@@ -431,6 +449,7 @@ def fit_arx(
         cov = sigma2 * np.linalg.inv((phis.T @ phis)) / np.outer(scale, scale)
     except np.linalg.LinAlgError:
         cov = None
+    offsets = tuple(float(x) for x in theta[na + nb :])
     model = ArxModel(
         na,
         nb,
@@ -438,7 +457,7 @@ def fit_arx(
         a=tuple(theta[:na]),
         b=tuple(theta[na : na + nb]),
         ts_s=ts_s,
-        offset=float(theta[-1]) if constant else 0.0,
+        offset=offsets[-1] if offsets else 0.0,
     )
     if not model.is_stable:
         warnings.warn(
@@ -454,6 +473,7 @@ def fit_arx(
         rank=int(rank),
         residual_rms=math.sqrt(float(resid @ resid) / n_rows),
         covariance=cov,
+        segment_offsets=offsets if per_seg else (),
     )
 
 
@@ -476,7 +496,15 @@ class RefineResult:
     message: str
 
 
-def refine_output_error(model: ArxModel, u, y=None, max_nfev: int = 200, fit_offset: bool = True) -> RefineResult:
+def refine_output_error(
+    model: ArxModel,
+    u,
+    y=None,
+    max_nfev: int = 200,
+    offset: str = "fit",
+    keep_dc_gain: bool = False,
+    max_time_constant_s: float | None = None,
+) -> RefineResult:
     """Minimise the free-run simulation error over ``a``, ``b`` (and ``offset``), from ``model``.
 
     ``scipy.optimize.least_squares`` on ``y - simulate(u, y0=y[:max_lag])``
@@ -487,7 +515,28 @@ def refine_output_error(model: ArxModel, u, y=None, max_nfev: int = 200, fit_off
     large constant residual so the optimiser steps back.  If the result is not
     better than ``model`` (or not stable) ``model`` is returned with
     ``improved=False``.
+
+    ``offset``: ``"fit"`` estimates one constant term with a and b;
+    ``"model"`` keeps ``model.offset``; ``"initial"`` sets each segment's
+    constant from its first samples (:func:`logtool.sysid.validation.at_rest_offset`),
+    as the per-segment scoring does.
+
+    ``keep_dc_gain=True`` refines the dynamics with the static gain of
+    ``model`` held (the last ``b`` follows from the others).  Use it with
+    ``offset="initial"``: when each segment's level is an initial condition,
+    the simulation error cannot tell a slow mode with a large gain from a
+    drifting zero, and unconstrained refinement drifts to a near pole-zero
+    cancellation at z = 1 (seen on the real ALT_HOLD log); the equation-error
+    estimate, whose per-segment constants are separated from the gain, fixes
+    the gain instead.
+
+    ``max_time_constant_s`` (default: the longest segment's duration) bounds
+    the slowest mode: a time constant longer than the data is not
+    identifiable from them, and trial models beyond it are treated as unstable.
     """
+    if offset not in ("fit", "model", "initial"):
+        raise ConfigError(f"offset = {offset!r}: expected 'fit', 'model' or 'initial'")
+    from .validation import at_rest_offset
     from scipy import optimize
 
     segs = _as_segments(u, y)
@@ -496,28 +545,48 @@ def refine_output_error(model: ArxModel, u, y=None, max_nfev: int = 200, fit_off
     if not segs:
         raise IdentificationError(f"output-error refinement needs segments longer than {m + 1} samples")
     na, nb, nk = model.na, model.nb, model.nk
-    use_off = fit_offset
+    use_off = offset == "fit"
+
+    g = model.dc_gain
+    keep = bool(keep_dc_gain) and math.isfinite(g)
+    nbp = nb - 1 if keep else nb
 
     def build(p):
-        off = p[na + nb] if use_off else model.offset
-        return ArxModel(na, nb, nk, a=tuple(p[:na]), b=tuple(p[na : na + nb]), ts_s=model.ts_s, offset=off)
+        off = p[na + nbp] if use_off else model.offset
+        b = list(p[na : na + nbp])
+        if keep:
+            b.append(g * (1.0 + float(np.sum(p[:na]))) - float(np.sum(b)))
+        return ArxModel(na, nb, nk, a=tuple(p[:na]), b=tuple(b), ts_s=model.ts_s, offset=off)
 
     n_res = sum(s[0].size - m for s in segs)
     scale_y = max(float(np.std(np.concatenate([s[1] for s in segs]))), 1e-12)
     big = None
 
+    tau_max = max_time_constant_s
+    if tau_max is None:
+        tau_max = max(s[0].size for s in segs) * model.ts_s
+
+    def admissible(mod):
+        return mod.is_stable and mod.dominant_time_constant_s <= tau_max
+
     def resid(p):
         mod = build(p)
-        if not mod.is_stable:
+        if not admissible(mod):
             return big
-        r = np.concatenate([(mod.simulate(uu, y0=yy[:m]) - yy)[m:] for uu, yy in segs])
+        parts = []
+        for uu, yy in segs:
+            mm = mod
+            if offset == "initial":
+                mm = ArxModel(na, nb, nk, a=mod.a, b=mod.b, ts_s=mod.ts_s, offset=at_rest_offset(mod, uu, yy))
+            parts.append((mm.simulate(uu, y0=yy[:m]) - yy)[m:])
+        r = np.concatenate(parts)
         if not np.all(np.isfinite(r)):
             return big
         return r / scale_y
 
-    p0 = np.array(list(model.a) + list(model.b) + ([model.offset] if use_off else []))
+    p0 = np.array(list(model.a) + list(model.b)[:nbp] + ([model.offset] if use_off else []))
     with np.errstate(all="ignore"):
-        if model.is_stable:
+        if admissible(model):
             r0 = resid(p0)
         else:
             r0 = np.full(n_res, 1e3)
@@ -528,7 +597,7 @@ def refine_output_error(model: ArxModel, u, y=None, max_nfev: int = 200, fit_off
         except (ValueError, np.linalg.LinAlgError) as exc:
             return RefineResult(model, False, False, cost0, cost0, 0, f"refinement failed: {exc}")
     new = build(res.x)
-    improved = bool(new.is_stable and res.cost < cost0)
+    improved = bool(admissible(new) and res.cost < cost0)
     return RefineResult(
         model=new if improved else model,
         converged=bool(res.status > 0),

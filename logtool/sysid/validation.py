@@ -59,20 +59,53 @@ def _segments(u, y):
     return [(np.asarray(u, dtype=float), np.asarray(y, dtype=float))]
 
 
-def simulate_segments(model: ArxModel, segments, initial: str = "measured") -> list[np.ndarray]:
+#: Length of the start of a segment (s) whose mean level fixes the offset of a
+#: free run with ``offset="initial"`` (at least ``max_lag`` samples, at most a tenth).
+INITIAL_S = 1.0
+
+
+def _initial_k(model: ArxModel, n: int) -> int:
+    k = max(model.max_lag, int(round(INITIAL_S / model.ts_s)), 1)
+    return max(1, min(k, max(n // 10, model.max_lag, 1), n))
+
+
+def at_rest_offset(model: ArxModel, u: np.ndarray, y: np.ndarray) -> float:
+    """Constant term that puts ``model`` at rest at the measured start of a segment.
+
+    ``offset = A(1) mean(y - g u)`` over the first :data:`INITIAL_S` seconds,
+    g the DC gain: the altitude's zero (barometric drift) is an initial
+    condition of each experiment, estimated from its first samples only.
+    """
+    A1 = float(np.sum(model.a_poly))
+    if A1 == 0 or not math.isfinite(model.dc_gain):
+        return model.offset
+    k = _initial_k(model, y.size)
+    return A1 * float(np.mean(y[:k] - model.dc_gain * u[:k]))
+
+
+def _with_offset(model: ArxModel, c: float) -> ArxModel:
+    return ArxModel(model.na, model.nb, model.nk, a=model.a, b=model.b, ts_s=model.ts_s, offset=c)
+
+
+def simulate_segments(model: ArxModel, segments, initial: str = "measured", offset: str = "model") -> list[np.ndarray]:
     """Free-run outputs, one per ``(u, y)`` segment.
 
     ``initial="measured"`` starts each run from the first ``max_lag``
     measured outputs (as ``compare`` does when it estimates the initial
     state); ``"rest"`` from the equilibrium of the first input.
+    ``offset="model"`` uses the model's constant term; ``"initial"`` sets it
+    per segment by :func:`at_rest_offset` (for data whose altitude zero drifts).
     """
+    if offset not in ("model", "initial"):
+        raise IdentificationError(f"offset = {offset!r}: expected 'model' or 'initial'")
     out = []
     m = max(model.max_lag, model.na)
     for u, y in segments:
+        mod = _with_offset(model, at_rest_offset(model, u, y)) if offset == "initial" else model
         if initial == "measured" and m and y.size > m:
-            out.append(model.simulate(u, y0=y[:m]))
+            out.append(mod.simulate(u, y0=y[:m]))
         else:
-            out.append(model.simulate(u))
+            out.append(mod.simulate(u))
     return out
 
 
@@ -85,16 +118,21 @@ def _skip(model: ArxModel) -> int:
     return max(model.max_lag, model.na)
 
 
-def score(model: ArxModel, u, y=None) -> dict:
+def score(model: ArxModel, u, y=None, offset: str = "model") -> dict:
     """Free-run (``simulation``) and one-step (``prediction``) fit percent on the data.
 
     The first ``max_lag`` samples of each segment (the initial condition) are
-    left out of both, so that the free run is not credited with measured values.
+    left out of both, so that the free run is not credited with measured
+    values.  ``offset`` as in :func:`simulate_segments` (the one-step
+    prediction uses the same constant term).
     """
     segs = _segments(u, y)
     k = _skip(model)
-    sims = simulate_segments(model, segs)
-    preds = predict_segments(model, segs)
+    sims = simulate_segments(model, segs, offset=offset)
+    if offset == "initial":
+        preds = [_with_offset(model, at_rest_offset(model, uu, yy)).predict(uu, yy) for uu, yy in segs]
+    else:
+        preds = predict_segments(model, segs)
     ym = [s[1][k:] for s in segs]
     return {
         "simulation": fit_percent(ym, [s[k:] for s in sims]),
@@ -120,19 +158,43 @@ class StaticModel:
         return cls(float(d["gain"]), float(d["offset"]))
 
 
-def static_baseline(u, y=None) -> StaticModel:
-    """Least-squares ``y = g u + c`` on (all segments of) the estimation data."""
+def static_baseline(u, y=None, per_segment: bool = False) -> StaticModel:
+    """Least-squares ``y = g u + c`` on (all segments of) the estimation data.
+
+    ``per_segment=True`` gives each segment its own ``c`` (the same freedom
+    the dynamic model gets with per-segment offsets); ``offset`` is then the
+    last segment's.
+    """
     segs = _segments(u, y)
     uu = np.concatenate([s[0] for s in segs])
     yy = np.concatenate([s[1] for s in segs])
+    if per_segment and len(segs) > 1:
+        cols = [uu]
+        start = 0
+        for s in segs:
+            c = np.zeros(uu.size)
+            c[start : start + s[0].size] = 1.0
+            start += s[0].size
+            cols.append(c)
+        theta, *_ = np.linalg.lstsq(np.column_stack(cols), yy, rcond=None)
+        return StaticModel(float(theta[0]), float(theta[-1]))
     X = np.column_stack((uu, np.ones_like(uu)))
     (g, c), *_ = np.linalg.lstsq(X, yy, rcond=None)
     return StaticModel(float(g), float(c))
 
 
-def static_fit(model: StaticModel, u, y=None, skip: int = 0) -> float:
+def static_fit(model: StaticModel, u, y=None, skip: int = 0, offset: str = "model", ts_s: float = 1.0) -> float:
+    """Fit percent of the static model; ``offset="initial"`` sets ``c`` per segment from its first samples."""
     segs = _segments(u, y)
-    return fit_percent([s[1][skip:] for s in segs], [model.simulate(s[0][skip:]) for s in segs])
+    preds = []
+    for uu, yy in segs:
+        if offset == "initial":
+            k = max(1, min(max(int(round(INITIAL_S / ts_s)), 1), max(yy.size // 10, 1), yy.size))
+            c = float(np.mean(yy[:k] - model.gain * uu[:k]))
+            preds.append(model.gain * uu + c)
+        else:
+            preds.append(model.simulate(uu))
+    return fit_percent([s[1][skip:] for s in segs], [p[skip:] for p in preds])
 
 
 def identity_fit(u, y=None, skip: int = 0) -> float:
@@ -141,11 +203,11 @@ def identity_fit(u, y=None, skip: int = 0) -> float:
     return fit_percent([s[1][skip:] for s in segs], [s[0][skip:] for s in segs])
 
 
-def steady_state_error(model: ArxModel, u, y=None, tail: float = 0.1) -> float:
+def steady_state_error(model: ArxModel, u, y=None, tail: float = 0.1, offset: str = "model") -> float:
     """Mean of ``y - y_sim`` over the last ``tail`` fraction of the (last) segment, units of y."""
     segs = _segments(u, y)
     uu, yy = segs[-1]
-    sim = simulate_segments(model, [(uu, yy)])[0]
+    sim = simulate_segments(model, [(uu, yy)], offset=offset)[0]
     n = max(int(round(tail * yy.size)), 1)
     return float(np.mean(yy[-n:] - sim[-n:]))
 
@@ -243,7 +305,7 @@ class ResidualAnalysis:
         )
 
 
-def residual_analysis(model: ArxModel, u, y=None, lags: int = 25) -> ResidualAnalysis:
+def residual_analysis(model: ArxModel, u, y=None, lags: int = 25, offset: str = "model") -> ResidualAnalysis:
     """Residual tests as MATLAB's ``resid`` (see the module docstring).
 
     Residuals are the one-step prediction errors of each segment (its first
@@ -253,7 +315,11 @@ def residual_analysis(model: ArxModel, u, y=None, lags: int = 25) -> ResidualAna
     segs = _segments(u, y)
     k0 = _skip(model)
     es, us = [], []
-    for (uu, yy), p in zip(segs, predict_segments(model, segs)):
+    if offset == "initial":
+        preds = [_with_offset(model, at_rest_offset(model, a, b)).predict(a, b) for a, b in segs]
+    else:
+        preds = predict_segments(model, segs)
+    for (uu, yy), p in zip(segs, preds):
         es.append((yy - p)[k0:])
         us.append(uu[k0:])
     e = np.concatenate(es)

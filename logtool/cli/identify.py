@@ -1,0 +1,170 @@
+"""``logtool identify LOG...``: ARX221 + FOPTD + RLS from flight logs, written as a model file."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from ..errors import ConfigError
+from .app import app
+
+
+def _pct(x) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.1f}%"
+
+
+def _summary(model, out_path: Path) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    d = model.doc
+    con = Console(highlight=False, soft_wrap=True)
+    src = d["source"]
+    con.print(f"[bold]logtool identify[/bold]: {src['input']} -> {src['output']}, ts = {src['ts_s']:g} s, "
+              f"{src['n_samples']} samples in {len(src['segments'])} segment(s)")
+    con.print(f"segment: {src['segment_choice']}")
+    for n in src.get("notes") or []:
+        con.print(f"note: {n}")
+    arx = d["arx"]
+    opts = src["options"]
+    con.print(
+        f"ARX{opts['na']}{opts['nb']}{opts['nk']}: a = [{', '.join(f'{x:.4f}' for x in arx['a'])}], "
+        f"b = [{', '.join(f'{x:.4f}' for x in arx['b'])}], offset = {arx['offset']:.4f}, "
+        f"DC gain {arx['dc_gain']:.3f}, poles |p| = {', '.join(f'{p:.4f}' for p in arx['pole_moduli'])}, "
+        f"{'stable' if arx['stable'] else 'UNSTABLE'}"
+    )
+    ref = d.get("refined")
+    if ref:
+        con.print(
+            f"refined (output error): a = [{', '.join(f'{x:.4f}' for x in ref['a'])}], "
+            f"b = [{', '.join(f'{x:.4f}' for x in ref['b'])}], DC gain {ref['dc_gain']:.3f}, "
+            f"{'stable' if ref['stable'] else 'UNSTABLE'}, {'improved' if ref['improved'] else 'not improved: ARX kept'}"
+        )
+    f = d["fit_percent"]
+    t = Table(title="fit percent (100 (1 - |y - yhat| / |y - mean y|), MATLAB compare)")
+    for c in ("model", "estimation", "validation"):
+        t.add_column(c)
+    t.add_row("ARX, free-run simulation", _pct(f.get("estimation")), _pct(f.get("validation")))
+    t.add_row("ARX, one-step prediction", _pct(f.get("estimation_one_step")), _pct(f.get("validation_one_step")))
+    if "refined_validation" in f:
+        t.add_row("refined, free-run simulation", _pct(f.get("refined_estimation")), _pct(f.get("refined_validation")))
+    t.add_row("static baseline y = g u + c", _pct(f.get("estimation_static_baseline")),
+              _pct(f.get("validation_static_baseline")))
+    t.add_row("y = u", "", _pct(f.get("validation_identity_baseline")))
+    con.print(t)
+    con.print(f"verdict: {d['verdict']}")
+    w = d.get("whole_interval")
+    if w and "validation" in w:
+        con.print(
+            f"untrimmed holding interval ({', '.join(f'{a:.1f}-{b:.1f}' for a, b in w['segments'])} s): ARX validation "
+            f"{_pct(w['validation'])} vs static {_pct(w['validation_static_baseline'])}, y = u "
+            f"{_pct(w['validation_identity_baseline'])}"
+        )
+    os_ = d.get("offset_study") or {}
+    if os_:
+        con.print("offsets (validation fit, DC gain): " + "; ".join(
+            f"{k}: {_pct(v.get('validation'))}, {v['dc_gain']:.3f}" if "validation" in v else f"{k}: refused"
+            for k, v in os_.items()))
+    r = d["residuals"]
+    con.print(f"residuals: {r['autocorrelation']['verdict']}")
+    con.print(f"           {r['cross_correlation']['verdict']}")
+    con.print(f"           {r['cross_correlation']['feedback_note']}")
+    fo = d.get("foptd")
+    if fo:
+        con.print(f"FOPTD ({fo['method']}): K = {fo['K']:.4f}, tau = {fo['tau_s']:.4f} s, delay = {fo['delay_s']:.4f} s")
+    dm = d.get("dmc_tuning")
+    if dm:
+        con.print(f"DMC tuning (eq. 3.103-3.106): p = {dm['p']}, c = {dm['c']}, k = {dm['k']}, T = {dm['ts_s']:g} s")
+    rl = d.get("rls")
+    if rl:
+        fin = rl["final"]
+        con.print(f"RLS (lambda {rl['lam']:g}, rho {rl['rho']:g}) over {rl['segment'][0]:.1f}-{rl['segment'][1]:.1f} s: "
+                  f"final a1 = {fin['a1']:.4f}, a2 = {fin.get('a2', float('nan')):.4f}")
+        for rel in rl.get("releases") or []:
+            if rel.get("delta_a1") is None:
+                con.print(f"  release at {rel['t_s']:.1f} s: {rel.get('note', '')}")
+            else:
+                st = rel.get("settling_time_s")
+                con.print(f"  release at {rel['t_s']:.1f} s: a1 {rel['a1_before']:.4f} -> {rel['a1_after']:.4f} "
+                          f"(delta {rel['delta_a1']:+.4f}), settled within "
+                          + (f"{st:.1f} s" if st is not None else "n/a (did not settle)"))
+    for key in ("before_release", "after_release"):
+        m = d.get(key)
+        if m:
+            con.print(f"{key.replace('_', ' ')} ({m['segment'][0]:.1f}-{m['segment'][1]:.1f} s): "
+                      f"a = [{', '.join(f'{x:.4f}' for x in m['a'])}], b = [{', '.join(f'{x:.4f}' for x in m['b'])}], "
+                      f"DC gain {m['dc_gain']:.3f}")
+    con.print(f"model file: {out_path}")
+
+
+@app.command("identify")
+def identify_cmd(
+    logs: List[Path] = typer.Argument(..., help="DataFlash logs; several are merged as separate experiments."),
+    input: str = typer.Option("CTUN.DAlt", "--input", help="Input channel (MESSAGE.Field or channel name)."),
+    output: Optional[str] = typer.Option(None, "--output", help="Output channel (default: the altitude channel)."),
+    ts: Optional[float] = typer.Option(None, "--ts", help="Sample time in s (default: from the data)."),
+    t_from: Optional[float] = typer.Option(None, "--from", help="Segment start, s since boot."),
+    t_to: Optional[float] = typer.Option(None, "--to", help="Segment end, s since boot."),
+    validate: Optional[Path] = typer.Option(None, "--validate", help="Validate on this log instead of the last third."),
+    na: int = typer.Option(2, "--na", help="Order of A."),
+    nb: int = typer.Option(2, "--nb", help="Order of B."),
+    nk: int = typer.Option(1, "--nk", help="Input delay in samples."),
+    offset: str = typer.Option("segment", "--offset", help="Offset handling: segment, constant, common, means, none."),
+    trim: bool = typer.Option(True, "--trim/--no-trim", help="Cut quiet command stretches from the automatic segment."),
+    refine: bool = typer.Option(True, "--refine/--no-refine", help="Output-error refinement of the ARX estimate."),
+    foptd: str = typer.Option("two-point", "--foptd", help="FOPTD method: two-point, step-least-squares, least-squares."),
+    foptd_max_nfev: Optional[int] = typer.Option(None, "--foptd-max-nfev", help="Evaluation limit of the FOPTD fit."),
+    lam: float = typer.Option(0.98, "--lambda", help="RLS forgetting factor."),
+    load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM source, e.g. RCIN.C7."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Model file (default: <first log>.model.json)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
+) -> None:
+    """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
+    from .. import events, read_log
+    from ..sysid import data as D
+    from ..sysid.model import identify, write_model
+
+    if offset not in D.OFFSET_MODES:
+        raise ConfigError(f"--offset {offset!r}: expected one of {', '.join(D.OFFSET_MODES)}")
+    if foptd not in ("two-point", "step-least-squares", "least-squares"):
+        raise ConfigError(f"--foptd {foptd!r}: expected two-point, step-least-squares or least-squares")
+    out_path = out if out is not None else logs[0].with_name(logs[0].name + ".model.json")
+    if out_path.is_dir():
+        raise ConfigError(f"--out {out_path}: is a directory, expected a file name")
+    loaded = [read_log(p) for p in logs]
+    data = D.build(loaded, input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, trim=trim)
+    explicit = t_from is not None or t_to is not None
+    whole = None
+    if trim and not explicit:
+        whole = D.build(loaded, input=input, output=output, ts_s=data.ts_s, trim=False)
+    rls_data = whole if whole is not None else data
+    vdata = None
+    if validate is not None:
+        vlog = read_log(validate)
+        vdata = D.build([vlog], input=input, output=output, ts_s=data.ts_s, trim=trim)
+    releases = []
+    for lg in loaded:
+        try:
+            releases.extend(events.load_releases(lg, load_channel=load_channel))
+        except Exception as exc:  # no load channel: no releases to mark
+            from ..errors import LogtoolError
+
+            if not isinstance(exc, LogtoolError):
+                raise
+    lo = min(p.t_s[0] for p in rls_data.pieces)
+    hi = max(p.t_s[-1] for p in rls_data.pieces)
+    releases = [r for r in releases if lo < r.t_s < hi] if len(loaded) == 1 else releases
+    options = {"input": input, "output": output, "ts_s": ts, "from": t_from, "to": t_to,
+               "validate": str(validate) if validate else None, "trim": trim, "out": str(out_path)}
+    model = identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
+                     lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=options,
+                     foptd_max_nfev=foptd_max_nfev)
+    write_model(model, out_path)
+    if json_out:
+        sys.stdout.write(out_path.read_text(encoding="utf-8"))
+    else:
+        _summary(model, out_path)

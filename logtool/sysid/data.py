@@ -1,0 +1,488 @@
+"""Identification data from flight logs: channels, resampling, segment choice, merging.
+
+The identified model maps the altitude command (``CTUN.DAlt``, m) to the
+altitude (m): the closed loop of the vehicle's own inner controller (see
+``docs/replay.md``; the seed's models take position commands as input, its
+section 2.2).
+
+Choices a control engineer would make, written down:
+
+* **Sample time.** Default: the median sample interval of the output channel
+  (CTUN is logged at ~10 Hz); both channels are resampled onto one uniform
+  grid by linear interpolation (:func:`logtool.channels.resample`).
+* **Automatic segment.** Airborne (:func:`logtool.events.airborne_intervals`)
+  and in an altitude-holding mode (:data:`HOLDING_MODES`); the longest such
+  interval, shrunk by :data:`TAKEOFF_MARGIN_S` after take-off,
+  :data:`LANDING_MARGIN_S` before landing and :data:`MODE_MARGIN_S` after the
+  mode change.  Then (``trim=True``, the default) stretches where the command
+  stays within :data:`QUIET_BAND_M` for longer than :data:`QUIET_MIN_S` are cut
+  out, keeping :data:`SETTLE_S` after the last move and :data:`LEAD_S` before
+  the next one: a constant command carries no information about the
+  command-to-altitude dynamics (the excitation condition of seed section
+  3.1.5) and such stretches only teach the model the slow disturbance
+  (barometer drift, wind).  The pieces are merged as separate experiments.
+* **Gaps and NaNs.** Non-finite samples are dropped; a gap in either channel
+  longer than :data:`GAP_FACTOR` sample times splits the data (regressors
+  are never built across it).  More than :data:`MAX_BAD_FRACTION` of bad
+  samples is refused.
+* **Offsets.** See :data:`OFFSET_MODES`.  The default, ``"segment"``,
+  estimates one constant term per segment (experiment) in the ARX equation on
+  raw values, and starts every free run (validation included) at rest at the
+  measured level of its first second: the barometric altitude's zero drifts
+  during a flight (on the real ALT_HOLD log, Alt - DAlt wanders by ~1 m at a
+  constant command), and that drift is an initial condition of each segment,
+  not dynamics.  The static relation command -> altitude (the DC gain) is kept.
+  ``"constant"``: one estimated constant term for all data (keeps it too, but
+  a drifting zero between segments then biases the gain).  ``"common"``
+  subtracts one common value (the first measured output) from both signals:
+  keeps it.  ``"means"`` subtracts separate means from input and output: it
+  shifts the static relation by ``mean(y) - g mean(u)`` and is offered only to
+  show that.  ``"none"`` fits raw values without a constant.  ``logtool
+  identify`` reports the validation fit under every mode (``offset_study``).
+* **Estimation / validation.** The first two thirds of the samples (across
+  merged segments, in time order) estimate, the last third validates; or a
+  second log (``validate=``) validates the model of the first.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import channels as _channels
+from .. import events as _events
+from ..errors import ChannelError, ConfigError, IdentificationError, NumericalWarning
+
+#: Flight modes in which ArduCopter holds altitude on the command (CTUN.DAlt).
+HOLDING_MODES = (
+    "ALT_HOLD", "LOITER", "POSHOLD", "AUTO", "GUIDED", "BRAKE", "SPORT",
+    "FLOWHOLD", "ZIGZAG", "CIRCLE", "GUIDED_NOGPS", "AUTO_RTL",
+)
+TAKEOFF_MARGIN_S = 5.0
+LANDING_MARGIN_S = 5.0
+MODE_MARGIN_S = 1.0
+QUIET_BAND_M = 0.05
+QUIET_MIN_S = 20.0
+SETTLE_S = 10.0
+LEAD_S = 2.0
+MIN_PIECE_S = 5.0
+GAP_FACTOR = 5.0
+MAX_BAD_FRACTION = 0.2
+OFFSET_MODES = ("segment", "constant", "common", "means", "none")
+DEFAULT_INPUT = "CTUN.DAlt"
+
+
+@dataclass(frozen=True)
+class Piece:
+    """One contiguous stretch of uniformly sampled data."""
+
+    t_s: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+
+    @property
+    def span(self) -> tuple[float, float]:
+        return (float(self.t_s[0]), float(self.t_s[-1]))
+
+    def __len__(self) -> int:
+        return int(self.t_s.size)
+
+
+@dataclass(frozen=True)
+class IdData:
+    """Identification data: pieces of (u, y) at ``ts_s``, with how they were chosen."""
+
+    pieces: tuple
+    ts_s: float
+    input: str
+    output: str
+    logs: tuple  # ({"path", "sha256"}, ...)
+    segment_choice: str
+    notes: tuple = ()
+    hold_interval: tuple | None = None
+
+    @property
+    def n(self) -> int:
+        return sum(len(p) for p in self.pieces)
+
+    @property
+    def segments(self) -> list[list[float]]:
+        return [list(p.span) for p in self.pieces]
+
+    def pairs(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        return [(p.u, p.y) for p in self.pieces]
+
+    def with_pieces(self, pieces, **kw) -> "IdData":
+        d = dict(
+            pieces=tuple(pieces), ts_s=self.ts_s, input=self.input, output=self.output,
+            logs=self.logs, segment_choice=self.segment_choice, notes=self.notes,
+            hold_interval=self.hold_interval,
+        )
+        d.update(kw)
+        return IdData(**d)
+
+
+def sha256(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _channel(log, spec: str | None, default_name: str):
+    if spec is None:
+        return _channels.get(log, default_name)
+    if "." in spec:
+        return _channels.field(log, spec)
+    return _channels.get(log, spec)
+
+
+# ---------------------------------------------------------------------- segments
+def holding_interval(log) -> tuple[float, float, str]:
+    """Longest airborne interval in an altitude-holding mode, shrunk by the margins.
+
+    Returns ``(t0_s, t1_s, description)``.
+    """
+    air = _events.airborne_intervals(log)
+    if not air:
+        raise IdentificationError(
+            f"{log.path}: no airborne interval found (no take-off in the log); give --from/--to"
+        )
+    modes = _events.mode_changes(log)
+    mode_iv = []
+    for i, mc in enumerate(modes):
+        t_next = modes[i + 1].t_s if i + 1 < len(modes) else math.inf
+        if mc.mode.upper() in HOLDING_MODES and t_next > mc.t_s:
+            mode_iv.append((mc.t_s, t_next, mc.mode.upper()))
+    # merge consecutive intervals of holding modes
+    merged: list[list] = []
+    for a, b, name in mode_iv:
+        if merged and abs(merged[-1][1] - a) < 1e-9:
+            merged[-1][1] = b
+            if name not in merged[-1][2]:
+                merged[-1][2].append(name)
+        else:
+            merged.append([a, b, [name]])
+    best = None
+    for seg in air:
+        for a, b, names in merged:
+            lo = max(seg.t_start_s + TAKEOFF_MARGIN_S, a + MODE_MARGIN_S)
+            hi = min(seg.t_end_s - LANDING_MARGIN_S, b - MODE_MARGIN_S)
+            if hi - lo > 0 and (best is None or hi - lo > best[1] - best[0]):
+                desc = (
+                    f"{'+'.join(names)} {a:.1f}-{min(b, seg.t_end_s):.1f} s while airborne "
+                    f"{seg.t_start_s:.1f}-{seg.t_end_s:.1f} s, minus {TAKEOFF_MARGIN_S:g} s after take-off, "
+                    f"{LANDING_MARGIN_S:g} s before landing, {MODE_MARGIN_S:g} s at mode changes"
+                )
+                best = (lo, hi, desc)
+    if best is None:
+        have = ", ".join(sorted({m.mode for m in modes})) or "none"
+        raise IdentificationError(
+            f"{log.path}: no airborne stretch in an altitude-holding mode "
+            f"({', '.join(HOLDING_MODES[:5])}, ...); modes in the log: {have}; give --from/--to"
+        )
+    return best
+
+
+def quiet_stretches(t: np.ndarray, u: np.ndarray, band_m: float = QUIET_BAND_M, min_s: float = QUIET_MIN_S):
+    """Stretches ``[(t0, t1)]`` where ``u`` stays within ``+-band_m/2`` of its running start for ``>= min_s``."""
+    out = []
+    n = t.size
+    i = 0
+    while i < n:
+        j = i
+        lo = hi = u[i]
+        while j + 1 < n:
+            v = u[j + 1]
+            nlo, nhi = min(lo, v), max(hi, v)
+            if nhi - nlo > band_m:
+                break
+            lo, hi = nlo, nhi
+            j += 1
+        if t[j] - t[i] >= min_s:
+            out.append((float(t[i]), float(t[j])))
+        i = j + 1
+    return out
+
+
+def trim_quiet(t0: float, t1: float, t: np.ndarray, u: np.ndarray) -> list[tuple[float, float]]:
+    """``[t0, t1]`` minus the quiet stretches of the command (keeping SETTLE_S after, LEAD_S before)."""
+    sel = (t >= t0) & (t <= t1)
+    tq, uq = t[sel], u[sel]
+    if tq.size < 2:
+        return [(t0, t1)]
+    cuts = []
+    for a, b in quiet_stretches(tq, uq):
+        ca = a + SETTLE_S if a > tq[0] + 1e-9 else a
+        cb = b - LEAD_S if b < tq[-1] - 1e-9 else b
+        if cb > ca:
+            cuts.append((ca, cb))
+    keep = []
+    cur = t0
+    for a, b in cuts:
+        if a > cur:
+            keep.append((cur, a))
+        cur = max(cur, b)
+    if t1 > cur:
+        keep.append((cur, t1))
+    return [(a, b) for a, b in keep if b - a >= MIN_PIECE_S]
+
+
+# ---------------------------------------------------------------------- building
+def _bad_spans(ch, ts_s: float) -> tuple[list[tuple[float, float]], int]:
+    """Time spans with no usable data in ``ch`` (NaN samples, gaps) and the number of NaNs."""
+    t, v = ch.t_s, ch.values
+    ok = np.isfinite(t) & np.isfinite(v)
+    n_bad = int(np.sum(~ok))
+    tt = t[ok]
+    spans = []
+    if tt.size >= 2:
+        dt = np.diff(tt)
+        med = float(np.median(dt))
+        lim = GAP_FACTOR * max(med, ts_s)
+        for k in np.flatnonzero(dt > lim):
+            spans.append((float(tt[k]), float(tt[k + 1])))
+    return spans, n_bad
+
+
+def _cut(intervals, bad):
+    out = list(intervals)
+    for a, b in bad:
+        nxt = []
+        for lo, hi in out:
+            if b <= lo or a >= hi:
+                nxt.append((lo, hi))
+                continue
+            if a > lo:
+                nxt.append((lo, a))
+            if b < hi:
+                nxt.append((b, hi))
+        out = nxt
+    return out
+
+
+def build(
+    logs,
+    input: str | None = DEFAULT_INPUT,
+    output: str | None = None,
+    ts_s: float | None = None,
+    t_from: float | None = None,
+    t_to: float | None = None,
+    trim: bool = True,
+    read=None,
+) -> IdData:
+    """Identification data from one or more logs (merged as separate experiments).
+
+    Parameters
+    ----------
+    logs : path or Log, or a list of them
+    input, output : str
+        ``MESSAGE.Field`` or a channel name of :mod:`logtool.channels`
+        (default input ``CTUN.DAlt``, default output the ``altitude`` channel).
+    ts_s : float, optional
+        Sample time (default: median interval of the first log's output).
+    t_from, t_to : float, optional
+        Explicit segment (seconds since boot); otherwise chosen automatically.
+    trim : bool
+        Cut quiet stretches of the command out of the automatic segment.
+    """
+    from .. import read_log
+
+    if read is None:
+        read = read_log
+    if not isinstance(logs, (list, tuple)):
+        logs = [logs]
+    if ts_s is not None and not (ts_s > 0 and math.isfinite(ts_s)):
+        raise ConfigError(f"--ts {ts_s!r}: expected a positive sample time in seconds")
+    if t_from is not None and t_to is not None and t_to <= t_from:
+        raise ConfigError(f"segment --from {t_from} --to {t_to}: expected from < to")
+    pieces = []
+    log_info = []
+    notes = []
+    choices = []
+    hold = None
+    in_name = out_name = None
+    for item in logs:
+        log = read(item) if isinstance(item, (str, Path)) else item
+        path = Path(str(log.path))
+        log_info.append({"path": str(path), "sha256": sha256(path) if path.exists() else None})
+        u_ch = _channel(log, input, "desired_altitude")
+        y_ch = _channel(log, output, "altitude")
+        in_name, out_name = u_ch.source, y_ch.source
+        if u_ch.unit != y_ch.unit and "1" not in (u_ch.unit, y_ch.unit):
+            warnings.warn(
+                f"input {u_ch.source} is in {u_ch.unit} and output {y_ch.source} in {y_ch.unit}: "
+                "the DC gain is then not dimensionless",
+                NumericalWarning,
+                stacklevel=2,
+            )
+        if ts_s is None:
+            ok = np.isfinite(y_ch.t_s)
+            ts_s = float(np.round(np.median(np.diff(y_ch.t_s[ok])), 6))
+            if not ts_s > 0:
+                raise IdentificationError(f"{path}: cannot infer a sample time from {y_ch.source}")
+        t_lo = max(float(np.nanmin(u_ch.t_s)), float(np.nanmin(y_ch.t_s)))
+        t_hi = min(float(np.nanmax(u_ch.t_s)), float(np.nanmax(y_ch.t_s)))
+        if t_from is not None or t_to is not None:
+            a = t_lo if t_from is None else float(t_from)
+            b = t_hi if t_to is None else float(t_to)
+            if a < t_lo - ts_s or b > t_hi + ts_s or a >= t_hi or b <= t_lo:
+                raise IdentificationError(
+                    f"segment {a:g}-{b:g} s is outside the log {path.name}, whose {in_name} and "
+                    f"{out_name} cover {t_lo:.2f}-{t_hi:.2f} s"
+                )
+            intervals = [(max(a, t_lo), min(b, t_hi))]
+            choices.append(f"{path.name}: {intervals[0][0]:.1f}-{intervals[0][1]:.1f} s (given)")
+        else:
+            a, b, desc = holding_interval(log)
+            a, b = max(a, t_lo), min(b, t_hi)
+            hold = (a, b)
+            if trim:
+                ok = np.isfinite(u_ch.values)
+                intervals = trim_quiet(a, b, u_ch.t_s[ok], u_ch.values[ok])
+                if not intervals:
+                    raise IdentificationError(
+                        f"{path.name}: the command {in_name} does not move in {a:.1f}-{b:.1f} s "
+                        "(no excitation, seed section 3.1.5); give a segment with --from/--to"
+                    )
+                kept = ", ".join(f"{x:.1f}-{y:.1f}" for x, y in intervals)
+                extra = (
+                    f"; quiet command stretches (within {QUIET_BAND_M:g} m for > {QUIET_MIN_S:g} s) cut out, "
+                    f"kept {kept} s"
+                    if intervals != [(a, b)]
+                    else ""
+                )
+            else:
+                intervals = [(a, b)]
+                extra = ""
+            choices.append(f"{path.name}: automatic {a:.1f}-{b:.1f} s ({desc}){extra}")
+        # gaps and NaNs
+        bad_u, nan_u = _bad_spans(u_ch, ts_s)
+        bad_y, nan_y = _bad_spans(y_ch, ts_s)
+        n_bad = nan_u + nan_y
+        if n_bad:
+            frac = n_bad / max(u_ch.values.size + y_ch.values.size, 1)
+            if frac > MAX_BAD_FRACTION:
+                raise IdentificationError(
+                    f"{path.name}: {n_bad} NaN samples in {in_name}/{out_name} "
+                    f"({100 * frac:.0f}% of the data, more than {100 * MAX_BAD_FRACTION:.0f}% allowed)"
+                )
+            notes.append(f"{path.name}: dropped {n_bad} NaN samples of {in_name}/{out_name}")
+        gaps = bad_u + bad_y
+        if gaps:
+            inside = [g for g in gaps if g[1] > intervals[0][0] and g[0] < intervals[-1][1]]
+            if inside:
+                notes.append(
+                    f"{path.name}: {len(inside)} gap(s) in the data "
+                    + ", ".join(f"{x:.1f}-{y:.1f} s" for x, y in inside[:5])
+                    + ": segments split there"
+                )
+        intervals = _cut(intervals, gaps)
+        ok_u = np.isfinite(u_ch.values) & np.isfinite(u_ch.t_s)
+        ok_y = np.isfinite(y_ch.values) & np.isfinite(y_ch.t_s)
+        for a, b in intervals:
+            su = (u_ch.t_s >= a - 2 * ts_s) & (u_ch.t_s <= b + 2 * ts_s) & ok_u
+            sy = (y_ch.t_s >= a - 2 * ts_s) & (y_ch.t_s <= b + 2 * ts_s) & ok_y
+            if su.sum() < 2 or sy.sum() < 2:
+                continue
+            cu = _channels.Channel("u", u_ch.source, u_ch.unit, u_ch.t_s[su], u_ch.values[su])
+            cy = _channels.Channel("y", y_ch.source, y_ch.unit, y_ch.t_s[sy], y_ch.values[sy])
+            try:
+                df = _channels.resample([cu, cy], ts_s)
+            except ChannelError:
+                continue
+            df = df[(df["t_s"] >= a - 1e-9) & (df["t_s"] <= b + 1e-9)]
+            if len(df) >= 2:
+                pieces.append(Piece(df["t_s"].to_numpy(), df["u"].to_numpy(), df["y"].to_numpy()))
+    if not pieces:
+        raise IdentificationError("no data left in the segment after dropping gaps and NaNs")
+    return IdData(
+        pieces=tuple(pieces),
+        ts_s=float(ts_s),
+        input=in_name,
+        output=out_name,
+        logs=tuple(log_info),
+        segment_choice="; ".join(choices),
+        notes=tuple(notes),
+        hold_interval=hold,
+    )
+
+
+def split(data: IdData, fraction: float = 2.0 / 3.0) -> tuple[IdData, IdData]:
+    """Estimation part (first ``fraction`` of the samples) and validation part (the rest)."""
+    if not 0 < fraction < 1:
+        raise ConfigError(f"estimation fraction {fraction!r}: expected 0 < fraction < 1")
+    n_est = int(round(fraction * data.n))
+    est, val = [], []
+    seen = 0
+    for p in data.pieces:
+        k = min(max(n_est - seen, 0), len(p))
+        if k > 0:
+            est.append(Piece(p.t_s[:k], p.u[:k], p.y[:k]))
+        if k < len(p):
+            val.append(Piece(p.t_s[k:], p.u[k:], p.y[k:]))
+        seen += len(p)
+    return data.with_pieces(est), data.with_pieces(val)
+
+
+def window(data: IdData, t0: float, t1: float) -> IdData:
+    """The part of ``data`` with ``t0 <= t <= t1``."""
+    out = []
+    for p in data.pieces:
+        s = (p.t_s >= t0) & (p.t_s <= t1)
+        if s.sum() >= 2:
+            out.append(Piece(p.t_s[s], p.u[s], p.y[s]))
+    return data.with_pieces(out)
+
+
+def apply_offset(pairs, mode: str):
+    """Shift (u, y) pairs for an offset mode; returns ``(pairs, (m_u, m_y), constant)``.
+
+    The model fitted on the shifted data, with ``constant`` as its constant
+    term flag, is mapped back to raw values by :func:`restore_offset`.
+    """
+    if mode not in OFFSET_MODES:
+        raise ConfigError(f"offset mode {mode!r}: expected one of {', '.join(OFFSET_MODES)}")
+    if mode == "segment":
+        return pairs, (0.0, 0.0), "per-segment"
+    if mode in ("constant", "none"):
+        return pairs, (0.0, 0.0), mode == "constant"
+    if mode == "common":
+        c = float(pairs[0][1][0])
+        return [(u - c, y - c) for u, y in pairs], (c, c), False
+    mu = float(np.mean(np.concatenate([u for u, _ in pairs])))
+    my = float(np.mean(np.concatenate([y for _, y in pairs])))
+    return [(u - mu, y - my) for u, y in pairs], (mu, my), False
+
+
+def scoring(mode: str) -> dict:
+    """How models fitted under an offset mode are scored and refined.
+
+    ``score``: the ``offset`` argument of :func:`logtool.sysid.validation.score`;
+    ``refine``: that of :func:`logtool.sysid.arx.refine_output_error`;
+    ``static_per_segment``: whether the static baseline gets one ``c`` per segment.
+    """
+    if mode == "segment":
+        return {"score": "initial", "refine": "initial", "static_per_segment": True}
+    if mode == "constant":
+        return {"score": "model", "refine": "fit", "static_per_segment": False}
+    return {"score": "model", "refine": "model", "static_per_segment": False}
+
+
+def restore_offset(model, shift):
+    """Model on raw values from one fitted on ``u - m_u``, ``y - m_y``."""
+    from .arx import ArxModel
+
+    mu, my = shift
+    A1 = 1.0 + float(np.sum(model.a))
+    B1 = float(np.sum(model.b))
+    return ArxModel(
+        model.na, model.nb, model.nk, a=model.a, b=model.b, ts_s=model.ts_s,
+        offset=model.offset + my * A1 - mu * B1,
+    )

@@ -1,0 +1,446 @@
+"""The model file (schema ``logtool.model``, version 1) and the identification pipeline.
+
+:func:`identify` takes :class:`~logtool.sysid.data.IdData` and returns an
+:class:`IdentifiedModel`: ARX by least squares, its output-error refinement,
+validation beside the static baseline, residual tests, FOPTD, DMC tuning,
+step response, RLS trajectories with the change of a1 across each load
+release, and before/after-release models.  :func:`write_model` puts it on disk
+atomically; :func:`load_model` reads it back, refusing another schema or version.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import __version__
+from .._jsonio import read_json, to_jsonable, write_json
+from ..errors import IdentificationError, LogtoolError, NumericalWarning
+from . import data as _data
+from .arx import ArxModel, fit_arx, refine_output_error
+from .foptd import crossing_times, dmc_tuning, fit_foptd, foptd_from_arx, settle_samples
+from .rls import rls_arx
+from .validation import identity_fit, residual_analysis, score, static_baseline, static_fit, steady_state_error
+
+SCHEMA = "logtool.model"
+VERSION = 1
+#: Most points stored per time series in the file (decimated for figures).
+MAX_POINTS = 2000
+#: Window (s) over which a1 is averaged before a release, and after it once settled.
+RLS_WINDOW_S = 5.0
+#: a1 is settled when it stays within this fraction of its change (or 0.02) of the after value.
+RLS_SETTLE_BAND = 0.2
+#: Data left out around a release when identifying the before/after models (s).
+RELEASE_GUARD_S = 1.0
+
+
+@dataclass(frozen=True)
+class IdentifiedModel:
+    """Everything ``logtool identify`` found; ``doc`` is the model file's content.
+
+    Convenience accessors give typed views; ``doc`` keeps every key so that
+    files round-trip exactly.
+    """
+
+    doc: dict
+
+    @property
+    def arx(self) -> ArxModel:
+        return ArxModel.from_dict(self.doc["arx"])
+
+    @property
+    def refined(self) -> ArxModel | None:
+        r = self.doc.get("refined")
+        return ArxModel.from_dict(r) if r else None
+
+    @property
+    def best(self) -> ArxModel:
+        """The model a replay should use: the refined one when refinement improved it."""
+        r = self.doc.get("refined")
+        if r and r.get("improved"):
+            return ArxModel.from_dict(r)
+        return self.arx
+
+    @property
+    def before_release(self) -> ArxModel | None:
+        r = self.doc.get("before_release")
+        return ArxModel.from_dict(r) if r else None
+
+    @property
+    def after_release(self) -> ArxModel | None:
+        r = self.doc.get("after_release")
+        return ArxModel.from_dict(r) if r else None
+
+    @property
+    def fit_percent(self) -> dict:
+        return dict(self.doc.get("fit_percent") or {})
+
+    @property
+    def dmc(self):
+        from .foptd import DmcTuning
+
+        d = self.doc.get("dmc_tuning")
+        return DmcTuning.from_dict(d) if d else None
+
+    @property
+    def foptd(self):
+        from .foptd import Foptd
+
+        d = self.doc.get("foptd")
+        return Foptd.from_dict(d) if d else None
+
+    def to_dict(self) -> dict:
+        return to_jsonable(self.doc)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "IdentifiedModel":
+        doc = {k: v for k, v in d.items() if k not in ("schema", "schema_version")}
+        if "arx" not in doc:
+            raise IdentificationError("model file has no 'arx' section")
+        ArxModel.from_dict(doc["arx"])  # validates
+        return cls(doc)
+
+
+def load_model(path) -> IdentifiedModel:
+    """Read a model file written by ``logtool identify`` (schema logtool.model v1)."""
+    doc = read_json(path, SCHEMA, VERSION)
+    try:
+        return IdentifiedModel.from_dict(doc)
+    except LogtoolError as exc:
+        raise type(exc)(f"{path}: {exc}") from None
+
+
+def write_model(model: IdentifiedModel, path) -> Path:
+    """Write the model file atomically."""
+    return write_json(path, model.to_dict(), SCHEMA, VERSION)
+
+
+# ---------------------------------------------------------------------- helpers
+def _decimate(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
+    step = max(1, int(math.ceil(n / max_points)))
+    return np.arange(0, n, step)
+
+
+def _model_dict(m: ArxModel, **extra) -> dict:
+    d = m.to_dict()
+    d.update(
+        stable=m.is_stable,
+        dc_gain=m.dc_gain,
+        poles=[[float(p.real), float(p.imag)] for p in m.poles],
+        pole_moduli=[float(abs(p)) for p in m.poles],
+        dominant_time_constant_s=m.dominant_time_constant_s,
+    )
+    d.update(extra)
+    return d
+
+
+def _fit_with_offset(pairs, na, nb, nk, ts_s, mode):
+    shifted, shift, constant = _data.apply_offset(pairs, mode)
+    fit = fit_arx(shifted, None, na=na, nb=nb, nk=nk, ts_s=ts_s, constant=constant)
+    model = _data.restore_offset(fit.model, shift)
+    return fit, model
+
+
+def _scores(model, est_pairs, val_pairs, how="model"):
+    se = score(model, est_pairs, offset=how)
+    sv = score(model, val_pairs, offset=how) if val_pairs else {"simulation": math.nan, "one_step_prediction": math.nan}
+    return se, sv
+
+
+def rls_summary(rls, releases) -> list[dict]:
+    """a1 before and after each release: mean over RLS_WINDOW_S before, and once settled after.
+
+    The settling time is the first time after the release from which a1 stays
+    within ``max(RLS_SETTLE_BAND |delta a1|, 0.02)`` of the after value, the
+    after value being the mean of a1 over the last RLS_WINDOW_S of the window
+    that runs to the next release (or the end, at most 30 s).
+    """
+    t = rls.t_s
+    a1 = rls.param("a1")
+    out = []
+    rel_times = [float(r.t_s) for r in releases]
+    for i, tr in enumerate(rel_times):
+        nxt = rel_times[i + 1] if i + 1 < len(rel_times) else math.inf
+        before = (t >= tr - RLS_WINDOW_S) & (t < tr)
+        end = min(nxt, tr + 30.0, float(t[-1]) if t.size else tr)
+        tail = (t > end - RLS_WINDOW_S) & (t <= end) & (t > tr)
+        if before.sum() < 2 or tail.sum() < 2:
+            out.append({"t_s": tr, "a1_before": None, "a1_after": None, "delta_a1": None,
+                        "settling_time_s": None, "note": "release outside the RLS data"})
+            continue
+        b = float(np.median(a1[before]))
+        a = float(np.median(a1[tail]))
+        band = max(RLS_SETTLE_BAND * abs(a - b), 0.02)
+        post = (t > tr) & (t <= end)
+        tp, ap = t[post], a1[post]
+        outside = np.flatnonzero(np.abs(ap - a) > band)
+        settle = float(tp[outside[-1] + 1] - tr) if outside.size and outside[-1] + 1 < tp.size else (
+            0.0 if not outside.size else None)
+        out.append({"t_s": tr, "a1_before": b, "a1_after": a, "delta_a1": a - b,
+                    "settling_time_s": settle, "settle_band": band})
+    return out
+
+
+# ---------------------------------------------------------------------- pipeline
+def identify(
+    data: _data.IdData,
+    validation: _data.IdData | None = None,
+    na: int = 2,
+    nb: int = 2,
+    nk: int = 1,
+    offset: str = "segment",
+    refine: bool = True,
+    lags: int = 25,
+    foptd_method: str = "two-point",
+    dmc_c: int = 5,
+    lam: float = 0.98,
+    rho: float = 1000.0,
+    rls_data: _data.IdData | None = None,
+    releases=(),
+    whole: _data.IdData | None = None,
+    options: dict | None = None,
+    foptd_max_nfev: int | None = None,
+) -> IdentifiedModel:
+    """Identify, validate and summarise; see the module docstring.
+
+    Parameters
+    ----------
+    data : IdData
+        The chosen data; split 2/3 : 1/3 unless ``validation`` is given.
+    rls_data : IdData, optional
+        Contiguous data for RLS (the untrimmed holding interval); default ``data``.
+    releases : list of LoadEvent
+        Load releases; with any inside the data, before/after models are made.
+    whole : IdData, optional
+        The untrimmed holding interval, scored beside the trimmed data (so
+        that the effect of trimming is shown, not hidden).
+    """
+    ts = data.ts_s
+    if validation is None:
+        est, val = _data.split(data)
+        val_label = "last third of the segment(s)"
+    else:
+        est, val = data, validation
+        val_label = "validation log " + ", ".join(Path(l["path"]).name for l in validation.logs)
+    est_pairs = est.pairs()
+    val_pairs = val.pairs()
+    if not val_pairs or sum(len(u) for u, _ in val_pairs) < max(na, nk + nb) + 3:
+        raise IdentificationError(f"validation part has {val.n} samples: too few to score the model")
+    fit, model = _fit_with_offset(est_pairs, na, nb, nk, ts, offset)
+    how = _data.scoring(offset)
+    se, sv = _scores(model, est_pairs, val_pairs, how["score"])
+    skip = model.max_lag
+    sb = static_baseline(est_pairs, per_segment=how["static_per_segment"])
+    sb_plain = static_baseline(est_pairs)
+    fits: dict[str, Any] = {
+        "estimation": se["simulation"],
+        "validation": sv["simulation"],
+        "validation_static_baseline": static_fit(sb, val_pairs, skip=skip, offset=how["score"], ts_s=ts),
+        "estimation_static_baseline": static_fit(sb, est_pairs, skip=skip, offset=how["score"], ts_s=ts),
+        "validation_static_baseline_fixed_offset": static_fit(sb_plain, val_pairs, skip=skip),
+        "validation_identity_baseline": identity_fit(val_pairs, skip=skip),
+        "estimation_one_step": se["one_step_prediction"],
+        "validation_one_step": sv["one_step_prediction"],
+    }
+    labels = {
+        "estimation": "ARX free-run simulation fit on the estimation data (MATLAB compare NRMSE)",
+        "validation": f"ARX free-run simulation fit on the validation data ({val_label}); the seed's Table 2.4 figure",
+        "validation_static_baseline": "static model y = g u + c (least squares on the estimation data) on the "
+        "validation data, with the same offset treatment as the dynamic model",
+        "estimation_static_baseline": "static model y = g u + c on the estimation data",
+        "validation_static_baseline_fixed_offset": "static model y = g u + c, one c from the estimation data, "
+        "on the validation data",
+        "validation_identity_baseline": "y = u (command followed exactly) on the validation data",
+        "estimation_one_step": "ARX one-step-ahead prediction fit on the estimation data",
+        "validation_one_step": "ARX one-step-ahead prediction fit on the validation data",
+    }
+    refined_doc = None
+    ref_model = None
+    if refine:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", NumericalWarning)
+            ref = refine_output_error(model, est_pairs, offset=how["refine"],
+                                      keep_dc_gain=how["refine"] == "initial")
+        ref_model = ref.model
+        rse, rsv = _scores(ref_model, est_pairs, val_pairs, how["score"])
+        fits["refined_estimation"] = rse["simulation"]
+        fits["refined_validation"] = rsv["simulation"]
+        fits["refined_validation_one_step"] = rsv["one_step_prediction"]
+        labels["refined_estimation"] = "output-error refined model, free-run fit on the estimation data"
+        labels["refined_validation"] = "output-error refined model, free-run fit on the validation data"
+        labels["refined_validation_one_step"] = "output-error refined model, one-step fit on the validation data"
+        refined_doc = _model_dict(
+            ref_model, improved=ref.improved, converged=ref.converged, nfev=ref.nfev,
+            method="output-error: scipy.optimize.least_squares on the free-run simulation error, from the ARX estimate"
+            + (", DC gain held at the ARX estimate" if how["refine"] == "initial" else ""),
+            message=ref.message,
+        )
+        if not ref_model.is_stable:
+            warnings.warn("refined model is unstable", NumericalWarning, stacklevel=2)
+    best = ref_model if (ref_model is not None and refined_doc["improved"]) else model
+    best_name = "refined" if best is ref_model else "arx"
+    dyn_val = fits["refined_validation"] if best_name == "refined" else fits["validation"]
+    beats = bool(dyn_val > fits["validation_static_baseline"])
+    fits["labels"] = labels
+    verdict = (
+        f"the dynamic model ({best_name}, {dyn_val:.1f}%) "
+        + ("beats" if beats else "does NOT beat")
+        + f" the static baseline y = g u + c ({fits['validation_static_baseline']:.1f}%) on the validation data"
+    )
+    # residuals of the chosen model on the validation data (MATLAB resid on validation data)
+    res = residual_analysis(best, val_pairs, lags=lags, offset=how["score"])
+    # FOPTD, DMC tuning, step response
+    foptd_doc = None
+    dmc_doc = None
+    step_doc = None
+    foptd_alt = []
+    if best.is_stable:
+        n = settle_samples(best)
+        step = best.step_response(n)
+        t_step = np.arange(n) * ts
+        step_doc = {"t_s": t_step, "y": step, "model": best_name}
+        fo = foptd_from_arx(best, "two-point")
+        t1, t2 = crossing_times(t_step, step, 0.0, best.dc_gain)
+        fo_doc = {**fo.to_dict(), "t1_s": t1, "t2_s": t2}
+        foptd_alt.append(fo_doc)
+        chosen = fo_doc
+        if foptd_method in ("least-squares", "step-least-squares"):
+            if foptd_method == "least-squares":
+                f2 = fit_foptd(est_pairs, None, ts, x0=(fo.K, fo.tau_s, fo.delay_s), max_nfev=foptd_max_nfev)
+            else:
+                f2 = foptd_from_arx(best, "least-squares")
+            chosen = f2.to_dict()
+            foptd_alt.append(chosen)
+        foptd_doc = chosen
+        try:
+            dmc_doc = dmc_tuning(foptd_doc["K"], foptd_doc["tau_s"], foptd_doc["delay_s"], ts, c=dmc_c).to_dict()
+        except LogtoolError as exc:
+            warnings.warn(f"no DMC tuning: {exc}", NumericalWarning, stacklevel=2)
+    else:
+        warnings.warn(
+            f"identified model ({best_name}) is unstable (pole moduli "
+            f"{', '.join(f'{abs(p):.3f}' for p in best.poles)}): no step response, FOPTD or DMC tuning",
+            NumericalWarning,
+            stacklevel=2,
+        )
+    # validation trace (decimated)
+    vu = np.concatenate([p.u for p in val.pieces])
+    vt = np.concatenate([p.t_s for p in val.pieces])
+    from .validation import simulate_segments
+
+    vy = np.concatenate([p.y for p in val.pieces])
+    vs = np.concatenate(simulate_segments(best, val_pairs, offset=how["score"]))
+    idx = _decimate(vt.size)
+    val_doc = {"t_s": vt[idx], "u": vu[idx], "y_measured": vy[idx], "y_simulated": vs[idx], "model": best_name}
+    # RLS
+    rdata = rls_data or data
+    rls_doc = None
+    rel_list = [r for r in releases]
+    longest = max(rdata.pieces, key=len)
+    if len(longest) > max(na, nk + nb) + na + nb:
+        rr = rls_arx(longest.u, longest.y, na=na, nb=nb, nk=nk, lam=lam, rho=rho, ts_s=ts,
+                     t0_s=float(longest.t_s[0]), offset=float(longest.y[0]))
+        idx = _decimate(rr.t_s.size)
+        rls_doc = {"lam": lam, "rho": rho, "t_s": rr.t_s[idx], "segment": list(longest.span),
+                   "common_offset": float(longest.y[0])}
+        for name in rr.names:
+            rls_doc[name] = rr.param(name)[idx]
+        rls_doc["releases"] = rls_summary(rr, rel_list)
+        rls_doc["final"] = {name: float(rr.param(name)[-1]) for name in rr.names}
+    # before/after release models
+    extra = {}
+    rel_docs = []
+    if rel_list:
+        span_lo = min(p.t_s[0] for p in (rls_data or data).pieces)
+        span_hi = max(p.t_s[-1] for p in (rls_data or data).pieces)
+        base = rls_data or data
+        tr = float(rel_list[0].t_s)
+        if span_lo < tr < span_hi:
+            for key, (a, b) in (("before_release", (span_lo, tr - RELEASE_GUARD_S)),
+                                ("after_release", (tr + RELEASE_GUARD_S, span_hi))):
+                part = _data.window(base, a, b)
+                try:
+                    pf, pm = _fit_with_offset(part.pairs(), na, nb, nk, ts, offset)
+                    sc = score(pm, part.pairs(), offset=how["score"])["simulation"]
+                    extra[key] = _model_dict(pm, segment=[a, b], fit_percent=sc, n_samples=part.n)
+                except LogtoolError as exc:
+                    warnings.warn(f"no {key.replace('_', ' ')} model: {exc}", NumericalWarning, stacklevel=2)
+        for r in rel_list:
+            rel_docs.append({"t_s": r.t_s, "source": r.source, "pwm_before": r.pwm_before,
+                             "pwm_after": r.pwm_after, "altitude_m": r.altitude_m})
+    # offset study: the same data under every offset mode
+    offset_study = {}
+    for mode in _data.OFFSET_MODES:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                _, mm = _fit_with_offset(est_pairs, na, nb, nk, ts, mode)
+            offset_study[mode] = {"validation": score(mm, val_pairs, offset=_data.scoring(mode)["score"])["simulation"],
+                                  "dc_gain": mm.dc_gain, "static_offset_m": mm.static_offset}
+        except LogtoolError as exc:
+            offset_study[mode] = {"error": str(exc)}
+    whole_doc = None
+    if whole is not None and whole.segments != data.segments:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                we, wv = _data.split(whole)
+                _, wm = _fit_with_offset(we.pairs(), na, nb, nk, ts, offset)
+                wsb = static_baseline(we.pairs(), per_segment=how["static_per_segment"])
+                whole_doc = {
+                    "segments": whole.segments,
+                    "validation": score(wm, wv.pairs(), offset=how["score"])["simulation"],
+                    "validation_static_baseline": static_fit(wsb, wv.pairs(), skip=skip, offset=how["score"], ts_s=ts),
+                    "validation_identity_baseline": identity_fit(wv.pairs(), skip=skip),
+                    "dc_gain": wm.dc_gain,
+                    "stable": wm.is_stable,
+                }
+        except LogtoolError as exc:
+            whole_doc = {"segments": whole.segments, "error": str(exc)}
+    doc: dict[str, Any] = {
+        "logtool_version": __version__,
+        "source": {
+            "logs": list(data.logs) + ([] if validation is None else [dict(l, role="validation") for l in validation.logs]),
+            "input": data.input,
+            "output": data.output,
+            "segments": data.segments,
+            "estimation_segments": est.segments,
+            "validation_segments": val.segments,
+            "segment_choice": data.segment_choice + (
+                "" if validation is None else f"; validation: {validation.segment_choice}"),
+            "hold_interval": list(data.hold_interval) if data.hold_interval else None,
+            "ts_s": ts,
+            "n_samples": data.n,
+            "notes": list(data.notes) + ([] if validation is None else list(validation.notes)),
+            "options": dict(options or {}, na=na, nb=nb, nk=nk, offset=offset, refine=refine, lags=lags,
+                            foptd_method=foptd_method, dmc_c=dmc_c, lam=lam, rho=rho),
+        },
+        "arx": _model_dict(model, condition_number=fit.condition_number, n_equations=fit.n_rows,
+                           segment_offsets=list(fit.segment_offsets),
+                           method="least squares (numpy.linalg.lstsq), regressors inside each segment"),
+        "refined": refined_doc,
+        "preferred": best_name,
+        "stable": best.is_stable,
+        "fit_percent": fits,
+        "verdict": verdict,
+        "beats_static_baseline": beats,
+        "steady_state_error_m": steady_state_error(best, val_pairs, offset=how["score"]),
+        "static_baseline": sb.to_dict(),
+        "residuals": res.to_dict(),
+        "foptd": foptd_doc,
+        "foptd_alternatives": foptd_alt,
+        "dmc_tuning": dmc_doc,
+        "step_response": step_doc,
+        "rls": rls_doc,
+        "validation_data": val_doc,
+        "offset_study": offset_study,
+        "whole_interval": whole_doc,
+        "releases": rel_docs,
+        **extra,
+    }
+    return IdentifiedModel(to_jsonable(doc))
