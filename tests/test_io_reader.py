@@ -21,6 +21,8 @@ MINI_TYPES = [
     (0x83, "BARO", "Qfff", "TimeUS,Alt,Press,Temp"),
     (0x84, "CTUN", "Qfffcf", "TimeUS,ThI,ThO,Alt,CRt,DAlt"),
     (0x85, "RCIN", "QHHHHHHHH", "TimeUS,C1,C2,C3,C4,C5,C6,C7,C8"),
+    (0x86, "EV", "QB", "TimeUS,Id"),
+    (0x87, "CMD", "QHHHffff", "TimeUS,CTot,CNum,CId,Prm1,Prm2,Prm3,Prm4"),
 ]
 _STRUCT = {"B": "B", "n": "4s", "N": "16s", "Z": "64s", "Q": "Q", "f": "f", "c": "h", "H": "H"}
 
@@ -34,8 +36,13 @@ def mini_message(type_id: int, *values) -> bytes:
     return HEAD + bytes([type_id]) + struct.pack(_struct(fmt), *values)
 
 
-def mini_log(n: int = 50, params=None) -> bytes:
-    """A small, valid DataFlash log: FMTs, PARMs, one MSG, then n rounds of BARO/CTUN/RCIN at 10 Hz."""
+def mini_log(n: int = 50, params=None, rc7=None, alt=None, extra=()) -> bytes:
+    """A small, valid DataFlash log: FMTs, PARMs, one MSG, then n rounds of BARO/CTUN/RCIN at 10 Hz.
+
+    ``rc7(i)`` and ``alt(i)`` give RCIN.C7 and the altitude of round i (default:
+    1100 then 1900 from round n//2; 10 m + a small saw); ``extra`` is a list of
+    (round, message bytes) written after that round.
+    """
     out = []
     for t, name, fmt, cols in MINI_TYPES:
         length = 3 + struct.calcsize(_struct(fmt))
@@ -45,11 +52,12 @@ def mini_log(n: int = 50, params=None) -> bytes:
     out.append(mini_message(0x82, 2000, b"ArduCopter V4.5.0 (test)"))
     for i in range(n):
         t_us = 1_000_000 + 100_000 * i
-        alt = 10.0 + 0.01 * (i % 7)
-        rc7 = 1100 if i < n // 2 else 1900
-        out.append(mini_message(0x83, t_us, alt, 101325.0 - i, 25.0))
-        out.append(mini_message(0x84, t_us + 10, 0.4, 0.45, alt, -12 + i, 10.0))
-        out.append(mini_message(0x85, t_us + 20, 1500, 1500, 1400 + i, 1500, 1000, 1000, rc7, 1000))
+        h = alt(i) if alt else 10.0 + 0.01 * (i % 7)
+        pwm7 = rc7(i) if rc7 else (1100 if i < n // 2 else 1900)
+        out.append(mini_message(0x83, t_us, h, 101325.0 - i, 25.0))
+        out.append(mini_message(0x84, t_us + 10, 0.4, 0.45, h, -12 + i, 10.0))
+        out.append(mini_message(0x85, t_us + 20, 1500, 1500, 1400 + i, 1500, 1000, 1000, pwm7, 1000))
+        out.extend(m for k, m in extra if k == i)
     return b"".join(out)
 
 
