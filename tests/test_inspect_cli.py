@@ -1,0 +1,62 @@
+"""``logtool inspect``: the report, --json, --load-channel, no progress bar off a terminal."""
+
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+from logtool.cli import app
+from tests.conftest import real_log
+from tests.test_io_reader import mini_log
+
+KEYS = {"firmware", "duration_s", "messages", "channels", "modes", "load_events", "hover_segments"}
+
+
+def _inspect(*args):
+    return CliRunner().invoke(app, ["inspect", *map(str, args)])
+
+
+def test_auto_mission_report():
+    r = _inspect(real_log("copter-3.6.4-auto-mission.bin"))
+    assert r.exit_code == 0, r.output
+    assert "ArduCopter V3.6.4 (6c4da9e3)" in r.stdout
+    assert "7 MODE messages" in r.stdout
+    mode_rows = [ln for ln in r.stdout.splitlines() if any(m in ln for m in ("STABILIZE", "AUTO", "LAND"))]
+    assert len(mode_rows) == 7, mode_rows
+    assert "BARO.Alt" in r.stdout and "CTUN.DAlt" in r.stdout
+    assert r.stderr == ""  # a clean log: no warnings, and no progress bar off a terminal
+
+
+def test_auto_mission_json():
+    r = _inspect(real_log("copter-3.6.4-auto-mission.bin"), "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert KEYS <= set(doc)
+    assert doc["firmware"] == "ArduCopter V3.6.4 (6c4da9e3)"
+    assert len(doc["modes"]) == 7 and doc["modes"][3]["mode"] == "LAND"
+    assert doc["messages"]["BARO"]["count"] == 728  # ../shared/logs/README.md
+    assert doc["channels"]["altitude"] == "BARO.Alt" and doc["channels"]["load_pwm"] is None
+    # first time stamp ~208.57 s (EV/MODE at arming), last a PARM at 989.775 s
+    assert 781.0 < doc["duration_s"] < 781.3
+
+
+def test_load_channel_option_finds_the_release(tmp_path):
+    p = tmp_path / "drop.bin"
+    p.write_bytes(mini_log(60, params={"RCMAP_THROTTLE": 3.0}, rc7=lambda i: 1900 if i >= 30 else 1100))
+    r = _inspect(p, "--json")
+    assert json.loads(r.stdout)["load_events"] == []
+    r = _inspect(p, "--json", "--load-channel", "RCIN.C7")
+    assert r.exit_code == 0, r.output
+    (ev,) = json.loads(r.stdout)["load_events"]
+    assert ev["source"] == "RCIN.C7" and ev["pwm_before"] == 1100 and ev["pwm_after"] == 1900
+    r = _inspect(p, "--load-channel", "RCIN.C7")
+    assert "load releases" in r.stdout and "RCIN.C7" in r.stdout
+
+
+def test_json_of_an_old_log_is_valid():
+    r = _inspect(real_log("copter-3.3-althold.bin"), "--json")
+    assert r.exit_code == 0
+    doc = json.loads(r.stdout)  # NaN would not parse as JSON
+    assert doc["firmware"].startswith("ArduCopter V3.3") and len(doc["modes"]) == 4
+    assert "logtool: warning:" in r.stderr and "dropped 18 bytes" in r.stderr  # its cut-off last message
