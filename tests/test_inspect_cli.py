@@ -60,3 +60,24 @@ def test_json_of_an_old_log_is_valid():
     doc = json.loads(r.stdout)  # NaN would not parse as JSON
     assert doc["firmware"].startswith("ArduCopter V3.3") and len(doc["modes"]) == 4
     assert "logtool: warning:" in r.stderr and "dropped 18 bytes" in r.stderr  # its cut-off last message
+
+
+def test_progress_bar_only_on_a_terminal(tmp_path, monkeypatch):
+    import logtool.cli.inspect as mod
+
+    p = tmp_path / "mini.bin"
+    p.write_bytes(mini_log())
+    calls = []
+    real = mod.read_log
+
+    def spy(path, types=None, progress=None):
+        calls.append(progress)
+        return real(path, types=types, progress=progress)
+
+    monkeypatch.setattr(mod, "read_log", spy)
+    assert _inspect(p).exit_code == 0
+    assert calls == [None]  # CliRunner's stderr is not a terminal: no bar
+    monkeypatch.setattr(mod, "stderr_is_terminal", lambda: True)
+    r = _inspect(p)
+    assert r.exit_code == 0, r.output
+    assert callable(calls[-1])

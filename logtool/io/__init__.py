@@ -55,8 +55,8 @@ def read_log(path, types=None, progress=None) -> Log:
     suffix = p.suffix.lower()
     if head[:2] == b"\xa3\x95":
         return read_binary(p, types, progress)
-    if suffix == ".tlog" or head[:1] in (b"\xfd", b"\xfe") and suffix != ".bin" and len(head) > 10 \
-            and head[8:9] in (b"\xfd", b"\xfe"):
+    # a tlog is (8-byte time stamp, MAVLink packet)*; the packet's magic is 0xFD or 0xFE
+    if suffix == ".tlog" or (suffix != ".bin" and head[8:9] in (b"\xfd", b"\xfe")):
         from ._slow import read_tlog
 
         return read_tlog(p, types, progress)
