@@ -114,9 +114,11 @@ def _boxplots(frecs: list[dict], figs: _Figures) -> str:
     return H.section("boxplots", "Box plots", body)
 
 
-def _flight_sections(flights: list[D.Flight], frecs: list[dict], figs: _Figures,
-                     all_flights: bool) -> str:
-    by_log = {(str(r.get("results_file")), r.get("log")): r for r in frecs}
+def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list[dict],
+                     figs: _Figures, all_flights: bool) -> str:
+    by_log: dict = {}
+    for r in sorted(frecs, key=lambda r: D.num(r.get("release_t_s")) or 0.0):
+        by_log.setdefault((str(r.get("results_file")), r.get("log")), r)  # the first release
     seen_groups: set = set()
     body = []
     thumbs = []
@@ -127,11 +129,17 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], figs: _Figures,
         seen_groups.add(group)
         head = (f'<h3 id="flight-{i}">{H.esc(f.name)}: {H.esc(f.controller or "n/a")}, '
                 f'{H.esc(H.fmt(f.load_kg))} kg</h3>')
-        idx = H.table(["E_M (m)", "E_SS (m)", "T_C (s)", "O_V (%)", "IAE (m s)", "Signal"],
-                      [(D.num(rec.get("max_error_m")), D.num(rec.get("steady_state_error_m")),
-                        D.num(rec.get("compensation_time_s")), D.num(rec.get("overshoot_pct")),
-                        D.num(rec.get("iae")), rec.get("signal", "n/a"))],
-                      text_columns=(5,)) if rec else H.note("No flight record for this log.")
+        recs = sorted((r for r in all_frecs if str(r.get("results_file")) == str(f.results_file)
+                       and r.get("log") == f.log),
+                      key=lambda r: D._SIGNAL_PREFERENCE.get(r.get("signal"), 9))
+        idx = H.table(["Signal", "Release (s)", "Reference (m)", "E_M (m)", "E_SS (m)", "T_C (s)",
+                       "O_V (%)", "IAE (m s)", "Note"],
+                      [(str(r.get("signal", "n/a")), D.num(r.get("release_t_s")), D.num(r.get("reference_m")),
+                        D.num(r.get("max_error_m")), D.num(r.get("steady_state_error_m")),
+                        D.num(r.get("compensation_time_s")), D.num(r.get("overshoot_pct")),
+                        D.num(r.get("iae")), str(r.get("note") or "")) for r in recs],
+                      table_id=f"flight-indices-{i}", text_columns=(0, 8)) \
+            if recs else H.note("No flight record for this log (no release evaluated).")
         if f.log_path is None:
             body.append(head + idx + H.note(
                 f"Time-series figure not drawn: the log is no longer at its recorded path {f.log}."))
@@ -164,7 +172,9 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], figs: _Figures,
             kw = dict(release_t_s=rel_t, reference_m=ref, max_error_m=D.num(rec.get("max_error_m")),
                       steady_state_error_m=D.num(rec.get("steady_state_error_m")),
                       compensation_time_s=D.num(rec.get("compensation_time_s")),
-                      controller=f.controller or "")
+                      controller=f.controller or "", signal=str(rec.get("signal") or "measured"))
+            if s["filtered"] is not None:
+                kw.update(filtered_t_s=s["filtered"].t_s, filtered_m=s["filtered"].values)
             if full:
                 fig = F.release_zoom(alt.t_s, alt.values, title=f"Release window: {title}", **kw)
                 parts.append(figs.add(fig, f"release_{Path(f.name).stem}", alt=f"release {f.name}",
@@ -226,9 +236,12 @@ def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
         a, c = v["residuals"]["auto"], v["residuals"]["cross"]
         body.append(figs.add(F.residual_correlations(
             a["lags"], a["values"], a["bound"], c["lags"], c["values"], c["bound"],
-            auto_verdict=_verdict(a["verdict"]), cross_verdict=_verdict(c["verdict"])),
+            auto_verdict=_verdict(a["pass"], "white", "not white"),
+            cross_verdict=_verdict(c["pass"], "independent of the input", "correlated with the input")),
             f"{stem}_residuals", alt="residual correlations",
-            caption="Residual tests with their confidence bounds (seed's Figure 2.24)."))
+            caption="Residual tests with their 99 % confidence bounds (seed's Figure 2.24). "
+                    + " ".join(str(x["verdict"]).rstrip(".") + "." for x in (a, c)
+                               if isinstance(x["verdict"], str))))
     if v["step"]:
         d = v["step"]
         body.append(figs.add(F.foptd_step(d["t_s"], d["y"], K=d["K"], tau_s=d["tau_s"],
@@ -276,10 +289,8 @@ def _models_table(models) -> str:
                    caption=f"Identified models ({len(models)})", table_id="models", text_columns=(0, 1))
 
 
-def _verdict(v) -> str:
-    if isinstance(v, bool):
-        return "inside the bounds" if v else "outside the bounds"
-    return "" if v is None else str(v)
+def _verdict(passed, yes: str, no: str) -> str:
+    return "" if passed is None else (yes if passed else no)
 
 
 def _int(v):
@@ -356,7 +367,8 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     if frecs:
         sections.append(("boxplots", "Box plots", _boxplots(frecs, figs)))
     if flights:
-        sections.append(("flights-detail", "Flights", _flight_sections(flights, frecs, figs, all_flights)))
+        sections.append(("flights-detail", "Flights", _flight_sections(flights, frecs, [r for r in records if r.get("source") == "flight"],
+                                    figs, all_flights)))
     if inputs.models:
         body = [_models_table(inputs.models)]
         body += [_model_section(m, k, figs) for k, m in enumerate(inputs.models[:max_models])]

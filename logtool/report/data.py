@@ -154,12 +154,13 @@ def all_records(inputs: ReportInputs) -> list[dict]:
 
 
 def flight_records(records: Iterable[dict]) -> list[dict]:
-    """One record per (flight log, controller): the measured signal when there is one."""
+    """One record per (flight log, controller, release): the measured signal when there is one."""
     best: dict[tuple, dict] = {}
     for rec in records:
         if rec.get("source") != "flight":
             continue
-        key = (rec.get("results_file"), rec.get("log"), rec.get("controller"), rec.get("scenario"))
+        key = (rec.get("results_file"), rec.get("log"), rec.get("controller"), rec.get("scenario"),
+               num(rec.get("release_t_s")))  # a flight with two releases gives two evaluations
         rank = _SIGNAL_PREFERENCE.get(rec.get("signal"), 9)
         if key not in best or rank < _SIGNAL_PREFERENCE.get(best[key].get("signal"), 9):
             best[key] = rec
@@ -358,7 +359,8 @@ def model_views(doc: dict) -> dict:
                 return {"lags": _arr(_find(d, "lags", "lag")),
                         "values": _arr(_find(d, "values", "r", "correlation", "value")),
                         "bound": num(_find(d, "bound", "bounds", "confidence_bound")),
-                        "verdict": _find(d, "verdict", "passed", "white")}
+                        "verdict": _find(d, "verdict"),
+                        "pass": d.get("pass") if isinstance(d.get("pass"), bool) else None}
             a, c = part(auto), part(cross)
             if all(x["lags"] is not None and x["values"] is not None for x in (a, c)):
                 out["residuals"] = {"auto": a, "cross": c}

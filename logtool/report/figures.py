@@ -214,11 +214,11 @@ def flight_panels(t_s, altitude_m, filtered_m, load_pwm, pilot_pwm, *,
             ax.plot(times[key], y, color=col, linewidth=1.0, label=label)
         if key in ("altitude", "filtered") and reference_m is not None and release_t_s is not None \
                 and t_end is not None:
-            ax.hlines(reference_m, release_t_s, t_end, colors="black", linestyles="--",
-                      linewidth=1.0, label="reference (altitude at release)")
+            ax.hlines(reference_m, release_t_s, t_end, colors="black", linestyles="--", linewidth=1.0,
+                      label="reference (altitude at release)" if key == "altitude" else None)
         if release_t_s is not None:
             ax.axvline(release_t_s, color="#d62728", linewidth=0.9, alpha=0.8,
-                       label="load release")
+                       label="load release" if key == "altitude" else None)
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
@@ -233,7 +233,8 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
                  compensation_time_s: float | None, band_m: float = BAND_M,
                  controller: str = "", title: str = "", before_s: float = 2.0,
                  after_s: float | None = None, width_in: float = 6.0,
-                 height_in: float = 3.4, legend: bool = True) -> Figure:
+                 height_in: float = 3.4, legend: bool = True, filtered_t_s=None,
+                 filtered_m=None, signal: str = "measured") -> Figure:
     """The release window with the seed's indices drawn as in Figure 4.41.
 
     Marks: the reference (altitude at the release, dashed); the +/-``band_m``
@@ -243,6 +244,9 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
     largest deviation after the release in the window drawn; E_SS as a vertical arrow from the reference
     to the steady-state level; T_C as a horizontal arrow from the release to
     the time the output stays inside the band.
+
+    ``filtered_t_s``/``filtered_m``, when given, are drawn over the measured
+    altitude; ``signal`` names the one the indices were computed on.
 
     ``steady_state_error_m`` and ``max_error_m`` are magnitudes (as
     :mod:`logtool.metrics` gives them and Table 4.3 lists them); the side of the
@@ -259,7 +263,14 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
     fig = _new_figure(width_in, height_in)
     ax = fig.add_subplot()
     colour = controller_colour(controller) if controller else "#1f77b4"
-    ax.plot(t[sel] - release_t_s, y[sel], color=colour, linewidth=1.1, label="altitude, measured")
+    ax.plot(t[sel] - release_t_s, y[sel], color=colour, linewidth=1.0,
+            alpha=0.55 if filtered_m is not None else 1.0, label="altitude, measured")
+    if filtered_m is not None and filtered_t_s is not None:
+        tf = np.asarray(filtered_t_s, dtype=float)
+        yf = np.asarray(filtered_m, dtype=float)
+        fsel = (tf >= t0) & (tf <= t1)
+        ax.plot(tf[fsel] - release_t_s, yf[fsel], color="0.1", linewidth=1.3,
+                label="altitude, filtered")
     ax.axhline(reference_m, color="black", linestyle="--", linewidth=1.0, label="reference")
     ax.axvline(0.0, color="#d62728", linewidth=0.9, label="load release")
 
@@ -312,8 +323,9 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
     ax.set_ylabel("Altitude (m)")
     ax.grid(alpha=0.3)
     if legend:
-        ax.legend(fontsize="x-small", loc="upper left" if side >= 0 else "lower left")
-    ax.set_title(title or "Release window", fontsize="medium" if legend else "small")
+        ax.legend(fontsize="x-small", loc="best")
+    ax.set_title((title or "Release window") + ("" if not legend else f"\nindices of the {signal} altitude"),
+                 fontsize="medium" if legend else "small")
     return fig
 
 

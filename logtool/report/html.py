@@ -21,7 +21,7 @@ header h1 { margin: 0; font-size: 1.45em; }
 header p { margin: 4px 0 0 0; opacity: 0.85; font-size: 0.95em; }
 nav { background: #e8edf2; padding: 6px 28px; font-size: 0.92em; }
 nav a { margin-right: 16px; color: #1f3b57; }
-main { padding: 8px 28px 28px 28px; max-width: 1200px; }
+main { padding: 8px 28px 28px 28px; max-width: 1300px; }
 section { margin-top: 22px; }
 h2 { border-bottom: 2px solid #1f3b57; padding-bottom: 3px; font-size: 1.25em; }
 h3 { font-size: 1.05em; margin-bottom: 6px; }
