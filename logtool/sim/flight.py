@@ -1,0 +1,551 @@
+"""One simulated load-drop flight (section 4.5), logged as ArduCopter would log it.
+
+Timeline (defaults, duration 85 s): boot at t = 0, ALT_HOLD selected at 1.5 s, armed at 3 s,
+the pilot raises the stick from 5 s, the vehicle climbs to ``hover_alt_m``
+(3 m, under the rangefinder's 6 m limit), hovers with a few pilot nudges
+(none in the last 7 s before the release), the load is released at
+``release_t_s`` (40 s) by the RC switch, the vehicle hovers on (nudges again
+from 12 s after the release),
+the pilot starts the landing at ``duration_s - 14 s``, touches down, and
+disarms.  Times are seconds since boot, the log's own time base
+(``TimeUS * 1e-6``).
+
+Rates (documented, ArduPilot-like): physics and inner loop every
+``dt_s`` = 2.5 ms (400 Hz, ArduCopter's main loop), the outer-loop controller
+under test every ``outer_ts_s`` = 0.04 s (25 Hz), ``CTUN`` and ``BARO`` at
+25 Hz (each CTUN row is one outer-loop step: ``Alt`` the measurement it saw,
+``DAlt`` the command it returned), ``RFND`` at 20 Hz, ``RCIN``/``RCOU`` at
+10 Hz (ArduCopter's 10 Hz logging loop).
+
+The outer loop (any :class:`logtool.control.base.Controller`) receives the
+reference, the pilot's ALT_HOLD target (which during the hover before the
+release is the hover altitude, section 4.5.1 "Reference input", and stays
+there after it since the pilot leaves the stick at mid), and the measured
+altitude ``CTUN.Alt``; it returns the altitude command ``CTUN.DAlt`` that the
+inner loop (:mod:`logtool.sim.inner`) follows.  It is engaged once the vehicle
+is airborne and disengaged at touchdown; before, the command is the
+reference and the controller is held reset at the operating point.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import ConfigError
+from .inner import InnerLoop, InnerLoopParams
+from .pilot import STICK_MID_US, THR_DZ_US, Pilot, climb_rate_from_stick, plan_nudges
+from .sensors import AltitudeEstimate, SensorParams, pressure_pa, rangefinder_reading
+from .vehicle import Vehicle, VehicleParams
+
+# ArduPilot event ids (AP_Logger LogEvent)
+EV_ARMED = 10
+EV_DISARMED = 11
+EV_LAND_COMPLETE = 18
+EV_NOT_LANDED = 28
+EV_GRIPPER_RELEASE = 47
+
+MODE_STABILIZE = 0
+MODE_ALT_HOLD = 2
+
+GRIP_GRAB_US = 1900
+GRIP_RELEASE_US = 1100
+GRIP_RC_CHANNEL = 8       # RC8_OPTION = 19 (gripper)
+GRIP_SERVO_CHANNEL = 9    # SERVO9_FUNCTION = 28 (gripper)
+SWITCH_LOW_US = 1100
+SWITCH_HIGH_US = 1900
+
+FIRMWARE = "ArduCopter V4.5.0 (logtool-sim)"
+
+LAND_MARGIN_S = 14.0
+NUDGE_QUIET_S = 7.0    # no nudge in the last 7 s before the release
+NUDGE_AFTER_S = 12.0   # nudges resume 12 s after the release
+MIN_HOVER_BEFORE_RELEASE_S = 12.0
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """Everything that defines one simulated flight (the sidecar records it).
+
+    Times in seconds since boot.  ``controller_params`` override the
+    controller's defaults (``logtool.control.config``).
+    """
+
+    load_kg: float = 0.4
+    release_t_s: float = 40.0
+    duration_s: float = 85.0
+    seed: int = 1
+    controller: str = "pid"
+    controller_params: dict = field(default_factory=dict)
+    gust_m_s: float = 0.3
+    gust_tc_s: float = 2.0
+    baro_noise_m: float = 0.10
+    rfnd_noise_m: float = 0.02
+    hover_alt_m: float = 3.0
+    nudges: bool = True
+    arm_t_s: float = 3.0
+    takeoff_t_s: float = 5.0
+    release_delay_s: float = 0.05
+    dt_s: float = 0.0025
+    outer_ts_s: float = 0.04
+    ctun_hz: float = 25.0
+    rc_hz: float = 10.0
+    rfnd_hz: float = 20.0
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    inner: InnerLoopParams = field(default_factory=InnerLoopParams)
+    sensors: SensorParams = field(default_factory=SensorParams)
+
+    def __post_init__(self) -> None:
+        def num(name, lo=None, strict=False):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ConfigError(f"{name} = {v!r}: expected a finite number")
+            if lo is not None and (v < lo or (strict and v == lo)):
+                rel = ">" if strict else ">="
+                raise ConfigError(f"{name} = {v!r}: expected a number {rel} {lo}")
+
+        num("load_kg", 0.0)
+        num("duration_s", 40.0)
+        num("release_t_s", 0.0)
+        num("gust_m_s", 0.0)
+        num("baro_noise_m", 0.0)
+        num("rfnd_noise_m", 0.0)
+        num("hover_alt_m", 1.0)
+        num("dt_s", 0.0, strict=True)
+        if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ConfigError(f"seed = {self.seed!r}: expected a non-negative integer")
+        if self.duration_s > 900.0:
+            raise ConfigError(f"duration {self.duration_s} s: expected at most 900 s")
+        if self.hover_alt_m > self.sensors.rfnd_max_m - 1.0:
+            raise ConfigError(
+                f"hover_alt_m = {self.hover_alt_m}: expected at most {self.sensors.rfnd_max_m - 1.0} m "
+                "(the rangefinder's range is 6 m, section 4.4.3)"
+            )
+        hover = self.vehicle.hover_throttle(self.load_kg)
+        if hover > 0.75 * self.inner.spin_max**2:
+            raise ConfigError(
+                f"load mass {self.load_kg} kg: too heavy, the vehicle would need {100 * hover:.0f} % "
+                f"of its maximum thrust to hover (at most {75 * self.inner.spin_max**2:.0f} %)"
+            )
+        ratio = self.outer_ts_s / self.dt_s
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError(f"outer_ts_s = {self.outer_ts_s}: expected a multiple of dt_s = {self.dt_s}")
+        for name in ("ctun_hz", "rc_hz", "rfnd_hz"):
+            k = 1.0 / (getattr(self, name) * self.dt_s)
+            if abs(k - round(k)) > 1e-9:
+                raise ConfigError(f"{name} = {getattr(self, name)}: expected a rate dividing 1/dt_s")
+        earliest = self.earliest_release_t_s
+        if self.release_t_s > self.duration_s:
+            raise ConfigError(
+                f"release time {self.release_t_s} s: after the end of the flight (duration {self.duration_s} s)"
+            )
+        if self.release_t_s >= self.land_t_s:
+            raise ConfigError(
+                f"release time {self.release_t_s} s: after the landing, which starts at {self.land_t_s} s "
+                f"(duration {self.duration_s} s minus {LAND_MARGIN_S} s); expected {earliest}..{self.land_t_s} s"
+            )
+        if self.release_t_s < earliest:
+            raise ConfigError(
+                f"release time {self.release_t_s} s: before the vehicle has settled in hover; "
+                f"expected {earliest}..{self.land_t_s} s"
+            )
+
+    @property
+    def land_t_s(self) -> float:
+        """When the pilot starts the landing."""
+        return self.duration_s - LAND_MARGIN_S
+
+    @property
+    def earliest_release_t_s(self) -> float:
+        return self.takeoff_t_s + MIN_HOVER_BEFORE_RELEASE_S
+
+    def replace(self, **changes) -> "FlightConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["controller_params"] = dict(self.controller_params)
+        d["vehicle"] = self.vehicle.to_dict()
+        d["inner"] = self.inner.to_dict()
+        d["sensors"] = self.sensors.to_dict()
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "FlightConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in d.items() if k in names}
+        if "vehicle" in kw:
+            kw["vehicle"] = VehicleParams.from_dict(kw["vehicle"])
+        if "inner" in kw:
+            kw["inner"] = InnerLoopParams.from_dict(kw["inner"])
+        if "sensors" in kw:
+            kw["sensors"] = SensorParams.from_dict(kw["sensors"])
+        return cls(**kw)
+
+
+@dataclass(frozen=True)
+class SimulatedFlight:
+    """The logged series of one flight, its events, and what happened.
+
+    ``rows`` maps a message name to its rows (tuples in column order, physical
+    units as pymavlink returns them); ``summary`` holds the flight's figures
+    (times of take-off, release, touchdown; altitude before/after the release,
+    rise, settling time).
+    """
+
+    config: FlightConfig
+    rows: dict
+    summary: dict
+    params: dict
+
+    def column(self, message: str, name: str) -> np.ndarray:
+        cols = MESSAGE_COLUMNS[message]
+        i = cols.index(name)
+        return np.array([r[i] for r in self.rows[message]], dtype=float)
+
+    def t_s(self, message: str) -> np.ndarray:
+        return self.column(message, "TimeUS") * 1e-6
+
+    def to_dict(self) -> dict:
+        return {"config": self.config.to_dict(), "summary": dict(self.summary), "params": dict(self.params)}
+
+
+# ----------------------------------------------------------------------------- formats
+#: (type id, name, format, columns, units, multipliers), ArduCopter 4.5 definitions.
+MESSAGE_FORMATS = [
+    (119, "UNIT", "QbZ", "TimeUS,Id,Label", "s--", "F--"),
+    (118, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds", "s---", "F---"),
+    (120, "MULT", "Qbd", "TimeUS,Id,Mult", "s--", "F--"),
+    (32, "PARM", "QNff", "TimeUS,Name,Value,Default", "s---", "F---"),
+    (59, "MSG", "QZ", "TimeUS,Message", "s-", "F-"),
+    (122, "MODE", "QMBB", "TimeUS,Mode,ModeNum,Rsn", "s---", "F---"),
+    (181, "EV", "QB", "TimeUS,Id", "s-", "F-"),
+    (64, "BARO", "QBfffcfIffB", "TimeUS,I,Alt,AltAMSL,Press,Temp,CRt,SMS,Offset,GndTemp,Health",
+     "s#mmPOnsmO-", "F-000B0C?0-"),
+    (0, "CTUN", "Qffffffefffhh", "TimeUS,ThI,ABst,ThO,ThH,DAlt,Alt,BAlt,DSAlt,SAlt,TAlt,DCRt,CRt",
+     "s----mmmmmmnn", "F----00B000BB"),
+    (60, "RCIN", "QHHHHHHHHHHHHHH", "TimeUS," + ",".join(f"C{i}" for i in range(1, 15)),
+     "s" + "Y" * 14, "F" + "-" * 14),
+    (62, "RCOU", "QHHHHHHHHHHHHHH", "TimeUS," + ",".join(f"C{i}" for i in range(1, 15)),
+     "s" + "Y" * 14, "F" + "-" * 14),
+    (116, "RFND", "QBCBBb", "TimeUS,Instance,Dist,Stat,Orient,Quality", "s#m--%", "F-B---"),
+]
+MESSAGE_COLUMNS = {name: ["TimeUS" if c == "TimeUS" else c for c in cols.split(",")]
+                   for _, name, _, cols, _, _ in MESSAGE_FORMATS}
+DATA_MESSAGES = ("MODE", "EV", "MSG", "BARO", "CTUN", "RCIN", "RCOU", "RFND")
+
+
+def log_params(config: FlightConfig) -> dict:
+    """PARM values (name -> (value, default)) of the simulated vehicle."""
+    inner, veh, sen = config.inner, config.vehicle, config.sensors
+    hover0 = veh.hover_throttle(config.load_kg)  # learnt on earlier flights with this load
+    return {
+        "FRAME_CLASS": (1, 0), "FRAME_TYPE": (1, 1),
+        "FLTMODE1": (MODE_ALT_HOLD, 7), "FLTMODE_CH": (5, 5),
+        "RCMAP_THROTTLE": (3, 3), "RCMAP_ROLL": (1, 1), "RCMAP_PITCH": (2, 2), "RCMAP_YAW": (4, 4),
+        "RC3_MIN": (1000, 1100), "RC3_MAX": (2000, 1900), "RC3_TRIM": (1000, 1500),
+        f"RC{GRIP_RC_CHANNEL}_OPTION": (19, 0),
+        f"SERVO{GRIP_SERVO_CHANNEL}_FUNCTION": (28, 0),
+        f"SERVO{GRIP_SERVO_CHANNEL}_MIN": (1100, 1100), f"SERVO{GRIP_SERVO_CHANNEL}_MAX": (1900, 1900),
+        "GRIP_ENABLE": (1, 0), "GRIP_TYPE": (1, 0),
+        "GRIP_GRAB": (GRIP_GRAB_US, 1900), "GRIP_RELEASE": (GRIP_RELEASE_US, 1100), "GRIP_NEUTRAL": (1500, 1500),
+        "THR_DZ": (THR_DZ_US, 100), "PILOT_SPEED_UP": (100 * inner.speed_up_m_s, 250),
+        "PILOT_SPEED_DN": (100 * inner.speed_dn_m_s, 0), "PILOT_ACCEL_Z": (250, 250),
+        "MOT_THST_HOVER": (round(hover0, 4), 0.35), "MOT_HOVER_LEARN": (2, 2),
+        "MOT_THST_EXPO": (1.0, 0.65), "MOT_SPIN_ARM": (inner.spin_arm, 0.1),
+        "MOT_SPIN_MIN": (inner.spin_min, 0.15), "MOT_SPIN_MAX": (inner.spin_max, 0.95),
+        "MOT_PWM_MIN": (veh.pwm_min_us, 0), "MOT_PWM_MAX": (veh.pwm_max_us, 0),
+        "MOT_SPOOL_TIME": (inner.spool_time_s, 0.5),
+        "PSC_POSZ_P": (inner.pos_p, 1.0), "PSC_VELZ_P": (inner.vel_p, 5.0),
+        "PSC_ACCZ_P": (inner.accel_p, 0.5), "PSC_ACCZ_I": (inner.accel_i, 1.0),
+        "PSC_ACCZ_D": (0.0, 0.0), "PSC_ACCZ_FF": (round(flight_accel_ff(config), 4), 0.0), "PSC_ACCZ_IMAX": (inner.accel_imax, 800),
+        "PSC_ACCZ_FLTE": (inner.accel_filt_hz, 20),
+        "RNGFND1_TYPE": (2, 0), "RNGFND1_MIN_CM": (100 * sen.rfnd_min_m, 20),
+        "RNGFND1_MAX_CM": (100 * sen.rfnd_max_m, 700), "RNGFND1_ORIENT": (25, 25),
+        "RNGFND1_GNDCLEAR": (100 * sen.rfnd_mount_m, 10),
+        "SCHED_LOOP_RATE": (round(1.0 / config.dt_s), 400),
+        "LOG_BITMASK": (180222, 180222),
+    }
+
+
+def _settle_figures(t, alt, t_rel, t_end, reference, band=0.15):
+    before_mask = (t >= t_rel - 2.0) & (t < t_rel)
+    after_mask = (t >= t_rel) & (t < t_end)
+    if not before_mask.any() or not after_mask.any():
+        return {}
+    before = float(np.mean(alt[before_mask]))
+    ta, ya = t[after_mask], alt[after_mask]
+    k = int(np.argmax(ya))
+    outside = np.nonzero(np.abs(ya - reference) > band)[0]
+    if outside.size == 0:
+        settle = 0.0
+    elif outside[-1] == ya.size - 1:
+        settle = None
+    else:
+        settle = float(ta[outside[-1] + 1] - t_rel)
+    final_mask = (t >= t_end - 3.0) & (t < t_end)
+    return {
+        "altitude_before_release_m": before,
+        "altitude_after_release_m": float(np.mean(alt[final_mask])),
+        "max_altitude_after_release_m": float(ya[k]),
+        "rise_m": float(ya[k] - before),
+        "rise_time_s": float(ta[k] - t_rel),
+        "settle_time_s": settle,
+        "settle_band_m": band,
+    }
+
+
+def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
+    """Fly ``config``; ``controller`` defaults to ``make_controller(config.controller, ...)``.
+
+    Deterministic for a given config (its ``seed`` drives every random draw).
+    """
+    if controller is None:
+        controller = make_flight_controller(config)
+    c = config
+    veh_p, inner_p, sen_p = c.vehicle, c.inner, c.sensors
+    dt = c.dt_s
+    n = int(round(c.duration_s / dt))
+    k_outer = int(round(c.outer_ts_s / dt))
+    k_ctun = int(round(1.0 / (c.ctun_hz * dt)))
+    k_rc = int(round(1.0 / (c.rc_hz * dt)))
+    k_rfnd = int(round(1.0 / (c.rfnd_hz * dt)))
+    rng = np.random.default_rng(c.seed)
+
+    hover_goal = c.hover_alt_m + float(rng.uniform(-0.3, 0.3))
+    # nudges in the hover before the release (ending NUDGE_QUIET_S before it, so that
+    # the vehicle has settled at the reference) and after it (once the release
+    # response has died out, until shortly before the landing)
+    nudges = []
+    if c.nudges:
+        nudges = plan_nudges(rng, c.takeoff_t_s + 8.0, c.release_t_s - NUDGE_QUIET_S,
+                             inner_p.speed_up_m_s, inner_p.speed_dn_m_s)
+        nudges += plan_nudges(rng, c.release_t_s + NUDGE_AFTER_S, c.land_t_s - 3.0,
+                              inner_p.speed_up_m_s, inner_p.speed_dn_m_s)
+    # noise streams, drawn up front so that the flight is a pure function of the seed
+    accel_noise = rng.standard_normal(n + 1) * sen_p.accel_noise_m_s2
+    baro_white = rng.standard_normal(n // k_ctun + 2) * c.baro_noise_m
+    drift_w = rng.standard_normal(n // k_ctun + 2)
+    rfnd_w = rng.standard_normal(n // k_rfnd + 2)
+    gust_w = rng.standard_normal(n // k_ctun + 2)
+    tremor_w = rng.standard_normal(n // k_rc + 2)
+    motor_jit = rng.standard_normal((n // k_rc + 2, 4))
+    drift0 = float(rng.normal(0.0, sen_p.baro_drift_m * 0.3))
+
+    vehicle = Vehicle(veh_p, c.load_kg)
+    inner = InnerLoop(inner_p, veh_p.hover_throttle(c.load_kg), veh_p.pwm_min_us, veh_p.pwm_max_us,
+                      accel_ff=flight_accel_ff(c))
+    est = AltitudeEstimate(sen_p)
+    # the pilot eases off early by the climb's tracking lag (climb rate / PSC_POSZ_P)
+    climb_stick = 1700.0
+    lag = climb_rate_from_stick(climb_stick, inner_p.speed_up_m_s, inner_p.speed_dn_m_s) / inner_p.pos_p
+    pilot = Pilot(c.takeoff_t_s, hover_goal, c.land_t_s, nudges, climb_stick_us=climb_stick,
+                  anticipation_m=0.8 * lag)
+
+    rows: dict[str, list] = {m: [] for m in DATA_MESSAGES}
+    summary: dict[str, Any] = {"hover_goal_m": hover_goal, "nudges": [x.to_dict() for x in nudges]}
+
+    def us(t, offset=0):
+        return int(round(t * 1e6)) + offset
+
+    rows["MSG"].append((us(0.05), FIRMWARE))
+    rows["MSG"].append((us(0.05, 40), "logtool simulation: not a real flight"))
+    rows["MSG"].append((us(0.05, 80), "Frame: QUAD/X"))
+    rows["MODE"].append((us(0.1), MODE_STABILIZE, MODE_STABILIZE, 1))
+
+    armed = False
+    flying = False        # take-off started (ArduPilot: not land_complete)
+    airborne = False      # has left the ground since take-off
+    engaged = False
+    released = False
+    load_gone = False
+    ground_since = None
+    landed_t = None
+    disarm_t = None
+    mode_set = False
+    target = 0.0          # pilot (ALT_HOLD) target, the reference
+    command = 0.0         # outer-loop command (DAlt)
+    baro_err = drift0
+    drift = drift0
+    gust = 0.0
+    tremor = 0.0
+    baro_alt = 0.0
+    baro_alt_prev = 0.0
+    baro_crt = 0.0
+    rfnd = (sen_p.rfnd_mount_m, 2)
+    drift_a = math.exp(-1.0 / (c.ctun_hz * sen_p.baro_drift_tc_s))
+    gust_a = math.exp(-1.0 / (c.ctun_hz * c.gust_tc_s))
+    tremor_a = 0.8
+    pwm = veh_p.pwm_min_us
+    servo = GRIP_GRAB_US
+    switch = SWITCH_LOW_US
+    ib = 0
+    temp_c = sen_p.ground_temp_c + 6.0
+
+    for i in range(n + 1):
+        t = i * dt
+        alt_est = vehicle.h + est.err
+        climb_est = vehicle.v + est.err_rate
+
+        # --- slow sensors and disturbances (25 Hz) ------------------------------------
+        if i % k_ctun == 0:
+            drift = drift_a * drift + math.sqrt(1 - drift_a**2) * sen_p.baro_drift_m * drift_w[ib]
+            gust = gust_a * gust + math.sqrt(1 - gust_a**2) * c.gust_m_s * gust_w[ib]
+            baro_err = drift + baro_white[ib]
+            baro_alt_prev = baro_alt
+            baro_alt = vehicle.h + baro_err
+            baro_crt += 0.2 * ((baro_alt - baro_alt_prev) * c.ctun_hz - baro_crt)
+            ib += 1
+        if i % k_rfnd == 0:
+            rfnd = rangefinder_reading(sen_p, vehicle.h, float(rfnd_w[i // k_rfnd]))
+
+        # --- mode, arming ----------------------------------------------------------------
+        if not mode_set and t >= 1.5:
+            rows["MODE"].append((us(t, 5), MODE_ALT_HOLD, MODE_ALT_HOLD, 1))
+            mode_set = True
+        if not armed and disarm_t is None and t >= c.arm_t_s:
+            armed = True
+            rows["EV"].append((us(t, 7), EV_ARMED))
+            summary["armed_t_s"] = t
+
+        # --- pilot -----------------------------------------------------------------------
+        stick = pilot.update(t, vehicle.h, landed_t is not None)
+        if i % k_rc == 0:
+            tremor = tremor_a * tremor + 0.6 * 4.0 * tremor_w[i // k_rc]
+        stick_read = stick + tremor
+        if not released and t >= c.release_t_s:
+            released = True
+            switch = SWITCH_HIGH_US
+            servo = GRIP_RELEASE_US
+            rows["EV"].append((us(t, 9), EV_GRIPPER_RELEASE))
+            rows["MSG"].append((us(t, 11), "Gripper load releasing"))
+            summary["release_t_s"] = t
+            summary["release_altitude_m"] = alt_est
+            summary["reference_m"] = target
+        if released and not load_gone and t >= c.release_t_s + c.release_delay_s:
+            load_gone = True
+            vehicle.release()
+            summary["load_leaves_t_s"] = t
+
+        climb_req = climb_rate_from_stick(stick_read, inner_p.speed_up_m_s, inner_p.speed_dn_m_s)
+        if armed and not flying and landed_t is None and climb_req > 0.0:
+            flying = True
+            inner.reset_landed()
+            target = alt_est
+            summary["takeoff_t_s"] = t
+        if flying:
+            target += climb_req * dt
+            if not airborne and not vehicle.on_ground and vehicle.h > 0.2:
+                airborne = True
+                rows["EV"].append((us(t, 13), EV_NOT_LANDED))
+                summary["liftoff_t_s"] = t
+            if airborne and pilot.hover_t_s is not None and "hover_t_s" not in summary:
+                summary["hover_t_s"] = pilot.hover_t_s
+            # land detector: on the ground with the stick below the dead zone for 1 s
+            if airborne and vehicle.on_ground and stick_read < STICK_MID_US - THR_DZ_US:
+                ground_since = t if ground_since is None else ground_since
+                if t - ground_since >= 1.0:
+                    flying = False
+                    landed_t = t
+                    rows["EV"].append((us(t, 15), EV_LAND_COMPLETE))
+                    summary["land_complete_t_s"] = t
+                    summary["touchdown_t_s"] = ground_since
+                    disarm_t = t + 2.5
+            else:
+                ground_since = None
+        else:
+            target = alt_est
+        if armed and disarm_t is not None and t >= disarm_t:
+            armed = False
+            rows["EV"].append((us(t, 17), EV_DISARMED))
+            summary["disarmed_t_s"] = t
+
+        # --- outer loop (the controller under test) ---------------------------------------
+        if i % k_outer == 0:
+            if flying and airborne:
+                if not engaged:
+                    controller.reset(target, alt_est)
+                    engaged = True
+                command = float(controller.step(target, alt_est))
+                if not math.isfinite(command):
+                    raise ConfigError(f"controller {c.controller!r} returned a non-finite command at t = {t:.2f} s")
+            else:
+                engaged = False
+                command = target
+
+        # --- inner loop and motors (400 Hz) ----------------------------------------------
+        accel_meas = vehicle.accel + accel_noise[i]
+        if flying:
+            pwm = inner.update(dt, command, alt_est, climb_est, accel_meas, learn_hover=airborne)
+        else:
+            inner.accel_f = 0.0
+            pwm = inner.idle_pwm(armed)
+
+        # --- logging ---------------------------------------------------------------------
+        if i % k_ctun == 0:
+            tus = us(t, 120)
+            rows["BARO"].append((tus, 0, baro_alt, baro_alt + sen_p.field_elevation_m,
+                                 pressure_pa(baro_alt + sen_p.field_elevation_m), temp_c, baro_crt,
+                                 int(round(t * 1000)), 0.0, sen_p.ground_temp_c, 1))
+            rows["CTUN"].append((tus + 230, inner.thr_in, 0.0, inner.thr_out, inner.thr_hover, command,
+                                 alt_est, baro_alt, 0.0, rfnd[0], 0.0,
+                                 int(round(100 * inner.climb_target)) if flying else 0,
+                                 int(round(100 * climb_est))))
+        if i % k_rfnd == 0:
+            rows["RFND"].append((us(t, 400), 0, rfnd[0], rfnd[1], 25, 100 if rfnd[1] == 4 else 0))
+        if i % k_rc == 0:
+            j = i // k_rc
+            rc = [1500, 1500, int(round(stick_read)), 1500,
+                  1500, 1000, 1000, switch, 0, 0, 0, 0, 0, 0]
+            rc[2] = min(max(rc[2], 1000), 2000)
+            rows["RCIN"].append((us(t, 600), *rc))
+            jit = motor_jit[j] - motor_jit[j].mean() if flying else np.zeros(4)
+            motors = [int(round(min(max(pwm + 4.0 * x, veh_p.pwm_min_us), veh_p.pwm_max_us))) for x in jit]
+            rows["RCOU"].append((us(t, 700), *motors, 0, 0, 0, 0, servo, 0, 0, 0, 0, 0))
+
+        # --- physics ---------------------------------------------------------------------
+        est.update(dt, baro_err)
+        vehicle.step(dt, pwm, gust)
+
+    if "release_t_s" in summary:
+        t_ct = np.array([r[0] for r in rows["CTUN"]]) * 1e-6
+        alt = np.array([r[6] for r in rows["CTUN"]])
+        # the release response: from the release until the nudges resume (or the landing)
+        t_end = min(c.land_t_s, summary["release_t_s"] + NUDGE_AFTER_S) if c.nudges else c.land_t_s
+        summary.update(_settle_figures(t_ct, alt, summary["release_t_s"], t_end, summary["reference_m"]))
+    summary["duration_s"] = c.duration_s
+    return SimulatedFlight(config=c, rows=rows, summary=summary, params=log_params(c))
+
+
+def make_flight_controller(config: FlightConfig):
+    """The outer-loop controller ``config.controller`` at ``config.outer_ts_s``.
+
+    Model-based controllers get :func:`truth_model` (the loaded vehicle) as their model.
+    """
+    from ..control.registry import make_controller
+
+    model = None if config.controller == "pid" else truth_model(config)
+    return make_controller(config.controller, config.outer_ts_s, model=model, **dict(config.controller_params))
+
+
+def flight_accel_ff(config: FlightConfig) -> float:
+    """``PSC_ACCZ_FF`` of the flight (matched to the take-off weight unless set)."""
+    from .truth import accel_ff
+
+    return accel_ff(config.vehicle, config.inner, config.vehicle.mass_kg + config.load_kg)
+
+
+def truth_model(config: FlightConfig, loaded: bool = True):
+    """The linear command -> altitude closed loop at ``config.outer_ts_s`` (``ArxModel``).
+
+    ``loaded``: with the payload aboard (before the release) or without (after it).
+    """
+    from .truth import truth_arx
+
+    mass = config.vehicle.mass_kg + (config.load_kg if loaded else 0.0)
+    return truth_arx(config.vehicle, config.inner, mass, config.outer_ts_s, flight_accel_ff(config))

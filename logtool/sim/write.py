@@ -1,0 +1,106 @@
+"""Write a simulated flight: the DataFlash ``.bin`` and its ``.truth.json`` sidecar."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+
+from .. import __version__
+from .._jsonio import atomic_path, read_json, to_jsonable, write_json
+from ..errors import OutputError
+from ..io.writer import DataFlashWriter
+from .flight import DATA_MESSAGES, MESSAGE_FORMATS, SimulatedFlight, flight_accel_ff, truth_model
+from .truth import model_summary
+
+TRUTH_SCHEMA = "logtool.truth"
+TRUTH_VERSION = 1
+
+
+def build_log(flight: SimulatedFlight) -> DataFlashWriter:
+    """The flight as a :class:`~logtool.io.writer.DataFlashWriter` (messages in time order)."""
+    w = DataFlashWriter()
+    for type_id, name, fmt, cols, units, mults in MESSAGE_FORMATS[:3]:
+        w.define(type_id, name, fmt, cols, units, mults)
+    w.write_units(1000)
+    for type_id, name, fmt, cols, units, mults in MESSAGE_FORMATS[3:]:
+        w.define(type_id, name, fmt, cols, units, mults)
+    t_parm = 20_000
+    for k, (name, (value, default)) in enumerate(sorted(flight.params.items())):
+        w.write("PARM", t_parm + 10 * k, name, float(value), float(default))
+    merged = []
+    for name in DATA_MESSAGES:
+        for row in flight.rows[name]:
+            merged.append((row[0], name, row))
+    merged.sort(key=lambda x: (x[0], DATA_MESSAGES.index(x[1])))
+    for _, name, row in merged:
+        w.write(name, *row)
+    return w
+
+
+def truth_dict(flight: SimulatedFlight, log_name: str | None = None) -> dict:
+    """The sidecar's content: configuration, controller, events, truth models, figures."""
+    c = flight.config
+    loaded = truth_model(c, loaded=True)
+    bare = truth_model(c, loaded=False)
+    ff = flight_accel_ff(c)
+    s = flight.summary
+    return {
+        "log": log_name,
+        "logtool_version": __version__,
+        "generator": "logtool.sim",
+        "seed": c.seed,
+        "load_kg": c.load_kg,
+        "release_t_s": s.get("release_t_s"),
+        "load_leaves_t_s": s.get("load_leaves_t_s"),
+        "reference_m": s.get("reference_m"),
+        "controller": {"name": c.controller, "params": dict(c.controller_params), "ts_s": c.outer_ts_s},
+        "config": c.to_dict(),
+        "rates_hz": {"integration": 1.0 / c.dt_s, "outer_loop": 1.0 / c.outer_ts_s, "CTUN": c.ctun_hz,
+                     "BARO": c.ctun_hz, "RCIN": c.rc_hz, "RCOU": c.rc_hz, "RFND": c.rfnd_hz},
+        "integration_step_s": c.dt_s,
+        "channels": {"load_pwm": "RCOU.C9", "release_switch": "RCIN.C8", "pilot_throttle_pwm": "RCIN.C3",
+                     "command": "CTUN.DAlt", "altitude": "CTUN.Alt"},
+        "truth_model": {
+            "description": "linearised command (CTUN.DAlt) -> altitude closed loop of the inner loop, "
+                           "zero-order hold at the outer-loop sample time",
+            "before_release": model_summary(loaded, c.vehicle, c.inner, c.vehicle.mass_kg + c.load_kg, ff),
+            "after_release": model_summary(bare, c.vehicle, c.inner, c.vehicle.mass_kg, ff),
+        },
+        "flight": dict(s),
+        "params": {k: v[0] for k, v in flight.params.items()},
+    }
+
+
+def write_flight(flight: SimulatedFlight, path: str | os.PathLike) -> tuple[Path, Path]:
+    """Write ``<path>`` (``.bin``) and ``<stem>.truth.json``; both atomically.
+
+    The log is written first to a temporary file; if the sidecar cannot be
+    written, the log is removed again, so a failed call leaves neither.
+    """
+    path = Path(path)
+    if path.suffix.lower() != ".bin":
+        path = path.with_suffix(path.suffix + ".bin") if path.suffix else path.with_suffix(".bin")
+    truth_path = path.with_name(path.stem + ".truth.json")
+    if path.is_dir():
+        raise OutputError(f"cannot write {path}: it is a directory")
+    writer = build_log(flight)
+    payload = truth_dict(flight, path.name)
+    existed = path.exists()
+    writer.save(path)
+    try:
+        write_json(truth_path, payload, TRUTH_SCHEMA, TRUTH_VERSION)
+    except BaseException:
+        if not existed:
+            with contextlib.suppress(OSError):
+                path.unlink()
+        raise
+    return path, truth_path
+
+
+def read_truth(path: str | os.PathLike) -> dict:
+    """Read a ``.truth.json`` sidecar (or the sidecar of a ``.bin``)."""
+    path = Path(path)
+    if path.suffix.lower() == ".bin":
+        path = path.with_name(path.stem + ".truth.json")
+    return read_json(path, TRUTH_SCHEMA, TRUTH_VERSION)
