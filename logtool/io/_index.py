@@ -19,7 +19,6 @@ import contextlib
 import io
 import mmap
 import os
-import struct
 import sys
 from dataclasses import dataclass, field
 
@@ -329,7 +328,3 @@ class _LogtoolReader(_dfr.DFReader_binary):
             self.data_map.close()
         with contextlib.suppress(Exception):
             self.filehandle.close()
-
-
-def struct_size(fmt) -> int:
-    return struct.calcsize(fmt.msg_struct)

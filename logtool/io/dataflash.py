@@ -139,6 +139,8 @@ class DataflashFile:
                 stacklevel=3,
             )
             return pd.DataFrame({c: np.zeros(0) for c in wanted})
+        if plan.payload <= 0:  # a message type without fields
+            return pd.DataFrame(index=pd.RangeIndex(count))
         out = {}
         for col in wanted:
             i = fmt.colhash[col]
