@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from logtool.control import smoothing
-from logtool.control.admc import ADMC, a1_sensitivity
+from logtool.control.admc import ADMC, FloatRls, a1_sensitivity
+from logtool.sysid.rls import RecursiveLeastSquares
 from logtool.control.dmc import dynamic_matrix
 from logtool.control.registry import make_controller
 from logtool.errors import ConfigError
@@ -47,13 +48,13 @@ def test_supervisor_maps_a1_change_to_k():
     c.reset(0.0, 0.0)
     c._seen = c._warmup + 1
     c.a1_ref = -1.8
-    c.rls.theta[0] = -1.75
+    c.rls.theta = [-1.75, 0.81, 0.0, 0.01]
     c._supervise()
     k = 1.0 + g * (0.05 - c.config.deadband_a1)
     assert c.k == pytest.approx(min(max(k, 0.5), 2.0))
     # eq. 4.1: the whole step-response model (G and the free-response update) is scaled.
-    np.testing.assert_allclose(c.G, dynamic_matrix(c.k * c.s_nominal, c.p, c.c))
-    c.rls.theta[0] = -1.8 + 0.001  # inside the dead band: back to k = 1
+    np.testing.assert_allclose(c.G, dynamic_matrix(round(c.k / 0.005) * 0.005 * c.s_nominal, c.p, c.c))
+    c.rls.theta = [-1.8 + 0.001, 0.81, 0.0, 0.01]  # inside the dead band: back to k = 1
     c._supervise()
     assert c.k == 1.0
 
@@ -100,3 +101,23 @@ def test_tanh_mapping_eq_4_4():
 def test_bad_config(params, match):
     with pytest.raises(ConfigError, match=match):
         make_controller("admc", 0.1, model=PLANT, **params)
+
+
+def test_float_rls_is_the_sysid_recursion():
+    rng = np.random.default_rng(5)
+    ref = RecursiveLeastSquares(4, lam=0.98, rho=1000.0, theta0=[-1.8, 0.81, 0.0, 0.01])
+    fast = FloatRls(4, lam=0.98, rho=1000.0, theta0=[-1.8, 0.81, 0.0, 0.01], p_max=1e30)
+    for _ in range(300):
+        phi = rng.normal(size=4)
+        y = float(rng.normal())
+        assert fast.update(phi.tolist(), y) == pytest.approx(ref.update(phi, y), rel=1e-9, abs=1e-12)
+    np.testing.assert_allclose(fast.theta, ref.theta, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(fast.P, ref.P, rtol=1e-8, atol=1e-10)
+
+
+def test_rls_covariance_bounded_without_excitation():
+    c = make_controller("admc", 0.1, model=PLANT)
+    c.reset(2.0, 2.0)
+    for _ in range(5000):  # 500 s of perfectly still hover: lambda^-5000 would overflow
+        c.step(2.0, 2.0)
+    assert np.all(np.isfinite(c.rls.P)) and np.trace(c.rls.P) <= c.rls.p_max * (1 + 1e-9)

@@ -3,7 +3,8 @@
 ADMC is :class:`~logtool.control.dmc.DMC` plus
 
 * **the RLS estimator** of :mod:`logtool.sysid.rls` (``RecursiveLeastSquares``,
-  lambda 0.98, rho 1000, eq. 3.32-3.46) running on the loop's own command and
+  lambda 0.98, rho 1000, eq. 3.32-3.46; here :class:`FloatRls`, the same
+  recursion on plain floats with a covariance bound) running on the loop's own command and
   measured altitude, in deviations from the operating point of
   :meth:`ADMC.reset`, with the identified model's parameters as ``theta(0)``
   and the identified model's orders (ARX221: ``[a1, a2, b1, b2]``);
@@ -28,8 +29,8 @@ when only ``a1`` moved, which is what the seed's "sign for drop-off or pick-up,
 size for the load" asks: the sign of ``delta`` decides whether ``k`` goes above
 or below 1 and its size how far.  (A literally negative ``k`` would invert the
 model and destabilise the loop, so ``k`` stays in ``[k_min, k_max]``, positive.)
-``G`` and the first row of ``(G'G + rI)^-1 G'`` are recomputed only when ``k``
-moved by more than 1e-3.
+``G`` and the first row of ``(G'G + rI)^-1 G'`` follow ``k`` rounded to 0.005
+and are cached per value (:meth:`DMC.set_scale`).
 
 **Full update** (``mode="full"``): every ``update_every`` samples after the
 warm-up the step response is recomputed from the RLS model
@@ -49,14 +50,82 @@ hold).
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 from scipy import signal
 
 from ..sysid.rls import RecursiveLeastSquares
+from ..errors import NumericalWarning
 from .config import AdmcConfig, make_config
 from .dmc import DMC
 from .smoothing import smooth_command
+
+
+class FloatRls(RecursiveLeastSquares):
+    """:class:`logtool.sysid.rls.RecursiveLeastSquares` with its update on plain floats.
+
+    The same recursion (eq. 3.32-3.34 with the forgetting factor of eq. 3.46),
+    the same validation and attributes (``theta``, ``P`` as arrays), but the
+    per-sample update runs on Python floats: for the four parameters of ARX221
+    numpy's per-call overhead is most of the cost.  Two guards a controller
+    needs that an offline estimator does not: the covariance is bounded
+    (``trace P <= p_max``; without excitation ``P`` grows as ``lambda^-k`` and
+    overflows within a long hover), and a non-finite update resets the
+    estimator to ``theta0`` with a :class:`~logtool.errors.NumericalWarning`.
+    """
+
+    def __init__(self, n_params, lam=0.98, rho=1000.0, theta0=None, p_max: float | None = None):
+        super().__init__(n_params, lam=lam, rho=rho, theta0=theta0)
+        self.p_max = float(p_max) if p_max is not None else 1e3 * self.rho * self.n_params
+        self._theta0 = list(self._th)
+
+    @property
+    def theta(self) -> np.ndarray:
+        return np.array(self._th)
+
+    @theta.setter
+    def theta(self, value) -> None:
+        self._th = [float(x) for x in np.asarray(value, dtype=float).ravel()]
+
+    @property
+    def P(self) -> np.ndarray:
+        return np.array(self._P)
+
+    @P.setter
+    def P(self, value) -> None:
+        self._P = [[float(x) for x in row] for row in np.asarray(value, dtype=float)]
+
+    def update(self, phi, y: float) -> float:
+        f = phi
+        P, th = self._P, self._th
+        rng = range(self.n_params)
+        Pf = [sum(Pi[j] * f[j] for j in rng) for Pi in P]
+        eps = y - sum(th[j] * f[j] for j in rng)
+        denom = self.lam + sum(f[j] * Pf[j] for j in rng)
+        k = [x / denom for x in Pf]
+        inv = 1.0 / self.lam
+        trace = 0.0
+        for i in rng:
+            th[i] += k[i] * eps
+            Pi = P[i]
+            ki = k[i]
+            for j in range(i, self.n_params):
+                v = (Pi[j] - ki * Pf[j]) * inv
+                Pi[j] = v
+                P[j][i] = v
+            trace += Pi[i]
+        if not (math.isfinite(trace) and all(math.isfinite(x) for x in th)):
+            warnings.warn("RLS estimate of the adaptive controller went non-finite; estimator reset",
+                          NumericalWarning, stacklevel=3)
+            self.reset(self._theta0)
+            return 0.0
+        if trace > self.p_max:
+            s = self.p_max / trace
+            for Pi in P:
+                for j in rng:
+                    Pi[j] *= s
+        return eps
 
 
 def a1_sensitivity(model, p: int, h: float = 1e-4) -> float:
@@ -93,8 +162,7 @@ class ADMC(DMC):
 
             raise ConfigError(f"ADMC needs a model with na >= 1 (a1 drives the supervisor), got na={model.na}")
         self._theta0 = np.array(list(model.a) + list(model.b), dtype=float)
-        self.rls = RecursiveLeastSquares(self._na + self._nb, lam=float(c.lam), rho=float(c.rho),
-                                         theta0=self._theta0)
+        self.rls = FloatRls(self._na + self._nb, lam=float(c.lam), rho=float(c.rho), theta0=self._theta0)
         self._full = c.mode == "full"
         self._gain = float(c.k_gain) if c.k_gain is not None else a1_sensitivity(model, self.p)
         self._kmin, self._kmax = float(c.k_min), float(c.k_max)
@@ -104,7 +172,7 @@ class ADMC(DMC):
         self._smooth = bool(c.smooth)
         self._tanh_k = float(c.tanh_k)
         self._dc_sign = math.copysign(1.0, float(np.sum(self.s_nominal[-1:])))
-        self._phi = np.zeros(self._na + self._nb)
+        self._phi = [0.0] * (self._na + self._nb)
         self._reset_adaptive()
 
     def _reset_adaptive(self) -> None:
@@ -127,7 +195,7 @@ class ADMC(DMC):
 
     @property
     def a1_hat(self) -> float:
-        return float(self.rls.theta[0])
+        return self.rls._th[0]
 
     def _shape(self, u: float, r: float, lo: float, hi: float) -> float:
         if self._smooth:
@@ -183,7 +251,7 @@ class ADMC(DMC):
         k = self._kmin if k < self._kmin else (self._kmax if k > self._kmax else k)
         if abs(k - self.k) > 1e-3:
             self.k = k
-            self.set_step_response(k * self.s_nominal)
+            self.set_scale(k)
 
     def _full_update(self) -> None:
         th = self.rls.theta

@@ -151,6 +151,7 @@ class DMC:
         if s.size != self.n:
             raise ConfigError(f"step response has {s.size} points, expected n = {self.n}")
         self.s = s
+        self._k_scale = None
         G = dynamic_matrix(s, self.p, self.c)
         self.G = G
         Hm = G.T @ G + self._r * np.eye(self.c)
@@ -159,6 +160,28 @@ class DMC:
         except np.linalg.LinAlgError:
             raise ConfigError("G'G + rI is singular: expected r > 0 or a non-zero step response") from None
         self._h0 = self.H[0].copy()
+        if self._use_qp:
+            self._setup_qp(Hm)
+
+    def set_scale(self, k: float) -> None:
+        """Eq. 4.1: use ``k * s_nominal`` as the step response (cached per 0.005 step of k).
+
+        ``k`` is rounded to the nearest multiple of 0.005; the first row of
+        ``(k^2 G0'G0 + rI)^-1 k G0'`` is kept per value, so the supervisor's
+        rescaling costs one cache look-up after the first visit.
+        """
+        kq = round(k / 0.005) * 0.005
+        if kq == getattr(self, "_k_scale", None):
+            return
+        cache = self.__dict__.setdefault("_scale_cache", {})
+        if kq not in cache:
+            s = kq * self.s_nominal
+            G = dynamic_matrix(s, self.p, self.c)
+            Hm = G.T @ G + self._r * np.eye(self.c)
+            H = np.linalg.solve(Hm, G.T)
+            cache[kq] = (s, G, H, H[0].copy(), Hm)
+        self.s, self.G, self.H, self._h0, Hm = cache[kq]
+        self._k_scale = kq
         if self._use_qp:
             self._setup_qp(Hm)
 
