@@ -26,7 +26,8 @@ def print_table(rows: list[dict], console: Console) -> None:
     for r in rows:
         by_section.setdefault((r["source"], r["scenario"]), []).append(r)
     for (source, scenario), rs in by_section.items():
-        title = ("Flights" if source == "flight" else "Replay") + f": {scenario} (Table 4.3 layout)"
+        title = ("Replay" if source == "replay" else source.replace("flight", "Flights")) + \
+            f": {scenario} (Table 4.3 layout)"
         t = Table(title=title, caption="E_M maximum error, E_SS steady-state error, T_C compensation "
                                        "time (+/-0.15 m), O_V percentage overshoot")
         t.add_column("Controller (load)")

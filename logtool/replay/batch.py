@@ -237,16 +237,19 @@ def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
 
 
 def table_rows(records: Sequence[dict]) -> list[dict]:
-    """Table 4.3 layout: mean E_M, E_SS, T_C, O_V per (source, scenario, controller, load)."""
+    """Table 4.3 layout: mean E_M, E_SS, T_C, O_V per (source, scenario, controller, load).
+
+    Flight records are grouped per signal (``flight (measured)``, ``flight (filtered)``).
+    """
     order = {n: i for i, n in enumerate(CONTROLLER_NAMES)}
     groups: dict = {}
     for r in records:
-        if r["source"] == "flight" and r.get("signal") != "measured":
-            continue
-        key = (r["source"], r["scenario"], r["controller"], r.get("load_kg"))
+        src = r["source"] if r["source"] == "replay" else f"flight ({r.get('signal')})"
+        key = (src, r["scenario"], r["controller"], r.get("load_kg"))
         groups.setdefault(key, []).append(r)
     rows = []
-    for key in sorted(groups, key=lambda k: (k[0], k[1], order.get(k[2], 99), k[2],
+    rank = {"flight (measured)": 0, "flight (filtered)": 1, "replay": 2}
+    for key in sorted(groups, key=lambda k: (rank.get(k[0], 3), k[1], order.get(k[2], 99), k[2],
                                              -1 if k[3] is None else k[3])):
         recs = groups[key]
         row = {"source": key[0], "scenario": key[1], "controller": key[2], "load_kg": key[3], "n": len(recs),
