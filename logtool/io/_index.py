@@ -15,6 +15,7 @@ what cannot be read and counts the bytes it dropped.
 
 from __future__ import annotations
 
+import array
 import contextlib
 import io
 import mmap
@@ -189,8 +190,13 @@ def walk_offsets(data: memoryview) -> Index:
     offsets: list = [[] for _ in range(256)]
     if size < 3:
         return Index(offsets, {FMT_TYPE: FMT_LEN}, size, [f"{size} bytes that hold no message"])
-    cand = np.flatnonzero((buf[:-2] == HEAD1) & (buf[1:-1] == HEAD2)).astype(np.int64)
-    cand = cand[cand + 3 <= size]
+    # header search in blocks, so the boolean temporaries stay small
+    parts = []
+    for s0 in range(0, size - 2, CHUNK_BYTES):
+        e0 = min(size - 2, s0 + CHUNK_BYTES)
+        blk = buf[s0:e0 + 1]
+        parts.append(np.flatnonzero((blk[:-1] == HEAD1) & (blk[1:] == HEAD2)) + s0)
+    cand = np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
     types = buf[cand + 2].astype(np.int64)
 
     def chained(lens):
@@ -214,24 +220,25 @@ def walk_offsets(data: memoryview) -> Index:
     lens = table[types]
     ok, nxt = chained(lens)
     ok_idx = np.flatnonzero(ok)
-    whole = ((lens >= 3) & (cand + lens <= size)).tolist()
-
-    nxt_l = nxt.tolist()
-    cand_l = cand.tolist()
-    types_l = types.tolist()
-    lens_l = lens.tolist()
+    # memoryviews give Python ints fast, without lists as big as the arrays
+    whole = memoryview(((lens >= 3) & (cand + lens <= size)).astype(np.uint8))
+    nxt_l = memoryview(nxt.astype(np.int64))
+    cand_l = memoryview(cand)
+    types_l = memoryview(types)
+    lens_l = memoryview(lens)
     dropped = 0
     notes = []
     unknown = []
     i = int(ok_idx[0]) if ok_idx.size else cand.size
     pos = 0  # first byte not yet accounted for
     ncand = len(cand_l)
+    visited = array.array("q")
     while i < ncand:
         c = cand_l[i]
         if c > pos:
             dropped += c - pos
             notes.append(f"{c - pos} bytes at offset {pos}")
-        offsets[types_l[i]].append(c)
+        visited.append(i)
         pos = c + lens_l[i]
         j = nxt_l[i]
         if j < ncand and cand_l[j] == pos and whole[j]:
@@ -251,7 +258,10 @@ def walk_offsets(data: memoryview) -> Index:
     if unknown:
         notes.append("message ids without FMT: " + ", ".join(str(t) for t in sorted(set(unknown))))
     lengths = {t: int(table[t]) for t in range(256) if table[t]}
-    offsets = [np.array(o, dtype=np.int64) if o else [] for o in offsets]
+    idx = np.frombuffer(visited, dtype=np.int64) if len(visited) else np.zeros(0, np.int64)
+    vtypes = types[idx]
+    for t in np.unique(vtypes).tolist():
+        offsets[t] = cand[idx[vtypes == t]]
     return Index(offsets, lengths, dropped, notes)
 
 
