@@ -81,6 +81,13 @@ def _encode_text(value, size: int, name: str, column: str) -> bytes:
     return raw
 
 
+def _public_mode(path: Path) -> None:
+    """Give a file from ``mkstemp`` (mode 0600) the usual mode of a new file (umask applied)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, 0o666 & ~umask)
+
+
 class DataFlashWriter:
     """Build a DataFlash log in memory; :meth:`save` writes it atomically.
 
@@ -245,6 +252,7 @@ class DataFlashWriter:
         with atomic_path(path) as tmp:
             try:
                 tmp.write_bytes(self._buf)
+                _public_mode(tmp)
             except OSError as exc:
                 raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
         return path

@@ -345,7 +345,7 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
     climb_stick = 1700.0
     lag = climb_rate_from_stick(climb_stick, inner_p.speed_up_m_s, inner_p.speed_dn_m_s) / inner_p.pos_p
     pilot = Pilot(c.takeoff_t_s, hover_goal, c.land_t_s, nudges, climb_stick_us=climb_stick,
-                  anticipation_m=0.8 * lag)
+                  anticipation_m=0.6 * lag)
 
     rows: dict[str, list] = {m: [] for m in DATA_MESSAGES}
     summary: dict[str, Any] = {"hover_goal_m": hover_goal, "nudges": [x.to_dict() for x in nudges]}
@@ -519,6 +519,7 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
         t_end = min(c.land_t_s, summary["release_t_s"] + NUDGE_AFTER_S) if c.nudges else c.land_t_s
         summary.update(_settle_figures(t_ct, alt, summary["release_t_s"], t_end, summary["reference_m"]))
     summary["duration_s"] = c.duration_s
+    summary = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in summary.items()}
     return SimulatedFlight(config=c, rows=rows, summary=summary, params=log_params(c))
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from .. import __version__
 from .._jsonio import atomic_path, read_json, to_jsonable, write_json
 from ..errors import OutputError
-from ..io.writer import DataFlashWriter
+from ..io.writer import DataFlashWriter, _public_mode
 from .flight import DATA_MESSAGES, MESSAGE_FORMATS, SimulatedFlight, flight_accel_ff, truth_model
 from .truth import model_summary
 
@@ -95,6 +95,8 @@ def write_flight(flight: SimulatedFlight, path: str | os.PathLike) -> tuple[Path
             with contextlib.suppress(OSError):
                 path.unlink()
         raise
+    with contextlib.suppress(OSError):
+        _public_mode(truth_path)
     return path, truth_path
 
 
