@@ -9,6 +9,7 @@ from . import inspect as _inspect  # noqa: F401,E402
 from . import report  # noqa: E402,F401
 from . import identify as _identify  # noqa: E402,F401
 from . import evaluate as _evaluate  # noqa: E402,F401
+from . import simulate as _simulate  # noqa: E402,F401
 
 
 def main() -> None:
