@@ -109,7 +109,10 @@ def identify_cmd(
     ts: Optional[float] = typer.Option(None, "--ts", help="Sample time in s (default: from the data)."),
     t_from: Optional[float] = typer.Option(None, "--from", help="Segment start, s since boot."),
     t_to: Optional[float] = typer.Option(None, "--to", help="Segment end, s since boot."),
-    validate: Optional[Path] = typer.Option(None, "--validate", help="Validate on this log instead of the last third."),
+    validate: Optional[Path] = typer.Option(
+        None, "--validate",
+        help="Validate on this log instead of the last third (its automatic segment; its whole span with --from/--to).",
+    ),
     na: int = typer.Option(2, "--na", help="Order of A."),
     nb: int = typer.Option(2, "--nb", help="Order of B."),
     nk: int = typer.Option(1, "--nk", help="Input delay in samples."),
@@ -145,7 +148,12 @@ def identify_cmd(
     vdata = None
     if validate is not None:
         vlog = read_log(validate)
-        vdata = D.build([vlog], input=input, output=output, ts_s=data.ts_s, trim=trim)
+        # With an explicit --from/--to the validation log is used over its whole span;
+        # otherwise its own automatic segment is chosen by the same rules.
+        if explicit:
+            vdata = D.build([vlog], input=input, output=output, ts_s=data.ts_s, t_from=-math.inf, t_to=math.inf)
+        else:
+            vdata = D.build([vlog], input=input, output=output, ts_s=data.ts_s, trim=trim)
     releases = []
     for lg in loaded:
         try:

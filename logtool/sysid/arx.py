@@ -517,8 +517,8 @@ def refine_output_error(
     ``improved=False``.
 
     ``offset``: ``"fit"`` estimates one constant term with a and b;
-    ``"model"`` keeps ``model.offset``; ``"initial"`` sets each segment's
-    constant from its first samples (:func:`logtool.sysid.validation.at_rest_offset`),
+    ``"model"`` keeps ``model.offset``; ``"initial"`` estimates each segment's
+    constant by least squares (:func:`logtool.sysid.validation.estimated_offset`),
     as the per-segment scoring does.
 
     ``keep_dc_gain=True`` refines the dynamics with the static gain of
@@ -536,7 +536,7 @@ def refine_output_error(
     """
     if offset not in ("fit", "model", "initial"):
         raise ConfigError(f"offset = {offset!r}: expected 'fit', 'model' or 'initial'")
-    from .validation import at_rest_offset
+    from .validation import estimated_offset
     from scipy import optimize
 
     segs = _as_segments(u, y)
@@ -577,7 +577,7 @@ def refine_output_error(
         for uu, yy in segs:
             mm = mod
             if offset == "initial":
-                mm = ArxModel(na, nb, nk, a=mod.a, b=mod.b, ts_s=mod.ts_s, offset=at_rest_offset(mod, uu, yy))
+                mm = ArxModel(na, nb, nk, a=mod.a, b=mod.b, ts_s=mod.ts_s, offset=estimated_offset(mod, uu, yy))
             parts.append((mm.simulate(uu, y0=yy[:m]) - yy)[m:])
         r = np.concatenate(parts)
         if not np.all(np.isfinite(r)):

@@ -21,17 +21,21 @@ Choices a control engineer would make, written down:
   command-to-altitude dynamics (the excitation condition of seed section
   3.1.5) and such stretches only teach the model the slow disturbance
   (barometer drift, wind).  The pieces are merged as separate experiments.
+* **Load releases.** The automatic segment leaves out 1 s before to 10 s
+  after each release (:data:`RELEASE_BEFORE_S`, :data:`RELEASE_AFTER_S`): the
+  altitude jump is an unmeasured disturbance, not a response to the command.
 * **Gaps and NaNs.** Non-finite samples are dropped; a gap in either channel
   longer than :data:`GAP_FACTOR` sample times splits the data (regressors
   are never built across it).  More than :data:`MAX_BAD_FRACTION` of bad
   samples is refused.
 * **Offsets.** See :data:`OFFSET_MODES`.  The default, ``"segment"``,
   estimates one constant term per segment (experiment) in the ARX equation on
-  raw values, and starts every free run (validation included) at rest at the
-  measured level of its first second: the barometric altitude's zero drifts
-  during a flight (on the real ALT_HOLD log, Alt - DAlt wanders by ~1 m at a
-  constant command), and that drift is an initial condition of each segment,
-  not dynamics.  The static relation command -> altitude (the DC gain) is kept.
+  raw values, and every free run (validation included) gets its segment's
+  constant by least squares, as MATLAB's ``compare`` estimates each
+  experiment's initial conditions (the static baseline gets the same one
+  constant per segment): the barometric altitude's zero drifts during a
+  flight (on the real ALT_HOLD log, Alt - DAlt wanders by ~1 m at a constant
+  command), and that is a condition of each segment, not dynamics.  The static relation command -> altitude (the DC gain) is kept.
   ``"constant"``: one estimated constant term for all data (keeps it too, but
   a drifting zero between segments then biases the gain).  ``"common"``
   subtracts one common value (the first measured output) from both signals:
@@ -72,6 +76,8 @@ SETTLE_S = 10.0
 LEAD_S = 2.0
 MIN_PIECE_S = 5.0
 GAP_FACTOR = 5.0
+RELEASE_BEFORE_S = 1.0
+RELEASE_AFTER_S = 10.0
 MAX_BAD_FRACTION = 0.2
 OFFSET_MODES = ("segment", "constant", "common", "means", "none")
 DEFAULT_INPUT = "CTUN.DAlt"
@@ -235,6 +241,12 @@ def trim_quiet(t0: float, t1: float, t: np.ndarray, u: np.ndarray) -> list[tuple
 
 
 # ---------------------------------------------------------------------- building
+def _release_times(log, load_channel=None) -> list[float]:
+    try:
+        return [float(r.t_s) for r in _events.load_releases(log, load_channel=load_channel)]
+    except ChannelError:
+        return []
+
 def _bad_spans(ch, ts_s: float) -> tuple[list[tuple[float, float]], int]:
     """Time spans with no usable data in ``ch`` (NaN samples, gaps) and the number of NaNs."""
     t, v = ch.t_s, ch.values
@@ -276,6 +288,8 @@ def build(
     t_to: float | None = None,
     trim: bool = True,
     read=None,
+    exclude_releases: bool = True,
+    load_channel: str | None = None,
 ) -> IdData:
     """Identification data from one or more logs (merged as separate experiments).
 
@@ -291,7 +305,12 @@ def build(
         Explicit segment (seconds since boot); otherwise chosen automatically.
     trim : bool
         Cut quiet stretches of the command out of the automatic segment.
+    exclude_releases : bool
+        Leave out ``RELEASE_BEFORE_S`` before to ``RELEASE_AFTER_S`` after each
+        load release (automatic segment only): the altitude jump is a
+        disturbance, not a response to the command.
     """
+    explicit = t_from is not None or t_to is not None
     from .. import read_log
 
     if read is None:
@@ -330,8 +349,8 @@ def build(
         t_lo = max(float(np.nanmin(u_ch.t_s)), float(np.nanmin(y_ch.t_s)))
         t_hi = min(float(np.nanmax(u_ch.t_s)), float(np.nanmax(y_ch.t_s)))
         if t_from is not None or t_to is not None:
-            a = t_lo if t_from is None else float(t_from)
-            b = t_hi if t_to is None else float(t_to)
+            a = t_lo if t_from is None or t_from == -math.inf else float(t_from)
+            b = t_hi if t_to is None or t_to == math.inf else float(t_to)
             if a < t_lo - ts_s or b > t_hi + ts_s or a >= t_hi or b <= t_lo:
                 raise IdentificationError(
                     f"segment {a:g}-{b:g} s is outside the log {path.name}, whose {in_name} and "
@@ -384,6 +403,17 @@ def build(
                     + ": segments split there"
                 )
         intervals = _cut(intervals, gaps)
+        if exclude_releases and not explicit:
+            rel = _release_times(log, load_channel)
+            cut = [(tr - RELEASE_BEFORE_S, tr + RELEASE_AFTER_S) for tr in rel]
+            hit = [c for c in cut if any(c[1] > a and c[0] < b for a, b in intervals)]
+            if hit:
+                intervals = [(a, b) for a, b in _cut(intervals, hit) if b - a >= MIN_PIECE_S]
+                notes.append(
+                    f"{path.name}: load release transient(s) "
+                    + ", ".join(f"{x:.1f}-{y:.1f} s" for x, y in hit)
+                    + " left out (a disturbance the command does not explain)"
+                )
         ok_u = np.isfinite(u_ch.values) & np.isfinite(u_ch.t_s)
         ok_y = np.isfinite(y_ch.values) & np.isfinite(y_ch.t_s)
         for a, b in intervals:

@@ -22,10 +22,10 @@ from .. import __version__
 from .._jsonio import read_json, to_jsonable, write_json
 from ..errors import IdentificationError, LogtoolError, NumericalWarning
 from . import data as _data
-from .arx import ArxModel, fit_arx, refine_output_error
+from .arx import ArxModel, fit_arx, min_samples, refine_output_error
 from .foptd import crossing_times, dmc_tuning, fit_foptd, foptd_from_arx, settle_samples
 from .rls import rls_arx
-from .validation import identity_fit, residual_analysis, score, static_baseline, static_fit, steady_state_error
+from .validation import feedback_test, identity_fit, residual_analysis, score, static_baseline, static_fit, steady_state_error
 
 SCHEMA = "logtool.model"
 VERSION = 1
@@ -60,9 +60,9 @@ class IdentifiedModel:
 
     @property
     def best(self) -> ArxModel:
-        """The model a replay should use: the refined one when refinement improved it."""
+        """The model a replay should use (``doc["preferred"]``: ``"arx"`` or ``"refined"``)."""
         r = self.doc.get("refined")
-        if r and r.get("improved"):
+        if r and self.doc.get("preferred") == "refined":
             return ArxModel.from_dict(r)
         return self.arx
 
@@ -126,6 +126,23 @@ def _decimate(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
     return np.arange(0, n, step)
 
 
+def t63(m: ArxModel) -> float | None:
+    """Time the unit-step response takes to reach 63.2 % of its final value (the seed's
+    definition of the time constant, section 3.2.10); None for an unstable model."""
+    if not m.is_stable or not math.isfinite(m.dc_gain) or m.dc_gain == 0:
+        return None
+    n = settle_samples(m)
+    y = m.step_response(n) / m.dc_gain
+    idx = np.flatnonzero(y >= 1.0 - math.exp(-1.0))
+    if idx.size == 0:
+        return None
+    i = int(idx[0])
+    if i == 0:
+        return 0.0
+    frac = (1.0 - math.exp(-1.0) - y[i - 1]) / (y[i] - y[i - 1])
+    return float((i - 1 + frac) * m.ts_s)
+
+
 def _model_dict(m: ArxModel, **extra) -> dict:
     d = m.to_dict()
     d.update(
@@ -134,6 +151,7 @@ def _model_dict(m: ArxModel, **extra) -> dict:
         poles=[[float(p.real), float(p.imag)] for p in m.poles],
         pole_moduli=[float(abs(p)) for p in m.poles],
         dominant_time_constant_s=m.dominant_time_constant_s,
+        t63_s=t63(m),
     )
     d.update(extra)
     return d
@@ -227,6 +245,15 @@ def identify(
     else:
         est, val = data, validation
         val_label = "validation log " + ", ".join(Path(l["path"]).name for l in validation.logs)
+    need = min_samples(na, nb, nk, offset != "none")
+    longest = max((len(p) for p in est.pieces), default=0)
+    if longest < need:
+        where = "" if validation is not None else " (the first two thirds of the data)"
+        raise IdentificationError(
+            f"{data.n} samples in {len(data.pieces)} segment(s) at ts = {ts:g} s: ARX{na}{nb}{nk} needs at least "
+            f"{need} samples in one segment of the estimation part{where}"
+            + ("" if validation is not None else f", i.e. about {math.ceil(1.5 * need)} samples in all")
+        )
     est_pairs = est.pairs()
     val_pairs = val.pairs()
     if not val_pairs or sum(len(u) for u, _ in val_pairs) < max(na, nk + nb) + 3:
@@ -264,8 +291,7 @@ def identify(
     if refine:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", NumericalWarning)
-            ref = refine_output_error(model, est_pairs, offset=how["refine"],
-                                      keep_dc_gain=how["refine"] == "initial")
+            ref = refine_output_error(model, est_pairs, offset=how["refine"])
         ref_model = ref.model
         rse, rsv = _scores(ref_model, est_pairs, val_pairs, how["score"])
         fits["refined_estimation"] = rse["simulation"]
@@ -277,13 +303,34 @@ def identify(
         refined_doc = _model_dict(
             ref_model, improved=ref.improved, converged=ref.converged, nfev=ref.nfev,
             method="output-error: scipy.optimize.least_squares on the free-run simulation error, from the ARX estimate"
-            + (", DC gain held at the ARX estimate" if how["refine"] == "initial" else ""),
+            + (", one constant per segment by least squares" if how["refine"] == "initial" else ""),
             message=ref.message,
         )
         if not ref_model.is_stable:
             warnings.warn("refined model is unstable", NumericalWarning, stacklevel=2)
-    best = ref_model if (ref_model is not None and refined_doc["improved"]) else model
-    best_name = "refined" if best is ref_model else "arx"
+    # Which model to use: the one with the better free-run validation fit, as an
+    # engineer choosing between models with MATLAB's compare(zv, m1, m2) would
+    # (model selection on validation data; said so in preferred_reason).  The
+    # feedback test is reported beside: output-error estimates are biased
+    # when the data are closed-loop (Ljung, System Identification, sec. 13.4).
+    fb_test = feedback_test(est_pairs)
+    use_refined = bool(
+        ref_model is not None and refined_doc["improved"]
+        and fits["refined_validation"] > fits["validation"]
+    )
+    best = ref_model if use_refined else model
+    best_name = "refined" if use_refined else "arx"
+    if ref_model is None:
+        preferred_reason = "arx: refinement not asked for"
+    elif not refined_doc["improved"]:
+        preferred_reason = "arx: refinement did not improve the estimation fit"
+    else:
+        preferred_reason = (
+            f"{best_name}: the better free-run validation fit "
+            f"({fits['refined_validation']:.1f}% refined vs {fits['validation']:.1f}% ARX; selection on validation data)"
+        )
+    if fb_test.feedback:
+        preferred_reason += "; " + fb_test.verdict + ", where output-error refinement is biased"
     dyn_val = fits["refined_validation"] if best_name == "refined" else fits["validation"]
     beats = bool(dyn_val > fits["validation_static_baseline"])
     fits["labels"] = labels
@@ -425,6 +472,7 @@ def identify(
                            method="least squares (numpy.linalg.lstsq), regressors inside each segment"),
         "refined": refined_doc,
         "preferred": best_name,
+        "preferred_reason": preferred_reason,
         "stable": best.is_stable,
         "fit_percent": fits,
         "verdict": verdict,
@@ -432,6 +480,7 @@ def identify(
         "steady_state_error_m": steady_state_error(best, val_pairs, offset=how["score"]),
         "static_baseline": sb.to_dict(),
         "residuals": res.to_dict(),
+        "feedback_test": fb_test.to_dict(),
         "foptd": foptd_doc,
         "foptd_alternatives": foptd_alt,
         "dmc_tuning": dmc_doc,

@@ -59,28 +59,39 @@ def _segments(u, y):
     return [(np.asarray(u, dtype=float), np.asarray(y, dtype=float))]
 
 
-#: Length of the start of a segment (s) whose mean level fixes the offset of a
-#: free run with ``offset="initial"`` (at least ``max_lag`` samples, at most a tenth).
-INITIAL_S = 1.0
+def estimated_offset(model: ArxModel, u: np.ndarray, y: np.ndarray, kind: str = "simulation") -> float:
+    """Constant term for one segment, by least squares over the segment.
 
-
-def _initial_k(model: ArxModel, n: int) -> int:
-    k = max(model.max_lag, int(round(INITIAL_S / model.ts_s)), 1)
-    return max(1, min(k, max(n // 10, model.max_lag, 1), n))
+    MATLAB's ``compare`` estimates the initial conditions of each experiment
+    from the data it scores (``InitialCondition = 'estimate'``); logtool
+    treats the altitude's zero (barometric drift, take-off level) the same
+    way: one constant per segment, linear in the output, so the least-squares
+    value is exact.  ``kind="simulation"``: for the free run started from the
+    measured first ``max_lag`` outputs; ``"prediction"``: for the one-step
+    prediction.  The static baseline gets the same freedom (one ``c`` per
+    segment), so that the comparison stays fair.
+    """
+    m = max(model.max_lag, model.na)
+    if y.size <= m + 1:
+        return model.offset
+    base = _with_offset(model, 0.0)
+    if kind == "prediction":
+        r = (y - base.predict(u, y))[m:]
+        return float(np.mean(r))
+    y0 = y[:m] if m else None
+    sim0 = base.simulate(u, y0=y0) if m else base.simulate(u)
+    unit = ArxModel(model.na, model.nb, model.nk, a=model.a, b=tuple(0.0 for _ in model.b),
+                    ts_s=model.ts_s, offset=1.0)
+    s = unit.simulate(np.zeros(u.size), y0=np.zeros(m)) if m else unit.simulate(np.zeros(u.size))
+    r = (y - sim0)[m:]
+    ss = s[m:]
+    den = float(ss @ ss)
+    return float(r @ ss) / den if den > 0 else model.offset
 
 
 def at_rest_offset(model: ArxModel, u: np.ndarray, y: np.ndarray) -> float:
-    """Constant term that puts ``model`` at rest at the measured start of a segment.
-
-    ``offset = A(1) mean(y - g u)`` over the first :data:`INITIAL_S` seconds,
-    g the DC gain: the altitude's zero (barometric drift) is an initial
-    condition of each experiment, estimated from its first samples only.
-    """
-    A1 = float(np.sum(model.a_poly))
-    if A1 == 0 or not math.isfinite(model.dc_gain):
-        return model.offset
-    k = _initial_k(model, y.size)
-    return A1 * float(np.mean(y[:k] - model.dc_gain * u[:k]))
+    """Alias of :func:`estimated_offset` for the free run (kept for callers)."""
+    return estimated_offset(model, u, y)
 
 
 def _with_offset(model: ArxModel, c: float) -> ArxModel:
@@ -94,7 +105,7 @@ def simulate_segments(model: ArxModel, segments, initial: str = "measured", offs
     measured outputs (as ``compare`` does when it estimates the initial
     state); ``"rest"`` from the equilibrium of the first input.
     ``offset="model"`` uses the model's constant term; ``"initial"`` sets it
-    per segment by :func:`at_rest_offset` (for data whose altitude zero drifts).
+    per segment by :func:`estimated_offset` (for data whose altitude zero drifts).
     """
     if offset not in ("model", "initial"):
         raise IdentificationError(f"offset = {offset!r}: expected 'model' or 'initial'")
@@ -130,7 +141,7 @@ def score(model: ArxModel, u, y=None, offset: str = "model") -> dict:
     k = _skip(model)
     sims = simulate_segments(model, segs, offset=offset)
     if offset == "initial":
-        preds = [_with_offset(model, at_rest_offset(model, uu, yy)).predict(uu, yy) for uu, yy in segs]
+        preds = [_with_offset(model, estimated_offset(model, uu, yy, "prediction")).predict(uu, yy) for uu, yy in segs]
     else:
         preds = predict_segments(model, segs)
     ym = [s[1][k:] for s in segs]
@@ -184,13 +195,12 @@ def static_baseline(u, y=None, per_segment: bool = False) -> StaticModel:
 
 
 def static_fit(model: StaticModel, u, y=None, skip: int = 0, offset: str = "model", ts_s: float = 1.0) -> float:
-    """Fit percent of the static model; ``offset="initial"`` sets ``c`` per segment from its first samples."""
+    """Fit percent of the static model; ``offset="initial"`` estimates ``c`` per segment (least squares)."""
     segs = _segments(u, y)
     preds = []
     for uu, yy in segs:
         if offset == "initial":
-            k = max(1, min(max(int(round(INITIAL_S / ts_s)), 1), max(yy.size // 10, 1), yy.size))
-            c = float(np.mean(yy[:k] - model.gain * uu[:k]))
+            c = float(np.mean((yy - model.gain * uu)[skip:]))
             preds.append(model.gain * uu + c)
         else:
             preds.append(model.simulate(uu))
@@ -316,7 +326,7 @@ def residual_analysis(model: ArxModel, u, y=None, lags: int = 25, offset: str = 
     k0 = _skip(model)
     es, us = [], []
     if offset == "initial":
-        preds = [_with_offset(model, at_rest_offset(model, a, b)).predict(a, b) for a, b in segs]
+        preds = [_with_offset(model, estimated_offset(model, a, b, "prediction")).predict(a, b) for a, b in segs]
     else:
         preds = predict_segments(model, segs)
     for (uu, yy), p in zip(segs, preds):
@@ -391,3 +401,87 @@ def residual_analysis(model: ArxModel, u, y=None, lags: int = 25, offset: str = 
         independence_verdict=indep,
         feedback_note=fb,
     )
+
+
+# ---------------------------------------------------------------------- feedback
+@dataclass(frozen=True)
+class FeedbackTest:
+    """Whether future inputs help predict the output (a sign of feedback in the data)."""
+
+    f_statistic: float
+    p_value: float
+    n_future: int
+    feedback: bool
+    verdict: str
+
+    def to_dict(self) -> dict:
+        return {"f_statistic": self.f_statistic, "p_value": self.p_value, "n_future": self.n_future,
+                "feedback": self.feedback, "verdict": self.verdict}
+
+
+def feedback_test(u, y=None, na: int = 4, nb: int = 8, n_future: int = 5, alpha: float = 0.01) -> FeedbackTest:
+    """Test for feedback: do ``u(t+1) .. u(t+n_future)`` help explain ``y(t)``?
+
+    In open loop the output cannot depend on future inputs; under feedback
+    the future input reacts to the present output, so in a (non-causal)
+    ARX(na, nb) regression extended by future inputs their coefficients
+    are significant.  The F test of those coefficients (one constant per
+    segment in both regressions) at level ``alpha`` gives the verdict (Ljung,
+    System Identification, sec. 13.4, the test of non-causal input terms).
+    Unlike the residual cross-correlation at negative lags, it does not
+    mistake a biased model fitted to a coloured input for feedback.
+    """
+    from scipy.stats import f as f_dist
+
+    segs = _segments(u, y)
+    m = max(na, nb)
+    full_rows, tg, consts = [], [], []
+    for k, (uu, yy) in enumerate(segs):
+        n = uu.size
+        rows = n - m - n_future
+        if rows <= 0:
+            continue
+        cols = []
+        for i in range(1, na + 1):
+            cols.append(-yy[m - i : m - i + rows])
+        for j in range(0, nb + 1):
+            cols.append(uu[m - j : m - j + rows])
+        for j in range(1, n_future + 1):
+            cols.append(uu[m + j : m + j + rows])
+        full_rows.append(np.column_stack(cols))
+        tg.append(yy[m : m + rows])
+        consts.append(rows)
+    if not full_rows:
+        return FeedbackTest(math.nan, math.nan, n_future, False, "too few samples for the feedback test")
+    X = np.concatenate(full_rows)
+    Y = np.concatenate(tg)
+    C = np.zeros((X.shape[0], len(consts)))
+    r0 = 0
+    for j, nr in enumerate(consts):
+        C[r0 : r0 + nr, j] = 1.0
+        r0 += nr
+    Xf = np.hstack((X, C))
+    Xr = np.hstack((X[:, : X.shape[1] - n_future], C))
+
+    def rss(A):
+        sc = np.sqrt(np.einsum("ij,ij->j", A, A))
+        sc[sc == 0] = 1.0
+        th, *_ = np.linalg.lstsq(A / sc, Y, rcond=None)
+        r = Y - (A / sc) @ th
+        return float(r @ r)
+
+    N, pf = Xf.shape
+    if N <= pf + 1:
+        return FeedbackTest(math.nan, math.nan, n_future, False, "too few samples for the feedback test")
+    rf, rr = rss(Xf), rss(Xr)
+    if rf <= 0:
+        return FeedbackTest(math.inf, 0.0, n_future, True, "output exactly explained with future inputs")
+    F = ((rr - rf) / n_future) / (rf / (N - pf))
+    p = float(f_dist.sf(F, n_future, N - pf))
+    fb = p < alpha
+    verdict = (
+        f"feedback: future inputs explain the output (F = {F:.3g}, p = {p:.2g} < {alpha:g}); the data are closed-loop"
+        if fb
+        else f"no evidence of feedback (F = {F:.3g}, p = {p:.2g} >= {alpha:g})"
+    )
+    return FeedbackTest(float(F), p, n_future, bool(fb), verdict)
