@@ -48,10 +48,10 @@ def test_supervisor_maps_a1_change_to_k():
     c.reset(0.0, 0.0)
     c._seen = c._warmup + 1
     c.a1_ref = -1.8
-    c.rls.theta = [-1.75, 0.81, 0.0, 0.01]
+    c.rls.theta = [-1.85, 0.81, 0.0, 0.01]
     c._supervise()
-    k = 1.0 + g * (0.05 - c.config.deadband_a1)
-    assert c.k == pytest.approx(min(max(k, 0.5), 2.0))
+    k = 1.0 + g * (-0.05 + c.config.deadband_a1)
+    assert c.k == pytest.approx(min(max(k, c.config.k_min), c.config.k_max))
     # eq. 4.1: the whole step-response model (G and the free-response update) is scaled.
     np.testing.assert_allclose(c.G, dynamic_matrix(round(c.k / 0.005) * 0.005 * c.s_nominal, c.p, c.c))
     c.rls.theta = [-1.8 + 0.001, 0.81, 0.0, 0.01]  # inside the dead band: back to k = 1
@@ -59,7 +59,7 @@ def test_supervisor_maps_a1_change_to_k():
     assert c.k == 1.0
 
 
-@pytest.mark.parametrize("mode,k_expected", [("supervisor", (0.5, 0.99)), ("full", (0.45, 0.55))])
+@pytest.mark.parametrize("mode,k_expected", [("supervisor", (0.8, 0.99)), ("full", (0.45, 0.55))])
 def test_plant_change_moves_k(mode, k_expected):
     # After the switch a1 = -1.7, a2 = 0.72: DC gain 0.01 / 0.02 = 0.5 (half the response).
     c = make_controller("admc", 0.1, model=PLANT, mode=mode)

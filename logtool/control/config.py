@@ -39,8 +39,10 @@ ADMC (sections 3.3, 4.1.1): the DMC fields, ``lam`` 0.98 and ``rho`` 1000 (RLS,
 eq. 3.41-3.45), ``mode`` ``"supervisor"`` (eq. 4.1 scaling) or ``"full"``
 (step response recomputed from the RLS model), ``k_gain`` None (the
 slope of the a1 -> k map; None derives it from the model, see
-:mod:`logtool.control.admc`), ``k_min`` / ``k_max`` 0.5 / 2.0,
-``deadband_a1`` 0.002, ``warmup`` 50 samples before the supervisor acts,
+:mod:`logtool.control.admc`), ``k_min`` / ``k_max`` 0.8 / 1.25,
+``deadband_a1`` 0.01 (narrow bounds and a dead band: in closed loop without
+excitation and with 0.1 m barometer noise the RLS a1 drifts by ~0.4 over 40 s
+of simulated hover, which with 0.5 / 2.0 drove k to its bound), ``warmup`` 50 samples before the supervisor acts,
 ``update_every`` 1 (full mode: recompute every N samples).
 
 Smoothed ADMC (section 4.4.2, Table 4.2): as ADMC with ``p`` 4, ``c`` 2,
@@ -205,9 +207,9 @@ class AdmcConfig(DmcConfig):
     rho: float = 1000.0
     mode: str = "supervisor"
     k_gain: float | None = None
-    k_min: float = 0.5
-    k_max: float = 2.0
-    deadband_a1: float = 0.002
+    k_min: float = 0.8
+    k_max: float = 1.25
+    deadband_a1: float = 0.01
     warmup: int = 50
     update_every: int = 1
     smooth: bool = False
