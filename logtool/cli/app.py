@@ -13,7 +13,6 @@ import os
 import sys
 import warnings
 
-import click
 import typer
 import typer.core
 
@@ -25,16 +24,16 @@ PREFIX = "logtool"
 def error_line(message: str) -> None:
     """Print one diagnostic line on stderr."""
     text = " ".join(str(message).split())  # one line, whatever the message held
-    click.echo(f"{PREFIX}: error: {text}", err=True)
+    typer.echo(f"{PREFIX}: error: {text}", err=True)
 
 
 def warning_line(message: str) -> None:
     text = " ".join(str(message).split())
-    click.echo(f"{PREFIX}: warning: {text}", err=True)
+    typer.echo(f"{PREFIX}: warning: {text}", err=True)
 
 
 class _Group(typer.core.TyperGroup):
-    def invoke(self, ctx: click.Context):
+    def invoke(self, ctx: typer.Context):
         debug = os.environ.get("LOGTOOL_DEBUG") == "1"
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("default")
@@ -43,7 +42,7 @@ class _Group(typer.core.TyperGroup):
             warnings.filterwarnings("ignore", category=FutureWarning)
             try:
                 return super().invoke(ctx)
-            except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
+            except (typer.Exit, typer.Abort, typer.TyperException):
                 raise
             except LogtoolError as exc:
                 if debug:
