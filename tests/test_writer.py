@@ -114,3 +114,27 @@ def test_save_to_missing_folder_leaves_nothing(tmp_path):
     with pytest.raises(OutputError):
         w.save(tmp_path / "nope" / "x.bin")
     assert not (tmp_path / "nope").exists()
+
+
+def test_fmt_of_fmt_comes_first(tmp_path):
+    w = _writer()
+    data = w.getvalue()
+    # header A3 95, type 128 (FMT), then Type 128, Length 89, Name "FMT"
+    assert data[:5] == b"\xa3\x95\x80\x80\x59" and data[5:8] == b"FMT"
+
+
+def test_round_trip_of_a_simulated_flight(tmp_path):
+    """Every message of a (short) simulated flight, as pymavlink reads it back."""
+    from logtool.sim import FlightConfig, simulate
+    from logtool.sim.write import build_log
+
+    flight = simulate(FlightConfig(duration_s=45.0, release_t_s=20.0, seed=2))
+    w = build_log(flight, keep=True)
+    path = w.save(tmp_path / "sim.bin")
+    _, read = _read_all(path)
+    assert len(read) == len(w.messages)
+    for i, (m, (name, values)) in enumerate(zip(read, w.messages)):
+        assert m.get_type() == name, f"message {i}: {m.get_type()} read, {name} written"
+        for col, v in zip(m.get_fieldnames(), values):
+            got = getattr(m, col)
+            assert _same(v, got, name, col), f"message {i} {name}.{col}: wrote {v!r}, read {got!r}"

@@ -17,9 +17,12 @@ TRUTH_SCHEMA = "logtool.truth"
 TRUTH_VERSION = 1
 
 
-def build_log(flight: SimulatedFlight) -> DataFlashWriter:
-    """The flight as a :class:`~logtool.io.writer.DataFlashWriter` (messages in time order)."""
-    w = DataFlashWriter()
+def build_log(flight: SimulatedFlight, keep: bool = False) -> DataFlashWriter:
+    """The flight as a :class:`~logtool.io.writer.DataFlashWriter` (messages in time order).
+
+    ``keep`` keeps every written message in the writer (for round-trip tests).
+    """
+    w = DataFlashWriter(keep=keep)
     for type_id, name, fmt, cols, units, mults in MESSAGE_FORMATS[:3]:
         w.define(type_id, name, fmt, cols, units, mults)
     w.write_units(1000)
