@@ -141,3 +141,19 @@ def test_model_file_errors(tmp_path):
     write_json(q, {"records": []}, "logtool.results", 1)
     with pytest.raises(SchemaError):
         load_replay_models(q)
+
+
+def test_plants_are_retrimmed_to_the_operating_point():
+    from logtool.replay.run import trimmed_plants
+
+    before = ArxModel(2, 2, 1, a=(-1.5, 0.6), b=(0.05, 0.05), ts_s=0.1, offset=0.3)
+    after = ArxModel(2, 2, 1, a=(-1.4, 0.5), b=(0.05, 0.04), ts_s=0.1, offset=0.5)
+    m = ReplayModels("x", None, before, before, after)
+    p = trimmed_plants(m, 2.0)
+    # u = r = 2.0 holds 2.0 m on the retrimmed plants; gains and dynamics unchanged.
+    assert p["nominal"].equilibrium(2.0) == pytest.approx(2.0)
+    assert p["before"].equilibrium(2.0) == pytest.approx(2.0)
+    assert p["before"].a == before.a and p["before"].dc_gain == pytest.approx(before.dc_gain)
+    # The after model keeps the flight's change across the release at the same command.
+    jump_flight = after.equilibrium(2.0) - before.equilibrium(2.0)
+    assert p["after"].equilibrium(2.0) - 2.0 == pytest.approx(jump_flight)

@@ -8,6 +8,10 @@ The model file (schema ``logtool.model`` v1, keys in the lead's schemas) gives
 * the plant: ``before_release`` / ``after_release`` when the file has both
   (switched at the release, :mod:`logtool.replay.scenarios`), else the same
   model with the load as an input step disturbance;
+* the operating point: every plant is retrimmed (:func:`trimmed_plants`) so
+  that the command ``u = r`` holds the operating altitude; the identified
+  dynamics and static gains are kept, the flight's own offsets are not (for a
+  release, the change of offset across it is kept);
 * the noise level: the replay's ``noise_m`` if given, else estimated from
   ``validation_data`` as ``std(diff(y_measured - y_simulated)) / sqrt(2)``
   (white measurement noise survives first differences, slow model error does
@@ -21,6 +25,7 @@ Every controller of a batch sees the same noise sequence
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -101,6 +106,38 @@ def load_replay_models(path: str | Path) -> ReplayModels:
     return ReplayModels(str(path), log, nominal, before, after, noise, alt)
 
 
+def retrim(model: ArxModel, y0: float, u0: float) -> ArxModel:
+    """``model`` with its offset chosen so that the constant command ``u0`` holds ``y0``.
+
+    The identified offset is the flight's trim (per segment, in the flight's
+    altitude datum); the replay flies at its own operating point with the
+    controllers' bumpless command ``u = r``, so the plant keeps the identified
+    dynamics and static gain and takes the offset that makes ``(u0, y0)`` an
+    equilibrium.
+    """
+    a1 = 1.0 + float(np.sum(model.a))
+    return dataclasses.replace(model, offset=(float(y0) - model.dc_gain * float(u0)) * a1)
+
+
+def trimmed_plants(models: ReplayModels, altitude_m: float) -> dict:
+    """The replay's plants at the operating point (command ``u0 = altitude_m``).
+
+    Single model: :func:`retrim`.  Before/after switch: the before model is
+    retrimmed, and the after model's static offset is shifted by the same
+    amount, so the jump the flight's own models show across the release
+    (offset and gain change at the same command) is kept.
+    """
+    u0 = y0 = float(altitude_m)
+    out = {"nominal": retrim(models.nominal, y0, u0), "before": None, "after": None}
+    if models.can_switch:
+        b = retrim(models.before, y0, u0)
+        shift = b.static_offset - models.before.static_offset
+        a1 = 1.0 + float(np.sum(models.after.a))
+        out["before"] = b
+        out["after"] = dataclasses.replace(models.after, offset=(models.after.static_offset + shift) * a1)
+    return out
+
+
 def _num(x):
     return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else x
 
@@ -130,7 +167,7 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
     if load_kg is None and not models.can_switch and scenario in ("dropoff", "pick-and-place"):
         raise ConfigError(f"{models.path}: scenario {scenario!r} without before/after-release models needs a load (--load)")
     sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, models.can_switch)
-    plants = {"nominal": models.nominal, "before": models.before, "after": models.after}
+    plants = trimmed_plants(models, alt)
     start_model = plants[sp.start_plant]
     switches = [(k, plants[name]) for k, name in sp.switches]
     noise = np.random.default_rng(rcfg.seed).normal(0.0, noise_m, sp.reference_m.size) if noise_m > 0 else None
