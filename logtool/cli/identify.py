@@ -139,12 +139,15 @@ def identify_cmd(
     if out_path.is_dir():
         raise ConfigError(f"--out {out_path}: is a directory, expected a file name")
     loaded = [read_log(p) for p in logs]
-    data = D.build(loaded, input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, trim=trim)
+    data = D.build(loaded, input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, trim=trim,
+                   load_channel=load_channel)
     explicit = t_from is not None or t_to is not None
     whole = None
     if trim and not explicit:
-        whole = D.build(loaded, input=input, output=output, ts_s=data.ts_s, trim=False)
-    rls_data = whole if whole is not None else data
+        whole = D.build(loaded, input=input, output=output, ts_s=data.ts_s, trim=False, load_channel=load_channel)
+    # RLS runs over the untrimmed holding interval, releases included (it is there to see them)
+    rls_data = data if explicit else D.build(loaded, input=input, output=output, ts_s=data.ts_s, trim=False,
+                                             exclude_releases=False, load_channel=load_channel)
     vdata = None
     if validate is not None:
         vlog = read_log(validate)
@@ -153,7 +156,7 @@ def identify_cmd(
         if explicit:
             vdata = D.build([vlog], input=input, output=output, ts_s=data.ts_s, t_from=-math.inf, t_to=math.inf)
         else:
-            vdata = D.build([vlog], input=input, output=output, ts_s=data.ts_s, trim=trim)
+            vdata = D.build([vlog], input=input, output=output, ts_s=data.ts_s, trim=trim, load_channel=load_channel)
     releases = []
     for lg in loaded:
         try:

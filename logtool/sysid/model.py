@@ -33,6 +33,8 @@ VERSION = 1
 MAX_POINTS = 2000
 #: Window (s) over which a1 is averaged before a release, and after it once settled.
 RLS_WINDOW_S = 5.0
+#: Window after a release (s from it) over which a1_after is the median.
+RLS_AFTER_S = (2.0, 7.0)
 #: a1 is settled when it stays within this fraction of its change (or 0.02) of the after value.
 RLS_SETTLE_BAND = 0.2
 #: Data left out around a release when identifying the before/after models (s).
@@ -171,36 +173,54 @@ def _scores(model, est_pairs, val_pairs, how="model"):
 
 
 def rls_summary(rls, releases) -> list[dict]:
-    """a1 before and after each release: mean over RLS_WINDOW_S before, and once settled after.
+    """a1 before and after each release, and how long the estimate took to settle.
 
-    The settling time is the first time after the release from which a1 stays
-    within ``max(RLS_SETTLE_BAND |delta a1|, 0.02)`` of the after value, the
-    after value being the mean of a1 over the last RLS_WINDOW_S of the window
-    that runs to the next release (or the end, at most 30 s).
+    ``a1_before``: median of a1 over the :data:`RLS_WINDOW_S` before the release;
+    ``a1_after``: median over :data:`RLS_AFTER_S` (2 to 7 s after it, i.e. a few
+    RLS memory lengths ``ts/(1 - lambda)`` on, before hover windup or the
+    landing change it again); ``settling_time_s``: time from the release after
+    which a1, smoothed by a running median over one memory length, stays
+    within ``max(RLS_SETTLE_BAND |delta a1|, 3 x the scatter of a1 in the after
+    window, 0.02)`` of ``a1_after`` up to the end of that window (None if it
+    never does).
     """
     t = rls.t_s
     a1 = rls.param("a1")
     out = []
     rel_times = [float(r.t_s) for r in releases]
+    memory_s = rls.ts_s / max(1.0 - rls.lam, 1e-12)
     for i, tr in enumerate(rel_times):
         nxt = rel_times[i + 1] if i + 1 < len(rel_times) else math.inf
+        lo, hi = tr + RLS_AFTER_S[0], min(tr + RLS_AFTER_S[1], nxt)
         before = (t >= tr - RLS_WINDOW_S) & (t < tr)
-        end = min(nxt, tr + 30.0, float(t[-1]) if t.size else tr)
-        tail = (t > end - RLS_WINDOW_S) & (t <= end) & (t > tr)
-        if before.sum() < 2 or tail.sum() < 2:
+        after = (t >= lo) & (t <= hi)
+        if before.sum() < 2 or after.sum() < 2:
             out.append({"t_s": tr, "a1_before": None, "a1_after": None, "delta_a1": None,
-                        "settling_time_s": None, "note": "release outside the RLS data"})
+                        "settling_time_s": None, "note": "release too close to the ends of the RLS data"})
             continue
         b = float(np.median(a1[before]))
-        a = float(np.median(a1[tail]))
-        band = max(RLS_SETTLE_BAND * abs(a - b), 0.02)
-        post = (t > tr) & (t <= end)
-        tp, ap = t[post], a1[post]
+        a = float(np.median(a1[after]))
+        # band: a fraction of the change, or the estimator's own scatter in the
+        # after window (3 median absolute deviations), whichever is larger
+        mad = float(np.median(np.abs(a1[after] - a)))
+        band = max(RLS_SETTLE_BAND * abs(a - b), 3.0 * 1.4826 * mad, 0.02)
+        post = (t > tr) & (t <= hi)
+        tp = t[post]
+        # a1 smoothed by a running median over one memory length ts/(1 - lambda)
+        from scipy.ndimage import median_filter
+
+        width = max(1, int(round(memory_s / rls.ts_s)) | 1)
+        ap = median_filter(a1, size=width, mode="nearest")[post]
         outside = np.flatnonzero(np.abs(ap - a) > band)
-        settle = float(tp[outside[-1] + 1] - tr) if outside.size and outside[-1] + 1 < tp.size else (
-            0.0 if not outside.size else None)
+        if not outside.size:
+            settle = float(tp[0] - tr)
+        elif outside[-1] + 1 < tp.size:
+            settle = float(tp[outside[-1] + 1] - tr)
+        else:
+            settle = None
         out.append({"t_s": tr, "a1_before": b, "a1_after": a, "delta_a1": a - b,
-                    "settling_time_s": settle, "settle_band": band})
+                    "settling_time_s": settle, "settle_band": band, "memory_s": memory_s,
+                    "after_window_s": [lo, hi]})
     return out
 
 
@@ -403,18 +423,23 @@ def identify(
     extra = {}
     rel_docs = []
     if rel_list:
+        # Windows of the identification data (release transients already left out
+        # by the automatic segment); the span is that of the RLS data.
         span_lo = min(p.t_s[0] for p in (rls_data or data).pieces)
         span_hi = max(p.t_s[-1] for p in (rls_data or data).pieces)
-        base = rls_data or data
         tr = float(rel_list[0].t_s)
         if span_lo < tr < span_hi:
             for key, (a, b) in (("before_release", (span_lo, tr - RELEASE_GUARD_S)),
                                 ("after_release", (tr + RELEASE_GUARD_S, span_hi))):
-                part = _data.window(base, a, b)
+                part = _data.window(data, a, b)
                 try:
+                    if not part.pieces:
+                        raise IdentificationError(f"no identification data in {a:.1f}-{b:.1f} s")
                     pf, pm = _fit_with_offset(part.pairs(), na, nb, nk, ts, offset)
                     sc = score(pm, part.pairs(), offset=how["score"])["simulation"]
-                    extra[key] = _model_dict(pm, segment=[a, b], fit_percent=sc, n_samples=part.n)
+                    extra[key] = _model_dict(pm, segment=[a, b], segments=part.segments,
+                                             fit_percent=sc, n_samples=part.n,
+                                             fit_label="free-run fit on its own (estimation) data")
                 except LogtoolError as exc:
                     warnings.warn(f"no {key.replace('_', ' ')} model: {exc}", NumericalWarning, stacklevel=2)
         for r in rel_list:
