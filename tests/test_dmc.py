@@ -111,3 +111,22 @@ def test_constrained_loop_respects_bounds(qp):
 def test_bad_config(params, match):
     with pytest.raises(ConfigError, match=match):
         make_controller("dmc", 1.0, model=SEED_PLANT, **params)
+
+
+def test_qp_and_clipping_in_closed_loop():
+    """Constrained QP (OSQP) against plain clipping of the unconstrained move, same bounds.
+
+    Measured on the seed's plant (unit step, |du| <= 0.3, u within r +/- 1.1):
+    ISE 13.617 (QP) vs 13.616 (clip), peak 1.381 both.  Per step the QP is the
+    exact constrained optimum (checked above against scipy's bounded least
+    squares); in closed loop the two agree to 0.1 percent here because the
+    binding constraint is on the first move, which is the only one applied.
+    """
+    ise = {}
+    for qp in ("osqp", "clip"):
+        c = make_controller("dmc", 1.0, model=SEED_PLANT, constrained=True, du_max_m=0.3,
+                            max_correction_m=1.1, qp=qp)
+        y, u = seed_loop(c, n=300)
+        ise[qp] = float(np.sum((1.0 - y) ** 2))
+        assert u.max() <= 2.1 + 1e-6
+    assert ise["osqp"] == pytest.approx(ise["clip"], rel=0.01), ise
