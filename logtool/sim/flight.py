@@ -63,6 +63,7 @@ SWITCH_HIGH_US = 1900
 FIRMWARE = "ArduCopter V4.5.0 (logtool-sim)"
 
 LAND_MARGIN_S = 14.0
+TARGET_LEASH_M = 1.5   # the pilot target stays within 1.5 m of the altitude estimate
 NUDGE_QUIET_S = 7.0    # no nudge in the last 7 s before the release
 NUDGE_AFTER_S = 12.0   # nudges resume 12 s after the release
 MIN_HOVER_BEFORE_RELEASE_S = 12.0
@@ -440,6 +441,11 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
             summary["takeoff_t_s"] = t
         if flying:
             target += climb_req * dt
+            # ArduCopter keeps the target within a leash of the vehicle (no run-away target)
+            if target > alt_est + TARGET_LEASH_M:
+                target = alt_est + TARGET_LEASH_M
+            elif target < alt_est - TARGET_LEASH_M:
+                target = alt_est - TARGET_LEASH_M
             if not airborne and not vehicle.on_ground and vehicle.h > 0.2:
                 airborne = True
                 rows["EV"].append((us(t, 13), EV_NOT_LANDED))
