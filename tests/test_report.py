@@ -213,7 +213,7 @@ def test_png_is_small_and_deterministic():
 def test_report_tables_equal_the_results(tmp_path):
     res = make_results(tmp_path)
     model = make_model(tmp_path)
-    index = build_report([res, model], tmp_path / "rep")
+    index = build_report([res, model], tmp_path / "rep", dpi=40)
     text = index.read_text()
     doc = json.loads(res.read_text())
     tables = _tables(text)
@@ -285,7 +285,7 @@ def test_report_tables_equal_the_results(tmp_path):
 
 def test_flight_without_its_log_keeps_its_rows(tmp_path):
     res = make_results(tmp_path, n_per_group=1)
-    index = build_report([res], tmp_path / "rep")
+    index = build_report([res], tmp_path / "rep", dpi=40)
     text = index.read_text()
     assert text.count("no longer at its recorded path") == len(CONTROLLERS) * len(LOADS)
     tables = _tables(text)
@@ -295,7 +295,7 @@ def test_flight_without_its_log_keeps_its_rows(tmp_path):
 
 
 def test_flight_figures_when_the_log_is_there(tmp_path, monkeypatch):
-    """Full figures for the first flight of each controller x load, thumbnails for the rest."""
+    """Full figures for the first flight of each controller x load, every flight in the grid."""
     from types import SimpleNamespace
 
     logs = [tmp_path / f"f{i}.bin" for i in range(3)]
@@ -315,8 +315,8 @@ def test_flight_figures_when_the_log_is_there(tmp_path, monkeypatch):
     names = {p.name for p in (tmp_path / "rep" / "figures").glob("*.png")}
     groups = 2 * len(LOADS)
     assert sum(n.startswith("flight_") for n in names) == groups
-    assert sum(n.startswith("release_") for n in names) == groups
-    assert sum(n.startswith("thumb_") for n in names) == groups
+    assert sum(n.startswith("release_") and n != "release_windows.png" for n in names) == groups
+    assert "release_windows.png" in names
     text = index.read_text()
     assert "no pilot throttle in this log" not in text  # drawn into the PNG, not the page
     assert "no longer at its recorded path" not in text
@@ -325,11 +325,11 @@ def test_flight_figures_when_the_log_is_there(tmp_path, monkeypatch):
     index = build_report([res], tmp_path / "rep_all", all_flights=True, dpi=40)
     names = {p.name for p in (tmp_path / "rep_all" / "figures").glob("*.png")}
     assert sum(n.startswith("flight_") for n in names) == len(LOADS) * 2
-    assert not any(n.startswith("thumb_") for n in names)
+    assert "release_windows.png" in names
 
 
 def test_models_only(tmp_path):
-    index = build_report([make_model(tmp_path)], tmp_path / "rep")
+    index = build_report([make_model(tmp_path)], tmp_path / "rep", dpi=40)
     text = index.read_text()
     assert "Identification" in text and "Box plots" not in text
 
@@ -337,7 +337,7 @@ def test_models_only(tmp_path):
 def test_report_replaces_a_good_report_only_on_success(tmp_path):
     res = make_results(tmp_path, n_per_group=1)
     out = tmp_path / "rep"
-    build_report([res], out)
+    build_report([res], out, dpi=40)
     before = (out / "index.html").read_bytes()
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"schema": "logtool.results", "schema_version": 99}))
@@ -376,3 +376,23 @@ def test_flight_figure_from_a_real_log(tmp_path):
     text = index.read_text()
     assert "No release in this flight" in text
     assert (tmp_path / "rep" / "figures" / "flight_copter-3.3-althold.png").exists()
+
+
+def test_release_grid_has_one_panel_per_flight():
+    t = np.arange(20, 45, 0.1)
+    panels = [{"row": f"{c}, {l} kg", "name": f"{c}_{l}_{j}", "controller": c, "t_s": t,
+               "altitude_m": 5 + 0.3 * (t > 30), "release_t_s": 30.0, "reference_m": 5.0,
+               "steady_state_error_m": 0.3, "compensation_time_s": 1.0 + j}
+              for c in ["pid", "admc"] for l in LOADS for j in range(3 if c == "pid" else 2)]
+    fig = F.release_grid(panels)
+    named = [ax for ax in fig.axes if (ax.get_gid() or "").startswith("release|")]
+    assert sorted(ax.get_gid() for ax in named) == sorted(f"release|{p['name']}" for p in panels)
+    # 4 rows x 3 columns, the two empty admc cells switched off
+    assert len(fig.axes) == 12 and sum(not ax.axison for ax in fig.axes) == 2
+    # the band is +/-0.15 m around E_SS above the reference (the data settle above it)
+    ax = next(ax for ax in named if ax.get_gid() == "release|pid_0.3_0")
+    band = [c for c in ax.collections if c.get_alpha() == 0.15][0]
+    xy = band.get_paths()[0].vertices
+    np.testing.assert_allclose([xy[:, 1].min(), xy[:, 1].max()], [0.15, 0.45], atol=1e-9)
+    np.testing.assert_allclose(xy[:, 0].min(), 1.0, err_msg="band starts at T_C")
+    assert "T_C=1.0 s" in ax.get_title()

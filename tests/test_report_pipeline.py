@@ -119,7 +119,7 @@ def test_pipeline_figures_per_flight(pipeline):
     figs = {p.name for p in (pipeline["report"] / "figures").glob("*.png")}
     for log in pipeline["logs"]:
         stem = log.stem
-        assert f"flight_{stem}.png" in figs or f"thumb_{stem}.png" in figs, (stem, figs)
+        assert f"flight_{stem}.png" in figs or "release_windows.png" in figs, (stem, figs)
     for suffix in ("validation", "residuals", "step", "rls"):
         assert f"model0_model_{suffix}.png" in figs
 

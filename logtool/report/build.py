@@ -2,11 +2,13 @@
 
 What a report holds and why (choices for a small, readable page):
 
-* Every flight gets its rows (flights, releases, Table 4.3) and counts in the
-  box plots.  The seed's four-panel figure and the full-size release zoom are
+* Every flight gets its rows (flights, releases, Table 4.3, its indices) and
+  counts in the box plots, and its release window is a panel of one grid
+  figure (rows controller x load, the seed's repeated experiments).  The
+  seed's four-panel figure and the annotated release zoom (Figure 4.41) are
   drawn for the first flight of each controller x load (``all_flights=True``
-  draws them for every flight); every other flight gets a small release-zoom
-  thumbnail.  That keeps a 24-flight demo report to a few megabytes.
+  draws them for every flight).  That keeps a 24-flight report near 2 MB and
+  its drawing to a few seconds.
 * Every model file is a row of the models table; the identification figures
   are drawn for the first ``max_models`` (3) model files.
 * At most ``max_replays`` replay figures (Figure 4.17) are drawn, one per
@@ -121,7 +123,8 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
         by_log.setdefault((str(r.get("results_file")), r.get("log")), r)  # the first release
     seen_groups: set = set()
     body = []
-    thumbs = []
+    grid: list[dict] = []
+    controllers = {f.controller or "n/a" for f in flights}
     for i, f in enumerate(flights):
         rec = by_log.get((str(f.results_file), f.log), {})
         group = (f.controller, f.load_kg)
@@ -180,21 +183,30 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
                 parts.append(figs.add(fig, f"release_{Path(f.name).stem}", alt=f"release {f.name}",
                                       caption="E_M, E_SS, T_C and the \u00b10.15 m band "
                                               "(seed's Figure 4.41)."))
-            else:
-                fig = F.release_zoom(alt.t_s, alt.values, title=title, width_in=4.5,
-                                     height_in=2.8, legend=False, **kw)
-                thumbs.append(figs.add(fig, f"thumb_{Path(f.name).stem}", alt=f"release {f.name}",
-                                       caption=H.Raw(f'<a href="#flight-{i}">{H.esc(f.name)}</a>'), dpi=64))
+            grid.append({"row": f"{f.controller or 'n/a'}, {H.fmt(f.load_kg, 1)} kg",
+                         "order": (F.controller_order(controllers).index(f.controller or "n/a"),
+                                   f.load_kg or 0.0),
+                         "name": Path(f.name).stem, "controller": f.controller or "",
+                         "t_s": alt.t_s, "altitude_m": alt.values,
+                         "filtered_t_s": kw.get("filtered_t_s"), "filtered_m": kw.get("filtered_m"),
+                         "release_t_s": rel_t, "reference_m": ref,
+                         "steady_state_error_m": kw["steady_state_error_m"],
+                         "compensation_time_s": kw["compensation_time_s"]})
         elif rel_t is None:
             parts.append(H.note("No release in this flight: no release-window figure."))
         if full:
             body.append(head + idx + "\n".join(parts))
         else:
-            body.append(head + idx + H.note("Release window shown as a thumbnail below; "
-                                            "run with --all-flights for every flight's figures."))
-    if thumbs:
-        body.append('<h3>Release windows of the other flights</h3><div class="thumbs">'
-                    + "\n".join(thumbs) + "</div>")
+            body.append(head + idx + H.note(
+                "Its release window is in the grid at the top of this section; the four-panel "
+                "figure is drawn for the first flight of each controller and load "
+                "(logtool report --all-flights draws it for every flight)."))
+    if grid:
+        grid.sort(key=lambda p: p["order"])
+        fig = F.release_grid(grid)
+        body.insert(0, figs.add(fig, "release_windows", alt="release windows of every flight",
+                                caption="Release windows of every flight, one row per controller and "
+                                        "load (the seed's repeated experiments, section 4.5)."))
     return H.section("flights-detail", "Flights", body)
 
 

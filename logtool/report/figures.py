@@ -67,9 +67,21 @@ def controller_colour(name: str) -> str:
     return _SPARE_COLOURS[sum(name.encode()) % len(_SPARE_COLOURS)]
 
 
-def _new_figure(width_in: float, height_in: float) -> Figure:
-    fig = Figure(figsize=(width_in, height_in), layout="constrained")
+def _new_figure(width_in: float, height_in: float, margins_in: tuple | None = None,
+                hspace: float = 0.2, wspace: float = 0.2) -> Figure:
+    """A figure on the Agg canvas.
+
+    ``margins_in`` = (left, right, top, bottom) in inches fixes the layout;
+    without it matplotlib's constrained layout places everything, which costs
+    about as much as drawing, so the figures drawn once per flight use fixed
+    margins.
+    """
+    fig = Figure(figsize=(width_in, height_in), layout=None if margins_in else "constrained")
     FigureCanvasAgg(fig)
+    if margins_in:
+        left, right, top, bottom = margins_in
+        fig.subplots_adjust(left=left / width_in, right=1 - right / width_in, top=1 - top / height_in,
+                            bottom=bottom / height_in, hspace=hspace, wspace=wspace)
     return fig
 
 
@@ -194,7 +206,7 @@ def flight_panels(t_s, altitude_m, filtered_m, load_pwm, pilot_pwm, *,
     release is a vertical line through all panels.
     """
     times = t_s if isinstance(t_s, Mapping) else {k: t_s for k in ("altitude", "filtered", "load", "pilot")}
-    fig = _new_figure(8.0, 6.4)
+    fig = _new_figure(8.0, 6.4, margins_in=(0.85, 0.15, 0.4, 0.5), hspace=0.12)
     axes = fig.subplots(4, 1, sharex=True)
     colour = controller_colour(controller) if controller else "#1f77b4"
     panels = [
@@ -260,7 +272,7 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
         after_s = max(8.0, (tc or 0.0) + 4.0)
     t0, t1 = release_t_s - before_s, release_t_s + after_s
     sel = (t >= t0) & (t <= t1)
-    fig = _new_figure(width_in, height_in)
+    fig = _new_figure(width_in, height_in, margins_in=(0.7, 0.15, 0.55 if legend else 0.35, 0.5))
     ax = fig.add_subplot()
     colour = controller_colour(controller) if controller else "#1f77b4"
     ax.plot(t[sel] - release_t_s, y[sel], color=colour, linewidth=1.0,
@@ -326,6 +338,79 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
         ax.legend(fontsize="x-small", loc="best")
     ax.set_title((title or "Release window") + ("" if not legend else f"\nindices of the {signal} altitude"),
                  fontsize="medium" if legend else "small")
+    return fig
+
+
+def release_grid(panels: Sequence[Mapping], *, before_s: float = 2.0, after_s: float = 10.0,
+                 band_m: float = BAND_M, title: str = "") -> Figure:
+    """Small multiples of the release windows: one row per controller x load, one column per flight.
+
+    Each panel: dict with ``row`` (label, e.g. ``"pid, 0.3 kg"``), ``name``
+    (the flight), ``controller``, ``t_s``, ``altitude_m``, optional
+    ``filtered_t_s``/``filtered_m``, ``release_t_s``, ``reference_m``,
+    ``steady_state_error_m``, ``compensation_time_s``.  Drawn: the measured
+    (light) and filtered (dark) altitude relative to the reference, the
+    +/-``band_m`` band around the steady-state level and T_C as a dotted line,
+    on shared axes so the flights compare at a glance (the seed's three
+    experiments per controller and load).  Axes carry ``gid`` ``"release|<name>"``.
+    """
+    rows: list[str] = []
+    for p in panels:
+        if p["row"] not in rows:
+            rows.append(p["row"])
+    ncols = max(sum(1 for p in panels if p["row"] == r) for r in rows) if rows else 1
+    fig = _new_figure(2.6 * ncols + 0.8, 1.6 * len(rows) + 0.8,
+                      margins_in=(0.8, 0.1, 0.85, 0.45), hspace=0.45, wspace=0.08)
+    axes = np.atleast_2d(fig.subplots(len(rows), ncols, sharex=True, sharey=True, squeeze=False))
+    used = set()
+    col_of: dict[str, int] = {}
+    for p in panels:
+        r = rows.index(p["row"])
+        c = col_of.get(p["row"], 0)
+        col_of[p["row"]] = c + 1
+        used.add((r, c))
+        ax = axes[r, c]
+        ax.set_gid(f"release|{p['name']}")
+        t0 = p["release_t_s"]
+        ref = p["reference_m"]
+        t = np.asarray(p["t_s"], dtype=float)
+        y = np.asarray(p["altitude_m"], dtype=float)
+        sel = (t >= t0 - before_s) & (t <= t0 + after_s)
+        colour = controller_colour(p.get("controller", ""))
+        ax.plot(t[sel] - t0, y[sel] - ref, color=colour, linewidth=0.7, alpha=0.6)
+        if p.get("filtered_m") is not None:
+            tf = np.asarray(p["filtered_t_s"], dtype=float)
+            yf = np.asarray(p["filtered_m"], dtype=float)
+            fs = (tf >= t0 - before_s) & (tf <= t0 + after_s)
+            ax.plot(tf[fs] - t0, yf[fs] - ref, color="0.1", linewidth=1.0)
+        ax.axhline(0.0, color="black", linestyle="--", linewidth=0.7)
+        ax.axvline(0.0, color="#d62728", linewidth=0.7)
+        ess = p.get("steady_state_error_m")
+        tc = p.get("compensation_time_s")
+        post = sel & (t >= t0 + (tc or 0.0))
+        side = 1.0 if (not post.any() or np.mean(y[post]) >= ref) else -1.0
+        if ess is not None and math.isfinite(ess) and tc is not None and math.isfinite(tc):
+            level = side * abs(ess)
+            x0 = tc
+            ax.fill_between([x0, after_s], level - band_m, level + band_m, color=colour, alpha=0.15,
+                            linewidth=0)
+        if tc is not None and math.isfinite(tc):
+            ax.axvline(tc, color="0.3", linestyle=":", linewidth=0.9)
+        label = f"T_C={tc:.1f} s" if tc is not None and math.isfinite(tc) else "T_C n/a"
+        ax.set_title(f"{p['name']}\n{label}", fontsize="x-small")
+        ax.tick_params(labelsize="x-small")
+        ax.grid(alpha=0.3)
+    for r, row in enumerate(rows):
+        axes[r, 0].set_ylabel(f"{row}\nalt. - ref. (m)", fontsize="x-small")
+        for c in range(ncols):
+            if (r, c) not in used:
+                axes[r, c].set_axis_off()
+    for c in range(ncols):
+        axes[-1, c].set_xlabel("Time from release (s)", fontsize="x-small")
+    axes[0, 0].set_xlim(-before_s, after_s)
+    fig.suptitle(title or "Release windows of every flight: measured (light), filtered (dark), "
+                 f"reference (dashed),\n+/-{band_m:g} m band around the steady state from T_C (dotted)",
+                 fontsize="small", y=1 - 0.08 / fig.get_figheight(), va="top")
     return fig
 
 

@@ -36,7 +36,6 @@ figcaption { font-size: 0.85em; color: #444; max-width: 640px; }
 img { max-width: 100%; height: auto; }
 .note { background: #fff6e0; border-left: 4px solid #e0a800; padding: 6px 10px; margin: 8px 0;
         font-size: 0.92em; }
-.thumbs figure { width: 300px; }
 .swatch { display: inline-block; width: 12px; height: 12px; border-radius: 2px;
           vertical-align: middle; margin-right: 4px; }
 footer { margin-top: 30px; padding: 12px 28px; background: #eef1f5; font-size: 0.82em; }
