@@ -54,7 +54,9 @@ def evaluate(
     inputs: List[Path] = typer.Argument(..., help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
     controllers: str = typer.Option("pid,mrac,dmc,admc,admc-smooth", "--controllers",
                                     help="Comma-separated controllers to replay."),
-    scenario: str = typer.Option("dropoff", "--scenario", help=f"Replay scenario: {', '.join(SCENARIOS)}."),
+    scenario: str = typer.Option("dropoff", "--scenario",
+                                 help=f"Replay scenario: {', '.join(SCENARIOS)} "
+                                      "(logs are always scored at their load releases)."),
     load: Optional[List[float]] = typer.Option(None, "--load",
                                                help="Load mass (kg) for replays (repeatable; default 0.3 and "
                                                     "0.4); for logs, the load label when given once."),
