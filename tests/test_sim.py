@@ -163,3 +163,11 @@ def test_bad_configurations_are_refused(kw, match):
 def test_config_round_trips_through_dict():
     cfg = FlightConfig(load_kg=0.3, seed=9, controller_params=PID)
     assert FlightConfig.from_dict(cfg.to_dict()) == cfg
+
+
+def test_simulated_flight_round_trips_through_dict(flight04):
+    from logtool.sim import SimulatedFlight
+
+    back = SimulatedFlight.from_dict(flight04.to_dict())
+    assert back.config == flight04.config
+    assert build_log(back).getvalue() == build_log(flight04).getvalue()

@@ -213,7 +213,21 @@ class SimulatedFlight:
         return self.column(message, "TimeUS") * 1e-6
 
     def to_dict(self) -> dict:
-        return {"config": self.config.to_dict(), "summary": dict(self.summary), "params": dict(self.params)}
+        return {
+            "config": self.config.to_dict(),
+            "summary": dict(self.summary),
+            "params": {k: list(v) for k, v in self.params.items()},
+            "rows": {name: [list(r) for r in rows] for name, rows in self.rows.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SimulatedFlight":
+        return cls(
+            config=FlightConfig.from_dict(d["config"]),
+            rows={name: [tuple(r) for r in rows] for name, rows in d["rows"].items()},
+            summary=dict(d["summary"]),
+            params={k: tuple(v) for k, v in d["params"].items()},
+        )
 
 
 # ----------------------------------------------------------------------------- formats
