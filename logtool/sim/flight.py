@@ -24,7 +24,16 @@ there after it since the pilot leaves the stick at mid), and the measured
 altitude ``CTUN.Alt``; it returns the altitude command ``CTUN.DAlt`` that the
 inner loop (:mod:`logtool.sim.inner`) follows.  It is engaged once the vehicle
 is airborne and disengaged at touchdown; before, the command is the
-reference and the controller is held reset at the operating point.
+reference and the controller is held reset at the operating point.  The
+pilot target is kept within 1.5 m of the altitude estimate (ArduCopter's
+leash), so a climbing or landing target never runs away from the vehicle.
+
+Figures of the release response (``SimulatedFlight.summary``, from
+``CTUN.Alt``): altitude before (mean of the 2 s before the release), the
+highest altitude and the rise above "before", the settling time (last exit
+from the +/-0.15 m band around the reference, section 4.5.1, counted until
+the nudges resume or the landing starts; ``None`` if never back inside), and
+the altitude after (mean of the last 3 s of that window).
 """
 
 from __future__ import annotations

@@ -20,10 +20,14 @@ step (400 Hz, ArduCopter's main loop rate):
 
 The hover throttle is learnt in flight as ArduCopter does
 (``MOT_HOVER_LEARN``): a first-order filter of the throttle output with a 10 s
-time constant, while the climb rate is below 0.6 m/s.
+time constant, while the climb rate is below 0.6 m/s.  The flight starts it
+at the loaded vehicle's hover throttle (``MOT_HOVER_LEARN`` = 2 saved it on
+earlier flights with the same load); after the release it relearns the bare
+vehicle's (visible in ``CTUN.ThH``).
 
-Gains (a documented tuning of ArduCopter's cascade for a heavy payload, all
-inside ArduPilot's ranges): ``PSC_POSZ_P`` 0.4 (default 1), ``PSC_VELZ_P`` 4
+Gains (a documented tuning of ArduCopter's cascade for a heavy payload;
+``PSC_POSZ_P`` is below ArduPilot's documented 1..3 range, the others are
+inside theirs): ``PSC_POSZ_P`` 0.4 (default 1), ``PSC_VELZ_P`` 4
 (5), ``PSC_ACCZ_P`` 0.3 and ``PSC_ACCZ_I`` 0.6 (ArduCopter 4.x scales its
 defaults with the hover throttle, P = MOT_THST_HOVER, I = 2 P), and the
 acceleration feed-forward ``PSC_ACCZ_FF`` (0 by default in ArduCopter) tuned to
