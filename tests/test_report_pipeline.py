@@ -38,17 +38,18 @@ def _pick_logs(n: int = 3) -> list[Path]:
     missing = {"identify", "evaluate"} - _commands()
     if missing:
         pytest.skip(f"logtool {', '.join(sorted(missing))} not available yet")
-    seen, picked = set(), []
+    # Two loads of one controller and a second controller: boxes for 2 controllers, 2 loads.
+    groups: dict[tuple[str, str], Path] = {}
     for p in logs:
-        key = p.name.split("_")[0]
-        if key not in seen:
-            seen.add(key)
-            picked.append(p)
-    for p in logs:
-        if len(picked) >= n:
-            break
-        if p not in picked:
-            picked.append(p)
+        parts = p.stem.split("_")
+        groups.setdefault((parts[0], parts[1] if len(parts) > 1 else ""), p)
+    keys = sorted(groups)
+    picked = []
+    first = keys[0][0]
+    picked += [groups[k] for k in keys if k[0] == first][:2]
+    picked += [groups[k] for k in keys if k[0] != first][: max(0, n - len(picked))]
+    if len(picked) < n:
+        picked += [p for p in logs if p not in picked][: n - len(picked)]
     return picked[:n]
 
 
@@ -86,7 +87,7 @@ def test_pipeline_tables_equal_the_files(pipeline):
         assert row["Flights"] == len(recs)
         vals = [r["steady_state_error_m"] for r in recs if r["steady_state_error_m"] is not None]
         if vals:
-            got = float(re.match(r"\s*(-?\d+\.\d+)", row["E_SS (m)"]).group(1))
+            got = float(re.match(r"\s*(-?\d+\.\d+)", str(row["E_SS (m)"])).group(1))
             np.testing.assert_allclose(got, np.mean(vals), atol=6e-4, err_msg=row["Controller"])
 
     fl = frames["flights"]
