@@ -74,3 +74,16 @@ def test_regenerating_a_sample_from_its_seed_gives_the_same_bytes():
     path = SAMPLE_LOGS / mod.flight_name(controller, load, seed)
     flight = simulate(mod.config_for(controller, load, seed, params))
     assert build_log(flight).getvalue() == path.read_bytes()
+
+
+def test_logtool_inspect_reports_the_release():
+    from typer.testing import CliRunner
+
+    from logtool.cli import app
+
+    path = SAMPLE_LOGS / "pid_400g_s1.bin"
+    truth = json.loads(path.with_name(path.stem + ".truth.json").read_text())
+    r = CliRunner().invoke(app, ["inspect", str(path)])
+    assert r.exit_code == 0, r.stderr
+    assert "logtool-sim" in r.stdout
+    assert f"{truth['release_t_s']:.2f}" in r.stdout.split("load releases", 1)[1]
