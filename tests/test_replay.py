@@ -157,3 +157,15 @@ def test_plants_are_retrimmed_to_the_operating_point():
     # The after model keeps the flight's change across the release at the same command.
     jump_flight = after.equilibrium(2.0) - before.equilibrium(2.0)
     assert p["after"].equilibrium(2.0) - 2.0 == pytest.approx(jump_flight)
+
+
+def test_measured_disturbance_feedforward_reduces_dmc_error():
+    models = ReplayModels("seed", None, PLANT)
+    base = ReplayConfig(noise_m=0.0, altitude_m=2.0)
+    plain, _ = replay(models, ["dmc", "admc"], "dropoff", 0.4, rcfg=base)
+    ff, _ = replay(models, ["dmc", "admc"], "dropoff", 0.4,
+                   rcfg=dataclasses.replace(base, measured_disturbance=True))
+    for p, f in zip(plain, ff):
+        assert "eq. 3.87" in f["note"]
+        # measured: DMC 0.65 -> 0.44 m (r = 0.5 still weighs the compensating move)
+        assert f["max_error_m"] < 0.8 * p["max_error_m"], (p["max_error_m"], f["max_error_m"])

@@ -150,10 +150,11 @@ class ADMC(DMC):
 
     name = "admc"
 
-    def __init__(self, ts_s: float, model, config: AdmcConfig | None = None, name: str = "admc", **params):
+    def __init__(self, ts_s: float, model, config: AdmcConfig | None = None, name: str = "admc",
+                 disturbance_step=None, **params):
         if config is None:
             config = make_config(name, **params)
-        super().__init__(ts_s, model, config=config)
+        super().__init__(ts_s, model, config=config, disturbance_step=disturbance_step)
         self.name = name
         c = self.config
         self._na, self._nb, self._nk = int(model.na), int(model.nb), int(model.nk)

@@ -111,12 +111,15 @@ def run_loop(
     switches: list[tuple[int, object]] | None = None,
     noise: np.ndarray | None = None,
     divergence_m: float = 50.0,
+    feed_disturbance: bool = False,
 ) -> LoopResult:
     """Run ``controller`` against ``plant_model`` for ``len(reference_m)`` samples.
 
     ``switches``: ``[(sample index, model), ...]`` plant switches;
     ``disturbance_m``: input disturbance per sample; ``noise``: measurement
-    noise per sample (metres).
+    noise per sample (metres); ``feed_disturbance``: pass ``d(k)`` to the
+    controller as a measured disturbance (``step(r, y, disturbance=d)``, DMC's
+    eq. 3.87 feed-forward).
     """
     r = np.asarray(reference_m, dtype=float)
     n = r.size
@@ -145,9 +148,14 @@ def run_loop(
             stable, diverged_at, k_end = False, k * ts_s, k
             break
         mk = yk + nl[k]
-        t0 = clock()
-        uk = step(rl[k], mk)
-        times[k] = clock() - t0
+        if feed_disturbance:
+            t0 = clock()
+            uk = step(rl[k], mk, disturbance=dl[k])
+            times[k] = clock() - t0
+        else:
+            t0 = clock()
+            uk = step(rl[k], mk)
+            times[k] = clock() - t0
         if not math.isfinite(uk):
             stable, diverged_at, k_end = False, k * ts_s, k
             break

@@ -138,6 +138,24 @@ def trimmed_plants(models: ReplayModels, altitude_m: float) -> dict:
     return out
 
 
+def _with_feedforward(name: str, ts: float, model: ArxModel, params: dict):
+    """DMC/ADMC with the load's input disturbance as a measured disturbance (eq. 3.87).
+
+    The disturbance enters at the command, so its step response ``s^d`` is the
+    model's own ``s``.  The release is known to the flight controller (it
+    commands the gripper), which is what makes the disturbance "measured".
+    """
+    from ..control.admc import ADMC
+    from ..control.config import make_config
+    from ..control.dmc import DMC, step_coefficients
+
+    cfg = make_config(name, **params)
+    sd = step_coefficients(model, cfg.n_model, cfg.p)
+    if name == "dmc":
+        return DMC(ts, model, config=cfg, disturbance_step=sd)
+    return ADMC(ts, model, config=cfg, name=name, disturbance_step=sd)
+
+
 def _num(x):
     return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else x
 
@@ -173,10 +191,16 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
     noise = np.random.default_rng(rcfg.seed).normal(0.0, noise_m, sp.reference_m.size) if noise_m > 0 else None
     records, traces = [], []
     for name in controllers:
-        ctrl = make_controller(name, ts, model=models.nominal, **params.get(name, {}))
+        feed = rcfg.measured_disturbance and sp.load_mode == "input-step" and name in ("dmc", "admc", "admc-smooth")
+        if feed:
+            ctrl = _with_feedforward(name, ts, models.nominal, params.get(name, {}))
+        else:
+            ctrl = make_controller(name, ts, model=models.nominal, **params.get(name, {}))
         res = run_loop(ctrl, start_model, sp.reference_m, ts, alt, disturbance_m=sp.disturbance_m,
-                       switches=switches, noise=noise, divergence_m=rcfg.divergence_m)
+                       switches=switches, noise=noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed)
         note = f"load as {sp.load_mode}" if sp.load_mode != "none" else "reference tracking"
+        if feed:
+            note += " (measured, fed forward by eq. 3.87)"
         note += f"; noise {noise_m:.4f} m; seed {rcfg.seed}; ts {ts:g} s"
         ix = None
         if res.stable:

@@ -30,7 +30,9 @@ acceleration is what an altitude command offset of ``a / K`` would demand:
 
 with ``M = vehicle_mass_kg`` (0.55 kg, the simulator's vehicle) and
 ``K = inner_stiffness_s2`` (1.0 x 5.0 = 5 s^-2, ArduCopter's defaults),
-both settable in the ``replay`` section of ``--config``.  If the hover
+both settable in the ``replay`` section of ``--config``.  With
+``measured_disturbance: true`` the DMC-family controllers receive this
+input disturbance as a measured one and feed it forward (eq. 3.87).  If the hover
 throttle is known (a log's ``CTUN.ThH``), ``M`` can be given instead as
 ``hover_throttle * max_thrust / g - m_L``; logtool does not guess it.  The
 step is held to the end of the run: the worst case, since a real inner loop's
