@@ -240,8 +240,10 @@ def test_report_tables_equal_the_results(tmp_path):
     fl = tables["flights"]
     assert list(fl["Flight log"]) == [Path(f["log"]).name for f in doc["flights"]]
     np.testing.assert_allclose(fl["Duration (s)"], [f["duration_s"] for f in doc["flights"]])
-    rel = tables["releases"]
-    np.testing.assert_allclose(rel["Time (s)"], [f["release_events"][0]["t_s"] for f in doc["flights"]])
+    np.testing.assert_allclose(fl["Release (s)"], [f["release_events"][0]["t_s"] for f in doc["flights"]])
+    np.testing.assert_allclose(fl["PWM after (us)"], [f["release_events"][0]["pwm_after"] for f in doc["flights"]])
+    np.testing.assert_allclose(fl["Altitude at release (m)"],
+                               [f["release_events"][0]["altitude_m"] for f in doc["flights"]])
 
     # Compute cost: median per controller, ratio to PID (Table 4.4 layout)
     cost = tables["compute-cost"]

@@ -85,23 +85,26 @@ def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict]
     else:
         body.append(H.note("The results files hold no flight records (only replays): "
                            "Table 4.3 and the box plots need flights."))
+    def releases(f: D.Flight, key: str, digits: int) -> str:
+        if not f.release_events:
+            return "none"
+        return "; ".join(H.fmt(D.num(ev.get(key)), digits) if digits >= 0 else str(ev.get(key, "n/a"))
+                         for ev in f.release_events)
+
     rows = [(H.Raw(f'<a href="#flight-{i}">{H.esc(f.name)}</a>'), f.firmware or "n/a",
-             H.fmt(f.duration_s, 1), f.controller or "n/a", f.load_kg, len(f.release_events),
+             H.fmt(f.duration_s, 1), f.controller or "n/a", f.load_kg,
+             releases(f, "t_s", 3), releases(f, "source", -1), releases(f, "pwm_before", 0),
+             releases(f, "pwm_after", 0), releases(f, "altitude_m", 3),
              "yes" if f.log_path else "no (not at recorded path)")
             for i, f in enumerate(flights)]
+    n_rel = sum(len(f.release_events) for f in flights)
     body.append(H.table(["Flight log", "Firmware", "Duration (s)", "Controller", "Load (kg)",
-                         "Releases", "Log found"], rows,
-                        caption=f"Flights reviewed ({len(flights)})", table_id="flights",
-                        text_columns=(0, 1, 3, 6)))
-    rel_rows = [(f.name, ev.get("source", "n/a"), D.num(ev.get("t_s")),
-                 H.fmt(D.num(ev.get("pwm_before")), 0), H.fmt(D.num(ev.get("pwm_after")), 0),
-                 D.num(ev.get("altitude_m")))
-                for f in flights for ev in f.release_events]
-    if rel_rows:
-        body.append(H.table(["Flight log", "Source", "Time (s)", "PWM before (us)", "PWM after (us)",
-                             "Altitude (m)"], rel_rows, caption="Release events found",
-                            table_id="releases", text_columns=(0, 1)))
-    else:
+                         "Release (s)", "Found in", "PWM before (us)", "PWM after (us)",
+                         "Altitude at release (m)", "Log found"], rows,
+                        caption=f"Flights reviewed ({len(flights)}) and the load releases found in "
+                                f"them ({n_rel})",
+                        table_id="flights", text_columns=(0, 1, 3, 6, 10)))
+    if not n_rel:
         body.append(H.note("No load release was found in any flight."))
     return H.section("overview", "Overview", body)
 
