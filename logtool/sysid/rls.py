@@ -175,40 +175,63 @@ class RlsResult:
         )
 
 
-def _run(phi: np.ndarray, tgt: np.ndarray, lam: float, rho: float, theta0) -> tuple[np.ndarray, np.ndarray]:
-    """The recursion over rows of ``phi``; plain-float inner loop for speed.
+_KERNELS: dict[int, object] = {}
 
-    The per-step work is O(n^2) on n <= ~6 parameters, where numpy's call
-    overhead dominates; Python lists of floats are ~3x faster here.
+
+def _kernel(n: int):
+    """The recursion unrolled for ``n`` parameters, as plain-float Python (compiled once).
+
+    The per-step work is O(n^2) on a handful of parameters, where numpy's
+    per-call overhead (~1 us a call, ~10 calls a step) would dominate;
+    scalar locals are ~4x faster.  P is kept exactly symmetric by updating
+    its upper triangle only.
     """
+    if n in _KERNELS:
+        return _KERNELS[n]
+    R = range(n)
+
+    def P(i, j):
+        return f"P{min(i, j)}_{max(i, j)}"
+
+    lines = ["def kernel(phil, tgtl, lam, rho, theta0):"]
+    lines.append("    inv_lam = 1.0 / lam")
+    for i in R:
+        lines.append(f"    t{i} = float(theta0[{i}])")
+        for j in range(i, n):
+            lines.append(f"    {P(i, j)} = {'rho' if i == j else '0.0'}")
+    lines.append("    out = []")
+    lines.append("    errs = []")
+    lines.append("    ap = out.append")
+    lines.append("    ae = errs.append")
+    lines.append("    for row, yv in zip(phil, tgtl):")
+    lines.append("        " + ", ".join(f"f{j}" for j in R) + (", = row" if n == 1 else " = row"))
+    for i in R:
+        lines.append(f"        g{i} = " + " + ".join(f"{P(i, j)} * f{j}" for j in R))
+    lines.append("        e = yv - (" + " + ".join(f"t{j} * f{j}" for j in R) + ")")
+    lines.append("        d = 1.0 / (lam + " + " + ".join(f"f{j} * g{j}" for j in R) + ")")
+    for i in R:
+        lines.append(f"        k{i} = g{i} * d")
+        lines.append(f"        t{i} += k{i} * e")
+    for i in R:
+        for j in range(i, n):
+            lines.append(f"        {P(i, j)} = ({P(i, j)} - k{i} * g{j}) * inv_lam")
+    lines.append("        ap((" + ", ".join(f"t{j}" for j in R) + ("," if n == 1 else "") + "))")
+    lines.append("        ae(e)")
+    lines.append("    return out, errs")
+    ns: dict = {}
+    exec(compile("\n".join(lines), f"<rls kernel n={n}>", "exec"), ns)  # noqa: S102 - generated above
+    _KERNELS[n] = ns["kernel"]
+    return ns["kernel"]
+
+
+def _run(phi: np.ndarray, tgt: np.ndarray, lam: float, rho: float, theta0) -> tuple[np.ndarray, np.ndarray]:
+    """The recursion of eq. 3.32-3.34 with forgetting over the rows of ``phi``."""
     n_rows, n = phi.shape
-    theta = [0.0] * n if theta0 is None else [float(x) for x in theta0]
-    P = [[rho if i == j else 0.0 for j in range(n)] for i in range(n)]
-    out = np.empty((n_rows, n))
-    errs = np.empty(n_rows)
-    inv_lam = 1.0 / lam
-    rng = range(n)
-    phil = phi.tolist()
-    tgtl = tgt.tolist()
-    for r in range(n_rows):
-        f = phil[r]
-        Pf = [sum(Pi[j] * f[j] for j in rng) for Pi in P]
-        eps = tgtl[r] - sum(theta[j] * f[j] for j in rng)
-        denom = lam + sum(f[j] * Pf[j] for j in rng)
-        k = [x / denom for x in Pf]
-        theta = [theta[j] + k[j] * eps for j in rng]
-        # P_ij = (P_ij - k_i Pf_j) / lam on the upper triangle, mirrored: P stays
-        # exactly symmetric (an asymmetry would grow by 1/lam each step).
-        for i in rng:
-            Pi = P[i]
-            ki = k[i]
-            for j in range(i, n):
-                v = (Pi[j] - ki * Pf[j]) * inv_lam
-                Pi[j] = v
-                P[j][i] = v
-        out[r] = theta
-        errs[r] = eps
-    return out, errs
+    th0 = np.zeros(n) if theta0 is None else np.asarray(theta0, dtype=float).ravel()
+    if th0.size != n:
+        raise ConfigError(f"theta0 has {th0.size} values, expected {n}")
+    out, errs = _kernel(n)(phi.tolist(), tgt.tolist(), float(lam), float(rho), th0.tolist())
+    return np.asarray(out, dtype=float).reshape(n_rows, n), np.asarray(errs, dtype=float)
 
 
 def rls_arx(

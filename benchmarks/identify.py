@@ -1,0 +1,102 @@
+"""Identification benchmark (issue 4): ARX221 on 1e6 samples, RLS on 1e5 samples,
+and ``logtool identify`` end to end on one hour of simulated flight.
+
+Targets on a 2-core machine: < 0.5 s, < 1 s, < 5 s.
+
+The simulator flies at most 900 s per flight (``FlightConfig.duration_s``),
+so "one hour" is four 900-s simulated flights given to one ``logtool identify``
+call (merged as separate experiments, as a user with four logs would); the
+flights are simulated once into a cache folder (not timed) and the identify
+run is timed in a fresh subprocess (imports included, as a user sees it).
+
+    python benchmarks/identify.py [--cache DIR] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from logtool.sysid import SEED_PLANT, fit_arx, rls_arx  # noqa: E402
+
+
+def _best(fn, repeat):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def bench_arx(repeat: int) -> float:
+    rng = np.random.default_rng(0)
+    n = 1_000_000
+    u = np.repeat(rng.choice([-1.0, 1.0], n // 20), 20)
+    y = SEED_PLANT.simulate(u) + 0.01 * rng.normal(size=n)
+    return _best(lambda: fit_arx(u, y, na=2, nb=2, nk=1), repeat)
+
+
+def bench_rls(repeat: int) -> float:
+    rng = np.random.default_rng(1)
+    n = 100_000
+    u = np.repeat(rng.choice([-1.0, 1.0], n // 20), 20)
+    y = SEED_PLANT.simulate(u) + 0.01 * rng.normal(size=n)
+    return _best(lambda: rls_arx(u, y, na=2, nb=2, nk=1), repeat)
+
+
+def make_hour(cache: Path) -> list[Path]:
+    from logtool import sim
+
+    cache.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for k in range(4):
+        p = cache / f"hour_part{k + 1}.bin"
+        if not p.exists():
+            cfg = sim.FlightConfig(duration_s=900.0, release_t_s=450.0, seed=100 + k, load_kg=0.4)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                sim.write_flight(sim.simulate(cfg), p)
+        paths.append(p)
+    return paths
+
+
+def bench_cli(paths: list[Path], out: Path, repeat: int) -> float:
+    cmd = [sys.executable, "-m", "logtool", "identify", *map(str, paths), "--output", "CTUN.Alt", "--out", str(out)]
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        times.append(time.perf_counter() - t0)
+        if r.returncode != 0:
+            raise SystemExit(f"logtool identify failed: {r.stderr.strip()}")
+    return min(times)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cache", type=Path, default=Path(tempfile.gettempdir()) / "logtool-bench-identify")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    t_arx = bench_arx(args.repeat)
+    print(f"ARX221 least squares, 1e6 samples:          {t_arx:7.3f} s  (target < 0.5 s)")
+    t_rls = bench_rls(args.repeat)
+    print(f"RLS (lambda 0.98) ARX221, 1e5 samples:     {t_rls:7.3f} s  (target < 1 s)")
+    paths = make_hour(args.cache)
+    t_cli = bench_cli(paths, args.cache / "hour.model.json", args.repeat)
+    mb = sum(p.stat().st_size for p in paths) / 1e6
+    print(f"logtool identify, 4 x 900 s = 1 h simulated ({mb:.0f} MB): {t_cli:7.3f} s  (target < 5 s)")
+
+
+if __name__ == "__main__":
+    main()
