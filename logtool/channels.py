@@ -12,9 +12,11 @@ conventions: climb rates in cm/s, throttle in 0..1000).
 Channel names and sources (first present wins; ``source=`` overrides):
 
 ========================  =====================================================
-``altitude``              ``BARO.Alt`` (the seed's measured altitude, its
-                          sec. 4.6: "as measured by the on-board barometer"),
-                          then ``CTUN.Alt``, ``CTUN.BAlt``, ``RFND.Dist``
+``altitude``              ``CTUN.Alt`` (the altitude the flight controller's
+                          own altitude loop acts on: the barometer fused with
+                          the accelerometers, far less noisy than the raw
+                          barometer), then ``BARO.Alt`` (the seed's measured
+                          altitude, sec. 4.4.3), ``CTUN.BAlt``, ``RFND.Dist``
                           (rangefinder, the seed's ultrasound sensor; older
                           logs ``RFND.Dist1``), ``GPS.Alt``
 ``desired_altitude``      ``CTUN.DAlt``
@@ -28,7 +30,9 @@ Channel names and sources (first present wins; ``source=`` overrides):
 ``load_pwm``              the RC input whose ``RCn_OPTION`` (older firmware
                           ``CHn_OPT``) is 19 (gripper), else the servo output
                           whose ``SERVOn_FUNCTION`` is 28 (gripper), else the
-                          field named by ``load_channel`` (``"RCIN.C7"``), us
+                          field named by ``load_channel`` (``"RCIN.C7"``), us;
+                          a ``load_channel`` the user names explicitly wins
+                          over the parameters (the user knows the wiring)
 ========================  =====================================================
 
 Multi-instance messages (``BARO``, ``GPS``, ``RFND`` with an instance field)
@@ -44,7 +48,7 @@ import pandas as pd
 
 from .errors import ChannelError, ConfigError
 
-ALTITUDE_SOURCES = ("BARO.Alt", "CTUN.Alt", "CTUN.BAlt", "RFND.Dist", "RFND.Dist1", "GPS.Alt")
+ALTITUDE_SOURCES = ("CTUN.Alt", "BARO.Alt", "CTUN.BAlt", "RFND.Dist", "RFND.Dist1", "GPS.Alt")
 GRIPPER_RC_OPTION = 19
 GRIPPER_SERVO_FUNCTION = 28
 
@@ -211,6 +215,9 @@ def _rc_field(log, msg: str, n: int) -> str | None:
 
 def load_source(log, load_channel: str | None = None) -> str | None:
     """Where the load (gripper) PWM is, by the rule in the module docstring, or None."""
+    if load_channel:
+        _split(load_channel)
+        return load_channel
     for n in _param_channel(log, "RC", "_OPTION", GRIPPER_RC_OPTION) + \
             _param_channel(log, "CH", "_OPT", GRIPPER_RC_OPTION):
         src = _rc_field(log, "RCIN", n)
@@ -220,9 +227,6 @@ def load_source(log, load_channel: str | None = None) -> str | None:
         src = _rc_field(log, "RCOU", n)
         if src:
             return src
-    if load_channel:
-        _split(load_channel)
-        return load_channel
     return None
 
 

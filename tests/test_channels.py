@@ -64,10 +64,11 @@ def test_legacy_log_without_fmtu():
 
 def test_altitude_default_and_fallback(mini):
     log = mini()
-    assert channels.get(log, "altitude").source == "BARO.Alt"
-    del log.counts["BARO"]  # as if the log had no barometer messages
+    # Default order (logtool.channels docstring): CTUN.Alt, then BARO.Alt, ...
     assert channels.get(log, "altitude").source == "CTUN.Alt"
     assert channels.get(log, "altitude", source="CTUN.DAlt").source == "CTUN.DAlt"
+    del log.counts["CTUN"]  # as if the log had no CTUN messages
+    assert channels.get(log, "altitude").source == "BARO.Alt"
 
 
 def test_pilot_throttle_follows_rcmap(mini):

@@ -98,8 +98,9 @@ def test_airborne_fallback_on_altitude(tmp_path):
     alt = lambda i: 0.0 if i < 20 or i >= 50 else 3.0  # noqa: E731
     log = _log(tmp_path, n=60, alt=alt, extra=[(0, mini_message(0x86, T(0) + 1, 10))])
     (seg,) = events.airborne_intervals(log)
-    assert seg.t_start_s == pytest.approx(T(20) / 1e6)
-    assert seg.t_end_s == pytest.approx(T(50) / 1e6)
+    # the default altitude (CTUN.Alt) is stamped a few microseconds after BARO
+    assert seg.t_start_s == pytest.approx(T(20) / 1e6, abs=1e-4)
+    assert seg.t_end_s == pytest.approx(T(50) / 1e6, abs=1e-4)
 
 
 def test_hover_segments():

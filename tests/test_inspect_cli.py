@@ -24,7 +24,7 @@ def test_auto_mission_report():
     assert "7 MODE messages" in r.stdout
     mode_rows = [ln for ln in r.stdout.splitlines() if any(m in ln for m in ("STABILIZE", "AUTO", "LAND"))]
     assert len(mode_rows) == 7, mode_rows
-    assert "BARO.Alt" in r.stdout and "CTUN.DAlt" in r.stdout
+    assert "CTUN.Alt" in r.stdout and "CTUN.DAlt" in r.stdout
     assert r.stderr == ""  # a clean log: no warnings, and no progress bar off a terminal
 
 
@@ -36,7 +36,7 @@ def test_auto_mission_json():
     assert doc["firmware"] == "ArduCopter V3.6.4 (6c4da9e3)"
     assert len(doc["modes"]) == 7 and doc["modes"][3]["mode"] == "LAND"
     assert doc["messages"]["BARO"]["count"] == 728  # ../shared/logs/README.md
-    assert doc["channels"]["altitude"] == "BARO.Alt" and doc["channels"]["load_pwm"] is None
+    assert doc["channels"]["altitude"] == "CTUN.Alt" and doc["channels"]["load_pwm"] is None
     # first time stamp ~208.57 s (EV/MODE at arming), last a PARM at 989.775 s
     assert 781.0 < doc["duration_s"] < 781.3
 
