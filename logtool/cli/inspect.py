@@ -56,7 +56,9 @@ def summarize(log, load_channel: str | None = None) -> dict:
     messages = {}
     for name in log.types:
         n = log.counts[name]
-        rate = n / duration if duration else None
+        # each type's own span: a type logged only part of the flight has its true rate
+        t0, t1 = log.spans_s.get(name, (0.0, 0.0))
+        rate = (n - 1) / (t1 - t0) if n > 1 and t1 > t0 else None
         messages[name] = {"count": n, "rate_hz": None if rate is None else round(rate, 3)}
     airborne = _events.airborne_intervals(log)
     return to_jsonable({

@@ -247,6 +247,7 @@ class Log:
         self.duration_s = duration_s
         self.t_start_s: float | None = None  # first and last time stamp (s since boot)
         self.t_end_s: float | None = None
+        self.spans_s: dict[str, tuple[float, float]] = {}  # type -> (first, last) time stamp
 
     # -- construction helpers -------------------------------------------------------
     def _finish(self):
@@ -283,6 +284,7 @@ class Log:
             ends = self._file.decode(name, fields=[col], rows=[0, n - 1])[col].to_numpy()
             first.append(ends[0] / div)
             last.append(ends[-1] / div)
+            self.spans_s[name] = (float(ends[0] / div), float(ends[-1] / div))
         if not first:
             return None
         self.t_start_s, self.t_end_s = float(min(first)), float(max(last))
