@@ -219,3 +219,20 @@ def test_bad_options(seed_log, tmp_path):
     assert r.exit_code == 1 and "from < to" in _one_error_line(r)
     r = _run(tmp_path / "missing.bin")
     assert r.exit_code == 1 and "no such file" in _one_error_line(r)
+
+
+def test_two_logs_merged_as_experiments(seed_log, tmp_path):
+    # a second flight at another altitude datum: merged, each keeps its own offset
+    n = 2000
+    t = 1.0 + 0.1 * np.arange(n)
+    u = _prbs(n, 25, 8) + 5.0
+    y = ArxModel(2, 2, 1, a=SEED_PLANT.a, b=SEED_PLANT.b, ts_s=0.1).simulate(u) + 0.7
+    second = _log(tmp_path / "second.bin", u, y, t)
+    out = tmp_path / "m.json"
+    r = _run(seed_log, second, "--from", 2, "--to", 190, "--output", "CTUN.Alt", "--out", out)
+    assert r.exit_code == 0, r.stderr
+    doc = json.loads(out.read_text())
+    assert len(doc["source"]["logs"]) == 2
+    assert len(doc["source"]["segments"]) == 2
+    assert len(doc["arx"]["segment_offsets"]) == 2
+    assert doc["fit_percent"]["validation"] > 90
