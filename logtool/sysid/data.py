@@ -9,7 +9,9 @@ Choices a control engineer would make, written down:
 
 * **Sample time.** Default: the median sample interval of the output channel
   (CTUN is logged at ~10 Hz); both channels are resampled onto one uniform
-  grid by linear interpolation (:func:`logtool.channels.resample`).
+  grid by linear interpolation (:func:`logtool.channels.resample`), after a
+  moving average over the new sample time when ``--ts`` is coarser than the
+  log (anti-aliasing, :func:`_antialias`).
 * **Automatic segment.** Airborne (:func:`logtool.events.airborne_intervals`)
   and in an altitude-holding mode (:data:`HOLDING_MODES`); the longest such
   interval, shrunk by :data:`TAKEOFF_MARGIN_S` after take-off,
@@ -241,6 +243,25 @@ def trim_quiet(t0: float, t1: float, t: np.ndarray, u: np.ndarray) -> list[tuple
 
 
 # ---------------------------------------------------------------------- building
+def _antialias(t: np.ndarray, v: np.ndarray, ts_s: float) -> np.ndarray:
+    """Moving average over one new sample time when resampling coarser than the log.
+
+    Interpolating a 25 Hz signal at 5 Hz would alias its noise; a boxcar of
+    width ``ts_s`` (the average a zero-order-hold sample stands for) is the
+    simplest filter that does not. Logged at the target rate or faster than
+    1.5x it: untouched.
+    """
+    if t.size < 3:
+        return v
+    dt = float(np.median(np.diff(t)))
+    k = int(round(ts_s / dt)) if dt > 0 else 1
+    if k < 2 or ts_s < 1.5 * dt:
+        return v
+    kernel = np.ones(k) / k
+    pad = np.concatenate((np.full(k // 2, v[0]), v, np.full(k - 1 - k // 2, v[-1])))
+    return np.convolve(pad, kernel, mode="valid")
+
+
 def _release_times(log, load_channel=None) -> list[float]:
     try:
         return [float(r.t_s) for r in _events.load_releases(log, load_channel=load_channel)]
@@ -421,8 +442,8 @@ def build(
             sy = (y_ch.t_s >= a - 2 * ts_s) & (y_ch.t_s <= b + 2 * ts_s) & ok_y
             if su.sum() < 2 or sy.sum() < 2:
                 continue
-            cu = _channels.Channel("u", u_ch.source, u_ch.unit, u_ch.t_s[su], u_ch.values[su])
-            cy = _channels.Channel("y", y_ch.source, y_ch.unit, y_ch.t_s[sy], y_ch.values[sy])
+            cu = _channels.Channel("u", u_ch.source, u_ch.unit, u_ch.t_s[su], _antialias(u_ch.t_s[su], u_ch.values[su], ts_s))
+            cy = _channels.Channel("y", y_ch.source, y_ch.unit, y_ch.t_s[sy], _antialias(y_ch.t_s[sy], y_ch.values[sy], ts_s))
             try:
                 df = _channels.resample([cu, cy], ts_s)
             except ChannelError:

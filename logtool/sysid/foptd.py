@@ -208,8 +208,9 @@ def fit_foptd(
     """FOPTD by nonlinear least squares on input-output data (method (b)).
 
     Minimises ``y - y_foptd`` with ``scipy.optimize.least_squares`` over K,
-    tau, delay and a constant offset, the model starting at the first
-    measured output.  ``u, y`` may be one segment or a list of ``(u, y)``
+    tau, delay and one constant offset per segment, each segment's model
+    starting at its first measured output (``offset`` of the result: the
+    last segment's).  ``u, y`` may be one segment or a list of ``(u, y)``
     segments (via ``u`` with ``y=None``).
 
     Raises
@@ -233,16 +234,18 @@ def fit_foptd(
         su = float(np.std(uu))
         K0 = float(np.cov(uu, yy)[0, 1] / su**2) if su > 0 else 1.0
         x0 = (K0 if K0 != 0 else 1.0, 5 * ts_s, ts_s)
-    c0 = float(np.mean(np.concatenate([s[1] - x0[0] * s[0] for s in segs])))
+    # one constant per segment (each experiment keeps its own altitude datum)
+    c0 = [float(np.mean(yy - x0[0] * uu)) for uu, yy in segs]
+    S = len(segs)
 
     def resid(p):
-        K, tau, d, c = p
-        r = [_simulate(K, tau, d, c, uu, ts_s, yy[0]) - yy for uu, yy in segs]
+        K, tau, d = p[:3]
+        r = [_simulate(K, tau, d, c, uu, ts_s, yy[0]) - yy for (uu, yy), c in zip(segs, p[3:])]
         return np.concatenate(r)
 
-    lo = [-np.inf, ts_s / 20, 0.0, -np.inf]
-    hi = [np.inf, max(100 * dur, 1.0), max_delay, np.inf]
-    p0 = [x0[0], min(max(x0[1], lo[1] * 1.01), hi[1] * 0.99), min(max(x0[2], 0.0), max_delay * 0.99), c0]
+    lo = [-np.inf, ts_s / 20, 0.0] + [-np.inf] * S
+    hi = [np.inf, max(100 * dur, 1.0), max_delay] + [np.inf] * S
+    p0 = [x0[0], min(max(x0[1], lo[1] * 1.01), hi[1] * 0.99), min(max(x0[2], 0.0), max_delay * 0.99)] + c0
     with np.errstate(all="ignore"):
         res = optimize.least_squares(resid, p0, bounds=(lo, hi), x_scale="jac", max_nfev=max_nfev)
     if res.status <= 0 or not np.all(np.isfinite(res.x)):
@@ -250,7 +253,8 @@ def fit_foptd(
             f"FOPTD least-squares fit did not converge ({res.message.strip()}, {res.nfev} evaluations); "
             "expected a step-like response in the data"
         )
-    K, tau, d, c = (float(v) for v in res.x)
+    K, tau, d = (float(v) for v in res.x[:3])
+    c = float(res.x[-1])
     if tau >= 0.999 * hi[1]:
         raise IdentificationError(
             f"FOPTD fit did not converge: tau = {tau:.4g} s hit its bound {hi[1]:.4g} s (no settling in the data)"
