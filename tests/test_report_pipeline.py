@@ -91,7 +91,7 @@ def test_pipeline_tables_equal_the_files(pipeline):
             np.testing.assert_allclose(got, np.mean(vals), atol=6e-4, err_msg=row["Controller"])
 
     fl = frames["flights"]
-    assert list(fl["Flight log"]) == [Path(f["log"]).name for f in doc["flights"]]
+    assert sorted(fl["Flight log"]) == sorted(Path(f["log"]).name for f in doc["flights"])
     assert (fl["Log found"] == "yes").all()
 
     models = frames["models"]

@@ -378,6 +378,9 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     records = D.all_records(inputs)
     frecs = D.flight_records(records)
     flights = D.flights(inputs)
+    # Flights in the seed's controller order, then by load and file name.
+    order = F.controller_order({f.controller or "n/a" for f in flights})
+    flights.sort(key=lambda f: (order.index(f.controller or "n/a"), f.load_kg or 0.0, f.name))
     sections = [("overview", "Overview", _overview(inputs, flights, frecs))]
     if frecs:
         sections.append(("boxplots", "Box plots", _boxplots(frecs, figs)))

@@ -28,6 +28,8 @@ h3 { font-size: 1.05em; margin-bottom: 6px; }
 table { border-collapse: collapse; margin: 8px 0 14px 0; font-size: 0.88em; background: white; }
 caption { text-align: left; font-weight: 600; padding: 4px 0; }
 th, td { border: 1px solid #ccd; padding: 3px 8px; text-align: right; }
+td { white-space: nowrap; }
+.wide { overflow-x: auto; }
 th { background: #eef1f5; }
 td.text, th.text { text-align: left; }
 figure { display: inline-block; margin: 6px 10px 10px 0; vertical-align: top;
@@ -80,7 +82,7 @@ def mean_sd(mean: float | None, sd: float | None, missing: int = 0, digits: int 
 def table(headers: Sequence[str], rows: Iterable[Sequence[Any]], *, caption: str = "",
           table_id: str = "", text_columns: Sequence[int] = (0,)) -> str:
     """An HTML table; cells are given already formatted (str) or are formatted by :func:`fmt`."""
-    out = [f'<table id="{esc(table_id)}">' if table_id else "<table>"]
+    out = ['<div class="wide">' + (f'<table id="{esc(table_id)}">' if table_id else "<table>")]
     if caption:
         out.append(f"<caption>{esc(caption)}</caption>")
     out.append("<thead><tr>" + "".join(
@@ -93,7 +95,7 @@ def table(headers: Sequence[str], rows: Iterable[Sequence[Any]], *, caption: str
             cls = ' class="text"' if i in text_columns else ""
             cells.append(f"<td{cls}>{text}</td>")
         out.append("<tr>" + "".join(cells) + "</tr>")
-    out.append("</tbody></table>")
+    out.append("</tbody></table></div>")
     return "\n".join(out)
 
 
