@@ -123,7 +123,7 @@ def identify_cmd(
     foptd_max_nfev: Optional[int] = typer.Option(None, "--foptd-max-nfev", help="Evaluation limit of the FOPTD fit."),
     lam: float = typer.Option(0.98, "--lambda", help="RLS forgetting factor."),
     load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM source, e.g. RCIN.C7."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Model file (default: <first log>.model.json)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Model file (default: <first log stem>.model.json beside it)."),
     json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
 ) -> None:
     """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
@@ -135,7 +135,7 @@ def identify_cmd(
         raise ConfigError(f"--offset {offset!r}: expected one of {', '.join(D.OFFSET_MODES)}")
     if foptd not in ("two-point", "step-least-squares", "least-squares"):
         raise ConfigError(f"--foptd {foptd!r}: expected two-point, step-least-squares or least-squares")
-    out_path = out if out is not None else logs[0].with_name(logs[0].name + ".model.json")
+    out_path = out if out is not None else logs[0].with_name(logs[0].stem + ".model.json")
     if out_path.is_dir():
         raise ConfigError(f"--out {out_path}: is a directory, expected a file name")
     loaded = [read_log(p) for p in logs]
