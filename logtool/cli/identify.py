@@ -9,7 +9,7 @@ from typing import List, Optional
 
 import typer
 
-from ..errors import ConfigError
+from ..errors import ChannelError, ConfigError
 from .app import app
 
 
@@ -145,9 +145,11 @@ def identify_cmd(
     whole = None
     if trim and not explicit:
         whole = D.build(loaded, input=input, output=output, ts_s=data.ts_s, trim=False, load_channel=load_channel)
-    # RLS runs over the untrimmed holding interval, releases included (it is there to see them)
-    rls_data = data if explicit else D.build(loaded, input=input, output=output, ts_s=data.ts_s, trim=False,
-                                             exclude_releases=False, load_channel=load_channel)
+    # RLS runs over the untrimmed holding interval, releases included (it is there to see
+    # them), of the first log: times of different logs (seconds since each boot) do not mix.
+    rls_data = data if explicit and len(loaded) == 1 else D.build(
+        loaded[:1], input=input, output=output, ts_s=data.ts_s, t_from=t_from, t_to=t_to,
+        trim=False, exclude_releases=False, load_channel=load_channel)
     vdata = None
     if validate is not None:
         vlog = read_log(validate)
@@ -158,22 +160,18 @@ def identify_cmd(
         else:
             vdata = D.build([vlog], input=input, output=output, ts_s=data.ts_s, trim=trim, load_channel=load_channel)
     releases = []
-    for lg in loaded:
-        try:
-            releases.extend(events.load_releases(lg, load_channel=load_channel))
-        except Exception as exc:  # no load channel: no releases to mark
-            from ..errors import LogtoolError
-
-            if not isinstance(exc, LogtoolError):
-                raise
+    try:
+        releases = list(events.load_releases(loaded[0], load_channel=load_channel))
+    except ChannelError:  # no load channel: no releases to mark
+        releases = []
     lo = min(p.t_s[0] for p in rls_data.pieces)
     hi = max(p.t_s[-1] for p in rls_data.pieces)
-    releases = [r for r in releases if lo < r.t_s < hi] if len(loaded) == 1 else releases
+    releases = [r for r in releases if lo < r.t_s < hi]
     options = {"input": input, "output": output, "ts_s": ts, "from": t_from, "to": t_to,
                "validate": str(validate) if validate else None, "trim": trim, "out": str(out_path)}
     model = identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
                      lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=options,
-                     foptd_max_nfev=foptd_max_nfev)
+                     foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1)
     write_model(model, out_path)
     if json_out:
         sys.stdout.write(out_path.read_text(encoding="utf-8"))

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -243,6 +243,7 @@ def identify(
     whole: _data.IdData | None = None,
     options: dict | None = None,
     foptd_max_nfev: int | None = None,
+    release_models: bool = True,
 ) -> IdentifiedModel:
     """Identify, validate and summarise; see the module docstring.
 
@@ -253,7 +254,9 @@ def identify(
     rls_data : IdData, optional
         Contiguous data for RLS (the untrimmed holding interval); default ``data``.
     releases : list of LoadEvent
-        Load releases; with any inside the data, before/after models are made.
+        Load releases (of the log of ``rls_data``); with one inside the data,
+        before/after models are made (``release_models``: only when ``data``
+        comes from that one log, since times of different logs do not mix).
     whole : IdData, optional
         The untrimmed holding interval, scored beside the trimmed data (so
         that the effect of trimming is shown, not hidden).
@@ -422,7 +425,7 @@ def identify(
     # before/after release models
     extra = {}
     rel_docs = []
-    if rel_list:
+    if rel_list and release_models:
         # Windows of the identification data (release transients already left out
         # by the automatic segment); the span is that of the RLS data.
         span_lo = min(p.t_s[0] for p in (rls_data or data).pieces)
