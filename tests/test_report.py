@@ -248,6 +248,20 @@ def test_report_tables_equal_the_results(tmp_path):
     np.testing.assert_allclose(fl["Altitude at release (m)"],
                                [f["release_events"][0]["altitude_m"] for f in doc["flights"]])
 
+    # Indices of every flight and signal: one row per flight record, the record's numbers
+    fi = tables["flight-indices"]
+    frecs = [r for r in doc["records"] if r["source"] == "flight"]
+    assert len(fi) == len(frecs)
+    names = fi["Flight log"].where(fi["Flight log"].notna()).ffill()
+    for (_, row), name in zip(fi.iterrows(), names):
+        rec = next(r for r in frecs if Path(r["log"]).name == name and r["signal"] == row["Signal"])
+        np.testing.assert_allclose(row["E_M (m)"], rec["max_error_m"], atol=6e-4)
+        np.testing.assert_allclose(row["E_SS (m)"], rec["steady_state_error_m"], atol=6e-4)
+        if rec["compensation_time_s"] is None:
+            assert pd.isna(row["T_C (s)"])  # "n/a" in the page
+        else:
+            np.testing.assert_allclose(float(row["T_C (s)"]), rec["compensation_time_s"], atol=6e-4)
+
     # Compute cost: median per controller, ratio to PID (Table 4.4 layout)
     cost = tables["compute-cost"]
     med = {c: np.median([r["step_time_us"] for r in doc["records"] if r["controller"] == c
@@ -383,7 +397,7 @@ def test_flight_figure_from_a_real_log(tmp_path):
                "logtool.results", 1)
     index = build_report([res], tmp_path / "rep", dpi=40)
     text = index.read_text()
-    assert "No release in this flight" in text
+    assert "no release in this flight" in text
     assert (tmp_path / "rep" / "figures" / "flight_copter-3.3-althold.png").exists()
 
 

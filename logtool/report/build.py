@@ -121,39 +121,44 @@ def _boxplots(frecs: list[dict], figs: _Figures) -> str:
 
 def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list[dict],
                      figs: _Figures, all_flights: bool) -> str:
+    """Grid of every release window, indices of every flight, figures of the first of each group."""
     by_log: dict = {}
     for r in sorted(frecs, key=lambda r: D.num(r.get("release_t_s")) or 0.0):
         by_log.setdefault((str(r.get("results_file")), r.get("log")), r)  # the first release
     seen_groups: set = set()
-    body = []
+    notes, details, rows = [], [], []
     grid: list[dict] = []
-    controllers = {f.controller or "n/a" for f in flights}
+    order = F.controller_order({f.controller or "n/a" for f in flights})
     for i, f in enumerate(flights):
         rec = by_log.get((str(f.results_file), f.log), {})
         group = (f.controller, f.load_kg)
         full = all_flights or group not in seen_groups
         seen_groups.add(group)
-        head = (f'<h3 id="flight-{i}">{H.esc(f.name)}: {H.esc(f.controller or "n/a")}, '
-                f'{H.esc(H.fmt(f.load_kg))} kg</h3>')
         recs = sorted((r for r in all_frecs if str(r.get("results_file")) == str(f.results_file)
                        and r.get("log") == f.log),
-                      key=lambda r: D._SIGNAL_PREFERENCE.get(r.get("signal"), 9))
-        idx = H.table(["Signal", "Release (s)", "Reference (m)", "E_M (m)", "E_SS (m)", "T_C (s)",
-                       "O_V (%)", "IAE (m s)", "Note"],
-                      [(str(r.get("signal", "n/a")), D.num(r.get("release_t_s")), D.num(r.get("reference_m")),
-                        D.num(r.get("max_error_m")), D.num(r.get("steady_state_error_m")),
-                        D.num(r.get("compensation_time_s")), D.num(r.get("overshoot_pct")),
-                        D.num(r.get("iae")), str(r.get("note") or "")) for r in recs],
-                      table_id=f"flight-indices-{i}", text_columns=(0, 8)) \
-            if recs else H.note("No flight record for this log (no release evaluated).")
+                      key=lambda r: (D.num(r.get("release_t_s")) or 0.0,
+                                     D._SIGNAL_PREFERENCE.get(r.get("signal"), 9)))
+        name = H.Raw(f'<span id="flight-{i}">{H.esc(f.name)}</span>')
+        if not recs:
+            rows.append((name, f.controller or "n/a", f.load_kg, "n/a", None, None, None, None, None,
+                         None, None, "no flight record (no release evaluated)"))
+        for j, r in enumerate(recs):
+            rows.append((name if j == 0 else "", f.controller or "n/a", f.load_kg,
+                         str(r.get("signal", "n/a")), D.num(r.get("release_t_s")),
+                         D.num(r.get("reference_m")), D.num(r.get("max_error_m")),
+                         D.num(r.get("steady_state_error_m")), D.num(r.get("compensation_time_s")),
+                         D.num(r.get("overshoot_pct")), D.num(r.get("iae")), str(r.get("note") or "")))
+        head = f"<h3>{H.esc(f.name)}: {H.esc(f.controller or 'n/a')}, {H.esc(H.fmt(f.load_kg))} kg</h3>"
         if f.log_path is None:
-            body.append(head + idx + H.note(
-                f"Time-series figure not drawn: the log is no longer at its recorded path {f.log}."))
+            msg = (f"{f.name}: time-series figure not drawn: the log is no longer at its recorded "
+                   f"path {f.log}.")
+            (details if full else notes).append((head if full else "") + H.note(msg))
             continue
         try:
             s = D.flight_series(f.log_path)
         except LogtoolError as exc:
-            body.append(head + idx + H.note(f"Time-series figure not drawn: {exc}"))
+            msg = f"{f.name}: time-series figure not drawn: {exc}"
+            (details if full else notes).append((head if full else "") + H.note(msg))
             continue
         rel_t = D.num(rec.get("release_t_s"))
         if rel_t is None and f.release_events:
@@ -187,8 +192,7 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
                                       caption="E_M, E_SS, T_C and the \u00b10.15 m band "
                                               "(seed's Figure 4.41)."))
             grid.append({"row": f"{f.controller or 'n/a'}, {H.fmt(f.load_kg, 1)} kg",
-                         "order": (F.controller_order(controllers).index(f.controller or "n/a"),
-                                   f.load_kg or 0.0),
+                         "order": (order.index(f.controller or "n/a"), f.load_kg or 0.0),
                          "name": Path(f.name).stem, "controller": f.controller or "",
                          "t_s": alt.t_s, "altitude_m": alt.values,
                          "filtered_t_s": kw.get("filtered_t_s"), "filtered_m": kw.get("filtered_m"),
@@ -196,20 +200,26 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
                          "steady_state_error_m": kw["steady_state_error_m"],
                          "compensation_time_s": kw["compensation_time_s"]})
         elif rel_t is None:
-            parts.append(H.note("No release in this flight: no release-window figure."))
+            parts.append(H.note(f"{f.name}: no release in this flight, no release-window figure."))
         if full:
-            body.append(head + idx + "\n".join(parts))
-        else:
-            body.append(head + idx + H.note(
-                "Its release window is in the grid at the top of this section; the four-panel "
-                "figure is drawn for the first flight of each controller and load "
-                "(logtool report --all-flights draws it for every flight)."))
+            details.append(head + "\n".join(parts))
+    body = []
     if grid:
         grid.sort(key=lambda p: p["order"])
-        fig = F.release_grid(grid)
-        body.insert(0, figs.add(fig, "release_windows", alt="release windows of every flight",
-                                caption="Release windows of every flight, one row per controller and "
-                                        "load (the seed's repeated experiments, section 4.5)."))
+        body.append(figs.add(F.release_grid(grid), "release_windows", alt="release windows of every flight",
+                             caption="Release windows of every flight, one row per controller and "
+                                     "load (the seed's repeated experiments, section 4.5)."))
+    body += notes
+    body.append(H.table(["Flight log", "Controller", "Load (kg)", "Signal", "Release (s)", "Reference (m)",
+                         "E_M (m)", "E_SS (m)", "T_C (s)", "O_V (%)", "IAE (m s)", "Note"], rows,
+                        caption="Indices of every flight, on each signal evaluated",
+                        table_id="flight-indices", text_columns=(0, 1, 3, 11)))
+    if details:
+        body.append("<p>The four-panel figure and the annotated release window are drawn for "
+                    + ("every flight." if all_flights else
+                       "the first flight of each controller and load (logtool report --all-flights "
+                       "draws them for every flight).") + "</p>")
+        body += details
     return H.section("flights-detail", "Flights", body)
 
 

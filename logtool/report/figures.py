@@ -244,7 +244,7 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
                  max_error_m: float | None, steady_state_error_m: float | None,
                  compensation_time_s: float | None, band_m: float = BAND_M,
                  controller: str = "", title: str = "", before_s: float = 2.0,
-                 after_s: float | None = None, width_in: float = 6.0,
+                 after_s: float | None = None, width_in: float = 5.4,
                  height_in: float = 3.4, legend: bool = True, filtered_t_s=None,
                  filtered_m=None, signal: str = "measured") -> Figure:
     """The release window with the seed's indices drawn as in Figure 4.41.
@@ -272,7 +272,10 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
         after_s = max(8.0, (tc or 0.0) + 4.0)
     t0, t1 = release_t_s - before_s, release_t_s + after_s
     sel = (t >= t0) & (t <= t1)
-    fig = _new_figure(width_in, height_in, margins_in=(0.7, 0.15, 0.55 if legend else 0.35, 0.5))
+    if legend:
+        width_in += 1.6  # room for the legend on the right
+    fig = _new_figure(width_in, height_in,
+                      margins_in=(0.7, 1.75 if legend else 0.15, 0.55 if legend else 0.35, 0.5))
     ax = fig.add_subplot()
     colour = controller_colour(controller) if controller else "#1f77b4"
     ax.plot(t[sel] - release_t_s, y[sel], color=colour, linewidth=1.0,
@@ -335,7 +338,8 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
     ax.set_ylabel("Altitude (m)")
     ax.grid(alpha=0.3)
     if legend:
-        ax.legend(fontsize="x-small", loc="best")
+        # Outside the axes, on the right: the curves and the index marks keep the plot area.
+        ax.legend(fontsize="x-small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.set_title((title or "Release window") + ("" if not legend else f"\nindices of the {signal} altitude"),
                  fontsize="medium" if legend else "small")
     return fig

@@ -11,6 +11,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import struct
 from typing import Any, Iterable, Sequence
 
 CSS = """
@@ -111,12 +112,19 @@ def figure(png: bytes, *, alt: str, caption: str = "", filename: str = "",
            width_px: int | None = None) -> str:
     """An embedded PNG figure with its caption and the name of its file beside the page."""
     data = base64.b64encode(png).decode("ascii")
-    width = f' width="{int(width_px)}"' if width_px else ""
+    # PNG header: width and height are the big-endian words at bytes 16-24; giving
+    # them lets the browser lay the page out before the images decode, and keeps
+    # a long caption from widening the figure.
+    w, h = struct.unpack(">II", png[16:24]) if png[:8] == b"\x89PNG\r\n\x1a\n" else (None, None)
+    if width_px and w:
+        w, h = int(width_px), int(round(h * width_px / w))
+    width = f' width="{w}" height="{h}"' if w else ""
+    cap_style = f' style="max-width:{w}px"' if w else ""
     cap = caption if isinstance(caption, Raw) else esc(caption)
     if filename:
         cap += f' <a href="figures/{esc(filename)}">{esc(filename)}</a>'
     return (f'<figure><img src="data:image/png;base64,{data}" alt="{esc(alt)}"{width}>'
-            f"<figcaption>{cap}</figcaption></figure>")
+            f"<figcaption{cap_style}>{cap}</figcaption></figure>")
 
 
 def note(text: str) -> str:
