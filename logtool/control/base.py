@@ -25,3 +25,27 @@ class Controller(Protocol):
 
     def step(self, reference_m: float, measurement_m: float) -> float:
         """Advance one sample and return the command (metres)."""
+
+
+class CommandLimits:
+    """The allowed command: ``reference +/- span`` inside ``[u_min, u_max]`` (metres).
+
+    Every controller clips its command with this, so the replay compares
+    controllers under the same actuator limits.
+    """
+
+    __slots__ = ("span", "u_min", "u_max")
+
+    def __init__(self, span_m: float, u_min_m: float, u_max_m: float):
+        self.span, self.u_min, self.u_max = float(span_m), float(u_min_m), float(u_max_m)
+
+    def bounds(self, r: float) -> tuple[float, float]:
+        """Lowest and highest command allowed at reference ``r``."""
+        # plain comparisons: this runs once per controller step
+        lo = r - self.span
+        if self.u_min > lo:
+            lo = self.u_min
+        hi = r + self.span
+        if self.u_max < hi:
+            hi = self.u_max
+        return lo, hi

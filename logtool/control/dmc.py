@@ -46,6 +46,7 @@ import warnings
 import numpy as np
 
 from ..errors import ConfigError, NumericalWarning
+from .base import CommandLimits
 from .config import DmcConfig, check_ts, make_config
 
 N_MAX = 400
@@ -119,7 +120,7 @@ class DMC:
         self.p, self.c = int(c.p), int(c.c)
         self._r = float(c.r)
         self._span = float(c.max_correction_m)
-        self._umin, self._umax = float(c.u_min_m), float(c.u_max_m)
+        self._limits = CommandLimits(c.max_correction_m, c.u_min_m, c.u_max_m)
         self._dumax = float(c.du_max_m)
         self._apow = float(c.alpha) ** np.arange(1, self.p + 1)
         self._constrained = bool(c.constrained)
@@ -215,15 +216,6 @@ class DMC:
         self._d_prev = None
         self.last_move = 0.0
 
-    def _bounds(self, r: float) -> tuple[float, float]:
-        lo = r - self._span
-        if self._umin > lo:
-            lo = self._umin
-        hi = r + self._span
-        if self._umax < hi:
-            hi = self._umax
-        return lo, hi
-
     def _shape(self, u: float, r: float, lo: float, hi: float) -> float:
         """The command actually applied (saturation; ADMC-smooth adds eq. 4.4)."""
         return hi if u > hi else (lo if u < lo else u)
@@ -248,7 +240,7 @@ class DMC:
             self._d_prev = float(disturbance)
             if dd:
                 e -= self._sd_pred * dd
-        lo, hi = self._bounds(r)
+        lo, hi = self._limits.bounds(r)
         if self._use_qp:
             du = self._solve_qp(e, lo, hi)
         else:

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 
+from .base import CommandLimits
 from .config import PidConfig, check_ts, make_config
 
 
@@ -67,8 +68,7 @@ class PID:
         else:
             tt = max(1.0 / self._ki if self._ki > 0 else 1.0, self.ts_s)
         self._kt = self.ts_s / tt
-        self._span = float(c.max_correction_m)
-        self._umin, self._umax = float(c.u_min_m), float(c.u_max_m)
+        self._limits = CommandLimits(c.max_correction_m, c.u_min_m, c.u_max_m)
         self.reset()
 
     def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
@@ -92,12 +92,7 @@ class PID:
 
     def _finish(self, r: float, pd: float, e: float, gain: float) -> float:
         """Add integral and feed-forward to ``gain * (pd + I)``, saturate, anti-windup."""
-        lo = r - self._span
-        if self._umin > lo:
-            lo = self._umin
-        hi = r + self._span
-        if self._umax < hi:
-            hi = self._umax
+        lo, hi = self._limits.bounds(r)
         i_new = self.integral + self._kits * e
         v = r + gain * (pd + i_new)
         u = hi if v > hi else (lo if v < lo else v)
