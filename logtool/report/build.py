@@ -116,7 +116,7 @@ def _boxplots(frecs: list[dict], figs: _Figures) -> str:
         body.append(figs.add(fig, f"boxplot_{m}", alt=f"box plot of {m}",
                              caption=f"{F.METRIC_LABELS[m]}: one box per load, flights as points, "
                                      "mean per load as a line (seed's Figure 4.48)."))
-    return H.section("boxplots", "Box plots", body)
+    return H.section("boxplots", "Box plots", [H.figrow(body)])
 
 
 def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list[dict],
@@ -202,7 +202,9 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
         elif rel_t is None:
             parts.append(H.note(f"{f.name}: no release in this flight, no release-window figure."))
         if full:
-            details.append(head + "\n".join(parts))
+            figs_html = [p for p in parts if p.startswith("<figure")]
+            others = [p for p in parts if not p.startswith("<figure")]
+            details.append(head + H.figrow(figs_html) + "\n".join(others))
     body = []
     if grid:
         grid.sort(key=lambda p: p["order"])
@@ -295,7 +297,9 @@ def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
               D.num(dmc.get("ts_s")))],
             caption="FOPTD model and the DMC horizons its tuning rules give (seed's Table 3.1)",
             table_id=f"dmc-{k}", text_columns=(3,)))
-    return "\n".join(body)
+    # Tables first, then the figures side by side.
+    return ("\n".join(b for b in body if not b.startswith("<figure"))
+            + H.figrow([b for b in body if b.startswith("<figure")]))
 
 
 def _models_table(models) -> str:
@@ -333,6 +337,7 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
                              f"replay_{Path(str(g['log'])).stem}_{g['scenario']}",
                              alt="replay", caption="Each controller's response and command on the "
                                                    "identified plant (seed's Figure 4.17)."))
+    body = [H.figrow(body)] if body else []
     if len(groups) > max_replays:
         body.append(H.note(f"{len(groups) - max_replays} more replay figures not drawn "
                            f"(at most {max_replays}); their indices are in the table below."))

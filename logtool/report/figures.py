@@ -206,7 +206,7 @@ def flight_panels(t_s, altitude_m, filtered_m, load_pwm, pilot_pwm, *,
     release is a vertical line through all panels.
     """
     times = t_s if isinstance(t_s, Mapping) else {k: t_s for k in ("altitude", "filtered", "load", "pilot")}
-    fig = _new_figure(8.0, 6.4, margins_in=(0.85, 0.15, 0.4, 0.5), hspace=0.12)
+    fig = _new_figure(7.6, 6.4, margins_in=(0.85, 0.15, 0.4, 0.5), hspace=0.12)
     axes = fig.subplots(4, 1, sharex=True)
     colour = controller_colour(controller) if controller else "#1f77b4"
     panels = [
@@ -244,7 +244,7 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
                  max_error_m: float | None, steady_state_error_m: float | None,
                  compensation_time_s: float | None, band_m: float = BAND_M,
                  controller: str = "", title: str = "", before_s: float = 2.0,
-                 after_s: float | None = None, width_in: float = 5.4,
+                 after_s: float | None = None, width_in: float = 5.2,
                  height_in: float = 3.4, legend: bool = True, filtered_t_s=None,
                  filtered_m=None, signal: str = "measured") -> Figure:
     """The release window with the seed's indices drawn as in Figure 4.41.
@@ -273,9 +273,9 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
     t0, t1 = release_t_s - before_s, release_t_s + after_s
     sel = (t >= t0) & (t <= t1)
     if legend:
-        width_in += 1.6  # room for the legend on the right
+        width_in += 1.8  # room for the legend on the right
     fig = _new_figure(width_in, height_in,
-                      margins_in=(0.7, 1.75 if legend else 0.15, 0.55 if legend else 0.35, 0.5))
+                      margins_in=(0.7, 1.95 if legend else 0.15, 0.55 if legend else 0.35, 0.5))
     ax = fig.add_subplot()
     colour = controller_colour(controller) if controller else "#1f77b4"
     ax.plot(t[sel] - release_t_s, y[sel], color=colour, linewidth=1.0,

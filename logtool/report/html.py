@@ -22,7 +22,9 @@ header h1 { margin: 0; font-size: 1.45em; }
 header p { margin: 4px 0 0 0; opacity: 0.85; font-size: 0.95em; }
 nav { background: #e8edf2; padding: 6px 28px; font-size: 0.92em; }
 nav a { margin-right: 16px; color: #1f3b57; }
-main { padding: 8px 28px 28px 28px; max-width: 1300px; }
+main { padding: 8px 20px 28px 20px; max-width: 1300px; }
+.figrow { display: flex; flex-wrap: wrap; gap: 8px; align-items: flex-start; }
+.figrow figure { margin: 0; }
 section { margin-top: 22px; }
 h2 { border-bottom: 2px solid #1f3b57; padding-bottom: 3px; font-size: 1.25em; }
 h3 { font-size: 1.05em; margin-bottom: 6px; }
@@ -125,6 +127,11 @@ def figure(png: bytes, *, alt: str, caption: str = "", filename: str = "",
         cap += f' <a href="figures/{esc(filename)}">{esc(filename)}</a>'
     return (f'<figure><img src="data:image/png;base64,{data}" alt="{esc(alt)}"{width}>'
             f"<figcaption{cap_style}>{cap}</figcaption></figure>")
+
+
+def figrow(items) -> str:
+    """Figures side by side, wrapping onto the next line when the window is narrow."""
+    return '<div class="figrow">' + "\n".join(items) + "</div>"
 
 
 def note(text: str) -> str:
