@@ -137,3 +137,20 @@ def test_pipeline_flight_log_moved(pipeline, tmp_path):
     text = (tmp_path / "rep" / "index.html").read_text()
     assert text.count("no longer at its recorded path") == len(doc["flights"])
     assert (tmp_path / "rep" / "figures" / "boxplot_steady_state_error_m.png").exists()
+
+
+def test_pipeline_footer_checks_the_recorded_hashes(pipeline, tmp_path):
+    text = (pipeline["report"] / "index.html").read_text()
+    doc = json.loads(pipeline["results"].read_text())
+    assert text.count("the file matches") >= len(doc["flights"])
+    assert "HAS CHANGED" not in text
+    # a log changed after the evaluation is flagged
+    log = tmp_path / Path(doc["flights"][0]["log"]).name
+    log.write_bytes(Path(doc["flights"][0]["log"]).read_bytes() + b"\0")
+    doc["inputs"] = [{"path": str(log), "sha256": doc["flights"][0]["sha256"], "kind": "log"}]
+    doc["flights"] = doc["flights"][:1]
+    changed = tmp_path / "results.json"
+    changed.write_text(json.dumps(doc))
+    r = runner.invoke(app, ["report", str(changed), "--out", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.stderr
+    assert "THE FILE HAS CHANGED since" in (tmp_path / "rep" / "index.html").read_text()

@@ -368,16 +368,29 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
 
 def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
     rows = [(str(f.path), f.kind, H.Raw(f"<code>{f.sha256}</code>"), "computed") for f in inputs.files]
+    checked: dict[Path, str] = {}
+
+    def check(recorded_path, recorded_sha, owner: D.InputFile) -> str:
+        """Recorded hash, compared with the file when it is still where it was."""
+        where = f"recorded in {owner.path.name}"
+        found = D.locate_log(str(recorded_path), owner.path) if recorded_path else None
+        if found is None or not recorded_sha:
+            return where + ("; file not found" if found is None else "")
+        if found not in checked:
+            checked[found] = D.sha256_file(found)
+        return where + ("; the file matches" if checked[found] == recorded_sha
+                        else "; THE FILE HAS CHANGED since")
+
     for f in inputs.results:
         for item in f.doc.get("inputs") or []:
             rows.append((str(item.get("path")), str(item.get("kind", "log")),
                          H.Raw(f"<code>{H.esc(item.get('sha256') or 'n/a')}</code>"),
-                         f"recorded in {f.path.name}"))
+                         check(item.get("path"), item.get("sha256"), f)))
     for f in inputs.models:
         for item in (f.doc.get("source") or {}).get("logs") or []:
             rows.append((str(item.get("path")), "log",
                          H.Raw(f"<code>{H.esc(item.get('sha256') or 'n/a')}</code>"),
-                         f"recorded in {f.path.name}"))
+                         check(item.get("path"), item.get("sha256"), f)))
     cmds = [f"<li><code>{H.esc(' '.join(map(str, f.doc['command'])))}</code> ({H.esc(f.path.name)})</li>"
             for f in inputs.files if isinstance(f.doc.get("command"), list)]
     return (f"<p>logtool {H.esc(__version__)}. Report command: <code>{H.esc(' '.join(command))}</code></p>"
