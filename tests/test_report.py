@@ -419,3 +419,13 @@ def test_release_grid_has_one_panel_per_flight():
     np.testing.assert_allclose([xy[:, 1].min(), xy[:, 1].max()], [0.15, 0.45], atol=1e-9)
     np.testing.assert_allclose(xy[:, 0].min(), 1.0, err_msg="band starts at T_C")
     assert "T_C=1.0 s" in ax.get_title()
+
+
+def test_unknown_load_is_its_own_group(tmp_path):
+    """Flights without a load label (no sidecar, no --load) are grouped as 'n/a', not as 0 kg."""
+    fig = F.box_plot({("unknown", None): [0.2, 0.3], ("pid", 0.0): [0.1]}, "max_error_m")
+    boxes = sorted(p.get_gid() for p in fig.axes[0].patches if (p.get_gid() or "").startswith("box|"))
+    assert boxes == ["box|pid|0", "box|unknown|n/a"]
+    rows = D.table_4_3([{"controller": "unknown", "load_kg": None, "max_error_m": 0.2},
+                        {"controller": "pid", "load_kg": 0.0, "max_error_m": 0.1}])
+    assert [(r["controller"], r["load_kg"]) for r in rows] == [("pid", 0.0), ("unknown", None)]

@@ -111,7 +111,8 @@ def test_pipeline_box_plot_has_a_box_per_controller_and_load(pipeline):
     frecs = D.flight_records(doc["records"])
     fig = F.box_plot(D.box_values(frecs, "max_error_m"), "max_error_m")
     boxes = {p.get_gid() for p in fig.axes[0].patches if (p.get_gid() or "").startswith("box|")}
-    expected = {f"box|{r['controller']}|{float(r['load_kg'] or 0):g}" for r in frecs
+    expected = {f"box|{r['controller']}|{'n/a' if r['load_kg'] is None else format(r['load_kg'], 'g')}"
+                for r in frecs
                 if r["max_error_m"] is not None}
     assert boxes == expected
 

@@ -192,7 +192,7 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
                                       caption="E_M, E_SS, T_C and the \u00b10.15 m band "
                                               "(seed's Figure 4.41)."))
             grid.append({"row": f"{f.controller or 'n/a'}, {H.fmt(f.load_kg, 1)} kg",
-                         "order": (order.index(f.controller or "n/a"), f.load_kg or 0.0),
+                         "order": (order.index(f.controller or "n/a"), D.load_sort_key(f.load_kg)),
                          "name": Path(f.name).stem, "controller": f.controller or "",
                          "t_s": alt.t_s, "altitude_m": alt.values,
                          "filtered_t_s": kw.get("filtered_t_s"), "filtered_m": kw.get("filtered_m"),
@@ -408,7 +408,7 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     flights = D.flights(inputs)
     # Flights in the seed's controller order, then by load and file name.
     order = F.controller_order({f.controller or "n/a" for f in flights})
-    flights.sort(key=lambda f: (order.index(f.controller or "n/a"), f.load_kg or 0.0, f.name))
+    flights.sort(key=lambda f: (order.index(f.controller or "n/a"), D.load_sort_key(f.load_kg), f.name))
     sections = [("overview", "Overview", _overview(inputs, flights, frecs))]
     if frecs:
         sections.append(("boxplots", "Box plots", _boxplots(frecs, figs)))

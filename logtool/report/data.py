@@ -139,9 +139,13 @@ def num(value: Any) -> float | None:
     return f if math.isfinite(f) else None
 
 
-def _load_key(load) -> float:
-    f = num(load)
-    return 0.0 if f is None else f
+def _load_key(load) -> float | None:
+    """The load as a grouping key: a float, or None when the flight's load is not known."""
+    return num(load)
+
+
+def load_sort_key(load: float | None) -> tuple:
+    return (load is None, load or 0.0)
 
 
 def all_records(inputs: ReportInputs) -> list[dict]:
@@ -239,7 +243,7 @@ def table_4_3(records: Iterable[dict]) -> list[dict]:
         groups.setdefault((str(rec.get("controller")), _load_key(rec.get("load_kg"))), []).append(rec)
     order = controller_order({c for c, _ in groups})
     rows = []
-    for ctrl, load in sorted(groups, key=lambda k: (order.index(k[0]), k[1])):
+    for ctrl, load in sorted(groups, key=lambda k: (order.index(k[0]), load_sort_key(k[1]))):
         recs = groups[(ctrl, load)]
         row: dict[str, Any] = {"controller": ctrl, "load_kg": load, "n": len(recs)}
         for m in METRICS:

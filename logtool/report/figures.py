@@ -109,8 +109,12 @@ def _finite(values) -> np.ndarray:
     return arr[np.isfinite(arr)]
 
 
-def _load_label(load_kg: float) -> str:
-    return f"{load_kg:g} kg"
+def _load_label(load_kg: float | None) -> str:
+    return "load n/a" if load_kg is None else f"{load_kg:g} kg"
+
+
+def _lg(load_kg: float | None) -> str:
+    return "n/a" if load_kg is None else f"{load_kg:g}"
 
 
 # --------------------------------------------------------------------------- box plots
@@ -136,16 +140,18 @@ def box_plot(values: Mapping[tuple[str, float], Sequence[float]], metric: str,
     fig = _new_figure(7.0, 3.6)
     ax = fig.add_subplot()
     controllers = controller_order({c for c, _ in values})
-    loads = sorted({float(l) for _, l in values})
+    loads = sorted({None if l is None else float(l) for _, l in values},
+                   key=lambda l: (l is None, l or 0.0))
     n_loads = max(len(loads), 1)
     width = 0.8 / n_loads
     rng = np.random.default_rng(0)  # deterministic jitter of the points
-    means: dict[float, list[tuple[float, float]]] = {l: [] for l in loads}
+    means: dict[float | None, list[tuple[float, float]]] = {l: [] for l in loads}
     tick_labels = []
     for ci, ctrl in enumerate(controllers):
         missing = 0
         for li, load in enumerate(loads):
-            key = next((k for k in values if k[0] == ctrl and float(k[1]) == load), None)
+            key = next((k for k in values if k[0] == ctrl
+                        and (None if k[1] is None else float(k[1])) == load), None)
             if key is None:
                 continue
             raw = list(values[key])
@@ -160,13 +166,13 @@ def box_plot(values: Mapping[tuple[str, float], Sequence[float]], metric: str,
                 box.set_facecolor(controller_colour(ctrl))
                 box.set_alpha(0.55)
                 box.set_hatch(_LOAD_HATCHES[li % len(_LOAD_HATCHES)])
-                box.set_gid(f"box|{ctrl}|{load:g}")
+                box.set_gid(f"box|{ctrl}|{_lg(load)}")
             for med in bp["medians"]:
                 med.set_color("black")
             jitter = rng.uniform(-width * 0.2, width * 0.2, size=data.size)
             pts = ax.scatter(x + jitter, data, s=14, color="black", zorder=3,
                              marker=_LOAD_MARKERS[li % len(_LOAD_MARKERS)])
-            pts.set_gid(f"points|{ctrl}|{load:g}")
+            pts.set_gid(f"points|{ctrl}|{_lg(load)}")
             means[load].append((x, float(np.mean(data))))
         tick_labels.append(ctrl if not missing else f"{ctrl}\n({missing} n/a)")
     for li, load in enumerate(loads):
@@ -175,7 +181,7 @@ def box_plot(values: Mapping[tuple[str, float], Sequence[float]], metric: str,
             (line,) = ax.plot(xs, ys, linestyle=_LOAD_LINESTYLES[li % len(_LOAD_LINESTYLES)],
                               marker=_LOAD_MARKERS[li % len(_LOAD_MARKERS)], color="0.25",
                               label=f"mean, {_load_label(load)}")
-            line.set_gid(f"mean|{load:g}")
+            line.set_gid(f"mean|{_lg(load)}")
     ax.set_xticks(range(len(controllers)), tick_labels)
     ax.set_xlim(-0.6, len(controllers) - 0.4)
     ax.set_xlabel("Controller")
