@@ -155,3 +155,18 @@ def test_pipeline_footer_checks_the_recorded_hashes(pipeline, tmp_path):
     r = runner.invoke(app, ["report", str(changed), "--out", str(tmp_path / "rep")])
     assert r.exit_code == 0, r.stderr
     assert "THE FILE HAS CHANGED since" in (tmp_path / "rep" / "index.html").read_text()
+
+
+def test_demo_report_is_small_and_complete():
+    """The committed demo report (make demo) stays under 5 MB and holds every section."""
+    root = Path(__file__).resolve().parents[1] / "reports" / "demo"
+    if not (root / "index.html").exists():
+        pytest.skip(f"{root}/index.html is absent: run `make demo` to make it")
+    size = sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
+    assert size < 5_000_000, f"demo report is {size / 1e6:.2f} MB"
+    text = (root / "index.html").read_text()
+    for section in ('id="overview"', 'id="boxplots"', 'id="flights-detail"', 'id="replay"',
+                    'id="table-4-3"', 'id="inputs"'):
+        assert section in text, section
+    figures = {p.name for p in (root / "figures").glob("*.png")}
+    assert text.count("<img ") == len(figures)
