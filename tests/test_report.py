@@ -429,3 +429,15 @@ def test_unknown_load_is_its_own_group(tmp_path):
     rows = D.table_4_3([{"controller": "unknown", "load_kg": None, "max_error_m": 0.2},
                         {"controller": "pid", "load_kg": 0.0, "max_error_m": 0.1}])
     assert [(r["controller"], r["load_kg"]) for r in rows] == [("pid", 0.0), ("unknown", None)]
+
+
+def test_locate_log_relative_to_where_evaluate_ran(tmp_path, monkeypatch):
+    (tmp_path / "sample_logs").mkdir()
+    log = tmp_path / "sample_logs" / "a.bin"
+    log.write_bytes(b"x")
+    results = tmp_path / "reports" / "demo-data" / "results.json"
+    results.parent.mkdir(parents=True)
+    monkeypatch.chdir(results.parent)  # another folder than the one evaluate ran in
+    assert D.locate_log("sample_logs/a.bin", results) == log
+    assert D.locate_log("sample_logs/missing.bin", results) is None
+    assert D.locate_log(str(log), results) == log

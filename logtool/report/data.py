@@ -196,14 +196,22 @@ class Flight:
 
 
 def locate_log(recorded: str, results_file: Path) -> Path | None:
-    """The flight's log: at its recorded path, else relative to the results file's folder."""
+    """The flight's log: at its recorded path, else (a relative path) from a folder above the file.
+
+    A relative path was relative to where ``logtool evaluate`` ran, typically the
+    project folder, so it is tried from the results file's folder and each of
+    the (up to four) folders above it: a report made from another folder
+    still finds ``sample_logs/x.bin``.
+    """
     p = Path(recorded)
     if p.is_file():
         return p
     if not p.is_absolute():
-        q = results_file.parent / p
-        if q.is_file():
-            return q
+        base = results_file.resolve().parent
+        for folder in [base, *list(base.parents)[:4]]:
+            q = folder / p
+            if q.is_file():
+                return q
     return None
 
 
