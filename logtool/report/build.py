@@ -7,14 +7,16 @@ What a report holds and why (choices for a small, readable page):
   figure (rows controller x load, the seed's repeated experiments).  The
   seed's four-panel figure and the annotated release zoom (Figure 4.41) are
   drawn for the first flight of each controller x load (``all_flights=True``
-  draws them for every flight).  That keeps a 24-flight report near 2 MB and
-  its drawing to a few seconds.
+  draws them for every flight).  That keeps the 24-flight sample report
+  near 1 MB (figures at 80 dpi, 256-colour PNG) and its drawing to a few
+  seconds; ``--all-flights`` adds about 2 MB.
 * Every model file is a row of the models table; the identification figures
   are drawn for the first ``max_models`` (3) model files.
 * At most ``max_replays`` replay figures (Figure 4.17) are drawn, one per
   (log, scenario, load) in the order of the results files; the indices of
   every replay are in the replay table.
-* The page has no date in it, so the same inputs give the same page.
+* The page has no date in it and the PNGs no software stamp, so the same
+  inputs and command line give the same bytes.
 
 Output folder: ``index.html``, ``figures/*.png`` (the same images as the page),
 ``results.csv`` (every record of every results file, with ``results_file``),
