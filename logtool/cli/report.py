@@ -32,4 +32,7 @@ def report(
     if dpi != 80:
         command += ["--dpi", str(dpi)]
     index = build_report(paths, out, command=command, all_flights=all_flights, dpi=dpi)
-    Console(soft_wrap=True).print(f"report written: {index}")
+    n_fig = len(list((index.parent / "figures").glob("*.png")))
+    size = sum(p.stat().st_size for p in index.parent.rglob("*") if p.is_file())
+    Console(soft_wrap=True, highlight=False).print(
+        f"report written: {index} ({n_fig} figures, {size / 1e6:.1f} MB in {index.parent})")

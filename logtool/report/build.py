@@ -9,7 +9,7 @@ What a report holds and why (choices for a small, readable page):
   drawn for the first flight of each controller x load (``all_flights=True``
   draws them for every flight).  That keeps the 24-flight sample report
   near 1 MB (figures at 80 dpi, 256-colour PNG) and its drawing to a few
-  seconds; ``--all-flights`` adds about 2 MB.
+  seconds; ``--all-flights`` adds about 1.5 MB.
 * Every model file is a row of the models table; the identification figures
   are drawn for the first ``max_models`` (3) model files.
 * At most ``max_replays`` replay figures (Figure 4.17) are drawn, one per
