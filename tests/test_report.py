@@ -441,3 +441,37 @@ def test_locate_log_relative_to_where_evaluate_ran(tmp_path, monkeypatch):
     assert D.locate_log("sample_logs/a.bin", results) == log
     assert D.locate_log("sample_logs/missing.bin", results) is None
     assert D.locate_log(str(log), results) == log
+
+
+def test_page_is_well_formed_and_self_contained(tmp_path):
+    """Every element closed in order; nothing fetched from anywhere (no http, no script)."""
+    from html.parser import HTMLParser
+
+    index = build_report([make_results(tmp_path, n_per_group=1), make_model(tmp_path)], tmp_path / "rep",
+                         dpi=40)
+    text = index.read_text()
+
+    class Check(HTMLParser):
+        void = {"meta", "link", "img", "br", "hr", "input"}
+
+        def __init__(self):
+            super().__init__()
+            self.stack, self.errors, self.srcs = [], [], []
+
+        def handle_starttag(self, tag, attrs):
+            self.srcs += [v for k, v in attrs if k in ("src", "href") and v]
+            if tag not in self.void:
+                self.stack.append(tag)
+
+        def handle_endtag(self, tag):
+            if not self.stack or self.stack[-1] != tag:
+                self.errors.append((tag, self.getpos()))
+            else:
+                self.stack.pop()
+
+    c = Check()
+    c.feed(text)
+    assert not c.errors and not c.stack, (c.errors[:3], c.stack)
+    assert "<script" not in text
+    external = [s for s in c.srcs if not s.startswith(("data:", "#", "figures/"))]
+    assert not external, external
