@@ -9,7 +9,7 @@ from typing import List, Optional
 
 import typer
 
-from ..errors import ChannelError, ConfigError
+from ..errors import ConfigError
 from .app import app
 
 
@@ -103,7 +103,8 @@ def _summary(model, out_path: Path) -> None:
 
 @app.command("identify")
 def identify_cmd(
-    logs: List[Path] = typer.Argument(..., help="DataFlash logs; several are merged as separate experiments."),
+    logs: List[Path] = typer.Argument(..., help="DataFlash logs; several are merged as separate experiments "
+                                                "(or identified one by one with --each)."),
     input: str = typer.Option("CTUN.DAlt", "--input", help="Input channel (MESSAGE.Field or channel name)."),
     output: Optional[str] = typer.Option(None, "--output", help="Output channel (default: the altitude channel)."),
     ts: Optional[float] = typer.Option(None, "--ts", help="Sample time in s (default: from the data)."),
@@ -123,57 +124,73 @@ def identify_cmd(
     foptd_max_nfev: Optional[int] = typer.Option(None, "--foptd-max-nfev", help="Evaluation limit of the FOPTD fit."),
     lam: float = typer.Option(0.98, "--lambda", help="RLS forgetting factor."),
     load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM source, e.g. RCIN.C7."),
-    out: Optional[Path] = typer.Option(None, "--out", help="Model file (default: <first log stem>.model.json beside it)."),
+    out: Optional[Path] = typer.Option(
+        None, "--out",
+        help="Model file (default: <first log stem>.model.json beside it); with --each, the folder of the model files."),
+    each: bool = typer.Option(False, "--each", help="Identify every log separately: <stem>.model.json in --out."),
+    jobs: int = typer.Option(1, "--jobs", help="Parallel processes for --each."),
     json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
 ) -> None:
     """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
-    from .. import events, read_log
-    from ..sysid import data as D
-    from ..sysid.model import identify, write_model
+    from ..sysid.model import FOPTD_METHODS, identify_each, identify_logs, write_model
+    from ..sysid.data import OFFSET_MODES
 
-    if offset not in D.OFFSET_MODES:
-        raise ConfigError(f"--offset {offset!r}: expected one of {', '.join(D.OFFSET_MODES)}")
-    if foptd not in ("two-point", "step-least-squares", "least-squares"):
+    if offset not in OFFSET_MODES:
+        raise ConfigError(f"--offset {offset!r}: expected one of {', '.join(OFFSET_MODES)}")
+    if foptd not in FOPTD_METHODS:
         raise ConfigError(f"--foptd {foptd!r}: expected two-point, step-least-squares or least-squares")
+    options = dict(input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, validate=validate, na=na, nb=nb,
+                   nk=nk, offset=offset, trim=trim, refine=refine, foptd=foptd, foptd_max_nfev=foptd_max_nfev,
+                   lam=lam, load_channel=load_channel)
+    if each:
+        _each(logs, out, jobs, options, json_out)
+        return
+    if jobs != 1:
+        raise ConfigError(f"--jobs {jobs}: only with --each (one model from merged logs is one job)")
     out_path = out if out is not None else logs[0].with_name(logs[0].stem + ".model.json")
     if out_path.is_dir():
-        raise ConfigError(f"--out {out_path}: is a directory, expected a file name")
-    loaded = [read_log(p) for p in logs]
-    data = D.build(loaded, input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, trim=trim,
-                   load_channel=load_channel)
-    explicit = t_from is not None or t_to is not None
-    whole = None
-    if trim and not explicit:
-        whole = D.build(loaded, input=input, output=output, ts_s=data.ts_s, trim=False, load_channel=load_channel)
-    # RLS runs over the untrimmed holding interval, releases included (it is there to see
-    # them), of the first log: times of different logs (seconds since each boot) do not mix.
-    rls_data = data if explicit and len(loaded) == 1 else D.build(
-        loaded[:1], input=input, output=output, ts_s=data.ts_s, t_from=t_from, t_to=t_to,
-        trim=False, exclude_releases=False, load_channel=load_channel)
-    vdata = None
-    if validate is not None:
-        vlog = read_log(validate)
-        # With an explicit --from/--to the validation log is used over its whole span;
-        # otherwise its own automatic segment is chosen by the same rules.
-        if explicit:
-            vdata = D.build([vlog], input=input, output=output, ts_s=data.ts_s, t_from=-math.inf, t_to=math.inf)
-        else:
-            vdata = D.build([vlog], input=input, output=output, ts_s=data.ts_s, trim=trim, load_channel=load_channel)
-    releases = []
-    try:
-        releases = list(events.load_releases(loaded[0], load_channel=load_channel))
-    except ChannelError:  # no load channel: no releases to mark
-        releases = []
-    lo = min(p.t_s[0] for p in rls_data.pieces)
-    hi = max(p.t_s[-1] for p in rls_data.pieces)
-    releases = [r for r in releases if lo < r.t_s < hi]
-    options = {"input": input, "output": output, "ts_s": ts, "from": t_from, "to": t_to,
-               "validate": str(validate) if validate else None, "trim": trim, "out": str(out_path)}
-    model = identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
-                     lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=options,
-                     foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1)
+        raise ConfigError(f"--out {out_path}: is a directory, expected a file name (or give --each)")
+    model = identify_logs(logs, options={"validate": str(validate) if validate else None, "out": str(out_path)},
+                          **options)
     write_model(model, out_path)
     if json_out:
         sys.stdout.write(out_path.read_text(encoding="utf-8"))
     else:
         _summary(model, out_path)
+
+
+def _each(logs, out, jobs, options, json_out) -> None:
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from ..sysid.model import identify_each
+    from .app import error_line, stderr_is_terminal, warning_line
+
+    if out is None:
+        raise ConfigError("--each needs --out FOLDER (one <stem>.model.json per log is written there)")
+    if json_out:
+        raise ConfigError("--json prints one model: not with --each")
+    if isinstance(options.get("validate"), Path):
+        options["validate"] = str(options["validate"])
+    err = Console(stderr=True)
+    with Progress(TextColumn("identify"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=err, transient=True, disable=not stderr_is_terminal()) as bar:
+        task = bar.add_task("logs", total=len(logs))
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        results = identify_each(logs, out, jobs=jobs, progress=progress, **options)
+    con = Console(highlight=False, soft_wrap=True)
+    failed = 0
+    for r in results:
+        for w in dict.fromkeys(r.warnings):
+            warning_line(f"{Path(r.log).name}: {w}")
+        if r.ok:
+            con.print(f"{r.log} -> {r.out} ({r.seconds:.1f} s)")
+        else:
+            failed += 1
+            error_line(f"{r.log}: {r.error}")
+    con.print(f"{len(results) - failed} of {len(results)} logs identified into {out}")
+    if failed:
+        raise typer.Exit(1)

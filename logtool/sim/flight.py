@@ -1,13 +1,15 @@
 """One simulated load-drop flight (section 4.5), logged as ArduCopter would log it.
 
-Timeline (defaults, duration 85 s): boot at t = 0, ALT_HOLD selected at 1.5 s, armed at 3 s,
+Timeline (defaults, duration 100 s): boot at t = 0, ALT_HOLD selected at 1.5 s, armed at 3 s,
 the pilot raises the stick from 5 s, the vehicle climbs to ``hover_alt_m``
 (3 m, under the rangefinder's 6 m limit), hovers with a few pilot nudges
 (none in the last 7 s before the release), the load is released at
-``release_t_s`` (40 s) by the RC switch, the vehicle hovers on (nudges again
-from 12 s after the release),
-the pilot starts the landing at ``duration_s - 14 s``, touches down, and
-disarms.  Times are seconds since boot, the log's own time base
+``release_t_s`` (40 s) by the RC switch, the vehicle hovers on for 46 s
+(nudges again from 12 s after the release, once its response has died out,
+until 3 s before the landing: about 30 s of excited hover after the release,
+enough to identify the after-release model as well as the before-release
+one), the pilot starts the landing at ``duration_s - 14 s`` (86 s),
+touches down, and disarms.  Times are seconds since boot, the log's own time base
 (``TimeUS * 1e-6``).
 
 Rates (documented, ArduPilot-like): physics and inner loop every
@@ -88,7 +90,7 @@ class FlightConfig:
 
     load_kg: float = 0.4
     release_t_s: float = 40.0
-    duration_s: float = 85.0
+    duration_s: float = 100.0
     seed: int = 1
     controller: str = "pid"
     controller_params: dict = field(default_factory=dict)

@@ -12,7 +12,9 @@ to ``-PILOT_SPEED_DN`` at zero stick.  The pilot target altitude integrates
 that rate.
 
 Excitation: a pilot never holds a perfect hover; during the hover before the
-release this pilot gives a few small altitude nudges (stick out of the dead
+release, and again during the hover after it (from 12 s after the release,
+once the release response has died out, to 3 s before the landing), this
+pilot gives a few small altitude nudges (stick out of the dead
 zone for under a second, alternately up and down, each moving the target by
 0.3-0.5 m, every 3.5 +/- 0.5 s).  They are what makes the command -> altitude loop identifiable
 from a log (``nudges=False`` turns them off).  The stick also trembles by a few

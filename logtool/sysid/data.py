@@ -16,7 +16,10 @@ Choices a control engineer would make, written down:
   and in an altitude-holding mode (:data:`HOLDING_MODES`); the longest such
   interval, shrunk by :data:`TAKEOFF_MARGIN_S` after take-off,
   :data:`LANDING_MARGIN_S` before landing and :data:`MODE_MARGIN_S` after the
-  mode change.  Then (``trim=True``, the default) stretches where the command
+  mode change, and ended :data:`LANDING_GUARD_S` before the landing descent
+  (:func:`landing_start_s`: the final sustained fall of the altitude command
+  that ends at touch-down; a descent is a manoeuvre the pilot flies, not the
+  hover the models describe, and it ends on the ground).  Then (``trim=True``, the default) stretches where the command
   stays within :data:`QUIET_BAND_M` for longer than :data:`QUIET_MIN_S` are cut
   out, keeping :data:`SETTLE_S` after the last move and :data:`LEAD_S` before
   the next one: a constant command carries no information about the
@@ -71,6 +74,13 @@ HOLDING_MODES = (
 )
 TAKEOFF_MARGIN_S = 5.0
 LANDING_MARGIN_S = 5.0
+#: Data kept off before the start of the landing descent (s).
+LANDING_GUARD_S = 1.0
+#: A landing descent: the command falls faster than this (m/s, over 1 s) ...
+LANDING_RATE_M_S = 0.15
+#: ... by at least this much in all (m), ending within LANDING_END_S of the airborne end.
+LANDING_DROP_M = 0.5
+LANDING_END_S = 6.0
 MODE_MARGIN_S = 1.0
 QUIET_BAND_M = 0.05
 QUIET_MIN_S = 20.0
@@ -152,6 +162,42 @@ def _channel(log, spec: str | None, default_name: str):
 
 
 # ---------------------------------------------------------------------- segments
+def landing_start_s(t: np.ndarray, u: np.ndarray, t_end_s: float) -> float | None:
+    """Start of the landing descent that ends at ``t_end_s`` (the airborne end), or None.
+
+    The command ``u`` (altitude target, m) is smoothed over 1 s; its rate over
+    1 s must fall below ``-LANDING_RATE_M_S`` somewhere in the last
+    ``LANDING_END_S`` before ``t_end_s`` (on the ground the target stops
+    moving, so the descent may end a few seconds before the land detector
+    fires).  From there back, the descent lasts while the rate stays below
+    half that; it must drop by ``LANDING_DROP_M`` in all.  Short pilot
+    nudges (0.3-0.5 m) are not landings.
+    """
+    ok = np.isfinite(t) & np.isfinite(u) & (t <= t_end_s)
+    t, u = t[ok], u[ok]
+    if t.size < 10:
+        return None
+    dt = float(np.median(np.diff(t)))
+    if not dt > 0:
+        return None
+    w = max(1, int(round(1.0 / dt)))
+    su = np.convolve(np.concatenate((np.full(w // 2, u[0]), u, np.full(w - 1 - w // 2, u[-1]))),
+                     np.ones(w) / w, mode="valid")
+    rate = np.full(su.size, 0.0)
+    rate[w:] = (su[w:] - su[:-w]) / (w * dt)  # rate over the second ending at each sample
+    falling = np.flatnonzero((rate < -LANDING_RATE_M_S) & (t >= t_end_s - LANDING_END_S))
+    if not falling.size:
+        return None
+    k_end = int(falling[-1])
+    k = k_end
+    while k > 0 and rate[k - 1] < -0.5 * LANDING_RATE_M_S:
+        k -= 1
+    k0 = max(0, k - w)  # the rate at k covers the second before it
+    if su[k0] - su[k_end] < LANDING_DROP_M:
+        return None
+    return float(t[k0])
+
+
 def holding_interval(log) -> tuple[float, float, str]:
     """Longest airborne interval in an altitude-holding mode, shrunk by the margins.
 
@@ -177,16 +223,26 @@ def holding_interval(log) -> tuple[float, float, str]:
                 merged[-1][2].append(name)
         else:
             merged.append([a, b, [name]])
+    try:
+        cmd = _channels.get(log, "desired_altitude")
+        cmd_t, cmd_u = cmd.t_s, cmd.values
+    except ChannelError:
+        cmd_t = cmd_u = None
     best = None
     for seg in air:
+        t_land = None if cmd_t is None else landing_start_s(cmd_t, cmd_u, seg.t_end_s)
         for a, b, names in merged:
             lo = max(seg.t_start_s + TAKEOFF_MARGIN_S, a + MODE_MARGIN_S)
             hi = min(seg.t_end_s - LANDING_MARGIN_S, b - MODE_MARGIN_S)
+            land_note = ""
+            if t_land is not None and t_land - LANDING_GUARD_S < hi:
+                hi = t_land - LANDING_GUARD_S
+                land_note = f", {LANDING_GUARD_S:g} s before the landing descent from {t_land:.1f} s"
             if hi - lo > 0 and (best is None or hi - lo > best[1] - best[0]):
                 desc = (
                     f"{'+'.join(names)} {a:.1f}-{min(b, seg.t_end_s):.1f} s while airborne "
                     f"{seg.t_start_s:.1f}-{seg.t_end_s:.1f} s, minus {TAKEOFF_MARGIN_S:g} s after take-off, "
-                    f"{LANDING_MARGIN_S:g} s before landing, {MODE_MARGIN_S:g} s at mode changes"
+                    f"{LANDING_MARGIN_S:g} s before landing, {MODE_MARGIN_S:g} s at mode changes{land_note}"
                 )
                 best = (lo, hi, desc)
     if best is None:

@@ -10,6 +10,7 @@ atomically; :func:`load_model` reads it back, refusing another schema or version
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -20,7 +21,7 @@ import numpy as np
 
 from .. import __version__
 from .._jsonio import read_json, to_jsonable, write_json
-from ..errors import IdentificationError, LogtoolError, NumericalWarning
+from ..errors import ChannelError, ConfigError, IdentificationError, LogtoolError, NumericalWarning
 from . import data as _data
 from .arx import ArxModel, fit_arx, min_samples, refine_output_error
 from .foptd import crossing_times, dmc_tuning, fit_foptd, foptd_from_arx, settle_samples
@@ -39,6 +40,16 @@ RLS_AFTER_S = (2.0, 7.0)
 RLS_SETTLE_BAND = 0.2
 #: Data left out around a release when identifying the before/after models (s).
 RELEASE_GUARD_S = 1.0
+#: A before/after-release model is used by the replay when stable and its validation fit is at least this (%).
+RELEASE_MODEL_MIN_FIT = 70.0
+#: Window of the release disturbance response: this long before (level) and after the release (s).
+RELEASE_DIST_PRE_S = 6.0
+RELEASE_DIST_POST_S = 10.0
+#: The residual's model run starts this long before the release (s).
+RELEASE_DIST_LEAD_S = 20.0
+#: Order of the step-driven release disturbance model (poles, zeros; nk = 1).
+DIST_NA = 2
+DIST_NB = 3
 
 
 @dataclass(frozen=True)
@@ -222,6 +233,185 @@ def rls_summary(rls, releases) -> list[dict]:
                     "settling_time_s": settle, "settle_band": band, "memory_s": memory_s,
                     "after_window_s": [lo, hi]})
     return out
+
+
+# ---------------------------------------------------------------------- release
+def release_model(part: _data.IdData, na: int, nb: int, nk: int, ts_s: float, offset: str,
+                  segment=None) -> dict:
+    """ARX model of one side of a release, estimated and validated like the main model.
+
+    ``part`` is the identification data on that side (airborne, holding, off
+    the landing descent and the release transient).  The first two thirds
+    estimate, the last third validates (free-run fit, as ``compare``); the
+    model is *usable* for the replay (``validates``) when it is stable and its
+    validation fit is at least :data:`RELEASE_MODEL_MIN_FIT` percent.
+    """
+    if not part.pieces:
+        raise IdentificationError(f"no identification data in {segment[0]:.1f}-{segment[1]:.1f} s")
+    how = _data.scoring(offset)
+    est, val = _data.split(part)
+    need = min_samples(na, nb, nk, offset != "none")
+    if max((len(p) for p in est.pieces), default=0) < need or val.n < max(na, nk + nb) + 3:
+        raise IdentificationError(
+            f"{part.n} samples in {segment[0]:.1f}-{segment[1]:.1f} s: too few to estimate ARX{na}{nb}{nk} "
+            f"on two thirds (at least {need} in one segment) and validate on the last third")
+    _, pm = _fit_with_offset(est.pairs(), na, nb, nk, ts_s, offset)
+    fit_est = score(pm, est.pairs(), offset=how["score"])["simulation"]
+    try:
+        fit_val = score(pm, val.pairs(), offset=how["score"])["simulation"]
+    except LogtoolError:
+        fit_val = math.nan
+    ok = bool(pm.is_stable and math.isfinite(fit_val) and fit_val >= RELEASE_MODEL_MIN_FIT)
+    why = ("stable, validation fit "
+           f"{fit_val:.1f}% >= {RELEASE_MODEL_MIN_FIT:g}%") if ok else (
+        ("unstable" if not pm.is_stable else "stable")
+        + f", validation fit {fit_val:.1f}% " + ("< " if not (fit_val >= RELEASE_MODEL_MIN_FIT) else ">= ")
+        + f"{RELEASE_MODEL_MIN_FIT:g}%")
+    return _model_dict(
+        pm, segment=list(segment), segments=part.segments, estimation_segments=est.segments,
+        validation_segments=val.segments, n_samples=part.n,
+        fit_percent=fit_est, fit_label="free-run fit on its estimation data (first two thirds)",
+        validation_fit_percent=fit_val,
+        validation_fit_label="free-run fit on its validation data (last third), MATLAB compare NRMSE",
+        validates=ok, validates_reason=why,
+        validation_rule=f"stable and validation fit >= {RELEASE_MODEL_MIN_FIT:g}%",
+    )
+
+
+def _step_model_response(theta, na: int, nb: int, s: np.ndarray) -> np.ndarray:
+    from scipy.signal import lfilter
+
+    a = np.concatenate(([1.0], theta[:na]))
+    b = np.concatenate(([0.0], theta[na:na + nb]))  # nk = 1
+    return lfilter(b, a, s)
+
+
+def release_disturbance(plant: ArxModel, rdata: _data.IdData, t_release_s: float, t_end_s: float = math.inf,
+                        plant_name: str = "before_release", pre_s: float | None = None,
+                        post_s: float | None = None, na: int | None = None, nb: int | None = None) -> dict:
+    """The release's output disturbance, as the flight shows it (the seed's Figure 4.3).
+
+    Over ``pre_s`` before to ``post_s`` after the release (cut at ``t_end_s``),
+    on the untrimmed data ``rdata`` (the RLS data, releases included):
+
+    1. the free-run residual of the command -> altitude model ``plant`` (the
+       before-release model: the vehicle as it was when the load left),
+       ``r = (y - y0) - G (u - u0)``, ``G`` started at rest at ``u0``, ``y0``
+       (the first samples) :data:`RELEASE_DIST_LEAD_S` before the release so
+       that the start has died out; ``r`` is shifted to zero mean over the
+       ``pre_s`` before the release.  What the measured command explains (the outer
+       controller's reaction) is thereby removed: ``r`` is the altitude the
+       load's leaving adds at the output of the stabilised vehicle;
+    2. ``r`` is fitted by a discrete model driven by a unit step ``s`` at the
+       release instant, ``d(k) + c1 d(k-1) + ... = e1 s(k-1) + ... + e_nb s(k-nb)``
+       (``DIST_NA`` poles, ``DIST_NB`` zeros, nk = 1): equation-error least
+       squares, refined by output-error least squares
+       (``scipy.optimize.least_squares`` on ``r - d``), the better free-run
+       fit kept.  Its fit percent is MATLAB's NRMSE fit over the window after
+       the release.
+
+    Linear superposition (the replay's ``y = G u + d``) holds because the
+    inner loop is linear in logtool's architecture (docs/replay.md).
+    Returns the ``release_disturbance`` section of the model file.
+    """
+    from scipy.optimize import least_squares
+
+    pre_s = RELEASE_DIST_PRE_S if pre_s is None else float(pre_s)
+    post_s = RELEASE_DIST_POST_S if post_s is None else float(post_s)
+    na = DIST_NA if na is None else int(na)
+    nb = DIST_NB if nb is None else int(nb)
+    ts = float(rdata.ts_s)
+    piece = None
+    for p in rdata.pieces:
+        if p.t_s[0] <= t_release_s - 0.5 * pre_s and p.t_s[-1] >= t_release_s + 0.5 * post_s:
+            piece = p
+            break
+    if piece is None:
+        raise IdentificationError(
+            f"no contiguous data from {t_release_s - 0.5 * pre_s:.1f} to {t_release_s + 0.5 * post_s:.1f} s "
+            f"around the release at {t_release_s:.2f} s")
+    hi = min(t_release_s + post_s, float(t_end_s))
+    # the model runs from RELEASE_DIST_LEAD_S before the release (or the start of
+    # the data), so that its start from rest has died out when the window opens
+    run = (piece.t_s >= t_release_s - max(RELEASE_DIST_LEAD_S, pre_s)) & (piece.t_s <= hi)
+    tr_, ur_, yr_ = piece.t_s[run], piece.u[run], piece.y[run]
+    g = dataclasses.replace(plant, offset=0.0)
+    r_all = (yr_ - yr_[0]) - g.simulate(ur_ - ur_[0], y0=0.0)
+    sel = tr_ >= t_release_s - pre_s
+    t, r = tr_[sel], r_all[sel]
+    pre = t < t_release_s
+    post = ~pre
+    if pre.sum() < 5 or post.sum() < na + nb + 10:
+        raise IdentificationError(f"too few samples around the release at {t_release_s:.2f} s "
+                                  f"({int(pre.sum())} before, {int(post.sum())} after)")
+    r = r - float(np.mean(r[pre]))
+    s = post.astype(float)
+    n = t.size
+    # equation error: r(k) = -c r(k-1..k-na) + e s(k-1..k-nb)
+    m = max(na, nb)
+    rows = []
+    for k in range(m, n):
+        rows.append(np.concatenate((-r[k - na:k][::-1], s[k - nb:k][::-1])))
+    phi = np.asarray(rows)
+    theta_ls, *_ = np.linalg.lstsq(phi, r[m:], rcond=None)
+
+    def fitp(theta):
+        d = _step_model_response(theta, na, nb, s)
+        rp, dp = r[post], d[post]
+        den = float(np.linalg.norm(rp - np.mean(rp)))
+        return 100.0 * (1.0 - float(np.linalg.norm(rp - dp)) / den) if den > 0 else math.nan, d
+
+    def stable(theta):
+        return bool(np.all(np.abs(np.roots(np.concatenate(([1.0], theta[:na])))) < 1.0))
+
+    cands = [("equation-error least squares", theta_ls)]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            oe = least_squares(lambda th: _step_model_response(th, na, nb, s) - r, theta_ls,
+                               method="lm", max_nfev=400)
+        cands.append(("output-error least squares (scipy.optimize.least_squares) from the equation-error estimate",
+                      oe.x))
+    except (ValueError, np.linalg.LinAlgError):
+        pass
+    scored = []
+    for name, th in cands:
+        if not np.all(np.isfinite(th)):
+            continue
+        fp, d = fitp(th)
+        scored.append((stable(th), fp if math.isfinite(fp) else -math.inf, name, th, d))
+    if not scored:
+        raise IdentificationError(f"release disturbance fit at {t_release_s:.2f} s gave no finite estimate")
+    scored.sort(key=lambda x: (x[0], x[1]), reverse=True)
+    is_stable, fp, method, theta, d = scored[0]
+    dm = ArxModel(na, nb, 1, a=tuple(float(x) for x in theta[:na]), b=tuple(float(x) for x in theta[na:na + nb]),
+                  ts_s=ts)
+    tp = t[post] - t_release_s
+    dp = d[post]
+    k_peak = int(np.argmax(np.abs(dp)))
+    return to_jsonable({
+        "t_release_s": float(t_release_s),
+        "window_s": [float(t[0]), float(t[-1])],
+        "plant_model": plant_name,
+        "input": "unit step at the release instant (nk = 1)",
+        "model": dm.to_dict(),
+        "stable": is_stable,
+        "dc_gain": dm.dc_gain if is_stable else None,
+        "fit_percent": fp,
+        "fit_label": "free-run fit of the step-driven model to the residual over the window after the release "
+                     "(MATLAB compare NRMSE)",
+        "method": method,
+        "residual_definition": "r = (y - y0) - G (u - u0), G the command -> altitude model of plant_model started "
+                               f"at rest at (u0, y0) {RELEASE_DIST_LEAD_S:g} s before the release, r shifted to zero "
+                               f"mean over the {pre_s:g} s before it",
+        "t_s": tp,
+        "residual_m": r[post],
+        "response_m": dp,
+        "peak_m": float(dp[k_peak]),
+        "peak_t_s": float(tp[k_peak]),
+        "final_m": float(dp[-1]),
+        "residual_rms_before_m": float(np.sqrt(np.mean(r[pre] ** 2))),
+    })
 
 
 # ---------------------------------------------------------------------- pipeline
@@ -422,12 +612,13 @@ def identify(
             rls_doc[name] = rr.param(name)[idx]
         rls_doc["releases"] = rls_summary(rr, rel_list)
         rls_doc["final"] = {name: float(rr.param(name)[-1]) for name in rr.names}
-    # before/after release models
+    # before/after release models, and the release's disturbance response
     extra = {}
     rel_docs = []
     if rel_list and release_models:
-        # Windows of the identification data (release transients already left out
-        # by the automatic segment); the span is that of the RLS data.
+        # Windows of the identification data (airborne, holding, off the landing
+        # descent, release transients left out by the automatic segment); the
+        # span is that of the RLS data.
         span_lo = min(p.t_s[0] for p in (rls_data or data).pieces)
         span_hi = max(p.t_s[-1] for p in (rls_data or data).pieces)
         tr = float(rel_list[0].t_s)
@@ -436,15 +627,17 @@ def identify(
                                 ("after_release", (tr + RELEASE_GUARD_S, span_hi))):
                 part = _data.window(data, a, b)
                 try:
-                    if not part.pieces:
-                        raise IdentificationError(f"no identification data in {a:.1f}-{b:.1f} s")
-                    pf, pm = _fit_with_offset(part.pairs(), na, nb, nk, ts, offset)
-                    sc = score(pm, part.pairs(), offset=how["score"])["simulation"]
-                    extra[key] = _model_dict(pm, segment=[a, b], segments=part.segments,
-                                             fit_percent=sc, n_samples=part.n,
-                                             fit_label="free-run fit on its own (estimation) data")
+                    extra[key] = release_model(part, na, nb, nk, ts, offset, segment=[a, b])
                 except LogtoolError as exc:
                     warnings.warn(f"no {key.replace('_', ' ')} model: {exc}", NumericalWarning, stacklevel=2)
+            plant = ArxModel.from_dict(extra["before_release"]) if "before_release" in extra else best
+            plant_name = "before_release" if "before_release" in extra else best_name
+            nxt = float(rel_list[1].t_s) if len(rel_list) > 1 else math.inf
+            try:
+                extra["release_disturbance"] = release_disturbance(
+                    plant, rdata, tr, t_end_s=min(span_hi, nxt - RELEASE_GUARD_S), plant_name=plant_name)
+            except LogtoolError as exc:
+                warnings.warn(f"no release disturbance response: {exc}", NumericalWarning, stacklevel=2)
         for r in rel_list:
             rel_docs.append({"t_s": r.t_s, "source": r.source, "pwm_before": r.pwm_before,
                              "pwm_after": r.pwm_after, "altitude_m": r.altitude_m})
@@ -521,3 +714,179 @@ def identify(
         **extra,
     }
     return IdentifiedModel(to_jsonable(doc))
+
+
+# ---------------------------------------------------------------------- from logs
+FOPTD_METHODS = ("two-point", "step-least-squares", "least-squares")
+
+
+def identify_logs(
+    logs,
+    input: str = _data.DEFAULT_INPUT,
+    output: str | None = None,
+    ts_s: float | None = None,
+    t_from: float | None = None,
+    t_to: float | None = None,
+    validate=None,
+    na: int = 2,
+    nb: int = 2,
+    nk: int = 1,
+    offset: str = "segment",
+    trim: bool = True,
+    refine: bool = True,
+    foptd: str = "two-point",
+    foptd_max_nfev: int | None = None,
+    lam: float = 0.98,
+    load_channel: str | None = None,
+    options: dict | None = None,
+) -> IdentifiedModel:
+    """The whole of ``logtool identify`` on one or more logs (paths or :class:`~logtool.io.Log`).
+
+    Several logs are merged as separate experiments (regressors never cross
+    from one to the next).  The automatic segment (:func:`logtool.sysid.data.build`)
+    is airborne, altitude-holding, off take-off and the landing descent, with
+    quiet command stretches and release transients cut out; RLS runs over the
+    untrimmed holding interval of the first log, releases included; the
+    release models and the release disturbance response come from the first
+    log only, and only when it is the only one (times since boot of different
+    logs do not mix).  ``validate``: a second log (path or Log) validating the
+    model instead of the last third.  ``options``: extra entries recorded in
+    ``source.options`` (e.g. the output path).
+    """
+    from .. import events, read_log
+
+    if offset not in _data.OFFSET_MODES:
+        raise ConfigError(f"--offset {offset!r}: expected one of {', '.join(_data.OFFSET_MODES)}")
+    if foptd not in FOPTD_METHODS:
+        raise ConfigError(f"--foptd {foptd!r}: expected two-point, step-least-squares or least-squares")
+    if not isinstance(logs, (list, tuple)):
+        logs = [logs]
+    if not logs:
+        raise ConfigError("no logs given: expected at least one DataFlash log")
+    loaded = [read_log(p) if isinstance(p, (str, Path)) else p for p in logs]
+    data = _data.build(loaded, input=input, output=output, ts_s=ts_s, t_from=t_from, t_to=t_to, trim=trim,
+                       load_channel=load_channel)
+    explicit = t_from is not None or t_to is not None
+    whole = None
+    if trim and not explicit:
+        whole = _data.build(loaded, input=input, output=output, ts_s=data.ts_s, trim=False, load_channel=load_channel)
+    # RLS runs over the untrimmed holding interval, releases included (it is there to see
+    # them), of the first log: times of different logs (seconds since each boot) do not mix.
+    rls_data = data if explicit and len(loaded) == 1 else _data.build(
+        loaded[:1], input=input, output=output, ts_s=data.ts_s, t_from=t_from, t_to=t_to,
+        trim=False, exclude_releases=False, load_channel=load_channel)
+    vdata = None
+    if validate is not None:
+        vlog = read_log(validate) if isinstance(validate, (str, Path)) else validate
+        # With an explicit --from/--to the validation log is used over its whole span;
+        # otherwise its own automatic segment is chosen by the same rules.
+        if explicit:
+            vdata = _data.build([vlog], input=input, output=output, ts_s=data.ts_s, t_from=-math.inf, t_to=math.inf)
+        else:
+            vdata = _data.build([vlog], input=input, output=output, ts_s=data.ts_s, trim=trim,
+                                load_channel=load_channel)
+    try:
+        releases = list(events.load_releases(loaded[0], load_channel=load_channel))
+    except ChannelError:  # no load channel: no releases to mark
+        releases = []
+    lo = min(p.t_s[0] for p in rls_data.pieces)
+    hi = max(p.t_s[-1] for p in rls_data.pieces)
+    releases = [r for r in releases if lo < r.t_s < hi]
+    opts = {"input": input, "output": output, "ts_s": ts_s, "from": t_from, "to": t_to,
+            "validate": None if validate is None else str(getattr(validate, "path", validate)), "trim": trim,
+            "load_channel": load_channel}
+    opts.update(options or {})
+    return identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
+                    lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=opts,
+                    foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1)
+
+
+@dataclass(frozen=True)
+class EachResult:
+    """One log of :func:`identify_each`: its model file, or the one-line reason it failed."""
+
+    log: str
+    out: str | None
+    error: str | None = None
+    warnings: tuple = ()
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def each_out_path(log, out_dir) -> Path:
+    """``<out_dir>/<log stem>.model.json``."""
+    return Path(out_dir) / (Path(str(log)).stem + ".model.json")
+
+
+def _identify_one(log: str, out_dir: str, options: dict) -> EachResult:
+    import time
+
+    t0 = time.perf_counter()
+    out = each_out_path(log, out_dir)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            model = identify_logs([log], options={"out": str(out)}, **options)
+            write_model(model, out)
+        except LogtoolError as exc:
+            return EachResult(str(log), None, str(exc), tuple(str(w.message) for w in caught),
+                              time.perf_counter() - t0)
+        except Exception as exc:  # noqa: BLE001 - one bad log must not stop the others
+            return EachResult(str(log), None, f"{type(exc).__name__}: {exc}",
+                              tuple(str(w.message) for w in caught), time.perf_counter() - t0)
+    return EachResult(str(log), str(out), None, tuple(str(w.message) for w in caught), time.perf_counter() - t0)
+
+
+def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> list[EachResult]:
+    """Identify every log separately: ``<out_dir>/<stem>.model.json`` each, written atomically.
+
+    ``jobs > 1`` runs that many processes (:class:`concurrent.futures.ProcessPoolExecutor`).
+    A log that fails gives an :class:`EachResult` with its reason; the others go on.
+    ``progress(done, total)`` is called after each log.  Options as :func:`identify_logs`.
+    Results are in the order of ``logs``.
+    """
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from ..errors import OutputError
+
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ConfigError(f"--jobs {jobs!r}: expected a positive number of processes")
+    logs = [str(p) for p in logs]
+    if not logs:
+        raise ConfigError("no logs given: expected at least one DataFlash log")
+    stems = {}
+    for p in logs:
+        stems.setdefault(Path(p).stem, []).append(p)
+    dup = [v for v in stems.values() if len(v) > 1]
+    if dup:
+        raise ConfigError(f"--each: logs {', '.join(dup[0])} would write the same model file "
+                          f"{Path(dup[0][0]).stem}.model.json")
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"--out {out}: exists and is not a folder (with --each, --out is a folder)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create {out}: {exc.strerror or exc}") from None
+    results: list = [None] * len(logs)
+    done = 0
+    if progress:
+        progress(0, len(logs))
+    if jobs > 1 and len(logs) > 1:
+        with ProcessPoolExecutor(max_workers=min(jobs, len(logs))) as pool:
+            futs = {pool.submit(_identify_one, p, str(out), options): i for i, p in enumerate(logs)}
+            for f in as_completed(futs):
+                results[futs[f]] = f.result()
+                done += 1
+                if progress:
+                    progress(done, len(logs))
+    else:
+        for i, p in enumerate(logs):
+            results[i] = _identify_one(p, str(out), options)
+            done += 1
+            if progress:
+                progress(done, len(logs))
+    return results
