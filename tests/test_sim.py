@@ -87,7 +87,13 @@ def test_flight_sequence_and_release(flight04):
     s = flight04.summary
     assert s["armed_t_s"] < s["takeoff_t_s"] < s["liftoff_t_s"] < s["hover_t_s"] < s["release_t_s"]
     assert s["release_t_s"] == pytest.approx(40.0, abs=0.0025)
-    assert s["release_t_s"] < s["touchdown_t_s"] < s["disarmed_t_s"] < 85.0
+    assert s["release_t_s"] < s["touchdown_t_s"] < s["disarmed_t_s"] < 100.0
+    # the default timeline: >= 25 s of hover after the release before the landing starts,
+    # with the pilot's nudges there too (what the after-release model is identified from)
+    cfg = flight04.config
+    assert cfg.land_t_s - s["release_t_s"] >= 25.0
+    after = [n for n in s["nudges"] if s["release_t_s"] + 10.0 < n["t_s"] < cfg.land_t_s]
+    assert len(after) >= 6, f"nudges after the release: {after}"
     ev = [r[1] for r in flight04.rows["EV"]]
     assert ev == [10, 28, 47, 18, 11], f"events {ev}"
     # the vehicle rises when the load leaves, then the controllers bring it back
@@ -147,8 +153,8 @@ def test_same_seed_same_bytes_other_seed_other_bytes():
     [
         ({"load_kg": -0.1}, "load_kg"),
         ({"load_kg": 2.0}, "too heavy"),
-        ({"release_t_s": 80.0}, "after the landing"),
-        ({"release_t_s": 100.0}, "after the end of the flight"),
+        ({"release_t_s": 90.0}, "after the landing"),
+        ({"release_t_s": 110.0}, "after the end of the flight"),
         ({"release_t_s": 8.0}, "before the vehicle has settled"),
         ({"duration_s": 20.0}, "duration_s"),
         ({"seed": -1}, "seed"),

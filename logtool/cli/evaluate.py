@@ -65,6 +65,10 @@ def evaluate(
     out: Path = typer.Option(Path("evaluation"), "--out", help="Output folder for results.json and results.csv."),
     controller: Optional[str] = typer.Option(None, "--controller", help="Controller label for the flight logs."),
     load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM field, e.g. RCIN.C7."),
+    disturbance: Optional[str] = typer.Option(
+        None, "--disturbance",
+        help="How the load enters a replay: auto (the flight's release response when the model file has it, "
+             "else an input step), release (the flight's, required), mass (input step sized from --load)."),
 ) -> None:
     """Replay PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and score flights (Table 4.3)."""
     names = parse_controllers(controllers)
@@ -74,6 +78,10 @@ def evaluate(
 
         check_name(controller)
     params, rcfg = read_config(config)
+    if disturbance is not None:
+        import dataclasses
+
+        rcfg = dataclasses.replace(rcfg, disturbance=disturbance).validate()
     loads = tuple(float(x) for x in (load or ()))
     for x in loads:
         if not (x >= 0.0):

@@ -40,7 +40,7 @@ from .scenarios import ReplayConfig, check_scenario
 RESULTS_SCHEMA = ("logtool.results", 1)
 RECORD_KEYS = ("source", "log", "model", "controller", "load_kg", "scenario", "signal", "release_t_s",
                "reference_m", "max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct",
-               "iae", "ise", "itae", "control_effort", "step_time_us", "stable", "diverged_at_s", "note")
+               "iae", "ise", "itae", "control_effort", "step_time_us", "stable", "diverged_at_s", "note", "load_mode", "plant_switched")
 DEFAULT_LOADS = (0.3, 0.4)
 
 
@@ -141,7 +141,7 @@ def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, 
         if _is_model(p):
             models = load_replay_models(p)  # schema and version checked here
             entries.append({"path": str(p), "sha256": sha256_file(p), "kind": "model"})
-            if models.can_switch:
+            if models.uses_flight_release(s.rcfg.disturbance):
                 load = s.loads[0] if s.loads else _source_load(models.log)
                 tasks.append(("model", str(p), s, load))
             else:

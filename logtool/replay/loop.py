@@ -12,7 +12,10 @@ sample time ``ts_s``.  Each sample ``k``:
    with ``time.perf_counter_ns``);
 4. the plant input is ``u(k) + d(k)``, ``d`` the input disturbance of the
    scenario (the load mapped to an equivalent command offset, see
-   :mod:`logtool.replay.scenarios`).
+   :mod:`logtool.replay.scenarios`); an output disturbance ``d_y(k)`` (the
+   flight's release response) is added to the altitude:
+   ``y(k) = G u (k) + d_y(k)`` (superposition: the stabilised vehicle is
+   linear in logtool's architecture).
 
 The plant starts in equilibrium at the operating altitude (past outputs equal
 to it, past inputs equal to the command that holds it); the controller is
@@ -112,6 +115,7 @@ def run_loop(
     noise: np.ndarray | None = None,
     divergence_m: float = 50.0,
     feed_disturbance: bool = False,
+    output_disturbance_m: np.ndarray | None = None,
 ) -> LoopResult:
     """Run ``controller`` against ``plant_model`` for ``len(reference_m)`` samples.
 
@@ -119,12 +123,14 @@ def run_loop(
     ``disturbance_m``: input disturbance per sample; ``noise``: measurement
     noise per sample (metres); ``feed_disturbance``: pass ``d(k)`` to the
     controller as a measured disturbance (``step(r, y, disturbance=d)``, DMC's
-    eq. 3.87 feed-forward).
+    eq. 3.87 feed-forward); ``output_disturbance_m``: added to the plant's
+    output per sample (the model's own output history does not include it).
     """
     r = np.asarray(reference_m, dtype=float)
     n = r.size
     d = np.zeros(n) if disturbance_m is None else np.asarray(disturbance_m, dtype=float)
     nz = np.zeros(n) if noise is None else np.asarray(noise, dtype=float)
+    dy = np.zeros(n) if output_disturbance_m is None else np.asarray(output_disturbance_m, dtype=float)
     if plant_model.nk < 1:
         from ..errors import ConfigError
 
@@ -136,14 +142,14 @@ def run_loop(
     ym = np.full(n, np.nan)
     u = np.full(n, np.nan)
     times = np.empty(n, dtype=np.int64)
-    rl, dl, nl = r.tolist(), d.tolist(), nz.tolist()
+    rl, dl, nl, dyl = r.tolist(), d.tolist(), nz.tolist(), dy.tolist()
     step = controller.step
     clock = time.perf_counter_ns
     stable, diverged_at, k_end = True, None, n
     for k in range(n):
         if k in sw:
             plant.switch(sw[k])
-        yk = plant.output()
+        yk = plant.output() + dyl[k]
         if not math.isfinite(yk) or abs(yk - rl[k]) > divergence_m:
             stable, diverged_at, k_end = False, k * ts_s, k
             break

@@ -2,12 +2,19 @@
 
 The model file (schema ``logtool.model`` v1, keys in the lead's schemas) gives
 
-* the controllers' model: ``refined`` when present, else ``arx`` (the
-  identified command -> altitude model the reviewer accepted); DMC's step
-  response, MRAC's reference model and ADMC's initial model all come from it;
-* the plant: ``before_release`` / ``after_release`` when the file has both
-  (switched at the release, :mod:`logtool.replay.scenarios`), else the same
-  model with the load as an input step disturbance;
+* the controllers' model: the file's ``preferred`` model (``refined`` or
+  ``arx``, :attr:`logtool.sysid.model.IdentifiedModel.best`: the one with the
+  better free-run validation fit); DMC's step response, MRAC's reference
+  model and ADMC's initial model all come from it;
+* the plant and the load (:mod:`logtool.replay.scenarios`, docs/replay.md
+  "The load"): with ``release_disturbance`` (the flight's own output
+  disturbance at its release), ``y = G u + d(t - t_release)`` with ``G`` the
+  ``before_release`` model (else the preferred one), switched to
+  ``after_release`` at the release only when that model validates (stable
+  and validation fit >= 70 %; else kept, and the record's note says why);
+  an older file with only ``before_release`` / ``after_release`` switches
+  the plant; otherwise, or with ``disturbance = "mass"``, the preferred
+  model with the load as an input step disturbance sized from its mass;
 * the operating point: every plant is retrimmed (:func:`trimmed_plants`) so
   that the command ``u = r`` holds the operating altitude; the identified
   dynamics and static gains are kept, the flight's own offsets are not (for a
@@ -38,16 +45,28 @@ from ..errors import ConfigError, LogtoolError, SchemaError
 from ..metrics import compute_indices
 from ..sysid.arx import ArxModel
 from .loop import run_loop
-from .scenarios import ReplayConfig, plan
+from .scenarios import ReplayConfig, plan, release_disturbance_m
 
 MODEL_SCHEMA = ("logtool.model", 1)
 DEFAULT_ALTITUDE_M = 2.0
 DEFAULT_NOISE_M = 0.02
 
 
+#: The after-release model replaces the before-release one at the release only when
+#: it is stable and its validation fit is at least this (%), as identification rates it.
+AFTER_MODEL_MIN_FIT = 70.0
+
+
 @dataclass(frozen=True)
 class ReplayModels:
-    """What a replay needs from a model file."""
+    """What a replay needs from a model file.
+
+    ``release_model``: the step-driven model of the flight's release
+    disturbance (input: a unit step at the release; output: the altitude the
+    load's leaving adds, m); ``release_info``: its fit and peak, for notes.
+    ``after_ok`` / ``after_note``: whether the after-release model validates
+    (None when the file does not say) and why.
+    """
 
     path: str
     log: str | None
@@ -56,10 +75,41 @@ class ReplayModels:
     after: ArxModel | None = None
     noise_m: float | None = None
     altitude_m: float | None = None
+    release_model: ArxModel | None = None
+    release_info: dict | None = None
+    after_ok: bool | None = None
+    after_note: str | None = None
 
     @property
     def can_switch(self) -> bool:
         return self.before is not None and self.after is not None
+
+    @property
+    def has_release_response(self) -> bool:
+        return self.release_model is not None
+
+    def load_mode(self, disturbance: str = "auto") -> str:
+        """How the load enters for ``disturbance`` (auto, release, mass):
+        ``"release-response"``, ``"switch"`` (older files) or ``"input-step"``."""
+        if disturbance == "mass":
+            return "input-step"
+        if self.has_release_response:
+            return "release-response"
+        if self.can_switch:
+            return "switch"
+        if disturbance == "release":
+            raise ConfigError(f"{self.path}: --disturbance release needs a model file with a release "
+                              "(release_disturbance or before/after_release models); this one has none")
+        return "input-step"
+
+    def uses_flight_release(self, disturbance: str = "auto") -> bool:
+        return self.load_mode(disturbance) in ("release-response", "switch")
+
+    def release_response(self, n: int) -> np.ndarray:
+        """The release disturbance ``d`` over ``n`` samples from the release (m)."""
+        if self.release_model is None:
+            return np.zeros(n)
+        return self.release_model.step_response(n)
 
 
 def _arx(d, where: str) -> ArxModel:
@@ -80,14 +130,32 @@ def load_replay_models(path: str | Path) -> ReplayModels:
         doc = read_json(path, *MODEL_SCHEMA)
     else:
         doc = load_model(path).doc
-    main = doc.get("refined") or doc.get("arx")
+    # the file's preferred model (IdentifiedModel.best): "refined" only when chosen
+    main = doc.get("refined") if doc.get("preferred") == "refined" and doc.get("refined") else doc.get("arx")
     if not isinstance(main, dict):
         raise SchemaError(f"{path}: model file has no 'arx' model; expected the output of logtool identify")
-    nominal = _arx(main, f"{path}: arx")
+    nominal = _arx(main, f"{path}: {'refined' if main is doc.get('refined') else 'arx'}")
     before = after = None
+    after_ok = after_note = None
     if doc.get("before_release") and doc.get("after_release"):
         before = _arx(doc["before_release"], f"{path}: before_release")
         after = _arx(doc["after_release"], f"{path}: after_release")
+        ad = doc["after_release"]
+        vf = ad.get("validation_fit_percent")
+        if isinstance(vf, (int, float)) and vf is not None:
+            after_ok = bool(after.is_stable and math.isfinite(vf) and vf >= AFTER_MODEL_MIN_FIT)
+            after_note = (f"{'stable' if after.is_stable else 'unstable'}, validation fit {vf:.1f}% "
+                          f"({'>=' if vf >= AFTER_MODEL_MIN_FIT else '<'} {AFTER_MODEL_MIN_FIT:g}%)")
+        else:
+            after_ok = None
+            after_note = "no validation fit in the file" + ("" if after.is_stable else "; unstable")
+    rel_model = rel_info = None
+    rd = doc.get("release_disturbance")
+    if isinstance(rd, dict) and isinstance(rd.get("model"), dict):
+        rm = _arx(rd["model"], f"{path}: release_disturbance.model")
+        if rm.is_stable:
+            rel_model = rm
+            rel_info = {k: rd.get(k) for k in ("fit_percent", "peak_m", "peak_t_s", "t_release_s", "plant_model")}
     noise = alt = None
     vd = doc.get("validation_data") or {}
     try:
@@ -103,7 +171,7 @@ def load_replay_models(path: str | Path) -> ReplayModels:
         alt = float(np.nanmedian(ym))
     logs = (doc.get("source") or {}).get("logs") or []
     log = logs[0].get("path") if logs and isinstance(logs[0], dict) else None
-    return ReplayModels(str(path), log, nominal, before, after, noise, alt)
+    return ReplayModels(str(path), log, nominal, before, after, noise, alt, rel_model, rel_info, after_ok, after_note)
 
 
 def retrim(model: ArxModel, y0: float, u0: float) -> ArxModel:
@@ -119,17 +187,25 @@ def retrim(model: ArxModel, y0: float, u0: float) -> ArxModel:
     return dataclasses.replace(model, offset=(float(y0) - model.dc_gain * float(u0)) * a1)
 
 
-def trimmed_plants(models: ReplayModels, altitude_m: float) -> dict:
+def trimmed_plants(models: ReplayModels, altitude_m: float, keep_jump: bool = True) -> dict:
     """The replay's plants at the operating point (command ``u0 = altitude_m``).
 
     Single model: :func:`retrim`.  Before/after switch: the before model is
-    retrimmed, and the after model's static offset is shifted by the same
-    amount, so the jump the flight's own models show across the release
-    (offset and gain change at the same command) is kept.
+    retrimmed, and (``keep_jump``, the plant-switch load of older model
+    files) the after model's static offset is shifted by the same amount, so
+    the jump the flight's own models show across the release (offset and
+    gain change at the same command) is kept.  With the release disturbance
+    response (``keep_jump=False``) both are retrimmed to the same
+    equilibrium: the response carries the flight's evidence of the release,
+    and the switch itself adds nothing.
     """
     u0 = y0 = float(altitude_m)
     out = {"nominal": retrim(models.nominal, y0, u0), "before": None, "after": None}
-    if models.can_switch:
+    if models.before is not None:
+        out["before"] = retrim(models.before, y0, u0)
+    if models.can_switch and not keep_jump:
+        out["after"] = retrim(models.after, y0, u0)
+    elif models.can_switch:
         b = retrim(models.before, y0, u0)
         shift = b.static_offset - models.before.static_offset
         a1 = 1.0 + float(np.sum(models.after.a))
@@ -182,10 +258,37 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
         models.altitude_m if models.altitude_m is not None else DEFAULT_ALTITUDE_M)
     noise_m = rcfg.noise_m if rcfg.noise_m is not None else (
         models.noise_m if models.noise_m is not None else DEFAULT_NOISE_M)
-    if load_kg is None and not models.can_switch and scenario in ("dropoff", "pick-and-place"):
-        raise ConfigError(f"{models.path}: scenario {scenario!r} without before/after-release models needs a load (--load)")
-    sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, models.can_switch)
-    plants = trimmed_plants(models, alt)
+    mode = models.load_mode(rcfg.disturbance)
+    flight_release = mode in ("release-response", "switch") and scenario in ("dropoff", "pick-and-place")
+    if load_kg is None and not flight_release and scenario in ("dropoff", "pick-and-place"):
+        raise ConfigError(f"{models.path}: scenario {scenario!r} without the flight's release "
+                          "(release_disturbance or before/after-release models) needs a load (--load)")
+    load_note = ""
+    if mode == "release-response":
+        # y = G u + d: G the before-release model, switched to the after-release one
+        # only when that validates; both retrimmed to the same equilibrium.
+        switch = bool(models.can_switch and models.after_ok is not False)
+        info = models.release_info or {}
+        load_note = (f"load as the flight's release disturbance response (peak {info.get('peak_m', math.nan):+.3f} m "
+                     f"at {info.get('peak_t_s', math.nan):.2f} s, fit {info.get('fit_percent', math.nan):.1f}%)")
+        if models.can_switch:
+            load_note += ("; plant switched to the after-release model at the release (" if switch
+                          else "; after-release model NOT used, before-release model kept (") + f"{models.after_note})"
+        elif models.before is None:
+            load_note += "; no before-release model: the preferred model is the plant"
+        sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, switch, release_response=models.release_response)
+        plants = trimmed_plants(models, alt, keep_jump=False)
+        if plants["before"] is None:
+            plants["before"] = plants["nominal"]
+    else:
+        sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, mode == "switch")
+        plants = trimmed_plants(models, alt)
+        if mode == "switch" and models.after_note:
+            load_note = f"load as a plant switch (after-release model: {models.after_note})"
+        elif mode == "input-step" and sp.load_mode == "input-step":
+            load_note = (f"load as an input step of {release_disturbance_m(load_kg or 0.0, rcfg):.3f} m "
+                         f"sized from {load_kg or 0.0:g} kg" + (" (asked: --disturbance mass)"
+                                                                if rcfg.disturbance == "mass" else ""))
     start_model = plants[sp.start_plant]
     switches = [(k, plants[name]) for k, name in sp.switches]
     noise = np.random.default_rng(rcfg.seed).normal(0.0, noise_m, sp.reference_m.size) if noise_m > 0 else None
@@ -197,8 +300,12 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
         else:
             ctrl = make_controller(name, ts, model=models.nominal, **params.get(name, {}))
         res = run_loop(ctrl, start_model, sp.reference_m, ts, alt, disturbance_m=sp.disturbance_m,
-                       switches=switches, noise=noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed)
-        note = f"load as {sp.load_mode}" if sp.load_mode != "none" else "reference tracking"
+                       switches=switches, noise=noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,
+                       output_disturbance_m=sp.output_disturbance_m)
+        if sp.load_mode == "none":
+            note = "reference tracking"
+        else:
+            note = load_note or f"load as {sp.load_mode}"
         if feed:
             note += " (measured, fed forward by eq. 3.87)"
         note += f"; noise {noise_m:.4f} m; seed {rcfg.seed}; ts {ts:g} s"
@@ -222,7 +329,8 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             "itae": _num(ix.itae) if ix else None,
             "control_effort": _num(ix.control_effort) if ix else None,
             "step_time_us": _num(res.step_time_us), "stable": bool(res.stable),
-            "diverged_at_s": res.diverged_at_s, "note": note,
+            "diverged_at_s": res.diverged_at_s, "note": note, "load_mode": sp.load_mode,
+            "plant_switched": bool(sp.switches),
         }
         records.append(rec)
         m = rcfg.trace_points

@@ -49,6 +49,7 @@ import numpy as np
 from ..errors import ConfigError
 
 SCENARIOS = ("dropoff", "pick-and-place", "step", "ramp", "sine")
+DISTURBANCES = ("auto", "release", "mass")
 G_M_S2 = 9.80665
 
 
@@ -72,6 +73,9 @@ class ReplayConfig:
     sine_period_s: float = 10.0
     trace_points: int = 600
     measured_disturbance: bool = False
+    #: how the load enters: "auto" (the flight's release response when the model
+    #: file has it, else the input step), "release" (the flight's, required), "mass"
+    disturbance: str = "auto"
 
     def validate(self) -> "ReplayConfig":
         for name in ("pre_s", "post_s", "hold_s", "vehicle_mass_kg", "inner_stiffness_s2",
@@ -83,6 +87,8 @@ class ReplayConfig:
             raise ConfigError(f"replay noise_m={self.noise_m!r}: expected a standard deviation >= 0 (m) or null")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool):
             raise ConfigError(f"replay seed={self.seed!r}: expected an integer")
+        if self.disturbance not in DISTURBANCES:
+            raise ConfigError(f"replay disturbance={self.disturbance!r}: expected one of {', '.join(DISTURBANCES)}")
         if not isinstance(self.trace_points, int) or self.trace_points < 10:
             raise ConfigError(f"replay trace_points={self.trace_points!r}: expected an integer >= 10")
         return self
@@ -128,12 +134,22 @@ class ScenarioPlan:
     start_plant: str  # "nominal" | "before" | "after"
     t_eval_s: float
     release_t_s: float | None
-    load_mode: str  # "switch" | "input-step" | "none"
+    load_mode: str  # "release-response" | "switch" | "input-step" | "none"
+    output_disturbance_m: np.ndarray | None = None  # d added to the plant's output (release response)
 
 
 def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayConfig,
-         switch_models: bool) -> ScenarioPlan:
-    """The reference/disturbance/switch schedule of scenario ``name``."""
+         switch_models: bool, release_response=None) -> ScenarioPlan:
+    """The reference/disturbance/switch schedule of scenario ``name``.
+
+    ``release_response``: a callable ``n -> d`` (the flight's release
+    disturbance over ``n`` samples from the release, m): the load then enters
+    as an output disturbance (a release adds ``d(t - t_release)``; a pick adds
+    ``-d(t - t_pick)``, its mirror by superposition), and ``switch_models``
+    says whether the plant also switches to the after-release model.
+    Without it, ``switch_models`` switches the plant (older model files) or
+    the load is an input step sized from ``load_kg``.
+    """
     check_scenario(name)
     pre = cfg.pre_s
     if name == "pick-and-place":
@@ -147,13 +163,21 @@ def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayC
     k_pre = int(round(pre / ts_s))
     r = np.full(n, float(altitude_m))
     d = np.zeros(n)
+    dout = None
     switches: list = []
     start = "nominal"
     release = None
     mode = "none"
     if name == "dropoff":
         release = k_pre * ts_s
-        if switch_models:
+        if release_response is not None:
+            dout = np.zeros(n)
+            dout[k_pre:] = release_response(n - k_pre)
+            mode = "release-response"
+            start = "before"
+            if switch_models:
+                switches = [(k_pre, "after")]
+        elif switch_models:
             start, switches, mode = "before", [(k_pre, "after")], "switch"
         else:
             d[k_pre:] = release_disturbance_m(load_kg, cfg)
@@ -161,7 +185,16 @@ def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayC
     elif name == "pick-and-place":
         k_place = k_pre + int(round(cfg.hold_s / ts_s))
         release = k_place * ts_s
-        if switch_models:
+        if release_response is not None:
+            dout = np.zeros(n)
+            dout[k_pre:] -= release_response(n - k_pre)
+            dout[k_place:] += release_response(n - k_place)
+            mode = "release-response"
+            if switch_models:
+                start, switches = "after", [(k_pre, "before"), (k_place, "after")]
+            else:
+                start = "before"
+        elif switch_models:
             start, switches, mode = "after", [(k_pre, "before"), (k_place, "after")], "switch"
         else:
             d[k_pre:k_place] = pick_disturbance_m(load_kg, cfg)
@@ -176,4 +209,4 @@ def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayC
         ts = np.clip(t - k_pre * ts_s, 0.0, None)
         r += cfg.sine_m * np.sin(2 * np.pi * ts / cfg.sine_period_s)
     t_eval = release if release is not None else k_pre * ts_s
-    return ScenarioPlan(name, ts_s, r, d, switches, start, t_eval, release, mode)
+    return ScenarioPlan(name, ts_s, r, d, switches, start, t_eval, release, mode, dout)
