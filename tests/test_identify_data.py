@@ -47,3 +47,52 @@ def test_separate_means_break_the_static_relation():
     shifted, shift, const = D.apply_offset(pairs, "means")
     m = D.restore_offset(fit_arx(shifted, None, constant=const).model, shift)
     assert abs(m.equilibrium(10.0) - 10.0) > 0.1, "separate means: static relation off by > 0.1 m"
+
+
+def test_landing_start_found_and_nudges_ignored():
+    from logtool.sysid.data import landing_start_s
+
+    # hover at 3 m with a 0.4 m down-and-up nudge at 20 s, landing descent at 0.5 m/s from 40 s,
+    # on the ground (target leashed, flat) from 46 s, land detector at 48 s
+    t = np.arange(0.0, 48.0, 0.04)
+    u = np.full(t.size, 3.0)
+    u[(t >= 20) & (t < 24)] = 2.6
+    d = (t >= 40) & (t < 46)
+    u[d] = 3.0 - 0.5 * (t[d] - 40)
+    u[t >= 46] = 0.0
+    u += np.random.default_rng(0).normal(0, 0.01, t.size)
+    t_land = landing_start_s(t, u, 48.0)
+    assert t_land is not None and 38.5 <= t_land <= 40.5, t_land
+    # no landing at the end (the log stops in hover): None; a lone nudge is not a landing
+    assert landing_start_s(t[t < 30], u[t < 30], 30.0) is None
+
+
+def test_release_disturbance_recovered_from_synthetic_flight():
+    """y = G u + d + noise, d a known step-driven response (rise 0.3 m at ~1.5 s, back in ~4 s),
+    u a command the outer loop moves through the release: the free-run residual of G,
+    fitted by the step-driven model, gives d back (peak within 10 %, fit >= 90 %)."""
+    from scipy.signal import lfilter
+
+    from logtool.sysid import ArxModel
+    from logtool.sysid.data import IdData, Piece
+    from logtool.sysid.model import release_disturbance
+
+    ts = 0.04
+    g = ArxModel(2, 2, 1, a=(-1.9, 0.9025), b=(0.0012, 0.0012), ts_s=ts)  # DC gain 1, double pole 0.95
+    t = 10.0 + ts * np.arange(1000)
+    tr = 30.0
+    rng = np.random.default_rng(4)
+    u = 3.0 + np.repeat(rng.choice([-0.3, 0.3], 60), 17)[: t.size] * (t < 25)
+    u = u - 0.2 * (t >= tr + 0.5)  # the controller reacts
+    s = (t >= tr).astype(float)
+    d = lfilter([0.0, 0.012, -0.012], [1.0, -1.86, 0.865], s)  # a pulse-like output disturbance
+    d = d * (0.3 / d.max())
+    y = g.simulate(u) + d + rng.normal(0, 0.003, t.size)
+    data = IdData((Piece(t, u, y),), ts, "u", "y", (), "test")
+    rd = release_disturbance(g, data, tr)
+    resp = np.asarray(rd["response_m"])
+    assert rd["fit_percent"] >= 90.0, rd["fit_percent"]
+    np.testing.assert_allclose(rd["peak_m"], 0.3, rtol=0.10, err_msg="peak of the release response")
+    k = int(np.argmax(d))
+    np.testing.assert_allclose(rd["peak_t_s"], t[k] - tr, atol=0.3, err_msg="time of the peak")
+    assert abs(resp[-1]) < 0.1 and rd["stable"]
