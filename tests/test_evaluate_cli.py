@@ -152,3 +152,29 @@ def test_existing_results_untouched_on_error(files, tmp_path):
     r = runner.invoke(app, ["evaluate", str(files["model"]), "--controllers", "nope", "--out", str(out)])
     assert r.exit_code == 1
     assert (out / "results.json").read_text() == "keep"
+
+
+def test_disturbance_option(files, tmp_path):
+    from logtool.sysid import ArxModel
+
+    dist = ArxModel(2, 3, 1, a=(-1.86, 0.865), b=(0.012, -0.012, 0.0), ts_s=0.1)
+    m = tmp_path / "rel.json"
+    write_json(m, {"arx": PLANT.to_dict(), "preferred": "arx", "before_release": PLANT.to_dict(),
+                   "after_release": dict(PLANT.to_dict(), validation_fit_percent=90.0),
+                   "release_disturbance": {"model": dist.to_dict(), "fit_percent": 95.0, "peak_m": 0.3,
+                                           "peak_t_s": 1.5}}, "logtool.model", 1)
+    r = runner.invoke(app, ["evaluate", str(m), "--controllers", "pid", "--out", str(tmp_path / "a")])
+    assert r.exit_code == 0, r.stderr
+    recs = read_json(tmp_path / "a" / "results.json", "logtool.results", 1)["records"]
+    assert [x["load_mode"] for x in recs] == ["release-response"]  # one run: the flight's own release
+    r = runner.invoke(app, ["evaluate", str(m), "--controllers", "pid", "--disturbance", "mass",
+                            "--out", str(tmp_path / "b")])
+    assert r.exit_code == 0, r.stderr
+    recs = read_json(tmp_path / "b" / "results.json", "logtool.results", 1)["records"]
+    assert sorted(x["load_kg"] for x in recs) == [0.3, 0.4] and {x["load_mode"] for x in recs} == {"input-step"}
+    with open(tmp_path / "b" / "results.csv", newline="") as f:
+        assert "load_mode" in next(csv.reader(f))
+    r = runner.invoke(app, ["evaluate", str(files["model"]), "--disturbance", "release", "--out", str(tmp_path / "c")])
+    assert r.exit_code == 1 and "release" in _err(r) and not (tmp_path / "c").exists()
+    r = runner.invoke(app, ["evaluate", str(m), "--disturbance", "wind", "--out", str(tmp_path / "d")])
+    assert r.exit_code == 1 and "disturbance" in _err(r)

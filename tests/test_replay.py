@@ -169,3 +169,90 @@ def test_measured_disturbance_feedforward_reduces_dmc_error():
         assert "eq. 3.87" in f["note"]
         # measured: DMC 0.65 -> 0.44 m (r = 0.5 still weighs the compensating move)
         assert f["max_error_m"] < 0.8 * p["max_error_m"], (p["max_error_m"], f["max_error_m"])
+
+
+class _Hold:
+    """A 'controller' that commands the reference: the open loop, to see the plant alone."""
+
+    name = "hold"
+    ts_s = 0.04
+
+    def reset(self, r, y):
+        pass
+
+    def step(self, r, y, disturbance=None):
+        return r
+
+
+# A release response: rise to ~0.3 m at ~1.5 s, back in ~4 s (as the sample flights show)
+DIST = ArxModel(2, 3, 1, a=(-1.86, 0.865), b=(0.012, -0.012, 0.0), ts_s=0.04)
+
+
+def _release_file(tmp_path, after_fit=96.0, with_dist=True, preferred="arx"):
+    before = ArxModel(2, 2, 1, a=(-1.9, 0.9025), b=(0.0012, 0.0012), ts_s=0.04)
+    after = ArxModel(2, 2, 1, a=(-1.89, 0.893), b=(0.0015, 0.0015), ts_s=0.04)
+    refined = dataclasses.replace(before, a=(-1.8, 0.8125), b=(0.006, 0.0065))
+    doc = {"arx": before.to_dict(), "refined": refined.to_dict(), "preferred": preferred,
+           "before_release": dict(before.to_dict(), validation_fit_percent=95.0, validates=True),
+           "after_release": dict(after.to_dict(), validation_fit_percent=after_fit, validates=after_fit >= 70)}
+    if with_dist:
+        doc["release_disturbance"] = {"model": DIST.to_dict(), "fit_percent": 95.0, "peak_m": 0.3,
+                                      "peak_t_s": 1.5, "t_release_s": 40.0, "plant_model": "before_release"}
+    p = tmp_path / f"rel_{after_fit}_{with_dist}_{preferred}.json"
+    write_json(p, doc, "logtool.model", 1)
+    return p, before, after, refined
+
+
+def test_release_response_is_added_at_the_output(tmp_path):
+    """y = G u + d(t - t_release): in open loop (u = r) the altitude above the reference is d
+    exactly (both plants retrimmed to the same equilibrium, so the switch adds nothing)."""
+    from logtool.replay.run import trimmed_plants
+
+    path, before, after, _ = _release_file(tmp_path)
+    models = load_replay_models(path)
+    assert models.has_release_response and models.can_switch and models.after_ok is True
+    cfg = ReplayConfig(noise_m=0.0, altitude_m=3.0)
+    sp = plan("dropoff", 0.04, 3.0, 0.4, cfg, True, release_response=models.release_response)
+    assert sp.load_mode == "release-response" and sp.switches == [(250, "after")] and not sp.disturbance_m.any()
+    plants = trimmed_plants(models, 3.0, keep_jump=False)
+    res = run_loop(_Hold(), plants["before"], sp.reference_m, 0.04, 3.0,
+                   switches=[(k, plants[n]) for k, n in sp.switches], output_disturbance_m=sp.output_disturbance_m)
+    d = DIST.step_response(sp.reference_m.size - 250)
+    np.testing.assert_allclose(res.output_m[250:] - 3.0, d, atol=1e-9, err_msg="open-loop output must be d")
+    np.testing.assert_allclose(res.output_m[:250], 3.0, atol=1e-9)
+    # pick-and-place: the pick is the mirror image, the placing the release
+    pp = plan("pick-and-place", 0.04, 3.0, 0.4, cfg, True, release_response=models.release_response)
+    assert pp.output_disturbance_m[250 + 40] == pytest.approx(-d[40])
+    assert pp.start_plant == "after" and [n for _, n in pp.switches] == ["before", "after"]
+
+
+def test_release_replay_records_and_the_switch_rule(tmp_path):
+    path, *_ = _release_file(tmp_path)
+    recs, _ = replay(load_replay_models(path), ["pid", "dmc"], "dropoff", 0.3)
+    for r in recs:
+        assert r["load_mode"] == "release-response" and r["plant_switched"] is True
+        assert "release disturbance response" in r["note"] and "switched to the after-release model" in r["note"]
+        assert r["max_error_m"] > 0.02  # the load shows in the replay
+    # an after-release model that does not validate is not used, and the note says why
+    bad, *_ = _release_file(tmp_path, after_fit=55.0)
+    m = load_replay_models(bad)
+    assert m.after_ok is False
+    recs, _ = replay(m, ["pid"], "dropoff", 0.3)
+    assert recs[0]["plant_switched"] is False
+    assert "NOT used" in recs[0]["note"] and "55.0%" in recs[0]["note"] and "< 70%" in recs[0]["note"]
+    # asked for the mass-sized input step: no release response, no switch
+    recs, _ = replay(load_replay_models(path), ["pid"], "dropoff", 0.3, rcfg=ReplayConfig(disturbance="mass"))
+    assert recs[0]["load_mode"] == "input-step" and "input step" in recs[0]["note"]
+    assert not recs[0]["plant_switched"]
+    # "release" without any release in the file is refused
+    with pytest.raises(ConfigError, match="release"):
+        replay(ReplayModels("seed", None, PLANT), ["pid"], "dropoff", 0.3, rcfg=ReplayConfig(disturbance="release"))
+    with pytest.raises(ConfigError, match="disturbance"):
+        ReplayConfig.from_dict({"disturbance": "wind"})
+
+
+def test_replay_uses_the_preferred_model(tmp_path):
+    path, before, _, refined = _release_file(tmp_path, preferred="arx")
+    assert load_replay_models(path).nominal == before  # refined present but not preferred
+    path2, _, _, refined = _release_file(tmp_path, preferred="refined")
+    assert load_replay_models(path2).nominal == refined
