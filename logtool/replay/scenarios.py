@@ -15,10 +15,14 @@ that every controller, and ADMC's estimator, has settled):
     ``pre_s``; a ramp of ``ramp_m_s`` for ``ramp_s`` then hold; a sine of
     amplitude ``sine_m`` and period ``sine_period_s``.  Indices from ``pre_s``.
 
-**The load.**  When the model file has ``before_release`` and
-``after_release`` models (identified on the two sides of the flight's own
-release), the plant *switches* from the one to the other at the release
-(for a pick, from after to before).  Otherwise the load is an **input step
+**The load** (docs/replay.md, "The load").  When the model file has the
+flight's ``release_disturbance`` response ``d``, the load is an **output
+disturbance**: a release adds ``d(t - t_release)`` to the altitude, a pick
+``-d(t - t_pick)`` (``plan(..., release_response=...)``), and the plant
+switches to the after-release model only when the caller says it validates.
+An older file with only ``before_release`` and ``after_release`` models
+*switches* the plant at the release (for a pick, from after to before).
+Otherwise, or with ``disturbance = "mass"``, the load is an **input step
 disturbance** on the command, the seed's step disturbance (section 3.2.12):
 releasing ``m_L`` leaves the thrust that held ``M + m_L`` on the vehicle of
 mass ``M``, an upward acceleration ``a = m_L g / M``.  The inner loop's
