@@ -95,9 +95,17 @@ def _summary(model, out_path: Path) -> None:
     for key in ("before_release", "after_release"):
         m = d.get(key)
         if m:
+            val = m.get("validation_fit_percent")
             con.print(f"{key.replace('_', ' ')} ({m['segment'][0]:.1f}-{m['segment'][1]:.1f} s): "
                       f"a = [{', '.join(f'{x:.4f}' for x in m['a'])}], b = [{', '.join(f'{x:.4f}' for x in m['b'])}], "
-                      f"DC gain {m['dc_gain']:.3f}")
+                      f"DC gain {m['dc_gain']:.3f}, validation fit {_pct(val)}"
+                      + (f" ({'validates' if m.get('validates') else 'does NOT validate'}: "
+                         f"{m.get('validates_reason', '')})" if "validates" in m else ""))
+    rd = d.get("release_disturbance")
+    if rd:
+        con.print(f"release disturbance at {rd['t_release_s']:.2f} s (free-run residual of {rd['plant_model']}): "
+                  f"peak {rd['peak_m']:+.3f} m at {rd['peak_t_s']:.2f} s, {rd['final_m']:+.3f} m after "
+                  f"{rd['t_s'][-1]:.1f} s, step-driven model fit {_pct(rd['fit_percent'])}")
     con.print(f"model file: {out_path}")
 
 
