@@ -262,6 +262,18 @@ def test_report_tables_equal_the_results(tmp_path):
         else:
             np.testing.assert_allclose(float(row["T_C (s)"]), rec["compensation_time_s"], atol=6e-4)
 
+    # Replays: the Table 4.3 layout over the model files
+    rs = tables["replay-summary"]
+    replays = [r for r in doc["records"] if r["source"] == "replay"]
+    assert len(rs) == len({(r["scenario"], r["controller"], r["load_kg"]) for r in replays})
+    for _, row in rs.iterrows():
+        recs = [r for r in replays if r["controller"] == row["Controller"].strip()
+                and r["scenario"] == row["Scenario"]]
+        assert row["Replays"] == len(recs) and row["Stable"] == sum(r["stable"] for r in recs)
+        np.testing.assert_allclose(_mean_of(row["E_M (m)"]), np.mean([r["max_error_m"] for r in recs]),
+                                   atol=6e-4)
+    assert len(tables["replays"]) == len(replays)
+
     # Compute cost: median per controller, ratio to PID (Table 4.4 layout)
     cost = tables["compute-cost"]
     med = {c: np.median([r["step_time_us"] for r in doc["records"] if r["controller"] == c
@@ -475,3 +487,11 @@ def test_page_is_well_formed_and_self_contained(tmp_path):
     assert "<script" not in text
     external = [s for s in c.srcs if not s.startswith(("data:", "#", "figures/"))]
     assert not external, external
+
+
+def test_one_replay_figure_per_scenario_and_load():
+    groups = [{"log": f"m{i}", "scenario": sc, "load_kg": l}
+              for i, (sc, l) in enumerate([("dropoff", 0.3), ("dropoff", 0.3), ("dropoff", 0.4),
+                                           ("step", 0.3), ("dropoff", 0.4)])]
+    assert [g["log"] for g in D.pick_replays(groups, 6)] == ["m0", "m2", "m3"]
+    assert [g["log"] for g in D.pick_replays(groups, 2)] == ["m0", "m2"]

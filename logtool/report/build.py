@@ -12,9 +12,9 @@ What a report holds and why (choices for a small, readable page):
   seconds; ``--all-flights`` adds about 1.5 MB.
 * Every model file is a row of the models table; the identification figures
   are drawn for the first ``max_models`` (3) model files.
-* At most ``max_replays`` replay figures (Figure 4.17) are drawn, one per
-  (log, scenario, load) in the order of the results files; the indices of
-  every replay are in the replay table.
+* One replay figure (Figure 4.17) per scenario and load, the first model's
+  (at most ``max_replays``); every replay is in the replay tables (Table 4.3
+  layout over the models; one by one when there are at most 40).
 * The page has no date in it and the PNGs no software stamp, so the same
   inputs and command line give the same bytes.
 
@@ -44,6 +44,8 @@ from . import figures as F
 from . import html as H
 
 BOX_METRICS = ("steady_state_error_m", "max_error_m", "compensation_time_s")
+#: Above this many replays the page shows only their summary (results.csv has them all).
+MAX_REPLAY_ROWS = 40
 _METRIC_HEADERS = {"max_error_m": "E_M (m)", "steady_state_error_m": "E_SS (m)",
                    "compensation_time_s": "T_C (s)", "overshoot_pct": "O_V (%)"}
 
@@ -217,7 +219,7 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
     body.append(H.table(["Flight log", "Controller", "Load (kg)", "Signal", "Release (s)", "Reference (m)",
                          "E_M (m)", "E_SS (m)", "T_C (s)", "O_V (%)", "IAE (m s)", "Note"], rows,
                         caption="Indices of every flight, on each signal evaluated",
-                        table_id="flight-indices", text_columns=(0, 1, 3, 11)))
+                        table_id="flight-indices", text_columns=(0, 1, 3, 11), wrap_columns=(11,)))
     if details:
         body.append("<p>The four-panel figure and the annotated release window are drawn for "
                     + ("every flight." if all_flights else
@@ -249,7 +251,7 @@ def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
         body.append(H.table(["Fit", "Percent", "What it is"],
                             [(name, value, v["fit_labels"].get(name, "")) for name, value in v["fits"].items()],
                             caption="Fit percentages, 100 (1 - |y - y_hat| / |y - mean y|)",
-                            table_id=f"fits-{k}", text_columns=(0, 2)))
+                            table_id=f"fits-{k}", text_columns=(0, 2), wrap_columns=(2,)))
     if v["verdict"]:
         body.append(f"<p><b>Verdict:</b> {H.esc(v['verdict'])}</p>")
     if v["validation"]:
@@ -333,18 +335,29 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
                     max_replays: int) -> str:
     body = []
     groups = D.replay_groups(inputs)
-    for g in groups[:max_replays]:
+    picked = D.pick_replays(groups, max_replays)
+    for g in picked:
         title = f"Replay: {Path(str(g['log'])).name}, scenario {g['scenario']}, {H.fmt(g['load_kg'])} kg"
         body.append(figs.add(F.replay_responses(g["traces"], release_t_s=g["release_t_s"], title=title),
                              f"replay_{Path(str(g['log'])).stem}_{g['scenario']}",
                              alt="replay", caption="Each controller's response and command on the "
                                                    "identified plant (seed's Figure 4.17)."))
     body = [H.figrow(body)] if body else []
-    if len(groups) > max_replays:
-        body.append(H.note(f"{len(groups) - max_replays} more replay figures not drawn "
-                           f"(at most {max_replays}); their indices are in the table below."))
+    if len(groups) > len(picked):
+        body.append(H.note(f"One replay figure for each scenario and load (at most {max_replays}); the "
+                           f"{len(groups) - len(picked)} other replays are in the tables below."))
     rrecs = D.replay_records(records)
     if rrecs:
+        summary = D.replay_table(rrecs)
+        body.append(H.table(
+            ["Scenario", "Controller", "Load (kg)", "Replays", "Stable"] + [_METRIC_HEADERS[m] for m in D.METRICS],
+            [(r["scenario"], H.swatch(F.controller_colour(r["controller"]), r["controller"]), r["load_kg"],
+              r["n"], r["stable"]) + tuple(H.mean_sd(r[f"{m}_mean"], r[f"{m}_sd"], r[f"{m}_missing"])
+                                           for m in D.METRICS) for r in summary],
+            caption="Replays on the identified plants (layout of the seed's Table 4.3): mean \u00b1 "
+                    "sample standard deviation over the model files", table_id="replay-summary",
+            text_columns=(0, 1)))
+    if rrecs and len(rrecs) <= MAX_REPLAY_ROWS:
         rows = [(Path(str(r.get("log"))).name, str(r.get("scenario")),
                  H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
                  D.num(r.get("load_kg")), D.num(r.get("max_error_m")), D.num(r.get("steady_state_error_m")),
@@ -355,7 +368,9 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
                                                       .index(str(r.get("controller")))))]
         body.append(H.table(["Log", "Scenario", "Controller", "Load (kg)", "E_M (m)", "E_SS (m)",
                              "T_C (s)", "O_V (%)", "IAE (m s)", "Stable"], rows,
-                            caption="Replay indices", table_id="replays", text_columns=(0, 1, 2, 9)))
+                            caption="Every replay", table_id="replays", text_columns=(0, 1, 2, 9)))
+    elif rrecs:
+        body.append(H.note(f"The {len(rrecs)} replays one by one are in results.csv beside this page."))
     cost = D.compute_cost(records)
     if cost:
         body.append(H.table(["Controller", "Median time per step (us)", "Ratio to PID", "Records"],

@@ -261,6 +261,26 @@ def table_4_3(records: Iterable[dict]) -> list[dict]:
     return rows
 
 
+def replay_table(records: Iterable[dict]) -> list[dict]:
+    """Replays in the Table 4.3 layout: rows scenario x controller x load over the models.
+
+    Each row as :func:`table_4_3` (``n`` replays, mean/sd of each index) plus
+    ``scenario`` and ``stable`` (how many of the ``n`` replays stayed stable).
+    """
+    groups: dict[tuple, list[dict]] = {}
+    for rec in records:
+        groups.setdefault((str(rec.get("scenario")), str(rec.get("controller")),
+                           _load_key(rec.get("load_kg"))), []).append(rec)
+    order = controller_order({c for _, c, _ in groups})
+    rows = []
+    for sc, ctrl, load in sorted(groups, key=lambda k: (k[0], order.index(k[1]), load_sort_key(k[2]))):
+        recs = groups[(sc, ctrl, load)]
+        row = table_4_3(recs)[0]
+        row.update(scenario=sc, stable=sum(1 for r in recs if r.get("stable")))
+        rows.append(row)
+    return rows
+
+
 def box_values(records: Iterable[dict], metric: str) -> dict[tuple[str, float], list[float | None]]:
     """``{(controller, load_kg): [metric per flight]}`` for :func:`figures.box_plot`."""
     out: dict[tuple[str, float], list[float | None]] = {}
@@ -307,6 +327,21 @@ def replay_groups(inputs: ReportInputs) -> list[dict]:
                 g["traces"].append({k: tr.get(k) for k in
                                     ("controller", "t_s", "reference_m", "output_m", "command_m")})
     return [g for g in groups.values() if g["traces"]]
+
+
+def pick_replays(groups: list[dict], n: int) -> list[dict]:
+    """One replay group of each (scenario, load), the first in order, at most ``n``.
+
+    Replays of the same scenario and load on other models look alike (every
+    controller flies each model); their indices are in the replay tables.
+    """
+    first, seen = [], set()
+    for g in groups:
+        key = (g["scenario"], g["load_kg"])
+        if key not in seen:
+            first.append(g)
+            seen.add(key)
+    return first[:n]
 
 
 # --------------------------------------------------------------------------- models

@@ -548,7 +548,7 @@ def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = N
     ``traces``: one dict per controller with ``controller``, ``t_s``,
     ``reference_m``, ``output_m``, ``command_m``.
     """
-    fig = _new_figure(7.5, 5.0)
+    fig = _new_figure(7.0, 4.8)
     axes = fig.subplots(2, 1, sharex=True)
     ref_drawn = False
     order = controller_order({tr["controller"] for tr in traces})
@@ -562,9 +562,10 @@ def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = N
         axes[1].plot(tr["t_s"], tr["command_m"], color=col, linewidth=1.0, label=tr["controller"])
     for ax in axes:
         if release_t_s is not None:
-            ax.axvline(release_t_s, color="0.4", linewidth=0.8, linestyle=":", label="load change")
+            ax.axvline(release_t_s, color="0.4", linewidth=0.8, linestyle=":",
+                       label="load change" if ax is axes[0] else None)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize="x-small", loc="best", ncols=2)
+    axes[0].legend(fontsize="x-small", loc="best", ncols=2)  # the colours are the same below
     axes[0].set_ylabel("Altitude (m)")
     axes[1].set_ylabel("Altitude command (m)")
     axes[1].set_xlabel("Time (s)")

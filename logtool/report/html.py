@@ -32,6 +32,7 @@ table { border-collapse: collapse; margin: 8px 0 14px 0; font-size: 0.88em; back
 caption { text-align: left; font-weight: 600; padding: 4px 0; }
 th, td { border: 1px solid #ccd; padding: 3px 8px; text-align: right; }
 td { white-space: nowrap; }
+td.wrap { white-space: normal; min-width: 18em; }
 .wide { overflow-x: auto; }
 th { background: #eef1f5; }
 td.text, th.text { text-align: left; }
@@ -83,7 +84,8 @@ def mean_sd(mean: float | None, sd: float | None, missing: int = 0, digits: int 
 
 
 def table(headers: Sequence[str], rows: Iterable[Sequence[Any]], *, caption: str = "",
-          table_id: str = "", text_columns: Sequence[int] = (0,)) -> str:
+          table_id: str = "", text_columns: Sequence[int] = (0,),
+          wrap_columns: Sequence[int] = ()) -> str:
     """An HTML table; cells are given already formatted (str) or are formatted by :func:`fmt`."""
     out = ['<div class="wide">' + (f'<table id="{esc(table_id)}">' if table_id else "<table>")]
     if caption:
@@ -95,7 +97,8 @@ def table(headers: Sequence[str], rows: Iterable[Sequence[Any]], *, caption: str
         cells = []
         for i, v in enumerate(row):
             text = v if isinstance(v, Raw) else (esc(v) if isinstance(v, str) else fmt(v))
-            cls = ' class="text"' if i in text_columns else ""
+            cls = " ".join(c for c, on in (("text", i in text_columns), ("wrap", i in wrap_columns)) if on)
+            cls = f' class="{cls}"' if cls else ""
             cells.append(f"<td{cls}>{text}</td>")
         out.append("<tr>" + "".join(cells) + "</tr>")
     out.append("</tbody></table></div>")
