@@ -16,10 +16,13 @@ Choices a control engineer would make, written down:
   and in an altitude-holding mode (:data:`HOLDING_MODES`); the longest such
   interval, shrunk by :data:`TAKEOFF_MARGIN_S` after take-off,
   :data:`LANDING_MARGIN_S` before landing and :data:`MODE_MARGIN_S` after the
-  mode change, and ended :data:`LANDING_GUARD_S` before the landing descent
-  (:func:`landing_start_s`: the final sustained fall of the altitude command
-  that ends at touch-down; a descent is a manoeuvre the pilot flies, not the
-  hover the models describe, and it ends on the ground).  Then (``trim=True``, the default) stretches where the command
+  mode change.  The landing descent (:func:`landing_start_s`: the final
+  sustained fall of the altitude command that ends at touch-down) is found
+  and recorded (``IdData.landing_t_s``) but kept in the main model's data: it
+  is often the largest command move of a flight and excites the loop (on the
+  real ALT_HOLD log it lifts the validation fit from 73 % to 93 %).  The
+  before/after-release models, which describe the hover on each side of the
+  release, end :data:`LANDING_GUARD_S` before it.  Then (``trim=True``, the default) stretches where the command
   stays within :data:`QUIET_BAND_M` for longer than :data:`QUIET_MIN_S` are cut
   out, keeping :data:`SETTLE_S` after the last move and :data:`LEAD_S` before
   the next one: a constant command carries no information about the
@@ -123,6 +126,8 @@ class IdData:
     segment_choice: str
     notes: tuple = ()
     hold_interval: tuple | None = None
+    #: start of the landing descent in the first log's automatic segment (s), if found
+    landing_t_s: float | None = None
 
     @property
     def n(self) -> int:
@@ -139,7 +144,7 @@ class IdData:
         d = dict(
             pieces=tuple(pieces), ts_s=self.ts_s, input=self.input, output=self.output,
             logs=self.logs, segment_choice=self.segment_choice, notes=self.notes,
-            hold_interval=self.hold_interval,
+            hold_interval=self.hold_interval, landing_t_s=self.landing_t_s,
         )
         d.update(kw)
         return IdData(**d)
@@ -198,10 +203,11 @@ def landing_start_s(t: np.ndarray, u: np.ndarray, t_end_s: float) -> float | Non
     return float(t[k0])
 
 
-def holding_interval(log) -> tuple[float, float, str]:
+def holding_interval(log, with_landing: bool = False) -> tuple:
     """Longest airborne interval in an altitude-holding mode, shrunk by the margins.
 
-    Returns ``(t0_s, t1_s, description)``.
+    Returns ``(t0_s, t1_s, description)``, and with ``with_landing`` also the
+    start of the landing descent inside it (None if none is found).
     """
     air = _events.airborne_intervals(log)
     if not air:
@@ -235,23 +241,22 @@ def holding_interval(log) -> tuple[float, float, str]:
             lo = max(seg.t_start_s + TAKEOFF_MARGIN_S, a + MODE_MARGIN_S)
             hi = min(seg.t_end_s - LANDING_MARGIN_S, b - MODE_MARGIN_S)
             land_note = ""
-            if t_land is not None and t_land - LANDING_GUARD_S < hi:
-                hi = t_land - LANDING_GUARD_S
-                land_note = f", {LANDING_GUARD_S:g} s before the landing descent from {t_land:.1f} s"
+            if t_land is not None and lo < t_land < hi:
+                land_note = f"; landing descent from {t_land:.1f} s (left out of the release models)"
             if hi - lo > 0 and (best is None or hi - lo > best[1] - best[0]):
                 desc = (
                     f"{'+'.join(names)} {a:.1f}-{min(b, seg.t_end_s):.1f} s while airborne "
                     f"{seg.t_start_s:.1f}-{seg.t_end_s:.1f} s, minus {TAKEOFF_MARGIN_S:g} s after take-off, "
                     f"{LANDING_MARGIN_S:g} s before landing, {MODE_MARGIN_S:g} s at mode changes{land_note}"
                 )
-                best = (lo, hi, desc)
+                best = (lo, hi, desc, t_land if land_note else None)
     if best is None:
         have = ", ".join(sorted({m.mode for m in modes})) or "none"
         raise IdentificationError(
             f"{log.path}: no airborne stretch in an altitude-holding mode "
             f"({', '.join(HOLDING_MODES[:5])}, ...); modes in the log: {have}; give --from/--to"
         )
-    return best
+    return best if with_landing else best[:3]
 
 
 def quiet_stretches(t: np.ndarray, u: np.ndarray, band_m: float = QUIET_BAND_M, min_s: float = QUIET_MIN_S):
@@ -403,6 +408,7 @@ def build(
     notes = []
     choices = []
     hold = None
+    landing = None
     in_name = out_name = None
     for item in logs:
         log = read(item) if isinstance(item, (str, Path)) else item
@@ -436,7 +442,9 @@ def build(
             intervals = [(max(a, t_lo), min(b, t_hi))]
             choices.append(f"{path.name}: {intervals[0][0]:.1f}-{intervals[0][1]:.1f} s (given)")
         else:
-            a, b, desc = holding_interval(log)
+            a, b, desc, t_land = holding_interval(log, with_landing=True)
+            if landing is None and t_land is not None:
+                landing = t_land
             a, b = max(a, t_lo), min(b, t_hi)
             hold = (a, b)
             if trim:
@@ -518,6 +526,7 @@ def build(
         segment_choice="; ".join(choices),
         notes=tuple(notes),
         hold_interval=hold,
+        landing_t_s=landing,
     )
 
 

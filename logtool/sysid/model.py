@@ -616,11 +616,14 @@ def identify(
     extra = {}
     rel_docs = []
     if rel_list and release_models:
-        # Windows of the identification data (airborne, holding, off the landing
-        # descent, release transients left out by the automatic segment); the
-        # span is that of the RLS data.
+        # Windows of the identification data (airborne, holding, release
+        # transients left out by the automatic segment), ended before the
+        # landing descent; the span is that of the RLS data.
         span_lo = min(p.t_s[0] for p in (rls_data or data).pieces)
         span_hi = max(p.t_s[-1] for p in (rls_data or data).pieces)
+        land = data.landing_t_s if data.landing_t_s is not None else (rls_data or data).landing_t_s
+        if land is not None:  # hover only: the landing descent is not the after-release vehicle in hover
+            span_hi = min(span_hi, float(land) - _data.LANDING_GUARD_S)
         tr = float(rel_list[0].t_s)
         if span_lo < tr < span_hi:
             for key, (a, b) in (("before_release", (span_lo, tr - RELEASE_GUARD_S)),
