@@ -434,7 +434,7 @@ def validation_fit(t_s, y_measured, y_simulated, *, fit_percent: float | None,
     fit = "" if fit_percent is None else f" (fit {fit_percent:.1f} %)"
     ax.plot(t_s, y_simulated, color="#1f77b4", linewidth=1.2, linestyle="--",
             label=f"simulated, free run{fit}")
-    ax.set_xlabel("Time (s)")
+    ax.set_xlabel("Time since boot (s)")
     ax.set_ylabel("Altitude (m)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize="small")
@@ -535,7 +535,7 @@ def rls_trajectories(t_s, params: Mapping[str, Sequence[float]], *,
         ax.grid(alpha=0.3)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize="x-small", loc="best")
-    axes[1].set_xlabel("Time (s)")
+    axes[1].set_xlabel("Time since boot (s)")
     fig.suptitle(title or "Recursive least squares estimates", fontsize="medium")
     return fig
 
