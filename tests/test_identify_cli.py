@@ -236,3 +236,20 @@ def test_two_logs_merged_as_experiments(seed_log, tmp_path):
     assert len(doc["source"]["segments"]) == 2
     assert len(doc["arx"]["segment_offsets"]) == 2
     assert doc["fit_percent"]["validation"] > 90
+
+
+def test_each_refuses_two_logs_with_one_model_name(seed_log, tmp_path):
+    other = tmp_path / "sub"
+    other.mkdir()
+    twin = other / seed_log.name
+    twin.write_bytes(seed_log.read_bytes())
+    r = _run(seed_log, twin, "--each", "--out", tmp_path / "models")
+    assert r.exit_code == 1 and "same model file" in _one_error_line(r)
+    assert not (tmp_path / "models").exists()
+    # one log, --each: a model file named after it, and the same model as without --each
+    r = _run(seed_log, "--each", "--out", tmp_path / "models", "--no-refine", "--from", 2, "--to", 290)
+    assert r.exit_code == 0, r.stderr
+    r2 = _run(seed_log, "--out", tmp_path / "single.json", "--no-refine", "--from", 2, "--to", 290)
+    assert r2.exit_code == 0, r2.stderr
+    a = load_model(tmp_path / "models" / "seed.model.json").doc["arx"]
+    assert a == load_model(tmp_path / "single.json").doc["arx"]

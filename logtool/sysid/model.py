@@ -90,6 +90,12 @@ class IdentifiedModel:
         return ArxModel.from_dict(r) if r else None
 
     @property
+    def release_disturbance(self) -> ArxModel | None:
+        """The step-driven model of the flight's release disturbance (its ``step_response`` is d)."""
+        r = self.doc.get("release_disturbance")
+        return ArxModel.from_dict(r["model"]) if r and r.get("model") else None
+
+    @property
     def fit_percent(self) -> dict:
         return dict(self.doc.get("fit_percent") or {})
 
