@@ -22,14 +22,23 @@ $(VENV)/.stamp-test: pyproject.toml
 install: $(VENV)/.stamp-install
 install-test: $(VENV)/.stamp-test
 
+DEMO_WORK := build/demo
+
+# The whole review on the bundled flights: identify each, replay and score, report.
 demo: $(VENV)/.stamp-install
-	$(LOGTOOL) inspect sample_logs/*.bin
+	rm -rf $(DEMO_WORK)
+	$(LOGTOOL) identify sample_logs/*.bin --each --out $(DEMO_WORK)/models --jobs 2
+	$(LOGTOOL) evaluate $(DEMO_WORK)/models/*.json sample_logs/*.bin --jobs 2 --out $(DEMO_WORK)/eval
+	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json --out reports/demo
+	@echo "demo report: reports/demo/index.html"
 
 test: $(VENV)/.stamp-test
 	$(PY) -m pytest -q
 
 bench: $(VENV)/.stamp-install
 	$(PY) benchmarks/ingest.py
+	$(PY) benchmarks/identify.py
+	$(PY) benchmarks/replay.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

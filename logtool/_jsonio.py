@@ -10,6 +10,7 @@ failed write never leaves a half file over a good one.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
@@ -21,6 +22,15 @@ from typing import Any, Iterator
 import numpy as np
 
 from .errors import LogFormatError, OutputError, SchemaError
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file, read in 1 MiB blocks (inputs are traced by it)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def to_jsonable(obj: Any) -> Any:

@@ -33,7 +33,8 @@ from .. import __version__
 from .._jsonio import atomic_path, to_jsonable, write_json
 from ..control.config import CONTROLLER_NAMES, check_name, make_config
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, OutputError
-from .flight import evaluate_log, sha256_file, sidecar_labels
+from .._jsonio import sha256_file
+from .flight import evaluate_log, sidecar_labels
 from .run import load_replay_models, replay
 from .scenarios import ReplayConfig, check_scenario
 

@@ -22,7 +22,6 @@ Labels: ``controller`` and ``load_kg`` from the log's simulator sidecar
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from pathlib import Path
@@ -31,6 +30,7 @@ import numpy as np
 from scipy import signal
 
 from .. import channels, events
+from .._jsonio import sha256_file
 from ..errors import ChannelError, LogtoolError
 from ..metrics import compute_indices
 
@@ -39,12 +39,6 @@ CUTOFF_HZ = 1.0
 PRE_FILTER_S = 5.0
 
 
-def sha256_file(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def sidecar_path(path: Path) -> Path | None:

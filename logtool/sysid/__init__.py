@@ -4,13 +4,14 @@ Public entry points: :class:`ArxModel`, :func:`fit_arx`,
 :func:`refine_output_error`, :class:`RecursiveLeastSquares`, :func:`rls_arx`,
 :class:`Foptd`, :func:`two_point`, :func:`fit_foptd`, :func:`foptd_from_arx`,
 :func:`dmc_tuning`, :func:`fit_percent`, :func:`residual_analysis`,
-:func:`static_baseline`, :func:`identify`, :func:`load_model`.
+:func:`static_baseline`, :func:`identify`, :func:`identify_logs`,
+:func:`identify_each`, :func:`load_model`.
 """
 
 from .arx import SEED_PLANT, ArxFit, ArxModel, RefineResult, arx, fit_arx, refine_output_error
 from .foptd import DmcTuning, Foptd, dmc_tuning, fit_foptd, foptd_from_arx, two_point
 from .rls import RecursiveLeastSquares, RlsResult, rls_arx
-from .model import IdentifiedModel, identify, load_model, write_model
+from .model import IdentifiedModel, identify, identify_each, identify_logs, load_model, write_model
 from .validation import ResidualAnalysis, StaticModel, fit_percent, residual_analysis, score, static_baseline
 
 __all__ = [
@@ -38,6 +39,8 @@ __all__ = [
     "StaticModel",
     "IdentifiedModel",
     "identify",
+    "identify_logs",
+    "identify_each",
     "load_model",
     "write_model",
 ]

@@ -58,7 +58,6 @@ Choices a control engineer would make, written down:
 
 from __future__ import annotations
 
-import hashlib
 import math
 import warnings
 from dataclasses import dataclass
@@ -67,6 +66,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import channels as _channels
+from .._jsonio import sha256_file
 from .. import events as _events
 from ..errors import ChannelError, ConfigError, IdentificationError, NumericalWarning
 
@@ -150,12 +150,6 @@ class IdData:
         return IdData(**d)
 
 
-def sha256(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _channel(log, spec: str | None, default_name: str):
@@ -413,7 +407,7 @@ def build(
     for item in logs:
         log = read(item) if isinstance(item, (str, Path)) else item
         path = Path(str(log.path))
-        log_info.append({"path": str(path), "sha256": sha256(path) if path.exists() else None})
+        log_info.append({"path": str(path), "sha256": sha256_file(path) if path.exists() else None})
         u_ch = _channel(log, input, "desired_altitude")
         y_ch = _channel(log, output, "altitude")
         in_name, out_name = u_ch.source, y_ch.source
