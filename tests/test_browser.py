@@ -63,9 +63,9 @@ def _check_page(drv, index: Path, shots: Path, stem: str) -> dict:
     drv.get(index.resolve().as_uri())
     assert drv.execute_script("return document.readyState") == "complete"
     images = drv.execute_script(
-        "return Array.from(document.images).map(i => [i.alt, i.complete, i.naturalWidth]);")
+        "return Array.from(document.images).map(i => [i.alt, i.complete, i.naturalWidth, i.src]);")
     assert images, "the report has no image"
-    broken = [alt for alt, complete, width in images if not complete or width <= 0]
+    broken = [alt for alt, complete, width, _ in images if not complete or width <= 0]
     assert not broken, f"images that did not load: {broken}"
     errors = [e for e in drv.get_log("browser") if e.get("level") == "SEVERE"]
     assert not errors, f"console errors: {errors}"
@@ -77,7 +77,7 @@ def _check_page(drv, index: Path, shots: Path, stem: str) -> dict:
     height = drv.execute_script("return document.body.scrollHeight")
     drv.set_window_size(1280, min(int(height), 16000))
     assert drv.save_screenshot(str(shots / f"{stem}_full.png"))
-    return {"images": len(images)}
+    return {"images": len({src for *_, src in images})}
 
 
 def test_synthetic_report_in_browser(browser, tmp_path):

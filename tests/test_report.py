@@ -305,7 +305,9 @@ def test_report_tables_equal_the_results(tmp_path):
                  "model0_model_residuals.png", "model0_model_step.png", "model0_model_rls.png"]:
         assert name in files
     assert any(n.startswith("replay_") for n in files)
-    assert text.count("<img ") == len(files)
+    # every figure file is on the page (the E_SS box plot twice: overview and box plots)
+    srcs = re.findall(r'<img src="([^"]+)"', text)
+    assert len(set(srcs)) == len(files) and len(srcs) == len(files) + 1
 
     # CSV of the records
     csv = pd.read_csv(tmp_path / "rep" / "results.csv")

@@ -169,4 +169,4 @@ def test_demo_report_is_small_and_complete():
                     'id="table-4-3"', 'id="inputs"'):
         assert section in text, section
     figures = {p.name for p in (root / "figures").glob("*.png")}
-    assert text.count("<img ") == len(figures)
+    assert len(set(re.findall(r'<img src="([^"]+)"', text))) == len(figures)

@@ -73,19 +73,20 @@ def _legend_html(controllers) -> str:
                                       for c in F.controller_order(controllers)) + "</p>"
 
 
-def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict]) -> str:
+def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict],
+              box_html: dict[str, str]) -> str:
     body = []
     if frecs:
         body.append(_legend_html({r.get("controller") for r in frecs}))
         t43 = D.table_4_3(frecs)
-        body.append(H.table(
+        body.append(H.figrow([H.table(
             ["Controller", "Load (kg)", "Flights"] + [_METRIC_HEADERS[m] for m in D.METRICS],
             [(H.swatch(F.controller_colour(r["controller"]), r["controller"]), r["load_kg"], r["n"])
              + tuple(H.mean_sd(r[f"{m}_mean"], r[f"{m}_sd"], r[f"{m}_missing"]) for m in D.METRICS)
              for r in t43],
             caption="Final evaluation of the flights (layout of the seed's Table 4.3): mean \u00b1 "
                     "sample standard deviation over the flights of each controller and load",
-            table_id="table-4-3"))
+            table_id="table-4-3"), box_html.get("steady_state_error_m", "")]))
     else:
         body.append(H.note("The results files hold no flight records (only replays): "
                            "Table 4.3 and the box plots need flights."))
@@ -113,14 +114,15 @@ def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict]
     return H.section("overview", "Overview", body)
 
 
-def _boxplots(frecs: list[dict], figs: _Figures) -> str:
-    body = []
+def _boxplots(frecs: list[dict], figs: _Figures) -> dict[str, str]:
+    """The three box plots (steady-state error, maximum error, compensation time) as HTML."""
+    out = {}
     for m in BOX_METRICS:
         fig = F.box_plot(D.box_values(frecs, m), m)
-        body.append(figs.add(fig, f"boxplot_{m}", alt=f"box plot of {m}",
-                             caption=f"{F.METRIC_LABELS[m]}: one box per load, flights as points, "
-                                     "mean per load as a line (seed's Figure 4.48)."))
-    return H.section("boxplots", "Box plots", [H.figrow(body)])
+        out[m] = figs.add(fig, f"boxplot_{m}", alt=f"box plot of {m}",
+                          caption=f"{F.METRIC_LABELS[m]}: one box per load, flights as points, "
+                                  "mean per load as a line (seed's Figure 4.48).")
+    return out
 
 
 def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list[dict],
@@ -426,9 +428,19 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     # Flights in the seed's controller order, then by load and file name.
     order = F.controller_order({f.controller or "n/a" for f in flights})
     flights.sort(key=lambda f: (order.index(f.controller or "n/a"), D.load_sort_key(f.load_kg), f.name))
-    sections = [("overview", "Overview", _overview(inputs, flights, frecs))]
-    if frecs:
-        sections.append(("boxplots", "Box plots", _boxplots(frecs, figs)))
+    box_html = _boxplots(frecs, figs) if frecs else {}
+    # The steady-state box plot also sits beside Table 4.3 in the overview (same image, smaller).
+    overview_fig = {}
+    if box_html:
+        name = "boxplot_steady_state_error_m.png"
+        overview_fig["steady_state_error_m"] = H.figure(
+            figs.files[name], alt="box plot of steady_state_error_m", width_px=390, filename=name,
+            caption=H.Raw('Steady-state error per controller and load; all three box plots in '
+                          '<a href="#boxplots">Box plots</a>.'))
+    sections = [("overview", "Overview", _overview(inputs, flights, frecs, overview_fig))]
+    if box_html:
+        sections.append(("boxplots", "Box plots",
+                         H.section("boxplots", "Box plots", [H.figrow(list(box_html.values()))])))
     if flights:
         sections.append(("flights-detail", "Flights", _flight_sections(flights, frecs, [r for r in records if r.get("source") == "flight"],
                                     figs, all_flights)))
