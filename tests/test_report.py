@@ -497,3 +497,17 @@ def test_one_replay_figure_per_scenario_and_load():
                                            ("step", 0.3), ("dropoff", 0.4)])]
     assert [g["log"] for g in D.pick_replays(groups, 6)] == ["m0", "m2", "m3"]
     assert [g["log"] for g in D.pick_replays(groups, 2)] == ["m0", "m2"]
+
+
+def test_replay_figure_keeps_stable_curves_readable_when_one_diverges():
+    t = np.linspace(0, 10, 101)
+    traces = [{"controller": "pid", "t_s": t, "reference_m": 5 + 0 * t, "output_m": 5 + 0.1 * np.sin(t),
+               "command_m": 5 + 0 * t, "stable": True},
+              {"controller": "dmc", "t_s": t, "reference_m": 5 + 0 * t, "output_m": 5 + np.exp(t),
+               "command_m": None, "stable": False, "diverged_at_s": 4.2}]
+    fig = F.replay_responses(traces)
+    lo, hi = fig.axes[0].get_ylim()
+    assert 4.8 < lo < 5.0 and 5.0 < hi < 5.2, (lo, hi)
+    labels = [l.get_label() for l in fig.axes[0].lines]
+    assert "dmc (diverged at 4.2 s)" in labels
+    assert len(fig.axes[1].lines) == 1  # no command recorded for dmc

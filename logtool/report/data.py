@@ -313,19 +313,26 @@ def replay_groups(inputs: ReportInputs) -> list[dict]:
     """
     groups: dict[tuple, dict] = {}
     for rf in inputs.results:
-        rel = {}
+        rel, status = {}, {}
         for rec in rf.doc.get("records", []):
             if rec.get("source") == "replay":
-                rel[(rec.get("log"), rec.get("scenario"), _load_key(rec.get("load_kg")))] = \
-                    num(rec.get("release_t_s"))
+                k = (rec.get("log"), rec.get("scenario"), _load_key(rec.get("load_kg")))
+                rel[k] = num(rec.get("release_t_s"))
+                status[k + (rec.get("controller"),)] = (rec.get("stable"), num(rec.get("diverged_at_s")))
         for tr in rf.doc.get("traces", []):
             key = (str(rf.path), tr.get("log"), tr.get("scenario"), _load_key(tr.get("load_kg")))
             g = groups.setdefault(key, {"log": tr.get("log"), "scenario": tr.get("scenario"),
                                         "load_kg": _load_key(tr.get("load_kg")), "traces": [],
                                         "release_t_s": rel.get(key[1:])})
-            if tr.get("t_s") and tr.get("output_m"):
-                g["traces"].append({k: tr.get(k) for k in
-                                    ("controller", "t_s", "reference_m", "output_m", "command_m")})
+            t, y = _arr(tr.get("t_s")), _arr(tr.get("output_m"))
+            if t is None or y is None or t.size != y.size:
+                continue
+            stable, diverged = status.get(key[1:] + (tr.get("controller"),), (None, None))
+            # JSON has no NaN: missing samples come back as None, here NaN again.
+            g["traces"].append({"controller": str(tr.get("controller")), "t_s": t, "output_m": y,
+                                "reference_m": _arr(tr.get("reference_m")),
+                                "command_m": _arr(tr.get("command_m")),
+                                "stable": stable, "diverged_at_s": diverged})
     return [g for g in groups.values() if g["traces"]]
 
 

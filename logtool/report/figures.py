@@ -546,20 +546,45 @@ def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = N
     """Each controller's response and command on the identified plant (Figure 4.17).
 
     ``traces``: one dict per controller with ``controller``, ``t_s``,
-    ``reference_m``, ``output_m``, ``command_m``.
+    ``reference_m``, ``output_m``, ``command_m`` (``None`` when not recorded)
+    and optionally ``stable`` / ``diverged_at_s``.  A replay that diverged is
+    labelled so, and the axes are scaled to the stable ones (else one
+    runaway loop would flatten every other curve).
     """
     fig = _new_figure(7.0, 4.8)
     axes = fig.subplots(2, 1, sharex=True)
     ref_drawn = False
     order = controller_order({tr["controller"] for tr in traces})
+    limits: dict[int, list[float]] = {0: [], 1: []}
     for tr in sorted(traces, key=lambda d: order.index(d["controller"])):
         col = controller_colour(tr["controller"])
+        diverged = tr.get("stable") is False
+        label = tr["controller"]
+        if diverged:
+            at = tr.get("diverged_at_s")
+            label += " (diverged" + (f" at {at:.1f} s)" if at is not None else ")")
         if not ref_drawn and tr.get("reference_m") is not None:
             axes[0].plot(tr["t_s"], tr["reference_m"], color="black", linestyle="--",
                          linewidth=1.0, label="reference")
+            limits[0].append(np.asarray(tr["reference_m"], dtype=float))
             ref_drawn = True
-        axes[0].plot(tr["t_s"], tr["output_m"], color=col, linewidth=1.1, label=tr["controller"])
-        axes[1].plot(tr["t_s"], tr["command_m"], color=col, linewidth=1.0, label=tr["controller"])
+        axes[0].plot(tr["t_s"], tr["output_m"], color=col, linewidth=1.1, label=label,
+                     linestyle=":" if diverged else "-")
+        if tr.get("command_m") is not None:
+            axes[1].plot(tr["t_s"], tr["command_m"], color=col, linewidth=1.0,
+                         linestyle=":" if diverged else "-")
+        if not diverged:
+            limits[0].append(np.asarray(tr["output_m"], dtype=float))
+            if tr.get("command_m") is not None:
+                limits[1].append(np.asarray(tr["command_m"], dtype=float))
+    if any(tr.get("stable") is False for tr in traces):
+        for i, ax in enumerate(axes):
+            vals = np.concatenate(limits[i]) if limits[i] else np.array([])
+            vals = vals[np.isfinite(vals)]
+            if vals.size:
+                lo, hi = float(vals.min()), float(vals.max())
+                pad = 0.1 * (hi - lo) or 0.1
+                ax.set_ylim(lo - pad, hi + pad)
     for ax in axes:
         if release_t_s is not None:
             ax.axvline(release_t_s, color="0.4", linewidth=0.8, linestyle=":",
