@@ -511,3 +511,13 @@ def test_replay_figure_keeps_stable_curves_readable_when_one_diverges():
     labels = [l.get_label() for l in fig.axes[0].lines]
     assert "dmc (diverged at 4.2 s)" in labels
     assert len(fig.axes[1].lines) == 1  # no command recorded for dmc
+
+
+def test_a_damaged_log_gets_a_note(tmp_path):
+    bad = tmp_path / "bad.bin"
+    bad.write_bytes(bytes(range(256)) * 8)  # binary garbage
+    res = make_results(tmp_path, n_per_group=1, log_paths=[bad], controllers=["pid"])
+    index = build_report([res], tmp_path / "rep", dpi=40)
+    text = index.read_text()
+    assert text.count("time-series figure not drawn") == len(LOADS)
+    assert "bad.bin: " in text  # the reader's message names the file

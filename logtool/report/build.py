@@ -162,7 +162,7 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
             continue
         try:
             s = D.flight_series(f.log_path)
-        except LogtoolError as exc:
+        except (LogtoolError, OSError) as exc:  # a damaged or unreadable log: a note, not a failure
             msg = f"{f.name}: time-series figure not drawn: {exc}"
             (details if full else notes).append((head if full else "") + H.note(msg))
             continue
