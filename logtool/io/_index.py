@@ -278,6 +278,42 @@ def make_reader(path: str, index_fn=build_index, progress=None):
     return reader
 
 
+DEFINITION_TYPES = (b"FMTU", b"UNIT", b"MULT")
+
+
+def definition_offsets(data, offsets: list) -> list:
+    """``offsets`` with repeated identical FMT/FMTU/UNIT/MULT records left out.
+
+    pymavlink's ``init_arrays_fast`` builds a Python object for every one of
+    these records; a log that repeats its definitions (after a reboot, or a
+    concatenated log) pays that many times for the same result.  Keeping only
+    the *last* occurrence of each distinct record gives the same final
+    formats, units and multipliers, because init_arrays_fast applies all FMTs,
+    then all UNITs, MULTs and FMTUs, each overwriting the previous value.
+    """
+    out = list(offsets)
+
+    def last_distinct(type_id: int, length: int):
+        offs = offsets[type_id]
+        if len(offs) < 2:
+            return offs
+        seen, keep = set(), []
+        for o in reversed(np.asarray(offs, dtype=np.int64).tolist()):
+            rec = bytes(data[o:o + length])
+            if rec not in seen:
+                seen.add(rec)
+                keep.append(o)
+        return np.array(keep[::-1], dtype=np.int64)
+
+    out[FMT_TYPE] = last_distinct(FMT_TYPE, FMT_LEN)
+    for o in np.asarray(out[FMT_TYPE], dtype=np.int64).tolist():
+        name = bytes(data[o + 5:o + 9]).rstrip(b"\0")
+        if name in DEFINITION_TYPES:
+            t, length = data[o + 3], data[o + 4]
+            out[t] = last_distinct(t, length)
+    return out
+
+
 class _Shim:
     available = True
 
@@ -310,8 +346,10 @@ class _LogtoolReader(_dfr.DFReader_binary):
             view.release()
         # init_arrays_fast calls dfindexer.build_offsets through the module
         # global; hand it the offsets we already have (checked or repaired).
+        with memoryview(self.data_map) as view:
+            defs = definition_offsets(view, self.index.offsets)
         real = _dfr.dfindexer
-        _dfr.dfindexer = _Shim(self.index.offsets)
+        _dfr.dfindexer = _Shim(defs)
         try:
             with quiet_stdio():
                 self.init_arrays_fast()

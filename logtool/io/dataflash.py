@@ -254,7 +254,10 @@ class Log:
         if "PARM" in self:
             parm = self["PARM"]
             if "Name" in parm and "Value" in parm:
-                self.params = {str(n): float(v) for n, v in zip(parm["Name"], parm["Value"])}
+                # plain lists: iterating pandas Series element by element is slow
+                names = parm["Name"].astype(str).tolist()
+                values = parm["Value"].astype(float).tolist()
+                self.params = dict(zip(names, values))
         if "MSG" in self:
             for text in self["MSG"].get("Message", []):
                 if _FIRMWARE_RE.search(str(text)):
