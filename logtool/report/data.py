@@ -22,7 +22,6 @@ Choices where the seed leaves room:
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -32,7 +31,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .._jsonio import read_json
+from .._jsonio import read_json, sha256_file
 from ..errors import LogFormatError, LogtoolError, SchemaError
 from .figures import controller_order
 
@@ -60,14 +59,6 @@ class ReportInputs:
     @property
     def files(self) -> tuple[InputFile, ...]:
         return self.results + self.models
-
-
-def sha256_file(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _resolve(path: Path) -> Path:
