@@ -77,3 +77,25 @@ def test_values_equal_pymavlink_real(name):
 @pytest.mark.parametrize("path", sample_log_paths(), ids=lambda p: p.name)
 def test_values_equal_pymavlink_samples(path):
     assert _check(path) > 0
+
+
+def test_values_and_units_equal_pymavlink_on_repeated_definitions(tmp_path):
+    # A log whose FMT/FMTU/UNIT/MULT records repeat (two copies of a modern log
+    # back to back): logtool hands pymavlink each distinct definition once, which
+    # must leave every value and every unit as pymavlink's own full pass has them.
+    src = real_log("copter-4.6.2-short.bin")
+    data = src.read_bytes()
+    path = tmp_path / "twice.bin"
+    path.write_bytes(data + data)
+    assert _check(path) > 0
+    ref = DFReader.DFReader_binary(str(path), zero_time_base=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        log = read_log(path, types=["BARO", "CTUN"])
+    for name in ("BARO", "CTUN"):
+        fmt = ref.formats[ref.name_to_id[name]]
+        units = log.units(name)
+        for col in fmt.columns:
+            assert units.get(col, "") == fmt.get_unit(col), f"{name}.{col}: {units.get(col)!r} vs {fmt.get_unit(col)!r}"
+    ref.close()
+    log.close()
