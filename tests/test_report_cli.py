@@ -81,3 +81,22 @@ def test_cli_missing_input(tmp_path):
     r = runner.invoke(app, ["report", str(tmp_path / "nope.json"), "--out", str(tmp_path / "rep")])
     assert r.exit_code == 1
     assert "nope.json" in _err(r)
+
+
+def test_cli_folders_stand_for_their_files(tmp_path):
+    from test_report import make_model
+
+    (tmp_path / "eval").mkdir()
+    make_results(tmp_path / "eval", n_per_group=1)
+    (tmp_path / "models").mkdir()
+    make_model(tmp_path / "models", "a.model.json")
+    make_model(tmp_path / "models", "b.model.json")
+    r = runner.invoke(app, ["report", str(tmp_path / "eval"), str(tmp_path / "models"),
+                            "--out", str(tmp_path / "rep"), "--dpi", "40"])
+    assert r.exit_code == 0, r.stderr
+    text = (tmp_path / "rep" / "index.html").read_text()
+    assert "Identified models (2)" in text and "1 results file" in text
+    (tmp_path / "empty").mkdir()
+    r = runner.invoke(app, ["report", str(tmp_path / "empty"), "--out", str(tmp_path / "rep2")])
+    assert r.exit_code == 1
+    assert "without results.json or *.model.json" in _err(r)

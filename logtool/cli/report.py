@@ -14,8 +14,9 @@ from .app import app
 @app.command("report")
 def report(
     inputs: Optional[List[Path]] = typer.Argument(
-        None, help="Results files (logtool evaluate; a folder stands for its results.json) "
-                   "and model files (logtool identify).", show_default=False),
+        None, help="Results files (logtool evaluate; its --out folder stands for its results.json) "
+                   "and model files (logtool identify; an --each folder for its *.model.json).",
+        show_default=False),
     out: Path = typer.Option(..., "--out", "-o", help="Report folder: index.html, figures/*.png, CSV."),
     all_flights: bool = typer.Option(
         False, "--all-flights", help="Draw the four-panel figure and release zoom for every flight "

@@ -61,15 +61,23 @@ class ReportInputs:
         return self.results + self.models
 
 
-def _resolve(path: Path) -> Path:
-    """A folder written by ``logtool evaluate --out DIR`` stands for its results.json."""
+def _resolve(path: Path) -> list[Path]:
+    """The files a path stands for.
+
+    A folder written by ``logtool evaluate --out DIR`` stands for its
+    ``results.json``; a folder written by ``logtool identify --each --out DIR``
+    for its ``*.model.json`` files (sorted by name).
+    """
     if path.is_dir():
         candidate = path / "results.json"
         if candidate.is_file():
-            return candidate
-        raise LogFormatError(f"{path}: is a folder without results.json, expected a results "
-                             "file (logtool evaluate) or a model file (logtool identify)")
-    return path
+            return [candidate]
+        models = sorted(path.glob("*.model.json"))
+        if models:
+            return models
+        raise LogFormatError(f"{path}: is a folder without results.json or *.model.json, expected a "
+                             "results file (logtool evaluate) or model files (logtool identify)")
+    return [path]
 
 
 def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
@@ -86,8 +94,8 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
         raise LogFormatError("no input files: give one or more results files (logtool evaluate) "
                              "or model files (logtool identify)")
     results, models = [], []
-    for raw in paths:
-        path = _resolve(Path(raw))
+    files = [p for raw in paths for p in _resolve(Path(raw))]
+    for path in files:
         if not path.exists():
             raise LogFormatError(f"{path}: no such file (expected a results or model file)")
         try:
