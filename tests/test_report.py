@@ -69,8 +69,9 @@ def make_results(folder: Path, *, n_per_group: int = 3, seed: int = 1, log_paths
                        "load_kg": 0.3, "t_s": t.tolist(), "reference_m": [5.0] * t.size,
                        "output_m": y.tolist(), "command_m": (10 - y).tolist()})
     payload = {"logtool_version": "0.1.0", "command": ["logtool", "evaluate", "x.bin"],
-               "inputs": inputs, "config": {"pid": {"kp": 1.0}}, "records": records,
-               "flights": flights, "traces": traces}
+               "inputs": inputs, "config": {"pid": {"kp": 1.25, "ki": 0.5}, "replay": {"noise_m": 0.02}},
+               "records": records, "flights": flights, "traces": traces,
+               "skipped": ["/nonexistent/x.bin: no load-release event in the log (skipped)"]}
     return write_json(folder / name, payload, "logtool.results", 1)
 
 
@@ -273,6 +274,12 @@ def test_report_tables_equal_the_results(tmp_path):
         np.testing.assert_allclose(_mean_of(row["E_M (m)"]), np.mean([r["max_error_m"] for r in recs]),
                                    atol=6e-4)
     assert len(tables["replays"]) == len(replays)
+
+    # What evaluate skipped and the controller parameters it used
+    assert "no load-release event in the log" in tables["skipped"].iloc[0, 1]
+    cfg = tables["controller-config"]
+    assert list(cfg["Controller"].str.strip()) == ["pid"]  # "replay" is not a controller
+    assert cfg["Parameters used"].iloc[0] == "kp=1.25, ki=0.5"
 
     # Compute cost: median per controller, ratio to PID (Table 4.4 layout)
     cost = tables["compute-cost"]

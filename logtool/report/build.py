@@ -102,6 +102,13 @@ def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict]
              releases(f, "pwm_after", 0), releases(f, "altitude_m", 3),
              "yes" if f.log_path else "no (not at recorded path)")
             for i, f in enumerate(flights)]
+    skipped = [(rf.path.name, item if isinstance(item, str) else "; ".join(f"{k}: {v}" for k, v in item.items())
+                if isinstance(item, dict) else str(item))
+               for rf in inputs.results for item in rf.doc.get("skipped") or []]
+    if skipped:
+        body.append(H.table(["Results file", "Skipped by logtool evaluate"], skipped,
+                            caption=f"Inputs skipped ({len(skipped)})", table_id="skipped",
+                            text_columns=(0, 1), wrap_columns=(1,)))
     n_rel = sum(len(f.release_events) for f in flights)
     body.append(H.table(["Flight log", "Firmware", "Duration (s)", "Controller", "Load (kg)",
                          "Release (s)", "Found in", "PWM before (us)", "PWM after (us)",
@@ -373,6 +380,17 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
                             caption="Every replay", table_id="replays", text_columns=(0, 1, 2, 9)))
     elif rrecs:
         body.append(H.note(f"The {len(rrecs)} replays one by one are in results.csv beside this page."))
+    params = []
+    for rf in inputs.results:
+        cfg = rf.doc.get("config") or {}
+        for name in F.controller_order([k for k, v in cfg.items() if isinstance(v, dict)]):
+            if name in F.CONTROLLER_ORDER or name in {r.get("controller") for r in records}:
+                text = ", ".join(f"{k}={_short(v)}" for k, v in cfg[name].items())
+                params.append((H.swatch(F.controller_colour(name), name), text, rf.path.name))
+    if params:
+        body.append(H.table(["Controller", "Parameters used", "Results file"], params,
+                            caption="Controller parameters (the results files' config)",
+                            table_id="controller-config", text_columns=(0, 1, 2), wrap_columns=(1,)))
     cost = D.compute_cost(records)
     if cost:
         body.append(H.table(["Controller", "Median time per step (us)", "Ratio to PID", "Records"],
@@ -383,6 +401,19 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
     if not body:
         body.append(H.note("No replay in the results files."))
     return H.section("replay", "Replay", body)
+
+
+def _short(v) -> str:
+    """A parameter value for a table cell: numbers to 4 significant digits."""
+    if isinstance(v, bool) or v is None:
+        return str(v)
+    if isinstance(v, (int, float)):
+        return f"{v:.4g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_short(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}: {_short(x)}" for k, x in v.items()) + "}"
+    return str(v)
 
 
 def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
