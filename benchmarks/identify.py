@@ -3,11 +3,9 @@ and ``logtool identify`` end to end on one hour of simulated flight.
 
 Targets on a 2-core machine: < 0.5 s, < 1 s, < 5 s.
 
-The simulator flies at most 900 s per flight (``FlightConfig.duration_s``),
-so "one hour" is four 900-s simulated flights given to one ``logtool identify``
-call (merged as separate experiments, as a user with four logs would); the
-flights are simulated once into a cache folder (not timed) and the identify
-run is timed in a fresh subprocess (imports included, as a user sees it).
+The one-hour flight (3600 s, release at 1800 s) is simulated once into a
+cache folder (about a minute, not timed); the identify run is timed in a
+fresh subprocess (imports included, as a user sees it).
 
     python benchmarks/identify.py [--cache DIR] [--repeat 3]
 """
@@ -59,16 +57,13 @@ def make_hour(cache: Path) -> list[Path]:
     from logtool import sim
 
     cache.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for k in range(4):
-        p = cache / f"hour_part{k + 1}.bin"
-        if not p.exists():
-            cfg = sim.FlightConfig(duration_s=900.0, release_t_s=450.0, seed=100 + k, load_kg=0.4)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                sim.write_flight(sim.simulate(cfg), p)
-        paths.append(p)
-    return paths
+    p = cache / "hour.bin"
+    if not p.exists():
+        cfg = sim.FlightConfig(duration_s=3600.0, release_t_s=1800.0, seed=100, load_kg=0.4)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sim.write_flight(sim.simulate(cfg), p)
+    return [p]
 
 
 def bench_cli(paths: list[Path], out: Path, repeat: int) -> float:
@@ -95,7 +90,7 @@ def main() -> None:
     paths = make_hour(args.cache)
     t_cli = bench_cli(paths, args.cache / "hour.model.json", args.repeat)
     mb = sum(p.stat().st_size for p in paths) / 1e6
-    print(f"logtool identify, 4 x 900 s = 1 h simulated ({mb:.0f} MB): {t_cli:7.3f} s  (target < 5 s)")
+    print(f"logtool identify, 3600 s simulated flight ({mb:.0f} MB): {t_cli:7.3f} s  (target < 5 s)")
 
 
 if __name__ == "__main__":

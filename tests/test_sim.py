@@ -157,6 +157,7 @@ def test_same_seed_same_bytes_other_seed_other_bytes():
         ({"release_t_s": 110.0}, "after the end of the flight"),
         ({"release_t_s": 8.0}, "before the vehicle has settled"),
         ({"duration_s": 20.0}, "duration_s"),
+        ({"duration_s": 3601.0}, "at most 3600 s"),
         ({"seed": -1}, "seed"),
         ({"hover_alt_m": 5.5}, "rangefinder"),
     ],

@@ -131,8 +131,8 @@ class FlightConfig:
         num("dt_s", 0.0, strict=True)
         if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
             raise ConfigError(f"seed = {self.seed!r}: expected a non-negative integer")
-        if self.duration_s > 900.0:
-            raise ConfigError(f"duration {self.duration_s} s: expected at most 900 s")
+        if self.duration_s > 3600.0:  # one hour: past any battery, and the benchmark's length
+            raise ConfigError(f"duration {self.duration_s} s: expected at most 3600 s")
         if self.hover_alt_m > self.sensors.rfnd_max_m - 1.0:
             raise ConfigError(
                 f"hover_alt_m = {self.hover_alt_m}: expected at most {self.sensors.rfnd_max_m - 1.0} m "
