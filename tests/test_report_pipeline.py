@@ -170,3 +170,27 @@ def test_demo_report_is_small_and_complete():
         assert section in text, section
     figures = {p.name for p in (root / "figures").glob("*.png")}
     assert len(set(re.findall(r'<img src="([^"]+)"', text))) == len(figures)
+
+
+@pytest.mark.filterwarnings("ignore::logtool.errors.LogDamageWarning")
+def test_real_log_without_release_end_to_end(tmp_path):
+    """A real ALT_HOLD log (no load on board): the report lists it, draws it, explains the gaps."""
+    from conftest import real_log
+
+    log = real_log("copter-3.3-althold.bin")
+    if {"identify", "evaluate"} - _commands():
+        pytest.skip("logtool identify/evaluate not available")
+    r = runner.invoke(app, ["identify", str(log), "--out", str(tmp_path / "m.json")])
+    assert r.exit_code == 0, r.stderr
+    r = runner.invoke(app, ["evaluate", str(tmp_path / "m.json"), str(log), "--controller", "pid",
+                            "--load", "0.3", "--out", str(tmp_path / "ev")])
+    assert r.exit_code == 0, r.stderr
+    r = runner.invoke(app, ["report", str(tmp_path / "ev"), str(tmp_path / "m.json"),
+                            "--out", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.stderr
+    text = (tmp_path / "rep" / "index.html").read_text()
+    assert "copter-3.3-althold.bin" in text and "ArduCopter V3.3-dev" in text
+    assert "no load-release event in the log" in text  # evaluate's skip reason, shown
+    assert "no release in this flight" in text
+    figs = {p.name for p in (tmp_path / "rep" / "figures").glob("*.png")}
+    assert "flight_copter-3.3-althold.png" in figs and "model0_m_validation.png" in figs
