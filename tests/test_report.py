@@ -18,7 +18,7 @@ import pytest
 from matplotlib.colors import to_rgba
 
 from logtool._jsonio import write_json
-from logtool.errors import OutputError, SchemaError, LogFormatError
+from logtool.errors import SchemaError
 from logtool.report import build_report, figures as F, data as D
 
 CONTROLLERS = ["pid", "mrac", "admc", "admc-smooth"]
