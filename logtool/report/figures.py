@@ -73,8 +73,8 @@ def _new_figure(width_in: float, height_in: float, margins_in: tuple | None = No
 
     ``margins_in`` = (left, right, top, bottom) in inches fixes the layout;
     without it matplotlib's constrained layout places everything, which costs
-    about as much as drawing, so the figures drawn once per flight use fixed
-    margins.
+    about as much as drawing, so the report's figures all use fixed margins
+    (their labels are known in advance).
     """
     fig = Figure(figsize=(width_in, height_in), layout=None if margins_in else "constrained")
     FigureCanvasAgg(fig)
@@ -137,7 +137,7 @@ def box_plot(values: Mapping[tuple[str, float], Sequence[float]], metric: str,
     (the seed's dotted red and blue lines).  Boxes take the controller's colour,
     loads are told apart by hatching and by the mean line's marker and style.
     """
-    fig = _new_figure(7.0, 3.6)
+    fig = _new_figure(7.0, 3.6, margins_in=(0.75, 0.15, 0.35, 0.62))
     ax = fig.add_subplot()
     controllers = controller_order({c for c, _ in values})
     loads = sorted({None if l is None else float(l) for _, l in values},
@@ -428,7 +428,7 @@ def release_grid(panels: Sequence[Mapping], *, before_s: float = 2.0, after_s: f
 def validation_fit(t_s, y_measured, y_simulated, *, fit_percent: float | None,
                    title: str = "") -> Figure:
     """Measured against simulated (free-run) output with the fit %, the seed's Figure 2.23."""
-    fig = _new_figure(7.0, 3.2)
+    fig = _new_figure(7.0, 3.2, margins_in=(0.75, 0.15, 0.35, 0.5))
     ax = fig.add_subplot()
     ax.plot(t_s, y_measured, color="0.25", linewidth=1.0, label="measured")
     fit = "" if fit_percent is None else f" (fit {fit_percent:.1f} %)"
@@ -450,7 +450,7 @@ def residual_correlations(auto_lags, auto_values, auto_bound, cross_lags, cross_
     ``*_bound`` is the half-width of the confidence band (e.g. 2.58/sqrt(N) for
     99 %), drawn as a shaded band; a scalar or one value per lag.
     """
-    fig = _new_figure(7.0, 4.4)
+    fig = _new_figure(7.0, 4.6, margins_in=(0.75, 0.15, 0.55 if title else 0.3, 0.5), hspace=0.6)
     axes = fig.subplots(2, 1)
     for ax, lags, vals, bound, name, verdict in (
         (axes[0], auto_lags, auto_values, auto_bound, "Autocorrelation of residuals e", auto_verdict),
@@ -467,10 +467,10 @@ def residual_correlations(auto_lags, auto_values, auto_bound, cross_lags, cross_
                             label="confidence bound")
         ax.axhline(0.0, color="0.3", linewidth=0.6)
         ax.set_ylabel("Correlation (1)")
+        ax.set_xlabel("Lag (samples)")
         ax.set_title(name + (f": {verdict}" if verdict else ""), fontsize="small")
         ax.grid(alpha=0.3)
         ax.legend(fontsize="x-small", loc="upper right")
-    axes[1].set_xlabel("Lag (samples)")
     if title:
         fig.suptitle(title, fontsize="medium")
     return fig
@@ -493,7 +493,7 @@ def foptd_step(t_s, y, *, K: float, tau_s: float, delay_s: float,
         t2_s = t1_s + 0.7 * tau_s
     tt = np.linspace(0.0, float(t.max()) if t.size else 1.0, 400)
     fo = np.where(tt >= delay_s, K * (1.0 - np.exp(-(tt - delay_s) / max(tau_s, 1e-12))), 0.0)
-    fig = _new_figure(6.0, 3.4)
+    fig = _new_figure(6.0, 3.4, margins_in=(0.75, 0.15, 0.35, 0.5))
     ax = fig.add_subplot()
     ax.step(t, y, where="post", color="#1f77b4", linewidth=1.2, label="ARX model step response")
     ax.plot(tt, fo, color="#d62728", linestyle="--", linewidth=1.1,
@@ -520,7 +520,7 @@ def rls_trajectories(t_s, params: Mapping[str, Sequence[float]], *,
     ``params`` maps a name (``a1``, ``a2``, ``b1``, ``b2``) to its trajectory;
     the a's and b's get their own panels since they differ by orders of magnitude.
     """
-    fig = _new_figure(7.0, 4.4)
+    fig = _new_figure(7.0, 4.4, margins_in=(0.8, 0.15, 0.4, 0.5), hspace=0.12)
     axes = fig.subplots(2, 1, sharex=True)
     groups = (("a", axes[0]), ("b", axes[1]))
     styles = ["-", "--", "-.", ":"]
@@ -551,7 +551,7 @@ def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = N
     labelled so, and the axes are scaled to the stable ones (else one
     runaway loop would flatten every other curve).
     """
-    fig = _new_figure(7.0, 4.8)
+    fig = _new_figure(7.0, 4.8, margins_in=(0.8, 0.15, 0.4, 0.5), hspace=0.12)
     axes = fig.subplots(2, 1, sharex=True)
     ref_drawn = False
     order = controller_order({tr["controller"] for tr in traces})
