@@ -33,6 +33,21 @@ def sha256_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+def dataclass_from_json(cls, d: dict):
+    """Build dataclass ``cls`` from ``d``, turning JSON ``null`` back into NaN for float fields.
+
+    :func:`to_jsonable` writes NaN as ``null``; this is its inverse for flat
+    records of floats (indices, events).
+    """
+    import dataclasses
+
+    out = {}
+    for f in dataclasses.fields(cls):
+        v = d.get(f.name)
+        out[f.name] = math.nan if v is None and f.type in (float, "float") else v
+    return cls(**out)
+
+
 def to_jsonable(obj: Any) -> Any:
     """Convert numpy scalars/arrays, paths and non-finite floats for ``json``.
 

@@ -16,6 +16,7 @@ import numpy as np
 from pymavlink import mavutil
 
 from . import channels as _channels
+from ._jsonio import dataclass_from_json
 from .errors import ChannelError, ConfigError
 
 EV_ARMED, EV_DISARMED = 10, 11
@@ -83,8 +84,7 @@ class LoadEvent:
 
     @classmethod
     def from_dict(cls, d: dict) -> "LoadEvent":
-        return cls(**{k: (float("nan") if d[k] is None and k != "source" else d[k])
-                      for k in ("t_s", "source", "pwm_before", "pwm_after", "altitude_m")})
+        return dataclass_from_json(cls, d)
 
 
 def _mode_names(log) -> dict:

@@ -47,6 +47,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ._jsonio import dataclass_from_json
 from .errors import ConfigError
 
 #: The seed's steady-state band (section 4.5.1, Figure 4.38).
@@ -73,8 +74,7 @@ class Indices:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Indices":
-        nan = math.nan
-        return cls(**{k: (nan if d.get(k) is None and k != "settled" else d.get(k)) for k in cls.__dataclass_fields__})
+        return dataclass_from_json(cls, d)
 
 
 def compute_indices(
