@@ -178,3 +178,86 @@ def test_disturbance_option(files, tmp_path):
     assert r.exit_code == 1 and "release" in _err(r) and not (tmp_path / "c").exists()
     r = runner.invoke(app, ["evaluate", str(m), "--disturbance", "wind", "--out", str(tmp_path / "d")])
     assert r.exit_code == 1 and "disturbance" in _err(r)
+
+
+# ---------------------------------------------------------------- --horizons seed|model
+def _records(out):
+    return read_json(out / "results.json", "logtool.results", 1)["records"]
+
+
+def test_horizons_option_changes_the_records(files, tmp_path):
+    ctrls = "pid,dmc,admc,admc-smooth"
+    r = runner.invoke(app, ["evaluate", str(files["model"]), "--controllers", ctrls, "--load", "0.4",
+                            "--out", str(tmp_path / "seed")])
+    assert r.exit_code == 0, r.stderr
+    seed = {x["controller"]: x for x in _records(tmp_path / "seed")}
+    assert {k: (v["p"], v["c"], v["horizons"]) for k, v in seed.items()} == {
+        "pid": (None, None, "seed"), "dmc": (5, 5, "seed"), "admc": (5, 5, "seed"), "admc-smooth": (4, 2, "seed")}
+    assert seed["admc-smooth"]["n_model"] == 8
+    r = runner.invoke(app, ["evaluate", str(files["model"]), "--controllers", ctrls, "--load", "0.4",
+                            "--horizons", "model", "--out", str(tmp_path / "model")])
+    assert r.exit_code == 0, r.stderr
+    recs = _records(tmp_path / "model")
+    model = {x["controller"]: x for x in recs}
+    # no dmc_tuning in this file: eq. 3.106 on the seed plant's FOPTD at 0.1 s gives p 82 (test_replay.py)
+    assert {k: (v["p"], v["c"], v["horizons"]) for k, v in model.items()} == {
+        "pid": (None, None, "model"), "dmc": (82, 5, "model"), "admc": (82, 5, "model"),
+        "admc-smooth": (82, 2, "model")}
+    assert model["admc-smooth"]["n_model"] == model["dmc"]["n_model"] > 82
+    # every key of the results file is still there, and the CSV has the new columns
+    from logtool.replay.batch import RECORD_KEYS
+
+    assert all(set(RECORD_KEYS) <= set(x) for x in recs)
+    with open(tmp_path / "model" / "results.csv", newline="") as f:
+        assert {"p", "c", "n_model", "horizons", "max_error_m", "plant_switched"} <= set(csv.DictReader(f).fieldnames)
+
+
+def test_horizons_bad_value_and_explicit_config_wins(files, tmp_path):
+    out = tmp_path / "bad"
+    r = runner.invoke(app, ["evaluate", str(files["model"]), "--horizons", "long", "--out", str(out)])
+    assert r.exit_code == 1
+    line = _err(r)
+    assert "--horizons 'long'" in line and "seed" in line and "model" in line
+    assert not out.exists()
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"dmc": {"p": 30}, "admc-smooth": {"c": 1}}))
+    r = runner.invoke(app, ["evaluate", str(files["model"]), "--controllers", "dmc,admc-smooth", "--load", "0.4",
+                            "--horizons", "model", "--config", str(cfg), "--out", str(tmp_path / "cfg")])
+    assert r.exit_code == 0, r.stderr
+    h = {x["controller"]: (x["p"], x["c"]) for x in _records(tmp_path / "cfg")}
+    assert h == {"dmc": (30, 5), "admc-smooth": (82, 1)}
+    # the replay section of --config may choose them too; the option wins over it
+    cfg.write_text(json.dumps({"replay": {"horizons": "model"}}))
+    r = runner.invoke(app, ["evaluate", str(files["model"]), "--controllers", "dmc", "--load", "0.4",
+                            "--config", str(cfg), "--out", str(tmp_path / "c2")])
+    assert r.exit_code == 0, r.stderr
+    assert _records(tmp_path / "c2")[0]["p"] == 82
+    r = runner.invoke(app, ["evaluate", str(files["model"]), "--controllers", "dmc", "--load", "0.4",
+                            "--config", str(cfg), "--horizons", "seed", "--out", str(tmp_path / "c3")])
+    assert r.exit_code == 0, r.stderr
+    assert _records(tmp_path / "c3")[0]["p"] == 5
+
+
+def test_model_horizons_shorten_dmc_compensation_on_a_sample_flight(tmp_path):
+    """The seed's p = 5 covers 0.2 s of a ~2 s response at ts 0.04 s; the model's own p does not."""
+    from conftest import SAMPLE_LOGS
+
+    log = SAMPLE_LOGS / "pid_400g_s1.bin"
+    if not log.exists():
+        pytest.skip(f"{log} is absent (made by scripts/make_sample_logs.py)")
+    model = tmp_path / "pid_400g_s1.model.json"
+    r = runner.invoke(app, ["identify", str(log), "--out", str(model)])
+    assert r.exit_code == 0, r.stderr
+    tuning = json.loads(model.read_text())["dmc_tuning"]
+    got = {}
+    for h in ("seed", "model"):
+        r = runner.invoke(app, ["evaluate", str(model), "--controllers", "dmc", "--horizons", h,
+                                "--out", str(tmp_path / h)])
+        assert r.exit_code == 0, r.stderr
+        (got[h],) = _records(tmp_path / h)
+    assert got["seed"]["p"] == 5
+    assert got["model"]["p"] == min(tuning["p"], got["model"]["n_model"])
+    # measured (0.4 kg release response, noise 0.0005 m): seed p 5: E_M 0.28 m, T_C 4.36 s;
+    # model p 283 (5 x 2.19 s / 0.04 s + 9): E_M 0.17 m, T_C 1.04 s
+    assert got["model"]["compensation_time_s"] < 0.5 * got["seed"]["compensation_time_s"]
+    assert got["model"]["max_error_m"] < got["seed"]["max_error_m"] - 0.05

@@ -256,3 +256,66 @@ def test_replay_uses_the_preferred_model(tmp_path):
     assert load_replay_models(path).nominal == before  # refined present but not preferred
     path2, _, _, refined = _release_file(tmp_path, preferred="refined")
     assert load_replay_models(path2).nominal == refined
+
+
+# ---------------------------------------------------------------- horizons: seed or the model's tuning rule
+def _horizons(recs):
+    return {r["controller"]: (r["p"], r["c"], r["n_model"], r["horizons"]) for r in recs}
+
+
+def test_horizons_seed_and_model_on_the_seed_plant():
+    """``seed``: section 3.2.10 (p 5, c 5) and Table 4.2 (p 4, c 2, 8 points); ``model``: eq. 3.106
+    on the plant's own FOPTD, the full step response, the smoothed ADMC keeping c = 2."""
+    from logtool.control.dmc import step_coefficients
+    from logtool.sysid.foptd import dmc_tuning, foptd_from_arx
+
+    models = ReplayModels("seed", None, PLANT)
+    rcfg = ReplayConfig(noise_m=0.02, altitude_m=2.0)
+    n_full = step_coefficients(PLANT, None, 1).size
+    recs, _ = replay(models, ALL, "dropoff", 0.4, rcfg=rcfg)
+    h = _horizons(recs)
+    assert h["pid"] == (None, None, None, "seed") and h["mrac"] == (None, None, None, "seed")
+    assert h["dmc"] == (5, 5, n_full, "seed") and h["admc"] == (5, 5, n_full, "seed")
+    assert h["admc-smooth"] == (4, 2, 8, "seed")
+    fo = foptd_from_arx(PLANT)
+    t = dmc_tuning(fo.K, fo.tau_s, fo.delay_s, PLANT.ts_s)
+    # two-point FOPTD of the seed's ARX221 at 0.1 s: tau 1.51 s, delay 0.567 s -> k 7, p 5*15.1+7 = 82
+    assert t.p == 82 and t.p < n_full
+    recs, _ = replay(models, ALL, "dropoff", 0.4, rcfg=dataclasses.replace(rcfg, horizons="model"))
+    h = _horizons(recs)
+    assert h["dmc"] == (82, 5, n_full, "model") and h["admc"] == (82, 5, n_full, "model")
+    assert h["admc-smooth"] == (82, 2, n_full, "model")
+    assert all(r["stable"] for r in recs)
+    assert "p 82 from eq. 3.103-3.106" in [r for r in recs if r["controller"] == "dmc"][0]["note"]
+    with pytest.raises(ConfigError, match="horizons"):
+        ReplayConfig.from_dict({"horizons": "long"})
+
+
+def test_horizons_from_the_model_file_capped_and_explicit_config_wins():
+    from logtool.control.dmc import step_coefficients
+    from logtool.sysid.foptd import DmcTuning
+
+    n_full = step_coefficients(PLANT, None, 1).size
+    rcfg = ReplayConfig(noise_m=0.0, altitude_m=2.0, horizons="model")
+    # the file's dmc_tuning is used when its sample time is the model's
+    m = ReplayModels("f", None, PLANT, dmc_tuning=DmcTuning(p=20, c=5, k=2, ts_s=0.1))
+    assert _horizons(replay(m, ["dmc"], "step", 0.0, rcfg=rcfg)[0])["dmc"] == (20, 5, n_full, "model")
+    # ... and capped at the step response's length
+    m = ReplayModels("f", None, PLANT, dmc_tuning=DmcTuning(p=5000, c=5, k=2, ts_s=0.1))
+    recs, _ = replay(m, ["dmc"], "step", 0.0, rcfg=rcfg)
+    assert _horizons(recs)["dmc"] == (n_full, 5, n_full, "model")
+    assert f"capped at the {n_full}-point step response" in recs[0]["note"]
+    # another sample time: the rule on the model's own FOPTD instead (p 82, see above)
+    m = ReplayModels("f", None, PLANT, dmc_tuning=DmcTuning(p=20, c=5, k=2, ts_s=0.04))
+    assert _horizons(replay(m, ["dmc"], "step", 0.0, rcfg=rcfg)[0])["dmc"][0] == 82
+    # explicit --config values win over both; an explicit n_model caps the model's p
+    params = {"dmc": {"p": 30}, "admc": {"c": 3, "n_model": 40}, "admc-smooth": {"p": 6}}
+    recs, _ = replay(ReplayModels("seed", None, PLANT), ["dmc", "admc", "admc-smooth"], "step", 0.0,
+                     params=params, rcfg=rcfg)
+    h = _horizons(recs)
+    assert h["dmc"] == (30, 5, n_full, "model")
+    assert h["admc"] == (40, 3, 40, "model")
+    assert h["admc-smooth"] == (6, 2, n_full, "model")
+    recs, _ = replay(ReplayModels("seed", None, PLANT), ["dmc"], "step", 0.0, params={"dmc": {"p": 30}},
+                     rcfg=dataclasses.replace(rcfg, horizons="seed"))
+    assert _horizons(recs)["dmc"] == (30, 5, n_full, "seed")

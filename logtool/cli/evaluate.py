@@ -69,6 +69,11 @@ def evaluate(
         None, "--disturbance",
         help="How the load enters a replay: auto (the flight's release response when the model file has it, "
              "else an input step), release (the flight's, required), mass (input step sized from --load)."),
+    horizons: Optional[str] = typer.Option(
+        None, "--horizons",
+        help="DMC/ADMC horizons: seed (default; p 5 c 5, smoothed p 4 c 2 n_model 8, tuned for the seed's "
+             "plant) or model (p = 5 tau/T + k from the model file's dmc_tuning, eq. 3.106, capped at the "
+             "step response, full step response); --config values win."),
 ) -> None:
     """Replay PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and score flights (Table 4.3)."""
     names = parse_controllers(controllers)
@@ -82,6 +87,16 @@ def evaluate(
         import dataclasses
 
         rcfg = dataclasses.replace(rcfg, disturbance=disturbance).validate()
+    if horizons is not None:
+        import dataclasses
+
+        from ..replay.scenarios import HORIZONS
+
+        if horizons not in HORIZONS:
+            from ..errors import ConfigError
+
+            raise ConfigError(f"--horizons {horizons!r}: expected one of {', '.join(HORIZONS)}")
+        rcfg = dataclasses.replace(rcfg, horizons=horizons).validate()
     loads = tuple(float(x) for x in (load or ()))
     for x in loads:
         if not (x >= 0.0):

@@ -24,7 +24,9 @@ The model file (schema ``logtool.model`` v1, keys in the lead's schemas) gives
   (white measurement noise survives first differences, slow model error does
   not), else 0.02 m;
 * the operating altitude: the replay's ``altitude_m`` if given, else the
-  median of ``validation_data.y_measured``, else 2.0 m.
+  median of ``validation_data.y_measured``, else 2.0 m;
+* with ``horizons = "model"``, the DMC horizons: the file's ``dmc_tuning``
+  (eq. 3.103-3.106, stored by identification), see :func:`resolve_horizons`.
 
 Every controller of a batch sees the same noise sequence
 (``default_rng(seed)``) and the same plant.
@@ -34,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,6 +47,7 @@ from ..control.registry import make_controller
 from ..errors import ConfigError, LogtoolError, SchemaError
 from ..metrics import compute_indices
 from ..sysid.arx import ArxModel
+from ..sysid.foptd import DmcTuning, dmc_tuning, foptd_from_arx
 from .loop import run_loop
 from .scenarios import ReplayConfig, plan, release_disturbance_m
 
@@ -79,6 +83,8 @@ class ReplayModels:
     release_info: dict | None = None
     after_ok: bool | None = None
     after_note: str | None = None
+    #: the model file's ``dmc_tuning`` (eq. 3.103-3.106 on its FOPTD), None when absent
+    dmc_tuning: DmcTuning | None = None
 
     @property
     def can_switch(self) -> bool:
@@ -171,7 +177,88 @@ def load_replay_models(path: str | Path) -> ReplayModels:
         alt = float(np.nanmedian(ym))
     logs = (doc.get("source") or {}).get("logs") or []
     log = logs[0].get("path") if logs and isinstance(logs[0], dict) else None
-    return ReplayModels(str(path), log, nominal, before, after, noise, alt, rel_model, rel_info, after_ok, after_note)
+    tuning = None
+    if isinstance(doc.get("dmc_tuning"), dict):
+        try:
+            tuning = DmcTuning.from_dict(doc["dmc_tuning"])
+        except (KeyError, TypeError, ValueError):
+            raise SchemaError(f"{path}: dmc_tuning {doc['dmc_tuning']!r}: expected p, c, k and ts_s") from None
+    return ReplayModels(str(path), log, nominal, before, after, noise, alt, rel_model, rel_info, after_ok, after_note,
+                        tuning)
+
+
+#: the controllers whose horizons ``horizons`` chooses
+HORIZON_CONTROLLERS = ("dmc", "admc", "admc-smooth")
+
+
+def model_tuning(models: ReplayModels) -> tuple[DmcTuning | None, str]:
+    """The DMC tuning of the replayed (preferred) model and where it comes from.
+
+    The model file's ``dmc_tuning`` (eq. 3.103-3.106 on the FOPTD that
+    identification fitted to the preferred model's step response) when its
+    sample time is the model's; otherwise (a plain :class:`ArxModel`, e.g.
+    the seed plant, or an older file) the same rule on that model's own
+    FOPTD (:func:`~logtool.sysid.foptd.foptd_from_arx`, two-point,
+    eq. 3.108-3.109).  ``(None, reason)`` when no FOPTD can be had (an
+    unstable model): the caller keeps the seed's horizons.  The sample-time
+    guidelines of eq. 3.103-3.104 are not checked here (identification
+    already reported them).
+    """
+    ts = float(models.nominal.ts_s)
+    t = models.dmc_tuning
+    if t is not None and math.isclose(t.ts_s, ts, rel_tol=1e-9):
+        return t, "model file dmc_tuning"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            fo = foptd_from_arx(models.nominal)
+            t = dmc_tuning(fo.K, fo.tau_s, fo.delay_s, ts)
+    except LogtoolError as exc:
+        return None, f"no tuning rule ({exc})"
+    return t, f"eq. 3.103-3.106 on the model's FOPTD (tau {fo.tau_s:.3g} s, delay {fo.delay_s:.3g} s)"
+
+
+def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
+                     tuning: tuple[DmcTuning | None, str] | None = None) -> tuple[dict, str]:
+    """Controller ``name``'s parameters for the replay and a note on its horizons.
+
+    ``horizons = "seed"``: ``user`` unchanged (the seed's defaults: p 5, c 5
+    of section 3.2.10; smoothed ADMC p 4, c 2, 8-point step response of
+    Table 4.2), tuned for the seed's fast plant (tau 0.144 s at T = 0.01 s).
+    ``horizons = "model"`` (DMC, ADMC, smoothed ADMC only): the prediction
+    horizon of eq. 3.106, ``p = 5 tau/T + k`` (:func:`model_tuning`), capped
+    at the length of the step-response model (the settled length that DMC
+    uses with ``n_model`` None, or an explicit ``n_model``: beyond ``n`` the
+    prediction only repeats ``s(n)``), and the full step response
+    (``n_model`` None).  The control horizon stays the controller's (5; the
+    smoothed ADMC keeps Table 4.2's c = 2, alpha 0.82 and the tanh of
+    eq. 4.4), lowered to ``p`` if ``p`` is shorter.  Keys given in ``user``
+    (``--config``) win over both.
+    """
+    params = dict(user)
+    if horizons == "seed" or name not in HORIZON_CONTROLLERS:
+        return params, ""
+    from ..control.config import make_config
+    from ..control.dmc import step_coefficients
+
+    t, src = tuning if tuning is not None else model_tuning(models)
+    if t is None:
+        return params, f"horizons: seed values kept, {src}"
+    notes = []
+    if "p" not in user:
+        n_user = user.get("n_model")
+        n = int(n_user) if n_user is not None else step_coefficients(models.nominal, None, 1).size
+        p = min(t.p, n)
+        params["p"] = p
+        notes.append(f"p {p} from {src}" + (f" (p = {t.p} capped at the {n}-point step response)" if p < t.p else ""))
+    else:
+        notes.append("p from --config")
+    params.setdefault("n_model", None)
+    if "c" not in user:
+        c_default = make_config(name).c
+        if c_default > params["p"]:
+            params["c"] = params["p"]
+    return params, "horizons: " + "; ".join(notes)
 
 
 def retrim(model: ArxModel, y0: float, u0: float) -> ArxModel:
@@ -293,12 +380,16 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
     switches = [(k, plants[name]) for k, name in sp.switches]
     noise = np.random.default_rng(rcfg.seed).normal(0.0, noise_m, sp.reference_m.size) if noise_m > 0 else None
     records, traces = [], []
+    tuning = None
+    if rcfg.horizons == "model" and any(n in HORIZON_CONTROLLERS for n in controllers):
+        tuning = model_tuning(models)
     for name in controllers:
+        cparams, hnote = resolve_horizons(name, params.get(name, {}), rcfg.horizons, models, tuning)
         feed = rcfg.measured_disturbance and sp.load_mode == "input-step" and name in ("dmc", "admc", "admc-smooth")
         if feed:
-            ctrl = _with_feedforward(name, ts, models.nominal, params.get(name, {}))
+            ctrl = _with_feedforward(name, ts, models.nominal, cparams)
         else:
-            ctrl = make_controller(name, ts, model=models.nominal, **params.get(name, {}))
+            ctrl = make_controller(name, ts, model=models.nominal, **cparams)
         res = run_loop(ctrl, start_model, sp.reference_m, ts, alt, disturbance_m=sp.disturbance_m,
                        switches=switches, noise=noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,
                        output_disturbance_m=sp.output_disturbance_m)
@@ -308,6 +399,8 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             note = load_note or f"load as {sp.load_mode}"
         if feed:
             note += " (measured, fed forward by eq. 3.87)"
+        if hnote:
+            note += f"; {hnote}"
         note += f"; noise {noise_m:.4f} m; seed {rcfg.seed}; ts {ts:g} s"
         ix = None
         if res.stable:
@@ -331,6 +424,11 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             "step_time_us": _num(res.step_time_us), "stable": bool(res.stable),
             "diverged_at_s": res.diverged_at_s, "note": note, "load_mode": sp.load_mode,
             "plant_switched": bool(sp.switches),
+            # the horizons actually used (None for PID/MRAC); n_model: step-response points
+            "horizons": rcfg.horizons,
+            "p": int(ctrl.p) if name in HORIZON_CONTROLLERS else None,
+            "c": int(ctrl.c) if name in HORIZON_CONTROLLERS else None,
+            "n_model": int(ctrl.n) if name in HORIZON_CONTROLLERS else None,
         }
         records.append(rec)
         m = rcfg.trace_points

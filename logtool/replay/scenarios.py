@@ -54,6 +54,8 @@ from ..errors import ConfigError
 
 SCENARIOS = ("dropoff", "pick-and-place", "step", "ramp", "sine")
 DISTURBANCES = ("auto", "release", "mass")
+#: where DMC/ADMC/smoothed ADMC take their horizons: the seed's values or the model's tuning rule
+HORIZONS = ("seed", "model")
 G_M_S2 = 9.80665
 
 
@@ -80,6 +82,9 @@ class ReplayConfig:
     #: how the load enters: "auto" (the flight's release response when the model
     #: file has it, else the input step), "release" (the flight's, required), "mass"
     disturbance: str = "auto"
+    #: the model-based controllers' horizons: "seed" (section 3.2.10, Table 4.2) or "model"
+    #: (eq. 3.103-3.106 on the replayed model, see logtool.replay.run.resolve_horizons)
+    horizons: str = "seed"
 
     def validate(self) -> "ReplayConfig":
         for name in ("pre_s", "post_s", "hold_s", "vehicle_mass_kg", "inner_stiffness_s2",
@@ -93,6 +98,8 @@ class ReplayConfig:
             raise ConfigError(f"replay seed={self.seed!r}: expected an integer")
         if self.disturbance not in DISTURBANCES:
             raise ConfigError(f"replay disturbance={self.disturbance!r}: expected one of {', '.join(DISTURBANCES)}")
+        if self.horizons not in HORIZONS:
+            raise ConfigError(f"replay horizons={self.horizons!r}: expected one of {', '.join(HORIZONS)}")
         if not isinstance(self.trace_points, int) or self.trace_points < 10:
             raise ConfigError(f"replay trace_points={self.trace_points!r}: expected an integer >= 10")
         return self
