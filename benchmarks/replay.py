@@ -45,6 +45,21 @@ def step_times(model, n=5000, repeats=3):
     return out
 
 
+def model_horizon_step_us(model, n=5000, repeats=3):
+    """ADMC's median step time with the model's own horizons (``--horizons model``, eq. 3.106)."""
+    from logtool.replay.run import ReplayModels, resolve_horizons
+
+    params, note = resolve_horizons("admc", {}, "model", ReplayModels("bench", None, model))
+    rng = np.random.default_rng(0)
+    r = np.full(n, 2.0)
+    r[n // 2:] += 0.5
+    times = []
+    for _ in range(repeats):
+        c = make_controller("admc", model.ts_s, model=model, **params)
+        times.append(run_loop(c, model, r, model.ts_s, 2.0, noise=rng.normal(0, 0.02, n)).step_time_us)
+    return f"{float(np.median(times)):.2f} us (p {c.p}, c {c.c}, n {c.n}; target < 50 us)"
+
+
 def show(title, times):
     print(title)
     pid = times["pid"]
@@ -62,6 +77,7 @@ def main() -> None:
         c = make_controller("dmc", tm.ts_s, model=tm)
         show(f"median step time, simulator inner-loop model (ARX{tm.na}{tm.nb}{tm.nk}, ts {tm.ts_s} s, "
              f"step response n={c.n}):", step_times(tm))
+        print(f"  admc, --horizons model: {model_horizon_step_us(tm)}")
     except ImportError as exc:
         print(f"simulator model not available: {exc}")
     logs = sorted(glob.glob(str(ROOT / "sample_logs" / "*.bin")))
