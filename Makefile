@@ -25,10 +25,12 @@ install-test: $(VENV)/.stamp-test
 DEMO_WORK := build/demo
 
 # The whole review on the bundled flights: identify each, replay and score, report.
+# The replay takes the DMC horizons from each model's own tuning rule (eq. 3.106):
+# the seed's p = 5 was tuned for its much faster plant (docs/replay.md).
 demo: $(VENV)/.stamp-install
 	rm -rf $(DEMO_WORK)
 	$(LOGTOOL) identify sample_logs/*.bin --each --out $(DEMO_WORK)/models --jobs 2
-	$(LOGTOOL) evaluate $(DEMO_WORK)/models/*.json sample_logs/*.bin --jobs 2 --out $(DEMO_WORK)/eval
+	$(LOGTOOL) evaluate $(DEMO_WORK)/models/*.json sample_logs/*.bin --jobs 2 --horizons model --out $(DEMO_WORK)/eval
 	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json --out reports/demo
 	@echo "demo report: reports/demo/index.html"
 
