@@ -120,6 +120,18 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
+def output_dir(path: str | os.PathLike, what: str = "--out") -> Path:
+    """Create the output folder ``path`` if needed; refuse a path that is a file."""
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{what} {out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot create {out}: {exc.strerror or exc}") from None
+    return out
+
+
 def write_json(path: str | os.PathLike, payload: dict, schema: str, version: int) -> Path:
     """Write ``payload`` as JSON with its schema name and version, atomically."""
     doc = {"schema": schema, "schema_version": version, **to_jsonable(payload)}

@@ -24,16 +24,15 @@ import math
 import os
 import sys
 import warnings
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
 from .. import __version__
-from .._jsonio import atomic_path, to_jsonable, write_json
+from .._jsonio import atomic_path, output_dir, sha256_file, to_jsonable, write_json
+from .._parallel import check_jobs, run_jobs
 from ..control.config import CONTROLLER_NAMES, check_name, make_config
-from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, OutputError
-from .._jsonio import sha256_file
+from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning
 from .flight import evaluate_log, sidecar_labels
 from .run import load_replay_models, replay
 from .scenarios import ReplayConfig, check_scenario
@@ -164,31 +163,12 @@ def _source_load(log: str | None):
 def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int], None] | None = None,
               argv: Sequence[str] | None = None) -> dict:
     """Run everything; return the results document (not yet written)."""
-    if not isinstance(jobs, int) or jobs < 1:
-        raise ConfigError(f"--jobs {jobs!r}: expected a positive number of processes")
+    check_jobs(jobs)
     check_scenario(s.scenario)
     tasks, entries = plan_tasks(inputs, s)
+    # a model runs every controller; a log is scored once
     weights = [len(s.controllers) if t[0] == "model" else 1 for t in tasks]
-    total = sum(weights)
-    done = 0
-    results: list = [None] * len(tasks)
-    if progress:
-        progress(0, total)
-    if jobs > 1 and len(tasks) > 1:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
-            futs = {pool.submit(_run, t): i for i, t in enumerate(tasks)}
-            for f in as_completed(futs):
-                i = futs[f]
-                results[i] = f.result()
-                done += weights[i]
-                if progress:
-                    progress(done, total)
-    else:
-        for i, t in enumerate(tasks):
-            results[i] = _run(t)
-            done += weights[i]
-            if progress:
-                progress(done, total)
+    results = run_jobs(_run, tasks, jobs=jobs, progress=progress, weights=weights)
     records, traces, flights, skipped = [], [], [], []
     for res in results:
         for msg in res.get("warnings", []):
@@ -220,13 +200,7 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
 
 def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
     """``results.json`` and ``results.csv`` in ``out_dir``, each atomically."""
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a folder")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"cannot create {out}: {exc.strerror or exc}") from None
+    out = output_dir(out_dir)
     jpath, cpath = out / "results.json", out / "results.csv"
     with atomic_path(cpath) as tmp:
         with open(tmp, "w", newline="", encoding="utf-8") as f:

@@ -830,9 +830,10 @@ def each_out_path(log, out_dir) -> Path:
     return Path(out_dir) / (Path(str(log)).stem + ".model.json")
 
 
-def _identify_one(log: str, out_dir: str, options: dict) -> EachResult:
+def _identify_one(job: tuple) -> EachResult:
     import time
 
+    log, out_dir, options = job
     t0 = time.perf_counter()
     out = each_out_path(log, out_dir)
     with warnings.catch_warnings(record=True) as caught:
@@ -857,12 +858,10 @@ def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> lis
     ``progress(done, total)`` is called after each log.  Options as :func:`identify_logs`.
     Results are in the order of ``logs``.
     """
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from .._jsonio import output_dir
+    from .._parallel import check_jobs, run_jobs
 
-    from ..errors import OutputError
-
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise ConfigError(f"--jobs {jobs!r}: expected a positive number of processes")
+    check_jobs(jobs)
     logs = [str(p) for p in logs]
     if not logs:
         raise ConfigError("no logs given: expected at least one DataFlash log")
@@ -873,29 +872,5 @@ def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> lis
     if dup:
         raise ConfigError(f"--each: logs {', '.join(dup[0])} would write the same model file "
                           f"{Path(dup[0][0]).stem}.model.json")
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {out}: exists and is not a folder (with --each, --out is a folder)")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise OutputError(f"cannot create {out}: {exc.strerror or exc}") from None
-    results: list = [None] * len(logs)
-    done = 0
-    if progress:
-        progress(0, len(logs))
-    if jobs > 1 and len(logs) > 1:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(logs))) as pool:
-            futs = {pool.submit(_identify_one, p, str(out), options): i for i, p in enumerate(logs)}
-            for f in as_completed(futs):
-                results[futs[f]] = f.result()
-                done += 1
-                if progress:
-                    progress(done, len(logs))
-    else:
-        for i, p in enumerate(logs):
-            results[i] = _identify_one(p, str(out), options)
-            done += 1
-            if progress:
-                progress(done, len(logs))
-    return results
+    out = output_dir(out_dir, "--out (with --each, a folder)")
+    return run_jobs(_identify_one, [(p, str(out), options) for p in logs], jobs=jobs, progress=progress)
