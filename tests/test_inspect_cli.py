@@ -81,3 +81,18 @@ def test_progress_bar_only_on_a_terminal(tmp_path, monkeypatch):
     r = _inspect(p)
     assert r.exit_code == 0, r.output
     assert callable(calls[-1])
+
+
+def test_text_log_rates(tmp_path):
+    # BARO at 10 Hz (5 samples, 0.1 s apart): a text log gets the same per-type rates as a .bin
+    lines = [
+        "FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns",
+        "FMT, 130, 23, BARO, Qff, TimeUS,Alt,Press",
+    ] + [f"BARO, {1000000 + 100000 * i}, {10 + 0.5 * i}, 101325" for i in range(5)]
+    p = tmp_path / "flight.log"
+    p.write_text("\n".join(lines) + "\n")
+    r = _inspect(p, "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    assert doc["messages"]["BARO"] == {"count": 5, "rate_hz": 10.0}
+    assert abs(doc["duration_s"] - 0.4) < 1e-9

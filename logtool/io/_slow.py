@@ -130,13 +130,15 @@ def read_tlog(path: Path, types=None, progress=None) -> Log:
 
 
 def _span(log, tables) -> None:
+    """Each type's (first, last) time stamp in ``log.spans_s``, and the log's own span."""
     lo, hi = [], []
-    for df in tables.values():
+    for name, df in tables.items():
         t = df["t"].to_numpy(dtype=float) if "t" in df else np.zeros(0)
         t = t[np.isfinite(t)]
         if t.size:
             lo.append(t.min())
             hi.append(t.max())
+            log.spans_s[name] = (float(t.min()), float(t.max()))
     if lo:
         log.t_start_s, log.t_end_s = float(min(lo)), float(max(hi))
         log.duration_s = log.t_end_s - log.t_start_s
