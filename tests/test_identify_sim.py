@@ -12,7 +12,6 @@ settles within 3 s (1.5 memory lengths ts/(1 - lambda) = 2 s at 25 Hz).
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest

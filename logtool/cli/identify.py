@@ -140,7 +140,7 @@ def identify_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
 ) -> None:
     """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
-    from ..sysid.model import FOPTD_METHODS, identify_each, identify_logs, write_model
+    from ..sysid.model import FOPTD_METHODS, identify_logs, write_model
     from ..sysid.data import OFFSET_MODES
 
     if offset not in OFFSET_MODES:
