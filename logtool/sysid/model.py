@@ -23,7 +23,7 @@ from .. import __version__
 from .._jsonio import read_json, to_jsonable, write_json
 from ..errors import ChannelError, ConfigError, IdentificationError, LogtoolError, NumericalWarning
 from . import data as _data
-from .arx import ArxModel, fit_arx, min_samples, refine_output_error
+from .arx import ArxModel, fit_arx, min_samples, refine_output_error, regressors
 from .foptd import crossing_times, dmc_tuning, fit_foptd, foptd_from_arx, settle_samples
 from .rls import rls_arx
 from .validation import feedback_test, identity_fit, residual_analysis, score, static_baseline, static_fit, steady_state_error
@@ -352,14 +352,9 @@ def release_disturbance(plant: ArxModel, rdata: _data.IdData, t_release_s: float
                                   f"({int(pre.sum())} before, {int(post.sum())} after)")
     r = r - float(np.mean(r[pre]))
     s = post.astype(float)
-    n = t.size
-    # equation error: r(k) = -c r(k-1..k-na) + e s(k-1..k-nb)
-    m = max(na, nb)
-    rows = []
-    for k in range(m, n):
-        rows.append(np.concatenate((-r[k - na:k][::-1], s[k - nb:k][::-1])))
-    phi = np.asarray(rows)
-    theta_ls, *_ = np.linalg.lstsq(phi, r[m:], rcond=None)
+    # equation error: r(k) = -c r(k-1..k-na) + e s(k-1..k-nb), the ARX(na, nb, 1) rows of s -> r
+    phi, tgt = regressors(s, r, na, nb, 1)
+    theta_ls, *_ = np.linalg.lstsq(phi, tgt, rcond=None)
 
     def fitp(theta):
         d = _step_model_response(theta, na, nb, s)
