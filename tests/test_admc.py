@@ -121,3 +121,14 @@ def test_rls_covariance_bounded_without_excitation():
     for _ in range(5000):  # 500 s of perfectly still hover: lambda^-5000 would overflow
         c.step(2.0, 2.0)
     assert np.all(np.isfinite(c.rls.P)) and np.trace(c.rls.P) <= c.rls.p_max * (1 + 1e-9)
+
+
+def test_float_rls_resets_on_a_non_finite_update():
+    from logtool.errors import NumericalWarning
+
+    rls = FloatRls(4, theta0=[-1.8, 0.81, 0.0, 0.01])
+    rls.update([0.1, 0.2, 0.3, 0.4], 1.0)
+    with pytest.warns(NumericalWarning, match="non-finite"):
+        assert rls.update([0.1, 0.2, 0.3, 0.4], math.inf) == 0.0
+    np.testing.assert_array_equal(rls.theta, [-1.8, 0.81, 0.0, 0.01])
+    np.testing.assert_array_equal(rls.P, 1000.0 * np.eye(4))  # P(0) = rho I (eq. 3.53)

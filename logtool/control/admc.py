@@ -62,23 +62,71 @@ from .dmc import DMC
 from .smoothing import smooth_command
 
 
+_UPDATE_KERNELS: dict[int, object] = {}
+
+
+def _update_kernel(n: int):
+    """One step of the recursion unrolled for ``n`` parameters (compiled once per ``n``).
+
+    ``kernel(th, pu, phi, y, lam, inv_lam) -> eps`` updates ``th`` (theta) and
+    ``pu`` (the upper triangle of P, row by row) in place, on scalar locals
+    (the per-step twin of :func:`logtool.sysid.rls._kernel`, which runs a
+    whole data set from ``P = rho I``).  The arithmetic is the loop form's,
+    term by term: ``P phi``, ``eps``, ``lambda + phi' P phi``,
+    ``k = P phi / (lambda + phi' P phi)``, ``theta + k eps`` and
+    ``(P - k (P phi)') / lambda`` on the upper triangle.
+    """
+    if n in _UPDATE_KERNELS:
+        return _UPDATE_KERNELS[n]
+    R = range(n)
+
+    def P(i, j):
+        return f"P{min(i, j)}_{max(i, j)}"
+
+    upper = [(i, j) for i in R for j in range(i, n)]
+    lines = [
+        "def kernel(th, pu, phi, y, lam, inv_lam):",
+        "    " + ", ".join(f"t{i}" for i in R) + ", = th",
+        "    " + ", ".join(P(i, j) for i, j in upper) + ", = pu",
+        "    " + ", ".join(f"f{i}" for i in R) + ", = phi",
+    ]
+    lines += [f"    g{i} = " + " + ".join(f"{P(i, j)} * f{j}" for j in R) for i in R]
+    lines.append("    e = y - (" + " + ".join(f"t{j} * f{j}" for j in R) + ")")
+    lines.append("    dn = lam + (" + " + ".join(f"f{j} * g{j}" for j in R) + ")")
+    lines += [f"    k{i} = g{i} / dn" for i in R]
+    lines.append("    th[:] = (" + ", ".join(f"t{i} + k{i} * e" for i in R) + ",)")
+    lines.append("    pu[:] = (" + ", ".join(f"({P(i, j)} - k{i} * g{j}) * inv_lam" for i, j in upper) + ",)")
+    lines.append("    return e")
+    ns: dict = {}
+    exec(compile("\n".join(lines), f"<admc rls update n={n}>", "exec"), ns)  # noqa: S102 - generated above
+    _UPDATE_KERNELS[n] = ns["kernel"]
+    return ns["kernel"]
+
+
 class FloatRls(RecursiveLeastSquares):
     """:class:`logtool.sysid.rls.RecursiveLeastSquares` with its update on plain floats.
 
     The same recursion (eq. 3.32-3.34 with the forgetting factor of eq. 3.46),
     the same validation and attributes (``theta``, ``P`` as arrays), but the
-    per-sample update runs on Python floats: for the four parameters of ARX221
-    numpy's per-call overhead is most of the cost.  Two guards a controller
-    needs that an offline estimator does not: the covariance is bounded
-    (``trace P <= p_max``; without excitation ``P`` grows as ``lambda^-k`` and
-    overflows within a long hover), and a non-finite update resets the
-    estimator to ``theta0`` with a :class:`~logtool.errors.NumericalWarning`.
+    per-sample update is unrolled on Python floats (:func:`_update_kernel`,
+    ``P`` kept exactly symmetric as its upper triangle): for the handful of
+    parameters of an ARX model numpy's per-call overhead would be most of the
+    cost.  Two guards a controller needs that an offline estimator does not:
+    the covariance is bounded (``trace P <= p_max``; without excitation ``P``
+    grows as ``lambda^-k`` and overflows within a long hover), and a
+    non-finite update resets the estimator to ``theta0`` with a
+    :class:`~logtool.errors.NumericalWarning`.
     """
 
     def __init__(self, n_params, lam=0.98, rho=1000.0, theta0=None, p_max: float | None = None):
         super().__init__(n_params, lam=lam, rho=rho, theta0=theta0)
         self.p_max = float(p_max) if p_max is not None else 1e3 * self.rho * self.n_params
         self._theta0 = list(self._th)
+        n = self.n_params
+        self._kernel = _update_kernel(n)
+        self._inv_lam = 1.0 / self.lam
+        # positions of P[i][i] in the row-by-row upper triangle
+        self._diag = [i * n - i * (i - 1) // 2 for i in range(n)]
 
     @property
     def theta(self) -> np.ndarray:
@@ -90,41 +138,33 @@ class FloatRls(RecursiveLeastSquares):
 
     @property
     def P(self) -> np.ndarray:
-        return np.array(self._P)
+        n = self.n_params
+        out = np.empty((n, n))
+        iu = np.triu_indices(n)
+        out[iu] = self._pu
+        out.T[iu] = self._pu
+        return out
 
     @P.setter
     def P(self, value) -> None:
-        self._P = [[float(x) for x in row] for row in np.asarray(value, dtype=float)]
+        # symmetric: the upper triangle, row by row
+        value = np.asarray(value, dtype=float)
+        self._pu = [float(x) for x in value[np.triu_indices(value.shape[0])]]
 
     def update(self, phi, y: float) -> float:
-        f = phi
-        P, th = self._P, self._th
-        rng = range(self.n_params)
-        Pf = [sum(Pi[j] * f[j] for j in rng) for Pi in P]
-        eps = y - sum(th[j] * f[j] for j in rng)
-        denom = self.lam + sum(f[j] * Pf[j] for j in rng)
-        k = [x / denom for x in Pf]
-        inv = 1.0 / self.lam
+        pu = self._pu
+        eps = self._kernel(self._th, pu, phi, y, self.lam, self._inv_lam)
         trace = 0.0
-        for i in rng:
-            th[i] += k[i] * eps
-            Pi = P[i]
-            ki = k[i]
-            for j in range(i, self.n_params):
-                v = (Pi[j] - ki * Pf[j]) * inv
-                Pi[j] = v
-                P[j][i] = v
-            trace += Pi[i]
-        if not (math.isfinite(trace) and all(math.isfinite(x) for x in th)):
+        for d in self._diag:
+            trace += pu[d]
+        if not (math.isfinite(trace) and all(map(math.isfinite, self._th))):
             warnings.warn("RLS estimate of the adaptive controller went non-finite; estimator reset",
                           NumericalWarning, stacklevel=3)
             self.reset(self._theta0)
             return 0.0
         if trace > self.p_max:
             s = self.p_max / trace
-            for Pi in P:
-                for j in rng:
-                    Pi[j] *= s
+            pu[:] = [x * s for x in pu]
         return eps
 
 
