@@ -645,9 +645,13 @@ def identify(
         for r in rel_list:
             rel_docs.append({"t_s": r.t_s, "source": r.source, "pwm_before": r.pwm_before,
                              "pwm_after": r.pwm_after, "altitude_m": r.altitude_m})
-    # offset study: the same data under every offset mode
+    # offset study: the same data under every offset mode (the chosen one is the ARX fit above)
     offset_study = {}
     for mode in _data.OFFSET_MODES:
+        if mode == offset:
+            offset_study[mode] = {"validation": fits["validation"], "dc_gain": model.dc_gain,
+                                  "static_offset_m": model.static_offset}
+            continue
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
