@@ -186,3 +186,26 @@ def test_tlog_that_is_not_one(tmp_path):
     p.write_bytes(np.random.default_rng(3).integers(0, 256, 4000, dtype=np.uint8).tobytes().replace(b"\xfd", b"\x00").replace(b"\xfe", b"\x00"))
     with pytest.raises(LogFormatError, match="no MAVLink messages"):
         read_log(p)
+
+
+def test_text_and_tlog_readers_close_their_files(tmp_path):
+    # pymavlink's readers open the file; left open, its ResourceWarning surfaced
+    # later as a stray 'logtool: warning: unclosed file' line of another command
+    import gc
+
+    from pymavlink.dialects.v20 import common as mav
+
+    text = tmp_path / "flight.log"
+    text.write_text("FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns\n"
+                    "FMT, 130, 23, BARO, Qff, TimeUS,Alt,Press\nBARO, 1000000, 10.0, 101325\n")
+    m = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    tlog = tmp_path / "flight.tlog"
+    tlog.write_bytes(struct.pack(">Q", 1_700_000_000_000_000)
+                     + mav.MAVLink_attitude_message(0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0).pack(m))
+    for p in (text, tlog):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            read_log(p)
+            gc.collect()
+        leaks = [str(w.message) for w in caught if issubclass(w.category, ResourceWarning)]
+        assert leaks == [], (p.name, leaks)

@@ -8,6 +8,7 @@ They are slow next to ``.bin``; ArduPilot writes ``.bin`` on the SD card.
 
 from __future__ import annotations
 
+import contextlib
 from collections import defaultdict
 from pathlib import Path
 
@@ -17,6 +18,16 @@ import pandas as pd
 from ..errors import LogFormatError
 from ._index import quiet_stdio
 from .dataflash import _FIRMWARE_RE, Log
+
+
+@contextlib.contextmanager
+def _closing(reader):
+    """Close pymavlink's ``reader`` (and the file it opened) however the reading ends."""
+    try:
+        yield reader
+    finally:
+        with contextlib.suppress(Exception):
+            reader.close()
 
 
 def _frames(rows: dict) -> dict:
@@ -38,7 +49,7 @@ def read_text(path: Path, types=None, progress=None) -> Log:
     rows = defaultdict(list)
     units = {}
     counts = defaultdict(int)
-    with quiet_stdio():
+    with quiet_stdio(), _closing(reader):
         while True:
             try:
                 m = reader.recv_msg()
@@ -85,7 +96,7 @@ def read_tlog(path: Path, types=None, progress=None) -> Log:
     rows = defaultdict(list)
     counts = defaultdict(int)
     t0 = None
-    with quiet_stdio():
+    with quiet_stdio(), _closing(conn):
         while True:
             try:
                 m = conn.recv_match()
