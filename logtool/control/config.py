@@ -273,8 +273,3 @@ def make_config(name: str, **params: Any):
         if value is None and key not in ("tau_d_s", "tt_s", "n_model", "k_gain"):
             raise ConfigError(f"{key}=null for controller {name!r}: expected a value")
     return cls(**base).validate()
-
-
-def default_config() -> dict[str, dict]:
-    """Every controller's default parameters (for ``results.json``'s ``config``)."""
-    return {name: make_config(name).to_dict() for name in CONTROLLER_NAMES}

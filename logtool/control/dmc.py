@@ -214,7 +214,6 @@ class DMC:
         self.u_prev = float(reference_m)
         self._base = self.u_prev
         self._d_prev = None
-        self.last_move = 0.0
 
     def _shape(self, u: float, r: float, lo: float, hi: float) -> float:
         """The command actually applied (saturation; ADMC-smooth adds eq. 4.4)."""
@@ -252,7 +251,6 @@ class DMC:
         self._base = self._next_base(u_cmd, u, r)
         du = u - self.u_prev
         self.u_prev = u
-        self.last_move = du
         # f(k+1) = M f(k) + s du + s^d dd   (eq. 3.79, 3.88)
         f2 = self._f2
         f2[:-1] = f[1:]
@@ -287,7 +285,3 @@ class DMC:
             du = float(self._h0 @ e)
             return min(max(du, -self._dumax), self._dumax)
         return float(x[0])
-
-    def predicted_output(self, measurement_m: float) -> np.ndarray:
-        """``y_p(k+1..k+p)`` with no further moves (for tests and figures)."""
-        return self._f[self._idx] + (measurement_m - self._f[0])

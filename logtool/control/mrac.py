@@ -96,7 +96,6 @@ class MRAC(PID):
         self._y0 = float(measurement_m)
         self._ref_model.reset()
         self._sens_model.reset()
-        self.plant_model_error = 0.0
 
     def step(self, reference_m: float, measurement_m: float) -> float:
         """One sample: adapt theta from the plant-model error, then the PID with gain theta."""
@@ -109,5 +108,4 @@ class MRAC(PID):
         u = self._finish(reference_m, pd, e, self.theta)
         self._ref_model.push(reference_m - self._r0)
         self._sens_model.push(pd + self.integral)
-        self.plant_model_error = e_m
         return u

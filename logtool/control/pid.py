@@ -76,7 +76,6 @@ class PID:
         self.integral = 0.0
         self._yd = 0.0
         self._y_prev = float(measurement_m)
-        self.saturated = False
 
     def correction(self, reference_m: float, measurement_m: float) -> tuple[float, float]:
         """The unsaturated PID correction and the error, updating the derivative state."""
@@ -96,7 +95,6 @@ class PID:
         i_new = self.integral + self._kits * e
         v = r + gain * (pd + i_new)
         u = hi if v > hi else (lo if v < lo else v)
-        self.saturated = u != v
         if self._back:
             self.integral = i_new + self._kt * (u - v) / (gain if gain != 0.0 else 1.0)
         elif not ((v > hi and gain * e > 0.0) or (v < lo and gain * e < 0.0)):

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -101,7 +101,6 @@ class LoopResult:
     step_time_us: float
     stable: bool
     diverged_at_s: float | None
-    extra: dict = field(default_factory=dict, compare=False)
 
 
 def run_loop(
