@@ -252,3 +252,16 @@ def test_each_refuses_two_logs_with_one_model_name(seed_log, tmp_path):
     assert r2.exit_code == 0, r2.stderr
     a = load_model(tmp_path / "models" / "seed.model.json").doc["arx"]
     assert a == load_model(tmp_path / "single.json").doc["arx"]
+
+
+def test_each_refuses_bad_options_before_making_the_folder(seed_log, tmp_path):
+    # one check of --offset/--foptd, up front: not once per log inside the worker processes
+    from logtool.errors import ConfigError
+    from logtool.sysid.model import identify_each
+
+    for bad in ({"offset": "bogus"}, {"foptd": "bogus"}):
+        with pytest.raises(ConfigError, match="--offset|--foptd"):
+            identify_each([seed_log], tmp_path / "models", **bad)
+        r = _run(seed_log, "--each", "--out", tmp_path / "models", *(f"--{k}={v}" for k, v in bad.items()))
+        assert r.exit_code == 1 and f"--{next(iter(bad))}" in _one_error_line(r)
+    assert not (tmp_path / "models").exists()

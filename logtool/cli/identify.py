@@ -140,13 +140,8 @@ def identify_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
 ) -> None:
     """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
-    from ..sysid.model import FOPTD_METHODS, identify_logs, write_model
-    from ..sysid.data import OFFSET_MODES
+    from ..sysid.model import identify_logs, write_model
 
-    if offset not in OFFSET_MODES:
-        raise ConfigError(f"--offset {offset!r}: expected one of {', '.join(OFFSET_MODES)}")
-    if foptd not in FOPTD_METHODS:
-        raise ConfigError(f"--foptd {foptd!r}: expected two-point, step-least-squares or least-squares")
     options = dict(input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, validate=validate, na=na, nb=nb,
                    nk=nk, offset=offset, trim=trim, refine=refine, foptd=foptd, foptd_max_nfev=foptd_max_nfev,
                    lam=lam, load_channel=load_channel)

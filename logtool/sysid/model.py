@@ -728,6 +728,14 @@ def identify(
 FOPTD_METHODS = ("two-point", "step-least-squares", "least-squares")
 
 
+def check_options(offset: str = "segment", foptd: str = "two-point") -> None:
+    """Refuse an unknown ``offset`` mode or ``foptd`` method (:class:`ConfigError`)."""
+    if offset not in _data.OFFSET_MODES:
+        raise ConfigError(f"--offset {offset!r}: expected one of {', '.join(_data.OFFSET_MODES)}")
+    if foptd not in FOPTD_METHODS:
+        raise ConfigError(f"--foptd {foptd!r}: expected two-point, step-least-squares or least-squares")
+
+
 def identify_logs(
     logs,
     input: str = _data.DEFAULT_INPUT,
@@ -763,10 +771,7 @@ def identify_logs(
     """
     from .. import events, read_log
 
-    if offset not in _data.OFFSET_MODES:
-        raise ConfigError(f"--offset {offset!r}: expected one of {', '.join(_data.OFFSET_MODES)}")
-    if foptd not in FOPTD_METHODS:
-        raise ConfigError(f"--foptd {foptd!r}: expected two-point, step-least-squares or least-squares")
+    check_options(offset, foptd)
     if not isinstance(logs, (list, tuple)):
         logs = [logs]
     if not logs:
@@ -861,6 +866,7 @@ def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> lis
     from .._parallel import check_jobs, run_jobs
 
     check_jobs(jobs)
+    check_options(options.get("offset", "segment"), options.get("foptd", "two-point"))
     logs = [str(p) for p in logs]
     if not logs:
         raise ConfigError("no logs given: expected at least one DataFlash log")
