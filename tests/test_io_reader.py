@@ -209,3 +209,18 @@ def test_text_and_tlog_readers_close_their_files(tmp_path):
             gc.collect()
         leaks = [str(w.message) for w in caught if issubclass(w.category, ResourceWarning)]
         assert leaks == [], (p.name, leaks)
+
+
+def test_tlog_params_and_firmware(tmp_path):
+    from pymavlink.dialects.v20 import common as mav
+
+    m = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    msgs = [mav.MAVLink_statustext_message(6, b"ArduCopter V4.5.0 (test)"),
+            mav.MAVLink_param_value_message(b"RCMAP_THROTTLE", 3.0, 9, 2, 0),
+            mav.MAVLink_param_value_message(b"RC7_OPTION", 19.0, 9, 2, 1)]
+    p = tmp_path / "flight.tlog"
+    p.write_bytes(b"".join(struct.pack(">Q", 1_700_000_000_000_000 + 1000 * i) + x.pack(m)
+                           for i, x in enumerate(msgs)))
+    log = read_log(p)
+    assert log.params == {"RCMAP_THROTTLE": 3.0, "RC7_OPTION": 19.0}
+    assert log.firmware == "ArduCopter V4.5.0 (test)"

@@ -17,7 +17,7 @@ import pandas as pd
 
 from ..errors import LogFormatError
 from ._index import quiet_stdio
-from .dataflash import _FIRMWARE_RE, Log
+from .dataflash import Log, firmware_from, params_from
 
 
 @contextlib.contextmanager
@@ -124,20 +124,8 @@ def read_tlog(path: Path, types=None, progress=None) -> Log:
             rows[name].append({"t": t, **d})
     if not counts:
         raise LogFormatError(f"{path}: no MAVLink messages found (expected a .tlog telemetry log)")
-    tables = _frames(rows)
-    params = {}
-    if "PARAM_VALUE" in tables:
-        pv = tables["PARAM_VALUE"]
-        params = {str(n): float(v) for n, v in zip(pv["param_id"], pv["param_value"])}
-    firmware = None
-    if "STATUSTEXT" in tables:
-        for text in tables["STATUSTEXT"]["text"]:
-            if _FIRMWARE_RE.search(str(text)):
-                firmware = str(text).strip()
-                break
-    log = Log(path, None, tables, counts=dict(counts), units={}, firmware=firmware, params=params)
-    _span(log, tables)
-    return log
+    return _finish(path, _frames(rows), dict(counts), {},
+                   params=("PARAM_VALUE", "param_id", "param_value"), texts=("STATUSTEXT", "text"))
 
 
 def _span(log, tables) -> None:
@@ -155,18 +143,16 @@ def _span(log, tables) -> None:
         log.duration_s = log.t_end_s - log.t_start_s
 
 
-def _finish(path, tables, counts, units) -> Log:
-    params = {}
-    if "PARM" in tables:
-        p = tables["PARM"]
-        params = {str(n): float(v) for n, v in zip(p["Name"], p["Value"])}
-    firmware = None
-    if "MSG" in tables:
-        for text in tables["MSG"]["Message"]:
-            if _FIRMWARE_RE.search(str(text)):
-                firmware = str(text).strip()
-                break
-    log = Log(path, None, tables, counts=counts, units=units, firmware=firmware, params=params)
+def _finish(path, tables, counts, units, params=("PARM", "Name", "Value"),
+            texts=("MSG", "Message")) -> Log:
+    """The :class:`Log` of ``tables``: parameters from the ``params`` (type, name, value)
+    table, firmware from the ``texts`` (type, text) table, time spans."""
+    ptype, pname, pvalue = params
+    parm = tables.get(ptype)
+    values = params_from(parm[pname], parm[pvalue]) if parm is not None else {}
+    ttype, tcol = texts
+    firmware = firmware_from(tables[ttype][tcol]) if ttype in tables else None
+    log = Log(path, None, tables, counts=counts, units=units, firmware=firmware, params=values)
     _span(log, tables)
     return log
 

@@ -42,6 +42,20 @@ _INSTANCE_RE = re.compile(r"^([A-Za-z0-9_]+)\[(\d+)\]$")
 _GPS_TYPES = {"GPS", "GPS2", "GPA", "GPA2"}
 
 
+def params_from(names, values) -> dict[str, float]:
+    """Parameter name -> value from two columns (PARM.Name/Value, PARAM_VALUE.param_id/param_value)."""
+    # plain lists: iterating pandas Series element by element is slow
+    return dict(zip(pd.Series(names).astype(str).tolist(), pd.Series(values).astype(float).tolist()))
+
+
+def firmware_from(texts) -> str | None:
+    """The first of ``texts`` (MSG.Message, STATUSTEXT.text) naming a firmware version, stripped."""
+    for text in texts:
+        if _FIRMWARE_RE.search(str(text)):
+            return str(text).strip()
+    return None
+
+
 def _decode_str(raw: bytes) -> str:
     """pymavlink's decoding: whole field as UTF-8, else ISO-8859-1, then cut at NUL."""
     try:
@@ -254,15 +268,9 @@ class Log:
         if "PARM" in self:
             parm = self["PARM"]
             if "Name" in parm and "Value" in parm:
-                # plain lists: iterating pandas Series element by element is slow
-                names = parm["Name"].astype(str).tolist()
-                values = parm["Value"].astype(float).tolist()
-                self.params = dict(zip(names, values))
+                self.params = params_from(parm["Name"], parm["Value"])
         if "MSG" in self:
-            for text in self["MSG"].get("Message", []):
-                if _FIRMWARE_RE.search(str(text)):
-                    self.firmware = str(text).strip()
-                    break
+            self.firmware = firmware_from(self["MSG"].get("Message", []))
         self.duration_s = self._duration()
 
     def _time_field(self, name):
