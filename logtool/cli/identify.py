@@ -153,8 +153,7 @@ def identify_cmd(
     out_path = out if out is not None else logs[0].with_name(logs[0].stem + ".model.json")
     if out_path.is_dir():
         raise ConfigError(f"--out {out_path}: is a directory, expected a file name (or give --each)")
-    model = identify_logs(logs, options={"validate": str(validate) if validate else None, "out": str(out_path)},
-                          **options)
+    model = identify_logs(logs, options={"out": str(out_path)}, **options)
     write_model(model, out_path)
     if json_out:
         sys.stdout.write(out_path.read_text(encoding="utf-8"))
@@ -173,8 +172,6 @@ def _each(logs, out, jobs, options, json_out) -> None:
         raise ConfigError("--each needs --out FOLDER (one <stem>.model.json per log is written there)")
     if json_out:
         raise ConfigError("--json prints one model: not with --each")
-    if isinstance(options.get("validate"), Path):
-        options["validate"] = str(options["validate"])
     err = Console(stderr=True)
     with Progress(TextColumn("identify"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=err, transient=True, disable=not stderr_is_terminal()) as bar:
