@@ -118,7 +118,7 @@ def _has(log, source: str) -> bool:
     if base not in log:
         return False
     try:
-        return col in log.units(base) or col in log[msg].columns
+        return col in log.units(base)  # the format's columns: no table decoded to look
     except ChannelError:
         return False
 

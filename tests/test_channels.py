@@ -145,3 +145,12 @@ def test_channel_round_trip():
     d = Channel.from_dict(c.to_dict())
     assert d.name == c.name and d.source == c.source
     np.testing.assert_array_equal(d.values, c.values)
+
+
+def test_available_decodes_no_table():
+    # copter-3.3 lacks RCOU.C1 and CTUN.ThH: the format's columns tell, no table needs decoding
+    log = _read(real_log("copter-3.3-althold.bin"))
+    before = set(log._tables)
+    avail = channels.available(log)
+    assert avail["motor1"] == "RCOU.Ch1" and avail["hover_throttle"] is None
+    assert set(log._tables) == before
