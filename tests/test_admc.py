@@ -132,3 +132,13 @@ def test_float_rls_resets_on_a_non_finite_update():
         assert rls.update([0.1, 0.2, 0.3, 0.4], math.inf) == 0.0
     np.testing.assert_array_equal(rls.theta, [-1.8, 0.81, 0.0, 0.01])
     np.testing.assert_array_equal(rls.P, 1000.0 * np.eye(4))  # P(0) = rho I (eq. 3.53)
+
+
+def test_reset_restores_the_nominal_step_response():
+    c = make_controller("admc", 0.1, model=PLANT)
+    square_wave_loop(c, n=700, switch_at=300)
+    assert c.k != 1.0
+    c.reset(0.0, 0.0)
+    assert c.k == 1.0
+    np.testing.assert_array_equal(c.s, c.s_nominal)
+    np.testing.assert_allclose(c.G, dynamic_matrix(c.s_nominal, c.p, c.c))

@@ -56,7 +56,7 @@ import numpy as np
 from scipy import signal
 
 from ..sysid.rls import RecursiveLeastSquares
-from ..errors import NumericalWarning
+from ..errors import ConfigError, NumericalWarning
 from .config import AdmcConfig, make_config
 from .dmc import DMC
 from .smoothing import smooth_command
@@ -180,7 +180,7 @@ def a1_sensitivity(model, p: int, h: float = 1e-4) -> float:
     a1 = float(model.a[0])
     s0 = mass(a1)
     if s0 == 0.0:
-        # Horizon shorter than the delay: fall back to the step response's first p+nk points.
+        # Horizon shorter than the delay: G is zero, so is the DMC's move; the supervisor keeps k = 1.
         return 0.0
     return (mass(a1 + h) - mass(a1 - h)) / (2.0 * h) / s0
 
@@ -199,8 +199,6 @@ class ADMC(DMC):
         c = self.config
         self._na, self._nb, self._nk = int(model.na), int(model.nb), int(model.nk)
         if self._na < 1:
-            from ..errors import ConfigError
-
             raise ConfigError(f"ADMC needs a model with na >= 1 (a1 drives the supervisor), got na={model.na}")
         self._theta0 = np.array(list(model.a) + list(model.b), dtype=float)
         self.rls = FloatRls(self._na + self._nb, lam=float(c.lam), rho=float(c.rho), theta0=self._theta0)
@@ -212,7 +210,7 @@ class ADMC(DMC):
         self._every = int(c.update_every)
         self._smooth = bool(c.smooth)
         self._tanh_k = float(c.tanh_k)
-        self._dc_sign = math.copysign(1.0, float(np.sum(self.s_nominal[-1:])))
+        self._dc_sign = math.copysign(1.0, float(self.s_nominal[-1]))
         self._phi = [0.0] * (self._na + self._nb)
         self._reset_adaptive()
 
@@ -221,10 +219,9 @@ class ADMC(DMC):
         self.k = 1.0
         self.a1_ref = float(self._theta0[0])
         self._seen = 0
-        m = max(self._na, self._nk + self._nb - 1, 1)
-        self._yh = [0.0] * m  # y(k-1), y(k-2), ... (deviations)
+        self._yh = [0.0] * self._na  # y(k-1) .. y(k-na) (deviations)
         self._uh = [0.0] * (self._nk + self._nb)  # u(k-1), u(k-2), ...
-        if hasattr(self, "s"):
+        if self.s is not self.s_nominal:  # rescaled (set_scale) or re-estimated (full mode)
             self.set_step_response(self.s_nominal)
 
     def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:

@@ -138,6 +138,7 @@ class DMC:
             self._sd = full
             self._sd_pred = full[np.minimum(np.arange(self.p), self.n - 1)]
         self._qp = None
+        self._scale_cache: dict = {}  # k -> (s, G, H, H[0], G'G + rI), see set_scale
         self.set_step_response(self.s_nominal)
         # preallocated work arrays
         self._f = np.empty(self.n)
@@ -172,9 +173,9 @@ class DMC:
         rescaling costs one cache look-up after the first visit.
         """
         kq = round(k / 0.005) * 0.005
-        if kq == getattr(self, "_k_scale", None):
+        if kq == self._k_scale:
             return
-        cache = self.__dict__.setdefault("_scale_cache", {})
+        cache = self._scale_cache
         if kq not in cache:
             s = kq * self.s_nominal
             G = dynamic_matrix(s, self.p, self.c)
