@@ -124,11 +124,9 @@ def _events(log) -> tuple[np.ndarray, np.ndarray]:
     return ev["t"].to_numpy(dtype=float), ev["Id"].to_numpy().astype(np.int64)
 
 
-def _intervals(t, on, _unused, end) -> list[Segment]:
+def _intervals(t, on, end) -> list[Segment]:
     out, start = [], None
     for ti, is_on in zip(t, on):
-        if is_on is None:
-            continue
         if is_on and start is None:
             start = float(ti)
         elif not is_on and start is not None:
@@ -144,10 +142,10 @@ def armed_intervals(log) -> list[Segment]:
     t, ids = _events(log)
     sel = np.isin(ids, (EV_ARMED, EV_DISARMED))
     if sel.any():
-        return _intervals(t[sel], ids[sel] == EV_ARMED, None, _log_end(log))
+        return _intervals(t[sel], ids[sel] == EV_ARMED, _log_end(log))
     if "ARM" in log and "ArmState" in log["ARM"]:
         arm = log["ARM"]
-        return _intervals(arm["t"].to_numpy(float), arm["ArmState"].to_numpy() != 0, None, _log_end(log))
+        return _intervals(arm["t"].to_numpy(float), arm["ArmState"].to_numpy() != 0, _log_end(log))
     return []
 
 
@@ -160,7 +158,7 @@ def airborne_intervals(log) -> list[Segment]:
     t, ids = _events(log)
     if (ids == EV_NOT_LANDED).any():
         sel = np.isin(ids, (EV_NOT_LANDED, EV_LAND_COMPLETE, EV_DISARMED))
-        return _intervals(t[sel], ids[sel] == EV_NOT_LANDED, None, _log_end(log))
+        return _intervals(t[sel], ids[sel] == EV_NOT_LANDED, _log_end(log))
     try:
         alt = _channels.get(log, "altitude")
     except ChannelError:
@@ -172,7 +170,7 @@ def airborne_intervals(log) -> list[Segment]:
             continue
         tt, vv = alt.t_s[m], alt.values[m]
         up = vv > vv[0] + AIRBORNE_MARGIN_M
-        out.extend(_intervals(np.append(tt, tt[-1]), np.append(up, False), None, tt[-1]))
+        out.extend(_intervals(np.append(tt, tt[-1]), np.append(up, False), tt[-1]))
     return [s for s in out if s.duration_s > 0]
 
 
