@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -11,8 +12,10 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from ..control.config import check_name
+from ..errors import ConfigError
 from ..replay.batch import Settings, parse_controllers, read_config, run_batch, table_rows, write_results
-from ..replay.scenarios import SCENARIOS, check_scenario
+from ..replay.scenarios import HORIZONS, SCENARIOS, check_scenario
 from .app import app, stderr_is_terminal
 
 
@@ -79,29 +82,17 @@ def evaluate(
     names = parse_controllers(controllers)
     check_scenario(scenario)
     if controller is not None:
-        from ..control.config import check_name
-
         check_name(controller)
     params, rcfg = read_config(config)
     if disturbance is not None:
-        import dataclasses
-
         rcfg = dataclasses.replace(rcfg, disturbance=disturbance).validate()
     if horizons is not None:
-        import dataclasses
-
-        from ..replay.scenarios import HORIZONS
-
         if horizons not in HORIZONS:
-            from ..errors import ConfigError
-
             raise ConfigError(f"--horizons {horizons!r}: expected one of {', '.join(HORIZONS)}")
         rcfg = dataclasses.replace(rcfg, horizons=horizons).validate()
     loads = tuple(float(x) for x in (load or ()))
     for x in loads:
         if not (x >= 0.0):
-            from ..errors import ConfigError
-
             raise ConfigError(f"--load {x!r}: expected a mass >= 0 kg")
     s = Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
                  controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
