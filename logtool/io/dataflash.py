@@ -143,7 +143,8 @@ class DataflashFile:
         fmt = self.formats[type_id]
         plan = _Plan(fmt)
         offs = self.offsets(type_id)
-        count = offs.size if rows is None else len(np.arange(offs.size)[rows])
+        sel = offs if rows is None else offs[rows]
+        count = sel.size
         wanted = plan.columns if fields is None else [c for c in plan.columns if c in fields]
         if not plan.ok:
             warnings.warn(
@@ -165,7 +166,6 @@ class DataflashFile:
         window = np.lib.stride_tricks.as_strided(
             data, shape=(data.size - n + 1, n), strides=(1, 1), writeable=False
         )
-        sel = offs if rows is None else offs[rows]
         # Gather in steps of at most CHUNK_BYTES of message bytes and
         # SPAN_BYTES of file, dropping each span's pages when done, so that
         # memory stays near the size of the result (offsets are sorted).
