@@ -463,10 +463,7 @@ class Log:
 
 def read_binary(path: Path, types=None, progress=None) -> Log:
     """Open a DataFlash ``.bin`` log; decode ``types`` now, others when asked."""
-    index_progress = None
-    if progress is not None:
-        def index_progress(f):
-            progress(0.5 * f)
+    index_progress = None if progress is None else (lambda f: progress(0.5 * f))
     src = DataflashFile(path, progress=index_progress)
     log = Log(path, src)
     log._finish()
