@@ -96,3 +96,34 @@ def test_release_disturbance_recovered_from_synthetic_flight():
     k = int(np.argmax(d))
     np.testing.assert_allclose(rd["peak_t_s"], t[k] - tr, atol=0.3, err_msg="time of the peak")
     assert abs(resp[-1]) < 0.1 and rd["stable"]
+
+
+def test_identify_reads_each_log_once(monkeypatch):
+    """identify builds one log three ways (trimmed, untrimmed, with the releases for RLS):
+    the log is hashed, and its holding interval and releases searched, once for all of them."""
+    import warnings
+
+    from logtool import events
+    from logtool.sysid.model import identify_logs
+
+    from tests.conftest import SAMPLE_LOGS
+
+    log = SAMPLE_LOGS / "pid_400g_s1.bin"
+    if not log.exists():
+        pytest.skip(f"{log} not made yet (make sample logs)")
+    calls = {"sha256": 0, "holding": 0, "releases": 0}
+
+    def counted(name, fn):
+        def wrapper(*a, **k):
+            calls[name] += 1
+            return fn(*a, **k)
+        return wrapper
+
+    monkeypatch.setattr(D, "sha256_file", counted("sha256", D.sha256_file))
+    monkeypatch.setattr(D, "holding_interval", counted("holding", D.holding_interval))
+    monkeypatch.setattr(events, "load_releases", counted("releases", events.load_releases))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = identify_logs([log], output="CTUN.Alt")
+    assert m.doc["rls"] is not None and m.doc["release_disturbance"] is not None
+    assert calls == {"sha256": 1, "holding": 1, "releases": 1}, calls

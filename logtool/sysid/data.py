@@ -150,14 +150,55 @@ class IdData:
         return IdData(**d)
 
 
-
-
 def _channel(log, spec: str | None, default_name: str):
     if spec is None:
         return _channels.get(log, default_name)
     if "." in spec:
         return _channels.field(log, spec)
     return _channels.get(log, spec)
+
+
+class LogSource:
+    """One log as :func:`build` reads it: its hash, input and output channels, and,
+    when first asked, its holding interval and load releases.
+
+    ``logtool identify`` builds one log several ways (trimmed, untrimmed, with the
+    releases for RLS); it passes the same sources to each :func:`build`, so that the
+    log is hashed, its channels extracted and its events searched once.
+    """
+
+    def __init__(self, log, input: str | None = DEFAULT_INPUT, output: str | None = None,
+                 load_channel: str | None = None) -> None:
+        self.log = log
+        self.key = (input, output, load_channel)
+        self.path = Path(str(log.path))
+        self.info = {"path": str(self.path), "sha256": sha256_file(self.path) if self.path.exists() else None}
+        self.u = _channel(log, input, "desired_altitude")
+        self.y = _channel(log, output, "altitude")
+        if self.u.unit != self.y.unit and "1" not in (self.u.unit, self.y.unit):
+            warnings.warn(
+                f"input {self.u.source} is in {self.u.unit} and output {self.y.source} in {self.y.unit}: "
+                "the DC gain is then not dimensionless",
+                NumericalWarning,
+                stacklevel=3,
+            )
+        self._holding = None
+        self._releases = None
+
+    def holding(self) -> tuple:
+        """``holding_interval(log, with_landing=True)``, computed once."""
+        if self._holding is None:
+            self._holding = holding_interval(self.log, with_landing=True)
+        return self._holding
+
+    def releases(self) -> list:
+        """The log's load releases (:func:`logtool.events.load_releases`; none without a load channel)."""
+        if self._releases is None:
+            try:
+                self._releases = list(_events.load_releases(self.log, load_channel=self.key[2]))
+            except ChannelError:
+                self._releases = []
+        return self._releases
 
 
 # ---------------------------------------------------------------------- segments
@@ -317,12 +358,6 @@ def _antialias(t: np.ndarray, v: np.ndarray, ts_s: float) -> np.ndarray:
     return np.convolve(pad, kernel, mode="valid")
 
 
-def _release_times(log, load_channel=None) -> list[float]:
-    try:
-        return [float(r.t_s) for r in _events.load_releases(log, load_channel=load_channel)]
-    except ChannelError:
-        return []
-
 def _bad_spans(ch, ts_s: float) -> tuple[list[tuple[float, float]], int]:
     """Time spans with no usable data in ``ch`` (NaN samples, gaps) and the number of NaNs."""
     t, v = ch.t_s, ch.values
@@ -371,7 +406,7 @@ def build(
 
     Parameters
     ----------
-    logs : path or Log, or a list of them
+    logs : path, Log or :class:`LogSource`, or a list of them
     input, output : str
         ``MESSAGE.Field`` or a channel name of :mod:`logtool.channels`
         (default input ``CTUN.DAlt``, default output the ``altitude`` channel).
@@ -405,19 +440,13 @@ def build(
     landing = None
     in_name = out_name = None
     for item in logs:
-        log = read(item) if isinstance(item, (str, Path)) else item
-        path = Path(str(log.path))
-        log_info.append({"path": str(path), "sha256": sha256_file(path) if path.exists() else None})
-        u_ch = _channel(log, input, "desired_altitude")
-        y_ch = _channel(log, output, "altitude")
+        src = item
+        if not isinstance(src, LogSource) or src.key != (input, output, load_channel):
+            log = item.log if isinstance(item, LogSource) else read(item) if isinstance(item, (str, Path)) else item
+            src = LogSource(log, input, output, load_channel)
+        path, u_ch, y_ch = src.path, src.u, src.y
+        log_info.append(dict(src.info))
         in_name, out_name = u_ch.source, y_ch.source
-        if u_ch.unit != y_ch.unit and "1" not in (u_ch.unit, y_ch.unit):
-            warnings.warn(
-                f"input {u_ch.source} is in {u_ch.unit} and output {y_ch.source} in {y_ch.unit}: "
-                "the DC gain is then not dimensionless",
-                NumericalWarning,
-                stacklevel=2,
-            )
         if ts_s is None:
             ok = np.isfinite(y_ch.t_s)
             ts_s = float(np.round(np.median(np.diff(y_ch.t_s[ok])), 6))
@@ -436,7 +465,7 @@ def build(
             intervals = [(max(a, t_lo), min(b, t_hi))]
             choices.append(f"{path.name}: {intervals[0][0]:.1f}-{intervals[0][1]:.1f} s (given)")
         else:
-            a, b, desc, t_land = holding_interval(log, with_landing=True)
+            a, b, desc, t_land = src.holding()
             if landing is None and t_land is not None:
                 landing = t_land
             a, b = max(a, t_lo), min(b, t_hi)
@@ -483,8 +512,7 @@ def build(
                 )
         intervals = _cut(intervals, gaps)
         if exclude_releases and not explicit:
-            rel = _release_times(log, load_channel)
-            cut = [(tr - RELEASE_BEFORE_S, tr + RELEASE_AFTER_S) for tr in rel]
+            cut = [(float(r.t_s) - RELEASE_BEFORE_S, float(r.t_s) + RELEASE_AFTER_S) for r in src.releases()]
             hit = [c for c in cut if any(c[1] > a and c[0] < b for a, b in intervals)]
             if hit:
                 intervals = [(a, b) for a, b in _cut(intervals, hit) if b - a >= MIN_PIECE_S]

@@ -21,7 +21,7 @@ import numpy as np
 
 from .. import __version__
 from .._jsonio import read_json, to_jsonable, write_json
-from ..errors import ChannelError, ConfigError, IdentificationError, LogtoolError, NumericalWarning
+from ..errors import ConfigError, IdentificationError, LogtoolError, NumericalWarning
 from . import data as _data
 from .arx import ArxModel, fit_arx, min_samples, refine_output_error, regressors
 from .foptd import crossing_times, dmc_tuning, fit_foptd, foptd_from_arx, settle_samples
@@ -769,14 +769,17 @@ def identify_logs(
     model instead of the last third.  ``options``: extra entries recorded in
     ``source.options`` (e.g. the output path).
     """
-    from .. import events, read_log
+    from .. import read_log
 
     check_options(offset, foptd)
     if not isinstance(logs, (list, tuple)):
         logs = [logs]
     if not logs:
         raise ConfigError("no logs given: expected at least one DataFlash log")
-    loaded = [read_log(p) if isinstance(p, (str, Path)) else p for p in logs]
+    # each log is read, hashed and searched for its holding interval and releases once,
+    # for all the data sets built from it below
+    loaded = [_data.LogSource(read_log(p) if isinstance(p, (str, Path)) else p, input, output, load_channel)
+              for p in logs]
     data = _data.build(loaded, input=input, output=output, ts_s=ts_s, t_from=t_from, t_to=t_to, trim=trim,
                        load_channel=load_channel)
     explicit = t_from is not None or t_to is not None
@@ -798,10 +801,7 @@ def identify_logs(
         else:
             vdata = _data.build([vlog], input=input, output=output, ts_s=data.ts_s, trim=trim,
                                 load_channel=load_channel)
-    try:
-        releases = list(events.load_releases(loaded[0], load_channel=load_channel))
-    except ChannelError:  # no load channel: no releases to mark
-        releases = []
+    releases = loaded[0].releases()  # none without a load channel
     lo = min(p.t_s[0] for p in rls_data.pieces)
     hi = max(p.t_s[-1] for p in rls_data.pieces)
     releases = [r for r in releases if lo < r.t_s < hi]
