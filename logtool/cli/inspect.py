@@ -15,6 +15,7 @@ from rich.table import Table
 from .. import channels as _channels
 from .. import events as _events
 from .._jsonio import to_jsonable
+from ..errors import ChannelError
 from ..io import read_log
 from .app import app, stderr_is_terminal
 
@@ -34,7 +35,7 @@ def _frame(log) -> str | None:
 def _hovers(log, airborne) -> list:
     try:
         alt = _channels.get(log, "altitude")
-    except Exception:  # no altitude channel: nothing to report
+    except ChannelError:  # no altitude channel: nothing to report
         return []
     if airborne:
         spans = airborne
