@@ -100,7 +100,8 @@ def test_release_disturbance_recovered_from_synthetic_flight():
 
 def test_identify_reads_each_log_once(monkeypatch):
     """identify builds one log three ways (trimmed, untrimmed, with the releases for RLS):
-    the log is hashed, and its holding interval and releases searched, once for all of them."""
+    the log is hashed, its holding interval and releases searched and each interval
+    resampled once for all of them."""
     import warnings
 
     from logtool import events
@@ -111,7 +112,7 @@ def test_identify_reads_each_log_once(monkeypatch):
     log = SAMPLE_LOGS / "pid_400g_s1.bin"
     if not log.exists():
         pytest.skip(f"{log} not made yet (make sample logs)")
-    calls = {"sha256": 0, "holding": 0, "releases": 0}
+    calls = {"sha256": 0, "holding": 0, "releases": 0, "resample": 0}
 
     def counted(name, fn):
         def wrapper(*a, **k):
@@ -122,8 +123,12 @@ def test_identify_reads_each_log_once(monkeypatch):
     monkeypatch.setattr(D, "sha256_file", counted("sha256", D.sha256_file))
     monkeypatch.setattr(D, "holding_interval", counted("holding", D.holding_interval))
     monkeypatch.setattr(events, "load_releases", counted("releases", events.load_releases))
+    monkeypatch.setattr(D._channels, "resample", counted("resample", D._channels.resample))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         m = identify_logs([log], output="CTUN.Alt")
     assert m.doc["rls"] is not None and m.doc["release_disturbance"] is not None
-    assert calls == {"sha256": 1, "holding": 1, "releases": 1}, calls
+    # resampled once per distinct interval: the two pieces either side of the release
+    # (nothing quiet to trim, so the untrimmed data are the same two) and the RLS piece
+    assert len(m.doc["source"]["segments"]) == 2 and m.doc["whole_interval"] is None
+    assert calls == {"sha256": 1, "holding": 1, "releases": 1, "resample": 3}, calls

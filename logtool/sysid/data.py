@@ -184,12 +184,43 @@ class LogSource:
             )
         self._holding = None
         self._releases = None
+        self._pieces: dict = {}
 
     def holding(self) -> tuple:
         """``holding_interval(log, with_landing=True)``, computed once."""
         if self._holding is None:
             self._holding = holding_interval(self.log, with_landing=True)
         return self._holding
+
+    def piece(self, a: float, b: float, ts_s: float) -> Piece | None:
+        """Both channels on one grid at ``ts_s`` over ``[a, b]`` (None if too few samples), made once.
+
+        The samples from ``2 ts_s`` either side are anti-aliased (:func:`_antialias`)
+        and resampled (:func:`logtool.channels.resample`), then cut to ``[a, b]``.
+        """
+        key = (a, b, ts_s)
+        if key not in self._pieces:
+            self._pieces[key] = self._make_piece(a, b, ts_s)
+        return self._pieces[key]
+
+    def _make_piece(self, a: float, b: float, ts_s: float) -> Piece | None:
+        u_ch, y_ch = self.u, self.y
+        ok_u = np.isfinite(u_ch.values) & np.isfinite(u_ch.t_s)
+        ok_y = np.isfinite(y_ch.values) & np.isfinite(y_ch.t_s)
+        su = (u_ch.t_s >= a - 2 * ts_s) & (u_ch.t_s <= b + 2 * ts_s) & ok_u
+        sy = (y_ch.t_s >= a - 2 * ts_s) & (y_ch.t_s <= b + 2 * ts_s) & ok_y
+        if su.sum() < 2 or sy.sum() < 2:
+            return None
+        cu = _channels.Channel("u", u_ch.source, u_ch.unit, u_ch.t_s[su], _antialias(u_ch.t_s[su], u_ch.values[su], ts_s))
+        cy = _channels.Channel("y", y_ch.source, y_ch.unit, y_ch.t_s[sy], _antialias(y_ch.t_s[sy], y_ch.values[sy], ts_s))
+        try:
+            df = _channels.resample([cu, cy], ts_s)
+        except ChannelError:
+            return None
+        df = df[(df["t_s"] >= a - 1e-9) & (df["t_s"] <= b + 1e-9)]
+        if len(df) < 2:
+            return None
+        return Piece(df["t_s"].to_numpy(), df["u"].to_numpy(), df["y"].to_numpy())
 
     def releases(self) -> list:
         """The log's load releases (:func:`logtool.events.load_releases`; none without a load channel)."""
@@ -521,22 +552,10 @@ def build(
                     + ", ".join(f"{x:.1f}-{y:.1f} s" for x, y in hit)
                     + " left out (a disturbance the command does not explain)"
                 )
-        ok_u = np.isfinite(u_ch.values) & np.isfinite(u_ch.t_s)
-        ok_y = np.isfinite(y_ch.values) & np.isfinite(y_ch.t_s)
         for a, b in intervals:
-            su = (u_ch.t_s >= a - 2 * ts_s) & (u_ch.t_s <= b + 2 * ts_s) & ok_u
-            sy = (y_ch.t_s >= a - 2 * ts_s) & (y_ch.t_s <= b + 2 * ts_s) & ok_y
-            if su.sum() < 2 or sy.sum() < 2:
-                continue
-            cu = _channels.Channel("u", u_ch.source, u_ch.unit, u_ch.t_s[su], _antialias(u_ch.t_s[su], u_ch.values[su], ts_s))
-            cy = _channels.Channel("y", y_ch.source, y_ch.unit, y_ch.t_s[sy], _antialias(y_ch.t_s[sy], y_ch.values[sy], ts_s))
-            try:
-                df = _channels.resample([cu, cy], ts_s)
-            except ChannelError:
-                continue
-            df = df[(df["t_s"] >= a - 1e-9) & (df["t_s"] <= b + 1e-9)]
-            if len(df) >= 2:
-                pieces.append(Piece(df["t_s"].to_numpy(), df["u"].to_numpy(), df["y"].to_numpy()))
+            piece = src.piece(a, b, ts_s)
+            if piece is not None:
+                pieces.append(piece)
     if not pieces:
         raise IdentificationError("no data left in the segment after dropping gaps and NaNs")
     return IdData(
