@@ -261,3 +261,19 @@ def test_model_horizons_shorten_dmc_compensation_on_a_sample_flight(tmp_path):
     # model p 283 (5 x 2.19 s / 0.04 s + 9): E_M 0.17 m, T_C 1.04 s
     assert got["model"]["compensation_time_s"] < 0.5 * got["seed"]["compensation_time_s"]
     assert got["model"]["max_error_m"] < got["seed"]["max_error_m"] - 0.05
+
+
+@pytest.mark.parametrize("replay_cfg,name", [
+    ({"altitude_m": "x"}, "altitude_m"), ({"altitude_m": 1e400}, "altitude_m"), ({"seed": -1}, "seed"),
+    ({"noise_m": True}, "noise_m"), ({"step_m": "x"}, "step_m"), ({"sine_m": None}, "sine_m"),
+    ({"measured_disturbance": "yes"}, "measured_disturbance"),
+])
+def test_bad_replay_values_are_one_error_line(files, tmp_path, replay_cfg, name):
+    cfg = tmp_path / "cfg.json"
+    cfg.write_text(json.dumps({"replay": replay_cfg}))
+    r = runner.invoke(app, ["evaluate", str(files["model"]), "--controllers", "pid", "--scenario", "step",
+                            "--load", "0", "--config", str(cfg), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 1
+    line = _err(r)
+    assert f"replay {name}=" in line and "internal error" not in line, line
+    assert not (tmp_path / "o").exists()

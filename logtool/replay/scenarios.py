@@ -92,10 +92,17 @@ class ReplayConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0) or not math.isfinite(v):
                 raise ConfigError(f"replay {name}={v!r}: expected a positive number")
-        if self.noise_m is not None and not (isinstance(self.noise_m, (int, float)) and self.noise_m >= 0):
+        for name in ("step_m", "ramp_m_s", "sine_m"):
+            if not _is_finite_number(getattr(self, name)):
+                raise ConfigError(f"replay {name}={getattr(self, name)!r}: expected a finite number")
+        if self.altitude_m is not None and not _is_finite_number(self.altitude_m):
+            raise ConfigError(f"replay altitude_m={self.altitude_m!r}: expected a finite altitude (m) or null")
+        if self.noise_m is not None and not (_is_finite_number(self.noise_m) and self.noise_m >= 0):
             raise ConfigError(f"replay noise_m={self.noise_m!r}: expected a standard deviation >= 0 (m) or null")
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
-            raise ConfigError(f"replay seed={self.seed!r}: expected an integer")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
+            raise ConfigError(f"replay seed={self.seed!r}: expected an integer >= 0")
+        if not isinstance(self.measured_disturbance, bool):
+            raise ConfigError(f"replay measured_disturbance={self.measured_disturbance!r}: expected true or false")
         if self.disturbance not in DISTURBANCES:
             raise ConfigError(f"replay disturbance={self.disturbance!r}: expected one of {', '.join(DISTURBANCES)}")
         if self.horizons not in HORIZONS:
@@ -115,6 +122,10 @@ class ReplayConfig:
         if unknown:
             raise ConfigError(f"unknown replay option(s) {', '.join(unknown)}: expected some of {', '.join(sorted(known))}")
         return cls(**d).validate()
+
+
+def _is_finite_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def check_scenario(name: str) -> str:
