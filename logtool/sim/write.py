@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from .. import __version__
-from .._jsonio import atomic_path, read_json, to_jsonable, write_json
+from .._jsonio import read_json, write_json
 from ..errors import OutputError
 from ..io.writer import DataFlashWriter, _public_mode
 from .flight import DATA_MESSAGES, MESSAGE_FORMATS, SimulatedFlight, flight_accel_ff, truth_model
