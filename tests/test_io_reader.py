@@ -224,3 +224,20 @@ def test_tlog_params_and_firmware(tmp_path):
     log = read_log(p)
     assert log.params == {"RCMAP_THROTTLE": 3.0, "RC7_OPTION": 19.0}
     assert log.firmware == "ArduCopter V4.5.0 (test)"
+
+
+def test_text_log_types_not_asked_for_are_there_too(tmp_path):
+    # read_log's promise: types not in ``types`` are decoded when asked for; a text
+    # log is read once, so all of it is kept
+    lines = [
+        "FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns",
+        "FMT, 130, 23, BARO, Qff, TimeUS,Alt,Press",
+        "FMT, 131, 19, CTUN, Qf, TimeUS,DAlt",
+        "BARO, 1000000, 10.0, 101325",
+        "CTUN, 1000010, 10.5",
+    ]
+    p = tmp_path / "flight.log"
+    p.write_text("\n".join(lines) + "\n")
+    log = read_log(p, types=["BARO"])
+    assert log["CTUN"]["DAlt"].tolist() == [10.5]
+    assert log.units("CTUN")["DAlt"] == ""

@@ -4,6 +4,9 @@ These formats have no byte index to gather from, so they are read message by
 message with pymavlink's own readers (``DFReader_text``, ``mavutil``'s tlog
 reader) and turned into the same :class:`~logtool.io.dataflash.Log` tables.
 They are slow next to ``.bin``; ArduPilot writes ``.bin`` on the SD card.
+With no index to come back to later, every type is kept from the one pass
+(``types`` is accepted and ignored), so that a type left out of ``types`` is
+still there when asked for, as :func:`~logtool.io.read_log` promises.
 """
 
 from __future__ import annotations
@@ -59,8 +62,6 @@ def read_text(path: Path, types=None, progress=None) -> Log:
                 break
             name = m.get_type()
             counts[name] += 1
-            if types is not None and name not in types and name not in ("PARM", "MSG", "MODE"):
-                continue
             d = m.to_dict()
             d.pop("mavpackettype", None)
             if "TimeUS" in d:
@@ -108,8 +109,6 @@ def read_tlog(path: Path, types=None, progress=None) -> Log:
             if name == "BAD_DATA":
                 continue
             counts[name] += 1
-            if types is not None and name not in types and name not in ("PARAM_VALUE", "STATUSTEXT"):
-                continue
             d = m.to_dict()
             d.pop("mavpackettype", None)
             ts = getattr(m, "_timestamp", None)
