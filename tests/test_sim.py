@@ -178,3 +178,19 @@ def test_simulated_flight_round_trips_through_dict(flight04):
     back = SimulatedFlight.from_dict(flight04.to_dict())
     assert back.config == flight04.config
     assert build_log(back).getvalue() == build_log(flight04).getvalue()
+
+
+def test_pilot_finds_the_active_nudge_as_a_scan_would():
+    from logtool.sim.pilot import Nudge, Pilot, plan_nudges
+
+    def scan(nudges, t):
+        return next((n for n in nudges if n.t_s <= t < n.t_s + n.duration_s), None)
+
+    rng = np.random.default_rng(3)
+    planned = plan_nudges(rng, 10.0, 200.0, 2.5, 1.5)
+    overlapping = [Nudge(5.0, 2.0, 220.0), Nudge(6.0, 0.5, -220.0), Nudge(1.0, 1.0, 220.0)]
+    for nudges in (planned, overlapping, []):
+        pilot = Pilot(5.0, 3.0, 300.0, nudges)
+        for t in np.concatenate([np.arange(0.0, 210.0, 0.0025), [n.t_s for n in nudges],
+                                 [n.t_s + n.duration_s for n in nudges]]):
+            assert pilot._active_nudge(float(t)) is scan(nudges, float(t)), t

@@ -23,6 +23,7 @@ microseconds inside the dead zone.
 
 from __future__ import annotations
 
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,6 +91,13 @@ class Pilot:
         self.goal = hover_goal_m
         self.land_t = land_t_s
         self.nudges = list(nudges)
+        # The hover is most of a flight and an hour holds about 1000 nudges: when they
+        # are in time order without overlap (as plan_nudges makes them) the one active
+        # at t is found by bisection on their end times instead of a scan every step.
+        ends = [n.t_s + n.duration_s for n in self.nudges]
+        ordered = all(n.duration_s >= 0 for n in self.nudges) and all(
+            end <= n.t_s for end, n in zip(ends, self.nudges[1:]))
+        self._ends = ends if ordered else None
         self.climb_stick = climb_stick_us
         self.descend_stick = descend_stick_us
         self.state = "idle"
@@ -104,6 +112,18 @@ class Pilot:
     def _ramp(self, t: float, start: float, end: float, length: float) -> float:
         x = min(1.0, (t - self._t0) / length)
         return start + (end - start) * x
+
+    def _active_nudge(self, t: float) -> Nudge | None:
+        """The first nudge (in list order) with ``t_s <= t < t_s + duration_s``, else None."""
+        if self._ends is not None:
+            k = bisect_right(self._ends, t)  # every nudge before k has ended by t
+            if k < len(self.nudges) and self.nudges[k].t_s <= t:
+                return self.nudges[k]
+            return None
+        for n in self.nudges:
+            if n.t_s <= t < n.t_s + n.duration_s:
+                return n
+        return None
 
     def update(self, t: float, height_m: float, landed: bool) -> float:
         s = self.state
@@ -126,10 +146,9 @@ class Pilot:
                 self.hover_t_s = t
         elif s == "hover":
             self.stick = STICK_MID_US
-            for n in self.nudges:
-                if n.t_s <= t < n.t_s + n.duration_s:
-                    self.stick = STICK_MID_US + n.offset_us
-                    break
+            n = self._active_nudge(t)
+            if n is not None:
+                self.stick = STICK_MID_US + n.offset_us
             if t >= self.land_t:
                 self.state, self._t0 = "descend", t
         elif s == "descend":
