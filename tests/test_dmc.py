@@ -106,7 +106,10 @@ def test_constrained_loop_respects_bounds(qp):
 @pytest.mark.parametrize(
     "params,match",
     [({"c": 6, "p": 5}, "c=6"), ({"alpha": 1.0}, "alpha"), ({"alpha": -0.1}, "alpha"),
-     ({"r": -0.5}, "r=-0.5"), ({"n_model": 3}, "n_model"), ({"qp": "cvx"}, "qp")],
+     ({"r": -0.5}, "r=-0.5"), ({"n_model": 3}, "n_model"), ({"qp": "cvx"}, "qp"),
+     # a huge horizon is refused before any array is made (p = 1e9 asked for 16 GB)
+     ({"p": 10**6}, "p=1000000"), ({"p": 10_001}, "between 1 and 10000"),
+     ({"n_model": 10**6}, "n_model")],
 )
 def test_bad_config(params, match):
     with pytest.raises(ConfigError, match=match):

@@ -29,6 +29,7 @@ DMC (section 3.2, defaults of section 3.2.10): ``p`` 5 (prediction horizon),
 step-response coefficients (None: until the step response has settled, at most
 400), ``constrained`` False, ``du_max_m`` bound on each move (inf),
 ``qp`` ``"osqp"`` or ``"clip"`` (how bounds are enforced when constrained).
+``p``, ``c`` and ``n_model`` are at most ``MAX_HORIZON`` (10 000).
 
 MRAC (section 4.1.2): the PID gains above, ``gamma`` 0.1 (the seed's
 adaptation gain C), ``theta0`` 1.0 initial adaptive gain, ``theta_min`` /
@@ -82,12 +83,19 @@ def _num(name: str, value: Any) -> float:
         raise ConfigError(f"{name}={value!r}: expected a number") from None
 
 
-def _int(name: str, value: Any, lo: int = 1) -> int:
+def _int(name: str, value: Any, lo: int = 1, hi: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
         raise ConfigError(f"{name}={value!r}: expected an integer >= {lo}")
     if int(value) < lo:
         raise ConfigError(f"{name}={value!r}: expected an integer >= {lo}")
+    if hi is not None and int(value) > hi:
+        raise ConfigError(f"{name}={value!r}: expected an integer between {lo} and {hi}")
     return int(value)
+
+
+#: Upper bound on DMC's p, c and n_model: arrays and matrices grow with them (a
+#: p of 1e9 asked for 16 GB); the tuning rule gives p of a few hundred (eq. 3.106).
+MAX_HORIZON = 10_000
 
 
 @dataclass(frozen=True)
@@ -177,8 +185,8 @@ class DmcConfig(CommonConfig):
 
     def validate(self) -> "DmcConfig":
         self._validate_common()
-        p = _int("p", self.p)
-        c = _int("c", self.c)
+        p = _int("p", self.p, hi=MAX_HORIZON)
+        c = _int("c", self.c, hi=MAX_HORIZON)
         if c > p:
             raise ConfigError(f"control horizon c={self.c!r} > prediction horizon p={self.p!r}: expected c <= p")
         if _num("r", self.r) < 0.0 or not math.isfinite(self.r):
@@ -187,7 +195,7 @@ class DmcConfig(CommonConfig):
         if not (0.0 <= a < 1.0):
             raise ConfigError(f"aggression factor alpha={self.alpha!r}: expected 0 <= alpha < 1")
         if self.n_model is not None:
-            n = _int("n_model", self.n_model)
+            n = _int("n_model", self.n_model, hi=MAX_HORIZON)
             if n < p:
                 raise ConfigError(f"n_model={self.n_model!r}: expected at least p={p} step-response points")
         if not (_num("du_max_m", self.du_max_m) > 0.0):
