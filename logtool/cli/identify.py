@@ -140,7 +140,8 @@ def identify_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
 ) -> None:
     """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
-    from ..sysid.model import identify_logs, write_model
+    from ..sysid.model import write_model
+    from ..sysid.pipeline import identify_logs
 
     options = dict(input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, validate=validate, na=na, nb=nb,
                    nk=nk, offset=offset, trim=trim, refine=refine, foptd=foptd, foptd_max_nfev=foptd_max_nfev,
@@ -165,7 +166,7 @@ def _each(logs, out, jobs, options, json_out) -> None:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from ..sysid.model import identify_each
+    from ..sysid.pipeline import identify_each
     from .app import error_line, stderr_is_terminal, warning_line
 
     if out is None:

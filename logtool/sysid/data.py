@@ -618,6 +618,19 @@ def apply_offset(pairs, mode: str):
     return [(u - mu, y - my) for u, y in pairs], (mu, my), False
 
 
+def fit_with_offset(pairs, na: int, nb: int, nk: int, ts_s: float, mode: str):
+    """ARX least squares on ``pairs`` under an offset mode; returns ``(ArxFit, model on raw values)``.
+
+    :func:`apply_offset`, :func:`logtool.sysid.arx.fit_arx` with its constant
+    term flag, :func:`restore_offset`.
+    """
+    from .arx import fit_arx
+
+    shifted, shift, constant = apply_offset(pairs, mode)
+    fit = fit_arx(shifted, None, na=na, nb=nb, nk=nk, ts_s=ts_s, constant=constant)
+    return fit, restore_offset(fit.model, shift)
+
+
 def scoring(mode: str) -> dict:
     """How models fitted under an offset mode are scored and refined.
 
