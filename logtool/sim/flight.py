@@ -405,6 +405,8 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
     rfnd = (sen_p.rfnd_mount_m, 2)
     drift_a = math.exp(-1.0 / (c.ctun_hz * sen_p.baro_drift_tc_s))
     gust_a = math.exp(-1.0 / (c.ctun_hz * c.gust_tc_s))
+    drift_b = math.sqrt(1 - drift_a**2) * sen_p.baro_drift_m  # first-order (OU) innovation gains
+    gust_b = math.sqrt(1 - gust_a**2) * c.gust_m_s
     tremor_a = 0.8
     pwm = veh_p.pwm_min_us
     servo = GRIP_GRAB_US
@@ -419,8 +421,8 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
 
         # --- slow sensors and disturbances (25 Hz) ------------------------------------
         if i % k_ctun == 0:
-            drift = drift_a * drift + math.sqrt(1 - drift_a**2) * sen_p.baro_drift_m * drift_w[ib]
-            gust = gust_a * gust + math.sqrt(1 - gust_a**2) * c.gust_m_s * gust_w[ib]
+            drift = drift_a * drift + drift_b * drift_w[ib]
+            gust = gust_a * gust + gust_b * gust_w[ib]
             baro_err = drift + baro_white[ib]
             baro_alt_prev = baro_alt
             baro_alt = vehicle.h + baro_err

@@ -114,6 +114,7 @@ class InnerLoop:
         self._alpha = dt / (dt + rc)
         self._thr_lo = params.spin_min**2
         self._thr_hi = params.spin_max**2
+        self._imax = 0.001 * params.accel_imax
 
     def reset_landed(self) -> None:
         self.integ = 0.0
@@ -144,7 +145,7 @@ class InnerLoop:
         err_cm = 100.0 * (a_t - self.accel_f)
         thr_p = 0.001 * (p.accel_p * err_cm + self.accel_ff * 100.0 * a_t)
         integ_new = self.integ + 0.001 * p.accel_i * err_cm * dt
-        imax = 0.001 * p.accel_imax
+        imax = self._imax
         integ_new = imax if integ_new > imax else (-imax if integ_new < -imax else integ_new)
         thr = self.thr_hover + thr_p + integ_new
         # integrate only when not pushing further into a throttle limit

@@ -116,6 +116,10 @@ class Vehicle:
         self.on_ground = True
         self._kt = params.n_rotors * params.thrust_factor
         self._span = params.pwm_max_us - params.pwm_min_us
+        # constants of the step, once rather than every 2.5 ms
+        self._omega_max = params.omega_max
+        self._dt = None
+        self._decay_up = self._decay_down = 1.0
 
     @property
     def mass_kg(self) -> float:
@@ -133,9 +137,13 @@ class Vehicle:
         p = self.p
         x = (pwm_us - p.pwm_min_us) / self._span
         x = 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)  # ESC saturation 1000..2000 us
-        w_cmd = p.omega_max * x
-        tau = p.motor_tau_s if w_cmd >= self.omega else p.motor_tau_down_s
-        self.omega = w_cmd + (self.omega - w_cmd) * math.exp(-dt / tau)
+        w_cmd = self._omega_max * x
+        if dt != self._dt:
+            self._dt = dt
+            self._decay_up = math.exp(-dt / p.motor_tau_s)
+            self._decay_down = math.exp(-dt / p.motor_tau_down_s)
+        decay = self._decay_up if w_cmd >= self.omega else self._decay_down
+        self.omega = w_cmd + (self.omega - w_cmd) * decay
         m = self.mass_kg
         force = self.thrust_n - m * p.g_m_s2 + p.vertical_drag_n_s_m * (wind_m_s - self.v)
         a = force / m
