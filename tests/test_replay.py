@@ -319,3 +319,23 @@ def test_horizons_from_the_model_file_capped_and_explicit_config_wins():
     recs, _ = replay(ReplayModels("seed", None, PLANT), ["dmc"], "step", 0.0, params={"dmc": {"p": 30}},
                      rcfg=dataclasses.replace(rcfg, horizons="seed"))
     assert _horizons(recs)["dmc"] == (30, 5, n_full, "seed")
+
+
+def test_plant_of_high_order_follows_arx_simulation():
+    # ARX(9, 12, 6): more past outputs (9) and inputs (6 + 12 - 1) than the plant's
+    # initial history (8 / 16 samples) held; logtool identify --na 9 / --nb 12 --nk 6 makes such files.
+    a = tuple(np.poly(np.full(9, 0.5))[1:])  # nine poles at z = 0.5: stable
+    m = ArxModel(9, 12, 6, a=a, b=tuple(np.full(12, 0.5 ** 9 / 12)), ts_s=0.1, offset=0.1)  # DC gain 1
+    y0 = 2.0
+    u0 = equilibrium_input(m, y0)
+    u = u0 + np.random.default_rng(4).normal(size=80)
+    p = SwitchedArxPlant(m, y0, u0)
+    out = []
+    for uk in u:
+        out.append(p.output())
+        p.push(uk)
+    ref = m.simulate(np.concatenate(([u0], u)))[1:]
+    np.testing.assert_allclose(out, ref, atol=1e-9, err_msg="high-order replay plant must equal ArxModel.simulate")
+    recs, _ = replay(ReplayModels("high", None, m), ["pid", "dmc"], "step", 0.0,
+                     rcfg=ReplayConfig(noise_m=0.0, altitude_m=y0))
+    assert all(r["stable"] for r in recs), recs

@@ -41,10 +41,10 @@ class SwitchedArxPlant:
     """
 
     def __init__(self, model, y0: float, u0: float) -> None:
+        # at least 8 / 16 samples, so a switch to a higher order finds real history
+        self.y_hist = [float(y0)] * 8  # y(k-1), y(k-2), ...
+        self.u_hist = [float(u0)] * 16  # u(k-1), u(k-2), ...
         self._set(model)
-        m = 8
-        self.y_hist = [float(y0)] * m  # y(k-1), y(k-2), ...
-        self.u_hist = [float(u0)] * (m + 8)  # u(k-1), u(k-2), ...
 
     def _set(self, model) -> None:
         self.model = model
@@ -53,11 +53,10 @@ class SwitchedArxPlant:
         self.nk = int(model.nk)
         self.offset = float(model.offset)
         n_need = max(len(self.a), self.nk + len(self.b))
-        if hasattr(self, "y_hist"):
-            while len(self.y_hist) < n_need:
-                self.y_hist.append(self.y_hist[-1])
-            while len(self.u_hist) < n_need:
-                self.u_hist.append(self.u_hist[-1])
+        while len(self.y_hist) < n_need:
+            self.y_hist.append(self.y_hist[-1])
+        while len(self.u_hist) < n_need:
+            self.u_hist.append(self.u_hist[-1])
 
     def switch(self, model) -> None:
         self._set(model)
