@@ -169,3 +169,24 @@ def test_library_raises_one_documented_type(tmp_path):
         read_log(p)
     with pytest.raises(LogFormatError):
         read_log(tmp_path / "missing.bin")
+
+
+def test_fmt_length_disagreeing_with_its_format(tmp_path):
+    # XBAD's FMT says 24 bytes, its format 'Qff' holds 19: that type is skipped
+    # with a warning, the rest of the log is read (was an IndexError at open)
+    import struct
+
+    head = b"\xa3\x95"
+    fmt = head + bytes([0x80]) + struct.pack("<BB4s16s64s", 0x90, 24, b"XBAD", b"Qff", b"TimeUS,A,B")
+    bad = b"".join(head + bytes([0x90]) + struct.pack("<Qff", 1_000_000 + i, 1.0, 2.0) + bytes(5)
+                   for i in range(3))
+    p = tmp_path / "badlen.bin"
+    p.write_bytes(fmt + mini_log(20) + bad)
+    with pytest.warns(LogDamageWarning, match="XBAD FMT says 24 bytes"):
+        log = read_log(p)
+    assert "XBAD" not in log and log.counts["BARO"] == 20
+    assert log["BARO"]["Alt"].size == 20
+    log.close()
+    result = _run(p)
+    assert result.exit_code == 0, result.output
+    assert "logtool: warning:" in result.stderr and "XBAD" in result.stderr

@@ -14,6 +14,7 @@ NUL, ``a`` fields become arrays of 32 int16.
 from __future__ import annotations
 
 import re
+import struct
 import warnings
 import weakref
 from pathlib import Path
@@ -73,7 +74,6 @@ class _Plan:
         self.fmt = fmt
         self.payload = fmt.len - 3
         names, formats = [], []
-        size = 0
         ncol = min(len(fmt.columns), len(fmt.msg_fmts))
         self.columns = list(fmt.columns[:ncol])
         for i, c in enumerate(fmt.msg_fmts):
@@ -84,10 +84,7 @@ class _Plan:
                 np_fmt = _STRUCT_TO_NUMPY[s]
             names.append(f"f{i}")
             formats.append(np_fmt)
-            size += np.dtype(np_fmt).itemsize
-        self.struct_size = size
         self.dtype = np.dtype({"names": names, "formats": formats})
-        self.ok = size == self.payload
 
 
 class DataflashFile:
@@ -106,6 +103,14 @@ class DataflashFile:
         self.index = r.index
         self.size = r.data_len
         self.formats = {t: f for t, f in r.formats.items() if t in self.index.lengths or t == 0x80}
+        # A type whose FMT length is not what its format holds cannot be read
+        # (pymavlink cannot either): it is left out of the log, with a warning.
+        skipped = []
+        for t, f in list(self.formats.items()):
+            held = struct.calcsize(f.msg_struct) + 3
+            if held != f.len:
+                skipped.append(f"{f.name} FMT says {f.len} bytes but its format {f.format!r} holds {held}")
+                del self.formats[t]
         self.name_to_id = {f.name: t for t, f in self.formats.items()}
         self.counts = {f.name: len(self.index.offsets[t]) for t, f in self.formats.items()
                        if len(self.index.offsets[t])}
@@ -126,6 +131,9 @@ class DataflashFile:
                 LogDamageWarning,
                 stacklevel=3,
             )
+        for what in skipped:
+            warnings.warn(f"{self.path}: {what}; pymavlink cannot read it either, skipped",
+                          LogDamageWarning, stacklevel=3)
 
     def close(self):
         self.reader.close()
@@ -146,14 +154,6 @@ class DataflashFile:
         sel = offs if rows is None else offs[rows]
         count = sel.size
         wanted = plan.columns if fields is None else [c for c in plan.columns if c in fields]
-        if not plan.ok:
-            warnings.warn(
-                f"{self.path}: {name} FMT says {fmt.len} bytes but its format {fmt.format!r} "
-                f"holds {plan.struct_size + 3}; pymavlink cannot read it either, skipped",
-                LogDamageWarning,
-                stacklevel=3,
-            )
-            return pd.DataFrame({c: np.zeros(0) for c in wanted})
         if plan.payload <= 0:  # a message type without fields
             return pd.DataFrame(index=pd.RangeIndex(count))
         out = {}
