@@ -148,7 +148,7 @@ def load_replay_models(path: str | Path) -> ReplayModels:
         after = _arx(doc["after_release"], f"{path}: after_release")
         ad = doc["after_release"]
         vf = ad.get("validation_fit_percent")
-        if isinstance(vf, (int, float)) and vf is not None:
+        if isinstance(vf, (int, float)):
             after_ok = bool(after.is_stable and math.isfinite(vf) and vf >= AFTER_MODEL_MIN_FIT)
             after_note = (f"{'stable' if after.is_stable else 'unstable'}, validation fit {vf:.1f}% "
                           f"({'>=' if vf >= AFTER_MODEL_MIN_FIT else '<'} {AFTER_MODEL_MIN_FIT:g}%)")
@@ -293,10 +293,8 @@ def trimmed_plants(models: ReplayModels, altitude_m: float, keep_jump: bool = Tr
     if models.can_switch and not keep_jump:
         out["after"] = retrim(models.after, y0, u0)
     elif models.can_switch:
-        b = retrim(models.before, y0, u0)
-        shift = b.static_offset - models.before.static_offset
+        shift = out["before"].static_offset - models.before.static_offset
         a1 = 1.0 + float(np.sum(models.after.a))
-        out["before"] = b
         out["after"] = dataclasses.replace(models.after, offset=(models.after.static_offset + shift) * a1)
     return out
 
