@@ -110,7 +110,12 @@ def compute_indices(
     y = np.asarray(y, dtype=float).ravel()
     if t.size != y.size:
         raise ConfigError(f"t_s has {t.size} samples and y {y.size}: expected the same length")
-    r = np.broadcast_to(np.asarray(reference, dtype=float), y.shape).astype(float)
+    if t.size < 2:
+        raise ConfigError(f"t_s and y have {t.size} samples: expected at least 2")
+    r = np.asarray(reference, dtype=float)
+    if r.ndim and r.size != y.size:
+        raise ConfigError(f"reference has {r.size} samples and y {y.size}: expected a scalar or the same length")
+    r = np.broadcast_to(r.ravel() if r.ndim else r, y.shape).astype(float)
     if band_m <= 0:
         raise ConfigError(f"band_m={band_m!r}: expected a positive band (m)")
     t0 = float(t[0]) if t0_s is None else float(t0_s)

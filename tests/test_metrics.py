@@ -86,3 +86,16 @@ def test_roundtrip_and_errors():
         compute_indices(t, y, 2.0, t0_s=100.0)
     with pytest.raises(ConfigError):
         compute_indices(t, y, 2.0, band_m=0.0)
+
+
+def test_bad_shapes_are_config_errors():
+    t, y = dropoff_signal()
+    with pytest.raises(ConfigError, match="reference has 3 samples"):
+        compute_indices(t, y, [2.0, 2.0, 2.0])
+    with pytest.raises(ConfigError, match="0 samples"):
+        compute_indices([], [], 2.0)
+    with pytest.raises(ConfigError, match="0 samples"):
+        compute_indices([], [], 2.0, t0_s=0.0)
+    # a reference given as a column still counts per sample
+    ix = compute_indices(t, y, np.full((t.size, 1), 2.0), t0_s=1.0)
+    assert ix.steady_state_error_m == pytest.approx(1.0)
