@@ -194,3 +194,18 @@ def test_pilot_finds_the_active_nudge_as_a_scan_would():
         for t in np.concatenate([np.arange(0.0, 210.0, 0.0025), [n.t_s for n in nudges],
                                  [n.t_s + n.duration_s for n in nudges]]):
             assert pilot._active_nudge(float(t)) is scan(nudges, float(t)), t
+
+
+def test_rangefinder_noise_of_the_config_is_the_flight_s():
+    # logtool simulate --rfnd-noise sets FlightConfig.rfnd_noise_m; the rangefinder must use it
+    # (sensors.py: noise rfnd_noise_m * (1 + d / 3 m)), and nothing else may change.
+    cfg = FlightConfig(duration_s=40.0, release_t_s=20.0, seed=2, controller_params=PID)
+    quiet = simulate(cfg.replace(rfnd_noise_m=0.0))
+    noisy = simulate(cfg.replace(rfnd_noise_m=0.2))
+    d_quiet, d_noisy = quiet.column("RFND", "Dist"), noisy.column("RFND", "Dist")
+    hover = (quiet.t_s("RFND") > 12.0) & (quiet.t_s("RFND") < 19.0)
+    # hover at ~3.1 m: the noisy one scatters by 0.2 * (1 + 3.1 / 3) ~ 0.4 m around the quiet one
+    spread = np.std(d_noisy[hover] - d_quiet[hover])
+    assert 0.25 < spread < 0.6, spread
+    np.testing.assert_array_equal(quiet.column("CTUN", "Alt"), noisy.column("CTUN", "Alt"),
+                                  err_msg="the rangefinder's noise must not change the flight")

@@ -84,7 +84,10 @@ class FlightConfig:
     """Everything that defines one simulated flight (the sidecar records it).
 
     Times in seconds since boot.  ``controller_params`` override the
-    controller's defaults (``logtool.control.config``).
+    controller's defaults (``logtool.control.config``).  ``baro_noise_m`` and
+    ``rfnd_noise_m`` are the flight's sensor noise (``logtool simulate
+    --baro-noise / --rfnd-noise``); they override the fields of the same name
+    in ``sensors``.
     """
 
     load_kg: float = 0.4
@@ -333,7 +336,8 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
     if controller is None:
         controller = make_flight_controller(config)
     c = config
-    veh_p, inner_p, sen_p = c.vehicle, c.inner, c.sensors
+    veh_p, inner_p = c.vehicle, c.inner
+    sen_p = dataclasses.replace(c.sensors, baro_noise_m=c.baro_noise_m, rfnd_noise_m=c.rfnd_noise_m)
     dt = c.dt_s
     n = int(round(c.duration_s / dt))
     k_outer = int(round(c.outer_ts_s / dt))
