@@ -77,3 +77,22 @@ def test_failed_sidecar_removes_the_log(tmp_path, monkeypatch):
     r = _run(["--out", str(tmp_path / "y.bin"), *FAST])
     assert r.exit_code == 1 and "disk full" in r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def test_failed_sidecar_keeps_the_previous_pair(tmp_path, monkeypatch):
+    # A failed run never destroys an output (DEVELOPERS.md): rewriting an existing
+    # flight whose sidecar cannot be written leaves the old log beside its old sidecar.
+    from logtool.errors import OutputError
+    from logtool.sim import write as sim_write
+
+    out = tmp_path / "y.bin"
+    assert _run(["--out", str(out), "--seed", "1", *FAST]).exit_code == 0
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+
+    def boom(*a, **k):
+        raise OutputError("cannot write sidecar: disk full")
+
+    monkeypatch.setattr(sim_write, "write_json", boom)
+    r = _run(["--out", str(out), "--seed", "2", *FAST])
+    assert r.exit_code == 1 and "disk full" in r.stderr
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before

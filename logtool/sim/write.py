@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from .. import __version__
-from .._jsonio import read_json, write_json
+from .._jsonio import atomic_path, read_json, write_json
 from ..errors import OutputError
 from ..io.writer import DataFlashWriter, _public_mode
 from .flight import DATA_MESSAGES, MESSAGE_FORMATS, SimulatedFlight, flight_accel_ff, truth_model
@@ -78,8 +78,9 @@ def truth_dict(flight: SimulatedFlight, log_name: str | None = None) -> dict:
 def write_flight(flight: SimulatedFlight, path: str | os.PathLike) -> tuple[Path, Path]:
     """Write ``<path>`` (``.bin``) and ``<stem>.truth.json``; both atomically.
 
-    The log is written first to a temporary file; if the sidecar cannot be
-    written, the log is removed again, so a failed call leaves neither.
+    The log is written first to a temporary file, renamed into place only once
+    the sidecar is written: a failed call leaves no new file and the previous
+    pair, if any, untouched.
     """
     path = Path(path)
     if path.suffix.lower() != ".bin":
@@ -89,15 +90,9 @@ def write_flight(flight: SimulatedFlight, path: str | os.PathLike) -> tuple[Path
         raise OutputError(f"cannot write {path}: it is a directory")
     writer = build_log(flight)
     payload = truth_dict(flight, path.name)
-    existed = path.exists()
-    writer.save(path)
-    try:
+    with atomic_path(path) as tmp:
+        writer.save(tmp)
         write_json(truth_path, payload, TRUTH_SCHEMA, TRUTH_VERSION)
-    except BaseException:
-        if not existed:
-            with contextlib.suppress(OSError):
-                path.unlink()
-        raise
     with contextlib.suppress(OSError):
         _public_mode(truth_path)
     return path, truth_path
