@@ -86,12 +86,10 @@ def step_coefficients(model, n_model: int | None, p: int) -> np.ndarray:
 
 def dynamic_matrix(s: np.ndarray, p: int, c: int) -> np.ndarray:
     """``G`` of eq. 3.71 (``p x c``) from ``s(1..n)``, repeating ``s(n)`` beyond n."""
-    n = s.size
-    G = np.zeros((p, c))
-    for i in range(p):
-        for j in range(min(i + 1, c)):
-            G[i, j] = s[min(i - j, n - 1)]
-    return G
+    # built on every model change (the supervisor's rescaling, the full RLS update)
+    s = np.asarray(s, dtype=float)
+    lag = np.arange(p)[:, None] - np.arange(c)[None, :]  # i - j: s(i - j + 1) is s[i - j]
+    return np.where(lag >= 0, s[np.clip(lag, 0, s.size - 1)], 0.0)
 
 
 class DMC:
