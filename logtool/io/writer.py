@@ -81,6 +81,22 @@ def _encode_text(value, size: int, name: str, column: str) -> bytes:
     return raw
 
 
+def _decoded(f: MessageFormat, packed: list) -> tuple:
+    """The packed values of one message as a reader decodes them (physical units)."""
+    out = []
+    for ch, raw in zip(f.fmt, packed):
+        code, mul, _ = FORMAT_TO_STRUCT[ch]
+        if ch in _STRING_CHARS:
+            out.append(raw.decode("ascii"))
+        elif ch in ("f", "d"):
+            out.append(struct.unpack("<" + code, struct.pack("<" + code, raw))[0])
+        elif mul is not None:
+            out.append(raw * mul)
+        else:
+            out.append(raw)
+    return tuple(out)
+
+
 def _public_mode(path: Path) -> None:
     """Give a file from ``mkstemp`` (mode 0600) the usual mode of a new file (umask applied)."""
     umask = os.umask(0)
@@ -197,33 +213,22 @@ class DataFlashWriter:
 
     def _emit(self, f: MessageFormat, values) -> None:
         packed = []
-        decoded = []
         for ch, col, v in zip(f.fmt, f.columns, values):
             code, mul, _ = FORMAT_TO_STRUCT[ch]
             if ch in _STRING_CHARS:
-                size = int(code[:-1])
-                raw = _encode_text(v, size, f.name, col)
-                packed.append(raw)
-                decoded.append(raw.decode("ascii"))
+                packed.append(_encode_text(v, int(code[:-1]), f.name, col))
             elif ch in ("f", "d"):
-                x = float(v)
-                packed.append(x)
-                decoded.append(struct.unpack("<" + code, struct.pack("<" + code, x))[0])
+                packed.append(float(v))
             elif ch in ("b", "B") and isinstance(v, str) and len(v) == 1:
                 # UNIT/MULT ids are characters stored as an 8-bit integer
                 packed.append(ord(v))
-                decoded.append(ord(v))
             elif mul is not None:
                 fx = float(v)
                 if not math.isfinite(fx):
                     raise ConfigError(f"{f.name}.{col} = {v!r}: a scaled field needs a finite value")
-                raw = int(round(fx / mul))
-                packed.append(raw)
-                decoded.append(raw * mul)
+                packed.append(int(round(fx / mul)))
             else:
-                raw = int(v)
-                packed.append(raw)
-                decoded.append(raw)
+                packed.append(int(v))
         try:
             body = f.struct.pack(*packed)
         except struct.error as exc:
@@ -231,8 +236,8 @@ class DataFlashWriter:
         self._buf += HEAD + bytes((f.type_id,)) + body
         if f.fmt[:1] == "Q" and f.columns[:1] == ("TimeUS",):
             self._last_time_us = max(self._last_time_us, int(packed[0]))
-        if self.keep:
-            self.messages.append((f.name, tuple(decoded)))
+        if self.keep:  # decoded only for the tests that ask: this runs once per message
+            self.messages.append((f.name, _decoded(f, packed)))
 
     # ------------------------------------------------------------------ output
     @property
