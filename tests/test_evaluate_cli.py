@@ -61,6 +61,10 @@ def test_evaluate_models_and_logs(files, tmp_path):
     assert all(isinstance(x["step_time_us"], float) for x in replays)
     assert doc["flights"][0]["release_events"] and doc["traces"]
     assert {e["kind"] for e in doc["inputs"]} == {"model", "log"}
+    from logtool._jsonio import sha256_file
+
+    log_entry = [e for e in doc["inputs"] if e["kind"] == "log"][0]
+    assert doc["flights"][0]["sha256"] == log_entry["sha256"] == sha256_file(files["rel"])
     with open(out / "results.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == len(recs) and rows[0]["source"] == recs[0]["source"]

@@ -110,11 +110,12 @@ def _task_model(path: str, s: Settings, load: float | None) -> dict:
     return {"records": recs, "traces": traces, "warnings": [str(w.message) for w in caught]}
 
 
-def _task_log(path: str, s: Settings) -> dict:
+def _task_log(path: str, s: Settings, sha256: str) -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            flight, recs, skip = evaluate_log(path, s.controller_label, s.load_label, s.load_channel)
+            flight, recs, skip = evaluate_log(path, s.controller_label, s.load_label, s.load_channel,
+                                              sha256=sha256)
         except LogtoolError as exc:
             return {"records": [], "traces": [], "flight": None, "skip": f"{path}: {exc} (skipped)",
                     "warnings": [str(w.message) for w in caught]}
@@ -123,12 +124,12 @@ def _task_log(path: str, s: Settings) -> dict:
 
 
 def _run(task):
-    kind, path, s, load = task
-    return _task_model(path, s, load) if kind == "model" else _task_log(path, s)
+    kind, path, s, arg = task  # arg: the load of a model task, the file hash of a log task
+    return _task_model(path, s, arg) if kind == "model" else _task_log(path, s, arg)
 
 
 def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, list]:
-    """Check every input and list the tasks ``(kind, path, settings, load)`` and input entries."""
+    """Check every input and list the tasks ``(kind, path, settings, load or sha256)`` and input entries."""
     if not inputs:
         raise LogFormatError("no inputs: give model files (logtool identify) and/or flight logs")
     tasks, entries = [], []
@@ -149,8 +150,9 @@ def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, 
                 for load in (s.loads or DEFAULT_LOADS):
                     tasks.append(("model", str(p), s, float(load)))
         else:
-            entries.append({"path": str(p), "sha256": sha256_file(p), "kind": "log"})
-            tasks.append(("log", str(p), s, None))
+            sha = sha256_file(p)
+            entries.append({"path": str(p), "sha256": sha, "kind": "log"})
+            tasks.append(("log", str(p), s, sha))  # hashed once: the flight entry takes it
     return tasks, entries
 
 

@@ -105,8 +105,11 @@ def _num(x):
 
 def evaluate_log(path, controller: str | None = None, load_kg: float | None = None,
                  load_channel: str | None = None, post_s: float = POST_S,
-                 cutoff_hz: float = CUTOFF_HZ) -> tuple[dict, list[dict], str | None]:
-    """Flight entry, records and a skip reason (None when evaluated) for one log."""
+                 cutoff_hz: float = CUTOFF_HZ, sha256: str | None = None) -> tuple[dict, list[dict], str | None]:
+    """Flight entry, records and a skip reason (None when evaluated) for one log.
+
+    ``sha256``: the file's hash when the caller has it already (else computed).
+    """
     from .. import read_log
 
     path = Path(path)
@@ -116,7 +119,7 @@ def evaluate_log(path, controller: str | None = None, load_kg: float | None = No
     load = load_kg if load_kg is not None else labels.get("load_kg")
     rel = events.load_releases(log, load_channel=load_channel)
     flight = {
-        "log": str(path), "sha256": sha256_file(path), "firmware": log.firmware,
+        "log": str(path), "sha256": sha256 or sha256_file(path), "firmware": log.firmware,
         "duration_s": _num(log.duration_s), "controller": ctrl, "load_kg": load,
         "release_events": [{"t_s": e.t_s, "source": e.source, "pwm_before": _num(e.pwm_before),
                             "pwm_after": _num(e.pwm_after), "altitude_m": _num(e.altitude_m)} for e in rel],
