@@ -368,6 +368,30 @@ def test_flight_figures_when_the_log_is_there(tmp_path, monkeypatch):
     assert "release_windows.png" in names
 
 
+def test_each_log_is_decoded_once(tmp_path, monkeypatch):
+    """Flights of several results files that share a log: the log is read once."""
+    from collections import Counter
+    from types import SimpleNamespace
+
+    logs = [tmp_path / f"f{i}.bin" for i in range(3)]
+    for p in logs:
+        p.write_bytes(b"never read: flight_series is replaced below")
+    t = np.arange(0, 60, 0.05)
+    reads = Counter()
+
+    def fake_series(path):
+        reads[Path(path).resolve()] += 1
+        ch = lambda v, src: SimpleNamespace(t_s=t, values=v, source=src)  # noqa: E731
+        alt = 5 + 0.6 * (1 - np.exp(-np.clip(t - 30, 0, None) / 0.5))
+        return {"altitude": ch(alt, "CTUN.Alt"), "filtered": None, "load": None, "pilot": None}
+
+    monkeypatch.setattr(D, "flight_series", fake_series)
+    a = make_results(tmp_path, n_per_group=2, log_paths=logs, controllers=["pid"], name="a.json")
+    b = make_results(tmp_path, n_per_group=2, log_paths=logs, controllers=["admc"], name="b.json")
+    build_report([a, b], tmp_path / "rep", dpi=40)
+    assert reads == Counter({p.resolve(): 1 for p in logs})
+
+
 def test_models_only(tmp_path):
     index = build_report([make_model(tmp_path)], tmp_path / "rep", dpi=40)
     text = index.read_text()

@@ -139,6 +139,7 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
     for r in sorted(frecs, key=lambda r: D.num(r.get("release_t_s")) or 0.0):
         by_log.setdefault((str(r.get("results_file")), r.get("log")), r)  # the first release
     seen_groups: set = set()
+    series: dict = {}  # log -> its signals, or why they could not be read: each log decoded once
     notes, details, rows = [], [], []
     grid: list[dict] = []
     order = F.controller_order({f.controller or "n/a" for f in flights})
@@ -167,10 +168,15 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
                    f"path {f.log}.")
             (details if full else notes).append((head if full else "") + H.note(msg))
             continue
-        try:
-            s = D.flight_series(f.log_path)
-        except (LogtoolError, OSError) as exc:  # a damaged or unreadable log: a note, not a failure
-            msg = f"{f.name}: time-series figure not drawn: {exc}"
+        key = f.log_path.resolve()
+        if key not in series:  # the same log may be a flight of several results files
+            try:
+                series[key] = D.flight_series(f.log_path)
+            except (LogtoolError, OSError) as exc:  # a damaged or unreadable log: a note, not a failure
+                series[key] = exc
+        s = series[key]
+        if isinstance(s, Exception):
+            msg = f"{f.name}: time-series figure not drawn: {s}"
             (details if full else notes).append((head if full else "") + H.note(msg))
             continue
         rel_t = D.num(rec.get("release_t_s"))
