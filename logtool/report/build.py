@@ -424,7 +424,9 @@ def _short(v) -> str:
 
 def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
     rows = [(str(f.path), f.kind, H.Raw(f"<code>{f.sha256}</code>"), "computed") for f in inputs.files]
-    checked: dict[Path, str] = {}
+    # Each file hashed once: the inputs already are, and a log named by both a results
+    # file and a model file (or by two paths) is the same file.
+    checked: dict[Path, str] = {f.path.resolve(): f.sha256 for f in inputs.files}
 
     def check(recorded_path, recorded_sha, owner: D.InputFile) -> str:
         """Recorded hash, compared with the file when it is still where it was."""
@@ -432,6 +434,7 @@ def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
         found = D.locate_log(str(recorded_path), owner.path) if recorded_path else None
         if found is None or not recorded_sha:
             return where + ("; file not found" if found is None else "")
+        found = found.resolve()
         if found not in checked:
             checked[found] = D.sha256_file(found)
         return where + ("; the file matches" if checked[found] == recorded_sha
