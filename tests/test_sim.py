@@ -160,11 +160,19 @@ def test_same_seed_same_bytes_other_seed_other_bytes():
         ({"duration_s": 3601.0}, "at most 3600 s"),
         ({"seed": -1}, "seed"),
         ({"hover_alt_m": 5.5}, "rangefinder"),
+        ({"ctun_hz": 0.0}, "ctun_hz"),
+        ({"rc_hz": float("nan")}, "rc_hz"),
+        ({"gust_tc_s": 0.0}, "gust_tc_s"),
     ],
 )
 def test_bad_configurations_are_refused(kw, match):
     with pytest.raises(ConfigError, match=match):
         FlightConfig(**kw)
+
+
+def test_zero_motor_lag_down_is_refused():
+    with pytest.raises(ConfigError, match="motor_tau_down_s"):
+        VehicleParams(motor_tau_down_s=0.0)
 
 
 def test_config_round_trips_through_dict():

@@ -131,6 +131,8 @@ class FlightConfig:
         num("rfnd_noise_m", 0.0)
         num("hover_alt_m", 1.0)
         num("dt_s", 0.0, strict=True)
+        for name in ("gust_tc_s", "outer_ts_s", "ctun_hz", "rc_hz", "rfnd_hz"):  # divisors below
+            num(name, 0.0, strict=True)
         if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
             raise ConfigError(f"seed = {self.seed!r}: expected a non-negative integer")
         if self.duration_s > 3600.0:  # one hour: past any battery, and the benchmark's length

@@ -50,7 +50,7 @@ class VehicleParams:
     n_rotors: int = 4
 
     def __post_init__(self) -> None:
-        for name in ("mass_kg", "thrust_factor", "g_m_s2", "motor_tau_s"):
+        for name in ("mass_kg", "thrust_factor", "g_m_s2", "motor_tau_s", "motor_tau_down_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ConfigError(f"vehicle {name} = {v!r}: expected a positive number")
