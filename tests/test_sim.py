@@ -170,6 +170,16 @@ def test_bad_configurations_are_refused(kw, match):
         FlightConfig(**kw)
 
 
+def test_integration_step_is_the_inner_loop_s_period():
+    # the acceleration filter (PSC_ACCZ_FLTE, inner.py) is discretised at inner.loop_hz:
+    # a step of another length would filter at another cutoff than the log's parameter says
+    from logtool.sim.inner import InnerLoopParams
+
+    with pytest.raises(ConfigError, match="loop_hz"):
+        FlightConfig(dt_s=0.005)
+    FlightConfig(dt_s=0.005, inner=InnerLoopParams(loop_hz=200.0))
+
+
 def test_zero_motor_lag_down_is_refused():
     with pytest.raises(ConfigError, match="motor_tau_down_s"):
         VehicleParams(motor_tau_down_s=0.0)

@@ -148,6 +148,10 @@ class FlightConfig:
                 f"load mass {self.load_kg} kg: too heavy, the vehicle would need {100 * hover:.0f} % "
                 f"of its maximum thrust to hover (at most {75 * self.inner.spin_max**2:.0f} %)"
             )
+        if abs(self.inner.loop_hz * self.dt_s - 1.0) > 1e-9:
+            # the inner loop's acceleration filter (PSC_ACCZ_FLTE) is discretised at loop_hz
+            raise ConfigError(f"dt_s = {self.dt_s}: expected 1 / inner.loop_hz = {1.0 / self.inner.loop_hz} s "
+                              "(the inner loop runs every integration step)")
         ratio = self.outer_ts_s / self.dt_s
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise ConfigError(f"outer_ts_s = {self.outer_ts_s}: expected a multiple of dt_s = {self.dt_s}")
