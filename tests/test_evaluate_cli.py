@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import math
 
 import pytest
 from typer.testing import CliRunner
@@ -103,7 +104,11 @@ def test_unknown_controller(files, tmp_path):
     "config,match",
     [({"dmc": {"p": 5, "c": 6}}, "c=6"), ({"admc": {"alpha": 1.0}}, "alpha"), ({"dmc": {"r": -0.1}}, "r=-0.1"),
      ({"admc": {"lam": 0.0}}, "lambda"), ({"admc": {"lam": 1.2}}, "lambda"), ({"lqr": {}}, "unknown section"),
-     ({"replay": {"post_s": 0}}, "post_s")],
+     ({"replay": {"post_s": 0}}, "post_s"),
+     # NaN and infinity pass json.loads; a NaN gain made a NaN command, a NaN k_gain froze the supervisor
+     ({"pid": {"kp": math.nan}}, "kp=nan"), ({"mrac": {"gamma": math.inf}}, "gamma=inf"),
+     ({"admc": {"k_gain": math.nan}}, "k_gain=nan"), ({"admc": {"rho": math.inf}}, "rho=inf"),
+     ({"admc": {"deadband_a1": math.nan}}, "deadband_a1=nan")],
 )
 def test_invalid_parameters(files, tmp_path, config, match):
     cfg = tmp_path / "cfg.json"
@@ -112,6 +117,13 @@ def test_invalid_parameters(files, tmp_path, config, match):
     r = runner.invoke(app, ["evaluate", str(files["model"]), "--config", str(cfg), "--out", str(out)])
     assert r.exit_code == 1 and match in _err(r)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("load", ["inf", "nan", "-0.1"])
+def test_bad_load(files, tmp_path, load):
+    r = runner.invoke(app, ["evaluate", str(files["model"]), "--load", load, "--out", str(tmp_path / "o")])
+    assert r.exit_code == 1 and "--load" in _err(r) and "mass >= 0 kg" in _err(r)
+    assert not (tmp_path / "o").exists()
 
 
 def test_non_positive_sample_time(files, tmp_path):

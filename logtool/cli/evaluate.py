@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -92,8 +93,8 @@ def evaluate(
         rcfg = dataclasses.replace(rcfg, horizons=horizons).validate()
     loads = tuple(float(x) for x in (load or ()))
     for x in loads:
-        if not (x >= 0.0):
-            raise ConfigError(f"--load {x!r}: expected a mass >= 0 kg")
+        if not (0.0 <= x < math.inf):
+            raise ConfigError(f"--load {x!r}: expected a finite mass >= 0 kg")
     s = Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
                  controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
                  load_channel=load_channel)

@@ -83,6 +83,14 @@ def _num(name: str, value: Any) -> float:
         raise ConfigError(f"{name}={value!r}: expected a number") from None
 
 
+def _finite(name: str, value: Any) -> float:
+    """``value`` as a float, refusing NaN and infinity (``--config`` JSON may hold NaN)."""
+    v = _num(name, value)
+    if not math.isfinite(v):
+        raise ConfigError(f"{name}={value!r}: expected a finite number")
+    return v
+
+
 def _int(name: str, value: Any, lo: int = 1, hi: int | None = None) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
         raise ConfigError(f"{name}={value!r}: expected an integer >= {lo}")
@@ -132,7 +140,7 @@ class PidConfig(CommonConfig):
     def validate(self) -> "PidConfig":
         self._validate_common()
         for name in ("kp", "ki", "kd"):
-            if _num(name, getattr(self, name)) < 0.0:
+            if _finite(name, getattr(self, name)) < 0.0:
                 raise ConfigError(f"{name}={getattr(self, name)!r}: expected a gain >= 0")
         if self.tau_d_s is not None and not (_num("tau_d_s", self.tau_d_s) > 0.0):
             raise ConfigError(f"tau_d_s={self.tau_d_s!r}: expected a positive time constant (s) or null")
@@ -157,7 +165,7 @@ class MracConfig(PidConfig):
 
     def validate(self) -> "MracConfig":
         super().validate()
-        if _num("gamma", self.gamma) < 0.0:
+        if _finite("gamma", self.gamma) < 0.0:
             raise ConfigError(f"gamma={self.gamma!r}: expected an adaptation gain >= 0")
         if not (_num("norm_m2", self.norm_m2) > 0.0):
             raise ConfigError(f"norm_m2={self.norm_m2!r}: expected a positive normalisation (m^2)")
@@ -228,17 +236,17 @@ class AdmcConfig(DmcConfig):
         lam = _num("lam", self.lam)
         if not (0.0 < lam <= 1.0):
             raise ConfigError(f"forgetting factor lambda={self.lam!r}: expected 0 < lambda <= 1")
-        if not (_num("rho", self.rho) > 0.0):
+        if not (_finite("rho", self.rho) > 0.0):
             raise ConfigError(f"rho={self.rho!r}: expected a positive initial covariance scale")
         if self.mode not in ("supervisor", "full"):
             raise ConfigError(f"mode={self.mode!r}: expected 'supervisor' or 'full'")
         if self.k_gain is not None:
-            _num("k_gain", self.k_gain)
+            _finite("k_gain", self.k_gain)
         if not (0.0 < _num("k_min", self.k_min) <= 1.0 <= _num("k_max", self.k_max)):
             raise ConfigError(
                 f"k_min={self.k_min!r}, k_max={self.k_max!r}: expected 0 < k_min <= 1 <= k_max"
             )
-        if _num("deadband_a1", self.deadband_a1) < 0.0:
+        if _finite("deadband_a1", self.deadband_a1) < 0.0:
             raise ConfigError(f"deadband_a1={self.deadband_a1!r}: expected >= 0")
         _int("warmup", self.warmup, lo=0)
         _int("update_every", self.update_every)
