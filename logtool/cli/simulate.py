@@ -48,17 +48,17 @@ def simulate_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="Output log (.bin); its sidecar <name>.truth.json goes beside it."),
     load: float = typer.Option(_DEFAULT.load_kg, "--load", help="Payload mass (kg) released in flight (seed: 0.3 and 0.4)."),
     release_at: float = typer.Option(_DEFAULT.release_t_s, "--release-at", help="Release time, seconds since boot."),
-    controller: str = typer.Option("pid", "--controller", help="Outer-loop controller: pid, mrac, dmc, admc, admc-smooth."),
+    controller: str = typer.Option(_DEFAULT.controller, "--controller", help="Outer-loop controller: pid, mrac, dmc, admc, admc-smooth."),
     param: Optional[List[str]] = typer.Option(None, "--param", help="Controller parameter NAME=VALUE (repeatable)."),
     gust: float = typer.Option(_DEFAULT.gust_m_s, "--gust", help="Vertical gust standard deviation (m/s)."),
     baro_noise: float = typer.Option(_DEFAULT.baro_noise_m, "--baro-noise", help="Barometer white noise (m, standard deviation)."),
     rfnd_noise: float = typer.Option(_DEFAULT.rfnd_noise_m, "--rfnd-noise", help="Rangefinder noise at short range (m)."),
     seed: int = typer.Option(_DEFAULT.seed, "--seed", help="Random seed; the same seed gives the same log, byte for byte."),
     duration: float = typer.Option(_DEFAULT.duration_s, "--duration", help="Flight length (s), at least 40."),
-    nudges: bool = typer.Option(True, "--nudges/--no-nudges", help="Pilot's small altitude nudges in hover."),
+    nudges: bool = typer.Option(_DEFAULT.nudges, "--nudges/--no-nudges", help="Pilot's small altitude nudges in hover."),
 ) -> None:
     """Simulate the seed's load-drop flight (section 4.5) and write a DataFlash log."""
-    from ..sim import FlightConfig, simulate, write_flight
+    from ..sim import simulate, write_flight
 
     out = _check_out(out)
     if load < 0:
