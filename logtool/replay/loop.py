@@ -32,6 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import ConfigError
+
 
 class SwitchedArxPlant:
     """ARX plant stepping one sample at a time; ``switch(model)`` changes its coefficients.
@@ -130,8 +132,6 @@ def run_loop(
     nz = np.zeros(n) if noise is None else np.asarray(noise, dtype=float)
     dy = np.zeros(n) if output_disturbance_m is None else np.asarray(output_disturbance_m, dtype=float)
     if plant_model.nk < 1:
-        from ..errors import ConfigError
-
         raise ConfigError(f"plant model nk={plant_model.nk}: the replay needs nk >= 1 (a one-sample delay)")
     plant = SwitchedArxPlant(plant_model, y0_m, equilibrium_input(plant_model, y0_m))
     sw = dict(switches or [])
@@ -167,6 +167,5 @@ def run_loop(
         y[k], ym[k], u[k] = yk, mk, uk
     t = np.arange(n) * ts_s
     step_us = float(np.median(times[:k_end])) / 1000.0 if k_end else math.nan
-    return LoopResult(t_s=t[:k_end] if not stable else t, reference_m=r[:k_end] if not stable else r,
-                      output_m=y[:k_end], measured_m=ym[:k_end], command_m=u[:k_end],
-                      step_time_us=step_us, stable=stable, diverged_at_s=diverged_at)
+    return LoopResult(t_s=t[:k_end], reference_m=r[:k_end], output_m=y[:k_end], measured_m=ym[:k_end],
+                      command_m=u[:k_end], step_time_us=step_us, stable=stable, diverged_at_s=diverged_at)
