@@ -3,7 +3,7 @@
 Usage::
 
     .venv/bin/python scripts/make_sample_logs.py            # all flights
-    .venv/bin/python scripts/make_sample_logs.py --check    # regenerate in memory, compare bytes
+    .venv/bin/python scripts/make_sample_logs.py --check    # regenerate aside, compare bytes (log and sidecar)
 
 Each row is (controller, load_kg, seed, controller parameters).  A flight's
 log is ``<controller>_<load in g>g_s<seed>.bin`` beside its
@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from logtool.sim import FlightConfig, simulate, write_flight  # noqa: E402
-from logtool.sim.write import build_log  # noqa: E402
 
 OUT = ROOT / "sample_logs"
 
@@ -74,7 +74,8 @@ def config_for(controller: str, load_kg: float, seed: int, params: dict) -> Flig
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="regenerate in memory and compare with the files")
+    ap.add_argument("--check", action="store_true",
+                    help="regenerate in a temporary folder and compare each log and sidecar with the files")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -84,9 +85,12 @@ def main(argv=None) -> int:
         flight = simulate(config_for(controller, load, seed, params))
         path = args.out / name
         if args.check:
-            same = path.exists() and path.read_bytes() == build_log(flight).getvalue()
-            bad += not same
-            print(f"{name}: {'same bytes' if same else 'DIFFERENT'}")
+            with tempfile.TemporaryDirectory() as tmp:
+                differ = [old.name for old, new in zip((path, path.with_name(path.stem + ".truth.json")),
+                                                       write_flight(flight, Path(tmp) / name))
+                          if not old.exists() or old.read_bytes() != new.read_bytes()]
+            bad += bool(differ)
+            print(f"{name}: {'DIFFERENT: ' + ', '.join(differ) if differ else 'same bytes'}")
             continue
         write_flight(flight, path)
         s = flight.summary
