@@ -269,8 +269,7 @@ MESSAGE_FORMATS = [
      "s" + "Y" * 14, "F" + "-" * 14),
     (116, "RFND", "QBCBBb", "TimeUS,Instance,Dist,Stat,Orient,Quality", "s#m--%", "F-B---"),
 ]
-MESSAGE_COLUMNS = {name: ["TimeUS" if c == "TimeUS" else c for c in cols.split(",")]
-                   for _, name, _, cols, _, _ in MESSAGE_FORMATS}
+MESSAGE_COLUMNS = {name: cols.split(",") for _, name, _, cols, _, _ in MESSAGE_FORMATS}
 DATA_MESSAGES = ("MODE", "EV", "MSG", "BARO", "CTUN", "RCIN", "RCOU", "RFND")
 
 
