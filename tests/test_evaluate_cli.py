@@ -146,6 +146,8 @@ def test_log_without_release_is_skipped_others_go_on(files, tmp_path):
     # alone, nothing to evaluate: one error line, exit 1
     r2 = runner.invoke(app, ["evaluate", str(norel), "--out", str(tmp_path / "o2")])
     assert r2.exit_code == 1 and "no load-release event" in r2.stderr.splitlines()[-1]
+    # the skip is said once, in the error line, not again as a warning
+    assert r2.stderr.count("no load-release event") == 1, r2.stderr
 
 
 def test_divergent_replay_is_a_record_not_a_failure(files, tmp_path):

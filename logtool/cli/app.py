@@ -32,6 +32,18 @@ def warning_line(message: str) -> None:
     typer.echo(f"{PREFIX}: warning: {text}", err=True)
 
 
+def _flush_warnings(caught, error: str = "") -> None:
+    """Print each distinct warning once; one the error line already says is left out."""
+    seen = set()
+    for w in caught:
+        msg = str(w.message)
+        if msg in seen or (error and " ".join(msg.split()) in " ".join(error.split())):
+            continue
+        seen.add(msg)
+        warning_line(msg)
+    caught.clear()
+
+
 class _Group(typer.core.TyperGroup):
     def invoke(self, ctx: typer.Context):
         debug = os.environ.get("LOGTOOL_DEBUG") == "1"
@@ -47,12 +59,15 @@ class _Group(typer.core.TyperGroup):
             except LogtoolError as exc:
                 if debug:
                     raise
+                # warnings first, so that the error is the last line
+                _flush_warnings(caught, str(exc))
                 error_line(str(exc))
                 raise typer.Exit(1) from None
             except OSError as exc:
                 if debug:
                     raise
                 name = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+                _flush_warnings(caught)
                 error_line(f"{name}{exc.strerror or exc}")
                 raise typer.Exit(1) from None
             except KeyboardInterrupt:
@@ -61,18 +76,14 @@ class _Group(typer.core.TyperGroup):
             except Exception as exc:  # a bug: still one line, with a way to see more
                 if debug:
                     raise
+                _flush_warnings(caught)
                 error_line(
                     f"internal error: {type(exc).__name__}: {exc} "
                     "(set LOGTOOL_DEBUG=1 for the traceback and please report it)"
                 )
                 raise typer.Exit(2) from None
             finally:
-                seen = set()
-                for w in caught:
-                    msg = str(w.message)
-                    if msg not in seen:
-                        seen.add(msg)
-                        warning_line(msg)
+                _flush_warnings(caught)
 
 
 app = typer.Typer(
