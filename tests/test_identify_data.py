@@ -132,3 +132,22 @@ def test_identify_reads_each_log_once(monkeypatch):
     # (nothing quiet to trim, so the untrimmed data are the same two) and the RLS piece
     assert len(m.doc["source"]["segments"]) == 2 and m.doc["whole_interval"] is None
     assert calls == {"sha256": 1, "holding": 1, "releases": 1, "resample": 3}, calls
+
+
+def test_release_disturbance_refuses_an_unstable_plant():
+    """The free-run residual of an unstable model grows without bound: refused with the
+    reason (identify turns it into a warning), not a meaningless fit, nor, when the run
+    overflows, a LAPACK least squares that never returns."""
+    from logtool.errors import IdentificationError
+    from logtool.sysid import ArxModel
+    from logtool.sysid.data import IdData, Piece
+    from logtool.sysid.model import release_disturbance
+
+    ts = 0.04
+    t = 10.0 + ts * np.arange(1000)
+    u = 3.0 + 0.3 * np.sin(t)
+    data = IdData((Piece(t, u, u.copy()),), ts, "u", "y", (), "test")
+    for a1 in (-1.02, -3.0):  # pole 1.02 (a finite but growing residual), pole 3 (overflows)
+        plant = ArxModel(1, 1, 1, a=(a1,), b=(0.1,), ts_s=ts)
+        with pytest.raises(IdentificationError, match="unstable"):
+            release_disturbance(plant, data, 30.0)

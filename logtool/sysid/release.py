@@ -243,6 +243,12 @@ def release_disturbance(plant: ArxModel, rdata: _data.IdData, t_release_s: float
     """
     from scipy.optimize import least_squares
 
+    if not plant.is_stable:
+        # its free run from rest diverges: the residual would measure the model, not the
+        # load (and one that overflows makes LAPACK's least squares hang, not fail)
+        raise IdentificationError(
+            f"the {plant_name} model is unstable (pole moduli {', '.join(f'{abs(p):.3f}' for p in plant.poles)}): "
+            "expected a stable command -> altitude model for the free-run residual")
     pre_s = RELEASE_DIST_PRE_S if pre_s is None else float(pre_s)
     post_s = RELEASE_DIST_POST_S if post_s is None else float(post_s)
     na = DIST_NA if na is None else int(na)
