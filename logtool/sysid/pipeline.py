@@ -104,8 +104,8 @@ def identify(
     fits: dict[str, Any] = {
         "estimation": se["simulation"],
         "validation": sv["simulation"],
-        "validation_static_baseline": static_fit(sb, val_pairs, skip=skip, offset=how["score"], ts_s=ts),
-        "estimation_static_baseline": static_fit(sb, est_pairs, skip=skip, offset=how["score"], ts_s=ts),
+        "validation_static_baseline": static_fit(sb, val_pairs, skip=skip, offset=how["score"]),
+        "estimation_static_baseline": static_fit(sb, est_pairs, skip=skip, offset=how["score"]),
         "validation_static_baseline_fixed_offset": static_fit(sb_plain, val_pairs, skip=skip),
         "validation_identity_baseline": identity_fit(val_pairs, skip=skip),
         "estimation_one_step": se["one_step_prediction"],
@@ -256,7 +256,7 @@ def identify(
                 whole_doc = {
                     "segments": whole.segments,
                     "validation": score(wm, wv.pairs(), offset=how["score"])["simulation"],
-                    "validation_static_baseline": static_fit(wsb, wv.pairs(), skip=skip, offset=how["score"], ts_s=ts),
+                    "validation_static_baseline": static_fit(wsb, wv.pairs(), skip=skip, offset=how["score"]),
                     "validation_identity_baseline": identity_fit(wv.pairs(), skip=skip),
                     "dc_gain": wm.dc_gain,
                     "stable": wm.is_stable,

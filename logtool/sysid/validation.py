@@ -89,11 +89,6 @@ def estimated_offset(model: ArxModel, u: np.ndarray, y: np.ndarray, kind: str = 
     return float(r @ ss) / den if den > 0 else model.offset
 
 
-def at_rest_offset(model: ArxModel, u: np.ndarray, y: np.ndarray) -> float:
-    """Alias of :func:`estimated_offset` for the free run (kept for callers)."""
-    return estimated_offset(model, u, y)
-
-
 def _with_offset(model: ArxModel, c: float) -> ArxModel:
     return ArxModel(model.na, model.nb, model.nk, a=model.a, b=model.b, ts_s=model.ts_s, offset=c)
 
@@ -112,7 +107,7 @@ def simulate_segments(model: ArxModel, segments, initial: str = "measured", offs
     out = []
     m = max(model.max_lag, model.na)
     for u, y in segments:
-        mod = _with_offset(model, at_rest_offset(model, u, y)) if offset == "initial" else model
+        mod = _with_offset(model, estimated_offset(model, u, y)) if offset == "initial" else model
         if initial == "measured" and m and y.size > m:
             out.append(mod.simulate(u, y0=y[:m]))
         else:
@@ -194,7 +189,7 @@ def static_baseline(u, y=None, per_segment: bool = False) -> StaticModel:
     return StaticModel(float(g), float(c))
 
 
-def static_fit(model: StaticModel, u, y=None, skip: int = 0, offset: str = "model", ts_s: float = 1.0) -> float:
+def static_fit(model: StaticModel, u, y=None, skip: int = 0, offset: str = "model") -> float:
     """Fit percent of the static model; ``offset="initial"`` estimates ``c`` per segment (least squares)."""
     segs = _segments(u, y)
     preds = []
