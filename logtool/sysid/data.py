@@ -252,8 +252,7 @@ def landing_start_s(t: np.ndarray, u: np.ndarray, t_end_s: float) -> float | Non
     if not dt > 0:
         return None
     w = max(1, int(round(1.0 / dt)))
-    su = np.convolve(np.concatenate((np.full(w // 2, u[0]), u, np.full(w - 1 - w // 2, u[-1]))),
-                     np.ones(w) / w, mode="valid")
+    su = _moving_average(u, w)
     rate = np.full(su.size, 0.0)
     rate[w:] = (su[w:] - su[:-w]) / (w * dt)  # rate over the second ending at each sample
     falling = np.flatnonzero((rate < -LANDING_RATE_M_S) & (t >= t_end_s - LANDING_END_S))
@@ -384,9 +383,13 @@ def _antialias(t: np.ndarray, v: np.ndarray, ts_s: float) -> np.ndarray:
     k = int(round(ts_s / dt)) if dt > 0 else 1
     if k < 2 or ts_s < 1.5 * dt:
         return v
-    kernel = np.ones(k) / k
+    return _moving_average(v, k)
+
+
+def _moving_average(v: np.ndarray, k: int) -> np.ndarray:
+    """Centred mean over ``k`` samples, the ends padded with the first and last values."""
     pad = np.concatenate((np.full(k // 2, v[0]), v, np.full(k - 1 - k // 2, v[-1])))
-    return np.convolve(pad, kernel, mode="valid")
+    return np.convolve(pad, np.ones(k) / k, mode="valid")
 
 
 def _bad_spans(ch, ts_s: float) -> tuple[list[tuple[float, float]], int]:
