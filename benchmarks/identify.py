@@ -37,19 +37,20 @@ def _best(fn, repeat):
     return min(times)
 
 
-def bench_arx(repeat: int) -> float:
-    rng = np.random.default_rng(0)
-    n = 1_000_000
+def _seed_plant_data(n: int, seed: int):
+    """The seed's plant (eq. 2.54-2.55) driven by a +-1 input held 20 samples, 1 % output noise."""
+    rng = np.random.default_rng(seed)
     u = np.repeat(rng.choice([-1.0, 1.0], n // 20), 20)
-    y = SEED_PLANT.simulate(u) + 0.01 * rng.normal(size=n)
+    return u, SEED_PLANT.simulate(u) + 0.01 * rng.normal(size=n)
+
+
+def bench_arx(repeat: int) -> float:
+    u, y = _seed_plant_data(1_000_000, 0)
     return _best(lambda: fit_arx(u, y, na=2, nb=2, nk=1), repeat)
 
 
 def bench_rls(repeat: int) -> float:
-    rng = np.random.default_rng(1)
-    n = 100_000
-    u = np.repeat(rng.choice([-1.0, 1.0], n // 20), 20)
-    y = SEED_PLANT.simulate(u) + 0.01 * rng.normal(size=n)
+    u, y = _seed_plant_data(100_000, 1)
     return _best(lambda: rls_arx(u, y, na=2, nb=2, nk=1), repeat)
 
 
