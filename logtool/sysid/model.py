@@ -114,8 +114,8 @@ def load_model(path) -> IdentifiedModel:
 
 
 def write_model(model: IdentifiedModel, path) -> Path:
-    """Write the model file atomically."""
-    return write_json(path, model.to_dict(), SCHEMA, VERSION)
+    """Write the model file atomically (``write_json`` makes the document JSON-ready)."""
+    return write_json(path, model.doc, SCHEMA, VERSION)
 
 
 def decimated(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
