@@ -133,3 +133,14 @@ def test_bad_orders():
         ArxModel(2, 0, 1, a=(0.1, 0.2), b=())
     with pytest.raises(ConfigError, match="expected na"):
         ArxModel(2, 1, 1, a=(0.1,), b=(1.0,))
+
+
+def test_fit_roundtrip_keeps_segment_offsets():
+    # one constant per segment: the fit's dictionary carries them, and reads them back
+    from logtool.sysid import ArxFit
+
+    m = ArxModel(2, 2, 1, a=(-1.2, 0.35), b=(0.1, 0.05), ts_s=1.0)
+    u1, u2 = _prbs(400, 5, 6), _prbs(400, 5, 7)
+    fit = fit_arx([(u1, m.simulate(u1) + 1.0), (u2, m.simulate(u2) - 2.0)], constant="per-segment")
+    assert len(fit.segment_offsets) == 2
+    assert ArxFit.from_dict(fit.to_dict()) == fit

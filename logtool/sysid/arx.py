@@ -290,6 +290,7 @@ class ArxFit:
             condition_number=float(d["condition_number"]),
             rank=int(d["rank"]),
             residual_rms=float(d["residual_rms"]),
+            segment_offsets=tuple(float(x) for x in d.get("segment_offsets", ())),
         )
 
 
