@@ -265,3 +265,19 @@ def test_each_refuses_bad_options_before_making_the_folder(seed_log, tmp_path):
         r = _run(seed_log, "--each", "--out", tmp_path / "models", *(f"--{k}={v}" for k, v in bad.items()))
         assert r.exit_code == 1 and f"--{next(iter(bad))}" in _one_error_line(r)
     assert not (tmp_path / "models").exists()
+
+
+def test_named_load_channel_missing_is_an_error(seed_log, tmp_path):
+    # --load-channel names the release signal: one the log lacks is refused, not taken for "no releases"
+    from tests.conftest import SAMPLE_LOGS
+
+    out = tmp_path / "m.json"
+    cases = [(seed_log, "RCIN.C7", "--from", 2, "--to", 290)]  # explicit segment, no RCIN in the log
+    flight = SAMPLE_LOGS / "pid_400g_s1.bin"
+    if flight.exists():  # automatic segment, releases cut out of it: RCIN has no C99
+        cases.append((flight, "RCIN.C99"))
+    for log, channel, *extra in cases:
+        r = _run(log, "--output", "CTUN.Alt", "--load-channel", channel, *extra, "--out", out)
+        assert r.exit_code == 1, r.stdout
+        assert channel.split(".")[0] in _one_error_line(r)
+        assert not out.exists()

@@ -223,11 +223,17 @@ class LogSource:
         return Piece(df["t_s"].to_numpy(), df["u"].to_numpy(), df["y"].to_numpy())
 
     def releases(self) -> list:
-        """The log's load releases (:func:`logtool.events.load_releases`; none without a load channel)."""
+        """The log's load releases (:func:`logtool.events.load_releases`).
+
+        None when the log has no load channel of its own; a load channel named
+        (``load_channel``) that the log does not have is a :class:`ChannelError`.
+        """
         if self._releases is None:
             try:
                 self._releases = list(_events.load_releases(self.log, load_channel=self.key[2]))
             except ChannelError:
+                if self.key[2] is not None:
+                    raise
                 self._releases = []
         return self._releases
 
