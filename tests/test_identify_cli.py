@@ -211,6 +211,15 @@ def test_foptd_fit_not_converging(seed_log, tmp_path):
     assert not (tmp_path / "m.json").exists()
 
 
+def test_foptd_max_nfev_not_positive(seed_log, tmp_path):
+    # scipy refuses max_nfev = 0 with a ValueError: the option is checked first, one line, exit 1
+    r = _run(seed_log, "--from", 2, "--to", 290, "--output", "CTUN.Alt", "--foptd", "least-squares",
+             "--foptd-max-nfev", 0, "--out", tmp_path / "m.json")
+    assert r.exit_code == 1
+    assert "--foptd-max-nfev 0" in _one_error_line(r)
+    assert not (tmp_path / "m.json").exists()
+
+
 def test_bad_options(seed_log, tmp_path):
     r = _run(seed_log, "--offset", "bogus", "--out", tmp_path / "m.json")
     assert r.exit_code == 1 and "--offset" in _one_error_line(r)
