@@ -220,6 +220,14 @@ def test_foptd_max_nfev_not_positive(seed_log, tmp_path):
     assert not (tmp_path / "m.json").exists()
 
 
+def test_na_zero_refused(seed_log, tmp_path):
+    # ARX0nb has no a1 for the RLS summary: one line naming --na, not "parameter 'a1'" from deep inside
+    r = _run(seed_log, "--from", 2, "--to", 290, "--output", "CTUN.Alt", "--na", 0, "--out", tmp_path / "m.json")
+    assert r.exit_code == 1
+    assert "--na 0" in _one_error_line(r)
+    assert not (tmp_path / "m.json").exists()
+
+
 def test_bad_options(seed_log, tmp_path):
     r = _run(seed_log, "--offset", "bogus", "--out", tmp_path / "m.json")
     assert r.exit_code == 1 and "--offset" in _one_error_line(r)

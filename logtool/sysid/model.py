@@ -159,11 +159,11 @@ def model_section(m: ArxModel, **extra) -> dict:
 # The pipeline and the release sections import this module (IdentifiedModel,
 # model_section); their public names are re-exported here, where callers have
 # always found them.  ``logtool.sysid`` imports this module before them.
-from .pipeline import FOPTD_METHODS, EachResult, check_options, each_out_path, identify, identify_each, identify_logs  # noqa: E402
+from .pipeline import FOPTD_METHODS, EachResult, each_out_path, identify, identify_each, identify_logs  # noqa: E402
 from .release import release_disturbance, release_model, rls_summary  # noqa: E402
 
 __all__ = [
     "SCHEMA", "VERSION", "MAX_POINTS", "IdentifiedModel", "load_model", "write_model", "decimated", "t63",
-    "model_section", "FOPTD_METHODS", "EachResult", "check_options", "each_out_path", "identify",
+    "model_section", "FOPTD_METHODS", "EachResult", "each_out_path", "identify",
     "identify_each", "identify_logs", "release_disturbance", "release_model", "rls_summary",
 ]

@@ -313,8 +313,14 @@ def identify(
 FOPTD_METHODS = ("two-point", "step-least-squares", "least-squares")
 
 
-def check_options(offset: str = "segment", foptd: str = "two-point") -> None:
-    """Refuse an unknown ``offset`` mode or ``foptd`` method (:class:`ConfigError`)."""
+def check_options(offset: str = "segment", foptd: str = "two-point", na: int = 2) -> None:
+    """Refuse an unknown ``offset`` mode or ``foptd`` method, or ``na < 1`` (:class:`ConfigError`).
+
+    The model file follows a1 across the releases (RLS) and ADMC's supervisor
+    adapts on it (eq. 4.1): an ARX model without poles (``na = 0``) has none.
+    """
+    if isinstance(na, (int, np.integer)) and not isinstance(na, bool) and na < 1:
+        raise ConfigError(f"--na {na}: expected at least 1 (the RLS summary and ADMC's supervisor track a1, eq. 4.1)")
     if offset not in _data.OFFSET_MODES:
         raise ConfigError(f"--offset {offset!r}: expected one of {', '.join(_data.OFFSET_MODES)}")
     if foptd not in FOPTD_METHODS:
@@ -356,7 +362,7 @@ def identify_logs(
     """
     from .. import read_log
 
-    check_options(offset, foptd)
+    check_options(offset, foptd, na)
     if not isinstance(logs, (list, tuple)):
         logs = [logs]
     if not logs:
@@ -451,7 +457,7 @@ def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> lis
     from .._parallel import check_jobs, run_jobs
 
     check_jobs(jobs)
-    check_options(options.get("offset", "segment"), options.get("foptd", "two-point"))
+    check_options(options.get("offset", "segment"), options.get("foptd", "two-point"), options.get("na", 2))
     logs = [str(p) for p in logs]
     if not logs:
         raise ConfigError("no logs given: expected at least one DataFlash log")
