@@ -1,5 +1,10 @@
 """System identification: ARX221, FOPTD, RLS, validation and the model file.
 
+Modules: ``arx``, ``foptd``, ``rls``, ``validation``; ``data`` (identification
+data from logs), ``model`` (the model file), ``pipeline`` (``identify`` and
+its drivers), ``release`` (the load-release sections).  ``model`` is
+imported first: it re-exports the names of ``pipeline`` and ``release``.
+
 Public entry points: :class:`ArxModel`, :func:`fit_arx`,
 :func:`refine_output_error`, :class:`RecursiveLeastSquares`, :func:`rls_arx`,
 :class:`Foptd`, :func:`two_point`, :func:`fit_foptd`, :func:`foptd_from_arx`,
