@@ -80,11 +80,18 @@ def rls_summary(rls, releases) -> list[dict]:
     window, 0.02)`` of ``a1_after`` up to the end of that window (None if it
     never does).
     """
+    from scipy.ndimage import median_filter
+
+    rel_times = [float(r.t_s) for r in releases]
+    if not rel_times:
+        return []
     t = rls.t_s
     a1 = rls.param("a1")
     out = []
-    rel_times = [float(r.t_s) for r in releases]
     memory_s = rls.ts_s / max(1.0 - rls.lam, 1e-12)
+    # a1 smoothed by a running median over one memory length ts/(1 - lambda)
+    width = max(1, int(round(memory_s / rls.ts_s)) | 1)
+    a1_smooth = median_filter(a1, size=width, mode="nearest")
     for i, tr in enumerate(rel_times):
         nxt = rel_times[i + 1] if i + 1 < len(rel_times) else math.inf
         lo, hi = tr + RLS_AFTER_S[0], min(tr + RLS_AFTER_S[1], nxt)
@@ -102,11 +109,7 @@ def rls_summary(rls, releases) -> list[dict]:
         band = max(RLS_SETTLE_BAND * abs(a - b), 3.0 * 1.4826 * mad, 0.02)
         post = (t > tr) & (t <= hi)
         tp = t[post]
-        # a1 smoothed by a running median over one memory length ts/(1 - lambda)
-        from scipy.ndimage import median_filter
-
-        width = max(1, int(round(memory_s / rls.ts_s)) | 1)
-        ap = median_filter(a1, size=width, mode="nearest")[post]
+        ap = a1_smooth[post]
         outside = np.flatnonzero(np.abs(ap - a) > band)
         if not outside.size:
             settle = float(tp[0] - tr)
