@@ -4,7 +4,7 @@ and ``logtool identify`` end to end on one hour of simulated flight.
 Targets on a 2-core machine: < 0.5 s, < 1 s, < 5 s.
 
 The one-hour flight (3600 s, release at 1800 s) is simulated once into a
-cache folder (about a minute, not timed); the identify run is timed in a
+cache folder (10-20 s, not timed); the identify run is timed in a
 fresh subprocess (imports included, as a user sees it).
 
     python benchmarks/identify.py [--cache DIR] [--repeat 3]

@@ -21,7 +21,7 @@ u(t-d) .. u(t-d-nb+1)]`` predicting ``y(t+1)``; in the ``nk`` convention of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -116,7 +116,6 @@ class RlsResult:
     rho: float
     ts_s: float
     offset: float = 0.0
-    extra: dict = field(default_factory=dict, compare=False)
 
     def param(self, name: str) -> np.ndarray:
         """Trajectory of one parameter, e.g. ``result.param("a1")``."""
@@ -133,11 +132,6 @@ class RlsResult:
         # The fit was on values minus a common offset m: restore raw-value offset.
         off = self.offset * (A1 - float(np.sum(b)))
         return ArxModel(self.na, self.nb, self.nk, a=tuple(th[: self.na]), b=b, ts_s=self.ts_s, offset=off)
-
-    def value_at(self, name: str, t_s: float) -> float:
-        """Parameter value at the last sample at or before ``t_s``."""
-        i = int(np.searchsorted(self.t_s, t_s, side="right")) - 1
-        return float(self.param(name)[max(i, 0)])
 
     def to_dict(self) -> dict:
         d = {
