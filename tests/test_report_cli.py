@@ -100,3 +100,13 @@ def test_cli_folders_stand_for_their_files(tmp_path):
     r = runner.invoke(app, ["report", str(tmp_path / "empty"), "--out", str(tmp_path / "rep2")])
     assert r.exit_code == 1
     assert "without results.json or *.model.json" in _err(r)
+
+
+def test_cli_hand_edited_results_with_bad_lists(tmp_path):
+    # a results file whose 'records' is not a list of objects: one line, exit 1 (not an internal error)
+    p = write_json(tmp_path / "results.json",
+                   {"records": "oops", "flights": [{"log": "x.bin"}], "traces": []}, "logtool.results", 1)
+    r = runner.invoke(app, ["report", str(p), "--out", str(tmp_path / "rep")])
+    assert r.exit_code == 1, r.stderr
+    assert "'records' is not a list of objects" in _err(r)
+    assert not (tmp_path / "rep").exists()

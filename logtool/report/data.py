@@ -108,6 +108,11 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
         schema = peek.get("schema") if isinstance(peek, dict) else None
         if schema == RESULTS_SCHEMA[0]:
             doc = read_json(path, *RESULTS_SCHEMA)
+            for key in ("flights", "records", "traces"):
+                value = doc.get(key, [])
+                if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
+                    raise SchemaError(f"{path}: {key!r} is not a list of objects, expected the "
+                                      "results of logtool evaluate")
             if not doc.get("flights"):
                 raise SchemaError(f"{path}: results file has no flights (its 'flights' list is "
                                   "empty); expected the results of logtool evaluate on at least one log")
