@@ -46,13 +46,13 @@ linear (no square-root controller), no velocity feed-forward, no angle boost.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
-from ..errors import ConfigError
+from ._params import ParamsDict, check_numbers
 
 
 @dataclass(frozen=True)
-class InnerLoopParams:
+class InnerLoopParams(ParamsDict):
     """Gains and limits (ArduCopter parameter names in the comments)."""
 
     pos_p: float = 0.4            # PSC_POSZ_P (1/s)
@@ -74,18 +74,8 @@ class InnerLoopParams:
     loop_hz: float = 400.0
 
     def __post_init__(self) -> None:
-        for name in ("pos_p", "vel_p", "accel_p", "loop_hz", "accel_filt_hz"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"inner loop {name} = {v!r}: expected a positive number")
+        check_numbers(self, ("pos_p", "vel_p", "accel_p", "loop_hz", "accel_filt_hz"), "inner loop ")
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "InnerLoopParams":
-        names = set(cls.__dataclass_fields__)
-        return cls(**{k: v for k, v in d.items() if k in names})
 
 
 def matched_accel_ff(max_thrust_n: float, mass_kg: float) -> float:

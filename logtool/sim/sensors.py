@@ -24,14 +24,14 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 from ..errors import ConfigError
+from ._params import ParamsDict, check_numbers
 
 
 @dataclass(frozen=True)
-class SensorParams:
+class SensorParams(ParamsDict):
     baro_noise_m: float = 0.10
     baro_drift_m: float = 0.25
     baro_drift_tc_s: float = 30.0
@@ -46,20 +46,10 @@ class SensorParams:
     ground_temp_c: float = 24.0
 
     def __post_init__(self) -> None:
-        for name in ("baro_noise_m", "baro_drift_m", "rfnd_noise_m", "accel_noise_m_s2"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"{name} = {v!r}: expected a non-negative number")
+        check_numbers(self, ("baro_noise_m", "baro_drift_m", "rfnd_noise_m", "accel_noise_m_s2"), positive=False)
         if not (0 < self.rfnd_min_m < self.rfnd_max_m):
             raise ConfigError(f"rangefinder range {self.rfnd_min_m}..{self.rfnd_max_m} m: expected 0 < min < max")
 
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "SensorParams":
-        names = set(cls.__dataclass_fields__)
-        return cls(**{k: v for k, v in d.items() if k in names})
 
 
 def pressure_pa(alt_amsl_m: float) -> float:

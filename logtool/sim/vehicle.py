@@ -27,13 +27,14 @@ vehicle rests until the thrust exceeds its weight.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 from ..errors import ConfigError
+from ._params import ParamsDict, check_numbers
 
 
 @dataclass(frozen=True)
-class VehicleParams:
+class VehicleParams(ParamsDict):
     """Physical parameters (Appendix B defaults)."""
 
     mass_kg: float = 0.55
@@ -50,10 +51,7 @@ class VehicleParams:
     n_rotors: int = 4
 
     def __post_init__(self) -> None:
-        for name in ("mass_kg", "thrust_factor", "g_m_s2", "motor_tau_s", "motor_tau_down_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"vehicle {name} = {v!r}: expected a positive number")
+        check_numbers(self, ("mass_kg", "thrust_factor", "g_m_s2", "motor_tau_s", "motor_tau_down_s"), "vehicle ")
         if not (self.pwm_min_us < self.hover_pwm_unloaded_us < self.pwm_max_us):
             raise ConfigError(
                 f"hover_pwm_unloaded_us = {self.hover_pwm_unloaded_us!r}: expected between "
@@ -88,15 +86,10 @@ class VehicleParams:
         return self.pwm_min_us + a * (self.pwm_max_us - self.pwm_min_us)
 
     def to_dict(self) -> dict:
-        d = asdict(self)
+        d = super().to_dict()
         d["omega_max_rad_s"] = self.omega_max
         d["max_thrust_n"] = self.max_thrust_n
         return d
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "VehicleParams":
-        names = {f for f in cls.__dataclass_fields__}
-        return cls(**{k: v for k, v in d.items() if k in names})
 
 
 class Vehicle:
