@@ -31,37 +31,23 @@ OUT = ROOT / "sample_logs"
 #: and make the outer loop so stiff that the release hardly shows.
 ADJUSTED_PID = {"kp": 0.5, "ki": 0.25, "kd": 0.0}
 
-FLIGHTS = [
-    ("pid", 0.3, 1, ADJUSTED_PID),
-    ("pid", 0.3, 2, ADJUSTED_PID),
-    ("pid", 0.3, 3, ADJUSTED_PID),
-    ("pid", 0.4, 1, ADJUSTED_PID),
-    ("pid", 0.4, 2, ADJUSTED_PID),
-    ("pid", 0.4, 3, ADJUSTED_PID),
+#: (controller, its parameters) flown in the seed's final experiment (section 4.5).
+CONTROLLERS = [
+    ("pid", ADJUSTED_PID),
     # Adaptive PID (section 4.5.3): "the PID part is maintained", so the same
     # adjusted gains, with the MIT-rule gain adaptation of logtool.control.mrac.
-    ("mrac", 0.3, 1, ADJUSTED_PID),
-    ("mrac", 0.3, 2, ADJUSTED_PID),
-    ("mrac", 0.3, 3, ADJUSTED_PID),
-    ("mrac", 0.4, 1, ADJUSTED_PID),
-    ("mrac", 0.4, 2, ADJUSTED_PID),
-    ("mrac", 0.4, 3, ADJUSTED_PID),
+    ("mrac", ADJUSTED_PID),
     # Standard ADMC (section 4.5.4) with the defaults of logtool.control.config
     # (p 5, c 5, r 0.5, alpha 0.7, RLS lambda 0.98 / rho 1000, eq. 4.1 supervisor).
-    ("admc", 0.3, 1, {}),
-    ("admc", 0.3, 2, {}),
-    ("admc", 0.3, 3, {}),
-    ("admc", 0.4, 1, {}),
-    ("admc", 0.4, 2, {}),
-    ("admc", 0.4, 3, {}),
+    ("admc", {}),
     # Smoothed ADMC (section 4.5.5, Table 4.2: p 4, c 2, r 0.5, alpha 0.82, 8 points).
-    ("admc-smooth", 0.3, 1, {}),
-    ("admc-smooth", 0.3, 2, {}),
-    ("admc-smooth", 0.3, 3, {}),
-    ("admc-smooth", 0.4, 1, {}),
-    ("admc-smooth", 0.4, 2, {}),
-    ("admc-smooth", 0.4, 3, {}),
+    ("admc-smooth", {}),
 ]
+LOADS_KG = (0.3, 0.4)  # the seed's two sand bags
+SEEDS = (1, 2, 3)      # three flights for each controller and load
+
+#: One row per flight: (controller, load_kg, seed, controller parameters).
+FLIGHTS = [(c, load, seed, params) for c, params in CONTROLLERS for load in LOADS_KG for seed in SEEDS]
 
 
 def flight_name(controller: str, load_kg: float, seed: int) -> str:
