@@ -35,9 +35,12 @@ def square_wave_loop(ctrl, n=600, switch_at=None, a_after=(-1.7, 0.72)):
 def test_rls_on_the_loops_own_data_recovers_the_plant():
     c = make_controller("admc", 0.1, model=PLANT)
     assert (c.rls.lam, c.rls.rho) == (0.98, 1000.0)  # section 3.1.9
+    np.testing.assert_array_equal(c.rls.theta, np.zeros(4))  # theta(0) = 0, eq. 3.52
     square_wave_loop(c)
-    # Noise-free seed plant, excited by the square wave: RLS converges to eq. 2.55.
-    np.testing.assert_allclose(c.rls.theta, [-1.8, 0.81, 0.0, 0.01], atol=1e-6)
+    # Noise-free seed plant, excited by the square wave and the Figure 3.4 perturbation:
+    # RLS converges from theta(0) = 0 to eq. 2.54-2.55.
+    np.testing.assert_allclose(c.rls.theta, [-1.8, 0.81, 0.0, 0.01], atol=1e-5,
+                               err_msg="RLS on the loop's own data should recover the seed plant")
     assert c.k == 1.0
 
 

@@ -4,47 +4,68 @@ ADMC is :class:`~logtool.control.dmc.DMC` plus
 
 * **the RLS estimator** of :mod:`logtool.sysid.rls` (``RecursiveLeastSquares``,
   lambda 0.98, rho 1000, eq. 3.32-3.46; here :class:`FloatRls`, the same
-  recursion on plain floats with a covariance bound) running on the loop's own command and
-  measured altitude, in deviations from the operating point of
-  :meth:`ADMC.reset`, with the identified model's parameters as ``theta(0)``
-  and the identified model's orders (ARX221: ``[a1, a2, b1, b2]``);
+  recursion on plain floats with a covariance bound) running on the loop's own
+  command and measured altitude, in deviations from the operating point of
+  :meth:`ADMC.reset`, in the identified model's orders (ARX221:
+  ``[a1, a2, b1, b2]``), started from ``theta(0) = 0`` and ``P(0) = rho I``
+  (eq. 3.52-3.53);
+* **the perturbation signal** of Figure 3.4 for persistent excitation: white
+  Gaussian noise of standard deviation ``excitation_m`` (m) added to the
+  command the controller applies (``numpy.random.default_rng(excitation_seed)``,
+  so a replay is reproducible).  The DMC's free response sees the perturbed
+  command; the next move is added to the unperturbed one, so the perturbation
+  does not accumulate;
 * **an estimator-based supervisor** (section 4.1.1) that scales the DMC's
   step-response model by a factor ``k`` (eq. 4.1,
   ``Response_step = k [0, s(1), s(2), ...]``) set from the change of the
   estimated ``a1``.
 
-**The a1 -> k mapping** (``mode="supervisor"``, the default).  After
-``warmup`` samples the estimate ``a1_ref`` is frozen as the hover reference.
-Each sample, ``delta = a1_hat - a1_ref`` is shrunk by a dead band
-(``|delta| <= deadband_a1`` -> 0, else reduced by ``deadband_a1``) and
+**The a1 -> k mapping** (``mode="supervisor"``, the default).  Over the second
+half of the ``warmup`` samples the RLS ``a1`` is averaged into the hover
+reference ``a1_ref``, and its standard deviation ``sd_ref`` measured.  After it,
+each sample, ``delta = a1_f - a1_ref`` (``a1_f``: the RLS ``a1`` smoothed by a
+first-order filter with the estimator's own memory, pole ``lambda``) is shrunk
+by a dead band ``max(deadband_a1, deadband_sd * sd_ref)`` (only a change
+larger than the estimate's own scatter in hover counts) and
 
 ``k = clip(1 + g * delta, k_min, k_max)``.
 
-``g`` (``k_gain``) is by default derived from the identified model itself: the
-relative sensitivity of the step-response mass over the prediction horizon to
-``a1``, ``g = (dS_p / da1) / S_p`` with ``S_p = s(1) + ... + s(p)`` and the
-other parameters held (central difference).  So ``k`` is the first-order
-estimate of how much larger the plant's response over the horizon has become
-when only ``a1`` moved, which is what the seed's "sign for drop-off or pick-up,
-size for the load" asks: the sign of ``delta`` decides whether ``k`` goes above
-or below 1 and its size how far.  (A literally negative ``k`` would invert the
-model and destabilise the loop, so ``k`` stays in ``[k_min, k_max]``, positive.)
-``G`` and the first row of ``(G'G + rI)^-1 G'`` follow ``k`` rounded to 0.005
-and are cached per value (:meth:`DMC.set_scale`).
+``g`` (``k_gain``) is the secant of the map between two known models when the
+replay has them (:func:`calibrated_k_gain`: the flight's own before- and
+after-release models, or the seed plant's stated parameter change): ``k_after``
+is the least-squares scale of the after model's step response on the before
+model's over the prediction horizon, and ``g = (k_after - 1) / (a1_after -
+a1_before)``.  So the sign of ``delta`` tells a drop-off (``a1`` moving as it
+did at the flight's release, ``k`` towards ``k_after``) from a pick-up (the
+opposite way, section 4.2), and its size the load.  Without two models ``g``
+is the model's own local sensitivity (:func:`a1_sensitivity`, the same
+quantity as a derivative).  ``k`` stays in ``[k_min, k_max]``, positive (a
+negative ``k`` would invert the model and destabilise the loop).  ``G`` and
+the first row of ``(G'G + rI)^-1 G'`` follow ``k`` rounded to 0.005 and are
+cached per value (:meth:`DMC.set_scale`).
 
 **Full update** (``mode="full"``): every ``update_every`` samples after the
 warm-up the step response is recomputed from the RLS model
-(``ArxModel(a_hat, b_hat)``); estimates that are unstable, not finite or whose
-static gain has the wrong sign are ignored (the previous model is kept).
+(``ArxModel(a_hat, b_hat)``), scaled to the nominal model's static gain
+(the DMC's ``y - f(k|k)`` correction already removes any offset, and the
+equation-error RLS under measurement noise is biased in its static gain);
+estimates that are unstable, not finite, whose static gain has the wrong sign
+or whose step response differs from the nominal one by more than a factor
+``k_min .. k_max`` in its least-squares scale are ignored (the previous model
+is kept).
 
 **Smoothed ADMC** (``smooth=True``, the ``admc-smooth`` controller, Table 4.2
-defaults p 4, c 2, r 0.5, alpha 0.82, 8-point step response): the command
-passes the tanh smoothing of eq. 4.4 on the 1000..2000 us scale
+defaults p 4, c 2, r 0.5, alpha 0.82, 8-point step response resampled so that
+it has settled by its third point, :func:`logtool.control.dmc.resample_factor`):
+the command passes the tanh smoothing of eq. 4.4 on the 1000..2000 us scale
 (:func:`logtool.control.smoothing.smooth_command`) before it is applied; the
 DMC's free response is updated with the smoothed (applied) move, while the
 next move is added to the DMC's own unsmoothed command (otherwise the tanh
 inside the loop would leave a steady-state error for any offset it must
-hold).
+hold).  The RLS and the supervisor run at the plant's sample rate.
+
+Each step appends ``k`` and the RLS ``a1`` to ``k_trace`` / ``a1_trace``
+(Figure 4.2 and the report's k(t), a1(t) figure).
 """
 
 from __future__ import annotations
@@ -168,14 +189,40 @@ class FloatRls(RecursiveLeastSquares):
         return eps
 
 
-def a1_sensitivity(model, p: int, h: float = 1e-4) -> float:
-    """``(dS_p/da1) / S_p`` of ``model`` (``S_p`` the sum of the first p step-response points)."""
+def _horizon_response(model, p: int, every: int = 1, a1: float | None = None) -> np.ndarray:
+    """``s(1..p)`` of ``model`` on the controller's grid (every ``every`` samples), optionally with a1 replaced."""
+    a1 = float(model.a[0]) if a1 is None else a1
+    a = np.concatenate(([1.0, a1], np.asarray(model.a[1:], dtype=float)))
+    b = np.concatenate((np.zeros(int(model.nk)), np.asarray(model.b, dtype=float)))
+    return signal.lfilter(b, a, np.ones(p * every + 1))[every::every]
+
+
+def calibrated_k_gain(before, after, p: int, every: int = 1) -> dict:
+    """The supervisor's slope ``g`` from two known models (the map's secant; module docstring).
+
+    Returns ``{"k_gain", "k_after", "a1_before", "a1_after"}``: ``k_after`` the
+    least-squares scale of ``after``'s step response on ``before``'s over the
+    ``p`` points the DMC predicts.  Raises ``ConfigError`` when ``a1`` does not
+    change (no map can be calibrated) or the responses are zero.
+    """
+    sb = _horizon_response(before, p, every)
+    sa = _horizon_response(after, p, every)
+    den = float(sb @ sb)
+    a1b, a1a = float(before.a[0]), float(after.a[0])
+    if den == 0.0 or not np.isfinite(den):
+        raise ConfigError("supervisor calibration: the before model's response over the horizon is zero")
+    if abs(a1a - a1b) < 1e-9:
+        raise ConfigError(f"supervisor calibration: a1 is {a1b:.6g} in both models; expected a change of a1")
+    k_after = float(sb @ sa) / den
+    return {"k_gain": (k_after - 1.0) / (a1a - a1b), "k_after": k_after, "a1_before": a1b, "a1_after": a1a}
+
+
+def a1_sensitivity(model, p: int, h: float = 1e-4, every: int = 1) -> float:
+    """``(dS_p/da1) / S_p`` of ``model`` (``S_p`` the sum of the first p step-response points
+    on the controller's grid)."""
 
     def mass(a1: float) -> float:
-        a = np.concatenate(([1.0, a1], np.asarray(model.a[1:], dtype=float)))
-        b = np.concatenate((np.zeros(int(model.nk)), np.asarray(model.b, dtype=float)))
-        s = signal.lfilter(b, a, np.ones(p + 1))[1:]
-        return float(np.sum(s))
+        return float(np.sum(_horizon_response(model, p, every, a1)))
 
     a1 = float(model.a[0])
     s0 = mass(a1)
@@ -200,10 +247,16 @@ class ADMC(DMC):
         self._na, self._nb, self._nk = int(model.na), int(model.nb), int(model.nk)
         if self._na < 1:
             raise ConfigError(f"ADMC needs a model with na >= 1 (a1 drives the supervisor), got na={model.na}")
-        self._theta0 = np.array(list(model.a) + list(model.b), dtype=float)
+        # eq. 3.52: theta(0) = 0
+        self._theta0 = np.zeros(self._na + self._nb)
+        self._theta_model = np.array(list(model.a) + list(model.b), dtype=float)
         self.rls = FloatRls(self._na + self._nb, lam=float(c.lam), rho=float(c.rho), theta0=self._theta0)
         self._full = c.mode == "full"
-        self._gain = float(c.k_gain) if c.k_gain is not None else a1_sensitivity(model, self.p)
+        self._gain = float(c.k_gain) if c.k_gain is not None else a1_sensitivity(model, self.p, every=self.every)
+        self.excitation_m = float(c.excitation_m)
+        self._exc_seed = int(c.excitation_seed)
+        self._lam_f = float(c.lam)
+        self._db_sd = float(c.deadband_sd)
         self._kmin, self._kmax = float(c.k_min), float(c.k_max)
         self._db = float(c.deadband_a1)
         self._warmup = int(c.warmup)
@@ -217,7 +270,15 @@ class ADMC(DMC):
     def _reset_adaptive(self) -> None:
         self.rls.reset(self._theta0)
         self.k = 1.0
-        self.a1_ref = float(self._theta0[0])
+        self.a1_ref = float(self._theta_model[0])
+        self.a1_ref_sd = 0.0
+        self.a1_filtered = self.a1_ref
+        self._ref_sum = self._ref_sq = 0.0
+        self._ref_n = 0
+        self._rng = np.random.default_rng(self._exc_seed)
+        self._v = 0.0
+        self.k_trace: list = []
+        self.a1_trace: list = []
         self._seen = 0
         self._yh = [0.0] * self._na  # y(k-1) .. y(k-na) (deviations)
         self._uh = [0.0] * (self._nk + self._nb)  # u(k-1), u(k-2), ...
@@ -238,15 +299,18 @@ class ADMC(DMC):
     def _shape(self, u: float, r: float, lo: float, hi: float) -> float:
         if self._smooth:
             u = smooth_command(u, r, self._span, self._tanh_k)
+        # Figure 3.4: the perturbation is applied with the command (and seen by the free response)
+        self._v = v = float(self._rng.normal(0.0, self.excitation_m)) if self.excitation_m > 0.0 else 0.0
+        u += v
         return hi if u > hi else (lo if u < lo else u)
 
     def _next_base(self, u_cmd: float, u_applied: float, r: float) -> float:
         # Smoothed: the DMC integrates its own (unsmoothed) command, so the tanh
         # bends the output without leaving a steady-state error; kept within
         # r +/- 3 span against wind-up.  The free response still uses the
-        # applied (smoothed) moves.
+        # applied (smoothed) moves.  The perturbation is never accumulated.
         if not self._smooth:
-            return u_applied
+            return u_applied - self._v
         lim = 3.0 * self._span
         return r + lim if u_cmd > r + lim else (r - lim if u_cmd < r - lim else u_cmd)
 
@@ -264,25 +328,44 @@ class ADMC(DMC):
         yh.insert(0, yd)
         yh.pop()
         self._seen += 1
-        if self._seen == self._warmup:
-            self.a1_ref = self.a1_hat
-        elif self._seen > self._warmup:
+        a1 = self.rls._th[0]
+        lf = self._lam_f
+        self.a1_filtered = a1f = lf * self.a1_filtered + (1.0 - lf) * a1 if self._seen > 1 else a1
+        if self._seen <= self._warmup:
+            if 2 * self._seen > self._warmup:
+                self._ref_sum += a1
+                self._ref_sq += a1 * a1
+                self._ref_n += 1
+            if self._seen == self._warmup and self._ref_n:
+                m = self._ref_sum / self._ref_n
+                self.a1_ref = m
+                self.a1_ref_sd = math.sqrt(max(self._ref_sq / self._ref_n - m * m, 0.0))
+                self.a1_filtered = m
+        else:
             if self._full:
                 if (self._seen - self._warmup) % self._every == 0:
                     self._full_update()
             else:
-                self._supervise()
+                self._supervise(a1f)
         u = super().step(reference_m, measurement_m, disturbance)
         uh.insert(0, u - self._u0)
         uh.pop()
+        self.k_trace.append(self.k)
+        self.a1_trace.append(a1)
         return u
 
-    def _supervise(self) -> None:
-        delta = self.a1_hat - self.a1_ref
-        if delta > self._db:
-            delta -= self._db
-        elif delta < -self._db:
-            delta += self._db
+    @property
+    def deadband(self) -> float:
+        """The supervisor's dead band on ``a1``: ``max(deadband_a1, deadband_sd * sd_ref)``."""
+        return max(self._db, self._db_sd * self.a1_ref_sd)
+
+    def _supervise(self, a1: float | None = None) -> None:
+        db = self.deadband
+        delta = (self.a1_hat if a1 is None else a1) - self.a1_ref
+        if delta > db:
+            delta -= db
+        elif delta < -db:
+            delta += db
         else:
             delta = 0.0
         k = 1.0 + self._gain * delta

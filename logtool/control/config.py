@@ -28,7 +28,10 @@ DMC (section 3.2, defaults of section 3.2.10): ``p`` 5 (prediction horizon),
 0.7 (reference-trajectory aggression, eq. 3.55), ``n_model`` number of
 step-response coefficients (None: until the step response has settled, at most
 400), ``constrained`` False, ``du_max_m`` bound on each move (inf),
-``qp`` ``"osqp"`` or ``"clip"`` (how bounds are enforced when constrained).
+``qp`` ``"osqp"`` or ``"clip"`` (how bounds are enforced when constrained),
+``resample_settle_point`` None (the step model at the plant's rate) or the
+point by which the resampled step model has settled (the controller then moves
+every ``m`` samples, :func:`logtool.control.dmc.resample_factor`).
 ``p``, ``c`` and ``n_model`` are at most ``MAX_HORIZON`` (10 000).
 
 MRAC (section 4.1.2): the PID gains above, ``gamma`` 0.1 (the seed's
@@ -41,13 +44,21 @@ eq. 3.41-3.45), ``mode`` ``"supervisor"`` (eq. 4.1 scaling) or ``"full"``
 (step response recomputed from the RLS model), ``k_gain`` None (the
 slope of the a1 -> k map; None derives it from the model, see
 :mod:`logtool.control.admc`), ``k_min`` / ``k_max`` 0.8 / 1.25,
-``deadband_a1`` 0.01 (narrow bounds and a dead band: in closed loop without
-excitation and with 0.1 m barometer noise the RLS a1 drifts by ~0.4 over 40 s
-of simulated hover, which with 0.5 / 2.0 drove k to its bound), ``warmup`` 50 samples before the supervisor acts,
+``deadband_a1`` 0.01 and ``deadband_sd`` 3.0 (the dead band on the change of
+a1 is the larger of 0.01 and 3 standard deviations of the RLS a1 over the
+second half of the warm-up: in closed loop under measurement noise the
+equation-error RLS scatters, and only a change beyond that scatter counts),
+``excitation_m`` 0.02 (m, standard deviation of the Figure 3.4 perturbation
+added to the command; the seed gives no amplitude: 0.02 m is the replay's
+default noise level, a tenth of the +/-0.15 m compensation band at the
+output of a DC-gain-1 plant) and ``excitation_seed`` 0, ``warmup`` 200
+samples before the supervisor acts,
 ``update_every`` 1 (full mode: recompute every N samples).
 
 Smoothed ADMC (section 4.4.2, Table 4.2): as ADMC with ``p`` 4, ``c`` 2,
-``r`` 0.5, ``alpha`` 0.82, ``n_model`` 8, and ``tanh_k`` 1.0 (the k of
+``r`` 0.5, ``alpha`` 0.82, ``n_model`` 8 resampled so that it has settled by
+its third point (``resample_settle_point`` 3: "steady state from the third
+point"), and ``tanh_k`` 1.0 (the k of
 eq. 4.4 on the normalised command).
 """
 
@@ -190,6 +201,8 @@ class DmcConfig(CommonConfig):
     constrained: bool = False
     du_max_m: float = math.inf
     qp: str = "osqp"
+    #: resample the step model so it settles by this point (Table 4.2: 3); None: plant rate
+    resample_settle_point: int | None = None
 
     def validate(self) -> "DmcConfig":
         self._validate_common()
@@ -212,6 +225,11 @@ class DmcConfig(CommonConfig):
             raise ConfigError(f"qp={self.qp!r}: expected 'osqp' or 'clip'")
         if not isinstance(self.constrained, bool):
             raise ConfigError(f"constrained={self.constrained!r}: expected true or false")
+        if self.resample_settle_point is not None:
+            if self.n_model is None:
+                raise ConfigError(f"resample_settle_point={self.resample_settle_point!r} needs n_model "
+                                  "(the number of resampled step-response points)")
+            _int("resample_settle_point", self.resample_settle_point, hi=int(self.n_model))
         return self
 
 
@@ -226,7 +244,10 @@ class AdmcConfig(DmcConfig):
     k_min: float = 0.8
     k_max: float = 1.25
     deadband_a1: float = 0.01
-    warmup: int = 50
+    deadband_sd: float = 3.0
+    excitation_m: float = 0.02
+    excitation_seed: int = 0
+    warmup: int = 200
     update_every: int = 1
     smooth: bool = False
     tanh_k: float = 1.0
@@ -248,6 +269,11 @@ class AdmcConfig(DmcConfig):
             )
         if _finite("deadband_a1", self.deadband_a1) < 0.0:
             raise ConfigError(f"deadband_a1={self.deadband_a1!r}: expected >= 0")
+        if _finite("deadband_sd", self.deadband_sd) < 0.0:
+            raise ConfigError(f"deadband_sd={self.deadband_sd!r}: expected >= 0 (standard deviations)")
+        if _finite("excitation_m", self.excitation_m) < 0.0:
+            raise ConfigError(f"excitation_m={self.excitation_m!r}: expected a perturbation amplitude >= 0 (m)")
+        _int("excitation_seed", self.excitation_seed, lo=0)
         _int("warmup", self.warmup, lo=0)
         _int("update_every", self.update_every)
         if not (_num("tanh_k", self.tanh_k) > 0.0):
@@ -256,7 +282,8 @@ class AdmcConfig(DmcConfig):
 
 
 #: Table 4.2 (section 4.4.2): the smoothed ADMC's own defaults.
-SMOOTH_DEFAULTS = {"p": 4, "c": 2, "r": 0.5, "alpha": 0.82, "n_model": 8, "smooth": True}
+SMOOTH_DEFAULTS = {"p": 4, "c": 2, "r": 0.5, "alpha": 0.82, "n_model": 8, "smooth": True,
+                   "resample_settle_point": 3}
 
 _CLASSES: dict[str, type] = {
     "pid": PidConfig,
@@ -286,6 +313,6 @@ def make_config(name: str, **params: Any):
     base = dict(SMOOTH_DEFAULTS) if name == "admc-smooth" else {}
     base.update(params)
     for key, value in list(base.items()):
-        if value is None and key not in ("tau_d_s", "tt_s", "n_model", "k_gain"):
+        if value is None and key not in ("tau_d_s", "tt_s", "n_model", "k_gain", "resample_settle_point"):
             raise ConfigError(f"{key}=null for controller {name!r}: expected a value")
     return cls(**base).validate()

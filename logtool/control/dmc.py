@@ -24,6 +24,22 @@ The pieces, with the seed's equations:
   first move is applied.  ``H``'s first row is precomputed, so a step is a
   handful of length-p vector operations.
 
+**Dead time.**  The model's delay (:func:`dead_time_samples`: the leading
+step-response points below 1 % of the final value, where the response has not
+visibly started) must lie inside the prediction horizon: ``p > delay``.  A
+horizon that sees only the dead time gives ``G = 0`` (or a ``G`` of one tiny
+entry) and an inert controller, so it is refused with a
+:class:`~logtool.errors.ConfigError`, not run.
+
+**Resampled step model** (``resample_settle_point``, the smoothed ADMC of
+Table 4.2: "step response model of size 8, with steady state from the third
+point").  The step response is sampled every ``m`` plant samples, ``m`` the
+smallest integer for which the response has settled (2 % band, the usual
+settling criterion) by point ``resample_settle_point``; the controller then
+moves every ``m`` samples and holds its command in between (zero-order hold at
+``m ts``), so that its ``n_model`` points, its horizons and its free response
+all live on that coarser grid.  :func:`resample_factor` gives ``m``.
+
 Constrained mode (``constrained=True``): bounds on the command
 ``[max(u_min, r - max_correction_m), min(u_max, r + max_correction_m)]`` and on
 each move ``|du| <= du_max_m`` over the whole control horizon, solved each step
@@ -60,8 +76,51 @@ def settled_length(s_full: np.ndarray, rel_tol: float = 1e-3) -> int:
     return int(outside[-1] + 2) if outside.size else 1
 
 
-def step_coefficients(model, n_model: int | None, p: int) -> np.ndarray:
-    """``s(1..n)`` of ``model`` (see the module docstring)."""
+#: fraction of the final value below which a step-response point counts as dead time
+DEAD_TIME_FRACTION = 0.01
+#: settling band of the resampled step model (2 %, the usual settling-time criterion)
+SETTLE_BAND = 0.02
+
+
+def dead_time_samples(s: np.ndarray, fraction: float = DEAD_TIME_FRACTION) -> int:
+    """Number of leading points of ``s(1..n)`` below ``fraction`` of its final value (the model's delay)."""
+    s = np.asarray(s, dtype=float)
+    final = abs(float(s[-1])) if s.size else 0.0
+    if final == 0.0:
+        final = float(np.max(np.abs(s))) if s.size else 0.0
+    started = np.flatnonzero(np.abs(s) >= fraction * final) if final > 0 else np.zeros(0, dtype=int)
+    return int(started[0]) if started.size else int(s.size)
+
+
+def resample_factor(model, settle_point: int = 3, band: float = SETTLE_BAND, cap: int = 100_000) -> int:
+    """Smallest ``m`` such that the step response of ``model``, sampled every ``m`` samples,
+    stays within ``band`` of its final value from point ``settle_point`` on."""
+    if not model.is_stable:
+        raise ConfigError(
+            f"identified model with poles {np.round(model.poles, 4).tolist()} is not stable: "
+            "expected a stable model to resample its step response"
+        )
+    from ..sysid.foptd import settle_samples
+
+    n = max(settle_samples(model, cap=cap), 10)
+    full = np.asarray(model.step_response(n + 1), dtype=float)[1:]  # full[i] = s(i + 1)
+    final = float(model.dc_gain)
+    outside = np.flatnonzero(np.abs(full - final) > band * abs(final))
+    n_settle = int(outside[-1] + 2) if outside.size else 1  # first settled 1-based sample
+    return max(1, int(math.ceil(n_settle / settle_point)))
+
+
+def step_coefficients(model, n_model: int | None, p: int, every: int = 1) -> np.ndarray:
+    """``s(1..n)`` of ``model`` (see the module docstring); ``every``: sample the response every
+    ``every`` plant samples (the resampled model)."""
+    if every > 1:
+        if n_model is None:
+            raise ConfigError("a resampled step-response model needs n_model (the number of points)")
+        s = np.asarray(model.step_response(int(n_model) * every + 1), dtype=float)[every::every]
+        if not np.all(np.isfinite(s)) or not np.any(np.abs(s) > 1e-12):
+            raise ConfigError("the model's step response is zero or not finite: expected a model whose "
+                              "command moves the altitude")
+        return s
     if n_model is None:
         full = np.asarray(model.step_response(N_MAX + 1), dtype=float)[1:]
         if not (model.is_stable and np.all(np.isfinite(full))):
@@ -123,8 +182,19 @@ class DMC:
         self._apow = float(c.alpha) ** np.arange(1, self.p + 1)
         self._constrained = bool(c.constrained)
         self._use_qp = self._constrained and c.qp == "osqp"
-        self.s_nominal = step_coefficients(model, c.n_model, self.p)
+        sp = getattr(c, "resample_settle_point", None)
+        #: the controller moves every ``every`` samples (1 unless the step model is resampled)
+        self.every = resample_factor(model, int(sp)) if sp else 1
+        self.s_nominal = step_coefficients(model, c.n_model, self.p, self.every)
         self.n = self.s_nominal.size
+        self.delay_samples = dead_time_samples(self.s_nominal)
+        if self.p <= self.delay_samples:
+            tm = self.ts_s * self.every
+            raise ConfigError(
+                f"prediction horizon p={self.p} ({self.p * tm:.3g} s) does not reach past the model's delay of "
+                f"{self.delay_samples} samples ({self.delay_samples * tm:.3g} s): expected p > {self.delay_samples}"
+                " (a horizon that sees only the dead time gives an inert controller)"
+            )
         self._idx = np.minimum(np.arange(1, self.p + 1), self.n - 1)
         self._sd = None
         if disturbance_step is not None:
@@ -213,6 +283,7 @@ class DMC:
         self.u_prev = float(reference_m)
         self._base = self.u_prev
         self._d_prev = None
+        self._tick = 0
 
     def _shape(self, u: float, r: float, lo: float, hi: float) -> float:
         """The command actually applied (saturation; ADMC-smooth adds eq. 4.4)."""
@@ -223,7 +294,16 @@ class DMC:
         return u_applied
 
     def step(self, reference_m: float, measurement_m: float, disturbance: float | None = None) -> float:
-        """One sample: measure, predict, optimise, apply the first move (metres)."""
+        """One sample: measure, predict, optimise, apply the first move (metres).
+
+        With a resampled model (``every > 1``) a move is made every ``every``
+        samples and the command is held in between.
+        """
+        if self.every > 1:
+            tick = self._tick
+            self._tick = tick + 1
+            if tick % self.every:
+                return self.u_prev
         f = self._f
         y = measurement_m
         r = reference_m
