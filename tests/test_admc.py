@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from logtool.control import smoothing
-from logtool.control.admc import ADMC, FloatRls, a1_sensitivity
+from logtool.control.admc import ADMC, FloatRls, a1_sensitivity, calibrated_k_gain
 from logtool.sysid.rls import RecursiveLeastSquares
 from logtool.control.dmc import dynamic_matrix
 from logtool.control.registry import make_controller
@@ -65,7 +65,8 @@ def test_supervisor_maps_a1_change_to_k():
 @pytest.mark.parametrize("mode,k_expected", [("supervisor", (0.8, 0.99)), ("full", (0.45, 0.55))])
 def test_plant_change_moves_k(mode, k_expected):
     # After the switch a1 = -1.7, a2 = 0.72: DC gain 0.01 / 0.02 = 0.5 (half the response).
-    c = make_controller("admc", 0.1, model=PLANT, mode=mode)
+    # 20 s of warm-up (200 samples at 0.1 s): the RLS from theta(0) = 0 has converged
+    c = make_controller("admc", 0.1, model=PLANT, mode=mode, warmup_s=20.0)
     square_wave_loop(c, n=700, switch_at=300)
     lo, hi = k_expected
     assert lo <= c.k <= hi, c.k
@@ -138,10 +139,95 @@ def test_float_rls_resets_on_a_non_finite_update():
 
 
 def test_reset_restores_the_nominal_step_response():
-    c = make_controller("admc", 0.1, model=PLANT)
+    c = make_controller("admc", 0.1, model=PLANT, warmup_s=20.0)
     square_wave_loop(c, n=700, switch_at=300)
     assert c.k != 1.0
     c.reset(0.0, 0.0)
     assert c.k == 1.0
     np.testing.assert_array_equal(c.s, c.s_nominal)
     np.testing.assert_allclose(c.G, dynamic_matrix(c.s_nominal, c.p, c.c))
+
+
+# ---- the supervisor on a parameter change (section 4.2, Figure 4.2) -----------------------------
+TS_SEED = 0.01  # the seed ARX221's own sample time (section 2.2.2)
+
+
+def _double_pole(pole: float) -> "ArxModel":
+    """ARX221 with a double pole (the seed's 1 - 1.8 z^-1 + 0.81 z^-2 is pole 0.9) and DC gain 1."""
+    from logtool.sysid import ArxModel
+
+    a1, a2 = -2.0 * pole, pole * pole
+    return ArxModel(2, 2, 1, a=(a1, a2), b=(0.0, 1.0 + a1 + a2), ts_s=TS_SEED)
+
+
+# The lighter vehicle after a drop-off responds faster: double pole 0.9 -> 0.88 (a1 -1.80 -> -1.76).
+HEAVY, LIGHT = _double_pole(0.9), _double_pole(0.88)
+
+
+def _switch_run(start, end, noise_m=0.0, n=2500, k_change=1000, **params):
+    from logtool.replay.loop import run_loop
+
+    c = make_controller("admc", TS_SEED, model=start, **params)
+    info = c.calibrate(HEAVY, LIGHT)  # the map is calibrated on the drop-off (heavy -> light)
+    nz = np.random.default_rng(1).normal(0.0, noise_m, n) if noise_m else None
+    run_loop(c, start, np.full(n, 2.0), TS_SEED, 2.0, switches=[(k_change, end)], noise=nz)
+    return c, info, np.asarray(c.k_trace)
+
+
+def test_calibrated_map_from_two_models():
+    info = calibrated_k_gain(HEAVY, LIGHT, p=5)
+    # least-squares scale of the light model's s(1..5) on the heavy one's, and the secant slope
+    sb, sa = HEAVY.step_response(6)[1:], LIGHT.step_response(6)[1:]
+    assert info["k_after"] == pytest.approx(float(sb @ sa / (sb @ sb)), rel=1e-9)
+    assert info["k_gain"] == pytest.approx((info["k_after"] - 1.0) / (-1.76 + 1.80), rel=1e-9)
+    assert info["k_after"] > 1.0  # faster plant: more response inside the horizon
+    with pytest.raises(ConfigError, match="a1"):
+        calibrated_k_gain(HEAVY, HEAVY, p=5)
+
+
+@pytest.mark.parametrize("start,end,direction", [(HEAVY, LIGHT, +1), (LIGHT, HEAVY, -1)], ids=["drop", "pick-up"])
+def test_k_moves_the_right_way_after_the_change(start, end, direction):
+    """Noise-free (the seed's simulations): k leaves 1 the right way within 100 samples (1 s) of the change.
+
+    Measured: the first sample with k on the right side of 1 is 47 samples after the
+    drop-off and 58 after the pick-up; k then sits at its bound (k_after 1.39 > k_max 1.25).
+    """
+    c, info, k = _switch_run(start, end)
+    hover = k[c._warmup:1000]
+    assert np.all(hover == 1.0), "no change, no move in noise-free hover"
+    right = np.flatnonzero(np.sign(k[1000:] - 1.0) == direction)
+    assert right.size and right[0] <= 100, right[:3]
+    assert np.all(np.sign(k[1300:] - 1.0) == direction), "k stays on the side of the change"
+    assert c.a1_ref == pytest.approx(start.a[0], abs=1e-3)  # RLS from theta(0) = 0 converged in the warm-up
+
+
+@pytest.mark.parametrize("noise_m,seed", [(0.0, 0), (0.02, 0), (0.02, 1), (0.02, 3)])
+def test_k_off_its_bounds_in_hover(noise_m, seed):
+    """Hover without change: k strictly inside (k_min, k_max) >= 95 % of the time after the warm-up.
+
+    Measured (40 s after the warm-up, seed plant at 0.01 s): 100 % noise-free; with 0.02 m
+    noise 100 %, 95.8 % and 95.8 % for the three seeds below.
+    """
+    from logtool.replay.loop import run_loop
+
+    n = 4000
+    c = make_controller("admc", TS_SEED, model=HEAVY, excitation_seed=seed)
+    c.calibrate(HEAVY, LIGHT)
+    nz = np.random.default_rng(seed + 10).normal(0.0, noise_m, n) if noise_m else None
+    run_loop(c, HEAVY, np.full(n, 2.0), TS_SEED, 2.0, noise=nz)
+    k = np.asarray(c.k_trace)[c._warmup:]
+    inside = np.mean((k > c.config.k_min) & (k < c.config.k_max))
+    assert inside >= 0.95, inside
+
+
+def test_perturbation_signal_is_applied_and_reproducible():
+    from logtool.replay.loop import run_loop
+
+    outs = []
+    for exc in (0.0, 0.02, 0.02):
+        c = make_controller("admc", TS_SEED, model=HEAVY, excitation_m=exc)
+        outs.append(run_loop(c, HEAVY, np.full(600, 2.0), TS_SEED, 2.0).command_m)
+    assert np.all(outs[0] == 2.0)  # no noise, no perturbation: the command holds the reference
+    # Figure 3.4's white perturbation, 0.02 m standard deviation (seeded: the same twice)
+    assert np.std(np.diff(outs[1])) > 0.02
+    np.testing.assert_array_equal(outs[1], outs[2])

@@ -20,8 +20,8 @@ ADMC is :class:`~logtool.control.dmc.DMC` plus
   ``Response_step = k [0, s(1), s(2), ...]``) set from the change of the
   estimated ``a1``.
 
-**The a1 -> k mapping** (``mode="supervisor"``, the default).  Over the second
-half of the ``warmup`` samples the RLS ``a1`` is averaged into the hover
+**The a1 -> k mapping** (``mode="supervisor"``, the default).  Over the last
+quarter of the ``warmup_s`` seconds the RLS ``a1`` is averaged into the hover
 reference ``a1_ref``, and its standard deviation ``sd_ref`` measured.  After it,
 each sample, ``delta = a1_f - a1_ref`` (``a1_f``: the RLS ``a1`` smoothed by a
 first-order filter with the estimator's own memory, pole ``lambda``) is shrunk
@@ -259,7 +259,7 @@ class ADMC(DMC):
         self._db_sd = float(c.deadband_sd)
         self._kmin, self._kmax = float(c.k_min), float(c.k_max)
         self._db = float(c.deadband_a1)
-        self._warmup = int(c.warmup)
+        self._warmup = int(round(float(c.warmup_s) / self.ts_s))
         self._every = int(c.update_every)
         self._smooth = bool(c.smooth)
         self._tanh_k = float(c.tanh_k)
@@ -332,7 +332,7 @@ class ADMC(DMC):
         lf = self._lam_f
         self.a1_filtered = a1f = lf * self.a1_filtered + (1.0 - lf) * a1 if self._seen > 1 else a1
         if self._seen <= self._warmup:
-            if 2 * self._seen > self._warmup:
+            if 4 * self._seen > 3 * self._warmup:
                 self._ref_sum += a1
                 self._ref_sq += a1 * a1
                 self._ref_n += 1
@@ -353,6 +353,17 @@ class ADMC(DMC):
         self.k_trace.append(self.k)
         self.a1_trace.append(a1)
         return u
+
+    def calibrate(self, before, after) -> dict:
+        """Set the supervisor's slope from two known models (:func:`calibrated_k_gain`); return its numbers."""
+        info = calibrated_k_gain(before, after, self.p, self.every)
+        self._gain = float(info["k_gain"])
+        return info
+
+    @property
+    def k_gain(self) -> float:
+        """The slope ``g`` of the a1 -> k map in use."""
+        return self._gain
 
     @property
     def deadband(self) -> float:

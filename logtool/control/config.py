@@ -44,15 +44,17 @@ eq. 3.41-3.45), ``mode`` ``"supervisor"`` (eq. 4.1 scaling) or ``"full"``
 (step response recomputed from the RLS model), ``k_gain`` None (the
 slope of the a1 -> k map; None derives it from the model, see
 :mod:`logtool.control.admc`), ``k_min`` / ``k_max`` 0.8 / 1.25,
-``deadband_a1`` 0.01 and ``deadband_sd`` 3.0 (the dead band on the change of
-a1 is the larger of 0.01 and 3 standard deviations of the RLS a1 over the
+``deadband_a1`` 0.01 and ``deadband_sd`` 4.0 (the dead band on the change of
+a1 is the larger of 0.01 and 4 standard deviations of the RLS a1 over the
 second half of the warm-up: in closed loop under measurement noise the
 equation-error RLS scatters, and only a change beyond that scatter counts),
 ``excitation_m`` 0.02 (m, standard deviation of the Figure 3.4 perturbation
 added to the command; the seed gives no amplitude: 0.02 m is the replay's
 default noise level, a tenth of the +/-0.15 m compensation band at the
-output of a DC-gain-1 plant) and ``excitation_seed`` 0, ``warmup`` 200
-samples before the supervisor acts,
+output of a DC-gain-1 plant) and ``excitation_seed`` 0, ``warmup_s`` 8.0 s before the supervisor acts
+(the RLS from theta(0) = 0 needs ~5 s of the seed's 0.01-s plant to
+converge; the hover reference a1 and its scatter are taken over the last
+quarter of the warm-up; 8 s fits inside the replay's 10 s of hover),
 ``update_every`` 1 (full mode: recompute every N samples).
 
 Smoothed ADMC (section 4.4.2, Table 4.2): as ADMC with ``p`` 4, ``c`` 2,
@@ -244,10 +246,10 @@ class AdmcConfig(DmcConfig):
     k_min: float = 0.8
     k_max: float = 1.25
     deadband_a1: float = 0.01
-    deadband_sd: float = 3.0
+    deadband_sd: float = 4.0
     excitation_m: float = 0.02
     excitation_seed: int = 0
-    warmup: int = 200
+    warmup_s: float = 8.0
     update_every: int = 1
     smooth: bool = False
     tanh_k: float = 1.0
@@ -274,7 +276,8 @@ class AdmcConfig(DmcConfig):
         if _finite("excitation_m", self.excitation_m) < 0.0:
             raise ConfigError(f"excitation_m={self.excitation_m!r}: expected a perturbation amplitude >= 0 (m)")
         _int("excitation_seed", self.excitation_seed, lo=0)
-        _int("warmup", self.warmup, lo=0)
+        if not (_finite("warmup_s", self.warmup_s) >= 0.0):
+            raise ConfigError(f"warmup_s={self.warmup_s!r}: expected a duration >= 0 s")
         _int("update_every", self.update_every)
         if not (_num("tanh_k", self.tanh_k) > 0.0):
             raise ConfigError(f"tanh_k={self.tanh_k!r}: expected > 0")

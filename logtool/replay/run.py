@@ -44,7 +44,7 @@ import numpy as np
 
 from .._jsonio import read_json
 from ..control.registry import make_controller
-from ..errors import ConfigError, LogtoolError, SchemaError
+from ..errors import ConfigError, LogtoolError, NumericalWarning, SchemaError
 from ..metrics import compute_indices
 from ..sysid.arx import ArxModel
 from ..sysid.foptd import DmcTuning, dmc_tuning, foptd_from_arx
@@ -218,33 +218,74 @@ def model_tuning(models: ReplayModels) -> tuple[DmcTuning | None, str]:
     return t, f"eq. 3.103-3.106 on the model's FOPTD (tau {fo.tau_s:.3g} s, delay {fo.delay_s:.3g} s)"
 
 
+#: with the seed's horizons, a prediction horizon whose last point sees less than this
+#: fraction of the model's final step response is meaningless (dead time, a slow plant)
+MIN_HORIZON_FRACTION = 0.05
+
+
+def seed_horizon_check(name: str, params: dict, model: ArxModel) -> tuple[bool, str]:
+    """Whether controller ``name``'s prediction horizon (its defaults with ``params``) sees the response.
+
+    ``(True, "")`` when ``s(p)`` reaches at least :data:`MIN_HORIZON_FRACTION` of
+    the final value on the controller's own grid (the seed's p 5 on its ARX221
+    at 0.01 s sees 8 %); else ``(False, why)`` with the numbers.
+    """
+    from ..control.config import make_config
+    from ..control.dmc import dead_time_samples, resample_factor, step_coefficients
+
+    cfg = make_config(name, **params)
+    every = resample_factor(model, int(cfg.resample_settle_point)) if cfg.resample_settle_point else 1
+    s = step_coefficients(model, cfg.n_model, cfg.p, every)
+    final = float(model.dc_gain) if math.isfinite(model.dc_gain) and model.dc_gain else float(s[-1])
+    seen = float(s[min(cfg.p, s.size) - 1]) / final
+    if seen >= MIN_HORIZON_FRACTION:
+        return True, ""
+    d = dead_time_samples(s)
+    return False, (f"p {cfg.p} ({cfg.p * every * model.ts_s:.3g} s) sees {100 * seen:.1f}% of the step response "
+                   f"(delay {d} samples, {d * every * model.ts_s:.3g} s; expected at least "
+                   f"{100 * MIN_HORIZON_FRACTION:g}%)")
+
+
 def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
                      tuning: tuple[DmcTuning | None, str] | None = None) -> tuple[dict, str]:
     """Controller ``name``'s parameters for the replay and a note on its horizons.
 
     ``horizons = "seed"``: ``user`` unchanged (the seed's defaults: p 5, c 5
-    of section 3.2.10; smoothed ADMC p 4, c 2, 8-point step response of
-    Table 4.2), tuned for the seed's fast plant (tau 0.144 s at T = 0.01 s).
+    of section 3.2.10; smoothed ADMC p 4, c 2, 8-point step response
+    resampled to settle by its third point, Table 4.2), tuned for the seed's
+    fast plant (tau 0.144 s at T = 0.01 s) -- unless the model's delay or
+    settling makes that horizon meaningless (:func:`seed_horizon_check`: its
+    last point sees less than 5 % of the step response) and ``p`` is not in
+    ``user``: then the ``"model"`` horizon below is used instead, with a
+    :class:`~logtool.errors.NumericalWarning` and the reason in the note.
     ``horizons = "model"`` (DMC, ADMC, smoothed ADMC only): the prediction
     horizon of eq. 3.106, ``p = 5 tau/T + k`` (:func:`model_tuning`), capped
     at the length of the step-response model (the settled length that DMC
     uses with ``n_model`` None, or an explicit ``n_model``: beyond ``n`` the
     prediction only repeats ``s(n)``), and the full step response
-    (``n_model`` None).  The control horizon stays the controller's (5; the
-    smoothed ADMC keeps Table 4.2's c = 2, alpha 0.82 and the tanh of
-    eq. 4.4), lowered to ``p`` if ``p`` is shorter.  Keys given in ``user``
-    (``--config``) win over both.
+    (``n_model`` None, at the plant's rate).  The control horizon stays the
+    controller's (5; the smoothed ADMC keeps Table 4.2's c = 2, alpha 0.82 and
+    the tanh of eq. 4.4), lowered to ``p`` if ``p`` is shorter.  Keys given in
+    ``user`` (``--config``) win over both.
     """
     params = dict(user)
-    if horizons == "seed" or name not in HORIZON_CONTROLLERS:
+    if name not in HORIZON_CONTROLLERS:
         return params, ""
+    fallback = ""
+    if horizons == "seed":
+        if "p" in user:
+            return params, ""
+        ok, why = seed_horizon_check(name, params, models.nominal)
+        if ok:
+            return params, ""
+        fallback = f"seed horizon replaced: {why}"
     from ..control.config import make_config
     from ..control.dmc import step_coefficients
 
     t, src = tuning if tuning is not None else model_tuning(models)
     if t is None:
-        return params, f"horizons: seed values kept, {src}"
-    notes = []
+        return params, f"horizons: seed values kept, {src}" + (f"; {fallback}" if fallback else "")
+    notes = [fallback] if fallback else []
     if "p" not in user:
         n_user = user.get("n_model")
         n = int(n_user) if n_user is not None else step_coefficients(models.nominal, None, 1).size
@@ -254,10 +295,14 @@ def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
     else:
         notes.append("p from --config")
     params.setdefault("n_model", None)
+    if params["n_model"] is None:
+        params.setdefault("resample_settle_point", None)
     if "c" not in user:
         c_default = make_config(name).c
         if c_default > params["p"]:
             params["c"] = params["p"]
+    if fallback:
+        warnings.warn(f"{models.path}: {name}: {fallback}; p {params['p']} used", NumericalWarning, stacklevel=2)
     return params, "horizons: " + "; ".join(notes)
 
 
@@ -315,6 +360,18 @@ def _with_feedforward(name: str, ts: float, model: ArxModel, params: dict):
     if name == "dmc":
         return DMC(ts, model, config=cfg, disturbance_step=sd)
     return ADMC(ts, model, config=cfg, name=name, disturbance_step=sd)
+
+
+def _calibrate_supervisor(ctrl, plants: dict, models: ReplayModels) -> str:
+    """Calibrate ADMC's a1 -> k map from the before/after models when there are two; the note says how."""
+    if not models.can_switch:
+        return f"supervisor slope {ctrl.k_gain:+.3g} from the model's own a1 sensitivity (no before/after models)"
+    try:
+        info = ctrl.calibrate(models.before, models.after)
+    except ConfigError as exc:
+        return f"supervisor slope {ctrl.k_gain:+.3g} from the model's a1 sensitivity ({exc})"
+    return (f"supervisor calibrated on the before/after models: a1 {info['a1_before']:.4f} -> "
+            f"{info['a1_after']:.4f}, k_after {info['k_after']:.3f}, slope {info['k_gain']:+.3g}")
 
 
 def _num(x):
@@ -388,6 +445,9 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             ctrl = _with_feedforward(name, ts, models.nominal, cparams)
         else:
             ctrl = make_controller(name, ts, model=models.nominal, **cparams)
+        cal_note = ""
+        if name in ("admc", "admc-smooth") and "k_gain" not in cparams:
+            cal_note = _calibrate_supervisor(ctrl, plants, models)
         res = run_loop(ctrl, start_model, sp.reference_m, ts, alt, disturbance_m=sp.disturbance_m,
                        switches=switches, noise=noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,
                        output_disturbance_m=sp.output_disturbance_m)
@@ -399,6 +459,8 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             note += " (measured, fed forward by eq. 3.87)"
         if hnote:
             note += f"; {hnote}"
+        if cal_note:
+            note += f"; {cal_note}"
         note += f"; noise {noise_m:.4f} m; seed {rcfg.seed}; ts {ts:g} s"
         ix = None
         if res.stable:
@@ -427,6 +489,9 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             "p": int(ctrl.p) if name in HORIZON_CONTROLLERS else None,
             "c": int(ctrl.c) if name in HORIZON_CONTROLLERS else None,
             "n_model": int(ctrl.n) if name in HORIZON_CONTROLLERS else None,
+            # ADMC: the Figure 3.4 perturbation (m, standard deviation) and the a1 -> k slope
+            "excitation_m": float(ctrl.excitation_m) if hasattr(ctrl, "excitation_m") else None,
+            "k_gain": float(ctrl.k_gain) if hasattr(ctrl, "k_gain") else None,
         }
         records.append(rec)
         m = rcfg.trace_points
@@ -435,4 +500,8 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             "t_s": _decimate(res.t_s, m), "reference_m": _decimate(res.reference_m, m),
             "output_m": _decimate(res.output_m, m), "command_m": _decimate(res.command_m, m),
         })
+        if getattr(ctrl, "k_trace", None):
+            # the supervisor's k and the RLS a1 per sample (Figure 4.2)
+            traces[-1]["k"] = _decimate(np.asarray(ctrl.k_trace), m)
+            traces[-1]["a1_hat"] = _decimate(np.asarray(ctrl.a1_trace), m)
     return records, traces
