@@ -69,3 +69,39 @@ def test_bumpless_reset():
 def test_bad_config(params):
     with pytest.raises(ConfigError):
         make_controller("mrac", 0.1, model=PLANT, **params)
+
+
+def test_theta_moves_after_a_parameter_change_and_mrac_differs_from_pid():
+    """Seed ARX221 at its own 0.01 s; at 10 s its double pole moves 0.9 -> 0.91 with b held
+    (Figure 4.2: a1, a2 change with the load, b1, b2 hardly), DC gain 1 -> 1.23: the vehicle climbs.
+
+    C = 0.1 per reference-model time constant (tau_m 0.095 s), 0.02 m noise, a PID of moderate
+    gains (kP 1, kI 2, kD 0).  Measured: theta 1.000 before the change, 1.269 at 40 s; in hover
+    alone it stays at 1.000 (dead zone 0.05 m).
+    """
+    from logtool.replay.loop import run_loop
+
+    ts, n, k_change = 0.01, 4000, 1000
+    before = ArxModel(2, 2, 1, a=(-1.8, 0.81), b=(0.0, 0.01), ts_s=ts)
+    after = ArxModel(2, 2, 1, a=(-1.82, 0.91 ** 2), b=(0.0, 0.01), ts_s=ts)
+    gains = {"kp": 1.0, "ki": 2.0, "kd": 0.0}
+    noise = np.random.default_rng(0).normal(0.0, 0.02, n)
+    runs, thetas = {}, []
+    for name in ("mrac", "pid"):
+        c = make_controller(name, ts, model=before, **gains)
+        if name == "mrac":
+            assert c.tau_m_s == pytest.approx(before.dominant_time_constant_s)
+            step = c.step
+
+            def probe(r, y, step=step, c=c):
+                u = step(r, y)
+                thetas.append(c.theta)
+                return u
+
+            c.step = probe
+        runs[name] = run_loop(c, before, np.full(n, 2.0), ts, 2.0, switches=[(k_change, after)], noise=noise)
+    th = np.asarray(thetas)
+    assert th[k_change - 1] == pytest.approx(1.0, abs=0.01), "no adaptation in hover (dead zone)"
+    assert th[-1] - th[k_change - 1] == pytest.approx(0.269, abs=0.05), th[-1]
+    dy = np.max(np.abs(runs["mrac"].output_m - runs["pid"].output_m))
+    assert dy > 0.01, dy  # MRAC's record is not PID's

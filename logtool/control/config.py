@@ -36,7 +36,9 @@ every ``m`` samples, :func:`logtool.control.dmc.resample_factor`).
 
 MRAC (section 4.1.2): the PID gains above, ``gamma`` 0.1 (the seed's
 adaptation gain C), ``theta0`` 1.0 initial adaptive gain, ``theta_min`` /
-``theta_max`` 0.2 / 5.0 projection bounds, ``norm_m2`` 0.01 (m^2, the
+``theta_max`` 0.2 / 5.0 projection bounds, ``dead_zone_m`` 0.05 (m, no
+adaptation while the plant-model error is inside it), C counted per time
+constant of the reference model, ``norm_m2`` 0.01 (m^2, the
 normalisation of the MIT rule, see :mod:`logtool.control.mrac`).
 
 ADMC (sections 3.3, 4.1.1): the DMC fields, ``lam`` 0.98 and ``rho`` 1000 (RLS,
@@ -175,6 +177,7 @@ class MracConfig(PidConfig):
     theta_min: float = 0.2
     theta_max: float = 5.0
     norm_m2: float = 0.01
+    dead_zone_m: float = 0.05
 
     def validate(self) -> "MracConfig":
         super().validate()
@@ -182,6 +185,8 @@ class MracConfig(PidConfig):
             raise ConfigError(f"gamma={self.gamma!r}: expected an adaptation gain >= 0")
         if not (_num("norm_m2", self.norm_m2) > 0.0):
             raise ConfigError(f"norm_m2={self.norm_m2!r}: expected a positive normalisation (m^2)")
+        if _finite("dead_zone_m", self.dead_zone_m) < 0.0:
+            raise ConfigError(f"dead_zone_m={self.dead_zone_m!r}: expected a dead zone >= 0 (m)")
         if not (0.0 < _num("theta_min", self.theta_min) <= _num("theta0", self.theta0)
                 <= _num("theta_max", self.theta_max)):
             raise ConfigError(

@@ -15,11 +15,25 @@ Control*, section 5.2):
   of :meth:`MRAC.reset` (so the model's offset cancels).  It is the response
   the vehicle's own stabilised loop would give to the reference alone.
 * **plant-model error.**  ``e_m(k) = y(k) - y_m(k)``.
-* **MIT rule.**  ``dtheta/dt = -gamma e_m sigma / (norm + sigma^2)`` with the
-  sensitivity ``sigma = dy/dtheta ~= G_m(q) v`` (the model driven by the PID
+* **MIT rule.**  ``dtheta/d(t/tau_m) = -C e_m sigma / (norm + sigma^2)`` with
+  the sensitivity ``sigma = dy/dtheta ~= G_m(q) v`` (the model driven by the PID
   correction) and ``norm = norm_m2`` (m^2), discretised by forward Euler
-  ``theta(k+1) = theta(k) - ts gamma e_m sigma / (norm + sigma^2)`` and
+  ``theta(k+1) = theta(k) - (ts / tau_m) C e_m sigma / (norm + sigma^2)`` and
   projected onto ``[theta_min, theta_max]``.  ``gamma`` is the seed's C.
+* **The units of C.**  Time is counted in time constants ``tau_m`` of the
+  reference model (its dominant time constant,
+  :attr:`~logtool.sysid.arx.ArxModel.dominant_time_constant_s`): the seed tunes
+  C on step responses of its own plant (Figure 4.10), so C = 0.1 is a rate per
+  plant time constant, and the same C adapts at the same pace relative to the
+  response on a 0.1-s plant and on a 2-s one.  Counted per second instead (the
+  earlier choice), C = 0.1 on the seed's plant (tau 0.095 s) is ten times
+  slower than the response it adapts and theta hardly moved (0.986 -> 1.033).
+* **Dead zone.**  ``e_m`` inside ``+/- dead_zone_m`` (0.05 m, 2.5 standard
+  deviations of the replay's default 0.02 m noise) adapts nothing: under
+  white measurement noise ``e_m sigma`` has the positive mean ``theta
+  sigma^2`` (the PID's reaction to the noise is in both), which otherwise
+  walks theta down in a still hover (the classical dead-zone modification of
+  robust adaptive control).
 
 With a drop-off the vehicle climbs (``e_m > 0``) while the PID pushes down
 (``v < 0``, so ``sigma < 0``): ``theta`` grows and the correction becomes more
@@ -85,8 +99,12 @@ class MRAC(PID):
         self._sens_model = ArxRunner(model)
         super().__init__(ts_s, config=config)
         c = self.config
-        self._gts = float(c.gamma) * self.ts_s
+        tau = float(model.dominant_time_constant_s)
+        #: the reference model's time constant, the time unit of C (module docstring)
+        self.tau_m_s = tau if tau > 0.0 and tau == tau and tau != float("inf") else self.ts_s
+        self._gts = float(c.gamma) * self.ts_s / self.tau_m_s
         self._norm = float(c.norm_m2)
+        self._dz = float(c.dead_zone_m)
         self._tmin, self._tmax = float(c.theta_min), float(c.theta_max)
 
     def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
@@ -102,8 +120,11 @@ class MRAC(PID):
         ym = self._ref_model.output()
         s = self._sens_model.output()
         e_m = (measurement_m - self._y0) - ym
-        th = self.theta - self._gts * e_m * s / (self._norm + s * s)
-        self.theta = self._tmin if th < self._tmin else (self._tmax if th > self._tmax else th)
+        dz = self._dz
+        if e_m > dz or e_m < -dz:
+            e_m = e_m - dz if e_m > 0.0 else e_m + dz
+            th = self.theta - self._gts * e_m * s / (self._norm + s * s)
+            self.theta = self._tmin if th < self._tmin else (self._tmax if th > self._tmax else th)
         pd, e = self.correction(reference_m, measurement_m)
         u = self._finish(reference_m, pd, e, self.theta)
         self._ref_model.push(reference_m - self._r0)
