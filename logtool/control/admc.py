@@ -46,13 +46,17 @@ cached per value (:meth:`DMC.set_scale`).
 
 **Full update** (``mode="full"``): every ``update_every`` samples after the
 warm-up the step response is recomputed from the RLS model
-(``ArxModel(a_hat, b_hat)``), scaled to the nominal model's static gain
-(the DMC's ``y - f(k|k)`` correction already removes any offset, and the
-equation-error RLS under measurement noise is biased in its static gain);
-estimates that are unstable, not finite, whose static gain has the wrong sign
-or whose step response differs from the nominal one by more than a factor
-``k_min .. k_max`` in its least-squares scale are ignored (the previous model
-is kept).
+(``ArxModel(a_hat, b_hat)``); estimates that are unstable, not finite, whose static gain has the wrong sign,
+whose step response differs from the nominal one by more than a factor
+``k_min .. k_max`` in its least-squares scale, or whose shape is further than
+25 % (relative 2-norm, over the whole model and over the prediction horizon)
+from the scaled nominal response are ignored (the
+previous model is kept).  After a replacement the free response is rebuilt
+from the moves made so far (:meth:`ADMC._rebuild_free_response`).  The RLS
+regressor carries a constant (``theta = [a, b, c]``) so that an unmeasured
+input step (the load) does not bias ``a`` and ``b``.  Without these guards
+the full mode broke down under noise (E_SS 0.57 m, E_M 3.3 m on the seed
+plant at 0.01 s with 0.02 m noise).
 
 **Smoothed ADMC** (``smooth=True``, the ``admc-smooth`` controller, Table 4.2
 defaults p 4, c 2, r 0.5, alpha 0.82, 8-point step response resampled so that
@@ -84,6 +88,9 @@ from .smoothing import smooth_command
 
 
 _UPDATE_KERNELS: dict[int, object] = {}
+
+#: full update: largest relative distance of the RLS step response from the (scaled) nominal one
+FULL_SHAPE_TOL = 0.25
 
 
 def _update_kernel(n: int):
@@ -248,9 +255,11 @@ class ADMC(DMC):
         if self._na < 1:
             raise ConfigError(f"ADMC needs a model with na >= 1 (a1 drives the supervisor), got na={model.na}")
         # eq. 3.52: theta(0) = 0
-        self._theta0 = np.zeros(self._na + self._nb)
-        self._theta_model = np.array(list(model.a) + list(model.b), dtype=float)
-        self.rls = FloatRls(self._na + self._nb, lam=float(c.lam), rho=float(c.rho), theta0=self._theta0)
+        # [a1..a_na, b1..b_nb, c]: the constant c takes up an unmeasured step (the load's
+        # input disturbance) that would otherwise bias a and b
+        self._theta0 = np.zeros(self._na + self._nb + 1)
+        self._theta_model = np.array(list(model.a) + list(model.b) + [0.0], dtype=float)
+        self.rls = FloatRls(self._na + self._nb + 1, lam=float(c.lam), rho=float(c.rho), theta0=self._theta0)
         self._full = c.mode == "full"
         self._gain = float(c.k_gain) if c.k_gain is not None else a1_sensitivity(model, self.p, every=self.every)
         self.excitation_m = float(c.excitation_m)
@@ -264,7 +273,7 @@ class ADMC(DMC):
         self._smooth = bool(c.smooth)
         self._tanh_k = float(c.tanh_k)
         self._dc_sign = math.copysign(1.0, float(self.s_nominal[-1]))
-        self._phi = [0.0] * (self._na + self._nb)
+        self._phi = [0.0] * (self._na + self._nb) + [1.0]
         self._reset_adaptive()
 
     def _reset_adaptive(self) -> None:
@@ -279,6 +288,8 @@ class ADMC(DMC):
         self._v = 0.0
         self.k_trace: list = []
         self.a1_trace: list = []
+        self._du_hist: list = []  # applied moves since reset, most recent first (full mode)
+        self._du_old = 0.0  # their sum beyond n moves back
         self._seen = 0
         self._yh = [0.0] * self._na  # y(k-1) .. y(k-na) (deviations)
         self._uh = [0.0] * (self._nk + self._nb)  # u(k-1), u(k-2), ...
@@ -287,6 +298,7 @@ class ADMC(DMC):
 
     def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
         super().reset(reference_m, measurement_m)
+        self._f_base = float(measurement_m)
         self._y0 = float(measurement_m)
         self._u0 = float(reference_m)
         if hasattr(self, "rls"):
@@ -347,9 +359,14 @@ class ADMC(DMC):
                     self._full_update()
             else:
                 self._supervise(a1f)
+        u_before = self.u_prev
         u = super().step(reference_m, measurement_m, disturbance)
         uh.insert(0, u - self._u0)
         uh.pop()
+        if self._full and u != u_before:
+            self._du_hist.insert(0, u - u_before)
+            if len(self._du_hist) > self.n:
+                self._du_old += self._du_hist.pop()
         self.k_trace.append(self.k)
         self.a1_trace.append(a1)
         return u
@@ -386,14 +403,46 @@ class ADMC(DMC):
             self.set_scale(k)
 
     def _full_update(self) -> None:
+        """Step response from the RLS model, at the nominal static gain, if plausible; free response rebuilt."""
         th = self.rls.theta
         na = self._na
         a = np.concatenate(([1.0], th[:na]))
-        if np.any(np.abs(np.roots(a)) >= 1.0):
+        if not np.all(np.isfinite(th)) or np.any(np.abs(np.roots(a)) >= 1.0):
             return
-        b = np.concatenate((np.zeros(self._nk), th[na:]))
-        s = signal.lfilter(b, a, np.ones(self.n + 1))[1:]
-        if not np.all(np.isfinite(s)) or s[-1] * self._dc_sign <= 0.0:
+        b = np.concatenate((np.zeros(self._nk), th[na:na + self._nb]))
+        dc = float(np.sum(b)) / float(np.sum(a))
+        if not math.isfinite(dc) or dc * self._dc_sign <= 0.0:
             return
-        self.k = float(s[-1] / self.s_nominal[-1]) if self.s_nominal[-1] else 1.0
+        m = self.every
+        s = signal.lfilter(b, a, np.ones(self.n * m + 1))[m::m]
+        sn = self.s_nominal
+        scale = float(sn @ s) / float(sn @ sn)
+        if not (np.all(np.isfinite(s)) and self._kmin <= scale <= self._kmax):
+            return
+        # a shape far from the nominal one, over the model or over the horizon that G
+        # sees, is the estimator's noise, not the vehicle
+        for hi in (self.n, self.p):
+            ref = scale * sn[:hi]
+            if float(np.linalg.norm(s[:hi] - ref)) > FULL_SHAPE_TOL * float(np.linalg.norm(ref)):
+                return
+        self.k = scale
         self.set_step_response(s)
+        self._rebuild_free_response()
+
+    def _rebuild_free_response(self) -> None:
+        """``f(k+i|k)`` of the current step response from the moves made since :meth:`reset`.
+
+        Replacing the model without this leaves the free response of the old
+        model, and the new one predicts from a history it did not make.
+        """
+        if self._sd is not None:
+            return  # the measured-disturbance part of f is not kept as a history
+        n = self.n
+        s = self.s
+        f = np.full(n, self._f_base + s[-1] * self._du_old)
+        du = self._du_hist
+        if du:
+            d = np.asarray(du)
+            idx = np.minimum(np.arange(n)[:, None] + np.arange(d.size)[None, :], n - 1)
+            f += s[idx] @ d
+        self._f[:] = f
