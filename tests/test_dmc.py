@@ -133,3 +133,55 @@ def test_qp_and_clipping_in_closed_loop():
         ise[qp] = float(np.sum((1.0 - y) ** 2))
         assert u.max() <= 2.1 + 1e-6
     assert ise["osqp"] == pytest.approx(ise["clip"], rel=0.01), ise
+
+
+def _seed_foptd(ts_s=0.01):
+    """Eq. 3.107 (K 1.002, tau 0.14436 s, delay 0.0484 s) by zero-order hold with the fractional delay."""
+    import math
+
+    from logtool.sysid import ArxModel
+
+    K, tau, delay = 1.002, 0.14436, 0.0484
+    a = math.exp(-ts_s / tau)
+    d_int = int(delay // ts_s)
+    frac = delay / ts_s - d_int
+    b1 = K * (1.0 - math.exp(-(1.0 - frac) * ts_s / tau))
+    return ArxModel(1, 2, d_int + 1, a=(-a,), b=(b1, K * (1.0 - a) - b1), ts_s=ts_s)
+
+
+def test_dead_time_of_the_seed_models():
+    from logtool.control.dmc import dead_time_samples
+
+    # ARX221 (eq. 2.55, b1 = 0): s(1) = 0; the FOPTD: 4.84 samples of delay, s(5) = 1.1 % of K
+    assert dead_time_samples(SEED_PLANT.step_response(50)[1:]) == 1
+    assert dead_time_samples(_seed_foptd().step_response(50)[1:]) == 4
+
+
+@pytest.mark.parametrize("name", ["dmc", "admc", "admc-smooth"])
+def test_a_horizon_inside_the_dead_time_is_refused(name):
+    plant = _seed_foptd()
+    with pytest.raises(ConfigError, match=r"prediction horizon p=4 \(0.04 s\) does not reach past the model's "
+                                          r"delay of 4 samples \(0.04 s\): expected p > 4"):
+        make_controller(name, 0.01, model=plant, p=4, c=2, n_model=8, resample_settle_point=None)
+    make_controller(name, 0.01, model=plant, p=5, c=2, n_model=8, resample_settle_point=None)  # reaches past it
+
+
+def test_smoothed_admc_model_settles_by_its_third_point():
+    """Table 4.2: 8 points, steady state from the third; resampled, not truncated."""
+    from logtool.control.dmc import resample_factor
+
+    plant = _seed_foptd()
+    c = make_controller("admc-smooth", 0.01, model=plant)
+    m = resample_factor(plant, 3)
+    # 2 % settling of eq. 3.107: delay + tau ln 50 = 0.613 s -> 62 samples -> every 21 samples (0.21 s)
+    assert (c.every, c.n, c.p, c.c) == (m, 8, 4, 2) and m == 21
+    s = c.s_nominal
+    assert np.all(np.abs(s[2:] - plant.dc_gain) <= 0.02 * plant.dc_gain), s
+    assert abs(s[1] - plant.dc_gain) > 0.02 * plant.dc_gain  # not settled before the third point
+    np.testing.assert_allclose(s, plant.step_response(8 * m + 1)[m::m], err_msg="every m-th point of the response")
+    # a plain truncation would be 8 samples of a 62-sample response: s(8) = 0.20 (the old model)
+    assert plant.step_response(9)[8] < 0.25
+    # it moves every m samples and holds the command in between
+    c.reset(2.0, 2.0)
+    u = [c.step(3.0, 2.0) for _ in range(3 * m)]
+    assert len(set(u[:m])) == 1 and u[m] != u[0]

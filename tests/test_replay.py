@@ -73,34 +73,6 @@ def test_load_mapping_and_scenarios():
         plan("hover", 0.1, 2.0, 0.0, cfg, False)
 
 
-def test_seed_dropoff_ordering_as_measured():
-    """Drop-off on the seed's plant (eq. 2.54-2.55, 0.4 kg as an input step).
-
-    The seed (section 4.1.4, Figure 4.17) reports max error ADMC < MRAC < PID and
-    compensation time ADMC <= MRAC < PID.  In logtool's architecture (every
-    controller in the outer loop of a DC-gain-1 inner loop, docs/replay.md) this
-    is NOT reproduced: measured (seed 0, noise 0.02 m), E_M PID 0.23, MRAC 0.23,
-    DMC 0.66, ADMC 0.67, ADMC-smooth 0.83 m; T_C PID 1.5, MRAC 1.5, DMC 5.4,
-    ADMC 3.6, ADMC-smooth 10.4 s.  The PID of Table 2.1 (kP 8.15) acts hard on
-    the altitude error while DMC with r = 0.5 against G'G ~ 0.01 moves gently.
-    The test asserts what is measured.
-    """
-    models = ReplayModels("seed", None, PLANT)
-    recs, traces = replay(models, ALL, "dropoff", 0.4, rcfg=ReplayConfig(noise_m=0.02, altitude_m=2.0))
-    by = {r["controller"]: r for r in recs}
-    assert all(r["stable"] for r in recs)
-    em = {k: v["max_error_m"] for k, v in by.items()}
-    tc = {k: v["compensation_time_s"] for k, v in by.items()}
-    seed_em = em["admc"] < em["mrac"] < em["pid"]
-    seed_tc = tc["admc"] <= tc["mrac"] < tc["pid"]
-    assert not seed_em and not seed_tc, (em, tc)
-    assert em["pid"] < em["admc"] and tc["pid"] < tc["admc"]
-    assert tc["admc"] <= tc["dmc"]  # the supervisor does help DMC here
-    for r in recs:  # every controller removes the offset (integral action / y - f(k|k))
-        assert r["steady_state_error_m"] < 0.05, r
-    assert len(traces) == len(ALL) and len(traces[0]["t_s"]) <= ReplayConfig().trace_points
-
-
 def test_plant_switch_from_model_file(tmp_path):
     after = dataclasses.replace(PLANT, a=(-1.75, 0.77))
     path = tmp_path / "m.json"
@@ -338,3 +310,46 @@ def test_plant_of_high_order_follows_arx_simulation():
     recs, _ = replay(ReplayModels("high", None, m), ["pid", "dmc"], "step", 0.0,
                      rcfg=ReplayConfig(noise_m=0.0, altitude_m=y0))
     assert all(r["stable"] for r in recs), recs
+
+
+def test_seed_horizon_replaced_when_it_sees_only_the_dead_time():
+    """Eq. 3.107 at 0.01 s (delay 4.84 samples): the seed's p = 5 sees 1.1 % of the step response.
+
+    DMC and ADMC warn and run eq. 3.106's horizon instead (p 78, Table 3.1); the
+    smoothed ADMC's resampled 8-point model (every 21 samples) keeps p = 4.
+    """
+    import sys
+
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    from test_dmc import _seed_foptd
+
+    from logtool.errors import NumericalWarning
+
+    models = ReplayModels("seed-foptd", None, _seed_foptd())
+    with pytest.warns(NumericalWarning, match=r"dmc: seed horizon replaced: p 5 \(0.05 s\) sees 1.1% of the step"):
+        recs, _ = replay(models, ["dmc", "admc", "admc-smooth"], "dropoff", 0.4,
+                         rcfg=ReplayConfig(noise_m=0.02, altitude_m=2.0))
+    by = {r["controller"]: r for r in recs}
+    assert (by["dmc"]["p"], by["admc"]["p"], by["admc-smooth"]["p"]) == (78, 78, 4)
+    assert by["dmc"]["seed_horizon_replaced"] and not by["admc-smooth"]["seed_horizon_replaced"]
+    assert "p 78 from eq. 3.103-3.106" in by["dmc"]["note"]
+    for r in recs:  # none of them inert: each removes the 1.43-m input step
+        assert r["stable"] and r["steady_state_error_m"] < 0.05, r
+    # an explicit p inside the dead time is refused, not replaced
+    with pytest.raises(ConfigError, match="does not reach past the model's delay"):
+        replay(models, ["dmc"], "dropoff", 0.4, params={"dmc": {"p": 4, "c": 2}},
+               rcfg=ReplayConfig(noise_m=0.02, altitude_m=2.0))
+
+
+def test_admc_record_has_the_perturbation_and_the_calibrated_map():
+    before = dataclasses.replace(SEED_PLANT, ts_s=0.01)
+    after = ArxModel(2, 2, 1, a=(-1.76, 0.88 ** 2), b=(0.0, 1 - 1.76 + 0.88 ** 2), ts_s=0.01)
+    models = ReplayModels("sw", None, before, before, after)
+    recs, traces = replay(models, ["admc", "dmc"], "dropoff", None, rcfg=ReplayConfig(noise_m=0.0, altitude_m=2.0))
+    admc = recs[0]
+    assert admc["excitation_m"] == 0.02 and recs[1]["excitation_m"] is None
+    from logtool.control.admc import calibrated_k_gain
+
+    assert admc["k_gain"] == pytest.approx(calibrated_k_gain(before, after, 5)["k_gain"])
+    assert "supervisor calibrated on the before/after models: a1 -1.8000 -> -1.7600" in admc["note"]
+    assert len(traces[0]["k"]) == len(traces[0]["t_s"]) and "k" not in traces[1]

@@ -362,7 +362,7 @@ def _with_feedforward(name: str, ts: float, model: ArxModel, params: dict):
     return ADMC(ts, model, config=cfg, name=name, disturbance_step=sd)
 
 
-def _calibrate_supervisor(ctrl, plants: dict, models: ReplayModels) -> str:
+def _calibrate_supervisor(ctrl, models: ReplayModels) -> str:
     """Calibrate ADMC's a1 -> k map from the before/after models when there are two; the note says how."""
     if not models.can_switch:
         return f"supervisor slope {ctrl.k_gain:+.3g} from the model's own a1 sensitivity (no before/after models)"
@@ -447,7 +447,7 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             ctrl = make_controller(name, ts, model=models.nominal, **cparams)
         cal_note = ""
         if name in ("admc", "admc-smooth") and "k_gain" not in cparams:
-            cal_note = _calibrate_supervisor(ctrl, plants, models)
+            cal_note = _calibrate_supervisor(ctrl, models)
         res = run_loop(ctrl, start_model, sp.reference_m, ts, alt, disturbance_m=sp.disturbance_m,
                        switches=switches, noise=noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,
                        output_disturbance_m=sp.output_disturbance_m)
@@ -489,6 +489,8 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             "p": int(ctrl.p) if name in HORIZON_CONTROLLERS else None,
             "c": int(ctrl.c) if name in HORIZON_CONTROLLERS else None,
             "n_model": int(ctrl.n) if name in HORIZON_CONTROLLERS else None,
+            # the seed's p was meaningless on this model and the tuning rule's was used (see the note)
+            "seed_horizon_replaced": "seed horizon replaced" in hnote,
             # ADMC: the Figure 3.4 perturbation (m, standard deviation) and the a1 -> k slope
             "excitation_m": float(ctrl.excitation_m) if hasattr(ctrl, "excitation_m") else None,
             "k_gain": float(ctrl.k_gain) if hasattr(ctrl, "k_gain") else None,
