@@ -268,13 +268,19 @@ def test_model_horizons_shorten_dmc_compensation_on_a_sample_flight(tmp_path):
     assert r.exit_code == 0, r.stderr
     tuning = json.loads(model.read_text())["dmc_tuning"]
     got = {}
-    for h in ("seed", "model"):
-        r = runner.invoke(app, ["evaluate", str(model), "--controllers", "dmc", "--horizons", h,
-                                "--out", str(tmp_path / h)])
+    p5 = tmp_path / "p5.json"
+    p5.write_text(json.dumps({"dmc": {"p": 5}}))
+    for h, extra in (("seed", ["--config", str(p5)]), ("model", []), ("default", [])):
+        r = runner.invoke(app, ["evaluate", str(model), "--controllers", "dmc", "--out", str(tmp_path / h)]
+                          + (["--horizons", h] if h != "default" else []) + extra)
         assert r.exit_code == 0, r.stderr
         (got[h],) = _records(tmp_path / h)
-    assert got["seed"]["p"] == 5
+        if h == "default":
+            # p 5 sees under 5 % of this response: replaced by the tuning rule's, with a warning
+            assert "warning" in r.stderr and "seed horizon replaced: p 5 (0.2 s) sees" in r.stderr, r.stderr
+    assert got["seed"]["p"] == 5 and not got["seed"]["seed_horizon_replaced"]
     assert got["model"]["p"] == min(tuning["p"], got["model"]["n_model"])
+    assert got["default"]["p"] == got["model"]["p"] and got["default"]["seed_horizon_replaced"]
     # measured (0.4 kg release response, noise 0.0005 m): seed p 5: E_M 0.28 m, T_C 4.36 s;
     # model p 283 (5 x 2.19 s / 0.04 s + 9): E_M 0.17 m, T_C 1.04 s
     assert got["model"]["compensation_time_s"] < 0.5 * got["seed"]["compensation_time_s"]

@@ -41,7 +41,7 @@ RESULTS_SCHEMA = ("logtool.results", 1)
 RECORD_KEYS = ("source", "log", "model", "controller", "load_kg", "scenario", "signal", "release_t_s",
                "reference_m", "max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct",
                "iae", "ise", "itae", "control_effort", "step_time_us", "stable", "diverged_at_s", "note", "load_mode", "plant_switched",
-               "horizons", "p", "c", "n_model")
+               "horizons", "p", "c", "n_model", "seed_horizon_replaced", "excitation_m", "k_gain")
 DEFAULT_LOADS = (0.3, 0.4)
 
 
