@@ -1,4 +1,4 @@
-"""Identification benchmark (issue 4): ARX221 on 1e6 samples, RLS on 1e5 samples,
+"""Identification benchmark: ARX221 on 1e6 samples, RLS on 1e5 samples,
 and ``logtool identify`` end to end on one hour of simulated flight.
 
 Targets on a 2-core machine: < 0.5 s, < 1 s, < 5 s.

@@ -4,7 +4,7 @@ Run: ``.venv/bin/python benchmarks/replay.py``.  Prints, for each controller,
 the median time of one ``step`` (microseconds, over a closed-loop run with
 noise) and its ratio to PID, on the seed's ARX221 plant and on the
 simulator's inner-loop model; then times ``logtool evaluate sample_logs/*.bin
---jobs 2``.  Targets (issue 5): ADMC step < 50 us, 24-flight evaluation < 20 s.
+--jobs 2``.  Targets: ADMC step < 50 us, 24-flight evaluation < 20 s.
 """
 
 from __future__ import annotations

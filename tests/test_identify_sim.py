@@ -1,6 +1,6 @@
 """Identification on the project's simulated flights, against their truth sidecars.
 
-Tolerances (issue 4): validation fit >= 80 %, DC gain and time constant within
+Tolerances: validation fit >= 80 %, DC gain and time constant within
 10 % of the truth's.  The time constant compared is the 63.2 % rise time
 (``t63_s``), the seed's definition of the time constant (section 3.2.10);
 the ARX221 is a reduced model of the simulator's 5th-order closed loop, so its

@@ -1,6 +1,6 @@
 """Every value logtool decodes equals pymavlink's own ``to_dict()`` (the reference).
 
-Reference: pymavlink 2.4.50 ``DFReader_binary.recv_msg()`` over the whole
+Reference: the installed pymavlink (``PYMAVLINK``, pinned in pyproject.toml) ``DFReader_binary.recv_msg()`` over the whole
 file, message by message, grouped by type; NaN equals NaN, arrays compare
 element-wise, everything else with ``==`` (floats bit-exact, no tolerance).
 """
@@ -12,11 +12,28 @@ import math
 import warnings
 from collections import defaultdict
 
+import importlib.metadata
+import re
+import tomllib
+from pathlib import Path
+
 import pytest
 from pymavlink import DFReader
 
 from logtool.io import read_log
 from tests.conftest import REAL_LOGS, real_log, sample_log_paths
+
+
+PYMAVLINK = importlib.metadata.version("pymavlink")
+
+
+def test_reference_is_the_pinned_pymavlink():
+    # The reader drives pymavlink's private index internals: the equality below is
+    # evidence only for the release pyproject.toml pins.
+    deps = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]["dependencies"]
+    pin = next(d for d in deps if d.startswith("pymavlink"))
+    assert re.fullmatch(r"pymavlink==([\d.]+)", pin), f"pymavlink is not pinned to one release: {pin!r}"
+    assert pin.split("==")[1] == PYMAVLINK, f"installed pymavlink {PYMAVLINK}, pyproject pins {pin!r}"
 
 
 def _same(mine, ref) -> bool:
@@ -55,14 +72,14 @@ def _check(path):
     checked = 0
     for name, msgs in ref.items():
         df = log[name]
-        assert len(df) == len(msgs), f"{path.name} {name}: {len(df)} rows, pymavlink {len(msgs)}"
+        assert len(df) == len(msgs), f"{path.name} {name}: {len(df)} rows, pymavlink {PYMAVLINK} {len(msgs)}"
         for col in msgs[0]:
             if col == "mavpackettype":
                 continue
             mine = df[col].tolist()
             for k, d in enumerate(msgs):
                 assert _same(mine[k], d[col]), (
-                    f"{path.name} {name}[{k}].{col}: logtool {mine[k]!r}, pymavlink {d[col]!r}"
+                    f"{path.name} {name}[{k}].{col}: logtool {mine[k]!r}, pymavlink {PYMAVLINK} {d[col]!r}"
                 )
                 checked += 1
     log.close()

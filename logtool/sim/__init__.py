@@ -1,4 +1,4 @@
-"""Simulated load-drop flights written as genuine DataFlash logs (issue 3).
+"""Simulated load-drop flights written as genuine DataFlash logs.
 
 :func:`simulate` flies a :class:`FlightConfig` (vehicle of
 :mod:`~logtool.sim.vehicle`, sensors of :mod:`~logtool.sim.sensors`, pilot of
