@@ -34,13 +34,17 @@ demo: $(VENV)/.stamp-install
 	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json --out reports/demo
 	@echo "demo report: reports/demo/index.html"
 
+# The house rules first (lint, then the import layers of pyproject.toml), then the tests.
 test: $(VENV)/.stamp-test
+	$(VENV)/bin/ruff check logtool tests benchmarks scripts
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -q
 
 bench: $(VENV)/.stamp-install
 	$(PY) benchmarks/ingest.py
 	$(PY) benchmarks/identify.py
 	$(PY) benchmarks/replay.py
+	$(PY) benchmarks/cli_startup.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

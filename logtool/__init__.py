@@ -8,12 +8,18 @@ DMC, ADMC), :mod:`logtool.replay` (closed loop on the identified model),
 HTML), and :mod:`logtool.cli` (the ``logtool`` command).
 """
 
-from importlib.metadata import PackageNotFoundError, version as _version
 
-try:
-    __version__ = _version("logtool")
-except PackageNotFoundError:  # running from a source tree without install
-    __version__ = "0.0.0+unknown"
+
+def __getattr__(name: str):
+    # importlib.metadata costs ~45 ms: only ``--version`` and the report's footer ask
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return version("logtool")
+        except PackageNotFoundError:  # running from a source tree without install
+            return "0.0.0+unknown"
+    raise AttributeError(f"module 'logtool' has no attribute {name!r}")
 
 
 def read_log(path, types=None, progress=None):

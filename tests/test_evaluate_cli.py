@@ -79,7 +79,9 @@ def test_jobs_give_the_same_records(files, tmp_path):
                                 "--jobs", jobs, "--out", str(out)])
         assert r.exit_code == 0, r.stderr
         docs.append(read_json(out / "results.json", "logtool.results", 1))
-    strip = lambda d: [{k: v for k, v in x.items() if k != "step_time_us"} for x in d["records"]]
+    def strip(d):
+        return [{k: v for k, v in x.items() if k != "step_time_us"} for x in d["records"]]
+
     assert strip(docs[0]) == strip(docs[1])
 
 

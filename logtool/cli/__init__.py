@@ -10,16 +10,15 @@ import os
 # Set before numpy is first imported; a value the user set wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from .app import app
+from .app import app  # noqa: E402
 
-# Each command module registers itself on ``app`` when imported.
-from . import inspect as _inspect  # noqa: F401,E402
-from . import report  # noqa: E402,F401
-from . import identify as _identify  # noqa: E402,F401
-from . import evaluate as _evaluate  # noqa: E402,F401
-from . import simulate as _simulate  # noqa: E402,F401
+# Each command module (app.COMMANDS) is imported, and registers itself on ``app``,
+# only when its command runs: ``logtool --help`` imports no numerics.
 
 
 def main() -> None:
     """Console-script entry point."""
-    app(prog_name="logtool")
+    try:
+        app(prog_name="logtool")
+    except KeyboardInterrupt:  # Ctrl-C before a command runs (while importing)
+        raise SystemExit(130) from None

@@ -79,7 +79,13 @@ def evaluate(
              "plant) or model (p = 5 tau/T + k from the model file's dmc_tuning, eq. 3.106, capped at the "
              "step response, full step response); --config values win."),
 ) -> None:
-    """Replay PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and score flights (Table 4.3)."""
+    """Replay PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and score flights (Table 4.3).
+
+    Example:
+
+    \b
+        logtool evaluate flight.model.json flight.bin --out evaluation
+    """
     names = parse_controllers(controllers)
     check_scenario(scenario)
     if controller is not None:

@@ -139,7 +139,13 @@ def identify_cmd(
     jobs: int = typer.Option(1, "--jobs", help="Parallel processes for --each."),
     json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
 ) -> None:
-    """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
+    """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs.
+
+    Example:
+
+    \b
+        logtool identify flight.bin --out flight.model.json
+    """
     from ..sysid.model import write_model
     from ..sysid.pipeline import identify_logs
 

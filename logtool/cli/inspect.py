@@ -158,7 +158,13 @@ def inspect(
         help="MESSAGE.Field of the load (gripper) PWM when the parameters name none, e.g. RCIN.C7.",
     ),
 ) -> None:
-    """Firmware, duration, messages, channels, modes, load releases and hovers of LOG."""
+    """Firmware, duration, messages, channels, modes, load releases and hovers of LOG.
+
+    Example:
+
+    \b
+        logtool inspect flight.bin --json > flight.inspect.json
+    """
     if load_channel is not None:
         _channels._split(load_channel)  # a malformed name is a ConfigError before reading
     parsed = _read(log)

@@ -23,7 +23,13 @@ def report(
                                      "(default: the first flight of each controller and load)."),
     dpi: int = typer.Option(80, "--dpi", min=30, max=300, help="Resolution of the PNG figures."),
 ) -> None:
-    """Write the post-flight review: overview, box plots, flights, identification, replay."""
+    """Write the post-flight review: overview, box plots, flights, identification, replay.
+
+    Example:
+
+    \b
+        logtool report evaluation/results.json flight.model.json --out review
+    """
     from ..report import build_report
 
     paths = list(inputs or [])

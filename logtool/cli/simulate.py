@@ -57,7 +57,13 @@ def simulate_cmd(
     duration: float = typer.Option(_DEFAULT.duration_s, "--duration", help="Flight length (s), at least 40."),
     nudges: bool = typer.Option(_DEFAULT.nudges, "--nudges/--no-nudges", help="Pilot's small altitude nudges in hover."),
 ) -> None:
-    """Simulate the seed's load-drop flight (section 4.5) and write a DataFlash log."""
+    """Simulate the seed's load-drop flight (section 4.5) and write a DataFlash log.
+
+    Example:
+
+    \b
+        logtool simulate --load 0.4 --seed 1 --out flight.bin
+    """
     from ..sim import simulate, write_flight
 
     out = _check_out(out)

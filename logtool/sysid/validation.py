@@ -431,7 +431,7 @@ def feedback_test(u, y=None, na: int = 4, nb: int = 8, n_future: int = 5, alpha:
     segs = _segments(u, y)
     m = max(na, nb)
     full_rows, tg, consts = [], [], []
-    for k, (uu, yy) in enumerate(segs):
+    for uu, yy in segs:
         n = uu.size
         rows = n - m - n_future
         if rows <= 0:

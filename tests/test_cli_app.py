@@ -1,0 +1,92 @@
+"""The command line as a whole: lazy start-up, --version, examples, exit codes, EPIPE.
+
+Exit codes (logtool.cli.app): 0 success, 1 an error the user can cause (one line),
+2 a usage error (one line), 70 an internal error (EX_SOFTWARE), 130 Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+from typer.testing import CliRunner
+
+from logtool import __version__
+from logtool.cli import app
+from logtool.cli.app import COMMANDS, EXIT_INTERNAL, EXIT_USAGE
+from tests.conftest import SAMPLE_LOGS
+
+
+def _run(*args):
+    return CliRunner().invoke(app, list(map(str, args)))
+
+
+def test_help_lists_every_command_and_imports_no_numerics():
+    code = (
+        "import sys\n"
+        "from typer.testing import CliRunner\n"
+        "from logtool.cli import app\n"
+        "r = CliRunner().invoke(app, ['--help'])\n"
+        "assert r.exit_code == 0, r.output\n"
+        "heavy = sorted(m for m in ('numpy', 'scipy', 'pandas', 'matplotlib', 'pymavlink') if m in sys.modules)\n"
+        "print(heavy)\n"
+        "print(r.stdout)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    first, _, listing = out.partition("\n")
+    assert first == "[]", f"--help imported {first}"
+    for name in COMMANDS:
+        assert f"  {name} " in listing, f"{name} missing from --help:\n{listing}"
+
+
+def test_version():
+    r = _run("--version")
+    assert r.exit_code == 0 and r.stdout.strip() == f"logtool {__version__}"
+
+
+@pytest.mark.parametrize("name", list(COMMANDS))
+def test_every_command_has_an_example_and_plain_flags(name):
+    r = _run(name, "--help")
+    assert r.exit_code == 0, r.output
+    assert "Example:" in r.stdout and f"logtool {name} " in r.stdout, r.stdout
+    assert "<bool>" not in r.stdout and "list[" not in r.stdout, r.stdout
+
+
+@pytest.mark.parametrize("args", [("identify", "--bogus"), ("bogus",), ("identify",), ("inspect", "a", "b")])
+def test_usage_error_is_one_line_exit_2(args):
+    r = _run(*args)
+    assert r.exit_code == EXIT_USAGE, r.output
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("logtool: error: ") and "--help" in lines[0], r.stderr
+    assert r.stdout == ""
+
+
+def test_internal_error_has_its_own_exit_code(monkeypatch):
+    import logtool.cli.inspect as mod
+
+    def broken(*a, **k):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(mod, "summarize", broken)
+    r = _run("inspect", SAMPLE_LOGS / "pid_400g_s1.bin")
+    assert r.exit_code == EXIT_INTERNAL, r.output
+    assert r.stderr.strip().splitlines() == [
+        "logtool: error: internal error: RuntimeError: a bug "
+        "(set LOGTOOL_DEBUG=1 for the traceback and please report it)"]
+
+
+@pytest.mark.parametrize("args", [["report", "--help"], ["--help"], ["identify", "--help"]])
+def test_closed_pipe_is_quiet(args):
+    # `logtool report --help | head` with the reader gone before logtool writes
+    p = subprocess.Popen([sys.executable, "-m", "logtool", *args],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()
+    err = p.stderr.read().decode()
+    p.wait(timeout=60)
+    assert err == "", err
+
+
+def test_bare_command_prints_the_help():
+    r = _run()
+    assert r.exit_code == EXIT_USAGE and "Commands:" in r.output and "error" not in r.output
