@@ -120,6 +120,39 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
+def check_writable(path: str | os.PathLike, what: str = "--out", folder: bool = False) -> Path:
+    """Refuse, before any work is done, an output ``path`` that cannot be written.
+
+    A file's folder must exist; a folder (``folder=True``) may be created, so
+    its nearest existing ancestor must be a folder.  Writability is probed
+    with a temporary file there (removed at once): permission bits do not say
+    what a read-only mount or ``/proc`` refuses, and the process may be root.
+    """
+    p = Path(path)
+    if folder:
+        if p.exists() and not p.is_dir():
+            raise OutputError(f"{what} {p}: exists and is not a folder")
+        target = p
+        while not target.exists() and target != target.parent:
+            target = target.parent
+    else:
+        if p.is_dir():
+            raise OutputError(f"{what} {p}: is a folder, expected a file name")
+        target = p.parent if str(p.parent) else Path(".")
+        if not target.exists():
+            raise OutputError(f"cannot write {p}: folder {target} does not exist")
+    if not target.is_dir():
+        raise OutputError(f"cannot write {p}: {target} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".logtool-probe.", dir=target)
+    except OSError as exc:
+        raise OutputError(f"cannot write {p}: cannot create files in {target} ({exc.strerror or exc})") from None
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(probe)
+    return p
+
+
 def output_dir(path: str | os.PathLike, what: str = "--out") -> Path:
     """Create the output folder ``path`` if needed; refuse a path that is a file."""
     out = Path(path)

@@ -9,6 +9,9 @@ numerical trouble (ill-conditioning, an unstable model) is a
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 
 class LogtoolError(Exception):
     """Base class of every error logtool reports to its user."""
@@ -51,3 +54,18 @@ class LogDamageWarning(LogtoolWarning):
 
 class NumericalWarning(LogtoolWarning):
     """Recoverable numerical trouble: ill-conditioning, an unstable model."""
+
+
+def about(path: str | os.PathLike, message: object) -> str:
+    """``message`` about the file ``path``, prefixed with it unless it names the file already.
+
+    Errors raised by the readers start with the file's path; a caller that
+    reports several files adds it only when it is missing, so that no message
+    names one file twice ("fake.bin: fake.bin: ...").
+    """
+    text = str(message)
+    full = str(path)
+    name = Path(full).name
+    if full in text or (name and name in text):
+        return text
+    return f"{full}: {text}"

@@ -9,7 +9,8 @@ from typing import List, Optional
 
 import typer
 
-from ..errors import ConfigError
+from .._jsonio import check_writable
+from ..errors import ConfigError, about
 from .app import app
 
 
@@ -154,6 +155,7 @@ def identify_cmd(
     out_path = out if out is not None else logs[0].with_name(logs[0].stem + ".model.json")
     if out_path.is_dir():
         raise ConfigError(f"--out {out_path}: is a directory, expected a file name (or give --each)")
+    check_writable(out_path)
     model = identify_logs(logs, options={"out": str(out_path)}, **options)
     write_model(model, out_path)
     if json_out:
@@ -173,6 +175,7 @@ def _each(logs, out, jobs, options, json_out) -> None:
         raise ConfigError("--each needs --out FOLDER (one <stem>.model.json per log is written there)")
     if json_out:
         raise ConfigError("--json prints one model: not with --each")
+    check_writable(out, folder=True)
     err = Console(stderr=True)
     with Progress(TextColumn("identify"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=err, transient=True, disable=not stderr_is_terminal()) as bar:
@@ -186,12 +189,12 @@ def _each(logs, out, jobs, options, json_out) -> None:
     failed = 0
     for r in results:
         for w in dict.fromkeys(r.warnings):
-            warning_line(f"{Path(r.log).name}: {w}")
+            warning_line(about(Path(r.log).name, w))
         if r.ok:
             con.print(f"{r.log} -> {r.out} ({r.seconds:.1f} s)")
         else:
             failed += 1
-            error_line(f"{r.log}: {r.error}")
+            error_line(about(r.log, r.error))
     con.print(f"{len(results) - failed} of {len(results)} logs identified into {out}")
     if failed:
         raise typer.Exit(1)

@@ -26,6 +26,9 @@ def report(
     """Write the post-flight review: overview, box plots, flights, identification, replay."""
     from ..report import build_report
 
+    from .._jsonio import check_writable
+
+    check_writable(out, folder=True)
     paths = list(inputs or [])
     command = ["logtool", "report", *map(str, paths), "--out", str(out)]
     if all_flights:

@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from .._jsonio import check_writable
 from ..errors import ConfigError, OutputError
 from ..sim.flight import FlightConfig
 from .app import app
@@ -40,7 +41,7 @@ def _check_out(out: Path) -> Path:
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise OutputError(f"cannot write {out}: folder {folder} does not exist")
-    return out
+    return check_writable(out)
 
 
 @app.command("simulate")

@@ -32,7 +32,7 @@ from .. import __version__
 from .._jsonio import atomic_path, output_dir, sha256_file, to_jsonable, write_json
 from .._parallel import check_jobs, run_jobs
 from ..control.config import CONTROLLER_NAMES, check_name, make_config
-from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning
+from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
 from .flight import evaluate_log, sidecar_labels
 from .run import load_replay_models, replay
 from .scenarios import ReplayConfig, check_scenario
@@ -117,7 +117,7 @@ def _task_log(path: str, s: Settings, sha256: str) -> dict:
             flight, recs, skip = evaluate_log(path, s.controller_label, s.load_label, s.load_channel,
                                               sha256=sha256)
         except LogtoolError as exc:
-            return {"records": [], "traces": [], "flight": None, "skip": f"{path}: {exc} (skipped)",
+            return {"records": [], "traces": [], "flight": None, "skip": f"{about(path, exc)} (skipped)",
                     "warnings": [str(w.message) for w in caught]}
     return {"records": recs, "traces": [], "flight": flight, "skip": skip,
             "warnings": [str(w.message) for w in caught]}

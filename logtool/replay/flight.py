@@ -31,7 +31,7 @@ from scipy import signal
 
 from .. import channels, events
 from .._jsonio import sha256_file
-from ..errors import ChannelError, LogtoolError
+from ..errors import ChannelError, LogtoolError, about
 from ..metrics import compute_indices
 
 POST_S = 10.0
@@ -129,7 +129,7 @@ def evaluate_log(path, controller: str | None = None, load_kg: float | None = No
     try:
         alt = channels.get(log, "altitude")
     except ChannelError as exc:
-        return flight, [], f"{path}: {exc} (drop-off evaluation skipped)"
+        return flight, [], f"{about(path, exc)} (drop-off evaluation skipped)"
     try:
         cmd = channels.get(log, "desired_altitude")
     except (ChannelError, LogtoolError):

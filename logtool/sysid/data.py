@@ -8,7 +8,8 @@ section 2.2).
 Choices a control engineer would make, written down:
 
 * **Sample time.** Default: the median sample interval of the output channel
-  (CTUN is logged at ~10 Hz); both channels are resampled onto one uniform
+  (CTUN is logged at ~10 Hz); a ``--ts`` finer than :data:`FINEST_TS_FRACTION`
+  of it is refused (interpolated samples carry no information).  Both channels are resampled onto one uniform
   grid by linear interpolation (:func:`logtool.channels.resample`), after a
   moving average over the new sample time when ``--ts`` is coarser than the
   log (anti-aliasing, :func:`_antialias`).
@@ -94,6 +95,8 @@ GAP_FACTOR = 5.0
 RELEASE_BEFORE_S = 1.0
 RELEASE_AFTER_S = 10.0
 MAX_BAD_FRACTION = 0.2
+#: a --ts below this fraction of the log's own median sample interval is refused
+FINEST_TS_FRACTION = 0.9
 OFFSET_MODES = ("segment", "constant", "common", "means", "none")
 DEFAULT_INPUT = "CTUN.DAlt"
 
@@ -487,11 +490,19 @@ def build(
         path, u_ch, y_ch = src.path, src.u, src.y
         log_info.append(dict(src.info))
         in_name, out_name = u_ch.source, y_ch.source
+        ok = np.isfinite(y_ch.t_s)
+        log_dt = float(np.round(np.median(np.diff(y_ch.t_s[ok])), 6)) if ok.sum() > 1 else math.nan
         if ts_s is None:
-            ok = np.isfinite(y_ch.t_s)
-            ts_s = float(np.round(np.median(np.diff(y_ch.t_s[ok])), 6))
+            ts_s = log_dt
             if not ts_s > 0:
                 raise IdentificationError(f"{path}: cannot infer a sample time from {y_ch.source}")
+        elif log_dt > 0 and ts_s < FINEST_TS_FRACTION * log_dt:
+            # resampling finer than the log only interpolates between samples: the extra
+            # "samples" carry no information and make the regressors nearly collinear
+            raise ConfigError(
+                f"--ts {ts_s:g}: finer than {path.name}'s own sample interval of {y_ch.source} "
+                f"({log_dt:g} s); expected --ts >= {log_dt:g} s"
+            )
         t_lo = max(float(np.nanmin(u_ch.t_s)), float(np.nanmin(y_ch.t_s)))
         t_hi = min(float(np.nanmax(u_ch.t_s)), float(np.nanmax(y_ch.t_s)))
         if t_from is not None or t_to is not None:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .._jsonio import read_json, to_jsonable, write_json
-from ..errors import IdentificationError, LogtoolError
+from ..errors import IdentificationError, LogtoolError, about
 from .arx import ArxModel
 from .foptd import settle_samples
 
@@ -110,7 +110,7 @@ def load_model(path) -> IdentifiedModel:
     try:
         return IdentifiedModel.from_dict(doc)
     except LogtoolError as exc:
-        raise type(exc)(f"{path}: {exc}") from None
+        raise type(exc)(about(path, exc)) from None
 
 
 def write_model(model: IdentifiedModel, path) -> Path:
