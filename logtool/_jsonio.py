@@ -131,7 +131,7 @@ def check_writable(path: str | os.PathLike, what: str = "--out", folder: bool = 
     p = Path(path)
     if folder:
         if p.exists() and not p.is_dir():
-            raise OutputError(f"{what} {p}: exists and is not a folder")
+            raise OutputError(f"{what} {p}: is a file, not a folder")
         target = p
         while not target.exists() and target != target.parent:
             target = target.parent
