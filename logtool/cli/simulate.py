@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from .._jsonio import check_writable
 from ..errors import ConfigError, OutputError
 from ..sim.flight import FlightConfig
 from .app import app
@@ -40,7 +41,7 @@ def _check_out(out: Path) -> Path:
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise OutputError(f"cannot write {out}: folder {folder} does not exist")
-    return out
+    return check_writable(out)
 
 
 @app.command("simulate")
@@ -57,7 +58,13 @@ def simulate_cmd(
     duration: float = typer.Option(_DEFAULT.duration_s, "--duration", help="Flight length (s), at least 40."),
     nudges: bool = typer.Option(_DEFAULT.nudges, "--nudges/--no-nudges", help="Pilot's small altitude nudges in hover."),
 ) -> None:
-    """Simulate the seed's load-drop flight (section 4.5) and write a DataFlash log."""
+    """Simulate the seed's load-drop flight (section 4.5) and write a DataFlash log.
+
+    Example:
+
+    \b
+        logtool simulate --load 0.4 --seed 1 --out flight.bin
+    """
     from ..sim import simulate, write_flight
 
     out = _check_out(out)
