@@ -63,6 +63,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("logtool.cli.evaluate", "Replay the controllers on identified models and score the flights."),
     "report": ("logtool.cli.report", "The post-flight review as one HTML page with its figures."),
     "simulate": ("logtool.cli.simulate", "Fly a simulated load-drop flight and write it as a DataFlash log."),
+    "reproduce": ("logtool.cli.reproduce", "The dissertation's checkable claims beside logtool's values."),
 }
 
 

@@ -458,6 +458,33 @@ def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
                       table_id="inputs", text_columns=(0, 1, 2, 3)))
 
 
+_STATUS_CLASS = {"reproduced": "pass", "partly": "warn", "not reproduced": "fail"}
+
+
+def _reproduce_section(inputs: D.ReportInputs, figs: _Figures) -> str:
+    """The seed-reproduction table (``logtool reproduce``) and Figure 4.2's k(t), a1(t)."""
+    body = []
+    for f in inputs.reproductions:
+        rows = f.doc.get("rows") or []
+        body.append(H.table(
+            ["Claim", "Section", "Seed", "logtool", "Status", "Why"],
+            [[r.get("claim", ""), r.get("section", ""), r.get("seed_value", ""), r.get("logtool_value", ""),
+              H.Raw(f'<span class="{_STATUS_CLASS.get(r.get("status"), "")}">{H.esc(r.get("status", ""))}</span>'),
+              r.get("why", "")] for r in rows],
+            caption=f"The dissertation's checkable claims beside logtool's values ({f.path.name})",
+            table_id="reproduce", text_columns=(0, 1, 2, 3, 4, 5), wrap_columns=(3, 5)))
+        counts = {s: sum(r.get("status") == s for r in rows) for s in ("reproduced", "partly", "not reproduced")}
+        body.append(H.note(", ".join(f"{n} {s}" for s, n in counts.items()) + "."))
+        fig42 = f.doc.get("figure_4_2") or {}
+        if fig42.get("panels"):
+            body.append(figs.add(
+                F.supervisor_trajectories(fig42["panels"], change_t_s=float(fig42["change_t_s"]),
+                                          title=fig42.get("title", "")),
+                "reproduce_k_a1", alt="supervisor k and RLS a1 across the load change",
+                caption=fig42.get("caption", "Figure 4.2: k(t) and a1(t) across the load change.")))
+    return H.section("reproduce", "Seed reproduction", body)
+
+
 def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool = False,
            dpi: int = 80, max_replays: int = 6, max_models: int = 3) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
     """The page, its figures (file name -> PNG) and its CSV tables, all in memory."""
@@ -494,6 +521,8 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
                                                                          "Identification", body)))
     if inputs.results:
         sections.append(("replay", "Replay", _replay_section(inputs, records, figs, max_replays)))
+    if inputs.reproductions:
+        sections.append(("reproduce", "Seed reproduction", _reproduce_section(inputs, figs)))
     n_flights = len(flights)
     subtitle = (f"{n_flights} flight{'s' * (n_flights != 1)}, {len(inputs.models)} model "
                 f"file{'s' * (len(inputs.models) != 1)}, {len(inputs.results)} results "
@@ -501,6 +530,8 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     page = H.page(title="logtool post-flight review", subtitle=subtitle, sections=sections,
                   footer=_footer(inputs, command))
     tables = {
+        **({"reproduce.csv": pd.DataFrame([r for f in inputs.reproductions for r in f.doc.get("rows") or []])}
+           if inputs.reproductions else {}),
         "results.csv": pd.DataFrame(records),
         "table_4_3.csv": pd.DataFrame(D.table_4_3(frecs)),
         "flights.csv": pd.DataFrame([{"results_file": str(f.results_file), "log": f.log,

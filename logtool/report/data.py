@@ -37,6 +37,7 @@ from .figures import controller_order
 
 RESULTS_SCHEMA = ("logtool.results", 1)
 MODEL_SCHEMA = ("logtool.model", 1)
+REPRODUCE_SCHEMA = ("logtool.reproduce", 1)
 METRICS = ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct")
 _SIGNAL_PREFERENCE = {"measured": 0, "filtered": 1, "simulated": 2}
 
@@ -55,10 +56,12 @@ class InputFile:
 class ReportInputs:
     results: tuple[InputFile, ...]
     models: tuple[InputFile, ...]
+    #: ``logtool reproduce --out`` files (schema ``logtool.reproduce``)
+    reproductions: tuple[InputFile, ...] = ()
 
     @property
     def files(self) -> tuple[InputFile, ...]:
-        return self.results + self.models
+        return self.results + self.models + self.reproductions
 
 
 def _resolve(path: Path) -> list[Path]:
@@ -72,6 +75,8 @@ def _resolve(path: Path) -> list[Path]:
         candidate = path / "results.json"
         if candidate.is_file():
             return [candidate]
+        if (path / "reproduce.json").is_file():
+            return [path / "reproduce.json"]
         models = sorted(path.glob("*.model.json"))
         if models:
             return models
@@ -93,7 +98,7 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
     if not paths:
         raise LogFormatError("no input files: give one or more results files (logtool evaluate) "
                              "or model files (logtool identify)")
-    results, models = [], []
+    results, models, reproductions = [], [], []
     files = [p for raw in paths for p in _resolve(Path(raw))]
     for path in files:
         if not path.exists():
@@ -120,10 +125,16 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
         elif schema == MODEL_SCHEMA[0]:
             doc = read_json(path, *MODEL_SCHEMA)
             models.append(InputFile(path, "model", sha256_file(path), doc))
+        elif schema == REPRODUCE_SCHEMA[0]:
+            doc = read_json(path, *REPRODUCE_SCHEMA)
+            if not isinstance(doc.get("rows"), list) or not all(isinstance(x, dict) for x in doc["rows"]):
+                raise SchemaError(f"{path}: 'rows' is not a list of objects, expected the output of "
+                                  "logtool reproduce --out")
+            reproductions.append(InputFile(path, "reproduce", sha256_file(path), doc))
         else:
             raise SchemaError(f"{path}: schema is {schema!r}, expected 'logtool.results' "
                               "(logtool evaluate) or 'logtool.model' (logtool identify)")
-    return ReportInputs(tuple(results), tuple(models))
+    return ReportInputs(tuple(results), tuple(models), tuple(reproductions))
 
 
 # --------------------------------------------------------------------------- helpers

@@ -540,6 +540,41 @@ def rls_trajectories(t_s, params: Mapping[str, Sequence[float]], *,
     return fig
 
 
+def supervisor_trajectories(panels: Sequence[Mapping], *, change_t_s: float, title: str = "") -> Figure:
+    """The supervisor's ``k(t)`` and the RLS ``a1(t)`` across a load change (Figure 4.2).
+
+    ``panels``: one mapping per run with ``label``, ``t_s``, ``k``, ``a1_hat``
+    and ``a1_true`` (the plant's a1 before and after, a pair); drawn as
+    columns, ``a1`` above ``k``.
+    """
+    n = max(len(panels), 1)
+    fig = _new_figure(3.6 * n + 0.6, 4.4, margins_in=(0.75, 0.15, 0.45, 0.5), hspace=0.12, wspace=0.3)
+    axes = np.atleast_2d(fig.subplots(2, n, sharex=True, squeeze=False))
+    for j, p in enumerate(panels):
+        t = np.asarray(p["t_s"], dtype=float)
+        ax_a, ax_k = axes[0, j], axes[1, j]
+        ax_a.plot(t, p["a1_hat"], color="0.15", linewidth=1.0, label="RLS a1")
+        before, after = p["a1_true"]
+        ax_a.plot([t[0], change_t_s, change_t_s, t[-1]], [before, before, after, after], color="#1f77b4",
+                  linestyle="--", linewidth=1.0, label="plant a1")
+        lo = min(before, after)
+        hi = max(before, after)
+        pad = max(0.5 * (hi - lo), 0.02)
+        ax_a.set_ylim(lo - 4 * pad, hi + 4 * pad)
+        ax_k.plot(t, p["k"], color=controller_colour("admc"), linewidth=1.1, label="k (eq. 4.1)")
+        for ax in (ax_a, ax_k):
+            ax.axvline(change_t_s, color="#d62728", linewidth=0.9)
+            ax.grid(alpha=0.3)
+        ax_a.set_title(str(p.get("label", "")), fontsize="small")
+        ax_k.set_xlabel("Time (s)")
+        if j == 0:
+            ax_a.set_ylabel("a1 (1)")
+            ax_k.set_ylabel("k (1)")
+            ax_a.legend(fontsize="x-small", loc="best")
+    fig.suptitle(title or "Supervisor scale k and RLS a1 across the load change", fontsize="medium")
+    return fig
+
+
 # --------------------------------------------------------------------------- replay
 def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = None,
                      title: str = "") -> Figure:

@@ -44,6 +44,8 @@ img { max-width: 100%; height: auto; }
         font-size: 0.92em; }
 .swatch { display: inline-block; width: 12px; height: 12px; border-radius: 2px;
           vertical-align: middle; margin-right: 4px; }
+span.pass { color: #1a7f37; font-weight: 600; } span.warn { color: #9a6700; font-weight: 600; }
+span.fail { color: #cf222e; font-weight: 600; }
 footer { margin-top: 30px; padding: 12px 28px; background: #eef1f5; font-size: 0.82em; }
 footer code, footer td { font-family: ui-monospace, Menlo, Consolas, monospace; }
 """
