@@ -242,3 +242,83 @@ def table_4_4(records: list[dict], timing: bool) -> ClaimRow:
         f"{med['admc']:.1f} / {med['pid']:.1f} us = {ratio:.1f}", _status(ok, ratio > 1.0),
         f"median time of one controller step in the replays (Python here, C on a Raspberry Pi in the seed); "
         f"ratio {ratio:.1f} {'within' if ok else 'outside'} a factor 1.5 of 3.8")
+
+
+# ----------------------------------------------------------------------------- the runs
+#: section 4.1.4's plants, load scenarios and PID baselines (pid-flown needs a flown log: not for the seed plants)
+PLANTS = ("seed-arx", "seed-foptd")
+LOAD_SCENARIOS = ("input-step", "output-step", "parameter-change")
+BASELINES = ("pid", "pid-table-2.1")
+#: the seed's heavier load (section 4.5)
+LOAD_KG = 0.4
+
+
+def ordering_runs(rcfg=None) -> tuple[list[ClaimRow], list[dict]]:
+    """Section 4.1.4 on both seed plants, each load scenario (drop-off) and PID baseline.
+
+    The same replay as ``logtool evaluate --plant P --scenario S --load 0.4
+    --controllers autopilot,B,mrac,dmc,admc,admc-smooth`` with MRAC adapting the
+    baseline's own gains (``--config '{"mrac": {"kp": .., "ki": .., "kd": ..}}'``).
+    """
+    from ..control.registry import pid_gains
+    from .run import plant_models, replay
+    from .scenarios import ReplayConfig
+
+    rcfg = rcfg or ReplayConfig()
+    rows, records = [], []
+    for plant in PLANTS:
+        models = plant_models(plant)
+        for scenario in LOAD_SCENARIOS:
+            for baseline in BASELINES:
+                g = pid_gains(baseline, models.nominal)
+                params = {"mrac": {"kp": g.kp, "ki": g.ki, "kd": g.kd}}
+                names = ["autopilot", baseline, "mrac", "dmc", "admc", "admc-smooth"]
+                recs, _ = replay(models, names, scenario, LOAD_KG, params=params, rcfg=rcfg)
+                for r in recs:
+                    r["baseline"] = baseline
+                records += recs
+                by = {("pid" if r["controller"] == baseline else r["controller"]): r for r in recs}
+                rows.append(ordering_row(plant, scenario, baseline, [by[k] for k in
+                                                                     ("autopilot", "pid", "mrac", "dmc", "admc",
+                                                                      "admc-smooth")]))
+    return rows, records
+
+
+def figure_4_2(rcfg=None) -> dict:
+    """ADMC's ``k(t)`` and RLS ``a1(t)`` on the seed ARX's parameter change, noise-free and with the
+    replay's default noise (the panels of :func:`logtool.report.figures.supervisor_trajectories`)."""
+    from .plants import SEED_A_CHANGE, parameter_change, seed_plant
+    from .run import plant_models, replay
+    from .scenarios import ReplayConfig
+
+    rcfg = rcfg or ReplayConfig()
+    models = plant_models("seed-arx")
+    base = seed_plant("seed-arx")
+    after = parameter_change(base, SEED_A_CHANGE, drop=True)
+    panels = []
+    for noise in (0.0, None):
+        cfg = dataclasses.replace(rcfg, noise_m=noise)
+        recs, traces = replay(models, ["admc"], "parameter-change", LOAD_KG, rcfg=cfg)
+        tr = traces[0]
+        label = "no noise (the seed's simulation)" if noise == 0.0 else \
+            f"noise {recs[0]['note'].split('noise ')[1].split(';')[0]}"
+        panels.append({"label": label, "t_s": tr["t_s"], "k": tr["k"], "a1_hat": tr["a1_hat"],
+                       "a1_true": [float(base.a[0]), float(after.a[0])]})
+    return {"change_t_s": float(rcfg.pre_s), "panels": panels,
+            "title": "ADMC on seed-arx, parameter change (drop-off): RLS a1 and supervisor k",
+            "caption": ("Figure 4.2 reproduced: the seed plant's poles move z -> z^1.2 at the change (a1 "
+                        f"{base.a[0]:.4f} -> {after.a[0]:.4f}); the RLS (lambda 0.98, rho 1000, theta(0) = 0, "
+                        "with the Figure 3.4 perturbation) and the eq. 4.1 scale k.  `logtool evaluate --plant "
+                        "seed-arx --scenario parameter-change --controllers admc` gives the same run.")}
+
+
+def run_reproduction(timing: bool = True) -> Reproduction:
+    """Every row, in the order of the module docstring, and the Figure 4.2 traces."""
+    rows = [table_3_1(), eq_3_110(), table_2_3(), section_3_2_10()]
+    orow, records = ordering_runs()
+    rows += orow
+    rows.append(table_4_4(records, timing))
+    if not timing:
+        for r in records:
+            r["step_time_us"] = None  # a timing: not in files that are committed or compared
+    return Reproduction(tuple(rows), tuple(records), figure_4_2())

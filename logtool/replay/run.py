@@ -362,12 +362,13 @@ def _with_feedforward(name: str, ts: float, model: ArxModel, params: dict):
     return ADMC(ts, model, config=cfg, name=name, disturbance_step=sd)
 
 
-def _calibrate_supervisor(ctrl, models: ReplayModels) -> str:
-    """Calibrate ADMC's a1 -> k map from the before/after models when there are two; the note says how."""
-    if not models.can_switch:
+def _calibrate_supervisor(ctrl, before, after) -> str:
+    """Calibrate ADMC's a1 -> k map on the loaded (before-release) and unloaded (after-release) plants
+    when there are two; the note says how."""
+    if before is None or after is None:
         return f"supervisor slope {ctrl.k_gain:+.3g} from the model's own a1 sensitivity (no before/after models)"
     try:
-        info = ctrl.calibrate(models.before, models.after)
+        info = ctrl.calibrate(before, after)
     except ConfigError as exc:
         return f"supervisor slope {ctrl.k_gain:+.3g} from the model's a1 sensitivity ({exc})"
     return (f"supervisor calibrated on the before/after models: a1 {info['a1_before']:.4f} -> "
@@ -447,7 +448,7 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             ctrl = make_controller(name, ts, model=models.nominal, **cparams)
         cal_note = ""
         if name in ("admc", "admc-smooth") and "k_gain" not in cparams:
-            cal_note = _calibrate_supervisor(ctrl, models)
+            cal_note = _calibrate_supervisor(ctrl, plants.get("before"), plants.get("after"))
         res = run_loop(ctrl, start_model, sp.reference_m, ts, alt, disturbance_m=sp.disturbance_m,
                        switches=switches, noise=noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,
                        output_disturbance_m=sp.output_disturbance_m)
