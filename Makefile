@@ -31,7 +31,9 @@ demo: $(VENV)/.stamp-install
 	rm -rf $(DEMO_WORK)
 	$(LOGTOOL) identify sample_logs/*.bin --each --out $(DEMO_WORK)/models --jobs 2
 	$(LOGTOOL) evaluate $(DEMO_WORK)/models/*.json sample_logs/*.bin --jobs 2 --horizons model --out $(DEMO_WORK)/eval
-	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json --out reports/demo
+	# the seed's claims beside logtool's values; no timings in the committed report
+	$(LOGTOOL) reproduce --no-timing --out $(DEMO_WORK)/reproduce
+	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json $(DEMO_WORK)/reproduce/reproduce.json --out reports/demo
 	@echo "demo report: reports/demo/index.html"
 
 # The house rules first (lint, then the import layers of pyproject.toml), then the tests.
