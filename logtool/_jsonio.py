@@ -96,11 +96,68 @@ def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
         raise
 
 
+#: The file logtool leaves in a folder it wrote as a whole (``report --out``): what it wrote.
+MARKER_NAME = ".logtool-output.json"
+
+
+def _folder_entries(path: Path) -> set[str]:
+    """Every file and folder under ``path``, as paths relative to it ("a", "a/b.png")."""
+    return {p.relative_to(path).as_posix() for p in path.rglob("*")}
+
+
+def _marked_entries(path: Path) -> set[str] | None:
+    """What logtool's marker file in ``path`` says it wrote there, or None without a readable marker."""
+    try:
+        doc = json.loads((path / MARKER_NAME).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    files = doc.get("files") if isinstance(doc, dict) else None
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        return None
+    return set(files) | {MARKER_NAME}
+
+
+def _user_entries(path: Path) -> list[str]:
+    """What in the existing folder ``path`` logtool did not write (empty: it may be replaced)."""
+    entries = _folder_entries(path)
+    if not entries:
+        return []
+    ours = _marked_entries(path) or set()
+    # a folder of ours counts as ours when all it holds is ours
+    return sorted(e for e in entries if e not in ours)
+
+
+def check_output_dir(path: str | os.PathLike, overwrite: bool = False) -> None:
+    """Refuse now what :func:`atomic_dir` would refuse at the end (a folder of the user's)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"cannot write {path}: it is a file, expected a folder")
+    user = _user_entries(path) if path.is_dir() else []
+    if user and not overwrite:
+        shown = ", ".join(user[:3]) + (f" and {len(user) - 3} more" if len(user) > 3 else "")
+        raise OutputError(
+            f"--out {path}: the folder holds files logtool did not write ({shown}); "
+            "choose a new or empty folder, or pass --overwrite to write logtool's files "
+            "into it and keep the others")
+
+
 @contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary folder beside ``path``; swap it into place on success."""
+def atomic_dir(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Path]:
+    """Yield a temporary folder beside ``path``; put it in place on success.
+
+    The folder is replaced as a whole (one rename) when it does not exist, is
+    empty, or holds only what logtool wrote there (the files its marker file
+    :data:`MARKER_NAME` lists; the marker is written here).  A folder that
+    holds anything else is the user's: it is refused with an
+    :class:`OutputError` naming what it holds, unless ``overwrite``, in which
+    case only logtool's own files are put into it (replacing those of the same
+    names, and those its previous marker lists) and everything else is left
+    as it was.  Nothing of the user's is ever deleted.
+    """
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
+    check_output_dir(path, overwrite)
+    user = _user_entries(path) if path.is_dir() else []
     try:
         parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
@@ -108,20 +165,57 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         yield tmp
-        old = None
-        if path.exists():
-            old = parent / f".{path.name}.old.{os.getpid()}"
-            os.replace(path, old)
-        os.replace(tmp, path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        written = sorted(_folder_entries(tmp))
+        (tmp / MARKER_NAME).write_text(
+            json.dumps({"schema": "logtool.output", "schema_version": 1, "files": written}, indent=1)
+            + "\n", encoding="utf-8")
+        if not user:
+            old = None
+            if path.exists():
+                old = parent / f".{path.name}.old.{os.getpid()}"
+                os.replace(path, old)
+            os.replace(tmp, path)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+        else:
+            _merge_into(tmp, path)
+            shutil.rmtree(tmp, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
 
 
+def _merge_into(tmp: Path, path: Path) -> None:
+    """Move logtool's files from ``tmp`` into the user's folder ``path``, file by file.
+
+    Files of the previous run (its marker's list) that this run did not write
+    again are removed; nothing else of the folder is touched.
+    """
+    before = (_marked_entries(path) or set()) - {MARKER_NAME}
+    new = _folder_entries(tmp)
+    for rel in sorted(new):
+        src, dst = tmp / rel, path / rel
+        if src.is_dir():
+            if dst.exists() and not dst.is_dir():
+                raise OutputError(f"cannot write {dst}: it is a file, expected a folder")
+            dst.mkdir(parents=True, exist_ok=True)
+        else:
+            if dst.is_dir():
+                raise OutputError(f"cannot write {dst}: it is a folder, expected a file")
+            os.replace(src, dst)
+    for rel in sorted(before - new, reverse=True):  # files first, then their (empty) folders
+        stale = path / rel
+        with contextlib.suppress(OSError):
+            stale.rmdir() if stale.is_dir() else stale.unlink()
+
+
 def output_dir(path: str | os.PathLike, what: str = "--out") -> Path:
-    """Create the output folder ``path`` if needed; refuse a path that is a file."""
+    """Create the output folder ``path`` if needed; refuse a path that is a file.
+
+    Every command treats a missing output folder the same way: it is created,
+    with its parents (``mkdir -p``).  Commands write only their own named files
+    into an existing folder (atomically, :func:`atomic_path`).
+    """
     out = Path(path)
     if out.exists() and not out.is_dir():
         raise OutputError(f"{what} {out}: exists and is not a folder")

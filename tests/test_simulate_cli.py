@@ -59,11 +59,19 @@ def test_bad_input_one_line_no_file(tmp_path, args, needle):
 
 
 def test_unwritable_output_path(tmp_path):
-    for out in (tmp_path / "missing" / "x.bin", tmp_path):
+    (tmp_path / "file").write_text("mine\n")
+    for out in (tmp_path / "file" / "x.bin", tmp_path):
         r = _run(["--out", str(out), *FAST])
         assert r.exit_code == 1
         assert r.stderr.startswith("logtool: error:") and len(r.stderr.strip().splitlines()) == 1
-    assert list(tmp_path.iterdir()) == []
+    assert [p.name for p in tmp_path.iterdir()] == ["file"]
+
+
+def test_missing_output_folder_is_created(tmp_path):
+    """As every command's --out: a missing folder is made (mkdir -p)."""
+    r = _run(["--out", str(tmp_path / "missing" / "x.bin"), *FAST])
+    assert r.exit_code == 0, r.stderr
+    assert (tmp_path / "missing" / "x.bin").exists()
 
 
 def test_failed_sidecar_removes_the_log(tmp_path, monkeypatch):

@@ -140,6 +140,7 @@ def identify_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
 ) -> None:
     """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
+    from .._jsonio import output_dir
     from ..sysid.model import write_model
     from ..sysid.pipeline import identify_logs
 
@@ -154,6 +155,8 @@ def identify_cmd(
     out_path = out if out is not None else logs[0].with_name(logs[0].stem + ".model.json")
     if out_path.is_dir():
         raise ConfigError(f"--out {out_path}: is a directory, expected a file name (or give --each)")
+    # a missing folder is created, as by every command's --out (checked before the work)
+    output_dir(out_path.parent if str(out_path.parent) else Path("."), f"--out {out_path}: folder")
     model = identify_logs(logs, options={"out": str(out_path)}, **options)
     write_model(model, out_path)
     if json_out:

@@ -22,6 +22,9 @@ def report(
         False, "--all-flights", help="Draw the four-panel figure and release zoom for every flight "
                                      "(default: the first flight of each controller and load)."),
     dpi: int = typer.Option(80, "--dpi", min=30, max=300, help="Resolution of the PNG figures."),
+    overwrite: bool = typer.Option(
+        False, "--overwrite", help="Write into an --out folder that holds files logtool did not write "
+                                   "(they are kept; only the report's own files are replaced)."),
 ) -> None:
     """Write the post-flight review: overview, box plots, flights, identification, replay."""
     from ..report import build_report
@@ -32,7 +35,8 @@ def report(
         command.append("--all-flights")
     if dpi != 80:
         command += ["--dpi", str(dpi)]
-    index = build_report(paths, out, command=command, all_flights=all_flights, dpi=dpi)
+    index = build_report(paths, out, command=command, all_flights=all_flights, dpi=dpi,
+                         overwrite=overwrite)
     n_fig = len(list((index.parent / "figures").glob("*.png")))
     size = sum(p.stat().st_size for p in index.parent.rglob("*") if p.is_file())
     Console(soft_wrap=True, highlight=False).print(

@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from .._jsonio import output_dir
 from ..errors import ConfigError, OutputError
 from ..sim.flight import FlightConfig
 from .app import app
@@ -37,9 +38,8 @@ def _check_out(out: Path) -> Path:
         raise ConfigError(f"--out {out}: expected a path ending in .bin")
     if out.is_dir():
         raise OutputError(f"cannot write {out}: it is a directory")
-    folder = out.parent if str(out.parent) else Path(".")
-    if not folder.is_dir():
-        raise OutputError(f"cannot write {out}: folder {folder} does not exist")
+    # a missing folder is created, as by every command's --out
+    output_dir(out.parent if str(out.parent) else Path("."), f"--out {out}: folder")
     return out
 
 

@@ -37,7 +37,7 @@ from typing import Sequence
 import pandas as pd
 
 from .. import __version__
-from .._jsonio import atomic_dir
+from .._jsonio import atomic_dir, check_output_dir
 from ..errors import LogtoolError, OutputError
 from . import data as D
 from . import figures as F
@@ -515,7 +515,7 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
 
 def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
                  command: Sequence[str] | None = None, all_flights: bool = False, dpi: int = 80,
-                 max_replays: int = 6) -> Path:
+                 max_replays: int = 6, overwrite: bool = False) -> Path:
     """Write ``out_dir/index.html``, ``out_dir/figures/*.png`` and the CSV tables.
 
     Parameters
@@ -524,7 +524,11 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
         Results files (``logtool evaluate``; a folder stands for its
         ``results.json``) and model files (``logtool identify``), any mix.
     out_dir
-        The report folder, replaced as a whole only when everything is written.
+        The report folder, replaced as a whole only when everything is written,
+        and only when it is new, empty or holds only what logtool wrote there;
+        a folder with other files is refused unless ``overwrite``, which writes
+        the report's files into it and keeps the others
+        (:func:`logtool._jsonio.atomic_dir`).
     command
         The command line to record in the footer (default: ``logtool report`` +
         the paths).
@@ -534,6 +538,7 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise OutputError(f"cannot write report to {out}: it is a file, expected a folder")
+    check_output_dir(out, overwrite=overwrite)  # before the work, not after it
     inputs = D.load_inputs(paths)
     if command is None:
         command = ["logtool", "report", *map(str, paths), "--out", str(out)]
@@ -543,7 +548,7 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
         page, figures, tables = render(inputs, command=command, all_flights=all_flights, dpi=dpi,
                                        max_replays=max_replays)
     try:
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, overwrite=overwrite) as tmp:
             umask = os.umask(0)
             os.umask(umask)
             os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report is for reading
