@@ -147,6 +147,7 @@ def identify_cmd(
     \b
         logtool identify flight.bin --out flight.model.json
     """
+    from .._jsonio import output_dir
     from ..sysid.model import write_model
     from ..sysid.pipeline import identify_logs
 
@@ -161,6 +162,10 @@ def identify_cmd(
     out_path = out if out is not None else logs[0].with_name(logs[0].stem + ".model.json")
     if out_path.is_dir():
         raise ConfigError(f"--out {out_path}: is a directory, expected a file name (or give --each)")
+    # a missing folder is created, as by every command's --out; then probed (before the work)
+    folder = out_path.parent if str(out_path.parent) else Path(".")
+    check_writable(folder, f"--out {out_path}: folder", folder=True)
+    output_dir(folder, f"--out {out_path}: folder")
     check_writable(out_path)
     model = identify_logs(logs, options={"out": str(out_path)}, **options)
     write_model(model, out_path)

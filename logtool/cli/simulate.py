@@ -10,7 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from .._jsonio import check_writable
+from .._jsonio import check_writable, output_dir
 from ..errors import ConfigError, OutputError
 from ..sim.flight import FlightConfig
 from .app import app
@@ -38,9 +38,10 @@ def _check_out(out: Path) -> Path:
         raise ConfigError(f"--out {out}: expected a path ending in .bin")
     if out.is_dir():
         raise OutputError(f"cannot write {out}: it is a directory")
+    # a missing folder is created, as by every command's --out; then probed (before the work)
     folder = out.parent if str(out.parent) else Path(".")
-    if not folder.is_dir():
-        raise OutputError(f"cannot write {out}: folder {folder} does not exist")
+    check_writable(folder, f"--out {out}: folder", folder=True)
+    output_dir(folder, f"--out {out}: folder")
     return check_writable(out)
 
 
