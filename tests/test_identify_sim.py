@@ -19,6 +19,7 @@ from typer.testing import CliRunner
 
 from logtool.cli import app
 from logtool.sysid import ArxModel, load_model
+from logtool.sysid.model import t63
 
 from tests.conftest import SAMPLE_LOGS
 
@@ -60,7 +61,10 @@ def test_validation_fit_dc_gain_time_constant(identified):
         assert fits[key] > fits["validation_static_baseline"], p.name
         best = m.doc["refined"] if m.doc["preferred"] == "refined" else m.doc["arx"]
         np.testing.assert_allclose(best["dc_gain"], tb["dc_gain"], rtol=0.10, err_msg=f"{p.name}: DC gain")
-        np.testing.assert_allclose(best["t63_s"], tb["t63_s"], rtol=0.10, err_msg=f"{p.name}: time constant (t63)")
+        # the same definition on both sides (sysid.model.t63, interpolated): the sidecar's
+        # t63_s is the first sample past 63.2 %, up to one sample later
+        true_t63 = t63(ArxModel.from_dict(tb["arx"]))
+        np.testing.assert_allclose(best["t63_s"], true_t63, rtol=0.10, err_msg=f"{p.name}: time constant (t63)")
         assert m.doc["stable"] is True
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -79,7 +80,10 @@ def test_never_settles():
 def test_roundtrip_and_errors():
     t, y = dropoff_signal()
     ix = compute_indices(t, y, 2.0, t0_s=1.0)
-    assert Indices.from_dict(ix.to_dict()) == Indices.from_dict(ix.to_dict())
+    back = Indices.from_dict(json.loads(json.dumps(ix.to_dict())))
+    for k, v in ix.to_dict().items():  # NaN (never settled) compares by isnan, not ==
+        w = back.to_dict()[k]
+        assert (math.isnan(v) and math.isnan(w)) if isinstance(v, float) and math.isnan(v) else w == v, k
     with pytest.raises(ConfigError):
         compute_indices(t, y[:-1], 2.0)
     with pytest.raises(ConfigError):
