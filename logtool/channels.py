@@ -159,7 +159,8 @@ def field(log, source: str, name: str | None = None) -> Channel:
     values = raw.astype(np.float64)
     factor, unit = _si_scale(log, base, col)
     if factor != 1.0:
-        values = values * factor
+        with np.errstate(all="ignore"):  # a damaged huge value becomes inf, not a warning
+            values = values * factor
     t = df["t"].to_numpy(dtype=np.float64)
     order = np.argsort(t, kind="stable")
     if (np.diff(order) < 0).any():
@@ -234,7 +235,9 @@ def _candidates(log, name: str, load_channel=None) -> tuple[tuple[str, ...], str
     if name in _SOURCES:
         return _SOURCES[name]
     if name == "pilot_throttle_pwm":
-        n = int(log.params.get("RCMAP_THROTTLE", 3))
+        n = log.params.get("RCMAP_THROTTLE", 3)
+        # a damaged or odd value (not an RC channel number 1..32) means the default, channel 3
+        n = int(n) if isinstance(n, (int, float)) and n == n and n in range(1, 33) else 3
         return (f"RCIN.C{n}", f"RCIN.Ch{n}"), "us"
     if name == "load_pwm":
         src = load_source(log, load_channel)

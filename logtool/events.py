@@ -98,18 +98,31 @@ def mode_changes(log) -> list[ModeChange]:
         return []
     df = log["MODE"]
     names = _mode_names(log)
-    num_col = "ModeNum" if "ModeNum" in df else "Mode"
+    num_col = "ModeNum" if "ModeNum" in df else ("Mode" if "Mode" in df else None)
+    if num_col is None:  # a MODE format without its mode field: no mode changes to read
+        return []
     out = []
     for k in range(len(df)):
         raw = df[num_col].iloc[k]
         if isinstance(raw, str):
             num, name = -1, raw.upper()
         else:
-            num = int(raw)
+            num = _integer(raw)
+            if num is None:
+                continue  # a damaged value: not a mode
             name = names.get(num, f"MODE{num}")
-        reason = int(df["Rsn"].iloc[k]) if "Rsn" in df else None
+        reason = _integer(df["Rsn"].iloc[k]) if "Rsn" in df else None
         out.append(ModeChange(float(df["t"].iloc[k]), name, num, reason))
     return out
+
+
+def _integer(value) -> int | None:
+    """``value`` as an int when it is a finite whole number of a plain kind, else None."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        return None
+    if not np.isfinite(value) or float(value) != int(value):
+        return None
+    return int(value)
 
 
 def _log_end(log) -> float:
@@ -121,6 +134,8 @@ def _events(log) -> tuple[np.ndarray, np.ndarray]:
     if "EV" not in log:
         return np.zeros(0), np.zeros(0, dtype=np.int64)
     ev = log["EV"]
+    if "Id" not in ev or ev["Id"].dtype.kind not in "iu":
+        return np.zeros(0), np.zeros(0, dtype=np.int64)  # an EV format without an integer Id
     return ev["t"].to_numpy(dtype=float), ev["Id"].to_numpy().astype(np.int64)
 
 

@@ -182,7 +182,7 @@ def test_fmt_length_disagreeing_with_its_format(tmp_path):
                    for i in range(3))
     p = tmp_path / "badlen.bin"
     p.write_bytes(fmt + mini_log(20) + bad)
-    with pytest.warns(LogDamageWarning, match="XBAD FMT says 24 bytes"):
+    with pytest.warns(LogDamageWarning, match="XBAD left out .*its length 24 bytes is not the 19"):
         log = read_log(p)
     assert "XBAD" not in log and log.counts["BARO"] == 20
     assert log["BARO"]["Alt"].size == 20

@@ -18,8 +18,11 @@ from __future__ import annotations
 import array
 import contextlib
 import io
+import math
 import mmap
 import os
+import re
+import struct
 import sys
 from dataclasses import dataclass, field
 
@@ -266,12 +269,15 @@ def walk_offsets(data: memoryview) -> Index:
 
 
 def make_reader(path: str, index_fn=build_index, progress=None):
-    """A ``DFReader_binary`` whose formats, units and instances come from pymavlink.
+    """A ``DFReader_binary`` set up on our (possibly repaired) offsets and checked formats.
 
     pymavlink's constructor also works out a wall clock by reading messages
-    one by one (``init_clock``), which logtool does not need; this sets up the
-    same attributes as ``DFReader_binary.__init__`` and runs only its
-    ``init_arrays_fast``, fed with our (possibly repaired) offsets.
+    one by one (``init_clock``), which logtool does not need, and its
+    ``init_arrays_fast`` raises on the first malformed FMT, FMTU or UNIT; this
+    sets up the same attributes with :func:`read_definitions`, which builds
+    pymavlink's ``DFFormat`` objects from the FMT records that are well formed
+    and drops (with the reason) the types whose definition is not.  The file
+    is closed if anything fails.
     """
     reader = _LogtoolReader.__new__(_LogtoolReader)
     reader._setup(path, index_fn, progress)
@@ -314,29 +320,225 @@ def definition_offsets(data, offsets: list) -> list:
     return out
 
 
-class _Shim:
-    available = True
+_NAME_RE = re.compile(r"^[A-Za-z0-9_]{1,4}$")
+_COLUMN_RE = re.compile(r"^[A-Za-z0-9_.]{1,32}$")
+#: format characters a time field may have (integers; pymavlink's FORMAT_TO_STRUCT)
+_TIME_CHARS = set("bBhHiIqQ")
+_NUMBER_CHARS = set("bBhHiIqQfdgcCeELM")
 
-    def __init__(self, offsets):
-        self._offsets = offsets
 
-    def build_offsets(self, *args, **kwargs):
-        return self._offsets
+@dataclass
+class Definitions:
+    """The message formats of a log, checked, and the types dropped with the reason."""
+
+    formats: dict  # type id -> DFFormat (only well-formed, unambiguous definitions)
+    dropped: dict  # type id -> (name, reason): FMTs that could not be used
+    unit_lookup: dict
+    mult_lookup: dict
+    notes: list  # FMTU/UNIT/MULT records that were left out
+
+
+def _text(raw: bytes) -> str | None:
+    """An ASCII field cut at its first NUL, or None when it holds other bytes."""
+    raw = raw.split(b"\0", 1)[0]
+    try:
+        return raw.decode("ascii")
+    except UnicodeDecodeError:
+        return None
+
+
+def check_fmt(ftype: int, length: int, name_raw: bytes, fmt_raw: bytes, cols_raw: bytes):
+    """A ``DFFormat`` for one FMT record, or the reason it cannot be used (str).
+
+    The checks are those that make a type unreadable or ambiguous: a name or
+    columns that are not ASCII identifiers, an unknown format character, a
+    number of columns other than of format characters, a repeated column, a
+    length other than the format holds, a time field that is not an integer.
+    """
+    name = _text(name_raw)
+    if name is None or not _NAME_RE.match(name):
+        return f"its name {name_raw.split(bytes(1), 1)[0]!r} is not 1-4 ASCII letters, digits or _"
+    fmt = _text(fmt_raw)
+    if fmt is None:
+        return f"its format {fmt_raw.split(bytes(1), 1)[0]!r} is not ASCII"
+    bad = sorted(set(c for c in fmt if c not in _dfr.FORMAT_TO_STRUCT))
+    if bad:
+        return f"its format {fmt!r} has unknown character{'s' * (len(bad) > 1)} {''.join(bad)!r}"
+    cols_text = _text(cols_raw)
+    if cols_text is None:
+        return "its column names are not ASCII"
+    cols = cols_text.split(",") if cols_text else []
+    if len(cols) != len(fmt):
+        return f"it names {len(cols)} columns for the {len(fmt)} fields of its format {fmt!r}"
+    odd = [c for c in cols if not _COLUMN_RE.match(c)]
+    if odd:
+        return f"its column name {odd[0]!r} is not an identifier"
+    if len(set(cols)) != len(cols):
+        dup = sorted(c for c in set(cols) if cols.count(c) > 1)
+        return f"its columns repeat {', '.join(dup)}"
+    held = struct.calcsize("<" + "".join(_dfr.FORMAT_TO_STRUCT[c][0] for c in fmt)) + 3
+    if held != length:
+        return f"its length {length} bytes is not the {held} its format {fmt!r} holds"
+    for tcol in ("TimeUS", "TimeMS"):
+        if tcol in cols and fmt[cols.index(tcol)] not in _TIME_CHARS:
+            return f"its time field {tcol} has format {fmt[cols.index(tcol)]!r}, not an integer"
+    with quiet_stdio():
+        return _dfr.DFFormat(ftype, name, length, fmt, cols_text)
+
+
+_FMT_STRUCT = struct.Struct("<BB4s16s64s")
+
+
+def read_definitions(data, offsets: list) -> Definitions:
+    """Checked formats, units and multipliers of a log (what pymavlink's ``init_arrays_fast`` sets up).
+
+    Every FMT record is checked (:func:`check_fmt`).  A type whose FMT is
+    malformed, or that is defined more than once with different contents, is
+    dropped (with the reason); FMT's own definition is fixed (DataFlash's),
+    whatever the log says about it.  A name defined under two ids (two logs
+    of different firmware joined) keeps the id that has messages, the other
+    is dropped.  UNIT, MULT and FMTU records that do not fit their formats are
+    left out and noted.  Never raises on any bytes.
+    """
+    formats = {FMT_TYPE: _dfr.DFFormat(FMT_TYPE, "FMT", FMT_LEN, "BBnNZ", "Type,Length,Name,Format,Columns")}
+    dropped: dict = {}
+    seen: dict = {}  # type id -> record bytes of its first definition
+    size = len(data)
+    for o in np.asarray(offsets[FMT_TYPE], dtype=np.int64).tolist():
+        if o + FMT_LEN > size:
+            continue
+        rec = bytes(data[o + 3:o + FMT_LEN])
+        ftype, length, name_raw, fmt_raw, cols_raw = _FMT_STRUCT.unpack(rec)
+        if ftype == FMT_TYPE:
+            continue  # FMT's own layout is DataFlash's, not the log's to change
+        label = _text(name_raw) or f"id {ftype}"
+        if ftype in dropped:
+            continue
+        if ftype in seen:
+            if seen[ftype] != rec:
+                first = formats.get(ftype)
+                was = f"{first.name} {first.format!r}" if first is not None else "another format"
+                now = _text(fmt_raw)
+                dropped[ftype] = (label, f"id {ftype} is defined twice with different formats "
+                                         f"({was}, then {label} {now!r})")
+                formats.pop(ftype, None)
+            continue
+        seen[ftype] = rec
+        got = check_fmt(ftype, length, name_raw, fmt_raw, cols_raw)
+        if isinstance(got, str):
+            dropped[ftype] = (label, got)
+        else:
+            formats[ftype] = got
+    # one name, one id: keep the id that has messages (the most)
+    by_name: dict = {}
+    for t, f in formats.items():
+        by_name.setdefault(f.name, []).append(t)
+    for name, ids in by_name.items():
+        if len(ids) < 2:
+            continue
+        ids.sort(key=lambda t: -len(offsets[t]))
+        for t in ids[1:]:
+            dropped[t] = (name, f"{name} is also defined under id {ids[0]}")
+            del formats[t]
+    units, mults, notes = {}, {}, []
+    _read_units(data, offsets, formats, units, mults, notes)
+    return Definitions(formats, dropped, units, mults, notes)
+
+
+def _records(data, offsets, fmt):
+    """(offset, decoded tuple) of each whole record of ``fmt``, skipping any that does not unpack."""
+    st = struct.Struct(fmt.msg_struct)
+    size = len(data)
+    for o in np.asarray(offsets[fmt.type], dtype=np.int64).tolist():
+        if o + fmt.len > size:
+            continue
+        try:
+            yield o, st.unpack(bytes(data[o + 3:o + fmt.len]))
+        except struct.error:
+            continue
+
+
+def _read_units(data, offsets, formats, units, mults, notes) -> None:
+    """UNIT/MULT lookups and each format's units and instance field from FMTU, as pymavlink does."""
+    by_name = {f.name: f for f in formats.values()}
+
+    def columns(name, *need):
+        f = by_name.get(name)
+        if f is None or not set(need) <= set(f.columns):
+            return None, [0] * len(need)
+        return f, [f.colhash[c] for c in need]
+
+    f, (i_id, i_label) = columns("UNIT", "Id", "Label")
+    if f is not None and f.msg_fmts[i_id] in "bBM" and f.msg_fmts[i_label] in "nNZ":
+        for _, el in _records(data, offsets, f):
+            label = _text(el[i_label])
+            if label is not None:
+                units[chr(el[i_id] & 0xFF)] = label
+    f, (i_id, i_mult) = columns("MULT", "Id", "Mult")
+    if f is not None and f.msg_fmts[i_id] in "bBM" and f.msg_fmts[i_mult] in _NUMBER_CHARS:
+        bad = 0
+        for _, el in _records(data, offsets, f):
+            v = float(el[i_mult])
+            if not math.isfinite(v):
+                bad += 1
+                continue
+            mults[chr(el[i_id] & 0xFF)] = float("%.7g" % v)  # pymavlink's rounding
+        if bad:
+            notes.append(f"{bad} MULT record{'s' * (bad > 1)} with a multiplier that is not a finite number")
+    f = by_name.get("FMTU")
+    if f is None or "FmtType" not in f.colhash:
+        return
+    i_t = f.colhash["FmtType"]
+    i_u, i_m = f.colhash.get("UnitIds"), f.colhash.get("MultIds")
+    if f.msg_fmts[i_t] not in "bBhHiI" or any(i is not None and f.msg_fmts[i] not in "nNZ" for i in (i_u, i_m)):
+        notes.append(f"FMTU format {f.format!r} does not hold a type id and unit/multiplier ids; units not read")
+        return
+    bad = set()
+    for _, el in _records(data, offsets, f):
+        t = int(el[i_t])
+        target = formats.get(t)
+        if target is None or t == FMT_TYPE:
+            continue
+        ncol = len(target.columns)
+        uid = _text(el[i_u]) if i_u is not None else None
+        mid = _text(el[i_m]) if i_m is not None else None
+        if uid is None or len(uid) > ncol or (mid is not None and len(mid) > ncol):
+            bad.add(target.name)
+            continue
+        inst = uid.find("#")
+        if inst >= 0 and target.msg_fmts[inst] in _NUMBER_CHARS - set("fdgcCeEL"):
+            target.set_instance_field(inst)
+        target.units = [units.get(uid[i], "") if i < len(uid) else "" for i in range(ncol)]
+        if mid is not None:
+            for i in range(ncol):
+                if target.msg_mults[i] is not None or not target.units[i] or i >= len(mid):
+                    continue
+                m = mults.get(mid[i])
+                if m is not None:
+                    prefix = _dfr.MULT_TO_PREFIX.get(m)
+                    target.units[i] = prefix + target.units[i] if prefix is not None else f"{m:.4g} {target.units[i]}"
+    if bad:
+        notes.append("FMTU for " + ", ".join(sorted(bad)) + " names more units than the type has "
+                     "columns; their units are left out")
 
 
 class _LogtoolReader(_dfr.DFReader_binary):
     def _setup(self, path, index_fn, progress):
         _dfr.DFReader.__init__(self)
         self.filehandle = open(path, "rb")
+        try:
+            self._open(index_fn, progress)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, index_fn, progress):
         self.filehandle.seek(0, 2)
         self.data_len = self.filehandle.tell()
         self.filehandle.seek(0)
         self.data_map = mmap.mmap(self.filehandle.fileno(), self.data_len, access=mmap.ACCESS_READ)
         self.HEAD1, self.HEAD2 = HEAD1, HEAD2
         self.unpackers = {}
-        self.formats = {
-            FMT_TYPE: _dfr.DFFormat(FMT_TYPE, "FMT", FMT_LEN, "BBnNZ", "Type,Length,Name,Format,Columns")
-        }
         self._zero_time_base = True
         self.prev_type = None
         view = memoryview(self.data_map)
@@ -344,17 +546,18 @@ class _LogtoolReader(_dfr.DFReader_binary):
             self.index = index_fn(view, progress, self.release_pages)
         finally:
             view.release()
-        # init_arrays_fast calls dfindexer.build_offsets through the module
-        # global; hand it the offsets we already have (checked or repaired).
         with memoryview(self.data_map) as view:
-            defs = definition_offsets(view, self.index.offsets)
-        real = _dfr.dfindexer
-        _dfr.dfindexer = _Shim(defs)
-        try:
-            with quiet_stdio():
-                self.init_arrays_fast()
-        finally:
-            _dfr.dfindexer = real
+            defs = read_definitions(view, definition_offsets(view, self.index.offsets))
+        self.definitions = defs
+        self.formats = defs.formats
+        self.unit_lookup.update(defs.unit_lookup)
+        self.mult_lookup.update(defs.mult_lookup)
+        self.name_to_id = {f.name: t for t, f in defs.formats.items()}
+        self.id_to_name = {t: f.name for t, f in defs.formats.items()}
+        self.offsets = self.index.offsets
+        self.counts = [len(self.index.offsets[t]) if t in defs.formats else 0 for t in range(256)]
+        self._count = sum(self.counts)
+        self.offset = 0
         self.clock = None
         self._rewind(keep_messages=True)
 

@@ -41,12 +41,27 @@ _FIRMWARE_RE = re.compile(
 )
 _INSTANCE_RE = re.compile(r"^([A-Za-z0-9_]+)\[(\d+)\]$")
 _GPS_TYPES = {"GPS", "GPS2", "GPA", "GPA2"}
+_INT_CHARS = set("bBhHiIqQ")
 
 
-def params_from(names, values) -> dict[str, float]:
-    """Parameter name -> value from two columns (PARM.Name/Value, PARAM_VALUE.param_id/param_value)."""
+def params_from(names, values, where: str = "") -> dict[str, float]:
+    """Parameter name -> value from two columns (PARM.Name/Value, PARAM_VALUE.param_id/param_value).
+
+    A value that is not a finite number (a damaged record, a format that
+    makes Value a string) is left out, with a :class:`LogDamageWarning`
+    naming the first such parameter.
+    """
     # plain lists: iterating pandas Series element by element is slow
-    return dict(zip(pd.Series(names).astype(str).tolist(), pd.Series(values).astype(float).tolist()))
+    v = pd.to_numeric(pd.Series(values), errors="coerce").astype(np.float64).to_numpy()
+    names = pd.Series(names).astype(str).tolist()
+    ok = np.isfinite(v)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        first = int(bad[0])
+        warnings.warn(f"{where}damaged log, {bad.size} parameter value{'s' * (bad.size > 1)} not a "
+                      f"finite number left out (first: {names[first]} = {pd.Series(values).iloc[first]!r})",
+                      LogDamageWarning, stacklevel=2)
+    return {n: float(x) for n, x, g in zip(names, v.tolist(), ok.tolist()) if g}
 
 
 def firmware_from(texts) -> str | None:
@@ -94,35 +109,32 @@ class DataflashFile:
         self.path = Path(path)
         try:
             self.reader = _index.make_reader(str(self.path), progress=progress)
-        except LogFormatError:
-            raise
-        except Exception as exc:  # a FMT pymavlink cannot accept: not a usable log
-            raise LogFormatError(f"{self.path}: not a readable DataFlash log ({exc})") from None
+        except (OSError, ValueError) as exc:  # ValueError: mmap of a file that cannot be mapped
+            raise LogFormatError(f"{self.path}: cannot read ({exc.strerror or exc})") from None
         r = self.reader
         weakref.finalize(self, r.close)
         self.index = r.index
         self.size = r.data_len
-        self.formats = {t: f for t, f in r.formats.items() if t in self.index.lengths or t == 0x80}
-        # A type whose FMT length is not what its format holds cannot be read
-        # (pymavlink cannot either): it is left out of the log, with a warning.
-        skipped = []
-        for t, f in list(self.formats.items()):
-            held = struct.calcsize(f.msg_struct) + 3
-            if held != f.len:
-                skipped.append(f"{f.name} FMT says {f.len} bytes but its format {f.format!r} holds {held}")
-                del self.formats[t]
+        defs = r.definitions
+        self.formats = {t: f for t, f in defs.formats.items() if len(self.index.offsets[t]) or t == 0x80}
+        # a type whose FMT is malformed or ambiguous is left out, with a warning naming it
+        # (only when the log has messages of it: an unused definition loses nothing)
+        skipped = sorted((name, why, len(self.index.offsets[t])) for t, (name, why) in defs.dropped.items()
+                         if len(self.index.offsets[t]))
+        self.dropped_types = {name: why for name, why, _ in skipped}
         self.name_to_id = {f.name: t for t, f in self.formats.items()}
-        self.counts = {f.name: len(self.index.offsets[t]) for t, f in self.formats.items()
-                       if len(self.index.offsets[t])}
         self._np_offsets: dict[int, np.ndarray] = {}
+        # counts are those of the offsets decode reads: counts, types and tables agree
+        self.counts = {f.name: int(self.offsets(t).size) for t, f in self.formats.items()
+                       if self.offsets(t).size}
         self.mult_lookup = dict(r.mult_lookup)
         self.unit_lookup = dict(r.unit_lookup)
         covered = sum(self.index.lengths.get(t, 0) * len(o) for t, o in enumerate(self.index.offsets))
         if not self.counts.get("FMT") or covered < 0.5 * self.size:
             self.close()
             raise LogFormatError(
-                f"{self.path}: not a DataFlash log (expected FMT messages with header "
-                f"0xA3 0x95; {covered} of {self.size} bytes look like messages)"
+                f"{self.path}: not a DataFlash log (expected messages with header 0xA3 0x95 "
+                f"after FMT definitions; {covered} of {self.size} bytes look like messages)"
             )
         if self.index.dropped_bytes:
             warnings.warn(
@@ -131,9 +143,16 @@ class DataflashFile:
                 LogDamageWarning,
                 stacklevel=3,
             )
-        for what in skipped:
-            warnings.warn(f"{self.path}: {what}; pymavlink cannot read it either, skipped",
+        for name, why, n in skipped[:8]:
+            warnings.warn(f"{self.path}: damaged log, {name} left out ({n} message{'s' * (n > 1)}): "
+                          f"its FMT cannot be used, {why}; the rest of the log is read",
                           LogDamageWarning, stacklevel=3)
+        if len(skipped) > 8:
+            warnings.warn(f"{self.path}: damaged log, {len(skipped) - 8} more types left out for "
+                          f"malformed FMTs: {', '.join(n for n, _, _ in skipped[8:])}",
+                          LogDamageWarning, stacklevel=3)
+        for note in defs.notes:
+            warnings.warn(f"{self.path}: damaged log, {note}", LogDamageWarning, stacklevel=3)
 
     def close(self):
         self.reader.close()
@@ -142,6 +161,9 @@ class DataflashFile:
         o = self._np_offsets.get(type_id)
         if o is None:
             o = np.asarray(self.index.offsets[type_id], dtype=np.int64)
+            fmt = self.formats.get(type_id)
+            if fmt is not None and o.size and int(o[-1]) + fmt.len > self.size:
+                o = o[o + fmt.len <= self.size]  # never read past the end of the file
             self._np_offsets[type_id] = o
         return o
 
@@ -268,19 +290,23 @@ class Log:
         if "PARM" in self:
             parm = self["PARM"]
             if "Name" in parm and "Value" in parm:
-                self.params = params_from(parm["Name"], parm["Value"])
+                self.params = params_from(parm["Name"], parm["Value"], f"{self.path}: ")
         if "MSG" in self:
             self.firmware = firmware_from(self["MSG"].get("Message", []))
         self.duration_s = self._duration()
 
     def _time_field(self, name):
         fmt = self._file.formats[self._file.name_to_id[name]]
-        cols = fmt.columns
-        if "TimeUS" in cols:
+        cols = fmt.colhash
+
+        def integer(col):  # a time stamp is an integer field (checked FMTs guarantee TimeUS/TimeMS)
+            return col in cols and fmt.msg_fmts[cols[col]] in _INT_CHARS
+
+        if integer("TimeUS"):
             return "TimeUS", 1e6
         if name in _GPS_TYPES:
-            return ("T", 1e3) if "T" in cols else (None, None)
-        if "TimeMS" in cols:
+            return ("T", 1e3) if integer("T") else (None, None)
+        if integer("TimeMS"):
             return "TimeMS", 1e3
         return None, None
 
@@ -465,13 +491,17 @@ def read_binary(path: Path, types=None, progress=None) -> Log:
     """Open a DataFlash ``.bin`` log; decode ``types`` now, others when asked."""
     index_progress = None if progress is None else (lambda f: progress(0.5 * f))
     src = DataflashFile(path, progress=index_progress)
-    log = Log(path, src)
-    log._finish()
-    wanted = [t for t in (types or []) if t in log]
-    for k, name in enumerate(wanted):
-        log[name]
-        if progress is not None:
-            progress(0.5 + 0.5 * (k + 1) / len(wanted))
+    try:
+        log = Log(path, src)
+        log._finish()
+        wanted = [t for t in (types or []) if t in log]
+        for k, name in enumerate(wanted):
+            log[name]
+            if progress is not None:
+                progress(0.5 + 0.5 * (k + 1) / len(wanted))
+    except BaseException:
+        src.close()  # the file is closed on every path
+        raise
     if progress is not None:
         progress(1.0)
     return log
