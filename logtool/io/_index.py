@@ -33,7 +33,6 @@ from pymavlink import dfindexer
 HEAD1, HEAD2 = 0xA3, 0x95
 FMT_TYPE = 0x80
 FMT_LEN = 89  # the FMT message's own length, as DFReader_binary defines it
-PADDING_LEN = 528  # pymavlink's tolerance for garbage at the end of block logs
 
 
 @contextlib.contextmanager

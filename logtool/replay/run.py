@@ -42,7 +42,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .._jsonio import read_json
 from ..control.registry import make_controller
 from ..errors import ConfigError, LogtoolError, NumericalWarning, SchemaError
 from ..metrics import compute_indices
@@ -130,12 +129,9 @@ def _arx(d, where: str) -> ArxModel:
 def load_replay_models(path: str | Path) -> ReplayModels:
     """Read a ``logtool.model`` file for the replay (refusing another schema or version)."""
     path = Path(path)
-    try:
-        from ..sysid.model import load_model
-    except ImportError:  # the identification package without its model-file module
-        doc = read_json(path, *MODEL_SCHEMA)
-    else:
-        doc = load_model(path).doc
+    from ..sysid.model import load_model
+
+    doc = load_model(path).doc
     # the file's preferred model (IdentifiedModel.best): "refined" only when chosen
     main = doc.get("refined") if doc.get("preferred") == "refined" and doc.get("refined") else doc.get("arx")
     if not isinstance(main, dict):

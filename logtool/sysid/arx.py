@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
@@ -269,7 +269,6 @@ class ArxFit:
     condition_number: float
     rank: int
     residual_rms: float
-    covariance: np.ndarray = field(repr=False, compare=False, default=None)
     segment_offsets: tuple = ()
 
     def to_dict(self) -> dict:
@@ -444,12 +443,6 @@ def fit_arx(
         )
     theta = theta_s / scale
     resid = tgt - phi @ theta
-    dof = max(n_rows - n_par, 1)
-    sigma2 = float(resid @ resid) / dof
-    try:
-        cov = sigma2 * np.linalg.inv((phis.T @ phis)) / np.outer(scale, scale)
-    except np.linalg.LinAlgError:
-        cov = None
     offsets = tuple(float(x) for x in theta[na + nb :])
     model = ArxModel(
         na,
@@ -473,7 +466,6 @@ def fit_arx(
         condition_number=cond,
         rank=int(rank),
         residual_rms=math.sqrt(float(resid @ resid) / n_rows),
-        covariance=cov,
         segment_offsets=offsets if per_seg else (),
     )
 
