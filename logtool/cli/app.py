@@ -72,6 +72,9 @@ _LIST = re.compile(r"<list\[(.*)\]>")
 
 def _plain_metavars(cmd) -> None:
     """Arguments named in capitals (``LOGS...``), without typer's ``<list[Path]>`` type."""
+    if getattr(cmd, "_logtool_metavars", False):
+        return
+    cmd._logtool_metavars = True
     for param in getattr(cmd, "params", ()):
         if isinstance(param, typer.core.TyperArgument) and param.metavar is None:
             param.metavar = param.name.upper()
@@ -93,6 +96,9 @@ class _Group(typer.core.TyperGroup):
             cmd = _built(name)
             if cmd is not None:
                 self.add_command(cmd, name)
+        # also a command typer built itself (its module imported before this run)
+        for c in [cmd, *getattr(cmd, "commands", {}).values()] if cmd is not None else ():
+            _plain_metavars(c)
         return cmd
 
     def format_commands(self, ctx: typer.Context, formatter) -> None:
@@ -179,15 +185,12 @@ def _built(name: str):
         if (info.name or info.callback.__name__.replace("_", "-")) == name:
             cmd = typer.main.get_command_from_info(
                 info, pretty_exceptions_short=app.pretty_exceptions_short, rich_markup_mode=app.rich_markup_mode)
-            _plain_metavars(cmd)
             return cmd
     for info in app.registered_groups:
         if info.name == name:
             grp = typer.main.get_group_from_info(
                 info, pretty_exceptions_short=app.pretty_exceptions_short,
                 rich_markup_mode=app.rich_markup_mode, suggest_commands=app.suggest_commands)
-            for sub in grp.commands.values():
-                _plain_metavars(sub)
             return grp
     return None
 
