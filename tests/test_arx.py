@@ -29,7 +29,8 @@ def test_seed_plant_properties():
     assert m.dc_gain == pytest.approx(1.0, abs=1e-12)
     np.testing.assert_allclose(np.abs(m.poles), [0.9, 0.9], atol=1e-6)
     assert m.is_stable
-    assert m.dominant_time_constant_s == pytest.approx(-1 / np.log(0.9), rel=1e-6)
+    assert m.ts_s == 0.01  # identified at 0.01 s (section 2.2.2, Table 3.1)
+    assert m.dominant_time_constant_s == pytest.approx(-0.01 / np.log(0.9), rel=1e-6)
     # step response closed form by the recursion y(t) = 1.8 y(t-1) - 0.81 y(t-2) + 0.01 u(t-2)
     s = m.step_response(6)
     np.testing.assert_allclose(s, [0, 0, 0.01, 0.028, 0.0523, 0.08146], atol=1e-12)

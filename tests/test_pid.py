@@ -22,12 +22,13 @@ def seed_plant_loop(ctrl, r, n=400):
     return y[2:], u[2:]
 
 
-def test_defaults_are_table_2_1():
-    c = make_controller("pid", 0.1)
+def test_table_2_1_variant_and_class_defaults():
+    c = make_controller("pid-table-2.1", 0.1)
     assert isinstance(c, Controller)
     # Table 2.1: kP 8.15, kI 3.4, kD 0.28
     assert (c.config.kp, c.config.ki, c.config.kd) == (8.15, 3.4, 0.28)
-    assert c.name == "pid" and c.ts_s == 0.1
+    assert c.name == "pid-table-2.1" and c.ts_s == 0.1 and "Table 2.1" in c.gains.source
+    assert (PID(0.1).config.kp, PID(0.1).config.ki, PID(0.1).config.kd) == (8.15, 3.4, 0.28)
 
 
 def test_bumpless_at_operating_point():
@@ -100,7 +101,7 @@ def test_bad_parameters(params):
 @pytest.mark.parametrize("ts", [0.0, -0.1, float("nan"), "x"])
 def test_bad_sample_time(ts):
     with pytest.raises(ConfigError, match="ts_s"):
-        make_controller("pid", ts)
+        make_controller("pid-table-2.1", ts)
 
 
 def test_unknown_controller_and_missing_model():

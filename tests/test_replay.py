@@ -15,7 +15,8 @@ from logtool.replay.loop import SwitchedArxPlant, equilibrium_input
 from logtool.replay.scenarios import plan, release_disturbance_m
 from logtool.sysid import SEED_PLANT, ArxModel
 
-# The seed's plant (eq. 2.54-2.55) at 0.1 s, the largest sampling time of section 4.1.5.
+# The seed's ARX221 coefficients (eq. 2.54-2.55) relabelled at 0.1 s: a slow test plant for the
+# loop's mechanics, NOT the seed's vehicle (that is logtool.replay.plants.seed_plant, at 0.01 s).
 PLANT = dataclasses.replace(SEED_PLANT, ts_s=0.1)
 ALL = ["pid", "mrac", "dmc", "admc", "admc-smooth"]
 
@@ -73,29 +74,18 @@ def test_load_mapping_and_scenarios():
         plan("hover", 0.1, 2.0, 0.0, cfg, False)
 
 
-def test_seed_dropoff_ordering_as_measured():
-    """Drop-off on the seed's plant (eq. 2.54-2.55, 0.4 kg as an input step).
+def test_dropoff_on_the_slow_test_plant_as_measured():
+    """Drop-off on PLANT (0.4 kg as an input step), every controller stable and offset-free.
 
-    The seed (section 4.1.4, Figure 4.17) reports max error ADMC < MRAC < PID and
-    compensation time ADMC <= MRAC < PID.  In logtool's architecture (every
-    controller in the outer loop of a DC-gain-1 inner loop, docs/replay.md) this
-    is NOT reproduced: measured (seed 0, noise 0.02 m), E_M PID 0.23, MRAC 0.23,
-    DMC 0.66, ADMC 0.67, ADMC-smooth 0.83 m; T_C PID 1.5, MRAC 1.5, DMC 5.4,
-    ADMC 3.6, ADMC-smooth 10.4 s.  The PID of Table 2.1 (kP 8.15) acts hard on
-    the altitude error while DMC with r = 0.5 against G'G ~ 0.01 moves gently.
-    The test asserts what is measured.
+    The comparison PID is tuned for the plant (SIMC on its two-point FOPTD), and its record says
+    so; the seed's orderings are checked by ``logtool reproduce`` on the seed's own plants.
     """
     models = ReplayModels("seed", None, PLANT)
     recs, traces = replay(models, ALL, "dropoff", 0.4, rcfg=ReplayConfig(noise_m=0.02, altitude_m=2.0))
     by = {r["controller"]: r for r in recs}
     assert all(r["stable"] for r in recs)
-    em = {k: v["max_error_m"] for k, v in by.items()}
-    tc = {k: v["compensation_time_s"] for k, v in by.items()}
-    seed_em = em["admc"] < em["mrac"] < em["pid"]
-    seed_tc = tc["admc"] <= tc["mrac"] < tc["pid"]
-    assert not seed_em and not seed_tc, (em, tc)
-    assert em["pid"] < em["admc"] and tc["pid"] < tc["admc"]
-    assert tc["admc"] <= tc["dmc"]  # the supervisor does help DMC here
+    assert "SIMC" in by["pid"]["gains"] and by["pid"]["kd"] == 0.0
+    assert by["mrac"]["kp"] == by["pid"]["kp"]  # MRAC adapts the same tuned PID
     for r in recs:  # every controller removes the offset (integral action / y - f(k|k))
         assert r["steady_state_error_m"] < 0.05, r
     assert len(traces) == len(ALL) and len(traces[0]["t_s"]) <= ReplayConfig().trace_points

@@ -13,9 +13,10 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from ..control.config import check_name
+from ..control.config import CONTROLLER_NAMES, DEFAULT_CONTROLLERS, check_name
 from ..errors import ConfigError
 from ..replay.batch import Settings, parse_controllers, read_config, run_batch, table_rows, write_results
+from ..replay.plants import PLANT_NAMES, check_plant
 from ..replay.scenarios import HORIZONS, SCENARIOS, check_scenario
 from .app import app, stderr_is_terminal
 
@@ -28,10 +29,10 @@ def print_table(rows: list[dict], console: Console) -> None:
     """The seed's Table 4.3 layout: rows controller x load, columns E_M, E_SS, T_C, O_V."""
     by_section: dict = {}
     for r in rows:
-        by_section.setdefault((r["source"], r["scenario"]), []).append(r)
-    for (source, scenario), rs in by_section.items():
-        title = ("Replay" if source == "replay" else source.replace("flight", "Flights")) + \
-            f": {scenario} (Table 4.3 layout)"
+        by_section.setdefault((r["source"], r.get("plant"), r["scenario"]), []).append(r)
+    for (source, plant, scenario), rs in by_section.items():
+        title = (f"Replay on {plant}" if source == "replay" else source.replace("flight", "Flights")) + \
+            f": {scenario} (Table 4.3 layout; means over stable runs)"
         t = Table(title=title, caption="E_M maximum error, E_SS steady-state error, T_C compensation "
                                        "time (+/-0.15 m), O_V percentage overshoot")
         t.add_column("Controller (load)")
@@ -55,9 +56,18 @@ def print_table(rows: list[dict], console: Console) -> None:
 
 @app.command("evaluate")
 def evaluate(
-    inputs: List[Path] = typer.Argument(..., help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
-    controllers: str = typer.Option("pid,mrac,dmc,admc,admc-smooth", "--controllers",
-                                    help="Comma-separated controllers to replay."),
+    inputs: Optional[List[Path]] = typer.Argument(None, help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
+    plant: Optional[List[str]] = typer.Option(None, "--plant",
+                                              help=f"Replay a seed plant too: {', '.join(PLANT_NAMES)} (repeatable "
+                                                   "or comma-separated; at 0.01 s unless --plant-ts)."),
+    plant_ts: Optional[float] = typer.Option(None, "--plant-ts",
+                                             help="Sample time (s) of the seed plants: re-discretised by zero-order "
+                                                  "hold from their continuous equivalents (default: 0.01 s)."),
+    controllers: str = typer.Option(",".join(DEFAULT_CONTROLLERS), "--controllers",
+                                    help=f"Comma-separated controllers to replay: {', '.join(CONTROLLER_NAMES)} "
+                                         "(pid: tuned for the plant by SIMC; pid-table-2.1: the seed's thrust-loop "
+                                         "gains; pid-flown: the gains that flew the log; autopilot: no outer "
+                                         "controller)."),
     scenario: str = typer.Option("dropoff", "--scenario",
                                  help=f"Replay scenario: {', '.join(SCENARIOS)} "
                                       "(logs are always scored at their load releases)."),
@@ -79,7 +89,8 @@ def evaluate(
              "plant) or model (p = 5 tau/T + k from the model file's dmc_tuning, eq. 3.106, capped at the "
              "step response, full step response); --config values win."),
 ) -> None:
-    """Replay PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and score flights (Table 4.3)."""
+    """Replay the autopilot alone, PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and seed
+    plants, and score flights (Table 4.3)."""
     names = parse_controllers(controllers)
     check_scenario(scenario)
     if controller is not None:
@@ -95,9 +106,14 @@ def evaluate(
     for x in loads:
         if not (0.0 <= x < math.inf):
             raise ConfigError(f"--load {x!r}: expected a finite mass >= 0 kg")
+    plants = tuple(dict.fromkeys(p.strip() for t in (plant or ()) for p in t.split(",") if p.strip()))
+    for p in plants:
+        check_plant(p)
+    if plant_ts is not None and not (math.isfinite(plant_ts) and plant_ts > 0):
+        raise ConfigError(f"--plant-ts {plant_ts!r}: expected a positive sample time in seconds")
     s = Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
                  controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
-                 load_channel=load_channel)
+                 load_channel=load_channel, plants=plants, plant_ts_s=plant_ts)
     err = Console(stderr=True)
     with Progress(TextColumn("evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=err, transient=True, disable=not stderr_is_terminal()) as bar:
@@ -106,7 +122,7 @@ def evaluate(
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        doc = run_batch([str(p) for p in inputs], s, jobs=jobs, progress=progress,
+        doc = run_batch([str(p) for p in (inputs or ())], s, jobs=jobs, progress=progress,
                         argv=["logtool", *sys.argv[1:]])
     jpath, cpath = write_results(doc, out)
     console = Console()

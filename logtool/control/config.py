@@ -6,6 +6,9 @@ the ``**params`` of :func:`logtool.control.registry.make_controller`) and
 validates it, raising :class:`~logtool.errors.ConfigError` with the value
 received and what was expected.
 
+``autopilot`` has no parameter but the common ones: it commands the
+reference (the stock autopilot alone, no outer controller).
+
 Common to all controllers (the outer altitude loop of ``docs/replay.md``):
 
 ``max_correction_m`` (2.0)
@@ -17,8 +20,13 @@ Common to all controllers (the outer altitude loop of ``docs/replay.md``):
 ``u_min_m`` / ``u_max_m`` (-inf / inf)
     Absolute bounds on the altitude command (for instance 0 for the ground).
 
-PID (eq. 2.46, Table 2.1): ``kp`` 8.15, ``ki`` 3.4 (1/s), ``kd`` 0.28 (s),
-``tau_d_s`` derivative filter time constant (None: one sample time),
+PID (eq. 2.46): ``kp``, ``ki`` (1/s), ``kd`` (s); the class defaults are
+Table 2.1's 8.15, 3.4, 0.28, the seed's *thrust-loop* gains (controller
+``pid-table-2.1``).  The comparison PID ``pid`` (and MRAC's PID) is instead
+tuned for the plant under test by ``tuning`` (``"simc"`` default, or
+``"ziegler-nichols"``; :mod:`logtool.control.tuning` says why) unless the
+gains are given; ``pid-flown`` takes the gains that flew the log (the
+sidecar's).  ``tau_d_s`` derivative filter time constant (None: one sample time),
 ``antiwindup`` ``"conditional"`` (default) or ``"back-calculation"``,
 ``tt_s`` back-calculation tracking time constant (None: sqrt(kd/ki) clipped
 to at least one sample, the usual Astrom-Hagglund choice).
@@ -60,7 +68,15 @@ from typing import Any
 
 from ..errors import ConfigError
 
-CONTROLLER_NAMES = ("pid", "mrac", "dmc", "admc", "admc-smooth")
+#: ``autopilot``: no outer controller (the set-point is the reference); ``pid``: tuned
+#: for the plant; ``pid-table-2.1``: Table 2.1's gains; ``pid-flown``: the flown gains
+CONTROLLER_NAMES = ("autopilot", "pid", "pid-table-2.1", "pid-flown", "mrac", "dmc", "admc", "admc-smooth")
+#: the PID-family names whose gains a record reports (MRAC adapts a PID too)
+PID_NAMES = ("pid", "pid-table-2.1", "pid-flown", "mrac")
+#: the default comparison: the stock autopilot alone and the seed's five controllers
+DEFAULT_CONTROLLERS = ("autopilot", "pid", "mrac", "dmc", "admc", "admc-smooth")
+#: the rules by which ``pid`` and ``mrac`` are tuned for the plant (logtool.control.tuning)
+TUNING_RULES = ("simc", "ziegler-nichols")
 
 
 def check_ts(ts_s: Any) -> float:
@@ -122,6 +138,10 @@ class CommonConfig:
                 f"u_min_m={self.u_min_m!r}, u_max_m={self.u_max_m!r}: expected u_min_m < u_max_m"
             )
 
+    def validate(self) -> "CommonConfig":
+        self._validate_common()
+        return self
+
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
@@ -136,9 +156,13 @@ class PidConfig(CommonConfig):
     tau_d_s: float | None = None
     antiwindup: str = "conditional"
     tt_s: float | None = None
+    #: how ``pid`` / ``mrac`` are tuned for the plant when kp, ki, kd are not given
+    tuning: str = "simc"
 
     def validate(self) -> "PidConfig":
         self._validate_common()
+        if self.tuning not in TUNING_RULES:
+            raise ConfigError(f"tuning={self.tuning!r}: expected one of {', '.join(TUNING_RULES)}")
         for name in ("kp", "ki", "kd"):
             if _finite(name, getattr(self, name)) < 0.0:
                 raise ConfigError(f"{name}={getattr(self, name)!r}: expected a gain >= 0")
@@ -259,7 +283,10 @@ class AdmcConfig(DmcConfig):
 SMOOTH_DEFAULTS = {"p": 4, "c": 2, "r": 0.5, "alpha": 0.82, "n_model": 8, "smooth": True}
 
 _CLASSES: dict[str, type] = {
+    "autopilot": CommonConfig,
     "pid": PidConfig,
+    "pid-table-2.1": PidConfig,
+    "pid-flown": PidConfig,
     "mrac": MracConfig,
     "dmc": DmcConfig,
     "admc": AdmcConfig,

@@ -34,14 +34,15 @@ from .._parallel import check_jobs, run_jobs
 from ..control.config import CONTROLLER_NAMES, check_name, make_config
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning
 from .flight import evaluate_log, sidecar_labels
-from .run import load_replay_models, replay
+from .run import load_replay_models, plant_models, replay
 from .scenarios import ReplayConfig, check_scenario
 
 RESULTS_SCHEMA = ("logtool.results", 1)
 RECORD_KEYS = ("source", "log", "model", "controller", "load_kg", "scenario", "signal", "release_t_s",
                "reference_m", "max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct",
                "iae", "ise", "itae", "control_effort", "step_time_us", "stable", "diverged_at_s", "note", "load_mode", "plant_switched",
-               "horizons", "p", "c", "n_model")
+               "horizons", "p", "c", "n_model", "plant", "ts_s", "kp", "ki", "kd", "gains",
+               "closed_loop_spectral_radius")
 DEFAULT_LOADS = (0.3, 0.4)
 
 
@@ -59,6 +60,10 @@ class Settings:
     controller_label: str | None = None
     load_label: float | None = None
     load_channel: str | None = None
+    #: named seed plants replayed beside the model files (logtool.replay.plants)
+    plants: tuple = ()
+    #: their sample time (None: the seed's 0.01 s)
+    plant_ts_s: float | None = None
 
 
 def parse_controllers(text: str | Sequence[str]) -> tuple:
@@ -102,10 +107,10 @@ def _is_model(path: Path) -> bool:
     return path.suffix.lower() == ".json"
 
 
-def _task_model(path: str, s: Settings, load: float | None) -> dict:
+def _task_model(path: str, s: Settings, load: float | None, plant: bool = False) -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        models = load_replay_models(path)
+        models = plant_models(path, s.plant_ts_s) if plant else load_replay_models(path)
         recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
     return {"records": recs, "traces": traces, "warnings": [str(w.message) for w in caught]}
 
@@ -124,15 +129,22 @@ def _task_log(path: str, s: Settings, sha256: str) -> dict:
 
 
 def _run(task):
-    kind, path, s, arg = task  # arg: the load of a model task, the file hash of a log task
-    return _task_model(path, s, arg) if kind == "model" else _task_log(path, s, arg)
+    kind, path, s, arg = task  # arg: the load of a model or plant task, the file hash of a log task
+    if kind == "log":
+        return _task_log(path, s, arg)
+    return _task_model(path, s, arg, plant=kind == "plant")
 
 
 def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, list]:
     """Check every input and list the tasks ``(kind, path, settings, load or sha256)`` and input entries."""
-    if not inputs:
-        raise LogFormatError("no inputs: give model files (logtool identify) and/or flight logs")
+    if not inputs and not s.plants:
+        raise LogFormatError("no inputs: give model files (logtool identify), flight logs and/or --plant")
     tasks, entries = [], []
+    for name in s.plants:
+        plant_models(name, s.plant_ts_s)  # name and sample time checked here
+        entries.append({"path": name, "sha256": None, "kind": "plant"})
+        for load in (s.loads or DEFAULT_LOADS):
+            tasks.append(("plant", name, s, float(load)))
     for raw in inputs:
         p = Path(raw)
         if not p.exists():
@@ -169,7 +181,7 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
     check_scenario(s.scenario)
     tasks, entries = plan_tasks(inputs, s)
     # a model runs every controller; a log is scored once
-    weights = [len(s.controllers) if t[0] == "model" else 1 for t in tasks]
+    weights = [1 if t[0] == "log" else len(s.controllers) for t in tasks]
     results = run_jobs(_run, tasks, jobs=jobs, progress=progress, weights=weights)
     records, traces, flights, skipped = [], [], [], []
     for res in results:
@@ -215,25 +227,29 @@ def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
 
 
 def table_rows(records: Sequence[dict]) -> list[dict]:
-    """Table 4.3 layout: mean E_M, E_SS, T_C, O_V per (source, scenario, controller, load).
+    """Table 4.3 layout: mean E_M, E_SS, T_C, O_V per (source, plant, scenario, controller, load).
 
-    Flight records are grouped per signal (``flight (measured)``, ``flight (filtered)``).
+    Flight records are grouped per signal (``flight (measured)``, ``flight (filtered)``); replays
+    per plant (``identified`` model files, or a seed plant).  The means are over the *stable*
+    runs only (``n``); ``unstable`` counts the others, which are listed apart, never averaged.
     """
     order = {n: i for i, n in enumerate(CONTROLLER_NAMES)}
     groups: dict = {}
     for r in records:
         src = r["source"] if r["source"] == "replay" else f"flight ({r.get('signal')})"
-        key = (src, r["scenario"], r["controller"], r.get("load_kg"))
+        plant = r.get("plant") or ("identified" if r["source"] == "replay" else None)
+        key = (src, r["scenario"], r["controller"], r.get("load_kg"), plant)
         groups.setdefault(key, []).append(r)
     rows = []
     rank = {"flight (measured)": 0, "flight (filtered)": 1, "replay": 2}
-    for key in sorted(groups, key=lambda k: (rank.get(k[0], 3), k[1], order.get(k[2], 99), k[2],
+    for key in sorted(groups, key=lambda k: (rank.get(k[0], 3), str(k[4]), k[1], order.get(k[2], 99), k[2],
                                              -1 if k[3] is None else k[3])):
         recs = groups[key]
-        row = {"source": key[0], "scenario": key[1], "controller": key[2], "load_kg": key[3], "n": len(recs),
-               "unstable": sum(1 for r in recs if not r.get("stable", True))}
+        stable = [r for r in recs if r.get("stable", True)]
+        row = {"source": key[0], "plant": key[4], "scenario": key[1], "controller": key[2], "load_kg": key[3],
+               "n": len(stable), "unstable": len(recs) - len(stable)}
         for m in ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct", "step_time_us"):
-            vals = [r[m] for r in recs if isinstance(r.get(m), (int, float)) and math.isfinite(r[m])]
+            vals = [r[m] for r in stable if isinstance(r.get(m), (int, float)) and math.isfinite(r[m])]
             row[m] = sum(vals) / len(vals) if vals else None
         rows.append(row)
     return rows

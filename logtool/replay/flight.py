@@ -86,6 +86,30 @@ def sidecar_labels(path: Path) -> dict:
     return out
 
 
+def sidecar_gains(path: Path) -> dict | None:
+    """``kp``, ``ki``, ``kd`` of the PID that flew the log (the sidecar's ``controller.params``), else None.
+
+    A PID or MRAC flight flew the PID of those gains (MRAC adapting its output
+    gain); other controllers have none.  The dict also holds ``controller``.
+    """
+    sc = sidecar_path(Path(path))
+    if sc is None:
+        return None
+    try:
+        doc = json.loads(sc.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    ctrl = doc.get("controller") if isinstance(doc, dict) else None
+    if not isinstance(ctrl, dict) or not isinstance(ctrl.get("params"), dict):
+        return None
+    p = ctrl["params"]
+    vals = [p.get(k) for k in ("kp", "ki", "kd")]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in vals):
+        return None
+    return {"kp": float(vals[0]), "ki": float(vals[1]), "kd": float(vals[2]),
+            "controller": str(ctrl.get("name", "unknown"))}
+
+
 def lowpass(t: np.ndarray, y: np.ndarray, cutoff_hz: float = CUTOFF_HZ) -> tuple[np.ndarray, np.ndarray]:
     """Uniform resampling and a zero-phase Butterworth low-pass; returns (t, y_filtered)."""
     dt = float(np.median(np.diff(t)))

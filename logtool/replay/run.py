@@ -43,8 +43,10 @@ from pathlib import Path
 import numpy as np
 
 from .._jsonio import read_json
-from ..control.registry import make_controller
-from ..errors import ConfigError, LogtoolError, SchemaError
+from ..control.config import PID_NAMES
+from ..control.registry import make_controller, pid_gains
+from ..control.tuning import PidGains, closed_loop_spectral_radius
+from ..errors import ConfigError, LogtoolError, LogtoolWarning, SchemaError
 from ..metrics import compute_indices
 from ..sysid.arx import ArxModel
 from ..sysid.foptd import DmcTuning, dmc_tuning, foptd_from_arx
@@ -85,6 +87,12 @@ class ReplayModels:
     after_note: str | None = None
     #: the model file's ``dmc_tuning`` (eq. 3.103-3.106 on its FOPTD), None when absent
     dmc_tuning: DmcTuning | None = None
+    #: the plant's name in the records: ``identified`` (a model file) or a seed plant's name
+    plant: str = "identified"
+    #: the PID gains that flew the source log (its sidecar's ``kp``, ``ki``, ``kd``), for ``pid-flown``
+    flown_gains: dict | None = None
+    #: why there are no flown gains, or where they come from
+    flown_note: str | None = None
 
     @property
     def can_switch(self) -> bool:
@@ -183,8 +191,33 @@ def load_replay_models(path: str | Path) -> ReplayModels:
             tuning = DmcTuning.from_dict(doc["dmc_tuning"])
         except (KeyError, TypeError, ValueError):
             raise SchemaError(f"{path}: dmc_tuning {doc['dmc_tuning']!r}: expected p, c, k and ts_s") from None
+    flown, flown_note = _flown_gains(log, path)
     return ReplayModels(str(path), log, nominal, before, after, noise, alt, rel_model, rel_info, after_ok, after_note,
-                        tuning)
+                        tuning, flown_gains=flown, flown_note=flown_note)
+
+
+def _flown_gains(log: str | None, model_path: Path) -> tuple[dict | None, str]:
+    """The PID gains in the source log's sidecar (``<log>.truth.json``), resolved beside the model file too."""
+    from .flight import sidecar_gains
+
+    if not log:
+        return None, "the model file names no source log"
+    cands = [Path(log)]
+    if not Path(log).is_absolute():
+        cands.append(model_path.parent / log)
+    for cand in cands:
+        gains = sidecar_gains(cand)
+        if gains is not None:
+            return gains, f"the flown gains ({gains.pop('controller')} flight, sidecar of {cand.name})"
+    return None, f"no PID gains in a sidecar of {log}"
+
+
+def plant_models(name: str, ts_s: float | None = None) -> ReplayModels:
+    """A seed plant (:mod:`logtool.replay.plants`) as the replay's plant and the controllers' model."""
+    from .plants import seed_plant
+
+    return ReplayModels(name, None, seed_plant(name, ts_s), plant=name,
+                        flown_note=f"{name} was not flown (no flown gains)")
 
 
 #: the controllers whose horizons ``horizons`` chooses
@@ -383,11 +416,28 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
         tuning = model_tuning(models)
     for name in controllers:
         cparams, hnote = resolve_horizons(name, params.get(name, {}), rcfg.horizons, models, tuning)
+        gains = None
+        if name == "pid-flown":
+            if models.flown_gains is None:
+                warnings.warn(f"{models.path}: pid-flown skipped: {models.flown_note}", LogtoolWarning, stacklevel=2)
+                continue
+            cparams = dict(cparams, **models.flown_gains)
+        if name in PID_NAMES:
+            gains = pid_gains(name, models.nominal, cparams)
+            if name == "pid-flown":
+                gains = dataclasses.replace(gains, source=models.flown_note)
+            cparams = dict(cparams, kp=gains.kp, ki=gains.ki, kd=gains.kd)
         feed = rcfg.measured_disturbance and sp.load_mode == "input-step" and name in ("dmc", "admc", "admc-smooth")
         if feed:
             ctrl = _with_feedforward(name, ts, models.nominal, cparams)
         else:
             ctrl = make_controller(name, ts, model=models.nominal, **cparams)
+        rho = None
+        if gains is not None or name == "autopilot":
+            g = gains or PidGains(0.0, 0.0, 0.0, "")
+            theta = float(getattr(ctrl.config, "theta0", 1.0))
+            rho = closed_loop_spectral_radius(start_model, g.kp, g.ki, g.kd, ts, ctrl.config.tau_d_s
+                                              if gains is not None else None, gain=theta)
         res = run_loop(ctrl, start_model, sp.reference_m, ts, alt, disturbance_m=sp.disturbance_m,
                        switches=switches, noise=noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,
                        output_disturbance_m=sp.output_disturbance_m)
@@ -399,6 +449,10 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             note += " (measured, fed forward by eq. 3.87)"
         if hnote:
             note += f"; {hnote}"
+        if gains is not None:
+            note += f"; gains kp {gains.kp:.4g}, ki {gains.ki:.4g}, kd {gains.kd:.4g}: {gains.source}"
+        if rho is not None and rho >= 1.0:
+            note += f"; linear loop unstable (closed-loop spectral radius {rho:.3f})"
         note += f"; noise {noise_m:.4f} m; seed {rcfg.seed}; ts {ts:g} s"
         ix = None
         if res.stable:
@@ -427,6 +481,10 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             "p": int(ctrl.p) if name in HORIZON_CONTROLLERS else None,
             "c": int(ctrl.c) if name in HORIZON_CONTROLLERS else None,
             "n_model": int(ctrl.n) if name in HORIZON_CONTROLLERS else None,
+            "plant": models.plant, "ts_s": ts,
+            "kp": gains.kp if gains else None, "ki": gains.ki if gains else None,
+            "kd": gains.kd if gains else None, "gains": gains.source if gains else None,
+            "closed_loop_spectral_radius": rho,
         }
         records.append(rec)
         m = rcfg.trace_points

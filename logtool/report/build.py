@@ -365,25 +365,50 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
     if rrecs:
         summary = D.replay_table(rrecs)
         body.append(H.table(
-            ["Scenario", "Controller", "Load (kg)", "Replays", "Stable"] + [_METRIC_HEADERS[m] for m in D.METRICS],
-            [(r["scenario"], H.swatch(F.controller_colour(r["controller"]), r["controller"]), r["load_kg"],
-              r["n"], r["stable"]) + tuple(H.mean_sd(r[f"{m}_mean"], r[f"{m}_sd"], r[f"{m}_missing"])
-                                           for m in D.METRICS) for r in summary],
-            caption="Replays on the identified plants (layout of the seed's Table 4.3): mean \u00b1 "
-                    "sample standard deviation over the model files", table_id="replay-summary",
-            text_columns=(0, 1)))
+            ["Plant", "Scenario", "Controller", "Load (kg)", "Replays", "Stable"]
+            + [_METRIC_HEADERS[m] for m in D.METRICS],
+            [(r["plant"], r["scenario"], H.swatch(F.controller_colour(r["controller"]), r["controller"]),
+              r["load_kg"], r["replays"], r["stable"])
+             + tuple(H.mean_sd(r[f"{m}_mean"], r[f"{m}_sd"], r[f"{m}_missing"]) for m in D.METRICS)
+             for r in summary],
+            caption="Replays (layout of the seed's Table 4.3): mean \u00b1 sample standard deviation over "
+                    "the stable replays only (identified plants: over the model files); unstable runs are "
+                    "listed below, never averaged", table_id="replay-summary",
+            text_columns=(0, 1, 2)))
+        stable = D.stable_replays(rrecs)
+        boxes = []
+        for m in BOX_METRICS:
+            vals = D.box_values(stable, m)
+            if any(v is not None for vs in vals.values() for v in vs):
+                boxes.append(figs.add(F.box_plot(vals, m), f"replay_boxplot_{m}", alt=f"replay box plot of {m}",
+                                      caption=f"{F.METRIC_LABELS[m]} of the stable replays, autopilot "
+                                              "included: one box per load (seed's Figure 4.48)."))
+        if boxes:
+            body.append(H.figrow(boxes))
+        bad = D.unstable_replays(rrecs)
+        if bad:
+            body.append(H.table(
+                ["Plant", "Log / model", "Scenario", "Controller", "Load (kg)", "Reason", "From (s)", "Note"],
+                [(str(r.get("plant") or "identified"), Path(str(r.get("log"))).name, str(r.get("scenario")),
+                  H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
+                  D.num(r.get("load_kg")), str(r.get("unstable_reason") or "diverged"),
+                  D.num(r.get("unstable_at_s") if r.get("unstable_at_s") is not None else r.get("diverged_at_s")),
+                  str(r.get("note") or "")) for r in bad],
+                caption=f"Unstable replays ({len(bad)}): left out of the means and box plots above",
+                table_id="unstable-replays", text_columns=(0, 1, 2, 3, 5, 7), wrap_columns=(7,)))
     if rrecs and len(rrecs) <= MAX_REPLAY_ROWS:
-        rows = [(Path(str(r.get("log"))).name, str(r.get("scenario")),
+        rows = [(Path(str(r.get("log"))).name, str(r.get("plant") or "identified"), str(r.get("scenario")),
                  H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
                  D.num(r.get("load_kg")), D.num(r.get("max_error_m")), D.num(r.get("steady_state_error_m")),
                  D.num(r.get("compensation_time_s")), D.num(r.get("overshoot_pct")), D.num(r.get("iae")),
-                 "yes" if r.get("stable") else "no")
+                 "yes" if r.get("stable") else f"no ({r.get('unstable_reason') or 'diverged'})")
                 for r in sorted(rrecs, key=lambda r: (str(r.get("log")), str(r.get("scenario")),
                                                       F.controller_order([str(x.get("controller")) for x in rrecs])
                                                       .index(str(r.get("controller")))))]
-        body.append(H.table(["Log", "Scenario", "Controller", "Load (kg)", "E_M (m)", "E_SS (m)",
+        body.append(H.table(["Log", "Plant", "Scenario", "Controller", "Load (kg)", "E_M (m)", "E_SS (m)",
                              "T_C (s)", "O_V (%)", "IAE (m s)", "Stable"], rows,
-                            caption="Every replay", table_id="replays", text_columns=(0, 1, 2, 9)))
+                            caption="Every replay (indices on the measured altitude)", table_id="replays",
+                            text_columns=(0, 1, 2, 3, 10)))
     elif rrecs:
         body.append(H.note(f"The {len(rrecs)} replays one by one are in results.csv beside this page."))
     params = []

@@ -266,23 +266,38 @@ def table_4_3(records: Iterable[dict]) -> list[dict]:
 
 
 def replay_table(records: Iterable[dict]) -> list[dict]:
-    """Replays in the Table 4.3 layout: rows scenario x controller x load over the models.
+    """Replays in the Table 4.3 layout: rows plant x scenario x controller x load over the models.
 
-    Each row as :func:`table_4_3` (``n`` replays, mean/sd of each index) plus
-    ``scenario`` and ``stable`` (how many of the ``n`` replays stayed stable).
+    Each row as :func:`table_4_3` over the *stable* replays (``n``; means and
+    spreads of each index), plus ``plant``, ``scenario``, ``replays`` (all of
+    them) and ``unstable`` (left out of the means, listed by
+    :func:`unstable_replays`).
     """
     groups: dict[tuple, list[dict]] = {}
     for rec in records:
-        groups.setdefault((str(rec.get("scenario")), str(rec.get("controller")),
-                           _load_key(rec.get("load_kg"))), []).append(rec)
-    order = controller_order({c for _, c, _ in groups})
+        groups.setdefault((str(rec.get("plant") or "identified"), str(rec.get("scenario")),
+                           str(rec.get("controller")), _load_key(rec.get("load_kg"))), []).append(rec)
+    order = controller_order({c for _, _, c, _ in groups})
     rows = []
-    for sc, ctrl, load in sorted(groups, key=lambda k: (k[0], order.index(k[1]), load_sort_key(k[2]))):
-        recs = groups[(sc, ctrl, load)]
-        row = table_4_3(recs)[0]
-        row.update(scenario=sc, stable=sum(1 for r in recs if r.get("stable")))
+    for pl, sc, ctrl, load in sorted(groups, key=lambda k: (k[0], k[1], order.index(k[2]), load_sort_key(k[3]))):
+        recs = groups[(pl, sc, ctrl, load)]
+        stable = [r for r in recs if r.get("stable") is not False]
+        row = table_4_3(stable)[0] if stable else {"controller": ctrl, "load_kg": load, "n": 0, **{
+            f"{m}_{k}": (0 if k in ("n", "missing") else None) for m in METRICS for k in ("mean", "sd", "n", "missing")}}
+        row.update(plant=pl, scenario=sc, replays=len(recs), unstable=len(recs) - len(stable),
+                   stable=len(stable))
         rows.append(row)
     return rows
+
+
+def stable_replays(records: Iterable[dict]) -> list[dict]:
+    """The replays whose run was stable: the only ones in means and box plots."""
+    return [r for r in records if r.get("stable") is not False]
+
+
+def unstable_replays(records: Iterable[dict]) -> list[dict]:
+    """The replays recorded ``stable: false`` (diverged, limit cycle, saturated), listed apart."""
+    return [r for r in records if r.get("stable") is False]
 
 
 def box_values(records: Iterable[dict], metric: str) -> dict[tuple[str, float], list[float | None]]:

@@ -26,16 +26,20 @@ from matplotlib.patches import Patch
 
 #: One fixed colour per controller (matplotlib's tab10 entries), used by every figure.
 CONTROLLER_COLOURS: dict[str, str] = {
+    "autopilot": "#7f7f7f",
     "pid": "#1f77b4",
+    "pid-table-2.1": "#17becf",
+    "pid-flown": "#8c564b",
     "mrac": "#ff7f0e",
     "dmc": "#2ca02c",
     "admc": "#d62728",
     "admc-smooth": "#9467bd",
 }
 #: Colours for names outside :data:`CONTROLLER_COLOURS`, assigned in sorted order.
-_SPARE_COLOURS = ["#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"]
-#: Order of controllers in tables and figures (the seed's order, Table 4.3).
-CONTROLLER_ORDER = ["pid", "mrac", "dmc", "admc", "admc-smooth"]
+_SPARE_COLOURS = ["#e377c2", "#bcbd22", "#aec7e8", "#ffbb78", "#98df8a"]
+#: Order of controllers in tables and figures: the autopilot alone, the PID baselines, then
+#: the seed's order (Table 4.3).
+CONTROLLER_ORDER = ["autopilot", "pid", "pid-table-2.1", "pid-flown", "mrac", "dmc", "admc", "admc-smooth"]
 #: The seed's steady-state band, +/-0.15 m (section 4.5.1, Figure 4.38).
 BAND_M = 0.15
 

@@ -567,11 +567,14 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
 def make_flight_controller(config: FlightConfig):
     """The outer-loop controller ``config.controller`` at ``config.outer_ts_s``.
 
-    Model-based controllers get :func:`truth_model` (the loaded vehicle) as their model.
+    Model-based controllers get :func:`truth_model` (the loaded vehicle) as their model; so does
+    ``pid`` without gains, which is tuned for it (:mod:`logtool.control.tuning`).
     """
     from ..control.registry import make_controller
 
-    model = None if config.controller == "pid" else truth_model(config)
+    fixed = config.controller in ("pid-table-2.1", "autopilot") or (
+        config.controller in ("pid", "pid-flown") and all(k in config.controller_params for k in ("kp", "ki", "kd")))
+    model = None if fixed else truth_model(config)
     return make_controller(config.controller, config.outer_ts_s, model=model, **dict(config.controller_params))
 
 

@@ -251,8 +251,10 @@ class ArxModel:
             raise ConfigError(f"not an ARX model dictionary ({exc!r}): expected na, nb, nk, a, b, ts_s") from None
 
 
-#: The seed's altitude plant, eq. 2.54-2.55 (DC gain exactly 1).
-SEED_PLANT = ArxModel(2, 2, 1, a=(-1.8, 0.81), b=(0.0, 0.01), ts_s=1.0)
+#: The seed's altitude plant, eq. 2.54-2.55 (DC gain exactly 1), at the sample time it was
+#: identified at, 0.01 s (section 2.2.2, Table 3.1).  Another sample time is a re-discretisation
+#: (logtool.sysid.zoh.resample_arx), never a relabelling.
+SEED_PLANT = ArxModel(2, 2, 1, a=(-1.8, 0.81), b=(0.0, 0.01), ts_s=0.01)
 
 
 # ---------------------------------------------------------------------- estimation
