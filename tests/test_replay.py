@@ -55,8 +55,10 @@ def test_same_noise_for_every_controller():
 
 def test_load_mapping_and_scenarios():
     cfg = ReplayConfig()
-    # d = m_L g / (M K): 0.4 kg, M = 0.55 kg, K = 1.0 * 5.0 s^-2 (ArduCopter's PSC_POSZ_P, PSC_VELZ_P)
-    assert release_disturbance_m(0.4, cfg) == pytest.approx(0.4 * 9.80665 / (0.55 * 5.0))
+    # d = m_L g / (M K): 0.4 kg, M = 0.55 kg, K = 0.4 * 4.0 s^-2 (the bundled simulator's PSC_POSZ_P,
+    # PSC_VELZ_P; ArduCopter's defaults 1.0 * 5.0 are not the simulator's)
+    assert release_disturbance_m(0.4, cfg) == pytest.approx(0.4 * 9.80665 / (0.55 * 1.6))
+    assert release_disturbance_m(0.4, ReplayConfig(inner_stiffness_s2=5.0)) == pytest.approx(0.4 * 9.80665 / (0.55 * 5.0))
     sp = plan("dropoff", 0.1, 2.0, 0.4, cfg, switch_models=False)
     k = int(round(cfg.pre_s / 0.1))
     assert sp.disturbance_m[k - 1] == 0.0 and sp.disturbance_m[k] > 0.0 and sp.release_t_s == pytest.approx(10.0)

@@ -42,7 +42,9 @@ RECORD_KEYS = ("source", "log", "model", "controller", "load_kg", "scenario", "s
                "reference_m", "max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct",
                "iae", "ise", "itae", "control_effort", "step_time_us", "stable", "diverged_at_s", "note", "load_mode", "plant_switched",
                "horizons", "p", "c", "n_model", "plant", "ts_s", "kp", "ki", "kd", "gains",
-               "closed_loop_spectral_radius")
+               "closed_loop_spectral_radius", "unstable_reason", "unstable_at_s", "load_step_m", "load_direction",
+               "noise_m", "max_error_noise_free_m", "steady_state_error_noise_free_m",
+               "compensation_time_noise_free_s", "overshoot_noise_free_pct")
 DEFAULT_LOADS = (0.3, 0.4)
 
 

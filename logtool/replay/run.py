@@ -51,7 +51,8 @@ from ..metrics import compute_indices
 from ..sysid.arx import ArxModel
 from ..sysid.foptd import DmcTuning, dmc_tuning, foptd_from_arx
 from .loop import run_loop
-from .scenarios import ReplayConfig, plan, release_disturbance_m
+from .scenarios import LOAD_SCENARIOS, LoadSizing, ReplayConfig, plan
+from .stability import assess
 
 MODEL_SCHEMA = ("logtool.model", 1)
 DEFAULT_ALTITUDE_M = 2.0
@@ -93,6 +94,20 @@ class ReplayModels:
     flown_gains: dict | None = None
     #: why there are no flown gains, or where they come from
     flown_note: str | None = None
+    #: the flown vehicle's mass and inner-loop stiffness, when the log or its sidecar gives them
+    sizing: LoadSizing | None = None
+
+    def load_sizing(self) -> LoadSizing:
+        """What sizes an input-step load here (scenarios module, "The load"): the flown vehicle, the
+        seed's vehicle for a seed plant, else the bundled simulator's assumptions."""
+        if self.sizing is not None:
+            return self.sizing
+        if self.plant != "identified":
+            from .plants import SEED_MASS_KG, seed_stiffness_s2
+
+            return LoadSizing(SEED_MASS_KG, seed_stiffness_s2(),
+                              "the seed's vehicle (M 0.55 kg, Appendix B; K = kP / M = 8.15 / 0.55, eq. 2.46)")
+        return LoadSizing()
 
     @property
     def can_switch(self) -> bool:
@@ -193,7 +208,50 @@ def load_replay_models(path: str | Path) -> ReplayModels:
             raise SchemaError(f"{path}: dmc_tuning {doc['dmc_tuning']!r}: expected p, c, k and ts_s") from None
     flown, flown_note = _flown_gains(log, path)
     return ReplayModels(str(path), log, nominal, before, after, noise, alt, rel_model, rel_info, after_ok, after_note,
-                        tuning, flown_gains=flown, flown_note=flown_note)
+                        tuning, flown_gains=flown, flown_note=flown_note, sizing=_flown_sizing(log, path))
+
+
+def _log_candidates(log: str | None, model_path: Path) -> list[Path]:
+    if not log:
+        return []
+    out = [Path(log)]
+    if not Path(log).is_absolute():
+        out.append(model_path.parent / log)
+    return out
+
+
+def _flown_sizing(log: str | None, model_path: Path) -> LoadSizing | None:
+    """The flown vehicle's ``K = PSC_POSZ_P x PSC_VELZ_P`` (its log's parameters) and mass (its sidecar).
+
+    None when the source log is not at hand or has neither parameter.
+    """
+    from .. import read_log
+    from .flight import sidecar_path
+
+    for cand in _log_candidates(log, model_path):
+        if not cand.is_file():
+            continue
+        try:
+            prm = read_log(cand, types=["PARM"]).params
+        except (LogtoolError, OSError):
+            continue
+        pz, vz = prm.get("PSC_POSZ_P"), prm.get("PSC_VELZ_P")
+        if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in (pz, vz)):
+            continue
+        mass, msrc = LoadSizing().mass_kg, "M 0.55 kg assumed (the log does not hold the mass)"
+        sc = sidecar_path(cand)
+        if sc is not None:
+            try:
+                import json
+
+                vm = json.loads(sc.read_text(encoding="utf-8"))["config"]["vehicle"]["mass_kg"]
+                if isinstance(vm, (int, float)) and math.isfinite(vm) and vm > 0:
+                    mass, msrc = float(vm), f"M {vm:g} kg from the sidecar {sc.name}"
+            except (OSError, ValueError, KeyError, TypeError):
+                pass
+        return LoadSizing(mass, float(pz) * float(vz),
+                          f"the flown vehicle: K = PSC_POSZ_P {pz:.3g} x PSC_VELZ_P {vz:.3g} from {cand.name}; {msrc}")
+    return None
 
 
 def _flown_gains(log: str | None, model_path: Path) -> tuple[dict | None, str]:
@@ -202,10 +260,7 @@ def _flown_gains(log: str | None, model_path: Path) -> tuple[dict | None, str]:
 
     if not log:
         return None, "the model file names no source log"
-    cands = [Path(log)]
-    if not Path(log).is_absolute():
-        cands.append(model_path.parent / log)
-    for cand in cands:
+    for cand in _log_candidates(log, model_path):
         gains = sidecar_gains(cand)
         if gains is not None:
             return gains, f"the flown gains ({gains.pop('controller')} flight, sidecar of {cand.name})"
@@ -361,11 +416,80 @@ def _decimate(a: np.ndarray, n: int) -> list:
     return a[idx].tolist()
 
 
+def _plan_load_scenario(models: ReplayModels, scenario: str, ts: float, alt: float, load_kg, rcfg: ReplayConfig):
+    """Plan and plants of ``input-step``, ``output-step`` and ``parameter-change`` (scenarios module)."""
+    sizing = models.load_sizing().with_config(rcfg)
+    plants = trimmed_plants(models, alt, keep_jump=False)
+    if scenario == "parameter-change":
+        if models.plant != "identified":
+            from .plants import SEED_A_CHANGE, parameter_change
+
+            base = plants["nominal"]
+            if rcfg.load_direction == "drop":  # loaded -> unloaded: faster poles
+                plants["before"], plants["after"] = base, parameter_change(base, SEED_A_CHANGE, drop=True)
+            else:  # unloaded -> loaded: slower poles
+                plants["before"], plants["after"] = parameter_change(base, SEED_A_CHANGE, drop=False), base
+            note = (f"load as a parameter change (Figure 4.2): poles z -> z^{1 + SEED_A_CHANGE:g} of the seed plant "
+                    f"({'drop' if rcfg.load_direction == 'drop' else 'pick-up'}: a1 "
+                    f"{plants['before' if rcfg.load_direction == 'drop' else 'after'].a[0]:.4f} -> "
+                    f"{plants['after' if rcfg.load_direction == 'drop' else 'before'].a[0]:.4f}), DC gain kept")
+        elif not models.can_switch:
+            raise ConfigError(f"{models.path}: scenario 'parameter-change' needs the flight's before- and "
+                              "after-release models (identify a log with a load release) or a seed plant (--plant)")
+        elif models.after_ok is False:
+            raise ConfigError(f"{models.path}: scenario 'parameter-change': the after-release model does not "
+                              f"validate ({models.after_note}); its dynamics are not evidence of the load")
+        else:
+            note = (f"load as a parameter change (Figure 4.2): before -> after-release model of the flight "
+                    f"(a1 {models.before.a[0]:.4f} -> {models.after.a[0]:.4f}; after-release model "
+                    f"{models.after_note or 'validation not recorded'}), both at the same equilibrium")
+            if rcfg.load_direction == "pick":
+                note = note.replace("before -> after-release", "after -> before-release")
+        sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, False, sizing=sizing)
+        return sp, plants, note
+    if load_kg is None:
+        raise ConfigError(f"{models.path}: scenario {scenario!r} needs a load (--load) to size the step")
+    sp = plan(scenario, ts, alt, float(load_kg), rcfg, False, sizing=sizing, dc_gain=plants["nominal"].dc_gain)
+    kind = "an input step (a force, section 4.1.3)" if scenario == "input-step" else \
+        "an output step (a change in sensor output, section 4.1.3)"
+    verb = "released" if rcfg.load_direction == "drop" else "picked up"
+    note = f"load as {kind} of {sp.load_step_m:+.3f} m: {load_kg:g} kg {verb}, {sizing.describe()}"
+    return sp, plants, note
+
+
+def _bounds(ctrl, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The command's allowed range per sample (base.CommandLimits of the controller's config)."""
+    c = ctrl.config
+    span = float(c.max_correction_m)
+    return np.maximum(c.u_min_m, r - span), np.minimum(c.u_max_m, r + span)
+
+
+def _indices(res, sp, y) -> object:
+    return compute_indices(res.t_s, y, res.reference_m, t0_s=sp.t_eval_s, u=res.command_m)
+
+
+#: the index keys of a record; each also kept as :func:`noise_free_key` (scored on the noise-free output)
+INDEX_KEYS = ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct", "iae", "ise", "itae")
+
+
+def noise_free_key(key: str) -> str:
+    """``max_error_m`` -> ``max_error_noise_free_m``: the unit stays last."""
+    for unit in ("_m", "_s", "_pct"):
+        if key.endswith(unit):
+            return key[: -len(unit)] + "_noise_free" + unit
+    return key + "_noise_free"
+
+
 def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
            params: dict | None = None, rcfg: ReplayConfig | None = None) -> tuple[list[dict], list[dict]]:
     """Run each controller on ``models`` for ``scenario``; return (records, traces).
 
-    ``params``: per-controller parameter overrides ``{name: {...}}``.
+    ``params``: per-controller parameter overrides ``{name: {...}}``.  The
+    indices are scored on the measured (noisy) altitude, as the flights are
+    (section 4.5.2), with the noise-free values beside (``*_noise_free``).
+    A run that diverged, limit-cycled or saturated
+    (:mod:`logtool.replay.stability`) is ``stable: false`` with
+    ``unstable_reason`` and ``unstable_at_s``, and carries no indices.
     """
     rcfg = rcfg or ReplayConfig()
     params = params or {}
@@ -382,7 +506,9 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
         raise ConfigError(f"{models.path}: scenario {scenario!r} without the flight's release "
                           "(release_disturbance or before/after-release models) needs a load (--load)")
     load_note = ""
-    if mode == "release-response":
+    if scenario in LOAD_SCENARIOS:
+        sp, plants, load_note = _plan_load_scenario(models, scenario, ts, alt, load_kg, rcfg)
+    elif mode == "release-response":
         # y = G u + d: G the before-release model, switched to the after-release one
         # only when that validates; both retrimmed to the same equilibrium.
         switch = bool(models.can_switch and models.after_ok is not False)
@@ -399,14 +525,15 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
         if plants["before"] is None:
             plants["before"] = plants["nominal"]
     else:
-        sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, mode == "switch")
+        sizing = models.load_sizing().with_config(rcfg)
+        sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, mode == "switch", sizing=sizing)
         plants = trimmed_plants(models, alt)
         if mode == "switch" and models.after_note:
             load_note = f"load as a plant switch (after-release model: {models.after_note})"
         elif mode == "input-step" and sp.load_mode == "input-step":
-            load_note = (f"load as an input step of {release_disturbance_m(load_kg or 0.0, rcfg):.3f} m "
-                         f"sized from {load_kg or 0.0:g} kg" + (" (asked: --disturbance mass)"
-                                                                if rcfg.disturbance == "mass" else ""))
+            load_note = (f"load as an input step of {sp.load_step_m:+.3f} m sized from {load_kg or 0.0:g} kg, "
+                         f"{sizing.describe()}" + (" (asked: --disturbance mass)"
+                                                   if rcfg.disturbance == "mass" else ""))
     start_model = plants[sp.start_plant]
     switches = [(k, plants[name]) for k, name in sp.switches]
     noise = np.random.default_rng(rcfg.seed).normal(0.0, noise_m, sp.reference_m.size) if noise_m > 0 else None
@@ -454,27 +581,35 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
         if rho is not None and rho >= 1.0:
             note += f"; linear loop unstable (closed-loop spectral radius {rho:.3f})"
         note += f"; noise {noise_m:.4f} m; seed {rcfg.seed}; ts {ts:g} s"
-        ix = None
-        if res.stable:
-            ix = compute_indices(res.t_s, res.output_m, res.reference_m, t0_s=sp.t_eval_s, u=res.command_m)
+        lo, hi = _bounds(ctrl, res.reference_m)
+        t_change = sp.release_t_s if sp.release_t_s is not None else (
+            sp.t_eval_s if sp.load_mode != "none" or scenario == "step" else None)
+        verdict = assess(res.t_s, res.output_m, res.command_m, res.reference_m, lo, hi,
+                         t_change, res.diverged_at_s if not res.stable else None)
+        ix = ix0 = None
+        if verdict.stable:
+            ix = _indices(res, sp, res.measured_m)
+            ix0 = _indices(res, sp, res.output_m)
             if not ix.settled:
-                note += "; never settled inside +/-0.15 m"
-        else:
+                note += "; never settled inside +/-0.15 m (measured altitude)"
+        elif verdict.reason == "diverged":
             note += f"; diverged: output left reference +/- {rcfg.divergence_m:g} m at {res.diverged_at_s:.2f} s"
+        else:
+            note += f"; unstable ({verdict.reason.replace('_', ' ')}) from {verdict.at_s:.2f} s: {verdict.detail}"
         k_eval = int(round(sp.t_eval_s / ts))
         rec = {
             "source": "replay", "log": models.log or models.path, "model": models.path,
-            "controller": name, "load_kg": None if load_kg is None else float(load_kg), "scenario": scenario, "signal": "simulated",
+            "controller": name, "load_kg": None if load_kg is None else float(load_kg), "scenario": scenario, "signal": "measured",
             "release_t_s": sp.release_t_s, "reference_m": float(sp.reference_m[min(k_eval, sp.reference_m.size - 1)]),
-            "max_error_m": _num(ix.max_error_m) if ix else None,
-            "steady_state_error_m": _num(ix.steady_state_error_m) if ix else None,
-            "compensation_time_s": _num(ix.compensation_time_s) if ix else None,
-            "overshoot_pct": _num(ix.overshoot_pct) if ix else None,
-            "iae": _num(ix.iae) if ix else None, "ise": _num(ix.ise) if ix else None,
-            "itae": _num(ix.itae) if ix else None,
+        }
+        for key in INDEX_KEYS:
+            rec[key] = _num(getattr(ix, key)) if ix else None
+        rec.update({
             "control_effort": _num(ix.control_effort) if ix else None,
-            "step_time_us": _num(res.step_time_us), "stable": bool(res.stable),
+            "step_time_us": _num(res.step_time_us), "stable": verdict.stable,
+            "unstable_reason": verdict.reason, "unstable_at_s": verdict.at_s,
             "diverged_at_s": res.diverged_at_s, "note": note, "load_mode": sp.load_mode,
+            "load_step_m": sp.load_step_m, "load_direction": rcfg.load_direction if scenario in LOAD_SCENARIOS else None,
             "plant_switched": bool(sp.switches),
             # the horizons actually used (None for PID/MRAC); n_model: step-response points
             "horizons": rcfg.horizons,
@@ -484,12 +619,15 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             "plant": models.plant, "ts_s": ts,
             "kp": gains.kp if gains else None, "ki": gains.ki if gains else None,
             "kd": gains.kd if gains else None, "gains": gains.source if gains else None,
-            "closed_loop_spectral_radius": rho,
-        }
+            "closed_loop_spectral_radius": rho, "noise_m": noise_m,
+        })
+        for key in INDEX_KEYS:
+            rec[noise_free_key(key)] = _num(getattr(ix0, key)) if ix0 else None
         records.append(rec)
         m = rcfg.trace_points
         traces.append({
             "log": rec["log"], "controller": name, "scenario": scenario, "load_kg": rec["load_kg"],
+            "plant": models.plant,
             "t_s": _decimate(res.t_s, m), "reference_m": _decimate(res.reference_m, m),
             "output_m": _decimate(res.output_m, m), "command_m": _decimate(res.command_m, m),
         })

@@ -10,6 +10,30 @@ that every controller, and ADMC's estimator, has settled):
     Hover unloaded; the load is picked at ``pre_s`` and placed (released)
     ``hold_s`` later (section 4.1, Figures 4.12-4.17).  Indices from the
     placing (the release), the evaluation the seed makes.
+``input-step``
+    The load as a force (section 4.1.3: "disturbance will therefore be modelled
+    as a force"; the step disturbance of section 3.2.12): an input step
+    disturbance on the command at ``pre_s``, sized from the vehicle (below).
+``output-step``
+    The load as a "change in sensor output" (section 4.1.3, Figures
+    4.12-4.14): a step added to the altitude at ``pre_s``, of the size the
+    input step would move the altitude by in steady state (its size times the
+    plant's DC gain).  It enters at the plant's output, which the controller
+    sees through the measurement.
+``parameter-change``
+    The load as a change of the plant's dynamics (Figure 4.2, section 4.1:
+    "a1 and a2 change significantly"): at ``pre_s`` the plant switches from
+    the before-release to the after-release model identified from the same
+    flight, both retrimmed to the same equilibrium so that only the dynamics
+    change (the force is the ``input-step`` scenario).  For the seed plants:
+    the change of :func:`logtool.replay.plants.parameter_change` (poles
+    ``z -> z^1.2``, DC gain kept; stable).  A model file without validated
+    before/after-release models is refused for it.
+
+For these three, ``load_direction`` (``replay`` section of ``--config``) is
+``drop`` (default: the load leaves) or ``pick`` (it is picked up: the input
+step of a pick, the mirror output step, the after -> before switch).
+
 ``step``, ``ramp``, ``sine``
     Reference tracking without load (Figures 3.19-3.21): a ``step_m`` step at
     ``pre_s``; a ramp of ``ramp_m_s`` for ``ramp_s`` then hold; a sine of
@@ -32,9 +56,22 @@ acceleration is what an altitude command offset of ``a / K`` would demand:
 
 ``d = + m_L g / (M K)``   (release; a pick is ``- m_L g / ((M + m_L) K)``)
 
-with ``M = vehicle_mass_kg`` (0.55 kg, the simulator's vehicle) and
-``K = inner_stiffness_s2`` (1.0 x 5.0 = 5 s^-2, ArduCopter's defaults),
-both settable in the ``replay`` section of ``--config``.  With
+with ``M`` and ``K`` taken, in this order (:class:`LoadSizing`, the
+record's note says which):
+
+1. ``vehicle_mass_kg`` / ``inner_stiffness_s2`` given in the ``replay``
+   section of ``--config``;
+2. the flown vehicle: ``K`` = the log's ``PSC_POSZ_P x PSC_VELZ_P``
+   parameters, ``M`` = the simulator sidecar's vehicle mass (a DataFlash log
+   does not hold the mass; its hover throttle ``MOT_THST_HOVER`` would need
+   the motors' maximum thrust, which it does not hold either);
+3. for the seed plants, the seed's vehicle: ``M`` 0.55 kg (Appendix B), ``K =
+   kP / M`` with eq. 2.46's ``kP`` 8.15 N/m (Table 2.1): 14.8 s^-2;
+4. otherwise one set of assumptions, the bundled simulator's:
+   ``M`` 0.55 kg and ``K`` = 0.4 x 4.0 = 1.6 s^-2 (its ``PSC_POSZ_P`` and
+   ``PSC_VELZ_P``; ArduCopter's defaults 1.0 x 5.0 would give 5 s^-2).
+
+With
 ``measured_disturbance: true`` the DMC-family controllers receive this
 input disturbance as a measured one and feed it forward (eq. 3.87).  If the hover
 throttle is known (a log's ``CTUN.ThH``), ``M`` can be given instead as
@@ -52,7 +89,13 @@ import numpy as np
 
 from ..errors import ConfigError
 
-SCENARIOS = ("dropoff", "pick-and-place", "step", "ramp", "sine")
+SCENARIOS = ("dropoff", "pick-and-place", "input-step", "output-step", "parameter-change", "step", "ramp", "sine")
+#: the scenarios that are a load change of a named kind (section 4.1.3, Figure 4.2)
+LOAD_SCENARIOS = ("input-step", "output-step", "parameter-change")
+LOAD_DIRECTIONS = ("drop", "pick")
+#: the bundled simulator's vehicle mass (kg) and inner-loop stiffness PSC_POSZ_P x PSC_VELZ_P (s^-2)
+SIM_MASS_KG = 0.55
+SIM_STIFFNESS_S2 = 0.4 * 4.0
 DISTURBANCES = ("auto", "release", "mass")
 #: where DMC/ADMC/smoothed ADMC take their horizons: the seed's values or the model's tuning rule
 HORIZONS = ("seed", "model")
@@ -69,8 +112,9 @@ class ReplayConfig:
     noise_m: float | None = None
     seed: int = 0
     altitude_m: float | None = None
-    vehicle_mass_kg: float = 0.55
-    inner_stiffness_s2: float = 5.0
+    #: None: from the flown vehicle, the seed's or the simulator's (see LoadSizing)
+    vehicle_mass_kg: float | None = None
+    inner_stiffness_s2: float | None = None
     divergence_m: float = 50.0
     step_m: float = 1.0
     ramp_m_s: float = 0.2
@@ -85,13 +129,21 @@ class ReplayConfig:
     #: the model-based controllers' horizons: "seed" (section 3.2.10, Table 4.2) or "model"
     #: (eq. 3.103-3.106 on the replayed model, see logtool.replay.run.resolve_horizons)
     horizons: str = "seed"
+    #: the load scenarios' direction: "drop" (the load leaves) or "pick" (it is picked up)
+    load_direction: str = "drop"
+    #: the seed plants' sample time (None: 0.01 s, the seed's own)
+    plant_ts_s: float | None = None
 
     def validate(self) -> "ReplayConfig":
         for name in ("pre_s", "post_s", "hold_s", "vehicle_mass_kg", "inner_stiffness_s2",
-                     "divergence_m", "ramp_s", "sine_period_s"):
+                     "divergence_m", "ramp_s", "sine_period_s", "plant_ts_s"):
             v = getattr(self, name)
+            if v is None and name in ("vehicle_mass_kg", "inner_stiffness_s2", "plant_ts_s"):
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (v > 0) or not math.isfinite(v):
                 raise ConfigError(f"replay {name}={v!r}: expected a positive number")
+        if self.load_direction not in LOAD_DIRECTIONS:
+            raise ConfigError(f"replay load_direction={self.load_direction!r}: expected drop or pick")
         for name in ("step_m", "ramp_m_s", "sine_m"):
             if not _is_finite_number(getattr(self, name)):
                 raise ConfigError(f"replay {name}={getattr(self, name)!r}: expected a finite number")
@@ -134,14 +186,44 @@ def check_scenario(name: str) -> str:
     return name
 
 
-def release_disturbance_m(load_kg: float, cfg: ReplayConfig) -> float:
-    """Equivalent command offset (m) of releasing ``load_kg`` (see the module docstring)."""
-    return load_kg * G_M_S2 / (cfg.vehicle_mass_kg * cfg.inner_stiffness_s2)
+@dataclass(frozen=True)
+class LoadSizing:
+    """Vehicle mass ``M`` (kg) and inner-loop stiffness ``K`` (s^-2) that size an input-step load."""
+
+    mass_kg: float = SIM_MASS_KG
+    stiffness_s2: float = SIM_STIFFNESS_S2
+    source: str = "the bundled simulator's vehicle (M 0.55 kg, K = PSC_POSZ_P 0.4 x PSC_VELZ_P 4.0 = 1.6 s^-2)"
+
+    def with_config(self, cfg: ReplayConfig) -> "LoadSizing":
+        """Values given in the ``replay`` section win."""
+        m, k = cfg.vehicle_mass_kg, cfg.inner_stiffness_s2
+        if m is None and k is None:
+            return self
+        src = "; ".join(x for x in (f"M {m:g} kg from --config" if m is not None else "",
+                                    f"K {k:g} s^-2 from --config" if k is not None else "",
+                                    f"otherwise {self.source}" if (m is None or k is None) else "") if x)
+        return LoadSizing(self.mass_kg if m is None else float(m), self.stiffness_s2 if k is None else float(k), src)
+
+    def describe(self) -> str:
+        return f"M {self.mass_kg:.4g} kg, K {self.stiffness_s2:.4g} s^-2: {self.source}"
 
 
-def pick_disturbance_m(load_kg: float, cfg: ReplayConfig) -> float:
-    """Equivalent command offset (m) of picking up ``load_kg``."""
-    return -load_kg * G_M_S2 / ((cfg.vehicle_mass_kg + load_kg) * cfg.inner_stiffness_s2)
+def _sizing(sizing) -> LoadSizing:
+    if isinstance(sizing, ReplayConfig):
+        return LoadSizing().with_config(sizing)
+    return sizing if sizing is not None else LoadSizing()
+
+
+def release_disturbance_m(load_kg: float, sizing: LoadSizing | ReplayConfig | None = None) -> float:
+    """Equivalent command offset (m) of releasing ``load_kg``: ``m_L g / (M K)`` (module docstring)."""
+    z = _sizing(sizing)
+    return load_kg * G_M_S2 / (z.mass_kg * z.stiffness_s2)
+
+
+def pick_disturbance_m(load_kg: float, sizing: LoadSizing | ReplayConfig | None = None) -> float:
+    """Equivalent command offset (m) of picking up ``load_kg``: ``-m_L g / ((M + m_L) K)``."""
+    z = _sizing(sizing)
+    return -load_kg * G_M_S2 / ((z.mass_kg + load_kg) * z.stiffness_s2)
 
 
 @dataclass(frozen=True)
@@ -156,12 +238,16 @@ class ScenarioPlan:
     start_plant: str  # "nominal" | "before" | "after"
     t_eval_s: float
     release_t_s: float | None
-    load_mode: str  # "release-response" | "switch" | "input-step" | "none"
+    #: "release-response" | "switch" | "input-step" | "output-step" | "parameter-change" | "none"
+    load_mode: str
     output_disturbance_m: np.ndarray | None = None  # d added to the plant's output (release response)
+    #: size of the input or output step (m), None for the other loads
+    load_step_m: float | None = None
 
 
 def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayConfig,
-         switch_models: bool, release_response=None) -> ScenarioPlan:
+         switch_models: bool, release_response=None, sizing: LoadSizing | None = None,
+         dc_gain: float = 1.0) -> ScenarioPlan:
     """The reference/disturbance/switch schedule of scenario ``name``.
 
     ``release_response``: a callable ``n -> d`` (the flight's release
@@ -170,9 +256,12 @@ def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayC
     ``-d(t - t_pick)``, its mirror by superposition), and ``switch_models``
     says whether the plant also switches to the after-release model.
     Without it, ``switch_models`` switches the plant (older model files) or
-    the load is an input step sized from ``load_kg``.
+    the load is an input step sized from ``load_kg`` by ``sizing`` (else the
+    simulator's assumptions with ``cfg``'s overrides).  ``dc_gain``: the
+    plant's, for the size of an output step.
     """
     check_scenario(name)
+    sizing = _sizing(sizing).with_config(cfg) if sizing is not None else _sizing(cfg)
     pre = cfg.pre_s
     if name == "pick-and-place":
         total = pre + cfg.hold_s + cfg.post_s
@@ -202,7 +291,7 @@ def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayC
         elif switch_models:
             start, switches, mode = "before", [(k_pre, "after")], "switch"
         else:
-            d[k_pre:] = release_disturbance_m(load_kg, cfg)
+            d[k_pre:] = release_disturbance_m(load_kg, sizing)
             mode = "input-step"
     elif name == "pick-and-place":
         k_place = k_pre + int(round(cfg.hold_s / ts_s))
@@ -219,9 +308,27 @@ def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayC
         elif switch_models:
             start, switches, mode = "after", [(k_pre, "before"), (k_place, "after")], "switch"
         else:
-            d[k_pre:k_place] = pick_disturbance_m(load_kg, cfg)
+            d[k_pre:k_place] = pick_disturbance_m(load_kg, sizing)
             # after placing, the thrust is back to the unloaded hover: no offset left
             mode = "input-step"
+    elif name in LOAD_SCENARIOS:
+        release = k_pre * ts_s
+        drop = cfg.load_direction == "drop"
+        size = release_disturbance_m(load_kg, sizing) if drop else pick_disturbance_m(load_kg, sizing)
+        mode = name
+        if name == "input-step":
+            d[k_pre:] = size
+            step = size
+        elif name == "output-step":
+            step = size * float(dc_gain)
+            dout = np.zeros(n)
+            dout[k_pre:] = step
+        else:
+            step = None
+            # "before" is the loaded vehicle, "after" the unloaded one (a pick goes the other way)
+            start, switches = ("before", [(k_pre, "after")]) if drop else ("after", [(k_pre, "before")])
+        t_eval = release
+        return ScenarioPlan(name, ts_s, r, d, switches, start, t_eval, release, mode, dout, step)
     elif name == "step":
         r[k_pre:] += cfg.step_m
     elif name == "ramp":
@@ -231,4 +338,7 @@ def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayC
         ts = np.clip(t - k_pre * ts_s, 0.0, None)
         r += cfg.sine_m * np.sin(2 * np.pi * ts / cfg.sine_period_s)
     t_eval = release if release is not None else k_pre * ts_s
-    return ScenarioPlan(name, ts_s, r, d, switches, start, t_eval, release, mode, dout)
+    step = None
+    if mode == "input-step":
+        step = float(d[k_pre])
+    return ScenarioPlan(name, ts_s, r, d, switches, start, t_eval, release, mode, dout, step)

@@ -1,0 +1,201 @@
+"""Named load scenarios (input step, output step, parameter change), their sizing, and run stability."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from logtool._jsonio import read_json, write_json
+from logtool.cli import app
+from logtool.errors import ConfigError
+from logtool.replay import ReplayConfig, ReplayModels, load_replay_models, replay
+from logtool.replay.batch import table_rows
+from logtool.replay.plants import parameter_change, seed_plant
+from logtool.replay.run import plant_models
+from logtool.replay.scenarios import SIM_MASS_KG, SIM_STIFFNESS_S2, LoadSizing, plan
+from logtool.replay.stability import assess
+from logtool.sim.inner import InnerLoopParams
+from logtool.sim.vehicle import VehicleParams
+from logtool.sysid import ArxModel
+
+runner = CliRunner()
+G = 9.80665
+QUIET = ReplayConfig(noise_m=0.0, altitude_m=2.0)
+
+
+def test_default_sizing_is_the_bundled_simulators():
+    # one set of assumptions, consistent with the simulator: its vehicle mass and PSC_POSZ_P x PSC_VELZ_P
+    assert SIM_MASS_KG == VehicleParams().mass_kg
+    assert SIM_STIFFNESS_S2 == pytest.approx(InnerLoopParams().pos_p * InnerLoopParams().vel_p)
+    assert SIM_STIFFNESS_S2 == pytest.approx(1.6)
+    # the seed plants take the seed's vehicle: M 0.55 kg (Appendix B), K = kP / M (eq. 2.46, Table 2.1)
+    z = plant_models("seed-arx").load_sizing()
+    assert z.mass_kg == 0.55 and z.stiffness_s2 == pytest.approx(8.15 / 0.55)
+    # --config values win
+    z2 = z.with_config(ReplayConfig(inner_stiffness_s2=5.0))
+    assert z2.stiffness_s2 == 5.0 and z2.mass_kg == 0.55 and "--config" in z2.source
+
+
+@pytest.mark.parametrize("direction", ["drop", "pick"])
+def test_input_and_output_steps(direction):
+    cfg = dataclasses.replace(QUIET, load_direction=direction)
+    z = LoadSizing(0.55, 8.15 / 0.55, "seed")
+    size = 0.4 * G / 8.15 if direction == "drop" else -0.4 * G / ((0.55 + 0.4) * 8.15 / 0.55)
+    sp = plan("input-step", 0.01, 2.0, 0.4, cfg, False, sizing=z)
+    k = 1000
+    assert sp.disturbance_m[k - 1] == 0.0 and sp.disturbance_m[k] == pytest.approx(size)
+    assert sp.load_step_m == pytest.approx(size) and sp.release_t_s == pytest.approx(10.0)
+    so = plan("output-step", 0.01, 2.0, 0.4, cfg, False, sizing=z, dc_gain=1.002)
+    assert not so.disturbance_m.any() and so.output_disturbance_m[k] == pytest.approx(1.002 * size)
+    # the autopilot alone keeps the whole step: E_SS = |step| on the seed FOPTD (DC gain 1.002)
+    for scen in ("input-step", "output-step"):
+        recs, _ = replay(plant_models("seed-foptd"), ["autopilot", "pid"], scen, 0.4, rcfg=cfg)
+        ap, pid = recs
+        assert ap["load_mode"] == scen and ap["load_direction"] == direction
+        assert ap["steady_state_error_m"] == pytest.approx(abs(1.002 * size), rel=1e-3), (scen, ap)
+        assert pid["steady_state_error_m"] < 0.01 and pid["stable"]
+        assert "section 4.1.3" in ap["note"] and "the seed's vehicle" in ap["note"]
+
+
+def test_parameter_change_on_seed_plants_and_model_files(tmp_path):
+    recs, _ = replay(plant_models("seed-arx"), ["autopilot", "pid"], "parameter-change", 0.4, rcfg=QUIET)
+    assert all(r["plant_switched"] and r["load_mode"] == "parameter-change" for r in recs)
+    assert "Figure 4.2" in recs[0]["note"] and "-1.8000 -> -1.7625" in recs[0]["note"]
+    # noise-free at equilibrium, the switch alone moves nothing (both at the same equilibrium)
+    assert recs[0]["max_error_m"] == pytest.approx(0.0, abs=1e-9)
+    pick = dataclasses.replace(QUIET, load_direction="pick")
+    recs, _ = replay(plant_models("seed-arx"), ["pid"], "parameter-change", 0.4, rcfg=pick)
+    assert "pick-up" in recs[0]["note"] and "-1.8000 -> -1.8319" in recs[0]["note"]
+    # a model file: the flight's before -> after-release models
+    before = seed_plant("seed-arx")
+    after = parameter_change(before, 0.1)
+    doc = {"arx": before.to_dict(), "before_release": dict(before.to_dict(), validation_fit_percent=90.0),
+           "after_release": dict(after.to_dict(), validation_fit_percent=88.0)}
+    write_json(tmp_path / "m.json", doc, "logtool.model", 1)
+    recs, _ = replay(load_replay_models(tmp_path / "m.json"), ["pid"], "parameter-change", 0.3, rcfg=QUIET)
+    assert "before -> after-release model of the flight" in recs[0]["note"] and recs[0]["plant_switched"]
+    # refused: no before/after models; an after-release model that does not validate
+    write_json(tmp_path / "n.json", {"arx": before.to_dict()}, "logtool.model", 1)
+    with pytest.raises(ConfigError, match="parameter-change"):
+        replay(load_replay_models(tmp_path / "n.json"), ["pid"], "parameter-change", 0.3)
+    doc["after_release"]["validation_fit_percent"] = 40.0
+    write_json(tmp_path / "b.json", doc, "logtool.model", 1)
+    with pytest.raises(ConfigError, match="does not validate"):
+        replay(load_replay_models(tmp_path / "b.json"), ["pid"], "parameter-change", 0.3)
+
+
+def test_input_step_sized_from_the_flown_vehicle(tmp_path):
+    from pathlib import Path
+
+    log = Path(__file__).resolve().parents[1] / "sample_logs" / "pid_300g_s1.bin"
+    if not log.is_file():
+        pytest.skip(f"{log} is absent (made by scripts/make_sample_logs.py)")
+    m = ArxModel(2, 2, 1, a=(-1.9, 0.9025), b=(0.0012, 0.0012), ts_s=0.04)
+    write_json(tmp_path / "m.json", {"arx": m.to_dict(), "source": {"logs": [{"path": str(log)}]}}, "logtool.model", 1)
+    z = load_replay_models(tmp_path / "m.json").load_sizing()
+    assert z.stiffness_s2 == pytest.approx(0.4 * 4.0, rel=1e-6) and "PSC_POSZ_P" in z.source
+    assert z.mass_kg == pytest.approx(0.55) and "sidecar" in z.source
+
+
+def test_stability_verdicts():
+    t = np.arange(3000) * 0.01
+    r = np.full(t.size, 2.0)
+    lo, hi = r - 2.0, r + 2.0
+    # a sustained 0.8 m peak-to-peak oscillation from 3 s, before a change at 10 s
+    y = 2.0 + np.where(t >= 3.0, 0.4 * np.sin(2 * np.pi * t / 0.5), 0.0)
+    v = assess(t, y, r, r, lo, hi, 10.0)
+    assert not v.stable and v.reason == "limit_cycle" and v.at_s == pytest.approx(3.0, abs=0.25)
+    # a decaying ringing after the change is stable
+    yd = 2.0 + np.where(t >= 10.0, 0.5 * np.exp(-(t - 10.0) / 0.5) * np.sin(2 * np.pi * (t - 10.0)), 0.0)
+    assert assess(t, yd, r, r, lo, hi, 10.0).stable
+    # noise inside the band is not a limit cycle
+    yn = 2.0 + np.random.default_rng(0).normal(0, 0.05, t.size)
+    assert assess(t, yn, r, r, lo, hi, 10.0).stable
+    # command pinned at its upper bound for 2 s or more
+    u = np.where((t >= 12.0) & (t < 15.0), hi, r)
+    v = assess(t, r, u, r, lo, hi, 10.0)
+    assert not v.stable and v.reason == "saturated" and v.at_s == pytest.approx(12.0)
+    assert assess(t, r, np.where((t >= 12.0) & (t < 13.0), hi, r), r, lo, hi, 10.0).stable
+    assert assess(t, r, r, r, lo, hi, 10.0, diverged_at_s=4.2).reason == "diverged"
+
+
+def _limit_cycling_model(tmp_path):
+    """A model whose PID loop (Table 2.1's gains) limit-cycles from the start: the seed FOPTD."""
+    m = seed_plant("seed-foptd")
+    path = tmp_path / "lc.json"
+    write_json(path, {"arx": m.to_dict()}, "logtool.model", 1)
+    return path
+
+
+def test_limit_cycle_from_the_start_is_unstable_and_out_of_the_means(tmp_path):
+    path = _limit_cycling_model(tmp_path)
+    table21 = {"kp": 8.15, "ki": 3.4, "kd": 0.28}
+    # the seed vehicle's stiffness: a 0.48 m step (the simulator's 1.6 s^-2 would make it 4.5 m, beyond the
+    # +/-2 m command range: every controller 'saturated', see test_oversized_input_step_is_saturated)
+    rcfg = ReplayConfig(noise_m=0.02, altitude_m=2.0, inner_stiffness_s2=8.15 / 0.55)
+    recs, _ = replay(load_replay_models(path), ["pid-table-2.1", "mrac", "pid"], "input-step", 0.4,
+                     params={"mrac": table21}, rcfg=rcfg)
+    by = {r["controller"]: r for r in recs}
+    for name in ("pid-table-2.1", "mrac"):
+        r = by[name]
+        assert r["stable"] is False and r["unstable_reason"] == "limit_cycle", r["note"]
+        assert r["unstable_at_s"] < 2.0 and r["max_error_m"] is None  # before the load change at 10 s
+        assert r["closed_loop_spectral_radius"] == pytest.approx(1.17, abs=0.005)
+    assert by["pid"]["stable"] is True
+    rows = {r["controller"]: r for r in table_rows(recs)}
+    assert rows["pid-table-2.1"]["n"] == 0 and rows["pid-table-2.1"]["unstable"] == 1
+    assert rows["pid-table-2.1"]["max_error_m"] is None and rows["pid"]["max_error_m"] is not None
+
+
+def test_evaluate_seed_foptd_table_2_1_is_unstable(tmp_path):
+    out = tmp_path / "o"
+    r = runner.invoke(app, ["evaluate", "--plant", "seed-foptd", "--controllers", "pid-table-2.1", "--out", str(out)])
+    assert r.exit_code == 0, r.stderr
+    recs = read_json(out / "results.json", "logtool.results", 1)["records"]
+    assert recs and all(x["stable"] is False and x["unstable_reason"] == "limit_cycle" for x in recs)
+    assert all(x["closed_loop_spectral_radius"] == pytest.approx(1.17, abs=0.005) for x in recs)
+    assert "unstable" in r.stdout
+    r = runner.invoke(app, ["evaluate", "--plant", "seed-foptd", "--scenario", "output-step", "--load", "0.4",
+                            "--config", str(_cfg(tmp_path, {"replay": {"load_direction": "sideways"}})),
+                            "--out", str(tmp_path / "bad")])
+    assert r.exit_code == 1 and "load_direction" in r.stderr and not (tmp_path / "bad").exists()
+
+
+def _cfg(tmp_path, doc):
+    p = tmp_path / "cfg.json"
+    p.write_text(json.dumps(doc))
+    return p
+
+
+def test_replay_indices_are_scored_on_the_measured_altitude():
+    # with noise, E_M on the measured altitude exceeds the noise-free one; both are kept
+    recs, _ = replay(plant_models("seed-arx"), ["pid"], "input-step", 0.4,
+                     rcfg=ReplayConfig(noise_m=0.05, altitude_m=2.0))
+    r = recs[0]
+    assert r["signal"] == "measured" and r["noise_m"] == 0.05
+    assert r["max_error_m"] > r["max_error_noise_free_m"] + 0.03
+    quiet, _ = replay(plant_models("seed-arx"), ["pid"], "input-step", 0.4, rcfg=QUIET)
+    assert quiet[0]["max_error_m"] == pytest.approx(quiet[0]["max_error_noise_free_m"])
+    assert r["max_error_noise_free_m"] == pytest.approx(quiet[0]["max_error_m"], rel=0.2)
+
+
+def test_oversized_input_step_is_saturated(tmp_path):
+    # the simulator's assumptions on a model file without a log: 0.4 kg -> 0.4 g / (0.55 x 1.6) = 4.46 m,
+    # more than the +/-2 m command range can offset: the PID sits at its bound, flagged, not scored
+    recs, _ = replay(load_replay_models(_limiting_free_model(tmp_path)), ["pid", "autopilot"], "input-step", 0.4,
+                     rcfg=QUIET)
+    pid, ap = recs
+    assert pid["load_step_m"] == pytest.approx(0.4 * G / (0.55 * 1.6))
+    assert pid["stable"] is False and pid["unstable_reason"] == "saturated"
+    assert 10.0 <= pid["unstable_at_s"] < 10.5 and "the bundled simulator's" in pid["note"]
+    assert ap["stable"] is True  # the autopilot commands the reference: never at a bound
+
+
+def _limiting_free_model(tmp_path):
+    path = tmp_path / "plain.json"
+    write_json(path, {"arx": seed_plant("seed-arx").to_dict()}, "logtool.model", 1)
+    return path
