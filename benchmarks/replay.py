@@ -9,7 +9,6 @@ simulator's inner-loop model; then times ``logtool evaluate sample_logs/*.bin
 
 from __future__ import annotations
 
-import dataclasses
 import glob
 import subprocess
 import sys
@@ -68,8 +67,8 @@ def show(title, times):
 
 
 def main() -> None:
-    seed = dataclasses.replace(SEED_PLANT, ts_s=0.1)
-    show("median step time, seed ARX221 plant (ts 0.1 s):", step_times(seed))
+    seed = SEED_PLANT  # at its true sample time, 0.01 s
+    show(f"median step time, seed ARX221 plant (ts {seed.ts_s:g} s):", step_times(seed))
     try:
         from logtool.sim.flight import FlightConfig, truth_model
 

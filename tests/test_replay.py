@@ -19,6 +19,9 @@ from logtool.sysid import SEED_PLANT, ArxModel
 # loop's mechanics, NOT the seed's vehicle (that is logtool.replay.plants.seed_plant, at 0.01 s).
 PLANT = dataclasses.replace(SEED_PLANT, ts_s=0.1)
 ALL = ["pid", "mrac", "dmc", "admc", "admc-smooth"]
+# input steps on PLANT sized with K = 5 s^-2 (1.43 m at 0.4 kg), inside the +/-2 m command range; the
+# simulator's 1.6 s^-2 (4.46 m) would leave every controller saturated (tests/test_load_scenarios.py)
+K5 = {"inner_stiffness_s2": 5.0}
 
 
 def test_plant_follows_arx_simulation_and_switches():
@@ -83,7 +86,7 @@ def test_dropoff_on_the_slow_test_plant_as_measured():
     so; the seed's orderings are checked by ``logtool reproduce`` on the seed's own plants.
     """
     models = ReplayModels("seed", None, PLANT)
-    recs, traces = replay(models, ALL, "dropoff", 0.4, rcfg=ReplayConfig(noise_m=0.02, altitude_m=2.0))
+    recs, traces = replay(models, ALL, "dropoff", 0.4, rcfg=ReplayConfig(noise_m=0.02, altitude_m=2.0, **K5))
     by = {r["controller"]: r for r in recs}
     assert all(r["stable"] for r in recs)
     assert "SIMC" in by["pid"]["gains"] and by["pid"]["kd"] == 0.0
@@ -152,7 +155,7 @@ def test_plants_are_retrimmed_to_the_operating_point():
 
 def test_measured_disturbance_feedforward_reduces_dmc_error():
     models = ReplayModels("seed", None, PLANT)
-    base = ReplayConfig(noise_m=0.0, altitude_m=2.0)
+    base = ReplayConfig(noise_m=0.0, altitude_m=2.0, **K5)
     plain, _ = replay(models, ["dmc", "admc"], "dropoff", 0.4, rcfg=base)
     ff, _ = replay(models, ["dmc", "admc"], "dropoff", 0.4,
                    rcfg=dataclasses.replace(base, measured_disturbance=True))
@@ -261,7 +264,7 @@ def test_horizons_seed_and_model_on_the_seed_plant():
     from logtool.sysid.foptd import dmc_tuning, foptd_from_arx
 
     models = ReplayModels("seed", None, PLANT)
-    rcfg = ReplayConfig(noise_m=0.02, altitude_m=2.0)
+    rcfg = ReplayConfig(noise_m=0.02, altitude_m=2.0, **K5)
     n_full = step_coefficients(PLANT, None, 1).size
     recs, _ = replay(models, ALL, "dropoff", 0.4, rcfg=rcfg)
     h = _horizons(recs)

@@ -24,7 +24,9 @@ ways it is not, checked in this order:
     max_correction_m`` inside ``u_min_m``/``u_max_m``) for at least
     :data:`SATURATION_S` seconds without a break: the controller has no
     authority left (a load larger than the command range can offset, or a
-    wound-up loop).  A short touch of the bound after the release is not.
+    wound-up loop).  "At" a bound is within 1 % of the range's half-width
+    (the smoothed ADMC's tanh approaches its bound without reaching it).  A
+    short touch of the bound after the release is not.
 
 The verdict is made on the noise-free output and the command of the run; the
 indices themselves are scored on the measured altitude (section 4.5.2).
@@ -136,7 +138,8 @@ def saturation(t: np.ndarray, u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> 
     if u.size < 2:
         return None
     dt = float(np.median(np.diff(t)))
-    tol = 1e-9 * np.maximum(1.0, np.abs(u))
+    # within 1 % of the range of a bound: a soft (tanh) saturation never reaches it exactly
+    tol = np.maximum(0.01 * (hi - lo) / 2.0, 1e-9 * np.maximum(1.0, np.abs(u)))
     for side, at in (("upper", u >= hi - tol), ("lower", u <= lo + tol)):
         if not at.any():
             continue
