@@ -13,6 +13,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from .._jsonio import check_writable
 from ..control.config import CONTROLLER_NAMES, DEFAULT_CONTROLLERS, check_name
 from ..errors import ConfigError
 from ..replay.batch import Settings, parse_controllers, read_config, run_batch, table_rows, write_results
@@ -90,7 +91,14 @@ def evaluate(
              "step response, full step response); --config values win."),
 ) -> None:
     """Replay the autopilot alone, PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and seed
-    plants, and score flights (Table 4.3)."""
+    plants, and score flights (Table 4.3).
+
+    Example:
+
+    \b
+        logtool evaluate flight.model.json flight.bin --out evaluation
+        logtool evaluate --plant seed-foptd --scenario input-step --load 0.4 --out seed
+    """
     names = parse_controllers(controllers)
     check_scenario(scenario)
     if controller is not None:
@@ -114,6 +122,7 @@ def evaluate(
     s = Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
                  controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
                  load_channel=load_channel, plants=plants, plant_ts_s=plant_ts)
+    check_writable(out, folder=True)
     err = Console(stderr=True)
     with Progress(TextColumn("evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=err, transient=True, disable=not stderr_is_terminal()) as bar:

@@ -32,7 +32,7 @@ from .. import __version__
 from .._jsonio import atomic_path, output_dir, sha256_file, to_jsonable, write_json
 from .._parallel import check_jobs, run_jobs
 from ..control.config import CONTROLLER_NAMES, check_name, make_config
-from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning
+from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
 from .flight import evaluate_log, sidecar_labels
 from .run import load_replay_models, plant_models, replay
 from .scenarios import ReplayConfig, check_scenario
@@ -41,7 +41,8 @@ RESULTS_SCHEMA = ("logtool.results", 1)
 RECORD_KEYS = ("source", "log", "model", "controller", "load_kg", "scenario", "signal", "release_t_s",
                "reference_m", "max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct",
                "iae", "ise", "itae", "control_effort", "step_time_us", "stable", "diverged_at_s", "note", "load_mode", "plant_switched",
-               "horizons", "p", "c", "n_model", "plant", "ts_s", "kp", "ki", "kd", "gains",
+               "horizons", "p", "c", "n_model", "seed_horizon_replaced", "excitation_m", "k_gain",
+               "plant", "ts_s", "kp", "ki", "kd", "gains",
                "closed_loop_spectral_radius", "unstable_reason", "unstable_at_s", "load_step_m", "load_direction",
                "noise_m", "max_error_noise_free_m", "steady_state_error_noise_free_m",
                "compensation_time_noise_free_s", "overshoot_noise_free_pct")
@@ -124,7 +125,7 @@ def _task_log(path: str, s: Settings, sha256: str) -> dict:
             flight, recs, skip = evaluate_log(path, s.controller_label, s.load_label, s.load_channel,
                                               sha256=sha256)
         except LogtoolError as exc:
-            return {"records": [], "traces": [], "flight": None, "skip": f"{path}: {exc} (skipped)",
+            return {"records": [], "traces": [], "flight": None, "skip": f"{about(path, exc)} (skipped)",
                     "warnings": [str(w.message) for w in caught]}
     return {"records": recs, "traces": [], "flight": flight, "skip": skip,
             "warnings": [str(w.message) for w in caught]}
