@@ -155,7 +155,7 @@ def test_reset_restores_the_nominal_step_response():
 TS_SEED = 0.01  # the seed ARX221's own sample time (section 2.2.2)
 
 
-def _double_pole(pole: float) -> "ArxModel":
+def _double_pole(pole: float):
     """ARX221 with a double pole (the seed's 1 - 1.8 z^-1 + 0.81 z^-2 is pole 0.9) and DC gain 1."""
     from logtool.sysid import ArxModel
 

@@ -14,7 +14,6 @@ NUL, ``a`` fields become arrays of 32 int16.
 from __future__ import annotations
 
 import re
-import struct
 import warnings
 import weakref
 from pathlib import Path
