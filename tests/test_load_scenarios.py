@@ -143,8 +143,11 @@ def test_limit_cycle_from_the_start_is_unstable_and_out_of_the_means(tmp_path):
     for name in ("pid-table-2.1", "mrac"):
         r = by[name]
         assert r["stable"] is False and r["unstable_reason"] == "limit_cycle", r["note"]
-        assert r["unstable_at_s"] < 2.0 and r["max_error_m"] is None  # before the load change at 10 s
+        assert r["max_error_m"] is None and r["max_error_noise_free_m"] is None
         assert r["closed_loop_spectral_radius"] == pytest.approx(1.17, abs=0.005)
+    # the PID from the start, long before the load change at 10 s (MRAC's adaptation holds it off until
+    # the load: it is caught after the change)
+    assert by["pid-table-2.1"]["unstable_at_s"] < 1.0 and "before the load change" in by["pid-table-2.1"]["note"]
     assert by["pid"]["stable"] is True
     rows = {r["controller"]: r for r in table_rows(recs)}
     assert rows["pid-table-2.1"]["n"] == 0 and rows["pid-table-2.1"]["unstable"] == 1
