@@ -24,9 +24,8 @@ def test_flight_window_is_cut_before_landing(late_release_log):
     flight, recs, skip = evaluate_log(late_release_log)
     assert skip is None and recs
     for r in recs:
-        # ended at the landing descent the command shows (the pilot starts it at 46 s), not at 50 s
-        assert r["window_end_s"] < 47.0, r
-        assert r["window_end_s"] > 44.0, r
-        assert "landing" in r["note"], r["note"]
         # inside the window the vehicle is still in hover: the error is the release's, not the descent's
         assert r["max_error_m"] < 0.8, r
+        # ended at the landing descent the command shows (the pilot starts it at 46 s), not at 50 s
+        assert 44.0 < r["window_end_s"] < 47.0, r
+        assert "landing" in r["note"], r["note"]

@@ -81,3 +81,21 @@ def test_foptd_fit_not_converging_is_an_error():
 def test_two_point_rejects_bad_times():
     with pytest.raises(IdentificationError, match="t1 < t2"):
         two_point(0.3, 0.2)
+
+
+def test_least_squares_foptd_of_a_dc_gain_1_model_has_gain_1():
+    # The seed ARX221 (eq. 2.54-2.55, DC gain exactly 1): with a free offset and a single rest sample
+    # the fit could trade gain for offset (it returned K 0.794); from rest the offset is 0, fixed.
+    from logtool.sysid import SEED_PLANT
+
+    f = foptd_from_arx(SEED_PLANT, "least-squares")
+    np.testing.assert_allclose(f.K, 1.0, rtol=0.02, err_msg="least-squares FOPTD gain of a DC-gain-1 model")
+    assert f.offset == 0.0
+    # the two-point rule agrees on the time constant (0.151 s) within 5 %
+    np.testing.assert_allclose(f.tau_s, foptd_from_arx(SEED_PLANT).tau_s, rtol=0.05, err_msg="tau")
+    # the fixed offset is honoured by fit_foptd itself
+    u = np.repeat([0.0, 1.0, 0.0, 1.0], 60)
+    y = Foptd(2.0, 0.1, 0.02).simulate(u, 0.01)
+    g = fit_foptd(u, y, 0.01, offset=0.0)
+    np.testing.assert_allclose((g.K, g.tau_s), (2.0, 0.1), rtol=1e-3, err_msg="fit with a fixed offset")
+    assert g.offset == 0.0

@@ -55,6 +55,22 @@ def print_table(rows: list[dict], console: Console) -> None:
         console.print(t)
 
 
+def print_unstable(records: list[dict], console: Console) -> None:
+    """The replays that were not stable, apart: they are in no mean above."""
+    bad = [r for r in records if r.get("source") == "replay" and r.get("stable") is False]
+    if not bad:
+        return
+    t = Table(title=f"Unstable replays ({len(bad)}): not in the means")
+    for col in ("Plant", "Scenario", "Controller (load)", "Reason", "From (s)"):
+        t.add_column(col)
+    for r in bad:
+        load = "?" if r.get("load_kg") is None else f"{r['load_kg']:g} kg"
+        at = r.get("unstable_at_s") if r.get("unstable_at_s") is not None else r.get("diverged_at_s")
+        t.add_row(str(r.get("plant") or "identified"), str(r.get("scenario")), f"{r['controller']} ({load})",
+                  str(r.get("unstable_reason") or "diverged"), _fmt(at))
+    console.print(t)
+
+
 @app.command("evaluate")
 def evaluate(
     inputs: Optional[List[Path]] = typer.Argument(None, help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
@@ -136,4 +152,5 @@ def evaluate(
     jpath, cpath = write_results(doc, out)
     console = Console()
     print_table(table_rows(doc["records"]), console)
+    print_unstable(doc["records"], console)
     console.print(f"wrote {jpath} and {cpath} ({len(doc['records'])} records)")

@@ -45,7 +45,7 @@ RECORD_KEYS = ("source", "log", "model", "controller", "load_kg", "scenario", "s
                "plant", "ts_s", "kp", "ki", "kd", "gains",
                "closed_loop_spectral_radius", "unstable_reason", "unstable_at_s", "load_step_m", "load_direction",
                "noise_m", "max_error_noise_free_m", "steady_state_error_noise_free_m",
-               "compensation_time_noise_free_s", "overshoot_noise_free_pct")
+               "compensation_time_noise_free_s", "overshoot_noise_free_pct", "window_end_s")
 DEFAULT_LOADS = (0.3, 0.4)
 
 

@@ -3,7 +3,11 @@
 For each release event (:func:`logtool.events.load_releases`):
 
 * window: from the release to ``post_s`` seconds later (default 10 s), cut
-  0.5 s before the next release and at the end of the altitude data;
+  0.5 s before the next release, at the end of the altitude data, at the end
+  of the airborne interval and at the start of the landing descent (the final
+  sustained fall of the altitude command,
+  :func:`logtool.sysid.data.landing_start_s`): the seed scores the response
+  before "the pilot takes control to land" (section 4.5.1);
 * reference: the altitude at the release (the event's ``altitude_m``, else the
   altitude interpolated there), the seed's reference (section 4.5.1);
 * signals: the ``measured`` altitude (``channels.get(log, "altitude")``, as
@@ -33,6 +37,7 @@ from .. import channels, events
 from .._jsonio import sha256_file
 from ..errors import ChannelError, LogtoolError, about
 from ..metrics import compute_indices
+from ..sysid.data import landing_start_s
 
 POST_S = 10.0
 CUTOFF_HZ = 1.0
@@ -162,9 +167,18 @@ def evaluate_log(path, controller: str | None = None, load_kg: float | None = No
     t_all, y_all = alt.t_s, alt.values
     ok = np.isfinite(t_all) & np.isfinite(y_all)
     t_all, y_all = t_all[ok], y_all[ok]
+    air = events.airborne_intervals(log)
     for i, ev in enumerate(rel):
         t_end = min(ev.t_s + post_s, (rel[i + 1].t_s - 0.5) if i + 1 < len(rel) else math.inf,
                     float(t_all[-1]) if t_all.size else -math.inf)
+        land_note = ""
+        seg = next((a for a in air if a.t_start_s <= ev.t_s <= a.t_end_s), None)
+        if seg is not None:
+            t_land = landing_start_s(cmd.t_s, cmd.values, seg.t_end_s) if cmd is not None else None
+            if t_land is not None and ev.t_s < t_land < t_end:
+                t_end, land_note = float(t_land), f"window ended at the landing descent ({t_land:.1f} s)"
+            elif seg.t_end_s < t_end:
+                t_end, land_note = float(seg.t_end_s), f"window ended at the landing ({seg.t_end_s:.1f} s)"
         sel = (t_all >= ev.t_s) & (t_all <= t_end)
         if np.count_nonzero(sel) < 5:
             records.append(_skipped(flight, ev, "too few altitude samples after the release"))
@@ -180,7 +194,7 @@ def evaluate_log(path, controller: str | None = None, load_kg: float | None = No
             except LogtoolError as exc:
                 records.append(_skipped(flight, ev, str(exc), sig))
                 continue
-            note = "" if ix.settled else "never settled inside +/-0.15 m"
+            note = "; ".join(x for x in (land_note, "" if ix.settled else "never settled inside +/-0.15 m") if x)
             records.append({
                 "source": "flight", "log": str(path), "model": None, "controller": ctrl, "load_kg": load,
                 "scenario": "dropoff", "signal": sig, "release_t_s": ev.t_s, "reference_m": ref,
@@ -188,7 +202,7 @@ def evaluate_log(path, controller: str | None = None, load_kg: float | None = No
                 "compensation_time_s": _num(ix.compensation_time_s), "overshoot_pct": _num(ix.overshoot_pct),
                 "iae": _num(ix.iae), "ise": _num(ix.ise), "itae": _num(ix.itae),
                 "control_effort": _num(ix.control_effort), "step_time_us": None, "stable": True,
-                "diverged_at_s": None, "note": note,
+                "diverged_at_s": None, "note": note, "window_end_s": float(t_end),
             })
     return flight, records, None
 

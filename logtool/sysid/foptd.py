@@ -204,6 +204,7 @@ def fit_foptd(
     x0: tuple[float, float, float] | None = None,
     max_delay_s: float | None = None,
     max_nfev: int | None = None,
+    offset: float | None = None,
 ) -> Foptd:
     """FOPTD by nonlinear least squares on input-output data (method (b)).
 
@@ -211,7 +212,10 @@ def fit_foptd(
     tau, delay and one constant offset per segment, each segment's model
     starting at its first measured output (``offset`` of the result: the
     last segment's).  ``u, y`` may be one segment or a list of ``(u, y)``
-    segments (via ``u`` with ``y=None``).
+    segments (via ``u`` with ``y=None``).  ``offset`` given: every
+    segment's offset is fixed to it and not estimated (a step response from
+    rest has offset 0: with the offset free, a response with one rest
+    sample cannot tell gain from offset).
 
     Raises
     ------
@@ -237,18 +241,21 @@ def fit_foptd(
         su = float(np.std(uu))
         K0 = float(np.cov(uu, yy)[0, 1] / su**2) if su > 0 else 1.0
         x0 = (K0 if K0 != 0 else 1.0, 5 * ts_s, ts_s)
-    # one constant per segment (each experiment keeps its own altitude datum)
+    # one constant per segment (each experiment keeps its own altitude datum), unless fixed
     c0 = [float(np.mean(yy - x0[0] * uu)) for uu, yy in segs]
-    S = len(segs)
+    S = 0 if offset is not None else len(segs)
+    fixed = [float(offset)] * len(segs) if offset is not None else None
 
     def resid(p):
         K, tau, d = p[:3]
-        r = [_simulate(K, tau, d, c, uu, ts_s, yy[0]) - yy for (uu, yy), c in zip(segs, p[3:])]
+        cs = fixed if fixed is not None else p[3:]
+        r = [_simulate(K, tau, d, c, uu, ts_s, yy[0]) - yy for (uu, yy), c in zip(segs, cs)]
         return np.concatenate(r)
 
     lo = [-np.inf, ts_s / 20, 0.0] + [-np.inf] * S
     hi = [np.inf, max(100 * dur, 1.0), max_delay] + [np.inf] * S
-    p0 = [x0[0], min(max(x0[1], lo[1] * 1.01), hi[1] * 0.99), min(max(x0[2], 0.0), max_delay * 0.99)] + c0
+    p0 = [x0[0], min(max(x0[1], lo[1] * 1.01), hi[1] * 0.99), min(max(x0[2], 0.0), max_delay * 0.99)] + (
+        c0 if fixed is None else [])
     with np.errstate(all="ignore"):
         res = optimize.least_squares(resid, p0, bounds=(lo, hi), x_scale="jac", max_nfev=max_nfev)
     if res.status <= 0 or not np.all(np.isfinite(res.x)):
@@ -257,7 +264,7 @@ def fit_foptd(
             "expected a step-like response in the data"
         )
     K, tau, d = (float(v) for v in res.x[:3])
-    c = float(res.x[-1])
+    c = float(res.x[-1]) if fixed is None else fixed[-1]
     if tau >= 0.999 * hi[1]:
         raise IdentificationError(
             f"FOPTD fit did not converge: tau = {tau:.4g} s hit its bound {hi[1]:.4g} s (no settling in the data)"
@@ -297,6 +304,7 @@ def foptd_from_arx(model: ArxModel, method: str = "two-point") -> Foptd:
         u = np.ones(n)
         u[0] = 0.0  # step at sample 1 so that the initial rest state is 0
         yy = np.concatenate(([0.0], y[:-1]))
-        f = fit_foptd(u, yy, model.ts_s, x0=x0)
+        # from rest at 0 the offset is 0: fixed, so that the gain is the response's
+        f = fit_foptd(u, yy, model.ts_s, x0=x0, offset=0.0)
         return Foptd(K=f.K, tau_s=f.tau_s, delay_s=f.delay_s, method="least-squares on ARX step response")
     raise ConfigError(f"FOPTD method {method!r}: expected 'two-point' or 'least-squares'")
