@@ -155,69 +155,64 @@ def test_reset_restores_the_nominal_step_response():
 TS_SEED = 0.01  # the seed ARX221's own sample time (section 2.2.2)
 
 
-def _double_pole(pole: float):
-    """ARX221 with a double pole (the seed's 1 - 1.8 z^-1 + 0.81 z^-2 is pole 0.9) and DC gain 1."""
-    from logtool.sysid import ArxModel
+def _seed_pair():
+    """The seed ARX221 at 0.01 s (loaded) and its parameter-change plant after a drop-off (poles z^1.2)."""
+    from logtool.replay.plants import SEED_A_CHANGE, parameter_change, seed_plant
 
-    a1, a2 = -2.0 * pole, pole * pole
-    return ArxModel(2, 2, 1, a=(a1, a2), b=(0.0, 1.0 + a1 + a2), ts_s=TS_SEED)
-
-
-# The lighter vehicle after a drop-off responds faster: double pole 0.9 -> 0.88 (a1 -1.80 -> -1.76).
-HEAVY, LIGHT = _double_pole(0.9), _double_pole(0.88)
-
-
-def _switch_run(start, end, noise_m=0.0, n=2500, k_change=1000, **params):
-    from logtool.replay.loop import run_loop
-
-    c = make_controller("admc", TS_SEED, model=start, **params)
-    info = c.calibrate(HEAVY, LIGHT)  # the map is calibrated on the drop-off (heavy -> light)
-    nz = np.random.default_rng(1).normal(0.0, noise_m, n) if noise_m else None
-    run_loop(c, start, np.full(n, 2.0), TS_SEED, 2.0, switches=[(k_change, end)], noise=nz)
-    return c, info, np.asarray(c.k_trace)
+    heavy = seed_plant("seed-arx")
+    return heavy, parameter_change(heavy, SEED_A_CHANGE, drop=True)
 
 
 def test_calibrated_map_from_two_models():
-    info = calibrated_k_gain(HEAVY, LIGHT, p=5)
+    heavy, light = _seed_pair()
+    info = calibrated_k_gain(heavy, light, p=5)
     # least-squares scale of the light model's s(1..5) on the heavy one's, and the secant slope
-    sb, sa = HEAVY.step_response(6)[1:], LIGHT.step_response(6)[1:]
+    sb, sa = heavy.step_response(6)[1:], light.step_response(6)[1:]
     assert info["k_after"] == pytest.approx(float(sb @ sa / (sb @ sb)), rel=1e-9)
-    assert info["k_gain"] == pytest.approx((info["k_after"] - 1.0) / (-1.76 + 1.80), rel=1e-9)
-    assert info["k_after"] > 1.0  # faster plant: more response inside the horizon
+    assert info["k_gain"] == pytest.approx((info["k_after"] - 1.0) / (light.a[0] - heavy.a[0]), rel=1e-9)
+    assert info["k_after"] == pytest.approx(1.364, abs=1e-3)  # faster plant: more response inside the horizon
     with pytest.raises(ConfigError, match="a1"):
-        calibrated_k_gain(HEAVY, HEAVY, p=5)
+        calibrated_k_gain(heavy, heavy, p=5)
 
 
-@pytest.mark.parametrize("start,end,direction", [(HEAVY, LIGHT, +1), (LIGHT, HEAVY, -1)], ids=["drop", "pick-up"])
-def test_k_moves_the_right_way_after_the_change(start, end, direction):
-    """Noise-free (the seed's simulations): k leaves 1 the right way within 100 samples (1 s) of the change.
+@pytest.mark.parametrize("direction,sign,first_max", [("drop", +1, 60), ("pick", -1, 80)])
+def test_k_moves_the_right_way_after_the_change(direction, sign, first_max):
+    """The parameter-change scenario on seed-arx, noise-free (the seed's simulations).
 
-    Measured: the first sample with k on the right side of 1 is 47 samples after the
-    drop-off and 58 after the pick-up; k then sits at its bound (k_after 1.39 > k_max 1.25).
+    Drop-off: a1 -1.8 -> -1.7625 (the map calibrated on these two plants: k_after 1.364);
+    pick-up: a1 -1.8 -> -1.8319.  k leaves 1 the right way within ``first_max`` samples of
+    the change (measured: 49 after the drop, 65 after the pick-up) and stays there
+    (at its bound 1.25 from 160 samples after the drop-off).
     """
-    c, info, k = _switch_run(start, end)
-    hover = k[c._warmup:1000]
-    assert np.all(hover == 1.0), "no change, no move in noise-free hover"
-    right = np.flatnonzero(np.sign(k[1000:] - 1.0) == direction)
-    assert right.size and right[0] <= 100, right[:3]
-    assert np.all(np.sign(k[1300:] - 1.0) == direction), "k stays on the side of the change"
-    assert c.a1_ref == pytest.approx(start.a[0], abs=1e-3)  # RLS from theta(0) = 0 converged in the warm-up
+    from logtool.replay.run import plant_models, replay
+    from logtool.replay.scenarios import ReplayConfig
+
+    rcfg = ReplayConfig(noise_m=0.0, trace_points=100_000, load_direction=direction)
+    recs, traces = replay(plant_models("seed-arx"), ["admc"], "parameter-change", 0.4, rcfg=rcfg)
+    k = np.asarray(traces[0]["k"])
+    k_change = int(round(rcfg.pre_s / TS_SEED))
+    assert np.all(k[:k_change] == 1.0), "no change, no move in noise-free hover"
+    right = np.flatnonzero(np.sign(k[k_change:] - 1.0) == sign)
+    assert right.size and right[0] <= first_max, right[:3]
+    assert np.all(np.sign(k[k_change + 300:] - 1.0) == sign), "k stays on the side of the change"
+    assert "supervisor calibrated on the before/after models" in recs[0]["note"]
 
 
 @pytest.mark.parametrize("noise_m,seed", [(0.0, 0), (0.02, 0), (0.02, 1), (0.02, 3)])
 def test_k_off_its_bounds_in_hover(noise_m, seed):
     """Hover without change: k strictly inside (k_min, k_max) >= 95 % of the time after the warm-up.
 
-    Measured (40 s after the warm-up, seed plant at 0.01 s): 100 % noise-free; with 0.02 m
-    noise 100 %, 95.8 % and 95.8 % for the three seeds below.
+    Measured (40 s after the warm-up, seed-arx at 0.01 s, map calibrated on the drop-off):
+    100 % noise-free; with 0.02 m noise 100 %, 95.8 % and 95.9 % for the three seeds.
     """
     from logtool.replay.loop import run_loop
 
+    heavy, light = _seed_pair()
     n = 4000
-    c = make_controller("admc", TS_SEED, model=HEAVY, excitation_seed=seed)
-    c.calibrate(HEAVY, LIGHT)
+    c = make_controller("admc", TS_SEED, model=heavy, excitation_seed=seed)
+    c.calibrate(heavy, light)
     nz = np.random.default_rng(seed + 10).normal(0.0, noise_m, n) if noise_m else None
-    run_loop(c, HEAVY, np.full(n, 2.0), TS_SEED, 2.0, noise=nz)
+    run_loop(c, heavy, np.full(n, 2.0), TS_SEED, 2.0, noise=nz)
     k = np.asarray(c.k_trace)[c._warmup:]
     inside = np.mean((k > c.config.k_min) & (k < c.config.k_max))
     assert inside >= 0.95, inside
@@ -226,10 +221,11 @@ def test_k_off_its_bounds_in_hover(noise_m, seed):
 def test_perturbation_signal_is_applied_and_reproducible():
     from logtool.replay.loop import run_loop
 
+    heavy, _ = _seed_pair()
     outs = []
     for exc in (0.0, 0.02, 0.02):
-        c = make_controller("admc", TS_SEED, model=HEAVY, excitation_m=exc)
-        outs.append(run_loop(c, HEAVY, np.full(600, 2.0), TS_SEED, 2.0).command_m)
+        c = make_controller("admc", TS_SEED, model=heavy, excitation_m=exc)
+        outs.append(run_loop(c, heavy, np.full(600, 2.0), TS_SEED, 2.0).command_m)
     assert np.all(outs[0] == 2.0)  # no noise, no perturbation: the command holds the reference
     # Figure 3.4's white perturbation, 0.02 m standard deviation (seeded: the same twice)
     assert np.std(np.diff(outs[1])) > 0.02

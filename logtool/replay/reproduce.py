@@ -204,13 +204,14 @@ def _fmt(v, unit="") -> str:
     return "n/a" if v is None else f"{v:.3f}{unit}"
 
 
-def ordering_row(plant_name: str, scenario: str, baseline: str, records: list[dict]) -> ClaimRow:
-    """One section 4.1.4 row from the replay records of the five controllers (and the baseline)."""
-    by = {r["controller"]: r for r in records}
+def ordering_row(plant_name: str, scenario: str, baseline: str, by: dict) -> ClaimRow:
+    """One section 4.1.4 row from the replay records ``{"autopilot", "pid", "mrac", ...: record}``
+    (``"pid"``: the baseline's record)."""
     em = {k: by[k].get("max_error_m") if by[k].get("stable", True) else None for k in by}
     tc = {k: by[k].get("compensation_time_s") if by[k].get("stable", True) else None for k in by}
     status, why = _ordering_status(em, tc)
-    vals = "; ".join(f"{k} E_M {_fmt(em.get(k))} m, T_C {_fmt(tc.get(k))} s" for k in by)
+    vals = "; ".join(f"{baseline if k == 'pid' else k} E_M {_fmt(em.get(k))} m, T_C {_fmt(tc.get(k))} s"
+                     for k in by)
     unstable = [k for k in by if not by[k].get("stable", True)]
     if unstable:
         why += "; unstable: " + ", ".join(unstable)
@@ -278,9 +279,8 @@ def ordering_runs(rcfg=None) -> tuple[list[ClaimRow], list[dict]]:
                     r["baseline"] = baseline
                 records += recs
                 by = {("pid" if r["controller"] == baseline else r["controller"]): r for r in recs}
-                rows.append(ordering_row(plant, scenario, baseline, [by[k] for k in
-                                                                     ("autopilot", "pid", "mrac", "dmc", "admc",
-                                                                      "admc-smooth")]))
+                rows.append(ordering_row(plant, scenario, baseline,
+                                         {k: by[k] for k in ("autopilot", "pid", "mrac", "dmc", "admc", "admc-smooth")}))
     return rows, records
 
 
