@@ -135,18 +135,11 @@ def test_qp_and_clipping_in_closed_loop():
     assert ise["osqp"] == pytest.approx(ise["clip"], rel=0.01), ise
 
 
-def _seed_foptd(ts_s=0.01):
-    """Eq. 3.107 (K 1.002, tau 0.14436 s, delay 0.0484 s) by zero-order hold with the fractional delay."""
-    import math
+def _seed_foptd():
+    """Eq. 3.107 (K 1.002, tau 0.14436 s, delay 0.0484 s) by zero-order hold at 0.01 s, fractional delay."""
+    from logtool.replay.plants import seed_plant
 
-    from logtool.sysid import ArxModel
-
-    K, tau, delay = 1.002, 0.14436, 0.0484
-    a = math.exp(-ts_s / tau)
-    d_int = int(delay // ts_s)
-    frac = delay / ts_s - d_int
-    b1 = K * (1.0 - math.exp(-(1.0 - frac) * ts_s / tau))
-    return ArxModel(1, 2, d_int + 1, a=(-a,), b=(b1, K * (1.0 - a) - b1), ts_s=ts_s)
+    return seed_plant("seed-foptd")
 
 
 def test_dead_time_of_the_seed_models():

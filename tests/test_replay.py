@@ -343,14 +343,10 @@ def test_seed_horizon_replaced_when_it_sees_only_the_dead_time():
     DMC and ADMC warn and run eq. 3.106's horizon instead (p 78, Table 3.1); the
     smoothed ADMC's resampled 8-point model (every 21 samples) keeps p = 4.
     """
-    import sys
-
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
-    from test_dmc import _seed_foptd
-
     from logtool.errors import NumericalWarning
+    from logtool.replay.run import plant_models
 
-    models = ReplayModels("seed-foptd", None, _seed_foptd())
+    models = plant_models("seed-foptd")
     with pytest.warns(NumericalWarning, match=r"dmc: seed horizon replaced: p 5 \(0.05 s\) sees 1.1% of the step"):
         recs, _ = replay(models, ["dmc", "admc", "admc-smooth"], "dropoff", 0.4,
                          rcfg=ReplayConfig(noise_m=0.02, altitude_m=2.0, **K5))

@@ -113,3 +113,69 @@ def test_report_has_the_reproduction_section(result, tmp_path):
     assert 'id="reproduce"' in page and "Seed reproduction" in page and "Table 3.1" in page
     assert (tmp_path / "report" / "figures" / "reproduce_k_a1.png").is_file()
     assert (tmp_path / "report" / "reproduce.csv").is_file()
+
+
+# Section 4.1.4 on the seed plants as measured (drop-off, 0.4 kg, the replay's 0.02 m noise, seed 0):
+# (E_M m, T_C s) per controller, ``pid`` the row's baseline; None: the run is unstable
+# (Table 2.1's PID on the seed FOPTD: closed-loop spectral radius 1.17).  From
+# ``logtool evaluate --plant P --scenario S --load 0.4 --controllers autopilot,B,mrac,dmc,admc,admc-smooth``.
+MEASURED = {
+    ('seed-arx', 'input-step', 'pid'): {
+        'autopilot': (0.541, 0.24), 'pid': (0.229, 0.31), 'mrac': (0.228, 0.29), 'dmc': (0.248, 0.29), 'admc': (0.246, 0.29), 'admc-smooth': (0.429, 2.03)},
+    ('seed-arx', 'input-step', 'pid-table-2.1'): {
+        'autopilot': (0.541, 0.24), 'pid': (0.1, 0.0), 'mrac': (0.099, 0.0), 'dmc': (0.248, 0.29), 'admc': (0.246, 0.29), 'admc-smooth': (0.429, 2.03)},
+    ('seed-arx', 'output-step', 'pid'): {
+        'autopilot': (0.541, 0.0), 'pid': (0.51, 0.17), 'mrac': (0.51, 0.15), 'dmc': (0.508, 0.39), 'admc': (0.51, 0.39), 'admc-smooth': (0.492, 1.45)},
+    ('seed-arx', 'output-step', 'pid-table-2.1'): {
+        'autopilot': (0.541, 0.0), 'pid': (0.497, 0.08), 'mrac': (0.497, 0.08), 'dmc': (0.508, 0.39), 'admc': (0.51, 0.39), 'admc-smooth': (0.492, 1.45)},
+    ('seed-arx', 'parameter-change', 'pid'): {
+        'autopilot': (0.064, 0.0), 'pid': (0.069, 0.0), 'mrac': (0.069, 0.0), 'dmc': (0.069, 0.0), 'admc': (0.071, 0.0), 'admc-smooth': (0.083, 0.0)},
+    ('seed-arx', 'parameter-change', 'pid-table-2.1'): {
+        'autopilot': (0.064, 0.0), 'pid': (0.09, 0.0), 'mrac': (0.088, 0.0), 'dmc': (0.069, 0.0), 'admc': (0.071, 0.0), 'admc-smooth': (0.083, 0.0)},
+    ('seed-foptd', 'input-step', 'pid'): {
+        'autopilot': (0.542, 0.23), 'pid': (0.237, 0.26), 'mrac': (0.237, 0.26), 'dmc': (0.224, 0.22), 'admc': (0.224, 0.22), 'admc-smooth': (0.462, 2.08)},
+    ('seed-foptd', 'input-step', 'pid-table-2.1'): {
+        'autopilot': (0.542, 0.23), 'pid': (None, None), 'mrac': (None, None), 'dmc': (0.224, 0.22), 'admc': (0.224, 0.22), 'admc-smooth': (0.462, 2.08)},
+    ('seed-foptd', 'output-step', 'pid'): {
+        'autopilot': (0.542, 0.0), 'pid': (0.515, 0.13), 'mrac': (0.515, 0.13), 'dmc': (0.516, 0.11), 'admc': (0.515, 0.1), 'admc-smooth': (0.535, 1.91)},
+    ('seed-foptd', 'output-step', 'pid-table-2.1'): {
+        'autopilot': (0.542, 0.0), 'pid': (None, None), 'mrac': (None, None), 'dmc': (0.516, 0.11), 'admc': (0.515, 0.1), 'admc-smooth': (0.535, 1.91)},
+    ('seed-foptd', 'parameter-change', 'pid'): {
+        'autopilot': (0.064, 0.0), 'pid': (0.072, 0.0), 'mrac': (0.072, 0.0), 'dmc': (0.077, 0.0), 'admc': (0.079, 0.0), 'admc-smooth': (0.076, 0.0)},
+    ('seed-foptd', 'parameter-change', 'pid-table-2.1'): {
+        'autopilot': (0.064, 0.0), 'pid': (None, None), 'mrac': (0.09, 0.0), 'dmc': (0.077, 0.0), 'admc': (0.079, 0.0), 'admc-smooth': (0.076, 0.0)},
+}
+
+STATUS = {
+    'ADMC < MRAC < PID in E_M and T_C (seed-arx, input-step, PID pid)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-arx, input-step, PID pid-table-2.1)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-arx, output-step, PID pid)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-arx, output-step, PID pid-table-2.1)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-arx, parameter-change, PID pid)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-arx, parameter-change, PID pid-table-2.1)': 'partly',
+    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, input-step, PID pid)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, input-step, PID pid-table-2.1)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, output-step, PID pid)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, output-step, PID pid-table-2.1)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, parameter-change, PID pid)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, parameter-change, PID pid-table-2.1)': 'not reproduced',
+}
+
+
+def test_section_4_1_4_as_measured(result):
+    got = {}
+    for r in result.records:
+        name = "pid" if r["controller"] == r["baseline"] else r["controller"]
+        got.setdefault((r["plant"], r["scenario"], r["baseline"]), {})[name] = (
+            r["max_error_m"] if r["stable"] else None, r["compensation_time_s"] if r["stable"] else None)
+    assert set(got) == set(MEASURED)
+    for key, want in MEASURED.items():
+        for name, (em, tc) in want.items():
+            g_em, g_tc = got[key][name]
+            if em is None:
+                assert g_em is None, (key, name, g_em)
+                continue
+            assert g_em == pytest.approx(em, abs=0.002), (key, name, g_em)
+            assert g_tc == pytest.approx(tc, abs=0.02), (key, name, g_tc)  # 2 samples of 0.01 s
+    statuses = {r.claim: r.status for r in result.rows if r.section == "section 4.1.4"}
+    assert statuses == STATUS

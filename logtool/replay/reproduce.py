@@ -32,24 +32,19 @@ across a parameter change of the seed plant (Figure 4.2), for the report.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..control.registry import make_controller
 from ..metrics import compute_indices
-from ..sysid.arx import SEED_PLANT, ArxModel, refine_output_error
+from ..sysid.arx import ArxModel, refine_output_error
 from ..sysid.foptd import crossing_times, dmc_tuning, foptd_from_arx
 from .loop import run_loop
+from .plants import SEED_FOPTD, SEED_TS_S, seed_plant
 
 SCHEMA = ("logtool.reproduce", 1)
 STATUSES = ("reproduced", "partly", "not reproduced")
-#: the seed's plant sample time (section 2.2.2, Table 3.1)
-SEED_TS_S = 0.01
-#: eq. 3.107
-SEED_FOPTD = {"K": 1.002, "tau_s": 0.14436, "delay_s": 0.0484}
-CONTROLLERS = ("pid", "mrac", "dmc", "admc", "admc-smooth")
 
 
 @dataclass(frozen=True)
@@ -93,20 +88,9 @@ class Reproduction:
                    dict(d.get("figure_4_2") or {}))
 
 
-# ----------------------------------------------------------------------------- plants
-def seed_arx(ts_s: float = SEED_TS_S) -> ArxModel:
-    """ARX221 of eq. 2.54-2.55 at its own 0.01 s."""
-    return dataclasses.replace(SEED_PLANT, ts_s=float(ts_s))
-
-
-def seed_foptd(ts_s: float = SEED_TS_S) -> ArxModel:
-    """Eq. 3.107 by zero-order hold at ``ts_s``, the fractional delay split over two input lags."""
-    K, tau, delay = SEED_FOPTD["K"], SEED_FOPTD["tau_s"], SEED_FOPTD["delay_s"]
-    a = math.exp(-ts_s / tau)
-    d_int = int(math.floor(delay / ts_s + 1e-12))
-    frac = delay / ts_s - d_int
-    b1 = K * (1.0 - math.exp(-(1.0 - frac) * ts_s / tau))
-    return ArxModel(1, 2, d_int + 1, a=(-a,), b=(b1, K * (1.0 - a) - b1), ts_s=float(ts_s))
+def seed_arx() -> ArxModel:
+    """ARX221 of eq. 2.54-2.55 at its own 0.01 s (the ``seed-arx`` replay plant)."""
+    return seed_plant("seed-arx")
 
 
 def _status(ok: bool, part: bool = False) -> str:
@@ -204,12 +188,15 @@ def _fmt(v, unit="") -> str:
     return "n/a" if v is None else f"{v:.3f}{unit}"
 
 
-def ordering_row(plant_name: str, scenario: str, baseline: str, by: dict) -> ClaimRow:
+def ordering_row(plant_name: str, scenario: str, baseline: str, by: dict, noise_m: float) -> ClaimRow:
     """One section 4.1.4 row from the replay records ``{"autopilot", "pid", "mrac", ...: record}``
     (``"pid"``: the baseline's record)."""
     em = {k: by[k].get("max_error_m") if by[k].get("stable", True) else None for k in by}
     tc = {k: by[k].get("compensation_time_s") if by[k].get("stable", True) else None for k in by}
     status, why = _ordering_status(em, tc)
+    trio = [em[k] for k in ("admc", "mrac", "pid") if em.get(k) is not None]
+    if len(trio) > 1:
+        why = f"{why} (E_M spread {max(trio) - min(trio):.3f} m against {noise_m:g} m of noise)"
     vals = "; ".join(f"{baseline if k == 'pid' else k} E_M {_fmt(em.get(k))} m, T_C {_fmt(tc.get(k))} s"
                      for k in by)
     unstable = [k for k in by if not by[k].get("stable", True)]
@@ -262,7 +249,7 @@ def ordering_runs(rcfg=None) -> tuple[list[ClaimRow], list[dict]]:
     baseline's own gains (``--config '{"mrac": {"kp": .., "ki": .., "kd": ..}}'``).
     """
     from ..control.registry import pid_gains
-    from .run import plant_models, replay
+    from .run import DEFAULT_NOISE_M, plant_models, replay
     from .scenarios import ReplayConfig
 
     rcfg = rcfg or ReplayConfig()
@@ -280,14 +267,15 @@ def ordering_runs(rcfg=None) -> tuple[list[ClaimRow], list[dict]]:
                 records += recs
                 by = {("pid" if r["controller"] == baseline else r["controller"]): r for r in recs}
                 rows.append(ordering_row(plant, scenario, baseline,
-                                         {k: by[k] for k in ("autopilot", "pid", "mrac", "dmc", "admc", "admc-smooth")}))
+                                         {k: by[k] for k in ("autopilot", "pid", "mrac", "dmc", "admc", "admc-smooth")},
+                                         rcfg.noise_m if rcfg.noise_m is not None else DEFAULT_NOISE_M))
     return rows, records
 
 
 def figure_4_2(rcfg=None) -> dict:
     """ADMC's ``k(t)`` and RLS ``a1(t)`` on the seed ARX's parameter change, noise-free and with the
     replay's default noise (the panels of :func:`logtool.report.figures.supervisor_trajectories`)."""
-    from .plants import SEED_A_CHANGE, parameter_change, seed_plant
+    from .plants import SEED_A_CHANGE, parameter_change
     from .run import plant_models, replay
     from .scenarios import ReplayConfig
 
