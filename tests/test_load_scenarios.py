@@ -161,7 +161,12 @@ def test_evaluate_seed_foptd_table_2_1_is_unstable(tmp_path):
     recs = read_json(out / "results.json", "logtool.results", 1)["records"]
     assert recs and all(x["stable"] is False and x["unstable_reason"] == "limit_cycle" for x in recs)
     assert all(x["closed_loop_spectral_radius"] == pytest.approx(1.17, abs=0.005) for x in recs)
-    assert "unstable" in r.stdout
+    assert "unstable" in r.stdout and "Unstable replays (2): not in the means" in r.stdout
+    # the report (a replay without flights is reportable) lists them apart and keeps them out of the means
+    r = runner.invoke(app, ["report", str(out / "results.json"), "--out", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.stderr
+    page = (tmp_path / "rep" / "index.html").read_text(encoding="utf-8")
+    assert "Unstable replays (2)" in page and "limit_cycle" in page
     r = runner.invoke(app, ["evaluate", "--plant", "seed-foptd", "--scenario", "output-step", "--load", "0.4",
                             "--config", str(_cfg(tmp_path, {"replay": {"load_direction": "sideways"}})),
                             "--out", str(tmp_path / "bad")])

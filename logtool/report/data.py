@@ -113,9 +113,10 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
                 if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
                     raise SchemaError(f"{path}: {key!r} is not a list of objects, expected the "
                                       "results of logtool evaluate")
-            if not doc.get("flights"):
-                raise SchemaError(f"{path}: results file has no flights (its 'flights' list is "
-                                  "empty); expected the results of logtool evaluate on at least one log")
+            if not doc.get("flights") and not doc.get("records"):
+                # a replay of the seed plants alone (evaluate --plant) has records and no flights
+                raise SchemaError(f"{path}: results file has no flights and no replays (its 'flights' and "
+                                  "'records' lists are empty); expected the results of logtool evaluate")
             results.append(InputFile(path, "results", sha256_file(path), doc))
         elif schema == MODEL_SCHEMA[0]:
             doc = read_json(path, *MODEL_SCHEMA)
