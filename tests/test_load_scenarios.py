@@ -207,3 +207,15 @@ def _limiting_free_model(tmp_path):
     path = tmp_path / "plain.json"
     write_json(path, {"arx": seed_plant("seed-arx").to_dict()}, "logtool.model", 1)
     return path
+
+
+def test_input_step_sized_from_an_old_arducopter_log(tmp_path):
+    # ArduCopter 3.3 names the altitude loop's gains THR_ALT_P (1.0) and THR_RATE_P (5.0): K = 5 s^-2
+    from conftest import real_log
+
+    log = real_log("copter-3.3-althold.bin")
+    write_json(tmp_path / "m.json", {"arx": seed_plant("seed-arx").to_dict(), "source": {"logs": [{"path": str(log)}]}},
+               "logtool.model", 1)
+    z = load_replay_models(tmp_path / "m.json").load_sizing()
+    assert z.stiffness_s2 == pytest.approx(5.0) and "copter-3.3-althold.bin" in z.source
+    assert z.mass_kg == pytest.approx(0.55) and "assumed" in z.source  # a log holds no mass

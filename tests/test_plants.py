@@ -207,3 +207,16 @@ def test_evaluate_seed_plants_from_the_cli(tmp_path):
         r = runner.invoke(app, ["evaluate", *args, "--out", str(tmp_path / "bad")])
         assert r.exit_code == 1 and msg in r.stderr and "Traceback" not in r.stderr
         assert not (tmp_path / "bad").exists()
+
+
+def test_a_rule_that_gives_an_unstable_loop_is_detuned():
+    # a model identified from a real log (copter-3.4.4, refined ARX221 at 0.1 s): its two-point FOPTD
+    # (tau 0.024 s, shorter than the sample time) makes SIMC's gains unstable on the model itself
+    m = ArxModel(2, 2, 1, a=(-0.04238195530096954, -0.9415296308171814),
+                 b=(1.6872709852379448, -1.6738220103741226), ts_s=0.100269)
+    g = tune_pid(m)
+    assert "detuned x0.0312" in g.source and "2.67" in g.source  # 2^-5
+    assert closed_loop_spectral_radius(m, g.kp, g.ki, g.kd, m.ts_s) < 1.0
+    assert closed_loop_spectral_radius(m, g.kp * 32, g.ki * 32, g.kd * 32, m.ts_s) == pytest.approx(2.666, abs=0.01)
+    # the seed plants need no detuning
+    assert "detuned" not in tune_pid(seed_plant("seed-foptd")).source

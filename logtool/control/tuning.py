@@ -124,8 +124,43 @@ def ziegler_nichols(model) -> PidGains:
                     f"Ziegler-Nichols (0.6 Ku, Tu/2, Tu/8) on the model's Ku {ku:.4g}, Tu {tu:.4g} s")
 
 
+#: the tuned loop's largest closed-loop pole modulus must stay below this (stable), else the gains
+#: are detuned (a margin would be unreachable on a plant with a slow pole of its own: the integrator's
+#: closed-loop pole tends to 1 as the gains fall)
+MAX_SPECTRAL_RADIUS = 1.0
+#: at most this many halvings of kp, ki and kd
+MAX_DETUNE_STEPS = 30
+
+
 def tune_pid(model, rule: str = "simc") -> PidGains:
-    """Gains of the comparison PID for ``model`` (an :class:`~logtool.sysid.arx.ArxModel`) by ``rule``."""
+    """Gains of the comparison PID for ``model`` (an :class:`~logtool.sysid.arx.ArxModel`) by ``rule``.
+
+    The rule's gains are checked on the model itself: when the linear loop
+    (logtool's discrete PID, derivative filter of one sample) has a
+    closed-loop spectral radius of 1 or more (unstable: an FOPTD rule applied
+    to a model it fits badly, or a time constant shorter than the sample
+    time), all three gains are halved until it is below, as an engineer
+    detunes a loop that oscillates, and the source says so.
+    """
+    g = _rule_gains(model, rule)
+    T = float(model.ts_s)
+    rho0 = rho = closed_loop_spectral_radius(model, g.kp, g.ki, g.kd, T)
+    scale, steps = 1.0, 0
+    while rho >= MAX_SPECTRAL_RADIUS and steps < MAX_DETUNE_STEPS:
+        scale *= 0.5
+        steps += 1
+        rho = closed_loop_spectral_radius(model, g.kp * scale, g.ki * scale, g.kd * scale, T)
+    if steps == 0:
+        return g
+    how = (f"detuned x{scale:.3g} (the rule's gains gave closed-loop spectral radius {rho0:.3g}, now {rho:.3g})"
+           if rho < MAX_SPECTRAL_RADIUS else
+           f"no stable detuning found (spectral radius {rho0:.3g}, {rho:.3g} after x{scale:.3g})")
+    if rho >= MAX_SPECTRAL_RADIUS:
+        scale = 1.0
+    return PidGains(g.kp * scale, g.ki * scale, g.kd * scale, f"{g.source}; {how}")
+
+
+def _rule_gains(model, rule: str) -> PidGains:
     if rule not in TUNING_RULES:
         raise ConfigError(f"PID tuning rule {rule!r}: expected one of {', '.join(TUNING_RULES)}")
     if model is None:

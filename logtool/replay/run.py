@@ -235,7 +235,9 @@ def _flown_sizing(log: str | None, model_path: Path) -> LoadSizing | None:
             prm = read_log(cand, types=["PARM"]).params
         except (LogtoolError, OSError):
             continue
-        pz, vz = prm.get("PSC_POSZ_P"), prm.get("PSC_VELZ_P")
+        # ArduCopter 4.x names; 3.4-3.6: POS_Z_P, VEL_Z_P; 3.3 and older: THR_ALT_P, THR_RATE_P
+        pz = next((prm[k] for k in ("PSC_POSZ_P", "POS_Z_P", "THR_ALT_P") if k in prm), None)
+        vz = next((prm[k] for k in ("PSC_VELZ_P", "VEL_Z_P", "THR_RATE_P") if k in prm), None)
         if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in (pz, vz)):
             continue
         mass, msrc = LoadSizing().mass_kg, "M 0.55 kg assumed (the log does not hold the mass)"
@@ -250,7 +252,8 @@ def _flown_sizing(log: str | None, model_path: Path) -> LoadSizing | None:
             except (OSError, ValueError, KeyError, TypeError):
                 pass
         return LoadSizing(mass, float(pz) * float(vz),
-                          f"the flown vehicle: K = PSC_POSZ_P {pz:.3g} x PSC_VELZ_P {vz:.3g} from {cand.name}; {msrc}")
+                          f"the flown vehicle: K = position P {pz:.3g} x climb-rate P {vz:.3g} (PSC_POSZ_P x PSC_VELZ_P "
+                          f"or their older names) from {cand.name}; {msrc}")
     return None
 
 
