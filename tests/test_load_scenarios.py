@@ -161,7 +161,12 @@ def test_evaluate_seed_foptd_table_2_1_is_unstable(tmp_path):
     recs = read_json(out / "results.json", "logtool.results", 1)["records"]
     assert recs and all(x["stable"] is False and x["unstable_reason"] == "limit_cycle" for x in recs)
     assert all(x["closed_loop_spectral_radius"] == pytest.approx(1.17, abs=0.005) for x in recs)
-    assert "unstable" in r.stdout
+    assert "unstable" in r.stdout and "Unstable replays (2): not in the means" in r.stdout
+    # the report (a replay without flights is reportable) lists them apart and keeps them out of the means
+    r = runner.invoke(app, ["report", str(out / "results.json"), "--out", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.stderr
+    page = (tmp_path / "rep" / "index.html").read_text(encoding="utf-8")
+    assert "Unstable replays (2)" in page and "limit_cycle" in page
     r = runner.invoke(app, ["evaluate", "--plant", "seed-foptd", "--scenario", "output-step", "--load", "0.4",
                             "--config", str(_cfg(tmp_path, {"replay": {"load_direction": "sideways"}})),
                             "--out", str(tmp_path / "bad")])
@@ -202,3 +207,15 @@ def _limiting_free_model(tmp_path):
     path = tmp_path / "plain.json"
     write_json(path, {"arx": seed_plant("seed-arx").to_dict()}, "logtool.model", 1)
     return path
+
+
+def test_input_step_sized_from_an_old_arducopter_log(tmp_path):
+    # ArduCopter 3.3 names the altitude loop's gains THR_ALT_P (1.0) and THR_RATE_P (5.0): K = 5 s^-2
+    from conftest import real_log
+
+    log = real_log("copter-3.3-althold.bin")
+    write_json(tmp_path / "m.json", {"arx": seed_plant("seed-arx").to_dict(), "source": {"logs": [{"path": str(log)}]}},
+               "logtool.model", 1)
+    z = load_replay_models(tmp_path / "m.json").load_sizing()
+    assert z.stiffness_s2 == pytest.approx(5.0) and "copter-3.3-althold.bin" in z.source
+    assert z.mass_kg == pytest.approx(0.55) and "assumed" in z.source  # a log holds no mass
