@@ -175,14 +175,14 @@ def test_calibrated_map_from_two_models():
         calibrated_k_gain(heavy, heavy, p=5)
 
 
-@pytest.mark.parametrize("direction,sign,first_max", [("drop", +1, 60), ("pick", -1, 80)])
+@pytest.mark.parametrize("direction,sign,first_max", [("drop", +1, 55), ("pick", -1, 75)])
 def test_k_moves_the_right_way_after_the_change(direction, sign, first_max):
     """The parameter-change scenario on seed-arx, noise-free (the seed's simulations).
 
     Drop-off: a1 -1.8 -> -1.7625 (the map calibrated on these two plants: k_after 1.364);
     pick-up: a1 -1.8 -> -1.8319.  k leaves 1 the right way within ``first_max`` samples of
-    the change (measured: 49 after the drop, 65 after the pick-up) and stays there
-    (at its bound 1.25 from 160 samples after the drop-off).
+    the change (measured: 42 after the drop, 58 after the pick-up) and stays there
+    (at its bound 1.25 from 131 samples after the drop-off).
     """
     from logtool.replay.run import plant_models, replay
     from logtool.replay.scenarios import ReplayConfig
@@ -203,7 +203,7 @@ def test_k_off_its_bounds_in_hover(noise_m, seed):
     """Hover without change: k strictly inside (k_min, k_max) >= 95 % of the time after the warm-up.
 
     Measured (40 s after the warm-up, seed-arx at 0.01 s, map calibrated on the drop-off):
-    100 % noise-free; with 0.02 m noise 100 %, 95.8 % and 95.9 % for the three seeds.
+    100 % noise-free and with 0.02 m noise for each of the three seeds.
     """
     from logtool.replay.loop import run_loop
 

@@ -121,35 +121,34 @@ def test_report_has_the_reproduction_section(result, tmp_path):
 # ``logtool evaluate --plant P --scenario S --load 0.4 --controllers autopilot,B,mrac,dmc,admc,admc-smooth``.
 MEASURED = {
     ('seed-arx', 'input-step', 'pid'): {
-        'autopilot': (0.541, 0.24), 'pid': (0.229, 0.31), 'mrac': (0.228, 0.29), 'dmc': (0.248, 0.29), 'admc': (0.246, 0.29), 'admc-smooth': (0.429, 2.03)},
+        'autopilot': (0.541, 0.24), 'pid': (0.229, 0.31), 'mrac': (0.228, 0.29), 'dmc': (0.248, 0.29), 'admc': (0.251, 0.29), 'admc-smooth': (0.428, 1.45)},
     ('seed-arx', 'input-step', 'pid-table-2.1'): {
-        'autopilot': (0.541, 0.24), 'pid': (0.1, 0.0), 'mrac': (0.099, 0.0), 'dmc': (0.248, 0.29), 'admc': (0.246, 0.29), 'admc-smooth': (0.429, 2.03)},
+        'autopilot': (0.541, 0.24), 'pid': (0.1, 0.0), 'mrac': (0.099, 0.0), 'dmc': (0.248, 0.29), 'admc': (0.251, 0.29), 'admc-smooth': (0.428, 1.45)},
     ('seed-arx', 'output-step', 'pid'): {
-        'autopilot': (0.541, 0.0), 'pid': (0.51, 0.17), 'mrac': (0.51, 0.15), 'dmc': (0.508, 0.39), 'admc': (0.51, 0.39), 'admc-smooth': (0.492, 1.45)},
+        'autopilot': (0.541, 0.0), 'pid': (0.51, 0.17), 'mrac': (0.51, 0.15), 'dmc': (0.508, 0.39), 'admc': (0.507, 0.39), 'admc-smooth': (0.517, 1.45)},
     ('seed-arx', 'output-step', 'pid-table-2.1'): {
-        'autopilot': (0.541, 0.0), 'pid': (0.497, 0.08), 'mrac': (0.497, 0.08), 'dmc': (0.508, 0.39), 'admc': (0.51, 0.39), 'admc-smooth': (0.492, 1.45)},
+        'autopilot': (0.541, 0.0), 'pid': (0.497, 0.08), 'mrac': (0.497, 0.08), 'dmc': (0.508, 0.39), 'admc': (0.507, 0.39), 'admc-smooth': (0.517, 1.45)},
     ('seed-arx', 'parameter-change', 'pid'): {
-        'autopilot': (0.064, 0.0), 'pid': (0.069, 0.0), 'mrac': (0.069, 0.0), 'dmc': (0.069, 0.0), 'admc': (0.071, 0.0), 'admc-smooth': (0.083, 0.0)},
+        'autopilot': (0.064, 0.0), 'pid': (0.069, 0.0), 'mrac': (0.069, 0.0), 'dmc': (0.069, 0.0), 'admc': (0.07, 0.0), 'admc-smooth': (0.093, 0.0)},
     ('seed-arx', 'parameter-change', 'pid-table-2.1'): {
-        'autopilot': (0.064, 0.0), 'pid': (0.09, 0.0), 'mrac': (0.088, 0.0), 'dmc': (0.069, 0.0), 'admc': (0.071, 0.0), 'admc-smooth': (0.083, 0.0)},
+        'autopilot': (0.064, 0.0), 'pid': (0.09, 0.0), 'mrac': (0.088, 0.0), 'dmc': (0.069, 0.0), 'admc': (0.07, 0.0), 'admc-smooth': (0.093, 0.0)},
     ('seed-foptd', 'input-step', 'pid'): {
-        'autopilot': (0.542, 0.23), 'pid': (0.237, 0.26), 'mrac': (0.237, 0.26), 'dmc': (0.224, 0.22), 'admc': (0.224, 0.22), 'admc-smooth': (0.462, 2.08)},
+        'autopilot': (0.542, 0.23), 'pid': (0.237, 0.26), 'mrac': (0.237, 0.26), 'dmc': (0.224, 0.22), 'admc': (0.225, 0.22), 'admc-smooth': (0.452, 2.48)},
     ('seed-foptd', 'input-step', 'pid-table-2.1'): {
-        'autopilot': (0.542, 0.23), 'pid': (None, None), 'mrac': (None, None), 'dmc': (0.224, 0.22), 'admc': (0.224, 0.22), 'admc-smooth': (0.462, 2.08)},
+        'autopilot': (0.542, 0.23), 'pid': (None, None), 'mrac': (None, None), 'dmc': (0.224, 0.22), 'admc': (0.225, 0.22), 'admc-smooth': (0.452, 2.48)},
     ('seed-foptd', 'output-step', 'pid'): {
-        'autopilot': (0.542, 0.0), 'pid': (0.515, 0.13), 'mrac': (0.515, 0.13), 'dmc': (0.516, 0.11), 'admc': (0.515, 0.1), 'admc-smooth': (0.535, 1.91)},
+        'autopilot': (0.542, 0.0), 'pid': (0.515, 0.13), 'mrac': (0.515, 0.13), 'dmc': (0.516, 0.11), 'admc': (0.518, 0.1), 'admc-smooth': (0.523, 2.48)},
     ('seed-foptd', 'output-step', 'pid-table-2.1'): {
-        'autopilot': (0.542, 0.0), 'pid': (None, None), 'mrac': (None, None), 'dmc': (0.516, 0.11), 'admc': (0.515, 0.1), 'admc-smooth': (0.535, 1.91)},
+        'autopilot': (0.542, 0.0), 'pid': (None, None), 'mrac': (None, None), 'dmc': (0.516, 0.11), 'admc': (0.518, 0.1), 'admc-smooth': (0.523, 2.48)},
     ('seed-foptd', 'parameter-change', 'pid'): {
-        'autopilot': (0.064, 0.0), 'pid': (0.072, 0.0), 'mrac': (0.072, 0.0), 'dmc': (0.077, 0.0), 'admc': (0.079, 0.0), 'admc-smooth': (0.076, 0.0)},
+        'autopilot': (0.064, 0.0), 'pid': (0.072, 0.0), 'mrac': (0.072, 0.0), 'dmc': (0.077, 0.0), 'admc': (0.077, 0.0), 'admc-smooth': (0.09, 0.0)},
     ('seed-foptd', 'parameter-change', 'pid-table-2.1'): {
-        'autopilot': (0.064, 0.0), 'pid': (None, None), 'mrac': (0.09, 0.0), 'dmc': (0.077, 0.0), 'admc': (0.079, 0.0), 'admc-smooth': (0.076, 0.0)},
+        'autopilot': (0.064, 0.0), 'pid': (None, None), 'mrac': (0.09, 0.0), 'dmc': (0.077, 0.0), 'admc': (0.077, 0.0), 'admc-smooth': (0.09, 0.0)},
 }
-
 STATUS = {
     'ADMC < MRAC < PID in E_M and T_C (seed-arx, input-step, PID pid)': 'not reproduced',
     'ADMC < MRAC < PID in E_M and T_C (seed-arx, input-step, PID pid-table-2.1)': 'not reproduced',
-    'ADMC < MRAC < PID in E_M and T_C (seed-arx, output-step, PID pid)': 'not reproduced',
+    'ADMC < MRAC < PID in E_M and T_C (seed-arx, output-step, PID pid)': 'partly',
     'ADMC < MRAC < PID in E_M and T_C (seed-arx, output-step, PID pid-table-2.1)': 'not reproduced',
     'ADMC < MRAC < PID in E_M and T_C (seed-arx, parameter-change, PID pid)': 'not reproduced',
     'ADMC < MRAC < PID in E_M and T_C (seed-arx, parameter-change, PID pid-table-2.1)': 'partly',

@@ -11,8 +11,10 @@ ADMC is :class:`~logtool.control.dmc.DMC` plus
   (eq. 3.52-3.53);
 * **the perturbation signal** of Figure 3.4 for persistent excitation: white
   Gaussian noise of standard deviation ``excitation_m`` (m) added to the
-  command the controller applies (``numpy.random.default_rng(excitation_seed)``,
-  so a replay is reproducible).  The DMC's free response sees the perturbed
+  command the controller applies (``numpy.random.default_rng([excitation_seed,
+  0x3F4])``: reproducible, and a stream apart from the replay's measurement
+  noise, which is ``default_rng(seed)``; the same sequence in both made the RLS
+  a1 scatter by 1.85 instead of 0.1).  The DMC's free response sees the perturbed
   command; the next move is added to the unperturbed one, so the perturbation
   does not accumulate;
 * **an estimator-based supervisor** (section 4.1.1) that scales the DMC's
@@ -88,6 +90,9 @@ from .smoothing import smooth_command
 
 
 _UPDATE_KERNELS: dict[int, object] = {}
+
+#: second word of the perturbation's seed (module docstring), apart from any plain ``default_rng(seed)``
+_EXCITATION_STREAM = 0x3F4
 
 #: full update: largest relative distance of the RLS step response from the (scaled) nominal one
 FULL_SHAPE_TOL = 0.25
@@ -284,7 +289,9 @@ class ADMC(DMC):
         self.a1_filtered = self.a1_ref
         self._ref_sum = self._ref_sq = 0.0
         self._ref_n = 0
-        self._rng = np.random.default_rng(self._exc_seed)
+        # a stream of its own: default_rng(seed) is also how the replay draws its measurement
+        # noise, and a perturbation equal to the noise would correlate what RLS must separate
+        self._rng = np.random.default_rng([self._exc_seed, _EXCITATION_STREAM])
         self._v = 0.0
         self.k_trace: list = []
         self.a1_trace: list = []

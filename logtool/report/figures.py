@@ -561,10 +561,13 @@ def supervisor_trajectories(panels: Sequence[Mapping], *, change_t_s: float, tit
         before, after = p["a1_true"]
         ax_a.plot([t[0], change_t_s, change_t_s, t[-1]], [before, before, after, after], color="#1f77b4",
                   linestyle="--", linewidth=1.0, label="plant a1")
-        lo = min(before, after)
-        hi = max(before, after)
-        pad = max(0.5 * (hi - lo), 0.02)
-        ax_a.set_ylim(lo - 4 * pad, hi + 4 * pad)
+        # the plant's a1 and the bulk of the estimate (a biased estimate is shown where it is)
+        est = _finite(np.asarray(p["a1_hat"], dtype=float)[t > 0.25 * change_t_s])
+        lo, hi = min(before, after), max(before, after)
+        if est.size:
+            lo, hi = min(lo, float(np.percentile(est, 2))), max(hi, float(np.percentile(est, 98)))
+        pad = max(0.1 * (hi - lo), 0.02)
+        ax_a.set_ylim(lo - pad, hi + pad)
         ax_k.plot(t, p["k"], color=controller_colour("admc"), linewidth=1.1, label="k (eq. 4.1)")
         for ax in (ax_a, ax_k):
             ax.axvline(change_t_s, color="#d62728", linewidth=0.9)
