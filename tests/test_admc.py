@@ -240,7 +240,8 @@ def test_full_update_holds_in_noise(noise_m):
     guards (RLS constant for the unmeasured step, plausibility of the RLS step
     response over the model and over the horizon, free response rebuilt), this ran
     to E_M 3.4 m and stuck at the command bound, 0.57 m off (0.05 m noise).
-    Measured now: E_M 0.653 / 0.654 m, mean offset over the last 2 s <= 0.002 m.
+    Measured now: E_M 0.658 / 0.660 m, mean offset over the last 2 s <= 0.002 m; in this noise no
+    RLS model passes the plausibility gates, so the full mode runs as the supervisor mode with k = 1.
     """
     from logtool.replay.loop import run_loop
 
