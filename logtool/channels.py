@@ -316,3 +316,52 @@ def resample(channels, ts_s: float | None = None) -> pd.DataFrame:
     for name, (t, v) in zip(names, clean):
         out[name] = np.interp(grid, t, v)
     return pd.DataFrame(out)
+
+
+#: altitude sources that disagree with the altitude channel by more than this (m, 95th percentile) are flagged
+ALT_DISAGREE_M = 5.0
+#: sources whose zero is another datum (GPS: above sea level): compared after removing the median offset
+_ABSOLUTE_ALTITUDE = ("GPS.Alt",)
+
+
+def altitude_cross_check(log, threshold_m: float = ALT_DISAGREE_M) -> list[dict]:
+    """Every available altitude source against the altitude channel (:func:`get`), over their common span.
+
+    For each source: the median and the 95th percentile of the absolute
+    difference (the altitude channel interpolated at the source's times), and
+    ``agrees`` when that percentile is within ``threshold_m``.  GPS altitude
+    is above sea level: its median offset is removed first (and reported).
+    A rangefinder reads height above the ground below, which terrain changes;
+    it is compared as it is.  The altitude channel itself is the first entry.
+    """
+    try:
+        ref = get(log, "altitude")
+    except ChannelError:
+        return []
+    ok = np.isfinite(ref.t_s) & np.isfinite(ref.values)
+    rt, rv = ref.t_s[ok], ref.values[ok]
+    out = [{"source": ref.source, "reference": True, "n": int(rt.size)}]
+    if rt.size < 2:
+        return out
+    for src in ALTITUDE_SOURCES:
+        if src == ref.source or not _has(log, src):
+            continue
+        try:
+            ch = field(log, src)
+        except ChannelError:
+            continue
+        m = np.isfinite(ch.t_s) & np.isfinite(ch.values) & (ch.t_s >= rt[0]) & (ch.t_s <= rt[-1])
+        if m.sum() < 2:
+            continue
+        diff = ch.values[m] - np.interp(ch.t_s[m], rt, rv)
+        offset = float(np.median(diff)) if src in _ABSOLUTE_ALTITUDE else 0.0
+        diff = diff - offset
+        p95 = float(np.percentile(np.abs(diff), 95))
+        out.append({
+            "source": src, "reference": False, "n": int(m.sum()),
+            "offset_removed_m": offset if src in _ABSOLUTE_ALTITUDE else None,
+            "median_difference_m": float(np.median(diff)), "p95_abs_difference_m": p95,
+            "max_abs_difference_m": float(np.max(np.abs(diff))),
+            "agrees": bool(p95 <= threshold_m), "threshold_m": threshold_m,
+        })
+    return out

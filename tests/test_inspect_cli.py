@@ -22,7 +22,8 @@ def test_auto_mission_report():
     assert r.exit_code == 0, r.output
     assert "ArduCopter V3.6.4 (6c4da9e3)" in r.stdout
     assert "7 MODE messages" in r.stdout
-    mode_rows = [ln for ln in r.stdout.splitlines() if any(m in ln for m in ("STABILIZE", "AUTO", "LAND"))]
+    # mode table rows (the events table names AUTO_ARMED, LAND_COMPLETE...: whole cells only)
+    mode_rows = [ln for ln in r.stdout.splitlines() if any(f"│ {m} " in ln for m in ("STABILIZE", "AUTO", "LAND"))]
     assert len(mode_rows) == 7, mode_rows
     assert "CTUN.Alt" in r.stdout and "CTUN.DAlt" in r.stdout
     assert r.stderr == ""  # a clean log: no warnings, and no progress bar off a terminal

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -15,8 +16,10 @@ from rich.table import Table
 from .. import channels as _channels
 from .. import events as _events
 from .._jsonio import to_jsonable
-from ..errors import ChannelError
+from ..errors import ChannelError, LogtoolWarning
 from ..io import read_log
+from ..io import timeline as _timeline
+from ..io import vehicle as _vehicle
 from .app import app, stderr_is_terminal
 
 _FRAME_RE = re.compile(r"^Frame:\s*(.+)$")
@@ -51,33 +54,96 @@ def _hovers(log, airborne) -> list:
     return out
 
 
+def _flight(log, load_channel: str | None, boot: int, copter: bool) -> dict:
+    """Modes, events, errors, failsafes, intervals, releases, hovers and altitude sources of one boot."""
+    tag = {"boot": boot}
+    modes = _events.mode_changes(log)
+    errors = _events.log_errors(log)
+    airborne = _events.airborne_intervals(log)
+    alt = _channels.altitude_cross_check(log)
+    for a in alt:
+        if a.get("agrees") is False:
+            warnings.warn(
+                f"{log.path.name}: altitude sources disagree: {a['source']} differs from {alt[0]['source']} by "
+                f"{a['p95_abs_difference_m']:.1f} m (95th percentile; up to {a['max_abs_difference_m']:.1f} m), "
+                f"more than {a['threshold_m']:g} m" + (f" in boot {boot}" if boot > 1 else ""),
+                LogtoolWarning, stacklevel=2)
+    return {
+        "modes": [dict(m.to_dict(), **tag) for m in modes],
+        "events": [dict(e.to_dict(), **tag) for e in _events.log_events(log)],
+        "errors": [dict(e.to_dict(), **tag) for e in errors],
+        "failsafes": [dict(f.to_dict(), **tag) for f in _events.failsafes(log, errors, modes)],
+        "armed_intervals": [dict(x.to_dict(), **tag) for x in _events.armed_intervals(log)],
+        "airborne_intervals": [dict(x.to_dict(), **tag) for x in airborne],
+        "load_events": [dict(e.to_dict(), **tag) for e in _events.load_releases(log, load_channel)],
+        # hovers of a plane (or a rover) are no hovers: its altitude is not held by thrust
+        "hover_segments": [dict(x.to_dict(), **tag) for x in _hovers(log, airborne)] if copter else [],
+        "altitude_sources": [dict(a, **tag) for a in alt],
+    }
+
+
+FLIGHT_KEYS = ("modes", "events", "errors", "failsafes", "armed_intervals", "airborne_intervals",
+               "load_events", "hover_segments", "altitude_sources")
+
+
 def summarize(log, load_channel: str | None = None) -> dict:
-    """The inspect report of ``log`` as a JSON-ready dict."""
-    duration = log.duration_s
+    """The inspect report of ``log`` as a JSON-ready dict.
+
+    A file holding several boots (:func:`logtool.io.timeline.boots`) is
+    reported boot by boot: ``boots`` lists them, and every entry of the
+    flight lists (modes, events, intervals, ...) carries its ``boot``.
+    Rates are over the time actually logged (:func:`logtool.io.timeline.gaps`).
+    """
+    kind, evidence = _vehicle.vehicle_type(log)
+    copter = kind in ("copter", "unknown")
+    found = _timeline.boots(log)
+    flights = {k: [] for k in FLIGHT_KEYS}
+    gaps, boots = [], []
+    intervals: dict[str, list] = {}
+    for b in found:
+        sub = _timeline.select_boot(log, b.boot)
+        g, rates = _timeline.gaps(sub, b.boot)
+        gaps.extend(g)
+        for name, (n, secs) in rates.items():
+            acc = intervals.setdefault(name, [0, 0.0])
+            acc[0] += n
+            acc[1] += secs
+        f = _flight(sub, load_channel, b.boot, copter)
+        for k in FLIGHT_KEYS:
+            flights[k].extend(f[k])
+        boots.append(dict(b.to_dict(), duration_s=b.duration_s, n_armed=len(f["armed_intervals"]),
+                          n_airborne=len(f["airborne_intervals"])))
     messages = {}
     for name in log.types:
-        n = log.counts[name]
-        # each type's own span: a type logged only part of the flight has its true rate
-        t0, t1 = log.spans_s.get(name, (0.0, 0.0))
-        rate = (n - 1) / (t1 - t0) if n > 1 and t1 > t0 else None
-        messages[name] = {"count": n, "rate_hz": None if rate is None else round(rate, 3)}
-    airborne = _events.airborne_intervals(log)
+        n, secs = intervals.get(name, (0, 0.0))
+        rate = n / secs if n > 0 and secs > 0 else None
+        messages[name] = {"count": log.counts[name], "rate_hz": None if rate is None else round(rate, 3)}
+    notes = []
+    if not copter:
+        notes.append(f"a {kind} log: identification and replay need a multicopter (logtool identify and "
+                     "evaluate refuse it); no hover segments are listed")
+    if len(found) > 1:
+        notes.append(f"{len(found)} boots in one file (time since boot restarts): each is its own flight; "
+                     "identify and evaluate take one with --boot")
     return to_jsonable({
         "path": str(log.path),
         "firmware": log.firmware,
         "vehicle": log.vehicle,
+        "vehicle_type": kind,
+        "vehicle_type_evidence": evidence,
         "frame": _frame(log),
-        "duration_s": duration,
+        "duration_s": sum(b.duration_s for b in found) if len(found) > 1 else log.duration_s,
         "t_start_s": log.t_start_s,
         "t_end_s": log.t_end_s,
         "n_params": len(log.params),
+        "boots": boots,
         "messages": messages,
+        "gaps": [g.to_dict() for g in gaps],
+        "gap_rule": f"an interval of a periodic message type longer than {_timeline.GAP_FACTOR:g} x its median "
+                    f"interval and {_timeline.MIN_GAP_S:g} s; message '*': nothing logged at all",
         "channels": _channels.available(log, load_channel),
-        "modes": [m.to_dict() for m in _events.mode_changes(log)],
-        "armed_intervals": [s.to_dict() for s in _events.armed_intervals(log)],
-        "airborne_intervals": [s.to_dict() for s in airborne],
-        "load_events": [e.to_dict() for e in _events.load_releases(log, load_channel)],
-        "hover_segments": [s.to_dict() for s in _hovers(log, airborne)],
+        **flights,
+        "notes": notes,
     })
 
 
@@ -98,22 +164,51 @@ def _fmt(x, nd=2) -> str:
     return f"{x:.{nd}f}" if isinstance(x, float) else str(x)
 
 
+def _spans(items) -> str:
+    return ", ".join(f"{_fmt(x['t_start_s'], 1)}-{_fmt(x['t_end_s'], 1)} s" for x in items) or "none"
+
+
 def _print(s: dict) -> None:
     out = Console(highlight=False, soft_wrap=True)
     out.print(f"[bold]{s['path']}[/bold]")
     out.print(f"firmware: {s['firmware'] or 'unknown'}")
-    vehicle = s["vehicle"] or "unknown"
-    out.print(f"vehicle: {vehicle}" + (f" (frame {s['frame']})" if s["frame"] else ""))
+    vehicle = s["vehicle_type"]
+    out.print(f"vehicle: {vehicle}" + (f" (frame {s['frame']})" if s["frame"] else "")
+              + f" [dim]from {s['vehicle_type_evidence']}[/dim]")
     out.print(f"duration: {_fmt(s['duration_s'], 1)} s "
               f"(t = {_fmt(s['t_start_s'], 1)} .. {_fmt(s['t_end_s'], 1)} s since boot), "
               f"{s['n_params']} parameters")
+    for n in s["notes"]:
+        out.print(f"[bold]note:[/bold] {n}")
+    multi = len(s["boots"]) > 1
+    if multi:
+        t = Table(title=f"boots ({len(s['boots'])}: the time since boot restarts)", title_justify="left")
+        for col in ("boot", "t (s)", "duration (s)", "armed", "airborne"):
+            t.add_column(col)
+        for b in s["boots"]:
+            t.add_row(str(b["boot"]), f"{_fmt(b['t_start_s'], 1)}-{_fmt(b['t_end_s'], 1)}",
+                      _fmt(b["duration_s"], 1), str(b["n_armed"]), str(b["n_airborne"]))
+        out.print(t)
 
-    t = Table(title="messages", title_justify="left")
+    t = Table(title="messages (rate over the time actually logged)", title_justify="left")
     for col in ("type", "count", "rate (Hz)"):
         t.add_column(col, justify="left" if col == "type" else "right")
     for name, m in s["messages"].items():
         t.add_row(name, str(m["count"]), _fmt(m["rate_hz"], 1))
     out.print(t)
+
+    groups = _timeline.grouped([_timeline.Gap(**g) for g in s["gaps"]])
+    if groups:
+        t = Table(title=f"logging gaps ({s['gap_rule']})", title_justify="left")
+        for col in ("boot", "from (s)", "to (s)", "duration (s)", "messages"):
+            t.add_column(col)
+        for g in groups:
+            names = ["nothing logged" if m == "*" else m for m in g["messages"]]
+            t.add_row(str(g["boot"]), _fmt(g["t_s"]), _fmt(g["t_end_s"]), _fmt(g["duration_s"], 1),
+                      ", ".join(names[:8]) + (f" (+{len(names) - 8})" if len(names) > 8 else ""))
+        out.print(t)
+    else:
+        out.print("logging gaps: none")
 
     t = Table(title="channels", title_justify="left")
     t.add_column("channel")
@@ -122,16 +217,61 @@ def _print(s: dict) -> None:
         t.add_row(name, src or "[dim]not available[/dim]")
     out.print(t)
 
+    alt = [a for a in s["altitude_sources"] if not a["reference"]]
+    if alt:
+        t = Table(title="altitude sources against the altitude channel "
+                        f"({s['altitude_sources'][0]['source']}; 95th percentile of |difference|)",
+                  title_justify="left")
+        for col in ("boot", "source", "median diff (m)", "p95 |diff| (m)", "max |diff| (m)", "agrees"):
+            t.add_column(col)
+        for a in alt:
+            agrees = "yes" if a["agrees"] else f"[bold red]NO (> {a['threshold_m']:g} m)[/bold red]"
+            src = a["source"] + (f" (offset {a['offset_removed_m']:.1f} m removed)"
+                                 if a.get("offset_removed_m") is not None else "")
+            t.add_row(str(a["boot"]), src, _fmt(a["median_difference_m"]), _fmt(a["p95_abs_difference_m"]),
+                      _fmt(a["max_abs_difference_m"]), agrees)
+        out.print(t)
+
     t = Table(title=f"modes ({len(s['modes'])} MODE messages)", title_justify="left")
-    for col in ("t (s)", "mode", "number"):
+    for col in ("boot", "t (s)", "mode", "number", "reason") if multi else ("t (s)", "mode", "number", "reason"):
         t.add_column(col)
     for m in s["modes"]:
-        t.add_row(_fmt(m["t_s"]), m["mode"], str(m["mode_num"]))
+        row = [_fmt(m["t_s"]), m["mode"], str(m["mode_num"]), m.get("reason_name") or "-"]
+        t.add_row(*([str(m["boot"])] if multi else []), *row)
     out.print(t)
 
+    if s["events"]:
+        t = Table(title=f"events ({len(s['events'])} EV messages)", title_justify="left")
+        for col in ("boot", "t (s)", "id", "event") if multi else ("t (s)", "id", "event"):
+            t.add_column(col)
+        for e in s["events"]:
+            t.add_row(*([str(e["boot"])] if multi else []), _fmt(e["t_s"]), str(e["id"]), e["name"])
+        out.print(t)
+    else:
+        out.print("events: none")
+    if s["errors"]:
+        t = Table(title=f"errors ({len(s['errors'])} ERR messages)", title_justify="left")
+        for col in ("boot", "t (s)", "subsystem", "code", "error") if multi else ("t (s)", "subsystem", "code", "error"):
+            t.add_column(col)
+        for e in s["errors"]:
+            t.add_row(*([str(e["boot"])] if multi else []), _fmt(e["t_s"]), f"{e['subsystem']} ({e['subsystem_id']})",
+                      str(e["code"]), e["name"])
+        out.print(t)
+    else:
+        out.print("errors: none")
+    for f in s["failsafes"]:
+        then = f" -> {f['action_mode']} at {_fmt(f['action_t_s'])} s" if f.get("action_mode") else ""
+        out.print(f"[bold]failsafe[/bold]: {f['kind']} {f['state']} at {_fmt(f['t_s'])} s ({f['source']}){then}")
+
+    def spans(key: str, label: str) -> None:
+        if multi:
+            for b in s["boots"]:
+                out.print(f"{label}, boot {b['boot']}: {_spans([x for x in s[key] if x['boot'] == b['boot']])}")
+        else:
+            out.print(f"{label}: {_spans(s[key])}")
+
     for key, title in (("armed_intervals", "armed"), ("airborne_intervals", "airborne")):
-        spans = ", ".join(f"{_fmt(x['t_start_s'], 1)}-{_fmt(x['t_end_s'], 1)} s" for x in s[key])
-        out.print(f"{title}: {spans or 'none'}")
+        spans(key, f"{title} (merged across chatter < {_events.CHATTER_S:g} s)")
 
     if s["load_events"]:
         t = Table(title="load releases", title_justify="left")
@@ -144,9 +284,7 @@ def _print(s: dict) -> None:
     else:
         out.print("load releases: none found")
 
-    hov = s["hover_segments"]
-    text = ", ".join(f"{_fmt(h['t_start_s'], 1)}-{_fmt(h['t_end_s'], 1)} s" for h in hov)
-    out.print(f"hover segments (altitude within +/-0.15 m for >= 2 s): {text or 'none'}")
+    spans("hover_segments", "hover segments (altitude within +/-0.15 m for >= 2 s)")
 
 
 @app.command("inspect")

@@ -244,12 +244,19 @@ class Log:
 
     def __init__(self, path, source: DataflashFile | None, tables=None, *,
                  counts=None, units=None, firmware=None, params=None, duration_s=None,
-                 instance_fields=None):
+                 instance_fields=None, window=None):
         self.path = Path(path)
         self._file = source
         self._tables: dict[str, pd.DataFrame] = dict(tables or {})
+        # (first, end) file offsets of one boot (logtool.io.timeline.select_boot); None: the whole file
+        self.window: tuple[int, int] | None = window
+        self._owns_file = window is None
         if source is not None:
-            self.counts = dict(source.counts)
+            if window is None:
+                self.counts = dict(source.counts)
+            else:
+                self.counts = {n: int(self._rows(n).size) for n in source.counts}
+                self.counts = {n: c for n, c in self.counts.items() if c}
             self._instance = {f.name: f.instance_field for f in source.formats.values()}
             self._time_index = None
         else:
@@ -264,6 +271,14 @@ class Log:
         self.spans_s: dict[str, tuple[float, float]] = {}  # type -> (first, last) time stamp
 
     # -- construction helpers -------------------------------------------------------
+    def _rows(self, name):
+        """Row numbers of type ``name`` inside the window (None: every row)."""
+        if self.window is None:
+            return None
+        offs = self._file.offsets(self._file.name_to_id[name])
+        lo, hi = np.searchsorted(offs, self.window, side="left")
+        return np.arange(lo, hi)
+
     def _finish(self):
         if "PARM" in self:
             parm = self["PARM"]
@@ -292,7 +307,9 @@ class Log:
             col, div = self._time_field(name)
             if col is None or n == 0:
                 continue
-            ends = self._file.decode(name, fields=[col], rows=[0, n - 1])[col].to_numpy()
+            rows = self._rows(name)
+            ends = self._file.decode(name, fields=[col], rows=[0, n - 1] if rows is None else rows[[0, -1]])[col]
+            ends = ends.to_numpy()
             first.append(ends[0] / div)
             last.append(ends[-1] / div)
             self.spans_s[name] = (float(ends[0] / div), float(ends[-1] / div))
@@ -322,6 +339,9 @@ class Log:
             else:
                 self._time_index = (np.zeros(0, np.int64), np.zeros(0))
         o, t = self._time_index
+        if self.window is not None:  # a boot's untimed messages take that boot's stamps only
+            lo, hi = np.searchsorted(o, self.window)
+            o, t = o[lo:hi], t[lo:hi]
         if o.size == 0:
             return np.full(offs.size, np.nan)
         pos = np.searchsorted(o, offs, side="right") - 1
@@ -349,12 +369,14 @@ class Log:
                 f"{self.path.name}: no {name!r} messages in this log; it has: "
                 + ", ".join(self.types)
             )
-        df = self._file.decode(name)
+        rows = self._rows(name)
+        df = self._file.decode(name, rows=rows)
         col, div = self._time_field(name)
         if col is not None:
             t = df[col].to_numpy(dtype=np.float64) / div
         else:
-            t = self._times_for_offsets(self._file.offsets(self._file.name_to_id[name]))
+            offs = self._file.offsets(self._file.name_to_id[name])
+            t = self._times_for_offsets(offs if rows is None else offs[rows])
         df.insert(0, "t", t)
         self._tables[name] = df
         return df
@@ -453,8 +475,17 @@ class Log:
             "sub": mavutil.mavlink.MAV_TYPE_SUBMARINE,
         }.get(kind, mavutil.mavlink.MAV_TYPE_QUADROTOR)
 
+    def times(self, name: str) -> np.ndarray:
+        """The time stamps (s since boot) of type ``name``, decoding only its time field."""
+        if name in self._tables or self._file is None:
+            return self[name]["t"].to_numpy(dtype=np.float64)
+        col, div = self._time_field(name)
+        if col is None:
+            return self[name]["t"].to_numpy(dtype=np.float64)
+        return self._file.decode(name, fields=[col], rows=self._rows(name))[col].to_numpy(np.float64) / div
+
     def close(self):
-        if self._file is not None:
+        if self._file is not None and self._owns_file:
             self._file.close()
 
     def __repr__(self):
