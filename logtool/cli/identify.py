@@ -10,12 +10,27 @@ from typing import List, Optional
 import typer
 
 from .._jsonio import check_writable
-from ..errors import ConfigError, about
+from ..errors import ConfigError, IdentificationError, about
 from .app import app
 
 
 def _pct(x) -> str:
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.1f}%"
+
+
+def segment_table(rows: list, con) -> None:
+    """The candidate stretches (:func:`logtool.sysid.data.candidate_segments`) and what became of each."""
+    if not rows:
+        return
+    con.print("candidate segments (airborne stretches by mode, less the take-off, landing and mode-change margins):")
+    style = {"used": "bold green", "usable": "green", "rejected": "red"}
+    logs = {r.get("log") for r in rows}
+    for r in rows:
+        left = (f"{r['t_start_s']:.1f}-{r['t_end_s']:.1f} s ({r['duration_s']:.1f} s)" if r["duration_s"] > 0
+                else "nothing")
+        who = f"{r['log']}: " if len(logs) > 1 else ""
+        con.print(f"  [{style.get(r['status'], '')}]{r['status']:<8}[/] {who}{r['modes']} "
+                  f"{r['stretch_start_s']:.1f}-{r['stretch_end_s']:.1f} s ({r['kind']}) -> {left}: {r['reason']}")
 
 
 def _summary(model, out_path: Path) -> None:
@@ -27,6 +42,7 @@ def _summary(model, out_path: Path) -> None:
     src = d["source"]
     con.print(f"[bold]logtool identify[/bold]: {src['input']} -> {src['output']}, ts = {src['ts_s']:g} s, "
               f"{src['n_samples']} samples in {len(src['segments'])} segment(s)")
+    segment_table(d.get("segments") or [], con)
     con.print(f"segment: {src['segment_choice']}")
     for n in src.get("notes") or []:
         con.print(f"note: {n}")
@@ -139,6 +155,8 @@ def identify_cmd(
     each: bool = typer.Option(False, "--each", help="Identify every log separately: <stem>.model.json in --out."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel processes for --each."),
     json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
+    boot: Optional[int] = typer.Option(
+        None, "--boot", help="Which boot of a log that holds several (time since boot restarts), from 1."),
 ) -> None:
     """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
     from ..sysid.model import write_model
@@ -146,7 +164,7 @@ def identify_cmd(
 
     options = dict(input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, validate=validate, na=na, nb=nb,
                    nk=nk, offset=offset, trim=trim, refine=refine, foptd=foptd, foptd_max_nfev=foptd_max_nfev,
-                   lam=lam, load_channel=load_channel)
+                   lam=lam, load_channel=load_channel, boot=boot)
     if each:
         _each(logs, out, jobs, options, json_out)
         return
@@ -156,7 +174,19 @@ def identify_cmd(
     if out_path.is_dir():
         raise ConfigError(f"--out {out_path}: is a directory, expected a file name (or give --each)")
     check_writable(out_path)
-    model = identify_logs(logs, options={"out": str(out_path)}, **options)
+    try:
+        model = identify_logs(logs, options={"out": str(out_path)}, **options)
+    except IdentificationError as exc:
+        # the candidates say why no stretch could be used; the error line says what to do
+        if not json_out and hasattr(exc, "candidates"):
+            from rich.console import Console
+
+            con = Console(highlight=False, soft_wrap=True)
+            if exc.candidates:
+                segment_table(exc.candidates, con)
+            else:
+                con.print("candidate segments: none (no airborne stretch in the log)")
+        raise
     write_model(model, out_path)
     if json_out:
         sys.stdout.write(out_path.read_text(encoding="utf-8"))

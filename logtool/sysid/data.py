@@ -69,13 +69,25 @@ import numpy as np
 from .. import channels as _channels
 from .._jsonio import sha256_file
 from .. import events as _events
-from ..errors import ChannelError, ConfigError, IdentificationError, NumericalWarning
+from ..errors import ChannelError, ConfigError, IdentificationError, LogtoolError, NumericalWarning
 
 #: Flight modes in which ArduCopter holds altitude on the command (CTUN.DAlt).
 HOLDING_MODES = (
-    "ALT_HOLD", "LOITER", "POSHOLD", "AUTO", "GUIDED", "BRAKE", "SPORT",
+    "ALT_HOLD", "LOITER", "POSHOLD", "AUTO", "GUIDED", "RTL", "SMART_RTL", "BRAKE", "SPORT",
     "FLOWHOLD", "ZIGZAG", "CIRCLE", "GUIDED_NOGPS", "AUTO_RTL",
 )
+#: Flight modes in which the pilot's throttle drives the motors' collective thrust.
+MANUAL_MODES = ("STABILIZE", "ACRO", "DRIFT")
+#: Channels that are a throttle (the input of a manual-throttle stretch).
+THROTTLE_SOURCES = ("CTUN.ThO", "CTUN.ThrOut", "CTUN.ThI", "CTUN.ThrIn")
+#: Stretches shorter than this (s, after the margins) are too short to estimate and validate on.
+MIN_CANDIDATE_S = 10.0
+#: Stretches of the same kind of mode closer than this (s) are one.
+MERGE_GAP_S = 1.0
+#: The input copies the output when they never differ by more than this fraction of its size.
+COPY_TOL = 1e-6
+#: A throttle (0..1) moving less than this in a stretch does not excite it.
+QUIET_BAND_THROTTLE = 0.01
 TAKEOFF_MARGIN_S = 5.0
 LANDING_MARGIN_S = 5.0
 #: Data kept off before the start of the landing descent (s).
@@ -131,6 +143,8 @@ class IdData:
     hold_interval: tuple | None = None
     #: start of the landing descent in the first log's automatic segment (s), if found
     landing_t_s: float | None = None
+    #: every log's candidate stretches (:class:`Candidate` dicts with the log's name)
+    candidates: tuple = ()
 
     @property
     def n(self) -> int:
@@ -147,7 +161,7 @@ class IdData:
         d = dict(
             pieces=tuple(pieces), ts_s=self.ts_s, input=self.input, output=self.output,
             logs=self.logs, segment_choice=self.segment_choice, notes=self.notes,
-            hold_interval=self.hold_interval, landing_t_s=self.landing_t_s,
+            hold_interval=self.hold_interval, landing_t_s=self.landing_t_s, candidates=self.candidates,
         )
         d.update(kw)
         return IdData(**d)
@@ -176,6 +190,8 @@ class LogSource:
         self.key = (input, output, load_channel)
         self.path = Path(str(log.path))
         self.info = {"path": str(self.path), "sha256": sha256_file(self.path) if self.path.exists() else None}
+        if getattr(log, "boot", None) is not None:
+            self.info["boot"] = log.boot
         self.u = _channel(log, input, "desired_altitude")
         self.y = _channel(log, output, "altitude")
         if self.u.unit != self.y.unit and "1" not in (self.u.unit, self.y.unit):
@@ -186,14 +202,22 @@ class LogSource:
                 stacklevel=3,
             )
         self._holding = None
+        self._candidates = None
         self._releases = None
         self._pieces: dict = {}
 
-    def holding(self) -> tuple:
-        """``holding_interval(log, with_landing=True)``, computed once."""
-        if self._holding is None:
-            self._holding = holding_interval(self.log, with_landing=True)
-        return self._holding
+    def candidates(self, ts_s: float) -> tuple:
+        """:func:`candidate_segments` of the log at ``ts_s``, computed once."""
+        if self._candidates is None or self._candidates[0] != ts_s:
+            self._candidates = (ts_s, tuple(candidate_segments(self.log, self.u, self.y, ts_s)))
+        return self._candidates[1]
+
+    def holding(self, ts_s: float) -> tuple:
+        """``holding_interval(log, with_landing=True)`` on the candidates at ``ts_s``, computed once."""
+        if self._holding is None or self._holding[0] != ts_s:
+            self._holding = (ts_s, holding_interval(self.log, with_landing=True, u_ch=self.u, y_ch=self.y,
+                                                    ts_s=ts_s, candidates=self.candidates(ts_s)))
+        return self._holding[1]
 
     def piece(self, a: float, b: float, ts_s: float) -> Piece | None:
         """Both channels on one grid at ``ts_s`` over ``[a, b]`` (None if too few samples), made once.
@@ -277,60 +301,236 @@ def landing_start_s(t: np.ndarray, u: np.ndarray, t_end_s: float) -> float | Non
     return float(t[k0])
 
 
-def holding_interval(log, with_landing: bool = False) -> tuple:
-    """Longest airborne interval in an altitude-holding mode, shrunk by the margins.
+@dataclass(frozen=True)
+class Candidate:
+    """One airborne stretch in one kind of flight mode, and what it offers for identification.
 
-    Returns ``(t0_s, t1_s, description)``, and with ``with_landing`` also the
-    start of the landing descent inside it (None if none is found).
+    ``kind``: ``altitude-hold`` (the controller holds the altitude command),
+    ``manual-throttle`` (the pilot's throttle drives the vehicle) or ``other``.
+    ``stretch`` is the airborne mode run, ``t_start_s``/``t_end_s`` what is
+    left of it after the margins (empty when they eat it); ``status`` is ``used``,
+    ``usable`` (passes every check, a longer one is used) or ``rejected``,
+    with the ``reason``.
+    """
+
+    t_start_s: float
+    t_end_s: float
+    modes: str
+    kind: str
+    offers: str
+    status: str
+    reason: str
+    airborne: tuple = ()
+    landing_t_s: float | None = None
+    #: the airborne mode run itself, before the margins
+    stretch: tuple = (math.nan, math.nan)
+
+    @property
+    def duration_s(self) -> float:
+        return max(0.0, self.t_end_s - self.t_start_s)
+
+    def to_dict(self) -> dict:
+        return {"stretch_start_s": self.stretch[0], "stretch_end_s": self.stretch[1],
+                "t_start_s": self.t_start_s, "t_end_s": self.t_end_s, "duration_s": self.duration_s,
+                "modes": self.modes, "kind": self.kind, "offers": self.offers, "status": self.status,
+                "reason": self.reason}
+
+    def with_status(self, status: str, reason: str) -> "Candidate":
+        import dataclasses
+
+        return dataclasses.replace(self, status=status, reason=reason)
+
+
+def mode_kind(mode: str) -> str:
+    """``altitude-hold``, ``manual-throttle`` or ``other`` for an ArduCopter mode name."""
+    m = mode.upper()
+    if m in HOLDING_MODES:
+        return "altitude-hold"
+    if m in MANUAL_MODES:
+        return "manual-throttle"
+    return "other"
+
+
+def is_throttle_input(source: str) -> bool:
+    """Whether ``source`` (a channel's ``MESSAGE.Field``) is a throttle: the manual-throttle input."""
+    return source in THROTTLE_SOURCES or source.startswith("RCIN.") or source.startswith("RCOU.")
+
+
+def _mode_runs(log, air) -> list[tuple[float, float, str]]:
+    """Airborne stretches cut at mode changes: ``(t0, t1, mode)``, merged per kind across short breaks."""
+    modes = _events.mode_changes(log)
+    runs = []
+    for seg in air:
+        cuts = [(m.t_s, m.mode.upper()) for m in modes if seg.t_start_s < m.t_s < seg.t_end_s]
+        before = [m.mode.upper() for m in modes if m.t_s <= seg.t_start_s]
+        cur = before[-1] if before else "UNKNOWN"
+        t0 = seg.t_start_s
+        for t, name in cuts:
+            if t > t0:
+                runs.append([t0, t, cur, seg])
+            t0, cur = t, name
+        if seg.t_end_s > t0:
+            runs.append([t0, seg.t_end_s, cur, seg])
+    merged: list[list] = []
+    for a, b, name, seg in runs:
+        if merged and mode_kind(merged[-1][2].split("+")[0]) == mode_kind(name) and a - merged[-1][1] < MERGE_GAP_S:
+            merged[-1][1] = b
+            if name not in merged[-1][2].split("+"):
+                merged[-1][2] += "+" + name
+            merged[-1][4].append(seg)
+        else:
+            merged.append([a, b, name, seg, [seg]])
+    return [(a, b, names, segs) for a, b, names, _, segs in merged]
+
+
+def candidate_segments(log, u_ch, y_ch, ts_s: float) -> list[Candidate]:
+    """Every airborne stretch of ``log`` in every mode, checked for identification from ``u_ch`` to ``y_ch``.
+
+    A stretch is the airborne time (:func:`logtool.events.airborne_intervals`,
+    debounced) in one kind of mode (:func:`mode_kind`; runs of the same kind
+    closer than :data:`MERGE_GAP_S` are one), less :data:`TAKEOFF_MARGIN_S`
+    after take-off, :data:`LANDING_MARGIN_S` before landing and
+    :data:`MODE_MARGIN_S` at mode changes.  A stretch that contains a
+    logging gap of either channel (:func:`_bad_spans`) is rejected and its
+    parts either side of the gap are judged on their own.  Checks, in order:
+    the kind of mode fits the input (an altitude command needs an
+    altitude-holding mode; a throttle input a manual-throttle one); at least
+    :data:`MIN_CANDIDATE_S` long; the input does not copy the output (some
+    firmware logged ``CTUN.DAlt`` equal to ``CTUN.Alt``); the command moves
+    (something is left after :func:`trim_quiet`: the excitation condition,
+    seed section 3.1.5).  The longest stretch that passes is ``used``.
     """
     air = _events.airborne_intervals(log)
-    if not air:
-        raise IdentificationError(
-            f"{log.path}: no airborne interval found (no take-off in the log); give --from/--to"
-        )
-    modes = _events.mode_changes(log)
-    mode_iv = []
-    for i, mc in enumerate(modes):
-        t_next = modes[i + 1].t_s if i + 1 < len(modes) else math.inf
-        if mc.mode.upper() in HOLDING_MODES and t_next > mc.t_s:
-            mode_iv.append((mc.t_s, t_next, mc.mode.upper()))
-    # merge consecutive intervals of holding modes
-    merged: list[list] = []
-    for a, b, name in mode_iv:
-        if merged and abs(merged[-1][1] - a) < 1e-9:
-            merged[-1][1] = b
-            if name not in merged[-1][2]:
-                merged[-1][2].append(name)
-        else:
-            merged.append([a, b, [name]])
+    throttle = is_throttle_input(u_ch.source)
+    has_pscd = "PSCD" in log
     try:
         cmd = _channels.get(log, "desired_altitude")
         cmd_t, cmd_u = cmd.t_s, cmd.values
     except ChannelError:
         cmd_t = cmd_u = None
-    best = None
-    for seg in air:
-        t_land = None if cmd_t is None else landing_start_s(cmd_t, cmd_u, seg.t_end_s)
-        for a, b, names in merged:
-            lo = max(seg.t_start_s + TAKEOFF_MARGIN_S, a + MODE_MARGIN_S)
-            hi = min(seg.t_end_s - LANDING_MARGIN_S, b - MODE_MARGIN_S)
-            land_note = ""
-            if t_land is not None and lo < t_land < hi:
-                land_note = f"; landing descent from {t_land:.1f} s (left out of the release models)"
-            if hi - lo > 0 and (best is None or hi - lo > best[1] - best[0]):
-                desc = (
-                    f"{'+'.join(names)} {a:.1f}-{min(b, seg.t_end_s):.1f} s while airborne "
-                    f"{seg.t_start_s:.1f}-{seg.t_end_s:.1f} s, minus {TAKEOFF_MARGIN_S:g} s after take-off, "
-                    f"{LANDING_MARGIN_S:g} s before landing, {MODE_MARGIN_S:g} s at mode changes{land_note}"
-                )
-                best = (lo, hi, desc, t_land if land_note else None)
-    if best is None:
-        have = ", ".join(sorted({m.mode for m in modes})) or "none"
-        raise IdentificationError(
-            f"{log.path}: no airborne stretch in an altitude-holding mode "
-            f"({', '.join(HOLDING_MODES[:5])}, ...); modes in the log: {have}; give --from/--to"
-        )
-    return best if with_landing else best[:3]
+    gaps = _bad_spans(u_ch, ts_s)[0] + _bad_spans(y_ch, ts_s)[0]
+    out: list[Candidate] = []
+
+    def offers(kind: str) -> str:
+        if kind == "altitude-hold":
+            return "altitude command CTUN.DAlt -> altitude" + (
+                "; also the position controller's PSCD.TPD -> PSCD.PD (down)" if has_pscd else "")
+        if kind == "manual-throttle":
+            return "throttle CTUN.ThO -> climb rate CTUN.CRt (altitude integrates it: an integrating plant)"
+        return "nothing: the command is neither an altitude target nor the pilot's throttle"
+
+    for a, b, names, segs in _mode_runs(log, air):
+        first, last = segs[0], segs[-1]
+        lo = max(first.t_start_s + TAKEOFF_MARGIN_S, a + (MODE_MARGIN_S if a > first.t_start_s else 0.0))
+        hi = min(last.t_end_s - LANDING_MARGIN_S, b - (MODE_MARGIN_S if b < last.t_end_s else 0.0))
+        kind = mode_kind(names.split("+")[0])
+        t_land = None
+        if cmd_t is not None and kind == "altitude-hold":
+            t_land = landing_start_s(cmd_t, cmd_u, last.t_end_s)
+            if t_land is not None and not lo < t_land < hi:
+                t_land = None
+        base = Candidate(lo, max(lo, hi), names, kind, offers(kind), "rejected", "", (first.t_start_s, last.t_end_s),
+                         t_land, (a, b))
+        inside = [g for g in gaps if g[1] > lo and g[0] < hi]
+        if inside and hi > lo:
+            g = max(inside, key=lambda g: g[1] - g[0])
+            out.append(base.with_status(
+                "rejected", f"contains a {g[1] - g[0]:.1f}-s logging gap at {g[0]:.1f} s"
+                + (f" (and {len(inside) - 1} more)" if len(inside) > 1 else "") + "; its parts are judged apart"))
+            for pa, pb in _cut([(lo, hi)], inside):
+                part = Candidate(pa, pb, names, kind, base.offers, "rejected", "", base.airborne,
+                                 t_land if t_land is not None and pa < t_land < pb else None, (pa, pb))
+                out.append(_judge(part, u_ch, y_ch, throttle))
+        else:
+            out.append(_judge(base, u_ch, y_ch, throttle))
+    usable = [c for c in out if c.status == "usable"]
+    if usable:
+        best = max(usable, key=lambda c: c.duration_s)
+        out = [c.with_status("used", "the longest usable stretch") if c is best else
+               c.with_status("usable", f"usable; the longer {best.modes} {best.t_start_s:.1f}-{best.t_end_s:.1f} s "
+                                       "is used") if c.status == "usable" else c for c in out]
+    return out
+
+
+def _judge(c: Candidate, u_ch, y_ch, throttle: bool) -> Candidate:
+    """``c`` with its status: the first check it fails, or ``usable``."""
+    if c.kind == "other":
+        return c.with_status("rejected", f"{c.modes}: not an altitude-holding or manual-throttle mode")
+    if c.kind == "manual-throttle" and not throttle:
+        return c.with_status(
+            "rejected", f"manual throttle ({c.modes}): the pilot's throttle is the input here, not "
+            f"{u_ch.source}; give --input throttle_out --output climb_rate")
+    if c.kind == "altitude-hold" and throttle:
+        return c.with_status(
+            "rejected", f"altitude held by the controller ({c.modes}): the throttle {u_ch.source} is its "
+            "output, not a free input; give --input CTUN.DAlt")
+    if c.duration_s < MIN_CANDIDATE_S:
+        return c.with_status("rejected", f"too short: {c.duration_s:.1f} s after the margins "
+                                         f"(at least {MIN_CANDIDATE_S:g} s)")
+    su = (u_ch.t_s >= c.t_start_s) & (u_ch.t_s <= c.t_end_s) & np.isfinite(u_ch.values)
+    sy = (y_ch.t_s >= c.t_start_s) & (y_ch.t_s <= c.t_end_s) & np.isfinite(y_ch.values)
+    if su.sum() < 2 or sy.sum() < 2:
+        return c.with_status("rejected", f"no {u_ch.source} or {y_ch.source} samples")
+    tu, uu = u_ch.t_s[su], u_ch.values[su]
+    diff = float(np.max(np.abs(uu - np.interp(tu, y_ch.t_s[sy], y_ch.values[sy]))))
+    if diff <= COPY_TOL * max(1.0, float(np.max(np.abs(uu)))):
+        return c.with_status(
+            "rejected", f"the input copies the output: max |{u_ch.source} - {y_ch.source}| = {diff:.2g} "
+            f"{u_ch.unit} (in this firmware it is not the target); give --input")
+    moved = float(np.ptp(uu))
+    if u_ch.unit == "m" and (moved <= QUIET_BAND_M or not trim_quiet(c.t_start_s, c.t_end_s, tu, uu)):
+        return c.with_status(
+            "rejected", f"no command movement: {u_ch.source} moves {moved:.2g} m in all and stays within "
+            f"{QUIET_BAND_M:g} m but for pieces under {MIN_PIECE_S:g} s (no excitation, seed section 3.1.5)")
+    if u_ch.unit != "m" and moved <= QUIET_BAND_THROTTLE:
+        return c.with_status("rejected", f"no command movement: {u_ch.source} moves {moved:.2g} in all "
+                                         "(no excitation, seed section 3.1.5)")
+    return c.with_status("usable", "usable")
+
+
+def holding_interval(log, with_landing: bool = False, u_ch=None, y_ch=None, ts_s: float | None = None,
+                     candidates=None) -> tuple:
+    """The stretch to identify from: the ``used`` one of :func:`candidate_segments`.
+
+    Returns ``(t0_s, t1_s, description, candidates)``, and with
+    ``with_landing`` also the start of the landing descent inside it (None if
+    none is found), before ``candidates``.  When none is usable the
+    :class:`IdentificationError` says why for the best candidate and what
+    the user can do.
+    """
+    if u_ch is None:
+        u_ch = _channels.get(log, "desired_altitude")
+    if y_ch is None:
+        y_ch = _channels.get(log, "altitude")
+    if ts_s is None:
+        ts_s = float(np.median(np.diff(y_ch.t_s))) if y_ch.t_s.size > 1 else 0.1
+    cands = list(candidates) if candidates is not None else candidate_segments(log, u_ch, y_ch, ts_s)
+    used = [c for c in cands if c.status == "used"]
+    if not used:
+        raise IdentificationError(no_segment_reason(log, cands))
+    c = used[0]
+    a, b = c.airborne
+    land_note = f"; landing descent from {c.landing_t_s:.1f} s (left out of the release models)" \
+        if c.landing_t_s is not None else ""
+    desc = (f"{c.modes} while airborne {a:.1f}-{b:.1f} s, minus {TAKEOFF_MARGIN_S:g} s after take-off, "
+            f"{LANDING_MARGIN_S:g} s before landing, {MODE_MARGIN_S:g} s at mode changes{land_note}")
+    out = (c.t_start_s, c.t_end_s, desc, c.landing_t_s, tuple(cands))
+    return out if with_landing else (out[0], out[1], out[2], out[4])
+
+
+def no_segment_reason(log, cands) -> str:
+    """The one line for a log with no usable stretch: the best candidate's reason and what to do."""
+    name = Path(str(log.path)).name
+    if not cands:
+        span = ""
+        if log.t_start_s is not None and log.t_end_s is not None:
+            span = f" in its {log.t_end_s - log.t_start_s:.1f} s of data ({log.t_start_s:.1f}-{log.t_end_s:.1f} s)"
+        return f"{name}: no airborne interval found{span} (no take-off in the log); give --from/--to"
+    # the best near miss: a stretch of a holding or manual mode, not a gap's whole, the longest
+    best = min(cands, key=lambda c: (c.kind == "other", c.reason.startswith("contains"), -c.duration_s))
+    return (f"{name}: no usable segment in {len(cands)} candidate(s); the best, {best.modes} "
+            f"{best.t_start_s:.1f}-{best.t_end_s:.1f} s: {best.reason}; give a segment with --from/--to "
+            "or another input with --input")
 
 
 def quiet_stretches(t: np.ndarray, u: np.ndarray, band_m: float = QUIET_BAND_M, min_s: float = QUIET_MIN_S):
@@ -482,6 +682,8 @@ def build(
     hold = None
     landing = None
     in_name = out_name = None
+    cands = []
+    lost = []
     for item in logs:
         src = item
         if not isinstance(src, LogSource) or src.key != (input, output, load_channel):
@@ -505,6 +707,11 @@ def build(
             )
         t_lo = max(float(np.nanmin(u_ch.t_s)), float(np.nanmin(y_ch.t_s)))
         t_hi = min(float(np.nanmax(u_ch.t_s)), float(np.nanmax(y_ch.t_s)))
+        try:
+            cands.extend(dict(c.to_dict(), log=path.name) for c in src.candidates(ts_s))
+        except LogtoolError:
+            if not explicit:
+                raise
         if t_from is not None or t_to is not None:
             a = t_lo if t_from is None or t_from == -math.inf else float(t_from)
             b = t_hi if t_to is None or t_to == math.inf else float(t_to)
@@ -516,7 +723,11 @@ def build(
             intervals = [(max(a, t_lo), min(b, t_hi))]
             choices.append(f"{path.name}: {intervals[0][0]:.1f}-{intervals[0][1]:.1f} s (given)")
         else:
-            a, b, desc, t_land = src.holding()
+            try:
+                a, b, desc, t_land, _ = src.holding(ts_s)
+            except IdentificationError as exc:
+                exc.candidates = list(cands)  # the table the CLI prints beside the one error line
+                raise
             if landing is None and t_land is not None:
                 landing = t_land
             a, b = max(a, t_lo), min(b, t_hi)
@@ -561,6 +772,7 @@ def build(
                     + ", ".join(f"{x:.1f}-{y:.1f} s" for x, y in inside[:5])
                     + ": segments split there"
                 )
+        before_cuts = list(intervals)
         intervals = _cut(intervals, gaps)
         if exclude_releases and not explicit:
             cut = [(float(r.t_s) - RELEASE_BEFORE_S, float(r.t_s) + RELEASE_AFTER_S) for r in src.releases()]
@@ -572,12 +784,17 @@ def build(
                     + ", ".join(f"{x:.1f}-{y:.1f} s" for x, y in hit)
                     + " left out (a disturbance the command does not explain)"
                 )
+        n_before = len(pieces)
         for a, b in intervals:
             piece = src.piece(a, b, ts_s)
             if piece is not None:
                 pieces.append(piece)
+        if len(pieces) == n_before:
+            lost.append(f"{path.name} {', '.join(f'{x:.1f}-{y:.1f}' for x, y in before_cuts)} s")
     if not pieces:
-        raise IdentificationError("no data left in the segment after dropping gaps and NaNs")
+        raise IdentificationError(
+            f"no data left in the segment ({'; '.join(lost)}) after cutting out logging gaps, NaN samples "
+            f"and load-release transients (pieces under {MIN_PIECE_S:g} s are dropped); give --from/--to")
     return IdData(
         pieces=tuple(pieces),
         ts_s=float(ts_s),
@@ -588,6 +805,7 @@ def build(
         notes=tuple(notes),
         hold_interval=hold,
         landing_t_s=landing,
+        candidates=tuple(cands),
     )
 
 

@@ -281,6 +281,7 @@ def identify(
             "options": dict(options or {}, na=na, nb=nb, nk=nk, offset=offset, refine=refine, lags=lags,
                             foptd_method=foptd_method, dmc_c=dmc_c, lam=lam, rho=rho),
         },
+        "segments": list(data.candidates),
         "arx": model_section(model, condition_number=fit.condition_number, n_equations=fit.n_rows,
                            segment_offsets=list(fit.segment_offsets),
                            method="least squares (numpy.linalg.lstsq), regressors inside each segment"),
@@ -327,6 +328,17 @@ def check_options(offset: str = "segment", foptd: str = "two-point", na: int = 2
         raise ConfigError(f"--foptd {foptd!r}: expected two-point, step-least-squares or least-squares")
 
 
+def _one_log(p, boot: int | None):
+    """The log ``p`` (path or Log), one boot of it, refused unless it is a multicopter's."""
+    from .. import read_log
+    from ..io.timeline import one_boot
+    from ..io.vehicle import require_multicopter
+
+    log = one_boot(read_log(p) if isinstance(p, (str, Path)) else p, boot)
+    require_multicopter(log)
+    return log
+
+
 def identify_logs(
     logs,
     input: str = _data.DEFAULT_INPUT,
@@ -346,6 +358,7 @@ def identify_logs(
     lam: float = 0.98,
     load_channel: str | None = None,
     options: dict | None = None,
+    boot: int | None = None,
 ) -> IdentifiedModel:
     """The whole of ``logtool identify`` on one or more logs (paths or :class:`~logtool.io.Log`).
 
@@ -358,10 +371,11 @@ def identify_logs(
     log only, and only when it is the only one (times since boot of different
     logs do not mix).  ``validate``: a second log (path or Log) validating the
     model instead of the last third.  ``options``: extra entries recorded in
-    ``source.options`` (e.g. the output path).
+    ``source.options`` (e.g. the output path).  ``boot``: the boot to use of
+    logs that hold several (:func:`logtool.io.timeline.one_boot` refuses to
+    mix them); a log of a known non-copter vehicle is refused
+    (:func:`logtool.io.vehicle.require_multicopter`).
     """
-    from .. import read_log
-
     check_options(offset, foptd, na)
     if not isinstance(logs, (list, tuple)):
         logs = [logs]
@@ -369,8 +383,7 @@ def identify_logs(
         raise ConfigError("no logs given: expected at least one DataFlash log")
     # each log is read, hashed and searched for its holding interval and releases once,
     # for all the data sets built from it below
-    loaded = [_data.LogSource(read_log(p) if isinstance(p, (str, Path)) else p, input, output, load_channel)
-              for p in logs]
+    loaded = [_data.LogSource(_one_log(p, boot), input, output, load_channel) for p in logs]
     data = _data.build(loaded, input=input, output=output, ts_s=ts_s, t_from=t_from, t_to=t_to, trim=trim,
                        load_channel=load_channel)
     explicit = t_from is not None or t_to is not None
@@ -384,7 +397,7 @@ def identify_logs(
         trim=False, exclude_releases=False, load_channel=load_channel)
     vdata = None
     if validate is not None:
-        vlog = read_log(validate) if isinstance(validate, (str, Path)) else validate
+        vlog = _one_log(validate, boot)
         # With an explicit --from/--to the validation log is used over its whole span;
         # otherwise its own automatic segment is chosen by the same rules.
         if explicit:
@@ -398,7 +411,7 @@ def identify_logs(
     releases = [r for r in releases if lo < r.t_s < hi]
     opts = {"input": input, "output": output, "ts_s": ts_s, "from": t_from, "to": t_to,
             "validate": None if validate is None else str(getattr(validate, "path", validate)), "trim": trim,
-            "load_channel": load_channel}
+            "load_channel": load_channel, "boot": boot}
     opts.update(options or {})
     return identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
                     lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=opts,
