@@ -33,7 +33,8 @@ def test_real_althold(tmp_path):
     assert f"{f['validation']:.1f}%" in row
     row = next(ln for ln in r.stdout.splitlines() if "static baseline" in ln)
     assert f"{f['validation_static_baseline']:.1f}%" in row
-    assert re.search(r"verdict: the dynamic model .* (beats|does NOT beat) the static baseline", r.stdout)
+    assert re.search(r"baseline: the dynamic model .* (beats|does NOT beat) the static baseline", r.stdout)
+    assert re.search(r"verdict: (ACCEPTED|CAUTION|REJECTED)", r.stdout)
     # command -> altitude: the static relation is kept (DC gain near 1, seed eq. 2.54-2.55 style)
     assert 0.8 < doc["arx"]["dc_gain"] < 1.2
     assert set(doc["offset_study"]) == {"segment", "constant", "common", "means", "none"}

@@ -79,6 +79,8 @@ def evaluate(
         help="DMC/ADMC horizons: seed (default; p 5 c 5, smoothed p 4 c 2 n_model 8, tuned for the seed's "
              "plant) or model (p = 5 tau/T + k from the model file's dmc_tuning, eq. 3.106, capped at the "
              "step response, full step response); --config values win."),
+    force: bool = typer.Option(False, "--force", help="Replay models whose identification verdict is rejected."),
+    boot: Optional[int] = typer.Option(None, "--boot", help="Which boot of flight logs that hold several, from 1."),
 ) -> None:
     """Replay PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and score flights (Table 4.3)."""
     names = parse_controllers(controllers)
@@ -98,7 +100,7 @@ def evaluate(
             raise ConfigError(f"--load {x!r}: expected a finite mass >= 0 kg")
     s = Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
                  controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
-                 load_channel=load_channel)
+                 load_channel=load_channel, force=force, boot=boot)
     check_writable(out, folder=True)
     err = Console(stderr=True)
     with Progress(TextColumn("evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),

@@ -73,7 +73,11 @@ def _summary(model, out_path: Path) -> None:
               _pct(f.get("validation_static_baseline")))
     t.add_row("y = u", "", _pct(f.get("validation_identity_baseline")))
     con.print(t)
-    con.print(f"verdict: {d['verdict']}")
+    con.print(f"baseline: {d['baseline_verdict']}")
+    colour = {"accepted": "green", "caution": "yellow", "rejected": "red"}.get(d["verdict"], "")
+    con.print(f"[bold {colour}]verdict: {d['verdict'].upper()}[/]")
+    for r in d.get("verdict_reasons") or []:
+        con.print(f"  {r}")
     w = d.get("whole_interval")
     if w and "validation" in w:
         con.print(

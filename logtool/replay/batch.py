@@ -41,7 +41,7 @@ RESULTS_SCHEMA = ("logtool.results", 1)
 RECORD_KEYS = ("source", "log", "model", "controller", "load_kg", "scenario", "signal", "release_t_s",
                "reference_m", "max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct",
                "iae", "ise", "itae", "control_effort", "step_time_us", "stable", "diverged_at_s", "note", "load_mode", "plant_switched",
-               "horizons", "p", "c", "n_model")
+               "horizons", "p", "c", "n_model", "model_verdict")
 DEFAULT_LOADS = (0.3, 0.4)
 
 
@@ -59,6 +59,10 @@ class Settings:
     controller_label: str | None = None
     load_label: float | None = None
     load_channel: str | None = None
+    #: replay a model whose verdict is ``rejected`` all the same
+    force: bool = False
+    #: the boot of flight logs that hold several
+    boot: int | None = None
 
 
 def parse_controllers(text: str | Sequence[str]) -> tuple:
@@ -102,11 +106,32 @@ def _is_model(path: Path) -> bool:
     return path.suffix.lower() == ".json"
 
 
+def model_verdict(path) -> tuple[str | None, list]:
+    """The model file's ``verdict`` and ``verdict_reasons`` (None, [] for a file written before verdicts).
+
+    A model of a throttle input (a manual-throttle plant) is refused: the
+    replay closes an altitude loop on an altitude-command model.
+    """
+    from ..sysid.data import is_throttle_input
+    from ..sysid.model import load_model
+
+    doc = load_model(path).doc
+    src = doc.get("source") or {}
+    if isinstance(src.get("input"), str) and is_throttle_input(src["input"]):
+        raise ConfigError(f"{path}: a model of {src['input']} -> {src.get('output')} (a manual-throttle plant); "
+                          "the replay needs an altitude-command -> altitude model (identify with --input CTUN.DAlt)")
+    v = doc.get("verdict")
+    return (v if v in ("accepted", "caution", "rejected") else None), list(doc.get("verdict_reasons") or [])
+
+
 def _task_model(path: str, s: Settings, load: float | None) -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         models = load_replay_models(path)
         recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
+        verdict = model_verdict(path)[0]
+        for r in recs:
+            r["model_verdict"] = verdict
     return {"records": recs, "traces": traces, "warnings": [str(w.message) for w in caught]}
 
 
@@ -115,7 +140,7 @@ def _task_log(path: str, s: Settings, sha256: str) -> dict:
         warnings.simplefilter("always")
         try:
             flight, recs, skip = evaluate_log(path, s.controller_label, s.load_label, s.load_channel,
-                                              sha256=sha256)
+                                              sha256=sha256, boot=s.boot)
         except LogtoolError as exc:
             return {"records": [], "traces": [], "flight": None, "skip": f"{about(path, exc)} (skipped)",
                     "warnings": [str(w.message) for w in caught]}
@@ -142,6 +167,16 @@ def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, 
             raise LogFormatError(f"{p}: is a directory, expected a model file or a flight log")
         if _is_model(p):
             models = load_replay_models(p)  # schema and version checked here
+            verdict, reasons = model_verdict(p)
+            worst = next((r for r in reasons if r.startswith("rejected")), "")
+            if verdict == "rejected" and not s.force:
+                raise ConfigError(f"{p}: the identification rejected this model ({worst.removeprefix('rejected: ')}); "
+                                  "its replay would score the model, not the controllers: give --force to replay "
+                                  "it anyway")
+            if verdict in ("caution", "rejected"):
+                warnings.warn(f"{p}: model verdict {verdict}" + (f" ({reasons[0].split(': ', 1)[-1]})" if reasons
+                                                                  else "") + "; its records are labelled",
+                              LogtoolWarning, stacklevel=2)
             entries.append({"path": str(p), "sha256": sha256_file(p), "kind": "model"})
             if models.uses_flight_release(s.rcfg.disturbance):
                 load = s.loads[0] if s.loads else _source_load(models.log)

@@ -105,15 +105,21 @@ def _num(x):
 
 def evaluate_log(path, controller: str | None = None, load_kg: float | None = None,
                  load_channel: str | None = None, post_s: float = POST_S,
-                 cutoff_hz: float = CUTOFF_HZ, sha256: str | None = None) -> tuple[dict, list[dict], str | None]:
+                 cutoff_hz: float = CUTOFF_HZ, sha256: str | None = None,
+                 boot: int | None = None) -> tuple[dict, list[dict], str | None]:
     """Flight entry, records and a skip reason (None when evaluated) for one log.
 
     ``sha256``: the file's hash when the caller has it already (else computed).
+    ``boot``: which boot of a log that holds several (they are never mixed);
+    a log of a known non-copter vehicle is refused.
     """
     from .. import read_log
+    from ..io.timeline import one_boot
+    from ..io.vehicle import require_multicopter
 
     path = Path(path)
-    log = read_log(path)
+    log = one_boot(read_log(path), boot)
+    require_multicopter(log)
     labels = sidecar_labels(path)
     ctrl = controller or labels.get("controller") or "unknown"
     load = load_kg if load_kg is not None else labels.get("load_kg")

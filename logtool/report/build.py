@@ -269,6 +269,22 @@ def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
                             table_id=f"fits-{k}", text_columns=(0, 2), wrap_columns=(2,)))
     if v["verdict"]:
         body.append(f"<p><b>Verdict:</b> {H.esc(v['verdict'])}</p>")
+    if v["verdict_reasons"]:
+        body.append("<ul class=\"verdict\">" + "".join(f"<li>{H.esc(r)}</li>" for r in v["verdict_reasons"])
+                    + "</ul>")
+    if v["baseline_verdict"]:
+        body.append(f"<p>{H.esc(v['baseline_verdict'])}</p>")
+    if v["warnings"]:
+        body.append(H.note("Warnings during identification: " + "; ".join(v["warnings"])))
+    if v["segments"]:
+        body.append(H.table(
+            ["Log", "Modes", "Stretch (s)", "After margins (s)", "Kind", "Status", "Reason"],
+            [(str(c.get("log", "")), str(c.get("modes", "")),
+              f"{H.fmt(c.get('stretch_start_s'), 1)}-{H.fmt(c.get('stretch_end_s'), 1)}",
+              f"{H.fmt(c.get('t_start_s'), 1)}-{H.fmt(c.get('t_end_s'), 1)}", str(c.get("kind", "")),
+              str(c.get("status", "")), str(c.get("reason", ""))) for c in v["segments"]],
+            caption="Candidate segments and what became of each", table_id=f"segments-{k}",
+            text_columns=(0, 1, 2, 3, 4, 5, 6), wrap_columns=(6,)))
     if v["validation"]:
         d = v["validation"]
         body.append(figs.add(F.validation_fit(d["t_s"], d["y_measured"], d["y_simulated"],
@@ -328,13 +344,16 @@ def _models_table(models) -> str:
         src = m.doc.get("source") or {}
         fo, dmc, arx = v["foptd"] or {}, v["dmc"] or {}, v["arx"] or {}
         logs = ", ".join(Path(str(l.get("path", ""))).name for l in src.get("logs") or [])
-        rows.append((m.path.name, logs or "n/a", D.num(arx.get("ts_s")),
+        verdict = v["verdict"] if v["verdict"] in ("accepted", "caution", "rejected") else "n/a"
+        rows.append((m.path.name, logs or "n/a", verdict, D.num(arx.get("ts_s")),
                      v["fits"].get("estimation"), v["fits"].get("validation"),
+                     v["fits"].get("validation_static_baseline"),
                      D.num(fo.get("K")), D.num(fo.get("tau_s")), D.num(fo.get("delay_s")),
                      _int(dmc.get("p")), _int(dmc.get("c"))))
-    return H.table(["Model file", "Logs", "Sample time (s)", "Fit, estimation (%)",
-                    "Fit, validation (%)", "K (m/m)", "tau (s)", "delay (s)", "p", "c"], rows,
-                   caption=f"Identified models ({len(models)})", table_id="models", text_columns=(0, 1))
+    return H.table(["Model file", "Logs", "Verdict", "Sample time (s)", "Fit, estimation (%)",
+                    "Fit, validation (%)", "Static baseline, validation (%)", "K (m/m)", "tau (s)", "delay (s)",
+                    "p", "c"], rows,
+                   caption=f"Identified models ({len(models)})", table_id="models", text_columns=(0, 1, 2))
 
 
 def _verdict(passed, yes: str, no: str) -> str:
@@ -362,6 +381,12 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
         body.append(H.note(f"One replay figure for each scenario and load (at most {max_replays}); the "
                            f"{len(groups) - len(picked)} other replays are in the tables below."))
     rrecs = D.replay_records(records)
+    flagged = sorted({(Path(str(r.get("model"))).name, str(r.get("model_verdict"))) for r in rrecs
+                      if r.get("model_verdict") in ("caution", "rejected")})
+    if flagged:
+        body.append(H.note("Replays on models the identification did not accept (their verdict; see the model "
+                           "section): " + ", ".join(f"{m} ({v})" for m, v in flagged)
+                           + ". Their indices describe the model as much as the controllers."))
     if rrecs:
         summary = D.replay_table(rrecs)
         body.append(H.table(
@@ -373,7 +398,8 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
                     "sample standard deviation over the model files", table_id="replay-summary",
             text_columns=(0, 1)))
     if rrecs and len(rrecs) <= MAX_REPLAY_ROWS:
-        rows = [(Path(str(r.get("log"))).name, str(r.get("scenario")),
+        rows = [(Path(str(r.get("log"))).name + (f" ({r['model_verdict']} model)" if r.get("model_verdict")
+                                                 in ("caution", "rejected") else ""), str(r.get("scenario")),
                  H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
                  D.num(r.get("load_kg")), D.num(r.get("max_error_m")), D.num(r.get("steady_state_error_m")),
                  D.num(r.get("compensation_time_s")), D.num(r.get("overshoot_pct")), D.num(r.get("iae")),

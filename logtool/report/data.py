@@ -380,7 +380,10 @@ def model_views(doc: dict) -> dict:
     (t_s, y_measured, y_simulated, fit_percent), ``residuals`` (auto / cross
     lags, values, bound, verdict), ``step`` (t_s, y, K, tau_s, delay_s, t1_s,
     t2_s), ``rls`` (t_s, params, release_times_s), ``dmc`` (p, c, k, ts_s),
-    ``fits`` (label -> percent), ``arx`` and ``foptd`` (as stored).
+    ``fits`` (label -> percent), ``arx`` and ``foptd`` (as stored),
+    ``verdict`` (``accepted``/``caution``/``rejected``; older files: a sentence)
+    with ``verdict_reasons``, ``baseline_verdict``, the identification
+    ``warnings`` and the candidate ``segments``.
     """
     preferred = doc.get("preferred") if doc.get("preferred") in ("arx", "refined") else None
     if preferred is None:
@@ -388,7 +391,11 @@ def model_views(doc: dict) -> dict:
     out: dict[str, Any] = {"validation": None, "residuals": None, "step": None, "rls": None,
                            "dmc": doc.get("dmc_tuning"), "arx": doc.get(preferred) or doc.get("arx"),
                            "preferred": preferred, "foptd": doc.get("foptd"), "fits": {},
-                           "fit_labels": {}, "verdict": doc.get("verdict")}
+                           "fit_labels": {}, "verdict": doc.get("verdict"),
+                           "verdict_reasons": [str(r) for r in doc.get("verdict_reasons") or []],
+                           "baseline_verdict": doc.get("baseline_verdict"),
+                           "warnings": [str(w) for w in doc.get("warnings") or []],
+                           "segments": [c for c in doc.get("segments") or [] if isinstance(c, dict)]}
     fits = doc.get("fit_percent") or {}
     if not isinstance(fits, dict):
         fits = {}

@@ -104,6 +104,29 @@ def to_png(fig: Figure, dpi: int = 80) -> bytes:
     return out.getvalue()
 
 
+def broken_at_gaps(t_s, *ys, factor: float | None = None):
+    """``t_s`` and each of ``ys`` with a NaN inserted at every gap, so that a line stops there.
+
+    A gap is a time step longer than ``factor`` (default the log's gap rule,
+    :data:`logtool.io.timeline.GAP_FACTOR`) times the median step: a line
+    drawn straight across it would show data the log does not have.
+    """
+    from ..io.timeline import GAP_FACTOR
+
+    t = np.asarray(t_s, dtype=float)
+    out = [np.asarray(y, dtype=float) for y in ys]
+    if t.size < 3:
+        return (t, *out)
+    dt = np.diff(t)
+    pos = dt[np.isfinite(dt) & (dt > 0)]
+    if pos.size == 0:
+        return (t, *out)
+    cut = np.flatnonzero(dt > (factor or GAP_FACTOR) * float(np.median(pos))) + 1
+    if cut.size == 0:
+        return (t, *out)
+    return (np.insert(t, cut, np.nan), *[np.insert(y, cut, np.nan) if y.shape == t.shape else y for y in out])
+
+
 def _finite(values) -> np.ndarray:
     arr = np.asarray([np.nan if v is None else float(v) for v in values], dtype=float)
     return arr[np.isfinite(arr)]
@@ -229,7 +252,7 @@ def flight_panels(t_s, altitude_m, filtered_m, load_pwm, pilot_pwm, *,
                     ha="center", va="center", color="0.4")
             ax.set_yticks([])
         else:
-            ax.plot(times[key], y, color=col, linewidth=1.0, label=label)
+            ax.plot(*broken_at_gaps(times[key], y), color=col, linewidth=1.0, label=label)
         if key in ("altitude", "filtered") and reference_m is not None and release_t_s is not None \
                 and t_end is not None:
             ax.hlines(reference_m, release_t_s, t_end, colors="black", linestyles="--", linewidth=1.0,
@@ -284,13 +307,13 @@ def release_zoom(t_s, altitude_m, *, release_t_s: float, reference_m: float,
                       margins_in=(0.7, 1.95 if legend else 0.15, 0.55 if legend else 0.35, 0.5))
     ax = fig.add_subplot()
     colour = controller_colour(controller) if controller else "#1f77b4"
-    ax.plot(t[sel] - release_t_s, y[sel], color=colour, linewidth=1.0,
+    ax.plot(*broken_at_gaps(t[sel] - release_t_s, y[sel]), color=colour, linewidth=1.0,
             alpha=0.55 if filtered_m is not None else 1.0, label="altitude, measured")
     if filtered_m is not None and filtered_t_s is not None:
         tf = np.asarray(filtered_t_s, dtype=float)
         yf = np.asarray(filtered_m, dtype=float)
         fsel = (tf >= t0) & (tf <= t1)
-        ax.plot(tf[fsel] - release_t_s, yf[fsel], color="0.1", linewidth=1.3,
+        ax.plot(*broken_at_gaps(tf[fsel] - release_t_s, yf[fsel]), color="0.1", linewidth=1.3,
                 label="altitude, filtered")
     ax.axhline(reference_m, color="black", linestyle="--", linewidth=1.0, label="reference")
     ax.axvline(0.0, color="#d62728", linewidth=0.9, label="load release")
@@ -430,9 +453,11 @@ def validation_fit(t_s, y_measured, y_simulated, *, fit_percent: float | None,
     """Measured against simulated (free-run) output with the fit %, the seed's Figure 2.23."""
     fig = _new_figure(7.0, 3.2, margins_in=(0.75, 0.15, 0.35, 0.5))
     ax = fig.add_subplot()
-    ax.plot(t_s, y_measured, color="0.25", linewidth=1.0, label="measured")
+    # the validation data are segments: lines stop between them (and at logging gaps)
+    t_b, ym_b, ys_b = broken_at_gaps(t_s, y_measured, y_simulated)
+    ax.plot(t_b, ym_b, color="0.25", linewidth=1.0, label="measured")
     fit = "" if fit_percent is None else f" (fit {fit_percent:.1f} %)"
-    ax.plot(t_s, y_simulated, color="#1f77b4", linewidth=1.2, linestyle="--",
+    ax.plot(t_b, ys_b, color="#1f77b4", linewidth=1.2, linestyle="--",
             label=f"simulated, free run{fit}")
     ax.set_xlabel("Time since boot (s)")
     ax.set_ylabel("Altitude (m)")
@@ -527,7 +552,7 @@ def rls_trajectories(t_s, params: Mapping[str, Sequence[float]], *,
     for prefix, ax in groups:
         names = sorted(k for k in params if k.startswith(prefix))
         for i, name in enumerate(names):
-            ax.plot(t_s, params[name], linestyle=styles[i % len(styles)], linewidth=1.1,
+            ax.plot(*broken_at_gaps(t_s, params[name]), linestyle=styles[i % len(styles)], linewidth=1.1,
                     color="0.15" if i == 0 else "#1f77b4", label=name)
         for j, tr in enumerate(release_times_s):
             ax.axvline(tr, color="#d62728", linewidth=0.9, label="load release" if j == 0 else None)

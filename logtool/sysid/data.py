@@ -408,7 +408,12 @@ def candidate_segments(log, u_ch, y_ch, ts_s: float) -> list[Candidate]:
         cmd_t, cmd_u = cmd.t_s, cmd.values
     except ChannelError:
         cmd_t = cmd_u = None
-    gaps = _bad_spans(u_ch, ts_s)[0] + _bad_spans(y_ch, ts_s)[0]
+    gaps = []
+    for a, b in sorted(_bad_spans(u_ch, ts_s)[0] + _bad_spans(y_ch, ts_s)[0]):
+        if gaps and a <= gaps[-1][1]:  # the same gap seen in both channels
+            gaps[-1] = (gaps[-1][0], max(gaps[-1][1], b))
+        else:
+            gaps.append((a, b))
     out: list[Candidate] = []
 
     def offers(kind: str) -> str:
@@ -476,7 +481,7 @@ def _judge(c: Candidate, u_ch, y_ch, throttle: bool) -> Candidate:
     if diff <= COPY_TOL * max(1.0, float(np.max(np.abs(uu)))):
         return c.with_status(
             "rejected", f"the input copies the output: max |{u_ch.source} - {y_ch.source}| = {diff:.2g} "
-            f"{u_ch.unit} (in this firmware it is not the target); give --input")
+            f"{u_ch.unit} (in this firmware it is not the target); give another --input")
     moved = float(np.ptp(uu))
     if u_ch.unit == "m" and (moved <= QUIET_BAND_M or not trim_quiet(c.t_start_s, c.t_end_s, tu, uu)):
         return c.with_status(
@@ -528,9 +533,9 @@ def no_segment_reason(log, cands) -> str:
         return f"{name}: no airborne interval found{span} (no take-off in the log); give --from/--to"
     # the best near miss: a stretch of a holding or manual mode, not a gap's whole, the longest
     best = min(cands, key=lambda c: (c.kind == "other", c.reason.startswith("contains"), -c.duration_s))
+    hint = "give a segment with --from/--to" + ("" if "--input" in best.reason else " or another input with --input")
     return (f"{name}: no usable segment in {len(cands)} candidate(s); the best, {best.modes} "
-            f"{best.t_start_s:.1f}-{best.t_end_s:.1f} s: {best.reason}; give a segment with --from/--to "
-            "or another input with --input")
+            f"{best.t_start_s:.1f}-{best.t_end_s:.1f} s: {best.reason}; or {hint}")
 
 
 def quiet_stretches(t: np.ndarray, u: np.ndarray, band_m: float = QUIET_BAND_M, min_s: float = QUIET_MIN_S):

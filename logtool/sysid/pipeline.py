@@ -24,6 +24,7 @@ from .. import __version__
 from .._jsonio import to_jsonable
 from ..errors import ConfigError, IdentificationError, LogtoolError, NumericalWarning
 from . import data as _data
+from . import verdict as _verdict
 from .arx import min_samples, refine_output_error
 from .foptd import crossing_times, dmc_tuning, fit_foptd, foptd_from_arx, settle_samples
 from .model import IdentifiedModel, decimated, model_section, write_model
@@ -151,9 +152,24 @@ def identify(
     # feedback test is reported beside: output-error estimates are biased
     # when the data are closed-loop (Ljung, System Identification, sec. 13.4).
     fb_test = feedback_test(est_pairs)
+    # Each model is checked (logtool.sysid.verdict); a refined model worse than the plain
+    # ARX in any check is not preferred, whatever its fit.
+    altitude_plant = not _data.is_throttle_input(data.input) and "CRt" not in data.output
+    res_arx = residual_analysis(model, val_pairs, lags=lags, offset=how["score"])
+    val_s = sum(len(p) for p in val.pieces) * ts
+    arx_checks = _verdict.checks(model, "ARX", fits["validation"], fits["validation_static_baseline"], res_arx,
+                                 altitude_plant=altitude_plant, validation_s=val_s)
+    res_ref = ref_checks = None
+    worse_in: list[str] = []
+    if ref_model is not None:
+        res_ref = residual_analysis(ref_model, val_pairs, lags=lags, offset=how["score"])
+        ref_checks = _verdict.checks(ref_model, "refined", fits["refined_validation"],
+                                     fits["validation_static_baseline"], res_ref, altitude_plant=altitude_plant,
+                                     validation_s=val_s)
+        worse_in = _verdict.worse(ref_checks, arx_checks)
     use_refined = bool(
         ref_model is not None and refined_doc["improved"]
-        and fits["refined_validation"] > fits["validation"]
+        and fits["refined_validation"] > fits["validation"] and not worse_in
     )
     best = ref_model if use_refined else model
     best_name = "refined" if use_refined else "arx"
@@ -161,6 +177,17 @@ def identify(
         preferred_reason = "arx: refinement not asked for"
     elif not refined_doc["improved"]:
         preferred_reason = "arx: refinement did not improve the estimation fit"
+    elif worse_in and fits["refined_validation"] > fits["validation"]:
+        preferred_reason = (
+            f"arx: the refined model fits the validation data better ({fits['refined_validation']:.1f}% vs "
+            f"{fits['validation']:.1f}%) but is worse in: "
+            + "; ".join(ref_checks[k][1] for k in worse_in)
+        )
+    elif fits["refined_validation"] <= fits["validation"]:
+        preferred_reason = (
+            f"arx: the better free-run validation fit ({fits['validation']:.1f}% ARX vs "
+            f"{fits['refined_validation']:.1f}% refined; selection on validation data)"
+        )
     else:
         preferred_reason = (
             f"{best_name}: the better free-run validation fit "
@@ -171,13 +198,13 @@ def identify(
     dyn_val = fits["refined_validation"] if best_name == "refined" else fits["validation"]
     beats = bool(dyn_val > fits["validation_static_baseline"])
     fits["labels"] = labels
-    verdict = (
+    baseline_verdict = (
         f"the dynamic model ({best_name}, {dyn_val:.1f}%) "
         + ("beats" if beats else "does NOT beat")
         + f" the static baseline y = g u + c ({fits['validation_static_baseline']:.1f}%) on the validation data"
     )
     # residuals of the chosen model on the validation data (MATLAB resid on validation data)
-    res = residual_analysis(best, val_pairs, lags=lags, offset=how["score"])
+    res = res_ref if use_refined else res_arx
     # FOPTD, DMC tuning, step response
     foptd_doc = None
     dmc_doc = None
@@ -263,6 +290,19 @@ def identify(
                 }
         except LogtoolError as exc:
             whole_doc = {"segments": whole.segments, "error": str(exc)}
+    final = dict(ref_checks if use_refined else arx_checks)
+    final.update({k: v for k, v in _verdict.checks(model, "ARX", fits["validation"], fits["validation_static_baseline"],
+                                                     whole=whole_doc, altitude_plant=altitude_plant).items()
+                  if k == "untrimmed"})
+    model_verdict, verdict_reasons = _verdict.verdict(final)
+    if altitude_plant:
+        plant = f"altitude command {data.input} -> altitude {data.output} (the closed altitude loop)"
+    elif "CRt" in data.output:
+        plant = (f"throttle {data.input} -> climb rate {data.output}; the altitude integrates the climb rate, "
+                 "so throttle -> altitude is this model with an integrator (a pole at z = 1)")
+    else:
+        plant = (f"throttle {data.input} -> {data.output}: an integrating plant (a pole near z = 1 is expected); "
+                 "the replay needs an altitude-command model")
     doc: dict[str, Any] = {
         "logtool_version": __version__,
         "source": {
@@ -290,7 +330,13 @@ def identify(
         "preferred_reason": preferred_reason,
         "stable": best.is_stable,
         "fit_percent": fits,
-        "verdict": verdict,
+        "verdict": model_verdict,
+        "verdict_reasons": verdict_reasons,
+        "verdict_rules": {"fit_margin_pct": _verdict.FIT_MARGIN_PCT, "negative_pole": _verdict.NEGATIVE_POLE,
+                          "dc_gain_ok": list(_verdict.DC_GAIN_OK), "dc_gain_possible": list(_verdict.DC_GAIN_POSSIBLE),
+                          "tau_max_s": _verdict.TAU_MAX_S},
+        "plant": plant,
+        "baseline_verdict": baseline_verdict,
         "beats_static_baseline": beats,
         "steady_state_error_m": steady_state_error(best, val_pairs, offset=how["score"]),
         "static_baseline": sb.to_dict(),
@@ -339,7 +385,26 @@ def _one_log(p, boot: int | None):
     return log
 
 
-def identify_logs(
+def identify_logs(*args, **kwargs) -> IdentifiedModel:
+    """:func:`_identify_logs`, with every warning raised on the way kept in the model file.
+
+    The warnings (a damaged log, a clipped delay, a sample time too coarse
+    for the tuning rules...) go on to the caller as well, so that the CLI
+    shows them; the file's ``warnings`` lets the report show them too.
+    """
+    caught: list = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            model = _identify_logs(*args, **kwargs)
+    finally:
+        for w in caught:
+            warnings.warn(w.message, stacklevel=2)
+    model.doc["warnings"] = list(dict.fromkeys(str(w.message) for w in caught))
+    return model
+
+
+def _identify_logs(
     logs,
     input: str = _data.DEFAULT_INPUT,
     output: str | None = None,
