@@ -18,6 +18,7 @@ from . import report  # noqa: E402,F401
 from . import identify as _identify  # noqa: E402,F401
 from . import evaluate as _evaluate  # noqa: E402,F401
 from . import simulate as _simulate  # noqa: E402,F401
+from . import fleet as _fleet  # noqa: E402,F401
 
 
 def main() -> None:

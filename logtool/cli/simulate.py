@@ -45,7 +45,8 @@ def _check_out(out: Path) -> Path:
 
 @app.command("simulate")
 def simulate_cmd(
-    out: Path = typer.Option(..., "--out", "-o", help="Output log (.bin); its sidecar <name>.truth.json goes beside it."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output log (.bin); its sidecar <name>.truth.json goes beside it. "
+                                                      "With --fleet, the fleet's folder."),
     load: float = typer.Option(_DEFAULT.load_kg, "--load", help="Payload mass (kg) released in flight (seed: 0.3 and 0.4)."),
     release_at: float = typer.Option(_DEFAULT.release_t_s, "--release-at", help="Release time, seconds since boot."),
     controller: str = typer.Option(_DEFAULT.controller, "--controller", help="Outer-loop controller: pid, mrac, dmc, admc, admc-smooth."),
@@ -56,16 +57,29 @@ def simulate_cmd(
     seed: int = typer.Option(_DEFAULT.seed, "--seed", help="Random seed; the same seed gives the same log, byte for byte."),
     duration: float = typer.Option(_DEFAULT.duration_s, "--duration", help="Flight length (s), at least 40."),
     nudges: bool = typer.Option(_DEFAULT.nudges, "--nudges/--no-nudges", help="Pilot's small altitude nudges in hover."),
+    maintenance: bool = typer.Option(False, "--maintenance/--no-maintenance",
+                                     help="Also log BAT, VIBE, RATE and GPS (always on with --fleet)."),
+    fleet: bool = typer.Option(False, "--fleet", help="A fleet: vehicles x days x flights a day into --out (a folder); "
+                                                      "two vehicles degrade (docs/fleet.md)."),
+    vehicles: int = typer.Option(8, "--vehicles", help="With --fleet: number of vehicles (at least 3)."),
+    days: int = typer.Option(20, "--days", help="With --fleet: days flown (at least 2)."),
+    flights_per_day: int = typer.Option(3, "--flights-per-day", help="With --fleet: flights per vehicle and day."),
+    start_date: str = typer.Option("2026-11-02", "--start-date", help="With --fleet: first day (UTC), YYYY-MM-DD."),
+    jobs: int = typer.Option(1, "--jobs", help="With --fleet: processes flying the flights."),
 ) -> None:
-    """Simulate the seed's load-drop flight (section 4.5) and write a DataFlash log."""
+    """Simulate the seed's load-drop flight (section 4.5) and write a DataFlash log; or a fleet of them."""
     from ..sim import simulate, write_flight
 
+    if fleet:
+        _fleet(out, vehicles, days, flights_per_day, seed, start_date, duration, controller, jobs)
+        return
     out = _check_out(out)
     if load < 0:
         raise ConfigError(f"--load {load}: a mass cannot be negative (expected kg >= 0)")
     config = FlightConfig(load_kg=load, release_t_s=release_at, duration_s=duration, seed=seed,
                           controller=controller, controller_params=_parse_params(param), gust_m_s=gust,
-                          baro_noise_m=baro_noise, rfnd_noise_m=rfnd_noise, nudges=nudges)
+                          baro_noise_m=baro_noise, rfnd_noise_m=rfnd_noise, nudges=nudges,
+                          maintenance_messages=maintenance)
     flight = simulate(config)
     bin_path, truth_path = write_flight(flight, out)
     s = flight.summary
@@ -87,3 +101,26 @@ def simulate_cmd(
     row("log size (kB)", bin_path.stat().st_size / 1000.0, "{:.0f}")
     console.print(t)
     console.print(f"wrote {bin_path} and {truth_path}")
+
+
+def _fleet(out: Path, vehicles: int, days: int, flights_per_day: int, seed: int, start_date: str,
+           duration: float, controller: str, jobs: int) -> None:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .._parallel import check_jobs
+    from ..sim.fleet import FleetConfig, write_fleet
+    from .app import stderr_is_terminal
+
+    check_jobs(jobs)
+    # the single flight's 100 s default is long for a fleet: short delivery flights unless asked
+    cfg = FleetConfig(vehicles=vehicles, days=days, flights_per_day=flights_per_day, seed=seed,
+                      start_date=start_date, duration_s=60.0 if duration == _DEFAULT.duration_s else duration,
+                      controller=controller)
+    if out.suffix.lower() == ".bin" or (out.exists() and not out.is_dir()):
+        raise ConfigError(f"--out {out}: with --fleet, expected a folder")
+    with Progress(TextColumn("simulate fleet"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=Console(stderr=True), transient=True, disable=not stderr_is_terminal()) as bar:
+        task = bar.add_task("flights", total=vehicles * days * flights_per_day)
+        paths = write_fleet(cfg, out, jobs=jobs, progress=lambda d, t: bar.update(task, completed=d, total=t))
+    Console().print(f"wrote {len(paths)} flights of {vehicles} vehicles into {out} (fleet truth: {out / 'fleet.json'}); "
+                    f"degrading: {cfg.worn_motor_vehicle} (motor wear), {cfg.aging_battery_vehicle} (battery)")

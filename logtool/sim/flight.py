@@ -30,6 +30,15 @@ reference and the controller is held reset at the operating point.  The
 pilot target is kept within 1.5 m of the altitude estimate (ArduCopter's
 leash), so a climbing or landing target never runs away from the vehicle.
 
+Maintenance messages (``maintenance_messages``, on in fleet mode
+(:mod:`logtool.sim.fleet`), off by default so that the bundled sample flights
+stay byte for byte what they were): ``BAT`` (:mod:`~logtool.sim.battery`),
+``VIBE``, ``RATE`` and ``GPS`` (:mod:`~logtool.sim.airframe`) at the RC
+logging rate (10 Hz; GPS at 5 Hz), from a random stream of their own (the
+seed's second stream), so that the altitude loop's messages are the same with
+and without them.  ``serial_number`` adds the vehicle's identity parameters
+``BRD_SERIAL_NUM`` and ``SYSID_THISMAV``.
+
 Figures of the release response (``SimulatedFlight.summary``, from
 ``CTUN.Alt``): altitude before (mean of the 2 s before the release), the
 highest altitude and the rise above "before", the settling time (last exit
@@ -48,6 +57,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
+from .airframe import Airframe, AirframeParams, gps_week_ms, parse_utc
+from .battery import Battery, BatteryParams
 from .inner import InnerLoop, InnerLoopParams
 from .pilot import STICK_MID_US, THR_DZ_US, Pilot, climb_rate_from_stick, plan_nudges
 from .sensors import AltitudeEstimate, SensorParams, pressure_pa, rangefinder_reading
@@ -113,6 +124,11 @@ class FlightConfig:
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     inner: InnerLoopParams = field(default_factory=InnerLoopParams)
     sensors: SensorParams = field(default_factory=SensorParams)
+    maintenance_messages: bool = False
+    battery: BatteryParams = field(default_factory=BatteryParams)
+    airframe: AirframeParams = field(default_factory=AirframeParams)
+    utc_start: str = "2026-11-02T08:00:00Z"
+    serial_number: int | None = None
 
     def __post_init__(self) -> None:
         def num(name, lo=None, strict=False):
@@ -133,6 +149,10 @@ class FlightConfig:
         num("dt_s", 0.0, strict=True)
         for name in ("gust_tc_s", "outer_ts_s", "ctun_hz", "rc_hz", "rfnd_hz"):  # divisors below
             num(name, 0.0, strict=True)
+        parse_utc(self.utc_start)
+        sn = self.serial_number
+        if sn is not None and (isinstance(sn, bool) or not isinstance(sn, (int, np.integer)) or not 0 < sn < 2**31):
+            raise ConfigError(f"serial_number = {sn!r}: expected a positive integer (BRD_SERIAL_NUM)")
         if not isinstance(self.seed, (int, np.integer)) or isinstance(self.seed, bool) or self.seed < 0:
             raise ConfigError(f"seed = {self.seed!r}: expected a non-negative integer")
         if self.duration_s > 3600.0:  # one hour: past any battery, and the benchmark's length
@@ -193,6 +213,8 @@ class FlightConfig:
         d["vehicle"] = self.vehicle.to_dict()
         d["inner"] = self.inner.to_dict()
         d["sensors"] = self.sensors.to_dict()
+        d["battery"] = self.battery.to_dict()
+        d["airframe"] = self.airframe.to_dict()
         return d
 
     @classmethod
@@ -205,6 +227,10 @@ class FlightConfig:
             kw["inner"] = InnerLoopParams.from_dict(kw["inner"])
         if "sensors" in kw:
             kw["sensors"] = SensorParams.from_dict(kw["sensors"])
+        if "battery" in kw:
+            kw["battery"] = BatteryParams.from_dict(kw["battery"])
+        if "airframe" in kw:
+            kw["airframe"] = AirframeParams.from_dict(kw["airframe"])
         return cls(**kw)
 
 
@@ -269,8 +295,19 @@ MESSAGE_FORMATS = [
      "s" + "Y" * 14, "F" + "-" * 14),
     (116, "RFND", "QBCBBb", "TimeUS,Instance,Dist,Stat,Orient,Quality", "s#m--%", "F-B---"),
 ]
-MESSAGE_COLUMNS = {name: cols.split(",") for _, name, _, cols, _, _ in MESSAGE_FORMATS}
+#: The maintenance messages (``FlightConfig.maintenance_messages``), ArduCopter 4.5 layouts.
+MAINTENANCE_FORMATS = [
+    (147, "BAT", "QBfffffcfBBB", "TimeUS,Inst,Volt,VoltR,Curr,CurrTot,EnrgTot,Temp,Res,RemPct,H,SH",
+     "s#vvA?XOw%--", "F-000?0B0---"),
+    (164, "VIBE", "QBfffI", "TimeUS,IMU,VibeX,VibeY,VibeZ,Clip", "s#ooo-", "F-000-"),
+    (140, "RATE", "Qffffffffffff", "TimeUS,RDes,R,ROut,PDes,P,POut,YDes,Y,YOut,ADes,A,AOut",
+     "skk-kk-kk-oo-", "F000000000000"),
+    (130, "GPS", "QBBIHBcLLeffffB", "TimeUS,I,Status,GMS,GWk,NSats,HDop,Lat,Lng,Alt,Spd,GCrs,VZ,Yaw,U",
+     "s#-s-S-DUmnhnh-", "F--C--0000000--"),
+]
+MESSAGE_COLUMNS = {name: cols.split(",") for _, name, _, cols, _, _ in MESSAGE_FORMATS + MAINTENANCE_FORMATS}
 DATA_MESSAGES = ("MODE", "EV", "MSG", "BARO", "CTUN", "RCIN", "RCOU", "RFND")
+MAINTENANCE_MESSAGES = ("BAT", "VIBE", "RATE", "GPS")
 
 
 def log_params(config: FlightConfig) -> dict:
@@ -303,7 +340,8 @@ def log_params(config: FlightConfig) -> dict:
         "RNGFND1_GNDCLEAR": (100 * sen.rfnd_mount_m, 10),
         "SCHED_LOOP_RATE": (round(1.0 / config.dt_s), 400),
         "LOG_BITMASK": (180222, 180222),
-    }
+    } | ({"BRD_SERIAL_NUM": (config.serial_number, 0), "SYSID_THISMAV": (1, 1)}
+         if config.serial_number is not None else {})
 
 
 def _settle_figures(t, alt, t_rel, t_end, reference, band=0.15):
@@ -381,7 +419,8 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
     pilot = Pilot(c.takeoff_t_s, hover_goal, c.land_t_s, nudges, climb_stick_us=climb_stick,
                   anticipation_m=0.6 * lag)
 
-    rows: dict[str, list] = {m: [] for m in DATA_MESSAGES}
+    rows: dict[str, list] = {m: [] for m in DATA_MESSAGES + (MAINTENANCE_MESSAGES if c.maintenance_messages else ())}
+    maint = _Maintenance(c, n // k_rc + 2) if c.maintenance_messages else None
     summary: dict[str, Any] = {"hover_goal_m": hover_goal, "nudges": [x.to_dict() for x in nudges]}
 
     def us(t, offset=0):
@@ -546,12 +585,20 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
             rc[2] = min(max(rc[2], 1000), 2000)
             rows["RCIN"].append((us(t, 600), *rc))
             jit = motor_jit[j] - motor_jit[j].mean() if flying else np.zeros(4)
-            motors = [int(round(min(max(pwm + 4.0 * x, veh_p.pwm_min_us), veh_p.pwm_max_us))) for x in jit]
+            per_motor = veh_p.motor_pwm_us(pwm) if flying else [pwm] * 4
+            motors = [int(round(min(max(m + 4.0 * x, veh_p.pwm_min_us), veh_p.pwm_max_us)))
+                      for m, x in zip(per_motor, jit)]
             rows["RCOU"].append((us(t, 700), *motors, 0, 0, 0, 0, servo, 0, 0, 0, 0, 0))
+
+            if maint is not None:
+                maint.log(rows, j, t, us, flying, (pwm - veh_p.pwm_min_us) / (veh_p.pwm_max_us - veh_p.pwm_min_us),
+                          vehicle, alt_est + sen_p.field_elevation_m)
 
         # --- physics ---------------------------------------------------------------------
         est.update(dt, baro_err)
         vehicle.step(dt, pwm, gust)
+        if maint is not None:
+            maint.battery.step(dt, vehicle.thrust_n)
 
     if "release_t_s" in summary:
         t_ct = np.array([r[0] for r in rows["CTUN"]]) * 1e-6
@@ -562,6 +609,31 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
     summary["duration_s"] = c.duration_s
     summary = {k: (float(v) if isinstance(v, (float, np.floating)) else v) for k, v in summary.items()}
     return SimulatedFlight(config=c, rows=rows, summary=summary, params=log_params(c))
+
+
+class _Maintenance:
+    """The maintenance messages' state and their own random stream (see the module docstring)."""
+
+    def __init__(self, c: FlightConfig, n_rows: int) -> None:
+        rng = np.random.default_rng([c.seed, 1])
+        self.noise = rng.standard_normal((n_rows, 9))
+        self.u_clip = rng.uniform(size=n_rows)
+        self.battery = Battery(c.battery)
+        self.airframe = Airframe(c.airframe, c.vehicle.motor_thrust_scale, c.gust_m_s, 1.0 / c.rc_hz)
+        self.week, self.ms0 = gps_week_ms(parse_utc(c.utc_start))
+        self.elevation = c.sensors.field_elevation_m
+        self.lat, self.lng = c.airframe.latitude_deg, c.airframe.longitude_deg
+
+    def log(self, rows, j, t, us, flying, actuator, vehicle, alt_amsl) -> None:
+        z = self.noise[j]
+        rows["BAT"].append(self.battery.row(us(t, 720), z[0], z[1]))
+        rows["VIBE"].append(self.airframe.vibe_row(us(t, 740), max(actuator, 0.0), flying, z[2:5], self.u_clip[j]))
+        rows["RATE"].append(self.airframe.rate_row(us(t, 760), flying, z[5:9], vehicle.accel))
+        if j % 2 == 0 and t >= 1.0:
+            ms = self.ms0 + int(round(t * 1000.0))
+            week, ms = self.week + ms // 604_800_000, ms % 604_800_000
+            rows["GPS"].append((us(t, 780), 0, 3, ms, week, 12, 0.8, self.lat, self.lng, alt_amsl,
+                                0.0, 0.0, -vehicle.v, 0.0, 1))
 
 
 def make_flight_controller(config: FlightConfig):

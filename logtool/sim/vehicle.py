@@ -20,6 +20,15 @@ vertical model does not need; they are carried for the record.  A linear
 vertical body drag (``vertical_drag_n_s_m``) couples the vehicle to a vertical
 gust.  The payload hangs under the vehicle and adds its mass until released.
 
+Motor wear (``motor_thrust_scale``): each rotor's thrust factor is ``b s_i``
+(nominal ``s_i = 1``; a worn motor or a chipped propeller has ``s_i < 1``).
+The attitude loop keeps the vehicle level, so every rotor gives a quarter of
+the thrust: rotor i turns at ``omega sqrt(s_mean / s_i)``, its PWM above idle
+scaled by the same factor (what ``RCOU`` shows: the weak motor runs higher),
+and the total thrust is ``n b s_mean omega^2``, the mean rotor of the thrust
+equation.  The rotor-speed scale stays the nominal vehicle's, so wear shows
+as a higher hover throttle, as on a real vehicle.
+
 Ground contact: the ground carries the vehicle (h >= 0, no bounce): the
 vehicle rests until the thrust exceeds its weight.
 """
@@ -49,9 +58,18 @@ class VehicleParams(ParamsDict):
     motor_tau_down_s: float = 0.05
     vertical_drag_n_s_m: float = 0.15
     n_rotors: int = 4
+    motor_thrust_scale: tuple = (1.0, 1.0, 1.0, 1.0)
 
     def __post_init__(self) -> None:
         check_numbers(self, ("mass_kg", "thrust_factor", "g_m_s2", "motor_tau_s", "motor_tau_down_s"), "vehicle ")
+        scale = tuple(self.motor_thrust_scale)
+        ok = len(scale) == self.n_rotors and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) and 0.3 <= x <= 1.2
+            for x in scale)
+        if not ok:
+            raise ConfigError(f"motor_thrust_scale = {self.motor_thrust_scale!r}: expected {self.n_rotors} "
+                              "numbers in 0.3..1.2 (1 = a nominal motor)")
+        object.__setattr__(self, "motor_thrust_scale", tuple(float(x) for x in scale))
         if not (self.pwm_min_us < self.hover_pwm_unloaded_us < self.pwm_max_us):
             raise ConfigError(
                 f"hover_pwm_unloaded_us = {self.hover_pwm_unloaded_us!r}: expected between "
@@ -73,9 +91,19 @@ class VehicleParams(ParamsDict):
         return self.omega_hover_unloaded / self.hover_actuator_unloaded
 
     @property
+    def mean_thrust_scale(self) -> float:
+        return sum(self.motor_thrust_scale) / self.n_rotors
+
+    @property
     def max_thrust_n(self) -> float:
-        """Total thrust at full PWM, ``n b omega_max^2``."""
-        return self.n_rotors * self.thrust_factor * self.omega_max**2
+        """Total thrust at full PWM, ``n b s_mean omega_max^2``."""
+        return self.n_rotors * self.thrust_factor * self.mean_thrust_scale * self.omega_max**2
+
+    def motor_pwm_us(self, pwm_us: float) -> list[float]:
+        """Each motor's PWM when the mean rotor is at ``pwm_us`` (a weak motor runs higher)."""
+        s = self.mean_thrust_scale
+        span = pwm_us - self.pwm_min_us
+        return [self.pwm_min_us + span * math.sqrt(s / si) for si in self.motor_thrust_scale]
 
     def hover_throttle(self, load_kg: float = 0.0) -> float:
         """Thrust fraction (0..1) that holds the vehicle with ``load_kg`` aboard."""
@@ -107,7 +135,7 @@ class Vehicle:
         self.accel = 0.0
         self.omega = 0.0
         self.on_ground = True
-        self._kt = params.n_rotors * params.thrust_factor
+        self._kt = params.n_rotors * params.thrust_factor * params.mean_thrust_scale
         self._span = params.pwm_max_us - params.pwm_min_us
         # constants of the step, once rather than every 2.5 ms
         self._omega_max = params.omega_max

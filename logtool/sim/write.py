@@ -10,7 +10,8 @@ from .. import __version__
 from .._jsonio import atomic_path, read_json, write_json
 from ..errors import OutputError
 from ..io.writer import DataFlashWriter, _public_mode
-from .flight import DATA_MESSAGES, MESSAGE_FORMATS, SimulatedFlight, flight_accel_ff, truth_model
+from .flight import (DATA_MESSAGES, MAINTENANCE_FORMATS, MAINTENANCE_MESSAGES, MESSAGE_FORMATS, SimulatedFlight,
+                     flight_accel_ff, truth_model)
 from .truth import model_summary
 
 TRUTH_SCHEMA = "logtool.truth"
@@ -26,16 +27,18 @@ def build_log(flight: SimulatedFlight, keep: bool = False) -> DataFlashWriter:
     for type_id, name, fmt, cols, units, mults in MESSAGE_FORMATS[:3]:
         w.define(type_id, name, fmt, cols, units, mults)
     w.write_units(1000)
-    for type_id, name, fmt, cols, units, mults in MESSAGE_FORMATS[3:]:
+    extra = flight.config.maintenance_messages
+    for type_id, name, fmt, cols, units, mults in MESSAGE_FORMATS[3:] + (MAINTENANCE_FORMATS if extra else []):
         w.define(type_id, name, fmt, cols, units, mults)
     t_parm = 20_000
     for k, (name, (value, default)) in enumerate(sorted(flight.params.items())):
         w.write("PARM", t_parm + 10 * k, name, float(value), float(default))
+    names = DATA_MESSAGES + (MAINTENANCE_MESSAGES if extra else ())
     merged = []
-    for name in DATA_MESSAGES:
+    for name in names:
         for row in flight.rows[name]:
             merged.append((row[0], name, row))
-    merged.sort(key=lambda x: (x[0], DATA_MESSAGES.index(x[1])))
+    merged.sort(key=lambda x: (x[0], names.index(x[1])))
     for _, name, row in merged:
         w.write(name, *row)
     return w

@@ -1,0 +1,130 @@
+"""``logtool fleet ingest|query|report``: every flight of every vehicle, as a queryable dataset."""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+import json
+import logging
+import math
+import sys
+from pathlib import Path
+from typing import List, Optional
+
+import typer
+
+from ..errors import ConfigError
+from .app import app, stderr_is_terminal, warning_line
+
+fleet_app = typer.Typer(
+    help="Fleet scale: ingest every log into a Parquet flight dataset (on Dask), query it with SQL, "
+         "report per-vehicle trends and drift.",
+    no_args_is_help=True,
+)
+app.add_typer(fleet_app, name="fleet")
+
+FORMATS = ("table", "csv", "json")
+
+
+@fleet_app.command("ingest")
+def ingest_cmd(
+    logs: List[Path] = typer.Argument(..., help="DataFlash logs, or folders searched recursively for *.bin."),
+    out: Path = typer.Option(..., "--out", "-o", help="The dataset folder (created; an existing dataset is added to)."),
+    scheduler: Optional[str] = typer.Option(
+        None, "--scheduler",
+        help="Address of a running Dask scheduler (tcp://host:8786), or 'synchronous' for no cluster. "
+             "Default: a local cluster of processes."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Processes of the local cluster (default: cores)."),
+    vehicle: Optional[str] = typer.Option(
+        None, "--vehicle", help="Vehicle id for every log of this run (default: BRD_SERIAL_NUM, SYSID_THISMAV, "
+                                "else the log's folder name)."),
+) -> None:
+    """Review every log (inspect summary, identification, release indices, maintenance figures) into DATASET."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from ..fleet.ingest import ingest
+
+    if workers is not None and scheduler is not None:
+        raise ConfigError("--workers sizes the local cluster: not with --scheduler")
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    with Progress(TextColumn("fleet ingest"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=Console(stderr=True), transient=True, disable=not stderr_is_terminal()) as bar:
+        task = bar.add_task("logs", total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        result = ingest(logs, out, scheduler=scheduler, workers=workers, vehicle=vehicle, progress=progress)
+    if result.failed:
+        warning_line(f"{result.failed} log(s) could not be reviewed: see the failures table "
+                     f"(logtool fleet query {out} \"SELECT log_path, reason FROM failures\")")
+    typer.echo(f"{result.found} logs: {result.committed} committed ({result.failed} as failures), "
+               f"{result.skipped + result.duplicates} already in the dataset; scheduler {result.scheduler}; "
+               f"dataset {out}")
+
+
+def _cell(v):
+    if v is None:
+        return None
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, (_dt.datetime, _dt.date)):
+        return v.isoformat()
+    if isinstance(v, (list, tuple)):
+        return [_cell(x) for x in v]
+    if hasattr(v, "item") and not isinstance(v, (str, bytes)):  # numpy scalars
+        return _cell(v.item())
+    if isinstance(v, (int, bool, str)):
+        return v
+    return str(v)
+
+
+@fleet_app.command("query")
+def query_cmd(
+    dataset: Path = typer.Argument(..., help="A dataset folder made by 'logtool fleet ingest'."),
+    sql: str = typer.Argument(..., help="SQL (DuckDB) over the views flights, releases, models, events, failures."),
+    fmt: str = typer.Option("table", "--format", help="table (rich), csv, or json (a list of row objects)."),
+) -> None:
+    """Run SQL over the dataset's tables with DuckDB."""
+    from ..fleet.query import run_query
+
+    if fmt not in FORMATS:
+        raise ConfigError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    names, rows = run_query(dataset, sql)
+    rows = [[_cell(v) for v in r] for r in rows]
+    if fmt == "json":
+        typer.echo(json.dumps([dict(zip(names, r)) for r in rows], indent=1, allow_nan=False))
+    elif fmt == "csv":
+        w = csv.writer(sys.stdout, lineterminator="\n")
+        w.writerow(names)
+        for r in rows:
+            w.writerow(["" if v is None else (json.dumps(v) if isinstance(v, list) else v) for v in r])
+    else:
+        from rich.console import Console
+        from rich.table import Table
+
+        t = Table(show_lines=False)
+        for n in names:
+            t.add_column(n)
+        for r in rows:
+            t.add_row(*["" if v is None else (f"{v:.6g}" if isinstance(v, float) else str(v)) for v in r])
+        Console(highlight=False, soft_wrap=True).print(t)
+        typer.echo(f"{len(rows)} row(s)")
+
+
+@fleet_app.command("report")
+def report_cmd(
+    dataset: Path = typer.Argument(..., help="A dataset folder made by 'logtool fleet ingest'."),
+    out: Path = typer.Option(..., "--out", "-o", help="Report folder (index.html, drift.json, figures/, flights/)."),
+) -> None:
+    """Per-vehicle trends with drift flags, the fleet table, failures and each flight's review, as HTML."""
+    from ..fleet.dataset import Dataset
+    from ..report.fleet import build_fleet_report
+
+    Dataset.open(dataset)  # a folder that is not a dataset is one error line before any work
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a folder")
+    summary = build_fleet_report(dataset, out, command=["logtool", "fleet", "report", str(dataset), "--out", str(out)])
+    typer.echo(f"fleet report: {out / 'index.html'} ({summary['flights']} flights, {len(summary['vehicles'])} "
+               f"vehicles, {summary['failures']} failures); drift flagged on: {', '.join(summary['flagged']) or 'none'}")

@@ -1,0 +1,1 @@
+"""Fleet scale: the flight dataset (Parquet), its ingest on Dask, SQL over it, and trends."""

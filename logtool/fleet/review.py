@@ -1,0 +1,397 @@
+"""One log's review as dataset rows: what a fleet ingest task computes on its worker.
+
+:func:`review_log` reads a log once for the inspect summary
+(:func:`logtool.cli.inspect.summarize`, a pure function), the maintenance
+figures of :func:`maintenance_figures`, and the identification
+(:func:`logtool.sysid.pipeline.identify_logs`); the seed's indices at each
+load release come from :func:`logtool.replay.flight.evaluate_log`.  It returns
+a :class:`Review`: the rows of every table of :mod:`logtool.fleet.dataset`
+for this log, never raising for a bad log (a log that cannot be read is one
+``failures`` row).
+
+Vehicle identity (:func:`vehicle_identity`), in order: the ``vehicle``
+override; ``BRD_SERIAL_NUM`` when not 0 (``sn<number>``); ``SYSID_THISMAV``
+when not its default 1 (``sysid<number>``); the name of the folder holding
+the log.
+
+UTC start (:func:`utc_start`): from the first ``GPS`` row with a 3D fix
+(``Status`` >= 3) and a week number (``GWk``/``GMS``, older firmware
+``Week``/``TimeMS``), moved back to the boot's first time stamp; source
+``"gps"``.  A log without GPS time gets its file's modification time, source
+``"file_mtime"`` (said in the ``start_utc_source`` column, so a trend can
+leave such flights out).
+
+Maintenance figures, each over the airborne intervals (the land detector's,
+:func:`logtool.events.airborne_intervals`), None where the log lacks the
+message:
+
+``hover_throttle``
+    ``CTUN.ThH`` at the end of the flight: its median over the last 5 s of the
+    last airborne interval, the hover throttle ArduCopter has learnt and
+    saves to ``MOT_THST_HOVER`` (after a drop-off, the unloaded vehicle's).
+``mot_thst_hover``
+    The ``MOT_THST_HOVER`` parameter the log starts with.
+``vibe_x_m_s2``, ``vibe_y_m_s2``, ``vibe_z_m_s2``
+    Medians of ``VIBE.VibeX/Y/Z`` (first IMU) in the air.
+``clip_count``
+    Accelerometer clipping events in the log: the rise of ``VIBE.Clip``
+    (or ``Clip0``+``Clip1``+``Clip2``) from its first to its last value.
+``battery_res_ohm``
+    Median of ``BAT.Res`` in the air (the battery monitor's estimate).
+``hover_current_a``, ``voltage_sag_v``
+    Median ``BAT.Curr`` and the voltage drop under the hover load: the median
+    ``BAT.Volt`` over the 2 s before arming (motors stopped; before the first
+    airborne interval when the log has no arming) minus the median over
+    3-13 s into the first airborne interval (after the climb).
+``motor_divergence_us``
+    The spread of the motors' mean outputs in the air, ``max - min`` over the
+    motor channels of ``RCOU`` (those whose ``SERVOn_FUNCTION`` is 33-40,
+    else C1-C4).  ``esc_rpm_divergence`` the same over ``ESC.RPM`` by
+    instance, where logged.
+``rate_tracking_error_deg_s``
+    RMS of ``RATE.R - RATE.RDes`` and ``RATE.P - RATE.PDes`` together, in the air.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import traceback
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._jsonio import sha256_file
+from ..errors import LogtoolError
+
+#: EV ids logtool names (ArduCopter's LogEvent), others are ``EV<id>``.
+EV_NAMES = {10: "ARMED", 11: "DISARMED", 15: "AUTO_ARMED", 18: "LAND_COMPLETE", 28: "NOT_LANDED",
+            46: "GRIPPER_GRAB", 47: "GRIPPER_RELEASE"}
+MODEL_VERDICTS = ("accepted", "caution", "rejected")
+
+
+@dataclass(frozen=True)
+class Review:
+    """The rows of one log: ``tables[name]`` is a list of row dicts (see :mod:`logtool.fleet.dataset`)."""
+
+    log_hash: str | None
+    log_path: str
+    vehicle: str
+    tables: dict = field(default_factory=dict)
+
+    @property
+    def failed(self) -> bool:
+        return bool(self.tables.get("failures"))
+
+    def to_dict(self) -> dict:
+        return {"log_hash": self.log_hash, "log_path": self.log_path, "vehicle": self.vehicle,
+                "tables": self.tables}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Review":
+        return cls(d["log_hash"], d["log_path"], d["vehicle"], dict(d["tables"]))
+
+
+def _num(x) -> float | None:
+    if x is None:
+        return None
+    try:
+        f = float(x)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def vehicle_identity(params: dict, path: str | os.PathLike, override: str | None = None) -> str:
+    """The vehicle id by the documented rule (module docstring)."""
+    if override:
+        return str(override)
+    sn = _num(params.get("BRD_SERIAL_NUM"))
+    if sn is not None and sn != 0:
+        return f"sn{int(sn)}"
+    sysid = _num(params.get("SYSID_THISMAV"))
+    if sysid is not None and sysid != 1:
+        return f"sysid{int(sysid)}"
+    parent = Path(path).resolve().parent.name
+    return parent or "unknown"
+
+
+def utc_start(log, t_start_s: float, path) -> tuple[_dt.datetime | None, str]:
+    """``(UTC time of t_start_s, source)``; see the module docstring."""
+    from ..sim.airframe import utc_from_gps
+
+    if "GPS" in log:
+        gps = log["GPS"]
+        week_col = "GWk" if "GWk" in gps else ("Week" if "Week" in gps else None)
+        ms_col = "GMS" if "GMS" in gps else ("TimeMS" if "TimeMS" in gps else None)
+        if week_col and ms_col and len(gps):
+            status = gps["Status"].to_numpy(float) if "Status" in gps else np.full(len(gps), 3.0)
+            week = gps[week_col].to_numpy(float)
+            ok = np.flatnonzero((status >= 3) & (week > 0))
+            if ok.size:
+                i = int(ok[0])
+                at = utc_from_gps(int(week[i]), float(gps[ms_col].iloc[i]))
+                return at - _dt.timedelta(seconds=float(gps["t"].iloc[i]) - t_start_s), "gps"
+    try:
+        mtime = os.stat(path).st_mtime
+    except OSError:
+        return None, "none"
+    return _dt.datetime.fromtimestamp(mtime, _dt.timezone.utc), "file_mtime"
+
+
+def _airborne_mask(t: np.ndarray, airborne) -> np.ndarray:
+    m = np.zeros(t.shape, dtype=bool)
+    for seg in airborne:
+        m |= (t >= seg.t_start_s) & (t <= seg.t_end_s)
+    return m
+
+
+def _median(v) -> float | None:
+    v = np.asarray(v, dtype=float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if v.size else None
+
+
+def _motor_channels(params: dict) -> list[str]:
+    chans = [f"C{n}" for n in range(1, 17) if 33 <= (_num(params.get(f"SERVO{n}_FUNCTION")) or 0) <= 40]
+    return chans or ["C1", "C2", "C3", "C4"]
+
+
+def maintenance_figures(log, airborne, armed=()) -> dict:
+    """The per-flight maintenance figures of the module docstring (None where not logged).
+
+    ``airborne`` and ``armed``: the flight's intervals (:mod:`logtool.events`).
+    """
+    out: dict = dict.fromkeys((
+        "hover_throttle", "mot_thst_hover", "vibe_x_m_s2", "vibe_y_m_s2", "vibe_z_m_s2", "clip_count",
+        "battery_res_ohm", "hover_current_a", "voltage_sag_v", "motor_divergence_us", "esc_rpm_divergence",
+        "rate_tracking_error_deg_s"))
+    out["mot_thst_hover"] = _num(log.params.get("MOT_THST_HOVER"))
+    if not airborne:
+        return out
+    last = airborne[-1]
+    if "CTUN" in log and "ThH" in log["CTUN"]:
+        c = log["CTUN"]
+        t = c["t"].to_numpy(float)
+        out["hover_throttle"] = _median(c["ThH"].to_numpy(float)[(t >= last.t_end_s - 5.0) & (t <= last.t_end_s)])
+    if "VIBE" in log:
+        v = log["VIBE"]
+        if "IMU" in v:
+            v = v[v["IMU"] == v["IMU"].min()]
+        m = _airborne_mask(v["t"].to_numpy(float), airborne)
+        for axis in "XYZ":
+            if f"Vibe{axis}" in v:
+                out[f"vibe_{axis.lower()}_m_s2"] = _median(v[f"Vibe{axis}"].to_numpy(float)[m])
+        clips = [c for c in ("Clip", "Clip0", "Clip1", "Clip2") if c in v]
+        if clips and len(v):
+            total = v[clips].to_numpy(float).sum(axis=1)
+            out["clip_count"] = int(total[-1] - total[0])
+    if "BAT" in log:
+        b = log["BAT"]
+        if "Inst" in b:
+            b = b[b["Inst"] == b["Inst"].min()]
+        t = b["t"].to_numpy(float)
+        m = _airborne_mask(t, airborne)
+        if "Res" in b:
+            out["battery_res_ohm"] = _median(b["Res"].to_numpy(float)[m])
+        if "Curr" in b:
+            out["hover_current_a"] = _median(b["Curr"].to_numpy(float)[m])
+        if "Volt" in b:
+            first = airborne[0]
+            volt = b["Volt"].to_numpy(float)
+            rest_end = armed[0].t_start_s if armed and armed[0].t_start_s <= first.t_start_s else first.t_start_s
+            rest = _median(volt[(t >= rest_end - 2.0) & (t < rest_end)])
+            load = _median(volt[(t >= first.t_start_s + 3.0) & (t <= min(first.t_start_s + 13.0, first.t_end_s))])
+            if rest is not None and load is not None:
+                out["voltage_sag_v"] = rest - load
+    if "RCOU" in log:
+        r = log["RCOU"]
+        chans = [c for c in _motor_channels(log.params) if c in r]
+        m = _airborne_mask(r["t"].to_numpy(float), airborne)
+        if len(chans) >= 2 and m.any():
+            means = r.loc[m, chans].to_numpy(float).mean(axis=0)
+            out["motor_divergence_us"] = float(means.max() - means.min())
+    if "ESC" in log and "RPM" in log["ESC"] and "Instance" in log["ESC"]:
+        e = log["ESC"]
+        m = _airborne_mask(e["t"].to_numpy(float), airborne)
+        means = e[m].groupby("Instance")["RPM"].mean().to_numpy(float)
+        if means.size >= 2:
+            out["esc_rpm_divergence"] = float(means.max() - means.min())
+    if "RATE" in log:
+        r = log["RATE"]
+        m = _airborne_mask(r["t"].to_numpy(float), airborne)
+        errs = [r.loc[m, a].to_numpy(float) - r.loc[m, f"{a}Des"].to_numpy(float)
+                for a in ("R", "P") if a in r and f"{a}Des" in r]
+        if errs and m.any():
+            e = np.concatenate(errs)
+            e = e[np.isfinite(e)]
+            out["rate_tracking_error_deg_s"] = float(np.sqrt(np.mean(e * e))) if e.size else None
+    return out
+
+
+def _model_row(doc: dict) -> dict:
+    """The ``models`` row of an identification (model file content)."""
+    best = doc.get("refined") if doc.get("preferred") == "refined" and doc.get("refined") else doc["arx"]
+    fits = doc.get("fit_percent") or {}
+    fo = doc.get("foptd") or {}
+    dmc = doc.get("dmc_tuning") or {}
+    src = doc.get("source") or {}
+    opts = src.get("options") or {}
+    verdict = doc.get("verdict")
+    reasons = doc.get("verdict_reasons")
+    return {
+        "input": src.get("input"), "output": src.get("output"), "ts_s": _num(src.get("ts_s")),
+        "na": opts.get("na"), "nb": opts.get("nb"), "nk": opts.get("nk"),
+        "preferred": doc.get("preferred"),
+        "a": [float(x) for x in best.get("a", [])], "b": [float(x) for x in best.get("b", [])],
+        "stable": bool(best.get("stable")), "dc_gain": _num(best.get("dc_gain")),
+        "dominant_time_constant_s": _num(best.get("dominant_time_constant_s")), "t63_s": _num(best.get("t63_s")),
+        "fit_validation_pct": _num(fits.get("refined_validation") if doc.get("preferred") == "refined"
+                                   else fits.get("validation")),
+        "fit_static_baseline_pct": _num(fits.get("validation_static_baseline")),
+        "beats_static_baseline": doc.get("beats_static_baseline"),
+        # the verdict word where identification gives one (accepted / caution / rejected)
+        "verdict": verdict if verdict in MODEL_VERDICTS else None,
+        "verdict_reasons": [str(r) for r in reasons] if isinstance(reasons, list) else None,
+        "foptd_k": _num(fo.get("K")), "foptd_tau_s": _num(fo.get("tau_s")), "foptd_delay_s": _num(fo.get("delay_s")),
+        "dmc_p": dmc.get("p"), "dmc_c": dmc.get("c"), "dmc_k": dmc.get("k"),
+        "error": None,
+    }
+
+
+def _empty_model_row(error: str) -> dict:
+    row = _model_row({"arx": {}})
+    row.update(stable=None, error=error, a=[], b=[])
+    return row
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def review_log(path: str | os.PathLike, vehicle: str | None = None) -> Review:
+    """Review one log into dataset rows; a log that cannot be read is one ``failures`` row."""
+    from ..cli.inspect import summarize
+    from ..io import read_log
+    from ..replay.flight import evaluate_log
+    from ..sysid.pipeline import identify_logs
+
+    path = str(path)
+    try:
+        digest = sha256_file(path)
+    except OSError as exc:
+        who = vehicle_identity({}, path, vehicle)
+        return Review(None, path, who, {"failures": [_failure(None, path, who, f"cannot read: {exc.strerror or exc}")]})
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            log = read_log(path)
+        except LogtoolError as exc:
+            who = vehicle_identity({}, path, vehicle)
+            return Review(digest, path, who, {"failures": [_failure(digest, path, who, _one_line(exc))]})
+        except Exception as exc:  # noqa: BLE001 - one unreadable log must not stop the fleet
+            who = vehicle_identity({}, path, vehicle)
+            return Review(digest, path, who, {"failures": [
+                _failure(digest, path, who, f"internal error reading the log: {type(exc).__name__}: {_one_line(exc)}")]})
+        try:
+            return _review(log, path, digest, vehicle, summarize, identify_logs, evaluate_log, caught)
+        except Exception as exc:  # noqa: BLE001
+            who = vehicle_identity(getattr(log, "params", {}) or {}, path, vehicle)
+            detail = _one_line(exc) if isinstance(exc, LogtoolError) else \
+                f"internal error: {type(exc).__name__}: {_one_line(exc)} ({traceback.extract_tb(exc.__traceback__)[-1].name})"
+            return Review(digest, path, who, {"failures": [_failure(digest, path, who, detail)]})
+        finally:
+            log.close()
+
+
+def _failure(digest, path, vehicle, reason) -> dict:
+    return {"log_hash": digest, "log_path": path, "vehicle": vehicle, "date": "unknown", "reason": reason}
+
+
+def _review(log, path, digest, vehicle, summarize, identify_logs, evaluate_log, caught) -> Review:
+    from ..events import Segment, airborne_intervals, armed_intervals
+
+    who = vehicle_identity(log.params, path, vehicle)
+    summary = summarize(log)
+    airborne = airborne_intervals(log)
+    armed = armed_intervals(log)
+    boots = summary.get("boots") or [{"t_start_s": summary["t_start_s"], "t_end_s": summary["t_end_s"]}]
+    start0, source = utc_start(log, float(boots[0]["t_start_s"] or 0.0), path)
+    date = start0.strftime("%Y-%m-%d") if start0 is not None else "unknown"
+    key = {"log_hash": digest, "vehicle": who, "date": date}
+    errors = summary.get("errors")
+    n_err = len(errors) if isinstance(errors, list) else (log.counts.get("ERR", 0) if "ERR" in log else 0)
+    ev_t, ev_id = ((log["EV"]["t"].to_numpy(float), log["EV"]["Id"].to_numpy()) if "EV" in log
+                   else (np.zeros(0), np.zeros(0)))
+    gaps = summary.get("gaps")
+    labels = {}
+    try:
+        from ..replay.flight import sidecar_labels
+
+        labels = sidecar_labels(Path(path))
+    except Exception:  # noqa: BLE001 - labels are optional
+        labels = {}
+    flights = []
+    for k, boot in enumerate(boots):
+        t0, t1 = float(boot["t_start_s"] or 0.0), float(boot["t_end_s"] or 0.0)
+        b_air = [s for s in airborne if s.t_end_s >= t0 and s.t_start_s <= t1]
+        b_air = [Segment(max(s.t_start_s, t0), min(s.t_end_s, t1)) for s in b_air]
+        start = start0 + _dt.timedelta(seconds=t0 - float(boots[0]["t_start_s"] or 0.0)) if start0 else None
+        modes = [m["mode"] for m in summary["modes"] if t0 <= m["t_s"] <= t1] if len(boots) > 1 else \
+            [m["mode"] for m in summary["modes"]]
+        row = dict(key, boot=k, log_path=path, log_name=Path(path).name, start_utc=start, start_utc_source=source,
+                   t_start_s=t0, t_end_s=t1, duration_s=t1 - t0, firmware=summary.get("firmware"),
+                   frame=summary.get("frame"), vehicle_type=summary.get("vehicle_type") or summary.get("vehicle"),
+                   modes=list(dict.fromkeys(modes)), n_mode_changes=len(modes),
+                   n_errors=int(n_err), n_events=int(((ev_t >= t0) & (ev_t <= t1)).sum()),
+                   n_gaps=len(gaps) if isinstance(gaps, list) else None,
+                   n_load_releases=sum(1 for e in summary["load_events"] if t0 <= e["t_s"] <= t1),
+                   airborne_s=float(sum(s.duration_s for s in b_air)),
+                   load_kg=_num(labels.get("load_kg")), controller=labels.get("controller"),
+                   n_warnings=0)
+        b_armed = [s for s in armed if s.t_end_s >= t0 and s.t_start_s <= t1]
+        row.update(maintenance_figures(log, b_air, b_armed))
+        flights.append(row)
+    events = []
+    for m in summary["modes"]:
+        events.append(dict(key, t_s=float(m["t_s"]), kind="mode", name=m["mode"], value=int(m["mode_num"])))
+    for t, i in zip(ev_t.tolist(), ev_id.tolist()):
+        events.append(dict(key, t_s=float(t), kind="ev", name=EV_NAMES.get(int(i), f"EV{int(i)}"), value=int(i)))
+    if "ERR" in log:
+        err = log["ERR"]
+        for t, sub, code in zip(err["t"].tolist(), err.get("Subsys", err.iloc[:, 0]).tolist(),
+                                err.get("ECode", err.iloc[:, 0]).tolist()):
+            events.append(dict(key, t_s=float(t), kind="err", name=f"ERR{int(sub)}.{int(code)}", value=int(code)))
+    for e in summary["load_events"]:
+        events.append(dict(key, t_s=float(e["t_s"]), kind="release", name=e["source"], value=None))
+    # identification (the log is read once; identify_logs takes the Log)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model = identify_logs([log])
+        models = [dict(key, start_utc=start0, **_model_row(model.doc))]
+    except LogtoolError as exc:
+        models = [dict(key, start_utc=start0, **_empty_model_row(_one_line(exc)))]
+    # the seed's indices at each release (section 4.5.2)
+    releases = []
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _, records, _ = evaluate_log(path, sha256=digest)
+    except LogtoolError:
+        records = []
+    order = sorted({r["release_t_s"] for r in records})
+    for r in records:
+        releases.append(dict(
+            key, start_utc=start0, release_index=order.index(r["release_t_s"]), release_t_s=_num(r["release_t_s"]),
+            signal=r["signal"], reference_m=_num(r.get("reference_m")),
+            **{k: _num(r.get(k)) for k in ("max_error_m", "steady_state_error_m", "compensation_time_s",
+                                            "overshoot_pct", "iae", "ise", "itae", "control_effort")},
+            note=r.get("note") or None))
+    for row in flights:
+        row["n_warnings"] = len({str(w.message) for w in caught})
+    return Review(digest, path, who, {"flights": flights, "releases": releases, "models": models,
+                                      "events": events, "failures": []})

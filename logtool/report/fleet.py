@@ -1,0 +1,220 @@
+"""The fleet report: per-vehicle trends, the drift flags, the fleet table, failures, each flight.
+
+:func:`build_fleet_report` reads a flight dataset (:mod:`logtool.fleet.query`),
+runs the drift test of :mod:`logtool.fleet.trends` and writes, atomically,
+into ``out_dir``: ``index.html`` (self-contained: figures embedded), the
+figures as PNG files in ``figures/``, ``drift.json`` (the list of
+``{vehicle, metric, slope_per_day, ci_low, ci_high, flagged, ...}``, one entry
+per vehicle and metric tested) and ``flights/<log hash>.html``, each
+flight's own review (its rows in every table), linked from the page.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .._jsonio import atomic_dir, to_jsonable
+from ..fleet import trends as T
+from ..fleet.query import connect
+from .figures import _new_figure, to_png
+from .html import Raw, esc, figrow, figure, note, page, section, table
+
+_PALETTE = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+            "#bcbd22", "#17becf"]
+
+
+def trend_figure(series: dict, metric: T.Metric, drifts: dict, t0) -> bytes:
+    """One metric over time, one line per vehicle; flagged vehicles bold with their Theil-Sen line."""
+    fig = _new_figure(6.4, 3.0, margins_in=(0.75, 1.35, 0.35, 0.5))
+    ax = fig.add_subplot(1, 1, 1)
+    for k, (vehicle, (days, values)) in enumerate(sorted(series.items())):
+        colour = _PALETTE[k % len(_PALETTE)]
+        d = drifts.get(vehicle)
+        flagged = bool(d and d.flagged)
+        ax.plot(days, values, marker="o", ms=3 if flagged else 2, lw=1.6 if flagged else 0.6,
+                alpha=1.0 if flagged else 0.55, color=colour,
+                label=f"{vehicle} (flagged)" if flagged else vehicle, gid=f"trend|{metric.name}|{vehicle}")
+        if flagged and d.slope_per_day is not None:
+            x = np.array([np.min(days), np.max(days)])
+            ax.plot(x, d.start_value + d.slope_per_day * (x - x[0]), color=colour, lw=1.0, ls="--")
+    ax.set_title(metric.label, fontsize=9)
+    ax.set_xlabel(f"days since {t0:%Y-%m-%d %H:%M} UTC", fontsize=8)
+    ax.set_ylabel(metric.unit, fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    return to_png(fig)
+
+
+def _num(v):
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if np.isfinite(f) else None
+
+
+def _records(df) -> list[dict]:
+    return [{k: (None if v is None or (isinstance(v, float) and not np.isfinite(v)) else v)
+             for k, v in r.items()} for r in df.to_dict("records")]
+
+
+def _flight_page(flight: dict, models: list, releases: list, events: list, failures: list) -> str:
+    def kv(d: dict) -> str:
+        return table(["field", "value"], [(k, Raw(esc(v)) if not isinstance(v, (int, float)) or isinstance(v, bool)
+                                           else v) for k, v in d.items()], text_columns=(0, 1))
+
+    parts = [("flight", "Flight", [kv(flight)])]
+    for m in models:
+        parts.append(("model", "Identified model", [kv(m)]))
+    if releases:
+        cols = ["release_index", "release_t_s", "signal", "reference_m", "max_error_m", "steady_state_error_m",
+                "compensation_time_s", "overshoot_pct", "iae", "ise", "itae", "control_effort", "note"]
+        parts.append(("releases", "Load releases: the seed's indices (section 4.5.2)", [
+            table(cols, [[r.get(c) for c in cols] for r in releases], text_columns=(2, 12))]))
+    if events:
+        parts.append(("events", "Events", [table(["t (s)", "kind", "name", "value"], [
+            (e["t_s"], e["kind"], e["name"], e["value"]) for e in events], text_columns=(1, 2))]))
+    for f in failures:
+        parts.append(("failure", "Failure", [kv(f)]))
+    name = flight.get("log_name") or flight.get("log_path") or ""
+    sections = [(i, t, section(i, t, b)) for i, t, b in parts]
+    return page(title=f"Flight {name}", subtitle=f"vehicle {flight.get('vehicle')}, {flight.get('start_utc')} UTC",
+                sections=sections, footer='<a href="../index.html">fleet report</a>')
+
+
+def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *,
+                       command: Sequence[str] = ()) -> dict:
+    """Write the fleet report of ``dataset`` into ``out_dir``; returns a summary (flagged vehicles, counts)."""
+    con = connect(dataset)
+    try:
+        flights = con.execute("SELECT * FROM flights ORDER BY vehicle, start_utc, log_hash, boot").df()
+        models = con.execute("SELECT * FROM models ORDER BY vehicle, start_utc, log_hash").df()
+        releases = con.execute("SELECT * FROM releases ORDER BY vehicle, start_utc, log_hash, release_index, signal").df()
+        events = con.execute("SELECT * FROM events ORDER BY log_hash, t_s, kind").df()
+        failures = con.execute("SELECT * FROM failures ORDER BY vehicle, log_path").df()
+        frames = T.trend_frames(con)
+        n_usable = con.execute(f"SELECT vehicle, count(*) FROM models WHERE {T.usable_models_sql()} "
+                               "GROUP BY vehicle").fetchall()
+    finally:
+        con.close()
+    drifts = T.drift_table(frames)
+    flagged = T.flagged_vehicles(drifts)
+    by_vm = {(d.vehicle, d.metric): d for d in drifts}
+    starts = [f["start_utc"].min() for f in frames.values() if len(f)]
+    t0 = min(starts) if starts else None
+    vehicles = sorted(set(flights["vehicle"]) | set(failures["vehicle"]))
+    usable = dict(n_usable)
+
+    figs: list[tuple[str, bytes, T.Metric]] = []
+    for m in T.METRICS:
+        f = frames.get(m.name)
+        if f is None or not len(f) or t0 is None:
+            continue
+        series = {}
+        for vehicle, g in f.groupby("vehicle", sort=True):
+            series[str(vehicle)] = ((g["start_utc"] - t0).dt.total_seconds().to_numpy(float) / 86400.0,
+                                    g["value"].to_numpy(float))
+        png = trend_figure(series, m, {v: by_vm.get((v, m.name)) for v in series}, t0)
+        figs.append((f"trend_{m.name}.png", png, m))
+
+    # fleet table
+    fleet_rows = []
+    for v in vehicles:
+        fv = flights[flights["vehicle"] == v]
+        flags = [d.metric for d in drifts if d.vehicle == v and d.flagged]
+        fleet_rows.append((v, len(fv), str(fv["date"].min()) if len(fv) else "n/a",
+                           str(fv["date"].max()) if len(fv) else "n/a",
+                           int((models["vehicle"] == v).sum()), int(usable.get(v, 0)),
+                           int((failures["vehicle"] == v).sum()),
+                           Raw("<b>FLAGGED</b>") if flags else "no", ", ".join(flags) or "-"))
+    fleet_html = table(["vehicle", "flights", "first date", "last date", "models", "models trended", "failures",
+                        "drift", "drifting metrics"], fleet_rows, table_id="fleet", text_columns=(0, 2, 3, 7, 8),
+                       wrap_columns=(8,))
+    drift_rows = [(d.vehicle, d.metric, d.n_points, d.span_days, d.slope_per_day, d.ci_low, d.ci_high, d.change,
+                   d.threshold, d.threshold_kind, Raw("<b>yes</b>") if d.flagged else "no", d.reason)
+                  for d in drifts]
+    drift_html = table(["vehicle", "metric", "flights", "span (days)", "slope per day", "CI low", "CI high",
+                        "change over span", "threshold", "threshold kind", "flagged", "test"], drift_rows,
+                       table_id="drift", text_columns=(0, 1, 9, 10, 11), wrap_columns=(11,))
+    method = note(
+        "Drift test: Theil-Sen slope (scipy.stats.theilslopes) with its 95 % confidence interval, days from the "
+        f"fleet's first flight. Flagged when the interval excludes 0 and the change over the span reaches the "
+        f"metric's threshold (relative: a fraction of the fitted starting value; absolute: in the metric's unit). "
+        f"At least {T.MIN_POINTS} flights over {T.MIN_SPAN_DAYS:g} days. Model trends use only identified, stable "
+        "models that beat the static baseline and are not rejected; release trends the filtered altitude at the "
+        "first release of each flight.")
+    thresholds = table(["metric", "source", "unit", "threshold", "kind"],
+                       [(m.name, f"{m.table}.{m.column}", m.unit, m.threshold, m.kind) for m in T.METRICS],
+                       text_columns=(0, 1, 2, 4))
+    trend_html = [figrow([figure(png, alt=m.label, caption=f"{m.label} ({m.unit}); dashed: Theil-Sen line of a "
+                                 "flagged vehicle", filename=name) for name, png, m in figs])] if figs else \
+        [note("no flight has a UTC start time: no trends")]
+    fail_html = table(["vehicle", "log", "reason"], [(r["vehicle"], r["log_path"], r["reason"])
+                                                     for r in _records(failures)],
+                      table_id="failures", text_columns=(0, 1, 2), wrap_columns=(2,)) if len(failures) else \
+        note("no failures: every log was read")
+    model_by_hash = {r["log_hash"]: r for r in _records(models)}
+    em = releases[(releases["signal"] == "filtered") & (releases["release_index"] == 0)]
+    em_by_hash = {r["log_hash"]: r for r in _records(em)}
+    flight_rows = []
+    for r in _records(flights):
+        m = model_by_hash.get(r["log_hash"], {})
+        e = em_by_hash.get(r["log_hash"], {})
+        link = Raw(f'<a href="flights/{esc(r["log_hash"])}.html">{esc(r["log_name"])}</a>')
+        flight_rows.append((r["vehicle"], str(r["start_utc"])[:19] if r["start_utc"] is not None else "n/a", link,
+                            r["boot"], r["duration_s"], r["hover_throttle"], r["battery_res_ohm"],
+                            m.get("dc_gain"), m.get("fit_validation_pct"),
+                            m.get("verdict") or ("refused" if m.get("error") else "n/a"), e.get("max_error_m"),
+                            e.get("compensation_time_s")))
+    flights_html = table(["vehicle", "start (UTC)", "log", "boot", "duration (s)", "hover throttle", "BAT.Res (Ohm)",
+                          "DC gain", "validation fit (%)", "model verdict", "E_M (m)", "T_C (s)"], flight_rows,
+                         table_id="flights", text_columns=(0, 1, 2, 9))
+    n_f = len(flights)
+    subtitle = (f"{n_f} flights of {len(vehicles)} vehicles"
+                + (f", {flights['date'].min()} to {flights['date'].max()}" if n_f else "")
+                + f"; {len(failures)} failures; drift flagged on: {', '.join(flagged) or 'none'}")
+    footer = (f"<p>dataset: <code>{esc(Path(dataset).resolve())}</code></p>"
+              + (f"<p>command: <code>{esc(' '.join(command))}</code></p>" if command else "")
+              + '<p>beside this page: <a href="drift.json">drift.json</a>, figures/, flights/</p>')
+    html = page(title="logtool fleet report", subtitle=subtitle, footer=footer, sections=[
+        ("fleet", "Fleet", section("fleet", "Fleet", [fleet_html])),
+        ("drift", "Drift", section("drift", "Drift flags", [method, drift_html, thresholds])),
+        ("trends", "Trends", section("trends", "Trends per vehicle", trend_html)),
+        ("failures", "Failures", section("failures", "Failures", [fail_html])),
+        ("flights", "Flights", section("flights", "Flights", [flights_html])),
+    ])
+    ev_by = {}
+    for e in _records(events):
+        ev_by.setdefault(e["log_hash"], []).append(e)
+    rel_by = {}
+    for r in _records(releases):
+        rel_by.setdefault(r["log_hash"], []).append(r)
+    with atomic_dir(out_dir) as tmp:
+        (tmp / "figures").mkdir()
+        (tmp / "flights").mkdir()
+        for name, png, _ in figs:
+            (tmp / "figures" / name).write_bytes(png)
+        (tmp / "index.html").write_text(html, encoding="utf-8")
+        (tmp / "drift.json").write_text(json.dumps(to_jsonable([d.to_dict() for d in drifts]), indent=1,
+                                                   allow_nan=False) + "\n", encoding="utf-8")
+        for r in _records(flights):
+            h = r["log_hash"]
+            path = tmp / "flights" / f"{h}.html"
+            if path.exists():  # a second boot of the same log: one page per log
+                continue
+            boots = [b for b in _records(flights) if b["log_hash"] == h] if r["boot"] else [r]
+            text = _flight_page({k: (str(v) if k == "start_utc" else v) for k, v in boots[0].items()},
+                                [model_by_hash[h]] if h in model_by_hash else [], rel_by.get(h, []),
+                                ev_by.get(h, []), [])
+            path.write_text(text, encoding="utf-8")
+    return {"flights": n_f, "vehicles": vehicles, "failures": len(failures), "flagged": flagged,
+            "drift": [d.to_dict() for d in drifts], "out": str(out_dir)}
+
+
+__all__ = ["build_fleet_report", "trend_figure"]
