@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 LOGTOOL := $(VENV)/bin/logtool
 
-.PHONY: demo test install install-test clean bench
+.PHONY: demo test install install-test clean bench fleet-demo bench-fleet
 
 $(VENV)/.stamp-install: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,18 @@ demo: $(VENV)/.stamp-install
 	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json --out reports/demo
 	@echo "demo report: reports/demo/index.html"
 
+FLEET_WORK := build/fleet
+
+# A simulated fleet (8 vehicles x 20 days x 3 flights; two of them degrade), ingested on a
+# 2-worker local Dask cluster into a Parquet dataset, queried, and reported with drift flags.
+fleet-demo: $(VENV)/.stamp-install
+	rm -rf $(FLEET_WORK)
+	$(LOGTOOL) simulate --fleet --vehicles 8 --days 20 --flights-per-day 3 --out $(FLEET_WORK)/logs --jobs 2
+	$(LOGTOOL) fleet ingest $(FLEET_WORK)/logs --out $(FLEET_WORK)/dataset --workers 2
+	$(LOGTOOL) fleet query $(FLEET_WORK)/dataset "SELECT vehicle, count(*) AS flights, round(median(hover_throttle), 4) AS hover_throttle, round(median(battery_res_ohm), 4) AS res_ohm FROM flights GROUP BY vehicle ORDER BY vehicle"
+	$(LOGTOOL) fleet report $(FLEET_WORK)/dataset --out $(FLEET_WORK)/report
+	@echo "fleet report: $(FLEET_WORK)/report/index.html"
+
 test: $(VENV)/.stamp-test
 	$(PY) -m pytest -q
 
@@ -41,6 +53,10 @@ bench: $(VENV)/.stamp-install
 	$(PY) benchmarks/ingest.py
 	$(PY) benchmarks/identify.py
 	$(PY) benchmarks/replay.py
+
+# 500 simulated logs ingested serially and on a 2-worker LocalCluster (several minutes).
+bench-fleet: $(VENV)/.stamp-install
+	nice $(PY) benchmarks/fleet.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -175,22 +175,30 @@ class Dataset:
         self.staging = self.root / "_staging"
 
     # ------------------------------------------------------------------ opening
-    @classmethod
-    def open(cls, root: str | os.PathLike, create: bool = False) -> "Dataset":
-        """Open a dataset; with ``create``, make it (refusing a non-empty folder that is not one)."""
+    @staticmethod
+    def check(root: str | os.PathLike, create: bool = False) -> bool:
+        """Whether ``root`` is a dataset (True) or may become one (False, with ``create``); else an error."""
         root = Path(root)
         meta = root / "dataset.json"
         if root.exists() and not root.is_dir():
             raise OutputError(f"{root}: exists and is not a folder (expected a fleet dataset folder)")
         if meta.is_file():
             read_json(meta, SCHEMA, VERSION)
-        elif not create:
+            return True
+        if not create:
             raise SchemaError(f"{root}: not a logtool fleet dataset (no dataset.json; make one with "
                               "'logtool fleet ingest LOGS --out DATASET')")
-        else:
-            if root.is_dir() and any(root.iterdir()):
-                raise OutputError(f"--out {root}: folder exists, is not empty and is not a fleet dataset "
-                                  "(expected a new folder or one made by 'logtool fleet ingest')")
+        if root.is_dir() and any(root.iterdir()):
+            raise OutputError(f"--out {root}: folder exists, is not empty and is not a fleet dataset "
+                              "(expected a new folder or one made by 'logtool fleet ingest')")
+        return False
+
+    @classmethod
+    def open(cls, root: str | os.PathLike, create: bool = False) -> "Dataset":
+        """Open a dataset; with ``create``, make it (refusing a non-empty folder that is not one)."""
+        root = Path(root)
+        meta = root / "dataset.json"
+        if not cls.check(root, create):
             try:
                 root.mkdir(parents=True, exist_ok=True)
             except OSError as exc:

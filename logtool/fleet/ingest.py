@@ -98,7 +98,7 @@ def _client(scheduler: str | None, workers: int | None, n_tasks: int):
                               "expected the address of a running Dask scheduler, e.g. tcp://host:8786") from None
     n = workers or os.cpu_count() or 1
     n = max(1, min(n, n_tasks))
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                            silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
@@ -114,6 +114,7 @@ def ingest(logs: Sequence[str | os.PathLike], dataset: str | os.PathLike, *, sch
     """
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ConfigError(f"--workers {workers!r}: expected a positive number of worker processes")
+    Dataset.check(dataset, create=True)  # the output is refused before any work
     paths = find_logs(logs)
     ds = Dataset.open(dataset, create=True)
     ds.clean()
