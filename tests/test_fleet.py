@@ -281,3 +281,17 @@ def test_fleet_report_flags_exactly_the_two_degrading_vehicles(serial_dataset, t
     pages = list((out / "flights").glob("*.html"))
     assert len(pages) == N_LOGS and all(f'href="flights/{p.name}"' in html for p in pages)
     assert 'src="data:image/png;base64,' in html and "http://" not in html.replace("http://www.w3.org", "")
+
+
+@pytest.mark.parametrize("name, date", [("copter-3.6.4-auto-mission.bin", "2019-03-27"),
+                                        ("copter-4.6.2-short.bin", "2025-09-02")])
+def test_real_logs_are_reviewed_with_their_gps_date(name, date):
+    from conftest import real_log
+
+    # the first 3D-fix GPS row, read with pymavlink (GWk, GMS, minus 18 leap seconds): 2019-03-27 14:53:18.6
+    # and 2025-09-02 12:58:54.2 UTC
+    r = review_log(real_log(name))
+    assert not r.failed, r.tables["failures"]
+    (flight,) = r.tables["flights"]
+    assert (flight["start_utc_source"], flight["date"]) == ("gps", date)
+    assert len(r.tables["models"]) == 1  # a model, or the one-line reason identification refused the log

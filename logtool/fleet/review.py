@@ -46,7 +46,7 @@ message:
 ``motor_divergence_us``
     The spread of the motors' mean outputs in the air, ``max - min`` over the
     motor channels of ``RCOU`` (those whose ``SERVOn_FUNCTION`` is 33-40,
-    else C1-C4).  ``esc_rpm_divergence`` the same over ``ESC.RPM`` by
+    else C1-C4; ``Ch<n>`` in logs before ArduCopter 3.5).  ``esc_rpm_divergence`` the same over ``ESC.RPM`` by
     instance, where logged.
 ``rate_tracking_error_deg_s``
     RMS of ``RATE.R - RATE.RDes`` and ``RATE.P - RATE.PDes`` together, in the air.
@@ -155,9 +155,14 @@ def _median(v) -> float | None:
     return float(np.median(v)) if v.size else None
 
 
-def _motor_channels(params: dict) -> list[str]:
-    chans = [f"C{n}" for n in range(1, 17) if 33 <= (_num(params.get(f"SERVO{n}_FUNCTION")) or 0) <= 40]
-    return chans or ["C1", "C2", "C3", "C4"]
+def _motor_channels(params: dict, columns) -> list[str]:
+    """RCOU columns of the motors (``C<n>``, or ``Ch<n>`` before ArduCopter 3.5)."""
+    numbers = [n for n in range(1, 17) if 33 <= (_num(params.get(f"SERVO{n}_FUNCTION")) or 0) <= 40] or [1, 2, 3, 4]
+    for prefix in ("C", "Ch"):
+        chans = [f"{prefix}{n}" for n in numbers if f"{prefix}{n}" in columns]
+        if chans:
+            return chans
+    return []
 
 
 def maintenance_figures(log, airborne, armed=()) -> dict:
@@ -209,7 +214,7 @@ def maintenance_figures(log, airborne, armed=()) -> dict:
                 out["voltage_sag_v"] = rest - load
     if "RCOU" in log:
         r = log["RCOU"]
-        chans = [c for c in _motor_channels(log.params) if c in r]
+        chans = _motor_channels(log.params, r.columns)
         m = _airborne_mask(r["t"].to_numpy(float), airborne)
         if len(chans) >= 2 and m.any():
             means = r.loc[m, chans].to_numpy(float).mean(axis=0)
