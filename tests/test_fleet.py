@@ -295,3 +295,13 @@ def test_real_logs_are_reviewed_with_their_gps_date(name, date):
     (flight,) = r.tables["flights"]
     assert (flight["start_utc_source"], flight["date"]) == ("gps", date)
     assert len(r.tables["models"]) == 1  # a model, or the one-line reason identification refused the log
+
+
+def test_docs_describe_every_column_of_every_table():
+    from logtool.fleet.dataset import COLUMNS
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "fleet.md").read_text()
+    for table, cols in COLUMNS.items():
+        part = doc.split(f"### `{table}`")[1].split("###")[0]
+        missing = [n for n, _, _ in cols if f"| `{n}` |" not in part]
+        assert not missing, f"docs/fleet.md, table {table}: columns {missing} not described"

@@ -78,7 +78,7 @@ COLUMNS: dict[str, list[tuple[str, pa.DataType, str]]] = {
         ("airborne_s", _F, "time airborne (land detector), s"),
         ("load_kg", _F, "payload mass from a simulator sidecar (null for real logs)"),
         ("controller", _S, "outer-loop controller from a simulator sidecar (null for real logs)"),
-        ("n_warnings", _I, "distinct warnings while reading the log (damage skipped)"),
+        ("n_warnings", _I, "distinct warnings while reading and inspecting the log (damage skipped)"),
         ("hover_throttle", _F, "CTUN.ThH at the end of the flight (learnt hover throttle, 0..1)"),
         ("mot_thst_hover", _F, "MOT_THST_HOVER parameter at boot"),
         ("vibe_x_m_s2", _F, "median VIBE.VibeX in the air, m/s/s"),
@@ -131,6 +131,7 @@ COLUMNS: dict[str, list[tuple[str, pa.DataType, str]]] = {
         ("dmc_p", _I, "DMC prediction horizon (eq. 3.106)"), ("dmc_c", _I, "DMC control horizon"),
         ("dmc_k", _I, "DMC discrete dead time (eq. 3.105)"),
         ("error", _S, "why identification refused the log (then the model columns are null)"),
+        ("warnings", pa.list_(_S), "the warnings identification raised (numerical trouble, clipped delay)"),
     ],
     "events": _KEY + [
         ("t_s", _F, "time, s since boot"),

@@ -318,6 +318,7 @@ def _failure(digest, path, vehicle, reason) -> dict:
 
 def _review(log, path, digest, vehicle, summarize, identify_logs, evaluate_log, caught) -> Review:
     from ..events import Segment, airborne_intervals, armed_intervals
+    from ..replay.flight import sidecar_labels
 
     who = vehicle_identity(log.params, path, vehicle)
     summary = summarize(log)
@@ -332,13 +333,7 @@ def _review(log, path, digest, vehicle, summarize, identify_logs, evaluate_log, 
     ev_t, ev_id = ((log["EV"]["t"].to_numpy(float), log["EV"]["Id"].to_numpy()) if "EV" in log
                    else (np.zeros(0), np.zeros(0)))
     gaps = summary.get("gaps")
-    labels = {}
-    try:
-        from ..replay.flight import sidecar_labels
-
-        labels = sidecar_labels(Path(path))
-    except Exception:  # noqa: BLE001 - labels are optional
-        labels = {}
+    labels = sidecar_labels(Path(path))  # load and controller of a simulated flight, else {}
     flights = []
     for k, boot in enumerate(boots):
         t0, t1 = float(boot["t_start_s"] or 0.0), float(boot["t_end_s"] or 0.0)
@@ -373,13 +368,13 @@ def _review(log, path, digest, vehicle, summarize, identify_logs, evaluate_log, 
     for e in summary["load_events"]:
         events.append(dict(key, t_s=float(e["t_s"]), kind="release", name=e["source"], value=None))
     # identification (the log is read once; identify_logs takes the Log)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            model = identify_logs([log])
-        models = [dict(key, start_utc=start0, **_model_row(model.doc))]
-    except LogtoolError as exc:
-        models = [dict(key, start_utc=start0, **_empty_model_row(_one_line(exc)))]
+    with warnings.catch_warnings(record=True) as id_warnings:
+        warnings.simplefilter("always")
+        try:
+            models = [dict(key, start_utc=start0, **_model_row(identify_logs([log]).doc))]
+        except LogtoolError as exc:
+            models = [dict(key, start_utc=start0, **_empty_model_row(_one_line(exc)))]
+    models[0]["warnings"] = list(dict.fromkeys(_one_line(w.message) for w in id_warnings))
     # the seed's indices at each release (section 4.5.2)
     releases = []
     try:

@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
 from .._jsonio import atomic_dir, to_jsonable
+from ..errors import OutputError
 from ..fleet import trends as T
 from ..fleet.query import connect
 from .figures import _new_figure, to_png
@@ -120,7 +122,9 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
         for vehicle, g in f.groupby("vehicle", sort=True):
             series[str(vehicle)] = ((g["start_utc"] - t0).dt.total_seconds().to_numpy(float) / 86400.0,
                                     g["value"].to_numpy(float))
-        png = trend_figure(series, m, {v: by_vm.get((v, m.name)) for v in series}, t0)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", module="matplotlib")
+            png = trend_figure(series, m, {v: by_vm.get((v, m.name)) for v in series}, t0)
         figs.append((f"trend_{m.name}.png", png, m))
 
     # fleet table
@@ -195,7 +199,22 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
     rel_by = {}
     for r in _records(releases):
         rel_by.setdefault(r["log_hash"], []).append(r)
+    try:
+        _write(out_dir, html, figs, drifts, flights, model_by_hash, rel_by, ev_by)
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(f"cannot write the fleet report to {out_dir}: {exc.strerror or exc}") from None
+    return {"flights": n_f, "vehicles": vehicles, "failures": len(failures), "flagged": flagged,
+            "drift": [d.to_dict() for d in drifts], "out": str(out_dir)}
+
+
+def _write(out_dir, html, figs, drifts, flights, model_by_hash, rel_by, ev_by) -> None:
+    """Everything into ``out_dir``, replaced as a whole only once all is written."""
     with atomic_dir(out_dir) as tmp:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report is for reading
         (tmp / "figures").mkdir()
         (tmp / "flights").mkdir()
         for name, png, _ in figs:
@@ -203,18 +222,15 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
         (tmp / "index.html").write_text(html, encoding="utf-8")
         (tmp / "drift.json").write_text(json.dumps(to_jsonable([d.to_dict() for d in drifts]), indent=1,
                                                    allow_nan=False) + "\n", encoding="utf-8")
-        for r in _records(flights):
+        for r in _records(flights):  # boot 0 of each log first: one page per log
             h = r["log_hash"]
             path = tmp / "flights" / f"{h}.html"
-            if path.exists():  # a second boot of the same log: one page per log
+            if path.exists():
                 continue
-            boots = [b for b in _records(flights) if b["log_hash"] == h] if r["boot"] else [r]
-            text = _flight_page({k: (str(v) if k == "start_utc" else v) for k, v in boots[0].items()},
+            text = _flight_page({k: (str(v) if k == "start_utc" else v) for k, v in r.items()},
                                 [model_by_hash[h]] if h in model_by_hash else [], rel_by.get(h, []),
                                 ev_by.get(h, []), [])
             path.write_text(text, encoding="utf-8")
-    return {"flights": n_f, "vehicles": vehicles, "failures": len(failures), "flagged": flagged,
-            "drift": [d.to_dict() for d in drifts], "out": str(out_dir)}
 
 
 __all__ = ["build_fleet_report", "trend_figure"]
