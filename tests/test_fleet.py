@@ -8,7 +8,6 @@ from :mod:`logtool.sim.fleet`.
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import signal
 import subprocess
@@ -305,3 +304,13 @@ def test_docs_describe_every_column_of_every_table():
         part = doc.split(f"### `{table}`")[1].split("###")[0]
         missing = [n for n, _, _ in cols if f"| `{n}` |" not in part]
         assert not missing, f"docs/fleet.md, table {table}: columns {missing} not described"
+
+
+def test_ingest_on_an_existing_cluster_by_its_address(fleet_dir, tmp_path):
+    from distributed import LocalCluster
+
+    logs = sorted(fleet_dir.glob("sn1001/*.bin"))[:2]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
+        result = ingest(logs, tmp_path / "ds", scheduler=cluster.scheduler_address)
+    assert result.committed == 2 and result.scheduler == cluster.scheduler_address
+    assert len(read_table(tmp_path / "ds", "SELECT * FROM flights")) == 2

@@ -116,6 +116,17 @@ def ingest(logs: Sequence[str | os.PathLike], dataset: str | os.PathLike, *, sch
         raise ConfigError(f"--workers {workers!r}: expected a positive number of worker processes")
     Dataset.check(dataset, create=True)  # the output is refused before any work
     paths = find_logs(logs)
+    remote = None
+    if scheduler not in (None, "synchronous"):
+        remote = _client(scheduler, None, len(paths))  # an unreachable scheduler fails before anything is written
+    try:
+        return _ingest(paths, dataset, scheduler, workers, vehicle, progress, review, remote)
+    finally:
+        if remote is not None:
+            remote[0].close()
+
+
+def _ingest(paths, dataset, scheduler, workers, vehicle, progress, review, remote) -> IngestResult:
     ds = Dataset.open(dataset, create=True)
     ds.clean()
     index = ds.committed_index()
@@ -154,7 +165,7 @@ def ingest(logs: Sequence[str | os.PathLike], dataset: str | os.PathLike, *, sch
     else:
         from distributed import as_completed
 
-        client, cluster = _client(scheduler, workers, len(todo))
+        client, cluster = remote or _client(None, workers, len(todo))
         try:
             n_workers = len(client.scheduler_info().get("workers", {})) or 1
             # one task per log; keys from the path so a resubmission is recognisably the same task
@@ -169,8 +180,8 @@ def ingest(logs: Sequence[str | os.PathLike], dataset: str | os.PathLike, *, sch
                 take(r)
                 fut.release()
         finally:
-            client.close()
-            if cluster is not None:
+            if remote is None:
+                client.close()
                 cluster.close()
         if scheduler is None:
             name = f"local ({n_workers} workers)"
