@@ -51,6 +51,17 @@ def test_every_command_has_an_example_and_plain_flags(name):
     assert r.exit_code == 0, r.output
     assert "Example:" in r.stdout and f"logtool {name} " in r.stdout, r.stdout
     assert "<bool>" not in r.stdout and "list[" not in r.stdout, r.stdout
+    for sub in getattr(app_group_command(name), "commands", {}):  # a group's own commands too
+        rs = _run(name, sub, "--help")
+        assert rs.exit_code == 0 and "Example:" in rs.stdout and f"logtool {name} {sub} " in rs.stdout, rs.stdout
+        assert "<bool>" not in rs.stdout and "list[" not in rs.stdout, rs.stdout
+
+
+def app_group_command(name):
+    import typer.main
+
+    group = typer.main.get_command(app)
+    return group.get_command(None, name)
 
 
 @pytest.mark.parametrize("args", [("identify", "--bogus"), ("bogus",), ("identify",), ("inspect", "a", "b")])
