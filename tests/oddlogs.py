@@ -114,3 +114,37 @@ def with_errors(folder: Path) -> Path:
             w.write("ERR", _us(t), sub, code)
 
     return _save(rows, Path(folder) / "errors.bin", add)
+
+
+def short_holds(folder: Path) -> Path:
+    """ALT_HOLD only for 1.5 s and 2.1 s, STABILIZE the rest of the flight."""
+    rows = _rows()
+    rows["MODE"] = [(_us(0.1), 0, 0, 1), (_us(30.0), 2, 2, 1), (_us(31.5), 0, 0, 1), (_us(50.0), 2, 2, 1),
+                    (_us(52.1), 0, 0, 1)]
+    return _save(rows, Path(folder) / "shortholds.bin")
+
+
+def flat_command(folder: Path) -> Path:
+    """CTUN.DAlt held at 3 m all flight: nothing excites the altitude loop."""
+    rows = _rows()
+    rows["CTUN"] = [r[:5] + (3.0,) + r[6:] for r in rows["CTUN"]]
+    return _save(rows, Path(folder) / "flat.bin")
+
+
+def mode_flips(folder: Path) -> Path:
+    """ALT_HOLD, 0.4 s of LOITER at 40 s, ALT_HOLD again: two holding modes, one stretch."""
+    rows = _rows()
+    rows["MODE"] = sorted(rows["MODE"] + [(_us(40.0), 5, 5, 1), (_us(40.4), 2, 2, 1)])
+    return _save(rows, Path(folder) / "flips.bin")
+
+
+def with_pscd(folder: Path) -> Path:
+    """ArduCopter 4.x's position controller message PSCD beside CTUN: TPD = -DAlt, PD = -Alt (down)."""
+    rows = _rows()
+
+    def add(w):
+        w.define(140, "PSCD", "Qff", "TimeUS,TPD,PD", "smm", "F00")
+        for r in rows["CTUN"]:
+            w.write("PSCD", r[0] + 5, -float(r[5]), -float(r[6]))
+
+    return _save(rows, Path(folder) / "pscd.bin", add)

@@ -552,3 +552,17 @@ def test_a_damaged_log_gets_a_note(tmp_path):
     text = index.read_text()
     assert text.count("time-series figure not drawn") == len(LOADS)
     assert "bad.bin: " in text  # the reader's message names the file
+
+
+def test_lines_break_at_gaps():
+    from logtool.report import figures as F
+
+    t = np.concatenate([np.arange(0, 10, 0.1), np.arange(40, 50, 0.1)])  # a 30-s gap
+    y = np.sin(t)
+    tb, yb = F.broken_at_gaps(t, y)
+    assert tb.size == t.size + 1 and np.isnan(tb[100]) and np.isnan(yb[100])
+    fig = F.validation_fit(t, y, y, fit_percent=90.0)
+    line = fig.axes[0].get_lines()[0]
+    assert np.isnan(np.asarray(line.get_xdata(), float)).sum() == 1  # no straight line across the gap
+    tb, yb = F.broken_at_gaps(np.arange(0, 10, 0.1), np.arange(100))
+    assert not np.isnan(tb).any()

@@ -30,7 +30,8 @@ def segment_table(rows: list, con) -> None:
                 else "nothing")
         who = f"{r['log']}: " if len(logs) > 1 else ""
         con.print(f"  [{style.get(r['status'], '')}]{r['status']:<8}[/] {who}{r['modes']} "
-                  f"{r['stretch_start_s']:.1f}-{r['stretch_end_s']:.1f} s ({r['kind']}) -> {left}: {r['reason']}")
+                  f"{r['stretch_start_s']:.1f}-{r['stretch_end_s']:.1f} s ({r['kind']}) -> {left}: {r['reason']}"
+                  + (f"; offers {r['offers']}" if r["status"] == "used" and r.get("offers") else ""))
 
 
 def _summary(model, out_path: Path) -> None:

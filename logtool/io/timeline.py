@@ -3,8 +3,8 @@
 All times are seconds since boot (the log's ``t``).
 
 * **Boots.** ArduPilot's time stamps count from power-on; a file whose time
-  jumps back by more than :data:`BOOT_BACKSTEP_S` and stays back holds
-  several boots (a log appended to after a reboot, or the same bytes twice).
+  jumps back by more than :data:`BOOT_BACKSTEP_S` and stays back, in every one
+  of its most frequent message types at the same place, holds several boots (a log appended to after a reboot, or the same bytes twice).
   Each boot is a range of file offsets; :func:`select_boot` gives it as a
   :class:`~logtool.io.Log` of its own, whose times never mix with another's.
   Boots are found on the binary reader's time index (the three most
@@ -93,8 +93,14 @@ def boots(log) -> list[Boot]:
         return [whole]
     # a restart: the time steps back, and the stamps around it agree (a lone corrupt stamp does not)
     cand = np.flatnonzero(np.diff(t) < -BOOT_BACKSTEP_S) + 1
-    cuts = [int(k) for k in cand
-            if np.median(t[max(0, k - BOOT_CONFIRM):k]) - np.median(t[k:k + BOOT_CONFIRM]) > BOOT_BACKSTEP_S]
+    per_type = list(_per_type(log)) if cand.size else []
+    cuts = []
+    for k in cand:
+        # the types with stamps on both sides of the place: there must be one, and each steps back
+        around = [(tt, int(np.searchsorted(oo, o[k]))) for oo, tt in per_type]
+        around = [(tt, i) for tt, i in around if 0 < i < tt.size]
+        if _steps_back(t, int(k)) and around and all(_steps_back(tt, i) for tt, i in around):
+            cuts.append(int(k))
     if not cuts:
         return [whole]
     out = []
@@ -105,6 +111,30 @@ def boots(log) -> list[Boot]:
         off_hi = _file_end(log) if b == t.size else int(o[b - 1]) + 1
         out.append(Boot(i + 1, float(np.min(t[a:b])), float(np.max(t[a:b])), off_lo, off_hi))
     return out
+
+
+def _steps_back(t: np.ndarray, k: int) -> bool:
+    """Whether the times ``t`` (file order) step back at ``k``: the medians of the
+    :data:`BOOT_CONFIRM` stamps either side differ by :data:`BOOT_BACKSTEP_S` (a lone
+    corrupt stamp does not)."""
+    if k <= 0 or k >= t.size:
+        return False
+    return bool(np.median(t[max(0, k - BOOT_CONFIRM):k]) - np.median(t[k:k + BOOT_CONFIRM]) > BOOT_BACKSTEP_S)
+
+
+def _per_type(log):
+    """(offsets, times) in file order of each type of the reader's time index.
+
+    A reboot restarts every type's clock at the same place in the file; types
+    written one after the other (a tool appending a message type at the end)
+    step back only in the merged index.
+    """
+    best = sorted((n for n in log.counts if log._time_field(n)[0] is not None), key=lambda n: -log.counts[n])[:3]
+    for name in best:
+        oo = log._file.offsets(log._file.name_to_id[name])
+        tt = log.times(name)
+        ok = np.isfinite(tt)
+        yield oo[ok], tt[ok]
 
 
 def _file_end(log) -> int:
