@@ -82,7 +82,13 @@ def evaluate(
     force: bool = typer.Option(False, "--force", help="Replay models whose identification verdict is rejected."),
     boot: Optional[int] = typer.Option(None, "--boot", help="Which boot of flight logs that hold several, from 1."),
 ) -> None:
-    """Replay PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and score flights (Table 4.3)."""
+    """Replay PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and score flights (Table 4.3).
+
+    Example:
+
+    \b
+        logtool evaluate flight.model.json flight.bin --out evaluation
+    """
     names = parse_controllers(controllers)
     check_scenario(scenario)
     if controller is not None:

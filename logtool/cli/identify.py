@@ -163,7 +163,14 @@ def identify_cmd(
     boot: Optional[int] = typer.Option(
         None, "--boot", help="Which boot of a log that holds several (time since boot restarts), from 1."),
 ) -> None:
-    """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
+    """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs.
+
+    Example:
+
+    \b
+        logtool identify flight.bin --out flight.model.json
+    """
+    from .._jsonio import output_dir
     from ..sysid.model import write_model
     from ..sysid.pipeline import identify_logs
 
@@ -178,6 +185,10 @@ def identify_cmd(
     out_path = out if out is not None else logs[0].with_name(logs[0].stem + ".model.json")
     if out_path.is_dir():
         raise ConfigError(f"--out {out_path}: is a directory, expected a file name (or give --each)")
+    # a missing folder is created, as by every command's --out; then probed (before the work)
+    folder = out_path.parent if str(out_path.parent) else Path(".")
+    check_writable(folder, f"--out {out_path}: folder", folder=True)
+    output_dir(folder, f"--out {out_path}: folder")
     check_writable(out_path)
     try:
         model = identify_logs(logs, options={"out": str(out_path)}, **options)
