@@ -294,7 +294,9 @@ def log_errors(log) -> list[LogErrorEvent]:
         return []
     out = []
     for ti, sub, code in zip(df["t"].to_numpy(float), df["Subsys"].to_numpy(), df["ECode"].to_numpy()):
-        sub, code = int(sub), int(code)
+        sub, code = _integer(sub), _integer(code)
+        if sub is None or code is None:
+            continue  # a damaged value: not an error report
         name = ERR_SUBSYSTEMS.get(sub, f"SUBSYSTEM_{sub}")
         out.append(LogErrorEvent(float(ti), name, sub, code, error_name(name, code)))
     return out
