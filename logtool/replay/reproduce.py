@@ -201,7 +201,12 @@ def ordering_row(plant_name: str, scenario: str, baseline: str, by: dict, noise_
                      for k in by)
     unstable = [k for k in by if not by[k].get("stable", True)]
     if unstable:
-        why += "; unstable: " + ", ".join(unstable)
+        def what(k):
+            r = by[k]
+            at = r.get("unstable_at_s")
+            return (f"{baseline if k == 'pid' else k} ({r.get('unstable_reason') or 'unstable'}"
+                    + (f" from {at:.2f} s" if isinstance(at, (int, float)) else "") + ")")
+        why += "; unstable: " + ", ".join(what(k) for k in unstable)
     return ClaimRow(
         f"ADMC < MRAC < PID in E_M and T_C ({plant_name}, {scenario}, PID {baseline})", "section 4.1.4",
         "E_M ADMC < MRAC < PID; T_C ADMC < MRAC < PID", vals, status,
