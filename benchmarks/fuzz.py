@@ -488,7 +488,7 @@ def run_case(data: bytes, workdir: str) -> dict:
 
         gc.collect()  # a Log no one holds closes its file when collected
         out["leaked_fds"] = max(0, _fd_count() - fds)
-        foreign = [f"{w.category.__name__}: {w.message}" for w in caught
+        foreign = [f"{w.category.__name__}: {w.message} ({Path(w.filename).name}:{w.lineno})" for w in caught
                    if not issubclass(w.category, LogtoolWarning)]
         out["foreign_warnings"] = foreign[:3]
         return out
@@ -759,11 +759,11 @@ def main(argv=None) -> int:
         if out.get("foreign_warnings"):
             extras["foreign_warnings"] += 1
             if len(examples["foreign_warnings"]) < 10:
-                examples["foreign_warnings"].append(out["foreign_warnings"][0])
+                examples["foreign_warnings"].append(f"case {case}: {out['foreign_warnings'][0]}")
         if out.get("raw_message"):
             extras["raw_messages"] += 1
             if len(examples["raw_messages"]) < 10:
-                examples["raw_messages"].append(out.get("msg"))
+                examples["raw_messages"].append(f"case {case}: {out.get('msg')}")
         if cls in BAD_CLASSES:
             for op in ops:
                 ops_bad[op] = ops_bad.get(op, 0) + 1

@@ -15,6 +15,7 @@ import json
 import math
 import os
 import shutil
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any, Iterator
@@ -24,8 +25,37 @@ import numpy as np
 from .errors import LogFormatError, OutputError, SchemaError
 
 
+_SPECIAL = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
+            (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def input_file(path: str | os.PathLike, expected: str) -> Path:
+    """``path`` as a regular, readable file, or one :class:`LogFormatError` line saying what it is.
+
+    Checked with ``stat`` before anything opens it, so that a FIFO without a
+    writer, a device such as ``/dev/zero`` or a socket never blocks a read.
+    ``expected`` names what the file should have been ("a DataFlash .bin log").
+    """
+    p = Path(os.fspath(path))
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise LogFormatError(f"{p}: no such file (expected {expected})") from None
+    except OSError as exc:
+        raise LogFormatError(f"{p}: cannot read ({exc.strerror or exc}); expected {expected}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise LogFormatError(f"{p}: is a directory, expected {expected}")
+    for test, kind in _SPECIAL:
+        if test(st.st_mode):
+            raise LogFormatError(f"{p}: is {kind}, expected {expected} (a regular file)")
+    if not os.access(p, os.R_OK):
+        raise LogFormatError(f"{p}: cannot read (permission denied); expected {expected}")
+    return p
+
+
 def sha256_file(path: str | os.PathLike) -> str:
     """Hex SHA-256 of a file, read in 1 MiB blocks (inputs are traced by it)."""
+    input_file(path, "a regular file")
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -241,15 +271,13 @@ def write_json(path: str | os.PathLike, payload: dict, schema: str, version: int
 
 def read_json(path: str | os.PathLike, schema: str, version: int) -> dict:
     """Read a file written by :func:`write_json`, refusing another schema or version."""
-    path = Path(path)
-    if not path.exists():
-        raise LogFormatError(f"{path}: no such file (expected a {schema} file)")
-    if path.is_dir():
-        raise LogFormatError(f"{path}: is a directory, expected a {schema} JSON file")
+    path = input_file(path, f"a {schema} JSON file")
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise SchemaError(f"{path}: not a JSON {schema} file ({exc})") from None
+    except OSError as exc:
+        raise LogFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
     if not isinstance(doc, dict) or doc.get("schema") != schema:
         got = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
         raise SchemaError(f"{path}: schema is {got!r}, expected {schema!r}")

@@ -5,13 +5,42 @@ with the file itself is a :class:`~logtool.errors.LogFormatError` whose
 message is the one line the CLI prints; damage that can be read around
 (a cut-off end, garbage, a message id without FMT) is a
 :class:`~logtool.errors.LogDamageWarning` saying how many bytes were dropped.
+
+The reader's contract, for any bytes at all (tested by ``benchmarks/fuzz.py``,
+a short run of which is in the test suite, and by ``tests/corpus/``):
+
+* :func:`read_log`, ``log[t]`` for every ``t`` in ``log.types``,
+  ``log.units(t)``, every channel of :mod:`logtool.channels`, the event
+  extraction of :mod:`logtool.events` and the ``inspect`` summary either
+  return or raise :class:`~logtool.errors.LogFormatError`
+  (:class:`~logtool.errors.ChannelError` for a type or channel the log does
+  not have), whose message names the problem in the log's terms (bytes,
+  message types, FMT fields), never a Python error text.  Nothing else is
+  raised; the file is closed on every path that raises.
+* A malformed or conflicting FMT drops that type (and only it), with a
+  ``LogDamageWarning`` naming it, and the rest of the log is read: a length
+  that disagrees with the format, an unknown format character, a name or
+  columns that are not ASCII identifiers, repeated or excess columns, a type
+  redefined with another format or length, one name under two ids (the id
+  with messages is kept), a ``TimeUS``/``TimeMS`` field that is not an
+  integer.  FMT's own layout is DataFlash's, whatever the log says.
+* ``log.counts``, ``log.types`` and the decoded tables agree (a table has
+  ``counts[t]`` rows).
+* numpy's floating-point warnings (a damaged float becoming NaN or inf) do not
+  reach the caller.
+* Bounded work: a case stays within 256 MB plus 16 times the file size of
+  address space beyond the process's own, and within 10 s plus 10 s per MB
+  (the fuzzer's limits; measured typical cost is far lower: a few tens of
+  ms for a 50 kB log, about 0.3 s for a 1.7 MB one).
+* A FIFO, a device, a socket or an unreadable file is refused with one line
+  before anything opens it (:func:`logtool._jsonio.input_file`).
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
+from .._jsonio import input_file
 from ..errors import LogFormatError
 from .dataflash import Log, read_binary
 
@@ -36,13 +65,11 @@ def read_log(path, types=None, progress=None) -> Log:
     Raises
     ------
     LogFormatError
-        Missing file, directory, empty file, or not a log of a known kind.
+        Missing file, directory, special file (FIFO, device, socket), no read
+        permission, empty file, or not a log of a known kind (the module
+        docstring states the whole contract).
     """
-    p = Path(os.fspath(path))
-    if not p.exists():
-        raise LogFormatError(f"{p}: no such file (expected a DataFlash .bin log)")
-    if p.is_dir():
-        raise LogFormatError(f"{p}: is a directory, expected a DataFlash .bin log file")
+    p = input_file(path, "a DataFlash .bin log")  # a FIFO or a device never blocks here
     try:
         size = p.stat().st_size
         with open(p, "rb") as f:

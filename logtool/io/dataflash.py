@@ -182,7 +182,6 @@ class DataflashFile:
         for col in wanted:
             i = fmt.colhash[col]
             out[col] = self._alloc(fmt, i, count)
-        pos = 0
         data = np.frombuffer(self.reader.data_map, dtype=np.uint8)
         n = plan.payload
         window = np.lib.stride_tricks.as_strided(
@@ -194,7 +193,10 @@ class DataflashFile:
         step = max(1, CHUNK_BYTES // max(n, 1))
         bounds = np.searchsorted(sel, np.arange(SPAN_BYTES, self.size, SPAN_BYTES)).tolist()
         cuts = sorted(set([0, sel.size] + bounds + list(range(0, sel.size, step))))
-        try:
+        pos = 0
+        # a damaged float (a signalling NaN, a huge value times its scale) becomes NaN or inf
+        # without numpy's floating-point warnings, which are not the caller's business
+        with np.errstate(all="ignore"):
             for lo, hi in zip(cuts[:-1], cuts[1:]):
                 if hi <= lo:
                     continue
@@ -207,8 +209,7 @@ class DataflashFile:
                 del rec
                 if rows is None:
                     self.reader.release_pages(int(sel[lo]), int(sel[hi - 1]) + fmt.len)
-        finally:
-            del window, data
+        del window, data
         return pd.DataFrame(out, copy=False)
 
     @staticmethod

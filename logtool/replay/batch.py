@@ -200,6 +200,54 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
     }
 
 
+#: record fields that are numbers (or null: not computed) when present
+_RECORD_NUMBERS = ("load_kg", "release_t_s", "reference_m", "max_error_m", "steady_state_error_m",
+                   "compensation_time_s", "overshoot_pct", "iae", "ise", "itae", "control_effort")
+
+
+def check_results_doc(doc: dict) -> None:
+    """Refuse a results document whose required parts are missing or mistyped (:class:`SchemaError`).
+
+    ``records``, ``flights`` and ``traces`` are lists of objects (``flights``
+    not empty: a results file is about at least one log); each record has
+    string ``source`` (``flight`` or ``replay``), ``scenario`` and
+    ``controller``, and its numeric fields are numbers or null; each flight
+    names its ``log``; ``inputs`` is a list of objects with a ``path``,
+    ``config`` an object, ``skipped`` a list.  Other keys are left alone.
+    """
+    from ..errors import SchemaError
+
+    for key in ("records", "flights", "traces", "inputs"):
+        value = doc.get(key, [])
+        if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
+            raise SchemaError(f"{key!r} is not a list of objects, expected the results of logtool evaluate")
+    if "records" not in doc or "flights" not in doc:
+        raise SchemaError("no 'records' and 'flights': not the results of logtool evaluate")
+    if not doc["flights"]:
+        raise SchemaError("results file has no flights (its 'flights' list is empty); expected the "
+                          "results of logtool evaluate on at least one log")
+    for i, r in enumerate(doc["records"]):
+        for key in ("source", "scenario", "controller"):
+            if not isinstance(r.get(key), str):
+                raise SchemaError(f"records[{i}].{key} = {r.get(key)!r}: expected a string")
+        if r["source"] not in ("flight", "replay"):
+            raise SchemaError(f"records[{i}].source = {r['source']!r}: expected 'flight' or 'replay'")
+        for key in _RECORD_NUMBERS:
+            v = r.get(key)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise SchemaError(f"records[{i}].{key} = {v!r}: expected a number or null")
+    for i, f in enumerate(doc["flights"]):
+        if not isinstance(f.get("log"), str) or not f["log"]:
+            raise SchemaError(f"flights[{i}].log = {f.get('log')!r}: expected the path of the flight's log")
+    for i, item in enumerate(doc.get("inputs", [])):
+        if not isinstance(item.get("path"), str):
+            raise SchemaError(f"inputs[{i}].path = {item.get('path')!r}: expected a file path")
+    if not isinstance(doc.get("config", {}), dict):
+        raise SchemaError(f"config = {doc.get('config')!r}: expected an object")
+    if not isinstance(doc.get("skipped", []), list):
+        raise SchemaError(f"skipped = {doc.get('skipped')!r}: expected a list")
+
+
 def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
     """``results.json`` and ``results.csv`` in ``out_dir``, each atomically."""
     out = output_dir(out_dir)

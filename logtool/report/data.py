@@ -31,8 +31,10 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .._jsonio import read_json, sha256_file
+from .._jsonio import input_file, read_json, sha256_file
 from ..errors import LogFormatError, LogtoolError, SchemaError
+from ..replay.batch import check_results_doc
+from ..sysid.model import check_model_doc
 from .figures import controller_order
 
 RESULTS_SCHEMA = ("logtool.results", 1)
@@ -96,8 +98,7 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
     results, models = [], []
     files = [p for raw in paths for p in _resolve(Path(raw))]
     for path in files:
-        if not path.exists():
-            raise LogFormatError(f"{path}: no such file (expected a results or model file)")
+        input_file(path, "a results or model file")  # missing, a FIFO, a device: one line, no block
         try:
             peek = json.loads(path.read_text(encoding="utf-8"))
         except (UnicodeDecodeError, json.JSONDecodeError):
@@ -108,17 +109,17 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
         schema = peek.get("schema") if isinstance(peek, dict) else None
         if schema == RESULTS_SCHEMA[0]:
             doc = read_json(path, *RESULTS_SCHEMA)
-            for key in ("flights", "records", "traces"):
-                value = doc.get(key, [])
-                if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
-                    raise SchemaError(f"{path}: {key!r} is not a list of objects, expected the "
-                                      "results of logtool evaluate")
-            if not doc.get("flights"):
-                raise SchemaError(f"{path}: results file has no flights (its 'flights' list is "
-                                  "empty); expected the results of logtool evaluate on at least one log")
+            try:
+                check_results_doc(doc)  # the results reader's checks, with evaluate's
+            except LogtoolError as exc:
+                raise SchemaError(f"{path}: {exc}") from None
             results.append(InputFile(path, "results", sha256_file(path), doc))
         elif schema == MODEL_SCHEMA[0]:
             doc = read_json(path, *MODEL_SCHEMA)
+            try:
+                check_model_doc({k: v for k, v in doc.items() if k not in ("schema", "schema_version")})
+            except LogtoolError as exc:
+                raise SchemaError(f"{path}: {exc}") from None
             models.append(InputFile(path, "model", sha256_file(path), doc))
         else:
             raise SchemaError(f"{path}: schema is {schema!r}, expected 'logtool.results' "

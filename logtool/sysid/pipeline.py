@@ -313,14 +313,25 @@ def identify(
 FOPTD_METHODS = ("two-point", "step-least-squares", "least-squares")
 
 
-def check_options(offset: str = "segment", foptd: str = "two-point", na: int = 2) -> None:
-    """Refuse an unknown ``offset`` mode or ``foptd`` method, or ``na < 1`` (:class:`ConfigError`).
+def check_options(offset: str = "segment", foptd: str = "two-point", na: int = 2, nb: int = 2,
+                  nk: int = 1, ts_s: float | None = None) -> None:
+    """Refuse an unknown ``offset`` mode or ``foptd`` method, ``na < 1``, or orders, delay or
+    sample time outside the model file's bounds (:class:`ConfigError`).
 
     The model file follows a1 across the releases (RLS) and ADMC's supervisor
     adapts on it (eq. 4.1): an ARX model without poles (``na = 0``) has none.
+    A model identify writes is one the model reader accepts
+    (:data:`~logtool.sysid.model.MAX_ORDER`, ``MAX_DELAY_SAMPLES``, ``TS_RANGE_S``).
     """
+    from .model import MAX_DELAY_SAMPLES, MAX_ORDER, TS_RANGE_S
+
     if isinstance(na, (int, np.integer)) and not isinstance(na, bool) and na < 1:
         raise ConfigError(f"--na {na}: expected at least 1 (the RLS summary and ADMC's supervisor track a1, eq. 4.1)")
+    for flag, v, high in (("--na", na, MAX_ORDER), ("--nb", nb, MAX_ORDER), ("--nk", nk, MAX_DELAY_SAMPLES)):
+        if isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v > high:
+            raise ConfigError(f"{flag} {v}: expected at most {high} (the model file's bound)")
+    if ts_s is not None and not (TS_RANGE_S[0] <= ts_s <= TS_RANGE_S[1]):
+        raise ConfigError(f"--ts {ts_s!r}: expected a sample time of {TS_RANGE_S[0]:g}..{TS_RANGE_S[1]:g} s")
     if offset not in _data.OFFSET_MODES:
         raise ConfigError(f"--offset {offset!r}: expected one of {', '.join(_data.OFFSET_MODES)}")
     if foptd not in FOPTD_METHODS:
@@ -362,7 +373,7 @@ def identify_logs(
     """
     from .. import read_log
 
-    check_options(offset, foptd, na)
+    check_options(offset, foptd, na, nb, nk, ts_s)
     if not isinstance(logs, (list, tuple)):
         logs = [logs]
     if not logs:
@@ -457,7 +468,8 @@ def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> lis
     from .._parallel import check_jobs, run_jobs
 
     check_jobs(jobs)
-    check_options(options.get("offset", "segment"), options.get("foptd", "two-point"), options.get("na", 2))
+    check_options(options.get("offset", "segment"), options.get("foptd", "two-point"), options.get("na", 2),
+                  options.get("nb", 2), options.get("nk", 1), options.get("ts_s"))
     logs = [str(p) for p in logs]
     if not logs:
         raise ConfigError("no logs given: expected at least one DataFlash log")
