@@ -8,7 +8,25 @@ DMC, ADMC), :mod:`logtool.replay` (closed loop on the identified model),
 HTML), and :mod:`logtool.cli` (the ``logtool`` command).
 """
 
-from importlib.metadata import PackageNotFoundError, version as _version
+import _signal  # the C module: ``signal`` imports enum, too slow for the first moments
+import os as _os
+import sys as _sys
+
+
+def _interrupted_while_starting(signum, frame):  # nothing to clean up yet: leave quietly
+    _os._exit(130)
+
+
+# The ``logtool`` command: Ctrl-C while the imports run exits quietly with 130
+# (logtool.cli puts Python's handler back once they are done).  Importing the
+# library from a program of another name leaves its handlers alone.
+if (_os.path.basename(_sys.argv[0]) if _sys.argv and _sys.argv[0] else "") == "logtool":
+    try:
+        _signal.signal(_signal.SIGINT, _interrupted_while_starting)
+    except ValueError:  # not the main thread
+        pass
+
+from importlib.metadata import PackageNotFoundError, version as _version  # noqa: E402
 
 try:
     __version__ = _version("logtool")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Callable, Sequence
 
@@ -13,6 +14,11 @@ def check_jobs(jobs) -> int:
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ConfigError(f"--jobs {jobs!r}: expected a positive number of processes")
     return jobs
+
+
+def _ignore_sigint() -> None:
+    """Worker start-up: Ctrl-C is the parent's to handle (no traceback from each worker)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def run_jobs(fn: Callable, items: Sequence, jobs: int = 1,
@@ -32,7 +38,8 @@ def run_jobs(fn: Callable, items: Sequence, jobs: int = 1,
     if progress:
         progress(0, total)
     if jobs > 1 and len(items) > 1:
-        with ProcessPoolExecutor(max_workers=min(jobs, len(items))) as pool:
+        pool = ProcessPoolExecutor(max_workers=min(jobs, len(items)), initializer=_ignore_sigint)
+        try:
             futs = {pool.submit(fn, item): i for i, item in enumerate(items)}
             for f in as_completed(futs):
                 i = futs[f]
@@ -40,6 +47,13 @@ def run_jobs(fn: Callable, items: Sequence, jobs: int = 1,
                 done += weights[i]
                 if progress:
                     progress(done, total)
+        except BaseException:
+            # Ctrl-C or a failure: stop the workers now rather than finish their jobs
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
     else:
         for i, item in enumerate(items):
             results[i] = fn(item)

@@ -3,6 +3,18 @@
 from __future__ import annotations
 
 import os
+import signal
+import sys
+import threading
+
+from .. import _interrupted_while_starting
+
+# Ctrl-C while the (slow) imports below run must not print a traceback.
+_start_handler = None
+if threading.current_thread() is threading.main_thread():
+    _start_handler = signal.signal(signal.SIGINT, _interrupted_while_starting)
+    if _start_handler is _interrupted_while_starting:  # set by logtool/__init__ for the command
+        _start_handler = signal.default_int_handler
 
 # The CLI's matrices are small and its parallelism is in processes (--jobs): one
 # BLAS thread per process avoids oversubscribing the cores (measured: identify
@@ -19,7 +31,13 @@ from . import identify as _identify  # noqa: E402,F401
 from . import evaluate as _evaluate  # noqa: E402,F401
 from . import simulate as _simulate  # noqa: E402,F401
 
+if _start_handler is not None:
+    signal.signal(signal.SIGINT, _start_handler)
+
 
 def main() -> None:
-    """Console-script entry point."""
-    app(prog_name="logtool")
+    """Console-script entry point; Ctrl-C exits quietly with status 130."""
+    try:
+        app(prog_name="logtool")
+    except KeyboardInterrupt:  # between the commands' own handling (app.py) and here
+        sys.exit(130)

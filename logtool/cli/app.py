@@ -71,7 +71,8 @@ class _Group(typer.core.TyperGroup):
                 error_line(f"{name}{exc.strerror or exc}")
                 raise typer.Exit(1) from None
             except KeyboardInterrupt:
-                error_line("interrupted")
+                # quietly, as a shell command does; temporary files were removed on the way out
+                caught.clear()
                 raise typer.Exit(130) from None
             except Exception as exc:  # a bug: still one line, with a way to see more
                 if debug:

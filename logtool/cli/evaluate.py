@@ -14,7 +14,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ..control.config import check_name
-from ..errors import ConfigError
+from ..errors import ConfigError, LogFormatError
 from ..replay.batch import Settings, parse_controllers, read_config, run_batch, table_rows, write_results
 from ..replay.scenarios import HORIZONS, SCENARIOS, check_scenario
 from .app import app, stderr_is_terminal
@@ -55,7 +55,7 @@ def print_table(rows: list[dict], console: Console) -> None:
 
 @app.command("evaluate")
 def evaluate(
-    inputs: List[Path] = typer.Argument(..., help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
+    inputs: List[Path] = typer.Argument(..., readable=False, help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
     controllers: str = typer.Option("pid,mrac,dmc,admc,admc-smooth", "--controllers",
                                     help="Comma-separated controllers to replay."),
     scenario: str = typer.Option("dropoff", "--scenario",
@@ -64,7 +64,7 @@ def evaluate(
     load: Optional[List[float]] = typer.Option(None, "--load",
                                                help="Load mass (kg) for replays (repeatable; default 0.3 and "
                                                     "0.4); for logs, the load label when given once."),
-    config: Optional[Path] = typer.Option(None, "--config", help="JSON of controller parameters and a 'replay' section."),
+    config: Optional[Path] = typer.Option(None, "--config", readable=False, help="JSON of controller parameters and a 'replay' section."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel processes."),
     out: Path = typer.Option(Path("evaluation"), "--out", help="Output folder for results.json and results.csv."),
     controller: Optional[str] = typer.Option(None, "--controller", help="Controller label for the flight logs."),
@@ -112,3 +112,7 @@ def evaluate(
     console = Console()
     print_table(table_rows(doc["records"]), console)
     console.print(f"wrote {jpath} and {cpath} ({len(doc['records'])} records)")
+    if doc.get("failed"):  # each is a warning line; the batch went on, the exit says so
+        n = len(doc["failed"])
+        raise LogFormatError(f"{n} input{'s' * (n > 1)} could not be read and {'were' if n > 1 else 'was'} "
+                             f"skipped; the others' results are in {jpath}")

@@ -111,7 +111,7 @@ def _summary(model, out_path: Path) -> None:
 
 @app.command("identify")
 def identify_cmd(
-    logs: List[Path] = typer.Argument(..., help="DataFlash logs; several are merged as separate experiments "
+    logs: List[Path] = typer.Argument(..., readable=False, help="DataFlash logs; several are merged as separate experiments "
                                                 "(or identified one by one with --each)."),
     input: str = typer.Option("CTUN.DAlt", "--input", help="Input channel (MESSAGE.Field or channel name)."),
     output: Optional[str] = typer.Option(None, "--output", help="Output channel (default: the altitude channel)."),
@@ -119,7 +119,7 @@ def identify_cmd(
     t_from: Optional[float] = typer.Option(None, "--from", help="Segment start, s since boot."),
     t_to: Optional[float] = typer.Option(None, "--to", help="Segment end, s since boot."),
     validate: Optional[Path] = typer.Option(
-        None, "--validate",
+        None, "--validate", readable=False,
         help="Validate on this log instead of the last third (its automatic segment; its whole span with --from/--to).",
     ),
     na: int = typer.Option(2, "--na", help="Order of A."),

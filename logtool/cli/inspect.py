@@ -151,7 +151,7 @@ def _print(s: dict) -> None:
 
 @app.command("inspect")
 def inspect(
-    log: Path = typer.Argument(..., help="A DataFlash log (.bin; .log and .tlog where they fit)."),
+    log: Path = typer.Argument(..., readable=False, help="A DataFlash log (.bin; .log and .tlog where they fit)."),
     json_out: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
     load_channel: Optional[str] = typer.Option(
         None, "--load-channel",

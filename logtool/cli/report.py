@@ -14,7 +14,7 @@ from .app import app
 @app.command("report")
 def report(
     inputs: Optional[List[Path]] = typer.Argument(
-        None, help="Results files (logtool evaluate; its --out folder stands for its results.json) "
+        None, readable=False, help="Results files (logtool evaluate; its --out folder stands for its results.json) "
                    "and model files (logtool identify; an --each folder for its *.model.json).",
         show_default=False),
     out: Path = typer.Option(..., "--out", "-o", help="Report folder: index.html, figures/*.png, CSV."),

@@ -118,7 +118,11 @@ def _task_log(path: str, s: Settings, sha256: str) -> dict:
                                               sha256=sha256)
         except LogtoolError as exc:
             return {"records": [], "traces": [], "flight": None, "skip": f"{path}: {exc} (skipped)",
-                    "warnings": [str(w.message) for w in caught]}
+                    "failed": True, "warnings": [str(w.message) for w in caught]}
+        except Exception as exc:  # noqa: BLE001 - one bad log must not stop the batch (as identify --each)
+            return {"records": [], "traces": [], "flight": None,
+                    "skip": f"{path}: internal error {type(exc).__name__}: {exc} (skipped)",
+                    "failed": True, "warnings": [str(w.message) for w in caught]}
     return {"records": recs, "traces": [], "flight": flight, "skip": skip,
             "warnings": [str(w.message) for w in caught]}
 
@@ -171,10 +175,12 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
     # a model runs every controller; a log is scored once
     weights = [len(s.controllers) if t[0] == "model" else 1 for t in tasks]
     results = run_jobs(_run, tasks, jobs=jobs, progress=progress, weights=weights)
-    records, traces, flights, skipped = [], [], [], []
+    records, traces, flights, skipped, failed = [], [], [], [], []
     for res in results:
         for msg in res.get("warnings", []):
             warnings.warn(msg, LogtoolWarning, stacklevel=2)
+        if res.get("failed"):
+            failed.append(res["skip"])
         if res.get("skip"):
             skipped.append(res["skip"])
             warnings.warn(res["skip"], SkipWarning, stacklevel=2)
@@ -197,6 +203,7 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
         "flights": flights,
         "traces": traces,
         "skipped": skipped,
+        "failed": failed,  # inputs that could not be read: evaluate exits 1 after writing the rest
     }
 
 

@@ -138,6 +138,9 @@ def evaluate_log(path, controller: str | None = None, load_kg: float | None = No
     t_all, y_all = alt.t_s, alt.values
     ok = np.isfinite(t_all) & np.isfinite(y_all)
     t_all, y_all = t_all[ok], y_all[ok]
+    if t_all.size == 0:  # nothing to score: said, not null indices in silence
+        return flight, [], (f"{path}: altitude channel {alt.source} has no finite samples "
+                            f"({alt.values.size} samples, all NaN or inf); drop-off evaluation skipped")
     for i, ev in enumerate(rel):
         t_end = min(ev.t_s + post_s, (rel[i + 1].t_s - 0.5) if i + 1 < len(rel) else math.inf,
                     float(t_all[-1]) if t_all.size else -math.inf)
