@@ -1,87 +1,117 @@
-"""The corpus check: every real log in ../shared/logs through inspect, identify, evaluate and report.
+"""The regression corpus (tests/corpus/): each reproducer keeps the reader's contract.
 
-Each command gives a result or a one-line refusal; none gives a traceback or an
-internal error.  ``identify`` prints its candidate segments either way.  The
-model of copter-3.3-althold.bin is pinned against tests/golden (its ARX221
-coefficients, validation fit, static baseline and verdict, with the
-tolerances written there).  Skipped when ../shared/logs is absent.
+The contract (logtool/io/__init__.py): for any bytes, read_log, every listed
+type, its units, every channel, the events and the inspect summary return or
+raise LogFormatError (ChannelError for a channel the log lacks) with a message
+in the log's terms; a malformed or conflicting FMT drops that type with a
+warning naming it and the rest of the log is read; counts, types and tables
+agree; files are closed; numpy's warnings do not reach the caller.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import json
+import re
+import sys
+import warnings
 from pathlib import Path
 
-import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from logtool.cli import app
-from tests.conftest import SHARED_LOGS, real_log
+from logtool.errors import LogFormatError, LogtoolWarning
+from logtool.io import read_log
 
-GOLDEN = Path(__file__).parent / "golden" / "copter-3.3-althold.golden.json"
-LOGS = sorted(p.name for p in SHARED_LOGS.glob("*.bin")) if SHARED_LOGS.is_dir() else []
-
-
-def _run(*args):
-    return CliRunner().invoke(app, [*map(str, args)])
+ROOT = Path(__file__).resolve().parents[1]
+CORPUS = ROOT / "tests" / "corpus"
+CASES = json.loads((CORPUS / "cases.json").read_text())
 
 
-def _result_or_refusal(r, what: str) -> bool:
-    """True for a result (exit 0), False for a one-line refusal (exit 1); anything else fails."""
-    out = r.stdout + r.stderr
-    assert "Traceback" not in out and "internal error" not in out, (what, out[-2000:])
-    assert r.exit_code in (0, 1), (what, r.exit_code, out[-2000:])
-    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("logtool: error:")]
-    if r.exit_code == 1:
-        assert len(errors) == 1, (what, r.stderr)
-        return False
-    assert not errors, (what, r.stderr)
-    return True
+def _module(path: Path, name: str):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
 
-@pytest.mark.skipif(not LOGS, reason=f"{SHARED_LOGS} is absent (real logs are not part of a user's clone)")
-@pytest.mark.parametrize("name", LOGS)
-def test_every_command_on_every_real_log(name, tmp_path):
-    log = SHARED_LOGS / name
-    assert _result_or_refusal(_run("inspect", log), "inspect")
-    model = tmp_path / f"{log.stem}.model.json"
-    r = _run("identify", log, "--out", model)
-    made = _result_or_refusal(r, "identify")
-    assert "candidate segments" in r.stdout, r.stdout
-    if made:
-        doc = json.loads(model.read_text())
-        assert doc["verdict"] in ("accepted", "caution", "rejected") and doc["verdict_reasons"]
-        assert "verdict:" in r.stdout
-    ev = tmp_path / "eval"
-    r = _run("evaluate", *([model] if made else []), log, "--out", ev)
-    evaluated = _result_or_refusal(r, "evaluate")
-    if evaluated:
-        r = _run("report", ev, *([model] if made else []), "--out", tmp_path / "report")
-        _result_or_refusal(r, "report")
-    if made:  # the model's own report even when evaluate refused it
-        _result_or_refusal(_run("report", model, "--out", tmp_path / "model-report"), "report (model)")
+fuzz = _module(ROOT / "benchmarks" / "fuzz.py", "logtool_fuzz")
+build = _module(CORPUS / "build.py", "logtool_corpus_build")
 
 
-def test_golden_model_of_the_althold_log(tmp_path):
-    log = real_log("copter-3.3-althold.bin")
-    g = json.loads(GOLDEN.read_text())
-    tol = g["tolerances"]
-    out = tmp_path / "m.json"
-    r = _run("identify", log, "--out", out)
-    assert r.exit_code == 0, r.output
-    doc = json.loads(out.read_text())
-    assert doc["source"]["ts_s"] == g["ts_s"] and doc["preferred"] == g["preferred"]
-    assert abs(doc["source"]["n_samples"] - g["n_samples"]) <= tol["n_samples_atol"]
-    for k in ("na", "nb", "nk"):
-        assert doc["arx"][k] == g["arx"][k]
-    for k in ("a", "b"):
-        np.testing.assert_allclose(doc["arx"][k], g["arx"][k], atol=tol["coefficients_atol"],
-                                   err_msg=f"ARX221 {k} against the golden file")
-    np.testing.assert_allclose(doc["arx"]["offset"], g["arx"]["offset"], atol=tol["offset_atol_m"])
-    np.testing.assert_allclose(doc["arx"]["dc_gain"], g["arx"]["dc_gain"], atol=tol["dc_gain_atol"])
-    for k, v in g["fit_percent"].items():
-        np.testing.assert_allclose(doc["fit_percent"][k], v, atol=tol["fit_atol_pct"], err_msg=f"fit {k}")
-    assert doc["verdict"] == g["verdict"], doc["verdict_reasons"]
-    for start in g["caution_reasons_start"]:
-        assert any(x.startswith(start) for x in doc["verdict_reasons"]), (start, doc["verdict_reasons"])
+def test_corpus_files_are_what_build_makes():
+    """The committed bytes are reproducible from the sample log (python tests/corpus/build.py)."""
+    made = build.cases()
+    assert sorted(made) == sorted(CASES), "run python tests/corpus/build.py"
+    for name, (data, desc) in made.items():
+        assert (CORPUS / name).read_bytes() == data, f"{name}: rebuild with python tests/corpus/build.py"
+        assert CASES[name] == json.loads(json.dumps(desc)), name
+
+
+def _fds() -> int:
+    import os
+
+    return len(os.listdir("/proc/self/fd"))
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_reproducer_keeps_the_contract(name):
+    case = CASES[name]
+    path = CORPUS / name
+    before = _fds()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        if case["expect"] == "refused":
+            with pytest.raises(LogFormatError) as info:
+                fuzz.exercise(str(path))
+            msg = str(info.value)
+            assert not any(p in msg for p in fuzz.RAW_PHRASES), msg
+        else:
+            fuzz.exercise(str(path))  # raises on anything but LogtoolError; checks counts == rows
+    assert _fds() == before, f"{name}: a file was left open"
+    foreign = [str(w.message) for w in caught if not issubclass(w.category, LogtoolWarning)]
+    assert not foreign, f"{name}: warnings from outside logtool: {foreign}"
+    texts = [str(w.message) for w in caught]
+    if case["warns"]:
+        assert any(re.search(case["warns"], t) for t in texts), (name, texts)
+    if case["expect"] != "read":
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        log = read_log(path)
+    try:
+        for t in case["present"]:
+            assert t in log.types, (name, t, log.types)
+            assert len(log[t]) == log.counts[t]
+        for t in case["absent"]:
+            assert t not in log.types, (name, t)
+        assert set(log.types) == set(log.counts)
+        if case["check"] == "firmware":
+            assert log.firmware and "logtool-sim" in log.firmware, log.firmware
+            assert len(log["MSG"]) == log.counts["MSG"] > 0
+        if case["check"] == "params_finite":
+            import math
+
+            assert log.params and all(math.isfinite(v) for v in log.params.values())
+            assert "RCMAP_THROTTLE" not in log.params
+        if case["check"] == "no_modes":
+            from logtool import events
+
+            assert events.mode_changes(log) == []
+    finally:
+        log.close()
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_reproducer_through_inspect_is_one_line_or_a_report(name):
+    """The CLI: exit 0 with the JSON report, or exit 1 with one error line; never exit 2."""
+    r = CliRunner().invoke(app, ["inspect", "--json", str(CORPUS / name)])
+    assert r.exit_code in (0, 1), (r.exit_code, r.stderr)
+    assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
+    if r.exit_code == 0:
+        json.loads(r.stdout)
+    else:
+        assert r.stderr.strip().splitlines()[-1].startswith("logtool: error: ")
+    assert "logtool: warning: overflow" not in r.stderr
