@@ -34,7 +34,7 @@ from .._parallel import check_jobs, run_jobs
 from ..control.config import CONTROLLER_NAMES, check_name, make_config
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
 from .flight import evaluate_log, sidecar_labels
-from .run import load_replay_models, replay
+from .run import load_replay_models, plant_models, replay
 from .scenarios import ReplayConfig, check_scenario
 
 RESULTS_SCHEMA = ("logtool.results", 1)
@@ -42,7 +42,10 @@ RECORD_KEYS = ("source", "log", "model", "controller", "load_kg", "scenario", "s
                "reference_m", "max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct",
                "iae", "ise", "itae", "control_effort", "step_time_us", "stable", "diverged_at_s", "note", "load_mode", "plant_switched",
                "horizons", "p", "c", "n_model", "seed_horizon_replaced", "excitation_m", "k_gain",
-               "model_verdict")
+               "plant", "ts_s", "kp", "ki", "kd", "gains",
+               "closed_loop_spectral_radius", "unstable_reason", "unstable_at_s", "load_step_m", "load_direction",
+               "noise_m", "max_error_noise_free_m", "steady_state_error_noise_free_m",
+               "compensation_time_noise_free_s", "overshoot_noise_free_pct", "window_end_s", "model_verdict")
 DEFAULT_LOADS = (0.3, 0.4)
 
 
@@ -64,6 +67,10 @@ class Settings:
     force: bool = False
     #: the boot of flight logs that hold several
     boot: int | None = None
+    #: named seed plants replayed beside the model files (logtool.replay.plants)
+    plants: tuple = ()
+    #: their sample time (None: the seed's 0.01 s)
+    plant_ts_s: float | None = None
 
 
 def parse_controllers(text: str | Sequence[str]) -> tuple:
@@ -125,12 +132,12 @@ def model_verdict(path) -> tuple[str | None, list]:
     return (v if v in ("accepted", "caution", "rejected") else None), list(doc.get("verdict_reasons") or [])
 
 
-def _task_model(path: str, s: Settings, load: float | None) -> dict:
+def _task_model(path: str, s: Settings, load: float | None, plant: bool = False) -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        models = load_replay_models(path)
+        models = plant_models(path, s.plant_ts_s) if plant else load_replay_models(path)
         recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
-        verdict = model_verdict(path)[0]
+        verdict = None if plant else model_verdict(path)[0]  # a seed plant has no verdict
         for r in recs:
             r["model_verdict"] = verdict
     return {"records": recs, "traces": traces, "warnings": [str(w.message) for w in caught]}
@@ -154,15 +161,22 @@ def _task_log(path: str, s: Settings, sha256: str) -> dict:
 
 
 def _run(task):
-    kind, path, s, arg = task  # arg: the load of a model task, the file hash of a log task
-    return _task_model(path, s, arg) if kind == "model" else _task_log(path, s, arg)
+    kind, path, s, arg = task  # arg: the load of a model or plant task, the file hash of a log task
+    if kind == "log":
+        return _task_log(path, s, arg)
+    return _task_model(path, s, arg, plant=kind == "plant")
 
 
 def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, list]:
     """Check every input and list the tasks ``(kind, path, settings, load or sha256)`` and input entries."""
-    if not inputs:
-        raise LogFormatError("no inputs: give model files (logtool identify) and/or flight logs")
+    if not inputs and not s.plants:
+        raise LogFormatError("no inputs: give model files (logtool identify), flight logs and/or --plant")
     tasks, entries = [], []
+    for name in s.plants:
+        plant_models(name, s.plant_ts_s)  # name and sample time checked here
+        entries.append({"path": name, "sha256": None, "kind": "plant"})
+        for load in (s.loads or DEFAULT_LOADS):
+            tasks.append(("plant", name, s, float(load)))
     for raw in inputs:
         p = Path(raw)
         if not p.exists():
@@ -209,7 +223,7 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
     check_scenario(s.scenario)
     tasks, entries = plan_tasks(inputs, s)
     # a model runs every controller; a log is scored once
-    weights = [len(s.controllers) if t[0] == "model" else 1 for t in tasks]
+    weights = [1 if t[0] == "log" else len(s.controllers) for t in tasks]
     results = run_jobs(_run, tasks, jobs=jobs, progress=progress, weights=weights)
     records, traces, flights, skipped, failed = [], [], [], [], []
     for res in results:
@@ -251,8 +265,9 @@ _RECORD_NUMBERS = ("load_kg", "release_t_s", "reference_m", "max_error_m", "stea
 def check_results_doc(doc: dict) -> None:
     """Refuse a results document whose required parts are missing or mistyped (:class:`SchemaError`).
 
-    ``records``, ``flights`` and ``traces`` are lists of objects (``flights``
-    not empty: a results file is about at least one log); each record has
+    ``records``, ``flights`` and ``traces`` are lists of objects (not both
+    ``flights`` and ``records`` empty: a results file is about at least one
+    log or one replayed seed plant); each record has
     string ``source`` (``flight`` or ``replay``), ``scenario`` and
     ``controller``, and its numeric fields are numbers or null; each flight
     names its ``log``; ``inputs`` is a list of objects with a ``path``,
@@ -266,9 +281,10 @@ def check_results_doc(doc: dict) -> None:
             raise SchemaError(f"{key!r} is not a list of objects, expected the results of logtool evaluate")
     if "records" not in doc or "flights" not in doc:
         raise SchemaError("no 'records' and 'flights': not the results of logtool evaluate")
-    if not doc["flights"]:
-        raise SchemaError("results file has no flights (its 'flights' list is empty); expected the "
-                          "results of logtool evaluate on at least one log")
+    if not doc["flights"] and not doc["records"]:
+        # a replay of the seed plants alone (evaluate --plant) has records and no flights
+        raise SchemaError("results file has no flights and no replays (its 'flights' and 'records' lists "
+                          "are empty); expected the results of logtool evaluate")
     for i, r in enumerate(doc["records"]):
         for key in ("source", "scenario", "controller"):
             if not isinstance(r.get(key), str):
@@ -306,25 +322,29 @@ def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
 
 
 def table_rows(records: Sequence[dict]) -> list[dict]:
-    """Table 4.3 layout: mean E_M, E_SS, T_C, O_V per (source, scenario, controller, load).
+    """Table 4.3 layout: mean E_M, E_SS, T_C, O_V per (source, plant, scenario, controller, load).
 
-    Flight records are grouped per signal (``flight (measured)``, ``flight (filtered)``).
+    Flight records are grouped per signal (``flight (measured)``, ``flight (filtered)``); replays
+    per plant (``identified`` model files, or a seed plant).  The means are over the *stable*
+    runs only (``n``); ``unstable`` counts the others, which are listed apart, never averaged.
     """
     order = {n: i for i, n in enumerate(CONTROLLER_NAMES)}
     groups: dict = {}
     for r in records:
         src = r["source"] if r["source"] == "replay" else f"flight ({r.get('signal')})"
-        key = (src, r["scenario"], r["controller"], r.get("load_kg"))
+        plant = r.get("plant") or ("identified" if r["source"] == "replay" else None)
+        key = (src, r["scenario"], r["controller"], r.get("load_kg"), plant)
         groups.setdefault(key, []).append(r)
     rows = []
     rank = {"flight (measured)": 0, "flight (filtered)": 1, "replay": 2}
-    for key in sorted(groups, key=lambda k: (rank.get(k[0], 3), k[1], order.get(k[2], 99), k[2],
+    for key in sorted(groups, key=lambda k: (rank.get(k[0], 3), str(k[4]), k[1], order.get(k[2], 99), k[2],
                                              -1 if k[3] is None else k[3])):
         recs = groups[key]
-        row = {"source": key[0], "scenario": key[1], "controller": key[2], "load_kg": key[3], "n": len(recs),
-               "unstable": sum(1 for r in recs if not r.get("stable", True))}
+        stable = [r for r in recs if r.get("stable", True)]
+        row = {"source": key[0], "plant": key[4], "scenario": key[1], "controller": key[2], "load_kg": key[3],
+               "n": len(stable), "unstable": len(recs) - len(stable)}
         for m in ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct", "step_time_us"):
-            vals = [r[m] for r in recs if isinstance(r.get(m), (int, float)) and math.isfinite(r[m])]
+            vals = [r[m] for r in stable if isinstance(r.get(m), (int, float)) and math.isfinite(r[m])]
             row[m] = sum(vals) / len(vals) if vals else None
         rows.append(row)
     return rows
