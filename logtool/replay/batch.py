@@ -42,10 +42,11 @@ RECORD_KEYS = ("source", "log", "model", "controller", "load_kg", "scenario", "s
                "reference_m", "max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct",
                "iae", "ise", "itae", "control_effort", "step_time_us", "stable", "diverged_at_s", "note", "load_mode", "plant_switched",
                "horizons", "p", "c", "n_model", "seed_horizon_replaced", "excitation_m", "k_gain",
+               "model_verdict",
                "plant", "ts_s", "kp", "ki", "kd", "gains",
                "closed_loop_spectral_radius", "unstable_reason", "unstable_at_s", "load_step_m", "load_direction",
                "noise_m", "max_error_noise_free_m", "steady_state_error_noise_free_m",
-               "compensation_time_noise_free_s", "overshoot_noise_free_pct", "window_end_s", "model_verdict")
+               "compensation_time_noise_free_s", "overshoot_noise_free_pct", "window_end_s")
 DEFAULT_LOADS = (0.3, 0.4)
 
 
@@ -137,7 +138,8 @@ def _task_model(path: str, s: Settings, load: float | None, plant: bool = False)
         warnings.simplefilter("always")
         models = plant_models(path, s.plant_ts_s) if plant else load_replay_models(path)
         recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
-        verdict = None if plant else model_verdict(path)[0]  # a seed plant has no verdict
+        # a seed plant is the dissertation's own, not an identification with a verdict
+        verdict = None if plant else model_verdict(path)[0]
         for r in recs:
             r["model_verdict"] = verdict
     return {"records": recs, "traces": traces, "warnings": [str(w.message) for w in caught]}
