@@ -13,6 +13,7 @@ import dataclasses
 import functools
 from pathlib import Path
 
+from logtool.io.writer import DataFlashWriter
 from logtool.sim.flight import FlightConfig, simulate
 from logtool.sim.write import build_log
 
@@ -22,6 +23,19 @@ DATA = ("BARO", "CTUN", "RCIN", "RCOU", "RFND")
 #: BATTERY_FAILSAFE), EKF variance bad at 75 s and cleared at 76 s, crash check at 90 s
 ERRORS = ((70.0, 6, 1), (75.0, 16, 2), (76.0, 16, 0), (90.0, 12, 1))
 LAND_MODE, BATTERY_FAILSAFE_REASON = 9, 4
+
+
+def minimal_writer(firmware: str = "ArduCopter V4.5.0 (test)") -> DataFlashWriter:
+    """A writer with UNIT, FMTU, MULT, PARM and MSG defined, the unit tables and a firmware string written."""
+    w = DataFlashWriter()
+    w.define(119, "UNIT", "QbZ", "TimeUS,Id,Label", "s--", "F--")
+    w.define(118, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds", "s---", "F---")
+    w.define(120, "MULT", "Qbd", "TimeUS,Id,Mult", "s--", "F--")
+    w.define(32, "PARM", "QNff", "TimeUS,Name,Value,Default", "s---", "F---")
+    w.define(59, "MSG", "QZ", "TimeUS,Message", "s-", "F-")
+    w.write_units(1000)
+    w.write("MSG", 2000, firmware)
+    return w
 
 
 @functools.lru_cache(maxsize=1)

@@ -10,22 +10,15 @@ from typer.testing import CliRunner
 
 from logtool.cli import app
 from logtool.errors import SchemaError
-from logtool.io.writer import DataFlashWriter
 from logtool.sysid import SEED_PLANT, ArxModel, load_model
 from logtool.sysid.arx import min_samples
+from tests.oddlogs import minimal_writer
 
 
 def _log(path, u, y, t, extra_nan=None):
     """A minimal DataFlash log with CTUN.DAlt (u) and CTUN.Alt (y) at times t (s)."""
-    w = DataFlashWriter()
-    w.define(119, "UNIT", "QbZ", "TimeUS,Id,Label", "s--", "F--")
-    w.define(118, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds", "s---", "F---")
-    w.define(120, "MULT", "Qbd", "TimeUS,Id,Mult", "s--", "F--")
-    w.define(32, "PARM", "QNff", "TimeUS,Name,Value,Default", "s---", "F---")
-    w.define(59, "MSG", "QZ", "TimeUS,Message", "s-", "F-")
-    w.write_units(1000)
+    w = minimal_writer()
     w.define(130, "CTUN", "Qff", "TimeUS,DAlt,Alt", "smm", "F00")
-    w.write("MSG", 2000, "ArduCopter V4.5.0 (test)")
     for ti, ui, yi in zip(t, u, y):
         w.write("CTUN", int(round(ti * 1e6)), float(ui), float(yi))
     return w.save(path)

@@ -146,17 +146,9 @@ def test_plane_is_inspected_without_hovers(logs):
 
 
 def test_altitude_sources_disagree_warning(tmp_path):
-    from logtool.io.writer import DataFlashWriter
-
-    w = DataFlashWriter()
-    w.define(119, "UNIT", "QbZ", "TimeUS,Id,Label", "s--", "F--")
-    w.define(118, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds", "s---", "F---")
-    w.define(120, "MULT", "Qbd", "TimeUS,Id,Mult", "s--", "F--")
-    w.define(59, "MSG", "QZ", "TimeUS,Message", "s-", "F-")
-    w.write_units(1000)
+    w = oddlogs.minimal_writer()
     w.define(130, "CTUN", "Qff", "TimeUS,DAlt,Alt", "smm", "F00")
     w.define(64, "BARO", "Qf", "TimeUS,Alt", "sm", "F0")
-    w.write("MSG", 2000, "ArduCopter V4.5.0 (test)")
     for k in range(300):
         t = 1.0 + 0.1 * k
         w.write("CTUN", int(t * 1e6), 3.0, -19.6)  # the EKF altitude far below ...
