@@ -713,7 +713,10 @@ def build(
         t_lo = max(float(np.nanmin(u_ch.t_s)), float(np.nanmin(y_ch.t_s)))
         t_hi = min(float(np.nanmax(u_ch.t_s)), float(np.nanmax(y_ch.t_s)))
         try:
-            cands.extend(dict(c.to_dict(), log=path.name) for c in src.candidates(ts_s))
+            for c in src.candidates(ts_s):
+                if explicit and c.status == "used":  # the given segment is used, not this one
+                    c = c.with_status("usable", "usable; the segment given with --from/--to is used")
+                cands.append(dict(c.to_dict(), log=path.name))
         except LogtoolError:
             if not explicit:
                 raise

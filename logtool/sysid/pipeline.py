@@ -374,13 +374,19 @@ def check_options(offset: str = "segment", foptd: str = "two-point", na: int = 2
         raise ConfigError(f"--foptd {foptd!r}: expected two-point, step-least-squares or least-squares")
 
 
-def _one_log(p, boot: int | None):
-    """The log ``p`` (path or Log), one boot of it, refused unless it is a multicopter's."""
+def _one_log(p, boot: int | None, strict: bool = True):
+    """The log ``p`` (path or Log), one boot of it, refused unless it is a multicopter's.
+
+    ``strict=False`` (a validation log): ``boot`` applies only when the log holds several.
+    """
     from .. import read_log
-    from ..io.timeline import one_boot
+    from ..io.timeline import boots, one_boot
     from ..io.vehicle import require_multicopter
 
-    log = one_boot(read_log(p) if isinstance(p, (str, Path)) else p, boot)
+    log = read_log(p) if isinstance(p, (str, Path)) else p
+    if not strict and boot is not None and len(boots(log)) == 1:
+        boot = None
+    log = one_boot(log, boot)
     require_multicopter(log)
     return log
 
@@ -462,7 +468,7 @@ def _identify_logs(
         trim=False, exclude_releases=False, load_channel=load_channel)
     vdata = None
     if validate is not None:
-        vlog = _one_log(validate, boot)
+        vlog = _one_log(validate, boot, strict=False)
         # With an explicit --from/--to the validation log is used over its whole span;
         # otherwise its own automatic segment is chosen by the same rules.
         if explicit:
