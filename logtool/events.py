@@ -302,6 +302,10 @@ def log_errors(log) -> list[LogErrorEvent]:
     return out
 
 
+# ERR subsystem FAILSAFE_<X> and mode reason <X>_FAILSAFE name the same failsafe: one kind
+_FAILSAFE_KIND = {"BATT": "battery", "EKFINAV": "ekf", "DEADRECKON": "dead reckoning"}
+
+
 def failsafes(log, errors=None, modes=None) -> list[Failsafe]:
     """Failsafes: ERR of a ``FAILSAFE_*`` subsystem, EKF variance and crash-check errors, and mode
     changes whose reason (``MODE.Rsn``) is a failsafe; each with the mode it led to within
@@ -312,7 +316,7 @@ def failsafes(log, errors=None, modes=None) -> list[Failsafe]:
     found = []
     for e in errors:
         if e.is_failsafe:
-            kind = e.subsystem[len("FAILSAFE_"):].lower()
+            kind = _FAILSAFE_KIND.get(e.subsystem[len("FAILSAFE_"):], e.subsystem[len("FAILSAFE_"):].lower())
             found.append((e.t_s, kind, "occurred" if e.code else "resolved", f"ERR {e.subsystem}"))
         elif e.subsystem == "EKFCHECK" and e.code in (0, 2):
             found.append((e.t_s, "ekf variance", "occurred" if e.code else "resolved", f"ERR {e.name}"))

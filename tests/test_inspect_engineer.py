@@ -39,7 +39,9 @@ def test_err_names_and_failsafes(logs):
     assert got == [(70.0, "FAILSAFE_BATT", 1, "FAILSAFE_OCCURRED"), (75.0, "EKFCHECK", 2, "EKFCHECK_BAD_VARIANCE"),
                    (76.0, "EKFCHECK", 0, "EKFCHECK_VARIANCE_CLEARED"), (90.0, "CRASH_CHECK", 1, "CRASH_CHECK_CRASH")]
     fs = {(f["kind"], f["state"]): f for f in doc["failsafes"]}
-    batt = fs[("batt", "occurred")]
+    batt = fs[("battery", "occurred")]
+    # the ERR and the LAND's mode reason BATTERY_FAILSAFE are one failsafe, listed once
+    assert [f["kind"] for f in doc["failsafes"]].count("battery") == 1, doc["failsafes"]
     assert batt["action_mode"] == "LAND" and batt["action_t_s"] == pytest.approx(70.0, abs=1e-3)
     assert ("ekf variance", "occurred") in fs and ("ekf variance", "resolved") in fs and ("crash", "occurred") in fs
     land = [m for m in doc["modes"] if m["mode"] == "LAND"][0]

@@ -18,7 +18,7 @@ from .app import app, stderr_is_terminal, warning_line
 
 fleet_app = typer.Typer(
     help="Fleet scale: ingest every log into a Parquet flight dataset (on Dask), query it with SQL, "
-         "report per-vehicle trends and drift.",
+         "report per-vehicle trends and drift.\n\nExample:\n\n\b\n    logtool fleet ingest logs/ --out fleet.dataset",
     no_args_is_help=True,
 )
 app.add_typer(fleet_app, name="fleet")

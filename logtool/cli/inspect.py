@@ -296,7 +296,8 @@ def inspect(
         help="MESSAGE.Field of the load (gripper) PWM when the parameters name none, e.g. RCIN.C7.",
     ),
 ) -> None:
-    """Firmware, duration, messages, channels, modes, load releases and hovers of LOG.
+    """Firmware, vehicle type, boots, message rates, logging gaps, channels, altitude sources, modes,
+    EV events, ERR errors, failsafes, armed/airborne intervals, load releases and hovers of LOG.
 
     Example:
 
