@@ -25,16 +25,18 @@ ERRORS = ((70.0, 6, 1), (75.0, 16, 2), (76.0, 16, 0), (90.0, 12, 1))
 LAND_MODE, BATTERY_FAILSAFE_REASON = 9, 4
 
 
-def minimal_writer(firmware: str = "ArduCopter V4.5.0 (test)") -> DataFlashWriter:
-    """A writer with UNIT, FMTU, MULT, PARM and MSG defined, the unit tables and a firmware string written."""
-    w = DataFlashWriter()
+def minimal_writer(firmware: str | None = "ArduCopter V4.5.0 (test)", keep: bool = False) -> DataFlashWriter:
+    """A writer with UNIT, FMTU, MULT, PARM and MSG defined, the unit tables and (unless None) a firmware
+    string written; ``keep`` as :class:`~logtool.io.writer.DataFlashWriter`'s."""
+    w = DataFlashWriter(keep=keep)
     w.define(119, "UNIT", "QbZ", "TimeUS,Id,Label", "s--", "F--")
     w.define(118, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds", "s---", "F---")
     w.define(120, "MULT", "Qbd", "TimeUS,Id,Mult", "s--", "F--")
     w.define(32, "PARM", "QNff", "TimeUS,Name,Value,Default", "s---", "F---")
     w.define(59, "MSG", "QZ", "TimeUS,Message", "s-", "F-")
     w.write_units(1000)
-    w.write("MSG", 2000, firmware)
+    if firmware is not None:
+        w.write("MSG", 2000, firmware)
     return w
 
 

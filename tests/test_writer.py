@@ -9,7 +9,8 @@ import pytest
 from pymavlink import DFReader
 
 from logtool.errors import ConfigError, OutputError
-from logtool.io.writer import MULTIPLIERS, UNITS, DataFlashWriter
+from logtool.io.writer import MULTIPLIERS, UNITS
+from tests.oddlogs import minimal_writer
 
 
 def _read_all(path):
@@ -31,13 +32,7 @@ def _same(written, read, name, col):
 
 
 def _writer():
-    w = DataFlashWriter(keep=True)
-    w.define(119, "UNIT", "QbZ", "TimeUS,Id,Label", "s--", "F--")
-    w.define(118, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds", "s---", "F---")
-    w.define(120, "MULT", "Qbd", "TimeUS,Id,Mult", "s--", "F--")
-    w.define(32, "PARM", "QNff", "TimeUS,Name,Value,Default", "s---", "F---")
-    w.define(59, "MSG", "QZ", "TimeUS,Message", "s-", "F-")
-    w.write_units(1000)
+    w = minimal_writer(firmware=None, keep=True)
     w.define(0, "CTUN", "Qffffffefffhh", "TimeUS,ThI,ABst,ThO,ThH,DAlt,Alt,BAlt,DSAlt,SAlt,TAlt,DCRt,CRt",
              "s----mmmmmmnn", "F----00B000BB")
     w.define(116, "RFND", "QBCBBb", "TimeUS,Instance,Dist,Stat,Orient,Quality", "s#m--%", "F-B---")
