@@ -405,27 +405,27 @@ def exercise(path: str) -> dict:
     from logtool.errors import ChannelError
     from logtool.io import read_log
 
-    stage = STAGE[0] = "read_log"
+    STAGE[0] = "read_log"
     info: dict = {}
     log = read_log(path)
     STAGE[0] = "after read_log"
     try:
         info["types"] = len(log.types)
         for name in log.types:
-            stage = f"log[{name!r}]"
+            STAGE[0] = f"log[{name!r}]"
             df = log[name]
             if len(df) != log.counts[name]:
                 raise AssertionError(f"{name}: counts says {log.counts[name]}, table has {len(df)} rows")
-            stage = f"units({name!r})"
+            STAGE[0] = f"units({name!r})"
             log.units(name)
         for name, src in channels.available(log).items():
-            stage = f"channel {name}"
+            STAGE[0] = f"channel {name}"
             try:
                 channels.get(log, name)
             except ChannelError:
                 if src is not None:
                     raise
-        stage = "events"
+        STAGE[0] = "events"
         events.mode_changes(log)
         events.armed_intervals(log)
         events.airborne_intervals(log)
@@ -433,7 +433,7 @@ def exercise(path: str) -> dict:
             events.load_releases(log)
         except ChannelError:
             pass
-        stage = "summary"
+        STAGE[0] = "summary"
         json.dumps(summarize(log), allow_nan=False)
     finally:
         log.close()

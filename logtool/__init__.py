@@ -26,12 +26,17 @@ if (_os.path.basename(_sys.argv[0]) if _sys.argv and _sys.argv[0] else "") == "l
     except ValueError:  # not the main thread
         pass
 
-from importlib.metadata import PackageNotFoundError, version as _version  # noqa: E402
 
-try:
-    __version__ = _version("logtool")
-except PackageNotFoundError:  # running from a source tree without install
-    __version__ = "0.0.0+unknown"
+def __getattr__(name: str):
+    # importlib.metadata costs ~45 ms: only ``--version`` and the report's footer ask
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            return version("logtool")
+        except PackageNotFoundError:  # running from a source tree without install
+            return "0.0.0+unknown"
+    raise AttributeError(f"module 'logtool' has no attribute {name!r}")
 
 
 def read_log(path, types=None, progress=None):

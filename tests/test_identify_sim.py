@@ -1,6 +1,6 @@
 """Identification on the project's simulated flights, against their truth sidecars.
 
-Tolerances (issue 4): validation fit >= 80 %, DC gain and time constant within
+Tolerances: validation fit >= 80 %, DC gain and time constant within
 10 % of the truth's.  The time constant compared is the 63.2 % rise time
 (``t63_s``), the seed's definition of the time constant (section 3.2.10);
 the ARX221 is a reduced model of the simulator's 5th-order closed loop, so its
@@ -19,6 +19,7 @@ from typer.testing import CliRunner
 
 from logtool.cli import app
 from logtool.sysid import ArxModel, load_model
+from logtool.sysid.model import t63
 
 from tests.conftest import SAMPLE_LOGS
 
@@ -60,7 +61,10 @@ def test_validation_fit_dc_gain_time_constant(identified):
         assert fits[key] > fits["validation_static_baseline"], p.name
         best = m.doc["refined"] if m.doc["preferred"] == "refined" else m.doc["arx"]
         np.testing.assert_allclose(best["dc_gain"], tb["dc_gain"], rtol=0.10, err_msg=f"{p.name}: DC gain")
-        np.testing.assert_allclose(best["t63_s"], tb["t63_s"], rtol=0.10, err_msg=f"{p.name}: time constant (t63)")
+        # the same definition on both sides (sysid.model.t63, interpolated): the sidecar's
+        # t63_s is the first sample past 63.2 %, up to one sample later
+        true_t63 = t63(ArxModel.from_dict(tb["arx"]))
+        np.testing.assert_allclose(best["t63_s"], true_t63, rtol=0.10, err_msg=f"{p.name}: time constant (t63)")
         assert m.doc["stable"] is True
 
 

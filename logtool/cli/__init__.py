@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import sys
 import threading
 
 from .. import _interrupted_while_starting
@@ -22,22 +21,18 @@ if threading.current_thread() is threading.main_thread():
 # Set before numpy is first imported; a value the user set wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from .app import app
+from .app import app  # noqa: E402
 
-# Each command module registers itself on ``app`` when imported.
-from . import inspect as _inspect  # noqa: F401,E402
-from . import report  # noqa: E402,F401
-from . import identify as _identify  # noqa: E402,F401
-from . import evaluate as _evaluate  # noqa: E402,F401
-from . import simulate as _simulate  # noqa: E402,F401
+# Each command module (app.COMMANDS) is imported, and registers itself on ``app``,
+# only when its command runs: ``logtool --help`` imports no numerics.
 
 if _start_handler is not None:
     signal.signal(signal.SIGINT, _start_handler)
 
 
 def main() -> None:
-    """Console-script entry point; Ctrl-C exits quietly with status 130."""
+    """Console-script entry point."""
     try:
         app(prog_name="logtool")
-    except KeyboardInterrupt:  # between the commands' own handling (app.py) and here
-        sys.exit(130)
+    except KeyboardInterrupt:  # Ctrl-C before a command runs (while importing)
+        raise SystemExit(130) from None

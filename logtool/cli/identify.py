@@ -9,12 +9,28 @@ from typing import List, Optional
 
 import typer
 
-from ..errors import ConfigError
+from .._jsonio import check_writable
+from ..errors import ConfigError, IdentificationError, about
 from .app import app
 
 
 def _pct(x) -> str:
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.1f}%"
+
+
+def segment_table(rows: list, con) -> None:
+    """The candidate stretches (:func:`logtool.sysid.data.candidate_segments`) and what became of each."""
+    if not rows:
+        return
+    con.print("candidate segments (airborne stretches by mode, less the take-off, landing and mode-change margins):")
+    style = {"used": "bold green", "usable": "green", "rejected": "red"}
+    logs = {r.get("log") for r in rows}
+    for r in rows:
+        left = (f"{r['t_start_s']:.1f}-{r['t_end_s']:.1f} s ({r['duration_s']:.1f} s)" if r["duration_s"] > 0
+                else "nothing")
+        who = f"{r['log']}: " if len(logs) > 1 else ""
+        con.print(f"  [{style.get(r['status'], '')}]{r['status']:<8}[/] {who}{r['modes']} "
+                  f"{r['stretch_start_s']:.1f}-{r['stretch_end_s']:.1f} s ({r['kind']}) -> {left}: {r['reason']}")
 
 
 def _summary(model, out_path: Path) -> None:
@@ -26,6 +42,7 @@ def _summary(model, out_path: Path) -> None:
     src = d["source"]
     con.print(f"[bold]logtool identify[/bold]: {src['input']} -> {src['output']}, ts = {src['ts_s']:g} s, "
               f"{src['n_samples']} samples in {len(src['segments'])} segment(s)")
+    segment_table(d.get("segments") or [], con)
     con.print(f"segment: {src['segment_choice']}")
     for n in src.get("notes") or []:
         con.print(f"note: {n}")
@@ -56,7 +73,11 @@ def _summary(model, out_path: Path) -> None:
               _pct(f.get("validation_static_baseline")))
     t.add_row("y = u", "", _pct(f.get("validation_identity_baseline")))
     con.print(t)
-    con.print(f"verdict: {d['verdict']}")
+    con.print(f"baseline: {d['baseline_verdict']}")
+    colour = {"accepted": "green", "caution": "yellow", "rejected": "red"}.get(d["verdict"], "")
+    con.print(f"[bold {colour}]verdict: {d['verdict'].upper()}[/]")
+    for r in d.get("verdict_reasons") or []:
+        con.print(f"  {r}")
     w = d.get("whole_interval")
     if w and "validation" in w:
         con.print(
@@ -138,15 +159,23 @@ def identify_cmd(
     each: bool = typer.Option(False, "--each", help="Identify every log separately: <stem>.model.json in --out."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel processes for --each."),
     json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
+    boot: Optional[int] = typer.Option(
+        None, "--boot", help="Which boot of a log that holds several (time since boot restarts), from 1."),
 ) -> None:
-    """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs."""
+    """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs.
+
+    Example:
+
+    \b
+        logtool identify flight.bin --out flight.model.json
+    """
     from .._jsonio import output_dir
     from ..sysid.model import write_model
     from ..sysid.pipeline import identify_logs
 
     options = dict(input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, validate=validate, na=na, nb=nb,
                    nk=nk, offset=offset, trim=trim, refine=refine, foptd=foptd, foptd_max_nfev=foptd_max_nfev,
-                   lam=lam, load_channel=load_channel)
+                   lam=lam, load_channel=load_channel, boot=boot)
     if each:
         _each(logs, out, jobs, options, json_out)
         return
@@ -155,9 +184,24 @@ def identify_cmd(
     out_path = out if out is not None else logs[0].with_name(logs[0].stem + ".model.json")
     if out_path.is_dir():
         raise ConfigError(f"--out {out_path}: is a directory, expected a file name (or give --each)")
-    # a missing folder is created, as by every command's --out (checked before the work)
-    output_dir(out_path.parent if str(out_path.parent) else Path("."), f"--out {out_path}: folder")
-    model = identify_logs(logs, options={"out": str(out_path)}, **options)
+    # a missing folder is created, as by every command's --out; then probed (before the work)
+    folder = out_path.parent if str(out_path.parent) else Path(".")
+    check_writable(folder, f"--out {out_path}: folder", folder=True)
+    output_dir(folder, f"--out {out_path}: folder")
+    check_writable(out_path)
+    try:
+        model = identify_logs(logs, options={"out": str(out_path)}, **options)
+    except IdentificationError as exc:
+        # the candidates say why no stretch could be used; the error line says what to do
+        if not json_out and hasattr(exc, "candidates"):
+            from rich.console import Console
+
+            con = Console(highlight=False, soft_wrap=True)
+            if exc.candidates:
+                segment_table(exc.candidates, con)
+            else:
+                con.print("candidate segments: none (no airborne stretch in the log)")
+        raise
     write_model(model, out_path)
     if json_out:
         sys.stdout.write(out_path.read_text(encoding="utf-8"))
@@ -176,6 +220,7 @@ def _each(logs, out, jobs, options, json_out) -> None:
         raise ConfigError("--each needs --out FOLDER (one <stem>.model.json per log is written there)")
     if json_out:
         raise ConfigError("--json prints one model: not with --each")
+    check_writable(out, folder=True)
     err = Console(stderr=True)
     with Progress(TextColumn("identify"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=err, transient=True, disable=not stderr_is_terminal()) as bar:
@@ -189,12 +234,12 @@ def _each(logs, out, jobs, options, json_out) -> None:
     failed = 0
     for r in results:
         for w in dict.fromkeys(r.warnings):
-            warning_line(f"{Path(r.log).name}: {w}")
+            warning_line(about(Path(r.log).name, w))
         if r.ok:
             con.print(f"{r.log} -> {r.out} ({r.seconds:.1f} s)")
         else:
             failed += 1
-            error_line(f"{r.log}: {r.error}")
+            error_line(about(r.log, r.error))
     con.print(f"{len(results) - failed} of {len(results)} logs identified into {out}")
     if failed:
         raise typer.Exit(1)

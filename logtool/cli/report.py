@@ -26,9 +26,18 @@ def report(
         False, "--overwrite", help="Write into an --out folder that holds files logtool did not write "
                                    "(they are kept; only the report's own files are replaced)."),
 ) -> None:
-    """Write the post-flight review: overview, box plots, flights, identification, replay."""
+    """Write the post-flight review: overview, box plots, flights, identification, replay.
+
+    Example:
+
+    \b
+        logtool report evaluation/results.json flight.model.json --out review
+    """
     from ..report import build_report
 
+    from .._jsonio import check_writable
+
+    check_writable(out, folder=True)
     paths = list(inputs or [])
     command = ["logtool", "report", *map(str, paths), "--out", str(out)]
     if all_flights:

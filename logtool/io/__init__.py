@@ -38,8 +38,6 @@ a short run of which is in the test suite, and by ``tests/corpus/``):
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from .._jsonio import input_file
 from ..errors import LogFormatError
 from .dataflash import Log, read_binary

@@ -85,7 +85,7 @@ def _replace_type(msgs, names, name, new_fmt: bytes, new_cols: bytes, values) ->
     length = 3 + struct.calcsize("<" + "".join(_STRUCT[c] for c in new_fmt.decode()))
     _patch_fmt(msgs, names, name, format=new_fmt, columns=new_cols, length=length)
     k = 0
-    for i, (tt, m) in enumerate(msgs):
+    for i, (tt, _m) in enumerate(msgs):
         if tt == t:
             body = struct.pack("<" + "".join(_STRUCT[c] for c in new_fmt.decode()), *values(k))
             msgs[i] = (t, HEAD + bytes([t]) + body)
