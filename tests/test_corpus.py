@@ -68,6 +68,11 @@ def test_reproducer_keeps_the_contract(name):
                 fuzz.exercise(str(path))
             msg = str(info.value)
             assert not any(p in msg for p in fuzz.RAW_PHRASES), msg
+        elif case["expect"] == "any":  # read or refused in one line; nothing else
+            try:
+                fuzz.exercise(str(path))
+            except LogFormatError as exc:
+                assert not any(p in str(exc) for p in fuzz.RAW_PHRASES), str(exc)
         else:
             fuzz.exercise(str(path))  # raises on anything but LogtoolError; checks counts == rows
     assert _fds() == before, f"{name}: a file was left open"

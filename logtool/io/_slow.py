@@ -33,6 +33,21 @@ def _closing(reader):
             reader.close()
 
 
+def _seconds(value, per_second: float) -> float:
+    """A time stamp field in seconds; NaN when a damaged line made it something else."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        return np.nan
+    return float(value) / per_second
+
+
+def _unit(fmt, column: str) -> str:
+    """pymavlink's unit of ``column``, or "" where a damaged FMTU leaves it out."""
+    try:
+        return fmt.get_unit(column) if fmt.units else ""
+    except (IndexError, KeyError):
+        return ""
+
+
 def _frames(rows: dict) -> dict:
     out = {}
     for name, recs in rows.items():
@@ -47,8 +62,9 @@ def read_text(path: Path, types=None, progress=None) -> Log:
     try:
         with quiet_stdio():
             reader = DFReader.DFReader_text(str(path), zero_time_base=True)
-    except Exception as exc:
-        raise LogFormatError(f"{path}: not a readable DataFlash text log ({exc})") from None
+    except Exception:  # pymavlink's text parser: its own words are Python's, not the log's
+        raise LogFormatError(f"{path}: not a readable DataFlash text log (its 'FMT,' lines "
+                             "do not define the messages that follow)") from None
     rows = defaultdict(list)
     units = {}
     counts = defaultdict(int)
@@ -65,15 +81,14 @@ def read_text(path: Path, types=None, progress=None) -> Log:
             d = m.to_dict()
             d.pop("mavpackettype", None)
             if "TimeUS" in d:
-                d = {"t": d["TimeUS"] / 1e6, **d}
+                d = {"t": _seconds(d["TimeUS"], 1e6), **d}
             elif "TimeMS" in d and name not in ("GPS", "GPS2"):
-                d = {"t": d["TimeMS"] / 1e3, **d}
+                d = {"t": _seconds(d["TimeMS"], 1e3), **d}
             else:
                 d = {"t": np.nan, **d}
             rows[name].append(d)
             if name not in units:
-                units[name] = {"t": "s", **{c: m.fmt.get_unit(c) if m.fmt.units else ""
-                                            for c in m.fmt.columns}}
+                units[name] = {"t": "s", **{c: _unit(m.fmt, c) for c in m.fmt.columns}}
     if not counts or "FMT" not in counts:
         raise LogFormatError(f"{path}: no DataFlash text messages found (expected lines 'FMT, ...')")
     return _finish(path, _frames(rows), dict(counts), units)
@@ -92,8 +107,9 @@ def read_tlog(path: Path, types=None, progress=None) -> Log:
     try:
         with quiet_stdio():
             conn = mavutil.mavlink_connection(str(path), notimestamps=False)
-    except Exception as exc:
-        raise LogFormatError(f"{path}: not a readable MAVLink telemetry log ({exc})") from None
+    except Exception:  # pymavlink's words are Python's, not the log's
+        raise LogFormatError(f"{path}: not a readable MAVLink telemetry log (no MAVLink packets "
+                             "after 8-byte time stamps)") from None
     rows = defaultdict(list)
     counts = defaultdict(int)
     t0 = None
@@ -115,9 +131,9 @@ def read_tlog(path: Path, types=None, progress=None) -> Log:
             if t0 is None and ts is not None:
                 t0 = ts
             if "time_boot_ms" in d:
-                t = d["time_boot_ms"] / 1e3
+                t = _seconds(d["time_boot_ms"], 1e3)
             elif "time_usec" in d:
-                t = d["time_usec"] / 1e6
+                t = _seconds(d["time_usec"], 1e6)
             else:
                 t = (ts - t0) if ts is not None and t0 is not None else np.nan
             rows[name].append({"t": t, **d})

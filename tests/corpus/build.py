@@ -228,6 +228,14 @@ def cases() -> dict:
             k += 1
     case("promise_nan_inf_reversed_time.bin", "BARO.Alt NaN/inf, BARO times running backwards", _join(msgs),
          present=["BARO"])
+    # signalling NaNs (their float32 -> float64 cast raised numpy's "invalid value" warning)
+    msgs, names = base()
+    bt = _id(names, "BARO")
+    for i, (tt, m) in enumerate(msgs):
+        if tt == bt:
+            msgs[i] = (bt, m[:12] + struct.pack("<I", 0x7F800001) + m[16:])  # Alt
+    case("promise_signalling_nan.bin", "BARO.Alt a signalling NaN in every message", _join(msgs),
+         present=["BARO"])
     # a log cut in the middle of an FMT
     msgs, names = base()
     data = _join(msgs)
@@ -236,6 +244,17 @@ def cases() -> dict:
     # one FMT, then bytes that are no messages: refused as a whole, in the log's terms
     case("promise_mostly_garbage.bin", "FMT's own FMT record, then 4000 bytes of 0xFF", data[:89] + b"\xff" * 4000,
          expect="refused", warns=None)
+    # the text reader (pymavlink's DFReader_text) on damaged lines: read or refused, nothing else
+    fmt_line = "FMT, 128, 89, FMT, BBnNZ, Type,Length,Name,Format,Columns\n"
+    case("text_bad_format_char.log", "a text log whose BARO format has an unknown character",
+         (fmt_line + "FMT, 130, 23, BARO, Qxf, TimeUS,Alt,Press\nBARO, 1000000, 10.0, 101325\n").encode(),
+         expect="any")
+    case("text_bad_values.log", "a text log with a string time stamp and a string altitude",
+         (fmt_line + "FMT, 130, 23, BARO, Qff, TimeUS,Alt,Press\nBARO, abc, 10.0, 101325\n"
+          "BARO, 2000000, zz, 101325\nFMT, 131, 23, MODE, QMB, TimeUS,Mode\nMODE, 1, x, 2\n").encode(),
+         expect="any")
+    case("text_garbage.log", "a text log: one FMT line, bytes that are not text, a cut FMT line",
+         fmt_line.encode() + b"\xff\xfe garbage\nFMT, 130\n", expect="any")
     # a MULT of NaN and an FMTU naming more units than its type has columns
     msgs, names = base()
     mt = _id(names, "MULT")
