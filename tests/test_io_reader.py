@@ -241,3 +241,25 @@ def test_text_log_types_not_asked_for_are_there_too(tmp_path):
     log = read_log(p, types=["BARO"])
     assert log["CTUN"]["DAlt"].tolist() == [10.5]
     assert log.units("CTUN")["DAlt"] == ""
+
+
+def test_tlog_path_is_only_ever_a_file(tmp_path):
+    """pymavlink's mavlink_connection() runs a path with '/bin/' in it and reads 'udp:x' as an address:
+    the tlog reader opens the file itself (a file that would run prints; it must not run)."""
+    from pymavlink.dialects.v20 import common as mav
+
+    m = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    msg = mav.MAVLink_attitude_message(1000, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0)
+    blob = struct.pack(">Q", 1_700_000_000_000_000) + msg.pack(m)
+    folder = tmp_path / "bin"
+    folder.mkdir()
+    marker = tmp_path / "ran"
+    p = folder / "udp:1234.tlog"
+    p.write_bytes(b"#!/bin/sh\ntouch " + str(marker).encode() + b"\n" + blob)
+    p.chmod(0o755)
+    try:
+        log = read_log(p)
+        log.close()
+    except LogFormatError:
+        pass
+    assert not marker.exists()

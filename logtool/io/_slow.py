@@ -33,6 +33,13 @@ def _closing(reader):
             reader.close()
 
 
+def _close_parts(reader) -> None:
+    """Close whatever file and mapping a pymavlink reader opened before its constructor failed."""
+    for part in ("data_map", "filehandle", "f"):
+        with contextlib.suppress(Exception):
+            getattr(reader, part).close()
+
+
 def _seconds(value, per_second: float) -> float:
     """A time stamp field in seconds; NaN when a damaged line made it something else."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -59,10 +66,13 @@ def read_text(path: Path, types=None, progress=None) -> Log:
     """A DataFlash text log (``FMT, ...`` lines) via ``pymavlink.DFReader.DFReader_text``."""
     from pymavlink import DFReader
 
+    # built in two steps so that the file it opens is closed when its constructor fails
+    reader = DFReader.DFReader_text.__new__(DFReader.DFReader_text)
     try:
         with quiet_stdio():
-            reader = DFReader.DFReader_text(str(path), zero_time_base=True)
+            reader.__init__(str(path), zero_time_base=True)
     except Exception:  # pymavlink's text parser: its own words are Python's, not the log's
+        _close_parts(reader)
         raise LogFormatError(f"{path}: not a readable DataFlash text log (its 'FMT,' lines "
                              "do not define the messages that follow)") from None
     rows = defaultdict(list)
@@ -104,10 +114,15 @@ def read_tlog(path: Path, types=None, progress=None) -> Log:
     """
     from pymavlink import mavutil
 
+    # pymavlink's mmap tlog reader itself: mavlink_connection() would read a name with ':'
+    # as a network address and would execute a file whose path has '/bin/' in it.  Built
+    # in two steps so that the file it opens is closed when its constructor fails.
+    conn = mavutil.mavmmaplog.__new__(mavutil.mavmmaplog)
     try:
         with quiet_stdio():
-            conn = mavutil.mavlink_connection(str(path), notimestamps=False)
+            conn.__init__(str(path))
     except Exception:  # pymavlink's words are Python's, not the log's
+        _close_parts(conn)
         raise LogFormatError(f"{path}: not a readable MAVLink telemetry log (no MAVLink packets "
                              "after 8-byte time stamps)") from None
     rows = defaultdict(list)
