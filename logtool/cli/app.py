@@ -9,9 +9,11 @@ to get the traceback instead.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import re
+import signal
 import sys
 import warnings
 
@@ -86,6 +88,22 @@ def _plain_metavars(cmd) -> None:
             param.display_type_rich = lambda ctx, _shown=shown: _LIST.sub(r"<\1>", _shown(ctx) or "") or None
 
 
+@contextlib.contextmanager
+def _quiet_interrupt():
+    """Ctrl-C exits at once with 130 (nothing is written yet), instead of a traceback from an import."""
+    from .. import _interrupted_while_starting
+
+    try:
+        previous = signal.signal(signal.SIGINT, _interrupted_while_starting)
+    except ValueError:  # not the main thread: leave the handler alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class _Group(typer.core.TyperGroup):
     def list_commands(self, ctx: typer.Context) -> list[str]:
         return list(COMMANDS) + [n for n in super().list_commands(ctx) if n not in COMMANDS]
@@ -93,7 +111,8 @@ class _Group(typer.core.TyperGroup):
     def get_command(self, ctx: typer.Context, name: str):
         cmd = super().get_command(ctx, name)
         if cmd is None and name in COMMANDS:
-            importlib.import_module(COMMANDS[name][0])  # registers itself on ``app``
+            with _quiet_interrupt():  # Ctrl-C while numpy & co. load: no traceback
+                importlib.import_module(COMMANDS[name][0])  # registers itself on ``app``
             cmd = _built(name)
             if cmd is not None:
                 self.add_command(cmd, name)
