@@ -46,13 +46,17 @@ fleet-demo: $(VENV)/.stamp-install
 	$(LOGTOOL) fleet report $(FLEET_WORK)/dataset --out $(FLEET_WORK)/report
 	@echo "fleet report: $(FLEET_WORK)/report/index.html"
 
+# The house rules first (lint, then the import layers of pyproject.toml), then the tests.
 test: $(VENV)/.stamp-test
+	$(VENV)/bin/ruff check logtool tests benchmarks scripts
+	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -q
 
 bench: $(VENV)/.stamp-install
 	$(PY) benchmarks/ingest.py
 	$(PY) benchmarks/identify.py
 	$(PY) benchmarks/replay.py
+	$(PY) benchmarks/cli_startup.py
 
 # 500 simulated logs ingested serially and on a 2-worker LocalCluster (several minutes).
 bench-fleet: $(VENV)/.stamp-install

@@ -25,7 +25,7 @@ from logtool.fleet.ingest import ingest
 from logtool.fleet.query import read_table
 from logtool.fleet.review import review_log, vehicle_identity
 from logtool.fleet.trends import METRIC_BY_NAME, drift_test
-from logtool.sim.airframe import gps_week_ms, parse_utc, utc_from_gps
+from logtool.gpstime import gps_week_ms, parse_utc, utc_from_gps
 from logtool.sim.fleet import FleetConfig, plan_fleet, write_fleet
 
 FLEET = FleetConfig(vehicles=3, days=6, flights_per_day=1, seed=7)

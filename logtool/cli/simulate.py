@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from .._jsonio import check_writable, output_dir
 from ..errors import ConfigError, OutputError
 from ..sim.flight import FlightConfig
 from .app import app
@@ -37,10 +38,11 @@ def _check_out(out: Path) -> Path:
         raise ConfigError(f"--out {out}: expected a path ending in .bin")
     if out.is_dir():
         raise OutputError(f"cannot write {out}: it is a directory")
+    # a missing folder is created, as by every command's --out; then probed (before the work)
     folder = out.parent if str(out.parent) else Path(".")
-    if not folder.is_dir():
-        raise OutputError(f"cannot write {out}: folder {folder} does not exist")
-    return out
+    check_writable(folder, f"--out {out}: folder", folder=True)
+    output_dir(folder, f"--out {out}: folder")
+    return check_writable(out)
 
 
 @app.command("simulate")
@@ -67,7 +69,14 @@ def simulate_cmd(
     start_date: str = typer.Option("2026-11-02", "--start-date", help="With --fleet: first day (UTC), YYYY-MM-DD."),
     jobs: int = typer.Option(1, "--jobs", help="With --fleet: processes flying the flights."),
 ) -> None:
-    """Simulate the seed's load-drop flight (section 4.5) and write a DataFlash log; or a fleet of them."""
+    """Simulate the seed's load-drop flight (section 4.5) and write a DataFlash log; or a fleet of them.
+
+    Example:
+
+    \b
+        logtool simulate --load 0.4 --seed 1 --out flight.bin
+        logtool simulate --fleet --vehicles 8 --days 20 --flights-per-day 3 --out fleet/
+    """
     from ..sim import simulate, write_flight
 
     if fleet:

@@ -1,7 +1,8 @@
 """One log's review as dataset rows: what a fleet ingest task computes on its worker.
 
-:func:`review_log` reads a log once for the inspect summary
-(:func:`logtool.cli.inspect.summarize`, a pure function), the maintenance
+:func:`review_log` reads a log once for what ``logtool inspect`` summarises
+(from the same functions of :mod:`logtool.events`: modes, arming, airborne
+intervals, load releases; and the EV and ERR messages), the maintenance
 figures of :func:`maintenance_figures`, and the identification
 (:func:`logtool.sysid.pipeline.identify_logs`); the seed's indices at each
 load release come from :func:`logtool.replay.flight.evaluate_log`.  It returns
@@ -121,7 +122,7 @@ def vehicle_identity(params: dict, path: str | os.PathLike, override: str | None
 
 def utc_start(log, t_start_s: float, path) -> tuple[_dt.datetime | None, str]:
     """``(UTC time of t_start_s, source)``; see the module docstring."""
-    from ..sim.airframe import utc_from_gps
+    from ..gpstime import utc_from_gps
 
     if "GPS" in log:
         gps = log["GPS"]
@@ -279,7 +280,6 @@ def _one_line(exc: BaseException) -> str:
 
 def review_log(path: str | os.PathLike, vehicle: str | None = None) -> Review:
     """Review one log into dataset rows; a log that cannot be read is one ``failures`` row."""
-    from ..cli.inspect import summarize
     from ..io import read_log
     from ..replay.flight import evaluate_log
     from ..sysid.pipeline import identify_logs
@@ -302,7 +302,7 @@ def review_log(path: str | os.PathLike, vehicle: str | None = None) -> Review:
             return Review(digest, path, who, {"failures": [
                 _failure(digest, path, who, f"internal error reading the log: {type(exc).__name__}: {_one_line(exc)}")]})
         try:
-            return _review(log, path, digest, vehicle, summarize, identify_logs, evaluate_log, caught)
+            return _review(log, path, digest, vehicle, identify_logs, evaluate_log, caught)
         except Exception as exc:  # noqa: BLE001
             who = vehicle_identity(getattr(log, "params", {}) or {}, path, vehicle)
             detail = _one_line(exc) if isinstance(exc, LogtoolError) else \
@@ -316,48 +316,49 @@ def _failure(digest, path, vehicle, reason) -> dict:
     return {"log_hash": digest, "log_path": path, "vehicle": vehicle, "date": "unknown", "reason": reason}
 
 
-def _review(log, path, digest, vehicle, summarize, identify_logs, evaluate_log, caught) -> Review:
-    from ..events import Segment, airborne_intervals, armed_intervals
+def _boots(log) -> list[tuple[float, float]]:
+    """``(t_start_s, t_end_s)`` of each boot in the log: the whole log, one boot."""
+    return [(float(log.t_start_s or 0.0), float(log.t_end_s or 0.0))]
+
+
+def _review(log, path, digest, vehicle, identify_logs, evaluate_log, caught) -> Review:
+    from ..events import Segment, airborne_intervals, armed_intervals, load_releases, mode_changes
     from ..replay.flight import sidecar_labels
 
     who = vehicle_identity(log.params, path, vehicle)
-    summary = summarize(log)
+    # what `logtool inspect` summarises, from the same functions
+    modes = mode_changes(log)
+    released = load_releases(log)
     airborne = airborne_intervals(log)
     armed = armed_intervals(log)
-    boots = summary.get("boots") or [{"t_start_s": summary["t_start_s"], "t_end_s": summary["t_end_s"]}]
-    start0, source = utc_start(log, float(boots[0]["t_start_s"] or 0.0), path)
+    boots = _boots(log)
+    start0, source = utc_start(log, boots[0][0], path)
     date = start0.strftime("%Y-%m-%d") if start0 is not None else "unknown"
     key = {"log_hash": digest, "vehicle": who, "date": date}
-    errors = summary.get("errors")
-    n_err = len(errors) if isinstance(errors, list) else (log.counts.get("ERR", 0) if "ERR" in log else 0)
+    err_t = log["ERR"]["t"].to_numpy(float) if "ERR" in log else np.zeros(0)
     ev_t, ev_id = ((log["EV"]["t"].to_numpy(float), log["EV"]["Id"].to_numpy()) if "EV" in log
                    else (np.zeros(0), np.zeros(0)))
-    gaps = summary.get("gaps")
     labels = sidecar_labels(Path(path))  # load and controller of a simulated flight, else {}
     flights = []
-    for k, boot in enumerate(boots):
-        t0, t1 = float(boot["t_start_s"] or 0.0), float(boot["t_end_s"] or 0.0)
-        b_air = [s for s in airborne if s.t_end_s >= t0 and s.t_start_s <= t1]
-        b_air = [Segment(max(s.t_start_s, t0), min(s.t_end_s, t1)) for s in b_air]
-        start = start0 + _dt.timedelta(seconds=t0 - float(boots[0]["t_start_s"] or 0.0)) if start0 else None
-        modes = [m["mode"] for m in summary["modes"] if t0 <= m["t_s"] <= t1] if len(boots) > 1 else \
-            [m["mode"] for m in summary["modes"]]
-        row = dict(key, boot=k, log_path=path, log_name=Path(path).name, start_utc=start, start_utc_source=source,
-                   t_start_s=t0, t_end_s=t1, duration_s=t1 - t0, firmware=summary.get("firmware"),
-                   frame=summary.get("frame"), vehicle_type=summary.get("vehicle_type") or summary.get("vehicle"),
-                   modes=list(dict.fromkeys(modes)), n_mode_changes=len(modes),
-                   n_errors=int(n_err), n_events=int(((ev_t >= t0) & (ev_t <= t1)).sum()),
-                   n_gaps=len(gaps) if isinstance(gaps, list) else None,
-                   n_load_releases=sum(1 for e in summary["load_events"] if t0 <= e["t_s"] <= t1),
+    for k, (t0, t1) in enumerate(boots):
+        b_air = [Segment(max(s.t_start_s, t0), min(s.t_end_s, t1)) for s in airborne
+                 if s.t_end_s >= t0 and s.t_start_s <= t1]
+        b_modes = [m.mode for m in modes if t0 <= m.t_s <= t1]
+        row = dict(key, boot=k, log_path=path, log_name=Path(path).name,
+                   start_utc=start0 + _dt.timedelta(seconds=t0 - boots[0][0]) if start0 else None,
+                   start_utc_source=source, t_start_s=t0, t_end_s=t1, duration_s=t1 - t0, firmware=log.firmware,
+                   vehicle_type=log.vehicle, modes=list(dict.fromkeys(b_modes)), n_mode_changes=len(b_modes),
+                   n_errors=int(((err_t >= t0) & (err_t <= t1)).sum()),
+                   n_events=int(((ev_t >= t0) & (ev_t <= t1)).sum()),
+                   n_load_releases=sum(1 for e in released if t0 <= e.t_s <= t1),
                    airborne_s=float(sum(s.duration_s for s in b_air)),
-                   load_kg=_num(labels.get("load_kg")), controller=labels.get("controller"),
-                   n_warnings=0)
+                   load_kg=_num(labels.get("load_kg")), controller=labels.get("controller"))
         b_armed = [s for s in armed if s.t_end_s >= t0 and s.t_start_s <= t1]
         row.update(maintenance_figures(log, b_air, b_armed))
         flights.append(row)
     events = []
-    for m in summary["modes"]:
-        events.append(dict(key, t_s=float(m["t_s"]), kind="mode", name=m["mode"], value=int(m["mode_num"])))
+    for m in modes:
+        events.append(dict(key, t_s=float(m.t_s), kind="mode", name=m.mode, value=int(m.mode_num)))
     for t, i in zip(ev_t.tolist(), ev_id.tolist()):
         events.append(dict(key, t_s=float(t), kind="ev", name=EV_NAMES.get(int(i), f"EV{int(i)}"), value=int(i)))
     if "ERR" in log:
@@ -365,8 +366,8 @@ def _review(log, path, digest, vehicle, summarize, identify_logs, evaluate_log, 
         for t, sub, code in zip(err["t"].tolist(), err.get("Subsys", err.iloc[:, 0]).tolist(),
                                 err.get("ECode", err.iloc[:, 0]).tolist()):
             events.append(dict(key, t_s=float(t), kind="err", name=f"ERR{int(sub)}.{int(code)}", value=int(code)))
-    for e in summary["load_events"]:
-        events.append(dict(key, t_s=float(e["t_s"]), kind="release", name=e["source"], value=None))
+    for e in released:
+        events.append(dict(key, t_s=float(e.t_s), kind="release", name=e.source, value=None))
     # identification (the log is read once; identify_logs takes the Log)
     with warnings.catch_warnings(record=True) as id_warnings:
         warnings.simplefilter("always")
