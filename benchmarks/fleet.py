@@ -15,6 +15,7 @@ cost / 86 400 s (at 100 % use; the README adds the margin), dataset bytes per
 day = flights/day x bytes per flight.
 
     nice python benchmarks/fleet.py [--vehicles 10 --days 25 --flights-per-day 2] [--per-day 100000]
+    nice python benchmarks/fleet.py --generate-only   # make the cached fleet now, time later
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ def main() -> None:
     ap.add_argument("--flights-per-day", type=int, default=2)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--per-day", type=float, default=1e5)
+    ap.add_argument("--generate-only", action="store_true", help="Make the cached fleet and stop (no timing).")
     args = ap.parse_args()
 
     from logtool.fleet.ingest import find_logs, ingest
@@ -61,6 +63,8 @@ def main() -> None:
         write_fleet(cfg, logs, jobs=2)
         print(f"generated {n} logs in {time.perf_counter() - t0:.0f} s into {logs}")
     paths = find_logs([logs])
+    if args.generate_only:
+        return
     log_bytes = sum(os.path.getsize(p) for p in paths)
     print(f"{len(paths)} logs, {log_bytes / len(paths) / 1e3:.0f} kB each on average; "
           f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")

@@ -18,7 +18,11 @@ from .app import app, stderr_is_terminal, warning_line
 
 fleet_app = typer.Typer(
     help="Fleet scale: ingest every log into a Parquet flight dataset (on Dask), query it with SQL, "
-         "report per-vehicle trends and drift.",
+         "report per-vehicle trends and drift.\n\n"
+         "Example:\n\n\b\n"
+         "    logtool fleet ingest logs/ --out fleet.ds\n"
+         "    logtool fleet query fleet.ds \"SELECT vehicle, count(*) FROM flights GROUP BY vehicle\"\n"
+         "    logtool fleet report fleet.ds --out fleet-report",
     no_args_is_help=True,
 )
 app.add_typer(fleet_app, name="fleet")
@@ -39,7 +43,14 @@ def ingest_cmd(
         None, "--vehicle", help="Vehicle id for every log of this run (default: BRD_SERIAL_NUM, SYSID_THISMAV, "
                                 "else the log's folder name)."),
 ) -> None:
-    """Review every log (inspect summary, identification, release indices, maintenance figures) into DATASET."""
+    """Review every log (inspect summary, identification, release indices, maintenance figures) into DATASET.
+
+    Example:
+
+    \b
+        logtool fleet ingest logs/ --out fleet.ds --workers 2
+        logtool fleet ingest logs/ --out fleet.ds --scheduler tcp://scheduler:8786
+    """
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -86,7 +97,13 @@ def query_cmd(
     sql: str = typer.Argument(..., help="SQL (DuckDB) over the views flights, releases, models, events, failures."),
     fmt: str = typer.Option("table", "--format", help="table (rich), csv, or json (a list of row objects)."),
 ) -> None:
-    """Run SQL over the dataset's tables with DuckDB."""
+    """Run SQL over the dataset's tables with DuckDB.
+
+    Example:
+
+    \b
+        logtool fleet query fleet.ds "SELECT vehicle, median(battery_res_ohm) FROM flights GROUP BY vehicle"
+    """
     from ..fleet.query import run_query
 
     if fmt not in FORMATS:
@@ -118,7 +135,13 @@ def report_cmd(
     dataset: Path = typer.Argument(..., help="A dataset folder made by 'logtool fleet ingest'."),
     out: Path = typer.Option(..., "--out", "-o", help="Report folder (index.html, drift.json, figures/, flights/)."),
 ) -> None:
-    """Per-vehicle trends with drift flags, the fleet table, failures and each flight's review, as HTML."""
+    """Per-vehicle trends with drift flags, the fleet table, failures and each flight's review, as HTML.
+
+    Example:
+
+    \b
+        logtool fleet report fleet.ds --out fleet-report
+    """
     from ..fleet.dataset import Dataset
     from ..report.fleet import build_fleet_report
 

@@ -40,6 +40,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .._jsonio import read_json, write_json
+from ..io.writer import _public_mode
 from ..errors import OutputError, SchemaError
 
 SCHEMA = "logtool.fleet-dataset"
@@ -204,6 +205,7 @@ class Dataset:
                 raise OutputError(f"cannot create {root}: {exc.strerror or exc}") from None
             write_json(meta, {"tables": {t: [n for n, _, _ in COLUMNS[t]] for t in TABLES},
                               "partitions": list(PARTITIONS)}, SCHEMA, VERSION)
+            _public_mode(meta)  # a dataset is for reading by other users' tools too
         ds = cls(root)
         if create:
             for d in (ds.committed_dir, ds.staging, *(root / t for t in TABLES)):

@@ -53,14 +53,6 @@ def trend_figure(series: dict, metric: T.Metric, drifts: dict, t0) -> bytes:
     return to_png(fig)
 
 
-def _num(v):
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return None
-    return f if np.isfinite(f) else None
-
-
 def _records(df) -> list[dict]:
     return [{k: (None if v is None or (isinstance(v, float) and not np.isfinite(v)) else v)
              for k, v in r.items()} for r in df.to_dict("records")]
