@@ -31,6 +31,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 WORK = ROOT / "benchmarks" / "_work"
 sys.path.insert(0, str(ROOT))
+# as the CLI does: one BLAS thread per process, the parallelism is in the processes
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def _folder_bytes(path: Path) -> int:

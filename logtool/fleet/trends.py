@@ -60,9 +60,9 @@ class Metric:
 
 
 METRICS: tuple[Metric, ...] = (
-    Metric("hover_throttle", "flights", "hover_throttle", "hover throttle CTUN.ThH (end of flight)", "0..1",
+    Metric("hover_throttle", "flights", "hover_throttle", "hover throttle CTUN.ThH (end of flight)", "fraction",
            0.05, "relative", "maintenance"),
-    Metric("mot_thst_hover", "flights", "mot_thst_hover", "MOT_THST_HOVER at boot", "0..1", 0.05, "relative",
+    Metric("mot_thst_hover", "flights", "mot_thst_hover", "MOT_THST_HOVER at boot", "fraction", 0.05, "relative",
            "maintenance"),
     Metric("vibe_x_m_s2", "flights", "vibe_x_m_s2", "vibration VIBE.VibeX", "m/s/s", 0.25, "relative", "maintenance"),
     Metric("vibe_y_m_s2", "flights", "vibe_y_m_s2", "vibration VIBE.VibeY", "m/s/s", 0.25, "relative", "maintenance"),
