@@ -49,6 +49,9 @@ def main() -> None:
     ap.add_argument("--generate-only", action="store_true", help="Make the cached fleet and stop (no timing).")
     args = ap.parse_args()
 
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     from logtool.fleet.ingest import find_logs, ingest
     from logtool.fleet.query import read_table
     from logtool.fleet.dataset import TABLES
@@ -92,14 +95,25 @@ def main() -> None:
         read_table(b, f"SELECT * FROM {t} ORDER BY ALL").astype(str)) for t in TABLES)
     print(f"rows of the two datasets identical: {same}")
     ds_bytes = _folder_bytes(a)
+    # the same rows with each table compacted into one file (what a periodic compaction would keep)
+    compact = WORK / "ds-compacted"
+    shutil.rmtree(compact, ignore_errors=True)
+    compact.mkdir()
+    for t in TABLES:
+        df = read_table(a, f"SELECT * FROM {t}")
+        if len(df):
+            pq.write_table(pa.Table.from_pandas(df, preserve_index=False), compact / f"{t}.parquet")
+    compact_b = _folder_bytes(compact) / len(paths)
     per_log_s = serial_s / len(paths)
     per_flight_b = ds_bytes / len(paths)
     workers = args.per_day * per_log_s / 86400.0
     print(f"per-log cost (serial): {per_log_s * 1e3:.0f} ms; dataset: {ds_bytes / 1e6:.2f} MB, "
-          f"{per_flight_b / 1e3:.1f} kB per flight ({len(list(a.rglob('*.parquet')))} Parquet files)")
+          f"{per_flight_b / 1e3:.1f} kB per flight ({len(list(a.rglob('*.parquet')))} Parquet files); "
+          f"compacted to one file per table: {compact_b / 1e3:.2f} kB per flight")
     print(f"paper estimate for {args.per_day:.0e} flights/day: {workers:.1f} worker processes busy around the clock "
           f"(flights/day x {per_log_s:.3f} s / 86400 s), {math.ceil(workers * 2)} with 2x margin for peaks; "
-          f"dataset {args.per_day * per_flight_b / 1e9:.2f} GB/day ({args.per_day * per_flight_b * 365 / 1e12:.2f} TB/year)")
+          f"dataset {args.per_day * per_flight_b / 1e9:.2f} GB/day as ingested "
+          f"({args.per_day * compact_b / 1e9:.3f} GB/day compacted, {args.per_day * compact_b * 365 / 1e12:.2f} TB/year)")
 
 
 if __name__ == "__main__":

@@ -148,9 +148,12 @@ COMMIT_COLUMNS = [("log_hash", _S), ("log_path", _S), ("size_bytes", _I), ("mtim
 
 
 def arrow_schema(table: str, with_partitions: bool = False) -> pa.Schema:
-    """The Arrow schema of ``table`` (the files hold it without the partition columns)."""
-    return pa.schema([pa.field(n, t, metadata={"description": d}) for n, t, d in COLUMNS[table]
-                      if with_partitions or n not in PARTITIONS])
+    """The Arrow schema of ``table`` (the files hold it without the partition columns).
+
+    The columns' descriptions are in ``dataset.json`` and ``docs/fleet.md``, not
+    in every file: one small file per log would carry them thousands of times.
+    """
+    return pa.schema([pa.field(n, t) for n, t, _ in COLUMNS[table] if with_partitions or n not in PARTITIONS])
 
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
@@ -203,7 +206,8 @@ class Dataset:
                 root.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise OutputError(f"cannot create {root}: {exc.strerror or exc}") from None
-            write_json(meta, {"tables": {t: [n for n, _, _ in COLUMNS[t]] for t in TABLES},
+            write_json(meta, {"tables": {t: [{"name": n, "type": str(ty), "description": d} for n, ty, d in COLUMNS[t]]
+                                         for t in TABLES},
                               "partitions": list(PARTITIONS)}, SCHEMA, VERSION)
             _public_mode(meta)  # a dataset is for reading by other users' tools too
         ds = cls(root)
