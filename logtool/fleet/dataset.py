@@ -52,14 +52,14 @@ _F = pa.float64()
 _I = pa.int64()
 _S = pa.string()
 
-_KEY = [("log_hash", _S, "SHA-256 of the log file's bytes (the row key)"),
+_KEY = [("log_hash", _S, "SHA-256 of the log file's bytes (the row key, with boot)"),
         ("vehicle", _S, "vehicle id (partition; rule in logtool.fleet.review)"),
-        ("date", _S, "UTC date of the flight's start, YYYY-MM-DD, or 'unknown' (partition)")]
+        ("date", _S, "UTC date of the flight's start, YYYY-MM-DD, or 'unknown' (partition)"),
+        ("boot", _I, "boot number in the file, from 1 (logtool's --boot; a file whose time restarts holds several)")]
 
 #: (column, arrow type, meaning) per table; ``vehicle`` and ``date`` are the partitions.
 COLUMNS: dict[str, list[tuple[str, pa.DataType, str]]] = {
     "flights": _KEY + [
-        ("boot", _I, "boot number in the log, from 0"),
         ("log_path", _S, "path of the log when it was ingested"),
         ("log_name", _S, "file name of the log"),
         ("start_utc", _UTC, "UTC time of the boot's first time stamp"),
@@ -68,11 +68,13 @@ COLUMNS: dict[str, list[tuple[str, pa.DataType, str]]] = {
         ("t_end_s", _F, "last time stamp, s since boot"),
         ("duration_s", _F, "t_end_s - t_start_s"),
         ("firmware", _S, "firmware string (MSG)"),
-        ("vehicle_type", _S, "vehicle kind named by the firmware string (as logtool inspect)"),
+        ("vehicle_type", _S, "copter, plane, rover, sub or unknown (as logtool inspect)"),
         ("modes", pa.list_(_S), "flight modes entered, in order of first use"),
         ("n_mode_changes", _I, "MODE messages"),
         ("n_errors", _I, "ERR messages"),
+        ("n_failsafes", _I, "failsafes that occurred (ERR FAILSAFE_*, EKF variance, crash check, mode reasons)"),
         ("n_events", _I, "EV messages"),
+        ("n_gaps", _I, "logging gaps (no message at all for longer than logtool inspect's threshold)"),
         ("n_load_releases", _I, "load releases found (logtool.events.load_releases)"),
         ("airborne_s", _F, "time airborne (land detector), s"),
         ("load_kg", _F, "payload mass from a simulator sidecar (null for real logs)"),
@@ -135,10 +137,10 @@ COLUMNS: dict[str, list[tuple[str, pa.DataType, str]]] = {
     "events": _KEY + [
         ("t_s", _F, "time, s since boot"),
         ("kind", _S, "'mode', 'ev', 'err' or 'release'"),
-        ("name", _S, "mode name, EV name, ERR<subsystem>.<code>, or the release's source"),
+        ("name", _S, "mode name, EV name, ERR name (subsystem and code, ArduPilot's), or the release's source"),
         ("value", _I, "mode number, EV id, ERR code (null for releases)"),
     ],
-    "failures": _KEY + [
+    "failures": _KEY[:3] + [
         ("log_path", _S, "path of the log"),
         ("reason", _S, "the one-line reason it could not be reviewed"),
     ],

@@ -1,11 +1,14 @@
 """One log's review as dataset rows: what a fleet ingest task computes on its worker.
 
-:func:`review_log` reads a log once for what ``logtool inspect`` summarises
-(from the same functions of :mod:`logtool.events`: modes, arming, airborne
-intervals, load releases; and the EV and ERR messages), the maintenance
-figures of :func:`maintenance_figures`, and the identification
-(:func:`logtool.sysid.pipeline.identify_logs`); the seed's indices at each
-load release come from :func:`logtool.replay.flight.evaluate_log`.  It returns
+:func:`review_log` reads a log once and reviews each of its boots
+(:func:`logtool.io.timeline.boots`; times of different boots never mix):
+what ``logtool inspect`` summarises (from the same functions of
+:mod:`logtool.events` and :mod:`logtool.io.timeline`: modes, arming, airborne
+intervals, load releases, EV/ERR with their names, failsafes, logging gaps),
+the maintenance figures of :func:`maintenance_figures`, and the
+identification (:func:`logtool.sysid.pipeline.identify_logs`, its verdict and
+warnings); the seed's indices at each load release come from
+:func:`logtool.replay.flight.evaluate_log`.  It returns
 a :class:`Review`: the rows of every table of :mod:`logtool.fleet.dataset`
 for this log, never raising for a bad log (a log that cannot be read is one
 ``failures`` row).
@@ -15,9 +18,10 @@ override; ``BRD_SERIAL_NUM`` when not 0 (``sn<number>``); ``SYSID_THISMAV``
 when not its default 1 (``sysid<number>``); the name of the folder holding
 the log.
 
-UTC start (:func:`utc_start`): from the first ``GPS`` row with a 3D fix
+UTC start (:func:`utc_start`): from the ``GPS`` rows with a 3D fix
 (``Status`` >= 3) and a week number (``GWk``/``GMS``, older firmware
-``Week``/``TimeMS``), moved back to the boot's first time stamp; source
+``Week``/``TimeMS``): the median offset of GPS time from time since boot,
+added to the boot's first time stamp; source
 ``"gps"``.  A log without GPS time gets its file's modification time, source
 ``"file_mtime"`` (said in the ``start_utc_source`` column, so a trend can
 leave such flights out).
@@ -68,9 +72,6 @@ import numpy as np
 from .._jsonio import sha256_file
 from ..errors import LogtoolError
 
-#: EV ids logtool names (ArduCopter's LogEvent), others are ``EV<id>``.
-EV_NAMES = {10: "ARMED", 11: "DISARMED", 15: "AUTO_ARMED", 18: "LAND_COMPLETE", 28: "NOT_LANDED",
-            46: "GRIPPER_GRAB", 47: "GRIPPER_RELEASE"}
 MODEL_VERDICTS = ("accepted", "caution", "rejected")
 
 
@@ -121,8 +122,13 @@ def vehicle_identity(params: dict, path: str | os.PathLike, override: str | None
 
 
 def utc_start(log, t_start_s: float, path) -> tuple[_dt.datetime | None, str]:
-    """``(UTC time of t_start_s, source)``; see the module docstring."""
-    from ..gpstime import utc_from_gps
+    """``(UTC time of t_start_s, source)``; see the module docstring.
+
+    The offset between GPS time and time since boot is the median over every
+    row with a 3D fix, so that a stray row (a boot's boundary, a bad week
+    number) does not move it.
+    """
+    from ..gpstime import GPS_EPOCH, GPS_LEAP_S, WEEK_S
 
     if "GPS" in log:
         gps = log["GPS"]
@@ -131,11 +137,11 @@ def utc_start(log, t_start_s: float, path) -> tuple[_dt.datetime | None, str]:
         if week_col and ms_col and len(gps):
             status = gps["Status"].to_numpy(float) if "Status" in gps else np.full(len(gps), 3.0)
             week = gps[week_col].to_numpy(float)
-            ok = np.flatnonzero((status >= 3) & (week > 0))
-            if ok.size:
-                i = int(ok[0])
-                at = utc_from_gps(int(week[i]), float(gps[ms_col].iloc[i]))
-                return at - _dt.timedelta(seconds=float(gps["t"].iloc[i]) - t_start_s), "gps"
+            ok = (status >= 3) & (week > 0)
+            if ok.any():
+                gps_s = week[ok] * WEEK_S + gps[ms_col].to_numpy(float)[ok] / 1000.0 - GPS_LEAP_S
+                offset = float(np.median(gps_s - gps["t"].to_numpy(float)[ok]))
+                return GPS_EPOCH + _dt.timedelta(seconds=offset + t_start_s), "gps"
     try:
         mtime = os.stat(path).st_mtime
     except OSError:
@@ -312,87 +318,93 @@ def review_log(path: str | os.PathLike, vehicle: str | None = None) -> Review:
             log.close()
 
 
-def _failure(digest, path, vehicle, reason) -> dict:
+def _failure(digest, path, vehicle, reason) -> dict:  # no boot: the log could not be read
     return {"log_hash": digest, "log_path": path, "vehicle": vehicle, "date": "unknown", "reason": reason}
 
 
-def _boots(log) -> list[tuple[float, float]]:
-    """``(t_start_s, t_end_s)`` of each boot in the log: the whole log, one boot."""
-    return [(float(log.t_start_s or 0.0), float(log.t_end_s or 0.0))]
-
-
 def _review(log, path, digest, vehicle, identify_logs, evaluate_log, caught) -> Review:
-    from ..events import Segment, airborne_intervals, armed_intervals, load_releases, mode_changes
+    from ..io.timeline import boots, gaps, select_boot
+    from ..io.vehicle import vehicle_type
     from ..replay.flight import sidecar_labels
 
     who = vehicle_identity(log.params, path, vehicle)
+    labels = sidecar_labels(Path(path))  # load and controller of a simulated flight, else {}
+    kind = vehicle_type(log)[0]
+    found = boots(log)
+    start_log, source = utc_start(log, found[0].t_start_s, path)
+    tables: dict = {"flights": [], "releases": [], "models": [], "events": [], "failures": []}
+    for b in found:
+        sub = select_boot(log, b.boot)
+        # a boot without GPS time of its own: the log's first boot's time is no use to it
+        start, src = utc_start(sub, b.t_start_s, path) if len(found) > 1 else (start_log, source)
+        many = len(found) > 1
+        _review_boot(sub, b, many, path, digest, who, start, src, kind, labels, gaps, identify_logs, evaluate_log,
+                     tables)
+    n_warn = len({str(w.message) for w in caught})
+    for row in tables["flights"]:
+        row["n_warnings"] = n_warn
+    return Review(digest, path, who, tables)
+
+
+def _review_boot(log, boot, many, path, digest, who, start, source, kind, labels, gaps, identify_logs,
+                 evaluate_log, tables) -> None:
+    """The rows of one boot of a log into ``tables``."""
+    from ..events import (airborne_intervals, armed_intervals, failsafes, load_releases, log_errors, log_events,
+                          mode_changes)
+
     # what `logtool inspect` summarises, from the same functions
     modes = mode_changes(log)
     released = load_releases(log)
     airborne = airborne_intervals(log)
     armed = armed_intervals(log)
-    boots = _boots(log)
-    start0, source = utc_start(log, boots[0][0], path)
-    date = start0.strftime("%Y-%m-%d") if start0 is not None else "unknown"
-    key = {"log_hash": digest, "vehicle": who, "date": date}
-    err_t = log["ERR"]["t"].to_numpy(float) if "ERR" in log else np.zeros(0)
-    ev_t, ev_id = ((log["EV"]["t"].to_numpy(float), log["EV"]["Id"].to_numpy()) if "EV" in log
-                   else (np.zeros(0), np.zeros(0)))
-    labels = sidecar_labels(Path(path))  # load and controller of a simulated flight, else {}
-    flights = []
-    for k, (t0, t1) in enumerate(boots):
-        b_air = [Segment(max(s.t_start_s, t0), min(s.t_end_s, t1)) for s in airborne
-                 if s.t_end_s >= t0 and s.t_start_s <= t1]
-        b_modes = [m.mode for m in modes if t0 <= m.t_s <= t1]
-        row = dict(key, boot=k, log_path=path, log_name=Path(path).name,
-                   start_utc=start0 + _dt.timedelta(seconds=t0 - boots[0][0]) if start0 else None,
-                   start_utc_source=source, t_start_s=t0, t_end_s=t1, duration_s=t1 - t0, firmware=log.firmware,
-                   vehicle_type=log.vehicle, modes=list(dict.fromkeys(b_modes)), n_mode_changes=len(b_modes),
-                   n_errors=int(((err_t >= t0) & (err_t <= t1)).sum()),
-                   n_events=int(((ev_t >= t0) & (ev_t <= t1)).sum()),
-                   n_load_releases=sum(1 for e in released if t0 <= e.t_s <= t1),
-                   airborne_s=float(sum(s.duration_s for s in b_air)),
-                   load_kg=_num(labels.get("load_kg")), controller=labels.get("controller"))
-        b_armed = [s for s in armed if s.t_end_s >= t0 and s.t_start_s <= t1]
-        row.update(maintenance_figures(log, b_air, b_armed))
-        flights.append(row)
-    events = []
-    for m in modes:
-        events.append(dict(key, t_s=float(m.t_s), kind="mode", name=m.mode, value=int(m.mode_num)))
-    for t, i in zip(ev_t.tolist(), ev_id.tolist()):
-        events.append(dict(key, t_s=float(t), kind="ev", name=EV_NAMES.get(int(i), f"EV{int(i)}"), value=int(i)))
-    if "ERR" in log:
-        err = log["ERR"]
-        for t, sub, code in zip(err["t"].tolist(), err.get("Subsys", err.iloc[:, 0]).tolist(),
-                                err.get("ECode", err.iloc[:, 0]).tolist()):
-            events.append(dict(key, t_s=float(t), kind="err", name=f"ERR{int(sub)}.{int(code)}", value=int(code)))
-    for e in released:
-        events.append(dict(key, t_s=float(e.t_s), kind="release", name=e.source, value=None))
-    # identification (the log is read once; identify_logs takes the Log)
+    evs = log_events(log)
+    errs = log_errors(log)
+    date = start.strftime("%Y-%m-%d") if start is not None else "unknown"
+    key = {"log_hash": digest, "vehicle": who, "date": date, "boot": boot.boot}
+    found_gaps, _ = gaps(log, boot.boot)
+    row = dict(key, log_path=path, log_name=Path(path).name, start_utc=start, start_utc_source=source,
+               t_start_s=boot.t_start_s, t_end_s=boot.t_end_s, duration_s=boot.duration_s, firmware=log.firmware,
+               vehicle_type=kind, modes=list(dict.fromkeys(m.mode for m in modes)), n_mode_changes=len(modes),
+               n_errors=len(errs), n_failsafes=sum(1 for f in failsafes(log, errs, modes) if f.state == "occurred"),
+               n_events=len(evs), n_gaps=sum(1 for g in found_gaps if g.message == "*"),
+               n_load_releases=len(released), airborne_s=float(sum(s.duration_s for s in airborne)),
+               load_kg=_num(labels.get("load_kg")), controller=labels.get("controller"))
+    row.update(maintenance_figures(log, airborne, armed))
+    tables["flights"].append(row)
+    ev_key = dict(key)
+    events = tables["events"]
+    events.extend(dict(ev_key, t_s=float(m.t_s), kind="mode", name=m.mode, value=int(m.mode_num)) for m in modes)
+    events.extend(dict(ev_key, t_s=float(e.t_s), kind="ev", name=e.name, value=int(e.id)) for e in evs)
+    events.extend(dict(ev_key, t_s=float(e.t_s), kind="err", name=e.name, value=int(e.code)) for e in errs)
+    events.extend(dict(ev_key, t_s=float(e.t_s), kind="release", name=e.source, value=None) for e in released)
+    # identification of this boot (the log is read once; identify_logs takes the Log)
+    mkey = dict(key, start_utc=start)
     with warnings.catch_warnings(record=True) as id_warnings:
         warnings.simplefilter("always")
         try:
-            models = [dict(key, start_utc=start0, **_model_row(identify_logs([log]).doc))]
+            model = identify_logs([log])
+            mrow = dict(mkey, **_model_row(model.doc))
+            said = list(model.doc.get("warnings") or [])
         except LogtoolError as exc:
-            models = [dict(key, start_utc=start0, **_empty_model_row(_one_line(exc)))]
-    models[0]["warnings"] = list(dict.fromkeys(_one_line(w.message) for w in id_warnings))
+            mrow = dict(mkey, **_empty_model_row(_one_line(exc)))
+            said = []
+    mrow["warnings"] = list(dict.fromkeys([_one_line(w) for w in said] +
+                                          [_one_line(w.message) for w in id_warnings]))
+    tables["models"].append(mrow)
     # the seed's indices at each release (section 4.5.2)
-    releases = []
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            _, records, _ = evaluate_log(path, sha256=digest)
+            _, records, _ = evaluate_log(path, sha256=digest, boot=boot.boot if many else None)
     except LogtoolError:
         records = []
     order = sorted({r["release_t_s"] for r in records})
     for r in records:
-        releases.append(dict(
-            key, start_utc=start0, release_index=order.index(r["release_t_s"]), release_t_s=_num(r["release_t_s"]),
+        tables["releases"].append(dict(
+            mkey, release_index=order.index(r["release_t_s"]), release_t_s=_num(r["release_t_s"]),
             signal=r["signal"], reference_m=_num(r.get("reference_m")),
             **{k: _num(r.get(k)) for k in ("max_error_m", "steady_state_error_m", "compensation_time_s",
                                             "overshoot_pct", "iae", "ise", "itae", "control_effort")},
             note=r.get("note") or None))
-    for row in flights:
-        row["n_warnings"] = len({str(w.message) for w in caught})
-    return Review(digest, path, who, {"flights": flights, "releases": releases, "models": models,
-                                      "events": events, "failures": []})
+
+
