@@ -40,6 +40,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .._jsonio import read_json, write_json
+from ..io.writer import _public_mode
 from ..errors import OutputError, SchemaError
 
 SCHEMA = "logtool.fleet-dataset"
@@ -51,14 +52,14 @@ _F = pa.float64()
 _I = pa.int64()
 _S = pa.string()
 
-_KEY = [("log_hash", _S, "SHA-256 of the log file's bytes (the row key)"),
+_KEY = [("log_hash", _S, "SHA-256 of the log file's bytes (the row key, with boot)"),
         ("vehicle", _S, "vehicle id (partition; rule in logtool.fleet.review)"),
-        ("date", _S, "UTC date of the flight's start, YYYY-MM-DD, or 'unknown' (partition)")]
+        ("date", _S, "UTC date of the flight's start, YYYY-MM-DD, or 'unknown' (partition)"),
+        ("boot", _I, "boot number in the file, from 1 (logtool's --boot; a file whose time restarts holds several)")]
 
 #: (column, arrow type, meaning) per table; ``vehicle`` and ``date`` are the partitions.
 COLUMNS: dict[str, list[tuple[str, pa.DataType, str]]] = {
     "flights": _KEY + [
-        ("boot", _I, "boot number in the log, from 0"),
         ("log_path", _S, "path of the log when it was ingested"),
         ("log_name", _S, "file name of the log"),
         ("start_utc", _UTC, "UTC time of the boot's first time stamp"),
@@ -67,13 +68,13 @@ COLUMNS: dict[str, list[tuple[str, pa.DataType, str]]] = {
         ("t_end_s", _F, "last time stamp, s since boot"),
         ("duration_s", _F, "t_end_s - t_start_s"),
         ("firmware", _S, "firmware string (MSG)"),
-        ("frame", _S, "frame (MSG 'Frame:')"),
-        ("vehicle_type", _S, "vehicle type of the inspect summary"),
+        ("vehicle_type", _S, "copter, plane, rover, sub or unknown (as logtool inspect)"),
         ("modes", pa.list_(_S), "flight modes entered, in order of first use"),
         ("n_mode_changes", _I, "MODE messages"),
         ("n_errors", _I, "ERR messages"),
+        ("n_failsafes", _I, "failsafes that occurred (ERR FAILSAFE_*, EKF variance, crash check, mode reasons)"),
         ("n_events", _I, "EV messages"),
-        ("n_gaps", _I, "logging gaps of the inspect summary (null where it does not report them)"),
+        ("n_gaps", _I, "logging gaps (no message at all for longer than logtool inspect's threshold)"),
         ("n_load_releases", _I, "load releases found (logtool.events.load_releases)"),
         ("airborne_s", _F, "time airborne (land detector), s"),
         ("load_kg", _F, "payload mass from a simulator sidecar (null for real logs)"),
@@ -136,10 +137,10 @@ COLUMNS: dict[str, list[tuple[str, pa.DataType, str]]] = {
     "events": _KEY + [
         ("t_s", _F, "time, s since boot"),
         ("kind", _S, "'mode', 'ev', 'err' or 'release'"),
-        ("name", _S, "mode name, EV name, ERR<subsystem>.<code>, or the release's source"),
+        ("name", _S, "mode name, EV name, ERR name (subsystem and code, ArduPilot's), or the release's source"),
         ("value", _I, "mode number, EV id, ERR code (null for releases)"),
     ],
-    "failures": _KEY + [
+    "failures": _KEY[:3] + [
         ("log_path", _S, "path of the log"),
         ("reason", _S, "the one-line reason it could not be reviewed"),
     ],
@@ -149,9 +150,12 @@ COMMIT_COLUMNS = [("log_hash", _S), ("log_path", _S), ("size_bytes", _I), ("mtim
 
 
 def arrow_schema(table: str, with_partitions: bool = False) -> pa.Schema:
-    """The Arrow schema of ``table`` (the files hold it without the partition columns)."""
-    return pa.schema([pa.field(n, t, metadata={"description": d}) for n, t, d in COLUMNS[table]
-                      if with_partitions or n not in PARTITIONS])
+    """The Arrow schema of ``table`` (the files hold it without the partition columns).
+
+    The columns' descriptions are in ``dataset.json`` and ``docs/fleet.md``, not
+    in every file: one small file per log would carry them thousands of times.
+    """
+    return pa.schema([pa.field(n, t) for n, t, _ in COLUMNS[table] if with_partitions or n not in PARTITIONS])
 
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
@@ -204,8 +208,10 @@ class Dataset:
                 root.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise OutputError(f"cannot create {root}: {exc.strerror or exc}") from None
-            write_json(meta, {"tables": {t: [n for n, _, _ in COLUMNS[t]] for t in TABLES},
+            write_json(meta, {"tables": {t: [{"name": n, "type": str(ty), "description": d} for n, ty, d in COLUMNS[t]]
+                                         for t in TABLES},
                               "partitions": list(PARTITIONS)}, SCHEMA, VERSION)
+            _public_mode(meta)  # a dataset is for reading by other users' tools too
         ds = cls(root)
         if create:
             for d in (ds.committed_dir, ds.staging, *(root / t for t in TABLES)):
