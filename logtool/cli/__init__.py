@@ -35,4 +35,4 @@ def main() -> None:
     try:
         app(prog_name="logtool")
     except KeyboardInterrupt:  # between the commands' own handling (app.py) and here
-        sys.exit(130)
+        raise SystemExit(130) from None
