@@ -9,9 +9,11 @@ to get the traceback instead.
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import os
 import re
+import signal
 import sys
 import warnings
 
@@ -63,8 +65,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "evaluate": ("logtool.cli.evaluate", "Replay the controllers on identified models and score the flights."),
     "report": ("logtool.cli.report", "The post-flight review as one HTML page with its figures."),
     "simulate": ("logtool.cli.simulate", "Fly a simulated load-drop flight and write it as a DataFlash log."),
-    "fleet": ("logtool.cli.fleet", "Every flight of every vehicle: ingest, query and report a flight dataset."),
     "reproduce": ("logtool.cli.reproduce", "The dissertation's checkable claims beside logtool's values."),
+    "fleet": ("logtool.cli.fleet", "Every flight of every vehicle: ingest, query and report a flight dataset."),
 }
 
 
@@ -86,6 +88,22 @@ def _plain_metavars(cmd) -> None:
             param.display_type_rich = lambda ctx, _shown=shown: _LIST.sub(r"<\1>", _shown(ctx) or "") or None
 
 
+@contextlib.contextmanager
+def _quiet_interrupt():
+    """Ctrl-C exits at once with 130 (nothing is written yet), instead of a traceback from an import."""
+    from .. import _interrupted_while_starting
+
+    try:
+        previous = signal.signal(signal.SIGINT, _interrupted_while_starting)
+    except ValueError:  # not the main thread: leave the handler alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 class _Group(typer.core.TyperGroup):
     def list_commands(self, ctx: typer.Context) -> list[str]:
         return list(COMMANDS) + [n for n in super().list_commands(ctx) if n not in COMMANDS]
@@ -93,7 +111,8 @@ class _Group(typer.core.TyperGroup):
     def get_command(self, ctx: typer.Context, name: str):
         cmd = super().get_command(ctx, name)
         if cmd is None and name in COMMANDS:
-            importlib.import_module(COMMANDS[name][0])  # registers itself on ``app``
+            with _quiet_interrupt():  # Ctrl-C while numpy & co. load: no traceback
+                importlib.import_module(COMMANDS[name][0])  # registers itself on ``app``
             cmd = _built(name)
             if cmd is not None:
                 self.add_command(cmd, name)
@@ -156,6 +175,8 @@ class _Group(typer.core.TyperGroup):
                 error_line(f"{name}{exc.strerror or exc}")
                 raise typer.Exit(EXIT_ERROR) from None
             except KeyboardInterrupt:
+                # quietly, as a shell command does; temporary files were removed on the way out
+                caught.clear()
                 raise typer.Exit(EXIT_INTERRUPTED) from None
             except Exception as exc:  # a bug: still one line, with a way to see more
                 if debug:

@@ -289,14 +289,15 @@ def _print(s: dict) -> None:
 
 @app.command("inspect")
 def inspect(
-    log: Path = typer.Argument(..., help="A DataFlash log (.bin; .log and .tlog where they fit)."),
+    log: Path = typer.Argument(..., readable=False, help="A DataFlash log (.bin; .log and .tlog where they fit)."),
     json_out: bool = typer.Option(False, "--json", help="Print the report as JSON on stdout."),
     load_channel: Optional[str] = typer.Option(
         None, "--load-channel",
         help="MESSAGE.Field of the load (gripper) PWM when the parameters name none, e.g. RCIN.C7.",
     ),
 ) -> None:
-    """Firmware, duration, messages, channels, modes, load releases and hovers of LOG.
+    """Firmware, vehicle type, boots, message rates, logging gaps, channels, altitude sources, modes,
+    EV events, ERR errors, failsafes, armed/airborne intervals, load releases and hovers of LOG.
 
     Example:
 
