@@ -220,3 +220,19 @@ def test_a_rule_that_gives_an_unstable_loop_is_detuned():
     assert closed_loop_spectral_radius(m, g.kp * 32, g.ki * 32, g.kd * 32, m.ts_s) == pytest.approx(2.666, abs=0.01)
     # the seed plants need no detuning
     assert "detuned" not in tune_pid(seed_plant("seed-foptd")).source
+
+
+def test_simc_and_ziegler_nichols_on_the_seed_plants():
+    """The figures behind the choice of SIMC (logtool.control.tuning): a reference step, noise-free and
+    unsaturated, overshoots by ~40 % with SIMC and ~86-92 % with Ziegler-Nichols on both seed plants."""
+    from logtool.replay.loop import run_loop
+
+    r = np.concatenate((np.zeros(100), np.ones(400)))
+    for name, zn_ov in (("seed-arx", 85.8), ("seed-foptd", 92.4)):
+        m = seed_plant(name)
+        ov = {}
+        for rule in ("simc", "ziegler-nichols"):
+            g = tune_pid(m, rule)
+            c = make_controller("pid", 0.01, model=m, kp=g.kp, ki=g.ki, kd=g.kd, max_correction_m=100.0)
+            ov[rule] = 100 * (run_loop(c, m, r, 0.01, 0.0).output_m.max() - 1.0)
+        assert 38 < ov["simc"] < 43 and ov["ziegler-nichols"] == pytest.approx(zn_ov, abs=1.0), (name, ov)

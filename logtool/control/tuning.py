@@ -27,13 +27,17 @@ as the outer loop has closed-loop spectral radius 1.17 (unstable).  So the
 **Why SIMC is the default.**  The baseline must be the PID a competent
 engineer would fly, or the comparison is decided by the baseline's tuning.
 Ziegler-Nichols aims at quarter-amplitude decay (a damping ratio near 0.2,
-gain margins under 2): on the seed plants it overshoots by 40-60 % and its
-ringing under barometer noise is hard to tell from a limit cycle, which would
-penalise the PID for its rule rather than for being a PID.  SIMC with
+gain margins under 2): on the seed plants at 0.01 s (noise-free, unsaturated,
+with logtool's reference feed-forward) it overshoots a reference step by
+86 % (ARX221) and 92 % (FOPTD), against SIMC's 40 % and 42 %, with integral
+gains of 164 and 31 s^-1 that a barometer's noise would drive hard.  It does
+reject a held load step harder (input step of 0.4 kg on the seed ARX: E_M
+0.10 m against SIMC's 0.23 m), which is why both are offered.  SIMC with
 ``tau_c = theta`` is designed for load-disturbance rejection with robustness
-(gain margin about 3, phase margin about 47 deg for an FOPTD) and is the
-usual modern choice; it needs only the FOPTD that logtool already fits.
-The seed's own rule remains available (``tuning: "ziegler-nichols"`` in the
+(gain margin about 3, phase margin 47-61 deg for an FOPTD, from lag- to
+delay-dominant), is the usual modern choice, and needs only the FOPTD that
+logtool already fits.  The
+seed's own rule remains available (``tuning: "ziegler-nichols"`` in the
 ``pid`` section of ``--config``).
 
 :func:`closed_loop_spectral_radius` is the largest closed-loop pole modulus
