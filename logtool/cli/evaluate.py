@@ -15,7 +15,7 @@ from rich.table import Table
 
 from .._jsonio import check_writable
 from ..control.config import CONTROLLER_NAMES, DEFAULT_CONTROLLERS, check_name
-from ..errors import ConfigError
+from ..errors import ConfigError, LogFormatError
 from ..replay.batch import Settings, parse_controllers, read_config, run_batch, table_rows, write_results
 from ..replay.plants import PLANT_NAMES, check_plant
 from ..replay.scenarios import HORIZONS, SCENARIOS, check_scenario
@@ -73,7 +73,9 @@ def print_unstable(records: list[dict], console: Console) -> None:
 
 @app.command("evaluate")
 def evaluate(
-    inputs: Optional[List[Path]] = typer.Argument(None, help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
+    inputs: Optional[List[Path]] = typer.Argument(None, readable=False,
+                                                  help="Model files (logtool identify, .json) and/or flight logs "
+                                                       "(.bin); none with --plant."),
     plant: Optional[List[str]] = typer.Option(None, "--plant",
                                               help=f"Replay a seed plant too: {', '.join(PLANT_NAMES)} (repeatable "
                                                    "or comma-separated; at 0.01 s unless --plant-ts)."),
@@ -91,7 +93,7 @@ def evaluate(
     load: Optional[List[float]] = typer.Option(None, "--load",
                                                help="Load mass (kg) for replays (repeatable; default 0.3 and "
                                                     "0.4); for logs, the load label when given once."),
-    config: Optional[Path] = typer.Option(None, "--config", help="JSON of controller parameters and a 'replay' section."),
+    config: Optional[Path] = typer.Option(None, "--config", readable=False, help="JSON of controller parameters and a 'replay' section."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel processes."),
     out: Path = typer.Option(Path("evaluation"), "--out", help="Output folder for results.json and results.csv."),
     controller: Optional[str] = typer.Option(None, "--controller", help="Controller label for the flight logs."),
@@ -156,3 +158,7 @@ def evaluate(
     print_table(table_rows(doc["records"]), console)
     print_unstable(doc["records"], console)
     console.print(f"wrote {jpath} and {cpath} ({len(doc['records'])} records)")
+    if doc.get("failed"):  # each is a warning line; the batch went on, the exit says so
+        n = len(doc["failed"])
+        raise LogFormatError(f"{n} input{'s' * (n > 1)} could not be read and {'were' if n > 1 else 'was'} "
+                             f"skipped; the others' results are in {jpath}")
