@@ -269,7 +269,7 @@ def check_results_doc(doc: dict) -> None:
 
     ``records``, ``flights`` and ``traces`` are lists of objects (not both
     ``flights`` and ``records`` empty: a results file is about at least one
-    log or one replayed seed plant); each record has
+    log, or replays of the seed plants, ``evaluate --plant``); each record has
     string ``source`` (``flight`` or ``replay``), ``scenario`` and
     ``controller``, and its numeric fields are numbers or null; each flight
     names its ``log``; ``inputs`` is a list of objects with a ``path``,
@@ -284,9 +284,8 @@ def check_results_doc(doc: dict) -> None:
     if "records" not in doc or "flights" not in doc:
         raise SchemaError("no 'records' and 'flights': not the results of logtool evaluate")
     if not doc["flights"] and not doc["records"]:
-        # a replay of the seed plants alone (evaluate --plant) has records and no flights
-        raise SchemaError("results file has no flights and no replays (its 'flights' and 'records' lists "
-                          "are empty); expected the results of logtool evaluate")
+        raise SchemaError("results file has no flights and no replays (its 'flights' and 'records' lists are "
+                          "empty); expected the results of logtool evaluate")
     for i, r in enumerate(doc["records"]):
         for key in ("source", "scenario", "controller"):
             if not isinstance(r.get(key), str):
