@@ -144,7 +144,11 @@ def _task_log(path: str, s: Settings, sha256: str) -> dict:
                                               sha256=sha256, boot=s.boot)
         except LogtoolError as exc:
             return {"records": [], "traces": [], "flight": None, "skip": f"{about(path, exc)} (skipped)",
-                    "warnings": [str(w.message) for w in caught]}
+                    "failed": True, "warnings": [str(w.message) for w in caught]}
+        except Exception as exc:  # noqa: BLE001 - one bad log must not stop the batch (as identify --each)
+            return {"records": [], "traces": [], "flight": None,
+                    "skip": f"{path}: internal error {type(exc).__name__}: {exc} (skipped)",
+                    "failed": True, "warnings": [str(w.message) for w in caught]}
     return {"records": recs, "traces": [], "flight": flight, "skip": skip,
             "warnings": [str(w.message) for w in caught]}
 
@@ -207,10 +211,12 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
     # a model runs every controller; a log is scored once
     weights = [len(s.controllers) if t[0] == "model" else 1 for t in tasks]
     results = run_jobs(_run, tasks, jobs=jobs, progress=progress, weights=weights)
-    records, traces, flights, skipped = [], [], [], []
+    records, traces, flights, skipped, failed = [], [], [], [], []
     for res in results:
         for msg in res.get("warnings", []):
             warnings.warn(msg, LogtoolWarning, stacklevel=2)
+        if res.get("failed"):
+            failed.append(res["skip"])
         if res.get("skip"):
             skipped.append(res["skip"])
             warnings.warn(res["skip"], SkipWarning, stacklevel=2)
@@ -233,7 +239,56 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
         "flights": flights,
         "traces": traces,
         "skipped": skipped,
+        "failed": failed,  # inputs that could not be read: evaluate exits 1 after writing the rest
     }
+
+
+#: record fields that are numbers (or null: not computed) when present
+_RECORD_NUMBERS = ("load_kg", "release_t_s", "reference_m", "max_error_m", "steady_state_error_m",
+                   "compensation_time_s", "overshoot_pct", "iae", "ise", "itae", "control_effort")
+
+
+def check_results_doc(doc: dict) -> None:
+    """Refuse a results document whose required parts are missing or mistyped (:class:`SchemaError`).
+
+    ``records``, ``flights`` and ``traces`` are lists of objects (``flights``
+    not empty: a results file is about at least one log); each record has
+    string ``source`` (``flight`` or ``replay``), ``scenario`` and
+    ``controller``, and its numeric fields are numbers or null; each flight
+    names its ``log``; ``inputs`` is a list of objects with a ``path``,
+    ``config`` an object, ``skipped`` a list.  Other keys are left alone.
+    """
+    from ..errors import SchemaError
+
+    for key in ("records", "flights", "traces", "inputs"):
+        value = doc.get(key, [])
+        if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
+            raise SchemaError(f"{key!r} is not a list of objects, expected the results of logtool evaluate")
+    if "records" not in doc or "flights" not in doc:
+        raise SchemaError("no 'records' and 'flights': not the results of logtool evaluate")
+    if not doc["flights"]:
+        raise SchemaError("results file has no flights (its 'flights' list is empty); expected the "
+                          "results of logtool evaluate on at least one log")
+    for i, r in enumerate(doc["records"]):
+        for key in ("source", "scenario", "controller"):
+            if not isinstance(r.get(key), str):
+                raise SchemaError(f"records[{i}].{key} = {r.get(key)!r}: expected a string")
+        if r["source"] not in ("flight", "replay"):
+            raise SchemaError(f"records[{i}].source = {r['source']!r}: expected 'flight' or 'replay'")
+        for key in _RECORD_NUMBERS:
+            v = r.get(key)
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise SchemaError(f"records[{i}].{key} = {v!r}: expected a number or null")
+    for i, f in enumerate(doc["flights"]):
+        if not isinstance(f.get("log"), str) or not f["log"]:
+            raise SchemaError(f"flights[{i}].log = {f.get('log')!r}: expected the path of the flight's log")
+    for i, item in enumerate(doc.get("inputs", [])):
+        if not isinstance(item.get("path"), str):
+            raise SchemaError(f"inputs[{i}].path = {item.get('path')!r}: expected a file path")
+    if not isinstance(doc.get("config", {}), dict):
+        raise SchemaError(f"config = {doc.get('config')!r}: expected an object")
+    if not isinstance(doc.get("skipped", []), list):
+        raise SchemaError(f"skipped = {doc.get('skipped')!r}: expected a list")
 
 
 def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
