@@ -30,8 +30,10 @@ DEMO_WORK := build/demo
 demo: $(VENV)/.stamp-install
 	rm -rf $(DEMO_WORK)
 	$(LOGTOOL) identify sample_logs/*.bin --each --out $(DEMO_WORK)/models --jobs 2
-	$(LOGTOOL) evaluate $(DEMO_WORK)/models/*.json sample_logs/*.bin --jobs 2 --horizons model --out $(DEMO_WORK)/eval
-	# the seed's claims beside logtool's values; no timings in the committed report
+	# no timings (Table 4.4, the step times) in the committed report: the same inputs give the
+	# same files, so the demo leaves git status clean; `make bench` measures them
+	$(LOGTOOL) evaluate $(DEMO_WORK)/models/*.json sample_logs/*.bin --jobs 2 --horizons model --no-timing --out $(DEMO_WORK)/eval
+	# the seed's claims beside logtool's values
 	$(LOGTOOL) reproduce --no-timing --out $(DEMO_WORK)/reproduce
 	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json $(DEMO_WORK)/reproduce/reproduce.json --out reports/demo
 	@echo "demo report: reports/demo/index.html"

@@ -85,6 +85,26 @@ def test_jobs_give_the_same_records(files, tmp_path):
     assert strip(docs[0]) == strip(docs[1])
 
 
+def test_no_timing_gives_the_same_results_file_twice(files, tmp_path):
+    # `make demo` leaves git status clean: without the step times (Table 4.4), the same
+    # inputs give the same results file, byte for byte, and the report says why Table 4.4 is empty
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        r = runner.invoke(app, ["evaluate", str(files["model"]), str(files["rel"]), "--controllers", "pid,dmc",
+                                "--no-timing", "--out", str(out)])
+        assert r.exit_code == 0, r.stderr
+        outs.append(out)
+    doc = read_json(outs[0] / "results.json", "logtool.results", 1)
+    assert doc["config"]["replay"]["timing"] is False
+    assert all(x["step_time_us"] is None for x in doc["records"])
+    assert (outs[0] / "results.json").read_bytes() == (outs[1] / "results.json").read_bytes()
+    rep = tmp_path / "rep"
+    r = runner.invoke(app, ["report", str(outs[0] / "results.json"), "--out", str(rep)])
+    assert r.exit_code == 0, r.stderr
+    assert "not measured (logtool evaluate --no-timing)" in (rep / "index.html").read_text()
+
+
 def test_missing_model_file(files, tmp_path):
     out = tmp_path / "out"
     r = runner.invoke(app, ["evaluate", str(tmp_path / "nope.json"), "--out", str(out)])

@@ -109,6 +109,10 @@ def evaluate(
              "step response, full step response); --config values win."),
     force: bool = typer.Option(False, "--force", help="Replay models whose identification verdict is rejected."),
     boot: Optional[int] = typer.Option(None, "--boot", help="Which boot of flight logs that hold several, from 1."),
+    timing: Optional[bool] = typer.Option(
+        None, "--timing/--no-timing",
+        help="Measure each controller step's time (Table 4.4; default). --no-timing leaves it out, so that "
+             "the same inputs give the same results file."),
 ) -> None:
     """Replay the autopilot alone, PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and seed
     plants, and score flights (Table 4.3).
@@ -130,6 +134,8 @@ def evaluate(
         if horizons not in HORIZONS:
             raise ConfigError(f"--horizons {horizons!r}: expected one of {', '.join(HORIZONS)}")
         rcfg = dataclasses.replace(rcfg, horizons=horizons).validate()
+    if timing is not None:
+        rcfg = dataclasses.replace(rcfg, timing=timing).validate()
     loads = tuple(float(x) for x in (load or ()))
     for x in loads:
         if not (0.0 <= x < math.inf):

@@ -668,7 +668,7 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             rec[key] = _num(getattr(ix, key)) if ix else None
         rec.update({
             "control_effort": _num(ix.control_effort) if ix else None,
-            "step_time_us": _num(res.step_time_us), "stable": verdict.stable,
+            "step_time_us": _num(res.step_time_us) if rcfg.timing else None, "stable": verdict.stable,
             "unstable_reason": verdict.reason, "unstable_at_s": verdict.at_s,
             "diverged_at_s": res.diverged_at_s, "note": note, "load_mode": sp.load_mode,
             "load_step_m": sp.load_step_m, "load_direction": rcfg.load_direction if scenario in LOAD_SCENARIOS else None,

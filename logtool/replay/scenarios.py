@@ -133,6 +133,9 @@ class ReplayConfig:
     load_direction: str = "drop"
     #: the seed plants' sample time (None: 0.01 s, the seed's own)
     plant_ts_s: float | None = None
+    #: measure each controller step's wall-clock time (Table 4.4); False leaves
+    #: ``step_time_us`` null, so that the same inputs give the same results file
+    timing: bool = True
 
     def validate(self) -> "ReplayConfig":
         for name in ("pre_s", "post_s", "hold_s", "vehicle_mass_kg", "inner_stiffness_s2",
@@ -153,6 +156,8 @@ class ReplayConfig:
             raise ConfigError(f"replay noise_m={self.noise_m!r}: expected a standard deviation >= 0 (m) or null")
         if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
             raise ConfigError(f"replay seed={self.seed!r}: expected an integer >= 0")
+        if not isinstance(self.timing, bool):
+            raise ConfigError(f"replay timing={self.timing!r}: expected true or false")
         if not isinstance(self.measured_disturbance, bool):
             raise ConfigError(f"replay measured_disturbance={self.measured_disturbance!r}: expected true or false")
         if self.disturbance not in DISTURBANCES:

@@ -456,6 +456,9 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
                               c["median_step_time_us"], c["ratio_to_pid"], c["records"]) for c in cost],
                             caption="Compute cost (layout of the seed's Table 4.4), measured on "
                                     "the machine that ran logtool evaluate", table_id="compute-cost"))
+    elif records:
+        body.append(H.note("Compute cost (Table 4.4): not measured (logtool evaluate --no-timing); "
+                           "benchmarks/replay.py measures it."))
     if not body:
         body.append(H.note("No replay in the results files."))
     return H.section("replay", "Replay", body)
