@@ -25,7 +25,7 @@ from logtool.fleet.ingest import ingest
 from logtool.fleet.query import read_table
 from logtool.fleet.review import review_log, vehicle_identity
 from logtool.fleet.trends import METRIC_BY_NAME, drift_test
-from logtool.sim.airframe import gps_week_ms, parse_utc, utc_from_gps
+from logtool.gpstime import gps_week_ms, parse_utc, utc_from_gps
 from logtool.sim.fleet import FleetConfig, plan_fleet, write_fleet
 
 FLEET = FleetConfig(vehicles=3, days=6, flights_per_day=1, seed=7)
@@ -314,3 +314,22 @@ def test_ingest_on_an_existing_cluster_by_its_address(fleet_dir, tmp_path):
         result = ingest(logs, tmp_path / "ds", scheduler=cluster.scheduler_address)
     assert result.committed == 2 and result.scheduler == cluster.scheduler_address
     assert len(read_table(tmp_path / "ds", "SELECT * FROM flights")) == 2
+
+
+def test_a_file_holding_two_boots_is_two_flights_with_their_own_dates(fleet_dir, tmp_path):
+    # two flights of one vehicle on two days, their bytes one after the other: the time since boot restarts
+    first, second = sorted(fleet_dir.glob("sn1001/*.bin"))[:2]
+    both = tmp_path / "sn1001" / "two-boots.bin"
+    both.parent.mkdir()
+    both.write_bytes(first.read_bytes() + second.read_bytes())
+    r = review_log(both)
+    assert not r.failed, r.tables["failures"]
+    assert [f["boot"] for f in r.tables["flights"]] == [1, 2]
+    singles = [review_log(p).tables["flights"][0] for p in (first, second)]
+    for f, one in zip(r.tables["flights"], singles):
+        assert f["date"] == one["date"]
+        assert abs((f["start_utc"] - one["start_utc"]).total_seconds()) < 0.01
+        np.testing.assert_allclose(f["battery_res_ohm"], one["battery_res_ohm"], rtol=1e-9,
+                                   err_msg="a boot's figures are those of the flight alone")
+    assert [m["boot"] for m in r.tables["models"]] == [1, 2]
+    assert {x["boot"] for x in r.tables["releases"]} == {1, 2}

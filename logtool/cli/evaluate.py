@@ -73,9 +73,7 @@ def print_unstable(records: list[dict], console: Console) -> None:
 
 @app.command("evaluate")
 def evaluate(
-    inputs: Optional[List[Path]] = typer.Argument(None, readable=False,
-                                                  help="Model files (logtool identify, .json) and/or flight logs "
-                                                       "(.bin); none with --plant."),
+    inputs: Optional[List[Path]] = typer.Argument(None, readable=False, help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
     plant: Optional[List[str]] = typer.Option(None, "--plant",
                                               help=f"Replay a seed plant too: {', '.join(PLANT_NAMES)} (repeatable "
                                                    "or comma-separated; at 0.01 s unless --plant-ts)."),

@@ -19,7 +19,10 @@ from .app import app, stderr_is_terminal, warning_line
 fleet_app = typer.Typer(
     help="Fleet scale: ingest every log into a Parquet flight dataset (on Dask), query it with SQL, "
          "report per-vehicle trends and drift.\n\n"
-         "Example: logtool fleet ingest logs/ --out dataset && logtool fleet report dataset --out fleet-report",
+         "Example:\n\n\b\n"
+         "    logtool fleet ingest logs/ --out fleet.ds\n"
+         "    logtool fleet query fleet.ds \"SELECT vehicle, count(*) FROM flights GROUP BY vehicle\"\n"
+         "    logtool fleet report fleet.ds --out fleet-report",
     no_args_is_help=True,
 )
 app.add_typer(fleet_app, name="fleet")
@@ -45,7 +48,8 @@ def ingest_cmd(
     Example:
 
     \b
-        logtool fleet ingest logs/ --out dataset
+        logtool fleet ingest logs/ --out fleet.ds --workers 2
+        logtool fleet ingest logs/ --out fleet.ds --scheduler tcp://scheduler:8786
     """
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -98,7 +102,7 @@ def query_cmd(
     Example:
 
     \b
-        logtool fleet query dataset "SELECT vehicle, count(*) FROM flights GROUP BY vehicle"
+        logtool fleet query fleet.ds "SELECT vehicle, median(battery_res_ohm) FROM flights GROUP BY vehicle"
     """
     from ..fleet.query import run_query
 
@@ -136,7 +140,7 @@ def report_cmd(
     Example:
 
     \b
-        logtool fleet report dataset --out fleet-report
+        logtool fleet report fleet.ds --out fleet-report
     """
     from ..fleet.dataset import Dataset
     from ..report.fleet import build_fleet_report

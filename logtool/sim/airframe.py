@@ -17,23 +17,17 @@
   first-order lag ``rate_lag_s`` with ``rate_noise_deg_s`` gyro noise: the
   tracking error ``R - RDes`` is what a rate-loop trend needs.
 * **GPS time** (``GPS.GWk``, ``GPS.GMS``): GPS week and milliseconds of the
-  week of the flight's ``utc_start`` (GPS time runs ``GPS_LEAP_S`` ahead of
-  UTC), with a 3D fix from 1 s after boot.
+  week of the flight's ``utc_start`` (:mod:`logtool.gpstime`), with a 3D fix
+  from 1 s after boot.
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 import math
 from dataclasses import dataclass
 
-from ..errors import ConfigError
 from ._params import ParamsDict, check_numbers
 
-GPS_EPOCH = _dt.datetime(1980, 1, 6, tzinfo=_dt.timezone.utc)
-#: GPS - UTC in seconds since 2017-01-01.
-GPS_LEAP_S = 18
-WEEK_S = 7 * 86400
 
 
 @dataclass(frozen=True)
@@ -54,31 +48,6 @@ class AirframeParams(ParamsDict):
         check_numbers(self, ("vibe_xy_m_s2", "vibe_z_m_s2", "rate_lag_s", "clip_onset_m_s2"), "airframe ")
         check_numbers(self, ("vibe_noise", "wear_vibration_gain", "clip_rate_hz", "rate_target_deg_s",
                              "rate_noise_deg_s"), "airframe ", positive=False)
-
-
-def parse_utc(text: str) -> _dt.datetime:
-    """An ISO 8601 UTC time (``2026-11-02T08:30:00Z``) as an aware datetime."""
-    try:
-        t = _dt.datetime.fromisoformat(str(text).replace("Z", "+00:00"))
-    except ValueError:
-        raise ConfigError(f"utc_start = {text!r}: expected an ISO 8601 time such as 2026-11-02T08:30:00Z") from None
-    if t.tzinfo is None:
-        t = t.replace(tzinfo=_dt.timezone.utc)
-    if t < GPS_EPOCH:
-        raise ConfigError(f"utc_start = {text!r}: before the GPS epoch 1980-01-06")
-    return t.astimezone(_dt.timezone.utc)
-
-
-def gps_week_ms(utc: _dt.datetime) -> tuple[int, int]:
-    """GPS week and milliseconds of the week of a UTC time."""
-    gps_s = (utc - GPS_EPOCH).total_seconds() + GPS_LEAP_S
-    week = int(gps_s // WEEK_S)
-    return week, int(round((gps_s - week * WEEK_S) * 1000.0))
-
-
-def utc_from_gps(week: int, ms: float) -> _dt.datetime:
-    """The UTC time of a GPS week and milliseconds of the week (inverse of :func:`gps_week_ms`)."""
-    return GPS_EPOCH + _dt.timedelta(seconds=week * WEEK_S + ms / 1000.0 - GPS_LEAP_S)
 
 
 class Airframe:

@@ -57,7 +57,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import ConfigError
-from .airframe import Airframe, AirframeParams, gps_week_ms, parse_utc
+from ..gpstime import gps_week_ms, parse_utc
+from .airframe import Airframe, AirframeParams
 from .battery import Battery, BatteryParams
 from .inner import InnerLoop, InnerLoopParams
 from .pilot import STICK_MID_US, THR_DZ_US, Pilot, climb_rate_from_stick, plan_nudges
