@@ -155,6 +155,8 @@ class _Group(typer.core.TyperGroup):
                 error_line(f"{name}{exc.strerror or exc}")
                 raise typer.Exit(EXIT_ERROR) from None
             except KeyboardInterrupt:
+                # quietly, as a shell command does; temporary files were removed on the way out
+                caught.clear()
                 raise typer.Exit(EXIT_INTERRUPTED) from None
             except Exception as exc:  # a bug: still one line, with a way to see more
                 if debug:
