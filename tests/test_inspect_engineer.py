@@ -39,7 +39,9 @@ def test_err_names_and_failsafes(logs):
     assert got == [(70.0, "FAILSAFE_BATT", 1, "FAILSAFE_OCCURRED"), (75.0, "EKFCHECK", 2, "EKFCHECK_BAD_VARIANCE"),
                    (76.0, "EKFCHECK", 0, "EKFCHECK_VARIANCE_CLEARED"), (90.0, "CRASH_CHECK", 1, "CRASH_CHECK_CRASH")]
     fs = {(f["kind"], f["state"]): f for f in doc["failsafes"]}
-    batt = fs[("batt", "occurred")]
+    batt = fs[("battery", "occurred")]
+    # the ERR and the LAND's mode reason BATTERY_FAILSAFE are one failsafe, listed once
+    assert [f["kind"] for f in doc["failsafes"]].count("battery") == 1, doc["failsafes"]
     assert batt["action_mode"] == "LAND" and batt["action_t_s"] == pytest.approx(70.0, abs=1e-3)
     assert ("ekf variance", "occurred") in fs and ("ekf variance", "resolved") in fs and ("crash", "occurred") in fs
     land = [m for m in doc["modes"] if m["mode"] == "LAND"][0]
@@ -146,17 +148,9 @@ def test_plane_is_inspected_without_hovers(logs):
 
 
 def test_altitude_sources_disagree_warning(tmp_path):
-    from logtool.io.writer import DataFlashWriter
-
-    w = DataFlashWriter()
-    w.define(119, "UNIT", "QbZ", "TimeUS,Id,Label", "s--", "F--")
-    w.define(118, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds", "s---", "F---")
-    w.define(120, "MULT", "Qbd", "TimeUS,Id,Mult", "s--", "F--")
-    w.define(59, "MSG", "QZ", "TimeUS,Message", "s-", "F-")
-    w.write_units(1000)
+    w = oddlogs.minimal_writer()
     w.define(130, "CTUN", "Qff", "TimeUS,DAlt,Alt", "smm", "F00")
     w.define(64, "BARO", "Qf", "TimeUS,Alt", "sm", "F0")
-    w.write("MSG", 2000, "ArduCopter V4.5.0 (test)")
     for k in range(300):
         t = 1.0 + 0.1 * k
         w.write("CTUN", int(t * 1e6), 3.0, -19.6)  # the EKF altitude far below ...

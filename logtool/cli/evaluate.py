@@ -14,9 +14,10 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from .._jsonio import check_writable
-from ..control.config import check_name
+from ..control.config import CONTROLLER_NAMES, DEFAULT_CONTROLLERS, check_name
 from ..errors import ConfigError, LogFormatError
 from ..replay.batch import Settings, parse_controllers, read_config, run_batch, table_rows, write_results
+from ..replay.plants import PLANT_NAMES, check_plant
 from ..replay.scenarios import HORIZONS, SCENARIOS, check_scenario
 from .app import app, stderr_is_terminal
 
@@ -29,10 +30,10 @@ def print_table(rows: list[dict], console: Console) -> None:
     """The seed's Table 4.3 layout: rows controller x load, columns E_M, E_SS, T_C, O_V."""
     by_section: dict = {}
     for r in rows:
-        by_section.setdefault((r["source"], r["scenario"]), []).append(r)
-    for (source, scenario), rs in by_section.items():
-        title = ("Replay" if source == "replay" else source.replace("flight", "Flights")) + \
-            f": {scenario} (Table 4.3 layout)"
+        by_section.setdefault((r["source"], r.get("plant"), r["scenario"]), []).append(r)
+    for (source, plant, scenario), rs in by_section.items():
+        title = (f"Replay on {plant}" if source == "replay" else source.replace("flight", "Flights")) + \
+            f": {scenario} (Table 4.3 layout; means over stable runs)"
         t = Table(title=title, caption="E_M maximum error, E_SS steady-state error, T_C compensation "
                                        "time (+/-0.15 m), O_V percentage overshoot")
         t.add_column("Controller (load)")
@@ -54,11 +55,36 @@ def print_table(rows: list[dict], console: Console) -> None:
         console.print(t)
 
 
+def print_unstable(records: list[dict], console: Console) -> None:
+    """The replays that were not stable, apart: they are in no mean above."""
+    bad = [r for r in records if r.get("source") == "replay" and r.get("stable") is False]
+    if not bad:
+        return
+    t = Table(title=f"Unstable replays ({len(bad)}): not in the means")
+    for col in ("Plant", "Scenario", "Controller (load)", "Reason", "From (s)"):
+        t.add_column(col)
+    for r in bad:
+        load = "?" if r.get("load_kg") is None else f"{r['load_kg']:g} kg"
+        at = r.get("unstable_at_s") if r.get("unstable_at_s") is not None else r.get("diverged_at_s")
+        t.add_row(str(r.get("plant") or "identified"), str(r.get("scenario")), f"{r['controller']} ({load})",
+                  str(r.get("unstable_reason") or "diverged"), _fmt(at))
+    console.print(t)
+
+
 @app.command("evaluate")
 def evaluate(
-    inputs: List[Path] = typer.Argument(..., readable=False, help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
-    controllers: str = typer.Option("pid,mrac,dmc,admc,admc-smooth", "--controllers",
-                                    help="Comma-separated controllers to replay."),
+    inputs: Optional[List[Path]] = typer.Argument(None, readable=False, help="Model files (logtool identify, .json) and/or flight logs (.bin)."),
+    plant: Optional[List[str]] = typer.Option(None, "--plant",
+                                              help=f"Replay a seed plant too: {', '.join(PLANT_NAMES)} (repeatable "
+                                                   "or comma-separated; at 0.01 s unless --plant-ts)."),
+    plant_ts: Optional[float] = typer.Option(None, "--plant-ts",
+                                             help="Sample time (s) of the seed plants: re-discretised by zero-order "
+                                                  "hold from their continuous equivalents (default: 0.01 s)."),
+    controllers: str = typer.Option(",".join(DEFAULT_CONTROLLERS), "--controllers",
+                                    help=f"Comma-separated controllers to replay: {', '.join(CONTROLLER_NAMES)} "
+                                         "(pid: tuned for the plant by SIMC; pid-table-2.1: the seed's thrust-loop "
+                                         "gains; pid-flown: the gains that flew the log; autopilot: no outer "
+                                         "controller)."),
     scenario: str = typer.Option("dropoff", "--scenario",
                                  help=f"Replay scenario: {', '.join(SCENARIOS)} "
                                       "(logs are always scored at their load releases)."),
@@ -82,12 +108,14 @@ def evaluate(
     force: bool = typer.Option(False, "--force", help="Replay models whose identification verdict is rejected."),
     boot: Optional[int] = typer.Option(None, "--boot", help="Which boot of flight logs that hold several, from 1."),
 ) -> None:
-    """Replay PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and score flights (Table 4.3).
+    """Replay the autopilot alone, PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and seed
+    plants, and score flights (Table 4.3).
 
     Example:
 
     \b
         logtool evaluate flight.model.json flight.bin --out evaluation
+        logtool evaluate --plant seed-foptd --scenario input-step --load 0.4 --out seed
     """
     names = parse_controllers(controllers)
     check_scenario(scenario)
@@ -104,9 +132,14 @@ def evaluate(
     for x in loads:
         if not (0.0 <= x < math.inf):
             raise ConfigError(f"--load {x!r}: expected a finite mass >= 0 kg")
+    plants = tuple(dict.fromkeys(p.strip() for t in (plant or ()) for p in t.split(",") if p.strip()))
+    for p in plants:
+        check_plant(p)
+    if plant_ts is not None and not (math.isfinite(plant_ts) and plant_ts > 0):
+        raise ConfigError(f"--plant-ts {plant_ts!r}: expected a positive sample time in seconds")
     s = Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
                  controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
-                 load_channel=load_channel, force=force, boot=boot)
+                 load_channel=load_channel, force=force, boot=boot, plants=plants, plant_ts_s=plant_ts)
     check_writable(out, folder=True)
     err = Console(stderr=True)
     with Progress(TextColumn("evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
@@ -116,11 +149,12 @@ def evaluate(
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        doc = run_batch([str(p) for p in inputs], s, jobs=jobs, progress=progress,
+        doc = run_batch([str(p) for p in (inputs or ())], s, jobs=jobs, progress=progress,
                         argv=["logtool", *sys.argv[1:]])
     jpath, cpath = write_results(doc, out)
     console = Console()
     print_table(table_rows(doc["records"]), console)
+    print_unstable(doc["records"], console)
     console.print(f"wrote {jpath} and {cpath} ({len(doc['records'])} records)")
     if doc.get("failed"):  # each is a warning line; the batch went on, the exit says so
         n = len(doc["failed"])

@@ -390,26 +390,52 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
     if rrecs:
         summary = D.replay_table(rrecs)
         body.append(H.table(
-            ["Scenario", "Controller", "Load (kg)", "Replays", "Stable"] + [_METRIC_HEADERS[m] for m in D.METRICS],
-            [(r["scenario"], H.swatch(F.controller_colour(r["controller"]), r["controller"]), r["load_kg"],
-              r["n"], r["stable"]) + tuple(H.mean_sd(r[f"{m}_mean"], r[f"{m}_sd"], r[f"{m}_missing"])
-                                           for m in D.METRICS) for r in summary],
-            caption="Replays on the identified plants (layout of the seed's Table 4.3): mean \u00b1 "
-                    "sample standard deviation over the model files", table_id="replay-summary",
-            text_columns=(0, 1)))
+            ["Plant", "Scenario", "Controller", "Load (kg)", "Replays", "Stable"]
+            + [_METRIC_HEADERS[m] for m in D.METRICS],
+            [(r["plant"], r["scenario"], H.swatch(F.controller_colour(r["controller"]), r["controller"]),
+              r["load_kg"], r["replays"], r["stable"])
+             + tuple(H.mean_sd(r[f"{m}_mean"], r[f"{m}_sd"], r[f"{m}_missing"]) for m in D.METRICS)
+             for r in summary],
+            caption="Replays (layout of the seed's Table 4.3): mean \u00b1 sample standard deviation over "
+                    "the stable replays only (identified plants: over the model files); unstable runs are "
+                    "listed below, never averaged", table_id="replay-summary",
+            text_columns=(0, 1, 2)))
+        stable = D.stable_replays(rrecs)
+        boxes = []
+        for m in BOX_METRICS:
+            vals = D.box_values(stable, m)
+            if any(v is not None for vs in vals.values() for v in vs):
+                boxes.append(figs.add(F.box_plot(vals, m), f"replay_boxplot_{m}", alt=f"replay box plot of {m}",
+                                      caption=f"{F.METRIC_LABELS[m]} of the stable replays, autopilot "
+                                              "included: one box per load (seed's Figure 4.48)."))
+        if boxes:
+            body.append(H.figrow(boxes))
+        bad = D.unstable_replays(rrecs)
+        if bad:
+            body.append(H.table(
+                ["Plant", "Log / model", "Scenario", "Controller", "Load (kg)", "Reason", "From (s)", "Note"],
+                [(str(r.get("plant") or "identified"), Path(str(r.get("log"))).name, str(r.get("scenario")),
+                  H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
+                  D.num(r.get("load_kg")), str(r.get("unstable_reason") or "diverged"),
+                  D.num(r.get("unstable_at_s") if r.get("unstable_at_s") is not None else r.get("diverged_at_s")),
+                  str(r.get("note") or "")) for r in bad],
+                caption=f"Unstable replays ({len(bad)}): left out of the means and box plots above",
+                table_id="unstable-replays", text_columns=(0, 1, 2, 3, 5, 7), wrap_columns=(7,)))
     if rrecs and len(rrecs) <= MAX_REPLAY_ROWS:
         rows = [(Path(str(r.get("log"))).name + (f" ({r['model_verdict']} model)" if r.get("model_verdict")
-                                                 in ("caution", "rejected") else ""), str(r.get("scenario")),
+                                                 in ("caution", "rejected") else ""),
+                 str(r.get("plant") or "identified"), str(r.get("scenario")),
                  H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
                  D.num(r.get("load_kg")), D.num(r.get("max_error_m")), D.num(r.get("steady_state_error_m")),
                  D.num(r.get("compensation_time_s")), D.num(r.get("overshoot_pct")), D.num(r.get("iae")),
-                 "yes" if r.get("stable") else "no")
+                 "yes" if r.get("stable") else f"no ({r.get('unstable_reason') or 'diverged'})")
                 for r in sorted(rrecs, key=lambda r: (str(r.get("log")), str(r.get("scenario")),
                                                       F.controller_order([str(x.get("controller")) for x in rrecs])
                                                       .index(str(r.get("controller")))))]
-        body.append(H.table(["Log", "Scenario", "Controller", "Load (kg)", "E_M (m)", "E_SS (m)",
+        body.append(H.table(["Log", "Plant", "Scenario", "Controller", "Load (kg)", "E_M (m)", "E_SS (m)",
                              "T_C (s)", "O_V (%)", "IAE (m s)", "Stable"], rows,
-                            caption="Every replay", table_id="replays", text_columns=(0, 1, 2, 9)))
+                            caption="Every replay (indices on the measured altitude)", table_id="replays",
+                            text_columns=(0, 1, 2, 3, 10)))
     elif rrecs:
         body.append(H.note(f"The {len(rrecs)} replays one by one are in results.csv beside this page."))
     params = []
@@ -484,6 +510,33 @@ def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
                       table_id="inputs", text_columns=(0, 1, 2, 3)))
 
 
+_STATUS_CLASS = {"reproduced": "pass", "partly": "warn", "not reproduced": "fail"}
+
+
+def _reproduce_section(inputs: D.ReportInputs, figs: _Figures) -> str:
+    """The seed-reproduction table (``logtool reproduce``) and Figure 4.2's k(t), a1(t)."""
+    body = []
+    for f in inputs.reproductions:
+        rows = f.doc.get("rows") or []
+        body.append(H.table(
+            ["Claim", "Section", "Seed", "logtool", "Status", "Why"],
+            [[r.get("claim", ""), r.get("section", ""), r.get("seed_value", ""), r.get("logtool_value", ""),
+              H.Raw(f'<span class="{_STATUS_CLASS.get(r.get("status"), "")}">{H.esc(r.get("status", ""))}</span>'),
+              r.get("why", "")] for r in rows],
+            caption=f"The dissertation's checkable claims beside logtool's values ({f.path.name})",
+            table_id="reproduce", text_columns=(0, 1, 2, 3, 4, 5), wrap_columns=(3, 5)))
+        counts = {s: sum(r.get("status") == s for r in rows) for s in ("reproduced", "partly", "not reproduced")}
+        body.append(H.note(", ".join(f"{n} {s}" for s, n in counts.items()) + "."))
+        fig42 = f.doc.get("figure_4_2") or {}
+        if fig42.get("panels"):
+            body.append(figs.add(
+                F.supervisor_trajectories(fig42["panels"], change_t_s=float(fig42["change_t_s"]),
+                                          title=fig42.get("title", "")),
+                "reproduce_k_a1", alt="supervisor k and RLS a1 across the load change",
+                caption=fig42.get("caption", "Figure 4.2: k(t) and a1(t) across the load change.")))
+    return H.section("reproduce", "Seed reproduction", body)
+
+
 def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool = False,
            dpi: int = 80, max_replays: int = 6, max_models: int = 3) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
     """The page, its figures (file name -> PNG) and its CSV tables, all in memory."""
@@ -520,6 +573,8 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
                                                                          "Identification", body)))
     if inputs.results:
         sections.append(("replay", "Replay", _replay_section(inputs, records, figs, max_replays)))
+    if inputs.reproductions:
+        sections.append(("reproduce", "Seed reproduction", _reproduce_section(inputs, figs)))
     n_flights = len(flights)
     subtitle = (f"{n_flights} flight{'s' * (n_flights != 1)}, {len(inputs.models)} model "
                 f"file{'s' * (len(inputs.models) != 1)}, {len(inputs.results)} results "
@@ -527,6 +582,8 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     page = H.page(title="logtool post-flight review", subtitle=subtitle, sections=sections,
                   footer=_footer(inputs, command))
     tables = {
+        **({"reproduce.csv": pd.DataFrame([r for f in inputs.reproductions for r in f.doc.get("rows") or []])}
+           if inputs.reproductions else {}),
         "results.csv": pd.DataFrame(records),
         "table_4_3.csv": pd.DataFrame(D.table_4_3(frecs)),
         "flights.csv": pd.DataFrame([{"results_file": str(f.results_file), "log": f.log,

@@ -39,6 +39,7 @@ from .figures import controller_order
 
 RESULTS_SCHEMA = ("logtool.results", 1)
 MODEL_SCHEMA = ("logtool.model", 1)
+REPRODUCE_SCHEMA = ("logtool.reproduce", 1)
 METRICS = ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct")
 _SIGNAL_PREFERENCE = {"measured": 0, "filtered": 1, "simulated": 2}
 
@@ -57,10 +58,12 @@ class InputFile:
 class ReportInputs:
     results: tuple[InputFile, ...]
     models: tuple[InputFile, ...]
+    #: ``logtool reproduce --out`` files (schema ``logtool.reproduce``)
+    reproductions: tuple[InputFile, ...] = ()
 
     @property
     def files(self) -> tuple[InputFile, ...]:
-        return self.results + self.models
+        return self.results + self.models + self.reproductions
 
 
 def _resolve(path: Path) -> list[Path]:
@@ -74,6 +77,8 @@ def _resolve(path: Path) -> list[Path]:
         candidate = path / "results.json"
         if candidate.is_file():
             return [candidate]
+        if (path / "reproduce.json").is_file():
+            return [path / "reproduce.json"]
         models = sorted(path.glob("*.model.json"))
         if models:
             return models
@@ -95,7 +100,7 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
     if not paths:
         raise LogFormatError("no input files: give one or more results files (logtool evaluate) "
                              "or model files (logtool identify)")
-    results, models = [], []
+    results, models, reproductions = [], [], []
     files = [p for raw in paths for p in _resolve(Path(raw))]
     for path in files:
         input_file(path, "a results or model file")  # missing, a FIFO, a device: one line, no block
@@ -121,10 +126,16 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
             except LogtoolError as exc:
                 raise SchemaError(f"{path}: {exc}") from None
             models.append(InputFile(path, "model", sha256_file(path), doc))
+        elif schema == REPRODUCE_SCHEMA[0]:
+            doc = read_json(path, *REPRODUCE_SCHEMA)
+            if not isinstance(doc.get("rows"), list) or not all(isinstance(x, dict) for x in doc["rows"]):
+                raise SchemaError(f"{path}: 'rows' is not a list of objects, expected the output of "
+                                  "logtool reproduce --out")
+            reproductions.append(InputFile(path, "reproduce", sha256_file(path), doc))
         else:
             raise SchemaError(f"{path}: schema is {schema!r}, expected 'logtool.results' "
                               "(logtool evaluate) or 'logtool.model' (logtool identify)")
-    return ReportInputs(tuple(results), tuple(models))
+    return ReportInputs(tuple(results), tuple(models), tuple(reproductions))
 
 
 # --------------------------------------------------------------------------- helpers
@@ -267,23 +278,38 @@ def table_4_3(records: Iterable[dict]) -> list[dict]:
 
 
 def replay_table(records: Iterable[dict]) -> list[dict]:
-    """Replays in the Table 4.3 layout: rows scenario x controller x load over the models.
+    """Replays in the Table 4.3 layout: rows plant x scenario x controller x load over the models.
 
-    Each row as :func:`table_4_3` (``n`` replays, mean/sd of each index) plus
-    ``scenario`` and ``stable`` (how many of the ``n`` replays stayed stable).
+    Each row as :func:`table_4_3` over the *stable* replays (``n``; means and
+    spreads of each index), plus ``plant``, ``scenario``, ``replays`` (all of
+    them) and ``unstable`` (left out of the means, listed by
+    :func:`unstable_replays`).
     """
     groups: dict[tuple, list[dict]] = {}
     for rec in records:
-        groups.setdefault((str(rec.get("scenario")), str(rec.get("controller")),
-                           _load_key(rec.get("load_kg"))), []).append(rec)
-    order = controller_order({c for _, c, _ in groups})
+        groups.setdefault((str(rec.get("plant") or "identified"), str(rec.get("scenario")),
+                           str(rec.get("controller")), _load_key(rec.get("load_kg"))), []).append(rec)
+    order = controller_order({c for _, _, c, _ in groups})
     rows = []
-    for sc, ctrl, load in sorted(groups, key=lambda k: (k[0], order.index(k[1]), load_sort_key(k[2]))):
-        recs = groups[(sc, ctrl, load)]
-        row = table_4_3(recs)[0]
-        row.update(scenario=sc, stable=sum(1 for r in recs if r.get("stable")))
+    for pl, sc, ctrl, load in sorted(groups, key=lambda k: (k[0], k[1], order.index(k[2]), load_sort_key(k[3]))):
+        recs = groups[(pl, sc, ctrl, load)]
+        stable = [r for r in recs if r.get("stable") is not False]
+        row = table_4_3(stable)[0] if stable else {"controller": ctrl, "load_kg": load, "n": 0, **{
+            f"{m}_{k}": (0 if k in ("n", "missing") else None) for m in METRICS for k in ("mean", "sd", "n", "missing")}}
+        row.update(plant=pl, scenario=sc, replays=len(recs), unstable=len(recs) - len(stable),
+                   stable=len(stable))
         rows.append(row)
     return rows
+
+
+def stable_replays(records: Iterable[dict]) -> list[dict]:
+    """The replays whose run was stable: the only ones in means and box plots."""
+    return [r for r in records if r.get("stable") is not False]
+
+
+def unstable_replays(records: Iterable[dict]) -> list[dict]:
+    """The replays recorded ``stable: false`` (diverged, limit cycle, saturated), listed apart."""
+    return [r for r in records if r.get("stable") is False]
 
 
 def box_values(records: Iterable[dict], metric: str) -> dict[tuple[str, float], list[float | None]]:

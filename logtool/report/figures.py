@@ -26,16 +26,20 @@ from matplotlib.patches import Patch
 
 #: One fixed colour per controller (matplotlib's tab10 entries), used by every figure.
 CONTROLLER_COLOURS: dict[str, str] = {
+    "autopilot": "#7f7f7f",
     "pid": "#1f77b4",
+    "pid-table-2.1": "#17becf",
+    "pid-flown": "#8c564b",
     "mrac": "#ff7f0e",
     "dmc": "#2ca02c",
     "admc": "#d62728",
     "admc-smooth": "#9467bd",
 }
 #: Colours for names outside :data:`CONTROLLER_COLOURS`, assigned in sorted order.
-_SPARE_COLOURS = ["#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"]
-#: Order of controllers in tables and figures (the seed's order, Table 4.3).
-CONTROLLER_ORDER = ["pid", "mrac", "dmc", "admc", "admc-smooth"]
+_SPARE_COLOURS = ["#e377c2", "#bcbd22", "#aec7e8", "#ffbb78", "#98df8a"]
+#: Order of controllers in tables and figures: the autopilot alone, the PID baselines, then
+#: the seed's order (Table 4.3).
+CONTROLLER_ORDER = ["autopilot", "pid", "pid-table-2.1", "pid-flown", "mrac", "dmc", "admc", "admc-smooth"]
 #: The seed's steady-state band, +/-0.15 m (section 4.5.1, Figure 4.38).
 BAND_M = 0.15
 
@@ -562,6 +566,41 @@ def rls_trajectories(t_s, params: Mapping[str, Sequence[float]], *,
             ax.legend(fontsize="x-small", loc="best")
     axes[1].set_xlabel("Time since boot (s)")
     fig.suptitle(title or "Recursive least squares estimates", fontsize="medium")
+    return fig
+
+
+def supervisor_trajectories(panels: Sequence[Mapping], *, change_t_s: float, title: str = "") -> Figure:
+    """The supervisor's ``k(t)`` and the RLS ``a1(t)`` across a load change (Figure 4.2).
+
+    ``panels``: one mapping per run with ``label``, ``t_s``, ``k``, ``a1_hat``
+    and ``a1_true`` (the plant's a1 before and after, a pair); drawn as
+    columns, ``a1`` above ``k``.
+    """
+    n = max(len(panels), 1)
+    fig = _new_figure(3.6 * n + 0.6, 4.4, margins_in=(0.75, 0.15, 0.45, 0.5), hspace=0.12, wspace=0.3)
+    axes = np.atleast_2d(fig.subplots(2, n, sharex=True, squeeze=False))
+    for j, p in enumerate(panels):
+        t = np.asarray(p["t_s"], dtype=float)
+        ax_a, ax_k = axes[0, j], axes[1, j]
+        ax_a.plot(t, p["a1_hat"], color="0.15", linewidth=1.0, label="RLS a1")
+        before, after = p["a1_true"]
+        ax_a.plot([t[0], change_t_s, change_t_s, t[-1]], [before, before, after, after], color="#1f77b4",
+                  linestyle="--", linewidth=1.0, label="plant a1")
+        lo = min(before, after)
+        hi = max(before, after)
+        pad = max(0.5 * (hi - lo), 0.02)
+        ax_a.set_ylim(lo - 4 * pad, hi + 4 * pad)
+        ax_k.plot(t, p["k"], color=controller_colour("admc"), linewidth=1.1, label="k (eq. 4.1)")
+        for ax in (ax_a, ax_k):
+            ax.axvline(change_t_s, color="#d62728", linewidth=0.9)
+            ax.grid(alpha=0.3)
+        ax_a.set_title(str(p.get("label", "")), fontsize="small")
+        ax_k.set_xlabel("Time (s)")
+        if j == 0:
+            ax_a.set_ylabel("a1 (1)")
+            ax_k.set_ylabel("k (1)")
+            ax_a.legend(fontsize="x-small", loc="best")
+    fig.suptitle(title or "Supervisor scale k and RLS a1 across the load change", fontsize="medium")
     return fig
 
 
