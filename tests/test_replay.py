@@ -15,9 +15,13 @@ from logtool.replay.loop import SwitchedArxPlant, equilibrium_input
 from logtool.replay.scenarios import plan, release_disturbance_m
 from logtool.sysid import SEED_PLANT, ArxModel
 
-# The seed's plant (eq. 2.54-2.55) at 0.1 s, the largest sampling time of section 4.1.5.
+# The seed's ARX221 coefficients (eq. 2.54-2.55) relabelled at 0.1 s: a slow test plant for the
+# loop's mechanics, NOT the seed's vehicle (that is logtool.replay.plants.seed_plant, at 0.01 s).
 PLANT = dataclasses.replace(SEED_PLANT, ts_s=0.1)
 ALL = ["pid", "mrac", "dmc", "admc", "admc-smooth"]
+# input steps on PLANT sized with K = 5 s^-2 (1.43 m at 0.4 kg), inside the +/-2 m command range; the
+# simulator's 1.6 s^-2 (4.46 m) would leave every controller saturated (tests/test_load_scenarios.py)
+K5 = {"inner_stiffness_s2": 5.0}
 
 
 def test_plant_follows_arx_simulation_and_switches():
@@ -54,8 +58,10 @@ def test_same_noise_for_every_controller():
 
 def test_load_mapping_and_scenarios():
     cfg = ReplayConfig()
-    # d = m_L g / (M K): 0.4 kg, M = 0.55 kg, K = 1.0 * 5.0 s^-2 (ArduCopter's PSC_POSZ_P, PSC_VELZ_P)
-    assert release_disturbance_m(0.4, cfg) == pytest.approx(0.4 * 9.80665 / (0.55 * 5.0))
+    # d = m_L g / (M K): 0.4 kg, M = 0.55 kg, K = 0.4 * 4.0 s^-2 (the bundled simulator's PSC_POSZ_P,
+    # PSC_VELZ_P; ArduCopter's defaults 1.0 * 5.0 are not the simulator's)
+    assert release_disturbance_m(0.4, cfg) == pytest.approx(0.4 * 9.80665 / (0.55 * 1.6))
+    assert release_disturbance_m(0.4, ReplayConfig(inner_stiffness_s2=5.0)) == pytest.approx(0.4 * 9.80665 / (0.55 * 5.0))
     sp = plan("dropoff", 0.1, 2.0, 0.4, cfg, switch_models=False)
     k = int(round(cfg.pre_s / 0.1))
     assert sp.disturbance_m[k - 1] == 0.0 and sp.disturbance_m[k] > 0.0 and sp.release_t_s == pytest.approx(10.0)
@@ -71,6 +77,25 @@ def test_load_mapping_and_scenarios():
     assert sn.reference_m.max() == pytest.approx(2.5, abs=1e-3)
     with pytest.raises(ConfigError, match="scenario"):
         plan("hover", 0.1, 2.0, 0.0, cfg, False)
+
+
+def test_dropoff_on_the_slow_test_plant_as_measured():
+    """Drop-off on PLANT (0.4 kg as an input step), every controller stable and offset-free.
+
+    The comparison PID is tuned for the plant (SIMC on its two-point FOPTD), and its record says
+    so; the seed's orderings are checked by ``logtool reproduce`` on the seed's own plants.
+    """
+    models = ReplayModels("seed", None, PLANT)
+    recs, traces = replay(models, ALL, "dropoff", 0.4, rcfg=ReplayConfig(noise_m=0.02, altitude_m=2.0, **K5))
+    by = {r["controller"]: r for r in recs}
+    assert all(r["stable"] for r in recs)
+    assert "SIMC" in by["pid"]["gains"] and by["pid"]["kd"] == 0.0
+    assert by["mrac"]["kp"] == by["pid"]["kp"]  # MRAC adapts the same tuned PID
+    for r in recs:  # the offset is removed (integral action / y - f(k|k)); the smoothed ADMC's 8-point
+        # model of this slow plant leaves 0.42 m (its own tests cover it)
+        if r["controller"] != "admc-smooth":
+            assert r["steady_state_error_m"] < 0.05, r
+    assert len(traces) == len(ALL) and len(traces[0]["t_s"]) <= ReplayConfig().trace_points
 
 
 def test_plant_switch_from_model_file(tmp_path):
@@ -132,7 +157,7 @@ def test_plants_are_retrimmed_to_the_operating_point():
 
 def test_measured_disturbance_feedforward_reduces_dmc_error():
     models = ReplayModels("seed", None, PLANT)
-    base = ReplayConfig(noise_m=0.0, altitude_m=2.0)
+    base = ReplayConfig(noise_m=0.0, altitude_m=2.0, **K5)
     plain, _ = replay(models, ["dmc", "admc"], "dropoff", 0.4, rcfg=base)
     ff, _ = replay(models, ["dmc", "admc"], "dropoff", 0.4,
                    rcfg=dataclasses.replace(base, measured_disturbance=True))
@@ -241,7 +266,7 @@ def test_horizons_seed_and_model_on_the_seed_plant():
     from logtool.sysid.foptd import dmc_tuning, foptd_from_arx
 
     models = ReplayModels("seed", None, PLANT)
-    rcfg = ReplayConfig(noise_m=0.02, altitude_m=2.0)
+    rcfg = ReplayConfig(noise_m=0.02, altitude_m=2.0, **K5)
     n_full = step_coefficients(PLANT, None, 1).size
     recs, _ = replay(models, ALL, "dropoff", 0.4, rcfg=rcfg)
     h = _horizons(recs)
@@ -318,17 +343,13 @@ def test_seed_horizon_replaced_when_it_sees_only_the_dead_time():
     DMC and ADMC warn and run eq. 3.106's horizon instead (p 78, Table 3.1); the
     smoothed ADMC's resampled 8-point model (every 21 samples) keeps p = 4.
     """
-    import sys
-
-    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
-    from test_dmc import _seed_foptd
-
     from logtool.errors import NumericalWarning
+    from logtool.replay.run import plant_models
 
-    models = ReplayModels("seed-foptd", None, _seed_foptd())
+    models = plant_models("seed-foptd")
     with pytest.warns(NumericalWarning, match=r"dmc: seed horizon replaced: p 5 \(0.05 s\) sees 1.1% of the step"):
         recs, _ = replay(models, ["dmc", "admc", "admc-smooth"], "dropoff", 0.4,
-                         rcfg=ReplayConfig(noise_m=0.02, altitude_m=2.0))
+                         rcfg=ReplayConfig(noise_m=0.02, altitude_m=2.0, **K5))
     by = {r["controller"]: r for r in recs}
     assert (by["dmc"]["p"], by["admc"]["p"], by["admc-smooth"]["p"]) == (78, 78, 4)
     assert by["dmc"]["seed_horizon_replaced"] and not by["admc-smooth"]["seed_horizon_replaced"]

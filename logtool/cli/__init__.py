@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import signal
-import sys
 import threading
 
 from .. import _interrupted_while_starting
@@ -36,4 +35,4 @@ def main() -> None:
     try:
         app(prog_name="logtool")
     except KeyboardInterrupt:  # between the commands' own handling (app.py) and here
-        sys.exit(130)
+        raise SystemExit(130) from None

@@ -53,37 +53,36 @@ def trend_figure(series: dict, metric: T.Metric, drifts: dict, t0) -> bytes:
     return to_png(fig)
 
 
-def _num(v):
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return None
-    return f if np.isfinite(f) else None
-
-
 def _records(df) -> list[dict]:
     return [{k: (None if v is None or (isinstance(v, float) and not np.isfinite(v)) else v)
              for k, v in r.items()} for r in df.to_dict("records")]
 
 
-def _flight_page(flight: dict, models: list, releases: list, events: list, failures: list) -> str:
+def _flight_page(boots: list, models: list, releases: list, events: list) -> str:
+    """One log's page: each boot's flight row, its model, release indices and events."""
     def kv(d: dict) -> str:
         return table(["field", "value"], [(k, Raw(esc(v)) if not isinstance(v, (int, float)) or isinstance(v, bool)
                                            else v) for k, v in d.items()], text_columns=(0, 1))
 
-    parts = [("flight", "Flight", [kv(flight)])]
-    for m in models:
-        parts.append(("model", "Identified model", [kv(m)]))
-    if releases:
-        cols = ["release_index", "release_t_s", "signal", "reference_m", "max_error_m", "steady_state_error_m",
-                "compensation_time_s", "overshoot_pct", "iae", "ise", "itae", "control_effort", "note"]
-        parts.append(("releases", "Load releases: the seed's indices (section 4.5.2)", [
-            table(cols, [[r.get(c) for c in cols] for r in releases], text_columns=(2, 12))]))
-    if events:
-        parts.append(("events", "Events", [table(["t (s)", "kind", "name", "value"], [
-            (e["t_s"], e["kind"], e["name"], e["value"]) for e in events], text_columns=(1, 2))]))
-    for f in failures:
-        parts.append(("failure", "Failure", [kv(f)]))
+    parts = []
+    for f in boots:
+        b = f["boot"]
+        tag = f" (boot {b})" if len(boots) > 1 else ""
+        parts.append((f"flight{b}", "Flight" + tag, [kv({k: (str(v) if k == "start_utc" else v) for k, v in f.items()})]))
+        for m in (m for m in models if m["boot"] == b):
+            parts.append((f"model{b}", "Identified model" + tag, [kv({k: (str(v) if k == "start_utc" else v)
+                                                                       for k, v in m.items()})]))
+        rel = [r for r in releases if r["boot"] == b]
+        if rel:
+            cols = ["release_index", "release_t_s", "signal", "reference_m", "max_error_m", "steady_state_error_m",
+                    "compensation_time_s", "overshoot_pct", "iae", "ise", "itae", "control_effort", "note"]
+            parts.append((f"releases{b}", "Load releases: the seed's indices (section 4.5.2)" + tag, [
+                table(cols, [[r.get(c) for c in cols] for r in rel], text_columns=(2, 12))]))
+        ev = [e for e in events if e["boot"] == b]
+        if ev:
+            parts.append((f"events{b}", "Events" + tag, [table(["t (s)", "kind", "name", "value"], [
+                (e["t_s"], e["kind"], e["name"], e["value"]) for e in ev], text_columns=(1, 2))]))
+    flight = boots[0]
     name = flight.get("log_name") or flight.get("log_path") or ""
     sections = [(i, t, section(i, t, b)) for i, t, b in parts]
     return page(title=f"Flight {name}", subtitle=f"vehicle {flight.get('vehicle')}, {flight.get('start_utc')} UTC",
@@ -163,13 +162,13 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
                                                      for r in _records(failures)],
                       table_id="failures", text_columns=(0, 1, 2), wrap_columns=(2,)) if len(failures) else \
         note("no failures: every log was read")
-    model_by_hash = {r["log_hash"]: r for r in _records(models)}
+    model_by = {(r["log_hash"], r["boot"]): r for r in _records(models)}
     em = releases[(releases["signal"] == "filtered") & (releases["release_index"] == 0)]
-    em_by_hash = {r["log_hash"]: r for r in _records(em)}
+    em_by = {(r["log_hash"], r["boot"]): r for r in _records(em)}
     flight_rows = []
     for r in _records(flights):
-        m = model_by_hash.get(r["log_hash"], {})
-        e = em_by_hash.get(r["log_hash"], {})
+        m = model_by.get((r["log_hash"], r["boot"]), {})
+        e = em_by.get((r["log_hash"], r["boot"]), {})
         link = Raw(f'<a href="flights/{esc(r["log_hash"])}.html">{esc(r["log_name"])}</a>')
         flight_rows.append((r["vehicle"], str(r["start_utc"])[:19] if r["start_utc"] is not None else "n/a", link,
                             r["boot"], r["duration_s"], r["hover_throttle"], r["battery_res_ohm"],
@@ -193,14 +192,12 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
         ("failures", "Failures", section("failures", "Failures", [fail_html])),
         ("flights", "Flights", section("flights", "Flights", [flights_html])),
     ])
-    ev_by = {}
-    for e in _records(events):
-        ev_by.setdefault(e["log_hash"], []).append(e)
-    rel_by = {}
-    for r in _records(releases):
-        rel_by.setdefault(r["log_hash"], []).append(r)
+    by_log: dict = {}
+    for name, df in (("flights", flights), ("models", models), ("releases", releases), ("events", events)):
+        for r in _records(df):
+            by_log.setdefault(r["log_hash"], {}).setdefault(name, []).append(r)
     try:
-        _write(out_dir, html, figs, drifts, flights, model_by_hash, rel_by, ev_by)
+        _write(out_dir, html, figs, drifts, by_log)
     except OSError as exc:
         if isinstance(exc, OutputError):
             raise
@@ -209,7 +206,7 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
             "drift": [d.to_dict() for d in drifts], "out": str(out_dir)}
 
 
-def _write(out_dir, html, figs, drifts, flights, model_by_hash, rel_by, ev_by) -> None:
+def _write(out_dir, html, figs, drifts, by_log: dict) -> None:
     """Everything into ``out_dir``, replaced as a whole only once all is written."""
     with atomic_dir(out_dir) as tmp:
         umask = os.umask(0)
@@ -222,15 +219,12 @@ def _write(out_dir, html, figs, drifts, flights, model_by_hash, rel_by, ev_by) -
         (tmp / "index.html").write_text(html, encoding="utf-8")
         (tmp / "drift.json").write_text(json.dumps(to_jsonable([d.to_dict() for d in drifts]), indent=1,
                                                    allow_nan=False) + "\n", encoding="utf-8")
-        for r in _records(flights):  # boot 0 of each log first: one page per log
-            h = r["log_hash"]
-            path = tmp / "flights" / f"{h}.html"
-            if path.exists():
+        for h, rows in by_log.items():  # one page per log, its boots in order
+            if "flights" not in rows:
                 continue
-            text = _flight_page({k: (str(v) if k == "start_utc" else v) for k, v in r.items()},
-                                [model_by_hash[h]] if h in model_by_hash else [], rel_by.get(h, []),
-                                ev_by.get(h, []), [])
-            path.write_text(text, encoding="utf-8")
+            text = _flight_page(rows["flights"], rows.get("models", []), rows.get("releases", []),
+                                rows.get("events", []))
+            (tmp / "flights" / f"{h}.html").write_text(text, encoding="utf-8")
 
 
 __all__ = ["build_fleet_report", "trend_figure"]
