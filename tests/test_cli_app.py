@@ -101,3 +101,9 @@ def test_closed_pipe_is_quiet(args):
 def test_bare_command_prints_the_help():
     r = _run()
     assert r.exit_code == EXIT_USAGE and "Commands:" in r.output and "error" not in r.output
+
+
+@pytest.mark.parametrize("name", ["identify", "evaluate", "report", "simulate", "reproduce"])
+def test_out_has_the_short_form(name):
+    r = _run(name, "--help")
+    assert r.exit_code == 0 and "-o, --out" in r.stdout, r.stdout

@@ -95,7 +95,7 @@ def evaluate(
                                                     "0.4); for logs, the load label when given once."),
     config: Optional[Path] = typer.Option(None, "--config", readable=False, help="JSON of controller parameters and a 'replay' section."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel processes."),
-    out: Path = typer.Option(Path("evaluation"), "--out", help="Output folder for results.json and results.csv."),
+    out: Path = typer.Option(Path("evaluation"), "--out", "-o", help="Output folder for results.json and results.csv."),
     controller: Optional[str] = typer.Option(None, "--controller", help="Controller label for the flight logs."),
     load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM field, e.g. RCIN.C7."),
     disturbance: Optional[str] = typer.Option(

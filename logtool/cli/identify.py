@@ -155,7 +155,7 @@ def identify_cmd(
     lam: float = typer.Option(0.98, "--lambda", help="RLS forgetting factor."),
     load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM source, e.g. RCIN.C7."),
     out: Optional[Path] = typer.Option(
-        None, "--out",
+        None, "--out", "-o",
         help="Model file (default: <first log stem>.model.json beside it); with --each, the folder of the model files."),
     each: bool = typer.Option(False, "--each", help="Identify every log separately: <stem>.model.json in --out."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel processes for --each."),
