@@ -67,13 +67,13 @@ def _blocked(tmp_path) -> list[Path]:
 
 
 def test_identify_checks_out_before_reading(seed_log, tmp_path, monkeypatch):  # noqa: F811
-    import logtool.sysid.pipeline as pipeline
+    import logtool.workflows.identify as wf
 
     def never(*a, **k):
         raise AssertionError("identification ran before the output path was checked")
 
-    monkeypatch.setattr(pipeline, "identify_logs", never)
-    monkeypatch.setattr(pipeline, "identify_each", never)
+    monkeypatch.setattr(wf, "identify_file", never)
+    monkeypatch.setattr(wf, "identify_each", never)
     for bad in _blocked(tmp_path):
         line = _error(_run("identify", seed_log, "--out", bad.with_suffix(".json")))
         assert "cannot write" in line, line

@@ -267,7 +267,7 @@ def test_each_refuses_two_logs_with_one_model_name(seed_log, tmp_path):
 def test_each_refuses_bad_options_before_making_the_folder(seed_log, tmp_path):
     # one check of --offset/--foptd, up front: not once per log inside the worker processes
     from logtool.errors import ConfigError
-    from logtool.sysid.model import identify_each
+    from logtool.workflows.identify import identify_each
 
     for bad in ({"offset": "bogus"}, {"foptd": "bogus"}):
         with pytest.raises(ConfigError, match="--offset|--foptd"):

@@ -75,7 +75,7 @@ def test_release_disturbance_recovered_from_synthetic_flight():
 
     from logtool.sysid import ArxModel
     from logtool.sysid.data import IdData, Piece
-    from logtool.sysid.model import release_disturbance
+    from logtool.sysid.release import release_disturbance
 
     ts = 0.04
     g = ArxModel(2, 2, 1, a=(-1.9, 0.9025), b=(0.0012, 0.0012), ts_s=ts)  # DC gain 1, double pole 0.95
@@ -105,7 +105,7 @@ def test_identify_reads_each_log_once(monkeypatch):
     import warnings
 
     from logtool import events
-    from logtool.sysid.model import identify_logs
+    from logtool.workflows.identify import identify_logs
 
     from tests.conftest import SAMPLE_LOGS
 
@@ -141,7 +141,7 @@ def test_release_disturbance_refuses_an_unstable_plant():
     from logtool.errors import IdentificationError
     from logtool.sysid import ArxModel
     from logtool.sysid.data import IdData, Piece
-    from logtool.sysid.model import release_disturbance
+    from logtool.sysid.release import release_disturbance
 
     ts = 0.04
     t = 10.0 + ts * np.arange(1000)

@@ -132,7 +132,7 @@ def test_release_disturbance_response(identified):
 
 
 def test_identify_each_writes_one_model_per_log(flights, tmp_path):
-    from logtool.sysid.model import identify_each
+    from logtool.workflows.identify import identify_each
 
     out = tmp_path / "models"
     bad = tmp_path / "broken.bin"
@@ -146,7 +146,7 @@ def test_identify_each_writes_one_model_per_log(flights, tmp_path):
         assert load_model(r.out).doc["source"]["logs"][0]["path"] == str(p)
     assert not (out / "broken.model.json").exists()
     # the library pipeline gives the same model as the parallel batch
-    from logtool.sysid.model import identify_logs
+    from logtool.workflows.identify import identify_logs
 
     one = identify_logs([flights[0]], output="CTUN.Alt")
     assert one.doc["arx"] == load_model(res[0].out).doc["arx"]

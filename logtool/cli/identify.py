@@ -20,6 +20,8 @@ def _pct(x) -> str:
 
 def segment_table(rows: list, con) -> None:
     """The candidate stretches (:func:`logtool.sysid.data.candidate_segments`) and what became of each."""
+    from ..workflows.flags import flagged
+
     if not rows:
         return
     con.print("candidate segments (airborne stretches by mode, less the take-off, landing and mode-change margins):")
@@ -30,21 +32,31 @@ def segment_table(rows: list, con) -> None:
                 else "nothing")
         who = f"{r['log']}: " if len(logs) > 1 else ""
         con.print(f"  [{style.get(r['status'], '')}]{r['status']:<8}[/] {who}{r['modes']} "
-                  f"{r['stretch_start_s']:.1f}-{r['stretch_end_s']:.1f} s ({r['kind']}) -> {left}: {r['reason']}"
+                  f"{r['stretch_start_s']:.1f}-{r['stretch_end_s']:.1f} s ({r['kind']}) -> {left}: {flagged(r['reason'])}"
                   + (f"; offers {r['offers']}" if r["status"] == "used" and r.get("offers") else ""))
 
 
 def _summary(model, out_path: Path) -> None:
     from rich.console import Console
-    from rich.table import Table
 
     d = model.doc
     con = Console(highlight=False, soft_wrap=True)
+    _summary_models(d, con)
+    _summary_fits(d, con)
+    _summary_dynamics(d, con)
+    _summary_releases(d, con)
+    con.print(f"model file: {out_path}")
+
+
+def _summary_models(d: dict, con) -> None:
+    """Signals, segments and the ARX and refined coefficients."""
+    from ..workflows.flags import flagged
+
     src = d["source"]
     con.print(f"[bold]logtool identify[/bold]: {src['input']} -> {src['output']}, ts = {src['ts_s']:g} s, "
               f"{src['n_samples']} samples in {len(src['segments'])} segment(s)")
     segment_table(d.get("segments") or [], con)
-    con.print(f"segment: {src['segment_choice']}")
+    con.print(f"segment: {flagged(src['segment_choice'])}")
     for n in src.get("notes") or []:
         con.print(f"note: {n}")
     arx = d["arx"]
@@ -62,6 +74,12 @@ def _summary(model, out_path: Path) -> None:
             f"b = [{', '.join(f'{x:.4f}' for x in ref['b'])}], DC gain {ref['dc_gain']:.3f}, "
             f"{'stable' if ref['stable'] else 'UNSTABLE'}, {'improved' if ref['improved'] else 'not improved: ARX kept'}"
         )
+
+
+def _summary_fits(d: dict, con) -> None:
+    """The fit table, the baselines, the verdict, the untrimmed interval and the offset study."""
+    from rich.table import Table
+
     f = d["fit_percent"]
     t = Table(title="fit percent (100 (1 - |y - yhat| / |y - mean y|), MATLAB compare)")
     for c in ("model", "estimation", "validation"):
@@ -91,6 +109,10 @@ def _summary(model, out_path: Path) -> None:
         con.print("offsets (validation fit, DC gain): " + "; ".join(
             f"{k}: {_pct(v.get('validation'))}, {v['dc_gain']:.3f}" if "validation" in v else f"{k}: refused"
             for k, v in os_.items()))
+
+
+def _summary_dynamics(d: dict, con) -> None:
+    """Residual tests, FOPTD, DMC tuning and RLS across the releases."""
     r = d["residuals"]
     con.print(f"residuals: {r['autocorrelation']['verdict']}")
     con.print(f"           {r['cross_correlation']['verdict']}")
@@ -114,6 +136,10 @@ def _summary(model, out_path: Path) -> None:
                 con.print(f"  release at {rel['t_s']:.1f} s: a1 {rel['a1_before']:.4f} -> {rel['a1_after']:.4f} "
                           f"(delta {rel['delta_a1']:+.4f}), settled within "
                           + (f"{st:.1f} s" if st is not None else "n/a (did not settle)"))
+
+
+def _summary_releases(d: dict, con) -> None:
+    """The before/after-release models and the release disturbance response."""
     for key in ("before_release", "after_release"):
         m = d.get(key)
         if m:
@@ -128,7 +154,6 @@ def _summary(model, out_path: Path) -> None:
         con.print(f"release disturbance at {rd['t_release_s']:.2f} s (free-run residual of {rd['plant_model']}): "
                   f"peak {rd['peak_m']:+.3f} m at {rd['peak_t_s']:.2f} s, {rd['final_m']:+.3f} m after "
                   f"{rd['t_s'][-1]:.1f} s, step-driven model fit {_pct(rd['fit_percent'])}")
-    con.print(f"model file: {out_path}")
 
 
 @app.command("identify")
@@ -171,8 +196,7 @@ def identify_cmd(
         logtool identify flight.bin --out flight.model.json
     """
     from .._jsonio import output_dir
-    from ..sysid.model import write_model
-    from ..sysid.pipeline import identify_logs
+    from ..workflows.identify import identify_file
 
     options = dict(input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, validate=validate, na=na, nb=nb,
                    nk=nk, offset=offset, trim=trim, refine=refine, foptd=foptd, foptd_max_nfev=foptd_max_nfev,
@@ -191,7 +215,7 @@ def identify_cmd(
     output_dir(folder, f"--out {out_path}: folder")
     check_writable(out_path)
     try:
-        model = identify_logs(logs, options={"out": str(out_path)}, **options)
+        model = identify_file(logs, out_path, **options)
     except IdentificationError as exc:
         # the candidates say why no stretch could be used; the error line says what to do
         if not json_out and hasattr(exc, "candidates"):
@@ -203,7 +227,6 @@ def identify_cmd(
             else:
                 con.print("candidate segments: none (no airborne stretch in the log)")
         raise
-    write_model(model, out_path)
     if json_out:
         sys.stdout.write(out_path.read_text(encoding="utf-8"))
     else:
@@ -214,7 +237,7 @@ def _each(logs, out, jobs, options, json_out) -> None:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    from ..sysid.pipeline import identify_each
+    from ..workflows.identify import identify_each
     from .app import error_line, stderr_is_terminal, warning_line
 
     if out is None:

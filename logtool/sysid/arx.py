@@ -513,7 +513,7 @@ def refine_output_error(
 
     ``offset``: ``"fit"`` estimates one constant term with a and b;
     ``"model"`` keeps ``model.offset``; ``"initial"`` estimates each segment's
-    constant by least squares (:func:`logtool.sysid.validation.estimated_offset`),
+    constant by least squares (:func:`logtool.sysid.offsets.estimated_offset`),
     as the per-segment scoring does.
 
     ``keep_dc_gain=True`` refines the dynamics with the static gain of
@@ -531,7 +531,7 @@ def refine_output_error(
     """
     if offset not in ("fit", "model", "initial"):
         raise ConfigError(f"offset = {offset!r}: expected 'fit', 'model' or 'initial'")
-    from .validation import estimated_offset
+    from .offsets import estimated_offset
     from scipy import optimize
 
     segs = _as_segments(u, y)

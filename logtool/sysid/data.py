@@ -8,10 +8,10 @@ section 2.2).
 Choices a control engineer would make, written down:
 
 * **Sample time.** Default: the median sample interval of the output channel
-  (CTUN is logged at ~10 Hz); a ``--ts`` finer than :data:`FINEST_TS_FRACTION`
+  (CTUN is logged at ~10 Hz); a sample time ``ts_s`` finer than :data:`FINEST_TS_FRACTION`
   of it is refused (interpolated samples carry no information).  Both channels are resampled onto one uniform
   grid by linear interpolation (:func:`logtool.channels.resample`), after a
-  moving average over the new sample time when ``--ts`` is coarser than the
+  moving average over the new sample time when ``ts_s`` is coarser than the
   log (anti-aliasing, :func:`_antialias`).
 * **Automatic segment.** Airborne (:func:`logtool.events.airborne_intervals`)
   and in an altitude-holding mode (:data:`HOLDING_MODES`); the longest such
@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -107,7 +107,7 @@ GAP_FACTOR = 5.0
 RELEASE_BEFORE_S = 1.0
 RELEASE_AFTER_S = 10.0
 MAX_BAD_FRACTION = 0.2
-#: a --ts below this fraction of the log's own median sample interval is refused
+#: a sample time below this fraction of the log's own median sample interval is refused
 FINEST_TS_FRACTION = 0.9
 OFFSET_MODES = ("segment", "constant", "common", "means", "none")
 DEFAULT_INPUT = "CTUN.DAlt"
@@ -464,11 +464,11 @@ def _judge(c: Candidate, u_ch, y_ch, throttle: bool) -> Candidate:
     if c.kind == "manual-throttle" and not throttle:
         return c.with_status(
             "rejected", f"manual throttle ({c.modes}): the pilot's throttle is the input here, not "
-            f"{u_ch.source}; give --input throttle_out --output climb_rate")
+            f"{u_ch.source}; give `input` throttle_out `output` climb_rate")
     if c.kind == "altitude-hold" and throttle:
         return c.with_status(
             "rejected", f"altitude held by the controller ({c.modes}): the throttle {u_ch.source} is its "
-            "output, not a free input; give --input CTUN.DAlt")
+            "output, not a free input; give `input` CTUN.DAlt")
     if c.duration_s < MIN_CANDIDATE_S:
         return c.with_status("rejected", f"too short: {c.duration_s:.1f} s after the margins "
                                          f"(at least {MIN_CANDIDATE_S:g} s)")
@@ -481,7 +481,7 @@ def _judge(c: Candidate, u_ch, y_ch, throttle: bool) -> Candidate:
     if diff <= COPY_TOL * max(1.0, float(np.max(np.abs(uu)))):
         return c.with_status(
             "rejected", f"the input copies the output: max |{u_ch.source} - {y_ch.source}| = {diff:.2g} "
-            f"{u_ch.unit} (in this firmware it is not the target); give another --input")
+            f"{u_ch.unit} (in this firmware it is not the target); give another `input`")
     moved = float(np.ptp(uu))
     if u_ch.unit == "m" and (moved <= QUIET_BAND_M or not trim_quiet(c.t_start_s, c.t_end_s, tu, uu)):
         return c.with_status(
@@ -530,10 +530,10 @@ def no_segment_reason(log, cands) -> str:
         span = ""
         if log.t_start_s is not None and log.t_end_s is not None:
             span = f" in its {log.t_end_s - log.t_start_s:.1f} s of data ({log.t_start_s:.1f}-{log.t_end_s:.1f} s)"
-        return f"{name}: no airborne interval found{span} (no take-off in the log); give --from/--to"
+        return f"{name}: no airborne interval found{span} (no take-off in the log); give `t_from`/`t_to`"
     # the best near miss: a stretch of a holding or manual mode, not a gap's whole, the longest
     best = min(cands, key=lambda c: (c.kind == "other", c.reason.startswith("contains"), -c.duration_s))
-    hint = "give a segment with --from/--to" + ("" if "--input" in best.reason else " or another input with --input")
+    hint = "give a segment with `t_from`/`t_to`" + ("" if "`input`" in best.reason else " or another input with `input`")
     return (f"{name}: no usable segment in {len(cands)} candidate(s); the best, {best.modes} "
             f"{best.t_start_s:.1f}-{best.t_end_s:.1f} s: {best.reason}; or {hint}")
 
@@ -638,6 +638,161 @@ def _cut(intervals, bad):
     return out
 
 
+@dataclass
+class _Built:
+    """What :func:`build` has gathered over the logs so far."""
+
+    pieces: list = field(default_factory=list)
+    log_info: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+    choices: list = field(default_factory=list)
+    cands: list = field(default_factory=list)
+    lost: list = field(default_factory=list)
+    hold: tuple | None = None
+    landing: float | None = None
+    in_name: str | None = None
+    out_name: str | None = None
+
+
+def _sample_time(src: LogSource, ts_s: float | None) -> float:
+    """``ts_s``, or the log's own median output interval when None; refused finer than the log's."""
+    y_ch = src.y
+    ok = np.isfinite(y_ch.t_s)
+    log_dt = float(np.round(np.median(np.diff(y_ch.t_s[ok])), 6)) if ok.sum() > 1 else math.nan
+    if ts_s is None:
+        if not log_dt > 0:
+            raise IdentificationError(f"{src.path}: cannot infer a sample time from {y_ch.source}")
+        return log_dt
+    if log_dt > 0 and ts_s < FINEST_TS_FRACTION * log_dt:
+        # resampling finer than the log only interpolates between samples: the extra
+        # "samples" carry no information and make the regressors nearly collinear
+        raise ConfigError(
+            f"`ts_s` {ts_s:g}: finer than {src.path.name}'s own sample interval of {y_ch.source} "
+            f"({log_dt:g} s); expected `ts_s` >= {log_dt:g} s"
+        )
+    return ts_s
+
+
+def _given_interval(src: LogSource, acc: _Built, t_from, t_to, ts_s: float, t_lo: float, t_hi: float) -> list:
+    """The segment given by ``t_from``/``t_to``, inside the log's data."""
+    a = t_lo if t_from is None or t_from == -math.inf else float(t_from)
+    b = t_hi if t_to is None or t_to == math.inf else float(t_to)
+    if a < t_lo - ts_s or b > t_hi + ts_s or a >= t_hi or b <= t_lo:
+        raise IdentificationError(
+            f"segment {a:g}-{b:g} s is outside the log {src.path.name}, whose {acc.in_name} and "
+            f"{acc.out_name} cover {t_lo:.2f}-{t_hi:.2f} s"
+        )
+    intervals = [(max(a, t_lo), min(b, t_hi))]
+    acc.choices.append(f"{src.path.name}: {intervals[0][0]:.1f}-{intervals[0][1]:.1f} s (given)")
+    return intervals
+
+
+def _automatic_intervals(src: LogSource, acc: _Built, ts_s: float, trim: bool, t_lo: float, t_hi: float) -> list:
+    """The holding interval of the log (:meth:`LogSource.holding`), its quiet stretches cut when ``trim``."""
+    try:
+        a, b, desc, t_land, _ = src.holding(ts_s)
+    except IdentificationError as exc:
+        exc.candidates = list(acc.cands)  # the table the CLI prints beside the one error line
+        raise
+    if acc.landing is None and t_land is not None:
+        acc.landing = t_land
+    a, b = max(a, t_lo), min(b, t_hi)
+    acc.hold = (a, b)
+    extra = ""
+    intervals = [(a, b)]
+    if trim:
+        u_ch = src.u
+        ok = np.isfinite(u_ch.values)
+        intervals = trim_quiet(a, b, u_ch.t_s[ok], u_ch.values[ok])
+        if not intervals:
+            raise IdentificationError(
+                f"{src.path.name}: the command {acc.in_name} does not move in {a:.1f}-{b:.1f} s "
+                "(no excitation, seed section 3.1.5); give a segment with `t_from`/`t_to`"
+            )
+        kept = ", ".join(f"{x:.1f}-{y:.1f}" for x, y in intervals)
+        if intervals != [(a, b)]:
+            extra = (f"; quiet command stretches (within {QUIET_BAND_M:g} m for > {QUIET_MIN_S:g} s) cut out, "
+                     f"kept {kept} s")
+    acc.choices.append(f"{src.path.name}: automatic {a:.1f}-{b:.1f} s ({desc}){extra}")
+    return intervals
+
+
+def _cut_bad(src: LogSource, acc: _Built, intervals: list, ts_s: float) -> list:
+    """``intervals`` split at the logging gaps and NaN samples of either channel (refused when too many)."""
+    name = src.path.name
+    bad_u, nan_u = _bad_spans(src.u, ts_s)
+    bad_y, nan_y = _bad_spans(src.y, ts_s)
+    n_bad = nan_u + nan_y
+    if n_bad:
+        frac = n_bad / max(src.u.values.size + src.y.values.size, 1)
+        if frac > MAX_BAD_FRACTION:
+            raise IdentificationError(
+                f"{name}: {n_bad} NaN samples in {acc.in_name}/{acc.out_name} "
+                f"({100 * frac:.0f}% of the data, more than {100 * MAX_BAD_FRACTION:.0f}% allowed)"
+            )
+        acc.notes.append(f"{name}: dropped {n_bad} NaN samples of {acc.in_name}/{acc.out_name}")
+    gaps = bad_u + bad_y
+    if gaps:
+        inside = [g for g in gaps if g[1] > intervals[0][0] and g[0] < intervals[-1][1]]
+        if inside:
+            acc.notes.append(
+                f"{name}: {len(inside)} gap(s) in the data "
+                + ", ".join(f"{x:.1f}-{y:.1f} s" for x, y in inside[:5])
+                + ": segments split there"
+            )
+    return _cut(intervals, gaps)
+
+
+def _cut_releases(src: LogSource, acc: _Built, intervals: list) -> list:
+    """``intervals`` without the load-release transients (pieces shorter than ``MIN_PIECE_S`` dropped)."""
+    cut = [(float(r.t_s) - RELEASE_BEFORE_S, float(r.t_s) + RELEASE_AFTER_S) for r in src.releases()]
+    hit = [c for c in cut if any(c[1] > a and c[0] < b for a, b in intervals)]
+    if not hit:
+        return intervals
+    acc.notes.append(
+        f"{src.path.name}: load release transient(s) "
+        + ", ".join(f"{x:.1f}-{y:.1f} s" for x, y in hit)
+        + " left out (a disturbance the command does not explain)"
+    )
+    return [(a, b) for a, b in _cut(intervals, hit) if b - a >= MIN_PIECE_S]
+
+
+def _build_one(src: LogSource, acc: _Built, ts_s: float | None, t_from, t_to, trim: bool,
+               exclude_releases: bool) -> float:
+    """Add the pieces of one log to ``acc``; returns the sample time (the first log's when not given)."""
+    explicit = t_from is not None or t_to is not None
+    acc.log_info.append(dict(src.info))
+    u_ch, y_ch = src.u, src.y
+    acc.in_name, acc.out_name = u_ch.source, y_ch.source
+    ts_s = _sample_time(src, ts_s)
+    t_lo = max(float(np.nanmin(u_ch.t_s)), float(np.nanmin(y_ch.t_s)))
+    t_hi = min(float(np.nanmax(u_ch.t_s)), float(np.nanmax(y_ch.t_s)))
+    try:
+        for c in src.candidates(ts_s):
+            if explicit and c.status == "used":  # the given segment is used, not this one
+                c = c.with_status("usable", "usable; the segment given with `t_from`/`t_to` is used")
+            acc.cands.append(dict(c.to_dict(), log=src.path.name))
+    except LogtoolError:
+        if not explicit:
+            raise
+    if explicit:
+        intervals = _given_interval(src, acc, t_from, t_to, ts_s, t_lo, t_hi)
+    else:
+        intervals = _automatic_intervals(src, acc, ts_s, trim, t_lo, t_hi)
+    before_cuts = list(intervals)
+    intervals = _cut_bad(src, acc, intervals, ts_s)
+    if exclude_releases and not explicit:
+        intervals = _cut_releases(src, acc, intervals)
+    n_before = len(acc.pieces)
+    for a, b in intervals:
+        piece = src.piece(a, b, ts_s)
+        if piece is not None:
+            acc.pieces.append(piece)
+    if len(acc.pieces) == n_before:
+        acc.lost.append(f"{src.path.name} {', '.join(f'{x:.1f}-{y:.1f}' for x, y in before_cuts)} s")
+    return ts_s
+
+
 def build(
     logs,
     input: str | None = DEFAULT_INPUT,
@@ -646,7 +801,6 @@ def build(
     t_from: float | None = None,
     t_to: float | None = None,
     trim: bool = True,
-    read=None,
     exclude_releases: bool = True,
     load_channel: str | None = None,
 ) -> IdData:
@@ -654,7 +808,8 @@ def build(
 
     Parameters
     ----------
-    logs : path, Log or :class:`LogSource`, or a list of them
+    logs : Log or :class:`LogSource`, or a list of them
+        Logs already read (:func:`logtool.io.read_log`).
     input, output : str
         ``MESSAGE.Field`` or a channel name of :mod:`logtool.channels`
         (default input ``CTUN.DAlt``, default output the ``altitude`` channel).
@@ -669,151 +824,33 @@ def build(
         load release (automatic segment only): the altitude jump is a
         disturbance, not a response to the command.
     """
-    explicit = t_from is not None or t_to is not None
-    from .. import read_log
-
-    if read is None:
-        read = read_log
     if not isinstance(logs, (list, tuple)):
         logs = [logs]
     if ts_s is not None and not (ts_s > 0 and math.isfinite(ts_s)):
-        raise ConfigError(f"--ts {ts_s!r}: expected a positive sample time in seconds")
+        raise ConfigError(f"`ts_s` {ts_s!r}: expected a positive sample time in seconds")
     if t_from is not None and t_to is not None and t_to <= t_from:
-        raise ConfigError(f"segment --from {t_from} --to {t_to}: expected from < to")
-    pieces = []
-    log_info = []
-    notes = []
-    choices = []
-    hold = None
-    landing = None
-    in_name = out_name = None
-    cands = []
-    lost = []
+        raise ConfigError(f"segment `t_from` {t_from} `t_to` {t_to}: expected from < to")
+    acc = _Built()
     for item in logs:
         src = item
         if not isinstance(src, LogSource) or src.key != (input, output, load_channel):
-            log = item.log if isinstance(item, LogSource) else read(item) if isinstance(item, (str, Path)) else item
-            src = LogSource(log, input, output, load_channel)
-        path, u_ch, y_ch = src.path, src.u, src.y
-        log_info.append(dict(src.info))
-        in_name, out_name = u_ch.source, y_ch.source
-        ok = np.isfinite(y_ch.t_s)
-        log_dt = float(np.round(np.median(np.diff(y_ch.t_s[ok])), 6)) if ok.sum() > 1 else math.nan
-        if ts_s is None:
-            ts_s = log_dt
-            if not ts_s > 0:
-                raise IdentificationError(f"{path}: cannot infer a sample time from {y_ch.source}")
-        elif log_dt > 0 and ts_s < FINEST_TS_FRACTION * log_dt:
-            # resampling finer than the log only interpolates between samples: the extra
-            # "samples" carry no information and make the regressors nearly collinear
-            raise ConfigError(
-                f"--ts {ts_s:g}: finer than {path.name}'s own sample interval of {y_ch.source} "
-                f"({log_dt:g} s); expected --ts >= {log_dt:g} s"
-            )
-        t_lo = max(float(np.nanmin(u_ch.t_s)), float(np.nanmin(y_ch.t_s)))
-        t_hi = min(float(np.nanmax(u_ch.t_s)), float(np.nanmax(y_ch.t_s)))
-        try:
-            for c in src.candidates(ts_s):
-                if explicit and c.status == "used":  # the given segment is used, not this one
-                    c = c.with_status("usable", "usable; the segment given with --from/--to is used")
-                cands.append(dict(c.to_dict(), log=path.name))
-        except LogtoolError:
-            if not explicit:
-                raise
-        if t_from is not None or t_to is not None:
-            a = t_lo if t_from is None or t_from == -math.inf else float(t_from)
-            b = t_hi if t_to is None or t_to == math.inf else float(t_to)
-            if a < t_lo - ts_s or b > t_hi + ts_s or a >= t_hi or b <= t_lo:
-                raise IdentificationError(
-                    f"segment {a:g}-{b:g} s is outside the log {path.name}, whose {in_name} and "
-                    f"{out_name} cover {t_lo:.2f}-{t_hi:.2f} s"
-                )
-            intervals = [(max(a, t_lo), min(b, t_hi))]
-            choices.append(f"{path.name}: {intervals[0][0]:.1f}-{intervals[0][1]:.1f} s (given)")
-        else:
-            try:
-                a, b, desc, t_land, _ = src.holding(ts_s)
-            except IdentificationError as exc:
-                exc.candidates = list(cands)  # the table the CLI prints beside the one error line
-                raise
-            if landing is None and t_land is not None:
-                landing = t_land
-            a, b = max(a, t_lo), min(b, t_hi)
-            hold = (a, b)
-            if trim:
-                ok = np.isfinite(u_ch.values)
-                intervals = trim_quiet(a, b, u_ch.t_s[ok], u_ch.values[ok])
-                if not intervals:
-                    raise IdentificationError(
-                        f"{path.name}: the command {in_name} does not move in {a:.1f}-{b:.1f} s "
-                        "(no excitation, seed section 3.1.5); give a segment with --from/--to"
-                    )
-                kept = ", ".join(f"{x:.1f}-{y:.1f}" for x, y in intervals)
-                extra = (
-                    f"; quiet command stretches (within {QUIET_BAND_M:g} m for > {QUIET_MIN_S:g} s) cut out, "
-                    f"kept {kept} s"
-                    if intervals != [(a, b)]
-                    else ""
-                )
-            else:
-                intervals = [(a, b)]
-                extra = ""
-            choices.append(f"{path.name}: automatic {a:.1f}-{b:.1f} s ({desc}){extra}")
-        # gaps and NaNs
-        bad_u, nan_u = _bad_spans(u_ch, ts_s)
-        bad_y, nan_y = _bad_spans(y_ch, ts_s)
-        n_bad = nan_u + nan_y
-        if n_bad:
-            frac = n_bad / max(u_ch.values.size + y_ch.values.size, 1)
-            if frac > MAX_BAD_FRACTION:
-                raise IdentificationError(
-                    f"{path.name}: {n_bad} NaN samples in {in_name}/{out_name} "
-                    f"({100 * frac:.0f}% of the data, more than {100 * MAX_BAD_FRACTION:.0f}% allowed)"
-                )
-            notes.append(f"{path.name}: dropped {n_bad} NaN samples of {in_name}/{out_name}")
-        gaps = bad_u + bad_y
-        if gaps:
-            inside = [g for g in gaps if g[1] > intervals[0][0] and g[0] < intervals[-1][1]]
-            if inside:
-                notes.append(
-                    f"{path.name}: {len(inside)} gap(s) in the data "
-                    + ", ".join(f"{x:.1f}-{y:.1f} s" for x, y in inside[:5])
-                    + ": segments split there"
-                )
-        before_cuts = list(intervals)
-        intervals = _cut(intervals, gaps)
-        if exclude_releases and not explicit:
-            cut = [(float(r.t_s) - RELEASE_BEFORE_S, float(r.t_s) + RELEASE_AFTER_S) for r in src.releases()]
-            hit = [c for c in cut if any(c[1] > a and c[0] < b for a, b in intervals)]
-            if hit:
-                intervals = [(a, b) for a, b in _cut(intervals, hit) if b - a >= MIN_PIECE_S]
-                notes.append(
-                    f"{path.name}: load release transient(s) "
-                    + ", ".join(f"{x:.1f}-{y:.1f} s" for x, y in hit)
-                    + " left out (a disturbance the command does not explain)"
-                )
-        n_before = len(pieces)
-        for a, b in intervals:
-            piece = src.piece(a, b, ts_s)
-            if piece is not None:
-                pieces.append(piece)
-        if len(pieces) == n_before:
-            lost.append(f"{path.name} {', '.join(f'{x:.1f}-{y:.1f}' for x, y in before_cuts)} s")
-    if not pieces:
+            src = LogSource(item.log if isinstance(item, LogSource) else item, input, output, load_channel)
+        ts_s = _build_one(src, acc, ts_s, t_from, t_to, trim, exclude_releases)
+    if not acc.pieces:
         raise IdentificationError(
-            f"no data left in the segment ({'; '.join(lost)}) after cutting out logging gaps, NaN samples "
-            f"and load-release transients (pieces under {MIN_PIECE_S:g} s are dropped); give --from/--to")
+            f"no data left in the segment ({'; '.join(acc.lost)}) after cutting out logging gaps, NaN samples "
+            f"and load-release transients (pieces under {MIN_PIECE_S:g} s are dropped); give `t_from`/`t_to`")
     return IdData(
-        pieces=tuple(pieces),
+        pieces=tuple(acc.pieces),
         ts_s=float(ts_s),
-        input=in_name,
-        output=out_name,
-        logs=tuple(log_info),
-        segment_choice="; ".join(choices),
-        notes=tuple(notes),
-        hold_interval=hold,
-        landing_t_s=landing,
-        candidates=tuple(cands),
+        input=acc.in_name,
+        output=acc.out_name,
+        logs=tuple(acc.log_info),
+        segment_choice="; ".join(acc.choices),
+        notes=tuple(acc.notes),
+        hold_interval=acc.hold,
+        landing_t_s=acc.landing,
+        candidates=tuple(acc.cands),
     )
 
 

@@ -225,7 +225,7 @@ def fit_foptd(
     """
     if max_nfev is not None and (not isinstance(max_nfev, (int, np.integer)) or isinstance(max_nfev, bool)
                                  or max_nfev < 1):
-        raise ConfigError(f"--foptd-max-nfev {max_nfev!r}: expected a positive number of evaluations")
+        raise ConfigError(f"`max_nfev` {max_nfev!r}: expected a positive number of evaluations")
     if y is None:
         segs = [(np.asarray(a, float), np.asarray(b, float)) for a, b in u]
     else:

@@ -6,10 +6,10 @@ of its sections; :func:`write_model` puts it on disk atomically and
 :func:`model_section` is how an ARX model is written in it (coefficients,
 poles, DC gain, time constants).
 
-The pipeline that fills it is :mod:`logtool.sysid.pipeline`
-(:func:`identify`, :func:`identify_logs`, :func:`identify_each`), the
-sections about the load release are :mod:`logtool.sysid.release`; their
-names stay importable from here too.
+The pipeline that fills it is :mod:`logtool.sysid.pipeline`, the sections
+about the load release are :mod:`logtool.sysid.release` (both import this
+module, never the other way); files are read and written for the commands
+by :mod:`logtool.workflows.identify`.
 """
 
 from __future__ import annotations
@@ -287,15 +287,8 @@ def model_section(m: ArxModel, **extra) -> dict:
     return d
 
 
-# The pipeline and the release sections import this module (IdentifiedModel,
-# model_section); their public names are re-exported here, where callers have
-# always found them.  ``logtool.sysid`` imports this module before them.
-from .pipeline import FOPTD_METHODS, EachResult, each_out_path, identify, identify_each, identify_logs  # noqa: E402
-from .release import release_disturbance, release_model, rls_summary  # noqa: E402
-
 __all__ = [
     "SCHEMA", "VERSION", "MAX_POINTS", "MAX_ORDER", "MAX_DELAY_SAMPLES", "TS_RANGE_S", "MAX_HORIZON",
     "check_model_doc", "check_arx_section", "check_sample_time", "IdentifiedModel", "load_model", "write_model", "decimated", "t63",
-    "model_section", "FOPTD_METHODS", "EachResult", "each_out_path", "identify",
-    "identify_each", "identify_logs", "release_disturbance", "release_model", "rls_summary",
+    "model_section",
 ]

@@ -216,47 +216,15 @@ def _step_model_response(theta, na: int, nb: int, s: np.ndarray) -> np.ndarray:
     return lfilter(b, a, s)
 
 
-def release_disturbance(plant: ArxModel, rdata: _data.IdData, t_release_s: float, t_end_s: float = math.inf,
-                        plant_name: str = "before_release", pre_s: float | None = None,
-                        post_s: float | None = None, na: int | None = None, nb: int | None = None) -> dict:
-    """The release's output disturbance, as the flight shows it (the seed's Figure 4.3).
+def _release_residual(plant: ArxModel, rdata: _data.IdData, t_release_s: float, t_end_s: float, pre_s: float,
+                      post_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Times and free-run residual ``r = (y - y0) - G (u - u0)`` from ``pre_s`` before the release.
 
-    Over ``pre_s`` before to ``post_s`` after the release (cut at ``t_end_s``),
-    on the untrimmed data ``rdata`` (the RLS data, releases included):
-
-    1. the free-run residual of the command -> altitude model ``plant`` (the
-       before-release model: the vehicle as it was when the load left),
-       ``r = (y - y0) - G (u - u0)``, ``G`` started at rest at ``u0``, ``y0``
-       (the first samples) :data:`RELEASE_DIST_LEAD_S` before the release so
-       that the start has died out; ``r`` is shifted to zero mean over the
-       ``pre_s`` before the release.  What the measured command explains (the outer
-       controller's reaction) is thereby removed: ``r`` is the altitude the
-       load's leaving adds at the output of the stabilised vehicle;
-    2. ``r`` is fitted by a discrete model driven by a unit step ``s`` at the
-       release instant, ``d(k) + c1 d(k-1) + ... = e1 s(k-1) + ... + e_nb s(k-nb)``
-       (``DIST_NA`` poles, ``DIST_NB`` zeros, nk = 1): equation-error least
-       squares, refined by output-error least squares
-       (``scipy.optimize.least_squares`` on ``r - d``), the better free-run
-       fit kept.  Its fit percent is MATLAB's NRMSE fit over the window after
-       the release.
-
-    Linear superposition (the replay's ``y = G u + d``) holds because the
-    inner loop is linear in logtool's architecture (docs/replay.md).
-    Returns the ``release_disturbance`` section of the model file.
+    ``G`` (``plant`` without its constant) runs from :data:`RELEASE_DIST_LEAD_S`
+    before the release (or the start of the data), so that its start from rest
+    has died out when the window opens; the window ends ``post_s`` after the
+    release or at ``t_end_s``.
     """
-    from scipy.optimize import least_squares
-
-    if not plant.is_stable:
-        # its free run from rest diverges: the residual would measure the model, not the
-        # load (and one that overflows makes LAPACK's least squares hang, not fail)
-        raise IdentificationError(
-            f"the {plant_name} model is unstable (pole moduli {', '.join(f'{abs(p):.3f}' for p in plant.poles)}): "
-            "expected a stable command -> altitude model for the free-run residual")
-    pre_s = RELEASE_DIST_PRE_S if pre_s is None else float(pre_s)
-    post_s = RELEASE_DIST_POST_S if post_s is None else float(post_s)
-    na = DIST_NA if na is None else int(na)
-    nb = DIST_NB if nb is None else int(nb)
-    ts = float(rdata.ts_s)
     piece = None
     for p in rdata.pieces:
         if p.t_s[0] <= t_release_s - 0.5 * pre_s and p.t_s[-1] >= t_release_s + 0.5 * post_s:
@@ -267,20 +235,23 @@ def release_disturbance(plant: ArxModel, rdata: _data.IdData, t_release_s: float
             f"no contiguous data from {t_release_s - 0.5 * pre_s:.1f} to {t_release_s + 0.5 * post_s:.1f} s "
             f"around the release at {t_release_s:.2f} s")
     hi = min(t_release_s + post_s, float(t_end_s))
-    # the model runs from RELEASE_DIST_LEAD_S before the release (or the start of
-    # the data), so that its start from rest has died out when the window opens
     run = (piece.t_s >= t_release_s - max(RELEASE_DIST_LEAD_S, pre_s)) & (piece.t_s <= hi)
     tr_, ur_, yr_ = piece.t_s[run], piece.u[run], piece.y[run]
     g = dataclasses.replace(plant, offset=0.0)
     r_all = (yr_ - yr_[0]) - g.simulate(ur_ - ur_[0], y0=0.0)
     sel = tr_ >= t_release_s - pre_s
-    t, r = tr_[sel], r_all[sel]
-    pre = t < t_release_s
-    post = ~pre
-    if pre.sum() < 5 or post.sum() < na + nb + 10:
-        raise IdentificationError(f"too few samples around the release at {t_release_s:.2f} s "
-                                  f"({int(pre.sum())} before, {int(post.sum())} after)")
-    r = r - float(np.mean(r[pre]))
+    return tr_[sel], r_all[sel]
+
+
+def _step_model_fit(r: np.ndarray, post: np.ndarray, na: int, nb: int, t_release_s: float) -> tuple:
+    """The step-driven model of ``r``: ``(stable, fit %, method, theta, response)`` of the better estimate.
+
+    Equation-error least squares, then output-error least squares from it
+    (``scipy.optimize.least_squares`` on ``r - d``); stable before unstable,
+    then the better free-run fit over the window after the release.
+    """
+    from scipy.optimize import least_squares
+
     s = post.astype(float)
     # equation error: r(k) = -c r(k-1..k-na) + e s(k-1..k-nb), the ARX(na, nb, 1) rows of s -> r
     phi, tgt = regressors(s, r, na, nb, 1)
@@ -314,7 +285,56 @@ def release_disturbance(plant: ArxModel, rdata: _data.IdData, t_release_s: float
     if not scored:
         raise IdentificationError(f"release disturbance fit at {t_release_s:.2f} s gave no finite estimate")
     scored.sort(key=lambda x: (x[0], x[1]), reverse=True)
-    is_stable, fp, method, theta, d = scored[0]
+    return scored[0]
+
+
+def release_disturbance(plant: ArxModel, rdata: _data.IdData, t_release_s: float, t_end_s: float = math.inf,
+                        plant_name: str = "before_release", pre_s: float | None = None,
+                        post_s: float | None = None, na: int | None = None, nb: int | None = None) -> dict:
+    """The release's output disturbance, as the flight shows it (the seed's Figure 4.3).
+
+    Over ``pre_s`` before to ``post_s`` after the release (cut at ``t_end_s``),
+    on the untrimmed data ``rdata`` (the RLS data, releases included):
+
+    1. the free-run residual of the command -> altitude model ``plant`` (the
+       before-release model: the vehicle as it was when the load left),
+       ``r = (y - y0) - G (u - u0)``, ``G`` started at rest at ``u0``, ``y0``
+       (the first samples) :data:`RELEASE_DIST_LEAD_S` before the release so
+       that the start has died out; ``r`` is shifted to zero mean over the
+       ``pre_s`` before the release.  What the measured command explains (the outer
+       controller's reaction) is thereby removed: ``r`` is the altitude the
+       load's leaving adds at the output of the stabilised vehicle;
+    2. ``r`` is fitted by a discrete model driven by a unit step ``s`` at the
+       release instant, ``d(k) + c1 d(k-1) + ... = e1 s(k-1) + ... + e_nb s(k-nb)``
+       (``DIST_NA`` poles, ``DIST_NB`` zeros, nk = 1): equation-error least
+       squares, refined by output-error least squares
+       (``scipy.optimize.least_squares`` on ``r - d``), the better free-run
+       fit kept.  Its fit percent is MATLAB's NRMSE fit over the window after
+       the release.
+
+    Linear superposition (the replay's ``y = G u + d``) holds because the
+    inner loop is linear in logtool's architecture (docs/replay.md).
+    Returns the ``release_disturbance`` section of the model file.
+    """
+    if not plant.is_stable:
+        # its free run from rest diverges: the residual would measure the model, not the
+        # load (and one that overflows makes LAPACK's least squares hang, not fail)
+        raise IdentificationError(
+            f"the {plant_name} model is unstable (pole moduli {', '.join(f'{abs(p):.3f}' for p in plant.poles)}): "
+            "expected a stable command -> altitude model for the free-run residual")
+    pre_s = RELEASE_DIST_PRE_S if pre_s is None else float(pre_s)
+    post_s = RELEASE_DIST_POST_S if post_s is None else float(post_s)
+    na = DIST_NA if na is None else int(na)
+    nb = DIST_NB if nb is None else int(nb)
+    ts = float(rdata.ts_s)
+    t, r = _release_residual(plant, rdata, t_release_s, t_end_s, pre_s, post_s)
+    pre = t < t_release_s
+    post = ~pre
+    if pre.sum() < 5 or post.sum() < na + nb + 10:
+        raise IdentificationError(f"too few samples around the release at {t_release_s:.2f} s "
+                                  f"({int(pre.sum())} before, {int(post.sum())} after)")
+    r = r - float(np.mean(r[pre]))
+    is_stable, fp, method, theta, d = _step_model_fit(r, post, na, nb, t_release_s)
     dm = ArxModel(na, nb, 1, a=tuple(float(x) for x in theta[:na]), b=tuple(float(x) for x in theta[na:na + nb]),
                   ts_s=ts)
     tp = t[post] - t_release_s

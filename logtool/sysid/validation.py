@@ -26,6 +26,8 @@ import numpy as np
 
 from ..errors import IdentificationError
 from .arx import ArxModel
+from .offsets import estimated_offset
+from .offsets import with_offset as _with_offset
 
 #: Normal quantile of the 99 % two-sided band MATLAB's resid draws.
 Z99 = 2.58
@@ -57,40 +59,6 @@ def _segments(u, y):
     if y is None:
         return [(np.asarray(a, dtype=float), np.asarray(b, dtype=float)) for a, b in u]
     return [(np.asarray(u, dtype=float), np.asarray(y, dtype=float))]
-
-
-def estimated_offset(model: ArxModel, u: np.ndarray, y: np.ndarray, kind: str = "simulation") -> float:
-    """Constant term for one segment, by least squares over the segment.
-
-    MATLAB's ``compare`` estimates the initial conditions of each experiment
-    from the data it scores (``InitialCondition = 'estimate'``); logtool
-    treats the altitude's zero (barometric drift, take-off level) the same
-    way: one constant per segment, linear in the output, so the least-squares
-    value is exact.  ``kind="simulation"``: for the free run started from the
-    measured first ``max_lag`` outputs; ``"prediction"``: for the one-step
-    prediction.  The static baseline gets the same freedom (one ``c`` per
-    segment), so that the comparison stays fair.
-    """
-    m = max(model.max_lag, model.na)
-    if y.size <= m + 1:
-        return model.offset
-    base = _with_offset(model, 0.0)
-    if kind == "prediction":
-        r = (y - base.predict(u, y))[m:]
-        return float(np.mean(r))
-    y0 = y[:m] if m else None
-    sim0 = base.simulate(u, y0=y0) if m else base.simulate(u)
-    unit = ArxModel(model.na, model.nb, model.nk, a=model.a, b=tuple(0.0 for _ in model.b),
-                    ts_s=model.ts_s, offset=1.0)
-    s = unit.simulate(np.zeros(u.size), y0=np.zeros(m)) if m else unit.simulate(np.zeros(u.size))
-    r = (y - sim0)[m:]
-    ss = s[m:]
-    den = float(ss @ ss)
-    return float(r @ ss) / den if den > 0 else model.offset
-
-
-def _with_offset(model: ArxModel, c: float) -> ArxModel:
-    return ArxModel(model.na, model.nb, model.nk, a=model.a, b=model.b, ts_s=model.ts_s, offset=c)
 
 
 def simulate_segments(model: ArxModel, segments, initial: str = "measured", offset: str = "model") -> list[np.ndarray]:

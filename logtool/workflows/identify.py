@@ -1,0 +1,134 @@
+"""``logtool identify``: logs read, identified (:mod:`logtool.sysid.pipeline`), model files written.
+
+:func:`identify_logs` reads the logs (paths, or logs already read) and
+identifies them as one model; :func:`identify_file` writes it;
+:func:`identify_each` identifies every log on its own into
+``<folder>/<stem>.model.json``, in parallel, one failing log isolated from
+the others.  User options are checked up front, and errors name the CLI's
+flags (:mod:`logtool.workflows.flags`).
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+from .._jsonio import output_dir
+from .._parallel import check_jobs, run_jobs
+from ..errors import ConfigError, LogtoolError
+from ..sysid import pipeline
+from ..sysid.model import IdentifiedModel, write_model
+from .flags import flagged, naming_flags
+
+#: the defaults of :func:`identify_logs`'s options that :func:`check_options` looks at
+_CHECKED = {"offset": "segment", "foptd": "two-point", "na": 2, "nb": 2, "nk": 1, "ts_s": None}
+
+
+def check_options(**options) -> None:
+    """The identification options of ``options`` checked once, up front, naming the flags.
+
+    :func:`logtool.sysid.pipeline.check_options` on ``offset``, ``foptd``,
+    ``na``, ``nb``, ``nk`` and ``ts_s``, and ``foptd_max_nfev`` positive.
+    """
+    with naming_flags():
+        pipeline.check_options(**{k: options.get(k, v) for k, v in _CHECKED.items()})
+        n = options.get("foptd_max_nfev")
+        if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+            raise ConfigError(f"`foptd_max_nfev` {n!r}: expected a positive number of evaluations")
+
+
+def read(log):
+    """``log`` read (:func:`logtool.io.read_log`) when it is a path; a log already read as it is."""
+    from ..io import read_log
+
+    return read_log(log) if isinstance(log, (str, Path)) else log
+
+
+def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
+    """The whole of ``logtool identify`` on one or more logs (paths or :class:`~logtool.io.Log`).
+
+    Options as :func:`logtool.sysid.pipeline.identify_from_logs`; the
+    warnings of reading the logs (a damaged log) are kept in the model
+    file's ``warnings`` with those of identifying them, and go on to the
+    caller.
+    """
+    check_options(**options)
+    if not isinstance(logs, (list, tuple)):
+        logs = [logs]
+    if not logs:
+        raise ConfigError("no logs given: expected at least one DataFlash log")
+    with naming_flags():
+        return pipeline.keeping_warnings(lambda: pipeline.identify_from_logs(
+            [read(p) for p in logs], None if validate is None else read(validate), **options))
+
+
+def identify_file(logs, out_path, validate=None, **options) -> IdentifiedModel:
+    """:func:`identify_logs`, its model written to ``out_path`` atomically (``source.options.out`` says where)."""
+    extra = dict(options.pop("options", None) or {}, out=str(out_path))
+    model = identify_logs(logs, validate, options=extra, **options)
+    write_model(model, out_path)
+    return model
+
+
+@dataclass(frozen=True)
+class EachResult:
+    """One log of :func:`identify_each`: its model file, or the one-line reason it failed."""
+
+    log: str
+    out: str | None
+    error: str | None = None
+    warnings: tuple = ()
+    seconds: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        return self.error is None
+
+
+def each_out_path(log, out_dir) -> Path:
+    """``<out_dir>/<log stem>.model.json``."""
+    return Path(out_dir) / (Path(str(log)).stem + ".model.json")
+
+
+def _identify_one(job: tuple) -> EachResult:
+    log, out_dir, options = job
+    t0 = time.perf_counter()
+    out = each_out_path(log, out_dir)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            identify_file([log], out, **options)
+        except LogtoolError as exc:
+            error = str(exc)
+        except Exception as exc:  # noqa: BLE001 - one bad log must not stop the others
+            error = f"{type(exc).__name__}: {exc}"
+        else:
+            error = None
+    said = tuple(flagged(str(w.message)) for w in caught)
+    return EachResult(str(log), None if error else str(out), error, said, time.perf_counter() - t0)
+
+
+def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> list[EachResult]:
+    """Identify every log separately: ``<out_dir>/<stem>.model.json`` each, written atomically.
+
+    ``jobs > 1`` runs that many processes (:class:`concurrent.futures.ProcessPoolExecutor`).
+    A log that fails gives an :class:`EachResult` with its reason; the others go on.
+    ``progress(done, total)`` is called after each log.  Options as :func:`identify_logs`,
+    checked once here, not in each worker.  Results are in the order of ``logs``.
+    """
+    check_jobs(jobs)
+    check_options(**options)
+    logs = [str(p) for p in logs]
+    if not logs:
+        raise ConfigError("no logs given: expected at least one DataFlash log")
+    stems: dict = {}
+    for p in logs:
+        stems.setdefault(Path(p).stem, []).append(p)
+    dup = [v for v in stems.values() if len(v) > 1]
+    if dup:
+        raise ConfigError(f"--each: logs {', '.join(dup[0])} would write the same model file "
+                          f"{Path(dup[0][0]).stem}.model.json")
+    out = output_dir(out_dir, "--out (with --each, a folder)")
+    return run_jobs(_identify_one, [(p, str(out), options) for p in logs], jobs=jobs, progress=progress)
