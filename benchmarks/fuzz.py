@@ -401,7 +401,7 @@ def exercise(path: str) -> dict:
     """What the reader promises for any bytes: read, decode, units, channels, events, summary."""
     from logtool import channels
     from logtool import events
-    from logtool.cli.inspect import summarize
+    from logtool.summary import summarize
     from logtool.errors import ChannelError
     from logtool.io import read_log
 

@@ -94,7 +94,7 @@ def main() -> None:
             print(f"  {dt:.2f} s wall (exit 0)")
         else:
             print(f"  the command failed (exit {proc.returncode}): {proc.stderr.strip().splitlines()[-1:]}")
-            from logtool.replay.batch import Settings, run_batch
+            from logtool.workflows.evaluate import Settings, run_batch
             from logtool.replay.scenarios import ReplayConfig
 
             s = Settings(controllers=NAMES, scenario="dropoff", loads=(), params={}, rcfg=ReplayConfig())

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from logtool.replay.flight import evaluate_log
+from logtool.workflows.flight import evaluate_log
 from logtool.sim.flight import FlightConfig, simulate
 from logtool.sim.write import write_flight
 

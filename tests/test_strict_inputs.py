@@ -213,7 +213,7 @@ def test_evaluate_batch_goes_on_past_a_bad_log(tmp_path):
 
 def test_evaluate_batch_isolates_an_internal_error(tmp_path, monkeypatch):
     """Even a bug on one log (here a forced one) does not abort the batch."""
-    from logtool.replay import batch
+    from logtool.workflows import evaluate as batch
 
     real = batch.evaluate_log
 

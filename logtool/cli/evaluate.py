@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -14,11 +12,12 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from .._jsonio import check_writable
-from ..control.config import CONTROLLER_NAMES, DEFAULT_CONTROLLERS, check_name
-from ..errors import ConfigError, LogFormatError
-from ..replay.batch import Settings, parse_controllers, read_config, run_batch, table_rows, write_results
-from ..replay.plants import PLANT_NAMES, check_plant
-from ..replay.scenarios import HORIZONS, SCENARIOS, check_scenario
+from ..control.config import CONTROLLER_NAMES, DEFAULT_CONTROLLERS
+from ..errors import LogFormatError
+from ..replay.batch import table_rows
+from ..replay.plants import PLANT_NAMES
+from ..replay.scenarios import SCENARIOS
+from ..workflows.evaluate import make_settings, run_batch, write_results
 from .app import app, stderr_is_terminal
 
 
@@ -123,31 +122,9 @@ def evaluate(
         logtool evaluate flight.model.json flight.bin --out evaluation
         logtool evaluate --plant seed-foptd --scenario input-step --load 0.4 --out seed
     """
-    names = parse_controllers(controllers)
-    check_scenario(scenario)
-    if controller is not None:
-        check_name(controller)
-    params, rcfg = read_config(config)
-    if disturbance is not None:
-        rcfg = dataclasses.replace(rcfg, disturbance=disturbance).validate()
-    if horizons is not None:
-        if horizons not in HORIZONS:
-            raise ConfigError(f"--horizons {horizons!r}: expected one of {', '.join(HORIZONS)}")
-        rcfg = dataclasses.replace(rcfg, horizons=horizons).validate()
-    if timing is not None:
-        rcfg = dataclasses.replace(rcfg, timing=timing).validate()
-    loads = tuple(float(x) for x in (load or ()))
-    for x in loads:
-        if not (0.0 <= x < math.inf):
-            raise ConfigError(f"--load {x!r}: expected a finite mass >= 0 kg")
-    plants = tuple(dict.fromkeys(p.strip() for t in (plant or ()) for p in t.split(",") if p.strip()))
-    for p in plants:
-        check_plant(p)
-    if plant_ts is not None and not (math.isfinite(plant_ts) and plant_ts > 0):
-        raise ConfigError(f"--plant-ts {plant_ts!r}: expected a positive sample time in seconds")
-    s = Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
-                 controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
-                 load_channel=load_channel, force=force, boot=boot, plants=plants, plant_ts_s=plant_ts)
+    s = make_settings(controllers=controllers, scenario=scenario, load=load, config=config, controller=controller,
+                      load_channel=load_channel, disturbance=disturbance, horizons=horizons, force=force, boot=boot,
+                      timing=timing, plant=plant, plant_ts=plant_ts)
     check_writable(out, folder=True)
     err = Console(stderr=True)
     with Progress(TextColumn("evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
-import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -15,137 +13,10 @@ from rich.table import Table
 
 from .. import channels as _channels
 from .. import events as _events
-from .._jsonio import to_jsonable
-from ..errors import ChannelError, LogtoolWarning
 from ..io import read_log
 from ..io import timeline as _timeline
-from ..io import vehicle as _vehicle
+from ..summary import summarize
 from .app import app, stderr_is_terminal
-
-_FRAME_RE = re.compile(r"^Frame:\s*(.+)$")
-
-
-def _frame(log) -> str | None:
-    if "MSG" not in log or "Message" not in log["MSG"]:
-        return None
-    for text in log["MSG"]["Message"]:
-        m = _FRAME_RE.match(str(text).strip())
-        if m:
-            return m.group(1).strip()
-    return None
-
-
-def _hovers(log, airborne) -> list:
-    try:
-        alt = _channels.get(log, "altitude")
-    except ChannelError:  # no altitude channel: nothing to report
-        return []
-    if airborne:
-        spans = airborne
-    elif len(alt):
-        spans = [_events.Segment(float(alt.t_s[0]), float(alt.t_s[-1]))]
-    else:
-        spans = []
-    out = []
-    for seg in spans:
-        m = (alt.t_s >= seg.t_start_s) & (alt.t_s <= seg.t_end_s)
-        part = _channels.Channel(alt.name, alt.source, alt.unit, alt.t_s[m], alt.values[m])
-        out.extend(_events.hover_segments(part))
-    return out
-
-
-def _flight(log, load_channel: str | None, boot: int, copter: bool) -> dict:
-    """Modes, events, errors, failsafes, intervals, releases, hovers and altitude sources of one boot."""
-    tag = {"boot": boot}
-    modes = _events.mode_changes(log)
-    errors = _events.log_errors(log)
-    airborne = _events.airborne_intervals(log)
-    alt = _channels.altitude_cross_check(log)
-    for a in alt:
-        if a.get("agrees") is False:
-            warnings.warn(
-                f"{log.path.name}: altitude sources disagree: {a['source']} differs from {alt[0]['source']} by "
-                f"{a['p95_abs_difference_m']:.1f} m (95th percentile; up to {a['max_abs_difference_m']:.1f} m), "
-                f"more than {a['threshold_m']:g} m" + (f" in boot {boot}" if boot > 1 else ""),
-                LogtoolWarning, stacklevel=2)
-    return {
-        "modes": [dict(m.to_dict(), **tag) for m in modes],
-        "events": [dict(e.to_dict(), **tag) for e in _events.log_events(log)],
-        "errors": [dict(e.to_dict(), **tag) for e in errors],
-        "failsafes": [dict(f.to_dict(), **tag) for f in _events.failsafes(log, errors, modes)],
-        "armed_intervals": [dict(x.to_dict(), **tag) for x in _events.armed_intervals(log)],
-        "airborne_intervals": [dict(x.to_dict(), **tag) for x in airborne],
-        "load_events": [dict(e.to_dict(), **tag) for e in _events.load_releases(log, load_channel)],
-        # hovers of a plane (or a rover) are no hovers: its altitude is not held by thrust
-        "hover_segments": [dict(x.to_dict(), **tag) for x in _hovers(log, airborne)] if copter else [],
-        "altitude_sources": [dict(a, **tag) for a in alt],
-    }
-
-
-FLIGHT_KEYS = ("modes", "events", "errors", "failsafes", "armed_intervals", "airborne_intervals",
-               "load_events", "hover_segments", "altitude_sources")
-
-
-def summarize(log, load_channel: str | None = None) -> dict:
-    """The inspect report of ``log`` as a JSON-ready dict.
-
-    A file holding several boots (:func:`logtool.io.timeline.boots`) is
-    reported boot by boot: ``boots`` lists them, and every entry of the
-    flight lists (modes, events, intervals, ...) carries its ``boot``.
-    Rates are over the time actually logged (:func:`logtool.io.timeline.gaps`).
-    """
-    kind, evidence = _vehicle.vehicle_type(log)
-    copter = kind in ("copter", "unknown")
-    found = _timeline.boots(log)
-    flights = {k: [] for k in FLIGHT_KEYS}
-    gaps, boots = [], []
-    intervals: dict[str, list] = {}
-    for b in found:
-        sub = _timeline.select_boot(log, b.boot)
-        g, rates = _timeline.gaps(sub, b.boot)
-        gaps.extend(g)
-        for name, (n, secs) in rates.items():
-            acc = intervals.setdefault(name, [0, 0.0])
-            acc[0] += n
-            acc[1] += secs
-        f = _flight(sub, load_channel, b.boot, copter)
-        for k in FLIGHT_KEYS:
-            flights[k].extend(f[k])
-        boots.append(dict(b.to_dict(), duration_s=b.duration_s, n_armed=len(f["armed_intervals"]),
-                          n_airborne=len(f["airborne_intervals"])))
-    messages = {}
-    for name in log.types:
-        n, secs = intervals.get(name, (0, 0.0))
-        rate = n / secs if n > 0 and secs > 0 else None
-        messages[name] = {"count": log.counts[name], "rate_hz": None if rate is None else round(rate, 3)}
-    notes = []
-    if not copter:
-        notes.append(f"a {kind} log: identification and replay need a multicopter (logtool identify and "
-                     "evaluate refuse it); no hover segments are listed")
-    if len(found) > 1:
-        notes.append(f"{len(found)} boots in one file (time since boot restarts): each is its own flight; "
-                     "identify and evaluate take one with --boot")
-    return to_jsonable({
-        "path": str(log.path),
-        "firmware": log.firmware,
-        "vehicle": log.vehicle,
-        "vehicle_type": kind,
-        "vehicle_type_evidence": evidence,
-        "frame": _frame(log),
-        "duration_s": sum(b.duration_s for b in found) if len(found) > 1 else log.duration_s,
-        "t_start_s": log.t_start_s,
-        "t_end_s": log.t_end_s,
-        "n_params": len(log.params),
-        "boots": boots,
-        "messages": messages,
-        "gaps": [g.to_dict() for g in gaps],
-        "gap_rule": f"an interval of a periodic message type longer than {_timeline.GAP_FACTOR:g} x its median "
-                    f"interval and {_timeline.MIN_GAP_S:g} s; message '*': nothing logged at all",
-        "channels": _channels.available(log, load_channel),
-        **flights,
-        "notes": notes,
-    })
-
 
 def _read(path: Path):
     if not stderr_is_terminal():
@@ -170,6 +41,16 @@ def _spans(items) -> str:
 
 def _print(s: dict) -> None:
     out = Console(highlight=False, soft_wrap=True)
+    multi = len(s["boots"]) > 1
+    _print_header(s, out, multi)
+    _print_logging(s, out)
+    _print_altitude(s, out)
+    _print_events(s, out, multi)
+    _print_intervals(s, out, multi)
+
+
+def _print_header(s: dict, out: Console, multi: bool) -> None:
+    """Firmware, vehicle, duration, notes and the boots."""
     out.print(f"[bold]{s['path']}[/bold]")
     out.print(f"firmware: {s['firmware'] or 'unknown'}")
     vehicle = s["vehicle_type"]
@@ -180,7 +61,6 @@ def _print(s: dict) -> None:
               f"{s['n_params']} parameters")
     for n in s["notes"]:
         out.print(f"[bold]note:[/bold] {n}")
-    multi = len(s["boots"]) > 1
     if multi:
         t = Table(title=f"boots ({len(s['boots'])}: the time since boot restarts)", title_justify="left")
         for col in ("boot", "t (s)", "duration (s)", "armed", "airborne"):
@@ -190,6 +70,9 @@ def _print(s: dict) -> None:
                       _fmt(b["duration_s"], 1), str(b["n_armed"]), str(b["n_airborne"]))
         out.print(t)
 
+
+def _print_logging(s: dict, out: Console) -> None:
+    """Message rates, logging gaps and channels."""
     t = Table(title="messages (rate over the time actually logged)", title_justify="left")
     for col in ("type", "count", "rate (Hz)"):
         t.add_column(col, justify="left" if col == "type" else "right")
@@ -217,6 +100,9 @@ def _print(s: dict) -> None:
         t.add_row(name, src or "[dim]not available[/dim]")
     out.print(t)
 
+
+def _print_altitude(s: dict, out: Console) -> None:
+    """The altitude sources against the altitude channel."""
     alt = [a for a in s["altitude_sources"] if not a["reference"]]
     if alt:
         t = Table(title="altitude sources against the altitude channel "
@@ -232,6 +118,9 @@ def _print(s: dict) -> None:
                       _fmt(a["max_abs_difference_m"]), agrees)
         out.print(t)
 
+
+def _print_events(s: dict, out: Console, multi: bool) -> None:
+    """Modes, EV events, ERR errors and failsafes."""
     t = Table(title=f"modes ({len(s['modes'])} MODE messages)", title_justify="left")
     for col in ("boot", "t (s)", "mode", "number", "reason") if multi else ("t (s)", "mode", "number", "reason"):
         t.add_column(col)
@@ -262,6 +151,10 @@ def _print(s: dict) -> None:
     for f in s["failsafes"]:
         then = f" -> {f['action_mode']} at {_fmt(f['action_t_s'])} s" if f.get("action_mode") else ""
         out.print(f"[bold]failsafe[/bold]: {f['kind']} {f['state']} at {_fmt(f['t_s'])} s ({f['source']}){then}")
+
+
+def _print_intervals(s: dict, out: Console, multi: bool) -> None:
+    """Armed and airborne intervals, load releases and hovers."""
 
     def spans(key: str, label: str) -> None:
         if multi:

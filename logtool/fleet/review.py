@@ -8,7 +8,7 @@ intervals, load releases, EV/ERR with their names, failsafes, logging gaps),
 the maintenance figures of :func:`maintenance_figures`, and the
 identification (:func:`logtool.sysid.pipeline.identify_logs`, its verdict and
 warnings); the seed's indices at each load release come from
-:func:`logtool.replay.flight.evaluate_log`.  It returns
+:func:`logtool.replay.flight.score_flight`.  It returns
 a :class:`Review`: the rows of every table of :mod:`logtool.fleet.dataset`
 for this log, never raising for a bad log (a log that cannot be read is one
 ``failures`` row).
@@ -287,7 +287,7 @@ def _one_line(exc: BaseException) -> str:
 def review_log(path: str | os.PathLike, vehicle: str | None = None) -> Review:
     """Review one log into dataset rows; a log that cannot be read is one ``failures`` row."""
     from ..io import read_log
-    from ..replay.flight import evaluate_log
+    from ..replay.flight import score_flight
     from ..sysid.pipeline import identify_logs
 
     path = str(path)
@@ -308,7 +308,7 @@ def review_log(path: str | os.PathLike, vehicle: str | None = None) -> Review:
             return Review(digest, path, who, {"failures": [
                 _failure(digest, path, who, f"internal error reading the log: {type(exc).__name__}: {_one_line(exc)}")]})
         try:
-            return _review(log, path, digest, vehicle, identify_logs, evaluate_log, caught)
+            return _review(log, path, digest, vehicle, identify_logs, score_flight, caught)
         except Exception as exc:  # noqa: BLE001
             who = vehicle_identity(getattr(log, "params", {}) or {}, path, vehicle)
             detail = _one_line(exc) if isinstance(exc, LogtoolError) else \
@@ -322,10 +322,10 @@ def _failure(digest, path, vehicle, reason) -> dict:  # no boot: the log could n
     return {"log_hash": digest, "log_path": path, "vehicle": vehicle, "date": "unknown", "reason": reason}
 
 
-def _review(log, path, digest, vehicle, identify_logs, evaluate_log, caught) -> Review:
+def _review(log, path, digest, vehicle, identify_logs, score_flight, caught) -> Review:
+    from ..io.sidecar import sidecar_labels
     from ..io.timeline import boots, gaps, select_boot
     from ..io.vehicle import vehicle_type
-    from ..replay.flight import sidecar_labels
 
     who = vehicle_identity(log.params, path, vehicle)
     labels = sidecar_labels(Path(path))  # load and controller of a simulated flight, else {}
@@ -338,7 +338,7 @@ def _review(log, path, digest, vehicle, identify_logs, evaluate_log, caught) -> 
         # a boot without GPS time of its own: the log's first boot's time is no use to it
         start, src = utc_start(sub, b.t_start_s, path) if len(found) > 1 else (start_log, source)
         many = len(found) > 1
-        _review_boot(sub, b, many, path, digest, who, start, src, kind, labels, gaps, identify_logs, evaluate_log,
+        _review_boot(sub, b, many, path, digest, who, start, src, kind, labels, gaps, identify_logs, score_flight,
                      tables)
     n_warn = len({str(w.message) for w in caught})
     for row in tables["flights"]:
@@ -347,7 +347,7 @@ def _review(log, path, digest, vehicle, identify_logs, evaluate_log, caught) -> 
 
 
 def _review_boot(log, boot, many, path, digest, who, start, source, kind, labels, gaps, identify_logs,
-                 evaluate_log, tables) -> None:
+                 score_flight, tables) -> None:
     """The rows of one boot of a log into ``tables``."""
     from ..events import (airborne_intervals, armed_intervals, failsafes, load_releases, log_errors, log_events,
                           mode_changes)
@@ -391,11 +391,15 @@ def _review_boot(log, boot, many, path, digest, who, start, source, kind, labels
     mrow["warnings"] = list(dict.fromkeys([_one_line(w) for w in said] +
                                           [_one_line(w.message) for w in id_warnings]))
     tables["models"].append(mrow)
-    # the seed's indices at each release (section 4.5.2)
+    # the seed's indices at each release (section 4.5.2), on this boot of the log read once
+    from ..io.vehicle import require_multicopter
+
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            _, records, _ = evaluate_log(path, sha256=digest, boot=boot.boot if many else None)
+            require_multicopter(log)
+            _, records, _ = score_flight(log, path, digest, labels.get("controller") or "unknown",
+                                         labels.get("load_kg"))
     except LogtoolError:
         records = []
     order = sorted({r["release_t_s"] for r in records})

@@ -18,23 +18,20 @@ For each release event (:func:`logtool.events.load_releases`):
   before the release to the window's end so the filter has settled;
 * control effort from the altitude command (``desired_altitude``) when logged.
 
-Labels: ``controller`` and ``load_kg`` from the log's simulator sidecar
-``<log>.truth.json`` (``<name>.truth.json`` beside ``<name>.bin``, or
-``<name>.bin.truth.json``) when it has them, overridden by ``--controller`` /
-``--load``; else ``"unknown"`` and None.
+Labels: ``controller`` and ``load_kg`` as the caller gives them
+(:func:`logtool.workflows.flight.evaluate_log` takes them from the log's
+simulator sidecar, :mod:`logtool.io.sidecar`, or the user's options).
+This module scores flights and replays nothing; it reads no file.
 """
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 from scipy import signal
 
 from .. import channels, events
-from .._jsonio import sha256_file
 from ..errors import ChannelError, LogtoolError, about
 from ..metrics import compute_indices
 from ..sysid.data import landing_start_s
@@ -42,77 +39,6 @@ from ..sysid.data import landing_start_s
 POST_S = 10.0
 CUTOFF_HZ = 1.0
 PRE_FILTER_S = 5.0
-
-
-
-
-def sidecar_path(path: Path) -> Path | None:
-    for cand in (path.with_suffix(".truth.json"), Path(str(path) + ".truth.json")):
-        if cand.is_file():
-            return cand
-    return None
-
-
-def _find_key(doc, names):
-    """First value of one of ``names`` at the top level or one level down."""
-    if not isinstance(doc, dict):
-        return None
-    for n in names:
-        if n in doc and doc[n] is not None and not isinstance(doc[n], dict):
-            return doc[n]
-    for v in doc.values():
-        if isinstance(v, dict):
-            for n in names:
-                if n in v and v[n] is not None and not isinstance(v[n], dict):
-                    return v[n]
-    return None
-
-
-def sidecar_labels(path: Path) -> dict:
-    """``controller`` and ``load_kg`` from the sidecar (empty dict when absent or unreadable)."""
-    sc = sidecar_path(path)
-    if sc is None:
-        return {}
-    try:
-        doc = json.loads(sc.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return {}
-    out = {}
-    ctrl = doc.get("controller") if isinstance(doc, dict) else None
-    if isinstance(ctrl, dict):  # the simulator's sidecar: {"name": ..., "params": ..., "ts_s": ...}
-        ctrl = ctrl.get("name")
-    if not isinstance(ctrl, str):
-        ctrl = _find_key(doc, ("controller", "controller_name"))
-    if isinstance(ctrl, str):
-        out["controller"] = ctrl
-    load = _find_key(doc, ("load_kg",))
-    if isinstance(load, (int, float)) and not isinstance(load, bool):
-        out["load_kg"] = float(load)
-    return out
-
-
-def sidecar_gains(path: Path) -> dict | None:
-    """``kp``, ``ki``, ``kd`` of the PID that flew the log (the sidecar's ``controller.params``), else None.
-
-    A PID or MRAC flight flew the PID of those gains (MRAC adapting its output
-    gain); other controllers have none.  The dict also holds ``controller``.
-    """
-    sc = sidecar_path(Path(path))
-    if sc is None:
-        return None
-    try:
-        doc = json.loads(sc.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    ctrl = doc.get("controller") if isinstance(doc, dict) else None
-    if not isinstance(ctrl, dict) or not isinstance(ctrl.get("params"), dict):
-        return None
-    p = ctrl["params"]
-    vals = [p.get(k) for k in ("kp", "ki", "kd")]
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in vals):
-        return None
-    return {"kp": float(vals[0]), "ki": float(vals[1]), "kd": float(vals[2]),
-            "controller": str(ctrl.get("name", "unknown"))}
 
 
 def lowpass(t: np.ndarray, y: np.ndarray, cutoff_hz: float = CUTOFF_HZ) -> tuple[np.ndarray, np.ndarray]:
@@ -132,88 +58,89 @@ def _num(x):
     return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
 
 
-def evaluate_log(path, controller: str | None = None, load_kg: float | None = None,
+def score_flight(log, name: str, sha256: str | None, controller: str = "unknown", load_kg: float | None = None,
                  load_channel: str | None = None, post_s: float = POST_S,
-                 cutoff_hz: float = CUTOFF_HZ, sha256: str | None = None,
-                 boot: int | None = None) -> tuple[dict, list[dict], str | None]:
-    """Flight entry, records and a skip reason (None when evaluated) for one log.
+                 cutoff_hz: float = CUTOFF_HZ) -> tuple[dict, list[dict], str | None]:
+    """Flight entry, records and a skip reason (None when scored) for one read log (one boot).
 
-    ``sha256``: the file's hash when the caller has it already (else computed).
-    ``boot``: which boot of a log that holds several (they are never mixed);
-    a log of a known non-copter vehicle is refused.
+    ``name``: the log's path as the records name it; ``sha256``: its file's
+    hash; ``controller``/``load_kg``: the labels of its records.  Reading
+    the log and its sidecar is :func:`logtool.workflows.flight.evaluate_log`'s.
     """
-    from .. import read_log
-    from ..io.timeline import one_boot
-    from ..io.vehicle import require_multicopter
-
-    path = Path(path)
-    log = one_boot(read_log(path), boot)
-    require_multicopter(log)
-    labels = sidecar_labels(path)
-    ctrl = controller or labels.get("controller") or "unknown"
-    load = load_kg if load_kg is not None else labels.get("load_kg")
     rel = events.load_releases(log, load_channel=load_channel)
     flight = {
-        "log": str(path), "sha256": sha256 or sha256_file(path), "firmware": log.firmware,
-        "duration_s": _num(log.duration_s), "controller": ctrl, "load_kg": load,
+        "log": name, "sha256": sha256, "firmware": log.firmware,
+        "duration_s": _num(log.duration_s), "controller": controller, "load_kg": load_kg,
         "release_events": [{"t_s": e.t_s, "source": e.source, "pwm_before": _num(e.pwm_before),
                             "pwm_after": _num(e.pwm_after), "altitude_m": _num(e.altitude_m)} for e in rel],
     }
     if not rel:
-        return flight, [], f"{path}: no load-release event in the log (drop-off evaluation skipped)"
+        return flight, [], f"{name}: no load-release event in the log (drop-off evaluation skipped)"
     try:
         alt = channels.get(log, "altitude")
     except ChannelError as exc:
-        return flight, [], f"{about(path, exc)} (drop-off evaluation skipped)"
+        return flight, [], f"{about(name, exc)} (drop-off evaluation skipped)"
     try:
         cmd = channels.get(log, "desired_altitude")
     except (ChannelError, LogtoolError):
         cmd = None
-    records = []
     t_all, y_all = alt.t_s, alt.values
     ok = np.isfinite(t_all) & np.isfinite(y_all)
     t_all, y_all = t_all[ok], y_all[ok]
     if t_all.size == 0:  # nothing to score: said, not null indices in silence
-        return flight, [], (f"{path}: altitude channel {alt.source} has no finite samples "
+        return flight, [], (f"{name}: altitude channel {alt.source} has no finite samples "
                             f"({alt.values.size} samples, all NaN or inf); drop-off evaluation skipped")
     air = events.airborne_intervals(log)
+    records = []
     for i, ev in enumerate(rel):
-        t_end = min(ev.t_s + post_s, (rel[i + 1].t_s - 0.5) if i + 1 < len(rel) else math.inf,
-                    float(t_all[-1]) if t_all.size else -math.inf)
-        land_note = ""
-        seg = next((a for a in air if a.t_start_s <= ev.t_s <= a.t_end_s), None)
-        if seg is not None:
-            t_land = landing_start_s(cmd.t_s, cmd.values, seg.t_end_s) if cmd is not None else None
-            if t_land is not None and ev.t_s < t_land < t_end:
-                t_end, land_note = float(t_land), f"window ended at the landing descent ({t_land:.1f} s)"
-            elif seg.t_end_s < t_end:
-                t_end, land_note = float(seg.t_end_s), f"window ended at the landing ({seg.t_end_s:.1f} s)"
-        sel = (t_all >= ev.t_s) & (t_all <= t_end)
-        if np.count_nonzero(sel) < 5:
-            records.append(_skipped(flight, ev, "too few altitude samples after the release"))
-            continue
-        ref = ev.altitude_m if ev.altitude_m is not None and math.isfinite(ev.altitude_m) else \
-            float(np.interp(ev.t_s, t_all, y_all))
-        fsel = (t_all >= ev.t_s - PRE_FILTER_S) & (t_all <= t_end)
-        tf, yf = lowpass(t_all[fsel], y_all[fsel], cutoff_hz)
-        for sig, (tt, yy) in (("measured", (t_all[sel], y_all[sel])), ("filtered", (tf, yf))):
-            u = np.interp(tt, cmd.t_s, cmd.values) if cmd is not None and cmd.t_s.size else None
-            try:
-                ix = compute_indices(tt, yy, ref, t0_s=ev.t_s, u=u)
-            except LogtoolError as exc:
-                records.append(_skipped(flight, ev, str(exc), sig))
-                continue
-            note = "; ".join(x for x in (land_note, "" if ix.settled else "never settled inside +/-0.15 m") if x)
-            records.append({
-                "source": "flight", "log": str(path), "model": None, "controller": ctrl, "load_kg": load,
-                "scenario": "dropoff", "signal": sig, "release_t_s": ev.t_s, "reference_m": ref,
-                "max_error_m": _num(ix.max_error_m), "steady_state_error_m": _num(ix.steady_state_error_m),
-                "compensation_time_s": _num(ix.compensation_time_s), "overshoot_pct": _num(ix.overshoot_pct),
-                "iae": _num(ix.iae), "ise": _num(ix.ise), "itae": _num(ix.itae),
-                "control_effort": _num(ix.control_effort), "step_time_us": None, "stable": True,
-                "diverged_at_s": None, "note": note, "window_end_s": float(t_end),
-            })
+        t_next = (rel[i + 1].t_s - 0.5) if i + 1 < len(rel) else math.inf
+        t_end, land_note = _window_end(ev, t_next, t_all, air, cmd, post_s)
+        records.extend(_release_records(flight, ev, t_all, y_all, t_end, land_note, cmd, cutoff_hz))
     return flight, records, None
+
+
+def _window_end(ev, t_next: float, t_all: np.ndarray, air, cmd, post_s: float) -> tuple[float, str]:
+    """End of the scoring window after the release ``ev``, and the note when the landing ended it."""
+    t_end = min(ev.t_s + post_s, t_next, float(t_all[-1]) if t_all.size else -math.inf)
+    seg = next((a for a in air if a.t_start_s <= ev.t_s <= a.t_end_s), None)
+    if seg is not None:
+        t_land = landing_start_s(cmd.t_s, cmd.values, seg.t_end_s) if cmd is not None else None
+        if t_land is not None and ev.t_s < t_land < t_end:
+            return float(t_land), f"window ended at the landing descent ({t_land:.1f} s)"
+        if seg.t_end_s < t_end:
+            return float(seg.t_end_s), f"window ended at the landing ({seg.t_end_s:.1f} s)"
+    return t_end, ""
+
+
+def _release_records(flight, ev, t_all, y_all, t_end: float, land_note: str, cmd, cutoff_hz: float) -> list[dict]:
+    """The ``measured`` and ``filtered`` records of one release (one skipped record when too short)."""
+    sel = (t_all >= ev.t_s) & (t_all <= t_end)
+    if np.count_nonzero(sel) < 5:
+        return [_skipped(flight, ev, "too few altitude samples after the release")]
+    ref = ev.altitude_m if ev.altitude_m is not None and math.isfinite(ev.altitude_m) else \
+        float(np.interp(ev.t_s, t_all, y_all))
+    fsel = (t_all >= ev.t_s - PRE_FILTER_S) & (t_all <= t_end)
+    tf, yf = lowpass(t_all[fsel], y_all[fsel], cutoff_hz)
+    ctrl, load, name = flight["controller"], flight["load_kg"], flight["log"]
+    records = []
+    for sig, (tt, yy) in (("measured", (t_all[sel], y_all[sel])), ("filtered", (tf, yf))):
+        u = np.interp(tt, cmd.t_s, cmd.values) if cmd is not None and cmd.t_s.size else None
+        try:
+            ix = compute_indices(tt, yy, ref, t0_s=ev.t_s, u=u)
+        except LogtoolError as exc:
+            records.append(_skipped(flight, ev, str(exc), sig))
+            continue
+        note = "; ".join(x for x in (land_note, "" if ix.settled else "never settled inside +/-0.15 m") if x)
+        records.append({
+            "source": "flight", "log": name, "model": None, "controller": ctrl, "load_kg": load,
+            "scenario": "dropoff", "signal": sig, "release_t_s": ev.t_s, "reference_m": ref,
+            "max_error_m": _num(ix.max_error_m), "steady_state_error_m": _num(ix.steady_state_error_m),
+            "compensation_time_s": _num(ix.compensation_time_s), "overshoot_pct": _num(ix.overshoot_pct),
+            "iae": _num(ix.iae), "ise": _num(ix.ise), "itae": _num(ix.itae),
+            "control_effort": _num(ix.control_effort), "step_time_us": None, "stable": True,
+            "diverged_at_s": None, "note": note, "window_end_s": float(t_end),
+        })
+    return records
 
 
 def _skipped(flight, ev, why, sig="measured") -> dict:

@@ -1,0 +1,294 @@
+"""The ``logtool evaluate`` batch: model files are replayed, logs are scored, results written.
+
+Inputs ending in ``.json`` are model files (``logtool identify``) and are
+replayed with every requested controller for the scenario (and each
+``--load`` when the load is an input step; once, labelled, when the model
+file switches the plant at its own release).  Other inputs are flight logs,
+scored at each load release (:mod:`logtool.workflows.flight`).  Every input is
+checked before any run: a missing model file, a model file of another schema
+or version, an unknown controller, an invalid parameter or scenario raise
+:class:`~logtool.errors.LogtoolError` and nothing is written.  A log without
+a release event (or that cannot be read) is skipped with its reason (a
+:class:`~logtool.errors.LogtoolWarning`) and the others go on; a replay that
+diverges is a record with ``stable = false``.
+
+Results: ``DIR/results.json`` (schema ``logtool.results`` v1) and
+``DIR/results.csv`` (the records), both written atomically
+(:func:`write_results`).  The records and their table are
+:mod:`logtool.replay.batch`'s.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import os
+import sys
+import warnings
+from pathlib import Path
+from typing import Callable, Sequence
+
+from .. import __version__
+from .._jsonio import atomic_path, output_dir, sha256_file, to_jsonable, write_json
+from .._parallel import check_jobs, run_jobs
+from ..control.config import CONTROLLER_NAMES, check_name, make_config
+from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
+from ..io.sidecar import sidecar_labels
+from ..replay.batch import RECORD_KEYS, RESULTS_SCHEMA, Settings
+from ..replay.run import load_replay_models, plant_models, replay
+from ..replay.scenarios import ReplayConfig, check_scenario
+from .flight import evaluate_log
+
+#: the loads of a replay when none is given (kg)
+DEFAULT_LOADS = (0.3, 0.4)
+
+__all__ = ["DEFAULT_LOADS", "SkipWarning", "Settings", "parse_controllers", "read_config", "model_verdict",
+           "make_settings", "plan_tasks", "run_batch", "write_results", "evaluate_log"]
+
+
+class SkipWarning(LogtoolWarning):
+    """An input of the batch was skipped (the reason is the message)."""
+
+
+def parse_controllers(text: str | Sequence[str]) -> tuple:
+    """``--controllers``: comma-separated names (repeats dropped), each one of the table's."""
+    items = text.split(",") if isinstance(text, str) else [p for t in text for p in t.split(",")]
+    names = tuple(dict.fromkeys(s.strip() for s in items if s.strip()))
+    if not names:
+        raise ConfigError(f"--controllers {text!r}: expected names from {', '.join(CONTROLLER_NAMES)}")
+    for n in names:
+        check_name(n)
+    return names
+
+
+def make_settings(controllers, scenario: str = "dropoff", load=None, config=None, controller: str | None = None,
+                  load_channel: str | None = None, disturbance: str | None = None, horizons: str | None = None,
+                  force: bool = False, boot: int | None = None, timing: bool | None = None, plant=None,
+                  plant_ts: float | None = None) -> Settings:
+    """The batch's :class:`Settings` from ``logtool evaluate``'s options, each checked (errors name the flag).
+
+    ``controllers``: :func:`parse_controllers`; ``config``: the ``--config``
+    file (:func:`read_config`), whose ``replay`` section ``disturbance``,
+    ``horizons`` and ``timing`` override; ``load``: loads in kg (one given
+    is also the flight logs' label); ``plant``: seed plant names (repeatable
+    or comma-separated).
+    """
+    from ..replay.plants import check_plant
+    from ..replay.scenarios import HORIZONS
+
+    names = parse_controllers(controllers)
+    check_scenario(scenario)
+    if controller is not None:
+        check_name(controller)
+    params, rcfg = read_config(config)
+    if disturbance is not None:
+        rcfg = dataclasses.replace(rcfg, disturbance=disturbance).validate()
+    if horizons is not None:
+        if horizons not in HORIZONS:
+            raise ConfigError(f"--horizons {horizons!r}: expected one of {', '.join(HORIZONS)}")
+        rcfg = dataclasses.replace(rcfg, horizons=horizons).validate()
+    if timing is not None:
+        rcfg = dataclasses.replace(rcfg, timing=timing).validate()
+    loads = tuple(float(x) for x in (load or ()))
+    for x in loads:
+        if not (0.0 <= x < math.inf):
+            raise ConfigError(f"--load {x!r}: expected a finite mass >= 0 kg")
+    plants = tuple(dict.fromkeys(p.strip() for t in (plant or ()) for p in t.split(",") if p.strip()))
+    for p in plants:
+        check_plant(p)
+    if plant_ts is not None and not (math.isfinite(plant_ts) and plant_ts > 0):
+        raise ConfigError(f"--plant-ts {plant_ts!r}: expected a positive sample time in seconds")
+    return Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
+                    controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
+                    load_channel=load_channel, force=force, boot=boot, plants=plants, plant_ts_s=plant_ts)
+
+
+def read_config(path: str | os.PathLike | None) -> tuple[dict, ReplayConfig]:
+    """``--config`` JSON: ``{"pid": {...}, ..., "replay": {...}}``, validated."""
+    if path is None:
+        return {}, ReplayConfig()
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"--config {p}: no such file (expected a JSON object of controller parameters)")
+    try:
+        doc = json.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"--config {p}: not a JSON file ({exc})") from None
+    if not isinstance(doc, dict):
+        raise ConfigError(f"--config {p}: expected a JSON object, got {type(doc).__name__}")
+    params = {}
+    for key, value in doc.items():
+        if key == "replay":
+            continue
+        if key not in CONTROLLER_NAMES:
+            raise ConfigError(f"--config {p}: unknown section {key!r}: expected 'replay' or one of "
+                              f"{', '.join(CONTROLLER_NAMES)}")
+        if not isinstance(value, dict):
+            raise ConfigError(f"--config {p}: section {key!r} must be an object of parameters")
+        make_config(key, **value)  # validates
+        params[key] = value
+    return params, ReplayConfig.from_dict(doc.get("replay"))
+
+
+def _is_model(path: Path) -> bool:
+    return path.suffix.lower() == ".json"
+
+
+def model_verdict(path) -> tuple[str | None, list]:
+    """The model file's ``verdict`` and ``verdict_reasons`` (None, [] for a file written before verdicts).
+
+    A model of a throttle input (a manual-throttle plant) is refused: the
+    replay closes an altitude loop on an altitude-command model.
+    """
+    from ..sysid.data import is_throttle_input
+    from ..sysid.model import load_model
+
+    doc = load_model(path).doc
+    src = doc.get("source") or {}
+    if isinstance(src.get("input"), str) and is_throttle_input(src["input"]):
+        raise ConfigError(f"{path}: a model of {src['input']} -> {src.get('output')} (a manual-throttle plant); "
+                          "the replay needs an altitude-command -> altitude model (identify with --input CTUN.DAlt)")
+    v = doc.get("verdict")
+    return (v if v in ("accepted", "caution", "rejected") else None), list(doc.get("verdict_reasons") or [])
+
+
+def _task_model(path: str, s: Settings, load: float | None, plant: bool = False) -> dict:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        models = plant_models(path, s.plant_ts_s) if plant else load_replay_models(path)
+        recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
+        # a seed plant is the dissertation's own, not an identification with a verdict
+        verdict = None if plant else model_verdict(path)[0]
+        for r in recs:
+            r["model_verdict"] = verdict
+    return {"records": recs, "traces": traces, "warnings": [str(w.message) for w in caught]}
+
+
+def _task_log(path: str, s: Settings, sha256: str) -> dict:
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            flight, recs, skip = evaluate_log(path, s.controller_label, s.load_label, s.load_channel,
+                                              sha256=sha256, boot=s.boot)
+        except LogtoolError as exc:
+            return {"records": [], "traces": [], "flight": None, "skip": f"{about(path, exc)} (skipped)",
+                    "failed": True, "warnings": [str(w.message) for w in caught]}
+        except Exception as exc:  # noqa: BLE001 - one bad log must not stop the batch (as identify --each)
+            return {"records": [], "traces": [], "flight": None,
+                    "skip": f"{path}: internal error {type(exc).__name__}: {exc} (skipped)",
+                    "failed": True, "warnings": [str(w.message) for w in caught]}
+    return {"records": recs, "traces": [], "flight": flight, "skip": skip,
+            "warnings": [str(w.message) for w in caught]}
+
+
+def _run(task):
+    kind, path, s, arg = task  # arg: the load of a model or plant task, the file hash of a log task
+    if kind == "log":
+        return _task_log(path, s, arg)
+    return _task_model(path, s, arg, plant=kind == "plant")
+
+
+def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, list]:
+    """Check every input and list the tasks ``(kind, path, settings, load or sha256)`` and input entries."""
+    if not inputs and not s.plants:
+        raise LogFormatError("no inputs: give model files (logtool identify), flight logs and/or --plant")
+    tasks, entries = [], []
+    for name in s.plants:
+        plant_models(name, s.plant_ts_s)  # name and sample time checked here
+        entries.append({"path": name, "sha256": None, "kind": "plant"})
+        for load in (s.loads or DEFAULT_LOADS):
+            tasks.append(("plant", name, s, float(load)))
+    for raw in inputs:
+        p = Path(raw)
+        if not p.exists():
+            kind = "model" if _is_model(p) else "log"
+            raise LogFormatError(f"{p}: no such file (expected a {'logtool.model file' if kind == 'model' else 'flight log'})")
+        if p.is_dir():
+            raise LogFormatError(f"{p}: is a directory, expected a model file or a flight log")
+        if _is_model(p):
+            models = load_replay_models(p)  # schema and version checked here
+            verdict, reasons = model_verdict(p)
+            worst = next((r for r in reasons if r.startswith("rejected")), "")
+            if verdict == "rejected" and not s.force:
+                raise ConfigError(f"{p}: the identification rejected this model ({worst.removeprefix('rejected: ')}); "
+                                  "its replay would score the model, not the controllers: give --force to replay "
+                                  "it anyway")
+            if verdict in ("caution", "rejected"):
+                warnings.warn(f"{p}: model verdict {verdict}" + (f" ({reasons[0].split(': ', 1)[-1]})" if reasons
+                                                                  else "") + "; its records are labelled",
+                              LogtoolWarning, stacklevel=2)
+            entries.append({"path": str(p), "sha256": sha256_file(p), "kind": "model"})
+            if models.uses_flight_release(s.rcfg.disturbance):
+                load = s.loads[0] if s.loads else _source_load(models.log)
+                tasks.append(("model", str(p), s, load))
+            else:
+                for load in (s.loads or DEFAULT_LOADS):
+                    tasks.append(("model", str(p), s, float(load)))
+        else:
+            sha = sha256_file(p)
+            entries.append({"path": str(p), "sha256": sha, "kind": "log"})
+            tasks.append(("log", str(p), s, sha))  # hashed once: the flight entry takes it
+    return tasks, entries
+
+
+def _source_load(log: str | None):
+    if not log:
+        return None
+    return sidecar_labels(Path(log)).get("load_kg")
+
+
+def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int], None] | None = None,
+              argv: Sequence[str] | None = None) -> dict:
+    """Run everything; return the results document (not yet written)."""
+    check_jobs(jobs)
+    check_scenario(s.scenario)
+    tasks, entries = plan_tasks(inputs, s)
+    # a model runs every controller; a log is scored once
+    weights = [1 if t[0] == "log" else len(s.controllers) for t in tasks]
+    results = run_jobs(_run, tasks, jobs=jobs, progress=progress, weights=weights)
+    records, traces, flights, skipped, failed = [], [], [], [], []
+    for res in results:
+        for msg in res.get("warnings", []):
+            warnings.warn(msg, LogtoolWarning, stacklevel=2)
+        if res.get("failed"):
+            failed.append(res["skip"])
+        if res.get("skip"):
+            skipped.append(res["skip"])
+            warnings.warn(res["skip"], SkipWarning, stacklevel=2)
+        records.extend(res["records"])
+        traces.extend(res["traces"])
+        if res.get("flight"):
+            flights.append(res["flight"])
+    if not records:
+        why = "; ".join(skipped) if skipped else "no runs"
+        raise LogFormatError(f"nothing to evaluate: {why}")
+    config = {name: make_config(name, **s.params.get(name, {})).to_dict() for name in s.controllers}
+    config["replay"] = s.rcfg.to_dict()
+    config["scenario"] = s.scenario
+    return {
+        "logtool_version": __version__,
+        "command": list(argv) if argv is not None else list(sys.argv),
+        "inputs": entries,
+        "config": config,
+        "records": [{k: r.get(k) for k in RECORD_KEYS} for r in records],
+        "flights": flights,
+        "traces": traces,
+        "skipped": skipped,
+        "failed": failed,  # inputs that could not be read: evaluate exits 1 after writing the rest
+    }
+
+
+def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
+    """``results.json`` and ``results.csv`` in ``out_dir``, each atomically."""
+    out = output_dir(out_dir)
+    jpath, cpath = out / "results.json", out / "results.csv"
+    with atomic_path(cpath) as tmp:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=list(RECORD_KEYS))
+            w.writeheader()
+            for r in doc["records"]:
+                w.writerow({k: ("" if to_jsonable(r.get(k)) is None else to_jsonable(r.get(k))) for k in RECORD_KEYS})
+        write_json(jpath, doc, *RESULTS_SCHEMA)
+    return jpath, cpath
