@@ -12,7 +12,8 @@ from typer.testing import CliRunner
 from logtool._jsonio import read_json, write_json
 from logtool.cli import app
 from logtool.errors import ConfigError
-from logtool.replay import ReplayConfig, load_replay_models, replay
+from logtool.replay import ReplayConfig, replay
+from logtool.workflows.models import load_replay_models
 from logtool.replay.batch import table_rows
 from logtool.replay.plants import parameter_change, seed_plant
 from logtool.replay.run import plant_models

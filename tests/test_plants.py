@@ -15,7 +15,8 @@ from logtool.cli import app
 from logtool.control.registry import make_controller, pid_gains
 from logtool.control.tuning import closed_loop_spectral_radius, simc, tune_pid, ultimate_gain
 from logtool.errors import ConfigError
-from logtool.replay import ReplayConfig, ReplayModels, load_replay_models, replay
+from logtool.replay import ReplayConfig, ReplayModels, replay
+from logtool.workflows.models import load_replay_models
 from logtool.replay.plants import parameter_change, seed_plant
 from logtool.sysid import SEED_PLANT, ArxModel
 from logtool.sysid.zoh import continuous_equivalent, foptd_to_arx, resample_arx

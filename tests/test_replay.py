@@ -10,7 +10,8 @@ import pytest
 from logtool._jsonio import write_json
 from logtool.control.registry import make_controller
 from logtool.errors import ConfigError, LogFormatError, SchemaError
-from logtool.replay import ReplayConfig, ReplayModels, load_replay_models, replay, run_loop
+from logtool.replay import ReplayConfig, ReplayModels, replay, run_loop
+from logtool.workflows.models import load_replay_models
 from logtool.replay.loop import SwitchedArxPlant, equilibrium_input
 from logtool.replay.scenarios import plan, release_disturbance_m
 from logtool.sysid import SEED_PLANT, ArxModel

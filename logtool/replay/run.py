@@ -149,12 +149,15 @@ def _arx(d, where: str) -> ArxModel:
         raise SchemaError(f"{where}: {exc}") from None
 
 
-def load_replay_models(path: str | Path) -> ReplayModels:
-    """Read a ``logtool.model`` file for the replay (refusing another schema or version)."""
-    path = Path(path)
-    from ..sysid.model import load_model
+def replay_models(doc: dict, path: str | Path, flown_gains: dict | None = None, flown_note: str | None = None,
+                  sizing: LoadSizing | None = None) -> ReplayModels:
+    """The replay's models from a ``logtool.model`` document ``doc`` (read from ``path``).
 
-    doc = load_model(path).doc
+    ``flown_gains``/``flown_note``: the PID gains that flew the source log,
+    ``sizing``: the flown vehicle's load sizing (both from the files beside
+    it: :func:`logtool.workflows.models.load_replay_models`).
+    """
+    path = Path(path)
     # the file's preferred model (IdentifiedModel.best): "refined" only when chosen
     main = doc.get("refined") if doc.get("preferred") == "refined" and doc.get("refined") else doc.get("arx")
     if not isinstance(main, dict):
@@ -202,68 +205,8 @@ def load_replay_models(path: str | Path) -> ReplayModels:
             tuning = DmcTuning.from_dict(doc["dmc_tuning"])
         except (KeyError, TypeError, ValueError):
             raise SchemaError(f"{path}: dmc_tuning {doc['dmc_tuning']!r}: expected p, c, k and ts_s") from None
-    flown, flown_note = _flown_gains(log, path)
     return ReplayModels(str(path), log, nominal, before, after, noise, alt, rel_model, rel_info, after_ok, after_note,
-                        tuning, flown_gains=flown, flown_note=flown_note, sizing=_flown_sizing(log, path))
-
-
-def _log_candidates(log: str | None, model_path: Path) -> list[Path]:
-    if not log:
-        return []
-    out = [Path(log)]
-    if not Path(log).is_absolute():
-        out.append(model_path.parent / log)
-    return out
-
-
-def _flown_sizing(log: str | None, model_path: Path) -> LoadSizing | None:
-    """The flown vehicle's ``K = PSC_POSZ_P x PSC_VELZ_P`` (its log's parameters) and mass (its sidecar).
-
-    None when the source log is not at hand or has neither parameter.
-    """
-    from .. import read_log
-    from .flight import sidecar_path
-
-    for cand in _log_candidates(log, model_path):
-        if not cand.is_file():
-            continue
-        try:
-            prm = read_log(cand, types=["PARM"]).params
-        except (LogtoolError, OSError):
-            continue
-        # ArduCopter 4.x names; 3.4-3.6: POS_Z_P, VEL_Z_P; 3.3 and older: THR_ALT_P, THR_RATE_P
-        pz = next((prm[k] for k in ("PSC_POSZ_P", "POS_Z_P", "THR_ALT_P") if k in prm), None)
-        vz = next((prm[k] for k in ("PSC_VELZ_P", "VEL_Z_P", "THR_RATE_P") if k in prm), None)
-        if not all(isinstance(v, (int, float)) and math.isfinite(v) and v > 0 for v in (pz, vz)):
-            continue
-        mass, msrc = LoadSizing().mass_kg, "M 0.55 kg assumed (the log does not hold the mass)"
-        sc = sidecar_path(cand)
-        if sc is not None:
-            try:
-                import json
-
-                vm = json.loads(sc.read_text(encoding="utf-8"))["config"]["vehicle"]["mass_kg"]
-                if isinstance(vm, (int, float)) and math.isfinite(vm) and vm > 0:
-                    mass, msrc = float(vm), f"M {vm:g} kg from the sidecar {sc.name}"
-            except (OSError, ValueError, KeyError, TypeError):
-                pass
-        return LoadSizing(mass, float(pz) * float(vz),
-                          f"the flown vehicle: K = position P {pz:.3g} x climb-rate P {vz:.3g} (PSC_POSZ_P x PSC_VELZ_P "
-                          f"or their older names) from {cand.name}; {msrc}")
-    return None
-
-
-def _flown_gains(log: str | None, model_path: Path) -> tuple[dict | None, str]:
-    """The PID gains in the source log's sidecar (``<log>.truth.json``), resolved beside the model file too."""
-    from .flight import sidecar_gains
-
-    if not log:
-        return None, "the model file names no source log"
-    for cand in _log_candidates(log, model_path):
-        gains = sidecar_gains(cand)
-        if gains is not None:
-            return gains, f"the flown gains ({gains.pop('controller')} flight, sidecar of {cand.name})"
-    return None, f"no PID gains in a sidecar of {log}"
+                        tuning, flown_gains=flown_gains, flown_note=flown_note, sizing=sizing)
 
 
 def plant_models(name: str, ts_s: float | None = None) -> ReplayModels:

@@ -37,9 +37,10 @@ from ..control.config import CONTROLLER_NAMES, check_name, make_config
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
 from ..io.sidecar import sidecar_labels
 from ..replay.batch import RECORD_KEYS, RESULTS_SCHEMA, Settings
-from ..replay.run import load_replay_models, plant_models, replay
+from ..replay.run import plant_models, replay
 from ..replay.scenarios import ReplayConfig, check_scenario
 from .flight import evaluate_log
+from .models import load_replay_models
 
 #: the loads of a replay when none is given (kg)
 DEFAULT_LOADS = (0.3, 0.4)
