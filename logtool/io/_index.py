@@ -324,6 +324,8 @@ _COLUMN_RE = re.compile(r"^[A-Za-z0-9_.]{1,32}$")
 #: format characters a time field may have (integers; pymavlink's FORMAT_TO_STRUCT)
 _TIME_CHARS = set("bBhHiIqQ")
 _NUMBER_CHARS = set("bBhHiIqQfdgcCeELM")
+#: format characters pymavlink can size as an instance column (struct has no 'M')
+_INSTANCE_CHARS = set("bBhHiIqQ")
 
 
 @dataclass
@@ -492,7 +494,7 @@ def _read_units(data, offsets, formats, units, mults, notes) -> None:
     if f.msg_fmts[i_t] not in "bBhHiI" or any(i is not None and f.msg_fmts[i] not in "nNZ" for i in (i_u, i_m)):
         notes.append(f"FMTU format {f.format!r} does not hold a type id and unit/multiplier ids; units not read")
         return
-    bad = set()
+    bad, no_instance = set(), set()
     for _, el in _records(data, offsets, f):
         t = int(el[i_t])
         target = formats.get(t)
@@ -505,8 +507,12 @@ def _read_units(data, offsets, formats, units, mults, notes) -> None:
             bad.add(target.name)
             continue
         inst = uid.find("#")
-        if inst >= 0 and target.msg_fmts[inst] in _NUMBER_CHARS - set("fdgcCeEL"):
+        if inst >= 0 and target.msg_fmts[inst] in _INSTANCE_CHARS:
             target.set_instance_field(inst)
+        elif inst >= 0:
+            # pymavlink sizes the instance column with struct, which has no 'M' (and a float
+            # or text instance means nothing): the type is read without instances
+            no_instance.add(target.name)
         target.units = [units.get(uid[i], "") if i < len(uid) else "" for i in range(ncol)]
         if mid is not None:
             for i in range(ncol):
@@ -519,6 +525,9 @@ def _read_units(data, offsets, formats, units, mults, notes) -> None:
     if bad:
         notes.append("FMTU for " + ", ".join(sorted(bad)) + " names more units than the type has "
                      "columns; their units are left out")
+    if no_instance:
+        notes.append("FMTU for " + ", ".join(sorted(no_instance)) + " marks as instance a column that "
+                     "is not an integer; read without instances")
 
 
 class _LogtoolReader(_dfr.DFReader_binary):

@@ -265,6 +265,13 @@ def cases() -> dict:
                                                        b"s#####", b"F-----")))
     case("promise_bad_units.bin", "a MULT of NaN; an FMTU for EV with 6 units for 2 columns", _join(msgs),
          warns="FMTU|MULT", present=["EV", "BARO"])
+    # an FMTU marking MODE's Mode column (format 'M', which struct cannot size) as the instance
+    msgs, names = base()
+    fu = _id(names, "FMTU")
+    msgs.append((fu, HEAD + bytes([fu]) + struct.pack("<QB16s16s", 5_000_000, _id(names, "MODE"),
+                                                       b"s#--", b"F---")))
+    case("promise_instance_not_integer.bin", "an FMTU naming MODE's 'M' column as its instance", _join(msgs),
+         warns="not an integer", present=["MODE", "BARO"])
     return out
 
 
