@@ -620,12 +620,19 @@ class Pool:
         return done
 
     def close(self):
-        for pid, to_fd, from_fd in self.idle:
-            self._retire(pid, [to_fd, from_fd], kill=False)
-        self.idle = []
-        for pid, v in list(self.running.items()):
-            self._retire(pid, v, kill=True)
-        self.running = {}
+        # a worker forked later holds copies of the earlier workers' pipe ends, so an idle
+        # worker sees EOF only once every input pipe is closed: close them all, then wait
+        for pid in list(self.running):
+            with __import__("contextlib").suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+        workers = [(pid, to_fd, from_fd) for pid, to_fd, from_fd in self.idle]
+        workers += [(pid, v[0], v[1]) for pid, v in self.running.items()]
+        for _, to_fd, _ in workers:
+            os.close(to_fd)
+        for pid, _, from_fd in workers:
+            os.waitpid(pid, 0)
+            os.close(from_fd)
+        self.idle, self.running = [], {}
 
 
 def _write_all(fd: int, data: bytes) -> None:
