@@ -32,7 +32,7 @@ from .errors import ChannelError, ConfigError
 
 EV_ARMED, EV_DISARMED = 10, 11
 EV_LAND_COMPLETE, EV_NOT_LANDED = 18, 28
-EV_GRIPPER_GRAB, EV_GRIPPER_RELEASE = 46, 47
+EV_GRIPPER_RELEASE = 47
 CMD_DO_GRIPPER = 211
 #: a PWM move smaller than this (us) is not a switch between two levels
 MIN_PWM_STEP_US = 100.0

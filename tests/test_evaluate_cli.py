@@ -1,4 +1,4 @@
-"""logtool evaluate through the CLI: results files, Table 4.3, and every bad input the issue names."""
+"""logtool evaluate through the CLI: results files, Table 4.3, and every bad input it must refuse."""
 
 from __future__ import annotations
 

@@ -98,7 +98,7 @@ def test_seed_foptd_zoh_with_fractional_delay(ts):
 
 
 def test_table_2_1_pid_is_unstable_on_the_seed_foptd():
-    # issue figure: Table 2.1's PID as the outer loop on eq. 3.107 at 0.01 s: spectral radius 1.17;
+    # Table 2.1's PID as the outer loop on eq. 3.107 at 0.01 s: spectral radius 1.17;
     # on the seed ARX221 it is (barely) stable
     fo, arx = seed_plant("seed-foptd"), seed_plant("seed-arx")
     assert closed_loop_spectral_radius(fo, 8.15, 3.4, 0.28, 0.01) == pytest.approx(1.17, abs=0.005)

@@ -1,4 +1,4 @@
-"""logtool report through the CLI: the command line and every bad input the issue names."""
+"""logtool report through the CLI: the command line and every bad input it must refuse."""
 
 from __future__ import annotations
 
