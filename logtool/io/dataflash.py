@@ -5,8 +5,9 @@ log's own FMT definition (pymavlink's :class:`~pymavlink.DFReader.DFFormat`
 and ``FORMAT_TO_STRUCT`` give the struct characters and multipliers), by
 gathering the bytes of that type's messages at their offsets, in chunks so that
 memory stays close to the size of the result.  Values are converted exactly as
-``DFMessage.__getattr__`` converts them: integers stay integers, floats become
-float64, the ``c/C/e/E/L`` scalings use pymavlink's divide-by-``1/mult``,
+``DFMessage.__getattr__`` converts them, each in the narrowest dtype that holds
+them exactly (:func:`column_dtype`: ``H`` uint16, ``f`` float32, ...), the
+``c/C/e/E/L`` scalings in float64 with pymavlink's divide-by-``1/mult``,
 strings are decoded as UTF-8 falling back to ISO-8859-1 and cut at the first
 NUL, ``a`` fields become arrays of 32 int16.
 """
@@ -41,6 +42,16 @@ _FIRMWARE_RE = re.compile(
 _INSTANCE_RE = re.compile(r"^([A-Za-z0-9_]+)\[(\d+)\]$")
 _GPS_TYPES = {"GPS", "GPS2", "GPA", "GPA2"}
 _INT_CHARS = set("bBhHiIqQ")
+#: The column dtype of each format character: the narrowest that holds every value
+#: pymavlink decodes exactly.  The scaled ``c/C/e/E/L`` are float64, as pymavlink's
+#: scaling computes them; ``g`` (half precision) widens exactly to float32.
+_COLUMN_DTYPES = {
+    "b": np.int8, "M": np.int8, "B": np.uint8, "h": np.int16, "H": np.uint16,
+    "i": np.int32, "I": np.uint32, "q": np.int64, "Q": np.uint64,
+    "f": np.float32, "g": np.float32, "d": np.float64,
+    "c": np.float64, "C": np.float64, "e": np.float64, "E": np.float64, "L": np.float64,
+    "n": object, "N": object, "Z": object, "a": object,
+}
 
 
 def params_from(names, values, where: str = "") -> dict[str, float]:
@@ -79,6 +90,21 @@ def _decode_str(raw: bytes) -> str:
         v = raw.decode("ISO-8859-1")
     i = v.find("\0")
     return v if i < 0 else v[:i]
+
+
+def column_dtype(char: str) -> np.dtype:
+    """The dtype :meth:`Log.__getitem__` gives a field of DataFlash format character ``char``.
+
+    Integers keep their width and signedness, ``f`` stays float32, so that a
+    table takes about the room of its messages; arithmetic that could leave the
+    type's range (a difference of two uint16 PWMs) converts first, as
+    :func:`logtool.channels.field` does (float64).
+    """
+    try:
+        return np.dtype(_COLUMN_DTYPES[char])
+    except KeyError:
+        raise LogFormatError(f"format character {char!r}: not a DataFlash type "
+                             f"(expected one of {''.join(sorted(_COLUMN_DTYPES))})") from None
 
 
 class _Plan:
@@ -213,14 +239,7 @@ class DataflashFile:
 
     @staticmethod
     def _alloc(fmt, i, count):
-        c = fmt.msg_fmts[i]
-        if c in "nNZa":
-            return np.empty(count, dtype=object)
-        if c in "fdgcCeEL":
-            return np.empty(count, dtype=np.float64)
-        if c == "Q":
-            return np.empty(count, dtype=np.uint64)
-        return np.empty(count, dtype=np.int64)
+        return np.empty(count, dtype=column_dtype(fmt.msg_fmts[i]))
 
     @staticmethod
     def _convert(fmt, i, raw, out, pos, k):

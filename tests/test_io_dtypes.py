@@ -1,0 +1,131 @@
+"""Each DataFlash format character's column dtype, at the extremes of its range.
+
+Reference: pymavlink's own decoding (``DFReader_binary.recv_msg().to_dict()``)
+of a log written with every format character at its minimum, zero and maximum:
+the column has the narrow dtype of :func:`logtool.io.dataflash.column_dtype`,
+and every value equals pymavlink's (floats bit-exact), so nothing wraps or rounds.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import warnings
+from collections import defaultdict
+
+import numpy as np
+import pandas as pd
+import pytest
+from pymavlink import DFReader
+
+from logtool.errors import LogFormatError
+from logtool.io import read_log
+from logtool.io.dataflash import column_dtype
+from logtool.io.writer import DataFlashWriter
+
+# (format character, expected dtype, the raw extremes [min, 0, max] as stored)
+_INT_RANGES = {c: (-(1 << (8 * struct.calcsize(c) - 1)), (1 << (8 * struct.calcsize(c) - 1)) - 1)
+               for c in "bhiq"}
+_INT_RANGES.update({c: (0, (1 << (8 * struct.calcsize(c))) - 1) for c in "BHIQ"})
+_INT_RANGES["M"] = _INT_RANGES["b"]  # pymavlink reads M (flight mode) as a signed byte
+EXPECTED = {
+    "b": np.int8, "M": np.int8, "B": np.uint8, "h": np.int16, "H": np.uint16,
+    "i": np.int32, "I": np.uint32, "q": np.int64, "Q": np.uint64,
+    "f": np.float32, "g": np.float32, "d": np.float64,
+    "c": np.float64, "C": np.float64, "e": np.float64, "E": np.float64, "L": np.float64,
+    "n": object, "N": object, "Z": object,
+}
+F32_MAX = float(np.finfo(np.float32).max)
+F32_TINY = float(np.finfo(np.float32).smallest_subnormal)
+#: (message, format after TimeUS, rows of values after TimeUS)
+MESSAGES = [
+    ("INTS", "bBhHiIqM", [[_INT_RANGES[c][k] for c in "bBhHiIqM"] for k in (0, 1)] + [[0] * 8]),
+    ("BIGU", "Q", [[0], [_INT_RANGES["Q"][1]], [1 << 63]]),
+    ("FLTS", "fdg", [[-F32_MAX, -1.7976931348623157e308, -65504], [F32_MAX, 1.7976931348623157e308, 65504],
+                     [F32_TINY, 5e-324, 1], [math.nan, math.inf, 0]]),
+    # scaled: physical values whose raw integers are the type's extremes (pymavlink's scale)
+    ("SCAL", "cCeEL", [[lo * 0.01 for lo in (-32768, 0, -(1 << 31), 0)] + [-(1 << 31) * 1e-7],
+                       [hi * 0.01 for hi in (32767, 65535, (1 << 31) - 1, (1 << 32) - 1)] + [((1 << 31) - 1) * 1e-7],
+                       [0.01, 0.01, 0.01, 0.01, 1e-7]]),
+    ("STRS", "nNZ", [["abcd", "x" * 16, "y" * 64], ["", "a", "b"]]),
+]
+
+
+@pytest.fixture(scope="module")
+def every_char_log(tmp_path_factory):
+    w = DataFlashWriter()
+    for k, (name, fmt, rows) in enumerate(MESSAGES):
+        cols = ",".join(["TimeUS"] + [f"V{j}" for j in range(len(fmt))])
+        w.define(200 + k, name, "Q" + fmt, cols)
+        for j, row in enumerate(rows):
+            w.write(name, 1000 * (j + 1), *row)
+    path = tmp_path_factory.mktemp("dtypes") / "every_char.bin"
+    w.save(path)
+    return path
+
+
+def _reference(path):
+    reader = DFReader.DFReader_binary(str(path), zero_time_base=True)
+    out = defaultdict(list)
+    while (m := reader.recv_msg()) is not None:
+        out[m.fmt.name].append(m.to_dict())
+    reader.close()
+    return out
+
+
+def _same(mine, ref) -> bool:
+    if isinstance(ref, float):
+        return isinstance(mine, float) and (mine == ref or (math.isnan(mine) and math.isnan(ref)))
+    return type(mine) is type(ref) and mine == ref
+
+
+def test_every_format_character_is_written():
+    chars = set("".join("Q" + fmt for _, fmt, _ in MESSAGES))
+    # ``a`` (int16[32]) is an object column of arrays, checked in test_io_equality.py
+    assert chars == set(EXPECTED), sorted(set(EXPECTED) ^ chars)
+
+
+def test_column_dtypes_and_values_equal_pymavlink(every_char_log):
+    ref = _reference(every_char_log)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        log = read_log(every_char_log)
+    for name, fmt, rows in MESSAGES:
+        df = log[name]
+        assert len(df) == len(rows) == len(ref[name]), name
+        for j, ch in enumerate("Q" + fmt):
+            col = "TimeUS" if j == 0 else f"V{j - 1}"
+            if EXPECTED[ch] is object:  # text: pandas may hold the decoded str in its string dtype
+                assert pd.api.types.is_string_dtype(df[col]), f"{name}.{col} ({ch}): dtype {df[col].dtype}"
+            else:
+                assert df[col].dtype == np.dtype(EXPECTED[ch]), f"{name}.{col} ({ch}): dtype {df[col].dtype}"
+            assert column_dtype(ch) == np.dtype(EXPECTED[ch]), ch
+            mine = df[col].tolist()
+            for k, d in enumerate(ref[name]):
+                assert _same(mine[k], d[col]), f"{name}.{col} ({ch}) row {k}: {mine[k]!r}, pymavlink {d[col]!r}"
+
+
+def test_integer_extremes_do_not_wrap(every_char_log):
+    log = read_log(every_char_log)
+    for name, fmt, rows in MESSAGES:
+        for j, ch in enumerate(fmt):
+            if ch not in _INT_RANGES:
+                continue
+            v = log[name][f"V{j}"].to_numpy()
+            lo, hi = _INT_RANGES[ch]
+            if name == "INTS":
+                assert (int(v.min()), int(v.max())) == (lo, hi), f"{name}.V{j} ({ch})"
+            assert all(int(x) == r[j] for x, r in zip(v.tolist(), rows)), f"{name}.V{j} ({ch})"
+
+
+def test_scaled_extremes_keep_pymavlink_values(every_char_log):
+    # c/C/e/E/L keep float64: float32 would round 21474836.47 (e's maximum)
+    scal = read_log(every_char_log)["SCAL"]
+    np.testing.assert_array_equal(scal["V2"].to_numpy(), [-(1 << 31) / 100, (1 << 31) / 100 - 0.01, 0.01],
+                                  err_msg="e: int32 / 100 as pymavlink divides")
+    assert float(np.float32(scal["V2"].iloc[1])) != scal["V2"].iloc[1]
+
+
+def test_unknown_format_character_is_a_format_error():
+    with pytest.raises(LogFormatError, match="'x'"):
+        column_dtype("x")
