@@ -271,6 +271,12 @@ class DataflashFile:
             dst[:] = v
         else:
             dst[:] = raw
+            if c == "f":
+                # a signalling NaN kept as float32 would warn in every later cast to float64:
+                # quiet it here, as pymavlink's conversion to a Python float does
+                nan = np.isnan(dst)
+                if nan.any():
+                    dst[nan] = np.nan
 
 
 class Log:
