@@ -372,24 +372,116 @@ def _settle_figures(t, alt, t_rel, t_end, reference, band=0.15):
     }
 
 
-def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
-    """Fly ``config``; ``controller`` defaults to ``make_controller(config.controller, ...)``.
+@dataclass(frozen=True)
+class _Rates:
+    """The loop's step and the rates of its slower parts, in steps of ``dt_s``."""
 
-    Deterministic for a given config (its ``seed`` drives every random draw).
-    """
-    if controller is None:
-        controller = make_flight_controller(config)
-    c = config
-    veh_p, inner_p = c.vehicle, c.inner
-    sen_p = dataclasses.replace(c.sensors, baro_noise_m=c.baro_noise_m, rfnd_noise_m=c.rfnd_noise_m)
-    dt = c.dt_s
-    n = int(round(c.duration_s / dt))
-    k_outer = int(round(c.outer_ts_s / dt))
-    k_ctun = int(round(1.0 / (c.ctun_hz * dt)))
-    k_rc = int(round(1.0 / (c.rc_hz * dt)))
-    k_rfnd = int(round(1.0 / (c.rfnd_hz * dt)))
+    dt_s: float
+    n: int            # steps after the first
+    k_outer: int      # outer-loop controller
+    k_ctun: int       # CTUN, BARO, slow disturbances
+    k_rc: int         # RCIN, RCOU, stick tremor, maintenance messages
+    k_rfnd: int       # rangefinder
+
+    @classmethod
+    def of(cls, c: FlightConfig) -> _Rates:
+        dt = c.dt_s
+        return cls(dt, int(round(c.duration_s / dt)), int(round(c.outer_ts_s / dt)),
+                   int(round(1.0 / (c.ctun_hz * dt))), int(round(1.0 / (c.rc_hz * dt))),
+                   int(round(1.0 / (c.rfnd_hz * dt))))
+
+
+@dataclass(frozen=True)
+class _Noise:
+    """The flight's noise streams, drawn up front so that the flight is a pure function of the seed."""
+
+    accel: np.ndarray
+    baro_white: np.ndarray
+    drift_w: np.ndarray
+    rfnd_w: np.ndarray
+    gust_w: np.ndarray
+    tremor_w: np.ndarray
+    motor_jit: np.ndarray
+    drift0: float
+
+
+@dataclass
+class _Sensors:
+    """Sensor errors and disturbances between the steps (barometer, rangefinder, gust, tremor)."""
+
+    drift_a: float
+    gust_a: float
+    drift_b: float    # first-order (OU) innovation gains
+    gust_b: float
+    baro_err: float
+    drift: float
+    rfnd: tuple
+    tremor_a: float = 0.8
+    gust: float = 0.0
+    tremor: float = 0.0
+    baro_alt: float = 0.0
+    baro_alt_prev: float = 0.0
+    baro_crt: float = 0.0
+    ib: int = 0       # row of the 25 Hz streams
+
+
+@dataclass
+class _Phase:
+    """Where the flight is: mode, arming, take-off, release, landing, and the pilot's target."""
+
+    mode_set: bool = False
+    armed: bool = False
+    flying: bool = False        # take-off started (ArduPilot: not land_complete)
+    airborne: bool = False      # has left the ground since take-off
+    released: bool = False
+    load_gone: bool = False
+    ground_since: float | None = None
+    landed_t: float | None = None
+    disarm_t: float | None = None
+    target: float = 0.0         # pilot (ALT_HOLD) target, the reference
+
+
+@dataclass
+class _Outer:
+    """The outer-loop controller under test and its last command (DAlt)."""
+
+    controller: Any
+    engaged: bool = False
+    command: float = 0.0
+
+
+@dataclass
+class _Plant:
+    """The vehicle, its inner loop, altitude estimate and pilot, and the actuator outputs."""
+
+    vehicle: Vehicle
+    inner: InnerLoop
+    est: AltitudeEstimate
+    pilot: Pilot
+    pwm: float
+    servo: int = GRIP_GRAB_US
+    switch: int = SWITCH_LOW_US
+
+
+@dataclass
+class _Logbook:
+    """The rows of every message, the summary figures and the maintenance messages' state."""
+
+    rows: dict
+    summary: dict
+    maint: _Maintenance | None
+    temp_c: float
+
+
+def _us(t, offset=0):
+    return int(round(t * 1e6)) + offset
+
+
+def _draw(c: FlightConfig, rates: _Rates, sen_p) -> tuple[float, list, _Noise]:
+    """Hover goal, nudges and noise streams, in the seed's order of draws."""
+    inner_p = c.inner
     rng = np.random.default_rng(c.seed)
-
+    n, k_ctun = rates.n, rates.k_ctun
     hover_goal = c.hover_alt_m + float(rng.uniform(-0.3, 0.3))
     # nudges in the hover before the release (ending NUDGE_QUIET_S before it, so that
     # the vehicle has settled at the reference) and after it (once the release
@@ -400,16 +492,21 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
                              inner_p.speed_up_m_s, inner_p.speed_dn_m_s)
         nudges += plan_nudges(rng, c.release_t_s + NUDGE_AFTER_S, c.land_t_s - 3.0,
                               inner_p.speed_up_m_s, inner_p.speed_dn_m_s)
-    # noise streams, drawn up front so that the flight is a pure function of the seed
-    accel_noise = rng.standard_normal(n + 1) * sen_p.accel_noise_m_s2
-    baro_white = rng.standard_normal(n // k_ctun + 2) * c.baro_noise_m
-    drift_w = rng.standard_normal(n // k_ctun + 2)
-    rfnd_w = rng.standard_normal(n // k_rfnd + 2)
-    gust_w = rng.standard_normal(n // k_ctun + 2)
-    tremor_w = rng.standard_normal(n // k_rc + 2)
-    motor_jit = rng.standard_normal((n // k_rc + 2, 4))
-    drift0 = float(rng.normal(0.0, sen_p.baro_drift_m * 0.3))
+    noise = _Noise(
+        accel=rng.standard_normal(n + 1) * sen_p.accel_noise_m_s2,
+        baro_white=rng.standard_normal(n // k_ctun + 2) * c.baro_noise_m,
+        drift_w=rng.standard_normal(n // k_ctun + 2),
+        rfnd_w=rng.standard_normal(n // rates.k_rfnd + 2),
+        gust_w=rng.standard_normal(n // k_ctun + 2),
+        tremor_w=rng.standard_normal(n // rates.k_rc + 2),
+        motor_jit=rng.standard_normal((n // rates.k_rc + 2, 4)),
+        drift0=float(rng.normal(0.0, sen_p.baro_drift_m * 0.3)),
+    )
+    return hover_goal, nudges, noise
 
+
+def _plant(c: FlightConfig, sen_p, hover_goal: float, nudges: list) -> _Plant:
+    veh_p, inner_p = c.vehicle, c.inner
     vehicle = Vehicle(veh_p, c.load_kg)
     inner = InnerLoop(inner_p, veh_p.hover_throttle(c.load_kg), veh_p.pwm_min_us, veh_p.pwm_max_us,
                       accel_ff=flight_accel_ff(c))
@@ -419,188 +516,215 @@ def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
     lag = climb_rate_from_stick(climb_stick, inner_p.speed_up_m_s, inner_p.speed_dn_m_s) / inner_p.pos_p
     pilot = Pilot(c.takeoff_t_s, hover_goal, c.land_t_s, nudges, climb_stick_us=climb_stick,
                   anticipation_m=0.6 * lag)
+    return _Plant(vehicle, inner, est, pilot, pwm=veh_p.pwm_min_us)
 
-    rows: dict[str, list] = {m: [] for m in DATA_MESSAGES + (MAINTENANCE_MESSAGES if c.maintenance_messages else ())}
-    maint = _Maintenance(c, n // k_rc + 2) if c.maintenance_messages else None
-    summary: dict[str, Any] = {"hover_goal_m": hover_goal, "nudges": [x.to_dict() for x in nudges]}
 
-    def us(t, offset=0):
-        return int(round(t * 1e6)) + offset
-
-    rows["MSG"].append((us(0.05), FIRMWARE))
-    rows["MSG"].append((us(0.05, 40), "logtool simulation: not a real flight"))
-    rows["MSG"].append((us(0.05, 80), "Frame: QUAD/X"))
-    rows["MODE"].append((us(0.1), MODE_STABILIZE, MODE_STABILIZE, 1))
-
-    armed = False
-    flying = False        # take-off started (ArduPilot: not land_complete)
-    airborne = False      # has left the ground since take-off
-    engaged = False
-    released = False
-    load_gone = False
-    ground_since = None
-    landed_t = None
-    disarm_t = None
-    mode_set = False
-    target = 0.0          # pilot (ALT_HOLD) target, the reference
-    command = 0.0         # outer-loop command (DAlt)
-    baro_err = drift0
-    drift = drift0
-    gust = 0.0
-    tremor = 0.0
-    baro_alt = 0.0
-    baro_alt_prev = 0.0
-    baro_crt = 0.0
-    rfnd = (sen_p.rfnd_mount_m, 2)
+def _sensors(c: FlightConfig, sen_p, drift0: float) -> _Sensors:
     drift_a = math.exp(-1.0 / (c.ctun_hz * sen_p.baro_drift_tc_s))
     gust_a = math.exp(-1.0 / (c.ctun_hz * c.gust_tc_s))
-    drift_b = math.sqrt(1 - drift_a**2) * sen_p.baro_drift_m  # first-order (OU) innovation gains
-    gust_b = math.sqrt(1 - gust_a**2) * c.gust_m_s
-    tremor_a = 0.8
-    pwm = veh_p.pwm_min_us
-    servo = GRIP_GRAB_US
-    switch = SWITCH_LOW_US
-    ib = 0
-    temp_c = sen_p.ground_temp_c + 6.0
+    return _Sensors(drift_a=drift_a, gust_a=gust_a,
+                    drift_b=math.sqrt(1 - drift_a**2) * sen_p.baro_drift_m,
+                    gust_b=math.sqrt(1 - gust_a**2) * c.gust_m_s,
+                    baro_err=drift0, drift=drift0, rfnd=(sen_p.rfnd_mount_m, 2))
 
-    for i in range(n + 1):
-        t = i * dt
-        alt_est = vehicle.h + est.err
-        climb_est = vehicle.v + est.err_rate
 
-        # --- slow sensors and disturbances (25 Hz) ------------------------------------
-        if i % k_ctun == 0:
-            drift = drift_a * drift + drift_b * drift_w[ib]
-            gust = gust_a * gust + gust_b * gust_w[ib]
-            baro_err = drift + baro_white[ib]
-            baro_alt_prev = baro_alt
-            baro_alt = vehicle.h + baro_err
-            baro_crt += 0.2 * ((baro_alt - baro_alt_prev) * c.ctun_hz - baro_crt)
-            ib += 1
-        if i % k_rfnd == 0:
-            rfnd = rangefinder_reading(sen_p, vehicle.h, float(rfnd_w[i // k_rfnd]))
+def _logbook(c: FlightConfig, rates: _Rates, sen_p, hover_goal: float, nudges: list) -> _Logbook:
+    messages = DATA_MESSAGES + (MAINTENANCE_MESSAGES if c.maintenance_messages else ())
+    rows: dict[str, list] = {m: [] for m in messages}
+    maint = _Maintenance(c, rates.n // rates.k_rc + 2) if c.maintenance_messages else None
+    summary: dict[str, Any] = {"hover_goal_m": hover_goal, "nudges": [x.to_dict() for x in nudges]}
+    rows["MSG"].append((_us(0.05), FIRMWARE))
+    rows["MSG"].append((_us(0.05, 40), "logtool simulation: not a real flight"))
+    rows["MSG"].append((_us(0.05, 80), "Frame: QUAD/X"))
+    rows["MODE"].append((_us(0.1), MODE_STABILIZE, MODE_STABILIZE, 1))
+    return _Logbook(rows, summary, maint, temp_c=sen_p.ground_temp_c + 6.0)
 
-        # --- mode, arming ----------------------------------------------------------------
-        if not mode_set and t >= 1.5:
-            rows["MODE"].append((us(t, 5), MODE_ALT_HOLD, MODE_ALT_HOLD, 1))
-            mode_set = True
-        if not armed and disarm_t is None and t >= c.arm_t_s:
-            armed = True
-            rows["EV"].append((us(t, 7), EV_ARMED))
-            summary["armed_t_s"] = t
 
-        # --- pilot -----------------------------------------------------------------------
-        stick = pilot.update(t, vehicle.h, landed_t is not None)
-        if i % k_rc == 0:
-            tremor = tremor_a * tremor + 0.6 * 4.0 * tremor_w[i // k_rc]
-        stick_read = stick + tremor
-        if not released and t >= c.release_t_s:
-            released = True
-            switch = SWITCH_HIGH_US
-            servo = GRIP_RELEASE_US
-            rows["EV"].append((us(t, 9), EV_GRIPPER_RELEASE))
-            rows["MSG"].append((us(t, 11), "Gripper load releasing"))
-            summary["release_t_s"] = t
-            summary["release_altitude_m"] = alt_est
-            summary["reference_m"] = target
-        if released and not load_gone and t >= c.release_t_s + c.release_delay_s:
-            load_gone = True
-            vehicle.release()
-            summary["load_leaves_t_s"] = t
+def simulate(config: FlightConfig, controller: Any = None) -> SimulatedFlight:
+    """Fly ``config``; ``controller`` defaults to ``make_controller(config.controller, ...)``.
 
-        climb_req = climb_rate_from_stick(stick_read, inner_p.speed_up_m_s, inner_p.speed_dn_m_s)
-        if armed and not flying and landed_t is None and climb_req > 0.0:
-            flying = True
-            inner.reset_landed()
-            target = alt_est
-            summary["takeoff_t_s"] = t
-        if flying:
-            target += climb_req * dt
-            # ArduCopter keeps the target within a leash of the vehicle (no run-away target)
-            if target > alt_est + TARGET_LEASH_M:
-                target = alt_est + TARGET_LEASH_M
-            elif target < alt_est - TARGET_LEASH_M:
-                target = alt_est - TARGET_LEASH_M
-            if not airborne and not vehicle.on_ground and vehicle.h > 0.2:
-                airborne = True
-                rows["EV"].append((us(t, 13), EV_NOT_LANDED))
-                summary["liftoff_t_s"] = t
-            if airborne and pilot.hover_t_s is not None and "hover_t_s" not in summary:
-                summary["hover_t_s"] = pilot.hover_t_s
-            # land detector: on the ground with the stick below the dead zone for 1 s
-            if airborne and vehicle.on_ground and stick_read < STICK_MID_US - THR_DZ_US:
-                ground_since = t if ground_since is None else ground_since
-                if t - ground_since >= 1.0:
-                    flying = False
-                    landed_t = t
-                    rows["EV"].append((us(t, 15), EV_LAND_COMPLETE))
-                    summary["land_complete_t_s"] = t
-                    summary["touchdown_t_s"] = ground_since
-                    disarm_t = t + 2.5
-            else:
-                ground_since = None
-        else:
-            target = alt_est
-        if armed and disarm_t is not None and t >= disarm_t:
-            armed = False
-            rows["EV"].append((us(t, 17), EV_DISARMED))
-            summary["disarmed_t_s"] = t
+    Deterministic for a given config (its ``seed`` drives every random draw).
+    """
+    if controller is None:
+        controller = make_flight_controller(config)
+    c = config
+    sen_p = dataclasses.replace(c.sensors, baro_noise_m=c.baro_noise_m, rfnd_noise_m=c.rfnd_noise_m)
+    rates = _Rates.of(c)
+    hover_goal, nudges, noise = _draw(c, rates, sen_p)
+    plant = _plant(c, sen_p, hover_goal, nudges)
+    book = _logbook(c, rates, sen_p, hover_goal, nudges)
+    sens = _sensors(c, sen_p, noise.drift0)
+    phase, outer = _Phase(), _Outer(controller)
+    for i in range(rates.n + 1):
+        _step(c, sen_p, rates, noise, i, plant, sens, phase, outer, book)
+    return _finish(c, book)
 
-        # --- outer loop (the controller under test) ---------------------------------------
-        if i % k_outer == 0:
-            if flying and airborne:
-                if not engaged:
-                    controller.reset(target, alt_est)
-                    engaged = True
-                command = float(controller.step(target, alt_est))
-                if not math.isfinite(command):
-                    raise ConfigError(f"controller {c.controller!r} returned a non-finite command at t = {t:.2f} s")
-            else:
-                engaged = False
-                command = target
 
-        # --- inner loop and motors (400 Hz) ----------------------------------------------
-        accel_meas = vehicle.accel + accel_noise[i]
-        if flying:
-            pwm = inner.update(dt, command, alt_est, climb_est, accel_meas, learn_hover=airborne)
-        else:
-            inner.accel_f = 0.0
-            pwm = inner.idle_pwm(armed)
+def _step(c, sen_p, rates, noise, i, plant, sens, phase, outer, book) -> None:
+    """One step of ``dt_s``: sensors, phase of flight, controllers, logging, physics."""
+    t = i * rates.dt_s
+    vehicle, est = plant.vehicle, plant.est
+    alt_est = vehicle.h + est.err
+    climb_est = vehicle.v + est.err_rate
+    _sense(c, sen_p, rates, noise, i, vehicle, sens)
+    _mode_and_arming(c, t, phase, book)
+    stick_read = _pilot(c, rates, noise, i, t, alt_est, plant, sens, phase, book)
+    _outer_loop(c, rates, i, t, alt_est, phase, outer)
+    # --- inner loop and motors (400 Hz) ----------------------------------------------
+    accel_meas = vehicle.accel + noise.accel[i]
+    if phase.flying:
+        plant.pwm = plant.inner.update(rates.dt_s, outer.command, alt_est, climb_est, accel_meas,
+                                       learn_hover=phase.airborne)
+    else:
+        plant.inner.accel_f = 0.0
+        plant.pwm = plant.inner.idle_pwm(phase.armed)
+    _log(c, sen_p, rates, noise, i, t, alt_est, climb_est, stick_read, plant, sens, phase, outer, book)
+    # --- physics ---------------------------------------------------------------------
+    est.update(rates.dt_s, sens.baro_err)
+    vehicle.step(rates.dt_s, plant.pwm, sens.gust)
+    if book.maint is not None:
+        book.maint.battery.step(rates.dt_s, vehicle.thrust_n)
 
-        # --- logging ---------------------------------------------------------------------
-        if i % k_ctun == 0:
-            tus = us(t, 120)
-            rows["BARO"].append((tus, 0, baro_alt, baro_alt + sen_p.field_elevation_m,
-                                 pressure_pa(baro_alt + sen_p.field_elevation_m), temp_c, baro_crt,
-                                 int(round(t * 1000)), 0.0, sen_p.ground_temp_c, 1))
-            rows["CTUN"].append((tus + 230, inner.thr_in, 0.0, inner.thr_out, inner.thr_hover, command,
-                                 alt_est, baro_alt, 0.0, rfnd[0], 0.0,
-                                 int(round(100 * inner.climb_target)) if flying else 0,
-                                 int(round(100 * climb_est))))
-        if i % k_rfnd == 0:
-            rows["RFND"].append((us(t, 400), 0, rfnd[0], rfnd[1], 25, 100 if rfnd[1] == 4 else 0))
-        if i % k_rc == 0:
-            j = i // k_rc
-            rc = [1500, 1500, int(round(stick_read)), 1500,
-                  1500, 1000, 1000, switch, 0, 0, 0, 0, 0, 0]
-            rc[2] = min(max(rc[2], 1000), 2000)
-            rows["RCIN"].append((us(t, 600), *rc))
-            jit = motor_jit[j] - motor_jit[j].mean() if flying else np.zeros(4)
-            per_motor = veh_p.motor_pwm_us(pwm) if flying else [pwm] * 4
-            motors = [int(round(min(max(m + 4.0 * x, veh_p.pwm_min_us), veh_p.pwm_max_us)))
-                      for m, x in zip(per_motor, jit)]
-            rows["RCOU"].append((us(t, 700), *motors, 0, 0, 0, 0, servo, 0, 0, 0, 0, 0))
 
-            if maint is not None:
-                maint.log(rows, j, t, us, flying, (pwm - veh_p.pwm_min_us) / (veh_p.pwm_max_us - veh_p.pwm_min_us),
-                          vehicle, alt_est + sen_p.field_elevation_m)
+def _sense(c, sen_p, rates, noise, i, vehicle, s: _Sensors) -> None:
+    """Slow sensors and disturbances (25 Hz), the rangefinder (20 Hz)."""
+    if i % rates.k_ctun == 0:
+        s.drift = s.drift_a * s.drift + s.drift_b * noise.drift_w[s.ib]
+        s.gust = s.gust_a * s.gust + s.gust_b * noise.gust_w[s.ib]
+        s.baro_err = s.drift + noise.baro_white[s.ib]
+        s.baro_alt_prev = s.baro_alt
+        s.baro_alt = vehicle.h + s.baro_err
+        s.baro_crt += 0.2 * ((s.baro_alt - s.baro_alt_prev) * c.ctun_hz - s.baro_crt)
+        s.ib += 1
+    if i % rates.k_rfnd == 0:
+        s.rfnd = rangefinder_reading(sen_p, vehicle.h, float(noise.rfnd_w[i // rates.k_rfnd]))
 
-        # --- physics ---------------------------------------------------------------------
-        est.update(dt, baro_err)
-        vehicle.step(dt, pwm, gust)
-        if maint is not None:
-            maint.battery.step(dt, vehicle.thrust_n)
 
+def _mode_and_arming(c, t, ph: _Phase, book: _Logbook) -> None:
+    if not ph.mode_set and t >= 1.5:
+        book.rows["MODE"].append((_us(t, 5), MODE_ALT_HOLD, MODE_ALT_HOLD, 1))
+        ph.mode_set = True
+    if not ph.armed and ph.disarm_t is None and t >= c.arm_t_s:
+        ph.armed = True
+        book.rows["EV"].append((_us(t, 7), EV_ARMED))
+        book.summary["armed_t_s"] = t
+
+
+def _pilot(c, rates, noise, i, t, alt_est, plant: _Plant, s: _Sensors, ph: _Phase, book: _Logbook) -> float:
+    """The pilot's stick (with tremor), the release, take-off and landing; the stick as read."""
+    inner_p, rows, summary = c.inner, book.rows, book.summary
+    stick = plant.pilot.update(t, plant.vehicle.h, ph.landed_t is not None)
+    if i % rates.k_rc == 0:
+        s.tremor = s.tremor_a * s.tremor + 0.6 * 4.0 * noise.tremor_w[i // rates.k_rc]
+    stick_read = stick + s.tremor
+    if not ph.released and t >= c.release_t_s:
+        ph.released = True
+        plant.switch = SWITCH_HIGH_US
+        plant.servo = GRIP_RELEASE_US
+        rows["EV"].append((_us(t, 9), EV_GRIPPER_RELEASE))
+        rows["MSG"].append((_us(t, 11), "Gripper load releasing"))
+        summary["release_t_s"] = t
+        summary["release_altitude_m"] = alt_est
+        summary["reference_m"] = ph.target
+    if ph.released and not ph.load_gone and t >= c.release_t_s + c.release_delay_s:
+        ph.load_gone = True
+        plant.vehicle.release()
+        summary["load_leaves_t_s"] = t
+    climb_req = climb_rate_from_stick(stick_read, inner_p.speed_up_m_s, inner_p.speed_dn_m_s)
+    if ph.armed and not ph.flying and ph.landed_t is None and climb_req > 0.0:
+        ph.flying = True
+        plant.inner.reset_landed()
+        ph.target = alt_est
+        summary["takeoff_t_s"] = t
+    if ph.flying:
+        _fly(t, rates.dt_s, alt_est, climb_req, stick_read, plant, ph, book)
+    else:
+        ph.target = alt_est
+    if ph.armed and ph.disarm_t is not None and t >= ph.disarm_t:
+        ph.armed = False
+        rows["EV"].append((_us(t, 17), EV_DISARMED))
+        summary["disarmed_t_s"] = t
+    return stick_read
+
+
+def _fly(t, dt, alt_est, climb_req, stick_read, plant: _Plant, ph: _Phase, book: _Logbook) -> None:
+    """The pilot's target while flying, lift-off and the land detector."""
+    vehicle, rows, summary = plant.vehicle, book.rows, book.summary
+    ph.target += climb_req * dt
+    # ArduCopter keeps the target within a leash of the vehicle (no run-away target)
+    if ph.target > alt_est + TARGET_LEASH_M:
+        ph.target = alt_est + TARGET_LEASH_M
+    elif ph.target < alt_est - TARGET_LEASH_M:
+        ph.target = alt_est - TARGET_LEASH_M
+    if not ph.airborne and not vehicle.on_ground and vehicle.h > 0.2:
+        ph.airborne = True
+        rows["EV"].append((_us(t, 13), EV_NOT_LANDED))
+        summary["liftoff_t_s"] = t
+    if ph.airborne and plant.pilot.hover_t_s is not None and "hover_t_s" not in summary:
+        summary["hover_t_s"] = plant.pilot.hover_t_s
+    # land detector: on the ground with the stick below the dead zone for 1 s
+    if ph.airborne and vehicle.on_ground and stick_read < STICK_MID_US - THR_DZ_US:
+        ph.ground_since = t if ph.ground_since is None else ph.ground_since
+        if t - ph.ground_since >= 1.0:
+            ph.flying = False
+            ph.landed_t = t
+            rows["EV"].append((_us(t, 15), EV_LAND_COMPLETE))
+            summary["land_complete_t_s"] = t
+            summary["touchdown_t_s"] = ph.ground_since
+            ph.disarm_t = t + 2.5
+    else:
+        ph.ground_since = None
+
+
+def _outer_loop(c, rates, i, t, alt_est, ph: _Phase, outer: _Outer) -> None:
+    """The controller under test, engaged while airborne; otherwise the command is the reference."""
+    if i % rates.k_outer != 0:
+        return
+    if ph.flying and ph.airborne:
+        if not outer.engaged:
+            outer.controller.reset(ph.target, alt_est)
+            outer.engaged = True
+        outer.command = float(outer.controller.step(ph.target, alt_est))
+        if not math.isfinite(outer.command):
+            raise ConfigError(f"controller {c.controller!r} returned a non-finite command at t = {t:.2f} s")
+    else:
+        outer.engaged = False
+        outer.command = ph.target
+
+
+def _log(c, sen_p, rates, noise, i, t, alt_est, climb_est, stick_read, plant: _Plant, s: _Sensors,
+         ph: _Phase, outer: _Outer, book: _Logbook) -> None:
+    """This step's rows of BARO, CTUN, RFND, RCIN, RCOU (and the maintenance messages)."""
+    rows, veh_p, inner = book.rows, c.vehicle, plant.inner
+    if i % rates.k_ctun == 0:
+        tus = _us(t, 120)
+        rows["BARO"].append((tus, 0, s.baro_alt, s.baro_alt + sen_p.field_elevation_m,
+                             pressure_pa(s.baro_alt + sen_p.field_elevation_m), book.temp_c, s.baro_crt,
+                             int(round(t * 1000)), 0.0, sen_p.ground_temp_c, 1))
+        rows["CTUN"].append((tus + 230, inner.thr_in, 0.0, inner.thr_out, inner.thr_hover, outer.command,
+                             alt_est, s.baro_alt, 0.0, s.rfnd[0], 0.0,
+                             int(round(100 * inner.climb_target)) if ph.flying else 0,
+                             int(round(100 * climb_est))))
+    if i % rates.k_rfnd == 0:
+        rows["RFND"].append((_us(t, 400), 0, s.rfnd[0], s.rfnd[1], 25, 100 if s.rfnd[1] == 4 else 0))
+    if i % rates.k_rc == 0:
+        j = i // rates.k_rc
+        rc = [1500, 1500, int(round(stick_read)), 1500,
+              1500, 1000, 1000, plant.switch, 0, 0, 0, 0, 0, 0]
+        rc[2] = min(max(rc[2], 1000), 2000)
+        rows["RCIN"].append((_us(t, 600), *rc))
+        jit = noise.motor_jit[j] - noise.motor_jit[j].mean() if ph.flying else np.zeros(4)
+        per_motor = veh_p.motor_pwm_us(plant.pwm) if ph.flying else [plant.pwm] * 4
+        motors = [int(round(min(max(m + 4.0 * x, veh_p.pwm_min_us), veh_p.pwm_max_us)))
+                  for m, x in zip(per_motor, jit)]
+        rows["RCOU"].append((_us(t, 700), *motors, 0, 0, 0, 0, plant.servo, 0, 0, 0, 0, 0))
+        if book.maint is not None:
+            actuator = (plant.pwm - veh_p.pwm_min_us) / (veh_p.pwm_max_us - veh_p.pwm_min_us)
+            book.maint.log(rows, j, t, _us, ph.flying, actuator, plant.vehicle, alt_est + sen_p.field_elevation_m)
+
+
+def _finish(c: FlightConfig, book: _Logbook) -> SimulatedFlight:
+    rows, summary = book.rows, book.summary
     if "release_t_s" in summary:
         t_ct = np.array([r[0] for r in rows["CTUN"]]) * 1e-6
         alt = np.array([r[6] for r in rows["CTUN"]])
