@@ -89,29 +89,26 @@ def _flight_page(boots: list, models: list, releases: list, events: list) -> str
                 sections=sections, footer='<a href="../index.html">fleet report</a>')
 
 
-def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *,
-                       command: Sequence[str] = ()) -> dict:
-    """Write the fleet report of ``dataset`` into ``out_dir``; returns a summary (flagged vehicles, counts)."""
+def _read_dataset(dataset) -> dict:
+    """The dataset's tables (DataFrames), trend frames and usable-model counts."""
     con = connect(dataset)
     try:
-        flights = con.execute("SELECT * FROM flights ORDER BY vehicle, start_utc, log_hash, boot").df()
-        models = con.execute("SELECT * FROM models ORDER BY vehicle, start_utc, log_hash").df()
-        releases = con.execute("SELECT * FROM releases ORDER BY vehicle, start_utc, log_hash, release_index, signal").df()
-        events = con.execute("SELECT * FROM events ORDER BY log_hash, t_s, kind").df()
-        failures = con.execute("SELECT * FROM failures ORDER BY vehicle, log_path").df()
-        frames = T.trend_frames(con)
-        n_usable = con.execute(f"SELECT vehicle, count(*) FROM models WHERE {T.usable_models_sql()} "
-                               "GROUP BY vehicle").fetchall()
+        return {
+            "flights": con.execute("SELECT * FROM flights ORDER BY vehicle, start_utc, log_hash, boot").df(),
+            "models": con.execute("SELECT * FROM models ORDER BY vehicle, start_utc, log_hash").df(),
+            "releases": con.execute("SELECT * FROM releases ORDER BY vehicle, start_utc, log_hash, release_index, "
+                                    "signal").df(),
+            "events": con.execute("SELECT * FROM events ORDER BY log_hash, t_s, kind").df(),
+            "failures": con.execute("SELECT * FROM failures ORDER BY vehicle, log_path").df(),
+            "frames": T.trend_frames(con),
+            "n_usable": con.execute(f"SELECT vehicle, count(*) FROM models WHERE {T.usable_models_sql()} "
+                                    "GROUP BY vehicle").fetchall(),
+        }
     finally:
         con.close()
-    drifts = T.drift_table(frames)
-    flagged = T.flagged_vehicles(drifts)
-    by_vm = {(d.vehicle, d.metric): d for d in drifts}
-    starts = [f["start_utc"].min() for f in frames.values() if len(f)]
-    t0 = min(starts) if starts else None
-    vehicles = sorted(set(flights["vehicle"]) | set(failures["vehicle"]))
-    usable = dict(n_usable)
 
+
+def _trend_figures(frames: dict, by_vm: dict, t0) -> list[tuple[str, bytes, T.Metric]]:
     figs: list[tuple[str, bytes, T.Metric]] = []
     for m in T.METRICS:
         f = frames.get(m.name)
@@ -125,20 +122,27 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
             warnings.filterwarnings("ignore", module="matplotlib")
             png = trend_figure(series, m, {v: by_vm.get((v, m.name)) for v in series}, t0)
         figs.append((f"trend_{m.name}.png", png, m))
+    return figs
 
-    # fleet table
+
+def _fleet_table(d: dict, vehicles: list, drifts: list) -> str:
+    flights, models, failures, usable = d["flights"], d["models"], d["failures"], dict(d["n_usable"])
     fleet_rows = []
     for v in vehicles:
         fv = flights[flights["vehicle"] == v]
-        flags = [d.metric for d in drifts if d.vehicle == v and d.flagged]
+        flags = [x.metric for x in drifts if x.vehicle == v and x.flagged]
         fleet_rows.append((v, len(fv), str(fv["date"].min()) if len(fv) else "n/a",
                            str(fv["date"].max()) if len(fv) else "n/a",
                            int((models["vehicle"] == v).sum()), int(usable.get(v, 0)),
                            int((failures["vehicle"] == v).sum()),
                            Raw("<b>FLAGGED</b>") if flags else "no", ", ".join(flags) or "-"))
-    fleet_html = table(["vehicle", "flights", "first date", "last date", "models", "models trended", "failures",
-                        "drift", "drifting metrics"], fleet_rows, table_id="fleet", text_columns=(0, 2, 3, 7, 8),
-                       wrap_columns=(8,))
+    return table(["vehicle", "flights", "first date", "last date", "models", "models trended", "failures",
+                  "drift", "drifting metrics"], fleet_rows, table_id="fleet", text_columns=(0, 2, 3, 7, 8),
+                 wrap_columns=(8,))
+
+
+def _drift_parts(drifts: list) -> list[str]:
+    """The drift section: the test's method, the drift table, the metrics' thresholds."""
     drift_rows = [(d.vehicle, d.metric, d.n_points, d.span_days, d.slope_per_day, d.ci_low, d.ci_high, d.change,
                    d.threshold, d.threshold_kind, Raw("<b>yes</b>") if d.flagged else "no", d.reason)
                   for d in drifts]
@@ -155,13 +159,10 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
     thresholds = table(["metric", "source", "unit", "threshold", "kind"],
                        [(m.name, f"{m.table}.{m.column}", m.unit, m.threshold, m.kind) for m in T.METRICS],
                        text_columns=(0, 1, 2, 4))
-    trend_html = [figrow([figure(png, alt=m.label, caption=f"{m.label} ({m.unit}); dashed: Theil-Sen line of a "
-                                 "flagged vehicle", filename=name) for name, png, m in figs])] if figs else \
-        [note("no flight has a UTC start time: no trends")]
-    fail_html = table(["vehicle", "log", "reason"], [(r["vehicle"], r["log_path"], r["reason"])
-                                                     for r in _records(failures)],
-                      table_id="failures", text_columns=(0, 1, 2), wrap_columns=(2,)) if len(failures) else \
-        note("no failures: every log was read")
+    return [method, drift_html, thresholds]
+
+
+def _flights_table(flights, models, releases) -> str:
     model_by = {(r["log_hash"], r["boot"]): r for r in _records(models)}
     em = releases[(releases["signal"] == "filtered") & (releases["release_index"] == 0)]
     em_by = {(r["log_hash"], r["boot"]): r for r in _records(em)}
@@ -175,9 +176,30 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
                             m.get("dc_gain"), m.get("fit_validation_pct"),
                             m.get("verdict") or ("refused" if m.get("error") else "n/a"), e.get("max_error_m"),
                             e.get("compensation_time_s")))
-    flights_html = table(["vehicle", "start (UTC)", "log", "boot", "duration (s)", "hover throttle", "BAT.Res (Ohm)",
-                          "DC gain", "validation fit (%)", "model verdict", "E_M (m)", "T_C (s)"], flight_rows,
-                         table_id="flights", text_columns=(0, 1, 2, 9))
+    return table(["vehicle", "start (UTC)", "log", "boot", "duration (s)", "hover throttle", "BAT.Res (Ohm)",
+                  "DC gain", "validation fit (%)", "model verdict", "E_M (m)", "T_C (s)"], flight_rows,
+                 table_id="flights", text_columns=(0, 1, 2, 9))
+
+
+def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *,
+                       command: Sequence[str] = ()) -> dict:
+    """Write the fleet report of ``dataset`` into ``out_dir``; returns a summary (flagged vehicles, counts)."""
+    d = _read_dataset(dataset)
+    flights, failures, frames = d["flights"], d["failures"], d["frames"]
+    drifts = T.drift_table(frames)
+    flagged = T.flagged_vehicles(drifts)
+    by_vm = {(x.vehicle, x.metric): x for x in drifts}
+    starts = [f["start_utc"].min() for f in frames.values() if len(f)]
+    t0 = min(starts) if starts else None
+    vehicles = sorted(set(flights["vehicle"]) | set(failures["vehicle"]))
+    figs = _trend_figures(frames, by_vm, t0)
+    trend_html = [figrow([figure(png, alt=m.label, caption=f"{m.label} ({m.unit}); dashed: Theil-Sen line of a "
+                                 "flagged vehicle", filename=name) for name, png, m in figs])] if figs else \
+        [note("no flight has a UTC start time: no trends")]
+    fail_html = table(["vehicle", "log", "reason"], [(r["vehicle"], r["log_path"], r["reason"])
+                                                     for r in _records(failures)],
+                      table_id="failures", text_columns=(0, 1, 2), wrap_columns=(2,)) if len(failures) else \
+        note("no failures: every log was read")
     n_f = len(flights)
     subtitle = (f"{n_f} flights of {len(vehicles)} vehicles"
                 + (f", {flights['date'].min()} to {flights['date'].max()}" if n_f else "")
@@ -186,15 +208,16 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
               + (f"<p>command: <code>{esc(' '.join(command))}</code></p>" if command else "")
               + '<p>beside this page: <a href="drift.json">drift.json</a>, figures/, flights/</p>')
     html = page(title="logtool fleet report", subtitle=subtitle, footer=footer, sections=[
-        ("fleet", "Fleet", section("fleet", "Fleet", [fleet_html])),
-        ("drift", "Drift", section("drift", "Drift flags", [method, drift_html, thresholds])),
+        ("fleet", "Fleet", section("fleet", "Fleet", [_fleet_table(d, vehicles, drifts)])),
+        ("drift", "Drift", section("drift", "Drift flags", _drift_parts(drifts))),
         ("trends", "Trends", section("trends", "Trends per vehicle", trend_html)),
         ("failures", "Failures", section("failures", "Failures", [fail_html])),
-        ("flights", "Flights", section("flights", "Flights", [flights_html])),
+        ("flights", "Flights", section("flights", "Flights", [_flights_table(flights, d["models"],
+                                                                               d["releases"])])),
     ])
     by_log: dict = {}
-    for name, df in (("flights", flights), ("models", models), ("releases", releases), ("events", events)):
-        for r in _records(df):
+    for name in ("flights", "models", "releases", "events"):
+        for r in _records(d[name]):
             by_log.setdefault(r["log_hash"], {}).setdefault(name, []).append(r)
     try:
         _write(out_dir, html, figs, drifts, by_log)
@@ -203,7 +226,7 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
             raise
         raise OutputError(f"cannot write the fleet report to {out_dir}: {exc.strerror or exc}") from None
     return {"flights": n_f, "vehicles": vehicles, "failures": len(failures), "flagged": flagged,
-            "drift": [d.to_dict() for d in drifts], "out": str(out_dir)}
+            "drift": [x.to_dict() for x in drifts], "out": str(out_dir)}
 
 
 def _write(out_dir, html, figs, drifts, by_log: dict) -> None:
