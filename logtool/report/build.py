@@ -148,20 +148,7 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
         group = (f.controller, f.load_kg)
         full = all_flights or group not in seen_groups
         seen_groups.add(group)
-        recs = sorted((r for r in all_frecs if str(r.get("results_file")) == str(f.results_file)
-                       and r.get("log") == f.log),
-                      key=lambda r: (D.num(r.get("release_t_s")) or 0.0,
-                                     D._SIGNAL_PREFERENCE.get(r.get("signal"), 9)))
-        name = H.Raw(f'<span id="flight-{i}">{H.esc(f.name)}</span>')
-        if not recs:
-            rows.append((name, f.controller or "n/a", f.load_kg, "n/a", None, None, None, None, None,
-                         None, None, "no flight record (no release evaluated)"))
-        for j, r in enumerate(recs):
-            rows.append((name if j == 0 else "", f.controller or "n/a", f.load_kg,
-                         str(r.get("signal", "n/a")), D.num(r.get("release_t_s")),
-                         D.num(r.get("reference_m")), D.num(r.get("max_error_m")),
-                         D.num(r.get("steady_state_error_m")), D.num(r.get("compensation_time_s")),
-                         D.num(r.get("overshoot_pct")), D.num(r.get("iae")), str(r.get("note") or "")))
+        rows += _flight_index_rows(i, f, all_frecs)
         head = f"<h3>{H.esc(f.name)}: {H.esc(f.controller or 'n/a')}, {H.esc(H.fmt(f.load_kg))} kg</h3>"
         if f.log_path is None:
             msg = (f"{f.name}: time-series figure not drawn: the log is no longer at its recorded "
@@ -179,51 +166,83 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
             msg = f"{f.name}: time-series figure not drawn: {s}"
             (details if full else notes).append((head if full else "") + H.note(msg))
             continue
-        rel_t = D.num(rec.get("release_t_s"))
-        if rel_t is None and f.release_events:
-            rel_t = D.num(f.release_events[0].get("t_s"))
-        ref = D.num(rec.get("reference_m"))
-        alt = s["altitude"]
-        parts = []
-        title = f"{f.name} ({f.controller or 'n/a'}, {H.fmt(f.load_kg)} kg)"
-        if full:
-            ch = {k: s[k] for k in ("altitude", "filtered", "load", "pilot")}
-            fig = F.flight_panels(
-                {k: (c.t_s if c is not None else None) for k, c in ch.items()},
-                *(c.values if c is not None else None for c in ch.values()),
-                release_t_s=rel_t, reference_m=ref, controller=f.controller or "", title=title,
-                altitude_label=f"measured ({alt.source})" if alt is not None else "measured",
-                filtered_label=f"filtered ({s['filtered'].source})" if s["filtered"] is not None
-                else "filtered")
-            parts.append(figs.add(fig, f"flight_{Path(f.name).stem}", alt=f"flight {f.name}",
-                                  caption="Altitude with the reference from the release, filtered "
-                                          "altitude, load PWM and pilot PWM (seed's Figures 4.39-4.47)."))
-        if alt is not None and rel_t is not None and ref is not None:
-            kw = dict(release_t_s=rel_t, reference_m=ref, max_error_m=D.num(rec.get("max_error_m")),
-                      steady_state_error_m=D.num(rec.get("steady_state_error_m")),
-                      compensation_time_s=D.num(rec.get("compensation_time_s")),
-                      controller=f.controller or "", signal=str(rec.get("signal") or "measured"))
-            if s["filtered"] is not None:
-                kw.update(filtered_t_s=s["filtered"].t_s, filtered_m=s["filtered"].values)
-            if full:
-                fig = F.release_zoom(alt.t_s, alt.values, title=f"Release window: {title}", **kw)
-                parts.append(figs.add(fig, f"release_{Path(f.name).stem}", alt=f"release {f.name}",
-                                      caption="E_M, E_SS, T_C and the \u00b10.15 m band "
-                                              "(seed's Figure 4.41)."))
-            grid.append({"row": f"{f.controller or 'n/a'}, {H.fmt(f.load_kg, 1)} kg",
-                         "order": (order.index(f.controller or "n/a"), D.load_sort_key(f.load_kg)),
-                         "name": Path(f.name).stem, "controller": f.controller or "",
-                         "t_s": alt.t_s, "altitude_m": alt.values,
-                         "filtered_t_s": kw.get("filtered_t_s"), "filtered_m": kw.get("filtered_m"),
-                         "release_t_s": rel_t, "reference_m": ref,
-                         "steady_state_error_m": kw["steady_state_error_m"],
-                         "compensation_time_s": kw["compensation_time_s"]})
-        elif rel_t is None:
-            parts.append(H.note(f"{f.name}: no release in this flight, no release-window figure."))
+        parts = _flight_figures(f, rec, s, full, figs, order, grid)
         if full:
             figs_html = [p for p in parts if p.startswith("<figure")]
             others = [p for p in parts if not p.startswith("<figure")]
             details.append(head + H.figrow(figs_html) + "\n".join(others))
+    return _flights_body(grid, notes, rows, details, figs, all_flights)
+
+
+def _flight_index_rows(i: int, f: D.Flight, all_frecs: list[dict]) -> list[tuple]:
+    """The rows of one flight in the indices table: one per release and signal evaluated."""
+    recs = sorted((r for r in all_frecs if str(r.get("results_file")) == str(f.results_file)
+                   and r.get("log") == f.log),
+                  key=lambda r: (D.num(r.get("release_t_s")) or 0.0,
+                                 D._SIGNAL_PREFERENCE.get(r.get("signal"), 9)))
+    name = H.Raw(f'<span id="flight-{i}">{H.esc(f.name)}</span>')
+    rows = []
+    if not recs:
+        rows.append((name, f.controller or "n/a", f.load_kg, "n/a", None, None, None, None, None,
+                     None, None, "no flight record (no release evaluated)"))
+    for j, r in enumerate(recs):
+        rows.append((name if j == 0 else "", f.controller or "n/a", f.load_kg,
+                     str(r.get("signal", "n/a")), D.num(r.get("release_t_s")),
+                     D.num(r.get("reference_m")), D.num(r.get("max_error_m")),
+                     D.num(r.get("steady_state_error_m")), D.num(r.get("compensation_time_s")),
+                     D.num(r.get("overshoot_pct")), D.num(r.get("iae")), str(r.get("note") or "")))
+    return rows
+
+
+def _flight_figures(f: D.Flight, rec: dict, s: dict, full: bool, figs: _Figures, order: list,
+                    grid: list[dict]) -> list[str]:
+    """One flight's figures (``full``) or notes; its release window appended to ``grid``."""
+    rel_t = D.num(rec.get("release_t_s"))
+    if rel_t is None and f.release_events:
+        rel_t = D.num(f.release_events[0].get("t_s"))
+    ref = D.num(rec.get("reference_m"))
+    alt = s["altitude"]
+    parts = []
+    title = f"{f.name} ({f.controller or 'n/a'}, {H.fmt(f.load_kg)} kg)"
+    if full:
+        ch = {k: s[k] for k in ("altitude", "filtered", "load", "pilot")}
+        fig = F.flight_panels(
+            {k: (c.t_s if c is not None else None) for k, c in ch.items()},
+            *(c.values if c is not None else None for c in ch.values()),
+            release_t_s=rel_t, reference_m=ref, controller=f.controller or "", title=title,
+            altitude_label=f"measured ({alt.source})" if alt is not None else "measured",
+            filtered_label=f"filtered ({s['filtered'].source})" if s["filtered"] is not None
+            else "filtered")
+        parts.append(figs.add(fig, f"flight_{Path(f.name).stem}", alt=f"flight {f.name}",
+                              caption="Altitude with the reference from the release, filtered "
+                                      "altitude, load PWM and pilot PWM (seed's Figures 4.39-4.47)."))
+    if alt is not None and rel_t is not None and ref is not None:
+        kw = dict(release_t_s=rel_t, reference_m=ref, max_error_m=D.num(rec.get("max_error_m")),
+                  steady_state_error_m=D.num(rec.get("steady_state_error_m")),
+                  compensation_time_s=D.num(rec.get("compensation_time_s")),
+                  controller=f.controller or "", signal=str(rec.get("signal") or "measured"))
+        if s["filtered"] is not None:
+            kw.update(filtered_t_s=s["filtered"].t_s, filtered_m=s["filtered"].values)
+        if full:
+            fig = F.release_zoom(alt.t_s, alt.values, title=f"Release window: {title}", **kw)
+            parts.append(figs.add(fig, f"release_{Path(f.name).stem}", alt=f"release {f.name}",
+                                  caption="E_M, E_SS, T_C and the \u00b10.15 m band "
+                                          "(seed's Figure 4.41)."))
+        grid.append({"row": f"{f.controller or 'n/a'}, {H.fmt(f.load_kg, 1)} kg",
+                     "order": (order.index(f.controller or "n/a"), D.load_sort_key(f.load_kg)),
+                     "name": Path(f.name).stem, "controller": f.controller or "",
+                     "t_s": alt.t_s, "altitude_m": alt.values,
+                     "filtered_t_s": kw.get("filtered_t_s"), "filtered_m": kw.get("filtered_m"),
+                     "release_t_s": rel_t, "reference_m": ref,
+                     "steady_state_error_m": kw["steady_state_error_m"],
+                     "compensation_time_s": kw["compensation_time_s"]})
+    elif rel_t is None:
+        parts.append(H.note(f"{f.name}: no release in this flight, no release-window figure."))
+    return parts
+
+
+def _flights_body(grid: list[dict], notes: list[str], rows: list, details: list[str], figs: _Figures,
+                  all_flights: bool) -> str:
     body = []
     if grid:
         grid.sort(key=lambda p: p["order"])
@@ -247,7 +266,24 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
 def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
     v = D.model_views(mf.doc)
     stem = f"model{k}_{mf.path.stem}"
-    body = [f"<h3>{H.esc(mf.path.name)}</h3>"]
+    body = [f"<h3>{H.esc(mf.path.name)}</h3>"] + _model_tables(mf, k, v) + _model_figures(v, stem, figs)
+    dmc, fo = v["dmc"] or {}, v["foptd"] or {}
+    if dmc or fo:
+        body.append(H.table(
+            ["K (m/m)", "tau (s)", "delay (s)", "Method", "p", "c", "k", "Sample time (s)"],
+            [(D.num(fo.get("K")), D.num(fo.get("tau_s")), D.num(fo.get("delay_s")),
+              str(fo.get("method", "n/a")), _int(dmc.get("p")), _int(dmc.get("c")), _int(dmc.get("k")),
+              D.num(dmc.get("ts_s")))],
+            caption="FOPTD model and the DMC horizons its tuning rules give (seed's Table 3.1)",
+            table_id=f"dmc-{k}", text_columns=(3,)))
+    # Tables first, then the figures side by side.
+    return ("\n".join(b for b in body if not b.startswith("<figure"))
+            + H.figrow([b for b in body if b.startswith("<figure")]))
+
+
+def _model_tables(mf: D.InputFile, k: int, v: dict) -> list[str]:
+    """The model file's source, ARX model, fits, verdict, warnings and candidate segments."""
+    body = []
     src = mf.doc.get("source") or {}
     logs = ", ".join(Path(str(l.get("path", ""))).name for l in src.get("logs") or [])
     body.append(H.table(["Logs", "Input", "Output", "Sample time (s)", "Segments"],
@@ -285,6 +321,12 @@ def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
               str(c.get("status", "")), str(c.get("reason", ""))) for c in v["segments"]],
             caption="Candidate segments and what became of each", table_id=f"segments-{k}",
             text_columns=(0, 1, 2, 3, 4, 5, 6), wrap_columns=(6,)))
+    return body
+
+
+def _model_figures(v: dict, stem: str, figs: _Figures) -> list[str]:
+    """Validation, residual tests, step response and RLS figures (with the table of a1 across releases)."""
+    body = []
     if v["validation"]:
         d = v["validation"]
         body.append(figs.add(F.validation_fit(d["t_s"], d["y_measured"], d["y_simulated"],
@@ -323,18 +365,7 @@ def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
                                 [(D.num(r.get("t_s")), D.num(r.get("a1_before")), D.num(r.get("a1_after")),
                                   D.num(r.get("delta_a1"))) for r in d["releases"]],
                                 caption="a1 across each release", text_columns=()))
-    dmc, fo = v["dmc"] or {}, v["foptd"] or {}
-    if dmc or fo:
-        body.append(H.table(
-            ["K (m/m)", "tau (s)", "delay (s)", "Method", "p", "c", "k", "Sample time (s)"],
-            [(D.num(fo.get("K")), D.num(fo.get("tau_s")), D.num(fo.get("delay_s")),
-              str(fo.get("method", "n/a")), _int(dmc.get("p")), _int(dmc.get("c")), _int(dmc.get("k")),
-              D.num(dmc.get("ts_s")))],
-            caption="FOPTD model and the DMC horizons its tuning rules give (seed's Table 3.1)",
-            table_id=f"dmc-{k}", text_columns=(3,)))
-    # Tables first, then the figures side by side.
-    return ("\n".join(b for b in body if not b.startswith("<figure"))
-            + H.figrow([b for b in body if b.startswith("<figure")]))
+    return body
 
 
 def _models_table(models) -> str:
@@ -388,56 +419,77 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
                            "section): " + ", ".join(f"{m} ({v})" for m, v in flagged)
                            + ". Their indices describe the model as much as the controllers."))
     if rrecs:
-        summary = D.replay_table(rrecs)
-        body.append(H.table(
-            ["Plant", "Scenario", "Controller", "Load (kg)", "Replays", "Stable"]
-            + [_METRIC_HEADERS[m] for m in D.METRICS],
-            [(r["plant"], r["scenario"], H.swatch(F.controller_colour(r["controller"]), r["controller"]),
-              r["load_kg"], r["replays"], r["stable"])
-             + tuple(H.mean_sd(r[f"{m}_mean"], r[f"{m}_sd"], r[f"{m}_missing"]) for m in D.METRICS)
-             for r in summary],
-            caption="Replays (layout of the seed's Table 4.3): mean \u00b1 sample standard deviation over "
-                    "the stable replays only (identified plants: over the model files); unstable runs are "
-                    "listed below, never averaged", table_id="replay-summary",
-            text_columns=(0, 1, 2)))
-        stable = D.stable_replays(rrecs)
-        boxes = []
-        for m in BOX_METRICS:
-            vals = D.box_values(stable, m)
-            if any(v is not None for vs in vals.values() for v in vs):
-                boxes.append(figs.add(F.box_plot(vals, m), f"replay_boxplot_{m}", alt=f"replay box plot of {m}",
-                                      caption=f"{F.METRIC_LABELS[m]} of the stable replays, autopilot "
-                                              "included: one box per load (seed's Figure 4.48)."))
-        if boxes:
-            body.append(H.figrow(boxes))
-        bad = D.unstable_replays(rrecs)
-        if bad:
-            body.append(H.table(
-                ["Plant", "Log / model", "Scenario", "Controller", "Load (kg)", "Reason", "From (s)", "Note"],
-                [(str(r.get("plant") or "identified"), Path(str(r.get("log"))).name, str(r.get("scenario")),
-                  H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
-                  D.num(r.get("load_kg")), str(r.get("unstable_reason") or "diverged"),
-                  D.num(r.get("unstable_at_s") if r.get("unstable_at_s") is not None else r.get("diverged_at_s")),
-                  str(r.get("note") or "")) for r in bad],
-                caption=f"Unstable replays ({len(bad)}): left out of the means and box plots above",
-                table_id="unstable-replays", text_columns=(0, 1, 2, 3, 5, 7), wrap_columns=(7,)))
+        body += _replay_summary(rrecs, figs)
     if rrecs and len(rrecs) <= MAX_REPLAY_ROWS:
-        rows = [(Path(str(r.get("log"))).name + (f" ({r['model_verdict']} model)" if r.get("model_verdict")
-                                                 in ("caution", "rejected") else ""),
-                 str(r.get("plant") or "identified"), str(r.get("scenario")),
-                 H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
-                 D.num(r.get("load_kg")), D.num(r.get("max_error_m")), D.num(r.get("steady_state_error_m")),
-                 D.num(r.get("compensation_time_s")), D.num(r.get("overshoot_pct")), D.num(r.get("iae")),
-                 "yes" if r.get("stable") else f"no ({r.get('unstable_reason') or 'diverged'})")
-                for r in sorted(rrecs, key=lambda r: (str(r.get("log")), str(r.get("scenario")),
-                                                      F.controller_order([str(x.get("controller")) for x in rrecs])
-                                                      .index(str(r.get("controller")))))]
-        body.append(H.table(["Log", "Plant", "Scenario", "Controller", "Load (kg)", "E_M (m)", "E_SS (m)",
-                             "T_C (s)", "O_V (%)", "IAE (m s)", "Stable"], rows,
-                            caption="Every replay (indices on the measured altitude)", table_id="replays",
-                            text_columns=(0, 1, 2, 3, 10)))
+        body.append(_replay_rows(rrecs))
     elif rrecs:
         body.append(H.note(f"The {len(rrecs)} replays one by one are in results.csv beside this page."))
+    body += _controller_settings(inputs, records)
+    if not body:
+        body.append(H.note("No replay in the results files."))
+    return H.section("replay", "Replay", body)
+
+
+def _replay_summary(rrecs: list[dict], figs: _Figures) -> list[str]:
+    """Table 4.3's layout over the stable replays, their box plots, and the unstable replays."""
+    body = []
+    summary = D.replay_table(rrecs)
+    body.append(H.table(
+        ["Plant", "Scenario", "Controller", "Load (kg)", "Replays", "Stable"]
+        + [_METRIC_HEADERS[m] for m in D.METRICS],
+        [(r["plant"], r["scenario"], H.swatch(F.controller_colour(r["controller"]), r["controller"]),
+          r["load_kg"], r["replays"], r["stable"])
+         + tuple(H.mean_sd(r[f"{m}_mean"], r[f"{m}_sd"], r[f"{m}_missing"]) for m in D.METRICS)
+         for r in summary],
+        caption="Replays (layout of the seed's Table 4.3): mean \u00b1 sample standard deviation over "
+                "the stable replays only (identified plants: over the model files); unstable runs are "
+                "listed below, never averaged", table_id="replay-summary",
+        text_columns=(0, 1, 2)))
+    stable = D.stable_replays(rrecs)
+    boxes = []
+    for m in BOX_METRICS:
+        vals = D.box_values(stable, m)
+        if any(v is not None for vs in vals.values() for v in vs):
+            boxes.append(figs.add(F.box_plot(vals, m), f"replay_boxplot_{m}", alt=f"replay box plot of {m}",
+                                  caption=f"{F.METRIC_LABELS[m]} of the stable replays, autopilot "
+                                          "included: one box per load (seed's Figure 4.48)."))
+    if boxes:
+        body.append(H.figrow(boxes))
+    bad = D.unstable_replays(rrecs)
+    if bad:
+        body.append(H.table(
+            ["Plant", "Log / model", "Scenario", "Controller", "Load (kg)", "Reason", "From (s)", "Note"],
+            [(str(r.get("plant") or "identified"), Path(str(r.get("log"))).name, str(r.get("scenario")),
+              H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
+              D.num(r.get("load_kg")), str(r.get("unstable_reason") or "diverged"),
+              D.num(r.get("unstable_at_s") if r.get("unstable_at_s") is not None else r.get("diverged_at_s")),
+              str(r.get("note") or "")) for r in bad],
+            caption=f"Unstable replays ({len(bad)}): left out of the means and box plots above",
+            table_id="unstable-replays", text_columns=(0, 1, 2, 3, 5, 7), wrap_columns=(7,)))
+    return body
+
+
+def _replay_rows(rrecs: list[dict]) -> str:
+    """Every replay, one row each."""
+    rows = [(Path(str(r.get("log"))).name + (f" ({r['model_verdict']} model)" if r.get("model_verdict")
+                                             in ("caution", "rejected") else ""),
+             str(r.get("plant") or "identified"), str(r.get("scenario")),
+             H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
+             D.num(r.get("load_kg")), D.num(r.get("max_error_m")), D.num(r.get("steady_state_error_m")),
+             D.num(r.get("compensation_time_s")), D.num(r.get("overshoot_pct")), D.num(r.get("iae")),
+             "yes" if r.get("stable") else f"no ({r.get('unstable_reason') or 'diverged'})")
+            for r in sorted(rrecs, key=lambda r: (str(r.get("log")), str(r.get("scenario")),
+                                                  F.controller_order([str(x.get("controller")) for x in rrecs])
+                                                  .index(str(r.get("controller")))))]
+    return H.table(["Log", "Plant", "Scenario", "Controller", "Load (kg)", "E_M (m)", "E_SS (m)",
+                    "T_C (s)", "O_V (%)", "IAE (m s)", "Stable"], rows,
+                   caption="Every replay (indices on the measured altitude)", table_id="replays",
+                   text_columns=(0, 1, 2, 3, 10))
+
+
+def _controller_settings(inputs: D.ReportInputs, records: list[dict]) -> list[str]:
+    """The controllers' parameters (the results files' config) and their compute cost (Table 4.4)."""
+    body = []
     params = []
     for rf in inputs.results:
         cfg = rf.doc.get("config") or {}
@@ -459,9 +511,7 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
     elif records:
         body.append(H.note("Compute cost (Table 4.4): not measured (logtool evaluate --no-timing); "
                            "benchmarks/replay.py measures it."))
-    if not body:
-        body.append(H.note("No replay in the results files."))
-    return H.section("replay", "Replay", body)
+    return body
 
 
 def _short(v) -> str:
