@@ -250,6 +250,66 @@ class ScenarioPlan:
     load_step_m: float | None = None
 
 
+def _dropoff(k_pre, n, d, load_kg, sizing, switch_models, release_response):
+    """The dropoff's load (``d`` filled in place): ``(dout, mode, start, switches)``."""
+    dout, start, switches = None, "nominal", []
+    if release_response is not None:
+        dout = np.zeros(n)
+        dout[k_pre:] = release_response(n - k_pre)
+        mode = "release-response"
+        start = "before"
+        if switch_models:
+            switches = [(k_pre, "after")]
+    elif switch_models:
+        start, switches, mode = "before", [(k_pre, "after")], "switch"
+    else:
+        d[k_pre:] = release_disturbance_m(load_kg, sizing)
+        mode = "input-step"
+    return dout, mode, start, switches
+
+
+def _pick_and_place(k_pre, k_place, n, d, load_kg, sizing, switch_models, release_response):
+    """The pick at ``k_pre`` and the place at ``k_place`` (``d`` filled in place): ``(dout, mode, start, switches)``."""
+    dout, start, switches = None, "nominal", []
+    if release_response is not None:
+        dout = np.zeros(n)
+        dout[k_pre:] -= release_response(n - k_pre)
+        dout[k_place:] += release_response(n - k_place)
+        mode = "release-response"
+        if switch_models:
+            start, switches = "after", [(k_pre, "before"), (k_place, "after")]
+        else:
+            start = "before"
+    elif switch_models:
+        start, switches, mode = "after", [(k_pre, "before"), (k_place, "after")], "switch"
+    else:
+        d[k_pre:k_place] = pick_disturbance_m(load_kg, sizing)
+        # after placing, the thrust is back to the unloaded hover: no offset left
+        mode = "input-step"
+    return dout, mode, start, switches
+
+
+def _load_scenario(name, ts_s, k_pre, r, d, load_kg, sizing, cfg, dc_gain) -> ScenarioPlan:
+    """One of :data:`LOAD_SCENARIOS`: the load as an input step, an output step or a model switch."""
+    release = k_pre * ts_s
+    n = r.size
+    drop = cfg.load_direction == "drop"
+    size = release_disturbance_m(load_kg, sizing) if drop else pick_disturbance_m(load_kg, sizing)
+    dout, start, switches = None, "nominal", []
+    if name == "input-step":
+        d[k_pre:] = size
+        step = size
+    elif name == "output-step":
+        step = size * float(dc_gain)
+        dout = np.zeros(n)
+        dout[k_pre:] = step
+    else:
+        step = None
+        # "before" is the loaded vehicle, "after" the unloaded one (a pick goes the other way)
+        start, switches = ("before", [(k_pre, "after")]) if drop else ("after", [(k_pre, "before")])
+    return ScenarioPlan(name, ts_s, r, d, switches, start, release, release, name, dout, step)
+
+
 def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayConfig,
          switch_models: bool, release_response=None, sizing: LoadSizing | None = None,
          dc_gain: float = 1.0) -> ScenarioPlan:
@@ -286,54 +346,14 @@ def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayC
     mode = "none"
     if name == "dropoff":
         release = k_pre * ts_s
-        if release_response is not None:
-            dout = np.zeros(n)
-            dout[k_pre:] = release_response(n - k_pre)
-            mode = "release-response"
-            start = "before"
-            if switch_models:
-                switches = [(k_pre, "after")]
-        elif switch_models:
-            start, switches, mode = "before", [(k_pre, "after")], "switch"
-        else:
-            d[k_pre:] = release_disturbance_m(load_kg, sizing)
-            mode = "input-step"
+        dout, mode, start, switches = _dropoff(k_pre, n, d, load_kg, sizing, switch_models, release_response)
     elif name == "pick-and-place":
         k_place = k_pre + int(round(cfg.hold_s / ts_s))
         release = k_place * ts_s
-        if release_response is not None:
-            dout = np.zeros(n)
-            dout[k_pre:] -= release_response(n - k_pre)
-            dout[k_place:] += release_response(n - k_place)
-            mode = "release-response"
-            if switch_models:
-                start, switches = "after", [(k_pre, "before"), (k_place, "after")]
-            else:
-                start = "before"
-        elif switch_models:
-            start, switches, mode = "after", [(k_pre, "before"), (k_place, "after")], "switch"
-        else:
-            d[k_pre:k_place] = pick_disturbance_m(load_kg, sizing)
-            # after placing, the thrust is back to the unloaded hover: no offset left
-            mode = "input-step"
+        dout, mode, start, switches = _pick_and_place(k_pre, k_place, n, d, load_kg, sizing, switch_models,
+                                                      release_response)
     elif name in LOAD_SCENARIOS:
-        release = k_pre * ts_s
-        drop = cfg.load_direction == "drop"
-        size = release_disturbance_m(load_kg, sizing) if drop else pick_disturbance_m(load_kg, sizing)
-        mode = name
-        if name == "input-step":
-            d[k_pre:] = size
-            step = size
-        elif name == "output-step":
-            step = size * float(dc_gain)
-            dout = np.zeros(n)
-            dout[k_pre:] = step
-        else:
-            step = None
-            # "before" is the loaded vehicle, "after" the unloaded one (a pick goes the other way)
-            start, switches = ("before", [(k_pre, "after")]) if drop else ("after", [(k_pre, "before")])
-        t_eval = release
-        return ScenarioPlan(name, ts_s, r, d, switches, start, t_eval, release, mode, dout, step)
+        return _load_scenario(name, ts_s, k_pre, r, d, load_kg, sizing, cfg, dc_gain)
     elif name == "step":
         r[k_pre:] += cfg.step_m
     elif name == "ramp":
