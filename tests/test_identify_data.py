@@ -98,13 +98,15 @@ def test_release_disturbance_recovered_from_synthetic_flight():
     assert abs(resp[-1]) < 0.1 and rd["stable"]
 
 
-def test_identify_reads_each_log_once(monkeypatch):
+def test_identify_reads_each_log_once():
     """identify builds one log three ways (trimmed, untrimmed, with the releases for RLS):
-    the log is hashed, its holding interval and releases searched and each interval
-    resampled once for all of them."""
+    given the log as a LogSource, it searches the holding interval and the releases and
+    resamples each interval once for all of them (a second source of the log would
+    leave these counts short: the work done there)."""
     import warnings
 
-    from logtool import events
+    from logtool.io import read_log
+    from logtool.sysid.pipeline import one_log
     from logtool.workflows.identify import identify_logs
 
     from tests.conftest import SAMPLE_LOGS
@@ -112,26 +114,16 @@ def test_identify_reads_each_log_once(monkeypatch):
     log = SAMPLE_LOGS / "pid_400g_s1.bin"
     if not log.exists():
         pytest.skip(f"{log} not made yet (make sample logs)")
-    calls = {"sha256": 0, "holding": 0, "releases": 0, "resample": 0}
-
-    def counted(name, fn):
-        def wrapper(*a, **k):
-            calls[name] += 1
-            return fn(*a, **k)
-        return wrapper
-
-    monkeypatch.setattr(D, "sha256_file", counted("sha256", D.sha256_file))
-    monkeypatch.setattr(D, "holding_interval", counted("holding", D.holding_interval))
-    monkeypatch.setattr(events, "load_releases", counted("releases", events.load_releases))
-    monkeypatch.setattr(D._channels, "resample", counted("resample", D._channels.resample))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        m = identify_logs([log], output="CTUN.Alt")
+        src = D.LogSource(one_log(read_log(log), None), D.DEFAULT_INPUT, "CTUN.Alt", None)
+        m = identify_logs([src], output="CTUN.Alt")
     assert m.doc["rls"] is not None and m.doc["release_disturbance"] is not None
+    assert m.doc["source"]["logs"][0]["sha256"] == src.info["sha256"]
     # resampled once per distinct interval: the two pieces either side of the release
     # (nothing quiet to trim, so the untrimmed data are the same two) and the RLS piece
     assert len(m.doc["source"]["segments"]) == 2 and m.doc["whole_interval"] is None
-    assert calls == {"sha256": 1, "holding": 1, "releases": 1, "resample": 3}, calls
+    assert dict(src.computed) == {"candidates": 1, "holding": 1, "releases": 1, "piece": 3}, src.computed
 
 
 def test_release_disturbance_refuses_an_unstable_plant():

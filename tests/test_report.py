@@ -334,13 +334,13 @@ def test_flight_without_its_log_keeps_its_rows(tmp_path):
     assert (tmp_path / "rep" / "figures" / "boxplot_max_error_m.png").exists()
 
 
-def test_flight_figures_when_the_log_is_there(tmp_path, monkeypatch):
+def test_flight_figures_when_the_log_is_there(tmp_path):
     """Full figures for the first flight of each controller x load, every flight in the grid."""
     from types import SimpleNamespace
 
     logs = [tmp_path / f"f{i}.bin" for i in range(3)]
     for p in logs:
-        p.write_bytes(b"never read: flight_series is replaced below")
+        p.write_bytes(b"never read: the series reader below stands for the log")
     t = np.arange(0, 60, 0.05)
 
     def fake_series(path):
@@ -349,9 +349,8 @@ def test_flight_figures_when_the_log_is_there(tmp_path, monkeypatch):
         return {"altitude": ch(alt, "RFND.Dist"), "filtered": ch(alt, "CTUN.Alt"),
                 "load": ch(1100 + 800 * (t > 30), "RCOU.C9"), "pilot": None}
 
-    monkeypatch.setattr(D, "flight_series", fake_series)
     res = make_results(tmp_path, n_per_group=2, log_paths=logs, controllers=["pid", "admc"])
-    index = build_report([res], tmp_path / "rep", dpi=40)
+    index = build_report([res], tmp_path / "rep", dpi=40, series_reader=fake_series)
     names = {p.name for p in (tmp_path / "rep" / "figures").glob("*.png")}
     groups = 2 * len(LOADS)
     assert sum(n.startswith("flight_") for n in names) == groups
@@ -362,20 +361,20 @@ def test_flight_figures_when_the_log_is_there(tmp_path, monkeypatch):
     assert "no longer at its recorded path" not in text
 
     res = make_results(tmp_path, n_per_group=2, log_paths=logs, controllers=["pid"], name="one.json")
-    index = build_report([res], tmp_path / "rep_all", all_flights=True, dpi=40)
+    index = build_report([res], tmp_path / "rep_all", all_flights=True, dpi=40, series_reader=fake_series)
     names = {p.name for p in (tmp_path / "rep_all" / "figures").glob("*.png")}
     assert sum(n.startswith("flight_") for n in names) == len(LOADS) * 2
     assert "release_windows.png" in names
 
 
-def test_each_log_is_decoded_once(tmp_path, monkeypatch):
+def test_each_log_is_decoded_once(tmp_path):
     """Flights of several results files that share a log: the log is read once."""
     from collections import Counter
     from types import SimpleNamespace
 
     logs = [tmp_path / f"f{i}.bin" for i in range(3)]
     for p in logs:
-        p.write_bytes(b"never read: flight_series is replaced below")
+        p.write_bytes(b"never read: the counting reader below stands for the log")
     t = np.arange(0, 60, 0.05)
     reads = Counter()
 
@@ -385,10 +384,9 @@ def test_each_log_is_decoded_once(tmp_path, monkeypatch):
         alt = 5 + 0.6 * (1 - np.exp(-np.clip(t - 30, 0, None) / 0.5))
         return {"altitude": ch(alt, "CTUN.Alt"), "filtered": None, "load": None, "pilot": None}
 
-    monkeypatch.setattr(D, "flight_series", fake_series)
     a = make_results(tmp_path, n_per_group=2, log_paths=logs, controllers=["pid"], name="a.json")
     b = make_results(tmp_path, n_per_group=2, log_paths=logs, controllers=["admc"], name="b.json")
-    build_report([a, b], tmp_path / "rep", dpi=40)
+    build_report([a, b], tmp_path / "rep", dpi=40, series_reader=fake_series)
     assert reads == Counter({p.resolve(): 1 for p in logs})
 
 

@@ -133,8 +133,9 @@ def _boxplots(frecs: list[dict], figs: _Figures) -> dict[str, str]:
 
 
 def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list[dict],
-                     figs: _Figures, all_flights: bool) -> str:
+                     figs: _Figures, all_flights: bool, series_reader=None) -> str:
     """Grid of every release window, indices of every flight, figures of the first of each group."""
+    series_reader = series_reader or D.flight_series
     by_log: dict = {}
     for r in sorted(frecs, key=lambda r: D.num(r.get("release_t_s")) or 0.0):
         by_log.setdefault((str(r.get("results_file")), r.get("log")), r)  # the first release
@@ -158,7 +159,7 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
         key = f.log_path.resolve()
         if key not in series:  # the same log may be a flight of several results files
             try:
-                series[key] = D.flight_series(f.log_path)
+                series[key] = series_reader(f.log_path)
             except (LogtoolError, OSError) as exc:  # a damaged or unreadable log: a note, not a failure
                 series[key] = exc
         s = series[key]
@@ -591,8 +592,12 @@ def _reproduce_section(inputs: D.ReportInputs, figs: _Figures) -> str:
 
 
 def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool = False,
-           dpi: int = 80, max_replays: int = 6, max_models: int = 3) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
-    """The page, its figures (file name -> PNG) and its CSV tables, all in memory."""
+           dpi: int = 80, max_replays: int = 6, max_models: int = 3,
+           series_reader=None) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
+    """The page, its figures (file name -> PNG) and its CSV tables, all in memory.
+
+    ``series_reader``: as :func:`build_report`'s.
+    """
     figs = _Figures(dpi=dpi)
     records = D.all_records(inputs)
     frecs = D.flight_records(records)
@@ -615,7 +620,7 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
                          H.section("boxplots", "Box plots", [H.figrow(list(box_html.values()))])))
     if flights:
         sections.append(("flights-detail", "Flights", _flight_sections(flights, frecs, [r for r in records if r.get("source") == "flight"],
-                                    figs, all_flights)))
+                                    figs, all_flights, series_reader)))
     if inputs.models:
         body = [_models_table(inputs.models)]
         body += [_model_section(m, k, figs) for k, m in enumerate(inputs.models[:max_models])]
@@ -651,7 +656,7 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
 
 def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
                  command: Sequence[str] | None = None, all_flights: bool = False, dpi: int = 80,
-                 max_replays: int = 6, overwrite: bool = False) -> Path:
+                 max_replays: int = 6, overwrite: bool = False, series_reader=None) -> Path:
     """Write ``out_dir/index.html``, ``out_dir/figures/*.png`` and the CSV tables.
 
     Parameters
@@ -668,6 +673,9 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
     command
         The command line to record in the footer (default: ``logtool report`` +
         the paths).
+    series_reader
+        ``path -> signals`` of a flight's log, called once per log
+        (default :func:`logtool.report.data.flight_series`).
 
     Returns the path of ``index.html``.
     """
@@ -682,7 +690,7 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
         # Our figures are small; matplotlib's layout notes are not the user's business.
         warnings.filterwarnings("ignore", module="matplotlib")
         page, figures, tables = render(inputs, command=command, all_flights=all_flights, dpi=dpi,
-                                       max_replays=max_replays)
+                                       max_replays=max_replays, series_reader=series_reader)
     try:
         with atomic_dir(out, overwrite=overwrite) as tmp:
             umask = os.umask(0)

@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -182,6 +183,8 @@ class LogSource:
     ``logtool identify`` builds one log several ways (trimmed, untrimmed, with the
     releases for RLS); it passes the same sources to each :func:`build`, so that the
     log is hashed, its channels extracted and its events searched once.
+    :attr:`computed` counts each result made (``candidates``, ``holding``,
+    ``releases``, ``piece``), so that a caller can see what asking again saved.
     """
 
     def __init__(self, log, input: str | None = DEFAULT_INPUT, output: str | None = None,
@@ -205,11 +208,13 @@ class LogSource:
         self._candidates = None
         self._releases = None
         self._pieces: dict = {}
+        self.computed: Counter = Counter()
 
     def candidates(self, ts_s: float) -> tuple:
         """:func:`candidate_segments` of the log at ``ts_s``, computed once."""
         if self._candidates is None or self._candidates[0] != ts_s:
             self._candidates = (ts_s, tuple(candidate_segments(self.log, self.u, self.y, ts_s)))
+            self.computed["candidates"] += 1
         return self._candidates[1]
 
     def holding(self, ts_s: float) -> tuple:
@@ -217,6 +222,7 @@ class LogSource:
         if self._holding is None or self._holding[0] != ts_s:
             self._holding = (ts_s, holding_interval(self.log, with_landing=True, u_ch=self.u, y_ch=self.y,
                                                     ts_s=ts_s, candidates=self.candidates(ts_s)))
+            self.computed["holding"] += 1
         return self._holding[1]
 
     def piece(self, a: float, b: float, ts_s: float) -> Piece | None:
@@ -228,6 +234,7 @@ class LogSource:
         key = (a, b, ts_s)
         if key not in self._pieces:
             self._pieces[key] = self._make_piece(a, b, ts_s)
+            self.computed["piece"] += 1
         return self._pieces[key]
 
     def _make_piece(self, a: float, b: float, ts_s: float) -> Piece | None:
@@ -256,6 +263,7 @@ class LogSource:
         (``load_channel``) that the log does not have is a :class:`ChannelError`.
         """
         if self._releases is None:
+            self.computed["releases"] += 1
             try:
                 self._releases = list(_events.load_releases(self.log, load_channel=self.key[2]))
             except ChannelError:

@@ -545,7 +545,8 @@ def identify_from_logs(
     options: dict | None = None,
     boot: int | None = None,
 ) -> IdentifiedModel:
-    """Identification of one or more read logs (:class:`~logtool.io.Log`), as ``logtool identify``.
+    """Identification of one or more read logs (:class:`~logtool.io.Log`, or
+    :class:`~logtool.sysid.data.LogSource` of the same channels), as ``logtool identify``.
 
     Several logs are merged as separate experiments (regressors never cross
     from one to the next).  The automatic segment (:func:`logtool.sysid.data.build`)
@@ -568,7 +569,9 @@ def identify_from_logs(
         raise ConfigError("no logs given: expected at least one DataFlash log")
     # each log is hashed and searched for its holding interval and releases once,
     # for all the data sets built from it below
-    loaded = [_data.LogSource(one_log(p, boot), input, output, load_channel) for p in logs]
+    # (a LogSource of these channels is used as it is: its log's boot already chosen)
+    loaded = [p if isinstance(p, _data.LogSource) and p.key == (input, output, load_channel)
+              else _data.LogSource(one_log(p, boot), input, output, load_channel) for p in logs]
     data = _data.build(loaded, input=input, output=output, ts_s=ts_s, t_from=t_from, t_to=t_to, trim=trim,
                        load_channel=load_channel)
     explicit = t_from is not None or t_to is not None
