@@ -1,0 +1,50 @@
+"""The shared arithmetic (A(1), offsets, RLS, ARX steppers) against the numbers recorded before it moved.
+
+``tests/golden/shared_arithmetic.npz`` was written by
+``tests/golden/build_shared_arithmetic.py`` on the code before A(1), the offset
+shifts, the RLS recursion and the per-sample ARX stepper had one home each;
+the same computation now must give the same numbers.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+GOLDEN_DIR = Path(__file__).parent / "golden"
+
+
+def _builder():
+    spec = importlib.util.spec_from_file_location("build_shared_arithmetic",
+                                                  GOLDEN_DIR / "build_shared_arithmetic.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def recomputed():
+    return _builder().compute()
+
+
+@pytest.fixture(scope="module")
+def golden():
+    with np.load(GOLDEN_DIR / "shared_arithmetic.npz") as z:
+        return {k: z[k] for k in z.files}
+
+
+def test_golden_has_every_entry(recomputed, golden):
+    assert sorted(recomputed) == sorted(golden)
+
+
+# rtol 1e-12: the refactor changed the order of a few floating-point operations
+# (A(1) summed once, one RLS update), which moves results by a few ulps, far
+# below any number logtool reports; atol covers entries that are exactly zero
+# or cancel to ~1e-17 (offsets of detrended models, a zero b coefficient).
+@pytest.mark.parametrize("key", sorted(np.load(GOLDEN_DIR / "shared_arithmetic.npz").files))
+def test_numbers_unchanged(recomputed, golden, key):
+    np.testing.assert_allclose(recomputed[key], golden[key], rtol=1e-12, atol=1e-14,
+                               err_msg=f"{key}: differs from the golden file")
