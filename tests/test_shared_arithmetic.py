@@ -44,7 +44,16 @@ def test_golden_has_every_entry(recomputed, golden):
 # (A(1) summed once, one RLS update), which moves results by a few ulps, far
 # below any number logtool reports; atol covers entries that are exactly zero
 # or cancel to ~1e-17 (offsets of detrended models, a zero b coefficient).
+#
+# One looser entry: ``refine_keep_dc`` stops scipy's least_squares after 30
+# evaluations, far from its optimum, where the finite-difference Jacobian turns
+# an ulp of the residual into a different path (1.7e-5 relative after A(1) was
+# summed as the model sums it).  The sample log's refined model, which
+# converges, agrees at 1e-12.
+LOOSER = {"refine_keep_dc": 1e-4}
+
+
 @pytest.mark.parametrize("key", sorted(np.load(GOLDEN_DIR / "shared_arithmetic.npz").files))
 def test_numbers_unchanged(recomputed, golden, key):
-    np.testing.assert_allclose(recomputed[key], golden[key], rtol=1e-12, atol=1e-14,
+    np.testing.assert_allclose(recomputed[key], golden[key], rtol=LOOSER.get(key, 1e-12), atol=1e-14,
                                err_msg=f"{key}: differs from the golden file")

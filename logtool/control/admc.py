@@ -76,12 +76,13 @@ Each step appends ``k`` and the RLS ``a1`` to ``k_trace`` / ``a1_trace``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
 import numpy as np
-from scipy import signal
 
+from ..sysid.arx import ArxModel
 from ..sysid.rls import RecursiveLeastSquares
 from ..errors import ConfigError, NumericalWarning
 from .config import AdmcConfig, make_config
@@ -203,10 +204,9 @@ class FloatRls(RecursiveLeastSquares):
 
 def _horizon_response(model, p: int, every: int = 1, a1: float | None = None) -> np.ndarray:
     """``s(1..p)`` of ``model`` on the controller's grid (every ``every`` samples), optionally with a1 replaced."""
-    a1 = float(model.a[0]) if a1 is None else a1
-    a = np.concatenate(([1.0, a1], np.asarray(model.a[1:], dtype=float)))
-    b = np.concatenate((np.zeros(int(model.nk)), np.asarray(model.b, dtype=float)))
-    return signal.lfilter(b, a, np.ones(p * every + 1))[every::every]
+    if a1 is not None:
+        model = dataclasses.replace(model, a=(float(a1), *model.a[1:]))
+    return model.step_response(p * every + 1)[every::every]
 
 
 def calibrated_k_gain(before, after, p: int, every: int = 1) -> dict:
@@ -413,15 +413,16 @@ class ADMC(DMC):
         """Step response from the RLS model, at the nominal static gain, if plausible; free response rebuilt."""
         th = self.rls.theta
         na = self._na
-        a = np.concatenate(([1.0], th[:na]))
-        if not np.all(np.isfinite(th)) or np.any(np.abs(np.roots(a)) >= 1.0):
+        if not np.all(np.isfinite(th)):
             return
-        b = np.concatenate((np.zeros(self._nk), th[na:na + self._nb]))
-        dc = float(np.sum(b)) / float(np.sum(a))
+        est = ArxModel(na, self._nb, self._nk, a=th[:na], b=th[na:na + self._nb], ts_s=self.ts_s)
+        if not est.is_stable:
+            return
+        dc = est.dc_gain
         if not math.isfinite(dc) or dc * self._dc_sign <= 0.0:
             return
         m = self.every
-        s = signal.lfilter(b, a, np.ones(self.n * m + 1))[m::m]
+        s = est.step_response(self.n * m + 1)[m::m]
         sn = self.s_nominal
         scale = float(sn @ s) / float(sn @ sn)
         if not (np.all(np.isfinite(s)) and self._kmin <= scale <= self._kmax):

@@ -100,8 +100,6 @@ def parameter_change(model: ArxModel, fraction: float = SEED_A_CHANGE, drop: boo
     power = (1.0 + fraction) if drop else 1.0 / (1.0 + fraction)
     p_new = np.power(p.astype(complex), power)
     a_new = np.real(np.poly(p_new))[1:]
-    b = np.asarray(model.b, dtype=float)
-    a1_old, a1_new = 1.0 + float(np.sum(model.a)), 1.0 + float(np.sum(a_new))
-    b_new = b * (a1_new / a1_old)
-    out = ArxModel(model.na, model.nb, model.nk, a=tuple(a_new), b=tuple(b_new), ts_s=model.ts_s)
-    return dataclasses.replace(out, offset=model.static_offset * a1_new)
+    moved = ArxModel(model.na, model.nb, model.nk, a=tuple(a_new), b=model.b, ts_s=model.ts_s)
+    b_new = np.asarray(model.b, dtype=float) * (moved.a_at_one / model.a_at_one)
+    return dataclasses.replace(moved, b=tuple(b_new)).with_static_offset(model.static_offset)

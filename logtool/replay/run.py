@@ -345,8 +345,7 @@ def retrim(model: ArxModel, y0: float, u0: float) -> ArxModel:
     dynamics and static gain and takes the offset that makes ``(u0, y0)`` an
     equilibrium.
     """
-    a1 = 1.0 + float(np.sum(model.a))
-    return dataclasses.replace(model, offset=(float(y0) - model.dc_gain * float(u0)) * a1)
+    return model.trimmed(y0, u0)
 
 
 def trimmed_plants(models: ReplayModels, altitude_m: float, keep_jump: bool = True) -> dict:
@@ -369,8 +368,7 @@ def trimmed_plants(models: ReplayModels, altitude_m: float, keep_jump: bool = Tr
         out["after"] = retrim(models.after, y0, u0)
     elif models.can_switch:
         shift = out["before"].static_offset - models.before.static_offset
-        a1 = 1.0 + float(np.sum(models.after.a))
-        out["after"] = dataclasses.replace(models.after, offset=(models.after.static_offset + shift) * a1)
+        out["after"] = models.after.with_static_offset(models.after.static_offset + shift)
     return out
 
 

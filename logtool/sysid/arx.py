@@ -16,6 +16,7 @@ its static relation ``y = dc_gain * u + offset / A(1)``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -100,10 +101,20 @@ class ArxModel:
 
     # ------------------------------------------------------------------ properties
     @property
+    def a_at_one(self) -> float:
+        """``A(1) = 1 + a1 + ... + a_na``, the static weight of the output (0 for a pole at z = 1)."""
+        return float(np.sum(self.a_poly))
+
+    @property
+    def b_at_one(self) -> float:
+        """``B(1) = b1 + ... + b_nb``, the static weight of the input."""
+        return float(np.sum(self.b))
+
+    @property
     def dc_gain(self) -> float:
         """Static gain ``B(1) / A(1)`` (``inf`` for a pole at z = 1)."""
-        den = float(np.sum(self.a_poly))
-        num = float(np.sum(self.b))
+        den = self.a_at_one
+        num = self.b_at_one
         if den == 0.0:
             return math.copysign(math.inf, num) if num else math.nan
         return num / den
@@ -111,8 +122,28 @@ class ArxModel:
     @property
     def static_offset(self) -> float:
         """Output at zero input in steady state, ``offset / A(1)``."""
-        den = float(np.sum(self.a_poly))
+        den = self.a_at_one
         return self.offset / den if den else (0.0 if self.offset == 0 else math.inf)
+
+    # ------------------------------------------------------------------ offsets
+    def with_offset(self, offset: float) -> "ArxModel":
+        """The same dynamics with the constant term of the difference equation set to ``offset``."""
+        return dataclasses.replace(self, offset=float(offset))
+
+    def with_static_offset(self, static_offset: float) -> "ArxModel":
+        """The same dynamics with the output at zero input set to ``static_offset`` (offset ``= A(1) c``)."""
+        return self.with_offset(float(static_offset) * self.a_at_one)
+
+    def shifted(self, u_shift: float, y_shift: float) -> "ArxModel":
+        """This model, fitted on ``u - u_shift`` and ``y - y_shift``, on the raw values.
+
+        ``A(q) (y - m_y) = B(q) (u - m_u) + c`` is ``A(q) y = B(q) u + c + A(1) m_y - B(1) m_u``.
+        """
+        return self.with_offset(self.offset + float(y_shift) * self.a_at_one - float(u_shift) * self.b_at_one)
+
+    def trimmed(self, y0: float, u0: float) -> "ArxModel":
+        """The same dynamics and static gain with the offset that makes ``(u0, y0)`` an equilibrium."""
+        return self.with_static_offset(float(y0) - self.dc_gain * float(u0))
 
     @property
     def poles(self) -> np.ndarray:
@@ -548,10 +579,12 @@ def refine_output_error(
 
     def build(p):
         off = p[na + nbp] if use_off else model.offset
-        b = list(p[na : na + nbp])
-        if keep:
-            b.append(g * (1.0 + float(np.sum(p[:na]))) - float(np.sum(b)))
-        return ArxModel(na, nb, nk, a=tuple(p[:na]), b=tuple(b), ts_s=model.ts_s, offset=off)
+        trial = ArxModel(na, nb, nk, a=tuple(p[:na]), b=tuple(p[na : na + nbp]) + (0.0,) * (nb - nbp),
+                         ts_s=model.ts_s, offset=off)
+        if not keep:
+            return trial
+        # the last b holds the static gain: B(1) = g A(1)
+        return dataclasses.replace(trial, b=trial.b[:-1] + (g * trial.a_at_one - trial.b_at_one,))
 
     n_res = sum(s[0].size - m for s in segs)
     scale_y = max(float(np.std(np.concatenate([s[1] for s in segs]))), 1e-12)

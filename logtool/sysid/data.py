@@ -929,13 +929,6 @@ def scoring(mode: str) -> dict:
 
 
 def restore_offset(model, shift):
-    """Model on raw values from one fitted on ``u - m_u``, ``y - m_y``."""
-    from .arx import ArxModel
-
+    """Model on raw values from one fitted on ``u - m_u``, ``y - m_y`` (:meth:`ArxModel.shifted`)."""
     mu, my = shift
-    A1 = 1.0 + float(np.sum(model.a))
-    B1 = float(np.sum(model.b))
-    return ArxModel(
-        model.na, model.nb, model.nk, a=model.a, b=model.b, ts_s=model.ts_s,
-        offset=model.offset + my * A1 - mu * B1,
-    )
+    return model.shifted(mu, my)

@@ -1,7 +1,7 @@
 """The constant term of an ARX model estimated per segment from the data it is scored on.
 
 Below :mod:`logtool.sysid.arx` (it imports no model class: the model is
-copied with :func:`dataclasses.replace`), so that the output-error
+copied with its own :meth:`~logtool.sysid.arx.ArxModel.with_offset`), so that the output-error
 refinement in ``arx`` and the scores in ``validation`` share it without an
 import cycle.
 """
@@ -11,11 +11,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-
-
-def with_offset(model, c: float):
-    """``model`` with its constant term replaced by ``c``."""
-    return dataclasses.replace(model, offset=float(c))
 
 
 def estimated_offset(model, u: np.ndarray, y: np.ndarray, kind: str = "simulation") -> float:
@@ -33,7 +28,7 @@ def estimated_offset(model, u: np.ndarray, y: np.ndarray, kind: str = "simulatio
     m = max(model.max_lag, model.na)
     if y.size <= m + 1:
         return model.offset
-    base = with_offset(model, 0.0)
+    base = model.with_offset(0.0)
     if kind == "prediction":
         r = (y - base.predict(u, y))[m:]
         return float(np.mean(r))

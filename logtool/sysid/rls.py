@@ -127,11 +127,9 @@ class RlsResult:
     def model_at(self, i: int) -> ArxModel:
         """The ARX model of the estimate after sample ``i``."""
         th = self.theta[i]
-        A1 = 1.0 + float(np.sum(th[: self.na]))
-        b = tuple(th[self.na :])
-        # The fit was on values minus a common offset m: restore raw-value offset.
-        off = self.offset * (A1 - float(np.sum(b)))
-        return ArxModel(self.na, self.nb, self.nk, a=tuple(th[: self.na]), b=b, ts_s=self.ts_s, offset=off)
+        fitted = ArxModel(self.na, self.nb, self.nk, a=tuple(th[: self.na]), b=tuple(th[self.na :]), ts_s=self.ts_s)
+        # the fit was on values minus a common offset m: back to raw values
+        return fitted.shifted(self.offset, self.offset)
 
     def to_dict(self) -> dict:
         d = {

@@ -27,7 +27,6 @@ import numpy as np
 from ..errors import IdentificationError
 from .arx import ArxModel
 from .offsets import estimated_offset
-from .offsets import with_offset as _with_offset
 
 #: Normal quantile of the 99 % two-sided band MATLAB's resid draws.
 Z99 = 2.58
@@ -75,7 +74,7 @@ def simulate_segments(model: ArxModel, segments, initial: str = "measured", offs
     out = []
     m = max(model.max_lag, model.na)
     for u, y in segments:
-        mod = _with_offset(model, estimated_offset(model, u, y)) if offset == "initial" else model
+        mod = model.with_offset(estimated_offset(model, u, y)) if offset == "initial" else model
         if initial == "measured" and m and y.size > m:
             out.append(mod.simulate(u, y0=y[:m]))
         else:
@@ -104,7 +103,7 @@ def score(model: ArxModel, u, y=None, offset: str = "model") -> dict:
     k = _skip(model)
     sims = simulate_segments(model, segs, offset=offset)
     if offset == "initial":
-        preds = [_with_offset(model, estimated_offset(model, uu, yy, "prediction")).predict(uu, yy) for uu, yy in segs]
+        preds = [model.with_offset(estimated_offset(model, uu, yy, "prediction")).predict(uu, yy) for uu, yy in segs]
     else:
         preds = predict_segments(model, segs)
     ym = [s[1][k:] for s in segs]
@@ -289,7 +288,7 @@ def residual_analysis(model: ArxModel, u, y=None, lags: int = 25, offset: str = 
     k0 = _skip(model)
     es, us = [], []
     if offset == "initial":
-        preds = [_with_offset(model, estimated_offset(model, a, b, "prediction")).predict(a, b) for a, b in segs]
+        preds = [model.with_offset(estimated_offset(model, a, b, "prediction")).predict(a, b) for a, b in segs]
     else:
         preds = predict_segments(model, segs)
     for (uu, yy), p in zip(segs, preds):

@@ -197,8 +197,7 @@ def resample_arx(model: ArxModel, ts_s: float) -> ArxModel:
     # the delay-free part keeps one sample of the original as its own ZOH delay; the rest is dead time
     num, den, n = delayed_zoh(sys, dead, T)
     out = _to_arx(num, den, n, T)
-    a1 = 1.0 + sum(out.a)
-    return ArxModel(out.na, out.nb, out.nk, out.a, out.b, T, offset=model.static_offset * a1)
+    return out.with_static_offset(model.static_offset)
 
 
 def foptd_to_arx(K: float, tau_s: float, delay_s: float, ts_s: float) -> ArxModel:
