@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from logtool.control import smoothing
-from logtool.control.admc import ADMC, FloatRls, a1_sensitivity, calibrated_k_gain
+from logtool.control.admc import ADMC, a1_sensitivity, calibrated_k_gain
+from logtool.sysid.arx import ArxModel
 from logtool.sysid.rls import RecursiveLeastSquares
 from logtool.control.dmc import dynamic_matrix
 from logtool.control.registry import make_controller
@@ -52,13 +53,13 @@ def test_supervisor_maps_a1_change_to_k():
     c.reset(0.0, 0.0)
     c._seen = c._warmup + 1
     c.a1_ref = -1.8
-    c.rls.theta = [-1.85, 0.81, 0.0, 0.01]
+    c.rls.theta = [-1.85, 0.81, 0.0, 0.01, 0.0]
     c._supervise()
     k = 1.0 + g * (-0.05 + c.config.deadband_a1)
     assert c.k == pytest.approx(min(max(k, c.config.k_min), c.config.k_max))
     # eq. 4.1: the whole step-response model (G and the free-response update) is scaled.
     np.testing.assert_allclose(c.G, dynamic_matrix(round(c.k / 0.005) * 0.005 * c.s_nominal, c.p, c.c))
-    c.rls.theta = [-1.8 + 0.001, 0.81, 0.0, 0.01]  # inside the dead band: back to k = 1
+    c.rls.theta = [-1.8 + 0.001, 0.81, 0.0, 0.01, 0.0]  # inside the dead band: back to k = 1
     c._supervise()
     assert c.k == 1.0
 
@@ -110,16 +111,22 @@ def test_bad_config(params, match):
         make_controller("admc", 0.1, model=PLANT, **params)
 
 
-def test_float_rls_is_the_sysid_recursion():
+def test_admc_estimator_is_the_sysid_recursion():
+    # ADMC's estimator is logtool.sysid.rls.RecursiveLeastSquares with its guards on: while
+    # the bound is not reached the guards change nothing, to the last bit
     rng = np.random.default_rng(5)
     ref = RecursiveLeastSquares(4, lam=0.98, rho=1000.0, theta0=[-1.8, 0.81, 0.0, 0.01])
-    fast = FloatRls(4, lam=0.98, rho=1000.0, theta0=[-1.8, 0.81, 0.0, 0.01], p_max=1e30)
+    c = ADMC(PLANT.ts_s, ArxModel(2, 1, 1, a=PLANT.a, b=PLANT.b[1:], ts_s=PLANT.ts_s))
+    guarded = c.rls
+    assert isinstance(guarded, RecursiveLeastSquares) and guarded.reset_non_finite
+    guarded.p_max = 1e30
+    guarded.reset([-1.8, 0.81, 0.0, 0.01])
     for _ in range(300):
         phi = rng.normal(size=4)
         y = float(rng.normal())
-        assert fast.update(phi.tolist(), y) == pytest.approx(ref.update(phi, y), rel=1e-9, abs=1e-12)
-    np.testing.assert_allclose(fast.theta, ref.theta, rtol=1e-8, atol=1e-10)
-    np.testing.assert_allclose(fast.P, ref.P, rtol=1e-8, atol=1e-10)
+        assert guarded.update(phi.tolist(), y) == ref.update(phi, y)
+    np.testing.assert_array_equal(guarded.theta, ref.theta)
+    np.testing.assert_array_equal(guarded.P, ref.P)
 
 
 def test_rls_covariance_bounded_without_excitation():
@@ -130,10 +137,10 @@ def test_rls_covariance_bounded_without_excitation():
     assert np.all(np.isfinite(c.rls.P)) and np.trace(c.rls.P) <= c.rls.p_max * (1 + 1e-9)
 
 
-def test_float_rls_resets_on_a_non_finite_update():
+def test_rls_resets_on_a_non_finite_update():
     from logtool.errors import NumericalWarning
 
-    rls = FloatRls(4, theta0=[-1.8, 0.81, 0.0, 0.01])
+    rls = RecursiveLeastSquares(4, theta0=[-1.8, 0.81, 0.0, 0.01], p_max=4e6, reset_non_finite=True)
     rls.update([0.1, 0.2, 0.3, 0.4], 1.0)
     with pytest.warns(NumericalWarning, match="non-finite"):
         assert rls.update([0.1, 0.2, 0.3, 0.4], math.inf) == 0.0

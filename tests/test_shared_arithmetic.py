@@ -45,12 +45,19 @@ def test_golden_has_every_entry(recomputed, golden):
 # below any number logtool reports; atol covers entries that are exactly zero
 # or cancel to ~1e-17 (offsets of detrended models, a zero b coefficient).
 #
-# One looser entry: ``refine_keep_dc`` stops scipy's least_squares after 30
+# Looser entries.  ``rls_*`` and ``log_rls_a1``: identification's recursion
+# multiplied by ``1 / (lambda + phi' P phi)`` where ADMC's divided by it; the one
+# implementation divides (ADMC's traces, ``loop_admc*``, stay within 1e-12).
+# From ``P(0) = 1000 I`` the first updates cancel entries of size 1000 down to
+# 1e-3, which turns that ulp into at most 1e-7 relative on the trajectories
+# (9e-8 measured), six orders below the RLS's own scatter.
+# ``refine_keep_dc`` stops scipy's least_squares after 30
 # evaluations, far from its optimum, where the finite-difference Jacobian turns
 # an ulp of the residual into a different path (1.7e-5 relative after A(1) was
 # summed as the model sums it).  The sample log's refined model, which
 # converges, agrees at 1e-12.
-LOOSER = {"refine_keep_dc": 1e-4}
+LOOSER = {"refine_keep_dc": 1e-4, "rls_theta": 1e-6, "rls_errors": 1e-6, "rls_model_at": 1e-6,
+          "rls_theta_312": 1e-6, "log_rls_a1": 1e-6}
 
 
 @pytest.mark.parametrize("key", sorted(np.load(GOLDEN_DIR / "shared_arithmetic.npz").files))

@@ -3,8 +3,8 @@
 ADMC is :class:`~logtool.control.dmc.DMC` plus
 
 * **the RLS estimator** of :mod:`logtool.sysid.rls` (``RecursiveLeastSquares``,
-  lambda 0.98, rho 1000, eq. 3.32-3.46; here :class:`FloatRls`, the same
-  recursion on plain floats with a covariance bound) running on the loop's own
+  lambda 0.98, rho 1000, eq. 3.32-3.46, with its covariance bound and its reset
+  on a non-finite update) running on the loop's own
   command and measured altitude, in deviations from the operating point of
   :meth:`ADMC.reset`, in the identified model's orders (ARX221:
   ``[a1, a2, b1, b2]``), started from ``theta(0) = 0`` and ``P(0) = rho I``
@@ -78,128 +78,22 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 
 import numpy as np
 
 from ..sysid.arx import ArxModel
 from ..sysid.rls import RecursiveLeastSquares
-from ..errors import ConfigError, NumericalWarning
+from ..errors import ConfigError
 from .config import AdmcConfig, make_config
 from .dmc import DMC
 from .smoothing import smooth_command
 
-
-_UPDATE_KERNELS: dict[int, object] = {}
 
 #: second word of the perturbation's seed (module docstring), apart from any plain ``default_rng(seed)``
 _EXCITATION_STREAM = 0x3F4
 
 #: full update: largest relative distance of the RLS step response from the (scaled) nominal one
 FULL_SHAPE_TOL = 0.25
-
-
-def _update_kernel(n: int):
-    """One step of the recursion unrolled for ``n`` parameters (compiled once per ``n``).
-
-    ``kernel(th, pu, phi, y, lam, inv_lam) -> eps`` updates ``th`` (theta) and
-    ``pu`` (the upper triangle of P, row by row) in place, on scalar locals
-    (the per-step twin of :func:`logtool.sysid.rls._kernel`, which runs a
-    whole data set from ``P = rho I``).  The arithmetic is the loop form's,
-    term by term: ``P phi``, ``eps``, ``lambda + phi' P phi``,
-    ``k = P phi / (lambda + phi' P phi)``, ``theta + k eps`` and
-    ``(P - k (P phi)') / lambda`` on the upper triangle.
-    """
-    if n in _UPDATE_KERNELS:
-        return _UPDATE_KERNELS[n]
-    R = range(n)
-
-    def P(i, j):
-        return f"P{min(i, j)}_{max(i, j)}"
-
-    upper = [(i, j) for i in R for j in range(i, n)]
-    lines = [
-        "def kernel(th, pu, phi, y, lam, inv_lam):",
-        "    " + ", ".join(f"t{i}" for i in R) + ", = th",
-        "    " + ", ".join(P(i, j) for i, j in upper) + ", = pu",
-        "    " + ", ".join(f"f{i}" for i in R) + ", = phi",
-    ]
-    lines += [f"    g{i} = " + " + ".join(f"{P(i, j)} * f{j}" for j in R) for i in R]
-    lines.append("    e = y - (" + " + ".join(f"t{j} * f{j}" for j in R) + ")")
-    lines.append("    dn = lam + (" + " + ".join(f"f{j} * g{j}" for j in R) + ")")
-    lines += [f"    k{i} = g{i} / dn" for i in R]
-    lines.append("    th[:] = (" + ", ".join(f"t{i} + k{i} * e" for i in R) + ",)")
-    lines.append("    pu[:] = (" + ", ".join(f"({P(i, j)} - k{i} * g{j}) * inv_lam" for i, j in upper) + ",)")
-    lines.append("    return e")
-    ns: dict = {}
-    exec(compile("\n".join(lines), f"<admc rls update n={n}>", "exec"), ns)  # noqa: S102 - generated above
-    _UPDATE_KERNELS[n] = ns["kernel"]
-    return ns["kernel"]
-
-
-class FloatRls(RecursiveLeastSquares):
-    """:class:`logtool.sysid.rls.RecursiveLeastSquares` with its update on plain floats.
-
-    The same recursion (eq. 3.32-3.34 with the forgetting factor of eq. 3.46),
-    the same validation and attributes (``theta``, ``P`` as arrays), but the
-    per-sample update is unrolled on Python floats (:func:`_update_kernel`,
-    ``P`` kept exactly symmetric as its upper triangle): for the handful of
-    parameters of an ARX model numpy's per-call overhead would be most of the
-    cost.  Two guards a controller needs that an offline estimator does not:
-    the covariance is bounded (``trace P <= p_max``; without excitation ``P``
-    grows as ``lambda^-k`` and overflows within a long hover), and a
-    non-finite update resets the estimator to ``theta0`` with a
-    :class:`~logtool.errors.NumericalWarning`.
-    """
-
-    def __init__(self, n_params, lam=0.98, rho=1000.0, theta0=None, p_max: float | None = None):
-        super().__init__(n_params, lam=lam, rho=rho, theta0=theta0)
-        self.p_max = float(p_max) if p_max is not None else 1e3 * self.rho * self.n_params
-        self._theta0 = list(self._th)
-        n = self.n_params
-        self._kernel = _update_kernel(n)
-        self._inv_lam = 1.0 / self.lam
-        # positions of P[i][i] in the row-by-row upper triangle
-        self._diag = [i * n - i * (i - 1) // 2 for i in range(n)]
-
-    @property
-    def theta(self) -> np.ndarray:
-        return np.array(self._th)
-
-    @theta.setter
-    def theta(self, value) -> None:
-        self._th = [float(x) for x in np.asarray(value, dtype=float).ravel()]
-
-    @property
-    def P(self) -> np.ndarray:
-        n = self.n_params
-        out = np.empty((n, n))
-        iu = np.triu_indices(n)
-        out[iu] = self._pu
-        out.T[iu] = self._pu
-        return out
-
-    @P.setter
-    def P(self, value) -> None:
-        # symmetric: the upper triangle, row by row
-        value = np.asarray(value, dtype=float)
-        self._pu = [float(x) for x in value[np.triu_indices(value.shape[0])]]
-
-    def update(self, phi, y: float) -> float:
-        pu = self._pu
-        eps = self._kernel(self._th, pu, phi, y, self.lam, self._inv_lam)
-        trace = 0.0
-        for d in self._diag:
-            trace += pu[d]
-        if not (math.isfinite(trace) and all(map(math.isfinite, self._th))):
-            warnings.warn("RLS estimate of the adaptive controller went non-finite; estimator reset",
-                          NumericalWarning, stacklevel=3)
-            self.reset(self._theta0)
-            return 0.0
-        if trace > self.p_max:
-            s = self.p_max / trace
-            pu[:] = [x * s for x in pu]
-        return eps
 
 
 def _horizon_response(model, p: int, every: int = 1, a1: float | None = None) -> np.ndarray:
@@ -264,7 +158,10 @@ class ADMC(DMC):
         # input disturbance) that would otherwise bias a and b
         self._theta0 = np.zeros(self._na + self._nb + 1)
         self._theta_model = np.array(list(model.a) + list(model.b) + [0.0], dtype=float)
-        self.rls = FloatRls(self._na + self._nb + 1, lam=float(c.lam), rho=float(c.rho), theta0=self._theta0)
+        n_par = self._na + self._nb + 1
+        # a controller's estimator: trace P bounded, a non-finite update starts it again
+        self.rls = RecursiveLeastSquares(n_par, lam=float(c.lam), rho=float(c.rho), theta0=self._theta0,
+                                         p_max=1e3 * float(c.rho) * n_par, reset_non_finite=True)
         self._full = c.mode == "full"
         self._gain = float(c.k_gain) if c.k_gain is not None else a1_sensitivity(model, self.p, every=self.every)
         self.excitation_m = float(c.excitation_m)
@@ -313,7 +210,7 @@ class ADMC(DMC):
 
     @property
     def a1_hat(self) -> float:
-        return self.rls._th[0]
+        return self.rls.value(0)
 
     def _shape(self, u: float, r: float, lo: float, hi: float) -> float:
         if self._smooth:
@@ -347,7 +244,7 @@ class ADMC(DMC):
         yh.insert(0, yd)
         yh.pop()
         self._seen += 1
-        a1 = self.rls._th[0]
+        a1 = self.rls.value(0)
         lf = self._lam_f
         self.a1_filtered = a1f = lf * self.a1_filtered + (1.0 - lf) * a1 if self._seen > 1 else a1
         if self._seen <= self._warmup:

@@ -21,11 +21,12 @@ u(t-d) .. u(t-d-nb+1)]`` predicting ``y(t+1)``; in the ``nk`` convention of
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError, IdentificationError
+from ..errors import ConfigError, IdentificationError, NumericalWarning
 from .arx import ArxModel, regressors
 
 
@@ -49,51 +50,131 @@ class RecursiveLeastSquares:
         ``P(0) = rho I``.
     theta0 : array_like, optional
         Initial estimate (default zeros).
+    p_max : float, optional
+        Bound on ``trace P`` (default none).  A controller needs it: without
+        excitation ``P`` grows as ``lambda^-k`` and overflows within a long hover.
+    reset_non_finite : bool
+        A non-finite update resets the estimator to ``theta0`` and ``P(0)`` with a
+        :class:`~logtool.errors.NumericalWarning` (and returns 0.0) instead of
+        carrying NaN on.
 
     Notes
     -----
-    The update keeps ``P`` symmetric (it is symmetrised each step), which
-    guards against the slow loss of symmetry that makes RLS blow up over long
-    runs.  ``update`` is the per-sample call of the adaptive controllers.
+    The update runs on plain Python floats: for the handful of parameters of an
+    ARX model, numpy's per-call overhead (~1 us a call, ~10 calls a step) would
+    be most of the cost.  ``P`` is kept exactly symmetric (its upper triangle is
+    updated and mirrored), which guards against the slow loss of symmetry that
+    makes RLS blow up over long runs.  Identification (:func:`rls_arx`) and
+    ADMC's estimator are this class.
     """
 
-    def __init__(self, n_params: int, lam: float = 0.98, rho: float = 1000.0, theta0=None) -> None:
-        if not isinstance(n_params, (int, np.integer)) or n_params < 1:
+    def __init__(self, n_params: int, lam: float = 0.98, rho: float = 1000.0, theta0=None,
+                 p_max: float | None = None, reset_non_finite: bool = False) -> None:
+        if not isinstance(n_params, (int, np.integer)) or isinstance(n_params, bool) or n_params < 1:
             raise ConfigError(f"n_params = {n_params!r}: expected a positive integer")
         _check(lam, rho)
         self.n_params = int(n_params)
         self.lam = float(lam)
         self.rho = float(rho)
+        self._inv_lam = 1.0 / self.lam
+        self.p_max = None if p_max is None else float(p_max)
+        self.reset_non_finite = bool(reset_non_finite)
+        self._theta0 = self._as_theta(theta0)
+        self.reset(theta0)
+
+    def _as_theta(self, theta0) -> list:
         if theta0 is None:
-            self.theta = np.zeros(self.n_params)
-        else:
-            theta0 = np.asarray(theta0, dtype=float).ravel()
-            if theta0.size != self.n_params:
-                raise ConfigError(f"theta0 has {theta0.size} values, expected n_params = {self.n_params}")
-            self.theta = theta0.copy()
-        self.P = self.rho * np.eye(self.n_params)
+            return [0.0] * self.n_params
+        th = np.asarray(theta0, dtype=float).ravel()
+        if th.size != self.n_params:
+            raise ConfigError(f"theta0 has {th.size} values, expected n_params = {self.n_params}")
+        return [float(x) for x in th]
 
     def reset(self, theta0=None) -> None:
         """Back to ``P = rho I`` and ``theta = theta0`` (default: zeros)."""
-        self.theta = np.zeros(self.n_params) if theta0 is None else np.asarray(theta0, dtype=float).copy()
-        self.P = self.rho * np.eye(self.n_params)
+        n = self.n_params
+        self._th = self._as_theta(theta0)
+        self._P = [[self.rho if i == j else 0.0 for j in range(n)] for i in range(n)]
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The current estimate (a copy)."""
+        return np.array(self._th)
+
+    @theta.setter
+    def theta(self, value) -> None:
+        self._th = self._as_theta(value)
+
+    @property
+    def P(self) -> np.ndarray:
+        """The current ``P`` (a copy)."""
+        return np.array(self._P)
+
+    @P.setter
+    def P(self, value) -> None:
+        value = np.asarray(value, dtype=float)
+        if value.shape != (self.n_params, self.n_params):
+            raise ConfigError(f"P of shape {value.shape}: expected ({self.n_params}, {self.n_params})")
+        self._P = [[float(x) for x in row] for row in 0.5 * (value + value.T)]
+
+    def value(self, i: int) -> float:
+        """``theta[i]`` as a float, without the copy of :attr:`theta` (the per-sample read)."""
+        return self._th[i]
 
     def predict(self, phi) -> float:
         """``theta^T phi`` with the current estimate."""
-        return float(self.theta @ np.asarray(phi, dtype=float))
+        out = 0.0
+        for t, f in zip(self._th, phi):
+            out += t * f
+        return out
 
     def update(self, phi, y: float) -> float:
         """Take one sample; return the a-priori prediction error ``eps`` (eq. 3.33)."""
-        phi = np.asarray(phi, dtype=float)
-        P = self.P
-        Pphi = P @ phi
-        eps = float(y) - float(self.theta @ phi)
-        denom = self.lam + float(phi @ Pphi)
-        k = Pphi / denom  # = P(t+1) phi(t)
-        self.theta = self.theta + k * eps
-        P = (P - np.outer(k, Pphi)) / self.lam
-        self.P = 0.5 * (P + P.T)
-        return eps
+        if isinstance(phi, np.ndarray):
+            phi = phi.tolist()
+        P, th, n = self._P, self._th, self.n_params
+        # explicit left-to-right sums: the same rounding on every Python version
+        g = []  # P phi
+        for row in P:
+            acc = 0.0
+            for pij, fj in zip(row, phi):
+                acc += pij * fj
+            g.append(acc)
+        e = 0.0
+        for t, f in zip(th, phi):
+            e += t * f
+        e = float(y) - e
+        dn = 0.0
+        for f, gi in zip(phi, g):
+            dn += f * gi
+        dn = self.lam + dn
+        k = [gi / dn for gi in g]  # = P(t+1) phi(t)
+        for i in range(n):
+            th[i] += k[i] * e
+        inv_lam = self._inv_lam
+        for i in range(n):
+            ki, row = k[i], P[i]
+            for j in range(i, n):
+                v = (row[j] - ki * g[j]) * inv_lam
+                row[j] = v
+                P[j][i] = v
+        if self.p_max is not None or self.reset_non_finite:
+            return self._guard(e)
+        return e
+
+    def _guard(self, e: float) -> float:
+        trace = 0.0
+        for i in range(self.n_params):
+            trace += self._P[i][i]
+        if self.reset_non_finite and not (math.isfinite(trace) and all(map(math.isfinite, self._th))):
+            warnings.warn("RLS estimate went non-finite; estimator reset", NumericalWarning, stacklevel=4)
+            self.reset(self._theta0)
+            return 0.0
+        if self.p_max is not None and trace > self.p_max:
+            s = self.p_max / trace
+            for row in self._P:
+                row[:] = [x * s for x in row]
+        return e
 
 
 @dataclass(frozen=True)
@@ -167,62 +248,15 @@ class RlsResult:
         )
 
 
-_KERNELS: dict[int, object] = {}
-
-
-def _kernel(n: int):
-    """The recursion unrolled for ``n`` parameters, as plain-float Python (compiled once).
-
-    The per-step work is O(n^2) on a handful of parameters, where numpy's
-    per-call overhead (~1 us a call, ~10 calls a step) would dominate;
-    scalar locals are ~4x faster.  P is kept exactly symmetric by updating
-    its upper triangle only.
-    """
-    if n in _KERNELS:
-        return _KERNELS[n]
-    R = range(n)
-
-    def P(i, j):
-        return f"P{min(i, j)}_{max(i, j)}"
-
-    lines = ["def kernel(phil, tgtl, lam, rho, theta0):"]
-    lines.append("    inv_lam = 1.0 / lam")
-    for i in R:
-        lines.append(f"    t{i} = float(theta0[{i}])")
-        for j in range(i, n):
-            lines.append(f"    {P(i, j)} = {'rho' if i == j else '0.0'}")
-    lines.append("    out = []")
-    lines.append("    errs = []")
-    lines.append("    ap = out.append")
-    lines.append("    ae = errs.append")
-    lines.append("    for row, yv in zip(phil, tgtl):")
-    lines.append("        " + ", ".join(f"f{j}" for j in R) + (", = row" if n == 1 else " = row"))
-    for i in R:
-        lines.append(f"        g{i} = " + " + ".join(f"{P(i, j)} * f{j}" for j in R))
-    lines.append("        e = yv - (" + " + ".join(f"t{j} * f{j}" for j in R) + ")")
-    lines.append("        d = 1.0 / (lam + " + " + ".join(f"f{j} * g{j}" for j in R) + ")")
-    for i in R:
-        lines.append(f"        k{i} = g{i} * d")
-        lines.append(f"        t{i} += k{i} * e")
-    for i in R:
-        for j in range(i, n):
-            lines.append(f"        {P(i, j)} = ({P(i, j)} - k{i} * g{j}) * inv_lam")
-    lines.append("        ap((" + ", ".join(f"t{j}" for j in R) + ("," if n == 1 else "") + "))")
-    lines.append("        ae(e)")
-    lines.append("    return out, errs")
-    ns: dict = {}
-    exec(compile("\n".join(lines), f"<rls kernel n={n}>", "exec"), ns)  # noqa: S102 - generated above
-    _KERNELS[n] = ns["kernel"]
-    return ns["kernel"]
-
-
 def _run(phi: np.ndarray, tgt: np.ndarray, lam: float, rho: float, theta0) -> tuple[np.ndarray, np.ndarray]:
     """The recursion of eq. 3.32-3.34 with forgetting over the rows of ``phi``."""
     n_rows, n = phi.shape
-    th0 = np.zeros(n) if theta0 is None else np.asarray(theta0, dtype=float).ravel()
-    if th0.size != n:
-        raise ConfigError(f"theta0 has {th0.size} values, expected {n}")
-    out, errs = _kernel(n)(phi.tolist(), tgt.tolist(), float(lam), float(rho), th0.tolist())
+    est = RecursiveLeastSquares(n, lam=lam, rho=rho, theta0=theta0)
+    update, th = est.update, est._th
+    out, errs = [], []
+    for row, yv in zip(phi.tolist(), tgt.tolist()):
+        errs.append(update(row, yv))
+        out.append(tuple(th))
     return np.asarray(out, dtype=float).reshape(n_rows, n), np.asarray(errs, dtype=float)
 
 

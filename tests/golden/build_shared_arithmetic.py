@@ -74,7 +74,6 @@ def _arx_part(out: dict) -> None:
 
 
 def _rls_part(out: dict) -> None:
-    from logtool.control.admc import FloatRls
     from logtool.sysid.rls import RecursiveLeastSquares, rls_arx
 
     _, segs = _seeded_data()
@@ -88,8 +87,9 @@ def _rls_part(out: dict) -> None:
     rng = np.random.default_rng(7)
     phis = rng.normal(size=(300, 5))
     ys = phis @ np.array([0.5, -0.2, 0.1, 0.05, 1.0]) + rng.normal(0.0, 0.01, 300)
-    for name, cls in (("rls_object", RecursiveLeastSquares), ("rls_float", FloatRls)):
-        est = cls(5, lam=0.97, rho=500.0)
+    # the estimator object, and the same with ADMC's guards (trace bound, reset on NaN)
+    for name, guards in (("rls_object", {}), ("rls_float", {"p_max": 1e3 * 500.0 * 5, "reset_non_finite": True})):
+        est = RecursiveLeastSquares(5, lam=0.97, rho=500.0, **guards)
         eps = [est.update(list(p), float(t)) for p, t in zip(phis, ys)]
         out[name] = np.concatenate((est.theta, est.P.ravel(), eps))
 
