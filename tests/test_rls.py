@@ -70,3 +70,48 @@ def test_bad_parameters():
         RecursiveLeastSquares(4, rho=-1)
     with pytest.raises(ConfigError, match="n_params"):
         RecursiveLeastSquares(4, theta0=[1, 2])
+
+
+@pytest.mark.parametrize("guards", [{}, {"p_max": 4.0, "reset_non_finite": True}])
+def test_pure_and_compiled_paths_give_the_same_bits(guards):
+    # the pure path runs here whether or not numba is installed; the compiled one where it is
+    from logtool.sysid import rls as rls_mod
+
+    rng = np.random.default_rng(11)
+    phis = rng.normal(size=(400, 5))
+    ys = phis @ np.array([0.5, -0.2, 0.1, 0.05, 1.0]) + rng.normal(0.0, 0.01, 400)
+    pure = RecursiveLeastSquares(5, lam=0.97, rho=500.0, compiled=False, **guards)
+    assert not pure.compiled
+    eps_pure = [pure.update(p, float(y)) for p, y in zip(phis, ys)]
+    if guards:  # the bound was reached: the guard path ran
+        assert np.trace(pure.P) <= 4.0 * (1 + 1e-12)
+    if not rls_mod.HAVE_COMPILED:
+        pytest.skip("numba not installed (the 'fast' extra): only the pure path ran")
+    fast = RecursiveLeastSquares(5, lam=0.97, rho=500.0, compiled=True, **guards)
+    assert fast.compiled
+    eps_fast = [fast.update(p, float(y)) for p, y in zip(phis, ys)]
+    np.testing.assert_array_equal(eps_fast, eps_pure, err_msg="a-priori errors, compiled vs pure")
+    np.testing.assert_array_equal(fast.theta, pure.theta, err_msg="theta, compiled vs pure")
+    np.testing.assert_array_equal(fast.P, pure.P, err_msg="P, compiled vs pure")
+
+
+def test_identification_and_adaptive_control_share_one_recursion():
+    # rls_arx's trajectory is RecursiveLeastSquares.update row by row, and ADMC's estimator is
+    # that class (with its guards, which change nothing while trace P stays under the bound)
+    from logtool.control.admc import ADMC
+
+    u = _prbs(600, 5, 8)
+    y = SEED_PLANT.simulate(u) + 0.001 * np.random.default_rng(9).normal(size=u.size)
+    for compiled in (False, None):
+        r = rls_arx(u, y, compiled=compiled)
+        c = ADMC(SEED_PLANT.ts_s, SEED_PLANT)
+        est = c.rls
+        assert type(est) is RecursiveLeastSquares
+        est2 = RecursiveLeastSquares(4, lam=est.lam, rho=est.rho, p_max=1e300, reset_non_finite=True,
+                                     compiled=compiled)
+        phi, tgt = regressors(u, y, 2, 2, 1)
+        traj = []
+        for p, t in zip(phi, tgt):
+            est2.update(p, t)
+            traj.append(est2.theta)
+        np.testing.assert_array_equal(np.asarray(traj), r.theta, err_msg=f"compiled={compiled}")

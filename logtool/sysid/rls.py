@@ -20,6 +20,7 @@ u(t-d) .. u(t-d-nb+1)]`` predicting ``y(t+1)``; in the ``nk`` convention of
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import warnings
 from dataclasses import dataclass
@@ -35,6 +36,98 @@ def _check(lam: float, rho: float) -> None:
         raise ConfigError(f"forgetting factor lam = {lam!r}: expected 0 < lam <= 1 (eq. 3.46)")
     if not (rho > 0.0 and math.isfinite(rho)):
         raise ConfigError(f"rho = {rho!r}: expected a positive initial gain P(0) = rho I (eq. 3.35)")
+
+
+def _update_python(th: list, P: list, phi, y: float, lam: float, inv_lam: float) -> float:
+    """One step of eq. 3.32-3.34 with forgetting on lists, in place; returns ``eps``.
+
+    Sums run left to right in explicit loops (``sum`` compensates on Python >= 3.12,
+    which would change the last bits); only the upper triangle of ``P`` is
+    computed and mirrored, so ``P`` stays exactly symmetric.
+    """
+    g = []  # P phi
+    for row in P:
+        acc = 0.0
+        for pij, fj in zip(row, phi):
+            acc += pij * fj
+        g.append(acc)
+    e = 0.0
+    for t, f in zip(th, phi):
+        e += t * f
+    e = y - e
+    dn = 0.0
+    for f, gi in zip(phi, g):
+        dn += f * gi
+    dn = lam + dn
+    n = len(th)
+    k = [gi / dn for gi in g]  # = P(t+1) phi(t)
+    for i in range(n):
+        th[i] += k[i] * e
+    for i in range(n):
+        ki, row = k[i], P[i]
+        for j in range(i, n):
+            v = (row[j] - ki * g[j]) * inv_lam
+            row[j] = v
+            P[j][i] = v
+    return e
+
+
+def _update_arrays(th, P, g, phi, y, lam, inv_lam):
+    """:func:`_update_python` on arrays, term by term (compiled by numba when installed).
+
+    Returns ``(eps, trace P)``, the trace NaN when ``theta`` is not finite (the guards' input).
+    """
+    n = th.shape[0]
+    for i in range(n):
+        acc = 0.0
+        for j in range(n):
+            acc += P[i, j] * phi[j]
+        g[i] = acc
+    e = 0.0
+    for j in range(n):
+        e += th[j] * phi[j]
+    e = y - e
+    dn = 0.0
+    for j in range(n):
+        dn += phi[j] * g[j]
+    dn = lam + dn
+    for i in range(n):
+        th[i] += (g[i] / dn) * e
+    for i in range(n):
+        ki = g[i] / dn
+        for j in range(i, n):
+            v = (P[i, j] - ki * g[j]) * inv_lam
+            P[i, j] = v
+            P[j, i] = v
+    trace = 0.0
+    for i in range(n):
+        trace += P[i, i]
+    for i in range(n):
+        trace += 0.0 * th[i]  # NaN when theta holds a NaN or an infinity
+    return e, trace
+
+
+_COMPILED: list = []
+
+
+def _compiled_kernel():
+    """:func:`_update_arrays` compiled by numba (the ``fast`` extra), or None without numba.
+
+    Imported and compiled on first use (cached on disk by numba), so that importing
+    logtool does not pay numba's import time.
+    """
+    if not _COMPILED:
+        try:
+            import numba
+        except ImportError:
+            _COMPILED.append(None)
+        else:
+            _COMPILED.append(numba.njit(cache=True)(_update_arrays))
+    return _COMPILED[0]
+
+
+#: whether the compiled kernel can be used: numba is installed
+HAVE_COMPILED = importlib.util.find_spec("numba") is not None
 
 
 class RecursiveLeastSquares:
@@ -57,22 +150,31 @@ class RecursiveLeastSquares:
         A non-finite update resets the estimator to ``theta0`` and ``P(0)`` with a
         :class:`~logtool.errors.NumericalWarning` (and returns 0.0) instead of
         carrying NaN on.
+    compiled : bool, optional
+        Run the update compiled by numba (the ``fast`` extra); default: when
+        numba is installed.  Both paths give the same numbers, bit for bit.
 
     Notes
     -----
-    The update runs on plain Python floats: for the handful of parameters of an
-    ARX model, numpy's per-call overhead (~1 us a call, ~10 calls a step) would
-    be most of the cost.  ``P`` is kept exactly symmetric (its upper triangle is
-    updated and mirrored), which guards against the slow loss of symmetry that
-    makes RLS blow up over long runs.  Identification (:func:`rls_arx`) and
-    ADMC's estimator are this class.
+    The pure path runs on plain Python floats: for the handful of parameters of
+    an ARX model, numpy's per-call overhead (~1 us a call, ~10 calls a step)
+    would be most of the cost.  ``P`` is kept exactly symmetric (its upper
+    triangle is updated and mirrored), which guards against the slow loss of
+    symmetry that makes RLS blow up over long runs.  Identification
+    (:func:`rls_arx`) and ADMC's estimator are this class.
     """
 
     def __init__(self, n_params: int, lam: float = 0.98, rho: float = 1000.0, theta0=None,
-                 p_max: float | None = None, reset_non_finite: bool = False) -> None:
+                 p_max: float | None = None, reset_non_finite: bool = False,
+                 compiled: bool | None = None) -> None:
         if not isinstance(n_params, (int, np.integer)) or isinstance(n_params, bool) or n_params < 1:
             raise ConfigError(f"n_params = {n_params!r}: expected a positive integer")
         _check(lam, rho)
+        want = HAVE_COMPILED if compiled is None else bool(compiled)
+        self._kernel = _compiled_kernel() if want else None
+        if compiled and self._kernel is None:
+            raise ConfigError("`compiled` True: expected numba installed (the 'fast' extra of logtool)")
+        self.compiled = self._kernel is not None
         self.n_params = int(n_params)
         self.lam = float(lam)
         self.rho = float(rho)
@@ -80,26 +182,31 @@ class RecursiveLeastSquares:
         self.p_max = None if p_max is None else float(p_max)
         self.reset_non_finite = bool(reset_non_finite)
         self._theta0 = self._as_theta(theta0)
+        self._g = np.empty(self.n_params)
         self.reset(theta0)
 
-    def _as_theta(self, theta0) -> list:
+    def _as_theta(self, theta0):
         if theta0 is None:
-            return [0.0] * self.n_params
-        th = np.asarray(theta0, dtype=float).ravel()
-        if th.size != self.n_params:
-            raise ConfigError(f"theta0 has {th.size} values, expected n_params = {self.n_params}")
-        return [float(x) for x in th]
+            th = [0.0] * self.n_params
+        else:
+            arr = np.asarray(theta0, dtype=float).ravel()
+            if arr.size != self.n_params:
+                raise ConfigError(f"theta0 has {arr.size} values, expected n_params = {self.n_params}")
+            th = [float(x) for x in arr]
+        return np.array(th) if self.compiled else th
+
+    def _as_p(self, value):
+        return np.array(value, dtype=float) if self.compiled else [[float(x) for x in row] for row in value]
 
     def reset(self, theta0=None) -> None:
         """Back to ``P = rho I`` and ``theta = theta0`` (default: zeros)."""
-        n = self.n_params
         self._th = self._as_theta(theta0)
-        self._P = [[self.rho if i == j else 0.0 for j in range(n)] for i in range(n)]
+        self._P = self._as_p(self.rho * np.eye(self.n_params))
 
     @property
     def theta(self) -> np.ndarray:
         """The current estimate (a copy)."""
-        return np.array(self._th)
+        return np.array(self._th, dtype=float)
 
     @theta.setter
     def theta(self, value) -> None:
@@ -108,73 +215,61 @@ class RecursiveLeastSquares:
     @property
     def P(self) -> np.ndarray:
         """The current ``P`` (a copy)."""
-        return np.array(self._P)
+        return np.array(self._P, dtype=float)
 
     @P.setter
     def P(self, value) -> None:
         value = np.asarray(value, dtype=float)
         if value.shape != (self.n_params, self.n_params):
             raise ConfigError(f"P of shape {value.shape}: expected ({self.n_params}, {self.n_params})")
-        self._P = [[float(x) for x in row] for row in 0.5 * (value + value.T)]
+        self._P = self._as_p(0.5 * (value + value.T))
 
     def value(self, i: int) -> float:
         """``theta[i]`` as a float, without the copy of :attr:`theta` (the per-sample read)."""
-        return self._th[i]
+        return float(self._th[i])
 
     def predict(self, phi) -> float:
         """``theta^T phi`` with the current estimate."""
         out = 0.0
         for t, f in zip(self._th, phi):
-            out += t * f
+            out += float(t) * float(f)
         return out
 
     def update(self, phi, y: float) -> float:
         """Take one sample; return the a-priori prediction error ``eps`` (eq. 3.33)."""
-        if isinstance(phi, np.ndarray):
-            phi = phi.tolist()
-        P, th, n = self._P, self._th, self.n_params
-        # explicit left-to-right sums: the same rounding on every Python version
-        g = []  # P phi
-        for row in P:
-            acc = 0.0
-            for pij, fj in zip(row, phi):
-                acc += pij * fj
-            g.append(acc)
-        e = 0.0
-        for t, f in zip(th, phi):
-            e += t * f
-        e = float(y) - e
-        dn = 0.0
-        for f, gi in zip(phi, g):
-            dn += f * gi
-        dn = self.lam + dn
-        k = [gi / dn for gi in g]  # = P(t+1) phi(t)
-        for i in range(n):
-            th[i] += k[i] * e
-        inv_lam = self._inv_lam
-        for i in range(n):
-            ki, row = k[i], P[i]
-            for j in range(i, n):
-                v = (row[j] - ki * g[j]) * inv_lam
-                row[j] = v
-                P[j][i] = v
-        if self.p_max is not None or self.reset_non_finite:
-            return self._guard(e)
-        return e
+        if self.compiled:
+            e, trace = self._kernel(self._th, self._P, self._g, np.asarray(phi, dtype=float), float(y),
+                                        self.lam, self._inv_lam)
+            if self.p_max is None and not self.reset_non_finite:
+                return e
+        else:
+            if isinstance(phi, np.ndarray):
+                phi = phi.tolist()
+            e = _update_python(self._th, self._P, phi, float(y), self.lam, self._inv_lam)
+            if self.p_max is None and not self.reset_non_finite:
+                return e
+            P = self._P
+            trace = 0.0
+            for i in range(self.n_params):
+                trace += P[i][i]
+            if not all(map(math.isfinite, self._th)):
+                trace = math.nan
+        return self._guard(e, trace)
 
-    def _guard(self, e: float) -> float:
-        trace = 0.0
-        for i in range(self.n_params):
-            trace += self._P[i][i]
-        if self.reset_non_finite and not (math.isfinite(trace) and all(map(math.isfinite, self._th))):
+    def _guard(self, e: float, trace: float) -> float:
+        P = self._P
+        if self.reset_non_finite and not math.isfinite(trace):
             warnings.warn("RLS estimate went non-finite; estimator reset", NumericalWarning, stacklevel=4)
             self.reset(self._theta0)
             return 0.0
         if self.p_max is not None and trace > self.p_max:
             s = self.p_max / trace
-            for row in self._P:
-                row[:] = [x * s for x in row]
-        return e
+            if self.compiled:
+                P *= s
+            else:
+                for row in P:
+                    row[:] = [x * s for x in row]
+        return float(e)
 
 
 @dataclass(frozen=True)
@@ -248,15 +343,17 @@ class RlsResult:
         )
 
 
-def _run(phi: np.ndarray, tgt: np.ndarray, lam: float, rho: float, theta0) -> tuple[np.ndarray, np.ndarray]:
+def _run(phi: np.ndarray, tgt: np.ndarray, lam: float, rho: float, theta0,
+         compiled: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The recursion of eq. 3.32-3.34 with forgetting over the rows of ``phi``."""
     n_rows, n = phi.shape
-    est = RecursiveLeastSquares(n, lam=lam, rho=rho, theta0=theta0)
-    update, th = est.update, est._th
+    est = RecursiveLeastSquares(n, lam=lam, rho=rho, theta0=theta0, compiled=compiled)
+    update = est.update
     out, errs = [], []
-    for row, yv in zip(phi.tolist(), tgt.tolist()):
+    rows = phi if est.compiled else phi.tolist()
+    for row, yv in zip(rows, tgt.tolist()):
         errs.append(update(row, yv))
-        out.append(tuple(th))
+        out.append(tuple(est._th))
     return np.asarray(out, dtype=float).reshape(n_rows, n), np.asarray(errs, dtype=float)
 
 
@@ -272,6 +369,7 @@ def rls_arx(
     t0_s: float = 0.0,
     offset: float = 0.0,
     theta0=None,
+    compiled: bool | None = None,
 ) -> RlsResult:
     """RLS estimate of an ARX(na, nb, nk) model along the data (eq. 3.32-3.46).
 
@@ -286,6 +384,8 @@ def rls_arx(
         restores it.
     t0_s : float
         Time of ``u[0]``; ``RlsResult.t_s`` are the times of the predicted samples.
+    compiled : bool, optional
+        The update compiled by numba, or the pure one (:class:`RecursiveLeastSquares`).
     """
     _check(lam, rho)
     u = np.asarray(u, dtype=float).ravel() - offset
@@ -300,7 +400,7 @@ def rls_arx(
         raise IdentificationError(
             f"{u.size} samples give {tgt.size} RLS steps: need at least {max(na, nk + nb - 1) + n} samples"
         )
-    theta, errs = _run(phi, tgt, lam, rho, theta0)
+    theta, errs = _run(phi, tgt, lam, rho, theta0, compiled)
     m = max(na, nk + nb - 1)
     t = t0_s + ts_s * np.arange(m, u.size)
     names = tuple([f"a{i}" for i in range(1, na + 1)] + [f"b{i}" for i in range(1, nb + 1)])
