@@ -7,7 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from logtool.control.mrac import MRAC, ArxRunner
+from logtool.control.mrac import MRAC
+from logtool.sysid.stepper import ArxStepper
 from logtool.control.pid import PID
 from logtool.control.registry import make_controller
 from logtool.errors import ConfigError
@@ -29,17 +30,17 @@ def loop(ctrl, n=400, dist_at=100, dist=-0.5, r=2.0):
 
 
 @pytest.mark.parametrize("model", [PLANT, ArxModel(2, 2, 0, a=(-1.2, 0.35), b=(0.1, 0.05), ts_s=0.1)])
-def test_arx_runner_matches_model_simulation(model):
+def test_arx_stepper_matches_model_simulation(model):
     rng = np.random.default_rng(1)
     u = np.concatenate(([0.0] * 3, rng.normal(size=50)))
-    run = ArxRunner(model)
+    run = ArxStepper(model)
     out = []
     for uk in u:
         run.output()
         run.push(uk)
         out.append(run.last)
     ref = model.simulate(u, y0=0.0)
-    np.testing.assert_allclose(out, ref, atol=1e-12, err_msg="ArxRunner must follow ArxModel.simulate")
+    np.testing.assert_allclose(out, ref, atol=1e-12, err_msg="ArxStepper must follow ArxModel.simulate")
 
 
 def test_zero_adaptation_gain_is_the_pid():

@@ -12,7 +12,7 @@ from logtool.control.registry import make_controller
 from logtool.errors import ConfigError, LogFormatError, SchemaError
 from logtool.replay import ReplayConfig, ReplayModels, replay, run_loop
 from logtool.workflows.models import load_replay_models
-from logtool.replay.loop import SwitchedArxPlant, equilibrium_input
+from logtool.replay.loop import equilibrium_input, replay_plant
 from logtool.replay.scenarios import plan, release_disturbance_m
 from logtool.sysid import SEED_PLANT, ArxModel
 
@@ -32,7 +32,7 @@ def test_plant_follows_arx_simulation_and_switches():
     assert m.equilibrium(u0) == pytest.approx(y0)
     rng = np.random.default_rng(3)
     u = u0 + rng.normal(size=60)
-    p = SwitchedArxPlant(m, y0, u0)
+    p = replay_plant(m, y0, u0)
     out = []
     for uk in u:
         out.append(p.output())
@@ -326,7 +326,7 @@ def test_plant_of_high_order_follows_arx_simulation():
     y0 = 2.0
     u0 = equilibrium_input(m, y0)
     u = u0 + np.random.default_rng(4).normal(size=80)
-    p = SwitchedArxPlant(m, y0, u0)
+    p = replay_plant(m, y0, u0)
     out = []
     for uk in u:
         out.append(p.output())

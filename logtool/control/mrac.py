@@ -43,48 +43,9 @@ overshoot, section 4.5.3).
 
 from __future__ import annotations
 
+from ..sysid.stepper import ArxStepper
 from .config import MracConfig, make_config
 from .pid import PID
-
-
-class ArxRunner:
-    """A scalar ARX recursion on plain floats, one sample at a time.
-
-    ``output()`` gives ``y(k)`` from the inputs up to ``k - 1`` (and the past
-    outputs); ``push(u)`` then adds ``u(k)`` (for ``nk = 0`` its direct term is
-    added to ``y(k)``).  Starts at rest at zero (deviation variables).
-    """
-
-    def __init__(self, model) -> None:
-        self.a = [float(x) for x in model.a]
-        lags = [0.0] * int(model.nk) + [float(x) for x in model.b]
-        self.b0 = lags[0]
-        self.b = lags[1:]  # b for lags 1, 2, ...
-        self.reset()
-
-    def reset(self) -> None:
-        self.y = [0.0] * len(self.a)
-        self.u = [0.0] * len(self.b)
-        self.last = 0.0
-
-    def output(self) -> float:
-        out = 0.0
-        for bj, uj in zip(self.b, self.u):
-            out += bj * uj
-        for ai, yi in zip(self.a, self.y):
-            out -= ai * yi
-        self.last = out
-        return out
-
-    def push(self, u: float) -> None:
-        if self.b0:
-            self.last += self.b0 * u
-        if self.y:
-            self.y.insert(0, self.last)
-            self.y.pop()
-        if self.u:
-            self.u.insert(0, u)
-            self.u.pop()
 
 
 class MRAC(PID):
@@ -95,8 +56,10 @@ class MRAC(PID):
     def __init__(self, ts_s: float, model, config: MracConfig | None = None, **params) -> None:
         config = config if config is not None else make_config("mrac", **params)
         self.model = model
-        self._ref_model = ArxRunner(model)
-        self._sens_model = ArxRunner(model)
+        # deviation variables from the operating point of reset: the offset cancels
+        deviation = model.with_offset(0.0)
+        self._ref_model = ArxStepper(deviation)
+        self._sens_model = ArxStepper(deviation)
         super().__init__(ts_s, config=config)
         c = self.config
         tau = float(model.dominant_time_constant_s)

@@ -33,53 +33,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
+from ..sysid.stepper import ArxStepper
 
 
-class SwitchedArxPlant:
-    """ARX plant stepping one sample at a time; ``switch(model)`` changes its coefficients.
+def replay_plant(model, y0: float, u0: float) -> ArxStepper:
+    """The replay's plant: ``model`` at rest at ``(y0, u0)``, stepped one sample at a time.
 
-    The signal histories are kept across a switch (the vehicle's state does
-    not jump when the load leaves; its dynamics do).
+    At least 8 / 16 samples of history, so that a switch to a higher order
+    (``ArxStepper.switch``) finds real history.
     """
-
-    def __init__(self, model, y0: float, u0: float) -> None:
-        # at least 8 / 16 samples, so a switch to a higher order finds real history
-        self.y_hist = [float(y0)] * 8  # y(k-1), y(k-2), ...
-        self.u_hist = [float(u0)] * 16  # u(k-1), u(k-2), ...
-        self._set(model)
-
-    def _set(self, model) -> None:
-        self.model = model
-        self.a = [float(x) for x in model.a]
-        self.b = [float(x) for x in model.b]
-        self.nk = int(model.nk)
-        self.offset = float(model.offset)
-        n_need = max(len(self.a), self.nk + len(self.b))
-        while len(self.y_hist) < n_need:
-            self.y_hist.append(self.y_hist[-1])
-        while len(self.u_hist) < n_need:
-            self.u_hist.append(self.u_hist[-1])
-
-    def switch(self, model) -> None:
-        self._set(model)
-
-    def output(self) -> float:
-        """``y(k)`` from ``u(k-nk)...`` and ``y(k-1)...`` (requires nk >= 1)."""
-        out = self.offset
-        yh, uh = self.y_hist, self.u_hist
-        for i, ai in enumerate(self.a):
-            out -= ai * yh[i]
-        base = self.nk - 1
-        for j, bj in enumerate(self.b):
-            out += bj * uh[base + j]
-        yh.insert(0, out)
-        yh.pop()
-        return out
-
-    def push(self, u: float) -> None:
-        uh = self.u_hist
-        uh.insert(0, u)
-        uh.pop()
+    return ArxStepper(model, y0, u0, y_history=8, u_history=16)
 
 
 def equilibrium_input(model, y0: float) -> float:
@@ -133,7 +96,7 @@ def run_loop(
     dy = np.zeros(n) if output_disturbance_m is None else np.asarray(output_disturbance_m, dtype=float)
     if plant_model.nk < 1:
         raise ConfigError(f"plant model nk={plant_model.nk}: the replay needs nk >= 1 (a one-sample delay)")
-    plant = SwitchedArxPlant(plant_model, y0_m, equilibrium_input(plant_model, y0_m))
+    plant = replay_plant(plant_model, y0_m, equilibrium_input(plant_model, y0_m))
     sw = dict(switches or [])
     controller.reset(float(r[0]), float(y0_m))
     y = np.full(n, np.nan)
