@@ -47,6 +47,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import ChannelError, ConfigError
+from .signal import median_interval_s
 
 ALTITUDE_SOURCES = ("CTUN.Alt", "BARO.Alt", "CTUN.BAlt", "RFND.Dist", "RFND.Dist1", "GPS.Alt")
 GRIPPER_RC_OPTION = 19
@@ -306,7 +307,7 @@ def resample(channels, ts_s: float | None = None) -> pd.DataFrame:
         t, keep = np.unique(t, return_index=True)  # sorted, duplicate times dropped
         clean.append((t, v[keep]))
     if ts_s is None:
-        ts_s = max(float(np.median(np.diff(t))) for t, _ in clean)
+        ts_s = max(median_interval_s(t) for t, _ in clean)
     if not (ts_s > 0 and np.isfinite(ts_s)):
         raise ConfigError(f"resample: sample time ts_s={ts_s!r}, expected a positive number")
     t0 = max(t[0] for t, _ in clean)

@@ -49,6 +49,7 @@ import numpy as np
 
 from ._jsonio import dataclass_from_json
 from .errors import ConfigError
+from .signal import median_interval_s
 
 #: The seed's steady-state band (section 4.5.1, Figure 4.38).
 BAND_M = 0.15
@@ -125,7 +126,7 @@ def compute_indices(
     t, y, r = t[sel], y[sel], r[sel]
     if not (np.all(np.isfinite(y)) and np.all(np.isfinite(r))):
         raise ConfigError("output or reference has NaN/inf samples: expected finite values")
-    dt = float(np.median(np.diff(t)))
+    dt = median_interval_s(t)
     span = t[-1] - t[0]
     win = min(2.0, 0.25 * span) if ss_window_s is None else float(ss_window_s)
     ss_sel = t >= t[-1] - win - 1e-9

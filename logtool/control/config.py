@@ -82,6 +82,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from ..errors import ConfigError
+from ..numbers import integer, number, refuse, sample_time
 
 #: ``autopilot``: no outer controller (the set-point is the reference); ``pid``: tuned
 #: for the plant; ``pid-table-2.1``: Table 2.1's gains; ``pid-flown``: the flown gains
@@ -96,40 +97,23 @@ TUNING_RULES = ("simc", "ziegler-nichols")
 
 def check_ts(ts_s: Any) -> float:
     """Return ``ts_s`` as a float, refusing a non-positive or non-finite sample time."""
-    try:
-        value = float(ts_s)
-    except (TypeError, ValueError):
-        raise ConfigError(f"sample time ts_s={ts_s!r}: expected a positive number of seconds") from None
-    if not math.isfinite(value) or value <= 0.0:
-        raise ConfigError(f"sample time ts_s={ts_s!r}: expected a positive number of seconds")
-    return value
+    return sample_time(ts_s)
 
 
 def _num(name: str, value: Any) -> float:
-    if isinstance(value, bool):
-        raise ConfigError(f"{name}={value!r}: expected a number")
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name}={value!r}: expected a number") from None
+    return number(name, value, finite=False)
 
 
 def _finite(name: str, value: Any) -> float:
     """``value`` as a float, refusing NaN and infinity (``--config`` JSON may hold NaN)."""
-    v = _num(name, value)
-    if not math.isfinite(v):
-        raise ConfigError(f"{name}={value!r}: expected a finite number")
-    return v
+    return number(name, value)
 
 
 def _int(name: str, value: Any, lo: int = 1, hi: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
-        raise ConfigError(f"{name}={value!r}: expected an integer >= {lo}")
-    if int(value) < lo:
-        raise ConfigError(f"{name}={value!r}: expected an integer >= {lo}")
-    if hi is not None and int(value) > hi:
-        raise ConfigError(f"{name}={value!r}: expected an integer between {lo} and {hi}")
-    return int(value)
+    v = integer(name, value, lo, integral_float=True)
+    if hi is not None and v > hi:
+        refuse(name, value, f"an integer between {lo} and {hi}")
+    return v
 
 
 #: Upper bound on DMC's p, c and n_model: arrays and matrices grow with them (a

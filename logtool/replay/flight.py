@@ -29,29 +29,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import signal
 
 from .. import channels, events
 from ..errors import ChannelError, LogtoolError, about
 from ..metrics import compute_indices
+from ..signal import CUTOFF_HZ, lowpass
 from ..sysid.data import landing_start_s
 
 POST_S = 10.0
-CUTOFF_HZ = 1.0
 PRE_FILTER_S = 5.0
-
-
-def lowpass(t: np.ndarray, y: np.ndarray, cutoff_hz: float = CUTOFF_HZ) -> tuple[np.ndarray, np.ndarray]:
-    """Uniform resampling and a zero-phase Butterworth low-pass; returns (t, y_filtered)."""
-    dt = float(np.median(np.diff(t)))
-    tu = np.arange(t[0], t[-1] + 0.5 * dt, dt)
-    yu = np.interp(tu, t, y)
-    nyq = 0.5 / dt
-    wn = min(cutoff_hz / nyq, 0.9)
-    b, a = signal.butter(2, wn)
-    if yu.size <= 3 * max(len(a), len(b)):
-        return tu, yu
-    return tu, signal.filtfilt(b, a, yu)
 
 
 def _num(x):

@@ -34,11 +34,11 @@ kept; see :func:`parameter_change`.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
 from ..errors import ConfigError
+from ..numbers import sample_time
 from ..sysid.arx import SEED_PLANT, ArxModel
 from ..sysid.zoh import foptd_to_arx, resample_arx
 
@@ -64,9 +64,7 @@ def check_plant(name: str) -> str:
 def seed_plant(name: str, ts_s: float | None = None) -> ArxModel:
     """The named seed plant at ``ts_s`` (default 0.01 s, the seed's own)."""
     check_plant(name)
-    ts = SEED_TS_S if ts_s is None else float(ts_s)
-    if not (math.isfinite(ts) and ts > 0):
-        raise ConfigError(f"plant sample time {ts_s!r}: expected a positive number of seconds")
+    ts = SEED_TS_S if ts_s is None else sample_time(ts_s, "plant sample time", sep=" ")
     if name == "seed-arx":
         return resample_arx(SEED_PLANT, ts)
     return foptd_to_arx(SEED_FOPTD["K"], SEED_FOPTD["tau_s"], SEED_FOPTD["delay_s"], ts)

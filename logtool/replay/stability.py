@@ -39,6 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..signal import median_interval_s
+
 #: peak-to-peak amplitude (m) above which an oscillation can be a limit cycle: 2 x 0.15 m
 LIMIT_CYCLE_P2P_M = 0.3
 #: full cycles an oscillation must show inside its window
@@ -128,7 +130,7 @@ def limit_cycle(t: np.ndarray, y: np.ndarray, r: np.ndarray, seg_start: int, win
     # the oscillation starts with the excursion that the first crossing of the train ends
     out = np.flatnonzero(np.abs(y[quiet_from:first + 1] - centre) > h)
     k0 = quiet_from + int(out[0]) if out.size else first
-    period = 2.0 * float(np.median(gaps)) * float(np.median(np.diff(t))) if fl.size > 1 else math.nan
+    period = 2.0 * float(np.median(gaps)) * median_interval_s(t) if fl.size > 1 else math.nan
     start = float(t[k0])
     return start, f"peak-to-peak {a:.3g} m, period {period:.3g} s, {cycles:.0f} cycles in {t[win_end - 1] - t[win_start]:.1f} s"
 
@@ -137,7 +139,7 @@ def saturation(t: np.ndarray, u: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> 
     """``(start time, detail)`` of the first stretch of at least SATURATION_S at one bound, else None."""
     if u.size < 2:
         return None
-    dt = float(np.median(np.diff(t)))
+    dt = median_interval_s(t)
     # within 1 % of the range of a bound: a soft (tanh) saturation never reaches it exactly
     tol = np.maximum(0.01 * (hi - lo) / 2.0, 1e-9 * np.maximum(1.0, np.abs(u)))
     for side, at in (("upper", u >= hi - tol), ("lower", u <= lo + tol)):

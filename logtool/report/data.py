@@ -495,12 +495,12 @@ def flight_series(log_path: Path) -> dict:
     ``altitude``: the measured altitude (:func:`logtool.channels.get`,
     ``BARO.Alt`` first); ``filtered``: that altitude through the same zero-phase
     1 Hz low-pass that ``logtool evaluate`` computes the ``filtered`` indices on
-    (:func:`logtool.replay.flight.lowpass`), here over the whole flight;
+    (:func:`logtool.signal.lowpass`), here over the whole flight;
     ``load``: the load servo PWM; ``pilot``: the pilot's throttle PWM.  A signal
     the log lacks is ``None``.
     """
     from .. import channels, read_log
-    from ..replay.flight import CUTOFF_HZ, lowpass
+    from ..signal import CUTOFF_HZ, lowpass
 
     # Only the messages the four panels can come from are decoded up front.
     log = read_log(log_path, types=("BARO", "CTUN", "RCIN", "RCOU", "RFND", "GPS", "PARM"))

@@ -24,6 +24,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
+from ..metrics import BAND_M
+
 #: One fixed colour per controller (matplotlib's tab10 entries), used by every figure.
 CONTROLLER_COLOURS: dict[str, str] = {
     "autopilot": "#7f7f7f",
@@ -40,8 +42,6 @@ _SPARE_COLOURS = ["#e377c2", "#bcbd22", "#aec7e8", "#ffbb78", "#98df8a"]
 #: Order of controllers in tables and figures: the autopilot alone, the PID baselines, then
 #: the seed's order (Table 4.3).
 CONTROLLER_ORDER = ["autopilot", "pid", "pid-table-2.1", "pid-flown", "mrac", "dmc", "admc", "admc-smooth"]
-#: The seed's steady-state band, +/-0.15 m (section 4.5.1, Figure 4.38).
-BAND_M = 0.15
 
 _LABEL_BOX = dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.8)
 _LOAD_MARKERS = ["o", "s", "^", "D", "v", "P", "X"]

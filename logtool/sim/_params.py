@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict
 
-from ..errors import ConfigError
+from ..numbers import positive as check_positive
 
 
 class ParamsDict:
@@ -27,8 +26,4 @@ class ParamsDict:
 def check_numbers(obj, names, prefix: str = "", positive: bool = True) -> None:
     """Refuse a field of ``obj`` that is not a finite number > 0 (``positive``) or >= 0."""
     for name in names:
-        v = getattr(obj, name)
-        ok = isinstance(v, (int, float)) and math.isfinite(v) and (v > 0 if positive else v >= 0)
-        if not ok:
-            what = "a positive number" if positive else "a non-negative number"
-            raise ConfigError(f"{prefix}{name} = {v!r}: expected {what}")
+        check_positive(f"{prefix}{name}", getattr(obj, name), zero_ok=not positive, parse=False, sep=" = ")

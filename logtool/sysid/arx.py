@@ -26,6 +26,7 @@ import numpy as np
 from scipy import signal
 
 from ..errors import ConfigError, IdentificationError, NumericalWarning
+from ..numbers import integer, positive
 
 #: Scaled condition number of the regressor matrix above which the input is
 #: judged not persistently exciting (seed section 3.1.5) and estimation refused.
@@ -36,8 +37,7 @@ COND_WARN = 1e7
 
 def _check_orders(na: int, nb: int, nk: int) -> None:
     for name, val, low in (("na", na, 0), ("nb", nb, 1), ("nk", nk, 0)):
-        if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < low:
-            raise ConfigError(f"{name} = {val!r}: expected an integer >= {low}")
+        integer(name, val, low, sep=" = ")
 
 
 @dataclass(frozen=True)
@@ -76,8 +76,7 @@ class ArxModel:
             raise ConfigError(f"a has {len(self.a)} coefficients, expected na = {self.na}")
         if len(self.b) != self.nb:
             raise ConfigError(f"b has {len(self.b)} coefficients, expected nb = {self.nb}")
-        if not (self.ts_s > 0 and math.isfinite(self.ts_s)):
-            raise ConfigError(f"ts_s = {self.ts_s!r}: expected a positive sample time in seconds")
+        positive("ts_s", self.ts_s, expected="a positive sample time in seconds", sep=" = ")
 
     # ------------------------------------------------------------------ polynomials
     @property

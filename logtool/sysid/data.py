@@ -70,6 +70,7 @@ from .. import channels as _channels
 from .._jsonio import sha256_file
 from .. import events as _events
 from ..errors import ChannelError, ConfigError, IdentificationError, LogtoolError, NumericalWarning
+from ..signal import median_interval_s
 
 #: Flight modes in which ArduCopter holds altitude on the command (CTUN.DAlt).
 HOLDING_MODES = (
@@ -281,7 +282,7 @@ def landing_start_s(t: np.ndarray, u: np.ndarray, t_end_s: float) -> float | Non
     t, u = t[ok], u[ok]
     if t.size < 10:
         return None
-    dt = float(np.median(np.diff(t)))
+    dt = median_interval_s(t)
     if not dt > 0:
         return None
     w = max(1, int(round(1.0 / dt)))
@@ -508,7 +509,7 @@ def holding_interval(log, with_landing: bool = False, u_ch=None, y_ch=None, ts_s
     if y_ch is None:
         y_ch = _channels.get(log, "altitude")
     if ts_s is None:
-        ts_s = float(np.median(np.diff(y_ch.t_s))) if y_ch.t_s.size > 1 else 0.1
+        ts_s = median_interval_s(y_ch.t_s) if y_ch.t_s.size > 1 else 0.1
     cands = list(candidates) if candidates is not None else candidate_segments(log, u_ch, y_ch, ts_s)
     used = [c for c in cands if c.status == "used"]
     if not used:
@@ -593,7 +594,7 @@ def _antialias(t: np.ndarray, v: np.ndarray, ts_s: float) -> np.ndarray:
     """
     if t.size < 3:
         return v
-    dt = float(np.median(np.diff(t)))
+    dt = median_interval_s(t)
     k = int(round(ts_s / dt)) if dt > 0 else 1
     if k < 2 or ts_s < 1.5 * dt:
         return v
@@ -658,7 +659,7 @@ def _sample_time(src: LogSource, ts_s: float | None) -> float:
     """``ts_s``, or the log's own median output interval when None; refused finer than the log's."""
     y_ch = src.y
     ok = np.isfinite(y_ch.t_s)
-    log_dt = float(np.round(np.median(np.diff(y_ch.t_s[ok])), 6)) if ok.sum() > 1 else math.nan
+    log_dt = float(np.round(median_interval_s(y_ch.t_s[ok]), 6)) if ok.sum() > 1 else math.nan
     if ts_s is None:
         if not log_dt > 0:
             raise IdentificationError(f"{src.path}: cannot infer a sample time from {y_ch.source}")

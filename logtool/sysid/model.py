@@ -22,6 +22,7 @@ import numpy as np
 
 from .._jsonio import read_json, to_jsonable, write_json
 from ..errors import LogtoolError, SchemaError, about
+from ..numbers import integer, is_integer, is_number, number
 from .arx import ArxModel
 from .foptd import settle_samples
 
@@ -115,30 +116,17 @@ class IdentifiedModel:
         return cls(doc)
 
 
-def _is_int(v) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-
-
-def _is_num(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+# the number checks of logtool.numbers, bound to the model file's error and field style
+_is_int, _is_num = is_integer, is_number
 
 
 def _finite(where: str, v, *, null_ok: bool = False) -> float | None:
-    if v is None and null_ok:
-        return None
-    if not _is_num(v):
-        raise SchemaError(f"{where} = {v!r}: expected a number")
-    if not math.isfinite(float(v)):
-        raise SchemaError(f"{where} = {v!r}: expected a finite number")
-    return float(v)
+    return number(where, v, parse=False, null_ok=null_ok, error=SchemaError, sep=" = ")
 
 
 def _integer(where: str, v, low: int, high: int) -> int:
-    if not _is_int(v):
-        raise SchemaError(f"{where} = {v!r}: expected an integer {low}..{high}")
-    if not low <= v <= high:
-        raise SchemaError(f"{where} = {v}: expected {low}..{high}")
-    return int(v)
+    return integer(where, v, low, high, expected=f"an integer {low}..{high}", expected_range=f"{low}..{high}",
+                   error=SchemaError, sep=" = ")
 
 
 def check_sample_time(where: str, v) -> float:

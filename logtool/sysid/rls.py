@@ -28,14 +28,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError, IdentificationError, NumericalWarning
+from ..numbers import positive, refuse
 from .arx import ArxModel, regressors
 
 
 def _check(lam: float, rho: float) -> None:
-    if not (0.0 < lam <= 1.0):
-        raise ConfigError(f"forgetting factor lam = {lam!r}: expected 0 < lam <= 1 (eq. 3.46)")
-    if not (rho > 0.0 and math.isfinite(rho)):
-        raise ConfigError(f"rho = {rho!r}: expected a positive initial gain P(0) = rho I (eq. 3.35)")
+    what = "0 < lam <= 1 (eq. 3.46)"
+    if not 0.0 < positive("forgetting factor lam", lam, expected=what, sep=" = ") <= 1.0:
+        refuse("forgetting factor lam", lam, what, sep=" = ")
+    positive("rho", rho, expected="a positive initial gain P(0) = rho I (eq. 3.35)", sep=" = ")
 
 
 def _update_python(th: list, P: list, phi, y: float, lam: float, inv_lam: float) -> float:

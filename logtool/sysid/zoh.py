@@ -45,17 +45,8 @@ import numpy as np
 from scipy import linalg, signal
 
 from ..errors import ConfigError, IdentificationError
+from ..numbers import sample_time
 from .arx import ArxModel
-
-
-def _check_ts(ts_s) -> float:
-    try:
-        v = float(ts_s)
-    except (TypeError, ValueError):
-        raise ConfigError(f"sample time ts_s={ts_s!r}: expected a positive number of seconds") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ConfigError(f"sample time ts_s={ts_s!r}: expected a positive number of seconds")
-    return v
 
 
 def _split_delay(model: ArxModel) -> tuple[np.ndarray, np.ndarray, int]:
@@ -127,7 +118,7 @@ def delayed_zoh(sys: signal.StateSpace, dead_time_s: float, ts_s: float) -> tupl
     function ``z^-n (C (zI - Phi)^-1 (G1 + G2 z^-1) + D z^... )`` as coefficient
     arrays of ``z^-1`` (num, den) and the whole-sample delay ``n``.
     """
-    T = _check_ts(ts_s)
+    T = sample_time(ts_s)
     if not (dead_time_s >= 0 and math.isfinite(dead_time_s)):
         raise ConfigError(f"dead time {dead_time_s!r} s: expected >= 0")
     n = int(math.floor(dead_time_s / T + 1e-9))
@@ -190,7 +181,7 @@ def resample_arx(model: ArxModel, ts_s: float) -> ArxModel:
     ``y = dc_gain u + static_offset`` is kept.  At ``ts_s == model.ts_s`` the
     model itself is returned.
     """
-    T = _check_ts(ts_s)
+    T = sample_time(ts_s)
     if math.isclose(T, model.ts_s, rel_tol=1e-12):
         return model
     sys, dead = continuous_equivalent(model)
@@ -206,7 +197,7 @@ def foptd_to_arx(K: float, tau_s: float, delay_s: float, ts_s: float) -> ArxMode
     See the module docstring for the coefficients; ``nk = n + 1`` and ``b``
     has two coefficients (one when the delay is a whole number of samples).
     """
-    T = _check_ts(ts_s)
+    T = sample_time(ts_s)
     for name, v in (("K", K), ("tau_s", tau_s), ("delay_s", delay_s)):
         if not (isinstance(v, (int, float)) and math.isfinite(v)):
             raise ConfigError(f"FOPTD {name}={v!r}: expected a finite number")
