@@ -381,6 +381,72 @@ def min_samples(na: int, nb: int, nk: int, constant: bool = True) -> int:
     return max(na, nk + nb - 1) + 2 * n_par
 
 
+def _stacked_regressors(segs, na: int, nb: int, nk: int, constant) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(Phi, Y, n_params)`` of all segments, with the constant column(s) of ``constant``.
+
+    Regressors are built inside each segment, never across a gap; with
+    ``"per-segment"`` each segment holding equations gets its own constant column.
+    """
+    per_seg = constant == "per-segment"
+    need = min_samples(na, nb, nk, bool(constant))
+    blocks = [regressors(uu, yy, na, nb, nk, constant=False) for uu, yy in segs]
+    used = [k for k, (_, t) in enumerate(blocks) if t.size]
+    n_const = (len(used) if per_seg else 1) if constant else 0
+    n_par = na + nb + n_const
+    n_rows = sum(blocks[k][1].size for k in used)
+    if n_rows < 2 * n_par or not used:
+        total = sum(s[0].size for s in segs)
+        raise IdentificationError(
+            f"{total} samples in {len(segs)} segment(s) give {n_rows} equations for ARX{na}{nb}{nk}: "
+            f"need at least {need} samples in one segment ({2 * n_par} equations for {n_par} parameters)"
+        )
+    phi = np.concatenate([blocks[k][0] for k in used]) if len(used) > 1 else blocks[used[0]][0]
+    tgt = np.concatenate([blocks[k][1] for k in used]) if len(used) > 1 else blocks[used[0]][1]
+    if n_const:
+        ind = np.zeros((n_rows, n_const))
+        if per_seg:
+            row = 0
+            for j, k in enumerate(used):
+                m = blocks[k][1].size
+                ind[row : row + m, j] = 1.0
+                row += m
+        else:
+            ind[:, 0] = 1.0
+        phi = np.hstack((phi, ind))
+    return phi, tgt, n_par
+
+
+def _scaled_lstsq(phi: np.ndarray, tgt: np.ndarray, n_par: int) -> tuple[np.ndarray, int, float]:
+    """``(theta, rank, scaled condition number)`` of ``Phi theta = Y`` on unit-norm columns.
+
+    Refuses a zero column, a rank deficit or a condition number above
+    :data:`COND_REFUSE`; warns above :data:`COND_WARN` (seed section 3.1.5).
+    """
+    scale = np.sqrt(np.einsum("ij,ij->j", phi, phi))
+    if np.any(scale == 0):
+        zero = [int(i) for i in np.flatnonzero(scale == 0)]
+        raise IdentificationError(
+            f"regressor column(s) {zero} are identically zero: the input has no excitation "
+            "(seed section 3.1.5: the regressor matrix must have full rank)"
+        )
+    theta_s, _res, rank, sv = np.linalg.lstsq(phi / scale, tgt, rcond=None)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    if rank < n_par or cond > COND_REFUSE:
+        raise IdentificationError(
+            f"regressor matrix has rank {rank} of {n_par} and scaled condition number {cond:.3g} "
+            f"(expected full rank and below {COND_REFUSE:.0e}): the input is not persistently "
+            "exciting (seed section 3.1.5); choose a segment where the command moves"
+        )
+    if cond > COND_WARN:
+        warnings.warn(
+            f"ARX regressors are badly conditioned (scaled condition number {cond:.3g}); "
+            "the estimate may be unreliable (weak excitation, section 3.1.5)",
+            NumericalWarning,
+            stacklevel=3,
+        )
+    return theta_s / scale, int(rank), cond
+
+
 def fit_arx(
     u,
     y=None,
@@ -422,58 +488,9 @@ def fit_arx(
         raise ConfigError(f"constant = {constant!r}: expected True, False or 'per-segment'")
     segs = _as_segments(u, y)
     per_seg = constant == "per-segment"
-    need = min_samples(na, nb, nk, bool(constant))
-    blocks = []
-    for uu, yy in segs:
-        phi, tgt = regressors(uu, yy, na, nb, nk, constant=False)
-        blocks.append((phi, tgt))
-    used = [k for k, (_, t) in enumerate(blocks) if t.size]
-    n_const = (len(used) if per_seg else 1) if constant else 0
-    n_par = na + nb + n_const
-    n_rows = sum(blocks[k][1].size for k in used)
-    if n_rows < 2 * n_par or not used:
-        total = sum(s[0].size for s in segs)
-        raise IdentificationError(
-            f"{total} samples in {len(segs)} segment(s) give {n_rows} equations for ARX{na}{nb}{nk}: "
-            f"need at least {need} samples in one segment ({2 * n_par} equations for {n_par} parameters)"
-        )
-    phi = np.concatenate([blocks[k][0] for k in used]) if len(used) > 1 else blocks[used[0]][0]
-    tgt = np.concatenate([blocks[k][1] for k in used]) if len(used) > 1 else blocks[used[0]][1]
-    if n_const:
-        ind = np.zeros((n_rows, n_const))
-        if per_seg:
-            row = 0
-            for j, k in enumerate(used):
-                m = blocks[k][1].size
-                ind[row : row + m, j] = 1.0
-                row += m
-        else:
-            ind[:, 0] = 1.0
-        phi = np.hstack((phi, ind))
-    scale = np.sqrt(np.einsum("ij,ij->j", phi, phi))
-    if np.any(scale == 0):
-        zero = [int(i) for i in np.flatnonzero(scale == 0)]
-        raise IdentificationError(
-            f"regressor column(s) {zero} are identically zero: the input has no excitation "
-            "(seed section 3.1.5: the regressor matrix must have full rank)"
-        )
-    phis = phi / scale
-    theta_s, _res, rank, sv = np.linalg.lstsq(phis, tgt, rcond=None)
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
-    if rank < n_par or cond > COND_REFUSE:
-        raise IdentificationError(
-            f"regressor matrix has rank {rank} of {n_par} and scaled condition number {cond:.3g} "
-            f"(expected full rank and below {COND_REFUSE:.0e}): the input is not persistently "
-            "exciting (seed section 3.1.5); choose a segment where the command moves"
-        )
-    if cond > COND_WARN:
-        warnings.warn(
-            f"ARX regressors are badly conditioned (scaled condition number {cond:.3g}); "
-            "the estimate may be unreliable (weak excitation, section 3.1.5)",
-            NumericalWarning,
-            stacklevel=2,
-        )
-    theta = theta_s / scale
+    phi, tgt, n_par = _stacked_regressors(segs, na, nb, nk, constant)
+    n_rows = tgt.size
+    theta, rank, cond = _scaled_lstsq(phi, tgt, n_par)
     resid = tgt - phi @ theta
     offsets = tuple(float(x) for x in theta[na + nb :])
     model = ArxModel(
