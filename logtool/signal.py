@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import signal as _signal
 
 #: the flight scores' low-pass cut-off (Hz), :func:`lowpass`'s default
 CUTOFF_HZ = 1.0
@@ -30,6 +29,8 @@ def lowpass(t: np.ndarray, y: np.ndarray, cutoff_hz: float = CUTOFF_HZ) -> tuple
     Returns ``(t, y_filtered)`` on the uniform grid; a record too short for
     ``filtfilt``'s padding comes back resampled but unfiltered.
     """
+    from scipy import signal as _signal  # here: the readers import this module, scipy is slow to import
+
     dt = median_interval_s(t)
     tu = np.arange(t[0], t[-1] + 0.5 * dt, dt)
     yu = np.interp(tu, t, y)

@@ -28,6 +28,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..signal import median_interval_s
+
 BOOT_BACKSTEP_S = 1.0
 #: a backstep is a new boot when the medians of this many stamps before and after it differ by BOOT_BACKSTEP_S
 BOOT_CONFIRM = 5
@@ -233,7 +235,7 @@ def gaps(log, boot: int = 1) -> tuple[list[Gap], dict[str, float]]:
         merged = np.sort(np.concatenate([series[n] for n in periodic]))
         if merged.size >= 2:
             dt = np.diff(merged)
-            med = max(float(np.median(dt)), max(float(np.median(np.diff(np.sort(series[n])))) for n in periodic))
+            med = max(float(np.median(dt)), max(median_interval_s(np.sort(series[n])) for n in periodic))
             lim = max(GAP_FACTOR * med, MIN_GAP_S)
             whole = [(float(merged[k]), float(merged[k + 1])) for k in np.flatnonzero(dt > lim)]
             out.extend(Gap(a, b - a, "*", boot) for a, b in whole)
