@@ -5,6 +5,9 @@ the median time of one ``step`` (microseconds, over a closed-loop run with
 noise) and its ratio to PID, on the seed's ARX221 plant and on the
 simulator's inner-loop model; then times ``logtool evaluate sample_logs/*.bin
 --jobs 2``.  Targets: ADMC step < 50 us, 24-flight evaluation < 20 s.
+The RLS update inside ADMC is compiled by numba when the ``fast`` extra is
+installed (the line before the figures says which); ``--pure`` times the
+pure-Python update instead.
 """
 
 from __future__ import annotations
@@ -67,6 +70,11 @@ def show(title, times):
 
 
 def main() -> None:
+    from logtool.sysid import rls
+
+    if "--pure" in sys.argv[1:]:
+        rls.HAVE_COMPILED = False
+    print(f"RLS update: {'compiled (numba)' if rls.HAVE_COMPILED else 'pure Python'}")
     seed = SEED_PLANT  # at its true sample time, 0.01 s
     show(f"median step time, seed ARX221 plant (ts {seed.ts_s:g} s):", step_times(seed))
     try:
