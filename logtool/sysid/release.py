@@ -11,7 +11,6 @@ across each release, :func:`rls_summary`), ``before_release`` /
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import warnings
 
@@ -237,7 +236,7 @@ def _release_residual(plant: ArxModel, rdata: _data.IdData, t_release_s: float, 
     hi = min(t_release_s + post_s, float(t_end_s))
     run = (piece.t_s >= t_release_s - max(RELEASE_DIST_LEAD_S, pre_s)) & (piece.t_s <= hi)
     tr_, ur_, yr_ = piece.t_s[run], piece.u[run], piece.y[run]
-    g = dataclasses.replace(plant, offset=0.0)
+    g = plant.with_offset(0.0)
     r_all = (yr_ - yr_[0]) - g.simulate(ur_ - ur_[0], y0=0.0)
     sel = tr_ >= t_release_s - pre_s
     return tr_[sel], r_all[sel]
