@@ -16,6 +16,7 @@ its static relation ``y = dc_gain * u + offset / A(1)``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass
@@ -25,6 +26,7 @@ import numpy as np
 from scipy import signal
 
 from ..errors import ConfigError, IdentificationError, NumericalWarning
+from ..numbers import integer, positive
 
 #: Scaled condition number of the regressor matrix above which the input is
 #: judged not persistently exciting (seed section 3.1.5) and estimation refused.
@@ -35,8 +37,7 @@ COND_WARN = 1e7
 
 def _check_orders(na: int, nb: int, nk: int) -> None:
     for name, val, low in (("na", na, 0), ("nb", nb, 1), ("nk", nk, 0)):
-        if not isinstance(val, (int, np.integer)) or isinstance(val, bool) or val < low:
-            raise ConfigError(f"{name} = {val!r}: expected an integer >= {low}")
+        integer(name, val, low, sep=" = ")
 
 
 @dataclass(frozen=True)
@@ -75,8 +76,7 @@ class ArxModel:
             raise ConfigError(f"a has {len(self.a)} coefficients, expected na = {self.na}")
         if len(self.b) != self.nb:
             raise ConfigError(f"b has {len(self.b)} coefficients, expected nb = {self.nb}")
-        if not (self.ts_s > 0 and math.isfinite(self.ts_s)):
-            raise ConfigError(f"ts_s = {self.ts_s!r}: expected a positive sample time in seconds")
+        positive("ts_s", self.ts_s, expected="a positive sample time in seconds", sep=" = ")
 
     # ------------------------------------------------------------------ polynomials
     @property
@@ -100,10 +100,20 @@ class ArxModel:
 
     # ------------------------------------------------------------------ properties
     @property
+    def a_at_one(self) -> float:
+        """``A(1) = 1 + a1 + ... + a_na``, the static weight of the output (0 for a pole at z = 1)."""
+        return float(np.sum(self.a_poly))
+
+    @property
+    def b_at_one(self) -> float:
+        """``B(1) = b1 + ... + b_nb``, the static weight of the input."""
+        return float(np.sum(self.b))
+
+    @property
     def dc_gain(self) -> float:
         """Static gain ``B(1) / A(1)`` (``inf`` for a pole at z = 1)."""
-        den = float(np.sum(self.a_poly))
-        num = float(np.sum(self.b))
+        den = self.a_at_one
+        num = self.b_at_one
         if den == 0.0:
             return math.copysign(math.inf, num) if num else math.nan
         return num / den
@@ -111,8 +121,28 @@ class ArxModel:
     @property
     def static_offset(self) -> float:
         """Output at zero input in steady state, ``offset / A(1)``."""
-        den = float(np.sum(self.a_poly))
+        den = self.a_at_one
         return self.offset / den if den else (0.0 if self.offset == 0 else math.inf)
+
+    # ------------------------------------------------------------------ offsets
+    def with_offset(self, offset: float) -> "ArxModel":
+        """The same dynamics with the constant term of the difference equation set to ``offset``."""
+        return dataclasses.replace(self, offset=float(offset))
+
+    def with_static_offset(self, static_offset: float) -> "ArxModel":
+        """The same dynamics with the output at zero input set to ``static_offset`` (offset ``= A(1) c``)."""
+        return self.with_offset(float(static_offset) * self.a_at_one)
+
+    def shifted(self, u_shift: float, y_shift: float) -> "ArxModel":
+        """This model, fitted on ``u - u_shift`` and ``y - y_shift``, on the raw values.
+
+        ``A(q) (y - m_y) = B(q) (u - m_u) + c`` is ``A(q) y = B(q) u + c + A(1) m_y - B(1) m_u``.
+        """
+        return self.with_offset(self.offset + float(y_shift) * self.a_at_one - float(u_shift) * self.b_at_one)
+
+    def trimmed(self, y0: float, u0: float) -> "ArxModel":
+        """The same dynamics and static gain with the offset that makes ``(u0, y0)`` an equilibrium."""
+        return self.with_static_offset(float(y0) - self.dc_gain * float(u0))
 
     @property
     def poles(self) -> np.ndarray:
@@ -351,6 +381,72 @@ def min_samples(na: int, nb: int, nk: int, constant: bool = True) -> int:
     return max(na, nk + nb - 1) + 2 * n_par
 
 
+def _stacked_regressors(segs, na: int, nb: int, nk: int, constant) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(Phi, Y, n_params)`` of all segments, with the constant column(s) of ``constant``.
+
+    Regressors are built inside each segment, never across a gap; with
+    ``"per-segment"`` each segment holding equations gets its own constant column.
+    """
+    per_seg = constant == "per-segment"
+    need = min_samples(na, nb, nk, bool(constant))
+    blocks = [regressors(uu, yy, na, nb, nk, constant=False) for uu, yy in segs]
+    used = [k for k, (_, t) in enumerate(blocks) if t.size]
+    n_const = (len(used) if per_seg else 1) if constant else 0
+    n_par = na + nb + n_const
+    n_rows = sum(blocks[k][1].size for k in used)
+    if n_rows < 2 * n_par or not used:
+        total = sum(s[0].size for s in segs)
+        raise IdentificationError(
+            f"{total} samples in {len(segs)} segment(s) give {n_rows} equations for ARX{na}{nb}{nk}: "
+            f"need at least {need} samples in one segment ({2 * n_par} equations for {n_par} parameters)"
+        )
+    phi = np.concatenate([blocks[k][0] for k in used]) if len(used) > 1 else blocks[used[0]][0]
+    tgt = np.concatenate([blocks[k][1] for k in used]) if len(used) > 1 else blocks[used[0]][1]
+    if n_const:
+        ind = np.zeros((n_rows, n_const))
+        if per_seg:
+            row = 0
+            for j, k in enumerate(used):
+                m = blocks[k][1].size
+                ind[row : row + m, j] = 1.0
+                row += m
+        else:
+            ind[:, 0] = 1.0
+        phi = np.hstack((phi, ind))
+    return phi, tgt, n_par
+
+
+def _scaled_lstsq(phi: np.ndarray, tgt: np.ndarray, n_par: int) -> tuple[np.ndarray, int, float]:
+    """``(theta, rank, scaled condition number)`` of ``Phi theta = Y`` on unit-norm columns.
+
+    Refuses a zero column, a rank deficit or a condition number above
+    :data:`COND_REFUSE`; warns above :data:`COND_WARN` (seed section 3.1.5).
+    """
+    scale = np.sqrt(np.einsum("ij,ij->j", phi, phi))
+    if np.any(scale == 0):
+        zero = [int(i) for i in np.flatnonzero(scale == 0)]
+        raise IdentificationError(
+            f"regressor column(s) {zero} are identically zero: the input has no excitation "
+            "(seed section 3.1.5: the regressor matrix must have full rank)"
+        )
+    theta_s, _res, rank, sv = np.linalg.lstsq(phi / scale, tgt, rcond=None)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    if rank < n_par or cond > COND_REFUSE:
+        raise IdentificationError(
+            f"regressor matrix has rank {rank} of {n_par} and scaled condition number {cond:.3g} "
+            f"(expected full rank and below {COND_REFUSE:.0e}): the input is not persistently "
+            "exciting (seed section 3.1.5); choose a segment where the command moves"
+        )
+    if cond > COND_WARN:
+        warnings.warn(
+            f"ARX regressors are badly conditioned (scaled condition number {cond:.3g}); "
+            "the estimate may be unreliable (weak excitation, section 3.1.5)",
+            NumericalWarning,
+            stacklevel=3,
+        )
+    return theta_s / scale, int(rank), cond
+
+
 def fit_arx(
     u,
     y=None,
@@ -392,58 +488,9 @@ def fit_arx(
         raise ConfigError(f"constant = {constant!r}: expected True, False or 'per-segment'")
     segs = _as_segments(u, y)
     per_seg = constant == "per-segment"
-    need = min_samples(na, nb, nk, bool(constant))
-    blocks = []
-    for uu, yy in segs:
-        phi, tgt = regressors(uu, yy, na, nb, nk, constant=False)
-        blocks.append((phi, tgt))
-    used = [k for k, (_, t) in enumerate(blocks) if t.size]
-    n_const = (len(used) if per_seg else 1) if constant else 0
-    n_par = na + nb + n_const
-    n_rows = sum(blocks[k][1].size for k in used)
-    if n_rows < 2 * n_par or not used:
-        total = sum(s[0].size for s in segs)
-        raise IdentificationError(
-            f"{total} samples in {len(segs)} segment(s) give {n_rows} equations for ARX{na}{nb}{nk}: "
-            f"need at least {need} samples in one segment ({2 * n_par} equations for {n_par} parameters)"
-        )
-    phi = np.concatenate([blocks[k][0] for k in used]) if len(used) > 1 else blocks[used[0]][0]
-    tgt = np.concatenate([blocks[k][1] for k in used]) if len(used) > 1 else blocks[used[0]][1]
-    if n_const:
-        ind = np.zeros((n_rows, n_const))
-        if per_seg:
-            row = 0
-            for j, k in enumerate(used):
-                m = blocks[k][1].size
-                ind[row : row + m, j] = 1.0
-                row += m
-        else:
-            ind[:, 0] = 1.0
-        phi = np.hstack((phi, ind))
-    scale = np.sqrt(np.einsum("ij,ij->j", phi, phi))
-    if np.any(scale == 0):
-        zero = [int(i) for i in np.flatnonzero(scale == 0)]
-        raise IdentificationError(
-            f"regressor column(s) {zero} are identically zero: the input has no excitation "
-            "(seed section 3.1.5: the regressor matrix must have full rank)"
-        )
-    phis = phi / scale
-    theta_s, _res, rank, sv = np.linalg.lstsq(phis, tgt, rcond=None)
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
-    if rank < n_par or cond > COND_REFUSE:
-        raise IdentificationError(
-            f"regressor matrix has rank {rank} of {n_par} and scaled condition number {cond:.3g} "
-            f"(expected full rank and below {COND_REFUSE:.0e}): the input is not persistently "
-            "exciting (seed section 3.1.5); choose a segment where the command moves"
-        )
-    if cond > COND_WARN:
-        warnings.warn(
-            f"ARX regressors are badly conditioned (scaled condition number {cond:.3g}); "
-            "the estimate may be unreliable (weak excitation, section 3.1.5)",
-            NumericalWarning,
-            stacklevel=2,
-        )
-    theta = theta_s / scale
+    phi, tgt, n_par = _stacked_regressors(segs, na, nb, nk, constant)
+    n_rows = tgt.size
+    theta, rank, cond = _scaled_lstsq(phi, tgt, n_par)
     resid = tgt - phi @ theta
     offsets = tuple(float(x) for x in theta[na + nb :])
     model = ArxModel(
@@ -548,10 +595,12 @@ def refine_output_error(
 
     def build(p):
         off = p[na + nbp] if use_off else model.offset
-        b = list(p[na : na + nbp])
-        if keep:
-            b.append(g * (1.0 + float(np.sum(p[:na]))) - float(np.sum(b)))
-        return ArxModel(na, nb, nk, a=tuple(p[:na]), b=tuple(b), ts_s=model.ts_s, offset=off)
+        trial = ArxModel(na, nb, nk, a=tuple(p[:na]), b=tuple(p[na : na + nbp]) + (0.0,) * (nb - nbp),
+                         ts_s=model.ts_s, offset=off)
+        if not keep:
+            return trial
+        # the last b holds the static gain: B(1) = g A(1)
+        return dataclasses.replace(trial, b=trial.b[:-1] + (g * trial.a_at_one - trial.b_at_one,))
 
     n_res = sum(s[0].size - m for s in segs)
     scale_y = max(float(np.std(np.concatenate([s[1] for s in segs]))), 1e-12)
