@@ -302,8 +302,12 @@ def write_json(path: str | os.PathLike, payload: dict, schema: str, version: int
     return path
 
 
-def read_json(path: str | os.PathLike, schema: str, version: int) -> dict:
-    """Read a file written by :func:`write_json`, refusing another schema or version."""
+def read_json(path: str | os.PathLike, schema: str, version: int | tuple) -> dict:
+    """Read a file written by :func:`write_json`, refusing another schema or version.
+
+    ``version`` may be a tuple of the versions the caller reads (it migrates the older ones).
+    """
+    versions = (version,) if isinstance(version, int) else tuple(version)
     path = input_file(path, f"a {schema} JSON file")
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
@@ -314,9 +318,9 @@ def read_json(path: str | os.PathLike, schema: str, version: int) -> dict:
     if not isinstance(doc, dict) or doc.get("schema") != schema:
         got = doc.get("schema") if isinstance(doc, dict) else type(doc).__name__
         raise SchemaError(f"{path}: schema is {got!r}, expected {schema!r}")
-    if doc.get("schema_version") != version:
+    if doc.get("schema_version") not in versions:
         raise SchemaError(
             f"{path}: {schema} schema version {doc.get('schema_version')!r}, "
-            f"this logtool reads version {version}"
+            f"this logtool reads version {' or '.join(str(v) for v in versions)}"
         )
     return doc

@@ -3,7 +3,11 @@
 What the replay and the flight scores take from it: the labels
 (``controller``, ``load_kg``), the PID gains that flew the log, the
 vehicle's mass.  An absent or unreadable sidecar is no sidecar (None or an
-empty dict): the labels are then ``unknown``, never a guess.
+empty dict): the labels are then ``unknown``, never a guess.  A sidecar that
+declares the simulator's schema (``logtool.truth``) is read through
+:mod:`logtool.formats.truth`: one that lacks a required key is refused
+(:class:`~logtool.errors.SchemaError` naming the file and the key); one
+without a schema header (another tool's) is searched for the labels.
 """
 
 from __future__ import annotations
@@ -11,6 +15,10 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+
+from ..errors import LogtoolError, about
+from ..formats.truth import SCHEMA as TRUTH_SCHEMA
+from ..formats.truth import TruthFile, truth_file_from_document
 
 
 def sidecar_path(path) -> Path | None:
@@ -31,7 +39,19 @@ def read_sidecar(path) -> dict | None:
         doc = json.loads(sc.read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
-    return doc if isinstance(doc, dict) else None
+    if not isinstance(doc, dict):
+        return None
+    if doc.get("schema") == TRUTH_SCHEMA:
+        return read_truth(sc, doc).to_dict()
+    return doc
+
+
+def read_truth(path: Path, doc: dict) -> TruthFile:
+    """The ``logtool.truth`` document ``doc`` read from ``path``, refused naming the file and field."""
+    try:
+        return truth_file_from_document(doc)
+    except LogtoolError as exc:
+        raise type(exc)(about(path, exc)) from None
 
 
 def _find_key(doc, names):

@@ -7,15 +7,17 @@ import os
 from pathlib import Path
 
 from .. import __version__
-from .._jsonio import atomic_path, read_json, write_json
+from .._jsonio import atomic_path
 from ..errors import OutputError
+from ..formats.truth import SCHEMA as TRUTH_SCHEMA
+from ..formats.truth import VERSION as TRUTH_VERSION
+from ..formats.truth import TruthFile, read_truth_file, write_truth_file
 from ..io.writer import DataFlashWriter, _public_mode
 from .flight import (DATA_MESSAGES, MAINTENANCE_FORMATS, MAINTENANCE_MESSAGES, MESSAGE_FORMATS, SimulatedFlight,
                      flight_accel_ff, truth_model)
 from .truth import model_summary
 
-TRUTH_SCHEMA = "logtool.truth"
-TRUTH_VERSION = 1
+__all__ = ["TRUTH_SCHEMA", "TRUTH_VERSION", "build_log", "truth_dict", "write_flight", "read_truth"]
 
 
 def build_log(flight: SimulatedFlight, keep: bool = False) -> DataFlashWriter:
@@ -92,18 +94,18 @@ def write_flight(flight: SimulatedFlight, path: str | os.PathLike) -> tuple[Path
     if path.is_dir():
         raise OutputError(f"cannot write {path}: it is a directory")
     writer = build_log(flight)
-    payload = truth_dict(flight, path.name)
+    payload = TruthFile.from_dict(truth_dict(flight, path.name))
     with atomic_path(path) as tmp:
         writer.save(tmp)
-        write_json(truth_path, payload, TRUTH_SCHEMA, TRUTH_VERSION)
+        write_truth_file(payload, truth_path)
     with contextlib.suppress(OSError):
         _public_mode(truth_path)
     return path, truth_path
 
 
-def read_truth(path: str | os.PathLike) -> dict:
+def read_truth(path: str | os.PathLike) -> TruthFile:
     """Read a ``.truth.json`` sidecar (or the sidecar of a ``.bin``)."""
     path = Path(path)
     if path.suffix.lower() == ".bin":
         path = path.with_name(path.stem + ".truth.json")
-    return read_json(path, TRUTH_SCHEMA, TRUTH_VERSION)
+    return read_truth_file(path)

@@ -24,7 +24,7 @@ from typing import Sequence
 import numpy as np
 from scipy import signal
 
-from ..errors import ConfigError, IdentificationError, NumericalWarning
+from ..errors import ConfigError, IdentificationError, NumericalWarning, SchemaError
 
 #: Scaled condition number of the regressor matrix above which the input is
 #: judged not persistently exciting (seed section 3.1.5) and estimation refused.
@@ -237,6 +237,17 @@ class ArxModel:
 
     @classmethod
     def from_dict(cls, d: dict) -> "ArxModel":
+        """The model of ``d`` (``na``, ``nb``, ``nk``, ``a``, ``b``, ``ts_s`` required; ``offset`` 0 when absent).
+
+        A missing key is a :class:`~logtool.errors.SchemaError` naming it: a
+        sample time is never assumed.
+        """
+        if not isinstance(d, dict):
+            raise SchemaError(f"ARX model {d!r}: expected an object with na, nb, nk, a, b and ts_s")
+        missing = [k for k in ("na", "nb", "nk", "a", "b", "ts_s") if k not in d]
+        if missing:
+            raise SchemaError(f"ARX model has no {', '.join(repr(k) for k in missing)}; "
+                              "expected na, nb, nk, a, b and ts_s")
         try:
             return cls(
                 na=int(d["na"]),
@@ -244,10 +255,10 @@ class ArxModel:
                 nk=int(d["nk"]),
                 a=tuple(d["a"]),
                 b=tuple(d["b"]),
-                ts_s=float(d.get("ts_s", 1.0)),
+                ts_s=float(d["ts_s"]),
                 offset=float(d.get("offset", 0.0) or 0.0),
             )
-        except (KeyError, TypeError, ValueError) as exc:
+        except (TypeError, ValueError) as exc:
             raise ConfigError(f"not an ARX model dictionary ({exc!r}): expected na, nb, nk, a, b, ts_s") from None
 
 

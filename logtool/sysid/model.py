@@ -1,10 +1,11 @@
-"""The model file: schema ``logtool.model``, version 1.
+"""The model file's sections as identification makes them, and typed views of a model file.
 
-:class:`IdentifiedModel` is what ``logtool identify`` found, with typed views
-of its sections; :func:`write_model` puts it on disk atomically and
-:func:`load_model` reads it back, refusing another schema or version.
+:class:`IdentifiedModel` is what ``logtool identify`` found: its ``doc`` is
+the model file's content in the current schema (:mod:`logtool.formats.model`:
+``ts_s`` once, at the top), with typed views of its sections.
 :func:`model_section` is how an ARX model is written in it (coefficients,
-poles, DC gain, time constants).
+poles, DC gain, time constants).  :func:`load_model` / :func:`write_model`
+read and write the file through :mod:`logtool.formats.model`.
 
 The pipeline that fills it is :mod:`logtool.sysid.pipeline`, the sections
 about the load release are :mod:`logtool.sysid.release` (both import this
@@ -16,73 +17,66 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
-from .._jsonio import read_json, to_jsonable, write_json
-from ..errors import LogtoolError, SchemaError, about
+from .._jsonio import to_jsonable
+from ..errors import SchemaError
+from ..formats.model import (MAX_DELAY_SAMPLES, MAX_HORIZON, MAX_ORDER, TS_RANGE_S, ModelFile, migrate_v1,
+                             read_model_file, write_model_file)
 from .arx import ArxModel
 from .foptd import settle_samples
 
-SCHEMA = "logtool.model"
-VERSION = 1
 #: Most points stored per time series in the file (decimated for figures).
 MAX_POINTS = 2000
-
-# Bounds a model file is held to (a model outside them is refused on reading,
-# and identify does not make one).  An altitude loop needs a handful of
-# coefficients; these leave a wide margin and keep a replay's work bounded.
-MAX_ORDER = 10  #: largest na and nb
-MAX_DELAY_SAMPLES = 500  #: largest nk
-TS_RANGE_S = (1e-4, 10.0)  #: physical sample times: a 10 kHz logger to one sample in 10 s
-MAX_HORIZON = 5000  #: largest DMC prediction horizon p (samples) in dmc_tuning
-PREFERRED = ("arx", "refined")
-ARX_SECTIONS = ("arx", "refined", "before_release", "after_release")
 
 
 @dataclass(frozen=True)
 class IdentifiedModel:
     """Everything ``logtool identify`` found; ``doc`` is the model file's content.
 
-    Convenience accessors give typed views; ``doc`` keeps every key so that
-    files round-trip exactly.
+    Convenience accessors give typed views (through :class:`~logtool.formats.model.ModelFile`,
+    checked once); ``doc`` keeps every key so that files round-trip exactly.
     """
 
     doc: dict
 
+    @cached_property
+    def file(self) -> ModelFile:
+        """The typed model file (refusing a document that is not one, naming the field)."""
+        return ModelFile.from_dict(self.doc)
+
+    def _model(self, name: str) -> ArxModel | None:
+        d = self.file.arx_dict(name)
+        return None if d is None else ArxModel.from_dict(d)
+
     @property
     def arx(self) -> ArxModel:
-        return ArxModel.from_dict(self.doc["arx"])
+        return self._model("arx")
 
     @property
     def refined(self) -> ArxModel | None:
-        r = self.doc.get("refined")
-        return ArxModel.from_dict(r) if r else None
+        return self._model("refined")
 
     @property
     def best(self) -> ArxModel:
-        """The model a replay should use (``doc["preferred"]``: ``"arx"`` or ``"refined"``)."""
-        r = self.doc.get("refined")
-        if r and self.doc.get("preferred") == "refined":
-            return ArxModel.from_dict(r)
-        return self.arx
+        """The model to use (:attr:`logtool.formats.model.ModelFile.preferred_section`)."""
+        return ArxModel.from_dict(self.file.arx_dict())
 
     @property
     def before_release(self) -> ArxModel | None:
-        r = self.doc.get("before_release")
-        return ArxModel.from_dict(r) if r else None
+        return self._model("before_release")
 
     @property
     def after_release(self) -> ArxModel | None:
-        r = self.doc.get("after_release")
-        return ArxModel.from_dict(r) if r else None
+        return self._model("after_release")
 
     @property
     def release_disturbance(self) -> ArxModel | None:
         """The step-driven model of the flight's release disturbance (its ``step_response`` is d)."""
-        r = self.doc.get("release_disturbance")
-        return ArxModel.from_dict(r["model"]) if r and r.get("model") else None
+        return self._model("release_disturbance")
 
     @property
     def fit_percent(self) -> dict:
@@ -92,7 +86,7 @@ class IdentifiedModel:
     def dmc(self):
         from .foptd import DmcTuning
 
-        d = self.doc.get("dmc_tuning")
+        d = self.file.dmc_dict()
         return DmcTuning.from_dict(d) if d else None
 
     @property
@@ -107,146 +101,25 @@ class IdentifiedModel:
 
     @classmethod
     def from_dict(cls, d: dict) -> "IdentifiedModel":
-        """Check ``d`` (:func:`check_model_doc`) and wrap it; keys it does not know are kept."""
+        """Check ``d`` (:meth:`ModelFile.from_dict`) and wrap it; keys it does not know are kept."""
         if not isinstance(d, dict):
             raise SchemaError(f"model file holds a {type(d).__name__}, expected a JSON object")
-        doc = {k: v for k, v in d.items() if k not in ("schema", "schema_version")}
-        check_model_doc(doc)
-        return cls(doc)
+        return cls(ModelFile.from_dict(d).to_dict())
 
-
-def _is_int(v) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-
-
-def _is_num(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-
-
-def _finite(where: str, v, *, null_ok: bool = False) -> float | None:
-    if v is None and null_ok:
-        return None
-    if not _is_num(v):
-        raise SchemaError(f"{where} = {v!r}: expected a number")
-    if not math.isfinite(float(v)):
-        raise SchemaError(f"{where} = {v!r}: expected a finite number")
-    return float(v)
-
-
-def _integer(where: str, v, low: int, high: int) -> int:
-    if not _is_int(v):
-        raise SchemaError(f"{where} = {v!r}: expected an integer {low}..{high}")
-    if not low <= v <= high:
-        raise SchemaError(f"{where} = {v}: expected {low}..{high}")
-    return int(v)
-
-
-def check_sample_time(where: str, v) -> float:
-    """A sample time in seconds inside :data:`TS_RANGE_S`."""
-    ts = _finite(where, v)
-    lo, hi = TS_RANGE_S
-    if not lo <= ts <= hi:
-        raise SchemaError(f"{where} = {v!r}: expected a sample time of {lo:g}..{hi:g} s")
-    return ts
-
-
-def check_arx_section(where: str, d) -> ArxModel:
-    """One ARX model of the file: integer orders within bounds, finite coefficients, ``ts_s`` in range."""
-    if not isinstance(d, dict):
-        raise SchemaError(f"{where} = {d!r}: expected an ARX model object (na, nb, nk, a, b, ts_s)")
-    for key in ("na", "nb", "nk", "a", "b", "ts_s"):
-        if key not in d:
-            raise SchemaError(f"{where} has no {key!r}; expected na, nb, nk, a, b and ts_s")
-    na = _integer(f"{where}.na", d["na"], 1, MAX_ORDER)
-    nb = _integer(f"{where}.nb", d["nb"], 1, MAX_ORDER)
-    _integer(f"{where}.nk", d["nk"], 0, MAX_DELAY_SAMPLES)
-    for key, n in (("a", na), ("b", nb)):
-        coef = d[key]
-        if not isinstance(coef, list):
-            raise SchemaError(f"{where}.{key} = {coef!r}: expected a list of {n} numbers")
-        if len(coef) != n:
-            raise SchemaError(f"{where}.{key} has {len(coef)} coefficients, expected n{key} = {n}")
-        for i, c in enumerate(coef):
-            _finite(f"{where}.{key}[{i}]", c)
-    check_sample_time(f"{where}.ts_s", d["ts_s"])
-    _finite(f"{where}.offset", d.get("offset"), null_ok=True)
-    try:
-        return ArxModel.from_dict(d)
-    except LogtoolError as exc:
-        raise SchemaError(f"{where}: {exc}") from None
-
-
-def check_model_doc(doc: dict) -> None:
-    """Refuse a model file whose required fields are missing, mistyped, non-finite or out of bounds.
-
-    Required: ``arx`` (:func:`check_arx_section`).  Checked when present:
-    ``refined``, ``before_release``, ``after_release``,
-    ``release_disturbance.model`` (the same way), ``preferred`` (``arx`` or
-    ``refined``, and ``refined`` then present), ``foptd`` (finite K, tau_s > 0,
-    delay_s >= 0) and ``dmc_tuning`` (integers ``1 <= c <= p <=``
-    :data:`MAX_HORIZON`, ``0 <= k <=`` :data:`MAX_DELAY_SAMPLES` + 1, ``ts_s`` in
-    range).  Other keys are left alone (a newer logtool may add some).
-    Raises :class:`SchemaError` naming the field.
-    """
-    if "arx" not in doc:
-        raise SchemaError("model file has no 'arx' section; expected the output of logtool identify")
-    src = doc.get("source")
-    if src is not None:
-        logs = src.get("logs", []) if isinstance(src, dict) else None
-        if not isinstance(logs, list) or not all(isinstance(x, dict) for x in logs):
-            raise SchemaError(f"source = {src!r}: expected an object whose 'logs' is a list of objects")
-    for key in ARX_SECTIONS:
-        if key == "arx" or doc.get(key) is not None:
-            check_arx_section(key, doc[key])
-    rd = doc.get("release_disturbance")
-    if rd is not None:
-        if not isinstance(rd, dict):
-            raise SchemaError(f"release_disturbance = {rd!r}: expected an object")
-        if rd.get("model") is not None:
-            check_arx_section("release_disturbance.model", rd["model"])
-    pref = doc.get("preferred")
-    if pref is not None:
-        if pref not in PREFERRED:
-            raise SchemaError(f"preferred = {pref!r}: expected one of {', '.join(PREFERRED)}")
-        if pref == "refined" and doc.get("refined") is None:
-            raise SchemaError("preferred = 'refined' but the file has no 'refined' model")
-    fo = doc.get("foptd")
-    if fo is not None:
-        if not isinstance(fo, dict):
-            raise SchemaError(f"foptd = {fo!r}: expected an object with K, tau_s, delay_s")
-        for key in ("K", "tau_s", "delay_s"):
-            if key not in fo:
-                raise SchemaError(f"foptd has no {key!r}; expected K, tau_s and delay_s")
-            _finite(f"foptd.{key}", fo[key])
-        if fo["tau_s"] <= 0:
-            raise SchemaError(f"foptd.tau_s = {fo['tau_s']!r}: expected a positive time constant")
-        if fo["delay_s"] < 0:
-            raise SchemaError(f"foptd.delay_s = {fo['delay_s']!r}: expected a delay >= 0 s")
-    dt = doc.get("dmc_tuning")
-    if dt is not None:
-        if not isinstance(dt, dict):
-            raise SchemaError(f"dmc_tuning = {dt!r}: expected an object with p, c, k, ts_s")
-        for key in ("p", "c", "k", "ts_s"):
-            if key not in dt:
-                raise SchemaError(f"dmc_tuning has no {key!r}; expected p, c, k and ts_s")
-        p = _integer("dmc_tuning.p", dt["p"], 1, MAX_HORIZON)
-        _integer("dmc_tuning.c", dt["c"], 1, p)
-        _integer("dmc_tuning.k", dt["k"], 0, MAX_DELAY_SAMPLES + 1)
-        check_sample_time("dmc_tuning.ts_s", dt["ts_s"])
+    @classmethod
+    def from_sections(cls, d: dict) -> "IdentifiedModel":
+        """The pipeline's document (a sample time in each section) with ``ts_s`` collapsed to one."""
+        return cls.from_dict(migrate_v1(to_jsonable(d)))
 
 
 def load_model(path) -> IdentifiedModel:
-    """Read a model file written by ``logtool identify`` (schema logtool.model v1)."""
-    doc = read_json(path, SCHEMA, VERSION)
-    try:
-        return IdentifiedModel.from_dict(doc)
-    except LogtoolError as exc:
-        raise type(exc)(about(path, exc)) from None
+    """Read a model file written by ``logtool identify`` (:func:`logtool.formats.model.read_model_file`)."""
+    return IdentifiedModel(read_model_file(path).to_dict())
 
 
 def write_model(model: IdentifiedModel, path) -> Path:
-    """Write the model file atomically (``write_json`` makes the document JSON-ready)."""
-    return write_json(path, model.doc, SCHEMA, VERSION)
+    """Write the model file atomically (:func:`logtool.formats.model.write_model_file`)."""
+    return write_model_file(ModelFile.from_dict(model.doc), path)
 
 
 def decimated(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -288,7 +161,6 @@ def model_section(m: ArxModel, **extra) -> dict:
 
 
 __all__ = [
-    "SCHEMA", "VERSION", "MAX_POINTS", "MAX_ORDER", "MAX_DELAY_SAMPLES", "TS_RANGE_S", "MAX_HORIZON",
-    "check_model_doc", "check_arx_section", "check_sample_time", "IdentifiedModel", "load_model", "write_model", "decimated", "t63",
-    "model_section",
+    "MAX_POINTS", "MAX_ORDER", "MAX_DELAY_SAMPLES", "TS_RANGE_S", "MAX_HORIZON",
+    "IdentifiedModel", "load_model", "write_model", "decimated", "t63", "model_section",
 ]

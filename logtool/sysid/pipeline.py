@@ -448,7 +448,7 @@ def identify(
         "releases": rel_part.pop("releases"),
         **rel_part,
     }
-    return IdentifiedModel(to_jsonable(doc))
+    return IdentifiedModel.from_sections(doc)
 
 
 # ---------------------------------------------------------------------- from logs
@@ -463,11 +463,11 @@ def check_options(offset: str = "segment", foptd: str = "two-point", na: int = 2
     The model file follows a1 across the releases (RLS) and ADMC's supervisor
     adapts on it (eq. 4.1): an ARX model without poles (``na = 0``) has none.
     A model identify writes is one the model reader accepts
-    (:data:`~logtool.sysid.model.MAX_ORDER`, ``MAX_DELAY_SAMPLES``, ``TS_RANGE_S``).
+    (:data:`~logtool.formats.model.MAX_ORDER`, ``MAX_DELAY_SAMPLES``, ``TS_RANGE_S``).
     Messages name the parameters in backquotes (a front end may name its options
     there instead: :func:`logtool.workflows.flags.flagged`).
     """
-    from .model import MAX_DELAY_SAMPLES, MAX_ORDER, TS_RANGE_S
+    from ..formats.model import MAX_DELAY_SAMPLES, MAX_ORDER, TS_RANGE_S
 
     if isinstance(na, (int, np.integer)) and not isinstance(na, bool) and na < 1:
         raise ConfigError(f"`na` {na}: expected at least 1 (the RLS summary and ADMC's supervisor track a1, eq. 4.1)")
