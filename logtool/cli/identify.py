@@ -53,7 +53,7 @@ def _summary_models(d: dict, con) -> None:
     from ..workflows.flags import flagged
 
     src = d["source"]
-    con.print(f"[bold]logtool identify[/bold]: {src['input']} -> {src['output']}, ts = {src['ts_s']:g} s, "
+    con.print(f"[bold]logtool identify[/bold]: {src['input']} -> {src['output']}, ts = {d['ts_s']:g} s, "
               f"{src['n_samples']} samples in {len(src['segments'])} segment(s)")
     segment_table(d.get("segments") or [], con)
     con.print(f"segment: {flagged(src['segment_choice'])}")
@@ -122,12 +122,12 @@ def _summary_dynamics(d: dict, con) -> None:
         con.print(f"FOPTD ({fo['method']}): K = {fo['K']:.4f}, tau = {fo['tau_s']:.4f} s, delay = {fo['delay_s']:.4f} s")
     dm = d.get("dmc_tuning")
     if dm:
-        con.print(f"DMC tuning (eq. 3.103-3.106): p = {dm['p']}, c = {dm['c']}, k = {dm['k']}, T = {dm['ts_s']:g} s")
+        con.print(f"DMC tuning (eq. 3.103-3.106): p = {dm['p']}, c = {dm['c']}, k = {dm['k']}, T = {d['ts_s']:g} s")
     rl = d.get("rls")
     if rl:
         fin = rl["final"]
         con.print(f"RLS (lambda {rl['lam']:g}, rho {rl['rho']:g}) over {rl['segment'][0]:.1f}-{rl['segment'][1]:.1f} s: "
-                  f"final a1 = {fin['a1']:.4f}, a2 = {fin.get('a2', float('nan')):.4f}")
+                  "final " + ", ".join(f"{k} = {v:.4f}" for k, v in fin.items()))
         for rel in rl.get("releases") or []:
             if rel.get("delta_a1") is None:
                 con.print(f"  release at {rel['t_s']:.1f} s: {rel.get('note', '')}")

@@ -245,8 +245,10 @@ def maintenance_figures(log, airborne, armed=()) -> dict:
 
 
 def _model_row(doc: dict) -> dict:
-    """The ``models`` row of an identification (model file content)."""
-    best = doc.get("refined") if doc.get("preferred") == "refined" and doc.get("refined") else doc["arx"]
+    """The ``models`` row of an identification (model file content; ``{"arx": {}}`` for an empty row)."""
+    from ..formats.model import ModelFile
+
+    best = ModelFile.from_dict(doc).preferred_section.to_dict() if doc.get("ts_s") is not None else doc["arx"]
     fits = doc.get("fit_percent") or {}
     fo = doc.get("foptd") or {}
     dmc = doc.get("dmc_tuning") or {}
@@ -255,7 +257,7 @@ def _model_row(doc: dict) -> dict:
     verdict = doc.get("verdict")
     reasons = doc.get("verdict_reasons")
     return {
-        "input": src.get("input"), "output": src.get("output"), "ts_s": _num(src.get("ts_s")),
+        "input": src.get("input"), "output": src.get("output"), "ts_s": _num(doc.get("ts_s")),
         "na": opts.get("na"), "nb": opts.get("nb"), "nk": opts.get("nk"),
         "preferred": doc.get("preferred"),
         "a": [float(x) for x in best.get("a", [])], "b": [float(x) for x in best.get("b", [])],

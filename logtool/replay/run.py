@@ -1,10 +1,10 @@
 """Replays of the controllers on an identified model, as result records.
 
-The model file (schema ``logtool.model`` v1, keys in the lead's schemas) gives
+The model file (:class:`logtool.formats.model.ModelFile`, docs/formats.md) gives
 
 * the controllers' model: the file's ``preferred`` model (``refined`` or
-  ``arx``, :attr:`logtool.sysid.model.IdentifiedModel.best`: the one with the
-  better free-run validation fit); DMC's step response, MRAC's reference
+  ``arx``, :attr:`logtool.formats.model.ModelFile.preferred_section`: the one
+  with the better free-run validation fit); DMC's step response, MRAC's reference
   model and ADMC's initial model all come from it;
 * the plant and the load (:mod:`logtool.replay.scenarios`, docs/replay.md
   "The load"): with ``release_disturbance`` (the flight's own output
@@ -46,6 +46,7 @@ from ..control.config import PID_NAMES
 from ..control.registry import make_controller, pid_gains
 from ..control.tuning import PidGains, closed_loop_spectral_radius
 from ..errors import ConfigError, LogtoolError, LogtoolWarning, NumericalWarning, SchemaError
+from ..formats.model import ModelFile
 from ..metrics import compute_indices
 from ..sysid.arx import ArxModel
 from ..sysid.foptd import DmcTuning, dmc_tuning, foptd_from_arx
@@ -53,7 +54,6 @@ from .loop import run_loop
 from .scenarios import LOAD_SCENARIOS, LoadSizing, ReplayConfig, plan
 from .stability import assess
 
-MODEL_SCHEMA = ("logtool.model", 1)
 DEFAULT_ALTITUDE_M = 2.0
 DEFAULT_NOISE_M = 0.02
 
@@ -140,36 +140,33 @@ class ReplayModels:
         return self.release_model.step_response(n)
 
 
-def _arx(d, where: str) -> ArxModel:
-    if isinstance(d, dict) and "arx" in d and isinstance(d["arx"], dict) and "a" not in d:
-        d = d.get("refined") or d["arx"]
+def _arx(mf: ModelFile, name: str, where: str) -> ArxModel | None:
+    d = mf.arx_dict(name)
+    if d is None:
+        return None
     try:
         return ArxModel.from_dict(d)
     except LogtoolError as exc:
         raise SchemaError(f"{where}: {exc}") from None
 
 
-def replay_models(doc: dict, path: str | Path, flown_gains: dict | None = None, flown_note: str | None = None,
+def replay_models(model: ModelFile, path: str | Path, flown_gains: dict | None = None, flown_note: str | None = None,
                   sizing: LoadSizing | None = None) -> ReplayModels:
-    """The replay's models from a ``logtool.model`` document ``doc`` (read from ``path``).
+    """The replay's models from a model file ``model`` (read from ``path``).
 
     ``flown_gains``/``flown_note``: the PID gains that flew the source log,
     ``sizing``: the flown vehicle's load sizing (both from the files beside
     it: :func:`logtool.workflows.models.load_replay_models`).
     """
     path = Path(path)
-    # the file's preferred model (IdentifiedModel.best): "refined" only when chosen
-    main = doc.get("refined") if doc.get("preferred") == "refined" and doc.get("refined") else doc.get("arx")
-    if not isinstance(main, dict):
-        raise SchemaError(f"{path}: model file has no 'arx' model; expected the output of logtool identify")
-    nominal = _arx(main, f"{path}: {'refined' if main is doc.get('refined') else 'arx'}")
+    # the file's preferred model (ModelFile.preferred_section)
+    nominal = _arx(model, model.preferred, f"{path}: {model.preferred}")
     before = after = None
     after_ok = after_note = None
-    if doc.get("before_release") and doc.get("after_release"):
-        before = _arx(doc["before_release"], f"{path}: before_release")
-        after = _arx(doc["after_release"], f"{path}: after_release")
-        ad = doc["after_release"]
-        vf = ad.get("validation_fit_percent")
+    if model.before_release is not None and model.after_release is not None:
+        before = _arx(model, "before_release", f"{path}: before_release")
+        after = _arx(model, "after_release", f"{path}: after_release")
+        vf = model.after_release.info.get("validation_fit_percent")
         if isinstance(vf, (int, float)):
             after_ok = bool(after.is_stable and math.isfinite(vf) and vf >= AFTER_MODEL_MIN_FIT)
             after_note = (f"{'stable' if after.is_stable else 'unstable'}, validation fit {vf:.1f}% "
@@ -178,14 +175,13 @@ def replay_models(doc: dict, path: str | Path, flown_gains: dict | None = None, 
             after_ok = None
             after_note = "no validation fit in the file" + ("" if after.is_stable else "; unstable")
     rel_model = rel_info = None
-    rd = doc.get("release_disturbance")
-    if isinstance(rd, dict) and isinstance(rd.get("model"), dict):
-        rm = _arx(rd["model"], f"{path}: release_disturbance.model")
-        if rm.is_stable:
-            rel_model = rm
-            rel_info = {k: rd.get(k) for k in ("fit_percent", "peak_m", "peak_t_s", "t_release_s", "plant_model")}
+    rd = model.release_disturbance
+    rm = _arx(model, "release_disturbance", f"{path}: release_disturbance.model")
+    if rm is not None and rm.is_stable:
+        rel_model = rm
+        rel_info = {k: rd.get(k) for k in ("fit_percent", "peak_m", "peak_t_s", "t_release_s", "plant_model")}
     noise = alt = None
-    vd = doc.get("validation_data") or {}
+    vd = model.get("validation_data") or {}
     try:
         ym = np.asarray([np.nan if v is None else v for v in vd.get("y_measured") or []], dtype=float)
         ys = np.asarray([np.nan if v is None else v for v in vd.get("y_simulated") or []], dtype=float)
@@ -197,14 +193,9 @@ def replay_models(doc: dict, path: str | Path, flown_gains: dict | None = None, 
         if res.size >= 10:
             noise = float(np.std(np.diff(res)) / math.sqrt(2.0))
         alt = float(np.nanmedian(ym))
-    logs = (doc.get("source") or {}).get("logs") or []
+    logs = (model.get("source") or {}).get("logs") or []
     log = logs[0].get("path") if logs and isinstance(logs[0], dict) else None
-    tuning = None
-    if isinstance(doc.get("dmc_tuning"), dict):
-        try:
-            tuning = DmcTuning.from_dict(doc["dmc_tuning"])
-        except (KeyError, TypeError, ValueError):
-            raise SchemaError(f"{path}: dmc_tuning {doc['dmc_tuning']!r}: expected p, c, k and ts_s") from None
+    tuning = None if model.dmc_tuning is None else DmcTuning.from_dict(model.dmc_dict())
     return ReplayModels(str(path), log, nominal, before, after, noise, alt, rel_model, rel_info, after_ok, after_note,
                         tuning, flown_gains=flown_gains, flown_note=flown_note, sizing=sizing)
 

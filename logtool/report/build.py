@@ -252,16 +252,17 @@ def _model_section(mf: D.InputFile, k: int, figs: _Figures) -> str:
     logs = ", ".join(Path(str(l.get("path", ""))).name for l in src.get("logs") or [])
     body.append(H.table(["Logs", "Input", "Output", "Sample time (s)", "Segments"],
                         [(logs or "n/a", str(src.get("input", "n/a")), str(src.get("output", "n/a")),
-                          D.num(src.get("ts_s")), str(len(src.get("segments") or [])))],
+                          D.num(v["ts_s"]), str(len(src.get("segments") or [])))],
                         text_columns=(0, 1, 2, 4)))
     arx = v["arx"] or {}
-    if arx:
-        body.append(H.table(["na", "nb", "nk", "a", "b", "Sample time (s)", "Offset (m)"],
+    if arx:  # one column per coefficient, of whatever order
+        coef = v["coefficients"]
+        body.append(H.table(["na", "nb", "nk", *(n for n, _ in coef), "Sample time (s)", "Offset (m)"],
                             [(str(arx.get("na")), str(arx.get("nb")), str(arx.get("nk")),
-                              ", ".join(H.fmt(x, 4) for x in arx.get("a") or []),
-                              ", ".join(H.fmt(x, 4) for x in arx.get("b") or []),
+                              *(H.fmt(x, 4) for _, x in coef),
                               D.num(arx.get("ts_s")), D.num(arx.get("offset")))],
-                            caption=f"ARX model used ({v['preferred']})", text_columns=(3, 4)))
+                            caption=f"ARX model used ({v['preferred']})", table_id=f"arx-{k}",
+                            text_columns=()))
     if v["fits"]:
         body.append(H.table(["Fit", "Percent", "What it is"],
                             [(name, value, v["fit_labels"].get(name, "")) for name, value in v["fits"].items()],

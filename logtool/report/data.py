@@ -33,13 +33,13 @@ import numpy as np
 
 from .._jsonio import input_file, read_json, sha256_file
 from ..errors import LogFormatError, LogtoolError, SchemaError
-from ..replay.batch import check_results_doc
-from ..sysid.model import check_model_doc
+from ..formats import model as model_format
+from ..formats import results as results_format
+from ..formats.model import ModelFile, read_model_file
+from ..formats.results import read_results_file
+from ..replay.reproduce import SCHEMA as REPRODUCE_SCHEMA
 from .figures import controller_order
 
-RESULTS_SCHEMA = ("logtool.results", 1)
-MODEL_SCHEMA = ("logtool.model", 1)
-REPRODUCE_SCHEMA = ("logtool.reproduce", 1)
 METRICS = ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct")
 _SIGNAL_PREFERENCE = {"measured": 0, "filtered": 1, "simulated": 2}
 
@@ -112,19 +112,11 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
         except OSError as exc:
             raise LogFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
         schema = peek.get("schema") if isinstance(peek, dict) else None
-        if schema == RESULTS_SCHEMA[0]:
-            doc = read_json(path, *RESULTS_SCHEMA)
-            try:
-                check_results_doc(doc)  # the results reader's checks, with evaluate's
-            except LogtoolError as exc:
-                raise SchemaError(f"{path}: {exc}") from None
+        if schema == results_format.SCHEMA:
+            doc = read_results_file(path).to_dict()
             results.append(InputFile(path, "results", sha256_file(path), doc))
-        elif schema == MODEL_SCHEMA[0]:
-            doc = read_json(path, *MODEL_SCHEMA)
-            try:
-                check_model_doc({k: v for k, v in doc.items() if k not in ("schema", "schema_version")})
-            except LogtoolError as exc:
-                raise SchemaError(f"{path}: {exc}") from None
+        elif schema == model_format.SCHEMA:
+            doc = read_model_file(path).to_dict()  # a version-1 file migrated
             models.append(InputFile(path, "model", sha256_file(path), doc))
         elif schema == REPRODUCE_SCHEMA[0]:
             doc = read_json(path, *REPRODUCE_SCHEMA)
@@ -393,36 +385,31 @@ def _arr(value) -> np.ndarray | None:
     return a if a.size else None
 
 
-def _find(d: dict, *names):
-    for n in names:
-        if isinstance(d, dict) and n in d and d[n] is not None:
-            return d[n]
-    return None
-
-
 def model_views(doc: dict) -> dict:
     """What the identification figures and tables need from one model document.
 
+    ``doc``: a model file's content (:class:`~logtool.formats.model.ModelFile`).
     Keys (each ``None`` when the model file lacks it): ``validation``
     (t_s, y_measured, y_simulated, fit_percent), ``residuals`` (auto / cross
     lags, values, bound, verdict), ``step`` (t_s, y, K, tau_s, delay_s, t1_s,
-    t2_s), ``rls`` (t_s, params, release_times_s), ``dmc`` (p, c, k, ts_s),
-    ``fits`` (label -> percent), ``arx`` and ``foptd`` (as stored),
-    ``verdict`` (``accepted``/``caution``/``rejected``; older files: a sentence)
+    t2_s), ``rls`` (t_s, params a1.. b.., release_times_s), ``dmc`` (p, c, k, ts_s),
+    ``fits`` (label -> percent), ``arx`` (the preferred section, with ``ts_s``),
+    ``coefficients`` (its ``[("a1", x), ..., ("b1", x), ...]``, of any order),
+    ``ts_s``, ``foptd`` (as stored), ``verdict`` (``accepted``/``caution``/``rejected``)
     with ``verdict_reasons``, ``baseline_verdict``, the identification
     ``warnings`` and the candidate ``segments``.
     """
-    preferred = doc.get("preferred") if doc.get("preferred") in ("arx", "refined") else None
-    if preferred is None:
-        preferred = "refined" if doc.get("refined") else "arx"
+    mf = ModelFile.from_dict(doc)
+    preferred = mf.preferred
     out: dict[str, Any] = {"validation": None, "residuals": None, "step": None, "rls": None,
-                           "dmc": doc.get("dmc_tuning"), "arx": doc.get(preferred) or doc.get("arx"),
-                           "preferred": preferred, "foptd": doc.get("foptd"), "fits": {},
-                           "fit_labels": {}, "verdict": doc.get("verdict"),
-                           "verdict_reasons": [str(r) for r in doc.get("verdict_reasons") or []],
-                           "baseline_verdict": doc.get("baseline_verdict"),
-                           "warnings": [str(w) for w in doc.get("warnings") or []],
-                           "segments": [c for c in doc.get("segments") or [] if isinstance(c, dict)]}
+                           "dmc": mf.dmc_dict(), "arx": dict(mf.preferred_section.to_dict(), ts_s=mf.ts_s),
+                           "coefficients": mf.preferred_section.coefficients(), "ts_s": mf.ts_s,
+                           "preferred": preferred, "foptd": mf.foptd, "fits": {},
+                           "fit_labels": {}, "verdict": mf.get("verdict"),
+                           "verdict_reasons": [str(r) for r in mf.get("verdict_reasons") or []],
+                           "baseline_verdict": mf.get("baseline_verdict"),
+                           "warnings": [str(w) for w in mf.get("warnings") or []],
+                           "segments": [c for c in mf.get("segments") or [] if isinstance(c, dict)]}
     fits = doc.get("fit_percent") or {}
     if not isinstance(fits, dict):
         fits = {}
@@ -442,26 +429,21 @@ def model_views(doc: dict) -> dict:
         out["validation"] = {"t_s": t, "y_measured": ym, "y_simulated": ys, "model": which,
                              "fit_percent": fit if fit is not None else out["fits"].get("validation")}
     res = doc.get("residuals") or {}
-    if isinstance(res, dict):
-        auto = _find(res, "autocorrelation", "auto", "residual_autocorrelation")
-        cross = _find(res, "cross_correlation", "crosscorrelation", "cross",
-                      "input_residual_cross_correlation")
-        if isinstance(auto, dict) and isinstance(cross, dict):
-            def part(d):
-                return {"lags": _arr(_find(d, "lags", "lag")),
-                        "values": _arr(_find(d, "values", "r", "correlation", "value")),
-                        "bound": num(_find(d, "bound", "bounds", "confidence_bound")),
-                        "verdict": _find(d, "verdict"),
-                        "pass": d.get("pass") if isinstance(d.get("pass"), bool) else None}
-            a, c = part(auto), part(cross)
-            if all(x["lags"] is not None and x["values"] is not None for x in (a, c)):
-                out["residuals"] = {"auto": a, "cross": c}
+    auto, cross = res.get("autocorrelation"), res.get("cross_correlation")
+    if isinstance(auto, dict) and isinstance(cross, dict):
+        def part(d):
+            return {"lags": _arr(d.get("lags")), "values": _arr(d.get("values")), "bound": num(d.get("bound")),
+                    "verdict": d.get("verdict"),
+                    "pass": d.get("pass") if isinstance(d.get("pass"), bool) else None}
+        a, c = part(auto), part(cross)
+        if all(x["lags"] is not None and x["values"] is not None for x in (a, c)):
+            out["residuals"] = {"auto": a, "cross": c}
     sr = doc.get("step_response") or {}
     fo = doc.get("foptd") or {}
     st, sy = _arr(sr.get("t_s")), _arr(sr.get("y"))
     if st is not None and sy is not None and st.size == sy.size and num(fo.get("K")) is not None:
         K = num(fo.get("K"))
-        t1, t2 = num(_find(fo, "t1_s")), num(_find(fo, "t2_s"))
+        t1, t2 = num(fo.get("t1_s")), num(fo.get("t2_s"))
         if t1 is None or t2 is None:
             # The two-point marks are where the step response itself crosses 33 % and
             # 67 % of K (eq. 3.108-3.109 invert them), whatever method gave the FOPTD.
@@ -477,7 +459,9 @@ def model_views(doc: dict) -> dict:
     rls = doc.get("rls") or {}
     rt = _arr(rls.get("t_s"))
     if rt is not None:
-        params = {k: _arr(rls.get(k)) for k in ("a1", "a2", "b1", "b2")}
+        # the estimates of an ARX of any order: a1..a<na>, b1..b<nb>
+        names = [n for n, _ in mf.arx.coefficients()]
+        params = {k: _arr(rls.get(k)) for k in names}
         params = {k: v for k, v in params.items() if v is not None and v.size == rt.size}
         if params:
             out["rls"] = {"t_s": rt, "params": params,

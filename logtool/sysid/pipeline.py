@@ -23,7 +23,6 @@ from typing import Any, Callable
 import numpy as np
 
 from .. import __version__
-from .._jsonio import to_jsonable
 from ..errors import ConfigError, IdentificationError, LogtoolError, NumericalWarning
 from . import data as _data
 from . import verdict as _verdict

@@ -12,7 +12,7 @@ a release event (or that cannot be read) is skipped with its reason (a
 :class:`~logtool.errors.LogtoolWarning`) and the others go on; a replay that
 diverges is a record with ``stable = false``.
 
-Results: ``DIR/results.json`` (schema ``logtool.results`` v1) and
+Results: ``DIR/results.json`` (:mod:`logtool.formats.results`) and
 ``DIR/results.csv`` (the records), both written atomically
 (:func:`write_results`).  The records and their table are
 :mod:`logtool.replay.batch`'s.
@@ -31,12 +31,14 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from .. import __version__
-from .._jsonio import atomic_path, output_dir, sha256_file, to_jsonable, write_json
+from .._jsonio import atomic_path, output_dir, sha256_file, to_jsonable
 from .._parallel import check_jobs, run_jobs
 from ..control.config import CONTROLLER_NAMES, check_name, make_config
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
 from ..io.sidecar import sidecar_labels
-from ..replay.batch import RECORD_KEYS, RESULTS_SCHEMA, Settings
+from ..formats.model import read_model_file
+from ..formats.results import RECORD_KEYS, ResultsFile, write_results_file
+from ..replay.batch import Settings
 from ..replay.run import plant_models, replay
 from ..replay.scenarios import ReplayConfig, check_scenario
 from .flight import evaluate_log
@@ -144,9 +146,8 @@ def model_verdict(path) -> tuple[str | None, list]:
     replay closes an altitude loop on an altitude-command model.
     """
     from ..sysid.data import is_throttle_input
-    from ..sysid.model import load_model
 
-    doc = load_model(path).doc
+    doc = read_model_file(path)
     src = doc.get("source") or {}
     if isinstance(src.get("input"), str) and is_throttle_input(src["input"]):
         raise ConfigError(f"{path}: a model of {src['input']} -> {src.get('output')} (a manual-throttle plant); "
@@ -291,5 +292,5 @@ def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
             w.writeheader()
             for r in doc["records"]:
                 w.writerow({k: ("" if to_jsonable(r.get(k)) is None else to_jsonable(r.get(k))) for k in RECORD_KEYS})
-        write_json(jpath, doc, *RESULTS_SCHEMA)
+        write_results_file(ResultsFile.from_dict(doc), jpath)
     return jpath, cpath

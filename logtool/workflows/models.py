@@ -1,8 +1,8 @@
 """Model files read for the replay, with what the files beside their source log add.
 
 :func:`load_replay_models` reads a ``logtool.model`` file
-(:func:`logtool.sysid.model.load_model`, refusing another schema or
-version) and, when the model's source log is at hand (as written, or
+(:func:`logtool.formats.model.read_model_file`, refusing another schema
+or version, migrating version 1) and, when the model's source log is at hand (as written, or
 beside the model file), the flown PID gains from its sidecar and the flown
 vehicle's load sizing from its parameters and sidecar
 (:mod:`logtool.io.sidecar`); :func:`logtool.replay.run.replay_models` makes
@@ -15,6 +15,7 @@ import math
 from pathlib import Path
 
 from ..errors import LogtoolError
+from ..formats.model import read_model_file
 from ..io.sidecar import sidecar_gains, sidecar_mass_kg
 from ..replay.run import ReplayModels, replay_models
 from ..replay.scenarios import LoadSizing
@@ -22,14 +23,12 @@ from ..replay.scenarios import LoadSizing
 
 def load_replay_models(path: str | Path) -> ReplayModels:
     """Read a ``logtool.model`` file for the replay (refusing another schema or version)."""
-    from ..sysid.model import load_model
-
     path = Path(path)
-    doc = load_model(path).doc
-    logs = (doc.get("source") or {}).get("logs") or []
+    model = read_model_file(path)
+    logs = (model.get("source") or {}).get("logs") or []
     log = logs[0].get("path") if logs and isinstance(logs[0], dict) else None
     flown, flown_note = _flown_gains(log, path)
-    return replay_models(doc, path, flown, flown_note, sizing=_flown_sizing(log, path))
+    return replay_models(model, path, flown, flown_note, sizing=_flown_sizing(log, path))
 
 
 def _log_candidates(log: str | None, model_path: Path) -> list[Path]:
