@@ -119,7 +119,8 @@ def test_model_sections_checked(tmp_path, extra, needle):
 
 def test_model_file_keeps_fields_it_does_not_know():
     """Newer files add keys (verdicts, segments, warnings): tolerated and kept."""
-    doc = {**_model_doc(), "verdict": "usable", "verdict_reasons": [], "segments": [[1.0, 2.0]],
+    arx = {k: v for k, v in _model_doc()["arx"].items() if k != "ts_s"}  # the current version: ts_s once
+    doc = {"ts_s": 0.02, "arx": arx, "verdict": "usable", "verdict_reasons": [], "segments": [[1.0, 2.0]],
            "warnings": ["x"], "preferred": "arx"}
     m = IdentifiedModel.from_dict(doc)
     assert m.doc["verdict"] == "usable" and m.arx.ts_s == 0.02

@@ -58,12 +58,6 @@ def text(where: str, v, *, null_ok: bool = False) -> str | None:
     return v
 
 
-def objects(where: str, v) -> list:
-    if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
-        raise SchemaError(f"{where} = {v!r:.80}: expected a list of objects")
-    return v
-
-
 def check_version(doc: dict, schema: str, version: int, migrates: tuple = ()) -> int:
     """The document's schema version: ``version`` or one of ``migrates``; anything else refused."""
     if not isinstance(doc, dict) or doc.get("schema") != schema:

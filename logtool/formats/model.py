@@ -48,6 +48,8 @@ ARX_SECTIONS = ("arx", "refined", "before_release", "after_release")
 V1_TS_PATHS = (("source",), ("arx",), ("refined",), ("before_release",), ("after_release",),
                ("release_disturbance", "model"), ("dmc_tuning",), ("rls",))
 _ARX_KEYS = ("na", "nb", "nk", "a", "b")
+#: the version-1 sections that had to hold a ts_s
+_V1_TS_REQUIRED = (*ARX_SECTIONS, "release_disturbance", "dmc_tuning")
 
 
 def check_sample_time(where: str, v) -> float:
@@ -211,7 +213,7 @@ class ModelFile:
         obj("model file", d, "a JSON object")
         d = body(d)
         ts = check_sample_time("ts_s", need(d, "ts_s", "model file", "the sample time ts_s (s)"))
-        need(d, "arx", "model file", "an 'arx' section (the output of logtool identify)")
+        _need_arx(d)
         pref = need(d, "preferred", "model file", f"'preferred': one of {', '.join(PREFERRED)}")
         if pref not in PREFERRED:
             raise SchemaError(f"preferred = {pref!r}: expected one of {', '.join(PREFERRED)}")
@@ -236,6 +238,11 @@ class ModelFile:
 _TYPED = ("ts_s", "preferred", *ARX_SECTIONS, "release_disturbance", "foptd", "dmc_tuning")
 
 
+def _need_arx(d: dict) -> None:
+    if "arx" not in d:
+        raise SchemaError("model file has no 'arx' section; expected the output of logtool identify")
+
+
 def _at(d: dict, path: tuple):
     for key in path:
         if not isinstance(d, dict):
@@ -253,14 +260,20 @@ def migrate_v1(d: dict) -> dict:
     The pipeline builds its document in this shape too and collapses it here.
     """
     d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in body(d).items()}
+    _need_arx(d)
     if isinstance(d.get("release_disturbance"), dict) and isinstance(d["release_disturbance"].get("model"), dict):
         d["release_disturbance"]["model"] = dict(d["release_disturbance"]["model"])
     found = []
     for path in V1_TS_PATHS:
         sec = _at(d, path)
+        name = ".".join(path)
+        if isinstance(sec, dict) and path[0] in _V1_TS_REQUIRED:
+            # version 1 required a sample time in each model section
+            keys = ("p", "c", "k") if path == ("dmc_tuning",) else _ARX_KEYS
+            for key in (*keys, "ts_s"):
+                need(sec, key, name, f"{', '.join(keys)} and ts_s (schema version 1)")
         if isinstance(sec, dict) and "ts_s" in sec:
-            where = ".".join(path) + ".ts_s"
-            found.append((where, finite(where, sec["ts_s"])))
+            found.append((f"{name}.ts_s", check_sample_time(f"{name}.ts_s", sec["ts_s"])))
             if path != ("source",):
                 del sec["ts_s"]
     if not found:

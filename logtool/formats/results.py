@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .._jsonio import read_json, to_jsonable, write_json
 from ..errors import LogtoolError, SchemaError, about
-from ._fields import body, check_version, obj, objects, text
+from ._fields import body, check_version, obj, text
 
 SCHEMA = "logtool.results"
 VERSION = 1
@@ -83,7 +83,9 @@ class ResultsFile:
             if key not in d:
                 raise SchemaError(f"results file has no {key!r}; expected the results of logtool evaluate")
         for key in ("records", "flights", "traces", "inputs"):
-            objects(key, d.get(key, []))
+            value = d.get(key, [])
+            if not isinstance(value, list) or not all(isinstance(x, dict) for x in value):
+                raise SchemaError(f"{key!r} is not a list of objects, expected the results of logtool evaluate")
         if not d["flights"] and not d["records"]:
             raise SchemaError("results file has no flights and no replays (its 'flights' and 'records' lists are "
                               "empty); expected the results of logtool evaluate")
