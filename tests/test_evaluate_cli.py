@@ -35,11 +35,11 @@ def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("ev")
     model = d / "seed.json"
     write_json(model, {"arx": PLANT.to_dict(), "source": {"logs": []}}, "logtool.model", 1)
-    v2 = d / "v2.json"
-    write_json(v2, {"arx": PLANT.to_dict()}, "logtool.model", 2)
+    v3 = d / "v3.json"  # a version this logtool does not read
+    write_json(v3, {"arx": PLANT.to_dict()}, "logtool.model", 3)
     rel, _ = write_flight(simulate(FlightConfig(duration_s=40, release_t_s=22, controller="pid", seed=3)),
                           d / "released.bin")
-    return {"dir": d, "model": model, "v2": v2, "rel": rel}
+    return {"dir": d, "model": model, "v3": v3, "rel": rel}
 
 
 def test_evaluate_models_and_logs(files, tmp_path):
@@ -113,8 +113,8 @@ def test_missing_model_file(files, tmp_path):
 
 
 def test_model_of_another_schema_version(files, tmp_path):
-    r = runner.invoke(app, ["evaluate", str(files["v2"]), "--out", str(tmp_path / "o")])
-    assert r.exit_code == 1 and "version 2" in _err(r)
+    r = runner.invoke(app, ["evaluate", str(files["v3"]), "--out", str(tmp_path / "o")])
+    assert r.exit_code == 1 and "version 3" in _err(r)
 
 
 def test_unknown_controller(files, tmp_path):

@@ -57,14 +57,16 @@ def test_identify_writes_model_file(seed_log, tmp_path):
     assert r.exit_code == 0, r.stderr
     assert "static baseline" in r.stdout and "verdict" in r.stdout
     doc = json.loads(out.read_text())
-    assert doc["schema"] == "logtool.model" and doc["schema_version"] == 1
+    assert doc["schema"] == "logtool.model" and doc["schema_version"] == 2
     for key in ("source", "arx", "refined", "fit_percent", "residuals", "foptd", "dmc_tuning",
                 "step_response", "rls", "validation_data"):
         assert key in doc, key
     src = doc["source"]
     assert src["input"] == "CTUN.DAlt" and src["output"] == "CTUN.Alt"
     assert len(src["logs"][0]["sha256"]) == 64
-    assert src["ts_s"] == pytest.approx(0.1)
+    # the sample time once, at the top (schema version 2)
+    assert doc["ts_s"] == pytest.approx(0.1)
+    assert all("ts_s" not in doc[k] for k in ("source", "arx", "refined", "dmc_tuning"))
     # white output noise biases plain ARX; the output-error refinement removes the bias
     np.testing.assert_allclose(doc["refined"]["a"], [-1.8, 0.81], rtol=0.02, err_msg="seed plant a (refined)")
     assert doc["refined"]["dc_gain"] == pytest.approx(1.0, rel=0.02)
