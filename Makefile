@@ -35,7 +35,7 @@ demo: $(VENV)/.stamp-install
 	$(LOGTOOL) evaluate $(DEMO_WORK)/models/*.json sample_logs/*.bin --jobs 2 --horizons model --no-timing --out $(DEMO_WORK)/eval
 	# the seed's claims beside logtool's values
 	$(LOGTOOL) reproduce --no-timing --out $(DEMO_WORK)/reproduce
-	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json $(DEMO_WORK)/reproduce/reproduce.json --out reports/demo
+	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json $(DEMO_WORK)/reproduce/reproduce.json --out reports/demo --jobs 2
 	@echo "demo report: reports/demo/index.html"
 
 FLEET_WORK := build/fleet

@@ -22,6 +22,8 @@ def report(
         False, "--all-flights", help="Draw the four-panel figure and release zoom for every flight "
                                      "(default: the first flight of each controller and load)."),
     dpi: int = typer.Option(80, "--dpi", min=30, max=300, help="Resolution of the PNG figures."),
+    jobs: int = typer.Option(1, "--jobs", help="Parallel processes drawing the figures (the report is the same "
+                                               "for any number)."),
     overwrite: bool = typer.Option(
         False, "--overwrite", help="Write into an --out folder that holds files logtool did not write "
                                    "(they are kept; only the report's own files are replaced)."),
@@ -31,7 +33,7 @@ def report(
     Example:
 
     \b
-        logtool report evaluation/results.json flight.model.json --out review
+        logtool report evaluation/results.json flight.model.json --out review --jobs 2
     """
     from ..report import build_report
 
@@ -44,8 +46,9 @@ def report(
         command.append("--all-flights")
     if dpi != 80:
         command += ["--dpi", str(dpi)]
+    # --jobs is left out of the recorded command: it does not change a byte of the report
     index = build_report(paths, out, command=command, all_flights=all_flights, dpi=dpi,
-                         overwrite=overwrite)
+                         overwrite=overwrite, jobs=jobs)
     n_fig = len(list((index.parent / "figures").glob("*.png")))
     size = sum(p.stat().st_size for p in index.parent.rglob("*") if p.is_file())
     Console(soft_wrap=True, highlight=False).print(

@@ -38,6 +38,7 @@ import pandas as pd
 
 from .. import __version__
 from .._jsonio import atomic_dir, check_output_dir
+from .._parallel import check_jobs
 from ..errors import LogtoolError, OutputError
 from . import data as D
 from . import figures as F
@@ -50,22 +51,61 @@ _METRIC_HEADERS = {"max_error_m": "E_M (m)", "steady_state_error_m": "E_SS (m)",
                    "compensation_time_s": "T_C (s)", "overshoot_pct": "O_V (%)"}
 
 
+def _render_png(job: tuple[bytes, int]) -> bytes:
+    """One figure (pickled) to its PNG; a module-level function for :func:`logtool._parallel.run_jobs`."""
+    import pickle
+
+    blob, dpi = job
+    return F.to_png(pickle.loads(blob), dpi=dpi)
+
+
 @dataclass
 class _Figures:
-    """The figures drawn so far: file name -> PNG bytes, names kept unique."""
+    """The figures of the page: file name -> PNG bytes, names kept unique.
+
+    :meth:`add` keeps each figure (pickled) and returns a placeholder;
+    :meth:`draw` renders them all, in ``jobs`` processes, and puts them in
+    the page.  Every figure goes the same way whatever ``jobs`` is, so that
+    the report's bytes do not depend on it.
+    """
 
     dpi: int
+    jobs: int = 1
     files: dict[str, bytes] = field(default_factory=dict)
+    _pending: dict = field(default_factory=dict)
+    _slots: dict = field(default_factory=dict)
 
     def add(self, fig, stem: str, *, alt: str, caption: str, dpi: int | None = None,
             width_px: int | None = None) -> str:
+        import pickle
+
         stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", stem).strip("_") or "figure"
         name, i = f"{stem}.png", 2
-        while name in self.files:
+        while name in self.files or name in self._pending:
             name, i = f"{stem}_{i}.png", i + 1
-        png = F.to_png(fig, dpi=dpi or self.dpi)
-        self.files[name] = png
-        return H.figure(png, alt=alt, caption=caption, filename=name, width_px=width_px)
+        self._pending[name] = (pickle.dumps(fig), dpi or self.dpi)
+        return self.reuse(name, alt=alt, caption=caption, width_px=width_px)
+
+    def reuse(self, name: str, *, alt: str, caption: str, width_px: int | None = None) -> str:
+        """A placeholder for the figure ``name`` (added before), replaced by :meth:`draw`."""
+        key = f"{len(self._slots):06d}"
+        self._slots[key] = (name, alt, caption, width_px)
+        return f'<figure data-pending="{key}"></figure>'
+
+    def draw(self, page: str) -> str:
+        """Render the pending figures (``jobs`` processes) into :attr:`files` and the placeholders of ``page``."""
+        from .._parallel import run_jobs
+
+        names = list(self._pending)
+        pngs = run_jobs(_render_png, [self._pending[n] for n in names], jobs=self.jobs)
+        self.files.update(zip(names, pngs))
+        self._pending.clear()
+
+        def figure_html(m: re.Match) -> str:
+            name, alt, caption, width_px = self._slots[m.group(1)]
+            return H.figure(self.files[name], alt=alt, caption=caption, filename=name, width_px=width_px)
+
+        return re.sub(r'<figure data-pending="(\d+)"></figure>', figure_html, page)
 
 
 def _legend_html(controllers) -> str:
@@ -542,9 +582,10 @@ def _reproduce_section(inputs: D.ReportInputs, figs: _Figures) -> str:
 
 
 def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool = False,
-           dpi: int = 80, max_replays: int = 6, max_models: int = 3) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
-    """The page, its figures (file name -> PNG) and its CSV tables, all in memory."""
-    figs = _Figures(dpi=dpi)
+           dpi: int = 80, max_replays: int = 6, max_models: int = 3,
+           jobs: int = 1) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
+    """The page, its figures (file name -> PNG, drawn in ``jobs`` processes) and its CSV tables, in memory."""
+    figs = _Figures(dpi=dpi, jobs=jobs)
     records = D.all_records(inputs)
     frecs = D.flight_records(records)
     flights = D.flights(inputs)
@@ -556,8 +597,8 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     overview_fig = {}
     if box_html:
         name = "boxplot_steady_state_error_m.png"
-        overview_fig["steady_state_error_m"] = H.figure(
-            figs.files[name], alt="box plot of steady_state_error_m", width_px=390, filename=name,
+        overview_fig["steady_state_error_m"] = figs.reuse(
+            name, alt="box plot of steady_state_error_m", width_px=390,
             caption=H.Raw('Steady-state error per controller and load; all three box plots in '
                           '<a href="#boxplots">Box plots</a>.'))
     sections = [("overview", "Overview", _overview(inputs, flights, frecs, overview_fig))]
@@ -583,8 +624,8 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     subtitle = (f"{n_flights} flight{'s' * (n_flights != 1)}, {len(inputs.models)} model "
                 f"file{'s' * (len(inputs.models) != 1)}, {len(inputs.results)} results "
                 f"file{'s' * (len(inputs.results) != 1)}")
-    page = H.page(title="logtool post-flight review", subtitle=subtitle, sections=sections,
-                  footer=_footer(inputs, command))
+    page = figs.draw(H.page(title="logtool post-flight review", subtitle=subtitle, sections=sections,
+                            footer=_footer(inputs, command)))
     tables = {
         **({"reproduce.csv": pd.DataFrame([r for f in inputs.reproductions for r in f.doc.get("rows") or []])}
            if inputs.reproductions else {}),
@@ -602,7 +643,7 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
 
 def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
                  command: Sequence[str] | None = None, all_flights: bool = False, dpi: int = 80,
-                 max_replays: int = 6, overwrite: bool = False) -> Path:
+                 max_replays: int = 6, overwrite: bool = False, jobs: int = 1) -> Path:
     """Write ``out_dir/index.html``, ``out_dir/figures/*.png`` and the CSV tables.
 
     Parameters
@@ -619,12 +660,16 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
     command
         The command line to record in the footer (default: ``logtool report`` +
         the paths).
+    jobs
+        Processes drawing the figures (:func:`logtool._parallel.run_jobs`); the
+        report's bytes are the same for any number.
 
     Returns the path of ``index.html``.
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise OutputError(f"cannot write report to {out}: it is a file, expected a folder")
+    check_jobs(jobs)
     check_output_dir(out, overwrite=overwrite)  # before the work, not after it
     inputs = D.load_inputs(paths)
     if command is None:
@@ -633,7 +678,7 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
         # Our figures are small; matplotlib's layout notes are not the user's business.
         warnings.filterwarnings("ignore", module="matplotlib")
         page, figures, tables = render(inputs, command=command, all_flights=all_flights, dpi=dpi,
-                                       max_replays=max_replays)
+                                       max_replays=max_replays, jobs=jobs)
     try:
         with atomic_dir(out, overwrite=overwrite) as tmp:
             umask = os.umask(0)
