@@ -7,8 +7,8 @@ Usage::
 
 Each row is (controller, load_kg, seed, controller parameters).  A flight's
 log is ``<controller>_<load in g>g_s<seed>.bin`` beside its
-``.truth.json``.  The controllers developer adds rows for mrac / admc /
-admc-smooth as those controllers land.
+``.truth.json``.  Which controllers fly, with which parameters, is the
+controller table's ``sample_params`` (``logtool/control/registry.py``).
 """
 
 from __future__ import annotations
@@ -21,28 +21,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from logtool.control import registry  # noqa: E402
 from logtool.sim import FlightConfig, simulate, write_flight  # noqa: E402
 
 OUT = ROOT / "sample_logs"
 
-#: The "adjusted PID" of the seed's final experiment (section 4.5.2, whose gains
-#: the seed does not give): the outer altitude loop on top of the inner loop.
-#: Table 2.1's gains (kp 8.15) were tuned for thrust, not for an altitude command,
-#: and make the outer loop so stiff that the release hardly shows.
-ADJUSTED_PID = {"kp": 0.5, "ki": 0.25, "kd": 0.0}
-
-#: (controller, its parameters) flown in the seed's final experiment (section 4.5).
-CONTROLLERS = [
-    ("pid", ADJUSTED_PID),
-    # Adaptive PID (section 4.5.3): "the PID part is maintained", so the same
-    # adjusted gains, with the MIT-rule gain adaptation of logtool.control.mrac.
-    ("mrac", ADJUSTED_PID),
-    # Standard ADMC (section 4.5.4) with the defaults of logtool.control.config
-    # (p 5, c 5, r 0.5, alpha 0.7, RLS lambda 0.98 / rho 1000, eq. 4.1 supervisor).
-    ("admc", {}),
-    # Smoothed ADMC (section 4.5.5, Table 4.2: p 4, c 2, r 0.5, alpha 0.82, 8 points).
-    ("admc-smooth", {}),
-]
+#: (controller, its parameters) flown in the seed's final experiment (section 4.5): the rows of
+#: the controller table with ``sample_params`` (PID and MRAC with the "adjusted PID" gains,
+#: registry.ADJUSTED_PID; standard and smoothed ADMC with their defaults).
+CONTROLLERS = [(s.name, dict(s.sample_params)) for s in registry.specs() if s.sample_params is not None]
 LOADS_KG = (0.3, 0.4)  # the seed's two sand bags
 SEEDS = (1, 2, 3)      # three flights for each controller and load
 

@@ -82,10 +82,20 @@ def _plain_metavars(cmd) -> None:
         if isinstance(param, typer.core.TyperArgument) and param.metavar is None:
             param.metavar = param.name.upper()
             param.display_type_rich = lambda ctx: None  # the name says what it is
+        elif isinstance(param, typer.core.TyperOption) and param.metavar is None and _choices(param) is not None:
+            # a fixed set (cli/choices.py): the names as they are when the help is shown
+            param.display_type_rich = lambda ctx, _c=_choices(param): _c.metavar()
         elif isinstance(param, typer.core.TyperOption) and param.metavar is None:
             # a repeatable option shows its element type: <float>, not <list[float]>
             shown = param.display_type_rich
             param.display_type_rich = lambda ctx, _shown=shown: _LIST.sub(r"<\1>", _shown(ctx) or "") or None
+
+
+def _choices(param):
+    """The :class:`~logtool.cli.choices.Choices` parser of an option, or None."""
+    info = getattr(getattr(param, "type_descriptor", None), "parameter_info", None)
+    parser = getattr(info, "parser", None)
+    return parser if hasattr(parser, "metavar") and hasattr(parser, "values") else None
 
 
 @contextlib.contextmanager

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -12,13 +13,14 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from .._jsonio import check_writable
-from ..control.config import CONTROLLER_NAMES, DEFAULT_CONTROLLERS
+from ..control.registry import default_names
 from ..errors import LogFormatError
 from ..replay.batch import table_rows
 from ..replay.plants import PLANT_NAMES
-from ..replay.scenarios import SCENARIOS
+from ..replay.scenarios import DISTURBANCES, HORIZONS, SCENARIOS
 from ..workflows.evaluate import make_settings, run_batch, write_results
 from .app import app, stderr_is_terminal
+from .choices import Choices, controller_names, controllers_help
 
 
 def _fmt(v, nd=2):
@@ -70,39 +72,50 @@ def print_unstable(records: list[dict], console: Console) -> None:
     console.print(t)
 
 
+def print_json(records: list[dict], jpath: Path, cpath: Path) -> None:
+    """What the tables say, as one JSON document: the Table 4.3 rows, the unstable replays, the files."""
+    from .._jsonio import to_jsonable
+
+    unstable = [{k: r.get(k) for k in ("plant", "scenario", "controller", "load_kg", "unstable_reason",
+                                       "unstable_at_s", "diverged_at_s")}
+                for r in records if r.get("source") == "replay" and r.get("stable") is False]
+    doc = {"rows": table_rows(records), "unstable": unstable, "results": str(jpath), "csv": str(cpath),
+           "records": len(records)}
+    json.dump(to_jsonable(doc), sys.stdout, indent=2, allow_nan=False)
+    sys.stdout.write("\n")
+
+
 @app.command("evaluate")
 def evaluate(
     inputs: Optional[List[Path]] = typer.Argument(None, readable=False,
                                                   help="Model files (logtool identify, .json) and/or flight logs "
                                                        "(.bin); none with --plant."),
-    plant: Optional[List[str]] = typer.Option(None, "--plant",
-                                              help=f"Replay a seed plant too: {', '.join(PLANT_NAMES)} (repeatable "
-                                                   "or comma-separated; at 0.01 s unless --plant-ts)."),
+    plant: Optional[List[str]] = typer.Option(None, "--plant", parser=Choices(PLANT_NAMES, many=True),
+                                              help="Replay a seed plant too (repeatable or comma-separated; at "
+                                                   "0.01 s unless --plant-ts)."),
     plant_ts: Optional[float] = typer.Option(None, "--plant-ts",
                                              help="Sample time (s) of the seed plants: re-discretised by zero-order "
                                                   "hold from their continuous equivalents (default: 0.01 s)."),
-    controllers: str = typer.Option(",".join(DEFAULT_CONTROLLERS), "--controllers",
-                                    help=f"Comma-separated controllers to replay: {', '.join(CONTROLLER_NAMES)} "
-                                         "(pid: tuned for the plant by SIMC; pid-table-2.1: the seed's thrust-loop "
-                                         "gains; pid-flown: the gains that flew the log; autopilot: no outer "
-                                         "controller)."),
-    scenario: str = typer.Option("dropoff", "--scenario",
-                                 help=f"Replay scenario: {', '.join(SCENARIOS)} "
-                                      "(logs are always scored at their load releases)."),
+    controllers: str = typer.Option(",".join(default_names()), "--controllers",
+                                    parser=Choices(controller_names, many=True),
+                                    help=f"Comma-separated controllers to replay ({controllers_help()})."),
+    scenario: str = typer.Option("dropoff", "--scenario", parser=Choices(SCENARIOS),
+                                 help="Replay scenario (logs are always scored at their load releases)."),
     load: Optional[List[float]] = typer.Option(None, "--load",
                                                help="Load mass (kg) for replays (repeatable; default 0.3 and "
                                                     "0.4); for logs, the load label when given once."),
     config: Optional[Path] = typer.Option(None, "--config", readable=False, help="JSON of controller parameters and a 'replay' section."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel processes."),
-    out: Path = typer.Option(Path("evaluation"), "--out", "-o", help="Output folder for results.json and results.csv."),
-    controller: Optional[str] = typer.Option(None, "--controller", help="Controller label for the flight logs."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output folder for results.json and results.csv."),
+    controller: Optional[str] = typer.Option(None, "--controller", parser=Choices(controller_names),
+                                             help="Controller label for the flight logs."),
     load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM field, e.g. RCIN.C7."),
     disturbance: Optional[str] = typer.Option(
-        None, "--disturbance",
+        None, "--disturbance", parser=Choices(DISTURBANCES),
         help="How the load enters a replay: auto (the flight's release response when the model file has it, "
              "else an input step), release (the flight's, required), mass (input step sized from --load)."),
     horizons: Optional[str] = typer.Option(
-        None, "--horizons",
+        None, "--horizons", parser=Choices(HORIZONS),
         help="DMC/ADMC horizons: seed (default; p 5 c 5, smoothed p 4 c 2 n_model 8, tuned for the seed's "
              "plant) or model (p = 5 tau/T + k from the model file's dmc_tuning, eq. 3.106, capped at the "
              "step response, full step response); --config values win."),
@@ -112,6 +125,8 @@ def evaluate(
         None, "--timing/--no-timing",
         help="Measure each controller step's time (Table 4.4; default). --no-timing leaves it out, so that "
              "the same inputs give the same results file."),
+    as_json: bool = typer.Option(False, "--json", help="Print the table as JSON on stdout (keys rows, unstable, "
+                                                       "results, csv, records)."),
 ) -> None:
     """Replay the autopilot alone, PID, MRAC, DMC, ADMC and smoothed ADMC on identified models and seed
     plants, and score flights (Table 4.3).
@@ -137,10 +152,13 @@ def evaluate(
         doc = run_batch([str(p) for p in (inputs or ())], s, jobs=jobs, progress=progress,
                         argv=["logtool", *sys.argv[1:]])
     jpath, cpath = write_results(doc, out)
-    console = Console()
-    print_table(table_rows(doc["records"]), console)
-    print_unstable(doc["records"], console)
-    console.print(f"wrote {jpath} and {cpath} ({len(doc['records'])} records)")
+    if as_json:
+        print_json(doc["records"], jpath, cpath)
+    else:
+        console = Console()
+        print_table(table_rows(doc["records"]), console)
+        print_unstable(doc["records"], console)
+        console.print(f"wrote {jpath} and {cpath} ({len(doc['records'])} records)")
     if doc.get("failed"):  # each is a warning line; the batch went on, the exit says so
         n = len(doc["failed"])
         raise LogFormatError(f"{n} input{'s' * (n > 1)} could not be read and {'were' if n > 1 else 'was'} "

@@ -15,6 +15,7 @@ import typer
 
 from ..errors import ConfigError
 from .app import app, stderr_is_terminal, warning_line
+from .choices import Choices
 
 fleet_app = typer.Typer(
     help="Fleet scale: ingest every log into a Parquet flight dataset (on Dask), query it with SQL, "
@@ -42,6 +43,8 @@ def ingest_cmd(
     vehicle: Optional[str] = typer.Option(
         None, "--vehicle", help="Vehicle id for every log of this run (default: BRD_SERIAL_NUM, SYSID_THISMAV, "
                                 "else the log's folder name)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the counts as JSON on stdout (keys found, committed, "
+                                                       "failed, skipped, duplicates, scheduler, dataset)."),
 ) -> None:
     """Review every log (inspect summary, identification, release indices, maintenance figures) into DATASET.
 
@@ -70,6 +73,11 @@ def ingest_cmd(
     if result.failed:
         warning_line(f"{result.failed} log(s) could not be reviewed: see the failures table "
                      f"(logtool fleet query {out} \"SELECT log_path, reason FROM failures\")")
+    if as_json:
+        typer.echo(json.dumps({"found": result.found, "committed": result.committed, "failed": result.failed,
+                               "skipped": result.skipped, "duplicates": result.duplicates,
+                               "scheduler": str(result.scheduler), "dataset": str(out)}, indent=2))
+        return
     typer.echo(f"{result.found} logs: {result.committed} committed ({result.failed} as failures), "
                f"{result.skipped + result.duplicates} already in the dataset; scheduler {result.scheduler}; "
                f"dataset {out}")
@@ -95,7 +103,9 @@ def _cell(v):
 def query_cmd(
     dataset: Path = typer.Argument(..., help="A dataset folder made by 'logtool fleet ingest'."),
     sql: str = typer.Argument(..., help="SQL (DuckDB) over the views flights, releases, models, events, failures."),
-    fmt: str = typer.Option("table", "--format", help="table (rich), csv, or json (a list of row objects)."),
+    fmt: str = typer.Option("table", "--format", parser=Choices(FORMATS),
+                            help="table (rich), csv, or json (a list of row objects)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the rows as JSON (a list of row objects): --format json."),
 ) -> None:
     """Run SQL over the dataset's tables with DuckDB.
 
@@ -106,8 +116,9 @@ def query_cmd(
     """
     from ..fleet.query import run_query
 
-    if fmt not in FORMATS:
-        raise ConfigError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    if as_json and fmt not in ("table", "json"):
+        raise ConfigError(f"--json with --format {fmt}: --json is --format json, give one of them")
+    fmt = "json" if as_json else fmt
     names, rows = run_query(dataset, sql)
     rows = [[_cell(v) for v in r] for r in rows]
     if fmt == "json":
@@ -134,6 +145,8 @@ def query_cmd(
 def report_cmd(
     dataset: Path = typer.Argument(..., help="A dataset folder made by 'logtool fleet ingest'."),
     out: Path = typer.Option(..., "--out", "-o", help="Report folder (index.html, drift.json, figures/, flights/)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the report's summary as JSON on stdout (keys index, "
+                                                       "flights, vehicles, failures, flagged)."),
 ) -> None:
     """Per-vehicle trends with drift flags, the fleet table, failures and each flight's review, as HTML.
 
@@ -149,5 +162,11 @@ def report_cmd(
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder")
     summary = build_fleet_report(dataset, out, command=["logtool", "fleet", "report", str(dataset), "--out", str(out)])
+    if as_json:
+        doc = {"index": str(out / "index.html"), "flights": summary["flights"],
+               "vehicles": list(summary["vehicles"]), "failures": summary["failures"],
+               "flagged": list(summary["flagged"])}
+        typer.echo(json.dumps({k: _cell(v) for k, v in doc.items()}, indent=2))
+        return
     typer.echo(f"fleet report: {out / 'index.html'} ({summary['flights']} flights, {len(summary['vehicles'])} "
                f"vehicles, {summary['failures']} failures); drift flagged on: {', '.join(summary['flagged']) or 'none'}")

@@ -12,6 +12,19 @@ import typer
 from .._jsonio import check_writable
 from ..errors import ConfigError, IdentificationError, about
 from .app import app
+from .choices import Choices
+
+
+def _offset_modes() -> tuple[str, ...]:
+    from ..sysid.data import OFFSET_MODES
+
+    return OFFSET_MODES
+
+
+def _foptd_methods() -> tuple[str, ...]:
+    from ..sysid.pipeline import FOPTD_METHODS
+
+    return FOPTD_METHODS
 
 
 def _pct(x) -> str:
@@ -172,10 +185,10 @@ def identify_cmd(
     na: int = typer.Option(2, "--na", help="Order of A."),
     nb: int = typer.Option(2, "--nb", help="Order of B."),
     nk: int = typer.Option(1, "--nk", help="Input delay in samples."),
-    offset: str = typer.Option("segment", "--offset", help="Offset handling: segment, constant, common, means, none."),
+    offset: str = typer.Option("segment", "--offset", parser=Choices(_offset_modes), help="Offset handling."),
     trim: bool = typer.Option(True, "--trim/--no-trim", help="Cut quiet command stretches from the automatic segment."),
     refine: bool = typer.Option(True, "--refine/--no-refine", help="Output-error refinement of the ARX estimate."),
-    foptd: str = typer.Option("two-point", "--foptd", help="FOPTD method: two-point, step-least-squares, least-squares."),
+    foptd: str = typer.Option("two-point", "--foptd", parser=Choices(_foptd_methods), help="FOPTD method."),
     foptd_max_nfev: Optional[int] = typer.Option(None, "--foptd-max-nfev", help="Evaluation limit of the FOPTD fit."),
     lam: float = typer.Option(0.98, "--lambda", help="RLS forgetting factor."),
     load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM source, e.g. RCIN.C7."),

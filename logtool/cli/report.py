@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import List, Optional
 
@@ -25,6 +26,8 @@ def report(
     overwrite: bool = typer.Option(
         False, "--overwrite", help="Write into an --out folder that holds files logtool did not write "
                                    "(they are kept; only the report's own files are replaced)."),
+    as_json: bool = typer.Option(False, "--json", help="Print what was written as JSON on stdout (keys index, "
+                                                       "figures, bytes)."),
 ) -> None:
     """Write the post-flight review: overview, box plots, flights, identification, replay.
 
@@ -48,5 +51,8 @@ def report(
                          overwrite=overwrite)
     n_fig = len(list((index.parent / "figures").glob("*.png")))
     size = sum(p.stat().st_size for p in index.parent.rglob("*") if p.is_file())
+    if as_json:
+        typer.echo(json.dumps({"index": str(index), "figures": n_fig, "bytes": size}, indent=2))
+        return
     Console(soft_wrap=True, highlight=False).print(
         f"report written: {index} ({n_fig} figures, {size / 1e6:.1f} MB in {index.parent})")

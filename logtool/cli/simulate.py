@@ -14,6 +14,7 @@ from .._jsonio import check_writable, output_dir
 from ..errors import ConfigError, OutputError
 from ..sim.flight import FlightConfig
 from .app import app
+from .choices import Choices, simulated_controller_names
 
 # The command's defaults are the simulator's, so the two cannot drift apart.
 _DEFAULT = FlightConfig()
@@ -51,7 +52,9 @@ def simulate_cmd(
                                                       "With --fleet, the fleet's folder."),
     load: float = typer.Option(_DEFAULT.load_kg, "--load", help="Payload mass (kg) released in flight (seed: 0.3 and 0.4)."),
     release_at: float = typer.Option(_DEFAULT.release_t_s, "--release-at", help="Release time, seconds since boot."),
-    controller: str = typer.Option(_DEFAULT.controller, "--controller", help="Outer-loop controller: pid, mrac, dmc, admc, admc-smooth."),
+    controller: str = typer.Option(_DEFAULT.controller, "--controller", parser=Choices(simulated_controller_names),
+                                   help="Outer-loop controller (pid-flown and a pid with --param kp, ki and kd "
+                                        "fly the given gains)."),
     param: Optional[List[str]] = typer.Option(None, "--param", help="Controller parameter NAME=VALUE (repeatable)."),
     gust: float = typer.Option(_DEFAULT.gust_m_s, "--gust", help="Vertical gust standard deviation (m/s)."),
     baro_noise: float = typer.Option(_DEFAULT.baro_noise_m, "--baro-noise", help="Barometer white noise (m, standard deviation)."),
@@ -68,6 +71,8 @@ def simulate_cmd(
     flights_per_day: int = typer.Option(3, "--flights-per-day", help="With --fleet: flights per vehicle and day."),
     start_date: str = typer.Option("2026-11-02", "--start-date", help="With --fleet: first day (UTC), YYYY-MM-DD."),
     jobs: int = typer.Option(1, "--jobs", help="With --fleet: processes flying the flights."),
+    as_json: bool = typer.Option(False, "--json", help="Print the flight's table (or the fleet's summary) as JSON "
+                                                       "on stdout."),
 ) -> None:
     """Simulate the seed's load-drop flight (section 4.5) and write a DataFlash log; or a fleet of them.
 
@@ -80,7 +85,7 @@ def simulate_cmd(
     from ..sim import simulate, write_flight
 
     if fleet:
-        _fleet(out, vehicles, days, flights_per_day, seed, start_date, duration, controller, jobs)
+        _fleet(out, vehicles, days, flights_per_day, seed, start_date, duration, controller, jobs, as_json)
         return
     out = _check_out(out)
     if load < 0:
@@ -92,6 +97,10 @@ def simulate_cmd(
     flight = simulate(config)
     bin_path, truth_path = write_flight(flight, out)
     s = flight.summary
+    if as_json:
+        _print_json({"log": str(bin_path), "truth": str(truth_path), "load_kg": load, "controller": controller,
+                     **{k: s.get(k) for k in _SUMMARY_KEYS}, "log_size_kb": bin_path.stat().st_size / 1000.0})
+        return
     console = Console()
     t = Table(title=f"Simulated flight {bin_path.name}")
     t.add_column("quantity")
@@ -112,8 +121,18 @@ def simulate_cmd(
     console.print(f"wrote {bin_path} and {truth_path}")
 
 
+#: the flight summary's quantities in the table (and in ``--json``)
+_SUMMARY_KEYS = ("release_t_s", "altitude_before_release_m", "altitude_after_release_m", "rise_m", "settle_time_s")
+
+
+def _print_json(doc: dict) -> None:
+    from .._jsonio import to_jsonable
+
+    typer.echo(json.dumps(to_jsonable(doc), indent=2, allow_nan=False))
+
+
 def _fleet(out: Path, vehicles: int, days: int, flights_per_day: int, seed: int, start_date: str,
-           duration: float, controller: str, jobs: int) -> None:
+           duration: float, controller: str, jobs: int, as_json: bool = False) -> None:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from .._parallel import check_jobs
@@ -131,5 +150,9 @@ def _fleet(out: Path, vehicles: int, days: int, flights_per_day: int, seed: int,
                   console=Console(stderr=True), transient=True, disable=not stderr_is_terminal()) as bar:
         task = bar.add_task("flights", total=vehicles * days * flights_per_day)
         paths = write_fleet(cfg, out, jobs=jobs, progress=lambda d, t: bar.update(task, completed=d, total=t))
+    if as_json:
+        _print_json({"flights": len(paths), "vehicles": vehicles, "out": str(out), "truth": str(out / "fleet.json"),
+                     "degrading": {"motor_wear": cfg.worn_motor_vehicle, "battery": cfg.aging_battery_vehicle}})
+        return
     Console().print(f"wrote {len(paths)} flights of {vehicles} vehicles into {out} (fleet truth: {out / 'fleet.json'}); "
                     f"degrading: {cfg.worn_motor_vehicle} (motor wear), {cfg.aging_battery_vehicle} (battery)")

@@ -26,6 +26,7 @@ class Autopilot:
     def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
         """Nothing to reset: the autopilot has no state of its own here."""
 
-    def step(self, reference_m: float, measurement_m: float) -> float:
+    def step(self, reference_m: float, measurement_m: float, disturbance: float | None = None) -> float:
+        """The reference, clipped; ``disturbance`` is not used."""
         lo, hi = self._limits.bounds(reference_m)
         return min(max(reference_m, lo), hi)

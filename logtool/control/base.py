@@ -8,23 +8,47 @@ stabilised inner loop follows (ArduPilot's ``CTUN.DAlt``).
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 
 @runtime_checkable
 class Controller(Protocol):
-    """Outer-loop altitude controller: ``step(reference_m, measurement_m) -> command_m``."""
+    """Outer-loop altitude controller: ``step(reference_m, measurement_m, disturbance=None) -> command_m``.
+
+    What the replay (:func:`logtool.replay.loop.run_loop`) and the simulator
+    call: ``reset`` once at the operating point, then ``step`` once per
+    sample.  ``disturbance`` is the measured input disturbance at this sample
+    (metres at the command, DMC's eq. 3.87 feed-forward); it is passed only to
+    a controller whose registry row ``takes_disturbance``, and every other
+    controller accepts and ignores it.
+    """
 
     #: Sample time in seconds; ``step`` is called once per sample.
     ts_s: float
     #: Short name used in results and figures (``pid``, ``mrac``, ``dmc``, ...).
     name: str
+    #: Its frozen config (:mod:`logtool.control.config`); the replay reads the command limits from it.
+    config: Any
 
     def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
         """Clear the internal state, starting bumpless at the given operating point."""
 
-    def step(self, reference_m: float, measurement_m: float) -> float:
+    def step(self, reference_m: float, measurement_m: float, disturbance: float | None = None) -> float:
         """Advance one sample and return the command (metres)."""
+
+
+@runtime_checkable
+class HorizonController(Controller, Protocol):
+    """A DMC-family controller: the horizons the replay chose and records.
+
+    ``p`` prediction horizon and ``c`` control horizon (samples of the
+    controller's grid), ``n_model`` the number of step-response coefficients
+    (section 3.2).
+    """
+
+    p: int
+    c: int
+    n_model: int
 
 
 class CommandLimits:

@@ -78,18 +78,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 from ..errors import ConfigError
 
-#: ``autopilot``: no outer controller (the set-point is the reference); ``pid``: tuned
-#: for the plant; ``pid-table-2.1``: Table 2.1's gains; ``pid-flown``: the flown gains
-CONTROLLER_NAMES = ("autopilot", "pid", "pid-table-2.1", "pid-flown", "mrac", "dmc", "admc", "admc-smooth")
-#: the PID-family names whose gains a record reports (MRAC adapts a PID too)
-PID_NAMES = ("pid", "pid-table-2.1", "pid-flown", "mrac")
-#: the default comparison: the stock autopilot alone and the seed's five controllers
-DEFAULT_CONTROLLERS = ("autopilot", "pid", "mrac", "dmc", "admc", "admc-smooth")
 #: the rules by which ``pid`` and ``mrac`` are tuned for the plant (logtool.control.tuning)
 TUNING_RULES = ("simc", "ziegler-nichols")
 
@@ -317,37 +310,19 @@ class AdmcConfig(DmcConfig):
 SMOOTH_DEFAULTS = {"p": 4, "c": 2, "r": 0.5, "alpha": 0.82, "n_model": 8, "smooth": True,
                    "resample_settle_point": 3}
 
-_CLASSES: dict[str, type] = {
-    "autopilot": CommonConfig,
-    "pid": PidConfig,
-    "pid-table-2.1": PidConfig,
-    "pid-flown": PidConfig,
-    "mrac": MracConfig,
-    "dmc": DmcConfig,
-    "admc": AdmcConfig,
-    "admc-smooth": AdmcConfig,
-}
-
-
 def check_name(name: str) -> str:
-    if name not in CONTROLLER_NAMES:
-        raise ConfigError(f"unknown controller {name!r}: expected one of {', '.join(CONTROLLER_NAMES)}")
-    return name
+    """``name`` when it is a controller of the table (:func:`logtool.control.registry.check_name`)."""
+    from .registry import check_name as _check
+
+    return _check(name)
 
 
 def make_config(name: str, **params: Any):
-    """The validated config of controller ``name`` with ``params`` overriding the defaults."""
-    cls = _CLASSES[check_name(name)]
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(params) - known)
-    if unknown:
-        raise ConfigError(
-            f"unknown parameter(s) {', '.join(unknown)} for controller {name!r}: expected some of "
-            f"{', '.join(sorted(known))}"
-        )
-    base = dict(SMOOTH_DEFAULTS) if name == "admc-smooth" else {}
-    base.update(params)
-    for key, value in list(base.items()):
-        if value is None and key not in ("tau_d_s", "tt_s", "n_model", "k_gain", "resample_settle_point"):
-            raise ConfigError(f"{key}=null for controller {name!r}: expected a value")
-    return cls(**base).validate()
+    """The validated config of controller ``name`` with ``params`` overriding its row's defaults.
+
+    The table (:mod:`logtool.control.registry`) says which class and defaults
+    a name has; it imports this module, so the call goes through at run time.
+    """
+    from .registry import make_config as _make
+
+    return _make(name, **params)

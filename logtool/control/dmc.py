@@ -277,6 +277,11 @@ class DMC:
         self._steps = np.arange(1, cc + 1, dtype=float)
 
     # ------------------------------------------------------------------ loop
+    @property
+    def n_model(self) -> int:
+        """The number of step-response coefficients used (``n``; :class:`~logtool.control.base.HorizonController`)."""
+        return self.n
+
     def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
         """Flat free response at the measurement, ``u = r``, no disturbance history."""
         self._f.fill(float(measurement_m))

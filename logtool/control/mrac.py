@@ -115,8 +115,8 @@ class MRAC(PID):
         self._ref_model.reset()
         self._sens_model.reset()
 
-    def step(self, reference_m: float, measurement_m: float) -> float:
-        """One sample: adapt theta from the plant-model error, then the PID with gain theta."""
+    def step(self, reference_m: float, measurement_m: float, disturbance: float | None = None) -> float:
+        """One sample: adapt theta from the plant-model error, then the PID with gain theta (``disturbance`` unused)."""
         ym = self._ref_model.output()
         s = self._sens_model.output()
         e_m = (measurement_m - self._y0) - ym

@@ -84,8 +84,8 @@ class PID:
         self._y_prev = measurement_m
         return self._kp * e - self._kd * self._yd, e
 
-    def step(self, reference_m: float, measurement_m: float) -> float:
-        """One sample: return the saturated altitude command (m)."""
+    def step(self, reference_m: float, measurement_m: float, disturbance: float | None = None) -> float:
+        """One sample: return the saturated altitude command (m); ``disturbance`` is not used."""
         pd, e = self.correction(reference_m, measurement_m)
         return self._finish(reference_m, pd, e, 1.0)
 

@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from ..control.config import CONTROLLER_NAMES
+from ..control import registry
 from .scenarios import ReplayConfig
 
 RESULTS_SCHEMA = ("logtool.results", 1)
@@ -104,7 +104,7 @@ def table_rows(records: Sequence[dict]) -> list[dict]:
     per plant (``identified`` model files, or a seed plant).  The means are over the *stable*
     runs only (``n``); ``unstable`` counts the others, which are listed apart, never averaged.
     """
-    order = {n: i for i, n in enumerate(CONTROLLER_NAMES)}
+    order = {n: i for i, n in enumerate(registry.names())}
     groups: dict = {}
     for r in records:
         src = r["source"] if r["source"] == "replay" else f"flight ({r.get('signal')})"

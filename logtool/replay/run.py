@@ -39,11 +39,11 @@ import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from ..control.config import PID_NAMES
-from ..control.registry import make_controller, pid_gains
+from ..control.registry import make_controller, pid_gains, spec
 from ..control.tuning import PidGains, closed_loop_spectral_radius
 from ..errors import ConfigError, LogtoolError, LogtoolWarning, NumericalWarning, SchemaError
 from ..metrics import compute_indices
@@ -217,10 +217,6 @@ def plant_models(name: str, ts_s: float | None = None) -> ReplayModels:
                         flown_note=f"{name} was not flown (no flown gains)")
 
 
-#: the controllers whose horizons ``horizons`` chooses
-HORIZON_CONTROLLERS = ("dmc", "admc", "admc-smooth")
-
-
 def model_tuning(models: ReplayModels) -> tuple[DmcTuning | None, str]:
     """The DMC tuning of the replayed (preferred) model and where it comes from.
 
@@ -299,7 +295,7 @@ def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
     ``user`` (``--config``) win over both.
     """
     params = dict(user)
-    if name not in HORIZON_CONTROLLERS:
+    if not spec(name).has_horizons:  # the horizons are the DMC family's
         return params, ""
     fallback = ""
     if horizons == "seed":
@@ -375,21 +371,19 @@ def trimmed_plants(models: ReplayModels, altitude_m: float, keep_jump: bool = Tr
 
 
 def _with_feedforward(name: str, ts: float, model: ArxModel, params: dict):
-    """DMC/ADMC with the load's input disturbance as a measured disturbance (eq. 3.87).
+    """Controller ``name`` (its row ``takes_disturbance``) with the load's input disturbance as a measured
+    disturbance (eq. 3.87).
 
     The disturbance enters at the command, so its step response ``s^d`` is the
     model's own ``s``.  The release is known to the flight controller (it
     commands the gripper), which is what makes the disturbance "measured".
     """
-    from ..control.admc import ADMC
     from ..control.config import make_config
-    from ..control.dmc import DMC, step_coefficients
+    from ..control.dmc import step_coefficients
 
     cfg = make_config(name, **params)
     sd = step_coefficients(model, cfg.n_model, cfg.p)
-    if name == "dmc":
-        return DMC(ts, model, config=cfg, disturbance_step=sd)
-    return ADMC(ts, model, config=cfg, name=name, disturbance_step=sd)
+    return make_controller(name, ts, model=model, disturbance_step=sd, **params)
 
 
 def _calibrate_supervisor(ctrl, before, after) -> str:
@@ -480,19 +474,49 @@ def noise_free_key(key: str) -> str:
     return key + "_noise_free"
 
 
-def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
-           params: dict | None = None, rcfg: ReplayConfig | None = None) -> tuple[list[dict], list[dict]]:
-    """Run each controller on ``models`` for ``scenario``; return (records, traces).
+@dataclass(frozen=True)
+class _Setup:
+    """What every controller of one replay shares: the plan, the plants, the noise and the load's note."""
 
-    ``params``: per-controller parameter overrides ``{name: {...}}``.  The
-    indices are scored on the measured (noisy) altitude, as the flights are
-    (section 4.5.2), with the noise-free values beside (``*_noise_free``).
-    A run that diverged, limit-cycled or saturated
-    (:mod:`logtool.replay.stability`) is ``stable: false`` with
-    ``unstable_reason`` and ``unstable_at_s``, and carries no indices.
-    """
-    rcfg = rcfg or ReplayConfig()
-    params = params or {}
+    ts: float
+    alt: float
+    noise_m: float
+    sp: Any
+    plants: dict
+    load_note: str
+    noise: np.ndarray | None
+
+    @property
+    def start_model(self) -> ArxModel:
+        return self.plants[self.sp.start_plant]
+
+    @property
+    def switches(self) -> list:
+        return [(k, self.plants[name]) for k, name in self.sp.switches]
+
+
+def _release_setup(models: ReplayModels, scenario: str, ts: float, alt: float, load_kg, rcfg: ReplayConfig):
+    """Plan, plants and note for the flight's own release disturbance response."""
+    # y = G u + d: G the before-release model, switched to the after-release one
+    # only when that validates; both retrimmed to the same equilibrium.
+    switch = bool(models.can_switch and models.after_ok is not False)
+    info = models.release_info or {}
+    load_note = (f"load as the flight's release disturbance response (peak {info.get('peak_m', math.nan):+.3f} m "
+                 f"at {info.get('peak_t_s', math.nan):.2f} s, fit {info.get('fit_percent', math.nan):.1f}%)")
+    if models.can_switch:
+        load_note += ("; plant switched to the after-release model at the release (" if switch
+                      else "; after-release model NOT used, before-release model kept (") + f"{models.after_note})"
+    elif models.before is None:
+        load_note += "; no before-release model: the preferred model is the plant"
+    sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, switch, release_response=models.release_response)
+    plants = trimmed_plants(models, alt, keep_jump=False)
+    if plants["before"] is None:
+        plants["before"] = plants["nominal"]
+    return sp, plants, load_note
+
+
+def _setup(models: ReplayModels, scenario: str, load_kg, rcfg: ReplayConfig) -> _Setup:
+    """The operating point, noise, plan and plants of one replay (module docstring)."""
     ts = float(models.nominal.ts_s)
     if not (ts > 0):
         raise ConfigError(f"{models.path}: model sample time ts_s={ts!r}: expected > 0")
@@ -509,21 +533,7 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
     if scenario in LOAD_SCENARIOS:
         sp, plants, load_note = _plan_load_scenario(models, scenario, ts, alt, load_kg, rcfg)
     elif mode == "release-response":
-        # y = G u + d: G the before-release model, switched to the after-release one
-        # only when that validates; both retrimmed to the same equilibrium.
-        switch = bool(models.can_switch and models.after_ok is not False)
-        info = models.release_info or {}
-        load_note = (f"load as the flight's release disturbance response (peak {info.get('peak_m', math.nan):+.3f} m "
-                     f"at {info.get('peak_t_s', math.nan):.2f} s, fit {info.get('fit_percent', math.nan):.1f}%)")
-        if models.can_switch:
-            load_note += ("; plant switched to the after-release model at the release (" if switch
-                          else "; after-release model NOT used, before-release model kept (") + f"{models.after_note})"
-        elif models.before is None:
-            load_note += "; no before-release model: the preferred model is the plant"
-        sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, switch, release_response=models.release_response)
-        plants = trimmed_plants(models, alt, keep_jump=False)
-        if plants["before"] is None:
-            plants["before"] = plants["nominal"]
+        sp, plants, load_note = _release_setup(models, scenario, ts, alt, load_kg, rcfg)
     else:
         sizing = models.load_sizing().with_config(rcfg)
         sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, mode == "switch", sizing=sizing)
@@ -534,115 +544,192 @@ def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
             load_note = (f"load as an input step of {sp.load_step_m:+.3f} m sized from {load_kg or 0.0:g} kg, "
                          f"{sizing.describe()}" + (" (asked: --disturbance mass)"
                                                    if rcfg.disturbance == "mass" else ""))
-    start_model = plants[sp.start_plant]
-    switches = [(k, plants[name]) for k, name in sp.switches]
     noise = np.random.default_rng(rcfg.seed).normal(0.0, noise_m, sp.reference_m.size) if noise_m > 0 else None
-    records, traces = [], []
+    return _Setup(ts, alt, noise_m, sp, plants, load_note, noise)
+
+
+@dataclass
+class _Run:
+    """One controller's replay: the controller, its loop result and what its note and record say."""
+
+    name: str
+    ctrl: Any
+    res: Any
+    gains: PidGains | None
+    rho: float | None
+    feed: bool
+    hnote: str
+    cal_note: str
+
+
+def _build(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: ReplayConfig, tuning):
+    """Controller ``name``'s parameters, gains and instance for this replay; None when it cannot run."""
+    row = spec(name)
+    cparams, hnote = resolve_horizons(name, user, rcfg.horizons, models, tuning)
+    gains = None
+    if row.gains == "flown":
+        if models.flown_gains is None:
+            warnings.warn(f"{models.path}: {name} skipped: {models.flown_note}", LogtoolWarning, stacklevel=4)
+            return None
+        cparams = dict(cparams, **models.flown_gains)
+    if row.gains not in (None, "zero"):
+        gains = pid_gains(name, models.nominal, cparams)
+        if row.gains == "flown":
+            gains = dataclasses.replace(gains, source=models.flown_note)
+        cparams = dict(cparams, kp=gains.kp, ki=gains.ki, kd=gains.kd)
+    feed = rcfg.measured_disturbance and setup.sp.load_mode == "input-step" and row.takes_disturbance
+    if feed:
+        ctrl = _with_feedforward(name, setup.ts, models.nominal, cparams)
+    else:
+        ctrl = make_controller(name, setup.ts, model=models.nominal, **cparams)
+    return ctrl, cparams, gains, feed, hnote
+
+
+def _run_one(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: ReplayConfig, tuning) -> _Run | None:
+    """Build controller ``name`` and run it in the closed loop of ``setup``."""
+    built = _build(name, models, setup, user, rcfg, tuning)
+    if built is None:
+        return None
+    ctrl, cparams, gains, feed, hnote = built
+    row = spec(name)
+    rho = None
+    if row.gains is not None:  # a PID (the autopilot: one with no gains), whose linear loop is checked
+        g = gains or PidGains(0.0, 0.0, 0.0, "")
+        theta = float(getattr(ctrl.config, "theta0", 1.0))
+        rho = closed_loop_spectral_radius(setup.start_model, g.kp, g.ki, g.kd, setup.ts, ctrl.config.tau_d_s
+                                          if gains is not None else None, gain=theta)
+    cal_note = ""
+    if row.supervised and "k_gain" not in cparams:
+        cal_note = _calibrate_supervisor(ctrl, setup.plants.get("before"), setup.plants.get("after"))
+    sp = setup.sp
+    res = run_loop(ctrl, setup.start_model, sp.reference_m, setup.ts, setup.alt, disturbance_m=sp.disturbance_m,
+                   switches=setup.switches, noise=setup.noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,
+                   output_disturbance_m=sp.output_disturbance_m)
+    return _Run(name, ctrl, res, gains, rho, feed, hnote, cal_note)
+
+
+def _note(run: _Run, setup: _Setup, rcfg: ReplayConfig) -> str:
+    """The record's note before the stability verdict: load, horizons, calibration, gains, noise."""
+    sp = setup.sp
+    note = "reference tracking" if sp.load_mode == "none" else (setup.load_note or f"load as {sp.load_mode}")
+    if run.feed:
+        note += " (measured, fed forward by eq. 3.87)"
+    if run.hnote:
+        note += f"; {run.hnote}"
+    if run.cal_note:
+        note += f"; {run.cal_note}"
+    g = run.gains
+    if g is not None:
+        note += f"; gains kp {g.kp:.4g}, ki {g.ki:.4g}, kd {g.kd:.4g}: {g.source}"
+    if run.rho is not None and run.rho >= 1.0:
+        note += f"; linear loop unstable (closed-loop spectral radius {run.rho:.3f})"
+    return note + f"; noise {setup.noise_m:.4f} m; seed {rcfg.seed}; ts {setup.ts:g} s"
+
+
+def _score(run: _Run, setup: _Setup, scenario: str, rcfg: ReplayConfig):
+    """The stability verdict, the indices (measured and noise-free) and the finished note."""
+    res, sp = run.res, setup.sp
+    note = _note(run, setup, rcfg)
+    lo, hi = _bounds(run.ctrl, res.reference_m)
+    t_change = sp.release_t_s if sp.release_t_s is not None else (
+        sp.t_eval_s if sp.load_mode != "none" or scenario == "step" else None)
+    verdict = assess(res.t_s, res.output_m, res.command_m, res.reference_m, lo, hi,
+                     t_change, res.diverged_at_s if not res.stable else None)
+    ix = ix0 = None
+    if verdict.stable:
+        ix = _indices(res, sp, res.measured_m)
+        ix0 = _indices(res, sp, res.output_m)
+        if not ix.settled:
+            note += "; never settled inside +/-0.15 m (measured altitude)"
+    elif verdict.reason == "diverged":
+        note += f"; diverged: output left reference +/- {rcfg.divergence_m:g} m at {res.diverged_at_s:.2f} s"
+    else:
+        note += f"; unstable ({verdict.reason.replace('_', ' ')}) from {verdict.at_s:.2f} s: {verdict.detail}"
+    return verdict, ix, ix0, note
+
+
+def _record(run: _Run, models: ReplayModels, setup: _Setup, scenario: str, load_kg, rcfg: ReplayConfig) -> dict:
+    """One result record (``logtool.results`` records, :data:`logtool.replay.batch.RECORD_KEYS`)."""
+    verdict, ix, ix0, note = _score(run, setup, scenario, rcfg)
+    res, sp, ctrl, gains = run.res, setup.sp, run.ctrl, run.gains
+    k_eval = int(round(sp.t_eval_s / setup.ts))
+    horizon = spec(run.name).has_horizons  # a HorizonController (control.base)
+    rec = {
+        "source": "replay", "log": models.log or models.path, "model": models.path,
+        "controller": run.name, "load_kg": None if load_kg is None else float(load_kg), "scenario": scenario,
+        "signal": "measured", "release_t_s": sp.release_t_s,
+        "reference_m": float(sp.reference_m[min(k_eval, sp.reference_m.size - 1)]),
+    }
+    for key in INDEX_KEYS:
+        rec[key] = _num(getattr(ix, key)) if ix else None
+    rec.update({
+        "control_effort": _num(ix.control_effort) if ix else None,
+        "step_time_us": _num(res.step_time_us) if rcfg.timing else None, "stable": verdict.stable,
+        "unstable_reason": verdict.reason, "unstable_at_s": verdict.at_s,
+        "diverged_at_s": res.diverged_at_s, "note": note, "load_mode": sp.load_mode,
+        "load_step_m": sp.load_step_m, "load_direction": rcfg.load_direction if scenario in LOAD_SCENARIOS else None,
+        "plant_switched": bool(sp.switches),
+        # the horizons actually used (None for PID/MRAC); n_model: step-response points
+        "horizons": rcfg.horizons,
+        "p": int(ctrl.p) if horizon else None,
+        "c": int(ctrl.c) if horizon else None,
+        "n_model": int(ctrl.n_model) if horizon else None,
+        # the seed's p was meaningless on this model and the tuning rule's was used (see the note)
+        "seed_horizon_replaced": "seed horizon replaced" in run.hnote,
+        # ADMC: the Figure 3.4 perturbation (m, standard deviation) and the a1 -> k slope
+        "excitation_m": float(ctrl.excitation_m) if hasattr(ctrl, "excitation_m") else None,
+        "k_gain": float(ctrl.k_gain) if hasattr(ctrl, "k_gain") else None,
+        "plant": models.plant, "ts_s": setup.ts,
+        "kp": gains.kp if gains else None, "ki": gains.ki if gains else None,
+        "kd": gains.kd if gains else None, "gains": gains.source if gains else None,
+        "closed_loop_spectral_radius": run.rho, "noise_m": setup.noise_m,
+    })
+    for key in INDEX_KEYS:
+        rec[noise_free_key(key)] = _num(getattr(ix0, key)) if ix0 else None
+    return rec
+
+
+def _trace(run: _Run, rec: dict, models: ReplayModels, scenario: str, m: int) -> dict:
+    """The run's signals decimated to ``m`` points, for the report's figures."""
+    res = run.res
+    tr = {
+        "log": rec["log"], "controller": run.name, "scenario": scenario, "load_kg": rec["load_kg"],
+        "plant": models.plant,
+        "t_s": _decimate(res.t_s, m), "reference_m": _decimate(res.reference_m, m),
+        "output_m": _decimate(res.output_m, m), "command_m": _decimate(res.command_m, m),
+    }
+    if getattr(run.ctrl, "k_trace", None):
+        # the supervisor's k and the RLS a1 per sample (Figure 4.2)
+        tr["k"] = _decimate(np.asarray(run.ctrl.k_trace), m)
+        tr["a1_hat"] = _decimate(np.asarray(run.ctrl.a1_trace), m)
+    return tr
+
+
+def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
+           params: dict | None = None, rcfg: ReplayConfig | None = None) -> tuple[list[dict], list[dict]]:
+    """Run each controller on ``models`` for ``scenario``; return (records, traces).
+
+    ``params``: per-controller parameter overrides ``{name: {...}}``.  The
+    indices are scored on the measured (noisy) altitude, as the flights are
+    (section 4.5.2), with the noise-free values beside (``*_noise_free``).
+    A run that diverged, limit-cycled or saturated
+    (:mod:`logtool.replay.stability`) is ``stable: false`` with
+    ``unstable_reason`` and ``unstable_at_s``, and carries no indices.
+    Which controllers take horizons, a measured disturbance, PID gains or a
+    supervisor's calibration is their row of :mod:`logtool.control.registry`.
+    """
+    rcfg = rcfg or ReplayConfig()
+    params = params or {}
+    setup = _setup(models, scenario, load_kg, rcfg)
     tuning = None
-    if rcfg.horizons == "model" and any(n in HORIZON_CONTROLLERS for n in controllers):
+    if rcfg.horizons == "model" and any(spec(n).has_horizons for n in controllers):
         tuning = model_tuning(models)
+    records, traces = [], []
     for name in controllers:
-        cparams, hnote = resolve_horizons(name, params.get(name, {}), rcfg.horizons, models, tuning)
-        gains = None
-        if name == "pid-flown":
-            if models.flown_gains is None:
-                warnings.warn(f"{models.path}: pid-flown skipped: {models.flown_note}", LogtoolWarning, stacklevel=2)
-                continue
-            cparams = dict(cparams, **models.flown_gains)
-        if name in PID_NAMES:
-            gains = pid_gains(name, models.nominal, cparams)
-            if name == "pid-flown":
-                gains = dataclasses.replace(gains, source=models.flown_note)
-            cparams = dict(cparams, kp=gains.kp, ki=gains.ki, kd=gains.kd)
-        feed = rcfg.measured_disturbance and sp.load_mode == "input-step" and name in ("dmc", "admc", "admc-smooth")
-        if feed:
-            ctrl = _with_feedforward(name, ts, models.nominal, cparams)
-        else:
-            ctrl = make_controller(name, ts, model=models.nominal, **cparams)
-        rho = None
-        if gains is not None or name == "autopilot":
-            g = gains or PidGains(0.0, 0.0, 0.0, "")
-            theta = float(getattr(ctrl.config, "theta0", 1.0))
-            rho = closed_loop_spectral_radius(start_model, g.kp, g.ki, g.kd, ts, ctrl.config.tau_d_s
-                                              if gains is not None else None, gain=theta)
-        cal_note = ""
-        if name in ("admc", "admc-smooth") and "k_gain" not in cparams:
-            cal_note = _calibrate_supervisor(ctrl, plants.get("before"), plants.get("after"))
-        res = run_loop(ctrl, start_model, sp.reference_m, ts, alt, disturbance_m=sp.disturbance_m,
-                       switches=switches, noise=noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,
-                       output_disturbance_m=sp.output_disturbance_m)
-        if sp.load_mode == "none":
-            note = "reference tracking"
-        else:
-            note = load_note or f"load as {sp.load_mode}"
-        if feed:
-            note += " (measured, fed forward by eq. 3.87)"
-        if hnote:
-            note += f"; {hnote}"
-        if cal_note:
-            note += f"; {cal_note}"
-        if gains is not None:
-            note += f"; gains kp {gains.kp:.4g}, ki {gains.ki:.4g}, kd {gains.kd:.4g}: {gains.source}"
-        if rho is not None and rho >= 1.0:
-            note += f"; linear loop unstable (closed-loop spectral radius {rho:.3f})"
-        note += f"; noise {noise_m:.4f} m; seed {rcfg.seed}; ts {ts:g} s"
-        lo, hi = _bounds(ctrl, res.reference_m)
-        t_change = sp.release_t_s if sp.release_t_s is not None else (
-            sp.t_eval_s if sp.load_mode != "none" or scenario == "step" else None)
-        verdict = assess(res.t_s, res.output_m, res.command_m, res.reference_m, lo, hi,
-                         t_change, res.diverged_at_s if not res.stable else None)
-        ix = ix0 = None
-        if verdict.stable:
-            ix = _indices(res, sp, res.measured_m)
-            ix0 = _indices(res, sp, res.output_m)
-            if not ix.settled:
-                note += "; never settled inside +/-0.15 m (measured altitude)"
-        elif verdict.reason == "diverged":
-            note += f"; diverged: output left reference +/- {rcfg.divergence_m:g} m at {res.diverged_at_s:.2f} s"
-        else:
-            note += f"; unstable ({verdict.reason.replace('_', ' ')}) from {verdict.at_s:.2f} s: {verdict.detail}"
-        k_eval = int(round(sp.t_eval_s / ts))
-        rec = {
-            "source": "replay", "log": models.log or models.path, "model": models.path,
-            "controller": name, "load_kg": None if load_kg is None else float(load_kg), "scenario": scenario, "signal": "measured",
-            "release_t_s": sp.release_t_s, "reference_m": float(sp.reference_m[min(k_eval, sp.reference_m.size - 1)]),
-        }
-        for key in INDEX_KEYS:
-            rec[key] = _num(getattr(ix, key)) if ix else None
-        rec.update({
-            "control_effort": _num(ix.control_effort) if ix else None,
-            "step_time_us": _num(res.step_time_us) if rcfg.timing else None, "stable": verdict.stable,
-            "unstable_reason": verdict.reason, "unstable_at_s": verdict.at_s,
-            "diverged_at_s": res.diverged_at_s, "note": note, "load_mode": sp.load_mode,
-            "load_step_m": sp.load_step_m, "load_direction": rcfg.load_direction if scenario in LOAD_SCENARIOS else None,
-            "plant_switched": bool(sp.switches),
-            # the horizons actually used (None for PID/MRAC); n_model: step-response points
-            "horizons": rcfg.horizons,
-            "p": int(ctrl.p) if name in HORIZON_CONTROLLERS else None,
-            "c": int(ctrl.c) if name in HORIZON_CONTROLLERS else None,
-            "n_model": int(ctrl.n) if name in HORIZON_CONTROLLERS else None,
-            # the seed's p was meaningless on this model and the tuning rule's was used (see the note)
-            "seed_horizon_replaced": "seed horizon replaced" in hnote,
-            # ADMC: the Figure 3.4 perturbation (m, standard deviation) and the a1 -> k slope
-            "excitation_m": float(ctrl.excitation_m) if hasattr(ctrl, "excitation_m") else None,
-            "k_gain": float(ctrl.k_gain) if hasattr(ctrl, "k_gain") else None,
-            "plant": models.plant, "ts_s": ts,
-            "kp": gains.kp if gains else None, "ki": gains.ki if gains else None,
-            "kd": gains.kd if gains else None, "gains": gains.source if gains else None,
-            "closed_loop_spectral_radius": rho, "noise_m": noise_m,
-        })
-        for key in INDEX_KEYS:
-            rec[noise_free_key(key)] = _num(getattr(ix0, key)) if ix0 else None
+        run = _run_one(name, models, setup, params.get(name, {}), rcfg, tuning)
+        if run is None:
+            continue
+        rec = _record(run, models, setup, scenario, load_kg, rcfg)
         records.append(rec)
-        m = rcfg.trace_points
-        traces.append({
-            "log": rec["log"], "controller": name, "scenario": scenario, "load_kg": rec["load_kg"],
-            "plant": models.plant,
-            "t_s": _decimate(res.t_s, m), "reference_m": _decimate(res.reference_m, m),
-            "output_m": _decimate(res.output_m, m), "command_m": _decimate(res.command_m, m),
-        })
-        if getattr(ctrl, "k_trace", None):
-            # the supervisor's k and the RLS a1 per sample (Figure 4.2)
-            traces[-1]["k"] = _decimate(np.asarray(ctrl.k_trace), m)
-            traces[-1]["a1_hat"] = _decimate(np.asarray(ctrl.a1_trace), m)
+        traces.append(_trace(run, rec, models, scenario, rcfg.trace_points))
     return records, traces

@@ -69,7 +69,8 @@ class _Figures:
 
 
 def _legend_html(controllers) -> str:
-    return "<p>Colours: " + " ".join(H.swatch(F.controller_colour(c), c)
+    # each controller's colour and, from its registry row, what it is
+    return "<p>Colours: " + "; ".join(H.swatch(F.controller_colour(c), F.controller_legend(c))
                                       for c in F.controller_order(controllers)) + "</p>"
 
 

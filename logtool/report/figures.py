@@ -24,22 +24,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-#: One fixed colour per controller (matplotlib's tab10 entries), used by every figure.
-CONTROLLER_COLOURS: dict[str, str] = {
-    "autopilot": "#7f7f7f",
-    "pid": "#1f77b4",
-    "pid-table-2.1": "#17becf",
-    "pid-flown": "#8c564b",
-    "mrac": "#ff7f0e",
-    "dmc": "#2ca02c",
-    "admc": "#d62728",
-    "admc-smooth": "#9467bd",
-}
-#: Colours for names outside :data:`CONTROLLER_COLOURS`, assigned in sorted order.
+from ..control import registry
+
+#: Colours for names outside the controller table, assigned in sorted order.
 _SPARE_COLOURS = ["#e377c2", "#bcbd22", "#aec7e8", "#ffbb78", "#98df8a"]
-#: Order of controllers in tables and figures: the autopilot alone, the PID baselines, then
-#: the seed's order (Table 4.3).
-CONTROLLER_ORDER = ["autopilot", "pid", "pid-table-2.1", "pid-flown", "mrac", "dmc", "admc", "admc-smooth"]
 #: The seed's steady-state band, +/-0.15 m (section 4.5.1, Figure 4.38).
 BAND_M = 0.15
 
@@ -56,19 +44,39 @@ METRIC_LABELS = {
 }
 
 
+def __getattr__(name: str):
+    # the table's rows as they are now (a registered controller included)
+    if name == "CONTROLLER_COLOURS":  # one fixed colour per controller, used by every figure
+        return {s.name: s.colour for s in registry.specs()}
+    if name == "CONTROLLER_ORDER":  # the autopilot alone, the PID baselines, then the seed's order (Table 4.3)
+        return list(registry.names())
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def controller_order(names) -> list[str]:
-    """Controller names in the seed's order, unknown names after, sorted."""
+    """Controller names in the table's order (:mod:`logtool.control.registry`), unknown names after, sorted."""
     names = set(names)
-    known = [n for n in CONTROLLER_ORDER if n in names]
+    known = [n for n in registry.names() if n in names]
     return known + sorted(names - set(known))
 
 
 def controller_colour(name: str) -> str:
-    """The colour of controller ``name`` in every figure of the report."""
-    if name in CONTROLLER_COLOURS:
-        return CONTROLLER_COLOURS[name]
+    """The colour of controller ``name`` in every figure of the report (its registry row's)."""
+    if name in registry.names():
+        return registry.spec(name).colour
     # Stable for a given name whatever else is in the report.
     return _SPARE_COLOURS[sum(name.encode()) % len(_SPARE_COLOURS)]
+
+
+def controller_label(name: str) -> str:
+    """What controller ``name`` is, in words (its registry row's label; the name itself when unknown)."""
+    return registry.spec(name).label if name in registry.names() else name
+
+
+def controller_legend(name: str) -> str:
+    """``name (label)`` for a controller of the table, else the name alone."""
+    label = controller_label(name)
+    return name if label == name else f"{name} ({label})"
 
 
 def _new_figure(width_in: float, height_in: float, margins_in: tuple | None = None,

@@ -643,12 +643,11 @@ def make_flight_controller(config: FlightConfig):
     Model-based controllers get :func:`truth_model` (the loaded vehicle) as their model; so does
     ``pid`` without gains, which is tuned for it (:mod:`logtool.control.tuning`).
     """
-    from ..control.registry import make_controller
+    from ..control.registry import make_controller, needs_model
 
-    fixed = config.controller in ("pid-table-2.1", "autopilot") or (
-        config.controller in ("pid", "pid-flown") and all(k in config.controller_params for k in ("kp", "ki", "kd")))
-    model = None if fixed else truth_model(config)
-    return make_controller(config.controller, config.outer_ts_s, model=model, **dict(config.controller_params))
+    params = dict(config.controller_params)
+    model = truth_model(config) if needs_model(config.controller, params) else None
+    return make_controller(config.controller, config.outer_ts_s, model=model, **params)
 
 
 def flight_accel_ff(config: FlightConfig) -> float:

@@ -33,7 +33,7 @@ from typing import Callable, Sequence
 from .. import __version__
 from .._jsonio import atomic_path, output_dir, sha256_file, to_jsonable, write_json
 from .._parallel import check_jobs, run_jobs
-from ..control.config import CONTROLLER_NAMES, check_name, make_config
+from ..control.registry import check_name, make_config, names as controller_names
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
 from ..io.sidecar import sidecar_labels
 from ..replay.batch import RECORD_KEYS, RESULTS_SCHEMA, Settings
@@ -58,7 +58,7 @@ def parse_controllers(text: str | Sequence[str]) -> tuple:
     items = text.split(",") if isinstance(text, str) else [p for t in text for p in t.split(",")]
     names = tuple(dict.fromkeys(s.strip() for s in items if s.strip()))
     if not names:
-        raise ConfigError(f"--controllers {text!r}: expected names from {', '.join(CONTROLLER_NAMES)}")
+        raise ConfigError(f"--controllers {text!r}: expected names from {', '.join(controller_names())}")
     for n in names:
         check_name(n)
     return names
@@ -123,9 +123,9 @@ def read_config(path: str | os.PathLike | None) -> tuple[dict, ReplayConfig]:
     for key, value in doc.items():
         if key == "replay":
             continue
-        if key not in CONTROLLER_NAMES:
+        if key not in controller_names():
             raise ConfigError(f"--config {p}: unknown section {key!r}: expected 'replay' or one of "
-                              f"{', '.join(CONTROLLER_NAMES)}")
+                              f"{', '.join(controller_names())}")
         if not isinstance(value, dict):
             raise ConfigError(f"--config {p}: section {key!r} must be an object of parameters")
         make_config(key, **value)  # validates
