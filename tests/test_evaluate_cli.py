@@ -119,7 +119,9 @@ def test_model_of_another_schema_version(files, tmp_path):
 
 def test_unknown_controller(files, tmp_path):
     r = runner.invoke(app, ["evaluate", str(files["model"]), "--controllers", "pid,lqr", "--out", str(tmp_path / "o")])
-    assert r.exit_code == 1 and "unknown controller 'lqr'" in _err(r)
+    # a choice of --controllers: a usage error in one line, naming the value and the choices
+    assert r.exit_code == 2 and "'lqr': expected names from autopilot, pid" in _err(r)
+    assert len(_err(r).strip().splitlines()) == 1
 
 
 @pytest.mark.parametrize(
@@ -185,12 +187,14 @@ def test_divergent_replay_is_a_record_not_a_failure(files, tmp_path):
     assert "unstable" in r.stdout
 
 
-def test_existing_results_untouched_on_error(files, tmp_path):
+@pytest.mark.parametrize("args,code", [(["--controllers", "nope"], 2), (["--load", "-1"], 1)])
+def test_existing_results_untouched_on_error(files, tmp_path, args, code):
+    # a usage error (an unknown choice, exit 2) and a user's error (exit 1) both leave the old results
     out = tmp_path / "o"
     out.mkdir()
     (out / "results.json").write_text("keep")
-    r = runner.invoke(app, ["evaluate", str(files["model"]), "--controllers", "nope", "--out", str(out)])
-    assert r.exit_code == 1
+    r = runner.invoke(app, ["evaluate", str(files["model"]), *args, "--out", str(out)])
+    assert r.exit_code == code, r.stderr
     assert (out / "results.json").read_text() == "keep"
 
 
@@ -216,8 +220,9 @@ def test_disturbance_option(files, tmp_path):
         assert "load_mode" in next(csv.reader(f))
     r = runner.invoke(app, ["evaluate", str(files["model"]), "--disturbance", "release", "--out", str(tmp_path / "c")])
     assert r.exit_code == 1 and "release" in _err(r) and not (tmp_path / "c").exists()
+    # not one of the choices: a usage error naming them
     r = runner.invoke(app, ["evaluate", str(m), "--disturbance", "wind", "--out", str(tmp_path / "d")])
-    assert r.exit_code == 1 and "disturbance" in _err(r)
+    assert r.exit_code == 2 and "'--disturbance': 'wind': expected one of auto, release, mass" in _err(r)
 
 
 # ---------------------------------------------------------------- --horizons seed|model
@@ -255,9 +260,9 @@ def test_horizons_option_changes_the_records(files, tmp_path):
 def test_horizons_bad_value_and_explicit_config_wins(files, tmp_path):
     out = tmp_path / "bad"
     r = runner.invoke(app, ["evaluate", str(files["model"]), "--horizons", "long", "--out", str(out)])
-    assert r.exit_code == 1
+    assert r.exit_code == 2  # a choice: a usage error
     line = _err(r)
-    assert "--horizons 'long'" in line and "seed" in line and "model" in line
+    assert "'--horizons': 'long': expected one of seed, model" in line
     assert not out.exists()
     cfg = tmp_path / "cfg.json"
     cfg.write_text(json.dumps({"dmc": {"p": 30}, "admc-smooth": {"c": 1}}))

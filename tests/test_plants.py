@@ -204,9 +204,11 @@ def test_evaluate_seed_plants_from_the_cli(tmp_path):
                             "--load", "0.4", "--out", str(tmp_path / "p")])
     assert r.exit_code == 0, r.stderr
     assert read_json(tmp_path / "p" / "results.json", "logtool.results", 1)["records"][0]["ts_s"] == 0.04
-    for args, msg in ((["--plant", "seed-lqr"], "unknown plant"), (["--plant", "seed-arx", "--plant-ts", "0"], "--plant-ts")):
+    # an unknown plant is a usage error (a choice of --plant), a bad sample time a user's error
+    for args, msg, code in ((["--plant", "seed-lqr"], "'seed-lqr': expected names from seed-arx, seed-foptd", 2),
+                            (["--plant", "seed-arx", "--plant-ts", "0"], "--plant-ts", 1)):
         r = runner.invoke(app, ["evaluate", *args, "--out", str(tmp_path / "bad")])
-        assert r.exit_code == 1 and msg in r.stderr and "Traceback" not in r.stderr
+        assert r.exit_code == code and msg in r.stderr and "Traceback" not in r.stderr, r.stderr
         assert not (tmp_path / "bad").exists()
 
 

@@ -39,19 +39,20 @@ def test_same_seed_same_bytes(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "args, needle",
+    "args, needle, code",
     [
-        (["--load", "-0.2"], "negative"),
-        (["--release-at", "55"], "after the landing"),
-        (["--release-at", "70"], "after the end of the flight"),
-        (["--controller", "nope"], "nope"),
-        (["--param", "kp"], "NAME=VALUE"),
+        (["--load", "-0.2"], "negative", 1),
+        (["--release-at", "55"], "after the landing", 1),
+        (["--release-at", "70"], "after the end of the flight", 1),
+        # a choice of --controller: a usage error naming the choices
+        (["--controller", "nope"], "'nope': expected one of autopilot, pid", 2),
+        (["--param", "kp"], "NAME=VALUE", 1),
     ],
 )
-def test_bad_input_one_line_no_file(tmp_path, args, needle):
+def test_bad_input_one_line_no_file(tmp_path, args, needle, code):
     out = tmp_path / "x.bin"
     r = _run(["--out", str(out), *FAST, *args])
-    assert r.exit_code == 1, r.stdout
+    assert r.exit_code == code, r.stdout
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("logtool: error:"), r.stderr
     assert needle in lines[0]
