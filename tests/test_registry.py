@@ -180,3 +180,14 @@ def test_the_row_is_a_frozen_record():
         row.defaults["p"] = 9  # a read-only view
     d = row.to_dict()
     assert d["config_class"] == "AdmcConfig" and d["defaults"]["p"] == 4 and d["has_horizons"] is True
+
+
+def test_the_table_imports_no_numerics():
+    # the CLI reads the choices from the table while `logtool --help` must stay fast
+    import subprocess
+    import sys
+
+    code = ("import sys, logtool.control.registry as r; r.names(); "
+            "print(sorted(m for m in ('numpy', 'scipy', 'pandas') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]", out
