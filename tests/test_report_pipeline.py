@@ -27,7 +27,10 @@ runner = CliRunner()
 def _commands() -> set[str]:
     from typer.main import get_command
 
-    return set(get_command(app).commands)
+    from logtool.cli.app import COMMANDS
+
+    # the lazily imported commands (cli/app.py COMMANDS) are not built until they run
+    return set(COMMANDS) | set(get_command(app).commands)
 
 
 def _pick_logs(n: int = 3) -> list[Path]:
