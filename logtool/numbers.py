@@ -9,9 +9,8 @@ Every refusal names the value received and what was expected,
 from __future__ import annotations
 
 import math
+import numbers as _abc
 from typing import Any
-
-import numpy as np
 
 from .errors import ConfigError
 
@@ -21,14 +20,21 @@ def refuse(name: str, value: Any, expected: str, *, error: type = ConfigError, s
     raise error(f"{name}{sep}{value!r}: expected {expected}")
 
 
+def _is_bool(value: Any) -> bool:
+    # numpy's scalars register as numbers.Real/Integral, its bool does not; the check is by
+    # type so that the CLI's choices (the controller table) import no numpy
+    t = type(value)
+    return t is bool or (t.__module__ == "numpy" and t.__name__ in ("bool", "bool_"))
+
+
 def is_number(value: Any) -> bool:
     """A real number of a numeric type (int, float, numpy scalar), never a bool."""
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    return isinstance(value, _abc.Real) and not _is_bool(value)
 
 
 def is_integer(value: Any) -> bool:
     """An integer of an integer type, never a bool."""
-    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    return isinstance(value, _abc.Integral) and not _is_bool(value)
 
 
 def number(name: str, value: Any, *, finite: bool = True, parse: bool = True, null_ok: bool = False,
@@ -39,7 +45,7 @@ def number(name: str, value: Any, *, finite: bool = True, parse: bool = True, nu
     """
     if value is None and null_ok:
         return None
-    if isinstance(value, (bool, np.bool_)) or not (parse or is_number(value)):
+    if _is_bool(value) or not (parse or is_number(value)):
         refuse(name, value, "a number", error=error, sep=sep)
     try:
         v = float(value)
@@ -54,7 +60,7 @@ def positive(name: str, value: Any, *, zero_ok: bool = False, expected: str | No
              error: type = ConfigError, sep: str = "=") -> float:
     """``value`` as a finite float > 0 (``zero_ok``: >= 0); every refusal says ``expected``."""
     what = expected or ("a non-negative number" if zero_ok else "a positive number")
-    if isinstance(value, (bool, np.bool_)) or not (parse or is_number(value)):
+    if _is_bool(value) or not (parse or is_number(value)):
         refuse(name, value, what, error=error, sep=sep)
     try:
         v = float(value)

@@ -222,7 +222,7 @@ def test_views_are_named_after_the_tables(serial_dataset):
 
 @pytest.mark.parametrize("args, message", [
     (["fleet", "query", "{ds}", "SELECT nope FROM flights"], "query refused by DuckDB"),
-    (["fleet", "query", "{ds}", "SELECT 1", "--format", "xml"], "--format 'xml': expected one of table, csv, json"),
+    (["fleet", "query", "{ds}", "SELECT 1", "--format", "xml"], "'--format': 'xml': expected one of table, csv, json"),
     (["fleet", "query", "{tmp}", "SELECT 1"], "not a logtool fleet dataset"),
     (["fleet", "report", "{tmp}", "--out", "{tmp}/r"], "not a logtool fleet dataset"),
     (["fleet", "ingest", "{tmp}/missing.bin", "--out", "{tmp}/d"], "no such file or folder"),
@@ -238,7 +238,8 @@ def test_fleet_bad_input_is_one_error_line(args, message, serial_dataset, tmp_pa
     shutil.copy(next(fleet_dir.glob("sn1001/*.bin")), tmp_path / "sub" / "a.bin")
     args = [a.format(ds=serial_dataset, tmp=tmp_path) for a in args]
     r = runner.invoke(app, args)
-    assert r.exit_code == 1, (r.stdout, r.stderr)
+    # an unknown fixed choice is a usage error (2), the rest user errors (1)
+    assert r.exit_code == (2 if "--format" in args else 1), (r.stdout, r.stderr)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("logtool: error:") and message in lines[0], r.stderr
 

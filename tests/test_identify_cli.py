@@ -225,7 +225,7 @@ def test_na_zero_refused(seed_log, tmp_path):
 
 def test_bad_options(seed_log, tmp_path):
     r = _run(seed_log, "--offset", "bogus", "--out", tmp_path / "m.json")
-    assert r.exit_code == 1 and "--offset" in _one_error_line(r)
+    assert r.exit_code == 2 and "--offset" in _one_error_line(r)  # a fixed choice: a usage error
     r = _run(seed_log, "--from", 50, "--to", 10, "--out", tmp_path / "m.json")
     assert r.exit_code == 1 and "from < to" in _one_error_line(r)
     r = _run(tmp_path / "missing.bin")
@@ -275,7 +275,7 @@ def test_each_refuses_bad_options_before_making_the_folder(seed_log, tmp_path):
         with pytest.raises(ConfigError, match="--offset|--foptd"):
             identify_each([seed_log], tmp_path / "models", **bad)
         r = _run(seed_log, "--each", "--out", tmp_path / "models", *(f"--{k}={v}" for k, v in bad.items()))
-        assert r.exit_code == 1 and f"--{next(iter(bad))}" in _one_error_line(r)
+        assert r.exit_code == 2 and f"--{next(iter(bad))}" in _one_error_line(r)  # usage error
     assert not (tmp_path / "models").exists()
 
 
