@@ -36,7 +36,7 @@ from .base import Controller
 from .config import SMOOTH_DEFAULTS, AdmcConfig, CommonConfig, DmcConfig, MracConfig, PidConfig, check_ts
 
 __all__ = ["ControllerSpec", "GAIN_RULES", "register", "unregister", "registered", "spec", "specs", "names",
-           "default_names", "check_name", "make_config", "make_controller", "pid_gains"]
+           "default_names", "check_name", "make_config", "make_controller", "needs_model", "pid_gains"]
 
 _GAIN_KEYS = ("kp", "ki", "kd")
 #: ``ControllerSpec.gains``: how a row's PID gains are had.  ``zero``: none, the loop is

@@ -548,7 +548,7 @@ def _setup(models: ReplayModels, scenario: str, load_kg, rcfg: ReplayConfig) -> 
     return _Setup(ts, alt, noise_m, sp, plants, load_note, noise)
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Run:
     """One controller's replay: the controller, its loop result and what its note and record say."""
 
