@@ -229,7 +229,8 @@ def maintenance_figures(log, airborne, armed=()) -> dict:
     if "ESC" in log and "RPM" in log["ESC"] and "Instance" in log["ESC"]:
         e = log["ESC"]
         m = _airborne_mask(e["t"].to_numpy(float), airborne)
-        means = e[m].groupby("Instance")["RPM"].mean().to_numpy(float)
+        # in float64 whatever the field's type (a float32 RPM would average in float32)
+        means = e[m].astype({"RPM": np.float64}).groupby("Instance")["RPM"].mean().to_numpy(float)
         if means.size >= 2:
             out["esc_rpm_divergence"] = float(means.max() - means.min())
     if "RATE" in log:
