@@ -156,8 +156,11 @@ def bench_shape(name: str, source: Path, mb: float, competitor: bool = True) -> 
     heap = lt_trace["tracemalloc_peak_bytes"] / size
     ok_speed, ok_mem = (speedup >= SPEEDUP_TARGET) or not competitor, rss <= MEMORY_TARGET
     print(f"  logtool read_log + DataFrames:               {lt['seconds']:8.2f} s")
-    print(f"  pymavlink recv_match(type=...) + to_dict():  {pm['seconds']:8.2f} s")
-    print(f"  speed-up {speedup:.1f}x (target >= {SPEEDUP_TARGET:.0f}x): {'PASS' if ok_speed else 'FAIL'}")
+    if competitor:
+        print(f"  pymavlink recv_match(type=...) + to_dict():  {pm['seconds']:8.2f} s")
+        print(f"  speed-up {speedup:.1f}x (target >= {SPEEDUP_TARGET:.0f}x): {'PASS' if ok_speed else 'FAIL'}")
+    else:
+        print(f"  speed-up not measured (--memory-only; target >= {SPEEDUP_TARGET:.0f}x)")
     print(f"  resident peak above baseline {lt['maxrss_delta_bytes'] / 1e6:.1f} MB = {rss:.2f}x file "
           f"(target <= {MEMORY_TARGET:.0f}x): {'PASS' if ok_mem else 'FAIL'}")
     print(f"  tracemalloc heap peak {lt_trace['tracemalloc_peak_bytes'] / 1e6:.1f} MB = {heap:.2f}x file")
