@@ -26,6 +26,11 @@ a short run of which is in the test suite, and by ``tests/corpus/``):
   integer.  FMT's own layout is DataFlash's, whatever the log says.
 * ``log.counts``, ``log.types`` and the decoded tables agree (a table has
   ``counts[t]`` rows).
+* A binary log's column has the narrowest dtype that holds its format
+  character's values exactly (:func:`logtool.io.dataflash.column_dtype`:
+  ``H`` uint16, ``f`` float32, the scaled ``c/C/e/E/L`` float64), so a table
+  takes about the room of its messages; code that subtracts or scales raw
+  columns converts first (the channels of :mod:`logtool.channels` are float64).
 * numpy's floating-point warnings (a damaged float becoming NaN or inf) do not
   reach the caller.
 * Bounded work: a case stays within 256 MB plus 16 times the file size of
