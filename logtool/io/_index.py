@@ -78,7 +78,7 @@ class Index:
     notes: list = field(default_factory=list)  # what the dropped bytes were
 
 
-CHUNK_BYTES = 32 << 20  # bytes of log handed to the indexer at a time
+CHUNK_BYTES = 8 << 20  # bytes of log handed to the indexer at a time
 
 
 def _cut_short(buf, end: int, rest: int, lengths: dict) -> bool:

@@ -27,8 +27,8 @@ from pymavlink import mavutil
 from ..errors import ChannelError, LogDamageWarning, LogFormatError
 from . import _index
 
-CHUNK_BYTES = 8 << 20  # message bytes gathered per step
-SPAN_BYTES = 16 << 20  # bytes of file gathered from per step
+CHUNK_BYTES = 2 << 20  # message bytes gathered per step
+SPAN_BYTES = 4 << 20  # bytes of file gathered from per step
 
 _STRUCT_TO_NUMPY = {
     "b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4",
