@@ -38,7 +38,7 @@ def test_default_sizing_is_the_bundled_simulators():
     assert z.mass_kg == 0.55 and z.stiffness_s2 == pytest.approx(8.15 / 0.55)
     # --config values win
     z2 = z.with_config(ReplayConfig(inner_stiffness_s2=5.0))
-    assert z2.stiffness_s2 == 5.0 and z2.mass_kg == 0.55 and "--config" in z2.source
+    assert z2.stiffness_s2 == 5.0 and z2.mass_kg == 0.55 and "replay settings" in z2.source
 
 
 @pytest.mark.parametrize("direction", ["drop", "pick"])

@@ -301,8 +301,8 @@ def figure_4_2(rcfg=None) -> dict:
             "title": "ADMC on seed-arx, parameter change (drop-off): RLS a1 and supervisor k",
             "caption": ("Figure 4.2 reproduced: the seed plant's poles move z -> z^1.2 at the change (a1 "
                         f"{base.a[0]:.4f} -> {after.a[0]:.4f}); the RLS (lambda 0.98, rho 1000, theta(0) = 0, "
-                        "with the Figure 3.4 perturbation) and the eq. 4.1 scale k.  `logtool evaluate --plant "
-                        "seed-arx --scenario parameter-change --controllers admc` gives the same run.")}
+                        "with the Figure 3.4 perturbation) and the eq. 4.1 scale k.  Evaluating ADMC on the seed-arx "
+                        "plant in the parameter-change scenario gives the same run.")}
 
 
 def run_reproduction(timing: bool = True) -> Reproduction:

@@ -126,7 +126,7 @@ class ReplayModels:
         if self.can_switch:
             return "switch"
         if disturbance == "release":
-            raise ConfigError(f"{self.path}: --disturbance release needs a model file with a release "
+            raise ConfigError(f"{self.path}: `disturbance` 'release' needs a model file with a release "
                               "(release_disturbance or before/after_release models); this one has none")
         return "input-step"
 
@@ -310,7 +310,7 @@ def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
         params["p"] = p
         notes.append(f"p {p} from {src}" + (f" (p = {t.p} capped at the {n}-point step response)" if p < t.p else ""))
     else:
-        notes.append("p from --config")
+        notes.append("p as configured")
     params.setdefault("n_model", None)
     if params["n_model"] is None:
         params.setdefault("resample_settle_point", None)
@@ -418,7 +418,7 @@ def _plan_load_scenario(models: ReplayModels, scenario: str, ts: float, alt: flo
                     f"{plants['after' if rcfg.load_direction == 'drop' else 'before'].a[0]:.4f}), DC gain kept")
         elif not models.can_switch:
             raise ConfigError(f"{models.path}: scenario 'parameter-change' needs the flight's before- and "
-                              "after-release models (identify a log with a load release) or a seed plant (--plant)")
+                              "after-release models (identify a log with a load release) or a seed plant (`plant`)")
         elif models.after_ok is False:
             raise ConfigError(f"{models.path}: scenario 'parameter-change': the after-release model does not "
                               f"validate ({models.after_note}); its dynamics are not evidence of the load")
@@ -431,7 +431,7 @@ def _plan_load_scenario(models: ReplayModels, scenario: str, ts: float, alt: flo
         sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, False, sizing=sizing)
         return sp, plants, note
     if load_kg is None:
-        raise ConfigError(f"{models.path}: scenario {scenario!r} needs a load (--load) to size the step")
+        raise ConfigError(f"{models.path}: scenario {scenario!r} needs a load (`load_kg`) to size the step")
     sp = plan(scenario, ts, alt, float(load_kg), rcfg, False, sizing=sizing, dc_gain=plants["nominal"].dc_gain)
     kind = "an input step (a force, section 4.1.3)" if scenario == "input-step" else \
         "an output step (a change in sensor output, section 4.1.3)"
@@ -517,7 +517,7 @@ def _setup(models: ReplayModels, scenario: str, load_kg, rcfg: ReplayConfig) -> 
     flight_release = mode in ("release-response", "switch") and scenario in ("dropoff", "pick-and-place")
     if load_kg is None and not flight_release and scenario in ("dropoff", "pick-and-place"):
         raise ConfigError(f"{models.path}: scenario {scenario!r} without the flight's release "
-                          "(release_disturbance or before/after-release models) needs a load (--load)")
+                          "(release_disturbance or before/after-release models) needs a load (`load_kg`)")
     load_note = ""
     if scenario in LOAD_SCENARIOS:
         sp, plants, load_note = _plan_load_scenario(models, scenario, ts, alt, load_kg, rcfg)
@@ -531,7 +531,7 @@ def _setup(models: ReplayModels, scenario: str, load_kg, rcfg: ReplayConfig) -> 
             load_note = f"load as a plant switch (after-release model: {models.after_note})"
         elif mode == "input-step" and sp.load_mode == "input-step":
             load_note = (f"load as an input step of {sp.load_step_m:+.3f} m sized from {load_kg or 0.0:g} kg, "
-                         f"{sizing.describe()}" + (" (asked: --disturbance mass)"
+                         f"{sizing.describe()}" + (" (asked: disturbance 'mass')"
                                                    if rcfg.disturbance == "mass" else ""))
     noise = np.random.default_rng(rcfg.seed).normal(0.0, noise_m, sp.reference_m.size) if noise_m > 0 else None
     return _Setup(ts, alt, noise_m, sp, plants, load_note, noise)

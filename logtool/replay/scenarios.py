@@ -204,8 +204,8 @@ class LoadSizing:
         m, k = cfg.vehicle_mass_kg, cfg.inner_stiffness_s2
         if m is None and k is None:
             return self
-        src = "; ".join(x for x in (f"M {m:g} kg from --config" if m is not None else "",
-                                    f"K {k:g} s^-2 from --config" if k is not None else "",
+        src = "; ".join(x for x in (f"M {m:g} kg from the replay settings" if m is not None else "",
+                                    f"K {k:g} s^-2 from the replay settings" if k is not None else "",
                                     f"otherwise {self.source}" if (m is None or k is None) else "") if x)
         return LoadSizing(self.mass_kg if m is None else float(m), self.stiffness_s2 if k is None else float(k), src)
 

@@ -42,6 +42,7 @@ from ..replay.batch import Settings
 from ..replay.run import plant_models, replay
 from ..replay.scenarios import ReplayConfig, check_scenario
 from .flight import evaluate_log
+from .flags import naming_flags
 from .models import load_replay_models
 
 #: the loads of a replay when none is given (kg)
@@ -159,8 +160,9 @@ def model_verdict(path) -> tuple[str | None, list]:
 def _task_model(path: str, s: Settings, load: float | None, plant: bool = False) -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        models = plant_models(path, s.plant_ts_s) if plant else load_replay_models(path)
-        recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
+        with naming_flags():
+            models = plant_models(path, s.plant_ts_s) if plant else load_replay_models(path)
+            recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
         # a seed plant is the dissertation's own, not an identification with a verdict
         verdict = None if plant else model_verdict(path)[0]
         for r in recs:

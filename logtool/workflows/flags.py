@@ -35,6 +35,9 @@ FLAGS = {
     "boot": "--boot",
     "jobs": "--jobs",
     "validate": "--validate",
+    "disturbance": "--disturbance",
+    "plant": "--plant",
+    "load_kg": "--load",
 }
 
 _NAME = re.compile(r"`(\w+)`")
