@@ -1,6 +1,7 @@
-"""logtool report on synthetic results and model files (schemas.md keys), figure by figure.
+"""logtool report on synthetic results and model files (docs/formats.md keys), figure by figure.
 
-The files here are built by hand with the keys the lead fixed in schemas.md, so
+The files here are built by hand with the keys of docs/formats.md (model files of
+schema version 1, which the reader migrates), so
 these tests do not depend on identify/evaluate; tests/test_report_pipeline.py
 runs the real commands on sample logs.
 """
