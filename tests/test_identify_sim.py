@@ -123,7 +123,7 @@ def test_release_disturbance_response(identified):
         assert 0.2 < rd["peak_m"] < 0.5 and 1.0 < rd["peak_t_s"] < 3.0, (p.name, rd["peak_m"], rd["peak_t_s"])
         assert abs(rd["final_m"]) < 0.5 * rd["peak_m"], f"{p.name}: the response does not return"
         assert len(rd["t_s"]) == len(rd["response_m"]) == len(rd["residual_m"])
-        m_d = ArxModel.from_dict(rd["model"])
+        m_d = m.release_disturbance  # the section with the file's one ts_s
         np.testing.assert_allclose(m_d.step_response(len(rd["t_s"])), rd["response_m"], atol=1e-9)  # what the replay adds
         peaks[(truth["controller"]["name"], truth["load_kg"], truth["seed"])] = rd["peak_m"]
     for (c, load, seed), pk in peaks.items():

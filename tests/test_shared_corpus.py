@@ -71,7 +71,7 @@ def test_golden_model_of_the_althold_log(tmp_path):
     r = _run("identify", log, "--out", out)
     assert r.exit_code == 0, r.output
     doc = json.loads(out.read_text())
-    assert doc["source"]["ts_s"] == g["ts_s"] and doc["preferred"] == g["preferred"]
+    assert doc["ts_s"] == g["ts_s"] and doc["preferred"] == g["preferred"]
     assert abs(doc["source"]["n_samples"] - g["n_samples"]) <= tol["n_samples_atol"]
     for k in ("na", "nb", "nk"):
         assert doc["arx"][k] == g["arx"][k]
