@@ -81,7 +81,7 @@ def test_failed_sidecar_removes_the_log(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise OutputError("cannot write sidecar: disk full")
 
-    monkeypatch.setattr(sim_write, "write_json", boom)
+    monkeypatch.setattr(sim_write, "write_truth_file", boom)
     r = _run(["--out", str(tmp_path / "y.bin"), *FAST])
     assert r.exit_code == 1 and "disk full" in r.stderr
     assert list(tmp_path.iterdir()) == []
@@ -100,7 +100,7 @@ def test_failed_sidecar_keeps_the_previous_pair(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise OutputError("cannot write sidecar: disk full")
 
-    monkeypatch.setattr(sim_write, "write_json", boom)
+    monkeypatch.setattr(sim_write, "write_truth_file", boom)
     r = _run(["--out", str(out), "--seed", "2", *FAST])
     assert r.exit_code == 1 and "disk full" in r.stderr
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
