@@ -78,7 +78,7 @@ class Index:
     notes: list = field(default_factory=list)  # what the dropped bytes were
 
 
-CHUNK_BYTES = 8 << 20  # bytes of log handed to the indexer at a time
+CHUNK_BYTES = 2 << 20  # bytes of log handed to the indexer at a time
 
 
 def _cut_short(buf, end: int, rest: int, lengths: dict) -> bool:
@@ -161,10 +161,11 @@ def build_index(data: memoryview, progress=None, release=None) -> Index:
             parts[t].append(whole + (start - base))
         if progress is not None:
             progress(stop / size)
-        if stop == size or end == base:
+        done = stop == size or end == base
+        if release is not None:  # the last piece too: the tables are decoded from pages read again
+            release(start, stop if done else start + end - base)
+        if done:
             break
-        if release is not None:
-            release(start, start + end - base)
         start += end - base
     offsets = [np.concatenate(p) if len(p) > 1 else (p[0] if p else []) for p in parts]
     index = Index(offsets, lengths)
