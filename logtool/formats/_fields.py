@@ -2,20 +2,15 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
-import numpy as np
-
 from ..errors import SchemaError
+from ..numbers import integer as _integer
+from ..numbers import is_integer, is_number, number
 
 
-def is_int(v) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
-
-
-def is_num(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+# the number checks are logtool.numbers', bound here to the files' error class and field style
+is_int, is_num = is_integer, is_number
 
 
 def obj(where: str, v, expected: str) -> dict:
@@ -33,21 +28,12 @@ def need(d: dict, key: str, where: str, expected: str) -> Any:
 
 
 def finite(where: str, v, *, null_ok: bool = False) -> float | None:
-    if v is None and null_ok:
-        return None
-    if not is_num(v):
-        raise SchemaError(f"{where} = {v!r}: expected a number")
-    if not math.isfinite(float(v)):
-        raise SchemaError(f"{where} = {v!r}: expected a finite number")
-    return float(v)
+    return number(where, v, parse=False, null_ok=null_ok, error=SchemaError, sep=" = ")
 
 
 def integer(where: str, v, low: int, high: int) -> int:
-    if not is_int(v):
-        raise SchemaError(f"{where} = {v!r}: expected an integer {low}..{high}")
-    if not low <= v <= high:
-        raise SchemaError(f"{where} = {v}: expected {low}..{high}")
-    return int(v)
+    return _integer(where, v, low, high, expected=f"an integer {low}..{high}", expected_range=f"{low}..{high}",
+                    error=SchemaError, sep=" = ")
 
 
 def text(where: str, v, *, null_ok: bool = False) -> str | None:
