@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable
 
-from ..errors import SchemaError
+from .._jsonio import read_json
+from ..errors import LogtoolError, SchemaError, about
 from ..numbers import integer as _integer
 from ..numbers import is_integer, is_number, number
 
@@ -59,3 +60,13 @@ def check_version(doc: dict, schema: str, version: int, migrates: tuple = ()) ->
 def body(doc: dict) -> dict:
     """The document without its ``schema`` / ``schema_version`` header."""
     return {k: v for k, v in doc.items() if k not in ("schema", "schema_version")}
+
+
+def read_document(path, schema: str, versions, from_document: Callable[[dict], Any]):
+    """``from_document`` of the JSON file ``path`` of ``schema`` at one of ``versions``; every
+    refusal names the file (and the field, as ``from_document`` does)."""
+    doc = read_json(path, schema, versions)
+    try:
+        return from_document(doc)
+    except LogtoolError as exc:
+        raise type(exc)(about(path, exc)) from None

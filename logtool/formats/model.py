@@ -26,9 +26,9 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._jsonio import read_json, to_jsonable, write_json
-from ..errors import LogtoolError, SchemaError, about
-from ._fields import body, check_version, finite, integer, need, obj
+from .._jsonio import to_jsonable, write_json
+from ..errors import SchemaError
+from ._fields import read_document, body, check_version, finite, integer, need, obj
 
 SCHEMA = "logtool.model"
 VERSION = 2
@@ -300,11 +300,7 @@ def model_file_from_document(doc: dict) -> ModelFile:
 
 def read_model_file(path: str | Path) -> ModelFile:
     """Read a model file (version 2, or 1 migrated); every refusal names the file and the field."""
-    doc = read_json(path, SCHEMA, (*MIGRATES_FROM, VERSION))
-    try:
-        return model_file_from_document(doc)
-    except LogtoolError as exc:
-        raise type(exc)(about(path, exc)) from None
+    return read_document(path, SCHEMA, (*MIGRATES_FROM, VERSION), model_file_from_document)
 
 
 def write_model_file(model: ModelFile, path: str | Path) -> Path:

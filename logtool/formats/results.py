@@ -12,9 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._jsonio import read_json, to_jsonable, write_json
-from ..errors import LogtoolError, SchemaError, about
-from ._fields import body, check_version, obj, text
+from .._jsonio import to_jsonable, write_json
+from ..errors import SchemaError
+from ._fields import read_document, body, check_version, obj, text
 
 SCHEMA = "logtool.results"
 VERSION = 1
@@ -113,11 +113,7 @@ def results_file_from_document(doc: dict) -> ResultsFile:
 
 def read_results_file(path: str | Path) -> ResultsFile:
     """Read a results file (version 1); every refusal names the file and the field."""
-    doc = read_json(path, SCHEMA, VERSION)
-    try:
-        return results_file_from_document(doc)
-    except LogtoolError as exc:
-        raise type(exc)(about(path, exc)) from None
+    return read_document(path, SCHEMA, VERSION, results_file_from_document)
 
 
 def write_results_file(results: ResultsFile, path: str | Path) -> Path:

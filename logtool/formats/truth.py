@@ -15,9 +15,9 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .._jsonio import read_json, to_jsonable, write_json
-from ..errors import LogtoolError, SchemaError, about
-from ._fields import body, check_version, finite, need, obj, text
+from .._jsonio import to_jsonable, write_json
+from ..errors import SchemaError
+from ._fields import read_document, body, check_version, finite, need, obj, text
 
 SCHEMA = "logtool.truth"
 VERSION = 1
@@ -114,11 +114,7 @@ def truth_file_from_document(doc: dict) -> TruthFile:
 
 def read_truth_file(path: str | Path) -> TruthFile:
     """Read a sidecar (version 1); every refusal names the file and the field."""
-    doc = read_json(path, SCHEMA, VERSION)
-    try:
-        return truth_file_from_document(doc)
-    except LogtoolError as exc:
-        raise type(exc)(about(path, exc)) from None
+    return read_document(path, SCHEMA, VERSION, truth_file_from_document)
 
 
 def write_truth_file(truth: TruthFile, path: str | Path) -> Path:
