@@ -19,6 +19,13 @@ $(VENV)/.stamp-test: pyproject.toml
 	$(PIP) install --quiet -e '.[test]'
 	touch $@ $(VENV)/.stamp-install
 
+# `make bench` times the compiled RLS kernel (the `fast` extra, numba) and the pure fallback.
+$(VENV)/.stamp-fast: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PIP) install --quiet --upgrade pip
+	$(PIP) install --quiet -e '.[fast]'
+	touch $@ $(VENV)/.stamp-install
+
 install: $(VENV)/.stamp-install
 install-test: $(VENV)/.stamp-test
 
@@ -56,10 +63,11 @@ test: $(VENV)/.stamp-test
 	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -q
 
-bench: $(VENV)/.stamp-install
+bench: $(VENV)/.stamp-fast
 	$(PY) benchmarks/ingest.py
 	$(PY) benchmarks/identify.py
 	$(PY) benchmarks/replay.py
+	$(PY) benchmarks/replay.py --pure
 	$(PY) benchmarks/cli_startup.py
 
 # 500 simulated logs ingested serially and on a 2-worker LocalCluster (several minutes).
