@@ -7,23 +7,18 @@ LOGTOOL := $(VENV)/bin/logtool
 
 .PHONY: demo test install install-test clean bench fleet-demo bench-fleet
 
+# The demo and the benchmarks run with the `fast` extra (numba: the compiled RLS update; without
+# it the pure-Python update runs, same numbers, and the demo takes about 20 % longer).
 $(VENV)/.stamp-install: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet -e .
+	$(PIP) install --quiet -e '.[fast]'
 	touch $@
 
 $(VENV)/.stamp-test: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 	$(PIP) install --quiet -e '.[test]'
-	touch $@ $(VENV)/.stamp-install
-
-# `make bench` times the compiled RLS kernel (the `fast` extra, numba) and the pure fallback.
-$(VENV)/.stamp-fast: pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet -e '.[fast]'
 	touch $@ $(VENV)/.stamp-install
 
 install: $(VENV)/.stamp-install
@@ -63,7 +58,7 @@ test: $(VENV)/.stamp-test
 	$(VENV)/bin/lint-imports
 	$(PY) -m pytest -q
 
-bench: $(VENV)/.stamp-fast
+bench: $(VENV)/.stamp-install
 	$(PY) benchmarks/ingest.py
 	$(PY) benchmarks/identify.py
 	$(PY) benchmarks/replay.py
