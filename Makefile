@@ -8,14 +8,14 @@ LOGTOOL := $(VENV)/bin/logtool
 .PHONY: demo test install install-test clean bench fleet-demo bench-fleet
 
 # The demo and the benchmarks run with the `fast` extra (numba: the compiled RLS update; without
-# it the pure-Python update runs, same numbers, and the demo takes about 20 % longer).
-$(VENV)/.stamp-install: pyproject.toml
+# it the pure-Python update runs, with the same numbers; the ADMC step is then about 2x slower).
+$(VENV)/.stamp-install: pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 	$(PIP) install --quiet -e '.[fast]'
 	touch $@
 
-$(VENV)/.stamp-test: pyproject.toml
+$(VENV)/.stamp-test: pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 	$(PIP) install --quiet -e '.[test]'
