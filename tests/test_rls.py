@@ -115,3 +115,17 @@ def test_identification_and_adaptive_control_share_one_recursion():
             est2.update(p, t)
             traj.append(est2.theta)
         np.testing.assert_array_equal(np.asarray(traj), r.theta, err_msg=f"compiled={compiled}")
+
+
+def test_identification_run_compiled_whole_equals_pure():
+    # with numba, rls_arx runs every sample inside one compiled call: the same bits as the
+    # pure path's update per sample
+    from logtool.sysid import rls as rls_mod
+
+    if not rls_mod.HAVE_COMPILED:
+        pytest.skip("numba not installed (the 'fast' extra): only the pure path runs")
+    u = _prbs(3000, 5, 8)
+    y = SEED_PLANT.simulate(u) + 0.002 * np.random.default_rng(4).normal(size=u.size)
+    pure, fast = rls_arx(u, y, compiled=False), rls_arx(u, y, compiled=True)
+    np.testing.assert_array_equal(fast.theta, pure.theta, err_msg="theta trajectory, compiled run vs pure")
+    np.testing.assert_array_equal(fast.errors, pure.errors, err_msg="a-priori errors, compiled run vs pure")

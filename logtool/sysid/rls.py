@@ -108,7 +108,18 @@ def _update_arrays(th, P, g, phi, y, lam, inv_lam):
     return e, trace
 
 
+def _rows_arrays(th, P, g, rows, ys, lam, inv_lam, out, errs):
+    """:func:`_update_arrays` over every row of ``rows`` (identification's run), inside the
+    compiled code: one call per run instead of one per sample, the same arithmetic."""
+    for t in range(rows.shape[0]):
+        e, _ = _update_arrays_compiled(th, P, g, rows[t], ys[t], lam, inv_lam)
+        errs[t] = e
+        for i in range(th.shape[0]):
+            out[t, i] = th[i]
+
+
 _COMPILED: list = []
+_update_arrays_compiled = None  # the compiled update once numba has made it (:func:`_rows_arrays` calls it)
 
 
 def _compiled_kernel():
@@ -117,14 +128,21 @@ def _compiled_kernel():
     Imported and compiled on first use (cached on disk by numba), so that importing
     logtool does not pay numba's import time.
     """
+    return _compiled_kernels()[0]
+
+
+def _compiled_kernels():
+    """``(update, rows)``: :func:`_update_arrays` and :func:`_rows_arrays` compiled, or ``(None, None)``."""
+    global _update_arrays_compiled
     if not _COMPILED:
         try:
             import numba
         except ImportError:
-            _COMPILED.append(None)
+            _COMPILED.extend((None, None))
         else:
-            _COMPILED.append(numba.njit(cache=True)(_update_arrays))
-    return _COMPILED[0]
+            _update_arrays_compiled = numba.njit(cache=True)(_update_arrays)
+            _COMPILED.extend((_update_arrays_compiled, numba.njit(cache=True)(_rows_arrays)))
+    return _COMPILED
 
 
 #: whether the compiled kernel can be used: numba is installed
@@ -349,10 +367,14 @@ def _run(phi: np.ndarray, tgt: np.ndarray, lam: float, rho: float, theta0,
     """The recursion of eq. 3.32-3.34 with forgetting over the rows of ``phi``."""
     n_rows, n = phi.shape
     est = RecursiveLeastSquares(n, lam=lam, rho=rho, theta0=theta0, compiled=compiled)
+    if est.compiled:  # the whole run in compiled code: the same updates, without a call per sample
+        out, errs = np.empty((n_rows, n)), np.empty(n_rows)
+        _compiled_kernels()[1](est._th, est._P, est._g, np.ascontiguousarray(phi, dtype=float),
+                               np.ascontiguousarray(tgt, dtype=float), est.lam, est._inv_lam, out, errs)
+        return out, errs
     update = est.update
     out, errs = [], []
-    rows = phi if est.compiled else phi.tolist()
-    for row, yv in zip(rows, tgt.tolist()):
+    for row, yv in zip(phi.tolist(), tgt.tolist()):
         errs.append(update(row, yv))
         out.append(tuple(est._th))
     return np.asarray(out, dtype=float).reshape(n_rows, n), np.asarray(errs, dtype=float)
