@@ -84,7 +84,8 @@ import numpy as np
 from ..sysid.arx import ArxModel
 from ..sysid.rls import RecursiveLeastSquares
 from ..errors import ConfigError
-from .config import AdmcConfig, make_config
+from .config import AdmcConfig
+from .registry import make_config
 from .dmc import DMC
 from .smoothing import smooth_command
 

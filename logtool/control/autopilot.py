@@ -10,7 +10,8 @@ common allowed range (it is the reference, clipped to ``u_min_m``/``u_max_m``).
 from __future__ import annotations
 
 from .base import CommandLimits
-from .config import CommonConfig, check_ts, make_config
+from .config import CommonConfig, check_ts
+from .registry import make_config
 
 
 class Autopilot:

@@ -293,20 +293,3 @@ class AdmcConfig(DmcConfig):
 #: Table 4.2 (section 4.4.2): the smoothed ADMC's own defaults.
 SMOOTH_DEFAULTS = {"p": 4, "c": 2, "r": 0.5, "alpha": 0.82, "n_model": 8, "smooth": True,
                    "resample_settle_point": 3}
-
-def check_name(name: str) -> str:
-    """``name`` when it is a controller of the table (:func:`logtool.control.registry.check_name`)."""
-    from .registry import check_name as _check
-
-    return _check(name)
-
-
-def make_config(name: str, **params: Any):
-    """The validated config of controller ``name`` with ``params`` overriding its row's defaults.
-
-    The table (:mod:`logtool.control.registry`) says which class and defaults
-    a name has; it imports this module, so the call goes through at run time.
-    """
-    from .registry import make_config as _make
-
-    return _make(name, **params)

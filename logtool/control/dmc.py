@@ -63,7 +63,8 @@ import numpy as np
 
 from ..errors import ConfigError, NumericalWarning
 from .base import CommandLimits
-from .config import DmcConfig, check_ts, make_config
+from .config import DmcConfig, check_ts
+from .registry import make_config
 
 N_MAX = 400
 

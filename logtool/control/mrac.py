@@ -44,7 +44,8 @@ overshoot, section 4.5.3).
 from __future__ import annotations
 
 from ..sysid.stepper import ArxStepper
-from .config import MracConfig, make_config
+from .config import MracConfig
+from .registry import make_config
 from .pid import PID
 
 

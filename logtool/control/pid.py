@@ -33,7 +33,8 @@ from __future__ import annotations
 import math
 
 from .base import CommandLimits
-from .config import PidConfig, check_ts, make_config
+from .config import PidConfig, check_ts
+from .registry import make_config
 
 
 class PID:

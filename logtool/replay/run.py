@@ -247,7 +247,7 @@ def seed_horizon_check(name: str, params: dict, model: ArxModel) -> tuple[bool, 
     the final value on the controller's own grid (the seed's p 5 on its ARX221
     at 0.01 s sees 8 %); else ``(False, why)`` with the numbers.
     """
-    from ..control.config import make_config
+    from ..control.registry import make_config
     from ..control.dmc import dead_time_samples, resample_factor, step_coefficients
 
     cfg = make_config(name, **params)
@@ -296,7 +296,7 @@ def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
         if ok:
             return params, ""
         fallback = f"seed horizon replaced: {why}"
-    from ..control.config import make_config
+    from ..control.registry import make_config
     from ..control.dmc import step_coefficients
 
     t, src = tuning if tuning is not None else model_tuning(models)
@@ -367,7 +367,7 @@ def _with_feedforward(name: str, ts: float, model: ArxModel, params: dict):
     model's own ``s``.  The release is known to the flight controller (it
     commands the gripper), which is what makes the disturbance "measured".
     """
-    from ..control.config import make_config
+    from ..control.registry import make_config
     from ..control.dmc import step_coefficients
 
     cfg = make_config(name, **params)

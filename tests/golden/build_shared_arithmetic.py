@@ -113,7 +113,7 @@ def _plant_part(out: dict) -> None:
 
 def _loop_part(out: dict) -> None:
     from logtool.control.admc import ADMC
-    from logtool.control.config import make_config
+    from logtool.control.registry import make_config
     from logtool.control.dmc import DMC
     from logtool.control.mrac import MRAC
     from logtool.metrics import compute_indices
