@@ -65,7 +65,11 @@ def body(doc: dict) -> dict:
 def read_document(path, schema: str, versions, from_document: Callable[[dict], Any]):
     """``from_document`` of the JSON file ``path`` of ``schema`` at one of ``versions``; every
     refusal names the file (and the field, as ``from_document`` does)."""
-    doc = read_json(path, schema, versions)
+    return document_of(path, read_json(path, schema, versions), from_document)
+
+
+def document_of(path, doc: dict, from_document: Callable[[dict], Any]):
+    """``from_document(doc)`` for ``doc`` already read from ``path``, a refusal naming the file."""
     try:
         return from_document(doc)
     except LogtoolError as exc:

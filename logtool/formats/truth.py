@@ -17,7 +17,7 @@ from pathlib import Path
 
 from .._jsonio import to_jsonable, write_json
 from ..errors import SchemaError
-from ._fields import read_document, body, check_version, finite, need, obj, text
+from ._fields import document_of, read_document, body, check_version, finite, need, obj, text
 
 SCHEMA = "logtool.truth"
 VERSION = 1
@@ -112,6 +112,11 @@ def truth_file_from_document(doc: dict) -> TruthFile:
     return TruthFile.from_dict(doc)
 
 
+def truth_file_of(path: str | Path, doc: dict) -> TruthFile:
+    """The sidecar ``doc`` already read from ``path``; a refusal names the file and the field."""
+    return document_of(path, doc, truth_file_from_document)
+
+
 def read_truth_file(path: str | Path) -> TruthFile:
     """Read a sidecar (version 1); every refusal names the file and the field."""
     return read_document(path, SCHEMA, VERSION, truth_file_from_document)
@@ -122,5 +127,5 @@ def write_truth_file(truth: TruthFile, path: str | Path) -> Path:
     return write_json(path, truth.to_dict(), SCHEMA, VERSION)
 
 
-__all__ = ["SCHEMA", "VERSION", "TruthController", "TruthFile", "truth_file_from_document", "read_truth_file",
+__all__ = ["SCHEMA", "VERSION", "TruthController", "TruthFile", "truth_file_from_document", "truth_file_of", "read_truth_file",
            "write_truth_file"]

@@ -16,9 +16,8 @@ import json
 import math
 from pathlib import Path
 
-from ..errors import LogtoolError, about
 from ..formats.truth import SCHEMA as TRUTH_SCHEMA
-from ..formats.truth import TruthFile, truth_file_from_document
+from ..formats.truth import truth_file_of
 
 
 def sidecar_path(path) -> Path | None:
@@ -42,16 +41,8 @@ def read_sidecar(path) -> dict | None:
     if not isinstance(doc, dict):
         return None
     if doc.get("schema") == TRUTH_SCHEMA:
-        return read_truth(sc, doc).to_dict()
+        return truth_file_of(sc, doc).to_dict()
     return doc
-
-
-def read_truth(path: Path, doc: dict) -> TruthFile:
-    """The ``logtool.truth`` document ``doc`` read from ``path``, refused naming the file and field."""
-    try:
-        return truth_file_from_document(doc)
-    except LogtoolError as exc:
-        raise type(exc)(about(path, exc)) from None
 
 
 def _find_key(doc, names):
