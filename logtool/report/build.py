@@ -51,22 +51,23 @@ _METRIC_HEADERS = {"max_error_m": "E_M (m)", "steady_state_error_m": "E_SS (m)",
                    "compensation_time_s": "T_C (s)", "overshoot_pct": "O_V (%)"}
 
 
-def _render_png(job: tuple[bytes, int]) -> bytes:
-    """One figure (pickled) to its PNG; a module-level function for :func:`logtool._parallel.run_jobs`."""
+def _render_png(job: tuple) -> bytes:
+    """One figure (pickled for other processes, else as built) to its PNG; a module-level
+    function for :func:`logtool._parallel.run_jobs`."""
     import pickle
 
-    blob, dpi = job
-    return F.to_png(pickle.loads(blob), dpi=dpi)
+    fig, dpi = job
+    return F.to_png(pickle.loads(fig) if isinstance(fig, bytes) else fig, dpi=dpi)
 
 
 @dataclass
 class _Figures:
     """The figures of the page: file name -> PNG bytes, names kept unique.
 
-    :meth:`add` keeps each figure (pickled) and returns a placeholder;
-    :meth:`draw` renders them all, in ``jobs`` processes, and puts them in
-    the page.  Every figure goes the same way whatever ``jobs`` is, so that
-    the report's bytes do not depend on it.
+    :meth:`add` keeps each figure (pickled when ``jobs`` > 1, for the
+    workers) and returns a placeholder; :meth:`draw` renders them all, in
+    ``jobs`` processes, and puts them in the page.  The bytes do not depend
+    on ``jobs`` (tested): a figure renders the same unpickled.
     """
 
     dpi: int
@@ -83,7 +84,7 @@ class _Figures:
         name, i = f"{stem}.png", 2
         while name in self.files or name in self._pending:
             name, i = f"{stem}_{i}.png", i + 1
-        self._pending[name] = (pickle.dumps(fig), dpi or self.dpi)
+        self._pending[name] = (pickle.dumps(fig) if self.jobs > 1 else fig, dpi or self.dpi)
         return self.reuse(name, alt=alt, caption=caption, width_px=width_px)
 
     def reuse(self, name: str, *, alt: str, caption: str, width_px: int | None = None) -> str:
