@@ -84,8 +84,7 @@ import numpy as np
 from ..sysid.arx import ArxModel
 from ..sysid.rls import RecursiveLeastSquares
 from ..errors import ConfigError
-from .config import AdmcConfig
-from .registry import make_config
+from .config import AdmcConfig, config_for
 from .dmc import DMC
 from .smoothing import smooth_command
 
@@ -146,8 +145,7 @@ class ADMC(DMC):
 
     def __init__(self, ts_s: float, model, config: AdmcConfig | None = None, name: str = "admc",
                  disturbance_step=None, **params):
-        if config is None:
-            config = make_config(name, **params)
+        config = config_for(AdmcConfig, config, params, owner=name)
         super().__init__(ts_s, model, config=config, disturbance_step=disturbance_step)
         self.name = name
         c = self.config

@@ -10,8 +10,7 @@ common allowed range (it is the reference, clipped to ``u_min_m``/``u_max_m``).
 from __future__ import annotations
 
 from .base import CommandLimits
-from .config import CommonConfig, check_ts
-from .registry import make_config
+from .config import CommonConfig, check_ts, config_for
 
 
 class Autopilot:
@@ -21,7 +20,7 @@ class Autopilot:
 
     def __init__(self, ts_s: float, config: CommonConfig | None = None, **params) -> None:
         self.ts_s = check_ts(ts_s)
-        self.config = config if config is not None else make_config("autopilot", **params)
+        self.config = config_for(CommonConfig, config, params, owner=self.name)
         self._limits = CommandLimits(self.config.max_correction_m, self.config.u_min_m, self.config.u_max_m)
 
     def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:

@@ -1,10 +1,14 @@
 """Every controller parameter in one place, with its default and its source.
 
-Each controller takes a frozen config dataclass; :func:`make_config` builds
-one from keyword overrides (the ``--config`` JSON of ``logtool evaluate`` or
-the ``**params`` of :func:`logtool.control.registry.make_controller`) and
-validates it, raising :class:`~logtool.errors.ConfigError` with the value
-received and what was expected.
+Each controller's constructor takes its frozen config dataclass (or keyword
+overrides of its defaults, which :func:`config_for` turns into one); it imports
+nothing from the controller table.  :func:`build_config` builds and validates a
+config from keyword overrides; the table's
+:func:`logtool.control.registry.make_config` calls it with a row's own defaults
+(the ``--config`` JSON of ``logtool evaluate``, the ``**params`` of
+:func:`logtool.control.registry.make_controller`).  Invalid values raise
+:class:`~logtool.errors.ConfigError` with the value received and what was
+expected.
 
 ``autopilot`` has no parameter but the common ones: it commands the
 reference (the stock autopilot alone, no outer controller).
@@ -78,11 +82,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, fields
+from typing import Any, Mapping
 
 from ..errors import ConfigError
 from ..numbers import integer, number, refuse, sample_time
+
+__all__ = ["TUNING_RULES", "MAX_HORIZON", "SMOOTH_DEFAULTS", "CommonConfig", "PidConfig", "MracConfig",
+           "DmcConfig", "AdmcConfig", "check_ts", "build_config", "config_for"]
 
 #: the rules by which ``pid`` and ``mrac`` are tuned for the plant (logtool.control.tuning)
 TUNING_RULES = ("simc", "ziegler-nichols")
@@ -293,3 +300,59 @@ class AdmcConfig(DmcConfig):
 #: Table 4.2 (section 4.4.2): the smoothed ADMC's own defaults.
 SMOOTH_DEFAULTS = {"p": 4, "c": 2, "r": 0.5, "alpha": 0.82, "n_model": 8, "smooth": True,
                    "resample_settle_point": 3}
+
+
+def _nullable(f: dataclasses.Field) -> bool:
+    """Whether config field ``f`` may be None: its annotation says so (``float | None``)."""
+    return "None" in str(f.type)
+
+
+def build_config(cls: type, params: Mapping[str, Any], *, defaults: Mapping[str, Any] | None = None,
+                 owner: str = "") -> Any:
+    """The validated config ``cls(**defaults, **params)``.
+
+    Parameters
+    ----------
+    cls : type
+        A frozen config dataclass with ``validate()`` (a :class:`CommonConfig`).
+    params : mapping
+        Overrides of its fields.
+    defaults : mapping, optional
+        Overrides of the class's defaults, applied before ``params`` (a table row's ``defaults``).
+    owner : str
+        The controller named in the messages.
+
+    Raises
+    ------
+    ConfigError
+        A parameter that is not a field of ``cls``, a null for a field that takes none, an invalid value.
+    """
+    known = {f.name: f for f in fields(cls)}
+    whose = f" for controller {owner!r}" if owner else f" of {cls.__name__}"
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise ConfigError(f"unknown parameter(s) {', '.join(unknown)}{whose}: expected some of "
+                          f"{', '.join(sorted(known))}")
+    merged = {**(defaults or {}), **params}
+    for key, value in merged.items():
+        if value is None and not _nullable(known[key]):
+            raise ConfigError(f"{key}=null{whose}: expected a value")
+    return cls(**merged).validate()
+
+
+def config_for(cls: type, config: Any, params: Mapping[str, Any], *, owner: str) -> Any:
+    """A constructor's config: ``config`` itself (a ``cls``), or one built from ``params`` (:func:`build_config`).
+
+    Raises
+    ------
+    ConfigError
+        ``config`` is not a ``cls``, or both ``config`` and ``params`` are given.
+    """
+    if config is None:
+        return build_config(cls, params, owner=owner)
+    if not isinstance(config, cls):
+        raise ConfigError(f"controller {owner!r}: config={type(config).__name__}(...): expected a {cls.__name__}")
+    if params:
+        raise ConfigError(f"controller {owner!r}: config and parameter(s) {', '.join(sorted(params))} given: "
+                          "expected one of them")
+    return config

@@ -63,8 +63,7 @@ import numpy as np
 
 from ..errors import ConfigError, NumericalWarning
 from .base import CommandLimits
-from .config import DmcConfig, check_ts
-from .registry import make_config
+from .config import DmcConfig, check_ts, config_for
 
 N_MAX = 400
 
@@ -172,7 +171,7 @@ class DMC:
 
     def __init__(self, ts_s: float, model, config: DmcConfig | None = None, disturbance_step=None, **params):
         self.ts_s = check_ts(ts_s)
-        self.config = config if config is not None else make_config("dmc", **params)
+        self.config = config_for(DmcConfig, config, params, owner=self.name)
         c = self.config
         self.model = model
         self.p, self.c = int(c.p), int(c.c)

@@ -44,8 +44,7 @@ overshoot, section 4.5.3).
 from __future__ import annotations
 
 from ..sysid.stepper import ArxStepper
-from .config import MracConfig
-from .registry import make_config
+from .config import MracConfig, config_for
 from .pid import PID
 
 
@@ -55,7 +54,7 @@ class MRAC(PID):
     name = "mrac"
 
     def __init__(self, ts_s: float, model, config: MracConfig | None = None, **params) -> None:
-        config = config if config is not None else make_config("mrac", **params)
+        config = config_for(MracConfig, config, params, owner=self.name)
         self.model = model
         # deviation variables from the operating point of reset: the offset cancels
         deviation = model.with_offset(0.0)

@@ -33,8 +33,7 @@ from __future__ import annotations
 import math
 
 from .base import CommandLimits
-from .config import PidConfig, check_ts
-from .registry import make_config
+from .config import PidConfig, check_ts, config_for
 
 
 class PID:
@@ -54,7 +53,7 @@ class PID:
 
     def __init__(self, ts_s: float, config: PidConfig | None = None, **params) -> None:
         self.ts_s = check_ts(ts_s)
-        self.config = config if config is not None else make_config("pid", **params)
+        self.config = config_for(PidConfig, config, params, owner=self.name)
         c = self.config
         self._kp, self._ki, self._kd = float(c.kp), float(c.ki), float(c.kd)
         tau = float(c.tau_d_s) if c.tau_d_s is not None else self.ts_s

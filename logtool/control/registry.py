@@ -5,10 +5,16 @@ and help (``logtool evaluate --controllers``, ``logtool simulate
 --controller``), the replay (which controllers take horizons, a measured
 disturbance, PID gains), the report's colours, labels and order, the
 simulator and ``scripts/make_sample_logs.py``.  Adding a controller is one
-row, :func:`register` (``docs/controllers.md``).
+module and one row of ``_BUILTIN``, or, from another package, one entry point of
+the group ``logtool.controllers`` (:data:`ENTRY_POINT_GROUP`), or a call of
+:func:`register` (``docs/controllers.md``).  The table sits on top of the
+controllers: it imports their modules, none of them imports it.
 
 The table is cheap to import (no numpy): each factory imports its class
-when it builds one, so the CLI can list the names at once.
+when it builds one, so the CLI can list the names at once.  The entry points
+are read once, when the table is first used (:func:`specs`, :func:`names`,
+:func:`spec`, ...): a broken one is a :class:`~logtool.errors.LogtoolWarning`
+and is left out, never an error.
 
 Rows (in the report's order): ``autopilot`` (no outer controller: the
 set-point is the reference), ``pid`` (the comparison PID, tuned for ``model``
@@ -27,23 +33,30 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import functools
-from dataclasses import dataclass, field, fields
+import re
+import warnings
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Callable, Iterator, Mapping
 
-from ..errors import ConfigError
+from ..errors import ConfigError, LogtoolWarning
 from .base import Controller
-from .config import SMOOTH_DEFAULTS, AdmcConfig, CommonConfig, DmcConfig, MracConfig, PidConfig, check_ts
+from .config import (SMOOTH_DEFAULTS, AdmcConfig, CommonConfig, DmcConfig, MracConfig, PidConfig, build_config,
+                     check_ts)
 
-__all__ = ["ControllerSpec", "GAIN_RULES", "register", "unregister", "registered", "spec", "specs", "names",
+__all__ = ["ControllerSpec", "GAIN_RULES", "ENTRY_POINT_GROUP", "register", "unregister", "registered", "spec", "specs", "names",
            "default_names", "check_name", "make_config", "make_controller", "needs_model", "pid_gains"]
 
 _GAIN_KEYS = ("kp", "ki", "kd")
 #: ``ControllerSpec.gains``: how a row's PID gains are had.  ``zero``: none, the loop is
 #: the plant alone (the autopilot; its closed-loop spectral radius is still reported).
 GAIN_RULES = ("tuned", "table-2.1", "flown", "zero")
-#: config keys that may be null (None) in ``params``
-_NULLABLE = ("tau_d_s", "tt_s", "n_model", "k_gain", "resample_settle_point")
+#: The entry-point group through which an installed package adds rows (docs/controllers.md).
+ENTRY_POINT_GROUP = "logtool.controllers"
+#: A name the CLI takes as it is: lower case letters and digits, words joined by one '-', '_' or '.'
+#: (``pid-table-2.1``), starting with a letter; no space, comma or shell metacharacter.
+_NAME = re.compile(r"[a-z][a-z0-9]*(?:[-_.][a-z0-9]+)*")
+_COLOUR = re.compile(r"#[0-9a-fA-F]{6}")
 
 
 @dataclass(frozen=True)
@@ -53,7 +66,8 @@ class ControllerSpec:
     Parameters
     ----------
     name : str
-        The name in the CLI, the results and the figures (lower case, no comma).
+        The name in the CLI, the results and the figures: a CLI-safe identifier (lower-case
+        letters and digits, words joined by one ``-``, ``_`` or ``.``, starting with a letter).
     config_class : type
         Its frozen config dataclass (:mod:`logtool.control.config`), with ``validate()``.
     factory : callable
@@ -101,13 +115,23 @@ class ControllerSpec:
     sample_params: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
-        if not self.name or self.name != self.name.strip() or "," in self.name:
-            raise ConfigError(f"controller name {self.name!r}: expected a non-empty name without commas or spaces")
+        if not (isinstance(self.name, str) and _NAME.fullmatch(self.name)):
+            raise ConfigError(f"controller name {self.name!r}: expected a CLI-safe identifier: lower-case letters "
+                              "and digits, words joined by one '-', '_' or '.', starting with a letter (e.g. 'p-only')")
+        if not (isinstance(self.colour, str) and _COLOUR.fullmatch(self.colour)):
+            raise ConfigError(f"controller {self.name!r}: colour={self.colour!r}: expected '#rrggbb', '#' and six "
+                              "hexadecimal digits (e.g. '#1f77b4')")
         if self.gains is not None and self.gains not in GAIN_RULES:
             raise ConfigError(f"controller {self.name!r}: gains={self.gains!r}: expected one of "
                               f"{', '.join(GAIN_RULES)} or None")
-        if not (isinstance(self.colour, str) and len(self.colour) == 7 and self.colour.startswith("#")):
-            raise ConfigError(f"controller {self.name!r}: colour={self.colour!r}: expected '#rrggbb'")
+        if not (dataclasses.is_dataclass(self.config_class) and isinstance(self.config_class, type)
+                and callable(getattr(self.config_class, "validate", None))):
+            raise ConfigError(f"controller {self.name!r}: config_class={self.config_class!r}: expected a config "
+                              "dataclass with validate() (a subclass of CommonConfig)")
+        if not callable(self.factory):
+            raise ConfigError(f"controller {self.name!r}: factory={self.factory!r}: expected a callable")
+        if not (isinstance(self.label, str) and self.label.strip()):
+            raise ConfigError(f"controller {self.name!r}: label={self.label!r}: expected a description in words")
         object.__setattr__(self, "defaults", MappingProxyType(dict(self.defaults)))
         if self.sample_params is not None:
             object.__setattr__(self, "sample_params", MappingProxyType(dict(self.sample_params)))
@@ -185,21 +209,60 @@ _BUILTIN = (
 )
 
 _TABLE: dict[str, ControllerSpec] = {s.name: s for s in _BUILTIN}
+#: whether the entry points have been read into the table (once per process, at its first use)
+_ENTRY_POINTS_READ = False
+
+
+def _rows_of(obj: Any) -> tuple[ControllerSpec, ...]:
+    """An entry point's object as rows: a :class:`ControllerSpec` or an iterable of them."""
+    rows = (obj,) if isinstance(obj, ControllerSpec) else tuple(obj) if isinstance(obj, (list, tuple)) else None
+    if rows is None or not all(isinstance(r, ControllerSpec) for r in rows):
+        raise ConfigError(f"it gives {type(obj).__name__}: expected a ControllerSpec or a list of them")
+    return rows
+
+
+def _read_entry_points() -> None:
+    """Add the rows of the ``logtool.controllers`` entry points; warn about and skip a broken one."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        try:
+            rows = _rows_of(ep.load())
+        except Exception as exc:  # a plug-in's failure, whatever it is, must not stop logtool
+            warnings.warn(f"controller entry point {ep.name!r} ({ep.value}) skipped: {type(exc).__name__}: {exc}",
+                          LogtoolWarning, stacklevel=3)
+            continue
+        for row in rows:
+            if row.name in _TABLE:
+                warnings.warn(f"controller entry point {ep.name!r} ({ep.value}): controller {row.name!r} "
+                              "is already in the table; its row is skipped", LogtoolWarning, stacklevel=3)
+            else:
+                _TABLE[row.name] = row
+
+
+def _table() -> dict[str, ControllerSpec]:
+    """The table, with the entry points' rows once they have been read (at the first use)."""
+    global _ENTRY_POINTS_READ
+    if not _ENTRY_POINTS_READ:
+        _ENTRY_POINTS_READ = True
+        _read_entry_points()
+    return _TABLE
 
 
 def register(row: ControllerSpec, *, replace: bool = False) -> ControllerSpec:
     """Add ``row`` to the table (after the others); an existing name only with ``replace``."""
     if not isinstance(row, ControllerSpec):
         raise ConfigError(f"register({row!r}): expected a ControllerSpec")
-    if row.name in _TABLE and not replace:
+    table = _table()
+    if row.name in table and not replace:
         raise ConfigError(f"controller {row.name!r} is already registered (replace=True to change its row)")
-    _TABLE[row.name] = row
+    table[row.name] = row
     return row
 
 
 def unregister(name: str) -> ControllerSpec:
     """Remove controller ``name`` from the table and return its row."""
-    return _TABLE.pop(check_name(name))
+    return _table().pop(check_name(name))
 
 
 @contextlib.contextmanager
@@ -209,53 +272,41 @@ def registered(row: ControllerSpec) -> Iterator[ControllerSpec]:
     try:
         yield row
     finally:
-        _TABLE.pop(row.name, None)
+        _table().pop(row.name, None)
 
 
 def specs() -> tuple[ControllerSpec, ...]:
-    """Every row, in the table's order (the report's)."""
-    return tuple(_TABLE.values())
+    """Every row, in the table's order (the report's): the built-in rows, then the entry points'."""
+    return tuple(_table().values())
 
 
 def names(*, simulated: bool | None = None) -> tuple[str, ...]:
     """The controllers' names in the table's order (``simulated=True``: those the simulator flies)."""
-    return tuple(s.name for s in _TABLE.values() if simulated is None or s.simulated == simulated)
+    return tuple(s.name for s in _table().values() if simulated is None or s.simulated == simulated)
 
 
 def default_names() -> tuple[str, ...]:
-    """The default comparison: the stock autopilot alone and the seed's five controllers."""
-    return tuple(s.name for s in _TABLE.values() if s.default)
+    """The default comparison: the rows marked ``default`` (the stock autopilot alone and the seed's five)."""
+    return tuple(s.name for s in _table().values() if s.default)
 
 
 def check_name(name: str) -> str:
     """``name`` when it is in the table, else a :class:`ConfigError` naming the choices."""
-    if name not in _TABLE:
-        raise ConfigError(f"unknown controller {name!r}: expected one of {', '.join(_TABLE)}")
+    table = _table()
+    if name not in table:
+        raise ConfigError(f"unknown controller {name!r}: expected one of {', '.join(table)}")
     return name
 
 
 def spec(name: str) -> ControllerSpec:
     """The row of controller ``name``."""
-    return _TABLE[check_name(name)]
+    return _table()[check_name(name)]
 
 
 def make_config(name: str, **params: Any):
     """The validated config of controller ``name``: its row's defaults, then ``params``."""
     row = spec(name)
-    cls = row.config_class
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(params) - known)
-    if unknown:
-        raise ConfigError(
-            f"unknown parameter(s) {', '.join(unknown)} for controller {name!r}: expected some of "
-            f"{', '.join(sorted(known))}"
-        )
-    base = dict(row.defaults)
-    base.update(params)
-    for key, value in list(base.items()):
-        if value is None and key not in _NULLABLE:
-            raise ConfigError(f"{key}=null for controller {name!r}: expected a value")
-    return cls(**base).validate()
+    return build_config(row.config_class, params, defaults=row.defaults, owner=name)
 
 
 def pid_gains(name: str, model: Any = None, params: dict | None = None):
