@@ -7,7 +7,7 @@ import pytest
 from scipy.optimize import lsq_linear
 
 from logtool.control.dmc import DMC, dynamic_matrix
-from logtool.control.registry import make_controller
+from logtool.control.registry import make_controller, specs
 from logtool.errors import ConfigError
 from logtool.metrics import compute_indices
 from logtool.sysid import SEED_PLANT
@@ -150,7 +150,8 @@ def test_dead_time_of_the_seed_models():
     assert dead_time_samples(_seed_foptd().step_response(50)[1:]) == 4
 
 
-@pytest.mark.parametrize("name", ["dmc", "admc", "admc-smooth"])
+# every DMC-family row of the controller table (its ``has_horizons``)
+@pytest.mark.parametrize("name", [s.name for s in specs() if s.has_horizons])
 def test_a_horizon_inside_the_dead_time_is_refused(name):
     plant = _seed_foptd()
     with pytest.raises(ConfigError, match=r"prediction horizon p=4 \(0.04 s\) does not reach past the model's "

@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 
 from logtool._jsonio import read_json, write_json
 from logtool.cli import app
+from logtool.control.registry import default_names
 from logtool.sysid import SEED_PLANT
 
 from conftest import real_log
@@ -52,7 +53,7 @@ def test_evaluate_models_and_logs(files, tmp_path):
     recs = doc["records"]
     replays = [x for x in recs if x["source"] == "replay"]
     flights = [x for x in recs if x["source"] == "flight"]
-    assert sorted({x["controller"] for x in replays}) == sorted(["autopilot", "pid", "mrac", "dmc", "admc", "admc-smooth"])
+    assert sorted({x["controller"] for x in replays}) == sorted(default_names())  # the table's default rows
     assert {x["signal"] for x in flights} == {"measured", "filtered"}
     # labels: controller from the sidecar, load from --load (given once)
     assert all(x["controller"] == "pid" and x["load_kg"] == 0.4 for x in flights)
