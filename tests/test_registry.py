@@ -278,8 +278,10 @@ def test_a_broken_entry_point_is_a_warning_and_the_others_load(builtin_table, mo
     _install(monkeypatch, tmp_path)
     builtin_pid = registry._TABLE["pid"]
     with pytest.warns(LogtoolWarning) as caught:
-        assert registry.names() == NAMES + ("fine-row",)
-    messages = sorted(str(w.message) for w in caught)
+        names = registry.names()
+    # (other installed distributions may add rows too: PYTHONPATH=tests/plugins adds p-only)
+    assert names[:len(NAMES)] == NAMES and "fine-row" in names and "p only" not in names, names
+    messages = sorted(str(w.message) for w in caught if "(broken_" in str(w.message) or "(no_such" in str(w.message))
     assert len(messages) == 4, messages
     assert messages[0].startswith("controller entry point 'bad-name' (broken_bad_name:ROW) skipped: ConfigError: "
                                   "controller name 'p only': expected a CLI-safe identifier"), messages
