@@ -220,12 +220,13 @@ def test_an_installed_package_adds_a_controller_through_its_entry_point(builtin_
 
     _install(monkeypatch, PLUGINS)
     assert "p-only" not in registry._TABLE, "the entry points are read at the table's first use, not at import"
-    assert registry.names() == NAMES + ("p-only",)
+    builtin = tuple(s.name for s in registry._BUILTIN)
+    assert registry.names() == builtin + ("p-only",), "an entry point's rows come after the built-in ones"
     import p_only
 
     assert registry.spec("p-only") is p_only.ROW
     # the CLI's choices and help
-    assert "|admc-smooth|p-only>" in runner.invoke(app, ["evaluate", "--help"], terminal_width=400).stdout
+    assert f"<{'|'.join(builtin)}|p-only>" in runner.invoke(app, ["evaluate", "--help"], terminal_width=400).stdout
     assert "|p-only>" in runner.invoke(app, ["simulate", "--help"], terminal_width=400).stdout
     # through the command, on the seed's FOPTD plant with an input-step load
     out = tmp_path / "ev"
