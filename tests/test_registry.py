@@ -1,5 +1,6 @@
-"""The controller table: every row builds a controller of the protocol, and one row added here is
-a controller of the CLI, the replay, the report and the simulator without editing another file."""
+"""The controller table: every row, built in or from an installed package's entry point, passes the
+conformance tests below (parametrised over the table, so a new row needs no edit here), and is a
+controller of the CLI, the replay, the report and the simulator without editing another file."""
 
 from __future__ import annotations
 
@@ -135,6 +136,22 @@ def test_the_simulator_builds_every_simulated_row(row):
 
     c = make_flight_controller(FlightConfig(controller=row.name, controller_params=_params(row)))
     assert isinstance(c, Controller) and c.name == row.name
+
+
+def test_a_controller_takes_its_config_object():
+    # the constructors build no config from the table: a config, or overrides of its class's defaults
+    from logtool.control.config import DmcConfig, PidConfig
+    from logtool.control.pid import PID
+
+    assert PID(0.1, config=PidConfig(kp=2.0)).config == PidConfig(kp=2.0) == PID(0.1, kp=2.0).config
+    with pytest.raises(ConfigError, match=r"^controller 'pid': config and parameter\(s\) kd, kp given: "
+                                          "expected one of them$"):
+        PID(0.1, config=PidConfig(), kp=1.0, kd=0.0)
+    with pytest.raises(ConfigError, match=r"^controller 'pid': config=DmcConfig\(...\): expected a PidConfig$"):
+        PID(0.1, config=DmcConfig())
+    with pytest.raises(ConfigError, match="^kp=null for controller 'pid': expected a value$"):
+        PID(0.1, kp=None)
+    assert PID(0.1, tau_d_s=None).config.tau_d_s is None, "a field annotated '| None' takes a null"
 
 
 def test_gains_rows_and_model_need():
