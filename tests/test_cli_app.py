@@ -74,7 +74,7 @@ def test_usage_error_is_one_line_exit_2(args):
 
 
 def test_internal_error_has_its_own_exit_code(monkeypatch):
-    import logtool.cli.inspect as mod
+    import logtool.summary as mod  # logtool.cli.inspect imports it when the command runs
 
     def broken(*a, **k):
         raise RuntimeError("a bug")

@@ -82,7 +82,7 @@ def test_identify_checks_out_before_reading(seed_log, tmp_path, monkeypatch):  #
 
 
 def test_evaluate_and_report_check_out_before_the_work(seed_log, tmp_path, monkeypatch):  # noqa: F811
-    import logtool.cli.evaluate as ev
+    import logtool.workflows.evaluate as ev  # logtool.cli.evaluate imports run_batch when the command runs
     import logtool.report as rep
 
     def never(*a, **k):

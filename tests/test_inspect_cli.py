@@ -64,7 +64,7 @@ def test_json_of_an_old_log_is_valid():
 
 
 def test_progress_bar_only_on_a_terminal(tmp_path, monkeypatch):
-    import logtool.cli.inspect as mod
+    import logtool.io as mod  # logtool.cli.inspect imports read_log when the command runs
 
     p = tmp_path / "mini.bin"
     p.write_bytes(mini_log())

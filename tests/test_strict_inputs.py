@@ -301,12 +301,12 @@ def test_read_log_refuses_special_files_directly(tmp_path):
 
 # --------------------------------------------------------------------------- Ctrl-C
 def test_ctrl_c_in_a_command_exits_quietly_with_130(monkeypatch):
-    from logtool.cli import inspect as cli_inspect
+    import logtool.io  # logtool.cli.inspect imports read_log when the command runs
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(cli_inspect, "read_log", interrupted)
+    monkeypatch.setattr(logtool.io, "read_log", interrupted)
     r = runner.invoke(app, ["inspect", str(LOG)])
     assert r.exit_code == 130 and r.stderr == "", r.stderr
 

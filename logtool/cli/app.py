@@ -1,6 +1,16 @@
-"""The typer application and the boundary between logtool and its user.
+"""The root command, its lazy subcommands, and the boundary between logtool and its user.
 
-Every command runs inside :class:`_Group.invoke`, which turns a
+The root is a lazy command group, the pattern of click's "Lazily Loading
+Subcommands": :class:`LazyGroup` overrides ``list_commands`` and ``get_command``,
+listing the names of :data:`COMMANDS` and importing a command's module only when
+that command is parsed, so that ``logtool --help``, ``logtool CMD --help`` and a
+usage error cost the command line alone.  typer 0.29 bundles its own click (not
+importable as ``click``), so the group subclasses ``typer.core.TyperGroup``, the
+class typer documents for ``Typer(cls=...)``; a command module's own one-command
+:func:`command_app` is turned into its click command by ``typer.main.get_command``,
+the public call typer documents for that.  No private name of typer is used.
+
+Every command runs inside :meth:`LazyGroup.invoke`, which turns a
 :class:`~logtool.errors.LogtoolError` (and an ``OSError`` from the file system)
 into one line on stderr and exit code 1, and prints each warning the numerics
 raised as one ``logtool: warning:`` line on stderr.  Set ``LOGTOOL_DEBUG=1``
@@ -11,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import inspect
 import os
 import re
 import signal
@@ -20,9 +31,6 @@ import warnings
 import typer
 import typer.core
 import typer.main
-
-# typer re-exports none of click's usage errors; its bundled click is where they live.
-from typer._click import exceptions as _click_errors
 
 from ..errors import LogtoolError
 
@@ -56,46 +64,94 @@ def _flush_warnings(caught, error: str = "") -> None:
 # from usage errors (2) and the errors a user can cause (1); Ctrl-C exits 130.
 EXIT_ERROR, EXIT_USAGE, EXIT_INTERNAL, EXIT_INTERRUPTED = 1, 2, 70, 130
 
-# Each command's module, imported only when that command runs, so that
-# ``logtool --help`` and a usage error cost typer alone, not numpy/scipy/pandas.
-# The one-line help here is what ``logtool --help`` lists.
+# Each command: its module and the attribute holding its one-command Typer (a group's
+# Typer for ``fleet``), imported only when that command is parsed, so that
+# ``logtool --help``, ``logtool CMD --help`` and a usage error cost typer alone, not
+# numpy/scipy/pandas.  The one-line help here is what ``logtool --help`` lists.
 COMMANDS: dict[str, tuple[str, str]] = {
-    "inspect": ("logtool.cli.inspect", "What is in a log: messages, channels, modes, releases, hovers."),
-    "identify": ("logtool.cli.identify", "ARX, refined, FOPTD, DMC tuning and RLS models from flight logs."),
-    "evaluate": ("logtool.cli.evaluate", "Replay the controllers on identified models and score the flights."),
-    "report": ("logtool.cli.report", "The post-flight review as one HTML page with its figures."),
-    "simulate": ("logtool.cli.simulate", "Fly a simulated load-drop flight and write it as a DataFlash log."),
-    "reproduce": ("logtool.cli.reproduce", "The dissertation's checkable claims beside logtool's values."),
-    "fleet": ("logtool.cli.fleet", "Every flight of every vehicle: ingest, query and report a flight dataset."),
+    "inspect": ("logtool.cli.inspect:app", "What is in a log: messages, channels, modes, releases, hovers."),
+    "identify": ("logtool.cli.identify:app", "ARX, refined, FOPTD, DMC tuning and RLS models from flight logs."),
+    "evaluate": ("logtool.cli.evaluate:app", "Replay the controllers on identified models and score the flights."),
+    "report": ("logtool.cli.report:app", "The post-flight review as one HTML page with its figures."),
+    "simulate": ("logtool.cli.simulate:app", "Fly a simulated load-drop flight and write it as a DataFlash log."),
+    "reproduce": ("logtool.cli.reproduce:app", "The dissertation's checkable claims beside logtool's values."),
+    "export": ("logtool.cli.export:app", "A model file's ARX model for python-control, scipy, MATLAB or JSON."),
+    "fleet": ("logtool.cli.fleet:fleet_app", "Every flight of every vehicle: ingest, query and report a flight dataset."),
 }
 
-
+#: typer's name of a list type in the help (``<list[float]>``): an option shows its element (``<float>``)
 _LIST = re.compile(r"<list\[(.*)\]>")
 
 
-def _plain_metavars(cmd) -> None:
-    """Arguments named in capitals (``LOGS...``), without typer's ``<list[Path]>`` type."""
-    if getattr(cmd, "_logtool_metavars", False):
-        return
-    cmd._logtool_metavars = True
-    for param in getattr(cmd, "params", ()):
-        if isinstance(param, typer.core.TyperArgument) and param.metavar is None:
-            param.metavar = param.name.upper()
-            param.display_type_rich = lambda ctx: None  # the name says what it is
-        elif isinstance(param, typer.core.TyperOption) and param.metavar is None and _choices(param) is not None:
-            # a fixed set (cli/choices.py): the names as they are when the help is shown
-            param.display_type_rich = lambda ctx, _c=_choices(param): _c.metavar()
-        elif isinstance(param, typer.core.TyperOption) and param.metavar is None:
-            # a repeatable option shows its element type: <float>, not <list[float]>
-            shown = param.display_type_rich
-            param.display_type_rich = lambda ctx, _shown=shown: _LIST.sub(r"<\1>", _shown(ctx) or "") or None
-
-
 def _choices(param):
-    """The :class:`~logtool.cli.choices.Choices` parser of an option, or None."""
-    info = getattr(getattr(param, "type_descriptor", None), "parameter_info", None)
-    parser = getattr(info, "parser", None)
-    return parser if hasattr(parser, "metavar") and hasattr(parser, "values") else None
+    """The :class:`~logtool.cli.choices.Choices` parser of an option (set by :class:`LogtoolCommand`), or None."""
+    return getattr(param, "logtool_choices", None)
+
+
+def _parsers(callback) -> dict:
+    """``{parameter name: Choices}`` from a command function's ``typer.Option(..., parser=Choices(...))`` defaults."""
+    from .choices import Choices
+
+    found = {}
+    for name, p in inspect.signature(callback).parameters.items():  # follows typer's wrapper to the function
+        parser = getattr(p.default, "parser", None)
+        if isinstance(parser, Choices):
+            found[name] = parser
+    return found
+
+
+class LogtoolCommand(typer.core.TyperCommand):
+    """A command whose help names its arguments in capitals and its fixed sets by their names.
+
+    Arguments are ``LOGS`` (their metavar), without typer's ``<list[Path]>``; an option
+    parsed by :class:`~logtool.cli.choices.Choices` shows ``<a|b|c>``, looked up when the
+    help is shown (the controller table may have grown); a repeatable option shows its
+    element type.  Only click's public hooks are used (``format_options``,
+    ``Parameter.get_help_record``, ``Parameter.metavar``).
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        parsers = _parsers(self.callback) if self.callback is not None else {}
+        for param in self.params:
+            if param.param_type_name == "argument" and param.metavar is None:
+                param.metavar = param.name.upper()
+            if param.name in parsers:
+                param.logtool_choices = parsers[param.name]
+
+    def format_options(self, ctx, formatter) -> None:
+        rows: dict[str, list] = {"argument": [], "option": []}
+        for param in self.get_params(ctx):
+            c = _choices(param)
+            if c is not None:
+                param.metavar = c.metavar()  # the table as it is now
+            record = param.get_help_record(ctx)
+            if record is None or param.param_type_name not in rows:
+                continue
+            name, text = record
+            name = param.metavar if param.param_type_name == "argument" else _LIST.sub(r"<\1>", name)
+            rows[param.param_type_name].append((name, text))
+        for title, key in (("Arguments", "argument"), ("Options", "option")):
+            if rows[key]:
+                with formatter.section(title):
+                    formatter.write_dl(rows[key])
+
+
+class _CommandApp(typer.Typer):
+    """A Typer whose commands are :class:`LogtoolCommand` unless one says otherwise (typer's ``cls=``)."""
+
+    def command(self, name=None, *, cls=None, **kwargs):
+        return super().command(name, cls=cls or LogtoolCommand, **kwargs)
+
+
+def command_app(**kwargs) -> typer.Typer:
+    """The Typer of one command module (or of a group of commands, ``fleet``), as the root's settings.
+
+    Plain click help (no rich panels), no completion options, no pretty tracebacks:
+    the root's :class:`LazyGroup` formats every error as one line.
+    """
+    settings = dict(add_completion=False, pretty_exceptions_enable=False, rich_markup_mode=None)
+    return _CommandApp(**{**settings, **kwargs})
 
 
 @contextlib.contextmanager
@@ -114,24 +170,39 @@ def _quiet_interrupt():
         signal.signal(signal.SIGINT, previous)
 
 
-class _Group(typer.core.TyperGroup):
-    def list_commands(self, ctx: typer.Context) -> list[str]:
-        return list(COMMANDS) + [n for n in super().list_commands(ctx) if n not in COMMANDS]
+def load_command(name: str):
+    """The click command of :data:`COMMANDS` ``name``: its module imported, its Typer turned into a command."""
+    module_name, attribute = COMMANDS[name][0].split(":")
+    with _quiet_interrupt():  # Ctrl-C while numpy & co. load: no traceback
+        module = importlib.import_module(module_name)
+    cmd = typer.main.get_command(getattr(module, attribute))
+    cmd.name = name
+    return cmd
 
-    def get_command(self, ctx: typer.Context, name: str):
-        cmd = super().get_command(ctx, name)
-        if cmd is None and name in COMMANDS:
-            with _quiet_interrupt():  # Ctrl-C while numpy & co. load: no traceback
-                importlib.import_module(COMMANDS[name][0])  # registers itself on ``app``
-            cmd = _built(name)
-            if cmd is not None:
-                self.add_command(cmd, name)
-        # also a command typer built itself (its module imported before this run)
-        for c in [cmd, *getattr(cmd, "commands", {}).values()] if cmd is not None else ():
-            _plain_metavars(c)
-        return cmd
 
-    def format_commands(self, ctx: typer.Context, formatter) -> None:
+def _usage_error(exc: typer.TyperException) -> bool:
+    """A click usage error (exit 2, with the context it was raised in)."""
+    return getattr(exc, "exit_code", None) == EXIT_USAGE and hasattr(exc, "ctx")
+
+
+def _is_help(exc: typer.TyperException) -> bool:
+    """click's "no arguments: show the help" (bare ``logtool``, ``logtool fleet``): its message is the help."""
+    ctx = getattr(exc, "ctx", None)
+    return ctx is not None and exc.format_message() == ctx.get_help()
+
+
+class LazyGroup(typer.core.TyperGroup):
+    """The root command: :data:`COMMANDS`, each imported when it is parsed (click's lazy-loading pattern)."""
+
+    def list_commands(self, ctx) -> list[str]:
+        return list(COMMANDS) + [n for n in self.commands if n not in COMMANDS]
+
+    def get_command(self, ctx, name: str):
+        if name not in self.commands and name in COMMANDS:
+            self.commands[name] = load_command(name)
+        return self.commands.get(name)
+
+    def format_commands(self, ctx, formatter) -> None:
         # the table's one-line help: listing the commands imports none of them
         rows = [(n, COMMANDS[n][1]) for n in COMMANDS]
         rows += [(n, c.get_short_help_str(60)) for n, c in self.commands.items() if n not in COMMANDS]
@@ -143,16 +214,16 @@ class _Group(typer.core.TyperGroup):
             return super().main(args, prog_name, complete_var, standalone_mode, **extra)
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
-        except _click_errors.NoArgsIsHelpError as exc:  # bare ``logtool``: the help, as click does
-            exc.show()
-            sys.exit(EXIT_USAGE)
-        except _click_errors.UsageError as exc:
-            where = exc.ctx.command_path if exc.ctx is not None else PREFIX
-            error_line(f"{exc.format_message()} (see '{where} --help')")
-            sys.exit(EXIT_USAGE)
-        except _click_errors.ClickException as exc:
+        except typer.TyperException as exc:  # click's errors derive from it in typer >= 0.29
+            if _is_help(exc):  # as click does: the help, exit 2
+                typer.echo(exc.format_message(), err=True)
+                sys.exit(EXIT_USAGE)
+            if _usage_error(exc):
+                where = exc.ctx.command_path if exc.ctx is not None else PREFIX
+                error_line(f"{exc.format_message()} (see '{where} --help')")
+                sys.exit(EXIT_USAGE)
             error_line(exc.format_message())
-            sys.exit(exc.exit_code)
+            sys.exit(getattr(exc, "exit_code", EXIT_ERROR))
         except typer.Abort:
             sys.exit(EXIT_INTERRUPTED)
         except BrokenPipeError:
@@ -211,22 +282,6 @@ def _quiet_pipe() -> None:
     sys.exit(EXIT_ERROR)
 
 
-def _built(name: str):
-    """The click command of a lazily imported module's registration on :data:`app`."""
-    for info in app.registered_commands:
-        if (info.name or info.callback.__name__.replace("_", "-")) == name:
-            cmd = typer.main.get_command_from_info(
-                info, pretty_exceptions_short=app.pretty_exceptions_short, rich_markup_mode=app.rich_markup_mode)
-            return cmd
-    for info in app.registered_groups:
-        if info.name == name:
-            grp = typer.main.get_group_from_info(
-                info, pretty_exceptions_short=app.pretty_exceptions_short,
-                rich_markup_mode=app.rich_markup_mode, suggest_commands=app.suggest_commands)
-            return grp
-    return None
-
-
 def _version(value: bool) -> None:
     if value:
         from .. import __version__
@@ -236,7 +291,7 @@ def _version(value: bool) -> None:
 
 
 app = typer.Typer(
-    cls=_Group,
+    cls=LazyGroup,
     help="Post-flight review of ArduPilot delivery-quadrotor flights.\n\n"
          "Example: logtool identify flight.bin --out flight.model.json",
     no_args_is_help=True,

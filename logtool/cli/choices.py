@@ -3,10 +3,15 @@
 ``typer.Option(..., parser=Choices(values))``: the value is checked when the
 command line is parsed, so a bad one is a usage error (one line, exit 2,
 :mod:`logtool.cli.app`) naming what was expected, and the help shows the
-choices (``<a|b|c>``) instead of ``<str>`` (:func:`logtool.cli.app._plain_metavars`
+choices (``<a|b|c>``) instead of ``<str>`` (:class:`logtool.cli.app.LogtoolCommand`
 asks :meth:`Choices.metavar`).  ``values`` may be a function, looked up at
 parse and help time: the controllers come from the controller table, so a
 registered controller is a valid choice at once.
+
+The other fixed sets belong to modules that import numpy, which a command's
+``--help`` and usage errors must not wait for (``benchmarks/cli_startup.py``):
+the command line keeps its copy of each name list below, and
+``tests/test_cli_lazy.py`` fails when one differs from its owner's.
 """
 
 from __future__ import annotations
@@ -16,6 +21,17 @@ from typing import Callable, Sequence, Union
 import typer
 
 Values = Union[Sequence[str], Callable[[], Sequence[str]]]
+
+#: :data:`logtool.sysid.data.OFFSET_MODES`
+OFFSET_MODES = ("segment", "constant", "common", "means", "none")
+#: :data:`logtool.sysid.pipeline.FOPTD_METHODS`
+FOPTD_METHODS = ("two-point", "step-least-squares", "least-squares")
+#: :data:`logtool.replay.plants.PLANT_NAMES`
+PLANT_NAMES = ("seed-arx", "seed-foptd")
+#: :data:`logtool.replay.scenarios.SCENARIOS`, ``DISTURBANCES`` and ``HORIZONS``
+SCENARIOS = ("dropoff", "pick-and-place", "input-step", "output-step", "parameter-change", "step", "ramp", "sine")
+DISTURBANCES = ("auto", "release", "mass")
+HORIZONS = ("seed", "model")
 
 
 class Choices:

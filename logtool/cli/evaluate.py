@@ -12,15 +12,12 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from .._jsonio import check_writable
 from ..control.registry import default_names
 from ..errors import LogFormatError
-from ..replay.batch import table_rows
-from ..replay.plants import PLANT_NAMES
-from ..replay.scenarios import DISTURBANCES, HORIZONS, SCENARIOS
-from ..workflows.evaluate import make_settings, run_batch, write_results
-from .app import app, stderr_is_terminal
-from .choices import Choices, controller_names, controllers_help
+from .app import command_app, stderr_is_terminal
+from .choices import DISTURBANCES, HORIZONS, PLANT_NAMES, SCENARIOS, Choices, controller_names, controllers_help
+
+app = command_app()
 
 
 def _fmt(v, nd=2):
@@ -137,6 +134,10 @@ def evaluate(
         logtool evaluate flight.model.json flight.bin --out evaluation
         logtool evaluate --plant seed-foptd --scenario input-step --load 0.4 --out seed
     """
+    from .._jsonio import check_writable
+    from ..replay.batch import table_rows
+    from ..workflows.evaluate import make_settings, run_batch, write_results
+
     s = make_settings(controllers=controllers, scenario=scenario, load=load, config=config, controller=controller,
                       load_channel=load_channel, disturbance=disturbance, horizons=horizons, force=force, boot=boot,
                       timing=timing, plant=plant, plant_ts=plant_ts)

@@ -14,10 +14,10 @@ from typing import List, Optional
 import typer
 
 from ..errors import ConfigError
-from .app import app, stderr_is_terminal, warning_line
+from .app import command_app, stderr_is_terminal, warning_line
 from .choices import Choices
 
-fleet_app = typer.Typer(
+fleet_app = command_app(
     help="Fleet scale: ingest every log into a Parquet flight dataset (on Dask), query it with SQL, "
          "report per-vehicle trends and drift.\n\n"
          "Example:\n\n\b\n"
@@ -26,7 +26,6 @@ fleet_app = typer.Typer(
          "    logtool fleet report fleet.ds --out fleet-report",
     no_args_is_help=True,
 )
-app.add_typer(fleet_app, name="fleet")
 
 FORMATS = ("table", "csv", "json")
 

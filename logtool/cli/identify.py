@@ -9,22 +9,9 @@ from typing import List, Optional
 
 import typer
 
-from .._jsonio import check_writable
 from ..errors import ConfigError, IdentificationError, about
-from .app import app
-from .choices import Choices
-
-
-def _offset_modes() -> tuple[str, ...]:
-    from ..sysid.data import OFFSET_MODES
-
-    return OFFSET_MODES
-
-
-def _foptd_methods() -> tuple[str, ...]:
-    from ..sysid.pipeline import FOPTD_METHODS
-
-    return FOPTD_METHODS
+from .app import command_app
+from .choices import FOPTD_METHODS, OFFSET_MODES, Choices
 
 
 def _pct(x) -> str:
@@ -169,6 +156,9 @@ def _summary_releases(d: dict, con) -> None:
                   f"{rd['t_s'][-1]:.1f} s, step-driven model fit {_pct(rd['fit_percent'])}")
 
 
+app = command_app()
+
+
 @app.command("identify")
 def identify_cmd(
     logs: List[Path] = typer.Argument(..., readable=False, help="DataFlash logs; several are merged as separate experiments "
@@ -185,10 +175,10 @@ def identify_cmd(
     na: int = typer.Option(2, "--na", help="Order of A."),
     nb: int = typer.Option(2, "--nb", help="Order of B."),
     nk: int = typer.Option(1, "--nk", help="Input delay in samples."),
-    offset: str = typer.Option("segment", "--offset", parser=Choices(_offset_modes), help="Offset handling."),
+    offset: str = typer.Option("segment", "--offset", parser=Choices(OFFSET_MODES), help="Offset handling."),
     trim: bool = typer.Option(True, "--trim/--no-trim", help="Cut quiet command stretches from the automatic segment."),
     refine: bool = typer.Option(True, "--refine/--no-refine", help="Output-error refinement of the ARX estimate."),
-    foptd: str = typer.Option("two-point", "--foptd", parser=Choices(_foptd_methods), help="FOPTD method."),
+    foptd: str = typer.Option("two-point", "--foptd", parser=Choices(FOPTD_METHODS), help="FOPTD method."),
     foptd_max_nfev: Optional[int] = typer.Option(None, "--foptd-max-nfev", help="Evaluation limit of the FOPTD fit."),
     lam: float = typer.Option(0.98, "--lambda", help="RLS forgetting factor."),
     load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM source, e.g. RCIN.C7."),
@@ -208,7 +198,7 @@ def identify_cmd(
     \b
         logtool identify flight.bin --out flight.model.json
     """
-    from .._jsonio import output_dir
+    from .._jsonio import check_writable, output_dir
     from ..workflows.identify import identify_file
 
     options = dict(input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, validate=validate, na=na, nb=nb,
@@ -250,6 +240,7 @@ def _each(logs, out, jobs, options, json_out) -> None:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from .._jsonio import check_writable
     from ..workflows.identify import identify_each
     from .app import error_line, stderr_is_terminal, warning_line
 

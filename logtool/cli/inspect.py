@@ -3,22 +3,22 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Optional
 
-import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from .. import channels as _channels
-from .. import events as _events
-from ..io import read_log
-from ..io import timeline as _timeline
-from ..summary import summarize
-from .app import app, stderr_is_terminal
+from .app import command_app, stderr_is_terminal
+
+app = command_app()
+
 
 def _read(path: Path):
+    from ..io import read_log
+
     if not stderr_is_terminal():
         return read_log(path)
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -30,7 +30,7 @@ def _read(path: Path):
 
 
 def _fmt(x, nd=2) -> str:
-    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
         return "-"
     return f"{x:.{nd}f}" if isinstance(x, float) else str(x)
 
@@ -79,6 +79,8 @@ def _print_logging(s: dict, out: Console) -> None:
     for name, m in s["messages"].items():
         t.add_row(name, str(m["count"]), _fmt(m["rate_hz"], 1))
     out.print(t)
+
+    from ..io import timeline as _timeline
 
     groups = _timeline.grouped([_timeline.Gap(**g) for g in s["gaps"]])
     if groups:
@@ -155,6 +157,7 @@ def _print_events(s: dict, out: Console, multi: bool) -> None:
 
 def _print_intervals(s: dict, out: Console, multi: bool) -> None:
     """Armed and airborne intervals, load releases and hovers."""
+    from .. import events as _events
 
     def spans(key: str, label: str) -> None:
         if multi:
@@ -197,6 +200,9 @@ def inspect(
     \b
         logtool inspect flight.bin --json > flight.inspect.json
     """
+    from .. import channels as _channels
+    from ..summary import summarize
+
     if load_channel is not None:
         _channels._split(load_channel)  # a malformed name is a ConfigError before reading
     parsed = _read(log)

@@ -9,7 +9,10 @@ from typing import List, Optional
 import typer
 from rich.console import Console
 
-from .app import app
+from .app import command_app
+
+
+app = command_app()
 
 
 @app.command("report")

@@ -11,7 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from .app import app
+from .app import command_app
 
 _STYLE = {"reproduced": "green", "partly": "yellow", "not reproduced": "red"}
 
@@ -26,6 +26,9 @@ def print_rows(rows, console: Console) -> None:
         t.add_row(r.claim, r.section, r.seed_value, r.logtool_value,
                   f"[{_STYLE[r.status]}]{r.status}[/]", r.why)
     console.print(t)
+
+
+app = command_app()
 
 
 @app.command("reproduce")

@@ -4,20 +4,22 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from types import SimpleNamespace
 from typing import List, Optional
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from .._jsonio import check_writable, output_dir
 from ..errors import ConfigError, OutputError
-from ..sim.flight import FlightConfig
-from .app import app
+from .app import command_app
 from .choices import Choices, simulated_controller_names
 
-# The command's defaults are the simulator's, so the two cannot drift apart.
-_DEFAULT = FlightConfig()
+# The command's defaults are the simulator's (``FlightConfig()``), written out so that
+# --help need not import the simulator's numerics; tests/test_cli_lazy.py fails when
+# one differs from FlightConfig's.
+_DEFAULT = SimpleNamespace(load_kg=0.4, release_t_s=40.0, controller="pid", gust_m_s=0.3, baro_noise_m=0.1,
+                           rfnd_noise_m=0.02, seed=1, duration_s=100.0, nudges=True)
 
 
 def _parse_params(items: list[str] | None) -> dict:
@@ -35,6 +37,8 @@ def _parse_params(items: list[str] | None) -> dict:
 
 
 def _check_out(out: Path) -> Path:
+    from .._jsonio import check_writable, output_dir
+
     if out.suffix.lower() != ".bin":
         raise ConfigError(f"--out {out}: expected a path ending in .bin")
     if out.is_dir():
@@ -44,6 +48,9 @@ def _check_out(out: Path) -> Path:
     check_writable(folder, f"--out {out}: folder", folder=True)
     output_dir(folder, f"--out {out}: folder")
     return check_writable(out)
+
+
+app = command_app()
 
 
 @app.command("simulate")
@@ -83,6 +90,7 @@ def simulate_cmd(
         logtool simulate --fleet --vehicles 8 --days 20 --flights-per-day 3 --out fleet/
     """
     from ..sim import simulate, write_flight
+    from ..sim.flight import FlightConfig
 
     if fleet:
         _fleet(out, vehicles, days, flights_per_day, seed, start_date, duration, controller, jobs, as_json)
