@@ -253,6 +253,60 @@ class ArxModel:
             raise ConfigError(f"n = {n}: expected a number of samples >= 0")
         return signal.lfilter(self.b_poly, self.a_poly, np.ones(n))
 
+    # ------------------------------------------------------------------ export
+    def transfer_function(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(num, den)`` of ``G(z) = B(z) / A(z)`` in descending powers of ``z``, the delay kept exactly.
+
+        ``A(q) y = q^-nk B(q) u`` multiplied by ``z^N``, ``N = max(na, nk + nb - 1)``: the
+        numerator is ``b1 z^(N-nk) + ... + b_nb z^(N-nk-nb+1)`` (its leading zero
+        coefficients left out, so scipy has none to warn about), the denominator
+        ``z^N + a1 z^(N-1) + ... + a_na z^(N-na)``, padded with zeros (poles at
+        ``z = 0``) so that its degree exceeds the numerator's by at least ``nk``.
+        ``control.tf(b_poly, a_poly, ts)`` instead reads both arrays as polynomials
+        in ``z`` and loses ``nk - 1`` samples of delay whenever they differ in length.
+        The offset is not in ``G``: ``y = G(q) u + static_offset``.
+        """
+        n = self.max_lag
+        b = np.asarray(self.b, dtype=float)
+        lead = int(np.argmax(b != 0.0)) if np.any(b != 0.0) else b.size - 1  # all-zero B: keep one 0
+        num = np.concatenate((b[lead:], np.zeros(n - self.nk - self.nb + 1)))
+        den = np.concatenate((self.a_poly, np.zeros(n - self.na)))
+        return num, den
+
+    def export_attributes(self) -> dict:
+        """What the transfer function leaves out, for the exported object: ``ts_s``, ``nk``, the offsets."""
+        return {"ts_s": self.ts_s, "nk": self.nk, "offset": self.offset, "static_offset": self.static_offset}
+
+    def to_scipy(self):
+        """This model as ``scipy.signal.dlti`` (transfer function, ``dt = ts_s``), the delay kept exactly.
+
+        The returned object also carries :meth:`export_attributes` as attributes
+        (``offset``, ``static_offset``: the model is ``y = G(q) u + static_offset``).
+        """
+        num, den = self.transfer_function()
+        sys = signal.dlti(num, den, dt=self.ts_s)
+        for k, v in self.export_attributes().items():
+            setattr(sys, k, v)
+        return sys
+
+    def to_control(self, input_name: str = "u", output_name: str = "y"):
+        """This model as a python-control ``TransferFunction`` (``dt = ts_s``), the delay kept exactly.
+
+        Needs the optional ``control`` extra (``pip install logtool[control]``).  The
+        signal names are python-control's ``inputs``/``outputs``; the returned object
+        also carries :meth:`export_attributes` as attributes.
+        """
+        try:
+            import control
+        except ImportError:
+            raise ConfigError("python-control is not installed: expected `pip install logtool[control]` "
+                              "(or `pip install control`)") from None
+        num, den = self.transfer_function()
+        sys = control.tf(num, den, self.ts_s, inputs=input_name, outputs=output_name)
+        for k, v in self.export_attributes().items():
+            setattr(sys, k, v)
+        return sys
+
     # ------------------------------------------------------------------ I/O
     def to_dict(self) -> dict:
         return {
