@@ -293,8 +293,10 @@ class ArxModel:
         """This model as a python-control ``TransferFunction`` (``dt = ts_s``), the delay kept exactly.
 
         Needs the optional ``control`` extra (``pip install logtool[control]``).  The
-        signal names are python-control's ``inputs``/``outputs``; the returned object
-        also carries :meth:`export_attributes` as attributes.
+        signal names are python-control's ``inputs``/``outputs``, a ``.`` written ``_``
+        (python-control refuses ``CTUN.DAlt``); the returned object also carries
+        :meth:`export_attributes` and the names as given (``input_name``,
+        ``output_name``) as attributes.
         """
         try:
             import control
@@ -302,8 +304,9 @@ class ArxModel:
             raise ConfigError("python-control is not installed: expected `pip install logtool[control]` "
                               "(or `pip install control`)") from None
         num, den = self.transfer_function()
-        sys = control.tf(num, den, self.ts_s, inputs=input_name, outputs=output_name)
-        for k, v in self.export_attributes().items():
+        sys = control.tf(num, den, self.ts_s, inputs=input_name.replace(".", "_"),
+                         outputs=output_name.replace(".", "_"))
+        for k, v in {**self.export_attributes(), "input_name": input_name, "output_name": output_name}.items():
             setattr(sys, k, v)
         return sys
 

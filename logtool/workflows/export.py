@@ -111,7 +111,8 @@ def _write_python(e: Exported) -> None:
     d = e.to_dict()
     if e.to == "control":
         build = (f"import control\n\nsys = control.tf({num.tolist()!r}, {den.tolist()!r}, {e.model.ts_s!r}, "
-                 f"inputs={e.input_name!r}, outputs={e.output_name!r})\n")
+                 f"inputs={e.input_name.replace('.', '_')!r}, outputs={e.output_name.replace('.', '_')!r})\n"
+                 "# python-control refuses '.' in a signal name: INPUT_NAME and OUTPUT_NAME are the log's\n")
     else:
         build = f"from scipy import signal\n\nsys = signal.dlti({num.tolist()!r}, {den.tolist()!r}, dt={e.model.ts_s!r})\n"
     text = (f'"""{e.section} model of logtool export (logtool.model ARX, exact coefficients).\n\n'
@@ -123,7 +124,8 @@ def _write_python(e: Exported) -> None:
             f"OPERATING_POINT = {d['operating_point']!r}\n"
             f"INPUT_NAME, OUTPUT_NAME = {e.input_name!r}, {e.output_name!r}\n"
             f"for _k, _v in (('offset', OFFSET), ('static_offset', STATIC_OFFSET), "
-            f"('operating_point', OPERATING_POINT)):\n    setattr(sys, _k, _v)\n")
+            f"('operating_point', OPERATING_POINT), ('input_name', INPUT_NAME), ('output_name', OUTPUT_NAME)):\n"
+            "    setattr(sys, _k, _v)\n")
     _write_text(e.out, text)
 
 
