@@ -48,7 +48,7 @@ def _option(cmd, flag: str):
 
 
 def test_every_command_is_listed():
-    assert {"inspect", "identify", "evaluate", "report", "reproduce", "simulate", "fleet ingest", "fleet query",
+    assert {"inspect", "identify", "evaluate", "report", "reproduce", "simulate", "export", "fleet ingest", "fleet query",
             "fleet report"} == set(COMMAND_NAMES)
 
 
@@ -81,6 +81,8 @@ BAD_CHOICES = [
     (["identify", "x.bin", "--offset"], "median"),
     (["identify", "x.bin", "--foptd"], "guess"),
     (["fleet", "query", "ds", "SELECT 1", "--format"], "xml"),
+    (["export", "m.json", "--to"], "matlab"),
+    (["export", "m.json", "--to", "json", "--section"], "best"),
 ]
 
 

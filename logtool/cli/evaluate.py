@@ -72,6 +72,7 @@ def print_unstable(records: list[dict], console: Console) -> None:
 def print_json(records: list[dict], jpath: Path, cpath: Path) -> None:
     """What the tables say, as one JSON document: the Table 4.3 rows, the unstable replays, the files."""
     from .._jsonio import to_jsonable
+    from ..replay.batch import table_rows
 
     unstable = [{k: r.get(k) for k in ("plant", "scenario", "controller", "load_kg", "unstable_reason",
                                        "unstable_at_s", "diverged_at_s")}
