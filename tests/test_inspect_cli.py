@@ -78,7 +78,9 @@ def test_progress_bar_only_on_a_terminal(tmp_path, monkeypatch):
     monkeypatch.setattr(mod, "read_log", spy)
     assert _inspect(p).exit_code == 0
     assert calls == [None]  # CliRunner's stderr is not a terminal: no bar
-    monkeypatch.setattr(mod, "stderr_is_terminal", lambda: True)
+    import logtool.cli.inspect as cli_inspect
+
+    monkeypatch.setattr(cli_inspect, "stderr_is_terminal", lambda: True)
     r = _inspect(p)
     assert r.exit_code == 0, r.output
     assert callable(calls[-1])
