@@ -1,4 +1,4 @@
-"""The lazy command line: every command's --help and usage errors import no numerics.
+"""The lazy command line: every command's --help and usage errors import no numerics (nor rich).
 
 ``benchmarks/cli_startup.py`` times them (target < 0.3 s each); this file checks
 the cause (no numpy, scipy, pandas, matplotlib or pymavlink imported before the
@@ -15,7 +15,10 @@ import pytest
 
 from logtool.cli.app import COMMANDS
 
-HEAVY = ("numpy", "scipy", "pandas", "matplotlib", "pymavlink")
+NUMERICS = ("numpy", "scipy", "pandas", "matplotlib", "pymavlink")
+#: also slow to import and not needed to parse: rich (cli/_rich.py), and pydantic, which typer 0.29
+#: imports to check a value (cli/app.py's _HelpFlag keeps --help a plain flag)
+HEAVY = (*NUMERICS, "rich", "pydantic")
 
 _CODE = """
 import sys
@@ -31,8 +34,8 @@ LEAVES = [[n] for n in COMMANDS if n != "fleet"] + [["fleet"], ["fleet", "ingest
                                                      ["fleet", "report"]]
 
 
-def _imports(args: list[str]) -> tuple[int, str]:
-    out = subprocess.run([sys.executable, "-c", _CODE.format(args=args, heavy=HEAVY)], capture_output=True,
+def _imports(args: list[str], heavy=HEAVY) -> tuple[int, str]:
+    out = subprocess.run([sys.executable, "-c", _CODE.format(args=args, heavy=heavy)], capture_output=True,
                          text=True, check=True).stdout.split("\n")
     return int(out[0]), out[1]
 
@@ -50,7 +53,8 @@ def test_usage_error_imports_no_numerics(words):
 
 
 def test_a_bad_choice_imports_no_numerics():
-    code, heavy = _imports(["evaluate", "--controllers", "pid,lqr", "--out", "x"])
+    # typer checks the value through pydantic before the parser refuses it: numerics only here
+    code, heavy = _imports(["evaluate", "--controllers", "pid,lqr", "--out", "x"], NUMERICS)
     assert code == 2 and heavy == "[]", heavy
 
 

@@ -100,7 +100,21 @@ def _parsers(callback) -> dict:
     return found
 
 
-class LogtoolCommand(typer.core.TyperCommand):
+class _HelpFlag:
+    """A ``--help`` whose value, when not given, is ``False`` (typer 0.29 leaves it ``None``).
+
+    typer checks every value but a plain boolean through pydantic, whose import
+    (about 0.1 s) a ``--help`` or usage error would otherwise wait for.
+    """
+
+    def get_help_option(self, ctx):
+        option = super().get_help_option(ctx)
+        if option is not None and option.default is None:
+            option.default = False
+        return option
+
+
+class LogtoolCommand(_HelpFlag, typer.core.TyperCommand):
     """A command whose help names its arguments in capitals and its fixed sets by their names.
 
     Arguments are ``LOGS`` (their metavar), without typer's ``<list[Path]>``; an option
@@ -137,6 +151,10 @@ class LogtoolCommand(typer.core.TyperCommand):
                     formatter.write_dl(rows[key])
 
 
+class LogtoolGroup(_HelpFlag, typer.core.TyperGroup):
+    """A group of commands (``fleet``) with the same ``--help`` as :class:`LogtoolCommand`."""
+
+
 class _CommandApp(typer.Typer):
     """A Typer whose commands are :class:`LogtoolCommand` unless one says otherwise (typer's ``cls=``)."""
 
@@ -150,7 +168,7 @@ def command_app(**kwargs) -> typer.Typer:
     Plain click help (no rich panels), no completion options, no pretty tracebacks:
     the root's :class:`LazyGroup` formats every error as one line.
     """
-    settings = dict(add_completion=False, pretty_exceptions_enable=False, rich_markup_mode=None)
+    settings = dict(add_completion=False, pretty_exceptions_enable=False, rich_markup_mode=None, cls=LogtoolGroup)
     return _CommandApp(**{**settings, **kwargs})
 
 
@@ -191,7 +209,7 @@ def _is_help(exc: typer.TyperException) -> bool:
     return ctx is not None and exc.format_message() == ctx.get_help()
 
 
-class LazyGroup(typer.core.TyperGroup):
+class LazyGroup(LogtoolGroup):
     """The root command: :data:`COMMANDS`, each imported when it is parsed (click's lazy-loading pattern)."""
 
     def list_commands(self, ctx) -> list[str]:

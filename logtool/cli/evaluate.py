@@ -8,12 +8,10 @@ from pathlib import Path
 from typing import List, Optional
 
 import typer
-from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-from rich.table import Table
 
 from ..control.registry import default_names
 from ..errors import LogFormatError
+from ._rich import BarColumn, Console, MofNCompleteColumn, Progress, Table, TextColumn, TimeElapsedColumn
 from .app import command_app, stderr_is_terminal
 from .choices import DISTURBANCES, HORIZONS, PLANT_NAMES, SCENARIOS, Choices, controller_names, controllers_help
 

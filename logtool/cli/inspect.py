@@ -8,9 +8,8 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
+from ._rich import Console, Table
 from .app import command_app, stderr_is_terminal
 
 app = command_app()

@@ -8,10 +8,9 @@ from types import SimpleNamespace
 from typing import List, Optional
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from ..errors import ConfigError, OutputError
+from ._rich import Console, Table
 from .app import command_app
 from .choices import Choices, simulated_controller_names
 
