@@ -99,3 +99,27 @@ def test_least_squares_foptd_of_a_dc_gain_1_model_has_gain_1():
     g = fit_foptd(u, y, 0.01, offset=0.0)
     np.testing.assert_allclose((g.K, g.tau_s), (2.0, 0.1), rtol=1e-3, err_msg="fit with a fixed offset")
     assert g.offset == 0.0
+
+
+@pytest.mark.parametrize("delay_s", [0.0, 0.02, 0.0237, 0.063, 0.1])
+def test_simulate_is_the_exact_zoh_of_the_continuous_step(delay_s):
+    # closed form: a step held from t0 = m ts through K e^(-delay s)/(tau s + 1) is
+    # y(t) = K (1 - e^(-(t - t0 - delay)/tau)) for t > t0 + delay, 0 before; a zero-order
+    # hold loses nothing at the sample instants, so the discrete run must equal it there,
+    # the fractional part of the delay included (linear interpolation was off by up to 1.1e-3 here)
+    K, tau, ts, m = 2.0, 0.142, 0.01, 5
+    u = np.r_[np.zeros(m), np.ones(95)]
+    y = Foptd(K, tau, delay_s).simulate(u, ts)
+    t = np.arange(u.size) * ts
+    exact = Foptd(K, tau, delay_s).step_response(t - m * ts)
+    np.testing.assert_allclose(y, exact, rtol=0, atol=1e-12, err_msg=f"delay {delay_s} s")
+
+
+def test_simulate_equals_zoh_foptd_to_arx():
+    from logtool.sysid.zoh import foptd_to_arx
+
+    rng = np.random.default_rng(3)
+    u = np.cumsum(rng.normal(size=400)) * 0.1
+    f = Foptd(1.3, 0.2, 0.0437)
+    arx = foptd_to_arx(f.K, f.tau_s, f.delay_s, 0.01)
+    np.testing.assert_allclose(f.simulate(u, 0.01), arx.simulate(u), rtol=0, atol=1e-10)

@@ -10,7 +10,8 @@ The FOPTD model (eq. 3.101-3.102) ``tau dy/dt + y = K u(t - delay)``, i.e.
     third and two thirds); :func:`crossing_times` uses those fractions.
 (b) :func:`fit_foptd` by least squares (``scipy.optimize.least_squares``) on
     input-output data: the continuous model, with a fractional delay, simulated
-    on the sampled input (zero-order hold) against the measured output.
+    on the sampled input (zero-order hold, the delay exact: :func:`zoh_coefficients`)
+    against the measured output.
 (c) :func:`foptd_from_arx` from an identified model's step response, by (a)
     or by (b) applied to the step.
 
@@ -50,7 +51,7 @@ class Foptd:
         return np.where(t > 0, self.K * (1.0 - np.exp(-np.clip(t, 0, None) / self.tau_s)), 0.0)
 
     def simulate(self, u, ts_s: float, y0: float | None = None) -> np.ndarray:
-        """Output for the sampled input ``u`` (zero-order hold, fractional delay by interpolation)."""
+        """Output for the sampled input ``u`` (zero-order hold, the fractional delay exact: :func:`zoh_coefficients`)."""
         return _simulate(self.K, self.tau_s, self.delay_s, self.offset, np.asarray(u, dtype=float), ts_s, y0)
 
     def to_dict(self) -> dict:
@@ -179,15 +180,35 @@ def crossing_times(t_s, y, y_initial: float | None = None, y_final: float | None
 
 
 # ---------------------------------------------------------------------- (b) least squares
+def zoh_coefficients(K: float, tau: float, delay: float, ts: float) -> tuple[float, float, float, int]:
+    """``(a, b1, b2, n)`` of the FOPTD with a zero-order hold at ``ts``, the fractional delay exact.
+
+    With ``delay = n ts + theta``, ``0 <= theta < ts`` (the modified z-transform;
+    Franklin, Powell & Workman, sec. 4.3.3):
+    ``y(k+1) = a y(k) + b1 u(k-n) + b2 u(k-n-1)``, ``a = e^(-ts/tau)``,
+    ``b1 = K (1 - e^(-(ts - theta)/tau))``, ``b2 = K (e^(-(ts - theta)/tau) - a)``: the
+    input held during the last ``ts - theta`` of a sample acts through ``b1``, the one
+    held during its first ``theta`` through ``b2``.  The same arithmetic as
+    :func:`logtool.sysid.zoh.foptd_to_arx` (which this row of the sysid layers may
+    not import), the same tolerance for a whole number of samples.
+    """
+    n = int(math.floor(delay / ts + 1e-9))
+    theta = max(0.0, delay - n * ts)
+    if theta < 1e-12 * ts:
+        theta = 0.0
+    a = math.exp(-ts / tau)
+    held = math.exp(-(ts - theta) / tau)
+    return a, K * (1.0 - held), K * (held - a), n
+
+
 def _simulate(K, tau, delay, offset, u, ts, y0):
     n = u.size
     if n == 0:
         return np.zeros(0)
-    # Delayed input (fractional delay by linear interpolation; before the data: u[0]).
-    t = np.arange(n, dtype=float)
-    ud = np.interp(t - delay / ts, t, u, left=u[0])
-    a = math.exp(-ts / tau)
-    x = (1.0 - a) * (K * ud + offset)
+    a, b1, b2, nd = zoh_coefficients(K, tau, delay, ts)
+    # u(k - nd) and u(k - nd - 1), the input before the data equal to u[0]
+    up = np.concatenate((np.full(nd + 1, u[0]), u))
+    x = b1 * up[1:n + 1] + b2 * up[:n] + (1.0 - a) * offset
     start = K * u[0] + offset if y0 is None else float(y0)
     # ZOH recursion y[k+1] = a y[k] + x[k] with y[0] = start.
     y = np.empty(n)
