@@ -193,3 +193,19 @@ def test_export_bad_input(tmp_path):
                                           EXIT_ERROR)
     assert not (tmp_path / "x.mat").exists() and not (tmp_path / "x.json").exists()
     _one_error_line(runner.invoke(app, ["export", str(path), "--to", "mat"]), EXIT_USAGE)  # --out is required
+
+
+def test_export_of_an_integrator_states_no_equilibrium(tmp_path):
+    # A(1) = 0 (a pole at z = 1): no static offset or equilibrium; the files still read back
+    doc = {"ts_s": 0.1, "preferred": "arx", "arx": {"na": 1, "nb": 1, "nk": 1, "a": [-1.0], "b": [0.1], "offset": 0.2},
+           "source": {"input": "u", "output": "y", "logs": []}}
+    path = write_json(tmp_path / "int.model.json", doc, "logtool.model", 2)
+    for to, name in (("control", "g.py"), ("json", "g.json"), ("mat", "g.mat")):
+        r = _export(path, to, tmp_path / name)
+        assert r.exit_code == 0, r.stderr
+    ns = runpy.run_path(str(tmp_path / "g.py"))
+    assert ns["STATIC_OFFSET"] is None and ns["OPERATING_POINT"]["y0"] is None
+    assert json.loads((tmp_path / "g.json").read_text())["static_offset"] is None
+    # the step response of q^-1 0.1 / (1 - q^-1) is 0.1 k
+    y = control.step_response(ns["sys"], T=np.arange(20) * 0.1).outputs
+    np.testing.assert_allclose(y, 0.1 * np.arange(20), rtol=0, atol=1e-12)

@@ -11,7 +11,10 @@ sections (default: the preferred one) and writes it in the form ``to`` names:
   ``C``, ``D``, ``F``, ``Ts``, ``InputName``, ``OutputName``,
   ``NoiseVariance`` when the file knows it) with :func:`scipy.io.savemat`, so that
   ``m = load('x.mat'); sys = idpoly(m.A, m.B, 1, 1, 1, m.NoiseVariance, m.Ts)``;
-- ``json``: schema ``logtool.export`` version 1 (docs/formats.md's fields).
+- ``json``: schema ``logtool.export`` version 1, the fields of :meth:`Exported.to_dict`
+  (``num``/``den`` in descending powers of ``z``, ``ts_s``, ``delay_samples``, the
+  ``arx`` coefficients, ``offset``, ``static_offset``, ``operating_point``, the
+  signal names and ``noise_variance``; a non-finite number is ``null``).
 
 The transfer function has no constant term: the model is
 ``y = G(q) u + static_offset``, with ``static_offset = offset / A(1)``, and
@@ -26,7 +29,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from .._jsonio import atomic_path, check_writable, write_json
+from .._jsonio import atomic_path, check_writable, to_jsonable, write_json
 from ..errors import ConfigError, OutputError
 from ..formats.model import ARX_SECTIONS, read_model_file
 from ..sysid.arx import ArxModel
@@ -108,7 +111,7 @@ def _read(path: Path, to: str, out: Path, section: str) -> Exported:
 
 def _write_python(e: Exported) -> None:
     num, den = e.model.transfer_function()
-    d = e.to_dict()
+    d = to_jsonable(e.to_dict())  # no equilibrium (a pole at z = 1): None, which Python can read back
     if e.to == "control":
         build = (f"import control\n\nsys = control.tf({num.tolist()!r}, {den.tolist()!r}, {e.model.ts_s!r}, "
                  f"inputs={e.input_name.replace('.', '_')!r}, outputs={e.output_name.replace('.', '_')!r})\n"
@@ -119,8 +122,8 @@ def _write_python(e: Exported) -> None:
             f"{d['convention']}\nThe delay is in G: {e.model.nk} sample(s), the denominator's extra degree.\n"
             f'"""\n\n{build}\n'
             f"TS_S = {e.model.ts_s!r}\nDELAY_SAMPLES = {e.model.nk!r}\n"
-            f"OFFSET = {e.model.offset!r}  # constant term of the difference equation\n"
-            f"STATIC_OFFSET = {e.model.static_offset!r}  # y at rest for u = 0\n"
+            f"OFFSET = {d['offset']!r}  # constant term of the difference equation\n"
+            f"STATIC_OFFSET = {d['static_offset']!r}  # y at rest for u = 0 (None: no equilibrium)\n"
             f"OPERATING_POINT = {d['operating_point']!r}\n"
             f"INPUT_NAME, OUTPUT_NAME = {e.input_name!r}, {e.output_name!r}\n"
             f"for _k, _v in (('offset', OFFSET), ('static_offset', STATIC_OFFSET), "
