@@ -1,4 +1,4 @@
-"""Command-line interface: one module per command, registered on :data:`app`."""
+"""Command-line interface: one module per command, each its own Typer, found lazily by :data:`app`."""
 
 from __future__ import annotations
 
@@ -23,8 +23,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from .app import app  # noqa: E402
 
-# Each command module (app.COMMANDS) is imported, and registers itself on ``app``,
-# only when its command runs: ``logtool --help`` imports no numerics.
+# Each command module (app.COMMANDS) is imported only when its command is parsed
+# (app.LazyGroup), and imports its numerics only when it runs: ``logtool --help``,
+# ``logtool CMD --help`` and a usage error import none.
 
 if _start_handler is not None:
     signal.signal(signal.SIGINT, _start_handler)
