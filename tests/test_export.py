@@ -46,6 +46,9 @@ def test_control_step_response_equals_logtools(nk):
         y = control.step_response(m.to_control(), T=_t(m)).outputs
     ref = m.step_response(N)
     np.testing.assert_allclose(y, ref, rtol=0, atol=1e-12, err_msg=f"nk = {nk}")
+    # and the free-run simulation (ArxModel.simulate, at rest at u = 0 before a step at sample 5)
+    sim = m.with_offset(0.0).simulate(np.r_[np.zeros(5), np.ones(N)])[5:]
+    np.testing.assert_allclose(y, sim, rtol=0, atol=1e-12, err_msg=f"nk = {nk}")
     assert np.all(ref[:nk] == 0) and ref[nk] == pytest.approx(0.02, abs=1e-15)  # the delay is nk samples
 
 
