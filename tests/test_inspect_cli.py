@@ -64,7 +64,7 @@ def test_json_of_an_old_log_is_valid():
 
 
 def test_progress_bar_only_on_a_terminal(tmp_path, monkeypatch):
-    import logtool.cli.inspect as mod
+    import logtool.io as mod  # logtool.cli.inspect imports read_log when the command runs
 
     p = tmp_path / "mini.bin"
     p.write_bytes(mini_log())
@@ -78,7 +78,9 @@ def test_progress_bar_only_on_a_terminal(tmp_path, monkeypatch):
     monkeypatch.setattr(mod, "read_log", spy)
     assert _inspect(p).exit_code == 0
     assert calls == [None]  # CliRunner's stderr is not a terminal: no bar
-    monkeypatch.setattr(mod, "stderr_is_terminal", lambda: True)
+    import logtool.cli.inspect as cli_inspect
+
+    monkeypatch.setattr(cli_inspect, "stderr_is_terminal", lambda: True)
     r = _inspect(p)
     assert r.exit_code == 0, r.output
     assert callable(calls[-1])

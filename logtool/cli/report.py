@@ -7,9 +7,12 @@ from pathlib import Path
 from typing import List, Optional
 
 import typer
-from rich.console import Console
 
-from .app import app
+from ._rich import Console
+from .app import command_app
+
+
+app = command_app()
 
 
 @app.command("report")
