@@ -2,8 +2,11 @@
 
 Reference: pymavlink's own decoding (``DFReader_binary.recv_msg().to_dict()``)
 of a log written with every format character at its minimum, zero and maximum:
-the column has the narrow dtype of :func:`logtool.io.dataflash.column_dtype`,
-and every value equals pymavlink's (floats bit-exact), so nothing wraps or rounds.
+the column has the dtype of :func:`logtool.io.dataflash.column_dtype` (integers
+signed and twice their stored width, floats their own), every value equals
+pymavlink's (floats bit-exact), and ordinary arithmetic on a raw column (a
+constant subtracted, ``diff``) equals the same arithmetic on pymavlink's Python
+ints, so nothing wraps or rounds.
 """
 
 from __future__ import annotations
@@ -29,8 +32,8 @@ _INT_RANGES = {c: (-(1 << (8 * struct.calcsize(c) - 1)), (1 << (8 * struct.calcs
 _INT_RANGES.update({c: (0, (1 << (8 * struct.calcsize(c))) - 1) for c in "BHIQ"})
 _INT_RANGES["M"] = _INT_RANGES["b"]  # pymavlink reads M (flight mode) as a signed byte
 EXPECTED = {
-    "b": np.int8, "M": np.int8, "B": np.uint8, "h": np.int16, "H": np.uint16,
-    "i": np.int32, "I": np.uint32, "q": np.int64, "Q": np.uint64,
+    "b": np.int16, "M": np.int16, "B": np.int16, "h": np.int32, "H": np.int32,
+    "i": np.int64, "I": np.int64, "q": np.int64, "Q": np.int64,
     "f": np.float32, "g": np.float32, "d": np.float64,
     "c": np.float64, "C": np.float64, "e": np.float64, "E": np.float64, "L": np.float64,
     "n": object, "N": object, "Z": object,
@@ -40,7 +43,7 @@ F32_TINY = float(np.finfo(np.float32).smallest_subnormal)
 #: (message, format after TimeUS, rows of values after TimeUS)
 MESSAGES = [
     ("INTS", "bBhHiIqM", [[_INT_RANGES[c][k] for c in "bBhHiIqM"] for k in (0, 1)] + [[0] * 8]),
-    ("BIGU", "Q", [[0], [_INT_RANGES["Q"][1]], [1 << 63]]),
+    ("BIGU", "Q", [[0], [_INT_RANGES["Q"][1]], [1 << 63]]),  # no int64 holds these: uint64
     ("FLTS", "fdg", [[-F32_MAX, -1.7976931348623157e308, -65504], [F32_MAX, 1.7976931348623157e308, 65504],
                      [F32_TINY, 5e-324, 1], [math.nan, math.inf, 0]]),
     # scaled: physical values whose raw integers are the type's extremes (pymavlink's scale)
@@ -95,10 +98,11 @@ def test_column_dtypes_and_values_equal_pymavlink(every_char_log):
         assert len(df) == len(rows) == len(ref[name]), name
         for j, ch in enumerate("Q" + fmt):
             col = "TimeUS" if j == 0 else f"V{j - 1}"
-            if EXPECTED[ch] is object:  # text: pandas may hold the decoded str in its string dtype
+            want = np.uint64 if (name, col) == ("BIGU", "V0") else EXPECTED[ch]
+            if want is object:  # text: pandas may hold the decoded str in its string dtype
                 assert pd.api.types.is_string_dtype(df[col]), f"{name}.{col} ({ch}): dtype {df[col].dtype}"
             else:
-                assert df[col].dtype == np.dtype(EXPECTED[ch]), f"{name}.{col} ({ch}): dtype {df[col].dtype}"
+                assert df[col].dtype == np.dtype(want), f"{name}.{col} ({ch}): dtype {df[col].dtype}"
             assert column_dtype(ch) == np.dtype(EXPECTED[ch]), ch
             mine = df[col].tolist()
             for k, d in enumerate(ref[name]):
@@ -116,6 +120,35 @@ def test_integer_extremes_do_not_wrap(every_char_log):
             if name == "INTS":
                 assert (int(v.min()), int(v.max())) == (lo, hi), f"{name}.V{j} ({ch})"
             assert all(int(x) == r[j] for x, r in zip(v.tolist(), rows)), f"{name}.V{j} ({ch})"
+
+
+def test_arithmetic_at_the_extremes_equals_python_ints(every_char_log):
+    # a constant of the field's range subtracted, and differences of neighbours, give
+    # pymavlink's Python-int results: the 1-, 2- and 4-byte integers are stored wide enough
+    ref = _reference(every_char_log)["INTS"]
+    df = read_log(every_char_log)["INTS"]
+    for j, ch in enumerate("bBhHiIqM"):
+        if ch == "q":
+            continue  # int64 is the widest: a difference of its extremes would need 65 bits
+        col = f"V{j}"
+        hi = _INT_RANGES[ch][1]
+        py = [d[col] for d in ref]
+        assert (df[col] - hi).tolist() == [v - hi for v in py], f"{col} ({ch}) - {hi}"
+        assert np.diff(df[col].to_numpy()).tolist() == [b - a for a, b in zip(py, py[1:])], f"{col} ({ch})"
+        assert df[col].diff().iloc[1:].tolist() == [b - a for a, b in zip(py, py[1:])], f"{col} ({ch})"
+
+
+def test_time_stamps_step_back_as_signed_numbers(tmp_path):
+    # TimeUS (Q) is int64 while its values allow: a reboot's step back is negative, not 2**64 - x
+    w = DataFlashWriter()
+    w.define(200, "TST", "QH", "TimeUS,V")
+    for t, v in ((5_000_000, 1900), (6_000_000, 1100), (1_000, 900)):
+        w.write("TST", t, v)
+    path = w.save(tmp_path / "reboot.bin")
+    df = read_log(path)["TST"]
+    assert df["TimeUS"].dtype == np.int64
+    assert df["TimeUS"].diff().iloc[1:].tolist() == [1_000_000, 1_000 - 6_000_000]
+    assert df["V"].diff().iloc[1:].tolist() == [-800, -200]  # uint16 would give 64736, 65336
 
 
 def test_scaled_extremes_keep_pymavlink_values(every_char_log):

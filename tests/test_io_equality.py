@@ -1,8 +1,11 @@
 """Every value logtool decodes equals pymavlink's own ``to_dict()`` (the reference).
 
-Reference: the installed pymavlink (``PYMAVLINK``, pinned in pyproject.toml) ``DFReader_binary.recv_msg()`` over the whole
-file, message by message, grouped by type; NaN equals NaN, arrays compare
-element-wise, everything else with ``==`` (floats bit-exact, no tolerance).
+Reference: the installed pymavlink (``PYMAVLINK``, in the range pyproject.toml
+allows) ``DFReader_binary.recv_msg()`` over the whole file, message by message,
+grouped by type; NaN equals NaN, arrays compare element-wise, everything else
+with ``==`` (floats bit-exact, no tolerance; integers as Python ints, whatever
+the column's dtype).  logtool's reader shares no code with pymavlink's: its
+walker and formats are its own (logtool/io/_index.py).
 """
 
 from __future__ import annotations
@@ -21,19 +24,42 @@ import pytest
 from pymavlink import DFReader
 
 from logtool.io import read_log
-from tests.conftest import REAL_LOGS, real_log, sample_log_paths
+from tests.conftest import SHARED_LOGS, real_log, sample_log_paths
 
 
 PYMAVLINK = importlib.metadata.version("pymavlink")
+#: every log of ../shared/logs (test_every_shared_log_is_compared keeps the list whole)
+SHARED = [
+    "copter-3.3-althold.bin",
+    "copter-3.4.4-rc1.bin",
+    "copter-3.6.4-auto-mission.bin",
+    "copter-4.1.3-althold-loiter-auto.bin",
+    "copter-4.3.6-loiter-rtl.bin",
+    "copter-4.5.7-althold-poshold-a.bin",
+    "copter-4.5.7-althold-poshold-b.bin",
+    "copter-4.6.2-short.bin",
+]
 
 
-def test_reference_is_the_pinned_pymavlink():
-    # The reader drives pymavlink's private index internals: the equality below is
-    # evidence only for the release pyproject.toml pins.
+def _release(text: str) -> tuple:
+    return tuple(int(x) for x in text.split("."))
+
+
+def test_reference_is_in_the_allowed_range():
+    # The reference is whichever release pyproject.toml's range lets pip install: the
+    # equality below is evidence for the installed one, and the range is what CI runs.
     deps = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]["dependencies"]
     pin = next(d for d in deps if d.startswith("pymavlink"))
-    assert re.fullmatch(r"pymavlink==([\d.]+)", pin), f"pymavlink is not pinned to one release: {pin!r}"
-    assert pin.split("==")[1] == PYMAVLINK, f"installed pymavlink {PYMAVLINK}, pyproject pins {pin!r}"
+    m = re.fullmatch(r"pymavlink>=([\d.]+),<([\d.]+)", pin)
+    assert m, f"pymavlink is not given as a range of releases: {pin!r}"
+    assert _release(m.group(1)) <= _release(PYMAVLINK) < _release(m.group(2)), (
+        f"installed pymavlink {PYMAVLINK} is outside {pin!r}")
+
+
+def test_every_shared_log_is_compared():
+    if not SHARED_LOGS.is_dir():
+        pytest.skip(f"{SHARED_LOGS} is absent (it is not part of a user's clone)")
+    assert sorted(p.name for p in SHARED_LOGS.glob("*.bin")) == SHARED
 
 
 def _same(mine, ref) -> bool:
@@ -86,7 +112,7 @@ def _check(path):
     return checked
 
 
-@pytest.mark.parametrize("name", REAL_LOGS)
+@pytest.mark.parametrize("name", SHARED)
 def test_values_equal_pymavlink_real(name):
     assert _check(real_log(name)) > 0
 

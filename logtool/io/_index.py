@@ -1,21 +1,25 @@
-"""The per-type message offsets of a DataFlash log, and the damage they reveal.
+"""logtool's own DataFlash walker: message offsets per type, and the formats they follow.
 
-pymavlink's compiled indexer (``pymavlink.dfindexer.build_offsets``, what
-``DFReader_binary`` calls) finds every message of a whole log fast, but it
-prints (from C, on file descriptor 2) for every byte it cannot place, and
-records a message cut off at the end or an id that has no FMT as if they were
-whole.  We run it with the standard streams silenced and then check, from the
-counts alone, whether the walk was clean: in a sequential walk that never
-skipped a byte, the lengths of the whole messages add up exactly to the end of
-the last one.  Only when they do not (garbage, an id without FMT, a damaged
-FMT) do we build the offsets ourselves with :func:`walk_offsets`, a vectorised
-header search plus one pass along the chain of message lengths, which skips
-what cannot be read and counts the bytes it dropped.
+A DataFlash binary log is a sequence of messages, each a header ``A3 95``, a
+type id and the payload its FMT record lays out (ArduPilot's ``AP_Logger``).
+:func:`build_index` finds every message of a whole log without a Python loop
+over messages: in pieces of :data:`CHUNK_BYTES`, every ``A3 95`` pair is a
+candidate header; a message's length is that of the latest FMT of its type
+before it (FMT itself is 89 bytes); each candidate's successor is the
+candidate where it ends when that one is whole, else (damage) the next
+candidate whose own chain holds; and the walk from the first such candidate
+is the chain of successors, taken from a guess checked link by link, or by
+pointer doubling when the guess fails.  What the chain skips (garbage, an id
+without FMT, a message cut off) is counted as dropped bytes.
+
+:func:`read_definitions` turns the FMT, UNIT, MULT and FMTU records into
+checked :class:`Format` objects (a malformed or conflicting FMT drops its type,
+with the reason), and :func:`open_log` maps a file and does both.  pymavlink
+is not used here: its readers are the reference the tests compare with.
 """
 
 from __future__ import annotations
 
-import array
 import contextlib
 import io
 import math
@@ -27,22 +31,49 @@ import sys
 from dataclasses import dataclass, field
 
 import numpy as np
-from pymavlink import DFReader as _dfr
-from pymavlink import dfindexer
 
 HEAD1, HEAD2 = 0xA3, 0x95
 FMT_TYPE = 0x80
-FMT_LEN = 89  # the FMT message's own length, as DFReader_binary defines it
+FMT_LEN = 89  # the FMT message's own length (header, type, length, name, format, columns)
+
+#: DataFlash format character -> (struct code, numpy dtype of the stored field, multiplier).
+#: ``c/C/e/E/L`` are integers scaled by their multiplier on decoding; ``a`` is int16[32].
+FIELDS = {
+    "a": ("64s", ("<i2", (32,)), None),
+    "b": ("b", "i1", None),
+    "B": ("B", "u1", None),
+    "g": ("e", "<f2", None),
+    "h": ("h", "<i2", None),
+    "H": ("H", "<u2", None),
+    "i": ("i", "<i4", None),
+    "I": ("I", "<u4", None),
+    "f": ("f", "<f4", None),
+    "n": ("4s", "S4", None),
+    "N": ("16s", "S16", None),
+    "Z": ("64s", "S64", None),
+    "c": ("h", "<i2", 0.01),
+    "C": ("H", "<u2", 0.01),
+    "e": ("i", "<i4", 0.01),
+    "E": ("I", "<u4", 0.01),
+    "L": ("i", "<i4", 1.0e-7),
+    "d": ("d", "<f8", None),
+    "M": ("b", "i1", None),
+    "q": ("q", "<i8", None),
+    "Q": ("Q", "<u8", None),
+}
+
+#: a unit's multiplier -> SI prefix, as ArduPilot's tools write them
+MULT_TO_PREFIX = {0: "", 1: "", 1.0e-1: "d", 1.0e-2: "c", 1.0e-3: "m", 1.0e-6: "\u00b5", 1.0e-9: "n"}
 
 
 @contextlib.contextmanager
 def quiet_stdio():
     """Silence stdout and stderr, at the file-descriptor level too.
 
-    pymavlink prints from Python and from its compiled indexer (``fprintf``);
-    logtool's library never prints, so both are sent to ``/dev/null`` for the
-    duration.  (File descriptors are process-wide: do not read logs from two
-    threads while another thread prints.)
+    pymavlink's text and telemetry readers (:mod:`logtool.io._slow`) print from
+    Python and C; logtool's library never prints, so both are sent to
+    ``/dev/null`` for the duration.  (File descriptors are process-wide: do
+    not read logs from two threads while another thread prints.)
     """
     saved = []
     with contextlib.ExitStack() as stack:
@@ -68,264 +99,315 @@ def quiet_stdio():
                 os.close(copy)
 
 
+class Format:
+    """One message type as its FMT record defines it (checked by :func:`check_fmt`).
+
+    ``dtype`` is the payload's numpy structured dtype (fields ``f0``, ``f1``,
+    ...); ``msg_mults`` the multiplier of each ``c/C/e/E/L`` field (None for
+    the others); ``units`` and ``instance_field`` come from the log's FMTU.
+    """
+
+    def __init__(self, type_id: int, name: str, length: int, fmt: str, columns: str):
+        self.type = type_id
+        self.name = name
+        self.len = length
+        self.format = fmt
+        self.columns = columns.split(",") if columns else []
+        self.colhash = {c: i for i, c in enumerate(self.columns)}
+        self.msg_fmts = list(fmt)
+        self.msg_mults = [FIELDS[c][2] for c in fmt]
+        self.msg_struct = "<" + "".join(FIELDS[c][0] for c in fmt)
+        self.dtype = np.dtype({"names": [f"f{i}" for i in range(len(fmt))],
+                               "formats": [FIELDS[c][1] for c in fmt]})
+        self.units: list | None = None
+        self.instance_field: str | None = None
+
+    def get_unit(self, col: str) -> str:
+        """The unit of column ``col`` as FMTU declares it ("" without FMTU)."""
+        return "" if self.units is None else self.units[self.colhash[col]]
+
+    def __repr__(self):
+        return f"Format({self.type}, {self.name!r}, {self.format!r}, {self.columns})"
+
+
+def payload_bytes(fmt: str) -> int:
+    """Bytes of the payload that format string ``fmt`` lays out."""
+    return struct.calcsize("<" + "".join(FIELDS[c][0] for c in fmt))
+
+
 @dataclass
 class Index:
     """Offsets of every whole message, by type id, and what was dropped."""
 
-    offsets: list  # 256 int64 arrays (or empty lists) of offsets, DFReader_binary's layout
-    lengths: dict  # type id -> message length in bytes (header included)
+    offsets: list  # 256 int64 arrays (empty for an id without messages)
+    lengths: dict  # type id -> message length in bytes (header included), its last definition
     dropped_bytes: int = 0
     notes: list = field(default_factory=list)  # what the dropped bytes were
+    covered_bytes: int = 0  # bytes of the whole messages found
 
 
-CHUNK_BYTES = 2 << 20  # bytes of log handed to the indexer at a time
+CHUNK_BYTES = 2 << 20  # bytes of log walked at a time
+MARGIN = 1024  # bytes looked at past a piece: a message that starts in it ends within 255
+MAX_GAP_NOTES = 8  # dropped stretches named one by one; the rest are counted
 
 
-def _cut_short(buf, end: int, rest: int, lengths: dict) -> bool:
-    """Are the ``rest`` bytes at ``end`` the start of one message cut short?"""
-    head = bytes(buf[end:end + 3])
-    if head[:1] != bytes([HEAD1]):
-        return False
-    if rest < 3:
-        return head[1:2] in (b"", bytes([HEAD2]))
-    return head[1] == HEAD2 and lengths.get(head[2], 0) > rest
+@dataclass
+class _Walk:
+    """The walk's state from piece to piece."""
+
+    size: int
+    table: np.ndarray  # type id -> length of its latest FMT before the piece (0: none)
+    pos: int = 0  # first byte not yet accounted for
+    mode: str = "first"  # first | continue (a message ended at pos) | resume (the chain broke)
+    dropped: int = 0
+    gaps: int = 0
+    covered: int = 0
+    notes: list = field(default_factory=list)
+    unknown: set = field(default_factory=set)
 
 
-def build_index(data: memoryview, progress=None, release=None) -> Index:
-    """Index ``data`` with pymavlink's indexer; fall back to our walk on damage.
+def _headers(buf: np.ndarray, lo: int, hi: int) -> np.ndarray:
+    """Positions in [lo, hi) of ``A3 95`` pairs that have a type byte."""
+    blk = buf[lo:hi]
+    a = np.flatnonzero(blk[:-1] == HEAD1)
+    a = a[blk[a + 1] == HEAD2] + lo
+    return a[a + 2 < buf.size].astype(np.int64)
 
-    A large log goes to the indexer in pieces of :data:`CHUNK_BYTES`, each
-    preceded by the FMT messages seen so far (the indexer learns message
-    lengths only from FMTs it reads), so that its Python lists of offsets
-    never hold more than one piece: they are turned into int64 arrays as
-    they come.  ``release(start, stop)`` is told which bytes are done with,
-    so the caller can drop their pages.  A piece ends at the end of its last
-    whole message; the next one starts there.
+
+def _next_at(cand: np.ndarray, ends: np.ndarray):
+    """For each end, the first candidate index at or after it, and whether one starts exactly there."""
+    j = np.searchsorted(cand, ends)
+    if cand.size == 0:
+        return j, np.zeros(ends.size, bool)
+    at = cand[np.minimum(j, cand.size - 1)] == ends
+    return j, at & (j < cand.size)
+
+
+def _fmt_records(buf, cand, types, size):
+    """(position, type, length) of the FMT candidates whose next header follows them, in file order."""
+    f = np.flatnonzero(types == FMT_TYPE)
+    f = f[cand[f] + FMT_LEN <= size]
+    ends = cand[f] + FMT_LEN
+    _, at = _next_at(cand, ends)
+    f = f[at | (ends == size)]
+    c = cand[f]
+    t = buf[c + 3].astype(np.int64)
+    n = buf[c + 4].astype(np.int64)
+    keep = (t != FMT_TYPE) & (n >= 3)
+    return c[keep], t[keep], n[keep]
+
+
+def _lengths(table, cand, types, defs):
+    """Each candidate's length: its type's latest FMT before it (``table``, then ``defs`` in the piece)."""
+    lens = table[types]
+    dpos, dt, dn = defs
+    if dpos.size == 0:
+        return lens
+    keys = (dt << 40) | dpos  # by type, then position; positions stay below 2**40 (1 TB)
+    order = np.argsort(keys, kind="stable")
+    keys, dn_s = keys[order], dn[order]
+    k = np.searchsorted(keys, (types << 40) | cand) - 1
+    kc = np.maximum(k, 0)
+    mine = (k >= 0) & ((keys[kc] >> 40) == types)
+    return np.where(mine, dn_s[kc], lens)
+
+
+def _successors(cand, lens, size):
+    """Each candidate's successor on a walk (index ``n`` past the last), and its chain facts."""
+    n = cand.size
+    ends = cand + lens
+    j, at = _next_at(cand, ends)
+    whole = (lens >= 3) & (ends <= size)
+    ok = whole & (at | (ends == size))
+    first_ok = np.where(ok, np.arange(n), n)
+    first_ok = np.append(np.minimum.accumulate(first_ok[::-1])[::-1], n)  # first ok at or after k
+    cont = at & np.append(whole, False)[np.minimum(j, n)]
+    succ = np.append(np.where(cont, j, first_ok[j]), n)
+    return succ, first_ok, whole, at, cont, j
+
+
+def _chain(succ: np.ndarray, s: int) -> np.ndarray:
+    """The indices visited from ``s`` along ``succ`` (sorted; the sentinel ``n`` left out).
+
+    A guess (``s`` and every candidate's successor, refined a few times) is
+    taken when it checks link by link, which it does at once for a clean log;
+    otherwise pointer doubling finds the chain in log2(n) steps.
     """
-    size = len(data)
-    lengths = {FMT_TYPE: FMT_LEN}
-    parts: list = [[] for _ in range(256)]
-    prefix = bytearray()
-    fmt_bytes: dict = {}
-    start = 0
+    n = succ.size - 1
+    if s >= n:
+        return np.zeros(0, np.int64)
+    guess = succ[s:n]
+    for _ in range(3):
+        on = np.zeros(n + 1, bool)
+        on[guess] = True
+        on[s] = True
+        g = np.flatnonzero(on[:n])
+        if g[0] == s and np.array_equal(succ[g[:-1]], g[1:]) and succ[g[-1]] == n:
+            return g
+        guess = succ[g]
+    on = np.zeros(n + 1, bool)
+    on[s] = True
+    have = np.array([s])
+    jump = succ
     while True:
-        stop = min(size, start + CHUNK_BYTES)
-        if start == 0 and stop == size:
-            buf, base = data, 0
-        else:
-            buf = bytearray(prefix)
-            buf += data[start:stop]
-            base = len(prefix)
-        n = stop - start
-        view = buf if isinstance(buf, memoryview) else memoryview(buf)
-        with quiet_stdio():
-            offs = dfindexer.build_offsets(view, FMT_TYPE, FMT_LEN, 3, 4, HEAD1, HEAD2)
-        if view is not buf:
-            view.release()
-        for o in offs[FMT_TYPE]:
-            if o >= base and o + FMT_LEN <= base + n:
-                t, length = buf[o + 3], buf[o + 4]
-                lengths[t] = length  # the indexer, too, uses the latest definition
-                rec = bytes(buf[o:o + FMT_LEN])
-                if t != FMT_TYPE and fmt_bytes.get(t) != rec:
-                    fmt_bytes[t] = rec
-                    prefix += rec
-        whole_sum, end, clean = 0, base, True
-        got = {}
-        for t in range(256):
-            if not offs[t]:
-                continue
-            arr = np.array(offs[t], dtype=np.int64)
-            offs[t] = None
-            arr = arr[arr >= base]
-            if arr.size == 0:
-                continue
-            length = lengths.get(t)
-            if length is None or length < 3:
-                clean = False
-                break
-            whole = arr[arr + length <= base + n]
-            if arr.size - whole.size > 1:
-                clean = False
-                break
-            whole_sum += whole.size * length
-            if whole.size:
-                end = max(end, int(whole[-1]) + length)
-            got[t] = whole
-        del offs
-        rest = base + n - end
-        if not clean or whole_sum != end - base or (rest > 0 and not _cut_short(buf, end, rest, lengths)):
-            del buf
-            return walk_offsets(data)
-        for t, whole in got.items():
-            parts[t].append(whole + (start - base))
-        if progress is not None:
-            progress(stop / size)
-        done = stop == size or end == base
-        if release is not None:  # the last piece too: the tables are decoded from pages read again
-            release(start, stop if done else start + end - base)
-        if done:
-            break
-        start += end - base
-    offsets = [np.concatenate(p) if len(p) > 1 else (p[0] if p else []) for p in parts]
-    index = Index(offsets, lengths)
-    tail = size - (start + end - base)
-    if tail > 0:
-        index.dropped_bytes = tail
-        index.notes.append(f"{tail} bytes at the end (a message cut off)")
-    return index
+        on[jump[have]] = True
+        grown = np.flatnonzero(on)
+        if grown.size == have.size:
+            return grown[grown < n]
+        have = grown
+        jump = jump[jump]
 
 
-def walk_offsets(data: memoryview) -> Index:
-    """Offsets of the whole, readable messages of a damaged log.
+def _piece(buf, w: _Walk, start: int, parts: list) -> int:
+    """Walk the piece from ``start``; add its messages to ``parts``; return where the next starts."""
+    size = w.size
+    stop = min(size, start + CHUNK_BYTES)
+    hi = min(size, stop + MARGIN)
+    last = hi == size
+    cand = _headers(buf, start, hi)
+    types = buf[cand + 2].astype(np.int64)
+    defs = _fmt_records(buf, cand, types, size)
+    lens = _lengths(w.table, cand, types, defs)
+    succ, first_ok, whole, at, cont, j = _successors(cand, lens, size)
+    n = cand.size
+    s = int(first_ok[0]) if n else 0
+    if w.mode == "continue" and n and cand[0] == w.pos:
+        if whole[0]:
+            s = 0
+        elif lens[0] == 0:
+            w.unknown.add(int(types[0]))
+    path = _chain(succ, s)
+    acc = path if last else path[cand[path] < stop]
+    if acc.size:
+        _accept(w, cand, lens, types, acc, parts)
+        broke = acc[~cont[acc] & at[acc]]
+        nxt = np.minimum(j[broke], n - 1)
+        w.unknown.update(types[nxt[lens[nxt] == 0]].tolist())
+        w.mode = "continue"
+        nstart = w.pos
+    else:
+        w.mode = "resume" if w.mode != "first" else "first"
+        nstart = stop
+    dpos, dt, dn = defs
+    early = dpos < nstart
+    if early.any():  # the latest definition of each type before the next piece
+        rt, rn = dt[early][::-1], dn[early][::-1]
+        u, first = np.unique(rt, return_index=True)
+        w.table[u] = rn[first]
+    return size if last else nstart
 
-    Vectorised: every ``A3 95`` pair is a candidate header; a candidate is
-    *chained* when its type has an FMT length and the next header (or the end
-    of the file) starts exactly where the message ends.  FMT definitions are
-    taken from chained FMT candidates, so a definition found later in the log
-    still counts.  Then one pass follows the chain from the first chained
-    candidate; where the chain breaks (garbage, an id without FMT, a cut-off
-    message) it resumes at the next chained candidate and counts the bytes in
-    between as dropped.
+
+def _accept(w: _Walk, cand, lens, types, acc, parts) -> None:
+    """Record the messages ``acc`` of a piece: offsets by type, the gaps before them."""
+    starts = cand[acc]
+    ends = starts + lens[acc]
+    prev = np.concatenate(([w.pos], ends[:-1]))
+    gap = starts - prev
+    g = np.flatnonzero(gap > 0)
+    if g.size:
+        w.dropped += int(gap[g].sum())
+        for k in g[:max(0, MAX_GAP_NOTES - w.gaps)].tolist():
+            w.notes.append(f"{int(gap[k])} bytes at offset {int(prev[k])}")
+        w.gaps += g.size
+    w.covered += int(ends.sum() - starts.sum())
+    w.pos = int(ends[-1])
+    t = types[acc]
+    order = np.argsort(t, kind="stable")
+    counts = np.bincount(t, minlength=256)
+    for tid, chunk in zip(np.flatnonzero(counts).tolist(), _split(starts[order], counts)):
+        parts[tid].append(chunk)
+
+
+def _split(sorted_starts: np.ndarray, counts: np.ndarray) -> list:
+    """``sorted_starts`` (grouped by type) cut into one array per type present."""
+    edges = np.cumsum(counts)
+    return [sorted_starts[edges[t] - counts[t]:edges[t]] for t in np.flatnonzero(counts).tolist()]
+
+
+def build_index(data, progress=None, release=None) -> Index:
+    """The offsets of every whole message of ``data`` (a buffer), by type id.
+
+    The log is walked in pieces of :data:`CHUNK_BYTES` (each looked at
+    :data:`MARGIN` bytes further, so a message starting in it is checked
+    whole), which keeps the temporary arrays to a piece's size.
+    ``progress(fraction)`` is called after each piece and
+    ``release(start, stop)`` told which bytes are done with, so the caller
+    can drop their pages; the released ranges tile the file in order.
     """
     buf = np.frombuffer(data, dtype=np.uint8)
     size = buf.size
-    offsets: list = [[] for _ in range(256)]
-    if size < 3:
-        return Index(offsets, {FMT_TYPE: FMT_LEN}, size, [f"{size} bytes that hold no message"])
-    # header search in blocks, so the boolean temporaries stay small
-    parts = []
-    for s0 in range(0, size - 2, CHUNK_BYTES):
-        e0 = min(size - 2, s0 + CHUNK_BYTES)
-        blk = buf[s0:e0 + 1]
-        parts.append(np.flatnonzero((blk[:-1] == HEAD1) & (blk[1:] == HEAD2)) + s0)
-    cand = np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
-    types = buf[cand + 2].astype(np.int64)
-
-    def chained(lens):
-        ends = cand + lens
-        pos = np.searchsorted(cand, ends)
-        pos_c = np.minimum(pos, max(cand.size - 1, 0))
-        hit = (cand.size > 0) & (cand[pos_c] == ends) if cand.size else np.zeros(0, bool)
-        return (lens >= 3) & ((ends == size) | hit), pos
-
-    # FMT lengths first: the FMT message's length is fixed, so its chain test needs nothing else.
-    fmt_idx = np.flatnonzero(types == FMT_TYPE)
-    fmt_idx = fmt_idx[cand[fmt_idx] + FMT_LEN <= size]
-    table = np.zeros(256, dtype=np.int64)
+    table = np.zeros(256, np.int64)
     table[FMT_TYPE] = FMT_LEN
-    ok_fmt, _ = chained(np.where(types == FMT_TYPE, FMT_LEN, 0))
-    for i in fmt_idx[ok_fmt[fmt_idx]]:
-        c = int(cand[i])
-        t, n = buf[c + 3], buf[c + 4]
-        if t != FMT_TYPE and table[t] == 0 and n >= 3:
-            table[t] = n
-    lens = table[types]
-    ok, nxt = chained(lens)
-    ok_idx = np.flatnonzero(ok)
-    # memoryviews give Python ints fast, without lists as big as the arrays
-    whole = memoryview(((lens >= 3) & (cand + lens <= size)).astype(np.uint8))
-    nxt_l = memoryview(nxt.astype(np.int64))
-    cand_l = memoryview(cand)
-    types_l = memoryview(types)
-    lens_l = memoryview(lens)
-    dropped = 0
-    notes = []
-    unknown = []
-    i = int(ok_idx[0]) if ok_idx.size else cand.size
-    pos = 0  # first byte not yet accounted for
-    ncand = len(cand_l)
-    visited = array.array("q")
-    while i < ncand:
-        c = cand_l[i]
-        if c > pos:
-            dropped += c - pos
-            notes.append(f"{c - pos} bytes at offset {pos}")
-        visited.append(i)
-        pos = c + lens_l[i]
-        j = nxt_l[i]
-        if j < ncand and cand_l[j] == pos and whole[j]:
-            i = j  # the next message starts where this one ends and is whole
-            continue
-        if j < ncand and cand_l[j] == pos and table[types_l[j]] == 0:
-            unknown.append(types_l[j])
-        # the chain breaks here: resume at the next candidate whose own chain holds
-        k = int(np.searchsorted(ok_idx, np.searchsorted(cand, pos)))
-        if k >= ok_idx.size:
-            break
-        i = int(ok_idx[k])
-    if pos < size:
-        what = "a message cut off" if size - pos < 256 else "unreadable"
-        dropped += size - pos
-        notes.append(f"{size - pos} bytes at the end ({what})")
-    if unknown:
-        notes.append("message ids without FMT: " + ", ".join(str(t) for t in sorted(set(unknown))))
-    lengths = {t: int(table[t]) for t in range(256) if table[t]}
-    idx = np.frombuffer(visited, dtype=np.int64) if len(visited) else np.zeros(0, np.int64)
-    vtypes = types[idx]
-    for t in np.unique(vtypes).tolist():
-        offsets[t] = cand[idx[vtypes == t]]
-    return Index(offsets, lengths, dropped, notes)
-
-
-def make_reader(path: str, index_fn=build_index, progress=None):
-    """A ``DFReader_binary`` set up on our (possibly repaired) offsets and checked formats.
-
-    pymavlink's constructor also works out a wall clock by reading messages
-    one by one (``init_clock``), which logtool does not need, and its
-    ``init_arrays_fast`` raises on the first malformed FMT, FMTU or UNIT; this
-    sets up the same attributes with :func:`read_definitions`, which builds
-    pymavlink's ``DFFormat`` objects from the FMT records that are well formed
-    and drops (with the reason) the types whose definition is not.  The file
-    is closed if anything fails.
-    """
-    reader = _LogtoolReader.__new__(_LogtoolReader)
-    reader._setup(path, index_fn, progress)
-    return reader
+    w = _Walk(size, table)
+    parts: list = [[] for _ in range(256)]
+    start = 0
+    while start < size:
+        nstart = _piece(buf, w, start, parts)
+        if release is not None:
+            release(start, nstart)
+        if progress is not None:
+            progress(nstart / size)
+        start = nstart
+    if w.gaps > MAX_GAP_NOTES:
+        w.notes.append(f"{w.gaps - MAX_GAP_NOTES} more stretches")
+    if w.pos < size:
+        what = "a message cut off" if size - w.pos < 256 else "unreadable"
+        w.dropped += size - w.pos
+        w.notes.append(f"{size - w.pos} bytes at the end ({what})")
+    if w.unknown:
+        w.notes.append("message ids without FMT: " + ", ".join(str(t) for t in sorted(w.unknown)))
+    offsets = [np.concatenate(p) if len(p) > 1 else (p[0] if p else np.zeros(0, np.int64)) for p in parts]
+    lengths = {t: int(w.table[t]) for t in range(256) if w.table[t]}
+    return Index(offsets, lengths, w.dropped, w.notes, w.covered)
 
 
 DEFINITION_TYPES = (b"FMTU", b"UNIT", b"MULT")
 
 
+def _distinct(buf: np.ndarray, offs, length: int, last: bool) -> np.ndarray:
+    """The offsets of the first (or last) occurrence of each distinct ``length``-byte record, in file order."""
+    offs = np.asarray(offs, dtype=np.int64)
+    offs = offs[offs + length <= buf.size]
+    if offs.size < 2:
+        return offs
+    recs = buf[offs[:, None] + np.arange(length)]
+    keys = np.ascontiguousarray(recs).view(np.dtype((np.void, length))).reshape(-1)
+    if last:
+        _, k = np.unique(keys[::-1], return_index=True)
+        k = offs.size - 1 - k
+    else:
+        _, k = np.unique(keys, return_index=True)
+    return offs[np.sort(k)]
+
+
 def definition_offsets(data, offsets: list) -> list:
     """``offsets`` with repeated identical FMT/FMTU/UNIT/MULT records left out.
 
-    pymavlink's ``init_arrays_fast`` builds a Python object for every one of
-    these records; a log that repeats its definitions (after a reboot, or a
-    concatenated log) pays that many times for the same result.  Keeping only
-    the *last* occurrence of each distinct record gives the same final
-    formats, units and multipliers, because init_arrays_fast applies all FMTs,
-    then all UNITs, MULTs and FMTUs, each overwriting the previous value.
+    A log that repeats its definitions (after a reboot, or a concatenated log)
+    would pay for each copy in :func:`read_definitions`' Python loop for the
+    same result.  FMT keeps the first occurrence of each distinct record (the
+    first definition of a type is the one a conflicting later one is named
+    after), UNIT, MULT and FMTU the last (each overwrites what an earlier one
+    set), so the formats, units and multipliers are those of every record.
     """
+    buf = np.frombuffer(data, dtype=np.uint8)
     out = list(offsets)
-
-    def last_distinct(type_id: int, length: int):
-        offs = offsets[type_id]
-        if len(offs) < 2:
-            return offs
-        seen, keep = set(), []
-        for o in reversed(np.asarray(offs, dtype=np.int64).tolist()):
-            rec = bytes(data[o:o + length])
-            if rec not in seen:
-                seen.add(rec)
-                keep.append(o)
-        return np.array(keep[::-1], dtype=np.int64)
-
-    out[FMT_TYPE] = last_distinct(FMT_TYPE, FMT_LEN)
-    for o in np.asarray(out[FMT_TYPE], dtype=np.int64).tolist():
-        name = bytes(data[o + 5:o + 9]).rstrip(b"\0")
+    out[FMT_TYPE] = _distinct(buf, offsets[FMT_TYPE], FMT_LEN, last=False)
+    for o in out[FMT_TYPE].tolist():
+        name = bytes(buf[o + 5:o + 9]).rstrip(b"\0")
         if name in DEFINITION_TYPES:
-            t, length = data[o + 3], data[o + 4]
-            out[t] = last_distinct(t, length)
+            t, length = int(buf[o + 3]), int(buf[o + 4])
+            if length >= 3:
+                out[t] = _distinct(buf, offsets[t], length, last=True)
     return out
 
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9_]{1,4}$")
 _COLUMN_RE = re.compile(r"^[A-Za-z0-9_.]{1,32}$")
-#: format characters a time field may have (integers; pymavlink's FORMAT_TO_STRUCT)
+#: format characters a time field may have (integers)
 _TIME_CHARS = set("bBhHiIqQ")
 _NUMBER_CHARS = set("bBhHiIqQfdgcCeELM")
-#: format characters pymavlink can size as an instance column (struct has no 'M')
+#: format characters an instance column may have (integers; a mode 'M', float or text means nothing)
 _INSTANCE_CHARS = set("bBhHiIqQ")
 
 
@@ -333,7 +415,7 @@ _INSTANCE_CHARS = set("bBhHiIqQ")
 class Definitions:
     """The message formats of a log, checked, and the types dropped with the reason."""
 
-    formats: dict  # type id -> DFFormat (only well-formed, unambiguous definitions)
+    formats: dict  # type id -> Format (only well-formed, unambiguous definitions)
     dropped: dict  # type id -> (name, reason): FMTs that could not be used
     unit_lookup: dict
     mult_lookup: dict
@@ -350,7 +432,7 @@ def _text(raw: bytes) -> str | None:
 
 
 def check_fmt(ftype: int, length: int, name_raw: bytes, fmt_raw: bytes, cols_raw: bytes):
-    """A ``DFFormat`` for one FMT record, or the reason it cannot be used (str).
+    """A :class:`Format` for one FMT record, or the reason it cannot be used (str).
 
     The checks are those that make a type unreadable or ambiguous: a name or
     columns that are not ASCII identifiers, an unknown format character, a
@@ -363,7 +445,7 @@ def check_fmt(ftype: int, length: int, name_raw: bytes, fmt_raw: bytes, cols_raw
     fmt = _text(fmt_raw)
     if fmt is None:
         return f"its format {fmt_raw.split(bytes(1), 1)[0]!r} is not ASCII"
-    bad = sorted(set(c for c in fmt if c not in _dfr.FORMAT_TO_STRUCT))
+    bad = sorted(set(c for c in fmt if c not in FIELDS))
     if bad:
         return f"its format {fmt!r} has unknown character{'s' * (len(bad) > 1)} {''.join(bad)!r}"
     cols_text = _text(cols_raw)
@@ -378,21 +460,20 @@ def check_fmt(ftype: int, length: int, name_raw: bytes, fmt_raw: bytes, cols_raw
     if len(set(cols)) != len(cols):
         dup = sorted(c for c in set(cols) if cols.count(c) > 1)
         return f"its columns repeat {', '.join(dup)}"
-    held = struct.calcsize("<" + "".join(_dfr.FORMAT_TO_STRUCT[c][0] for c in fmt)) + 3
+    held = payload_bytes(fmt) + 3
     if held != length:
         return f"its length {length} bytes is not the {held} its format {fmt!r} holds"
     for tcol in ("TimeUS", "TimeMS"):
         if tcol in cols and fmt[cols.index(tcol)] not in _TIME_CHARS:
             return f"its time field {tcol} has format {fmt[cols.index(tcol)]!r}, not an integer"
-    with quiet_stdio():
-        return _dfr.DFFormat(ftype, name, length, fmt, cols_text)
+    return Format(ftype, name, length, fmt, cols_text)
 
 
 _FMT_STRUCT = struct.Struct("<BB4s16s64s")
 
 
 def read_definitions(data, offsets: list) -> Definitions:
-    """Checked formats, units and multipliers of a log (what pymavlink's ``init_arrays_fast`` sets up).
+    """Checked formats, units and multipliers of a log.
 
     Every FMT record is checked (:func:`check_fmt`).  A type whose FMT is
     malformed, or that is defined more than once with different contents, is
@@ -402,7 +483,7 @@ def read_definitions(data, offsets: list) -> Definitions:
     is dropped.  UNIT, MULT and FMTU records that do not fit their formats are
     left out and noted.  Never raises on any bytes.
     """
-    formats = {FMT_TYPE: _dfr.DFFormat(FMT_TYPE, "FMT", FMT_LEN, "BBnNZ", "Type,Length,Name,Format,Columns")}
+    formats = {FMT_TYPE: Format(FMT_TYPE, "FMT", FMT_LEN, "BBnNZ", "Type,Length,Name,Format,Columns")}
     dropped: dict = {}
     seen: dict = {}  # type id -> record bytes of its first definition
     size = len(data)
@@ -431,7 +512,14 @@ def read_definitions(data, offsets: list) -> Definitions:
             dropped[ftype] = (label, got)
         else:
             formats[ftype] = got
-    # one name, one id: keep the id that has messages (the most)
+    _one_id_per_name(formats, dropped, offsets)
+    units, mults, notes = {}, {}, []
+    _read_units(data, offsets, formats, units, mults, notes)
+    return Definitions(formats, dropped, units, mults, notes)
+
+
+def _one_id_per_name(formats: dict, dropped: dict, offsets: list) -> None:
+    """One name, one id: keep the id that has the most messages, drop the others."""
     by_name: dict = {}
     for t, f in formats.items():
         by_name.setdefault(f.name, []).append(t)
@@ -442,9 +530,6 @@ def read_definitions(data, offsets: list) -> Definitions:
         for t in ids[1:]:
             dropped[t] = (name, f"{name} is also defined under id {ids[0]}")
             del formats[t]
-    units, mults, notes = {}, {}, []
-    _read_units(data, offsets, formats, units, mults, notes)
-    return Definitions(formats, dropped, units, mults, notes)
 
 
 def _records(data, offsets, fmt):
@@ -460,10 +545,8 @@ def _records(data, offsets, fmt):
             continue
 
 
-def _read_units(data, offsets, formats, units, mults, notes) -> None:
-    """UNIT/MULT lookups and each format's units and instance field from FMTU, as pymavlink does."""
-    by_name = {f.name: f for f in formats.values()}
-
+def _read_lookups(data, offsets, by_name, units, mults, notes) -> None:
+    """The UNIT (id -> label) and MULT (id -> multiplier) tables."""
     def columns(name, *need):
         f = by_name.get(name)
         if f is None or not set(need) <= set(f.columns):
@@ -484,9 +567,15 @@ def _read_units(data, offsets, formats, units, mults, notes) -> None:
             if not math.isfinite(v):
                 bad += 1
                 continue
-            mults[chr(el[i_id] & 0xFF)] = float("%.7g" % v)  # pymavlink's rounding
+            mults[chr(el[i_id] & 0xFF)] = float("%.7g" % v)  # the 7 digits a float32 multiplier holds
         if bad:
             notes.append(f"{bad} MULT record{'s' * (bad > 1)} with a multiplier that is not a finite number")
+
+
+def _read_units(data, offsets, formats, units, mults, notes) -> None:
+    """UNIT/MULT lookups and each format's units and instance field from FMTU."""
+    by_name = {f.name: f for f in formats.values()}
+    _read_lookups(data, offsets, by_name, units, mults, notes)
     f = by_name.get("FMTU")
     if f is None or "FmtType" not in f.colhash:
         return
@@ -509,20 +598,12 @@ def _read_units(data, offsets, formats, units, mults, notes) -> None:
             continue
         inst = uid.find("#")
         if inst >= 0 and target.msg_fmts[inst] in _INSTANCE_CHARS:
-            target.set_instance_field(inst)
+            target.instance_field = target.columns[inst]
         elif inst >= 0:
-            # pymavlink sizes the instance column with struct, which has no 'M' (and a float
-            # or text instance means nothing): the type is read without instances
-            no_instance.add(target.name)
+            no_instance.add(target.name)  # read without instances
         target.units = [units.get(uid[i], "") if i < len(uid) else "" for i in range(ncol)]
         if mid is not None:
-            for i in range(ncol):
-                if target.msg_mults[i] is not None or not target.units[i] or i >= len(mid):
-                    continue
-                m = mults.get(mid[i])
-                if m is not None:
-                    prefix = _dfr.MULT_TO_PREFIX.get(m)
-                    target.units[i] = prefix + target.units[i] if prefix is not None else f"{m:.4g} {target.units[i]}"
+            _apply_mults(target, mid, mults)
     if bad:
         notes.append("FMTU for " + ", ".join(sorted(bad)) + " names more units than the type has "
                      "columns; their units are left out")
@@ -531,44 +612,39 @@ def _read_units(data, offsets, formats, units, mults, notes) -> None:
                      "is not an integer; read without instances")
 
 
-class _LogtoolReader(_dfr.DFReader_binary):
-    def _setup(self, path, index_fn, progress):
-        _dfr.DFReader.__init__(self)
+def _apply_mults(target: Format, mid: str, mults: dict) -> None:
+    """Prefix each unit with its MULT (``cm``, ``µs``; ``"2.5 m"`` without a prefix), as ArduPilot's tools do.
+
+    A ``c/C/e/E/L`` field is scaled by its format, so its unit stays as declared.
+    """
+    for i in range(len(target.columns)):
+        if target.msg_mults[i] is not None or not target.units[i] or i >= len(mid):
+            continue
+        m = mults.get(mid[i])
+        if m is not None:
+            prefix = MULT_TO_PREFIX.get(m)
+            target.units[i] = prefix + target.units[i] if prefix is not None else f"{m:.4g} {target.units[i]}"
+
+
+class LogFile:
+    """A DataFlash binary log mapped read-only, with its index and checked definitions."""
+
+    def __init__(self, path: str, progress=None):
         self.filehandle = open(path, "rb")
         try:
-            self._open(index_fn, progress)
+            self._open(progress)
         except BaseException:
             self.close()
             raise
 
-    def _open(self, index_fn, progress):
+    def _open(self, progress):
         self.filehandle.seek(0, 2)
         self.data_len = self.filehandle.tell()
         self.filehandle.seek(0)
         self.data_map = mmap.mmap(self.filehandle.fileno(), self.data_len, access=mmap.ACCESS_READ)
-        self.HEAD1, self.HEAD2 = HEAD1, HEAD2
-        self.unpackers = {}
-        self._zero_time_base = True
-        self.prev_type = None
-        view = memoryview(self.data_map)
-        try:
-            self.index = index_fn(view, progress, self.release_pages)
-        finally:
-            view.release()
         with memoryview(self.data_map) as view:
-            defs = read_definitions(view, definition_offsets(view, self.index.offsets))
-        self.definitions = defs
-        self.formats = defs.formats
-        self.unit_lookup.update(defs.unit_lookup)
-        self.mult_lookup.update(defs.mult_lookup)
-        self.name_to_id = {f.name: t for t, f in defs.formats.items()}
-        self.id_to_name = {t: f.name for t, f in defs.formats.items()}
-        self.offsets = self.index.offsets
-        self.counts = [len(self.index.offsets[t]) if t in defs.formats else 0 for t in range(256)]
-        self._count = sum(self.counts)
-        self.offset = 0
-        self.clock = None
-        self._rewind(keep_messages=True)
+            self.index = build_index(view, progress, self.release_pages)
+            self.definitions = read_definitions(view, definition_offsets(view, self.index.offsets))
 
     def release_pages(self, start: int, stop: int) -> None:
         """Drop the resident pages of bytes [start, stop) of the mapped log.
@@ -588,3 +664,8 @@ class _LogtoolReader(_dfr.DFReader_binary):
             self.data_map.close()
         with contextlib.suppress(Exception):
             self.filehandle.close()
+
+
+def open_log(path: str, progress=None) -> LogFile:
+    """Map the log at ``path``, index it and read its definitions (the file is closed if that fails)."""
+    return LogFile(path, progress)

@@ -1,15 +1,16 @@
-"""Columnar decoding of DataFlash binary logs on pymavlink's per-type index.
+"""Columnar decoding of DataFlash binary logs on logtool's own per-type index.
 
 Each message type is decoded with one numpy structured dtype built from the
-log's own FMT definition (pymavlink's :class:`~pymavlink.DFReader.DFFormat`
-and ``FORMAT_TO_STRUCT`` give the struct characters and multipliers), by
-gathering the bytes of that type's messages at their offsets, in chunks so that
-memory stays close to the size of the result.  Values are converted exactly as
-``DFMessage.__getattr__`` converts them, each in the narrowest dtype that holds
-them exactly (:func:`column_dtype`: ``H`` uint16, ``f`` float32, ...), the
-``c/C/e/E/L`` scalings in float64 with pymavlink's divide-by-``1/mult``,
-strings are decoded as UTF-8 falling back to ISO-8859-1 and cut at the first
-NUL, ``a`` fields become arrays of 32 int16.
+log's own FMT definition (:class:`logtool.io._index.Format`), by gathering the
+bytes of that type's messages at the offsets :func:`logtool.io._index.build_index`
+found, in chunks so that memory stays close to the size of the result.  Values
+are those pymavlink's ``DFMessage`` gives (the reference of
+``tests/test_io_equality.py``), each column in a dtype that holds them exactly
+and does not wrap in ordinary arithmetic (:func:`column_dtype`: integers
+signed and one step wider than stored, ``H`` int32, ``f`` float32, ...), the
+``c/C/e/E/L`` scalings in float64 dividing by ``1/mult``, strings decoded as
+UTF-8 falling back to ISO-8859-1 and cut at the first NUL, ``a`` fields arrays
+of 32 int16.
 """
 
 from __future__ import annotations
@@ -21,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from pymavlink import DFReader as _dfr
 from pymavlink import mavutil
 
 from ..errors import ChannelError, LogDamageWarning, LogFormatError
@@ -30,11 +30,6 @@ from . import _index
 CHUNK_BYTES = 2 << 20  # message bytes gathered per step
 SPAN_BYTES = 4 << 20  # bytes of file gathered from per step
 
-_STRUCT_TO_NUMPY = {
-    "b": "i1", "B": "u1", "h": "<i2", "H": "<u2", "i": "<i4", "I": "<u4",
-    "q": "<i8", "Q": "<u8", "f": "<f4", "d": "<f8", "e": "<f2",
-    "4s": "S4", "16s": "S16", "64s": "S64",
-}
 _FIRMWARE_RE = re.compile(
     r"\b(ArduCopter|APM:Copter|ArduPlane|APM:Plane|ArduRover|APM:Rover|Rover|ArduSub|"
     r"Blimp|AntennaTracker|ArduHeli|Copter|Plane)\s+V?\d", re.IGNORECASE
@@ -42,12 +37,16 @@ _FIRMWARE_RE = re.compile(
 _INSTANCE_RE = re.compile(r"^([A-Za-z0-9_]+)\[(\d+)\]$")
 _GPS_TYPES = {"GPS", "GPS2", "GPA", "GPA2"}
 _INT_CHARS = set("bBhHiIqQ")
-#: The column dtype of each format character: the narrowest that holds every value
-#: pymavlink decodes exactly.  The scaled ``c/C/e/E/L`` are float64, as pymavlink's
-#: scaling computes them; ``g`` (half precision) widens exactly to float32.
+#: The column dtype of each format character: integers signed and twice the width they
+#: are stored in, so that the difference of any two values, or a value less a constant
+#: of the field's range, is exact (``RCOU.C1 - 1500``, ``.diff()``); 8-byte integers
+#: int64 (``Q`` uint64 only when a value is 2**63 or more).  Floats keep their width:
+#: they do not wrap, and float32 halves a table of them.  The scaled ``c/C/e/E/L`` are
+#: float64, as pymavlink's scaling computes them; ``g`` (half precision) widens
+#: exactly to float32.
 _COLUMN_DTYPES = {
-    "b": np.int8, "M": np.int8, "B": np.uint8, "h": np.int16, "H": np.uint16,
-    "i": np.int32, "I": np.uint32, "q": np.int64, "Q": np.uint64,
+    "b": np.int16, "M": np.int16, "B": np.int16, "h": np.int32, "H": np.int32,
+    "i": np.int64, "I": np.int64, "q": np.int64, "Q": np.int64,
     "f": np.float32, "g": np.float32, "d": np.float64,
     "c": np.float64, "C": np.float64, "e": np.float64, "E": np.float64, "L": np.float64,
     "n": object, "N": object, "Z": object, "a": object,
@@ -95,10 +94,12 @@ def _decode_str(raw: bytes) -> str:
 def column_dtype(char: str) -> np.dtype:
     """The dtype :meth:`Log.__getitem__` gives a field of DataFlash format character ``char``.
 
-    Integers keep their width and signedness, ``f`` stays float32, so that a
-    table takes about the room of its messages; arithmetic that could leave the
-    type's range (a difference of two uint16 PWMs) converts first, as
-    :func:`logtool.channels.field` does (float64).
+    Integers become signed and twice their stored width (``B`` int16, ``H``
+    int32, ``I`` int64; 8-byte ``q``/``Q`` int64), so that ordinary arithmetic
+    on a raw column (a PWM less its trim, a difference of two samples) is the
+    arithmetic on pymavlink's Python ints; a ``Q`` column holding a value of
+    2**63 or more comes out uint64 (no int64 holds it).  Floats keep their
+    width (``f`` float32), so that a table stays near the room of its messages.
     """
     try:
         return np.dtype(_COLUMN_DTYPES[char])
@@ -107,33 +108,13 @@ def column_dtype(char: str) -> np.dtype:
                              f"(expected one of {''.join(sorted(_COLUMN_DTYPES))})") from None
 
 
-class _Plan:
-    """How to decode one message type: dtype and per-column conversions."""
-
-    def __init__(self, fmt):
-        self.fmt = fmt
-        self.payload = fmt.len - 3
-        names, formats = [], []
-        ncol = min(len(fmt.columns), len(fmt.msg_fmts))
-        self.columns = list(fmt.columns[:ncol])
-        for i, c in enumerate(fmt.msg_fmts):
-            s = _dfr.FORMAT_TO_STRUCT[c][0]
-            if c == "a":
-                np_fmt = ("<i2", (32,))
-            else:
-                np_fmt = _STRUCT_TO_NUMPY[s]
-            names.append(f"f{i}")
-            formats.append(np_fmt)
-        self.dtype = np.dtype({"names": names, "formats": formats})
-
-
 class DataflashFile:
-    """An open, indexed DataFlash binary log (formats from pymavlink)."""
+    """An open, indexed DataFlash binary log (logtool's own walker and formats)."""
 
     def __init__(self, path: Path, progress=None):
         self.path = Path(path)
         try:
-            self.reader = _index.make_reader(str(self.path), progress=progress)
+            self.reader = _index.open_log(str(self.path), progress=progress)
         except (OSError, ValueError) as exc:  # ValueError: mmap of a file that cannot be mapped
             raise LogFormatError(f"{self.path}: cannot read ({exc.strerror or exc})") from None
         r = self.reader
@@ -152,9 +133,9 @@ class DataflashFile:
         # counts are those of the offsets decode reads: counts, types and tables agree
         self.counts = {f.name: int(self.offsets(t).size) for t, f in self.formats.items()
                        if self.offsets(t).size}
-        self.mult_lookup = dict(r.mult_lookup)
-        self.unit_lookup = dict(r.unit_lookup)
-        covered = sum(self.index.lengths.get(t, 0) * len(o) for t, o in enumerate(self.index.offsets))
+        self.mult_lookup = dict(defs.mult_lookup)
+        self.unit_lookup = dict(defs.unit_lookup)
+        covered = self.index.covered_bytes
         if not self.counts.get("FMT") or covered < 0.5 * self.size:
             self.close()
             raise LogFormatError(
@@ -196,19 +177,18 @@ class DataflashFile:
         """Decode one message type (optionally only some fields / rows) as columns."""
         type_id = self.name_to_id[name]
         fmt = self.formats[type_id]
-        plan = _Plan(fmt)
         offs = self.offsets(type_id)
         sel = offs if rows is None else offs[rows]
         count = sel.size
-        wanted = plan.columns if fields is None else [c for c in plan.columns if c in fields]
-        if plan.payload <= 0:  # a message type without fields
+        wanted = fmt.columns if fields is None else [c for c in fmt.columns if c in fields]
+        n = fmt.len - 3
+        if n <= 0:  # a message type without fields
             return pd.DataFrame(index=pd.RangeIndex(count))
         out = {}
         for col in wanted:
             i = fmt.colhash[col]
             out[col] = self._alloc(fmt, i, count)
         data = np.frombuffer(self.reader.data_map, dtype=np.uint8)
-        n = plan.payload
         window = np.lib.stride_tricks.as_strided(
             data, shape=(data.size - n + 1, n), strides=(1, 1), writeable=False
         )
@@ -225,7 +205,7 @@ class DataflashFile:
             for lo, hi in zip(cuts[:-1], cuts[1:]):
                 if hi <= lo:
                     continue
-                rec = window[sel[lo:hi] + 3].view(plan.dtype).reshape(-1)
+                rec = window[sel[lo:hi] + 3].view(fmt.dtype).reshape(-1)
                 k = rec.size
                 for col in wanted:
                     i = fmt.colhash[col]
@@ -235,6 +215,9 @@ class DataflashFile:
                 if rows is None:
                     self.reader.release_pages(int(sel[lo]), int(sel[hi - 1]) + fmt.len)
         del window, data
+        for col in wanted:
+            if fmt.msg_fmts[fmt.colhash[col]] == "Q" and out[col].size and out[col].min() < 0:
+                out[col] = out[col].view(np.uint64)  # a value of 2**63 or more: no int64 holds it
         return pd.DataFrame(out, copy=False)
 
     @staticmethod
@@ -269,6 +252,8 @@ class DataflashFile:
             else:
                 v *= mult
             dst[:] = v
+        elif c == "Q":
+            dst[:] = raw.view(np.int64)  # the bits, read back as uint64 when one is 2**63 or more
         else:
             dst[:] = raw
             if c == "f":
