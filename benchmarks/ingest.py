@@ -13,7 +13,8 @@ without ``../shared`` (``--log PATH`` adds a shape made from any other log):
 Each log is built in a temporary folder (deleted afterwards).  BARO, CTUN, RCIN
 and RCOU are extracted into pandas DataFrames
 
-* with logtool: ``read_log(path, types=[...])`` and ``log[name]``;
+* with logtool: ``read_log(path, types=[...])`` and ``log[name]`` (logtool's own
+  walker over the FMT records and numpy gathers, :mod:`logtool.io._index`);
 * with pymavlink: ``DFReader_binary(path)``, then the ``recv_match(type=[...])``
   + ``to_dict()`` loop, rows collected per type into DataFrames;
 
@@ -24,7 +25,7 @@ after the imports through ``/proc/self/clear_refs``) less the resident set
 then (``VmRSS``), which includes the pages of the memory-mapped log that were
 read; and, in a separate run, ``tracemalloc``'s peak (Python and numpy heap
 allocations, whether their pages were touched or not).  Each shape prints PASS/FAIL against the targets:
-speed-up >= 10x, resident peak <= 2x the file.
+speed-up >= 200x, resident peak <= 2x the file.
 
     python benchmarks/ingest.py [--mb 100] [--log PATH] [--shapes sample-repeated,hour-repeated] [--memory-only]
 """
@@ -43,7 +44,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 TYPES = ["BARO", "CTUN", "RCIN", "RCOU"]
 WORK = ROOT / "benchmarks" / "_work"
-SPEEDUP_TARGET = 10.0
+SPEEDUP_TARGET = 200.0
 MEMORY_TARGET = 2.0  # resident peak above baseline, in file sizes
 
 _LOGTOOL = r"""

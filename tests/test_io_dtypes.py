@@ -25,6 +25,7 @@ from logtool.errors import LogFormatError
 from logtool.io import read_log
 from logtool.io.dataflash import column_dtype
 from logtool.io.writer import DataFlashWriter
+from tests.conftest import real_log
 
 # (format character, expected dtype, the raw extremes [min, 0, max] as stored)
 _INT_RANGES = {c: (-(1 << (8 * struct.calcsize(c) - 1)), (1 << (8 * struct.calcsize(c) - 1)) - 1)
@@ -162,3 +163,21 @@ def test_scaled_extremes_keep_pymavlink_values(every_char_log):
 def test_unknown_format_character_is_a_format_error():
     with pytest.raises(LogFormatError, match="'x'"):
         column_dtype("x")
+
+
+def test_pwm_arithmetic_on_a_real_log_equals_pymavlink():
+    # Reference: pymavlink's Python ints for the same messages.  RCOU.C1 of this flight
+    # goes below 1500 and RCIN.C9 steps down, where a uint16 column gave 65536 - x.
+    path = real_log("copter-3.4.4-rc1.bin")
+    reader = DFReader.DFReader_binary(str(path), zero_time_base=True)
+    ref = defaultdict(list)
+    while (m := reader.recv_match(type=["RCOU", "RCIN"])) is not None:
+        ref[m.get_type()].append(m.to_dict())
+    reader.close()
+    log = read_log(path, types=["RCOU", "RCIN"])
+    c1 = [d["C1"] for d in ref["RCOU"]]
+    c9 = [d["C9"] for d in ref["RCIN"]]
+    assert min(c1) < 1500 and min(b - a for a, b in zip(c9, c9[1:])) < 0  # the cases that wrapped
+    assert (log["RCOU"]["C1"] - 1500).tolist() == [v - 1500 for v in c1]
+    assert log["RCIN"]["C9"].diff().iloc[1:].tolist() == [b - a for a, b in zip(c9, c9[1:])]
+    log.close()

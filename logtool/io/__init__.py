@@ -26,11 +26,21 @@ a short run of which is in the test suite, and by ``tests/corpus/``):
   integer.  FMT's own layout is DataFlash's, whatever the log says.
 * ``log.counts``, ``log.types`` and the decoded tables agree (a table has
   ``counts[t]`` rows).
-* A binary log's column has the narrowest dtype that holds its format
-  character's values exactly (:func:`logtool.io.dataflash.column_dtype`:
-  ``H`` uint16, ``f`` float32, the scaled ``c/C/e/E/L`` float64), so a table
-  takes about the room of its messages; code that subtracts or scales raw
-  columns converts first (the channels of :mod:`logtool.channels` are float64).
+* A binary log's column holds its format character's values exactly, in a
+  dtype that does not wrap in ordinary arithmetic
+  (:func:`logtool.io.dataflash.column_dtype`): integers are signed and twice
+  the width they are stored in (``B`` int16, ``H`` int32, ``I`` int64; the
+  8-byte ``q``/``Q`` int64, ``Q`` uint64 only when a value is 2**63 or more),
+  so ``RCOU.C1 - 1500`` and ``RCIN.C9.diff()`` are pymavlink's Python-int
+  arithmetic.  The narrow storage is kept where it costs nothing in
+  correctness: floats keep their width (``f`` float32; the scaled
+  ``c/C/e/E/L`` float64, as pymavlink scales them), the messages are gathered
+  in their stored layout and widened column by column, and the offsets are the
+  only per-message index; a table takes at most about twice the room of its
+  messages (the channels of :mod:`logtool.channels` are float64).
+* The DataFlash walker and formats are logtool's own
+  (:mod:`logtool.io._index`); pymavlink reads text logs and tlogs, and its
+  binary reader is the reference the reader is tested against value for value.
 * numpy's floating-point warnings (a damaged float becoming NaN or inf) do not
   reach the caller.
 * Bounded work: a case stays within 256 MB plus 16 times the file size of

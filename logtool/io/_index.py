@@ -174,13 +174,21 @@ def _headers(buf: np.ndarray, lo: int, hi: int) -> np.ndarray:
     return a[a + 2 < buf.size].astype(np.int64)
 
 
-def _next_at(cand: np.ndarray, ends: np.ndarray):
-    """For each end, the first candidate index at or after it, and whether one starts exactly there."""
-    j = np.searchsorted(cand, ends)
-    if cand.size == 0:
-        return j, np.zeros(ends.size, bool)
-    at = cand[np.minimum(j, cand.size - 1)] == ends
-    return j, at & (j < cand.size)
+def _next_at(cand: np.ndarray, idx: np.ndarray, ends: np.ndarray):
+    """For the candidates ``idx`` ending at ``ends``: the first candidate index at or after
+    each end, and whether one starts exactly there.
+
+    Most messages end where the next candidate starts, so only the others are searched for.
+    """
+    n = cand.size
+    j = idx + 1
+    at = ends == np.append(cand, -1)[j]
+    miss = np.flatnonzero(~at)
+    if miss.size:
+        jm = np.searchsorted(cand, ends[miss])
+        j[miss] = jm
+        at[miss] = (jm < n) & (cand[np.minimum(jm, max(n - 1, 0))] == ends[miss]) if n else False
+    return j, at
 
 
 def _fmt_records(buf, cand, types, size):
@@ -188,7 +196,7 @@ def _fmt_records(buf, cand, types, size):
     f = np.flatnonzero(types == FMT_TYPE)
     f = f[cand[f] + FMT_LEN <= size]
     ends = cand[f] + FMT_LEN
-    _, at = _next_at(cand, ends)
+    _, at = _next_at(cand, f, ends)
     f = f[at | (ends == size)]
     c = cand[f]
     t = buf[c + 3].astype(np.int64)
@@ -205,18 +213,26 @@ def _lengths(table, cand, types, defs):
         return lens
     keys = (dt << 40) | dpos  # by type, then position; positions stay below 2**40 (1 TB)
     order = np.argsort(keys, kind="stable")
-    keys, dn_s = keys[order], dn[order]
-    k = np.searchsorted(keys, (types << 40) | cand) - 1
+    keys, dt_s, dn_s = keys[order], dt[order], dn[order]
+    # only a definition that changes its type's length matters (a log repeats its FMTs)
+    new_type = np.append(True, dt_s[1:] != dt_s[:-1])
+    before = np.where(new_type, table[dt_s], np.append(0, dn_s[:-1]))
+    if not (dn_s != before).any():
+        return lens
+    sub = np.flatnonzero(np.isin(types, np.unique(dt_s[dn_s != before])))
+    st = types[sub].astype(np.int64)
+    k = np.searchsorted(keys, (st << 40) | cand[sub]) - 1
     kc = np.maximum(k, 0)
-    mine = (k >= 0) & ((keys[kc] >> 40) == types)
-    return np.where(mine, dn_s[kc], lens)
+    mine = (k >= 0) & ((keys[kc] >> 40) == st)
+    lens[sub[mine]] = dn_s[kc[mine]]
+    return lens
 
 
 def _successors(cand, lens, size):
     """Each candidate's successor on a walk (index ``n`` past the last), and its chain facts."""
     n = cand.size
     ends = cand + lens
-    j, at = _next_at(cand, ends)
+    j, at = _next_at(cand, np.arange(n), ends)
     whole = (lens >= 3) & (ends <= size)
     ok = whole & (at | (ends == size))
     first_ok = np.where(ok, np.arange(n), n)
@@ -265,7 +281,7 @@ def _piece(buf, w: _Walk, start: int, parts: list) -> int:
     hi = min(size, stop + MARGIN)
     last = hi == size
     cand = _headers(buf, start, hi)
-    types = buf[cand + 2].astype(np.int64)
+    types = buf[cand + 2]
     defs = _fmt_records(buf, cand, types, size)
     lens = _lengths(w.table, cand, types, defs)
     succ, first_ok, whole, at, cont, j = _successors(cand, lens, size)
@@ -370,8 +386,9 @@ def _distinct(buf: np.ndarray, offs, length: int, last: bool) -> np.ndarray:
     offs = offs[offs + length <= buf.size]
     if offs.size < 2:
         return offs
-    recs = buf[offs[:, None] + np.arange(length)]
-    keys = np.ascontiguousarray(recs).view(np.dtype((np.void, length))).reshape(-1)
+    window = np.lib.stride_tricks.as_strided(buf, shape=(buf.size - length + 1, length), strides=(1, 1),
+                                             writeable=False)
+    keys = np.ascontiguousarray(window[offs]).view(np.dtype((np.void, length))).reshape(-1)
     if last:
         _, k = np.unique(keys[::-1], return_index=True)
         k = offs.size - 1 - k
