@@ -232,7 +232,10 @@ def _successors(cand, lens, size):
     """Each candidate's successor on a walk (index ``n`` past the last), and its chain facts."""
     n = cand.size
     ends = cand + lens
-    j, at = _next_at(cand, np.arange(n), ends)
+    # a candidate without a usable length is never visited: only where the others end is looked up
+    valid = np.flatnonzero(lens >= 3)
+    j, at = np.arange(1, n + 1), np.zeros(n, bool)
+    j[valid], at[valid] = _next_at(cand, valid, ends[valid])
     whole = (lens >= 3) & (ends <= size)
     ok = whole & (at | (ends == size))
     first_ok = np.where(ok, np.arange(n), n)
