@@ -263,3 +263,21 @@ def test_tlog_path_is_only_ever_a_file(tmp_path):
     except LogFormatError:
         pass
     assert not marker.exists()
+
+
+def test_binary_logs_are_read_without_pymavlink(mini):
+    # the .bin reader's walker and formats are logtool's own (pymavlink is the tests' reference,
+    # and reads text logs and tlogs): a fresh process reads a .bin log, its units and instances
+    # without importing it
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys; from logtool.io import read_log; log = read_log(sys.argv[1]); "
+            "assert len(log['RCIN']) == 50 and log.units('BARO')['t'] == 's'; log.close(); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'pymavlink'))")
+    root = str(Path(__file__).resolve().parents[1])
+    res = subprocess.run([sys.executable, "-c", code, str(mini)], capture_output=True, text=True,
+                         cwd=root, env={"PYTHONPATH": root, "PATH": "/usr/bin:/bin"}, check=False)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[]"

@@ -7,7 +7,7 @@ found, in chunks so that memory stays close to the size of the result.  Values
 are those pymavlink's ``DFMessage`` gives (the reference of
 ``tests/test_io_equality.py``), each column in a dtype that holds them exactly
 and does not wrap in ordinary arithmetic (:func:`column_dtype`: integers
-signed and one step wider than stored, ``H`` int32, ``f`` float32, ...), the
+signed and twice their stored width, ``H`` int32, ``f`` float32, ...), the
 ``c/C/e/E/L`` scalings in float64 dividing by ``1/mult``, strings decoded as
 UTF-8 falling back to ISO-8859-1 and cut at the first NUL, ``a`` fields arrays
 of 32 int16.
@@ -22,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from pymavlink import mavutil
 
 from ..errors import ChannelError, LogDamageWarning, LogFormatError
 from . import _index
@@ -504,6 +503,8 @@ class Log:
 
     @property
     def mav_type(self) -> int:
+        from pymavlink import mavutil  # MAVLink's constants; a .bin log is read without pymavlink
+
         kind = self.vehicle
         return {
             "plane": mavutil.mavlink.MAV_TYPE_FIXED_WING,
