@@ -39,8 +39,13 @@ a short run of which is in the test suite, and by ``tests/corpus/``):
   only per-message index; a table takes at most about twice the room of its
   messages (the channels of :mod:`logtool.channels` are float64).
 * The DataFlash walker and formats are logtool's own
-  (:mod:`logtool.io._index`); pymavlink reads text logs and tlogs, and its
-  binary reader is the reference the reader is tested against value for value.
+  (:mod:`logtool.io._index`): a message's length is that of its type's latest
+  FMT before it, as pymavlink reads a log; where the chain of lengths breaks
+  (garbage, an id without FMT, a message cut off) the walk resumes at the next
+  message that ends where another header starts, and the bytes skipped are
+  the ones the warning counts.  pymavlink reads text logs and tlogs, and its
+  binary reader is the reference the reader is tested against value for value
+  (``tests/test_io_equality.py``, every shared log).
 * numpy's floating-point warnings (a damaged float becoming NaN or inf) do not
   reach the caller.
 * Bounded work: a case stays within 256 MB plus 16 times the file size of
