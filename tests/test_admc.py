@@ -34,7 +34,7 @@ def square_wave_loop(ctrl, n=600, switch_at=None, a_after=(-1.7, 0.72)):
 
 
 def test_rls_on_the_loops_own_data_recovers_the_plant():
-    c = make_controller("admc", 0.1, model=PLANT)
+    c = make_controller("admc", 0.1, model=PLANT, mechanism="plant")
     assert (c.rls.lam, c.rls.rho) == (0.98, 1000.0)  # section 3.1.9
     np.testing.assert_array_equal(c.rls.theta, np.zeros(5))  # theta(0) = 0, eq. 3.52
     square_wave_loop(c)
@@ -47,7 +47,7 @@ def test_rls_on_the_loops_own_data_recovers_the_plant():
 
 
 def test_supervisor_maps_a1_change_to_k():
-    c = ADMC(0.1, PLANT)
+    c = ADMC(0.1, PLANT, mechanism="plant")
     g = a1_sensitivity(PLANT, c.p)
     assert g < 0  # a1 rising (less negative) shrinks the response over the horizon
     c.reset(0.0, 0.0)
@@ -70,7 +70,7 @@ def test_plant_change_moves_k(mode, a_after, k_expected):
     # supervisor: a1 = -1.7, a2 = 0.72 after the switch, DC gain 0.01 / 0.02 = 0.5 (half the response);
     # full: double pole 0.9 -> 0.89, DC gain 0.826, inside the full mode's k_min..k_max plausibility range.
     # 20 s of warm-up (200 samples at 0.1 s): the RLS from theta(0) = 0 has converged
-    c = make_controller("admc", 0.1, model=PLANT, mode=mode, warmup_s=20.0)
+    c = make_controller("admc", 0.1, model=PLANT, mode=mode, warmup_s=20.0, mechanism="plant")
     square_wave_loop(c, n=700, switch_at=300, a_after=a_after)
     lo, hi = k_expected
     assert lo <= c.k <= hi, c.k
@@ -149,7 +149,7 @@ def test_rls_resets_on_a_non_finite_update():
 
 
 def test_reset_restores_the_nominal_step_response():
-    c = make_controller("admc", 0.1, model=PLANT, warmup_s=20.0)
+    c = make_controller("admc", 0.1, model=PLANT, warmup_s=20.0, mechanism="plant")
     square_wave_loop(c, n=700, switch_at=300)
     assert c.k != 1.0
     c.reset(0.0, 0.0)
@@ -182,27 +182,87 @@ def test_calibrated_map_from_two_models():
         calibrated_k_gain(heavy, heavy, p=5)
 
 
-@pytest.mark.parametrize("direction,sign,first_max", [("drop", +1, 55), ("pick", -1, 75)])
-def test_k_moves_the_right_way_after_the_change(direction, sign, first_max):
-    """The parameter-change scenario on seed-arx, noise-free (the seed's simulations).
-
-    Drop-off: a1 -1.8 -> -1.7625 (the map calibrated on these two plants: k_after 1.364);
-    pick-up: a1 -1.8 -> -1.8319.  k leaves 1 the right way within ``first_max`` samples of
-    the change (measured: 42 after the drop, 58 after the pick-up) and stays there
-    (at its bound 1.25 from 131 samples after the drop-off).
-    """
+def _k_after_change(mechanism, direction):
+    """k(t) of ADMC on seed-arx in the (combined-load) parameter-change scenario, noise-free."""
     from logtool.replay.run import plant_models, replay
     from logtool.replay.scenarios import ReplayConfig
 
-    rcfg = ReplayConfig(noise_m=0.0, trace_points=100_000, load_direction=direction)
-    recs, traces = replay(plant_models("seed-arx"), ["admc"], "parameter-change", 0.4, rcfg=rcfg)
-    k = np.asarray(traces[0]["k"])
-    k_change = int(round(rcfg.pre_s / TS_SEED))
-    assert np.all(k[:k_change] == 1.0), "no change, no move in noise-free hover"
-    right = np.flatnonzero(np.sign(k[k_change:] - 1.0) == sign)
-    assert right.size and right[0] <= first_max, right[:3]
-    assert np.all(np.sign(k[k_change + 300:] - 1.0) == sign), "k stays on the side of the change"
-    assert "supervisor calibrated on the before/after models" in recs[0]["note"]
+    rcfg = ReplayConfig(noise_m=0.0, trace_points=100_000, load_direction=direction, timing=False)
+    recs, traces = replay(plant_models("seed-arx"), ["admc"], "parameter-change", 0.4,
+                          params={"admc": {"mechanism": mechanism}}, rcfg=rcfg)
+    return np.asarray(traces[0]["k"]), int(round(rcfg.pre_s / TS_SEED)), recs[0]
+
+
+@pytest.mark.parametrize("mechanism,k0", [("plant", 1.0), ("disturbance", 0.0)])
+@pytest.mark.parametrize("direction,sign", [("drop", +1), ("pick", -1)])
+def test_k_moves_the_right_way_after_the_change(mechanism, k0, direction, sign):
+    """The parameter-change scenario (the combined load: dynamics and force) on seed-arx, noise-free.
+
+    Drop-off: a1 -1.8 -> -1.7625 and the release's force +0.481 m; pick-up: a1 -1.8 -> -1.8319 and
+    -0.279 m.  Measured: after a pick-up k leaves k0 the right way 5 samples after the change; after
+    a drop-off the force first drives the RLS a1 the wrong way (to -2.22 within 0.1 s), and k is on
+    the side of the change from 437 (disturbance) / 460 (plant) samples on.  After 600 samples it
+    stays there.
+    """
+    k, k_change, rec = _k_after_change(mechanism, direction)
+    assert np.all(k[:k_change] == k0), "no change, no move in noise-free hover"
+    assert np.all(np.sign(k[k_change + 600:] - k0) == sign), "k stays on the side of the change"
+    assert f"{mechanism} mechanism, supervisor calibrated on the before/after models" in rec["note"]
+
+
+def test_disturbance_k_has_opposite_signs_after_drop_off_and_pick_up():
+    """Section 4.1.1: "changing the sign of k allows for the consideration of opposite disturbance
+    effects (quadrotor load drop-off or pick up)".  Seed ARX, no noise, 0.4 kg: the map is calibrated
+    on the loaded -> unloaded pair of the run (k_after = the release's +0.481 m over the a1 change:
+    +0.0375 for the drop-off's pair, slope 12.8 m per unit a1; +0.0319 for the pick-up's, slope 15.1),
+    so 20 s after the change k = 12.8 x (0.0375 - 0.01 dead band) = +0.353 after the drop-off
+    (measured +0.346) and 15.1 x (-0.0319 + 0.01) = -0.330 after the pick-up (measured -0.338)."""
+    k_drop, _, rec = _k_after_change("disturbance", "drop")
+    k_pick, _, _ = _k_after_change("disturbance", "pick")
+    assert k_drop[-1] > 0 > k_pick[-1], (k_drop[-1], k_pick[-1])
+    assert k_drop[-1] == pytest.approx(0.481 / 0.0375 * (0.0375 - 0.01), rel=0.03)
+    assert k_pick[-1] == pytest.approx(0.481 / 0.0319 * (-0.0319 + 0.01), rel=0.03)
+    assert "k_after +0.481" in rec["note"]
+
+
+def test_disturbance_feed_forward_is_eq_3_87_with_the_onset():
+    """A change dk of k adds dk s^d(i + tau) to f(k+i|k) (tau = 1 / (1 - lambda) = 50 samples)."""
+    heavy, _ = _seed_pair()
+    c = make_controller("admc", TS_SEED, model=heavy)
+    c.reset(2.0, 2.0)
+    f0 = c._f.copy()
+    c._feed_disturbance(0.3)
+    s = np.concatenate(([0.0], c.s_nominal))  # s^d(0..n) with s^d = the plant's step response
+    tau = 50
+    expect = f0 + 0.3 * s[np.minimum(np.arange(c.n) + tau, c.n)]
+    np.testing.assert_allclose(c._f, expect, atol=1e-12)
+    with pytest.raises(ConfigError, match="release"):
+        c.calibrate(*_seed_pair())
+
+
+def test_set_scale_rebuilds_the_free_response():
+    """Plant mechanism: after the supervisor rescales s to k s_nominal, f(k|k) is the free response of
+    the rescaled model over the moves made (eq. 3.79's recursion run again, not the old model's f)."""
+    heavy, light = _seed_pair()
+    c = make_controller("admc", TS_SEED, model=heavy, mechanism="plant", warmup_s=0.5)
+    c.calibrate(heavy, light)
+    rng = np.random.default_rng(5)
+    y = 2.0
+    c.reset(2.0, y)
+    moves = []
+    for _ in range(30):
+        u_before = c.u_prev
+        c.step(2.0 + float(rng.normal(0.0, 0.1)), y)
+        moves.append(c.u_prev - u_before)
+    c.a1_ref = c.a1_filtered + 0.05  # a1 seen 0.05 below the reference: k off 1
+    c._supervise(c.a1_filtered)
+    assert c.k != 1.0
+    ks = round(c.k / 0.005) * 0.005
+    s = ks * c.s_nominal
+    f = np.full(c.n, y)
+    for du in moves:  # f(k+1) = M f(k) + s du (eq. 3.79)
+        f = np.r_[f[1:], f[-1]] + s * du
+    np.testing.assert_allclose(c._f, f, atol=1e-9)
 
 
 @pytest.mark.parametrize("noise_m,seed", [(0.0, 0), (0.02, 0), (0.02, 1), (0.02, 3)])
@@ -216,7 +276,7 @@ def test_k_off_its_bounds_in_hover(noise_m, seed):
 
     heavy, light = _seed_pair()
     n = 4000
-    c = make_controller("admc", TS_SEED, model=heavy, excitation_seed=seed)
+    c = make_controller("admc", TS_SEED, model=heavy, excitation_seed=seed, mechanism="plant")
     c.calibrate(heavy, light)
     nz = np.random.default_rng(seed + 10).normal(0.0, noise_m, n) if noise_m else None
     run_loop(c, heavy, np.full(n, 2.0), TS_SEED, 2.0, noise=nz)

@@ -17,10 +17,38 @@ ADMC is :class:`~logtool.control.dmc.DMC` plus
   a1 scatter by 1.85 instead of 0.1).  The DMC's free response sees the perturbed
   command; the next move is added to the unperturbed one, so the perturbation
   does not accumulate;
-* **an estimator-based supervisor** (section 4.1.1) that scales the DMC's
-  step-response model by a factor ``k`` (eq. 4.1,
-  ``Response_step = k [0, s(1), s(2), ...]``) set from the change of the
-  estimated ``a1``.
+* **an estimator-based supervisor** (section 4.1.1) that sets a factor ``k``
+  from the change of the estimated ``a1``; what ``k`` scales is the
+  ``mechanism``:
+
+  - ``"disturbance"`` (the default; section 4.1.1 and Figure 4.3, as the seed
+    writes it): ``k`` scales one *disturbance* step response ``s^d`` (eq. 4.1,
+    ``Response_step = k [0, s(1), s(2), ...]`` read as the disturbance model),
+    "adjusted according to disturbance magnitude and direction": ``k`` has the
+    sign of the change (a drop-off and a pick-up give opposite signs) and its
+    size the load.  ``k s^d`` is the disturbance-model reading of eq. 3.87: a
+    change ``dk`` of ``k`` is fed forward into the free response as a measured
+    disturbance step ``dd = dk`` would be, ``f(k+i|k) += dk s^d(i + tau)``
+    (eq. 3.87-3.88), so that the prediction (eq. 3.82 / 3.91) carries the part
+    of the load's response not yet seen.  ``s^d`` is, by default, the path of
+    an input disturbance, i.e. the plant's own step response (the load as a
+    force on the command, section 4.1.3; units: metres of equivalent command
+    offset), or an identified one (:meth:`ADMC.set_disturbance_model`).
+    ``tau`` is the onset: the supervisor sees a change only after the RLS has
+    moved, about its memory ``1 / (1 - lambda)`` samples (50 at lambda 0.98)
+    after it happened, and by then the DMC's own correction ``y - f(k|k)``
+    has seen the response up to then; ``tau`` is that memory (a control
+    engineer's choice: with ``tau = 0`` the feed-forward would inject the
+    whole step again, on top of what the correction already holds).  ``k``
+    starts at 0 (no load change) and is bounded by ``+/- max_correction_m``
+    (a disturbance the command cannot counter is not one to predict);
+  - ``"plant"`` (the variant logtool had first): ``k`` scales the DMC's plant
+    step response, ``s = k s_nominal``, kept in ``[k_min, k_max]`` and
+    positive (a negative ``k`` would invert the model); ``G`` and the first row
+    of ``(G'G + rI)^-1 G'`` follow ``k`` rounded to 0.005 (cached per value,
+    :meth:`DMC.set_scale`), and the free response is rebuilt from the moves
+    made since the reset (:meth:`ADMC._rebuild_free_response`), since a
+    model replaced without it predicts from a history it did not make.
 
 **The a1 -> k mapping** (``mode="supervisor"``, the default).  Over the last
 quarter of the ``warmup_s`` seconds the RLS ``a1`` is averaged into the hover
@@ -30,23 +58,25 @@ first-order filter with the estimator's own memory, pole ``lambda``) is shrunk
 by a dead band ``max(deadband_a1, deadband_sd * sd_ref)`` (only a change
 larger than the estimate's own scatter in hover counts) and
 
-``k = clip(1 + g * delta, k_min, k_max)``.
+``k = k_0 + g * delta`` (``k_0`` 0 for the disturbance mechanism, 1 for the plant's).
 
 ``g`` (``k_gain``) is the secant of the map between two known models when the
 replay has them (:func:`calibrated_k_gain`: the flight's own before- and
-after-release models, or the seed plant's stated parameter change): ``k_after``
-is the least-squares scale of the after model's step response on the before
-model's over the prediction horizon, and ``g = (k_after - 1) / (a1_after -
+after-release models, or the seed plant's stated parameter change).  For the
+plant mechanism ``k_after`` is the least-squares scale of the after model's step
+response on the before model's over the prediction horizon; for the disturbance
+mechanism ``k_after`` is the release's size in units of ``s^d`` (the
+equivalent command offset ``m_L g / (M K)`` of the load,
+:mod:`logtool.replay.scenarios`), and ``g = (k_after - k_0) / (a1_after -
 a1_before)``.  So the sign of ``delta`` tells a drop-off (``a1`` moving as it
 did at the flight's release, ``k`` towards ``k_after``) from a pick-up (the
-opposite way, section 4.2), and its size the load.  Without two models ``g``
-is the model's own local sensitivity (:func:`a1_sensitivity`, the same
-quantity as a derivative).  ``k`` stays in ``[k_min, k_max]``, positive (a
-negative ``k`` would invert the model and destabilise the loop).  ``G`` and
-the first row of ``(G'G + rI)^-1 G'`` follow ``k`` rounded to 0.005 and are
-cached per value (:meth:`DMC.set_scale`).
+opposite way, section 4.2), and its size the load.  Without two models the
+plant mechanism takes the model's own local sensitivity (:func:`a1_sensitivity`,
+the same quantity as a derivative); the disturbance mechanism has no map
+(``g = 0``: without a known load there is nothing to scale ``s^d`` to, and
+ADMC runs as DMC with its estimator).
 
-**Full update** (``mode="full"``): every ``update_every`` samples after the
+**Full update** (``mode="full"``, the plant model replaced; ``mechanism`` does not apply): every ``update_every`` samples after the
 warm-up the step response is recomputed from the RLS model
 (``ArxModel(a_hat, b_hat)``); estimates that are unstable, not finite, whose static gain has the wrong sign,
 whose step response differs from the nominal one by more than a factor
@@ -104,12 +134,16 @@ def _horizon_response(model, p: int, every: int = 1, a1: float | None = None) ->
     return model.step_response(p * every + 1)[every::every]
 
 
-def calibrated_k_gain(before, after, p: int, every: int = 1) -> dict:
+def calibrated_k_gain(before, after, p: int, every: int = 1, release_m: float | None = None) -> dict:
     """The supervisor's slope ``g`` from two known models (the map's secant; module docstring).
 
-    Returns ``{"k_gain", "k_after", "a1_before", "a1_after"}``: ``k_after`` the
-    least-squares scale of ``after``'s step response on ``before``'s over the
-    ``p`` points the DMC predicts.  Raises ``ConfigError`` when ``a1`` does not
+    Returns ``{"k_gain", "k_after", "a1_before", "a1_after"}``.  Without
+    ``release_m`` (the plant mechanism) ``k_after`` is the least-squares scale
+    of ``after``'s step response on ``before``'s over the ``p`` points the DMC
+    predicts and ``g = (k_after - 1) / (a1_after - a1_before)``.  With
+    ``release_m`` (the disturbance mechanism) ``k_after`` is ``release_m``, the
+    release's size in units of the disturbance model, and ``g = k_after /
+    (a1_after - a1_before)``.  Raises ``ConfigError`` when ``a1`` does not
     change (no map can be calibrated) or the responses are zero.
     """
     sb = _horizon_response(before, p, every)
@@ -120,6 +154,12 @@ def calibrated_k_gain(before, after, p: int, every: int = 1) -> dict:
         raise ConfigError("supervisor calibration: the before model's response over the horizon is zero")
     if abs(a1a - a1b) < 1e-9:
         raise ConfigError(f"supervisor calibration: a1 is {a1b:.6g} in both models; expected a change of a1")
+    if release_m is not None:
+        k_after = float(release_m)
+        if not math.isfinite(k_after) or k_after == 0.0:
+            raise ConfigError(f"supervisor calibration: release size {release_m!r}: expected a finite, non-zero "
+                              "equivalent command offset (m)")
+        return {"k_gain": k_after / (a1a - a1b), "k_after": k_after, "a1_before": a1b, "a1_after": a1a}
     k_after = float(sb @ sa) / den
     return {"k_gain": (k_after - 1.0) / (a1a - a1b), "k_after": k_after, "a1_before": a1b, "a1_after": a1a}
 
@@ -164,7 +204,18 @@ class ADMC(DMC):
         self.rls = RecursiveLeastSquares(n_par, lam=float(c.lam), rho=float(c.rho), theta0=self._theta0,
                                          p_max=1e3 * float(c.rho) * n_par, reset_non_finite=True)
         self._full = c.mode == "full"
-        self._gain = float(c.k_gain) if c.k_gain is not None else a1_sensitivity(model, self.p, every=self.every)
+        #: what k scales (module docstring): the disturbance model or, as a variant, the plant's
+        self.mechanism = "plant" if self._full else str(c.mechanism)
+        self._dist = self.mechanism == "disturbance"
+        self._k0 = 0.0 if self._dist else 1.0
+        if c.k_gain is not None:
+            self._gain = float(c.k_gain)
+        else:
+            self._gain = 0.0 if self._dist else a1_sensitivity(model, self.p, every=self.every)
+        self._k_abs = float(c.max_correction_m)
+        # the onset of a change the supervisor sees: the RLS's memory, on the controller's grid
+        self._onset = int(round(1.0 / (1.0 - float(c.lam)) / self.every)) if float(c.lam) < 1.0 else 0
+        self.set_disturbance_model(self.s_nominal)
         self.excitation_m = float(c.excitation_m)
         self._exc_seed = int(c.excitation_seed)
         self._lam_f = float(c.lam)
@@ -181,7 +232,7 @@ class ADMC(DMC):
 
     def _reset_adaptive(self) -> None:
         self.rls.reset(self._theta0)
-        self.k = 1.0
+        self.k = self._k0
         self.a1_ref = float(self._theta_model[0])
         self.a1_ref_sd = 0.0
         self.a1_filtered = self.a1_ref
@@ -193,8 +244,11 @@ class ADMC(DMC):
         self._v = 0.0
         self.k_trace: list = []
         self.a1_trace: list = []
-        self._du_hist: list = []  # applied moves since reset, most recent first (full mode)
-        self._du_old = 0.0  # their sum beyond n moves back
+        self._du_hist: list = []  # applied moves since reset, one per controller move, most recent first
+        self._dd_hist: list = []  # the measured disturbance's steps, aligned with _du_hist
+        self._du_old = 0.0  # the moves' sum beyond n moves back
+        self._dd_old = 0.0
+        self._d_last = None
         self._seen = 0
         self._yh = [0.0] * self._na  # y(k-1) .. y(k-na) (deviations)
         self._uh = [0.0] * (self._nk + self._nb)  # u(k-1), u(k-2), ...
@@ -264,21 +318,52 @@ class ADMC(DMC):
                     self._full_update()
             else:
                 self._supervise(a1f)
+        moving = self.every == 1 or self._tick % self.every == 0
         u_before = self.u_prev
         u = super().step(reference_m, measurement_m, disturbance)
         uh.insert(0, u - self._u0)
         uh.pop()
-        if self._full and u != u_before:
-            self._du_hist.insert(0, u - u_before)
-            if len(self._du_hist) > self.n:
-                self._du_old += self._du_hist.pop()
+        if moving and not self._dist:
+            self._remember(u - u_before, disturbance)
         self.k_trace.append(self.k)
         self.a1_trace.append(a1)
         return u
 
-    def calibrate(self, before, after) -> dict:
-        """Set the supervisor's slope from two known models (:func:`calibrated_k_gain`); return its numbers."""
-        info = calibrated_k_gain(before, after, self.p, self.every)
+    def _remember(self, du: float, disturbance: float | None) -> None:
+        """Keep one controller move (zero moves too: the history is indexed by moves) and the measured
+        disturbance's step, for :meth:`_rebuild_free_response`."""
+        dd = 0.0
+        if self._sd is not None and disturbance is not None:
+            dd = 0.0 if self._d_last is None else float(disturbance) - self._d_last
+            self._d_last = float(disturbance)
+        self._du_hist.insert(0, du)
+        self._dd_hist.insert(0, dd)
+        if len(self._du_hist) > self.n:
+            self._du_old += self._du_hist.pop()
+            self._dd_old += self._dd_hist.pop()
+
+    def set_disturbance_model(self, sd) -> None:
+        """Use ``sd`` = ``s^d(1..)`` (on the controller's grid) as the disturbance step response that ``k``
+        scales (the disturbance mechanism; eq. 3.87).  Default: the plant's own step response (an input
+        disturbance); an identified one (e.g. a flight's release response per unit) may replace it."""
+        sd = np.asarray(sd, dtype=float).ravel()
+        if sd.size < 1 or not np.all(np.isfinite(sd)):
+            raise ConfigError("disturbance model: expected a finite step response")
+        full = np.full(self.n + self._onset + 1, sd[-1])
+        full[1:min(sd.size, full.size - 1) + 1] = sd[:full.size - 1]
+        full[0] = 0.0  # s^d(0): a step moves the output from the next sample on
+        self._sdk = full
+
+    def calibrate(self, before, after, release_m: float | None = None) -> dict:
+        """Set the supervisor's slope from two known models (:func:`calibrated_k_gain`); return its numbers.
+
+        ``release_m``: the release's size in units of the disturbance model (the disturbance mechanism:
+        the load's equivalent command offset, m); the plant mechanism ignores it.
+        """
+        if self._dist and release_m is None:
+            raise ConfigError("supervisor calibration: the disturbance mechanism needs the release's size "
+                              "(`release_m`); expected the load's equivalent command offset")
+        info = calibrated_k_gain(before, after, self.p, self.every, release_m if self._dist else None)
         self._gain = float(info["k_gain"])
         return info
 
@@ -293,6 +378,7 @@ class ADMC(DMC):
         return max(self._db, self._db_sd * self.a1_ref_sd)
 
     def _supervise(self, a1: float | None = None) -> None:
+        """``k = k_0 + g * delta`` (dead band), then the mechanism's use of it (module docstring)."""
         db = self.deadband
         delta = (self.a1_hat if a1 is None else a1) - self.a1_ref
         if delta > db:
@@ -301,11 +387,27 @@ class ADMC(DMC):
             delta += db
         else:
             delta = 0.0
-        k = 1.0 + self._gain * delta
+        k = self._k0 + self._gain * delta
+        if self._dist:
+            lim = self._k_abs
+            k = -lim if k < -lim else (lim if k > lim else k)
+            if abs(k - self.k) > 1e-3:
+                self._feed_disturbance(k - self.k)
+                self.k = k
+            return
         k = self._kmin if k < self._kmin else (self._kmax if k > self._kmax else k)
         if abs(k - self.k) > 1e-3:
             self.k = k
+            before = self._k_scale
             self.set_scale(k)
+            if self._k_scale != before:
+                self._rebuild_free_response()
+
+    def _feed_disturbance(self, dk: float) -> None:
+        """Eq. 3.87 with ``dd = dk``: ``f(k+i|k) += dk s^d(i + tau)``, i = 0..n-1 (module docstring)."""
+        sd = self._sdk
+        tau = self._onset
+        self._f += dk * sd[tau:tau + self.n]
 
     def _full_update(self) -> None:
         """Step response from the RLS model, at the nominal static gain, if plausible; free response rebuilt."""
@@ -339,10 +441,10 @@ class ADMC(DMC):
         """``f(k+i|k)`` of the current step response from the moves made since :meth:`reset`.
 
         Replacing the model without this leaves the free response of the old
-        model, and the new one predicts from a history it did not make.
+        model, and the new one predicts from a history it did not make
+        (eq. 3.76-3.79 summed over the moves, eq. 3.87 over the measured
+        disturbance's steps).
         """
-        if self._sd is not None:
-            return  # the measured-disturbance part of f is not kept as a history
         n = self.n
         s = self.s
         f = np.full(n, self._f_base + s[-1] * self._du_old)
@@ -351,4 +453,8 @@ class ADMC(DMC):
             d = np.asarray(du)
             idx = np.minimum(np.arange(n)[:, None] + np.arange(d.size)[None, :], n - 1)
             f += s[idx] @ d
+            if self._sd is not None:
+                f += self._sd[idx] @ np.asarray(self._dd_hist)
+        if self._sd is not None:
+            f += self._sd[-1] * self._dd_old
         self._f[:] = f

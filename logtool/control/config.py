@@ -51,9 +51,12 @@ normalisation of the MIT rule, see :mod:`logtool.control.mrac`).
 
 ADMC (sections 3.3, 4.1.1): the DMC fields, ``lam`` 0.98 and ``rho`` 1000 (RLS,
 eq. 3.41-3.45), ``mode`` ``"supervisor"`` (eq. 4.1 scaling) or ``"full"``
-(step response recomputed from the RLS model), ``k_gain`` None (the
+(step response recomputed from the RLS model), ``mechanism``
+``"disturbance"`` (section 4.1.1, Figure 4.3: k, with its sign, scales the
+disturbance step response fed forward in the prediction) or ``"plant"`` (k
+scales the plant's step response, kept in ``k_min .. k_max``), ``k_gain`` None (the
 slope of the a1 -> k map; None derives it from the model, see
-:mod:`logtool.control.admc`), ``k_min`` / ``k_max`` 0.8 / 1.25,
+:mod:`logtool.control.admc`), ``k_min`` / ``k_max`` 0.8 / 1.25 (plant mechanism),
 ``deadband_a1`` 0.01 and ``deadband_sd`` 4.0 (the dead band on the change of
 a1 is the larger of 0.01 and 4 standard deviations of the RLS a1 over the
 second half of the warm-up: in closed loop under measurement noise the
@@ -248,6 +251,8 @@ class AdmcConfig(DmcConfig):
     lam: float = 0.98
     rho: float = 1000.0
     mode: str = "supervisor"
+    #: what the supervisor's k scales: "disturbance" (section 4.1.1) or "plant" (the eq. 4.1 variant)
+    mechanism: str = "disturbance"
     k_gain: float | None = None
     k_min: float = 0.8
     k_max: float = 1.25
@@ -269,6 +274,8 @@ class AdmcConfig(DmcConfig):
             raise ConfigError(f"rho={self.rho!r}: expected a positive initial covariance scale")
         if self.mode not in ("supervisor", "full"):
             raise ConfigError(f"mode={self.mode!r}: expected 'supervisor' or 'full'")
+        if self.mechanism not in ("disturbance", "plant"):
+            raise ConfigError(f"mechanism={self.mechanism!r}: expected 'disturbance' or 'plant'")
         if self.k_gain is not None:
             _finite("k_gain", self.k_gain)
         if not (0.0 < _num("k_min", self.k_min) <= 1.0 <= _num("k_max", self.k_max)):

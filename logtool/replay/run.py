@@ -375,17 +375,21 @@ def _with_feedforward(name: str, ts: float, model: ArxModel, params: dict):
     return make_controller(name, ts, model=model, disturbance_step=sd, **params)
 
 
-def _calibrate_supervisor(ctrl, before, after) -> str:
+def _calibrate_supervisor(ctrl, before, after, release_m=None) -> str:
     """Calibrate ADMC's a1 -> k map on the loaded (before-release) and unloaded (after-release) plants
-    when there are two; the note says how."""
+    when there are two (``release_m``: the release's equivalent command offset, which the disturbance
+    mechanism maps the a1 change onto); the note says how."""
+    dist = getattr(ctrl, "mechanism", "plant") == "disturbance"
+    fallback = "no map: k stays 0" if dist else "from the model's own a1 sensitivity"
     if before is None or after is None:
-        return f"supervisor slope {ctrl.k_gain:+.3g} from the model's own a1 sensitivity (no before/after models)"
+        return f"{ctrl.mechanism} mechanism, supervisor slope {ctrl.k_gain:+.3g} ({fallback}; no before/after models)"
     try:
-        info = ctrl.calibrate(before, after)
+        info = ctrl.calibrate(before, after, release_m)
     except ConfigError as exc:
-        return f"supervisor slope {ctrl.k_gain:+.3g} from the model's a1 sensitivity ({exc})"
-    return (f"supervisor calibrated on the before/after models: a1 {info['a1_before']:.4f} -> "
-            f"{info['a1_after']:.4f}, k_after {info['k_after']:.3f}, slope {info['k_gain']:+.3g}")
+        return f"{ctrl.mechanism} mechanism, supervisor slope {ctrl.k_gain:+.3g} ({fallback}; {exc})"
+    return (f"{ctrl.mechanism} mechanism, supervisor calibrated on the before/after models: a1 "
+            f"{info['a1_before']:.4f} -> {info['a1_after']:.4f}, k_after {info['k_after']:+.3f}, "
+            f"slope {info['k_gain']:+.3g}")
 
 
 def _num(x):
@@ -429,6 +433,10 @@ def _plan_load_scenario(models: ReplayModels, scenario: str, ts: float, alt: flo
             if rcfg.load_direction == "pick":
                 note = note.replace("before -> after-release", "after -> before-release")
         sp = plan(scenario, ts, alt, load_kg or 0.0, rcfg, False, sizing=sizing)
+        if sp.load_step_m:  # the combined load: the release's force with the dynamics
+            verb = "released" if rcfg.load_direction == "drop" else "picked up"
+            note += f"; with the force, an input step of {sp.load_step_m:+.3f} m: {load_kg:g} kg {verb}, " \
+                    f"{sizing.describe()}"
         return sp, plants, note
     if load_kg is None:
         raise ConfigError(f"{models.path}: scenario {scenario!r} needs a load (`load_kg`) to size the step")
@@ -589,7 +597,8 @@ def _run_one(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: R
                                           if gains is not None else None, gain=theta)
     cal_note = ""
     if row.supervised and "k_gain" not in cparams:
-        cal_note = _calibrate_supervisor(ctrl, setup.plants.get("before"), setup.plants.get("after"))
+        cal_note = _calibrate_supervisor(ctrl, setup.plants.get("before"), setup.plants.get("after"),
+                                         setup.sp.release_step_m)
     sp = setup.sp
     res = run_loop(ctrl, setup.start_model, sp.reference_m, setup.ts, setup.alt, disturbance_m=sp.disturbance_m,
                    switches=setup.switches, noise=setup.noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,

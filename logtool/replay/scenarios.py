@@ -21,11 +21,15 @@ that every controller, and ADMC's estimator, has settled):
     plant's DC gain).  It enters at the plant's output, which the controller
     sees through the measurement.
 ``parameter-change``
-    The load as a change of the plant's dynamics (Figure 4.2, section 4.1:
-    "a1 and a2 change significantly"): at ``pre_s`` the plant switches from
+    The load as a *combined* load: a change of the plant's dynamics (Figure
+    4.2, section 4.1: "a1 and a2 change significantly") and the release's
+    force together, as a real release is.  At ``pre_s`` the plant switches from
     the before-release to the after-release model identified from the same
-    flight, both retrimmed to the same equilibrium so that only the dynamics
-    change (the force is the ``input-step`` scenario).  For the seed plants:
+    flight, both retrimmed to the same equilibrium, and the input step of the
+    ``input-step`` scenario (the force, sized from ``load_kg`` as below) is
+    applied at the same sample; so 0.3 and 0.4 kg differ (without the force
+    both models hold the same equilibrium with the same DC gain, and no
+    controller has anything to correct).  For the seed plants:
     the change of :func:`logtool.replay.plants.parameter_change` (poles
     ``z -> z^1.2``, DC gain kept; stable).  A model file without validated
     before/after-release models is refused for it.
@@ -248,6 +252,9 @@ class ScenarioPlan:
     output_disturbance_m: np.ndarray | None = None  # d added to the plant's output (release response)
     #: size of the input or output step (m), None for the other loads
     load_step_m: float | None = None
+    #: the equivalent command offset of *releasing* the load (m), whatever the direction: what the
+    #: supervisor's disturbance map is calibrated on (logtool.control.admc); None without a load
+    release_step_m: float | None = None
 
 
 def _dropoff(k_pre, n, d, load_kg, sizing, switch_models, release_response):
@@ -304,10 +311,13 @@ def _load_scenario(name, ts_s, k_pre, r, d, load_kg, sizing, cfg, dc_gain) -> Sc
         dout = np.zeros(n)
         dout[k_pre:] = step
     else:
-        step = None
+        # the combined load: the force of the input step and the switch of the dynamics together;
         # "before" is the loaded vehicle, "after" the unloaded one (a pick goes the other way)
+        d[k_pre:] = size
+        step = size
         start, switches = ("before", [(k_pre, "after")]) if drop else ("after", [(k_pre, "before")])
-    return ScenarioPlan(name, ts_s, r, d, switches, start, release, release, name, dout, step)
+    rel = release_disturbance_m(load_kg, sizing) if load_kg else None
+    return ScenarioPlan(name, ts_s, r, d, switches, start, release, release, name, dout, step, rel)
 
 
 def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayConfig,
@@ -363,7 +373,8 @@ def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayC
         ts = np.clip(t - k_pre * ts_s, 0.0, None)
         r += cfg.sine_m * np.sin(2 * np.pi * ts / cfg.sine_period_s)
     t_eval = release if release is not None else k_pre * ts_s
-    step = None
+    step = rel = None
     if mode == "input-step":
         step = float(d[k_pre])
-    return ScenarioPlan(name, ts_s, r, d, switches, start, t_eval, release, mode, dout, step)
+        rel = release_disturbance_m(load_kg, sizing) if load_kg else None
+    return ScenarioPlan(name, ts_s, r, d, switches, start, t_eval, release, mode, dout, step, rel)
