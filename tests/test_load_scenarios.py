@@ -66,8 +66,15 @@ def test_parameter_change_on_seed_plants_and_model_files(tmp_path):
     recs, _ = replay(plant_models("seed-arx"), ["autopilot", "pid"], "parameter-change", 0.4, rcfg=QUIET)
     assert all(r["plant_switched"] and r["load_mode"] == "parameter-change" for r in recs)
     assert "Figure 4.2" in recs[0]["note"] and "-1.8000 -> -1.7625" in recs[0]["note"]
-    # noise-free at equilibrium, the switch alone moves nothing (both at the same equilibrium)
-    assert recs[0]["max_error_m"] == pytest.approx(0.0, abs=1e-9)
+    # the combined load: the switch (both models at the same equilibrium) and the release's force,
+    # the input step m_L g / (M K) = 0.4 x 9.80665 / 8.15 = 0.481 m; the autopilot alone keeps
+    # DC gain x 0.481 m as its steady-state error; 0.3 kg and 0.4 kg differ by the force's ratio
+    assert recs[0]["load_step_m"] == pytest.approx(0.4 * 9.80665 / 8.15, rel=1e-9)
+    assert "with the force, an input step of +0.481 m" in recs[0]["note"]
+    assert recs[0]["steady_state_error_m"] == pytest.approx(0.481, abs=0.005)
+    light, _ = replay(plant_models("seed-arx"), ["autopilot", "pid"], "parameter-change", 0.3, rcfg=QUIET)
+    assert light[0]["steady_state_error_m"] == pytest.approx(0.75 * recs[0]["steady_state_error_m"], rel=0.01)
+    assert light[1]["max_error_m"] < recs[1]["max_error_m"]
     pick = dataclasses.replace(QUIET, load_direction="pick")
     recs, _ = replay(plant_models("seed-arx"), ["pid"], "parameter-change", 0.4, rcfg=pick)
     assert "pick-up" in recs[0]["note"] and "-1.8000 -> -1.8319" in recs[0]["note"]

@@ -367,11 +367,12 @@ def test_admc_record_has_the_perturbation_and_the_calibrated_map():
     before = dataclasses.replace(SEED_PLANT, ts_s=0.01)
     after = ArxModel(2, 2, 1, a=(-1.76, 0.88 ** 2), b=(0.0, 1 - 1.76 + 0.88 ** 2), ts_s=0.01)
     models = ReplayModels("sw", None, before, before, after)
-    recs, traces = replay(models, ["admc", "dmc"], "dropoff", None, rcfg=ReplayConfig(noise_m=0.0, altitude_m=2.0))
+    recs, traces = replay(models, ["admc", "dmc"], "dropoff", None, params={"admc": {"mechanism": "plant"}},
+                          rcfg=ReplayConfig(noise_m=0.0, altitude_m=2.0))
     admc = recs[0]
     assert admc["excitation_m"] == 0.02 and recs[1]["excitation_m"] is None
     from logtool.control.admc import calibrated_k_gain
 
     assert admc["k_gain"] == pytest.approx(calibrated_k_gain(before, after, 5)["k_gain"])
-    assert "supervisor calibrated on the before/after models: a1 -1.8000 -> -1.7600" in admc["note"]
+    assert "plant mechanism, supervisor calibrated on the before/after models: a1 -1.8000 -> -1.7600" in admc["note"]
     assert len(traces[0]["k"]) == len(traces[0]["t_s"]) and "k" not in traces[1]

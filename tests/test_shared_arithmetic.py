@@ -51,6 +51,9 @@ def test_golden_has_every_entry(recomputed, golden):
 # From ``P(0) = 1000 I`` the first updates cancel entries of size 1000 down to
 # 1e-3, which turns that ulp into at most 1e-7 relative on the trajectories
 # (9e-8 measured), six orders below the RLS's own scatter.
+# ``loop_admc``, ``loop_admc-smooth`` and their ``indices_``: re-recorded (these four keys only) when
+# the supervisor's ``set_scale`` began rebuilding the free response (the plant mechanism, issue 20);
+# the builder runs them with ``mechanism="plant"``, the form they were recorded with.
 # ``refine_keep_dc`` stops scipy's least_squares after 30
 # evaluations, far from its optimum, where the finite-difference Jacobian turns
 # an ulp of the residual into a different path (1.7e-5 relative after A(1) was

@@ -597,8 +597,13 @@ def _run_one(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: R
                                           if gains is not None else None, gain=theta)
     cal_note = ""
     if row.supervised and "k_gain" not in cparams:
-        cal_note = _calibrate_supervisor(ctrl, setup.plants.get("before"), setup.plants.get("after"),
-                                         setup.sp.release_step_m)
+        rel = setup.sp.release_step_m
+        if setup.sp.load_mode == "release-response" and getattr(ctrl, "mechanism", None) == "disturbance":
+            # the identified disturbance model: the flight's release response, k = 1 for that release
+            m = ctrl.every
+            ctrl.set_disturbance_model(models.release_response(ctrl.n * m + 1)[m::m])
+            rel = 1.0
+        cal_note = _calibrate_supervisor(ctrl, setup.plants.get("before"), setup.plants.get("after"), rel)
     sp = setup.sp
     res = run_loop(ctrl, setup.start_model, sp.reference_m, setup.ts, setup.alt, disturbance_m=sp.disturbance_m,
                    switches=setup.switches, noise=setup.noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,

@@ -131,10 +131,10 @@ def _loop_part(out: dict) -> None:
     d[350:] = -0.3
     makers = {
         "dmc": lambda: DMC(0.01, plant, config=make_config("dmc")),
-        "admc": lambda: ADMC(0.01, plant, config=make_config("admc", warmup_s=1.0)),
+        "admc": lambda: ADMC(0.01, plant, config=make_config("admc", warmup_s=1.0, mechanism="plant")),
         "admc-full": lambda: ADMC(0.01, plant, config=make_config("admc", mode="full", warmup_s=1.0,
                                                                   update_every=20)),
-        "admc-smooth": lambda: ADMC(0.01, plant, config=make_config("admc-smooth", warmup_s=1.0),
+        "admc-smooth": lambda: ADMC(0.01, plant, config=make_config("admc-smooth", warmup_s=1.0, mechanism="plant"),
                                     name="admc-smooth"),
         "mrac": lambda: MRAC(0.01, plant, config=make_config("mrac")),
     }
