@@ -227,3 +227,48 @@ def test_input_step_sized_from_an_old_arducopter_log(tmp_path):
     z = load_replay_models(tmp_path / "m.json").load_sizing()
     assert z.stiffness_s2 == pytest.approx(5.0) and "copter-3.3-althold.bin" in z.source
     assert z.mass_kg == pytest.approx(0.55) and "assumed" in z.source  # a log holds no mass
+
+
+def test_config_plant_ts_is_honoured(tmp_path):
+    """`replay.plant_ts_s` in --config sets the seed plants' sample time (docs/replay.md); the flag wins."""
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps({"replay": {"plant_ts_s": 0.025, "noise_m": 0.0, "timing": False}}))
+    r = runner.invoke(app, ["evaluate", "--plant", "seed-arx", "--controllers", "pid", "--scenario", "input-step",
+                            "--load", "0.4", "--config", str(cfg), "-o", str(tmp_path / "a"), "--json"])
+    assert r.exit_code == 0, r.output
+    recs = read_json(tmp_path / "a" / "results.json", "logtool.results", 1)["records"]
+    assert [x["ts_s"] for x in recs] == [0.025]
+    r = runner.invoke(app, ["evaluate", "--plant", "seed-arx", "--controllers", "pid", "--scenario", "input-step",
+                            "--load", "0.4", "--config", str(cfg), "--plant-ts", "0.05", "-o", str(tmp_path / "b")])
+    assert r.exit_code == 0, r.output
+    assert [x["ts_s"] for x in read_json(tmp_path / "b" / "results.json", "logtool.results", 1)["records"]] == [0.05]
+
+
+def test_assumed_mass_is_printed_and_reported(tmp_path):
+    """A model file identified from an ArduCopter 3.3 log: K = THR_ALT_P 1.0 x THR_RATE_P 5.0 from the log,
+    the mass assumed (a DataFlash log holds none): evaluate warns, the report shows it by the replays."""
+    from conftest import real_log
+
+    log = real_log("copter-3.3-althold.bin")
+    write_json(tmp_path / "m.json", {"arx": seed_plant("seed-arx").to_dict(), "source": {"logs": [{"path": str(log)}]}},
+               "logtool.model", 1)
+    r = runner.invoke(app, ["evaluate", str(tmp_path / "m.json"), "--controllers", "pid", "--scenario", "input-step",
+                            "--load", "0.3", "--no-timing", "-o", str(tmp_path / "ev")])
+    assert r.exit_code == 0, r.output
+    # 0.3 kg x 9.80665 / (0.55 kg x 5 s^-2) = 1.070 m
+    assert "warning: " in r.stderr and "assumed vehicle mass M 0.55 kg" in r.stderr, r.stderr
+    assert "the 0.3-kg load as a +1.070-m step" in r.stderr
+    assert "assumed inner-loop stiffness" not in r.stderr  # the log holds K
+    assert "assumed measurement noise 0.02 m" in r.stderr  # no validation data in this model file
+    doc = read_json(tmp_path / "ev" / "results.json", "logtool.results", 1)
+    assert any("assumed vehicle mass M 0.55 kg" in a for a in doc["assumptions"])
+    r = runner.invoke(app, ["report", str(tmp_path / "ev"), "-o", str(tmp_path / "rep")])
+    assert r.exit_code == 0, r.output
+    html = (tmp_path / "rep" / "index.html").read_text(encoding="utf-8")
+    assert "Assumed in these replays" in html and "assumed vehicle mass M 0.55 kg" in html
+    # given in --config, the mass is no longer assumed
+    cfg = tmp_path / "c.json"
+    cfg.write_text(json.dumps({"replay": {"vehicle_mass_kg": 1.2, "noise_m": 0.01}}))
+    r = runner.invoke(app, ["evaluate", str(tmp_path / "m.json"), "--controllers", "pid", "--scenario", "input-step",
+                            "--load", "0.3", "--no-timing", "--config", str(cfg), "-o", str(tmp_path / "ev2")])
+    assert r.exit_code == 0 and "assumed" not in r.stderr, r.stderr

@@ -202,6 +202,9 @@ class LoadSizing:
     mass_kg: float = SIM_MASS_KG
     stiffness_s2: float = SIM_STIFFNESS_S2
     source: str = "the bundled simulator's vehicle (M 0.55 kg, K = PSC_POSZ_P 0.4 x PSC_VELZ_P 4.0 = 1.6 s^-2)"
+    #: whether ``M`` / ``K`` are assumed (not the flown vehicle's, not given): :func:`assumptions` names them
+    mass_assumed: bool = True
+    stiffness_assumed: bool = True
 
     def with_config(self, cfg: ReplayConfig) -> "LoadSizing":
         """Values given in the ``replay`` section win."""
@@ -211,10 +214,35 @@ class LoadSizing:
         src = "; ".join(x for x in (f"M {m:g} kg from the replay settings" if m is not None else "",
                                     f"K {k:g} s^-2 from the replay settings" if k is not None else "",
                                     f"otherwise {self.source}" if (m is None or k is None) else "") if x)
-        return LoadSizing(self.mass_kg if m is None else float(m), self.stiffness_s2 if k is None else float(k), src)
+        return LoadSizing(self.mass_kg if m is None else float(m), self.stiffness_s2 if k is None else float(k), src,
+                          self.mass_assumed and m is None, self.stiffness_assumed and k is None)
 
     def describe(self) -> str:
         return f"M {self.mass_kg:.4g} kg, K {self.stiffness_s2:.4g} s^-2: {self.source}"
+
+
+def assumptions(sizing: LoadSizing | None, cfg: ReplayConfig, *, load_kg: float | None = None,
+                step_m: float | None = None, noise_m: float | None = None) -> list[str]:
+    """One line per quantity of a replay that is assumed, not measured nor given (the console's warnings,
+    the report's note beside the replay figures).
+
+    ``sizing``: what sized the load, when a load was sized from its mass (``step_m`` its equivalent
+    command offset, m); ``noise_m``: the measurement noise used when it was a default (neither the
+    ``replay`` section's ``noise_m`` nor the model file's validation residuals gave it).
+    """
+    out = []
+    what = (f"it sizes the {load_kg:g}-kg load as a {step_m:+.3f}-m step" if load_kg is not None and step_m is not None
+            else "it sizes the load")
+    if sizing is not None and sizing.mass_assumed:
+        out.append(f"assumed vehicle mass M {sizing.mass_kg:.4g} kg ({sizing.source}); {what}: "
+                   "give replay.vehicle_mass_kg in --config")
+    if sizing is not None and sizing.stiffness_assumed:
+        out.append(f"assumed inner-loop stiffness K {sizing.stiffness_s2:.4g} s^-2 ({sizing.source}); {what}: "
+                   "give replay.inner_stiffness_s2 in --config")
+    if noise_m is not None and cfg.noise_m is None:
+        out.append(f"assumed measurement noise {noise_m:g} m (standard deviation; no validation residuals in "
+                   "the model file): give replay.noise_m in --config")
+    return out
 
 
 def _sizing(sizing) -> LoadSizing:

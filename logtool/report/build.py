@@ -452,6 +452,9 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
                              alt="replay", caption="Each controller's response and command on the "
                                                    "identified plant (seed's Figure 4.17)."))
     body = [H.figrow(body)] if body else []
+    assumed = list(dict.fromkeys(a for rf in inputs.results for a in (rf.doc.get("assumptions") or ())))
+    if assumed:  # what the figures and tables below depend on without having been measured or given
+        body.append(H.note("Assumed in these replays (logtool evaluate's warnings): " + "; ".join(assumed) + "."))
     if len(groups) > len(picked):
         body.append(H.note(f"One replay figure for each scenario and load (at most {max_replays}); the "
                            f"{len(groups) - len(picked)} other replays are in the tables below."))

@@ -106,7 +106,8 @@ def make_settings(controllers, scenario: str = "dropoff", load=None, config=None
         raise ConfigError(f"--plant-ts {plant_ts!r}: expected a positive sample time in seconds")
     return Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
                     controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
-                    load_channel=load_channel, force=force, boot=boot, plants=plants, plant_ts_s=plant_ts)
+                    load_channel=load_channel, force=force, boot=boot, plants=plants,
+                    plant_ts_s=plant_ts if plant_ts is not None else rcfg.plant_ts_s)  # the flag wins over --config
 
 
 def read_config(path: str | os.PathLike | None) -> tuple[dict, ReplayConfig]:
@@ -157,6 +158,17 @@ def model_verdict(path) -> tuple[str | None, list]:
     return (v if v in ("accepted", "caution", "rejected") else None), list(doc.get("verdict_reasons") or [])
 
 
+def _assumed(path: str, models, s: Settings, load: float | None, recs: list[dict]) -> list[str]:
+    """The replay's assumed quantities (:func:`logtool.replay.scenarios.assumptions`), each naming ``path``."""
+    from ..replay.run import DEFAULT_NOISE_M
+    from ..replay.scenarios import assumptions
+
+    step = next((r.get("load_step_m") for r in recs if r.get("load_step_m") is not None), None)
+    sizing = models.load_sizing().with_config(s.rcfg) if step is not None else None
+    noise = DEFAULT_NOISE_M if models.noise_m is None else None
+    return [f"{path}: {line}" for line in assumptions(sizing, s.rcfg, load_kg=load, step_m=step, noise_m=noise)]
+
+
 def _task_model(path: str, s: Settings, load: float | None, plant: bool = False) -> dict:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -167,7 +179,10 @@ def _task_model(path: str, s: Settings, load: float | None, plant: bool = False)
         verdict = None if plant else model_verdict(path)[0]
         for r in recs:
             r["model_verdict"] = verdict
-    return {"records": recs, "traces": traces, "warnings": [str(w.message) for w in caught]}
+        assumed = _assumed(path, models, s, load, recs)
+        for line in assumed:
+            warnings.warn(line, LogtoolWarning, stacklevel=2)
+    return {"records": recs, "traces": traces, "warnings": [str(w.message) for w in caught], "assumptions": assumed}
 
 
 def _task_log(path: str, s: Settings, sha256: str) -> dict:
@@ -253,6 +268,7 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
     weights = [1 if t[0] == "log" else len(s.controllers) for t in tasks]
     results = run_jobs(_run, tasks, jobs=jobs, progress=progress, weights=weights)
     records, traces, flights, skipped, failed = [], [], [], [], []
+    assumed = list(dict.fromkeys(a for res in results for a in res.get("assumptions", ())))
     for res in results:
         for msg in res.get("warnings", []):
             warnings.warn(msg, LogtoolWarning, stacklevel=2)
@@ -281,6 +297,7 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
         "traces": traces,
         "skipped": skipped,
         "failed": failed,  # inputs that could not be read: evaluate exits 1 after writing the rest
+        "assumptions": assumed,  # the replays' assumed quantities (the report shows them by the replays)
     }
 
 

@@ -65,7 +65,8 @@ def _flown_sizing(log: str | None, model_path: Path) -> LoadSizing | None:
             mass, msrc = found[0], f"M {found[0]:g} kg from the sidecar {found[1]}"
         return LoadSizing(mass, float(pz) * float(vz),
                           f"the flown vehicle: K = position P {pz:.3g} x climb-rate P {vz:.3g} (PSC_POSZ_P x PSC_VELZ_P "
-                          f"or their older names) from {cand.name}; {msrc}")
+                          f"or their older names) from {cand.name}; {msrc}", mass_assumed=found is None,
+                          stiffness_assumed=False)
     return None
 
 
