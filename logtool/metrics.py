@@ -22,15 +22,26 @@ release, or the reference change) to the end of the window:
     window keeps E_M meaningful when the output never leaves the band (T_C = 0)
     or never settles.
 ``overshoot_pct`` (O_V)
-    The seed's definition taken literally: "the difference between
-    steady-state measured output and the maximum measured output reached after
-    disturbance application, as a percentage of the steady-state output",
-    ``100 * max(0, max_t d (y(t) - y_ss)) / |y_ss|`` where ``d`` is the
-    direction of the excursion: the sign of ``y_ss - y(t0)`` when the output
-    moved by more than the band (a reference step, or a drop-off that leaves a
-    steady-state error), else the sign of ``y - r`` at the largest error.  ``y_ss`` is the
-    absolute altitude, so O_V depends on the hover height, as in the seed's
-    Table 4.3 (its values match altitudes of 1.5-3.5 m).  NaN when
+    The seed's definition, "the difference between steady-state measured
+    output and the maximum measured output reached after disturbance
+    application, as a percentage of the steady-state output" (section 4.5.2),
+    counted beyond the band, so that it does not flip on noise:
+    ``100 * max(0, max_t d (y(t) - y_ss) - band_m) / |y_ss|``.  ``d`` is the
+    direction of the excursion: for a reference step (the reference moves by
+    more than the band in the window, or starts more than the band away from
+    the output) the sign of that move, the overshoot being past the new
+    set-point; else (a disturbance) the sign of ``y - r(t0)`` at the largest
+    ``|y - r(t0)|``, the direction of its peak (E_M's sample).  Both are read
+    off quantities that noise does not move across a threshold (the
+    reference and a step larger than the band; the disturbance's peak, which
+    for any O_V > 0 lies more than the band beyond ``y_ss``), and an
+    excursion inside the band (noise, or a response that never left it)
+    counts 0 either way; so the measured and the filtered altitude give
+    nearly the same O_V.  (logtool's first reading took ``d`` from ``y_ss - y(t0)``, the
+    first sample's noise deciding it, and counted from ``y_ss`` itself:
+    ``mrac_300g_s1`` scored 12.23 % measured and 0.05 % filtered.)  ``y_ss``
+    is the absolute altitude, so O_V depends on the hover height, as in the
+    seed's Table 4.3 (its values match altitudes of 1.5-3.5 m).  NaN when
     ``|y_ss| < 1e-9``.
 ``iae``, ``ise``, ``itae``
     ``sum |e| dt``, ``sum e^2 dt``, ``sum (t - t0) |e| dt`` on the sample grid
@@ -142,17 +153,7 @@ def compute_indices(
         tc, settled = float(t[k_last] - t0), True
     e_max = float(np.max(np.abs(e)))
     ess = abs(float(r[-1]) - y_ss)
-    if direction is None:
-        moved = y_ss - float(y[0])
-        if abs(moved) > band_m:
-            d = math.copysign(1.0, moved)
-        else:
-            k = int(np.argmax(np.abs(e)))
-            d = math.copysign(1.0, -e[k]) if e[k] != 0 else 1.0
-    else:
-        d = math.copysign(1.0, direction)
-    peak = float(np.max(d * (y - y_ss)))
-    ov = 100.0 * max(0.0, peak) / abs(y_ss) if abs(y_ss) >= 1e-9 else math.nan
+    ov = _overshoot_pct(y, r, y_ss, band_m, direction)
     ae = np.abs(e)
     iae = float(np.sum(ae) * dt)
     ise = float(np.sum(e * e) * dt)
@@ -178,3 +179,21 @@ def compute_indices(
         steady_state_m=y_ss,
         settled=settled,
     )
+
+
+def _overshoot_pct(y: np.ndarray, r: np.ndarray, y_ss: float, band_m: float, direction: float | None) -> float:
+    """O_V beyond the band (module docstring): ``100 max(0, max d (y - y_ss) - band) / |y_ss|``."""
+    if abs(y_ss) < 1e-9:
+        return math.nan
+    r0 = float(r[0])
+    if direction is not None:
+        d = math.copysign(1.0, direction)
+    elif abs(float(r[-1]) - r0) > band_m:
+        d = math.copysign(1.0, float(r[-1]) - r0)
+    elif abs(r0 - float(y[0])) > band_m:  # the reference has just moved away from the output
+        d = math.copysign(1.0, r0 - float(y[0]))
+    else:
+        k = int(np.argmax(np.abs(y - r0)))
+        d = math.copysign(1.0, float(y[k]) - r0) if y[k] != r0 else 1.0
+    peak = float(np.max(d * (y - y_ss))) - band_m
+    return 100.0 * max(0.0, peak) / abs(y_ss)

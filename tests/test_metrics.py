@@ -38,8 +38,8 @@ def test_dropoff_indices_by_construction():
     assert ix.settled
     # E_M: the peak |r - y| = |2 - 3.5| = 1.5 m before steady state.
     assert ix.max_error_m == pytest.approx(1.5)
-    # O_V (seed's definition): (3.5 - 3.0) / 3.0 = 16.67 percent.
-    assert ix.overshoot_pct == pytest.approx(100 * 0.5 / 3.0)
+    # O_V (seed's definition, beyond the +/-0.15 m band): (3.5 - 3.0 - 0.15) / 3.0 = 11.67 percent.
+    assert ix.overshoot_pct == pytest.approx(100 * 0.35 / 3.0)
     assert ix.control_effort == pytest.approx(1.0)
 
 
@@ -63,7 +63,7 @@ def test_reference_step_overshoot():
     y = np.where(t < 0.5, 1.2, 1.0)
     y[0] = 0.0
     ix = compute_indices(t, y, np.where(t >= 0, 1.0, 0.0), t0_s=0.0)
-    assert ix.overshoot_pct == pytest.approx(20.0)
+    assert ix.overshoot_pct == pytest.approx(20.0 - 15.0)  # 0.2 m past 1.0 m, 0.15 m of it inside the band
     assert ix.compensation_time_s == pytest.approx(0.5)
     assert ix.max_error_m == pytest.approx(1.0)
 
@@ -103,3 +103,29 @@ def test_bad_shapes_are_config_errors():
     # a reference given as a column still counts per sample
     ix = compute_indices(t, y, np.full((t.size, 1), 2.0), t0_s=1.0)
     assert ix.steady_state_error_m == pytest.approx(1.0)
+
+
+def test_overshoot_does_not_flip_on_noise():
+    """The drop-off of dropoff_signal with 0.02 m noise, and the same noise-free: the first sample's noise
+    no longer decides the direction; a response that never leaves the band has O_V 0 whatever the noise."""
+    t, y = dropoff_signal()
+    clean = compute_indices(t, y, 2.0, t0_s=1.0).overshoot_pct
+    for seed in range(5):
+        noisy = y + np.random.default_rng(seed).normal(0.0, 0.02, y.size)
+        assert compute_indices(t, noisy, 2.0, t0_s=1.0).overshoot_pct == pytest.approx(clean, abs=2.5)
+        flat = 2.0 + np.random.default_rng(seed).normal(0.0, 0.02, y.size)
+        assert compute_indices(t, flat, 2.0, t0_s=1.0).overshoot_pct == 0.0
+
+
+def test_overshoot_of_a_sample_flight_agrees_measured_and_filtered():
+    """``sample_logs/mrac_300g_s1.bin``: the first reading of O_V scored 12.23 % on the measured altitude and
+    0.05 % on the filtered one (Table 4.3's row read 11.70 +/- 10.07); now 7.55 % and 7.51 % (measured)."""
+    from pathlib import Path
+
+    from logtool.workflows.flight import evaluate_log
+
+    path = Path(__file__).resolve().parents[1] / "sample_logs" / "mrac_300g_s1.bin"
+    _, recs, skip = evaluate_log(path)
+    assert skip is None
+    ov = {r["signal"]: r["overshoot_pct"] for r in recs}
+    assert ov["measured"] == pytest.approx(7.55, abs=0.01) and ov["filtered"] == pytest.approx(7.51, abs=0.01)

@@ -54,6 +54,8 @@ def test_golden_has_every_entry(recomputed, golden):
 # ``loop_admc``, ``loop_admc-smooth`` and their ``indices_``: re-recorded (these four keys only) when
 # the supervisor's ``set_scale`` began rebuilding the free response (the plant mechanism, issue 20);
 # the builder runs them with ``mechanism="plant"``, the form they were recorded with.
+# ``indices_*`` (entry 3) and ``log_flight_scores`` (entries 5 and 16): O_V alone re-recorded when it
+# became the overshoot beyond the band (logtool.metrics, issue 20); every other entry unchanged.
 # ``refine_keep_dc`` stops scipy's least_squares after 30
 # evaluations, far from its optimum, where the finite-difference Jacobian turns
 # an ulp of the residual into a different path (1.7e-5 relative after A(1) was
