@@ -13,13 +13,13 @@ from rich.table import Table
 
 from .app import app
 
-_STYLE = {"reproduced": "green", "partly": "yellow", "not reproduced": "red"}
+_STYLE = {"reproduced": "green", "partly": "yellow", "not reproduced": "red", "not comparable": "blue"}
 
 
 def print_rows(rows, console: Console) -> None:
     """The claims table: claim, section, seed, logtool, status, why."""
     t = Table(title="Seed reproduction (Chikasha 2018) beside logtool", show_lines=True,
-              caption="status: reproduced | partly | not reproduced; why: the reason in numbers")
+              caption="status: reproduced | partly | not reproduced | not comparable; why: the reason in numbers")
     for col in ("claim", "section", "seed value", "logtool value", "status", "why"):
         t.add_column(col, overflow="fold")
     for r in rows:

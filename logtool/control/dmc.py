@@ -284,7 +284,16 @@ class DMC:
         return self.n
 
     def reset(self, reference_m: float = 0.0, measurement_m: float = 0.0) -> None:
-        """Flat free response at the measurement, ``u = r``, no disturbance history."""
+        """Flat free response at the measurement, ``u = r``, no disturbance history.
+
+        ``u = r`` is bumpless where the command before the controller took over
+        was the reference (the simulator engages it so; the replay starts at the
+        equilibrium ``y = r`` of a retrimmed plant).  It is also a move of ``r -
+        u_before`` that the free response does not hold, so a step "from rest"
+        must reset at the rest reference and step afterwards: reset at ``r = 1``
+        with ``y = 0`` is a hidden +1 m move (``logtool reproduce``'s section
+        3.2.10 row resets at 0 and steps at sample 1).
+        """
         self._f.fill(float(measurement_m))
         self.u_prev = float(reference_m)
         self._base = self.u_prev

@@ -610,7 +610,7 @@ def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
                       table_id="inputs", text_columns=(0, 1, 2, 3)))
 
 
-_STATUS_CLASS = {"reproduced": "pass", "partly": "warn", "not reproduced": "fail"}
+_STATUS_CLASS = {"reproduced": "pass", "partly": "warn", "not reproduced": "fail", "not comparable": ""}
 
 
 def _reproduce_section(inputs: D.ReportInputs, figs: _Figures) -> str:
@@ -625,7 +625,8 @@ def _reproduce_section(inputs: D.ReportInputs, figs: _Figures) -> str:
               r.get("why", "")] for r in rows],
             caption=f"The dissertation's checkable claims beside logtool's values ({f.path.name})",
             table_id="reproduce", text_columns=(0, 1, 2, 3, 4, 5), wrap_columns=(3, 5)))
-        counts = {s: sum(r.get("status") == s for r in rows) for s in ("reproduced", "partly", "not reproduced")}
+        counts = {s: sum(r.get("status") == s for r in rows) for s in ("reproduced", "partly", "not reproduced",
+                                                                       "not comparable")}
         body.append(H.note(", ".join(f"{n} {s}" for s, n in counts.items()) + "."))
         fig42 = f.doc.get("figure_4_2") or {}
         if fig42.get("panels"):
