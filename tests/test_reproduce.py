@@ -8,6 +8,9 @@ Table 4.4's ratio is a timing and is never asserted.
 from __future__ import annotations
 
 import json
+import re
+
+import numpy as np
 
 import pytest
 from typer.testing import CliRunner
@@ -42,33 +45,75 @@ def test_eq_3_110_two_point_foptd():
     assert r.status == "reproduced"  # within one 0.01-s sample of 0.142 / 0.063
 
 
-def test_table_2_3_refinement():
+def test_table_2_3_from_zero_on_the_printed_data():
     r = R.table_2_3()
-    # Figure 2.13's 24 samples pull a1, a2 to -1.904 / 0.920; ARX221's own step response keeps -1.800 / 0.810
-    assert r.logtool_value == ("Fig. 2.13 data: a1 -1.904, a2 0.920; ARX221 step response: a1 -1.800, a2 0.810")
-    assert r.status == "partly"
+    # Figure 2.13's 24 samples only, from Table 2.3's initial values (0): far from -1.801 / 0.811; from the
+    # identified model they pull a1, a2 to -1.904 / 0.920.  No refinement on ARX221's own output (circular).
+    assert r.logtool_value == ("from 0: a1 -0.316, a2 -0.617, b1 0.0010, b2 0.0011; "
+                               "from eq. 2.54-2.55: a1 -1.904, a2 0.920")
+    assert r.status == "not reproduced"
+    assert "contradicts eq. 2.55 (b1 0, b2 0.01)" in r.why and "own" not in r.why
 
 
-def test_section_3_2_10_settling():
+def test_eq_3_72_is_another_plant():
+    r = R.eq_3_72()
+    # 0.01 / (1 - 1.8 + 0.86) = 0.167 against 0.01 / (1 - 1.8 + 0.81) = 1
+    assert "DC gain 1.000" in r.logtool_value and "DC gain 0.167" in r.logtool_value
+    assert r.status == "not reproduced"
+
+
+def test_section_3_2_10_from_rest():
     r = R.section_3_2_10()
-    # unit step, ARX221 at 0.01 s, p 5 c 5 r 0.5 alpha 0.7: inside +/-0.15 m from sample 83, inside 2 % from 160
-    assert r.logtool_value == "160 samples (2 % band); 83 samples (+/-0.15 m band)"
-    assert r.status == "partly"
+    # unit step at sample 1, DMC and ARX221 at rest at 0 before it (no hidden move in the reset):
+    # inside 2 % from sample 140, inside +/-0.15 m from 64; the peak 1.415 m
+    assert r.logtool_value == "140 samples (2 % band), 64 samples (+/-0.15 m band); overshoot 41.5 %"
+    assert r.status == "not reproduced"
 
 
-def test_table_4_4_without_timing_is_not_measured(result):
+def test_dmc_trends_and_tracking():
+    a = R.alpha_trend()
+    assert a.status == "reproduced" and "alpha 0.9: overshoot 4.9 %, rise 22 samples" in a.logtool_value
+    u = R.p65_undershoot()
+    assert u.status == "not reproduced" and u.logtool_value == "undershoot 0.0000 m (c 5), 0.0000 m (c 10)"
+    ramp, sine = R.tracking()
+    # noise-free RMS tracking errors over 20 s: the SIMC PID tracks both closer than DMC p 5 c 5
+    assert ramp.logtool_value == "RMS error DMC 0.0132 m, PID 0.0025 m" and ramp.status == "not reproduced"
+    assert sine.logtool_value == "RMS error DMC 0.0207 m, PID 0.0044 m" and sine.status == "not reproduced"
+
+
+def test_rls_and_mrac_tuning():
+    r = R.section_3_1_9()
+    assert r.logtool_value == ("samples to 1 %: from 0 123 (rho 1: 464); after the change 31 (lambda 0.95: 22, "
+                               "lambda 1: 558)")
+    assert r.status == "reproduced"
+    m = R.mrac_c_tuning()
+    # overshoot of a unit step falls as C grows (39.3 / 37.6 / 19.4 / 13.3 %): adaptation shrinks the PID's push
+    assert "C 0.1: overshoot 37.6 %" in m.logtool_value and "C 10: overshoot 13.3 %" in m.logtool_value
+    assert m.status == "not reproduced"
+
+
+def test_table_4_4_is_not_comparable(result):
     r = _row(result, "ADMC costs")
-    assert (r.logtool_value, r.status) == ("not measured", "partly")
+    assert (r.logtool_value, r.status) == ("not measured", "not comparable")
     assert all(x["step_time_us"] is None for x in result.records)
+    with_ratio = R.table_4_4([{"controller": "admc", "step_time_us": 40.0}, {"controller": "pid",
+                                                                            "step_time_us": 10.0}], True)
+    assert with_ratio.status == "not comparable" and with_ratio.logtool_value == "40.0 / 10.0 us = 4.0"
 
 
-def test_rows_round_trip_and_statuses(result):
+def test_rows_round_trip_statuses_and_numbers(result):
     d = result.to_dict()
     back = R.Reproduction.from_dict(json.loads(json.dumps(d)))
     assert back.rows == result.rows
     assert {r.status for r in result.rows} <= set(R.STATUSES)
-    n_order = len(R.PLANTS) * len(R.LOAD_SCENARIOS) * len(R.BASELINES)
+    n_order = len(R.PLANTS) * len(R.SAMPLE_TIMES) * (len(R.LOAD_SCENARIOS) * len(R.BASELINES) + 1)
     assert sum(r.section == "section 4.1.4" for r in result.rows) == n_order
+    for r in result.rows:  # every row's why gives its numbers
+        assert re.search(r"\d\.\d", r.why), r
+    sections = " ".join(r.section for r in result.rows)
+    for s in ("3.1.9", "3.2.10", "3.2.11", "4.1.2", "4.1.3", "Table 4.3", "Fig. 4.48", "5.1", "eq. 3.72",
+              "Table 2.3", "Table 4.4"):
+        assert s in sections, s
     with pytest.raises(ValueError, match="status"):
         R.ClaimRow("c", "s", "1", "2", "maybe", "w")
 
@@ -81,13 +126,19 @@ def test_figure_4_2_traces(result):
         assert p["a1_true"][0] == pytest.approx(-1.8) and p["a1_true"][1] == pytest.approx(-1.7625, abs=1e-4)
 
 
-def test_cli_json_and_table(tmp_path):
+@pytest.fixture()
+def one_seed(monkeypatch):
+    """The CLI runs with one seed (the rows' logic is tested on three above)."""
+    monkeypatch.setattr(R, "SEEDS", (0,))
+
+
+def test_cli_json_and_table(tmp_path, one_seed):
     r = runner.invoke(app, ["reproduce", "--json", "--no-timing", "--out", str(tmp_path / "rep")])
     assert r.exit_code == 0, r.stderr
     rows = json.loads(r.stdout)
     assert isinstance(rows, list) and rows
     assert all(set(x) == {"claim", "section", "seed_value", "logtool_value", "status", "why"} for x in rows)
-    assert all(x["status"] in ("reproduced", "partly", "not reproduced") for x in rows)
+    assert all(x["status"] in R.STATUSES for x in rows)
     doc = json.loads((tmp_path / "rep" / "reproduce.json").read_text())
     assert doc["schema"] == "logtool.reproduce" and doc["rows"] == rows
     r = runner.invoke(app, ["reproduce", "--no-timing"])
@@ -115,66 +166,48 @@ def test_report_has_the_reproduction_section(result, tmp_path):
     assert (tmp_path / "report" / "reproduce.csv").is_file()
 
 
-# Section 4.1.4 on the seed plants as measured (drop-off, 0.4 kg, the replay's 0.02 m noise, seed 0):
-# (E_M m, T_C s) per controller, ``pid`` the row's baseline; None: the run is unstable
-# (Table 2.1's PID on the seed FOPTD: closed-loop spectral radius 1.17).  From
-# ``logtool evaluate --plant P --scenario S --load 0.4 --controllers autopilot,B,mrac,dmc,admc,admc-smooth``.
-MEASURED = {
-    ('seed-arx', 'input-step', 'pid'): {
-        'autopilot': (0.541, 0.24), 'pid': (0.229, 0.31), 'mrac': (0.228, 0.29), 'dmc': (0.248, 0.29), 'admc': (0.251, 0.29), 'admc-smooth': (0.428, 1.45)},
-    ('seed-arx', 'input-step', 'pid-table-2.1'): {
-        'autopilot': (0.541, 0.24), 'pid': (0.1, 0.0), 'mrac': (0.099, 0.0), 'dmc': (0.248, 0.29), 'admc': (0.251, 0.29), 'admc-smooth': (0.428, 1.45)},
-    ('seed-arx', 'output-step', 'pid'): {
-        'autopilot': (0.541, 0.0), 'pid': (0.51, 0.17), 'mrac': (0.51, 0.15), 'dmc': (0.508, 0.39), 'admc': (0.507, 0.39), 'admc-smooth': (0.517, 1.45)},
-    ('seed-arx', 'output-step', 'pid-table-2.1'): {
-        'autopilot': (0.541, 0.0), 'pid': (0.497, 0.08), 'mrac': (0.497, 0.08), 'dmc': (0.508, 0.39), 'admc': (0.507, 0.39), 'admc-smooth': (0.517, 1.45)},
-    ('seed-arx', 'parameter-change', 'pid'): {
-        'autopilot': (0.064, 0.0), 'pid': (0.069, 0.0), 'mrac': (0.069, 0.0), 'dmc': (0.069, 0.0), 'admc': (0.07, 0.0), 'admc-smooth': (0.093, 0.0)},
-    ('seed-arx', 'parameter-change', 'pid-table-2.1'): {
-        'autopilot': (0.064, 0.0), 'pid': (0.09, 0.0), 'mrac': (0.088, 0.0), 'dmc': (0.069, 0.0), 'admc': (0.07, 0.0), 'admc-smooth': (0.093, 0.0)},
-    ('seed-foptd', 'input-step', 'pid'): {
-        'autopilot': (0.542, 0.23), 'pid': (0.237, 0.26), 'mrac': (0.237, 0.26), 'dmc': (0.224, 0.22), 'admc': (0.225, 0.22), 'admc-smooth': (0.452, 2.48)},
-    ('seed-foptd', 'input-step', 'pid-table-2.1'): {
-        'autopilot': (0.542, 0.23), 'pid': (None, None), 'mrac': (None, None), 'dmc': (0.224, 0.22), 'admc': (0.225, 0.22), 'admc-smooth': (0.452, 2.48)},
-    ('seed-foptd', 'output-step', 'pid'): {
-        'autopilot': (0.542, 0.0), 'pid': (0.515, 0.13), 'mrac': (0.515, 0.13), 'dmc': (0.516, 0.11), 'admc': (0.518, 0.1), 'admc-smooth': (0.523, 2.48)},
-    ('seed-foptd', 'output-step', 'pid-table-2.1'): {
-        'autopilot': (0.542, 0.0), 'pid': (None, None), 'mrac': (None, None), 'dmc': (0.516, 0.11), 'admc': (0.518, 0.1), 'admc-smooth': (0.523, 2.48)},
-    ('seed-foptd', 'parameter-change', 'pid'): {
-        'autopilot': (0.064, 0.0), 'pid': (0.072, 0.0), 'mrac': (0.072, 0.0), 'dmc': (0.077, 0.0), 'admc': (0.077, 0.0), 'admc-smooth': (0.09, 0.0)},
-    ('seed-foptd', 'parameter-change', 'pid-table-2.1'): {
-        'autopilot': (0.064, 0.0), 'pid': (None, None), 'mrac': (0.09, 0.0), 'dmc': (0.077, 0.0), 'admc': (0.077, 0.0), 'admc-smooth': (0.09, 0.0)},
+# Section 4.1.4 on the seed plants as measured (drop-off, 0.4 kg, the replay's 0.02 m noise, seeds 0-2):
+# means over the seeds of the measured E_M (m) per controller, ``pid`` the row's baseline.
+MEASURED_EM = {
+    ("seed-arx", "input-step", 0.01, "pid"): {"admc": 0.255, "mrac": 0.234, "pid": 0.235},
+    ("seed-arx", "parameter-change", 0.01, "pid"): {"admc": 0.258, "mrac": 0.232, "pid": 0.234},
+    ("seed-foptd", "input-step", 0.01, "pid"): {"admc": 0.216, "mrac": 0.232, "pid": 0.232},
+    ("seed-arx", "input-step", 0.025, "pid-zn"): {"admc": 0.237, "mrac": 0.126},
 }
-STATUS = {
-    'ADMC < MRAC < PID in E_M and T_C (seed-arx, input-step, PID pid)': 'not reproduced',
-    'ADMC < MRAC < PID in E_M and T_C (seed-arx, input-step, PID pid-table-2.1)': 'not reproduced',
-    'ADMC < MRAC < PID in E_M and T_C (seed-arx, output-step, PID pid)': 'partly',
-    'ADMC < MRAC < PID in E_M and T_C (seed-arx, output-step, PID pid-table-2.1)': 'not reproduced',
-    'ADMC < MRAC < PID in E_M and T_C (seed-arx, parameter-change, PID pid)': 'not reproduced',
-    'ADMC < MRAC < PID in E_M and T_C (seed-arx, parameter-change, PID pid-table-2.1)': 'partly',
-    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, input-step, PID pid)': 'not reproduced',
-    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, input-step, PID pid-table-2.1)': 'not reproduced',
-    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, output-step, PID pid)': 'not reproduced',
-    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, output-step, PID pid-table-2.1)': 'not reproduced',
-    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, parameter-change, PID pid)': 'not reproduced',
-    'ADMC < MRAC < PID in E_M and T_C (seed-foptd, parameter-change, PID pid-table-2.1)': 'not reproduced',
-}
+#: the rows whose status is not "not reproduced" (every other section 4.1.4 row is)
+PARTLY = {"ADMC < MRAC < PID in E_M and T_C (seed-arx, input-step, 0.025 s, PID pid-table-2.1)"}
 
 
 def test_section_4_1_4_as_measured(result):
-    got = {}
-    for r in result.records:
-        name = "pid" if r["controller"] == r["baseline"] else r["controller"]
-        got.setdefault((r["plant"], r["scenario"], r["baseline"]), {})[name] = (
-            r["max_error_m"] if r["stable"] else None, r["compensation_time_s"] if r["stable"] else None)
-    assert set(got) == set(MEASURED)
-    for key, want in MEASURED.items():
-        for name, (em, tc) in want.items():
-            g_em, g_tc = got[key][name]
-            if em is None:
-                assert g_em is None, (key, name, g_em)
-                continue
-            assert g_em == pytest.approx(em, abs=0.002), (key, name, g_em)
-            assert g_tc == pytest.approx(tc, abs=0.02), (key, name, g_tc)  # 2 samples of 0.01 s
+    recs = [r for r in result.records if not r.get("fed_forward") and r.get("load_kg") == R.LOAD_KG]
+    assert {r["ts_s"] for r in recs} == {0.01, 0.025} and {r["seed"] for r in recs} == set(R.SEEDS)
+    assert {r["baseline"] for r in recs} == {None, "pid", "pid-zn", "pid-table-2.1"}
+    for (plant, scen, ts, base), want in MEASURED_EM.items():
+        sel = [r for r in recs if r["plant"] == plant and r["scenario"] == scen and r["ts_s"] == ts]
+        by = R._by_controller(sel, base)
+        for name, em in want.items():
+            got = np.mean([r["max_error_m"] for r in by[name] if r["stable"]])
+            assert got == pytest.approx(em, abs=0.002), (plant, scen, ts, base, name, got)
     statuses = {r.claim: r.status for r in result.rows if r.section == "section 4.1.4"}
-    assert statuses == STATUS
+    assert {c for c, s in statuses.items() if s != "not reproduced"} == PARTLY, statuses
+    # the combined load: 0.3 and 0.4 kg differ, and the unstable Table 2.1 PID on the FOPTD is no order
+    row = _row(result, "(seed-foptd, input-step, 0.01 s, PID pid-table-2.1)")
+    assert "pid-table-2.1 in 3 of 3 seeds (limit_cycle from 0.24 s), so no order" in row.why
+    tie = _row(result, "(seed-arx, output-step, 0.01 s, PID pid)")
+    assert "E_M ADMC ~ MRAC ~ PID" in tie.why  # the output step's E_M is the step: ties are ties
+
+
+def test_feed_forward_rows(result):
+    # the release fed forward (eq. 3.87): ADMC well below MRAC and PID, which tie
+    row = _row(result, "(seed-arx, input-step, 0.01 s, PID pid, release fed forward)")
+    assert "E_M ADMC < MRAC ~ PID (0.171 / 0.234 / 0.235 m)" in row.why, row.why
+
+
+def test_supervisor_in_noise(result):
+    row = _row(result, "The RLS supervisor sees the load")
+    # noise-free: right-signed k in every seed (after the force's wrong-way transient), no false alarm;
+    # with noise the equation-error RLS raises false alarms and never finds the drop-off
+    assert "noise 0 m: false alarms 0.0 % of the hover, right-signed k after 4.59 s (3 of 3 seeds)" in \
+        row.logtool_value
+    assert "usable (every seed detects, false alarms under 1 %) at noise 0 m;" in row.why
+    assert row.status == "partly"

@@ -465,6 +465,27 @@ def ordering_runs(rcfg=None, seeds=SEEDS, sample_times=SAMPLE_TIMES) -> tuple[li
     return rows, records
 
 
+def feedforward_runs(rcfg=None, seeds=SEEDS, sample_times=SAMPLE_TIMES) -> tuple[list[ClaimRow], list[dict]]:
+    """Section 4.1.4's input step with the release fed forward (``replay.measured_disturbance``: DMC, ADMC
+    and smoothed ADMC take the load's step as a measured disturbance, eq. 3.87 with ``s^d`` the plant's step
+    response): the disturbance-model reading with ``k`` known exactly at the release, the best the
+    supervisor's mechanism could do; the SIMC PID baseline.  Records carry ``fed_forward`` True."""
+    from .scenarios import ReplayConfig
+
+    cfg = dataclasses.replace(rcfg or ReplayConfig(), measured_disturbance=True)
+    rows, records = [], []
+    for plant in PLANTS:
+        for ts in sample_times:
+            recs = [r for seed in seeds for r in _replay_set(plant, ts, "input-step", LOAD_KG, seed, cfg, ("pid",))]
+            for r in recs:
+                r["fed_forward"] = True
+            records += recs
+            row = ordering_row(plant, "input-step", ts, "pid", _by_controller(recs, "pid"))
+            rows.append(dataclasses.replace(row, claim=row.claim[:-1] + ", release fed forward)",
+                                            why=row.why + "; DMC and ADMC feed the known release forward (eq. 3.87)"))
+    return rows, records
+
+
 def _by_controller(recs: list[dict], baseline: str) -> dict:
     """``{controller: [record per seed]}`` with the baseline's PID as ``pid`` and its MRAC as ``mrac``."""
     by: dict = {}
@@ -593,13 +614,15 @@ def table_4_3_row(records: list[dict], plant: str) -> ClaimRow:
 
 def figure_4_48(records: list[dict], plant: str) -> ClaimRow:
     """Figure 4.48: the difference of E_SS between 0.3 and 0.4 kg is most pronounced for the standard ADMC."""
-    diff = {}
+    diff, n = {}, 0
     for k in ("pid", "mrac", "admc", "admc-smooth"):
         m = {}
         for load in (LIGHT_LOAD_KG, LOAD_KG):
             recs = [r for r in records if r["plant"] == plant and r["scenario"] == "input-step" and r["ts_s"] == 0.01
                     and r.get("load_kg") == load]
-            m[load] = _Stat.of(_by_controller(recs, "pid")[k], "steady_state_error_m", "steady_state_error_noise_free_m")
+            by = _by_controller(recs, "pid")[k]
+            n = len(by)
+            m[load] = _Stat.of(by, "steady_state_error_m", "steady_state_error_noise_free_m")
         diff[k] = (None if m[LOAD_KG].mean is None or m[LIGHT_LOAD_KG].mean is None
                    else abs(m[LOAD_KG].mean - m[LIGHT_LOAD_KG].mean))
     tol = 1e-3
@@ -609,7 +632,7 @@ def figure_4_48(records: list[dict], plant: str) -> ClaimRow:
     return ClaimRow(
         f"The 0.3 / 0.4 kg difference of E_SS is most pronounced for the standard ADMC ({plant})",
         "Fig. 4.48, section 4.5.6", "largest for ADMC-1 (standard)", f"|E_SS(0.4) - E_SS(0.3)|: {vals}", _status(ok),
-        f"means over {len(SEEDS)} seeds of the measured E_SS, input step of 0.3 and 0.4 kg on {plant} at 0.01 s: "
+        f"means over {n} seeds of the measured E_SS, input step of 0.3 and 0.4 kg on {plant} at 0.01 s: "
         f"{vals} (a difference counts beyond 1 mm); every controller here has integral action, so E_SS is the "
         "noise's mean over the last 2 s")
 
@@ -734,7 +757,8 @@ def table_4_4(records: list[dict], timing: bool) -> ClaimRow:
     if not timing:
         return ClaimRow("ADMC costs about 4x a PID step", "Table 4.4", seed, "not measured", "not comparable",
                         "a timing: measured by `logtool reproduce` on the machine at hand, left out of "
-                        "committed reports and of the tests; Python here against C on a Raspberry Pi")
+                        "committed reports and of the tests; the seed's 420 / 110 us = 3.8 is C on a Raspberry "
+                        "Pi, logtool's would be Python on this machine")
     med = {}
     for name in ("admc", "pid"):
         v = [r["step_time_us"] for r in records if r.get("controller") == name and r.get("step_time_us")]
@@ -781,19 +805,24 @@ def figure_4_2(rcfg=None) -> dict:
                         "parameter-change scenario gives the same run.")}
 
 
-def run_reproduction(timing: bool = True, seeds=SEEDS) -> Reproduction:
-    """Every row, in the order of the module docstring, and the Figure 4.2 traces."""
+def run_reproduction(timing: bool = True, seeds=None) -> Reproduction:
+    """Every row, in the order of the module docstring, and the Figure 4.2 traces (``seeds``: :data:`SEEDS`
+    when None)."""
     from .scenarios import ReplayConfig
+
+    seeds = tuple(SEEDS if seeds is None else seeds)
 
     rows = [table_3_1(), eq_3_110(), eq_3_72(), table_2_3(), section_3_1_9(), section_3_2_10(), alpha_trend(),
             p65_undershoot(), *tracking(), mrac_c_tuning()]
     rcfg = ReplayConfig(timing=timing)
     orow, records = ordering_runs(rcfg, seeds)
+    frow, frecs = feedforward_runs(rcfg, seeds)
     records += light_load_runs(rcfg, seeds)
-    rows += orow
+    rows += orow + frow
     rows += [section_4_1_3(records, p) for p in PLANTS]
     rows += [table_4_3_row(records, p) for p in PLANTS]
     rows += [figure_4_48(records, p) for p in PLANTS]
+    records += frecs  # after the rows above, which read the runs without the feed-forward
     rows += noise_sensitivity(seeds)
     rows.append(supervisor_detection(seeds=seeds))
     rows.append(table_4_4(records, timing))
