@@ -469,7 +469,10 @@ def feedforward_runs(rcfg=None, seeds=SEEDS, sample_times=SAMPLE_TIMES) -> tuple
     """Section 4.1.4's input step with the release fed forward (``replay.measured_disturbance``: DMC, ADMC
     and smoothed ADMC take the load's step as a measured disturbance, eq. 3.87 with ``s^d`` the plant's step
     response): the disturbance-model reading with ``k`` known exactly at the release, the best the
-    supervisor's mechanism could do; the SIMC PID baseline.  Records carry ``fed_forward`` True."""
+    supervisor's mechanism could do.  It is also the estimator that does see the load in noise: the release
+    read off the flight's own channels (the gripper is commanded by the flight controller, its PWM channel
+    is in the log, :mod:`logtool.events`), detection delay 0 and no false alarm by construction, the
+    noise not entering it.  The SIMC PID baseline.  Records carry ``fed_forward`` True."""
     from .scenarios import ReplayConfig
 
     cfg = dataclasses.replace(rcfg or ReplayConfig(), measured_disturbance=True)
@@ -747,7 +750,8 @@ def supervisor_detection(noise_levels=(0.0, 0.001, 0.005, 0.02), seeds=SEEDS) ->
         "first drives the RLS a1 the wrong way, hence the wrong-signed k).  The supervisor is usable (every seed "
         "detects, false alarms under 1 %) at noise " + (", ".join(f"{nm:g} m" for nm, u in zip(noise_levels, usable)
                                                               if u) or "none")
-        + "; no other estimator is offered: the seed's equation-error RLS as written is the one measured")
+        + "; the release read off the flight's own channels (the gripper command) sees it at once and in any "
+        "noise: the rows 'release fed forward' are that estimator's replays")
 
 
 # ----------------------------------------------------------------------------- Table 4.4 and Figure 4.2
