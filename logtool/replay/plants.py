@@ -28,7 +28,8 @@ command offset of releasing ``m_L`` is ``m_L g / kP``: 0.48 m for 0.4 kg).
 For a parameter-change load (the ``parameter-change`` scenario, Figure 4.2),
 the seed plants switch at the release to a plant whose ``a1`` and ``a2`` change
 by :data:`SEED_A_CHANGE` of their size, ``b`` rescaled so that the DC gain is
-kept; see :func:`parameter_change`.
+kept; see :func:`parameter_change`.  The scenario applies the release's force (the input step
+above) at the same sample: a combined load (:mod:`logtool.replay.scenarios`).
 """
 
 from __future__ import annotations
