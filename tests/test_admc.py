@@ -322,3 +322,17 @@ def test_full_update_holds_in_noise(noise_m):
     e = res["full"].output_m - 2.0
     assert np.max(np.abs(e[1000:])) == pytest.approx(np.max(np.abs(res["supervisor"].output_m[1000:] - 2.0)), abs=0.05)
     assert abs(np.mean(e[-200:])) < 0.01, np.mean(e[-200:])
+
+
+def test_measured_disturbance_is_not_fed_twice():
+    """With the release fed forward as a measured disturbance (eq. 3.87), the supervisor's k stays 0."""
+    heavy, light = _seed_pair()
+    free = make_controller("admc", TS_SEED, model=heavy)
+    fed = make_controller("admc", TS_SEED, model=heavy, disturbance_step=heavy.step_response(60)[1:])
+    for c in (free, fed):
+        c.calibrate(heavy, light, 0.481)
+        c.reset(2.0, 2.0)
+        c.a1_ref = -1.8
+        c._supervise(-1.75)  # a1 0.05 above the reference: beyond the 0.01 dead band
+    assert free.k == pytest.approx(0.481 / 0.0375 * (0.05 - 0.01), rel=1e-6)
+    assert fed.k == 0.0

@@ -41,7 +41,9 @@ ADMC is :class:`~logtool.control.dmc.DMC` plus
     engineer's choice: with ``tau = 0`` the feed-forward would inject the
     whole step again, on top of what the correction already holds).  ``k``
     starts at 0 (no load change) and is bounded by ``+/- max_correction_m``
-    (a disturbance the command cannot counter is not one to predict);
+    (a disturbance the command cannot counter is not one to predict); with a
+    measured disturbance (``disturbance_step``, the release known and fed
+    forward by eq. 3.87) ``k`` stays 0, so that the load is not fed twice;
   - ``"plant"`` (the variant logtool had first): ``k`` scales the DMC's plant
     step response, ``s = k s_nominal``, kept in ``[k_min, k_max]`` and
     positive (a negative ``k`` would invert the model); ``G`` and the first row
@@ -389,6 +391,8 @@ class ADMC(DMC):
             delta = 0.0
         k = self._k0 + self._gain * delta
         if self._dist:
+            if self._sd is not None:
+                return  # the load is a measured disturbance, fed forward already (eq. 3.87): not twice
             lim = self._k_abs
             k = -lim if k < -lim else (lim if k > lim else k)
             if abs(k - self.k) > 1e-3:
