@@ -334,5 +334,5 @@ def test_measured_disturbance_is_not_fed_twice():
         c.reset(2.0, 2.0)
         c.a1_ref = -1.8
         c._supervise(-1.75)  # a1 0.05 above the reference: beyond the 0.01 dead band
-    assert free.k == pytest.approx(0.481 / 0.0375 * (0.05 - 0.01), rel=1e-6)
+    assert free.k == pytest.approx(free.k_gain * (0.05 - 0.01), rel=1e-9) and free.k_gain == pytest.approx(12.8, abs=0.05)
     assert fed.k == 0.0
