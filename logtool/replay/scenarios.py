@@ -240,8 +240,8 @@ def assumptions(sizing: LoadSizing | None, cfg: ReplayConfig, *, load_kg: float 
         out.append(f"assumed inner-loop stiffness K {sizing.stiffness_s2:.4g} s^-2 ({sizing.source}); {what}: "
                    "give replay.inner_stiffness_s2 in --config")
     if noise_m is not None and cfg.noise_m is None:
-        out.append(f"assumed measurement noise {noise_m:g} m (standard deviation; no validation residuals in "
-                   "the model file): give replay.noise_m in --config")
+        out.append(f"assumed measurement noise {noise_m:g} m (standard deviation; no validation residuals to "
+                   "estimate it from): give replay.noise_m in --config")
     return out
 
 
