@@ -336,3 +336,31 @@ def test_measured_disturbance_is_not_fed_twice():
         c._supervise(-1.75)  # a1 0.05 above the reference: beyond the 0.01 dead band
     assert free.k == pytest.approx(free.k_gain * (0.05 - 0.01), rel=1e-9) and free.k_gain == pytest.approx(12.8, abs=0.05)
     assert fed.k == 0.0
+
+
+def test_disturbance_model_is_the_flights_release_response(tmp_path):
+    """A model file with the flight's release response: that response (per unit, k = 1 for the flight's own
+    release) is the disturbance model k scales, and the map is calibrated on the before/after models.
+
+    Measured, not asserted as a virtue: on this 0.04-s plant the RLS has not converged by the end of the
+    8-s warm-up (a1 -0.27 at 9.9 s), so a1_ref is wrong and k goes to its bound -2 after the release
+    (E_M 0.049 m against DMC's 0.053 m); with a 30-s warm-up k stays 0 (a1 still settling)."""
+    from logtool._jsonio import write_json
+    from logtool.replay.run import replay
+    from logtool.replay.scenarios import ReplayConfig
+    from logtool.workflows.models import load_replay_models
+
+    before = ArxModel(2, 2, 1, a=(-1.9, 0.9025), b=(0.0012, 0.0012), ts_s=0.04)
+    after = ArxModel(2, 2, 1, a=(-1.87, 0.8745), b=(0.0015, 0.0015), ts_s=0.04)
+    dist = ArxModel(2, 3, 1, a=(-1.86, 0.865), b=(0.012, -0.012, 0.0), ts_s=0.04)
+    doc = {"arx": before.to_dict(), "before_release": dict(before.to_dict(), validation_fit_percent=95.0),
+           "after_release": dict(after.to_dict(), validation_fit_percent=96.0),
+           "release_disturbance": {"model": dist.to_dict(), "fit_percent": 95.0, "peak_m": 0.3, "peak_t_s": 1.5,
+                                   "t_release_s": 40.0, "plant_model": "before_release"}}
+    write_json(tmp_path / "m.json", doc, "logtool.model", 1)
+    recs, traces = replay(load_replay_models(tmp_path / "m.json"), ["admc"], "dropoff", None,
+                          rcfg=ReplayConfig(noise_m=0.0, altitude_m=2.0, trace_points=100_000, post_s=40.0))
+    assert "disturbance mechanism, supervisor calibrated on the before/after models: a1 -1.9000 -> -1.8700, " \
+           "k_after +1.000" in recs[0]["note"]
+    k = np.asarray(traces[0]["k"])
+    assert recs[0]["stable"] and np.all(np.isfinite(k)) and np.all(np.abs(k) <= 2.0)  # |k| <= max_correction_m
