@@ -37,6 +37,20 @@ def is_integer(value: Any) -> bool:
     return isinstance(value, _abc.Integral) and not _is_bool(value)
 
 
+def is_finite_number(value: Any) -> bool:
+    """A number (:func:`is_number`) that is finite."""
+    return is_number(value) and math.isfinite(value)
+
+
+def finite_or_none(value: Any) -> float | None:
+    """``value`` as a float when it is a finite number, else None (not computed, NaN, infinite, not a number).
+
+    The one "finite or None" of the package: records and rows keep None where
+    an index could not be computed (JSON has no NaN).
+    """
+    return float(value) if is_finite_number(value) else None
+
+
 def number(name: str, value: Any, *, finite: bool = True, parse: bool = True, null_ok: bool = False,
            error: type = ConfigError, sep: str = "=") -> float | None:
     """``value`` as a float: a number (``parse``: or what ``float()`` reads, e.g. ``"0.5"``), finite by default.
@@ -71,9 +85,23 @@ def positive(name: str, value: Any, *, zero_ok: bool = False, expected: str | No
     return v
 
 
-def sample_time(value: Any, name: str = "sample time ts_s", *, error: type = ConfigError, sep: str = "=") -> float:
-    """A sample time: a finite number of seconds > 0."""
-    return positive(name, value, expected="a positive number of seconds", error=error, sep=sep)
+#: physical sample times (s): a 10 kHz logger to one sample in 10 s.  Every sample time logtool
+#: takes (an option, a model file, a sidecar, a seed plant's) is held to these by :func:`sample_time`.
+TS_RANGE_S = (1e-4, 10.0)
+
+
+def sample_time(value: Any, name: str = "sample time ts_s", *, error: type = ConfigError, sep: str = "=",
+                parse: bool = True) -> float:
+    """A sample time: a finite number of seconds in :data:`TS_RANGE_S` (the one check of the package).
+
+    ``parse``: a string ``float()`` reads passes too (options); a file's field is a number.
+    """
+    lo, hi = TS_RANGE_S
+    what = f"a sample time of {lo:g}..{hi:g} s"
+    ts = positive(name, value, expected=what, parse=parse, error=error, sep=sep)
+    if not lo <= ts <= hi:
+        refuse(name, value, what, error=error, sep=sep)
+    return ts
 
 
 def integer(name: str, value: Any, low: int, high: int | None = None, *, integral_float: bool = False,

@@ -233,7 +233,7 @@ def test_every_reader_uses_the_preferred_section(model_doc, preferred, tmp_path)
     p = tmp_path / "m.json"
     p.write_text(json.dumps(doc))
     assert load_replay_models(p).nominal.a == want.a
-    assert IdentifiedModel(mf.to_dict()).best.a == want.a
+    assert IdentifiedModel(mf).best.a == want.a
     v = model_views(mf.to_dict())
     assert v["preferred"] == preferred and tuple(v["arx"]["a"]) == want.a
 

@@ -10,7 +10,8 @@ from typer.testing import CliRunner
 
 from logtool.cli import app
 from logtool.errors import SchemaError
-from logtool.sysid import SEED_PLANT, ArxModel, load_model
+from logtool.sysid import SEED_PLANT, ArxModel
+from logtool.workflows.identify import load_model
 from logtool.sysid.arx import min_samples
 from tests.oddlogs import minimal_writer
 

@@ -21,7 +21,8 @@ from typer.testing import CliRunner
 from conftest import SAMPLE_LOGS
 from logtool.cli import app
 from logtool.errors import LogFormatError, SchemaError
-from logtool.sysid.model import IdentifiedModel, MAX_DELAY_SAMPLES, MAX_ORDER, load_model
+from logtool.sysid.model import IdentifiedModel, MAX_DELAY_SAMPLES, MAX_ORDER
+from logtool.workflows.identify import load_model
 
 from test_report import make_model, make_results
 
@@ -118,12 +119,17 @@ def test_model_sections_checked(tmp_path, extra, needle):
 
 
 def test_model_file_keeps_fields_it_does_not_know():
-    """Newer files add keys (verdicts, segments, warnings): tolerated and kept."""
+    """Newer files add keys: tolerated and kept; the keys it declares are typed (a verdict is one of three)."""
     arx = {k: v for k, v in _model_doc()["arx"].items() if k != "ts_s"}  # the current version: ts_s once
-    doc = {"ts_s": 0.02, "arx": arx, "verdict": "usable", "verdict_reasons": [], "segments": [[1.0, 2.0]],
-           "warnings": ["x"], "preferred": "arx"}
+    doc = {"ts_s": 0.02, "arx": dict(arx, future_key=[1]), "verdict_reasons": [], "warnings": ["x"],
+           "preferred": "arx", "future_section": {"x": [[1.0, 2.0]]}}
     m = IdentifiedModel.from_dict(doc)
-    assert m.doc["verdict"] == "usable" and m.arx.ts_s == 0.02
+    assert m.doc["future_section"] == {"x": [[1.0, 2.0]]} and m.doc["arx"]["future_key"] == [1]
+    assert m.arx.ts_s == 0.02
+    with pytest.raises(SchemaError, match="verdict = 'usable': expected one of accepted, caution, rejected"):
+        IdentifiedModel.from_dict(dict(doc, verdict="usable"))
+    with pytest.raises(SchemaError, match=r"segments\[0\] = \[1.0, 2.0\]: expected an object"):
+        IdentifiedModel.from_dict(dict(doc, segments=[[1.0, 2.0]]))
 
 
 def test_identify_refuses_what_the_reader_would(tmp_path):

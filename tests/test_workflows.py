@@ -127,7 +127,7 @@ def test_evaluate_log_reads_the_sidecar_and_scores_as_score_flight():
 
 # --------------------------------------------------------------------------- identify
 def test_identify_each_isolates_a_bad_log(tmp_path):
-    from logtool.sysid.model import load_model
+    from logtool.workflows.identify import load_model
     from logtool.workflows.identify import identify_each
 
     bad = _damaged(tmp_path)

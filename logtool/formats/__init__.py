@@ -10,5 +10,10 @@ required key is a :class:`~logtool.errors.SchemaError` naming it.
 
 The layer sits just above ``_jsonio`` (below ``io``, ``sysid`` and everything
 that reads the files) and holds plain fields: it imports no numerics.
-docs/formats.md documents every field with its unit.
+docs/formats.md documents every field with its unit.  Which sections hold
+a model of which kind is the model-kind table, :mod:`~logtool.formats.kinds`
+(imported here so that its rows' sections are typed wherever a model file
+is read).
 """
+
+from . import kinds as kinds  # noqa: F401 - the table's rows register their sections

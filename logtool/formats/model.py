@@ -1,13 +1,20 @@
 """The model file ``logtool identify`` writes: schema ``logtool.model``, version 2.
 
-:class:`ModelFile` is the file's typed view: the sample time ``ts_s`` (stored
-once, at the top), the ARX sections (:class:`ArxSection`: ``arx``,
-``refined``, ``before_release``, ``after_release``, the release
-disturbance's ``model``), which of them is the model to use
-(:attr:`ModelFile.preferred`), ``foptd`` and ``dmc_tuning``; the other
-sections (source, fits, verdict, residuals, validation and RLS traces...)
-are carried as written.  :func:`read_model_file` / :func:`write_model_file`
-put it on disk (atomically, :mod:`logtool._jsonio`).
+:class:`ModelFile` is the file's typed view, every section a frozen
+dataclass read field by field (:mod:`logtool.formats._sections`): the sample
+time ``ts_s`` (stored once, at the top), the ARX sections
+(:class:`ArxSection`: ``arx``, ``refined``, ``before_release``,
+``after_release``, the release disturbance's ``model``), which of them is
+the model to use (:attr:`ModelFile.preferred`), ``foptd``
+(:class:`FoptdSection`), ``dmc_tuning``, ``source``, ``fit_percent``,
+``verdict`` (one of :data:`VERDICTS`) and its reasons and rules,
+``residuals``, ``feedback_test``, ``step_response``, ``rls``,
+``validation_data``, ``release_disturbance``, ``offset_study``,
+``whole_interval``, ``releases``, ``segments``, ``warnings``.  A wrong type,
+a missing required key, a NaN where a finite number is needed are each a
+:class:`~logtool.errors.SchemaError` naming the key and the value; keys a
+section does not know are kept as written.  :func:`read_model_file` /
+:func:`write_model_file` put it on disk (atomically, :mod:`logtool._jsonio`).
 
 Version 1 stored ``ts_s`` in every section (up to seven copies); it is
 migrated on reading (:func:`migrate_v1`): every copy must agree, else the
@@ -17,18 +24,25 @@ docs/formats.md.
 The ARX sections are plain fields (orders, coefficients, offset), not
 :class:`logtool.sysid.arx.ArxModel`: this layer sits below ``io`` and
 ``sysid`` so that every reader can use it; :meth:`ModelFile.arx_dict` gives
-the dictionary ``ArxModel.from_dict`` takes.
+the dictionary ``ArxModel.from_dict`` takes.  Which sections hold a model of
+which kind, and how a replay plant is made of one, is the model-kind table
+(:mod:`logtool.formats.kinds`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 from .._jsonio import to_jsonable, write_json
 from ..errors import SchemaError
-from ._fields import read_document, body, check_version, finite, integer, need, obj
+from ..numbers import TS_RANGE_S, sample_time
+from ._fields import read_document, body, check_version, need, obj
+from ._sections import (BOOL, INTEGER, NUMBER, NUMBER_OR_NULL, OBJECT, TEXT, Section, bounded, choice, list_of,
+                        mapping, non_negative, opt, pair, positive, req, section)
 
 SCHEMA = "logtool.model"
 VERSION = 2
@@ -40,10 +54,16 @@ MIGRATES_FROM = (1,)
 # coefficients; these leave a wide margin and keep a replay's work bounded.
 MAX_ORDER = 10  #: largest na and nb
 MAX_DELAY_SAMPLES = 500  #: largest nk
-TS_RANGE_S = (1e-4, 10.0)  #: physical sample times: a 10 kHz logger to one sample in 10 s
 MAX_HORIZON = 5000  #: largest DMC prediction horizon p (samples) in dmc_tuning
 PREFERRED = ("arx", "refined")
 ARX_SECTIONS = ("arx", "refined", "before_release", "after_release")
+
+#: the identification's verdicts on a model (:mod:`logtool.sysid.verdict`), best first
+ACCEPTED, CAUTION, REJECTED = "accepted", "caution", "rejected"
+VERDICTS = (ACCEPTED, CAUTION, REJECTED)
+#: the verdicts whose replays are labelled (a rejected model is replayed only with --force)
+WARNED_VERDICTS = (CAUTION, REJECTED)
+
 #: the sections (paths) that held a copy of the sample time in version 1
 V1_TS_PATHS = (("source",), ("arx",), ("refined",), ("before_release",), ("after_release",),
                ("release_disturbance", "model"), ("dmc_tuning",), ("rls",))
@@ -53,107 +73,476 @@ _V1_TS_REQUIRED = (*ARX_SECTIONS, "release_disturbance", "dmc_tuning")
 
 
 def check_sample_time(where: str, v) -> float:
-    """A sample time in seconds inside :data:`TS_RANGE_S`."""
-    ts = finite(where, v)
-    lo, hi = TS_RANGE_S
-    if not lo <= ts <= hi:
-        raise SchemaError(f"{where} = {v!r}: expected a sample time of {lo:g}..{hi:g} s")
-    return ts
+    """A sample time in seconds inside :data:`TS_RANGE_S` (:func:`logtool.numbers.sample_time`, for a file)."""
+    return sample_time(v, where, error=SchemaError, sep=" = ", parse=False)
 
 
+def _no_own_ts(where: str, sec: Section, why: str) -> None:
+    if "ts_s" in sec.extra:
+        raise SchemaError(f"{where} holds its own 'ts_s'; expected the file's one top-level ts_s{why}")
+
+
+_NUMS = list_of(NUMBER)
+_NUMS_OR_NULL = list_of(NUMBER_OR_NULL)
+_TEXTS = list_of(TEXT)
+_INTERVAL = pair()
+_INTERVALS = list_of(_INTERVAL)
+
+
+# ---------------------------------------------------------------------- the models
 @dataclass(frozen=True)
-class ArxSection:
+class ArxSection(Section):
     """One ARX model of the file: ``A(q) y = B(q) u(t - nk) + offset`` at the file's ``ts_s``.
 
-    ``info``: what the writer adds beside the coefficients (stability, DC
-    gain, poles, time constants, fits), kept as written.
+    Beside the coefficients, what the writer adds (stability, DC gain, poles,
+    time constants; the least-squares problem for ``arx``; the refinement's
+    outcome for ``refined``; where fitted and how well for the release models).
     """
 
-    na: int
-    nb: int
-    nk: int
-    a: tuple
-    b: tuple
-    offset: float | None = None
-    info: dict = field(default_factory=dict, compare=False)
+    KEYS_OF: ClassVar[str] = "na, nb, nk, a and b"
 
-    def to_dict(self) -> dict:
-        return {"na": self.na, "nb": self.nb, "nk": self.nk, "a": list(self.a), "b": list(self.b),
-                "offset": self.offset, **self.info}
+    na: int = req(INTEGER, check=bounded(1, MAX_ORDER))
+    nb: int = req(INTEGER, check=bounded(1, MAX_ORDER))
+    nk: int = req(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
+    a: tuple = req(_NUMS)
+    b: tuple = req(_NUMS)
+    offset: float | None = opt(NUMBER_OR_NULL)
+    stable: bool | None = opt(BOOL)
+    dc_gain: float | None = opt(NUMBER_OR_NULL)
+    poles: tuple | None = opt(list_of(pair("[re, im]: two finite numbers")))
+    pole_moduli: tuple | None = opt(_NUMS)
+    dominant_time_constant_s: float | None = opt(NUMBER_OR_NULL)
+    t63_s: float | None = opt(NUMBER_OR_NULL)
+    condition_number: float | None = opt(NUMBER_OR_NULL)
+    n_equations: int | None = opt(INTEGER)
+    segment_offsets: tuple | None = opt(_NUMS_OR_NULL)
+    method: str | None = opt(TEXT)
+    improved: bool | None = opt(BOOL)
+    converged: bool | None = opt(BOOL)
+    nfev: int | None = opt(INTEGER)
+    message: str | None = opt(TEXT)
+    segment: tuple | None = opt(_INTERVAL)
+    segments: tuple | None = opt(_INTERVALS)
+    estimation_segments: tuple | None = opt(_INTERVALS)
+    validation_segments: tuple | None = opt(_INTERVALS)
+    n_samples: int | None = opt(INTEGER)
+    fit_percent: float | None = opt(NUMBER_OR_NULL)
+    fit_label: str | None = opt(TEXT)
+    validation_fit_percent: float | None = opt(NUMBER_OR_NULL)
+    validation_fit_label: str | None = opt(TEXT)
+    validates: bool | None = opt(BOOL)
+    validates_reason: str | None = opt(TEXT)
+    validation_rule: str | None = opt(TEXT)
 
-    @classmethod
-    def from_dict(cls, d, where: str = "arx") -> "ArxSection":
-        """Refuse missing or mistyped orders and coefficients, naming ``where`` and the key."""
-        obj(where, d, "an ARX model object (na, nb, nk, a, b)")
-        for key in _ARX_KEYS:
-            need(d, key, where, "na, nb, nk, a and b")
-        if "ts_s" in d:
-            raise SchemaError(f"{where} holds its own 'ts_s'; expected the file's one top-level ts_s "
-                              f"(schema version {VERSION})")
-        na = integer(f"{where}.na", d["na"], 1, MAX_ORDER)
-        nb = integer(f"{where}.nb", d["nb"], 1, MAX_ORDER)
-        nk = integer(f"{where}.nk", d["nk"], 0, MAX_DELAY_SAMPLES)
-        coef = {}
-        for key, n in (("a", na), ("b", nb)):
-            c = d[key]
-            if not isinstance(c, list):
-                raise SchemaError(f"{where}.{key} = {c!r}: expected a list of {n} numbers")
-            if len(c) != n:
-                raise SchemaError(f"{where}.{key} has {len(c)} coefficients, expected n{key} = {n}")
-            coef[key] = tuple(finite(f"{where}.{key}[{i}]", x) for i, x in enumerate(c))
-        offset = finite(f"{where}.offset", d.get("offset"), null_ok=True)
-        info = {k: v for k, v in d.items() if k not in (*_ARX_KEYS, "offset")}
-        return cls(na, nb, nk, coef["a"], coef["b"], offset, info)
+    def validate(self, where: str) -> None:
+        for key, n in (("a", self.na), ("b", self.nb)):
+            if len(getattr(self, key)) != n:
+                raise SchemaError(f"{where}.{key} has {len(getattr(self, key))} coefficients, expected n{key} = {n}")
+        _no_own_ts(where, self, f" (schema version {VERSION})")
 
     def coefficients(self) -> list[tuple[str, float]]:
         """``[("a1", a1), ..., ("a<na>", ...), ("b1", b1), ..., ("b<nb>", ...)]``, of whatever order."""
         return ([(f"a{i + 1}", v) for i, v in enumerate(self.a)]
                 + [(f"b{i + 1}", v) for i, v in enumerate(self.b)])
 
-
-def _check_foptd(fo) -> dict:
-    obj("foptd", fo, "an object with K, tau_s, delay_s")
-    for key in ("K", "tau_s", "delay_s"):
-        finite(f"foptd.{key}", need(fo, key, "foptd", "K, tau_s and delay_s"))
-    if fo["tau_s"] <= 0:
-        raise SchemaError(f"foptd.tau_s = {fo['tau_s']!r}: expected a positive time constant")
-    if fo["delay_s"] < 0:
-        raise SchemaError(f"foptd.delay_s = {fo['delay_s']!r}: expected a delay >= 0 s")
-    return fo
-
-
-def _check_dmc(dt) -> dict:
-    obj("dmc_tuning", dt, "an object with p, c, k")
-    for key in ("p", "c", "k"):
-        need(dt, key, "dmc_tuning", "p, c and k (the file's ts_s is its sample time)")
-    if "ts_s" in dt:
-        raise SchemaError("dmc_tuning holds its own 'ts_s'; expected the file's one top-level ts_s")
-    p = integer("dmc_tuning.p", dt["p"], 1, MAX_HORIZON)
-    integer("dmc_tuning.c", dt["c"], 1, p)
-    integer("dmc_tuning.k", dt["k"], 0, MAX_DELAY_SAMPLES + 1)
-    return dt
+    @property
+    def info(self) -> dict:
+        """What the writer added beside the coefficients and the offset (as written)."""
+        return {k: v for k, v in self.to_dict().items() if k not in (*_ARX_KEYS, "offset")}
 
 
 @dataclass(frozen=True)
-class ModelFile:
+class FoptdSection(Section):
+    """First-order-plus-dead-time fit ``K e^(-delay s) / (tau s + 1)`` of the preferred model's step response."""
+
+    KEYS_OF: ClassVar[str] = "K, tau_s and delay_s"
+
+    K: float = req(NUMBER)
+    tau_s: float = req(NUMBER, check=positive)
+    delay_s: float = req(NUMBER, check=non_negative)
+    method: str | None = opt(TEXT)
+    offset: float | None = opt(NUMBER_OR_NULL)
+    t1_s: float | None = opt(NUMBER_OR_NULL)
+    t2_s: float | None = opt(NUMBER_OR_NULL)
+
+
+@dataclass(frozen=True)
+class FoptdAlternative(Section):
+    """One of the FOPTD methods tried (``foptd_alternatives``): its fit, or why it failed (``error``)."""
+
+    K: float | None = opt(NUMBER_OR_NULL)
+    tau_s: float | None = opt(NUMBER_OR_NULL)
+    delay_s: float | None = opt(NUMBER_OR_NULL)
+    method: str | None = opt(TEXT)
+    offset: float | None = opt(NUMBER_OR_NULL)
+    t1_s: float | None = opt(NUMBER_OR_NULL)
+    t2_s: float | None = opt(NUMBER_OR_NULL)
+    error: str | None = opt(TEXT)
+
+
+@dataclass(frozen=True)
+class DmcTuningSection(Section):
+    """DMC horizons of eq. 3.103-3.106 at the file's ``ts_s``: prediction ``p``, control ``c``, dead time ``k``."""
+
+    KEYS_OF: ClassVar[str] = "p, c and k (the file's ts_s is its sample time)"
+
+    p: int = req(INTEGER, check=bounded(1, MAX_HORIZON))
+    c: int = req(INTEGER, check=bounded(1, MAX_HORIZON))
+    k: int = req(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES + 1))
+
+    def validate(self, where: str) -> None:
+        _no_own_ts(where, self, "")
+        if self.c > self.p:
+            raise SchemaError(f"{where}.c = {self.c!r}: expected an integer 1..{self.p} (at most p)")
+
+
+@dataclass(frozen=True)
+class ReleaseDisturbance(Section):
+    """The flight's output disturbance at its release and its step-driven ``model``."""
+
+    t_release_s: float | None = opt(NUMBER_OR_NULL)
+    window_s: tuple | None = opt(_INTERVAL)
+    plant_model: str | None = opt(TEXT)
+    input: str | None = opt(TEXT)
+    model: ArxSection | None = opt(section(ArxSection))
+    stable: bool | None = opt(BOOL)
+    dc_gain: float | None = opt(NUMBER_OR_NULL)
+    fit_percent: float | None = opt(NUMBER_OR_NULL)
+    fit_label: str | None = opt(TEXT)
+    method: str | None = opt(TEXT)
+    residual_definition: str | None = opt(TEXT)
+    t_s: tuple | None = opt(_NUMS)
+    residual_m: tuple | None = opt(_NUMS_OR_NULL)
+    response_m: tuple | None = opt(_NUMS_OR_NULL)
+    peak_m: float | None = opt(NUMBER_OR_NULL)
+    peak_t_s: float | None = opt(NUMBER_OR_NULL)
+    final_m: float | None = opt(NUMBER_OR_NULL)
+    residual_rms_before_m: float | None = opt(NUMBER_OR_NULL)
+
+
+# ---------------------------------------------------------------------- where the data came from
+@dataclass(frozen=True)
+class SourceLog(Section):
+    """One log identified: its ``path``, ``sha256``, ``role`` (validation), ``boot``."""
+
+    KEYS_OF: ClassVar[str] = "the log's path"
+
+    path: str = req(TEXT)
+    sha256: str | None = opt(TEXT)
+    role: str | None = opt(TEXT)
+    boot: int | None = opt(INTEGER)
+
+
+@dataclass(frozen=True)
+class Source(Section):
+    """The logs, signals, segments and options of the identification."""
+
+    logs: tuple = opt(list_of(section(SourceLog)), ())
+    input: str | None = opt(TEXT)
+    output: str | None = opt(TEXT)
+    segments: tuple | None = opt(_INTERVALS)
+    estimation_segments: tuple | None = opt(_INTERVALS)
+    validation_segments: tuple | None = opt(_INTERVALS)
+    segment_choice: str | None = opt(TEXT)
+    hold_interval: tuple | None = opt(_INTERVAL)
+    n_samples: int | None = opt(INTEGER)
+    notes: tuple | None = opt(_TEXTS)
+    #: the identify options as given (``options.ts_s``: the ``--ts`` option, null when chosen from the log)
+    options: dict | None = opt(OBJECT)
+
+
+@dataclass(frozen=True)
+class Candidate(Section):
+    """One candidate stretch of a log (``segments``): where, which modes, and whether it was used."""
+
+    stretch_start_s: float | None = opt(NUMBER_OR_NULL)
+    stretch_end_s: float | None = opt(NUMBER_OR_NULL)
+    t_start_s: float | None = opt(NUMBER_OR_NULL)
+    t_end_s: float | None = opt(NUMBER_OR_NULL)
+    duration_s: float | None = opt(NUMBER_OR_NULL)
+    modes: str | None = opt(TEXT)
+    kind: str | None = opt(TEXT)
+    offers: str | None = opt(TEXT)
+    status: str | None = opt(TEXT)
+    reason: str | None = opt(TEXT)
+    log: str | None = opt(TEXT)
+
+
+@dataclass(frozen=True)
+class Release(Section):
+    """A load release found in the log (``releases``)."""
+
+    t_s: float | None = opt(NUMBER_OR_NULL)
+    source: str | None = opt(TEXT)
+    pwm_before: float | None = opt(NUMBER_OR_NULL)
+    pwm_after: float | None = opt(NUMBER_OR_NULL)
+    altitude_m: float | None = opt(NUMBER_OR_NULL)
+
+
+# ---------------------------------------------------------------------- how good the model is
+@dataclass(frozen=True)
+class FitPercent(Section):
+    """``fit_percent``: percent per data set and model (``values``, null: not computed) and ``labels``."""
+
+    values: dict = opt(mapping(NUMBER_OR_NULL), {})
+    labels: dict = opt(mapping(TEXT), {})
+
+    @classmethod
+    def from_dict(cls, d, where: str = "fit_percent") -> "FitPercent":
+        if not isinstance(d, dict):
+            raise SchemaError(f"{where} = {d!r:.80}: expected an object of percentages and their labels")
+        labels = mapping(TEXT).read(f"{where}.labels", d["labels"]) if d.get("labels") is not None else {}
+        values = {k: NUMBER_OR_NULL.read(f"{where}.{k}", v) for k, v in d.items() if k != "labels"}
+        return cls(values, labels, nulls=frozenset(["labels"] if "labels" in d and d["labels"] is None else []))
+
+    def to_dict(self) -> dict:
+        out = dict(self.values)
+        if self.labels or "labels" in self.nulls:
+            out["labels"] = dict(self.labels) if self.labels else None
+        return out
+
+    def get(self, key: str) -> float | None:
+        return self.values.get(key)
+
+
+@dataclass(frozen=True)
+class VerdictRules(Section):
+    """The thresholds the verdict applied (:mod:`logtool.sysid.verdict`)."""
+
+    fit_margin_pct: float | None = opt(NUMBER_OR_NULL)
+    negative_pole: float | None = opt(NUMBER_OR_NULL)
+    dc_gain_ok: tuple | None = opt(pair())
+    dc_gain_possible: tuple | None = opt(pair())
+    tau_max_s: float | None = opt(NUMBER_OR_NULL)
+
+
+@dataclass(frozen=True)
+class StaticBaseline(Section):
+    """The static model ``y = gain u + offset`` the dynamic one must beat."""
+
+    gain: float | None = opt(NUMBER_OR_NULL)
+    offset: float | None = opt(NUMBER_OR_NULL)
+
+
+@dataclass(frozen=True)
+class Correlation(Section):
+    """A residual test (MATLAB ``resid``): correlations at ``lags`` (samples), the 99 % ``bound``, the outcome."""
+
+    KEYS_OF: ClassVar[str] = "lags and values"
+
+    lags: tuple = req(list_of(INTEGER))
+    values: tuple = req(_NUMS_OR_NULL)
+    bound: float | None = opt(NUMBER_OR_NULL)
+    outside: int | None = opt(INTEGER)
+    outside_positive_lags: int | None = opt(INTEGER)
+    outside_negative_lags: int | None = opt(INTEGER)
+    passed: bool | None = opt(BOOL, key="pass")
+    verdict: str | None = opt(TEXT)
+    feedback_note: str | None = opt(TEXT)
+
+    def validate(self, where: str) -> None:
+        if len(self.lags) != len(self.values):
+            raise SchemaError(f"{where}.values has {len(self.values)} values, expected one per lag "
+                              f"({len(self.lags)})")
+
+
+@dataclass(frozen=True)
+class Residuals(Section):
+    """The residual tests of the preferred model: whiteness (``autocorrelation``) and ``cross_correlation``."""
+
+    n: int | None = opt(INTEGER)
+    method: str | None = opt(TEXT)
+    autocorrelation: Correlation | None = opt(section(Correlation))
+    cross_correlation: Correlation | None = opt(section(Correlation))
+
+
+@dataclass(frozen=True)
+class FeedbackTest(Section):
+    """The F test for feedback in the data (future inputs explaining the residuals)."""
+
+    f_statistic: float | None = opt(NUMBER_OR_NULL)
+    p_value: float | None = opt(NUMBER_OR_NULL)
+    n_future: int | None = opt(INTEGER)
+    feedback: bool | None = opt(BOOL)
+    verdict: str | None = opt(TEXT)
+
+
+# ---------------------------------------------------------------------- traces
+@dataclass(frozen=True)
+class StepResponse(Section):
+    """The preferred model's unit-step response: ``y`` (m) at ``t_s`` (s)."""
+
+    KEYS_OF: ClassVar[str] = "t_s and y"
+
+    t_s: tuple = req(_NUMS)
+    y: tuple = req(_NUMS_OR_NULL)
+    model: str | None = opt(TEXT)
+
+    def validate(self, where: str) -> None:
+        _same_length(where, self, ("t_s", "y"))
+
+
+@dataclass(frozen=True)
+class ValidationData(Section):
+    """The validation data and the named ``model``'s free-run simulation of it."""
+
+    KEYS_OF: ClassVar[str] = "t_s, y_measured and y_simulated"
+
+    t_s: tuple = req(_NUMS)
+    y_measured: tuple = req(_NUMS_OR_NULL)
+    y_simulated: tuple = req(_NUMS_OR_NULL)
+    u: tuple | None = opt(_NUMS_OR_NULL)
+    model: str | None = opt(TEXT)
+
+    def validate(self, where: str) -> None:
+        _same_length(where, self, ("t_s", "y_measured", "y_simulated", *(("u",) if self.u is not None else ())))
+
+
+def _same_length(where: str, sec: Section, keys: tuple) -> None:
+    n = len(getattr(sec, keys[0]))
+    for k in keys[1:]:
+        if len(getattr(sec, k)) != n:
+            raise SchemaError(f"{where}.{k} has {len(getattr(sec, k))} values, expected one per "
+                              f"{keys[0]} ({n})")
+
+
+@dataclass(frozen=True)
+class RlsRelease(Section):
+    """How RLS saw one release: a1 either side, its change and the settling time."""
+
+    t_s: float | None = opt(NUMBER_OR_NULL)
+    a1_before: float | None = opt(NUMBER_OR_NULL)
+    a1_after: float | None = opt(NUMBER_OR_NULL)
+    delta_a1: float | None = opt(NUMBER_OR_NULL)
+    settling_time_s: float | None = opt(NUMBER_OR_NULL)
+    settle_band: float | None = opt(NUMBER_OR_NULL)
+    memory_s: float | None = opt(NUMBER_OR_NULL)
+    after_window_s: tuple | None = opt(_INTERVAL)
+
+
+def _is_trajectory(key: str) -> bool:
+    return len(key) > 1 and key[0] in "ab" and key[1:].isdigit()
+
+
+@dataclass(frozen=True)
+class RlsTrace(Section):
+    """RLS over the holding interval: ``trajectories`` (``a1``..``a<na>``, ``b1``..``b<nb>``) at ``t_s``."""
+
+    KEYS_OF: ClassVar[str] = "t_s"
+
+    t_s: tuple = req(_NUMS)
+    lam: float | None = opt(NUMBER_OR_NULL)
+    rho: float | None = opt(NUMBER_OR_NULL)
+    segment: tuple | None = opt(_INTERVAL)
+    common_offset: float | None = opt(NUMBER_OR_NULL)
+    releases: tuple = opt(list_of(section(RlsRelease)), ())
+    final: dict | None = opt(mapping(NUMBER_OR_NULL))
+    #: one estimate per sample for each coefficient, keyed ``a1``.. ``b<nb>`` (the file's top-level keys of rls)
+    trajectories: dict = opt(mapping(_NUMS_OR_NULL), {})
+
+    @classmethod
+    def from_dict(cls, d, where: str = "rls") -> "RlsTrace":
+        if not isinstance(d, dict):
+            raise SchemaError(f"{where} = {d!r:.80}: expected an object (RlsTrace)")
+        plain = {k: v for k, v in d.items() if not _is_trajectory(k)}
+        plain["trajectories"] = {k: v for k, v in d.items() if _is_trajectory(k)}
+        return super().from_dict(plain, where)
+
+    def validate(self, where: str) -> None:
+        for k, v in self.trajectories.items():
+            if len(v) != len(self.t_s):
+                raise SchemaError(f"{where}.{k} has {len(v)} values, expected one per t_s ({len(self.t_s)})")
+
+    def to_dict(self) -> dict:
+        d = super().to_dict()
+        traj = d.pop("trajectories", {})
+        head = {k: d.pop(k) for k in ("lam", "rho", "t_s", "segment", "common_offset") if k in d}
+        return {**head, **traj, **d}
+
+
+@dataclass(frozen=True)
+class OffsetMode(Section):
+    """One offset mode of the offset study: the ARX fitted with it, or why it failed."""
+
+    validation: float | None = opt(NUMBER_OR_NULL)
+    dc_gain: float | None = opt(NUMBER_OR_NULL)
+    static_offset_m: float | None = opt(NUMBER_OR_NULL)
+    error: str | None = opt(TEXT)
+
+
+@dataclass(frozen=True)
+class WholeInterval(Section):
+    """The untrimmed holding interval scored like the trimmed data (or why it could not be)."""
+
+    segments: tuple | None = opt(_INTERVALS)
+    validation: float | None = opt(NUMBER_OR_NULL)
+    validation_static_baseline: float | None = opt(NUMBER_OR_NULL)
+    validation_identity_baseline: float | None = opt(NUMBER_OR_NULL)
+    dc_gain: float | None = opt(NUMBER_OR_NULL)
+    stable: bool | None = opt(BOOL)
+    error: str | None = opt(TEXT)
+
+
+# ---------------------------------------------------------------------- the file
+#: sections of model kinds that the file does not declare (a new kind's rows, :mod:`logtool.formats.kinds`):
+#: their key -> their Section class; read and written like the declared ones
+EXTRA_SECTIONS: dict[str, type] = {}
+
+
+def _preferred_key(where: str, v) -> None:
+    if v not in PREFERRED:
+        raise SchemaError(f"{where} = {v!r}: expected one of {', '.join(PREFERRED)}")
+
+
+@dataclass(frozen=True)
+class ModelFile(Section):
     """A model file's content (version 2); see the module docstring and docs/formats.md.
 
-    ``sections``: the file's other top-level keys, as written (a newer
-    logtool may add some; they are kept).
+    Every section is typed; keys the file does not know are kept in ``extra``
+    (a newer logtool may add some), and sections of a model kind registered
+    in :mod:`logtool.formats.kinds` in ``kind_sections``.
     """
 
-    ts_s: float
-    arx: ArxSection
-    preferred: str
-    refined: ArxSection | None = None
-    before_release: ArxSection | None = None
-    after_release: ArxSection | None = None
-    release_disturbance: dict | None = None
-    foptd: dict | None = None
-    dmc_tuning: dict | None = None
-    sections: dict = field(default_factory=dict, compare=False)
+    TOP: ClassVar[bool] = True
+    KEYS_OF: ClassVar[str] = "the output of logtool identify"
 
-    # ------------------------------------------------------------------ the rule
+    ts_s: float = req(NUMBER, check=check_sample_time)
+    preferred: str = req(TEXT, check=_preferred_key)
+    arx: ArxSection = req(section(ArxSection))
+    refined: ArxSection | None = opt(section(ArxSection))
+    before_release: ArxSection | None = opt(section(ArxSection))
+    after_release: ArxSection | None = opt(section(ArxSection))
+    release_disturbance: ReleaseDisturbance | None = opt(section(ReleaseDisturbance))
+    foptd: FoptdSection | None = opt(section(FoptdSection))
+    dmc_tuning: DmcTuningSection | None = opt(section(DmcTuningSection))
+    logtool_version: str | None = opt(TEXT)
+    source: Source | None = opt(section(Source))
+    segments: tuple | None = opt(list_of(section(Candidate)))
+    preferred_reason: str | None = opt(TEXT)
+    stable: bool | None = opt(BOOL)
+    fit_percent: FitPercent | None = opt(section(FitPercent))
+    verdict: str | None = opt(choice(VERDICTS))
+    verdict_reasons: tuple | None = opt(_TEXTS)
+    verdict_rules: VerdictRules | None = opt(section(VerdictRules))
+    plant: str | None = opt(TEXT)
+    baseline_verdict: str | None = opt(TEXT)
+    beats_static_baseline: bool | None = opt(BOOL)
+    steady_state_error_m: float | None = opt(NUMBER_OR_NULL)
+    static_baseline: StaticBaseline | None = opt(section(StaticBaseline))
+    residuals: Residuals | None = opt(section(Residuals))
+    feedback_test: FeedbackTest | None = opt(section(FeedbackTest))
+    foptd_alternatives: tuple | None = opt(list_of(section(FoptdAlternative)))
+    step_response: StepResponse | None = opt(section(StepResponse))
+    rls: RlsTrace | None = opt(section(RlsTrace))
+    validation_data: ValidationData | None = opt(section(ValidationData))
+    offset_study: dict | None = opt(mapping(section(OffsetMode)))
+    whole_interval: WholeInterval | None = opt(section(WholeInterval))
+    releases: tuple | None = opt(list_of(section(Release)))
+    warnings: tuple | None = opt(_TEXTS)
+    #: sections of registered model kinds the file does not declare (:data:`EXTRA_SECTIONS`), by key
+    kind_sections: dict = field(default_factory=dict, kw_only=True)
+
+    # ------------------------------------------------------------------ the rules
     @property
     def preferred_section(self) -> ArxSection:
         """The model to use (replay, report, summaries): the section named by ``preferred``.
@@ -167,80 +556,89 @@ class ModelFile:
         """
         return self.refined if self.preferred == "refined" else self.arx
 
-    def section(self, name: str) -> ArxSection | None:
-        """The ARX section ``name`` (``arx``, ``refined``, ``before_release``, ``after_release``,
-        ``release_disturbance`` for its model), None when the file has none."""
+    @property
+    def preferred_validation_fit(self) -> float | None:
+        """The preferred model's free-run validation fit (%): ``refined_validation`` for ``refined``,
+        else ``validation`` (None when the file has no fits).  The one place of this rule."""
+        if self.fit_percent is None:
+            return None
+        return self.fit_percent.get("refined_validation" if self.preferred == "refined" else "validation")
+
+    @property
+    def verdict_known(self) -> str | None:
+        """The identification's verdict (one of :data:`VERDICTS`), None for a file written before verdicts."""
+        return self.verdict
+
+    @property
+    def source_log(self) -> str | None:
+        """The path of the first log identified (None when the file does not say)."""
+        logs = self.source.logs if self.source is not None else ()
+        return logs[0].path if logs else None
+
+    def validate(self, where: str) -> None:
+        if self.preferred == "refined" and self.refined is None:
+            raise SchemaError("preferred = 'refined' but the file has no 'refined' model")
+
+    # ------------------------------------------------------------------ sections by name
+    def section(self, name: str):
+        """The model section ``name``: an ARX one (``arx``, ``refined``, ``before_release``,
+        ``after_release``, ``release_disturbance`` for its model), ``foptd``, or a registered
+        kind's; None when the file has none."""
         if name == "release_disturbance":
-            m = (self.release_disturbance or {}).get("model")
-            return ArxSection.from_dict(m, "release_disturbance.model") if m is not None else None
-        if name not in ARX_SECTIONS:
+            return None if self.release_disturbance is None else self.release_disturbance.model
+        if name in self.kind_sections:
+            return self.kind_sections[name]
+        if name not in (*ARX_SECTIONS, "foptd") and name not in EXTRA_SECTIONS:
             raise KeyError(name)
-        return getattr(self, name)
+        return getattr(self, name, None)
 
     def arx_dict(self, name: str | None = None) -> dict | None:
         """Section ``name`` (default: the preferred one) as ``ArxModel.from_dict`` takes it, with ``ts_s``."""
         s = self.preferred_section if name is None else self.section(name)
         if s is None:
             return None
-        return {k: s.to_dict()[k] for k in _ARX_KEYS} | {"ts_s": self.ts_s, "offset": s.offset or 0.0}
+        return {"na": s.na, "nb": s.nb, "nk": s.nk, "a": list(s.a), "b": list(s.b), "ts_s": self.ts_s,
+                "offset": s.offset or 0.0}
 
     def dmc_dict(self) -> dict | None:
         """``dmc_tuning`` with the file's ``ts_s`` (as ``DmcTuning.from_dict`` takes it), None when absent."""
-        return None if self.dmc_tuning is None else dict(self.dmc_tuning, ts_s=self.ts_s)
+        t = self.dmc_tuning
+        return None if t is None else {**t.to_dict(), "ts_s": self.ts_s}
+
+    @property
+    def sections(self) -> dict:
+        """The top-level keys the file does not declare, as written."""
+        return dict(self.extra)
 
     def get(self, key: str, default=None):
-        """A top-level key of the document (typed sections as their dictionaries)."""
-        return self.to_dict().get(key, default) if key in _TYPED else self.sections.get(key, default)
+        """A top-level key of the document as written (typed sections as their dictionaries)."""
+        return self.to_dict().get(key, default)
 
     # ------------------------------------------------------------------ dicts
     def to_dict(self) -> dict:
         """The document (version 2, without the schema header), JSON-ready."""
-        d = {"ts_s": self.ts_s, "preferred": self.preferred}
-        for name in ARX_SECTIONS:
-            s = getattr(self, name)
-            d[name] = None if s is None else s.to_dict()
-        d.update(release_disturbance=self.release_disturbance, foptd=self.foptd, dmc_tuning=self.dmc_tuning)
-        return to_jsonable({**d, **self.sections})
+        d = super().to_dict()
+        kinds = {k: v.to_dict() for k, v in self.kind_sections.items()}
+        return to_jsonable({**{k: v for k, v in d.items() if k not in self.extra}, **kinds,
+                            **{k: v for k, v in d.items() if k in self.extra}})
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ModelFile":
-        """A version-2 document (header optional); every required key missing is a :class:`SchemaError` naming it.
+    def from_dict(cls, d: dict, where: str = "model file") -> "ModelFile":
+        """A version-2 document (header optional); every refusal is a :class:`SchemaError` naming the key.
 
-        Required: ``ts_s``, ``arx``, ``preferred``; checked when present:
-        ``refined``, ``before_release``, ``after_release``,
-        ``release_disturbance.model``, ``foptd``, ``dmc_tuning``, ``source``.
+        Required: ``ts_s``, ``arx``, ``preferred``; every other section is checked when present.
         """
         obj("model file", d, "a JSON object")
         d = body(d)
-        ts = check_sample_time("ts_s", need(d, "ts_s", "model file", "the sample time ts_s (s)"))
-        _need_arx(d)
-        pref = need(d, "preferred", "model file", f"'preferred': one of {', '.join(PREFERRED)}")
-        if pref not in PREFERRED:
-            raise SchemaError(f"preferred = {pref!r}: expected one of {', '.join(PREFERRED)}")
-        if pref == "refined" and d.get("refined") is None:
-            raise SchemaError("preferred = 'refined' but the file has no 'refined' model")
-        arx = {k: (ArxSection.from_dict(d[k], k) if d.get(k) is not None else None) for k in ARX_SECTIONS}
-        rd = d.get("release_disturbance")
-        if rd is not None and obj("release_disturbance", rd, "an object").get("model") is not None:
-            ArxSection.from_dict(rd["model"], "release_disturbance.model")
-        src = d.get("source")
-        if src is not None:
-            logs = src.get("logs", []) if isinstance(src, dict) else None
-            if not isinstance(logs, list) or not all(isinstance(x, dict) for x in logs):
-                raise SchemaError(f"source = {src!r:.80}: expected an object whose 'logs' is a list of objects")
-        fo = None if d.get("foptd") is None else _check_foptd(d["foptd"])
-        dt = None if d.get("dmc_tuning") is None else _check_dmc(d["dmc_tuning"])
-        rest = {k: v for k, v in d.items() if k not in _TYPED}
-        return cls(ts, arx["arx"], pref, arx["refined"], arx["before_release"], arx["after_release"],
-                   rd, fo, dt, rest)
-
-
-_TYPED = ("ts_s", "preferred", *ARX_SECTIONS, "release_disturbance", "foptd", "dmc_tuning")
-
-
-def _need_arx(d: dict) -> None:
-    if "arx" not in d:
-        raise SchemaError("model file has no 'arx' section; expected the output of logtool identify")
+        if "arx" not in d:
+            raise SchemaError("model file has no 'arx' section; expected the output of logtool identify")
+        mf = super().from_dict(d, where)
+        typed = {k: EXTRA_SECTIONS[k].from_dict(v, k) for k, v in mf.extra.items()
+                 if k in EXTRA_SECTIONS and v is not None}
+        if not typed:
+            return mf
+        return dataclasses.replace(mf, extra={k: v for k, v in mf.extra.items() if k not in typed},
+                                   kind_sections=typed)
 
 
 def _at(d: dict, path: tuple):
@@ -260,7 +658,8 @@ def migrate_v1(d: dict) -> dict:
     The pipeline builds its document in this shape too and collapses it here.
     """
     d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in body(d).items()}
-    _need_arx(d)
+    if "arx" not in d:
+        raise SchemaError("model file has no 'arx' section; expected the output of logtool identify")
     if isinstance(d.get("release_disturbance"), dict) and isinstance(d["release_disturbance"].get("model"), dict):
         d["release_disturbance"]["model"] = dict(d["release_disturbance"]["model"])
     found = []
@@ -309,5 +708,9 @@ def write_model_file(model: ModelFile, path: str | Path) -> Path:
 
 
 __all__ = ["SCHEMA", "VERSION", "MIGRATES_FROM", "MAX_ORDER", "MAX_DELAY_SAMPLES", "TS_RANGE_S", "MAX_HORIZON",
-           "PREFERRED", "ARX_SECTIONS", "ArxSection", "ModelFile", "check_sample_time", "migrate_v1",
+           "PREFERRED", "ARX_SECTIONS", "VERDICTS", "ACCEPTED", "CAUTION", "REJECTED", "WARNED_VERDICTS",
+           "EXTRA_SECTIONS", "ArxSection", "FoptdSection", "FoptdAlternative", "DmcTuningSection",
+           "ReleaseDisturbance", "SourceLog", "Source", "Candidate", "Release", "FitPercent", "VerdictRules",
+           "StaticBaseline", "Correlation", "Residuals", "FeedbackTest", "StepResponse", "ValidationData",
+           "RlsRelease", "RlsTrace", "OffsetMode", "WholeInterval", "ModelFile", "check_sample_time", "migrate_v1",
            "model_file_from_document", "read_model_file", "write_model_file"]

@@ -46,6 +46,7 @@ import numpy as np
 from ..control.registry import make_controller, pid_gains, spec
 from ..control.tuning import PidGains, closed_loop_spectral_radius
 from ..errors import ConfigError, LogtoolError, LogtoolWarning, NumericalWarning, SchemaError
+from ..formats.kinds import plant_of
 from ..formats.model import ModelFile
 from ..metrics import compute_indices
 from ..sysid.arx import ArxModel
@@ -141,13 +142,36 @@ class ReplayModels:
 
 
 def _arx(mf: ModelFile, name: str, where: str) -> ArxModel | None:
-    d = mf.arx_dict(name)
-    if d is None:
-        return None
+    """Section ``name``'s replay plant, by its row of the model-kind table (:mod:`logtool.formats.kinds`)."""
     try:
-        return ArxModel.from_dict(d)
+        return plant_of(mf, name)
     except LogtoolError as exc:
         raise SchemaError(f"{where}: {exc}") from None
+
+
+def _after_validates(after: ArxModel, section) -> tuple[bool | None, str]:
+    """Whether the after-release model validates (stable, validation fit >= :data:`AFTER_MODEL_MIN_FIT`) and why."""
+    vf = section.validation_fit_percent
+    if vf is None:
+        return None, "no validation fit in the file" + ("" if after.is_stable else "; unstable")
+    ok = bool(after.is_stable and vf >= AFTER_MODEL_MIN_FIT)
+    return ok, (f"{'stable' if after.is_stable else 'unstable'}, validation fit {vf:.1f}% "
+                f"({'>=' if vf >= AFTER_MODEL_MIN_FIT else '<'} {AFTER_MODEL_MIN_FIT:g}%)")
+
+
+def _noise_and_altitude(model: ModelFile) -> tuple[float | None, float | None]:
+    """The noise level and the operating altitude from ``validation_data`` (module docstring)."""
+    vd = model.validation_data
+    if vd is None:
+        return None, None
+    ym = np.asarray([np.nan if v is None else v for v in vd.y_measured], dtype=float)
+    ys = np.asarray([np.nan if v is None else v for v in vd.y_simulated], dtype=float)
+    if ym.size < 10:
+        return None, None
+    res = ym - ys
+    res = res[np.isfinite(res)]
+    noise = float(np.std(np.diff(res)) / math.sqrt(2.0)) if res.size >= 10 else None
+    return noise, float(np.nanmedian(ym))
 
 
 def replay_models(model: ModelFile, path: str | Path, flown_gains: dict | None = None, flown_note: str | None = None,
@@ -166,38 +190,17 @@ def replay_models(model: ModelFile, path: str | Path, flown_gains: dict | None =
     if model.before_release is not None and model.after_release is not None:
         before = _arx(model, "before_release", f"{path}: before_release")
         after = _arx(model, "after_release", f"{path}: after_release")
-        vf = model.after_release.info.get("validation_fit_percent")
-        if isinstance(vf, (int, float)):
-            after_ok = bool(after.is_stable and math.isfinite(vf) and vf >= AFTER_MODEL_MIN_FIT)
-            after_note = (f"{'stable' if after.is_stable else 'unstable'}, validation fit {vf:.1f}% "
-                          f"({'>=' if vf >= AFTER_MODEL_MIN_FIT else '<'} {AFTER_MODEL_MIN_FIT:g}%)")
-        else:
-            after_ok = None
-            after_note = "no validation fit in the file" + ("" if after.is_stable else "; unstable")
+        after_ok, after_note = _after_validates(after, model.after_release)
     rel_model = rel_info = None
     rd = model.release_disturbance
     rm = _arx(model, "release_disturbance", f"{path}: release_disturbance.model")
     if rm is not None and rm.is_stable:
         rel_model = rm
-        rel_info = {k: rd.get(k) for k in ("fit_percent", "peak_m", "peak_t_s", "t_release_s", "plant_model")}
-    noise = alt = None
-    vd = model.get("validation_data") or {}
-    try:
-        ym = np.asarray([np.nan if v is None else v for v in vd.get("y_measured") or []], dtype=float)
-        ys = np.asarray([np.nan if v is None else v for v in vd.get("y_simulated") or []], dtype=float)
-    except (TypeError, ValueError):
-        ym = ys = np.zeros(0)
-    if ym.size >= 10 and ym.size == ys.size:
-        res = ym - ys
-        res = res[np.isfinite(res)]
-        if res.size >= 10:
-            noise = float(np.std(np.diff(res)) / math.sqrt(2.0))
-        alt = float(np.nanmedian(ym))
-    logs = (model.get("source") or {}).get("logs") or []
-    log = logs[0].get("path") if logs and isinstance(logs[0], dict) else None
+        rel_info = {k: getattr(rd, k) for k in ("fit_percent", "peak_m", "peak_t_s", "t_release_s", "plant_model")}
+    noise, alt = _noise_and_altitude(model)
     tuning = None if model.dmc_tuning is None else DmcTuning.from_dict(model.dmc_dict())
-    return ReplayModels(str(path), log, nominal, before, after, noise, alt, rel_model, rel_info, after_ok, after_note,
-                        tuning, flown_gains=flown_gains, flown_note=flown_note, sizing=sizing)
+    return ReplayModels(str(path), model.source_log, nominal, before, after, noise, alt, rel_model, rel_info,
+                        after_ok, after_note, tuning, flown_gains=flown_gains, flown_note=flown_note, sizing=sizing)
 
 
 def plant_models(name: str, ts_s: float | None = None) -> ReplayModels:

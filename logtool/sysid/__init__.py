@@ -12,14 +12,15 @@ Public entry points: :class:`ArxModel`, :func:`fit_arx`,
 :func:`refine_output_error`, :class:`RecursiveLeastSquares`, :func:`rls_arx`,
 :class:`Foptd`, :func:`two_point`, :func:`fit_foptd`, :func:`foptd_from_arx`,
 :func:`dmc_tuning`, :func:`fit_percent`, :func:`residual_analysis`,
-:func:`static_baseline`, :func:`identify`, :func:`identify_logs`,
-:func:`load_model`, :func:`write_model`.
+:func:`static_baseline`, :func:`identify`, :func:`identify_logs`.  sysid
+does no file I/O: model files are read and written by
+:func:`logtool.workflows.identify.load_model` / ``write_model``.
 """
 
 from .arx import SEED_PLANT, ArxFit, ArxModel, RefineResult, arx, fit_arx, refine_output_error
 from .foptd import DmcTuning, Foptd, dmc_tuning, fit_foptd, foptd_from_arx, two_point
 from .rls import RecursiveLeastSquares, RlsResult, rls_arx
-from .model import IdentifiedModel, load_model, write_model
+from .model import IdentifiedModel
 from .pipeline import identify, identify_logs
 from .validation import ResidualAnalysis, StaticModel, fit_percent, residual_analysis, score, static_baseline
 
@@ -49,6 +50,4 @@ __all__ = [
     "IdentifiedModel",
     "identify",
     "identify_logs",
-    "load_model",
-    "write_model",
 ]

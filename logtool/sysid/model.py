@@ -4,8 +4,10 @@
 the model file's content in the current schema (:mod:`logtool.formats.model`:
 ``ts_s`` once, at the top), with typed views of its sections.
 :func:`model_section` is how an ARX model is written in it (coefficients,
-poles, DC gain, time constants).  :func:`load_model` / :func:`write_model`
-read and write the file through :mod:`logtool.formats.model`.
+poles, DC gain, time constants); reading and writing the file
+are in :mod:`logtool.workflows.identify` (sysid does no file I/O).
+:func:`arx_plant` / :func:`foptd_plant` are the model-kind table's plants
+(:mod:`logtool.formats.kinds`).
 
 The pipeline that fills it is :mod:`logtool.sysid.pipeline`, the sections
 about the load release are :mod:`logtool.sysid.release` (both import this
@@ -15,17 +17,17 @@ by :mod:`logtool.workflows.identify`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from functools import cached_property
-from pathlib import Path
 
 import numpy as np
 
 from .._jsonio import to_jsonable
 from ..errors import SchemaError
-from ..formats.model import (MAX_DELAY_SAMPLES, MAX_HORIZON, MAX_ORDER, TS_RANGE_S, ModelFile, migrate_v1,
-                             read_model_file, write_model_file)
+from ..formats.model import (MAX_DELAY_SAMPLES, MAX_HORIZON, MAX_ORDER, TS_RANGE_S, ArxSection, FoptdSection,
+                             ModelFile)
 from .arx import ArxModel
 from .foptd import settle_samples
 
@@ -35,18 +37,17 @@ MAX_POINTS = 2000
 
 @dataclass(frozen=True)
 class IdentifiedModel:
-    """Everything ``logtool identify`` found; ``doc`` is the model file's content.
-
-    Convenience accessors give typed views (through :class:`~logtool.formats.model.ModelFile`,
-    checked once); ``doc`` keeps every key so that files round-trip exactly.
+    """Everything ``logtool identify`` found: ``file``, the model file's typed content
+    (:class:`~logtool.formats.model.ModelFile`, current version, checked once),
+    with the sections as :class:`~logtool.sysid.arx.ArxModel` & co.
     """
 
-    doc: dict
+    file: ModelFile
 
     @cached_property
-    def file(self) -> ModelFile:
-        """The typed model file (refusing a document that is not one, naming the field)."""
-        return ModelFile.from_dict(self.doc)
+    def doc(self) -> dict:
+        """The model file's content as a JSON-ready dictionary (version 2, without the header)."""
+        return self.file.to_dict()
 
     def _model(self, name: str) -> ArxModel | None:
         d = self.file.arx_dict(name)
@@ -80,7 +81,8 @@ class IdentifiedModel:
 
     @property
     def fit_percent(self) -> dict:
-        return dict(self.doc.get("fit_percent") or {})
+        fp = self.file.fit_percent
+        return {} if fp is None else dict(fp.values)
 
     @property
     def dmc(self):
@@ -91,35 +93,44 @@ class IdentifiedModel:
 
     @property
     def foptd(self):
-        from .foptd import Foptd
+        fo = self.file.foptd
+        return None if fo is None else foptd_model(fo)
 
-        d = self.doc.get("foptd")
-        return Foptd.from_dict(d) if d else None
+    def with_warnings(self, messages) -> "IdentifiedModel":
+        """The same model with the file's ``warnings`` set to ``messages``."""
+        return IdentifiedModel(dataclasses.replace(self.file, warnings=tuple(messages)))
 
     def to_dict(self) -> dict:
-        return to_jsonable(self.doc)
+        return self.doc
 
     @classmethod
     def from_dict(cls, d: dict) -> "IdentifiedModel":
-        """Check ``d`` (:meth:`ModelFile.from_dict`) and wrap it; keys it does not know are kept."""
+        """Read ``d``, a model file's content of the current version (:meth:`ModelFile.from_dict`)."""
         if not isinstance(d, dict):
             raise SchemaError(f"model file holds a {type(d).__name__}, expected a JSON object")
-        return cls(ModelFile.from_dict(d).to_dict())
-
-    @classmethod
-    def from_sections(cls, d: dict) -> "IdentifiedModel":
-        """The pipeline's document (a sample time in each section) with ``ts_s`` collapsed to one."""
-        return cls.from_dict(migrate_v1(to_jsonable(d)))
+        return cls(ModelFile.from_dict(to_jsonable(d)))
 
 
-def load_model(path) -> IdentifiedModel:
-    """Read a model file written by ``logtool identify`` (:func:`logtool.formats.model.read_model_file`)."""
-    return IdentifiedModel(read_model_file(path).to_dict())
+# ---------------------------------------------------------------------- the model kinds' plants
+def arx_plant(section: ArxSection, ts_s: float) -> ArxModel:
+    """The replay plant of an ARX section (model-kind table, :mod:`logtool.formats.kinds`)."""
+    return ArxModel.from_dict({"na": section.na, "nb": section.nb, "nk": section.nk, "a": list(section.a),
+                               "b": list(section.b), "ts_s": ts_s, "offset": section.offset or 0.0})
 
 
-def write_model(model: IdentifiedModel, path) -> Path:
-    """Write the model file atomically (:func:`logtool.formats.model.write_model_file`)."""
-    return write_model_file(ModelFile.from_dict(model.doc), path)
+def foptd_model(section: FoptdSection):
+    """The :class:`~logtool.sysid.foptd.Foptd` of an ``foptd`` section."""
+    from .foptd import Foptd
+
+    return Foptd(float(section.K), float(section.tau_s), float(section.delay_s), section.method or "",
+                 float(section.offset or 0.0))
+
+
+def foptd_plant(section: FoptdSection, ts_s: float) -> ArxModel:
+    """The replay plant of an ``foptd`` section: its exact zero-order-hold equivalent at ``ts_s``."""
+    from .zoh import foptd_to_arx
+
+    return foptd_to_arx(float(section.K), float(section.tau_s), float(section.delay_s), ts_s)
 
 
 def decimated(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -148,6 +159,7 @@ def t63(m: ArxModel) -> float | None:
 def model_section(m: ArxModel, **extra) -> dict:
     """An ARX model as the file keeps it: its coefficients, stability, DC gain, poles, time constants, ``extra``."""
     d = m.to_dict()
+    del d["ts_s"]  # the file's one ts_s (schema version 2)
     d.update(
         stable=m.is_stable,
         dc_gain=m.dc_gain,
@@ -162,5 +174,5 @@ def model_section(m: ArxModel, **extra) -> dict:
 
 __all__ = [
     "MAX_POINTS", "MAX_ORDER", "MAX_DELAY_SAMPLES", "TS_RANGE_S", "MAX_HORIZON",
-    "IdentifiedModel", "load_model", "write_model", "decimated", "t63", "model_section",
+    "IdentifiedModel", "arx_plant", "foptd_model", "foptd_plant", "decimated", "t63", "model_section",
 ]

@@ -240,7 +240,8 @@ def _step_foptd_dmc(best, best_name: str, est_pairs, ts: float, foptd_method: st
         out["foptd_alternatives"].append(chosen)
     out["foptd"] = chosen
     try:
-        out["dmc_tuning"] = dmc_tuning(chosen["K"], chosen["tau_s"], chosen["delay_s"], ts, c=dmc_c).to_dict()
+        t = dmc_tuning(chosen["K"], chosen["tau_s"], chosen["delay_s"], ts, c=dmc_c)
+        out["dmc_tuning"] = {"p": t.p, "c": t.c, "k": t.k}  # at the file's one ts_s
     except LogtoolError as exc:
         warnings.warn(f"no DMC tuning: {exc}", NumericalWarning, stacklevel=3)
     return out
@@ -359,7 +360,6 @@ def _source_part(data: _data.IdData, validation, w: _Fits, options: dict) -> dic
         "segment_choice": data.segment_choice + (
             "" if validation is None else f"; validation: {validation.segment_choice}"),
         "hold_interval": list(data.hold_interval) if data.hold_interval else None,
-        "ts_s": data.ts_s,
         "n_samples": data.n,
         "notes": list(data.notes) + ([] if validation is None else list(validation.notes)),
         "options": options,
@@ -417,7 +417,9 @@ def identify(
     verdict_part = _verdict_part(w, choice, whole_doc)
     opts = dict(options or {}, na=na, nb=nb, nk=nk, offset=offset, refine=refine, lags=lags,
                 foptd_method=foptd_method, dmc_c=dmc_c, lam=lam, rho=rho)
+    # the current version (formats.model.VERSION): ts_s once, at the top, no section holds its own
     doc: dict[str, Any] = {
+        "ts_s": ts,
         "logtool_version": __version__,
         "source": _source_part(data, validation, w, opts),
         "segments": list(data.candidates),
@@ -447,7 +449,7 @@ def identify(
         "releases": rel_part.pop("releases"),
         **rel_part,
     }
-    return IdentifiedModel.from_sections(doc)
+    return IdentifiedModel.from_dict(doc)
 
 
 # ---------------------------------------------------------------------- from logs
@@ -511,8 +513,7 @@ def keeping_warnings(run: Callable[[], IdentifiedModel]) -> IdentifiedModel:
     finally:
         for w in caught:
             warnings.warn(w.message, stacklevel=3)
-    model.doc["warnings"] = list(dict.fromkeys(str(w.message) for w in caught))
-    return model
+    return model.with_warnings(dict.fromkeys(str(w.message) for w in caught))
 
 
 def identify_logs(logs, validate=None, **options) -> IdentifiedModel:

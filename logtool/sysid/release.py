@@ -154,7 +154,7 @@ def release_sections(data: _data.IdData, rdata: _data.IdData, releases, best: Ar
             out[key] = release_model(part, na, nb, nk, data.ts_s, offset, segment=[a, b])
         except LogtoolError as exc:
             warnings.warn(f"no {key.replace('_', ' ')} model: {exc}", NumericalWarning, stacklevel=3)
-    plant = ArxModel.from_dict(out["before_release"]) if "before_release" in out else best
+    plant = ArxModel.from_dict({**out["before_release"], "ts_s": data.ts_s}) if "before_release" in out else best
     plant_name = "before_release" if "before_release" in out else best_name
     nxt = float(releases[1].t_s) if len(releases) > 1 else math.inf
     try:
@@ -344,7 +344,7 @@ def release_disturbance(plant: ArxModel, rdata: _data.IdData, t_release_s: float
         "window_s": [float(t[0]), float(t[-1])],
         "plant_model": plant_name,
         "input": "unit step at the release instant (nk = 1)",
-        "model": dm.to_dict(),
+        "model": {k: v for k, v in dm.to_dict().items() if k != "ts_s"},  # the file's ts_s
         "stable": is_stable,
         "dc_gain": dm.dc_gain if is_stable else None,
         "fit_percent": fp,

@@ -1,7 +1,8 @@
 """``logtool identify``: logs read, identified (:mod:`logtool.sysid.pipeline`), model files written.
 
 :func:`identify_logs` reads the logs (paths, or logs already read) and
-identifies them as one model; :func:`identify_file` writes it;
+identifies them as one model; :func:`identify_file` writes it
+(:func:`write_model`; :func:`load_model` reads one back);
 :func:`identify_each` identifies every log on its own into
 ``<folder>/<stem>.model.json``, in parallel, one failing log isolated from
 the others.  User options are checked up front, and errors name the CLI's
@@ -19,7 +20,8 @@ from .._jsonio import output_dir
 from .._parallel import check_jobs, run_jobs
 from ..errors import ConfigError, LogtoolError
 from ..sysid import pipeline
-from ..sysid.model import IdentifiedModel, write_model
+from ..formats.model import read_model_file, write_model_file
+from ..sysid.model import IdentifiedModel
 from .flags import flagged, naming_flags
 
 #: the defaults of :func:`identify_logs`'s options that :func:`check_options` looks at
@@ -37,6 +39,17 @@ def check_options(**options) -> None:
         n = options.get("foptd_max_nfev")
         if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
             raise ConfigError(f"`foptd_max_nfev` {n!r}: expected a positive number of evaluations")
+
+
+def load_model(path) -> IdentifiedModel:
+    """Read a model file written by ``logtool identify`` (version 2, or 1 migrated;
+    :func:`logtool.formats.model.read_model_file`)."""
+    return IdentifiedModel(read_model_file(path))
+
+
+def write_model(model: IdentifiedModel, path) -> Path:
+    """Write ``model``'s file atomically (:func:`logtool.formats.model.write_model_file`)."""
+    return write_model_file(model.file, path)
 
 
 def read(log):

@@ -25,8 +25,7 @@ def load_replay_models(path: str | Path) -> ReplayModels:
     """Read a ``logtool.model`` file for the replay (refusing another schema or version)."""
     path = Path(path)
     model = read_model_file(path)
-    logs = (model.get("source") or {}).get("logs") or []
-    log = logs[0].get("path") if logs and isinstance(logs[0], dict) else None
+    log = model.source_log
     flown, flown_note = _flown_gains(log, path)
     return replay_models(model, path, flown, flown_note, sizing=_flown_sizing(log, path))
 
