@@ -60,7 +60,6 @@ message:
 from __future__ import annotations
 
 import datetime as _dt
-import math
 import os
 import traceback
 import warnings
@@ -71,8 +70,10 @@ import numpy as np
 
 from .._jsonio import sha256_file
 from ..errors import LogtoolError
+from ..formats.model import VERDICTS
+from ..numbers import finite_or_none
 
-MODEL_VERDICTS = ("accepted", "caution", "rejected")
+MODEL_VERDICTS = VERDICTS
 
 
 @dataclass(frozen=True)
@@ -97,14 +98,7 @@ class Review:
         return cls(d["log_hash"], d["log_path"], d["vehicle"], dict(d["tables"]))
 
 
-def _num(x) -> float | None:
-    if x is None:
-        return None
-    try:
-        f = float(x)
-    except (TypeError, ValueError):
-        return None
-    return f if math.isfinite(f) else None
+_num = finite_or_none
 
 
 def vehicle_identity(params: dict, path: str | os.PathLike, override: str | None = None) -> str:
@@ -245,40 +239,37 @@ def maintenance_figures(log, airborne, armed=()) -> dict:
     return out
 
 
-def _model_row(doc: dict) -> dict:
-    """The ``models`` row of an identification (model file content; ``{"arx": {}}`` for an empty row)."""
-    from ..formats.model import ModelFile
-
-    best = ModelFile.from_dict(doc).preferred_section.to_dict() if doc.get("ts_s") is not None else doc["arx"]
-    fits = doc.get("fit_percent") or {}
-    fo = doc.get("foptd") or {}
-    dmc = doc.get("dmc_tuning") or {}
-    src = doc.get("source") or {}
-    opts = src.get("options") or {}
-    verdict = doc.get("verdict")
-    reasons = doc.get("verdict_reasons")
+def _model_row(mf) -> dict:
+    """The ``models`` row of an identification (a :class:`~logtool.formats.model.ModelFile`; None: an empty row)."""
+    best = mf.preferred_section.to_dict() if mf is not None else {}
+    fo = mf.foptd if mf is not None else None
+    dmc = mf.dmc_tuning if mf is not None else None
+    src = mf.source if mf is not None else None
+    opts = (src.options if src is not None else None) or {}
+    fits = mf.fit_percent if mf is not None else None
     return {
-        "input": src.get("input"), "output": src.get("output"), "ts_s": _num(doc.get("ts_s")),
+        "input": src.input if src else None, "output": src.output if src else None,
+        "ts_s": mf.ts_s if mf is not None else None,
         "na": opts.get("na"), "nb": opts.get("nb"), "nk": opts.get("nk"),
-        "preferred": doc.get("preferred"),
+        "preferred": mf.preferred if mf is not None else None,
         "a": [float(x) for x in best.get("a", [])], "b": [float(x) for x in best.get("b", [])],
-        "stable": bool(best.get("stable")), "dc_gain": _num(best.get("dc_gain")),
-        "dominant_time_constant_s": _num(best.get("dominant_time_constant_s")), "t63_s": _num(best.get("t63_s")),
-        "fit_validation_pct": _num(fits.get("refined_validation") if doc.get("preferred") == "refined"
-                                   else fits.get("validation")),
-        "fit_static_baseline_pct": _num(fits.get("validation_static_baseline")),
-        "beats_static_baseline": doc.get("beats_static_baseline"),
-        # the verdict word where identification gives one (accepted / caution / rejected)
-        "verdict": verdict if verdict in MODEL_VERDICTS else None,
-        "verdict_reasons": [str(r) for r in reasons] if isinstance(reasons, list) else None,
-        "foptd_k": _num(fo.get("K")), "foptd_tau_s": _num(fo.get("tau_s")), "foptd_delay_s": _num(fo.get("delay_s")),
-        "dmc_p": dmc.get("p"), "dmc_c": dmc.get("c"), "dmc_k": dmc.get("k"),
+        "stable": bool(best.get("stable")), "dc_gain": best.get("dc_gain"),
+        "dominant_time_constant_s": best.get("dominant_time_constant_s"), "t63_s": best.get("t63_s"),
+        "fit_validation_pct": mf.preferred_validation_fit if mf is not None else None,
+        "fit_static_baseline_pct": fits.get("validation_static_baseline") if fits else None,
+        "beats_static_baseline": mf.beats_static_baseline if mf is not None else None,
+        # the verdict word where identification gives one (one of formats.model.VERDICTS)
+        "verdict": mf.verdict if mf is not None else None,
+        "verdict_reasons": list(mf.verdict_reasons) if mf is not None and mf.verdict_reasons is not None else None,
+        "foptd_k": fo.K if fo else None, "foptd_tau_s": fo.tau_s if fo else None,
+        "foptd_delay_s": fo.delay_s if fo else None,
+        "dmc_p": dmc.p if dmc else None, "dmc_c": dmc.c if dmc else None, "dmc_k": dmc.k if dmc else None,
         "error": None,
     }
 
 
 def _empty_model_row(error: str) -> dict:
-    row = _model_row({"arx": {}})
+    row = _model_row(None)
     row.update(stable=None, error=error, a=[], b=[])
     return row
 
@@ -386,7 +377,7 @@ def _review_boot(log, boot, many, path, digest, who, start, source, kind, labels
         warnings.simplefilter("always")
         try:
             model = identify_logs([log])
-            mrow = dict(mkey, **_model_row(model.doc))
+            mrow = dict(mkey, **_model_row(model.file))
             said = list(model.doc.get("warnings") or [])
         except LogtoolError as exc:
             mrow = dict(mkey, **_empty_model_row(_one_line(exc)))

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar
 
 from ..errors import SchemaError
-from ..numbers import is_finite_number, is_integer, is_number
+from ..numbers import is_finite_number, is_integer
 
 
 @dataclass(frozen=True)
@@ -161,6 +161,8 @@ class Section:
     KEYS_OF: ClassVar[str] = ""
     #: a whole document: its keys are named alone (``ts_s``), not under the document's name
     TOP: ClassVar[bool] = False
+    #: every key written, null when unset (a table's row: the same columns every time)
+    WRITE_NULLS: ClassVar[bool] = False
     #: keys the section does not declare, kept as written
     extra: dict = field(default_factory=dict, compare=False, repr=False, kw_only=True)
     #: optional keys written as null (written back as null)
@@ -206,7 +208,7 @@ class Section:
         for key, f, kind, required, _ in keyed(type(self)):
             v = getattr(self, f.name)
             if v is None:
-                if required or key in self.nulls:
+                if required or self.WRITE_NULLS or key in self.nulls:
                     out[key] = None
                 continue
             out[key] = kind.write(v)

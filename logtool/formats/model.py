@@ -304,6 +304,11 @@ class FitPercent(Section):
     def get(self, key: str) -> float | None:
         return self.values.get(key)
 
+    def validation_of(self, model: str) -> float | None:
+        """Model ``model``'s free-run validation fit (%): ``refined_validation`` for ``refined``, else
+        ``validation`` (the ARX's).  The one place of this rule."""
+        return self.values.get("refined_validation" if model == "refined" else "validation")
+
 
 @dataclass(frozen=True)
 class VerdictRules(Section):
@@ -558,11 +563,9 @@ class ModelFile(Section):
 
     @property
     def preferred_validation_fit(self) -> float | None:
-        """The preferred model's free-run validation fit (%): ``refined_validation`` for ``refined``,
-        else ``validation`` (None when the file has no fits).  The one place of this rule."""
-        if self.fit_percent is None:
-            return None
-        return self.fit_percent.get("refined_validation" if self.preferred == "refined" else "validation")
+        """The preferred model's free-run validation fit (%) (:meth:`FitPercent.validation_of`), None
+        when the file has no fits."""
+        return None if self.fit_percent is None else self.fit_percent.validation_of(self.preferred)
 
     @property
     def verdict_known(self) -> str | None:

@@ -32,7 +32,9 @@ import numpy as np
 
 from .. import channels, events
 from ..errors import ChannelError, LogtoolError, about
+from ..formats.results import ReplayRecord
 from ..metrics import compute_indices
+from ..numbers import finite_or_none
 from ..signal import CUTOFF_HZ, lowpass
 from ..sysid.data import landing_start_s
 
@@ -40,13 +42,12 @@ POST_S = 10.0
 PRE_FILTER_S = 5.0
 
 
-def _num(x):
-    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else float(x)
+_num = finite_or_none
 
 
 def score_flight(log, name: str, sha256: str | None, controller: str = "unknown", load_kg: float | None = None,
                  load_channel: str | None = None, post_s: float = POST_S,
-                 cutoff_hz: float = CUTOFF_HZ) -> tuple[dict, list[dict], str | None]:
+                 cutoff_hz: float = CUTOFF_HZ) -> tuple[dict, list[ReplayRecord], str | None]:
     """Flight entry, records and a skip reason (None when scored) for one read log (one boot).
 
     ``name``: the log's path as the records name it; ``sha256``: its file's
@@ -98,7 +99,7 @@ def _window_end(ev, t_next: float, t_all: np.ndarray, air, cmd, post_s: float) -
     return t_end, ""
 
 
-def _release_records(flight, ev, t_all, y_all, t_end: float, land_note: str, cmd, cutoff_hz: float) -> list[dict]:
+def _release_records(flight, ev, t_all, y_all, t_end: float, land_note: str, cmd, cutoff_hz: float) -> list[ReplayRecord]:
     """The ``measured`` and ``filtered`` records of one release (one skipped record when too short)."""
     sel = (t_all >= ev.t_s) & (t_all <= t_end)
     if np.count_nonzero(sel) < 5:
@@ -117,23 +118,18 @@ def _release_records(flight, ev, t_all, y_all, t_end: float, land_note: str, cmd
             records.append(_skipped(flight, ev, str(exc), sig))
             continue
         note = "; ".join(x for x in (land_note, "" if ix.settled else "never settled inside +/-0.15 m") if x)
-        records.append({
-            "source": "flight", "log": name, "model": None, "controller": ctrl, "load_kg": load,
-            "scenario": "dropoff", "signal": sig, "release_t_s": ev.t_s, "reference_m": ref,
-            "max_error_m": _num(ix.max_error_m), "steady_state_error_m": _num(ix.steady_state_error_m),
-            "compensation_time_s": _num(ix.compensation_time_s), "overshoot_pct": _num(ix.overshoot_pct),
-            "iae": _num(ix.iae), "ise": _num(ix.ise), "itae": _num(ix.itae),
-            "control_effort": _num(ix.control_effort), "step_time_us": None, "stable": True,
-            "diverged_at_s": None, "note": note, "window_end_s": float(t_end),
-        })
+        records.append(ReplayRecord.make(
+            source="flight", log=name, model=None, controller=ctrl, load_kg=load,
+            scenario="dropoff", signal=sig, release_t_s=ev.t_s, reference_m=ref,
+            max_error_m=ix.max_error_m, steady_state_error_m=ix.steady_state_error_m,
+            compensation_time_s=ix.compensation_time_s, overshoot_pct=ix.overshoot_pct,
+            iae=ix.iae, ise=ix.ise, itae=ix.itae, control_effort=ix.control_effort, step_time_us=None, stable=True,
+            diverged_at_s=None, note=note, window_end_s=float(t_end)))
     return records
 
 
-def _skipped(flight, ev, why, sig="measured") -> dict:
-    keys = ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct", "iae", "ise",
-            "itae", "control_effort", "step_time_us", "diverged_at_s")
-    rec = {"source": "flight", "log": flight["log"], "model": None, "controller": flight["controller"],
-           "load_kg": flight["load_kg"], "scenario": "dropoff", "signal": sig, "release_t_s": ev.t_s,
-           "reference_m": _num(ev.altitude_m), "stable": True, "note": why}
-    rec.update({k: None for k in keys})
-    return rec
+def _skipped(flight, ev, why, sig="measured") -> ReplayRecord:
+    """A release that could not be scored: its record without indices (every index null)."""
+    return ReplayRecord.make(source="flight", log=flight["log"], model=None, controller=flight["controller"],
+                             load_kg=flight["load_kg"], scenario="dropoff", signal=sig, release_t_s=ev.t_s,
+                             reference_m=ev.altitude_m, stable=True, note=why)

@@ -37,14 +37,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.registry import make_controller
+from ..formats import reproduce as reproduce_format
 from ..metrics import compute_indices
 from ..sysid.arx import ArxModel, refine_output_error
 from ..sysid.foptd import crossing_times, dmc_tuning, foptd_from_arx
 from .loop import run_loop
 from .plants import SEED_FOPTD, SEED_TS_S, seed_plant
 
-SCHEMA = ("logtool.reproduce", 1)
-STATUSES = ("reproduced", "partly", "not reproduced")
+#: ``reproduce.json``'s schema and version (:mod:`logtool.formats.reproduce`)
+SCHEMA = (reproduce_format.SCHEMA, reproduce_format.VERSION)
+STATUSES = reproduce_format.STATUSES
 
 
 @dataclass(frozen=True)
@@ -79,13 +81,17 @@ class Reproduction:
     figure_4_2: dict
 
     def to_dict(self) -> dict:
-        return {"rows": [r.to_dict() for r in self.rows], "records": list(self.records),
-                "figure_4_2": self.figure_4_2}
+        """``reproduce.json``'s content (:class:`logtool.formats.reproduce.ReproduceFile`, checked)."""
+        return self.file().to_dict()
+
+    def file(self) -> reproduce_format.ReproduceFile:
+        return reproduce_format.ReproduceFile.of(self.rows, self.records, self.figure_4_2)
 
     @classmethod
     def from_dict(cls, d: dict) -> "Reproduction":
-        return cls(tuple(ClaimRow.from_dict(r) for r in d["rows"]), tuple(d.get("records") or ()),
-                   dict(d.get("figure_4_2") or {}))
+        f = reproduce_format.ReproduceFile.from_dict(d, "reproduce.json")
+        return cls(tuple(ClaimRow.from_dict(r.to_dict()) for r in f.rows), f.records,
+                   {} if f.figure_4_2 is None else f.figure_4_2.to_dict())
 
 
 def seed_arx() -> ArxModel:
@@ -267,8 +273,7 @@ def ordering_runs(rcfg=None) -> tuple[list[ClaimRow], list[dict]]:
                 params = {"mrac": {"kp": g.kp, "ki": g.ki, "kd": g.kd}}
                 names = ["autopilot", baseline, "mrac", "dmc", "admc", "admc-smooth"]
                 recs, _ = replay(models, names, scenario, LOAD_KG, params=params, rcfg=rcfg)
-                for r in recs:
-                    r["baseline"] = baseline
+                recs = [r.with_labels(baseline=baseline) for r in recs]
                 records += recs
                 by = {("pid" if r["controller"] == baseline else r["controller"]): r for r in recs}
                 rows.append(ordering_row(plant, scenario, baseline,
@@ -311,7 +316,6 @@ def run_reproduction(timing: bool = True) -> Reproduction:
     orow, records = ordering_runs()
     rows += orow
     rows.append(table_4_4(records, timing))
-    if not timing:
-        for r in records:
-            r["step_time_us"] = None  # a timing: not in files that are committed or compared
+    if not timing:  # a timing: not in files that are committed or compared
+        records = [dataclasses.replace(r, step_time_us=None) for r in records]
     return Reproduction(tuple(rows), tuple(records), figure_4_2())

@@ -48,6 +48,7 @@ from ..control.tuning import PidGains, closed_loop_spectral_radius
 from ..errors import ConfigError, LogtoolError, LogtoolWarning, NumericalWarning, SchemaError
 from ..formats.kinds import plant_of
 from ..formats.model import ModelFile
+from ..formats.results import ReplayRecord
 from ..metrics import compute_indices
 from ..sysid.arx import ArxModel
 from ..sysid.foptd import DmcTuning, dmc_tuning, foptd_from_arx
@@ -266,9 +267,19 @@ def seed_horizon_check(name: str, params: dict, model: ArxModel) -> tuple[bool, 
                    f"{100 * MIN_HORIZON_FRACTION:g}%)")
 
 
+@dataclass(frozen=True)
+class Horizons:
+    """A controller's parameters for the replay, the note on its horizons, and whether the seed's
+    prediction horizon was replaced by the tuning rule's (:func:`seed_horizon_check`)."""
+
+    params: dict
+    note: str
+    seed_replaced: bool = False
+
+
 def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
-                     tuning: tuple[DmcTuning | None, str] | None = None) -> tuple[dict, str]:
-    """Controller ``name``'s parameters for the replay and a note on its horizons.
+                     tuning: tuple[DmcTuning | None, str] | None = None) -> Horizons:
+    """Controller ``name``'s parameters for the replay and a note on its horizons (:class:`Horizons`).
 
     ``horizons = "seed"``: ``user`` unchanged (the seed's defaults: p 5, c 5
     of section 3.2.10; smoothed ADMC p 4, c 2, 8-point step response
@@ -290,21 +301,21 @@ def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
     """
     params = dict(user)
     if not spec(name).has_horizons:  # the horizons are the DMC family's
-        return params, ""
+        return Horizons(params, "")
     fallback = ""
     if horizons == "seed":
         if "p" in user:
-            return params, ""
+            return Horizons(params, "")
         ok, why = seed_horizon_check(name, params, models.nominal)
         if ok:
-            return params, ""
+            return Horizons(params, "")
         fallback = f"seed horizon replaced: {why}"
     from ..control.registry import make_config
     from ..control.dmc import step_coefficients
 
     t, src = tuning if tuning is not None else model_tuning(models)
     if t is None:
-        return params, f"horizons: seed values kept, {src}" + (f"; {fallback}" if fallback else "")
+        return Horizons(params, f"horizons: seed values kept, {src}" + (f"; {fallback}" if fallback else ""))
     notes = [fallback] if fallback else []
     if "p" not in user:
         n_user = user.get("n_model")
@@ -323,7 +334,7 @@ def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
             params["c"] = params["p"]
     if fallback:
         warnings.warn(f"{models.path}: {name}: {fallback}; p {params['p']} used", NumericalWarning, stacklevel=2)
-    return params, "horizons: " + "; ".join(notes)
+    return Horizons(params, "horizons: " + "; ".join(notes), bool(fallback))
 
 
 def retrim(model: ArxModel, y0: float, u0: float) -> ArxModel:
@@ -389,10 +400,6 @@ def _calibrate_supervisor(ctrl, before, after) -> str:
         return f"supervisor slope {ctrl.k_gain:+.3g} from the model's a1 sensitivity ({exc})"
     return (f"supervisor calibrated on the before/after models: a1 {info['a1_before']:.4f} -> "
             f"{info['a1_after']:.4f}, k_after {info['k_after']:.3f}, slope {info['k_gain']:+.3g}")
-
-
-def _num(x):
-    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else x
 
 
 def _decimate(a: np.ndarray, n: int) -> list:
@@ -550,14 +557,19 @@ class _Run:
     gains: PidGains | None
     rho: float | None
     feed: bool
-    hnote: str
+    horizons: Horizons
     cal_note: str
+
+    @property
+    def hnote(self) -> str:
+        return self.horizons.note
 
 
 def _build(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: ReplayConfig, tuning):
     """Controller ``name``'s parameters, gains and instance for this replay; None when it cannot run."""
     row = spec(name)
-    cparams, hnote = resolve_horizons(name, user, rcfg.horizons, models, tuning)
+    hz = resolve_horizons(name, user, rcfg.horizons, models, tuning)
+    cparams = hz.params
     gains = None
     if row.gains == "flown":
         if models.flown_gains is None:
@@ -574,7 +586,7 @@ def _build(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: Rep
         ctrl = _with_feedforward(name, setup.ts, models.nominal, cparams)
     else:
         ctrl = make_controller(name, setup.ts, model=models.nominal, **cparams)
-    return ctrl, cparams, gains, feed, hnote
+    return ctrl, cparams, gains, feed, hz
 
 
 def _run_one(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: ReplayConfig, tuning) -> _Run | None:
@@ -582,7 +594,7 @@ def _run_one(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: R
     built = _build(name, models, setup, user, rcfg, tuning)
     if built is None:
         return None
-    ctrl, cparams, gains, feed, hnote = built
+    ctrl, cparams, gains, feed, hz = built
     row = spec(name)
     rho = None
     if row.gains is not None:  # a PID (the autopilot: one with no gains), whose linear loop is checked
@@ -597,7 +609,7 @@ def _run_one(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: R
     res = run_loop(ctrl, setup.start_model, sp.reference_m, setup.ts, setup.alt, disturbance_m=sp.disturbance_m,
                    switches=setup.switches, noise=setup.noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,
                    output_disturbance_m=sp.output_disturbance_m)
-    return _Run(name, ctrl, res, gains, rho, feed, hnote, cal_note)
+    return _Run(name, ctrl, res, gains, rho, feed, hz, cal_note)
 
 
 def _note(run: _Run, setup: _Setup, rcfg: ReplayConfig) -> str:
@@ -640,52 +652,44 @@ def _score(run: _Run, setup: _Setup, scenario: str, rcfg: ReplayConfig):
     return verdict, ix, ix0, note
 
 
-def _record(run: _Run, models: ReplayModels, setup: _Setup, scenario: str, load_kg, rcfg: ReplayConfig) -> dict:
-    """One result record (``logtool.results`` records, :data:`logtool.replay.batch.RECORD_KEYS`)."""
+def _record(run: _Run, models: ReplayModels, setup: _Setup, scenario: str, load_kg,
+            rcfg: ReplayConfig) -> ReplayRecord:
+    """One result record (:class:`~logtool.formats.results.ReplayRecord`)."""
     verdict, ix, ix0, note = _score(run, setup, scenario, rcfg)
     res, sp, ctrl, gains = run.res, setup.sp, run.ctrl, run.gains
     k_eval = int(round(sp.t_eval_s / setup.ts))
-    horizon = spec(run.name).has_horizons  # a HorizonController (control.base)
-    rec = {
-        "source": "replay", "log": models.log or models.path, "model": models.path,
-        "controller": run.name, "load_kg": None if load_kg is None else float(load_kg), "scenario": scenario,
-        "signal": "measured", "release_t_s": sp.release_t_s,
-        "reference_m": float(sp.reference_m[min(k_eval, sp.reference_m.size - 1)]),
-    }
-    for key in INDEX_KEYS:
-        rec[key] = _num(getattr(ix, key)) if ix else None
-    rec.update({
-        "control_effort": _num(ix.control_effort) if ix else None,
-        "step_time_us": _num(res.step_time_us) if rcfg.timing else None, "stable": verdict.stable,
-        "unstable_reason": verdict.reason, "unstable_at_s": verdict.at_s,
-        "diverged_at_s": res.diverged_at_s, "note": note, "load_mode": sp.load_mode,
-        "load_step_m": sp.load_step_m, "load_direction": rcfg.load_direction if scenario in LOAD_SCENARIOS else None,
-        "plant_switched": bool(sp.switches),
+    row = spec(run.name)
+    horizon = row.has_horizons  # a HorizonController (control.base)
+    indices = {key: getattr(ix, key) if ix else None for key in INDEX_KEYS}
+    noise_free = {noise_free_key(key): getattr(ix0, key) if ix0 else None for key in INDEX_KEYS}
+    return ReplayRecord.make(
+        source="replay", log=models.log or models.path, model=models.path, controller=run.name,
+        load_kg=None if load_kg is None else float(load_kg), scenario=scenario, signal="measured",
+        release_t_s=sp.release_t_s, reference_m=float(sp.reference_m[min(k_eval, sp.reference_m.size - 1)]),
+        **indices, control_effort=ix.control_effort if ix else None,
+        step_time_us=res.step_time_us if rcfg.timing else None, stable=verdict.stable,
+        unstable_reason=verdict.reason, unstable_at_s=verdict.at_s, diverged_at_s=res.diverged_at_s, note=note,
+        load_mode=sp.load_mode, load_step_m=sp.load_step_m,
+        load_direction=rcfg.load_direction if scenario in LOAD_SCENARIOS else None,
+        plant_switched=bool(sp.switches),
         # the horizons actually used (None for PID/MRAC); n_model: step-response points
-        "horizons": rcfg.horizons,
-        "p": int(ctrl.p) if horizon else None,
-        "c": int(ctrl.c) if horizon else None,
-        "n_model": int(ctrl.n_model) if horizon else None,
-        # the seed's p was meaningless on this model and the tuning rule's was used (see the note)
-        "seed_horizon_replaced": "seed horizon replaced" in run.hnote,
-        # ADMC: the Figure 3.4 perturbation (m, standard deviation) and the a1 -> k slope
-        "excitation_m": float(ctrl.excitation_m) if hasattr(ctrl, "excitation_m") else None,
-        "k_gain": float(ctrl.k_gain) if hasattr(ctrl, "k_gain") else None,
-        "plant": models.plant, "ts_s": setup.ts,
-        "kp": gains.kp if gains else None, "ki": gains.ki if gains else None,
-        "kd": gains.kd if gains else None, "gains": gains.source if gains else None,
-        "closed_loop_spectral_radius": run.rho, "noise_m": setup.noise_m,
-    })
-    for key in INDEX_KEYS:
-        rec[noise_free_key(key)] = _num(getattr(ix0, key)) if ix0 else None
-    return rec
+        horizons=rcfg.horizons, p=int(ctrl.p) if horizon else None, c=int(ctrl.c) if horizon else None,
+        n_model=int(ctrl.n_model) if horizon else None,
+        seed_horizon_replaced=run.horizons.seed_replaced,
+        # a supervised controller (ADMC, its row): the Figure 3.4 perturbation (m, standard deviation)
+        # and the a1 -> k slope
+        excitation_m=float(ctrl.excitation_m) if row.supervised else None,
+        k_gain=float(ctrl.k_gain) if row.supervised else None,
+        plant=models.plant, ts_s=setup.ts, kp=gains.kp if gains else None, ki=gains.ki if gains else None,
+        kd=gains.kd if gains else None, gains=gains.source if gains else None,
+        closed_loop_spectral_radius=run.rho, noise_m=setup.noise_m, **noise_free)
 
 
-def _trace(run: _Run, rec: dict, models: ReplayModels, scenario: str, m: int) -> dict:
+def _trace(run: _Run, rec: ReplayRecord, models: ReplayModels, scenario: str, m: int) -> dict:
     """The run's signals decimated to ``m`` points, for the report's figures."""
     res = run.res
     tr = {
-        "log": rec["log"], "controller": run.name, "scenario": scenario, "load_kg": rec["load_kg"],
+        "log": rec.log, "controller": run.name, "scenario": scenario, "load_kg": rec.load_kg,
         "plant": models.plant,
         "t_s": _decimate(res.t_s, m), "reference_m": _decimate(res.reference_m, m),
         "output_m": _decimate(res.output_m, m), "command_m": _decimate(res.command_m, m),
@@ -698,8 +702,10 @@ def _trace(run: _Run, rec: dict, models: ReplayModels, scenario: str, m: int) ->
 
 
 def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
-           params: dict | None = None, rcfg: ReplayConfig | None = None) -> tuple[list[dict], list[dict]]:
+           params: dict | None = None, rcfg: ReplayConfig | None = None) -> tuple[list[ReplayRecord], list[dict]]:
     """Run each controller on ``models`` for ``scenario``; return (records, traces).
+
+    The records are :class:`~logtool.formats.results.ReplayRecord`.
 
     ``params``: per-controller parameter overrides ``{name: {...}}``.  The
     indices are scored on the measured (noisy) altitude, as the flights are

@@ -23,7 +23,6 @@ Choices where the seed leaves room:
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,13 +30,16 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from .._jsonio import input_file, read_json, sha256_file
+from .._jsonio import input_file, sha256_file
 from ..errors import LogFormatError, LogtoolError, SchemaError
 from ..formats import model as model_format
+from ..formats import reproduce as reproduce_format
 from ..formats import results as results_format
+from ..formats.reproduce import read_reproduce_file
+from ..formats.kinds import views_of
+from ..numbers import finite_or_none
 from ..formats.model import ModelFile, read_model_file
 from ..formats.results import read_results_file
-from ..replay.reproduce import SCHEMA as REPRODUCE_SCHEMA
 from .figures import controller_order
 
 METRICS = ("max_error_m", "steady_state_error_m", "compensation_time_s", "overshoot_pct")
@@ -118,11 +120,8 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
         elif schema == model_format.SCHEMA:
             doc = read_model_file(path).to_dict()  # a version-1 file migrated
             models.append(InputFile(path, "model", sha256_file(path), doc))
-        elif schema == REPRODUCE_SCHEMA[0]:
-            doc = read_json(path, *REPRODUCE_SCHEMA)
-            if not isinstance(doc.get("rows"), list) or not all(isinstance(x, dict) for x in doc["rows"]):
-                raise SchemaError(f"{path}: 'rows' is not a list of objects, expected the output of "
-                                  "logtool reproduce --out")
+        elif schema == reproduce_format.SCHEMA:
+            doc = read_reproduce_file(path).to_dict()
             reproductions.append(InputFile(path, "reproduce", sha256_file(path), doc))
         else:
             raise SchemaError(f"{path}: schema is {schema!r}, expected 'logtool.results' "
@@ -138,13 +137,7 @@ def num(value: Any) -> float | None:
             if key in value:
                 return num(value[key])
         return None
-    if value is None or isinstance(value, bool):
-        return None
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        return None
-    return f if math.isfinite(f) else None
+    return finite_or_none(value)
 
 
 def _load_key(load) -> float | None:
@@ -385,6 +378,82 @@ def _arr(value) -> np.ndarray | None:
     return a if a.size else None
 
 
+def _fits(mf: ModelFile) -> tuple[dict, dict]:
+    """The file's fits that were computed (percent) and their labels."""
+    fp = mf.fit_percent
+    if fp is None:
+        return {}, {}
+    fits = {k: float(v) for k, v in fp.values.items() if v is not None}
+    return fits, {k: str(fp.labels.get(k) or "") for k in fits}
+
+
+def _validation_view(mf: ModelFile, fits: dict) -> dict | None:
+    vd = mf.validation_data
+    if vd is None or not vd.t_s:
+        return None
+    # The simulated curve is the model named in validation_data (the preferred one).
+    which = vd.model or mf.preferred
+    fit = None if mf.fit_percent is None else mf.fit_percent.validation_of(which)
+    return {"t_s": _arr(vd.t_s), "y_measured": _arr(vd.y_measured), "y_simulated": _arr(vd.y_simulated),
+            "model": which, "fit_percent": fit if fit is not None else fits.get("validation")}
+
+
+def _correlation_view(c) -> dict:
+    return {"lags": _arr(c.lags), "values": _arr(c.values), "bound": c.bound, "verdict": c.verdict,
+            "pass": c.passed}
+
+
+def _residuals_view(mf: ModelFile) -> dict | None:
+    res = mf.residuals
+    if res is None or res.autocorrelation is None or res.cross_correlation is None:
+        return None
+    if not (res.autocorrelation.lags and res.cross_correlation.lags):
+        return None
+    return {"auto": _correlation_view(res.autocorrelation), "cross": _correlation_view(res.cross_correlation)}
+
+
+def _step_view(mf: ModelFile) -> dict | None:
+    sr, fo = mf.step_response, mf.foptd
+    if sr is None or fo is None or not sr.t_s:
+        return None
+    st, sy = _arr(sr.t_s), _arr(sr.y)
+    t1, t2 = fo.t1_s, fo.t2_s
+    if t1 is None or t2 is None:
+        # The two-point marks are where the step response itself crosses 33 % and
+        # 67 % of K (eq. 3.108-3.109 invert them), whatever method gave the FOPTD.
+        from ..sysid.foptd import crossing_times
+
+        try:
+            t1, t2 = crossing_times(st, sy, 0.0, fo.K)
+        except LogtoolError:
+            t1 = t2 = None
+    return {"t_s": st, "y": sy, "K": fo.K, "tau_s": fo.tau_s, "delay_s": fo.delay_s, "t1_s": t1, "t2_s": t2,
+            "method": fo.method}
+
+
+def _rls_view(mf: ModelFile) -> dict | None:
+    rls = mf.rls
+    if rls is None or not rls.t_s:
+        return None
+    # the estimates of an ARX of any order: a1..a<na>, b1..b<nb>
+    params = {n: _arr(rls.trajectories[n]) for n, _ in mf.arx.coefficients() if n in rls.trajectories}
+    if not params:
+        return None
+    return {"t_s": _arr(rls.t_s), "params": params,
+            "release_times_s": [r.t_s for r in rls.releases if r.t_s is not None],
+            "releases": [r.to_dict() for r in rls.releases], "lam": rls.lam, "rho": rls.rho}
+
+
+def arx_view(section, ts_s: float) -> dict:
+    """An ARX section as the report shows it (the model-kind table's view): its fields, ``ts_s``, coefficients."""
+    return dict(section.to_dict(), ts_s=ts_s, coefficients=section.coefficients())
+
+
+def foptd_view(section, ts_s: float) -> dict:
+    """An ``foptd`` section as the report shows it (the model-kind table's view)."""
+    return dict(section.to_dict(), ts_s=ts_s)
+
+
 def model_views(doc: dict) -> dict:
     """What the identification figures and tables need from one model document.
 
@@ -395,81 +464,22 @@ def model_views(doc: dict) -> dict:
     t2_s), ``rls`` (t_s, params a1.. b.., release_times_s), ``dmc`` (p, c, k, ts_s),
     ``fits`` (label -> percent), ``arx`` (the preferred section, with ``ts_s``),
     ``coefficients`` (its ``[("a1", x), ..., ("b1", x), ...]``, of any order),
-    ``ts_s``, ``foptd`` (as stored), ``verdict`` (``accepted``/``caution``/``rejected``)
-    with ``verdict_reasons``, ``baseline_verdict``, the identification
-    ``warnings`` and the candidate ``segments``.
+    ``ts_s``, ``foptd`` (as stored), ``verdict`` (one of
+    :data:`~logtool.formats.model.VERDICTS`) with ``verdict_reasons``,
+    ``baseline_verdict``, the identification ``warnings``, the candidate
+    ``segments``, and ``models``: every model section's view by its row of
+    the model-kind table (:func:`logtool.formats.kinds.views_of`).
     """
     mf = ModelFile.from_dict(doc)
-    preferred = mf.preferred
-    out: dict[str, Any] = {"validation": None, "residuals": None, "step": None, "rls": None,
-                           "dmc": mf.dmc_dict(), "arx": dict(mf.preferred_section.to_dict(), ts_s=mf.ts_s),
-                           "coefficients": mf.preferred_section.coefficients(), "ts_s": mf.ts_s,
-                           "preferred": preferred, "foptd": mf.foptd, "fits": {},
-                           "fit_labels": {}, "verdict": mf.get("verdict"),
-                           "verdict_reasons": [str(r) for r in mf.get("verdict_reasons") or []],
-                           "baseline_verdict": mf.get("baseline_verdict"),
-                           "warnings": [str(w) for w in mf.get("warnings") or []],
-                           "segments": [c for c in mf.get("segments") or [] if isinstance(c, dict)]}
-    fits = doc.get("fit_percent") or {}
-    if not isinstance(fits, dict):
-        fits = {}
-    labels = fits.get("labels") if isinstance(fits.get("labels"), dict) else {}
-    for key, value in fits.items():
-        v = num(value)
-        if v is not None:
-            out["fits"][key] = v
-            label = labels.get(key) or (value.get("label") if isinstance(value, dict) else None)
-            out["fit_labels"][key] = str(label) if label else ""
-    vd = doc.get("validation_data") or {}
-    t, ym, ys = _arr(vd.get("t_s")), _arr(vd.get("y_measured")), _arr(vd.get("y_simulated"))
-    if t is not None and ym is not None and ys is not None:
-        # The simulated curve is the model named in validation_data (the preferred one).
-        which = vd.get("model") or preferred
-        fit = out["fits"].get("refined_validation") if which == "refined" else None
-        out["validation"] = {"t_s": t, "y_measured": ym, "y_simulated": ys, "model": which,
-                             "fit_percent": fit if fit is not None else out["fits"].get("validation")}
-    res = doc.get("residuals") or {}
-    auto, cross = res.get("autocorrelation"), res.get("cross_correlation")
-    if isinstance(auto, dict) and isinstance(cross, dict):
-        def part(d):
-            return {"lags": _arr(d.get("lags")), "values": _arr(d.get("values")), "bound": num(d.get("bound")),
-                    "verdict": d.get("verdict"),
-                    "pass": d.get("pass") if isinstance(d.get("pass"), bool) else None}
-        a, c = part(auto), part(cross)
-        if all(x["lags"] is not None and x["values"] is not None for x in (a, c)):
-            out["residuals"] = {"auto": a, "cross": c}
-    sr = doc.get("step_response") or {}
-    fo = doc.get("foptd") or {}
-    st, sy = _arr(sr.get("t_s")), _arr(sr.get("y"))
-    if st is not None and sy is not None and st.size == sy.size and num(fo.get("K")) is not None:
-        K = num(fo.get("K"))
-        t1, t2 = num(fo.get("t1_s")), num(fo.get("t2_s"))
-        if t1 is None or t2 is None:
-            # The two-point marks are where the step response itself crosses 33 % and
-            # 67 % of K (eq. 3.108-3.109 invert them), whatever method gave the FOPTD.
-            from ..sysid.foptd import crossing_times
-
-            try:
-                t1, t2 = crossing_times(st, sy, 0.0, K)
-            except LogtoolError:
-                t1 = t2 = None
-        out["step"] = {"t_s": st, "y": sy, "K": K, "tau_s": num(fo.get("tau_s")) or 0.0,
-                       "delay_s": num(fo.get("delay_s")) or 0.0, "t1_s": t1, "t2_s": t2,
-                       "method": fo.get("method")}
-    rls = doc.get("rls") or {}
-    rt = _arr(rls.get("t_s"))
-    if rt is not None:
-        # the estimates of an ARX of any order: a1..a<na>, b1..b<nb>
-        names = [n for n, _ in mf.arx.coefficients()]
-        params = {k: _arr(rls.get(k)) for k in names}
-        params = {k: v for k, v in params.items() if v is not None and v.size == rt.size}
-        if params:
-            out["rls"] = {"t_s": rt, "params": params,
-                          "release_times_s": [num(r.get("t_s")) for r in rls.get("releases") or []
-                                              if num(r.get("t_s")) is not None],
-                          "releases": list(rls.get("releases") or []),
-                          "lam": num(rls.get("lam")), "rho": num(rls.get("rho"))}
-    return out
+    fits, labels = _fits(mf)
+    best = mf.preferred_section
+    return {"validation": _validation_view(mf, fits), "residuals": _residuals_view(mf), "step": _step_view(mf),
+            "rls": _rls_view(mf), "dmc": mf.dmc_dict(), "arx": dict(best.to_dict(), ts_s=mf.ts_s),
+            "coefficients": best.coefficients(), "ts_s": mf.ts_s, "preferred": mf.preferred,
+            "foptd": None if mf.foptd is None else mf.foptd.to_dict(), "fits": fits, "fit_labels": labels,
+            "verdict": mf.verdict, "verdict_reasons": list(mf.verdict_reasons or ()),
+            "baseline_verdict": mf.baseline_verdict, "warnings": list(mf.warnings or ()),
+            "segments": [c.to_dict() for c in mf.segments or ()], "models": views_of(mf)}
 
 
 # --------------------------------------------------------------------------- logs

@@ -36,7 +36,7 @@ from .._parallel import check_jobs, run_jobs
 from ..control.registry import check_name, make_config, names as controller_names
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
 from ..io.sidecar import sidecar_labels
-from ..formats.model import read_model_file
+from ..formats.model import REJECTED, WARNED_VERDICTS, read_model_file
 from ..formats.results import RECORD_KEYS, ResultsFile, write_results_file
 from ..replay.batch import Settings
 from ..replay.run import plant_models, replay
@@ -148,13 +148,12 @@ def model_verdict(path) -> tuple[str | None, list]:
     """
     from ..sysid.data import is_throttle_input
 
-    doc = read_model_file(path)
-    src = doc.get("source") or {}
-    if isinstance(src.get("input"), str) and is_throttle_input(src["input"]):
-        raise ConfigError(f"{path}: a model of {src['input']} -> {src.get('output')} (a manual-throttle plant); "
+    mf = read_model_file(path)
+    src = mf.source
+    if src is not None and src.input is not None and is_throttle_input(src.input):
+        raise ConfigError(f"{path}: a model of {src.input} -> {src.output} (a manual-throttle plant); "
                           "the replay needs an altitude-command -> altitude model (identify with --input CTUN.DAlt)")
-    v = doc.get("verdict")
-    return (v if v in ("accepted", "caution", "rejected") else None), list(doc.get("verdict_reasons") or [])
+    return mf.verdict, list(mf.verdict_reasons or ())
 
 
 def _task_model(path: str, s: Settings, load: float | None, plant: bool = False) -> dict:
@@ -165,8 +164,7 @@ def _task_model(path: str, s: Settings, load: float | None, plant: bool = False)
             recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
         # a seed plant is the dissertation's own, not an identification with a verdict
         verdict = None if plant else model_verdict(path)[0]
-        for r in recs:
-            r["model_verdict"] = verdict
+        recs = [dataclasses.replace(r, model_verdict=verdict) for r in recs]
     return {"records": recs, "traces": traces, "warnings": [str(w.message) for w in caught]}
 
 
@@ -215,11 +213,11 @@ def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, 
             models = load_replay_models(p)  # schema and version checked here
             verdict, reasons = model_verdict(p)
             worst = next((r for r in reasons if r.startswith("rejected")), "")
-            if verdict == "rejected" and not s.force:
+            if verdict == REJECTED and not s.force:
                 raise ConfigError(f"{p}: the identification rejected this model ({worst.removeprefix('rejected: ')}); "
                                   "its replay would score the model, not the controllers: give --force to replay "
                                   "it anyway")
-            if verdict in ("caution", "rejected"):
+            if verdict in WARNED_VERDICTS:
                 warnings.warn(f"{p}: model verdict {verdict}" + (f" ({reasons[0].split(': ', 1)[-1]})" if reasons
                                                                   else "") + "; its records are labelled",
                               LogtoolWarning, stacklevel=2)
@@ -276,7 +274,7 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
         "command": list(argv) if argv is not None else list(sys.argv),
         "inputs": entries,
         "config": config,
-        "records": [{k: r.get(k) for k in RECORD_KEYS} for r in records],
+        "records": [r.to_dict() for r in records],  # every key of each ReplayRecord
         "flights": flights,
         "traces": traces,
         "skipped": skipped,
@@ -290,9 +288,12 @@ def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
     jpath, cpath = out / "results.json", out / "results.csv"
     with atomic_path(cpath) as tmp:
         with open(tmp, "w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, fieldnames=list(RECORD_KEYS))
+            # the record's columns, then any key a record adds (kept, never dropped)
+            extra = [k for r in doc["records"] for k in r if k not in RECORD_KEYS]
+            columns = [*RECORD_KEYS, *dict.fromkeys(extra)]
+            w = csv.DictWriter(f, fieldnames=columns)
             w.writeheader()
             for r in doc["records"]:
-                w.writerow({k: ("" if to_jsonable(r.get(k)) is None else to_jsonable(r.get(k))) for k in RECORD_KEYS})
+                w.writerow({k: ("" if to_jsonable(r.get(k)) is None else to_jsonable(r.get(k))) for k in columns})
         write_results_file(ResultsFile.from_dict(doc), jpath)
     return jpath, cpath
