@@ -47,6 +47,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import ChannelError, ConfigError
+from .numbers import sample_time
 from .signal import median_interval_s
 
 ALTITUDE_SOURCES = ("CTUN.Alt", "BARO.Alt", "CTUN.BAlt", "RFND.Dist", "RFND.Dist1", "GPS.Alt")
@@ -308,8 +309,7 @@ def resample(channels, ts_s: float | None = None) -> pd.DataFrame:
         clean.append((t, v[keep]))
     if ts_s is None:
         ts_s = max(median_interval_s(t) for t, _ in clean)
-    if not (ts_s > 0 and np.isfinite(ts_s)):
-        raise ConfigError(f"resample: sample time ts_s={ts_s!r}, expected a positive number")
+    sample_time(ts_s, "resample: sample time ts_s")
     t0 = max(t[0] for t, _ in clean)
     t1 = min(t[-1] for t, _ in clean)
     if t1 < t0:

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from logtool.errors import ConfigError, SchemaError
-from logtool.numbers import integer, number, positive, refuse, sample_time
+from logtool.numbers import (TS_RANGE_S, finite_or_none, integer, is_finite_number, number, positive, refuse,
+                             sample_time)
 from logtool.signal import lowpass, median_interval_s
 from logtool.sysid.arx import SEED_PLANT, ArxModel
 
@@ -38,8 +39,25 @@ def test_positive_and_sample_time():
     with pytest.raises(ConfigError, match=r"^r=-1: expected a non-negative number$"):
         positive("r", -1, zero_ok=True)
     assert sample_time("0.02") == 0.02
-    with pytest.raises(ConfigError, match=r"^sample time ts_s=0: expected a positive number of seconds$"):
+    # one check, one range for every sample time (TS_RANGE_S: a 10 kHz logger to one sample in 10 s)
+    assert TS_RANGE_S == (1e-4, 10.0) and sample_time(1e-4) == 1e-4 and sample_time(10) == 10.0
+    for bad in (0, -1, 20.0, 1e-5, math.nan, math.inf, "a", None, True):
+        with pytest.raises(ConfigError, match=r"expected a sample time of 0\.0001\.\.10 s$"):
+            sample_time(bad)
+    with pytest.raises(ConfigError, match=r"^sample time ts_s=0: expected a sample time of 0\.0001\.\.10 s$"):
         sample_time(0)
+    with pytest.raises(ConfigError, match="expected a sample time"):
+        sample_time("0.02", parse=False)
+
+
+def test_finite_or_none():
+    """The one "finite or None" of the package: a number's float, else None (NaN, infinities, bools, text)."""
+    import numpy as np
+
+    assert finite_or_none(2) == 2.0 and finite_or_none(np.float32(0.5)) == 0.5 and finite_or_none(np.int64(3)) == 3.0
+    for bad in (None, math.nan, math.inf, -math.inf, True, np.bool_(True), "1.5", [1.0]):
+        assert finite_or_none(bad) is None, bad
+    assert is_finite_number(1.5) and not is_finite_number(math.nan) and not is_finite_number(False)
 
 
 def test_integer():
@@ -60,11 +78,11 @@ def test_existing_messages_keep_their_wording():
     from logtool.control.config import check_ts
     from logtool.sysid.rls import RecursiveLeastSquares
 
-    with pytest.raises(ConfigError, match=r"^sample time ts_s=-1: expected a positive number of seconds$"):
+    with pytest.raises(ConfigError, match=r"^sample time ts_s=-1: expected a sample time of 0\.0001\.\.10 s$"):
         check_ts(-1)
     with pytest.raises(ConfigError, match=r"^forgetting factor lam = 1\.5: expected 0 < lam <= 1 \(eq\. 3\.46\)$"):
         RecursiveLeastSquares(4, lam=1.5)
-    with pytest.raises(ConfigError, match=r"^ts_s = 0\.0: expected a positive sample time in seconds$"):
+    with pytest.raises(ConfigError, match=r"^ts_s = 0\.0: expected a sample time of 0\.0001\.\.10 s$"):
         ArxModel(1, 1, 1, a=(0.5,), b=(1.0,), ts_s=0.0)
     with pytest.raises(ConfigError, match=r"^nb = 0: expected an integer >= 1$"):
         ArxModel(1, 0, 1, a=(0.5,), b=(), ts_s=0.1)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from .._jsonio import to_jsonable, write_json
 from ..errors import SchemaError
+from ..numbers import sample_time
 from ._fields import document_of, read_document, body, check_version, finite, need, obj, text
 
 SCHEMA = "logtool.truth"
@@ -40,9 +41,8 @@ class TruthController:
         obj("controller", d, "an object with name, params and ts_s")
         name = text("controller.name", need(d, "name", "controller", "name, params and ts_s"))
         params = obj("controller.params", need(d, "params", "controller", "name, params and ts_s"), "an object")
-        ts = finite("controller.ts_s", need(d, "ts_s", "controller", "name, params and ts_s"))
-        if ts <= 0:
-            raise SchemaError(f"controller.ts_s = {ts!r}: expected a positive sample time (s)")
+        ts = sample_time(need(d, "ts_s", "controller", "name, params and ts_s"), "controller.ts_s",
+                         error=SchemaError, sep=" = ", parse=False)
         return cls(name, dict(params), ts)
 
     def pid_gains(self) -> dict | None:

@@ -50,6 +50,7 @@ from ..formats.kinds import plant_of
 from ..formats.model import ModelFile
 from ..formats.results import ReplayRecord
 from ..metrics import compute_indices
+from ..numbers import sample_time
 from ..sysid.arx import ArxModel
 from ..sysid.foptd import DmcTuning, dmc_tuning, foptd_from_arx
 from .loop import run_loop
@@ -516,9 +517,7 @@ def _release_setup(models: ReplayModels, scenario: str, ts: float, alt: float, l
 
 def _setup(models: ReplayModels, scenario: str, load_kg, rcfg: ReplayConfig) -> _Setup:
     """The operating point, noise, plan and plants of one replay (module docstring)."""
-    ts = float(models.nominal.ts_s)
-    if not (ts > 0):
-        raise ConfigError(f"{models.path}: model sample time ts_s={ts!r}: expected > 0")
+    ts = sample_time(models.nominal.ts_s, f"{models.path}: model sample time ts_s")
     alt = rcfg.altitude_m if rcfg.altitude_m is not None else (
         models.altitude_m if models.altitude_m is not None else DEFAULT_ALTITUDE_M)
     noise_m = rcfg.noise_m if rcfg.noise_m is not None else (

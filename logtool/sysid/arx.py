@@ -26,7 +26,7 @@ import numpy as np
 from scipy import signal
 
 from ..errors import ConfigError, IdentificationError, NumericalWarning, SchemaError
-from ..numbers import integer, positive
+from ..numbers import integer, sample_time
 
 #: Scaled condition number of the regressor matrix above which the input is
 #: judged not persistently exciting (seed section 3.1.5) and estimation refused.
@@ -76,7 +76,7 @@ class ArxModel:
             raise ConfigError(f"a has {len(self.a)} coefficients, expected na = {self.na}")
         if len(self.b) != self.nb:
             raise ConfigError(f"b has {len(self.b)} coefficients, expected nb = {self.nb}")
-        positive("ts_s", self.ts_s, expected="a positive sample time in seconds", sep=" = ")
+        sample_time(self.ts_s, "ts_s", sep=" = ")
 
     # ------------------------------------------------------------------ polynomials
     @property

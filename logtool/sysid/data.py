@@ -71,6 +71,7 @@ from .. import channels as _channels
 from .._jsonio import sha256_file
 from .. import events as _events
 from ..errors import ChannelError, ConfigError, IdentificationError, LogtoolError, NumericalWarning
+from ..numbers import sample_time
 from ..signal import median_interval_s
 
 #: Flight modes in which ArduCopter holds altitude on the command (CTUN.DAlt).
@@ -835,8 +836,8 @@ def build(
     """
     if not isinstance(logs, (list, tuple)):
         logs = [logs]
-    if ts_s is not None and not (ts_s > 0 and math.isfinite(ts_s)):
-        raise ConfigError(f"`ts_s` {ts_s!r}: expected a positive sample time in seconds")
+    if ts_s is not None:
+        sample_time(ts_s, "`ts_s`", sep=" ", parse=False)
     if t_from is not None and t_to is not None and t_to <= t_from:
         raise ConfigError(f"segment `t_from` {t_from} `t_to` {t_to}: expected from < to")
     acc = _Built()

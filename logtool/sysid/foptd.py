@@ -27,6 +27,7 @@ import numpy as np
 from scipy import optimize, signal
 
 from ..errors import ConfigError, IdentificationError, NumericalWarning
+from ..numbers import sample_time
 from .arx import ArxModel
 
 #: Fractions of the final change at which eq. 3.108-3.109 are exact for an FOPTD.
@@ -100,8 +101,7 @@ def dmc_tuning(K: float, tau_s: float, delay_s: float, ts_s: float, c: int = 5) 
         raise ConfigError(f"tau_s = {tau_s!r}: expected a positive time constant in seconds")
     if delay_s < 0:
         raise ConfigError(f"delay_s = {delay_s!r}: expected a delay >= 0 s")
-    if ts_s <= 0:
-        raise ConfigError(f"ts_s = {ts_s!r}: expected a positive sample time in seconds")
+    sample_time(ts_s, "ts_s", sep=" = ")
     if not isinstance(c, (int, np.integer)) or not 1 <= c <= 6:
         raise ConfigError(f"control horizon c = {c!r}: expected an integer 1..6 (seed section 3.2.10)")
     if ts_s > 0.5 * delay_s + 1e-12:

@@ -464,19 +464,21 @@ def check_options(offset: str = "segment", foptd: str = "two-point", na: int = 2
     The model file follows a1 across the releases (RLS) and ADMC's supervisor
     adapts on it (eq. 4.1): an ARX model without poles (``na = 0``) has none.
     A model identify writes is one the model reader accepts
-    (:data:`~logtool.formats.model.MAX_ORDER`, ``MAX_DELAY_SAMPLES``, ``TS_RANGE_S``).
+    (:data:`~logtool.formats.model.MAX_ORDER`, ``MAX_DELAY_SAMPLES``; the one sample-time check,
+    :func:`logtool.numbers.sample_time`).
     Messages name the parameters in backquotes (a front end may name its options
     there instead: :func:`logtool.workflows.flags.flagged`).
     """
-    from ..formats.model import MAX_DELAY_SAMPLES, MAX_ORDER, TS_RANGE_S
+    from ..formats.model import MAX_DELAY_SAMPLES, MAX_ORDER
+    from ..numbers import sample_time
 
     if isinstance(na, (int, np.integer)) and not isinstance(na, bool) and na < 1:
         raise ConfigError(f"`na` {na}: expected at least 1 (the RLS summary and ADMC's supervisor track a1, eq. 4.1)")
     for p, v, high in (("na", na, MAX_ORDER), ("nb", nb, MAX_ORDER), ("nk", nk, MAX_DELAY_SAMPLES)):
         if isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v > high:
             raise ConfigError(f"`{p}` {v}: expected at most {high} (the model file's bound)")
-    if ts_s is not None and not (TS_RANGE_S[0] <= ts_s <= TS_RANGE_S[1]):
-        raise ConfigError(f"`ts_s` {ts_s!r}: expected a sample time of {TS_RANGE_S[0]:g}..{TS_RANGE_S[1]:g} s")
+    if ts_s is not None:
+        sample_time(ts_s, "`ts_s`", sep=" ", parse=False)
     if offset not in _data.OFFSET_MODES:
         raise ConfigError(f"`offset` {offset!r}: expected one of {', '.join(_data.OFFSET_MODES)}")
     if foptd not in FOPTD_METHODS:

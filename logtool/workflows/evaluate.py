@@ -36,6 +36,7 @@ from .._parallel import check_jobs, run_jobs
 from ..control.registry import check_name, make_config, names as controller_names
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
 from ..io.sidecar import sidecar_labels
+from ..numbers import sample_time
 from ..formats.model import REJECTED, WARNED_VERDICTS, read_model_file
 from ..formats.results import RECORD_KEYS, ResultsFile, write_results_file
 from ..replay.batch import Settings
@@ -102,8 +103,8 @@ def make_settings(controllers, scenario: str = "dropoff", load=None, config=None
     plants = tuple(dict.fromkeys(p.strip() for t in (plant or ()) for p in t.split(",") if p.strip()))
     for p in plants:
         check_plant(p)
-    if plant_ts is not None and not (math.isfinite(plant_ts) and plant_ts > 0):
-        raise ConfigError(f"--plant-ts {plant_ts!r}: expected a positive sample time in seconds")
+    if plant_ts is not None:
+        sample_time(plant_ts, "--plant-ts", sep=" ")
     return Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
                     controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
                     load_channel=load_channel, force=force, boot=boot, plants=plants, plant_ts_s=plant_ts)
