@@ -106,7 +106,9 @@ def _summary_fits(d: dict, con) -> None:
     t.add_row("y = u", "", _pct(f.get("validation_identity_baseline")))
     con.print(t)
     con.print(f"baseline: {d['baseline_verdict']}")
-    colour = {"accepted": "green", "caution": "yellow", "rejected": "red"}.get(d["verdict"], "")
+    from ..formats.model import VERDICTS
+
+    colour = dict(zip(VERDICTS, ("green", "yellow", "red"))).get(d["verdict"], "")
     con.print(f"[bold {colour}]verdict: {d['verdict'].upper()}[/]")
     for r in d.get("verdict_reasons") or []:
         con.print(f"  {r}")

@@ -40,6 +40,7 @@ from .. import __version__
 from .._jsonio import atomic_dir, check_output_dir
 from .._parallel import check_jobs
 from ..errors import LogtoolError, OutputError
+from ..formats.model import VERDICTS, WARNED_VERDICTS
 from . import data as D
 from . import figures as F
 from . import html as H
@@ -419,7 +420,7 @@ def _models_table(models) -> str:
         src = m.doc.get("source") or {}
         fo, dmc, arx = v["foptd"] or {}, v["dmc"] or {}, v["arx"] or {}
         logs = ", ".join(Path(str(l.get("path", ""))).name for l in src.get("logs") or [])
-        verdict = v["verdict"] if v["verdict"] in ("accepted", "caution", "rejected") else "n/a"
+        verdict = v["verdict"] if v["verdict"] in VERDICTS else "n/a"
         rows.append((m.path.name, logs or "n/a", verdict, D.num(arx.get("ts_s")),
                      v["fits"].get("estimation"), v["fits"].get("validation"),
                      v["fits"].get("validation_static_baseline"),
@@ -457,7 +458,7 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
                            f"{len(groups) - len(picked)} other replays are in the tables below."))
     rrecs = D.replay_records(records)
     flagged = sorted({(Path(str(r.get("model"))).name, str(r.get("model_verdict"))) for r in rrecs
-                      if r.get("model_verdict") in ("caution", "rejected")})
+                      if r.get("model_verdict") in WARNED_VERDICTS})
     if flagged:
         body.append(H.note("Replays on models the identification did not accept (their verdict; see the model "
                            "section): " + ", ".join(f"{m} ({v})" for m, v in flagged)
@@ -516,7 +517,7 @@ def _replay_summary(rrecs: list[dict], figs: _Figures) -> list[str]:
 def _replay_rows(rrecs: list[dict]) -> str:
     """Every replay, one row each."""
     rows = [(Path(str(r.get("log"))).name + (f" ({r['model_verdict']} model)" if r.get("model_verdict")
-                                             in ("caution", "rejected") else ""),
+                                             in WARNED_VERDICTS else ""),
              str(r.get("plant") or "identified"), str(r.get("scenario")),
              H.swatch(F.controller_colour(str(r.get("controller"))), str(r.get("controller"))),
              D.num(r.get("load_kg")), D.num(r.get("max_error_m")), D.num(r.get("steady_state_error_m")),

@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import math
 
+from ..formats.model import ACCEPTED, CAUTION, REJECTED
+
 FIT_MARGIN_PCT = 5.0
 NEGATIVE_POLE = -0.5
 DC_GAIN_OK = (0.8, 1.25)
@@ -42,7 +44,8 @@ TAU_MAX_S = 60.0
 VALIDATION_TAUS = 5.0
 MIN_VALIDATION_S = 5.0
 LEVELS = ("ok", "caution", "rejected")
-VERDICTS = {"ok": "accepted", "caution": "caution", "rejected": "rejected"}
+#: level -> the file's verdict word (:data:`logtool.formats.model.VERDICTS`)
+VERDICTS = {"ok": ACCEPTED, "caution": CAUTION, "rejected": REJECTED}
 
 
 def _rank(level: str) -> int:

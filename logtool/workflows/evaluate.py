@@ -213,9 +213,9 @@ def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, 
         if _is_model(p):
             models = load_replay_models(p)  # schema and version checked here
             verdict, reasons = model_verdict(p)
-            worst = next((r for r in reasons if r.startswith("rejected")), "")
+            worst = next((r for r in reasons if r.startswith(REJECTED)), "")
             if verdict == REJECTED and not s.force:
-                raise ConfigError(f"{p}: the identification rejected this model ({worst.removeprefix('rejected: ')}); "
+                raise ConfigError(f"{p}: the identification rejected this model ({worst.removeprefix(REJECTED + ': ')}); "
                                   "its replay would score the model, not the controllers: give --force to replay "
                                   "it anyway")
             if verdict in WARNED_VERDICTS:
