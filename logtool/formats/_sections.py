@@ -63,7 +63,7 @@ def _scalar(expected: str, ok: Callable[[Any], bool], bad: tuple) -> Kind:
 NUMBER = _scalar("a finite number", is_finite_number, ("x", True, math.nan, math.inf))
 #: a finite number, or null when it could not be computed (NaN and infinities are written as null)
 NUMBER_OR_NULL = _scalar("a finite number or null", lambda v: v is None or is_finite_number(v),
-                         ("x", True, math.nan))
+                         ("x", True, math.nan, math.inf))
 INTEGER = _scalar("an integer", is_integer, (1.5, "1", True))
 BOOL = _scalar("true or false", lambda v: type(v) is bool, (1, "true"))
 TEXT = _scalar("a string", lambda v: isinstance(v, str), (1, ["x"]))
@@ -83,7 +83,7 @@ def list_of(item: Kind, expected: str | None = None) -> Kind:
             _refuse(where, v, what)
         return tuple(item.read(f"{where}[{i}]", x) for i, x in enumerate(v))
 
-    bad = ("x", *([[b] for b in item.bad[:2]]))
+    bad = ("x", *([b] for b in item.bad))
     return Kind(what, read, lambda v: [item.write(x) for x in v], bad, item.section)
 
 
@@ -167,6 +167,8 @@ class Section:
     extra: dict = field(default_factory=dict, compare=False, repr=False, kw_only=True)
     #: optional keys written as null (written back as null)
     nulls: frozenset = field(default=frozenset(), compare=False, repr=False, kw_only=True)
+    #: the keys' order as read (written back in it, so that a file round-trips byte for byte)
+    order: tuple = field(default=(), compare=False, repr=False, kw_only=True)
 
     @classmethod
     def from_dict(cls, d, where: str = ""):
@@ -195,7 +197,7 @@ class Section:
                 f.metadata["check"](f"{prefix}{key}", values[f.name])
         names = {key for key, *_ in declared}
         extra = {k: v for k, v in d.items() if k not in names}
-        obj = cls(**values, extra=extra, nulls=frozenset(nulls))
+        obj = cls(**values, extra=extra, nulls=frozenset(nulls), order=tuple(d))
         obj.validate(where)
         return obj
 
@@ -213,6 +215,8 @@ class Section:
                 continue
             out[key] = kind.write(v)
         out.update(self.extra)
+        if self.order:
+            out = {**{k: out[k] for k in self.order if k in out}, **out}
         return out
 
 

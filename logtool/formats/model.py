@@ -442,16 +442,18 @@ class RlsTrace(Section):
     common_offset: float | None = opt(NUMBER_OR_NULL)
     releases: tuple = opt(list_of(section(RlsRelease)), ())
     final: dict | None = opt(mapping(NUMBER_OR_NULL))
-    #: one estimate per sample for each coefficient, keyed ``a1``.. ``b<nb>`` (the file's top-level keys of rls)
+    #: one estimate per sample for each coefficient, keyed ``a1``.. ``b<nb>`` (each a key of ``rls`` in the file)
     trajectories: dict = opt(mapping(_NUMS_OR_NULL), {})
 
     @classmethod
     def from_dict(cls, d, where: str = "rls") -> "RlsTrace":
         if not isinstance(d, dict):
             raise SchemaError(f"{where} = {d!r:.80}: expected an object (RlsTrace)")
-        plain = {k: v for k, v in d.items() if not _is_trajectory(k)}
-        plain["trajectories"] = {k: v for k, v in d.items() if _is_trajectory(k)}
-        return super().from_dict(plain, where)
+        rls = super().from_dict({k: v for k, v in d.items() if not _is_trajectory(k)}, where)
+        traj = {k: _NUMS_OR_NULL.read(f"{where}.{k}", v) for k, v in d.items() if _is_trajectory(k)}
+        rls = dataclasses.replace(rls, trajectories=traj)
+        rls.validate(where)
+        return rls
 
     def validate(self, where: str) -> None:
         for k, v in self.trajectories.items():
@@ -620,10 +622,11 @@ class ModelFile(Section):
     # ------------------------------------------------------------------ dicts
     def to_dict(self) -> dict:
         """The document (version 2, without the schema header), JSON-ready."""
-        d = super().to_dict()
-        kinds = {k: v.to_dict() for k, v in self.kind_sections.items()}
-        return to_jsonable({**{k: v for k, v in d.items() if k not in self.extra}, **kinds,
-                            **{k: v for k, v in d.items() if k in self.extra}})
+        d = super().to_dict()  # the declared keys and those it does not know, in the order read
+        d.update({k: v.to_dict() for k, v in self.kind_sections.items()})
+        if self.order:
+            d = {**{k: d[k] for k in self.order if k in d}, **d}
+        return to_jsonable(d)
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "model file") -> "ModelFile":
