@@ -161,7 +161,7 @@ class Section:
     KEYS_OF: ClassVar[str] = ""
     #: a whole document: its keys are named alone (``ts_s``), not under the document's name
     TOP: ClassVar[bool] = False
-    #: every key written, null when unset (a table's row: the same columns every time)
+    #: every key written, null when unset, in the declared order (a table's row: the same columns every time)
     WRITE_NULLS: ClassVar[bool] = False
     #: keys the section does not declare, kept as written
     extra: dict = field(default_factory=dict, compare=False, repr=False, kw_only=True)
@@ -215,7 +215,7 @@ class Section:
                 continue
             out[key] = kind.write(v)
         out.update(self.extra)
-        if self.order:
+        if self.order and not self.WRITE_NULLS:  # a table's row keeps its columns' order
             out = {**{k: out[k] for k in self.order if k in out}, **out}
         return out
 
