@@ -124,6 +124,12 @@ class ReplayRecord(Section):
     def keys(self) -> list:
         return [*RECORD_KEYS, *self.extra]
 
+    def values(self) -> list:
+        return [self[k] for k in self.keys()]
+
+    def items(self) -> list:
+        return [(k, self[k]) for k in self.keys()]
+
 
 _FIELD_OF = {key: f.name for key, f, *_ in keyed(ReplayRecord)}
 #: the columns of a record, in the results file and its CSV (:class:`ReplayRecord`'s keys)
