@@ -18,7 +18,8 @@ import pytest
 from typer.testing import CliRunner
 
 from logtool.cli import app
-from logtool.sysid import ArxModel, load_model
+from logtool.sysid import ArxModel
+from logtool.workflows.identify import load_model
 from logtool.sysid.model import t63
 
 from tests.conftest import SAMPLE_LOGS
