@@ -68,7 +68,6 @@ from pathlib import Path
 import numpy as np
 
 from .. import channels as _channels
-from .._jsonio import sha256_file
 from .. import events as _events
 from ..errors import ChannelError, ConfigError, IdentificationError, LogtoolError, NumericalWarning
 from ..numbers import sample_time
@@ -190,11 +189,12 @@ class LogSource:
     """
 
     def __init__(self, log, input: str | None = DEFAULT_INPUT, output: str | None = None,
-                 load_channel: str | None = None) -> None:
+                 load_channel: str | None = None, sha256: str | None = None) -> None:
         self.log = log
         self.key = (input, output, load_channel)
         self.path = Path(str(log.path))
-        self.info = {"path": str(self.path), "sha256": sha256_file(self.path) if self.path.exists() else None}
+        # the file's hash is its reader's (workflows.identify): sysid does no file I/O
+        self.info = {"path": str(self.path), "sha256": sha256}
         if getattr(log, "boot", None) is not None:
             self.info["boot"] = log.boot
         self.u = _channel(log, input, "desired_altitude")
@@ -844,7 +844,8 @@ def build(
     for item in logs:
         src = item
         if not isinstance(src, LogSource) or src.key != (input, output, load_channel):
-            src = LogSource(item.log if isinstance(item, LogSource) else item, input, output, load_channel)
+            src = (LogSource(item.log, input, output, load_channel, item.info["sha256"]) if isinstance(item, LogSource)
+                   else LogSource(item, input, output, load_channel))
         ts_s = _build_one(src, acc, ts_s, t_from, t_to, trim, exclude_releases)
     if not acc.pieces:
         raise IdentificationError(

@@ -108,7 +108,8 @@ class IdentifiedModel:
         """Read ``d``, a model file's content of the current version (:meth:`ModelFile.from_dict`)."""
         if not isinstance(d, dict):
             raise SchemaError(f"model file holds a {type(d).__name__}, expected a JSON object")
-        return cls(ModelFile.from_dict(to_jsonable(d)))
+        # written in the file's declared order of sections (each section's keys as the writer made them)
+        return cls(dataclasses.replace(ModelFile.from_dict(to_jsonable(d)), order=()))
 
 
 # ---------------------------------------------------------------------- the model kinds' plants

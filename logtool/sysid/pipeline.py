@@ -546,6 +546,7 @@ def identify_from_logs(
     load_channel: str | None = None,
     options: dict | None = None,
     boot: int | None = None,
+    hashes: dict | None = None,
 ) -> IdentifiedModel:
     """Identification of one or more read logs (:class:`~logtool.io.Log`, or
     :class:`~logtool.sysid.data.LogSource` of the same channels), as ``logtool identify``.
@@ -562,7 +563,10 @@ def identify_from_logs(
     ``source.options`` (e.g. the output path).  ``boot``: the boot to use of
     logs that hold several (:func:`logtool.io.timeline.one_boot` refuses to
     mix them); a log of a known non-copter vehicle is refused
-    (:func:`logtool.io.vehicle.require_multicopter`).
+    (:func:`logtool.io.vehicle.require_multicopter`).  ``hashes``: each log file's SHA-256
+    by its path (``source.logs[].sha256``; the reader of the files gives them,
+    :func:`logtool.workflows.identify.identify_logs`: sysid does no file I/O), None
+    when not given.
     """
     check_options(offset, foptd, na, nb, nk, ts_s)
     if not isinstance(logs, (list, tuple)):
@@ -572,8 +576,10 @@ def identify_from_logs(
     # each log is hashed and searched for its holding interval and releases once,
     # for all the data sets built from it below
     # (a LogSource of these channels is used as it is: its log's boot already chosen)
+    hashes = hashes or {}
     loaded = [p if isinstance(p, _data.LogSource) and p.key == (input, output, load_channel)
-              else _data.LogSource(one_log(p, boot), input, output, load_channel) for p in logs]
+              else _data.LogSource(one_log(p, boot), input, output, load_channel, hashes.get(str(p.path)))
+              for p in logs]
     data = _data.build(loaded, input=input, output=output, ts_s=ts_s, t_from=t_from, t_to=t_to, trim=trim,
                        load_channel=load_channel)
     explicit = t_from is not None or t_to is not None
@@ -587,7 +593,8 @@ def identify_from_logs(
         trim=False, exclude_releases=False, load_channel=load_channel)
     vdata = None
     if validate is not None:
-        vlog = one_log(validate, boot, strict=False)
+        vlog = _data.LogSource(one_log(validate, boot, strict=False), input, output, load_channel,
+                               hashes.get(str(validate.path)))
         # With an explicit t_from/t_to the validation log is used over its whole span;
         # otherwise its own automatic segment is chosen by the same rules.
         if explicit:

@@ -16,7 +16,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from .._jsonio import output_dir
+from .._jsonio import output_dir, sha256_file
 from .._parallel import check_jobs, run_jobs
 from ..errors import ConfigError, LogtoolError
 from ..sysid import pipeline
@@ -73,8 +73,12 @@ def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
     if not logs:
         raise ConfigError("no logs given: expected at least one DataFlash log")
     with naming_flags():
-        return pipeline.keeping_warnings(lambda: pipeline.identify_from_logs(
-            [read(p) for p in logs], None if validate is None else read(validate), **options))
+        read_logs = [read(p) for p in logs]
+        vlog = None if validate is None else read(validate)
+        hashes = {str(x.path): sha256_file(x.path) for x in (*read_logs, *([vlog] if vlog else []))
+                  if Path(str(x.path)).is_file()}
+        return pipeline.keeping_warnings(lambda: pipeline.identify_from_logs(read_logs, vlog, hashes=hashes,
+                                                                             **options))
 
 
 def identify_file(logs, out_path, validate=None, **options) -> IdentifiedModel:
