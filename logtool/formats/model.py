@@ -570,11 +570,6 @@ class ModelFile(Section):
         return None if self.fit_percent is None else self.fit_percent.validation_of(self.preferred)
 
     @property
-    def verdict_known(self) -> str | None:
-        """The identification's verdict (one of :data:`VERDICTS`), None for a file written before verdicts."""
-        return self.verdict
-
-    @property
     def source_log(self) -> str | None:
         """The path of the first log identified (None when the file does not say)."""
         logs = self.source.logs if self.source is not None else ()

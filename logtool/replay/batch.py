@@ -1,9 +1,10 @@
 """What the ``logtool evaluate`` batch is made of: its settings, its records, their table.
 
 :class:`Settings` (what every run of a batch shares) and :func:`table_rows`
-(the seed's Table 4.3 layout) of the records (their columns,
-:data:`~logtool.formats.results.RECORD_KEYS`, and the results file's rules
-are :mod:`logtool.formats.results`').  Running the batch and writing its files is
+(the seed's Table 4.3 layout) of the records (each a
+:class:`~logtool.formats.results.ReplayRecord`, or its dictionary as the
+results file holds it: the record's keys, :data:`~logtool.formats.results.RECORD_KEYS`,
+and the results file's rules are :mod:`logtool.formats.results`').  Running the batch and writing its files is
 :mod:`logtool.workflows.evaluate`'s.
 """
 

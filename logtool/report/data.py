@@ -454,10 +454,11 @@ def foptd_view(section, ts_s: float) -> dict:
     return dict(section.to_dict(), ts_s=ts_s)
 
 
-def model_views(doc: dict) -> dict:
+def model_views(doc: dict | ModelFile) -> dict:
     """What the identification figures and tables need from one model document.
 
-    ``doc``: a model file's content (:class:`~logtool.formats.model.ModelFile`).
+    ``doc``: a model file (:class:`~logtool.formats.model.ModelFile`) or its content; every
+    section is read as the typed attribute it is.
     Keys (each ``None`` when the model file lacks it): ``validation``
     (t_s, y_measured, y_simulated, fit_percent), ``residuals`` (auto / cross
     lags, values, bound, verdict), ``step`` (t_s, y, K, tau_s, delay_s, t1_s,
@@ -470,7 +471,7 @@ def model_views(doc: dict) -> dict:
     ``segments``, and ``models``: every model section's view by its row of
     the model-kind table (:func:`logtool.formats.kinds.views_of`).
     """
-    mf = ModelFile.from_dict(doc)
+    mf = doc if isinstance(doc, ModelFile) else ModelFile.from_dict(doc)
     fits, labels = _fits(mf)
     best = mf.preferred_section
     return {"validation": _validation_view(mf, fits), "residuals": _residuals_view(mf), "step": _step_view(mf),
