@@ -561,3 +561,19 @@ def test_every_record_field_is_checked():
             with pytest.raises(SchemaError, match=re.escape(f"records[2] has no {key!r}")):
                 R.ReplayRecord.from_dict({k: v for k, v in base.items() if k != key}, "records[2]")
     assert n > 150
+
+
+def test_evaluate_writes_every_key_of_its_records(tmp_path):
+    """A key a record adds is kept in results.json and is a column of results.csv (never dropped)."""
+    import csv
+
+    from logtool.workflows.evaluate import write_results
+
+    rec = R.ReplayRecord.make(source="replay", scenario="dropoff", controller="pid", max_error_m=0.1)
+    doc = dict(_results_doc(), records=[rec.with_labels(baseline="pid").to_dict()])
+    jpath, cpath = write_results(doc, tmp_path / "out")
+    assert json.loads(jpath.read_text())["records"][0]["baseline"] == "pid"
+    with open(cpath, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0])[: len(R.RECORD_KEYS)] == list(R.RECORD_KEYS) and rows[0]["baseline"] == "pid"
+    assert rows[0]["max_error_m"] == "0.1"

@@ -1,12 +1,16 @@
-"""The files logtool writes and reads back, one module per format.
+"""The data model: the files logtool writes and reads back, one module per format.
 
 :mod:`~logtool.formats.model` (``logtool.model``, the model file of
 ``logtool identify``), :mod:`~logtool.formats.results` (``logtool.results``,
-``logtool evaluate``'s ``results.json``) and :mod:`~logtool.formats.truth`
-(``logtool.truth``, the simulator's ``<log>.truth.json`` sidecar): each a
-frozen dataclass with ``to_dict`` / ``from_dict``, its schema name and
-version declared once there, its reader and its (atomic) writer.  A missing
-required key is a :class:`~logtool.errors.SchemaError` naming it.
+``logtool evaluate``'s ``results.json``, and its records, :class:`ReplayRecord`),
+:mod:`~logtool.formats.truth` (``logtool.truth``, the simulator's
+``<log>.truth.json`` sidecar) and :mod:`~logtool.formats.reproduce`
+(``logtool.reproduce``, ``reproduce.json``): each frozen dataclasses with
+``to_dict`` / ``from_dict``, its schema name and version declared once there,
+its reader and its (atomic) writer.  Sections are declared field by field
+(:mod:`~logtool.formats._sections`): a missing required key, a wrong type, a NaN
+where a finite number is needed, is a :class:`~logtool.errors.SchemaError`
+naming it.
 
 The layer sits just above ``_jsonio`` (below ``io``, ``sysid`` and everything
 that reads the files) and holds plain fields: it imports no numerics.

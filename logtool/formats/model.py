@@ -656,7 +656,7 @@ def migrate_v1(d: dict) -> dict:
     Every copy (:data:`V1_TS_PATHS`) must agree (to 1e-9 relative); two that
     differ are a :class:`SchemaError` naming both.  A file without
     ``preferred`` gets ``arx`` (see :attr:`ModelFile.preferred_section`).
-    The pipeline builds its document in this shape too and collapses it here.
+    ``logtool identify`` writes version 2 directly (this is for files on disk only).
     """
     d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in body(d).items()}
     if "arx" not in d:
