@@ -1,8 +1,9 @@
 """The model file's sections as identification makes them, and typed views of a model file.
 
-:class:`IdentifiedModel` is what ``logtool identify`` found: its ``doc`` is
-the model file's content in the current schema (:mod:`logtool.formats.model`:
-``ts_s`` once, at the top), with typed views of its sections.
+:class:`IdentifiedModel` is what ``logtool identify`` found: its ``file``
+is the model file, typed (:class:`~logtool.formats.model.ModelFile`, the
+current version: ``ts_s`` once, at the top), with its sections as
+:class:`~logtool.sysid.arx.ArxModel` & co; ``doc`` its JSON-ready content.
 :func:`model_section` is how an ARX model is written in it (coefficients,
 poles, DC gain, time constants); reading and writing the file
 are in :mod:`logtool.workflows.identify` (sysid does no file I/O).
