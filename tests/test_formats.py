@@ -577,3 +577,23 @@ def test_evaluate_writes_every_key_of_its_records(tmp_path):
         rows = list(csv.DictReader(f))
     assert list(rows[0])[: len(R.RECORD_KEYS)] == list(R.RECORD_KEYS) and rows[0]["baseline"] == "pid"
     assert rows[0]["max_error_m"] == "0.1"
+
+
+def test_sysid_control_replay_and_metrics_do_no_file_io():
+    """DEVELOPERS.md: they take read logs and arrays; files are read and written in io, formats, workflows..."""
+    import ast
+
+    root = Path(__file__).resolve().parent.parent / "logtool"
+    io_names = {"open", "read_text", "write_text", "read_bytes", "write_bytes", "sha256_file", "read_json",
+                "write_json", "read_log", "exists", "is_file", "load_model", "write_model", "read_model_file",
+                "write_model_file", "atomic_path"}
+    found = []
+    for path in [*(root / "sysid").glob("*.py"), *(root / "control").glob("*.py"), *(root / "replay").glob("*.py"),
+                 root / "metrics.py"]:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Call):
+                f = node.func
+                name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
+                if name in io_names:
+                    found.append(f"{path.relative_to(root)}:{node.lineno} {name}()")
+    assert not found, found
