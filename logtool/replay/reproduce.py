@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..control.registry import make_controller
+from ..formats import reproduce as reproduce_format
 from ..metrics import BAND_M
 from ..sysid.arx import ArxModel, refine_output_error
 from ..sysid.foptd import crossing_times, dmc_tuning, foptd_from_arx
@@ -51,8 +52,9 @@ from ..sysid.rls import RecursiveLeastSquares
 from .loop import run_loop
 from .plants import SEED_FOPTD, SEED_TS_S, seed_plant
 
-SCHEMA = ("logtool.reproduce", 1)
-STATUSES = ("reproduced", "partly", "not reproduced", "not comparable")
+#: ``reproduce.json``'s schema and version (:mod:`logtool.formats.reproduce`)
+SCHEMA = (reproduce_format.SCHEMA, reproduce_format.VERSION)
+STATUSES = reproduce_format.STATUSES
 
 
 @dataclass(frozen=True)
@@ -87,13 +89,17 @@ class Reproduction:
     figure_4_2: dict
 
     def to_dict(self) -> dict:
-        return {"rows": [r.to_dict() for r in self.rows], "records": list(self.records),
-                "figure_4_2": self.figure_4_2}
+        """``reproduce.json``'s content (:class:`logtool.formats.reproduce.ReproduceFile`, checked)."""
+        return self.file().to_dict()
+
+    def file(self) -> reproduce_format.ReproduceFile:
+        return reproduce_format.ReproduceFile.of(self.rows, self.records, self.figure_4_2)
 
     @classmethod
     def from_dict(cls, d: dict) -> "Reproduction":
-        return cls(tuple(ClaimRow.from_dict(r) for r in d["rows"]), tuple(d.get("records") or ()),
-                   dict(d.get("figure_4_2") or {}))
+        f = reproduce_format.ReproduceFile.from_dict(d, "reproduce.json")
+        return cls(tuple(ClaimRow.from_dict(r.to_dict()) for r in f.rows), f.records,
+                   {} if f.figure_4_2 is None else f.figure_4_2.to_dict())
 
 
 def seed_arx() -> ArxModel:
@@ -428,19 +434,14 @@ def _replay_set(plant: str, ts: float, scenario: str, load: float, seed: int, rc
     recs, _ = replay(models, list(SHARED), scenario, load, params={"admc": {"excitation_seed": seed},
                                                                     "admc-smooth": {"excitation_seed": seed}},
                      rcfg=cfg)
-    for r in recs:
-        r["baseline"] = None
+    recs = [r.with_labels(baseline=None) for r in recs]
     for label in baselines:
         row, extra = BASELINES[label]
         g = pid_gains(row, models.nominal, dict(extra))
         brecs, _ = replay(models, [row, "mrac"], scenario, load,
                           params={row: dict(extra), "mrac": {"kp": g.kp, "ki": g.ki, "kd": g.kd}}, rcfg=cfg)
-        for r in brecs:
-            r["baseline"] = label
-        recs += brecs
-    for r in recs:
-        r["seed"] = seed
-    return recs
+        recs += [r.with_labels(baseline=label) for r in brecs]
+    return [r.with_labels(seed=seed) for r in recs]
 
 
 def ordering_runs(rcfg=None, seeds=SEEDS, sample_times=SAMPLE_TIMES) -> tuple[list[ClaimRow], list[dict]]:
@@ -480,8 +481,7 @@ def feedforward_runs(rcfg=None, seeds=SEEDS, sample_times=SAMPLE_TIMES) -> tuple
     for plant in PLANTS:
         for ts in sample_times:
             recs = [r for seed in seeds for r in _replay_set(plant, ts, "input-step", LOAD_KG, seed, cfg, ("pid",))]
-            for r in recs:
-                r["fed_forward"] = True
+            recs = [r.with_labels(fed_forward=True) for r in recs]
             records += recs
             row = ordering_row(plant, "input-step", ts, "pid", _by_controller(recs, "pid"))
             rows.append(dataclasses.replace(row, claim=row.claim[:-1] + ", release fed forward)",
@@ -830,7 +830,6 @@ def run_reproduction(timing: bool = True, seeds=None) -> Reproduction:
     rows += noise_sensitivity(seeds)
     rows.append(supervisor_detection(seeds=seeds))
     rows.append(table_4_4(records, timing))
-    if not timing:
-        for r in records:
-            r["step_time_us"] = None  # a timing: not in files that are committed or compared
+    if not timing:  # a timing: not in files that are committed or compared
+        records = [dataclasses.replace(r, step_time_us=None) for r in records]
     return Reproduction(tuple(rows), tuple(records), figure_4_2())

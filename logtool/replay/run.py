@@ -46,8 +46,11 @@ import numpy as np
 from ..control.registry import make_controller, pid_gains, spec
 from ..control.tuning import PidGains, closed_loop_spectral_radius
 from ..errors import ConfigError, LogtoolError, LogtoolWarning, NumericalWarning, SchemaError
+from ..formats.kinds import plant_of
 from ..formats.model import ModelFile
+from ..formats.results import ReplayRecord
 from ..metrics import compute_indices
+from ..numbers import sample_time
 from ..sysid.arx import ArxModel
 from ..sysid.foptd import DmcTuning, dmc_tuning, foptd_from_arx
 from .loop import run_loop
@@ -141,13 +144,36 @@ class ReplayModels:
 
 
 def _arx(mf: ModelFile, name: str, where: str) -> ArxModel | None:
-    d = mf.arx_dict(name)
-    if d is None:
-        return None
+    """Section ``name``'s replay plant, by its row of the model-kind table (:mod:`logtool.formats.kinds`)."""
     try:
-        return ArxModel.from_dict(d)
+        return plant_of(mf, name)
     except LogtoolError as exc:
         raise SchemaError(f"{where}: {exc}") from None
+
+
+def _after_validates(after: ArxModel, section) -> tuple[bool | None, str]:
+    """Whether the after-release model validates (stable, validation fit >= :data:`AFTER_MODEL_MIN_FIT`) and why."""
+    vf = section.validation_fit_percent
+    if vf is None:
+        return None, "no validation fit in the file" + ("" if after.is_stable else "; unstable")
+    ok = bool(after.is_stable and vf >= AFTER_MODEL_MIN_FIT)
+    return ok, (f"{'stable' if after.is_stable else 'unstable'}, validation fit {vf:.1f}% "
+                f"({'>=' if vf >= AFTER_MODEL_MIN_FIT else '<'} {AFTER_MODEL_MIN_FIT:g}%)")
+
+
+def _noise_and_altitude(model: ModelFile) -> tuple[float | None, float | None]:
+    """The noise level and the operating altitude from ``validation_data`` (module docstring)."""
+    vd = model.validation_data
+    if vd is None:
+        return None, None
+    ym = np.asarray([np.nan if v is None else v for v in vd.y_measured], dtype=float)
+    ys = np.asarray([np.nan if v is None else v for v in vd.y_simulated], dtype=float)
+    if ym.size < 10:
+        return None, None
+    res = ym - ys
+    res = res[np.isfinite(res)]
+    noise = float(np.std(np.diff(res)) / math.sqrt(2.0)) if res.size >= 10 else None
+    return noise, float(np.nanmedian(ym))
 
 
 def replay_models(model: ModelFile, path: str | Path, flown_gains: dict | None = None, flown_note: str | None = None,
@@ -166,38 +192,17 @@ def replay_models(model: ModelFile, path: str | Path, flown_gains: dict | None =
     if model.before_release is not None and model.after_release is not None:
         before = _arx(model, "before_release", f"{path}: before_release")
         after = _arx(model, "after_release", f"{path}: after_release")
-        vf = model.after_release.info.get("validation_fit_percent")
-        if isinstance(vf, (int, float)):
-            after_ok = bool(after.is_stable and math.isfinite(vf) and vf >= AFTER_MODEL_MIN_FIT)
-            after_note = (f"{'stable' if after.is_stable else 'unstable'}, validation fit {vf:.1f}% "
-                          f"({'>=' if vf >= AFTER_MODEL_MIN_FIT else '<'} {AFTER_MODEL_MIN_FIT:g}%)")
-        else:
-            after_ok = None
-            after_note = "no validation fit in the file" + ("" if after.is_stable else "; unstable")
+        after_ok, after_note = _after_validates(after, model.after_release)
     rel_model = rel_info = None
     rd = model.release_disturbance
     rm = _arx(model, "release_disturbance", f"{path}: release_disturbance.model")
     if rm is not None and rm.is_stable:
         rel_model = rm
-        rel_info = {k: rd.get(k) for k in ("fit_percent", "peak_m", "peak_t_s", "t_release_s", "plant_model")}
-    noise = alt = None
-    vd = model.get("validation_data") or {}
-    try:
-        ym = np.asarray([np.nan if v is None else v for v in vd.get("y_measured") or []], dtype=float)
-        ys = np.asarray([np.nan if v is None else v for v in vd.get("y_simulated") or []], dtype=float)
-    except (TypeError, ValueError):
-        ym = ys = np.zeros(0)
-    if ym.size >= 10 and ym.size == ys.size:
-        res = ym - ys
-        res = res[np.isfinite(res)]
-        if res.size >= 10:
-            noise = float(np.std(np.diff(res)) / math.sqrt(2.0))
-        alt = float(np.nanmedian(ym))
-    logs = (model.get("source") or {}).get("logs") or []
-    log = logs[0].get("path") if logs and isinstance(logs[0], dict) else None
+        rel_info = {k: getattr(rd, k) for k in ("fit_percent", "peak_m", "peak_t_s", "t_release_s", "plant_model")}
+    noise, alt = _noise_and_altitude(model)
     tuning = None if model.dmc_tuning is None else DmcTuning.from_dict(model.dmc_dict())
-    return ReplayModels(str(path), log, nominal, before, after, noise, alt, rel_model, rel_info, after_ok, after_note,
-                        tuning, flown_gains=flown_gains, flown_note=flown_note, sizing=sizing)
+    return ReplayModels(str(path), model.source_log, nominal, before, after, noise, alt, rel_model, rel_info,
+                        after_ok, after_note, tuning, flown_gains=flown_gains, flown_note=flown_note, sizing=sizing)
 
 
 def plant_models(name: str, ts_s: float | None = None) -> ReplayModels:
@@ -263,9 +268,19 @@ def seed_horizon_check(name: str, params: dict, model: ArxModel) -> tuple[bool, 
                    f"{100 * MIN_HORIZON_FRACTION:g}%)")
 
 
+@dataclass(frozen=True)
+class Horizons:
+    """A controller's parameters for the replay, the note on its horizons, and whether the seed's
+    prediction horizon was replaced by the tuning rule's (:func:`seed_horizon_check`)."""
+
+    params: dict
+    note: str
+    seed_replaced: bool = False
+
+
 def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
-                     tuning: tuple[DmcTuning | None, str] | None = None) -> tuple[dict, str]:
-    """Controller ``name``'s parameters for the replay and a note on its horizons.
+                     tuning: tuple[DmcTuning | None, str] | None = None) -> Horizons:
+    """Controller ``name``'s parameters for the replay and a note on its horizons (:class:`Horizons`).
 
     ``horizons = "seed"``: ``user`` unchanged (the seed's defaults: p 5, c 5
     of section 3.2.10; smoothed ADMC p 4, c 2, 8-point step response
@@ -287,21 +302,21 @@ def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
     """
     params = dict(user)
     if not spec(name).has_horizons:  # the horizons are the DMC family's
-        return params, ""
+        return Horizons(params, "")
     fallback = ""
     if horizons == "seed":
         if "p" in user:
-            return params, ""
+            return Horizons(params, "")
         ok, why = seed_horizon_check(name, params, models.nominal)
         if ok:
-            return params, ""
+            return Horizons(params, "")
         fallback = f"seed horizon replaced: {why}"
     from ..control.registry import make_config
     from ..control.dmc import step_coefficients
 
     t, src = tuning if tuning is not None else model_tuning(models)
     if t is None:
-        return params, f"horizons: seed values kept, {src}" + (f"; {fallback}" if fallback else "")
+        return Horizons(params, f"horizons: seed values kept, {src}" + (f"; {fallback}" if fallback else ""))
     notes = [fallback] if fallback else []
     if "p" not in user:
         n_user = user.get("n_model")
@@ -320,7 +335,7 @@ def resolve_horizons(name: str, user: dict, horizons: str, models: ReplayModels,
             params["c"] = params["p"]
     if fallback:
         warnings.warn(f"{models.path}: {name}: {fallback}; p {params['p']} used", NumericalWarning, stacklevel=2)
-    return params, "horizons: " + "; ".join(notes)
+    return Horizons(params, "horizons: " + "; ".join(notes), bool(fallback))
 
 
 def retrim(model: ArxModel, y0: float, u0: float) -> ArxModel:
@@ -390,10 +405,6 @@ def _calibrate_supervisor(ctrl, before, after, release_m=None) -> str:
     return (f"{ctrl.mechanism} mechanism, supervisor calibrated on the before/after models: a1 "
             f"{info['a1_before']:.4f} -> {info['a1_after']:.4f}, k_after {info['k_after']:+.3f}, "
             f"slope {info['k_gain']:+.3g}")
-
-
-def _num(x):
-    return None if x is None or (isinstance(x, float) and not math.isfinite(x)) else x
 
 
 def _decimate(a: np.ndarray, n: int) -> list:
@@ -514,9 +525,7 @@ def _release_setup(models: ReplayModels, scenario: str, ts: float, alt: float, l
 
 def _setup(models: ReplayModels, scenario: str, load_kg, rcfg: ReplayConfig) -> _Setup:
     """The operating point, noise, plan and plants of one replay (module docstring)."""
-    ts = float(models.nominal.ts_s)
-    if not (ts > 0):
-        raise ConfigError(f"{models.path}: model sample time ts_s={ts!r}: expected > 0")
+    ts = sample_time(models.nominal.ts_s, f"{models.path}: model sample time ts_s")
     alt = rcfg.altitude_m if rcfg.altitude_m is not None else (
         models.altitude_m if models.altitude_m is not None else DEFAULT_ALTITUDE_M)
     noise_m = rcfg.noise_m if rcfg.noise_m is not None else (
@@ -555,14 +564,19 @@ class _Run:
     gains: PidGains | None
     rho: float | None
     feed: bool
-    hnote: str
+    horizons: Horizons
     cal_note: str
+
+    @property
+    def hnote(self) -> str:
+        return self.horizons.note
 
 
 def _build(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: ReplayConfig, tuning):
     """Controller ``name``'s parameters, gains and instance for this replay; None when it cannot run."""
     row = spec(name)
-    cparams, hnote = resolve_horizons(name, user, rcfg.horizons, models, tuning)
+    hz = resolve_horizons(name, user, rcfg.horizons, models, tuning)
+    cparams = hz.params
     gains = None
     if row.gains == "flown":
         if models.flown_gains is None:
@@ -579,7 +593,7 @@ def _build(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: Rep
         ctrl = _with_feedforward(name, setup.ts, models.nominal, cparams)
     else:
         ctrl = make_controller(name, setup.ts, model=models.nominal, **cparams)
-    return ctrl, cparams, gains, feed, hnote
+    return ctrl, cparams, gains, feed, hz
 
 
 def _run_one(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: ReplayConfig, tuning) -> _Run | None:
@@ -587,7 +601,7 @@ def _run_one(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: R
     built = _build(name, models, setup, user, rcfg, tuning)
     if built is None:
         return None
-    ctrl, cparams, gains, feed, hnote = built
+    ctrl, cparams, gains, feed, hz = built
     row = spec(name)
     rho = None
     if row.gains is not None:  # a PID (the autopilot: one with no gains), whose linear loop is checked
@@ -608,7 +622,7 @@ def _run_one(name: str, models: ReplayModels, setup: _Setup, user: dict, rcfg: R
     res = run_loop(ctrl, setup.start_model, sp.reference_m, setup.ts, setup.alt, disturbance_m=sp.disturbance_m,
                    switches=setup.switches, noise=setup.noise, divergence_m=rcfg.divergence_m, feed_disturbance=feed,
                    output_disturbance_m=sp.output_disturbance_m)
-    return _Run(name, ctrl, res, gains, rho, feed, hnote, cal_note)
+    return _Run(name, ctrl, res, gains, rho, feed, hz, cal_note)
 
 
 def _note(run: _Run, setup: _Setup, rcfg: ReplayConfig) -> str:
@@ -651,52 +665,44 @@ def _score(run: _Run, setup: _Setup, scenario: str, rcfg: ReplayConfig):
     return verdict, ix, ix0, note
 
 
-def _record(run: _Run, models: ReplayModels, setup: _Setup, scenario: str, load_kg, rcfg: ReplayConfig) -> dict:
-    """One result record (``logtool.results`` records, :data:`logtool.replay.batch.RECORD_KEYS`)."""
+def _record(run: _Run, models: ReplayModels, setup: _Setup, scenario: str, load_kg,
+            rcfg: ReplayConfig) -> ReplayRecord:
+    """One result record (:class:`~logtool.formats.results.ReplayRecord`)."""
     verdict, ix, ix0, note = _score(run, setup, scenario, rcfg)
     res, sp, ctrl, gains = run.res, setup.sp, run.ctrl, run.gains
     k_eval = int(round(sp.t_eval_s / setup.ts))
-    horizon = spec(run.name).has_horizons  # a HorizonController (control.base)
-    rec = {
-        "source": "replay", "log": models.log or models.path, "model": models.path,
-        "controller": run.name, "load_kg": None if load_kg is None else float(load_kg), "scenario": scenario,
-        "signal": "measured", "release_t_s": sp.release_t_s,
-        "reference_m": float(sp.reference_m[min(k_eval, sp.reference_m.size - 1)]),
-    }
-    for key in INDEX_KEYS:
-        rec[key] = _num(getattr(ix, key)) if ix else None
-    rec.update({
-        "control_effort": _num(ix.control_effort) if ix else None,
-        "step_time_us": _num(res.step_time_us) if rcfg.timing else None, "stable": verdict.stable,
-        "unstable_reason": verdict.reason, "unstable_at_s": verdict.at_s,
-        "diverged_at_s": res.diverged_at_s, "note": note, "load_mode": sp.load_mode,
-        "load_step_m": sp.load_step_m, "load_direction": rcfg.load_direction if scenario in LOAD_SCENARIOS else None,
-        "plant_switched": bool(sp.switches),
+    row = spec(run.name)
+    horizon = row.has_horizons  # a HorizonController (control.base)
+    indices = {key: getattr(ix, key) if ix else None for key in INDEX_KEYS}
+    noise_free = {noise_free_key(key): getattr(ix0, key) if ix0 else None for key in INDEX_KEYS}
+    return ReplayRecord.make(
+        source="replay", log=models.log or models.path, model=models.path, controller=run.name,
+        load_kg=None if load_kg is None else float(load_kg), scenario=scenario, signal="measured",
+        release_t_s=sp.release_t_s, reference_m=float(sp.reference_m[min(k_eval, sp.reference_m.size - 1)]),
+        **indices, control_effort=ix.control_effort if ix else None,
+        step_time_us=res.step_time_us if rcfg.timing else None, stable=verdict.stable,
+        unstable_reason=verdict.reason, unstable_at_s=verdict.at_s, diverged_at_s=res.diverged_at_s, note=note,
+        load_mode=sp.load_mode, load_step_m=sp.load_step_m,
+        load_direction=rcfg.load_direction if scenario in LOAD_SCENARIOS else None,
+        plant_switched=bool(sp.switches),
         # the horizons actually used (None for PID/MRAC); n_model: step-response points
-        "horizons": rcfg.horizons,
-        "p": int(ctrl.p) if horizon else None,
-        "c": int(ctrl.c) if horizon else None,
-        "n_model": int(ctrl.n_model) if horizon else None,
-        # the seed's p was meaningless on this model and the tuning rule's was used (see the note)
-        "seed_horizon_replaced": "seed horizon replaced" in run.hnote,
-        # ADMC: the Figure 3.4 perturbation (m, standard deviation) and the a1 -> k slope
-        "excitation_m": float(ctrl.excitation_m) if hasattr(ctrl, "excitation_m") else None,
-        "k_gain": float(ctrl.k_gain) if hasattr(ctrl, "k_gain") else None,
-        "plant": models.plant, "ts_s": setup.ts,
-        "kp": gains.kp if gains else None, "ki": gains.ki if gains else None,
-        "kd": gains.kd if gains else None, "gains": gains.source if gains else None,
-        "closed_loop_spectral_radius": run.rho, "noise_m": setup.noise_m,
-    })
-    for key in INDEX_KEYS:
-        rec[noise_free_key(key)] = _num(getattr(ix0, key)) if ix0 else None
-    return rec
+        horizons=rcfg.horizons, p=int(ctrl.p) if horizon else None, c=int(ctrl.c) if horizon else None,
+        n_model=int(ctrl.n_model) if horizon else None,
+        seed_horizon_replaced=run.horizons.seed_replaced,
+        # a supervised controller (ADMC, its row): the Figure 3.4 perturbation (m, standard deviation)
+        # and the a1 -> k slope
+        excitation_m=float(ctrl.excitation_m) if row.supervised else None,
+        k_gain=float(ctrl.k_gain) if row.supervised else None,
+        plant=models.plant, ts_s=setup.ts, kp=gains.kp if gains else None, ki=gains.ki if gains else None,
+        kd=gains.kd if gains else None, gains=gains.source if gains else None,
+        closed_loop_spectral_radius=run.rho, noise_m=setup.noise_m, **noise_free)
 
 
-def _trace(run: _Run, rec: dict, models: ReplayModels, scenario: str, m: int) -> dict:
+def _trace(run: _Run, rec: ReplayRecord, models: ReplayModels, scenario: str, m: int) -> dict:
     """The run's signals decimated to ``m`` points, for the report's figures."""
     res = run.res
     tr = {
-        "log": rec["log"], "controller": run.name, "scenario": scenario, "load_kg": rec["load_kg"],
+        "log": rec.log, "controller": run.name, "scenario": scenario, "load_kg": rec.load_kg,
         "plant": models.plant,
         "t_s": _decimate(res.t_s, m), "reference_m": _decimate(res.reference_m, m),
         "output_m": _decimate(res.output_m, m), "command_m": _decimate(res.command_m, m),
@@ -709,8 +715,10 @@ def _trace(run: _Run, rec: dict, models: ReplayModels, scenario: str, m: int) ->
 
 
 def replay(models: ReplayModels, controllers, scenario: str, load_kg: float,
-           params: dict | None = None, rcfg: ReplayConfig | None = None) -> tuple[list[dict], list[dict]]:
+           params: dict | None = None, rcfg: ReplayConfig | None = None) -> tuple[list[ReplayRecord], list[dict]]:
     """Run each controller on ``models`` for ``scenario``; return (records, traces).
+
+    The records are :class:`~logtool.formats.results.ReplayRecord`.
 
     ``params``: per-controller parameter overrides ``{name: {...}}``.  The
     indices are scored on the measured (noisy) altitude, as the flights are

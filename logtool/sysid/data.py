@@ -68,9 +68,9 @@ from pathlib import Path
 import numpy as np
 
 from .. import channels as _channels
-from .._jsonio import sha256_file
 from .. import events as _events
 from ..errors import ChannelError, ConfigError, IdentificationError, LogtoolError, NumericalWarning
+from ..numbers import sample_time
 from ..signal import median_interval_s
 
 #: Flight modes in which ArduCopter holds altitude on the command (CTUN.DAlt).
@@ -189,11 +189,12 @@ class LogSource:
     """
 
     def __init__(self, log, input: str | None = DEFAULT_INPUT, output: str | None = None,
-                 load_channel: str | None = None) -> None:
+                 load_channel: str | None = None, sha256: str | None = None) -> None:
         self.log = log
         self.key = (input, output, load_channel)
         self.path = Path(str(log.path))
-        self.info = {"path": str(self.path), "sha256": sha256_file(self.path) if self.path.exists() else None}
+        # the file's hash is its reader's (workflows.identify): sysid does no file I/O
+        self.info = {"path": str(self.path), "sha256": sha256}
         if getattr(log, "boot", None) is not None:
             self.info["boot"] = log.boot
         self.u = _channel(log, input, "desired_altitude")
@@ -835,15 +836,16 @@ def build(
     """
     if not isinstance(logs, (list, tuple)):
         logs = [logs]
-    if ts_s is not None and not (ts_s > 0 and math.isfinite(ts_s)):
-        raise ConfigError(f"`ts_s` {ts_s!r}: expected a positive sample time in seconds")
+    if ts_s is not None:
+        sample_time(ts_s, "`ts_s`", sep=" ", parse=False)
     if t_from is not None and t_to is not None and t_to <= t_from:
         raise ConfigError(f"segment `t_from` {t_from} `t_to` {t_to}: expected from < to")
     acc = _Built()
     for item in logs:
         src = item
         if not isinstance(src, LogSource) or src.key != (input, output, load_channel):
-            src = LogSource(item.log if isinstance(item, LogSource) else item, input, output, load_channel)
+            src = (LogSource(item.log, input, output, load_channel, item.info["sha256"]) if isinstance(item, LogSource)
+                   else LogSource(item, input, output, load_channel))
         ts_s = _build_one(src, acc, ts_s, t_from, t_to, trim, exclude_releases)
     if not acc.pieces:
         raise IdentificationError(

@@ -36,7 +36,8 @@ from .._parallel import check_jobs, run_jobs
 from ..control.registry import check_name, make_config, names as controller_names
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
 from ..io.sidecar import sidecar_labels
-from ..formats.model import read_model_file
+from ..numbers import sample_time
+from ..formats.model import REJECTED, WARNED_VERDICTS, read_model_file
 from ..formats.results import RECORD_KEYS, ResultsFile, write_results_file
 from ..replay.batch import Settings
 from ..replay.run import plant_models, replay
@@ -102,8 +103,8 @@ def make_settings(controllers, scenario: str = "dropoff", load=None, config=None
     plants = tuple(dict.fromkeys(p.strip() for t in (plant or ()) for p in t.split(",") if p.strip()))
     for p in plants:
         check_plant(p)
-    if plant_ts is not None and not (math.isfinite(plant_ts) and plant_ts > 0):
-        raise ConfigError(f"--plant-ts {plant_ts!r}: expected a positive sample time in seconds")
+    if plant_ts is not None:
+        sample_time(plant_ts, "--plant-ts", sep=" ")
     return Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
                     controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
                     load_channel=load_channel, force=force, boot=boot, plants=plants,
@@ -149,13 +150,12 @@ def model_verdict(path) -> tuple[str | None, list]:
     """
     from ..sysid.data import is_throttle_input
 
-    doc = read_model_file(path)
-    src = doc.get("source") or {}
-    if isinstance(src.get("input"), str) and is_throttle_input(src["input"]):
-        raise ConfigError(f"{path}: a model of {src['input']} -> {src.get('output')} (a manual-throttle plant); "
+    mf = read_model_file(path)
+    src = mf.source
+    if src is not None and src.input is not None and is_throttle_input(src.input):
+        raise ConfigError(f"{path}: a model of {src.input} -> {src.output} (a manual-throttle plant); "
                           "the replay needs an altitude-command -> altitude model (identify with --input CTUN.DAlt)")
-    v = doc.get("verdict")
-    return (v if v in ("accepted", "caution", "rejected") else None), list(doc.get("verdict_reasons") or [])
+    return mf.verdict, list(mf.verdict_reasons or ())
 
 
 def _assumed(path: str, models, s: Settings, load: float | None, recs: list[dict]) -> list[str]:
@@ -177,8 +177,7 @@ def _task_model(path: str, s: Settings, load: float | None, plant: bool = False)
             recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
         # a seed plant is the dissertation's own, not an identification with a verdict
         verdict = None if plant else model_verdict(path)[0]
-        for r in recs:
-            r["model_verdict"] = verdict
+        recs = [dataclasses.replace(r, model_verdict=verdict) for r in recs]
         assumed = _assumed(path, models, s, load, recs)
         for line in assumed:
             warnings.warn(line, LogtoolWarning, stacklevel=2)
@@ -229,12 +228,12 @@ def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, 
         if _is_model(p):
             models = load_replay_models(p)  # schema and version checked here
             verdict, reasons = model_verdict(p)
-            worst = next((r for r in reasons if r.startswith("rejected")), "")
-            if verdict == "rejected" and not s.force:
-                raise ConfigError(f"{p}: the identification rejected this model ({worst.removeprefix('rejected: ')}); "
+            worst = next((r for r in reasons if r.startswith(REJECTED)), "")
+            if verdict == REJECTED and not s.force:
+                raise ConfigError(f"{p}: the identification rejected this model ({worst.removeprefix(REJECTED + ': ')}); "
                                   "its replay would score the model, not the controllers: give --force to replay "
                                   "it anyway")
-            if verdict in ("caution", "rejected"):
+            if verdict in WARNED_VERDICTS:
                 warnings.warn(f"{p}: model verdict {verdict}" + (f" ({reasons[0].split(': ', 1)[-1]})" if reasons
                                                                   else "") + "; its records are labelled",
                               LogtoolWarning, stacklevel=2)
@@ -292,7 +291,7 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
         "command": list(argv) if argv is not None else list(sys.argv),
         "inputs": entries,
         "config": config,
-        "records": [{k: r.get(k) for k in RECORD_KEYS} for r in records],
+        "records": [r.to_dict() for r in records],  # every key of each ReplayRecord
         "flights": flights,
         "traces": traces,
         "skipped": skipped,
@@ -307,9 +306,12 @@ def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
     jpath, cpath = out / "results.json", out / "results.csv"
     with atomic_path(cpath) as tmp:
         with open(tmp, "w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, fieldnames=list(RECORD_KEYS))
+            # the record's columns, then any key a record adds (kept, never dropped)
+            extra = [k for r in doc["records"] for k in r if k not in RECORD_KEYS]
+            columns = [*RECORD_KEYS, *dict.fromkeys(extra)]
+            w = csv.DictWriter(f, fieldnames=columns)
             w.writeheader()
             for r in doc["records"]:
-                w.writerow({k: ("" if to_jsonable(r.get(k)) is None else to_jsonable(r.get(k))) for k in RECORD_KEYS})
+                w.writerow({k: ("" if to_jsonable(r.get(k)) is None else to_jsonable(r.get(k))) for k in columns})
         write_results_file(ResultsFile.from_dict(doc), jpath)
     return jpath, cpath
