@@ -326,6 +326,41 @@ def resample(channels, ts_s: float | None = None) -> pd.DataFrame:
 ALT_DISAGREE_M = 5.0
 #: sources whose zero is another datum (GPS: above sea level): compared after removing the median offset
 _ABSOLUTE_ALTITUDE = ("GPS.Alt",)
+#: GPS fix types (GPS.Status) below this (a 3D fix) give no altitude: their samples are left out
+GPS_3D_FIX = 3
+RANGEFINDER_SOURCES = ("RFND.Dist", "RFND.Dist1")
+
+
+def agree_rule(threshold_m: float = ALT_DISAGREE_M) -> str:
+    """The rule :func:`altitude_cross_check` calls agreeing, in words."""
+    return (f"a source agrees with the altitude channel when the 95th percentile of their absolute difference "
+            f"is at most {threshold_m:g} m (GPS only at a 3D fix, its median offset removed)")
+
+
+def altitude_source(log, src: str) -> Channel | None:
+    """The altitude source ``src`` as a channel (GPS only at a 3D fix), or None when the log cannot give it."""
+    if not _has(log, src):
+        return None
+    try:
+        ch = field(log, src)
+        if src.startswith("GPS.") and _has(log, "GPS.Status"):
+            fix = field(log, "GPS.Status").values >= GPS_3D_FIX
+            ch = Channel(ch.name, ch.source, ch.unit, ch.t_s[fix], ch.values[fix])
+    except ChannelError:
+        return None
+    return ch
+
+
+def _difference(ref: Channel, ch: Channel) -> np.ndarray | None:
+    """``ch`` minus ``ref`` (interpolated at ``ch``'s times) over their common span; None under two samples."""
+    ok = np.isfinite(ref.t_s) & np.isfinite(ref.values)
+    rt, rv = ref.t_s[ok], ref.values[ok]
+    if rt.size < 2:
+        return None
+    m = np.isfinite(ch.t_s) & np.isfinite(ch.values) & (ch.t_s >= rt[0]) & (ch.t_s <= rt[-1])
+    if m.sum() < 2:
+        return None
+    return ch.values[m] - np.interp(ch.t_s[m], rt, rv)
 
 
 def altitude_cross_check(log, threshold_m: float = ALT_DISAGREE_M) -> list[dict]:
@@ -333,39 +368,77 @@ def altitude_cross_check(log, threshold_m: float = ALT_DISAGREE_M) -> list[dict]
 
     For each source: the median and the 95th percentile of the absolute
     difference (the altitude channel interpolated at the source's times), and
-    ``agrees`` when that percentile is within ``threshold_m``.  GPS altitude
-    is above sea level: its median offset is removed first (and reported).
-    A rangefinder reads height above the ground below, which terrain changes;
-    it is compared as it is.  The altitude channel itself is the first entry.
+    ``agrees`` when that percentile is within ``threshold_m`` (:func:`agree_rule`).
+    GPS altitude is read only at a 3D fix (``GPS.Status`` >= :data:`GPS_3D_FIX`;
+    a no-fix sample reads 0) and is above sea level: its median offset is
+    removed first (and reported).  A rangefinder reads height above the
+    ground below, which terrain changes; it is compared as it is.  The
+    altitude channel itself is the first entry.
     """
     try:
         ref = get(log, "altitude")
     except ChannelError:
         return []
     ok = np.isfinite(ref.t_s) & np.isfinite(ref.values)
-    rt, rv = ref.t_s[ok], ref.values[ok]
-    out = [{"source": ref.source, "reference": True, "n": int(rt.size)}]
-    if rt.size < 2:
-        return out
+    out = [{"source": ref.source, "reference": True, "n": int(ok.sum())}]
     for src in ALTITUDE_SOURCES:
-        if src == ref.source or not _has(log, src):
+        if src == ref.source:
             continue
-        try:
-            ch = field(log, src)
-        except ChannelError:
+        ch = altitude_source(log, src)
+        diff = None if ch is None else _difference(ref, ch)
+        if diff is None:
             continue
-        m = np.isfinite(ch.t_s) & np.isfinite(ch.values) & (ch.t_s >= rt[0]) & (ch.t_s <= rt[-1])
-        if m.sum() < 2:
-            continue
-        diff = ch.values[m] - np.interp(ch.t_s[m], rt, rv)
         offset = float(np.median(diff)) if src in _ABSOLUTE_ALTITUDE else 0.0
         diff = diff - offset
         p95 = float(np.percentile(np.abs(diff), 95))
-        out.append({
-            "source": src, "reference": False, "n": int(m.sum()),
+        entry = {
+            "source": src, "reference": False, "n": int(diff.size),
             "offset_removed_m": offset if src in _ABSOLUTE_ALTITUDE else None,
             "median_difference_m": float(np.median(diff)), "p95_abs_difference_m": p95,
             "max_abs_difference_m": float(np.max(np.abs(diff))),
             "agrees": bool(p95 <= threshold_m), "threshold_m": threshold_m,
-        })
+        }
+        if src.startswith("GPS."):
+            entry["n_without_3d_fix"] = int(field(log, src).values.size - ch.values.size)
+        out.append(entry)
     return out
+
+
+def _p95(a: Channel | None, b: Channel | None) -> float | None:
+    diff = None if a is None or b is None else _difference(a, b)
+    return None if diff is None else float(np.percentile(np.abs(diff), 95))
+
+
+def identification_altitude(log, threshold_m: float = ALT_DISAGREE_M) -> tuple[str, str | None]:
+    """The altitude source identification uses, and a note when it is not the altitude channel's.
+
+    The altitude channel (``CTUN.Alt``) unless it disagrees with the barometer
+    ``BARO.Alt`` by more than ``threshold_m`` (95th percentile): then the one
+    of the two that agrees with the rangefinder (``RFND.Dist``) while the
+    other does not.  With no rangefinder to decide, or one that agrees with
+    both or neither, :class:`ChannelError` names both.
+    """
+    ref = get(log, "altitude")
+    baro = altitude_source(log, "BARO.Alt")
+    if ref.source != "CTUN.Alt" or baro is None:
+        return ref.source, None
+    apart = _p95(ref, baro)
+    if apart is None or apart <= threshold_m:
+        return ref.source, None
+    said = (f"altitude sources disagree: CTUN.Alt and BARO.Alt differ by {apart:.1f} m (95th percentile; more "
+            f"than {threshold_m:g} m)")
+    rf = next((c for c in (altitude_source(log, s) for s in RANGEFINDER_SOURCES) if c is not None), None)
+    if rf is not None:
+        p_ctun, p_baro = _p95(ref, rf), _p95(baro, rf)
+        if p_baro is not None and p_ctun is not None:
+            if p_baro <= threshold_m < p_ctun:
+                return "BARO.Alt", f"{said}; {rf.source} agrees with BARO.Alt ({p_baro:.1f} m): BARO.Alt used"
+            if p_ctun <= threshold_m < p_baro:
+                return "CTUN.Alt", f"{said}; {rf.source} agrees with CTUN.Alt ({p_ctun:.1f} m): CTUN.Alt used"
+        if p_ctun is None or p_baro is None:
+            why = f"{rf.source} shares no time span with them"
+        else:
+            why = f"{rf.source} agrees with {'both' if p_ctun <= threshold_m else 'neither'}"
+    else:
+        why = "no rangefinder to tell which is right"
+    raise ChannelError(f"{said}, and {why}; give `output` CTUN.Alt or `output` BARO.Alt")

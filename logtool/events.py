@@ -20,18 +20,20 @@ the shortest "landed" a real landing can produce.
 
 from __future__ import annotations
 
+import re
 from collections import deque
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from pymavlink import mavutil
 
 from . import channels as _channels
 from ._jsonio import dataclass_from_json
+from .io import timeline as _timeline
 from .errors import ChannelError, ConfigError
 
 EV_ARMED, EV_DISARMED = 10, 11
-EV_LAND_COMPLETE, EV_NOT_LANDED = 18, 28
+EV_LAND_COMPLETE_MAYBE, EV_LAND_COMPLETE, EV_NOT_LANDED = 17, 18, 28
 EV_GRIPPER_RELEASE = 47
 CMD_DO_GRIPPER = 211
 #: a PWM move smaller than this (us) is not a switch between two levels
@@ -132,6 +134,7 @@ class ModeChange:
     mode_num: int
     reason: int | None = None
     reason_name: str | None = None
+    placed_after_gap: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -148,6 +151,7 @@ class LogEvent:
     t_s: float
     id: int
     name: str
+    placed_after_gap: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -162,6 +166,7 @@ class LogErrorEvent:
     subsystem_id: int
     code: int
     name: str
+    placed_after_gap: bool = False
 
     @property
     def is_failsafe(self) -> bool:
@@ -181,6 +186,7 @@ class Failsafe:
     source: str
     action_mode: str | None = None
     action_t_s: float | None = None
+    placed_after_gap: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -231,6 +237,63 @@ def _mode_names(log) -> dict:
     return mavutil.mode_mapping_bynumber(mav_type) or mavutil.mode_mapping_acm
 
 
+#: the types whose records at a logging stop are placed by file order (:func:`placed_times`)
+PLACED_TYPES = ("EV", "MODE", "ERR", "MSG")
+
+
+def placed_times(log, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """The times of the records of ``name`` (one of :data:`PLACED_TYPES`) and which were placed after a gap.
+
+    When logging stops while disarmed and resumes at re-arm, the records the
+    re-arm writes (``EV ARMED``, ``MODE``, ``ERR``, ``MSG``) sit in the file
+    after the stop but carry no newer time than the data before it (untimed,
+    or stamped stale).  File order places them: of the records in one stop
+    (:func:`logtool.io.timeline.resumptions`), those after the stop's last
+    ``EV DISARMED`` (all of them when it has none: nothing was logged while
+    stopped) take the time logging resumed, and are flagged.  Records up to
+    the ``DISARMED`` keep their time: they were written as logging stopped.
+    """
+    placed = _placement(log)
+    if name in placed:
+        return placed[name]
+    t = log[name]["t"].to_numpy(dtype=float)
+    return t, np.zeros(t.size, dtype=bool)
+
+
+def _placement(log) -> dict:
+    cached = getattr(log, "_events_placement", None)
+    if cached is not None:
+        return cached
+    out: dict = {}
+    slots: dict[int, list] = {}
+    for name in PLACED_TYPES:
+        if name not in log:
+            continue
+        df = log[name]
+        t = df["t"].to_numpy(dtype=float).copy()
+        out[name] = (t, np.zeros(t.size, dtype=bool))
+        offs = _timeline.offsets_of(log, name)
+        if offs is None or offs.size != t.size:
+            continue
+        slot, t_res = _timeline.resumptions(log, offs, t)
+        disarm = np.zeros(t.size, dtype=bool)
+        if name == "EV" and "Id" in df and df["Id"].dtype.kind in "iu":
+            disarm = df["Id"].to_numpy() == EV_DISARMED
+        for j in np.flatnonzero(slot >= 0):
+            slots.setdefault(int(slot[j]), []).append((int(offs[j]), name, int(j), float(t_res[j]), bool(disarm[j])))
+    for recs in slots.values():
+        recs.sort()
+        last = max((k for k, r in enumerate(recs) if r[4]), default=-1)
+        for _, name, j, t_res, _ in recs[last + 1:]:
+            out[name][0][j] = t_res
+            out[name][1][j] = True
+    try:
+        log._events_placement = out
+    except AttributeError:  # a log object that takes no attributes: placed again when asked
+        pass
+    return out
+
+
 def mode_changes(log) -> list[ModeChange]:
     """Every MODE message, with the vehicle's mode name (ArduCopter names for copters)."""
     if "MODE" not in log:
@@ -240,6 +303,7 @@ def mode_changes(log) -> list[ModeChange]:
     num_col = "ModeNum" if "ModeNum" in df else ("Mode" if "Mode" in df else None)
     if num_col is None:  # a MODE format without its mode field: no mode changes to read
         return []
+    times, placed = placed_times(log, "MODE")
     out = []
     for k in range(len(df)):
         raw = df[num_col].iloc[k]
@@ -252,8 +316,8 @@ def mode_changes(log) -> list[ModeChange]:
             name = names.get(num, f"MODE{num}")
         reason = _integer(df["Rsn"].iloc[k]) if "Rsn" in df else None
         why = None if reason is None else MODE_REASONS.get(reason, f"REASON_{reason}")
-        out.append(ModeChange(float(df["t"].iloc[k]), name, num, reason, why))
-    return out
+        out.append(ModeChange(float(times[k]), name, num, reason, why, bool(placed[k])))
+    return sorted(out, key=lambda m: m.t_s)
 
 
 def _integer(value) -> int | None:
@@ -270,19 +334,25 @@ def _log_end(log) -> float:
     return float(end) if end is not None else float("inf")
 
 
-def _events(log) -> tuple[np.ndarray, np.ndarray]:
+def _events(log, with_placed: bool = False):
+    """(times, ids) of the EV records in time order (file order among equal times), placed at logging stops."""
+    none = np.zeros(0), np.zeros(0, dtype=np.int64)
     if "EV" not in log:
-        return np.zeros(0), np.zeros(0, dtype=np.int64)
+        return none + (np.zeros(0, dtype=bool),) if with_placed else none
     ev = log["EV"]
-    if "Id" not in ev or ev["Id"].dtype.kind not in "iu":
-        return np.zeros(0), np.zeros(0, dtype=np.int64)  # an EV format without an integer Id
-    return ev["t"].to_numpy(dtype=float), ev["Id"].to_numpy().astype(np.int64)
+    if "Id" not in ev or ev["Id"].dtype.kind not in "iu":  # an EV format without an integer Id
+        return none + (np.zeros(0, dtype=bool),) if with_placed else none
+    t, placed = placed_times(log, "EV")
+    order = np.argsort(t, kind="stable")
+    ids = ev["Id"].to_numpy().astype(np.int64)[order]
+    return (t[order], ids, placed[order]) if with_placed else (t[order], ids)
 
 
 def log_events(log) -> list[LogEvent]:
     """Every EV message with its ArduPilot name (``EV_<id>`` for an id the table does not know)."""
-    t, ids = _events(log)
-    return [LogEvent(float(ti), int(i), EV_NAMES.get(int(i), f"EV_{int(i)}")) for ti, i in zip(t, ids)]
+    t, ids, placed = _events(log, with_placed=True)
+    return [LogEvent(float(ti), int(i), EV_NAMES.get(int(i), f"EV_{int(i)}"), bool(p))
+            for ti, i, p in zip(t, ids, placed)]
 
 
 def log_errors(log) -> list[LogErrorEvent]:
@@ -293,23 +363,68 @@ def log_errors(log) -> list[LogErrorEvent]:
     if "Subsys" not in df or "ECode" not in df:
         return []
     out = []
-    for ti, sub, code in zip(df["t"].to_numpy(float), df["Subsys"].to_numpy(), df["ECode"].to_numpy()):
+    times, placed = placed_times(log, "ERR")
+    for ti, p, sub, code in zip(times, placed, df["Subsys"].to_numpy(), df["ECode"].to_numpy()):
         sub, code = _integer(sub), _integer(code)
         if sub is None or code is None:
             continue  # a damaged value: not an error report
         name = ERR_SUBSYSTEMS.get(sub, f"SUBSYSTEM_{sub}")
-        out.append(LogErrorEvent(float(ti), name, sub, code, error_name(name, code)))
-    return out
+        out.append(LogErrorEvent(float(ti), name, sub, code, error_name(name, code), bool(p)))
+    return sorted(out, key=lambda e: e.t_s)
 
 
 # ERR subsystem FAILSAFE_<X> and mode reason <X>_FAILSAFE name the same failsafe: one kind
 _FAILSAFE_KIND = {"BATT": "battery", "EKFINAV": "ekf", "DEADRECKON": "dead reckoning"}
+# MSG text words for a failsafe's kind -> the kind (the same as the ERR and mode-reason kinds where there is one)
+_TEXT_KIND = {"radio": "radio", "rc": "radio", "throttle": "radio", "gcs": "gcs", "ekf": "ekf",
+              "battery": "battery", "batt": "battery", "fence": "fence", "terrain": "terrain",
+              "vibration": "vibe", "vibe": "vibe", "dead reckoning": "dead reckoning", "deadreckoning": "dead reckoning",
+              "adsb": "adsb", "leak": "leak", "sensor": "sensors", "sensors": "sensors", "gps": "gps"}
+_RESOLVED_RE = re.compile(r"\b(clear(ed)?|resolved|recovered|off)\b", re.IGNORECASE)
+#: MSG texts of failsafes, from the vehicles' ``send_text`` calls: ArduPlane's "Failsafe - Short event on"
+#: (4.x "Failsafe. Short event on: ..."), ArduCopter's "Radio Failsafe", "GCS Failsafe - Disarming",
+#: "EKF Failsafe", "... Failsafe Cleared", and the battery monitor's "Low Battery" / "Battery 1 is low"
+_TEXT_FAILSAFES = (
+    (re.compile(r"fail-?safe\W*\s*(short|long)\s+event\s+(on|off)", re.IGNORECASE),
+     lambda m: (f"{m.group(1).lower()} event", "occurred" if m.group(2).lower() == "on" else "resolved")),
+    (re.compile(r"\b(rc|gcs)\s+(short|long)\s+fail-?safe\b", re.IGNORECASE),
+     lambda m: (f"{m.group(2).lower()} event", None)),
+    (re.compile(r"\b(radio|rc|throttle|gcs|ekf|battery|batt|fence|terrain|vibration|vibe|dead ?reckoning|adsb|leak"
+                r"|sensors?|gps)\s+fail-?safe\b", re.IGNORECASE),
+     lambda m: (_TEXT_KIND[m.group(1).lower().replace(" ", " ")], None)),
+    (re.compile(r"\b(low|critical)\s+battery\b|\bbattery\s*\d*\s+(is\s+)?(low|critical)\b", re.IGNORECASE),
+     lambda m: ("battery", "occurred")),
+)
+
+
+def text_failsafes(log) -> list[tuple[float, str, str, str, bool]]:
+    """Failsafes the MSG texts announce: ``(t_s, kind, state, source, placed_after_gap)``, by :data:`_TEXT_FAILSAFES`.
+
+    ``state`` is ``resolved`` when the text says cleared, resolved, recovered
+    or off, else ``occurred``.
+    """
+    if "MSG" not in log or "Message" not in log["MSG"]:
+        return []
+    times, placed = placed_times(log, "MSG")
+    out = []
+    for ti, p, text in zip(times, placed, log["MSG"]["Message"].tolist()):
+        text = str(text).strip()
+        for pattern, read in _TEXT_FAILSAFES:
+            m = pattern.search(text)
+            if m:
+                kind, state = read(m)
+                if state is None:
+                    state = "resolved" if _RESOLVED_RE.search(text[m.end():]) else "occurred"
+                out.append((float(ti), kind, state, f"MSG '{text}'", bool(p)))
+                break
+    return out
 
 
 def failsafes(log, errors=None, modes=None) -> list[Failsafe]:
-    """Failsafes: ERR of a ``FAILSAFE_*`` subsystem, EKF variance and crash-check errors, and mode
-    changes whose reason (``MODE.Rsn``) is a failsafe; each with the mode it led to within
-    :data:`FAILSAFE_ACTION_S`.
+    """Failsafes: ERR of a ``FAILSAFE_*`` subsystem, EKF variance and crash-check errors, mode
+    changes whose reason (``MODE.Rsn``) is a failsafe, and the MSG texts of failsafes and low
+    batteries (:func:`text_failsafes`); each with the mode it led to within :data:`FAILSAFE_ACTION_S`.
+    One failsafe seen by several of these (the same kind and state within that time) is listed once.
     """
     errors = log_errors(log) if errors is None else errors
     modes = mode_changes(log) if modes is None else modes
@@ -317,23 +432,31 @@ def failsafes(log, errors=None, modes=None) -> list[Failsafe]:
     for e in errors:
         if e.is_failsafe:
             kind = _FAILSAFE_KIND.get(e.subsystem[len("FAILSAFE_"):], e.subsystem[len("FAILSAFE_"):].lower())
-            found.append((e.t_s, kind, "occurred" if e.code else "resolved", f"ERR {e.subsystem}"))
+            found.append((e.t_s, kind, "occurred" if e.code else "resolved", f"ERR {e.subsystem}", e.placed_after_gap))
         elif e.subsystem == "EKFCHECK" and e.code in (0, 2):
-            found.append((e.t_s, "ekf variance", "occurred" if e.code else "resolved", f"ERR {e.name}"))
+            found.append((e.t_s, "ekf variance", "occurred" if e.code else "resolved", f"ERR {e.name}",
+                          e.placed_after_gap))
         elif e.subsystem == "CRASH_CHECK" and e.code:
-            found.append((e.t_s, "crash", "occurred", f"ERR {e.name}"))
+            found.append((e.t_s, "crash", "occurred", f"ERR {e.name}", e.placed_after_gap))
     for m in modes:
         why = MODE_REASONS.get(m.reason) if m.reason is not None else None
         if why and why.endswith("FAILSAFE") and why != "FAILSAFE":
             kind = why[: -len("_FAILSAFE")].lower()
-            if not any(abs(t - m.t_s) <= FAILSAFE_ACTION_S and k == kind for t, k, *_ in found):
-                found.append((m.t_s, kind, "occurred", f"MODE reason {why}"))
+            if not _seen(found, m.t_s, kind, "occurred"):
+                found.append((m.t_s, kind, "occurred", f"MODE reason {why}", m.placed_after_gap))
+    for item in text_failsafes(log):
+        if not _seen(found, item[0], item[1], item[2]):
+            found.append(item)
     out = []
-    for t, kind, state, source in sorted(found):
+    for t, kind, state, source, placed in sorted(found):
         nxt = next((m for m in modes if t - 1e-6 <= m.t_s <= t + FAILSAFE_ACTION_S), None) \
             if state == "occurred" else None
-        out.append(Failsafe(t, kind, state, source, nxt.mode if nxt else None, nxt.t_s if nxt else None))
+        out.append(Failsafe(t, kind, state, source, nxt.mode if nxt else None, nxt.t_s if nxt else None, placed))
     return out
+
+
+def _seen(found, t: float, kind: str, state: str) -> bool:
+    return any(abs(ft - t) <= FAILSAFE_ACTION_S and fk == kind and fs == state for ft, fk, fs, *_ in found)
 
 
 def _intervals(t, on, end) -> list[Segment]:
@@ -360,46 +483,262 @@ def debounced(spans: list[Segment], chatter_s: float = CHATTER_S) -> list[Segmen
     return [Segment(a, b) for a, b in merged if b - a >= chatter_s]
 
 
+def _log_start(log, t: np.ndarray) -> float:
+    start = getattr(log, "t_start_s", None)
+    if start is not None:
+        return float(start)
+    return float(t[0]) if t.size else 0.0
+
+
 def armed_intervals(log, chatter_s: float = CHATTER_S) -> list[Segment]:
     """Intervals between arming and disarming (EV 10/11, or ARM.ArmState); open ones end with the log.
 
-    Merged across chatter (:func:`debounced`, :data:`CHATTER_S`).
+    A log whose first arming event is a disarm was armed when logging began:
+    its first interval starts with the log.  Merged across chatter
+    (:func:`debounced`, :data:`CHATTER_S`).
     """
     t, ids = _events(log)
     sel = np.isin(ids, (EV_ARMED, EV_DISARMED))
     if sel.any():
-        return debounced(_intervals(t[sel], ids[sel] == EV_ARMED, _log_end(log)), chatter_s)
-    if "ARM" in log and "ArmState" in log["ARM"]:
+        tt, on = t[sel], ids[sel] == EV_ARMED
+    elif "ARM" in log and "ArmState" in log["ARM"]:
         arm = log["ARM"]
-        return debounced(_intervals(arm["t"].to_numpy(float), arm["ArmState"].to_numpy() != 0, _log_end(log)),
-                         chatter_s)
-    return []
+        tt, on = arm["t"].to_numpy(float), arm["ArmState"].to_numpy() != 0
+    else:
+        return []
+    if tt.size and not on[0]:  # disarmed first: armed since before the log began
+        tt, on = np.concatenate(([_log_start(log, t)], tt)), np.concatenate(([True], on))
+    return debounced(_intervals(tt, on, _log_end(log)), chatter_s)
 
 
-def airborne_intervals(log, chatter_s: float = CHATTER_S) -> list[Segment]:
-    """Intervals the land detector calls airborne (EV 28 not landed, to EV 18 land complete or disarm).
+#: how a flight's take-off or landing was found when the log does not hold it
+TAKEOFF_AT_START = "already airborne at the log's start"
+LANDING_AT_END = "still airborne at the log's end"
+#: a stop in logging (s) while the throttle out (CTUN.ThO, 0..1) is at most this is a landing
+MIN_THROTTLE = 0.1
 
-    Logs without land-detector events fall back to: armed, and the altitude
-    channel more than :data:`AIRBORNE_MARGIN_M` above its value at arming.
-    Both are merged across chatter (:func:`debounced`, :data:`CHATTER_S`).
+
+@dataclass(frozen=True)
+class Flight:
+    """One flight: take-off to landing (s since boot), and how each was found.
+
+    ``takeoff`` / ``landing`` name the record that gave the time (``EV NOT_LANDED``,
+    ``EV LAND_COMPLETE``, ...), or say :data:`TAKEOFF_AT_START` / :data:`LANDING_AT_END`,
+    whose time is then the log's first / last time stamp.
     """
+
+    flight: int
+    t_takeoff_s: float
+    t_landing_s: float
+    takeoff: str
+    landing: str
+
+    @property
+    def duration_s(self) -> float:
+        return self.t_landing_s - self.t_takeoff_s
+
+    @property
+    def airborne_at_start(self) -> bool:
+        return self.takeoff == TAKEOFF_AT_START
+
+    @property
+    def airborne_at_end(self) -> bool:
+        return self.landing == LANDING_AT_END
+
+    def to_dict(self) -> dict:
+        return dict(asdict(self), duration_s=self.duration_s, airborne_at_start=self.airborne_at_start,
+                    airborne_at_end=self.airborne_at_end)
+
+    @property
+    def segment(self) -> Segment:
+        return Segment(self.t_takeoff_s, self.t_landing_s)
+
+
+def flights(log, chatter_s: float = CHATTER_S) -> list[Flight]:
+    """The flights of ``log``: each armed interval split at its landings.
+
+    With land-detector events (EV 28 ``NOT_LANDED``, 18 ``LAND_COMPLETE``): a
+    flight starts at ``NOT_LANDED`` (or with the log, when the detector's first
+    word is a landing and no arming came before it: :data:`TAKEOFF_AT_START`)
+    and ends at ``LAND_COMPLETE``, at ``DISARMED``, at a ``LAND_COMPLETE_MAYBE``
+    followed by a ``NOT_LANDED`` at least ``chatter_s`` later, at a second
+    ``NOT_LANDED`` (the landing between them was not logged), or with the log
+    (:data:`LANDING_AT_END`).  Without them: armed and the altitude channel
+    more than :data:`AIRBORNE_MARGIN_M` above its value at arming.  Landings
+    followed by a take-off within ``chatter_s`` are the detector's chatter
+    (merged); a logging stop inside a flight while the throttle out is at most
+    :data:`MIN_THROTTLE` is a landing; flights shorter than ``chatter_s`` are dropped.
+    """
+    given = getattr(log, "_events_flights", None)  # the one flight of select_flight
+    if given is not None:
+        return list(given)
     t, ids = _events(log)
-    if (ids == EV_NOT_LANDED).any():
-        sel = np.isin(ids, (EV_NOT_LANDED, EV_LAND_COMPLETE, EV_DISARMED))
-        return debounced(_intervals(t[sel], ids[sel] == EV_NOT_LANDED, _log_end(log)), chatter_s)
+    if np.isin(ids, (EV_NOT_LANDED, EV_LAND_COMPLETE)).any():
+        raw = _detector_flights(log, t, ids, chatter_s)
+    else:
+        raw = _altitude_flights(log, chatter_s)
+    merged: list[list] = []
+    for r in raw:
+        if merged and r[0] - merged[-1][1] < chatter_s and not merged[-1][3].startswith("a second"):
+            merged[-1][1], merged[-1][3] = r[1], r[3]
+        else:
+            merged.append(list(r))
+    merged = _split_at_stops(log, merged)
+    kept = [r for r in merged if r[1] - r[0] >= chatter_s]
+    return [Flight(k + 1, float(a), float(b), how_a, how_b) for k, (a, b, how_a, how_b) in enumerate(kept)]
+
+
+def _detector_flights(log, t: np.ndarray, ids: np.ndarray, chatter_s: float) -> list[list]:
+    """Raw flights ``[t0, t1, takeoff, landing]`` from the land detector's events (see :func:`flights`)."""
+    land = np.isin(ids, (EV_NOT_LANDED, EV_LAND_COMPLETE, EV_LAND_COMPLETE_MAYBE))
+    first = int(np.flatnonzero(land)[0])
+    cur = None
+    if ids[first] != EV_NOT_LANDED and not np.isin(ids[:first], (EV_ARMED, EV_DISARMED)).any():
+        cur = [_log_start(log, t), None, TAKEOFF_AT_START]
+    out, maybe = [], None
+    for ti, i in zip(t.tolist(), ids.tolist()):
+        if i == EV_NOT_LANDED:
+            if cur is None:
+                cur = [ti, None, "EV NOT_LANDED"]
+            elif maybe is not None and ti - maybe >= chatter_s:
+                out.append([cur[0], maybe, cur[2], "EV LAND_COMPLETE_MAYBE (then NOT_LANDED again)"])
+                cur = [ti, None, "EV NOT_LANDED"]
+            elif maybe is None and ti - cur[0] >= chatter_s:
+                out.append([cur[0], ti, cur[2], "a second NOT_LANDED (the landing between was not logged)"])
+                cur = [ti, None, "EV NOT_LANDED"]
+            maybe = None
+        elif i == EV_LAND_COMPLETE_MAYBE and cur is not None:
+            maybe = ti
+        elif i in (EV_LAND_COMPLETE, EV_DISARMED) and cur is not None:
+            out.append([cur[0], ti, cur[2], "EV LAND_COMPLETE" if i == EV_LAND_COMPLETE else "EV DISARMED"])
+            cur, maybe = None, None
+    if cur is not None:
+        end = _log_end(log)
+        out.append([cur[0], max(end, cur[0]) if np.isfinite(end) else cur[0], cur[2], LANDING_AT_END])
+    return out
+
+
+def _altitude_flights(log, chatter_s: float) -> list[list]:
+    """Raw flights from the altitude channel inside the armed intervals (logs without land-detector events)."""
     try:
         alt = _channels.get(log, "altitude")
     except ChannelError:
         return []
+    rule = f"{alt.source} {AIRBORNE_MARGIN_M:g} m above its value at arming"
     out = []
+    end = _log_end(log)
     for seg in armed_intervals(log):
         m = (alt.t_s >= seg.t_start_s) & (alt.t_s <= seg.t_end_s)
         if not m.any():
             continue
         tt, vv = alt.t_s[m], alt.values[m]
         up = vv > vv[0] + AIRBORNE_MARGIN_M
-        out.extend(_intervals(np.append(tt, tt[-1]), np.append(up, False), tt[-1]))
-    return debounced([s for s in out if s.duration_s > 0], chatter_s)
+        runs = debounced([s for s in _intervals(np.append(tt, tt[-1]), np.append(up, False), tt[-1])
+                          if s.duration_s > 0], chatter_s)
+        for s in runs:
+            if s.t_end_s < tt[-1]:
+                landing = f"{alt.source} back within {AIRBORNE_MARGIN_M:g} m of its value at arming"
+            else:
+                landing = LANDING_AT_END if seg.t_end_s >= end else "disarmed"
+            out.append([s.t_start_s, s.t_end_s, rule, landing])
+    return out
+
+
+def _split_at_stops(log, raw: list[list]) -> list[list]:
+    """``raw`` flights split where logging stopped while the throttle out was at its minimum (a landing)."""
+    found = _timeline.stops(log)
+    if not found or not raw:
+        return raw
+    try:
+        thr = _channels.get(log, "throttle_out")
+    except ChannelError:
+        return raw
+
+    def at_min(a: float, b: float) -> bool:
+        m = (thr.t_s >= a) & (thr.t_s <= b) & np.isfinite(thr.values)
+        return bool(m.any()) and float(np.median(thr.values[m])) <= MIN_THROTTLE
+
+    out = []
+    for r in raw:
+        cur = list(r)
+        for a, b in found:
+            if not (cur[0] < a and b < cur[1]):
+                continue
+            if not at_min(a - 1.0, a):
+                continue
+            out.append([cur[0], a, cur[2], "logging stopped at minimum throttle"])
+            cur = [b, cur[1], "logging resumed (the take-off was not logged)", cur[3]]
+            if at_min(b, b + 1.0):  # on the ground when logging resumed: no flight until the next take-off
+                cur = None
+                break
+        if cur is not None:
+            out.append(cur)
+    return out
+
+
+def file_flights(log) -> list[tuple[int, Flight]]:
+    """Every flight of the file ``log``, boot by boot: ``(boot, flight)``, numbered from 1 over the file.
+
+    Each boot's flights are found on that boot's own log
+    (:func:`logtool.io.timeline.select_boot`): times of different boots never mix.
+    """
+    found = _timeline.boots(log)
+    out = []
+    for b in found:
+        sub = _timeline.select_boot(log, b.boot) if len(found) > 1 else log
+        out.extend((b.boot, f) for f in flights(sub))
+    return [(boot, replace(f, flight=k + 1)) for k, (boot, f) in enumerate(out)]
+
+
+def select_flight(log, flight: int, boot: int | None = None):
+    """Flight number ``flight`` (from 1, over the file: as ``logtool inspect`` lists them) as a log of its own.
+
+    The log is the flight's boot from the previous flight's landing to the
+    next one's take-off (the whole boot when there is none), and its
+    :func:`flights` are that one flight.  ``boot``, when given, must be the
+    flight's boot.
+
+    Raises
+    ------
+    ConfigError
+        ``flight`` is not one of the file's flights, or not in ``boot``.
+    """
+    import copy
+
+    found = file_flights(log)
+    name = log.path.name
+    if isinstance(flight, bool) or not isinstance(flight, (int, np.integer)) or not 1 <= flight <= len(found):
+        spans = "; ".join(f"flight {f.flight}: {f.t_takeoff_s:.1f}-{f.t_landing_s:.1f} s (boot {b})"
+                          for b, f in found[:6])
+        raise ConfigError(f"--flight {flight!r}: {name} holds {len(found)} flight(s)"
+                          + (f" ({spans}); expected 1..{len(found)}" if found else "; nothing to select"))
+    b, f = found[flight - 1]
+    if boot is not None and boot != b:
+        raise ConfigError(f"--flight {flight} is in boot {b} of {name}, not in --boot {boot}")
+    same = [g for bb, g in found if bb == b]
+    k = next(i for i, g in enumerate(same) if g.flight == f.flight)
+    if getattr(log, "_file", None) is None or len(same) == 1 and len(_timeline.boots(log)) == 1:
+        sub = copy.copy(log)  # the whole log is the flight's: only its flights change
+    else:
+        bootlog = _timeline.select_boot(log, b) if len(_timeline.boots(log)) > 1 else log
+        lo = same[k - 1].t_landing_s if k > 0 else None
+        hi = same[k + 1].t_takeoff_s if k + 1 < len(same) else None
+        sub = _timeline.window_log(log, *_timeline.offsets_between(bootlog, lo, hi))
+    sub.boot = b
+    sub.flight = f.flight
+    sub._events_flights = (f,)
+    return sub
+
+
+def airborne_intervals(log, chatter_s: float = CHATTER_S) -> list[Segment]:
+    """The flights' take-off to landing intervals (:func:`flights`).
+
+    Land-detector events where the log has them (EV 28 not landed, to EV 18
+    land complete or disarm); logs without them fall back to: armed, and the
+    altitude channel more than :data:`AIRBORNE_MARGIN_M` above its value at
+    arming.  Both are merged across chatter (:data:`CHATTER_S`).
+    """
+    return [f.segment for f in flights(log, chatter_s)]
 
 
 def _levels(t: np.ndarray, v: np.ndarray):

@@ -57,7 +57,8 @@ def _flight(log, load_channel: str | None, boot: int, copter: bool) -> dict:
     tag = {"boot": boot}
     modes = _events.mode_changes(log)
     errors = _events.log_errors(log)
-    airborne = _events.airborne_intervals(log)
+    flown = _events.flights(log)
+    airborne = [f.segment for f in flown]
     alt = _channels.altitude_cross_check(log)
     for a in alt:
         if a.get("agrees") is False:
@@ -72,6 +73,7 @@ def _flight(log, load_channel: str | None, boot: int, copter: bool) -> dict:
         "errors": [dict(e.to_dict(), **tag) for e in errors],
         "failsafes": [dict(f.to_dict(), **tag) for f in _events.failsafes(log, errors, modes)],
         "armed_intervals": [dict(x.to_dict(), **tag) for x in _events.armed_intervals(log)],
+        "flights": [dict(f.to_dict(), **tag) for f in flown],
         "airborne_intervals": [dict(x.to_dict(), **tag) for x in airborne],
         "load_events": [dict(e.to_dict(), **tag) for e in _events.load_releases(log, load_channel)],
         # hovers of a plane (or a rover) are no hovers: its altitude is not held by thrust
@@ -80,7 +82,7 @@ def _flight(log, load_channel: str | None, boot: int, copter: bool) -> dict:
     }
 
 
-FLIGHT_KEYS = ("modes", "events", "errors", "failsafes", "armed_intervals", "airborne_intervals",
+FLIGHT_KEYS = ("modes", "events", "errors", "failsafes", "armed_intervals", "flights", "airborne_intervals",
                "load_events", "hover_segments", "altitude_sources")
 
 
@@ -91,6 +93,8 @@ def summarize(log, load_channel: str | None = None) -> dict:
     reported boot by boot: ``boots`` lists them, and every entry of the
     flight lists (modes, events, intervals, ...) carries its ``boot``.
     Rates are over the time actually logged (:func:`logtool.io.timeline.gaps`).
+    ``flights`` lists the flights (:func:`logtool.events.flights`: take-off and
+    landing times and how each was found), numbered over the file.
     """
     kind, evidence = _vehicle.vehicle_type(log)
     copter = kind in ("copter", "unknown")
@@ -111,6 +115,8 @@ def summarize(log, load_channel: str | None = None) -> dict:
             flights[k].extend(f[k])
         boots.append(dict(b.to_dict(), duration_s=b.duration_s, n_armed=len(f["armed_intervals"]),
                           n_airborne=len(f["airborne_intervals"])))
+    for k, f in enumerate(flights["flights"]):
+        f["flight"] = k + 1  # numbered over the file, as --flight takes them
     messages = {}
     for name in log.types:
         n, secs = intervals.get(name, (0, 0.0))
@@ -121,8 +127,14 @@ def summarize(log, load_channel: str | None = None) -> dict:
         notes.append(f"a {kind} log: identification and replay need a multicopter (logtool identify and "
                      "evaluate refuse it); no hover segments are listed")
     if len(found) > 1:
-        notes.append(f"{len(found)} boots in one file (time since boot restarts): each is its own flight; "
-                     "identify and evaluate take one with --boot")
+        notes.append(f"{len(found)} boots in one file (time since boot restarts): times of different boots do not "
+                     "mix; identify and evaluate take one with --boot")
+    if len(flights["flights"]) > 1:
+        notes.append(f"{len(flights['flights'])} flights (take-off to landing): identify and evaluate take one "
+                     "with --flight")
+    for note in (_timeline.cut_off_note(log), _timeline.spliced_note(log)):
+        if note:
+            notes.append(note)
     return to_jsonable({
         "path": str(log.path),
         "firmware": log.firmware,
@@ -140,6 +152,7 @@ def summarize(log, load_channel: str | None = None) -> dict:
         "gap_rule": f"an interval of a periodic message type longer than {_timeline.GAP_FACTOR:g} x its median "
                     f"interval and {_timeline.MIN_GAP_S:g} s; message '*': nothing logged at all",
         "channels": _channels.available(log, load_channel),
+        "altitude_agree_rule": _channels.agree_rule(),
         **flights,
         "notes": notes,
     })

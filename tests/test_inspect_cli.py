@@ -60,7 +60,11 @@ def test_json_of_an_old_log_is_valid():
     assert r.exit_code == 0
     doc = json.loads(r.stdout)  # NaN would not parse as JSON
     assert doc["firmware"].startswith("ArduCopter V3.3") and len(doc["modes"]) == 4
-    assert "logtool: warning:" in r.stderr and "dropped 18 bytes" in r.stderr  # its cut-off last message
+    # its last message is cut off: 18 of CTUN's 26 bytes (pymavlink reads the same messages without it);
+    # said once, as a note of the report, not as a damaged log
+    cut = "cut off: the last message is 8 bytes short (18 of its 26 bytes written)"
+    assert doc["notes"].count(cut) == 1, doc["notes"]
+    assert "damaged" not in r.stderr and cut not in r.stderr
 
 
 def test_progress_bar_only_on_a_terminal(tmp_path, monkeypatch):

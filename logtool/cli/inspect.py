@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -19,6 +20,17 @@ from ..summary import summarize
 from .app import app, stderr_is_terminal
 
 def _read(path: Path):
+    """The log read; its warnings passed on, but for a cut-off last message: the report's notes say it."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        log = _read_with_progress(path)
+    for w in caught:
+        if ": cut off: " not in str(w.message):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return log
+
+
+def _read_with_progress(path: Path):
     if not stderr_is_terminal():
         return read_log(path)
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -39,6 +51,26 @@ def _spans(items) -> str:
     return ", ".join(f"{_fmt(x['t_start_s'], 1)}-{_fmt(x['t_end_s'], 1)} s" for x in items) or "none"
 
 
+def _placed(entry: dict) -> str:
+    return " *" if entry.get("placed_after_gap") else ""
+
+
+def _print_flights(s: dict, out: Console) -> None:
+    """The flights, take-off to landing, and how each was found."""
+    if not s["flights"]:
+        out.print("flights: none (no take-off found)")
+        return
+    t = Table(title=f"flights ({len(s['flights'])}; identify and evaluate take one with --flight)",
+              title_justify="left")
+    for col in ("flight", "boot", "take-off (s)", "landing (s)", "duration (s)", "take-off found by",
+                "landing found by"):
+        t.add_column(col)
+    for f in s["flights"]:
+        t.add_row(str(f["flight"]), str(f["boot"]), _fmt(f["t_takeoff_s"]), _fmt(f["t_landing_s"]),
+                  _fmt(f["duration_s"], 1), f["takeoff"], f["landing"])
+    out.print(t)
+
+
 def _print(s: dict) -> None:
     out = Console(highlight=False, soft_wrap=True)
     multi = len(s["boots"]) > 1
@@ -46,6 +78,7 @@ def _print(s: dict) -> None:
     _print_logging(s, out)
     _print_altitude(s, out)
     _print_events(s, out, multi)
+    _print_flights(s, out)
     _print_intervals(s, out, multi)
 
 
@@ -111,12 +144,17 @@ def _print_altitude(s: dict, out: Console) -> None:
         for col in ("boot", "source", "median diff (m)", "p95 |diff| (m)", "max |diff| (m)", "agrees"):
             t.add_column(col)
         for a in alt:
-            agrees = "yes" if a["agrees"] else f"[bold red]NO (> {a['threshold_m']:g} m)[/bold red]"
+            p95 = _fmt(a["p95_abs_difference_m"], 1)
+            agrees = (f"yes ({p95} <= {a['threshold_m']:g} m)" if a["agrees"]
+                      else f"[bold red]NO ({p95} > {a['threshold_m']:g} m)[/bold red]")
             src = a["source"] + (f" (offset {a['offset_removed_m']:.1f} m removed)"
                                  if a.get("offset_removed_m") is not None else "")
+            if a.get("n_without_3d_fix"):
+                src += f" ({a['n_without_3d_fix']} samples without a 3D fix left out)"
             t.add_row(str(a["boot"]), src, _fmt(a["median_difference_m"]), _fmt(a["p95_abs_difference_m"]),
                       _fmt(a["max_abs_difference_m"]), agrees)
         out.print(t)
+        out.print(f"[dim]{s['altitude_agree_rule']}[/dim]")
 
 
 def _print_events(s: dict, out: Console, multi: bool) -> None:
@@ -125,7 +163,7 @@ def _print_events(s: dict, out: Console, multi: bool) -> None:
     for col in ("boot", "t (s)", "mode", "number", "reason") if multi else ("t (s)", "mode", "number", "reason"):
         t.add_column(col)
     for m in s["modes"]:
-        row = [_fmt(m["t_s"]), m["mode"], str(m["mode_num"]), m.get("reason_name") or "-"]
+        row = [_fmt(m["t_s"]) + _placed(m), m["mode"], str(m["mode_num"]), m.get("reason_name") or "-"]
         t.add_row(*([str(m["boot"])] if multi else []), *row)
     out.print(t)
 
@@ -134,7 +172,7 @@ def _print_events(s: dict, out: Console, multi: bool) -> None:
         for col in ("boot", "t (s)", "id", "event") if multi else ("t (s)", "id", "event"):
             t.add_column(col)
         for e in s["events"]:
-            t.add_row(*([str(e["boot"])] if multi else []), _fmt(e["t_s"]), str(e["id"]), e["name"])
+            t.add_row(*([str(e["boot"])] if multi else []), _fmt(e["t_s"]) + _placed(e), str(e["id"]), e["name"])
         out.print(t)
     else:
         out.print("events: none")
@@ -143,14 +181,19 @@ def _print_events(s: dict, out: Console, multi: bool) -> None:
         for col in ("boot", "t (s)", "subsystem", "code", "error") if multi else ("t (s)", "subsystem", "code", "error"):
             t.add_column(col)
         for e in s["errors"]:
-            t.add_row(*([str(e["boot"])] if multi else []), _fmt(e["t_s"]), f"{e['subsystem']} ({e['subsystem_id']})",
+            t.add_row(*([str(e["boot"])] if multi else []), _fmt(e["t_s"]) + _placed(e),
+                      f"{e['subsystem']} ({e['subsystem_id']})",
                       str(e["code"]), e["name"])
         out.print(t)
     else:
         out.print("errors: none")
     for f in s["failsafes"]:
         then = f" -> {f['action_mode']} at {_fmt(f['action_t_s'])} s" if f.get("action_mode") else ""
-        out.print(f"[bold]failsafe[/bold]: {f['kind']} {f['state']} at {_fmt(f['t_s'])} s ({f['source']}){then}")
+        out.print(f"[bold]failsafe[/bold]: {f['kind']} {f['state']} at {_fmt(f['t_s'])} s{_placed(f)} "
+                  f"({f['source']}){then}")
+    if any(x.get("placed_after_gap") for k in ("modes", "events", "errors", "failsafes") for x in s[k]):
+        out.print("* written at a logging stop with no newer time than the data before it: placed, by file "
+                  "order, where logging resumed")
 
 
 def _print_intervals(s: dict, out: Console, multi: bool) -> None:

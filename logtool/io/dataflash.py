@@ -26,6 +26,7 @@ from pymavlink import mavutil
 
 from ..errors import ChannelError, LogDamageWarning, LogFormatError
 from . import _index
+from . import timeline as _timeline
 
 CHUNK_BYTES = 2 << 20  # message bytes gathered per step
 SPAN_BYTES = 4 << 20  # bytes of file gathered from per step
@@ -161,7 +162,11 @@ class DataflashFile:
                 f"{self.path}: not a DataFlash log (expected messages with header 0xA3 0x95 "
                 f"after FMT definitions; {covered} of {self.size} bytes look like messages)"
             )
-        if self.index.dropped_bytes:
+        cut = _timeline.cut_off_note(self) if self.index.dropped_bytes else None
+        if cut is not None and _timeline.cut_off(self)[0] == self.index.dropped_bytes:
+            # only the last message is missing bytes: say so, not "damaged" (the file's inside is whole)
+            warnings.warn(f"{self.path}: {cut}", LogDamageWarning, stacklevel=3)
+        elif self.index.dropped_bytes:
             warnings.warn(
                 f"{self.path}: damaged log, dropped {self.index.dropped_bytes} bytes "
                 f"({'; '.join(self.index.notes[:4])})",

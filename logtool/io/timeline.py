@@ -19,7 +19,10 @@ All times are seconds since boot (the log's ``t``).
   was logged.
 * **Rates.** A type's rate is its number of intervals over the time it was
   actually logged: its span in each boot minus its own gaps (periodic types)
-  or minus the log gaps inside its span (others).
+  or minus the log gaps inside its span (others).  The header types
+  (:data:`HEADER_TYPES`: formats, units, multipliers, the parameters written
+  at start-up) get no rate, only a count, and so does a burst (every message
+  within :data:`BURST_S`, or an event type within :data:`MIN_GAP_S`).
 """
 
 from __future__ import annotations
@@ -38,6 +41,10 @@ MIN_GAP_S = 1.0
 PERIODIC_SPREAD = 3.0
 MIN_PERIODIC_COUNT = 20
 #: types written on events or in bursts (parameters, formats, text, events, batch samples), never periodic
+#: the log's header, written at start-up (and PARM again on a change): counted, never given a rate
+HEADER_TYPES = frozenset({"FMT", "FMTU", "UNIT", "MULT", "PARM"})
+#: messages of one type all written within this long (s) are a burst: counted, never given a rate
+BURST_S = 0.1
 EVENT_TYPES = frozenset({"FMT", "FMTU", "UNIT", "MULT", "PARM", "MSG", "EV", "ERR", "MODE", "CMD", "FILE",
                          "ISBH", "ISBD", "VER", "ORGN", "ARM", "EVT", "STAK", "MAVC", "MAVH"})
 
@@ -77,14 +84,60 @@ class Gap:
         return asdict(self)
 
 
+def _root(log):
+    """The whole-file log a boot's log was cut from (``log`` itself for a whole file)."""
+    return getattr(log, "_timeline_root", None) or log
+
+
 def _time_index(log) -> tuple[np.ndarray, np.ndarray]:
-    """(offsets, times) of the reader's time index, in file order."""
-    log._times_for_offsets(np.zeros(0, dtype=np.int64))  # builds the index once
-    return log._time_index
+    """(offsets, times) of the reader's time index, in file order (the whole file's)."""
+    root = _root(log)
+    root._times_for_offsets(np.zeros(0, dtype=np.int64))  # builds the index once
+    return root._time_index
+
+
+def times_of(log, name: str) -> np.ndarray:
+    """The time stamps (s since boot) of type ``name`` in ``log``, in file order.
+
+    On a binary log each type's time field is decoded once for the whole file
+    and a boot's log takes its slice by file offset, so that reading every
+    boot costs one pass over the file, not one per boot.
+    """
+    root = _root(log)
+    f = getattr(root, "_file", None)
+    if f is None or name not in f.name_to_id:
+        return log.times(name)
+    cache = root.__dict__.setdefault("_timeline_times", {})
+    if name not in cache:
+        timed = root._time_field(name)[0] is not None
+        cache[name] = (f.offsets(f.name_to_id[name]), root.times(name) if timed else None)
+    oo, tt = cache[name]
+    lo, hi = (0, oo.size) if log.window is None else np.searchsorted(oo, log.window)
+    if tt is None:  # an untimed type: the stamps before it, of this boot only
+        return log._times_for_offsets(oo[lo:hi])
+    return tt[lo:hi]
+
+
+def offsets_of(log, name: str) -> np.ndarray | None:
+    """File offsets of the messages of ``name`` in ``log`` (None for a text or tlog log)."""
+    f = getattr(_root(log), "_file", None)
+    if f is None or name not in f.name_to_id:
+        return None
+    oo = f.offsets(f.name_to_id[name])
+    lo, hi = (0, oo.size) if log.window is None else np.searchsorted(oo, log.window)
+    return oo[lo:hi]
 
 
 def boots(log) -> list[Boot]:
-    """The boots in ``log`` (one for a file whose time never restarts)."""
+    """The boots in ``log`` (one for a file whose time never restarts), found once per file."""
+    cached = log.__dict__.get("_timeline_boots")
+    if cached is None:
+        cached = _find_boots(log)
+        log._timeline_boots = cached
+    return list(cached)
+
+
+def _find_boots(log) -> list[Boot]:
     whole = Boot(1, float(log.t_start_s or 0.0), float(log.t_end_s or 0.0), 0, _file_end(log))
     if getattr(log, "_file", None) is None or log.window is not None:
         return [whole]
@@ -105,14 +158,40 @@ def boots(log) -> list[Boot]:
             cuts.append(int(k))
     if not cuts:
         return [whole]
-    out = []
-    starts = [0] + cuts
-    ends = cuts + [t.size]
-    for i, (a, b) in enumerate(zip(starts, ends)):
-        off_lo = 0 if i == 0 else int(o[a - 1]) + 1  # everything after the old boot's last stamp
-        off_hi = _file_end(log) if b == t.size else int(o[b - 1]) + 1
-        out.append(Boot(i + 1, float(np.min(t[a:b])), float(np.max(t[a:b])), off_lo, off_hi))
-    return out
+    bounds = [0] + [_boundary(log, o, t, k) for k in cuts] + [_file_end(log)]
+    starts, ends = [0] + cuts, cuts + [t.size]
+    return [Boot(i + 1, float(np.min(t[a:b])), float(np.max(t[a:b])), bounds[i], bounds[i + 1])
+            for i, (a, b) in enumerate(zip(starts, ends))]
+
+
+def _boundary(log, o: np.ndarray, t: np.ndarray, k: int) -> int:
+    """The file offset where the boot that starts at index stamp ``k`` begins.
+
+    Between the old boot's last index stamp and the new one's first, a message
+    whose own time stamp is nearer the old boot's time belongs to the old boot
+    (its ``LAND_COMPLETE`` and ``DISARMED`` are written after its last data);
+    the new boot starts at its first ``FMT`` after them (its start-up), or
+    right after them when there is none.
+    """
+    lo_off, hi_off = int(o[k - 1]), int(o[k])
+    mid = 0.5 * (float(t[k - 1]) + float(t[k]))
+    last_old = lo_off
+    for name in log.types:
+        if log._time_field(name)[0] is None:
+            continue
+        oo = offsets_of(log, name)
+        a, b = np.searchsorted(oo, (lo_off + 1, hi_off))
+        if b > a:
+            tt = times_of(log, name)[a:b]
+            old = np.flatnonzero(tt > mid)
+            if old.size:
+                last_old = max(last_old, int(oo[a + old[-1]]))
+    fmt = offsets_of(log, "FMT")
+    if fmt is not None:
+        j = int(np.searchsorted(fmt, last_old + 1))
+        if j < fmt.size and fmt[j] < hi_off:
+            return int(fmt[j])
+    return last_old + 1
 
 
 def _steps_back(t: np.ndarray, k: int) -> bool:
@@ -133,8 +212,8 @@ def _per_type(log):
     """
     best = sorted((n for n in log.counts if log._time_field(n)[0] is not None), key=lambda n: -log.counts[n])[:3]
     for name in best:
-        oo = log._file.offsets(log._file.name_to_id[name])
-        tt = log.times(name)
+        oo = offsets_of(log, name)
+        tt = times_of(log, name)
         ok = np.isfinite(tt)
         yield oo[ok], tt[ok]
 
@@ -147,13 +226,15 @@ def _file_end(log) -> int:
 def select_boot(log, boot: int):
     """Boot number ``boot`` (from 1) of ``log`` as a Log of its own (``log`` itself for a one-boot file).
 
+    The boot's log shares the file's time index and decoded time stamps
+    (:func:`times_of`): selecting every boot in turn reads the file once.
+
     Raises
     ------
     ConfigError
         ``boot`` is not one of the file's boots.
     """
     from ..errors import ConfigError
-    from .dataflash import Log
 
     found = boots(log)
     if isinstance(boot, bool) or not isinstance(boot, (int, np.integer)) or not 1 <= boot <= len(found):
@@ -162,14 +243,68 @@ def select_boot(log, boot: int):
     if len(found) == 1:
         return log
     b = found[boot - 1]
-    sub = Log(log.path, log._file, window=(b.offset_start, b.offset_end))
-    sub._finish()
-    if not sub.params:
-        sub.params = dict(log.params)
-    if not sub.firmware:
-        sub.firmware = log.firmware
-    sub.boot = boot
+    sub = window_log(log, b.offset_start, b.offset_end)
+    sub.boot = int(boot)
     return sub
+
+
+def window_log(log, offset_start: int, offset_end: int):
+    """The messages of ``log`` at file offsets ``[offset_start, offset_end)`` as a Log of their own.
+
+    It shares the file's time index and decoded time stamps (:func:`times_of`),
+    and takes the file's parameters and firmware when its window holds none.
+    """
+    from .dataflash import Log
+
+    root = _root(log)
+    sub = Log(root.path, root._file, window=(int(offset_start), int(offset_end)))
+    sub._timeline_root = root
+    sub._time_index = _time_index(root)
+    _finish_window(sub)
+    if not sub.params:
+        sub.params = dict(root.params)
+    if not sub.firmware:
+        sub.firmware = root.firmware
+    return sub
+
+
+def offsets_between(log, t_after_s: float | None, t_before_s: float | None) -> tuple[int, int]:
+    """File offsets ``[start, end)`` of ``log``'s window from its first index stamp after ``t_after_s``
+    to its first at or after ``t_before_s`` (None: the window's own start or end)."""
+    o, tt, _ = _index_stops(log)
+    start, end = log.window if log.window is not None else (0, _file_end(log))
+    if t_after_s is not None:
+        j = np.flatnonzero(tt > t_after_s)
+        start = int(o[j[0]]) if j.size else end
+    if t_before_s is not None:
+        j = np.flatnonzero(tt >= t_before_s)
+        end = int(o[j[0]]) if j.size else end
+    return start, max(start, end)
+
+
+def _finish_window(sub) -> None:
+    """Parameters, firmware, spans and duration of a window's log, from the file's shared stamps."""
+    from .dataflash import firmware_from, params_from
+
+    if "PARM" in sub:
+        parm = sub["PARM"]
+        if "Name" in parm and "Value" in parm:
+            sub.params = params_from(parm["Name"], parm["Value"], f"{sub.path}: ")
+    if "MSG" in sub:
+        sub.firmware = firmware_from(sub["MSG"].get("Message", []))
+    first, last = [], []
+    for name in sub.counts:
+        if sub._time_field(name)[0] is None:
+            continue
+        tt = times_of(sub, name)
+        if tt.size:
+            sub.spans_s[name] = (float(tt[0]), float(tt[-1]))
+            first.append(float(tt[0]))
+            last.append(float(tt[-1]))
+    if first:
+        sub.t_start_s = min(first)
+        sub.t_end_s = max(sub.t_start_s, max(last))
+        sub.duration_s = sub.t_end_s - sub.t_start_s
 
 
 def one_boot(log, boot: int | None = None):
@@ -215,7 +350,7 @@ def gaps(log, boot: int = 1) -> tuple[list[Gap], dict[str, float]]:
     series = {}
     for name in log.types:
         try:
-            t = log.times(name)
+            t = times_of(log, name)
         except Exception:  # noqa: BLE001 - a type that cannot be decoded has no time line
             continue
         t = t[np.isfinite(t)]
@@ -241,9 +376,11 @@ def gaps(log, boot: int = 1) -> tuple[list[Gap], dict[str, float]]:
             out.extend(Gap(a, b - a, "*", boot) for a, b in whole)
     rates = {}
     for name, t in series.items():
-        if t.size < 2:
+        if t.size < 2 or name in HEADER_TYPES:
             continue
         t0, t1 = float(np.min(t)), float(np.max(t))
+        if t1 - t0 < BURST_S or (name in EVENT_TYPES and name not in own and t1 - t0 < MIN_GAP_S):
+            continue  # a burst (a mission upload, a fence table): a count, not a rate
         lost = own.get(name)
         if lost is None:
             lost = [(max(a, t0), min(b, t1)) for a, b in whole if b > t0 and a < t1]
@@ -252,6 +389,112 @@ def gaps(log, boot: int = 1) -> tuple[list[Gap], dict[str, float]]:
             rates[name] = (t.size - 1 - len(lost), logged)
     out.sort(key=lambda g: (g.t_s, g.message))
     return out, rates
+
+
+def _index_stops(log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The time index of ``log``'s window (offsets, finite times) and, per interval, whether logging stopped."""
+    empty = np.zeros(0, np.int64), np.zeros(0), np.zeros(0, bool)
+    if getattr(_root(log), "_file", None) is None:
+        return empty
+    o, tt = _time_index(log)
+    if log.window is not None:
+        lo, hi = np.searchsorted(o, log.window)
+        o, tt = o[lo:hi], tt[lo:hi]
+    ok = np.isfinite(tt)
+    o, tt = o[ok], tt[ok]
+    if tt.size < 2:
+        return o, tt, np.zeros(max(tt.size - 1, 0), bool)
+    dt = np.diff(tt)
+    pos_dt = dt[dt > 0]
+    lim = max(GAP_FACTOR * float(np.median(pos_dt)), MIN_GAP_S) if pos_dt.size else MIN_GAP_S
+    return o, tt, dt > lim
+
+
+def stops(log) -> list[tuple[float, float]]:
+    """``(last stamp before, first stamp after)`` of every logging stop of ``log``'s time index, in file order.
+
+    A binary log's only (text and tlog logs: none); the stop rule is :func:`resumptions`'.
+    """
+    _, tt, stop = _index_stops(log)
+    return [(float(tt[k]), float(tt[k + 1])) for k in np.flatnonzero(stop)]
+
+
+def resumptions(log, offsets: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where records at file ``offsets`` (times ``t``) sit in a logging stop, by file order.
+
+    A *stop* is a place in the time index (in file order) where the time moves
+    on by more than :data:`GAP_FACTOR` median intervals and :data:`MIN_GAP_S`:
+    nothing was logged in between.  A record written there whose time is no
+    newer than the stamp before the stop (an untimed record takes that stamp;
+    some firmware writes the re-arm's records with a stale one) may belong to
+    either side.  Returns, per record, the stop's number (``-1``: not in a stop,
+    or timed after it) and the time logging resumed (the first stamp after it).
+    """
+    offsets = np.asarray(offsets, dtype=np.int64)
+    none = np.full(offsets.size, -1, dtype=np.int64), np.full(offsets.size, np.nan)
+    o, tt, stop = _index_stops(log)
+    if offsets.size == 0 or tt.size < 2:
+        return none
+    pos = np.searchsorted(o, offsets, side="right")  # index stamps at or before each record
+    inside = (pos >= 1) & (pos < o.size)
+    k = np.clip(pos - 1, 0, o.size - 2)
+    with np.errstate(invalid="ignore"):
+        stale = np.asarray(t, dtype=float) <= tt[k] + MIN_GAP_S
+    hit = inside & stop[k] & stale
+    return np.where(hit, k, -1), np.where(hit, tt[np.clip(pos, 0, o.size - 1)], np.nan)
+
+
+def cut_off(log) -> tuple[int, int] | None:
+    """``(bytes written, bytes missing)`` of a message cut off at the end of the file, or None.
+
+    The file ends inside a message: after the end of the last whole message
+    there are fewer bytes than one more message, and they start like one (the
+    header and a known type, whose length says how many bytes are missing).
+    """
+    f = log if hasattr(log, "reader") else getattr(_root(log), "_file", None)  # a Log or its DataflashFile
+    if f is None:
+        return None
+    end = 0
+    for type_id, fmt in f.formats.items():
+        oo = f.offsets(type_id)
+        if oo.size:
+            end = max(end, int(oo[-1]) + int(fmt.len))
+    tail = int(f.size) - end
+    if not 0 < tail < 256 or end == 0:
+        return None
+    head = bytes(f.reader.data_map[end:end + min(tail, 3)])
+    if head[:2] != b"\xa3\x95"[:len(head[:2])]:
+        return None
+    fmt = f.formats.get(head[2]) if len(head) == 3 else None
+    if fmt is None:
+        return (tail, 0) if len(head) < 3 else None
+    return (tail, int(fmt.len) - tail) if fmt.len > tail else None
+
+
+def cut_off_note(log) -> str | None:
+    """The one line saying a log's last message is cut off (None when it is not)."""
+    cut = cut_off(log)
+    if cut is None:
+        return None
+    written, missing = cut
+    if missing:
+        return f"cut off: the last message is {missing} bytes short ({written} of its {written + missing} bytes written)"
+    return f"cut off: the last message is cut off after {written} bytes"
+
+
+def spliced_note(log) -> str | None:
+    """A line saying the file looks like several logs spliced together, or None.
+
+    Two logs joined in one file bring two FMT tables: types defined twice with
+    different formats (the reader leaves them out, :mod:`logtool.io`).
+    """
+    dropped = getattr(getattr(_root(log), "_file", None), "dropped_types", None) or {}
+    twice = sorted(n for n, why in dropped.items() if "defined twice" in why)
+    if not twice:
+        return None
+    return (f"looks like two or more logs spliced into one file: {len(twice)} message types are defined twice "
+            f"with different formats ({', '.join(twice[:6])}{', ...' if len(twice) > 6 else ''}), "
+            "as a second log's FMT table does; they are left out and the rest is read as one log")
 
 
 def grouped(found: list[Gap]) -> list[dict]:
@@ -270,5 +513,6 @@ def grouped(found: list[Gap]) -> list[dict]:
     return out
 
 
-__all__ = ["Boot", "Gap", "boots", "select_boot", "one_boot", "gaps", "grouped", "BOOT_BACKSTEP_S", "GAP_FACTOR",
+__all__ = ["Boot", "Gap", "boots", "select_boot", "one_boot", "gaps", "grouped", "times_of", "offsets_of",
+           "window_log", "offsets_between", "resumptions", "stops", "cut_off", "cut_off_note", "spliced_note", "HEADER_TYPES", "BOOT_BACKSTEP_S", "GAP_FACTOR",
            "MIN_GAP_S"]

@@ -196,8 +196,16 @@ class LogSource:
         self.info = {"path": str(self.path), "sha256": sha256_file(self.path) if self.path.exists() else None}
         if getattr(log, "boot", None) is not None:
             self.info["boot"] = log.boot
+        if getattr(log, "flight", None) is not None:
+            self.info["flight"] = log.flight
         self.u = _channel(log, input, "desired_altitude")
-        self.y = _channel(log, output, "altitude")
+        #: why the output is not the altitude channel's own source (None when it is)
+        self.altitude_note = None
+        if output is None:
+            source, self.altitude_note = _channels.identification_altitude(log)
+            self.y = _channels.get(log, "altitude", source=source)
+        else:
+            self.y = _channel(log, output, "altitude")
         if self.u.unit != self.y.unit and "1" not in (self.u.unit, self.y.unit):
             warnings.warn(
                 f"input {self.u.source} is in {self.u.unit} and output {self.y.source} in {self.y.unit}: "
@@ -771,6 +779,8 @@ def _build_one(src: LogSource, acc: _Built, ts_s: float | None, t_from, t_to, tr
     """Add the pieces of one log to ``acc``; returns the sample time (the first log's when not given)."""
     explicit = t_from is not None or t_to is not None
     acc.log_info.append(dict(src.info))
+    if src.altitude_note:
+        acc.notes.append(f"{src.path.name}: {src.altitude_note}")
     u_ch, y_ch = src.u, src.y
     acc.in_name, acc.out_name = u_ch.source, y_ch.source
     ts_s = _sample_time(src, ts_s)
