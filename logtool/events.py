@@ -484,7 +484,7 @@ def debounced(spans: list[Segment], chatter_s: float = CHATTER_S) -> list[Segmen
 
 
 def _log_start(log, t: np.ndarray) -> float:
-    start = getattr(log, "t_start_s", None)
+    start = _timeline.first_stamp(log)  # the first data, not the header written before it
     if start is not None:
         return float(start)
     return float(t[0]) if t.size else 0.0

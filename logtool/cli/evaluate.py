@@ -121,6 +121,8 @@ def evaluate(
              "step response, full step response); --config values win."),
     force: bool = typer.Option(False, "--force", help="Replay models whose identification verdict is rejected."),
     boot: Optional[int] = typer.Option(None, "--boot", help="Which boot of flight logs that hold several, from 1."),
+    flight: Optional[int] = typer.Option(
+        None, "--flight", help="Which flight of the flight logs (take-off to landing, from 1, as inspect lists them)."),
     timing: Optional[bool] = typer.Option(
         None, "--timing/--no-timing",
         help="Measure each controller step's time (Table 4.4; default). --no-timing leaves it out, so that "
@@ -139,7 +141,7 @@ def evaluate(
     """
     s = make_settings(controllers=controllers, scenario=scenario, load=load, config=config, controller=controller,
                       load_channel=load_channel, disturbance=disturbance, horizons=horizons, force=force, boot=boot,
-                      timing=timing, plant=plant, plant_ts=plant_ts)
+                      timing=timing, plant=plant, plant_ts=plant_ts, flight=flight)
     check_writable(out, folder=True)
     err = Console(stderr=True)
     with Progress(TextColumn("evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),

@@ -200,6 +200,8 @@ def identify_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
     boot: Optional[int] = typer.Option(
         None, "--boot", help="Which boot of a log that holds several (time since boot restarts), from 1."),
+    flight: Optional[int] = typer.Option(
+        None, "--flight", help="Which flight of the log (take-off to landing, from 1, as inspect lists them)."),
 ) -> None:
     """Identify the command-to-altitude model (ARX, refined, FOPTD, DMC tuning, RLS) from flight logs.
 
@@ -213,7 +215,7 @@ def identify_cmd(
 
     options = dict(input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, validate=validate, na=na, nb=nb,
                    nk=nk, offset=offset, trim=trim, refine=refine, foptd=foptd, foptd_max_nfev=foptd_max_nfev,
-                   lam=lam, load_channel=load_channel, boot=boot)
+                   lam=lam, load_channel=load_channel, boot=boot, flight=flight)
     if each:
         _each(logs, out, jobs, options, json_out)
         return

@@ -210,7 +210,9 @@ def _per_type(log):
     written one after the other (a tool appending a message type at the end)
     step back only in the merged index.
     """
-    best = sorted((n for n in log.counts if log._time_field(n)[0] is not None), key=lambda n: -log.counts[n])[:3]
+    # the header's and the events' stamps do not run with the clock (UNIT's are all one): not evidence
+    timed = (n for n in log.counts if log._time_field(n)[0] is not None and n not in HEADER_TYPES | EVENT_TYPES)
+    best = sorted(timed, key=lambda n: -log.counts[n])[:3]
     for name in best:
         oo = offsets_of(log, name)
         tt = times_of(log, name)
@@ -410,6 +412,15 @@ def _index_stops(log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return o, tt, dt > lim
 
 
+def first_stamp(log) -> float | None:
+    """The first time stamp of ``log``'s time index (its data, not its header), or its ``t_start_s``."""
+    _, tt, _ = _index_stops(log)
+    if tt.size:
+        return float(tt[0])
+    start = getattr(log, "t_start_s", None)
+    return None if start is None else float(start)
+
+
 def stops(log) -> list[tuple[float, float]]:
     """``(last stamp before, first stamp after)`` of every logging stop of ``log``'s time index, in file order.
 
@@ -514,5 +525,5 @@ def grouped(found: list[Gap]) -> list[dict]:
 
 
 __all__ = ["Boot", "Gap", "boots", "select_boot", "one_boot", "gaps", "grouped", "times_of", "offsets_of",
-           "window_log", "offsets_between", "resumptions", "stops", "cut_off", "cut_off_note", "spliced_note", "HEADER_TYPES", "BOOT_BACKSTEP_S", "GAP_FACTOR",
+           "window_log", "offsets_between", "first_stamp", "resumptions", "stops", "cut_off", "cut_off_note", "spliced_note", "HEADER_TYPES", "BOOT_BACKSTEP_S", "GAP_FACTOR",
            "MIN_GAP_S"]

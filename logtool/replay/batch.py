@@ -33,6 +33,8 @@ class Settings:
     force: bool = False
     #: the boot of flight logs that hold several
     boot: int | None = None
+    #: the flight (from 1, over the file, as logtool inspect lists them) of flight logs
+    flight: int | None = None
     #: named seed plants replayed beside the model files (logtool.replay.plants)
     plants: tuple = ()
     #: their sample time (None: the seed's 0.01 s)

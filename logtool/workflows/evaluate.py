@@ -70,7 +70,7 @@ def parse_controllers(text: str | Sequence[str]) -> tuple:
 def make_settings(controllers, scenario: str = "dropoff", load=None, config=None, controller: str | None = None,
                   load_channel: str | None = None, disturbance: str | None = None, horizons: str | None = None,
                   force: bool = False, boot: int | None = None, timing: bool | None = None, plant=None,
-                  plant_ts: float | None = None) -> Settings:
+                  plant_ts: float | None = None, flight: int | None = None) -> Settings:
     """The batch's :class:`Settings` from ``logtool evaluate``'s options, each checked (errors name the flag).
 
     ``controllers``: :func:`parse_controllers`; ``config``: the ``--config``
@@ -106,7 +106,8 @@ def make_settings(controllers, scenario: str = "dropoff", load=None, config=None
         raise ConfigError(f"--plant-ts {plant_ts!r}: expected a positive sample time in seconds")
     return Settings(controllers=names, scenario=scenario, loads=loads, params=params, rcfg=rcfg,
                     controller_label=controller, load_label=loads[0] if len(loads) == 1 else None,
-                    load_channel=load_channel, force=force, boot=boot, plants=plants, plant_ts_s=plant_ts)
+                    load_channel=load_channel, force=force, boot=boot, plants=plants, plant_ts_s=plant_ts,
+                    flight=flight)
 
 
 def read_config(path: str | os.PathLike | None) -> tuple[dict, ReplayConfig]:
@@ -175,7 +176,7 @@ def _task_log(path: str, s: Settings, sha256: str) -> dict:
         warnings.simplefilter("always")
         try:
             flight, recs, skip = evaluate_log(path, s.controller_label, s.load_label, s.load_channel,
-                                              sha256=sha256, boot=s.boot)
+                                              sha256=sha256, boot=s.boot, flight=s.flight)
         except LogtoolError as exc:
             return {"records": [], "traces": [], "flight": None, "skip": f"{about(path, exc)} (skipped)",
                     "failed": True, "warnings": [str(w.message) for w in caught]}

@@ -18,11 +18,12 @@ from ..replay.flight import CUTOFF_HZ, POST_S, score_flight
 def evaluate_log(path, controller: str | None = None, load_kg: float | None = None,
                  load_channel: str | None = None, post_s: float = POST_S,
                  cutoff_hz: float = CUTOFF_HZ, sha256: str | None = None,
-                 boot: int | None = None) -> tuple[dict, list[dict], str | None]:
+                 boot: int | None = None, flight: int | None = None) -> tuple[dict, list[dict], str | None]:
     """Flight entry, records and a skip reason (None when evaluated) for the log at ``path``.
 
     ``sha256``: the file's hash when the caller has it already (else computed).
     ``boot``: which boot of a log that holds several (they are never mixed);
+    ``flight``: which flight (:func:`logtool.events.select_flight`, numbered over the file);
     a log of a known non-copter vehicle is refused.
     """
     from ..io import read_log
@@ -30,7 +31,12 @@ def evaluate_log(path, controller: str | None = None, load_kg: float | None = No
     from ..io.vehicle import require_multicopter
 
     path = Path(path)
-    log = one_boot(read_log(path), boot)
+    if flight is not None:
+        from ..events import select_flight
+
+        log = select_flight(read_log(path), flight, boot)
+    else:
+        log = one_boot(read_log(path), boot)
     require_multicopter(log)
     labels = sidecar_labels(path)
     ctrl = controller or labels.get("controller") or "unknown"

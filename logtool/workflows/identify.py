@@ -59,9 +59,24 @@ def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
         logs = [logs]
     if not logs:
         raise ConfigError("no logs given: expected at least one DataFlash log")
+    flight = options.pop("flight", None)
+    if flight is not None:
+        options["options"] = dict(options.get("options") or {}, flight=flight)
     with naming_flags():
         return pipeline.keeping_warnings(lambda: pipeline.identify_from_logs(
-            [read(p) for p in logs], None if validate is None else read(validate), **options))
+            [_flight_of(read(p), flight, options) for p in logs], None if validate is None else read(validate),
+            **options))
+
+
+def _flight_of(log, flight: int | None, options: dict):
+    """``log``, or its flight ``flight`` (:func:`logtool.events.select_flight`; then its boot is chosen)."""
+    if flight is None:
+        return log
+    from ..events import select_flight
+
+    sub = select_flight(log, flight, options.get("boot"))
+    options["boot"] = None  # the flight's boot, already chosen
+    return sub
 
 
 def identify_file(logs, out_path, validate=None, **options) -> IdentifiedModel:
