@@ -109,13 +109,46 @@ def times_of(log, name: str) -> np.ndarray:
         return log.times(name)
     cache = root.__dict__.setdefault("_timeline_times", {})
     if name not in cache:
-        timed = root._time_field(name)[0] is not None
-        cache[name] = (f.offsets(f.name_to_id[name]), root.times(name) if timed else None)
+        col, div = root._time_field(name)
+        oo = f.offsets(f.name_to_id[name])
+        stamps = None
+        if col is not None:
+            stamps = root.times(name) if name in root._tables else _stamps(f, name, col, oo) / div
+        cache[name] = (oo, stamps)
     oo, tt = cache[name]
     lo, hi = (0, oo.size) if log.window is None else np.searchsorted(oo, log.window)
     if tt is None:  # an untimed type: the stamps before it, of this boot only
         return log._times_for_offsets(oo[lo:hi])
     return tt[lo:hi]
+
+
+#: messages whose time field is gathered per step (bounds the gather's temporary memory)
+_STAMP_STEP = 1 << 20
+
+
+def _stamps(f, name: str, col: str, offsets: np.ndarray) -> np.ndarray:
+    """The integer time field ``col`` of every message of ``name`` at ``offsets``, as float64.
+
+    Only the field's own bytes are gathered from the file (the reader's decode
+    copies whole messages): the same values as ``log.times``, for a fraction
+    of the memory traffic on the biggest types.
+    """
+    fmt = f.formats[f.name_to_id[name]]
+    i = fmt.colhash[col]
+    from .dataflash import _Plan
+
+    dtype = _Plan(fmt).dtype
+    field_dtype, field_off = dtype.fields[f"f{i}"][:2]
+    width = field_dtype.itemsize
+    data = np.frombuffer(f.reader.data_map, dtype=np.uint8)
+    window = np.lib.stride_tricks.as_strided(data, shape=(max(data.size - width + 1, 0), width),
+                                             strides=(1, 1), writeable=False)
+    out = np.empty(offsets.size, dtype=np.float64)
+    for lo in range(0, offsets.size, _STAMP_STEP):
+        sel = offsets[lo:lo + _STAMP_STEP] + 3 + field_off
+        out[lo:lo + sel.size] = window[sel].copy().view(field_dtype).reshape(-1)
+    del window, data
+    return out
 
 
 def offsets_of(log, name: str) -> np.ndarray | None:
