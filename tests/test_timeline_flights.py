@@ -359,3 +359,34 @@ def test_flight_out_of_range_is_one_line(two_flights, tmp_path):
     r = CliRunner().invoke(app, ["identify", str(two_flights), "--flight", "5", "--out", str(tmp_path / "m.json")])
     assert r.exit_code == 1
     assert r.stderr.strip().splitlines()[-1].startswith("logtool: error: --flight 5: two.bin holds 2 flight(s)")
+
+
+# --------------------------------------------------------------- the shared real logs
+#: flights per shared log, from their EV records (NOT_LANDED to LAND_COMPLETE or DISARMED, read with pymavlink)
+REAL_FLIGHTS = {
+    "copter-3.3-althold.bin": [(10.49, 242.95), (244.95, 246.29)],
+    "copter-3.4.4-rc1.bin": [(228.08, 375.27)],
+    "copter-3.6.4-auto-mission.bin": [(214.28, 251.43), (886.92, 909.33)],
+    "copter-4.1.3-althold-loiter-auto.bin": [(374.66, 468.33)],
+    "copter-4.3.6-loiter-rtl.bin": [(1052.09, 1124.96)],
+    "copter-4.5.7-althold-poshold-a.bin": [(212.72, 305.25)],
+    "copter-4.5.7-althold-poshold-b.bin": [(320.29, 388.50)],
+    "copter-4.6.2-short.bin": [],
+}
+
+
+@pytest.mark.parametrize("name", sorted(REAL_FLIGHTS))
+def test_inspect_lists_the_flights_of_every_shared_log(name):
+    from tests.conftest import real_log
+
+    r = CliRunner().invoke(app, ["inspect", str(real_log(name)), "--json"])
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.stdout)
+    got = [(round(f["t_takeoff_s"], 2), round(f["t_landing_s"], 2)) for f in doc["flights"]]
+    assert got == REAL_FLIGHTS[name], got
+    for f in doc["flights"]:
+        assert f["boot"] == 1 and f["takeoff"] == "EV NOT_LANDED" and f["landing"].startswith("EV ")
+    for header in ("FMT", "FMTU", "UNIT", "MULT", "PARM"):
+        if header in doc["messages"]:
+            assert doc["messages"][header]["rate_hz"] is None, (header, doc["messages"][header])
+    assert all("damaged" not in n for n in doc["notes"])

@@ -240,7 +240,7 @@ def cases() -> dict:
     msgs, names = base()
     data = _join(msgs)
     case("promise_cut_in_fmt.bin", "the sample log cut 40 bytes into its fourth FMT", data[:89 * 3 + 40],
-         warns="dropped 40 bytes", present=["FMT"])
+         warns=r"cut off: the last message is 49 bytes short \(40 of its 89 bytes written\)", present=["FMT"])
     # one FMT, then bytes that are no messages: refused as a whole, in the log's terms
     case("promise_mostly_garbage.bin", "FMT's own FMT record, then 4000 bytes of 0xFF", data[:89] + b"\xff" * 4000,
          expect="refused", warns=None)
