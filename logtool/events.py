@@ -568,6 +568,9 @@ def flights(log, chatter_s: float = CHATTER_S) -> list[Flight]:
     followed by a take-off within ``chatter_s`` are the detector's chatter
     (merged); a logging stop inside a flight while the throttle out is at most
     :data:`MIN_THROTTLE` is a landing; flights shorter than ``chatter_s`` are dropped.
+    A log with neither arming nor land-detector records whose throttle out is
+    above :data:`MIN_THROTTLE` from its start began in the air: one flight from
+    its start (:data:`TAKEOFF_AT_START`) to where the throttle falls to its minimum.
     """
     given = getattr(log, "_events_flights", None)  # the one flight of select_flight
     if given is not None:
@@ -577,6 +580,8 @@ def flights(log, chatter_s: float = CHATTER_S) -> list[Flight]:
         raw = _detector_flights(log, t, ids, chatter_s)
     else:
         raw = _altitude_flights(log, chatter_s)
+        if not raw and not np.isin(ids, (EV_ARMED, EV_DISARMED)).any() and "ARM" not in log:
+            raw = _throttle_flight(log, chatter_s)
     merged: list[list] = []
     for r in raw:
         if merged and r[0] - merged[-1][1] < chatter_s and not merged[-1][3].startswith("a second"):
@@ -642,6 +647,27 @@ def _altitude_flights(log, chatter_s: float) -> list[list]:
                 landing = LANDING_AT_END if seg.t_end_s >= end else "disarmed"
             out.append([s.t_start_s, s.t_end_s, rule, landing])
     return out
+
+
+def _throttle_flight(log, chatter_s: float) -> list[list]:
+    """A log with no arming and no land-detector record whose throttle out is above :data:`MIN_THROTTLE` in
+    its first second: logging began in the air; the flight ends where the throttle stays at its minimum
+    for ``chatter_s``, or with the log."""
+    try:
+        thr = _channels.get(log, "throttle_out")
+    except ChannelError:
+        return []
+    ok = np.isfinite(thr.values)
+    t, v = thr.t_s[ok], thr.values[ok]
+    if t.size < 2 or not float(np.median(v[t <= t[0] + 1.0])) > MIN_THROTTLE:
+        return []
+    low = v <= MIN_THROTTLE
+    start = _log_start(log, t)
+    for a in _intervals(np.append(t, t[-1]), np.append(low, False), float(t[-1])):
+        if a.duration_s >= chatter_s:
+            return [[start, a.t_start_s, TAKEOFF_AT_START, f"{thr.source} at its minimum ({MIN_THROTTLE:g})"]]
+    end = _log_end(log)
+    return [[start, end if np.isfinite(end) else float(t[-1]), TAKEOFF_AT_START, LANDING_AT_END]]
 
 
 def _split_at_stops(log, raw: list[list]) -> list[list]:

@@ -208,6 +208,15 @@ def test_a_log_that_starts_airborne_is_identified(tmp_path):
     assert "while airborne 20.0-" in src["segment_choice"]
 
 
+def test_a_log_in_the_air_from_start_to_end_is_one_flight(tmp_path):
+    """No EV, no ARM: logging enabled in the air and stopped in the air (throttle out 0.5 throughout)."""
+    log = _read(_writer([], [(30.0, 90.0)], airborne=[(0.0, 100.0)]).save(tmp_path / "air.bin"))
+    fl = [(f.t_takeoff_s, f.t_landing_s, f.takeoff, f.landing) for f in events.flights(log)]
+    assert fl == [(30.0, 90.0, events.TAKEOFF_AT_START, events.LANDING_AT_END)]
+    landed = _read(_writer([], [(30.0, 90.0)], airborne=[(0.0, 70.0)]).save(tmp_path / "air_down.bin"))
+    assert [(f.t_takeoff_s, f.t_landing_s) for f in events.flights(landed)] == [(30.0, 70.1)]
+
+
 # --------------------------------------------------------------- altitude sources
 def test_gps_check_uses_only_3d_fix_samples(tmp_path):
     """GPS without a fix (Status 1) reads altitude 0 for the first 20 s; at a 3D fix, 100 m above the barometer."""

@@ -446,10 +446,18 @@ def _index_stops(log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def first_stamp(log) -> float | None:
-    """The first time stamp of ``log``'s time index (its data, not its header), or its ``t_start_s``."""
-    _, tt, _ = _index_stops(log)
-    if tt.size:
-        return float(tt[0])
+    """The first time stamp of ``log``'s data (not of its header or events), or its ``t_start_s``."""
+    if getattr(_root(log), "_file", None) is not None:
+        firsts = []
+        for name in log.types:
+            if name in HEADER_TYPES or name in EVENT_TYPES or log._time_field(name)[0] is None:
+                continue
+            tt = times_of(log, name)
+            tt = tt[np.isfinite(tt)]
+            if tt.size:
+                firsts.append(float(tt[0]))
+        if firsts:
+            return min(firsts)
     start = getattr(log, "t_start_s", None)
     return None if start is None else float(start)
 
