@@ -1,5 +1,8 @@
 """Inspect benchmark: ``logtool inspect --json`` on big logs made by repeating a shared log.
 
+(Not ``benchmarks/inspect.py``: run as a script, a file of that name in ``benchmarks/``
+would stand in for the standard library's ``inspect`` in every other benchmark.)
+
 Shapes (each built in a temporary folder, deleted afterwards):
 
 * ``repeated``: one log (default ``../shared/logs/copter-4.5.7-althold-poshold-a.bin``,
@@ -17,7 +20,7 @@ parsed to count the boots and flights found.  Targets (issue 19): 100 MB under
 most :data:`LINEAR_RATIO` times those of the smallest.  Each line says PASS or
 FAIL; the exit code is 1 when any target fails.
 
-    python benchmarks/inspect.py [--sizes 100,1000] [--shapes repeated,spliced] [--log PATH] [--other PATH]
+    python benchmarks/inspect_speed.py [--sizes 100,1000] [--shapes repeated,spliced] [--log PATH] [--other PATH]
 
 Check it works on a small size first (``--sizes 5,20``): a 1 GB run needs
 about 1 GB of free disk in the temporary folder and a minute of a quiet machine.
@@ -25,20 +28,14 @@ about 1 GB of free disk in the temporary folder and a minute of a quiet machine.
 
 from __future__ import annotations
 
+import argparse
+import json
 import os
+import subprocess
 import sys
-
-# run as a script, this file's folder is sys.path[0], where it would stand in for the standard
-# library's ``inspect`` (which dataclasses, typer and pandas import): take the folder off the path
-if sys.path and os.path.abspath(sys.path[0] or ".") == os.path.dirname(os.path.abspath(__file__)):
-    del sys.path[0]
-
-import argparse  # noqa: E402
-import json  # noqa: E402
-import subprocess  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
+import tempfile
+import time
+from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "logs"
