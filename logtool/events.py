@@ -816,7 +816,9 @@ def load_releases(log, load_channel: str | None = None) -> list[LoadEvent]:
     from different sources within :data:`MERGE_S` are one release, with the
     sources joined by ``+`` and the earliest time.  PWM before/after are the
     medians of the load channel in the second before / after (NaN without a
-    load channel); altitude is the altitude channel interpolated there.
+    load channel); altitude is the altitude channel interpolated there.  On
+    one flight's log (:func:`select_flight`) only the releases between its
+    take-off and landing are listed.
     """
     found: list[tuple[float, str]] = []
     src = _channels.load_source(log, load_channel)
@@ -840,6 +842,9 @@ def load_releases(log, load_channel: str | None = None) -> list[LoadEvent]:
                 sel &= cmd["Prm2"].to_numpy() == 0
             found.extend((float(ti), "CMD.211") for ti in cmd["t"].to_numpy(float)[sel])
     found.sort()
+    given = getattr(log, "_events_flights", None)
+    if given:  # one flight's log (select_flight): the releases in the air, not a gripper reset on the ground
+        found = [x for x in found if any(f.t_takeoff_s <= x[0] <= f.t_landing_s for f in given)]
     merged: list[list] = []
     for ti, s in found:
         if merged and ti - merged[-1][0] <= MERGE_S:

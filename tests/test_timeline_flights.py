@@ -353,13 +353,15 @@ def test_identify_and_evaluate_take_a_flight(two_flights, tmp_path):
     assert doc["source"]["options"]["flight"] == 2 and doc["source"]["logs"][0]["flight"] == 2
     a, b = doc["source"]["hold_interval"]
     assert fl[1][1].t_takeoff_s < a < b < fl[1][1].t_landing_s  # inside flight 2, 150 s after flight 1
-    # evaluate scores the releases of the flight asked for: 60 s into flight 1, 210 s into flight 2
-    # (flight 2's log starts at flight 1's landing, when its load PWM is back at idle at 150 s)
-    for n, lo, hi, t_release in ((1, 0.0, 150.0, 60), (2, 150.0, 300.0, 210)):
+    # evaluate scores the release of the flight asked for: 60 s into flight 1, 210 s into flight 2
+    # (not the load PWM's return to idle at 150 s, on the ground between them)
+    for n, t_release in ((1, 60), (2, 210)):
         _, records, skip = evaluate_log(two_flights, flight=n)
         assert skip is None, skip
         releases = {round(r["release_t_s"]) for r in records if r.get("release_t_s") is not None}
-        assert t_release in releases and all(lo <= t <= hi for t in releases), (n, releases)
+        assert releases == {t_release}, (n, releases)
+    with pytest.raises(ConfigError, match=r"--flight 1 is in boot 1 of two.bin, not in --boot 2"):
+        events.select_flight(log, 1, boot=2)
     with pytest.raises(ConfigError, match=r"--flight 3: two.bin holds 2 flight\(s\)"):
         events.select_flight(log, 3)
 
@@ -368,6 +370,13 @@ def test_flight_out_of_range_is_one_line(two_flights, tmp_path):
     r = CliRunner().invoke(app, ["identify", str(two_flights), "--flight", "5", "--out", str(tmp_path / "m.json")])
     assert r.exit_code == 1
     assert r.stderr.strip().splitlines()[-1].startswith("logtool: error: --flight 5: two.bin holds 2 flight(s)")
+    r = CliRunner().invoke(app, ["evaluate", str(two_flights), "--flight", "9", "--out", str(tmp_path / "ev")])
+    assert r.exit_code == 1 and "--flight 9: two.bin holds 2 flight(s)" in r.stderr, r.stderr
+    r = CliRunner().invoke(app, ["evaluate", str(two_flights), "--flight", "2", "--out", str(tmp_path / "ev2"),
+                                 "--json"])
+    assert r.exit_code == 0, r.output
+    records = json.loads((tmp_path / "ev2" / "results.json").read_text())["records"]
+    assert {round(x["release_t_s"]) for x in records if x.get("source") == "flight"} == {210}
 
 
 # --------------------------------------------------------------- the shared real logs
