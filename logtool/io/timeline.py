@@ -31,8 +31,6 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..signal import median_interval_s
-
 BOOT_BACKSTEP_S = 1.0
 #: a backstep is a new boot when the medians of this many stamps before and after it differ by BOOT_BACKSTEP_S
 BOOT_CONFIRM = 5
@@ -364,15 +362,23 @@ def one_boot(log, boot: int | None = None):
 
 def _gaps_of(t: np.ndarray) -> tuple[list[tuple[float, float]], bool]:
     """Gaps ``[(t0, t1)]`` of one time series, and whether it is periodic."""
-    t = np.sort(t[np.isfinite(t)])
+    return _gaps_and_median(t)[:2]
+
+
+def _gaps_and_median(t: np.ndarray) -> tuple[list[tuple[float, float]], bool, float]:
+    """Gaps ``[(t0, t1)]`` of one time series, whether it is periodic, and its median interval."""
+    t = t[np.isfinite(t)]
     if t.size < MIN_PERIODIC_COUNT:
-        return [], False
+        return [], False, float("nan")
     dt = np.diff(t)
-    med = float(np.median(dt))
-    if not med > 0 or float(np.percentile(dt, 90)) > PERIODIC_SPREAD * med:
-        return [], False
+    if (dt < 0).any():  # stamps out of file order: sorted (in file order they are, mostly)
+        t = np.sort(t)
+        dt = np.diff(t)
+    med, p90 = (float(x) for x in np.quantile(dt, (0.5, 0.9)))  # one partition for both
+    if not med > 0 or p90 > PERIODIC_SPREAD * med:
+        return [], False, med
     lim = max(GAP_FACTOR * med, MIN_GAP_S)
-    return [(float(t[k]), float(t[k + 1])) for k in np.flatnonzero(dt > lim)], True
+    return [(float(t[k]), float(t[k + 1])) for k in np.flatnonzero(dt > lim)], True, med
 
 
 def gaps(log, boot: int = 1) -> tuple[list[Gap], dict[str, float]]:
@@ -392,12 +398,12 @@ def gaps(log, boot: int = 1) -> tuple[list[Gap], dict[str, float]]:
         if t.size:
             series[name] = t
     out: list[Gap] = []
-    periodic = []
+    periodic = {}  # name -> median interval
     own: dict[str, list] = {}
     for name, t in series.items():
-        g, is_periodic = _gaps_of(t) if name not in EVENT_TYPES else ([], False)
+        g, is_periodic, med = _gaps_and_median(t) if name not in EVENT_TYPES else ([], False, 0.0)
         if is_periodic:
-            periodic.append(name)
+            periodic[name] = med
             own[name] = g
             out.extend(Gap(a, b - a, name, boot) for a, b in g)
     whole: list[tuple[float, float]] = []
@@ -405,7 +411,7 @@ def gaps(log, boot: int = 1) -> tuple[list[Gap], dict[str, float]]:
         merged = np.sort(np.concatenate([series[n] for n in periodic]))
         if merged.size >= 2:
             dt = np.diff(merged)
-            med = max(float(np.median(dt)), max(median_interval_s(np.sort(series[n])) for n in periodic))
+            med = max(float(np.median(dt)), max(periodic.values()))
             lim = max(GAP_FACTOR * med, MIN_GAP_S)
             whole = [(float(merged[k]), float(merged[k + 1])) for k in np.flatnonzero(dt > lim)]
             out.extend(Gap(a, b - a, "*", boot) for a, b in whole)
