@@ -123,6 +123,8 @@ def test_inspect_json_says_placed_after_gap(stop_while_disarmed):
     assert placed == ["ARMED"]
     assert [f["flight"] for f in doc["flights"]] == [1, 2]
     assert {"t_takeoff_s", "t_landing_s", "boot", "takeoff", "landing"} <= set(doc["flights"][0])
+    text = CliRunner().invoke(app, ["inspect", str(stop_while_disarmed.path)]).stdout
+    assert "flights (2;" in text and "120.00 *" in text and "placed, by file order, where logging resumed" in text
 
 
 # --------------------------------------------------------------- landings inside one armed interval
