@@ -434,9 +434,16 @@ def gaps(log, boot: int = 1) -> tuple[list[Gap], dict[str, float]]:
 
 def _index_stops(log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The time index of ``log``'s window (offsets, finite times) and, per interval, whether logging stopped."""
-    empty = np.zeros(0, np.int64), np.zeros(0), np.zeros(0, bool)
     if getattr(_root(log), "_file", None) is None:
-        return empty
+        return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, bool)
+    cached = log.__dict__.get("_timeline_stops")
+    if cached is None:
+        cached = log._timeline_stops = _find_index_stops(log)
+    return cached
+
+
+def _find_index_stops(log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_index_stops` computed (once per log: it is kept on the log)."""
     o, tt = _time_index(log)
     if log.window is not None:
         lo, hi = np.searchsorted(o, log.window)
