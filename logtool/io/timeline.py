@@ -133,10 +133,7 @@ def _stamps(f, name: str, col: str, offsets: np.ndarray) -> np.ndarray:
     """
     fmt = f.formats[f.name_to_id[name]]
     i = fmt.colhash[col]
-    from .dataflash import _Plan
-
-    dtype = _Plan(fmt).dtype
-    field_dtype, field_off = dtype.fields[f"f{i}"][:2]
+    field_dtype, field_off = fmt.dtype.fields[f"f{i}"][:2]
     width = field_dtype.itemsize
     data = np.frombuffer(f.reader.data_map, dtype=np.uint8)
     window = np.lib.stride_tricks.as_strided(data, shape=(max(data.size - width + 1, 0), width),
