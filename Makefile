@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 LOGTOOL := $(VENV)/bin/logtool
 
-.PHONY: demo test install install-test clean bench fleet-demo bench-fleet
+.PHONY: demo test test-long install install-test clean bench fleet-demo bench-fleet
 
 # The demo and the benchmarks run with the `fast` extra (numba: the compiled RLS update; without
 # it the pure-Python update runs, with the same numbers; the ADMC step is then about 2x slower).
@@ -52,11 +52,19 @@ fleet-demo: $(VENV)/.stamp-install
 	$(LOGTOOL) fleet report $(FLEET_WORK)/dataset --out $(FLEET_WORK)/report
 	@echo "fleet report: $(FLEET_WORK)/report/index.html"
 
-# The house rules first (lint, then the import layers of pyproject.toml), then the tests.
+# pytest's exit 5 (no test collected, e.g. no test marked `long` any more) is not a failure of a target.
+PYTEST = $(PY) -m pytest -q $(1) || [ $$? -eq 5 ]
+
+# The house rules first (lint, then the import layers of pyproject.toml), then the tests but the long
+# runs (marker `long`: the 2,000-case fuzz, each sysid module imported in fresh interpreters), whose
+# fast forms it runs; `make test-long` runs those, and .ci/run runs both.
 test: $(VENV)/.stamp-test
 	$(VENV)/bin/ruff check logtool tests benchmarks scripts
 	$(VENV)/bin/lint-imports
-	$(PY) -m pytest -q
+	$(call PYTEST,-m "not long")
+
+test-long: $(VENV)/.stamp-test
+	$(call PYTEST,-m long)
 
 bench: $(VENV)/.stamp-install
 	$(PY) benchmarks/ingest.py

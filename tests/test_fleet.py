@@ -48,6 +48,23 @@ def serial_dataset(fleet_dir, tmp_path_factory) -> Path:
     return ds
 
 
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """One 2-worker local Dask cluster for the tests that ingest on an existing cluster.
+
+    Shared because a cluster's start and stop (worker processes that then import
+    logtool) take seconds; the tests leave it as they found it (a killed worker is
+    replaced by its nanny).  ``ingest``'s own cluster (``workers=``) is tested apart.
+    """
+    import logging
+
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
+                      silence_logs=logging.ERROR) as cluster:
+        yield cluster
+
+
 def _rows(ds: Path) -> dict:
     """Every table's rows, sorted, as plain text (the dataset's content, whatever the file layout)."""
     out = {}
@@ -139,7 +156,7 @@ def test_a_run_killed_after_half_the_logs_resumes_to_the_same_dataset(fleet_dir,
     assert not any((ds / "_staging").iterdir())
 
 
-def test_a_worker_killed_mid_task_does_not_lose_the_log(fleet_dir, tmp_path):
+def test_a_worker_killed_mid_task_does_not_lose_the_log(fleet_dir, dask_cluster, tmp_path):
     logs = tmp_path / "logs"
     logs.mkdir()
     picked = sorted(fleet_dir.glob("sn1002/*.bin"))[:2]
@@ -150,7 +167,7 @@ def test_a_worker_killed_mid_task_does_not_lose_the_log(fleet_dir, tmp_path):
     sys.path.insert(0, str(Path(__file__).parent))
     from fleet_tasks import review_killing_worker_once
 
-    result = ingest([logs], tmp_path / "ds", workers=2, review=review_killing_worker_once)
+    result = ingest([logs], tmp_path / "ds", scheduler=dask_cluster.scheduler_address, review=review_killing_worker_once)
     assert Path(str(logs / picked[0].name) + ".killed-once").exists(), "the task never ran"
     assert (result.committed, result.failed) == (2, 0), result
     flights = read_table(tmp_path / "ds", "SELECT log_name FROM flights ORDER BY log_name")
@@ -307,13 +324,10 @@ def test_docs_describe_every_column_of_every_table():
         assert not missing, f"docs/fleet.md, table {table}: columns {missing} not described"
 
 
-def test_ingest_on_an_existing_cluster_by_its_address(fleet_dir, tmp_path):
-    from distributed import LocalCluster
-
+def test_ingest_on_an_existing_cluster_by_its_address(fleet_dir, dask_cluster, tmp_path):
     logs = sorted(fleet_dir.glob("sn1001/*.bin"))[:2]
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
-        result = ingest(logs, tmp_path / "ds", scheduler=cluster.scheduler_address)
-    assert result.committed == 2 and result.scheduler == cluster.scheduler_address
+    result = ingest(logs, tmp_path / "ds", scheduler=dask_cluster.scheduler_address)
+    assert result.committed == 2 and result.scheduler == dask_cluster.scheduler_address
     assert len(read_table(tmp_path / "ds", "SELECT * FROM flights")) == 2
 
 

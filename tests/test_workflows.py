@@ -207,19 +207,50 @@ def test_no_flag_names_in_the_numeric_messages():
     assert not found, found
 
 
-def test_sysid_modules_import_alone_in_any_order():
-    """Each sysid module imports alone in a fresh interpreter (no order of imports is load-bearing)."""
+def _sysid_import_orders() -> list[list[str]]:
+    """Each sysid module alone, and first before all the others in reverse order."""
     import pkgutil
 
     import logtool.sysid as sysid
 
     names = [m.name for m in pkgutil.iter_modules(sysid.__path__)]
     assert {"arx", "validation", "model", "pipeline", "release", "offsets"} <= set(names)
-    for n in names:
-        for order in ([n], [n, *reversed(names)]):
-            r = subprocess.run([sys.executable, "-c", "; ".join(f"import logtool.sysid.{m}" for m in order)],
-                               capture_output=True, text=True)
-            assert r.returncode == 0, (order, r.stderr)
+    return [order for n in names for order in ([n], [n, *reversed(names)])]
+
+
+# one interpreter for every order: logtool's modules are forgotten before each (the third-party ones
+# stay imported, which is what makes it quick); the fresh-interpreter form below is the long run
+_ORDERS_IN_ONE_INTERPRETER = """
+import importlib, json, sys
+failed = []
+for order in json.loads(sys.argv[1]):
+    for name in [m for m in sys.modules if m == "logtool" or m.startswith("logtool.")]:
+        del sys.modules[name]
+    try:
+        for m in order:
+            importlib.import_module("logtool.sysid." + m)
+    except Exception as exc:
+        failed.append([order, f"{type(exc).__name__}: {exc}"])
+print(json.dumps(failed))
+"""
+
+
+def test_sysid_modules_import_alone_in_any_order():
+    """Each sysid module imports alone, and before the others, with no logtool module imported before."""
+    orders = _sysid_import_orders()
+    r = subprocess.run([sys.executable, "-c", _ORDERS_IN_ONE_INTERPRETER, json.dumps(orders)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout.splitlines()[-1]) == [], r.stdout
+
+
+@pytest.mark.long
+def test_sysid_modules_import_alone_in_any_order_in_fresh_interpreters():
+    """Each sysid module imports alone in a fresh interpreter (no order of imports is load-bearing)."""
+    for order in _sysid_import_orders():
+        r = subprocess.run([sys.executable, "-c", "; ".join(f"import logtool.sysid.{m}" for m in order)],
+                           capture_output=True, text=True)
+        assert r.returncode == 0, (order, r.stderr)
 
 
 def test_no_import_cycles_in_sysid():
