@@ -34,3 +34,19 @@ def shared_logs() -> Path:
     if not SHARED_LOGS.is_dir():
         pytest.skip(f"{SHARED_LOGS} is absent (real logs are not part of a user's clone)")
     return SHARED_LOGS
+
+
+# How many tests the session collected before any deselection (-m, -k, --deselect), kept only when it
+# collected the whole suite (pytest run with no paths: testpaths; nothing ignored, no --lf); then
+# tests/test_docs.py need not collect the suite again in a subprocess.
+WHOLE_SUITE_COUNT = pytest.StashKey[int]()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(session, config, items):
+    whole = (config.args_source is pytest.Config.ArgsSource.TESTPATHS
+             and not config.getoption("lf", default=False)
+             and not config.getoption("ignore", default=None)
+             and not config.getoption("ignore_glob", default=None))
+    if whole:
+        config.stash[WHOLE_SUITE_COUNT] = len(items)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from typer.testing import CliRunner
 
+from conftest import WHOLE_SUITE_COUNT
 from logtool.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -108,14 +109,22 @@ def test_every_documented_command_line_names_commands_and_options_that_exist():
     assert not problems, "\n".join(problems)
 
 
-def test_readme_quotes_the_number_of_tests_pytest_collects():
-    quoted = re.findall(r"about ([\d,]+) tests", README.read_text())
-    assert len(quoted) == 1, f"README.md should say 'about N tests' once, found {quoted}"
-    documented = int(quoted[0].replace(",", ""))
+def _collected_test_count(config) -> int:
+    """The number of tests of the suite: this session's, when it collected the whole suite, else a subprocess's."""
+    count = config.stash.get(WHOLE_SUITE_COUNT, None)
+    if count is not None:
+        return count
     r = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider",
                         str(ROOT / "tests")], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    collected = int(re.search(r"^(\d+) tests? collected", r.stdout, re.M).group(1))
+    return int(re.search(r"^(\d+) tests? collected", r.stdout, re.M).group(1))
+
+
+def test_readme_quotes_the_number_of_tests_pytest_collects(request):
+    quoted = re.findall(r"about ([\d,]+) tests", README.read_text())
+    assert len(quoted) == 1, f"README.md should say 'about N tests' once, found {quoted}"
+    documented = int(quoted[0].replace(",", ""))
+    collected = _collected_test_count(request.config)
     assert abs(documented - collected) <= COUNT_TOLERANCE * collected, (
         f"README.md says about {documented} tests, pytest collects {collected}: update the figure")
 
