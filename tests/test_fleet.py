@@ -48,23 +48,6 @@ def serial_dataset(fleet_dir, tmp_path_factory) -> Path:
     return ds
 
 
-@pytest.fixture(scope="module")
-def dask_cluster():
-    """One 2-worker local Dask cluster for the tests that ingest on an existing cluster.
-
-    Shared because a cluster's start and stop (worker processes that then import
-    logtool) take seconds; the tests leave it as they found it (a killed worker is
-    replaced by its nanny).  ``ingest``'s own cluster (``workers=``) is tested apart.
-    """
-    import logging
-
-    from distributed import LocalCluster
-
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      silence_logs=logging.ERROR) as cluster:
-        yield cluster
-
-
 def _rows(ds: Path) -> dict:
     """Every table's rows, sorted, as plain text (the dataset's content, whatever the file layout)."""
     out = {}
@@ -154,6 +137,23 @@ def test_a_run_killed_after_half_the_logs_resumes_to_the_same_dataset(fleet_dir,
     assert result.committed == N_LOGS - (N_LOGS // 2 - 1)
     assert _rows(ds) == _rows(serial_dataset)
     assert not any((ds / "_staging").iterdir())
+
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """One 2-worker local Dask cluster for the tests that ingest on an existing cluster.
+
+    Shared because a cluster's start and stop (worker processes that then import
+    logtool) take seconds; the tests leave it as they found it (a killed worker is
+    replaced by its nanny).  ``ingest``'s own cluster (``workers=``) is tested apart.
+    """
+    import logging
+
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
+                      silence_logs=logging.ERROR) as cluster:
+        yield cluster
 
 
 def test_a_worker_killed_mid_task_does_not_lose_the_log(fleet_dir, dask_cluster, tmp_path):
