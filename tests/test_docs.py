@@ -5,7 +5,8 @@ inline code span, in README.md, DEVELOPERS.md, sample_logs/README.md and
 docs/*.md) must name commands that exist and only options those commands have,
 as their ``--help`` shows them (the CLI's own text, whatever builds it).  Words
 that are not options (arguments, placeholders such as ``LOG...``, choice values)
-are not checked.
+are not checked; a placeholder for a command is written in capitals too
+(``logtool NAME ...``), since a lower-case word there is read as a command.
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ def command_line_problems(line: str) -> list[str]:
         path = (*path, words.pop(0))
         code, text = _help(path)
         if code != 0:
-            return [f"no command `{' '.join(('logtool', *path))}`"]
+            return [f"no command `{' '.join(('logtool', *path))}` (a placeholder is written in capitals)"]
     known = _options(text)
     return [f"`{' '.join(('logtool', *path))}` has no option {w.split('=')[0]}"
             for w in words if OPTION.fullmatch(w.split("=")[0]) and w.split("=")[0] not in known]
@@ -96,8 +97,11 @@ def test_the_checker_finds_the_command_lines_and_refuses_what_does_not_exist():
     assert not any(line.startswith("logtool simulation:") for line in lines)  # a message, not a command
     assert command_line_problems("logtool fleet query DATASET \"SQL\" [--format table|csv|json]") == []
     assert command_line_problems("logtool identify a.bin -o m.json --json --out=m.json") == []
-    assert command_line_problems("logtool nope --out x") == ["no command `logtool nope`"]
-    assert command_line_problems("logtool fleet nope") == ["no command `logtool fleet nope`"]
+    assert command_line_problems("logtool nope --out x") == [
+        "no command `logtool nope` (a placeholder is written in capitals)"]
+    assert command_line_problems("logtool fleet nope") == [
+        "no command `logtool fleet nope` (a placeholder is written in capitals)"]
+    assert not COMMAND.match("logtool NAME ...")  # a placeholder, not a command
     assert command_line_problems("logtool identify a.bin --nope 3 -q") == [
         "`logtool identify` has no option --nope", "`logtool identify` has no option -q"]
     assert command_line_problems("logtool --nope") == ["`logtool` has no option --nope"]
