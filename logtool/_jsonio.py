@@ -11,18 +11,20 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import hmac
 import json
 import math
 import os
 import shutil
 import stat
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
 
-from .errors import LogFormatError, OutputError, SchemaError
+from .errors import LogFormatError, LogtoolWarning, OutputError, SchemaError
 
 
 _SPECIAL = ((stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character device"),
@@ -101,13 +103,43 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def public_mode(path: str | os.PathLike, folder: bool = False) -> None:
+    """Give ``path`` the mode a new file (or folder) gets under the umask.
+
+    :func:`tempfile.mkstemp` and :func:`tempfile.mkdtemp` make private files
+    (0600, 0700); an output is the user's, with the permissions they chose.
+    """
+    os.chmod(path, (0o777 if folder else 0o666) & ~_umask())
+
+
+def _replace(src: Path, dst: Path) -> None:
+    """``os.replace(src, dst)``, a failure one :class:`OutputError` naming ``dst`` (not the temporary)."""
+    try:
+        os.replace(src, dst)
+    except OSError as exc:
+        what = "it is a folder" if dst.is_dir() and not dst.is_symlink() else (exc.strerror or str(exc))
+        raise OutputError(f"cannot write {dst}: {what}") from None
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
 
     On any exception the temporary file is removed and ``path`` is untouched.
+    The file gets the umask's mode (:func:`public_mode`).
     """
-    path = Path(path)
+    with atomic_paths(path, suffix=suffix) as (tmp,):
+        yield tmp
+
+
+def _temporary_beside(path: Path, suffix: str) -> Path:
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise OutputError(f"cannot write {path}: folder {folder} does not exist")
@@ -116,59 +148,180 @@ def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     os.close(fd)
-    tmp_path = Path(tmp)
+    return Path(tmp)
+
+
+def _refuse_non_file(path: Path) -> None:
+    """A destination that is a folder (or a FIFO, a device) is refused before any rename."""
     try:
-        yield tmp_path
-        os.replace(tmp_path, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp_path.unlink()
-        raise
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise OutputError(f"cannot write {path}: it is a folder, expected a file")
+    if not (stat.S_ISREG(st.st_mode) or stat.S_ISLNK(st.st_mode)):
+        raise OutputError(f"cannot write {path}: it is not a regular file")
 
 
-#: The file logtool leaves in a folder it wrote as a whole (``report --out``): what it wrote.
+@contextlib.contextmanager
+def atomic_paths(*paths: str | os.PathLike, suffix: str = "") -> Iterator[tuple[Path, ...]]:
+    """Yield one temporary path beside each of ``paths``; rename them onto ``paths`` when all are written.
+
+    Every temporary is written, and every destination checked (none may be a
+    folder), before the first rename, so a failure leaves each of ``paths`` as
+    it was.  The files get the umask's mode.
+    """
+    dests = [Path(p) for p in paths]
+    tmps: list[Path] = []
+    try:
+        for p in dests:
+            tmps.append(_temporary_beside(p, suffix))
+        yield tuple(tmps)
+        for p, t in zip(dests, tmps):
+            _refuse_non_file(p)
+            public_mode(t)
+        for p, t in zip(dests, tmps):
+            _replace(t, p)
+    finally:
+        for t in tmps:
+            with contextlib.suppress(OSError):
+                t.unlink()
+
+
+#: The file logtool leaves in a folder it wrote as a whole (``report --out``, ``evaluate --out``):
+#: what it wrote there, each file with its SHA-256.
 MARKER_NAME = ".logtool-output.json"
+MARKER_SCHEMA, MARKER_VERSION = "logtool.output", 2
+_MARKER_MAX_BYTES = 4 << 20  # a marker lists a report's files; anything larger is not ours
 
 
-def _folder_entries(path: Path) -> set[str]:
-    """Every file and folder under ``path``, as paths relative to it ("a", "a/b.png")."""
-    return {p.relative_to(path).as_posix() for p in path.rglob("*")}
+def _folder_entries(path: Path) -> dict[str, str]:
+    """Every entry under ``path`` (relative, "a/b.png") and its kind: "dir", "file", "link" or "other".
+
+    Read with ``lstat``: a symbolic link is an entry of its own and is never followed.
+    """
+    out: dict[str, str] = {}
+    stack = [("", path)]
+    while stack:
+        prefix, folder = stack.pop()
+        try:
+            items = list(os.scandir(folder))
+        except OSError as exc:
+            raise OutputError(f"cannot read {folder}: {exc.strerror or exc}") from None
+        for e in items:
+            rel = prefix + e.name
+            if e.is_symlink():
+                out[rel] = "link"
+            elif e.is_dir(follow_symlinks=False):
+                out[rel] = "dir"
+                stack.append((rel + "/", Path(e.path)))
+            else:
+                out[rel] = "file" if e.is_file(follow_symlinks=False) else "other"
+    return out
 
 
-def _marked_entries(path: Path) -> set[str] | None:
-    """What logtool's marker file in ``path`` says it wrote there, or None without a readable marker."""
+def _safe_name(rel: object) -> bool:
+    """A marker's name is a plain relative path inside the folder: no ``..``, ``.``, absolute or odd parts."""
+    if not isinstance(rel, str) or not rel or "\\" in rel or "\0" in rel or rel.startswith("/"):
+        return False
+    parts = rel.split("/")
+    return all(p not in ("", ".", "..") for p in parts)
+
+
+def _read_marker(path: Path) -> tuple[dict[str, str], list[str]] | None:
+    """The marker's ``(files -> sha256, folders)``, or None when there is no marker of logtool's."""
+    marker = path / MARKER_NAME
     try:
-        doc = json.loads((path / MARKER_NAME).read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        st = os.lstat(marker)
+        if not stat.S_ISREG(st.st_mode) or st.st_size > _MARKER_MAX_BYTES:
+            return None
+        doc = json.loads(marker.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
         return None
-    files = doc.get("files") if isinstance(doc, dict) else None
-    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+    if not isinstance(doc, dict) or doc.get("schema") != MARKER_SCHEMA or doc.get("schema_version") != MARKER_VERSION:
         return None
-    return set(files) | {MARKER_NAME}
+    files, folders = doc.get("files"), doc.get("folders", [])
+    if not isinstance(files, dict) or not isinstance(folders, list):
+        return None
+    return ({k: v for k, v in files.items() if isinstance(v, str)},
+            [f for f in folders if isinstance(f, str)])
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _proven_entries(path: Path, entries: dict[str, str]) -> tuple[set[str], list[str]]:
+    """What in ``path`` logtool can prove it wrote, and what its marker lists but cannot be proven.
+
+    A file is proven when the marker names it by a safe relative name, it is a
+    regular file reached through real folders (no link on the way) and its
+    SHA-256 is the one recorded; a folder when the marker names it and it is a
+    real folder.  The marker itself counts as logtool's when it is one.
+    """
+    marked = _read_marker(path)
+    if marked is None:
+        return set(), []
+    files, folders = marked
+    proven, unproven = {MARKER_NAME}, []
+    for rel, digest in files.items():
+        ok = _safe_name(rel) and rel != MARKER_NAME and entries.get(rel) == "file" and all(
+            entries.get("/".join(rel.split("/")[:i])) == "dir" for i in range(1, rel.count("/") + 1))
+        try:
+            ok = ok and hmac.compare_digest(_sha256(path / rel), digest)
+        except OSError:
+            ok = False
+        (proven.add if ok else unproven.append)(rel)
+    for rel in folders:
+        if _safe_name(rel) and entries.get(rel) == "dir":
+            proven.add(rel)
+    return proven, sorted(unproven)
 
 
 def _user_entries(path: Path) -> list[str]:
-    """What in the existing folder ``path`` logtool did not write (empty: it may be replaced)."""
+    """What in the existing folder ``path`` logtool cannot prove it wrote (empty: it may be replaced)."""
     entries = _folder_entries(path)
-    if not entries:
-        return []
-    ours = _marked_entries(path) or set()
-    # a folder of ours counts as ours when all it holds is ours
-    return sorted(e for e in entries if e not in ours)
+    proven, _ = _proven_entries(path, entries)
+    return sorted(e for e in entries if e not in proven)
+
+
+def _shown(names: list[str]) -> str:
+    return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
 
 
 def check_output_dir(path: str | os.PathLike, overwrite: bool = False) -> None:
-    """Refuse now what :func:`atomic_dir` would refuse at the end (a folder of the user's)."""
+    """Refuse now what :func:`atomic_dir` would refuse at the end (a link, a file, a folder of the user's)."""
     path = Path(path)
+    if path.is_symlink():
+        raise OutputError(f"--out {path}: is a symbolic link (to {os.readlink(path)}); logtool does not write "
+                          "through links: give the folder itself or a new name")
     if path.exists() and not path.is_dir():
         raise OutputError(f"cannot write {path}: it is a file, expected a folder")
     user = _user_entries(path) if path.is_dir() else []
     if user and not overwrite:
-        shown = ", ".join(user[:3]) + (f" and {len(user) - 3} more" if len(user) > 3 else "")
         raise OutputError(
-            f"--out {path}: the folder holds files logtool did not write ({shown}); "
+            f"--out {path}: the folder holds files logtool cannot prove it wrote ({_shown(user)}); "
             "choose a new or empty folder, or pass --overwrite to write logtool's files "
             "into it and keep the others")
+
+
+def _write_marker(tmp: Path) -> None:
+    """Record in ``tmp``'s marker every file (with its SHA-256) and folder written there."""
+    entries = _folder_entries(tmp)
+    odd = sorted(e for e, kind in entries.items() if kind not in ("file", "dir"))
+    if odd:
+        raise OutputError(f"cannot write {tmp}: {_shown(odd)} is not a regular file")
+    doc = {"schema": MARKER_SCHEMA, "schema_version": MARKER_VERSION,
+           "files": {e: _sha256(tmp / e) for e in sorted(entries) if entries[e] == "file"},
+           "folders": sorted(e for e in entries if entries[e] == "dir")}
+    (tmp / MARKER_NAME).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    public_mode(tmp / MARKER_NAME)
 
 
 @contextlib.contextmanager
@@ -176,43 +329,64 @@ def atomic_dir(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Pat
     """Yield a temporary folder beside ``path``; put it in place on success.
 
     The folder is replaced as a whole (one rename) when it does not exist, is
-    empty, or holds only what logtool wrote there (the files its marker file
-    :data:`MARKER_NAME` lists; the marker is written here).  A folder that
-    holds anything else is the user's: it is refused with an
-    :class:`OutputError` naming what it holds, unless ``overwrite``, in which
-    case only logtool's own files are put into it (replacing those of the same
-    names, and those its previous marker lists) and everything else is left
-    as it was.  Nothing of the user's is ever deleted.
+    empty, or holds only what logtool can prove it wrote there (the files its
+    marker :data:`MARKER_NAME` lists with their SHA-256, matched now; the
+    marker is written here).  A folder that holds anything else is the user's:
+    it is refused with an :class:`OutputError` naming what it holds, unless
+    ``overwrite``, in which case only logtool's files are put into it
+    (:func:`_merge_into`) and everything else is left as it was.  A path that
+    is a symbolic link is refused.  The folder and its files get the umask's
+    mode.
     """
     path = Path(path)
     parent = path.parent if str(path.parent) else Path(".")
     check_output_dir(path, overwrite)
-    user = _user_entries(path) if path.is_dir() else []
     try:
         parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
+        public_mode(tmp, folder=True)
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         yield tmp
-        written = sorted(_folder_entries(tmp))
-        (tmp / MARKER_NAME).write_text(
-            json.dumps({"schema": "logtool.output", "schema_version": 1, "files": written}, indent=1)
-            + "\n", encoding="utf-8")
-        if not user:
-            old = None
-            if path.exists():
-                old = parent / f".{path.name}.old.{os.getpid()}"
-                os.replace(path, old)
-            os.replace(tmp, path)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
-        else:
+        _write_marker(tmp)
+        check_output_dir(path, overwrite)  # again: the folder may have changed during the work
+        _warn_unproven(path)
+        if path.is_dir() and _user_entries(path):
             _merge_into(tmp, path)
-            shutil.rmtree(tmp, ignore_errors=True)
-    except BaseException:
+        else:
+            _swap_in(tmp, path, parent)
+    finally:
         shutil.rmtree(tmp, ignore_errors=True)
-        raise
+
+
+def _swap_in(tmp: Path, path: Path, parent: Path) -> None:
+    """Put ``tmp`` in place of ``path`` (absent, empty or all logtool's) with renames.
+
+    The previous folder is moved aside first and removed only once the new
+    one is in place; a failed rename puts it back.
+    """
+    try:
+        old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old.", dir=parent)) if path.exists() else None
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    try:
+        if old is not None:
+            os.replace(path, old / "previous")
+        os.replace(tmp, path)
+    except OSError as exc:
+        if old is not None and (old / "previous").exists():
+            with contextlib.suppress(OSError):
+                os.replace(old / "previous", path)  # put the previous output back
+        if old is not None and (old / "previous").exists():
+            raise OutputError(f"cannot write {path}: {exc.strerror or exc}; the previous output "
+                              f"is in {old / 'previous'}") from None
+        if old is not None:
+            with contextlib.suppress(OSError):
+                old.rmdir()
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def check_writable(path: str | os.PathLike, what: str = "--out", folder: bool = False) -> Path:
@@ -251,25 +425,44 @@ def check_writable(path: str | os.PathLike, what: str = "--out", folder: bool = 
 def _merge_into(tmp: Path, path: Path) -> None:
     """Move logtool's files from ``tmp`` into the user's folder ``path``, file by file.
 
-    Files of the previous run (its marker's list) that this run did not write
-    again are removed; nothing else of the folder is touched.
+    Every destination is checked before the first rename (a folder where a
+    file goes, a file or a link where a folder goes: refused, nothing written).
+    A file of the same name is replaced (the user passed ``--overwrite``);
+    files of the previous run that logtool can prove it wrote (the marker's
+    SHA-256 matched) and did not write again are removed; nothing else of the
+    folder is touched.  The marker is renamed last.
     """
-    before = (_marked_entries(path) or set()) - {MARKER_NAME}
+    entries = _folder_entries(path)
+    proven, _ = _proven_entries(path, entries)
     new = _folder_entries(tmp)
-    for rel in sorted(new):
-        src, dst = tmp / rel, path / rel
-        if src.is_dir():
-            if dst.exists() and not dst.is_dir():
-                raise OutputError(f"cannot write {dst}: it is a file, expected a folder")
-            dst.mkdir(parents=True, exist_ok=True)
-        else:
-            if dst.is_dir():
-                raise OutputError(f"cannot write {dst}: it is a folder, expected a file")
-            os.replace(src, dst)
-    for rel in sorted(before - new, reverse=True):  # files first, then their (empty) folders
+    kinds = {"file": "a file", "dir": "a folder", "link": "a symbolic link", "other": "not a regular file"}
+    clash = [f"{rel} is {kinds[entries[rel]]}, expected {kinds[kind]}" for rel, kind in sorted(new.items())
+             if rel in entries and entries[rel] != kind]
+    if clash:
+        raise OutputError(f"cannot write into {path}: {_shown(clash)}; nothing was written")
+    try:
+        for rel in sorted(r for r, kind in new.items() if kind == "dir"):
+            (path / rel).mkdir(exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot write into {path}: {exc.strerror or exc}") from None
+    for rel in sorted(r for r, kind in new.items() if kind == "file" and r != MARKER_NAME):
+        _replace(tmp / rel, path / rel)
+    _replace(tmp / MARKER_NAME, path / MARKER_NAME)
+    for rel in sorted(proven - set(new), reverse=True):  # files first, then their (empty) folders
         stale = path / rel
         with contextlib.suppress(OSError):
-            stale.rmdir() if stale.is_dir() else stale.unlink()
+            stale.rmdir() if entries.get(rel) == "dir" else stale.unlink()
+
+
+def _warn_unproven(path: Path) -> None:
+    """Name what the marker in ``path`` lists but logtool cannot prove it wrote: it is left as it is."""
+    if not path.is_dir() or path.is_symlink():
+        return
+    _, unproven = _proven_entries(path, _folder_entries(path))
+    if unproven:
+        warnings.warn(f"{path / MARKER_NAME} lists {_shown(unproven)}, which logtool cannot prove it wrote "
+                      "there (outside the folder, changed, or not a file): left as it is", LogtoolWarning,
+                      stacklevel=3)
 
 
 def output_dir(path: str | os.PathLike, what: str = "--out") -> Path:

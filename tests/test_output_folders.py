@@ -90,7 +90,7 @@ def test_report_replaces_its_own_folder_and_an_empty_one(tmp_path):
 
 
 def test_evaluate_and_identify_write_only_their_files(tmp_path, seed_log):
-    """evaluate --out and identify --each --out add their files and keep the user's."""
+    """identify --each --out and evaluate --out --overwrite add their files and keep the user's."""
     out = tmp_path / "mine"
     _user_files(out)
     r = runner.invoke(app, ["identify", str(seed_log), "--each", "--out", str(out)])
@@ -98,7 +98,11 @@ def test_evaluate_and_identify_write_only_their_files(tmp_path, seed_log):
     model = out / f"{seed_log.stem}.model.json"
     assert model.exists()
     _assert_user_files_intact(out)
+    # evaluate refuses a folder of the user's, as report does; --overwrite writes into it and keeps the rest
     r = runner.invoke(app, ["evaluate", str(model), str(seed_log), "--out", str(out)])
+    assert r.exit_code == 1 and "--overwrite" in r.stderr and "notes.txt" in r.stderr, r.stderr
+    assert not (out / "results.json").exists()
+    r = runner.invoke(app, ["evaluate", str(model), str(seed_log), "--out", str(out), "--overwrite"])
     assert r.exit_code == 0, r.stderr
     assert (out / "results.json").exists() and (out / "results.csv").exists()
     _assert_user_files_intact(out)

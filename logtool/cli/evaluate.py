@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from .._jsonio import check_writable
+from .._jsonio import check_output_dir, check_writable
 from ..control.registry import default_names
 from ..errors import LogFormatError
 from ..replay.batch import table_rows
@@ -107,6 +107,8 @@ def evaluate(
     config: Optional[Path] = typer.Option(None, "--config", readable=False, help="JSON of controller parameters and a 'replay' section."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel processes."),
     out: Path = typer.Option(..., "--out", "-o", help="Output folder for results.json and results.csv."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Write into an --out folder that holds other files "
+                                                              "(they are kept)."),
     controller: Optional[str] = typer.Option(None, "--controller", parser=Choices(controller_names),
                                              help="Controller label for the flight logs."),
     load_channel: Optional[str] = typer.Option(None, "--load-channel", help="Load PWM field, e.g. RCIN.C7."),
@@ -141,6 +143,7 @@ def evaluate(
                       load_channel=load_channel, disturbance=disturbance, horizons=horizons, force=force, boot=boot,
                       timing=timing, plant=plant, plant_ts=plant_ts)
     check_writable(out, folder=True)
+    check_output_dir(out, overwrite=overwrite)  # before the work, not after it
     err = Console(stderr=True)
     with Progress(TextColumn("evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=err, transient=True, disable=not stderr_is_terminal()) as bar:
@@ -151,7 +154,7 @@ def evaluate(
 
         doc = run_batch([str(p) for p in (inputs or ())], s, jobs=jobs, progress=progress,
                         argv=["logtool", *sys.argv[1:]])
-    jpath, cpath = write_results(doc, out)
+    jpath, cpath = write_results(doc, out, overwrite=overwrite)
     if as_json:
         print_json(doc["records"], jpath, cpath)
     else:

@@ -741,9 +741,6 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
                                        max_replays=max_replays, series_reader=series_reader, jobs=jobs)
     try:
         with atomic_dir(out, overwrite=overwrite) as tmp:
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report is for reading
             (tmp / "figures").mkdir()
             for name, png in figures.items():
                 (tmp / "figures" / name).write_bytes(png)

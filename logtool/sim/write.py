@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 from .. import __version__
-from .._jsonio import atomic_path
+from .._jsonio import atomic_paths
 from ..errors import OutputError
 from ..formats.truth import SCHEMA as TRUTH_SCHEMA
 from ..formats.truth import VERSION as TRUTH_VERSION
@@ -95,9 +95,9 @@ def write_flight(flight: SimulatedFlight, path: str | os.PathLike) -> tuple[Path
         raise OutputError(f"cannot write {path}: it is a directory")
     writer = build_log(flight)
     payload = TruthFile.from_dict(truth_dict(flight, path.name))
-    with atomic_path(path) as tmp:
+    with atomic_paths(path, truth_path) as (tmp, tmp_truth):  # both written before either is renamed
         writer.save(tmp)
-        write_truth_file(payload, truth_path)
+        write_truth_file(payload, tmp_truth)
     with contextlib.suppress(OSError):
         _public_mode(truth_path)
     return path, truth_path

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from .. import __version__
-from .._jsonio import atomic_path, output_dir, sha256_file, to_jsonable
+from .._jsonio import atomic_dir, sha256_file, to_jsonable
 from .._parallel import check_jobs, run_jobs
 from ..control.registry import check_name, make_config, names as controller_names
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
@@ -284,15 +284,19 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
     }
 
 
-def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
-    """``results.json`` and ``results.csv`` in ``out_dir``, each atomically."""
-    out = output_dir(out_dir)
-    jpath, cpath = out / "results.json", out / "results.csv"
-    with atomic_path(cpath) as tmp:
-        with open(tmp, "w", newline="", encoding="utf-8") as f:
+def write_results(doc: dict, out_dir: str | os.PathLike, overwrite: bool = False) -> tuple[Path, Path]:
+    """``results.json`` and ``results.csv`` in ``out_dir``, both or neither.
+
+    The folder is written as a whole (:func:`logtool._jsonio.atomic_dir`): a
+    folder holding files logtool cannot prove it wrote is refused unless
+    ``overwrite``, which writes the two files into it and keeps the others.
+    """
+    out = Path(out_dir)
+    with atomic_dir(out, overwrite=overwrite) as tmp:
+        with open(tmp / "results.csv", "w", newline="", encoding="utf-8") as f:
             w = csv.DictWriter(f, fieldnames=list(RECORD_KEYS))
             w.writeheader()
             for r in doc["records"]:
                 w.writerow({k: ("" if to_jsonable(r.get(k)) is None else to_jsonable(r.get(k))) for k in RECORD_KEYS})
-        write_results_file(ResultsFile.from_dict(doc), jpath)
-    return jpath, cpath
+        write_results_file(ResultsFile.from_dict(doc), tmp / "results.json")
+    return out / "results.json", out / "results.csv"
