@@ -106,8 +106,10 @@ def query_cmd(
     fmt: str = typer.Option("table", "--format", parser=Choices(FORMATS),
                             help="table (rich), csv, or json (a list of row objects)."),
     as_json: bool = typer.Option(False, "--json", help="Print the rows as JSON (a list of row objects): --format json."),
+    unsafe: bool = typer.Option(False, "--unsafe", help="The full DuckDB: read and write any file, COPY, ATTACH, "
+                                                        "extensions (default: SELECT over the dataset only)."),
 ) -> None:
-    """Run SQL over the dataset's tables with DuckDB.
+    """Run SQL over the dataset's tables with DuckDB (read-only, the dataset's files only, unless --unsafe).
 
     Example:
 
@@ -119,7 +121,7 @@ def query_cmd(
     if as_json and fmt not in ("table", "json"):
         raise ConfigError(f"--json with --format {fmt}: --json is --format json, give one of them")
     fmt = "json" if as_json else fmt
-    names, rows = run_query(dataset, sql)
+    names, rows = run_query(dataset, sql, unsafe=unsafe)
     rows = [[_cell(v) for v in r] for r in rows]
     if fmt == "json":
         typer.echo(json.dumps([dict(zip(names, r)) for r in rows], indent=1, allow_nan=False))

@@ -6,6 +6,12 @@ Parquet files (Hive partitions ``vehicle`` and ``date`` as text columns),
 keeping only the rows of committed logs (:mod:`logtool.fleet.dataset`), and
 ``committed``, the commit markers.  A table no log has rows in yet is an
 empty view with its documented columns.
+
+The connection is locked down unless ``unsafe`` (:func:`lock_down`): once the
+views exist, DuckDB may read files only inside the dataset's folder, may not
+install or load extensions, and its configuration is locked; a query is run
+only when each of its statements is a ``SELECT`` (or ``EXPLAIN``), so that it
+writes nothing (no ``COPY``, ``ATTACH``, ``EXPORT``, ``INSTALL``).
 """
 
 from __future__ import annotations
@@ -24,8 +30,40 @@ def _sql_str(text: str) -> str:
     return "'" + str(text).replace("'", "''") + "'"
 
 
-def connect(dataset: str | os.PathLike) -> duckdb.DuckDBPyConnection:
-    """A DuckDB connection with the dataset's views (see the module docstring)."""
+#: What a query may hold when not ``unsafe``: statements that read (and so write nothing).
+READ_STATEMENTS = ("SELECT", "EXPLAIN")
+
+#: The settings of a locked connection, set once the views exist (the last locks them).
+_LOCK_DOWN = ("SET enable_external_access = false", "SET autoinstall_known_extensions = false",
+              "SET autoload_known_extensions = false", "SET python_enable_replacements = false",
+              "SET lock_configuration = true")
+
+
+def lock_down(con: duckdb.DuckDBPyConnection, root: Path) -> None:
+    """Let ``con`` read files only under the dataset folder ``root``; no extensions; configuration locked."""
+    folder = os.path.join(os.path.abspath(root), "")
+    con.execute(f"SET allowed_directories = [{_sql_str(folder)}]")
+    for setting in _LOCK_DOWN:
+        con.execute(setting)
+
+
+def check_read_only(con: duckdb.DuckDBPyConnection, sql: str) -> None:
+    """Refuse ``sql`` unless each of its statements only reads (:data:`READ_STATEMENTS`)."""
+    try:
+        statements = con.extract_statements(sql)
+    except duckdb.Error as exc:
+        raise ConfigError(f"query refused by DuckDB: {' '.join(str(exc).split())}") from None
+    for st in statements:
+        kind = str(st.type).rsplit(".", 1)[-1]
+        if kind not in READ_STATEMENTS:
+            words = str(getattr(st, "query", "")).split()
+            word = words[0].upper() if words else kind
+            raise ConfigError(f"query refused: {word} is not a read (fleet query runs "
+                              f"{' and '.join(READ_STATEMENTS)} over the dataset only; --unsafe for the full DuckDB)")
+
+
+def connect(dataset: str | os.PathLike, unsafe: bool = False) -> duckdb.DuckDBPyConnection:
+    """A DuckDB connection with the dataset's views (see the module docstring), locked unless ``unsafe``."""
     ds = Dataset.open(dataset)
     con = duckdb.connect(":memory:")
     con.execute("SET TimeZone = 'UTC'")
@@ -47,21 +85,34 @@ def connect(dataset: str | os.PathLike) -> duckdb.DuckDBPyConnection:
         else:
             con.register(f"_empty_{table}", arrow_schema(table, with_partitions=True).empty_table())
             con.execute(f"CREATE VIEW {table} AS SELECT * FROM _empty_{table}")
+    if not unsafe:
+        lock_down(con, Path(ds.root))
     return con
 
 
-def run_query(dataset: str | os.PathLike, sql: str) -> tuple[list[str], list[tuple]]:
-    """``(column names, rows)`` of ``sql`` over the dataset; a bad query is a :class:`ConfigError`."""
-    con = connect(dataset)
+def _refused(exc: duckdb.Error) -> ConfigError:
+    first = " ".join(str(exc).split())
+    if isinstance(exc, duckdb.PermissionException):
+        return ConfigError(f"query refused: it reaches outside the dataset ({first}); --unsafe for the full DuckDB")
+    return ConfigError(f"query refused by DuckDB: {first}")
+
+
+def run_query(dataset: str | os.PathLike, sql: str, unsafe: bool = False) -> tuple[list[str], list[tuple]]:
+    """``(column names, rows)`` of ``sql`` over the dataset; a bad query is a :class:`ConfigError`.
+
+    Without ``unsafe`` the query may only read the dataset (the module docstring).
+    """
+    con = connect(dataset, unsafe=unsafe)
     try:
+        if not unsafe:
+            check_read_only(con, sql)
         cur = con.execute(sql)
         if cur.description is None:
             return [], []
         names = [d[0] for d in cur.description]
         return names, cur.fetchall()
     except duckdb.Error as exc:
-        first = " ".join(str(exc).split())
-        raise ConfigError(f"query refused by DuckDB: {first}") from None
+        raise _refused(exc) from None
     finally:
         con.close()
 
@@ -72,6 +123,6 @@ def read_table(dataset: str | os.PathLike, sql: str):
     try:
         return con.execute(sql).df()
     except duckdb.Error as exc:
-        raise ConfigError(f"query refused by DuckDB: {' '.join(str(exc).split())}") from None
+        raise _refused(exc) from None
     finally:
         con.close()
