@@ -318,3 +318,70 @@ def test_evaluate_results_get_the_umasks_mode(tmp_path):
         os.umask(old)
     for name in ("results.json", "results.csv"):
         assert ((tmp_path / "ev" / name).stat().st_mode & 0o777) == 0o644
+
+
+# -- sidecars: a damaged one is said, a load that is not a mass is refused -----------------------------------
+
+
+@pytest.fixture
+def flight(tmp_path):
+    """A copy of a simulated sample flight (logtool's own) with its sidecar, to damage."""
+    import shutil
+
+    from conftest import SAMPLE_LOGS
+
+    log = tmp_path / "flight.bin"
+    shutil.copy(SAMPLE_LOGS / "pid_300g_s1.bin", log)
+    shutil.copy(SAMPLE_LOGS / "pid_300g_s1.truth.json", tmp_path / "flight.truth.json")
+    return log
+
+
+@pytest.mark.parametrize("damage, why", [("truncated", "not valid JSON"), ("empty", "is empty"),
+                                         ("blank", "is empty"), ("list", "holds a JSON list"),
+                                         ("deep", "nested too deeply"), ("binary", "cannot be read")])
+def test_damaged_sidecar_is_a_warning_naming_it(flight, damage, why):
+    from logtool.io.sidecar import sidecar_labels
+
+    sc = flight.with_name("flight.truth.json")
+    assert sidecar_labels(flight) == {"controller": "pid", "load_kg": 0.3}
+    text = sc.read_text()
+    sc.write_bytes({"truncated": text[: len(text) // 2].encode(), "empty": b"", "blank": b" \n",
+                    "list": b"[1, 2]", "deep": b"[" * 100000 + b"]" * 100000,
+                    "binary": b"\xff\xfe\x00garbage"}[damage])
+    with pytest.warns(LogtoolWarning, match=why) as caught:
+        assert sidecar_labels(flight) == {}
+    assert str(sc) in str(caught[0].message) and "labels" in str(caught[0].message)
+
+
+def test_truncated_sidecar_is_said_on_stderr_by_evaluate(flight, tmp_path):
+    sc = flight.with_name("flight.truth.json")
+    sc.write_text(sc.read_text()[:100])
+    r = runner.invoke(app, ["evaluate", str(flight), "--out", str(tmp_path / "ev")])
+    assert r.exit_code == 0, r.stderr
+    assert any(line.startswith("logtool: warning: ") and "flight.truth.json" in line and "labels" in line
+               for line in r.stderr.splitlines()), r.stderr
+
+
+@pytest.mark.parametrize("load", [-1, 1e308, 1e4, "0.3", True])
+@pytest.mark.parametrize("schema", [True, False])
+def test_sidecar_load_that_is_not_a_mass_is_refused(flight, load, schema):
+    """load_kg -1 or 1e308 (and a string, a bool, over a tonne), in logtool's sidecar and in another tool's."""
+    from logtool.errors import SchemaError
+    from logtool.io.sidecar import sidecar_labels
+
+    sc = flight.with_name("flight.truth.json")
+    doc = json.loads(sc.read_text()) if schema else {"controller": "pid"}
+    doc["load_kg"] = load
+    sc.write_text(json.dumps(doc))
+    with pytest.raises(SchemaError, match="load_kg") as exc:
+        sidecar_labels(flight)
+    assert "flight.truth.json" in str(exc.value)
+
+
+def test_sidecar_load_at_the_bounds_is_read(flight):
+    from logtool.io.sidecar import sidecar_labels
+
+    sc = flight.with_name("flight.truth.json")
+    for load in (0, 0.4, 1000):
+        sc.write_text(json.dumps({"controller": "pid", "load_kg": load}))
+        assert sidecar_labels(flight) == {"controller": "pid", "load_kg": float(load)}

@@ -23,6 +23,18 @@ SCHEMA = "logtool.truth"
 VERSION = 1
 MIGRATES_FROM: tuple = ()
 
+#: The largest payload a sidecar may label (kg): the seed's loads are 0.3 and 0.4 kg, and no
+#: delivery quadrotor lifts a tonne; a larger value is a damaged file, not a load.
+MAX_LOAD_KG = 1000.0
+
+
+def load_mass_kg(where: str, v) -> float:
+    """``v`` as a payload mass: a finite number of kg in ``0..MAX_LOAD_KG``, else a :class:`SchemaError`."""
+    load = finite(where, v)
+    if not 0.0 <= load <= MAX_LOAD_KG:
+        raise SchemaError(f"{where} = {v!r}: expected a load mass 0..{MAX_LOAD_KG:g} kg")
+    return load
+
 
 @dataclass(frozen=True)
 class TruthController:
@@ -89,7 +101,7 @@ class TruthFile:
         """Required: ``load_kg``, ``controller`` (name, params, ts_s), ``config``; each missing one named."""
         obj("sidecar", d, "a JSON object")
         d = body(d)
-        load = finite("load_kg", need(d, "load_kg", "sidecar", "the load carried, load_kg (kg)"))
+        load = load_mass_kg("load_kg", need(d, "load_kg", "sidecar", "the load carried, load_kg (kg)"))
         ctrl = TruthController.from_dict(need(d, "controller", "sidecar", "the controller that flew"))
         cfg = obj("config", need(d, "config", "sidecar", "the simulator's configuration"), "an object")
         opt = {k: finite(k, d.get(k), null_ok=True) for k in ("release_t_s", "load_leaves_t_s", "reference_m")}

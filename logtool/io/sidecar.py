@@ -2,8 +2,12 @@
 
 What the replay and the flight scores take from it: the labels
 (``controller``, ``load_kg``), the PID gains that flew the log, the
-vehicle's mass.  An absent or unreadable sidecar is no sidecar (None or an
-empty dict): the labels are then ``unknown``, never a guess.  A sidecar that
+vehicle's mass.  An absent sidecar is no sidecar (None or an empty dict): the
+labels are then ``unknown``, never a guess.  A sidecar that is there but
+cannot be read (empty, truncated, not JSON, not an object) is no sidecar too,
+with a :class:`~logtool.errors.LogtoolWarning` naming it: the flight's labels
+are lost, and the user is told.  A ``load_kg`` that is not a mass (negative,
+over :data:`~logtool.formats.truth.MAX_LOAD_KG`, not finite) is refused.  A sidecar that
 declares the simulator's schema (``logtool.truth``) is read through
 :mod:`logtool.formats.truth`: one that lacks a required key is refused
 (:class:`~logtool.errors.SchemaError` naming the file and the key); one
@@ -14,10 +18,15 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 
+from ..errors import LogtoolWarning, SchemaError
 from ..formats.truth import SCHEMA as TRUTH_SCHEMA
-from ..formats.truth import truth_file_of
+from ..formats.truth import load_mass_kg, truth_file_of
+
+#: A sidecar holds a flight's labels and configuration: a few kB.  A larger file is not one.
+MAX_SIDECAR_BYTES = 16 << 20
 
 
 def sidecar_path(path) -> Path | None:
@@ -34,14 +43,44 @@ def read_sidecar(path) -> dict | None:
     sc = sidecar_path(path)
     if sc is None:
         return None
-    try:
-        doc = json.loads(sc.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    if not isinstance(doc, dict):
+    doc = _parse(sc)
+    if doc is None:
         return None
     if doc.get("schema") == TRUTH_SCHEMA:
         return truth_file_of(sc, doc).to_dict()
+    return doc
+
+
+def _lost(sc: Path, why: str) -> None:
+    warnings.warn(f"{sc}: sidecar {why}; its labels (controller, load_kg) are not used", LogtoolWarning,
+                  stacklevel=4)
+
+
+def _parse(sc: Path) -> dict | None:
+    """The JSON object in the sidecar ``sc``, or None with a warning naming it and why."""
+    try:
+        size = sc.stat().st_size
+        if size > MAX_SIDECAR_BYTES:
+            _lost(sc, f"is {size} bytes, over {MAX_SIDECAR_BYTES} (not a sidecar)")
+            return None
+        text = sc.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        _lost(sc, f"cannot be read ({getattr(exc, 'strerror', None) or exc})")
+        return None
+    if not text.strip():
+        _lost(sc, "is empty")
+        return None
+    try:
+        doc = json.loads(text)
+    except RecursionError:
+        _lost(sc, "is nested too deeply")
+        return None
+    except ValueError as exc:
+        _lost(sc, f"is not valid JSON (truncated? {exc})")
+        return None
+    if not isinstance(doc, dict):
+        _lost(sc, f"holds a JSON {type(doc).__name__}, expected an object")
+        return None
     return doc
 
 
@@ -74,8 +113,11 @@ def sidecar_labels(path) -> dict:
     if isinstance(ctrl, str):
         out["controller"] = ctrl
     load = _find_key(doc, ("load_kg",))
-    if isinstance(load, (int, float)) and not isinstance(load, bool):
-        out["load_kg"] = float(load)
+    if load is not None:
+        try:
+            out["load_kg"] = load_mass_kg("load_kg", load)
+        except SchemaError as exc:
+            raise SchemaError(f"{sidecar_path(path)}: {exc}") from None
     return out
 
 
