@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from conftest import SAMPLE_LOGS
-from logtool.errors import ConfigError, LogFormatError
+from logtool.errors import ConfigError, LogFormatError, OutputError
 
 LOG = SAMPLE_LOGS / "pid_300g_s1.bin"
 
@@ -86,7 +86,10 @@ def test_write_results_keeps_the_folder(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         doc = run_batch([str(LOG)], _settings())
-    jpath, cpath = write_results(doc, out)
+    with pytest.raises(OutputError, match="mine.txt"):  # a folder of the user's: refused, as by report
+        write_results(doc, out)
+    assert sorted(p.name for p in out.iterdir()) == ["mine.txt"]
+    jpath, cpath = write_results(doc, out, overwrite=True)
     assert (out / "mine.txt").read_text() == "the user's"
     back = json.loads(jpath.read_text())
     assert back["schema"] == "logtool.results" and len(back["records"]) == len(doc["records"])
