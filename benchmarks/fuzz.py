@@ -60,6 +60,7 @@ import math
 import os
 import resource
 import select
+import shutil
 import signal
 import struct
 import sys
@@ -394,6 +395,56 @@ def mutate(seeds, rng, single_fmt: bool):
     return bytes(data), ops, False
 
 
+# ----------------------------------------------------------------------------- timeline operators
+TIMELINE_OPS = ("concat", "reboots")
+#: the timeline operators' windows are larger: the hangs they look for grow with the log
+TIMELINE_WINDOWS = (48000, 400000, 2000000)
+
+
+def _time_types(msgs, types) -> set:
+    """Types whose first field is ``TimeUS`` (a ``Q``), from the case's FMT messages."""
+    out = set()
+    for m, t in zip(msgs, types):
+        if t == FMT_TYPE and len(m) == FMT_LEN:
+            ft, _, _, f, cols = FMT_STRUCT.unpack(m[3:])
+            if f[:1] == b"Q" and cols.split(b",")[0].rstrip(b"\0") == b"TimeUS":
+                out.add(ft)
+    return out
+
+
+def reboots(msgs, types, rng) -> list:
+    """Time stamps stepped back (a reboot) at many places: after each cut, TimeUS restarts near 0."""
+    timed = _time_types(msgs, types)
+    idx = [i for i, t in enumerate(types) if t in timed and len(msgs[i]) >= 11]
+    if len(idx) < 2:
+        return msgs
+    cuts = set(int(c) for c in rng.integers(1, len(idx), int(rng.choice([2, 5, 20, 100, 500]))))
+    out, offset = list(msgs), 0
+    for n, i in enumerate(idx):
+        t = struct.unpack_from("<Q", out[i], 3)[0]
+        if n in cuts:
+            offset = t - int(rng.integers(0, 2_000_000))  # the new boot's clock starts within 2 s
+        b = bytearray(out[i])
+        struct.pack_into("<Q", b, 3, max(0, t - offset))
+        out[i] = bytes(b)
+    return out
+
+
+def mutate_timeline(seeds, rng):
+    """A timeline mutant: two logs spliced into one file (each with its definitions), time stepped back."""
+    a = seeds[int(rng.integers(0, len(seeds)))]
+    msgs, types = compact(a, rng, int(rng.choice(TIMELINE_WINDOWS)))
+    msgs, types = list(msgs), list(types)
+    ops = [str(o) for o in rng.choice(TIMELINE_OPS, size=int(rng.integers(1, 3)), replace=False)]
+    if "concat" in ops:
+        b = seeds[int(rng.integers(0, len(seeds)))]
+        bm, bt = compact(b, rng, int(rng.choice(TIMELINE_WINDOWS)))
+        msgs, types = msgs + list(bm), types + list(bt)
+    if "reboots" in ops:
+        msgs = reboots(msgs, types, rng)
+    return b"".join(msgs), ops, False
+
+
 # ----------------------------------------------------------------------------- one case
 STAGE = ["start"]  # where the running case is (read_log, or after it)
 
@@ -499,8 +550,12 @@ def run_case(data: bytes, workdir: str) -> dict:
 
 
 
-def _worker(rfd: int, wfd: int, workdir: str) -> None:
-    """A forked worker: read cases (8-byte length, bytes) from ``rfd``, write one JSON line each."""
+def _worker(rfd: int, wfd: int, workdir: str, runner=None) -> None:
+    """A forked worker: read cases (8-byte length, bytes) from ``rfd``, write one JSON line each.
+
+    ``runner(data, workdir) -> outcome`` runs a case (default :func:`run_case`, the log mode).
+    """
+    runner = runner or run_case
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver stops the workers
     code = 0
     try:
@@ -510,7 +565,7 @@ def _worker(rfd: int, wfd: int, workdir: str) -> None:
                 break
             data = _read_exact(rfd, struct.unpack("<Q", head)[0]) or b""
             try:
-                out = run_case(data, workdir)
+                out = runner(data, workdir)
             except MemoryError:
                 out = {"cls": "memory", "exc": "MemoryError"}
             os.write(wfd, (json.dumps(out) + "\n").encode())
@@ -550,7 +605,9 @@ class Pool:
     worker takes its place.
     """
 
-    def __init__(self, workers: int, workdir: str, fresh: bool = False):
+    def __init__(self, workers: int, workdir: str, fresh: bool = False, runner=None, timeout_s=None):
+        self.runner = runner  # None: the log mode's run_case
+        self.timeout_s = timeout_s  # None: the log mode's limit by the case's size
         self.workers = workers
         self.workdir = workdir
         self.fresh = fresh  # one worker per case (minimising: no state carried over)
@@ -564,7 +621,7 @@ class Pool:
         if pid == 0:
             os.close(p_w)
             os.close(p_r)
-            _worker(c_r, c_w, self.workdir)
+            _worker(c_r, c_w, self.workdir, self.runner)
         os.close(c_r)
         os.close(c_w)
         return [pid, p_w, p_r]
@@ -572,7 +629,7 @@ class Pool:
     def start(self, key, data: bytes):
         w = self.idle.pop() if self.idle else self._spawn()
         pid, to_fd, from_fd = w
-        timeout = TIME_BASE_S + TIME_PER_MB_S * len(data) / 1e6
+        timeout = self.timeout_s or TIME_BASE_S + TIME_PER_MB_S * len(data) / 1e6
         try:
             _write_all(to_fd, struct.pack("<Q", len(data)) + data)
         except OSError:
@@ -660,9 +717,9 @@ def signature(out: dict) -> tuple:
     return (out["cls"], out.get("exc", ""), out.get("where", ""))
 
 
-def run_one(pool_dir: str, data: bytes) -> dict:
+def run_one(pool_dir: str, data: bytes, runner=None, timeout_s=None) -> dict:
     """One case in a fresh worker."""
-    pool = Pool(1, pool_dir, fresh=True)
+    pool = Pool(1, pool_dir, fresh=True, runner=runner, timeout_s=timeout_s)
     pool.start(0, data)
     try:
         while True:
@@ -724,7 +781,17 @@ def main(argv=None) -> int:
     ap.add_argument("--minimise-seconds", type=float, default=60.0, help="time per reproducer")
     ap.add_argument("--shared", action=argparse.BooleanOptionalAction, default=True,
                     help="also mutate ../shared/logs/*.bin when present (default yes)")
+    ap.add_argument("--mode", choices=("log", "json"), default="log",
+                    help="log: mutants of DataFlash logs read by inspect's path (default); json: mutants of the "
+                         "files logtool writes fed to evaluate and report (benchmarks/fuzz_json.py)")
+    ap.add_argument("--timeline-share", type=float, default=0.0,
+                    help="log mode: share of cases that are two logs spliced into one file or time stepped back "
+                         "at many places (default 0: the fixed-seed run's cases stay as they were)")
+    ap.add_argument("--case-seconds", type=float, default=None,
+                    help="time limit of one case (default: log mode 10 s + 10 s per MB, json mode 60 s)")
     args = ap.parse_args(argv)
+    if args.mode == "json":
+        return main_json(args)
 
     global SHARED_LOGS
     if not args.shared:
@@ -747,7 +814,7 @@ def main(argv=None) -> int:
     classes: dict = {}  # signature -> first case
     pending = {}  # case -> (data, ops, single)
     t0 = time.monotonic()
-    pool = Pool(max(1, args.workers), tmpdir)
+    pool = Pool(max(1, args.workers), tmpdir, timeout_s=args.case_seconds)
     done = 0
     next_case = 0
     interrupted = False
@@ -785,7 +852,10 @@ def main(argv=None) -> int:
             while (len(pool.running) < pool.workers and next_case < args.cases and not out_of_time):
                 rng = np.random.default_rng([args.seed, next_case])
                 is_single = rng.random() < args.single_fmt_share
-                data, ops, is_single = mutate(seeds, rng, is_single)
+                if args.timeline_share > 0 and not is_single and rng.random() < args.timeline_share:
+                    data, ops, is_single = mutate_timeline(seeds, rng)
+                else:
+                    data, ops, is_single = mutate(seeds, rng, is_single)
                 pending[next_case] = (data, ops, is_single)
                 pool.start(next_case, data)
                 next_case += 1
@@ -795,7 +865,7 @@ def main(argv=None) -> int:
                 if out["cls"] in ("hang", "memory"):
                     # confirmed in a fresh worker: not the state a long-lived one carried over,
                     # nor a moment of a busy machine
-                    out = run_one(tmpdir, pending[case][0])
+                    out = run_one(tmpdir, pending[case][0], timeout_s=args.case_seconds)
                 record(case, out)
     except KeyboardInterrupt:
         interrupted = True
@@ -842,6 +912,109 @@ def main(argv=None) -> int:
         print(f"{r['class']}: {r['exception']} at {r['where']} ({r['cases']} cases) -> {r['file']}")
     print(f"summary: {summary_path}")
     bad = sum(counts[c] for c in BAD_CLASSES)
+    return 1 if bad or interrupted else 0
+
+
+# ----------------------------------------------------------------------------- the JSON mode
+#: the JSON mode's memory allowance over the worker's size (a report draws; a 10^7-number array parses)
+JSON_MEM_MB = 2048
+
+
+def _json_runner(seeds_dir: Path):
+    """The JSON mode's case runner for the workers: :func:`fuzz_json.run_case` under a memory limit."""
+    import fuzz_json
+
+    def runner(data: bytes, workdir: str) -> dict:
+        soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+        limit = _vm_bytes() + (JSON_MEM_MB << 20) + MEM_PER_FILE * len(data)
+        resource.setrlimit(resource.RLIMIT_AS, (limit if hard == resource.RLIM_INFINITY else min(limit, hard), hard))
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                return fuzz_json.run_case(data, workdir, seeds_dir)
+        except MemoryError:
+            return {"cls": "memory", "exc": "MemoryError"}
+        finally:
+            resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+    return runner
+
+
+def _json_record(summary: dict, classes: dict, case: int, ops: list, out: dict, data: bytes) -> None:
+    cls = out["cls"]
+    summary["classes"][cls] += 1
+    kind = ops[0]
+    per = summary["by_input"].setdefault(kind, {c: 0 for c in CLASSES})
+    per[cls] += 1
+    if cls in BAD_CLASSES:
+        sig = signature(out)
+        if sig not in classes:
+            classes[sig] = {"case": case, "ops": ops, "outcome": out, "data": data, "count": 0}
+        classes[sig]["count"] += 1
+
+
+def main_json(args) -> int:
+    """``--mode json``: the driver of :mod:`fuzz_json` (its docstring), on the same worker pool."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import fuzz_json
+
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    args.work.mkdir(parents=True, exist_ok=True)
+    seeds = fuzz_json.make_seeds(args.work)
+    seed_bytes = {k: p.read_bytes() for k, p in seeds.items()}
+    tmpdir = tempfile.mkdtemp(prefix="fuzz-json.", dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
+    fuzz_json.warm_up(seeds, tmpdir)
+    runner, timeout = _json_runner(seeds["sidecar"].parent), args.case_seconds or 60.0
+    summary = {"mode": "json", "seed": args.seed, "classes": {c: 0 for c in CLASSES}, "by_input": {}}
+    classes: dict = {}
+    pending: dict = {}
+    pool = Pool(max(1, args.workers), tmpdir, runner=runner, timeout_s=timeout)
+    t0, next_case, done, interrupted = time.monotonic(), 0, 0, False
+    try:
+        while True:
+            out_of_time = args.seconds is not None and time.monotonic() - t0 > args.seconds
+            while len(pool.running) < pool.workers and next_case < args.cases and not out_of_time:
+                data, ops = fuzz_json.make_case(seed_bytes, np.random.default_rng([args.seed, next_case]))
+                pending[next_case] = (data, ops)
+                pool.start(next_case, data)
+                next_case += 1
+            if not pool.running:
+                break
+            for case, out in pool.reap():
+                if out["cls"] in ("hang", "memory"):  # confirmed in a fresh worker
+                    out = run_one(tmpdir, pending[case][0], runner=runner, timeout_s=timeout)
+                data, ops = pending.pop(case)
+                _json_record(summary, classes, case, ops, out, data)
+                done += 1
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        pool.close()
+        shutil.rmtree(tmpdir, ignore_errors=True)
+    return _json_summary(args, summary, classes, done, time.monotonic() - t0, interrupted)
+
+
+def _json_summary(args, summary, classes, done, elapsed, interrupted) -> int:
+    """Write the JSON mode's summary and one description (and the file, when small) per failure class."""
+    repros = []
+    for k, (sig, c) in enumerate(sorted(classes.items(), key=lambda kv: -kv[1]["count"])):
+        desc = {"class": sig[0], "exception": sig[1], "where": sig[2], "cases": c["count"], "first_case": c["case"],
+                "operators": c["ops"], "outcome": c["outcome"], "seed": args.seed, "bytes": len(c["data"])}
+        if len(c["data"]) <= 1 << 20:
+            (args.work / f"repro-json-{k}.case").write_bytes(c["data"])  # header line, then the file
+        (args.work / f"repro-json-{k}.json").write_text(json.dumps(desc, indent=1) + "\n")
+        repros.append({k2: desc[k2] for k2 in ("class", "exception", "where", "cases", "operators")})
+    summary.update({"cases": done, "seconds": round(elapsed, 1), "workers": max(1, args.workers),
+                    "cases_per_s": round(done / elapsed, 2) if elapsed > 0 else None,
+                    "failure_classes": repros, "interrupted": interrupted})
+    path = args.summary or args.work / "summary-json.json"
+    path.write_text(json.dumps(summary, indent=1) + "\n")
+    print(json.dumps({k: summary[k] for k in ("cases", "cases_per_s", "classes", "by_input")}, indent=1))
+    for r in repros:
+        print(f"{r['class']}: {r['exception']} at {r['where']} ({r['cases']} cases; first: {r['operators']})")
+    print(f"summary: {path}")
+    bad = sum(summary["classes"][c] for c in BAD_CLASSES)
     return 1 if bad or interrupted else 0
 
 

@@ -504,7 +504,9 @@ def read_json(path: str | os.PathLike, schema: str, version: int | tuple) -> dic
     path = input_file(path, f"a {schema} JSON file")
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except RecursionError:
+        raise SchemaError(f"{path}: not a {schema} file (JSON nested too deeply)") from None
+    except (UnicodeDecodeError, ValueError) as exc:  # ValueError: also an integer of over 4,300 digits
         raise SchemaError(f"{path}: not a JSON {schema} file ({exc})") from None
     except OSError as exc:
         raise LogFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None

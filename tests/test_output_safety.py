@@ -385,3 +385,17 @@ def test_sidecar_load_at_the_bounds_is_read(flight):
     for load in (0, 0.4, 1000):
         sc.write_text(json.dumps({"controller": "pid", "load_kg": load}))
         assert sidecar_labels(flight) == {"controller": "pid", "load_kg": float(load)}
+
+
+# -- read_json: no file content is an internal error ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("text, why", [("[" * 100000 + "]" * 100000, "nested too deeply"),
+                                       ('{"schema": "logtool.test", "schema_version": 1, "n": ' + "9" * 5000 + "}",
+                                        "not a JSON"),
+                                       ('{"schema": "logtool.test", "schema_version": 1, "n": 1', "not a JSON")])
+def test_read_json_refuses_deep_nesting_and_huge_integers(tmp_path, text, why):
+    p = tmp_path / "doc.json"
+    p.write_text(text)
+    with pytest.raises(SchemaError, match=why):
+        _jsonio.read_json(p, "logtool.test", 1)
