@@ -20,7 +20,7 @@ from typer.testing import CliRunner
 from logtool import _jsonio
 from logtool._jsonio import MARKER_NAME, atomic_dir, atomic_paths, check_output_dir, write_json
 from logtool.cli import app
-from logtool.errors import LogtoolWarning, OutputError
+from logtool.errors import LogtoolWarning, OutputError, SchemaError
 
 from test_report import make_results
 
