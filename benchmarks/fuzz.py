@@ -43,10 +43,24 @@ For each new failure class (outcome, exception type, where) the first case is
 minimised (message runs, then bytes, removed while the failure stays the same)
 and written to ``--work`` as ``repro-<n>.bin`` with a ``.json`` description.
 
+The timeline operators (``--timeline-share``, default 0 so that the fixed-seed
+run keeps its cases) look for what grows with the log: ``concat`` (two logs
+spliced into one file, each with its own definitions, so that time and FMT
+records start again mid-file) and ``reboots`` (time stamps stepped back to
+near 0 at 2 to 500 places of one log), on windows up to the whole log.
+
+``--mode json`` mutates the JSON files logtool writes (model, results,
+sidecar, reproduce) and feeds them to ``evaluate`` and ``report`` through the
+CLI entry: :mod:`fuzz_json` (``benchmarks/fuzz_json.py``) describes it; its
+summary is ``WORK/summary-json.json``, a failure class's first case
+``repro-json-<n>.case`` (a header line, then the file).
+
 Usage::
 
     python benchmarks/fuzz.py --cases 2000 --seed 1
     python benchmarks/fuzz.py --seconds 600 --workers 2 --summary fuzz.json
+    python benchmarks/fuzz.py --timeline-share 1 --case-seconds 10 --cases 10000
+    python benchmarks/fuzz.py --mode json --cases 20000 --workers 2
 
 Exit status 1 when any case was an other exception, a process death, a hang
 or memory.
@@ -398,7 +412,7 @@ def mutate(seeds, rng, single_fmt: bool):
 # ----------------------------------------------------------------------------- timeline operators
 TIMELINE_OPS = ("concat", "reboots")
 #: the timeline operators' windows are larger: the hangs they look for grow with the log
-TIMELINE_WINDOWS = (48000, 400000, 2000000)
+TIMELINE_WINDOWS = (48000, 400000, 2000000, 10 ** 9)  # the last: the whole log
 
 
 def _time_types(msgs, types) -> set:

@@ -1,0 +1,117 @@
+"""benchmarks/fuzz.py's timeline operators and JSON mode (issue 21): the mutants are what they say.
+
+The runs themselves are benchmarks (the lead's long runs); these tests check the operators on
+the project's own sample flight, in milliseconds.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import SAMPLE_LOGS
+from test_corpus import ROOT, fuzz
+
+sys.path.insert(0, str(ROOT / "benchmarks"))
+import fuzz_json  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def seed():
+    p = SAMPLE_LOGS / "pid_300g_s1.bin"
+    return fuzz.parse_log(p.read_bytes(), str(p))
+
+
+def _times(msgs, types):
+    timed = fuzz._time_types(msgs, types)
+    return [struct.unpack_from("<Q", m, 3)[0] for m, t in zip(msgs, types) if t in timed]
+
+
+class _Fixed:
+    """An rng whose ``choice`` gives ``k`` (the number of reboots), the rest a seeded generator's."""
+
+    def __init__(self, k):
+        self.k, self.rng = k, np.random.default_rng(3)
+
+    def choice(self, _):
+        return self.k
+
+    def integers(self, *a, **kw):
+        return self.rng.integers(*a, **kw)
+
+
+@pytest.mark.parametrize("k", [2, 20, 500])
+def test_reboots_step_time_back_at_many_places(seed, k):
+    def steps_back(times):  # by over 50 ms: messages of several types interleave by a few ms
+        return sum(b < a - 50_000 for a, b in zip(times, times[1:]))
+
+    assert steps_back(_times(seed.msgs, seed.types)) == 0  # one boot
+    msgs = fuzz.reboots(list(seed.msgs), list(seed.types), _Fixed(k))
+    n = steps_back(_times(msgs, seed.types))
+    assert 1 <= n <= k and (k < 20 or n >= k // 10), n
+    assert len(msgs) == len(seed.msgs) and [len(m) for m in msgs] == [len(m) for m in seed.msgs]
+
+
+def test_concat_holds_two_logs_definitions(seed):
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        data, ops, single = fuzz.mutate_timeline([seed], rng)
+        if ops == ["concat"]:
+            break
+    assert ops == ["concat"] and not single
+    fmts = data.count(fuzz.HEAD + bytes([fuzz.FMT_TYPE]) + bytes([fuzz.FMT_TYPE]))  # FMT's own FMT record
+    assert fmts == 2, fmts
+
+
+def test_timeline_share_zero_keeps_the_fixed_seed_cases(monkeypatch, tmp_path):
+    """--timeline-share 0 (the default) never makes a timeline case: make test's 2,000 cases stay as they were."""
+    made = []
+    monkeypatch.setattr(fuzz, "mutate_timeline", lambda *a: made.append(1) or (b"", ["concat"], False))
+    assert fuzz.main(["--cases", "4", "--no-shared", "--work", str(tmp_path), "--no-minimise"]) == 0
+    assert made == []
+    fuzz.main(["--cases", "4", "--no-shared", "--work", str(tmp_path), "--no-minimise", "--timeline-share", "1"])
+    assert len(made) >= 3  # every case not drawn as a single-FMT one
+
+
+@pytest.fixture(scope="module")
+def model_text():
+    doc = {"schema": "logtool.model", "schema_version": 2, "arx": {"a": [0.9, -0.1], "b": [0.01]},
+           "segments": [{"t_from_s": 1.0, "kind": "hover"}], "name": "x"}
+    return json.dumps(doc).encode()
+
+
+@pytest.mark.parametrize("op", fuzz_json.TREE_OPS + fuzz_json.FILE_OPS)
+def test_every_json_operator_makes_its_mutant(model_text, op):
+    weights = np.where(np.array(fuzz_json.TREE_OPS + fuzz_json.FILE_OPS) == op, 1.0, 0.0)
+    saved = fuzz_json.WEIGHTS
+    fuzz_json.WEIGHTS = weights
+    try:
+        rng = np.random.default_rng(11)
+        data, ops = fuzz_json.mutate(model_text, rng)
+    finally:
+        fuzz_json.WEIGHTS = saved
+    assert ops and all(o.split("@")[0].split("=")[0] == op for o in ops), ops
+    if op == "empty":
+        assert data == b""
+    elif op == "not_utf8":
+        assert data.startswith(b"\xff\xfe")
+    elif op == "deep":
+        assert b"[" * 1000 in data or b'{"a":' * 1000 in data
+    elif op == "long_array":
+        assert data.count(b"0.5") >= 10 ** 4
+    elif op == "huge" and b"9" * 5000 in data:
+        pass  # a 5,000-digit integer: JSON, but over Python's 4,300-digit limit
+    elif op != "truncate":
+        json.loads(data)  # still JSON (with NaN tokens Python reads)
+
+
+def test_a_json_case_names_its_input_and_command(model_text):
+    seeds = {k: model_text for k in fuzz_json.KINDS}
+    data, ops = fuzz_json.make_case(seeds, np.random.default_rng(2))
+    head = json.loads(data.split(b"\n", 1)[0])
+    assert head["kind"] in fuzz_json.KINDS and head["command"] in fuzz_json.COMMANDS[head["kind"]]
+    assert ops[0] == f"{head['kind']}:{head['command']}"
