@@ -131,6 +131,19 @@ def test_planted_marker_outside_names_refused_without_overwrite_in_the_cli(tmp_p
     assert "../victim.txt" in r.stderr and "left as it is" in r.stderr
 
 
+def test_planted_marker_listing_a_users_file_in_the_cli_costs_nothing(tmp_path):
+    """The issue's second case: ``report`` without --overwrite into a folder whose marker lists the user's file."""
+    (tmp_path / "in").mkdir()
+    make_results(tmp_path / "in", n_per_group=1)
+    out = tmp_path / "shared"
+    _plant(out, {"thesis.tex": b"not its bytes"})
+    (out / "thesis.tex").write_text("\\documentclass{article}\n")
+    before = _snapshot(tmp_path)
+    line = _one_error(runner.invoke(app, ["report", str(tmp_path / "in"), "--out", str(out)]))
+    assert "thesis.tex" in line and "--overwrite" in line
+    assert _snapshot(tmp_path) == before
+
+
 def test_edited_file_is_no_longer_logtools(tmp_path):
     """A report file the user edited after the run is the user's: not replaced without --overwrite."""
     out = tmp_path / "rep"
