@@ -260,6 +260,10 @@ def _sha256(path: Path) -> str:
 def _proven_entries(path: Path, entries: dict[str, str]) -> tuple[set[str], list[str]]:
     """What in ``path`` logtool can prove it wrote, and what its marker lists but cannot be proven.
 
+    The second list holds the names outside the folder (or not plain) and the
+    entries that are there (or behind a link) but are not as logtool wrote
+    them; a listed file that is gone is in neither.
+
     A file is proven when the marker names it by a safe relative name, it is a
     regular file reached through real folders (no link on the way) and its
     SHA-256 is the one recorded; a folder when the marker names it and it is a
@@ -277,7 +281,11 @@ def _proven_entries(path: Path, entries: dict[str, str]) -> tuple[set[str], list
             ok = ok and hmac.compare_digest(_sha256(path / rel), digest)
         except OSError:
             ok = False
-        (proven.add if ok else unproven.append)(rel)
+        if ok:
+            proven.add(rel)
+        elif not _safe_name(rel) or rel in entries or any(  # a name that is gone is nothing to leave
+                entries.get("/".join(rel.split("/")[:i])) not in (None, "dir") for i in range(1, rel.count("/") + 1)):
+            unproven.append(rel)
     for rel in folders:
         if _safe_name(rel) and entries.get(rel) == "dir":
             proven.add(rel)

@@ -412,3 +412,17 @@ def test_read_json_refuses_deep_nesting_and_huge_integers(tmp_path, text, why):
     p.write_text(text)
     with pytest.raises(SchemaError, match=why):
         _jsonio.read_json(p, "logtool.test", 1)
+
+
+def test_a_report_file_the_user_deleted_is_not_warned_about(tmp_path):
+    out = tmp_path / "rep"
+    with atomic_dir(out) as tmp:
+        (tmp / "figures").mkdir()
+        (tmp / "figures" / "a.png").write_bytes(b"a")
+        _write_page(tmp)
+    (out / "figures" / "a.png").unlink()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no warning at all
+        with atomic_dir(out) as tmp:
+            _write_page(tmp, "<p>again</p>")
+    assert (out / "index.html").read_text() == "<p>again</p>"
