@@ -245,7 +245,8 @@ def _read_marker(path: Path) -> tuple[dict[str, str], list[str]] | None:
     files, folders = doc.get("files"), doc.get("folders", [])
     if not isinstance(files, dict) or not isinstance(folders, list):
         return None
-    return ({k: v for k, v in files.items() if isinstance(v, str)},
+    hexdigits = set("0123456789abcdef")
+    return ({k: v for k, v in files.items() if isinstance(v, str) and len(v) == 64 and set(v) <= hexdigits},
             [f for f in folders if isinstance(f, str)])
 
 

@@ -144,6 +144,23 @@ def test_planted_marker_listing_a_users_file_in_the_cli_costs_nothing(tmp_path):
     assert _snapshot(tmp_path) == before
 
 
+@pytest.mark.parametrize("marker", ['{"schema": "logtool.output", "schema_version": 2, "files": {"notes.txt": "é"}}',
+                                    '{"schema": "logtool.output", "schema_version": 2, "files": {"notes.txt": 1}}',
+                                    '{"schema": "logtool.output", "schema_version": 2, "files": ["notes.txt"]}',
+                                    '{"schema": "logtool.output", "schema_version": 2, "files": {}, "folders": 3}',
+                                    "[" * 100000, '{"files": ' + "9" * 5000 + "}", "\xff", ""])
+def test_a_garbled_marker_proves_nothing_and_crashes_nothing(tmp_path, marker):
+    out = tmp_path / "shared"
+    out.mkdir()
+    (out / MARKER_NAME).write_text(marker, encoding="utf-8", errors="surrogateescape")
+    (out / "notes.txt").write_text("mine\n")
+    with pytest.raises(OutputError, match="notes.txt"):
+        check_output_dir(out)
+    with atomic_dir(out, overwrite=True) as tmp:
+        _write_page(tmp)
+    assert (out / "notes.txt").read_text() == "mine\n"
+
+
 def test_edited_file_is_no_longer_logtools(tmp_path):
     """A report file the user edited after the run is the user's: not replaced without --overwrite."""
     out = tmp_path / "rep"
