@@ -190,6 +190,33 @@ def atomic_paths(*paths: str | os.PathLike, suffix: str = "") -> Iterator[tuple[
                 t.unlink()
 
 
+@contextlib.contextmanager
+def atomic_files_into(folder: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary folder inside ``folder``; move the files written there into ``folder`` at the end.
+
+    For a command that adds named files to a folder that is not its own
+    (``identify --each``): every file is written before the first rename,
+    and every destination checked first (a folder, a FIFO where a file goes:
+    refused, nothing moved).  A failure moves nothing.  Other files of
+    ``folder`` are never touched.
+    """
+    folder = Path(folder)
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=".logtool-", suffix=".tmp", dir=folder))
+    except OSError as exc:
+        raise OutputError(f"cannot write into {folder}: {exc.strerror or exc}") from None
+    try:
+        yield tmp
+        names = sorted(p.name for p in tmp.iterdir() if p.is_file() and not p.is_symlink())
+        for name in names:
+            _refuse_non_file(folder / name)
+        for name in names:
+            public_mode(tmp / name)
+            _replace(tmp / name, folder / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 #: The file logtool leaves in a folder it wrote as a whole (``report --out``, ``evaluate --out``):
 #: what it wrote there, each file with its SHA-256.
 MARKER_NAME = ".logtool-output.json"

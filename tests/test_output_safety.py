@@ -443,3 +443,17 @@ def test_a_report_file_the_user_deleted_is_not_warned_about(tmp_path):
         with atomic_dir(out) as tmp:
             _write_page(tmp, "<p>again</p>")
     assert (out / "index.html").read_text() == "<p>again</p>"
+
+
+def test_identify_each_writes_every_model_before_moving_any(tmp_path):
+    """A folder at the second log's model path: refused before the first model is moved in."""
+    from conftest import SAMPLE_LOGS
+
+    logs = [SAMPLE_LOGS / "pid_300g_s1.bin", SAMPLE_LOGS / "pid_300g_s2.bin"]
+    out = tmp_path / "models"
+    (out / "pid_300g_s2.model.json").mkdir(parents=True)
+    (out / "notes.txt").write_text("mine\n")
+    before = _snapshot(tmp_path)
+    line = _one_error(runner.invoke(app, ["identify", *map(str, logs), "--each", "--out", str(out)]))
+    assert "pid_300g_s2.model.json" in line and "folder" in line
+    assert _snapshot(tmp_path) == before  # no first model, no temporary left

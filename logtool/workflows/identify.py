@@ -15,7 +15,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from .._jsonio import output_dir
+from .._jsonio import atomic_files_into, output_dir
 from .._parallel import check_jobs, run_jobs
 from ..errors import ConfigError, LogtoolError
 from ..sysid import pipeline
@@ -64,9 +64,12 @@ def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
             [read(p) for p in logs], None if validate is None else read(validate), **options))
 
 
-def identify_file(logs, out_path, validate=None, **options) -> IdentifiedModel:
-    """:func:`identify_logs`, its model written to ``out_path`` atomically (``source.options.out`` says where)."""
-    extra = dict(options.pop("options", None) or {}, out=str(out_path))
+def identify_file(logs, out_path, validate=None, recorded_out=None, **options) -> IdentifiedModel:
+    """:func:`identify_logs`, its model written to ``out_path`` atomically (``source.options.out`` says where).
+
+    ``recorded_out``: the path recorded instead, when ``out_path`` is a temporary moved there later.
+    """
+    extra = dict(options.pop("options", None) or {}, out=str(recorded_out or out_path))
     model = identify_logs(logs, validate, options=extra, **options)
     write_model(model, out_path)
     return model
@@ -93,13 +96,13 @@ def each_out_path(log, out_dir) -> Path:
 
 
 def _identify_one(job: tuple) -> EachResult:
-    log, out_dir, options = job
+    log, tmp_dir, out_dir, options = job
     t0 = time.perf_counter()
     out = each_out_path(log, out_dir)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            identify_file([log], out, **options)
+            identify_file([log], each_out_path(log, tmp_dir), recorded_out=out, **options)
         except LogtoolError as exc:
             error = str(exc)
         except Exception as exc:  # noqa: BLE001 - one bad log must not stop the others
@@ -111,7 +114,7 @@ def _identify_one(job: tuple) -> EachResult:
 
 
 def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> list[EachResult]:
-    """Identify every log separately: ``<out_dir>/<stem>.model.json`` each, written atomically.
+    """Identify every log separately: ``<out_dir>/<stem>.model.json`` each, moved in when all are written.
 
     ``jobs > 1`` runs that many processes (:class:`concurrent.futures.ProcessPoolExecutor`).
     A log that fails gives an :class:`EachResult` with its reason; the others go on.
@@ -131,4 +134,6 @@ def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> lis
         raise ConfigError(f"--each: logs {', '.join(dup[0])} would write the same model file "
                           f"{Path(dup[0][0]).stem}.model.json")
     out = output_dir(out_dir, "--out (with --each, a folder)")
-    return run_jobs(_identify_one, [(p, str(out), options) for p in logs], jobs=jobs, progress=progress)
+    with atomic_files_into(out) as tmp:  # every model written before the first is moved in
+        return run_jobs(_identify_one, [(p, str(tmp), str(out), options) for p in logs], jobs=jobs,
+                        progress=progress)
