@@ -20,8 +20,8 @@ OUT_OPTIONAL = {
     "identify": "the model file goes beside its first log unless --out names it",
     "reproduce": "its result is the table on stdout; --out also writes reproduce.json",
 }
-#: commands that write no file
-NO_OUT = {"inspect", "fleet query"}
+#: commands that write no file (fleet compact rewrites the dataset it is given, in place)
+NO_OUT = {"inspect", "fleet query", "fleet compact"}
 
 
 def _commands() -> dict:
@@ -49,7 +49,7 @@ def _option(cmd, flag: str):
 
 def test_every_command_is_listed():
     assert {"inspect", "identify", "evaluate", "report", "reproduce", "simulate", "fleet ingest", "fleet query",
-            "fleet report"} == set(COMMAND_NAMES)
+            "fleet report", "fleet compact"} == set(COMMAND_NAMES)
 
 
 @pytest.mark.parametrize("name", COMMAND_NAMES)

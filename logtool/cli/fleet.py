@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
 import json
 import logging
 import math
 import sys
+import time
 from pathlib import Path
 from typing import List, Optional
 
@@ -41,10 +43,13 @@ def ingest_cmd(
              "Default: a local cluster of processes."),
     workers: Optional[int] = typer.Option(None, "--workers", help="Processes of the local cluster (default: cores)."),
     vehicle: Optional[str] = typer.Option(
-        None, "--vehicle", help="Vehicle id for every log of this run (default: BRD_SERIAL_NUM, SYSID_THISMAV, "
-                                "else the log's folder name)."),
+        None, "--vehicle", help="Vehicle id for every log of this run (default: BRD_SERIAL_NUM, the flight "
+                                "controller's id in MSG, SYSID_THISMAV, else the log's folder name)."),
+    batch: Optional[int] = typer.Option(None, "--batch", help="Logs per task (default: about four tasks per "
+                                                              "worker, at most 16)."),
     as_json: bool = typer.Option(False, "--json", help="Print the counts as JSON on stdout (keys found, committed, "
-                                                       "failed, skipped, duplicates, scheduler, dataset)."),
+                                                       "failed, skipped, duplicates, scheduler, dataset, workers, "
+                                                       "batches, wall_s, review_s, commit_s, startup_s)."),
 ) -> None:
     """Review every log (inspect summary, identification, release indices, maintenance figures) into DATASET.
 
@@ -54,33 +59,52 @@ def ingest_cmd(
         logtool fleet ingest logs/ --out fleet.ds --workers 2
         logtool fleet ingest logs/ --out fleet.ds --scheduler tcp://scheduler:8786
     """
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     from ..fleet.ingest import ingest
 
     if workers is not None and scheduler is not None:
         raise ConfigError("--workers sizes the local cluster: not with --scheduler")
+    if batch is not None and batch < 1:
+        raise ConfigError(f"--batch {batch}: expected a positive number of logs per task")
     logging.getLogger("distributed").setLevel(logging.ERROR)
-    with Progress(TextColumn("fleet ingest"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  console=Console(stderr=True), transient=True, disable=not stderr_is_terminal()) as bar:
-        task = bar.add_task("logs", total=None)
-
-        def progress(done: int, total: int) -> None:
-            bar.update(task, completed=done, total=total)
-
-        result = ingest(logs, out, scheduler=scheduler, workers=workers, vehicle=vehicle, progress=progress)
+    with _progress_bar() as progress:
+        result = ingest(logs, out, scheduler=scheduler, workers=workers, vehicle=vehicle, progress=progress,
+                        batch_size=batch)
     if result.failed:
         warning_line(f"{result.failed} log(s) could not be reviewed: see the failures table "
                      f"(logtool fleet query {out} \"SELECT log_path, reason FROM failures\")")
     if as_json:
-        typer.echo(json.dumps({"found": result.found, "committed": result.committed, "failed": result.failed,
-                               "skipped": result.skipped, "duplicates": result.duplicates,
-                               "scheduler": str(result.scheduler), "dataset": str(out)}, indent=2))
+        doc = dict(result.to_dict(), scheduler=str(result.scheduler), dataset=str(out))
+        typer.echo(json.dumps({k: _cell(v) for k, v in doc.items()}, indent=2))
         return
     typer.echo(f"{result.found} logs: {result.committed} committed ({result.failed} as failures), "
                f"{result.skipped + result.duplicates} already in the dataset; scheduler {result.scheduler}; "
-               f"dataset {out}")
+               f"{result.wall_s:.1f} s; dataset {out}")
+
+
+@contextlib.contextmanager
+def _progress_bar():
+    """A rich bar on stderr (logs done, rate, time left) while the ingest runs; nothing when stderr is no terminal.
+
+    Yields the ``progress(done, total)`` callback of :func:`logtool.fleet.ingest.ingest`.
+    """
+    from rich.console import Console
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TaskProgressColumn, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    columns = (TextColumn("fleet ingest"), BarColumn(), MofNCompleteColumn(), TextColumn("logs"),
+               TaskProgressColumn(), TextColumn("{task.fields[rate]}"), TimeElapsedColumn(),
+               TextColumn("left"), TimeRemainingColumn())
+    with Progress(*columns, console=Console(stderr=True), transient=False, refresh_per_second=4,
+                  disable=not stderr_is_terminal()) as bar:
+        task = bar.add_task("logs", total=None, rate="")
+        t0 = time.perf_counter()
+
+        def progress(done: int, total: int) -> None:
+            dt = time.perf_counter() - t0
+            rate = f"{done / dt:.2f} logs/s" if done and dt > 0 else "starting"
+            bar.update(task, completed=done, total=total, rate=rate)
+
+        yield progress
 
 
 def _cell(v):
@@ -170,3 +194,27 @@ def report_cmd(
         return
     typer.echo(f"fleet report: {out / 'index.html'} ({summary['flights']} flights, {len(summary['vehicles'])} "
                f"vehicles, {summary['failures']} failures); drift flagged on: {', '.join(summary['flagged']) or 'none'}")
+
+
+@fleet_app.command("compact")
+def compact_cmd(
+    dataset: Path = typer.Argument(..., help="A dataset folder made by 'logtool fleet ingest' (rewritten in place)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the sizes as JSON on stdout (keys files_before, "
+                                                       "files_after, bytes_before, bytes_after, folders_merged, "
+                                                       "dataset)."),
+) -> None:
+    """Merge each vehicle and date's fragments into one file (atomic per folder; run it while nothing ingests).
+
+    Example:
+
+    \b
+        logtool fleet compact fleet.ds
+    """
+    from ..fleet.compact import compact
+
+    r = compact(dataset)
+    if as_json:
+        typer.echo(json.dumps(r.to_dict(), indent=2))
+        return
+    typer.echo(f"fleet compact: {r.files_before} files, {r.bytes_before / 1e6:.2f} MB -> {r.files_after} files, "
+               f"{r.bytes_after / 1e6:.2f} MB ({r.folders_merged} folders merged); dataset {dataset}")

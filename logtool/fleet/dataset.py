@@ -1,36 +1,44 @@
-"""The flight dataset: Parquet tables partitioned by vehicle and date, one atomic commit per log.
+"""The flight dataset: plain Parquet that any reader takes as it is, committed a batch at a time.
 
 Layout of a dataset folder::
 
-    dataset.json                               schema logtool.fleet-dataset v1
-    <table>/vehicle=<id>/date=<YYYY-MM-DD>/<log hash>.parquet
-    _committed/<log hash>.parquet              one row per committed log
-    _staging/                                  files being written (removed at the next run)
+    dataset.json                                  schema logtool.fleet-dataset v2
+    <table>/schema.parquet                        no rows: the table's schema, always there
+    <table>/<vehicle>/<YYYY-MM|no-date>/<content hash>.parquet
+    _committed/<batch>.parquet                    the batch's manifest: one row per log
+    _staging/<batch>/<table>/...                  fragments of a batch not yet in place
 
-Tables (:data:`TABLES`, columns and meanings in :data:`COLUMNS`, also in
-``docs/fleet.md``): ``flights`` (one row per boot), ``releases`` (one row
-per load release and signal, the indices of section 4.5.2), ``models``
-(one row per log: the identified model, its fit, baseline, verdict, FOPTD
-and DMC tuning, or the reason identification refused the log), ``events``
+Tables (:data:`TABLES`; columns, types, units and meanings from :func:`columns`,
+also in each file's Parquet field metadata and in ``docs/fleet.md``):
+``flights`` (one row per boot), ``releases`` (one row per load release and
+signal, the indices of section 4.5.2), ``models`` (one row per boot: the
+identified model, or the reason identification refused the log), ``events``
 (modes, EV, ERR, load releases) and ``failures`` (a log that could not be
-read, with its one-line reason).  ``vehicle`` and ``date`` (UTC, or
-``unknown``) are the Hive partition columns: in the folder names, not in
-the files.
+read).  Every column is in the files with its type (``date`` a DATE, null
+when the flight has no UTC time; ``vehicle`` a string): the folders group
+the files by vehicle and month (:func:`group_folder`) for listing,
+compaction and deletion, and are not Hive partitions, so no reader infers a
+type from a folder name.
 
-Commit (:meth:`Dataset.commit`): a log's rows are written to files in
-``_staging``, renamed into their partitions, and the log's marker is renamed
-into ``_committed`` last.  Readers (:mod:`logtool.fleet.query`) see only rows
-whose ``log_hash`` has a marker, so a run killed at any point leaves either
-all of a log's rows or none visible; the next run removes the staging files
-and any data file without a marker, and reviews that log again.  A log is
-keyed by the SHA-256 of its bytes: a log whose hash is committed adds
-nothing, wherever it lies and whatever its name.
+Commit, one batch of logs at a time (:meth:`Dataset.commit_batch`): a worker
+writes the batch's fragments (one file per table, vehicle and date, named by
+the SHA-256 of its bytes) and its manifest under ``_staging/<batch>/``; the
+driver renames the manifest into ``_committed/`` (the commit point), then
+renames the fragments into their folders.  The table folders hold committed
+rows only: a run killed before the commit point leaves the batch in
+``_staging`` (removed, its logs reviewed again, by the next run); one killed
+after it leaves fragments that the next run (or ``fleet compact``) moves into
+place (:meth:`Dataset.recover`).  A log is keyed by the SHA-256 of its bytes:
+a log whose hash is committed adds nothing, wherever it lies and whatever its
+name.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import hashlib
+import io
+import json
 import os
 import re
 import shutil
@@ -40,139 +48,202 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from .._jsonio import read_json, write_json
-from ..io.writer import _public_mode
 from ..errors import OutputError, SchemaError
+from ..io.writer import _public_mode
+from . import metrics as M
 
 SCHEMA = "logtool.fleet-dataset"
-VERSION = 1
+VERSION = 2
 TABLES = ("flights", "releases", "models", "events", "failures")
-PARTITIONS = ("vehicle", "date")
+GROUPS = ("vehicle", "month")  # the folders under a table
+NO_DATE = "no-date"
 _UTC = pa.timestamp("us", tz="UTC")
 _F = pa.float64()
 _I = pa.int64()
 _S = pa.string()
+_TYPES = {"float64": _F, "int64": _I}
 
-_KEY = [("log_hash", _S, "SHA-256 of the log file's bytes (the row key, with boot)"),
-        ("vehicle", _S, "vehicle id (partition; rule in logtool.fleet.review)"),
-        ("date", _S, "UTC date of the flight's start, YYYY-MM-DD, or 'unknown' (partition)"),
-        ("boot", _I, "boot number in the file, from 1 (logtool's --boot; a file whose time restarts holds several)")]
+_KEY = [("log_hash", _S, "", "SHA-256 of the log file's bytes (the row key, with boot)"),
+        ("vehicle", _S, "", "vehicle id (rule and evidence in flights.vehicle_rule, vehicle_evidence)"),
+        ("date", pa.date32(), "", "UTC date of the flight's start; null when the log has no UTC time"),
+        ("boot", _I, "", "boot number in the file, from 1 (logtool's --boot; a file whose time restarts holds "
+                         "several)")]
 
-#: (column, arrow type, meaning) per table; ``vehicle`` and ``date`` are the partitions.
-COLUMNS: dict[str, list[tuple[str, pa.DataType, str]]] = {
-    "flights": _KEY + [
-        ("log_path", _S, "path of the log when it was ingested"),
-        ("log_name", _S, "file name of the log"),
-        ("start_utc", _UTC, "UTC time of the boot's first time stamp"),
-        ("start_utc_source", _S, "'gps' (GPS week/ms), 'file_mtime' (no GPS time logged) or 'none'"),
-        ("t_start_s", _F, "first time stamp, s since boot"),
-        ("t_end_s", _F, "last time stamp, s since boot"),
-        ("duration_s", _F, "t_end_s - t_start_s"),
-        ("firmware", _S, "firmware string (MSG)"),
-        ("vehicle_type", _S, "copter, plane, rover, sub or unknown (as logtool inspect)"),
-        ("modes", pa.list_(_S), "flight modes entered, in order of first use"),
-        ("n_mode_changes", _I, "MODE messages"),
-        ("n_errors", _I, "ERR messages"),
-        ("n_failsafes", _I, "failsafes that occurred (ERR FAILSAFE_*, EKF variance, crash check, mode reasons)"),
-        ("n_events", _I, "EV messages"),
-        ("n_gaps", _I, "logging gaps (no message at all for longer than logtool inspect's threshold)"),
-        ("n_load_releases", _I, "load releases found (logtool.events.load_releases)"),
-        ("airborne_s", _F, "time airborne (land detector), s"),
-        ("load_kg", _F, "payload mass from a simulator sidecar (null for real logs)"),
-        ("controller", _S, "outer-loop controller from a simulator sidecar (null for real logs)"),
-        ("n_warnings", _I, "distinct warnings while reading and inspecting the log (damage skipped)"),
-        ("hover_throttle", _F, "CTUN.ThH at the end of the flight (learnt hover throttle, 0..1)"),
-        ("mot_thst_hover", _F, "MOT_THST_HOVER parameter at boot"),
-        ("vibe_x_m_s2", _F, "median VIBE.VibeX in the air, m/s/s"),
-        ("vibe_y_m_s2", _F, "median VIBE.VibeY in the air, m/s/s"),
-        ("vibe_z_m_s2", _F, "median VIBE.VibeZ in the air, m/s/s"),
-        ("clip_count", _I, "accelerometer clipping events in the log (rise of VIBE.Clip)"),
-        ("battery_res_ohm", _F, "median BAT.Res in the air, Ohm"),
-        ("hover_current_a", _F, "median BAT.Curr in the air, A"),
-        ("voltage_sag_v", _F, "BAT.Volt at rest before take-off minus under the hover load, V"),
-        ("motor_divergence_us", _F, "max - min of the motors' mean RCOU outputs in the air, us"),
-        ("esc_rpm_divergence", _F, "max - min of the ESCs' mean RPM in the air"),
-        ("rate_tracking_error_deg_s", _F, "RMS of RATE.R - RDes and P - PDes in the air, deg/s"),
-    ],
-    "releases": _KEY + [
-        ("start_utc", _UTC, "UTC start of the flight"),
-        ("release_index", _I, "release number in the log, from 0"),
-        ("release_t_s", _F, "release time, s since boot"),
-        ("signal", _S, "'measured' altitude or 'filtered' (1 Hz zero-phase low-pass)"),
-        ("reference_m", _F, "reference: the altitude at the release, m"),
-        ("max_error_m", _F, "E_M, largest |r - y| after the release, m (section 4.5.2)"),
-        ("steady_state_error_m", _F, "E_SS, |r - y_ss|, m"),
-        ("compensation_time_s", _F, "T_C, time to enter and stay inside +/-0.15 m of y_ss, s (null: never)"),
-        ("overshoot_pct", _F, "O_V, % of the steady-state output"),
-        ("iae", _F, "integral of |e| dt, m s"),
-        ("ise", _F, "integral of e^2 dt, m^2 s"),
-        ("itae", _F, "integral of t |e| dt, m s^2"),
-        ("control_effort", _F, "total variation of the altitude command, m"),
-        ("note", _S, "why an index is missing (never settled, too few samples)"),
-    ],
-    "models": _KEY + [
-        ("start_utc", _UTC, "UTC start of the flight"),
-        ("input", _S, "input channel"),
-        ("output", _S, "output channel"),
-        ("ts_s", _F, "sample time, s"),
-        ("na", _I, "order of A"), ("nb", _I, "order of B"), ("nk", _I, "input delay, samples"),
-        ("preferred", _S, "'arx' or 'refined' (output-error), the model the coefficients are of"),
-        ("a", pa.list_(_F), "A(q) coefficients a1..a_na"),
-        ("b", pa.list_(_F), "B(q) coefficients b1..b_nb"),
-        ("stable", pa.bool_(), "all poles inside the unit circle"),
-        ("dc_gain", _F, "DC gain of the preferred model"),
-        ("dominant_time_constant_s", _F, "-ts / ln|p| of the slowest pole, s"),
-        ("t63_s", _F, "time to 63.2 % of the step response (seed sec. 3.2.10), s"),
-        ("fit_validation_pct", _F, "free-run fit on the validation data, % (MATLAB compare NRMSE)"),
-        ("fit_static_baseline_pct", _F, "fit of the static model y = g u + c on the same data, %"),
-        ("beats_static_baseline", pa.bool_(), "fit_validation_pct > fit_static_baseline_pct"),
-        ("verdict", _S, "accepted / caution / rejected where identification gives a verdict, else null"),
-        ("verdict_reasons", pa.list_(_S), "the verdict's reasons"),
-        ("foptd_k", _F, "FOPTD gain K"), ("foptd_tau_s", _F, "FOPTD time constant, s"),
-        ("foptd_delay_s", _F, "FOPTD dead time, s"),
-        ("dmc_p", _I, "DMC prediction horizon (eq. 3.106)"), ("dmc_c", _I, "DMC control horizon"),
-        ("dmc_k", _I, "DMC discrete dead time (eq. 3.105)"),
-        ("error", _S, "why identification refused the log (then the model columns are null)"),
-        ("warnings", pa.list_(_S), "the warnings identification raised (numerical trouble, clipped delay)"),
-    ],
-    "events": _KEY + [
-        ("t_s", _F, "time, s since boot"),
-        ("kind", _S, "'mode', 'ev', 'err' or 'release'"),
-        ("name", _S, "mode name, EV name, ERR name (subsystem and code, ArduPilot's), or the release's source"),
-        ("value", _I, "mode number, EV id, ERR code (null for releases)"),
-    ],
-    "failures": _KEY[:3] + [
-        ("log_path", _S, "path of the log"),
-        ("reason", _S, "the one-line reason it could not be reviewed"),
-    ],
-}
+_FLIGHTS = [
+    ("log_path", _S, "", "path of the log when it was ingested"),
+    ("log_name", _S, "", "file name of the log"),
+    ("vehicle_rule", _S, "", "rule that named the vehicle: override, brd_serial_num, fc_uid, sysid_thismav, "
+                             "folder"),
+    ("vehicle_evidence", _S, "", "what the rule read (BRD_SERIAL_NUM = 1001, the MSG naming the board's id...)"),
+    ("start_utc", _UTC, "", "UTC time of the boot's first time stamp"),
+    ("start_utc_source", _S, "", "'gps' (GPS week/ms), 'file_mtime' (no GPS time logged) or 'none'"),
+    ("t_start_s", _F, "s", "first time stamp, s since boot"),
+    ("t_end_s", _F, "s", "last time stamp, s since boot"),
+    ("duration_s", _F, "s", "t_end_s - t_start_s"),
+    ("firmware", _S, "", "firmware string (MSG)"),
+    ("vehicle_type", _S, "", "copter, plane, rover, sub or unknown (as logtool inspect)"),
+    ("modes", pa.list_(_S), "", "flight modes entered, in order of first use"),
+    ("n_mode_changes", _I, "count", "MODE messages"),
+    ("n_errors", _I, "count", "ERR messages"),
+    ("n_failsafes", _I, "count", "failsafes that occurred (ERR FAILSAFE_*, EKF variance, crash check, mode reasons)"),
+    ("n_events", _I, "count", "EV messages"),
+    ("n_gaps", _I, "count", "logging gaps (no message at all for longer than logtool inspect's threshold)"),
+    ("n_load_releases", _I, "count", "load releases found (logtool.events.load_releases)"),
+    ("airborne_s", _F, "s", "time airborne (land detector)"),
+    ("load_kg", _F, "kg", "payload mass from a simulator sidecar (null for real logs)"),
+    ("controller", _S, "", "outer-loop controller from a simulator sidecar (null for real logs)"),
+    ("n_warnings", _I, "count", "distinct warnings while reading and inspecting the log (damage skipped)"),
+]
+_RELEASES = [
+    ("start_utc", _UTC, "", "UTC start of the flight"),
+    ("release_index", _I, "", "release number in the log, from 0"),
+    ("release_t_s", _F, "s", "release time, s since boot"),
+    ("signal", _S, "", "'measured' altitude or 'filtered' (1 Hz zero-phase low-pass)"),
+    ("reference_m", _F, "m", "reference: the altitude at the release"),
+    ("max_error_m", _F, "m", "E_M, largest |r - y| after the release (section 4.5.2)"),
+    ("steady_state_error_m", _F, "m", "E_SS, |r - y_ss|"),
+    ("compensation_time_s", _F, "s", "T_C, time to enter and stay inside +/-0.15 m of y_ss (null: never)"),
+    ("overshoot_pct", _F, "%", "O_V, % of the steady-state output"),
+    ("iae_m_s", _F, "m s", "IAE, integral of |e| dt"),
+    ("ise_m2_s", _F, "m^2 s", "ISE, integral of e^2 dt"),
+    ("itae_m_s2", _F, "m s^2", "ITAE, integral of t |e| dt"),
+    ("control_effort_m", _F, "m", "total variation of the altitude command"),
+    ("note", _S, "", "why an index is missing (never settled, too few samples)"),
+]
+_MODELS = [
+    ("start_utc", _UTC, "", "UTC start of the flight"),
+    ("input", _S, "", "input channel"),
+    ("output", _S, "", "output channel"),
+    ("ts_s", _F, "s", "sample time"),
+    ("na", _I, "", "order of A"), ("nb", _I, "", "order of B"), ("nk", _I, "samples", "input delay"),
+    ("preferred", _S, "", "'arx' or 'refined' (output-error), the model the coefficients are of"),
+    ("a", pa.list_(_F), "", "A(q) coefficients a1..a_na"),
+    ("b", pa.list_(_F), "", "B(q) coefficients b1..b_nb"),
+    ("stable", pa.bool_(), "", "all poles inside the unit circle"),
+    ("dc_gain", _F, "m/m", "DC gain of the preferred model"),
+    ("dominant_time_constant_s", _F, "s", "-ts / ln|p| of the slowest pole"),
+    ("t63_s", _F, "s", "time to 63.2 % of the step response (seed sec. 3.2.10)"),
+    ("fit_validation_pct", _F, "%", "free-run fit on the validation data (MATLAB compare NRMSE)"),
+    ("fit_static_baseline_pct", _F, "%", "fit of the static model y = g u + c on the same data"),
+    ("beats_static_baseline", pa.bool_(), "", "fit_validation_pct > fit_static_baseline_pct"),
+    ("verdict", _S, "", "accepted / caution / rejected where identification gives a verdict, else null"),
+    ("verdict_reasons", pa.list_(_S), "", "the verdict's reasons"),
+    ("foptd_k", _F, "m/m", "FOPTD gain K"), ("foptd_tau_s", _F, "s", "FOPTD time constant"),
+    ("foptd_delay_s", _F, "s", "FOPTD dead time"),
+    ("dmc_p", _I, "samples", "DMC prediction horizon (eq. 3.106)"),
+    ("dmc_c", _I, "samples", "DMC control horizon"),
+    ("dmc_k", _I, "samples", "DMC discrete dead time (eq. 3.105)"),
+    ("error", _S, "", "why identification refused the log (then the model columns are null)"),
+    ("warnings", pa.list_(_S), "", "the warnings identification raised (numerical trouble, clipped delay)"),
+]
+_EVENTS = [
+    ("t_s", _F, "s", "time, s since boot"),
+    ("kind", _S, "", "'mode', 'ev', 'err' or 'release'"),
+    ("name", _S, "", "mode name, EV name, ERR name (subsystem and code, ArduPilot's), or the release's source"),
+    ("value", _I, "", "mode number, EV id, ERR code (null for releases)"),
+]
+_FAILURES = [
+    ("log_path", _S, "", "path of the log"),
+    ("reason", _S, "", "the one-line reason it could not be reviewed"),
+]
+#: The manifest's columns: one row per log of a committed batch.
 COMMIT_COLUMNS = [("log_hash", _S), ("log_path", _S), ("size_bytes", _I), ("mtime_ns", _I), ("vehicle", _S),
-                  ("status", _S), ("committed_utc", _UTC)]
+                  ("status", _S), ("batch", _S), ("committed_utc", _UTC)]
 
 
-def arrow_schema(table: str, with_partitions: bool = False) -> pa.Schema:
-    """The Arrow schema of ``table`` (the files hold it without the partition columns).
+def columns(table: str) -> list[tuple[str, pa.DataType, str, str]]:
+    """``(column, arrow type, unit, meaning)`` of ``table``; the ``flights`` metrics from the metric table."""
+    if table == "flights":
+        metric_cols = [(m.column, _TYPES[m.dtype], m.unit, m.doc) for m in M.flight_metrics()]
+        return _KEY + _FLIGHTS + metric_cols
+    rest = {"releases": _RELEASES, "models": _MODELS, "events": _EVENTS, "failures": _FAILURES}[table]
+    return (_KEY[:3] if table == "failures" else _KEY) + rest
 
-    The columns' descriptions are in ``dataset.json`` and ``docs/fleet.md``, not
-    in every file: one small file per log would carry them thousands of times.
-    """
-    return pa.schema([pa.field(n, t) for n, t, _ in COLUMNS[table] if with_partitions or n not in PARTITIONS])
+
+def arrow_schema(table: str) -> pa.Schema:
+    """The Arrow schema of ``table``, each field's description and unit in its metadata."""
+    fields = []
+    for name, typ, unit, doc in columns(table):
+        meta = {"description": doc}
+        if unit:
+            meta["unit"] = unit
+        fields.append(pa.field(name, typ, metadata=meta))
+    return pa.schema(fields, metadata={"logtool.table": table, "logtool.schema": f"{SCHEMA} v{VERSION}"})
 
 
 _SAFE = re.compile(r"[^A-Za-z0-9._-]+")
 
 
-def partition_value(text) -> str:
-    """A vehicle id or date as a folder-name-safe value (other characters become ``_``)."""
+def folder_value(text) -> str:
+    """A vehicle id as a folder-name-safe value (other characters become ``_``)."""
     return _SAFE.sub("_", str(text)).strip("._") or "unknown"
 
 
+def group_folder(table: str, vehicle, date) -> str:
+    """The folder of a table's rows of one vehicle and month (``YYYY-MM``), relative to the dataset.
+
+    A month, not a day: a batch of consecutive logs of one vehicle lands in
+    one or two folders (few fragments per batch), and a compacted folder
+    stays small enough to rewrite.
+    """
+    month = f"{date:%Y-%m}" if isinstance(date, _dt.date) else NO_DATE
+    return f"{table}/{folder_value(vehicle)}/{month}"
+
+
 def path_key(path: str) -> str:
-    """The marker name of an input that has no content hash (a file that could not be read)."""
+    """The key of an input that has no content hash (a file that could not be read)."""
     return "path-" + hashlib.sha256(os.fsencode(os.path.abspath(path))).hexdigest()
 
 
+def parquet_bytes(table: pa.Table) -> bytes:
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
+    return buf.getvalue()
+
+
+def content_name(data: bytes) -> str:
+    """A fragment's file name: the SHA-256 of its bytes (the same rows always land in the same file)."""
+    return hashlib.sha256(data).hexdigest()[:40] + ".parquet"
+
+
+def fragments(tables: dict) -> dict[str, bytes]:
+    """``{relative path: Parquet bytes}`` of rows ``tables[name] = [row dicts]``: one file per table and folder."""
+    out = {}
+    for table in TABLES:
+        rows = tables.get(table) or []
+        groups: dict[str, list] = {}
+        for r in rows:
+            groups.setdefault(group_folder(table, r["vehicle"], r["date"]), []).append(r)
+        schema = arrow_schema(table)
+        for folder, part in sorted(groups.items()):
+            data = parquet_bytes(pa.Table.from_pylist([{k: r.get(k) for k in schema.names} for r in part],
+                                                      schema=schema))
+            out[f"{folder}/{content_name(data)}"] = data
+    return out
+
+
+def manifest_bytes(rows: list[dict]) -> bytes:
+    now = _dt.datetime.now(_dt.timezone.utc)
+    return parquet_bytes(pa.Table.from_pylist([dict(r, committed_utc=now) for r in rows],
+                                              schema=pa.schema(COMMIT_COLUMNS)))
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def stage(staging: Path, files: dict[str, bytes], manifest: bytes) -> None:
+    """Write a batch's fragments and manifest under ``staging`` (``_staging/<batch>``; a worker's part)."""
+    for rel, data in files.items():
+        _write_bytes(staging / rel, data)
+    _write_bytes(staging / "manifest.parquet", manifest)
+
+
 class Dataset:
-    """A dataset folder: what is committed, and the commit of one log's rows."""
+    """A dataset folder: what is committed, the commit of a batch, recovery and compaction."""
 
     def __init__(self, root: str | os.PathLike) -> None:
         self.root = Path(root)
@@ -202,88 +273,94 @@ class Dataset:
     def open(cls, root: str | os.PathLike, create: bool = False) -> "Dataset":
         """Open a dataset; with ``create``, make it (refusing a non-empty folder that is not one)."""
         root = Path(root)
-        meta = root / "dataset.json"
         if not cls.check(root, create):
             try:
                 root.mkdir(parents=True, exist_ok=True)
             except OSError as exc:
                 raise OutputError(f"cannot create {root}: {exc.strerror or exc}") from None
-            write_json(meta, {"tables": {t: [{"name": n, "type": str(ty), "description": d} for n, ty, d in COLUMNS[t]]
-                                         for t in TABLES},
-                              "partitions": list(PARTITIONS)}, SCHEMA, VERSION)
-            _public_mode(meta)  # a dataset is for reading by other users' tools too
+            doc = {"tables": {t: [{"name": n, "type": str(ty), "unit": u, "description": d}
+                                  for n, ty, u, d in columns(t)] for t in TABLES},
+                   "folders": list(GROUPS)}
+            _public_mode(write_json(root / "dataset.json", doc, SCHEMA, VERSION))  # for other users' tools too
         ds = cls(root)
         if create:
-            for d in (ds.committed_dir, ds.staging, *(root / t for t in TABLES)):
-                d.mkdir(exist_ok=True)
+            ds.committed_dir.mkdir(exist_ok=True)
+            ds.staging.mkdir(exist_ok=True)
+            for t in TABLES:  # every table has a file with its schema, even with no rows
+                if not (root / t / "schema.parquet").is_file():
+                    _write_bytes(root / t / "schema.parquet", parquet_bytes(arrow_schema(t).empty_table()))
         return ds
 
     # ------------------------------------------------------------------ state
+    def manifests(self) -> list[Path]:
+        return sorted(self.committed_dir.glob("*.parquet")) if self.committed_dir.is_dir() else []
+
+    def manifest_table(self) -> pa.Table:
+        files = self.manifests()
+        if not files:
+            return pa.schema(COMMIT_COLUMNS).empty_table()
+        return pa.concat_tables([pq.read_table(f, schema=pa.schema(COMMIT_COLUMNS)) for f in files])
+
     def committed(self) -> set[str]:
         """Keys (log hashes, or :func:`path_key`) of the committed logs."""
-        if not self.committed_dir.is_dir():
-            return set()
-        return {p.name[:-8] for p in self.committed_dir.iterdir() if p.name.endswith(".parquet")}
+        return set(self.manifest_table()["log_hash"].to_pylist())
 
     def committed_index(self) -> dict[tuple, str]:
         """``(path, size, mtime_ns) -> key`` of committed logs, to skip them without reading them."""
-        files = sorted(self.committed_dir.glob("*.parquet")) if self.committed_dir.is_dir() else []
-        if not files:
-            return {}
-        t = pa.concat_tables([pq.read_table(f) for f in files]) if len(files) < 64 else \
-            pq.read_table(self.committed_dir)
+        t = self.manifest_table()
         return {(p, s, m): h for p, s, m, h in zip(t["log_path"].to_pylist(), t["size_bytes"].to_pylist(),
                                                   t["mtime_ns"].to_pylist(), t["log_hash"].to_pylist())}
 
     def data_files(self, table: str) -> list[Path]:
-        return sorted((self.root / table).glob("vehicle=*/date=*/*.parquet"))
-
-    def clean(self) -> int:
-        """Remove staging files and data files of uncommitted logs (a killed run); how many."""
-        n = 0
-        if self.staging.is_dir():
-            for p in self.staging.iterdir():
-                shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
-                n += 1
-        done = self.committed()
-        for table in TABLES:
-            for p in self.data_files(table):
-                if p.stem not in done:
-                    p.unlink(missing_ok=True)
-                    n += 1
-        return n
+        """The table's fragments (its ``schema.parquet`` left out)."""
+        return sorted((self.root / table).glob("*/*/*.parquet"))
 
     # ------------------------------------------------------------------ commit
-    def commit(self, review, size_bytes: int | None = None, mtime_ns: int | None = None) -> bool:
-        """Write ``review``'s rows and its marker, atomically; False if its log was committed already."""
-        key = review.log_hash or path_key(review.log_path)
-        marker = self.committed_dir / f"{key}.parquet"
-        if marker.exists():
-            return False
-        moves = []
-        for table in TABLES:
-            rows = review.tables.get(table) or []
-            if not rows:
-                continue
-            groups: dict[tuple, list] = {}
-            for r in rows:
-                groups.setdefault((partition_value(r["vehicle"]), partition_value(r["date"])), []).append(r)
-            schema = arrow_schema(table)
-            for (veh, date), part in sorted(groups.items()):
-                data = pa.Table.from_pylist([{k: r.get(k) for k in schema.names} for r in part], schema=schema)
-                tmp = self.staging / f"{key}.{table}.{veh}.{date}.parquet"
-                pq.write_table(data, tmp)
-                dest = self.root / table / f"vehicle={veh}" / f"date={date}" / f"{key}.parquet"
-                moves.append((tmp, dest))
-        status = "failed" if review.failed else "reviewed"
-        mark = pa.Table.from_pylist([{
-            "log_hash": key, "log_path": review.log_path, "size_bytes": size_bytes, "mtime_ns": mtime_ns,
-            "vehicle": review.vehicle, "status": status,
-            "committed_utc": _dt.datetime.now(_dt.timezone.utc)}], schema=pa.schema(COMMIT_COLUMNS))
-        tmp_mark = self.staging / f"{key}.marker.parquet"
-        pq.write_table(mark, tmp_mark)
-        for tmp, dest in moves:
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            os.replace(tmp, dest)
-        os.replace(tmp_mark, marker)  # the commit point
-        return True
+    def commit_batch(self, batch: str) -> None:
+        """Commit the batch staged in ``_staging/<batch>``: its manifest into ``_committed`` (the commit
+        point), then its fragments into their folders."""
+        staged = self.staging / batch
+        os.replace(staged / "manifest.parquet", self.committed_dir / f"{batch}.parquet")
+        self._move_fragments(staged)
+
+    def _move_fragments(self, staged: Path) -> None:
+        for folder, _, names in os.walk(staged):
+            rel = Path(folder).relative_to(staged)
+            for name in names:
+                if name.endswith(".parquet") and rel.parts[:1] and rel.parts[0] in TABLES:
+                    (self.root / rel).mkdir(parents=True, exist_ok=True)
+                    os.replace(Path(folder) / name, self.root / rel / name)
+        shutil.rmtree(staged, ignore_errors=True)
+
+    def recover(self) -> int:
+        """Finish or undo what a killed run left in ``_staging``; how many batches or plans it touched.
+
+        A staged batch whose manifest is committed has its fragments moved into
+        place; one without is removed (its logs are reviewed again); a
+        compaction plan is finished or undone (:meth:`recover_plan`).
+        """
+        if not self.staging.is_dir():
+            return 0
+        n = 0
+        for p in sorted(self.staging.iterdir()):
+            n += 1
+            if p.is_dir() and p.name.startswith("compact-"):
+                self.recover_plan(p)
+            elif p.is_dir() and (self.committed_dir / f"{p.name}.parquet").is_file():
+                self._move_fragments(p)
+            else:
+                shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
+        return n
+
+    def recover_plan(self, work: Path) -> None:
+        """Finish (the merged file is in place: delete the old ones) or undo a compaction's plan
+        (``_staging/compact-<id>/plan.json``, :mod:`logtool.fleet.compact`)."""
+        plan_file = work / "plan.json"
+        if plan_file.is_file():
+            plan = json.loads(plan_file.read_text())
+            folder = self.root / plan["folder"]
+            if (folder / plan["new"]).is_file():
+                for name in plan["old"]:
+                    if name != plan["new"]:
+                        (folder / name).unlink(missing_ok=True)
+        shutil.rmtree(work, ignore_errors=True)

@@ -1,44 +1,71 @@
-"""``fleet ingest``: every log reviewed as one Dask task, each result committed as it arrives.
+"""``fleet ingest``: logs reviewed in batches where they are, each batch committed by its manifest.
 
 Scheduling is Dask distributed's, not logtool's:
 
 * default: a :class:`distributed.LocalCluster` of ``workers`` processes (one
-  thread each; default the machine's cores, at most one per log);
+  thread each; default the machine's cores, at most one per batch), started
+  once per run;
 * ``scheduler="tcp://host:8786"`` (any address :class:`distributed.Client`
   takes): an existing cluster, started by the user (``dask scheduler`` /
   ``dask worker``, dask-jobqueue, dask-kubernetes...).  The workers must see
-  the log paths (a shared file system); the dataset is written by this
-  process only, so it need not be shared;
-* ``scheduler="synchronous"``: no cluster, every review in this process, in
+  the log paths (a shared file system);
+* ``scheduler="synchronous"``: no cluster, every batch in this process, in
   order (for debugging, and the reference the cluster's rows are tested against).
 
-One task per log (:func:`logtool.fleet.review.review_log` on its path): the
-worker reads the log, the client receives only its rows (a few kB).  A worker
-that dies mid-task (killed, out of memory) is replaced by its nanny and the
-scheduler runs the task again elsewhere (``distributed.scheduler.allowed-failures``,
-3 by default); a task that killed workers more often than that becomes a
-``failures`` row and the run goes on.  Logs already committed (same path,
-size and modification time, or, once hashed, the same content) are skipped.
+One task per batch of logs (:func:`review_batch`; ``batch_size`` logs, by
+default enough for about four batches per worker and at most
+:data:`MAX_BATCH`): the worker reviews each log
+(:func:`logtool.fleet.review.review_log`), writes the batch's Parquet
+fragments and manifest into the dataset's ``_staging/<batch>/`` itself, and
+returns a few counts; where it cannot see the dataset (no shared file
+system: it finds no probe file the client left in ``_staging``) it returns
+the fragments' bytes instead and the client writes them.  The client only
+commits: one rename of the manifest and one per fragment
+(:meth:`logtool.fleet.dataset.Dataset.commit_batch`), so its work per log is
+a small fraction of a review and a cluster of many workers is not held at
+its pace.  A log already committed (same path, size and modification time,
+or, once hashed, the same content) is skipped; the committed hashes are sent
+to the workers once.  A worker that dies mid-task (killed, out of memory) is
+replaced by its nanny and the scheduler runs the batch again elsewhere
+(``distributed.scheduler.allowed-failures``, 3 by default); a batch that
+killed workers more often than that becomes ``failures`` rows, one per log,
+and the run goes on.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
+import math
 import os
+import time
+import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
 
+import pyarrow as pa
+import pyarrow.parquet as pq
+
 from ..errors import ConfigError
-from .dataset import Dataset, path_key
+from .dataset import TABLES, Dataset, content_name, fragments, manifest_bytes, parquet_bytes, path_key, stage
 from .review import Review, review_log, vehicle_identity
 
 LOG_SUFFIXES = (".bin",)
 
 
+#: Most logs in one task: the progress bar and a lost task's cost stay small.
+MAX_BATCH = 16
+
+
 @dataclass(frozen=True)
 class IngestResult:
-    """What one ingest did: logs found, skipped as committed, committed, failed."""
+    """What one ingest did (logs found, skipped as committed, committed, failed) and where the time went.
+
+    ``review_s``: the tasks' own time (summed over workers); ``commit_s``: the
+    client's time committing; ``startup_s``: starting the local cluster;
+    ``wall_s``: the whole run.
+    """
 
     dataset: str
     found: int
@@ -48,9 +75,27 @@ class IngestResult:
     failed: int
     workers: int
     scheduler: str
+    batches: int = 0
+    review_s: float = 0.0
+    commit_s: float = 0.0
+    startup_s: float = 0.0
+    wall_s: float = 0.0
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """What a batch task returns: its staging name, the keys it staged, counts, and bytes when not shared."""
+
+    batch: str
+    logs: int
+    keys: tuple
+    duplicates: int
+    failed: int
+    review_s: float
+    payload: dict | None = None
 
 
 def find_logs(inputs: Sequence[str | os.PathLike]) -> list[str]:
@@ -84,7 +129,45 @@ def _lost(path: str, vehicle: str | None, exc: BaseException) -> Review:
     who = vehicle_identity({}, path, vehicle)
     reason = f"review task lost: {type(exc).__name__}: {' '.join(str(exc).split())}"
     return Review(None, path, who, {"failures": [{"log_hash": None, "log_path": path, "vehicle": who,
-                                                  "date": "unknown", "reason": reason}]})
+                                                  "date": None, "reason": reason}]})
+
+
+def review_batch(paths: Sequence[str], stats: dict | None, vehicle: str | None, staging: str, probe: str,
+                 known=frozenset(), review: Callable[..., Review] = review_log) -> BatchResult:
+    """Review ``paths`` and stage their rows as one batch (a worker's task; module docstring).
+
+    ``known``: keys already committed (skipped, counted as duplicates);
+    ``stats``: ``path -> (size, mtime_ns)`` as the client saw them.
+    """
+    t0 = time.perf_counter()
+    batch = uuid.uuid4().hex
+    rows: dict[str, list] = {t: [] for t in TABLES}
+    manifest, seen, duplicates, failed = [], [], 0, 0
+    for path in paths:
+        r = review(path, vehicle)
+        key = r.log_hash or path_key(r.log_path)
+        if key in known or key in seen:
+            duplicates += 1
+            continue
+        seen.append(key)
+        for t in TABLES:
+            rows[t].extend(r.tables.get(t) or [])
+        size, mtime = (stats or {}).get(path) or _stat(path)
+        manifest.append({"log_hash": key, "log_path": r.log_path, "size_bytes": size, "mtime_ns": mtime,
+                         "vehicle": r.vehicle, "status": "failed" if r.failed else "reviewed", "batch": batch})
+        failed += r.failed
+    payload = None
+    if seen:
+        files, mark = fragments(rows), manifest_bytes(manifest)
+        if os.path.exists(probe):
+            stage(Path(staging) / batch, files, mark)
+        else:
+            payload = dict(files, **{"manifest.parquet": mark})
+    return BatchResult(batch, len(paths), tuple(seen), duplicates, failed, time.perf_counter() - t0, payload)
+
+
+def _lost_review(path, vehicle, exc):
+    return _lost(path, vehicle, exc)
 
 
 def _client(scheduler: str | None, workers: int | None, n_tasks: int):
@@ -103,86 +186,155 @@ def _client(scheduler: str | None, workers: int | None, n_tasks: int):
     return Client(cluster), cluster
 
 
+def batch_size_for(n_logs: int, n_workers: int) -> int:
+    """About four batches per worker, at most :data:`MAX_BATCH` logs each."""
+    return max(1, min(MAX_BATCH, math.ceil(n_logs / (4 * max(1, n_workers)))))
+
+
 def ingest(logs: Sequence[str | os.PathLike], dataset: str | os.PathLike, *, scheduler: str | None = None,
            workers: int | None = None, vehicle: str | None = None,
            progress: Callable[[int, int], None] | None = None,
-           review: Callable[..., Review] = review_log) -> IngestResult:
+           review: Callable[..., Review] = review_log, batch_size: int | None = None) -> IngestResult:
     """Review every log of ``logs`` into ``dataset``; see the module docstring.
 
-    ``review(path, vehicle)`` is the per-log task (default
-    :func:`~logtool.fleet.review.review_log`); it must be importable by the workers.
+    ``review(path, vehicle)`` is the per-log review (default
+    :func:`~logtool.fleet.review.review_log`); it must be importable by the
+    workers.  ``progress(done, total)`` is called after each batch's commit.
     """
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ConfigError(f"--workers {workers!r}: expected a positive number of worker processes")
+    for name, v in (("--workers", workers), ("batch_size", batch_size)):
+        if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
+            raise ConfigError(f"{name} {v!r}: expected a positive number" +
+                              (" of worker processes" if name == "--workers" else " of logs per task"))
+    t0 = time.perf_counter()
     Dataset.check(dataset, create=True)  # the output is refused before any work
     paths = find_logs(logs)
     remote = None
     if scheduler not in (None, "synchronous"):
         remote = _client(scheduler, None, len(paths))  # an unreachable scheduler fails before anything is written
     try:
-        return _ingest(paths, dataset, scheduler, workers, vehicle, progress, review, remote)
+        run = _Run(Dataset.open(dataset, create=True), vehicle, progress, review)
+        return run.go(paths, scheduler, workers, batch_size, remote, t0)
     finally:
         if remote is not None:
             remote[0].close()
 
 
-def _ingest(paths, dataset, scheduler, workers, vehicle, progress, review, remote) -> IngestResult:
-    ds = Dataset.open(dataset, create=True)
-    ds.clean()
-    index = ds.committed_index()
-    todo, stats, skipped = [], {}, 0
-    for p in paths:
-        size, mtime = _stat(p)
-        stats[p] = (size, mtime)
-        if (p, size, mtime) in index:
-            skipped += 1
-        else:
-            todo.append(p)
-    committed = duplicates = failed = 0
-    done = 0
-    if progress:
-        progress(0, len(todo))
+class _Run:
+    """One ingest's state on the client: what is committed, the counts, the commits."""
 
-    def take(r: Review) -> None:
-        nonlocal committed, duplicates, failed, done
-        size, mtime = stats.get(r.log_path, (None, None))
-        if ds.commit(r, size, mtime):
-            committed += 1
-            failed += r.failed
-        else:
-            duplicates += 1
-        done += 1
-        if progress:
-            progress(done, len(todo))
+    def __init__(self, ds: Dataset, vehicle, progress, review) -> None:
+        self.ds, self.vehicle, self.progress, self.review = ds, vehicle, progress, review
+        self.committed = self.duplicates = self.failed = self.done = self.batches = 0
+        self.review_s = self.commit_s = 0.0
+        self.total = 0
 
-    name = scheduler or "local"
-    n_workers = 1
-    if not todo:
-        pass
-    elif scheduler == "synchronous":
-        for p in todo:
-            take(review(p, vehicle))
-    else:
+    def go(self, paths, scheduler, workers, batch_size, remote, t0) -> IngestResult:
+        ds = self.ds
+        ds.recover()
+        index = ds.committed_index()
+        self.keys = ds.committed()
+        stats = {p: _stat(p) for p in paths}
+        todo = [p for p in paths if (p, *stats[p]) not in index]
+        self.total = len(todo)
+        self.probe = ds.staging / f"probe-{uuid.uuid4().hex}"
+        self.probe.write_bytes(b"")  # a worker that sees it writes into _staging itself
+        if self.progress:
+            self.progress(0, self.total)
+        name, n_workers, startup = scheduler or "local", 1, 0.0
+        try:
+            if todo and scheduler == "synchronous":
+                size = batch_size or batch_size_for(len(todo), 1)
+                for chunk in _chunks(todo, size):
+                    self.take(review_batch(chunk, {p: stats[p] for p in chunk}, self.vehicle, str(ds.staging),
+                                           str(self.probe), self.keys, self.review), chunk)
+            elif todo:
+                n_workers, startup = self.on_cluster(todo, stats, workers, batch_size, remote)
+                if scheduler is None:
+                    name = f"local ({n_workers} workers)"
+        finally:
+            self.probe.unlink(missing_ok=True)
+        return IngestResult(str(ds.root), len(paths), len(paths) - len(todo), self.committed, self.duplicates,
+                            self.failed, n_workers, name, self.batches, self.review_s, self.commit_s, startup,
+                            time.perf_counter() - t0)
+
+    def on_cluster(self, todo, stats, workers, batch_size, remote) -> tuple[int, float]:
         from distributed import as_completed
 
+        t0 = time.perf_counter()
         client, cluster = remote or _client(None, workers, len(todo))
+        startup = time.perf_counter() - t0
         try:
             n_workers = len(client.scheduler_info().get("workers", {})) or 1
-            # one task per log; keys from the path so a resubmission is recognisably the same task
-            futures = client.map(review, todo, vehicle=vehicle, key=[f"review-{path_key(p)[5:21]}" for p in todo],
-                                 pure=False)
-            where = dict(zip(futures, todo))
+            chunks = _chunks(todo, batch_size or batch_size_for(len(todo), n_workers))
+            known = client.scatter(frozenset(self.keys), broadcast=True) if self.keys else frozenset()
+            staging = str(self.ds.staging)
+            futures = client.map(review_batch, chunks, [{p: stats[p] for p in c} for c in chunks],
+                                 vehicle=self.vehicle, staging=staging, probe=str(self.probe), known=known,
+                                 review=self.review,
+                                 key=[f"review-batch-{path_key(c[0])[5:21]}-{len(c)}" for c in chunks], pure=False)
+            where = dict(zip(futures, chunks))
             for fut in as_completed(futures):
+                chunk = where[fut]
                 try:
                     r = fut.result()
-                except Exception as exc:  # noqa: BLE001 - KilledWorker and the like: a failures row
-                    r = _lost(where[fut], vehicle, exc)
-                take(r)
+                except Exception as exc:  # noqa: BLE001 - KilledWorker and the like: failures rows
+                    r = review_batch(chunk, None, self.vehicle, staging, str(self.probe), self.keys,
+                                     functools.partial(_lost_review, exc=exc))
+                self.take(r, chunk)
                 fut.release()
         finally:
             if remote is None:
                 client.close()
                 cluster.close()
-        if scheduler is None:
-            name = f"local ({n_workers} workers)"
-    return IngestResult(str(dataset), len(paths), skipped, committed, duplicates, failed, n_workers, name)
+        return n_workers, startup
+
+    def take(self, r: BatchResult, chunk) -> None:
+        """Commit one batch's result (the client's only per-batch work)."""
+        t0 = time.perf_counter()
+        staged = self.ds.staging / r.batch
+        if r.payload is not None:
+            files = dict(r.payload)
+            stage(staged, files, files.pop("manifest.parquet"))
+        clash = set(r.keys) & self.keys  # committed by another batch of this run (the same bytes twice)
+        if clash:
+            _restage_without(staged, clash)
+        kept = len(r.keys) - len(clash)
+        if kept:
+            self.ds.commit_batch(r.batch)
+        self.keys |= set(r.keys)
+        self.committed += kept
+        self.duplicates += r.duplicates + len(clash)
+        self.failed += r.failed if not clash else _failed_in(staged, self.ds, r.batch, kept)
+        self.done += r.logs
+        self.batches += 1
+        self.review_s += r.review_s
+        self.commit_s += time.perf_counter() - t0
+        if self.progress:
+            self.progress(self.done, self.total)
+
+
+def _chunks(items: list, size: int) -> list[list]:
+    return [items[i:i + size] for i in range(0, len(items), size)]
+
+
+def _failed_in(staged: Path, ds: Dataset, batch: str, kept: int) -> int:
+    """Failed logs of a batch committed after :func:`_restage_without` (rare: read its manifest)."""
+    mark = ds.committed_dir / f"{batch}.parquet"
+    if not kept or not mark.is_file():
+        return 0
+    return int(sum(s == "failed" for s in pq.read_table(mark)["status"].to_pylist()))
+
+
+def _restage_without(staged: Path, keys: set) -> None:
+    """Rewrite a staged batch without the rows of ``keys`` (logs another batch of the run committed)."""
+    for f in sorted(staged.rglob("*.parquet")):
+        t = pq.read_table(f)
+        mask = pa.array([h not in keys for h in t["log_hash"].to_pylist()], type=pa.bool_())
+        f.unlink()
+        kept = t.filter(mask)
+        if f.name == "manifest.parquet":
+            if kept.num_rows:
+                f.write_bytes(parquet_bytes(kept))
+        elif kept.num_rows:
+            data = parquet_bytes(kept)
+            (f.parent / content_name(data)).write_bytes(data)

@@ -1,11 +1,11 @@
 """SQL over a flight dataset with DuckDB: one view per table, named after it.
 
 :func:`connect` opens an in-memory DuckDB database whose views ``flights``,
-``releases``, ``models``, ``events`` and ``failures`` read the dataset's
-Parquet files (Hive partitions ``vehicle`` and ``date`` as text columns),
-keeping only the rows of committed logs (:mod:`logtool.fleet.dataset`), and
-``committed``, the commit markers.  A table no log has rows in yet is an
-empty view with its documented columns.
+``releases``, ``models``, ``events`` and ``failures`` are each a plain
+``read_parquet('<table>/**/*.parquet')`` of the table's folder, what any
+reader sees (the folders hold committed rows only, and each table a file with
+its schema, :mod:`logtool.fleet.dataset`), and ``committed``, the manifests
+(one row per committed log).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import duckdb
 import pyarrow as pa
 
 from ..errors import ConfigError
-from .dataset import COMMIT_COLUMNS, TABLES, Dataset, arrow_schema
+from .dataset import COMMIT_COLUMNS, TABLES, Dataset
 
 
 def _sql_str(text: str) -> str:
@@ -29,24 +29,15 @@ def connect(dataset: str | os.PathLike) -> duckdb.DuckDBPyConnection:
     ds = Dataset.open(dataset)
     con = duckdb.connect(":memory:")
     con.execute("SET TimeZone = 'UTC'")
-    marks = sorted(ds.committed_dir.glob("*.parquet"))
-    if marks:
+    if ds.manifests():
         glob = _sql_str(str(ds.committed_dir / "*.parquet"))
         con.execute(f"CREATE VIEW committed AS SELECT * FROM read_parquet({glob})")
     else:
         con.register("_empty_committed", pa.schema(COMMIT_COLUMNS).empty_table())
         con.execute("CREATE VIEW committed AS SELECT * FROM _empty_committed")
     for table in TABLES:
-        if ds.data_files(table) and marks:
-            glob = _sql_str(str(Path(ds.root) / table / "vehicle=*" / "date=*" / "*.parquet"))
-            cols = ", ".join(f'"{n}"' for n in arrow_schema(table, with_partitions=True).names)
-            con.execute(
-                f"CREATE VIEW {table} AS SELECT {cols} FROM read_parquet({glob}, hive_partitioning = true, "
-                "hive_types = {'vehicle': VARCHAR, 'date': VARCHAR}, union_by_name = true) "
-                "WHERE log_hash IN (SELECT log_hash FROM committed)")
-        else:
-            con.register(f"_empty_{table}", arrow_schema(table, with_partitions=True).empty_table())
-            con.execute(f"CREATE VIEW {table} AS SELECT * FROM _empty_{table}")
+        glob = _sql_str(str(Path(ds.root) / table / "**" / "*.parquet"))
+        con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet({glob}, hive_partitioning = false)")
     return con
 
 

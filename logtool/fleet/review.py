@@ -13,10 +13,11 @@ a :class:`Review`: the rows of every table of :mod:`logtool.fleet.dataset`
 for this log, never raising for a bad log (a log that cannot be read is one
 ``failures`` row).
 
-Vehicle identity (:func:`vehicle_identity`), in order: the ``vehicle``
-override; ``BRD_SERIAL_NUM`` when not 0 (``sn<number>``); ``SYSID_THISMAV``
-when not its default 1 (``sysid<number>``); the name of the folder holding
-the log.
+Vehicle identity (:func:`logtool.io.vehicle.identify_vehicle`), in order: the
+``vehicle`` override; ``BRD_SERIAL_NUM`` when not 0; the flight controller's
+unique id from the boot ``MSG`` records; ``SYSID_THISMAV`` when not its
+default 1; the name of the folder holding the log.  Each flight's row records
+the rule (``vehicle_rule``) and what it read (``vehicle_evidence``).
 
 UTC start (:func:`utc_start`): from the ``GPS`` rows with a 3D fix
 (``Status`` >= 3) and a week number (``GWk``/``GMS``, older firmware
@@ -26,41 +27,14 @@ added to the boot's first time stamp; source
 ``"file_mtime"`` (said in the ``start_utc_source`` column, so a trend can
 leave such flights out).
 
-Maintenance figures, each over the airborne intervals (the land detector's,
-:func:`logtool.events.airborne_intervals`), None where the log lacks the
-message:
-
-``hover_throttle``
-    ``CTUN.ThH`` at the end of the flight: its median over the last 5 s of the
-    last airborne interval, the hover throttle ArduCopter has learnt and
-    saves to ``MOT_THST_HOVER`` (after a drop-off, the unloaded vehicle's).
-``mot_thst_hover``
-    The ``MOT_THST_HOVER`` parameter the log starts with.
-``vibe_x_m_s2``, ``vibe_y_m_s2``, ``vibe_z_m_s2``
-    Medians of ``VIBE.VibeX/Y/Z`` (first IMU) in the air.
-``clip_count``
-    Accelerometer clipping events in the log: the rise of ``VIBE.Clip``
-    (or ``Clip0``+``Clip1``+``Clip2``) from its first to its last value.
-``battery_res_ohm``
-    Median of ``BAT.Res`` in the air (the battery monitor's estimate).
-``hover_current_a``, ``voltage_sag_v``
-    Median ``BAT.Curr`` and the voltage drop under the hover load: the median
-    ``BAT.Volt`` over the 2 s before arming (motors stopped; before the first
-    airborne interval when the log has no arming) minus the median over
-    3-13 s into the first airborne interval (after the climb).
-``motor_divergence_us``
-    The spread of the motors' mean outputs in the air, ``max - min`` over the
-    motor channels of ``RCOU`` (those whose ``SERVOn_FUNCTION`` is 33-40,
-    else C1-C4; ``Ch<n>`` in logs before ArduCopter 3.5).  ``esc_rpm_divergence`` the same over ``ESC.RPM`` by
-    instance, where logged.
-``rate_tracking_error_deg_s``
-    RMS of ``RATE.R - RATE.RDes`` and ``RATE.P - RATE.PDes`` together, in the air.
+The maintenance figures are the ``flights`` rows of the fleet metric table
+(:data:`logtool.fleet.metrics.FLEET_METRICS`), each computed by its row's
+function (:func:`logtool.fleet.metrics.flight_figures`).
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import math
 import os
 import traceback
 import warnings
@@ -71,8 +45,12 @@ import numpy as np
 
 from .._jsonio import sha256_file
 from ..errors import LogtoolError
+from .metrics import flight_figures
+from .metrics import num as _num
 
 MODEL_VERDICTS = ("accepted", "caution", "rejected")
+#: the release indices' dataset columns (units in their names) and the score record's keys
+_UNIT_NAMES = {"iae_m_s": "iae", "ise_m2_s": "ise", "itae_m_s2": "itae", "control_effort_m": "control_effort"}
 
 
 @dataclass(frozen=True)
@@ -97,28 +75,11 @@ class Review:
         return cls(d["log_hash"], d["log_path"], d["vehicle"], dict(d["tables"]))
 
 
-def _num(x) -> float | None:
-    if x is None:
-        return None
-    try:
-        f = float(x)
-    except (TypeError, ValueError):
-        return None
-    return f if math.isfinite(f) else None
+def vehicle_identity(params: dict, path: str | os.PathLike, override: str | None = None, messages=()) -> str:
+    """The vehicle id by the documented rule (:func:`logtool.io.vehicle.identify_vehicle`)."""
+    from ..io.vehicle import identify_vehicle
 
-
-def vehicle_identity(params: dict, path: str | os.PathLike, override: str | None = None) -> str:
-    """The vehicle id by the documented rule (module docstring)."""
-    if override:
-        return str(override)
-    sn = _num(params.get("BRD_SERIAL_NUM"))
-    if sn is not None and sn != 0:
-        return f"sn{int(sn)}"
-    sysid = _num(params.get("SYSID_THISMAV"))
-    if sysid is not None and sysid != 1:
-        return f"sysid{int(sysid)}"
-    parent = Path(path).resolve().parent.name
-    return parent or "unknown"
+    return identify_vehicle(params, messages, path, override).vehicle
 
 
 def utc_start(log, t_start_s: float, path) -> tuple[_dt.datetime | None, str]:
@@ -147,102 +108,6 @@ def utc_start(log, t_start_s: float, path) -> tuple[_dt.datetime | None, str]:
     except OSError:
         return None, "none"
     return _dt.datetime.fromtimestamp(mtime, _dt.timezone.utc), "file_mtime"
-
-
-def _airborne_mask(t: np.ndarray, airborne) -> np.ndarray:
-    m = np.zeros(t.shape, dtype=bool)
-    for seg in airborne:
-        m |= (t >= seg.t_start_s) & (t <= seg.t_end_s)
-    return m
-
-
-def _median(v) -> float | None:
-    v = np.asarray(v, dtype=float)
-    v = v[np.isfinite(v)]
-    return float(np.median(v)) if v.size else None
-
-
-def _motor_channels(params: dict, columns) -> list[str]:
-    """RCOU columns of the motors (``C<n>``, or ``Ch<n>`` before ArduCopter 3.5)."""
-    numbers = [n for n in range(1, 17) if 33 <= (_num(params.get(f"SERVO{n}_FUNCTION")) or 0) <= 40] or [1, 2, 3, 4]
-    for prefix in ("C", "Ch"):
-        chans = [f"{prefix}{n}" for n in numbers if f"{prefix}{n}" in columns]
-        if chans:
-            return chans
-    return []
-
-
-def maintenance_figures(log, airborne, armed=()) -> dict:
-    """The per-flight maintenance figures of the module docstring (None where not logged).
-
-    ``airborne`` and ``armed``: the flight's intervals (:mod:`logtool.events`).
-    """
-    out: dict = dict.fromkeys((
-        "hover_throttle", "mot_thst_hover", "vibe_x_m_s2", "vibe_y_m_s2", "vibe_z_m_s2", "clip_count",
-        "battery_res_ohm", "hover_current_a", "voltage_sag_v", "motor_divergence_us", "esc_rpm_divergence",
-        "rate_tracking_error_deg_s"))
-    out["mot_thst_hover"] = _num(log.params.get("MOT_THST_HOVER"))
-    if not airborne:
-        return out
-    last = airborne[-1]
-    if "CTUN" in log and "ThH" in log["CTUN"]:
-        c = log["CTUN"]
-        t = c["t"].to_numpy(float)
-        out["hover_throttle"] = _median(c["ThH"].to_numpy(float)[(t >= last.t_end_s - 5.0) & (t <= last.t_end_s)])
-    if "VIBE" in log:
-        v = log["VIBE"]
-        if "IMU" in v:
-            v = v[v["IMU"] == v["IMU"].min()]
-        m = _airborne_mask(v["t"].to_numpy(float), airborne)
-        for axis in "XYZ":
-            if f"Vibe{axis}" in v:
-                out[f"vibe_{axis.lower()}_m_s2"] = _median(v[f"Vibe{axis}"].to_numpy(float)[m])
-        clips = [c for c in ("Clip", "Clip0", "Clip1", "Clip2") if c in v]
-        if clips and len(v):
-            total = v[clips].to_numpy(float).sum(axis=1)
-            out["clip_count"] = int(total[-1] - total[0])
-    if "BAT" in log:
-        b = log["BAT"]
-        if "Inst" in b:
-            b = b[b["Inst"] == b["Inst"].min()]
-        t = b["t"].to_numpy(float)
-        m = _airborne_mask(t, airborne)
-        if "Res" in b:
-            out["battery_res_ohm"] = _median(b["Res"].to_numpy(float)[m])
-        if "Curr" in b:
-            out["hover_current_a"] = _median(b["Curr"].to_numpy(float)[m])
-        if "Volt" in b:
-            first = airborne[0]
-            volt = b["Volt"].to_numpy(float)
-            rest_end = armed[0].t_start_s if armed and armed[0].t_start_s <= first.t_start_s else first.t_start_s
-            rest = _median(volt[(t >= rest_end - 2.0) & (t < rest_end)])
-            load = _median(volt[(t >= first.t_start_s + 3.0) & (t <= min(first.t_start_s + 13.0, first.t_end_s))])
-            if rest is not None and load is not None:
-                out["voltage_sag_v"] = rest - load
-    if "RCOU" in log:
-        r = log["RCOU"]
-        chans = _motor_channels(log.params, r.columns)
-        m = _airborne_mask(r["t"].to_numpy(float), airborne)
-        if len(chans) >= 2 and m.any():
-            means = r.loc[m, chans].to_numpy(float).mean(axis=0)
-            out["motor_divergence_us"] = float(means.max() - means.min())
-    if "ESC" in log and "RPM" in log["ESC"] and "Instance" in log["ESC"]:
-        e = log["ESC"]
-        m = _airborne_mask(e["t"].to_numpy(float), airborne)
-        # in float64 whatever the field's type (a float32 RPM would average in float32)
-        means = e[m].astype({"RPM": np.float64}).groupby("Instance")["RPM"].mean().to_numpy(float)
-        if means.size >= 2:
-            out["esc_rpm_divergence"] = float(means.max() - means.min())
-    if "RATE" in log:
-        r = log["RATE"]
-        m = _airborne_mask(r["t"].to_numpy(float), airborne)
-        errs = [r.loc[m, a].to_numpy(float) - r.loc[m, f"{a}Des"].to_numpy(float)
-                for a in ("R", "P") if a in r and f"{a}Des" in r]
-        if errs and m.any():
-            e = np.concatenate(errs)
-            e = e[np.isfinite(e)]
-            out["rate_tracking_error_deg_s"] = float(np.sqrt(np.mean(e * e))) if e.size else None
-    return out
 
 
 def _model_row(doc: dict) -> dict:
@@ -322,15 +187,16 @@ def review_log(path: str | os.PathLike, vehicle: str | None = None) -> Review:
 
 
 def _failure(digest, path, vehicle, reason) -> dict:  # no boot: the log could not be read
-    return {"log_hash": digest, "log_path": path, "vehicle": vehicle, "date": "unknown", "reason": reason}
+    return {"log_hash": digest, "log_path": path, "vehicle": vehicle, "date": None, "reason": reason}
 
 
 def _review(log, path, digest, vehicle, identify_logs, score_flight, caught) -> Review:
     from ..io.sidecar import sidecar_labels
     from ..io.timeline import boots, gaps, select_boot
-    from ..io.vehicle import vehicle_type
+    from ..io.vehicle import identify_vehicle, log_messages, vehicle_type
 
-    who = vehicle_identity(log.params, path, vehicle)
+    ident = identify_vehicle(log.params, log_messages(log), path, vehicle)
+    who = ident.vehicle
     labels = sidecar_labels(Path(path))  # load and controller of a simulated flight, else {}
     kind = vehicle_type(log)[0]
     found = boots(log)
@@ -341,7 +207,7 @@ def _review(log, path, digest, vehicle, identify_logs, score_flight, caught) -> 
         # a boot without GPS time of its own: the log's first boot's time is no use to it
         start, src = utc_start(sub, b.t_start_s, path) if len(found) > 1 else (start_log, source)
         many = len(found) > 1
-        _review_boot(sub, b, many, path, digest, who, start, src, kind, labels, gaps, identify_logs, score_flight,
+        _review_boot(sub, b, many, path, digest, ident, start, src, kind, labels, gaps, identify_logs, score_flight,
                      tables)
     n_warn = len({str(w.message) for w in caught})
     for row in tables["flights"]:
@@ -349,7 +215,7 @@ def _review(log, path, digest, vehicle, identify_logs, score_flight, caught) -> 
     return Review(digest, path, who, tables)
 
 
-def _review_boot(log, boot, many, path, digest, who, start, source, kind, labels, gaps, identify_logs,
+def _review_boot(log, boot, many, path, digest, ident, start, source, kind, labels, gaps, identify_logs,
                  score_flight, tables) -> None:
     """The rows of one boot of a log into ``tables``."""
     from ..events import (airborne_intervals, armed_intervals, failsafes, load_releases, log_errors, log_events,
@@ -362,17 +228,18 @@ def _review_boot(log, boot, many, path, digest, who, start, source, kind, labels
     armed = armed_intervals(log)
     evs = log_events(log)
     errs = log_errors(log)
-    date = start.strftime("%Y-%m-%d") if start is not None else "unknown"
-    key = {"log_hash": digest, "vehicle": who, "date": date, "boot": boot.boot}
+    date = start.date() if start is not None else None
+    key = {"log_hash": digest, "vehicle": ident.vehicle, "date": date, "boot": boot.boot}
     found_gaps, _ = gaps(log, boot.boot)
-    row = dict(key, log_path=path, log_name=Path(path).name, start_utc=start, start_utc_source=source,
+    row = dict(key, log_path=path, log_name=Path(path).name, vehicle_rule=ident.rule,
+               vehicle_evidence=ident.evidence, start_utc=start, start_utc_source=source,
                t_start_s=boot.t_start_s, t_end_s=boot.t_end_s, duration_s=boot.duration_s, firmware=log.firmware,
                vehicle_type=kind, modes=list(dict.fromkeys(m.mode for m in modes)), n_mode_changes=len(modes),
                n_errors=len(errs), n_failsafes=sum(1 for f in failsafes(log, errs, modes) if f.state == "occurred"),
                n_events=len(evs), n_gaps=sum(1 for g in found_gaps if g.message == "*"),
                n_load_releases=len(released), airborne_s=float(sum(s.duration_s for s in airborne)),
                load_kg=_num(labels.get("load_kg")), controller=labels.get("controller"))
-    row.update(maintenance_figures(log, airborne, armed))
+    row.update(flight_figures(log, airborne, armed))
     tables["flights"].append(row)
     ev_key = dict(key)
     events = tables["events"]
@@ -411,7 +278,8 @@ def _review_boot(log, boot, many, path, digest, who, start, source, kind, labels
             mkey, release_index=order.index(r["release_t_s"]), release_t_s=_num(r["release_t_s"]),
             signal=r["signal"], reference_m=_num(r.get("reference_m")),
             **{k: _num(r.get(k)) for k in ("max_error_m", "steady_state_error_m", "compensation_time_s",
-                                            "overshoot_pct", "iae", "ise", "itae", "control_effort")},
+                                            "overshoot_pct")},
+            **{col: _num(r.get(k)) for col, k in _UNIT_NAMES.items()},
             note=r.get("note") or None))
 
 

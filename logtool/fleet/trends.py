@@ -1,10 +1,12 @@
 """Per-vehicle trends over time and the drift test that flags a vehicle.
 
-:data:`METRICS` lists each trended figure: where it comes from (a column of
-``flights``, ``models`` or ``releases``), its unit, and its drift threshold.
-:func:`trend_points` gathers, for each vehicle and metric, the points
-``(days since the fleet's first flight, value)``; :func:`drift_test` runs the
-test on one series, :func:`drift_table` on all of them.
+The trended figures are the rows of the fleet metric table with a threshold
+(:func:`logtool.fleet.metrics.trended`, read from
+:data:`logtool.fleet.metrics.FLEET_METRICS` at call time): where each comes
+from (a column of ``flights``, ``models`` or ``releases``), its unit, and its
+drift threshold.  :func:`trend_frames` gathers, for each metric, the points
+``(vehicle, start_utc, value)``; :func:`drift_test` runs the test on one
+series, :func:`drift_table` on all of them.
 
 The drift test (documented choice): the Theil-Sen slope (median of the
 pairwise slopes; ``scipy.stats.theilslopes``, robust to a few outlying
@@ -39,56 +41,26 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import stats
 
+from .metrics import FleetMetric, trended
+
 #: Least flights, and days spanned, for a series to be tested.
 MIN_POINTS = 6
 MIN_SPAN_DAYS = 2.0
 CONFIDENCE = 0.95
 
 
-@dataclass(frozen=True)
-class Metric:
-    """One trended figure: ``table.column``, its label and unit, and its drift threshold."""
-
-    name: str
-    table: str
-    column: str
-    label: str
-    unit: str
-    threshold: float
-    kind: str  # "relative" (fraction of the starting value) or "absolute" (in unit)
-    group: str  # "maintenance" or "model"
+#: A trended figure is a row of the fleet metric table.
+Metric = FleetMetric
 
 
-METRICS: tuple[Metric, ...] = (
-    Metric("hover_throttle", "flights", "hover_throttle", "hover throttle CTUN.ThH (end of flight)", "fraction",
-           0.05, "relative", "maintenance"),
-    Metric("mot_thst_hover", "flights", "mot_thst_hover", "MOT_THST_HOVER at boot", "fraction", 0.05, "relative",
-           "maintenance"),
-    Metric("vibe_x_m_s2", "flights", "vibe_x_m_s2", "vibration VIBE.VibeX", "m/s/s", 0.25, "relative", "maintenance"),
-    Metric("vibe_y_m_s2", "flights", "vibe_y_m_s2", "vibration VIBE.VibeY", "m/s/s", 0.25, "relative", "maintenance"),
-    Metric("vibe_z_m_s2", "flights", "vibe_z_m_s2", "vibration VIBE.VibeZ", "m/s/s", 0.25, "relative", "maintenance"),
-    Metric("clip_count", "flights", "clip_count", "accelerometer clipping events per flight", "count", 10.0,
-           "absolute", "maintenance"),
-    Metric("battery_res_ohm", "flights", "battery_res_ohm", "battery internal resistance BAT.Res", "Ohm", 0.25,
-           "relative", "maintenance"),
-    Metric("voltage_sag_v", "flights", "voltage_sag_v", "voltage sag under the hover load", "V", 0.25, "relative",
-           "maintenance"),
-    Metric("motor_divergence_us", "flights", "motor_divergence_us", "motor output divergence (RCOU max - min)", "us",
-           20.0, "absolute", "maintenance"),
-    Metric("esc_rpm_divergence", "flights", "esc_rpm_divergence", "ESC RPM divergence (max - min)", "rpm", 200.0,
-           "absolute", "maintenance"),
-    Metric("rate_tracking_error_deg_s", "flights", "rate_tracking_error_deg_s", "rate-loop tracking error RMS",
-           "deg/s", 0.25, "relative", "maintenance"),
-    Metric("dc_gain", "models", "dc_gain", "identified model DC gain", "m/m", 0.10, "absolute", "model"),
-    Metric("time_constant_s", "models", "foptd_tau_s", "identified FOPTD time constant", "s", 0.25, "relative",
-           "model"),
-    Metric("delay_s", "models", "foptd_delay_s", "identified FOPTD dead time", "s", 0.04, "absolute", "model"),
-    Metric("max_error_m", "releases", "max_error_m", "E_M at release (filtered altitude)", "m", 0.25, "relative",
-           "model"),
-    Metric("compensation_time_s", "releases", "compensation_time_s", "T_C at release (filtered altitude)", "s", 1.0,
-           "absolute", "model"),
-)
-METRIC_BY_NAME = {m.name: m for m in METRICS}
+def metrics() -> list[FleetMetric]:
+    """The trended metrics, in table order (the table as it is now)."""
+    return trended()
+
+
+def metric_by_name(name: str) -> FleetMetric:
+    """The trended metric of column ``name``."""
+    return {m.name: m for m in trended()}[name]
 
 
 @dataclass(frozen=True)
@@ -160,7 +132,7 @@ def usable_models_sql() -> str:
 def trend_frames(con) -> dict:
     """``{metric name: DataFrame(vehicle, log_hash, start_utc, value)}`` from a :func:`logtool.fleet.query.connect`."""
     out = {}
-    for m in METRICS:
+    for m in metrics():
         if m.table == "flights":
             where = "start_utc IS NOT NULL"
         elif m.table == "models":
@@ -180,7 +152,7 @@ def drift_table(frames: dict) -> list[Drift]:
         return []
     t0 = min(starts)
     rows = []
-    for m in METRICS:
+    for m in metrics():
         f = frames.get(m.name)
         if f is None or not len(f):
             continue

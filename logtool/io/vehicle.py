@@ -11,9 +11,16 @@ Evidence, first found wins:
 
 Identification and replay model a multicopter's altitude loop (collective
 thrust); :func:`require_multicopter` refuses the others with the reason.
+
+Which airframe (not which kind) flew a log: :func:`identify_vehicle`.
 """
 
 from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
 
 from pymavlink import mavutil
 
@@ -88,3 +95,77 @@ def require_multicopter(log) -> str:
             "altitude loop (altitude command -> collective thrust -> altitude); inspect it instead"
         )
     return kind
+
+
+# ---------------------------------------------------------------------------- which airframe
+#: The flight controller's unique id as ArduPilot prints it at boot (``MSG``): the board's
+#: name and its 96-bit MCU id in three hex words, e.g. ``CubeOrange 002E0046 3030510A 33303739``.
+_UID = re.compile(r"^\s*(\S+)\s+([0-9A-Fa-f]{8})\s+([0-9A-Fa-f]{8})\s+([0-9A-Fa-f]{8})\s*$")
+VEHICLE_RULES = ("override", "brd_serial_num", "fc_uid", "sysid_thismav", "folder")
+
+
+@dataclass(frozen=True)
+class VehicleIdentity:
+    """Which airframe flew a log: its id, the rule that gave it and the evidence read.
+
+    ``rule`` is one of :data:`VEHICLE_RULES`; ``evidence`` the value it was read
+    from (``BRD_SERIAL_NUM = 1001``, ``MSG 'CubeOrange 002E0046 3030510A 33303739'``...).
+    """
+
+    vehicle: str
+    rule: str
+    evidence: str
+
+
+def _number(x) -> float | None:
+    try:
+        f = float(x)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def board_uid(messages) -> tuple[str, str] | None:
+    """``(uid, the MSG text)`` of the first boot message that names the board and its unique id."""
+    for text in messages:
+        m = _UID.match(str(text))
+        if m:
+            return "".join(m.group(2, 3, 4)).lower(), " ".join(str(text).split())
+    return None
+
+
+def log_messages(log) -> list[str]:
+    """The log's ``MSG`` texts, in order (none when it logs no ``MSG``)."""
+    if "MSG" not in log or "Message" not in log["MSG"]:
+        return []
+    return [str(x) for x in log["MSG"]["Message"].tolist()]
+
+
+def identify_vehicle(params: dict, messages, path, override: str | None = None) -> VehicleIdentity:
+    """The vehicle id, first found wins (documented in ``docs/fleet.md``).
+
+    1. ``override`` (``fleet ingest --vehicle``);
+    2. ``BRD_SERIAL_NUM`` when not 0: ``sn<number>``;
+    3. the flight controller's unique id from the boot ``MSG`` records
+       (:func:`board_uid`; ArduPilot logs no serial in ``VER``, whose ``APJ``
+       board id names the board's kind, not one board): ``fc-<24 hex digits>``;
+    4. ``SYSID_THISMAV`` when not its default 1: ``sysid<number>``;
+    5. the name of the folder holding the log.
+
+    A board moved to another airframe keeps its id (rule 3): set
+    ``BRD_SERIAL_NUM`` per airframe where that matters.
+    """
+    if override:
+        return VehicleIdentity(str(override), "override", f"--vehicle {override}")
+    params = params or {}
+    sn = _number(params.get("BRD_SERIAL_NUM"))
+    if sn is not None and sn != 0:
+        return VehicleIdentity(f"sn{int(sn)}", "brd_serial_num", f"BRD_SERIAL_NUM = {int(sn)}")
+    uid = board_uid(messages or ())
+    if uid is not None:
+        return VehicleIdentity(f"fc-{uid[0]}", "fc_uid", f"MSG {uid[1]!r}")
+    sysid = _number(params.get("SYSID_THISMAV"))
+    if sysid is not None and sysid != 1:
+        return VehicleIdentity(f"sysid{int(sysid)}", "sysid_thismav", f"SYSID_THISMAV = {int(sysid)}")
+    folder = Path(path).resolve().parent.name or "unknown"
+    return VehicleIdentity(folder, "folder", f"folder {folder!r} (no BRD_SERIAL_NUM, board id or SYSID_THISMAV)")

@@ -44,7 +44,7 @@ def trend_figure(series: dict, metric: T.Metric, drifts: dict, t0) -> bytes:
         if flagged and d.slope_per_day is not None:
             x = np.array([np.min(days), np.max(days)])
             ax.plot(x, d.start_value + d.slope_per_day * (x - x[0]), color=colour, lw=1.0, ls="--")
-    ax.set_title(metric.label, fontsize=9)
+    ax.set_title(metric.title, fontsize=9)
     ax.set_xlabel(f"days since {t0:%Y-%m-%d %H:%M} UTC", fontsize=8)
     ax.set_ylabel(metric.unit, fontsize=8)
     ax.tick_params(labelsize=7)
@@ -75,7 +75,8 @@ def _flight_page(boots: list, models: list, releases: list, events: list) -> str
         rel = [r for r in releases if r["boot"] == b]
         if rel:
             cols = ["release_index", "release_t_s", "signal", "reference_m", "max_error_m", "steady_state_error_m",
-                    "compensation_time_s", "overshoot_pct", "iae", "ise", "itae", "control_effort", "note"]
+                    "compensation_time_s", "overshoot_pct", "iae_m_s", "ise_m2_s", "itae_m_s2", "control_effort_m",
+                    "note"]
             parts.append((f"releases{b}", "Load releases: the seed's indices (section 4.5.2)" + tag, [
                 table(cols, [[r.get(c) for c in cols] for r in rel], text_columns=(2, 12))]))
         ev = [e for e in events if e["boot"] == b]
@@ -94,7 +95,8 @@ def _read_dataset(dataset) -> dict:
     con = connect(dataset)
     try:
         return {
-            "flights": con.execute("SELECT * FROM flights ORDER BY vehicle, start_utc, log_hash, boot").df(),
+            "flights": con.execute("SELECT * REPLACE (CAST(date AS VARCHAR) AS date) FROM flights "
+                                   "ORDER BY vehicle, start_utc, log_hash, boot").df(),
             "models": con.execute("SELECT * FROM models ORDER BY vehicle, start_utc, log_hash").df(),
             "releases": con.execute("SELECT * FROM releases ORDER BY vehicle, start_utc, log_hash, release_index, "
                                     "signal").df(),
@@ -110,7 +112,7 @@ def _read_dataset(dataset) -> dict:
 
 def _trend_figures(frames: dict, by_vm: dict, t0) -> list[tuple[str, bytes, T.Metric]]:
     figs: list[tuple[str, bytes, T.Metric]] = []
-    for m in T.METRICS:
+    for m in T.metrics():
         f = frames.get(m.name)
         if f is None or not len(f) or t0 is None:
             continue
@@ -157,7 +159,7 @@ def _drift_parts(drifts: list) -> list[str]:
         "models that beat the static baseline and are not rejected; release trends the filtered altitude at the "
         "first release of each flight.")
     thresholds = table(["metric", "source", "unit", "threshold", "kind"],
-                       [(m.name, f"{m.table}.{m.column}", m.unit, m.threshold, m.kind) for m in T.METRICS],
+                       [(m.name, f"{m.table}.{m.column}", m.unit, m.threshold, m.kind) for m in T.metrics()],
                        text_columns=(0, 1, 2, 4))
     return [method, drift_html, thresholds]
 
@@ -172,7 +174,7 @@ def _flights_table(flights, models, releases) -> str:
         e = em_by.get((r["log_hash"], r["boot"]), {})
         link = Raw(f'<a href="flights/{esc(r["log_hash"])}.html">{esc(r["log_name"])}</a>')
         flight_rows.append((r["vehicle"], str(r["start_utc"])[:19] if r["start_utc"] is not None else "n/a", link,
-                            r["boot"], r["duration_s"], r["hover_throttle"], r["battery_res_ohm"],
+                            r["boot"], r["duration_s"], r.get("hover_throttle_frac"), r.get("battery_res_ohm"),
                             m.get("dc_gain"), m.get("fit_validation_pct"),
                             m.get("verdict") or ("refused" if m.get("error") else "n/a"), e.get("max_error_m"),
                             e.get("compensation_time_s")))
@@ -193,7 +195,7 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
     t0 = min(starts) if starts else None
     vehicles = sorted(set(flights["vehicle"]) | set(failures["vehicle"]))
     figs = _trend_figures(frames, by_vm, t0)
-    trend_html = [figrow([figure(png, alt=m.label, caption=f"{m.label} ({m.unit}); dashed: Theil-Sen line of a "
+    trend_html = [figrow([figure(png, alt=m.title, caption=f"{m.title} ({m.unit}); dashed: Theil-Sen line of a "
                                  "flagged vehicle", filename=name) for name, png, m in figs])] if figs else \
         [note("no flight has a UTC start time: no trends")]
     fail_html = table(["vehicle", "log", "reason"], [(r["vehicle"], r["log_path"], r["reason"])
