@@ -12,19 +12,19 @@ import shutil
 import signal
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
 from logtool.cli import app
-from logtool.fleet.dataset import TABLES, Dataset
+from logtool.fleet.dataset import TABLES, Dataset, columns
 from logtool.fleet.ingest import ingest
 from logtool.fleet.query import read_table
 from logtool.fleet.review import review_log, vehicle_identity
-from logtool.fleet.trends import METRIC_BY_NAME, drift_test
+from logtool.fleet.trends import drift_test, metric_by_name
 from logtool.gpstime import gps_week_ms, parse_utc, utc_from_gps
 from logtool.sim.fleet import FleetConfig, plan_fleet, write_fleet
 
@@ -103,8 +103,11 @@ def test_simulate_fleet_cli_refuses_a_fleet_without_a_healthy_vehicle(tmp_path):
 # ----------------------------------------------------------------------------- ingest
 def test_local_cluster_rows_equal_serial_rows_and_a_second_ingest_adds_none(fleet_dir, serial_dataset, tmp_path):
     ds = tmp_path / "cluster"
-    result = ingest([fleet_dir], ds, workers=2)
-    assert result.workers == 2 and result.committed == N_LOGS
+    copy = tmp_path / "copy" / "same-bytes.bin"  # the same log twice in one run: committed once
+    copy.parent.mkdir()
+    shutil.copy(sorted(fleet_dir.glob("sn1003/*.bin"))[-1], copy)
+    result = ingest([fleet_dir, copy], ds, workers=2, batch_size=3)
+    assert (result.workers, result.committed, result.duplicates, result.batches) == (2, N_LOGS, 1, 7), result
     rows = _rows(ds)
     assert rows == _rows(serial_dataset)
     assert len(rows["flights"]) == N_LOGS and len(rows["models"]) == N_LOGS
@@ -115,26 +118,47 @@ def test_local_cluster_rows_equal_serial_rows_and_a_second_ingest_adds_none(flee
     assert _rows(ds) == rows
 
 
-def test_a_run_killed_after_half_the_logs_resumes_to_the_same_dataset(fleet_dir, serial_dataset, tmp_path):
+_KILL = """
+import os, signal
+from logtool.fleet.dataset import Dataset
+from logtool.fleet.ingest import ingest
+commit, move = Dataset.commit_batch, Dataset._move_fragments
+n = [0]
+def kill_at(point):
+    if n[0] == 4 and point == {point!r}:
+        os.kill(os.getpid(), signal.SIGKILL)  # no clean-up: as if the machine lost power
+def commit_batch(self, batch):
+    n[0] += 1
+    kill_at("before the commit point")
+    commit(self, batch)
+def move_fragments(self, staged):
+    kill_at("after the commit point")
+    move(self, staged)
+Dataset.commit_batch, Dataset._move_fragments = commit_batch, move_fragments
+ingest([{logs!r}], {ds!r}, scheduler="synchronous", batch_size=3)
+"""
+
+
+def _plain_flights(ds: Path) -> int:
+    import pyarrow.parquet as pq
+
+    return pq.read_table(ds / "flights").num_rows
+
+
+@pytest.mark.parametrize("point, committed, visible", [("before the commit point", 9, 9),
+                                                        ("after the commit point", 12, 9)])
+def test_a_run_killed_at_a_commit_resumes_to_the_same_dataset(point, committed, visible, fleet_dir, serial_dataset,
+                                                              tmp_path):
     ds = tmp_path / "resumed"
-    # the ingest kills its own process (SIGKILL: no clean-up) once half the logs are committed
-    script = textwrap.dedent(f"""
-        import os, signal
-        from logtool.fleet.ingest import ingest
-        def progress(done, total):
-            if done == {N_LOGS // 2}:
-                os.kill(os.getpid(), signal.SIGKILL)
-        ingest([{str(fleet_dir)!r}], {str(ds)!r}, scheduler="synchronous", progress=progress)
-    """)
+    # the ingest kills its own process at its 4th batch of 3 logs, before or after the manifest's rename
+    script = _KILL.format(point=point, logs=str(fleet_dir), ds=str(ds))
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=600)
     assert proc.returncode == -signal.SIGKILL, proc.stderr
-    assert len(Dataset(ds).committed()) == N_LOGS // 2
-    # a log whose rows were renamed into place but whose marker was not: invisible, and redone
-    done = sorted(Dataset(ds).committed())[0]
-    (ds / "_committed" / f"{done}.parquet").unlink()
-    assert len(read_table(ds, "SELECT * FROM flights")) == N_LOGS // 2 - 1
+    assert len(Dataset(ds).committed()) == committed
+    assert _plain_flights(ds) == visible  # a plain reader sees whole batches, committed ones only
+    assert any((ds / "_staging").iterdir())
     result = ingest([fleet_dir], ds, scheduler="synchronous")
-    assert result.committed == N_LOGS - (N_LOGS // 2 - 1)
+    assert result.committed == N_LOGS - committed
     assert _rows(ds) == _rows(serial_dataset)
     assert not any((ds / "_staging").iterdir())
 
@@ -169,7 +193,7 @@ def test_a_corrupt_log_is_one_failures_row_and_the_run_goes_on(fleet_dir, tmp_pa
     fails = read_table(tmp_path / "ds", "SELECT * FROM failures")
     assert len(fails) == 1
     row = fails.iloc[0]
-    assert row["log_path"].endswith("garbage.bin") and row["vehicle"] == "sn2001" and row["date"] == "unknown"
+    assert row["log_path"].endswith("garbage.bin") and row["vehicle"] == "sn2001" and row["date"] is pd.NaT
     assert "\n" not in row["reason"] and row["reason"], row["reason"]
     assert len(read_table(tmp_path / "ds", "SELECT * FROM flights")) == 1
     # run again: the failure is committed too, nothing added
@@ -187,10 +211,84 @@ def test_review_of_a_truncated_log_never_raises(fleet_dir, tmp_path):
 
 def test_vehicle_identity_rule(tmp_path):
     p = tmp_path / "van-7" / "x.bin"
-    assert vehicle_identity({"BRD_SERIAL_NUM": 4242.0, "SYSID_THISMAV": 3.0}, p) == "sn4242"
+    uid = ["Frame: QUAD/X", "CubeOrange 002E0046 3030510A 33303739"]
+    assert vehicle_identity({"BRD_SERIAL_NUM": 4242.0, "SYSID_THISMAV": 3.0}, p, messages=uid) == "sn4242"
+    assert vehicle_identity({"BRD_SERIAL_NUM": 0.0, "SYSID_THISMAV": 3.0}, p, messages=uid) == \
+        "fc-002e00463030510a33303739"
     assert vehicle_identity({"BRD_SERIAL_NUM": 0.0, "SYSID_THISMAV": 3.0}, p) == "sysid3"
-    assert vehicle_identity({"SYSID_THISMAV": 1.0}, p) == "van-7"
+    assert vehicle_identity({"SYSID_THISMAV": 1.0}, p, messages=["CubeOrange 002E0046"]) == "van-7"
     assert vehicle_identity({"BRD_SERIAL_NUM": 4242.0}, p, override="spare") == "spare"
+
+
+def _identity_log(path: Path, params: dict, messages: list[str]) -> Path:
+    from logtool.io.writer import DataFlashWriter
+
+    w = DataFlashWriter()
+    w.define(32, "PARM", "QNff", "TimeUS,Name,Value,Default")
+    w.define(59, "MSG", "QZ", "TimeUS,Message")
+    w.define(64, "BARO", "QBf", "TimeUS,I,Alt")
+    for k, (name, value) in enumerate(params.items()):
+        w.write("PARM", 1000 + k, name, value, 0.0)
+    for k, text in enumerate(messages):
+        w.write("MSG", 2000 + k, text)
+    for k in range(20):
+        w.write("BARO", 10_000 * (k + 1), 0, 0.1 * k)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return w.save(path)
+
+
+@pytest.mark.parametrize("params, messages, vehicle, rule, evidence", [
+    ({"BRD_SERIAL_NUM": 77.0, "SYSID_THISMAV": 5.0}, ["Pixhawk6X 003E0026 3033510B 35303731"], "sn77",
+     "brd_serial_num", "BRD_SERIAL_NUM = 77"),
+    ({"BRD_SERIAL_NUM": 0.0, "SYSID_THISMAV": 5.0}, ["ChibiOS: 6a85082c", "Pixhawk6X 003E0026 3033510B 35303731"],
+     "fc-003e00263033510b35303731", "fc_uid", "MSG 'Pixhawk6X 003E0026 3033510B 35303731'"),
+    ({"SYSID_THISMAV": 5.0}, ["Frame: QUAD/X"], "sysid5", "sysid_thismav", "SYSID_THISMAV = 5"),
+    ({"SYSID_THISMAV": 1.0}, [], "hangar-b", "folder", "folder 'hangar-b'"),
+])
+def test_vehicle_identity_of_writer_made_logs(params, messages, vehicle, rule, evidence, tmp_path):
+    from logtool.io import read_log
+    from logtool.io.vehicle import identify_vehicle, log_messages
+
+    path = _identity_log(tmp_path / "hangar-b" / "flight.bin", params, messages)
+    log = read_log(path)
+    try:
+        who = identify_vehicle(log.params, log_messages(log), path)
+    finally:
+        log.close()
+    assert (who.vehicle, who.rule) == (vehicle, rule)
+    assert who.evidence.startswith(evidence), who.evidence
+
+
+# the boot MSG naming the board and its id, read from each file (pymavlink's MAVLink dump shows the same text)
+REAL_IDS = {
+    "copter-3.3-althold.bin": ("logs", "folder"),  # 3.3 logs no board id
+    "copter-3.4.4-rc1.bin": ("fc-004200353335510933373538", "fc_uid"),  # PX4v2 00420035 33355109 33373538
+    "copter-3.6.4-auto-mission.bin": ("fc-002900193237511832363435", "fc_uid"),  # fmuv5
+    "copter-4.1.3-althold-loiter-auto.bin": ("fc-003100273438510e32353533", "fc_uid"),  # CubeBlack
+    "copter-4.3.6-loiter-rtl.bin": ("fc-002e00463030510a33303739", "fc_uid"),  # CubeOrange
+    "copter-4.5.7-althold-poshold-a.bin": ("fc-003e00263033510b35303731", "fc_uid"),  # Pixhawk6X, one airframe
+    "copter-4.5.7-althold-poshold-b.bin": ("fc-003e00263033510b35303731", "fc_uid"),  # the same, next flight
+    "copter-4.6.2-short.bin": ("fc-0047002b3438510536363539", "fc_uid"),  # Pixhawk4
+}
+
+
+@pytest.mark.parametrize("name", sorted(REAL_IDS))
+def test_vehicle_identity_of_the_real_logs(name):
+    import warnings
+
+    from conftest import real_log
+    from logtool.io import read_log
+    from logtool.io.vehicle import identify_vehicle, log_messages
+
+    path = real_log(name)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the damage warnings of the real logs' cut-off ends
+        log = read_log(path, types=("MSG",))
+    try:
+        who = identify_vehicle(log.params, log_messages(log), path)
+    finally:
+        log.close()
+    assert (who.vehicle, who.rule) == REAL_IDS[name], who
 
 
 # ----------------------------------------------------------------------------- query
@@ -248,7 +346,7 @@ def test_fleet_bad_input_is_one_error_line(args, message, serial_dataset, tmp_pa
 def test_drift_test_flags_a_real_large_trend_only():
     rng = np.random.default_rng(0)
     days = np.arange(20.0)
-    m = METRIC_BY_NAME["battery_res_ohm"]  # relative threshold 25 %
+    m = metric_by_name("battery_res_ohm")  # relative threshold 25 %
     rising = 0.03 * (1 + 0.05 * days) + rng.normal(0, 0.001, days.size)   # +95 % over 19 days
     flat = 0.03 + rng.normal(0, 0.003, days.size)
     small = 0.03 * (1 + 0.004 * days) + rng.normal(0, 0.0001, days.size)  # significant, +7.6 %
@@ -293,18 +391,17 @@ def test_real_logs_are_reviewed_with_their_gps_date(name, date):
     r = review_log(real_log(name))
     assert not r.failed, r.tables["failures"]
     (flight,) = r.tables["flights"]
-    assert (flight["start_utc_source"], flight["date"]) == ("gps", date)
+    assert (flight["start_utc_source"], str(flight["date"])) == ("gps", date)
     assert len(r.tables["models"]) == 1  # a model, or the one-line reason identification refused the log
 
 
-def test_docs_describe_every_column_of_every_table():
-    from logtool.fleet.dataset import COLUMNS
+def test_docs_tables_are_those_built_from_the_tables():
+    from logtool.fleet import docs
 
-    doc = (Path(__file__).resolve().parents[1] / "docs" / "fleet.md").read_text()
-    for table, cols in COLUMNS.items():
-        part = doc.split(f"### `{table}`")[1].split("###")[0]
-        missing = [n for n, _, _ in cols if f"| `{n}` |" not in part]
-        assert not missing, f"docs/fleet.md, table {table}: columns {missing} not described"
+    text = (Path(__file__).resolve().parents[1] / "docs" / "fleet.md").read_text()
+    assert docs.generated_part(text) == docs.render(), "docs/fleet.md is stale: run python -m logtool.fleet.docs"
+    for table in TABLES:  # every column of every table
+        assert all(f"| `{n}` |" in docs.render() for n, _, _, _ in columns(table)), table
 
 
 def test_ingest_on_an_existing_cluster_by_its_address(fleet_dir, tmp_path):
@@ -334,3 +431,198 @@ def test_a_file_holding_two_boots_is_two_flights_with_their_own_dates(fleet_dir,
                                    err_msg="a boot's figures are those of the flight alone")
     assert [m["boot"] for m in r.tables["models"]] == [1, 2]
     assert {x["boot"] for x in r.tables["releases"]} == {1, 2}
+
+
+# ----------------------------------------------------------------------------- plain Parquet, compaction
+@pytest.fixture(scope="module")
+def mixed_dataset(fleet_dir, tmp_path_factory) -> Path:
+    """Two fleet flights, a flight without GPS time (a bundled sample, its file dated 2026-05-04) and a
+    garbage log (a failures row with no date)."""
+    import os
+
+    from conftest import sample_log_paths
+
+    logs = tmp_path_factory.mktemp("mixed-logs")
+    for p in sorted(fleet_dir.glob("sn1001/*.bin"))[:2]:
+        shutil.copy(p, logs / p.name)
+    no_gps = logs / "hangar" / "no-gps.bin"
+    no_gps.parent.mkdir()
+    shutil.copy(sample_log_paths()[0], no_gps)
+    os.utime(no_gps, (1_777_900_000, 1_777_900_000))  # 2026-05-04 13:06:40 UTC
+    (logs / "garbage.bin").write_bytes(np.random.default_rng(5).integers(0, 256, 5_000, dtype=np.uint8).tobytes())
+    ds = tmp_path_factory.mktemp("mixed") / "ds"
+    result = ingest([logs], ds, scheduler="synchronous")
+    assert (result.committed, result.failed) == (4, 1), result
+    return ds
+
+
+def _normal(schema) -> list:
+    """Column names and types, large_string read as string (pandas' and polars' choice of offsets), and any
+    time zone of a UTC-adjusted time stamp as UTC (Parquet stores only "adjusted to UTC"; DuckDB names its
+    session's zone, Etc/UTC)."""
+    import pyarrow as pa
+
+    def norm(t):
+        if pa.types.is_large_string(t):
+            return pa.string()
+        if pa.types.is_timestamp(t) and t.tz:
+            return pa.timestamp(t.unit, tz="UTC")
+        if pa.types.is_large_list(t) or pa.types.is_list(t):
+            return pa.list_(norm(t.value_type))
+        return t
+    return [(f.name, norm(f.type)) for f in schema]
+
+
+def _readers(folder: Path) -> dict:
+    """The table read by four readers, none of them logtool, with no option but pandas' types (Arrow tables).
+
+    pandas turns an int64 column with nulls into float64 by default (NumPy has no integer null);
+    ``dtype_backend="pyarrow"`` keeps the file's types.
+    """
+    import duckdb
+    import polars as pl
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    glob = str(folder / "**" / "*.parquet")
+    return {"pyarrow": pq.read_table(folder), "pandas": pa.Table.from_pandas(
+                pd.read_parquet(folder, dtype_backend="pyarrow"), preserve_index=False),
+            "polars": pl.read_parquet(glob).to_arrow(),
+            "duckdb": duckdb.sql(f"SELECT * FROM read_parquet('{glob}')").to_arrow_table()}
+
+
+@pytest.mark.parametrize("table", TABLES)
+def test_any_parquet_reader_gets_the_same_rows_and_types(table, mixed_dataset, serial_dataset):
+    import pyarrow.parquet as pq
+
+    from logtool.fleet.dataset import arrow_schema
+
+    for ds in (mixed_dataset, serial_dataset):  # serial_dataset has no failures: an empty table
+        got = _readers(ds / table)
+        want = _normal(arrow_schema(table))
+        for reader, t in got.items():
+            assert _normal(t.schema) == want, (reader, table)
+        keys = [n for n, _ in want if n in ("log_hash", "boot", "t_s", "signal", "release_index")]
+        rows = {r: sorted(map(repr, t.select(keys + ["date"]).to_pylist())) for r, t in got.items()}
+        assert len(set(map(tuple, rows.values()))) == 1, (table, {r: len(v) for r, v in rows.items()})
+    field = pq.read_schema(mixed_dataset / "releases" / "schema.parquet").field("iae_m_s")
+    assert field.metadata == {b"description": b"IAE, integral of |e| dt", b"unit": b"m s"}
+
+
+def test_an_unknown_date_is_a_typed_null_and_a_flight_without_gps_has_its_file_date(mixed_dataset):
+    import datetime as dt
+
+    import pyarrow.parquet as pq
+
+    flights = pq.read_table(mixed_dataset / "flights").to_pylist()
+    no_gps = [f for f in flights if f["log_name"] == "no-gps.bin"]
+    assert [(f["start_utc_source"], f["date"], f["vehicle"]) for f in no_gps] == [
+        ("file_mtime", dt.date(2026, 5, 4), "hangar")]
+    fails = pq.read_table(mixed_dataset / "failures")
+    assert str(fails.schema.field("date").type) == "date32[day]" and fails["date"].to_pylist() == [None]
+    assert not list(mixed_dataset.rglob("*unknown*")), "no folder or file holds a date as text"
+
+
+def _files(ds: Path) -> int:
+    return sum(1 for t in TABLES for _ in (ds / t).rglob("*.parquet"))
+
+
+def test_fleet_compact_keeps_every_row_in_fewer_files(serial_dataset, tmp_path):
+    ds = tmp_path / "compacted"
+    shutil.copytree(serial_dataset, ds)
+    before = _rows(ds)
+    n = _files(ds)
+    r = runner.invoke(app, ["fleet", "compact", str(ds), "--json"])
+    assert r.exit_code == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert _rows(ds) == before
+    assert doc["files_after"] < doc["files_before"] and _files(ds) < n
+    assert doc["bytes_after"] < doc["bytes_before"], doc
+    # one file per table, vehicle and month (the 6 days are in one month), and one manifest
+    assert all(len(list(folder.glob("*.parquet"))) == 1 for t in TABLES for folder in (ds / t).glob("*/*"))
+    assert len(list((ds / "_committed").glob("*.parquet"))) == 1
+    again = runner.invoke(app, ["fleet", "compact", str(ds)])
+    assert again.exit_code == 0 and "0 folders merged" in again.stdout and _rows(ds) == before
+
+
+def test_a_compaction_killed_after_its_commit_point_is_finished_by_the_next_run(serial_dataset, tmp_path):
+    from logtool.fleet.compact import compact
+
+    ds = tmp_path / "half-compacted"
+    shutil.copytree(serial_dataset, ds)
+    before = _rows(ds)
+    calls = []
+    real = Dataset.recover_plan
+
+    def dies_once(self, work):  # the merged file renamed into place, the old files not yet deleted
+        calls.append(work)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        real(self, work)
+    Dataset.recover_plan = dies_once
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            compact(ds)
+    finally:
+        Dataset.recover_plan = real
+    assert any(p.name.startswith("compact-") for p in (ds / "_staging").iterdir())
+    compact(ds)  # finishes the plan (deletes the replaced files), then compacts the rest
+    assert _rows(ds) == before and not any((ds / "_staging").iterdir())
+
+
+# ----------------------------------------------------------------------------- one row, one new metric
+def _max_altitude(d):
+    """The test's metric: the highest CTUN.Alt in the air."""
+    from logtool.fleet.metrics import airborne_mask
+
+    c = d.log["CTUN"]
+    m = airborne_mask(c["t"].to_numpy(float), d.airborne)
+    return float(c["Alt"].to_numpy(float)[m].max()) if m.any() else None
+
+
+def test_a_new_fleet_metric_is_one_row(fleet_dir, tmp_path, monkeypatch):
+    import pyarrow.parquet as pq
+
+    from logtool.fleet import docs, metrics, trends
+    from logtool.fleet.query import connect
+    from logtool.io import read_log
+    from logtool.report.fleet import build_fleet_report
+
+    row = metrics.FleetMetric("max_altitude_m", "flights", _max_altitude, "m", 0.25, "highest CTUN.Alt in the air",
+                              label="highest altitude")
+    monkeypatch.setattr(metrics, "FLEET_METRICS", metrics.FLEET_METRICS + (row,))
+    logs = sorted(fleet_dir.glob("sn1001/*.bin"))[:2]
+    ingest(logs, tmp_path / "ds", scheduler="synchronous")
+    got = pq.read_table(tmp_path / "ds" / "flights")
+    assert got.schema.field("max_altitude_m").metadata[b"unit"] == b"m"
+    log = read_log(logs[0])
+    try:  # the value is the highest altitude of the hover (the simulated flights hover near 2 m)
+        want = float(log["CTUN"]["Alt"].max())
+    finally:
+        log.close()
+    first = [r for r in got.to_pylist() if r["log_name"] == logs[0].name][0]
+    np.testing.assert_allclose(first["max_altitude_m"], want, atol=0.05, err_msg="max CTUN.Alt of the flight")
+    con = connect(tmp_path / "ds")
+    try:
+        assert len(trends.trend_frames(con)["max_altitude_m"]) == 2
+    finally:
+        con.close()
+    assert "| `max_altitude_m` | double | m | highest CTUN.Alt in the air |" in docs.render()
+    build_fleet_report(tmp_path / "ds", tmp_path / "report")
+    assert (tmp_path / "report" / "figures" / "trend_max_altitude_m.png").is_file()
+    assert "flights.max_altitude_m" in (tmp_path / "report" / "index.html").read_text()
+
+
+# ----------------------------------------------------------------------------- progress and --json
+def test_fleet_ingest_shows_its_progress_and_prints_json(fleet_dir, tmp_path, monkeypatch):
+    import logtool.cli.fleet as cli_fleet
+
+    monkeypatch.setattr(cli_fleet, "stderr_is_terminal", lambda: True)
+    logs = sorted(fleet_dir.glob("sn1002/*.bin"))[:2]
+    r = runner.invoke(app, ["fleet", "ingest", *map(str, logs), "--out", str(tmp_path / "ds"),
+                            "--scheduler", "synchronous", "--batch", "1", "--json"])
+    assert r.exit_code == 0, r.stderr
+    assert "fleet ingest" in r.stderr and "2/2" in r.stderr and "logs/s" in r.stderr, r.stderr
+    doc = json.loads(r.stdout)
+    assert (doc["committed"], doc["batches"]) == (2, 2)
+    assert doc["wall_s"] >= doc["review_s"] > 0 and doc["commit_s"] > 0
