@@ -1,21 +1,25 @@
-"""Fleet ingest benchmark: the same simulated logs ingested serially and on a 2-worker LocalCluster.
+"""Fleet ingest benchmark: the same simulated logs ingested synchronously, on 1 and on 2 local workers.
 
-Generates (once, cached in ``benchmarks/_work/fleet-logs``) a simulated fleet
-of at least 500 logs (default 10 vehicles x 25 days x 2 flights of 60 s,
-:mod:`logtool.sim.fleet`), then ingests it twice into fresh datasets:
+Generates once (cached in ``benchmarks/_work/``) a simulated fleet of 10
+vehicles flying 2 flights a day (60-s delivery flights, :mod:`logtool.sim.fleet`)
+with enough days for ``--logs`` logs (default 500), then ingests the same logs
+three times, one after the other in this process, each into a fresh dataset:
 
-* ``--scheduler synchronous``: every review in this process, one after the other;
-* a ``distributed.LocalCluster`` of 2 worker processes (one thread each).
+* ``--scheduler synchronous``: every batch reviewed in this process;
+* a ``distributed.LocalCluster`` of 1 worker process, then of 2 (one thread
+  each; each cluster started once, its start-up included in the wall time).
 
-It prints the wall time and logs/s of each, their ratio, the per-log cost
-(serial seconds per log), the dataset's bytes per flight, checks that both
-datasets hold the same rows, and the paper estimate for a fleet flying
-``--per-day`` flights a day (default 1e5): workers = flights/day x per-log
-cost / 86 400 s (at 100 % use; the README adds the margin), dataset bytes per
-day = flights/day x bytes per flight.
+It prints each run's wall time, logs/s and ratio to the synchronous run; the
+per-log figures (the review, the client's commit, the cluster's overhead over
+the synchronous run with and without its start-up); checks that the three
+datasets hold the same rows; compacts one (``fleet compact``) and prints its
+sizes; and the paper estimate for a cluster of ``--paper-workers`` workers
+(default 16): ``min(W / review per log, 1 / client per log)`` logs/s, the
+client being the limit from ``review per log / client per log`` workers on.
 
-    nice python benchmarks/fleet.py [--vehicles 10 --days 25 --flights-per-day 2] [--per-day 100000]
-    nice python benchmarks/fleet.py --generate-only   # make the cached fleet now, time later
+    nice python benchmarks/fleet.py                 # 500 logs: the figures for the README (a quiet machine)
+    nice python benchmarks/fleet.py --logs 24       # a quick check that it runs
+    nice python benchmarks/fleet.py --generate-only # make the cached fleet now, time later
 """
 
 from __future__ import annotations
@@ -33,87 +37,93 @@ WORK = ROOT / "benchmarks" / "_work"
 sys.path.insert(0, str(ROOT))
 # as the CLI does: one BLAS thread per process, the parallelism is in the processes
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+VEHICLES, PER_DAY = 10, 2
 
 
-def _folder_bytes(path: Path) -> int:
-    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+def _load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _logs(n: int) -> list[str]:
+    from logtool.fleet.ingest import find_logs
+    from logtool.sim.fleet import FleetConfig, write_fleet
+
+    days = max(1, math.ceil(n / (VEHICLES * PER_DAY)))
+    folder = WORK / f"fleet-logs-{VEHICLES}x{days}x{PER_DAY}"
+    total = VEHICLES * days * PER_DAY
+    if not (folder / "fleet.json").is_file() or len(find_logs([folder])) != total:
+        shutil.rmtree(folder, ignore_errors=True)
+        t0 = time.perf_counter()
+        write_fleet(FleetConfig(vehicles=VEHICLES, days=days, flights_per_day=PER_DAY, seed=11), folder, jobs=2)
+        print(f"generated {total} logs in {time.perf_counter() - t0:.0f} s into {folder}")
+    return find_logs([folder])[:n]
+
+
+def _run(name: str, paths: list[str], **kw):
+    from logtool.fleet.ingest import ingest
+
+    ds = WORK / f"ds-{name.split()[0]}"
+    shutil.rmtree(ds, ignore_errors=True)
+    r = ingest(paths, ds, **kw)
+    assert r.committed == len(paths) and r.failed == 0, r
+    print(f"{name:<24} {r.wall_s:7.1f} s  {len(paths) / r.wall_s:6.2f} logs/s  {r.batches:3d} batches  "
+          f"start-up {r.startup_s:4.1f} s  review {r.review_s:6.1f} s  commit {r.commit_s:5.2f} s  "
+          f"(load after: {_load()})")
+    return r, ds
+
+
+def _same_rows(datasets) -> bool:
+    from logtool.fleet.dataset import TABLES
+    from logtool.fleet.query import read_table
+
+    first, *rest = datasets
+    return all(read_table(first, f"SELECT * FROM {t} ORDER BY ALL").astype(str).equals(
+        read_table(d, f"SELECT * FROM {t} ORDER BY ALL").astype(str)) for d in rest for t in TABLES)
+
+
+def _report(n: int, runs: dict, paper_workers: int) -> None:
+    (sync, _), (one, _), (two, _) = runs.values()
+    print(f"ratio 1 worker / synchronous: {sync.wall_s / one.wall_s:.2f}x; "
+          f"2 workers / synchronous: {sync.wall_s / two.wall_s:.2f}x; 2 workers / 1 worker: "
+          f"{one.wall_s / two.wall_s:.2f}x")
+    review = sync.review_s / n
+    client = two.commit_s / n
+    over = (one.wall_s - sync.wall_s) / n
+    over_run = (one.wall_s - one.startup_s - sync.wall_s) / n
+    print(f"per log: review {review * 1e3:.0f} ms (synchronous); the client's commit {client * 1e3:.2f} ms "
+          f"(2 workers; {two.commit_s / max(two.batches, 1) * 1e3:.1f} ms per batch of "
+          f"{n / max(two.batches, 1):.1f}); the cluster's overhead over synchronous "
+          f"{over * 1e3:+.1f} ms with its start-up ({one.startup_s:.1f} s), {over_run * 1e3:+.1f} ms without")
+    w_limit = review / client if client > 0 else math.inf
+    rate = min(paper_workers / review, 1 / client if client > 0 else math.inf)
+    print(f"on paper, {paper_workers} workers: min({paper_workers} / {review:.3f} s, 1 / {client * 1e3:.2f} ms) = "
+          f"{rate:.0f} logs/s ({rate * 86400:.3g} a day); the client is the limit from {w_limit:.0f} workers on")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--vehicles", type=int, default=10)
-    ap.add_argument("--days", type=int, default=25)
-    ap.add_argument("--flights-per-day", type=int, default=2)
-    ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--per-day", type=float, default=1e5)
+    ap.add_argument("--logs", type=int, default=500, help="Logs ingested in each run (default 500).")
+    ap.add_argument("--paper-workers", type=int, default=16)
     ap.add_argument("--generate-only", action="store_true", help="Make the cached fleet and stop (no timing).")
     args = ap.parse_args()
-
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    from logtool.fleet.ingest import find_logs, ingest
-    from logtool.fleet.query import read_table
-    from logtool.fleet.dataset import TABLES
-    from logtool.sim.fleet import FleetConfig, write_fleet
-
-    cfg = FleetConfig(vehicles=args.vehicles, days=args.days, flights_per_day=args.flights_per_day, seed=11)
-    n = args.vehicles * args.days * args.flights_per_day
-    if n < 500:
-        sys.exit(f"benchmark: {n} logs; the benchmark ingests at least 500")
-    logs = WORK / f"fleet-logs-{args.vehicles}x{args.days}x{args.flights_per_day}"
-    if not (logs / "fleet.json").is_file() or len(find_logs([logs])) != n:
-        shutil.rmtree(logs, ignore_errors=True)
-        t0 = time.perf_counter()
-        write_fleet(cfg, logs, jobs=2)
-        print(f"generated {n} logs in {time.perf_counter() - t0:.0f} s into {logs}")
-    paths = find_logs([logs])
+    if args.logs < 4:
+        sys.exit(f"benchmark: --logs {args.logs}: expected at least 4")
+    paths = _logs(args.logs)
     if args.generate_only:
         return
-    log_bytes = sum(os.path.getsize(p) for p in paths)
-    print(f"{len(paths)} logs, {log_bytes / len(paths) / 1e3:.0f} kB each on average; "
-          f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    from logtool.fleet.compact import compact
 
-    timings = {}
-    datasets = {}
-    for name, kw in (("serial (--scheduler synchronous)", {"scheduler": "synchronous"}),
-                     (f"LocalCluster, {args.workers} workers", {"workers": args.workers})):
-        ds = WORK / ("ds-serial" if "serial" in name else "ds-cluster")
-        shutil.rmtree(ds, ignore_errors=True)
-        t0 = time.perf_counter()
-        r = ingest(paths, ds, **kw)
-        dt = time.perf_counter() - t0
-        assert r.committed == len(paths) and r.failed == 0, r
-        timings[name] = dt
-        datasets[name] = ds
-        print(f"{name}: {dt:.1f} s, {len(paths) / dt:.2f} logs/s "
-              f"(load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())})")
-    (serial_name, serial_s), (cluster_name, cluster_s) = timings.items()
-    print(f"ratio (cluster logs/s over serial logs/s): {serial_s / cluster_s:.2f}")
-    a, b = datasets.values()
-    same = all(read_table(a, f"SELECT * FROM {t} ORDER BY ALL").astype(str).equals(
-        read_table(b, f"SELECT * FROM {t} ORDER BY ALL").astype(str)) for t in TABLES)
-    print(f"rows of the two datasets identical: {same}")
-    ds_bytes = _folder_bytes(a)
-    # the same rows with each table compacted into one file (what a periodic compaction would keep)
-    compact = WORK / "ds-compacted"
-    shutil.rmtree(compact, ignore_errors=True)
-    compact.mkdir()
-    for t in TABLES:
-        df = read_table(a, f"SELECT * FROM {t}")
-        if len(df):
-            pq.write_table(pa.Table.from_pandas(df, preserve_index=False), compact / f"{t}.parquet")
-    compact_b = _folder_bytes(compact) / len(paths)
-    per_log_s = serial_s / len(paths)
-    per_flight_b = ds_bytes / len(paths)
-    workers = args.per_day * per_log_s / 86400.0
-    print(f"per-log cost (serial): {per_log_s * 1e3:.0f} ms; dataset: {ds_bytes / 1e6:.2f} MB, "
-          f"{per_flight_b / 1e3:.1f} kB per flight ({len(list(a.rglob('*.parquet')))} Parquet files); "
-          f"compacted to one file per table: {compact_b / 1e3:.2f} kB per flight")
-    print(f"paper estimate for {args.per_day:.0e} flights/day: {workers:.1f} worker processes busy around the clock "
-          f"(flights/day x {per_log_s:.3f} s / 86400 s), {math.ceil(workers * 2)} with 2x margin for peaks; "
-          f"dataset {args.per_day * per_flight_b / 1e9:.2f} GB/day as ingested "
-          f"({args.per_day * compact_b / 1e9:.3f} GB/day compacted, {args.per_day * compact_b * 365 / 1e12:.2f} TB/year)")
+    size = sum(os.path.getsize(p) for p in paths)
+    print(f"{len(paths)} logs, {size / len(paths) / 1e3:.0f} kB each on average; load average before: {_load()}")
+    runs = {}
+    for name, kw in (("synchronous", {"scheduler": "synchronous"}), ("1 worker (LocalCluster)", {"workers": 1}),
+                     ("2 workers (LocalCluster)", {"workers": 2})):
+        runs[name] = _run(name, paths, **kw)
+    print(f"rows of the three datasets identical: {_same_rows([d for _, d in runs.values()])}")
+    _report(len(paths), runs, args.paper_workers)
+    c = compact(runs["synchronous"][1])
+    print(f"fleet compact: {c.files_before} files, {c.bytes_before / len(paths) / 1e3:.2f} kB per log -> "
+          f"{c.files_after} files, {c.bytes_after / len(paths) / 1e3:.2f} kB per log")
 
 
 if __name__ == "__main__":

@@ -48,11 +48,13 @@ def serial_dataset(fleet_dir, tmp_path_factory) -> Path:
     return ds
 
 
-def _rows(ds: Path) -> dict:
-    """Every table's rows, sorted, as plain text (the dataset's content, whatever the file layout)."""
+def _rows(ds: Path, paths: bool = True) -> dict:
+    """Every table's rows, sorted, as plain text (the dataset's content, whatever the file layout);
+    without ``paths``, the log's path and name left out (two copies of one log: either may be kept)."""
     out = {}
     for t in TABLES:
-        df = read_table(ds, f"SELECT * FROM {t} ORDER BY ALL")
+        names = [n for n, _, _, _ in columns(t) if paths or n not in ("log_path", "log_name")]
+        df = read_table(ds, f"SELECT {', '.join(names)} FROM {t} ORDER BY ALL")
         out[t] = df.astype(str).values.tolist()
     return out
 
@@ -109,12 +111,14 @@ def test_local_cluster_rows_equal_serial_rows_and_a_second_ingest_adds_none(flee
     result = ingest([fleet_dir, copy], ds, workers=2, batch_size=3)
     assert (result.workers, result.committed, result.duplicates, result.batches) == (2, N_LOGS, 1, 7), result
     rows = _rows(ds)
-    assert rows == _rows(serial_dataset)
+    assert _rows(ds, paths=False) == _rows(serial_dataset, paths=False)
     assert len(rows["flights"]) == N_LOGS and len(rows["models"]) == N_LOGS
     # the same logs again (synchronous: nothing to schedule), and one under a new name: nothing added
     shutil.copy(next(fleet_dir.glob("sn1001/*.bin")), tmp_path / "renamed.bin")
     again = ingest([fleet_dir, tmp_path / "renamed.bin"], ds, scheduler="synchronous")
-    assert (again.skipped, again.duplicates, again.committed) == (N_LOGS, 1, 0)
+    # skipped unread by path, or hashed as a duplicate where the run above kept the copy's path
+    assert (again.skipped + again.duplicates, again.committed) == (N_LOGS + 1, 0), again
+    assert again.skipped >= N_LOGS - 1
     assert _rows(ds) == rows
 
 
@@ -127,13 +131,13 @@ n = [0]
 def kill_at(point):
     if n[0] == 4 and point == {point!r}:
         os.kill(os.getpid(), signal.SIGKILL)  # no clean-up: as if the machine lost power
-def commit_batch(self, batch):
+def commit_batch(self, batch, names):
     n[0] += 1
     kill_at("before the commit point")
-    commit(self, batch)
-def move_fragments(self, staged):
+    commit(self, batch, names)
+def move_fragments(self, names):
     kill_at("after the commit point")
-    move(self, staged)
+    move(self, names)
 Dataset.commit_batch, Dataset._move_fragments = commit_batch, move_fragments
 ingest([{logs!r}], {ds!r}, scheduler="synchronous", batch_size=3)
 """

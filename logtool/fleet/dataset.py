@@ -6,7 +6,8 @@ Layout of a dataset folder::
     <table>/schema.parquet                        no rows: the table's schema, always there
     <table>/<vehicle>/<YYYY-MM|no-date>/<content hash>.parquet
     _committed/<batch>.parquet                    the batch's manifest: one row per log
-    _staging/<batch>/<table>/...                  fragments of a batch not yet in place
+    _staging/<batch>~<table>~<vehicle>~<month>~<hash>.parquet   fragments of a batch not yet in place
+    _staging/<batch>~manifest.parquet
 
 Tables (:data:`TABLES`; columns, types, units and meanings from :func:`columns`,
 also in each file's Parquet field metadata and in ``docs/fleet.md``):
@@ -22,9 +23,12 @@ type from a folder name.
 
 Commit, one batch of logs at a time (:meth:`Dataset.commit_batch`): a worker
 writes the batch's fragments (one file per table, vehicle and date, named by
-the SHA-256 of its bytes) and its manifest under ``_staging/<batch>/``; the
-driver renames the manifest into ``_committed/`` (the commit point), then
-renames the fragments into their folders.  The table folders hold committed
+the SHA-256 of its bytes) and its manifest into ``_staging/``, flat, each
+name starting with the batch's; the driver renames the manifest into
+``_committed/`` (the commit point), then renames the fragments into their
+folders: one rename per file, no folder made or removed but a table's new
+vehicle or month (a rename or a folder costs milliseconds on a journalled
+file system: what the driver does per batch is what limits a large cluster).  The table folders hold committed
 rows only: a run killed before the commit point leaves the batch in
 ``_staging`` (removed, its logs reviewed again, by the next run); one killed
 after it leaves fragments that the next run (or ``fleet compact``) moves into
@@ -235,11 +239,26 @@ def _write_bytes(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def stage(staging: Path, files: dict[str, bytes], manifest: bytes) -> None:
-    """Write a batch's fragments and manifest under ``staging`` (``_staging/<batch>``; a worker's part)."""
+SEP = "~"  # between the parts of a staged file's name (not in a batch id, a table, a folder value or a hash)
+
+
+def staged_name(batch: str, rel: str) -> str:
+    """The staged file of fragment ``rel`` (``table/vehicle/month/hash.parquet``) of ``batch``."""
+    return batch + SEP + rel.replace("/", SEP)
+
+
+def stage(staging: Path, batch: str, files: dict[str, bytes], manifest: bytes) -> list[str]:
+    """Write a batch's fragments and manifest into ``staging`` (a worker's part); the fragments' staged names.
+
+    Written in place, not renamed: nothing reads a staged file before the
+    manifest exists, and the manifest is written last.
+    """
+    names = []
     for rel, data in files.items():
-        _write_bytes(staging / rel, data)
-    _write_bytes(staging / "manifest.parquet", manifest)
+        names.append(staged_name(batch, rel))
+        (staging / names[-1]).write_bytes(data)
+    (staging / f"{batch}{SEP}manifest.parquet").write_bytes(manifest)
+    return names
 
 
 class Dataset:
@@ -316,27 +335,27 @@ class Dataset:
         return sorted((self.root / table).glob("*/*/*.parquet"))
 
     # ------------------------------------------------------------------ commit
-    def commit_batch(self, batch: str) -> None:
-        """Commit the batch staged in ``_staging/<batch>``: its manifest into ``_committed`` (the commit
-        point), then its fragments into their folders."""
-        staged = self.staging / batch
-        os.replace(staged / "manifest.parquet", self.committed_dir / f"{batch}.parquet")
-        self._move_fragments(staged)
+    def commit_batch(self, batch: str, names: list[str]) -> None:
+        """Commit the batch staged in ``_staging`` (its fragments ``names``, :func:`stage`): its manifest into
+        ``_committed`` (the commit point), then its fragments into their folders."""
+        os.replace(self.staging / f"{batch}{SEP}manifest.parquet", self.committed_dir / f"{batch}.parquet")
+        self._move_fragments(names)
 
-    def _move_fragments(self, staged: Path) -> None:
-        for folder, _, names in os.walk(staged):
-            rel = Path(folder).relative_to(staged)
-            for name in names:
-                if name.endswith(".parquet") and rel.parts[:1] and rel.parts[0] in TABLES:
-                    (self.root / rel).mkdir(parents=True, exist_ok=True)
-                    os.replace(Path(folder) / name, self.root / rel / name)
-        shutil.rmtree(staged, ignore_errors=True)
+    def _move_fragments(self, names: list[str]) -> None:
+        made = self.__dict__.setdefault("_folders", set())
+        for name in names:
+            _, table, vehicle, month, file = name.split(SEP)
+            folder = self.root / table / vehicle / month
+            if folder not in made:
+                folder.mkdir(parents=True, exist_ok=True)
+                made.add(folder)
+            os.replace(self.staging / name, folder / file)
 
     def recover(self) -> int:
-        """Finish or undo what a killed run left in ``_staging``; how many batches or plans it touched.
+        """Finish or undo what a killed run left in ``_staging``; how many files or plans it touched.
 
-        A staged batch whose manifest is committed has its fragments moved into
-        place; one without is removed (its logs are reviewed again); a
+        A staged fragment whose batch's manifest is committed is moved into
+        place; any other staged file is removed (its logs are reviewed again); a
         compaction plan is finished or undone (:meth:`recover_plan`).
         """
         if not self.staging.is_dir():
@@ -344,10 +363,11 @@ class Dataset:
         n = 0
         for p in sorted(self.staging.iterdir()):
             n += 1
+            batch = p.name.split(SEP)[0]
             if p.is_dir() and p.name.startswith("compact-"):
                 self.recover_plan(p)
-            elif p.is_dir() and (self.committed_dir / f"{p.name}.parquet").is_file():
-                self._move_fragments(p)
+            elif p.is_file() and p.name.count(SEP) == 4 and (self.committed_dir / f"{batch}.parquet").is_file():
+                self._move_fragments([p.name])
             else:
                 shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
         return n

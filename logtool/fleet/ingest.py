@@ -48,7 +48,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..errors import ConfigError
-from .dataset import TABLES, Dataset, content_name, fragments, manifest_bytes, parquet_bytes, path_key, stage
+from .dataset import (SEP, TABLES, Dataset, content_name, fragments, manifest_bytes, parquet_bytes, path_key, stage,
+                      staged_name)
 from .review import Review, review_log, vehicle_identity
 
 LOG_SUFFIXES = (".bin",)
@@ -95,6 +96,7 @@ class BatchResult:
     duplicates: int
     failed: int
     review_s: float
+    staged: tuple = ()
     payload: dict | None = None
 
 
@@ -156,14 +158,15 @@ def review_batch(paths: Sequence[str], stats: dict | None, vehicle: str | None, 
         manifest.append({"log_hash": key, "log_path": r.log_path, "size_bytes": size, "mtime_ns": mtime,
                          "vehicle": r.vehicle, "status": "failed" if r.failed else "reviewed", "batch": batch})
         failed += r.failed
-    payload = None
+    payload, staged = None, []
     if seen:
         files, mark = fragments(rows), manifest_bytes(manifest)
         if os.path.exists(probe):
-            stage(Path(staging) / batch, files, mark)
+            staged = stage(Path(staging), batch, files, mark)
         else:
-            payload = dict(files, **{"manifest.parquet": mark})
-    return BatchResult(batch, len(paths), tuple(seen), duplicates, failed, time.perf_counter() - t0, payload)
+            payload = (files, mark)
+    return BatchResult(batch, len(paths), tuple(seen), duplicates, failed, time.perf_counter() - t0, tuple(staged),
+                       payload)
 
 
 def _lost_review(path, vehicle, exc):
@@ -291,20 +294,18 @@ class _Run:
     def take(self, r: BatchResult, chunk) -> None:
         """Commit one batch's result (the client's only per-batch work)."""
         t0 = time.perf_counter()
-        staged = self.ds.staging / r.batch
-        if r.payload is not None:
-            files = dict(r.payload)
-            stage(staged, files, files.pop("manifest.parquet"))
+        names = list(r.staged) if r.payload is None else stage(self.ds.staging, r.batch, *r.payload)
         clash = set(r.keys) & self.keys  # committed by another batch of this run (the same bytes twice)
+        failed = r.failed
         if clash:
-            _restage_without(staged, clash)
+            names, failed = _restage_without(self.ds.staging, r.batch, names, clash)
         kept = len(r.keys) - len(clash)
         if kept:
-            self.ds.commit_batch(r.batch)
+            self.ds.commit_batch(r.batch, names)
         self.keys |= set(r.keys)
         self.committed += kept
         self.duplicates += r.duplicates + len(clash)
-        self.failed += r.failed if not clash else _failed_in(staged, self.ds, r.batch, kept)
+        self.failed += failed
         self.done += r.logs
         self.batches += 1
         self.review_s += r.review_s
@@ -317,24 +318,24 @@ def _chunks(items: list, size: int) -> list[list]:
     return [items[i:i + size] for i in range(0, len(items), size)]
 
 
-def _failed_in(staged: Path, ds: Dataset, batch: str, kept: int) -> int:
-    """Failed logs of a batch committed after :func:`_restage_without` (rare: read its manifest)."""
-    mark = ds.committed_dir / f"{batch}.parquet"
-    if not kept or not mark.is_file():
-        return 0
-    return int(sum(s == "failed" for s in pq.read_table(mark)["status"].to_pylist()))
+def _restage_without(staging: Path, batch: str, names: list[str], keys: set) -> tuple[list[str], int]:
+    """Rewrite a staged batch without the rows of ``keys`` (logs another batch of this run committed).
 
+    Rare (the same bytes twice in one run): the client reads and rewrites the
+    batch.  Returns the new fragments' names and the failed logs left.
+    """
+    def keep(t: pa.Table) -> pa.Table:
+        return t.filter(pa.array([h not in keys for h in t["log_hash"].to_pylist()], type=pa.bool_()))
 
-def _restage_without(staged: Path, keys: set) -> None:
-    """Rewrite a staged batch without the rows of ``keys`` (logs another batch of the run committed)."""
-    for f in sorted(staged.rglob("*.parquet")):
-        t = pq.read_table(f)
-        mask = pa.array([h not in keys for h in t["log_hash"].to_pylist()], type=pa.bool_())
-        f.unlink()
-        kept = t.filter(mask)
-        if f.name == "manifest.parquet":
-            if kept.num_rows:
-                f.write_bytes(parquet_bytes(kept))
-        elif kept.num_rows:
-            data = parquet_bytes(kept)
-            (f.parent / content_name(data)).write_bytes(data)
+    out = []
+    for name in names:
+        t = keep(pq.read_table(staging / name))
+        (staging / name).unlink()
+        if t.num_rows:
+            data = parquet_bytes(t)
+            out.append(staged_name(batch, "/".join(name.split(SEP)[1:4] + [content_name(data)])))
+            (staging / out[-1]).write_bytes(data)
+    mark_path = staging / f"{batch}{SEP}manifest.parquet"
+    mark = keep(pq.read_table(mark_path))
+    mark_path.write_bytes(parquet_bytes(mark))
+    return out, int(sum(s == "failed" for s in mark["status"].to_pylist()))
