@@ -43,12 +43,14 @@ demo: $(VENV)/.stamp-install
 FLEET_WORK := build/fleet
 
 # A simulated fleet (8 vehicles x 20 days x 3 flights; two of them degrade), ingested on a
-# 2-worker local Dask cluster into a Parquet dataset, queried, and reported with drift flags.
+# 2-worker local Dask cluster into a Parquet dataset (its progress bar on stderr), compacted,
+# queried, and reported with drift flags.
 fleet-demo: $(VENV)/.stamp-install
 	rm -rf $(FLEET_WORK)
 	$(LOGTOOL) simulate --fleet --vehicles 8 --days 20 --flights-per-day 3 --out $(FLEET_WORK)/logs --jobs 2
 	$(LOGTOOL) fleet ingest $(FLEET_WORK)/logs --out $(FLEET_WORK)/dataset --workers 2
-	$(LOGTOOL) fleet query $(FLEET_WORK)/dataset "SELECT vehicle, count(*) AS flights, round(median(hover_throttle), 4) AS hover_throttle, round(median(battery_res_ohm), 4) AS res_ohm FROM flights GROUP BY vehicle ORDER BY vehicle"
+	$(LOGTOOL) fleet compact $(FLEET_WORK)/dataset
+	$(LOGTOOL) fleet query $(FLEET_WORK)/dataset "SELECT vehicle, count(*) AS flights, round(median(hover_throttle_frac), 4) AS hover_throttle_frac, round(median(battery_res_ohm), 4) AS res_ohm FROM flights GROUP BY vehicle ORDER BY vehicle"
 	$(LOGTOOL) fleet report $(FLEET_WORK)/dataset --out $(FLEET_WORK)/report
 	@echo "fleet report: $(FLEET_WORK)/report/index.html"
 

@@ -5,17 +5,21 @@ vehicles flying 2 flights a day (60-s delivery flights, :mod:`logtool.sim.fleet`
 with enough days for ``--logs`` logs (default 500), then ingests the same logs
 three times, one after the other in this process, each into a fresh dataset:
 
-* ``--scheduler synchronous``: every batch reviewed in this process;
+* ``--scheduler synchronous``: every batch reviewed in the ingest's process;
 * a ``distributed.LocalCluster`` of 1 worker process, then of 2 (one thread
   each; each cluster started once, its start-up included in the wall time).
 
-It prints each run's wall time, logs/s and ratio to the synchronous run; the
+Each is ``logtool fleet ingest ... --json`` in a process of its own, as a user
+runs it: every run pays its imports (the workers' in parallel), none is
+warmed by another.  It prints each run's wall time (the process's), logs/s and ratio to the synchronous run; the
 per-log figures (the review, the client's commit, the cluster's overhead over
 the synchronous run with and without its start-up); checks that the three
 datasets hold the same rows; compacts one (``fleet compact``) and prints its
 sizes; and the paper estimate for a cluster of ``--paper-workers`` workers
 (default 16): ``min(W / review per log, 1 / client per log)`` logs/s, the
-client being the limit from ``review per log / client per log`` workers on.
+client being the limit from ``review per log / client per log`` workers on
+(client per log: the ingest process's CPU time per log once its cluster is
+up, commits, Dask client and the local scheduler together).
 
     nice python benchmarks/fleet.py                 # 500 logs: the figures for the README (a quiet machine)
     nice python benchmarks/fleet.py --logs 24       # a quick check that it runs
@@ -25,9 +29,12 @@ client being the limit from ``review per log / client per log`` workers on.
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
 import math
 import os
 import shutil
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -59,13 +66,23 @@ def _logs(n: int) -> list[str]:
     return find_logs([folder])[:n]
 
 
-def _run(name: str, paths: list[str], **kw):
-    from logtool.fleet.ingest import ingest
+def _run(name: str, paths: list[str], args: list[str]):
+    """``logtool fleet ingest`` in a process of its own, as a user runs it (every run pays its imports)."""
+    from logtool.fleet.ingest import IngestResult
 
     ds = WORK / f"ds-{name.split()[0]}"
     shutil.rmtree(ds, ignore_errors=True)
-    r = ingest(paths, ds, **kw)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "logtool", "fleet", "ingest", *paths, "--out", str(ds), *args,
+                           "--json"], capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - t0
+    if proc.returncode:
+        sys.exit(f"benchmark: {name}: {proc.stderr.strip().splitlines()[-1:]}")
+    doc = json.loads(proc.stdout)
+    r = IngestResult(**{k: doc[k] for k in IngestResult.__dataclass_fields__})
     assert r.committed == len(paths) and r.failed == 0, r
+    r = dataclasses.replace(r, wall_s=wall)
     print(f"{name:<24} {r.wall_s:7.1f} s  {len(paths) / r.wall_s:6.2f} logs/s  {r.batches:3d} batches  "
           f"start-up {r.startup_s:4.1f} s  review {r.review_s:6.1f} s  commit {r.commit_s:5.2f} s  "
           f"(load after: {_load()})")
@@ -87,12 +104,13 @@ def _report(n: int, runs: dict, paper_workers: int) -> None:
           f"2 workers / synchronous: {sync.wall_s / two.wall_s:.2f}x; 2 workers / 1 worker: "
           f"{one.wall_s / two.wall_s:.2f}x")
     review = sync.review_s / n
-    client = two.commit_s / n
+    client = two.client_cpu_s / n
     over = (one.wall_s - sync.wall_s) / n
     over_run = (one.wall_s - one.startup_s - sync.wall_s) / n
-    print(f"per log: review {review * 1e3:.0f} ms (synchronous); the client's commit {client * 1e3:.2f} ms "
-          f"(2 workers; {two.commit_s / max(two.batches, 1) * 1e3:.1f} ms per batch of "
-          f"{n / max(two.batches, 1):.1f}); the cluster's overhead over synchronous "
+    print(f"per log: review {review * 1e3:.0f} ms (synchronous); the client {client * 1e3:.2f} ms of CPU (2 workers: "
+          f"its commits {two.commit_s / n * 1e3:.2f} ms, the Dask client and scheduler the rest; "
+          f"{two.client_cpu_s / max(two.batches, 1) * 1e3:.1f} ms per batch of {n / max(two.batches, 1):.1f}); "
+          f"the cluster's overhead over synchronous "
           f"{over * 1e3:+.1f} ms with its start-up ({one.startup_s:.1f} s), {over_run * 1e3:+.1f} ms without")
     w_limit = review / client if client > 0 else math.inf
     rate = min(paper_workers / review, 1 / client if client > 0 else math.inf)
@@ -116,9 +134,9 @@ def main() -> None:
     size = sum(os.path.getsize(p) for p in paths)
     print(f"{len(paths)} logs, {size / len(paths) / 1e3:.0f} kB each on average; load average before: {_load()}")
     runs = {}
-    for name, kw in (("synchronous", {"scheduler": "synchronous"}), ("1 worker (LocalCluster)", {"workers": 1}),
-                     ("2 workers (LocalCluster)", {"workers": 2})):
-        runs[name] = _run(name, paths, **kw)
+    for name, extra in (("synchronous", ["--scheduler", "synchronous"]), ("1 worker (LocalCluster)", ["--workers", "1"]),
+                        ("2 workers (LocalCluster)", ["--workers", "2"])):
+        runs[name] = _run(name, paths, extra)
     print(f"rows of the three datasets identical: {_same_rows([d for _, d in runs.values()])}")
     _report(len(paths), runs, args.paper_workers)
     c = compact(runs["synchronous"][1])

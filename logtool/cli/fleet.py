@@ -46,7 +46,7 @@ def ingest_cmd(
         None, "--vehicle", help="Vehicle id for every log of this run (default: BRD_SERIAL_NUM, the flight "
                                 "controller's id in MSG, SYSID_THISMAV, else the log's folder name)."),
     batch: Optional[int] = typer.Option(None, "--batch", help="Logs per task (default: about four tasks per "
-                                                              "worker, at most 16)."),
+                                                              "worker, at most 8)."),
     as_json: bool = typer.Option(False, "--json", help="Print the counts as JSON on stdout (keys found, committed, "
                                                        "failed, skipped, duplicates, scheduler, dataset, workers, "
                                                        "batches, wall_s, review_s, commit_s, startup_s)."),

@@ -16,7 +16,7 @@ One task per batch of logs (:func:`review_batch`; ``batch_size`` logs, by
 default enough for about four batches per worker and at most
 :data:`MAX_BATCH`): the worker reviews each log
 (:func:`logtool.fleet.review.review_log`), writes the batch's Parquet
-fragments and manifest into the dataset's ``_staging/<batch>/`` itself, and
+fragments and manifest into the dataset's ``_staging/`` itself, and
 returns a few counts; where it cannot see the dataset (no shared file
 system: it finds no probe file the client left in ``_staging``) it returns
 the fragments' bytes instead and the client writes them.  The client only
@@ -56,7 +56,7 @@ LOG_SUFFIXES = (".bin",)
 
 
 #: Most logs in one task: the progress bar and a lost task's cost stay small.
-MAX_BATCH = 16
+MAX_BATCH = 8
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,9 @@ class IngestResult:
 
     ``review_s``: the tasks' own time (summed over workers); ``commit_s``: the
     client's time committing; ``startup_s``: starting the local cluster;
-    ``wall_s``: the whole run.
+    ``wall_s``: the whole run; ``client_cpu_s``: the CPU time of this process
+    once the cluster is up (its commits, the Dask client and, for a local
+    cluster, the scheduler: what a larger cluster would ask of it per batch).
     """
 
     dataset: str
@@ -81,6 +83,7 @@ class IngestResult:
     commit_s: float = 0.0
     startup_s: float = 0.0
     wall_s: float = 0.0
+    client_cpu_s: float = 0.0
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -182,10 +185,14 @@ def _client(scheduler: str | None, workers: int | None, n_tasks: int):
         except (OSError, TimeoutError, ValueError) as exc:
             raise ConfigError(f"--scheduler {scheduler}: cannot connect ({' '.join(str(exc).split())}); "
                               "expected the address of a running Dask scheduler, e.g. tcp://host:8786") from None
+    import dask
+
     n = workers or os.cpu_count() or 1
     n = max(1, min(n, n_tasks))
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=logging.ERROR)
+    # no stack sampling in the workers (every 10 ms by default): their time is the reviews'
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
@@ -228,7 +235,7 @@ class _Run:
     def __init__(self, ds: Dataset, vehicle, progress, review) -> None:
         self.ds, self.vehicle, self.progress, self.review = ds, vehicle, progress, review
         self.committed = self.duplicates = self.failed = self.done = self.batches = 0
-        self.review_s = self.commit_s = 0.0
+        self.review_s = self.commit_s = self.client_cpu_s = 0.0
         self.total = 0
 
     def go(self, paths, scheduler, workers, batch_size, remote, t0) -> IngestResult:
@@ -258,7 +265,7 @@ class _Run:
             self.probe.unlink(missing_ok=True)
         return IngestResult(str(ds.root), len(paths), len(paths) - len(todo), self.committed, self.duplicates,
                             self.failed, n_workers, name, self.batches, self.review_s, self.commit_s, startup,
-                            time.perf_counter() - t0)
+                            time.perf_counter() - t0, self.client_cpu_s)
 
     def on_cluster(self, todo, stats, workers, batch_size, remote) -> tuple[int, float]:
         from distributed import as_completed
@@ -266,6 +273,7 @@ class _Run:
         t0 = time.perf_counter()
         client, cluster = remote or _client(None, workers, len(todo))
         startup = time.perf_counter() - t0
+        cpu0 = time.process_time()
         try:
             n_workers = len(client.scheduler_info().get("workers", {})) or 1
             chunks = _chunks(todo, batch_size or batch_size_for(len(todo), n_workers))
@@ -285,6 +293,7 @@ class _Run:
                                      functools.partial(_lost_review, exc=exc))
                 self.take(r, chunk)
                 fut.release()
+            self.client_cpu_s = time.process_time() - cpu0
         finally:
             if remote is None:
                 client.close()

@@ -5,7 +5,7 @@
 what ``logtool inspect`` summarises (from the same functions of
 :mod:`logtool.events` and :mod:`logtool.io.timeline`: modes, arming, airborne
 intervals, load releases, EV/ERR with their names, failsafes, logging gaps),
-the maintenance figures of :func:`maintenance_figures`, and the
+the maintenance figures (:func:`logtool.fleet.metrics.flight_figures`), and the
 identification (:func:`logtool.sysid.pipeline.identify_logs`, its verdict and
 warnings); the seed's indices at each load release come from
 :func:`logtool.replay.flight.score_flight`.  It returns
