@@ -107,7 +107,9 @@ def test_local_cluster_rows_equal_serial_rows_and_a_second_ingest_adds_none(flee
     ds = tmp_path / "cluster"
     copy = tmp_path / "copy" / "same-bytes.bin"  # the same log twice in one run: committed once
     copy.parent.mkdir()
-    shutil.copy(sorted(fleet_dir.glob("sn1003/*.bin"))[-1], copy)
+    original = sorted(fleet_dir.glob("sn1003/*.bin"))[-1]
+    shutil.copy(original, copy)
+    shutil.copy(original.with_name(original.stem + ".truth.json"), copy.with_name("same-bytes.truth.json"))
     result = ingest([fleet_dir, copy], ds, workers=2, batch_size=3)
     assert (result.workers, result.committed, result.duplicates, result.batches) == (2, N_LOGS, 1, 7), result
     rows = _rows(ds)
