@@ -104,18 +104,21 @@ def _report(n: int, runs: dict, paper_workers: int) -> None:
           f"2 workers / synchronous: {sync.wall_s / two.wall_s:.2f}x; 2 workers / 1 worker: "
           f"{one.wall_s / two.wall_s:.2f}x")
     review = sync.review_s / n
+    commit = two.commit_s / n
     client = two.client_cpu_s / n
     over = (one.wall_s - sync.wall_s) / n
     over_run = (one.wall_s - one.startup_s - sync.wall_s) / n
-    print(f"per log: review {review * 1e3:.0f} ms (synchronous); the client {client * 1e3:.2f} ms of CPU (2 workers: "
-          f"its commits {two.commit_s / n * 1e3:.2f} ms, the Dask client and scheduler the rest; "
-          f"{two.client_cpu_s / max(two.batches, 1) * 1e3:.1f} ms per batch of {n / max(two.batches, 1):.1f}); "
-          f"the cluster's overhead over synchronous "
-          f"{over * 1e3:+.1f} ms with its start-up ({one.startup_s:.1f} s), {over_run * 1e3:+.1f} ms without")
-    w_limit = review / client if client > 0 else math.inf
-    rate = min(paper_workers / review, 1 / client if client > 0 else math.inf)
-    print(f"on paper, {paper_workers} workers: min({paper_workers} / {review:.3f} s, 1 / {client * 1e3:.2f} ms) = "
-          f"{rate:.0f} logs/s ({rate * 86400:.3g} a day); the client is the limit from {w_limit:.0f} workers on")
+    print(f"per log: review {review * 1e3:.0f} ms (synchronous); the client's commits {commit * 1e3:.2f} ms, all "
+          f"its CPU {client * 1e3:.2f} ms (2 workers: commits, Dask client and the local scheduler, whose "
+          f"heartbeats are paid per second, not per log; {two.client_cpu_s / max(two.batches, 1) * 1e3:.1f} ms per "
+          f"batch of {n / max(two.batches, 1):.1f}); the cluster's overhead over synchronous {over * 1e3:+.1f} ms "
+          f"with its start-up ({one.startup_s:.1f} s), {over_run * 1e3:+.1f} ms without")
+    for what, cost in (("commits only", commit), ("all the client's CPU", client)):
+        rate = min(paper_workers / review, 1 / cost if cost > 0 else math.inf)
+        limit = review / cost if cost > 0 else math.inf
+        print(f"on paper, {paper_workers} workers ({what}): min({paper_workers} / {review:.3f} s, 1 / "
+              f"{cost * 1e3:.2f} ms) = {rate:.1f} logs/s ({rate * 86400:.3g} a day); the client is the limit from "
+              f"{limit:.0f} workers on")
 
 
 def main() -> None:
