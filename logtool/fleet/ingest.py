@@ -189,8 +189,11 @@ def _client(scheduler: str | None, workers: int | None, n_tasks: int):
 
     n = workers or os.cpu_count() or 1
     n = max(1, min(n, n_tasks))
-    # no stack sampling in the workers (every 10 ms by default): their time is the reviews'
-    with dask.config.set({"distributed.worker.profile.enabled": False}):
+    # the workers' time is the reviews': no stack sampling (every 10 ms by default), and the memory and
+    # system monitors of every process (nannies, workers, the scheduler here) at 1 s, not 0.1 s and 0.5 s
+    with dask.config.set({"distributed.worker.profile.enabled": False,
+                          "distributed.worker.memory.monitor-interval": "1s",
+                          "distributed.admin.system-monitor.interval": "1s"}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                silence_logs=logging.ERROR)
     return Client(cluster), cluster
