@@ -187,6 +187,25 @@ def test_a_worker_killed_mid_task_does_not_lose_the_log(fleet_dir, tmp_path):
     assert flights["log_name"].tolist() == sorted(p.name for p in picked)
 
 
+def test_workers_that_cannot_see_the_dataset_send_their_fragments(fleet_dir, serial_dataset, tmp_path, monkeypatch):
+    import logtool.fleet.ingest as ingest_module
+
+    real_exists, real_batch = ingest_module.os.path.exists, ingest_module.review_batch
+    sent = []
+
+    def batch(*args, **kw):  # a worker of another machine: it does not find the client's probe file
+        r = real_batch(*args, **kw)
+        sent.append(r.payload is not None and not r.staged)
+        return r
+    monkeypatch.setattr(ingest_module.os.path, "exists", lambda p: False if "probe-" in str(p) else real_exists(p))
+    monkeypatch.setattr(ingest_module, "review_batch", batch)
+    logs = sorted(fleet_dir.glob("sn1002/*.bin"))
+    result = ingest(logs, tmp_path / "ds", scheduler="synchronous", batch_size=2)
+    assert result.committed == len(logs) and sent == [True] * 3, sent
+    want = {t: [r for r in rows if "sn1002" in r] for t, rows in _rows(serial_dataset).items()}
+    assert _rows(tmp_path / "ds") == want
+
+
 def test_a_corrupt_log_is_one_failures_row_and_the_run_goes_on(fleet_dir, tmp_path):
     logs = tmp_path / "sn2001"
     logs.mkdir()
@@ -334,6 +353,8 @@ def test_views_are_named_after_the_tables(serial_dataset):
     (["fleet", "ingest", "{ds}", "--out", "{tmp}/file.txt"], "exists and is not a folder"),
     (["fleet", "ingest", "{tmp}/sub", "--out", "{tmp}"], "is not empty and is not a fleet dataset"),
     (["fleet", "ingest", "{tmp}/sub", "--out", "{tmp}/d", "--workers", "0"], "--workers 0"),
+    (["fleet", "ingest", "{tmp}/sub", "--out", "{tmp}/d", "--batch", "0"], "--batch 0: expected a positive number"),
+    (["fleet", "compact", "{tmp}"], "not a logtool fleet dataset"),
 ])
 def test_fleet_bad_input_is_one_error_line(args, message, serial_dataset, tmp_path, fleet_dir):
     (tmp_path / "file.txt").write_text("x")
