@@ -37,7 +37,9 @@ def connect(dataset: str | os.PathLike) -> duckdb.DuckDBPyConnection:
         con.execute("CREATE VIEW committed AS SELECT * FROM _empty_committed")
     for table in TABLES:
         glob = _sql_str(str(Path(ds.root) / table / "**" / "*.parquet"))
-        con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet({glob}, hive_partitioning = false)")
+        # by name: a dataset made before a metric row was added has files without its column (null there)
+        con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet({glob}, hive_partitioning = false, "
+                    "union_by_name = true)")
     return con
 
 
