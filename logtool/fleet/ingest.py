@@ -91,7 +91,8 @@ class IngestResult:
 
 @dataclass(frozen=True)
 class BatchResult:
-    """What a batch task returns: its staging name, the keys it staged, counts, and bytes when not shared."""
+    """What a batch task returns: its id, the keys it staged, counts, the staged files' names, or
+    ``payload`` ``(fragments, manifest)`` as bytes when the worker could not see the dataset."""
 
     batch: str
     logs: int
@@ -100,7 +101,7 @@ class BatchResult:
     failed: int
     review_s: float
     staged: tuple = ()
-    payload: dict | None = None
+    payload: tuple | None = None
 
 
 def find_logs(inputs: Sequence[str | os.PathLike]) -> list[str]:
@@ -259,7 +260,7 @@ class _Run:
                 size = batch_size or batch_size_for(len(todo), 1)
                 for chunk in _chunks(todo, size):
                     self.take(review_batch(chunk, {p: stats[p] for p in chunk}, self.vehicle, str(ds.staging),
-                                           str(self.probe), self.keys, self.review), chunk)
+                                           str(self.probe), self.keys, self.review))
             elif todo:
                 n_workers, startup = self.on_cluster(todo, stats, workers, batch_size, remote)
                 if scheduler is None:
@@ -294,7 +295,7 @@ class _Run:
                 except Exception as exc:  # noqa: BLE001 - KilledWorker and the like: failures rows
                     r = review_batch(chunk, None, self.vehicle, staging, str(self.probe), self.keys,
                                      functools.partial(_lost_review, exc=exc))
-                self.take(r, chunk)
+                self.take(r)
                 fut.release()
             self.client_cpu_s = time.process_time() - cpu0
         finally:
@@ -303,7 +304,7 @@ class _Run:
                 cluster.close()
         return n_workers, startup
 
-    def take(self, r: BatchResult, chunk) -> None:
+    def take(self, r: BatchResult) -> None:
         """Commit one batch's result (the client's only per-batch work)."""
         t0 = time.perf_counter()
         names = list(r.staged) if r.payload is None else stage(self.ds.staging, r.batch, *r.payload)
