@@ -355,11 +355,14 @@ def test_views_are_named_after_the_tables(serial_dataset):
     (["fleet", "ingest", "{tmp}/sub", "--out", "{tmp}/d", "--workers", "0"], "--workers 0"),
     (["fleet", "ingest", "{tmp}/sub", "--out", "{tmp}/d", "--batch", "0"], "--batch 0: expected a positive number"),
     (["fleet", "compact", "{tmp}"], "not a logtool fleet dataset"),
+    (["fleet", "query", "{tmp}/v1", "SELECT 1"], "schema version 1, this logtool reads version 2; ingest its logs"),
 ])
 def test_fleet_bad_input_is_one_error_line(args, message, serial_dataset, tmp_path, fleet_dir):
     (tmp_path / "file.txt").write_text("x")
     (tmp_path / "sub").mkdir()
     (tmp_path / "nologs").mkdir()
+    (tmp_path / "v1").mkdir()  # a dataset of the logtool before plain Parquet
+    (tmp_path / "v1" / "dataset.json").write_text('{"schema": "logtool.fleet-dataset", "schema_version": 1}')
     shutil.copy(next(fleet_dir.glob("sn1001/*.bin")), tmp_path / "sub" / "a.bin")
     args = [a.format(ds=serial_dataset, tmp=tmp_path) for a in args]
     r = runner.invoke(app, args)

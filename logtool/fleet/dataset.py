@@ -278,7 +278,11 @@ class Dataset:
         if root.exists() and not root.is_dir():
             raise OutputError(f"{root}: exists and is not a folder (expected a fleet dataset folder)")
         if meta.is_file():
-            read_json(meta, SCHEMA, VERSION)
+            try:
+                read_json(meta, SCHEMA, VERSION)
+            except SchemaError as exc:  # a dataset of another logtool: its files are not these
+                raise SchemaError(f"{exc}; ingest its logs into a new dataset "
+                                  "('logtool fleet ingest LOGS --out NEW')") from None
             return True
         if not create:
             raise SchemaError(f"{root}: not a logtool fleet dataset (no dataset.json; make one with "
