@@ -3,26 +3,26 @@
 from __future__ import annotations
 
 import json
-import types
+import shutil
+from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
 
 from logtool.cli import app
-from logtool.fleet.dataset import Dataset
+from logtool.fleet.ingest import ingest
+
+SAMPLE = Path(__file__).resolve().parent.parent / "sample_logs" / "pid_300g_s1.bin"
 
 runner = CliRunner()
 
 
 @pytest.fixture
-def dataset(tmp_path):
-    """A dataset of one committed log with one flights row (written by the dataset's own commit)."""
-    ds = Dataset.open(tmp_path / "fleet.ds", create=True)
-    review = types.SimpleNamespace(
-        log_hash="a" * 64, log_path="/logs/one.bin", vehicle="v1", failed=False,
-        tables={"flights": [{"log_hash": "a" * 64, "vehicle": "v1", "date": "2026-11-02", "boot": 1,
-                             "log_path": "/logs/one.bin", "log_name": "one.bin"}]})
-    assert ds.commit(review, size_bytes=1, mtime_ns=1)
+def dataset(tmp_path, tmp_path_factory):
+    """A dataset of one committed log (a sample flight, renamed one.bin, of vehicle v1), ingested in this process."""
+    logs = tmp_path_factory.mktemp("logs")  # beside, not in, the folder the probes check
+    shutil.copyfile(SAMPLE, logs / "one.bin")
+    ingest([logs / "one.bin"], tmp_path / "fleet.ds", scheduler="synchronous", vehicle="v1")
     return tmp_path / "fleet.ds"
 
 
