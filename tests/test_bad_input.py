@@ -86,8 +86,8 @@ def test_malformed_load_channel(tmp_path):
     _one_error_line(_run(p, "--load-channel", "RCIN"), "MESSAGE.Field")
 
 
-def _assert_quiet_damaged(path, capfd, dropped):
-    with pytest.warns(LogDamageWarning, match=rf"dropped {dropped} bytes"):
+def _assert_quiet_damaged(path, capfd, dropped, match=None):
+    with pytest.warns(LogDamageWarning, match=match or rf"dropped {dropped} bytes"):
         log = read_log(path)
     out, err = capfd.readouterr()
     assert out == "" and err == "", "pymavlink printed"
@@ -98,11 +98,13 @@ def test_cut_off_in_a_message(tmp_path, capfd):
     data = mini_log(50)
     p = tmp_path / "cut.bin"
     p.write_bytes(data[:-7])  # the last RCIN (3 + 24 bytes) loses 7
-    log = _assert_quiet_damaged(p, capfd, 27 - 7)
+    # a cut-off tail is sized as such (issue 19), not "dropped 20 bytes" of damage
+    log = _assert_quiet_damaged(p, capfd, 27 - 7, match=r"cut off: the last message is 7 bytes short \(20 of its 27")
     assert log.counts["RCIN"] == 49 and log.counts["BARO"] == 50
     result = _run(p)
     assert result.exit_code == 0
-    assert "logtool: warning:" in result.stderr and "dropped 20 bytes" in result.stderr
+    # inspect lists it once among its notes, not again as a warning (issue 19)
+    assert "cut off: the last message is 7 bytes short" in result.stdout and "cut off" not in result.stderr
     log.close()
 
 

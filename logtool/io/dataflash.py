@@ -25,7 +25,6 @@ import pandas as pd
 
 from ..errors import ChannelError, LogDamageWarning, LogFormatError
 from . import _index
-from . import timeline as _timeline
 
 CHUNK_BYTES = 2 << 20  # message bytes gathered per step
 SPAN_BYTES = 4 << 20  # bytes of file gathered from per step
@@ -142,8 +141,8 @@ class DataflashFile:
                 f"{self.path}: not a DataFlash log (expected messages with header 0xA3 0x95 "
                 f"after FMT definitions; {covered} of {self.size} bytes look like messages)"
             )
-        cut = _timeline.cut_off_note(self) if self.index.dropped_bytes else None
-        if cut is not None and _timeline.cut_off(self)[0] == self.index.dropped_bytes:
+        cut = cut_off_note(self) if self.index.dropped_bytes else None
+        if cut is not None and cut_off(self)[0] == self.index.dropped_bytes:
             # only the last message is missing bytes: say so, not "damaged" (the file's inside is whole)
             warnings.warn(f"{self.path}: {cut}", LogDamageWarning, stacklevel=3)
         elif self.index.dropped_bytes:
@@ -555,3 +554,38 @@ def read_binary(path: Path, types=None, progress=None) -> Log:
 
 
 __all__ = ["Log", "read_binary", "DataflashFile"]
+
+
+def cut_off(f) -> tuple[int, int] | None:
+    """``(bytes written, bytes missing)`` of a message cut off at the end of DataflashFile ``f``, or None.
+
+    The file ends inside a message: after the end of the last whole message
+    there are fewer bytes than one more message, and they start like one (the
+    header and a known type, whose length says how many bytes are missing).
+    """
+    end = 0
+    for type_id, fmt in f.formats.items():
+        oo = f.offsets(type_id)
+        if oo.size:
+            end = max(end, int(oo[-1]) + int(fmt.len))
+    tail = int(f.size) - end
+    if not 0 < tail < 256 or end == 0:
+        return None
+    head = bytes(f.reader.data_map[end:end + min(tail, 3)])
+    if head[:2] != b"\xa3\x95"[:len(head[:2])]:
+        return None
+    fmt = f.formats.get(head[2]) if len(head) == 3 else None
+    if fmt is None:
+        return (tail, 0) if len(head) < 3 else None
+    return (tail, int(fmt.len) - tail) if fmt.len > tail else None
+
+
+def cut_off_note(f) -> str | None:
+    """The one line saying a log's last message is cut off (None when it is not)."""
+    cut = cut_off(f)
+    if cut is None:
+        return None
+    written, missing = cut
+    if missing:
+        return f"cut off: the last message is {missing} bytes short ({written} of its {written + missing} bytes written)"
+    return f"cut off: the last message is cut off after {written} bytes"

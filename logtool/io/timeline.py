@@ -506,42 +506,26 @@ def resumptions(log, offsets: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np
     return np.where(hit, k, -1), np.where(hit, tt[np.clip(pos, 0, o.size - 1)], np.nan)
 
 
-def cut_off(log) -> tuple[int, int] | None:
-    """``(bytes written, bytes missing)`` of a message cut off at the end of the file, or None.
+def _file_of(log):
+    """The DataflashFile of a Log or a boot's log (or ``log`` itself when it is one); None for other logs."""
+    return log if hasattr(log, "reader") else getattr(_root(log), "_file", None)
 
-    The file ends inside a message: after the end of the last whole message
-    there are fewer bytes than one more message, and they start like one (the
-    header and a known type, whose length says how many bytes are missing).
-    """
-    f = log if hasattr(log, "reader") else getattr(_root(log), "_file", None)  # a Log or its DataflashFile
-    if f is None:
-        return None
-    end = 0
-    for type_id, fmt in f.formats.items():
-        oo = f.offsets(type_id)
-        if oo.size:
-            end = max(end, int(oo[-1]) + int(fmt.len))
-    tail = int(f.size) - end
-    if not 0 < tail < 256 or end == 0:
-        return None
-    head = bytes(f.reader.data_map[end:end + min(tail, 3)])
-    if head[:2] != b"\xa3\x95"[:len(head[:2])]:
-        return None
-    fmt = f.formats.get(head[2]) if len(head) == 3 else None
-    if fmt is None:
-        return (tail, 0) if len(head) < 3 else None
-    return (tail, int(fmt.len) - tail) if fmt.len > tail else None
+
+def cut_off(log) -> tuple[int, int] | None:
+    """``(bytes written, bytes missing)`` of a message cut off at the end of the file, or None
+    (:func:`logtool.io.dataflash.cut_off` on the log's file)."""
+    from .dataflash import cut_off as _cut_off
+
+    f = _file_of(log)
+    return None if f is None else _cut_off(f)
 
 
 def cut_off_note(log) -> str | None:
     """The one line saying a log's last message is cut off (None when it is not)."""
-    cut = cut_off(log)
-    if cut is None:
-        return None
-    written, missing = cut
-    if missing:
-        return f"cut off: the last message is {missing} bytes short ({written} of its {written + missing} bytes written)"
-    return f"cut off: the last message is cut off after {written} bytes"
+    from .dataflash import cut_off_note as _note
+
+    f = _file_of(log)
+    return None if f is None else _note(f)
 
 
 def spliced_note(log) -> str | None:
