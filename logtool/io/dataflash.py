@@ -315,13 +315,17 @@ class Log:
         return np.arange(lo, hi)
 
     def _finish(self):
+        self.read_params_and_firmware()
+        self.duration_s = self._duration()
+
+    def read_params_and_firmware(self) -> None:
+        """``params`` from the PARM records and ``firmware`` from the MSG texts, where the log has them."""
         if "PARM" in self:
             parm = self["PARM"]
             if "Name" in parm and "Value" in parm:
                 self.params = params_from(parm["Name"], parm["Value"], f"{self.path}: ")
         if "MSG" in self:
             self.firmware = firmware_from(self["MSG"].get("Message", []))
-        self.duration_s = self._duration()
 
     def _time_field(self, name):
         fmt = self._file.formats[self._file.name_to_id[name]]

@@ -314,14 +314,7 @@ def offsets_between(log, t_after_s: float | None, t_before_s: float | None) -> t
 
 def _finish_window(sub) -> None:
     """Parameters, firmware, spans and duration of a window's log, from the file's shared stamps."""
-    from .dataflash import firmware_from, params_from
-
-    if "PARM" in sub:
-        parm = sub["PARM"]
-        if "Name" in parm and "Value" in parm:
-            sub.params = params_from(parm["Name"], parm["Value"], f"{sub.path}: ")
-    if "MSG" in sub:
-        sub.firmware = firmware_from(sub["MSG"].get("Message", []))
+    sub.read_params_and_firmware()
     first, last = [], []
     for name in sub.counts:
         if sub._time_field(name)[0] is None:
