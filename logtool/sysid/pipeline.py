@@ -240,7 +240,8 @@ def _step_foptd_dmc(best, best_name: str, est_pairs, ts: float, foptd_method: st
         out["foptd_alternatives"].append(chosen)
     out["foptd"] = chosen
     try:
-        out["dmc_tuning"] = dmc_tuning(chosen["K"], chosen["tau_s"], chosen["delay_s"], ts, c=dmc_c).to_dict()
+        t = dmc_tuning(chosen["K"], chosen["tau_s"], chosen["delay_s"], ts, c=dmc_c)
+        out["dmc_tuning"] = {"p": t.p, "c": t.c, "k": t.k}  # at the file's one ts_s
     except LogtoolError as exc:
         warnings.warn(f"no DMC tuning: {exc}", NumericalWarning, stacklevel=3)
     return out
@@ -359,7 +360,6 @@ def _source_part(data: _data.IdData, validation, w: _Fits, options: dict) -> dic
         "segment_choice": data.segment_choice + (
             "" if validation is None else f"; validation: {validation.segment_choice}"),
         "hold_interval": list(data.hold_interval) if data.hold_interval else None,
-        "ts_s": data.ts_s,
         "n_samples": data.n,
         "notes": list(data.notes) + ([] if validation is None else list(validation.notes)),
         "options": options,
@@ -417,7 +417,9 @@ def identify(
     verdict_part = _verdict_part(w, choice, whole_doc)
     opts = dict(options or {}, na=na, nb=nb, nk=nk, offset=offset, refine=refine, lags=lags,
                 foptd_method=foptd_method, dmc_c=dmc_c, lam=lam, rho=rho)
+    # the current version (formats.model.VERSION): ts_s once, at the top, no section holds its own
     doc: dict[str, Any] = {
+        "ts_s": ts,
         "logtool_version": __version__,
         "source": _source_part(data, validation, w, opts),
         "segments": list(data.candidates),
@@ -447,7 +449,7 @@ def identify(
         "releases": rel_part.pop("releases"),
         **rel_part,
     }
-    return IdentifiedModel.from_sections(doc)
+    return IdentifiedModel.from_dict(doc)
 
 
 # ---------------------------------------------------------------------- from logs
@@ -462,19 +464,21 @@ def check_options(offset: str = "segment", foptd: str = "two-point", na: int = 2
     The model file follows a1 across the releases (RLS) and ADMC's supervisor
     adapts on it (eq. 4.1): an ARX model without poles (``na = 0``) has none.
     A model identify writes is one the model reader accepts
-    (:data:`~logtool.formats.model.MAX_ORDER`, ``MAX_DELAY_SAMPLES``, ``TS_RANGE_S``).
+    (:data:`~logtool.formats.model.MAX_ORDER`, ``MAX_DELAY_SAMPLES``; the one sample-time check,
+    :func:`logtool.numbers.sample_time`).
     Messages name the parameters in backquotes (a front end may name its options
     there instead: :func:`logtool.workflows.flags.flagged`).
     """
-    from ..formats.model import MAX_DELAY_SAMPLES, MAX_ORDER, TS_RANGE_S
+    from ..formats.model import MAX_DELAY_SAMPLES, MAX_ORDER
+    from ..numbers import sample_time
 
     if isinstance(na, (int, np.integer)) and not isinstance(na, bool) and na < 1:
         raise ConfigError(f"`na` {na}: expected at least 1 (the RLS summary and ADMC's supervisor track a1, eq. 4.1)")
     for p, v, high in (("na", na, MAX_ORDER), ("nb", nb, MAX_ORDER), ("nk", nk, MAX_DELAY_SAMPLES)):
         if isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v > high:
             raise ConfigError(f"`{p}` {v}: expected at most {high} (the model file's bound)")
-    if ts_s is not None and not (TS_RANGE_S[0] <= ts_s <= TS_RANGE_S[1]):
-        raise ConfigError(f"`ts_s` {ts_s!r}: expected a sample time of {TS_RANGE_S[0]:g}..{TS_RANGE_S[1]:g} s")
+    if ts_s is not None:
+        sample_time(ts_s, "`ts_s`", sep=" ", parse=False)
     if offset not in _data.OFFSET_MODES:
         raise ConfigError(f"`offset` {offset!r}: expected one of {', '.join(_data.OFFSET_MODES)}")
     if foptd not in FOPTD_METHODS:
@@ -511,8 +515,7 @@ def keeping_warnings(run: Callable[[], IdentifiedModel]) -> IdentifiedModel:
     finally:
         for w in caught:
             warnings.warn(w.message, stacklevel=3)
-    model.doc["warnings"] = list(dict.fromkeys(str(w.message) for w in caught))
-    return model
+    return model.with_warnings(dict.fromkeys(str(w.message) for w in caught))
 
 
 def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
@@ -543,6 +546,7 @@ def identify_from_logs(
     load_channel: str | None = None,
     options: dict | None = None,
     boot: int | None = None,
+    hashes: dict | None = None,
 ) -> IdentifiedModel:
     """Identification of one or more read logs (:class:`~logtool.io.Log`, or
     :class:`~logtool.sysid.data.LogSource` of the same channels), as ``logtool identify``.
@@ -559,7 +563,10 @@ def identify_from_logs(
     ``source.options`` (e.g. the output path).  ``boot``: the boot to use of
     logs that hold several (:func:`logtool.io.timeline.one_boot` refuses to
     mix them); a log of a known non-copter vehicle is refused
-    (:func:`logtool.io.vehicle.require_multicopter`).
+    (:func:`logtool.io.vehicle.require_multicopter`).  ``hashes``: each log file's SHA-256
+    by its path (``source.logs[].sha256``; the reader of the files gives them,
+    :func:`logtool.workflows.identify.identify_logs`: sysid does no file I/O), None
+    when not given.
     """
     check_options(offset, foptd, na, nb, nk, ts_s)
     if not isinstance(logs, (list, tuple)):
@@ -569,8 +576,10 @@ def identify_from_logs(
     # each log is hashed and searched for its holding interval and releases once,
     # for all the data sets built from it below
     # (a LogSource of these channels is used as it is: its log's boot already chosen)
+    hashes = hashes or {}
     loaded = [p if isinstance(p, _data.LogSource) and p.key == (input, output, load_channel)
-              else _data.LogSource(one_log(p, boot), input, output, load_channel) for p in logs]
+              else _data.LogSource(one_log(p, boot), input, output, load_channel, hashes.get(str(p.path)))
+              for p in logs]
     data = _data.build(loaded, input=input, output=output, ts_s=ts_s, t_from=t_from, t_to=t_to, trim=trim,
                        load_channel=load_channel)
     explicit = t_from is not None or t_to is not None
@@ -584,7 +593,8 @@ def identify_from_logs(
         trim=False, exclude_releases=False, load_channel=load_channel)
     vdata = None
     if validate is not None:
-        vlog = one_log(validate, boot, strict=False)
+        vlog = _data.LogSource(one_log(validate, boot, strict=False), input, output, load_channel,
+                               hashes.get(str(validate.path)))
         # With an explicit t_from/t_to the validation log is used over its whole span;
         # otherwise its own automatic segment is chosen by the same rules.
         if explicit:
