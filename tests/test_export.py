@@ -105,7 +105,8 @@ def _model_file(tmp_path, nk: int = 2, rms: float | None = 0.02):
         arx["residual_rms"] = rms
     doc = {"ts_s": m.ts_s, "preferred": "arx", "arx": arx,
            "source": {"input": "CTUN.DAlt", "output": "CTUN.Alt", "logs": []},
-           "validation_data": {"u": [1.0, 2.0, 3.0], "y_measured": [0, 0, 0]}}
+           "validation_data": {"t_s": [0.0, 0.1, 0.2], "u": [1.0, 2.0, 3.0], "y_measured": [0, 0, 0],
+                               "y_simulated": [0, 0, 0]}}
     return write_json(tmp_path / f"nk{nk}.model.json", doc, "logtool.model", 2), m
 
 
