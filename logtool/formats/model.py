@@ -1,4 +1,4 @@
-"""The model file ``logtool identify`` writes: schema ``logtool.model``, version 2.
+"""The model file ``logtool identify`` writes: schema ``logtool.model``, version 3.
 
 :class:`ModelFile` is the file's typed view, every section a frozen
 dataclass read field by field (:mod:`logtool.formats._sections`): the sample
@@ -45,9 +45,9 @@ from ._sections import (BOOL, INTEGER, NUMBER, NUMBER_OR_NULL, OBJECT, TEXT, Sec
                         mapping, non_negative, opt, pair, positive, req, section)
 
 SCHEMA = "logtool.model"
-VERSION = 2
+VERSION = 3
 #: older versions :func:`model_file_from_document` migrates
-MIGRATES_FROM = (1,)
+MIGRATES_FROM = (1, 2)
 
 # Bounds a model file is held to (a model outside them is refused on reading,
 # and identify does not make one).  An altitude loop needs a handful of
@@ -490,6 +490,83 @@ class WholeInterval(Section):
     error: str | None = opt(TEXT)
 
 
+#: the vertical loops ``logtool identify`` tries (:mod:`logtool.sysid.loops`)
+LOOP_NAMES = ("position", "velocity", "thrust")
+#: a loop's verdicts: a model's (:data:`VERDICTS`), the output following its command, or no model and why
+TRACKS, REFUSED = "tracks", "refused"
+LOOP_VERDICTS = (*VERDICTS, TRACKS, REFUSED)
+_NUMBERS_OR_NULL = list_of(NUMBER_OR_NULL)
+_PAIR = pair()
+
+
+@dataclass(frozen=True)
+class LoopSection(Section):
+    """One loop of ``loops`` (:mod:`logtool.sysid.loops`): what was tried, the verdict and the numbers.
+
+    Every key is written (null when not computed: a refused loop has only its
+    reasons).  The model ``A(q) (y - y_offset) = B(q) (u(t - nk) - u_offset)`` is
+    simulated free-run on ``validation_u`` from the first ``validation_skip``
+    measured samples of ``validation_y`` to give ``fit_validation_pct``; the static
+    ``y = static_gain u + static_offset`` and pure-delay ``y = delay_baseline_gain
+    u(t - delay_baseline_nk) + delay_baseline_offset`` baselines are scored on the
+    same samples: every fit rebuilds from the file alone.
+    """
+
+    WRITE_NULLS: ClassVar[bool] = True
+    KEYS_OF: ClassVar[str] = "loop, input, output, ts_s, verdict, verdict_reasons"
+
+    loop: str = req(choice(LOOP_NAMES))
+    input: str = req(TEXT)
+    output: str = req(TEXT)
+    ts_s: float | None = req(NUMBER, null=True, check=positive)
+    verdict: str = req(choice(LOOP_VERDICTS))
+    verdict_reasons: tuple = req(_TEXTS)
+    dc_gain: float | None = opt(NUMBER_OR_NULL)
+    dc_gain_ci95: tuple | None = opt(_PAIR)
+    t63_s: float | None = opt(NUMBER_OR_NULL)
+    t63_ci95_s: tuple | None = opt(_PAIR)
+    delay_s: float | None = opt(NUMBER_OR_NULL)
+    delay_ci95_s: tuple | None = opt(_PAIR)
+    fit_validation_pct: float | None = opt(NUMBER_OR_NULL)
+    fit_static_baseline_pct: float | None = opt(NUMBER_OR_NULL)
+    fit_delay_baseline_pct: float | None = opt(NUMBER_OR_NULL)
+    margin_static: float | None = opt(NUMBER_OR_NULL)
+    margin_delay: float | None = opt(NUMBER_OR_NULL)
+    coherent_band_hz: tuple | None = opt(_PAIR)
+    band_gain_error_db: float | None = opt(NUMBER_OR_NULL)
+    band_phase_error_deg: float | None = opt(NUMBER_OR_NULL)
+    na: int | None = opt(INTEGER, check=bounded(1, MAX_ORDER))
+    nb: int | None = opt(INTEGER, check=bounded(1, MAX_ORDER))
+    nk: int | None = opt(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
+    a: tuple | None = opt(_NUMBERS_OR_NULL)
+    b: tuple | None = opt(_NUMBERS_OR_NULL)
+    coefficient_ci95: tuple | None = opt(list_of(_PAIR))
+    poles: tuple | None = opt(list_of(_PAIR))
+    stable: bool | None = opt(BOOL)
+    u_offset: float | None = opt(NUMBER_OR_NULL)
+    y_offset: float | None = opt(NUMBER_OR_NULL)
+    hover_thrust: float | None = opt(NUMBER_OR_NULL)
+    static_gain: float | None = opt(NUMBER_OR_NULL)
+    static_offset: float | None = opt(NUMBER_OR_NULL)
+    delay_baseline_nk: int | None = opt(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
+    delay_baseline_gain: float | None = opt(NUMBER_OR_NULL)
+    delay_baseline_offset: float | None = opt(NUMBER_OR_NULL)
+    tracking_error_rms: float | None = opt(NUMBER_OR_NULL)
+    lag_bound_s: float | None = opt(NUMBER_OR_NULL)
+    whiteness_max_abs: float | None = opt(NUMBER_OR_NULL)
+    whiteness_bound: float | None = opt(NUMBER_OR_NULL)
+    whiteness_pass: bool | None = opt(BOOL)
+    ljung_box_p: float | None = opt(NUMBER_OR_NULL)
+    cross_correlation_max_abs: float | None = opt(NUMBER_OR_NULL)
+    cross_correlation_pass: bool | None = opt(BOOL)
+    command_std: float | None = opt(NUMBER_OR_NULL)
+    airborne_s: float | None = opt(NUMBER_OR_NULL)
+    validation_on: str | None = opt(TEXT)
+    validation_skip: int | None = opt(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
+    validation_u: tuple | None = opt(list_of(NUMBER))
+    validation_y: tuple | None = opt(list_of(NUMBER))
+
+
 # ---------------------------------------------------------------------- the file
 #: sections of model kinds that the file does not declare (a new kind's rows, :mod:`logtool.formats.kinds`):
 #: their key -> their Section class; read and written like the declared ones
@@ -503,7 +580,7 @@ def _preferred_key(where: str, v) -> None:
 
 @dataclass(frozen=True)
 class ModelFile(Section):
-    """A model file's content (version 2); see the module docstring and docs/formats.md.
+    """A model file's content (version 3); see the module docstring and docs/formats.md.
 
     Every section is typed; keys the file does not know are kept in ``extra``
     (a newer logtool may add some), and sections of a model kind registered
@@ -546,6 +623,8 @@ class ModelFile(Section):
     whole_interval: WholeInterval | None = opt(section(WholeInterval))
     releases: tuple | None = opt(list_of(section(Release)))
     warnings: tuple | None = opt(_TEXTS)
+    loops: tuple | None = opt(list_of(section(LoopSection)))
+    preferred_loop: str | None = opt(choice(LOOP_NAMES))
     #: sections of registered model kinds the file does not declare (:data:`EXTRA_SECTIONS`), by key
     kind_sections: dict = field(default_factory=dict, kw_only=True)
 
@@ -616,7 +695,7 @@ class ModelFile(Section):
 
     # ------------------------------------------------------------------ dicts
     def to_dict(self) -> dict:
-        """The document (version 2, without the schema header), JSON-ready."""
+        """The document (version 3, without the schema header), JSON-ready."""
         d = super().to_dict()  # the declared keys and those it does not know, in the order read
         d.update({k: v.to_dict() for k, v in self.kind_sections.items()})
         if self.order:
@@ -656,7 +735,7 @@ def migrate_v1(d: dict) -> dict:
     Every copy (:data:`V1_TS_PATHS`) must agree (to 1e-9 relative); two that
     differ are a :class:`SchemaError` naming both.  A file without
     ``preferred`` gets ``arx`` (see :attr:`ModelFile.preferred_section`).
-    ``logtool identify`` writes version 2 directly (this is for files on disk only).
+    ``logtool identify`` writes version 3 directly (this is for files on disk only; :func:`migrate_v2` follows).
     """
     d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in body(d).items()}
     if "arx" not in d:
@@ -693,18 +772,26 @@ def migrate_v1(d: dict) -> dict:
 
 
 def model_file_from_document(doc: dict) -> ModelFile:
-    """A ``logtool.model`` document of version 2, or of version 1 migrated (:func:`migrate_v1`)."""
+    """A ``logtool.model`` document of version 3, or of version 1 or 2 migrated (:func:`migrate_v1`, :func:`migrate_v2`)."""
     version = check_version(doc, SCHEMA, VERSION, MIGRATES_FROM)
-    return ModelFile.from_dict(migrate_v1(doc) if version == 1 else doc)
+    return ModelFile.from_dict(migrate_v2(migrate_v1(doc) if version == 1 else doc))
+
+
+def migrate_v2(d: dict) -> dict:
+    """A version-2 document as version 3: version 3 added the optional ``loops`` and
+    ``preferred_loop`` (:class:`LoopSection`); a version-2 file has neither, and
+    a ``loops`` key it holds (none was ever written) is read as it
+    would be read in a version-3 file.  Nothing else changed."""
+    return body(d)
 
 
 def read_model_file(path: str | Path) -> ModelFile:
-    """Read a model file (version 2, or 1 migrated); every refusal names the file and the field."""
+    """Read a model file (version 3, or 1 or 2 migrated); every refusal names the file and the field."""
     return read_document(path, SCHEMA, (*MIGRATES_FROM, VERSION), model_file_from_document)
 
 
 def write_model_file(model: ModelFile, path: str | Path) -> Path:
-    """Write ``model`` as a version-2 file, atomically."""
+    """Write ``model`` as a version-3 file, atomically."""
     return write_json(path, model.to_dict(), SCHEMA, VERSION)
 
 
@@ -714,4 +801,5 @@ __all__ = ["SCHEMA", "VERSION", "MIGRATES_FROM", "MAX_ORDER", "MAX_DELAY_SAMPLES
            "ReleaseDisturbance", "SourceLog", "Source", "Candidate", "Release", "FitPercent", "VerdictRules",
            "StaticBaseline", "Correlation", "Residuals", "FeedbackTest", "StepResponse", "ValidationData",
            "RlsRelease", "RlsTrace", "OffsetMode", "WholeInterval", "ModelFile", "check_sample_time", "migrate_v1",
-           "model_file_from_document", "read_model_file", "write_model_file"]
+           "model_file_from_document", "migrate_v2", "LoopSection", "LOOP_NAMES",
+           "LOOP_VERDICTS", "TRACKS", "REFUSED", "read_model_file", "write_model_file"]

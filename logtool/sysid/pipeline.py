@@ -610,6 +610,34 @@ def identify_from_logs(
             "validate": None if validate is None else str(getattr(validate, "path", validate)), "trim": trim,
             "load_channel": load_channel, "boot": boot}
     opts.update(options or {})
-    return identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
-                    lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=opts,
-                    foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1)
+    model = identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
+                     lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=opts,
+                     foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1)
+    vsrc = None if validate is None else vlog
+    return with_loops(model, loaded[0], data.ts_s, vsrc)
+
+
+def airborne_window(src: _data.LogSource, ts_s: float) -> tuple | None:
+    """The longest airborne stretch of ``src`` less its margins (:func:`logtool.sysid.data.candidate_segments`),
+    None when the log has none."""
+    cands = [c for c in src.candidates(ts_s) if c.duration_s > 0]
+    if not cands:
+        return None
+    c = max(cands, key=lambda c: c.duration_s)
+    return (c.t_start_s, c.t_end_s)
+
+
+def loops_part(src: _data.LogSource, ts_s: float, vsrc: _data.LogSource | None = None) -> dict:
+    """``loops`` and ``preferred_loop`` of the model file (:mod:`logtool.sysid.loops`)."""
+    from . import loops as _loops
+
+    window = airborne_window(src, ts_s)
+    vwindow = None if vsrc is None else airborne_window(vsrc, ts_s)
+    vlog = None if vsrc is None or vwindow is None else vsrc.log
+    results = _loops.identify_loops(src.log, window, vlog, vwindow)
+    return {"loops": [r.to_dict() for r in results], "preferred_loop": _loops.preferred_loop(results)}
+
+
+def with_loops(model: IdentifiedModel, src: _data.LogSource, ts_s: float, vsrc=None) -> IdentifiedModel:
+    """``model`` with the loop sections of :func:`loops_part` added."""
+    return IdentifiedModel.from_dict({**model.doc, **loops_part(src, ts_s, vsrc)})

@@ -1,0 +1,547 @@
+"""The vertical loops a flight log carries, each identified on its own with its own verdict.
+
+Three loops (:data:`LOOPS`), each with the channel pairs the firmware logs
+for it, first present wins:
+
+- ``position``: ``CTUN.DAlt -> CTUN.Alt``, or ``PSCD.TPD -> PSCD.PD``;
+- ``velocity``: ``CTUN.DCRt -> CTUN.CRt``, or ``PSCD.DVD -> PSCD.VD``;
+- ``thrust``: ``CTUN.ThO`` (or ``RATE.AOut``) minus the hover thrust
+  (``CTUN.ThH`` where logged, else the estimation mean) -> the upward
+  acceleration (``-IMU.AccZ`` at its own rate, or ``-PSCD.AD``; a log with
+  neither gives the climb rate as an integrating plant, fitted as its
+  derivative ``d CRt / dt``, i.e. ``(1 - q^-1) CRt``).
+
+Both channels go onto the grid of the slower one (the highest rate at which
+both are measured); the faster one is low-passed first, zero phase
+(``scipy.signal.butter`` + ``filtfilt`` at 0.8 of the new Nyquist
+frequency), then interpolated, so nothing aliases.
+
+Estimation is on the first two thirds of the airborne stretch (or the
+whole of it when another flight validates), validation on the rest (or the
+other flight).  Deviations from the estimation means ``u0``, ``y0`` (stored:
+nothing is re-estimated on validation data).  The delay ``nk`` is scanned
+and the orders chosen from a small grid by Akaike's criterion on the
+estimation data (as MATLAB's ``selstruc`` / ``arxstruc``); 95 % intervals
+come from the least-squares covariance ``s^2 (Phi' Phi)^-1`` by the delta
+method (DC gain, t63, numerically differentiated) and, for the delay, from
+the likelihood ratio over the scan (every ``nk`` with
+``N ln(V_nk / V_best) < 3.84``).  Two baselines fitted on the same
+estimation data: the static gain ``y = g u + c`` and the pure delay
+``y = g u(t - d) + c`` (``d`` scanned); the margin is the fraction of the
+baseline's validation error the model removes.  The coherence (Welch,
+``scipy.signal.coherence``) gives the band where it exceeds 0.6; the model's
+gain and phase are compared with the empirical transfer function
+(``csd / welch``) inside it.  The verdict is :func:`loop_verdict`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ChannelError
+from .residual_tests import independence, whiteness
+
+POSITION, VELOCITY, THRUST = "position", "velocity", "thrust"
+#: each loop: its name and the (input, output) field pairs tried, first present wins
+LOOPS = (
+    (POSITION, (("CTUN.DAlt", "CTUN.Alt"), ("PSCD.TPD", "PSCD.PD"))),
+    (VELOCITY, (("CTUN.DCRt", "CTUN.CRt"), ("PSCD.DVD", "PSCD.VD"))),
+    (THRUST, (("CTUN.ThO", "-IMU.AccZ"), ("CTUN.ThO", "-PSCD.AD"), ("RATE.AOut", "-IMU.AccZ"),
+              ("RATE.AOut", "-PSCD.AD"), ("CTUN.ThO", "d/dt CTUN.CRt"))),
+)
+#: the command's standard deviation below which a loop is not excited, in the input's unit
+MIN_COMMAND_STD = {POSITION: 0.1, VELOCITY: 0.05, THRUST: 0.005}
+UNITS = {POSITION: "m", VELOCITY: "m/s", THRUST: "(throttle 0..1)"}
+MIN_AIRBORNE_S = 20.0  #: shortest airborne stretch identified
+COHERENCE_MIN = 0.6  #: the coherent band: where the coherence exceeds this
+MARGIN_MIN = 0.2  #: fraction of a baseline's validation error a model must remove to be accepted
+TRACKS_FIT_PCT = 90.0  #: a baseline fitting this well, not beaten by MARGIN_MIN: the output tracks
+FIT_MIN_PCT = 50.0  #: validation fit below this: caution
+ORDERS = ((1, 1), (2, 1), (2, 2), (3, 2))  #: the (na, nb) grid
+MAX_DELAY_S = 0.6  #: the delay scan's reach
+LAGS = 25  #: residual test lags
+LR_95 = 3.841458820694124  #: chi-square(1) 95 % quantile (delay interval)
+
+
+# ---------------------------------------------------------------------- signals
+def _series(log, spec: str):
+    """``(t, v, unit)`` of a field spec: ``MSG.F``, ``-MSG.F`` (negated), ``d/dt MSG.F`` (differentiated)."""
+    from .. import channels as _channels
+
+    neg, deriv = spec.startswith("-"), spec.startswith("d/dt ")
+    name = spec[1:] if neg else spec[5:] if deriv else spec
+    ch = _channels.field(log, name)
+    ok = np.isfinite(ch.t_s) & np.isfinite(ch.values)
+    t, v = ch.t_s[ok], ch.values[ok]
+    if t.size < 10:
+        raise ChannelError(f"{name}: {t.size} finite samples")
+    if deriv:
+        v = np.gradient(v, t)
+    return t, (-v if neg else v), ch.unit
+
+
+def _dt(t: np.ndarray) -> float:
+    return float(np.median(np.diff(t)))
+
+
+def _onto(t: np.ndarray, v: np.ndarray, grid: np.ndarray, ts: float) -> np.ndarray:
+    """``v`` on ``grid``: zero-phase low-passed below the grid's Nyquist frequency when faster, then interpolated."""
+    from scipy.signal import butter, filtfilt
+
+    dt = _dt(t)
+    if ts > 1.5 * dt and v.size > 30:
+        b, a = butter(4, 0.8 * (0.5 / ts) / (0.5 / dt))
+        v = filtfilt(b, a, v)
+    return np.interp(grid, t, v)
+
+
+@dataclass(frozen=True)
+class LoopData:
+    """One loop's signals on one grid: ``t``, ``u``, ``y`` over an airborne window."""
+
+    loop: str
+    input: str
+    output: str
+    ts: float
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    hover: float | None = None
+
+
+def loop_data(log, loop: str, pairs, window: tuple) -> LoopData:
+    """The first pair of ``pairs`` the log has, on the grid of its slower channel over ``window``.
+
+    Raises :class:`ChannelError` naming every field tried when none is there.
+    """
+    tried = []
+    for inp, out in pairs:
+        try:
+            tu, u, _ = _series(log, inp)
+            ty, y, _ = _series(log, out)
+        except ChannelError as exc:
+            tried.append(f"{inp} -> {out} ({str(exc).split(';')[0]})")
+            continue
+        ts = round(max(_dt(tu), _dt(ty)), 6)
+        a, b = max(window[0], tu[0], ty[0]), min(window[1], tu[-1], ty[-1])
+        grid = np.arange(a, b, ts)
+        if grid.size < 10:
+            tried.append(f"{inp} -> {out} (no samples in the airborne window)")
+            continue
+        uu = _onto(tu, u, grid, ts)
+        hover = None
+        if loop == THRUST:
+            hover = _hover(log, grid)
+            if hover is not None:
+                uu = uu - hover
+        return LoopData(loop, inp, out, ts, grid, uu, _onto(ty, y, grid, ts),
+                        None if hover is None else float(np.mean(hover)))
+    raise ChannelError("the log has none of " + "; ".join(tried))
+
+
+def _hover(log, grid):
+    """``CTUN.ThH`` on ``grid`` where logged and positive, else None (the estimation mean is removed)."""
+    try:
+        t, v, _ = _series(log, "CTUN.ThH")
+    except ChannelError:
+        return None
+    return None if np.nanmax(v) <= 0 else np.interp(grid, t, v)
+
+
+# ---------------------------------------------------------------------- estimation
+def _regressors(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int):
+    """``Phi``, target for ``y(t) + a1 y(t-1) + ... = b1 u(t-nk) + ...``, t from the largest lag."""
+    m = max(na, nk + nb - 1, 1)
+    n = y.size
+    cols = [-y[m - i: n - i] for i in range(1, na + 1)]
+    cols += [u[m - nk - j: n - nk - j] for j in range(nb)]
+    return np.column_stack(cols), y[m:], m
+
+
+@dataclass
+class Arx:
+    """A least-squares ARX fit on deviations: orders, coefficients, their covariance, loss."""
+
+    na: int
+    nb: int
+    nk: int
+    theta: np.ndarray
+    cov: np.ndarray
+    loss: float
+    n: int
+
+    @property
+    def a(self) -> np.ndarray:
+        return self.theta[: self.na]
+
+    @property
+    def b(self) -> np.ndarray:
+        return self.theta[self.na:]
+
+    @property
+    def aic(self) -> float:
+        return self.n * math.log(max(self.loss, 1e-300)) + 2 * self.theta.size
+
+
+def fit_arx(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int) -> Arx:
+    """Least squares with its covariance ``s^2 (Phi' Phi)^-1`` (``s^2`` the residual variance)."""
+    phi, target, _ = _regressors(u, y, na, nb, nk)
+    theta, *_ = np.linalg.lstsq(phi, target, rcond=None)
+    e = target - phi @ theta
+    n, d = phi.shape
+    s2 = float(e @ e) / max(n - d, 1)
+    cov = s2 * np.linalg.pinv(phi.T @ phi)
+    return Arx(na, nb, nk, theta, cov, float(e @ e) / n, n)
+
+
+def select(u: np.ndarray, y: np.ndarray, ts: float) -> tuple[Arx, tuple]:
+    """The (na, nb, nk) of smallest AIC over :data:`ORDERS` and ``nk`` in 0..MAX_DELAY_S,
+    and the delay's 95 % likelihood-ratio interval in samples."""
+    kmax = max(1, min(int(round(MAX_DELAY_S / ts)), 15))
+    fits = [fit_arx(u, y, na, nb, nk) for na, nb in ORDERS for nk in range(kmax + 1)]
+    best = min(fits, key=lambda f: f.aic)
+    same = [f for f in fits if (f.na, f.nb) == (best.na, best.nb)]
+    ok = [f.nk for f in same if f.n * math.log(f.loss / best.loss) < LR_95] if best.loss > 0 else [best.nk]
+    return best, (min(ok), max(ok))
+
+
+def simulate(a, b, nk: int, u: np.ndarray, y_init: np.ndarray) -> np.ndarray:
+    """Free-run output of ``A y = B u(t - nk)`` on deviations, the first ``len(y_init)`` samples measured."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    na, m = a.size, y_init.size
+    y = np.zeros(u.size)
+    y[:m] = y_init
+    ub = np.concatenate((np.zeros(nk + b.size), u))
+    for t in range(m, u.size):
+        acc = 0.0
+        for i in range(na):
+            acc -= a[i] * y[t - 1 - i]
+        for j in range(b.size):
+            acc += b[j] * ub[t + b.size - j]  # u(t - nk - j)
+        y[t] = acc
+    return y
+
+
+def _simulate_fast(a, b, nk: int, u: np.ndarray, y_init: np.ndarray) -> np.ndarray:
+    """:func:`simulate` by ``scipy.signal.lfilter`` with its initial state from the measured samples."""
+    from scipy.signal import lfilter, lfiltic
+
+    m = y_init.size
+    bp = np.concatenate((np.zeros(nk), b))
+    ap = np.concatenate(([1.0], a))
+    zi = lfiltic(bp, ap, y_init[::-1], np.concatenate((u[:m][::-1], np.zeros(bp.size)))[: bp.size])
+    out = np.empty(u.size)
+    out[:m] = y_init
+    out[m:] = lfilter(bp, ap, u[m:], zi=zi)[0]
+    return out
+
+
+def fit_pct(y: np.ndarray, yhat: np.ndarray) -> float:
+    """MATLAB ``compare``: ``100 (1 - |y - yhat| / |y - mean y|)``."""
+    den = float(np.linalg.norm(y - np.mean(y)))
+    return math.nan if den == 0 else 100.0 * (1.0 - float(np.linalg.norm(y - yhat)) / den)
+
+
+def dc_gain(a, b) -> float:
+    s = 1.0 + float(np.sum(a))
+    return math.nan if abs(s) < 1e-12 else float(np.sum(b)) / s
+
+
+def t63(a, b, nk: int, ts: float, horizon: int = 3000) -> float:
+    """Time (s) the unit step response first reaches 63.2 % of its final value (linear interpolation)."""
+    g = dc_gain(a, b)
+    if not math.isfinite(g) or g == 0 or np.any(np.abs(np.roots(np.concatenate(([1.0], a)))) >= 1):
+        return math.nan
+    s = _simulate_fast(a, b, nk, np.ones(horizon), np.zeros(0)) / g
+    k = int(np.argmax(s >= 0.632))
+    if s[k] < 0.632:
+        return math.nan
+    if k == 0:
+        return 0.0
+    frac = (0.632 - s[k - 1]) / (s[k] - s[k - 1])
+    return float((k - 1 + frac) * ts)  # sample k is k ts after the step
+
+
+def _delta_ci(fun, theta: np.ndarray, cov: np.ndarray) -> tuple:
+    """95 % interval of ``fun(theta)`` by the delta method (central differences)."""
+    v = fun(theta)
+    if not math.isfinite(v):
+        return None
+    grad = np.zeros(theta.size)
+    for i in range(theta.size):
+        h = 1e-6 * max(1.0, abs(theta[i]))
+        tp, tm = theta.copy(), theta.copy()
+        tp[i] += h
+        tm[i] -= h
+        fp, fm = fun(tp), fun(tm)
+        if not (math.isfinite(fp) and math.isfinite(fm)):
+            return None
+        grad[i] = (fp - fm) / (2 * h)
+    sd = math.sqrt(max(float(grad @ cov @ grad), 0.0))
+    return (v - 1.959963984540054 * sd, v + 1.959963984540054 * sd)
+
+
+# ---------------------------------------------------------------------- baselines, frequency
+def static_gain(u: np.ndarray, y: np.ndarray, nk: int = 0) -> tuple[float, float]:
+    """``y(t) = g u(t - nk) + c`` by least squares: ``(g, c)``."""
+    uu, yy = u[: u.size - nk], y[nk:]
+    A = np.column_stack((uu, np.ones(uu.size)))
+    (g, c), *_ = np.linalg.lstsq(A, yy, rcond=None)
+    return float(g), float(c)
+
+
+def delay_baseline(u: np.ndarray, y: np.ndarray, ts: float) -> tuple[int, float, float]:
+    """The pure delay ``y = g u(t - d) + c`` of least error over ``d`` in 0..MAX_DELAY_S: ``(d, g, c)``."""
+    best = None
+    for d in range(0, max(1, int(round(MAX_DELAY_S / ts))) + 1):
+        g, c = static_gain(u, y, d)
+        e = y[d:] - g * u[: u.size - d] - c
+        v = float(e @ e) / e.size
+        if best is None or v < best[0]:
+            best = (v, d, g, c)
+    return best[1], best[2], best[3]
+
+
+def shifted(u: np.ndarray, d: int) -> np.ndarray:
+    """``u(t - d)``, the first ``d`` samples held at ``u(0)``."""
+    return np.concatenate((np.full(d, u[0]), u[: u.size - d])) if d else u
+
+
+def coherent_band(u: np.ndarray, y: np.ndarray, ts: float):
+    """Welch coherence and ETFE: ``(band [f_lo, f_hi] or None, f, coherence, etfe)``.
+
+    The band is the widest run of frequency bins above f = 0 where the
+    coherence exceeds :data:`COHERENCE_MIN`.
+    """
+    from scipy.signal import coherence, csd, welch
+
+    nper = int(min(256, max(16, u.size // 8)))
+    f, c = coherence(u, y, fs=1.0 / ts, nperseg=nper)
+    _, puy = csd(u, y, fs=1.0 / ts, nperseg=nper)
+    _, puu = welch(u, fs=1.0 / ts, nperseg=nper)
+    etfe = puy / np.where(puu > 0, puu, np.nan)
+    good = (c > COHERENCE_MIN) & (f > 0)
+    best, start = None, None
+    for i, g in enumerate(np.append(good, False)):
+        if g and start is None:
+            start = i
+        elif not g and start is not None:
+            if best is None or i - start > best[1] - best[0]:
+                best = (start, i)
+            start = None
+    band = None if best is None else (float(f[best[0]]), float(f[best[1] - 1]))
+    return band, f, c, etfe
+
+
+def model_response(a, b, nk: int, f: np.ndarray, ts: float) -> np.ndarray:
+    """``B(e^{-jw}) e^{-jw nk} / A(e^{-jw})`` at frequencies ``f`` (Hz)."""
+    z = np.exp(-1j * 2 * np.pi * f * ts)
+    num = sum(bj * z ** (nk + j) for j, bj in enumerate(b))
+    den = 1 + sum(ai * z ** (i + 1) for i, ai in enumerate(a))
+    return num / den
+
+
+# ---------------------------------------------------------------------- one loop
+@dataclass
+class LoopResult:
+    """One loop's identification: every key of the model file's loop section (:meth:`to_dict`)."""
+
+    loop: str
+    input: str
+    output: str
+    ts_s: float | None
+    verdict: str
+    verdict_reasons: list
+    values: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"loop": self.loop, "input": self.input, "output": self.output, "ts_s": self.ts_s,
+                "verdict": self.verdict, "verdict_reasons": list(self.verdict_reasons), **self.values}
+
+
+def refused(loop: str, inp: str, out: str, ts, reason: str) -> LoopResult:
+    """A loop that could not be identified, and its physical cause."""
+    return LoopResult(loop, inp, out, ts, "refused", [reason])
+
+
+def _split(d: LoopData, val: LoopData | None):
+    if val is not None:
+        return (d.u, d.y), (val.u, val.y), "the other flight"
+    k = int(d.t.size * 2 / 3)
+    return (d.u[:k], d.y[:k]), (d.u[k:], d.y[k:]), "last third"
+
+
+def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
+    """Identify one loop (module docstring): the estimate, baselines, band, intervals and verdict."""
+    (ue, ye), (uv, yv), where = _split(d, val)
+    unit = UNITS[d.loop]
+    dur = d.t[-1] - d.t[0]
+    cstd = float(np.std(ue))
+    if cstd < MIN_COMMAND_STD[d.loop]:
+        return refused(d.loop, d.input, d.output, d.ts,
+                       f"the command {d.input} moves too little to excite the {d.loop} loop: std {cstd:.3g} {unit} "
+                       f"< {MIN_COMMAND_STD[d.loop]:g} {unit} over {dur:.0f} s airborne; remedy: fly steps of "
+                       f"the command (in AltHold, climb and descend by 1-2 m every 10 s) for at least 60 s")
+    u0, y0 = float(np.mean(ue)), float(np.mean(ye))
+    best, (k_lo, k_hi) = select(ue - u0, ye - y0, d.ts)
+    vals = _scores(d, best, (ue, ye), (uv, yv), u0, y0)
+    vals.update({"delay_ci95_s": [k_lo * d.ts, k_hi * d.ts], "validation_on": where,
+                 "command_std": cstd, "airborne_s": float(dur)})
+    band, f, coh, etfe = coherent_band(np.concatenate((ue, uv)) - u0, np.concatenate((ye, yv)) - y0, d.ts)
+    vals["coherent_band_hz"] = None if band is None else list(band)
+    vals.update(_band_errors(best, f, coh, etfe, d.ts))
+    verdict, reasons = loop_verdict(d.loop, vals, unit)
+    return LoopResult(d.loop, d.input, d.output, d.ts, verdict, reasons, vals)
+
+
+def _band_errors(best: Arx, f, coh, etfe, ts) -> dict:
+    inside = (coh > COHERENCE_MIN) & (f > 0) & np.isfinite(etfe)
+    if not np.any(inside):
+        return {"band_gain_error_db": None, "band_phase_error_deg": None}
+    g = model_response(best.a, best.b, best.nk, f[inside], ts)
+    ratio = g / etfe[inside]
+    return {"band_gain_error_db": float(np.max(np.abs(20 * np.log10(np.abs(ratio))))),
+            "band_phase_error_deg": float(np.max(np.abs(np.degrees(np.angle(ratio)))))}
+
+
+def _scores(d: LoopData, best: Arx, est, val, u0: float, y0: float) -> dict:
+    """Fits of the model and both baselines on validation, residual tests, intervals: the loop's numbers."""
+    (ue, ye), (uv, yv) = est, val
+    ts = d.ts
+    m = max(best.na, best.nk + best.nb - 1, 1)
+    dd, gd, cd = delay_baseline(ue, ye, ts)
+    gs, cs = static_gain(ue, ye)
+    skip = max(m, dd)
+    ysim = _simulate_fast(best.a, best.b, best.nk, uv - u0, yv[:m] - y0) + y0
+    fit = fit_pct(yv[skip:], ysim[skip:])
+    fit_s = fit_pct(yv[skip:], gs * uv[skip:] + cs)
+    fit_d = fit_pct(yv[skip:], gd * shifted(uv, dd)[skip:] + cd)
+    err = float(np.linalg.norm(yv[skip:] - ysim[skip:]))
+    e_s = float(np.linalg.norm(yv[skip:] - gs * uv[skip:] - cs))
+    e_d = float(np.linalg.norm(yv[skip:] - gd * shifted(uv, dd)[skip:] - cd))
+    phi, target, _ = _regressors(uv - u0, yv - y0, best.na, best.nb, best.nk)
+    e1 = target - phi @ best.theta
+    white, indep = whiteness(e1, LAGS), independence(phi[:, best.na], e1, LAGS) if best.nb else None
+    poles = np.roots(np.concatenate(([1.0], best.a)))
+    sd = np.sqrt(np.maximum(np.diag(best.cov), 0.0))
+    gain = dc_gain(best.a, best.b)
+    ci_g = _delta_ci(lambda th: dc_gain(th[: best.na], th[best.na:]), best.theta, best.cov)
+    t = t63(best.a, best.b, best.nk, ts)
+    ci_t = _delta_ci(lambda th: t63(th[: best.na], th[best.na:], best.nk, ts), best.theta, best.cov)
+    track = yv[skip:] - shifted(uv, dd)[skip:] if d.loop != THRUST else yv[skip:] - (gd * shifted(uv, dd) + cd)[skip:]
+    return {
+        "na": best.na, "nb": best.nb, "nk": best.nk, "a": best.a.tolist(), "b": best.b.tolist(),
+        "coefficient_ci95": [[float(x - 1.96 * s), float(x + 1.96 * s)] for x, s in zip(best.theta, sd)],
+        "u_offset": u0, "y_offset": y0, "hover_thrust": d.hover,
+        "poles": [[float(p.real), float(p.imag)] for p in poles],
+        "stable": bool(np.all(np.abs(poles) < 1)),
+        "dc_gain": gain, "dc_gain_ci95": None if ci_g is None else list(ci_g),
+        "t63_s": t, "t63_ci95_s": None if ci_t is None else list(ci_t),
+        "delay_s": best.nk * ts,
+        "fit_validation_pct": fit, "fit_static_baseline_pct": fit_s, "fit_delay_baseline_pct": fit_d,
+        "margin_static": 1 - err / e_s if e_s > 0 else None, "margin_delay": 1 - err / e_d if e_d > 0 else None,
+        "static_gain": gs, "static_offset": cs, "delay_baseline_nk": dd, "delay_baseline_gain": gd,
+        "delay_baseline_offset": cd,
+        "tracking_error_rms": float(np.sqrt(np.mean(track ** 2))), "lag_bound_s": (dd + 1) * ts,
+        "whiteness_max_abs": white.max_abs, "whiteness_bound": white.bound, "whiteness_pass": white.passed,
+        "ljung_box_p": white.p_value, "cross_correlation_max_abs": indep.max_abs,
+        "cross_correlation_pass": indep.passed,
+        "validation_skip": skip, "validation_u": uv.tolist(), "validation_y": yv.tolist(),
+    }
+
+
+def loop_verdict(loop: str, v: dict, unit: str) -> tuple[str, list]:
+    """``accepted``, ``caution``, ``rejected`` or ``tracks``, with the reasons, from a loop's numbers.
+
+    Rejected: a negative DC gain, a real pole below -0.5, an unstable model, or a
+    model that loses to either baseline on validation.  Tracks: a baseline fits
+    >= :data:`TRACKS_FIT_PCT` and the model removes less than :data:`MARGIN_MIN` of
+    its error (the output follows the command within the noise).  Refused: no
+    coherent band.  Accepted: beats both baselines by :data:`MARGIN_MIN`, validation fit
+    >= :data:`FIT_MIN_PCT`, white residuals uncorrelated with the input; else caution.
+    """
+    ms, md = v["margin_static"] or 0.0, v["margin_delay"] or 0.0
+    if v["coherent_band_hz"] is None:
+        return "refused", [f"the coherence of {loop} input and output stays below {COHERENCE_MIN} at every "
+                           f"frequency (command std {v['command_std']:.3g} {unit}): the output is not linearly "
+                           "related to the command above the noise; remedy: larger, faster command steps"]
+    bad = []
+    if v["dc_gain"] is None or not math.isfinite(v["dc_gain"]) or v["dc_gain"] < 0:
+        bad.append(f"DC gain {v['dc_gain']:.3g} is not positive")
+    if any(im == 0 and re < -0.5 for re, im in v["poles"]):
+        bad.append("a real pole below -0.5 (an oscillation at the sample rate, not flight dynamics)")
+    if not v["stable"]:
+        bad.append("the model is unstable")
+    best_base = max(v["fit_static_baseline_pct"], v["fit_delay_baseline_pct"])
+    if best_base >= TRACKS_FIT_PCT and min(ms, md) < MARGIN_MIN and not bad:
+        return "tracks", [f"the output tracks the command: error RMS {v['tracking_error_rms']:.3g} {unit}, "
+                          f"lag at most {v['lag_bound_s']:.3g} s, coherent over {_band(v)}; a baseline fits "
+                          f"{best_base:.1f} % and no dynamic model removes {100 * MARGIN_MIN:.0f} % of its error "
+                          f"(this one: {100 * min(ms, md):.0f} %)"]
+    if ms <= 0 or md <= 0:
+        bad.append(f"loses to a baseline on validation (error removed: static {100 * ms:.0f} %, "
+                   f"pure delay {100 * md:.0f} %)")
+    if bad:
+        return "rejected", bad
+    caution = []
+    if min(ms, md) < MARGIN_MIN:
+        caution.append(f"removes only {100 * min(ms, md):.0f} % of a baseline's error (< {100 * MARGIN_MIN:.0f} %)")
+    if v["fit_validation_pct"] < FIT_MIN_PCT:
+        caution.append(f"validation fit {v['fit_validation_pct']:.1f} % < {FIT_MIN_PCT:g} %")
+    if not v["whiteness_pass"]:
+        caution.append(f"residuals not white: |r| up to {v['whiteness_max_abs']:.2f} > {v['whiteness_bound']:.2f} "
+                       f"(Ljung-Box p = {v['ljung_box_p']:.2g})")
+    if not v["cross_correlation_pass"]:
+        caution.append(f"residuals correlated with the input: |r| up to {v['cross_correlation_max_abs']:.2f}")
+    if caution:
+        return "caution", caution
+    return "accepted", [f"beats both baselines (static {100 * ms:.0f} %, delay {100 * md:.0f} % of their error "
+                        f"removed), validation fit {v['fit_validation_pct']:.1f} %, coherent over {_band(v)}"]
+
+
+def _band(v: dict) -> str:
+    lo, hi = v["coherent_band_hz"]
+    return f"{lo:.3g}-{hi:.3g} Hz"
+
+
+# ---------------------------------------------------------------------- all loops
+def identify_loops(log, window: tuple | None, validate=None, vwindow: tuple | None = None) -> list[LoopResult]:
+    """Every loop of :data:`LOOPS` on ``log`` over the airborne ``window`` (None: none found), each
+    validated on the last third or on ``validate`` (another log, over ``vwindow``)."""
+    out = []
+    for loop, pairs in LOOPS:
+        inp, outp = pairs[0]
+        if window is None or window[1] - window[0] < MIN_AIRBORNE_S:
+            air = 0.0 if window is None else window[1] - window[0]
+            out.append(refused(loop, inp, outp, None, f"airborne time {air:.1f} s < {MIN_AIRBORNE_S:g} s: too "
+                                                      "short to identify; no remedy in this log"))
+            continue
+        try:
+            d = loop_data(log, loop, pairs, window)
+            v = None if validate is None else loop_data(validate, loop, ((d.input, d.output),), vwindow)
+        except ChannelError as exc:
+            out.append(refused(loop, inp, outp, None, f"{exc}: the firmware did not log this loop"))
+            continue
+        if v is not None and not math.isclose(v.ts, d.ts, rel_tol=0.05):
+            out.append(refused(loop, d.input, d.output, d.ts, f"the validation flight logs {d.input} every "
+                                                              f"{v.ts:g} s, this one every {d.ts:g} s"))
+            continue
+        out.append(identify_loop(d, v))
+    return out
+
+
+def preferred_loop(results: list[LoopResult]) -> str | None:
+    """The first accepted loop in :data:`LOOPS` order, else the first with caution, else None."""
+    for want in ("accepted", "caution"):
+        for r in results:
+            if r.verdict == want:
+                return r.loop
+    return None
+
+
+__all__ = ["LOOPS", "POSITION", "VELOCITY", "THRUST", "LoopData", "LoopResult", "loop_data", "identify_loop",
+           "identify_loops", "loop_verdict", "preferred_loop", "simulate", "fit_pct", "fit_arx", "select",
+           "coherent_band", "model_response", "t63", "dc_gain"]
