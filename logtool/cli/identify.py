@@ -45,7 +45,54 @@ def _summary(model, out_path: Path) -> None:
     _summary_fits(d, con)
     _summary_dynamics(d, con)
     _summary_releases(d, con)
+    loop_table(d.get("loops") or [], con, d.get("preferred_loop"))
     con.print(f"model file: {out_path}")
+
+
+def _ci(v, ci, fmt: str = ".3g") -> str:
+    if v is None:
+        return "n/a"
+    return f"{v:{fmt}}" + (f" [{ci[0]:{fmt}}, {ci[1]:{fmt}}]" if ci else "")
+
+
+def loop_table(loops: list, con, preferred: str | None) -> None:
+    """The vertical loops (:mod:`logtool.sysid.loops`): each loop's verdict, its numbers with 95 % intervals,
+    and the reasons, one block per loop."""
+    if not loops:
+        return
+    con.print("[bold]loops[/bold] (95 % intervals; fits on validation; baselines: static gain, pure delay):")
+    for lp in loops:
+        band = lp.get("coherent_band_hz")
+        ts = "n/a" if lp["ts_s"] is None else f"{lp['ts_s']:g} s"
+        con.print(f"  {lp['loop']}: {lp['input']} -> {lp['output']}, ts {ts}: [bold]{lp['verdict'].upper()}[/bold]")
+        if lp.get("dc_gain") is not None:
+            con.print(f"    DC gain {_ci(lp['dc_gain'], lp.get('dc_gain_ci95'))}, t63 "
+                      f"{_ci(lp.get('t63_s'), lp.get('t63_ci95_s'))} s, delay {_ci(lp.get('delay_s'), lp.get('delay_ci95_s'))} s, "
+                      f"ARX{lp['na']}{lp['nb']}{lp['nk']}")
+            con.print(f"    fit {_pct(lp.get('fit_validation_pct'))} vs static {_pct(lp.get('fit_static_baseline_pct'))}, "
+                      f"pure delay {_pct(lp.get('fit_delay_baseline_pct'))}; coherent band "
+                      + ("none" if band is None else f"{band[0]:.3g}-{band[1]:.3g} Hz"))
+        for r in lp["verdict_reasons"]:
+            con.print(f"    {r}")
+    con.print(f"preferred loop: {preferred or 'none (no loop has a model)'}")
+
+
+def consistency_table(rows: list, con) -> None:
+    """Per loop over the flights of ``--each``: median and spread (max - min) of DC gain, t63, delay."""
+    from rich.table import Table
+
+    t = Table(title="consistency across flights (median, spread = max - min, of the loops with a model)")
+    for c in ("loop", "flights", "DC gain", "t63 s", "delay s", "verdicts"):
+        t.add_column(c)
+
+    def cell(r, key):
+        m, sp = r[f"{key}_median"], r[f"{key}_spread"]
+        return "n/a" if m is None else f"{m:.3g} (spread {sp:.3g})"
+
+    for r in rows:
+        t.add_row(r["loop"], str(r["n_flights"]), cell(r, "dc_gain"), cell(r, "t63_s"), cell(r, "delay_s"),
+                  ", ".join(r["verdicts"]))
+    con.print(t)
 
 
 def _summary_models(d: dict, con) -> None:
@@ -171,9 +218,11 @@ def identify_cmd(
     t_from: Optional[float] = typer.Option(None, "--from", help="Segment start, s since boot."),
     t_to: Optional[float] = typer.Option(None, "--to", help="Segment end, s since boot."),
     validate: Optional[Path] = typer.Option(
-        None, "--validate", readable=False,
-        help="Validate on this log instead of the last third (its automatic segment; its whole span with --from/--to).",
+        None, "--validate", "--validate-on", readable=False,
+        help="Validate on this log (another flight of the same vehicle) instead of the last third (its automatic "
+             "segment; its whole span with --from/--to); every loop is validated on it.",
     ),
+    merge: bool = typer.Option(False, "--merge", help="Merge logs of different vehicles into one model."),
     na: int = typer.Option(2, "--na", help="Order of A."),
     nb: int = typer.Option(2, "--nb", help="Order of B."),
     nk: int = typer.Option(1, "--nk", help="Input delay in samples."),
@@ -205,7 +254,7 @@ def identify_cmd(
 
     options = dict(input=input, output=output, ts_s=ts, t_from=t_from, t_to=t_to, validate=validate, na=na, nb=nb,
                    nk=nk, offset=offset, trim=trim, refine=refine, foptd=foptd, foptd_max_nfev=foptd_max_nfev,
-                   lam=lam, load_channel=load_channel, boot=boot)
+                   lam=lam, load_channel=load_channel, boot=boot, merge=merge)
     if each:
         _each(logs, out, jobs, options, json_out)
         return
@@ -271,5 +320,11 @@ def _each(logs, out, jobs, options, json_out) -> None:
             failed += 1
             error_line(about(r.log, r.error))
     con.print(f"{len(results) - failed} of {len(results)} logs identified into {out}")
+    from ..sysid.loops import consistency
+    from ..workflows.identify import load_model
+
+    flights = [{lp["loop"]: lp for lp in load_model(r.out).doc.get("loops") or []} for r in results if r.ok]
+    if flights:
+        consistency_table(consistency(flights), con)
     if failed:
         raise typer.Exit(1)

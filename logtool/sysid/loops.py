@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -197,12 +198,24 @@ def fit_arx(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int) -> Arx:
     return Arx(na, nb, nk, theta, cov, float(e @ e) / n, n)
 
 
+def sim_aic(f: Arx, u: np.ndarray, y: np.ndarray) -> float:
+    """Akaike's criterion of ``f``'s free-run simulation error on ``(u, y)`` (inf when unstable):
+    ``N ln V_sim + 2 d``, the estimation data's own test of the model the replay uses."""
+    if np.any(np.abs(np.roots(np.concatenate(([1.0], f.a)))) >= 1):
+        return math.inf
+    m = max(f.na, f.nk + f.nb - 1, 1)
+    e = y[m:] - _simulate_fast(f.a, f.b, f.nk, u, y[:m])[m:]
+    return e.size * math.log(max(float(e @ e) / e.size, 1e-300)) + 2 * f.theta.size
+
+
 def select(u: np.ndarray, y: np.ndarray, ts: float) -> tuple[Arx, tuple]:
-    """The (na, nb, nk) of smallest AIC over :data:`ORDERS` and ``nk`` in 0..MAX_DELAY_S,
-    and the delay's 95 % likelihood-ratio interval in samples."""
+    """The (na, nb, nk) over :data:`ORDERS` and ``nk`` in 0..MAX_DELAY_S of smallest :func:`sim_aic`
+    on the estimation data (the one-step AIC when none is stable), and the delay's 95 %
+    likelihood-ratio interval in samples (one-step losses of that order's scan)."""
     kmax = max(1, min(int(round(MAX_DELAY_S / ts)), 15))
     fits = [fit_arx(u, y, na, nb, nk) for na, nb in ORDERS for nk in range(kmax + 1)]
-    best = min(fits, key=lambda f: f.aic)
+    crit = [sim_aic(f, u, y) for f in fits]
+    best = fits[int(np.argmin(crit))] if np.isfinite(min(crit)) else min(fits, key=lambda f: f.aic)
     same = [f for f in fits if (f.na, f.nb) == (best.na, best.nb)]
     ok = [f.nk for f in same if f.n * math.log(f.loss / best.loss) < LR_95] if best.loss > 0 else [best.nk]
     return best, (min(ok), max(ok))
@@ -390,7 +403,8 @@ def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
     vals = _scores(d, best, (ue, ye), (uv, yv), u0, y0)
     vals.update({"delay_ci95_s": [k_lo * d.ts, k_hi * d.ts], "validation_on": where,
                  "command_std": cstd, "airborne_s": float(dur)})
-    band, f, coh, etfe = coherent_band(np.concatenate((ue, uv)) - u0, np.concatenate((ye, yv)) - y0, d.ts)
+    # the flight's own data (a validation flight is not joined to it: a step at the seam is no excitation)
+    band, f, coh, etfe = coherent_band(d.u - u0, d.y - y0, d.ts)
     vals["coherent_band_hz"] = None if band is None else list(band)
     vals.update(_band_errors(best, f, coh, etfe, d.ts))
     verdict, reasons = loop_verdict(d.loop, vals, unit)
@@ -458,8 +472,9 @@ def loop_verdict(loop: str, v: dict, unit: str) -> tuple[str, list]:
 
     Rejected: a negative DC gain, a real pole below -0.5, an unstable model, or a
     model that loses to either baseline on validation.  Tracks: a baseline fits
-    >= :data:`TRACKS_FIT_PCT` and the model removes less than :data:`MARGIN_MIN` of
-    its error (the output follows the command within the noise).  Refused: no
+    >= :data:`TRACKS_FIT_PCT`, the model removes less than :data:`MARGIN_MIN` of
+    its error, and the pure delay's lag is at most one sample (the output follows
+    the command within the noise).  Refused: no
     coherent band.  Accepted: beats both baselines by :data:`MARGIN_MIN`, validation fit
     >= :data:`FIT_MIN_PCT`, white residuals uncorrelated with the input; else caution.
     """
@@ -476,14 +491,16 @@ def loop_verdict(loop: str, v: dict, unit: str) -> tuple[str, list]:
     if not v["stable"]:
         bad.append("the model is unstable")
     best_base = max(v["fit_static_baseline_pct"], v["fit_delay_baseline_pct"])
-    if best_base >= TRACKS_FIT_PCT and min(ms, md) < MARGIN_MIN and not bad:
+    if best_base >= TRACKS_FIT_PCT and min(ms, md) < MARGIN_MIN and v["delay_baseline_nk"] <= 1 and not bad:
         return "tracks", [f"the output tracks the command: error RMS {v['tracking_error_rms']:.3g} {unit}, "
                           f"lag at most {v['lag_bound_s']:.3g} s, coherent over {_band(v)}; a baseline fits "
                           f"{best_base:.1f} % and no dynamic model removes {100 * MARGIN_MIN:.0f} % of its error "
                           f"(this one: {100 * min(ms, md):.0f} %)"]
     if ms <= 0 or md <= 0:
         bad.append(f"loses to a baseline on validation (error removed: static {100 * ms:.0f} %, "
-                   f"pure delay {100 * md:.0f} %)")
+                   f"pure delay {100 * md:.0f} %): the output follows the command delayed by "
+                   f"{v['delay_baseline_nk'] * v['lag_bound_s'] / (v['delay_baseline_nk'] + 1):.3g} s "
+                   f"(pure delay fits {v['fit_delay_baseline_pct']:.1f} %, error RMS {v['tracking_error_rms']:.3g} {unit})")
     if bad:
         return "rejected", bad
     caution = []
@@ -542,6 +559,49 @@ def preferred_loop(results: list[LoopResult]) -> str | None:
     return None
 
 
+# ---------------------------------------------------------------------- vehicles, flights
+#: the parameters that tell one vehicle from another
+VEHICLE_PARAMS = ("BRD_SERIAL_NUM", "FRAME_CLASS", "FRAME_TYPE")
+
+
+def vehicle_of(log) -> dict:
+    """What names ``log``'s vehicle: ``BRD_SERIAL_NUM``, ``FRAME_CLASS``, ``FRAME_TYPE`` (where set) and the
+    firmware."""
+    params = getattr(log, "params", {}) or {}
+    out = {k: params[k] for k in VEHICLE_PARAMS if k in params}
+    out["firmware"] = getattr(log, "firmware", None)
+    return out
+
+
+def vehicle_differences(logs) -> list[str]:
+    """One line per key of :func:`vehicle_of` on which ``logs`` differ (empty: one vehicle, as far as known)."""
+    ids = [(str(getattr(x, "path", "?")), vehicle_of(x)) for x in logs]
+    out = []
+    for key in (*VEHICLE_PARAMS, "firmware"):
+        seen = {p: v.get(key) for p, v in ids if v.get(key) is not None}
+        if len(set(seen.values())) > 1:
+            out.append(f"{key}: " + ", ".join(f"{Path(p).name} {v}" for p, v in seen.items()))
+    return out
+
+
+def consistency(per_flight: list[dict]) -> list[dict]:
+    """Per loop, over flights (each ``{loop: section dict}``): the median and spread (max - min) of the DC
+    gain, t63 and delay of the flights whose loop has a model (not refused), and their count."""
+    rows = []
+    for loop, _ in LOOPS:
+        row = {"loop": loop}
+        got = [f[loop] for f in per_flight if loop in f and f[loop].get("dc_gain") is not None]
+        row["n_flights"] = len(got)
+        for key in ("dc_gain", "t63_s", "delay_s"):
+            vals = np.array([g[key] for g in got if g.get(key) is not None], float)
+            vals = vals[np.isfinite(vals)]
+            row[f"{key}_median"] = float(np.median(vals)) if vals.size else None
+            row[f"{key}_spread"] = float(np.ptp(vals)) if vals.size else None
+        row["verdicts"] = [f[loop]["verdict"] for f in per_flight if loop in f]
+        rows.append(row)
+    return rows
+
+
 __all__ = ["LOOPS", "POSITION", "VELOCITY", "THRUST", "LoopData", "LoopResult", "loop_data", "identify_loop",
            "identify_loops", "loop_verdict", "preferred_loop", "simulate", "fit_pct", "fit_arx", "select",
-           "coherent_band", "model_response", "t63", "dc_gain"]
+           "coherent_band", "model_response", "t63", "dc_gain", "vehicle_of", "vehicle_differences", "consistency"]

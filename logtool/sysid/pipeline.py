@@ -547,6 +547,7 @@ def identify_from_logs(
     options: dict | None = None,
     boot: int | None = None,
     hashes: dict | None = None,
+    merge: bool = False,
 ) -> IdentifiedModel:
     """Identification of one or more read logs (:class:`~logtool.io.Log`, or
     :class:`~logtool.sysid.data.LogSource` of the same channels), as ``logtool identify``.
@@ -566,7 +567,8 @@ def identify_from_logs(
     (:func:`logtool.io.vehicle.require_multicopter`).  ``hashes``: each log file's SHA-256
     by its path (``source.logs[].sha256``; the reader of the files gives them,
     :func:`logtool.workflows.identify.identify_logs`: sysid does no file I/O), None
-    when not given.
+    when not given.  ``merge``: logs of different vehicles (``BRD_SERIAL_NUM``, frame, firmware,
+    :func:`logtool.sysid.loops.vehicle_differences`) are merged only with it, else refused.
     """
     check_options(offset, foptd, na, nb, nk, ts_s)
     if not isinstance(logs, (list, tuple)):
@@ -580,6 +582,7 @@ def identify_from_logs(
     loaded = [p if isinstance(p, _data.LogSource) and p.key == (input, output, load_channel)
               else _data.LogSource(one_log(p, boot), input, output, load_channel, hashes.get(str(p.path)))
               for p in logs]
+    _check_one_vehicle([x.log for x in loaded], merge)
     data = _data.build(loaded, input=input, output=output, ts_s=ts_s, t_from=t_from, t_to=t_to, trim=trim,
                        load_channel=load_channel)
     explicit = t_from is not None or t_to is not None
@@ -595,6 +598,10 @@ def identify_from_logs(
     if validate is not None:
         vlog = _data.LogSource(one_log(validate, boot, strict=False), input, output, load_channel,
                                hashes.get(str(validate.path)))
+        diff = vehicle_differences_of(loaded[0].log, vlog.log)
+        if diff:
+            warnings.warn("the validation flight is of another vehicle: " + "; ".join(diff), NumericalWarning,
+                          stacklevel=2)
         # With an explicit t_from/t_to the validation log is used over its whole span;
         # otherwise its own automatic segment is chosen by the same rules.
         if explicit:
@@ -615,6 +622,26 @@ def identify_from_logs(
                      foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1)
     vsrc = None if validate is None else vlog
     return with_loops(model, loaded[0], data.ts_s, vsrc)
+
+
+def vehicle_differences_of(a, b) -> list:
+    """:func:`logtool.sysid.loops.vehicle_differences` of two logs."""
+    from .loops import vehicle_differences
+
+    return vehicle_differences([a, b])
+
+
+def _check_one_vehicle(logs, merge: bool) -> None:
+    """Refuse logs of different vehicles unless ``merge`` (then warn)."""
+    from .loops import vehicle_differences
+
+    diff = vehicle_differences(logs) if len(logs) > 1 else []
+    if diff and not merge:
+        raise ConfigError("the logs are of different vehicles (" + "; ".join(diff) + "): identify each on its "
+                          "own (--each), or give --merge to make one model of them")
+    if diff:
+        warnings.warn("merging logs of different vehicles (--merge): " + "; ".join(diff), NumericalWarning,
+                      stacklevel=3)
 
 
 def airborne_window(src: _data.LogSource, ts_s: float) -> tuple | None:
