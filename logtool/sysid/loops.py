@@ -278,6 +278,14 @@ def t63(a, b, nk: int, ts: float, horizon: int = 3000) -> float:
     return float((k - 1 + frac) * ts)  # sample k is k ts after the step
 
 
+def intervals(f: Arx, ts: float) -> dict:
+    """95 % intervals of ``f``'s DC gain and t63 (s) by the delta method on its covariance
+    (:func:`_delta_ci`; None where the value is not finite)."""
+    na = f.na
+    return {"dc_gain_ci95": _delta_ci(lambda th: dc_gain(th[:na], th[na:]), f.theta, f.cov),
+            "t63_ci95_s": _delta_ci(lambda th: t63(th[:na], th[na:], f.nk, ts), f.theta, f.cov)}
+
+
 def _delta_ci(fun, theta: np.ndarray, cov: np.ndarray) -> tuple:
     """95 % interval of ``fun(theta)`` by the delta method (central differences)."""
     v = fun(theta)
@@ -441,10 +449,9 @@ def _scores(d: LoopData, best: Arx, est, val, u0: float, y0: float) -> dict:
     white, indep = whiteness(e1, LAGS), independence(phi[:, best.na], e1, LAGS) if best.nb else None
     poles = np.roots(np.concatenate(([1.0], best.a)))
     sd = np.sqrt(np.maximum(np.diag(best.cov), 0.0))
-    gain = dc_gain(best.a, best.b)
-    ci_g = _delta_ci(lambda th: dc_gain(th[: best.na], th[best.na:]), best.theta, best.cov)
-    t = t63(best.a, best.b, best.nk, ts)
-    ci_t = _delta_ci(lambda th: t63(th[: best.na], th[best.na:], best.nk, ts), best.theta, best.cov)
+    gain, t = dc_gain(best.a, best.b), t63(best.a, best.b, best.nk, ts)
+    ci = intervals(best, ts)
+    ci_g, ci_t = ci["dc_gain_ci95"], ci["t63_ci95_s"]
     track = yv[skip:] - shifted(uv, dd)[skip:] if d.loop != THRUST else yv[skip:] - (gd * shifted(uv, dd) + cd)[skip:]
     return {
         "na": best.na, "nb": best.nb, "nk": best.nk, "a": best.a.tolist(), "b": best.b.tolist(),
@@ -604,4 +611,4 @@ def consistency(per_flight: list[dict]) -> list[dict]:
 
 __all__ = ["LOOPS", "POSITION", "VELOCITY", "THRUST", "LoopData", "LoopResult", "loop_data", "identify_loop",
            "identify_loops", "loop_verdict", "preferred_loop", "simulate", "fit_pct", "fit_arx", "select",
-           "coherent_band", "model_response", "t63", "dc_gain", "vehicle_of", "vehicle_differences", "consistency"]
+           "coherent_band", "model_response", "t63", "dc_gain", "intervals", "vehicle_of", "vehicle_differences", "consistency"]

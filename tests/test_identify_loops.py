@@ -1,0 +1,168 @@
+"""The vertical loops of ``logtool identify`` (logtool.sysid.loops): the JSON contract, fits rebuilt from the
+model file with numpy alone, intervals that cover the truth, gain and phase against the truth, verdict rules."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+from typer.testing import CliRunner
+
+from logtool.cli import app
+from logtool.sysid import loops as L
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "logs"
+SHARED_LOGS = sorted(SHARED.glob("copter-*.bin")) if SHARED.is_dir() else []
+SAMPLES = [ROOT / "sample_logs" / n for n in ("pid_300g_s1.bin", "admc-smooth_300g_s1.bin", "mrac_400g_s2.bin")]
+LOOP_KEYS = ("loop", "input", "output", "ts_s", "verdict", "verdict_reasons", "dc_gain", "dc_gain_ci95", "t63_s",
+             "delay_s", "fit_validation_pct", "fit_static_baseline_pct", "coherent_band_hz")
+
+
+def _identify(log: Path, tmp_path: Path) -> dict:
+    out = tmp_path / (log.stem + ".model.json")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = CliRunner().invoke(app, ["identify", str(log), "--out", str(out), "--json"])
+    assert r.exit_code == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def _fit(y, yhat) -> float:
+    return 100.0 * (1.0 - np.linalg.norm(y - yhat) / np.linalg.norm(y - np.mean(y)))
+
+
+def _rebuild(lp: dict) -> dict:
+    """The loop's fits from its section alone, numpy only: free-run ARX, static, pure delay."""
+    u, y = np.array(lp["validation_u"]), np.array(lp["validation_y"])
+    a, b, nk, skip = lp["a"], lp["b"], lp["nk"], lp["validation_skip"]
+    du, m = u - lp["u_offset"], max(len(a), nk + len(b) - 1, 1)
+    ys = np.zeros(u.size)
+    ys[:m] = y[:m] - lp["y_offset"]
+    for t in range(m, u.size):
+        ys[t] = -sum(a[i] * ys[t - 1 - i] for i in range(len(a))) + sum(
+            b[j] * (du[t - nk - j] if t - nk - j >= 0 else 0.0) for j in range(len(b)))
+    ys += lp["y_offset"]
+    d = lp["delay_baseline_nk"]
+    ud = np.concatenate((np.full(d, u[0]), u[: u.size - d])) if d else u
+    return {"fit_validation_pct": _fit(y[skip:], ys[skip:]),
+            "fit_static_baseline_pct": _fit(y[skip:], lp["static_gain"] * u[skip:] + lp["static_offset"]),
+            "fit_delay_baseline_pct": _fit(y[skip:], lp["delay_baseline_gain"] * ud[skip:]
+                                           + lp["delay_baseline_offset"])}
+
+
+@pytest.mark.parametrize("log", SAMPLES[:1], ids=lambda p: p.stem)
+def test_json_contract(log, tmp_path):
+    doc = _identify(log, tmp_path)
+    assert doc["schema_version"] == 3
+    assert [lp["loop"] for lp in doc["loops"]] == ["position", "velocity", "thrust"]
+    for lp in doc["loops"]:
+        assert set(LOOP_KEYS) <= set(lp)
+        assert lp["verdict"] in ("accepted", "caution", "rejected", "tracks", "refused")
+        assert lp["verdict_reasons"]
+    assert doc["preferred_loop"] in (None, "position", "velocity", "thrust")
+
+
+@pytest.mark.parametrize("log", [*SAMPLES, *SHARED_LOGS], ids=lambda p: p.stem)
+def test_every_fit_rebuilds_from_the_file(log, tmp_path):
+    doc = _identify(log, tmp_path) if log.name != "copter-4.6.2-short.bin" else None
+    if doc is None:
+        pytest.skip("0.4 s log: no airborne stretch, identify refuses it")
+    checked = 0
+    for lp in doc["loops"]:
+        if lp["a"] is None:
+            assert lp["verdict"] == "refused" and lp["verdict_reasons"]
+            continue
+        for key, v in _rebuild(lp).items():
+            assert v == pytest.approx(lp[key], abs=0.01), (lp["loop"], key)
+            checked += 1
+        # the rules no accepted model breaks
+        if lp["verdict"] == "accepted":
+            assert lp["dc_gain"] > 0 and lp["margin_static"] > 0 and lp["margin_delay"] > 0
+            assert not any(im == 0 and re < -0.5 for re, im in lp["poles"])
+    assert checked > 0
+
+
+def _first_order(seed: int, n: int = 1500, a1: float = -0.9, b1: float = 0.1, sigma: float = 0.05):
+    """ARX(1,1,1) truth ``y(t) = 0.9 y(t-1) + 0.1 u(t-1) + e``: DC gain 1, t63 from its step."""
+    rng = np.random.default_rng(seed)
+    u = np.repeat(rng.normal(size=n // 20 + 1), 20)[:n]
+    e = sigma * rng.normal(size=n)
+    y = signal.lfilter([0.0, b1], [1.0, a1], u) + signal.lfilter([1.0], [1.0, a1], e)
+    return u, y
+
+
+def test_intervals_cover_the_truth():
+    # the truth: DC gain 1; t63 of the sampled first order from its own step response
+    true_t63 = L.t63([-0.9], [0.1], 1, 0.1)
+    cover_g = cover_t = 0
+    for seed in range(200):
+        u, y = _first_order(seed)
+        f = L.fit_arx(u, y, 1, 1, 1)
+        ci = L.intervals(f, 0.1)
+        cover_g += ci["dc_gain_ci95"][0] <= 1.0 <= ci["dc_gain_ci95"][1]
+        cover_t += ci["t63_ci95_s"][0] <= true_t63 <= ci["t63_ci95_s"][1]
+    assert 0.90 <= cover_g / 200 <= 0.98
+    assert 0.90 <= cover_t / 200 <= 0.98
+
+
+def test_gain_and_phase_inside_the_coherent_band():
+    u, y = _first_order(7, n=6000, sigma=0.01)
+    f = L.fit_arx(u, y, 1, 1, 1)
+    band, fr, coh, _ = L.coherent_band(u - u.mean(), y - y.mean(), 0.1)
+    assert band is not None
+    inside = (fr >= band[0]) & (fr <= band[1])
+    model = L.model_response(f.a, f.b, f.nk, fr[inside], 0.1)
+    truth = L.model_response([-0.9], [0.1], 1, fr[inside], 0.1)
+    assert np.max(np.abs(20 * np.log10(np.abs(model / truth)))) < 1.0
+    assert np.max(np.abs(np.degrees(np.angle(model / truth)))) < 10.0
+
+
+def test_delay_found_by_the_scan():
+    rng = np.random.default_rng(3)
+    u = np.repeat(rng.normal(size=200), 15)[:3000]
+    y = signal.lfilter([0, 0, 0, 0.2], [1.0, -0.8], u) + 0.01 * rng.normal(size=u.size)
+    best, (lo, hi) = L.select(u, y, 0.1)
+    assert best.nk == 3 and lo <= 3 <= hi
+
+
+def _verdict(**over) -> tuple:
+    v = {"margin_static": 0.5, "margin_delay": 0.5, "coherent_band_hz": [0.1, 1.0], "dc_gain": 1.0,
+         "poles": [[0.8, 0.0]], "stable": True, "fit_static_baseline_pct": 40.0, "fit_delay_baseline_pct": 45.0,
+         "fit_validation_pct": 80.0, "whiteness_pass": True, "whiteness_max_abs": 0.01, "whiteness_bound": 0.1,
+         "ljung_box_p": 0.5, "cross_correlation_pass": True, "cross_correlation_max_abs": 0.01,
+         "tracking_error_rms": 0.05, "lag_bound_s": 0.1, "delay_baseline_nk": 0, "command_std": 1.0}
+    v.update(over)
+    return L.loop_verdict("position", v, "m")
+
+
+def test_verdict_rules():
+    assert _verdict()[0] == "accepted"
+    assert _verdict(dc_gain=-0.5)[0] == "rejected"
+    assert _verdict(poles=[[-0.7, 0.0]])[0] == "rejected"
+    assert _verdict(margin_delay=-0.1)[0] == "rejected"
+    assert _verdict(coherent_band_hz=None)[0] == "refused"
+    v, reasons = _verdict(fit_delay_baseline_pct=96.0, margin_delay=0.05)
+    assert v == "tracks" and "error RMS 0.05 m" in reasons[0] and "lag at most 0.1 s" in reasons[0]
+    assert _verdict(whiteness_pass=False)[0] == "caution"
+
+
+def test_quiet_command_refused_in_metres():
+    t = np.arange(0, 120, 0.1)
+    d = L.LoopData("position", "CTUN.DAlt", "CTUN.Alt", 0.1, t, np.full(t.size, 5.0) + 0.01 * np.sin(t),
+                   np.full(t.size, 5.0))
+    r = L.identify_loop(d)
+    assert r.verdict == "refused" and " m < 0.1 m" in r.verdict_reasons[0]
+
+
+def test_consistency_table():
+    flights = [{"position": {"dc_gain": g, "t63_s": 0.5, "delay_s": 0.1, "verdict": "caution"}} for g in (0.9, 1.1)]
+    row = L.consistency(flights)[0]
+    assert row["n_flights"] == 2 and row["dc_gain_median"] == pytest.approx(1.0)
+    assert row["dc_gain_spread"] == pytest.approx(0.2)
+    assert math.isclose(row["t63_s_spread"], 0.0)
