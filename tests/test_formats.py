@@ -61,7 +61,7 @@ def _as_v1(doc: dict) -> dict:
 
 # --------------------------------------------------------------------------- round trips
 def test_model_file_round_trips(model_doc, tmp_path):
-    assert model_doc["schema_version"] == M.VERSION == 2
+    assert model_doc["schema_version"] == M.VERSION == 3
     mf = M.model_file_from_document(model_doc)
     body = {k: v for k, v in model_doc.items() if k not in ("schema", "schema_version")}
     assert mf.to_dict() == body
@@ -219,7 +219,7 @@ def test_results_and_truth_of_another_version_are_refused(fmt, doc, version, tmp
 def test_model_of_an_unknown_version_is_refused(model_doc, tmp_path):
     p = tmp_path / "v9.json"
     p.write_text(json.dumps(dict(model_doc, schema_version=9)))
-    with pytest.raises(SchemaError, match="logtool.model schema version 9, this logtool reads version 1 or 2"):
+    with pytest.raises(SchemaError, match="logtool.model schema version 9, this logtool reads version 1, 2 or 3"):
         M.read_model_file(p)
 
 

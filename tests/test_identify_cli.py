@@ -58,7 +58,7 @@ def test_identify_writes_model_file(seed_log, tmp_path):
     assert r.exit_code == 0, r.stderr
     assert "static baseline" in r.stdout and "verdict" in r.stdout
     doc = json.loads(out.read_text())
-    assert doc["schema"] == "logtool.model" and doc["schema_version"] == 2
+    assert doc["schema"] == "logtool.model" and doc["schema_version"] == 3
     for key in ("source", "arx", "refined", "fit_percent", "residuals", "foptd", "dmc_tuning",
                 "step_response", "rls", "validation_data"):
         assert key in doc, key

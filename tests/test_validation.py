@@ -35,7 +35,10 @@ def test_score_and_resid_on_correct_model():
     assert s["simulation"] > 80 and s["one_step_prediction"] > s["simulation"]
     r = residual_analysis(SEED_PLANT, u, y)
     assert r.n == u.size - 2
-    assert r.auto_bound == pytest.approx(2.58 / np.sqrt(r.n))
+    from logtool.sysid.residual_tests import bound_z
+
+    # the simultaneous 99 % band over lags 1..24 (Sidak), any lag outside rejects
+    assert r.auto_bound == pytest.approx(bound_z(24) / np.sqrt(r.n)) == pytest.approx(3.53 / np.sqrt(r.n), rel=0.01)
     assert r.autocorrelation[0] == pytest.approx(1.0)
     assert r.lags_cross[0] == -24 and r.lags_cross[-1] == 24
     assert r.independent, r.independence_verdict
@@ -86,3 +89,38 @@ def test_dynamic_beats_static_on_dynamic_data():
     m = fit_arx(u[est], y[est]).model
     sb = static_baseline(u[est], y[est])
     assert score(m, u[val], y[val])["simulation"] > static_fit(sb, u[val], y[val]) + 10
+
+
+def _rejection_rate(phi: float, n: int = 500, seeds: int = 100) -> float:
+    from logtool.sysid.residual_tests import whiteness
+
+    out = 0
+    for seed in range(seeds):
+        e = signal.lfilter([1.0], [1.0, -phi], np.random.default_rng(seed).normal(size=n))
+        out += not whiteness(e, 25).passed
+    return out / seeds
+
+
+def test_ar1_residuals_rejected_white_accepted():
+    # MATLAB resid's rule (any lag from 1 outside the 99 % band), the band simultaneous over the 25
+    # lags (Sidak, +-3.54 / sqrt(N) = +-0.158 at N = 500): AR(1) phi = 0.3 has r1 ~ 0.3, rejected;
+    # white noise leaves every lag inside in 99 % of draws (a per-lag +-2.576 would fail 22 %)
+    assert _rejection_rate(0.3) >= 0.95
+    assert _rejection_rate(0.0) <= 0.05
+
+
+def test_white_noise_accepted_by_ljung_box():
+    from logtool.sysid.residual_tests import ljung_box
+
+    accepted = sum(ljung_box(np.random.default_rng(s).normal(size=500), 25) > 0.01 for s in range(100))
+    assert accepted >= 95
+
+
+def test_resid_any_lag_rule_and_ljung_box_beside_it():
+    u = _prbs(2000, 10, 5)
+    rng = np.random.default_rng(6)
+    y = SEED_PLANT.simulate(u) + signal.lfilter([1.0], [1.0, -0.5], 0.01 * rng.normal(size=u.size))
+    r = residual_analysis(SEED_PLANT, u, y)
+    assert r.auto_outside >= 1 and not r.white
+    assert r.ljung_box_p < 1e-6
+    assert r.to_dict()["autocorrelation"]["ljung_box_p"] == r.ljung_box_p

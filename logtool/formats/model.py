@@ -344,6 +344,8 @@ class Correlation(Section):
     passed: bool | None = opt(BOOL, key="pass")
     verdict: str | None = opt(TEXT)
     feedback_note: str | None = opt(TEXT)
+    #: the Ljung-Box portmanteau p-value of whiteness (autocorrelation only; version 3)
+    ljung_box_p: float | None = opt(NUMBER_OR_NULL)
 
     def validate(self, where: str) -> None:
         if len(self.lags) != len(self.values):

@@ -224,14 +224,17 @@ class ResidualAnalysis:
     independence_verdict: str
     feedback_note: str
 
+    ljung_box_p: float | None = None
+
     @property
     def white(self) -> bool:
-        return self.auto_outside <= chance_outside(len(self.lags_auto) - 1)
+        """MATLAB ``resid``'s rule: white only when no lag from 1 is outside the 99 % bound."""
+        return self.auto_outside == 0
 
     @property
     def independent(self) -> bool:
-        n_tested = int(np.sum(self.lags_cross >= 1))
-        return self.cross_outside_positive <= chance_outside(n_tested)
+        """No lag of the input leading the residual outside the bound (the same any-lag rule)."""
+        return self.cross_outside_positive == 0
 
     def to_dict(self) -> dict:
         return {
@@ -244,6 +247,7 @@ class ResidualAnalysis:
                 "outside": self.auto_outside,
                 "pass": self.white,
                 "verdict": self.whiteness_verdict,
+                "ljung_box_p": self.ljung_box_p,
             },
             "cross_correlation": {
                 "lags": self.lags_cross.tolist(),
@@ -274,6 +278,7 @@ class ResidualAnalysis:
             whiteness_verdict=a["verdict"],
             independence_verdict=c["verdict"],
             feedback_note=c.get("feedback_note", ""),
+            ljung_box_p=a.get("ljung_box_p"),
         )
 
 
@@ -315,9 +320,12 @@ def residual_analysis(model: ArxModel, u, y=None, lags: int = 25, offset: str = 
     neg = _xcov(uu, e, M - 1) / norm  # u(t+k) vs e(t) = e(t-k) vs u(t)
     cross = np.concatenate((neg[:0:-1], pos))
     lags_cross = np.arange(-(M - 1), M)
-    auto_bound = Z99 / math.sqrt(n)
+    from .residual_tests import bound_z
+
+    # the simultaneous 99 % band over the lags tested (residual_tests: any lag outside rejects)
+    auto_bound = bound_z(M - 1) / math.sqrt(n)
     widen = 1.0 + 2.0 * float(np.sum(rho_e[1:] * rho_u[1:]))
-    cross_bound = Z99 * math.sqrt(max(widen, 1e-12)) / math.sqrt(n)
+    cross_bound = bound_z(M) * math.sqrt(max(widen, 1e-12)) / math.sqrt(n)
     auto_out = int(np.sum(np.abs(rho_e[1:]) > auto_bound))
     # Lag 0 can only come from the model when it has direct feedthrough (nk = 0);
     # otherwise e(t) vs u(t) correlation is a controller reacting to y(t), i.e. feedback.
@@ -326,19 +334,21 @@ def residual_analysis(model: ArxModel, u, y=None, lags: int = 25, offset: str = 
     out_neg = int(np.sum(np.abs(neg[1:]) > cross_bound)) + (
         int(abs(pos[0]) > cross_bound) if first == 1 else 0
     )
-    allow_a = chance_outside(M - 1)
-    allow_c = chance_outside(M - first)
+    from .residual_tests import ljung_box
+
+    lb = ljung_box(e, M - 1)
     white = (
-        f"residuals are white: {auto_out} of lags 1..{M - 1} outside the 99% bound +-{auto_bound:.3g} "
-        f"(up to {allow_a} expected by chance)"
-        if auto_out <= allow_a
+        f"residuals are white: no lag of 1..{M - 1} outside the 99% bound +-{auto_bound:.3g} "
+        f"(Ljung-Box p = {lb:.2g})"
+        if auto_out == 0
         else f"residuals are not white: {auto_out} of {M - 1} lags outside the 99% bound "
-        f"+-{auto_bound:.3g} (dynamics or disturbance left unmodelled)"
+        f"+-{auto_bound:.3g}, largest |r| {float(np.max(np.abs(rho_e[1:]))):.3g} (Ljung-Box p = {lb:.2g}): "
+        "dynamics or disturbance left unmodelled"
     )
     indep = (
-        f"residuals are independent of past inputs: {out_pos} of lags {first}..{M - 1} outside "
-        f"+-{cross_bound:.3g} (up to {allow_c} expected by chance)"
-        if out_pos <= allow_c
+        f"residuals are independent of past inputs: no lag of {first}..{M - 1} outside "
+        f"+-{cross_bound:.3g}"
+        if out_pos == 0
         else f"residuals correlate with past inputs at {out_pos} of {M - first} lags {first}..{M - 1} "
         f"(bound +-{cross_bound:.3g}): the model misses part of the input-output dynamics"
     )
@@ -362,6 +372,7 @@ def residual_analysis(model: ArxModel, u, y=None, lags: int = 25, offset: str = 
         whiteness_verdict=white,
         independence_verdict=indep,
         feedback_note=fb,
+        ljung_box_p=lb,
     )
 
 
