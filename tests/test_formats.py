@@ -83,7 +83,8 @@ def test_ts_s_is_stored_once(model_doc):
             for v in x:
                 walk(v, where)
 
-    walk({k: v for k, v in model_doc.items() if k != "source"}, "")
+    # each loop (version 3) has a rate of its own: the highest its two channels are both logged at
+    walk({k: v for k, v in model_doc.items() if k not in ("source", "loops")}, "")
     assert found == ["ts_s"], found
     # source.options.ts_s is the --ts option as given (None: chosen from the log), not a sample time
     assert "ts_s" not in model_doc["source"] and model_doc["source"]["options"]["ts_s"] is None
@@ -219,7 +220,7 @@ def test_results_and_truth_of_another_version_are_refused(fmt, doc, version, tmp
 def test_model_of_an_unknown_version_is_refused(model_doc, tmp_path):
     p = tmp_path / "v9.json"
     p.write_text(json.dumps(dict(model_doc, schema_version=9)))
-    with pytest.raises(SchemaError, match="logtool.model schema version 9, this logtool reads version 1, 2 or 3"):
+    with pytest.raises(SchemaError, match="logtool.model schema version 9, this logtool reads version 1 or 2 or 3"):
         M.read_model_file(p)
 
 

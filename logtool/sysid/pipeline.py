@@ -385,6 +385,7 @@ def identify(
     options: dict | None = None,
     foptd_max_nfev: int | None = None,
     release_models: bool = True,
+    loops: dict | None = None,
 ) -> IdentifiedModel:
     """Identify, validate and summarise ``data``; see the module docstring.
 
@@ -394,6 +395,8 @@ def identify(
         The chosen data; split 2/3 : 1/3 unless ``validation`` is given.
     rls_data : IdData, optional
         Contiguous data for RLS (the untrimmed holding interval); default ``data``.
+    loops : dict, optional
+        ``loops`` and ``preferred_loop`` (:func:`loops_part`), written into the file as they are.
     releases : list of LoadEvent
         Load releases (of the log of ``rls_data``); with one inside the data,
         before/after models are made (``release_models``: only when ``data``
@@ -448,6 +451,7 @@ def identify(
         "whole_interval": whole_doc,
         "releases": rel_part.pop("releases"),
         **rel_part,
+        **(loops or {}),
     }
     return IdentifiedModel.from_dict(doc)
 
@@ -617,11 +621,10 @@ def identify_from_logs(
             "validate": None if validate is None else str(getattr(validate, "path", validate)), "trim": trim,
             "load_channel": load_channel, "boot": boot}
     opts.update(options or {})
-    model = identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
-                     lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=opts,
-                     foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1)
-    vsrc = None if validate is None else vlog
-    return with_loops(model, loaded[0], data.ts_s, vsrc)
+    loops = loops_part(loaded[0], data.ts_s, None if validate is None else vlog)
+    return identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
+                    lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=opts,
+                    foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1, loops=loops)
 
 
 def vehicle_differences_of(a, b) -> list:
@@ -664,7 +667,3 @@ def loops_part(src: _data.LogSource, ts_s: float, vsrc: _data.LogSource | None =
     results = _loops.identify_loops(src.log, window, vlog, vwindow)
     return {"loops": [r.to_dict() for r in results], "preferred_loop": _loops.preferred_loop(results)}
 
-
-def with_loops(model: IdentifiedModel, src: _data.LogSource, ts_s: float, vsrc=None) -> IdentifiedModel:
-    """``model`` with the loop sections of :func:`loops_part` added."""
-    return IdentifiedModel.from_dict({**model.doc, **loops_part(src, ts_s, vsrc)})
