@@ -129,3 +129,26 @@ def test_identification_run_compiled_whole_equals_pure():
     pure, fast = rls_arx(u, y, compiled=False), rls_arx(u, y, compiled=True)
     np.testing.assert_array_equal(fast.theta, pure.theta, err_msg="theta trajectory, compiled run vs pure")
     np.testing.assert_array_equal(fast.errors, pure.errors, err_msg="a-priori errors, compiled run vs pure")
+
+
+def test_identification_rls_covariance_stays_bounded_in_a_quiet_hover():
+    # a minute of hover at 10 Hz with no command movement: P grows as lambda^-k unbounded
+    # (trace ~ 1e13 after 600 samples at lambda 0.98), the bounded-trace rule keeps it at n rho
+    from logtool.sysid.rls import _run
+    from logtool.sysid.arx import regressors
+
+    rng = np.random.default_rng(0)
+    u = np.full(600, 5.0)
+    y = 5.0 + 1e-4 * rng.normal(size=600)
+    phi, tgt = regressors(u - 5.0, y - 5.0, 2, 2, 1, constant=False)
+    from logtool.sysid.rls import RecursiveLeastSquares
+
+    free = RecursiveLeastSquares(4, lam=0.98, rho=1000.0)
+    held = RecursiveLeastSquares(4, lam=0.98, rho=1000.0, p_max=4000.0)
+    for row, t in zip(phi, tgt):
+        free.update(row, t)
+        held.update(row, t)
+    assert np.trace(free.P) > 1e8
+    assert np.trace(held.P) <= 4000.0 * (1 + 1e-9)
+    theta, _ = _run(phi, tgt, 0.98, 1000.0, None, p_max=4000.0)
+    assert np.all(np.isfinite(theta))

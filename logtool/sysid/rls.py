@@ -363,11 +363,11 @@ class RlsResult:
 
 
 def _run(phi: np.ndarray, tgt: np.ndarray, lam: float, rho: float, theta0,
-         compiled: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The recursion of eq. 3.32-3.34 with forgetting over the rows of ``phi``."""
+         compiled: bool | None = None, p_max: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The recursion of eq. 3.32-3.34 with forgetting over the rows of ``phi`` (``trace P <= p_max``)."""
     n_rows, n = phi.shape
-    est = RecursiveLeastSquares(n, lam=lam, rho=rho, theta0=theta0, compiled=compiled)
-    if est.compiled:  # the whole run in compiled code: the same updates, without a call per sample
+    est = RecursiveLeastSquares(n, lam=lam, rho=rho, theta0=theta0, compiled=compiled, p_max=p_max)
+    if est.compiled and p_max is None:  # the whole run in compiled code: the same updates, without a call per sample
         out, errs = np.empty((n_rows, n)), np.empty(n_rows)
         _compiled_kernels()[1](est._th, est._P, est._g, np.ascontiguousarray(phi, dtype=float),
                                np.ascontiguousarray(tgt, dtype=float), est.lam, est._inv_lam, out, errs)
@@ -393,8 +393,16 @@ def rls_arx(
     offset: float = 0.0,
     theta0=None,
     compiled: bool | None = None,
+    bounded: bool = True,
 ) -> RlsResult:
     """RLS estimate of an ARX(na, nb, nk) model along the data (eq. 3.32-3.46).
+
+    The covariance is bounded (``bounded``, the default): whenever ``trace P``
+    exceeds its initial value ``n rho`` it is scaled back to it (the
+    bounded-trace regularisation, Astrom & Wittenmark, *Adaptive Control*,
+    sec. 11.2: ``P <- P n rho / trace P``).  Without it, forgetting with no
+    excitation (a quiet hover) grows ``P`` as ``lambda^-k``, to ``trace P ~ 2e10``
+    in a minute at lambda 0.98, and the estimate becomes round-off.
 
     Parameters
     ----------
@@ -409,6 +417,8 @@ def rls_arx(
         Time of ``u[0]``; ``RlsResult.t_s`` are the times of the predicted samples.
     compiled : bool, optional
         The update compiled by numba, or the pure one (:class:`RecursiveLeastSquares`).
+    bounded : bool
+        Bound ``trace P`` by ``n rho`` (above); False: the recursion of eq. 3.32-3.34 as it is.
     """
     _check(lam, rho)
     u = np.asarray(u, dtype=float).ravel() - offset
@@ -423,7 +433,7 @@ def rls_arx(
         raise IdentificationError(
             f"{u.size} samples give {tgt.size} RLS steps: need at least {max(na, nk + nb - 1) + n} samples"
         )
-    theta, errs = _run(phi, tgt, lam, rho, theta0, compiled)
+    theta, errs = _run(phi, tgt, lam, rho, theta0, compiled, n * rho if bounded else None)
     m = max(na, nk + nb - 1)
     t = t0_s + ts_s * np.arange(m, u.size)
     names = tuple([f"a{i}" for i in range(1, na + 1)] + [f"b{i}" for i in range(1, nb + 1)])
