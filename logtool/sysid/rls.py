@@ -108,11 +108,18 @@ def _update_arrays(th, P, g, phi, y, lam, inv_lam):
     return e, trace
 
 
-def _rows_arrays(th, P, g, rows, ys, lam, inv_lam, out, errs):
+def _rows_arrays(th, P, g, rows, ys, lam, inv_lam, out, errs, p_max):
     """:func:`_update_arrays` over every row of ``rows`` (identification's run), inside the
-    compiled code: one call per run instead of one per sample, the same arithmetic."""
+    compiled code: one call per run instead of one per sample, the same arithmetic; ``trace P``
+    scaled back to ``p_max`` whenever above it (as :meth:`RecursiveLeastSquares._guard`)."""
+    n = th.shape[0]
     for t in range(rows.shape[0]):
-        e, _ = _update_arrays_compiled(th, P, g, rows[t], ys[t], lam, inv_lam)
+        e, trace = _update_arrays_compiled(th, P, g, rows[t], ys[t], lam, inv_lam)
+        if trace > p_max:
+            s = p_max / trace
+            for i in range(n):
+                for j in range(n):
+                    P[i, j] *= s
         errs[t] = e
         for i in range(th.shape[0]):
             out[t, i] = th[i]
@@ -367,10 +374,11 @@ def _run(phi: np.ndarray, tgt: np.ndarray, lam: float, rho: float, theta0,
     """The recursion of eq. 3.32-3.34 with forgetting over the rows of ``phi`` (``trace P <= p_max``)."""
     n_rows, n = phi.shape
     est = RecursiveLeastSquares(n, lam=lam, rho=rho, theta0=theta0, compiled=compiled, p_max=p_max)
-    if est.compiled and p_max is None:  # the whole run in compiled code: the same updates, without a call per sample
+    if est.compiled:  # the whole run in compiled code: the same updates, without a call per sample
         out, errs = np.empty((n_rows, n)), np.empty(n_rows)
         _compiled_kernels()[1](est._th, est._P, est._g, np.ascontiguousarray(phi, dtype=float),
-                               np.ascontiguousarray(tgt, dtype=float), est.lam, est._inv_lam, out, errs)
+                               np.ascontiguousarray(tgt, dtype=float), est.lam, est._inv_lam, out, errs,
+                               math.inf if p_max is None else float(p_max))
         return out, errs
     update = est.update
     out, errs = [], []
