@@ -504,10 +504,13 @@ def loop_verdict(loop: str, v: dict, unit: str) -> tuple[str, list]:
                           f"{best_base:.1f} % and no dynamic model removes {100 * MARGIN_MIN:.0f} % of its error "
                           f"(this one: {100 * min(ms, md):.0f} %)"]
     if ms <= 0 or md <= 0:
+        follows = ""
+        if v["fit_delay_baseline_pct"] >= FIT_MIN_PCT:
+            follows = (f": the output follows the command delayed by "
+                       f"{v['delay_baseline_nk'] * v['lag_bound_s'] / (v['delay_baseline_nk'] + 1):.3g} s (pure delay "
+                       f"fits {v['fit_delay_baseline_pct']:.1f} %, error RMS {v['tracking_error_rms']:.3g} {unit})")
         bad.append(f"loses to a baseline on validation (error removed: static {100 * ms:.0f} %, "
-                   f"pure delay {100 * md:.0f} %): the output follows the command delayed by "
-                   f"{v['delay_baseline_nk'] * v['lag_bound_s'] / (v['delay_baseline_nk'] + 1):.3g} s "
-                   f"(pure delay fits {v['fit_delay_baseline_pct']:.1f} %, error RMS {v['tracking_error_rms']:.3g} {unit})")
+                   f"pure delay {100 * md:.0f} %){follows}")
     if bad:
         return "rejected", bad
     caution = []
