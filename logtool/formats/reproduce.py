@@ -24,7 +24,7 @@ SCHEMA = "logtool.reproduce"
 VERSION = 1
 MIGRATES_FROM: tuple = ()
 #: a claim's status
-STATUSES = ("reproduced", "partly", "not reproduced")
+STATUSES = ("reproduced", "partly", "not reproduced", "not comparable")
 
 
 @dataclass(frozen=True)

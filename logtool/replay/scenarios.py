@@ -21,11 +21,15 @@ that every controller, and ADMC's estimator, has settled):
     plant's DC gain).  It enters at the plant's output, which the controller
     sees through the measurement.
 ``parameter-change``
-    The load as a change of the plant's dynamics (Figure 4.2, section 4.1:
-    "a1 and a2 change significantly"): at ``pre_s`` the plant switches from
+    The load as a *combined* load: a change of the plant's dynamics (Figure
+    4.2, section 4.1: "a1 and a2 change significantly") and the release's
+    force together, as a real release is.  At ``pre_s`` the plant switches from
     the before-release to the after-release model identified from the same
-    flight, both retrimmed to the same equilibrium so that only the dynamics
-    change (the force is the ``input-step`` scenario).  For the seed plants:
+    flight, both retrimmed to the same equilibrium, and the input step of the
+    ``input-step`` scenario (the force, sized from ``load_kg`` as below) is
+    applied at the same sample; so 0.3 and 0.4 kg differ (without the force
+    both models hold the same equilibrium with the same DC gain, and no
+    controller has anything to correct).  For the seed plants:
     the change of :func:`logtool.replay.plants.parameter_change` (poles
     ``z -> z^1.2``, DC gain kept; stable).  A model file without validated
     before/after-release models is refused for it.
@@ -198,6 +202,9 @@ class LoadSizing:
     mass_kg: float = SIM_MASS_KG
     stiffness_s2: float = SIM_STIFFNESS_S2
     source: str = "the bundled simulator's vehicle (M 0.55 kg, K = PSC_POSZ_P 0.4 x PSC_VELZ_P 4.0 = 1.6 s^-2)"
+    #: whether ``M`` / ``K`` are assumed (not the flown vehicle's, not given): :func:`assumptions` names them
+    mass_assumed: bool = True
+    stiffness_assumed: bool = True
 
     def with_config(self, cfg: ReplayConfig) -> "LoadSizing":
         """Values given in the ``replay`` section win."""
@@ -207,10 +214,35 @@ class LoadSizing:
         src = "; ".join(x for x in (f"M {m:g} kg from the replay settings" if m is not None else "",
                                     f"K {k:g} s^-2 from the replay settings" if k is not None else "",
                                     f"otherwise {self.source}" if (m is None or k is None) else "") if x)
-        return LoadSizing(self.mass_kg if m is None else float(m), self.stiffness_s2 if k is None else float(k), src)
+        return LoadSizing(self.mass_kg if m is None else float(m), self.stiffness_s2 if k is None else float(k), src,
+                          self.mass_assumed and m is None, self.stiffness_assumed and k is None)
 
     def describe(self) -> str:
         return f"M {self.mass_kg:.4g} kg, K {self.stiffness_s2:.4g} s^-2: {self.source}"
+
+
+def assumptions(sizing: LoadSizing | None, cfg: ReplayConfig, *, load_kg: float | None = None,
+                step_m: float | None = None, noise_m: float | None = None) -> list[str]:
+    """One line per quantity of a replay that is assumed, not measured nor given (the console's warnings,
+    the report's note beside the replay figures).
+
+    ``sizing``: what sized the load, when a load was sized from its mass (``step_m`` its equivalent
+    command offset, m); ``noise_m``: the measurement noise used when it was a default (neither the
+    ``replay`` section's ``noise_m`` nor the model file's validation residuals gave it).
+    """
+    out = []
+    what = (f"it sizes the {load_kg:g}-kg load as a {step_m:+.3f}-m step" if load_kg is not None and step_m is not None
+            else "it sizes the load")
+    if sizing is not None and sizing.mass_assumed:
+        out.append(f"assumed vehicle mass M {sizing.mass_kg:.4g} kg ({sizing.source}); {what}: "
+                   "give replay.vehicle_mass_kg in --config")
+    if sizing is not None and sizing.stiffness_assumed:
+        out.append(f"assumed inner-loop stiffness K {sizing.stiffness_s2:.4g} s^-2 ({sizing.source}); {what}: "
+                   "give replay.inner_stiffness_s2 in --config")
+    if noise_m is not None and cfg.noise_m is None:
+        out.append(f"assumed measurement noise {noise_m:g} m (standard deviation; no validation residuals to "
+                   "estimate it from): give replay.noise_m in --config")
+    return out
 
 
 def _sizing(sizing) -> LoadSizing:
@@ -248,6 +280,9 @@ class ScenarioPlan:
     output_disturbance_m: np.ndarray | None = None  # d added to the plant's output (release response)
     #: size of the input or output step (m), None for the other loads
     load_step_m: float | None = None
+    #: the equivalent command offset of *releasing* the load (m), whatever the direction: what the
+    #: supervisor's disturbance map is calibrated on (logtool.control.admc); None without a load
+    release_step_m: float | None = None
 
 
 def _dropoff(k_pre, n, d, load_kg, sizing, switch_models, release_response):
@@ -304,10 +339,13 @@ def _load_scenario(name, ts_s, k_pre, r, d, load_kg, sizing, cfg, dc_gain) -> Sc
         dout = np.zeros(n)
         dout[k_pre:] = step
     else:
-        step = None
+        # the combined load: the force of the input step and the switch of the dynamics together;
         # "before" is the loaded vehicle, "after" the unloaded one (a pick goes the other way)
+        d[k_pre:] = size
+        step = size
         start, switches = ("before", [(k_pre, "after")]) if drop else ("after", [(k_pre, "before")])
-    return ScenarioPlan(name, ts_s, r, d, switches, start, release, release, name, dout, step)
+    rel = release_disturbance_m(load_kg, sizing) if load_kg else None
+    return ScenarioPlan(name, ts_s, r, d, switches, start, release, release, name, dout, step, rel)
 
 
 def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayConfig,
@@ -363,7 +401,8 @@ def plan(name: str, ts_s: float, altitude_m: float, load_kg: float, cfg: ReplayC
         ts = np.clip(t - k_pre * ts_s, 0.0, None)
         r += cfg.sine_m * np.sin(2 * np.pi * ts / cfg.sine_period_s)
     t_eval = release if release is not None else k_pre * ts_s
-    step = None
+    step = rel = None
     if mode == "input-step":
         step = float(d[k_pre])
-    return ScenarioPlan(name, ts_s, r, d, switches, start, t_eval, release, mode, dout, step)
+        rel = release_disturbance_m(load_kg, sizing) if load_kg else None
+    return ScenarioPlan(name, ts_s, r, d, switches, start, t_eval, release, mode, dout, step, rel)

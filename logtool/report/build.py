@@ -453,6 +453,9 @@ def _replay_section(inputs: D.ReportInputs, records: list[dict], figs: _Figures,
                              alt="replay", caption="Each controller's response and command on the "
                                                    "identified plant (seed's Figure 4.17)."))
     body = [H.figrow(body)] if body else []
+    assumed = list(dict.fromkeys(a for rf in inputs.results for a in (rf.doc.get("assumptions") or ())))
+    if assumed:  # what the figures and tables below depend on without having been measured or given
+        body.append(H.note("Assumed in these replays (logtool evaluate's warnings): " + "; ".join(assumed) + "."))
     if len(groups) > len(picked):
         body.append(H.note(f"One replay figure for each scenario and load (at most {max_replays}); the "
                            f"{len(groups) - len(picked)} other replays are in the tables below."))
@@ -608,7 +611,7 @@ def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
                       table_id="inputs", text_columns=(0, 1, 2, 3)))
 
 
-_STATUS_CLASS = {"reproduced": "pass", "partly": "warn", "not reproduced": "fail"}
+_STATUS_CLASS = {"reproduced": "pass", "partly": "warn", "not reproduced": "fail", "not comparable": ""}
 
 
 def _reproduce_section(inputs: D.ReportInputs, figs: _Figures) -> str:
@@ -623,7 +626,8 @@ def _reproduce_section(inputs: D.ReportInputs, figs: _Figures) -> str:
               r.get("why", "")] for r in rows],
             caption=f"The dissertation's checkable claims beside logtool's values ({f.path.name})",
             table_id="reproduce", text_columns=(0, 1, 2, 3, 4, 5), wrap_columns=(3, 5)))
-        counts = {s: sum(r.get("status") == s for r in rows) for s in ("reproduced", "partly", "not reproduced")}
+        counts = {s: sum(r.get("status") == s for r in rows) for s in ("reproduced", "partly", "not reproduced",
+                                                                       "not comparable")}
         body.append(H.note(", ".join(f"{n} {s}" for s, n in counts.items()) + "."))
         fig42 = f.doc.get("figure_4_2") or {}
         if fig42.get("panels"):
