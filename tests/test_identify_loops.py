@@ -166,3 +166,50 @@ def test_consistency_table():
     assert row["n_flights"] == 2 and row["dc_gain_median"] == pytest.approx(1.0)
     assert row["dc_gain_spread"] == pytest.approx(0.2)
     assert math.isclose(row["t63_s_spread"], 0.0)
+
+
+def _seed_like_log(path: Path, serial: float, seed: int) -> Path:
+    """A log with CTUN.DAlt/Alt of the seed plant and a BRD_SERIAL_NUM (tests.oddlogs.minimal_writer)."""
+    from logtool.sysid import SEED_PLANT, ArxModel
+    from tests.oddlogs import minimal_writer
+
+    n = 3000
+    t = 1.0 + 0.1 * np.arange(n)
+    rng = np.random.default_rng(seed)
+    u = np.repeat(rng.choice([2.0, 3.0], n // 25 + 1), 25)[:n]
+    y = ArxModel(2, 2, 1, a=SEED_PLANT.a, b=SEED_PLANT.b, ts_s=0.1).simulate(u) + 0.002 * rng.normal(size=n)
+    w = minimal_writer()
+    w.write("PARM", 1000, "BRD_SERIAL_NUM", float(serial), 0.0)
+    w.define(130, "CTUN", "Qff", "TimeUS,DAlt,Alt", "smm", "F00")
+    for ti, ui, yi in zip(t, u, y):
+        w.write("CTUN", int(round(ti * 1e6)), float(ui), float(yi))
+    return w.save(path)
+
+
+def _cli(*args):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return CliRunner().invoke(app, ["identify", *map(str, args)])
+
+
+def test_validate_on_another_flight_and_each_consistency(tmp_path):
+    a, b = _seed_like_log(tmp_path / "a.bin", 7, 1), _seed_like_log(tmp_path / "b.bin", 7, 2)
+    r = _cli(a, "--validate-on", b, "--from", 2, "--to", 290, "--out", tmp_path / "ab.json", "--json")
+    assert r.exit_code == 0, r.stderr
+    pos = json.loads(r.stdout)["loops"][0]
+    assert pos["loop"] == "position" and pos["validation_on"] == "the other flight"
+    assert len(pos["validation_u"]) > 1000 and pos["fit_validation_pct"] > 90
+    # the seed plant's DC gain is 1: inside the interval
+    assert pos["dc_gain_ci95"][0] <= 1.0 <= pos["dc_gain_ci95"][1]
+    r = _cli("--each", a, b, "--from", 2, "--to", 290, "--out", tmp_path / "each")
+    assert r.exit_code == 0, r.stderr
+    assert "consistency across flights" in r.stdout and "position" in r.stdout
+
+
+def test_logs_of_two_vehicles_are_not_merged(tmp_path):
+    a, b = _seed_like_log(tmp_path / "a.bin", 7, 1), _seed_like_log(tmp_path / "b.bin", 8, 2)
+    r = _cli(a, b, "--from", 2, "--to", 290, "--out", tmp_path / "m.json")
+    assert r.exit_code == 1
+    assert "different vehicles" in r.stderr and "BRD_SERIAL_NUM" in r.stderr and "--merge" in r.stderr
+    r = _cli(a, b, "--merge", "--from", 2, "--to", 290, "--out", tmp_path / "m.json")
+    assert r.exit_code == 0, r.stderr

@@ -621,7 +621,8 @@ def identify_from_logs(
             "validate": None if validate is None else str(getattr(validate, "path", validate)), "trim": trim,
             "load_channel": load_channel, "boot": boot}
     opts.update(options or {})
-    loops = loops_part(loaded[0], data.ts_s, None if validate is None else vlog)
+    given = None if not explicit else (-math.inf if t_from is None else t_from, math.inf if t_to is None else t_to)
+    loops = loops_part(loaded[0], data.ts_s, None if validate is None else vlog, given)
     return identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
                     lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=opts,
                     foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1, loops=loops)
@@ -657,12 +658,14 @@ def airborne_window(src: _data.LogSource, ts_s: float) -> tuple | None:
     return (c.t_start_s, c.t_end_s)
 
 
-def loops_part(src: _data.LogSource, ts_s: float, vsrc: _data.LogSource | None = None) -> dict:
-    """``loops`` and ``preferred_loop`` of the model file (:mod:`logtool.sysid.loops`)."""
+def loops_part(src: _data.LogSource, ts_s: float, vsrc: _data.LogSource | None = None,
+               given: tuple | None = None) -> dict:
+    """``loops`` and ``preferred_loop`` of the model file (:mod:`logtool.sysid.loops`): over the airborne
+    stretch of each log, or over ``given`` (``--from``/``--to``; then the validation log's whole span)."""
     from . import loops as _loops
 
-    window = airborne_window(src, ts_s)
-    vwindow = None if vsrc is None else airborne_window(vsrc, ts_s)
+    window = airborne_window(src, ts_s) if given is None else given
+    vwindow = None if vsrc is None else airborne_window(vsrc, ts_s) if given is None else (-math.inf, math.inf)
     vlog = None if vsrc is None or vwindow is None else vsrc.log
     results = _loops.identify_loops(src.log, window, vlog, vwindow)
     return {"loops": [r.to_dict() for r in results], "preferred_loop": _loops.preferred_loop(results)}
