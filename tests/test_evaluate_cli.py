@@ -37,7 +37,7 @@ def files(tmp_path_factory):
     model = d / "seed.json"
     write_json(model, {"arx": PLANT.to_dict(), "source": {"logs": []}}, "logtool.model", 1)
     v3 = d / "v3.json"  # a version this logtool does not read
-    write_json(v3, {"arx": PLANT.to_dict()}, "logtool.model", 3)
+    write_json(v3, {"arx": PLANT.to_dict()}, "logtool.model", 4)  # 3 is read since the loops (issue 18)
     rel, _ = write_flight(simulate(FlightConfig(duration_s=40, release_t_s=22, controller="pid", seed=3)),
                           d / "released.bin")
     return {"dir": d, "model": model, "v3": v3, "rel": rel}
@@ -115,7 +115,7 @@ def test_missing_model_file(files, tmp_path):
 
 def test_model_of_another_schema_version(files, tmp_path):
     r = runner.invoke(app, ["evaluate", str(files["v3"]), "--out", str(tmp_path / "o")])
-    assert r.exit_code == 1 and "version 3" in _err(r)
+    assert r.exit_code == 1 and "version 4" in _err(r)
 
 
 def test_unknown_controller(files, tmp_path):
