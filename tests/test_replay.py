@@ -130,9 +130,9 @@ def test_divergence_is_reported_and_batch_goes_on():
 def test_model_file_errors(tmp_path):
     with pytest.raises(LogFormatError):
         load_replay_models(tmp_path / "missing.json")
-    p = tmp_path / "v3.json"  # a version this logtool does not know (it reads 2 and migrates 1)
-    write_json(p, {"arx": PLANT.to_dict()}, "logtool.model", 3)
-    with pytest.raises(SchemaError, match="version 3"):
+    p = tmp_path / "v4.json"  # a version this logtool does not know (it reads 3 and migrates 1 and 2)
+    write_json(p, {"arx": PLANT.to_dict()}, "logtool.model", 4)
+    with pytest.raises(SchemaError, match="version 4"):
         load_replay_models(p)
     q = tmp_path / "other.json"
     write_json(q, {"records": []}, "logtool.results", 1)
