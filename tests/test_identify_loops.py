@@ -150,6 +150,7 @@ def test_verdict_rules():
     v, reasons = _verdict(fit_delay_baseline_pct=96.0, margin_delay=0.05)
     assert v == "tracks" and "error RMS 0.05 m" in reasons[0] and "lag at most 0.1 s" in reasons[0]
     assert _verdict(whiteness_pass=False)[0] == "caution"
+    assert _verdict(dc_gain_ci95=[-0.2, 2.0])[0] == "caution"
 
 
 def test_quiet_command_refused_in_metres():

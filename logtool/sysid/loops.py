@@ -62,6 +62,8 @@ MARGIN_MIN = 0.2  #: fraction of a baseline's validation error a model must remo
 TRACKS_FIT_PCT = 90.0  #: a baseline fitting this well, not beaten by MARGIN_MIN: the output tracks
 FIT_MIN_PCT = 50.0  #: validation fit below this: caution
 ORDERS = ((1, 1), (2, 1), (2, 2), (3, 2))  #: the (na, nb) grid
+#: the orders tried, in turn, when the chosen model's residuals are not white (:func:`whitened`)
+WHITENING_ORDERS = ((4, 4), (6, 6), (8, 8), (10, 10))
 MAX_DELAY_S = 0.6  #: the delay scan's reach
 LAGS = 25  #: residual test lags
 LR_95 = 3.841458820694124  #: chi-square(1) 95 % quantile (delay interval)
@@ -408,6 +410,7 @@ def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
                        f"the command (in AltHold, climb and descend by 1-2 m every 10 s) for at least 60 s")
     u0, y0 = float(np.mean(ue)), float(np.mean(ye))
     best, (k_lo, k_hi) = select(ue - u0, ye - y0, d.ts)
+    best, refit = whitened(best, ue - u0, ye - y0)
     vals = _scores(d, best, (ue, ye), (uv, yv), u0, y0)
     vals.update({"delay_ci95_s": [k_lo * d.ts, k_hi * d.ts], "validation_on": where,
                  "command_std": cstd, "airborne_s": float(dur)})
@@ -416,7 +419,30 @@ def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
     vals["coherent_band_hz"] = None if band is None else list(band)
     vals.update(_band_errors(best, f, coh, etfe, d.ts))
     verdict, reasons = loop_verdict(d.loop, vals, unit)
-    return LoopResult(d.loop, d.input, d.output, d.ts, verdict, reasons, vals)
+    return LoopResult(d.loop, d.input, d.output, d.ts, verdict, reasons + ([refit] if refit else []), vals)
+
+
+def _white_on(f: Arx, u: np.ndarray, y: np.ndarray) -> bool:
+    phi, target, _ = _regressors(u, y, f.na, f.nb, f.nk)
+    return whiteness(target - phi @ f.theta, LAGS).passed
+
+
+def whitened(best: Arx, u: np.ndarray, y: np.ndarray) -> tuple[Arx, str | None]:
+    """``best``, or when its one-step residuals on the estimation data are not white the first ARX of
+    :data:`WHITENING_ORDERS` (same delay) whose are, with the note saying so (a high-order ARX takes
+    in the noise's colour, which biases a low-order least-squares estimate: Ljung, *System
+    Identification*, sec. 10.4); ``best`` with a note when none whitens them."""
+    if _white_on(best, u, y):
+        return best, None
+    for na, nb in WHITENING_ORDERS:
+        f = fit_arx(u, y, na, nb, best.nk)
+        poles = np.roots(np.concatenate(([1.0], f.a)))
+        ringing = np.any((np.abs(poles.imag) < 1e-9) & (poles.real < -0.5))  # loop_verdict rejects these
+        if np.all(np.abs(poles) < 1) and not ringing and _white_on(f, u, y):
+            return f, (f"refit as ARX({na},{nb},{best.nk}): the residuals of ARX({best.na},{best.nb},{best.nk}) "
+                       "were not white on the estimation data")
+    return best, (f"no ARX up to order {WHITENING_ORDERS[-1][0]} whitens the residuals on the estimation data: "
+                  "the disturbance is not of equation-error form")
 
 
 def _band_errors(best: Arx, f, coh, etfe, ts) -> dict:
@@ -493,7 +519,7 @@ def loop_verdict(loop: str, v: dict, unit: str) -> tuple[str, list]:
     bad = []
     if v["dc_gain"] is None or not math.isfinite(v["dc_gain"]) or v["dc_gain"] < 0:
         bad.append(f"DC gain {v['dc_gain']:.3g} is not positive")
-    if any(im == 0 and re < -0.5 for re, im in v["poles"]):
+    if any(abs(im) < 1e-9 and re < -0.5 for re, im in v["poles"]):
         bad.append("a real pole below -0.5 (an oscillation at the sample rate, not flight dynamics)")
     if not v["stable"]:
         bad.append("the model is unstable")
@@ -516,6 +542,9 @@ def loop_verdict(loop: str, v: dict, unit: str) -> tuple[str, list]:
     caution = []
     if min(ms, md) < MARGIN_MIN:
         caution.append(f"removes only {100 * min(ms, md):.0f} % of a baseline's error (< {100 * MARGIN_MIN:.0f} %)")
+    ci = v.get("dc_gain_ci95")
+    if ci is not None and ci[0] <= 0:
+        caution.append(f"the DC gain's 95 % interval [{ci[0]:.3g}, {ci[1]:.3g}] includes 0: its sign is not known")
     if v["fit_validation_pct"] < FIT_MIN_PCT:
         caution.append(f"validation fit {v['fit_validation_pct']:.1f} % < {FIT_MIN_PCT:g} %")
     if not v["whiteness_pass"]:
