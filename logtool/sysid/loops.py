@@ -64,6 +64,7 @@ FIT_MIN_PCT = 50.0  #: validation fit below this: caution
 ORDERS = ((1, 1), (2, 1), (2, 2), (3, 2))  #: the (na, nb) grid
 #: the orders tried, in turn, when the chosen model's residuals are not white (:func:`whitened`)
 WHITENING_ORDERS = ((4, 4), (6, 6), (8, 8), (10, 10))
+SIM_CANDIDATES = 3  #: delays per order whose free-run criterion is computed (those of least one-step loss)
 MAX_DELAY_S = 0.6  #: the delay scan's reach
 LAGS = 25  #: residual test lags
 LR_95 = 3.841458820694124  #: chi-square(1) 95 % quantile (delay interval)
@@ -200,6 +201,29 @@ def fit_arx(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int) -> Arx:
     return Arx(na, nb, nk, theta, cov, float(e @ e) / n, n)
 
 
+class _Gram:
+    """The normal equations of every ARX of the scan from one regressor matrix (all lags, one start):
+    each candidate is a sub-block, solved in O(d^3) instead of a least-squares problem of N rows."""
+
+    def __init__(self, u: np.ndarray, y: np.ndarray, na_max: int, lag_u_max: int) -> None:
+        m = max(na_max, lag_u_max, 1)
+        n = y.size
+        cols = [-y[m - i: n - i] for i in range(1, na_max + 1)] + [u[m - j: n - j] for j in range(lag_u_max + 1)]
+        z = np.column_stack(cols)
+        t = y[m:]
+        self.na_max, self.R, self.r, self.tt, self.n = na_max, z.T @ z, z.T @ t, float(t @ t), t.size
+
+    def fit(self, na: int, nb: int, nk: int) -> Arx:
+        idx = list(range(na)) + [self.na_max + nk + j for j in range(nb)]
+        R = self.R[np.ix_(idx, idx)]
+        r = self.r[idx]
+        inv = np.linalg.pinv(R)
+        theta = inv @ r
+        loss = max((self.tt - 2 * float(theta @ r) + float(theta @ R @ theta)) / self.n, 0.0)
+        s2 = loss * self.n / max(self.n - len(idx), 1)
+        return Arx(na, nb, nk, theta, s2 * inv, loss, self.n)
+
+
 def sim_aic(f: Arx, u: np.ndarray, y: np.ndarray) -> float:
     """Akaike's criterion of ``f``'s free-run simulation error on ``(u, y)`` (inf when unstable):
     ``N ln V_sim + 2 d``, the estimation data's own test of the model the replay uses."""
@@ -215,9 +239,13 @@ def select(u: np.ndarray, y: np.ndarray, ts: float) -> tuple[Arx, tuple]:
     on the estimation data (the one-step AIC when none is stable), and the delay's 95 %
     likelihood-ratio interval in samples (one-step losses of that order's scan)."""
     kmax = max(1, min(int(round(MAX_DELAY_S / ts)), 15))
-    fits = [fit_arx(u, y, na, nb, nk) for na, nb in ORDERS for nk in range(kmax + 1)]
-    crit = [sim_aic(f, u, y) for f in fits]
-    best = fits[int(np.argmin(crit))] if np.isfinite(min(crit)) else min(fits, key=lambda f: f.aic)
+    gram = _Gram(u, y, max(na for na, _ in ORDERS), kmax + max(nb for _, nb in ORDERS) - 1)
+    fits = [gram.fit(na, nb, nk) for na, nb in ORDERS for nk in range(kmax + 1)]
+    # the free-run criterion for the SIM_CANDIDATES delays of least one-step loss of each order
+    short = [f for na, nb in ORDERS
+             for f in sorted((g for g in fits if (g.na, g.nb) == (na, nb)), key=lambda g: g.loss)[:SIM_CANDIDATES]]
+    crit = [sim_aic(f, u, y) for f in short]
+    best = short[int(np.argmin(crit))] if np.isfinite(min(crit)) else min(fits, key=lambda f: f.aic)
     same = [f for f in fits if (f.na, f.nb) == (best.na, best.nb)]
     ok = [f.nk for f in same if f.n * math.log(f.loss / best.loss) < LR_95] if best.loss > 0 else [best.nk]
     return best, (min(ok), max(ok))
@@ -339,12 +367,14 @@ def coherent_band(u: np.ndarray, y: np.ndarray, ts: float):
     The band is the widest run of frequency bins above f = 0 where the
     coherence exceeds :data:`COHERENCE_MIN`.
     """
-    from scipy.signal import coherence, csd, welch
+    from scipy.signal import csd, welch
 
     nper = int(min(256, max(16, u.size // 8)))
-    f, c = coherence(u, y, fs=1.0 / ts, nperseg=nper)
-    _, puy = csd(u, y, fs=1.0 / ts, nperseg=nper)
+    f, puy = csd(u, y, fs=1.0 / ts, nperseg=nper)
     _, puu = welch(u, fs=1.0 / ts, nperseg=nper)
+    _, pyy = welch(y, fs=1.0 / ts, nperseg=nper)
+    den = puu * pyy
+    c = np.where(den > 0, np.abs(puy) ** 2 / np.where(den > 0, den, 1.0), 0.0)  # scipy.signal.coherence
     etfe = puy / np.where(puu > 0, puu, np.nan)
     good = (c > COHERENCE_MIN) & (f > 0)
     best, start = None, None
