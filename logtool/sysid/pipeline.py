@@ -385,6 +385,7 @@ def identify(
     options: dict | None = None,
     foptd_max_nfev: int | None = None,
     release_models: bool = True,
+    loops: dict | None = None,
 ) -> IdentifiedModel:
     """Identify, validate and summarise ``data``; see the module docstring.
 
@@ -394,6 +395,8 @@ def identify(
         The chosen data; split 2/3 : 1/3 unless ``validation`` is given.
     rls_data : IdData, optional
         Contiguous data for RLS (the untrimmed holding interval); default ``data``.
+    loops : dict, optional
+        ``loops`` and ``preferred_loop`` (:func:`loops_part`), written into the file as they are.
     releases : list of LoadEvent
         Load releases (of the log of ``rls_data``); with one inside the data,
         before/after models are made (``release_models``: only when ``data``
@@ -448,6 +451,7 @@ def identify(
         "whole_interval": whole_doc,
         "releases": rel_part.pop("releases"),
         **rel_part,
+        **(loops or {}),
     }
     return IdentifiedModel.from_dict(doc)
 
@@ -547,6 +551,7 @@ def identify_from_logs(
     options: dict | None = None,
     boot: int | None = None,
     hashes: dict | None = None,
+    merge: bool = False,
 ) -> IdentifiedModel:
     """Identification of one or more read logs (:class:`~logtool.io.Log`, or
     :class:`~logtool.sysid.data.LogSource` of the same channels), as ``logtool identify``.
@@ -566,7 +571,8 @@ def identify_from_logs(
     (:func:`logtool.io.vehicle.require_multicopter`).  ``hashes``: each log file's SHA-256
     by its path (``source.logs[].sha256``; the reader of the files gives them,
     :func:`logtool.workflows.identify.identify_logs`: sysid does no file I/O), None
-    when not given.
+    when not given.  ``merge``: logs of different vehicles (``BRD_SERIAL_NUM``, frame, firmware,
+    :func:`logtool.sysid.loops.vehicle_differences`) are merged only with it, else refused.
     """
     check_options(offset, foptd, na, nb, nk, ts_s)
     if not isinstance(logs, (list, tuple)):
@@ -580,6 +586,7 @@ def identify_from_logs(
     loaded = [p if isinstance(p, _data.LogSource) and p.key == (input, output, load_channel)
               else _data.LogSource(one_log(p, boot), input, output, load_channel, hashes.get(str(p.path)))
               for p in logs]
+    _check_one_vehicle([x.log for x in loaded], merge)
     data = _data.build(loaded, input=input, output=output, ts_s=ts_s, t_from=t_from, t_to=t_to, trim=trim,
                        load_channel=load_channel)
     explicit = t_from is not None or t_to is not None
@@ -595,6 +602,10 @@ def identify_from_logs(
     if validate is not None:
         vlog = _data.LogSource(one_log(validate, boot, strict=False), input, output, load_channel,
                                hashes.get(str(validate.path)))
+        diff = vehicle_differences_of(loaded[0].log, vlog.log)
+        if diff:
+            warnings.warn("the validation flight is of another vehicle: " + "; ".join(diff), NumericalWarning,
+                          stacklevel=2)
         # With an explicit t_from/t_to the validation log is used over its whole span;
         # otherwise its own automatic segment is chosen by the same rules.
         if explicit:
@@ -610,6 +621,52 @@ def identify_from_logs(
             "validate": None if validate is None else str(getattr(validate, "path", validate)), "trim": trim,
             "load_channel": load_channel, "boot": boot}
     opts.update(options or {})
+    given = None if not explicit else (-math.inf if t_from is None else t_from, math.inf if t_to is None else t_to)
+    loops = loops_part(loaded[0], data.ts_s, None if validate is None else vlog, given)
     return identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
                     lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=opts,
-                    foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1)
+                    foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1, loops=loops)
+
+
+def vehicle_differences_of(a, b) -> list:
+    """:func:`logtool.sysid.loops.vehicle_differences` of two logs."""
+    from .loops import vehicle_differences
+
+    return vehicle_differences([a, b])
+
+
+def _check_one_vehicle(logs, merge: bool) -> None:
+    """Refuse logs of different vehicles unless ``merge`` (then warn)."""
+    from .loops import vehicle_differences
+
+    diff = vehicle_differences(logs) if len(logs) > 1 else []
+    if diff and not merge:
+        raise ConfigError("the logs are of different vehicles (" + "; ".join(diff) + "): identify each on its "
+                          "own (--each), or give --merge to make one model of them")
+    if diff:
+        warnings.warn("merging logs of different vehicles (--merge): " + "; ".join(diff), NumericalWarning,
+                      stacklevel=3)
+
+
+def airborne_window(src: _data.LogSource, ts_s: float) -> tuple | None:
+    """The longest airborne stretch of ``src`` less its margins (:func:`logtool.sysid.data.candidate_segments`),
+    None when the log has none."""
+    cands = [c for c in src.candidates(ts_s) if c.duration_s > 0]
+    if not cands:
+        return None
+    c = max(cands, key=lambda c: c.duration_s)
+    return (c.t_start_s, c.t_end_s)
+
+
+def loops_part(src: _data.LogSource, ts_s: float, vsrc: _data.LogSource | None = None,
+               given: tuple | None = None) -> dict:
+    """``loops`` and ``preferred_loop`` of the model file (:mod:`logtool.sysid.loops`): over the airborne
+    stretch of each log, or over ``given`` (``--from``/``--to``; then the validation log's whole span)."""
+    from . import loops as _loops
+
+    window = airborne_window(src, ts_s) if given is None else given
+    vwindow = None if vsrc is None else airborne_window(vsrc, ts_s) if given is None else (-math.inf, math.inf)
+    vlog = None if vsrc is None or vwindow is None else vsrc.log
+    results = _loops.identify_loops(src.log, window, vlog, vwindow)
+    return {"loops": [r.to_dict() for r in results], "preferred_loop": _loops.preferred_loop(results)}
+
