@@ -96,7 +96,7 @@ def test_huge_coefficient_lists_are_refused_at_once(tmp_path):
     with pytest.raises(SchemaError, match=f"arx.na = {n}: expected 1..{MAX_ORDER}"):
         load_model(p)
     p = _write_model(tmp_path, _model_doc(b=[0.0] * n), "b.model.json")
-    with pytest.raises(SchemaError, match=f"arx.b has {n} coefficients, expected nb = 2"):
+    with pytest.raises(SchemaError, match=f"arx.b has {n:,} values; expected at most 64"):
         load_model(p)
 
 
@@ -154,8 +154,8 @@ def _results_doc(tmp_path):
 
 
 @pytest.mark.parametrize("change, needle", [
-    ({"flights": ["a.bin", "b.bin"]}, "'flights' is not a list of objects"),   # was: AttributeError
-    ({"inputs": "a string"}, "'inputs' is not a list of objects"),             # was: AttributeError
+    ({"flights": ["a.bin", "b.bin"]}, "flights[0] = 'a.bin': expected an object"),   # was: AttributeError
+    ({"inputs": "a string"}, "inputs = 'a string': expected a list"),                # was: AttributeError
     ({"records": None}, "'records' is not a list of objects"),
     ({"config": []}, "config = []"),
 ])

@@ -65,6 +65,12 @@ NUMBER = _scalar("a finite number", is_finite_number, ("x", True, math.nan, math
 NUMBER_OR_NULL = _scalar("a finite number or null", lambda v: v is None or is_finite_number(v),
                          ("x", True, math.nan, math.inf))
 INTEGER = _scalar("an integer", is_integer, (1.5, "1", True))
+#: the largest magnitude of a measure (a metric of a replay, a time, a load): beyond it a value is no measure
+MAX_MEASURE = 1e15
+#: a finite number within +-MAX_MEASURE, or null (a report's axes and bins are made of these)
+MEASURE_OR_NULL = _scalar(f"a finite number within +-{MAX_MEASURE:g} or null",
+                          lambda v: v is None or (is_finite_number(v) and abs(v) <= MAX_MEASURE),
+                          ("x", True, math.nan, math.inf, -1e308))
 BOOL = _scalar("true or false", lambda v: type(v) is bool, (1, "true"))
 TEXT = _scalar("a string", lambda v: isinstance(v, str), (1, ["x"]))
 
@@ -74,13 +80,20 @@ def choice(values: tuple) -> Kind:
     return _scalar(f"one of {', '.join(values)}", lambda v: isinstance(v, str) and v in values, (1, "unknown"))
 
 
-def list_of(item: Kind, expected: str | None = None) -> Kind:
-    """A JSON list of ``item`` values, kept as a tuple."""
+#: the most values of a list field unless it says fewer (a long flight's time series fits)
+MAX_LIST = 2_000_000
+
+
+def list_of(item: Kind, expected: str | None = None, *, max_len: int = MAX_LIST) -> Kind:
+    """A JSON list of at most ``max_len`` ``item`` values, kept as a tuple (a longer one refused before
+    any of its values is read)."""
     what = expected or f"a list, each {item.expected}"
 
     def read(where, v):
         if not isinstance(v, list):
             _refuse(where, v, what)
+        if len(v) > max_len:
+            raise SchemaError(f"{where} has {len(v):,} values; expected at most {max_len:,}")
         return tuple(item.read(f"{where}[{i}]", x) for i, x in enumerate(v))
 
     bad = ("x", *([b] for b in item.bad))
@@ -238,5 +251,5 @@ def bounded(low: int, high: int) -> Callable[[str, Any], None]:
     return check
 
 
-__all__ = ["Kind", "Section", "NUMBER", "NUMBER_OR_NULL", "INTEGER", "BOOL", "TEXT", "OBJECT", "choice", "list_of",
+__all__ = ["Kind", "Section", "NUMBER", "NUMBER_OR_NULL", "MEASURE_OR_NULL", "MAX_MEASURE", "MAX_LIST", "INTEGER", "BOOL", "TEXT", "OBJECT", "choice", "list_of",
            "pair", "mapping", "section", "req", "opt", "keyed", "positive", "non_negative", "bounded"]

@@ -82,6 +82,9 @@ def _no_own_ts(where: str, sec: Section, why: str) -> None:
         raise SchemaError(f"{where} holds its own 'ts_s'; expected the file's one top-level ts_s{why}")
 
 
+#: the most coefficients of a polynomial (the orders are at most MAX_ORDER; a longer list is refused unread)
+MAX_COEFFICIENTS = 64
+_COEFFS = list_of(NUMBER, max_len=MAX_COEFFICIENTS)
 _NUMS = list_of(NUMBER)
 _NUMS_OR_NULL = list_of(NUMBER_OR_NULL)
 _TEXTS = list_of(TEXT)
@@ -104,8 +107,8 @@ class ArxSection(Section):
     na: int = req(INTEGER, check=bounded(1, MAX_ORDER))
     nb: int = req(INTEGER, check=bounded(1, MAX_ORDER))
     nk: int = req(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
-    a: tuple = req(_NUMS)
-    b: tuple = req(_NUMS)
+    a: tuple = req(_COEFFS)
+    b: tuple = req(_COEFFS)
     offset: float | None = opt(NUMBER_OR_NULL)
     stable: bool | None = opt(BOOL)
     dc_gain: float | None = opt(NUMBER_OR_NULL)

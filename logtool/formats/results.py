@@ -18,7 +18,8 @@ from typing import ClassVar
 from .._jsonio import to_jsonable, write_json
 from ..errors import SchemaError
 from ._fields import read_document, body, check_version, obj
-from ._sections import BOOL, INTEGER, NUMBER_OR_NULL, TEXT, Section, choice, keyed, opt, req
+from ._sections import (BOOL, INTEGER, MAX_MEASURE, MEASURE_OR_NULL, OBJECT, TEXT, Section, choice, keyed,
+                        list_of, opt, req, section)
 from .model import VERDICTS
 
 SCHEMA = "logtool.results"
@@ -27,7 +28,7 @@ MIGRATES_FROM: tuple = ()
 #: where a record comes from: a flight's score or a replay
 SOURCES = ("flight", "replay")
 
-_N = NUMBER_OR_NULL
+_N = MEASURE_OR_NULL
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -100,8 +101,11 @@ class ReplayRecord(Section):
 
     @classmethod
     def make(cls, **values) -> "ReplayRecord":
-        """A record of ``values`` (numpy scalars, NaN and infinities as the file holds them: null), checked."""
-        return cls.from_dict(to_jsonable(values), "record")
+        """A record of ``values`` (numpy scalars, NaN, infinities and numbers beyond +-:data:`MAX_MEASURE`, a
+        diverged replay's, as the file holds them: null), checked."""
+        values = to_jsonable(values)
+        big = {k for k, v in values.items() if type(v) is float and abs(v) > MAX_MEASURE}
+        return cls.from_dict({k: None if k in big else v for k, v in values.items()}, "record")
 
     def with_labels(self, **labels) -> "ReplayRecord":
         """The record with keys it does not declare added (kept as written, e.g. ``reproduce``'s ``baseline``)."""
@@ -135,8 +139,74 @@ _FIELD_OF = {key: f.name for key, f, *_ in keyed(ReplayRecord)}
 #: the columns of a record, in the results file and its CSV (:class:`ReplayRecord`'s keys)
 RECORD_KEYS = tuple(_FIELD_OF)
 #: record fields that are numbers (or null: not computed)
-RECORD_NUMBERS = tuple(key for key, _, kind, *_ in keyed(ReplayRecord) if kind is NUMBER_OR_NULL)
-_PARTS = ("inputs", "config", "records", "flights", "traces", "skipped", "failed")
+RECORD_NUMBERS = tuple(key for key, _, kind, *_ in keyed(ReplayRecord) if kind is _N)
+_PARTS = ("inputs", "config", "records", "flights", "traces", "skipped", "failed", "assumptions")
+_SERIES = list_of(_N)
+
+
+@dataclass(frozen=True)
+class ReleaseEvent(Section):
+    """A load release found in a flight's log: when (``t_s``), from what, the PWM either side, the altitude."""
+
+    t_s: float | None = opt(_N)
+    source: str | None = opt(TEXT)
+    pwm_before: float | None = opt(_N)
+    pwm_after: float | None = opt(_N)
+    altitude_m: float | None = opt(_N)
+
+
+def _a_path(where: str, v: str) -> None:
+    if not v:
+        raise SchemaError(f"{where} = {v!r}: expected the path of the flight's log")
+
+
+@dataclass(frozen=True)
+class FlightEntry(Section):
+    """One flight log scored (``flights``): its path and hash, firmware, duration, labels and releases."""
+
+    KEYS_OF: ClassVar[str] = "the flight's log"
+
+    log: str = req(TEXT, check=_a_path)
+    sha256: str | None = opt(TEXT)
+    firmware: str | None = opt(TEXT)
+    duration_s: float | None = opt(_N)
+    controller: str | None = opt(TEXT)
+    load_kg: float | None = opt(_N)
+    release_events: tuple = opt(list_of(section(ReleaseEvent)), ())
+
+
+@dataclass(frozen=True)
+class Trace(Section):
+    """One replay's signals, decimated for the report's figures (``traces``): a number or null per sample."""
+
+    log: str | None = opt(TEXT)
+    controller: str | None = opt(TEXT)
+    scenario: str | None = opt(TEXT)
+    load_kg: float | None = opt(_N)
+    plant: str | None = opt(TEXT)
+    t_s: tuple | None = opt(_SERIES)
+    reference_m: tuple | None = opt(_SERIES)
+    output_m: tuple | None = opt(_SERIES)
+    command_m: tuple | None = opt(_SERIES)
+    k: tuple | None = opt(_SERIES)
+    a1_hat: tuple | None = opt(_SERIES)
+
+
+@dataclass(frozen=True)
+class InputEntry(Section):
+    """One input of the evaluation (``inputs``): its ``path`` (a plant's name), ``sha256`` and ``kind``."""
+
+    KEYS_OF: ClassVar[str] = "a file path"
+
+    path: str = req(TEXT)
+    sha256: str | None = opt(TEXT)
+    kind: str | None = opt(TEXT)
+
+
+#: each part of the file but ``records``: its kind (lists of sections, of strings; the configuration)
+_PART_KINDS = {"flights": list_of(section(FlightEntry)), "traces": list_of(section(Trace)),
+               "inputs": list_of(section(InputEntry)), "config": OBJECT, "skipped": list_of(TEXT),
+               "failed": list_of(TEXT), "assumptions": list_of(TEXT)}
 
 
 def _records(d: dict) -> tuple:
@@ -157,47 +227,53 @@ class ResultsFile:
     config: dict = field(default_factory=dict)
     skipped: tuple = ()
     failed: tuple = ()
+    assumptions: tuple | None = None  #: None: the file has none (an older evaluate's)
     sections: dict = field(default_factory=dict, compare=False)
 
     def to_dict(self) -> dict:
-        d = {k: list(getattr(self, k)) if k != "config" else dict(self.config) for k in _PARTS}
-        d["records"] = [r.to_dict() for r in self.records]
+        d = {}
+        for k in _PARTS:
+            v = getattr(self, k)
+            if k == "config":
+                d[k] = dict(v)
+            elif v is None:
+                continue
+            else:
+                d[k] = [x.to_dict() if isinstance(x, Section) else x for x in v]
         return to_jsonable({**self.sections, **d})
 
     @classmethod
+    def of(cls, doc: dict) -> "ResultsFile":
+        """The file of the document ``logtool evaluate`` made (numpy values, NaN as null), checked."""
+        return cls.from_dict(to_jsonable(doc))
+
+    @classmethod
     def from_dict(cls, d: dict) -> "ResultsFile":
-        """Refuse a document whose required parts are missing or mistyped (:class:`SchemaError` naming them).
+        """Refuse a document whose parts are missing or mistyped (:class:`SchemaError` naming the field).
 
         Required: ``records`` and ``flights`` (not both empty: a results file
         is about at least one log, or replays of the seed plants); each
         record's ``source`` (``flight`` or ``replay``), ``scenario`` and
-        ``controller``; each flight's ``log``; each input's ``path``.
+        ``controller``; each flight's ``log``; each input's ``path``.  Every
+        part is typed field by field (:class:`FlightEntry`, :class:`Trace`,
+        :class:`InputEntry`; ``skipped``, ``failed``, ``assumptions``: lists of strings).
         """
         obj("results file", d, "a JSON object")
         d = body(d)
         for key in ("records", "flights"):
             if key not in d:
                 raise SchemaError(f"results file has no {key!r}; expected the results of logtool evaluate")
-        for key in ("records", "flights", "traces", "inputs"):
-            value = d.get(key, [])
-            if not isinstance(value, list) or not all(isinstance(x, (dict, ReplayRecord)) for x in value):
-                raise SchemaError(f"{key!r} is not a list of objects, expected the results of logtool evaluate")
+        value = d["records"]
+        if not isinstance(value, list) or not all(isinstance(x, (dict, ReplayRecord)) for x in value):
+            raise SchemaError("'records' is not a list of objects, expected the results of logtool evaluate")
         if not d["flights"] and not d["records"]:
             raise SchemaError("results file has no flights and no replays (its 'flights' and 'records' lists are "
                               "empty); expected the results of logtool evaluate")
-        for i, f in enumerate(d["flights"]):
-            if not isinstance(f.get("log"), str) or not f["log"]:
-                raise SchemaError(f"flights[{i}].log = {f.get('log')!r}: expected the path of the flight's log")
-        for i, item in enumerate(d.get("inputs", [])):
-            if not isinstance(item.get("path"), str):
-                raise SchemaError(f"inputs[{i}].path = {item.get('path')!r}: expected a file path")
-        obj("config", d.get("config", {}), "an object")
-        for key in ("skipped", "failed"):
-            if not isinstance(d.get(key, []), list):
-                raise SchemaError(f"{key} = {d.get(key)!r}: expected a list")
+        parts = {k: kind.read(k, d[k]) for k, kind in _PART_KINDS.items() if k in d}
         rest = {k: v for k, v in d.items() if k not in _PARTS}
-        return cls(_records(d), tuple(d["flights"]), tuple(d.get("traces", [])), tuple(d.get("inputs", [])),
-                   dict(d.get("config", {})), tuple(d.get("skipped", [])), tuple(d.get("failed", [])), rest)
+        return cls(_records(d), parts["flights"], parts.get("traces", ()), parts.get("inputs", ()),
+                   dict(parts.get("config", {})), parts.get("skipped", ()), parts.get("failed", ()),
+                   parts.get("assumptions"), rest)
 
 
 def results_file_from_document(doc: dict) -> ResultsFile:
@@ -215,5 +291,5 @@ def write_results_file(results: ResultsFile, path: str | Path) -> Path:
     return write_json(path, results.to_dict(), SCHEMA, VERSION)
 
 
-__all__ = ["SCHEMA", "VERSION", "SOURCES", "ReplayRecord", "RECORD_KEYS", "RECORD_NUMBERS", "ResultsFile", "results_file_from_document",
+__all__ = ["SCHEMA", "VERSION", "SOURCES", "ReplayRecord", "ReleaseEvent", "FlightEntry", "Trace", "InputEntry", "RECORD_KEYS", "RECORD_NUMBERS", "ResultsFile", "results_file_from_document",
            "read_results_file", "write_results_file"]

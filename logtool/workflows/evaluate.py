@@ -314,5 +314,5 @@ def write_results(doc: dict, out_dir: str | os.PathLike) -> tuple[Path, Path]:
             w.writeheader()
             for r in doc["records"]:
                 w.writerow({k: ("" if to_jsonable(r.get(k)) is None else to_jsonable(r.get(k))) for k in columns})
-        write_results_file(ResultsFile.from_dict(doc), jpath)
+        write_results_file(ResultsFile.of(doc), jpath)
     return jpath, cpath
