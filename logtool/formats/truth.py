@@ -19,10 +19,27 @@ from .._jsonio import to_jsonable, write_json
 from ..errors import SchemaError
 from ..numbers import sample_time
 from ._fields import document_of, read_document, body, check_version, finite, need, obj, text
+from ._sections import MAX_MEASURE, OBJECT
 
 SCHEMA = "logtool.truth"
 VERSION = 1
 MIGRATES_FROM: tuple = ()
+#: the heaviest load a sidecar may declare (kg): a quadrotor's payload, with a wide margin
+MAX_LOAD_KG = 1000.0
+
+
+def _load(v) -> float:
+    load = finite("load_kg", v)
+    if not 0 <= load <= MAX_LOAD_KG:
+        raise SchemaError(f"load_kg = {load!r}: expected a load in kg, 0..{MAX_LOAD_KG:g}")
+    return load
+
+
+def _measure(key: str, v) -> float | None:
+    x = finite(key, v, null_ok=True)
+    if x is not None and abs(x) > MAX_MEASURE:
+        raise SchemaError(f"{key} = {x!r}: expected a finite number within +-{MAX_MEASURE:g}")
+    return x
 
 
 @dataclass(frozen=True)
@@ -40,7 +57,7 @@ class TruthController:
     def from_dict(cls, d) -> "TruthController":
         obj("controller", d, "an object with name, params and ts_s")
         name = text("controller.name", need(d, "name", "controller", "name, params and ts_s"))
-        params = obj("controller.params", need(d, "params", "controller", "name, params and ts_s"), "an object")
+        params = OBJECT.read("controller.params", need(d, "params", "controller", "name, params and ts_s"))
         ts = sample_time(need(d, "ts_s", "controller", "name, params and ts_s"), "controller.ts_s",
                          error=SchemaError, sep=" = ", parse=False)
         return cls(name, dict(params), ts)
@@ -89,14 +106,16 @@ class TruthFile:
         """Required: ``load_kg``, ``controller`` (name, params, ts_s), ``config``; each missing one named."""
         obj("sidecar", d, "a JSON object")
         d = body(d)
-        load = finite("load_kg", need(d, "load_kg", "sidecar", "the load carried, load_kg (kg)"))
+        load = _load(need(d, "load_kg", "sidecar", "the load carried, load_kg (kg)"))
         ctrl = TruthController.from_dict(need(d, "controller", "sidecar", "the controller that flew"))
-        cfg = obj("config", need(d, "config", "sidecar", "the simulator's configuration"), "an object")
-        opt = {k: finite(k, d.get(k), null_ok=True) for k in ("release_t_s", "load_leaves_t_s", "reference_m")}
+        cfg = OBJECT.read("config", need(d, "config", "sidecar", "the simulator's configuration"))
+        opt = {k: _measure(k, d.get(k)) for k in ("release_t_s", "load_leaves_t_s", "reference_m")}
         tm = d.get("truth_model")
         if tm is not None:
             obj("truth_model", tm, "an object with before_release and after_release")
+            OBJECT.read("truth_model", tm)
         rest = {k: v for k, v in d.items() if k not in _TYPED}
+        OBJECT.read("sidecar", rest)  # the keys carried as written: plain JSON, no NaN
         return cls(load, ctrl, dict(cfg), text("log", d.get("log"), null_ok=True), opt["release_t_s"],
                    opt["load_leaves_t_s"], opt["reference_m"], tm, rest)
 
@@ -127,5 +146,5 @@ def write_truth_file(truth: TruthFile, path: str | Path) -> Path:
     return write_json(path, truth.to_dict(), SCHEMA, VERSION)
 
 
-__all__ = ["SCHEMA", "VERSION", "TruthController", "TruthFile", "truth_file_from_document", "truth_file_of", "read_truth_file",
+__all__ = ["SCHEMA", "VERSION", "MAX_LOAD_KG", "TruthController", "TruthFile", "truth_file_from_document", "truth_file_of", "read_truth_file",
            "write_truth_file"]

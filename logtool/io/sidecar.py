@@ -2,8 +2,10 @@
 
 What the replay and the flight scores take from it: the labels
 (``controller``, ``load_kg``), the PID gains that flew the log, the
-vehicle's mass.  An absent or unreadable sidecar is no sidecar (None or an
-empty dict): the labels are then ``unknown``, never a guess.  A sidecar that
+vehicle's mass.  An absent sidecar is no sidecar (None or an empty dict):
+the labels are then ``unknown``, never a guess; one that is there but
+damaged (empty, truncated, not JSON, over the readers' bounds) is refused,
+naming the file, so that a flight's labels are never lost in silence.  A sidecar that
 declares the simulator's schema (``logtool.truth``) is read through
 :mod:`logtool.formats.truth`: one that lacks a required key is refused
 (:class:`~logtool.errors.SchemaError` naming the file and the key); one
@@ -12,12 +14,12 @@ without a schema header (another tool's) is searched for the labels.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 from ..formats.truth import SCHEMA as TRUTH_SCHEMA
-from ..formats.truth import truth_file_of
+from ..formats._fields import load_bounded
+from ..formats.truth import MAX_LOAD_KG, truth_file_of
 
 
 def sidecar_path(path) -> Path | None:
@@ -30,14 +32,12 @@ def sidecar_path(path) -> Path | None:
 
 
 def read_sidecar(path) -> dict | None:
-    """The sidecar document of the log ``path`` (None when absent, unreadable or not an object)."""
+    """The sidecar document of the log ``path`` (None when absent or not an object; a damaged one refused,
+    :func:`logtool.formats._fields.load_bounded`)."""
     sc = sidecar_path(path)
     if sc is None:
         return None
-    try:
-        doc = json.loads(sc.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
+    doc = load_bounded(sc, "a sidecar: a JSON object of the flight's labels")
     if not isinstance(doc, dict):
         return None
     if doc.get("schema") == TRUTH_SCHEMA:
@@ -74,7 +74,7 @@ def sidecar_labels(path) -> dict:
     if isinstance(ctrl, str):
         out["controller"] = ctrl
     load = _find_key(doc, ("load_kg",))
-    if isinstance(load, (int, float)) and not isinstance(load, bool):
+    if isinstance(load, (int, float)) and not isinstance(load, bool) and 0 <= load <= MAX_LOAD_KG:
         out["load_kg"] = float(load)
     return out
 
