@@ -9,7 +9,8 @@ a NaN or infinity where a finite number is needed, are each one
 :class:`~logtool.errors.SchemaError` naming the key (``rls.a1[3] = nan:
 expected a finite number``); never another exception.  Keys the section
 does not know are kept as written (``extra``), so a newer logtool's file
-round-trips; an optional key written as null is written back as null.
+round-trips (they hold no NaN or infinity either); an optional key written as
+null is written back as null.
 
 :meth:`Kind.bad` gives values each kind refuses, so that a test can try
 every field of every section (tests/test_formats.py).
@@ -210,6 +211,9 @@ class Section:
                 f.metadata["check"](f"{prefix}{key}", values[f.name])
         names = {key for key, *_ in declared}
         extra = {k: v for k, v in d.items() if k not in names}
+        for k, v in extra.items():  # carried as written, but never a NaN or an infinity
+            if not _plain(v):
+                _refuse(f"{prefix}{k}", v, "plain JSON (no NaN or infinities)")
         obj = cls(**values, extra=extra, nulls=frozenset(nulls), order=tuple(d))
         obj.validate(where)
         return obj

@@ -22,7 +22,6 @@ Choices where the seed leaves room:
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +34,7 @@ from ..errors import LogFormatError, LogtoolError, SchemaError
 from ..formats import model as model_format
 from ..formats import reproduce as reproduce_format
 from ..formats import results as results_format
+from ..formats._fields import load_bounded
 from ..formats.reproduce import read_reproduce_file
 from ..formats.kinds import views_of
 from ..numbers import finite_or_none
@@ -106,13 +106,7 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
     files = [p for raw in paths for p in _resolve(Path(raw))]
     for path in files:
         input_file(path, "a results or model file")  # missing, a FIFO, a device: one line, no block
-        try:
-            peek = json.loads(path.read_text(encoding="utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError):
-            raise SchemaError(f"{path}: not a JSON file, expected a logtool.results or "
-                              "logtool.model file") from None
-        except OSError as exc:
-            raise LogFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        peek = load_bounded(path, "a logtool.results or logtool.model file")  # size, depth bounded
         schema = peek.get("schema") if isinstance(peek, dict) else None
         if schema == results_format.SCHEMA:
             doc = read_results_file(path).to_dict()
