@@ -212,11 +212,16 @@ class Section:
         names = {key for key, *_ in declared}
         extra = {k: v for k, v in d.items() if k not in names}
         for k, v in extra.items():  # carried as written, but never a NaN or an infinity
-            if not _plain(v):
+            if cls.carried(k) and not _plain(v):
                 _refuse(f"{prefix}{k}", v, "plain JSON (no NaN or infinities)")
         obj = cls(**values, extra=extra, nulls=frozenset(nulls), order=tuple(d))
         obj.validate(where)
         return obj
+
+    @classmethod
+    def carried(cls, key: str) -> bool:
+        """Whether an undeclared ``key`` is carried as written (else a subclass types it after reading)."""
+        return True
 
     def validate(self, where: str) -> None:
         """Rules across fields (a subclass's); refusals are :class:`SchemaError` naming ``where``."""

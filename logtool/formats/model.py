@@ -627,6 +627,10 @@ class ModelFile(Section):
         return to_jsonable(d)
 
     @classmethod
+    def carried(cls, key: str) -> bool:
+        return key not in EXTRA_SECTIONS  # a registered kind's section is typed after reading
+
+    @classmethod
     def from_dict(cls, d: dict, where: str = "model file") -> "ModelFile":
         """A version-2 document (header optional); every refusal is a :class:`SchemaError` naming the key.
 
