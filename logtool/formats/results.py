@@ -271,7 +271,10 @@ class ResultsFile:
                               "empty); expected the results of logtool evaluate")
         parts = {k: kind.read(k, d[k]) for k, kind in _PART_KINDS.items() if k in d}
         rest = {k: v for k, v in d.items() if k not in _PARTS}
-        OBJECT.read("results file", rest)  # the keys carried as written (logtool_version, command): no NaN
+        for key, kind in (("logtool_version", TEXT), ("command", list_of(TEXT))):
+            if rest.get(key) is not None:
+                kind.read(key, rest[key])
+        OBJECT.read("results file", rest)  # the keys carried as written: no NaN
         return cls(_records(d), parts["flights"], parts.get("traces", ()), parts.get("inputs", ()),
                    dict(parts.get("config", {})), parts.get("skipped", ()), parts.get("failed", ()),
                    parts.get("assumptions"), rest)
