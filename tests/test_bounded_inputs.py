@@ -15,8 +15,8 @@ import copy
 import json
 import math
 import pathlib
+import re
 import time
-from pathlib import Path
 
 import pytest
 from typer.testing import CliRunner
@@ -203,7 +203,7 @@ def test_schema_version_is_an_integer(documents, fmt, version, tmp_path):
 def test_sidecar_load_is_a_load(documents, load, needle, tmp_path):
     p = tmp_path / "f.truth.json"
     p.write_text(json.dumps({**documents["truth"], "load_kg": load}))
-    with pytest.raises(SchemaError, match=needle):
+    with pytest.raises(SchemaError, match=re.escape(needle)):
         T.read_truth_file(p)
 
 
@@ -296,7 +296,7 @@ def _one_error(r, *needles):
     (("flights", 0, "release_events"), "wrong type", "release_events = 'x'"),
     (("records", 0, "max_error_m"), "huge", "max_error_m = -1e+308"),
     (("records", 0, "max_error_m"), "nan", "max_error_m = nan"),
-    (("traces", 0, "t_s"), "nested", "nested 1000 deep"),
+    (("traces", 0, "t_s"), "nested", "deep; at most 64 levels"),
     (("flights", 0, "duration_s"), "huge int", "5000 digits"),
     (("flights", 0, "log"), "missing", "has no 'log'"),
     (("schema_version",), "nan", "schema version nan"),
@@ -311,9 +311,9 @@ def test_report_refuses_mutated_results_with_one_line(documents, path, mutation,
 
 @pytest.mark.parametrize("path, mutation, needle", [
     (("rls",), "wrong type", "rls = 'x'"),
-    (("validation_data",), "nested", "nested 1000 deep"),
+    (("validation_data",), "nested", "deep; at most 64 levels"),
     (("residuals", "autocorrelation", "lags", 0), "huge int", "5000 digits"),
-    (("source", "logs", 0, "path"), "wrong type", "source.logs[0].path = 'x'"),
+    (("source", "logs", 0, "path"), "wrong type", "source.logs[0].path = 1: expected a string"),
     (("arx", "b", 0), "nan", "arx.b[0] = nan"),
     (("verdict_reasons", 0), "wrong type", "verdict_reasons[0] = 1"),
     (("schema_version",), "wrong type", "schema version 'x'"),
