@@ -16,6 +16,7 @@ import json
 import math
 import pathlib
 import re
+import shutil
 import time
 
 import pytest
@@ -214,6 +215,14 @@ def test_a_damaged_sidecar_is_refused_naming_it(text, tmp_path):
     (tmp_path / "f.truth.json").write_text(text)
     with pytest.raises(SchemaError, match="f.truth.json"):
         read_sidecar(tmp_path / "f.bin")
+
+
+def test_evaluate_names_a_truncated_sidecar(tmp_path):
+    """The flight is not scored with its labels lost in silence: one line naming the sidecar, exit 1."""
+    shutil.copy(LOG, tmp_path / "f.bin")
+    (tmp_path / "f.truth.json").write_text('{"schema": "logtool.truth", "schema_ver')
+    r = runner.invoke(app, ["evaluate", str(tmp_path / "f.bin"), "--out", str(tmp_path / "out")])
+    _one_error(r, str(tmp_path / "f.truth.json"), "not a JSON file")
 
 
 # --------------------------------------------------------------------------- bounds before parsing
