@@ -102,6 +102,11 @@ class TruthFile:
         return to_jsonable({**d, **rest})
 
     @classmethod
+    def of(cls, d: dict) -> "TruthFile":
+        """The sidecar of the simulator's dictionary ``d`` (numpy values, tuples; NaN as null), checked."""
+        return cls.from_dict(to_jsonable(d))
+
+    @classmethod
     def from_dict(cls, d: dict) -> "TruthFile":
         """Required: ``load_kg``, ``controller`` (name, params, ts_s), ``config``; each missing one named."""
         obj("sidecar", d, "a JSON object")

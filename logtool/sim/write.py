@@ -94,7 +94,7 @@ def write_flight(flight: SimulatedFlight, path: str | os.PathLike) -> tuple[Path
     if path.is_dir():
         raise OutputError(f"cannot write {path}: it is a directory")
     writer = build_log(flight)
-    payload = TruthFile.from_dict(truth_dict(flight, path.name))
+    payload = TruthFile.of(truth_dict(flight, path.name))
     with atomic_path(path) as tmp:
         writer.save(tmp)
         write_truth_file(payload, truth_path)
