@@ -16,7 +16,6 @@ import json
 import math
 import pathlib
 import re
-import shutil
 import time
 
 import pytest
@@ -24,7 +23,7 @@ from typer.testing import CliRunner
 
 from conftest import SAMPLE_LOGS
 from logtool.cli import app
-from logtool.errors import LogtoolError, SchemaError
+from logtool.errors import LogtoolError, LogtoolWarning, SchemaError
 from logtool.formats import _fields as F
 from logtool.formats import model as M
 from logtool.formats import reproduce as P
@@ -110,7 +109,7 @@ def _mutant(doc: dict, path: tuple, mutation: str) -> bytes:
 def _read(fmt: str, raw: bytes):
     """What the file reader does with the text ``raw``, without the disk: bounds, parse, check, type."""
     F.check_structure(raw)
-    doc = json.loads(raw.decode(), parse_int=F._int_literal, parse_constant=F._constant)
+    doc = json.loads(raw.decode(), parse_int=F.int_literal, parse_constant=F._constant)
     return DOCUMENT_READERS[fmt](doc)
 
 
@@ -208,21 +207,14 @@ def test_sidecar_load_is_a_load(documents, load, needle, tmp_path):
         T.read_truth_file(p)
 
 
-@pytest.mark.parametrize("text", ["", '{"schema": "logtool.truth", "schema_ver', "[" * 5000])
-def test_a_damaged_sidecar_is_refused_naming_it(text, tmp_path):
-    """An empty or truncated sidecar was ignored without a word (the flight's labels lost): now named."""
+@pytest.mark.parametrize("text, needle", [("[" * 5000, "nested 5000 deep"), ("[" + "0," * 2_000_001 + "0]", "2,000,002"),
+                                          ('{"load_kg": ' + "9" * 5000 + "}", "5000 digits")])
+def test_a_sidecar_over_the_bounds_is_no_sidecar_with_a_warning(text, needle, tmp_path):
+    """As a damaged sidecar (tests/test_output_safety.py): no labels, a warning naming the file and the bound."""
     (tmp_path / "f.bin").write_bytes(b"")
     (tmp_path / "f.truth.json").write_text(text)
-    with pytest.raises(SchemaError, match="f.truth.json"):
-        read_sidecar(tmp_path / "f.bin")
-
-
-def test_evaluate_names_a_truncated_sidecar(tmp_path):
-    """The flight is not scored with its labels lost in silence: one line naming the sidecar, exit 1."""
-    shutil.copy(LOG, tmp_path / "f.bin")
-    (tmp_path / "f.truth.json").write_text('{"schema": "logtool.truth", "schema_ver')
-    r = runner.invoke(app, ["evaluate", str(tmp_path / "f.bin"), "--out", str(tmp_path / "out")])
-    _one_error(r, str(tmp_path / "f.truth.json"), "not a JSON file")
+    with pytest.warns(LogtoolWarning, match=needle):
+        assert read_sidecar(tmp_path / "f.bin") is None
 
 
 # --------------------------------------------------------------------------- bounds before parsing

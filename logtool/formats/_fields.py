@@ -83,7 +83,8 @@ _STRING = re.compile(rb'"[^"\\]*(?:\\.[^"\\]*)*"')
 _NOT_STRUCTURE = bytes(c for c in range(256) if c not in b"[]{},")
 
 
-def _int_literal(s: str) -> int:
+def int_literal(s: str) -> int:
+    """An integer literal of at most :data:`MAX_INT_DIGITS` digits (json's ``parse_int``)."""
     digits = len(s.lstrip("-"))
     if digits > MAX_INT_DIGITS:
         raise SchemaError(f"an integer of {digits} digits; at most {MAX_INT_DIGITS} are read")
@@ -139,7 +140,7 @@ def load_bounded(path, expected: str) -> Any:
         raise LogFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
     try:
         check_structure(raw)
-        return json.loads(raw.decode("utf-8"), parse_int=_int_literal, parse_constant=_constant)
+        return json.loads(raw.decode("utf-8"), parse_int=int_literal, parse_constant=_constant)
     except SchemaError as exc:
         raise SchemaError(f"{path}: {exc}; expected {expected}") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:

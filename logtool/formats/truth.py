@@ -24,22 +24,23 @@ from ._sections import MAX_MEASURE, OBJECT
 SCHEMA = "logtool.truth"
 VERSION = 1
 MIGRATES_FROM: tuple = ()
-#: the heaviest load a sidecar may declare (kg): a quadrotor's payload, with a wide margin
-MAX_LOAD_KG = 1000.0
-
-
-def _load(v) -> float:
-    load = finite("load_kg", v)
-    if not 0 <= load <= MAX_LOAD_KG:
-        raise SchemaError(f"load_kg = {load!r}: expected a load in kg, 0..{MAX_LOAD_KG:g}")
-    return load
-
-
 def _measure(key: str, v) -> float | None:
     x = finite(key, v, null_ok=True)
     if x is not None and abs(x) > MAX_MEASURE:
         raise SchemaError(f"{key} = {x!r}: expected a finite number within +-{MAX_MEASURE:g}")
     return x
+
+#: The largest payload a sidecar may label (kg): the seed's loads are 0.3 and 0.4 kg, and no
+#: delivery quadrotor lifts a tonne; a larger value is a damaged file, not a load.
+MAX_LOAD_KG = 1000.0
+
+
+def load_mass_kg(where: str, v) -> float:
+    """``v`` as a payload mass: a finite number of kg in ``0..MAX_LOAD_KG``, else a :class:`SchemaError`."""
+    load = finite(where, v)
+    if not 0.0 <= load <= MAX_LOAD_KG:
+        raise SchemaError(f"{where} = {v!r}: expected a load mass 0..{MAX_LOAD_KG:g} kg")
+    return load
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,7 @@ class TruthFile:
         """Required: ``load_kg``, ``controller`` (name, params, ts_s), ``config``; each missing one named."""
         obj("sidecar", d, "a JSON object")
         d = body(d)
-        load = _load(need(d, "load_kg", "sidecar", "the load carried, load_kg (kg)"))
+        load = load_mass_kg("load_kg", need(d, "load_kg", "sidecar", "the load carried, load_kg (kg)"))
         ctrl = TruthController.from_dict(need(d, "controller", "sidecar", "the controller that flew"))
         cfg = OBJECT.read("config", need(d, "config", "sidecar", "the simulator's configuration"))
         opt = {k: _measure(k, d.get(k)) for k in ("release_t_s", "load_leaves_t_s", "reference_m")}

@@ -2,10 +2,12 @@
 
 What the replay and the flight scores take from it: the labels
 (``controller``, ``load_kg``), the PID gains that flew the log, the
-vehicle's mass.  An absent sidecar is no sidecar (None or an empty dict):
-the labels are then ``unknown``, never a guess; one that is there but
-damaged (empty, truncated, not JSON, over the readers' bounds) is refused,
-naming the file, so that a flight's labels are never lost in silence.  A sidecar that
+vehicle's mass.  An absent sidecar is no sidecar (None or an empty dict): the
+labels are then ``unknown``, never a guess.  A sidecar that is there but
+cannot be read (empty, truncated, not JSON, not an object) is no sidecar too,
+with a :class:`~logtool.errors.LogtoolWarning` naming it: the flight's labels
+are lost, and the user is told.  A ``load_kg`` that is not a mass (negative,
+over :data:`~logtool.formats.truth.MAX_LOAD_KG`, not finite) is refused.  A sidecar that
 declares the simulator's schema (``logtool.truth``) is read through
 :mod:`logtool.formats.truth`: one that lacks a required key is refused
 (:class:`~logtool.errors.SchemaError` naming the file and the key); one
@@ -14,12 +16,18 @@ without a schema header (another tool's) is searched for the labels.
 
 from __future__ import annotations
 
+import json
 import math
+import warnings
 from pathlib import Path
 
+from ..errors import LogtoolWarning, SchemaError
+from ..formats._fields import check_structure, int_literal
 from ..formats.truth import SCHEMA as TRUTH_SCHEMA
-from ..formats._fields import load_bounded
-from ..formats.truth import MAX_LOAD_KG, truth_file_of
+from ..formats.truth import load_mass_kg, truth_file_of
+
+#: A sidecar holds a flight's labels and configuration: a few kB.  A larger file is not one.
+MAX_SIDECAR_BYTES = 16 << 20
 
 
 def sidecar_path(path) -> Path | None:
@@ -32,16 +40,52 @@ def sidecar_path(path) -> Path | None:
 
 
 def read_sidecar(path) -> dict | None:
-    """The sidecar document of the log ``path`` (None when absent or not an object; a damaged one refused,
-    :func:`logtool.formats._fields.load_bounded`)."""
+    """The sidecar document of the log ``path`` (None when absent, unreadable or not an object)."""
     sc = sidecar_path(path)
     if sc is None:
         return None
-    doc = load_bounded(sc, "a sidecar: a JSON object of the flight's labels")
-    if not isinstance(doc, dict):
+    doc = _parse(sc)
+    if doc is None:
         return None
     if doc.get("schema") == TRUTH_SCHEMA:
         return truth_file_of(sc, doc).to_dict()
+    return doc
+
+
+def _lost(sc: Path, why: str) -> None:
+    warnings.warn(f"{sc}: sidecar {why}; its labels (controller, load_kg) are not used", LogtoolWarning,
+                  stacklevel=4)
+
+
+def _parse(sc: Path) -> dict | None:
+    """The JSON object in the sidecar ``sc``, or None with a warning naming it and why."""
+    try:
+        size = sc.stat().st_size
+        if size > MAX_SIDECAR_BYTES:
+            _lost(sc, f"is {size} bytes, over {MAX_SIDECAR_BYTES} (not a sidecar)")
+            return None
+        text = sc.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        _lost(sc, f"cannot be read ({getattr(exc, 'strerror', None) or exc})")
+        return None
+    if not text.strip():
+        _lost(sc, "is empty")
+        return None
+    try:
+        check_structure(text.encode("utf-8"))  # the readers' bounds: depth, array lengths
+        doc = json.loads(text, parse_int=int_literal)
+    except SchemaError as exc:
+        _lost(sc, f"is over the readers' bounds ({exc})")
+        return None
+    except RecursionError:
+        _lost(sc, "is nested too deeply")
+        return None
+    except ValueError as exc:
+        _lost(sc, f"is not valid JSON (truncated? {exc})")
+        return None
+    if not isinstance(doc, dict):
+        _lost(sc, f"holds a JSON {type(doc).__name__}, expected an object")
+        return None
     return doc
 
 
@@ -74,8 +118,11 @@ def sidecar_labels(path) -> dict:
     if isinstance(ctrl, str):
         out["controller"] = ctrl
     load = _find_key(doc, ("load_kg",))
-    if isinstance(load, (int, float)) and not isinstance(load, bool) and 0 <= load <= MAX_LOAD_KG:
-        out["load_kg"] = float(load)
+    if load is not None:
+        try:
+            out["load_kg"] = load_mass_kg("load_kg", load)
+        except SchemaError as exc:
+            raise SchemaError(f"{sidecar_path(path)}: {exc}") from None
     return out
 
 
