@@ -107,7 +107,8 @@ def check_structure(raw: bytes) -> None:
     depth = np.cumsum(opens.astype(np.int32) - (~commas & ~opens), dtype=np.int32)
     deepest = int(depth.max())
     if deepest > MAX_DEPTH:
-        raise SchemaError(f"arrays and objects nested {deepest} deep; at most {MAX_DEPTH} levels are read")
+        raise SchemaError(f"nested too deeply (arrays and objects nested {deepest} deep; at most {MAX_DEPTH} "
+                          "levels are read)")
     n_commas = int(np.count_nonzero(commas))
     if n_commas < MAX_ITEMS:
         return
