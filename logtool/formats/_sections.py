@@ -9,7 +9,8 @@ a NaN or infinity where a finite number is needed, are each one
 :class:`~logtool.errors.SchemaError` naming the key (``rls.a1[3] = nan:
 expected a finite number``); never another exception.  Keys the section
 does not know are kept as written (``extra``), so a newer logtool's file
-round-trips; an optional key written as null is written back as null.
+round-trips (they hold no NaN or infinity either); an optional key written as
+null is written back as null.
 
 :meth:`Kind.bad` gives values each kind refuses, so that a test can try
 every field of every section (tests/test_formats.py).
@@ -65,6 +66,12 @@ NUMBER = _scalar("a finite number", is_finite_number, ("x", True, math.nan, math
 NUMBER_OR_NULL = _scalar("a finite number or null", lambda v: v is None or is_finite_number(v),
                          ("x", True, math.nan, math.inf))
 INTEGER = _scalar("an integer", is_integer, (1.5, "1", True))
+#: the largest magnitude of a measure (a metric of a replay, a time, a load): beyond it a value is no measure
+MAX_MEASURE = 1e15
+#: a finite number within +-MAX_MEASURE, or null (a report's axes and bins are made of these)
+MEASURE_OR_NULL = _scalar(f"a finite number within +-{MAX_MEASURE:g} or null",
+                          lambda v: v is None or (is_finite_number(v) and abs(v) <= MAX_MEASURE),
+                          ("x", True, math.nan, math.inf, -1e308))
 BOOL = _scalar("true or false", lambda v: type(v) is bool, (1, "true"))
 TEXT = _scalar("a string", lambda v: isinstance(v, str), (1, ["x"]))
 
@@ -74,13 +81,20 @@ def choice(values: tuple) -> Kind:
     return _scalar(f"one of {', '.join(values)}", lambda v: isinstance(v, str) and v in values, (1, "unknown"))
 
 
-def list_of(item: Kind, expected: str | None = None) -> Kind:
-    """A JSON list of ``item`` values, kept as a tuple."""
+#: the most values of a list field unless it says fewer (a long flight's time series fits)
+MAX_LIST = 2_000_000
+
+
+def list_of(item: Kind, expected: str | None = None, *, max_len: int = MAX_LIST) -> Kind:
+    """A JSON list of at most ``max_len`` ``item`` values, kept as a tuple (a longer one refused before
+    any of its values is read)."""
     what = expected or f"a list, each {item.expected}"
 
     def read(where, v):
         if not isinstance(v, list):
             _refuse(where, v, what)
+        if len(v) > max_len:
+            raise SchemaError(f"{where} has {len(v):,} values; expected at most {max_len:,}")
         return tuple(item.read(f"{where}[{i}]", x) for i, x in enumerate(v))
 
     bad = ("x", *([b] for b in item.bad))
@@ -197,9 +211,17 @@ class Section:
                 f.metadata["check"](f"{prefix}{key}", values[f.name])
         names = {key for key, *_ in declared}
         extra = {k: v for k, v in d.items() if k not in names}
+        for k, v in extra.items():  # carried as written, but never a NaN or an infinity
+            if cls.carried(k) and not _plain(v):
+                _refuse(f"{prefix}{k}", v, "plain JSON (no NaN or infinities)")
         obj = cls(**values, extra=extra, nulls=frozenset(nulls), order=tuple(d))
         obj.validate(where)
         return obj
+
+    @classmethod
+    def carried(cls, key: str) -> bool:
+        """Whether an undeclared ``key`` is carried as written (else a subclass types it after reading)."""
+        return True
 
     def validate(self, where: str) -> None:
         """Rules across fields (a subclass's); refusals are :class:`SchemaError` naming ``where``."""
@@ -238,5 +260,5 @@ def bounded(low: int, high: int) -> Callable[[str, Any], None]:
     return check
 
 
-__all__ = ["Kind", "Section", "NUMBER", "NUMBER_OR_NULL", "INTEGER", "BOOL", "TEXT", "OBJECT", "choice", "list_of",
+__all__ = ["Kind", "Section", "NUMBER", "NUMBER_OR_NULL", "MEASURE_OR_NULL", "MAX_MEASURE", "MAX_LIST", "INTEGER", "BOOL", "TEXT", "OBJECT", "choice", "list_of",
            "pair", "mapping", "section", "req", "opt", "keyed", "positive", "non_negative", "bounded"]

@@ -19,10 +19,16 @@ from .._jsonio import to_jsonable, write_json
 from ..errors import SchemaError
 from ..numbers import sample_time
 from ._fields import document_of, read_document, body, check_version, finite, need, obj, text
+from ._sections import MAX_MEASURE, OBJECT
 
 SCHEMA = "logtool.truth"
 VERSION = 1
 MIGRATES_FROM: tuple = ()
+def _measure(key: str, v) -> float | None:
+    x = finite(key, v, null_ok=True)
+    if x is not None and abs(x) > MAX_MEASURE:
+        raise SchemaError(f"{key} = {x!r}: expected a finite number within +-{MAX_MEASURE:g}")
+    return x
 
 #: The largest payload a sidecar may label (kg): the seed's loads are 0.3 and 0.4 kg, and no
 #: delivery quadrotor lifts a tonne; a larger value is a damaged file, not a load.
@@ -52,7 +58,7 @@ class TruthController:
     def from_dict(cls, d) -> "TruthController":
         obj("controller", d, "an object with name, params and ts_s")
         name = text("controller.name", need(d, "name", "controller", "name, params and ts_s"))
-        params = obj("controller.params", need(d, "params", "controller", "name, params and ts_s"), "an object")
+        params = OBJECT.read("controller.params", need(d, "params", "controller", "name, params and ts_s"))
         ts = sample_time(need(d, "ts_s", "controller", "name, params and ts_s"), "controller.ts_s",
                          error=SchemaError, sep=" = ", parse=False)
         return cls(name, dict(params), ts)
@@ -97,18 +103,25 @@ class TruthFile:
         return to_jsonable({**d, **rest})
 
     @classmethod
+    def of(cls, d: dict) -> "TruthFile":
+        """The sidecar of the simulator's dictionary ``d`` (numpy values, tuples; NaN as null), checked."""
+        return cls.from_dict(to_jsonable(d))
+
+    @classmethod
     def from_dict(cls, d: dict) -> "TruthFile":
         """Required: ``load_kg``, ``controller`` (name, params, ts_s), ``config``; each missing one named."""
         obj("sidecar", d, "a JSON object")
         d = body(d)
         load = load_mass_kg("load_kg", need(d, "load_kg", "sidecar", "the load carried, load_kg (kg)"))
         ctrl = TruthController.from_dict(need(d, "controller", "sidecar", "the controller that flew"))
-        cfg = obj("config", need(d, "config", "sidecar", "the simulator's configuration"), "an object")
-        opt = {k: finite(k, d.get(k), null_ok=True) for k in ("release_t_s", "load_leaves_t_s", "reference_m")}
+        cfg = OBJECT.read("config", need(d, "config", "sidecar", "the simulator's configuration"))
+        opt = {k: _measure(k, d.get(k)) for k in ("release_t_s", "load_leaves_t_s", "reference_m")}
         tm = d.get("truth_model")
         if tm is not None:
             obj("truth_model", tm, "an object with before_release and after_release")
+            OBJECT.read("truth_model", tm)
         rest = {k: v for k, v in d.items() if k not in _TYPED}
+        OBJECT.read("sidecar", rest)  # the keys carried as written: plain JSON, no NaN
         return cls(load, ctrl, dict(cfg), text("log", d.get("log"), null_ok=True), opt["release_t_s"],
                    opt["load_leaves_t_s"], opt["reference_m"], tm, rest)
 
@@ -139,5 +152,5 @@ def write_truth_file(truth: TruthFile, path: str | Path) -> Path:
     return write_json(path, truth.to_dict(), SCHEMA, VERSION)
 
 
-__all__ = ["SCHEMA", "VERSION", "TruthController", "TruthFile", "truth_file_from_document", "truth_file_of", "read_truth_file",
+__all__ = ["SCHEMA", "VERSION", "MAX_LOAD_KG", "TruthController", "TruthFile", "truth_file_from_document", "truth_file_of", "read_truth_file",
            "write_truth_file"]

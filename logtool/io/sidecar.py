@@ -22,6 +22,7 @@ import warnings
 from pathlib import Path
 
 from ..errors import LogtoolWarning, SchemaError
+from ..formats._fields import check_structure, int_literal
 from ..formats.truth import SCHEMA as TRUTH_SCHEMA
 from ..formats.truth import load_mass_kg, truth_file_of
 
@@ -71,7 +72,11 @@ def _parse(sc: Path) -> dict | None:
         _lost(sc, "is empty")
         return None
     try:
-        doc = json.loads(text)
+        check_structure(text.encode("utf-8"))  # the readers' bounds: depth, array lengths
+        doc = json.loads(text, parse_int=int_literal)
+    except SchemaError as exc:
+        _lost(sc, f"is over the readers' bounds ({exc})")
+        return None
     except RecursionError:
         _lost(sc, "is nested too deeply")
         return None

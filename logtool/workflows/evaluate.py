@@ -318,5 +318,5 @@ def write_results(doc: dict, out_dir: str | os.PathLike, overwrite: bool = False
             w.writeheader()
             for r in doc["records"]:
                 w.writerow({k: ("" if to_jsonable(r.get(k)) is None else to_jsonable(r.get(k))) for k in columns})
-        write_results_file(ResultsFile.from_dict(doc), tmp / "results.json")
+        write_results_file(ResultsFile.of(doc), tmp / "results.json")
     return out / "results.json", out / "results.csv"
