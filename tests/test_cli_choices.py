@@ -21,7 +21,7 @@ OUT_OPTIONAL = {
     "reproduce": "its result is the table on stdout; --out also writes reproduce.json",
 }
 #: commands that write no file (fleet compact rewrites the dataset it is given, in place)
-NO_OUT = {"inspect", "fleet query", "fleet compact"}
+NO_OUT = {"inspect", "fleet query", "fleet compact", "fleet check"}
 
 
 def _commands() -> dict:
@@ -49,7 +49,7 @@ def _option(cmd, flag: str):
 
 def test_every_command_is_listed():
     assert {"inspect", "identify", "evaluate", "report", "reproduce", "simulate", "export", "fleet ingest", "fleet query",
-            "fleet report", "fleet compact"} == set(COMMAND_NAMES)
+            "fleet report", "fleet compact", "fleet check"} == set(COMMAND_NAMES)
 
 
 @pytest.mark.parametrize("name", COMMAND_NAMES)

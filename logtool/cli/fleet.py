@@ -1,4 +1,4 @@
-"""``logtool fleet ingest|query|report``: every flight of every vehicle, as a queryable dataset."""
+"""``logtool fleet ingest|query|report|compact|check``: every flight of every vehicle, as a queryable dataset."""
 
 from __future__ import annotations
 
@@ -49,6 +49,8 @@ def ingest_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the counts as JSON on stdout (keys found, committed, "
                                                        "failed, skipped, duplicates, scheduler, dataset, workers, "
                                                        "batches, wall_s, review_s, commit_s, startup_s)."),
+    wait: bool = typer.Option(False, "--wait", help="Wait for another ingest or compact of DATASET to end "
+                                                    "(default: refuse, naming it)."),
 ) -> None:
     """Review every log (inspect summary, identification, release indices, maintenance figures) into DATASET.
 
@@ -67,7 +69,7 @@ def ingest_cmd(
     logging.getLogger("distributed").setLevel(logging.ERROR)
     with _progress_bar() as progress:
         result = ingest(logs, out, scheduler=scheduler, workers=workers, vehicle=vehicle, progress=progress,
-                        batch_size=batch)
+                        batch_size=batch, wait=wait)
     if result.failed:
         warning_line(f"{result.failed} log(s) could not be reviewed: see the failures table "
                      f"(logtool fleet query {out} \"SELECT log_path, reason FROM failures\")")
@@ -203,8 +205,9 @@ def compact_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the sizes as JSON on stdout (keys files_before, "
                                                        "files_after, bytes_before, bytes_after, folders_merged, "
                                                        "dataset)."),
+    wait: bool = typer.Option(False, "--wait", help="Wait for an ingest of DATASET to end (default: refuse)."),
 ) -> None:
-    """Merge each vehicle and date's fragments into one file (atomic per folder; run it while nothing ingests).
+    """Merge each vehicle and date's fragments into one file (atomic per folder; holds the dataset's lock).
 
     Example:
 
@@ -213,9 +216,50 @@ def compact_cmd(
     """
     from ..fleet.compact import compact
 
-    r = compact(dataset)
+    r = compact(dataset, wait=wait)
     if as_json:
         typer.echo(json.dumps(r.to_dict(), indent=2))
         return
     typer.echo(f"fleet compact: {r.files_before} files, {r.bytes_before / 1e6:.2f} MB -> {r.files_after} files, "
                f"{r.bytes_after / 1e6:.2f} MB ({r.folders_merged} folders merged); dataset {dataset}")
+
+
+@fleet_app.command("check")
+def check_cmd(
+    dataset: Path = typer.Argument(..., help="A dataset folder made by 'logtool fleet ingest'."),
+    repair: bool = typer.Option(False, "--repair", help="Move what is damaged or foreign into DATASET/_quarantine/ "
+                                                        "and review the missing logs again from their paths."),
+    scheduler: Optional[str] = typer.Option(
+        "synchronous", "--scheduler", help="Where --repair reviews the missing logs: 'synchronous' (default, "
+                                           "this process), a Dask scheduler's address, or 'local' for a local "
+                                           "cluster."),
+    wait: bool = typer.Option(False, "--wait", help="With --repair: wait for an ingest or compact of DATASET to end."),
+    as_json: bool = typer.Option(False, "--json", help="Print the findings as JSON on stdout (keys dataset, clean, "
+                                                       "damaged, missing, repaired, quarantined, reingested, gone)."),
+) -> None:
+    """List the damaged, foreign and missing files and logs of DATASET; --repair mends it. Exit 1 if not clean.
+
+    Example:
+
+    \b
+        logtool fleet check fleet.ds
+        logtool fleet check fleet.ds --repair
+    """
+    from ..fleet.check import check
+
+    r = check(dataset, repair=repair, scheduler=None if scheduler == "local" else scheduler, wait=wait)
+    if as_json:
+        typer.echo(json.dumps(r.to_dict(), indent=2))
+    else:
+        for d in r.damaged:
+            typer.echo(f"damaged: {d['file']}: {d['reason']}")
+        for m in r.missing:
+            typer.echo(f"missing: {m['log_path']} ({m['log_hash']})")
+        for g in r.gone:
+            typer.echo(f"gone: {g}: no longer there, cannot be reviewed again")
+        state = "clean" if r.clean else f"{len(r.damaged)} file(s) damaged or foreign, {len(r.missing)} log(s) missing"
+        done = (f"; repaired: {len(r.quarantined)} moved to _quarantine/, {r.reingested} log(s) reviewed again"
+                if r.repaired else "")
+        typer.echo(f"fleet check: {state}{done}; dataset {dataset}")
+    if not r.clean and not r.repaired:
+        raise typer.Exit(1)

@@ -11,9 +11,10 @@ Each folder's merge is atomic through a plan in ``_staging/compact-<id>/``
 file beside it): the rename of the merged file into its folder is the commit
 point, after which the old files are deleted.  A run killed before that
 point leaves the folder as it was; one killed after it leaves old files that
-the next ``ingest`` or ``compact`` deletes (:meth:`Dataset.recover_plan`).  Run it
-while nothing ingests into the dataset (a reader that lists a folder in the
-instant between the rename and the deletions may see its rows twice).
+the next ``ingest`` or ``compact`` deletes (:meth:`Dataset.recover_plan`).  It holds
+the dataset's lock, so no ingest runs at the same time (a reader that lists a
+folder in the instant between the rename and the deletions may see its rows
+twice).
 """
 
 from __future__ import annotations
@@ -27,7 +28,9 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from .check import heal
 from .dataset import COMMIT_COLUMNS, TABLES, Dataset, arrow_schema, content_name, parquet_bytes
+from .lock import dataset_lock
 
 
 @dataclass(frozen=True)
@@ -64,10 +67,20 @@ def _merge(ds: Dataset, folder: Path, files: list[Path], schema: pa.Schema) -> N
     ds.recover_plan(work)
 
 
-def compact(dataset: str | os.PathLike) -> CompactResult:
-    """Merge every folder's fragments and the manifests (module docstring); sizes before and after."""
+def compact(dataset: str | os.PathLike, wait: bool = False) -> CompactResult:
+    """Merge every folder's fragments and the manifests (module docstring); sizes before and after.
+
+    Under the dataset's lock (:func:`logtool.fleet.lock.dataset_lock`), after
+    what is damaged is moved aside (:func:`logtool.fleet.check.heal`).
+    """
     ds = Dataset.open(dataset)
-    ds.recover()
+    with dataset_lock(ds.root, "fleet compact", wait=wait):
+        ds.recover()
+        heal(ds)
+        return _compact(ds)
+
+
+def _compact(ds: Dataset) -> CompactResult:
     n_before, b_before = _size(ds)
     merged = 0
     for table in TABLES:
@@ -83,4 +96,4 @@ def compact(dataset: str | os.PathLike) -> CompactResult:
     if len(marks) > 1:
         _merge(ds, ds.committed_dir, marks, pa.schema(COMMIT_COLUMNS))
     n_after, b_after = _size(ds)
-    return CompactResult(str(dataset), n_before, n_after, b_before, b_after, merged)
+    return CompactResult(str(ds.root), n_before, n_after, b_before, b_after, merged)

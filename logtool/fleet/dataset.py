@@ -44,8 +44,8 @@ import hashlib
 import io
 import json
 import os
-import re
 import shutil
+import urllib.parse
 from pathlib import Path
 
 import pyarrow as pa
@@ -175,12 +175,30 @@ def arrow_schema(table: str) -> pa.Schema:
     return pa.schema(fields, metadata={"logtool.table": table, "logtool.schema": f"{SCHEMA} v{VERSION}"})
 
 
-_SAFE = re.compile(r"[^A-Za-z0-9._-]+")
+_MAX_FOLDER = 200
+_PLAIN = frozenset(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-")
 
 
 def folder_value(text) -> str:
-    """A vehicle id as a folder-name-safe value (other characters become ``_``)."""
-    return _SAFE.sub("_", str(text)).strip("._") or "unknown"
+    """A vehicle id as a folder name, reversibly (:func:`folder_text`): each UTF-8 byte outside
+    ``[A-Za-z0-9._-]`` as ``%XX``, and a leading ``.`` too (no hidden folder, no ``..``); ``""`` is ``%``.
+
+    ``a/b``, ``a_b``, ``a b`` and ``\u00e9`` stay four folders (``a%2Fb``, ``a_b``, ``a%20b``, ``%C3%A9``).
+    """
+    raw = str(text).encode("utf-8", "surrogatepass")
+    out = "".join(chr(c) if c in _PLAIN and not (i == 0 and c == 0x2E) else f"%{c:02X}" for i, c in enumerate(raw))
+    if len(out) > _MAX_FOLDER:  # a file system's name limit is 255 bytes: the start, then a hash of the whole
+        out = out[:_MAX_FOLDER - 42].rstrip("%0123456789ABCDEF") + "%%" + hashlib.sha256(raw).hexdigest()[:40]
+    return out or "%"
+
+
+def folder_text(name: str) -> str:
+    """The vehicle id of a folder name made by :func:`folder_value`."""
+    if name == "%":
+        return ""
+    if "%%" in name:
+        raise ValueError(f"{name}: a long vehicle id's folder (its start and a hash): the id is in the rows")
+    return urllib.parse.unquote(name, encoding="utf-8", errors="surrogatepass")
 
 
 def group_folder(table: str, vehicle, date) -> str:

@@ -34,12 +34,14 @@ and the run goes on.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import math
 import os
 import time
 import uuid
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
@@ -47,9 +49,11 @@ from typing import Callable, Sequence
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ..errors import ConfigError
+from ..errors import ConfigError, LogtoolWarning
+from .check import forget, heal
 from .dataset import (SEP, TABLES, Dataset, content_name, fragments, manifest_bytes, parquet_bytes, path_key, stage,
                       staged_name)
+from .lock import dataset_lock
 from .review import Review, review_log, vehicle_identity
 
 LOG_SUFFIXES = (".bin",)
@@ -84,6 +88,7 @@ class IngestResult:
     startup_s: float = 0.0
     wall_s: float = 0.0
     client_cpu_s: float = 0.0
+    lost_tasks: int = 0
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -102,6 +107,7 @@ class BatchResult:
     review_s: float
     staged: tuple = ()
     payload: tuple | None = None
+    key_paths: tuple = ()
 
 
 def find_logs(inputs: Sequence[str | os.PathLike]) -> list[str]:
@@ -132,10 +138,28 @@ def _stat(path: str) -> tuple[int | None, int | None]:
 
 
 def _lost(path: str, vehicle: str | None, exc: BaseException) -> Review:
-    who = vehicle_identity({}, path, vehicle)
+    """A log whose review was lost (its task's worker died, an exception): a failures row keyed by its path,
+    so that the next run reviews it again."""
+    try:
+        who = vehicle_identity({}, path, vehicle)
+    except Exception:  # noqa: BLE001 - a path whose folder cannot be resolved
+        who = vehicle or "unknown"
     reason = f"review task lost: {type(exc).__name__}: {' '.join(str(exc).split())}"
-    return Review(None, path, who, {"failures": [{"log_hash": None, "log_path": path, "vehicle": who,
+    return Review(None, path, who, {"failures": [{"log_hash": path_key(path), "log_path": path, "vehicle": who,
                                                   "date": None, "reason": reason}]})
+
+
+def retryable(key: str | None) -> bool:
+    """Whether a committed failure is reviewed again by the next run: one keyed by its path (unreadable,
+    lost task), not by its content (the same bytes fail the same way)."""
+    return bool(key) and key.startswith("path-")
+
+
+def _review_one(review, path, vehicle) -> Review:
+    try:
+        return review(path, vehicle)
+    except Exception as exc:  # noqa: BLE001 - the task never raises: Dask would print its traceback
+        return _lost(path, vehicle, exc)
 
 
 def review_batch(paths: Sequence[str], stats: dict | None, vehicle: str | None, staging: str, probe: str,
@@ -149,13 +173,18 @@ def review_batch(paths: Sequence[str], stats: dict | None, vehicle: str | None, 
     batch = uuid.uuid4().hex
     rows: dict[str, list] = {t: [] for t in TABLES}
     manifest, seen, duplicates, failed = [], [], 0, 0
+    key_paths = []
     for path in paths:
-        r = review(path, vehicle)
+        r = _review_one(review, path, vehicle)
         key = r.log_hash or path_key(r.log_path)
         if key in known or key in seen:
-            duplicates += 1
+            if retryable(key):  # failed again, as committed already
+                failed += 1
+            else:
+                duplicates += 1
             continue
         seen.append(key)
+        key_paths.append((key, r.log_path))
         for t in TABLES:
             rows[t].extend(r.tables.get(t) or [])
         size, mtime = (stats or {}).get(path) or _stat(path)
@@ -165,12 +194,14 @@ def review_batch(paths: Sequence[str], stats: dict | None, vehicle: str | None, 
     payload, staged = None, []
     if seen:
         files, mark = fragments(rows), manifest_bytes(manifest)
-        if os.path.exists(probe):
-            staged = stage(Path(staging), batch, files, mark)
-        else:
-            payload = (files, mark)
+        try:
+            staged = stage(Path(staging), batch, files, mark) if os.path.exists(probe) else None
+        except OSError:  # cannot write there after all: the client writes them
+            staged = None
+        if staged is None:
+            staged, payload = [], (files, mark)
     return BatchResult(batch, len(paths), tuple(seen), duplicates, failed, time.perf_counter() - t0, tuple(staged),
-                       payload)
+                       payload, tuple(key_paths))
 
 
 def _lost_review(path, vehicle, exc):
@@ -196,7 +227,7 @@ def _client(scheduler: str | None, workers: int | None, n_tasks: int):
                           "distributed.worker.memory.monitor-interval": "1s",
                           "distributed.admin.system-monitor.interval": "1s"}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR)
+                               silence_logs=logging.CRITICAL)
     return Client(cluster), cluster
 
 
@@ -208,12 +239,16 @@ def batch_size_for(n_logs: int, n_workers: int) -> int:
 def ingest(logs: Sequence[str | os.PathLike], dataset: str | os.PathLike, *, scheduler: str | None = None,
            workers: int | None = None, vehicle: str | None = None,
            progress: Callable[[int, int], None] | None = None,
-           review: Callable[..., Review] = review_log, batch_size: int | None = None) -> IngestResult:
+           review: Callable[..., Review] = review_log, batch_size: int | None = None,
+           wait: bool = False) -> IngestResult:
     """Review every log of ``logs`` into ``dataset``; see the module docstring.
 
     ``review(path, vehicle)`` is the per-log review (default
     :func:`~logtool.fleet.review.review_log`); it must be importable by the
     workers.  ``progress(done, total)`` is called after each batch's commit.
+    The run holds the dataset's lock (:func:`logtool.fleet.lock.dataset_lock`:
+    another ingest refuses, or waits with ``wait``) and first heals what it
+    finds damaged (:func:`logtool.fleet.check.heal`).
     """
     for name, v in (("--workers", workers), ("batch_size", batch_size)):
         if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
@@ -226,11 +261,27 @@ def ingest(logs: Sequence[str | os.PathLike], dataset: str | os.PathLike, *, sch
     if scheduler not in (None, "synchronous"):
         remote = _client(scheduler, None, len(paths))  # an unreachable scheduler fails before anything is written
     try:
-        run = _Run(Dataset.open(dataset, create=True), vehicle, progress, review)
-        return run.go(paths, scheduler, workers, batch_size, remote, t0)
+        ds = Dataset.open(dataset, create=True)
+        with dataset_lock(ds.root, "fleet ingest", wait=wait), _quiet_dask():
+            ds.recover()
+            heal(ds)
+            return _Run(ds, vehicle, progress, review).go(paths, scheduler, workers, batch_size, remote, t0)
     finally:
         if remote is not None:
             remote[0].close()
+
+
+@contextlib.contextmanager
+def _quiet_dask():
+    """Dask's own log lines (a lost worker, a failed task's traceback) kept off stderr while the run goes:
+    each lost task is one warning of logtool's and its logs are failures rows."""
+    log = logging.getLogger("distributed")
+    level = log.level
+    log.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
 
 
 class _Run:
@@ -238,17 +289,26 @@ class _Run:
 
     def __init__(self, ds: Dataset, vehicle, progress, review) -> None:
         self.ds, self.vehicle, self.progress, self.review = ds, vehicle, progress, review
-        self.committed = self.duplicates = self.failed = self.done = self.batches = 0
+        self.committed = self.duplicates = self.failed = self.done = self.batches = self.lost_tasks = 0
         self.review_s = self.commit_s = self.client_cpu_s = 0.0
         self.total = 0
 
     def go(self, paths, scheduler, workers, batch_size, remote, t0) -> IngestResult:
         ds = self.ds
-        ds.recover()
         index = ds.committed_index()
         self.keys = ds.committed()
+        # failures keyed by their path are reviewed again (and forgotten once the log is committed)
+        self.retry = {}
+        for (p, _, _), key in index.items():
+            if retryable(key):
+                self.retry.setdefault(p, set()).add(key)
+        done = {p for (p, _, _), key in index.items() if not retryable(key)}
+        settled = {k for p in set(self.retry) & done for k in self.retry.pop(p)}
+        if settled:  # reviewed by a run killed before it forgot the earlier failure
+            forget(ds, settled)
+            self.keys -= settled
         stats = {p: _stat(p) for p in paths}
-        todo = [p for p in paths if (p, *stats[p]) not in index]
+        todo = [p for p in paths if p in self.retry or (p, *stats[p]) not in index]
         self.total = len(todo)
         self.probe = ds.staging / f"probe-{uuid.uuid4().hex}"
         self.probe.write_bytes(b"")  # a worker that sees it writes into _staging itself
@@ -269,7 +329,7 @@ class _Run:
             self.probe.unlink(missing_ok=True)
         return IngestResult(str(ds.root), len(paths), len(paths) - len(todo), self.committed, self.duplicates,
                             self.failed, n_workers, name, self.batches, self.review_s, self.commit_s, startup,
-                            time.perf_counter() - t0, self.client_cpu_s)
+                            time.perf_counter() - t0, self.client_cpu_s, self.lost_tasks)
 
     def on_cluster(self, todo, stats, workers, batch_size, remote) -> tuple[int, float]:
         from distributed import as_completed
@@ -293,6 +353,10 @@ class _Run:
                 try:
                     r = fut.result()
                 except Exception as exc:  # noqa: BLE001 - KilledWorker and the like: failures rows
+                    self.lost_tasks += 1
+                    warnings.warn(LogtoolWarning(
+                        f"review task {fut.key} lost ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}): "
+                        f"its {len(chunk)} log(s) are failures rows, reviewed again by the next run"), stacklevel=2)
                     r = review_batch(chunk, None, self.vehicle, staging, str(self.probe), self.keys,
                                      functools.partial(_lost_review, exc=exc))
                 self.take(r)
@@ -315,6 +379,7 @@ class _Run:
         kept = len(r.keys) - len(clash)
         if kept:
             self.ds.commit_batch(r.batch, names)
+            self._forget_retried(r, clash)
         self.keys |= set(r.keys)
         self.committed += kept
         self.duplicates += r.duplicates + len(clash)
@@ -325,6 +390,17 @@ class _Run:
         self.commit_s += time.perf_counter() - t0
         if self.progress:
             self.progress(self.done, self.total)
+
+
+    def _forget_retried(self, r: BatchResult, clash: set) -> None:
+        """The earlier failures of the logs this batch committed under another key (reviewed at last)."""
+        old = set()
+        for key, path in r.key_paths:
+            if key not in clash:
+                old |= {k for k in self.retry.pop(path, ()) if k != key}
+        if old:
+            forget(self.ds, old)
+            self.keys -= old
 
 
 def _chunks(items: list, size: int) -> list[list]:

@@ -23,7 +23,8 @@ import duckdb
 import pyarrow as pa
 
 from ..errors import ConfigError
-from .dataset import COMMIT_COLUMNS, TABLES, Dataset
+from .check import scan, warn_unread
+from .dataset import COMMIT_COLUMNS, TABLES, Dataset, arrow_schema
 
 
 def _sql_str(text: str) -> str:
@@ -62,22 +63,41 @@ def check_read_only(con: duckdb.DuckDBPyConnection, sql: str) -> None:
                               f"{' and '.join(READ_STATEMENTS)} over the dataset only; --unsafe for the full DuckDB)")
 
 
+def _literal(path: Path) -> str:
+    """``path`` as a DuckDB file name taken literally: its glob characters each in a class of its own."""
+    return "".join(f"[{c}]" if c in "*?[" else c for c in str(path))
+
+
+def _file_list(files: list[Path]) -> str:
+    return "[" + ", ".join(_sql_str(_literal(f)) for f in files) + "]"
+
+
 def connect(dataset: str | os.PathLike, unsafe: bool = False) -> duckdb.DuckDBPyConnection:
-    """A DuckDB connection with the dataset's views (see the module docstring), locked unless ``unsafe``."""
+    """A DuckDB connection with the dataset's views (see the module docstring), locked unless ``unsafe``.
+
+    The views read the files listed here (:func:`logtool.fleet.check.scan`),
+    never a glob of the dataset's path (a dataset at ``ds[1]`` or ``ds*``
+    reads no other); a damaged or foreign file is left out with a warning.
+    """
     ds = Dataset.open(dataset)
+    found = scan(ds)
+    warn_unread(ds, found)
     con = duckdb.connect(":memory:")
     con.execute("SET TimeZone = 'UTC'")
-    if ds.manifests():
-        glob = _sql_str(str(ds.committed_dir / "*.parquet"))
-        con.execute(f"CREATE VIEW committed AS SELECT * FROM read_parquet({glob})")
+    if found.manifests:
+        con.execute(f"CREATE VIEW committed AS SELECT * FROM read_parquet({_file_list(found.manifests)})")
     else:
         con.register("_empty_committed", pa.schema(COMMIT_COLUMNS).empty_table())
         con.execute("CREATE VIEW committed AS SELECT * FROM _empty_committed")
     for table in TABLES:
-        glob = _sql_str(str(Path(ds.root) / table / "**" / "*.parquet"))
+        files = found.files.get(table) or []
+        if not files:  # its schema.parquet damaged too: the table's schema, no rows
+            con.register(f"_empty_{table}", arrow_schema(table).empty_table())
+            con.execute(f"CREATE VIEW {table} AS SELECT * FROM _empty_{table}")
+            continue
         # by name: a dataset made before a metric row was added has files without its column (null there)
-        con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet({glob}, hive_partitioning = false, "
-                    "union_by_name = true)")
+        con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet({_file_list(files)}, "
+                    "hive_partitioning = false, union_by_name = true)")
     if not unsafe:
         lock_down(con, Path(ds.root))
     return con

@@ -35,7 +35,9 @@ function (:func:`logtool.fleet.metrics.flight_figures`).
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import os
+import stat
 import traceback
 import warnings
 from dataclasses import dataclass, field
@@ -46,6 +48,7 @@ import numpy as np
 from .._jsonio import sha256_file
 from ..errors import LogtoolError
 from ..formats.model import VERDICTS
+from .dataset import path_key
 from .metrics import flight_figures
 from .metrics import num as _num
 
@@ -158,10 +161,13 @@ def review_log(path: str | os.PathLike, vehicle: str | None = None) -> Review:
 
     path = str(path)
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):  # a FIFO or a device would block the read or never end
+            raise OSError(errno.EINVAL, "not a regular file")
         digest = sha256_file(path)
     except OSError as exc:
         who = vehicle_identity({}, path, vehicle)
-        return Review(None, path, who, {"failures": [_failure(None, path, who, f"cannot read: {exc.strerror or exc}")]})
+        key = path_key(path)  # no content to hash: keyed by its path, reviewed again by the next run
+        return Review(key, path, who, {"failures": [_failure(key, path, who, f"cannot read: {exc.strerror or exc}")]})
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:

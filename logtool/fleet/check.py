@@ -1,0 +1,294 @@
+"""``fleet check``: what is damaged, foreign or missing in a dataset, and its repair.
+
+A dataset's files are checked against what its manifests committed
+(:func:`scan`):
+
+- **damaged**: a Parquet file that cannot be read (truncated, not Parquet), or
+  whose schema is not its table's (a column of another type, a column the
+  table does not have, a key column missing);
+- **foreign**: a data file holding a row whose log is not committed (a file
+  copied in from elsewhere: 19 flights for 12), or filed under the wrong
+  vehicle or month folder;
+- **missing**: a committed log whose rows are gone (its ``flights`` or
+  ``models`` rows for a reviewed log, its ``failures`` row for a failed one: a
+  deleted or damaged file).
+
+Readers (``fleet query``, ``fleet report``) leave damaged and foreign files out
+with a warning; writers (``fleet ingest``, ``fleet compact``, ``fleet check
+--repair``) quarantine them (:func:`heal`: moved into ``_quarantine/``, at
+their path relative to the dataset) and forget the missing logs (their
+remaining rows and manifest rows removed), so that the next ingest of their
+paths reviews them again; ``fleet check --repair`` does that ingest itself,
+from the paths in the manifests.  Nothing is ever deleted: a quarantined file
+can be looked at and put back.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ..errors import LogtoolWarning
+from .dataset import (COMMIT_COLUMNS, NO_DATE, TABLES, Dataset, arrow_schema, content_name, folder_value,
+                      parquet_bytes)
+
+QUARANTINE = "_quarantine"
+#: A committed log's rows must be in these tables (a log always has a flight and a model row per boot).
+REQUIRED = {"reviewed": ("flights", "models"), "failed": ("failures",)}
+
+
+@dataclass
+class Scan:
+    """What :func:`scan` found: ``damaged`` ``[(path, reason)]``, ``missing`` ``{key: log path}``, the good files."""
+
+    damaged: list = field(default_factory=list)
+    missing: dict = field(default_factory=dict)
+    files: dict = field(default_factory=dict)  # table -> readable files (schema.parquet first)
+    manifests: list = field(default_factory=list)
+
+    @property
+    def clean(self) -> bool:
+        return not self.damaged and not self.missing
+
+    def to_dict(self, root: Path) -> dict:
+        return {"damaged": [{"file": _rel(p, root), "reason": r} for p, r in self.damaged],
+                "missing": [{"log_hash": k, "log_path": p} for k, p in sorted(self.missing.items())]}
+
+
+def _rel(path: Path, root: Path) -> str:
+    try:
+        return Path(path).relative_to(root).as_posix()
+    except ValueError:
+        return str(path)
+
+
+def schema_problem(path: Path, expected: pa.Schema, keys=("log_hash",)) -> str | None:
+    """Why ``path`` is not a readable file of schema ``expected`` (None: it is)."""
+    try:
+        got = pq.read_schema(path)
+    except (OSError, pa.ArrowException) as exc:
+        return f"not a readable Parquet file ({' '.join(str(exc).split())})"
+    want = {f.name: f.type for f in expected}
+    for f in got:
+        if f.name not in want:
+            return f"column {f.name!r} is not one of the table's"
+        if f.type != want[f.name]:
+            return f"column {f.name!r} is {f.type}, expected {want[f.name]}"
+    absent = [k for k in keys if k not in got.names]
+    return f"no {absent[0]!r} column" if absent else None
+
+
+def _keys(path: Path, cols: list) -> pa.Table | None:
+    try:
+        return pq.read_table(path, columns=cols)
+    except (OSError, pa.ArrowException):
+        return None
+
+
+def _folder_problem(t: pa.Table, path: Path) -> str | None:
+    """Why the rows of ``t`` do not belong in ``path``'s folder (vehicle, month)."""
+    vehicle, month = path.parent.parent.name, path.parent.name
+    for v, d in zip(t["vehicle"].to_pylist(), t["date"].to_pylist()):
+        if folder_value(v) != vehicle or (f"{d:%Y-%m}" if d is not None else NO_DATE) != month:
+            return f"a row of vehicle {v!r}, date {d} filed under {vehicle}/{month}"
+    return None
+
+
+def _manifests(ds: Dataset, out: Scan) -> pa.Table:
+    schema = pa.schema(COMMIT_COLUMNS)
+    parts = []
+    for f in ds.manifests():
+        why = schema_problem(f, schema)
+        t = None if why else _keys(f, schema.names)
+        if t is None:
+            out.damaged.append((f, why or "cannot be read"))
+            continue
+        out.manifests.append(f)
+        parts.append(t.cast(schema))
+    return pa.concat_tables(parts) if parts else schema.empty_table()
+
+
+def scan(dataset: Dataset) -> Scan:
+    """Every file of the dataset checked (module docstring); nothing is changed."""
+    out = Scan()
+    mark = _manifests(dataset, out)
+    status = dict(zip(mark["log_hash"].to_pylist(), mark["status"].to_pylist()))
+    paths = dict(zip(mark["log_hash"].to_pylist(), mark["log_path"].to_pylist()))
+    present: dict[str, set] = {}
+    for table in TABLES:
+        schema = arrow_schema(table)
+        files = []
+        sch = dataset.root / table / "schema.parquet"
+        if sch.is_file():
+            why = schema_problem(sch, schema, keys=schema.names)
+            if why:
+                out.damaged.append((sch, why))
+            else:
+                files.append(sch)
+        seen = present.setdefault(table, set())
+        for f in dataset.data_files(table):
+            why = schema_problem(f, schema, keys=("log_hash", "vehicle", "date"))
+            t = None if why else _keys(f, ["log_hash", "vehicle", "date"])
+            if t is None:
+                out.damaged.append((f, why or "cannot be read"))
+                continue
+            keys = t["log_hash"].to_pylist()
+            stray = next((k for k in keys if k not in status), None)
+            why = (f"foreign: holds log {stray} that no manifest committed" if stray is not None
+                   else _folder_problem(t, f))
+            if why:
+                out.damaged.append((f, why))
+                continue
+            files.append(f)
+            seen.update(keys)
+        out.files[table] = files
+    for key, st in status.items():
+        if any(key not in present[t] for t in REQUIRED.get(st, ())):
+            out.missing[key] = paths[key]
+    return out
+
+
+def warn_unread(dataset: Dataset, found: Scan) -> None:
+    """One warning per file a reader leaves out, and one for the missing logs."""
+    for path, why in found.damaged:
+        warnings.warn(LogtoolWarning(f"{_rel(path, dataset.root)}: left out ({why}); "
+                                     f"'logtool fleet check {dataset.root} --repair' moves it aside"), stacklevel=2)
+    if found.missing:
+        warnings.warn(LogtoolWarning(f"{dataset.root}: {len(found.missing)} committed log(s) have lost their rows "
+                                     f"(a data file deleted or damaged); 'logtool fleet check {dataset.root} "
+                                     "--repair' reviews them again"), stacklevel=2)
+
+
+def quarantine(dataset: Dataset, path: Path, why: str) -> Path:
+    """Move ``path`` into ``_quarantine/`` at its place relative to the dataset, with a warning; the new path."""
+    rel = _rel(path, dataset.root)
+    dest = dataset.root / QUARANTINE / rel
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    n = 1
+    while dest.exists():
+        dest = dest.with_name(f"{path.name}.{n}")
+        n += 1
+    os.replace(path, dest)
+    warnings.warn(LogtoolWarning(f"{rel}: {why}; moved to {_rel(dest, dataset.root)}"), stacklevel=2)
+    return dest
+
+
+def forget(dataset: Dataset, keys: set) -> int:
+    """Remove every row of the logs ``keys`` from the tables and the manifests; the files rewritten.
+
+    The tables first, the manifests last: a run killed in between leaves rows
+    whose logs are no more committed, which the next :func:`heal` finds
+    foreign and moves aside (their logs reviewed again either way).
+    """
+    n = 0
+    for table in TABLES:
+        for f in dataset.data_files(table):
+            t = _keys(f, ["log_hash"])
+            if t is None or not set(t["log_hash"].to_pylist()) & keys:
+                continue
+            full = pq.read_table(f)
+            kept = full.filter(pa.array([h not in keys for h in full["log_hash"].to_pylist()], pa.bool_()))
+            new = None
+            if kept.num_rows:
+                data = parquet_bytes(kept)
+                new = content_name(data)
+                tmp = f.parent / f".{new}.tmp"
+                tmp.write_bytes(data)
+                os.replace(tmp, f.parent / new)
+            if new != f.name:
+                f.unlink(missing_ok=True)
+            n += 1
+    for f in dataset.manifests():
+        t = pq.read_table(f, schema=pa.schema(COMMIT_COLUMNS))
+        if set(t["log_hash"].to_pylist()) & keys:
+            kept = t.filter(pa.array([h not in keys for h in t["log_hash"].to_pylist()], pa.bool_()))
+            tmp = f.with_name(f".{f.name}.tmp")
+            tmp.write_bytes(parquet_bytes(kept))
+            os.replace(tmp, f)
+            n += 1
+    return n
+
+
+def heal(dataset: Dataset) -> Scan:
+    """Quarantine what is damaged or foreign, rewrite a damaged ``schema.parquet``, forget the missing logs.
+
+    A writer's part, under the dataset's lock; returns the scan it acted on
+    (its ``missing``: the logs to review again).
+    """
+    found = scan(dataset)
+    for path, why in found.damaged:
+        if path.exists():
+            quarantine(dataset, path, why)
+    for table in TABLES:
+        sch = dataset.root / table / "schema.parquet"
+        if not sch.is_file():
+            sch.parent.mkdir(parents=True, exist_ok=True)
+            sch.write_bytes(parquet_bytes(arrow_schema(table).empty_table()))
+    if found.damaged:  # rows of a quarantined file are missing now
+        found = Scan(damaged=found.damaged, missing=scan(dataset).missing)
+    if found.missing:
+        forget(dataset, set(found.missing))
+        warnings.warn(LogtoolWarning(f"{dataset.root}: {len(found.missing)} committed log(s) had lost their rows; "
+                                     "they are reviewed again when ingested"), stacklevel=2)
+    return found
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """What ``fleet check`` found and, with ``repair``, did: files moved aside, logs reviewed again, logs gone."""
+
+    dataset: str
+    damaged: tuple
+    missing: tuple
+    repaired: bool = False
+    quarantined: tuple = ()
+    reingested: int = 0
+    gone: tuple = ()
+
+    @property
+    def clean(self) -> bool:
+        return not self.damaged and not self.missing
+
+    def to_dict(self) -> dict:
+        return {"dataset": self.dataset, "clean": self.clean, "damaged": list(self.damaged),
+                "missing": list(self.missing), "repaired": self.repaired, "quarantined": list(self.quarantined),
+                "reingested": self.reingested, "gone": list(self.gone)}
+
+
+def check(dataset: str | os.PathLike, repair: bool = False, scheduler: str | None = "synchronous",
+          wait: bool = False) -> CheckResult:
+    """List what is damaged, foreign or missing in ``dataset``; with ``repair``, mend it (module docstring).
+
+    The repair quarantines and forgets under the dataset's lock, then ingests
+    the missing logs again from their committed paths (``scheduler`` as
+    :func:`logtool.fleet.ingest.ingest`'s); a path that is no longer there is
+    listed in ``gone``.  A log first ingested with ``--vehicle`` is named by
+    the rule again (the override is not recorded per log).
+    """
+    from .ingest import ingest
+    from .lock import dataset_lock
+
+    ds = Dataset.open(dataset)
+    found = scan(ds)
+    doc = found.to_dict(ds.root)
+    result = CheckResult(str(ds.root), tuple(doc["damaged"]), tuple(doc["missing"]))
+    if not repair or found.clean:
+        return result
+    with dataset_lock(ds.root, "fleet check --repair", wait=wait):
+        ds.recover()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", LogtoolWarning)  # the result lists them
+            healed = heal(ds)
+    paths = sorted(set(healed.missing.values()))
+    there = [p for p in paths if os.path.isfile(p)]
+    n = 0
+    if there:
+        n = ingest(there, ds.root, scheduler=scheduler, wait=wait).committed
+    moved = tuple(_rel(ds.root / QUARANTINE / _rel(p, ds.root), ds.root) for p, _ in healed.damaged)
+    return CheckResult(result.dataset, result.damaged, result.missing, True, moved, n,
+                       tuple(p for p in paths if p not in there))
