@@ -43,7 +43,10 @@ _LOCK_DOWN = ("SET enable_external_access = false", "SET autoinstall_known_exten
 def lock_down(con: duckdb.DuckDBPyConnection, root: Path) -> None:
     """Let ``con`` read files only under the dataset folder ``root``; no extensions; configuration locked."""
     folder = os.path.join(os.path.abspath(root), "")
-    con.execute(f"SET allowed_directories = [{_sql_str(folder)}]")
+    # the views name their files with the folder's glob characters escaped (_literal): both spellings are
+    # allowed, and DuckDB checks each file a pattern expands to as well, so ds[1] never reaches ds1
+    allowed = ", ".join(_sql_str(f) for f in dict.fromkeys([folder, _literal(folder)]))
+    con.execute(f"SET allowed_directories = [{allowed}]")
     for setting in _LOCK_DOWN:
         con.execute(setting)
 
