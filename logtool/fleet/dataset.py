@@ -8,6 +8,12 @@ Layout of a dataset folder::
     _committed/<batch>.parquet                    the batch's manifest: one row per log
     _staging/<batch>~<table>~<vehicle>~<month>~<hash>.parquet   fragments of a batch not yet in place
     _staging/<batch>~manifest.parquet
+    _lock.json                                    the writer's lock (logtool.fleet.lock)
+    _quarantine/<path>                            damaged or foreign files moved aside (logtool.fleet.check)
+
+A vehicle's folder is its name percent-encoded (:func:`folder_value`,
+reversed by :func:`folder_text`); the ``vehicle`` column holds the name as
+given.
 
 Tables (:data:`TABLES`; columns, types, units and meanings from :func:`columns`,
 also in each file's Parquet field metadata and in ``docs/fleet.md``):

@@ -29,7 +29,11 @@ to the workers once.  A worker that dies mid-task (killed, out of memory) is
 replaced by its nanny and the scheduler runs the batch again elsewhere
 (``distributed.scheduler.allowed-failures``, 3 by default); a batch that
 killed workers more often than that becomes ``failures`` rows, one per log,
-and the run goes on.
+keyed by path (:func:`retryable`: reviewed again by the next run), and one
+warning; a task never raises (a review that raises is its log's failure), so
+Dask prints no traceback.  The run holds the dataset's lock
+(:mod:`logtool.fleet.lock`) and first moves aside what is damaged
+(:func:`logtool.fleet.check.heal`).
 """
 
 from __future__ import annotations
@@ -147,6 +151,12 @@ def _lost(path: str, vehicle: str | None, exc: BaseException) -> Review:
     reason = f"review task lost: {type(exc).__name__}: {' '.join(str(exc).split())}"
     return Review(None, path, who, {"failures": [{"log_hash": path_key(path), "log_path": path, "vehicle": who,
                                                   "date": None, "reason": reason}]})
+
+
+def _first_sentence(exc: BaseException) -> str:
+    """``Type: first sentence`` of an exception, on one line (Dask's KilledWorker says a paragraph)."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text.split('. ')[0][:160]}" if text else type(exc).__name__
 
 
 def retryable(key: str | None) -> bool:
@@ -354,9 +364,9 @@ class _Run:
                     r = fut.result()
                 except Exception as exc:  # noqa: BLE001 - KilledWorker and the like: failures rows
                     self.lost_tasks += 1
-                    warnings.warn(LogtoolWarning(
-                        f"review task {fut.key} lost ({type(exc).__name__}: {' '.join(str(exc).split())[:200]}): "
-                        f"its {len(chunk)} log(s) are failures rows, reviewed again by the next run"), stacklevel=2)
+                    warnings.warn(LogtoolWarning(f"review task {fut.key} lost ({_first_sentence(exc)}): its "
+                                                 f"{len(chunk)} log(s) are failures rows, reviewed again by the next "
+                                                 "run"), stacklevel=2)
                     r = review_batch(chunk, None, self.vehicle, staging, str(self.probe), self.keys,
                                      functools.partial(_lost_review, exc=exc))
                 self.take(r)
