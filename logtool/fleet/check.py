@@ -20,17 +20,21 @@ their path relative to the dataset) and forget the missing logs (their
 remaining rows and manifest rows removed), so that the next ingest of their
 paths reviews them again; ``fleet check --repair`` does that ingest itself,
 from the paths in the manifests.  Nothing is ever deleted: a quarantined file
-can be looked at and put back.
+can be looked at and put back.  A damaged manifest is moved aside too: the
+rows of its logs are then foreign (moved aside in turn) and those logs are
+reviewed again only when ingested again (their paths were in it).
 """
 
 from __future__ import annotations
 
 import os
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ..errors import LogtoolWarning
@@ -90,12 +94,21 @@ def _keys(path: Path, cols: list) -> pa.Table | None:
         return None
 
 
+def _legacy_folder(vehicle) -> str:
+    """The folder of a vehicle in a dataset written before the names were percent-encoded (other
+    characters as ``_``): such a dataset's files are where they belong."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", str(vehicle)).strip("._") or "unknown"
+
+
 def _folder_problem(t: pa.Table, path: Path) -> str | None:
     """Why the rows of ``t`` do not belong in ``path``'s folder (vehicle, month)."""
     vehicle, month = path.parent.parent.name, path.parent.name
-    for v, d in zip(t["vehicle"].to_pylist(), t["date"].to_pylist()):
-        if folder_value(v) != vehicle or (f"{d:%Y-%m}" if d is not None else NO_DATE) != month:
-            return f"a row of vehicle {v!r}, date {d} filed under {vehicle}/{month}"
+    for v in pc.unique(t["vehicle"]).to_pylist():
+        if vehicle not in (folder_value(v), _legacy_folder(v)):
+            return f"a row of vehicle {v!r} filed under {vehicle}/{month}"
+    for d in pc.unique(t["date"]).to_pylist():
+        if (f"{d:%Y-%m}" if d is not None else NO_DATE) != month:
+            return f"a row of date {d} filed under {vehicle}/{month}"
     return None
 
 
@@ -137,7 +150,7 @@ def scan(dataset: Dataset) -> Scan:
             if t is None:
                 out.damaged.append((f, why or "cannot be read"))
                 continue
-            keys = t["log_hash"].to_pylist()
+            keys = pc.unique(t["log_hash"]).to_pylist()
             stray = next((k for k in keys if k not in status), None)
             why = (f"foreign: holds log {stray} that no manifest committed" if stray is not None
                    else _folder_problem(t, f))

@@ -360,7 +360,7 @@ class Dataset:
 
     def data_files(self, table: str) -> list[Path]:
         """The table's fragments (its ``schema.parquet`` left out)."""
-        return sorted((self.root / table).glob("*/*/*.parquet"))
+        return sorted(p for p in (self.root / table).glob("*/*/*.parquet") if p.is_file())
 
     # ------------------------------------------------------------------ commit
     def commit_batch(self, batch: str, names: list[str]) -> None:
