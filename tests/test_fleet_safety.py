@@ -341,3 +341,20 @@ def test_review_of_a_fifo_never_blocks(tmp_path):
     r = review_log(fifo)
     assert r.failed and r.log_hash.startswith("path-")
     assert pa.array([r.tables["failures"][0]["log_hash"]]).null_count == 0
+
+
+def review_with_unwritable_rows(path, vehicle=None):
+    """A review whose rows Arrow cannot write (a boot number that is text)."""
+    from logtool.fleet.review import Review
+
+    return Review("f" * 64, str(path), "v1", {"flights": [{"log_hash": "f" * 64, "vehicle": "v1", "date": None,
+                                                          "boot": "first"}]})
+
+
+def test_a_task_whose_rows_cannot_be_written_is_a_failures_row(fleet_logs, tmp_path):
+    ds = tmp_path / "ds"
+    r = ingest(fleet_logs[:1], ds, scheduler="synchronous", review=review_with_unwritable_rows)
+    assert (r.committed, r.failed) == (1, 1), r
+    fails = read_table(ds, "SELECT log_hash, reason FROM failures")
+    assert fails["log_hash"][0].startswith("path-") and "review task lost: Arrow" in fails["reason"][0], fails
+    assert len(read_table(ds, "SELECT * FROM flights")) == 0

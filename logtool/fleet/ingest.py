@@ -177,8 +177,17 @@ def review_batch(paths: Sequence[str], stats: dict | None, vehicle: str | None, 
     """Review ``paths`` and stage their rows as one batch (a worker's task; module docstring).
 
     ``known``: keys already committed (skipped, counted as duplicates);
-    ``stats``: ``path -> (size, mtime_ns)`` as the client saw them.
+    ``stats``: ``path -> (size, mtime_ns)`` as the client saw them.  It never
+    raises (Dask would print the traceback): a batch whose rows cannot be
+    written becomes its logs' failures rows.
     """
+    try:
+        return _review_batch(paths, stats, vehicle, staging, probe, known, review)
+    except Exception as exc:  # noqa: BLE001 - rows that cannot be written: failures, retried next run
+        return _review_batch(paths, stats, vehicle, staging, probe, known, functools.partial(_lost_review, exc=exc))
+
+
+def _review_batch(paths, stats, vehicle, staging, probe, known, review) -> BatchResult:
     t0 = time.perf_counter()
     batch = uuid.uuid4().hex
     rows: dict[str, list] = {t: [] for t in TABLES}
