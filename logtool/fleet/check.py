@@ -71,12 +71,14 @@ def _rel(path: Path, root: Path) -> str:
         return str(path)
 
 
-def schema_problem(path: Path, expected: pa.Schema, keys=("log_hash",)) -> str | None:
-    """Why ``path`` is not a readable file of schema ``expected`` (None: it is)."""
+def _open(path: Path) -> tuple[pq.ParquetFile | None, str | None]:
     try:
-        got = pq.read_schema(path)
+        return pq.ParquetFile(path), None
     except (OSError, pa.ArrowException) as exc:
-        return f"not a readable Parquet file ({' '.join(str(exc).split())})"
+        return None, f"not a readable Parquet file ({' '.join(str(exc).split())})"
+
+
+def _schema_problem(got: pa.Schema, expected: pa.Schema, keys) -> str | None:
     want = {f.name: f.type for f in expected}
     for f in got:
         if f.name not in want:
@@ -85,6 +87,26 @@ def schema_problem(path: Path, expected: pa.Schema, keys=("log_hash",)) -> str |
             return f"column {f.name!r} is {f.type}, expected {want[f.name]}"
     absent = [k for k in keys if k not in got.names]
     return f"no {absent[0]!r} column" if absent else None
+
+
+def schema_problem(path: Path, expected: pa.Schema, keys=("log_hash",)) -> str | None:
+    """Why ``path`` is not a readable file of schema ``expected`` (None: it is)."""
+    return _read(path, expected, keys, ())[1]
+
+
+def _read(path: Path, expected: pa.Schema, keys, cols) -> tuple[pa.Table | None, str | None]:
+    """``(columns cols of path, None)``, or ``(None, why)`` when it is not a readable file of ``expected``
+    (one open of the file: its footer, then the columns)."""
+    f, why = _open(path)
+    if f is None:
+        return None, why
+    try:
+        why = _schema_problem(f.schema_arrow, expected, keys)
+        return (None, why) if why else (f.read(columns=list(cols)) if cols else None, None)
+    except (OSError, pa.ArrowException) as exc:
+        return None, f"cannot be read ({' '.join(str(exc).split())})"
+    finally:
+        f.close()
 
 
 def _keys(path: Path, cols: list) -> pa.Table | None:
@@ -116,13 +138,12 @@ def _manifests(ds: Dataset, out: Scan) -> pa.Table:
     schema = pa.schema(COMMIT_COLUMNS)
     parts = []
     for f in ds.manifests():
-        why = schema_problem(f, schema)
-        t = None if why else _keys(f, schema.names)
+        t, why = _read(f, schema, ("log_hash",), schema.names)
         if t is None:
-            out.damaged.append((f, why or "cannot be read"))
+            out.damaged.append((f, why))
             continue
         out.manifests.append(f)
-        parts.append(t.cast(schema))
+        parts.append(t.select(schema.names).cast(schema))
     return pa.concat_tables(parts) if parts else schema.empty_table()
 
 
@@ -145,10 +166,9 @@ def scan(dataset: Dataset) -> Scan:
                 files.append(sch)
         seen = present.setdefault(table, set())
         for f in dataset.data_files(table):
-            why = schema_problem(f, schema, keys=("log_hash", "vehicle", "date"))
-            t = None if why else _keys(f, ["log_hash", "vehicle", "date"])
+            t, why = _read(f, schema, ("log_hash", "vehicle", "date"), ("log_hash", "vehicle", "date"))
             if t is None:
-                out.damaged.append((f, why or "cannot be read"))
+                out.damaged.append((f, why))
                 continue
             keys = pc.unique(t["log_hash"]).to_pylist()
             stray = next((k for k in keys if k not in status), None)
