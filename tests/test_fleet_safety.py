@@ -175,6 +175,15 @@ def test_a_path_keyed_failure_is_keyed_visible_and_retried(fleet_logs, tmp_path)
     assert sorted(read_table(ds, "SELECT log_name FROM flights")["log_name"]) == sorted(["pipe.bin",
                                                                                         fleet_logs[0].name])
     assert read_table(ds, "SELECT count(*) AS n FROM committed WHERE log_hash LIKE 'path-%'")["n"][0] == 0
+    # a failure whose path then holds a copy of a committed log: a duplicate, and its failure is gone too
+    other = logs / "other.bin"
+    os.mkfifo(other)
+    assert ingest([other], ds, scheduler="synchronous").failed == 1
+    other.unlink()
+    shutil.copy(fleet_logs[0], other)
+    dup = ingest([other], ds, scheduler="synchronous")
+    assert (dup.committed, dup.duplicates, dup.failed) == (0, 1, 0), dup
+    assert len(read_table(ds, "SELECT * FROM failures")) == 0
 
 
 def review_raising(path, vehicle=None):

@@ -111,7 +111,7 @@ class BatchResult:
     review_s: float
     staged: tuple = ()
     payload: tuple | None = None
-    key_paths: tuple = ()
+    key_paths: tuple = ()  # (key, path) of every log reviewed
 
 
 def find_logs(inputs: Sequence[str | os.PathLike]) -> list[str]:
@@ -196,6 +196,7 @@ def _review_batch(paths, stats, vehicle, staging, probe, known, review) -> Batch
     for path in paths:
         r = _review_one(review, path, vehicle)
         key = r.log_hash or path_key(r.log_path)
+        key_paths.append((key, r.log_path))  # committed by now (here or before) unless it is new and lost
         if key in known or key in seen:
             if retryable(key):  # failed again, as committed already
                 failed += 1
@@ -203,7 +204,6 @@ def _review_batch(paths, stats, vehicle, staging, probe, known, review) -> Batch
                 duplicates += 1
             continue
         seen.append(key)
-        key_paths.append((key, r.log_path))
         for t in TABLES:
             rows[t].extend(r.tables.get(t) or [])
         size, mtime = (stats or {}).get(path) or _stat(path)
@@ -398,7 +398,7 @@ class _Run:
         kept = len(r.keys) - len(clash)
         if kept:
             self.ds.commit_batch(r.batch, names)
-            self._forget_retried(r, clash)
+        self._forget_retried(r)
         self.keys |= set(r.keys)
         self.committed += kept
         self.duplicates += r.duplicates + len(clash)
@@ -411,12 +411,13 @@ class _Run:
             self.progress(self.done, self.total)
 
 
-    def _forget_retried(self, r: BatchResult, clash: set) -> None:
-        """The earlier failures of the logs this batch committed under another key (reviewed at last)."""
+    def _forget_retried(self, r: BatchResult) -> None:
+        """The earlier failures (keyed by path) of the logs this batch reviewed at last: their content is
+        committed, by this batch or before."""
         old = set()
         for key, path in r.key_paths:
-            if key not in clash:
-                old |= {k for k in self.retry.pop(path, ()) if k != key}
+            if not retryable(key):
+                old |= set(self.retry.pop(path, ()))
         if old:
             forget(self.ds, old)
             self.keys -= old
