@@ -38,7 +38,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ..errors import LogtoolWarning
-from .dataset import (COMMIT_COLUMNS, NO_DATE, TABLES, Dataset, arrow_schema, content_name, folder_value,
+from .dataset import (COMMIT_COLUMNS, NO_DATE, SEP, TABLES, Dataset, arrow_schema, content_name, folder_value,
                       parquet_bytes)
 
 QUARANTINE = "_quarantine"
@@ -153,6 +153,9 @@ def scan(dataset: Dataset) -> Scan:
     mark = _manifests(dataset, out)
     status = dict(zip(mark["log_hash"].to_pylist(), mark["status"].to_pylist()))
     paths = dict(zip(mark["log_hash"].to_pylist(), mark["log_path"].to_pylist()))
+    batch = dict(zip(mark["log_hash"].to_pylist(), mark["batch"].to_pylist()))
+    # a batch an ingest is committing now: its manifest is in place and its fragments not yet
+    moving = {p.name.split(SEP)[0] for p in dataset.staging.iterdir()} if dataset.staging.is_dir() else set()
     present: dict[str, set] = {}
     for table in TABLES:
         schema = arrow_schema(table)
@@ -181,7 +184,7 @@ def scan(dataset: Dataset) -> Scan:
             seen.update(keys)
         out.files[table] = files
     for key, st in status.items():
-        if any(key not in present[t] for t in REQUIRED.get(st, ())):
+        if batch[key] not in moving and any(key not in present[t] for t in REQUIRED.get(st, ())):
             out.missing[key] = paths[key]
     return out
 
