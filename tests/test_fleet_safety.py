@@ -331,7 +331,8 @@ def test_vehicle_names_are_kept_as_given_and_encoded_reversibly(fleet_logs, tmp_
     assert sorted(folder_text(f) for f in folders) == sorted(names)
     for tricky in ("", ".", "..", ".hidden", "~", "%41", "x" * 100):
         assert folder_text(folder_value(tricky)) == tricky and not folder_value(tricky).startswith(".")
-    assert scan(Dataset(ds)).clean
+    c = runner.invoke(app, ["fleet", "check", str(ds)])
+    assert c.exit_code == 0 and "fleet check: clean" in c.stdout, c.output
 
 
 @pytest.mark.parametrize("name", ["ds[1]", "ds*", "ds?"])
