@@ -48,7 +48,7 @@ def ingest_cmd(
                                                               "worker, at most 8)."),
     as_json: bool = typer.Option(False, "--json", help="Print the counts as JSON on stdout (keys found, committed, "
                                                        "failed, skipped, duplicates, scheduler, dataset, workers, "
-                                                       "batches, wall_s, review_s, commit_s, startup_s)."),
+                                                       "batches, wall_s, review_s, commit_s, startup_s, lost_tasks)."),
     wait: bool = typer.Option(False, "--wait", help="Wait for another ingest or compact of DATASET to end "
                                                     "(default: refuse, naming it)."),
 ) -> None:

@@ -75,7 +75,8 @@ class IngestResult:
     client's time committing; ``startup_s``: starting the local cluster;
     ``wall_s``: the whole run; ``client_cpu_s``: the CPU time of this process
     once the cluster is up (its commits, the Dask client and, for a local
-    cluster, the scheduler: what a larger cluster would ask of it per batch).
+    cluster, the scheduler: what a larger cluster would ask of it per batch);
+    ``lost_tasks``: tasks whose workers died (their logs are failures rows).
     """
 
     dataset: str
