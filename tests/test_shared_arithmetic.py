@@ -56,6 +56,8 @@ def test_golden_has_every_entry(recomputed, golden):
 # the builder runs them with ``mechanism="plant"``, the form they were recorded with.
 # ``indices_*`` (entry 3) and ``log_flight_scores`` (entries 5 and 16): O_V alone re-recorded when it
 # became the overshoot beyond the band (logtool.metrics, issue 20); every other entry unchanged.
+# ``rls_theta_312`` and ``log_rls_a1``: re-recorded (these two keys only) when identification's RLS
+# bounded the trace of P (``rls_arx(bounded=True)``, issue 18: in a quiet hover trace(P) reached 2e10).
 # ``refine_keep_dc`` stops scipy's least_squares after 30
 # evaluations, far from its optimum, where the finite-difference Jacobian turns
 # an ulp of the residual into a different path (1.7e-5 relative after A(1) was

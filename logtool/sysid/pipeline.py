@@ -642,9 +642,9 @@ def _check_one_vehicle(logs, merge: bool) -> None:
     diff = vehicle_differences(logs) if len(logs) > 1 else []
     if diff and not merge:
         raise ConfigError("the logs are of different vehicles (" + "; ".join(diff) + "): identify each on its "
-                          "own (--each), or give --merge to make one model of them")
+                          "own (`each`), or give `merge` to make one model of them")
     if diff:
-        warnings.warn("merging logs of different vehicles (--merge): " + "; ".join(diff), NumericalWarning,
+        warnings.warn("merging logs of different vehicles (`merge`): " + "; ".join(diff), NumericalWarning,
                       stacklevel=3)
 
 

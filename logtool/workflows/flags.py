@@ -35,6 +35,8 @@ FLAGS = {
     "boot": "--boot",
     "jobs": "--jobs",
     "validate": "--validate",
+    "each": "--each",
+    "merge": "--merge",
     "disturbance": "--disturbance",
     "plant": "--plant",
     "load_kg": "--load",
