@@ -103,6 +103,7 @@ def test_simulate_fleet_cli_refuses_a_fleet_without_a_healthy_vehicle(tmp_path):
 
 
 # ----------------------------------------------------------------------------- ingest
+@pytest.mark.long  # starts its own 2-worker cluster (about a minute); the shared-cluster tests are its fast form
 def test_local_cluster_rows_equal_serial_rows_and_a_second_ingest_adds_none(fleet_dir, serial_dataset, tmp_path):
     ds = tmp_path / "cluster"
     copy = tmp_path / "copy" / "same-bytes.bin"  # the same log twice in one run: committed once

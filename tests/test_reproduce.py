@@ -92,6 +92,7 @@ def test_rls_and_mrac_tuning():
     assert m.status == "not reproduced"
 
 
+@pytest.mark.long  # the whole reproduction, every seed (about a minute); test_cli_json_and_table is its fast form
 def test_table_4_4_is_not_comparable(result):
     r = _row(result, "ADMC costs")
     assert (r.logtool_value, r.status) == ("not measured", "not comparable")
@@ -101,6 +102,7 @@ def test_table_4_4_is_not_comparable(result):
     assert with_ratio.status == "not comparable" and with_ratio.logtool_value == "40.0 / 10.0 us = 4.0"
 
 
+@pytest.mark.long  # the whole reproduction, every seed (about a minute); test_cli_json_and_table is its fast form
 def test_rows_round_trip_statuses_and_numbers(result):
     d = result.to_dict()
     back = R.Reproduction.from_dict(json.loads(json.dumps(d)))
@@ -118,6 +120,7 @@ def test_rows_round_trip_statuses_and_numbers(result):
         R.ClaimRow("c", "s", "1", "2", "maybe", "w")
 
 
+@pytest.mark.long  # the whole reproduction, every seed (about a minute); test_cli_json_and_table is its fast form
 def test_figure_4_2_traces(result):
     f = result.figure_4_2
     assert f["change_t_s"] == 10.0 and len(f["panels"]) == 2
@@ -154,6 +157,7 @@ def test_cli_refuses_an_out_that_is_a_file(tmp_path):
     assert f.read_text() == "keep"
 
 
+@pytest.mark.long  # the whole reproduction, every seed (about a minute); test_cli_json_and_table is its fast form
 def test_report_has_the_reproduction_section(result, tmp_path):
     from logtool._jsonio import write_json
     from logtool.report import build_report
@@ -178,6 +182,7 @@ MEASURED_EM = {
 PARTLY = {"ADMC < MRAC < PID in E_M and T_C (seed-arx, input-step, 0.025 s, PID pid-table-2.1)"}
 
 
+@pytest.mark.long  # the whole reproduction, every seed (about a minute); test_cli_json_and_table is its fast form
 def test_section_4_1_4_as_measured(result):
     recs = [r for r in result.records if not r.get("fed_forward") and r.get("load_kg") == R.LOAD_KG]
     assert {r["ts_s"] for r in recs} == {0.01, 0.025} and {r["seed"] for r in recs} == set(R.SEEDS)
@@ -197,12 +202,14 @@ def test_section_4_1_4_as_measured(result):
     assert "E_M ADMC ~ MRAC ~ PID" in tie.why  # the output step's E_M is the step: ties are ties
 
 
+@pytest.mark.long  # the whole reproduction, every seed (about a minute); test_cli_json_and_table is its fast form
 def test_feed_forward_rows(result):
     # the release fed forward (eq. 3.87): ADMC well below MRAC and PID, which tie
     row = _row(result, "(seed-arx, input-step, 0.01 s, PID pid, release fed forward)")
     assert "E_M ADMC < MRAC ~ PID (0.171 / 0.234 / 0.235 m)" in row.why, row.why
 
 
+@pytest.mark.long  # the whole reproduction, every seed (about a minute); test_cli_json_and_table is its fast form
 def test_supervisor_in_noise(result):
     row = _row(result, "The RLS supervisor sees the load")
     # noise-free: right-signed k in every seed (after the force's wrong-way transient), no false alarm;
