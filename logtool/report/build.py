@@ -629,13 +629,11 @@ def _reproduce_section(inputs: D.ReportInputs, figs: _Figures) -> str:
         counts = {s: sum(r.get("status") == s for r in rows) for s in ("reproduced", "partly", "not reproduced",
                                                                        "not comparable")}
         body.append(H.note(", ".join(f"{n} {s}" for s, n in counts.items()) + "."))
-        fig42 = f.doc.get("figure_4_2") or {}
-        if fig42.get("panels"):
+        fig42 = D.figure_4_2(f)
+        if fig42:
             body.append(figs.add(
-                F.supervisor_trajectories(fig42["panels"], change_t_s=float(fig42["change_t_s"]),
-                                          title=fig42.get("title", "")),
-                "reproduce_k_a1", alt="supervisor k and RLS a1 across the load change",
-                caption=fig42.get("caption", "Figure 4.2: k(t) and a1(t) across the load change.")))
+                F.supervisor_trajectories(fig42["panels"], change_t_s=fig42["change_t_s"], title=fig42["title"]),
+                "reproduce_k_a1", alt="supervisor k and RLS a1 across the load change", caption=fig42["caption"]))
     return H.section("reproduce", "Seed reproduction", body)
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
@@ -106,27 +107,59 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
     files = [p for raw in paths for p in _resolve(Path(raw))]
     for path in files:
         input_file(path, "a results or model file")  # missing, a FIFO, a device: one line, no block
-        try:
-            peek = json.loads(path.read_text(encoding="utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError):
-            raise SchemaError(f"{path}: not a JSON file, expected a logtool.results or "
-                              "logtool.model file") from None
-        except OSError as exc:
-            raise LogFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
-        schema = peek.get("schema") if isinstance(peek, dict) else None
+        schema = _schema_of(path)
         if schema == results_format.SCHEMA:
             doc = read_results_file(path).to_dict()
+            _drawable(path, doc.get("records", []))
             results.append(InputFile(path, "results", sha256_file(path), doc))
         elif schema == model_format.SCHEMA:
             doc = read_model_file(path).to_dict()  # a version-1 file migrated
             models.append(InputFile(path, "model", sha256_file(path), doc))
         elif schema == reproduce_format.SCHEMA:
             doc = read_reproduce_file(path).to_dict()
+            _drawable(path, doc.get("records", []))
             reproductions.append(InputFile(path, "reproduce", sha256_file(path), doc))
         else:
             raise SchemaError(f"{path}: schema is {schema!r}, expected 'logtool.results' "
                               "(logtool evaluate) or 'logtool.model' (logtool identify)")
     return ReportInputs(tuple(results), tuple(models), tuple(reproductions))
+
+
+#: where logtool's writers put the schema: the first key of the document
+_SCHEMA_AT_HEAD = re.compile(rb'^\s*\{\s*"schema"\s*:\s*"((?:[^"\\]|\\.){0,200})"')
+_HEAD_BYTES = 4096
+#: the largest index magnitude the report draws: beyond it an axis' ticks overflow (1e308 m is no flight)
+MAX_DRAWN = 1e100
+
+
+def _schema_of(path: Path) -> object:
+    """The file's ``schema``, from its head when logtool wrote it (the typed reader parses the
+    file, with its bounds), else from the whole document; bad JSON is a :class:`SchemaError`."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(_HEAD_BYTES)
+        m = _SCHEMA_AT_HEAD.match(head)
+        if m:
+            return json.loads(b'"' + m.group(1) + b'"')
+        peek = json.loads(path.read_text(encoding="utf-8"))
+    except RecursionError:
+        raise SchemaError(f"{path}: not a logtool.results or logtool.model file (JSON nested too deeply)") from None
+    except (UnicodeDecodeError, ValueError):  # ValueError: also an integer of over 4,300 digits
+        raise SchemaError(f"{path}: not a JSON file, expected a logtool.results or "
+                          "logtool.model file") from None
+    except OSError as exc:
+        raise LogFormatError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    return peek.get("schema") if isinstance(peek, dict) else None
+
+
+def _drawable(path: Path, records) -> None:
+    """Refuse a record's index beyond :data:`MAX_DRAWN` (finite, but no axis can hold it)."""
+    for i, rec in enumerate(records):
+        for key in results_format.RECORD_NUMBERS:
+            v = rec.get(key)
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) > MAX_DRAWN:
+                raise SchemaError(f"{path}: records[{i}].{key} = {v!r}: expected a value within "
+                                  f"+-{MAX_DRAWN:g} (the report cannot draw it)")
 
 
 # --------------------------------------------------------------------------- helpers
@@ -335,21 +368,81 @@ def replay_groups(inputs: ReportInputs) -> list[dict]:
                 k = (rec.get("log"), rec.get("scenario"), _load_key(rec.get("load_kg")))
                 rel[k] = num(rec.get("release_t_s"))
                 status[k + (rec.get("controller"),)] = (rec.get("stable"), num(rec.get("diverged_at_s")))
-        for tr in rf.doc.get("traces", []):
+        for i, tr in enumerate(rf.doc.get("traces", [])):
             key = (str(rf.path), tr.get("log"), tr.get("scenario"), _load_key(tr.get("load_kg")))
             g = groups.setdefault(key, {"log": tr.get("log"), "scenario": tr.get("scenario"),
                                         "load_kg": _load_key(tr.get("load_kg")), "traces": [],
                                         "release_t_s": rel.get(key[1:])})
-            t, y = _arr(tr.get("t_s")), _arr(tr.get("output_m"))
-            if t is None or y is None or t.size != y.size:
+            arrays = _trace_arrays(rf.path, i, tr)
+            if arrays is None:
                 continue
             stable, diverged = status.get(key[1:] + (tr.get("controller"),), (None, None))
-            # JSON has no NaN: missing samples come back as None, here NaN again.
-            g["traces"].append({"controller": str(tr.get("controller")), "t_s": t, "output_m": y,
-                                "reference_m": _arr(tr.get("reference_m")),
-                                "command_m": _arr(tr.get("command_m")),
+            g["traces"].append({"controller": str(tr.get("controller")), **arrays,
                                 "stable": stable, "diverged_at_s": diverged})
     return [g for g in groups.values() if g["traces"]]
+
+
+def _trace_arrays(path: Path, i: int, tr: dict) -> dict | None:
+    """A trace's ``t_s``, ``output_m``, ``reference_m``, ``command_m`` as arrays, or None without
+    ``t_s``/``output_m``; each a list of numbers of ``t_s``'s length (else a :class:`SchemaError`)."""
+    out = {}
+    for name in ("t_s", "output_m", "reference_m", "command_m"):
+        value = tr.get(name)
+        a = None if value is None else _arr(value)
+        if value is not None and (a is None or a.ndim != 1):
+            raise SchemaError(f"{path}: traces[{i}].{name} = {_short(value)}: expected a list of numbers")
+        if a is not None and not np.all(np.isnan(a) | (np.abs(a) <= MAX_DRAWN)):  # None is NaN: a gap
+            raise SchemaError(f"{path}: traces[{i}].{name} holds a value beyond +-{MAX_DRAWN:g}: "
+                              "expected a replay's samples (the report cannot draw it)")
+        out[name] = a
+    if out["t_s"] is None or out["output_m"] is None:
+        return None
+    n = out["t_s"].size
+    for name in ("output_m", "reference_m", "command_m"):
+        if out[name] is not None and out[name].size != n:
+            raise SchemaError(f"{path}: traces[{i}].{name} has {out[name].size} values, expected one per "
+                              f"t_s ({n})")
+    return out
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def figure_4_2(f: InputFile) -> dict | None:
+    """A reproduce file's Figure 4.2 (``change_t_s``, ``panels``, ``title``, ``caption``) checked for
+    drawing: None without panels; each panel's ``k`` and ``a1_hat`` one per ``t_s`` (at least two),
+    its ``a1_true`` pair and ``change_t_s`` within :data:`MAX_DRAWN`, else a :class:`SchemaError`."""
+    fig = f.doc.get("figure_4_2") or {}
+    if not fig.get("panels"):
+        return None
+    change = num(fig.get("change_t_s"))
+    if change is None or abs(change) > MAX_DRAWN:
+        raise SchemaError(f"{f.path}: figure_4_2.change_t_s = {fig.get('change_t_s')!r}: expected the time of the "
+                          "plant's change (s) to draw its panels")
+    panels = []
+    for j, p in enumerate(fig["panels"]):
+        where = f"{f.path}: figure_4_2.panels[{j}]"
+        t = _arr(p.get("t_s"))
+        if t is None or t.size < 2 or np.nanmax(np.abs(t)) > MAX_DRAWN or not np.all(np.isfinite(t)):
+            raise SchemaError(f"{where}.t_s: expected at least two finite times (s) within +-{MAX_DRAWN:g}")
+        arrays = {"t_s": t}
+        for name in ("k", "a1_hat"):
+            a = _arr(p.get(name))
+            if a is None or a.size != t.size:
+                raise SchemaError(f"{where}.{name} has {0 if a is None else a.size} values, expected one per "
+                                  f"t_s ({t.size})")
+            if np.nanmax(np.abs(a), initial=0.0) > MAX_DRAWN:
+                raise SchemaError(f"{where}.{name} holds a value beyond +-{MAX_DRAWN:g}")
+            arrays[name] = a
+        pair = p.get("a1_true")
+        if pair is None or any(abs(float(x)) > MAX_DRAWN for x in pair):
+            raise SchemaError(f"{where}.a1_true = {pair!r}: expected the plant's a1 [before, after] "
+                              f"within +-{MAX_DRAWN:g}")
+        panels.append({"label": str(p.get("label", "")), **arrays, "a1_true": tuple(float(x) for x in pair)})
+    return {"change_t_s": change, "panels": panels, "title": fig.get("title") or "",
+            "caption": fig.get("caption") or "Figure 4.2: k(t) and a1(t) across the load change."}
 
 
 def pick_replays(groups: list[dict], n: int) -> list[dict]:
