@@ -105,3 +105,51 @@ def test_failed_sidecar_keeps_the_previous_pair(tmp_path, monkeypatch):
     r = _run(["--out", str(out), "--seed", "2", *FAST])
     assert r.exit_code == 1 and "disk full" in r.stderr
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+
+
+def _tree(folder):
+    """Every file under ``folder`` (relative name -> bytes)."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+FLEET = ["--fleet", "--vehicles", "3", "--days", "2", "--flights-per-day", "1", "--duration", "45"]
+
+
+def test_a_failed_fleet_leaves_the_previous_output_as_it_was(tmp_path, monkeypatch):
+    # issue 21, "all or nothing": the fleet is written beside --out and swapped in at the end
+    from logtool.errors import OutputError
+    from logtool.sim import fleet
+
+    out = tmp_path / "fleet"
+    r = _run([*FLEET, "--seed", "1", "--out", str(out)])
+    assert r.exit_code == 0, r.stderr
+    before = _tree(out)
+    assert len([n for n in before if n.endswith(".bin")]) == 6 and "fleet.json" in before
+    fly, calls = fleet._fly, []
+
+    def fly_then_fail(item):
+        calls.append(item)
+        if len(calls) == 4:
+            raise OutputError(f"cannot write {item.path}: No space left on device")
+        return fly(item)
+
+    monkeypatch.setattr(fleet, "_fly", fly_then_fail)
+    r = _run([*FLEET, "--seed", "2", "--out", str(out)])
+    assert r.exit_code == 1 and "No space left on device" in r.stderr, r.stderr
+    assert len(calls) == 4
+    assert _tree(out) == before  # not one flight of the second fleet
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fleet"]  # no temporary folder left
+    monkeypatch.setattr(fleet, "_fly", fly)
+    r = _run([*FLEET, "--seed", "2", "--out", str(out)])  # logtool's own folder: replaced as a whole
+    assert r.exit_code == 0, r.stderr
+    after = _tree(out)
+    assert sorted(after) == sorted(before) and after != before
+
+
+def test_a_fleet_into_a_folder_of_the_users_is_refused_before_flying(tmp_path):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    r = _run([*FLEET, "--out", str(out)])
+    assert r.exit_code == 1 and "notes.txt" in r.stderr, r.stderr
+    assert _tree(out) == {"notes.txt": b"mine"}

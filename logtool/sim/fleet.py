@@ -175,18 +175,24 @@ def fleet_truth(cfg: FleetConfig) -> dict:
 
 
 def write_fleet(cfg: FleetConfig, out_dir: str | Path, jobs: int = 1, progress=None) -> list[str]:
-    """Fly every flight of ``cfg`` into ``out_dir`` (``jobs`` processes); the paths written."""
-    from .._jsonio import output_dir
+    """Fly every flight of ``cfg`` into ``out_dir`` (``jobs`` processes); the paths written.
+
+    All or nothing: the fleet is written into a temporary folder beside ``out_dir``
+    and put in its place at the end (:func:`logtool._jsonio.atomic_dir`), so a failure
+    leaves the previous output as it was; a folder holding files logtool did not
+    write there is refused before any flight is flown.
+    """
+    from .._jsonio import atomic_dir
     from .._parallel import run_jobs
 
-    out = output_dir(out_dir)
-    plan = plan_fleet(cfg, out)
-    for vid in {p.vehicle for p in plan}:
-        (out / vid).mkdir(exist_ok=True)
-    paths = run_jobs(_fly, plan, jobs=jobs, progress=progress)
-    write_json(out / "fleet.json", fleet_truth(cfg), FLEET_SCHEMA, FLEET_VERSION)
-    return paths
-
+    out = Path(out_dir)
+    with atomic_dir(out) as tmp:
+        plan = plan_fleet(cfg, tmp)
+        for vid in {p.vehicle for p in plan}:
+            (tmp / vid).mkdir(exist_ok=True)
+        written = run_jobs(_fly, plan, jobs=jobs, progress=progress)
+        write_json(tmp / "fleet.json", fleet_truth(cfg), FLEET_SCHEMA, FLEET_VERSION)
+    return [str(out / Path(p).relative_to(tmp)) for p in written]
 
 __all__ = ["FleetConfig", "PlannedFlight", "plan_fleet", "write_fleet", "fleet_truth", "vehicle_id",
            "FLEET_SCHEMA", "FLEET_VERSION"]
