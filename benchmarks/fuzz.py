@@ -69,6 +69,7 @@ or memory.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import math
 import os
@@ -980,9 +981,10 @@ def main_json(args) -> int:
     tmpdir = tempfile.mkdtemp(prefix="fuzz-json.", dir="/dev/shm" if os.path.isdir("/dev/shm") else None)
     fuzz_json.warm_up(seeds, tmpdir)
     runner, timeout = _json_runner(seeds["sidecar"].parent), args.case_seconds or 60.0
-    summary = {"mode": "json", "seed": args.seed, "classes": {c: 0 for c in CLASSES}, "by_input": {}}
+    summary = {"mode": "json", "seed": args.seed, "classes": {c: 0 for c in CLASSES}, "by_input": {}, "repeats": 0}
     classes: dict = {}
     pending: dict = {}
+    seen: dict = {}  # sha256 of a case -> its outcome
     pool = Pool(max(1, args.workers), tmpdir, runner=runner, timeout_s=timeout)
     t0, next_case, done, interrupted = time.monotonic(), 0, 0, False
     try:
@@ -990,15 +992,22 @@ def main_json(args) -> int:
             out_of_time = args.seconds is not None and time.monotonic() - t0 > args.seconds
             while len(pool.running) < pool.workers and next_case < args.cases and not out_of_time:
                 data, ops = fuzz_json.make_case(seed_bytes, np.random.default_rng([args.seed, next_case]))
-                pending[next_case] = (data, ops)
-                pool.start(next_case, data)
+                digest = hashlib.sha256(data).digest()
+                if digest in seen:  # a byte-identical mutant (an "empty", a repeated schema_version): its outcome
+                    _json_record(summary, classes, next_case, ops, seen[digest], data)
+                    summary["repeats"] += 1
+                    done += 1
+                else:
+                    pending[next_case] = (data, ops, digest)
+                    pool.start(next_case, data)
                 next_case += 1
             if not pool.running:
                 break
             for case, out in pool.reap():
                 if out["cls"] in ("hang", "memory"):  # confirmed in a fresh worker
                     out = run_one(tmpdir, pending[case][0], runner=runner, timeout_s=timeout)
-                data, ops = pending.pop(case)
+                data, ops, digest = pending.pop(case)
+                seen[digest] = out
                 _json_record(summary, classes, case, ops, out, data)
                 done += 1
     except KeyboardInterrupt:
@@ -1024,7 +1033,7 @@ def _json_summary(args, summary, classes, done, elapsed, interrupted) -> int:
                     "failure_classes": repros, "interrupted": interrupted})
     path = args.summary or args.work / "summary-json.json"
     path.write_text(json.dumps(summary, indent=1) + "\n")
-    print(json.dumps({k: summary[k] for k in ("cases", "cases_per_s", "classes", "by_input")}, indent=1))
+    print(json.dumps({k: summary[k] for k in ("cases", "cases_per_s", "repeats", "classes", "by_input")}, indent=1))
     for r in repros:
         print(f"{r['class']}: {r['exception']} at {r['where']} ({r['cases']} cases; first: {r['operators']})")
     print(f"summary: {path}")

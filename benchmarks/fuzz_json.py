@@ -59,22 +59,57 @@ def _cli(*args: str) -> None:
         raise SystemExit(f"fuzz json: making a seed file failed: logtool {' '.join(args)}: {r.stderr}")
 
 
+#: the replay of every evaluate: short windows and traces, so that a valid mutant costs a fraction of a second
+SHORT_REPLAY = {"replay": {"pre_s": 2.0, "post_s": 6.0, "hold_s": 2.0, "trace_points": 60}}
+#: a seed's number lists are thinned to this many elements (same-length lists stay the same length)
+THIN_TO = 48
+
+
+def _thin(doc, n: int = THIN_TO):
+    """``doc`` with every list longer than ``n`` cut to ``n`` evenly spaced elements.
+
+    Lists of the same length keep the same indices, so a section's arrays still match
+    (one ``y`` per ``t_s``); the structure, keys and types are those logtool wrote.
+    """
+    if isinstance(doc, dict):
+        return {k: _thin(v, n) for k, v in doc.items()}
+    if isinstance(doc, list):
+        if len(doc) > n:
+            doc = [doc[i] for i in np.linspace(0, len(doc) - 1, n).round().astype(int)]
+        return [_thin(v, n) for v in doc]
+    return doc
+
+
+def _thin_file(path: Path) -> None:
+    path.write_text(json.dumps(_thin(json.loads(path.read_text())), indent=1) + "\n")
+
+
 def make_seeds(work: Path) -> dict[str, Path]:
-    """The four seed files, made by logtool in ``work/seeds`` (reused when already there)."""
-    d = work / "seeds"
+    """The four seed files, made by logtool in ``work/seeds-small`` (reused when already there).
+
+    Small on purpose (fast cases, the same fields): the model file's and the
+    reproduce file's long arrays thinned (:func:`_thin`), the replays short
+    (:data:`SHORT_REPLAY`, also given to every ``evaluate`` case).
+    """
+    d = work / "seeds-small"
     d.mkdir(parents=True, exist_ok=True)
     log = d / "flight.bin"
     if not log.exists():
         shutil.copy(SAMPLE_LOG, log)
         shutil.copy(SAMPLE_LOG.with_suffix(".truth.json"), d / "flight.truth.json")
+    config = d / "short-replay.json"
+    config.write_text(json.dumps(SHORT_REPLAY) + "\n")
     seeds = {"model": d / "flight.model.json", "results": d / "ev" / "results.json",
              "sidecar": d / "flight.truth.json", "reproduce": d / "rep" / "reproduce.json"}
     if not seeds["model"].exists():
         _cli("identify", str(log), "--out", str(seeds["model"]))
+        _thin_file(seeds["model"])
     if not seeds["results"].exists():
-        _cli("evaluate", str(seeds["model"]), str(log), "--controllers", "pid", "--no-timing", "--out", str(d / "ev"))
+        _cli("evaluate", str(seeds["model"]), str(log), "--controllers", "pid", "--no-timing", "--config", str(config),
+             "--out", str(d / "ev"))
     if not seeds["reproduce"].exists():
         _cli("reproduce", "--no-timing", "--out", str(d / "rep"))
+        _thin_file(seeds["reproduce"])
     return seeds
 
 
@@ -215,7 +250,8 @@ def _args(kind: str, command: str, f: Path, seeds_dir: Path, d: Path) -> list[st
         os.symlink(seeds_dir / "flight.bin", log)
         os.replace(f, d / "flight.truth.json")
         return ["evaluate", str(log), "--out", str(d / "ev")]
-    return ["evaluate", str(f), "--controllers", "pid", "--no-timing", "--out", str(d / "ev")]
+    return ["evaluate", str(f), "--controllers", "pid", "--no-timing", "--config", str(seeds_dir / "short-replay.json"),
+            "--out", str(d / "ev")]
 
 
 def _where(exc: BaseException) -> str:
@@ -264,6 +300,7 @@ def warm_up(seeds: dict[str, Path], workdir: str) -> None:
     import gc
 
     seeds_dir = seeds["sidecar"].parent
+    memo_figures()
     for kind, path in seeds.items():
         for command in COMMANDS[kind]:
             head = json.dumps({"kind": kind, "command": command}).encode()
@@ -272,3 +309,65 @@ def warm_up(seeds: dict[str, Path], workdir: str) -> None:
                 raise SystemExit(f"fuzz json: the clean {kind} file fails {command}: {out}")
     gc.collect()
     gc.freeze()
+
+
+# ----------------------------------------------------------------------------- figures drawn once
+#: the report's figure functions (each returns a matplotlib Figure)
+FIGURES = ("box_plot", "flight_panels", "release_zoom", "release_grid", "validation_fit", "residual_correlations",
+           "foptd_step", "rls_trajectories", "supervisor_trajectories", "replay_responses")
+MEMO_SIZE = 2000
+
+
+class _Drawn:
+    """A figure whose inputs were drawn before: its PNG stands in for it (or it is built again)."""
+
+    def __init__(self, key: bytes, build):
+        self.key, self.build = key, build
+
+
+def memo_figures() -> None:
+    """Draw a figure once per distinct input: a figure function called with inputs equal (pickled)
+    to an earlier call's gives the PNG that call rendered.
+
+    Most mutants change one field, so most of a report's figures are those of the clean
+    seed; drawing is deterministic (the report's PNGs are byte-stable, tested), so a figure
+    drawn from the same inputs cannot fail where it did not.  A call that raises, or whose
+    inputs cannot be pickled, is run as it is.  Installed before the workers fork, so
+    each starts with the seeds' figures.
+    """
+    import hashlib
+    import pickle
+    from collections import OrderedDict
+
+    from logtool.report import figures as F
+
+    if getattr(F, "_fuzz_memo", None) is not None:
+        return
+    pngs: OrderedDict = OrderedDict()  # (inputs' hash, dpi) -> PNG
+    F._fuzz_memo = pngs
+    to_png = F.to_png
+
+    def memo(name, fn):
+        def call(*args, **kwargs):
+            try:
+                key = hashlib.sha1(pickle.dumps((name, args, kwargs), protocol=5)).digest()
+            except Exception:  # noqa: BLE001 - not picklable: drawn as it is
+                return fn(*args, **kwargs)
+            return _Drawn(key, lambda: fn(*args, **kwargs))
+        return call
+
+    def png(fig, dpi: int = 80) -> bytes:
+        if not isinstance(fig, _Drawn):
+            return to_png(fig, dpi=dpi)
+        if (fig.key, dpi) in pngs:
+            pngs.move_to_end((fig.key, dpi))
+            return pngs[(fig.key, dpi)]
+        out = to_png(fig.build(), dpi=dpi)
+        pngs[(fig.key, dpi)] = out
+        while len(pngs) > MEMO_SIZE:
+            pngs.popitem(last=False)
+        return out
+
+    for name in FIGURES:
+        setattr(F, name, memo(name, getattr(F, name)))
+    F.to_png = png
