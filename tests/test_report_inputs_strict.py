@@ -151,3 +151,25 @@ def test_model_residuals_of_the_wrong_length(tmp_path):
     doc["residuals"]["autocorrelation"]["values"] = doc["residuals"]["autocorrelation"]["values"][:-1]
     p.write_text(json.dumps(doc))
     _report(tmp_path, p, "residuals.autocorrelation.values has 25 values")
+
+
+@pytest.mark.parametrize("part, field, value", [
+    ("traces", "scenario", [1, 2]),
+    ("traces", "load_kg", "x"),
+    ("flights", "release_events", [1]),
+    ("flights", "release_events", "x"),
+    ("flights", "duration_s", 1e308),
+    ("flights", "firmware", {"a": 1}),
+])
+def test_a_results_part_carried_as_written_of_the_wrong_type(tmp_path, part, field, value):
+    def edit(doc):
+        doc[part][0][field] = value
+
+    _report(tmp_path, _edit_results(tmp_path, edit), f"{part}[0].{field} = ")
+
+
+def test_assumptions_not_a_list_of_strings(tmp_path):
+    def edit(doc):
+        doc["assumptions"] = [["a"]]
+
+    _report(tmp_path, _edit_results(tmp_path, edit), "assumptions = [['a']]")

@@ -111,6 +111,7 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
         if schema == results_format.SCHEMA:
             doc = read_results_file(path).to_dict()
             _drawable(path, doc.get("records", []))
+            _check_parts(path, doc)
             results.append(InputFile(path, "results", sha256_file(path), doc))
         elif schema == model_format.SCHEMA:
             doc = read_model_file(path).to_dict()  # a version-1 file migrated
@@ -160,6 +161,39 @@ def _drawable(path: Path, records) -> None:
             if isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) > MAX_DRAWN:
                 raise SchemaError(f"{path}: records[{i}].{key} = {v!r}: expected a value within "
                                   f"+-{MAX_DRAWN:g} (the report cannot draw it)")
+
+
+def _is_num(v) -> bool:
+    return v is None or (isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) <= MAX_DRAWN)
+
+
+def _is_text(v) -> bool:
+    return v is None or isinstance(v, str)
+
+
+#: the fields of a results file's flights and traces the report reads: name -> (check, expected)
+_FLIGHT_FIELDS = {"sha256": (_is_text, "a string"), "firmware": (_is_text, "a string"),
+                  "controller": (_is_text, "a string"), "duration_s": (_is_num, "a number (s)"),
+                  "load_kg": (_is_num, "a number (kg)"),
+                  "release_events": (lambda v: v is None or (isinstance(v, list) and all(
+                      isinstance(e, dict) and _is_num(e.get("t_s")) for e in v)),
+                      "a list of objects with a number t_s")}
+_TRACE_FIELDS = {"log": (_is_text, "a string"), "controller": (_is_text, "a string"),
+                 "scenario": (_is_text, "a string"), "load_kg": (_is_num, "a number (kg)")}
+
+
+def _check_parts(path: Path, doc: dict) -> None:
+    """Refuse a results file whose flights, traces or assumptions the report cannot read (a
+    :class:`SchemaError` naming the field); the file's reader keeps them as written."""
+    for part, fields in (("flights", _FLIGHT_FIELDS), ("traces", _TRACE_FIELDS)):
+        for i, item in enumerate(doc.get(part) or ()):
+            for name, (ok, expected) in fields.items():
+                if name in item and not ok(item[name]):
+                    raise SchemaError(f"{path}: {part}[{i}].{name} = {_short(item[name])}: expected {expected} "
+                                      "or null")
+    assumed = doc.get("assumptions")
+    if assumed is not None and not (isinstance(assumed, list) and all(isinstance(a, str) for a in assumed)):
+        raise SchemaError(f"{path}: assumptions = {_short(assumed)}: expected a list of strings")
 
 
 # --------------------------------------------------------------------------- helpers
