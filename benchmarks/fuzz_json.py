@@ -22,6 +22,14 @@ flight) to ``evaluate``.  Outcomes are those of the log mode: ``ok`` (exit 0),
 ``documented error`` (a :class:`~logtool.errors.LogtoolError` or an
 ``OSError``: one line, exit 1), ``other exception`` (what the CLI turns into
 exit 70), ``process death``, ``hang`` (the case's time limit), ``memory``.
+
+Speed (20,000 cases in about 20 minutes on 2 workers, nothing tested less): the seeds
+are small (their long lists thinned to :data:`THIN_TO` elements, same-length lists
+alike, so a section's arrays still match; every ``evaluate`` replays PID alone on the
+short windows of :data:`SHORT_REPLAY`); cases run in-process in forked workers that
+start warm; a report's figure whose inputs equal an earlier one's is not drawn again
+(:func:`memo_figures`: drawing is deterministic); and the driver does not re-run a
+mutant byte-identical to an earlier case (it counts the earlier outcome, ``repeats``).
 """
 
 from __future__ import annotations
