@@ -115,3 +115,33 @@ def test_a_json_case_names_its_input_and_command(model_text):
     head = json.loads(data.split(b"\n", 1)[0])
     assert head["kind"] in fuzz_json.KINDS and head["command"] in fuzz_json.COMMANDS[head["kind"]]
     assert ops[0] == f"{head['kind']}:{head['command']}"
+
+
+def test_thinning_keeps_a_sections_arrays_matching():
+    doc = {"v": {"t_s": list(range(1000)), "y": [float(i) * 2 for i in range(1000)], "lags": list(range(20))},
+           "records": [{"i": i} for i in range(300)], "name": "x"}
+    thin = fuzz_json._thin(doc)
+    n = fuzz_json.THIN_TO
+    assert len(thin["v"]["t_s"]) == len(thin["v"]["y"]) == n and thin["v"]["lags"] == list(range(20))
+    assert [2.0 * t for t in thin["v"]["t_s"]] == thin["v"]["y"]  # the same indices in both
+    assert thin["v"]["t_s"][0] == 0 and thin["v"]["t_s"][-1] == 999 and len(thin["records"]) == n
+    assert thin["name"] == "x"
+
+
+def test_a_figure_of_equal_inputs_is_drawn_once(monkeypatch):
+    from logtool.report import figures as F
+
+    for name in (*fuzz_json.FIGURES, "to_png"):
+        monkeypatch.setattr(F, name, getattr(F, name))  # undone after the test
+    monkeypatch.setattr(F, "_fuzz_memo", None, raising=False)
+    drawn = []
+    real = F.to_png
+    monkeypatch.setattr(F, "to_png", lambda fig, dpi=80: drawn.append(dpi) or real(fig, dpi=dpi))
+    fuzz_json.memo_figures()
+    values = {("pid", 0.3): [0.1, 0.2, 0.3]}
+    first = F.to_png(F.box_plot(values, "max_error_m"), dpi=20)
+    again = F.to_png(F.box_plot({("pid", 0.3): [0.1, 0.2, 0.3]}, "max_error_m"), dpi=20)
+    other = F.to_png(F.box_plot({("pid", 0.3): [0.1, 0.2, 0.4]}, "max_error_m"), dpi=20)
+    assert first == again != other and drawn == [20, 20]
+    with pytest.raises(ValueError):  # a figure that fails still fails, at its drawing
+        F.to_png(F.box_plot({("pid", 0.3): [1e308]}, "max_error_m"), dpi=20)
