@@ -98,7 +98,9 @@ def load_inputs(paths: Sequence[str | os.PathLike]) -> ReportInputs:
     LogtoolError
         No input at all; a file missing or not JSON; a schema other than
         ``logtool.results`` / ``logtool.model``; a schema version this logtool
-        does not read; a results file without flights.
+        does not read; a results file without flights; a field the report reads of
+        the wrong type, an index beyond :data:`MAX_DRAWN`.  Arrays drawn together are
+        checked where they are combined (:func:`replay_groups`, :func:`figure_4_2`).
     """
     if not paths:
         raise LogFormatError("no input files: give one or more results files (logtool evaluate) "
@@ -422,8 +424,8 @@ def _trace_arrays(path: Path, i: int, tr: dict) -> dict | None:
     out = {}
     for name in ("t_s", "output_m", "reference_m", "command_m"):
         value = tr.get(name)
-        a = None if value is None else _arr(value)
-        if value is not None and (a is None or a.ndim != 1):
+        a = None if value is None or value == [] else _arr(value)  # JSON's null samples: NaN, gaps
+        if value is not None and value != [] and (a is None or a.ndim != 1):
             raise SchemaError(f"{path}: traces[{i}].{name} = {_short(value)}: expected a list of numbers")
         if a is not None and not np.all(np.isnan(a) | (np.abs(a) <= MAX_DRAWN)):  # None is NaN: a gap
             raise SchemaError(f"{path}: traces[{i}].{name} holds a value beyond +-{MAX_DRAWN:g}: "
