@@ -128,6 +128,8 @@ def _paths(doc, prefix=(), out=None, limit=20000):
     if len(out) >= limit:
         return out
     if isinstance(doc, dict):
+        if "__deep__" in doc or "__long__" in doc:
+            return out  # an earlier operator's placeholder (expanded by _render): one value, not a tree
         for k, v in doc.items():
             out.append(prefix + (k,))
             _paths(v, prefix + (k,), out, limit)
