@@ -22,6 +22,7 @@ Choices where the seed leaves room:
 
 from __future__ import annotations
 
+import json
 import os
 import re
 from dataclasses import dataclass, field
