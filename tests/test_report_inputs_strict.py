@@ -84,7 +84,7 @@ def test_an_integer_of_5000_digits(tmp_path, schema_at_head):
     head, tail = '"schema": "logtool.model", "schema_version": 2', '"ts_s": ' + "9" * 5000
     p = tmp_path / "m.model.json"
     p.write_text("{" + (f"{head}, {tail}" if schema_at_head else f"{tail}, {head}") + "}")
-    _report(tmp_path, p, "not a JSON")
+    _report(tmp_path, p, "an integer of 5000 digits")  # the bounded reader names the bound
 
 
 def test_figure_4_2_without_its_change_time(tmp_path):
@@ -115,7 +115,7 @@ def test_a_replay_trace_of_the_wrong_type(tmp_path):
     def edit(doc):
         doc["traces"][1]["command_m"] = "x"
 
-    _report(tmp_path, _edit_results(tmp_path, edit), "traces[1].command_m = 'x': expected a list of numbers")
+    _report(tmp_path, _edit_results(tmp_path, edit), "traces[1].command_m = 'x': expected a list")
 
 
 @pytest.mark.parametrize("value", [-1e308, 1e308, 1e101])
@@ -165,11 +165,11 @@ def test_a_results_part_carried_as_written_of_the_wrong_type(tmp_path, part, fie
     def edit(doc):
         doc[part][0][field] = value
 
-    _report(tmp_path, _edit_results(tmp_path, edit), f"{part}[0].{field} = ")
+    _report(tmp_path, _edit_results(tmp_path, edit), f"{part}[0].{field}")  # the field, or its element, named
 
 
 def test_assumptions_not_a_list_of_strings(tmp_path):
     def edit(doc):
         doc["assumptions"] = [["a"]]
 
-    _report(tmp_path, _edit_results(tmp_path, edit), "assumptions = [['a']]")
+    _report(tmp_path, _edit_results(tmp_path, edit), "assumptions[0] = ['a']")

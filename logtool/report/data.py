@@ -146,6 +146,8 @@ def _schema_of(path: Path) -> object:
         if m:
             return json.loads(b'"' + m.group(1) + b'"')
         peek = load_bounded(path, "a logtool.results or logtool.model file")  # size, depth bounded
+    except SchemaError:
+        raise  # the bounded reader's own message (it names the bound)
     except RecursionError:
         raise SchemaError(f"{path}: not a logtool.results or logtool.model file (JSON nested too deeply)") from None
     except (UnicodeDecodeError, ValueError):  # ValueError: also an integer of over 4,300 digits
