@@ -23,7 +23,8 @@ import pytest
 from typer.testing import CliRunner
 
 from logtool.cli import app
-from logtool.fleet.check import QUARANTINE, check, scan
+from logtool.fleet.check import QUARANTINE, scan
+from logtool.fleet.repair import check
 from logtool.fleet.dataset import TABLES, Dataset, columns, folder_text, folder_value
 from logtool.fleet.ingest import ingest
 from logtool.fleet.lock import LOCK_NAME

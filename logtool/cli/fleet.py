@@ -245,7 +245,7 @@ def check_cmd(
         logtool fleet check fleet.ds
         logtool fleet check fleet.ds --repair
     """
-    from ..fleet.check import check
+    from ..fleet.repair import check
 
     r = check(dataset, repair=repair, scheduler=None if scheduler == "local" else scheduler, wait=wait)
     if as_json:

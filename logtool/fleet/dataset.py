@@ -9,7 +9,7 @@ Layout of a dataset folder::
     _staging/<batch>~<table>~<vehicle>~<month>~<hash>.parquet   fragments of a batch not yet in place
     _staging/<batch>~manifest.parquet
     _lock.json                                    the writer's lock (logtool.fleet.lock)
-    _quarantine/<path>                            damaged or foreign files moved aside (logtool.fleet.check)
+    _quarantine/<path>                            damaged or foreign files moved aside (logtool.fleet.check, fleet check: logtool.fleet.repair)
 
 A vehicle's folder is its name percent-encoded (:func:`folder_value`,
 reversed by :func:`folder_text`); the ``vehicle`` column holds the name as
