@@ -59,11 +59,13 @@ PYTEST = $(PY) -m pytest -q $(1) || [ $$? -eq 5 ]
 
 # The house rules first (lint, then the import layers of pyproject.toml), then the tests but the long
 # runs (marker `long`: the 2,000-case fuzz, each sysid module imported in fresh interpreters), whose
-# fast forms it runs; `make test-long` runs those, and .ci/run runs both.
+# fast forms it runs; `make test-long` runs those, and .ci/run runs both. Two pytest-xdist
+# workers (the machine's two cores), each test file on one worker (`--dist loadfile`: a
+# file's module fixtures are built once, as in one process): 3 min 17 s against 5 min 27 s.
 test: $(VENV)/.stamp-test
 	$(VENV)/bin/ruff check logtool tests benchmarks scripts
 	$(VENV)/bin/lint-imports
-	$(call PYTEST,-m "not long")
+	$(call PYTEST,-n 2 --dist loadfile -m "not long")
 
 test-long: $(VENV)/.stamp-test
 	$(call PYTEST,-m long)
