@@ -28,7 +28,7 @@ ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.env
 from logtool.cli.app import COMMANDS  # noqa: E402  (imports no numerics)
 
 TARGET_S = 0.3
-FLEET_SUBCOMMANDS = ("ingest", "query", "report")
+FLEET_SUBCOMMANDS = ("ingest", "query", "report", "compact", "check")
 
 
 def _median_s(cmd: list[str], runs: int) -> tuple[float, float]:
