@@ -51,7 +51,7 @@ def model_horizon_step_us(model, n=5000, repeats=3):
     """ADMC's median step time with the model's own horizons (``--horizons model``, eq. 3.106)."""
     from logtool.replay.run import ReplayModels, resolve_horizons
 
-    params, note = resolve_horizons("admc", {}, "model", ReplayModels("bench", None, model))
+    params = resolve_horizons("admc", {}, "model", ReplayModels("bench", None, model)).params
     rng = np.random.default_rng(0)
     r = np.full(n, 2.0)
     r[n // 2:] += 0.5
