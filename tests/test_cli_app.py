@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 
 import pytest
 from typer.testing import CliRunner
@@ -85,6 +86,24 @@ def test_internal_error_has_its_own_exit_code(monkeypatch):
     assert r.stderr.strip().splitlines() == [
         "logtool: error: internal error: RuntimeError: a bug "
         "(set LOGTOOL_DEBUG=1 for the traceback and please report it)"]
+
+
+def test_a_file_another_object_left_open_is_not_a_warning_line(monkeypatch):
+    # CI of 2026-12-22: a pymavlink reader a test left open was collected during an inspect
+    # run, and 'unclosed file <...rt.bin>' became a warning line of a clean log.
+    import logtool.summary as mod
+
+    real = mod.summarize
+
+    def leaky(*a, **k):
+        warnings.warn("unclosed file <_io.BufferedReader name='elsewhere.bin'>", ResourceWarning,
+                      stacklevel=2)
+        return real(*a, **k)
+
+    monkeypatch.setattr(mod, "summarize", leaky)
+    r = _run("inspect", SAMPLE_LOGS / "pid_400g_s1.bin")
+    assert r.exit_code == 0, r.output
+    assert "unclosed" not in r.stderr
 
 
 @pytest.mark.parametrize("args", [["report", "--help"], ["--help"], ["identify", "--help"]])

@@ -40,6 +40,7 @@ def test_pymavlink_reads_every_message_silently(path, capfd):
     n = 0
     while r.recv_msg() is not None:
         n += 1
+    r.close()
     out, err = capfd.readouterr()
     assert out == "" and err == "", f"pymavlink printed: {(out + err)[:200]!r}"
     assert n > 5000

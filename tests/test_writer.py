@@ -19,6 +19,7 @@ def _read_all(path):
     while True:
         m = r.recv_msg()
         if m is None:
+            r.close()  # a reader left open warns when collected, inside some later test
             return r, out
         out.append(m)
 

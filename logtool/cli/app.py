@@ -255,6 +255,9 @@ class LazyGroup(LogtoolGroup):
             # Warnings from third-party numerics stay quiet unless they are ours.
             warnings.filterwarnings("ignore", category=DeprecationWarning)
             warnings.filterwarnings("ignore", category=FutureWarning)
+            # A file the garbage collector closes may belong to anything in the process
+            # (a library's, a caller's): not a line about this command's input.
+            warnings.filterwarnings("ignore", category=ResourceWarning)
             try:
                 return super().invoke(ctx)
             except (typer.Exit, typer.Abort, typer.TyperException, BrokenPipeError):
