@@ -22,6 +22,7 @@ header h1 { margin: 0; font-size: 1.45em; }
 header p { margin: 4px 0 0 0; opacity: 0.85; font-size: 0.95em; }
 nav { background: #e8edf2; padding: 6px 28px; font-size: 0.92em; }
 nav a { margin-right: 16px; color: #1f3b57; }
+nav a.page { font-weight: 600; }
 main { padding: 8px 20px 28px 20px; max-width: 1300px; }
 .figrow { display: flex; flex-wrap: wrap; gap: 8px; align-items: flex-start; }
 .figrow figure { margin: 0; }
@@ -148,16 +149,22 @@ def section(section_id: str, title: str, body: Sequence[str]) -> str:
 
 
 def page(*, title: str, subtitle: str, sections: Sequence[tuple[str, str, str]],
-         footer: str) -> str:
-    """The whole page; ``sections`` is ``[(id, title, html), ...]`` in order."""
-    nav = " ".join(f'<a href="#{esc(i)}">{esc(t)}</a>' for i, t, _ in sections)
+         footer: str, head: str = "", links: Sequence[tuple[str, str]] = ()) -> str:
+    """The whole page; ``sections`` is ``[(id, title, html), ...]`` in order.
+
+    ``head``: more of the ``<head>`` (the page's BokehJS tags and its embed script,
+    :mod:`logtool.report.interactive`); ``links``: ``[(href, label), ...]`` to the
+    report's other pages, first in the navigation bar.
+    """
+    nav = " ".join([f'<a class="page" href="{esc(h)}">{esc(t)}</a>' for h, t in links]
+                   + [f'<a href="#{esc(i)}">{esc(t)}</a>' for i, t, _ in sections])
     body = "\n".join(h for _, _, h in sections)
     return (
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
         # An empty icon keeps browsers from asking for /favicon.ico (a console error on file://).
         "<link rel=\"icon\" href=\"data:,\">"
-        f"<title>{esc(title)}</title><style>{CSS}</style></head><body>\n"
+        f"<title>{esc(title)}</title><style>{CSS}</style>{head}</head><body>\n"
         f"<header><h1>{esc(title)}</h1><p>{esc(subtitle)}</p></header>\n"
         f"<nav>{nav}</nav>\n<main>\n{body}\n</main>\n<footer>{footer}</footer>\n</body></html>\n"
     )
