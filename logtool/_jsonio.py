@@ -15,10 +15,12 @@ import hmac
 import json
 import math
 import os
+import re
 import shutil
 import stat
 import tempfile
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -222,6 +224,61 @@ def atomic_files_into(folder: str | os.PathLike) -> Iterator[Path]:
 MARKER_NAME = ".logtool-output.json"
 MARKER_SCHEMA, MARKER_VERSION = "logtool.output", 2
 _MARKER_MAX_BYTES = 4 << 20  # a marker lists a report's files; anything larger is not ours
+# what ``*`` stands for in a name of OUTPUT_KINDS: one plain name (ASCII, no leading dot, no ``/``)
+_STAR = "[A-Za-z0-9_][A-Za-z0-9_.+-]*"
+
+
+@dataclass(frozen=True)
+class OutputKind:
+    """The names a command writes into its output folder: the only ones its marker can ever prove.
+
+    ``files`` and ``folders`` are relative names in which ``*`` stands for one
+    plain name (letters, digits, ``_ . + -``, not starting with a dot, no
+    ``/``), matched case for case.  A marker listing any other name (a user's
+    ``notes.txt``, ``thesis.pdf``) proves nothing, whatever hash it records.
+    """
+
+    what: str
+    files: tuple[str, ...]
+    folders: tuple[str, ...] = ()
+
+    def _match(self, patterns: tuple[str, ...], rel: str) -> bool:
+        return any(re.fullmatch("/".join(_STAR.join(map(re.escape, part.split("*"))) for part in p.split("/")), rel)
+                   for p in patterns)
+
+    def file(self, rel: str) -> bool:
+        """Whether ``rel`` is a file name this command writes."""
+        return self._match(self.files, rel)
+
+    def folder(self, rel: str) -> bool:
+        """Whether ``rel`` is a folder name this command writes."""
+        return self._match(self.folders, rel)
+
+
+#: Every kind of folder logtool writes as a whole (:func:`atomic_dir`'s ``kind``), the names it writes
+#: there.  A command that writes a new name adds it here first (:func:`atomic_dir` refuses to write a name
+#: that is not listed, so that every file it writes can be proven its own the next time).
+OUTPUT_KINDS = {
+    "report": OutputKind("a report folder (logtool report)",
+                         files=("*.html", "*.csv", "figures/*.png", "figures/*.svg", "static/*.js", "static/*.css",
+                                "flights/*.html"),
+                         folders=("figures", "static", "flights")),
+    "results": OutputKind("a results folder (logtool evaluate)", files=("results.json", "results.csv")),
+    "fleet-report": OutputKind("a fleet report folder (logtool fleet report)",
+                               files=("index.html", "drift.json", "figures/*.png", "flights/*.html", "static/*.js",
+                                      "static/*.css"),
+                               folders=("figures", "flights", "static")),
+    "fleet": OutputKind("a simulated fleet folder (logtool simulate --fleet)",
+                        files=("fleet.json", "sn*/sn*.bin", "sn*/sn*.truth.json"), folders=("sn*",)),
+}
+
+
+def output_kind(kind: str) -> OutputKind:
+    """The row of :data:`OUTPUT_KINDS` named ``kind`` (a programming error if there is none)."""
+    try:
+        return OUTPUT_KINDS[kind]
+    except KeyError:
+        raise ValueError(f"no output kind {kind!r}; one of {', '.join(OUTPUT_KINDS)}") from None
 
 
 def _folder_entries(path: Path) -> dict[str, str]:
@@ -285,17 +342,49 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _proven_entries(path: Path, entries: dict[str, str]) -> tuple[set[str], list[str]]:
+def _inside(rel: str, entries: dict[str, str]) -> bool:
+    """Whether every folder on the way to ``rel`` is a real folder (no link, no file)."""
+    parts = rel.split("/")
+    return all(entries.get("/".join(parts[:i])) == "dir" for i in range(1, len(parts)))
+
+
+def _is_as_written(path: Path, digest: str) -> bool:
+    """``path`` is a regular file with one link (logtool never makes a hard link) and the SHA-256 ``digest``.
+
+    Opened without following a link, so that what is hashed is what would be removed.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0))
+    except OSError:
+        return False
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:
+            return False
+        h = hashlib.sha256()
+        for block in iter(lambda: os.read(fd, 1 << 20), b""):
+            h.update(block)
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+    return hmac.compare_digest(h.hexdigest(), digest)
+
+
+def _proven_entries(path: Path, entries: dict[str, str], kind: OutputKind) -> tuple[set[str], list[str]]:
     """What in ``path`` logtool can prove it wrote, and what its marker lists but cannot be proven.
 
     The second list holds the names outside the folder (or not plain) and the
     entries that are there (or behind a link) but are not as logtool wrote
-    them; a listed file that is gone is in neither.
+    them, or are not names ``kind``'s command writes; a listed file that is
+    gone is in neither.
 
-    A file is proven when the marker names it by a safe relative name, it is a
-    regular file reached through real folders (no link on the way) and its
-    SHA-256 is the one recorded; a folder when the marker names it and it is a
-    real folder.  The marker itself counts as logtool's when it is one.
+    A file is proven when the marker names it by a safe relative name that
+    ``kind``'s command writes (:data:`OUTPUT_KINDS`), it is a regular file with
+    one link reached through real folders (no link on the way) and its
+    SHA-256 is the one recorded; a folder when the marker names it, it is one
+    of ``kind``'s folders and it is a real folder.  The marker itself counts as
+    logtool's when it is one.
     """
     marked = _read_marker(path)
     if marked is None:
@@ -303,27 +392,25 @@ def _proven_entries(path: Path, entries: dict[str, str]) -> tuple[set[str], list
     files, folders = marked
     proven, unproven = {MARKER_NAME}, []
     for rel, digest in files.items():
-        ok = _safe_name(rel) and rel != MARKER_NAME and entries.get(rel) == "file" and all(
-            entries.get("/".join(rel.split("/")[:i])) == "dir" for i in range(1, rel.count("/") + 1))
-        try:
-            ok = ok and hmac.compare_digest(_sha256(path / rel), digest)
-        except OSError:
-            ok = False
-        if ok:
+        safe = _safe_name(rel)
+        if (safe and rel != MARKER_NAME and kind.file(rel) and entries.get(rel) == "file" and _inside(rel, entries)
+                and _is_as_written(path / rel, digest)):
             proven.add(rel)
-        elif not _safe_name(rel) or rel in entries or any(  # a name that is gone is nothing to leave
+        elif not safe or rel in entries or any(  # a name that is gone is nothing to leave
                 entries.get("/".join(rel.split("/")[:i])) not in (None, "dir") for i in range(1, rel.count("/") + 1)):
             unproven.append(rel)
     for rel in folders:
-        if _safe_name(rel) and entries.get(rel) == "dir":
+        if _safe_name(rel) and kind.folder(rel) and entries.get(rel) == "dir" and _inside(rel, entries):
             proven.add(rel)
-    return proven, sorted(unproven)
+        elif rel in entries:
+            unproven.append(rel)
+    return proven, sorted(set(unproven))
 
 
-def _user_entries(path: Path) -> list[str]:
+def _user_entries(path: Path, kind: OutputKind) -> list[str]:
     """What in the existing folder ``path`` logtool cannot prove it wrote (empty: it may be replaced)."""
     entries = _folder_entries(path)
-    proven, _ = _proven_entries(path, entries)
+    proven, _ = _proven_entries(path, entries, kind)
     return sorted(e for e in entries if e not in proven)
 
 
@@ -331,15 +418,19 @@ def _shown(names: list[str]) -> str:
     return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
 
 
-def check_output_dir(path: str | os.PathLike, overwrite: bool = False) -> None:
-    """Refuse now what :func:`atomic_dir` would refuse at the end (a link, a file, a folder of the user's)."""
+def check_output_dir(path: str | os.PathLike, overwrite: bool = False, *, kind: str) -> None:
+    """Refuse now what :func:`atomic_dir` would refuse at the end (a link, a file, a folder of the user's).
+
+    ``kind``: the row of :data:`OUTPUT_KINDS` naming what the command writes there.
+    """
     path = Path(path)
+    names = output_kind(kind)
     if path.is_symlink():
         raise OutputError(f"--out {path}: is a symbolic link (to {os.readlink(path)}); logtool does not write "
                           "through links: give the folder itself or a new name")
     if path.exists() and not path.is_dir():
         raise OutputError(f"cannot write {path}: it is a file, expected a folder")
-    user = _user_entries(path) if path.is_dir() else []
+    user = _user_entries(path, names) if path.is_dir() else []
     if user and not overwrite:
         raise OutputError(
             f"--out {path}: the folder holds files logtool cannot prove it wrote ({_shown(user)}); "
@@ -347,12 +438,20 @@ def check_output_dir(path: str | os.PathLike, overwrite: bool = False) -> None:
             "into it and keep the others")
 
 
-def _write_marker(tmp: Path) -> None:
-    """Record in ``tmp``'s marker every file (with its SHA-256) and folder written there."""
+def _write_marker(tmp: Path, kind: OutputKind) -> None:
+    """Record in ``tmp``'s marker every file (with its SHA-256) and folder written there.
+
+    A name that ``kind`` does not list is logtool's own mistake (the next run
+    could not prove it wrote it): refused, as an internal error.
+    """
     entries = _folder_entries(tmp)
-    odd = sorted(e for e, kind in entries.items() if kind not in ("file", "dir"))
+    odd = sorted(e for e, k in entries.items() if k not in ("file", "dir"))
     if odd:
         raise OutputError(f"cannot write {tmp}: {_shown(odd)} is not a regular file")
+    unlisted = sorted(e for e, k in entries.items() if not (kind.file(e) if k == "file" else kind.folder(e)))
+    if unlisted:
+        raise RuntimeError(f"logtool wrote {_shown(unlisted)} into {kind.what}, which "
+                           "logtool._jsonio.OUTPUT_KINDS does not list: add the name there")
     doc = {"schema": MARKER_SCHEMA, "schema_version": MARKER_VERSION,
            "files": {e: _sha256(tmp / e) for e in sorted(entries) if entries[e] == "file"},
            "folders": sorted(e for e in entries if entries[e] == "dir")}
@@ -361,7 +460,7 @@ def _write_marker(tmp: Path) -> None:
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Path]:
+def atomic_dir(path: str | os.PathLike, overwrite: bool = False, *, kind: str) -> Iterator[Path]:
     """Yield a temporary folder beside ``path``; put it in place on success.
 
     The folder is replaced as a whole (one rename) when it does not exist, is
@@ -373,10 +472,15 @@ def atomic_dir(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Pat
     (:func:`_merge_into`) and everything else is left as it was.  A path that
     is a symbolic link is refused.  The folder and its files get the umask's
     mode.
+
+    ``kind`` names the row of :data:`OUTPUT_KINDS` that lists what the command
+    writes there: only names of that row are ever proven, replaced or
+    removed, and the command may write no other.
     """
     path = Path(path)
+    names = output_kind(kind)
     parent = path.parent if str(path.parent) else Path(".")
-    check_output_dir(path, overwrite)
+    check_output_dir(path, overwrite, kind=kind)
     try:
         parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
@@ -385,11 +489,11 @@ def atomic_dir(path: str | os.PathLike, overwrite: bool = False) -> Iterator[Pat
         raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from None
     try:
         yield tmp
-        _write_marker(tmp)
-        check_output_dir(path, overwrite)  # again: the folder may have changed during the work
-        _warn_unproven(path)
-        if path.is_dir() and _user_entries(path):
-            _merge_into(tmp, path)
+        _write_marker(tmp, names)
+        check_output_dir(path, overwrite, kind=kind)  # again: the folder may have changed during the work
+        _warn_unproven(path, names)
+        if path.is_dir() and _user_entries(path, names):
+            _merge_into(tmp, path, names)
         else:
             _swap_in(tmp, path, parent)
     finally:
@@ -458,7 +562,7 @@ def check_writable(path: str | os.PathLike, what: str = "--out", folder: bool = 
     return p
 
 
-def _merge_into(tmp: Path, path: Path) -> None:
+def _merge_into(tmp: Path, path: Path, kind: OutputKind) -> None:
     """Move logtool's files from ``tmp`` into the user's folder ``path``, file by file.
 
     Every destination is checked before the first rename (a folder where a
@@ -469,7 +573,7 @@ def _merge_into(tmp: Path, path: Path) -> None:
     folder is touched.  The marker is renamed last.
     """
     entries = _folder_entries(path)
-    proven, _ = _proven_entries(path, entries)
+    proven, _ = _proven_entries(path, entries, kind)
     new = _folder_entries(tmp)
     kinds = {"file": "a file", "dir": "a folder", "link": "a symbolic link", "other": "not a regular file"}
     clash = [f"{rel} is {kinds[entries[rel]]}, expected {kinds[kind]}" for rel, kind in sorted(new.items())
@@ -490,15 +594,15 @@ def _merge_into(tmp: Path, path: Path) -> None:
             stale.rmdir() if entries.get(rel) == "dir" else stale.unlink()
 
 
-def _warn_unproven(path: Path) -> None:
+def _warn_unproven(path: Path, kind: OutputKind) -> None:
     """Name what the marker in ``path`` lists but logtool cannot prove it wrote: it is left as it is."""
     if not path.is_dir() or path.is_symlink():
         return
-    _, unproven = _proven_entries(path, _folder_entries(path))
+    _, unproven = _proven_entries(path, _folder_entries(path), kind)
     if unproven:
         warnings.warn(f"{path / MARKER_NAME} lists {_shown(unproven)}, which logtool cannot prove it wrote "
-                      "there (outside the folder, changed, or not a file): left as it is", LogtoolWarning,
-                      stacklevel=3)
+                      f"there (outside the folder, changed, linked, or not a name logtool writes in {kind.what}): "
+                      "left as it is", LogtoolWarning, stacklevel=3)
 
 
 def output_dir(path: str | os.PathLike, what: str = "--out") -> Path:

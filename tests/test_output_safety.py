@@ -76,9 +76,9 @@ def test_planted_marker_relative_name_of_a_users_file_is_refused_without_overwri
     _plant(out, {"notes.txt": b"anything"})
     (out / "notes.txt").write_text("my notes\n")
     with pytest.raises(OutputError, match="notes.txt"):
-        check_output_dir(out)
+        check_output_dir(out, kind="report")
     with pytest.raises(OutputError, match="--overwrite"):
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, kind="report") as tmp:
             _write_page(tmp)
     assert (out / "notes.txt").read_text() == "my notes\n"
 
@@ -88,7 +88,7 @@ def test_planted_marker_version_1_list_proves_nothing(tmp_path):
     _plant(out, {"notes.txt": b""}, version=1)
     (out / "notes.txt").write_text("my notes\n")
     with pytest.raises(OutputError, match="notes.txt"):
-        check_output_dir(out)
+        check_output_dir(out, kind="report")
 
 
 @pytest.mark.parametrize("how", ["dotdot", "absolute", "through_link"])
@@ -107,7 +107,7 @@ def test_planted_marker_naming_a_file_outside_the_folder_never_removes_it(tmp_pa
     before = _snapshot(tmp_path / "elsewhere")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        with atomic_dir(out, overwrite=True) as tmp:
+        with atomic_dir(out, overwrite=True, kind="report") as tmp:
             _write_page(tmp)
     assert victim.read_bytes() == b"precious\n"
     assert _snapshot(tmp_path / "elsewhere") == before
@@ -155,8 +155,8 @@ def test_a_garbled_marker_proves_nothing_and_crashes_nothing(tmp_path, marker):
     (out / MARKER_NAME).write_text(marker, encoding="utf-8", errors="surrogateescape")
     (out / "notes.txt").write_text("mine\n")
     with pytest.raises(OutputError, match="notes.txt"):
-        check_output_dir(out)
-    with atomic_dir(out, overwrite=True) as tmp:
+        check_output_dir(out, kind="report")
+    with atomic_dir(out, overwrite=True, kind="report") as tmp:
         _write_page(tmp)
     assert (out / "notes.txt").read_text() == "mine\n"
 
@@ -164,28 +164,28 @@ def test_a_garbled_marker_proves_nothing_and_crashes_nothing(tmp_path, marker):
 def test_edited_file_is_no_longer_logtools(tmp_path):
     """A report file the user edited after the run is the user's: not replaced without --overwrite."""
     out = tmp_path / "rep"
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, kind="report") as tmp:
         _write_page(tmp)
-    with atomic_dir(out) as tmp:  # all logtool's: replaced as a whole
+    with atomic_dir(out, kind="report") as tmp:  # all logtool's: replaced as a whole
         _write_page(tmp, "<p>second</p>")
     assert (out / "index.html").read_text() == "<p>second</p>"
     (out / "index.html").write_text("<p>my edits</p>")
     with pytest.raises(OutputError, match="index.html"):
-        check_output_dir(out)
+        check_output_dir(out, kind="report")
     assert (out / "index.html").read_text() == "<p>my edits</p>"
 
 
 def test_stale_files_are_removed_only_when_proven(tmp_path):
     """Under --overwrite, files of the previous run not written again go only when their hash matches."""
     out = tmp_path / "rep"
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, kind="report") as tmp:
         (tmp / "figures").mkdir()
         (tmp / "figures" / "old.png").write_bytes(b"png")
         (tmp / "figures" / "edited.png").write_bytes(b"png")
     (out / "figures" / "edited.png").write_bytes(b"the user's drawing")
     (out / "notes.txt").write_text("mine\n")
     with pytest.warns(LogtoolWarning, match="figures/edited.png"):
-        with atomic_dir(out, overwrite=True) as tmp:
+        with atomic_dir(out, overwrite=True, kind="report") as tmp:
             _write_page(tmp)
     assert not (out / "figures" / "old.png").exists()
     assert (out / "figures" / "edited.png").read_bytes() == b"the user's drawing"
@@ -194,7 +194,7 @@ def test_stale_files_are_removed_only_when_proven(tmp_path):
 
 def test_marker_records_each_files_hash(tmp_path):
     out = tmp_path / "rep"
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, kind="report") as tmp:
         (tmp / "figures").mkdir()
         (tmp / "figures" / "a.png").write_bytes(b"a")
         _write_page(tmp)
@@ -211,7 +211,7 @@ def test_symlinked_out_is_refused_and_leaves_no_litter(tmp_path):
     (tmp_path / "in").mkdir()
     make_results(tmp_path / "in", n_per_group=1)
     target = tmp_path / "target"
-    with atomic_dir(target) as tmp:
+    with atomic_dir(target, kind="report") as tmp:
         _write_page(tmp, "<p>stale report</p>")
     link = tmp_path / "link"
     link.symlink_to(target)
@@ -221,7 +221,7 @@ def test_symlinked_out_is_refused_and_leaves_no_litter(tmp_path):
     assert "symbolic link" in line and str(link) in line
     assert _snapshot(tmp_path) == before  # the link, its target and no .link.old.PID
     with pytest.raises(OutputError, match="symbolic link"):
-        with atomic_dir(link, overwrite=True) as tmp:
+        with atomic_dir(link, overwrite=True, kind="report") as tmp:
             _write_page(tmp)
     assert _snapshot(tmp_path) == before
 
@@ -281,7 +281,7 @@ def test_evaluate_replaces_its_own_folder(tmp_path):
 
 def test_failed_swap_puts_the_previous_output_back(tmp_path, monkeypatch):
     out = tmp_path / "rep"
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, kind="report") as tmp:
         _write_page(tmp, "<p>previous</p>")
     before = _snapshot(tmp_path)
     real = os.replace
@@ -293,7 +293,7 @@ def test_failed_swap_puts_the_previous_output_back(tmp_path, monkeypatch):
 
     monkeypatch.setattr(_jsonio.os, "replace", failing)
     with pytest.raises(OutputError, match="No space left"):
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, kind="report") as tmp:
             _write_page(tmp, "<p>new</p>")
     monkeypatch.setattr(_jsonio.os, "replace", real)
     assert _snapshot(tmp_path) == before
@@ -330,7 +330,7 @@ def test_files_get_the_umasks_mode(tmp_path, umask, file_mode, folder_mode):
     old = os.umask(umask)
     try:
         out = tmp_path / "rep"
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, kind="report") as tmp:
             _write_page(tmp)
         write_json(tmp_path / "doc.json", {"a": 1}, "logtool.test", 1)
     finally:
@@ -433,14 +433,14 @@ def test_read_json_refuses_deep_nesting_and_huge_integers(tmp_path, text, why):
 
 def test_a_report_file_the_user_deleted_is_not_warned_about(tmp_path):
     out = tmp_path / "rep"
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, kind="report") as tmp:
         (tmp / "figures").mkdir()
         (tmp / "figures" / "a.png").write_bytes(b"a")
         _write_page(tmp)
     (out / "figures" / "a.png").unlink()
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no warning at all
-        with atomic_dir(out) as tmp:
+        with atomic_dir(out, kind="report") as tmp:
             _write_page(tmp, "<p>again</p>")
     assert (out / "index.html").read_text() == "<p>again</p>"
 

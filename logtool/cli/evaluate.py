@@ -145,7 +145,7 @@ def evaluate(
                       load_channel=load_channel, disturbance=disturbance, horizons=horizons, force=force, boot=boot,
                       timing=timing, plant=plant, plant_ts=plant_ts, flight=flight)
     check_writable(out, folder=True)
-    check_output_dir(out, overwrite=overwrite)  # before the work, not after it
+    check_output_dir(out, overwrite=overwrite, kind="results")  # before the work, not after it
     err = Console(stderr=True)
     with Progress(TextColumn("evaluate"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=err, transient=True, disable=not stderr_is_terminal()) as bar:

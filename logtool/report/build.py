@@ -733,7 +733,7 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
     if out.exists() and not out.is_dir():
         raise OutputError(f"cannot write report to {out}: it is a file, expected a folder")
     check_jobs(jobs)
-    check_output_dir(out, overwrite=overwrite)  # before the work, not after it
+    check_output_dir(out, overwrite=overwrite, kind="report")  # before the work, not after it
     inputs = D.load_inputs(paths)
     if command is None:
         command = ["logtool", "report", *map(str, paths), "--out", str(out)]
@@ -743,7 +743,7 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
         page, figures, tables = render(inputs, command=command, all_flights=all_flights, dpi=dpi,
                                        max_replays=max_replays, series_reader=series_reader, jobs=jobs)
     try:
-        with atomic_dir(out, overwrite=overwrite) as tmp:
+        with atomic_dir(out, overwrite=overwrite, kind="report") as tmp:
             (tmp / "figures").mkdir()
             for name, png in figures.items():
                 (tmp / "figures" / name).write_bytes(png)

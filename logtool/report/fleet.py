@@ -233,7 +233,7 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
 
 def _write(out_dir, html, figs, drifts, by_log: dict) -> None:
     """Everything into ``out_dir``, replaced as a whole only once all is written."""
-    with atomic_dir(out_dir) as tmp:
+    with atomic_dir(out_dir, kind="fleet-report") as tmp:
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report is for reading

@@ -186,7 +186,7 @@ def write_fleet(cfg: FleetConfig, out_dir: str | Path, jobs: int = 1, progress=N
     from .._parallel import run_jobs
 
     out = Path(out_dir)
-    with atomic_dir(out) as tmp:
+    with atomic_dir(out, kind="fleet") as tmp:
         plan = plan_fleet(cfg, tmp)
         for vid in {p.vehicle for p in plan}:
             (tmp / vid).mkdir(exist_ok=True)

@@ -309,7 +309,7 @@ def write_results(doc: dict, out_dir: str | os.PathLike, overwrite: bool = False
     ``overwrite``, which writes the two files into it and keeps the others.
     """
     out = Path(out_dir)
-    with atomic_dir(out, overwrite=overwrite) as tmp:
+    with atomic_dir(out, overwrite=overwrite, kind="results") as tmp:
         with open(tmp / "results.csv", "w", newline="", encoding="utf-8") as f:
             # the record's columns, then any key a record adds (kept, never dropped)
             extra = [k for r in doc["records"] for k in r if k not in RECORD_KEYS]
