@@ -286,6 +286,68 @@ def test_a_deleted_parquet_file_is_restored_by_the_next_ingest(reference, fleet_
     assert _rows(ds) == want
 
 
+@pytest.mark.parametrize("table", ["events", "releases"])
+def test_a_deleted_events_or_releases_fragment_then_fleet_check(table, reference, tmp_path):
+    """The manifest's row counts are the truth: a deleted events or releases fragment is found, a query warns,
+    --repair reviews its logs again."""
+    want = _rows(reference)
+    ds = _copy(reference, tmp_path)
+    victim = Dataset(ds).data_files(table)[0]
+    lost_keys = set(pq.read_table(victim, columns=["log_hash"])["log_hash"].to_pylist())
+    victim.unlink()
+    found = check(ds)
+    assert not found.damaged and {m["log_hash"] for m in found.missing} == lost_keys
+    assert all(m["lost"].startswith(f"{table}: 0 of ") for m in found.missing), found.missing
+    r = runner.invoke(app, ["fleet", "check", str(ds)])
+    assert r.exit_code == 1 and f"{table}: 0 of " in r.stdout, r.output
+    q = runner.invoke(app, ["fleet", "query", str(ds), f"SELECT count(*) AS n FROM {table}", "--json"])
+    assert q.exit_code == 0 and "have lost their rows" in q.stderr, q.output
+    assert json.loads(q.stdout)[0]["n"] < len(want[table])
+    repaired = check(ds, repair=True)
+    assert repaired.reingested == len(lost_keys) and not repaired.gone
+    assert _rows(ds) == want and check(ds).clean
+
+
+def test_a_damaged_releases_fragment_then_fleet_check(reference, tmp_path):
+    want = _rows(reference)
+    ds = _copy(reference, tmp_path)
+    victim = Dataset(ds).data_files("releases")[0]
+    data = victim.read_bytes()
+    victim.write_bytes(data[: len(data) // 3])
+    found = check(ds)
+    assert [d["file"] for d in found.damaged] == [victim.relative_to(ds).as_posix()]
+    assert found.missing and all(m["lost"].startswith("releases: 0 of ") for m in found.missing)
+    check(ds, repair=True)
+    assert _rows(ds) == want and check(ds).clean
+    assert (ds / QUARANTINE / victim.relative_to(ds)).is_file()
+
+
+def test_the_manifest_counts_each_logs_rows_per_table(reference):
+    from logtool.fleet.dataset import ROW_COUNTS
+
+    for table, col in ROW_COUNTS.items():
+        got = read_table(reference, f"SELECT c.log_hash, c.{col} AS want, count(t.log_hash) AS have FROM committed c "
+                                    f"LEFT JOIN {table} t USING (log_hash) GROUP BY ALL")
+        assert (got["want"] == got["have"]).all() and len(got) == 4, (table, got)
+    assert read_table(reference, "SELECT sum(n_releases_rows) AS n FROM committed")["n"][0] > 0
+
+
+def test_a_manifest_without_row_counts_is_checked_by_the_required_tables(reference, tmp_path):
+    """A dataset committed before the counts: its manifests have no n_<table>_rows columns; still read and
+    checked (a log without flights rows is missing)."""
+    from logtool.fleet.dataset import ROW_COUNTS
+
+    ds = _copy(reference, tmp_path)
+    for f in Dataset(ds).manifests():
+        t = pq.read_table(f)
+        pq.write_table(t.drop_columns(list(ROW_COUNTS.values())), f)
+    assert check(ds).clean
+    assert read_table(ds, "SELECT count(n_events_rows) AS n FROM committed")["n"][0] == 0
+    _a_flights_file(ds).unlink()
+    found = check(ds)
+    assert found.missing and all(m["lost"] == "no flights or models rows" for m in found.missing), found.missing
+
+
 def test_a_foreign_parquet_file_is_left_out_and_quarantined(reference, fleet_logs, tmp_path):
     want = _rows(reference)
     other = tmp_path / "other"

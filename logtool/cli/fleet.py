@@ -254,7 +254,7 @@ def check_cmd(
         for d in r.damaged:
             typer.echo(f"damaged: {d['file']}: {d['reason']}")
         for m in r.missing:
-            typer.echo(f"missing: {m['log_path']} ({m['log_hash']})")
+            typer.echo(f"missing: {m['log_path']} ({m['log_hash']})" + (f": {m['lost']}" if m.get("lost") else ""))
         for g in r.gone:
             typer.echo(f"gone: {g}: no longer there, cannot be reviewed again")
         state = "clean" if r.clean else f"{len(r.damaged)} file(s) damaged or foreign, {len(r.missing)} log(s) missing"

@@ -9,9 +9,12 @@ A dataset's files are checked against what its manifests committed
 - **foreign**: a data file holding a row whose log is not committed (a file
   copied in from elsewhere: 19 flights for 12), or filed under the wrong
   vehicle or month folder;
-- **missing**: a committed log whose rows are gone (its ``flights`` or
-  ``models`` rows for a reviewed log, its ``failures`` row for a failed one: a
-  deleted or damaged file).
+- **missing**: a committed log whose rows are gone: fewer rows of a table
+  than its manifest row counted (:data:`~logtool.fleet.dataset.ROW_COUNTS`: a
+  deleted or damaged fragment of any table, ``events`` and ``releases``
+  included); for a manifest written before the counts were recorded, no
+  ``flights`` or ``models`` row of a reviewed log, no ``failures`` row of a
+  failed one.
 
 Readers (``fleet query``, ``fleet report``) leave damaged and foreign files out
 with a warning; writers (``fleet ingest``, ``fleet compact``, ``fleet check
@@ -38,8 +41,8 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from ..errors import LogtoolWarning
-from .dataset import (COMMIT_COLUMNS, NO_DATE, SEP, TABLES, Dataset, arrow_schema, content_name, folder_value,
-                      parquet_bytes)
+from .dataset import (COMMIT_COLUMNS, NO_DATE, ROW_COUNTS, SEP, TABLES, Dataset, arrow_schema, content_name,
+                      folder_value, parquet_bytes)
 
 QUARANTINE = "_quarantine"
 #: A committed log's rows must be in these tables (a log always has a flight and a model row per boot).
@@ -52,6 +55,7 @@ class Scan:
 
     damaged: list = field(default_factory=list)
     missing: dict = field(default_factory=dict)
+    lost: dict = field(default_factory=dict)  # key -> what of its rows is gone ("events: 0 of 14 rows")
     files: dict = field(default_factory=dict)  # table -> readable files (schema.parquet first)
     manifests: list = field(default_factory=list)
 
@@ -61,7 +65,8 @@ class Scan:
 
     def to_dict(self, root: Path) -> dict:
         return {"damaged": [{"file": _rel(p, root), "reason": r} for p, r in self.damaged],
-                "missing": [{"log_hash": k, "log_path": p} for k, p in sorted(self.missing.items())]}
+                "missing": [{"log_hash": k, "log_path": p, "lost": self.lost.get(k, "")}
+                            for k, p in sorted(self.missing.items())]}
 
 
 def _rel(path: Path, root: Path) -> str:
@@ -135,16 +140,35 @@ def _folder_problem(t: pa.Table, path: Path) -> str | None:
 
 
 def _manifests(ds: Dataset, out: Scan) -> pa.Table:
+    """Every readable manifest's rows (a column an older manifest does not have, its row counts: null)."""
     schema = pa.schema(COMMIT_COLUMNS)
     parts = []
     for f in ds.manifests():
-        t, why = _read(f, schema, ("log_hash",), schema.names)
+        _, why = _read(f, schema, ("log_hash", "log_path", "status", "batch"), ())
+        t = None
+        if why is None:
+            try:
+                t = pq.read_table(f, schema=schema)
+            except (OSError, pa.ArrowException) as exc:
+                why = f"cannot be read ({' '.join(str(exc).split())})"
         if t is None:
             out.damaged.append((f, why))
             continue
         out.manifests.append(f)
-        parts.append(t.select(schema.names).cast(schema))
+        parts.append(t.select(schema.names))
     return pa.concat_tables(parts) if parts else schema.empty_table()
+
+
+def _short(mark: pa.Table, present: dict[str, dict]) -> dict[str, str]:
+    """``key -> what is gone`` of the committed logs with fewer rows in a table than their manifest counted."""
+    out: dict[str, list] = {}
+    keys = mark["log_hash"].to_pylist()
+    for table, col in ROW_COUNTS.items():
+        for key, want in zip(keys, mark[col].to_pylist()):
+            have = present[table].get(key, 0)
+            if want is not None and have < want:
+                out.setdefault(key, []).append(f"{table}: {have} of {want} rows")
+    return {k: ", ".join(v) for k, v in out.items()}
 
 
 def scan(dataset: Dataset) -> Scan:
@@ -156,7 +180,7 @@ def scan(dataset: Dataset) -> Scan:
     batch = dict(zip(mark["log_hash"].to_pylist(), mark["batch"].to_pylist()))
     # a batch an ingest is committing now: its manifest is in place and its fragments not yet
     moving = {p.name.split(SEP)[0] for p in dataset.staging.iterdir()} if dataset.staging.is_dir() else set()
-    present: dict[str, set] = {}
+    present: dict[str, dict] = {}  # table -> log key -> rows in the readable files
     for table in TABLES:
         schema = arrow_schema(table)
         files = []
@@ -167,7 +191,7 @@ def scan(dataset: Dataset) -> Scan:
                 out.damaged.append((sch, why))
             else:
                 files.append(sch)
-        seen = present.setdefault(table, set())
+        seen = present.setdefault(table, {})
         for f in dataset.data_files(table):
             t, why = _read(f, schema, ("log_hash", "vehicle", "date"), ("log_hash", "vehicle", "date"))
             if t is None:
@@ -181,11 +205,19 @@ def scan(dataset: Dataset) -> Scan:
                 out.damaged.append((f, why))
                 continue
             files.append(f)
-            seen.update(keys)
+            for item in pc.value_counts(t["log_hash"]).to_pylist():
+                seen[item["values"]] = seen.get(item["values"], 0) + item["counts"]
         out.files[table] = files
+    counted = dict(zip(mark["log_hash"].to_pylist(), mark[ROW_COUNTS["flights"]].is_valid().to_pylist()))
+    short = _short(mark, present)
     for key, st in status.items():
-        if batch[key] not in moving and any(key not in present[t] for t in REQUIRED.get(st, ())):
-            out.missing[key] = paths[key]
+        if batch[key] in moving:
+            continue
+        if counted[key]:
+            if key in short:
+                out.missing[key], out.lost[key] = paths[key], short[key]
+        elif any(key not in present[t] for t in REQUIRED.get(st, ())):
+            out.missing[key], out.lost[key] = paths[key], "no " + " or ".join(REQUIRED[st]) + " rows"
     return out
 
 
@@ -266,7 +298,8 @@ def heal(dataset: Dataset) -> Scan:
             sch.parent.mkdir(parents=True, exist_ok=True)
             sch.write_bytes(parquet_bytes(arrow_schema(table).empty_table()))
     if found.damaged:  # rows of a quarantined file are missing now
-        found = Scan(damaged=found.damaged, missing=scan(dataset).missing)
+        again = scan(dataset)
+        found = Scan(damaged=found.damaged, missing=again.missing, lost=again.lost)
     if found.missing:
         forget(dataset, set(found.missing))
         warnings.warn(LogtoolWarning(f"{dataset.root}: {len(found.missing)} committed log(s) had lost their rows; "

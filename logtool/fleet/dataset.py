@@ -5,7 +5,7 @@ Layout of a dataset folder::
     dataset.json                                  schema logtool.fleet-dataset v2
     <table>/schema.parquet                        no rows: the table's schema, always there
     <table>/<vehicle>/<YYYY-MM|no-date>/<content hash>.parquet
-    _committed/<batch>.parquet                    the batch's manifest: one row per log
+    _committed/<batch>.parquet                    the batch's manifest: one row per log, its rows per table
     _staging/<batch>~<table>~<vehicle>~<month>~<hash>.parquet   fragments of a batch not yet in place
     _staging/<batch>~manifest.parquet
     _lock.json                                    the writer's lock (logtool.fleet.lock)
@@ -156,9 +156,13 @@ _FAILURES = [
     ("log_path", _S, "", "path of the log"),
     ("reason", _S, "", "the one-line reason it could not be reviewed"),
 ]
+#: The manifest's count of the rows each log committed to each table: the truth ``fleet check`` holds the
+#: tables to (a deleted or damaged fragment of any table, ``events`` and ``releases`` included, leaves its
+#: logs short of their count).  Null in a manifest written before the counts were recorded.
+ROW_COUNTS = {t: f"n_{t}_rows" for t in TABLES}
 #: The manifest's columns: one row per log of a committed batch.
 COMMIT_COLUMNS = [("log_hash", _S), ("log_path", _S), ("size_bytes", _I), ("mtime_ns", _I), ("vehicle", _S),
-                  ("status", _S), ("batch", _S), ("committed_utc", _UTC)]
+                  ("status", _S), ("batch", _S), ("committed_utc", _UTC), *[(c, _I) for c in ROW_COUNTS.values()]]
 
 
 def columns(table: str) -> list[tuple[str, pa.DataType, str, str]]:
@@ -343,6 +347,7 @@ class Dataset:
         return sorted(self.committed_dir.glob("*.parquet")) if self.committed_dir.is_dir() else []
 
     def manifest_table(self) -> pa.Table:
+        """Every manifest's rows (a column a manifest does not have, such as older ones' row counts: null)."""
         files = self.manifests()
         if not files:
             return pa.schema(COMMIT_COLUMNS).empty_table()

@@ -55,8 +55,8 @@ import pyarrow.parquet as pq
 
 from ..errors import ConfigError, LogtoolWarning
 from .check import forget, heal
-from .dataset import (SEP, TABLES, Dataset, content_name, fragments, manifest_bytes, parquet_bytes, path_key, stage,
-                      staged_name)
+from .dataset import (ROW_COUNTS, SEP, TABLES, Dataset, content_name, fragments, manifest_bytes, parquet_bytes,
+                      path_key, stage, staged_name)
 from .lock import dataset_lock
 from .review import Review, review_log, vehicle_identity
 
@@ -209,7 +209,8 @@ def _review_batch(paths, stats, vehicle, staging, probe, known, review) -> Batch
             rows[t].extend(r.tables.get(t) or [])
         size, mtime = (stats or {}).get(path) or _stat(path)
         manifest.append({"log_hash": key, "log_path": r.log_path, "size_bytes": size, "mtime_ns": mtime,
-                         "vehicle": r.vehicle, "status": "failed" if r.failed else "reviewed", "batch": batch})
+                         "vehicle": r.vehicle, "status": "failed" if r.failed else "reviewed", "batch": batch,
+                         **{col: len(r.tables.get(t) or []) for t, col in ROW_COUNTS.items()}})
         failed += r.failed
     payload, staged = None, []
     if seen:

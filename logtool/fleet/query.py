@@ -87,10 +87,12 @@ def connect(dataset: str | os.PathLike, unsafe: bool = False) -> duckdb.DuckDBPy
     warn_unread(ds, found)
     con = duckdb.connect(":memory:")
     con.execute("SET TimeZone = 'UTC'")
+    con.register("_empty_committed", pa.schema(COMMIT_COLUMNS).empty_table())
     if found.manifests:
-        con.execute(f"CREATE VIEW committed AS SELECT * FROM read_parquet({_file_list(found.manifests)})")
+        # by name, over the manifest's columns: one written before the row counts has no n_<table>_rows (null)
+        con.execute("CREATE VIEW committed AS SELECT * FROM _empty_committed UNION ALL BY NAME "
+                    f"SELECT * FROM read_parquet({_file_list(found.manifests)}, union_by_name = true)")
     else:
-        con.register("_empty_committed", pa.schema(COMMIT_COLUMNS).empty_table())
         con.execute("CREATE VIEW committed AS SELECT * FROM _empty_committed")
     for table in TABLES:
         files = found.files.get(table) or []
