@@ -145,3 +145,31 @@ def test_a_figure_of_equal_inputs_is_drawn_once(monkeypatch):
     assert first == again != other and drawn == [20, 20]
     with pytest.raises(ValueError):  # a figure that fails still fails, at its drawing
         F.to_png(F.box_plot({("pid", 0.3): [1e308]}, "max_error_m"), dpi=20)
+
+
+@pytest.mark.parametrize("name", ["copter-3.4.4-rc1.bin", "copter-3.6.4-auto-mission.bin"])
+@pytest.mark.parametrize("spliced", [False, True])
+def test_a_real_log_rebooted_at_500_places_inspects_without_hanging(name, spliced, tmp_path):
+    """The issue's mutants (time stepped back at hundreds of places, or two real logs spliced and then stepped
+    back) took over 80 s in ``inspect`` before the timeline was linear; now about 2 s.  The bound is a hang's,
+    not a speed figure (benchmarks/fuzz.py's --case-seconds 10 is the run's limit)."""
+    import time
+
+    from conftest import real_log
+    from typer.testing import CliRunner
+
+    from logtool.cli import app
+
+    first = fuzz.parse_log(real_log(name).read_bytes(), name)
+    msgs, types = list(first.msgs), list(first.types)
+    if spliced:
+        other = fuzz.parse_log(real_log("copter-3.3-althold.bin").read_bytes(), "other")
+        msgs, types = msgs + list(other.msgs), types + list(other.types)
+    path = tmp_path / "mutant.bin"
+    path.write_bytes(b"".join(fuzz.reboots(msgs, types, _Fixed(500))))
+    t0 = time.perf_counter()
+    r = CliRunner().invoke(app, ["inspect", str(path), "--json"])
+    elapsed = time.perf_counter() - t0
+    assert r.exit_code == 0, r.stderr
+    assert len(json.loads(r.stdout)["boots"]) >= 10
+    assert elapsed < 60.0, f"inspect took {elapsed:.1f} s"
