@@ -367,6 +367,21 @@ def test_a_foreign_parquet_file_is_left_out_and_quarantined(reference, fleet_log
     assert (ds / QUARANTINE / vehicle_month.relative_to(ds) / "wrong-schema.parquet").is_file()
 
 
+def test_a_copy_of_a_fragment_beside_it_is_left_out_and_quarantined(reference, tmp_path):
+    """``cp x.parquet 'x copy.parquet'``: its rows are committed and in the right folder, but beyond the
+    manifest's count; the copy (not named by its content) is left out, never counted twice."""
+    want = _rows(reference)
+    ds = _copy(reference, tmp_path)
+    original = Dataset(ds).data_files("events")[0]
+    shutil.copy(original, original.with_name("x copy.parquet"))
+    found = check(ds)
+    assert [(d["file"], d["reason"][:7]) for d in found.damaged] == [
+        (original.with_name("x copy.parquet").relative_to(ds).as_posix(), "a copy:")] and not found.missing
+    assert len(read_table(ds, "SELECT * FROM events")) == len(want["events"])
+    check(ds, repair=True)
+    assert _rows(ds) == want and check(ds).clean and original.is_file()
+
+
 def test_a_damaged_manifest_and_schema_file_never_crash(reference, tmp_path):
     ds = _copy(reference, tmp_path)
     (ds / "flights" / "schema.parquet").write_bytes(b"")

@@ -8,7 +8,8 @@ A dataset's files are checked against what its manifests committed
   table does not have, a key column missing);
 - **foreign**: a data file holding a row whose log is not committed (a file
   copied in from elsewhere: 19 flights for 12), or filed under the wrong
-  vehicle or month folder;
+  vehicle or month folder, or a copy of a fragment beside it (rows of a log
+  beyond its manifest's count, in a file not named by its content's hash);
 - **missing**: a committed log whose rows are gone: fewer rows of a table
   than its manifest row counted (:data:`~logtool.fleet.dataset.ROW_COUNTS`: a
   deleted or damaged fragment of any table, ``events`` and ``releases``
@@ -171,44 +172,76 @@ def _short(mark: pa.Table, present: dict[str, dict]) -> dict[str, str]:
     return {k: ", ".join(v) for k, v in out.items()}
 
 
+def _table_files(dataset: Dataset, table: str, status: dict, out: Scan) -> dict[Path, dict]:
+    """The readable files of ``table`` into ``out.files``, the others into ``out.damaged``; ``file -> {log key:
+    rows}`` of the readable ones."""
+    schema = arrow_schema(table)
+    files, holds = [], {}
+    sch = dataset.root / table / "schema.parquet"
+    if sch.is_file():
+        why = schema_problem(sch, schema, keys=schema.names)
+        if why:
+            out.damaged.append((sch, why))
+        else:
+            files.append(sch)
+    for f in dataset.data_files(table):
+        t, why = _read(f, schema, ("log_hash", "vehicle", "date"), ("log_hash", "vehicle", "date"))
+        if t is None:
+            out.damaged.append((f, why))
+            continue
+        keys = pc.unique(t["log_hash"]).to_pylist()
+        stray = next((k for k in keys if k not in status), None)
+        why = (f"foreign: holds log {stray} that no manifest committed" if stray is not None
+               else _folder_problem(t, f))
+        if why:
+            out.damaged.append((f, why))
+            continue
+        files.append(f)
+        holds[f] = {item["values"]: item["counts"] for item in pc.value_counts(t["log_hash"]).to_pylist()}
+    out.files[table] = files
+    return holds
+
+
+def _copies(table: str, want: dict, holds: dict[Path, dict], out: Scan) -> None:
+    """Move from ``out.files`` into ``out.damaged`` the copies of a fragment: a file holding rows of a log
+    that has more rows in ``table`` than its manifest counted, and whose name is not its content's hash
+    (every file logtool writes is named by it).  Only those few files are read whole."""
+    have: dict = {}
+    for rows in holds.values():
+        for k, n in rows.items():
+            have[k] = have.get(k, 0) + n
+    over = {k for k, n in have.items() if want.get(k) is not None and n > want[k]}
+    for f in [f for f, rows in holds.items() if over & set(rows)]:
+        try:
+            named = f.name == content_name(f.read_bytes())
+        except OSError:
+            named = True  # gone meanwhile: nothing to leave out
+        if not named:
+            out.damaged.append((f, f"a copy: holds rows of log {sorted(over & set(holds[f]))[0]} that another "
+                                   "file holds (its name is not its content's hash)"))
+            out.files[table].remove(f)
+            del holds[f]
+
+
 def scan(dataset: Dataset) -> Scan:
     """Every file of the dataset checked (module docstring); nothing is changed."""
     out = Scan()
     mark = _manifests(dataset, out)
-    status = dict(zip(mark["log_hash"].to_pylist(), mark["status"].to_pylist()))
-    paths = dict(zip(mark["log_hash"].to_pylist(), mark["log_path"].to_pylist()))
-    batch = dict(zip(mark["log_hash"].to_pylist(), mark["batch"].to_pylist()))
+    keys = mark["log_hash"].to_pylist()
+    status = dict(zip(keys, mark["status"].to_pylist()))
+    paths = dict(zip(keys, mark["log_path"].to_pylist()))
+    batch = dict(zip(keys, mark["batch"].to_pylist()))
     # a batch an ingest is committing now: its manifest is in place and its fragments not yet
     moving = {p.name.split(SEP)[0] for p in dataset.staging.iterdir()} if dataset.staging.is_dir() else set()
     present: dict[str, dict] = {}  # table -> log key -> rows in the readable files
-    for table in TABLES:
-        schema = arrow_schema(table)
-        files = []
-        sch = dataset.root / table / "schema.parquet"
-        if sch.is_file():
-            why = schema_problem(sch, schema, keys=schema.names)
-            if why:
-                out.damaged.append((sch, why))
-            else:
-                files.append(sch)
+    for table, col in ROW_COUNTS.items():
+        holds = _table_files(dataset, table, status, out)
+        _copies(table, dict(zip(keys, mark[col].to_pylist())), holds, out)
         seen = present.setdefault(table, {})
-        for f in dataset.data_files(table):
-            t, why = _read(f, schema, ("log_hash", "vehicle", "date"), ("log_hash", "vehicle", "date"))
-            if t is None:
-                out.damaged.append((f, why))
-                continue
-            keys = pc.unique(t["log_hash"]).to_pylist()
-            stray = next((k for k in keys if k not in status), None)
-            why = (f"foreign: holds log {stray} that no manifest committed" if stray is not None
-                   else _folder_problem(t, f))
-            if why:
-                out.damaged.append((f, why))
-                continue
-            files.append(f)
-            for item in pc.value_counts(t["log_hash"]).to_pylist():
-                seen[item["values"]] = seen.get(item["values"], 0) + item["counts"]
-        out.files[table] = files
-    counted = dict(zip(mark["log_hash"].to_pylist(), mark[ROW_COUNTS["flights"]].is_valid().to_pylist()))
+        for rows in holds.values():
+            for k, n in rows.items():
+                seen[k] = seen.get(k, 0) + n
+    counted = dict(zip(keys, mark[ROW_COUNTS["flights"]].is_valid().to_pylist()))
     short = _short(mark, present)
     for key, st in status.items():
         if batch[key] in moving:
