@@ -16,7 +16,7 @@ import json
 import math
 import pathlib
 import re
-import time
+from types import SimpleNamespace
 
 import pytest
 from typer.testing import CliRunner
@@ -225,19 +225,27 @@ def _big_model_text(documents, n: int) -> bytes:
     return json.dumps(doc).replace(json.dumps("\x00big\x00"), "[" + "0.0," * (n - 1) + "0.0]").encode()
 
 
-def test_a_coefficient_array_of_1e7_points_is_refused_at_once(documents, tmp_path):
+def _never_parsed(monkeypatch):
+    """The readers' JSON parser replaced by a failure: a refusal then proves the text was never parsed (its
+    bounds checked first, by a scan of its size or brackets), which is what makes it quick; no timing asserted."""
+    def parse(*args, **kwargs):
+        pytest.fail("the file was parsed before its bounds refused it")
+
+    monkeypatch.setattr(F, "json", SimpleNamespace(loads=parse, JSONDecodeError=json.JSONDecodeError))
+
+
+def test_a_coefficient_array_of_1e7_points_is_refused_at_once(documents, tmp_path, monkeypatch):
     """The review's 1e7-point coefficient array hung evaluate: refused by the scan before parsing
     (the limit per field, 64 coefficients, refuses the shorter ones unread)."""
     p = tmp_path / "big.model.json"
     p.write_bytes(_big_model_text(documents, 10_000_000))
-    t0 = time.perf_counter()
+    _never_parsed(monkeypatch)
     with pytest.raises(SchemaError, match="an array of 10,000,000 values; at most 2,000,000"):
         M.read_model_file(p)
-    assert time.perf_counter() - t0 < 5.0  # about 0.3 s; generous so that a busy machine passes
-    t0 = time.perf_counter()
     r = runner.invoke(app, ["evaluate", str(p), "--controllers", "pid", "--out", str(tmp_path / "out")])
-    assert time.perf_counter() - t0 < 5.0
     _one_error(r, "10,000,000 values", str(p))
+    assert not (tmp_path / "out").exists()
+    monkeypatch.undo()
     p.write_bytes(_big_model_text(documents, 100_000))
     with pytest.raises(SchemaError, match="arx.a has 100,000 values; expected at most 64"):
         M.read_model_file(p)
@@ -248,10 +256,9 @@ def test_a_160_mb_file_is_refused_by_its_size_unread(tmp_path, monkeypatch):
     with open(p, "wb") as f:
         f.truncate(160 * 1024 * 1024)  # sparse: nothing written, nothing to read
     monkeypatch.setattr(pathlib.Path, "read_bytes", lambda self: pytest.fail("the file was read"))
-    t0 = time.perf_counter()
+    _never_parsed(monkeypatch)
     with pytest.raises(SchemaError, match=r"167,772,160 bytes, larger than the 67,108,864 bytes logtool reads"):
         R.read_results_file(p)
-    assert time.perf_counter() - t0 < 1.0
     r = runner.invoke(app, ["report", str(p), "--out", str(tmp_path / "rep")])
     _one_error(r, "167,772,160 bytes", str(p))
 

@@ -147,18 +147,21 @@ def test_a_figure_of_equal_inputs_is_drawn_once(monkeypatch):
         F.to_png(F.box_plot({("pid", 0.3): [1e308]}, "max_error_m"), dpi=20)
 
 
+#: the hang bound of one real-log mutant's inspect (seconds; over 80 s before the fix, about 2 s now)
+HANG_S = 300
+
+
 @pytest.mark.parametrize("name", ["copter-3.4.4-rc1.bin", "copter-3.6.4-auto-mission.bin"])
 @pytest.mark.parametrize("spliced", [False, True])
 def test_a_real_log_rebooted_at_500_places_inspects_without_hanging(name, spliced, tmp_path):
     """The issue's mutants (time stepped back at hundreds of places, or two real logs spliced and then stepped
-    back) took over 80 s in ``inspect`` before the timeline was linear; now about 2 s.  The bound is a hang's,
-    not a speed figure (benchmarks/fuzz.py's --case-seconds 10 is the run's limit)."""
-    import time
+    back) took over 80 s in ``inspect`` before the timeline was linear; now about 2 s.  ``inspect`` runs in a
+    process of its own, stopped as a hang after :data:`HANG_S` (a hang's bound on a busy machine, not a speed
+    figure: benchmarks/fuzz.py's --case-seconds 10 is the run's limit); nothing about its time is asserted."""
+    import os
+    import subprocess
 
     from conftest import real_log
-    from typer.testing import CliRunner
-
-    from logtool.cli import app
 
     first = fuzz.parse_log(real_log(name).read_bytes(), name)
     msgs, types = list(first.msgs), list(first.types)
@@ -167,9 +170,12 @@ def test_a_real_log_rebooted_at_500_places_inspects_without_hanging(name, splice
         msgs, types = msgs + list(other.msgs), types + list(other.types)
     path = tmp_path / "mutant.bin"
     path.write_bytes(b"".join(fuzz.reboots(msgs, types, _Fixed(500))))
-    t0 = time.perf_counter()
-    r = CliRunner().invoke(app, ["inspect", str(path), "--json"])
-    elapsed = time.perf_counter() - t0
-    assert r.exit_code == 0, r.stderr
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    try:
+        r = subprocess.run([sys.executable, "-m", "logtool", "inspect", str(path), "--json"], env=env,
+                           capture_output=True, text=True, timeout=HANG_S)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"inspect of {name} rebooted at 500 places{' and spliced' if spliced else ''} hung "
+                    f"(stopped after {HANG_S} s)")
+    assert r.returncode == 0, r.stderr
     assert len(json.loads(r.stdout)["boots"]) >= 10
-    assert elapsed < 60.0, f"inspect took {elapsed:.1f} s"
