@@ -395,6 +395,18 @@ def test_a_damaged_manifest_and_schema_file_never_crash(reference, tmp_path):
 
 # ----------------------------------------------------------------------------- names and paths
 
+def test_symlinked_out_of_fleet_report_is_refused_and_leaves_no_litter(reference, tmp_path):
+    """``fleet report --out link``: refused before the work, as ``report`` (tests/test_output_safety.py)."""
+    target = tmp_path / "target"
+    target.mkdir()
+    link = tmp_path / "link"
+    link.symlink_to(target)
+    r = runner.invoke(app, ["fleet", "report", str(reference), "--out", str(link)])
+    assert r.exit_code == 1 and "symbolic link" in r.stderr and str(link) in r.stderr, r.output
+    assert link.is_symlink() and list(target.iterdir()) == [] and sorted(p.name for p in tmp_path.iterdir()) == [
+        "link", "target"]
+
+
 def test_vehicle_names_are_kept_as_given_and_encoded_reversibly(fleet_logs, tmp_path):
     names = ["a/b", "a_b", "a b", "\u00e9quipe-\u65e5\u672c"]
     ds = tmp_path / "ds"

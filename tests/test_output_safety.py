@@ -226,6 +226,24 @@ def test_symlinked_out_is_refused_and_leaves_no_litter(tmp_path):
     assert _snapshot(tmp_path) == before
 
 
+@pytest.mark.parametrize("command", [
+    ["evaluate", "--plant", "seed-foptd", "--controllers", "pid", "--load", "0.4", "--no-timing"],
+    ["simulate", "--fleet", "--vehicles", "3", "--days", "2", "--flights-per-day", "1"],
+], ids=["evaluate", "simulate-fleet"])
+def test_symlinked_out_is_refused_and_leaves_no_litter_in_every_folder_command(tmp_path, command):
+    """As ``report`` (above): the other commands that write a folder refuse a link, its target untouched
+    (``fleet report``: tests/test_fleet_safety.py)."""
+    target = tmp_path / "target"
+    target.mkdir()
+    (target / "notes.txt").write_text("the user's\n")
+    link = tmp_path / "link"
+    link.symlink_to(target)
+    before = _snapshot(tmp_path)
+    line = _one_error(runner.invoke(app, [*command, "--out", str(link)]))
+    assert "symbolic link" in line and str(link) in line
+    assert _snapshot(tmp_path) == before
+
+
 # -- all or nothing ------------------------------------------------------------------------------------------
 
 

@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .._jsonio import atomic_dir, to_jsonable
+from .._jsonio import atomic_dir, check_output_dir, to_jsonable
 from ..errors import OutputError
 from ..fleet import trends as T
 from ..fleet.query import connect
@@ -186,6 +186,7 @@ def _flights_table(flights, models, releases) -> str:
 def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *,
                        command: Sequence[str] = ()) -> dict:
     """Write the fleet report of ``dataset`` into ``out_dir``; returns a summary (flagged vehicles, counts)."""
+    check_output_dir(out_dir, kind="fleet-report")  # before the work, not after it (a link, a user's folder)
     d = _read_dataset(dataset)
     flights, failures, frames = d["flights"], d["failures"], d["frames"]
     drifts = T.drift_table(frames)
