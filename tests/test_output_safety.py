@@ -244,6 +244,19 @@ def test_symlinked_out_is_refused_and_leaves_no_litter_in_every_folder_command(t
     assert _snapshot(tmp_path) == before
 
 
+def test_symlinked_out_file_is_replaced_never_written_through(tmp_path):
+    """A single-file ``--out`` (a model file, a log) that is a link: the link is replaced by the file, as
+    ``mv`` would; what it pointed to keeps its bytes, and no temporary is left beside either."""
+    target = tmp_path / "thesis.tex"
+    target.write_text("\\documentclass{article}\n")
+    link = tmp_path / "out.json"
+    link.symlink_to(target)
+    write_json(link, {"a": 1}, "logtool.test", 1)
+    assert target.read_text() == "\\documentclass{article}\n"
+    assert not link.is_symlink() and json.loads(link.read_text())["a"] == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json", "thesis.tex"]
+
+
 # -- all or nothing ------------------------------------------------------------------------------------------
 
 
