@@ -131,6 +131,24 @@ def test_planted_marker_outside_names_refused_without_overwrite_in_the_cli(tmp_p
     assert "../victim.txt" in r.stderr and "left as it is" in r.stderr
 
 
+def test_planted_marker_as_the_issue_wrote_it_keeps_both_victims_under_overwrite(tmp_path):
+    """The issue's marker word for word (no schema, a plain list of ``../victim.txt`` and an absolute path):
+    ``report --out that-folder --overwrite`` deletes neither file and writes its report."""
+    (tmp_path / "in").mkdir()
+    make_results(tmp_path / "in", n_per_group=1)
+    victim, absolute = tmp_path / "victim.txt", tmp_path / "abs" / "victim"
+    absolute.parent.mkdir()
+    victim.write_text("precious\n")
+    absolute.write_text("precious too\n")
+    out = tmp_path / "that-folder"
+    out.mkdir()
+    (out / MARKER_NAME).write_text(json.dumps({"files": ["../victim.txt", str(absolute)]}))
+    r = runner.invoke(app, ["report", str(tmp_path / "in"), "--out", str(out), "--overwrite"])
+    assert r.exit_code == 0, r.stderr
+    assert victim.read_text() == "precious\n" and absolute.read_text() == "precious too\n"
+    assert (out / "index.html").is_file()
+
+
 def test_planted_marker_listing_a_users_file_in_the_cli_costs_nothing(tmp_path):
     """The issue's second case: ``report`` without --overwrite into a folder whose marker lists the user's file."""
     (tmp_path / "in").mkdir()
