@@ -78,6 +78,17 @@ def test_files_reached_from_a_select_are_refused(dataset, tmp_path):
     _refused(_query(dataset, "SELECT * FROM read_text('/etc/hostname')"))
 
 
+def test_extension_autoinstall_is_off_without_unsafe(dataset):
+    """The review found DuckDB's automatic extension install on: off (and autoload), the setting locked."""
+    sql = ("SELECT current_setting('autoinstall_known_extensions') AS install, "
+           "current_setting('autoload_known_extensions') AS load, "
+           "current_setting('enable_external_access') AS external")
+    r = _query(dataset, sql)
+    assert r.exit_code == 0, r.stderr
+    assert json.loads(r.stdout) == [{"install": False, "load": False, "external": False}]
+    _refused(_query(dataset, "SET autoinstall_known_extensions = true"), "SET")
+
+
 def test_unsafe_gives_the_full_duckdb(dataset, tmp_path):
     other = tmp_path / "other.csv"
     other.write_text("a,b\n1,2\n")
