@@ -63,8 +63,20 @@ def test_dalt_copy_of_alt_refused(logs, tmp_path):
 
 
 def test_stabilize_only_refused_then_identified_as_throttle_plant(logs, tmp_path):
-    line = _error(_run("identify", logs["stabilize_only"], "--out", tmp_path / "m.json"))
-    assert "manual throttle (STABILIZE)" in line and "--input throttle_out --output climb_rate" in line, line
+    r = _run("identify", logs["stabilize_only"], "--out", tmp_path / "m.json")
+    line = _error(r)
+    # no altitude-holding flight: no remedy that would lead to a model the replay takes (issue 18, item 8)
+    assert "manual throttle (STABILIZE)" in line and "no remedy in this log" in line, line
+    assert "throttle_out" not in line and "--from/--to" not in line, line
+    # the loops are reported all the same, the thrust loop among them (issue 18, loops when the altitude fails)
+    assert "the loops identified all the same" in r.stdout and "thrust: CTUN.ThO" in r.stdout, r.stdout
+    rj = _run("identify", logs["stabilize_only"], "--out", tmp_path / "m.json", "--json")
+    assert rj.exit_code == 1
+    doc = json.loads(rj.stdout)
+    assert doc["model_file"] is None and doc["remedy"] is None and "manual throttle" in doc["error"]
+    assert [lp["loop"] for lp in doc["loops"]] == ["position", "velocity", "thrust"]
+    assert not (tmp_path / "m.json").exists()
+    # a user who asks for the throttle plant anyway gets it; evaluate refuses it with a remedy leading back
     out = tmp_path / "t.json"
     r = _run("identify", logs["stabilize_only"], "--input", "throttle_out", "--output", "climb_rate", "--out", out)
     assert r.exit_code == 0, r.output

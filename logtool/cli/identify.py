@@ -9,7 +9,7 @@ from typing import List, Optional
 
 import typer
 
-from ..errors import ConfigError, IdentificationError, about
+from ..errors import ConfigError, IdentificationError, LogtoolError, about
 from .app import command_app
 from .choices import FOPTD_METHODS, OFFSET_MODES, Choices
 
@@ -74,6 +74,9 @@ def loop_table(loops: list, con, preferred: str | None) -> None:
                       + ("none" if band is None else f"{band[0]:.3g}-{band[1]:.3g} Hz"))
         for r in lp["verdict_reasons"]:
             con.print(f"    {r}")
+        rem = lp.get("remedy")
+        if rem:
+            con.print(f"    remedy: {rem['why']}" + (f" (identify {' '.join(rem['args'])})" if rem["args"] else ""))
     con.print(f"preferred loop: {preferred or 'none (no loop has a model)'}")
 
 
@@ -272,21 +275,42 @@ def identify_cmd(
     check_writable(out_path)
     try:
         model = identify_file(logs, out_path, **options)
-    except IdentificationError as exc:
-        # the candidates say why no stretch could be used; the error line says what to do
-        if not json_out and hasattr(exc, "candidates"):
-            from rich.console import Console
-
-            con = Console(highlight=False, soft_wrap=True)
-            if exc.candidates:
-                segment_table(exc.candidates, con)
-            else:
-                con.print("candidate segments: none (no airborne stretch in the log)")
+    except LogtoolError as exc:
+        failed_report(exc, json_out)
         raise
     if json_out:
         sys.stdout.write(out_path.read_text(encoding="utf-8"))
     else:
         _summary(model, out_path)
+
+
+def failed_report(exc, json_out: bool) -> None:
+    """What an identification that failed still says: on ``--json``, one JSON object (``error``, its
+    ``remedy``, ``model_file`` null, the ``loops`` and ``preferred_loop`` it could identify); else the
+    candidate segments and the loop table.  The error line follows (exit 1): no model file is written."""
+    loops = getattr(exc, "loops", None) or {}
+    if json_out:
+        import json
+
+        from .._jsonio import to_jsonable
+        from ..workflows.flags import flagged
+
+        doc = {"error": flagged(str(exc)), "remedy": getattr(exc, "remedy", None), "model_file": None,
+               "loops": loops.get("loops", []), "preferred_loop": loops.get("preferred_loop")}
+        sys.stdout.write(json.dumps(to_jsonable(doc), indent=2, allow_nan=False) + "\n")
+        return
+    from rich.console import Console
+
+    con = Console(highlight=False, soft_wrap=True)
+    # the candidates say why no stretch could be used; the error line says what to do
+    if isinstance(exc, IdentificationError) and hasattr(exc, "candidates"):
+        if exc.candidates:
+            segment_table(exc.candidates, con)
+        else:
+            con.print("candidate segments: none (no airborne stretch in the log)")
+    if loops.get("loops"):
+        con.print("no command-to-altitude model, so no model file; the loops identified all the same:")
+        loop_table(loops["loops"], con, loops.get("preferred_loop"))
 
 
 def _each(logs, out, jobs, options, json_out) -> None:

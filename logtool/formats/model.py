@@ -570,6 +570,8 @@ class LoopSection(Section):
     validation_skip: int | None = opt(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
     validation_u: tuple | None = opt(list_of(NUMBER))
     validation_y: tuple | None = opt(list_of(NUMBER))
+    #: null, or ``{"args": [identify's options] | null (a new flight), "why": text}`` (sysid.pipeline.remedy)
+    remedy: dict | None = opt(OBJECT)
 
 
 # ---------------------------------------------------------------------- the file

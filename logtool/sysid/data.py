@@ -482,7 +482,8 @@ def _judge(c: Candidate, u_ch, y_ch, throttle: bool) -> Candidate:
     if c.kind == "manual-throttle" and not throttle:
         return c.with_status(
             "rejected", f"manual throttle ({c.modes}): the pilot's throttle is the input here, not "
-            f"{u_ch.source}; give `input` throttle_out `output` climb_rate")
+            f"{u_ch.source}; its thrust loop (throttle -> acceleration) is the model file's `loops` entry "
+            "`thrust`, not a replay plant")
     if c.kind == "altitude-hold" and throttle:
         return c.with_status(
             "rejected", f"altitude held by the controller ({c.modes}): the throttle {u_ch.source} is its "
@@ -545,12 +546,21 @@ def no_segment_reason(log, cands) -> str:
     """The one line for a log with no usable stretch: the best candidate's reason and what to do."""
     name = Path(str(log.path)).name
     if not cands:
-        span = ""
+        span, dur = "", math.inf
         if log.t_start_s is not None and log.t_end_s is not None:
-            span = f" in its {log.t_end_s - log.t_start_s:.1f} s of data ({log.t_start_s:.1f}-{log.t_end_s:.1f} s)"
+            dur = log.t_end_s - log.t_start_s
+            span = f" in its {dur:.1f} s of data ({log.t_start_s:.1f}-{log.t_end_s:.1f} s)"
+        if dur < MIN_CANDIDATE_S:  # no stretch of it could be given: --from/--to would lead nowhere
+            return (f"{name}: no airborne interval found{span} (no take-off in the log); shorter than the "
+                    f"{MIN_CANDIDATE_S:g} s a segment needs: no remedy in this log")
         return f"{name}: no airborne interval found{span} (no take-off in the log); give `t_from`/`t_to`"
     # the best near miss: a stretch of a holding or manual mode, not a gap's whole, the longest
     best = min(cands, key=lambda c: (c.kind == "other", c.reason.startswith("contains"), -c.duration_s))
+    if best.reason.startswith("manual throttle") and not any(c.kind == "altitude-hold" for c in cands):
+        # no altitude-holding flight at all: no stretch or input gives the altitude-command model
+        return (f"{name}: no usable segment in {len(cands)} candidate(s); the best, {best.modes} "
+                f"{best.t_start_s:.1f}-{best.t_end_s:.1f} s: {best.reason}; no altitude-holding flight in the log: "
+                "no remedy in this log")
     hint = "give a segment with `t_from`/`t_to`" + ("" if "`input`" in best.reason else " or another input with `input`")
     return (f"{name}: no usable segment in {len(cands)} candidate(s); the best, {best.modes} "
             f"{best.t_start_s:.1f}-{best.t_end_s:.1f} s: {best.reason}; or {hint}")

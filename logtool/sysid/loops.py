@@ -415,9 +415,9 @@ class LoopResult:
                 "verdict": self.verdict, "verdict_reasons": list(self.verdict_reasons), **self.values}
 
 
-def refused(loop: str, inp: str, out: str, ts, reason: str) -> LoopResult:
-    """A loop that could not be identified, and its physical cause."""
-    return LoopResult(loop, inp, out, ts, "refused", [reason])
+def refused(loop: str, inp: str, out: str, ts, reason: str, values: dict | None = None) -> LoopResult:
+    """A loop that could not be identified, and its physical cause (``values``: its numbers, e.g. ``command_std``)."""
+    return LoopResult(loop, inp, out, ts, "refused", [reason], dict(values or {}))
 
 
 def _split(d: LoopData, val: LoopData | None):
@@ -437,7 +437,8 @@ def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
         return refused(d.loop, d.input, d.output, d.ts,
                        f"the command {d.input} moves too little to excite the {d.loop} loop: std {cstd:.3g} {unit} "
                        f"< {MIN_COMMAND_STD[d.loop]:g} {unit} over {dur:.0f} s airborne; remedy: fly steps of "
-                       f"the command (in AltHold, climb and descend by 1-2 m every 10 s) for at least 60 s")
+                       f"the command (in AltHold, climb and descend by 1-2 m every 10 s) for at least 60 s",
+                       {"command_std": cstd, "airborne_s": float(dur)})
     u0, y0 = float(np.mean(ue)), float(np.mean(ye))
     best, (k_lo, k_hi) = select(ue - u0, ye - y0, d.ts)
     best, refit = whitened(best, ue - u0, ye - y0)
@@ -603,7 +604,8 @@ def identify_loops(log, window: tuple | None, validate=None, vwindow: tuple | No
         if window is None or window[1] - window[0] < MIN_AIRBORNE_S:
             air = 0.0 if window is None else window[1] - window[0]
             out.append(refused(loop, inp, outp, None, f"airborne time {air:.1f} s < {MIN_AIRBORNE_S:g} s: too "
-                                                      "short to identify; no remedy in this log"))
+                                                      "short to identify; no remedy in this log",
+                                    {"airborne_s": air}))
             continue
         try:
             d = loop_data(log, loop, pairs, window)

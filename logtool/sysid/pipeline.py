@@ -15,6 +15,7 @@ identifying every log on its own are
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -530,7 +531,31 @@ def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
     return keeping_warnings(lambda: identify_from_logs(logs, validate, **options))
 
 
-def identify_from_logs(
+def identify_from_logs(logs, validate=None, **options) -> IdentifiedModel:
+    """Identification of one or more read logs (:class:`~logtool.io.Log`, or
+    :class:`~logtool.sysid.data.LogSource` of the same channels), as ``logtool identify``:
+    :func:`identify_altitude`, whose options it takes.
+
+    When the command-to-altitude model cannot be made (a :class:`LogtoolError`
+    other than a :class:`ConfigError`: no airborne stretch for the altitude, a
+    channel missing, too few samples...), the error goes on with the loops of the
+    first log still identified (:func:`loops_after_error`) as its ``loops``
+    attribute (``{"loops": [...], "preferred_loop": ...}``, None when the log
+    itself cannot be read), and a machine-readable ``remedy``
+    (:func:`error_remedy`), so that the caller can report the velocity and thrust
+    loops and why the position loop has no model.
+    """
+    try:
+        return identify_altitude(logs, validate, **options)
+    except ConfigError:
+        raise
+    except LogtoolError as exc:
+        exc.loops = loops_after_error(logs, validate, exc, options)
+        exc.remedy = error_remedy(str(exc))
+        raise
+
+
+def identify_altitude(
     logs,
     validate=None,
     input: str = _data.DEFAULT_INPUT,
@@ -553,8 +578,7 @@ def identify_from_logs(
     hashes: dict | None = None,
     merge: bool = False,
 ) -> IdentifiedModel:
-    """Identification of one or more read logs (:class:`~logtool.io.Log`, or
-    :class:`~logtool.sysid.data.LogSource` of the same channels), as ``logtool identify``.
+    """The command-to-altitude model of one or more read logs, with their ``loops`` (:func:`loops_part`).
 
     Several logs are merged as separate experiments (regressors never cross
     from one to the next).  The automatic segment (:func:`logtool.sysid.data.build`)
@@ -668,5 +692,108 @@ def loops_part(src: _data.LogSource, ts_s: float, vsrc: _data.LogSource | None =
     vwindow = None if vsrc is None else airborne_window(vsrc, ts_s) if given is None else (-math.inf, math.inf)
     vlog = None if vsrc is None or vwindow is None else vsrc.log
     results = _loops.identify_loops(src.log, window, vlog, vwindow)
-    return {"loops": [r.to_dict() for r in results], "preferred_loop": _loops.preferred_loop(results)}
+    return loops_doc(results)
+
+
+def loops_doc(results) -> dict:
+    """``loops`` (each with its :func:`loop_remedy`) and ``preferred_loop`` of :class:`~logtool.sysid.loops.LoopResult` s."""
+    from . import loops as _loops
+
+    return {"loops": [dict(d, remedy=loop_remedy(d)) for d in (r.to_dict() for r in results)],
+            "preferred_loop": _loops.preferred_loop(results)}
+
+
+# ---------------------------------------------------------------------- remedies
+#: ``remedy`` (of a loop, of an identification that failed, of a model evaluate refuses):
+#: None, or ``{"args": [...] | None, "why": text}``: ``args`` the identify options that, added
+#: to the same command line, are the remedy; None when the remedy is a new flight (nothing
+#: more can be done with this log).  A remedy with ``args``, followed, ends in a model
+#: ``evaluate`` replays or in a refusal with no ``args`` (tests/test_remedies.py).
+def remedy(why: str, args: list | None = None) -> dict:
+    """A ``remedy`` (:data:`remedy`'s form)."""
+    return {"args": None if args is None else [str(a) for a in args], "why": why}
+
+
+def loop_remedy(d: dict) -> dict | None:
+    """The remedy of a loop (a ``loops`` entry), from its numbers: a refused loop whose command
+    moved too little, or whose output is not coherent with it, needs a new flight with larger,
+    faster steps of the command; every other loop (identified, ``tracks``, too short in the air,
+    a channel not logged) has none."""
+    from . import loops as _loops
+
+    if d.get("verdict") != "refused" or d.get("command_std") is None:
+        return None
+    loop, std = d["loop"], d["command_std"]
+    unit = _loops.UNITS[loop]
+    if std < _loops.MIN_COMMAND_STD[loop]:
+        return remedy(f"a new flight: the command moved {std:.3g} {unit} (std); fly steps of it, at least "
+                      f"{_loops.MIN_COMMAND_STD[loop]:g} {unit} in std over 60 s or more (in AltHold, climb and "
+                      "descend by 1-2 m every 10 s)")
+    return remedy(f"a new flight: the output is not coherent with the command above "
+                  f"{_loops.COHERENCE_MIN:g} at any frequency (command std {std:.3g} {unit}); fly larger, faster "
+                  "steps of the command")
+
+
+#: ``give `name` value`` in a message: an option the remedy sets (the numerics name parameters in backquotes)
+_GIVE = re.compile(r"give((?:\s+`\w+`\s+[^\s`;,)]+)+)")
+_PAIR = re.compile(r"`(\w+)`\s+([^\s`;,)]+)")
+
+
+def error_remedy(message: str) -> dict | None:
+    """The machine-readable remedy of an identification error's message: the options of its
+    ``give `name` value`` (as identify's flags, :data:`logtool.workflows.flags.FLAGS`' names), or
+    None when it names none (``give `t_from`/`t_to``` names no stretch: not a remedy one can follow)."""
+    m = _GIVE.search(message)
+    if m is None:
+        return None
+    args = []
+    for name, value in _PAIR.findall(m.group(1)):
+        args += [f"`{name}`", value]
+    return remedy(message[m.start():].split(";")[0].strip(), args)
+
+
+def loops_after_error(logs, validate, exc: LogtoolError, options: dict) -> dict | None:
+    """The ``loops`` of the first of ``logs`` when its command-to-altitude model could not be made
+    (``exc``): over its airborne stretch (:func:`_window_after_error`), or ``t_from``/``t_to``; the
+    position loop's reasons end with ``exc``.  None when the log cannot be read as a copter's."""
+    from . import loops as _loops
+
+    first = (logs[0] if logs else None) if isinstance(logs, (list, tuple)) else logs
+    if first is None:
+        return None
+    try:
+        log = first.log if isinstance(first, _data.LogSource) else one_log(first, options.get("boot"))
+        vlog = None if validate is None else one_log(validate, options.get("boot"), strict=False)
+    except LogtoolError:
+        return None
+    window, vwindow = _window_after_error(log, options), None if vlog is None else _window_after_error(vlog, options)
+    doc = loops_doc(_loops.identify_loops(log, window, vlog if vwindow is not None else None, vwindow))
+    for d in doc["loops"]:
+        if d["loop"] == _loops.POSITION:
+            d["verdict_reasons"] = [*d["verdict_reasons"], f"the command-to-altitude model (the replay's) could "
+                                                          f"not be made: {exc}"]
+    return doc
+
+
+def _window_after_error(log, options: dict) -> tuple | None:
+    """The stretch :func:`loops_part` would take (``t_from``/``t_to``, else the longest airborne
+    stretch of the altitude channels' candidates), or, when the altitude channels are not there, the
+    longest take-off to landing of :func:`logtool.events.airborne_intervals` less the take-off and
+    landing margins; None when the log has none."""
+    from ..events import airborne_intervals
+    from ..signal import median_interval_s
+
+    t_from, t_to = options.get("t_from"), options.get("t_to")
+    if t_from is not None or t_to is not None:
+        return (-math.inf if t_from is None else t_from, math.inf if t_to is None else t_to)
+    try:
+        src = _data.LogSource(log, options.get("input", _data.DEFAULT_INPUT), options.get("output"),
+                              options.get("load_channel"))
+        ts = options.get("ts_s") or (median_interval_s(src.y.t_s) if src.y.t_s.size > 1 else 0.1)
+        return airborne_window(src, ts)
+    except LogtoolError:
+        spans = [(s.t_start_s + _data.TAKEOFF_MARGIN_S, s.t_end_s - _data.LANDING_MARGIN_S)
+                 for s in airborne_intervals(log)]
+        spans = [s for s in spans if s[1] > s[0]]
+        return max(spans, key=lambda s: s[1] - s[0]) if spans else None
 

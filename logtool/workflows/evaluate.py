@@ -37,7 +37,7 @@ from ..control.registry import check_name, make_config, names as controller_name
 from ..errors import ConfigError, LogFormatError, LogtoolError, LogtoolWarning, about
 from ..io.sidecar import sidecar_labels
 from ..numbers import sample_time
-from ..formats.model import REJECTED, WARNED_VERDICTS, read_model_file
+from ..formats.model import REFUSED, REJECTED, TRACKS, WARNED_VERDICTS, read_model_file
 from ..formats.results import RECORD_KEYS, ResultsFile, write_results_file
 from ..replay.batch import Settings
 from ..replay.run import plant_models, replay
@@ -50,7 +50,7 @@ from .models import load_replay_models
 DEFAULT_LOADS = (0.3, 0.4)
 
 __all__ = ["DEFAULT_LOADS", "SkipWarning", "Settings", "parse_controllers", "read_config", "model_verdict",
-           "make_settings", "plan_tasks", "run_batch", "write_results", "evaluate_log"]
+           "replay_refusal", "REPLAY_LOOP", "make_settings", "plan_tasks", "run_batch", "write_results", "evaluate_log"]
 
 
 class SkipWarning(LogtoolWarning):
@@ -144,19 +144,56 @@ def _is_model(path: Path) -> bool:
 
 
 def model_verdict(path) -> tuple[str | None, list]:
-    """The model file's ``verdict`` and ``verdict_reasons`` (None, [] for a file written before verdicts).
+    """The model file's ``verdict`` and ``verdict_reasons`` (None, [] for a file written before verdicts)."""
+    mf = read_model_file(path)
+    return mf.verdict, list(mf.verdict_reasons or ())
 
-    A model of a throttle input (a manual-throttle plant) is refused: the
-    replay closes an altitude loop on an altitude-command model.
+
+#: the loop the replay closes: the controllers command the altitude (``CTUN.DAlt``), the position loop's input
+REPLAY_LOOP = "position"
+
+
+def replay_refusal(mf) -> dict | None:
+    """Why ``evaluate`` does not replay the model file ``mf`` (a :class:`~logtool.formats.model.ModelFile`):
+    None when it does, else ``{"reason": text, "remedy": None | {"args", "why"}, "forced": bool}``
+    (``forced``: ``--force`` replays it all the same).
+
+    In order: a throttle-input model (a manual-throttle plant: the replay closes an altitude loop; the
+    remedy is identify's default input, not overridden by ``--force``); the replay's loop
+    (:data:`REPLAY_LOOP`, the file's ``loops``) ``tracks`` its command (the replay would be on the
+    identity-plus-lag plant ``y(k) = u(k - nk)``, where the controllers' indices measure the lag, not
+    the controllers: refused with the tracking error RMS and the lag bound; no remedy in the flight),
+    is ``refused`` (its physical cause and remedy) or ``rejected``; the command-to-altitude model
+    ``rejected``.
     """
     from ..sysid.data import is_throttle_input
 
-    mf = read_model_file(path)
     src = mf.source
     if src is not None and src.input is not None and is_throttle_input(src.input):
-        raise ConfigError(f"{path}: a model of {src.input} -> {src.output} (a manual-throttle plant); "
-                          "the replay needs an altitude-command -> altitude model (identify with --input CTUN.DAlt)")
-    return mf.verdict, list(mf.verdict_reasons or ())
+        return {"reason": f"a model of {src.input} -> {src.output} (a manual-throttle plant); the replay needs an "
+                          "altitude-command -> altitude model (identify with --input CTUN.DAlt)",
+                "remedy": {"args": ["--input", "CTUN.DAlt"], "why": "the altitude-command model, the replay's"},
+                "forced": False}
+    lp = next((x for x in (mf.loops or ()) if x.loop == REPLAY_LOOP), None)
+    why = lp.verdict_reasons[0] if lp is not None and lp.verdict_reasons else ""
+    force = "; give --force to replay the command-to-altitude ARX anyway"
+    if lp is not None and lp.verdict == TRACKS:
+        return {"reason": f"the {REPLAY_LOOP} loop tracks its command ({lp.input} -> {lp.output}: error RMS "
+                          f"{lp.tracking_error_rms:.3g} m, lag at most {lp.lag_bound_s:.3g} s): its plant is the "
+                          f"identity plus that lag, on which every controller's indices would measure the lag, "
+                          f"not the controller; no remedy in this flight (the velocity and thrust loops carry its "
+                          f"dynamics){force}", "remedy": None, "forced": True}
+    if lp is not None and lp.verdict == REFUSED:
+        return {"reason": f"the {REPLAY_LOOP} loop, the replay's, is refused: {why}{force}",
+                "remedy": lp.remedy, "forced": True}
+    if mf.verdict == REJECTED or (lp is not None and lp.verdict == REJECTED):
+        reasons = list(mf.verdict_reasons or ())
+        worst = next((r for r in reasons if r.startswith(REJECTED)), "").removeprefix(REJECTED + ": ")
+        what = "this model" if mf.verdict == REJECTED else f"the {REPLAY_LOOP} loop, the replay's"
+        return {"reason": f"the identification rejected {what} ({worst if mf.verdict == REJECTED else why}); its "
+                          "replay would score the model, not the controllers: give --force to replay it anyway",
+                "remedy": None, "forced": True}
+    return None
 
 
 def _assumed(path: str, models, s: Settings, load: float | None, recs: list[dict]) -> list[str]:
@@ -178,7 +215,9 @@ def _task_model(path: str, s: Settings, load: float | None, plant: bool = False)
             recs, traces = replay(models, s.controllers, s.scenario, load, s.params, s.rcfg)
         # a seed plant is the dissertation's own, not an identification with a verdict
         verdict = None if plant else model_verdict(path)[0]
-        recs = [dataclasses.replace(r, model_verdict=verdict) for r in recs]
+        refusal = None if plant else replay_refusal(read_model_file(path))
+        forced = "" if refusal is None else "forced (--force): " + refusal["reason"].split("; give --force")[0] + "; "
+        recs = [dataclasses.replace(r, model_verdict=verdict, note=forced + (r.note or "")) for r in recs]
         assumed = _assumed(path, models, s, load, recs)
         for line in assumed:
             warnings.warn(line, LogtoolWarning, stacklevel=2)
@@ -209,10 +248,15 @@ def _run(task):
     return _task_model(path, s, arg, plant=kind == "plant")
 
 
-def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, list]:
-    """Check every input and list the tasks ``(kind, path, settings, load or sha256)`` and input entries."""
+def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings, skips: list | None = None) -> tuple[list, list]:
+    """Check every input and list the tasks ``(kind, path, settings, load or sha256)`` and input entries.
+
+    A model file :func:`replay_refusal` refuses (and ``--force`` does not replay) is left out, its
+    line (the file and the reason) appended to ``skips``.
+    """
     if not inputs and not s.plants:
         raise LogFormatError("no inputs: give model files (logtool identify), flight logs and/or --plant")
+    skips = [] if skips is None else skips
     tasks, entries = [], []
     for name in s.plants:
         plant_models(name, s.plant_ts_s)  # name and sample time checked here
@@ -229,11 +273,13 @@ def plan_tasks(inputs: Sequence[str | os.PathLike], s: Settings) -> tuple[list, 
         if _is_model(p):
             models = load_replay_models(p)  # schema and version checked here
             verdict, reasons = model_verdict(p)
-            worst = next((r for r in reasons if r.startswith(REJECTED)), "")
-            if verdict == REJECTED and not s.force:
-                raise ConfigError(f"{p}: the identification rejected this model ({worst.removeprefix(REJECTED + ': ')}); "
-                                  "its replay would score the model, not the controllers: give --force to replay "
-                                  "it anyway")
+            refusal = replay_refusal(read_model_file(p))
+            if refusal is not None and not (s.force and refusal["forced"]):
+                # refused with its reason; the batch goes on (the flights are scored)
+                skips.append(f"{p}: not replayed: {refusal['reason']}")
+                continue
+            if refusal is not None:
+                warnings.warn(f"{p}: replayed with --force: {refusal['reason']}", LogtoolWarning, stacklevel=2)
             if verdict in WARNED_VERDICTS:
                 warnings.warn(f"{p}: model verdict {verdict}" + (f" ({reasons[0].split(': ', 1)[-1]})" if reasons
                                                                   else "") + "; its records are labelled",
@@ -263,11 +309,14 @@ def run_batch(inputs, s: Settings, jobs: int = 1, progress: Callable[[int, int],
     """Run everything; return the results document (not yet written)."""
     check_jobs(jobs)
     check_scenario(s.scenario)
-    tasks, entries = plan_tasks(inputs, s)
+    refused: list = []
+    tasks, entries = plan_tasks(inputs, s, refused)
+    for line in refused:
+        warnings.warn(line, SkipWarning, stacklevel=2)
     # a model runs every controller; a log is scored once
     weights = [1 if t[0] == "log" else len(s.controllers) for t in tasks]
     results = run_jobs(_run, tasks, jobs=jobs, progress=progress, weights=weights)
-    records, traces, flights, skipped, failed = [], [], [], [], []
+    records, traces, flights, skipped, failed = [], [], [], list(refused), []
     assumed = list(dict.fromkeys(a for res in results for a in res.get("assumptions", ())))
     for res in results:
         for msg in res.get("warnings", []):

@@ -80,8 +80,27 @@ def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
         vlog = None if validate is None else read(validate)
         hashes = {str(x.path): sha256_file(x.path) for x in (*read_logs, *([vlog] if vlog else []))
                   if Path(str(x.path)).is_file()}
-        return pipeline.keeping_warnings(lambda: pipeline.identify_from_logs(read_logs, vlog, hashes=hashes,
-                                                                             **options))
+        try:
+            return pipeline.keeping_warnings(lambda: pipeline.identify_from_logs(read_logs, vlog, hashes=hashes,
+                                                                                 **options))
+        except LogtoolError as exc:
+            _flag_report(exc)
+            raise
+
+
+def _flag_report(exc: LogtoolError) -> None:
+    """The ``loops`` and ``remedy`` an identification error carries (:func:`logtool.sysid.pipeline.identify_from_logs`),
+    their parameter names written as identify's flags (:func:`~logtool.workflows.flags.flagged`)."""
+    def remedy(r):
+        return None if r is None else {"args": None if r["args"] is None else [flagged(a) for a in r["args"]],
+                                       "why": flagged(r["why"])}
+
+    if getattr(exc, "remedy", None) is not None:
+        exc.remedy = remedy(exc.remedy)
+    doc = getattr(exc, "loops", None)
+    if doc:
+        exc.loops = dict(doc, loops=[dict(d, verdict_reasons=[flagged(t) for t in d["verdict_reasons"]],
+                                          remedy=remedy(d.get("remedy"))) for d in doc["loops"]])
 
 
 def _flight_of(log, flight: int | None, options: dict):
