@@ -86,6 +86,14 @@ def test_stabilize_only_refused_then_identified_as_throttle_plant(logs, tmp_path
     # the replay closes an altitude loop: a throttle plant is refused with one line
     line = _error(_run("evaluate", out, "--controllers", "pid", "--out", tmp_path / "ev"))
     assert "manual-throttle plant" in line, line
+    # its remedy, followed, ends in a refusal with no further remedy: no cycle back to the throttle plant
+    from logtool.formats.model import read_model_file
+    from logtool.workflows.evaluate import replay_refusal
+
+    rem = replay_refusal(read_model_file(out))["remedy"]
+    assert rem["args"] == ["--input", "CTUN.DAlt", "--output", "altitude"], rem
+    rj = _run("identify", logs["stabilize_only"], *rem["args"], "--json", "--out", tmp_path / "back.json")
+    assert rj.exit_code == 1 and json.loads(rj.stdout)["remedy"] is None, rj.stdout
 
 
 def test_short_holds_are_too_short(logs, tmp_path):

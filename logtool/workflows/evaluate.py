@@ -171,8 +171,9 @@ def replay_refusal(mf) -> dict | None:
     src = mf.source
     if src is not None and src.input is not None and is_throttle_input(src.input):
         return {"reason": f"a model of {src.input} -> {src.output} (a manual-throttle plant); the replay needs an "
-                          "altitude-command -> altitude model (identify with --input CTUN.DAlt)",
-                "remedy": {"args": ["--input", "CTUN.DAlt"], "why": "the altitude-command model, the replay's"},
+                          "altitude-command -> altitude model (identify with --input CTUN.DAlt --output altitude)",
+                "remedy": {"args": ["--input", "CTUN.DAlt", "--output", "altitude"],
+                           "why": "identify the altitude-command -> altitude model, the replay's"},
                 "forced": False}
     lp = next((x for x in (mf.loops or ()) if x.loop == REPLAY_LOOP), None)
     why = lp.verdict_reasons[0] if lp is not None and lp.verdict_reasons else ""

@@ -20,7 +20,7 @@ from .._jsonio import atomic_files_into, output_dir, sha256_file
 from .._parallel import check_jobs, run_jobs
 from ..errors import ConfigError, LogtoolError
 from ..sysid import pipeline
-from ..formats.model import read_model_file, write_model_file
+from ..formats.model import LoopSection, read_model_file, write_model_file
 from ..sysid.model import IdentifiedModel
 from .flags import flagged, naming_flags
 
@@ -99,8 +99,12 @@ def _flag_report(exc: LogtoolError) -> None:
         exc.remedy = remedy(exc.remedy)
     doc = getattr(exc, "loops", None)
     if doc:
-        exc.loops = dict(doc, loops=[dict(d, verdict_reasons=[flagged(t) for t in d["verdict_reasons"]],
-                                          remedy=remedy(d.get("remedy"))) for d in doc["loops"]])
+        # as the model file would hold them (every key, null when not computed: formats.model.LoopSection)
+        exc.loops = dict(doc, loops=[LoopSection.from_dict(dict(d, verdict_reasons=[flagged(t) for t in
+                                                                                     d["verdict_reasons"]],
+                                                                remedy=remedy(d.get("remedy"))),
+                                                         f"loops[{i}]").to_dict()
+                                     for i, d in enumerate(doc["loops"])])
 
 
 def _flight_of(log, flight: int | None, options: dict):
