@@ -349,7 +349,9 @@ def _each(logs, out, jobs, options, json_out) -> None:
     from ..sysid.loops import consistency
     from ..workflows.identify import load_model
 
-    flights = [{lp["loop"]: lp for lp in load_model(r.out).doc.get("loops") or []} for r in results if r.ok]
+    # a log without a command-to-altitude model still gives its loops (EachResult.loops)
+    flights = [{lp["loop"]: lp for lp in (load_model(r.out).doc.get("loops") if r.ok else r.loops["loops"]) or []}
+               for r in results if r.ok or r.loops]
     if flights:
         consistency_table(consistency(flights), con)
     if failed:

@@ -661,7 +661,8 @@ def consistency(per_flight: list[dict]) -> list[dict]:
     rows = []
     for loop, _ in LOOPS:
         row = {"loop": loop}
-        got = [f[loop] for f in per_flight if loop in f and f[loop].get("dc_gain") is not None]
+        got = [f[loop] for f in per_flight if loop in f and f[loop].get("dc_gain") is not None
+               and f[loop].get("verdict") != "refused"]
         row["n_flights"] = len(got)
         for key in ("dc_gain", "t63_s", "delay_s"):
             vals = np.array([g[key] for g in got if g.get(key) is not None], float)

@@ -138,6 +138,8 @@ class EachResult:
     error: str | None = None
     warnings: tuple = ()
     seconds: float = 0.0
+    #: the loops of a log whose command-to-altitude model failed (``loops``, ``preferred_loop``), else None
+    loops: dict | None = None
 
     @property
     def ok(self) -> bool:
@@ -153,18 +155,19 @@ def _identify_one(job: tuple) -> EachResult:
     log, tmp_dir, out_dir, options = job
     t0 = time.perf_counter()
     out = each_out_path(log, out_dir)
+    loops = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             identify_file([log], each_out_path(log, tmp_dir), recorded_out=out, **options)
         except LogtoolError as exc:
-            error = str(exc)
+            error, loops = str(exc), getattr(exc, "loops", None)
         except Exception as exc:  # noqa: BLE001 - one bad log must not stop the others
             error = f"{type(exc).__name__}: {exc}"
         else:
             error = None
     said = tuple(flagged(str(w.message)) for w in caught)
-    return EachResult(str(log), None if error else str(out), error, said, time.perf_counter() - t0)
+    return EachResult(str(log), None if error else str(out), error, said, time.perf_counter() - t0, loops)
 
 
 def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> list[EachResult]:
