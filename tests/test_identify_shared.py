@@ -59,7 +59,7 @@ def _airborne(identified):
 
 
 def test_every_loop_has_the_contract_keys(identified):
-    for name, (code, doc, _) in identified.items():
+    for name, (_code, doc, _) in identified.items():
         assert "preferred_loop" in doc, name
         assert [lp["loop"] for lp in doc["loops"]] == ["position", "velocity", "thrust"], name
         for lp in doc["loops"]:
@@ -171,3 +171,19 @@ def test_every_remedy_leads_to_a_replay_or_a_final_refusal(log, identified, tmp_
     for chain in chains:
         end = chain[-1]
         assert end.startswith(("evaluate replays", "evaluate refuses", "identify refuses")), chain
+
+
+def test_each_keeps_the_loops_of_a_log_without_an_altitude_model(tmp_path):
+    logs = [SHARED / NOT_AIRBORNE, SHARED / "copter-3.6.4-auto-mission.bin"]
+    if not all(p.exists() for p in logs):
+        pytest.skip("the two shared logs are absent")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        r = CliRunner().invoke(app, ["identify", *map(str, logs), "--each", "--out", str(tmp_path / "m")])
+    assert r.exit_code == 1 and "1 of 2 logs identified" in r.stdout, r.output
+    assert "no remedy in this log" in r.stderr, r.stderr
+    # both flights' verdicts are in the consistency table, the 0.4-s log's refusals first
+    rows = {ln.split("│")[1].strip(): ln for ln in r.stdout.splitlines() if ln.startswith("│") and
+            ln.split("│")[1].strip() in ("position", "velocity", "thrust")}
+    assert set(rows) == {"position", "velocity", "thrust"}, r.stdout
+    assert all("refused," in ln for ln in rows.values()), rows

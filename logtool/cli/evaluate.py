@@ -117,7 +117,8 @@ def evaluate(
         help="DMC/ADMC horizons: seed (default; p 5 c 5, smoothed p 4 c 2 n_model 8, tuned for the seed's "
              "plant) or model (p = 5 tau/T + k from the model file's dmc_tuning, eq. 3.106, capped at the "
              "step response, full step response); --config values win."),
-    force: bool = typer.Option(False, "--force", help="Replay models whose identification verdict is rejected."),
+    force: bool = typer.Option(False, "--force", help="Replay models evaluate refuses (rejected; a position loop that tracks its command or is "
+                                    "refused), labelled."),
     boot: Optional[int] = typer.Option(None, "--boot", help="Which boot of flight logs that hold several, from 1."),
     flight: Optional[int] = typer.Option(
         None, "--flight", help="Which flight of the flight logs (take-off to landing, from 1, as inspect lists them)."),

@@ -241,7 +241,7 @@ def identify_cmd(
         help="Model file (default: <first log stem>.model.json beside it); with --each, the folder of the model files."),
     each: bool = typer.Option(False, "--each", help="Identify every log separately: <stem>.model.json in --out."),
     jobs: int = typer.Option(1, "--jobs", help="Parallel processes for --each."),
-    json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout."),
+    json_out: bool = typer.Option(False, "--json", help="Print the model JSON on stdout (when no model can be made: error, remedy, loops)."),
     boot: Optional[int] = typer.Option(
         None, "--boot", help="Which boot of a log that holds several (time since boot restarts), from 1."),
     flight: Optional[int] = typer.Option(

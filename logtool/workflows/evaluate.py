@@ -7,7 +7,11 @@ file switches the plant at its own release).  Other inputs are flight logs,
 scored at each load release (:mod:`logtool.workflows.flight`).  Every input is
 checked before any run: a missing model file, a model file of another schema
 or version, an unknown controller, an invalid parameter or scenario raise
-:class:`~logtool.errors.LogtoolError` and nothing is written.  A log without
+:class:`~logtool.errors.LogtoolError` and nothing is written.  A model file
+:func:`replay_refusal` refuses (its position loop tracks its command, is
+refused or rejected; the model rejected; a throttle plant) is left out with its
+reason (a :class:`SkipWarning`, and ``skipped``), unless ``--force`` replays it
+anyway; the other inputs go on.  A log without
 a release event (or that cannot be read) is skipped with its reason (a
 :class:`~logtool.errors.LogtoolWarning`) and the others go on; a replay that
 diverges is a record with ``stable = false``.
