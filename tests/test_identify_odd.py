@@ -220,3 +220,25 @@ def test_evaluate_labels_a_caution_model_in_records_and_report(normal_model, log
     assert "caution.model.json (caution)" in page and "(caution model)" in page
     assert "DC gain 1.400 outside 0.8-1.25" in page and "Candidate segments" in page
     assert "Warnings during identification" in page and "(a test warning)" in page
+
+
+def test_an_error_remedy_is_machine_readable_and_followed_gives_a_model_evaluate_takes(logs, tmp_path):
+    # a throttle input on an altitude-holding flight: the remedy is the altitude-command model's options
+    args = ("--input", "throttle_out", "--output", "climb_rate")
+    r = _run("identify", logs["normal"], *args, "--json", "--out", tmp_path / "t.json")
+    assert r.exit_code == 1 and not (tmp_path / "t.json").exists()
+    doc = json.loads(r.stdout)
+    assert doc["remedy"]["args"] == ["--input", "CTUN.DAlt", "--output", "altitude"], doc["remedy"]
+    assert doc["model_file"] is None and [lp["loop"] for lp in doc["loops"]] == ["position", "velocity", "thrust"]
+    out = tmp_path / "m.json"
+    r = _run("identify", logs["normal"], *doc["remedy"]["args"], "--out", out)
+    assert r.exit_code == 0, r.output
+    from logtool.formats.model import read_model_file
+    from logtool.workflows.evaluate import replay_refusal
+
+    assert replay_refusal(read_model_file(out)) is None  # the chain ends in a model evaluate replays
+    # a remedy the message names no values for is none: the chain ends there
+    from logtool.sysid.pipeline import error_remedy
+
+    assert error_remedy("x.bin: no usable segment; give a segment with `t_from`/`t_to`") is None
+    assert error_remedy("the input copies the output; give another `input`") is None

@@ -487,7 +487,7 @@ def _judge(c: Candidate, u_ch, y_ch, throttle: bool) -> Candidate:
     if c.kind == "altitude-hold" and throttle:
         return c.with_status(
             "rejected", f"altitude held by the controller ({c.modes}): the throttle {u_ch.source} is its "
-            "output, not a free input; give `input` CTUN.DAlt")
+            "output, not a free input; give `input` CTUN.DAlt `output` altitude")
     if c.duration_s < MIN_CANDIDATE_S:
         return c.with_status("rejected", f"too short: {c.duration_s:.1f} s after the margins "
                                          f"(at least {MIN_CANDIDATE_S:g} s)")
