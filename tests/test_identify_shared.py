@@ -90,6 +90,16 @@ def test_the_copter_logs_with_an_airborne_stretch_are_identified(identified):
                 assert lp["margin_static"] > 0 and lp["margin_delay"] > 0, where
 
 
+def test_an_old_log_names_its_throttle_throut(identified):
+    # ArduCopter 3.3 logs the throttle out as CTUN.ThrOut, 0..1 (../shared/logs/README.md, "CTUN fields")
+    name = "copter-3.3-althold.bin"
+    if name not in identified:
+        pytest.skip(f"{name} is absent")
+    thrust = identified[name][1]["loops"][2]
+    assert thrust["input"] == "CTUN.ThrOut" and thrust["verdict"] != "refused", thrust["verdict_reasons"]
+    assert 0.3 < thrust["u_offset"] + (thrust["hover_thrust"] or 0) < 0.8, thrust  # hover throttle, 0..1
+
+
 def test_a_log_without_an_airborne_stretch_still_reports_its_loops(identified):
     if NOT_AIRBORNE not in identified:
         pytest.skip(f"{NOT_AIRBORNE} is absent")

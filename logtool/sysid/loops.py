@@ -5,7 +5,7 @@ for it, first present wins:
 
 - ``position``: ``CTUN.DAlt -> CTUN.Alt``, or ``PSCD.TPD -> PSCD.PD``;
 - ``velocity``: ``CTUN.DCRt -> CTUN.CRt``, or ``PSCD.DVD -> PSCD.VD``;
-- ``thrust``: ``CTUN.ThO`` (or ``RATE.AOut``) minus the hover thrust
+- ``thrust``: ``CTUN.ThO`` (or ``RATE.AOut``; ``CTUN.ThrOut`` on ArduCopter 3.3 and older) minus the hover thrust
   (``CTUN.ThH`` where logged, else the estimation mean) -> the upward
   acceleration (``-IMU.AccZ`` at its own rate, or ``-PSCD.AD``; a log with
   neither gives the climb rate as an integrating plant, fitted as its
@@ -51,7 +51,9 @@ LOOPS = (
     (POSITION, (("CTUN.DAlt", "CTUN.Alt"), ("PSCD.TPD", "PSCD.PD"))),
     (VELOCITY, (("CTUN.DCRt", "CTUN.CRt"), ("PSCD.DVD", "PSCD.VD"))),
     (THRUST, (("CTUN.ThO", "-IMU.AccZ"), ("CTUN.ThO", "-PSCD.AD"), ("RATE.AOut", "-IMU.AccZ"),
-              ("RATE.AOut", "-PSCD.AD"), ("CTUN.ThO", "d/dt CTUN.CRt"))),
+              ("RATE.AOut", "-PSCD.AD"), ("CTUN.ThO", "d/dt CTUN.CRt"),
+              # ArduCopter 3.3 and older name the throttle out ThrOut (0..1, as ThO)
+              ("CTUN.ThrOut", "-IMU.AccZ"), ("CTUN.ThrOut", "d/dt CTUN.CRt"))),
 )
 #: the command's standard deviation below which a loop is not excited, in the input's unit
 MIN_COMMAND_STD = {POSITION: 0.1, VELOCITY: 0.05, THRUST: 0.005}
