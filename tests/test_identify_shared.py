@@ -100,6 +100,31 @@ def test_an_old_log_names_its_throttle_throut(identified):
     assert 0.3 < thrust["u_offset"] + (thrust["hover_thrust"] or 0) < 0.8, thrust  # hover throttle, 0..1
 
 
+def test_each_loop_is_taken_on_its_stretch(identified):
+    # copter-3.4.4-rc1: STABILIZE 233-309 s, then ALT_HOLD 311-370 s (its candidate segments); in STABILIZE the
+    # altitude command does not move, so the position and velocity loops are taken on the ALT_HOLD stretch
+    # (59 s after its margins), the thrust loop on the longer STABILIZE one (the pilot's throttle, 76 s)
+    name = "copter-3.4.4-rc1.bin"
+    if name not in identified:
+        pytest.skip(f"{name} is absent")
+    pos, vel, thrust = identified[name][1]["loops"]
+    for lp in (pos, vel):
+        assert 55 < lp["airborne_s"] < 62 and lp["command_std"] > 0.05, lp["verdict_reasons"]
+    assert 72 < thrust["airborne_s"] < 80, thrust["airborne_s"]
+
+
+def test_a_remedy_names_the_stretch_where_the_command_moves(identified):
+    # copter-3.3-althold: the altitude command is still for most of its first 150 s, then stepped
+    name = "copter-3.3-althold.bin"
+    if name not in identified:
+        pytest.skip(f"{name} is absent")
+    pos = identified[name][1]["loops"][0]
+    assert pos["verdict"] == "refused" and pos["excited_window_s"] is not None, pos["verdict_reasons"]
+    lo, hi = pos["excited_window_s"]
+    assert pos["remedy"]["args"] == ["--from", f"{lo:.2f}", "--to", f"{hi:.2f}"], pos["remedy"]
+    assert "--from" in pos["verdict_reasons"][0], pos["verdict_reasons"]
+
+
 def test_a_log_without_an_airborne_stretch_still_reports_its_loops(identified):
     if NOT_AIRBORNE not in identified:
         pytest.skip(f"{NOT_AIRBORNE} is absent")

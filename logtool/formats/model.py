@@ -566,6 +566,9 @@ class LoopSection(Section):
     cross_correlation_pass: bool | None = opt(BOOL)
     command_std: float | None = opt(NUMBER_OR_NULL)
     airborne_s: float | None = opt(NUMBER_OR_NULL)
+    #: a refused loop's stretch where its command does move (sysid.loops.excited_window), and that std
+    excited_window_s: tuple | None = opt(_PAIR)
+    excited_command_std: float | None = opt(NUMBER_OR_NULL)
     validation_on: str | None = opt(TEXT)
     validation_skip: int | None = opt(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
     validation_u: tuple | None = opt(list_of(NUMBER))

@@ -436,11 +436,17 @@ def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
     dur = d.t[-1] - d.t[0]
     cstd = float(np.std(ue))
     if cstd < MIN_COMMAND_STD[d.loop]:
+        win = excited_window(d) if val is None else None
+        part = "" if val is not None else f"its {ue.size * d.ts:.0f}-s estimation part, of "
+        fix = (f"identify over {win[0]:.1f}-{win[1]:.1f} s, where it moves (`t_from` {win[0]:.2f} `t_to` "
+               f"{win[1]:.2f})" if win else "fly steps of the command (in AltHold, climb and descend by 1-2 m "
+               "every 10 s) for at least 60 s")
         return refused(d.loop, d.input, d.output, d.ts,
                        f"the command {d.input} moves too little to excite the {d.loop} loop: std {cstd:.3g} {unit} "
-                       f"< {MIN_COMMAND_STD[d.loop]:g} {unit} over {dur:.0f} s airborne; remedy: fly steps of "
-                       f"the command (in AltHold, climb and descend by 1-2 m every 10 s) for at least 60 s",
-                       {"command_std": cstd, "airborne_s": float(dur)})
+                       f"< {MIN_COMMAND_STD[d.loop]:g} {unit} over {part}{dur:.0f} s airborne; remedy: {fix}",
+                       {"command_std": cstd, "airborne_s": float(dur),
+                        "excited_window_s": None if win is None else list(win[:2]),
+                        "excited_command_std": None if win is None else win[2]})
     u0, y0 = float(np.mean(ue)), float(np.mean(ye))
     best, (k_lo, k_hi) = select(ue - u0, ye - y0, d.ts)
     best, refit = whitened(best, ue - u0, ye - y0)
@@ -453,6 +459,46 @@ def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
     vals.update(_band_errors(best, f, coh, etfe, d.ts))
     verdict, reasons = loop_verdict(d.loop, vals, unit)
     return LoopResult(d.loop, d.input, d.output, d.ts, verdict, reasons + ([refit] if refit else []), vals)
+
+
+#: the shortest stretch :func:`excited_window` proposes, and the step of its ends
+EXCITED_MIN_S, EXCITED_STEP_S = 60.0, 5.0
+
+
+def excited_window(d: LoopData) -> tuple | None:
+    """``(t_from, t_to, std)``: the longest stretch of ``d`` (at least :data:`EXCITED_MIN_S`, ends on a
+    :data:`EXCITED_STEP_S` grid) whose estimation part (its first two thirds, as :func:`_split`) has the
+    command's standard deviation ``std`` at least 1.2 x :data:`MIN_COMMAND_STD` and whose validation part
+    (the last third) at least half of it; None when no stretch has (the flight does not excite the loop).
+
+    The remedy of a loop refused for too little command movement over the whole stretch, when the
+    command does move in a part of it (an altitude hold with the steps at its end): identified over
+    that stretch, its command is no longer too still (the margin 1.2 covers the grid's rounding)."""
+    n, need = d.t.size, 1.2 * MIN_COMMAND_STD[d.loop]
+    if n < 3 or (d.t[-1] - d.t[0]) < EXCITED_MIN_S:
+        return None
+    c1 = np.concatenate(([0.0], np.cumsum(d.u)))
+    c2 = np.concatenate(([0.0], np.cumsum(d.u * d.u)))
+
+    def std(i: int, j: int) -> float:  # of u[i:j]
+        m = (c1[j] - c1[i]) / (j - i)
+        return math.sqrt(max((c2[j] - c2[i]) / (j - i) - m * m, 0.0))
+
+    ends = np.unique(np.searchsorted(d.t, np.arange(d.t[0], d.t[-1], EXCITED_STEP_S)).tolist() + [n])
+    best = None
+    for i in ends[:-1]:
+        for j in ends[ends > i]:
+            if d.t[j - 1] - d.t[i] < EXCITED_MIN_S - d.ts or (best and j - i <= best[1] - best[0]):
+                continue
+            k = i + int((j - i) * 2 / 3)
+            s_est = std(i, k)
+            if s_est >= need and std(k, j) >= need / 2:
+                best = (int(i), int(j), s_est)
+    if best is None:
+        return None
+    i, j, s_est = best
+    # t_to past the last sample taken by half a sample: the stretch's grid ends on it
+    return float(d.t[i]), float(d.t[j - 1] + d.ts / 2), float(s_est)
 
 
 def _white_on(f: Arx, u: np.ndarray, y: np.ndarray) -> bool:
@@ -597,21 +643,24 @@ def _band(v: dict) -> str:
 
 
 # ---------------------------------------------------------------------- all loops
-def identify_loops(log, window: tuple | None, validate=None, vwindow: tuple | None = None) -> list[LoopResult]:
-    """Every loop of :data:`LOOPS` on ``log`` over the airborne ``window`` (None: none found), each
-    validated on the last third or on ``validate`` (another log, over ``vwindow``)."""
+def identify_loops(log, window: tuple | dict | None, validate=None, vwindow: tuple | dict | None = None) -> list[LoopResult]:
+    """Every loop of :data:`LOOPS` on ``log`` over the airborne ``window`` (None: none found; a dict:
+    each loop's own), each validated on the last third or on ``validate`` (another log, over ``vwindow``,
+    a dict likewise)."""
     out = []
     for loop, pairs in LOOPS:
         inp, outp = pairs[0]
-        if window is None or window[1] - window[0] < MIN_AIRBORNE_S:
-            air = 0.0 if window is None else window[1] - window[0]
+        w = window.get(loop) if isinstance(window, dict) else window
+        vw = vwindow.get(loop) if isinstance(vwindow, dict) else vwindow
+        if w is None or w[1] - w[0] < MIN_AIRBORNE_S:
+            air = 0.0 if w is None else w[1] - w[0]
             out.append(refused(loop, inp, outp, None, f"airborne time {air:.1f} s < {MIN_AIRBORNE_S:g} s: too "
                                                       "short to identify; no remedy in this log",
                                     {"airborne_s": air}))
             continue
         try:
-            d = loop_data(log, loop, pairs, window)
-            v = None if validate is None else loop_data(validate, loop, ((d.input, d.output),), vwindow)
+            d = loop_data(log, loop, pairs, w)
+            v = None if validate is None or vw is None else loop_data(validate, loop, ((d.input, d.output),), vw)
         except ChannelError as exc:
             out.append(refused(loop, inp, outp, None, f"{exc}: the firmware did not log this loop"))
             continue
@@ -677,5 +726,5 @@ def consistency(per_flight: list[dict]) -> list[dict]:
 
 
 __all__ = ["LOOPS", "POSITION", "VELOCITY", "THRUST", "LoopData", "LoopResult", "loop_data", "identify_loop",
-           "identify_loops", "loop_verdict", "preferred_loop", "simulate", "fit_pct", "fit_arx", "select",
+           "identify_loops", "loop_verdict", "excited_window", "preferred_loop", "simulate", "fit_pct", "fit_arx", "select",
            "coherent_band", "model_response", "t63", "dc_gain", "intervals", "vehicle_of", "vehicle_differences", "consistency"]

@@ -672,24 +672,43 @@ def _check_one_vehicle(logs, merge: bool) -> None:
                       stacklevel=3)
 
 
-def airborne_window(src: _data.LogSource, ts_s: float) -> tuple | None:
-    """The longest airborne stretch of ``src`` less its margins (:func:`logtool.sysid.data.candidate_segments`),
-    None when the log has none."""
+def airborne_window(src: _data.LogSource, ts_s: float, loop: str | None = None) -> tuple | None:
+    """The stretch ``loop`` is identified on: for the position and velocity loops (and None) the
+    longest altitude-holding stretch of ``src`` less its margins
+    (:func:`logtool.sysid.data.candidate_segments`) when one is long enough to identify
+    (:data:`logtool.sysid.loops.MIN_AIRBORNE_S`), else the longest airborne stretch; for the thrust
+    loop the longest airborne stretch; None when the log has none.  In a manual-throttle mode
+    (STABILIZE) the altitude and climb-rate commands are not the controller's (they do not move), so the
+    position and velocity loops there would be refused for a flight that does carry them; the pilot's
+    throttle is a free input, the thrust loop's best."""
+    from .loops import MIN_AIRBORNE_S, THRUST
+
     cands = [c for c in src.candidates(ts_s) if c.duration_s > 0]
     if not cands:
         return None
-    c = max(cands, key=lambda c: c.duration_s)
+    hold = loop != THRUST
+    c = max(cands, key=lambda c: (hold and c.kind == "altitude-hold" and c.duration_s >= MIN_AIRBORNE_S,
+                                  c.duration_s))
     return (c.t_start_s, c.t_end_s)
+
+
+def loop_windows(src: _data.LogSource, ts_s: float) -> dict | None:
+    """``{loop: airborne_window(src, ts_s, loop)}`` for every loop; None when the log has no airborne stretch."""
+    from .loops import LOOPS
+
+    got = {loop: airborne_window(src, ts_s, loop) for loop, _ in LOOPS}
+    return got if any(w is not None for w in got.values()) else None
 
 
 def loops_part(src: _data.LogSource, ts_s: float, vsrc: _data.LogSource | None = None,
                given: tuple | None = None) -> dict:
-    """``loops`` and ``preferred_loop`` of the model file (:mod:`logtool.sysid.loops`): over the airborne
-    stretch of each log, or over ``given`` (``--from``/``--to``; then the validation log's whole span)."""
+    """``loops`` and ``preferred_loop`` of the model file (:mod:`logtool.sysid.loops`): over each loop's
+    airborne stretch of each log (:func:`loop_windows`), or over ``given`` (``--from``/``--to``; then the
+    validation log's whole span)."""
     from . import loops as _loops
 
-    window = airborne_window(src, ts_s) if given is None else given
-    vwindow = None if vsrc is None else airborne_window(vsrc, ts_s) if given is None else (-math.inf, math.inf)
+    window = loop_windows(src, ts_s) if given is None else given
+    vwindow = None if vsrc is None else loop_windows(vsrc, ts_s) if given is None else (-math.inf, math.inf)
     vlog = None if vsrc is None or vwindow is None else vsrc.log
     results = _loops.identify_loops(src.log, window, vlog, vwindow)
     return loops_doc(results)
@@ -708,7 +727,7 @@ def loops_doc(results) -> dict:
 #: None, or ``{"args": [...] | None, "why": text}``: ``args`` the identify options that, added
 #: to the same command line, are the remedy; None when the remedy is a new flight (nothing
 #: more can be done with this log).  A remedy with ``args``, followed, ends in a model
-#: ``evaluate`` replays or in a refusal with no ``args`` (tests/test_remedies.py).
+#: ``evaluate`` replays or in a refusal with no ``args`` (tests/test_identify_shared.py).
 def remedy(why: str, args: list | None = None) -> dict:
     """A ``remedy`` (:data:`remedy`'s form)."""
     return {"args": None if args is None else [str(a) for a in args], "why": why}
@@ -716,15 +735,22 @@ def remedy(why: str, args: list | None = None) -> dict:
 
 def loop_remedy(d: dict) -> dict | None:
     """The remedy of a loop (a ``loops`` entry), from its numbers: a refused loop whose command
-    moved too little, or whose output is not coherent with it, needs a new flight with larger,
-    faster steps of the command; every other loop (identified, ``tracks``, too short in the air,
-    a channel not logged) has none."""
+    moved too little on the estimation part but does move in a stretch of the flight
+    (``excited_window_s``, :func:`logtool.sysid.loops.excited_window`) is identified over that
+    stretch (``t_from``/``t_to``); one whose command moves nowhere, or whose output is not coherent
+    with it, needs a new flight with larger, faster steps of the command; every other loop
+    (identified, ``tracks``, too short in the air, a channel not logged) has none."""
     from . import loops as _loops
 
     if d.get("verdict") != "refused" or d.get("command_std") is None:
         return None
     loop, std = d["loop"], d["command_std"]
     unit = _loops.UNITS[loop]
+    win = d.get("excited_window_s")
+    if std < _loops.MIN_COMMAND_STD[loop] and win:
+        return remedy(f"identify over {win[0]:.1f}-{win[1]:.1f} s, where the command moves (std "
+                      f"{d['excited_command_std']:.3g} "
+                      f"{unit} on its estimation part)", ["`t_from`", f"{win[0]:.2f}", "`t_to`", f"{win[1]:.2f}"])
     if std < _loops.MIN_COMMAND_STD[loop]:
         return remedy(f"a new flight: the command moved {std:.3g} {unit} (std); fly steps of it, at least "
                       f"{_loops.MIN_COMMAND_STD[loop]:g} {unit} in std over 60 s or more (in AltHold, climb and "
@@ -776,8 +802,8 @@ def loops_after_error(logs, validate, exc: LogtoolError, options: dict) -> dict 
 
 
 def _window_after_error(log, options: dict) -> tuple | None:
-    """The stretch :func:`loops_part` would take (``t_from``/``t_to``, else the longest airborne
-    stretch of the altitude channels' candidates), or, when the altitude channels are not there, the
+    """The stretch :func:`loops_part` would take (``t_from``/``t_to``, else :func:`loop_windows` of the
+    altitude channels' candidates), or, when the altitude channels are not there, the
     longest take-off to landing of :func:`logtool.events.airborne_intervals` less the take-off and
     landing margins; None when the log has none."""
     from ..events import airborne_intervals
@@ -790,7 +816,7 @@ def _window_after_error(log, options: dict) -> tuple | None:
         src = _data.LogSource(log, options.get("input", _data.DEFAULT_INPUT), options.get("output"),
                               options.get("load_channel"))
         ts = options.get("ts_s") or (median_interval_s(src.y.t_s) if src.y.t_s.size > 1 else 0.1)
-        return airborne_window(src, ts)
+        return loop_windows(src, ts)
     except LogtoolError:
         spans = [(s.t_start_s + _data.TAKEOFF_MARGIN_S, s.t_end_s - _data.LANDING_MARGIN_S)
                  for s in airborne_intervals(log)]
