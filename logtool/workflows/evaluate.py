@@ -186,8 +186,8 @@ def replay_refusal(mf) -> dict | None:
         return {"reason": f"the {REPLAY_LOOP} loop tracks its command ({lp.input} -> {lp.output}: error RMS "
                           f"{lp.tracking_error_rms:.3g} m, lag at most {lp.lag_bound_s:.3g} s): its plant is the "
                           f"identity plus that lag, on which every controller's indices would measure the lag, "
-                          f"not the controller; no remedy in this flight (the velocity and thrust loops carry its "
-                          f"dynamics){force}", "remedy": None, "forced": True}
+                          f"not the controller; no remedy in this flight{_inner(mf)}{force}", "remedy": None,
+                "forced": True}
     if lp is not None and lp.verdict == REFUSED:
         return {"reason": f"the {REPLAY_LOOP} loop, the replay's, is refused: {why}{force}",
                 "remedy": lp.remedy, "forced": True}
@@ -199,6 +199,13 @@ def replay_refusal(mf) -> dict | None:
                           "replay would score the model, not the controllers: give --force to replay it anyway",
                 "remedy": None, "forced": True}
     return None
+
+
+def _inner(mf) -> str:
+    """`` (the inner loops: velocity caution, thrust rejected)``: the other loops' verdicts, where the
+    flight's dynamics would be (empty when the file has none)."""
+    got = [f"{x.loop} {x.verdict}" for x in (mf.loops or ()) if x.loop != REPLAY_LOOP]
+    return f" (the inner loops: {', '.join(got)})" if got else ""
 
 
 def _assumed(path: str, models, s: Settings, load: float | None, recs: list[dict]) -> list[str]:

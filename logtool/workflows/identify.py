@@ -11,6 +11,7 @@ flags (:mod:`logtool.workflows.flags`).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from dataclasses import dataclass
@@ -81,30 +82,38 @@ def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
         hashes = {str(x.path): sha256_file(x.path) for x in (*read_logs, *([vlog] if vlog else []))
                   if Path(str(x.path)).is_file()}
         try:
-            return pipeline.keeping_warnings(lambda: pipeline.identify_from_logs(read_logs, vlog, hashes=hashes,
-                                                                                 **options))
+            model = pipeline.keeping_warnings(lambda: pipeline.identify_from_logs(read_logs, vlog, hashes=hashes,
+                                                                                  **options))
         except LogtoolError as exc:
             _flag_report(exc)
             raise
+    if model.file.loops:
+        # the loops' reasons and remedies name identify's flags: a remedy's args are a command line's
+        loops = tuple(_flag_loop(lp.to_dict(), i) for i, lp in enumerate(model.file.loops))
+        model = IdentifiedModel(dataclasses.replace(model.file, loops=loops))
+    return model
+
+
+def _flag_remedy(r: dict | None) -> dict | None:
+    return None if r is None else {"args": None if r["args"] is None else [flagged(a) for a in r["args"]],
+                                   "why": flagged(r["why"])}
+
+
+def _flag_loop(d: dict, i: int) -> LoopSection:
+    """A ``loops`` entry as the model file holds it (every key, null when not computed:
+    :class:`~logtool.formats.model.LoopSection`), its reasons and remedy naming identify's flags."""
+    return LoopSection.from_dict(dict(d, verdict_reasons=[flagged(t) for t in d["verdict_reasons"]],
+                                      remedy=_flag_remedy(d.get("remedy"))), f"loops[{i}]")
 
 
 def _flag_report(exc: LogtoolError) -> None:
     """The ``loops`` and ``remedy`` an identification error carries (:func:`logtool.sysid.pipeline.identify_from_logs`),
     their parameter names written as identify's flags (:func:`~logtool.workflows.flags.flagged`)."""
-    def remedy(r):
-        return None if r is None else {"args": None if r["args"] is None else [flagged(a) for a in r["args"]],
-                                       "why": flagged(r["why"])}
-
     if getattr(exc, "remedy", None) is not None:
-        exc.remedy = remedy(exc.remedy)
+        exc.remedy = _flag_remedy(exc.remedy)
     doc = getattr(exc, "loops", None)
     if doc:
-        # as the model file would hold them (every key, null when not computed: formats.model.LoopSection)
-        exc.loops = dict(doc, loops=[LoopSection.from_dict(dict(d, verdict_reasons=[flagged(t) for t in
-                                                                                     d["verdict_reasons"]],
-                                                                remedy=remedy(d.get("remedy"))),
-                                                         f"loops[{i}]").to_dict()
-                                     for i, d in enumerate(doc["loops"])])
+        exc.loops = dict(doc, loops=[_flag_loop(d, i).to_dict() for i, d in enumerate(doc["loops"])])
 
 
 def _flight_of(log, flight: int | None, options: dict):
