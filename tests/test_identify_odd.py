@@ -57,7 +57,9 @@ def test_gap_rejects_the_stretch_and_uses_a_part(logs, tmp_path):
 def test_dalt_copy_of_alt_refused(logs, tmp_path):
     r = _run("identify", logs["dalt_is_alt"], "--out", tmp_path / "m.json")
     line = _error(r)
-    assert "the input copies the output" in line and "CTUN.DAlt" in line and "--input" in line, line
+    assert "the input copies the output" in line and "CTUN.DAlt" in line, line
+    # the log has no other altitude command (no PSCD): no input or stretch given by hand mends it (issue 18, item 8)
+    assert "no other is logged (PSCD)" in line and "no remedy in this log" in line and "--from" not in line, line
     assert "candidate segments" in r.stdout and "rejected" in r.stdout
     assert not (tmp_path / "m.json").exists()
 
@@ -99,7 +101,7 @@ def test_stabilize_only_refused_then_identified_as_throttle_plant(logs, tmp_path
 def test_short_holds_are_too_short(logs, tmp_path):
     r = _run("identify", logs["short_holds"], "--out", tmp_path / "m.json")
     line = _error(r)
-    assert "no usable segment" in line, line
+    assert "no usable segment" in line and "no remedy in this log" in line, line
     holds = [ln for ln in r.stdout.splitlines() if "ALT_HOLD" in ln]
     assert len(holds) == 2 and all("too short" in ln for ln in holds), r.stdout
 
@@ -107,7 +109,8 @@ def test_short_holds_are_too_short(logs, tmp_path):
 def test_flat_command_has_no_excitation(logs, tmp_path):
     r = _run("identify", logs["flat_command"], "--out", tmp_path / "m.json")
     line = _error(r)
-    assert "no command movement" in line and "--from/--to" in line, line
+    # the command never moves: no stretch given by hand has more (issue 18, item 8: no dead-end remedy)
+    assert "no command movement" in line and "no remedy in this log" in line and "--from" not in line, line
 
 
 def test_mode_flips_merged_into_one_stretch(logs, tmp_path):
@@ -242,3 +245,25 @@ def test_an_error_remedy_is_machine_readable_and_followed_gives_a_model_evaluate
 
     assert error_remedy("x.bin: no usable segment; give a segment with `t_from`/`t_to`") is None
     assert error_remedy("the input copies the output; give another `input`") is None
+
+
+#: the odd logs and how their remedy chains end (issue 18, item 8): each remedy followed ends in a model
+#: evaluate replays or in a refusal with no further remedy; two boots: the remedy is the boot longest in the air
+CHAIN_ENDS = {"normal": "evaluate replays", "with_gap": "evaluate replays", "two_boots": "evaluate replays",
+              "dalt_is_alt": "identify refuses", "chatter": "evaluate replays", "plane": "identify refuses",
+              "stabilize_only": "identify refuses", "short_holds": "identify refuses",
+              "flat_command": "identify refuses", "mode_flips": "evaluate replays", "with_pscd": "evaluate replays"}
+
+
+@pytest.mark.parametrize("name", sorted(CHAIN_ENDS))
+def test_every_remedy_on_an_odd_log_leads_somewhere(logs, name, tmp_path):
+    from tests.remedy_chains import follow_remedies, identify_json
+
+    chains = follow_remedies(logs[name], identify_json(logs[name], (), tmp_path), tmp_path)
+    assert chains and all(ch[-1].startswith(CHAIN_ENDS[name]) for ch in chains), chains
+    for ch in chains:
+        if ch[-1].startswith("identify refuses"):
+            # a refusal with no remedy to follow says so, or is of a log identify does not model (a plane)
+            assert "no remedy in this log" in ch[-1] or "inspect it instead" in ch[-1], ch
+    if name == "two_boots":
+        assert [c[:-1] for c in chains] == [[(), ("--boot", "1")]], chains

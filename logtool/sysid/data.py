@@ -500,7 +500,7 @@ def _judge(c: Candidate, u_ch, y_ch, throttle: bool) -> Candidate:
     if diff <= COPY_TOL * max(1.0, float(np.max(np.abs(uu)))):
         return c.with_status(
             "rejected", f"the input copies the output: max |{u_ch.source} - {y_ch.source}| = {diff:.2g} "
-            f"{u_ch.unit} (in this firmware it is not the target); give another `input`")
+            f"{u_ch.unit} (in this firmware it is not the target)")
     moved = float(np.ptp(uu))
     if u_ch.unit == "m" and (moved <= QUIET_BAND_M or not trim_quiet(c.t_start_s, c.t_end_s, tu, uu)):
         return c.with_status(
@@ -542,6 +542,10 @@ def holding_interval(log, with_landing: bool = False, u_ch=None, y_ch=None, ts_s
     return out if with_landing else (out[0], out[1], out[2], out[4])
 
 
+#: the reasons an altitude-holding stretch is rejected for that no stretch given by hand (``t_from``/``t_to``) mends
+NO_SEGMENT_HELPS = ("no command movement", "too short", "the input copies the output")
+
+
 def no_segment_reason(log, cands) -> str:
     """The one line for a log with no usable stretch: the best candidate's reason and what to do."""
     name = Path(str(log.path)).name
@@ -561,9 +565,21 @@ def no_segment_reason(log, cands) -> str:
         return (f"{name}: no usable segment in {len(cands)} candidate(s); the best, {best.modes} "
                 f"{best.t_start_s:.1f}-{best.t_end_s:.1f} s: {best.reason}; no altitude-holding flight in the log: "
                 "no remedy in this log")
+    head = (f"{name}: no usable segment in {len(cands)} candidate(s); the best, {best.modes} "
+            f"{best.t_start_s:.1f}-{best.t_end_s:.1f} s: {best.reason}")
+    holds = [c for c in cands if c.kind == "altitude-hold"]
+    if holds and all(c.reason.startswith(NO_SEGMENT_HELPS) for c in holds):
+        # every altitude-holding stretch is too short, still or its command a copy of the altitude: no stretch
+        # given by hand does better; only another altitude command would, where the log has one
+        copy = next((c for c in holds if c.reason.startswith("the input copies the output")), None)
+        if copy is not None and "PSCD" in log and "PSCD.TPD" not in copy.reason:
+            return (f"{head}; {copy.modes} {copy.t_start_s:.1f}-{copy.t_end_s:.1f} s: {copy.reason}; give `input` "
+                    "PSCD.TPD `output` PSCD.PD (the position controller's target and altitude, logged)")
+        why = ("no altitude-holding stretch has a command that moves for long enough" if copy is None else
+               "the altitude command copies the altitude and no other is logged (PSCD)")
+        return f"{head}; {why}: no remedy in this log (a new flight with steps of the altitude command)"
     hint = "give a segment with `t_from`/`t_to`" + ("" if "`input`" in best.reason else " or another input with `input`")
-    return (f"{name}: no usable segment in {len(cands)} candidate(s); the best, {best.modes} "
-            f"{best.t_start_s:.1f}-{best.t_end_s:.1f} s: {best.reason}; or {hint}")
+    return f"{head}; or {hint}"
 
 
 def quiet_stretches(t: np.ndarray, u: np.ndarray, band_m: float = QUIET_BAND_M, min_s: float = QUIET_MIN_S):

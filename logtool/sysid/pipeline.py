@@ -500,9 +500,35 @@ def one_log(log, boot: int | None, strict: bool = True):
 
     if not strict and boot is not None and len(boots(log)) == 1:
         boot = None
-    log = one_boot(log, boot)
+    try:
+        log = one_boot(log, boot)
+    except ConfigError as exc:
+        exc.remedy = boot_remedy(log) if boot is None else None
+        raise
     require_multicopter(log)
     return log
+
+
+def boot_remedy(log) -> dict | None:
+    """The ``remedy`` of a log that holds several boots: the boot with the longest airborne time
+    (:func:`logtool.events.airborne_intervals`; the longest boot when none flew), None for one boot."""
+    from ..events import airborne_intervals
+    from ..io.timeline import boots, select_boot
+
+    found = boots(log)
+    if len(found) < 2:
+        return None
+
+    def air(b) -> float:
+        try:
+            return sum(s.t_end_s - s.t_start_s for s in airborne_intervals(select_boot(log, b.boot)))
+        except LogtoolError:
+            return 0.0
+
+    score = {b.boot: (air(b), b.t_end_s - b.t_start_s) for b in found}
+    best = max(found, key=lambda b: score[b.boot])
+    return remedy(f"identify boot {best.boot} of {len(found)}, the one longest in the air "
+                  f"({score[best.boot][0]:.1f} s); the others with `boot` 1..{len(found)}", ["`boot`", best.boot])
 
 
 def keeping_warnings(run: Callable[[], IdentifiedModel]) -> IdentifiedModel:
