@@ -57,14 +57,28 @@ def test_gap_rejects_the_stretch_and_uses_a_part(logs, tmp_path):
 def test_dalt_copy_of_alt_refused(logs, tmp_path):
     r = _run("identify", logs["dalt_is_alt"], "--out", tmp_path / "m.json")
     line = _error(r)
-    assert "the input copies the output" in line and "CTUN.DAlt" in line and "--input" in line, line
+    assert "the input copies the output" in line and "CTUN.DAlt" in line, line
+    # the log has no other altitude command (no PSCD): no input or stretch given by hand mends it (issue 18, item 8)
+    assert "no other is logged (PSCD)" in line and "no remedy in this log" in line and "--from" not in line, line
     assert "candidate segments" in r.stdout and "rejected" in r.stdout
     assert not (tmp_path / "m.json").exists()
 
 
 def test_stabilize_only_refused_then_identified_as_throttle_plant(logs, tmp_path):
-    line = _error(_run("identify", logs["stabilize_only"], "--out", tmp_path / "m.json"))
-    assert "manual throttle (STABILIZE)" in line and "--input throttle_out --output climb_rate" in line, line
+    r = _run("identify", logs["stabilize_only"], "--out", tmp_path / "m.json")
+    line = _error(r)
+    # no altitude-holding flight: no remedy that would lead to a model the replay takes (issue 18, item 8)
+    assert "manual throttle (STABILIZE)" in line and "no remedy in this log" in line, line
+    assert "throttle_out" not in line and "--from/--to" not in line, line
+    # the loops are reported all the same, the thrust loop among them (issue 18, loops when the altitude fails)
+    assert "the loops identified all the same" in r.stdout and "thrust: CTUN.ThO" in r.stdout, r.stdout
+    rj = _run("identify", logs["stabilize_only"], "--out", tmp_path / "m.json", "--json")
+    assert rj.exit_code == 1
+    doc = json.loads(rj.stdout)
+    assert doc["model_file"] is None and doc["remedy"] is None and "manual throttle" in doc["error"]
+    assert [lp["loop"] for lp in doc["loops"]] == ["position", "velocity", "thrust"]
+    assert not (tmp_path / "m.json").exists()
+    # a user who asks for the throttle plant anyway gets it; evaluate refuses it with a remedy leading back
     out = tmp_path / "t.json"
     r = _run("identify", logs["stabilize_only"], "--input", "throttle_out", "--output", "climb_rate", "--out", out)
     assert r.exit_code == 0, r.output
@@ -74,12 +88,20 @@ def test_stabilize_only_refused_then_identified_as_throttle_plant(logs, tmp_path
     # the replay closes an altitude loop: a throttle plant is refused with one line
     line = _error(_run("evaluate", out, "--controllers", "pid", "--out", tmp_path / "ev"))
     assert "manual-throttle plant" in line, line
+    # its remedy, followed, ends in a refusal with no further remedy: no cycle back to the throttle plant
+    from logtool.formats.model import read_model_file
+    from logtool.workflows.evaluate import replay_refusal
+
+    rem = replay_refusal(read_model_file(out))["remedy"]
+    assert rem["args"] == ["--input", "CTUN.DAlt", "--output", "altitude"], rem
+    rj = _run("identify", logs["stabilize_only"], *rem["args"], "--json", "--out", tmp_path / "back.json")
+    assert rj.exit_code == 1 and json.loads(rj.stdout)["remedy"] is None, rj.stdout
 
 
 def test_short_holds_are_too_short(logs, tmp_path):
     r = _run("identify", logs["short_holds"], "--out", tmp_path / "m.json")
     line = _error(r)
-    assert "no usable segment" in line, line
+    assert "no usable segment" in line and "no remedy in this log" in line, line
     holds = [ln for ln in r.stdout.splitlines() if "ALT_HOLD" in ln]
     assert len(holds) == 2 and all("too short" in ln for ln in holds), r.stdout
 
@@ -87,7 +109,8 @@ def test_short_holds_are_too_short(logs, tmp_path):
 def test_flat_command_has_no_excitation(logs, tmp_path):
     r = _run("identify", logs["flat_command"], "--out", tmp_path / "m.json")
     line = _error(r)
-    assert "no command movement" in line and "--from/--to" in line, line
+    # the command never moves: no stretch given by hand has more (issue 18, item 8: no dead-end remedy)
+    assert "no command movement" in line and "no remedy in this log" in line and "--from" not in line, line
 
 
 def test_mode_flips_merged_into_one_stretch(logs, tmp_path):
@@ -200,3 +223,47 @@ def test_evaluate_labels_a_caution_model_in_records_and_report(normal_model, log
     assert "caution.model.json (caution)" in page and "(caution model)" in page
     assert "DC gain 1.400 outside 0.8-1.25" in page and "Candidate segments" in page
     assert "Warnings during identification" in page and "(a test warning)" in page
+
+
+def test_an_error_remedy_is_machine_readable_and_followed_gives_a_model_evaluate_takes(logs, tmp_path):
+    # a throttle input on an altitude-holding flight: the remedy is the altitude-command model's options
+    args = ("--input", "throttle_out", "--output", "climb_rate")
+    r = _run("identify", logs["normal"], *args, "--json", "--out", tmp_path / "t.json")
+    assert r.exit_code == 1 and not (tmp_path / "t.json").exists()
+    doc = json.loads(r.stdout)
+    assert doc["remedy"]["args"] == ["--input", "CTUN.DAlt", "--output", "altitude"], doc["remedy"]
+    assert doc["model_file"] is None and [lp["loop"] for lp in doc["loops"]] == ["position", "velocity", "thrust"]
+    out = tmp_path / "m.json"
+    r = _run("identify", logs["normal"], *doc["remedy"]["args"], "--out", out)
+    assert r.exit_code == 0, r.output
+    from logtool.formats.model import read_model_file
+    from logtool.workflows.evaluate import replay_refusal
+
+    assert replay_refusal(read_model_file(out)) is None  # the chain ends in a model evaluate replays
+    # a remedy the message names no values for is none: the chain ends there
+    from logtool.sysid.pipeline import error_remedy
+
+    assert error_remedy("x.bin: no usable segment; give a segment with `t_from`/`t_to`") is None
+    assert error_remedy("the input copies the output; give another `input`") is None
+
+
+#: the odd logs and how their remedy chains end (issue 18, item 8): each remedy followed ends in a model
+#: evaluate replays or in a refusal with no further remedy; two boots: the remedy is the boot longest in the air
+CHAIN_ENDS = {"normal": "evaluate replays", "with_gap": "evaluate replays", "two_boots": "evaluate replays",
+              "dalt_is_alt": "identify refuses", "chatter": "evaluate replays", "plane": "identify refuses",
+              "stabilize_only": "identify refuses", "short_holds": "identify refuses",
+              "flat_command": "identify refuses", "mode_flips": "evaluate replays", "with_pscd": "evaluate replays"}
+
+
+@pytest.mark.parametrize("name", sorted(CHAIN_ENDS))
+def test_every_remedy_on_an_odd_log_leads_somewhere(logs, name, tmp_path):
+    from tests.remedy_chains import follow_remedies, identify_json
+
+    chains = follow_remedies(logs[name], identify_json(logs[name], (), tmp_path), tmp_path)
+    assert chains and all(ch[-1].startswith(CHAIN_ENDS[name]) for ch in chains), chains
+    for ch in chains:
+        if ch[-1].startswith("identify refuses"):
+            # a refusal with no remedy to follow says so, or is of a log identify does not model (a plane)
+            assert "no remedy in this log" in ch[-1] or "inspect it instead" in ch[-1], ch
+    if name == "two_boots":
+        assert [c[:-1] for c in chains] == [[(), ("--boot", "1")]], chains

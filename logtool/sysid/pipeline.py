@@ -15,6 +15,7 @@ identifying every log on its own are
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -499,9 +500,35 @@ def one_log(log, boot: int | None, strict: bool = True):
 
     if not strict and boot is not None and len(boots(log)) == 1:
         boot = None
-    log = one_boot(log, boot)
+    try:
+        log = one_boot(log, boot)
+    except ConfigError as exc:
+        exc.remedy = boot_remedy(log) if boot is None else None
+        raise
     require_multicopter(log)
     return log
+
+
+def boot_remedy(log) -> dict | None:
+    """The ``remedy`` of a log that holds several boots: the boot with the longest airborne time
+    (:func:`logtool.events.airborne_intervals`; the longest boot when none flew), None for one boot."""
+    from ..events import airborne_intervals
+    from ..io.timeline import boots, select_boot
+
+    found = boots(log)
+    if len(found) < 2:
+        return None
+
+    def air(b) -> float:
+        try:
+            return sum(s.t_end_s - s.t_start_s for s in airborne_intervals(select_boot(log, b.boot)))
+        except LogtoolError:
+            return 0.0
+
+    score = {b.boot: (air(b), b.t_end_s - b.t_start_s) for b in found}
+    best = max(found, key=lambda b: score[b.boot])
+    return remedy(f"identify boot {best.boot} of {len(found)}, the one longest in the air "
+                  f"({score[best.boot][0]:.1f} s); the others with `boot` 1..{len(found)}", ["`boot`", best.boot])
 
 
 def keeping_warnings(run: Callable[[], IdentifiedModel]) -> IdentifiedModel:
@@ -530,7 +557,31 @@ def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
     return keeping_warnings(lambda: identify_from_logs(logs, validate, **options))
 
 
-def identify_from_logs(
+def identify_from_logs(logs, validate=None, **options) -> IdentifiedModel:
+    """Identification of one or more read logs (:class:`~logtool.io.Log`, or
+    :class:`~logtool.sysid.data.LogSource` of the same channels), as ``logtool identify``:
+    :func:`identify_altitude`, whose options it takes.
+
+    When the command-to-altitude model cannot be made (a :class:`LogtoolError`
+    other than a :class:`ConfigError`: no airborne stretch for the altitude, a
+    channel missing, too few samples...), the error goes on with the loops of the
+    first log still identified (:func:`loops_after_error`) as its ``loops``
+    attribute (``{"loops": [...], "preferred_loop": ...}``, None when the log
+    itself cannot be read), and a machine-readable ``remedy``
+    (:func:`error_remedy`), so that the caller can report the velocity and thrust
+    loops and why the position loop has no model.
+    """
+    try:
+        return identify_altitude(logs, validate, **options)
+    except ConfigError:
+        raise
+    except LogtoolError as exc:
+        exc.loops = loops_after_error(logs, validate, exc, options)
+        exc.remedy = error_remedy(str(exc))
+        raise
+
+
+def identify_altitude(
     logs,
     validate=None,
     input: str = _data.DEFAULT_INPUT,
@@ -553,8 +604,7 @@ def identify_from_logs(
     hashes: dict | None = None,
     merge: bool = False,
 ) -> IdentifiedModel:
-    """Identification of one or more read logs (:class:`~logtool.io.Log`, or
-    :class:`~logtool.sysid.data.LogSource` of the same channels), as ``logtool identify``.
+    """The command-to-altitude model of one or more read logs, with their ``loops`` (:func:`loops_part`).
 
     Several logs are merged as separate experiments (regressors never cross
     from one to the next).  The automatic segment (:func:`logtool.sysid.data.build`)
@@ -648,25 +698,154 @@ def _check_one_vehicle(logs, merge: bool) -> None:
                       stacklevel=3)
 
 
-def airborne_window(src: _data.LogSource, ts_s: float) -> tuple | None:
-    """The longest airborne stretch of ``src`` less its margins (:func:`logtool.sysid.data.candidate_segments`),
-    None when the log has none."""
+def airborne_window(src: _data.LogSource, ts_s: float, loop: str | None = None) -> tuple | None:
+    """The stretch ``loop`` is identified on: for the position and velocity loops (and None) the
+    longest altitude-holding stretch of ``src`` less its margins
+    (:func:`logtool.sysid.data.candidate_segments`) when one is long enough to identify
+    (:data:`logtool.sysid.loops.MIN_AIRBORNE_S`), else the longest airborne stretch; for the thrust
+    loop the longest airborne stretch; None when the log has none.  In a manual-throttle mode
+    (STABILIZE) the altitude and climb-rate commands are not the controller's (they do not move), so the
+    position and velocity loops there would be refused for a flight that does carry them; the pilot's
+    throttle is a free input, the thrust loop's best."""
+    from .loops import MIN_AIRBORNE_S, THRUST
+
     cands = [c for c in src.candidates(ts_s) if c.duration_s > 0]
     if not cands:
         return None
-    c = max(cands, key=lambda c: c.duration_s)
+    hold = loop != THRUST
+    c = max(cands, key=lambda c: (hold and c.kind == "altitude-hold" and c.duration_s >= MIN_AIRBORNE_S,
+                                  c.duration_s))
     return (c.t_start_s, c.t_end_s)
+
+
+def loop_windows(src: _data.LogSource, ts_s: float) -> dict | None:
+    """``{loop: airborne_window(src, ts_s, loop)}`` for every loop; None when the log has no airborne stretch."""
+    from .loops import LOOPS
+
+    got = {loop: airborne_window(src, ts_s, loop) for loop, _ in LOOPS}
+    return got if any(w is not None for w in got.values()) else None
 
 
 def loops_part(src: _data.LogSource, ts_s: float, vsrc: _data.LogSource | None = None,
                given: tuple | None = None) -> dict:
-    """``loops`` and ``preferred_loop`` of the model file (:mod:`logtool.sysid.loops`): over the airborne
-    stretch of each log, or over ``given`` (``--from``/``--to``; then the validation log's whole span)."""
+    """``loops`` and ``preferred_loop`` of the model file (:mod:`logtool.sysid.loops`): over each loop's
+    airborne stretch of each log (:func:`loop_windows`), or over ``given`` (``--from``/``--to``; then the
+    validation log's whole span)."""
     from . import loops as _loops
 
-    window = airborne_window(src, ts_s) if given is None else given
-    vwindow = None if vsrc is None else airborne_window(vsrc, ts_s) if given is None else (-math.inf, math.inf)
+    window = loop_windows(src, ts_s) if given is None else given
+    vwindow = None if vsrc is None else loop_windows(vsrc, ts_s) if given is None else (-math.inf, math.inf)
     vlog = None if vsrc is None or vwindow is None else vsrc.log
     results = _loops.identify_loops(src.log, window, vlog, vwindow)
-    return {"loops": [r.to_dict() for r in results], "preferred_loop": _loops.preferred_loop(results)}
+    return loops_doc(results)
+
+
+def loops_doc(results) -> dict:
+    """``loops`` (each with its :func:`loop_remedy`) and ``preferred_loop`` of :class:`~logtool.sysid.loops.LoopResult` s."""
+    from . import loops as _loops
+
+    return {"loops": [dict(d, remedy=loop_remedy(d)) for d in (r.to_dict() for r in results)],
+            "preferred_loop": _loops.preferred_loop(results)}
+
+
+# ---------------------------------------------------------------------- remedies
+#: ``remedy`` (of a loop, of an identification that failed, of a model evaluate refuses):
+#: None, or ``{"args": [...] | None, "why": text}``: ``args`` the identify options that, added
+#: to the same command line, are the remedy; None when the remedy is a new flight (nothing
+#: more can be done with this log).  A remedy with ``args``, followed, ends in a model
+#: ``evaluate`` replays or in a refusal with no ``args`` (tests/test_identify_shared.py).
+def remedy(why: str, args: list | None = None) -> dict:
+    """A ``remedy`` (:data:`remedy`'s form)."""
+    return {"args": None if args is None else [str(a) for a in args], "why": why}
+
+
+def loop_remedy(d: dict) -> dict | None:
+    """The remedy of a loop (a ``loops`` entry), from its numbers: a refused loop whose command
+    moved too little on the estimation part but does move in a stretch of the flight
+    (``excited_window_s``, :func:`logtool.sysid.loops.excited_window`) is identified over that
+    stretch (``t_from``/``t_to``); one whose command moves nowhere, or whose output is not coherent
+    with it, needs a new flight with larger, faster steps of the command; every other loop
+    (identified, ``tracks``, too short in the air, a channel not logged) has none."""
+    from . import loops as _loops
+
+    if d.get("verdict") != "refused" or d.get("command_std") is None:
+        return None
+    loop, std = d["loop"], d["command_std"]
+    unit = _loops.UNITS[loop]
+    win = d.get("excited_window_s")
+    if std < _loops.MIN_COMMAND_STD[loop] and win:
+        return remedy(f"identify over {win[0]:.1f}-{win[1]:.1f} s, where the command moves (std "
+                      f"{d['excited_command_std']:.3g} "
+                      f"{unit} on its estimation part)", ["`t_from`", f"{win[0]:.2f}", "`t_to`", f"{win[1]:.2f}"])
+    if std < _loops.MIN_COMMAND_STD[loop]:
+        return remedy(f"a new flight: the command moved {std:.3g} {unit} (std); fly steps of it, at least "
+                      f"{_loops.MIN_COMMAND_STD[loop]:g} {unit} in std over 60 s or more (in AltHold, climb and "
+                      "descend by 1-2 m every 10 s)")
+    return remedy(f"a new flight: the output is not coherent with the command above "
+                  f"{_loops.COHERENCE_MIN:g} at any frequency (command std {std:.3g} {unit}); fly larger, faster "
+                  "steps of the command")
+
+
+#: ``give `name` value`` in a message: an option the remedy sets (the numerics name parameters in backquotes)
+_GIVE = re.compile(r"give((?:\s+`\w+`\s+[^\s`;,)]+)+)")
+_PAIR = re.compile(r"`(\w+)`\s+([^\s`;,)]+)")
+
+
+def error_remedy(message: str) -> dict | None:
+    """The machine-readable remedy of an identification error's message: the options of its
+    ``give `name` value`` (as identify's flags, :data:`logtool.workflows.flags.FLAGS`' names), or
+    None when it names none (``give `t_from`/`t_to``` names no stretch: not a remedy one can follow)."""
+    m = _GIVE.search(message)
+    if m is None:
+        return None
+    args = []
+    for name, value in _PAIR.findall(m.group(1)):
+        args += [f"`{name}`", value]
+    return remedy(message[m.start():].split(";")[0].strip(), args)
+
+
+def loops_after_error(logs, validate, exc: LogtoolError, options: dict) -> dict | None:
+    """The ``loops`` of the first of ``logs`` when its command-to-altitude model could not be made
+    (``exc``): over its airborne stretch (:func:`_window_after_error`), or ``t_from``/``t_to``; the
+    position loop's reasons end with ``exc``.  None when the log cannot be read as a copter's."""
+    from . import loops as _loops
+
+    first = (logs[0] if logs else None) if isinstance(logs, (list, tuple)) else logs
+    if first is None:
+        return None
+    try:
+        log = first.log if isinstance(first, _data.LogSource) else one_log(first, options.get("boot"))
+        vlog = None if validate is None else one_log(validate, options.get("boot"), strict=False)
+    except LogtoolError:
+        return None
+    window, vwindow = _window_after_error(log, options), None if vlog is None else _window_after_error(vlog, options)
+    doc = loops_doc(_loops.identify_loops(log, window, vlog if vwindow is not None else None, vwindow))
+    for d in doc["loops"]:
+        if d["loop"] == _loops.POSITION:
+            d["verdict_reasons"] = [*d["verdict_reasons"], f"the command-to-altitude model (the replay's) could "
+                                                          f"not be made: {exc}"]
+    return doc
+
+
+def _window_after_error(log, options: dict) -> tuple | None:
+    """The stretch :func:`loops_part` would take (``t_from``/``t_to``, else :func:`loop_windows` of the
+    altitude channels' candidates), or, when the altitude channels are not there, the
+    longest take-off to landing of :func:`logtool.events.airborne_intervals` less the take-off and
+    landing margins; None when the log has none."""
+    from ..events import airborne_intervals
+    from ..signal import median_interval_s
+
+    t_from, t_to = options.get("t_from"), options.get("t_to")
+    if t_from is not None or t_to is not None:
+        return (-math.inf if t_from is None else t_from, math.inf if t_to is None else t_to)
+    try:
+        src = _data.LogSource(log, options.get("input", _data.DEFAULT_INPUT), options.get("output"),
+                              options.get("load_channel"))
+        ts = options.get("ts_s") or (median_interval_s(src.y.t_s) if src.y.t_s.size > 1 else 0.1)
+        return loop_windows(src, ts)
+    except LogtoolError:
+        spans = [(s.t_start_s + _data.TAKEOFF_MARGIN_S, s.t_end_s - _data.LANDING_MARGIN_S)
+                 for s in airborne_intervals(log)]
+        spans = [s for s in spans if s[1] > s[0]]
+        return max(spans, key=lambda s: s[1] - s[0]) if spans else None
 

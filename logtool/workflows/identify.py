@@ -11,6 +11,7 @@ flags (:mod:`logtool.workflows.flags`).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from dataclasses import dataclass
@@ -20,7 +21,7 @@ from .._jsonio import atomic_files_into, output_dir, sha256_file
 from .._parallel import check_jobs, run_jobs
 from ..errors import ConfigError, LogtoolError
 from ..sysid import pipeline
-from ..formats.model import read_model_file, write_model_file
+from ..formats.model import LoopSection, read_model_file, write_model_file
 from ..sysid.model import IdentifiedModel
 from .flags import flagged, naming_flags
 
@@ -80,8 +81,39 @@ def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
         vlog = None if validate is None else read(validate)
         hashes = {str(x.path): sha256_file(x.path) for x in (*read_logs, *([vlog] if vlog else []))
                   if Path(str(x.path)).is_file()}
-        return pipeline.keeping_warnings(lambda: pipeline.identify_from_logs(read_logs, vlog, hashes=hashes,
-                                                                             **options))
+        try:
+            model = pipeline.keeping_warnings(lambda: pipeline.identify_from_logs(read_logs, vlog, hashes=hashes,
+                                                                                  **options))
+        except LogtoolError as exc:
+            _flag_report(exc)
+            raise
+    if model.file.loops:
+        # the loops' reasons and remedies name identify's flags: a remedy's args are a command line's
+        loops = tuple(_flag_loop(lp.to_dict(), i) for i, lp in enumerate(model.file.loops))
+        model = IdentifiedModel(dataclasses.replace(model.file, loops=loops))
+    return model
+
+
+def _flag_remedy(r: dict | None) -> dict | None:
+    return None if r is None else {"args": None if r["args"] is None else [flagged(a) for a in r["args"]],
+                                   "why": flagged(r["why"])}
+
+
+def _flag_loop(d: dict, i: int) -> LoopSection:
+    """A ``loops`` entry as the model file holds it (every key, null when not computed:
+    :class:`~logtool.formats.model.LoopSection`), its reasons and remedy naming identify's flags."""
+    return LoopSection.from_dict(dict(d, verdict_reasons=[flagged(t) for t in d["verdict_reasons"]],
+                                      remedy=_flag_remedy(d.get("remedy"))), f"loops[{i}]")
+
+
+def _flag_report(exc: LogtoolError) -> None:
+    """The ``loops`` and ``remedy`` an identification error carries (:func:`logtool.sysid.pipeline.identify_from_logs`),
+    their parameter names written as identify's flags (:func:`~logtool.workflows.flags.flagged`)."""
+    if getattr(exc, "remedy", None) is not None:
+        exc.remedy = _flag_remedy(exc.remedy)
+    doc = getattr(exc, "loops", None)
+    if doc:
+        exc.loops = dict(doc, loops=[_flag_loop(d, i).to_dict() for i, d in enumerate(doc["loops"])])
 
 
 def _flight_of(log, flight: int | None, options: dict):
@@ -115,6 +147,8 @@ class EachResult:
     error: str | None = None
     warnings: tuple = ()
     seconds: float = 0.0
+    #: the loops of a log whose command-to-altitude model failed (``loops``, ``preferred_loop``), else None
+    loops: dict | None = None
 
     @property
     def ok(self) -> bool:
@@ -130,18 +164,19 @@ def _identify_one(job: tuple) -> EachResult:
     log, tmp_dir, out_dir, options = job
     t0 = time.perf_counter()
     out = each_out_path(log, out_dir)
+    loops = None
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             identify_file([log], each_out_path(log, tmp_dir), recorded_out=out, **options)
         except LogtoolError as exc:
-            error = str(exc)
+            error, loops = str(exc), getattr(exc, "loops", None)
         except Exception as exc:  # noqa: BLE001 - one bad log must not stop the others
             error = f"{type(exc).__name__}: {exc}"
         else:
             error = None
     said = tuple(flagged(str(w.message)) for w in caught)
-    return EachResult(str(log), None if error else str(out), error, said, time.perf_counter() - t0)
+    return EachResult(str(log), None if error else str(out), error, said, time.perf_counter() - t0, loops)
 
 
 def identify_each(logs, out_dir, jobs: int = 1, progress=None, **options) -> list[EachResult]:
