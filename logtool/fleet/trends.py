@@ -129,10 +129,14 @@ def usable_models_sql() -> str:
     return ("error IS NULL AND stable AND beats_static_baseline AND coalesce(verdict, '') <> 'rejected'")
 
 
-def trend_frames(con) -> dict:
-    """``{metric name: DataFrame(vehicle, log_hash, start_utc, value)}`` from a :func:`logtool.fleet.query.connect`."""
+def trend_frames(con, rows=None) -> dict:
+    """``{metric name: DataFrame(vehicle, log_hash, boot, start_utc, value)}`` from a :func:`logtool.fleet.query.connect`.
+
+    ``rows``: the fleet metric rows to gather (default the trended ones, :func:`metrics`); the
+    fleet dashboard passes the whole table, to draw the metrics without a threshold too.
+    """
     out = {}
-    for m in metrics():
+    for m in metrics() if rows is None else rows:
         if m.table == "flights":
             where = "start_utc IS NOT NULL"
         elif m.table == "models":
@@ -140,7 +144,7 @@ def trend_frames(con) -> dict:
         else:  # one value per flight: the log's first release
             where = "start_utc IS NOT NULL AND signal = 'filtered' AND release_index = 0"
         out[m.name] = con.execute(
-            f'SELECT vehicle, log_hash, start_utc, "{m.column}" AS value FROM {m.table} '
+            f'SELECT vehicle, log_hash, boot, start_utc, "{m.column}" AS value FROM {m.table} '
             f'WHERE {where} AND "{m.column}" IS NOT NULL ORDER BY vehicle, start_utc, log_hash').df()
     return out
 
