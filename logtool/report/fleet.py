@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
+import pandas as pd
 
 from .._jsonio import atomic_dir, to_jsonable
 from ..errors import OutputError
@@ -76,7 +77,8 @@ def trend_figure(series: dict, metric: T.Metric, drifts: dict, t0, colours: dict
 
 
 def _records(df) -> list[dict]:
-    return [{k: (None if v is None or (isinstance(v, float) and not np.isfinite(v)) else v)
+    """The rows as dicts, a missing value (None, NaN, NaT: a flight without a UTC time) None."""
+    return [{k: (None if v is None or v is pd.NaT or (isinstance(v, float) and not np.isfinite(v)) else v)
              for k, v in r.items()} for r in df.to_dict("records")]
 
 

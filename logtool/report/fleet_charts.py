@@ -34,7 +34,7 @@ GREY = "#8c8c8c"
 FLIGHT_URL = "flights/@log_hash.html"
 
 #: A chart's size in CSS pixels: three side by side in the page's 1300-px column.
-CHART_WIDTH, CHART_HEIGHT = 420, 240
+CHART_WIDTH, CHART_HEIGHT = 400, 250
 
 #: Sorts every table inside ``<div class="sortable">`` by the column whose header is clicked
 #: (again: the other way); numbers as numbers, text as text, cells that are no number last.
@@ -60,7 +60,7 @@ document.addEventListener("DOMContentLoaded", function () {
 
 #: The dashboard's layout: the charts side by side, wrapping.
 CHART_CSS = """<style>
-.charts { display: flex; flex-wrap: wrap; gap: 8px; }
+.charts { display: flex; flex-wrap: wrap; gap: 8px; align-items: flex-start; }
 .chart { background: white; border: 1px solid #dde; padding: 4px; width: %dpx; }
 .chart p { margin: 2px 4px; font-size: 0.8em; color: #555; }
 div.sortable th { user-select: none; }
@@ -176,9 +176,10 @@ def metric_chart(metric: M.FleetMetric, pts: pd.DataFrame, shared: _Shared, colo
                              line_color=colour, line_dash="dashed", line_width=1.2))
         label = f"{v}: drift {d.change:+.3g} {metric.unit}" if bold else v
         items.append(LegendItem(label=label, renderers=rs))
-    f.add_layout(Legend(items=items, location="top_left", click_policy="hide", label_text_font_size="7pt",
-                        glyph_height=10, glyph_width=14, spacing=0, padding=3, margin=4,
-                        background_fill_alpha=0.7))
+    # above the plot, one line: over the data it would hide the points it names
+    f.add_layout(Legend(items=items, orientation="horizontal", click_policy="hide", label_text_font_size="7pt",
+                        glyph_height=10, glyph_width=14, spacing=6, padding=0, margin=2, border_line_alpha=0,
+                        label_standoff=3), "above")
     _tools(f, metric, shared, points)
     return f
 
@@ -197,8 +198,8 @@ def chart_cell(metric: M.FleetMetric, div: str | None, png_name: str | None) -> 
     png = ""
     if png_name:
         png = (f'<noscript><img src="figures/{esc(png_name)}" alt="{esc(metric.title)}" width="{CHART_WIDTH}">'
-               f'</noscript><p>{esc(metric.title)} ({esc(metric.unit)}): <code>{esc(metric.table)}.'
-               f'{esc(metric.column)}</code>; <a href="figures/{esc(png_name)}">PNG</a></p>')
+               f'</noscript><p><code>{esc(metric.table)}.{esc(metric.column)}</code> ({esc(metric.unit)}); '
+               f'<a href="figures/{esc(png_name)}">PNG</a></p>')
     return f'<div class="chart" id="chart-{esc(metric.name)}">{body}{png}</div>'
 
 

@@ -18,11 +18,13 @@ from ..fleet import metrics as M
 from ..fleet.trends import Drift
 from .html import esc
 
+#: The pages' style sheet, one file beside them (``flights/style.css``), not repeated in each.
+CSS_NAME = "style.css"
 CSS = ("body{font-family:system-ui,sans-serif;margin:14px 24px;color:#222;line-height:1.35}"
        "table{border-collapse:collapse;font-size:.86em;margin:6px 0 12px;background:#fff}"
        "th,td{border:1px solid #ccd;padding:2px 7px;text-align:left;vertical-align:top}th{background:#eef1f5}"
        "td.n{text-align:right}h1{font-size:1.3em;margin:6px 0}h2{font-size:1.08em;border-bottom:2px solid #1f3b57}"
-       "b.flag{color:#cf222e}code{font-size:.95em}")
+       "h3{font-size:.95em;margin:10px 0 2px}b.flag{color:#cf222e}")
 
 #: The release indices a flight page shows (the dataset's columns; the others are under "every field").
 RELEASE_COLUMNS = ("release_index", "signal", "release_t_s", "max_error_m", "steady_state_error_m",
@@ -50,9 +52,10 @@ def _cell(v) -> str:
 
 
 def _table(headers, rows) -> str:
-    head = "".join(f"<th>{esc(h)}</th>" for h in headers)
+    """A table; ``headers`` None: none (a key-value table)."""
+    head = "" if headers is None else "<thead><tr>" + "".join(f"<th>{esc(h)}</th>" for h in headers) + "</tr></thead>"
     body = "".join("<tr>" + "".join(c if isinstance(c, _Html) else _cell(c) for c in r) + "</tr>" for r in rows)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    return f"<table>{head}<tbody>{body}</tbody></table>"
 
 
 class _Html(str):
@@ -63,7 +66,7 @@ def _drift_cell(d: Drift | None) -> _Html:
     if d is None:
         return _Html("<td>-</td>")  # no threshold, or no value of the vehicle
     if d.flagged:
-        return _Html(f'<td><b class="flag">drift</b>: {esc(d.reason)}</td>')
+        return _Html(f'<td><b class="flag">drift</b>: {esc(d.reason.removeprefix("drift: "))}</td>')
     return _Html("<td>no drift</td>" if d.slope_per_day is not None else "<td>too few flights</td>")
 
 
@@ -71,7 +74,7 @@ def _metric_rows(flight: dict, model: dict, release: dict, drifts: dict) -> list
     rows = []
     for m in M.FLEET_METRICS:
         src = {"flights": flight, "models": model, "releases": release}.get(m.table, {})
-        link = _Html(f'<td><a href="../index.html#chart-{esc(m.name)}">{esc(m.title)}</a></td>')
+        link = _Html(f'<td><a href="../index.html#chart-{esc(m.name)}">{esc(m.name)}</a></td>')
         rows.append((link, src.get(m.column), m.unit, _drift_cell(drifts.get((flight["vehicle"], m.name)))))
     return rows
 
@@ -82,7 +85,9 @@ def _boot_html(flight: dict, models: list, releases: list, events: list, drifts:
     rel = [r for r in releases if r["boot"] == b]
     first = next((r for r in rel if r.get("signal") == "filtered" and r.get("release_index") == 0), {})
     ev = [e for e in events if e["boot"] == b]
-    out = [f'<h2 id="boot{b}">{"Boot %d: " % b if several else ""}{esc(_text(flight.get("start_utc")))} UTC, '
+    start = flight.get("start_utc")
+    start = "no UTC time" if start is None else f"{start:%Y-%m-%d %H:%M:%S} UTC"
+    out = [f'<h2 id="boot{b}">{"Boot %d: " % b if several else ""}{esc(start)}, '
            f'{esc(_text(flight.get("duration_s")))} s</h2>',
            _table(["fleet metric", "value", "unit", f"drift test of {flight['vehicle']}"],
                   _metric_rows(flight, model, first, drifts))]
@@ -93,16 +98,16 @@ def _boot_html(flight: dict, models: list, releases: list, events: list, drifts:
         out.append(f"<p>identified model ({esc(_text(model.get('input')))} to {esc(_text(model.get('output')))}): "
                    f"<b>{esc(verdict)}</b></p>" + (f"<ul>{reasons}</ul>" if reasons else ""))
     if rel:
-        out.append(_table(RELEASE_COLUMNS, [[r.get(c) for c in RELEASE_COLUMNS] for r in rel]))
+        out.append("<h3>Load releases</h3>" + _table(RELEASE_COLUMNS, [[r.get(c) for c in RELEASE_COLUMNS] for r in rel]))
     if ev:
-        out.append(_table(["t (s)", "kind", "name", "value"], [(e["t_s"], e["kind"], e["name"], e["value"])
+        out.append("<h3>Events</h3>" + _table(["t (s)", "kind", "name", "value"], [(e["t_s"], e["kind"], e["name"], e["value"])
                                                               for e in ev]))
     shown = {"log_hash", "vehicle", "boot", "log_path", "firmware", "start_utc", "duration_s", "verdict_reasons"}
     shown |= {m.column for m in M.FLEET_METRICS}
     rest = [(f"flights.{k}", v) for k, v in flight.items() if k not in shown]
     rest += [(f"models.{k}", v) for k, v in model.items() if k not in shown | {"date"}]
-    out.append(f"<details><summary>every field of the dataset's rows</summary>{_table(['field', 'value'], rest)}"
-               "</details>")
+    fields = "; ".join(f"<b>{esc(k)}</b> {esc(_text(v))}" for k, v in rest)
+    out.append(f"<details><summary>every other field of the dataset's rows</summary><p>{fields}</p></details>")
     return "\n".join(out)
 
 
@@ -112,17 +117,19 @@ def flight_page(boots: list, models: list, releases: list, events: list, drifts:
     name = f.get("log_name") or f.get("log_path") or f["log_hash"]
     vehicle = f["vehicle"]
     flagged = sorted(m for (v, m), d in drifts.items() if v == vehicle and d.flagged)
-    info = _table(["vehicle", "log", "SHA-256", "firmware"], [(vehicle, f.get("log_path"), f["log_hash"],
-                                                                f.get("firmware"))])
+    info = _table(None, [("vehicle", vehicle), ("path", f.get("log_path")), ("SHA-256", f["log_hash"]),
+                                   ("firmware", f.get("firmware"))])
     body = "\n".join(_boot_html(b, models, releases, events, drifts, len(boots) > 1) for b in boots)
     return ('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><link rel="icon" href="data:,">'
-            f"<title>Flight {esc(name)}</title><style>{CSS}</style></head><body>\n"
+            f'<title>Flight {esc(name)}</title><link rel="stylesheet" href="{CSS_NAME}"></head><body>\n'
             f'<p><a href="../index.html">fleet dashboard</a></p><h1>Flight {esc(name)}</h1>\n{info}\n'
             f"<p>drift flagged on {esc(vehicle)}: {esc(', '.join(flagged)) or 'none'}</p>\n{body}\n</body></html>\n")
 
 
 def flight_pages(by_log: dict, drifts: list[Drift]) -> Iterator[tuple[str, str]]:
-    """``(file name, page)`` of every log with a flight row; ``by_log``: ``{log hash: {table: [row, ...]}}``."""
+    """``(file name, text)`` of every file of ``flights/``: the style sheet, then the page of every log with
+    a flight row; ``by_log``: ``{log hash: {table: [row, ...]}}``."""
+    yield CSS_NAME, CSS + "\n"
     by_vm = {(d.vehicle, d.metric): d for d in drifts}
     for h in sorted(by_log):
         rows = by_log[h]
