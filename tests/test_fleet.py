@@ -8,6 +8,7 @@ from :mod:`logtool.sim.fleet`.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import signal
 import subprocess
@@ -426,7 +427,9 @@ def test_fleet_report_flags_exactly_the_two_degrading_vehicles(serial_dataset, t
     assert "drift flagged on: sn1002, sn1003" in html
     pages = list((out / "flights").glob("*.html"))
     assert len(pages) == N_LOGS and all(f'href="flights/{p.name}"' in html for p in pages)
-    assert 'src="data:image/png;base64,' in html and "http://" not in html.replace("http://www.w3.org", "")
+    pngs = re.findall(r'src="(figures/trend_\w+\.png)"', html)  # each chart's static image, beside the page
+    assert pngs and all((out / p).is_file() for p in pngs)
+    assert 'src="static/bokeh-' in html and "http://" not in html.replace("http://www.w3.org", "")
 
 
 @pytest.mark.parametrize("name, date", [("copter-3.6.4-auto-mission.bin", "2019-03-27"),
