@@ -116,8 +116,8 @@ def _open(drv, index: Path) -> None:
     from selenium.webdriver.support.ui import WebDriverWait
 
     drv.get(index.as_uri())
-    drawn = ("return !!window.Bokeh && Object.values(Bokeh.index).filter(pv => "
-             "pv.renderer_views && [...pv.renderer_views.values()].some(rv => rv.glyph && rv.glyph.sx && rv.glyph.sx.length)).length")
+    drawn = ("return !!window.Bokeh && Object.values(Bokeh.index).filter(pv => pv.renderer_views && "
+             "[...pv.renderer_views.values()].some(rv => rv.glyph && rv.glyph.sx && rv.glyph.sx.length)).length")
     WebDriverWait(drv, 60, poll_frequency=0.2).until(lambda d: d.execute_script(drawn) == len(CHARTS))
 
 

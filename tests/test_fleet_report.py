@@ -145,6 +145,15 @@ def test_one_chart_per_fleet_metric_row(metric, report, charts):
     assert n == len(VEHICLES) * DAYS + 1, "every flight with a UTC time is a point (v1's last log: 2 boots)"
 
 
+def test_the_charts_follow_the_table_the_metrics_without_values_last(report):
+    page = (report / "index.html").read_text()
+    order = re.findall(r'<div class="chart" id="chart-(\w+)">', page)
+    assert order == [m.name for m in M.FLEET_METRICS if m.name != NEVER_LOGGED] + [NEVER_LOGGED]
+    # every flight's row is there (the charts' points lead to the same pages), folded away
+    assert re.search(r'<details><summary>every flight \(%d rows[^<]*</summary><div class="sortable">'
+                     r'<div class="wide"><table id="flights">' % (len(VEHICLES) * DAYS + 2), page)
+
+
 def test_the_charts_share_one_time_axis(charts):
     figs = [f for f in charts["charts"].values() if f is not None]
     assert len({id(f.x_range) for f in figs}) == 1 and figs[0].x_range.name == "fleet_time"

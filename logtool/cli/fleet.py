@@ -171,11 +171,12 @@ def query_cmd(
 @fleet_app.command("report")
 def report_cmd(
     dataset: Path = typer.Argument(..., help="A dataset folder made by 'logtool fleet ingest'."),
-    out: Path = typer.Option(..., "--out", "-o", help="Report folder (index.html, drift.json, figures/, flights/)."),
+    out: Path = typer.Option(..., "--out", "-o",
+                             help="Report folder (index.html, drift.json, figures/, flights/, static/)."),
     as_json: bool = typer.Option(False, "--json", help="Print the report's summary as JSON on stdout (keys index, "
                                                        "flights, vehicles, failures, flagged)."),
 ) -> None:
-    """Per-vehicle trends with drift flags, the fleet table, failures and each flight's review, as HTML.
+    """The fleet dashboard (a chart per metric, the drift flags, sortable tables) and each flight's page, as HTML.
 
     Example:
 

@@ -168,9 +168,12 @@ def _flights_table(flights, models, releases) -> str:
                             m.get("dc_gain"), m.get("fit_validation_pct"),
                             m.get("verdict") or ("refused" if m.get("error") else "n/a"), e.get("max_error_m"),
                             e.get("compensation_time_s")))
-    return C.sortable(table(["vehicle", "start (UTC)", "log", "boot", "duration (s)", "hover throttle",
+    html = C.sortable(table(["vehicle", "start (UTC)", "log", "boot", "duration (s)", "hover throttle",
                              "BAT.Res (Ohm)", "DC gain", "validation fit (%)", "model verdict", "E_M (m)",
                              "T_C (s)"], flight_rows, table_id="flights", text_columns=(0, 1, 2, 9)))
+    # folded: a row per flight is thousands of rows in a fleet, and each chart's point already leads to its page
+    return (f"<details><summary>every flight ({len(flight_rows)} rows; click a column's header to sort)</summary>"
+            f"{html}</details>")
 
 
 def _dashboard(d: dict, drifts: list, figs: dict) -> tuple[str, str]:
@@ -179,7 +182,9 @@ def _dashboard(d: dict, drifts: list, figs: dict) -> tuple[str, str]:
     charts = C.dashboard_charts(pts, drifts)
     script, divs = interactive.embed([f for _, f in charts if f is not None])
     it = iter(divs)
-    cells = [C.chart_cell(m, next(it) if f is not None else None, figs.get(m.name, (None,))[0]) for m, f in charts]
+    cells = [C.chart_cell(m, next(it), figs.get(m.name, (None,))[0]) for m, f in charts if f is not None]
+    # the metrics no flight has after the charts, small: a gap among the charts would break the grid
+    cells += [C.chart_cell(m, None, None) for m, f in charts if f is None]
     if not len(pts):
         cells = [note("no flight has a UTC start time: no trends")]
     how = note("One chart per fleet metric: x the flight's start (UTC), every vehicle a grey line, each vehicle the "
