@@ -161,14 +161,13 @@ def test_a_point_shows_its_value_and_opens_its_flight(driver, dashboard):
 
 
 def _column(drv, table_id: str, i: int) -> list[str]:
-    # "table#": the section around the table has the same id
-    return drv.execute_script(f"return [...document.querySelector('table#{table_id}').tBodies[0].rows]"
+    return drv.execute_script(f"return [...document.getElementById('{table_id}').tBodies[0].rows]"
                               f".map(r => r.cells[{i}].textContent.trim())")
 
 
 def test_a_click_on_a_header_sorts_the_drift_table(driver, dashboard):
     _open(driver, dashboard)
-    headers = driver.find_elements("css selector", "table#drift thead th")
+    headers = driver.find_elements("css selector", "#drift thead th")
     names = [h.text for h in headers]
     slope = names.index("slope per day")
     assert _column(driver, "drift", names.index("flagged"))[:2] == ["yes", "yes"]  # as written: flagged first

@@ -147,6 +147,8 @@ def test_one_chart_per_fleet_metric_row(metric, report, charts):
 
 def test_the_charts_follow_the_table_the_metrics_without_values_last(report):
     page = (report / "index.html").read_text()
+    ids = re.findall(r' id="([^"]+)"', page)
+    assert len(ids) == len(set(ids)), sorted({i for i in ids if ids.count(i) > 1})  # each id once in the page
     order = re.findall(r'<div class="chart" id="chart-(\w+)">', page)
     assert order == [m.name for m in M.FLEET_METRICS if m.name != NEVER_LOGGED] + [NEVER_LOGGED]
     # every flight's row is there (the charts' points lead to the same pages), folded away

@@ -220,14 +220,14 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
               + (f"<p>command: <code>{esc(' '.join(command))}</code></p>" if command else "")
               + '<p>beside this page: <a href="drift.json">drift.json</a>, figures/ (the charts as PNG), '
                 "flights/ (a page per flight), static/ (BokehJS)</p>")
-    html = page(title="logtool fleet dashboard", subtitle=subtitle, footer=footer, head=head, sections=[
-        ("fleet", "Fleet", section("fleet", "Fleet", [_fleet_table(d, vehicles, drifts)])),
-        ("trends", "Trends", section("trends", "Trends per metric", [charts_html])),
-        ("drift", "Drift", section("drift", "Drift flags", _drift_parts(drifts))),
-        ("failures", "Failures", section("failures", "Failures", [fail_html])),
-        ("flights", "Flights", section("flights", "Flights", [_flights_table(flights, d["models"],
-                                                                               d["releases"])])),
-    ])
+    parts = [("fleet", "Fleet", "Fleet", [_fleet_table(d, vehicles, drifts)]),
+             ("trends", "Trends", "Trends per metric", [charts_html]),
+             ("drift", "Drift", "Drift flags", _drift_parts(drifts)),
+             ("failures", "Failures", "Failures", [fail_html]),
+             ("flights", "Flights", "Flights", [_flights_table(flights, d["models"], d["releases"])])]
+    # "sec-": the tables inside have the plain names as their ids, and an id is the page's once
+    html = page(title="logtool fleet dashboard", subtitle=subtitle, footer=footer, head=head,
+                sections=[(f"sec-{i}", nav, section(f"sec-{i}", title, body)) for i, nav, title, body in parts])
     by_log: dict = {}
     for name in ("flights", "models", "releases", "events"):
         for r in _records(d[name]):
