@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ChannelError
+from . import oe as _oe
 from .residual_tests import independence, whiteness
 
 POSITION, VELOCITY, THRUST = "position", "velocity", "thrust"
@@ -167,7 +168,12 @@ def _regressors(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int):
 
 @dataclass
 class Arx:
-    """A least-squares ARX fit on deviations: orders, coefficients, their covariance, loss."""
+    """An ARX-structure fit on deviations: orders, coefficients, their covariance, loss.
+
+    ``criterion`` says which error ``loss`` (mean square) is of: ``one-step prediction`` (the
+    least-squares equation-error fit, :func:`fit_arx`, the scan) or ``free-run simulation`` (the
+    output-error refinement, :func:`refined`).
+    """
 
     na: int
     nb: int
@@ -176,6 +182,7 @@ class Arx:
     cov: np.ndarray
     loss: float
     n: int
+    criterion: str = "one-step prediction"
 
     @property
     def a(self) -> np.ndarray:
@@ -191,7 +198,8 @@ class Arx:
 
 
 def fit_arx(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int) -> Arx:
-    """Least squares with its covariance ``s^2 (Phi' Phi)^-1`` (``s^2`` the residual variance)."""
+    """One-step prediction (equation error): least squares with its covariance ``s^2 (Phi' Phi)^-1``
+    (``s^2`` the residual variance)."""
     phi, target, _ = _regressors(u, y, na, nb, nk)
     theta, *_ = np.linalg.lstsq(phi, target, rcond=None)
     e = target - phi @ theta
@@ -268,18 +276,7 @@ def simulate(a, b, nk: int, u: np.ndarray, y_init: np.ndarray) -> np.ndarray:
     return y
 
 
-def _simulate_fast(a, b, nk: int, u: np.ndarray, y_init: np.ndarray) -> np.ndarray:
-    """:func:`simulate` by ``scipy.signal.lfilter`` with its initial state from the measured samples."""
-    from scipy.signal import lfilter, lfiltic
-
-    m = y_init.size
-    bp = np.concatenate((np.zeros(nk), b))
-    ap = np.concatenate(([1.0], a))
-    zi = lfiltic(bp, ap, y_init[::-1], np.concatenate((u[:m][::-1], np.zeros(bp.size)))[: bp.size])
-    out = np.empty(u.size)
-    out[:m] = y_init
-    out[m:] = lfilter(bp, ap, u[m:], zi=zi)[0]
-    return out
+_simulate_fast = _oe.simulate_free  # free-run simulation from the measured first samples
 
 
 def fit_pct(y: np.ndarray, yhat: np.ndarray) -> float:
@@ -337,11 +334,13 @@ def _delta_ci(fun, theta: np.ndarray, cov: np.ndarray) -> tuple:
 
 # ---------------------------------------------------------------------- baselines, frequency
 def static_gain(u: np.ndarray, y: np.ndarray, nk: int = 0) -> tuple[float, float]:
-    """``y(t) = g u(t - nk) + c`` by least squares: ``(g, c)``."""
+    """``y(t) = g u(t - nk) + c`` by least squares: ``(g, c)`` (the normal equations' closed form,
+    ``g = cov(u, y) / var(u)``, ``c = mean y - g mean u``; ``g = 0`` for a constant ``u``)."""
     uu, yy = u[: u.size - nk], y[nk:]
-    A = np.column_stack((uu, np.ones(uu.size)))
-    (g, c), *_ = np.linalg.lstsq(A, yy, rcond=None)
-    return float(g), float(c)
+    du = uu - np.mean(uu)
+    den = float(du @ du)
+    g = float(du @ (yy - np.mean(yy))) / den if den > 0 else 0.0
+    return g, float(np.mean(yy) - g * np.mean(uu))
 
 
 def delay_baseline(u: np.ndarray, y: np.ndarray, ts: float) -> tuple[int, float, float]:
@@ -365,14 +364,11 @@ def coherent_band(u: np.ndarray, y: np.ndarray, ts: float):
     """Welch coherence and ETFE: ``(band [f_lo, f_hi] or None, f, coherence, etfe)``.
 
     The band is the widest run of frequency bins above f = 0 where the
-    coherence exceeds :data:`COHERENCE_MIN`.
+    coherence exceeds :data:`COHERENCE_MIN`.  The spectra are
+    :func:`welch_spectra`'s (``scipy.signal.coherence`` and ``csd / welch``'s values).
     """
-    from scipy.signal import csd, welch
-
     nper = int(min(256, max(16, u.size // 8)))
-    f, puy = csd(u, y, fs=1.0 / ts, nperseg=nper)
-    _, puu = welch(u, fs=1.0 / ts, nperseg=nper)
-    _, pyy = welch(y, fs=1.0 / ts, nperseg=nper)
+    f, puu, pyy, puy = welch_spectra(u, y, nper, 1.0 / ts)
     den = puu * pyy
     c = np.where(den > 0, np.abs(puy) ** 2 / np.where(den > 0, den, 1.0), 0.0)  # scipy.signal.coherence
     etfe = puy / np.where(puu > 0, puu, np.nan)
@@ -387,6 +383,33 @@ def coherent_band(u: np.ndarray, y: np.ndarray, ts: float):
             start = None
     band = None if best is None else (float(f[best[0]]), float(f[best[1] - 1]))
     return band, f, c, etfe
+
+
+def welch_spectra(u: np.ndarray, y: np.ndarray, nper: int, fs: float):
+    """``(f, Puu, Pyy, Puy)``: the Welch spectra of ``scipy.signal.welch`` / ``csd`` (Hann window of
+    ``nper``, half overlap, each segment's mean removed, segments averaged, one-sided density), from one
+    FFT of all segments at once: ``scipy.signal``'s short-time FFT takes one FFT call per segment, 1.4 s
+    for the three spectra of the three loops of a one-hour flight where this takes 0.03 s."""
+    from numpy.lib.stride_tricks import sliding_window_view
+    from scipy.signal import get_window
+
+    step = nper - nper // 2
+    win = get_window("hann", nper)
+
+    def frames(x):
+        s = sliding_window_view(np.asarray(x, float), nper)[::step]
+        return np.fft.rfft((s - s.mean(axis=1, keepdims=True)) * win, axis=1)
+
+    U, Y = frames(u), frames(y)
+    scale = np.full(nper // 2 + 1, 2.0 / (fs * float(win @ win)))
+    scale[0] /= 2.0
+    if nper % 2 == 0:
+        scale[-1] /= 2.0
+    f = np.fft.rfftfreq(nper, 1.0 / fs)
+    puu = scale * np.mean(np.abs(U) ** 2, axis=0)
+    pyy = scale * np.mean(np.abs(Y) ** 2, axis=0)
+    puy = scale * np.mean(np.conj(U) * Y, axis=0)
+    return f, puu, pyy, puy
 
 
 def model_response(a, b, nk: int, f: np.ndarray, ts: float) -> np.ndarray:
@@ -428,7 +451,29 @@ def _split(d: LoopData, val: LoopData | None):
 
 
 def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
-    """Identify one loop (module docstring): the estimate, baselines, band, intervals and verdict."""
+    """Identify one loop (module docstring): the estimate, baselines, band, intervals and verdict.
+
+    On one BLAS thread (``threadpoolctl``): the products here are small (N x 20 at most), and
+    OpenBLAS's threads on a loaded machine cost more than they give (a dot product of 30k samples
+    60 times slower on a busy 2-core machine).
+    """
+    with _blas_controller().limit(limits=1, user_api="blas"):
+        return _identify_loop(d, val)
+
+
+_CONTROLLER = []
+
+
+def _blas_controller():
+    """The process's ``threadpoolctl.ThreadpoolController``, made once (finding the libraries takes 50 ms)."""
+    if not _CONTROLLER:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0]
+
+
+def _identify_loop(d: LoopData, val: LoopData | None) -> LoopResult:
     (ue, ye), (uv, yv), where = _split(d, val)
     unit = UNITS[d.loop]
     dur = d.t[-1] - d.t[0]
@@ -439,40 +484,30 @@ def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
                        f"< {MIN_COMMAND_STD[d.loop]:g} {unit} over {dur:.0f} s airborne; remedy: fly steps of "
                        f"the command (in AltHold, climb and descend by 1-2 m every 10 s) for at least 60 s")
     u0, y0 = float(np.mean(ue)), float(np.mean(ye))
-    best, (k_lo, k_hi) = select(ue - u0, ye - y0, d.ts)
-    best, refit = whitened(best, ue - u0, ye - y0)
-    vals = _scores(d, best, (ue, ye), (uv, yv), u0, y0)
-    vals.update({"delay_ci95_s": [k_lo * d.ts, k_hi * d.ts], "validation_on": where,
+    arx, (k_lo, k_hi) = select(ue - u0, ye - y0, d.ts)
+    base = {"static": static_gain(ue, ye), "delay": delay_baseline(ue, ye, d.ts)}
+    best, fit = refined(arx, ue - u0, ye - y0, base)
+    vals = _scores(d, (arx, best, fit), (ue, ye), (uv, yv), u0, y0, base)
+    vals.update({"delay_ci95_s": [min(k_lo, best.nk) * d.ts, max(k_hi, best.nk) * d.ts], "validation_on": where,
                  "command_std": cstd, "airborne_s": float(dur)})
     # the flight's own data (a validation flight is not joined to it: a step at the seam is no excitation)
     band, f, coh, etfe = coherent_band(d.u - u0, d.y - y0, d.ts)
     vals["coherent_band_hz"] = None if band is None else list(band)
     vals.update(_band_errors(best, f, coh, etfe, d.ts))
     verdict, reasons = loop_verdict(d.loop, vals, unit)
-    return LoopResult(d.loop, d.input, d.output, d.ts, verdict, reasons + ([refit] if refit else []), vals)
+    return LoopResult(d.loop, d.input, d.output, d.ts, verdict, reasons, vals)
 
 
-def _white_on(f: Arx, u: np.ndarray, y: np.ndarray) -> bool:
-    phi, target, _ = _regressors(u, y, f.na, f.nb, f.nk)
-    return whiteness(target - phi @ f.theta, LAGS).passed
-
-
-def whitened(best: Arx, u: np.ndarray, y: np.ndarray) -> tuple[Arx, str | None]:
-    """``best``, or when its one-step residuals on the estimation data are not white the first ARX of
-    :data:`WHITENING_ORDERS` (same delay) whose are, with the note saying so (a high-order ARX takes
-    in the noise's colour, which biases a low-order least-squares estimate: Ljung, *System
-    Identification*, sec. 10.4); ``best`` with a note when none whitens them."""
-    if _white_on(best, u, y):
-        return best, None
-    for na, nb in WHITENING_ORDERS:
-        f = fit_arx(u, y, na, nb, best.nk)
-        poles = np.roots(np.concatenate(([1.0], f.a)))
-        ringing = np.any((np.abs(poles.imag) < 1e-9) & (poles.real < -0.5))  # loop_verdict rejects these
-        if np.all(np.abs(poles) < 1) and not ringing and _white_on(f, u, y):
-            return f, (f"refit as ARX({na},{nb},{best.nk}): the residuals of ARX({best.na},{best.nb},{best.nk}) "
-                       "were not white on the estimation data")
-    return best, (f"no ARX up to order {WHITENING_ORDERS[-1][0]} whitens the residuals on the estimation data: "
-                  "the disturbance is not of equation-error form")
+def refined(arx: Arx, u: np.ndarray, y: np.ndarray, base: dict) -> tuple[Arx, _oe.OeFit]:
+    """The free-run (output-error) refinement of the scan's one-step estimate ``arx`` on the
+    estimation deviations ``(u, y)`` (:func:`logtool.sysid.oe.refine`), started from ``arx``, the
+    static gain and the pure delay of ``base`` (both in the family: never worse than the static
+    model on the estimation data), as an :class:`Arx` of criterion ``free-run simulation`` with the
+    prediction-error covariance, and the :class:`~logtool.sysid.oe.OeFit`."""
+    g = base["static"][0]
+    dd, gd, _ = base["delay"]
+    fit = _oe.refine(arx.na, arx.nb, _oe.starts(arx.na, arx.nb, arx.nk, arx.theta, g, (dd, gd)), u, y)
+    return Arx(fit.na, fit.nb, fit.nk, fit.theta, fit.cov, fit.loss, u.size - fit.skip, "free-run simulation"), fit
 
 
 def _band_errors(best: Arx, f, coh, etfe, ts) -> dict:
@@ -485,32 +520,57 @@ def _band_errors(best: Arx, f, coh, etfe, ts) -> dict:
             "band_phase_error_deg": float(np.max(np.abs(np.degrees(np.angle(ratio)))))}
 
 
-def _scores(d: LoopData, best: Arx, est, val, u0: float, y0: float) -> dict:
-    """Fits of the model and both baselines on validation, residual tests, intervals: the loop's numbers."""
+def _fits(best: Arx, u: np.ndarray, y: np.ndarray, u0: float, y0: float, base: dict, skip: int) -> dict:
+    """Free-run fits on ``(u, y)`` from ``skip``: the model's (from the first ``max_lag`` measured samples)
+    and both baselines', the errors' norms, the free-run output error and the simulated output."""
+    m = _oe.max_lag(best.na, best.nb, best.nk)
+    (gs, cs), (dd, gd, cd) = base["static"], base["delay"]
+    ysim = _simulate_fast(best.a, best.b, best.nk, u - u0, y[:m] - y0) + y0
+    ystat, ydel = gs * u + cs, gd * shifted(u, dd) + cd
+    out = {"fit": fit_pct(y[skip:], ysim[skip:]), "fit_s": fit_pct(y[skip:], ystat[skip:]),
+           "fit_d": fit_pct(y[skip:], ydel[skip:])}
+    for key, yh in (("err", ysim), ("e_s", ystat), ("e_d", ydel)):
+        out[key] = float(np.linalg.norm(y[skip:] - yh[skip:]))
+    out["v"] = (y - ysim)[skip:]
+    return out
+
+
+def _residual_tests(best: Arx, d: np.ndarray, v: np.ndarray, u: np.ndarray, skip: int) -> dict:
+    """MATLAB ``resid`` on the whole model ``y = G u + e / D``: its one-step prediction errors, the
+    innovations ``e = D (y - G u)`` of the free-run output error ``v`` (from ``skip``), white, and
+    uncorrelated with the input ``u(t - nk)`` (deviations) at lags 0..:data:`LAGS`."""
+    e = _oe.innovations(d, v)
+    lead = skip + d.size - best.nk  # >= 0: skip >= nk + nb - 1
+    ul = u[lead: lead + e.size]
+    white, indep = whiteness(e, LAGS), independence(ul, e, LAGS)
+    return {"whiteness_max_abs": white.max_abs, "whiteness_bound": white.bound, "whiteness_pass": white.passed,
+            "ljung_box_p": white.p_value, "cross_correlation_max_abs": indep.max_abs,
+            "cross_correlation_pass": indep.passed}
+
+
+def _scores(d: LoopData, models: tuple, est, val, u0: float, y0: float, base: dict) -> dict:
+    """Fits of the model and both baselines on validation (and estimation), residual tests, intervals:
+    the loop's numbers, with every offset and both data sets the fits are rebuilt from.  ``models``:
+    the scan's one-step ARX, the refined :class:`Arx` and its :class:`~logtool.sysid.oe.OeFit`."""
+    arx, best, oefit = models
     (ue, ye), (uv, yv) = est, val
     ts = d.ts
-    m = max(best.na, best.nk + best.nb - 1, 1)
-    dd, gd, cd = delay_baseline(ue, ye, ts)
-    gs, cs = static_gain(ue, ye)
-    skip = max(m, dd)
-    ysim = _simulate_fast(best.a, best.b, best.nk, uv - u0, yv[:m] - y0) + y0
-    fit = fit_pct(yv[skip:], ysim[skip:])
-    fit_s = fit_pct(yv[skip:], gs * uv[skip:] + cs)
-    fit_d = fit_pct(yv[skip:], gd * shifted(uv, dd)[skip:] + cd)
-    err = float(np.linalg.norm(yv[skip:] - ysim[skip:]))
-    e_s = float(np.linalg.norm(yv[skip:] - gs * uv[skip:] - cs))
-    e_d = float(np.linalg.norm(yv[skip:] - gd * shifted(uv, dd)[skip:] - cd))
-    phi, target, _ = _regressors(uv - u0, yv - y0, best.na, best.nb, best.nk)
-    e1 = target - phi @ best.theta
-    white, indep = whiteness(e1, LAGS), independence(phi[:, best.na], e1, LAGS) if best.nb else None
+    (gs, cs), (dd, gd, cd) = base["static"], base["delay"]
+    skip = max(_oe.max_lag(best.na, best.nb, best.nk), dd)
+    fv = _fits(best, uv, yv, u0, y0, base, skip)
+    fe = _fits(best, ue, ye, u0, y0, base, max(skip, oefit.skip))
     poles = np.roots(np.concatenate(([1.0], best.a)))
     sd = np.sqrt(np.maximum(np.diag(best.cov), 0.0))
     gain, t = dc_gain(best.a, best.b), t63(best.a, best.b, best.nk, ts)
     ci = intervals(best, ts)
     ci_g, ci_t = ci["dc_gain_ci95"], ci["t63_ci95_s"]
     track = yv[skip:] - shifted(uv, dd)[skip:] if d.loop != THRUST else yv[skip:] - (gd * shifted(uv, dd) + cd)[skip:]
+    e_s, e_d, err = fv["e_s"], fv["e_d"], fv["err"]
     return {
         "na": best.na, "nb": best.nb, "nk": best.nk, "a": best.a.tolist(), "b": best.b.tolist(),
+        "criterion": best.criterion, "refined_from": oefit.start, "refinement_nfev": oefit.nfev,
+        "one_step_nk": arx.nk, "one_step_a": arx.a.tolist(), "one_step_b": arx.b.tolist(),
+        "noise_d": oefit.d.tolist(),
         "coefficient_ci95": [[float(x - 1.96 * s), float(x + 1.96 * s)] for x, s in zip(best.theta, sd)],
         "u_offset": u0, "y_offset": y0, "hover_thrust": d.hover,
         "poles": [[float(p.real), float(p.imag)] for p in poles],
@@ -518,15 +578,16 @@ def _scores(d: LoopData, best: Arx, est, val, u0: float, y0: float) -> dict:
         "dc_gain": gain, "dc_gain_ci95": None if ci_g is None else list(ci_g),
         "t63_s": t, "t63_ci95_s": None if ci_t is None else list(ci_t),
         "delay_s": best.nk * ts,
-        "fit_validation_pct": fit, "fit_static_baseline_pct": fit_s, "fit_delay_baseline_pct": fit_d,
+        "fit_validation_pct": fv["fit"], "fit_static_baseline_pct": fv["fit_s"], "fit_delay_baseline_pct": fv["fit_d"],
+        "fit_estimation_pct": fe["fit"], "fit_static_estimation_pct": fe["fit_s"],
+        "fit_delay_estimation_pct": fe["fit_d"],
         "margin_static": 1 - err / e_s if e_s > 0 else None, "margin_delay": 1 - err / e_d if e_d > 0 else None,
         "static_gain": gs, "static_offset": cs, "delay_baseline_nk": dd, "delay_baseline_gain": gd,
         "delay_baseline_offset": cd,
         "tracking_error_rms": float(np.sqrt(np.mean(track ** 2))), "lag_bound_s": (dd + 1) * ts,
-        "whiteness_max_abs": white.max_abs, "whiteness_bound": white.bound, "whiteness_pass": white.passed,
-        "ljung_box_p": white.p_value, "cross_correlation_max_abs": indep.max_abs,
-        "cross_correlation_pass": indep.passed,
+        **_residual_tests(best, oefit.d, fv["v"], uv - u0, skip),
         "validation_skip": skip, "validation_u": uv.tolist(), "validation_y": yv.tolist(),
+        "estimation_skip": max(skip, oefit.skip), "estimation_u": ue.tolist(), "estimation_y": ye.tolist(),
     }
 
 
