@@ -37,10 +37,11 @@ def _fit(y, yhat) -> float:
     return 100.0 * (1.0 - np.linalg.norm(y - yhat) / np.linalg.norm(y - np.mean(y)))
 
 
-def _rebuild(lp: dict) -> dict:
-    """The loop's fits from its section alone, numpy only: free-run ARX, static, pure delay."""
-    u, y = np.array(lp["validation_u"]), np.array(lp["validation_y"])
-    a, b, nk, skip = lp["a"], lp["b"], lp["nk"], lp["validation_skip"]
+def _rebuild(lp: dict, data: str = "validation") -> dict:
+    """The loop's fits on ``data`` (``validation`` or ``estimation``) from its section alone, numpy only:
+    the free-run model (the refined one: ``a``, ``b``, ``nk``), static, pure delay."""
+    u, y = np.array(lp[f"{data}_u"]), np.array(lp[f"{data}_y"])
+    a, b, nk, skip = lp["a"], lp["b"], lp["nk"], lp[f"{data}_skip"]
     du, m = u - lp["u_offset"], max(len(a), nk + len(b) - 1, 1)
     ys = np.zeros(u.size)
     ys[:m] = y[:m] - lp["y_offset"]
@@ -50,10 +51,11 @@ def _rebuild(lp: dict) -> dict:
     ys += lp["y_offset"]
     d = lp["delay_baseline_nk"]
     ud = np.concatenate((np.full(d, u[0]), u[: u.size - d])) if d else u
-    return {"fit_validation_pct": _fit(y[skip:], ys[skip:]),
-            "fit_static_baseline_pct": _fit(y[skip:], lp["static_gain"] * u[skip:] + lp["static_offset"]),
-            "fit_delay_baseline_pct": _fit(y[skip:], lp["delay_baseline_gain"] * ud[skip:]
-                                           + lp["delay_baseline_offset"])}
+    keys = {"validation": ("fit_validation_pct", "fit_static_baseline_pct", "fit_delay_baseline_pct"),
+            "estimation": ("fit_estimation_pct", "fit_static_estimation_pct", "fit_delay_estimation_pct")}[data]
+    return dict(zip(keys, (_fit(y[skip:], ys[skip:]),
+                           _fit(y[skip:], lp["static_gain"] * u[skip:] + lp["static_offset"]),
+                           _fit(y[skip:], lp["delay_baseline_gain"] * ud[skip:] + lp["delay_baseline_offset"]))))
 
 
 @pytest.mark.parametrize("log", SAMPLES[:1], ids=lambda p: p.stem)
@@ -78,9 +80,13 @@ def test_every_fit_rebuilds_from_the_file(log, tmp_path):
         if lp["a"] is None:
             assert lp["verdict"] == "refused" and lp["verdict_reasons"]
             continue
-        for key, v in _rebuild(lp).items():
+        for key, v in {**_rebuild(lp), **_rebuild(lp, "estimation")}.items():
             assert v == pytest.approx(lp[key], abs=0.01), (lp["loop"], key)
             checked += 1
+        # the output-error refinement starts from (and falls back to) the static model: never worse on the
+        # estimation data
+        assert lp["criterion"] == "free-run simulation"
+        assert lp["fit_estimation_pct"] >= lp["fit_static_estimation_pct"] - 1e-9, (lp["loop"], lp["refined_from"])
         # the rules no accepted model breaks
         if lp["verdict"] == "accepted":
             assert lp["dc_gain"] > 0 and lp["margin_static"] > 0 and lp["margin_delay"] > 0

@@ -514,7 +514,8 @@ class LoopSection(Section):
     measured samples of ``validation_y`` to give ``fit_validation_pct``; the static
     ``y = static_gain u + static_offset`` and pure-delay ``y = delay_baseline_gain
     u(t - delay_baseline_nk) + delay_baseline_offset`` baselines are scored on the
-    same samples: every fit rebuilds from the file alone.
+    same samples; the ``*_estimation_pct`` fits the same way on ``estimation_u``,
+    ``estimation_y`` from ``estimation_skip``: every fit rebuilds from the file alone.
     """
 
     WRITE_NULLS: ClassVar[bool] = True
@@ -570,6 +571,23 @@ class LoopSection(Section):
     validation_skip: int | None = opt(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
     validation_u: tuple | None = opt(list_of(NUMBER))
     validation_y: tuple | None = opt(list_of(NUMBER))
+    # the output-error refinement (logtool.sysid.oe): ``a``, ``b``, ``nk`` above are the refined
+    # (free-run simulation) model; the scan's one-step (equation-error) estimate it started from, the
+    # start that won, the noise model ``D`` whose innovations the residual tests judge, and the
+    # estimation data with its fits (model, static and pure delay, from ``estimation_skip``)
+    criterion: str | None = opt(TEXT)
+    refined_from: str | None = opt(TEXT)
+    refinement_nfev: int | None = opt(INTEGER, check=bounded(0, 10_000))
+    one_step_nk: int | None = opt(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
+    one_step_a: tuple | None = opt(_NUMBERS_OR_NULL)
+    one_step_b: tuple | None = opt(_NUMBERS_OR_NULL)
+    noise_d: tuple | None = opt(_NUMBERS_OR_NULL)
+    fit_estimation_pct: float | None = opt(NUMBER_OR_NULL)
+    fit_static_estimation_pct: float | None = opt(NUMBER_OR_NULL)
+    fit_delay_estimation_pct: float | None = opt(NUMBER_OR_NULL)
+    estimation_skip: int | None = opt(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
+    estimation_u: tuple | None = opt(list_of(NUMBER))
+    estimation_y: tuple | None = opt(list_of(NUMBER))
 
 
 # ---------------------------------------------------------------------- the file

@@ -19,19 +19,55 @@ frequency), then interpolated, so nothing aliases.
 Estimation is on the first two thirds of the airborne stretch (or the
 whole of it when another flight validates), validation on the rest (or the
 other flight).  Deviations from the estimation means ``u0``, ``y0`` (stored:
-nothing is re-estimated on validation data).  The delay ``nk`` is scanned
-and the orders chosen from a small grid by Akaike's criterion on the
-estimation data (as MATLAB's ``selstruc`` / ``arxstruc``); 95 % intervals
-come from the least-squares covariance ``s^2 (Phi' Phi)^-1`` by the delta
+nothing is re-estimated on validation data).
+
+Two estimates, kept apart and labelled (``criterion``):
+
+1. **one-step prediction** (equation error, :func:`fit_arx`, :func:`select`):
+   the delay ``nk`` scanned over 0..:data:`MAX_DELAY_S` and the orders
+   chosen from the small grid :data:`ORDERS` (as MATLAB's ``selstruc`` /
+   ``arxstruc``), each candidate a least-squares ARX, the winner the one of
+   least Akaike criterion of its *free-run* error on the estimation data
+   (:func:`sim_aic`);
+2. **free-run simulation** (output error, :func:`refined`,
+   :mod:`logtool.sysid.oe`): that structure refined to minimise the
+   simulation error on the estimation data, from the one-step estimate, the
+   static gain and the pure delay (both baselines are models of the family),
+   so that the model reported, written (``a``, ``b``, ``nk``) and replayed is
+   never worse than the static model on the estimation data
+   (``fit_estimation_pct >= fit_static_estimation_pct``); the one-step
+   estimate is kept in ``one_step_*``.
+
+The disturbance is coloured (the sample flights: barometer noise through
+the estimator's second-order low-pass, its 30-s drift and the gusts; the
+real ones: the EKF's fused estimate), which is why the one-step ARX's
+residuals failed the whiteness test at every order of the grid: it is
+not of equation-error form.  Rather than raise the ARX order until the
+residuals whiten (an ARX(8,8) or (10,10) that takes in the noise's colour
+and whose poles mean nothing), the model gets a noise model of its own, the
+Box-Jenkins form ``y = G u + e / D`` with ``C = 1``: ``G`` the refined model,
+``1 / D`` the autoregression of its output error (order by AIC up to
+:data:`logtool.sysid.oe.NOISE_ORDER_MAX`, ``noise_d`` in the file).  The
+residual tests judge its one-step prediction errors, the innovations
+``e = D (y - G u)`` on the validation data (MATLAB's ``resid`` on a
+Box-Jenkins model): whiteness the noise model, the input cross-correlation
+``G``.  The band is MATLAB's rule, any lag from 1 to :data:`LAGS` outside,
+with the band simultaneous over the lags tested (Sidak, 99 % joint:
+``+-3.54 / sqrt(N)`` for 25 lags, :mod:`logtool.sysid.residual_tests`), so
+that white residuals pass 99 % of the time.
+
+95 % intervals come from the refined model's prediction-error covariance
+(the Jacobian prewhitened by ``D``, :mod:`logtool.sysid.oe`) by the delta
 method (DC gain, t63, numerically differentiated) and, for the delay, from
-the likelihood ratio over the scan (every ``nk`` with
-``N ln(V_nk / V_best) < 3.84``).  Two baselines fitted on the same
-estimation data: the static gain ``y = g u + c`` and the pure delay
-``y = g u(t - d) + c`` (``d`` scanned); the margin is the fraction of the
-baseline's validation error the model removes.  The coherence (Welch,
-``scipy.signal.coherence``) gives the band where it exceeds 0.6; the model's
-gain and phase are compared with the empirical transfer function
-(``csd / welch``) inside it.  The verdict is :func:`loop_verdict`.
+the likelihood ratio over the one-step scan (every ``nk`` with
+``N ln(V_nk / V_best) < 3.84``, widened to the refined model's ``nk`` when
+its start moved it).  Two baselines fitted on the same estimation data: the
+static gain ``y = g u + c`` and the pure delay ``y = g u(t - d) + c`` (``d``
+scanned); the margin is the fraction of the baseline's validation error the
+model removes.  The coherence (Welch, :func:`welch_spectra`) gives the band
+where it exceeds 0.6; the model's gain and phase are compared with the
+empirical transfer function (``csd / welch``) inside it.  The verdict is
+:func:`loop_verdict`.
 """
 
 from __future__ import annotations
@@ -63,8 +99,6 @@ MARGIN_MIN = 0.2  #: fraction of a baseline's validation error a model must remo
 TRACKS_FIT_PCT = 90.0  #: a baseline fitting this well, not beaten by MARGIN_MIN: the output tracks
 FIT_MIN_PCT = 50.0  #: validation fit below this: caution
 ORDERS = ((1, 1), (2, 1), (2, 2), (3, 2))  #: the (na, nb) grid
-#: the orders tried, in turn, when the chosen model's residuals are not white (:func:`whitened`)
-WHITENING_ORDERS = ((4, 4), (6, 6), (8, 8), (10, 10))
 SIM_CANDIDATES = 3  #: delays per order whose free-run criterion is computed (those of least one-step loss)
 MAX_DELAY_S = 0.6  #: the delay scan's reach
 LAGS = 25  #: residual test lags
@@ -233,9 +267,11 @@ class _Gram:
 
 
 def sim_aic(f: Arx, u: np.ndarray, y: np.ndarray) -> float:
-    """Akaike's criterion of ``f``'s free-run simulation error on ``(u, y)`` (inf when unstable):
-    ``N ln V_sim + 2 d``, the estimation data's own test of the model the replay uses."""
-    if np.any(np.abs(np.roots(np.concatenate(([1.0], f.a)))) >= 1):
+    """Akaike's criterion of ``f``'s free-run simulation error on ``(u, y)``: ``N ln V_sim + 2 d``, the
+    estimation data's own test of the model the replay uses; inf when the output-error refinement would
+    not admit ``f`` as its start (:func:`logtool.sysid.oe.admissible`: unstable, a mode too slow for
+    the data, or a real pole below -0.5, which the verdict rejects)."""
+    if not _oe.admissible(f.a, _oe.max_modulus(u.size)):
         return math.inf
     m = max(f.na, f.nk + f.nb - 1, 1)
     e = y[m:] - _simulate_fast(f.a, f.b, f.nk, u, y[:m])[m:]

@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 NOISE_ORDER_MAX = 12  #: highest order of the disturbance model ``1 / D``
-MAX_NFEV = 10  #: free-run simulations of one refinement (each start): few, the starts are good
+MAX_NFEV = 25  #: free-run simulations of one refinement (each start): few, the starts are good
 #: a trial model is inadmissible with a pole of modulus above this or a real pole below :data:`RINGING_POLE`
 MAX_POLE_MODULUS = 0.999
 #: nor with a mode slower than the estimation data's length over this (in samples: modulus above
