@@ -39,23 +39,27 @@ def _fit(y, yhat) -> float:
 
 def _rebuild(lp: dict, data: str = "validation") -> dict:
     """The loop's fits on ``data`` (``validation`` or ``estimation``) from its section alone, numpy only:
-    the free-run model (the refined one: ``a``, ``b``, ``nk``), static, pure delay."""
-    u, y = np.array(lp[f"{data}_u"]), np.array(lp[f"{data}_y"])
-    a, b, nk, skip = lp["a"], lp["b"], lp["nk"], lp[f"{data}_skip"]
-    du, m = u - lp["u_offset"], max(len(a), nk + len(b) - 1, 1)
-    ys = np.zeros(u.size)
-    ys[:m] = y[:m] - lp["y_offset"]
-    for t in range(m, u.size):
-        ys[t] = -sum(a[i] * ys[t - 1 - i] for i in range(len(a))) + sum(
-            b[j] * (du[t - nk - j] if t - nk - j >= 0 else 0.0) for j in range(len(b)))
-    ys += lp["y_offset"]
-    d = lp["delay_baseline_nk"]
-    ud = np.concatenate((np.full(d, u[0]), u[: u.size - d])) if d else u
+    the free-run model (the refined one: ``a``, ``b``, ``nk``), static, pure delay; the estimation data
+    cut into its segments (``estimation_lengths``), each simulated from its own first samples."""
+    u_all, y_all = np.array(lp[f"{data}_u"]), np.array(lp[f"{data}_y"])
+    lengths = lp["estimation_lengths"] if data == "estimation" else [u_all.size]
+    a, b, nk, skip, d = lp["a"], lp["b"], lp["nk"], lp[f"{data}_skip"], lp["delay_baseline_nk"]
+    m = max(len(a), nk + len(b) - 1, 1)
+    cols = []
+    for u, y in zip(np.split(u_all, np.cumsum(lengths)[:-1]), np.split(y_all, np.cumsum(lengths)[:-1])):
+        du = u - lp["u_offset"]
+        ys = np.zeros(u.size)
+        ys[:m] = y[:m] - lp["y_offset"]
+        for t in range(m, u.size):
+            ys[t] = -sum(a[i] * ys[t - 1 - i] for i in range(len(a))) + sum(
+                b[j] * (du[t - nk - j] if t - nk - j >= 0 else 0.0) for j in range(len(b)))
+        ud = np.concatenate((np.full(d, u[0]), u[: u.size - d])) if d else u
+        cols.append([x[skip:] for x in (y, ys + lp["y_offset"], lp["static_gain"] * u + lp["static_offset"],
+                                        lp["delay_baseline_gain"] * ud + lp["delay_baseline_offset"])])
+    y, ys, yst, yd = (np.concatenate([c[i] for c in cols]) for i in range(4))
     keys = {"validation": ("fit_validation_pct", "fit_static_baseline_pct", "fit_delay_baseline_pct"),
             "estimation": ("fit_estimation_pct", "fit_static_estimation_pct", "fit_delay_estimation_pct")}[data]
-    return dict(zip(keys, (_fit(y[skip:], ys[skip:]),
-                           _fit(y[skip:], lp["static_gain"] * u[skip:] + lp["static_offset"]),
-                           _fit(y[skip:], lp["delay_baseline_gain"] * ud[skip:] + lp["delay_baseline_offset"]))))
+    return dict(zip(keys, (_fit(y, ys), _fit(y, yst), _fit(y, yd))))
 
 
 @pytest.mark.parametrize("log", SAMPLES[:1], ids=lambda p: p.stem)

@@ -515,7 +515,8 @@ class LoopSection(Section):
     ``y = static_gain u + static_offset`` and pure-delay ``y = delay_baseline_gain
     u(t - delay_baseline_nk) + delay_baseline_offset`` baselines are scored on the
     same samples; the ``*_estimation_pct`` fits the same way on ``estimation_u``,
-    ``estimation_y`` from ``estimation_skip``: every fit rebuilds from the file alone.
+    ``estimation_y`` cut into segments of ``estimation_lengths``, each from its own
+    ``estimation_skip``: every fit rebuilds from the file alone.
     """
 
     WRITE_NULLS: ClassVar[bool] = True
@@ -588,6 +589,10 @@ class LoopSection(Section):
     estimation_skip: int | None = opt(INTEGER, check=bounded(0, MAX_DELAY_SAMPLES))
     estimation_u: tuple | None = opt(list_of(NUMBER))
     estimation_y: tuple | None = opt(list_of(NUMBER))
+    # the estimation data is the concatenation of segments of these lengths (the runs between load
+    # releases' transients), each simulated from its own first samples and scored from its own
+    # ``estimation_skip``
+    estimation_lengths: tuple | None = opt(list_of(INTEGER))
 
 
 # ---------------------------------------------------------------------- the file

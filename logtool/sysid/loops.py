@@ -17,8 +17,11 @@ both are measured); the faster one is low-passed first, zero phase
 frequency), then interpolated, so nothing aliases.
 
 Estimation is on the first two thirds of the airborne stretch (or the
-whole of it when another flight validates), validation on the rest (or the
-other flight).  Deviations from the estimation means ``u0``, ``y0`` (stored:
+whole of it when another flight validates), less each load release's
+transient (1 s before to 10 s after, as :mod:`logtool.sysid.data`: a step of
+the disturbance no command explains), the runs between them separate
+segments each simulated from its own first samples; validation on the rest
+(or the other flight).  Deviations from the estimation means ``u0``, ``y0`` (stored:
 nothing is re-estimated on validation data).
 
 Two estimates, kept apart and labelled (``criterion``):
@@ -102,6 +105,7 @@ ORDERS = ((1, 1), (2, 1), (2, 2), (3, 2))  #: the (na, nb) grid
 SIM_CANDIDATES = 3  #: delays per order whose free-run criterion is computed (those of least one-step loss)
 MAX_DELAY_S = 0.6  #: the delay scan's reach
 LAGS = 25  #: residual test lags
+MIN_SEGMENT = 100  #: shortest run of estimation data between cuts that is used (samples)
 LR_95 = 3.841458820694124  #: chi-square(1) 95 % quantile (delay interval)
 
 
@@ -244,16 +248,23 @@ def fit_arx(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int) -> Arx:
 
 
 class _Gram:
-    """The normal equations of every ARX of the scan from one regressor matrix (all lags, one start):
-    each candidate is a sub-block, solved in O(d^3) instead of a least-squares problem of N rows."""
+    """The normal equations of every ARX of the scan from one regressor matrix per segment (all lags, one
+    start), summed over the segments (:func:`logtool.sysid.oe.segments`): each candidate is a sub-block,
+    solved in O(d^3) instead of a least-squares problem of N rows."""
 
-    def __init__(self, u: np.ndarray, y: np.ndarray, na_max: int, lag_u_max: int) -> None:
+    def __init__(self, segs: list, na_max: int, lag_u_max: int) -> None:
         m = max(na_max, lag_u_max, 1)
-        n = y.size
-        cols = [-y[m - i: n - i] for i in range(1, na_max + 1)] + [u[m - j: n - j] for j in range(lag_u_max + 1)]
-        z = np.column_stack(cols)
-        t = y[m:]
-        self.na_max, self.R, self.r, self.tt, self.n = na_max, z.T @ z, z.T @ t, float(t @ t), t.size
+        d = na_max + lag_u_max + 1
+        self.na_max, self.R, self.r, self.tt, self.n = na_max, np.zeros((d, d)), np.zeros(d), 0.0, 0
+        for u, y in segs:
+            n = y.size
+            if n <= m:
+                continue
+            z = np.column_stack([-y[m - i: n - i] for i in range(1, na_max + 1)]
+                                + [u[m - j: n - j] for j in range(lag_u_max + 1)])
+            t = y[m:]
+            self.R, self.r = self.R + z.T @ z, self.r + z.T @ t
+            self.tt, self.n = self.tt + float(t @ t), self.n + t.size
 
     def fit(self, na: int, nb: int, nk: int) -> Arx:
         idx = list(range(na)) + [self.na_max + nk + j for j in range(nb)]
@@ -266,29 +277,31 @@ class _Gram:
         return Arx(na, nb, nk, theta, s2 * inv, loss, self.n)
 
 
-def sim_aic(f: Arx, u: np.ndarray, y: np.ndarray) -> float:
-    """Akaike's criterion of ``f``'s free-run simulation error on ``(u, y)``: ``N ln V_sim + 2 d``, the
+def sim_aic(f: Arx, u, y=None) -> float:
+    """Akaike's criterion of ``f``'s free-run simulation error on ``(u, y)`` (or the segments ``u``, each
+    simulated from its own first samples, :func:`logtool.sysid.oe.output_error`): ``N ln V_sim + 2 d``, the
     estimation data's own test of the model the replay uses; inf when the output-error refinement would
     not admit ``f`` as its start (:func:`logtool.sysid.oe.admissible`: unstable, a mode too slow for
     the data, or a real pole below -0.5, which the verdict rejects)."""
-    if not _oe.admissible(f.a, _oe.max_modulus(u.size)):
+    if not _oe.admissible(f.a, _oe.max_modulus(_oe.n_samples(u, y))):
         return math.inf
-    m = max(f.na, f.nk + f.nb - 1, 1)
-    e = y[m:] - _simulate_fast(f.a, f.b, f.nk, u, y[:m])[m:]
+    e = _oe.output_error(f.theta, f.na, f.nk, u, y)
     return e.size * math.log(max(float(e @ e) / e.size, 1e-300)) + 2 * f.theta.size
 
 
-def select(u: np.ndarray, y: np.ndarray, ts: float) -> tuple[Arx, tuple]:
+def select(u, y, ts: float) -> tuple[Arx, tuple]:
     """The (na, nb, nk) over :data:`ORDERS` and ``nk`` in 0..MAX_DELAY_S of smallest :func:`sim_aic`
-    on the estimation data (the one-step AIC when none is stable), and the delay's 95 %
-    likelihood-ratio interval in samples (one-step losses of that order's scan)."""
+    on the estimation data (``(u, y)``, or the list of segments ``u`` with ``y`` None; the one-step AIC
+    when none is admitted), and the delay's 95 % likelihood-ratio interval in samples (one-step losses
+    of that order's scan)."""
     kmax = max(1, min(int(round(MAX_DELAY_S / ts)), 15))
-    gram = _Gram(u, y, max(na for na, _ in ORDERS), kmax + max(nb for _, nb in ORDERS) - 1)
+    segs = _oe.segments(u, y)
+    gram = _Gram(segs, max(na for na, _ in ORDERS), kmax + max(nb for _, nb in ORDERS) - 1)
     fits = [gram.fit(na, nb, nk) for na, nb in ORDERS for nk in range(kmax + 1)]
     # the free-run criterion for the SIM_CANDIDATES delays of least one-step loss of each order
     short = [f for na, nb in ORDERS
              for f in sorted((g for g in fits if (g.na, g.nb) == (na, nb)), key=lambda g: g.loss)[:SIM_CANDIDATES]]
-    crit = [sim_aic(f, u, y) for f in short]
+    crit = [sim_aic(f, segs) for f in short]
     best = short[int(np.argmin(crit))] if np.isfinite(min(crit)) else min(fits, key=lambda f: f.aic)
     same = [f for f in fits if (f.na, f.nb) == (best.na, best.nb)]
     ok = [f.nk for f in same if f.n * math.log(f.loss / best.loss) < LR_95] if best.loss > 0 else [best.nk]
@@ -369,22 +382,31 @@ def _delta_ci(fun, theta: np.ndarray, cov: np.ndarray) -> tuple:
 
 
 # ---------------------------------------------------------------------- baselines, frequency
-def static_gain(u: np.ndarray, y: np.ndarray, nk: int = 0) -> tuple[float, float]:
-    """``y(t) = g u(t - nk) + c`` by least squares: ``(g, c)`` (the normal equations' closed form,
-    ``g = cov(u, y) / var(u)``, ``c = mean y - g mean u``; ``g = 0`` for a constant ``u``)."""
-    uu, yy = u[: u.size - nk], y[nk:]
+def _lagged(u, y, nk: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(u(t - nk), y(t))`` over ``(u, y)`` or within each of the segments ``u`` (``y`` None)."""
+    segs = [s for s in _oe.segments(u, y) if s[0].size > nk]
+    return (np.concatenate([uu[: uu.size - nk] for uu, _ in segs]), np.concatenate([yy[nk:] for _, yy in segs]))
+
+
+def static_gain(u, y, nk: int = 0) -> tuple[float, float]:
+    """``y(t) = g u(t - nk) + c`` by least squares over ``(u, y)`` or the segments ``u`` (``y`` None):
+    ``(g, c)`` (the normal equations' closed form, ``g = cov(u, y) / var(u)``, ``c = mean y - g mean u``;
+    ``g = 0`` for a constant ``u``)."""
+    uu, yy = _lagged(u, y, nk)
     du = uu - np.mean(uu)
     den = float(du @ du)
     g = float(du @ (yy - np.mean(yy))) / den if den > 0 else 0.0
     return g, float(np.mean(yy) - g * np.mean(uu))
 
 
-def delay_baseline(u: np.ndarray, y: np.ndarray, ts: float) -> tuple[int, float, float]:
-    """The pure delay ``y = g u(t - d) + c`` of least error over ``d`` in 0..MAX_DELAY_S: ``(d, g, c)``."""
+def delay_baseline(u, y, ts: float) -> tuple[int, float, float]:
+    """The pure delay ``y = g u(t - d) + c`` of least error over ``d`` in 0..MAX_DELAY_S (over ``(u, y)`` or
+    the segments ``u``, ``y`` None): ``(d, g, c)``."""
     best = None
     for d in range(0, max(1, int(round(MAX_DELAY_S / ts))) + 1):
         g, c = static_gain(u, y, d)
-        e = y[d:] - g * u[: u.size - d] - c
+        uu, yy = _lagged(u, y, d)
+        e = yy - g * uu - c
         v = float(e @ e) / e.size
         if best is None or v < best[0]:
             best = (v, d, g, c)
@@ -479,38 +501,63 @@ def refused(loop: str, inp: str, out: str, ts, reason: str) -> LoopResult:
     return LoopResult(loop, inp, out, ts, "refused", [reason])
 
 
-def _split(d: LoopData, val: LoopData | None):
+def _split(d: LoopData, val: LoopData | None, cuts=()):
+    """``(estimation segments, (u, y) of validation, where)``: the estimation data (the first two thirds,
+    or the whole flight when ``val`` validates) less the intervals ``cuts`` (s), as the list of its runs
+    of at least :data:`MIN_SEGMENT` samples (the whole of it when no run is that long)."""
     if val is not None:
-        return (d.u, d.y), (val.u, val.y), "the other flight"
-    k = int(d.t.size * 2 / 3)
-    return (d.u[:k], d.y[:k]), (d.u[k:], d.y[k:]), "last third"
+        k, v, where = d.t.size, (val.u, val.y), "the other flight"
+    else:
+        k = int(d.t.size * 2 / 3)
+        v, where = (d.u[k:], d.y[k:]), "last third"
+    keep = np.ones(k, bool)
+    for a, b in cuts:
+        keep &= ~((d.t[:k] >= a) & (d.t[:k] <= b))
+    idx = np.flatnonzero(keep)
+    runs = [r for r in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if r.size >= MIN_SEGMENT]
+    if not runs:
+        runs = [np.arange(k)]
+    return [(d.u[r], d.y[r]) for r in runs], v, where
 
 
-def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
+def identify_loop(d: LoopData, val: LoopData | None = None, cuts=()) -> LoopResult:
     """Identify one loop (module docstring): the estimate, baselines, band, intervals and verdict.
+
+    ``cuts``: intervals ``(t0, t1)`` (s) left out of the estimation data (a load release's transient:
+    a step of the disturbance no command explains); the runs between them are estimated as separate
+    segments, each simulated from its own first samples.
 
     On one BLAS thread (``threadpoolctl``): the products here are small (N x 20 at most), and
     OpenBLAS's threads on a loaded machine cost more than they give (a dot product of 30k samples
     60 times slower on a busy 2-core machine).
     """
-    with _blas_controller().limit(limits=1, user_api="blas"):
-        return _identify_loop(d, val)
+    ctl = _blas_controller()
+    if ctl is None:
+        return _identify_loop(d, val, cuts)
+    with ctl.limit(limits=1, user_api="blas"):
+        return _identify_loop(d, val, cuts)
 
 
 _CONTROLLER = []
 
 
 def _blas_controller():
-    """The process's ``threadpoolctl.ThreadpoolController``, made once (finding the libraries takes 50 ms)."""
+    """The process's ``threadpoolctl.ThreadpoolController``, made once (finding the libraries takes 50 ms);
+    None where threadpoolctl is not installed (an environment made before it was a dependency: the same
+    numbers, on BLAS's own threads)."""
     if not _CONTROLLER:
-        from threadpoolctl import ThreadpoolController
-
-        _CONTROLLER.append(ThreadpoolController())
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:
+            _CONTROLLER.append(None)
+        else:
+            _CONTROLLER.append(ThreadpoolController())
     return _CONTROLLER[0]
 
 
-def _identify_loop(d: LoopData, val: LoopData | None) -> LoopResult:
-    (ue, ye), (uv, yv), where = _split(d, val)
+def _identify_loop(d: LoopData, val: LoopData | None, cuts) -> LoopResult:
+    segs, (uv, yv), where = _split(d, val, cuts)
+    ue, ye = np.concatenate([s[0] for s in segs]), np.concatenate([s[1] for s in segs])
     unit = UNITS[d.loop]
     dur = d.t[-1] - d.t[0]
     cstd = float(np.std(ue))
@@ -520,10 +567,11 @@ def _identify_loop(d: LoopData, val: LoopData | None) -> LoopResult:
                        f"< {MIN_COMMAND_STD[d.loop]:g} {unit} over {dur:.0f} s airborne; remedy: fly steps of "
                        f"the command (in AltHold, climb and descend by 1-2 m every 10 s) for at least 60 s")
     u0, y0 = float(np.mean(ue)), float(np.mean(ye))
-    arx, (k_lo, k_hi) = select(ue - u0, ye - y0, d.ts)
-    base = {"static": static_gain(ue, ye), "delay": delay_baseline(ue, ye, d.ts)}
-    best, fit = refined(arx, ue - u0, ye - y0, base)
-    vals = _scores(d, (arx, best, fit), (ue, ye), (uv, yv), u0, y0, base)
+    dev = [(u - u0, y - y0) for u, y in segs]
+    arx, (k_lo, k_hi) = select(dev, None, d.ts)
+    base = {"static": static_gain(segs, None), "delay": delay_baseline(segs, None, d.ts)}
+    best, fit = refined(arx, dev, None, base)
+    vals = _scores(d, (arx, best, fit), segs, (uv, yv), u0, y0, base)
     vals.update({"delay_ci95_s": [min(k_lo, best.nk) * d.ts, max(k_hi, best.nk) * d.ts], "validation_on": where,
                  "command_std": cstd, "airborne_s": float(dur)})
     # the flight's own data (a validation flight is not joined to it: a step at the seam is no excitation)
@@ -534,16 +582,18 @@ def _identify_loop(d: LoopData, val: LoopData | None) -> LoopResult:
     return LoopResult(d.loop, d.input, d.output, d.ts, verdict, reasons, vals)
 
 
-def refined(arx: Arx, u: np.ndarray, y: np.ndarray, base: dict) -> tuple[Arx, _oe.OeFit]:
+def refined(arx: Arx, u, y, base: dict) -> tuple[Arx, _oe.OeFit]:
     """The free-run (output-error) refinement of the scan's one-step estimate ``arx`` on the
-    estimation deviations ``(u, y)`` (:func:`logtool.sysid.oe.refine`), started from ``arx``, the
+    estimation deviations ``(u, y)`` (or the segments ``u``, ``y`` None; :func:`logtool.sysid.oe.refine`),
+    started from ``arx``, the
     static gain and the pure delay of ``base`` (both in the family: never worse than the static
     model on the estimation data), as an :class:`Arx` of criterion ``free-run simulation`` with the
     prediction-error covariance, and the :class:`~logtool.sysid.oe.OeFit`."""
     g = base["static"][0]
     dd, gd, _ = base["delay"]
     fit = _oe.refine(arx.na, arx.nb, _oe.starts(arx.na, arx.nb, arx.nk, arx.theta, g, (dd, gd)), u, y)
-    return Arx(fit.na, fit.nb, fit.nk, fit.theta, fit.cov, fit.loss, u.size - fit.skip, "free-run simulation"), fit
+    n = sum(max(s[0].size - fit.skip, 0) for s in _oe.segments(u, y))
+    return Arx(fit.na, fit.nb, fit.nk, fit.theta, fit.cov, fit.loss, n, "free-run simulation"), fit
 
 
 def _band_errors(best: Arx, f, coh, etfe, ts) -> dict:
@@ -556,18 +606,21 @@ def _band_errors(best: Arx, f, coh, etfe, ts) -> dict:
             "band_phase_error_deg": float(np.max(np.abs(np.degrees(np.angle(ratio)))))}
 
 
-def _fits(best: Arx, u: np.ndarray, y: np.ndarray, u0: float, y0: float, base: dict, skip: int) -> dict:
-    """Free-run fits on ``(u, y)`` from ``skip``: the model's (from the first ``max_lag`` measured samples)
-    and both baselines', the errors' norms, the free-run output error and the simulated output."""
+def _fits(best: Arx, segs: list, u0: float, y0: float, base: dict, skip: int) -> dict:
+    """Free-run fits on the segments ``[(u, y), ...]``, each from its sample ``skip`` on, all scored
+    together: the model's (each segment simulated from its first ``max_lag`` measured samples) and
+    both baselines', the errors' norms and the free-run output error."""
     m = _oe.max_lag(best.na, best.nb, best.nk)
     (gs, cs), (dd, gd, cd) = base["static"], base["delay"]
-    ysim = _simulate_fast(best.a, best.b, best.nk, u - u0, y[:m] - y0) + y0
-    ystat, ydel = gs * u + cs, gd * shifted(u, dd) + cd
-    out = {"fit": fit_pct(y[skip:], ysim[skip:]), "fit_s": fit_pct(y[skip:], ystat[skip:]),
-           "fit_d": fit_pct(y[skip:], ydel[skip:])}
+    parts = []
+    for u, y in segs:
+        ysim = _simulate_fast(best.a, best.b, best.nk, u - u0, y[:m] - y0) + y0
+        parts.append([x[skip:] for x in (y, ysim, gs * u + cs, gd * shifted(u, dd) + cd)])
+    y, ysim, ystat, ydel = (np.concatenate([p[i] for p in parts]) for i in range(4))
+    out = {"fit": fit_pct(y, ysim), "fit_s": fit_pct(y, ystat), "fit_d": fit_pct(y, ydel)}
     for key, yh in (("err", ysim), ("e_s", ystat), ("e_d", ydel)):
-        out[key] = float(np.linalg.norm(y[skip:] - yh[skip:]))
-    out["v"] = (y - ysim)[skip:]
+        out[key] = float(np.linalg.norm(y - yh))
+    out["v"] = y - ysim
     return out
 
 
@@ -585,16 +638,18 @@ def _residual_tests(best: Arx, d: np.ndarray, v: np.ndarray, u: np.ndarray, skip
 
 
 def _scores(d: LoopData, models: tuple, est, val, u0: float, y0: float, base: dict) -> dict:
-    """Fits of the model and both baselines on validation (and estimation), residual tests, intervals:
-    the loop's numbers, with every offset and both data sets the fits are rebuilt from.  ``models``:
+    """Fits of the model and both baselines on validation (and on the estimation segments ``est``),
+    residual tests, intervals: the loop's numbers, with every offset and both data sets the fits are
+    rebuilt from (the estimation segments concatenated, with their lengths).  ``models``:
     the scan's one-step ARX, the refined :class:`Arx` and its :class:`~logtool.sysid.oe.OeFit`."""
     arx, best, oefit = models
-    (ue, ye), (uv, yv) = est, val
+    (uv, yv) = val
+    ue, ye = np.concatenate([s[0] for s in est]), np.concatenate([s[1] for s in est])
     ts = d.ts
     (gs, cs), (dd, gd, cd) = base["static"], base["delay"]
     skip = max(_oe.max_lag(best.na, best.nb, best.nk), dd)
-    fv = _fits(best, uv, yv, u0, y0, base, skip)
-    fe = _fits(best, ue, ye, u0, y0, base, max(skip, oefit.skip))
+    fv = _fits(best, [(uv, yv)], u0, y0, base, skip)
+    fe = _fits(best, est, u0, y0, base, max(skip, oefit.skip))
     poles = np.roots(np.concatenate(([1.0], best.a)))
     sd = np.sqrt(np.maximum(np.diag(best.cov), 0.0))
     gain, t = dc_gain(best.a, best.b), t63(best.a, best.b, best.nk, ts)
@@ -624,6 +679,7 @@ def _scores(d: LoopData, models: tuple, est, val, u0: float, y0: float, base: di
         **_residual_tests(best, oefit.d, fv["v"], uv - u0, skip),
         "validation_skip": skip, "validation_u": uv.tolist(), "validation_y": yv.tolist(),
         "estimation_skip": max(skip, oefit.skip), "estimation_u": ue.tolist(), "estimation_y": ye.tolist(),
+        "estimation_lengths": [int(s[0].size) for s in est],
     }
 
 
@@ -691,9 +747,11 @@ def _band(v: dict) -> str:
 
 
 # ---------------------------------------------------------------------- all loops
-def identify_loops(log, window: tuple | None, validate=None, vwindow: tuple | None = None) -> list[LoopResult]:
+def identify_loops(log, window: tuple | None, validate=None, vwindow: tuple | None = None,
+                   cuts=()) -> list[LoopResult]:
     """Every loop of :data:`LOOPS` on ``log`` over the airborne ``window`` (None: none found), each
-    validated on the last third or on ``validate`` (another log, over ``vwindow``)."""
+    validated on the last third or on ``validate`` (another log, over ``vwindow``), with the intervals
+    ``cuts`` (s: the load releases' transients) left out of the estimation data."""
     out = []
     for loop, pairs in LOOPS:
         inp, outp = pairs[0]
@@ -712,7 +770,7 @@ def identify_loops(log, window: tuple | None, validate=None, vwindow: tuple | No
             out.append(refused(loop, d.input, d.output, d.ts, f"the validation flight logs {d.input} every "
                                                               f"{v.ts:g} s, this one every {d.ts:g} s"))
             continue
-        out.append(identify_loop(d, v))
+        out.append(identify_loop(d, v, cuts))
     return out
 
 

@@ -119,17 +119,37 @@ class OeFit:
         return self.theta[self.na:]
 
 
-def output_error(theta: np.ndarray, na: int, nk: int, u: np.ndarray, y: np.ndarray, skip: int = 0) -> np.ndarray:
-    """``y - yhat`` from sample ``max(skip, max_lag)`` on, ``yhat`` the free-run simulation of ``theta``
-    from the first :func:`max_lag` measured samples."""
+def segments(u, y) -> list:
+    """``[(u, y), ...]``: one pair of arrays, or the list of segments given (``u`` a list of ``(u, y)``,
+    ``y`` None): the estimation data, each segment simulated from its own first measured samples."""
+    return list(u) if y is None else [(u, y)]
+
+
+def n_samples(u, y=None) -> int:
+    """The samples of :func:`segments`."""
+    return sum(s[0].size for s in segments(u, y))
+
+
+def output_error(theta: np.ndarray, na: int, nk: int, u, y=None, skip: int = 0) -> np.ndarray:
+    """``y - yhat`` from sample ``max(skip, max_lag)`` on of each of :func:`segments` (concatenated),
+    ``yhat`` the free-run simulation of ``theta`` from the segment's first :func:`max_lag` measured
+    samples."""
+    return np.concatenate([_output_error1(theta, na, nk, uu, yy, skip) for uu, yy in segments(u, y)])
+
+
+def _output_error1(theta: np.ndarray, na: int, nk: int, u: np.ndarray, y: np.ndarray, skip: int) -> np.ndarray:
     nb = theta.size - na
     m = max_lag(na, nb, nk)
     return (y - simulate_free(theta[:na], theta[na:], nk, u, y[:m]))[max(m, skip):]
 
 
-def _jacobian(theta: np.ndarray, na: int, nk: int, u: np.ndarray, y: np.ndarray, skip: int = 0) -> np.ndarray:
-    """``d (y - yhat) / d theta`` from sample ``max(skip, max_lag)`` on, transposed (one row per coefficient;
-    the initial state's dependence left out)."""
+def _jacobian(theta: np.ndarray, na: int, nk: int, u, y=None, skip: int = 0) -> np.ndarray:
+    """``d (y - yhat) / d theta`` from sample ``max(skip, max_lag)`` on of each segment, transposed (one row
+    per coefficient; the initial state's dependence left out)."""
+    return np.hstack([_jacobian1(theta, na, nk, uu, yy, skip) for uu, yy in segments(u, y)])
+
+
+def _jacobian1(theta: np.ndarray, na: int, nk: int, u: np.ndarray, y: np.ndarray, skip: int) -> np.ndarray:
     from scipy.signal import lfilter
 
     nb = theta.size - na
@@ -151,7 +171,7 @@ def _refine_one(theta0: np.ndarray, na: int, nk: int, u: np.ndarray, y: np.ndarr
     """``(theta, loss, loss0, nfev)``: ``theta0`` refined by Levenberg-Marquardt on the free-run error from
     ``skip`` (:func:`_marquardt`), or ``theta0`` itself when that does not lower its loss ``loss0``:
     the result is never worse than the start."""
-    rmax = max_modulus(u.size)
+    rmax = max_modulus(n_samples(u, y))
     r0 = output_error(theta0, na, nk, u, y, skip)
     loss0 = float(r0 @ r0) / r0.size
     if max_nfev < 1 or loss0 == 0:
@@ -208,16 +228,16 @@ def starts(na: int, nb: int, nk: int, theta_arx: np.ndarray | None, static: floa
     return out
 
 
-def refine(na: int, nb: int, start_list: list, u: np.ndarray, y: np.ndarray,
-           max_nfev: int = MAX_NFEV) -> OeFit:
+def refine(na: int, nb: int, start_list: list, u, y=None, max_nfev: int = MAX_NFEV) -> OeFit:
     """The output-error estimate of orders ``(na, nb)`` of least free-run loss over ``start_list``
-    (:func:`starts`) on the estimation deviations ``(u, y)``, with its noise model and covariance.
+    (:func:`starts`) on the estimation deviations ``(u, y)`` (or the list of segments ``u``,
+    :func:`segments`), with its noise model and covariance.
 
     Free-run simulation, not one-step prediction: the criterion is the
     simulation error (module docstring).  Never worse than a start: each
     start's refinement keeps the start when it does not lower the loss.
     """
-    rmax = max_modulus(u.size)
+    rmax = max_modulus(n_samples(u, y))
     start_list = [s for s in start_list if admissible(s[2][:na], rmax)]
     skip = max(max_lag(na, nb, nk) for _, nk, _ in start_list)
     best = None
@@ -226,40 +246,44 @@ def refine(na: int, nb: int, start_list: list, u: np.ndarray, y: np.ndarray,
         if best is None or loss < best[1]:
             best = (theta, loss, nfev, label, nk, loss0)
     theta, loss, nfev, label, nk, loss0 = best
-    v = output_error(theta, na, nk, u, y, skip)
-    d = noise_model(v)
-    cov = _covariance(theta, na, nk, u, y, v, d, skip)
+    vs = [_output_error1(theta, na, nk, uu, yy, skip) for uu, yy in segments(u, y)]
+    d = noise_model(vs)
+    cov = _covariance(theta, na, nk, segments(u, y), vs, d, skip)
     return OeFit(na, nb, nk, theta, loss, label, nfev, cov, d, loss0, skip)
 
 
-def _covariance(theta, na, nk, u, y, v, d, skip) -> np.ndarray:
-    """``s_e^2 (J_f' J_f)^-1`` with ``J_f``, ``e`` the Jacobian and output error filtered by ``D``."""
+def _covariance(theta, na, nk, segs, vs, d, skip) -> np.ndarray:
+    """``s_e^2 (J_f' J_f)^-1`` with ``J_f``, ``e`` the Jacobian and output error filtered by ``D``
+    (each segment on its own)."""
     from scipy.signal import lfilter
 
     dp = np.concatenate(([1.0], d))
-    jf = lfilter(dp, [1.0], _jacobian(theta, na, nk, u, y, skip), axis=1)[:, d.size:]
-    e = lfilter(dp, [1.0], v)[d.size:]
+    jf = np.hstack([lfilter(dp, [1.0], _jacobian1(theta, na, nk, uu, yy, skip), axis=1)[:, d.size:]
+                    for uu, yy in segs])
+    e = np.concatenate([lfilter(dp, [1.0], v)[d.size:] for v in vs])
     s2 = float(e @ e) / max(e.size - theta.size, 1)
     return s2 * np.linalg.pinv(jf @ jf.T)
 
 
-def noise_model(v: np.ndarray, order_max: int = NOISE_ORDER_MAX) -> np.ndarray:
+def noise_model(v, order_max: int = NOISE_ORDER_MAX) -> np.ndarray:
     """``d = (d_1..d_nd)`` of the autoregression ``D(q) v = e`` of least Akaike criterion
-    ``N ln V + 2 nd`` over ``nd`` in 0..``order_max`` (least squares from one lag matrix; all on
-    the same ``N`` samples)."""
-    v = np.asarray(v, float) - float(np.mean(v))
-    p = int(min(order_max, max(v.size // 10, 0)))
+    ``N ln V + 2 nd`` over ``nd`` in 0..``order_max`` (least squares from one lag matrix per segment of
+    ``v``, an array or a list of them; all orders on the same ``N`` samples)."""
+    vs = [np.asarray(x, float) for x in ([v] if isinstance(v, np.ndarray) else v)]
+    mean = float(np.mean(np.concatenate(vs)))
+    p = int(min(order_max, max(min(x.size for x in vs) // 10, 0)))
     if p == 0:
         return np.zeros(0)
-    n = v.size
-    z = np.column_stack([-v[p - i: n - i] for i in range(1, p + 1)])
-    t = v[p:]
-    R, r, tt = z.T @ z, z.T @ t, float(t @ t)
-    best = (t.size * math.log(max(tt / t.size, 1e-300)), np.zeros(0))
+    R, r, tt, n = np.zeros((p, p)), np.zeros(p), 0.0, 0
+    for x in vs:
+        x = x - mean
+        z = np.column_stack([-x[p - i: x.size - i] for i in range(1, p + 1)])
+        t = x[p:]
+        R, r, tt, n = R + z.T @ z, r + z.T @ t, tt + float(t @ t), n + t.size
+    best = (n * math.log(max(tt / n, 1e-300)), np.zeros(0))
     for k in range(1, p + 1):
         d = np.linalg.lstsq(R[:k, :k], r[:k], rcond=None)[0]
-        loss = max((tt - float(d @ r[:k])) / t.size, 1e-300)
-        aic = t.size * math.log(loss) + 2 * k
+        aic = n * math.log(max((tt - float(d @ r[:k])) / n, 1e-300)) + 2 * k
         if aic < best[0]:
             best = (aic, d)
     return best[1]
@@ -273,5 +297,6 @@ def innovations(d: np.ndarray, v: np.ndarray) -> np.ndarray:
     return lfilter(np.concatenate(([1.0], d)), [1.0], v)[d.size:]
 
 
-__all__ = ["OeFit", "refine", "starts", "simulate_free", "output_error", "noise_model", "innovations",
+__all__ = ["OeFit", "refine", "starts", "segments", "n_samples", "simulate_free", "output_error", "noise_model",
+           "innovations",
            "admissible", "max_lag", "NOISE_ORDER_MAX", "MAX_NFEV"]

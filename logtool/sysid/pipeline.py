@@ -661,12 +661,16 @@ def airborne_window(src: _data.LogSource, ts_s: float) -> tuple | None:
 def loops_part(src: _data.LogSource, ts_s: float, vsrc: _data.LogSource | None = None,
                given: tuple | None = None) -> dict:
     """``loops`` and ``preferred_loop`` of the model file (:mod:`logtool.sysid.loops`): over the airborne
-    stretch of each log, or over ``given`` (``--from``/``--to``; then the validation log's whole span)."""
+    stretch of each log, or over ``given`` (``--from``/``--to``; then the validation log's whole span),
+    the load releases' transients left out of the estimation data."""
     from . import loops as _loops
 
     window = airborne_window(src, ts_s) if given is None else given
     vwindow = None if vsrc is None else airborne_window(vsrc, ts_s) if given is None else (-math.inf, math.inf)
     vlog = None if vsrc is None or vwindow is None else vsrc.log
-    results = _loops.identify_loops(src.log, window, vlog, vwindow)
+    # a load release is a step of the disturbance no command explains: its transient is left out of the
+    # estimation data, as the ARX pipeline's segment leaves it out (logtool.sysid.data)
+    cuts = [(float(r.t_s) - _data.RELEASE_BEFORE_S, float(r.t_s) + _data.RELEASE_AFTER_S) for r in src.releases()]
+    results = _loops.identify_loops(src.log, window, vlog, vwindow, cuts)
     return {"loops": [r.to_dict() for r in results], "preferred_loop": _loops.preferred_loop(results)}
 
