@@ -224,3 +224,18 @@ def test_logs_of_two_vehicles_are_not_merged(tmp_path):
     assert "different vehicles" in r.stderr and "BRD_SERIAL_NUM" in r.stderr and "--merge" in r.stderr
     r = _cli(a, b, "--merge", "--from", 2, "--to", 290, "--out", tmp_path / "m.json")
     assert r.exit_code == 0, r.stderr
+
+
+def test_whiteness_needs_every_lag_inside_and_ljung_box():
+    # the test (AR(1) phi = 0.3, n = 500): rejected in >= 95 of 100 seeds, white noise accepted in >= 95
+    # (two 99 % tests: about 98 %)
+    ar1 = sum(not L.residuals_white(signal.lfilter([1.0], [1.0, -0.3], np.random.default_rng(s).normal(size=500)))[1]
+              for s in range(100))
+    white = sum(L.residuals_white(np.random.default_rng(s).normal(size=500))[1] for s in range(100))
+    assert ar1 >= 95 and white >= 95, (ar1, white)
+    # a slow drift (AR(1) phi = 0.99, a sixth of the noise's sd) spreads r_k ~ 0.03-0.06 over every lag: each
+    # inside the +-0.079 band at N = 2000 (seed 1, checked), the Ljung-Box portmanteau rejects it
+    rng = np.random.default_rng(1)
+    z = signal.lfilter([1.0], [1.0, -0.99], rng.normal(size=2000))
+    test, white_ok = L.residuals_white(rng.normal(size=2000) + 0.15 * z / z.std())
+    assert test.passed and test.p_value < L.LJUNG_BOX_MIN_P and not white_ok

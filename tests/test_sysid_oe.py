@@ -111,3 +111,31 @@ def test_welch_spectra_are_scipys(n, nper):
     np.testing.assert_allclose(puy, p2, rtol=1e-10, atol=1e-14)
     np.testing.assert_allclose(puu, signal.welch(u, fs=25.0, nperseg=nper)[1], rtol=1e-10)
     np.testing.assert_allclose(pyy, signal.welch(y, fs=25.0, nperseg=nper)[1], rtol=1e-10)
+
+
+def _loop_flight(seed: int, n: int = 1500):
+    """A position loop at 0.1 s with a random truth of the loop's family (a static gain, a first or a second order,
+    delay 0-3 samples), a coloured disturbance (AR(1), phi 0.5-0.98) and, in odd seeds, a step of the disturbance
+    at 40 s (a load release) that no command explains."""
+    rng = np.random.default_rng(seed)
+    t = 0.1 * np.arange(n)
+    u = np.repeat(rng.normal(size=n // 25 + 1), 25)[:n]
+    kind, nk = seed % 3, int(rng.integers(0, 4))
+    a = ([], [-0.9], [-1.6, 0.68])[kind]
+    b = [rng.uniform(0.5, 1.5) * (1 + sum(a))]
+    g = signal.lfilter(np.concatenate((np.zeros(nk), b)), np.concatenate(([1.0], a)), u)
+    v = signal.lfilter([1.0], [1.0, -rng.uniform(0.5, 0.98)], rng.uniform(0.02, 0.3) * rng.normal(size=n))
+    step = 0.5 * (t >= 40.0) if seed % 2 else 0.0
+    return L.LoopData("position", "CTUN.DAlt", "CTUN.Alt", 0.1, t, u + 3.0, g + v + step + 3.0)
+
+
+def test_the_loops_model_is_never_worse_than_static_on_the_estimation_data():
+    # the static model y = g u + c is a member of the family and a start of the refinement, scored on the same
+    # samples (estimation_skip = the refinement's skip) and segments: 30 seeded flights of random truths
+    for seed in range(30):
+        d = _loop_flight(seed)
+        cuts = [(39.0, 50.0)] if seed % 2 else []
+        v = L.identify_loop(d, None, cuts).values
+        assert v["criterion"] == "free-run simulation"
+        assert v["fit_estimation_pct"] >= v["fit_static_estimation_pct"] - 1e-9, (seed, v["refined_from"])
+        assert len(v["estimation_lengths"]) == (2 if cuts else 1), seed

@@ -57,7 +57,9 @@ Box-Jenkins model): whiteness the noise model, the input cross-correlation
 ``G``.  The band is MATLAB's rule, any lag from 1 to :data:`LAGS` outside,
 with the band simultaneous over the lags tested (Sidak, 99 % joint:
 ``+-3.54 / sqrt(N)`` for 25 lags, :mod:`logtool.sysid.residual_tests`), so
-that white residuals pass 99 % of the time.
+that white residuals pass 99 % of the time; whiteness also needs the
+Ljung-Box p-value at 0.01 or more (:func:`residuals_white`), which sees a
+colour spread thinly over many lags that no one lag shows.
 
 95 % intervals come from the refined model's prediction-error covariance
 (the Jacobian prewhitened by ``D``, :mod:`logtool.sysid.oe`) by the delta
@@ -105,6 +107,7 @@ ORDERS = ((1, 1), (2, 1), (2, 2), (3, 2))  #: the (na, nb) grid
 SIM_CANDIDATES = 3  #: delays per order whose free-run criterion is computed (those of least one-step loss)
 MAX_DELAY_S = 0.6  #: the delay scan's reach
 LAGS = 25  #: residual test lags
+LJUNG_BOX_MIN_P = 0.01  #: innovations with a Ljung-Box p-value below this are not white (a 99 % test)
 MIN_SEGMENT = 100  #: shortest run of estimation data between cuts that is used (samples)
 LR_95 = 3.841458820694124  #: chi-square(1) 95 % quantile (delay interval)
 
@@ -631,10 +634,19 @@ def _residual_tests(best: Arx, d: np.ndarray, v: np.ndarray, u: np.ndarray, skip
     e = _oe.innovations(d, v)
     lead = skip + d.size - best.nk  # >= 0: skip >= nk + nb - 1
     ul = u[lead: lead + e.size]
-    white, indep = whiteness(e, LAGS), independence(ul, e, LAGS)
-    return {"whiteness_max_abs": white.max_abs, "whiteness_bound": white.bound, "whiteness_pass": white.passed,
+    (white, white_ok), indep = residuals_white(e), independence(ul, e, LAGS)
+    return {"whiteness_max_abs": white.max_abs, "whiteness_bound": white.bound, "whiteness_pass": white_ok,
             "ljung_box_p": white.p_value, "cross_correlation_max_abs": indep.max_abs,
             "cross_correlation_pass": indep.passed}
+
+
+def residuals_white(e: np.ndarray) -> tuple:
+    """``(whiteness test, white)``: ``e`` is white when every autocorrelation at lags 1..:data:`LAGS` is
+    inside the simultaneous 99 % band (MATLAB ``resid``'s any-lag rule) and the Ljung-Box p-value is at
+    least :data:`LJUNG_BOX_MIN_P`: the portmanteau catches a colour spread thinly over many lags
+    (a slow drift left in the residual) that no single lag shows."""
+    white = whiteness(e, LAGS)
+    return white, bool(white.passed and white.p_value is not None and white.p_value >= LJUNG_BOX_MIN_P)
 
 
 def _scores(d: LoopData, models: tuple, est, val, u0: float, y0: float, base: dict) -> dict:
@@ -692,7 +704,8 @@ def loop_verdict(loop: str, v: dict, unit: str) -> tuple[str, list]:
     its error, and the pure delay's lag is at most one sample (the output follows
     the command within the noise).  Refused: no
     coherent band.  Accepted: beats both baselines by :data:`MARGIN_MIN`, validation fit
-    >= :data:`FIT_MIN_PCT`, white residuals uncorrelated with the input; else caution.
+    >= :data:`FIT_MIN_PCT`, white residuals (:func:`residuals_white`: every lag inside the band and
+    the Ljung-Box p-value at least :data:`LJUNG_BOX_MIN_P`) uncorrelated with the input; else caution.
     """
     ms, md = v["margin_static"] or 0.0, v["margin_delay"] or 0.0
     if v["coherent_band_hz"] is None:
@@ -731,8 +744,9 @@ def loop_verdict(loop: str, v: dict, unit: str) -> tuple[str, list]:
     if v["fit_validation_pct"] < FIT_MIN_PCT:
         caution.append(f"validation fit {v['fit_validation_pct']:.1f} % < {FIT_MIN_PCT:g} %")
     if not v["whiteness_pass"]:
-        caution.append(f"residuals not white: |r| up to {v['whiteness_max_abs']:.2f} > {v['whiteness_bound']:.2f} "
-                       f"(Ljung-Box p = {v['ljung_box_p']:.2g})")
+        caution.append(f"residuals not white: |r| up to {v['whiteness_max_abs']:.2f} (bound "
+                       f"{v['whiteness_bound']:.2f}), Ljung-Box p = {v['ljung_box_p']:.2g} (white: p >= "
+                       f"{LJUNG_BOX_MIN_P:g})")
     if not v["cross_correlation_pass"]:
         caution.append(f"residuals correlated with the input: |r| up to {v['cross_correlation_max_abs']:.2f}")
     if caution:
@@ -828,4 +842,5 @@ def consistency(per_flight: list[dict]) -> list[dict]:
 
 __all__ = ["LOOPS", "POSITION", "VELOCITY", "THRUST", "LoopData", "LoopResult", "loop_data", "identify_loop",
            "identify_loops", "loop_verdict", "preferred_loop", "simulate", "fit_pct", "fit_arx", "select",
-           "coherent_band", "model_response", "t63", "dc_gain", "intervals", "vehicle_of", "vehicle_differences", "consistency"]
+           "coherent_band", "model_response", "t63", "dc_gain", "intervals", "vehicle_of", "vehicle_differences", "consistency",
+           "residuals_white"]
