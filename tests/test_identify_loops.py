@@ -239,3 +239,30 @@ def test_whiteness_needs_every_lag_inside_and_ljung_box():
     z = signal.lfilter([1.0], [1.0, -0.99], rng.normal(size=2000))
     test, white_ok = L.residuals_white(rng.normal(size=2000) + 0.15 * z / z.std())
     assert test.passed and test.p_value < L.LJUNG_BOX_MIN_P and not white_ok
+
+
+def _overlap(a, b) -> bool:
+    return a[0] <= b[1] and b[0] <= a[1]
+
+
+@pytest.mark.skipif(not (SHARED / "copter-4.5.7-althold-poshold-a.bin").exists(),
+                    reason="../shared/logs is absent (the real logs are not part of a user's clone)")
+def test_two_flights_of_one_airframe_agree(tmp_path):
+    # ../shared/logs/README.md: -a and -b are the same airframe and day (Arrow-air project-quiver, PT1 00000087 and
+    # 00000088). The velocity loop CTUN.DCRt -> CTUN.CRt carries the dynamics (the position loop tracks its shaped
+    # target); measured 2026-12-22: a DC gain 0.949 [0.921, 0.977], t63 0.190 s [0.162, 0.219];
+    # b DC gain 0.995 [0.969, 1.020], t63 0.162 s [0.135, 0.190]
+    got = {}
+    for x in "ab":
+        doc = _identify(SHARED / f"copter-4.5.7-althold-poshold-{x}.bin", tmp_path)
+        got[x] = {lp["loop"]: lp for lp in doc["loops"]}
+    va, vb = got["a"]["velocity"], got["b"]["velocity"]
+    for lp in (va, vb):
+        assert lp["criterion"] == "free-run simulation" and lp["verdict"] != "refused"
+        assert lp["dc_gain_ci95"][0] <= lp["dc_gain"] <= lp["dc_gain_ci95"][1]
+        assert 0.8 < lp["dc_gain"] < 1.2 and 0.05 < lp["t63_s"] < 0.5, (lp["dc_gain"], lp["t63_s"])
+    # the two flights' 95 % intervals of the DC gain and of t63 overlap
+    assert _overlap(va["dc_gain_ci95"], vb["dc_gain_ci95"]), (va["dc_gain_ci95"], vb["dc_gain_ci95"])
+    assert _overlap(va["t63_ci95_s"], vb["t63_ci95_s"]), (va["t63_ci95_s"], vb["t63_ci95_s"])
+    # the position loop follows its target on both (no dynamics to compare)
+    assert got["a"]["position"]["verdict"] == got["b"]["position"]["verdict"] == "tracks"
