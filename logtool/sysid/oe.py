@@ -48,9 +48,11 @@ MAX_NFEV = 25  #: free-run simulations of one refinement (each start): few, the 
 #: a trial model is inadmissible with a pole of modulus above this or a real pole below :data:`RINGING_POLE`
 MAX_POLE_MODULUS = 0.999
 #: nor with a mode slower than the estimation data's length over this (in samples: modulus above
-#: ``exp(-SLOWEST_MODE_FRACTION / N)``): five time constants must fit in the data, else the free-run error
-#: cannot tell a slow mode of large gain from a drifting near-cancellation (seen on a sample flight)
-SLOWEST_MODE_FRACTION = 5.0
+#: ``exp(-SLOWEST_MODE_FRACTION / N)``): ten time constants must fit in the data, else the free-run error
+#: cannot tell a slow mode of large gain from a drifting near-cancellation or the barometer's drift (on the
+#: 24 sample flights, five let poles at 0.995 take up the drift: DC gains 0.36-0.67 where the truth is 1;
+#: with ten the mean |DC gain - 1| falls from 0.18 to 0.12)
+SLOWEST_MODE_FRACTION = 10.0
 RINGING_POLE = -0.5  #: a real pole below this oscillates at the sample rate (the loop verdict rejects it)
 
 
