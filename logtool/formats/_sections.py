@@ -41,6 +41,10 @@ class Kind:
     write: Callable[[Any], Any] = lambda v: v
     bad: tuple = ()
     section: type | None = None  #: the Section class of a nested (or list of) section kind
+    #: ``all_ok(values)``: True when every value of a list is read unchanged (and written unchanged), checked
+    #: in one pass; a list of this kind is then taken as it is, and only a list it refuses is read value by
+    #: value for the refusal's message (a long flight's series: 500k values, 3 s read one by one)
+    all_ok: Callable[[list], bool] | None = None
 
 
 def _refuse(where: str, v, expected: str):
@@ -61,7 +65,8 @@ def _scalar(expected: str, ok: Callable[[Any], bool], bad: tuple) -> Kind:
 
 
 #: a finite number (int or float, never a bool)
-NUMBER = _scalar("a finite number", is_finite_number, ("x", True, math.nan, math.inf))
+NUMBER = dataclasses.replace(_scalar("a finite number", is_finite_number, ("x", True, math.nan, math.inf)),
+                             all_ok=lambda v: all(type(x) is float and -math.inf < x < math.inf for x in v))
 #: a finite number, or null when it could not be computed (NaN and infinities are written as null)
 NUMBER_OR_NULL = _scalar("a finite number or null", lambda v: v is None or is_finite_number(v),
                          ("x", True, math.nan, math.inf))
@@ -95,10 +100,17 @@ def list_of(item: Kind, expected: str | None = None, *, max_len: int = MAX_LIST)
             _refuse(where, v, what)
         if len(v) > max_len:
             raise SchemaError(f"{where} has {len(v):,} values; expected at most {max_len:,}")
+        if item.all_ok is not None and item.all_ok(v):
+            return tuple(v)
         return tuple(item.read(f"{where}[{i}]", x) for i, x in enumerate(v))
 
+    def write(v):
+        if item.all_ok is not None and item.all_ok(v):
+            return list(v)
+        return [item.write(x) for x in v]
+
     bad = ("x", *([b] for b in item.bad))
-    return Kind(what, read, lambda v: [item.write(x) for x in v], bad, item.section)
+    return Kind(what, read, write, bad, item.section)
 
 
 def pair(expected: str = "[start, end]: two finite numbers") -> Kind:
