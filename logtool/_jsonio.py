@@ -15,6 +15,8 @@ import hmac
 import json
 import math
 import os
+import re
+import secrets
 import shutil
 import stat
 import tempfile
@@ -520,10 +522,38 @@ def output_dir(path: str | os.PathLike, what: str = "--out") -> Path:
     return out
 
 
+#: a list of more numbers than this is written on one line (:func:`_dumps`)
+_LONG_LIST = 16
+
+
+def _dumps(doc: dict) -> str:
+    """``json.dumps(doc, indent=2)``, but each list of more than :data:`_LONG_LIST` numbers (or nulls) on one
+    line, encoded by json's C encoder: the indented encoder is pure Python, 1.5 s for the 550k samples of a
+    one-hour flight's model file, one number a line (the same values: only the layout differs)."""
+    long: list = []
+    token = secrets.token_hex(8)  # no string of the document can be taken for a stub
+
+    def stub(o):
+        if isinstance(o, dict):
+            return {k: stub(v) for k, v in o.items()}
+        if isinstance(o, list):
+            if len(o) > _LONG_LIST and all(v is None or type(v) in (float, int) for v in o):
+                long.append(o)
+                return f"\x00{token}:{len(long) - 1}\x00"
+            return [stub(v) for v in o]
+        return o
+
+    text = json.dumps(stub(doc), indent=2, allow_nan=False)
+    if not long:
+        return text
+    stubs = re.compile('"\\\\u0000' + token + ':(\\d+)\\\\u0000"')
+    return stubs.sub(lambda m: json.dumps(long[int(m.group(1))], allow_nan=False), text)
+
+
 def write_json(path: str | os.PathLike, payload: dict, schema: str, version: int) -> Path:
     """Write ``payload`` as JSON with its schema name and version, atomically."""
     doc = {"schema": schema, "schema_version": version, **to_jsonable(payload)}
-    text = json.dumps(doc, indent=2, allow_nan=False)
+    text = _dumps(doc)
     path = Path(path)
     with atomic_path(path) as tmp:
         try:
