@@ -91,10 +91,19 @@ def test_every_fit_rebuilds_from_the_file(log, tmp_path):
         # estimation data
         assert lp["criterion"] == "free-run simulation"
         assert lp["fit_estimation_pct"] >= lp["fit_static_estimation_pct"] - 1e-9, (lp["loop"], lp["refined_from"])
-        # the rules no accepted model breaks
+        # the rules no accepted model breaks, among them white innovations by both tests
         if lp["verdict"] == "accepted":
             assert lp["dc_gain"] > 0 and lp["margin_static"] > 0 and lp["margin_delay"] > 0
             assert not any(im == 0 and re < -0.5 for re, im in lp["poles"])
+            assert lp["whiteness_max_abs"] <= lp["whiteness_bound"] and lp["ljung_box_p"] >= L.LJUNG_BOX_MIN_P
+            assert lp["cross_correlation_pass"]
+    # the sample flights' position loops (identify --each sample_logs/*.bin, 2026-12-22): pid_300g_s1 accepted
+    # (innovations |r| <= 0.105 against 0.144, Ljung-Box p 0.18, validation fit 92.3 %), mrac_400g_s2 accepted
+    # (0.108 / 0.143, p 0.11, 87.1 %); admc-smooth_300g_s1 not: |r| 0.152 > 0.141, p 8.5e-5 (the issue's flight)
+    want = {"pid_300g_s1": "accepted", "mrac_400g_s2": "accepted", "admc-smooth_300g_s1": "caution"}.get(log.stem)
+    if want is not None:
+        pos = doc["loops"][0]
+        assert pos["verdict"] == want, (pos["verdict_reasons"], pos["whiteness_max_abs"], pos["ljung_box_p"])
     assert checked > 0
 
 
