@@ -37,23 +37,29 @@ def _fit(y, yhat) -> float:
     return 100.0 * (1.0 - np.linalg.norm(y - yhat) / np.linalg.norm(y - np.mean(y)))
 
 
-def _rebuild(lp: dict) -> dict:
-    """The loop's fits from its section alone, numpy only: free-run ARX, static, pure delay."""
-    u, y = np.array(lp["validation_u"]), np.array(lp["validation_y"])
-    a, b, nk, skip = lp["a"], lp["b"], lp["nk"], lp["validation_skip"]
-    du, m = u - lp["u_offset"], max(len(a), nk + len(b) - 1, 1)
-    ys = np.zeros(u.size)
-    ys[:m] = y[:m] - lp["y_offset"]
-    for t in range(m, u.size):
-        ys[t] = -sum(a[i] * ys[t - 1 - i] for i in range(len(a))) + sum(
-            b[j] * (du[t - nk - j] if t - nk - j >= 0 else 0.0) for j in range(len(b)))
-    ys += lp["y_offset"]
-    d = lp["delay_baseline_nk"]
-    ud = np.concatenate((np.full(d, u[0]), u[: u.size - d])) if d else u
-    return {"fit_validation_pct": _fit(y[skip:], ys[skip:]),
-            "fit_static_baseline_pct": _fit(y[skip:], lp["static_gain"] * u[skip:] + lp["static_offset"]),
-            "fit_delay_baseline_pct": _fit(y[skip:], lp["delay_baseline_gain"] * ud[skip:]
-                                           + lp["delay_baseline_offset"])}
+def _rebuild(lp: dict, data: str = "validation") -> dict:
+    """The loop's fits on ``data`` (``validation`` or ``estimation``) from its section alone, numpy only:
+    the free-run model (the refined one: ``a``, ``b``, ``nk``), static, pure delay; the estimation data
+    cut into its segments (``estimation_lengths``), each simulated from its own first samples."""
+    u_all, y_all = np.array(lp[f"{data}_u"]), np.array(lp[f"{data}_y"])
+    lengths = lp["estimation_lengths"] if data == "estimation" else [u_all.size]
+    a, b, nk, skip, d = lp["a"], lp["b"], lp["nk"], lp[f"{data}_skip"], lp["delay_baseline_nk"]
+    m = max(len(a), nk + len(b) - 1, 1)
+    cols = []
+    for u, y in zip(np.split(u_all, np.cumsum(lengths)[:-1]), np.split(y_all, np.cumsum(lengths)[:-1])):
+        du = u - lp["u_offset"]
+        ys = np.zeros(u.size)
+        ys[:m] = y[:m] - lp["y_offset"]
+        for t in range(m, u.size):
+            ys[t] = -sum(a[i] * ys[t - 1 - i] for i in range(len(a))) + sum(
+                b[j] * (du[t - nk - j] if t - nk - j >= 0 else 0.0) for j in range(len(b)))
+        ud = np.concatenate((np.full(d, u[0]), u[: u.size - d])) if d else u
+        cols.append([x[skip:] for x in (y, ys + lp["y_offset"], lp["static_gain"] * u + lp["static_offset"],
+                                        lp["delay_baseline_gain"] * ud + lp["delay_baseline_offset"])])
+    y, ys, yst, yd = (np.concatenate([c[i] for c in cols]) for i in range(4))
+    keys = {"validation": ("fit_validation_pct", "fit_static_baseline_pct", "fit_delay_baseline_pct"),
+            "estimation": ("fit_estimation_pct", "fit_static_estimation_pct", "fit_delay_estimation_pct")}[data]
+    return dict(zip(keys, (_fit(y, ys), _fit(y, yst), _fit(y, yd))))
 
 
 @pytest.mark.parametrize("log", SAMPLES[:1], ids=lambda p: p.stem)
@@ -78,13 +84,26 @@ def test_every_fit_rebuilds_from_the_file(log, tmp_path):
         if lp["a"] is None:
             assert lp["verdict"] == "refused" and lp["verdict_reasons"]
             continue
-        for key, v in _rebuild(lp).items():
+        for key, v in {**_rebuild(lp), **_rebuild(lp, "estimation")}.items():
             assert v == pytest.approx(lp[key], abs=0.01), (lp["loop"], key)
             checked += 1
-        # the rules no accepted model breaks
+        # the output-error refinement starts from (and falls back to) the static model: never worse on the
+        # estimation data
+        assert lp["criterion"] == "free-run simulation"
+        assert lp["fit_estimation_pct"] >= lp["fit_static_estimation_pct"] - 1e-9, (lp["loop"], lp["refined_from"])
+        # the rules no accepted model breaks, among them white innovations by both tests
         if lp["verdict"] == "accepted":
             assert lp["dc_gain"] > 0 and lp["margin_static"] > 0 and lp["margin_delay"] > 0
             assert not any(im == 0 and re < -0.5 for re, im in lp["poles"])
+            assert lp["whiteness_max_abs"] <= lp["whiteness_bound"] and lp["ljung_box_p"] >= L.LJUNG_BOX_MIN_P
+            assert lp["cross_correlation_pass"]
+    # the sample flights' position loops (identify --each sample_logs/*.bin, 2026-12-22): pid_300g_s1 accepted
+    # (innovations |r| <= 0.105 against 0.144, Ljung-Box p 0.18, validation fit 92.3 %), mrac_400g_s2 accepted
+    # (0.108 / 0.143, p 0.11, 87.1 %); admc-smooth_300g_s1 not: |r| 0.152 > 0.141, p 8.5e-5 (the issue's flight)
+    want = {"pid_300g_s1": "accepted", "mrac_400g_s2": "accepted", "admc-smooth_300g_s1": "caution"}.get(log.stem)
+    if want is not None:
+        pos = doc["loops"][0]
+        assert pos["verdict"] == want, (pos["verdict_reasons"], pos["whiteness_max_abs"], pos["ljung_box_p"])
     assert checked > 0
 
 
@@ -214,3 +233,45 @@ def test_logs_of_two_vehicles_are_not_merged(tmp_path):
     assert "different vehicles" in r.stderr and "BRD_SERIAL_NUM" in r.stderr and "--merge" in r.stderr
     r = _cli(a, b, "--merge", "--from", 2, "--to", 290, "--out", tmp_path / "m.json")
     assert r.exit_code == 0, r.stderr
+
+
+def test_whiteness_needs_every_lag_inside_and_ljung_box():
+    # the issue's test (AR(1) phi = 0.3, n = 500): rejected in >= 95 of 100 seeds, white noise accepted in >= 95
+    # (two 99 % tests: about 98 %)
+    ar1 = sum(not L.residuals_white(signal.lfilter([1.0], [1.0, -0.3], np.random.default_rng(s).normal(size=500)))[1]
+              for s in range(100))
+    white = sum(L.residuals_white(np.random.default_rng(s).normal(size=500))[1] for s in range(100))
+    assert ar1 >= 95 and white >= 95, (ar1, white)
+    # a slow drift (AR(1) phi = 0.99, a sixth of the noise's sd) spreads r_k ~ 0.03-0.06 over every lag: each
+    # inside the +-0.079 band at N = 2000 (seed 1, checked), the Ljung-Box portmanteau rejects it
+    rng = np.random.default_rng(1)
+    z = signal.lfilter([1.0], [1.0, -0.99], rng.normal(size=2000))
+    test, white_ok = L.residuals_white(rng.normal(size=2000) + 0.15 * z / z.std())
+    assert test.passed and test.p_value < L.LJUNG_BOX_MIN_P and not white_ok
+
+
+def _overlap(a, b) -> bool:
+    return a[0] <= b[1] and b[0] <= a[1]
+
+
+@pytest.mark.skipif(not (SHARED / "copter-4.5.7-althold-poshold-a.bin").exists(),
+                    reason="../shared/logs is absent (the real logs are not part of a user's clone)")
+def test_two_flights_of_one_airframe_agree(tmp_path):
+    # ../shared/logs/README.md: -a and -b are the same airframe and day (Arrow-air project-quiver, PT1 00000087 and
+    # 00000088). The velocity loop CTUN.DCRt -> CTUN.CRt carries the dynamics (the position loop tracks its shaped
+    # target); measured 2026-12-22: a DC gain 0.949 [0.921, 0.977], t63 0.190 s [0.162, 0.219];
+    # b DC gain 0.995 [0.969, 1.020], t63 0.162 s [0.135, 0.190]
+    got = {}
+    for x in "ab":
+        doc = _identify(SHARED / f"copter-4.5.7-althold-poshold-{x}.bin", tmp_path)
+        got[x] = {lp["loop"]: lp for lp in doc["loops"]}
+    va, vb = got["a"]["velocity"], got["b"]["velocity"]
+    for lp in (va, vb):
+        assert lp["criterion"] == "free-run simulation" and lp["verdict"] != "refused"
+        assert lp["dc_gain_ci95"][0] <= lp["dc_gain"] <= lp["dc_gain_ci95"][1]
+        assert 0.8 < lp["dc_gain"] < 1.2 and 0.05 < lp["t63_s"] < 0.5, (lp["dc_gain"], lp["t63_s"])
+    # the two flights' 95 % intervals of the DC gain and of t63 overlap
+    assert _overlap(va["dc_gain_ci95"], vb["dc_gain_ci95"]), (va["dc_gain_ci95"], vb["dc_gain_ci95"])
+    assert _overlap(va["t63_ci95_s"], vb["t63_ci95_s"]), (va["t63_ci95_s"], vb["t63_ci95_s"])
+    # the position loop follows its target on both (no dynamics to compare)
+    assert got["a"]["position"]["verdict"] == got["b"]["position"]["verdict"] == "tracks"

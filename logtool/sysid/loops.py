@@ -17,21 +17,62 @@ both are measured); the faster one is low-passed first, zero phase
 frequency), then interpolated, so nothing aliases.
 
 Estimation is on the first two thirds of the airborne stretch (or the
-whole of it when another flight validates), validation on the rest (or the
-other flight).  Deviations from the estimation means ``u0``, ``y0`` (stored:
-nothing is re-estimated on validation data).  The delay ``nk`` is scanned
-and the orders chosen from a small grid by Akaike's criterion on the
-estimation data (as MATLAB's ``selstruc`` / ``arxstruc``); 95 % intervals
-come from the least-squares covariance ``s^2 (Phi' Phi)^-1`` by the delta
+whole of it when another flight validates), less each load release's
+transient (1 s before to 10 s after, as :mod:`logtool.sysid.data`: a step of
+the disturbance no command explains), the runs between them separate
+segments each simulated from its own first samples; validation on the rest
+(or the other flight).  Deviations from the estimation means ``u0``, ``y0`` (stored:
+nothing is re-estimated on validation data).
+
+Two estimates, kept apart and labelled (``criterion``):
+
+1. **one-step prediction** (equation error, :func:`fit_arx`, :func:`select`):
+   the delay ``nk`` scanned over 0..:data:`MAX_DELAY_S` and the orders
+   chosen from the small grid :data:`ORDERS` (as MATLAB's ``selstruc`` /
+   ``arxstruc``), each candidate a least-squares ARX, the winner the one of
+   least Akaike criterion of its *free-run* error on the estimation data
+   (:func:`sim_aic`);
+2. **free-run simulation** (output error, :func:`refined`,
+   :mod:`logtool.sysid.oe`): that structure refined to minimise the
+   simulation error on the estimation data, from the one-step estimate, the
+   static gain and the pure delay (both baselines are models of the family),
+   so that the model reported, written (``a``, ``b``, ``nk``) and replayed is
+   never worse than the static model on the estimation data
+   (``fit_estimation_pct >= fit_static_estimation_pct``); the one-step
+   estimate is kept in ``one_step_*``.
+
+The disturbance is coloured (the sample flights: barometer noise through
+the estimator's second-order low-pass, its 30-s drift and the gusts; the
+real ones: the EKF's fused estimate), which is why the one-step ARX's
+residuals failed the whiteness test at every order of the grid: it is
+not of equation-error form.  Rather than raise the ARX order until the
+residuals whiten (an ARX(8,8) or (10,10) that takes in the noise's colour
+and whose poles mean nothing), the model gets a noise model of its own, the
+Box-Jenkins form ``y = G u + e / D`` with ``C = 1``: ``G`` the refined model,
+``1 / D`` the autoregression of its output error (order by AIC up to
+:data:`logtool.sysid.oe.NOISE_ORDER_MAX`, ``noise_d`` in the file).  The
+residual tests judge its one-step prediction errors, the innovations
+``e = D (y - G u)`` on the validation data (MATLAB's ``resid`` on a
+Box-Jenkins model): whiteness the noise model, the input cross-correlation
+``G``.  The band is MATLAB's rule, any lag from 1 to :data:`LAGS` outside,
+with the band simultaneous over the lags tested (Sidak, 99 % joint:
+``+-3.54 / sqrt(N)`` for 25 lags, :mod:`logtool.sysid.residual_tests`), so
+that white residuals pass 99 % of the time; whiteness also needs the
+Ljung-Box p-value at 0.01 or more (:func:`residuals_white`), which sees a
+colour spread thinly over many lags that no one lag shows.
+
+95 % intervals come from the refined model's prediction-error covariance
+(the Jacobian prewhitened by ``D``, :mod:`logtool.sysid.oe`) by the delta
 method (DC gain, t63, numerically differentiated) and, for the delay, from
-the likelihood ratio over the scan (every ``nk`` with
-``N ln(V_nk / V_best) < 3.84``).  Two baselines fitted on the same
-estimation data: the static gain ``y = g u + c`` and the pure delay
-``y = g u(t - d) + c`` (``d`` scanned); the margin is the fraction of the
-baseline's validation error the model removes.  The coherence (Welch,
-``scipy.signal.coherence``) gives the band where it exceeds 0.6; the model's
-gain and phase are compared with the empirical transfer function
-(``csd / welch``) inside it.  The verdict is :func:`loop_verdict`.
+the likelihood ratio over the one-step scan (every ``nk`` with
+``N ln(V_nk / V_best) < 3.84``, widened to the refined model's ``nk`` when
+its start moved it).  Two baselines fitted on the same estimation data: the
+static gain ``y = g u + c`` and the pure delay ``y = g u(t - d) + c`` (``d``
+scanned); the margin is the fraction of the baseline's validation error the
+model removes.  The coherence (Welch, :func:`welch_spectra`) gives the band
+where it exceeds 0.6; the model's gain and phase are compared with the
+empirical transfer function (``csd / welch``) inside it.  The verdict is
+:func:`loop_verdict`.
 """
 
 from __future__ import annotations
@@ -43,6 +84,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ChannelError
+from . import oe as _oe
 from .residual_tests import independence, whiteness
 
 POSITION, VELOCITY, THRUST = "position", "velocity", "thrust"
@@ -64,11 +106,11 @@ MARGIN_MIN = 0.2  #: fraction of a baseline's validation error a model must remo
 TRACKS_FIT_PCT = 90.0  #: a baseline fitting this well, not beaten by MARGIN_MIN: the output tracks
 FIT_MIN_PCT = 50.0  #: validation fit below this: caution
 ORDERS = ((1, 1), (2, 1), (2, 2), (3, 2))  #: the (na, nb) grid
-#: the orders tried, in turn, when the chosen model's residuals are not white (:func:`whitened`)
-WHITENING_ORDERS = ((4, 4), (6, 6), (8, 8), (10, 10))
 SIM_CANDIDATES = 3  #: delays per order whose free-run criterion is computed (those of least one-step loss)
 MAX_DELAY_S = 0.6  #: the delay scan's reach
 LAGS = 25  #: residual test lags
+LJUNG_BOX_MIN_P = 0.01  #: innovations with a Ljung-Box p-value below this are not white (a 99 % test)
+MIN_SEGMENT = 100  #: shortest run of estimation data between cuts that is used (samples)
 LR_95 = 3.841458820694124  #: chi-square(1) 95 % quantile (delay interval)
 
 
@@ -169,7 +211,12 @@ def _regressors(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int):
 
 @dataclass
 class Arx:
-    """A least-squares ARX fit on deviations: orders, coefficients, their covariance, loss."""
+    """An ARX-structure fit on deviations: orders, coefficients, their covariance, loss.
+
+    ``criterion`` says which error ``loss`` (mean square) is of: ``one-step prediction`` (the
+    least-squares equation-error fit, :func:`fit_arx`, the scan) or ``free-run simulation`` (the
+    output-error refinement, :func:`refined`).
+    """
 
     na: int
     nb: int
@@ -178,6 +225,7 @@ class Arx:
     cov: np.ndarray
     loss: float
     n: int
+    criterion: str = "one-step prediction"
 
     @property
     def a(self) -> np.ndarray:
@@ -193,7 +241,8 @@ class Arx:
 
 
 def fit_arx(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int) -> Arx:
-    """Least squares with its covariance ``s^2 (Phi' Phi)^-1`` (``s^2`` the residual variance)."""
+    """One-step prediction (equation error): least squares with its covariance ``s^2 (Phi' Phi)^-1``
+    (``s^2`` the residual variance)."""
     phi, target, _ = _regressors(u, y, na, nb, nk)
     theta, *_ = np.linalg.lstsq(phi, target, rcond=None)
     e = target - phi @ theta
@@ -204,16 +253,23 @@ def fit_arx(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int) -> Arx:
 
 
 class _Gram:
-    """The normal equations of every ARX of the scan from one regressor matrix (all lags, one start):
-    each candidate is a sub-block, solved in O(d^3) instead of a least-squares problem of N rows."""
+    """The normal equations of every ARX of the scan from one regressor matrix per segment (all lags, one
+    start), summed over the segments (:func:`logtool.sysid.oe.segments`): each candidate is a sub-block,
+    solved in O(d^3) instead of a least-squares problem of N rows."""
 
-    def __init__(self, u: np.ndarray, y: np.ndarray, na_max: int, lag_u_max: int) -> None:
+    def __init__(self, segs: list, na_max: int, lag_u_max: int) -> None:
         m = max(na_max, lag_u_max, 1)
-        n = y.size
-        cols = [-y[m - i: n - i] for i in range(1, na_max + 1)] + [u[m - j: n - j] for j in range(lag_u_max + 1)]
-        z = np.column_stack(cols)
-        t = y[m:]
-        self.na_max, self.R, self.r, self.tt, self.n = na_max, z.T @ z, z.T @ t, float(t @ t), t.size
+        d = na_max + lag_u_max + 1
+        self.na_max, self.R, self.r, self.tt, self.n = na_max, np.zeros((d, d)), np.zeros(d), 0.0, 0
+        for u, y in segs:
+            n = y.size
+            if n <= m:
+                continue
+            z = np.column_stack([-y[m - i: n - i] for i in range(1, na_max + 1)]
+                                + [u[m - j: n - j] for j in range(lag_u_max + 1)])
+            t = y[m:]
+            self.R, self.r = self.R + z.T @ z, self.r + z.T @ t
+            self.tt, self.n = self.tt + float(t @ t), self.n + t.size
 
     def fit(self, na: int, nb: int, nk: int) -> Arx:
         idx = list(range(na)) + [self.na_max + nk + j for j in range(nb)]
@@ -226,27 +282,31 @@ class _Gram:
         return Arx(na, nb, nk, theta, s2 * inv, loss, self.n)
 
 
-def sim_aic(f: Arx, u: np.ndarray, y: np.ndarray) -> float:
-    """Akaike's criterion of ``f``'s free-run simulation error on ``(u, y)`` (inf when unstable):
-    ``N ln V_sim + 2 d``, the estimation data's own test of the model the replay uses."""
-    if np.any(np.abs(np.roots(np.concatenate(([1.0], f.a)))) >= 1):
+def sim_aic(f: Arx, u, y=None) -> float:
+    """Akaike's criterion of ``f``'s free-run simulation error on ``(u, y)`` (or the segments ``u``, each
+    simulated from its own first samples, :func:`logtool.sysid.oe.output_error`): ``N ln V_sim + 2 d``, the
+    estimation data's own test of the model the replay uses; inf when the output-error refinement would
+    not admit ``f`` as its start (:func:`logtool.sysid.oe.admissible`: unstable, a mode too slow for
+    the data, or a real pole below -0.5, which the verdict rejects)."""
+    if not _oe.admissible(f.a, _oe.max_modulus(_oe.n_samples(u, y))):
         return math.inf
-    m = max(f.na, f.nk + f.nb - 1, 1)
-    e = y[m:] - _simulate_fast(f.a, f.b, f.nk, u, y[:m])[m:]
+    e = _oe.output_error(f.theta, f.na, f.nk, u, y)
     return e.size * math.log(max(float(e @ e) / e.size, 1e-300)) + 2 * f.theta.size
 
 
-def select(u: np.ndarray, y: np.ndarray, ts: float) -> tuple[Arx, tuple]:
+def select(u, y, ts: float) -> tuple[Arx, tuple]:
     """The (na, nb, nk) over :data:`ORDERS` and ``nk`` in 0..MAX_DELAY_S of smallest :func:`sim_aic`
-    on the estimation data (the one-step AIC when none is stable), and the delay's 95 %
-    likelihood-ratio interval in samples (one-step losses of that order's scan)."""
+    on the estimation data (``(u, y)``, or the list of segments ``u`` with ``y`` None; the one-step AIC
+    when none is admitted), and the delay's 95 % likelihood-ratio interval in samples (one-step losses
+    of that order's scan)."""
     kmax = max(1, min(int(round(MAX_DELAY_S / ts)), 15))
-    gram = _Gram(u, y, max(na for na, _ in ORDERS), kmax + max(nb for _, nb in ORDERS) - 1)
+    segs = _oe.segments(u, y)
+    gram = _Gram(segs, max(na for na, _ in ORDERS), kmax + max(nb for _, nb in ORDERS) - 1)
     fits = [gram.fit(na, nb, nk) for na, nb in ORDERS for nk in range(kmax + 1)]
     # the free-run criterion for the SIM_CANDIDATES delays of least one-step loss of each order
     short = [f for na, nb in ORDERS
              for f in sorted((g for g in fits if (g.na, g.nb) == (na, nb)), key=lambda g: g.loss)[:SIM_CANDIDATES]]
-    crit = [sim_aic(f, u, y) for f in short]
+    crit = [sim_aic(f, segs) for f in short]
     best = short[int(np.argmin(crit))] if np.isfinite(min(crit)) else min(fits, key=lambda f: f.aic)
     same = [f for f in fits if (f.na, f.nb) == (best.na, best.nb)]
     ok = [f.nk for f in same if f.n * math.log(f.loss / best.loss) < LR_95] if best.loss > 0 else [best.nk]
@@ -270,18 +330,7 @@ def simulate(a, b, nk: int, u: np.ndarray, y_init: np.ndarray) -> np.ndarray:
     return y
 
 
-def _simulate_fast(a, b, nk: int, u: np.ndarray, y_init: np.ndarray) -> np.ndarray:
-    """:func:`simulate` by ``scipy.signal.lfilter`` with its initial state from the measured samples."""
-    from scipy.signal import lfilter, lfiltic
-
-    m = y_init.size
-    bp = np.concatenate((np.zeros(nk), b))
-    ap = np.concatenate(([1.0], a))
-    zi = lfiltic(bp, ap, y_init[::-1], np.concatenate((u[:m][::-1], np.zeros(bp.size)))[: bp.size])
-    out = np.empty(u.size)
-    out[:m] = y_init
-    out[m:] = lfilter(bp, ap, u[m:], zi=zi)[0]
-    return out
+_simulate_fast = _oe.simulate_free  # free-run simulation from the measured first samples
 
 
 def fit_pct(y: np.ndarray, yhat: np.ndarray) -> float:
@@ -338,20 +387,31 @@ def _delta_ci(fun, theta: np.ndarray, cov: np.ndarray) -> tuple:
 
 
 # ---------------------------------------------------------------------- baselines, frequency
-def static_gain(u: np.ndarray, y: np.ndarray, nk: int = 0) -> tuple[float, float]:
-    """``y(t) = g u(t - nk) + c`` by least squares: ``(g, c)``."""
-    uu, yy = u[: u.size - nk], y[nk:]
-    A = np.column_stack((uu, np.ones(uu.size)))
-    (g, c), *_ = np.linalg.lstsq(A, yy, rcond=None)
-    return float(g), float(c)
+def _lagged(u, y, nk: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(u(t - nk), y(t))`` over ``(u, y)`` or within each of the segments ``u`` (``y`` None)."""
+    segs = [s for s in _oe.segments(u, y) if s[0].size > nk]
+    return (np.concatenate([uu[: uu.size - nk] for uu, _ in segs]), np.concatenate([yy[nk:] for _, yy in segs]))
 
 
-def delay_baseline(u: np.ndarray, y: np.ndarray, ts: float) -> tuple[int, float, float]:
-    """The pure delay ``y = g u(t - d) + c`` of least error over ``d`` in 0..MAX_DELAY_S: ``(d, g, c)``."""
+def static_gain(u, y, nk: int = 0) -> tuple[float, float]:
+    """``y(t) = g u(t - nk) + c`` by least squares over ``(u, y)`` or the segments ``u`` (``y`` None):
+    ``(g, c)`` (the normal equations' closed form, ``g = cov(u, y) / var(u)``, ``c = mean y - g mean u``;
+    ``g = 0`` for a constant ``u``)."""
+    uu, yy = _lagged(u, y, nk)
+    du = uu - np.mean(uu)
+    den = float(du @ du)
+    g = float(du @ (yy - np.mean(yy))) / den if den > 0 else 0.0
+    return g, float(np.mean(yy) - g * np.mean(uu))
+
+
+def delay_baseline(u, y, ts: float) -> tuple[int, float, float]:
+    """The pure delay ``y = g u(t - d) + c`` of least error over ``d`` in 0..MAX_DELAY_S (over ``(u, y)`` or
+    the segments ``u``, ``y`` None): ``(d, g, c)``."""
     best = None
     for d in range(0, max(1, int(round(MAX_DELAY_S / ts))) + 1):
         g, c = static_gain(u, y, d)
-        e = y[d:] - g * u[: u.size - d] - c
+        uu, yy = _lagged(u, y, d)
+        e = yy - g * uu - c
         v = float(e @ e) / e.size
         if best is None or v < best[0]:
             best = (v, d, g, c)
@@ -367,14 +427,11 @@ def coherent_band(u: np.ndarray, y: np.ndarray, ts: float):
     """Welch coherence and ETFE: ``(band [f_lo, f_hi] or None, f, coherence, etfe)``.
 
     The band is the widest run of frequency bins above f = 0 where the
-    coherence exceeds :data:`COHERENCE_MIN`.
+    coherence exceeds :data:`COHERENCE_MIN`.  The spectra are
+    :func:`welch_spectra`'s (``scipy.signal.coherence`` and ``csd / welch``'s values).
     """
-    from scipy.signal import csd, welch
-
     nper = int(min(256, max(16, u.size // 8)))
-    f, puy = csd(u, y, fs=1.0 / ts, nperseg=nper)
-    _, puu = welch(u, fs=1.0 / ts, nperseg=nper)
-    _, pyy = welch(y, fs=1.0 / ts, nperseg=nper)
+    f, puu, pyy, puy = welch_spectra(u, y, nper, 1.0 / ts)
     den = puu * pyy
     c = np.where(den > 0, np.abs(puy) ** 2 / np.where(den > 0, den, 1.0), 0.0)  # scipy.signal.coherence
     etfe = puy / np.where(puu > 0, puu, np.nan)
@@ -389,6 +446,33 @@ def coherent_band(u: np.ndarray, y: np.ndarray, ts: float):
             start = None
     band = None if best is None else (float(f[best[0]]), float(f[best[1] - 1]))
     return band, f, c, etfe
+
+
+def welch_spectra(u: np.ndarray, y: np.ndarray, nper: int, fs: float):
+    """``(f, Puu, Pyy, Puy)``: the Welch spectra of ``scipy.signal.welch`` / ``csd`` (Hann window of
+    ``nper``, half overlap, each segment's mean removed, segments averaged, one-sided density), from one
+    FFT of all segments at once: ``scipy.signal``'s short-time FFT takes one FFT call per segment, 1.4 s
+    for the three spectra of the three loops of a one-hour flight where this takes 0.03 s."""
+    from numpy.lib.stride_tricks import sliding_window_view
+    from scipy.signal import get_window
+
+    step = nper - nper // 2
+    win = get_window("hann", nper)
+
+    def frames(x):
+        s = sliding_window_view(np.asarray(x, float), nper)[::step]
+        return np.fft.rfft((s - s.mean(axis=1, keepdims=True)) * win, axis=1)
+
+    U, Y = frames(u), frames(y)
+    scale = np.full(nper // 2 + 1, 2.0 / (fs * float(win @ win)))
+    scale[0] /= 2.0
+    if nper % 2 == 0:
+        scale[-1] /= 2.0
+    f = np.fft.rfftfreq(nper, 1.0 / fs)
+    puu = scale * np.mean(np.abs(U) ** 2, axis=0)
+    pyy = scale * np.mean(np.abs(Y) ** 2, axis=0)
+    puy = scale * np.mean(np.conj(U) * Y, axis=0)
+    return f, puu, pyy, puy
 
 
 def model_response(a, b, nk: int, f: np.ndarray, ts: float) -> np.ndarray:
@@ -422,16 +506,63 @@ def refused(loop: str, inp: str, out: str, ts, reason: str, values: dict | None 
     return LoopResult(loop, inp, out, ts, "refused", [reason], dict(values or {}))
 
 
-def _split(d: LoopData, val: LoopData | None):
+def _split(d: LoopData, val: LoopData | None, cuts=()):
+    """``(estimation segments, (u, y) of validation, where)``: the estimation data (the first two thirds,
+    or the whole flight when ``val`` validates) less the intervals ``cuts`` (s), as the list of its runs
+    of at least :data:`MIN_SEGMENT` samples (the whole of it when no run is that long)."""
     if val is not None:
-        return (d.u, d.y), (val.u, val.y), "the other flight"
-    k = int(d.t.size * 2 / 3)
-    return (d.u[:k], d.y[:k]), (d.u[k:], d.y[k:]), "last third"
+        k, v, where = d.t.size, (val.u, val.y), "the other flight"
+    else:
+        k = int(d.t.size * 2 / 3)
+        v, where = (d.u[k:], d.y[k:]), "last third"
+    keep = np.ones(k, bool)
+    for a, b in cuts:
+        keep &= ~((d.t[:k] >= a) & (d.t[:k] <= b))
+    idx = np.flatnonzero(keep)
+    runs = [r for r in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if r.size >= MIN_SEGMENT]
+    if not runs:
+        runs = [np.arange(k)]
+    return [(d.u[r], d.y[r]) for r in runs], v, where
 
 
-def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
-    """Identify one loop (module docstring): the estimate, baselines, band, intervals and verdict."""
-    (ue, ye), (uv, yv), where = _split(d, val)
+def identify_loop(d: LoopData, val: LoopData | None = None, cuts=()) -> LoopResult:
+    """Identify one loop (module docstring): the estimate, baselines, band, intervals and verdict.
+
+    ``cuts``: intervals ``(t0, t1)`` (s) left out of the estimation data (a load release's transient:
+    a step of the disturbance no command explains); the runs between them are estimated as separate
+    segments, each simulated from its own first samples.
+
+    On one BLAS thread (``threadpoolctl``): the products here are small (N x 20 at most), and
+    OpenBLAS's threads on a loaded machine cost more than they give (a dot product of 30k samples
+    60 times slower on a busy 2-core machine).
+    """
+    ctl = _blas_controller()
+    if ctl is None:
+        return _identify_loop(d, val, cuts)
+    with ctl.limit(limits=1, user_api="blas"):
+        return _identify_loop(d, val, cuts)
+
+
+_CONTROLLER = []
+
+
+def _blas_controller():
+    """The process's ``threadpoolctl.ThreadpoolController``, made once (finding the libraries takes 50 ms);
+    None where threadpoolctl is not installed (an environment made before it was a dependency: the same
+    numbers, on BLAS's own threads)."""
+    if not _CONTROLLER:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:
+            _CONTROLLER.append(None)
+        else:
+            _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0]
+
+
+def _identify_loop(d: LoopData, val: LoopData | None, cuts) -> LoopResult:
+    segs, (uv, yv), where = _split(d, val, cuts)
+    ue, ye = np.concatenate([s[0] for s in segs]), np.concatenate([s[1] for s in segs])
     unit = UNITS[d.loop]
     dur = d.t[-1] - d.t[0]
     cstd = float(np.std(ue))
@@ -448,17 +579,19 @@ def identify_loop(d: LoopData, val: LoopData | None = None) -> LoopResult:
                         "excited_window_s": None if win is None else list(win[:2]),
                         "excited_command_std": None if win is None else win[2]})
     u0, y0 = float(np.mean(ue)), float(np.mean(ye))
-    best, (k_lo, k_hi) = select(ue - u0, ye - y0, d.ts)
-    best, refit = whitened(best, ue - u0, ye - y0)
-    vals = _scores(d, best, (ue, ye), (uv, yv), u0, y0)
-    vals.update({"delay_ci95_s": [k_lo * d.ts, k_hi * d.ts], "validation_on": where,
+    dev = [(u - u0, y - y0) for u, y in segs]
+    arx, (k_lo, k_hi) = select(dev, None, d.ts)
+    base = {"static": static_gain(segs, None), "delay": delay_baseline(segs, None, d.ts)}
+    best, fit = refined(arx, dev, None, base)
+    vals = _scores(d, (arx, best, fit), segs, (uv, yv), u0, y0, base)
+    vals.update({"delay_ci95_s": [min(k_lo, best.nk) * d.ts, max(k_hi, best.nk) * d.ts], "validation_on": where,
                  "command_std": cstd, "airborne_s": float(dur)})
     # the flight's own data (a validation flight is not joined to it: a step at the seam is no excitation)
     band, f, coh, etfe = coherent_band(d.u - u0, d.y - y0, d.ts)
     vals["coherent_band_hz"] = None if band is None else list(band)
     vals.update(_band_errors(best, f, coh, etfe, d.ts))
     verdict, reasons = loop_verdict(d.loop, vals, unit)
-    return LoopResult(d.loop, d.input, d.output, d.ts, verdict, reasons + ([refit] if refit else []), vals)
+    return LoopResult(d.loop, d.input, d.output, d.ts, verdict, reasons, vals)
 
 
 #: the shortest stretch :func:`excited_window` proposes, and the step of its ends
@@ -501,27 +634,18 @@ def excited_window(d: LoopData) -> tuple | None:
     return float(d.t[i]), float(d.t[j - 1] + d.ts / 2), float(s_est)
 
 
-def _white_on(f: Arx, u: np.ndarray, y: np.ndarray) -> bool:
-    phi, target, _ = _regressors(u, y, f.na, f.nb, f.nk)
-    return whiteness(target - phi @ f.theta, LAGS).passed
-
-
-def whitened(best: Arx, u: np.ndarray, y: np.ndarray) -> tuple[Arx, str | None]:
-    """``best``, or when its one-step residuals on the estimation data are not white the first ARX of
-    :data:`WHITENING_ORDERS` (same delay) whose are, with the note saying so (a high-order ARX takes
-    in the noise's colour, which biases a low-order least-squares estimate: Ljung, *System
-    Identification*, sec. 10.4); ``best`` with a note when none whitens them."""
-    if _white_on(best, u, y):
-        return best, None
-    for na, nb in WHITENING_ORDERS:
-        f = fit_arx(u, y, na, nb, best.nk)
-        poles = np.roots(np.concatenate(([1.0], f.a)))
-        ringing = np.any((np.abs(poles.imag) < 1e-9) & (poles.real < -0.5))  # loop_verdict rejects these
-        if np.all(np.abs(poles) < 1) and not ringing and _white_on(f, u, y):
-            return f, (f"refit as ARX({na},{nb},{best.nk}): the residuals of ARX({best.na},{best.nb},{best.nk}) "
-                       "were not white on the estimation data")
-    return best, (f"no ARX up to order {WHITENING_ORDERS[-1][0]} whitens the residuals on the estimation data: "
-                  "the disturbance is not of equation-error form")
+def refined(arx: Arx, u, y, base: dict) -> tuple[Arx, _oe.OeFit]:
+    """The free-run (output-error) refinement of the scan's one-step estimate ``arx`` on the
+    estimation deviations ``(u, y)`` (or the segments ``u``, ``y`` None; :func:`logtool.sysid.oe.refine`),
+    started from ``arx``, the
+    static gain and the pure delay of ``base`` (both in the family: never worse than the static
+    model on the estimation data), as an :class:`Arx` of criterion ``free-run simulation`` with the
+    prediction-error covariance, and the :class:`~logtool.sysid.oe.OeFit`."""
+    g = base["static"][0]
+    dd, gd, _ = base["delay"]
+    fit = _oe.refine(arx.na, arx.nb, _oe.starts(arx.na, arx.nb, arx.nk, arx.theta, g, (dd, gd)), u, y)
+    n = sum(max(s[0].size - fit.skip, 0) for s in _oe.segments(u, y))
+    return Arx(fit.na, fit.nb, fit.nk, fit.theta, fit.cov, fit.loss, n, "free-run simulation"), fit
 
 
 def _band_errors(best: Arx, f, coh, etfe, ts) -> dict:
@@ -534,32 +658,71 @@ def _band_errors(best: Arx, f, coh, etfe, ts) -> dict:
             "band_phase_error_deg": float(np.max(np.abs(np.degrees(np.angle(ratio)))))}
 
 
-def _scores(d: LoopData, best: Arx, est, val, u0: float, y0: float) -> dict:
-    """Fits of the model and both baselines on validation, residual tests, intervals: the loop's numbers."""
-    (ue, ye), (uv, yv) = est, val
+def _fits(best: Arx, segs: list, u0: float, y0: float, base: dict, skip: int) -> dict:
+    """Free-run fits on the segments ``[(u, y), ...]``, each from its sample ``skip`` on, all scored
+    together: the model's (each segment simulated from its first ``max_lag`` measured samples) and
+    both baselines', the errors' norms and the free-run output error."""
+    m = _oe.max_lag(best.na, best.nb, best.nk)
+    (gs, cs), (dd, gd, cd) = base["static"], base["delay"]
+    parts = []
+    for u, y in segs:
+        ysim = _simulate_fast(best.a, best.b, best.nk, u - u0, y[:m] - y0) + y0
+        parts.append([x[skip:] for x in (y, ysim, gs * u + cs, gd * shifted(u, dd) + cd)])
+    y, ysim, ystat, ydel = (np.concatenate([p[i] for p in parts]) for i in range(4))
+    out = {"fit": fit_pct(y, ysim), "fit_s": fit_pct(y, ystat), "fit_d": fit_pct(y, ydel)}
+    for key, yh in (("err", ysim), ("e_s", ystat), ("e_d", ydel)):
+        out[key] = float(np.linalg.norm(y - yh))
+    out["v"] = y - ysim
+    return out
+
+
+def _residual_tests(best: Arx, d: np.ndarray, v: np.ndarray, u: np.ndarray, skip: int) -> dict:
+    """MATLAB ``resid`` on the whole model ``y = G u + e / D``: its one-step prediction errors, the
+    innovations ``e = D (y - G u)`` of the free-run output error ``v`` (from ``skip``), white, and
+    uncorrelated with the input ``u(t - nk)`` (deviations) at lags 0..:data:`LAGS`."""
+    e = _oe.innovations(d, v)
+    lead = skip + d.size - best.nk  # >= 0: skip >= nk + nb - 1
+    ul = u[lead: lead + e.size]
+    (white, white_ok), indep = residuals_white(e), independence(ul, e, LAGS)
+    return {"whiteness_max_abs": white.max_abs, "whiteness_bound": white.bound, "whiteness_pass": white_ok,
+            "ljung_box_p": white.p_value, "cross_correlation_max_abs": indep.max_abs,
+            "cross_correlation_pass": indep.passed}
+
+
+def residuals_white(e: np.ndarray) -> tuple:
+    """``(whiteness test, white)``: ``e`` is white when every autocorrelation at lags 1..:data:`LAGS` is
+    inside the simultaneous 99 % band (MATLAB ``resid``'s any-lag rule) and the Ljung-Box p-value is at
+    least :data:`LJUNG_BOX_MIN_P`: the portmanteau catches a colour spread thinly over many lags
+    (a slow drift left in the residual) that no single lag shows."""
+    white = whiteness(e, LAGS)
+    return white, bool(white.passed and white.p_value is not None and white.p_value >= LJUNG_BOX_MIN_P)
+
+
+def _scores(d: LoopData, models: tuple, est, val, u0: float, y0: float, base: dict) -> dict:
+    """Fits of the model and both baselines on validation (and on the estimation segments ``est``),
+    residual tests, intervals: the loop's numbers, with every offset and both data sets the fits are
+    rebuilt from (the estimation segments concatenated, with their lengths).  ``models``:
+    the scan's one-step ARX, the refined :class:`Arx` and its :class:`~logtool.sysid.oe.OeFit`."""
+    arx, best, oefit = models
+    (uv, yv) = val
+    ue, ye = np.concatenate([s[0] for s in est]), np.concatenate([s[1] for s in est])
     ts = d.ts
-    m = max(best.na, best.nk + best.nb - 1, 1)
-    dd, gd, cd = delay_baseline(ue, ye, ts)
-    gs, cs = static_gain(ue, ye)
-    skip = max(m, dd)
-    ysim = _simulate_fast(best.a, best.b, best.nk, uv - u0, yv[:m] - y0) + y0
-    fit = fit_pct(yv[skip:], ysim[skip:])
-    fit_s = fit_pct(yv[skip:], gs * uv[skip:] + cs)
-    fit_d = fit_pct(yv[skip:], gd * shifted(uv, dd)[skip:] + cd)
-    err = float(np.linalg.norm(yv[skip:] - ysim[skip:]))
-    e_s = float(np.linalg.norm(yv[skip:] - gs * uv[skip:] - cs))
-    e_d = float(np.linalg.norm(yv[skip:] - gd * shifted(uv, dd)[skip:] - cd))
-    phi, target, _ = _regressors(uv - u0, yv - y0, best.na, best.nb, best.nk)
-    e1 = target - phi @ best.theta
-    white, indep = whiteness(e1, LAGS), independence(phi[:, best.na], e1, LAGS) if best.nb else None
+    (gs, cs), (dd, gd, cd) = base["static"], base["delay"]
+    skip = max(_oe.max_lag(best.na, best.nb, best.nk), dd)
+    fv = _fits(best, [(uv, yv)], u0, y0, base, skip)
+    fe = _fits(best, est, u0, y0, base, max(skip, oefit.skip))
     poles = np.roots(np.concatenate(([1.0], best.a)))
     sd = np.sqrt(np.maximum(np.diag(best.cov), 0.0))
     gain, t = dc_gain(best.a, best.b), t63(best.a, best.b, best.nk, ts)
     ci = intervals(best, ts)
     ci_g, ci_t = ci["dc_gain_ci95"], ci["t63_ci95_s"]
     track = yv[skip:] - shifted(uv, dd)[skip:] if d.loop != THRUST else yv[skip:] - (gd * shifted(uv, dd) + cd)[skip:]
+    e_s, e_d, err = fv["e_s"], fv["e_d"], fv["err"]
     return {
         "na": best.na, "nb": best.nb, "nk": best.nk, "a": best.a.tolist(), "b": best.b.tolist(),
+        "criterion": best.criterion, "refined_from": oefit.start, "refinement_nfev": oefit.nfev,
+        "one_step_nk": arx.nk, "one_step_a": arx.a.tolist(), "one_step_b": arx.b.tolist(),
+        "noise_d": oefit.d.tolist(),
         "coefficient_ci95": [[float(x - 1.96 * s), float(x + 1.96 * s)] for x, s in zip(best.theta, sd)],
         "u_offset": u0, "y_offset": y0, "hover_thrust": d.hover,
         "poles": [[float(p.real), float(p.imag)] for p in poles],
@@ -567,15 +730,17 @@ def _scores(d: LoopData, best: Arx, est, val, u0: float, y0: float) -> dict:
         "dc_gain": gain, "dc_gain_ci95": None if ci_g is None else list(ci_g),
         "t63_s": t, "t63_ci95_s": None if ci_t is None else list(ci_t),
         "delay_s": best.nk * ts,
-        "fit_validation_pct": fit, "fit_static_baseline_pct": fit_s, "fit_delay_baseline_pct": fit_d,
+        "fit_validation_pct": fv["fit"], "fit_static_baseline_pct": fv["fit_s"], "fit_delay_baseline_pct": fv["fit_d"],
+        "fit_estimation_pct": fe["fit"], "fit_static_estimation_pct": fe["fit_s"],
+        "fit_delay_estimation_pct": fe["fit_d"],
         "margin_static": 1 - err / e_s if e_s > 0 else None, "margin_delay": 1 - err / e_d if e_d > 0 else None,
         "static_gain": gs, "static_offset": cs, "delay_baseline_nk": dd, "delay_baseline_gain": gd,
         "delay_baseline_offset": cd,
         "tracking_error_rms": float(np.sqrt(np.mean(track ** 2))), "lag_bound_s": (dd + 1) * ts,
-        "whiteness_max_abs": white.max_abs, "whiteness_bound": white.bound, "whiteness_pass": white.passed,
-        "ljung_box_p": white.p_value, "cross_correlation_max_abs": indep.max_abs,
-        "cross_correlation_pass": indep.passed,
+        **_residual_tests(best, oefit.d, fv["v"], uv - u0, skip),
         "validation_skip": skip, "validation_u": uv.tolist(), "validation_y": yv.tolist(),
+        "estimation_skip": max(skip, oefit.skip), "estimation_u": ue.tolist(), "estimation_y": ye.tolist(),
+        "estimation_lengths": [int(s[0].size) for s in est],
     }
 
 
@@ -588,7 +753,8 @@ def loop_verdict(loop: str, v: dict, unit: str) -> tuple[str, list]:
     its error, and the pure delay's lag is at most one sample (the output follows
     the command within the noise).  Refused: no
     coherent band.  Accepted: beats both baselines by :data:`MARGIN_MIN`, validation fit
-    >= :data:`FIT_MIN_PCT`, white residuals uncorrelated with the input; else caution.
+    >= :data:`FIT_MIN_PCT`, white residuals (:func:`residuals_white`: every lag inside the band and
+    the Ljung-Box p-value at least :data:`LJUNG_BOX_MIN_P`) uncorrelated with the input; else caution.
     """
     ms, md = v["margin_static"] or 0.0, v["margin_delay"] or 0.0
     if v["coherent_band_hz"] is None:
@@ -627,8 +793,9 @@ def loop_verdict(loop: str, v: dict, unit: str) -> tuple[str, list]:
     if v["fit_validation_pct"] < FIT_MIN_PCT:
         caution.append(f"validation fit {v['fit_validation_pct']:.1f} % < {FIT_MIN_PCT:g} %")
     if not v["whiteness_pass"]:
-        caution.append(f"residuals not white: |r| up to {v['whiteness_max_abs']:.2f} > {v['whiteness_bound']:.2f} "
-                       f"(Ljung-Box p = {v['ljung_box_p']:.2g})")
+        caution.append(f"residuals not white: |r| up to {v['whiteness_max_abs']:.2f} (bound "
+                       f"{v['whiteness_bound']:.2f}), Ljung-Box p = {v['ljung_box_p']:.2g} (white: p >= "
+                       f"{LJUNG_BOX_MIN_P:g})")
     if not v["cross_correlation_pass"]:
         caution.append(f"residuals correlated with the input: |r| up to {v['cross_correlation_max_abs']:.2f}")
     if caution:
@@ -643,10 +810,12 @@ def _band(v: dict) -> str:
 
 
 # ---------------------------------------------------------------------- all loops
-def identify_loops(log, window: tuple | dict | None, validate=None, vwindow: tuple | dict | None = None) -> list[LoopResult]:
+def identify_loops(log, window: tuple | dict | None, validate=None, vwindow: tuple | dict | None = None,
+                   cuts=()) -> list[LoopResult]:
     """Every loop of :data:`LOOPS` on ``log`` over the airborne ``window`` (None: none found; a dict:
     each loop's own), each validated on the last third or on ``validate`` (another log, over ``vwindow``,
-    a dict likewise)."""
+    a dict likewise), with the intervals ``cuts`` (s: the load releases' transients) left out of the
+    estimation data."""
     out = []
     for loop, pairs in LOOPS:
         inp, outp = pairs[0]
@@ -668,7 +837,7 @@ def identify_loops(log, window: tuple | dict | None, validate=None, vwindow: tup
             out.append(refused(loop, d.input, d.output, d.ts, f"the validation flight logs {d.input} every "
                                                               f"{v.ts:g} s, this one every {d.ts:g} s"))
             continue
-        out.append(identify_loop(d, v))
+        out.append(identify_loop(d, v, cuts))
     return out
 
 
@@ -727,4 +896,5 @@ def consistency(per_flight: list[dict]) -> list[dict]:
 
 __all__ = ["LOOPS", "POSITION", "VELOCITY", "THRUST", "LoopData", "LoopResult", "loop_data", "identify_loop",
            "identify_loops", "loop_verdict", "excited_window", "preferred_loop", "simulate", "fit_pct", "fit_arx", "select",
-           "coherent_band", "model_response", "t63", "dc_gain", "intervals", "vehicle_of", "vehicle_differences", "consistency"]
+           "coherent_band", "model_response", "t63", "dc_gain", "intervals", "vehicle_of", "vehicle_differences", "consistency",
+           "residuals_white"]
