@@ -210,7 +210,7 @@ def _regressors(u: np.ndarray, y: np.ndarray, na: int, nb: int, nk: int):
 
 
 @dataclass
-class Arx:
+class Arx(_oe.Coefficients):
     """An ARX-structure fit on deviations: orders, coefficients, their covariance, loss.
 
     ``criterion`` says which error ``loss`` (mean square) is of: ``one-step prediction`` (the
@@ -226,14 +226,6 @@ class Arx:
     loss: float
     n: int
     criterion: str = "one-step prediction"
-
-    @property
-    def a(self) -> np.ndarray:
-        return self.theta[: self.na]
-
-    @property
-    def b(self) -> np.ndarray:
-        return self.theta[self.na:]
 
     @property
     def aic(self) -> float:

@@ -89,8 +89,20 @@ def max_lag(na: int, nb: int, nk: int) -> int:
     return max(na, nk + nb - 1, 1)
 
 
+class Coefficients:
+    """``a`` and ``b`` of an ARX/OE estimate's ``theta = [a_1..a_na, b_1..b_nb]`` (``na`` its field)."""
+
+    @property
+    def a(self) -> np.ndarray:
+        return self.theta[: self.na]
+
+    @property
+    def b(self) -> np.ndarray:
+        return self.theta[self.na:]
+
+
 @dataclass(frozen=True)
-class OeFit:
+class OeFit(Coefficients):
     """A free-run (output-error) estimate: ``theta = (a_1..a_na, b_0..b_nb-1)`` at delay ``nk``.
 
     ``loss``: the mean squared free-run simulation error on the estimation data
@@ -112,13 +124,6 @@ class OeFit:
     start_loss: float
     skip: int
 
-    @property
-    def a(self) -> np.ndarray:
-        return self.theta[: self.na]
-
-    @property
-    def b(self) -> np.ndarray:
-        return self.theta[self.na:]
 
 
 def segments(u, y) -> list:
