@@ -185,25 +185,26 @@ def _admc(ts_s, model, config, disturbance_step=None, *, name: str):
 #: loop so stiff that the release hardly shows.  MRAC keeps it ("the PID part is maintained", 4.5.3).
 ADJUSTED_PID = {"kp": 0.5, "ki": 0.25, "kd": 0.0}
 
-# colours: matplotlib's tab10 entries
+# colours: the Okabe-Ito palette (colour-blind safe; logtool.report.interactive.OKABE_ITO), the
+# autopilot black (drawn dashed: the baseline every controller is compared with); no two rows alike
 _BUILTIN = (
-    ControllerSpec("autopilot", CommonConfig, _autopilot, "autopilot alone (no outer controller)", "#7f7f7f",
+    ControllerSpec("autopilot", CommonConfig, _autopilot, "autopilot alone (no outer controller)", "#000000",
                    gains="zero", default=True),
     ControllerSpec("pid", PidConfig, functools.partial(_pid, name="pid"), "PID tuned for the plant (SIMC)",
-                   "#1f77b4", gains="tuned", default=True, sample_params=ADJUSTED_PID),
+                   "#0072B2", gains="tuned", default=True, sample_params=ADJUSTED_PID),
     ControllerSpec("pid-table-2.1", PidConfig, functools.partial(_pid, name="pid-table-2.1"),
-                   "PID with the seed's thrust-loop gains (Table 2.1)", "#17becf", gains="table-2.1"),
+                   "PID with the seed's thrust-loop gains (Table 2.1)", "#56B4E9", gains="table-2.1"),
     ControllerSpec("pid-flown", PidConfig, functools.partial(_pid, name="pid-flown"),
-                   "PID with the gains that flew the log", "#8c564b", gains="flown"),
-    ControllerSpec("mrac", MracConfig, _mrac, "MRAC (adaptive PID, section 4.1.2)", "#ff7f0e", needs_model=True,
+                   "PID with the gains that flew the log", "#F0E442", gains="flown"),
+    ControllerSpec("mrac", MracConfig, _mrac, "MRAC (adaptive PID, section 4.1.2)", "#E69F00", needs_model=True,
                    gains="tuned", default=True, sample_params=ADJUSTED_PID),
-    ControllerSpec("dmc", DmcConfig, _dmc, "DMC (section 3.2)", "#2ca02c", needs_model=True, has_horizons=True,
+    ControllerSpec("dmc", DmcConfig, _dmc, "DMC (section 3.2)", "#009E73", needs_model=True, has_horizons=True,
                    takes_disturbance=True, default=True),
     ControllerSpec("admc", AdmcConfig, functools.partial(_admc, name="admc"), "ADMC (sections 3.3, 4.1.1)",
-                   "#d62728", needs_model=True, has_horizons=True, takes_disturbance=True, supervised=True,
+                   "#D55E00", needs_model=True, has_horizons=True, takes_disturbance=True, supervised=True,
                    default=True, sample_params={}),
     ControllerSpec("admc-smooth", AdmcConfig, functools.partial(_admc, name="admc-smooth"),
-                   "smoothed ADMC (section 4.4.2, Table 4.2)", "#9467bd", needs_model=True, has_horizons=True,
+                   "smoothed ADMC (section 4.4.2, Table 4.2)", "#CC79A7", needs_model=True, has_horizons=True,
                    takes_disturbance=True, supervised=True, default=True, defaults=SMOOTH_DEFAULTS,
                    sample_params={}),
 )

@@ -22,6 +22,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from ..control import registry
@@ -32,7 +33,6 @@ _SPARE_COLOURS = ["#e377c2", "#bcbd22", "#aec7e8", "#ffbb78", "#98df8a"]
 
 _LABEL_BOX = dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.8)
 _LOAD_MARKERS = ["o", "s", "^", "D", "v", "P", "X"]
-_LOAD_LINESTYLES = [":", "--", "-.", (0, (1, 1)), (0, (5, 1)), (0, (3, 1, 1, 1)), "-"]
 _LOAD_HATCHES = ["", "//", "..", "xx", "\\\\", "++", "oo"]
 
 METRIC_LABELS = {
@@ -65,6 +65,12 @@ def controller_colour(name: str) -> str:
         return registry.spec(name).colour
     # Stable for a given name whatever else is in the report.
     return _SPARE_COLOURS[sum(name.encode()) % len(_SPARE_COLOURS)]
+
+
+def controller_dash(name: str) -> str:
+    """The line style of controller ``name``: dashed for a row with no outer controller (its gains
+    ``"zero"``: the autopilot alone, the baseline every other is compared with), else solid."""
+    return "--" if name in registry.names() and registry.spec(name).gains == "zero" else "-"
 
 
 def controller_label(name: str) -> str:
@@ -167,9 +173,11 @@ def box_plot(values: Mapping[tuple[str, float], Sequence[float]], metric: str,
 
     Each controller is a group on the x axis with one box per load present; the
     individual flights are drawn as points over the box (the seed draws three
-    flights per box) and the mean of each load is a line across the controllers
-    (the seed's dotted red and blue lines).  Boxes take the controller's colour,
-    loads are told apart by hatching and by the mean line's marker and style.
+    flights per box) and each box's mean is a white diamond on it (gid
+    ``"mean|<controller>|<load_kg>"``).  The controllers are categories, so no line
+    joins them (the seed's dotted mean lines read as a trend that is not there).
+    Boxes take the controller's colour, loads are told apart by hatching and by
+    the points' marker.
     """
     fig = _new_figure(7.0, 3.6, margins_in=(0.75, 0.15, 0.35, 0.62))
     ax = fig.add_subplot()
@@ -179,7 +187,6 @@ def box_plot(values: Mapping[tuple[str, float], Sequence[float]], metric: str,
     n_loads = max(len(loads), 1)
     width = 0.8 / n_loads
     rng = np.random.default_rng(0)  # deterministic jitter of the points
-    means: dict[float | None, list[tuple[float, float]]] = {l: [] for l in loads}
     tick_labels = []
     for ci, ctrl in enumerate(controllers):
         missing = 0
@@ -207,15 +214,11 @@ def box_plot(values: Mapping[tuple[str, float], Sequence[float]], metric: str,
             pts = ax.scatter(x + jitter, data, s=14, color="black", zorder=3,
                              marker=_LOAD_MARKERS[li % len(_LOAD_MARKERS)])
             pts.set_gid(f"points|{ctrl}|{_lg(load)}")
-            means[load].append((x, float(np.mean(data))))
+            (mean,) = ax.plot([x], [float(np.mean(data))], marker="D", markersize=6, color="white",
+                              markeredgecolor="black", linestyle="none", zorder=4,
+                              label="mean" if not any(l.get_label() == "mean" for l in ax.lines) else None)
+            mean.set_gid(f"mean|{ctrl}|{_lg(load)}")
         tick_labels.append(ctrl if not missing else f"{ctrl}\n({missing} n/a)")
-    for li, load in enumerate(loads):
-        if means[load]:
-            xs, ys = zip(*means[load])
-            (line,) = ax.plot(xs, ys, linestyle=_LOAD_LINESTYLES[li % len(_LOAD_LINESTYLES)],
-                              marker=_LOAD_MARKERS[li % len(_LOAD_MARKERS)], color="0.25",
-                              label=f"mean, {_load_label(load)}")
-            line.set_gid(f"mean|{_lg(load)}")
     ax.set_xticks(range(len(controllers)), tick_labels)
     ax.set_xlim(-0.6, len(controllers) - 0.4)
     ax.set_xlabel("Controller")
@@ -225,6 +228,8 @@ def box_plot(values: Mapping[tuple[str, float], Sequence[float]], metric: str,
     handles += [Patch(facecolor="white", edgecolor="black",
                       hatch=_LOAD_HATCHES[li % len(_LOAD_HATCHES)], label=f"box, {_load_label(l)}")
                 for li, l in enumerate(loads)]
+    handles += [Line2D([], [], marker=_LOAD_MARKERS[li % len(_LOAD_MARKERS)], color="black", linestyle="none",
+                       markersize=4, label=f"flight, {_load_label(l)}") for li, l in enumerate(loads)]
     if handles:
         ax.legend(handles=handles, fontsize="small", ncols=2)
     ax.set_title(title or f"{METRIC_LABELS.get(metric, metric)} per controller and load")
@@ -616,57 +621,83 @@ def supervisor_trajectories(panels: Sequence[Mapping], *, change_t_s: float, tit
 
 # --------------------------------------------------------------------------- replay
 def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = None,
-                     title: str = "") -> Figure:
-    """Each controller's response and command on the identified plant (Figure 4.17).
+                     title: str = "", columns: int = 3) -> Figure:
+    """Each controller's response and command on the identified plant (Figure 4.17), as small multiples.
 
     ``traces``: one dict per controller with ``controller``, ``t_s``,
     ``reference_m``, ``output_m``, ``command_m`` (``None`` when not recorded)
-    and optionally ``stable`` / ``diverged_at_s``.  A replay that diverged is
-    labelled so, and the axes are scaled to the stable ones (else one
-    runaway loop would flatten every other curve).
+    and optionally ``stable`` / ``diverged_at_s``.  One pair of panels per
+    controller (altitude above, command below; ``columns`` pairs a row, axes
+    shared), so no curve hides another; the autopilot (:func:`controller_dash`:
+    dashed) is drawn in every panel as the baseline.  A replay that diverged is
+    labelled so, and the axes are scaled to the stable ones (else one runaway
+    loop would flatten every other curve).
     """
-    fig = _new_figure(7.0, 4.8, margins_in=(0.8, 0.15, 0.4, 0.5), hspace=0.12)
-    axes = fig.subplots(2, 1, sharex=True)
-    ref_drawn = False
     order = controller_order({tr["controller"] for tr in traces})
-    limits: dict[int, list[float]] = {0: [], 1: []}
-    for tr in sorted(traces, key=lambda d: order.index(d["controller"])):
-        col = controller_colour(tr["controller"])
-        diverged = tr.get("stable") is False
-        label = tr["controller"]
-        if diverged:
-            at = tr.get("diverged_at_s")
-            label += " (diverged" + (f" at {at:.1f} s)" if at is not None else ")")
-        if not ref_drawn and tr.get("reference_m") is not None:
-            axes[0].plot(tr["t_s"], tr["reference_m"], color="black", linestyle="--",
-                         linewidth=1.0, label="reference")
-            limits[0].append(np.asarray(tr["reference_m"], dtype=float))
-            ref_drawn = True
-        axes[0].plot(tr["t_s"], tr["output_m"], color=col, linewidth=1.1, label=label,
-                     linestyle=":" if diverged else "-")
-        if tr.get("command_m") is not None:
-            axes[1].plot(tr["t_s"], tr["command_m"], color=col, linewidth=1.0,
-                         linestyle=":" if diverged else "-")
-        if not diverged:
-            limits[0].append(np.asarray(tr["output_m"], dtype=float))
-            if tr.get("command_m") is not None:
-                limits[1].append(np.asarray(tr["command_m"], dtype=float))
+    traces = sorted(traces, key=lambda d: order.index(d["controller"]))
+    n = max(len(traces), 1)
+    cols = min(n, columns)
+    rows = -(-n // cols)
+    fig = _new_figure(2.5 * cols + 0.9, 3.3 * rows + 0.5, margins_in=(0.8, 0.15, 0.45, 0.5),
+                      hspace=0.35, wspace=0.35)
+    grid = np.asarray(fig.subplots(2 * rows, cols, sharex=True, squeeze=False))
+    out_axes, cmd_axes = grid[0::2].ravel(), grid[1::2].ravel()
+    for axes in (out_axes, cmd_axes):
+        for ax in axes[1:]:
+            ax.sharey(axes[0])
+    baseline = [tr for tr in traces if controller_dash(tr["controller"]) == "--"]
+    limits: dict[int, list] = {0: [], 1: []}
+    for i, tr in enumerate(traces):
+        _replay_panel(out_axes[i], cmd_axes[i], tr, [b for b in baseline if b is not tr], release_t_s, limits,
+                      legend=i == min(len(baseline), n - 1))  # one legend: the first panel with the baseline
+    for j in range(len(traces), rows * cols):
+        out_axes[j].set_visible(False)
+        cmd_axes[j].set_visible(False)
     if any(tr.get("stable") is False for tr in traces):
-        for i, ax in enumerate(axes):
-            vals = np.concatenate(limits[i]) if limits[i] else np.array([])
+        for k, ax in ((0, out_axes[0]), (1, cmd_axes[0])):
+            vals = np.concatenate(limits[k]) if limits[k] else np.array([])
             vals = vals[np.isfinite(vals)]
             if vals.size:
                 lo, hi = float(vals.min()), float(vals.max())
                 pad = 0.1 * (hi - lo) or 0.1
                 ax.set_ylim(lo - pad, hi + pad)
-    for ax in axes:
-        if release_t_s is not None:
-            ax.axvline(release_t_s, color="0.4", linewidth=0.8, linestyle=":",
-                       label="load change" if ax is axes[0] else None)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize="x-small", loc="best", ncols=2)  # the colours are the same below
-    axes[0].set_ylabel("Altitude (m)")
-    axes[1].set_ylabel("Altitude command (m)")
-    axes[1].set_xlabel("Time (s)")
+    for ax in cmd_axes[-cols:]:
+        ax.set_xlabel("Time (s)")
     fig.suptitle(title or "Replay on the identified plant", fontsize="medium")
     return fig
+
+
+def _replay_panel(ax_out, ax_cmd, tr: Mapping, baseline: Sequence[Mapping], release_t_s, limits, *,
+                  legend: bool) -> None:
+    """One controller's pair of panels: its altitude over the reference and the baseline, its command."""
+    name = tr["controller"]
+    col, dash = controller_colour(name), controller_dash(name)
+    diverged = tr.get("stable") is False
+    label = name
+    if diverged:
+        at = tr.get("diverged_at_s")
+        label += " (diverged" + (f" at {at:.1f} s)" if at is not None else ")")
+    if tr.get("reference_m") is not None:
+        ax_out.plot(tr["t_s"], tr["reference_m"], color="0.55", linewidth=0.9, label="reference")
+        limits[0].append(np.asarray(tr["reference_m"], dtype=float))
+    for b in baseline:
+        ax_out.plot(b["t_s"], b["output_m"], color=controller_colour(b["controller"]), linewidth=1.0,
+                    linestyle=controller_dash(b["controller"]), label=b["controller"])
+    ax_out.plot(tr["t_s"], tr["output_m"], color=col, linewidth=1.4, label=label,
+                linestyle=":" if diverged else dash)
+    if tr.get("command_m") is not None:
+        ax_cmd.plot(tr["t_s"], tr["command_m"], color=col, linewidth=1.1, linestyle=":" if diverged else dash)
+    if not diverged:
+        limits[0].append(np.asarray(tr["output_m"], dtype=float))
+        if tr.get("command_m") is not None:
+            limits[1].append(np.asarray(tr["command_m"], dtype=float))
+    for ax in (ax_out, ax_cmd):
+        if release_t_s is not None:
+            ax.axvline(release_t_s, color="0.4", linewidth=0.8, linestyle=":",
+                       label="load change" if ax is ax_out else None)
+        ax.grid(alpha=0.3)
+    ax_out.set_title(label, fontsize="small", color="black")
+    if legend:
+        ax_out.legend(fontsize="x-small", loc="best")
+    ax_out.set_ylabel("Altitude (m)")
+    ax_cmd.set_ylabel("Command (m)")
