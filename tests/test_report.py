@@ -139,10 +139,14 @@ def test_box_plot_has_one_box_per_controller_and_load():
     assert boxes == expected
     pts = {c.get_gid(): len(c.get_offsets()) for c in ax.collections if (c.get_gid() or "").startswith("points|")}
     assert pts["points|pid|0.4"] == 2 and pts["points|dmc|0.3"] == 1
+    # each box's mean is a marker on it: one point, no line across the (categorical) controllers
     means = [l for l in ax.lines if (l.get_gid() or "").startswith("mean|")]
-    assert sorted(l.get_gid() for l in means) == ["mean|0.3", "mean|0.4"]
-    # the mean line of 0.4 kg passes through pid's mean of its two finite flights
-    m04 = next(l for l in means if l.get_gid() == "mean|0.4")
+    assert sorted(l.get_gid() for l in means) == sorted(f"mean|{c}|{l:g}" for c, l in values)
+    assert all(len(l.get_xdata()) == 1 and l.get_linestyle() == "None" for l in means)
+    # no trend line: no line reaches from one controller's group (0.8 wide, 1 apart) to another's
+    assert max(np.ptp(np.asarray(l.get_xdata(), float)) for l in ax.lines) < 0.8
+    # pid's 0.4 kg mean is over its two finite flights
+    m04 = next(l for l in means if l.get_gid() == "mean|pid|0.4")
     assert np.isclose(m04.get_ydata()[0], 1.1)
     assert ax.get_ylabel() == "Steady-state error E_SS (m)"
     # tick labels in the seed's order, dmc before admc
@@ -184,7 +188,7 @@ def test_replay_uses_the_controller_colours():
     t = np.linspace(0, 10, 50)
     fig = F.replay_responses([{"controller": c, "t_s": t, "reference_m": t, "output_m": t, "command_m": t}
                               for c in ["admc", "pid"]])
-    lines = {l.get_label(): l.get_color() for l in fig.axes[0].lines}
+    lines = {l.get_label(): l.get_color() for ax in fig.axes for l in ax.lines}
     assert lines["pid"] == F.CONTROLLER_COLOURS["pid"] and lines["admc"] == F.CONTROLLER_COLOURS["admc"]
 
 
@@ -538,9 +542,12 @@ def test_replay_figure_keeps_stable_curves_readable_when_one_diverges():
     fig = F.replay_responses(traces)
     lo, hi = fig.axes[0].get_ylim()
     assert 4.8 < lo < 5.0 and 5.0 < hi < 5.2, (lo, hi)
-    labels = [l.get_label() for l in fig.axes[0].lines]
+    # small multiples: altitude panels of pid and dmc (one y axis), then their command panels
+    assert [ax.get_title() for ax in fig.axes[:2]] == ["pid", "dmc (diverged at 4.2 s)"]
+    assert fig.axes[1].get_ylim() == (lo, hi)
+    labels = [l.get_label() for ax in fig.axes for l in ax.lines]
     assert "dmc (diverged at 4.2 s)" in labels
-    assert len(fig.axes[1].lines) == 1  # no command recorded for dmc
+    assert len(fig.axes[2].lines) == 1 and not fig.axes[3].lines  # no command recorded for dmc
 
 
 def test_a_damaged_log_gets_a_note(tmp_path):

@@ -651,8 +651,8 @@ def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = N
         _replay_panel(out_axes[i], cmd_axes[i], tr, [b for b in baseline if b is not tr], release_t_s, limits,
                       legend=i == min(len(baseline), n - 1))  # one legend: the first panel with the baseline
     for j in range(len(traces), rows * cols):
-        out_axes[j].set_visible(False)
-        cmd_axes[j].set_visible(False)
+        fig.delaxes(out_axes[j])
+        fig.delaxes(cmd_axes[j])
     if any(tr.get("stable") is False for tr in traces):
         for k, ax in ((0, out_axes[0]), (1, cmd_axes[0])):
             vals = np.concatenate(limits[k]) if limits[k] else np.array([])
@@ -661,8 +661,9 @@ def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = N
                 lo, hi = float(vals.min()), float(vals.max())
                 pad = 0.1 * (hi - lo) or 0.1
                 ax.set_ylim(lo - pad, hi + pad)
-    for ax in cmd_axes[-cols:]:
+    for ax in cmd_axes[:len(traces)]:
         ax.set_xlabel("Time (s)")
+        ax.xaxis.set_tick_params(labelbottom=True)
     fig.suptitle(title or "Replay on the identified plant", fontsize="medium")
     return fig
 
