@@ -1,0 +1,237 @@
+"""The identification page (logtool.report.model_page): what it draws against independent references.
+
+The loops are identified by logtool.sysid.loops on simulated data of known
+dynamics (one per verdict); the page's numbers are recomputed from the model
+file's loop sections by logtool.sysid.loop_views and checked against scipy's
+and python-control's frequency responses, numpy.roots, scipy's step response
+and the residual tests identify wrote.
+"""
+
+from __future__ import annotations
+
+import re
+
+import control
+import numpy as np
+import pytest
+from scipy import signal
+
+from logtool._jsonio import write_json
+from logtool.formats.model import LoopSection
+from logtool.report import data as D
+from logtool.report import html as H
+from logtool.report import interactive as I
+from logtool.report import model_page as MP
+from logtool.report.build import _Figures
+from logtool.sysid import loop_views as LV
+from logtool.sysid import loops as L
+
+TS = 0.1
+N = 1500
+
+
+def _loop(kind: str, seed: int = 1) -> dict:
+    """One loop section of the given verdict, identified on simulated data:
+    accepted ``y = 0.1 q^-1 / (1 - 0.9 q^-1) u`` (DC gain 1) with white noise; tracks ``y = u``;
+    rejected the same plant with gain -1; caution a coloured disturbance (AR(1), 0.95) ten times larger;
+    refused a command that hardly moves."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(N) * TS
+    u = np.repeat(rng.normal(size=N // 20 + 1), 20)[:N]
+    loop = "position"
+    if kind == "accepted":
+        y = signal.lfilter([0, 0.1], [1, -0.9], u) + 0.01 * rng.normal(size=N)
+    elif kind == "tracks":
+        y = u + 0.01 * rng.normal(size=N)
+    elif kind == "rejected":
+        y = signal.lfilter([0, -0.1], [1, -0.9], u) + 0.01 * rng.normal(size=N)
+    elif kind == "caution":
+        loop = "velocity"
+        y = signal.lfilter([0, 0.1], [1, -0.9], u) + signal.lfilter([1], [1, -0.95], 0.1 * rng.normal(size=N))
+    else:
+        loop, u, y = "thrust", 0.001 * np.sin(t), np.zeros(N)
+    r = L.identify_loop(L.LoopData(loop, "CTUN.DAlt", "CTUN.Alt", TS, t, u + 5, y + 3)).to_dict()
+    assert r["verdict"] == kind, (kind, r["verdict"], r["verdict_reasons"])
+    return r
+
+
+@pytest.fixture(scope="module")
+def loops() -> dict:
+    return {k: _loop(k) for k in ("accepted", "caution", "rejected", "tracks", "refused")}
+
+
+def _model_file(folder, loops: list[dict], name: str = "loops.model.json") -> D.InputFile:
+    doc = {"ts_s": TS, "preferred": "arx",
+           "arx": {"na": 1, "nb": 1, "nk": 1, "a": [-0.9], "b": [0.1], "offset": 0.0},
+           "verdict": "accepted", "verdict_reasons": ["made by the test"],
+           "loops": loops, "preferred_loop": "position"}
+    path = write_json(folder / name, doc, "logtool.model", 3)
+    inputs = D.load_inputs([path])
+    return inputs.models[0]
+
+
+def _views(lp: dict):
+    sec = LoopSection.from_dict(lp, "loop")
+    return sec, MP.loop_views(sec)
+
+
+def _source(model, name: str) -> dict:
+    src = model.select_one({"name": name})
+    assert src is not None, name
+    return {k: np.asarray(v) for k, v in src.data.items()}
+
+
+def _positive_powers(a, b, nk: int) -> tuple[np.ndarray, np.ndarray]:
+    """``z^-nk B(z^-1) / A(z^-1)`` as numerator and denominator in descending powers of z (times z^n)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    n = max(a.size, nk + b.size - 1)
+    return np.concatenate((b, np.zeros(n - nk - b.size + 1))), np.concatenate(([1.0], a, np.zeros(n - a.size)))
+
+
+# ---------------------------------------------------------------------- Bode
+@pytest.mark.parametrize("kind", ["accepted", "caution", "rejected", "tracks"])
+def test_bode_data_equal_scipy_and_python_control(loops, kind):
+    sec, v = _views(loops[kind])
+    figs = MP.loop_figures(sec, v)
+    drawn = _source(figs[0], "bode-model")
+    a, b, nk = np.asarray(sec.a), np.asarray(sec.b), sec.nk
+    f = drawn["f_hz"]
+    # scipy.signal.freqz evaluates B(e^-jw) / A(e^-jw) in powers of z^-1 (the delay as leading zeros of B)
+    _, h_scipy = signal.freqz(np.concatenate((np.zeros(nk), b)), np.concatenate(([1.0], a)), worN=f, fs=1 / TS)
+    # python-control: the same model in positive powers of z, evaluated on the unit circle
+    h_control = control.tf(*_positive_powers(a, b, nk), TS)(np.exp(2j * np.pi * f * TS))
+    for ref in (h_scipy, h_control):
+        np.testing.assert_allclose(drawn["gain_db"], 20 * np.log10(np.abs(ref)), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(drawn["phase_deg"], np.degrees(np.unwrap(np.angle(ref))), rtol=0, atol=1e-9)
+    assert f[-1] == pytest.approx(0.5 / TS) and np.all(np.diff(f) > 0)
+
+
+def test_bode_shades_the_files_band_and_shows_the_coherence(loops):
+    sec, v = _views(loops["accepted"])
+    bode = MP.loop_figures(sec, v)[0]
+    bands = [m for m in bode.select({"name": "coherent-band"})]
+    assert len(bands) == 3 and all((m.left, m.right) == tuple(sec.coherent_band_hz) for m in bands)
+    etfe = _source(bode, "bode-etfe")
+    assert np.all((etfe["coherence"] >= 0) & (etfe["coherence"] <= 1 + 1e-12))
+    # the ETFE is the stored validation data's: Welch cross- over auto-spectrum, the deviations from the file's
+    # offsets, segments of min(256, max(16, n // 8)) samples (as logtool.sysid.loops.coherent_band)
+    u = np.asarray(sec.validation_u) - sec.u_offset
+    y = np.asarray(sec.validation_y) - sec.y_offset
+    nper = min(256, max(16, u.size // 8))
+    f, puy = signal.csd(u, y, fs=1 / TS, nperseg=nper)
+    _, puu = signal.welch(u, fs=1 / TS, nperseg=nper)
+    _, coh = signal.coherence(u, y, fs=1 / TS, nperseg=nper)
+    keep = f > 0
+    np.testing.assert_allclose(etfe["f_hz"], f[keep], rtol=1e-12)
+    np.testing.assert_allclose(etfe["gain_db"], 20 * np.log10(np.abs(puy / puu))[keep], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(etfe["coherence"], coh[keep], rtol=0, atol=1e-9)
+    # where the data are most coherent the ETFE is near the truth y = 0.1 q^-1 / (1 - 0.9 q^-1) u
+    best = etfe["coherence"] > 0.95
+    truth = 20 * np.log10(np.abs(L.model_response([-0.9], [0.1], 1, etfe["f_hz"][best], TS)))
+    assert best.sum() >= 3 and np.max(np.abs(etfe["gain_db"][best] - truth)) < 2.0
+
+
+# ---------------------------------------------------------------------- pole-zero, step
+@pytest.mark.parametrize("kind", ["accepted", "rejected", "tracks"])
+def test_pole_zero_points_equal_numpy_roots(loops, kind):
+    sec, v = _views(loops[kind])
+    pz = MP.loop_figures(sec, v)[1]
+    poles, zeros = _source(pz, "poles"), _source(pz, "zeros")
+    ref_p = np.roots(np.concatenate(([1.0], sec.a)))
+    ref_z = np.roots(sec.b) if len(sec.b) > 1 else np.zeros(0)
+    key = lambda z: np.lexsort((np.round(np.imag(z), 9), np.round(np.real(z), 9)))  # noqa: E731
+    for got, ref in ((poles, ref_p), (zeros, ref_z)):
+        z = got["re"] + 1j * got["im"]
+        np.testing.assert_allclose(z[key(z)], ref[key(ref)], rtol=0, atol=1e-12)
+    # and they are the poles identify wrote into the file
+    filed = np.array([complex(re, im) for re, im in sec.poles])
+    np.testing.assert_allclose(np.sort_complex(filed), np.sort_complex(ref_p), atol=1e-12)
+    # the unit circle is drawn
+    assert any(len(getattr(r.data_source, "data", {}).get("x", [])) == 241 for r in pz.renderers)
+
+
+@pytest.mark.parametrize("kind", ["accepted", "caution", "rejected", "tracks"])
+def test_step_band_contains_the_nominal_step(loops, kind):
+    sec, v = _views(loops[kind])
+    step = MP.loop_figures(sec, v)[2]
+    y, band = _source(step, "step"), _source(step, "step-band")
+    assert np.all(band["low"] <= y["y"]) and np.all(y["y"] <= band["high"])
+    assert np.all(band["high"][sec.nk:] - band["low"][sec.nk:] > 0)  # a band, not a line, once the step acts
+    # the nominal step is scipy's step response of the model
+    _, (ref,) = signal.dstep((*_positive_powers(sec.a, sec.b, sec.nk), TS), n=y["y"].size)
+    np.testing.assert_allclose(y["y"], ref[:, 0], rtol=0, atol=1e-9)
+
+
+def test_the_covariance_keeps_each_coefficients_interval(loops):
+    sec, v = _views(loops["accepted"])
+    cov = LV.coefficient_covariance(v["model"], sec)
+    sd = np.array([(hi - lo) / (2 * LV.Z95) for lo, hi in sec.coefficient_ci95])
+    np.testing.assert_allclose(np.sqrt(np.diag(cov)), sd, rtol=1e-9)
+    assert np.all(np.linalg.eigvalsh(cov) > -1e-12 * np.max(sd) ** 2)  # a covariance (positive semi-definite)
+    # the band at the end of the step brackets the DC gain's interval midpoint (truth: 1)
+    st = v["step"]
+    assert st["low"][-1] < 1.0 < st["high"][-1] or abs(st["y"][-1] - 1.0) < 0.01
+
+
+# ---------------------------------------------------------------------- residual tests
+@pytest.mark.parametrize("kind", ["accepted", "caution", "rejected", "tracks"])
+def test_bounds_drawn_equal_the_residual_tests(loops, kind):
+    sec, v = _views(loops[kind])
+    res = MP.loop_figures(sec, v)[3]
+    auto, cross = _source(res, "autocorrelation"), _source(res, "cross-correlation")
+    auto_b, cross_b = _source(res, "autocorrelation-bound"), _source(res, "cross-correlation-bound")
+    # the whiteness bound and the largest |r| are the ones identify tested and wrote
+    np.testing.assert_allclose(auto_b["high"], sec.whiteness_bound, rtol=1e-12)
+    np.testing.assert_allclose(auto_b["low"], -sec.whiteness_bound, rtol=1e-12)
+    assert np.max(np.abs(auto["r"])) == pytest.approx(sec.whiteness_max_abs, rel=1e-9)
+    assert np.max(np.abs(cross["r"])) == pytest.approx(sec.cross_correlation_max_abs, rel=1e-9)
+    # the cross-correlation's bound: the simultaneous 99 % band over lags 0..25 (Sidak), +-z / sqrt(N)
+    from logtool.sysid.residual_tests import bound_z
+
+    n = v["residuals"]["n"]
+    np.testing.assert_allclose(cross_b["high"], bound_z(26) / np.sqrt(n), rtol=1e-12)
+    assert (np.max(np.abs(auto["r"])) <= sec.whiteness_bound) == sec.whiteness_pass
+
+
+# ---------------------------------------------------------------------- the page
+def test_a_page_for_loops_of_every_verdict_works_standalone(loops, tmp_path):
+    mf = _model_file(tmp_path, list(loops.values()))
+    figs = _Figures(dpi=40)
+    page = MP.render_model_page(mf, 0, figs)
+    out = tmp_path / "report"
+    I.write_static(out)
+    (out / "models").mkdir()
+    (out / "models" / "loops.html").write_text(page, encoding="utf-8")
+    for name, png in figs.files.items():
+        (out / "figures").mkdir(exist_ok=True)
+        (out / "figures" / name).write_bytes(png)
+    # one embed script, one div per figure: 4 for each loop with a model, none for the refused one
+    inline = re.findall(r"<script(?![^>]*\bsrc=)[^>]*>", page)
+    assert len(inline) == 1, inline
+    assert len(re.findall(r'<div id="lt-\d+" data-root-id="m\d+"', page)) == 4 * 4
+    # the scripts and images the page loads are in the folder
+    for href in re.findall(r'(?:src|href)="(\.\./[^"]+)"', page):
+        if href != "../index.html":
+            assert (out / "models" / href).resolve().is_file(), href
+    assert sorted(figs.files) and all(n.startswith("model0_loops.model_") for n in figs.files)
+    # every verdict and its reasons are on the page, beside the loop's figures
+    for kind, lp in loops.items():
+        assert f'<span class="{MP.VERDICT_CLASS[kind]}">{kind}</span>' in page
+        assert all(H.esc(r) in page for r in lp["verdict_reasons"]), (kind, lp["verdict_reasons"])
+    assert "Stretch used:" in page and "validation on last third" in page
+    assert '<a class="page" href="../index.html">Index</a>' in page
+    assert "<noscript><figure><img src=\"../figures/model0_loops.model_position.png\"" in page
+    assert page == MP.render_model_page(mf, 0, _Figures(dpi=40))  # the same file gives the same page
+
+
+def test_a_model_file_without_loops_gets_its_page(tmp_path):
+    from tests.test_report import make_model
+
+    mf = D.load_inputs([make_model(tmp_path)]).models[0]
+    figs = _Figures(dpi=40)
+    page = MP.render_model_page(mf, 1, figs, index_href="../index.html")
+    assert "no loops section" in page and "Preferred model" in page
+    assert 'src="../figures/model1_model_validation.png"' in page
+    assert {"model1_model_validation.png", "model1_model_residuals.png", "model1_model_step.png",
+            "model1_model_rls.png"} <= set(figs.files)
+    assert "data:image/png;base64" not in page  # the PNGs are files beside the page, not copies in it
