@@ -194,16 +194,22 @@ def test_bounds_drawn_equal_the_residual_tests(loops, kind):
 
 
 # ---------------------------------------------------------------------- the page
-def test_a_page_for_loops_of_every_verdict_works_standalone(loops, tmp_path):
-    mf = _model_file(tmp_path, list(loops.values()))
+@pytest.fixture(scope="module")
+def rendered(loops, tmp_path_factory) -> tuple:
+    """The page of one model file with a loop of every verdict, rendered once: (model file, figures, page)."""
+    mf = _model_file(tmp_path_factory.mktemp("page"), list(loops.values()))
     figs = _Figures(dpi=40)
-    page = MP.render_model_page(mf, 0, figs)
+    return mf, figs, MP.render_model_page(mf, 0, figs)
+
+
+def test_a_page_for_loops_of_every_verdict_works_standalone(rendered, tmp_path):
+    mf, figs, page = rendered
     out = tmp_path / "report"
     I.write_static(out)
     (out / "models").mkdir()
     (out / "models" / "loops.html").write_text(page, encoding="utf-8")
+    (out / "figures").mkdir()
     for name, png in figs.files.items():
-        (out / "figures").mkdir(exist_ok=True)
         (out / "figures" / name).write_bytes(png)
     # one embed script, one div per figure: 4 for each loop with a model, none for the refused one
     inline = re.findall(r"<script(?![^>]*\bsrc=)[^>]*>", page)
@@ -214,14 +220,49 @@ def test_a_page_for_loops_of_every_verdict_works_standalone(loops, tmp_path):
         if href != "../index.html":
             assert (out / "models" / href).resolve().is_file(), href
     assert sorted(figs.files) and all(n.startswith("model0_loops.model_") for n in figs.files)
-    # every verdict and its reasons are on the page, beside the loop's figures
-    for kind, lp in loops.items():
-        assert f'<span class="{MP.VERDICT_CLASS[kind]}">{kind}</span>' in page
-        assert all(H.esc(r) in page for r in lp["verdict_reasons"]), (kind, lp["verdict_reasons"])
-    assert "Stretch used:" in page and "validation on last third" in page
     assert '<a class="page" href="../index.html">Index</a>' in page
     assert "<noscript><figure><img src=\"../figures/model0_loops.model_position.png\"" in page
-    assert page == MP.render_model_page(mf, 0, _Figures(dpi=40))  # the same file gives the same page
+
+
+@pytest.mark.parametrize("kind", ["accepted", "caution", "rejected", "tracks", "refused"])
+def test_each_loop_shows_its_verdict_and_reasons_beside_its_figures(loops, rendered, kind):
+    page = rendered[2]
+    lp = loops[kind]
+    # three loops are "position" (accepted, tracks, rejected): this one's section is the one with its verdict
+    sections = [m.group(1) for m in re.finditer(r'<section id="loop-[a-z]+">(.*?)</section>', page, re.S)]
+    html = next(h for h in sections if f'<span class="{MP.VERDICT_CLASS[kind]}">{kind}</span>' in h)
+    # the verdict box and the figures' divs in one flex row, the verdict first
+    row = re.search(r'<div class="loop"><div class="verdict-box">(.*?)</div>(<div class="plots">.*?)?</div>', html,
+                    re.S)
+    assert row is not None
+    assert all(H.esc(r) in html for r in lp["verdict_reasons"]), (kind, lp["verdict_reasons"])
+    assert "Stretch used:" in html
+    divs = re.findall(r'<div id="lt-\d+" data-root-id="m\d+"', html)
+    if kind == "refused":
+        assert not divs and "ARX orders" not in html  # no model: the verdict and its reasons only
+    else:
+        assert len(divs) == 4 and "validation on last third" in html
+        assert "<noscript><figure><img" in html and "Coherent band (Hz)" in html
+
+
+def test_the_page_embeds_every_figure_of_every_loop(loops, rendered):
+    """Each loop with a model has its four figures' data in the page's one script (the names of ident_plots)."""
+    script = re.search(r"<script>(.*?)</script>", rendered[2], re.S)
+    assert script is not None
+    with_model = [lp for lp in loops.values() if lp.get("a") is not None]
+    with_band = [lp for lp in with_model if lp.get("coherent_band_hz") is not None]
+    assert len(with_model) == 4 and with_band
+    for name in ("bode-model", "bode-etfe", "poles", "zeros", "step", "step-band", "autocorrelation",
+                 "autocorrelation-bound", "cross-correlation", "cross-correlation-bound"):
+        assert script.group(1).count(f'"attributes":{{"name":"{name}"') == len(with_model), name
+    # the band shaded on the gain, phase and coherence panels
+    assert script.group(1).count('"name":"coherent-band"') == 3 * len(with_band)
+
+
+def test_the_same_file_gives_the_same_page(loops, tmp_path):
+    mf = _model_file(tmp_path, [loops["accepted"]])
+    assert MP.render_model_page(mf, 0, _Figures(dpi=40), static=False) == MP.render_model_page(
+        mf, 0, _Figures(dpi=40), static=False)
 
 
 def test_a_model_file_without_loops_gets_its_page(tmp_path):
