@@ -12,6 +12,7 @@ assumptions ``logtool evaluate`` wrote).
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from ..formats.model import WARNED_VERDICTS
@@ -37,29 +38,51 @@ def _given(inputs: D.ReportInputs, key: str) -> list[float]:
     return sorted({v for v in vals if v is not None})
 
 
+#: what an assumption line of ``logtool evaluate`` (:func:`logtool.replay.scenarios.assumptions`) states, without
+#: its file name before and its advice after (``; it sizes ...``, ``: give replay.<key> in --config``)
+_ASSUMED = re.compile(r"(assumed (?:vehicle mass M|inner-loop stiffness K|measurement noise) .*?)"
+                      r"(?:; it sizes|: give replay\.|$)")
+
+
+def _assumed_lines(inputs: D.ReportInputs, models: set[str]) -> dict[str, str]:
+    """The results files' assumption lines about the replays of ``models``: quantity -> what was assumed."""
+    out: dict[str, str] = {}
+    for rf in inputs.results:
+        for a in rf.doc.get("assumptions") or ():
+            path, _, line = str(a).partition(": ")
+            m = _ASSUMED.match(line) if path in models else None
+            if m:
+                what = next(w for w in ("vehicle mass M", "inner-loop stiffness K", "measurement noise")
+                            if m.group(1).startswith("assumed " + w))
+                out.setdefault(what, m.group(1))
+    return out
+
+
 def assumptions_for(g: dict, inputs: D.ReportInputs, rrecs: list[dict]) -> list[str]:
-    """What one replay figure's numbers rest on, one line each (load step, noise, mass, stiffness)."""
+    """What one replay figure's numbers rest on, one line each: the load as a command step, the measurement
+    noise, the vehicle mass and the inner-loop stiffness (given in the replay settings, or what
+    ``logtool evaluate`` assumed)."""
     recs = _group_records(g, rrecs)
     lines = []
     steps = sorted({round(v, 6) for v in (D.num(r.get("load_step_m")) for r in recs) if v is not None})
     direction = sorted({str(r["load_direction"]) for r in recs if r.get("load_direction")})
     if steps:
-        lines.append(f"load {H.fmt(g['load_kg'])} kg {'/'.join(direction) or ''} as a command step of "
-                     + ", ".join(f"{s:+.3f}" for s in steps) + " m")
+        load = "unknown" if g["load_kg"] is None else f"{g['load_kg']:g}"
+        lines.append(f"load {load} kg{' ' + '/'.join(direction) if direction else ''} as a "
+                     "command step of " + ", ".join(f"{s:+.3f}" for s in steps) + " m")
+    assumed = _assumed_lines(inputs, {str(r.get("model")) for r in recs if r.get("model")})
     noise = sorted({round(v, 6) for v in (D.num(r.get("noise_m")) for r in recs) if v is not None})
-    if noise:
+    if "measurement noise" in assumed:
+        lines.append(assumed["measurement noise"])
+    elif noise:
         lines.append("measurement noise " + ", ".join(f"{v:g}" for v in noise) + " m (standard deviation)")
-    models = {str(r.get("model")) for r in recs if r.get("model")}
-    assumed = [a for rf in inputs.results for a in (rf.doc.get("assumptions") or ())
-               if any(str(a).startswith(m + ":") for m in models)]
     for key, what, unit in (("vehicle_mass_kg", "vehicle mass M", "kg"),
                             ("inner_stiffness_s2", "inner-loop stiffness K", "s^-2")):
         given = _given(inputs, key)
-        said = [a.split(": ", 1)[-1].split(";")[0] for a in assumed if what in a]
         if given:
             lines.append(f"{what} " + ", ".join(f"{v:g}" for v in given) + f" {unit} (given in the replay settings)")
-        elif said:
-            lines += list(dict.fromkeys(said))
+        elif what in assumed:
+            lines.append(assumed[what])
     return lines
 
 
