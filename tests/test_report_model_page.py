@@ -259,6 +259,11 @@ def test_the_page_embeds_every_figure_of_every_loop(loops, rendered):
     assert script.group(1).count('"name":"coherent-band"') == 3 * len(with_band)
 
 
+def test_the_page_has_its_place_in_the_report(rendered):
+    mf = rendered[0]
+    assert MP.page_href(mf, 0) == "models/model0_loops.model.html" and MP.page_href(mf, 3).startswith("models/model3_")
+
+
 def test_the_same_file_gives_the_same_page(loops, tmp_path):
     mf = _model_file(tmp_path, [loops["accepted"]])
     assert MP.render_model_page(mf, 0, _Figures(dpi=40), static=False) == MP.render_model_page(

@@ -35,7 +35,7 @@ from . import interactive as I
 #: where the page's PNGs are, from ``models/``
 FIGURES_HREF = "../figures/"
 #: the unit of a loop's step response (output per unit input)
-STEP_UNITS = {"position": "m/m", "velocity": "(m/s)/(m/s)", "thrust": "m/s\u00b2 per unit throttle"}
+STEP_UNITS = {"position": "m per m", "velocity": "m/s per m/s", "thrust": "m/s\u00b2 per unit throttle"}
 VERDICT_CLASS = {"accepted": "pass", "caution": "warn", "tracks": "warn", "rejected": "fail", "refused": "fail"}
 PAGE_CSS = """<style>
 .loop { display: flex; flex-wrap: wrap; gap: 12px; align-items: flex-start; }
@@ -147,7 +147,7 @@ def loop_figures(lp, v: dict) -> list:
     """The loop's Bokeh figures: Bode, pole-zero, step, residual correlations."""
     st, res = v["step"], v["residuals"]
     out = [IP.bode(v["bode"], v["etfe"], v["band_hz"],
-                   title=f"{lp.loop} loop: model over the empirical transfer function"),
+                   title="Bode: the model over the empirical (ETFE)"),
            IP.pole_zero(v["pz"]["poles"], v["pz"]["zeros"]),
            IP.step(st["t_s"], st["y"], st["low"], st["high"], unit=STEP_UNITS.get(lp.loop, ""),
                    title="Unit-step response, 95 % band (delta method)")]
@@ -218,6 +218,13 @@ def _summary(mf, model: ModelFile) -> str:
 def _best_baseline(lp):
     vals = [x for x in (lp.fit_static_baseline_pct, lp.fit_delay_baseline_pct) if x is not None]
     return max(vals) if vals else None
+
+
+def page_href(mf: D.InputFile, k: int) -> str:
+    """Where the identification page of model file ``mf`` (the ``k``-th) sits, from the report folder:
+    ``models/model<k>_<stem>.html`` (the stem of its PNGs too), unique within a report."""
+    stem = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"model{k}_{mf.path.stem}").strip("_")
+    return f"models/{stem}.html"
 
 
 def render_model_page(mf: D.InputFile, k: int, figs, *, index_href: str = "../index.html",
@@ -403,5 +410,5 @@ def models_table(models, *, hrefs: dict | None = None) -> str:
                    caption=f"Identified models ({len(models)})", table_id="models", text_columns=(0, 1, 2))
 
 
-__all__ = ["render_model_page", "loop_figures", "model_section", "model_tables", "model_figures", "models_table", "loop_views",
+__all__ = ["render_model_page", "page_href", "loop_figures", "model_section", "model_tables", "model_figures", "models_table", "loop_views",
            "png_file", "FIGURES_HREF"]
