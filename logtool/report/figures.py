@@ -639,20 +639,25 @@ def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = N
     cols = min(n, columns)
     rows = -(-n // cols)
     fig = _new_figure(2.5 * cols + 0.9, 3.3 * rows + 0.5, margins_in=(0.8, 0.15, 0.45, 0.5),
-                      hspace=0.35, wspace=0.35)
-    grid = np.asarray(fig.subplots(2 * rows, cols, sharex=True, squeeze=False))
-    out_axes, cmd_axes = grid[0::2].ravel(), grid[1::2].ravel()
-    for axes in (out_axes, cmd_axes):
-        for ax in axes[1:]:
-            ax.sharey(axes[0])
+                      hspace=0.4, wspace=0.35)
+    # one cell per controller, its altitude over its command (close together); the cells further apart,
+    # so a command panel's time axis never runs into the next row's title
+    outer = fig.add_gridspec(rows, cols)
+    cells = [outer[i // cols, i % cols].subgridspec(2, 1, hspace=0.1, height_ratios=(1.3, 1.0)) for i in range(n)]
+    out_axes: list = []  # all the altitude panels first (fig.axes[:n]), then the commands; axes shared
+    for c in cells:
+        first = out_axes[0] if out_axes else None
+        out_axes.append(fig.add_subplot(c[0], sharex=first, sharey=first))
+    cmd_axes: list = []
+    for c in cells:
+        cmd_axes.append(fig.add_subplot(c[1], sharex=out_axes[0], sharey=cmd_axes[0] if cmd_axes else None))
+    for ax in out_axes:
+        ax.xaxis.set_tick_params(labelbottom=False)
     baseline = [tr for tr in traces if controller_dash(tr["controller"]) == "--"]
     limits: dict[int, list] = {0: [], 1: []}
     for i, tr in enumerate(traces):
         _replay_panel(out_axes[i], cmd_axes[i], tr, [b for b in baseline if b is not tr], release_t_s, limits,
                       legend=i == min(len(baseline), n - 1))  # one legend: the first panel with the baseline
-    for j in range(len(traces), rows * cols):
-        fig.delaxes(out_axes[j])
-        fig.delaxes(cmd_axes[j])
     if any(tr.get("stable") is False for tr in traces):
         for k, ax in ((0, out_axes[0]), (1, cmd_axes[0])):
             vals = np.concatenate(limits[k]) if limits[k] else np.array([])
@@ -661,9 +666,8 @@ def replay_responses(traces: Sequence[Mapping], *, release_t_s: float | None = N
                 lo, hi = float(vals.min()), float(vals.max())
                 pad = 0.1 * (hi - lo) or 0.1
                 ax.set_ylim(lo - pad, hi + pad)
-    for ax in cmd_axes[:len(traces)]:
+    for ax in cmd_axes:
         ax.set_xlabel("Time (s)")
-        ax.xaxis.set_tick_params(labelbottom=True)
     fig.suptitle(title or "Replay on the identified plant", fontsize="medium")
     return fig
 

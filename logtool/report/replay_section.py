@@ -100,7 +100,8 @@ def replay_section(inputs: D.ReportInputs, records: list[dict], figs, max_replay
     picked = D.pick_replays(groups, max_replays)
     rrecs = D.replay_records(records)
     for g in picked:
-        title = f"Replay: {Path(str(g['log'])).name}, scenario {g['scenario']}, {H.fmt(g['load_kg'])} kg"
+        load = "unknown load" if g["load_kg"] is None else f"{g['load_kg']:g} kg"
+        title = f"Replay: {Path(str(g['log'])).name}, scenario {g['scenario']}, {load}"
         fig = figs.add(F.replay_responses(g["traces"], release_t_s=g["release_t_s"], title=title),
                        f"replay_{Path(str(g['log'])).stem}_{g['scenario']}",
                        alt="replay", caption="Each controller's response and command on the identified plant, "
