@@ -281,3 +281,68 @@ def test_a_model_file_without_loops_gets_its_page(tmp_path):
     assert {"model1_model_validation.png", "model1_model_residuals.png", "model1_model_step.png",
             "model1_model_rls.png"} <= set(figs.files)
     assert "data:image/png;base64" not in page  # the PNGs are files beside the page, not copies in it
+
+
+# ---------------------------------------------------------------------- a real log
+def _text(html: str) -> str:
+    return " ".join(re.sub(r"<[^>]+>", " ", re.sub(r"<script.*?</script>", "", html, flags=re.S)).split())
+
+
+def test_a_real_logs_page_shows_every_loop_with_a_model_without_na(tmp_path):
+    """copter-3.3-althold.bin: identify, then the page; a loop with a model has its four figures and every
+    number (no "n/a"), a loop without one its verdict and reasons."""
+    from typer.testing import CliRunner
+
+    from logtool.cli import app
+    from tests.conftest import real_log
+
+    log = real_log("copter-3.3-althold.bin")
+    out = tmp_path / "real.model.json"
+    r = CliRunner().invoke(app, ["identify", str(log), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    mf = D.load_inputs([out]).models[0]
+    page = MP.render_model_page(mf, 0, _Figures(dpi=30))
+    sections = dict(re.findall(r'<section id="loop-([a-z]+)">(.*?)</section>', page, re.S))
+    with_model = 0
+    for lp in mf.doc["loops"]:
+        html = sections[lp["loop"]]
+        assert f">{lp['verdict']}</span>" in html and all(H.esc(x) in html for x in lp["verdict_reasons"])
+        if lp.get("a") is not None:
+            with_model += 1
+            assert len(re.findall(r'<div id="lt-\d+" data-root-id="m\d+"', html)) == 4, lp["loop"]
+            assert "n/a" not in _text(html), (lp["loop"], re.findall(r".{60}n/a.{20}", _text(html)))
+    assert with_model >= 1  # the velocity loop of this log has a model (rejected: its DC gain is negative)
+
+
+# ---------------------------------------------------------------------- hover and the static copy
+def test_every_figure_shows_values_on_hover_and_hides_lines_from_its_legend(loops):
+    from bokeh.models import HoverTool, Legend
+
+    sec, v = _views(loops["accepted"])
+    for fig in MP.loop_figures(sec, v):
+        panels = list(fig.select({"type": Legend}))
+        assert panels and all(lg.click_policy == "hide" for lg in panels)
+        hovers = list(fig.select({"type": HoverTool}))
+        assert hovers and all(h.renderers and h.tooltips for h in hovers)
+
+
+def test_the_static_copy_draws_the_same_numbers(loops):
+    """The PNG inside <noscript> (ident_figures.loop_panels) plots the arrays the interactive figures do."""
+    from logtool.report import ident_figures as IF
+
+    sec, v = _views(loops["accepted"])
+    fig = IF.loop_panels(v["bode"], v["etfe"], v["band_hz"], v["pz"], v["step"], v["residuals"], unit="m per m")
+    gain, phase, coh, pz, step, auto, cross = fig.axes
+    assert gain.get_ylabel() == "Gain (dB)" and coh.get_ylabel() == "Coherence (1)"
+    model = next(l for l in gain.lines if l.get_label() == "model")
+    np.testing.assert_array_equal(model.get_ydata(), v["bode"]["gain_db"])
+    etfe = next(l for l in phase.lines if l.get_label() == "empirical (ETFE)")
+    np.testing.assert_array_equal(etfe.get_ydata(), v["etfe"]["phase_deg"])
+    poles = next(l for l in pz.lines if l.get_label() == "poles")
+    np.testing.assert_array_equal(poles.get_xdata(), v["pz"]["poles"].real)
+    np.testing.assert_array_equal(next(l for l in step.lines if l.get_label() == "model").get_ydata(), v["step"]["y"])
+    for ax, key in ((auto, "auto"), (cross, "cross")):
+        np.testing.assert_array_equal(next(l for l in ax.lines if l.get_label() == "correlation").get_ydata(),
+                                      v["residuals"][key])
+    # the band shaded on the three frequency panels
+    assert all(any(p.get_label() == "coherent band" for p in ax.patches) for ax in (gain, phase, coh))
