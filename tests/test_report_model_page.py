@@ -10,9 +10,11 @@ and the residual tests identify wrote.
 from __future__ import annotations
 
 import re
+from io import StringIO
 
 import control
 import numpy as np
+import pandas as pd
 import pytest
 from scipy import signal
 
@@ -222,6 +224,10 @@ def test_a_page_for_loops_of_every_verdict_works_standalone(rendered, tmp_path):
     assert sorted(figs.files) and all(n.startswith("model0_loops.model_") for n in figs.files)
     assert '<a class="page" href="../index.html">Index</a>' in page
     assert "<noscript><figure><img src=\"../figures/model0_loops.model_position.png\"" in page
+    # the summary: a row per loop, the refused one "no model" (nothing missing, nothing "n/a")
+    (summary,) = pd.read_html(StringIO(re.search(r'<section id="summary">(.*?)</section>', page, re.S).group(1)))
+    assert summary["Verdict"].tolist() == ["accepted", "caution", "rejected", "tracks", "refused"]
+    assert summary["DC gain [95 %]"].tolist()[-1] == "no model" and "n/a" not in summary.to_string()
 
 
 @pytest.mark.parametrize("kind", ["accepted", "caution", "rejected", "tracks", "refused"])
@@ -312,6 +318,8 @@ def test_a_real_logs_page_shows_every_loop_with_a_model_without_na(tmp_path):
             assert len(re.findall(r'<div id="lt-\d+" data-root-id="m\d+"', html)) == 4, lp["loop"]
             assert "n/a" not in _text(html), (lp["loop"], re.findall(r".{60}n/a.{20}", _text(html)))
     assert with_model >= 1  # the velocity loop of this log has a model (rejected: its DC gain is negative)
+    summary = re.search(r'<section id="summary">(.*?)</section>', page, re.S).group(1)
+    assert "n/a" not in _text(summary) and "no model" in _text(summary)  # its position and thrust loops refused
 
 
 # ---------------------------------------------------------------------- hover and the static copy

@@ -199,12 +199,7 @@ def _summary(mf, model: ModelFile) -> str:
         body.append(H.table(
             ["Loop", "Input \u2192 output", "Verdict", "DC gain [95 %]", "t63 (s) [95 %]", "Delay (s) [95 %]",
              "Fit, validation (%)", "Best baseline (%)", "Coherent band (Hz)"],
-            [(H.Raw(f'<a href="#loop-{lp.loop}">{H.esc(lp.loop)}</a>'), f"{lp.input} \u2192 {lp.output}",
-              H.Raw(f'<span class="{VERDICT_CLASS.get(lp.verdict, "")}">{H.esc(lp.verdict)}</span>'),
-              _ci(lp.dc_gain, lp.dc_gain_ci95), _ci(lp.t63_s, lp.t63_ci95_s), _ci(lp.delay_s, lp.delay_ci95_s),
-              lp.fit_validation_pct, _best_baseline(lp),
-              "none" if lp.coherent_band_hz is None else
-              f"{H.fmt(lp.coherent_band_hz[0], 3)}-{H.fmt(lp.coherent_band_hz[1], 3)}") for lp in loops],
+            [_summary_row(lp) for lp in loops],
             caption="The loops tried (logtool identify): verdict and numbers with their 95 % intervals",
             table_id="loops", text_columns=(0, 1, 2, 3, 4, 5, 8)))
         body.append(f"<p>Preferred loop: <b>{H.esc(model.preferred_loop or 'none (no loop accepted or caution)')}"
@@ -213,6 +208,17 @@ def _summary(mf, model: ModelFile) -> str:
         body.append(H.note("This model file has no loops section (written before logtool identified the "
                            "vertical loops one by one): the preferred model's figures are below."))
     return H.section("summary", "Summary", body)
+
+
+def _summary_row(lp) -> tuple:
+    head = (H.Raw(f'<a href="#loop-{lp.loop}">{H.esc(lp.loop)}</a>'), f"{lp.input} \u2192 {lp.output}",
+            H.Raw(f'<span class="{VERDICT_CLASS.get(lp.verdict, "")}">{H.esc(lp.verdict)}</span>'))
+    if lp.a is None:  # refused: no model, so nothing is missing (its reasons are in its section)
+        return head + ("no model", "", "", "", "", "")
+    return head + (_ci(lp.dc_gain, lp.dc_gain_ci95), _ci(lp.t63_s, lp.t63_ci95_s), _ci(lp.delay_s, lp.delay_ci95_s),
+                   lp.fit_validation_pct, _best_baseline(lp),
+                   "none" if lp.coherent_band_hz is None else
+                   f"{H.fmt(lp.coherent_band_hz[0], 3)}-{H.fmt(lp.coherent_band_hz[1], 3)}")
 
 
 def _best_baseline(lp):
