@@ -74,7 +74,8 @@ def bode(model: dict, etfe: dict | None, band_hz: Sequence[float] | None, *, tit
         panels.append(coh)
         hover += [(gain, ge, "gain_db", "dB"), (phase, pe, "phase_deg", "deg"), (coh, ce, "coherence", "")]
     for fig, rend, key, unit in hover:
-        fig.add_tools(HoverTool(renderers=[rend], tooltips=[("f", "@f_hz{0.000} Hz"), (key, f"@{key}{{0.00}} {unit}")]))
+        label = {"gain_db": "gain", "phase_deg": "phase"}.get(key, key)
+        fig.add_tools(HoverTool(renderers=[rend], tooltips=[("f", "@f_hz{0.000} Hz"), (label, f"@{key}{{0.00}} {unit}")]))
     if band_hz is not None:
         for fig in panels:
             fig.add_layout(BoxAnnotation(left=float(band_hz[0]), right=float(band_hz[1]), fill_color=BAND,
@@ -108,12 +109,17 @@ def pole_zero(poles, zeros, *, title: str = "Poles and zeros (z plane)"):
 def step(t_s, y, low=None, high=None, *, unit: str = "", title: str = "Unit-step response"):
     """The model's unit-step response with its 95 % band (when given)."""
     fig = _figure(title, "Time after the step (s)", f"Output per unit input ({unit})" if unit else "Output (1)")
-    src = ColumnDataSource({"t_s": t_s, "y": y}, name="step")
-    if low is not None and high is not None:
+    banded = low is not None and high is not None
+    src = ColumnDataSource({"t_s": t_s, "y": y, **({"low": low, "high": high} if banded else {})}, name="step")
+    tips = [("t", "@t_s{0.000} s"), ("y", "@y{0.0000}")]
+    if banded:
         bsrc = ColumnDataSource({"t_s": t_s, "low": low, "high": high}, name="step-band")
         fig.varea("t_s", "low", "high", source=bsrc, fill_color=BAND, fill_alpha=0.35, legend_label="95 % band")
-    r = fig.step("t_s", "y", source=src, mode="after", color=MODEL, line_width=2, legend_label="model")
-    fig.add_tools(HoverTool(renderers=[r], tooltips=[("t", "@t_s{0.000} s"), ("y", "@y{0.0000}")]))
+        tips.append(("95 %", "[@low{0.0000}, @high{0.0000}]"))
+    fig.step("t_s", "y", source=src, mode="after", color=MODEL, line_width=2, legend_label="model")
+    # Bokeh's step glyph has no hit test: an invisible line over the samples carries the hover
+    hit = fig.line("t_s", "y", source=src, line_alpha=0.0, name="step-hover")
+    fig.add_tools(HoverTool(renderers=[hit], tooltips=tips, mode="vline"))
     _legend(fig)
     fig.legend.location = "bottom_right"
     return fig
