@@ -77,6 +77,21 @@ def _views(lp: dict):
     return sec, MP.loop_views(sec)
 
 
+@pytest.fixture(scope="module")
+def drawn(loops):
+    """``drawn(kind)``: ``(section, views, figures)`` of the loop of verdict ``kind``, built once for the module
+    (the tests only read the figures; building Bokeh figures is the slow part)."""
+    cache: dict = {}
+
+    def get(kind: str) -> tuple:
+        if kind not in cache:
+            sec, v = _views(loops[kind])
+            cache[kind] = (sec, v, MP.loop_figures(sec, v))
+        return cache[kind]
+
+    return get
+
+
 def _source(model, name: str) -> dict:
     src = model.select_one({"name": name})
     assert src is not None, name
@@ -92,25 +107,24 @@ def _positive_powers(a, b, nk: int) -> tuple[np.ndarray, np.ndarray]:
 
 # ---------------------------------------------------------------------- Bode
 @pytest.mark.parametrize("kind", ["accepted", "caution", "rejected", "tracks"])
-def test_bode_data_equal_scipy_and_python_control(loops, kind):
-    sec, v = _views(loops[kind])
-    figs = MP.loop_figures(sec, v)
-    drawn = _source(figs[0], "bode-model")
+def test_bode_data_equal_scipy_and_python_control(drawn, kind):
+    sec, v, figs = drawn(kind)
+    model = _source(figs[0], "bode-model")
     a, b, nk = np.asarray(sec.a), np.asarray(sec.b), sec.nk
-    f = drawn["f_hz"]
+    f = model["f_hz"]
     # scipy.signal.freqz evaluates B(e^-jw) / A(e^-jw) in powers of z^-1 (the delay as leading zeros of B)
     _, h_scipy = signal.freqz(np.concatenate((np.zeros(nk), b)), np.concatenate(([1.0], a)), worN=f, fs=1 / TS)
     # python-control: the same model in positive powers of z, evaluated on the unit circle
     h_control = control.tf(*_positive_powers(a, b, nk), TS)(np.exp(2j * np.pi * f * TS))
     for ref in (h_scipy, h_control):
-        np.testing.assert_allclose(drawn["gain_db"], 20 * np.log10(np.abs(ref)), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(drawn["phase_deg"], np.degrees(np.unwrap(np.angle(ref))), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(model["gain_db"], 20 * np.log10(np.abs(ref)), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(model["phase_deg"], np.degrees(np.unwrap(np.angle(ref))), rtol=0, atol=1e-9)
     assert f[-1] == pytest.approx(0.5 / TS) and np.all(np.diff(f) > 0)
 
 
-def test_bode_shades_the_files_band_and_shows_the_coherence(loops):
-    sec, v = _views(loops["accepted"])
-    bode = MP.loop_figures(sec, v)[0]
+def test_bode_shades_the_files_band_and_shows_the_coherence(loops, drawn):
+    sec, v, figs = drawn("accepted")
+    bode = figs[0]
     bands = [m for m in bode.select({"name": "coherent-band"})]
     assert len(bands) == 3 and all((m.left, m.right) == tuple(sec.coherent_band_hz) for m in bands)
     etfe = _source(bode, "bode-etfe")
@@ -135,9 +149,9 @@ def test_bode_shades_the_files_band_and_shows_the_coherence(loops):
 
 # ---------------------------------------------------------------------- pole-zero, step
 @pytest.mark.parametrize("kind", ["accepted", "rejected", "tracks"])
-def test_pole_zero_points_equal_numpy_roots(loops, kind):
-    sec, v = _views(loops[kind])
-    pz = MP.loop_figures(sec, v)[1]
+def test_pole_zero_points_equal_numpy_roots(drawn, kind):
+    sec, v, figs = drawn(kind)
+    pz = figs[1]
     poles, zeros = _source(pz, "poles"), _source(pz, "zeros")
     ref_p = np.roots(np.concatenate(([1.0], sec.a)))
     ref_z = np.roots(sec.b) if len(sec.b) > 1 else np.zeros(0)
@@ -153,9 +167,9 @@ def test_pole_zero_points_equal_numpy_roots(loops, kind):
 
 
 @pytest.mark.parametrize("kind", ["accepted", "caution", "rejected", "tracks"])
-def test_step_band_contains_the_nominal_step(loops, kind):
-    sec, v = _views(loops[kind])
-    step = MP.loop_figures(sec, v)[2]
+def test_step_band_contains_the_nominal_step(drawn, kind):
+    sec, v, figs = drawn(kind)
+    step = figs[2]
     y, band = _source(step, "step"), _source(step, "step-band")
     assert np.all(band["low"] <= y["y"]) and np.all(y["y"] <= band["high"])
     assert np.all(band["high"][sec.nk:] - band["low"][sec.nk:] > 0)  # a band, not a line, once the step acts
@@ -177,9 +191,9 @@ def test_the_covariance_keeps_each_coefficients_interval(loops):
 
 # ---------------------------------------------------------------------- residual tests
 @pytest.mark.parametrize("kind", ["accepted", "caution", "rejected", "tracks"])
-def test_bounds_drawn_equal_the_residual_tests(loops, kind):
-    sec, v = _views(loops[kind])
-    res = MP.loop_figures(sec, v)[3]
+def test_bounds_drawn_equal_the_residual_tests(drawn, kind):
+    sec, v, figs = drawn(kind)
+    res = figs[3]
     auto, cross = _source(res, "autocorrelation"), _source(res, "cross-correlation")
     auto_b, cross_b = _source(res, "autocorrelation-bound"), _source(res, "cross-correlation-bound")
     # the whiteness bound and the largest |r| are the ones identify tested and wrote
@@ -323,11 +337,10 @@ def test_a_real_logs_page_shows_every_loop_with_a_model_without_na(tmp_path):
 
 
 # ---------------------------------------------------------------------- hover and the static copy
-def test_every_figure_shows_values_on_hover_and_hides_lines_from_its_legend(loops):
+def test_every_figure_shows_values_on_hover_and_hides_lines_from_its_legend(drawn):
     from bokeh.models import HoverTool, Legend
 
-    sec, v = _views(loops["accepted"])
-    for fig in MP.loop_figures(sec, v):
+    for fig in drawn("accepted")[2]:
         panels = list(fig.select({"type": Legend}))
         assert panels and all(lg.click_policy == "hide" for lg in panels)
         hovers = list(fig.select({"type": HoverTool}))
