@@ -127,6 +127,9 @@ def test_bode_shades_the_files_band_and_shows_the_coherence(loops, drawn):
     bode = figs[0]
     bands = [m for m in bode.select({"name": "coherent-band"})]
     assert len(bands) == 3 and all((m.left, m.right) == tuple(sec.coherent_band_hz) for m in bands)
+    # the threshold the band is drawn from: logtool.sysid.loops.COHERENCE_MIN
+    (threshold,) = bode.select({"name": "coherence-threshold"})
+    assert threshold.location == L.COHERENCE_MIN
     etfe = _source(bode, "bode-etfe")
     assert np.all((etfe["coherence"] >= 0) & (etfe["coherence"] <= 1 + 1e-12))
     # the ETFE is the stored validation data's: Welch cross- over auto-spectrum, the deviations from the file's

@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..sysid.loops import COHERENCE_MIN
 from .figures import _new_figure
 from .ident_plots import ACCENT, BAND, DATA, MODEL
 
@@ -30,7 +31,7 @@ def _bode_panels(axes, model: dict, etfe: dict | None, band_hz) -> None:
         ax_g.semilogx(etfe["f_hz"], etfe["gain_db"], "o", color=DATA, markersize=3, label="empirical (ETFE)")
         ax_p.semilogx(etfe["f_hz"], etfe["phase_deg"], "o", color=DATA, markersize=3, label="empirical (ETFE)")
         ax_c.semilogx(etfe["f_hz"], etfe["coherence"], color=DATA, linewidth=1.4, label="coherence")
-        ax_c.axhline(0.6, color="black", linestyle="--", linewidth=0.8)
+        ax_c.axhline(COHERENCE_MIN, color="black", linestyle="--", linewidth=0.8)
     ax_c.set_ylim(0, 1.05)
     for ax, label in ((ax_g, "Gain (dB)"), (ax_p, "Phase (deg)"), (ax_c, "Coherence (1)")):
         _shade(ax, band_hz)

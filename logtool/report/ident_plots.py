@@ -18,6 +18,7 @@ from bokeh.layouts import column
 from bokeh.models import BoxAnnotation, ColumnDataSource, HoverTool, Range1d, Span
 from bokeh.plotting import figure
 
+from ..sysid.loops import COHERENCE_MIN
 from .interactive import OKABE_ITO
 
 MODEL, DATA, BAND, ACCENT = OKABE_ITO[0], OKABE_ITO[1], OKABE_ITO[5], OKABE_ITO[3]
@@ -70,7 +71,8 @@ def bode(model: dict, etfe: dict | None, band_hz: Sequence[float] | None, *, tit
         coh = _figure("", "Frequency (Hz)", "Coherence (1)", x_axis_type="log", x_range=x_range, height=170,
                       y_range=Range1d(0, 1.05))
         ce = coh.line("f_hz", "coherence", source=esrc, color=DATA, line_width=2, legend_label="coherence")
-        coh.add_layout(Span(location=0.6, dimension="width", line_color="black", line_dash="dashed"))
+        coh.add_layout(Span(location=COHERENCE_MIN, dimension="width", line_color="black", line_dash="dashed",
+                            name="coherence-threshold"))
         panels.append(coh)
         hover += [(gain, ge, "gain_db", "dB"), (phase, pe, "phase_deg", "deg"), (coh, ce, "coherence", "")]
     for fig, rend, key, unit in hover:
