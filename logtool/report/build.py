@@ -44,6 +44,8 @@ from ..formats.model import VERDICTS, WARNED_VERDICTS
 from . import data as D
 from . import figures as F
 from . import html as H
+from . import pages as P
+from .interactive import write_static
 
 BOX_METRICS = ("steady_state_error_m", "max_error_m", "compensation_time_s")
 #: Above this many replays the page shows only their summary (results.csv has them all).
@@ -94,20 +96,31 @@ class _Figures:
         self._slots[key] = (name, alt, caption, width_px)
         return f'<figure data-pending="{key}"></figure>'
 
-    def draw(self, page: str) -> str:
-        """Render the pending figures (``jobs`` processes) into :attr:`files` and the placeholders of ``page``."""
+    def draw(self, page: str, prefix: str = "") -> str:
+        """Render the pending figures (``jobs`` processes) into :attr:`files` and the placeholders of ``page``;
+        ``prefix`` reaches the report folder from the page."""
+        return self.draw_pages({"page": page}, {"page": prefix})["page"]
+
+    def draw_pages(self, pages: dict[str, str], prefixes: dict[str, str] | None = None) -> dict[str, str]:
+        """:meth:`draw` over several pages at once (one pool of processes); a page's prefix is ``"../"`` per
+        folder in its name unless ``prefixes`` gives it."""
         from .._parallel import run_jobs
 
         names = list(self._pending)
         pngs = run_jobs(_render_png, [self._pending[n] for n in names], jobs=self.jobs)
         self.files.update(zip(names, pngs))
         self._pending.clear()
+        out = {}
+        for page_name, page in pages.items():
+            prefix = (prefixes or {}).get(page_name, "../" * page_name.count("/"))
 
-        def figure_html(m: re.Match) -> str:
-            name, alt, caption, width_px = self._slots[m.group(1)]
-            return H.figure(self.files[name], alt=alt, caption=caption, filename=name, width_px=width_px)
+            def figure_html(m: re.Match, prefix=prefix) -> str:
+                name, alt, caption, width_px = self._slots[m.group(1)]
+                return H.figure(self.files[name], alt=alt, caption=caption, filename=name, width_px=width_px,
+                                prefix=prefix)
 
-        return re.sub(r'<figure data-pending="(\d+)"></figure>', figure_html, page)
+            out[page_name] = re.sub(r'<figure data-pending="(\d+)"></figure>', figure_html, page)
+        return out
 
 
 def _legend_html(controllers) -> str:
@@ -117,8 +130,8 @@ def _legend_html(controllers) -> str:
 
 
 def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict],
-              box_html: dict[str, str]) -> str:
-    body = []
+              box_html: dict[str, str], stems: Sequence[str] = (), summary: Sequence[str] = ()) -> str:
+    body = list(summary)
     if frecs:
         body.append(_legend_html({r.get("controller") for r in frecs}))
         t43 = D.table_4_3(frecs)
@@ -136,15 +149,17 @@ def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict]
     def releases(f: D.Flight, key: str, digits: int) -> str:
         if not f.release_events:
             return "none"
-        return "; ".join(H.fmt(D.num(ev.get(key)), digits) if digits >= 0 else str(ev.get(key, "n/a"))
+        return "; ".join(H.fmt(D.num(ev.get(key)), digits) if digits >= 0 else str(ev.get(key, "not recorded"))
                          for ev in f.release_events)
 
-    rows = [(H.Raw(f'<a href="#flight-{i}">{H.esc(f.name)}</a>'), f.firmware or "n/a",
-             H.fmt(f.duration_s, 1), f.controller or "n/a", f.load_kg,
+    stems = list(stems) or P.stems([f.name for f in flights])
+    rows = [(H.Raw(f'<a href="{P.flight_href(stem)}">{H.esc(f.name)}</a>'), f.firmware or "not in the log",
+             H.fmt(f.duration_s, 1), P.controller_label(f.controller),
+             f.load_kg if f.load_kg is not None else "not given",
              releases(f, "t_s", 3), releases(f, "source", -1), releases(f, "pwm_before", 0),
              releases(f, "pwm_after", 0), releases(f, "altitude_m", 3),
              "yes" if f.log_path else "no (not at recorded path)")
-            for i, f in enumerate(flights)]
+            for f, stem in zip(flights, stems)]
     skipped = [(rf.path.name, item if isinstance(item, str) else "; ".join(f"{k}: {v}" for k, v in item.items())
                 if isinstance(item, dict) else str(item))
                for rf in inputs.results for item in rf.doc.get("skipped") or []]
@@ -176,15 +191,19 @@ def _boxplots(frecs: list[dict], figs: _Figures) -> dict[str, str]:
 
 
 def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list[dict],
-                     figs: _Figures, all_flights: bool, series_reader=None) -> str:
-    """Grid of every release window, indices of every flight, figures of the first of each group."""
+                     figs: _Figures, all_flights: bool, series_reader=None,
+                     stems: Sequence[str] = ()) -> tuple[str, list[dict]]:
+    """The index's flights section (grid of every release window, indices of every flight) and, per flight,
+    what its page needs: ``series`` (None when the log could not be read), ``static`` (the PNGs of the first
+    flight of each group, or of every flight with ``all_flights``), ``notes`` and its indices ``rows``."""
     series_reader = series_reader or D.flight_series
+    stems = list(stems) or P.stems([f.name for f in flights])
     by_log: dict = {}
     for r in sorted(frecs, key=lambda r: D.num(r.get("release_t_s")) or 0.0):
         by_log.setdefault((str(r.get("results_file")), r.get("log")), r)  # the first release
     seen_groups: set = set()
     series: dict = {}  # log -> its signals, or why they could not be read: each log decoded once
-    notes, details, rows = [], [], []
+    notes, rows, pages = [], [], []
     grid: list[dict] = []
     order = F.controller_order({f.controller or "n/a" for f in flights})
     for i, f in enumerate(flights):
@@ -192,45 +211,47 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
         group = (f.controller, f.load_kg)
         full = all_flights or group not in seen_groups
         seen_groups.add(group)
-        rows += _flight_index_rows(i, f, all_frecs)
-        head = f"<h3>{H.esc(f.name)}: {H.esc(f.controller or 'n/a')}, {H.esc(H.fmt(f.load_kg))} kg</h3>"
+        own = _flight_index_rows(i, f, all_frecs, stems[i])
+        rows += own
+        page = {"series": None, "static": [], "notes": [], "rows": own}
+        pages.append(page)
+        s = None
         if f.log_path is None:
-            msg = (f"{f.name}: time-series figure not drawn: the log is no longer at its recorded "
-                   f"path {f.log}.")
-            (details if full else notes).append((head if full else "") + H.note(msg))
+            msg = f"{f.name}: time-series figure not drawn: the log is no longer at its recorded path {f.log}."
+        else:
+            key = f.log_path.resolve()
+            if key not in series:  # the same log may be a flight of several results files
+                try:
+                    series[key] = series_reader(f.log_path)
+                except (LogtoolError, OSError) as exc:  # a damaged or unreadable log: a note, not a failure
+                    series[key] = exc
+            s = series[key]
+            msg = f"{f.name}: time-series figure not drawn: {s}" if isinstance(s, Exception) else ""
+        if msg:
+            notes.append(H.note(msg))
+            page["notes"].append(H.note(msg))
             continue
-        key = f.log_path.resolve()
-        if key not in series:  # the same log may be a flight of several results files
-            try:
-                series[key] = series_reader(f.log_path)
-            except (LogtoolError, OSError) as exc:  # a damaged or unreadable log: a note, not a failure
-                series[key] = exc
-        s = series[key]
-        if isinstance(s, Exception):
-            msg = f"{f.name}: time-series figure not drawn: {s}"
-            (details if full else notes).append((head if full else "") + H.note(msg))
-            continue
+        page["series"] = s
         parts = _flight_figures(f, rec, s, full, figs, order, grid)
-        if full:
-            figs_html = [p for p in parts if p.startswith("<figure")]
-            others = [p for p in parts if not p.startswith("<figure")]
-            details.append(head + H.figrow(figs_html) + "\n".join(others))
-    return _flights_body(grid, notes, rows, details, figs, all_flights)
+        page["static"] = [p for p in parts if p.startswith("<figure")]
+        page["notes"] += [p for p in parts if not p.startswith("<figure")]
+    return _flights_body(grid, notes, rows, figs, all_flights), pages
 
 
-def _flight_index_rows(i: int, f: D.Flight, all_frecs: list[dict]) -> list[tuple]:
+def _flight_index_rows(i: int, f: D.Flight, all_frecs: list[dict], stem: str = "") -> list[tuple]:
     """The rows of one flight in the indices table: one per release and signal evaluated."""
     recs = sorted((r for r in all_frecs if str(r.get("results_file")) == str(f.results_file)
                    and r.get("log") == f.log),
                   key=lambda r: (D.num(r.get("release_t_s")) or 0.0,
                                  D._SIGNAL_PREFERENCE.get(r.get("signal"), 9)))
-    name = H.Raw(f'<span id="flight-{i}">{H.esc(f.name)}</span>')
+    name = H.Raw(f'<a id="flight-{i}" href="{P.flight_href(stem)}">{H.esc(f.name)}</a>' if stem
+                 else f'<span id="flight-{i}">{H.esc(f.name)}</span>')
     rows = []
+    ctrl, load = P.controller_label(f.controller), f.load_kg if f.load_kg is not None else "not given"
     if not recs:
-        rows.append((name, f.controller or "n/a", f.load_kg, "n/a", None, None, None, None, None,
-                     None, None, "no flight record (no release evaluated)"))
+        rows.append((name, ctrl, load, "none", "", "", "", "", "", "", "", "no flight record (no release evaluated)"))
     for j, r in enumerate(recs):
-        rows.append((name if j == 0 else "", f.controller or "n/a", f.load_kg,
+        rows.append((name if j == 0 else "", ctrl, load,
                      str(r.get("signal", "n/a")), D.num(r.get("release_t_s")),
                      D.num(r.get("reference_m")), D.num(r.get("max_error_m")),
                      D.num(r.get("steady_state_error_m")), D.num(r.get("compensation_time_s")),
@@ -285,8 +306,7 @@ def _flight_figures(f: D.Flight, rec: dict, s: dict, full: bool, figs: _Figures,
     return parts
 
 
-def _flights_body(grid: list[dict], notes: list[str], rows: list, details: list[str], figs: _Figures,
-                  all_flights: bool) -> str:
+def _flights_body(grid: list[dict], notes: list[str], rows: list, figs: _Figures, all_flights: bool) -> str:
     body = []
     if grid:
         grid.sort(key=lambda p: p["order"])
@@ -298,12 +318,10 @@ def _flights_body(grid: list[dict], notes: list[str], rows: list, details: list[
                          "E_M (m)", "E_SS (m)", "T_C (s)", "O_V (%)", "IAE (m s)", "Note"], rows,
                         caption="Indices of every flight, on each signal evaluated",
                         table_id="flight-indices", text_columns=(0, 1, 3, 11), wrap_columns=(11,)))
-    if details:
-        body.append("<p>The four-panel figure and the annotated release window are drawn for "
-                    + ("every flight." if all_flights else
-                       "the first flight of each controller and load (logtool report --all-flights "
-                       "draws them for every flight).") + "</p>")
-        body += details
+    body.append("<p>Each flight's page (a link in the tables) has its signals on one zoomable time axis, its "
+                "release windows, modes, marks and logging gaps; the static figures of "
+                + ("every flight" if all_flights else "the first flight of each controller and load "
+                   "(logtool report --all-flights: every flight)") + " are beside them for print.</p>")
     return H.section("flights-detail", "Flights", body)
 
 
@@ -638,11 +656,12 @@ def _reproduce_section(inputs: D.ReportInputs, figs: _Figures) -> str:
 
 
 def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool = False,
-           dpi: int = 80, max_replays: int = 6, max_models: int = 3,
-           series_reader=None, jobs: int = 1) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
-    """The page, its figures (file name -> PNG, drawn in ``jobs`` processes) and its CSV tables, in memory.
+           dpi: int = 80, max_replays: int = 6, max_models: int = 3, series_reader=None, jobs: int = 1,
+           fleet_href: str | None = None) -> tuple[dict[str, str], dict[str, bytes], dict[str, pd.DataFrame]]:
+    """The pages (name relative to the report folder -> HTML), their figures (file name -> PNG, drawn in
+    ``jobs`` processes) and the CSV tables, in memory (:mod:`logtool.report.pages` lists the pages).
 
-    ``series_reader``: as :func:`build_report`'s.
+    ``series_reader``, ``fleet_href``: as :func:`build_report`'s.
     """
     figs = _Figures(dpi=dpi, jobs=jobs)
     records = D.all_records(inputs)
@@ -651,6 +670,8 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     # Flights in the seed's controller order, then by load and file name.
     order = F.controller_order({f.controller or "n/a" for f in flights})
     flights.sort(key=lambda f: (order.index(f.controller or "n/a"), D.load_sort_key(f.load_kg), f.name))
+    stems = P.stems([f.name for f in flights])
+    model_stems = P.stems([m.path.name for m in inputs.models])
     box_html = _boxplots(frecs, figs) if frecs else {}
     # The steady-state box plot also sits beside Table 4.3 in the overview (same image, smaller).
     overview_fig = {}
@@ -660,31 +681,57 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
             name, alt="box plot of steady_state_error_m", width_px=390,
             caption=H.Raw('Steady-state error per controller and load; all three box plots in '
                           '<a href="#boxplots">Box plots</a>.'))
-    sections = [("overview", "Overview", _overview(inputs, flights, frecs, overview_fig))]
+    recs = P.first_records(flights, frecs)
+    summary = P.index_summary(flights, stems, recs, inputs, records, fleet_href)
+    sections = [("overview", "Overview", _overview(inputs, flights, frecs, overview_fig, stems, summary))]
     if box_html:
         sections.append(("boxplots", "Box plots",
                          H.section("boxplots", "Box plots", [H.figrow(list(box_html.values()))])))
+    per_flight: list[dict] = []
     if flights:
-        sections.append(("flights-detail", "Flights", _flight_sections(flights, frecs, [r for r in records if r.get("source") == "flight"],
-                                    figs, all_flights, series_reader)))
+        body, per_flight = _flight_sections(flights, frecs, [r for r in records if r.get("source") == "flight"],
+                                            figs, all_flights, series_reader, stems)
+        sections.append(("flights-detail", "Flights", body))
     if inputs.models:
-        body = [_models_table(inputs.models)]
-        body += [_model_section(m, k, figs) for k, m in enumerate(inputs.models[:max_models])]
-        if len(inputs.models) > max_models:
-            body.append(H.note(f"Figures drawn for the first {max_models} of {len(inputs.models)} model "
-                               "files; every model is in the table above."))
-        sections.append(("identification", "Identification", H.section("identification",
-                                                                         "Identification", body)))
-    if inputs.results:
-        sections.append(("replay", "Replay", _replay_section(inputs, records, figs, max_replays)))
-    if inputs.reproductions:
-        sections.append(("reproduce", "Seed reproduction", _reproduce_section(inputs, figs)))
+        links = ", ".join(f'<a href="{P.model_href(st)}">{H.esc(m.path.name)}</a>'
+                          for m, st in zip(inputs.models, model_stems))
+        sections.append(("identification", "Identification", H.section("identification", "Identification", [
+            _models_table(inputs.models), f"<p>Each model file's page: {links}.</p>"])))
+    replay = bool(inputs.results or inputs.reproductions)
+    if replay:
+        sections.append(("replay", "Replay", H.section("replay", "Replay and seed reproduction", [
+            f'<p>The replays of every model and the seed reproduction are on <a href="{P.REPLAY}">their own '
+            f"page</a>. {H.esc(P.fleet_counts(flights, recs, inputs, records))}</p>"])))
     n_flights = len(flights)
     subtitle = (f"{n_flights} flight{'s' * (n_flights != 1)}, {len(inputs.models)} model "
                 f"file{'s' * (len(inputs.models) != 1)}, {len(inputs.results)} results "
                 f"file{'s' * (len(inputs.results) != 1)}")
-    page = figs.draw(H.page(title="logtool post-flight review", subtitle=subtitle, sections=sections,
-                            footer=_footer(inputs, command)))
+    short = (f'<p>logtool {H.esc(__version__)}. The inputs and their SHA-256: <a href="../{P.INDEX}#inputs">'
+             "the index</a>.</p>")
+    pages = {P.INDEX: H.page(title="logtool post-flight review", subtitle=subtitle, sections=sections,
+                             footer=_footer(inputs, command),
+                             links=P.nav_links("", replay=replay, fleet_href=fleet_href))}
+    for i, (f, stem, page) in enumerate(zip(flights, stems, per_flight)):
+        ks = P.models_of(f, inputs.models)
+        index_table = H.table(["Flight log", "Controller", "Load (kg)", "Signal", "Release (s)", "Reference (m)",
+                               "E_M (m)", "E_SS (m)", "T_C (s)", "O_V (%)", "IAE (m s)", "Note"], page["rows"],
+                              caption="Indices of this flight, on each signal evaluated", table_id="indices",
+                              text_columns=(0, 1, 3, 11), wrap_columns=(11,))
+        near = [(P.flight_href(stems[j], "../"), label) for j, label in ((i - 1, "Previous flight"),
+                                                                          (i + 1, "Next flight"))
+                if 0 <= j < len(stems)]
+        pages[P.flight_href(stem)] = P.flight_page(
+            f, i, series=page["series"], recs=recs[i], index_table=index_table, static=page["static"],
+            notes=page["notes"], inputs=inputs, records=records, ks=ks, model_stems=model_stems,
+            links=P.nav_links("../", replay=replay, fleet_href=fleet_href, extra=near), footer=short)
+    for k, (m, stem) in enumerate(zip(inputs.models, model_stems)):
+        pages[P.model_href(stem)] = _identification_page(m, k, figs, draw=k < max_models, n_models=len(inputs.models),
+                                                         max_models=max_models, footer=short,
+                                                         links=P.nav_links("../", replay=replay,
+                                                                           fleet_href=fleet_href))
+    if replay:
+        pages[P.REPLAY] = _replay_page(inputs, records, figs, max_replays, footer=short.replace("../", ""),
+                                       links=P.nav_links("", replay=False, fleet_href=fleet_href))
     tables = {
         **({"reproduce.csv": pd.DataFrame([r for f in inputs.reproductions for r in f.doc.get("rows") or []])}
            if inputs.reproductions else {}),
@@ -697,14 +744,41 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
                                       "log_found": f.log_path is not None} for f in flights]),
         "compute_cost.csv": pd.DataFrame(D.compute_cost(records)),
     }
-    return page, figs.files, tables
+    return figs.draw_pages(pages), figs.files, tables
+
+
+def _identification_page(mf: D.InputFile, k: int, figs: _Figures, *, draw: bool, n_models: int, max_models: int,
+                         footer: str, links) -> str:
+    """A model file's page: THE CALL SITE of the identification page (today's model section; the page
+    per model file of the identification branch replaces it)."""
+    if draw:
+        body = [_model_section(mf, k, figs)]
+    else:
+        body = [f"<h3>{H.esc(mf.path.name)}</h3>", *_model_tables(mf, k, D.model_views(mf.doc)),
+                H.note(f"Figures are drawn for the first {max_models} of {n_models} model files.")]
+    return H.page(title=f"Identification: {mf.path.name}", subtitle=str(mf.path),
+                  sections=[("identification", "Identification", H.section("identification", "Identification", body))],
+                  footer=footer, links=links)
+
+
+def _replay_page(inputs: D.ReportInputs, records: list[dict], figs: _Figures, max_replays: int, *,
+                 footer: str, links) -> str:
+    """The replays of every model and the seed reproduction: one page."""
+    sections = []
+    if inputs.results:
+        sections.append(("replay", "Replay", _replay_section(inputs, records, figs, max_replays)))
+    if inputs.reproductions:
+        sections.append(("reproduce", "Seed reproduction", _reproduce_section(inputs, figs)))
+    return H.page(title="Replay and seed reproduction", subtitle="the identified models in closed loop; the "
+                  "dissertation's checkable claims", sections=sections, footer=footer, links=links)
 
 
 def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
                  command: Sequence[str] | None = None, all_flights: bool = False, dpi: int = 80,
                  max_replays: int = 6, overwrite: bool = False, series_reader=None,
-                 jobs: int = 1) -> Path:
-    """Write ``out_dir/index.html``, ``out_dir/figures/*.png`` and the CSV tables.
+                 jobs: int = 1, fleet_href: str | None = None) -> Path:
+    """Write the report's pages (``index.html``, ``flights/*.html``, ``models/*.html``, ``replay.html``),
+    BokehJS (``static/``), ``figures/*.png`` and the CSV tables into ``out_dir``.
 
     Parameters
     ----------
@@ -726,6 +800,9 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
     jobs
         Processes drawing the figures (:func:`logtool._parallel.run_jobs`); the
         report's bytes are the same for any number.
+    fleet_href
+        The fleet dashboard (``logtool fleet report``) the index links to, as a path relative
+        to ``out_dir`` or a URL; None: no link.
 
     Returns the path of ``index.html``.
     """
@@ -740,8 +817,9 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
     with warnings.catch_warnings():
         # Our figures are small; matplotlib's layout notes are not the user's business.
         warnings.filterwarnings("ignore", module="matplotlib")
-        page, figures, tables = render(inputs, command=command, all_flights=all_flights, dpi=dpi,
-                                       max_replays=max_replays, series_reader=series_reader, jobs=jobs)
+        pages, figures, tables = render(inputs, command=command, all_flights=all_flights, dpi=dpi,
+                                        max_replays=max_replays, series_reader=series_reader, jobs=jobs,
+                                        fleet_href=fleet_href)
     try:
         with atomic_dir(out, overwrite=overwrite) as tmp:
             (tmp / "figures").mkdir()
@@ -749,7 +827,10 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
                 (tmp / "figures" / name).write_bytes(png)
             for name, df in tables.items():
                 df.to_csv(tmp / name, index=False)
-            (tmp / "index.html").write_text(page, encoding="utf-8")
+            write_static(tmp)
+            for name, text in pages.items():
+                (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+                (tmp / name).write_text(text, encoding="utf-8")
     except OSError as exc:
         if isinstance(exc, OutputError):
             raise

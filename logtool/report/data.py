@@ -616,21 +616,32 @@ def model_views(doc: dict | ModelFile) -> dict:
 
 
 # --------------------------------------------------------------------------- logs
+#: the other altitude sources a flight page draws beside the measured altitude (GPS only at a 3D fix)
+OTHER_ALTITUDES = ("BARO.Alt", "CTUN.BAlt", "RFND.Dist", "RFND.Dist1", "GPS.Alt")
+#: the EKF's down position (m, from its origin), newest EKF first: drawn as the EKF's altitude, -PD
+EKF_DOWN = ("XKF1.PD", "NKF1.PD", "EKF1.PD")
+
+
 def flight_series(log_path: Path) -> dict:
-    """The four signals of the seed's flight figure, read from a log.
+    """The signals and the time line of a flight's page, read from a log.
 
     ``altitude``: the measured altitude (:func:`logtool.channels.get`,
-    ``BARO.Alt`` first); ``filtered``: that altitude through the same zero-phase
+    ``CTUN.Alt`` first); ``filtered``: that altitude through the same zero-phase
     1 Hz low-pass that ``logtool evaluate`` computes the ``filtered`` indices on
     (:func:`logtool.signal.lowpass`), here over the whole flight;
-    ``load``: the load servo PWM; ``pilot``: the pilot's throttle PWM.  A signal
-    the log lacks is ``None``.
+    ``load``: the load servo PWM; ``pilot``: the pilot's throttle PWM;
+    ``desired``, ``climb``, ``desired_climb``, ``thrust``, ``throttle_in``: the
+    altitude loop's command, climb rate and demand, throttle out and in;
+    ``sources``: the other altitude sources (:data:`OTHER_ALTITUDES`, the EKF's
+    ``-PD`` as ``EKF``), each a channel; ``timeline``: :func:`flight_timeline`.
+    A signal the log lacks is ``None`` (absent from ``sources``).
     """
     from .. import channels, read_log
     from ..signal import CUTOFF_HZ, lowpass
 
-    # Only the messages the four panels can come from are decoded up front.
-    log = read_log(log_path, types=("BARO", "CTUN", "RCIN", "RCOU", "RFND", "GPS", "PARM"))
+    # Only the messages the panels can come from are decoded up front.
+    log = read_log(log_path, types=("BARO", "CTUN", "RCIN", "RCOU", "RFND", "GPS", "PARM", "MODE", "EV",
+                                    "ERR", "XKF1", "NKF1", "EKF1"))
 
     def get(name, **kw):
         try:
@@ -645,4 +656,68 @@ def flight_series(log_path: Path) -> dict:
         filt = channels.Channel(name="altitude", source=f"{alt.source}, {CUTOFF_HZ:g} Hz low-pass",
                                 unit="m", t_s=tf, values=yf)
     return {"altitude": alt, "filtered": filt, "load": get("load_pwm"),
-            "pilot": get("pilot_throttle_pwm")}
+            "pilot": get("pilot_throttle_pwm"), "desired": get("desired_altitude"),
+            "climb": get("climb_rate"), "desired_climb": _field(log, "CTUN.DCRt"),
+            "thrust": get("throttle_out"), "throttle_in": get("throttle_in"),
+            "sources": _altitude_sources(log, alt), "timeline": flight_timeline(log)}
+
+
+def _field(log, source: str):
+    from .. import channels
+
+    try:
+        return channels.field(log, source) if channels._has(log, source) else None
+    except LogtoolError:
+        return None
+
+
+def _altitude_sources(log, alt) -> dict:
+    """The log's other altitude sources by label: GPS less its median offset from ``alt`` (it is above sea
+    level), the EKF's ``-PD``."""
+    from .. import channels
+
+    out = {}
+    for src in OTHER_ALTITUDES:
+        if alt is not None and src == alt.source:
+            continue
+        ch = channels.altitude_source(log, src)
+        if ch is None or ch.values.size < 2 or not np.nanmax(ch.values) > np.nanmin(ch.values):
+            continue  # absent, or a field the firmware logs but never fills (all zero)
+        if src.startswith("GPS.") and alt is not None and alt.values.size > 1:
+            off = float(np.nanmedian(ch.values - np.interp(ch.t_s, alt.t_s, alt.values)))
+            ch = channels.Channel(ch.name, f"{src} - {off:.1f} m", "m", ch.t_s, ch.values - off)
+        out[ch.source] = ch
+    for src in EKF_DOWN:
+        ch = _field(log, src)
+        if ch is not None and ch.values.size > 1 and np.nanmax(ch.values) > np.nanmin(ch.values):
+            out[f"EKF (-{src})"] = channels.Channel("altitude", f"-{src}", "m", ch.t_s, -ch.values)
+            break
+    return out
+
+
+def flight_timeline(log) -> dict:
+    """A read log's time line for its page: ``modes`` (``[t_start, t_end, name]``), ``events``
+    (``[t, kind, text]``, kind ``EV``, ``ERR`` or ``failsafe``), ``gaps`` (``[t_start, t_end, what]``:
+    the log's own gaps, nothing logged) and ``t_start_s``/``t_end_s``; each list empty when the log has none."""
+    from .. import events as E
+    from ..io import timeline
+
+    modes = E.mode_changes(log)
+    try:
+        found, _ = timeline.gaps(log)
+    except LogtoolError:
+        found = []
+    times = [float(log[k]["t"].min()) for k in ("CTUN", "BARO") if k in log and len(log[k])]
+    ends = [float(log[k]["t"].max()) for k in ("CTUN", "BARO", "RCIN") if k in log and len(log[k])]
+    t0 = min(times) if times else (modes[0].t_s if modes else 0.0)
+    t1 = max(ends) if ends else (modes[-1].t_s if modes else t0)
+    spans = [[m.t_s, (modes[i + 1].t_s if i + 1 < len(modes) else t1), m.mode] for i, m in enumerate(modes)]
+    errors = E.log_errors(log)
+    marks = [[e.t_s, "EV", e.name] for e in E.log_events(log)]
+    marks += [[e.t_s, "ERR", f"{e.subsystem}: {e.name}"] for e in errors]
+    marks += [[f.t_s, "failsafe", f"{f.kind} failsafe {f.state} ({f.source})"
+               + (f", then {f.action_mode}" if f.action_mode else "")]
+              for f in E.failsafes(log, errors=errors, modes=modes)]
+    gaps = [[g.t_s, g.t_end_s, f"nothing logged for {g.duration_s:.1f} s"] for g in found if g.message == "*"]
+    return {"modes": spans, "events": sorted(marks, key=lambda m: m[0]), "gaps": gaps,
+            "t_start_s": t0, "t_end_s": t1}

@@ -117,8 +117,11 @@ def swatch(colour: str, label: str) -> Raw:
 
 
 def figure(png: bytes, *, alt: str, caption: str = "", filename: str = "",
-           width_px: int | None = None) -> str:
-    """An embedded PNG figure with its caption and the name of its file beside the page."""
+           width_px: int | None = None, prefix: str = "") -> str:
+    """An embedded PNG figure with its caption and the name of its file beside the page.
+
+    ``prefix`` reaches the report folder from the page (``"../"`` for a page in a sub-folder).
+    """
     data = base64.b64encode(png).decode("ascii")
     # PNG header: width and height are the big-endian words at bytes 16-24; giving
     # them lets the browser lay the page out before the images decode, and keeps
@@ -130,7 +133,7 @@ def figure(png: bytes, *, alt: str, caption: str = "", filename: str = "",
     cap_style = f' style="max-width:{w}px"' if w else ""
     cap = caption if isinstance(caption, Raw) else esc(caption)
     if filename:
-        cap += f' <a href="figures/{esc(filename)}">{esc(filename)}</a>'
+        cap += f' <a href="{esc(prefix)}figures/{esc(filename)}">{esc(filename)}</a>'
     return (f'<figure><img src="data:image/png;base64,{data}" alt="{esc(alt)}"{width}>'
             f"<figcaption{cap_style}>{cap}</figcaption></figure>")
 
