@@ -122,6 +122,30 @@ def _tables(html_text: str) -> dict[str, pd.DataFrame]:
     return {i: f for i, f in zip(all_ids, frames) if i and i in ids}
 
 
+def report_pages(folder: Path) -> dict[str, str]:
+    """Every page of a report folder: name relative to it -> HTML (the index first)."""
+    names = ["index.html"] + sorted(str(p.relative_to(folder)) for p in folder.rglob("*.html")
+                                    if p.name != "index.html" or p.parent != folder)
+    return {n: (folder / n).read_text() for n in names}
+
+
+def report_text(folder: Path) -> str:
+    """All the pages' HTML, one after the other (what a reader of the whole report sees)."""
+    return "\n".join(report_pages(folder).values())
+
+
+def report_tables(folder: Path) -> dict[str, pd.DataFrame]:
+    """The tables with an id of every page (ids are unique across the report)."""
+    out: dict[str, pd.DataFrame] = {}
+    for name, text in report_pages(folder).items():
+        if "<table" not in text:
+            continue
+        for i, frame in _tables(text).items():
+            assert i not in out or name.startswith("flights/"), f"table id {i} twice in the report ({name})"
+            out.setdefault(i, frame)
+    return out
+
+
 def _mean_of(cell: str) -> float | None:
     m = re.match(r"\s*(-?\d+\.\d+)", str(cell))
     return float(m.group(1)) if m else None
@@ -216,9 +240,9 @@ def test_report_tables_equal_the_results(tmp_path):
     res = make_results(tmp_path)
     model = make_model(tmp_path)
     index = build_report([res, model], tmp_path / "rep", dpi=40)
-    text = index.read_text()
+    text = report_text(index.parent)
     doc = json.loads(res.read_text())
-    tables = _tables(text)
+    tables = report_tables(index.parent)
 
     # Table 4.3: the mean of each cell equals the mean over the measured flight records
     t43 = tables["table-4-3"]
@@ -313,7 +337,7 @@ def test_report_tables_equal_the_results(tmp_path):
                  "model0_model_residuals.png", "model0_model_step.png", "model0_model_rls.png"]:
         assert name in files
     assert any(n.startswith("replay_") for n in files)
-    # every figure file is on the page (the E_SS box plot twice: overview and box plots)
+    # every figure file is on a page (the E_SS box plot twice: overview and box plots)
     srcs = re.findall(r'<img src="([^"]+)"', text)
     assert len(set(srcs)) == len(files) and len(srcs) == len(files) + 1
 
@@ -360,6 +384,14 @@ def test_flight_figures_when_the_log_is_there(tmp_path):
     text = index.read_text()
     assert "no pilot throttle in this log" not in text  # drawn into the PNG, not the page
     assert "no longer at its recorded path" not in text
+    # a page per flight (the same log in two flights: two pages), each with its interactive panels and
+    # release window; the static figures (for print, no JavaScript) on the first flight of each group
+    flight_pages = {n: t for n, t in report_pages(index.parent).items() if n.startswith("flights/")}
+    assert len(flight_pages) == 2 * groups
+    assert all(t.count("data-root-id=") == 2 for t in flight_pages.values())
+    assert sum("<noscript>" in t for t in flight_pages.values()) == groups
+    for name in flight_pages:
+        assert f'href="{name}"' in text  # the index links to every flight page
 
     res = make_results(tmp_path, n_per_group=2, log_paths=logs, controllers=["pid"], name="one.json")
     index = build_report([res], tmp_path / "rep_all", all_flights=True, dpi=40, series_reader=fake_series)
@@ -440,7 +472,7 @@ def test_flight_figure_from_a_real_log(tmp_path):
     write_json(res, {k: v for k, v in doc.items() if k not in ("schema", "schema_version")},
                "logtool.results", 1)
     index = build_report([res], tmp_path / "rep", dpi=40)
-    text = index.read_text()
+    text = (index.parent / "flights" / "copter-3.3-althold.html").read_text()
     assert "no release in this flight" in text
     assert (tmp_path / "rep" / "figures" / "flight_copter-3.3-althold.png").exists()
 
@@ -487,23 +519,26 @@ def test_locate_log_relative_to_where_evaluate_ran(tmp_path, monkeypatch):
     assert D.locate_log(str(log), results) == log
 
 
-def test_page_is_well_formed_and_self_contained(tmp_path):
-    """Every element closed in order; nothing fetched from anywhere (no http, no script)."""
+def test_pages_are_well_formed_and_reach_nothing_outside_the_folder(tmp_path):
+    """Every element closed in order on every page; nothing fetched from anywhere but the report folder
+    (no http; scripts only BokehJS in static/ and the page's own embed script); every link between the
+    pages reaches a page that is there, and every page links back to the index."""
     from html.parser import HTMLParser
 
     index = build_report([make_results(tmp_path, n_per_group=1), make_model(tmp_path)], tmp_path / "rep",
                          dpi=40)
-    text = index.read_text()
 
     class Check(HTMLParser):
         void = {"meta", "link", "img", "br", "hr", "input"}
 
         def __init__(self):
             super().__init__()
-            self.stack, self.errors, self.srcs = [], [], []
+            self.stack, self.errors, self.srcs, self.scripts = [], [], [], []
 
         def handle_starttag(self, tag, attrs):
             self.srcs += [v for k, v in attrs if k in ("src", "href") and v]
+            if tag == "script":
+                self.scripts.append(dict(attrs).get("src"))
             if tag not in self.void:
                 self.stack.append(tag)
 
@@ -513,12 +548,26 @@ def test_page_is_well_formed_and_self_contained(tmp_path):
             else:
                 self.stack.pop()
 
-    c = Check()
-    c.feed(text)
-    assert not c.errors and not c.stack, (c.errors[:3], c.stack)
-    assert "<script" not in text
-    external = [s for s in c.srcs if not s.startswith(("data:", "#", "figures/"))]
-    assert not external, external
+    pages = report_pages(index.parent)
+    assert any(n.startswith("flights/") for n in pages) and any(n.startswith("models/") for n in pages)
+    assert "replay.html" in pages
+    for name, text in pages.items():
+        c = Check()
+        c.feed(text)
+        assert not c.errors and not c.stack, (name, c.errors[:3], c.stack)
+        assert "http://" not in text and "https://" not in text, name
+        for src in c.srcs:
+            if src.startswith(("data:", "#")):
+                continue
+            target = (index.parent / name).parent / src.split("#")[0]
+            assert target.resolve().is_relative_to(index.parent.resolve()), (name, src)
+            assert target.is_file(), (name, src)
+        for src in filter(None, c.scripts):
+            assert "/static/bokeh-" in f"/{src}".replace("../", ""), (name, src)
+        if name != "index.html":
+            assert any(s.split("#")[0].endswith("index.html") for s in c.srcs), name
+    index_links = set(re.findall(r'href="([^"#]+\.html)', pages["index.html"]))
+    assert set(pages) - {"index.html"} <= index_links
 
 
 def test_one_replay_figure_per_scenario_and_load():

@@ -688,9 +688,9 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
         sections.append(("boxplots", "Box plots",
                          H.section("boxplots", "Box plots", [H.figrow(list(box_html.values()))])))
     per_flight: list[dict] = []
+    all_frecs = [r for r in records if r.get("source") == "flight"]
     if flights:
-        body, per_flight = _flight_sections(flights, frecs, [r for r in records if r.get("source") == "flight"],
-                                            figs, all_flights, series_reader, stems)
+        body, per_flight = _flight_sections(flights, frecs, all_frecs, figs, all_flights, series_reader, stems)
         sections.append(("flights-detail", "Flights", body))
     if inputs.models:
         links = ", ".join(f'<a href="{P.model_href(st)}">{H.esc(m.path.name)}</a>'
@@ -714,7 +714,8 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     for i, (f, stem, page) in enumerate(zip(flights, stems, per_flight)):
         ks = P.models_of(f, inputs.models)
         index_table = H.table(["Flight log", "Controller", "Load (kg)", "Signal", "Release (s)", "Reference (m)",
-                               "E_M (m)", "E_SS (m)", "T_C (s)", "O_V (%)", "IAE (m s)", "Note"], page["rows"],
+                               "E_M (m)", "E_SS (m)", "T_C (s)", "O_V (%)", "IAE (m s)", "Note"],
+                              _flight_index_rows(i, f, all_frecs),
                               caption="Indices of this flight, on each signal evaluated", table_id="indices",
                               text_columns=(0, 1, 3, 11), wrap_columns=(11,))
         near = [(P.flight_href(stems[j], "../"), label) for j, label in ((i - 1, "Previous flight"),

@@ -259,7 +259,8 @@ def first_records(flights: Sequence[D.Flight], frecs: Sequence[dict]) -> list[li
     """Each flight's evaluated releases (one record each, the measured signal first), in time order."""
     out = []
     for f in flights:
-        recs = [r for r in frecs if str(r.get("results_file")) == str(f.results_file) and r.get("log") == f.log]
+        recs = [r for r in frecs if str(r.get("results_file")) == str(f.results_file) and r.get("log") == f.log
+                and r.get("controller") in (f.controller, None) and D.num(r.get("load_kg")) == f.load_kg]
         out.append(sorted(recs, key=lambda r: D.num(r.get("release_t_s")) or 0.0))
     return out
 
