@@ -37,7 +37,14 @@ demo: $(VENV)/.stamp-install
 	$(LOGTOOL) evaluate $(DEMO_WORK)/models/*.json sample_logs/*.bin --jobs 2 --horizons model --no-timing --out $(DEMO_WORK)/eval
 	# the seed's claims beside logtool's values
 	$(LOGTOOL) reproduce --no-timing --out $(DEMO_WORK)/reproduce
-	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json $(DEMO_WORK)/reproduce/reproduce.json --out reports/demo --jobs 2
+	# --overwrite: reports/demo also holds the fleet dashboard (fleet/) and the screenshots, written below
+	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json $(DEMO_WORK)/reproduce/reproduce.json --out reports/demo --jobs 2 --fleet fleet --overwrite
+	# the fleet dashboard of the bundled flights (the index links to it)
+	$(LOGTOOL) fleet ingest sample_logs --out $(DEMO_WORK)/fleet --workers 2
+	$(LOGTOOL) fleet report $(DEMO_WORK)/fleet --out reports/demo/fleet
+	# screenshots of the index, a flight, an identification page and the fleet dashboard at 1400 px
+	# (README's overview image is the index's); one line and no screenshot without chromium
+	$(PY) scripts/screenshots.py reports/demo --fleet reports/demo/fleet
 	@echo "demo report: reports/demo/index.html"
 
 FLEET_WORK := build/fleet

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import re
-from io import StringIO
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from typer.testing import CliRunner
 from conftest import sample_log_paths
 from logtool.cli import app
 from logtool.report import data as D, figures as F
+from test_report import report_pages, report_tables, report_text
 
 runner = CliRunner()
 
@@ -72,13 +72,10 @@ def pipeline(tmp_path_factory):
 
 
 def test_pipeline_tables_equal_the_files(pipeline):
-    import pandas as pd
-
-    text = (pipeline["report"] / "index.html").read_text()
+    text = report_text(pipeline["report"])
     doc = json.loads(pipeline["results"].read_text())
     mdoc = json.loads(pipeline["model"].read_text())
-    ids = re.findall(r"<table(?: id=\"([^\"]*)\")?>", text)
-    frames = dict(zip(ids, pd.read_html(StringIO(text))))
+    frames = report_tables(pipeline["report"])
 
     frecs = D.flight_records([{**r, "results_file": str(pipeline["results"])} for r in doc["records"]])
     assert frecs, "evaluate gave no flight record for the sample logs"
@@ -161,18 +158,23 @@ def test_pipeline_footer_checks_the_recorded_hashes(pipeline, tmp_path):
 
 
 def test_demo_report_is_small_and_complete():
-    """The committed demo report (make demo) stays under 5 MB and holds every section."""
+    """The committed demo report (make demo) stays under its 10 MB budget (issue 23: all pages, BokehJS once,
+    the fleet dashboard) and holds every section; a page per flight and per model file."""
     root = Path(__file__).resolve().parents[1] / "reports" / "demo"
     if not (root / "index.html").exists():
         pytest.skip(f"{root}/index.html is absent: run `make demo` to make it")
     size = sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
-    assert size < 5_000_000, f"demo report is {size / 1e6:.2f} MB"
+    assert size < 10_000_000, f"demo report is {size / 1e6:.2f} MB"
+    if not (root / "flights").is_dir():
+        pytest.skip(f"{root} is the one-page report of before issue 23: run `make demo` to remake it")
     text = (root / "index.html").read_text()
     for section in ('id="overview"', 'id="boxplots"', 'id="flights-detail"', 'id="replay"',
                     'id="table-4-3"', 'id="inputs"'):
         assert section in text, section
+    pages = report_pages(root)
+    assert len([n for n in pages if n.startswith("flights/")]) == len(list((root.parents[1] / "sample_logs").glob("*.bin")))
     figures = {p.name for p in (root / "figures").glob("*.png")}
-    assert len(set(re.findall(r'<img src="([^"]+)"', text))) == len(figures)
+    assert len(set(re.findall(r'<img src="([^"]+)"', "".join(pages.values())))) == len(figures)
 
 
 @pytest.mark.filterwarnings("ignore::logtool.errors.LogDamageWarning")
@@ -191,9 +193,46 @@ def test_real_log_without_release_end_to_end(tmp_path):
     r = runner.invoke(app, ["report", str(tmp_path / "ev"), str(tmp_path / "m.json"),
                             "--out", str(tmp_path / "rep")])
     assert r.exit_code == 0, r.stderr
-    text = (tmp_path / "rep" / "index.html").read_text()
+    text = report_text(tmp_path / "rep")
     assert "copter-3.3-althold.bin" in text and "ArduCopter V3.3-dev" in text
     assert "no load-release event in the log" in text  # evaluate's skip reason, shown
     assert "no release in this flight" in text
     figs = {p.name for p in (tmp_path / "rep" / "figures").glob("*.png")}
     assert "flight_copter-3.3-althold.png" in figs and "model0_m_validation.png" in figs
+
+
+def _visible_text(page: str) -> str:
+    """A page's text as a reader sees it: no script, no style, no tag, entities decoded."""
+    import html
+
+    page = re.sub(r"<(script|style)\b.*?</\1>", " ", page, flags=re.S)
+    return html.unescape(re.sub(r"<[^>]+>", " ", page))
+
+
+@pytest.mark.filterwarnings("ignore::logtool.errors.LogDamageWarning")
+def test_real_log_report_has_no_na_where_the_log_has_the_data(tmp_path):
+    """identify + evaluate + report on a real ALT_HOLD log as a new user runs them (no sidecar, no --controller,
+    no --load, no release in the log): no page says "n/a"; what the log does not hold is said in words
+    ("load not given", "the autopilot's own"), and its time line, models and replays are shown (issue 23)."""
+    from conftest import real_log
+
+    log = real_log("copter-3.3-althold.bin")
+    if {"identify", "evaluate"} - _commands():
+        pytest.skip("logtool identify/evaluate not available")
+    for args in (["identify", str(log), "--out", str(tmp_path / "m.json")],
+                 ["evaluate", str(tmp_path / "m.json"), str(log), "--out", str(tmp_path / "ev")],
+                 ["report", str(tmp_path / "ev"), str(tmp_path / "m.json"), "--out", str(tmp_path / "rep")]):
+        r = runner.invoke(app, args)
+        assert r.exit_code == 0, (args[0], r.stderr)
+    pages = report_pages(tmp_path / "rep")
+    assert {"index.html", "flights/copter-3.3-althold.html", "models/m.html", "replay.html"} <= set(pages)
+    for name, page in pages.items():
+        text = _visible_text(page)
+        found = [text[max(0, m.start() - 80):m.end() + 20] for m in re.finditer(r"\bn/a\b", text)]
+        assert not found, f"{name}: {found[:3]}"
+    flight = _visible_text(pages["flights/copter-3.3-althold.html"])
+    # the log's data on its page: firmware, modes (../shared/logs/README.md: STABILIZE, ALT_HOLD), the assumed mass
+    for needle in ("ArduCopter V3.3-dev", "ALT_HOLD", "STABILIZE", "0.55 kg assumed", "load not given",
+                   "model caution", "replay E_M after a 0.3 kg dropoff: AUTOPILOT"):
+        assert needle in flight, needle
+    assert pages["flights/copter-3.3-althold.html"].count("data-root-id=") == 1  # the panels; no release window
