@@ -630,8 +630,8 @@ def flight_series(log_path: Path) -> dict:
     1 Hz low-pass that ``logtool evaluate`` computes the ``filtered`` indices on
     (:func:`logtool.signal.lowpass`), here over the whole flight;
     ``load``: the load servo PWM; ``pilot``: the pilot's throttle PWM;
-    ``desired``, ``climb``, ``desired_climb``, ``thrust``, ``throttle_in``: the
-    altitude loop's command, climb rate and demand, throttle out and in;
+    ``desired``, ``climb``, ``desired_climb``, ``thrust``: the altitude loop's
+    command, climb rate and demand, and its throttle out;
     ``sources``: the other altitude sources (:data:`OTHER_ALTITUDES`, the EKF's
     ``-PD`` as ``EKF``), each a channel; ``timeline``: :func:`flight_timeline`.
     A signal the log lacks is ``None`` (absent from ``sources``).
@@ -658,7 +658,7 @@ def flight_series(log_path: Path) -> dict:
     return {"altitude": alt, "filtered": filt, "load": get("load_pwm"),
             "pilot": get("pilot_throttle_pwm"), "desired": get("desired_altitude"),
             "climb": get("climb_rate"), "desired_climb": _field(log, "CTUN.DCRt"),
-            "thrust": get("throttle_out"), "throttle_in": get("throttle_in"),
+            "thrust": get("throttle_out"),
             "sources": _altitude_sources(log, alt), "timeline": flight_timeline(log)}
 
 
@@ -678,8 +678,8 @@ def _altitude_sources(log, alt) -> dict:
 
     out = {}
     for src in OTHER_ALTITUDES:
-        if alt is not None and src == alt.source:
-            continue
+        if (alt is not None and src == alt.source) or (src == "CTUN.BAlt" and "BARO.Alt" in out):
+            continue  # the measured altitude itself; the controller's copy of the barometer beside the barometer
         ch = channels.altitude_source(log, src)
         if ch is None or ch.values.size < 2 or not np.nanmax(ch.values) > np.nanmin(ch.values):
             continue  # absent, or a field the firmware logs but never fills (all zero)

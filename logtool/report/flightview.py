@@ -5,9 +5,11 @@ Functions take arrays and plain lists and return Bokeh models; the page embeds t
 
 * **Decimation.** A line keeps at most :data:`MAX_POINTS` points: the flight's span is cut into
   ``MAX_POINTS / 2`` equal time buckets and each keeps its minimum and its maximum sample (in
-  time order), so a spike is never lost and a 1400-px plot shows what the whole series would
-  (two points per two pixel columns).  Series shorter than that are kept whole; values are
-  stored as float32 (a millimetre of altitude, a microsecond of PWM at a flight's times).
+  time order), so a spike is never lost: on the page's 1400-px layout the plot area is about
+  1000 px wide, one point per pixel column (a bucket is two columns: its min and its max).
+  Series shorter than that are kept whole; values are stored as float32 (a millimetre of
+  altitude, a microsecond of PWM at a flight's times).  The release windows keep every sample
+  of their 25 s.  This keeps a flight's page near 100 kB and the demo's 24 under 3 MB.
 * **Gaps.** Where the log has a gap (a step more than :data:`logtool.io.timeline.GAP_FACTOR`
   times the median step), the line stops: a NaN is inserted, and the log's own gaps (nothing
   logged) are shaded grey on every panel.
@@ -26,7 +28,7 @@ import numpy as np
 from .interactive import OKABE_ITO
 
 #: the most points a line keeps (min and max of MAX_POINTS / 2 time buckets)
-MAX_POINTS = 1400
+MAX_POINTS = 1000
 #: the release window drawn around each release: seconds before and after it
 WINDOW_BEFORE_S, WINDOW_AFTER_S = 5.0, 20.0
 #: the seed's settling band (section 4.4.3): +-0.15 m
@@ -186,8 +188,7 @@ def flight_panels(series: dict, *, stretches: Sequence[dict] = (), releases: Seq
     alt = series.get("altitude")
     others = list((series.get("sources") or {}).items())
     alt_lines = [(f"measured ({alt.source})" if alt is not None else "measured", alt, OKABE_ITO[0], "solid"),
-                 ("commanded (CTUN.DAlt)", series.get("desired"), "#000000", "dashed"),
-                 ("filtered (1 Hz)", series.get("filtered"), OKABE_ITO[3], "solid")]
+                 ("commanded (CTUN.DAlt)", series.get("desired"), "#000000", "dashed")]
     palette = (OKABE_ITO[1], OKABE_ITO[2], OKABE_ITO[4], OKABE_ITO[5], "#999999", "#8C564B")
     alt_lines += [(label, ch, palette[i % len(palette)], "dotted") for i, (label, ch) in enumerate(others)]
     panels = [(_figure("Altitude: measured, commanded and the log's other sources", "Altitude (m)", x, 300),
@@ -195,9 +196,8 @@ def flight_panels(series: dict, *, stretches: Sequence[dict] = (), releases: Seq
               (_figure("Climb rate", "Climb rate (m/s)", x),
                [("climb rate (CTUN.CRt)", series.get("climb"), OKABE_ITO[0], "solid"),
                 ("demanded (CTUN.DCRt)", series.get("desired_climb"), "#000000", "dashed")], "m/s"),
-              (_figure("Throttle: thrust out and pilot in", "Throttle (0..1)", x),
-               [("thrust out", series.get("thrust"), OKABE_ITO[3], "solid"),
-                ("pilot in", series.get("throttle_in"), OKABE_ITO[5], "dashed")], ""),
+              (_figure("Thrust: the throttle out of the altitude loop", "Throttle (0..1)", x),
+               [("thrust out", series.get("thrust"), OKABE_ITO[3], "solid")], ""),
               (_figure("Load and pilot throttle PWM", "PWM (us)", x),
                [(f"load ({series['load'].source})" if series.get("load") is not None else "load",
                  series.get("load"), OKABE_ITO[2], "solid"),
