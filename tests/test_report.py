@@ -614,3 +614,80 @@ def test_lines_break_at_gaps():
     assert np.isnan(np.asarray(line.get_xdata(), float)).sum() == 1  # no straight line across the gap
     tb, yb = F.broken_at_gaps(np.arange(0, 10, 0.1), np.arange(100))
     assert not np.isnan(tb).any()
+
+
+def _channel(t, v, source="X.Y"):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(t_s=np.asarray(t, float), values=np.asarray(v, float), source=source)
+
+
+def test_decimated_keeps_spikes_and_breaks_at_gaps():
+    from logtool.report import flightview as V
+
+    t = np.concatenate([np.arange(0, 100, 0.01), np.arange(130, 200, 0.01)])  # 17,000 samples, a 30-s gap
+    y = np.zeros_like(t)
+    y[1234] = 7.0  # a one-sample spike
+    td, yd = V.decimated(t, y)
+    assert td.dtype == np.float32 and td.size <= V.MAX_POINTS + 3, td.size  # + the gap's NaN and its two sides
+    assert np.nanmax(yd) == 7.0  # the min/max buckets keep it
+    k = np.flatnonzero(np.isnan(td))
+    assert k.size == 1 and td[k[0] - 1] < 100 <= 130 <= td[k[0] + 1], td[k[0] - 1: k[0] + 2]
+    ts, ys = V.decimated(np.arange(50.0), np.arange(50.0))  # short: kept whole
+    np.testing.assert_array_equal(ts, np.arange(50.0))
+
+
+def test_flight_panels_share_one_time_axis_and_mark_the_timeline():
+    """Every panel and the time-line strip share the x range (zoom one, zoom all); a logging gap is shaded on
+    every panel and is a bar of the strip; the identification stretch's reason is in the strip's data."""
+    from bokeh.models import BoxAnnotation, ColumnDataSource, Span
+
+    from logtool.report import flightview as V
+
+    t = np.arange(0, 60, 0.1)
+    series = {"altitude": _channel(t, 5 + np.sin(t), "CTUN.Alt"), "desired": _channel(t, 5 + 0 * t, "CTUN.DAlt"),
+              "climb": _channel(t, np.cos(t)), "thrust": None, "load": _channel(t, 1000 + 800 * (t > 30), "RCOU.C9"),
+              "pilot": None, "desired_climb": None, "sources": {"BARO.Alt": _channel(t, 5.1 + np.sin(t))},
+              "timeline": {"modes": [(0.0, 20.0, "STABILIZE"), (20.0, 60.0, "ALT_HOLD")],
+                           "gaps": [(40.0, 42.0, "no sample for 2.0 s")], "events": [(25.0, "EV", "LAND_COMPLETE")]}}
+    stretch = {"row": "identification", "t_start_s": 21.0, "t_end_s": 39.0, "what": "velocity loop",
+               "why": "rejected: residuals not white", "status": "rejected"}
+    grid = V.flight_panels(series, stretches=[stretch], releases=[30.0])
+    figs = [child[0] for child in grid.children]
+    assert len(figs) == 4  # the strip, altitude, climb, load: no thrust panel without thrust
+    assert len({id(f.x_range) for f in figs}) == 1
+    for fig in figs[1:]:
+        gaps = [a for a in fig.center if isinstance(a, BoxAnnotation) and (a.left, a.right) == (40.0, 42.0)]
+        assert len(gaps) == 1
+        assert [s.location for s in fig.center if isinstance(s, Span)] == [30.0]
+    strip = [r.data_source.data for r in figs[0].renderers if isinstance(r.data_source, ColumnDataSource)]
+    assert "rejected: residuals not white" in strip[0]["why"] and "logging gap" in strip[0]["what"]
+    assert strip[1]["what"] == ["EV"]
+    labels = [item.label.value for item in figs[1].legend[0].items]
+    assert labels == ["measured (CTUN.Alt)", "commanded (CTUN.DAlt)", "BARO.Alt"]
+
+
+def test_interactive_box_plot_has_a_box_per_group_and_no_line():
+    """One box per (controller, load) with numpy's quartiles; each flight a point that links to its page; the
+    groups are categories: no line joins them (issue 23)."""
+    from bokeh.models import GlyphRenderer, Line, OpenURL, TapTool
+
+    from logtool.report import flightview as V
+
+    vals = {("pid", "0.3 kg"): [0.1, 0.2, 0.4], ("pid", "0.4 kg"): [0.3, None], ("admc", "0.3 kg"): [0.05]}
+    points = [{"controller": c, "load": l, "value": v, "flight": f"{c}-{l}-{i}", "href": f"flights/{c}{i}.html"}
+              for (c, l), vs in vals.items() for i, v in enumerate(vs)]
+    fig = V.box_plot(points, title="E_SS", y_label="E_SS (m)", colours={"pid": "#000000", "admc": "#0072B2"})
+    assert list(fig.x_range.factors) == list(vals)
+    glyphs = [r for r in fig.renderers if isinstance(r, GlyphRenderer)]
+    assert not [r for r in glyphs if isinstance(r.glyph, Line)]
+    box = glyphs[1].data_source.data
+    assert box["x"] == list(vals)
+    np.testing.assert_allclose(box["q1"], [np.percentile([0.1, 0.2, 0.4], 25), 0.3, 0.05])
+    np.testing.assert_allclose(box["q2"], [0.2, 0.3, 0.05])
+    assert box["missing"] == [0, 1, 0] and box["n"] == [3, 1, 1]
+    dots = glyphs[-1].data_source.data
+    assert len(dots["y"]) == 5 and [x[:2] for x in dots["x"]][3] == ("pid", "0.4 kg")
+    assert dots["href"][0] == "flights/pid0.html"
+    tap = [t for t in fig.tools if isinstance(t, TapTool)]
+    assert len(tap) == 1 and isinstance(tap[0].callback, OpenURL)

@@ -165,6 +165,14 @@ def test_demo_report_is_small_and_complete():
         pytest.skip(f"{root}/index.html is absent: run `make demo` to make it")
     size = sum(p.stat().st_size for p in root.rglob("*") if p.is_file())
     assert size < 10_000_000, f"demo report is {size / 1e6:.2f} MB"
+    # BokehJS once (interactive.BUNDLES in static/), whichever page (the fleet dashboard too) loads it
+    from logtool.report.interactive import BUNDLES
+
+    bokeh_js = sorted(str(p.relative_to(root)) for p in root.rglob("bokeh*.js"))
+    assert len(bokeh_js) == len(BUNDLES) and all(n.startswith("static/") for n in bokeh_js), bokeh_js
+    # a page is its tables and decimated plot data (flightview.MAX_POINTS a line): well under 1 MB each
+    big = {str(p.relative_to(root)): p.stat().st_size for p in root.rglob("*.html") if p.stat().st_size > 1_000_000}
+    assert not big, big
     if not (root / "flights").is_dir():
         pytest.skip(f"{root} is the one-page report of before issue 23: run `make demo` to remake it")
     text = (root / "index.html").read_text()

@@ -45,6 +45,8 @@ from . import data as D
 from . import figures as F
 from . import html as H
 from . import pages as P
+from . import flightview as V
+from . import interactive as I
 from .interactive import write_static
 
 BOX_METRICS = ("steady_state_error_m", "max_error_m", "compensation_time_s")
@@ -188,6 +190,25 @@ def _boxplots(frecs: list[dict], figs: _Figures) -> dict[str, str]:
                           caption=f"{F.METRIC_LABELS[m]}: one box per load, flights as points, "
                                   "mean per load as a line (seed's Figure 4.48).")
     return out
+
+
+def _box_models(frecs: list[dict], flights: list[D.Flight], stems: Sequence[str]):
+    """The three box plots of the index, interactive (:func:`logtool.report.flightview.box_plot`), in a row:
+    each flight a point that opens its page."""
+    from bokeh.layouts import row
+
+    href = {(str(f.results_file), f.log): P.flight_href(st) for f, st in zip(flights, stems)}
+    colours = {c: F.controller_colour(c) for c in {str(r.get("controller")) for r in frecs}}
+    order = F.controller_order(colours)
+    recs = sorted(frecs, key=lambda r: (order.index(str(r.get("controller"))),
+                                        D.load_sort_key(D.num(r.get("load_kg")))))
+    figs = []
+    for m in BOX_METRICS:
+        pts = [{"controller": str(r.get("controller")), "load": P.load_label(D.num(r.get("load_kg"))),
+                "value": D.num(r.get(m)), "flight": Path(str(r.get("log"))).name,
+                "href": href.get((str(r.get("results_file")), r.get("log")), "")} for r in recs]
+        figs.append(V.box_plot(pts, title=F.METRIC_LABELS[m], y_label=F.METRIC_LABELS[m], colours=colours))
+    return row(figs, sizing_mode="stretch_width")
 
 
 def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list[dict],
@@ -684,9 +705,14 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     recs = P.first_records(flights, frecs)
     summary = P.index_summary(flights, stems, recs, inputs, records, fleet_href)
     sections = [("overview", "Overview", _overview(inputs, flights, frecs, overview_fig, stems, summary))]
+    box_script = ""
     if box_html:
-        sections.append(("boxplots", "Box plots",
-                         H.section("boxplots", "Box plots", [H.figrow(list(box_html.values()))])))
+        box_script, box_divs = I.embed([_box_models(frecs, flights, stems)])
+        sections.append(("boxplots", "Box plots", H.section("boxplots", "Box plots", [
+            "<p>One box per controller and load (the seed's Figure 4.48): the quartiles with the median across, "
+            "whiskers to the extremes, the mean a white diamond, each flight a point (hover: which; click: its "
+            "page). Drag to pan, scroll or drag a box to zoom.</p>", *box_divs,
+            "<noscript>" + H.figrow(list(box_html.values())) + "</noscript>"])))
     per_flight: list[dict] = []
     all_frecs = [r for r in records if r.get("source") == "flight"]
     if flights:
@@ -709,7 +735,7 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     short = (f'<p>logtool {H.esc(__version__)}. The inputs and their SHA-256: <a href="../{P.INDEX}#inputs">'
              "the index</a>.</p>")
     pages = {P.INDEX: H.page(title="logtool post-flight review", subtitle=subtitle, sections=sections,
-                             footer=_footer(inputs, command),
+                             footer=_footer(inputs, command), head=(I.head("") + box_script) if box_script else "",
                              links=P.nav_links("", replay=replay, fleet_href=fleet_href))}
     for i, (f, stem, page) in enumerate(zip(flights, stems, per_flight)):
         ks = P.models_of(f, inputs.models)

@@ -264,3 +264,60 @@ def release_window(alt, *, release_t_s: float, reference_m: float, max_error_m: 
     fig.add_layout(Label(x=8, y=8, x_units="screen", y_units="screen", text="; ".join(text),
                          text_font_size="12px", background_fill_color="white", background_fill_alpha=0.8))
     return fig
+
+
+def box_plot(points: Sequence[dict], *, title: str, y_label: str, colours: dict[str, str]):
+    """One index over the flights, a box per controller and load (the seed's Figure 4.48), interactive.
+
+    ``points``: one dict per flight, ``controller``, ``load`` (its label), ``value`` (None: not
+    computed, counted in the box's hover), ``flight`` (its name) and ``href`` (its page); the
+    groups keep the order of their first point. Each flight is a point (hover: the flight and the
+    value; click: its page), the box (hover anywhere over it: its numbers) spans the quartiles with the median drawn across it and the
+    whiskers reach the extremes; the mean is a white diamond. No line joins the groups: the
+    controllers are categories, not a trend.
+    """
+    from bokeh.models import ColumnDataSource, FactorRange, HoverTool, OpenURL, TapTool
+    from bokeh.plotting import figure
+
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for p in points:
+        groups.setdefault((str(p["controller"]), str(p["load"])), []).append(p)
+    fig = figure(height=300, sizing_mode="stretch_width", title=title, x_range=FactorRange(*groups),
+                 y_axis_label=y_label, tools="pan,wheel_zoom,box_zoom,reset,save", output_backend="canvas")
+    fig.title.text_font_size = "13px"
+    fig.xaxis.major_label_orientation = 0.6
+    fig.axis.major_label_text_font_size = "11px"
+    fig.xaxis.group_text_font_size = "11px"
+    fig.xgrid.grid_line_color = None
+    box = {k: [] for k in ("x", "q1", "q2", "q3", "lo", "hi", "mean", "n", "missing", "colour")}
+    pts = {k: [] for k in ("x", "y", "flight", "href", "colour")}
+    for key, ps in groups.items():
+        vals = np.array([p["value"] for p in ps if p["value"] is not None and np.isfinite(p["value"])], float)
+        colour = colours.get(key[0], "#777777")
+        spread = np.random.default_rng(len(pts["x"])).uniform(-0.15, 0.15, len(ps))  # the same bytes each run
+        for p, dx in zip(ps, spread):
+            if p["value"] is not None and np.isfinite(p["value"]):
+                for k, v in (("x", (*key, float(round(dx, 3)))), ("y", float(p["value"])), ("flight", p["flight"]), ("href", p["href"]),
+                             ("colour", colour)):
+                    pts[k].append(v)
+        if not vals.size:
+            continue
+        q1, q2, q3 = (float(q) for q in np.percentile(vals, [25, 50, 75]))
+        for k, v in (("x", key), ("q1", q1), ("q2", q2), ("q3", q3), ("lo", float(vals.min())),
+                     ("hi", float(vals.max())), ("mean", float(vals.mean())), ("n", int(vals.size)),
+                     ("missing", len(ps) - int(vals.size)), ("colour", colour)):
+            box[k].append(v)
+    bsrc = ColumnDataSource(box)
+    fig.segment("x", "lo", "x", "hi", source=bsrc, color="#333333")
+    boxes = [fig.vbar("x", 0.6, "q1", "q2", source=bsrc, fill_color="colour", fill_alpha=0.45, line_color="#333333"),
+             fig.vbar("x", 0.6, "q2", "q3", source=bsrc, fill_color="colour", fill_alpha=0.45, line_color="#333333")]
+    fig.scatter("x", "mean", source=bsrc, marker="diamond", size=11, fill_color="white", line_color="#000000")
+    dots = fig.scatter("x", "y", source=ColumnDataSource(pts), size=7,
+                       color="#000000", fill_color="colour", line_width=1)
+    fig.add_tools(HoverTool(renderers=[dots], tooltips=[("flight", "@flight"), ("value", "@y{0.000}")]),
+                  HoverTool(renderers=[boxes[0]], mode="vline",  # anywhere over the group
+                            tooltips=[("median", "@q2{0.000}"), ("quartiles", "@q1{0.000} .. @q3{0.000}"),
+                                      ("range", "@lo{0.000} .. @hi{0.000}"), ("mean", "@mean{0.000}"),
+                                      ("flights", "@n (@missing not computed)")]),
+                  TapTool(renderers=[dots], callback=OpenURL(url="@href", same_tab=True)))
+    return fig
