@@ -205,7 +205,7 @@ def _demo_pages() -> dict[str, Path]:
 def test_synthetic_report_in_browser(browser, tmp_path):
     index = build_report([make_results(tmp_path, n_per_group=1), make_model(tmp_path)], tmp_path / "rep")
     info = check_page(browser, index, tmp_path / "screenshots")  # the box plots: interactive
-    assert info["roots"] == 1 and info["images"] >= 1  # the three box plots in one row; Table 4.3's PNG beside it
+    assert info["roots"] == 1  # the three box plots in one row
     assert "post-flight review" in browser.find_element("tag name", "h1").text
     # every page (a flight's without its log has no plot): no error, nothing from outside
     for page in sorted((tmp_path / "rep").rglob("*.html")):

@@ -337,9 +337,13 @@ def test_report_tables_equal_the_results(tmp_path):
                  "model0_model_residuals.png", "model0_model_step.png", "model0_model_rls.png"]:
         assert name in files
     assert any(n.startswith("replay_") for n in files)
-    # every figure file is on a page (the E_SS box plot twice: overview and box plots)
+    # every figure file is on a page, once (the box plots' PNGs in <noscript> under their interactive row)
     srcs = re.findall(r'<img src="([^"]+)"', text)
-    assert len(set(srcs)) == len(files) and len(srcs) == len(files) + 1
+    assert len(set(srcs)) == len(files) and len(srcs) == len(files)
+    index = (tmp_path / "rep" / "index.html").read_text()
+    noscript = "".join(re.findall(r"<noscript>(.*?)</noscript>", index, flags=re.S))
+    assert all(f"figures/boxplot_{m}.png" in noscript for m in ("steady_state_error_m", "max_error_m",
+                                                                  "compensation_time_s"))
 
     # CSV of the records
     csv = pd.read_csv(tmp_path / "rep" / "results.csv")

@@ -694,14 +694,10 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     stems = P.stems([f.name for f in flights])
     model_stems = P.stems([m.path.name for m in inputs.models])
     box_html = _boxplots(frecs, figs) if frecs else {}
-    # The steady-state box plot also sits beside Table 4.3 in the overview (same image, smaller).
-    overview_fig = {}
-    if box_html:
-        name = "boxplot_steady_state_error_m.png"
-        overview_fig["steady_state_error_m"] = figs.reuse(
-            name, alt="box plot of steady_state_error_m", width_px=390,
-            caption=H.Raw('Steady-state error per controller and load; all three box plots in '
-                          '<a href="#boxplots">Box plots</a>.'))
+    # Beside Table 4.3: where its flights are drawn (the interactive box plots, each flight a point).
+    overview_fig = {"steady_state_error_m": '<p>Each flight of these means is a point of the <a href="#boxplots">'
+                                            'box plots</a> below (hover: which; click: its page).</p>'} \
+        if box_html else {}
     recs = P.first_records(flights, frecs)
     summary = P.index_summary(flights, stems, recs, inputs, records, fleet_href)
     sections = [("overview", "Overview", _overview(inputs, flights, frecs, overview_fig, stems, summary))]
