@@ -182,7 +182,9 @@ def test_demo_report_is_small_and_complete():
     pages = report_pages(root)
     assert len([n for n in pages if n.startswith("flights/")]) == len(list((root.parents[1] / "sample_logs").glob("*.bin")))
     figures = {p.name for p in (root / "figures").glob("*.png")}
-    assert len(set(re.findall(r'<img src="([^"]+)"', "".join(pages.values())))) == len(figures)
+    # every figure of the report's own pages (not the fleet dashboard's, fleet/) is on a page
+    own = "".join(text for name, text in pages.items() if not name.startswith("fleet/"))
+    assert len(set(re.findall(r'<img src="([^"]+)"', own))) == len(figures)
 
 
 @pytest.mark.filterwarnings("ignore::logtool.errors.LogDamageWarning")
