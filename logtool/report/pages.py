@@ -267,17 +267,9 @@ def first_records(flights: Sequence[D.Flight], frecs: Sequence[dict]) -> list[li
 
 def index_summary(flights: Sequence[D.Flight], flight_stems: Sequence[str], recs: Sequence[list[dict]],
                   inputs: D.ReportInputs, records: Sequence[dict], fleet_href: str | None = None) -> list[str]:
-    """The top of the index: a verdict line per flight (each a link to its page), the fleet-wide counts,
-    the vehicle mass the replays assume, and the link to the fleet dashboard."""
-    body = []
-    if flights:
-        lines = []
-        for f, stem, rs in zip(flights, flight_stems, recs):
-            ks = models_of(f, inputs.models)
-            lines.append(f'<li><a href="{flight_href(stem)}">{H.esc(f.name)}</a>: '
-                         f"{H.esc(verdict_line(f, rs[0] if rs else {}, inputs, records, ks))}</li>")
-        body.append('<h3>Verdict per flight</h3><ul class="verdicts">' + "".join(lines) + "</ul>")
-    body.append("<h3>Fleet-wide summary</h3><p>" + H.esc(fleet_counts(flights, recs, inputs, records)) + "</p>")
+    """The top of the index: the fleet-wide counts, the vehicle mass the replays assume and the link to the
+    fleet dashboard first, then a verdict line per flight (each a link to its page)."""
+    body = ["<h3>Fleet-wide summary</h3><p>" + H.esc(fleet_counts(flights, recs, inputs, records)) + "</p>"]
     masses: dict[str, int] = {}
     for f in flights:
         masses[vehicle_mass(f)] = masses.get(vehicle_mass(f), 0) + 1
@@ -289,6 +281,13 @@ def index_summary(flights: Sequence[D.Flight], flight_stems: Sequence[str], recs
         body.append(H.note("Assumed in the replays: " + "; ".join(assumed) + "."))
     if fleet_href:
         body.append(f'<p>Fleet dashboard (trends per vehicle): <a href="{H.esc(fleet_href)}">{H.esc(fleet_href)}</a></p>')
+    if flights:
+        lines = []
+        for f, stem, rs in zip(flights, flight_stems, recs):
+            ks = models_of(f, inputs.models)
+            lines.append(f'<li><a href="{flight_href(stem)}">{H.esc(f.name)}</a>: '
+                         f"{H.esc(verdict_line(f, rs[0] if rs else {}, inputs, records, ks))}</li>")
+        body.append('<h3>Verdict per flight</h3><ul class="verdicts">' + "".join(lines) + "</ul>")
     return body
 
 
