@@ -271,8 +271,9 @@ def index_summary(flights: Sequence[D.Flight], flight_stems: Sequence[str], recs
     fleet dashboard first, then a verdict line per flight (each a link to its page)."""
     body = ["<h3>Fleet-wide summary</h3><p>" + H.esc(fleet_counts(flights, recs, inputs, records)) + "</p>"]
     masses: dict[str, int] = {}
-    for f in flights:
-        masses[vehicle_mass(f)] = masses.get(vehicle_mass(f), 0) + 1
+    for f in flights:  # grouped by the mass and where it comes from (each flight's page names its sidecar)
+        key = re.sub(r"the sidecar [^)]*\)", "the flight's sidecar)", vehicle_mass(f))
+        masses[key] = masses.get(key, 0) + 1
     if masses:
         body.append("<p><b>Vehicle mass</b> (what sizes a load in the replays): " + H.esc("; ".join(
             f"{m} for {n} flight{'s' * (n != 1)}" for m, n in masses.items())) + ".</p>")
