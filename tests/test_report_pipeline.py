@@ -170,6 +170,11 @@ def test_demo_report_is_small_and_complete():
 
     bokeh_js = sorted(str(p.relative_to(root)) for p in root.rglob("bokeh*.js"))
     assert len(bokeh_js) == len(BUNDLES) and all(n.startswith("static/") for n in bokeh_js), bokeh_js
+    # make demo's screenshots of the four pages at 1400 px (scripts/screenshots.py); README shows the index's
+    for key in ("index", "flight", "identification", "fleet"):
+        png = (root / f"screenshot-{key}.png").read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and int.from_bytes(png[16:20], "big") == 1400, key
+    assert "](reports/demo/screenshot-index.png)" in (root.parents[1] / "README.md").read_text()
     # a page is its tables and decimated plot data (flightview.MAX_POINTS a line): well under 1 MB each
     big = {str(p.relative_to(root)): p.stat().st_size for p in root.rglob("*.html") if p.stat().st_size > 1_000_000}
     assert not big, big
