@@ -122,6 +122,30 @@ def _tables(html_text: str) -> dict[str, pd.DataFrame]:
     return {i: f for i, f in zip(all_ids, frames) if i and i in ids}
 
 
+def report_pages(folder: Path) -> dict[str, str]:
+    """Every page of a report folder: name relative to it -> HTML (the index first)."""
+    names = ["index.html"] + sorted(str(p.relative_to(folder)) for p in folder.rglob("*.html")
+                                    if p.name != "index.html" or p.parent != folder)
+    return {n: (folder / n).read_text() for n in names}
+
+
+def report_text(folder: Path) -> str:
+    """All the pages' HTML, one after the other (what a reader of the whole report sees)."""
+    return "\n".join(report_pages(folder).values())
+
+
+def report_tables(folder: Path) -> dict[str, pd.DataFrame]:
+    """The tables with an id of every page (ids are unique across the report)."""
+    out: dict[str, pd.DataFrame] = {}
+    for name, text in report_pages(folder).items():
+        if "<table" not in text:
+            continue
+        for i, frame in _tables(text).items():
+            assert i not in out or name.startswith("flights/"), f"table id {i} twice in the report ({name})"
+            out.setdefault(i, frame)
+    return out
+
+
 def _mean_of(cell: str) -> float | None:
     m = re.match(r"\s*(-?\d+\.\d+)", str(cell))
     return float(m.group(1)) if m else None
@@ -220,9 +244,9 @@ def test_report_tables_equal_the_results(tmp_path):
     res = make_results(tmp_path)
     model = make_model(tmp_path)
     index = build_report([res, model], tmp_path / "rep", dpi=40)
-    text = index.read_text()
+    text = report_text(index.parent)
     doc = json.loads(res.read_text())
-    tables = _tables(text)
+    tables = report_tables(index.parent)
 
     # Table 4.3: the mean of each cell equals the mean over the measured flight records
     t43 = tables["table-4-3"]
@@ -317,9 +341,13 @@ def test_report_tables_equal_the_results(tmp_path):
                  "model0_model_residuals.png", "model0_model_step.png", "model0_model_rls.png"]:
         assert name in files
     assert any(n.startswith("replay_") for n in files)
-    # every figure file is on the page (the E_SS box plot twice: overview and box plots)
+    # every figure file is on a page, once (the box plots' PNGs in <noscript> under their interactive row)
     srcs = re.findall(r'<img src="([^"]+)"', text)
-    assert len(set(srcs)) == len(files) and len(srcs) == len(files) + 1
+    assert len(set(srcs)) == len(files) and len(srcs) == len(files)
+    index = (tmp_path / "rep" / "index.html").read_text()
+    noscript = "".join(re.findall(r"<noscript>(.*?)</noscript>", index, flags=re.S))
+    assert all(f"figures/boxplot_{m}.png" in noscript for m in ("steady_state_error_m", "max_error_m",
+                                                                  "compensation_time_s"))
 
     # CSV of the records
     csv = pd.read_csv(tmp_path / "rep" / "results.csv")
@@ -364,6 +392,14 @@ def test_flight_figures_when_the_log_is_there(tmp_path):
     text = index.read_text()
     assert "no pilot throttle in this log" not in text  # drawn into the PNG, not the page
     assert "no longer at its recorded path" not in text
+    # a page per flight (the same log in two flights: two pages), each with its interactive panels and
+    # release window; the static figures (for print, no JavaScript) on the first flight of each group
+    flight_pages = {n: t for n, t in report_pages(index.parent).items() if n.startswith("flights/")}
+    assert len(flight_pages) == 2 * groups
+    assert all(t.count("data-root-id=") == 2 for t in flight_pages.values())
+    assert sum("<noscript>" in t for t in flight_pages.values()) == groups
+    for name in flight_pages:
+        assert f'href="{name}"' in text  # the index links to every flight page
 
     res = make_results(tmp_path, n_per_group=2, log_paths=logs, controllers=["pid"], name="one.json")
     index = build_report([res], tmp_path / "rep_all", all_flights=True, dpi=40, series_reader=fake_series)
@@ -444,7 +480,7 @@ def test_flight_figure_from_a_real_log(tmp_path):
     write_json(res, {k: v for k, v in doc.items() if k not in ("schema", "schema_version")},
                "logtool.results", 1)
     index = build_report([res], tmp_path / "rep", dpi=40)
-    text = index.read_text()
+    text = (index.parent / "flights" / "copter-3.3-althold.html").read_text()
     assert "no release in this flight" in text
     assert (tmp_path / "rep" / "figures" / "flight_copter-3.3-althold.png").exists()
 
@@ -491,23 +527,26 @@ def test_locate_log_relative_to_where_evaluate_ran(tmp_path, monkeypatch):
     assert D.locate_log(str(log), results) == log
 
 
-def test_page_is_well_formed_and_self_contained(tmp_path):
-    """Every element closed in order; nothing fetched from anywhere (no http, no script)."""
+def test_pages_are_well_formed_and_reach_nothing_outside_the_folder(tmp_path):
+    """Every element closed in order on every page; nothing fetched from anywhere but the report folder
+    (no http; scripts only BokehJS in static/ and the page's own embed script); every link between the
+    pages reaches a page that is there, and every page links back to the index."""
     from html.parser import HTMLParser
 
     index = build_report([make_results(tmp_path, n_per_group=1), make_model(tmp_path)], tmp_path / "rep",
                          dpi=40)
-    text = index.read_text()
 
     class Check(HTMLParser):
         void = {"meta", "link", "img", "br", "hr", "input"}
 
         def __init__(self):
             super().__init__()
-            self.stack, self.errors, self.srcs = [], [], []
+            self.stack, self.errors, self.srcs, self.scripts = [], [], [], []
 
         def handle_starttag(self, tag, attrs):
             self.srcs += [v for k, v in attrs if k in ("src", "href") and v]
+            if tag == "script":
+                self.scripts.append(dict(attrs).get("src"))
             if tag not in self.void:
                 self.stack.append(tag)
 
@@ -517,12 +556,26 @@ def test_page_is_well_formed_and_self_contained(tmp_path):
             else:
                 self.stack.pop()
 
-    c = Check()
-    c.feed(text)
-    assert not c.errors and not c.stack, (c.errors[:3], c.stack)
-    assert "<script" not in text
-    external = [s for s in c.srcs if not s.startswith(("data:", "#", "figures/"))]
-    assert not external, external
+    pages = report_pages(index.parent)
+    assert any(n.startswith("flights/") for n in pages) and any(n.startswith("models/") for n in pages)
+    assert "replay.html" in pages
+    for name, text in pages.items():
+        c = Check()
+        c.feed(text)
+        assert not c.errors and not c.stack, (name, c.errors[:3], c.stack)
+        assert "http://" not in text and "https://" not in text, name
+        for src in c.srcs:
+            if src.startswith(("data:", "#")):
+                continue
+            target = (index.parent / name).parent / src.split("#")[0]
+            assert target.resolve().is_relative_to(index.parent.resolve()), (name, src)
+            assert target.is_file(), (name, src)
+        for src in filter(None, c.scripts):
+            assert "/static/bokeh-" in f"/{src}".replace("../", ""), (name, src)
+        if name != "index.html":
+            assert any(s.split("#")[0].endswith("index.html") for s in c.srcs), name
+    index_links = set(re.findall(r'href="([^"#]+\.html)', pages["index.html"]))
+    assert set(pages) - {"index.html"} <= index_links
 
 
 def test_one_replay_figure_per_scenario_and_load():
@@ -572,3 +625,80 @@ def test_lines_break_at_gaps():
     assert np.isnan(np.asarray(line.get_xdata(), float)).sum() == 1  # no straight line across the gap
     tb, yb = F.broken_at_gaps(np.arange(0, 10, 0.1), np.arange(100))
     assert not np.isnan(tb).any()
+
+
+def _channel(t, v, source="X.Y"):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(t_s=np.asarray(t, float), values=np.asarray(v, float), source=source)
+
+
+def test_decimated_keeps_spikes_and_breaks_at_gaps():
+    from logtool.report import flightview as V
+
+    t = np.concatenate([np.arange(0, 100, 0.01), np.arange(130, 200, 0.01)])  # 17,000 samples, a 30-s gap
+    y = np.zeros_like(t)
+    y[1234] = 7.0  # a one-sample spike
+    td, yd = V.decimated(t, y)
+    assert td.dtype == np.float32 and td.size <= V.MAX_POINTS + 3, td.size  # + the gap's NaN and its two sides
+    assert np.nanmax(yd) == 7.0  # the min/max buckets keep it
+    k = np.flatnonzero(np.isnan(td))
+    assert k.size == 1 and td[k[0] - 1] < 100 <= 130 <= td[k[0] + 1], td[k[0] - 1: k[0] + 2]
+    ts, ys = V.decimated(np.arange(50.0), np.arange(50.0))  # short: kept whole
+    np.testing.assert_array_equal(ts, np.arange(50.0))
+
+
+def test_flight_panels_share_one_time_axis_and_mark_the_timeline():
+    """Every panel and the time-line strip share the x range (zoom one, zoom all); a logging gap is shaded on
+    every panel and is a bar of the strip; the identification stretch's reason is in the strip's data."""
+    from bokeh.models import BoxAnnotation, ColumnDataSource, Span
+
+    from logtool.report import flightview as V
+
+    t = np.arange(0, 60, 0.1)
+    series = {"altitude": _channel(t, 5 + np.sin(t), "CTUN.Alt"), "desired": _channel(t, 5 + 0 * t, "CTUN.DAlt"),
+              "climb": _channel(t, np.cos(t)), "thrust": None, "load": _channel(t, 1000 + 800 * (t > 30), "RCOU.C9"),
+              "pilot": None, "desired_climb": None, "sources": {"BARO.Alt": _channel(t, 5.1 + np.sin(t))},
+              "timeline": {"modes": [(0.0, 20.0, "STABILIZE"), (20.0, 60.0, "ALT_HOLD")],
+                           "gaps": [(40.0, 42.0, "no sample for 2.0 s")], "events": [(25.0, "EV", "LAND_COMPLETE")]}}
+    stretch = {"row": "identification", "t_start_s": 21.0, "t_end_s": 39.0, "what": "velocity loop",
+               "why": "rejected: residuals not white", "status": "rejected"}
+    grid = V.flight_panels(series, stretches=[stretch], releases=[30.0])
+    figs = [child[0] for child in grid.children]
+    assert len(figs) == 4  # the strip, altitude, climb, load: no thrust panel without thrust
+    assert len({id(f.x_range) for f in figs}) == 1
+    for fig in figs[1:]:
+        gaps = [a for a in fig.center if isinstance(a, BoxAnnotation) and (a.left, a.right) == (40.0, 42.0)]
+        assert len(gaps) == 1
+        assert [s.location for s in fig.center if isinstance(s, Span)] == [30.0]
+    strip = [r.data_source.data for r in figs[0].renderers if isinstance(r.data_source, ColumnDataSource)]
+    assert "rejected: residuals not white" in strip[0]["why"] and "logging gap" in strip[0]["what"]
+    assert strip[1]["what"] == ["EV"]
+    labels = [item.label.value for item in figs[1].legend[0].items]
+    assert labels == ["measured (CTUN.Alt)", "commanded (CTUN.DAlt)", "BARO.Alt"]
+
+
+def test_interactive_box_plot_has_a_box_per_group_and_no_line():
+    """One box per (controller, load) with numpy's quartiles; each flight a point that links to its page; the
+    groups are categories: no line joins them (issue 23)."""
+    from bokeh.models import GlyphRenderer, Line, OpenURL, TapTool
+
+    from logtool.report import flightview as V
+
+    vals = {("pid", "0.3 kg"): [0.1, 0.2, 0.4], ("pid", "0.4 kg"): [0.3, None], ("admc", "0.3 kg"): [0.05]}
+    points = [{"controller": c, "load": l, "value": v, "flight": f"{c}-{l}-{i}", "href": f"flights/{c}{i}.html"}
+              for (c, l), vs in vals.items() for i, v in enumerate(vs)]
+    fig = V.box_plot(points, title="E_SS", y_label="E_SS (m)", colours={"pid": "#000000", "admc": "#0072B2"})
+    assert list(fig.x_range.factors) == list(vals)
+    glyphs = [r for r in fig.renderers if isinstance(r, GlyphRenderer)]
+    assert not [r for r in glyphs if isinstance(r.glyph, Line)]
+    box = glyphs[1].data_source.data
+    assert box["x"] == list(vals)
+    np.testing.assert_allclose(box["q1"], [np.percentile([0.1, 0.2, 0.4], 25), 0.3, 0.05])
+    np.testing.assert_allclose(box["q2"], [0.2, 0.3, 0.05])
+    assert box["missing"] == [0, 1, 0] and box["n"] == [3, 1, 1]
+    dots = glyphs[-1].data_source.data
+    assert len(dots["y"]) == 5 and [x[:2] for x in dots["x"]][3] == ("pid", "0.4 kg")
+    assert dots["href"][0] == "flights/pid0.html"
+    tap = [t for t in fig.tools if isinstance(t, TapTool)]
+    assert len(tap) == 1 and isinstance(tap[0].callback, OpenURL)

@@ -43,10 +43,14 @@ from ..errors import LogtoolError, OutputError
 from . import data as D
 from . import figures as F
 from . import html as H
-from .model_page import model_section as _model_section, models_table as _models_table
+from .model_page import model_tables, render_model_page, models_table as _models_table
 from .replay_section import BOX_METRICS, METRIC_HEADERS as _METRIC_HEADERS
 from .replay_section import replay_section as _replay_section
 from .reproduce_section import reproduce_section as _reproduce_section
+from . import pages as P
+from . import flightview as V
+from . import interactive as I
+from .interactive import write_static
 
 
 
@@ -92,20 +96,31 @@ class _Figures:
         self._slots[key] = (name, alt, caption, width_px)
         return f'<figure data-pending="{key}"></figure>'
 
-    def draw(self, page: str) -> str:
-        """Render the pending figures (``jobs`` processes) into :attr:`files` and the placeholders of ``page``."""
+    def draw(self, page: str, prefix: str = "") -> str:
+        """Render the pending figures (``jobs`` processes) into :attr:`files` and the placeholders of ``page``;
+        ``prefix`` reaches the report folder from the page."""
+        return self.draw_pages({"page": page}, {"page": prefix})["page"]
+
+    def draw_pages(self, pages: dict[str, str], prefixes: dict[str, str] | None = None) -> dict[str, str]:
+        """:meth:`draw` over several pages at once (one pool of processes); a page's prefix is ``"../"`` per
+        folder in its name unless ``prefixes`` gives it."""
         from .._parallel import run_jobs
 
         names = list(self._pending)
         pngs = run_jobs(_render_png, [self._pending[n] for n in names], jobs=self.jobs)
         self.files.update(zip(names, pngs))
         self._pending.clear()
+        out = {}
+        for page_name, page in pages.items():
+            prefix = (prefixes or {}).get(page_name, "../" * page_name.count("/"))
 
-        def figure_html(m: re.Match) -> str:
-            name, alt, caption, width_px = self._slots[m.group(1)]
-            return H.figure(self.files[name], alt=alt, caption=caption, filename=name, width_px=width_px)
+            def figure_html(m: re.Match, prefix=prefix) -> str:
+                name, alt, caption, width_px = self._slots[m.group(1)]
+                return H.figure(self.files[name], alt=alt, caption=caption, filename=name, width_px=width_px,
+                                prefix=prefix)
 
-        return re.sub(r'<figure data-pending="(\d+)"></figure>', figure_html, page)
+            out[page_name] = re.sub(r'<figure data-pending="(\d+)"></figure>', figure_html, page)
+        return out
 
 
 def _legend_html(controllers) -> str:
@@ -115,8 +130,8 @@ def _legend_html(controllers) -> str:
 
 
 def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict],
-              box_html: dict[str, str]) -> str:
-    body = []
+              box_html: dict[str, str], stems: Sequence[str] = (), summary: Sequence[str] = ()) -> str:
+    body = list(summary)
     if frecs:
         body.append(_legend_html({r.get("controller") for r in frecs}))
         t43 = D.table_4_3(frecs)
@@ -134,15 +149,17 @@ def _overview(inputs: D.ReportInputs, flights: list[D.Flight], frecs: list[dict]
     def releases(f: D.Flight, key: str, digits: int) -> str:
         if not f.release_events:
             return "none"
-        return "; ".join(H.fmt(D.num(ev.get(key)), digits) if digits >= 0 else str(ev.get(key, "n/a"))
+        return "; ".join(H.fmt(D.num(ev.get(key)), digits) if digits >= 0 else str(ev.get(key, "not recorded"))
                          for ev in f.release_events)
 
-    rows = [(H.Raw(f'<a href="#flight-{i}">{H.esc(f.name)}</a>'), f.firmware or "n/a",
-             H.fmt(f.duration_s, 1), f.controller or "n/a", f.load_kg,
+    stems = list(stems) or P.stems([f.name for f in flights])
+    rows = [(H.Raw(f'<a href="{P.flight_href(stem)}">{H.esc(f.name)}</a>'), f.firmware or "not in the log",
+             H.fmt(f.duration_s, 1), P.controller_label(f.controller),
+             f.load_kg if f.load_kg is not None else "not given",
              releases(f, "t_s", 3), releases(f, "source", -1), releases(f, "pwm_before", 0),
              releases(f, "pwm_after", 0), releases(f, "altitude_m", 3),
              "yes" if f.log_path else "no (not at recorded path)")
-            for i, f in enumerate(flights)]
+            for f, stem in zip(flights, stems)]
     skipped = [(rf.path.name, item if isinstance(item, str) else "; ".join(f"{k}: {v}" for k, v in item.items())
                 if isinstance(item, dict) else str(item))
                for rf in inputs.results for item in rf.doc.get("skipped") or []]
@@ -173,16 +190,39 @@ def _boxplots(frecs: list[dict], figs: _Figures) -> dict[str, str]:
     return out
 
 
+def _box_models(frecs: list[dict], flights: list[D.Flight], stems: Sequence[str]):
+    """The three box plots of the index, interactive (:func:`logtool.report.flightview.box_plot`), in a row:
+    each flight a point that opens its page."""
+    from bokeh.layouts import row
+
+    href = {(str(f.results_file), f.log): P.flight_href(st) for f, st in zip(flights, stems)}
+    colours = {c: F.controller_colour(c) for c in {str(r.get("controller")) for r in frecs}}
+    order = F.controller_order(colours)
+    recs = sorted(frecs, key=lambda r: (order.index(str(r.get("controller"))),
+                                        D.load_sort_key(D.num(r.get("load_kg")))))
+    figs = []
+    for m in BOX_METRICS:
+        pts = [{"controller": str(r.get("controller")), "load": P.load_label(D.num(r.get("load_kg"))),
+                "value": D.num(r.get(m)), "flight": Path(str(r.get("log"))).name,
+                "href": href.get((str(r.get("results_file")), r.get("log")), "")} for r in recs]
+        figs.append(V.box_plot(pts, title=F.METRIC_LABELS[m], y_label=F.METRIC_LABELS[m], colours=colours))
+    return row(figs, sizing_mode="stretch_width")
+
+
 def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list[dict],
-                     figs: _Figures, all_flights: bool, series_reader=None) -> str:
-    """Grid of every release window, indices of every flight, figures of the first of each group."""
+                     figs: _Figures, all_flights: bool, series_reader=None,
+                     stems: Sequence[str] = ()) -> tuple[str, list[dict]]:
+    """The index's flights section (grid of every release window, indices of every flight) and, per flight,
+    what its page needs: ``series`` (None when the log could not be read), ``static`` (the PNGs of the first
+    flight of each group, or of every flight with ``all_flights``), ``notes`` and its indices ``rows``."""
     series_reader = series_reader or D.flight_series
+    stems = list(stems) or P.stems([f.name for f in flights])
     by_log: dict = {}
     for r in sorted(frecs, key=lambda r: D.num(r.get("release_t_s")) or 0.0):
         by_log.setdefault((str(r.get("results_file")), r.get("log")), r)  # the first release
     seen_groups: set = set()
     series: dict = {}  # log -> its signals, or why they could not be read: each log decoded once
-    notes, details, rows = [], [], []
+    notes, rows, pages = [], [], []
     grid: list[dict] = []
     order = F.controller_order({f.controller or "n/a" for f in flights})
     for i, f in enumerate(flights):
@@ -190,45 +230,47 @@ def _flight_sections(flights: list[D.Flight], frecs: list[dict], all_frecs: list
         group = (f.controller, f.load_kg)
         full = all_flights or group not in seen_groups
         seen_groups.add(group)
-        rows += _flight_index_rows(i, f, all_frecs)
-        head = f"<h3>{H.esc(f.name)}: {H.esc(f.controller or 'n/a')}, {H.esc(H.fmt(f.load_kg))} kg</h3>"
+        own = _flight_index_rows(i, f, all_frecs, stems[i])
+        rows += own
+        page = {"series": None, "static": [], "notes": [], "rows": own}
+        pages.append(page)
+        s = None
         if f.log_path is None:
-            msg = (f"{f.name}: time-series figure not drawn: the log is no longer at its recorded "
-                   f"path {f.log}.")
-            (details if full else notes).append((head if full else "") + H.note(msg))
+            msg = f"{f.name}: time-series figure not drawn: the log is no longer at its recorded path {f.log}."
+        else:
+            key = f.log_path.resolve()
+            if key not in series:  # the same log may be a flight of several results files
+                try:
+                    series[key] = series_reader(f.log_path)
+                except (LogtoolError, OSError) as exc:  # a damaged or unreadable log: a note, not a failure
+                    series[key] = exc
+            s = series[key]
+            msg = f"{f.name}: time-series figure not drawn: {s}" if isinstance(s, Exception) else ""
+        if msg:
+            notes.append(H.note(msg))
+            page["notes"].append(H.note(msg))
             continue
-        key = f.log_path.resolve()
-        if key not in series:  # the same log may be a flight of several results files
-            try:
-                series[key] = series_reader(f.log_path)
-            except (LogtoolError, OSError) as exc:  # a damaged or unreadable log: a note, not a failure
-                series[key] = exc
-        s = series[key]
-        if isinstance(s, Exception):
-            msg = f"{f.name}: time-series figure not drawn: {s}"
-            (details if full else notes).append((head if full else "") + H.note(msg))
-            continue
+        page["series"] = s
         parts = _flight_figures(f, rec, s, full, figs, order, grid)
-        if full:
-            figs_html = [p for p in parts if p.startswith("<figure")]
-            others = [p for p in parts if not p.startswith("<figure")]
-            details.append(head + H.figrow(figs_html) + "\n".join(others))
-    return _flights_body(grid, notes, rows, details, figs, all_flights)
+        page["static"] = [p for p in parts if p.startswith("<figure")]
+        page["notes"] += [p for p in parts if not p.startswith("<figure")]
+    return _flights_body(grid, notes, rows, figs, all_flights), pages
 
 
-def _flight_index_rows(i: int, f: D.Flight, all_frecs: list[dict]) -> list[tuple]:
+def _flight_index_rows(i: int, f: D.Flight, all_frecs: list[dict], stem: str = "") -> list[tuple]:
     """The rows of one flight in the indices table: one per release and signal evaluated."""
     recs = sorted((r for r in all_frecs if str(r.get("results_file")) == str(f.results_file)
                    and r.get("log") == f.log),
                   key=lambda r: (D.num(r.get("release_t_s")) or 0.0,
                                  D._SIGNAL_PREFERENCE.get(r.get("signal"), 9)))
-    name = H.Raw(f'<span id="flight-{i}">{H.esc(f.name)}</span>')
+    name = H.Raw(f'<a id="flight-{i}" href="{P.flight_href(stem)}">{H.esc(f.name)}</a>' if stem
+                 else f'<span id="flight-{i}">{H.esc(f.name)}</span>')
     rows = []
+    ctrl, load = P.controller_label(f.controller), f.load_kg if f.load_kg is not None else "not given"
     if not recs:
-        rows.append((name, f.controller or "n/a", f.load_kg, "n/a", None, None, None, None, None,
-                     None, None, "no flight record (no release evaluated)"))
+        rows.append((name, ctrl, load, "none", "", "", "", "", "", "", "", "no flight record (no release evaluated)"))
     for j, r in enumerate(recs):
-        rows.append((name if j == 0 else "", f.controller or "n/a", f.load_kg,
+        rows.append((name if j == 0 else "", ctrl, load,
                      str(r.get("signal", "n/a")), D.num(r.get("release_t_s")),
                      D.num(r.get("reference_m")), D.num(r.get("max_error_m")),
                      D.num(r.get("steady_state_error_m")), D.num(r.get("compensation_time_s")),
@@ -283,8 +325,7 @@ def _flight_figures(f: D.Flight, rec: dict, s: dict, full: bool, figs: _Figures,
     return parts
 
 
-def _flights_body(grid: list[dict], notes: list[str], rows: list, details: list[str], figs: _Figures,
-                  all_flights: bool) -> str:
+def _flights_body(grid: list[dict], notes: list[str], rows: list, figs: _Figures, all_flights: bool) -> str:
     body = []
     if grid:
         grid.sort(key=lambda p: p["order"])
@@ -296,12 +337,10 @@ def _flights_body(grid: list[dict], notes: list[str], rows: list, details: list[
                          "E_M (m)", "E_SS (m)", "T_C (s)", "O_V (%)", "IAE (m s)", "Note"], rows,
                         caption="Indices of every flight, on each signal evaluated",
                         table_id="flight-indices", text_columns=(0, 1, 3, 11), wrap_columns=(11,)))
-    if details:
-        body.append("<p>The four-panel figure and the annotated release window are drawn for "
-                    + ("every flight." if all_flights else
-                       "the first flight of each controller and load (logtool report --all-flights "
-                       "draws them for every flight).") + "</p>")
-        body += details
+    body.append("<p>Each flight's page (a link in the tables) has its signals on one zoomable time axis, its "
+                "release windows, modes, marks and logging gaps; the static figures of "
+                + ("every flight" if all_flights else "the first flight of each controller and load "
+                   "(logtool report --all-flights: every flight)") + " are beside them for print.</p>")
     return H.section("flights-detail", "Flights", body)
 
 
@@ -342,11 +381,12 @@ def _footer(inputs: D.ReportInputs, command: Sequence[str]) -> str:
 
 
 def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool = False,
-           dpi: int = 80, max_replays: int = 6, max_models: int = 3,
-           series_reader=None, jobs: int = 1) -> tuple[str, dict[str, bytes], dict[str, pd.DataFrame]]:
-    """The page, its figures (file name -> PNG, drawn in ``jobs`` processes) and its CSV tables, in memory.
+           dpi: int = 80, max_replays: int = 6, max_models: int = 3, series_reader=None, jobs: int = 1,
+           fleet_href: str | None = None) -> tuple[dict[str, str], dict[str, bytes], dict[str, pd.DataFrame]]:
+    """The pages (name relative to the report folder -> HTML), their figures (file name -> PNG, drawn in
+    ``jobs`` processes) and the CSV tables, in memory (:mod:`logtool.report.pages` lists the pages).
 
-    ``series_reader``: as :func:`build_report`'s.
+    ``series_reader``, ``fleet_href``: as :func:`build_report`'s.
     """
     figs = _Figures(dpi=dpi, jobs=jobs)
     records = D.all_records(inputs)
@@ -355,40 +395,70 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
     # Flights in the seed's controller order, then by load and file name.
     order = F.controller_order({f.controller or "n/a" for f in flights})
     flights.sort(key=lambda f: (order.index(f.controller or "n/a"), D.load_sort_key(f.load_kg), f.name))
+    stems = P.stems([f.name for f in flights])
+    model_stems = P.stems([m.path.name for m in inputs.models])
     box_html = _boxplots(frecs, figs) if frecs else {}
-    # The steady-state box plot also sits beside Table 4.3 in the overview (same image, smaller).
-    overview_fig = {}
+    # Beside Table 4.3: where its flights are drawn (the interactive box plots, each flight a point).
+    overview_fig = {"steady_state_error_m": '<p>Each flight of these means is a point of the <a href="#boxplots">'
+                                            'box plots</a> below (hover: which; click: its page).</p>'} \
+        if box_html else {}
+    recs = P.first_records(flights, frecs)
+    summary = P.index_summary(flights, stems, recs, inputs, records, fleet_href)
+    sections = [("overview", "Overview", _overview(inputs, flights, frecs, overview_fig, stems, summary))]
+    box_script = ""
     if box_html:
-        name = "boxplot_steady_state_error_m.png"
-        overview_fig["steady_state_error_m"] = figs.reuse(
-            name, alt="box plot of steady_state_error_m", width_px=390,
-            caption=H.Raw('Steady-state error per controller and load; all three box plots in '
-                          '<a href="#boxplots">Box plots</a>.'))
-    sections = [("overview", "Overview", _overview(inputs, flights, frecs, overview_fig))]
-    if box_html:
-        sections.append(("boxplots", "Box plots",
-                         H.section("boxplots", "Box plots", [H.figrow(list(box_html.values()))])))
+        box_script, box_divs = I.embed([_box_models(frecs, flights, stems)])
+        sections.append(("boxplots", "Box plots", H.section("boxplots", "Box plots", [
+            "<p>One box per controller and load (the seed's Figure 4.48): the quartiles with the median across, "
+            "whiskers to the extremes, the mean a white diamond, each flight a point (hover: which; click: its "
+            "page). Drag to pan, scroll or drag a box to zoom.</p>", *box_divs,
+            "<noscript>" + H.figrow(list(box_html.values())) + "</noscript>"])))
+    per_flight: list[dict] = []
+    all_frecs = [r for r in records if r.get("source") == "flight"]
     if flights:
-        sections.append(("flights-detail", "Flights", _flight_sections(flights, frecs, [r for r in records if r.get("source") == "flight"],
-                                    figs, all_flights, series_reader)))
+        body, per_flight = _flight_sections(flights, frecs, all_frecs, figs, all_flights, series_reader, stems)
+        sections.append(("flights-detail", "Flights", body))
     if inputs.models:
-        body = [_models_table(inputs.models)]
-        body += [_model_section(m, k, figs) for k, m in enumerate(inputs.models[:max_models])]
-        if len(inputs.models) > max_models:
-            body.append(H.note(f"Figures drawn for the first {max_models} of {len(inputs.models)} model "
-                               "files; every model is in the table above."))
-        sections.append(("identification", "Identification", H.section("identification",
-                                                                         "Identification", body)))
-    if inputs.results:
-        sections.append(("replay", "Replay", _replay_section(inputs, records, figs, max_replays)))
-    if inputs.reproductions:
-        sections.append(("reproduce", "Seed reproduction", _reproduce_section(inputs, figs)))
+        links = ", ".join(f'<a href="{P.model_href(st)}">{H.esc(m.path.name)}</a>'
+                          for m, st in zip(inputs.models, model_stems))
+        sections.append(("identification", "Identification", H.section("identification", "Identification", [
+            _models_table(inputs.models), f"<p>Each model file's page: {links}.</p>"])))
+    replay = bool(inputs.results or inputs.reproductions)
+    if replay:
+        sections.append(("replay", "Replay", H.section("replay", "Replay and seed reproduction", [
+            f'<p>The replays of every model and the seed reproduction are on <a href="{P.REPLAY}">their own '
+            f"page</a>. {H.esc(P.fleet_counts(flights, recs, inputs, records))}</p>"])))
     n_flights = len(flights)
     subtitle = (f"{n_flights} flight{'s' * (n_flights != 1)}, {len(inputs.models)} model "
                 f"file{'s' * (len(inputs.models) != 1)}, {len(inputs.results)} results "
                 f"file{'s' * (len(inputs.results) != 1)}")
-    page = figs.draw(H.page(title="logtool post-flight review", subtitle=subtitle, sections=sections,
-                            footer=_footer(inputs, command)))
+    short = (f'<p>logtool {H.esc(__version__)}. The inputs and their SHA-256: <a href="../{P.INDEX}#inputs">'
+             "the index</a>.</p>")
+    pages = {P.INDEX: H.page(title="logtool post-flight review", subtitle=subtitle, sections=sections,
+                             footer=_footer(inputs, command), head=(I.head("") + box_script) if box_script else "",
+                             links=P.nav_links("", replay=replay, fleet_href=fleet_href))}
+    for i, (f, stem, page) in enumerate(zip(flights, stems, per_flight)):
+        ks = P.models_of(f, inputs.models)
+        index_table = H.table(["Flight log", "Controller", "Load (kg)", "Signal", "Release (s)", "Reference (m)",
+                               "E_M (m)", "E_SS (m)", "T_C (s)", "O_V (%)", "IAE (m s)", "Note"],
+                              _flight_index_rows(i, f, all_frecs),
+                              caption="Indices of this flight, on each signal evaluated", table_id="indices",
+                              text_columns=(0, 1, 3, 11), wrap_columns=(11,))
+        near = [(P.flight_href(stems[j], "../"), label) for j, label in ((i - 1, "Previous flight"),
+                                                                          (i + 1, "Next flight"))
+                if 0 <= j < len(stems)]
+        pages[P.flight_href(stem)] = P.flight_page(
+            f, i, series=page["series"], recs=recs[i], index_table=index_table, static=page["static"],
+            notes=page["notes"], inputs=inputs, records=records, ks=ks, model_stems=model_stems,
+            links=P.nav_links("../", replay=replay, fleet_href=fleet_href, extra=near), footer=short)
+    for k, (m, stem) in enumerate(zip(inputs.models, model_stems)):
+        pages[P.model_href(stem)] = _identification_page(m, k, figs, draw=k < max_models, n_models=len(inputs.models),
+                                                         max_models=max_models, footer=short,
+                                                         links=P.nav_links("../", replay=replay,
+                                                                           fleet_href=fleet_href))
+    if replay:
+        pages[P.REPLAY] = _replay_page(inputs, records, figs, max_replays, footer=short.replace("../", ""),
+                                       links=P.nav_links("", replay=False, fleet_href=fleet_href))
     tables = {
         **({"reproduce.csv": pd.DataFrame([r for f in inputs.reproductions for r in f.doc.get("rows") or []])}
            if inputs.reproductions else {}),
@@ -401,14 +471,41 @@ def render(inputs: D.ReportInputs, *, command: Sequence[str], all_flights: bool 
                                       "log_found": f.log_path is not None} for f in flights]),
         "compute_cost.csv": pd.DataFrame(D.compute_cost(records)),
     }
-    return page, figs.files, tables
+    return figs.draw_pages(pages), figs.files, tables
+
+
+def _identification_page(mf: D.InputFile, k: int, figs: _Figures, *, draw: bool, n_models: int, max_models: int,
+                         footer: str, links) -> str:
+    """A model file's page: its loops and preferred model with their figures
+    (:func:`logtool.report.model_page.render_model_page`) for the first ``max_models`` model files, the
+    tables alone beyond them (each page's figures cost seconds: a fleet's hundred model files)."""
+    if draw:
+        return render_model_page(mf, k, figs, links=links)
+    body = [f"<h3>{H.esc(mf.path.name)}</h3>", *model_tables(mf, k, D.model_views(mf.doc)),
+            H.note(f"Figures are drawn for the first {max_models} of {n_models} model files.")]
+    return H.page(title=f"Identification: {mf.path.name}", subtitle=str(mf.path),
+                  sections=[("identification", "Identification", H.section("identification", "Identification", body))],
+                  footer=footer, links=links)
+
+
+def _replay_page(inputs: D.ReportInputs, records: list[dict], figs: _Figures, max_replays: int, *,
+                 footer: str, links) -> str:
+    """The replays of every model and the seed reproduction: one page."""
+    sections = []
+    if inputs.results:
+        sections.append(("replay", "Replay", _replay_section(inputs, records, figs, max_replays)))
+    if inputs.reproductions:
+        sections.append(("reproduce", "Seed reproduction", _reproduce_section(inputs, figs)))
+    return H.page(title="Replay and seed reproduction", subtitle="the identified models in closed loop; the "
+                  "dissertation's checkable claims", sections=sections, footer=footer, links=links)
 
 
 def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, *,
                  command: Sequence[str] | None = None, all_flights: bool = False, dpi: int = 80,
                  max_replays: int = 6, overwrite: bool = False, series_reader=None,
-                 jobs: int = 1) -> Path:
-    """Write ``out_dir/index.html``, ``out_dir/figures/*.png`` and the CSV tables.
+                 jobs: int = 1, fleet_href: str | None = None) -> Path:
+    """Write the report's pages (``index.html``, ``flights/*.html``, ``models/*.html``, ``replay.html``),
+    BokehJS (``static/``), ``figures/*.png`` and the CSV tables into ``out_dir``.
 
     Parameters
     ----------
@@ -430,6 +527,9 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
     jobs
         Processes drawing the figures (:func:`logtool._parallel.run_jobs`); the
         report's bytes are the same for any number.
+    fleet_href
+        The fleet dashboard (``logtool fleet report``) the index links to, as a path relative
+        to ``out_dir`` or a URL; None: no link.
 
     Returns the path of ``index.html``.
     """
@@ -444,8 +544,9 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
     with warnings.catch_warnings():
         # Our figures are small; matplotlib's layout notes are not the user's business.
         warnings.filterwarnings("ignore", module="matplotlib")
-        page, figures, tables = render(inputs, command=command, all_flights=all_flights, dpi=dpi,
-                                       max_replays=max_replays, series_reader=series_reader, jobs=jobs)
+        pages, figures, tables = render(inputs, command=command, all_flights=all_flights, dpi=dpi,
+                                        max_replays=max_replays, series_reader=series_reader, jobs=jobs,
+                                        fleet_href=fleet_href)
     try:
         with atomic_dir(out, overwrite=overwrite, kind="report") as tmp:
             (tmp / "figures").mkdir()
@@ -453,7 +554,10 @@ def build_report(paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike,
                 (tmp / "figures" / name).write_bytes(png)
             for name, df in tables.items():
                 df.to_csv(tmp / name, index=False)
-            (tmp / "index.html").write_text(page, encoding="utf-8")
+            write_static(tmp)
+            for name, text in pages.items():
+                (tmp / name).parent.mkdir(parents=True, exist_ok=True)
+                (tmp / name).write_text(text, encoding="utf-8")
     except OSError as exc:
         if isinstance(exc, OutputError):
             raise

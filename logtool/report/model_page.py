@@ -234,7 +234,7 @@ def page_href(mf: D.InputFile, k: int) -> str:
 
 
 def render_model_page(mf: D.InputFile, k: int, figs, *, index_href: str = "../index.html",
-                      static: bool = True) -> str:
+                      static: bool = True, links=None) -> str:
     """The identification page of model file ``mf`` (the ``k``-th of the report), a whole HTML page.
 
     The page sits in the report's ``models/`` folder: BokehJS from ``../static/``
@@ -243,7 +243,8 @@ def render_model_page(mf: D.InputFile, k: int, figs, *, index_href: str = "../in
     into ``figures/`` and the page links as ``../figures/<name>.png``: one per loop
     with a model (``model<k>_<stem>_<loop>.png``) and the preferred model's
     (``model<k>_<stem>_validation.png`` & co).  ``static=False`` draws no PNG
-    (the interactive figures only).
+    (the interactive figures only).  ``links``: the nav bar's ``(href, label)`` pairs (default: the
+    index at ``index_href``).
     """
     model = ModelFile.from_dict(mf.doc)
     stem = f"model{k}_{mf.path.stem}"
@@ -259,7 +260,7 @@ def render_model_page(mf: D.InputFile, k: int, figs, *, index_href: str = "../in
     footer = (f"<p>Model file <code>{H.esc(mf.path)}</code>, SHA-256 <code>{H.esc(mf.sha256)}</code>.</p>")
     page = H.page(title=f"Identification: {mf.path.name}", subtitle=_subtitle(model),
                   sections=sections, footer=footer, head=I.head("../") + PAGE_CSS + script,
-                  links=[(index_href, "Index")])
+                  links=links if links is not None else [(index_href, "Index")])
     return re.sub(r"\{\{div:(\d+)\}\}", lambda m: divs[int(m.group(1))], page)
 
 
