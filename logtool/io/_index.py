@@ -170,8 +170,11 @@ def _headers(buf: np.ndarray, lo: int, hi: int) -> np.ndarray:
     """Positions in [lo, hi) of ``A3 95`` pairs that have a type byte."""
     blk = buf[lo:hi]
     a = np.flatnonzero(blk[:-1] == HEAD1)
-    a = a[blk[a + 1] == HEAD2] + lo
-    return a[a + 2 < buf.size].astype(np.int64)
+    a = a[blk[a + 1] == HEAD2].astype(np.int64, copy=False)
+    a += lo
+    if a.size and a[-1] + 2 >= buf.size:  # only the log's last bytes can lack a type byte
+        a = a[a + 2 < buf.size]
+    return a
 
 
 def _next_at(cand: np.ndarray, idx: np.ndarray, ends: np.ndarray):
@@ -229,20 +232,36 @@ def _lengths(table, cand, types, defs):
 
 
 def _successors(cand, lens, size):
-    """Each candidate's successor on a walk (index ``n`` past the last), and its chain facts."""
+    """Each candidate's successor on a walk (index ``n`` past the last), and its chain facts.
+
+    Returns ``(succ, s, whole, at, cont, j)``: ``s`` is the first candidate
+    whose message is whole and followed by a header (or the end), ``j`` the
+    first candidate at or after each one's end and ``at`` whether it starts
+    exactly there.  In a clean piece nearly every message ends where the next
+    candidate starts, so that is checked on whole arrays with slices, and the
+    few others (damage, an ``A3 95`` inside a payload) are looked up one by one.
+    """
     n = cand.size
     ends = cand + lens
     # a candidate without a usable length is never visited: only where the others end is looked up
-    valid = np.flatnonzero(lens >= 3)
-    j, at = np.arange(1, n + 1), np.zeros(n, bool)
-    j[valid], at[valid] = _next_at(cand, valid, ends[valid])
-    whole = (lens >= 3) & (ends <= size)
+    valid = lens >= 3
+    nxt = np.append(cand, -1)
+    j = np.arange(1, n + 1)
+    at = (ends == nxt[1:]) & valid
+    miss = np.flatnonzero(valid & ~at)
+    if miss.size:
+        jm = np.searchsorted(cand, ends[miss])
+        j[miss] = jm
+        at[miss] = nxt[jm] == ends[miss]
+    whole = valid & (ends <= size)
     ok = whole & (at | (ends == size))
-    first_ok = np.where(ok, np.arange(n), n)
-    first_ok = np.append(np.minimum.accumulate(first_ok[::-1])[::-1], n)  # first ok at or after k
-    cont = at & np.append(whole, False)[np.minimum(j, n)]
-    succ = np.append(np.where(cont, j, first_ok[j]), n)
-    return succ, first_ok, whole, at, cont, j
+    cont = at & np.append(whole, False)[j]
+    # where the chain breaks, the walk resumes at the first ok candidate at or after j
+    ok_at = np.append(np.flatnonzero(ok), n)
+    succ = np.append(j, n)
+    broke = np.flatnonzero(~cont)
+    succ[broke] = ok_at[np.searchsorted(ok_at, j[broke])]
+    return succ, int(ok_at[0]), whole, at, cont, j
 
 
 def _chain(succ: np.ndarray, s: int) -> np.ndarray:
@@ -287,9 +306,8 @@ def _piece(buf, w: _Walk, start: int, parts: list) -> int:
     types = buf[cand + 2]
     defs = _fmt_records(buf, cand, types, size)
     lens = _lengths(w.table, cand, types, defs)
-    succ, first_ok, whole, at, cont, j = _successors(cand, lens, size)
+    succ, s, whole, at, cont, j = _successors(cand, lens, size)
     n = cand.size
-    s = int(first_ok[0]) if n else 0
     if w.mode == "continue" and n and cand[0] == w.pos:
         if whole[0]:
             s = 0
