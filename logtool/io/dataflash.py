@@ -178,6 +178,17 @@ class DataflashFile:
 
     def decode(self, name: str, fields=None, rows=None) -> pd.DataFrame:
         """Decode one message type (optionally only some fields / rows) as columns."""
+        out, count = self.columns(name, fields, rows)
+        if not out and count:
+            return pd.DataFrame(index=pd.RangeIndex(count))
+        return pd.DataFrame(out, copy=False)
+
+    def columns(self, name: str, fields=None, rows=None) -> tuple[dict, int]:
+        """The columns of :meth:`decode` as a dict of arrays, and the number of rows.
+
+        The caller can add columns (``Log``'s ``t``) before making the one
+        DataFrame, which then takes every array as it is instead of copying.
+        """
         type_id = self.name_to_id[name]
         fmt = self.formats[type_id]
         offs = self.offsets(type_id)
@@ -186,15 +197,12 @@ class DataflashFile:
         wanted = fmt.columns if fields is None else [c for c in fmt.columns if c in fields]
         n = fmt.len - 3
         if n <= 0:  # a message type without fields
-            return pd.DataFrame(index=pd.RangeIndex(count))
-        out = {}
-        for col in wanted:
-            i = fmt.colhash[col]
-            out[col] = self._alloc(fmt, i, count)
-        data = np.frombuffer(self.reader.data_map, dtype=np.uint8)
-        window = np.lib.stride_tricks.as_strided(
-            data, shape=(data.size - n + 1, n), strides=(1, 1), writeable=False
-        )
+            return {}, count
+        out = {col: self._alloc(fmt, fmt.colhash[col], count) for col in wanted}
+        # every n-byte record of the file, one per start byte: gathering whole records at the
+        # offsets is one copy of n bytes per message (faster than a 2-D strided gather)
+        recs = np.ndarray(shape=(max(0, self.size - n + 1),), dtype=np.dtype((np.void, n)),
+                          buffer=self.reader.data_map, strides=(1,))
         # Gather in steps of at most CHUNK_BYTES of message bytes and
         # SPAN_BYTES of file, dropping each span's pages when done, so that
         # memory stays near the size of the result (offsets are sorted).
@@ -208,7 +216,7 @@ class DataflashFile:
             for lo, hi in zip(cuts[:-1], cuts[1:]):
                 if hi <= lo:
                     continue
-                rec = window[sel[lo:hi] + 3].view(fmt.dtype).reshape(-1)
+                rec = recs[sel[lo:hi] + 3].view(fmt.dtype)
                 k = rec.size
                 for col in wanted:
                     i = fmt.colhash[col]
@@ -217,11 +225,11 @@ class DataflashFile:
                 del rec
                 if rows is None:
                     self.reader.release_pages(int(sel[lo]), int(sel[hi - 1]) + fmt.len)
-        del window, data
+        del recs
         for col in wanted:
             if fmt.msg_fmts[fmt.colhash[col]] == "Q" and out[col].size and out[col].min() < 0:
                 out[col] = out[col].view(np.uint64)  # a value of 2**63 or more: no int64 holds it
-        return pd.DataFrame(out, copy=False)
+        return out, count
 
     @staticmethod
     def _alloc(fmt, i, count):
@@ -413,14 +421,15 @@ class Log:
                 + ", ".join(self.types)
             )
         rows = self._rows(name)
-        df = self._file.decode(name, rows=rows)
+        cols, count = self._file.columns(name, rows=rows)
         col, div = self._time_field(name)
         if col is not None:
-            t = df[col].to_numpy(dtype=np.float64) / div
+            t = np.true_divide(cols[col], div, dtype=np.float64)
         else:
             offs = self._file.offsets(self._file.name_to_id[name])
             t = self._times_for_offsets(offs if rows is None else offs[rows])
-        df.insert(0, "t", t)
+        # one DataFrame of the arrays as they are (inserting ``t`` afterwards would copy it)
+        df = pd.DataFrame({"t": t, **cols}, index=pd.RangeIndex(count), copy=False)
         self._tables[name] = df
         return df
 
