@@ -189,51 +189,43 @@ class DataflashFile:
         The caller can add columns (``Log``'s ``t``) before making the one
         DataFrame, which then takes every array as it is instead of copying.
         """
-        type_id = self.name_to_id[name]
-        fmt = self.formats[type_id]
-        offs = self.offsets(type_id)
-        sel = offs if rows is None else offs[rows]
-        count = sel.size
-        wanted = fmt.columns if fields is None else [c for c in fmt.columns if c in fields]
-        n = fmt.len - 3
-        if n <= 0:  # a message type without fields
-            return {}, count
-        out = {col: self._alloc(fmt, fmt.colhash[col], count) for col in wanted}
-        # every n-byte record of the file, one per start byte: gathering whole records at the
-        # offsets is one copy of n bytes per message (faster than a 2-D strided gather)
-        recs = np.ndarray(shape=(max(0, self.size - n + 1),), dtype=np.dtype((np.void, n)),
-                          buffer=self.reader.data_map, strides=(1,))
-        # Gather in steps of at most CHUNK_BYTES of message bytes and
-        # SPAN_BYTES of file, dropping each span's pages when done, so that
-        # memory stays near the size of the result (offsets are sorted).
-        step = max(1, CHUNK_BYTES // max(n, 1))
-        bounds = np.searchsorted(sel, np.arange(SPAN_BYTES, self.size, SPAN_BYTES)).tolist()
-        cuts = sorted(set([0, sel.size] + bounds + list(range(0, sel.size, step))))
-        pos = 0
-        # a damaged float (a signalling NaN, a huge value times its scale) becomes NaN or inf
-        # without numpy's floating-point warnings, which are not the caller's business
-        with np.errstate(all="ignore"):
-            for lo, hi in zip(cuts[:-1], cuts[1:]):
-                if hi <= lo:
-                    continue
-                rec = recs[sel[lo:hi] + 3].view(fmt.dtype)
-                k = rec.size
-                for col in wanted:
-                    i = fmt.colhash[col]
-                    self._convert(fmt, i, rec[f"f{i}"], out[col], pos, k)
-                pos += k
-                del rec
-                if rows is None:
-                    self.reader.release_pages(int(sel[lo]), int(sel[hi - 1]) + fmt.len)
-        del recs
-        for col in wanted:
-            if fmt.msg_fmts[fmt.colhash[col]] == "Q" and out[col].size and out[col].min() < 0:
-                out[col] = out[col].view(np.uint64)  # a value of 2**63 or more: no int64 holds it
-        return out, count
+        return self.columns_of([(name, fields, rows)])[0]
 
-    @staticmethod
-    def _alloc(fmt, i, count):
-        return np.empty(count, dtype=column_dtype(fmt.msg_fmts[i]))
+    def columns_of(self, requests, progress=None) -> list:
+        """:meth:`columns` of several ``(name, fields, rows)`` requests, in one pass over the file.
+
+        The types of a log are interleaved, so decoding them one after the
+        other would read (and fault in) the whole file once per type; here
+        the file is walked once in spans of :data:`SPAN_BYTES`, each span's
+        messages of every requested type gathered while its pages are at
+        hand, and the span's pages dropped when no row is chosen (``rows``
+        None), so that memory stays near the size of the results.
+        ``progress(fraction)`` is called after each span.
+        """
+        gathers = [_Gather(self, *req) for req in requests]
+        busy = [g for g in gathers if g.count]
+        release = all(req[2] is None for req in requests)
+        try:
+            if busy:
+                first = min(int(g.sel[0]) for g in busy)
+                last = max(int(g.sel[-1]) for g in busy)
+                ends = list(range((first // SPAN_BYTES + 1) * SPAN_BYTES, last + 1, SPAN_BYTES)) + [last + 1]
+                start = 0
+                # a damaged float (a signalling NaN, a huge value times its scale) becomes NaN or inf
+                # without numpy's floating-point warnings, which are not the caller's business
+                with np.errstate(all="ignore"):
+                    for k, end in enumerate(ends):
+                        for g in busy:
+                            g.until(end)
+                        if release:
+                            self.reader.release_pages(start, min(end + 255, self.size))
+                            start = end
+                        if progress is not None:
+                            progress((k + 1) / len(ends))
+            return [g.result() for g in gathers]
+        finally:
+            for g in gathers:
+                g.recs = None  # the views of the map go, so that it can be closed
 
     @staticmethod
     def _convert(fmt, i, raw, out, pos, k):
@@ -273,6 +265,58 @@ class DataflashFile:
                 nan = np.isnan(dst)
                 if nan.any():
                     dst[nan] = np.nan
+
+
+class _Gather:
+    """One type's columns being filled from the mapped log, span by span (:meth:`DataflashFile.columns_of`).
+
+    Messages are gathered as whole records (``n`` bytes from each offset, a
+    1-D view of the file with one ``n``-byte item per start byte: one copy per
+    message, faster than a 2-D strided gather), at most :data:`CHUNK_BYTES`
+    of them at a time, then converted column by column into the results.
+    """
+
+    def __init__(self, src: DataflashFile, name: str, fields=None, rows=None):
+        type_id = src.name_to_id[name]
+        self.fmt = fmt = src.formats[type_id]
+        offs = src.offsets(type_id)
+        self.sel = offs if rows is None else offs[rows]
+        self.count = int(self.sel.size)
+        self.wanted = fmt.columns if fields is None else [c for c in fmt.columns if c in fields]
+        n = fmt.len - 3
+        if n <= 0:  # a message type without fields: rows, no columns
+            self.wanted, self.count = [], 0
+            self.rows = int(self.sel.size)
+        else:
+            self.rows = self.count
+        self.out = {col: np.empty(self.count, dtype=column_dtype(fmt.msg_fmts[fmt.colhash[col]]))
+                    for col in self.wanted}
+        self.recs = None if n <= 0 else np.ndarray(
+            shape=(max(0, src.size - n + 1),), dtype=np.dtype((np.void, n)),
+            buffer=src.reader.data_map, strides=(1,))
+        self.step = max(1, CHUNK_BYTES // max(n, 1))
+        self.done = 0
+        self.plan = [(col, fmt.colhash[col]) for col in self.wanted]
+
+    def until(self, end: int) -> None:
+        """Gather and convert the rows not yet done whose offsets are below ``end``."""
+        hi = int(np.searchsorted(self.sel, end)) if self.plan else self.done
+        fmt = self.fmt
+        for lo in range(self.done, hi, self.step):
+            top = min(hi, lo + self.step)
+            rec = self.recs[self.sel[lo:top] + 3].view(fmt.dtype)
+            for col, i in self.plan:
+                DataflashFile._convert(fmt, i, rec[f"f{i}"], self.out[col], lo, top - lo)
+            del rec
+        self.done = max(self.done, hi)
+
+    def result(self) -> tuple[dict, int]:
+        """The columns (a ``Q`` holding 2**63 or more as uint64) and the number of rows."""
+        out = self.out
+        for col, i in self.plan:
+            if self.fmt.msg_fmts[i] == "Q" and out[col].size and out[col].min() < 0:
+                out[col] = out[col].view(np.uint64)  # a value of 2**63 or more: no int64 holds it
+        return out, self.rows
 
 
 class Log:
@@ -420,18 +464,32 @@ class Log:
                 f"{self.path.name}: no {name!r} messages in this log; it has: "
                 + ", ".join(self.types)
             )
-        rows = self._rows(name)
-        cols, count = self._file.columns(name, rows=rows)
-        col, div = self._time_field(name)
-        if col is not None:
-            t = np.true_divide(cols[col], div, dtype=np.float64)
-        else:
-            offs = self._file.offsets(self._file.name_to_id[name])
-            t = self._times_for_offsets(offs if rows is None else offs[rows])
-        # one DataFrame of the arrays as they are (inserting ``t`` afterwards would copy it)
-        df = pd.DataFrame({"t": t, **cols}, index=pd.RangeIndex(count), copy=False)
-        self._tables[name] = df
-        return df
+        self.load([name])
+        return self._tables[name]
+
+    def load(self, names, progress=None) -> None:
+        """Decode the tables of ``names`` (types of this log, or instances of them) in one pass over the file.
+
+        ``log[name]`` then returns them at once; ``progress(fraction)`` is
+        called as the pass goes (:meth:`DataflashFile.columns_of`).
+        """
+        todo = []
+        for name in names:
+            m = _INSTANCE_RE.match(name)
+            base = m.group(1) if m else name
+            if base not in self._tables and base not in todo and base in self and self._file is not None:
+                todo.append(base)
+        rows = [self._rows(name) for name in todo]
+        got = self._file.columns_of([(n, None, r) for n, r in zip(todo, rows)], progress) if todo else []
+        for name, r, (cols, count) in zip(todo, rows, got):
+            col, div = self._time_field(name)
+            if col is not None:
+                t = np.true_divide(cols[col], div, dtype=np.float64)
+            else:
+                offs = self._file.offsets(self._file.name_to_id[name])
+                t = self._times_for_offsets(offs if r is None else offs[r])
+            # one DataFrame of the arrays as they are (inserting ``t`` afterwards would copy it)
+            self._tables[name] = pd.DataFrame({"t": t, **cols}, index=pd.RangeIndex(count), copy=False)
 
     def __getitem__(self, name: str) -> pd.DataFrame:
         m = _INSTANCE_RE.match(name)
@@ -554,10 +612,7 @@ def read_binary(path: Path, types=None, progress=None) -> Log:
         log = Log(path, src)
         log._finish()
         wanted = [t for t in (types or []) if t in log]
-        for k, name in enumerate(wanted):
-            log[name]
-            if progress is not None:
-                progress(0.5 + 0.5 * (k + 1) / len(wanted))
+        log.load(wanted, None if progress is None else (lambda f: progress(0.5 + 0.5 * f)))
     except BaseException:
         src.close()  # the file is closed on every path
         raise
