@@ -200,7 +200,9 @@ class DataflashFile:
         messages of every requested type gathered while its pages are at
         hand, and the span's pages dropped when no row is chosen (``rows``
         None), so that memory stays near the size of the results.
-        ``progress(fraction)`` is called after each span.
+        ``progress(fraction)`` is called after each span.  Without pages to
+        drop or progress to tell (rows chosen: a boot, a table's two ends)
+        the pass is one span.
         """
         gathers = [_Gather(self, *req) for req in requests]
         busy = [g for g in gathers if g.count]
@@ -209,7 +211,9 @@ class DataflashFile:
             if busy:
                 first = min(int(g.sel[0]) for g in busy)
                 last = max(int(g.sel[-1]) for g in busy)
-                ends = list(range((first // SPAN_BYTES + 1) * SPAN_BYTES, last + 1, SPAN_BYTES)) + [last + 1]
+                ends = [last + 1]
+                if release or progress is not None:
+                    ends[:0] = range((first // SPAN_BYTES + 1) * SPAN_BYTES, last + 1, SPAN_BYTES)
                 start = 0
                 # a damaged float (a signalling NaN, a huge value times its scale) becomes NaN or inf
                 # without numpy's floating-point warnings, which are not the caller's business
@@ -403,8 +407,9 @@ class Log:
             if col is None or n == 0:
                 continue
             rows = self._rows(name)
-            ends = self._file.decode(name, fields=[col], rows=[0, n - 1] if rows is None else rows[[0, -1]])[col]
-            ends = ends.to_numpy()
+            # the column's two ends as decode gives them (no DataFrame: this runs for every type)
+            cols, _ = self._file.columns(name, [col], [0, n - 1] if rows is None else rows[[0, -1]])
+            ends = cols[col]
             first.append(ends[0] / div)
             last.append(ends[-1] / div)
             self.spans_s[name] = (float(ends[0] / div), float(ends[-1] / div))
@@ -610,9 +615,12 @@ def read_binary(path: Path, types=None, progress=None) -> Log:
     src = DataflashFile(path, progress=index_progress)
     try:
         log = Log(path, src)
-        log._finish()
         wanted = [t for t in (types or []) if t in log]
-        log.load(wanted, None if progress is None else (lambda f: progress(0.5 + 0.5 * f)))
+        # the tables _finish reads (parameters, firmware) are decoded in the same pass as the
+        # asked-for ones: each pass faults the pages of the whole file in
+        extra = [t for t in ("PARM", "MSG") if t in log and t not in wanted]
+        log.load(wanted + extra, None if progress is None else (lambda f: progress(0.5 + 0.5 * f)))
+        log._finish()
     except BaseException:
         src.close()  # the file is closed on every path
         raise
