@@ -245,17 +245,25 @@ def _successors(cand, lens, size):
     ends = cand + lens
     # a candidate without a usable length is never visited: only where the others end is looked up
     valid = lens >= 3
-    nxt = np.append(cand, -1)
     j = np.arange(1, n + 1)
-    at = (ends == nxt[1:]) & valid
+    at = np.zeros(n, bool)
+    np.equal(ends[:-1], cand[1:], out=at[:-1])
+    at &= valid
     miss = np.flatnonzero(valid & ~at)
     if miss.size:
         jm = np.searchsorted(cand, ends[miss])
         j[miss] = jm
-        at[miss] = nxt[jm] == ends[miss]
-    whole = valid & (ends <= size)
-    ok = whole & (at | (ends == size))
-    cont = at & np.append(whole, False)[j]
+        at[miss] = (jm < n) & (cand[np.minimum(jm, n - 1)] == ends[miss])
+    # a message that starts 255 bytes or more before the end ends inside the log (lengths are bytes)
+    inside = n == 0 or int(cand[-1]) + 255 < size
+    whole = valid if inside else valid & (ends <= size)
+    ok = whole & at if inside else whole & (at | (ends == size))
+    # whether the message at j is whole: j is the next candidate but where a message missed it
+    cont = np.zeros(n, bool)
+    np.logical_and(at[:-1], whole[1:], out=cont[:-1])
+    if miss.size:
+        jm = j[miss]
+        cont[miss] = at[miss] & (jm < n) & whole[np.minimum(jm, n - 1)]
     # where the chain breaks, the walk resumes at the first ok candidate at or after j
     ok_at = np.append(np.flatnonzero(ok), n)
     succ = np.append(j, n)
@@ -314,10 +322,14 @@ def _piece(buf, w: _Walk, start: int, parts: list) -> int:
         elif lens[0] == 0:
             w.unknown.add(int(types[0]))
     path = _chain(succ, s)
-    acc = path if last else path[cand[path] < stop]
+    # the messages that start in the piece (the chain and the candidates are in file order)
+    acc = path if last else path[:np.searchsorted(path, np.searchsorted(cand, stop))]
     if acc.size:
         _accept(w, cand, lens, types, acc, parts)
-        broke = acc[~cont[acc] & at[acc]]
+        broke = np.flatnonzero(at & ~cont)  # a message followed by a header whose message is not whole
+        if broke.size:  # (few) those on the walk
+            k = np.minimum(np.searchsorted(acc, broke), acc.size - 1)
+            broke = broke[acc[k] == broke]
         nxt = np.minimum(j[broke], n - 1)
         w.unknown.update(types[nxt[lens[nxt] == 0]].tolist())
         w.mode = "continue"
@@ -338,15 +350,18 @@ def _accept(w: _Walk, cand, lens, types, acc, parts) -> None:
     """Record the messages ``acc`` of a piece: offsets by type, the gaps before them."""
     starts = cand[acc]
     ends = starts + lens[acc]
-    prev = np.concatenate(([w.pos], ends[:-1]))
-    gap = starts - prev
-    g = np.flatnonzero(gap > 0)
+    gap = np.empty(starts.size, np.int64)  # bytes between a message and the one before (>= 0)
+    gap[0] = starts[0] - w.pos
+    np.subtract(starts[1:], ends[:-1], out=gap[1:])
+    g = np.flatnonzero(gap)
+    dropped = 0
     if g.size:
-        w.dropped += int(gap[g].sum())
+        dropped = int(gap[g].sum())
+        w.dropped += dropped
         for k in g[:max(0, MAX_GAP_NOTES - w.gaps)].tolist():
-            w.notes.append(f"{int(gap[k])} bytes at offset {int(prev[k])}")
+            w.notes.append(f"{int(gap[k])} bytes at offset {int(starts[k] - gap[k])}")
         w.gaps += g.size
-    w.covered += int(ends.sum() - starts.sum())
+    w.covered += int(ends[-1]) - w.pos - dropped
     w.pos = int(ends[-1])
     t = types[acc]
     order = np.argsort(t, kind="stable")
