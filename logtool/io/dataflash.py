@@ -295,9 +295,10 @@ class _Gather:
             self.rows = self.count
         self.out = {col: np.empty(self.count, dtype=column_dtype(fmt.msg_fmts[fmt.colhash[col]]))
                     for col in self.wanted}
+        # item o is the payload of a message at offset o (its 3 header bytes skipped by the view)
         self.recs = None if n <= 0 else np.ndarray(
-            shape=(max(0, src.size - n + 1),), dtype=np.dtype((np.void, n)),
-            buffer=src.reader.data_map, strides=(1,))
+            shape=(max(0, src.size - n - 2),), dtype=np.dtype((np.void, n)),
+            buffer=src.reader.data_map, offset=min(3, src.size), strides=(1,))
         self.step = max(1, CHUNK_BYTES // max(n, 1))
         self.done = 0
         self.plan = [(col, fmt.colhash[col]) for col in self.wanted]
@@ -308,7 +309,7 @@ class _Gather:
         fmt = self.fmt
         for lo in range(self.done, hi, self.step):
             top = min(hi, lo + self.step)
-            rec = self.recs[self.sel[lo:top] + 3].view(fmt.dtype)
+            rec = self.recs[self.sel[lo:top]].view(fmt.dtype)
             for col, i in self.plan:
                 DataflashFile._convert(fmt, i, rec[f"f{i}"], self.out[col], lo, top - lo)
             del rec
