@@ -170,8 +170,11 @@ def _headers(buf: np.ndarray, lo: int, hi: int) -> np.ndarray:
     """Positions in [lo, hi) of ``A3 95`` pairs that have a type byte."""
     blk = buf[lo:hi]
     a = np.flatnonzero(blk[:-1] == HEAD1)
-    a = a[blk[a + 1] == HEAD2] + lo
-    return a[a + 2 < buf.size].astype(np.int64)
+    a = a[blk[a + 1] == HEAD2].astype(np.int64, copy=False)
+    a += lo
+    if a.size and a[-1] + 2 >= buf.size:  # only the log's last bytes can lack a type byte
+        a = a[a + 2 < buf.size]
+    return a
 
 
 def _next_at(cand: np.ndarray, idx: np.ndarray, ends: np.ndarray):
@@ -229,20 +232,44 @@ def _lengths(table, cand, types, defs):
 
 
 def _successors(cand, lens, size):
-    """Each candidate's successor on a walk (index ``n`` past the last), and its chain facts."""
+    """Each candidate's successor on a walk (index ``n`` past the last), and its chain facts.
+
+    Returns ``(succ, s, whole, at, cont, j)``: ``s`` is the first candidate
+    whose message is whole and followed by a header (or the end), ``j`` the
+    first candidate at or after each one's end and ``at`` whether it starts
+    exactly there.  In a clean piece nearly every message ends where the next
+    candidate starts, so that is checked on whole arrays with slices, and the
+    few others (damage, an ``A3 95`` inside a payload) are looked up one by one.
+    """
     n = cand.size
     ends = cand + lens
     # a candidate without a usable length is never visited: only where the others end is looked up
-    valid = np.flatnonzero(lens >= 3)
-    j, at = np.arange(1, n + 1), np.zeros(n, bool)
-    j[valid], at[valid] = _next_at(cand, valid, ends[valid])
-    whole = (lens >= 3) & (ends <= size)
-    ok = whole & (at | (ends == size))
-    first_ok = np.where(ok, np.arange(n), n)
-    first_ok = np.append(np.minimum.accumulate(first_ok[::-1])[::-1], n)  # first ok at or after k
-    cont = at & np.append(whole, False)[np.minimum(j, n)]
-    succ = np.append(np.where(cont, j, first_ok[j]), n)
-    return succ, first_ok, whole, at, cont, j
+    valid = lens >= 3
+    j = np.arange(1, n + 1)
+    at = np.zeros(n, bool)
+    np.equal(ends[:-1], cand[1:], out=at[:-1])
+    at &= valid
+    miss = np.flatnonzero(valid & ~at)
+    if miss.size:
+        jm = np.searchsorted(cand, ends[miss])
+        j[miss] = jm
+        at[miss] = (jm < n) & (cand[np.minimum(jm, n - 1)] == ends[miss])
+    # a message that starts 255 bytes or more before the end ends inside the log (lengths are bytes)
+    inside = n == 0 or int(cand[-1]) + 255 < size
+    whole = valid if inside else valid & (ends <= size)
+    ok = whole & at if inside else whole & (at | (ends == size))
+    # whether the message at j is whole: j is the next candidate but where a message missed it
+    cont = np.zeros(n, bool)
+    np.logical_and(at[:-1], whole[1:], out=cont[:-1])
+    if miss.size:
+        jm = j[miss]
+        cont[miss] = at[miss] & (jm < n) & whole[np.minimum(jm, n - 1)]
+    # where the chain breaks, the walk resumes at the first ok candidate at or after j
+    ok_at = np.append(np.flatnonzero(ok), n)
+    succ = np.append(j, n)
+    broke = np.flatnonzero(~cont)
+    succ[broke] = ok_at[np.searchsorted(ok_at, j[broke])]
+    return succ, int(ok_at[0]), whole, at, cont, j
 
 
 def _chain(succ: np.ndarray, s: int) -> np.ndarray:
@@ -287,19 +314,22 @@ def _piece(buf, w: _Walk, start: int, parts: list) -> int:
     types = buf[cand + 2]
     defs = _fmt_records(buf, cand, types, size)
     lens = _lengths(w.table, cand, types, defs)
-    succ, first_ok, whole, at, cont, j = _successors(cand, lens, size)
+    succ, s, whole, at, cont, j = _successors(cand, lens, size)
     n = cand.size
-    s = int(first_ok[0]) if n else 0
     if w.mode == "continue" and n and cand[0] == w.pos:
         if whole[0]:
             s = 0
         elif lens[0] == 0:
             w.unknown.add(int(types[0]))
     path = _chain(succ, s)
-    acc = path if last else path[cand[path] < stop]
+    # the messages that start in the piece (the chain and the candidates are in file order)
+    acc = path if last else path[:np.searchsorted(path, np.searchsorted(cand, stop))]
     if acc.size:
         _accept(w, cand, lens, types, acc, parts)
-        broke = acc[~cont[acc] & at[acc]]
+        broke = np.flatnonzero(at & ~cont)  # a message followed by a header whose message is not whole
+        if broke.size:  # (few) those on the walk
+            k = np.minimum(np.searchsorted(acc, broke), acc.size - 1)
+            broke = broke[acc[k] == broke]
         nxt = np.minimum(j[broke], n - 1)
         w.unknown.update(types[nxt[lens[nxt] == 0]].tolist())
         w.mode = "continue"
@@ -320,15 +350,18 @@ def _accept(w: _Walk, cand, lens, types, acc, parts) -> None:
     """Record the messages ``acc`` of a piece: offsets by type, the gaps before them."""
     starts = cand[acc]
     ends = starts + lens[acc]
-    prev = np.concatenate(([w.pos], ends[:-1]))
-    gap = starts - prev
-    g = np.flatnonzero(gap > 0)
+    gap = np.empty(starts.size, np.int64)  # bytes between a message and the one before (>= 0)
+    gap[0] = starts[0] - w.pos
+    np.subtract(starts[1:], ends[:-1], out=gap[1:])
+    g = np.flatnonzero(gap)
+    dropped = 0
     if g.size:
-        w.dropped += int(gap[g].sum())
+        dropped = int(gap[g].sum())
+        w.dropped += dropped
         for k in g[:max(0, MAX_GAP_NOTES - w.gaps)].tolist():
-            w.notes.append(f"{int(gap[k])} bytes at offset {int(prev[k])}")
+            w.notes.append(f"{int(gap[k])} bytes at offset {int(starts[k] - gap[k])}")
         w.gaps += g.size
-    w.covered += int(ends.sum() - starts.sum())
+    w.covered += int(ends[-1]) - w.pos - dropped
     w.pos = int(ends[-1])
     t = types[acc]
     order = np.argsort(t, kind="stable")
