@@ -209,7 +209,11 @@ def test_bounds_drawn_equal_the_residual_tests(drawn, kind):
 
     n = v["residuals"]["n"]
     np.testing.assert_allclose(cross_b["high"], bound_z(26) / np.sqrt(n), rtol=1e-12)
-    assert (np.max(np.abs(auto["r"])) <= sec.whiteness_bound) == sec.whiteness_pass
+    # identify's whiteness: every lag inside the band and Ljung-Box p >= 0.01 (logtool.sysid.loops.residuals_white)
+    from logtool.sysid.loops import LJUNG_BOX_MIN_P
+
+    inside = np.max(np.abs(auto["r"])) <= sec.whiteness_bound
+    assert (inside and sec.ljung_box_p >= LJUNG_BOX_MIN_P) == sec.whiteness_pass
 
 
 # ---------------------------------------------------------------------- the page

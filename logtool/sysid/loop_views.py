@@ -189,16 +189,31 @@ def _xcorr(a: np.ndarray, b: np.ndarray, lags: int) -> np.ndarray:
 
 
 def residual_correlations(m: LoopModel, section) -> dict | None:
-    """The one-step residuals' tests on the validation data (None without it): ``auto_lags`` (1..L),
-    ``auto`` and ``auto_bound``; ``cross_lags`` (0..L), ``cross`` (with ``u(t - nk - k)``) and
-    ``cross_bound``; ``whiteness`` and ``independence`` (:class:`~logtool.sysid.residual_tests.CorrelationTest`)."""
+    """The residual tests ``logtool identify`` ran on the validation data (None without it), rebuilt from
+    the file: the innovations ``e = D (y - G u)`` of the model's free-run output error from
+    ``validation_skip`` on (``D`` the file's ``noise_d``; a file without it: the one-step ARX residuals),
+    :func:`logtool.sysid.loops._residual_tests`' arithmetic.  ``auto_lags`` (1..L), ``auto`` and
+    ``auto_bound``; ``cross_lags`` (0..L), ``cross`` (with ``u(t - nk - k)``) and ``cross_bound``;
+    ``whiteness`` and ``independence`` (:class:`~logtool.sysid.residual_tests.CorrelationTest`)."""
+    from . import oe as _oe
+
     dev = _deviations(m, section)
     if dev is None:
         return None
     u, y = dev
-    phi = _regressors(m, u, y)
-    e = y[m.lag:] - phi @ m.theta
-    uk = phi[:, m.a.size]  # u(t - nk), the input regressor the tests correlate with
+    get = section.get if isinstance(section, dict) else lambda k: getattr(section, k, None)
+    d, skip = get("noise_d"), get("validation_skip")
+    if d is None or skip is None or any(x is None for x in d):
+        phi = _regressors(m, u, y)
+        e = y[m.lag:] - phi @ m.theta
+        uk = phi[:, m.a.size]  # u(t - nk), the input regressor the tests correlate with
+    else:
+        d = np.asarray(d, float)
+        lag = _oe.max_lag(m.a.size, m.b.size, m.nk)
+        v = (y - _oe.simulate_free(m.a, m.b, m.nk, u, y[:lag]))[int(skip):]
+        e = _oe.innovations(d, v)
+        lead = int(skip) + d.size - m.nk
+        uk = u[lead: lead + e.size]
     w, ind = whiteness(e, LAGS), independence(uk, e, LAGS)
     return {"auto_lags": np.arange(1, w.lags + 1), "auto": _xcorr(e, e, w.lags)[1:], "auto_bound": w.bound,
             "cross_lags": np.arange(0, ind.lags + 1), "cross": _xcorr(e, uk, ind.lags), "cross_bound": ind.bound,
