@@ -46,7 +46,9 @@ def test_arx331_coefficients_reach_the_report_table(arx331):
     out = arx331["dir"] / "rep"
     r = runner.invoke(app, ["report", str(arx331["results"]), str(arx331["model"]), "--out", str(out)])
     assert r.exit_code == 0, r.stderr
-    t = _table((out / "index.html").read_text(), "arx-0")
+    # the coefficients are on the model file's own page (report/model_page.py)
+    (page,) = (out / "models").glob("*.html")
+    t = _table(page.read_text(), "arx-0")
     cols = ["a1", "a2", "a3", "b1", "b2", "b3"]
     assert all(c in t.columns for c in cols), list(t.columns)
     want = sec["a"] + sec["b"]

@@ -202,8 +202,10 @@ def test_real_log_without_release_end_to_end(tmp_path):
         pytest.skip("logtool identify/evaluate not available")
     r = runner.invoke(app, ["identify", str(log), "--out", str(tmp_path / "m.json")])
     assert r.exit_code == 0, r.stderr
+    # --force: the log's position loop is refused (its command barely moves), and evaluate says so and
+    # replays only when told to (tests/test_evaluate_tracks.py)
     r = runner.invoke(app, ["evaluate", str(tmp_path / "m.json"), str(log), "--controller", "pid",
-                            "--load", "0.3", "--out", str(tmp_path / "ev")])
+                            "--load", "0.3", "--force", "--out", str(tmp_path / "ev")])
     assert r.exit_code == 0, r.stderr
     r = runner.invoke(app, ["report", str(tmp_path / "ev"), str(tmp_path / "m.json"),
                             "--out", str(tmp_path / "rep")])
@@ -235,7 +237,8 @@ def test_real_log_report_has_no_na_where_the_log_has_the_data(tmp_path):
     if {"identify", "evaluate"} - _commands():
         pytest.skip("logtool identify/evaluate not available")
     for args in (["identify", str(log), "--out", str(tmp_path / "m.json")],
-                 ["evaluate", str(tmp_path / "m.json"), str(log), "--out", str(tmp_path / "ev")],
+                 # --force: evaluate's own remedy for the refused position loop (the command barely moves)
+                 ["evaluate", str(tmp_path / "m.json"), str(log), "--force", "--out", str(tmp_path / "ev")],
                  ["report", str(tmp_path / "ev"), str(tmp_path / "m.json"), "--out", str(tmp_path / "rep")]):
         r = runner.invoke(app, args)
         assert r.exit_code == 0, (args[0], r.stderr)

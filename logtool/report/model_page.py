@@ -115,10 +115,12 @@ def _stretch(lp) -> str:
     if lp.airborne_s is None:
         return "No stretch identified."
     n = len(lp.validation_u or ())
+    if lp.validation_on is None:  # refused before a model was fitted (too still a command, a channel missing)
+        return f"Airborne stretch of {H.fmt(lp.airborne_s, 1)} s; no model fitted on it (the reasons below)."
     est = ("the whole airborne stretch" if lp.validation_on == "the other flight"
            else "its first two thirds")
     return (f"Airborne stretch of {H.fmt(lp.airborne_s, 1)} s; estimation on {est}, validation on "
-            f"{lp.validation_on or 'n/a'} ({n} samples, {H.fmt(n * (lp.ts_s or 0.0), 1)} s).")
+            f"{lp.validation_on} ({n} samples, {H.fmt(n * (lp.ts_s or 0.0), 1)} s).")
 
 
 def _verdict_box(lp) -> str:
