@@ -16,6 +16,7 @@ from logtool.control.registry import default_names
 from logtool.sysid import SEED_PLANT
 
 from conftest import real_log
+from test_report import report_text
 
 runner = CliRunner()
 PLANT = dataclasses.replace(SEED_PLANT, ts_s=0.1)
@@ -103,7 +104,7 @@ def test_no_timing_gives_the_same_results_file_twice(files, tmp_path):
     rep = tmp_path / "rep"
     r = runner.invoke(app, ["report", str(outs[0] / "results.json"), "--out", str(rep)])
     assert r.exit_code == 0, r.stderr
-    assert "not measured (logtool evaluate --no-timing)" in (rep / "index.html").read_text()
+    assert "not measured (logtool evaluate --no-timing)" in report_text(rep)
 
 
 def test_missing_model_file(files, tmp_path):

@@ -10,6 +10,7 @@ from typer.testing import CliRunner
 
 from logtool.cli import app
 from tests import oddlogs
+from test_report import report_text
 
 
 def _run(*args):
@@ -219,7 +220,7 @@ def test_evaluate_labels_a_caution_model_in_records_and_report(normal_model, log
     assert recs and all(x["model_verdict"] == "caution" for x in recs)
     r = _run("report", tmp_path / "ev", warn, "--out", tmp_path / "rep")
     assert r.exit_code == 0, r.output
-    page = (tmp_path / "rep" / "index.html").read_text()
+    page = report_text(tmp_path / "rep")  # the index and the model's own page
     assert "caution.model.json (caution)" in page and "(caution model)" in page
     assert "DC gain 1.400 outside 0.8-1.25" in page and "Candidate segments" in page
     assert "Warnings during identification" in page and "(a test warning)" in page

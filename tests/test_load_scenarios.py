@@ -22,6 +22,7 @@ from logtool.replay.stability import assess
 from logtool.sim.inner import InnerLoopParams
 from logtool.sim.vehicle import VehicleParams
 from logtool.sysid import ArxModel
+from test_report import report_text
 
 runner = CliRunner()
 G = 9.80665
@@ -173,7 +174,7 @@ def test_evaluate_seed_foptd_table_2_1_is_unstable(tmp_path):
     # the report (a replay without flights is reportable) lists them apart and keeps them out of the means
     r = runner.invoke(app, ["report", str(out / "results.json"), "--out", str(tmp_path / "rep")])
     assert r.exit_code == 0, r.stderr
-    page = (tmp_path / "rep" / "index.html").read_text(encoding="utf-8")
+    page = report_text(tmp_path / "rep")  # replay.html holds the replays
     assert "Unstable replays (2)" in page and "limit_cycle" in page
     r = runner.invoke(app, ["evaluate", "--plant", "seed-foptd", "--scenario", "output-step", "--load", "0.4",
                             "--config", str(_cfg(tmp_path, {"replay": {"load_direction": "sideways"}})),
@@ -264,7 +265,7 @@ def test_assumed_mass_is_printed_and_reported(tmp_path):
     assert any("assumed vehicle mass M 0.55 kg" in a for a in doc["assumptions"])
     r = runner.invoke(app, ["report", str(tmp_path / "ev"), "-o", str(tmp_path / "rep")])
     assert r.exit_code == 0, r.output
-    html = (tmp_path / "rep" / "index.html").read_text(encoding="utf-8")
+    html = report_text(tmp_path / "rep")
     assert "Assumed in these replays" in html and "assumed vehicle mass M 0.55 kg" in html
     # given in --config, the mass is no longer assumed
     cfg = tmp_path / "c.json"
