@@ -227,6 +227,25 @@ def test_disturbance_option(files, tmp_path):
     assert r.exit_code == 2 and "'--disturbance': 'wind': expected one of auto, release, mass" in _err(r)
 
 
+@pytest.mark.parametrize("missing", ["fit_percent", "peak_m", "peak_t_s"])
+def test_a_release_disturbance_without_its_fit_or_peak_is_replayed(tmp_path, missing):
+    # found by the JSON fuzz (benchmarks/fuzz.py --mode json --seed 23, 2026-12-22): a model file whose
+    # release_disturbance lacks fit_percent made evaluate's note format None (an internal error)
+    from logtool.sysid import ArxModel
+
+    dist = ArxModel(2, 3, 1, a=(-1.86, 0.865), b=(0.012, -0.012, 0.0), ts_s=0.1)
+    rel = {"model": dist.to_dict(), "fit_percent": 95.0, "peak_m": 0.3, "peak_t_s": 1.5}
+    del rel[missing]
+    m = tmp_path / "rel.json"
+    write_json(m, {"arx": PLANT.to_dict(), "preferred": "arx", "before_release": PLANT.to_dict(),
+                   "after_release": dict(PLANT.to_dict(), validation_fit_percent=90.0),
+                   "release_disturbance": rel}, "logtool.model", 1)
+    r = runner.invoke(app, ["evaluate", str(m), "--controllers", "pid", "--out", str(tmp_path / "a")])
+    assert r.exit_code == 0, r.stderr
+    note = read_json(tmp_path / "a" / "results.json", "logtool.results", 1)["records"][0]["note"]
+    assert "nan" in note, note  # the unknown figure said as not a number, the rest of the note kept
+
+
 # ---------------------------------------------------------------- --horizons seed|model
 def _records(out):
     return read_json(out / "results.json", "logtool.results", 1)["records"]

@@ -173,3 +173,17 @@ def test_assumptions_not_a_list_of_strings(tmp_path):
         doc["assumptions"] = [["a"]]
 
     _report(tmp_path, _edit_results(tmp_path, edit), "assumptions[0] = ['a']")
+
+
+@pytest.mark.parametrize("replay", [[1.0, 2.0], "x", 3])
+def test_a_results_config_whose_replay_is_not_a_table_is_reported(tmp_path, replay):
+    # found by the JSON fuzz (benchmarks/fuzz.py --mode json --seed 23, 2026-12-22): config.replay a long
+    # array made the replay section call .get on a list (an internal error); config is free-form settings,
+    # so a replay that is not a table gives no given values and the report is written
+    def edit(doc):
+        doc.setdefault("config", {})["replay"] = replay
+
+    r = runner.invoke(app, ["report", str(_edit_results(tmp_path, edit)), "--out", str(tmp_path / "rep"),
+                            "--dpi", "30"])
+    assert r.exit_code == 0, r.stderr
+    assert (tmp_path / "rep" / "replay.html").is_file()

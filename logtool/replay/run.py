@@ -508,7 +508,7 @@ def _release_setup(models: ReplayModels, scenario: str, ts: float, alt: float, l
     # y = G u + d: G the before-release model, switched to the after-release one
     # only when that validates; both retrimmed to the same equilibrium.
     switch = bool(models.can_switch and models.after_ok is not False)
-    info = models.release_info or {}
+    info = {k: math.nan if v is None else v for k, v in (models.release_info or {}).items()}  # null: not known
     load_note = (f"load as the flight's release disturbance response (peak {info.get('peak_m', math.nan):+.3f} m "
                  f"at {info.get('peak_t_s', math.nan):.2f} s, fit {info.get('fit_percent', math.nan):.1f}%)")
     if models.can_switch:

@@ -34,7 +34,9 @@ def _group_records(g: dict, rrecs: list[dict]) -> list[dict]:
 
 def _given(inputs: D.ReportInputs, key: str) -> list[float]:
     """The values of ``replay.<key>`` the results files' settings give."""
-    vals = [D.num(((rf.doc.get("config") or {}).get("replay") or {}).get(key)) for rf in inputs.results]
+    # the config is any JSON object a results file holds: its ``replay`` a table only when it is one
+    replays = [(rf.doc.get("config") or {}).get("replay") for rf in inputs.results]
+    vals = [D.num(r.get(key)) for r in replays if isinstance(r, dict)]
     return sorted({v for v in vals if v is not None})
 
 
