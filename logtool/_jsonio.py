@@ -83,6 +83,17 @@ def dataclass_from_json(cls, d: dict):
     return cls(**out)
 
 
+def finite_floats(values) -> bool:
+    """Whether every item of the list or tuple ``values`` is a finite ``float`` (not a bool, an int, a
+    numpy scalar): the long series of a model file (half a million samples in a one-hour flight's)
+    checked at C speed (the item types by ``map``, the finiteness by numpy), not item by item."""
+    if not values:
+        return True
+    if set(map(type, values)) != {float}:
+        return False
+    return bool(np.isfinite(np.array(values, dtype=float)).all())
+
+
 def to_jsonable(obj: Any) -> Any:
     """Convert numpy scalars/arrays, paths and non-finite floats for ``json``.
 
@@ -91,7 +102,7 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, dict):
         return {str(k): to_jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        if all(type(v) is float and -math.inf < v < math.inf for v in obj):
+        if finite_floats(obj):
             return list(obj)  # a long series of finite floats (500k in a one-hour flight's model file)
         return [to_jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):

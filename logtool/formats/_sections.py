@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar
 
+from .._jsonio import finite_floats
 from ..errors import SchemaError
 from ..numbers import is_finite_number, is_integer
 
@@ -66,7 +67,7 @@ def _scalar(expected: str, ok: Callable[[Any], bool], bad: tuple) -> Kind:
 
 #: a finite number (int or float, never a bool)
 NUMBER = dataclasses.replace(_scalar("a finite number", is_finite_number, ("x", True, math.nan, math.inf)),
-                             all_ok=lambda v: all(type(x) is float and -math.inf < x < math.inf for x in v))
+                             all_ok=finite_floats)
 #: a finite number, or null when it could not be computed (NaN and infinities are written as null)
 NUMBER_OR_NULL = _scalar("a finite number or null", lambda v: v is None or is_finite_number(v),
                          ("x", True, math.nan, math.inf))

@@ -2,7 +2,7 @@
 
 Why Bokeh (not Plotly): it is what PX4's Flight Review draws its per-flight pages
 with, linked time axes are one shared ``Range1d`` in Python, and BokehJS is about
-1.3 MB (plus 0.3 MB for the sortable tables) against Plotly's 3.5 MB, which keeps
+1.3 MB (the core bundle, the only one the pages load) against Plotly's 3.5 MB, which keeps
 the whole demo report folder under its 10 MB budget.
 
 The convention every page follows:
@@ -31,9 +31,10 @@ from bokeh.model import Model
 #: The folder, relative to the report folder, that holds BokehJS.
 STATIC_DIR = "static"
 
-#: The BokehJS bundles a page may need: the core always; widgets and tables for
-#: the sortable tables of the fleet dashboard.
-BUNDLES = ("bokeh", "bokeh-widgets", "bokeh-tables")
+#: The BokehJS bundles the pages load: the core only.  No page uses Bokeh's widgets or data
+#: tables (the fleet dashboard's drift table sorts by a few lines of its own script), and the two
+#: bundles would add 0.68 MB to every report folder.
+BUNDLES = ("bokeh",)
 
 #: A colour-blind-safe palette (Okabe and Ito, 2008), in a fixed order.
 _UUID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
