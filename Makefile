@@ -41,7 +41,8 @@ demo: $(VENV)/.stamp-install
 	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json $(DEMO_WORK)/reproduce/reproduce.json --out reports/demo --jobs 2 --fleet fleet --overwrite
 	# the fleet dashboard of the bundled flights (the index links to it)
 	$(LOGTOOL) fleet ingest sample_logs --out $(DEMO_WORK)/fleet --workers 2
-	$(LOGTOOL) fleet report $(DEMO_WORK)/fleet --out reports/demo/fleet
+	# --parent-static: its pages load the report folder's BokehJS (the library once in reports/demo)
+	$(LOGTOOL) fleet report $(DEMO_WORK)/fleet --out reports/demo/fleet --parent-static
 	# screenshots of the index, a flight, an identification page and the fleet dashboard at 1400 px
 	# (README's overview image is the index's); one line and no screenshot without chromium
 	$(PY) scripts/screenshots.py reports/demo --fleet reports/demo/fleet

@@ -86,7 +86,8 @@ def make_driver(profile: str):
     opts.binary_location = chromium
     for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--disable-dev-shm-usage", f"--user-data-dir={profile}", "--window-size=1400,1000"):
+                 "--disable-dev-shm-usage", f"--user-data-dir={profile}", "--window-size=1400,1000",
+                 "--force-device-scale-factor=1"):
         opts.add_argument(flag)
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
     drv = webdriver.Chrome(service=Service(executable_path=driver_path), options=opts)
@@ -138,23 +139,25 @@ def _wait_for_canvases(drv, n_roots: int, timeout_s: float = 30.0) -> list:
         time.sleep(0.25)
 
 
-def _hover_value(drv, canvases: list) -> list[str]:
-    """Move the mouse across the largest canvas at mid-height; the tooltip values shown on the way."""
-    w, h, _, left, top, cw, ch = max(canvases, key=lambda c: c[5] * c[6])
-    drv.execute_script("window.scrollTo(0, arguments[0]);", max(0, top - 200))
-    y0 = drv.execute_script("return window.scrollY;")
-    for frac in (0.5, 0.3, 0.7, 0.4, 0.6, 0.2, 0.8):
-        for yfrac in (0.5, 0.35, 0.65):
-            x, y = left + frac * cw, top - y0 + yfrac * ch
-            drv.execute_cdp_cmd("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y})
-            time.sleep(0.15)
-            shown = [t for t in drv.execute_script(_TOOLTIPS) if t.strip()]
-            if shown:
-                return shown
+def _hover_value(drv, canvases: list, tries: int = 6) -> list[str]:
+    """Move the mouse across the largest canvases (up to ``tries``), row by row; the tooltip values
+    shown on the way (a plot's hover answers only over its glyphs: a line, the points of one day)."""
+    for *_, left, top, cw, ch in sorted(canvases, key=lambda c: -c[5] * c[6])[:tries]:
+        drv.execute_script("window.scrollTo(0, arguments[0]);", max(0, top - 200))
+        y0 = drv.execute_script("return window.scrollY;")
+        for yfrac in (0.5, 0.35, 0.65, 0.2, 0.8, 0.1, 0.9):
+            for frac in (0.5, 0.3, 0.7, 0.4, 0.6, 0.2, 0.8, 0.1, 0.9):
+                x, y = left + frac * cw, top - y0 + yfrac * ch
+                drv.execute_cdp_cmd("Input.dispatchMouseEvent", {"type": "mouseMoved", "x": x, "y": y})
+                time.sleep(0.05)
+                shown = [t for t in drv.execute_script(_TOOLTIPS) if t.strip()]
+                if shown:
+                    return shown
     return []
 
 
-def check_page(drv, page: Path, shots: Path | None = None, *, interactive: bool = True, plots: bool = True) -> dict:
+def check_page(drv, page: Path, shots: Path | None = None, *, interactive: bool = True, plots: bool = True,
+               hover: bool = True) -> dict:
     """Open ``page`` and check it as issue 23's browser test asks; what was found.
 
     Every Bokeh root must draw a canvas with ink and a hover over its plots must show a value;
@@ -171,9 +174,10 @@ def check_page(drv, page: Path, shots: Path | None = None, *, interactive: bool 
     per_root = _wait_for_canvases(drv, n_roots) if n_roots else []
     blank = [i for i, cs in enumerate(per_root) if not any(c[0] > 0 and c[1] > 0 and c[2] > 0 for c in cs)]
     assert not blank, f"{page.name}: Bokeh roots {blank} of {n_roots} drew no canvas with ink"
-    shown = _hover_value(drv, [c for cs in per_root for c in cs]) if per_root else []
+    shown = _hover_value(drv, [c for cs in per_root for c in cs]) if per_root and hover else []
     if n_roots:
-        assert any(re.search(r"\d", t) for t in shown), f"{page.name}: hovering a plot showed no value ({shown})"
+        assert not hover or any(re.search(r"\d", t) for t in shown), (
+            f"{page.name}: hovering a plot showed no value ({shown})")
     elif plots:
         svgs = drv.execute_script("return Array.from(document.querySelectorAll('svg')).filter("
                                   "s => s.childElementCount > 0).length;")
@@ -223,11 +227,13 @@ def test_the_network_check_sees_a_request_that_leaves_file(browser, tmp_path):
     assert "http://127.0.0.1:9/x.png" in _requests(browser)
 
 
-# The four pages issue 23 names. The identification page and the fleet dashboard are drawn by their own
-# branches of issue 23; until they are interactive, their plots must at least load (PNG or SVG).
-@pytest.mark.parametrize("key, interactive", [("index", True), ("flight", True), ("identification", False),
-                                              ("fleet", False)])
-def test_demo_report_in_browser(browser, tmp_path, key, interactive):
+# The four pages issue 23 names, all interactive. The identification page's and the fleet dashboard's
+# hovers answer only over a glyph (a Bode line, the points of the demo's one day): a sweep of the mouse
+# misses them, so their hover values are checked at a glyph's own screen position by
+# tests/test_report_model_page_browser.py and tests/test_fleet_dashboard_browser.py.
+@pytest.mark.parametrize("key, hover", [("index", True), ("flight", True), ("identification", False),
+                                        ("fleet", False)])
+def test_demo_report_in_browser(browser, tmp_path, key, hover):
     pages = _demo_pages()
     assert key in pages, f"the demo report has no {key} page ({sorted(pages)})"
-    check_page(browser, pages[key], tmp_path / "screenshots", interactive=interactive)
+    check_page(browser, pages[key], tmp_path / "screenshots", interactive=True, hover=hover)

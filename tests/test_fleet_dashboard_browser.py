@@ -10,7 +10,6 @@ chromedriver or selenium is absent (as ``tests/test_browser.py``).
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import pytest
@@ -19,6 +18,7 @@ from logtool.fleet import metrics as M
 from logtool.report import fleet_charts as C
 from logtool.report.fleet import build_fleet_report
 
+from test_browser import make_driver
 from test_fleet_report import NEVER_LOGGED, _write_dataset
 
 CHARTS = [m.name for m in M.FLEET_METRICS if m.name != NEVER_LOGGED]  # the never-logged metric has no chart
@@ -86,25 +86,8 @@ def dashboard(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def driver(tmp_path_factory):
-    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
-    chromedriver = shutil.which("chromedriver")
-    if not chromium or not chromedriver:
-        pytest.skip("no headless browser: install Debian's chromium and chromium-driver "
-                    f"(found chromium={chromium}, chromedriver={chromedriver})")
-    webdriver = pytest.importorskip("selenium.webdriver", reason="selenium is not installed (pip install -e '.[test]')")
-    from selenium.webdriver.chrome.service import Service
-
-    opts = webdriver.ChromeOptions()
-    opts.binary_location = chromium
-    for flag in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                 "--disable-dev-shm-usage", "--force-device-scale-factor=1", "--window-size=1400,1000",
-                 f"--user-data-dir={tmp_path_factory.mktemp('chromium-profile')}"):
-        opts.add_argument(flag)
-    # the browser's console, and its network events: every request the page makes
-    opts.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
-    drv = webdriver.Chrome(service=Service(executable_path=chromedriver), options=opts)
-    drv.set_page_load_timeout(60)
+    # the report's browser (tests/test_browser.py): headless Chromium at 1400 px with its console and network log
+    drv = make_driver(str(tmp_path_factory.mktemp("chromium-profile")))
     try:
         yield drv
     finally:

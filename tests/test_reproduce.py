@@ -164,8 +164,9 @@ def test_report_has_the_reproduction_section(result, tmp_path):
 
     path = write_json(tmp_path / "reproduce.json", result.to_dict(), *R.SCHEMA)
     index = build_report([path], tmp_path / "report")
-    page = index.read_text()
+    page = (index.parent / "replay.html").read_text()  # the replays' and the reproduction's own page
     assert 'id="reproduce"' in page and "Seed reproduction" in page and "Table 3.1" in page
+    assert 'href="replay.html"' in index.read_text()
     assert (tmp_path / "report" / "figures" / "reproduce_k_a1.png").is_file()
     assert (tmp_path / "report" / "reproduce.csv").is_file()
 

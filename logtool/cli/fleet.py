@@ -175,6 +175,9 @@ def report_cmd(
                              help="Report folder (index.html, drift.json, figures/, flights/, static/)."),
     as_json: bool = typer.Option(False, "--json", help="Print the report's summary as JSON on stdout (keys index, "
                                                        "flights, vehicles, failures, flagged)."),
+    parent_static: bool = typer.Option(False, "--parent-static",
+                                       help="Load BokehJS from ../static/ (a dashboard inside a 'logtool report' "
+                                            "folder, which holds it) instead of copying it into --out."),
 ) -> None:
     """The fleet dashboard (a chart per metric, the drift flags, sortable tables) and each flight's page, as HTML.
 
@@ -189,7 +192,9 @@ def report_cmd(
     Dataset.open(dataset)  # a folder that is not a dataset is one error line before any work
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a folder")
-    summary = build_fleet_report(dataset, out, command=["logtool", "fleet", "report", str(dataset), "--out", str(out)])
+    summary = build_fleet_report(dataset, out, parent_static=parent_static,
+                                 command=["logtool", "fleet", "report", str(dataset), "--out", str(out),
+                                          *(["--parent-static"] if parent_static else [])])
     if as_json:
         doc = {"index": str(out / "index.html"), "flights": summary["flights"],
                "vehicles": list(summary["vehicles"]), "failures": summary["failures"],

@@ -176,7 +176,7 @@ def _flights_table(flights, models, releases) -> str:
             f"{html}</details>")
 
 
-def _dashboard(d: dict, drifts: list, figs: dict) -> tuple[str, str]:
+def _dashboard(d: dict, drifts: list, figs: dict, static_prefix: str = "") -> tuple[str, str]:
     """The charts' section and the page's ``<head>`` additions (BokehJS, the embed script, the sort script)."""
     pts = C.points_frame(d["flights"], d["frames"])
     charts = C.dashboard_charts(pts, drifts)
@@ -191,13 +191,17 @@ def _dashboard(d: dict, drifts: list, figs: dict) -> tuple[str, str]:
                "drift test flags in its own colour on every chart (bold, with its dashed Theil-Sen line, on the "
                "metric it drifts on). Zoom or pan one chart and all follow; hover a point for its value; click it "
                "for the flight's page; click a legend entry to hide its lines.")
-    head = "\n".join([interactive.head(""), C.CHART_CSS, C.SORT_SCRIPT, script])
+    head = "\n".join([interactive.head(static_prefix), C.CHART_CSS, C.SORT_SCRIPT, script])
     return "\n".join([how, '<div class="charts">', *cells, "</div>"]), head
 
 
 def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *,
-                       command: Sequence[str] = ()) -> dict:
-    """Write the fleet report of ``dataset`` into ``out_dir``; returns a summary (flagged vehicles, counts)."""
+                       command: Sequence[str] = (), parent_static: bool = False) -> dict:
+    """Write the fleet report of ``dataset`` into ``out_dir``; returns a summary (flagged vehicles, counts).
+
+    ``parent_static``: the page loads BokehJS from ``../static/`` (a dashboard written inside a
+    ``logtool report`` folder, which holds it: the library once per folder) and ``out_dir`` gets no
+    copy of its own; by default it gets one (the folder works alone, moved or zipped)."""
     check_output_dir(out_dir, kind="fleet-report")  # before the work, not after it (a link, a user's folder)
     d = _read_dataset(dataset)
     flights, failures, frames = d["flights"], d["failures"], d["frames"]
@@ -208,7 +212,7 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
     t0 = min(starts) if starts else None
     vehicles = sorted(set(flights["vehicle"]) | set(failures["vehicle"]))
     figs = _trend_figures(frames, by_vm, t0, C.vehicle_colours(flagged))
-    charts_html, head = _dashboard(d, drifts, figs)
+    charts_html, head = _dashboard(d, drifts, figs, "../" if parent_static else "")
     fail_html = table(["vehicle", "log", "reason"], [(r["vehicle"], r["log_path"], r["reason"])
                                                      for r in _records(failures)],
                       table_id="failures", text_columns=(0, 1, 2), wrap_columns=(2,)) if len(failures) else \
@@ -234,7 +238,7 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
         for r in _records(d[name]):
             by_log.setdefault(r["log_hash"], {}).setdefault(name, []).append(r)
     try:
-        _write(out_dir, html, figs, drifts, by_log)
+        _write(out_dir, html, figs, drifts, by_log, static=not parent_static)
     except OSError as exc:
         if isinstance(exc, OutputError):
             raise
@@ -243,7 +247,7 @@ def build_fleet_report(dataset: str | os.PathLike, out_dir: str | os.PathLike, *
             "drift": [x.to_dict() for x in drifts], "out": str(out_dir)}
 
 
-def _write(out_dir, html, figs: dict, drifts, by_log: dict) -> None:
+def _write(out_dir, html, figs: dict, drifts, by_log: dict, static: bool = True) -> None:
     """Everything into ``out_dir``, replaced as a whole only once all is written."""
     with atomic_dir(out_dir, kind="fleet-report") as tmp:
         umask = os.umask(0)
@@ -251,7 +255,8 @@ def _write(out_dir, html, figs: dict, drifts, by_log: dict) -> None:
         os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes it private; a report is for reading
         (tmp / "figures").mkdir()
         (tmp / "flights").mkdir()
-        interactive.write_static(tmp)
+        if static:
+            interactive.write_static(tmp)
         for name, png in figs.values():
             (tmp / "figures" / name).write_bytes(png)
         (tmp / "index.html").write_text(html, encoding="utf-8")

@@ -74,8 +74,8 @@ def png_file(figs, fig, stem: str, *, alt: str, caption: str, prefix: str = FIGU
     png = F.to_png(fig, dpi=figs.dpi)
     figs.files[name] = png
     w, h = int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
-    return (f'<figure><img src="{H.esc(prefix + name)}" alt="{H.esc(alt)}" width="{w}" height="{h}" '
-            f'loading="lazy"><figcaption style="max-width:{w}px">{H.esc(caption)} '
+    return (f'<figure><img src="{H.esc(prefix + name)}" alt="{H.esc(alt)}" width="{w}" height="{h}">'
+            f'<figcaption style="max-width:{w}px">{H.esc(caption)} '
             f'<a href="{H.esc(prefix + name)}">{H.esc(name)}</a></figcaption></figure>')
 
 
