@@ -651,7 +651,7 @@ def _dumps(doc: dict) -> str:
         if isinstance(o, dict):
             return {k: stub(v) for k, v in o.items()}
         if isinstance(o, list):
-            if len(o) > _LONG_LIST and all(v is None or type(v) in (float, int) for v in o):
+            if len(o) > _LONG_LIST and set(map(type, o)) <= _NUMBER_TYPES:
                 long.append(o)
                 return f"\x00{token}:{len(long) - 1}\x00"
             return [stub(v) for v in o]
@@ -662,6 +662,9 @@ def _dumps(doc: dict) -> str:
         return text
     stubs = re.compile('"\\\\u0000' + token + ':(\\d+)\\\\u0000"')
     return stubs.sub(lambda m: json.dumps(long[int(m.group(1))], allow_nan=False), text)
+
+
+_NUMBER_TYPES = {float, int, type(None)}
 
 
 def write_json(path: str | os.PathLike, payload: dict, schema: str, version: int) -> Path:

@@ -586,6 +586,7 @@ def quiet_stretches(t: np.ndarray, u: np.ndarray, band_m: float = QUIET_BAND_M, 
     """Stretches ``[(t0, t1)]`` where ``u`` stays within ``+-band_m/2`` of its running start for ``>= min_s``."""
     out = []
     n = t.size
+    t, u = t.tolist(), u.tolist()  # Python floats: the scan below is 5x faster than on numpy scalars
     i = 0
     while i < n:
         j = i
@@ -598,7 +599,7 @@ def quiet_stretches(t: np.ndarray, u: np.ndarray, band_m: float = QUIET_BAND_M, 
             lo, hi = nlo, nhi
             j += 1
         if t[j] - t[i] >= min_s:
-            out.append((float(t[i]), float(t[j])))
+            out.append((t[i], t[j]))
         i = j + 1
     return out
 

@@ -86,6 +86,7 @@ import numpy as np
 from ..errors import ChannelError
 from . import oe as _oe
 from .residual_tests import independence, whiteness
+from .cpu import one_blas_thread
 
 POSITION, VELOCITY, THRUST = "position", "velocity", "thrust"
 #: each loop: its name and the (input, output) field pairs tried, first present wins
@@ -524,32 +525,10 @@ def identify_loop(d: LoopData, val: LoopData | None = None, cuts=()) -> LoopResu
     a step of the disturbance no command explains); the runs between them are estimated as separate
     segments, each simulated from its own first samples.
 
-    On one BLAS thread (``threadpoolctl``): the products here are small (N x 20 at most), and
-    OpenBLAS's threads on a loaded machine cost more than they give (a dot product of 30k samples
-    60 times slower on a busy 2-core machine).
+    On one BLAS thread (:func:`logtool.sysid.cpu.one_blas_thread`).
     """
-    ctl = _blas_controller()
-    if ctl is None:
+    with one_blas_thread():
         return _identify_loop(d, val, cuts)
-    with ctl.limit(limits=1, user_api="blas"):
-        return _identify_loop(d, val, cuts)
-
-
-_CONTROLLER = []
-
-
-def _blas_controller():
-    """The process's ``threadpoolctl.ThreadpoolController``, made once (finding the libraries takes 50 ms);
-    None where threadpoolctl is not installed (an environment made before it was a dependency: the same
-    numbers, on BLAS's own threads)."""
-    if not _CONTROLLER:
-        try:
-            from threadpoolctl import ThreadpoolController
-        except ImportError:
-            _CONTROLLER.append(None)
-        else:
-            _CONTROLLER.append(ThreadpoolController())
-    return _CONTROLLER[0]
 
 
 def _identify_loop(d: LoopData, val: LoopData | None, cuts) -> LoopResult:

@@ -31,6 +31,7 @@ from .arx import min_samples, refine_output_error
 from .foptd import crossing_times, dmc_tuning, fit_foptd, foptd_from_arx, settle_samples
 from .model import IdentifiedModel, decimated, model_section
 from .release import release_sections, rls_section
+from .cpu import beside, one_blas_thread
 from .validation import (feedback_test, identity_fit, residual_analysis, score, simulate_segments, static_baseline,
                          static_fit, steady_state_error)
 
@@ -386,7 +387,7 @@ def identify(
     options: dict | None = None,
     foptd_max_nfev: int | None = None,
     release_models: bool = True,
-    loops: dict | None = None,
+    loops: dict | Callable[[], dict] | None = None,
 ) -> IdentifiedModel:
     """Identify, validate and summarise ``data``; see the module docstring.
 
@@ -397,7 +398,8 @@ def identify(
     rls_data : IdData, optional
         Contiguous data for RLS (the untrimmed holding interval); default ``data``.
     loops : dict, optional
-        ``loops`` and ``preferred_loop`` (:func:`loops_part`), written into the file as they are.
+        ``loops`` and ``preferred_loop`` (:func:`loops_part`), written into the file as they are;
+        or a function giving them, called last (:func:`logtool.sysid.cpu.beside`'s ``join``).
     releases : list of LoadEvent
         Load releases (of the log of ``rls_data``); with one inside the data,
         before/after models are made (``release_models``: only when ``data``
@@ -452,7 +454,7 @@ def identify(
         "whole_interval": whole_doc,
         "releases": rel_part.pop("releases"),
         **rel_part,
-        **(loops or {}),
+        **((loops() if callable(loops) else loops) or {}),
     }
     return IdentifiedModel.from_dict(doc)
 
@@ -569,10 +571,12 @@ def identify_from_logs(logs, validate=None, **options) -> IdentifiedModel:
     attribute (``{"loops": [...], "preferred_loop": ...}``, None when the log
     itself cannot be read), and a machine-readable ``remedy``
     (:func:`error_remedy`), so that the caller can report the velocity and thrust
-    loops and why the position loop has no model.
+    loops and why the position loop has no model.  On one BLAS thread
+    (:func:`logtool.sysid.cpu.one_blas_thread`).
     """
     try:
-        return identify_altitude(logs, validate, **options)
+        with one_blas_thread():
+            return identify_altitude(logs, validate, **options)
     except ConfigError:
         raise
     except LogtoolError as exc:
@@ -672,10 +676,12 @@ def identify_altitude(
             "load_channel": load_channel, "boot": boot}
     opts.update(options or {})
     given = None if not explicit else (-math.inf if t_from is None else t_from, math.inf if t_to is None else t_to)
-    loops = loops_part(loaded[0], data.ts_s, None if validate is None else vlog, given)
-    return identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
-                    lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=opts,
-                    foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1, loops=loops)
+    # the loops are independent of the model below: on a second core they run beside it (a forked
+    # child, logtool.sysid.cpu.beside), else after it; their warnings come after its own either way
+    with beside(lambda: loops_part(loaded[0], data.ts_s, None if validate is None else vlog, given)) as loops:
+        return identify(data, vdata, na=na, nb=nb, nk=nk, offset=offset, refine=refine, foptd_method=foptd,
+                        lam=lam, rls_data=rls_data, releases=releases, whole=whole, options=opts,
+                        foptd_max_nfev=foptd_max_nfev, release_models=len(loaded) == 1, loops=loops)
 
 
 def vehicle_differences_of(a, b) -> list:
