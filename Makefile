@@ -76,7 +76,7 @@ test: $(VENV)/.stamp-test
 	$(call PYTEST,-n 2 --dist loadfile -m "not long")
 
 test-long: $(VENV)/.stamp-test
-	$(call PYTEST,-m long)
+	$(call PYTEST,-n 2 --dist loadfile -m long)
 
 bench: $(VENV)/.stamp-install
 	$(PY) benchmarks/ingest.py

@@ -94,6 +94,23 @@ def finite_floats(values) -> bool:
     return bool(np.isfinite(np.array(values, dtype=float)).all())
 
 
+def finite_floats_or_none(values, bound: float | None = None) -> bool:
+    """Whether every item of ``values`` is None or a finite ``float`` (within ``+-bound`` when given),
+    at C speed as :func:`finite_floats` (a None is the one non-finite value allowed)."""
+    if not values:
+        return True
+    if not set(map(type, values)) <= _FLOAT_OR_NONE:
+        return False
+    arr = np.array(values, dtype=float)  # None becomes NaN
+    finite = np.isfinite(arr)
+    if int(np.count_nonzero(~finite)) != values.count(None):
+        return False
+    return bound is None or not finite.any() or float(np.abs(arr[finite]).max()) <= bound
+
+
+_FLOAT_OR_NONE = {float, type(None)}
+
+
 def to_jsonable(obj: Any) -> Any:
     """Convert numpy scalars/arrays, paths and non-finite floats for ``json``.
 

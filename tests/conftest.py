@@ -29,6 +29,16 @@ def sample_log_paths() -> list[Path]:
     return sorted(SAMPLE_LOGS.glob("*.bin"))
 
 
+#: the shared log that stands for all of them in a real-log sweep's fast form (make test): it has two
+#: flights, a mission and a hold; the others run in make test-long (.ci/run runs both)
+FAST_REAL_LOG = "copter-3.6.4-auto-mission.bin"
+
+
+def one_fast(names, fast: str = FAST_REAL_LOG) -> list:
+    """``names`` as parameters, every one but ``fast`` marked ``long`` (a sweep whose fast form is one case)."""
+    return [pytest.param(n, id=n, marks=() if n == fast else pytest.mark.long) for n in names]
+
+
 @pytest.fixture
 def shared_logs() -> Path:
     if not SHARED_LOGS.is_dir():

@@ -58,6 +58,7 @@ def test_arx331_coefficients_reach_the_report_table(arx331):
     assert float(t["Sample time (s)"].iloc[0]) == pytest.approx(doc["ts_s"])
 
 
+@pytest.mark.long  # the same report built with one and two jobs (about 50 s)
 def test_report_jobs_gives_the_same_bytes(arx331):
     """--jobs 2 draws the figures in two processes; every file of the report is the same as with --jobs 1."""
     from logtool.report import build_report

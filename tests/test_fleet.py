@@ -155,6 +155,7 @@ def _plain_flights(ds: Path) -> int:
 
 @pytest.mark.parametrize("point, committed, visible", [("before the commit point", 9, 9),
                                                         ("after the commit point", 12, 9)])
+@pytest.mark.long  # kills an ingest on a Dask cluster twice (about a minute); test_fleet_safety's lock and failure tests are its fast form
 def test_a_run_killed_at_a_commit_resumes_to_the_same_dataset(point, committed, visible, fleet_dir, serial_dataset,
                                                               tmp_path):
     ds = tmp_path / "resumed"
@@ -188,6 +189,7 @@ def dask_cluster():
         yield cluster
 
 
+@pytest.mark.long  # a Dask cluster with a worker killed (about 30 s)
 def test_a_worker_killed_mid_task_does_not_lose_the_log(fleet_dir, dask_cluster, tmp_path):
     logs = tmp_path / "logs"
     logs.mkdir()
@@ -206,6 +208,7 @@ def test_a_worker_killed_mid_task_does_not_lose_the_log(fleet_dir, dask_cluster,
     assert flights["log_name"].tolist() == sorted(p.name for p in picked)
 
 
+@pytest.mark.long  # an ingest on a Dask cluster (about 20 s)
 def test_workers_that_cannot_see_the_dataset_send_their_fragments(fleet_dir, serial_dataset, tmp_path, monkeypatch):
     import logtool.fleet.ingest as ingest_module
 
@@ -409,6 +412,7 @@ def test_drift_test_flags_a_real_large_trend_only():
     assert not few.flagged and few.slope_per_day is None and "not tested" in few.reason
 
 
+@pytest.mark.long  # a whole simulated fleet ingested and reported (about 30 s); test_fleet_report.py is its fast form
 def test_fleet_report_flags_exactly_the_two_degrading_vehicles(serial_dataset, tmp_path):
     out = tmp_path / "report"
     r = runner.invoke(app, ["fleet", "report", str(serial_dataset), "--out", str(out)])
@@ -455,6 +459,7 @@ def test_docs_tables_are_those_built_from_the_tables():
         assert all(f"| `{n}` |" in docs.render() for n, _, _, _ in columns(table)), table
 
 
+@pytest.mark.long  # a Dask cluster started for it
 def test_ingest_on_an_existing_cluster_by_its_address(fleet_dir, dask_cluster, tmp_path):
     logs = sorted(fleet_dir.glob("sn1001/*.bin"))[:2]
     result = ingest(logs, tmp_path / "ds", scheduler=dask_cluster.scheduler_address)
@@ -628,6 +633,7 @@ def _max_altitude(d):
     return float(c["Alt"].to_numpy(float)[m].max()) if m.any() else None
 
 
+@pytest.mark.long  # a fleet ingested and reported with one more metric (about 30 s)
 def test_a_new_fleet_metric_is_one_row(fleet_dir, tmp_path, monkeypatch):
     import pyarrow.parquet as pq
 

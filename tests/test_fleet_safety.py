@@ -197,6 +197,7 @@ def review_killing_worker(path, vehicle=None):
     os._exit(17)
 
 
+@pytest.mark.long  # a Dask cluster whose task fails (about 25 s)
 def test_a_failed_task_is_a_failures_row_and_one_stderr_line(fleet_logs, tmp_path, capfd):
     import dask
 
@@ -227,6 +228,7 @@ def _a_flights_file(ds: Path) -> Path:
     return Dataset(ds).data_files("flights")[0]
 
 
+@pytest.mark.long  # ingests, damages and re-ingests a dataset on a Dask cluster (about 30 s)
 def test_a_truncated_parquet_file_then_fleet_check(reference, tmp_path):
     want = _rows(reference)
     ds = _copy(reference, tmp_path)

@@ -209,6 +209,7 @@ def test_evaluate_refuses_a_rejected_model_unless_forced(normal_model, tmp_path)
     assert recs and all(x["model_verdict"] == "rejected" for x in recs)
 
 
+@pytest.mark.long  # identify, evaluate and report end to end (about 35 s)
 def test_evaluate_labels_a_caution_model_in_records_and_report(normal_model, logs, tmp_path):
     warn = _with_verdict(normal_model, tmp_path, "caution", "DC gain 1.400 outside 0.8-1.25")
     # the flight too: a report needs one

@@ -24,7 +24,7 @@ import pytest
 from pymavlink import DFReader
 
 from logtool.io import read_log
-from tests.conftest import SHARED_LOGS, real_log, sample_log_paths
+from tests.conftest import SHARED_LOGS, one_fast, real_log, sample_log_paths
 
 
 PYMAVLINK = importlib.metadata.version("pymavlink")
@@ -112,7 +112,7 @@ def _check(path):
     return checked
 
 
-@pytest.mark.parametrize("name", SHARED)
+@pytest.mark.parametrize("name", one_fast(SHARED))  # pymavlink's loop, 5-14 s a log: all in test-long
 def test_values_equal_pymavlink_real(name):
     assert _check(real_log(name)) > 0
 

@@ -367,6 +367,7 @@ def test_flight_without_its_log_keeps_its_rows(tmp_path):
     assert (tmp_path / "rep" / "figures" / "boxplot_max_error_m.png").exists()
 
 
+@pytest.mark.long  # every sample flight's figures drawn (about a minute); test_flight_figure_from_a_real_log is its fast form
 def test_flight_figures_when_the_log_is_there(tmp_path):
     """Full figures for the first flight of each controller x load, every flight in the grid."""
     from types import SimpleNamespace
@@ -408,6 +409,7 @@ def test_flight_figures_when_the_log_is_there(tmp_path):
     assert "release_windows.png" in names
 
 
+@pytest.mark.long  # a whole report built with its logs counted (about 30 s)
 def test_each_log_is_decoded_once(tmp_path):
     """Flights of several results files that share a log: the log is read once."""
     from collections import Counter

@@ -71,6 +71,7 @@ def pipeline(tmp_path_factory):
     return {"logs": logs, "model": model, "results": results, "report": tmp / "report"}
 
 
+@pytest.mark.long  # the module's pipeline (identify, evaluate, report of the sample flights: about a minute)
 def test_pipeline_tables_equal_the_files(pipeline):
     text = report_text(pipeline["report"])
     doc = json.loads(pipeline["results"].read_text())
@@ -106,6 +107,7 @@ def test_pipeline_tables_equal_the_files(pipeline):
         assert f["sha256"] in text
 
 
+@pytest.mark.long  # the module's pipeline
 def test_pipeline_box_plot_has_a_box_per_controller_and_load(pipeline):
     doc = json.loads(pipeline["results"].read_text())
     frecs = D.flight_records(doc["records"])
@@ -117,6 +119,7 @@ def test_pipeline_box_plot_has_a_box_per_controller_and_load(pipeline):
     assert boxes == expected
 
 
+@pytest.mark.long  # the module's pipeline
 def test_pipeline_figures_per_flight(pipeline):
     figs = {p.name for p in (pipeline["report"] / "figures").glob("*.png")}
     for log in pipeline["logs"]:
@@ -126,6 +129,7 @@ def test_pipeline_figures_per_flight(pipeline):
         assert f"model0_model_{suffix}.png" in figs
 
 
+@pytest.mark.long  # the module's pipeline
 def test_pipeline_flight_log_moved(pipeline, tmp_path):
     """A results file whose logs moved: rows and box plots stay, notes replace the time series."""
     doc = json.loads(pipeline["results"].read_text())
@@ -140,6 +144,7 @@ def test_pipeline_flight_log_moved(pipeline, tmp_path):
     assert (tmp_path / "rep" / "figures" / "boxplot_steady_state_error_m.png").exists()
 
 
+@pytest.mark.long  # the module's pipeline
 def test_pipeline_footer_checks_the_recorded_hashes(pipeline, tmp_path):
     text = (pipeline["report"] / "index.html").read_text()
     doc = json.loads(pipeline["results"].read_text())
@@ -192,6 +197,7 @@ def test_demo_report_is_small_and_complete():
     assert len(set(re.findall(r'<img src="([^"]+)"', own))) == len(figures)
 
 
+@pytest.mark.long  # a real log end to end (about 30 s); test_shared_corpus's fast form runs one
 @pytest.mark.filterwarnings("ignore::logtool.errors.LogDamageWarning")
 def test_real_log_without_release_end_to_end(tmp_path):
     """A real ALT_HOLD log (no load on board): the report lists it, draws it, explains the gaps."""
@@ -226,6 +232,7 @@ def _visible_text(page: str) -> str:
     return html.unescape(re.sub(r"<[^>]+>", " ", page))
 
 
+@pytest.mark.long  # a real log end to end (about 30 s)
 @pytest.mark.filterwarnings("ignore::logtool.errors.LogDamageWarning")
 def test_real_log_report_has_no_na_where_the_log_has_the_data(tmp_path):
     """identify + evaluate + report on a real ALT_HOLD log as a new user runs them (no sidecar, no --controller,

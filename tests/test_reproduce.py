@@ -131,8 +131,19 @@ def test_figure_4_2_traces(result):
 
 @pytest.fixture()
 def one_seed(monkeypatch):
-    """The CLI runs with one seed (the rows' logic is tested on three above)."""
+    """The CLI runs with one seed (the rows' logic is tested on three above), and its second run in a
+    test reuses the first's reproduction (each takes half a minute; the CLI's printing is under test)."""
     monkeypatch.setattr(R, "SEEDS", (0,))
+    made = []
+    real = R.run_reproduction
+
+    def once(**kw):
+        if not made:
+            made.append((kw, real(**kw)))
+        assert made[0][0] == kw, (made[0][0], kw)
+        return made[0][1]
+
+    monkeypatch.setattr(R, "run_reproduction", once)
 
 
 def test_cli_json_and_table(tmp_path, one_seed):

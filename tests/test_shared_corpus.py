@@ -17,7 +17,7 @@ import pytest
 from typer.testing import CliRunner
 
 from logtool.cli import app
-from tests.conftest import SHARED_LOGS, real_log
+from tests.conftest import SHARED_LOGS, one_fast, real_log
 
 GOLDEN = Path(__file__).parent / "golden" / "copter-3.3-althold.golden.json"
 LOGS = sorted(p.name for p in SHARED_LOGS.glob("*.bin")) if SHARED_LOGS.is_dir() else []
@@ -41,7 +41,7 @@ def _result_or_refusal(r, what: str) -> bool:
 
 
 @pytest.mark.skipif(not LOGS, reason=f"{SHARED_LOGS} is absent (real logs are not part of a user's clone)")
-@pytest.mark.parametrize("name", LOGS)
+@pytest.mark.parametrize("name", one_fast(LOGS))  # 10-25 s a log: one in make test, all in test-long
 def test_every_command_on_every_real_log(name, tmp_path):
     log = SHARED_LOGS / name
     assert _result_or_refusal(_run("inspect", log), "inspect")

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Callable, ClassVar
 
-from .._jsonio import finite_floats
+from .._jsonio import finite_floats, finite_floats_or_none
 from ..errors import SchemaError
 from ..numbers import is_finite_number, is_integer
 
@@ -69,15 +69,16 @@ def _scalar(expected: str, ok: Callable[[Any], bool], bad: tuple) -> Kind:
 NUMBER = dataclasses.replace(_scalar("a finite number", is_finite_number, ("x", True, math.nan, math.inf)),
                              all_ok=finite_floats)
 #: a finite number, or null when it could not be computed (NaN and infinities are written as null)
-NUMBER_OR_NULL = _scalar("a finite number or null", lambda v: v is None or is_finite_number(v),
-                         ("x", True, math.nan, math.inf))
+NUMBER_OR_NULL = dataclasses.replace(_scalar("a finite number or null", lambda v: v is None or is_finite_number(v),
+                                             ("x", True, math.nan, math.inf)), all_ok=finite_floats_or_none)
 INTEGER = _scalar("an integer", is_integer, (1.5, "1", True))
 #: the largest magnitude of a measure (a metric of a replay, a time, a load): beyond it a value is no measure
 MAX_MEASURE = 1e15
 #: a finite number within +-MAX_MEASURE, or null (a report's axes and bins are made of these)
-MEASURE_OR_NULL = _scalar(f"a finite number within +-{MAX_MEASURE:g} or null",
-                          lambda v: v is None or (is_finite_number(v) and abs(v) <= MAX_MEASURE),
-                          ("x", True, math.nan, math.inf, -1e308))
+MEASURE_OR_NULL = dataclasses.replace(
+    _scalar(f"a finite number within +-{MAX_MEASURE:g} or null",
+            lambda v: v is None or (is_finite_number(v) and abs(v) <= MAX_MEASURE), ("x", True, math.nan, math.inf, -1e308)),
+    all_ok=lambda v: finite_floats_or_none(v, MAX_MEASURE))
 BOOL = _scalar("true or false", lambda v: type(v) is bool, (1, "true"))
 TEXT = _scalar("a string", lambda v: isinstance(v, str), (1, ["x"]))
 
