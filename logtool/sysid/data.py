@@ -591,12 +591,16 @@ def quiet_stretches(t: np.ndarray, u: np.ndarray, band_m: float = QUIET_BAND_M, 
     while i < n:
         j = i
         lo = hi = u[i]
-        while j + 1 < n:
+        while j + 1 < n:  # the range grows only at a new low or a new high (a NaN is neither)
             v = u[j + 1]
-            nlo, nhi = min(lo, v), max(hi, v)
-            if nhi - nlo > band_m:
-                break
-            lo, hi = nlo, nhi
+            if v < lo:
+                if hi - v > band_m:
+                    break
+                lo = v
+            elif v > hi:
+                if v - lo > band_m:
+                    break
+                hi = v
             j += 1
         if t[j] - t[i] >= min_s:
             out.append((t[i], t[j]))

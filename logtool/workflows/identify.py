@@ -89,7 +89,8 @@ def identify_logs(logs, validate=None, **options) -> IdentifiedModel:
             raise
     if model.file.loops:
         # the loops' reasons and remedies name identify's flags: a remedy's args are a command line's
-        loops = tuple(_flag_loop(lp.to_dict(), i) for i, lp in enumerate(model.file.loops))
+        loops = tuple(dataclasses.replace(lp, verdict_reasons=tuple(flagged(t) for t in lp.verdict_reasons),
+                                          remedy=_flag_remedy(lp.remedy)) for lp in model.file.loops)
         model = IdentifiedModel(dataclasses.replace(model.file, loops=loops))
     return model
 
