@@ -181,3 +181,36 @@ def test_pwm_arithmetic_on_a_real_log_equals_pymavlink():
     assert (log["RCOU"]["C1"] - 1500).tolist() == [v - 1500 for v in c1]
     assert log["RCIN"]["C9"].diff().iloc[1:].tolist() == [b - a for a, b in zip(c9, c9[1:])]
     log.close()
+
+
+def test_a_signalling_nan_is_read_as_a_quiet_nan_and_the_rest_unchanged(tmp_path):
+    """A float32 field holding a signalling NaN (0x7f800001) reads as NaN that casts to float64 without a
+    warning, as pymavlink's conversion to a Python float quiets it; -0.0, the infinities and ordinary
+    values beside it are read bit for bit."""
+    w = DataFlashWriter()
+    w.define(200, "TSTF", "Qf", "TimeUS,V", "s-", "F-")
+    values = [1.5, -0.0, math.inf, -math.inf, 3.25e-39, 12.75]
+    for k, v in enumerate(values):
+        w.write("TSTF", 1000 * (k + 1), v)
+    raw = bytearray(w.getvalue())
+    at = raw.index(struct.pack("<f", 1.5))
+    raw[at:at + 4] = struct.pack("<I", 0x7F800001)
+    path = tmp_path / "snan.bin"
+    path.write_bytes(bytes(raw))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a signalling NaN left in the column warns in the cast
+        col = read_log(path)["TSTF"]["V"].to_numpy()
+        as64 = col.astype(np.float64)
+    assert col.dtype == np.float32 and math.isnan(as64[0])
+    expected = np.array(values[1:], dtype=np.float32)
+    assert col[1:].tobytes() == expected.tobytes(), (col[1:], expected)
+    ref = [m.to_dict()["V"] for m in _pymavlink_messages(path, "TSTF")]
+    assert math.isnan(ref[0]) and [struct.pack("<d", x) for x in ref[1:]] == [struct.pack("<d", float(x)) for x in as64[1:]]
+
+
+def _pymavlink_messages(path, name):
+    reader = DFReader.DFReader_binary(str(path))
+    out = []
+    while (m := reader.recv_match(type=[name])) is not None:
+        out.append(m)
+    return out

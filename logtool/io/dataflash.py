@@ -261,14 +261,16 @@ class DataflashFile:
             dst[:] = v
         elif c == "Q":
             dst[:] = raw.view(np.int64)  # the bits, read back as uint64 when one is 2**63 or more
+        elif c == "f":
+            # a signalling NaN kept as float32 would warn in every later cast to float64: the product
+            # by one quiets it (as pymavlink's conversion to a Python float does) in the copy itself,
+            # and leaves every other value, -0.0 and the infinities included, as it is
+            np.multiply(raw, _ONE_F32, out=dst)
         else:
             dst[:] = raw
-            if c == "f":
-                # a signalling NaN kept as float32 would warn in every later cast to float64:
-                # quiet it here, as pymavlink's conversion to a Python float does
-                nan = np.isnan(dst)
-                if nan.any():
-                    dst[nan] = np.nan
+
+
+_ONE_F32 = np.float32(1.0)
 
 
 class _Gather:
