@@ -126,3 +126,31 @@ def test_bare_command_prints_the_help():
 def test_out_has_the_short_form(name):
     r = _run(name, "--help")
     assert r.exit_code == 0 and "-o, --out" in r.stdout, r.stdout
+
+
+# The program (python -m logtool, the console script) leaves without the interpreter's teardown
+# (logtool.cli._leave): the exit status, the output and the exit functions must be those of a normal exit.
+_PROGRAM = r"""
+import atexit, os, sys, threading
+sys.argv = ["logtool", *sys.argv[1:]]
+atexit.register(lambda: open(os.environ["MARK"], "w").write("exit functions ran"))
+if os.environ.get("THREAD"):
+    threading.Thread(target=lambda: threading.Event().wait(0.5)).start()
+from logtool.cli import run
+run()
+"""
+
+
+@pytest.mark.parametrize("args, code", [(["--version"], 0), (["inspect", str(SAMPLE_LOGS / "pid_300g_s1.bin")], 0),
+                                        (["inspect", "no-such.bin"], 1), (["inspect", "--no-such-flag"], EXIT_USAGE)])
+@pytest.mark.parametrize("thread", ["", "1"])
+def test_the_program_exits_with_its_code_its_output_and_its_exit_functions(args, code, thread, tmp_path):
+    mark = tmp_path / "mark"
+    env = {**__import__("os").environ, "MARK": str(mark), "THREAD": thread}
+    r = subprocess.run([sys.executable, "-c", _PROGRAM, *args], capture_output=True, text=True, env=env, timeout=120)
+    normal = subprocess.run([sys.executable, "-c", _PROGRAM, *args], capture_output=True, text=True,
+                            env={**env, "LOGTOOL_FULL_EXIT": "1", "MARK": str(tmp_path / "mark2")}, timeout=120)
+    assert r.returncode == code == normal.returncode, (r.returncode, normal.returncode, r.stderr)
+    assert r.stdout == normal.stdout and r.stdout.strip() if code == 0 else True, r.stdout
+    assert r.stderr == normal.stderr, (r.stderr, normal.stderr)
+    assert mark.read_text() == "exit functions ran"

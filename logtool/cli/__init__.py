@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import atexit
 import os
 import signal
+import sys
 import threading
 
 from .. import _interrupted_while_starting
@@ -32,8 +34,44 @@ if _start_handler is not None:
 
 
 def main() -> None:
-    """Console-script entry point; Ctrl-C exits quietly with status 130."""
+    """The command line, for a caller that goes on afterwards; Ctrl-C exits quietly with status 130."""
     try:
         app(prog_name="logtool")
     except KeyboardInterrupt:  # between the commands' own handling (app.py) and here
         raise SystemExit(130) from None
+
+
+def run() -> None:
+    """The ``logtool`` program (console script, ``python -m logtool``): :func:`main`, then out of the
+    process without the interpreter's teardown (:func:`_leave`)."""
+    try:
+        main()
+    except SystemExit as exc:
+        _leave(exc.code)
+        raise
+
+
+def _leave(code) -> None:
+    """End the process now with ``code`` once the exit functions have run and the output is flushed.
+
+    The interpreter's teardown (freeing every module and object) takes 0.3-0.6 s after
+    ``identify`` of a one-hour flight, scipy's and pandas' modules most of it, and does
+    nothing a user can see.  The exit functions (``atexit``: temporary folders, logging,
+    multiprocessing) run as at a normal exit.  Returns (a normal exit follows) when another
+    thread is running (a normal exit waits for it), when the code is not a number (Python
+    prints it), when flushing fails (a closed pipe: Python reports it), or with
+    ``LOGTOOL_FULL_EXIT`` set.
+    """
+    if code is None:
+        code = 0
+    if (not isinstance(code, int) or isinstance(code, bool) or threading.active_count() > 1
+            or os.environ.get("LOGTOOL_FULL_EXIT") or not hasattr(atexit, "_run_exitfuncs")):
+        return
+    try:
+        atexit._run_exitfuncs()
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except Exception:  # noqa: BLE001 -- the normal exit reports what went wrong
+        return
+    os._exit(code & 0xFF)  # as a normal exit: the status modulo 256

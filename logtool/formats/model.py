@@ -827,9 +827,9 @@ def read_model_file(path: str | Path) -> ModelFile:
     return read_document(path, SCHEMA, (*MIGRATES_FROM, VERSION), model_file_from_document)
 
 
-def write_model_file(model: ModelFile, path: str | Path) -> Path:
-    """Write ``model`` as a version-3 file, atomically."""
-    return write_json(path, model.to_dict(), SCHEMA, VERSION)
+def write_model_file(model: ModelFile, path: str | Path, doc: dict | None = None) -> Path:
+    """Write ``model`` as a version-3 file, atomically; ``doc``: its ``to_dict()`` when the caller has it."""
+    return write_json(path, model.to_dict() if doc is None else doc, SCHEMA, VERSION)
 
 
 __all__ = ["SCHEMA", "VERSION", "MIGRATES_FROM", "MAX_ORDER", "MAX_DELAY_SAMPLES", "TS_RANGE_S", "MAX_HORIZON",

@@ -49,8 +49,9 @@ def load_model(path) -> IdentifiedModel:
 
 
 def write_model(model: IdentifiedModel, path) -> Path:
-    """Write ``model``'s file atomically (:func:`logtool.formats.model.write_model_file`)."""
-    return write_model_file(model.file, path)
+    """Write ``model``'s file atomically (:func:`logtool.formats.model.write_model_file`), from the
+    dictionary the CLI's summary reads too (``model.doc``: made once)."""
+    return write_model_file(model.file, path, model.doc)
 
 
 def read(log):
