@@ -36,6 +36,7 @@ def _table(html: str, table_id: str) -> pd.DataFrame:
     return pd.read_html(StringIO(m.group(0)))[0]
 
 
+@pytest.mark.long  # identify, evaluate and report end to end (about 25 s)
 def test_arx331_coefficients_reach_the_report_table(arx331):
     doc = json.loads(arx331["model"].read_text())
     assert doc["preferred"] in ("arx", "refined")

@@ -87,6 +87,7 @@ def test_jobs_give_the_same_records(files, tmp_path):
     assert strip(docs[0]) == strip(docs[1])
 
 
+@pytest.mark.long  # the evaluation run twice (about 15 s)
 def test_no_timing_gives_the_same_results_file_twice(files, tmp_path):
     # `make demo` leaves git status clean: without the step times (Table 4.4), the same
     # inputs give the same results file, byte for byte, and the report says why Table 4.4 is empty

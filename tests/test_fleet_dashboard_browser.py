@@ -21,6 +21,10 @@ from logtool.report.fleet import build_fleet_report
 from test_browser import make_driver
 from test_fleet_report import NEVER_LOGGED, _write_dataset
 
+# a fleet dataset written and its dashboard opened in Chromium (about a minute for the module):
+# make test-long; make test checks the dashboard's pages without a browser (test_fleet_report.py)
+pytestmark = pytest.mark.long
+
 CHARTS = [m.name for m in M.FLEET_METRICS if m.name != NEVER_LOGGED]  # the never-logged metric has no chart
 
 #: The canvases of one chart (Bokeh draws inside shadow roots), each as its count of pixels that are

@@ -267,6 +267,7 @@ def test_the_report_reaches_nothing_outside_its_folder(report):
     assert all((report / n).is_file() for n in interactive.static_files())
 
 
+@pytest.mark.long  # a fleet report built twice (about 25 s)
 def test_the_report_is_the_same_bytes_twice(dataset, report, tmp_path):
     again = tmp_path / "again"
     build_fleet_report(dataset, again, command=["logtool", "fleet", "report", str(dataset), "--out",

@@ -99,6 +99,7 @@ def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 60.0) -> None
         time.sleep(0.05)
 
 
+@pytest.mark.long  # two ingests at once (about 20 s); the lock's own tests are its fast form
 def test_two_concurrent_ingests_the_second_refuses_naming_the_first(fleet_logs, tmp_path):
     ds, started, go = tmp_path / "ds", tmp_path / "started", tmp_path / "go"
     logs = [str(p) for p in fleet_logs[:2]]

@@ -1,7 +1,7 @@
 """The fixed-seed fuzz runs (benchmarks/fuzz.py): no case may crash, hang or exhaust memory.
 
 Structure-aware mutants of the sample logs, one core.  ``make test`` runs the
-first 500 cases of seed 1 (about 20 s on a quiet machine); ``make test-long``
+first 200 cases of seed 1 (about 8 s on a quiet machine); ``make test-long``
 (marker ``long``, which ``.ci/run`` also runs) runs the 2,000 cases of the same
 seed, a superset, since each case's mutant depends only on the seed and its
 number.  The open-ended run (``python benchmarks/fuzz.py --cases 100000``) is a
@@ -38,7 +38,7 @@ def _check_fuzz_run(tmp_path, cases: int) -> None:
 
 
 def test_short_fuzz_run(tmp_path):
-    _check_fuzz_run(tmp_path, 500)
+    _check_fuzz_run(tmp_path, 200)
 
 
 @pytest.mark.long

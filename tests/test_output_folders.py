@@ -108,6 +108,7 @@ def test_evaluate_and_identify_write_only_their_files(tmp_path, seed_log):
     _assert_user_files_intact(out)
 
 
+@pytest.mark.long  # every command run end to end (about 20 s)
 def test_every_command_creates_a_missing_output_folder(tmp_path, seed_log):
     """identify (one model), identify --each, evaluate, report and simulate: all mkdir -p."""
     m = tmp_path / "a" / "b" / "m.json"

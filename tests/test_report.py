@@ -439,6 +439,7 @@ def test_models_only(tmp_path):
     assert "Identification" in text and "Box plots" not in text
 
 
+@pytest.mark.long  # reports built and failed (about 10 s); test_output_safety's half-write cases are its fast form
 def test_report_replaces_a_good_report_only_on_success(tmp_path):
     res = make_results(tmp_path, n_per_group=1)
     out = tmp_path / "rep"

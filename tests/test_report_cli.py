@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import pytest
 from typer.testing import CliRunner
 
 from logtool._jsonio import write_json
@@ -83,6 +84,7 @@ def test_cli_missing_input(tmp_path):
     assert "nope.json" in _err(r)
 
 
+@pytest.mark.long  # three reports built (about 20 s)
 def test_cli_folders_stand_for_their_files(tmp_path):
     from test_report import make_model
 

@@ -175,7 +175,8 @@ def test_assumptions_not_a_list_of_strings(tmp_path):
     _report(tmp_path, _edit_results(tmp_path, edit), "assumptions[0] = ['a']")
 
 
-@pytest.mark.parametrize("replay", [[1.0, 2.0], "x", 3])
+@pytest.mark.parametrize("replay", [[1.0, 2.0], pytest.param("x", marks=pytest.mark.long),  # a report each (about 8 s)
+                                    pytest.param(3, marks=pytest.mark.long)])
 def test_a_results_config_whose_replay_is_not_a_table_is_reported(tmp_path, replay):
     # found by the JSON fuzz (benchmarks/fuzz.py --mode json --seed 23, 2026-12-22): config.replay a long
     # array made the replay section call .get on a list (an internal error); config is free-form settings,

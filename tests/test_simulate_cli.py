@@ -115,6 +115,7 @@ def _tree(folder):
 FLEET = ["--fleet", "--vehicles", "3", "--days", "2", "--flights-per-day", "1", "--duration", "45"]
 
 
+@pytest.mark.long  # a fleet simulated twice (about 25 s)
 def test_a_failed_fleet_leaves_the_previous_output_as_it_was(tmp_path, monkeypatch):
     # issue 21, "all or nothing": the fleet is written beside --out and swapped in at the end
     from logtool.errors import OutputError

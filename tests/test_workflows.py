@@ -239,8 +239,9 @@ print(json.dumps(failed))
 
 
 def test_sysid_modules_import_alone_in_any_order():
-    """Each sysid module imports alone, and before the others, with no logtool module imported before."""
-    orders = _sysid_import_orders()
+    """Each sysid module imports alone with no logtool module imported before (the orders with every
+    other module after it: test_sysid_modules_import_alone_in_any_order_in_fresh_interpreters)."""
+    orders = [o for o in _sysid_import_orders() if len(o) == 1]
     r = subprocess.run([sys.executable, "-c", _ORDERS_IN_ONE_INTERPRETER, json.dumps(orders)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
