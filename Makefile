@@ -62,6 +62,12 @@ fleet-demo: $(VENV)/.stamp-install
 	$(LOGTOOL) fleet report $(FLEET_WORK)/dataset --out $(FLEET_WORK)/report
 	@echo "fleet report: $(FLEET_WORK)/report/index.html"
 
+# Bytecode is written even where the environment says not to (PYTHONDONTWRITEBYTECODE): the suite
+# starts hundreds of interpreters (CLI subprocesses, fork and Dask workers, pytest's two), each of
+# which would otherwise compile logtool and the test modules from source again (measured: pytest's
+# collection 10.6 s a worker without the .pyc files, about 2 s with them).
+unexport PYTHONDONTWRITEBYTECODE
+
 # pytest's exit 5 (no test collected, e.g. no test marked `long` any more) is not a failure of a target.
 PYTEST = $(PY) -m pytest -q $(1) || [ $$? -eq 5 ]
 
