@@ -132,7 +132,9 @@ def _outcomes(fmt: str, doc: dict) -> dict:
     return out
 
 
-@pytest.mark.parametrize("fmt", list(DOCUMENT_READERS))
+# the model file's (about 17 s: every key of a model file with its loops) in make test-long; test_formats.py's
+# test_every_field_of_every_section_is_checked is its fast form
+@pytest.mark.parametrize("fmt", [pytest.param(f, marks=pytest.mark.long) if f == "model" else f for f in DOCUMENT_READERS])
 def test_each_mutated_field_of_each_format_is_read_or_refused(documents, fmt):
     """Generated over every key of the format's full document: wrong type, missing, NaN, -1e308, a 5,000-digit
     integer, 1,000 levels of nesting.  Never another exception; NaN, the huge integer and the nesting always

@@ -206,6 +206,7 @@ def _demo_pages() -> dict[str, Path]:
     return pages_of(DEMO, DEMO / "fleet")
 
 
+@pytest.mark.long  # a whole synthetic report built and opened in Chromium (about 12 s); the demo pages' browser tests are its fast form
 def test_synthetic_report_in_browser(browser, tmp_path):
     index = build_report([make_results(tmp_path, n_per_group=1), make_model(tmp_path)], tmp_path / "rep")
     info = check_page(browser, index, tmp_path / "screenshots")  # the box plots: interactive

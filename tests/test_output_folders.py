@@ -74,6 +74,7 @@ def test_report_overwrite_writes_only_its_own_files(tmp_path):
     _assert_user_files_intact(out, index_kept=False)
 
 
+@pytest.mark.long  # reports built three times (about 8 s)
 def test_report_replaces_its_own_folder_and_an_empty_one(tmp_path):
     _results(tmp_path)
     out = tmp_path / "rep"

@@ -88,6 +88,7 @@ def test_planted_marker_with_the_true_hash_of_a_users_file_keeps_it_under_overwr
     assert any(name in m and "left as it is" in m for m in _caught_messages(caught)), _caught_messages(caught)
 
 
+@pytest.mark.long  # a whole report through the CLI (about 10 s); the marker's own cases above are its fast form
 def test_planted_marker_with_the_true_hash_of_thesis_pdf_in_the_report_cli(tmp_path):
     """``report`` and ``report --overwrite`` into a folder whose marker records thesis.pdf's own hash."""
     inp = _report_in(tmp_path)

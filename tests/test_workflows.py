@@ -238,6 +238,7 @@ print(json.dumps(failed))
 """
 
 
+@pytest.mark.long  # every sysid module imported alone (about 10 s); the fresh-interpreter form beside it is the full run, test_no_import_cycles_in_sysid the fast check
 def test_sysid_modules_import_alone_in_any_order():
     """Each sysid module imports alone with no logtool module imported before (the orders with every
     other module after it: test_sysid_modules_import_alone_in_any_order_in_fresh_interpreters)."""
