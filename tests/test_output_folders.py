@@ -56,6 +56,7 @@ def test_report_refuses_a_folder_with_user_files_and_leaves_them(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["index.html", "notes.txt", "paper"]
 
 
+@pytest.mark.long  # reports built twice (about 8 s); test_output_safety's overwrite cases are its fast form
 def test_report_overwrite_writes_only_its_own_files(tmp_path):
     _results(tmp_path)
     out = tmp_path / "mine"

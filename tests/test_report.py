@@ -455,6 +455,7 @@ def test_report_replaces_a_good_report_only_on_success(tmp_path):
 
 
 
+@pytest.mark.long  # a real log's figures (about 6 s); test_shared_corpus's fast form reports one real log
 @pytest.mark.filterwarnings("ignore::logtool.errors.LogDamageWarning")
 def test_flight_figure_from_a_real_log(tmp_path):
     """The reader path end to end on a real ALT_HOLD log (no release in it: no zoom, a note)."""

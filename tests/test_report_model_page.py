@@ -315,6 +315,7 @@ def _text(html: str) -> str:
     return " ".join(re.sub(r"<[^>]+>", " ", re.sub(r"<script.*?</script>", "", html, flags=re.S)).split())
 
 
+@pytest.mark.long  # a real log identified and its page built (about 6 s); the pages of every verdict above are its fast form
 def test_a_real_logs_page_shows_every_loop_with_a_model_without_na(tmp_path):
     """copter-3.3-althold.bin: identify, then the page; a loop with a model has its four figures and every
     number (no "n/a"), a loop without one its verdict and reasons."""

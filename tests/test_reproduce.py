@@ -146,6 +146,7 @@ def one_seed(monkeypatch):
     monkeypatch.setattr(R, "run_reproduction", once)
 
 
+@pytest.mark.long  # the reproduction with one seed through the CLI (about 13 s); the rows' own tests above are its fast form
 def test_cli_json_and_table(tmp_path, one_seed):
     r = runner.invoke(app, ["reproduce", "--json", "--no-timing", "--out", str(tmp_path / "rep")])
     assert r.exit_code == 0, r.stderr
