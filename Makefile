@@ -73,13 +73,15 @@ PYTEST = $(PY) -m pytest -q $(1) || [ $$? -eq 5 ]
 
 # The house rules first (lint, then the import layers of pyproject.toml), then the tests but the long
 # runs (marker `long`: the 2,000-case fuzz, each sysid module imported in fresh interpreters), whose
-# fast forms it runs; `make test-long` runs those, and .ci/run runs both. Two pytest-xdist
-# workers (the machine's two cores), each test file on one worker (`--dist loadfile`: a
-# file's module fixtures are built once, as in one process): 3 min 17 s against 5 min 27 s.
+# fast forms it runs; `make test-long` runs those, and .ci/run runs both. Three pytest-xdist
+# workers on the two cores, each test file on one worker (`--dist loadfile`: a file's module
+# fixtures are built once, as in one process): the workers spend part of their time waiting on
+# the processes they start (the CLI, Dask workers, Chromium), and a third keeps both cores busy
+# (measured 2026-12-22: 3 min 46 s against 4 min 17-29 s with two).
 test: $(VENV)/.stamp-test
 	$(VENV)/bin/ruff check logtool tests benchmarks scripts
 	$(VENV)/bin/lint-imports
-	$(call PYTEST,-n 2 --dist loadfile -m "not long")
+	$(call PYTEST,-n 3 --dist loadfile -m "not long")
 
 test-long: $(VENV)/.stamp-test
 	$(call PYTEST,-n 2 --dist loadfile -m long)
