@@ -87,11 +87,7 @@ def finite_floats(values) -> bool:
     """Whether every item of the list or tuple ``values`` is a finite ``float`` (not a bool, an int, a
     numpy scalar): the long series of a model file (half a million samples in a one-hour flight's)
     checked at C speed (the item types by ``map``, the finiteness by numpy), not item by item."""
-    if not values:
-        return True
-    if set(map(type, values)) != {float}:
-        return False
-    return bool(np.isfinite(np.array(values, dtype=float)).all())
+    return None not in values and finite_floats_or_none(values)
 
 
 def finite_floats_or_none(values, bound: float | None = None) -> bool:
