@@ -39,6 +39,18 @@ def one_fast(names, fast: str = FAST_REAL_LOG) -> list:
     return [pytest.param(n, id=n, marks=() if n == fast else pytest.mark.long) for n in names]
 
 
+#: the sample flights that stand for the 24 in a sample sweep's fast form, one per controller: the 24 are
+#: written by one writer with one set of message types (tests/test_sim_samples.py checks it), so a
+#: comparison of every message's values holds for the others as it does for these; make test-long runs all
+FAST_SAMPLES = ("pid_300g_s1.bin", "mrac_400g_s2.bin", "admc_300g_s3.bin", "admc-smooth_400g_s1.bin")
+
+
+def sample_params(fast=FAST_SAMPLES) -> list:
+    """The sample logs as parameters (id: the file name), every one but ``fast`` marked ``long``."""
+    return [pytest.param(p, id=p.name, marks=() if p.name in fast else pytest.mark.long)
+            for p in sample_log_paths()]
+
+
 @pytest.fixture
 def shared_logs() -> Path:
     if not SHARED_LOGS.is_dir():

@@ -141,9 +141,16 @@ run()
 """
 
 
-@pytest.mark.parametrize("args, code", [(["--version"], 0), (["inspect", str(SAMPLE_LOGS / "pid_300g_s1.bin")], 0),
-                                        (["inspect", "no-such.bin"], 1), (["inspect", "--no-such-flag"], EXIT_USAGE)])
-@pytest.mark.parametrize("thread", ["", "1"])
+_EXITS = [(["--version"], 0), (["inspect", str(SAMPLE_LOGS / "pid_300g_s1.bin")], 0),
+          (["inspect", "no-such.bin"], 1), (["inspect", "--no-such-flag"], EXIT_USAGE)]
+
+
+# each case is two interpreters (about 2 s); a thread alive takes the normal exit whatever the command, so
+# with a thread one command in make test (a whole inspect, code 0), every one in make test-long
+@pytest.mark.parametrize("args, code, thread", [
+    *(pytest.param(a, c, "", id=f"{a[0]}-{c}") for a, c in _EXITS),
+    *(pytest.param(a, c, "1", id=f"{a[0]}-{c}-thread", marks=() if a[0] == "inspect" and c == 0
+                   else pytest.mark.long) for a, c in _EXITS)])
 def test_the_program_exits_with_its_code_its_output_and_its_exit_functions(args, code, thread, tmp_path):
     mark = tmp_path / "mark"
     env = {**__import__("os").environ, "MARK": str(mark), "THREAD": thread}

@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import SAMPLE_LOGS
+from conftest import SAMPLE_LOGS, one_fast
 from test_corpus import ROOT, fuzz
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -151,7 +151,9 @@ def test_a_figure_of_equal_inputs_is_drawn_once(monkeypatch):
 HANG_S = 300
 
 
-@pytest.mark.parametrize("name", ["copter-3.4.4-rc1.bin", "copter-3.6.4-auto-mission.bin"])
+# the issue's log (3.4.4-rc1) in make test, the other in make test-long: each case is a 500-boot log inspected
+@pytest.mark.parametrize("name", one_fast(["copter-3.4.4-rc1.bin", "copter-3.6.4-auto-mission.bin"],
+                                          fast="copter-3.4.4-rc1.bin"))
 @pytest.mark.parametrize("spliced", [False, True])
 def test_a_real_log_rebooted_at_500_places_inspects_without_hanging(name, spliced, tmp_path):
     """The issue's mutants (time stepped back at hundreds of places, or two real logs spliced and then stepped

@@ -24,7 +24,7 @@ import pytest
 from pymavlink import DFReader
 
 from logtool.io import read_log
-from tests.conftest import SHARED_LOGS, one_fast, real_log, sample_log_paths
+from tests.conftest import SHARED_LOGS, one_fast, real_log, sample_params
 
 
 PYMAVLINK = importlib.metadata.version("pymavlink")
@@ -117,7 +117,7 @@ def test_values_equal_pymavlink_real(name):
     assert _check(real_log(name)) > 0
 
 
-@pytest.mark.parametrize("path", sample_log_paths(), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sample_params())  # pymavlink's loop, about 1 s a log: 4 of 24 in make test
 def test_values_equal_pymavlink_samples(path):
     assert _check(path) > 0
 

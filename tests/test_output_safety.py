@@ -22,7 +22,9 @@ from logtool._jsonio import MARKER_NAME, atomic_dir, atomic_paths, check_output_
 from logtool.cli import app
 from logtool.errors import LogtoolWarning, OutputError, SchemaError
 
-from test_report import make_results
+# the input of every report here: a model file, the smallest whole report (its pages, figures, BokehJS and
+# marker; about 1 s against 5 s for a results file's): the folder is what these tests are about
+from test_report import make_model
 
 runner = CliRunner()
 
@@ -120,7 +122,7 @@ def test_planted_marker_naming_a_file_outside_the_folder_never_removes_it(tmp_pa
 def test_planted_marker_outside_names_refused_without_overwrite_in_the_cli(tmp_path):
     """``report --out that-folder --overwrite`` with the issue's marker deletes neither file."""
     (tmp_path / "in").mkdir()
-    make_results(tmp_path / "in", n_per_group=1)
+    make_model(tmp_path / "in", "flight.model.json")
     victim = tmp_path / "victim.txt"
     victim.write_text("precious\n")
     out = tmp_path / "received"
@@ -135,7 +137,7 @@ def test_planted_marker_as_the_issue_wrote_it_keeps_both_victims_under_overwrite
     """The issue's marker word for word (no schema, a plain list of ``../victim.txt`` and an absolute path):
     ``report --out that-folder --overwrite`` deletes neither file and writes its report."""
     (tmp_path / "in").mkdir()
-    make_results(tmp_path / "in", n_per_group=1)
+    make_model(tmp_path / "in", "flight.model.json")
     victim, absolute = tmp_path / "victim.txt", tmp_path / "abs" / "victim"
     absolute.parent.mkdir()
     victim.write_text("precious\n")
@@ -152,7 +154,7 @@ def test_planted_marker_as_the_issue_wrote_it_keeps_both_victims_under_overwrite
 def test_planted_marker_listing_a_users_file_in_the_cli_costs_nothing(tmp_path):
     """The issue's second case: ``report`` without --overwrite into a folder whose marker lists the user's file."""
     (tmp_path / "in").mkdir()
-    make_results(tmp_path / "in", n_per_group=1)
+    make_model(tmp_path / "in", "flight.model.json")
     out = tmp_path / "shared"
     _plant(out, {"thesis.tex": b"not its bytes"})
     (out / "thesis.tex").write_text("\\documentclass{article}\n")
@@ -227,7 +229,7 @@ def test_marker_records_each_files_hash(tmp_path):
 
 def test_symlinked_out_is_refused_and_leaves_no_litter(tmp_path):
     (tmp_path / "in").mkdir()
-    make_results(tmp_path / "in", n_per_group=1)
+    make_model(tmp_path / "in", "flight.model.json")
     target = tmp_path / "target"
     with atomic_dir(target, kind="report") as tmp:
         _write_page(tmp, "<p>stale report</p>")
@@ -280,7 +282,7 @@ def test_symlinked_out_file_is_replaced_never_written_through(tmp_path):
 
 def test_report_overwrite_with_a_users_folder_named_index_html_changes_nothing(tmp_path):
     (tmp_path / "in").mkdir()
-    make_results(tmp_path / "in", n_per_group=1)
+    make_model(tmp_path / "in", "flight.model.json")
     out = tmp_path / "mine"
     (out / "index.html").mkdir(parents=True)
     (out / "index.html" / "draft.txt").write_text("draft\n")

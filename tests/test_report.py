@@ -240,10 +240,18 @@ def test_png_is_small_and_deterministic():
 
 
 # --------------------------------------------------------------------------- the page
-def test_report_tables_equal_the_results(tmp_path):
-    res = make_results(tmp_path)
-    model = make_model(tmp_path)
-    index = build_report([res, model], tmp_path / "rep", dpi=40)
+@pytest.fixture(scope="module")
+def whole(tmp_path_factory) -> tuple[Path, Path, Path]:
+    """``(results file, model file, index.html)``: the report of a results file (flights without their
+    logs, replays, traces) and a model file, built once for the tests that only read it (about 5 s)."""
+    folder = tmp_path_factory.mktemp("whole")
+    res, model = make_results(folder), make_model(folder)
+    return res, model, build_report([res, model], folder / "rep", dpi=40)
+
+
+def test_report_tables_equal_the_results(whole):
+    res, model, index = whole
+    tmp_path = index.parent.parent
     text = report_text(index.parent)
     doc = json.loads(res.read_text())
     tables = report_tables(index.parent)
@@ -356,15 +364,14 @@ def test_report_tables_equal_the_results(tmp_path):
     assert len(t43csv) == len(t43)
 
 
-def test_flight_without_its_log_keeps_its_rows(tmp_path):
-    res = make_results(tmp_path, n_per_group=1)
-    index = build_report([res], tmp_path / "rep", dpi=40)
+def test_flight_without_its_log_keeps_its_rows(whole):
+    _, _, index = whole  # 3 flights of each controller and load, none of whose logs is there
     text = index.read_text()
-    assert text.count("no longer at its recorded path") == len(CONTROLLERS) * len(LOADS)
+    assert text.count("no longer at its recorded path") == 3 * len(CONTROLLERS) * len(LOADS)
     tables = _tables(text)
-    assert len(tables["flights"]) == len(CONTROLLERS) * len(LOADS)
+    assert len(tables["flights"]) == 3 * len(CONTROLLERS) * len(LOADS)
     assert (tables["flights"]["Log found"].str.startswith("no")).all()
-    assert (tmp_path / "rep" / "figures" / "boxplot_max_error_m.png").exists()
+    assert (index.parent / "figures" / "boxplot_max_error_m.png").exists()
 
 
 @pytest.mark.long  # every sample flight's figures drawn (about a minute); test_flight_figure_from_a_real_log is its fast form
@@ -531,14 +538,13 @@ def test_locate_log_relative_to_where_evaluate_ran(tmp_path, monkeypatch):
     assert D.locate_log(str(log), results) == log
 
 
-def test_pages_are_well_formed_and_reach_nothing_outside_the_folder(tmp_path):
+def test_pages_are_well_formed_and_reach_nothing_outside_the_folder(whole):
     """Every element closed in order on every page; nothing fetched from anywhere but the report folder
     (no http; scripts only BokehJS in static/ and the page's own embed script); every link between the
     pages reaches a page that is there, and every page links back to the index."""
     from html.parser import HTMLParser
 
-    index = build_report([make_results(tmp_path, n_per_group=1), make_model(tmp_path)], tmp_path / "rep",
-                         dpi=40)
+    index = whole[2]
 
     class Check(HTMLParser):
         void = {"meta", "link", "img", "br", "hr", "input"}

@@ -8,7 +8,7 @@ import json
 import pytest
 from pymavlink import DFReader
 
-from conftest import ROOT, SAMPLE_LOGS, sample_log_paths
+from conftest import FAST_SAMPLES, ROOT, SAMPLE_LOGS, sample_log_paths, sample_params
 
 SAMPLES = sample_log_paths()
 
@@ -34,7 +34,26 @@ def test_sample_folder_holds_the_table_and_stays_small():
     assert (SAMPLE_LOGS / "README.md").exists()
 
 
-@pytest.mark.parametrize("path", SAMPLES, ids=[p.name for p in SAMPLES])
+def test_every_sample_has_the_same_message_types_and_formats():
+    """What makes :data:`conftest.FAST_SAMPLES` stand for the 24 in the sweeps' fast forms: one writer,
+    one set of message types and formats (each type's columns and their types)."""
+    from logtool import read_log
+
+    def formats(path):
+        log = read_log(path)
+        try:
+            return {name: [(c, str(t)) for c, t in log[name].dtypes.items()] for name in log.types}
+        finally:
+            log.close()
+
+    first = formats(SAMPLES[0])
+    assert {p.name for p in SAMPLES} >= set(FAST_SAMPLES)
+    assert len(first) >= 10 and all(first.values())
+    for p in SAMPLES[1:]:
+        assert formats(p) == first, f"{p.name}: other message types or formats than {SAMPLES[0].name}"
+
+
+@pytest.mark.parametrize("path", sample_params())  # pymavlink's loop, about 1 s a log: 4 of 24 in make test
 def test_pymavlink_reads_every_message_silently(path, capfd):
     r = DFReader.DFReader_binary(str(path))
     n = 0

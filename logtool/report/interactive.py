@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import bokeh
+from bokeh.document import Document
 from bokeh.embed import components
 from bokeh.model import Model
 
@@ -90,7 +91,16 @@ def embed(models: Sequence[Model]) -> tuple[str, list[str]]:
     """
     if not models:
         return "", []
-    script, divs = components(list(models))
+    models = list(models)
+    if all(m.document is None for m in models):
+        # Bokeh's components() adds each root to a new document, and each addition walks every model
+        # of the document again (quadratic in the roots: 3 s of a fleet dashboard's 17 charts); added
+        # under one freeze, the walk is done once. components() then takes that document as it is.
+        doc = Document()
+        with doc.models.freeze():
+            for m in models:
+                doc.add_root(m)
+    script, divs = components(models)
     names: dict[str, str] = {}
 
     def _rename(m: re.Match) -> str:
