@@ -9,16 +9,19 @@ LOGTOOL := $(VENV)/bin/logtool
 
 # The demo and the benchmarks run with the `fast` extra (numba: the compiled RLS update; without
 # it the pure-Python update runs, with the same numbers; the ADMC step is then about 2x slower).
+# --no-compile: pip would byte-compile every module of every package it installs (pandas' own tests,
+# scipy's, bokeh's: measured 2026-12-22, 78 s of the 88 s the test install took, against 29 s without);
+# the interpreter compiles the modules logtool imports on their first import and keeps them.
 $(VENV)/.stamp-install: pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
-	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet -e '.[fast]'
+	$(PIP) install --quiet --no-compile --upgrade pip
+	$(PIP) install --quiet --no-compile -e '.[fast]'
 	touch $@
 
 $(VENV)/.stamp-test: pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
-	$(PIP) install --quiet --upgrade pip
-	$(PIP) install --quiet -e '.[test]'
+	$(PIP) install --quiet --no-compile --upgrade pip
+	$(PIP) install --quiet --no-compile -e '.[test]'
 	touch $@ $(VENV)/.stamp-install
 
 install: $(VENV)/.stamp-install
