@@ -22,6 +22,10 @@ $(VENV)/.stamp-test: pyproject.toml Makefile
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --quiet --no-compile --upgrade pip
 	$(PIP) install --quiet --no-compile -e '.[test]'
+	# the modules the suite imports compiled once, in one process (pytest's collection imports them), rather
+	# than by each of the three workers at once (measured: 14 s here against some 25 s more in the run);
+	# a collection error is the test run's to report
+	$(PY) -m pytest -q --collect-only -p no:cacheprovider > /dev/null 2>&1 || true
 	touch $@ $(VENV)/.stamp-install
 
 install: $(VENV)/.stamp-install

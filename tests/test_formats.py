@@ -7,6 +7,7 @@ import copy
 import json
 import math
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +22,9 @@ from logtool.formats import results as R
 from logtool.formats import truth as T
 from logtool.formats._sections import NUMBER, Section, keyed, req
 from logtool.sysid.arx import ArxModel
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import fuzz_json  # noqa: E402  (its seeds' thinning)
 
 SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
 LOG = SAMPLES / "pid_300g_s1.bin"
@@ -349,7 +353,12 @@ _DROP = object()
 
 def test_every_field_of_every_section_is_checked(full_doc):
     """Generated over the declarations: a wrong type, a NaN, a missing required key is one SchemaError
-    naming the key (never another exception, never accepted)."""
+    naming the key (never another exception, never accepted).
+
+    On the document with its long series thinned (the fuzz's seeds' thinning: the same keys, types and
+    matching lengths), so that each of the 400-odd cases parses in about a millisecond, not 15."""
+    full_doc = fuzz_json._thin(full_doc)
+    M.model_file_from_document(full_doc)  # the thinned document is a valid one
     cases = list(_cases(full_doc))
     assert len(cases) > 400, len(cases)
     for path, key, bad, needle in cases:

@@ -17,12 +17,21 @@ SAMPLE = Path(__file__).resolve().parent.parent / "sample_logs" / "pid_300g_s1.b
 runner = CliRunner()
 
 
-@pytest.fixture
-def dataset(tmp_path, tmp_path_factory):
-    """A dataset of one committed log (a sample flight, renamed one.bin, of vehicle v1), ingested in this process."""
+@pytest.fixture(scope="module")
+def ingested(tmp_path_factory) -> Path:
+    """A dataset of one committed log (a sample flight, renamed one.bin, of vehicle v1), ingested in this
+    process once for the module (a review is about 1 s)."""
     logs = tmp_path_factory.mktemp("logs")  # beside, not in, the folder the probes check
     shutil.copyfile(SAMPLE, logs / "one.bin")
-    ingest([logs / "one.bin"], tmp_path / "fleet.ds", scheduler="synchronous", vehicle="v1")
+    ds = tmp_path_factory.mktemp("ingested") / "fleet.ds"
+    ingest([logs / "one.bin"], ds, scheduler="synchronous", vehicle="v1")
+    return ds
+
+
+@pytest.fixture
+def dataset(ingested, tmp_path):
+    """A copy of :func:`ingested` of the test's own, alone in its folder (a dataset is a folder: it moves)."""
+    shutil.copytree(ingested, tmp_path / "fleet.ds", symlinks=True)
     return tmp_path / "fleet.ds"
 
 
