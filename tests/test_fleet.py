@@ -29,24 +29,48 @@ from logtool.fleet.trends import drift_test, metric_by_name
 from logtool.gpstime import gps_week_ms, parse_utc, utc_from_gps
 from logtool.sim.fleet import FleetConfig, plan_fleet, write_fleet
 
+#: the fleet of the long tests (batches of 3 logs, runs killed at the 4th); the others take SMALL's
 FLEET = FleetConfig(vehicles=3, days=6, flights_per_day=1, seed=7)
 N_LOGS = 18
+#: the fleet of make test's tests: the same three vehicles (the worn motor, the aging battery, a healthy one)
+#: over two days, a third of FLEET's simulation and reviews
+SMALL = FleetConfig(vehicles=3, days=2, flights_per_day=1, seed=7)
+N_SMALL = 6
 runner = CliRunner()
+
+
+def _fleet(config: FleetConfig, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("fleet")
+    write_fleet(config, out, jobs=2)
+    return out
+
+
+def _serial(fleet: Path, n: int, tmp_path_factory, **kw) -> Path:
+    ds = tmp_path_factory.mktemp("ds") / "serial"
+    result = ingest([fleet], ds, scheduler="synchronous", **kw)
+    assert (result.found, result.committed, result.failed) == (n, n, 0), result
+    return ds
 
 
 @pytest.fixture(scope="module")
 def fleet_dir(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("fleet")
-    write_fleet(FLEET, out, jobs=2)
-    return out
+    return _fleet(FLEET, tmp_path_factory)
 
 
 @pytest.fixture(scope="module")
 def serial_dataset(fleet_dir, tmp_path_factory) -> Path:
-    ds = tmp_path_factory.mktemp("ds") / "serial"
-    result = ingest([fleet_dir], ds, scheduler="synchronous")
-    assert (result.found, result.committed, result.failed) == (N_LOGS, N_LOGS, 0), result
-    return ds
+    return _serial(fleet_dir, N_LOGS, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def small_dir(tmp_path_factory) -> Path:
+    return _fleet(SMALL, tmp_path_factory)
+
+
+@pytest.fixture(scope="module")
+def small_dataset(small_dir, tmp_path_factory) -> Path:
+    # a batch a log: two files a vehicle's folder, which fleet compact merges
+    return _serial(small_dir, N_SMALL, tmp_path_factory, batch_size=1)
 
 
 def _rows(ds: Path, paths: bool = True) -> dict:
@@ -69,12 +93,12 @@ def test_gps_time_round_trip_and_reference_week():
     assert utc_from_gps(*gps_week_ms(t)) == t
 
 
-def test_fleet_logs_carry_identity_gps_time_and_maintenance_messages(fleet_dir):
+def test_fleet_logs_carry_identity_gps_time_and_maintenance_messages(small_dir):
     from logtool.io import read_log
 
-    plan = plan_fleet(FLEET, fleet_dir)
-    assert len(plan) == N_LOGS and all(Path(p.path).is_file() for p in plan)
-    worn = [p for p in plan if p.vehicle == FLEET.worn_motor_vehicle][-1]
+    plan = plan_fleet(SMALL, small_dir)
+    assert len(plan) == N_SMALL and all(Path(p.path).is_file() for p in plan)
+    worn = [p for p in plan if p.vehicle == SMALL.worn_motor_vehicle][-1]
     log = read_log(worn.path)
     try:
         for name in ("CTUN", "RCOU", "BAT", "VIBE", "RATE", "GPS"):
@@ -228,10 +252,10 @@ def test_workers_that_cannot_see_the_dataset_send_their_fragments(fleet_dir, ser
     assert _rows(tmp_path / "ds") == want
 
 
-def test_a_corrupt_log_is_one_failures_row_and_the_run_goes_on(fleet_dir, tmp_path):
+def test_a_corrupt_log_is_one_failures_row_and_the_run_goes_on(small_dir, tmp_path):
     logs = tmp_path / "sn2001"
     logs.mkdir()
-    good = next(fleet_dir.glob("sn1003/*.bin"))
+    good = next(small_dir.glob("sn1003/*.bin"))
     shutil.copy(good, logs / "good.bin")
     rng = np.random.default_rng(3)
     (logs / "garbage.bin").write_bytes(rng.integers(0, 256, 20_000, dtype=np.uint8).tobytes())
@@ -248,8 +272,8 @@ def test_a_corrupt_log_is_one_failures_row_and_the_run_goes_on(fleet_dir, tmp_pa
     assert again.committed == 0 and len(read_table(tmp_path / "ds", "SELECT * FROM failures")) == 1
 
 
-def test_review_of_a_truncated_log_never_raises(fleet_dir, tmp_path):
-    src = next(fleet_dir.glob("sn1001/*.bin")).read_bytes()
+def test_review_of_a_truncated_log_never_raises(small_dir, tmp_path):
+    src = next(small_dir.glob("sn1001/*.bin")).read_bytes()
     cut = tmp_path / "cut.bin"
     cut.write_bytes(src[: len(src) // 3])
     r = review_log(cut)
@@ -339,30 +363,30 @@ def test_vehicle_identity_of_the_real_logs(name):
 
 
 # ----------------------------------------------------------------------------- query
-def test_fleet_query_answers_a_group_by_over_vehicles(serial_dataset):
+def test_fleet_query_answers_a_group_by_over_vehicles(small_dataset):
     sql = "SELECT vehicle, count(*) AS flights, avg(battery_res_ohm) AS res FROM flights GROUP BY vehicle ORDER BY vehicle"
-    r = runner.invoke(app, ["fleet", "query", str(serial_dataset), sql, "--format", "json"])
+    r = runner.invoke(app, ["fleet", "query", str(small_dataset), sql, "--format", "json"])
     assert r.exit_code == 0, r.stderr
     rows = json.loads(r.stdout)
     assert [x["vehicle"] for x in rows] == ["sn1001", "sn1002", "sn1003"]
-    assert all(x["flights"] == 6 for x in rows)
+    assert all(x["flights"] == SMALL.days for x in rows)
     # the aging battery's mean resistance is above both healthy ones (it rises 2.5 times)
     res = {x["vehicle"]: x["res"] for x in rows}
     assert res["sn1003"] > 1.3 * max(res["sn1001"], res["sn1002"]), res
-    r = runner.invoke(app, ["fleet", "query", str(serial_dataset), sql, "--format", "csv"])
+    r = runner.invoke(app, ["fleet", "query", str(small_dataset), sql, "--format", "csv"])
     assert r.exit_code == 0 and r.stdout.splitlines()[0] == "vehicle,flights,res" and len(r.stdout.splitlines()) == 4
-    r = runner.invoke(app, ["fleet", "query", str(serial_dataset), sql])
+    r = runner.invoke(app, ["fleet", "query", str(small_dataset), sql])
     assert r.exit_code == 0 and "sn1002" in r.stdout and "3 row(s)" in r.stdout
 
 
-def test_views_are_named_after_the_tables(serial_dataset):
+def test_views_are_named_after_the_tables(small_dataset):
     for t in TABLES:
-        r = runner.invoke(app, ["fleet", "query", str(serial_dataset), f"SELECT count(*) AS n FROM {t}",
+        r = runner.invoke(app, ["fleet", "query", str(small_dataset), f"SELECT count(*) AS n FROM {t}",
                                 "--format", "json"])
         assert r.exit_code == 0, (t, r.stderr)
-    n = json.loads(runner.invoke(app, ["fleet", "query", str(serial_dataset),
+    n = json.loads(runner.invoke(app, ["fleet", "query", str(small_dataset),
                                        "SELECT count(*) AS n FROM releases", "--format", "json"]).stdout)[0]["n"]
-    assert n == 2 * N_LOGS  # one release per flight, measured and filtered
+    assert n == 2 * N_SMALL  # one release per flight, measured and filtered
 
 
 @pytest.mark.parametrize("args, message", [
@@ -379,14 +403,14 @@ def test_views_are_named_after_the_tables(serial_dataset):
     (["fleet", "compact", "{tmp}"], "not a logtool fleet dataset"),
     (["fleet", "query", "{tmp}/v1", "SELECT 1"], "schema version 1, this logtool reads version 2; ingest its logs"),
 ])
-def test_fleet_bad_input_is_one_error_line(args, message, serial_dataset, tmp_path, fleet_dir):
+def test_fleet_bad_input_is_one_error_line(args, message, small_dataset, tmp_path, small_dir):
     (tmp_path / "file.txt").write_text("x")
     (tmp_path / "sub").mkdir()
     (tmp_path / "nologs").mkdir()
     (tmp_path / "v1").mkdir()  # a dataset of the logtool before plain Parquet
     (tmp_path / "v1" / "dataset.json").write_text('{"schema": "logtool.fleet-dataset", "schema_version": 1}')
-    shutil.copy(next(fleet_dir.glob("sn1001/*.bin")), tmp_path / "sub" / "a.bin")
-    args = [a.format(ds=serial_dataset, tmp=tmp_path) for a in args]
+    shutil.copy(next(small_dir.glob("sn1001/*.bin")), tmp_path / "sub" / "a.bin")
+    args = [a.format(ds=small_dataset, tmp=tmp_path) for a in args]
     r = runner.invoke(app, args)
     # an unknown fixed choice is a usage error (2), the rest user errors (1)
     assert r.exit_code == (2 if "--format" in args else 1), (r.stdout, r.stderr)
@@ -467,9 +491,9 @@ def test_ingest_on_an_existing_cluster_by_its_address(fleet_dir, dask_cluster, t
     assert len(read_table(tmp_path / "ds", "SELECT * FROM flights")) == 2
 
 
-def test_a_file_holding_two_boots_is_two_flights_with_their_own_dates(fleet_dir, tmp_path):
+def test_a_file_holding_two_boots_is_two_flights_with_their_own_dates(small_dir, tmp_path):
     # two flights of one vehicle on two days, their bytes one after the other: the time since boot restarts
-    first, second = sorted(fleet_dir.glob("sn1001/*.bin"))[:2]
+    first, second = sorted(small_dir.glob("sn1001/*.bin"))[:2]
     both = tmp_path / "sn1001" / "two-boots.bin"
     both.parent.mkdir()
     both.write_bytes(first.read_bytes() + second.read_bytes())
@@ -488,7 +512,7 @@ def test_a_file_holding_two_boots_is_two_flights_with_their_own_dates(fleet_dir,
 
 # ----------------------------------------------------------------------------- plain Parquet, compaction
 @pytest.fixture(scope="module")
-def mixed_dataset(fleet_dir, tmp_path_factory) -> Path:
+def mixed_dataset(small_dir, tmp_path_factory) -> Path:
     """Two fleet flights, a flight without GPS time (a bundled sample, its file dated 2026-05-04) and a
     garbage log (a failures row with no date)."""
     import os
@@ -496,7 +520,7 @@ def mixed_dataset(fleet_dir, tmp_path_factory) -> Path:
     from conftest import sample_log_paths
 
     logs = tmp_path_factory.mktemp("mixed-logs")
-    for p in sorted(fleet_dir.glob("sn1001/*.bin"))[:2]:
+    for p in sorted(small_dir.glob("sn1001/*.bin"))[:2]:
         shutil.copy(p, logs / p.name)
     no_gps = logs / "hangar" / "no-gps.bin"
     no_gps.parent.mkdir()
@@ -545,12 +569,12 @@ def _readers(folder: Path) -> dict:
 
 
 @pytest.mark.parametrize("table", TABLES)
-def test_any_parquet_reader_gets_the_same_rows_and_types(table, mixed_dataset, serial_dataset):
+def test_any_parquet_reader_gets_the_same_rows_and_types(table, mixed_dataset, small_dataset):
     import pyarrow.parquet as pq
 
     from logtool.fleet.dataset import arrow_schema
 
-    for ds in (mixed_dataset, serial_dataset):  # serial_dataset has no failures: an empty table
+    for ds in (mixed_dataset, small_dataset):  # small_dataset has no failures: an empty table
         got = _readers(ds / table)
         want = _normal(arrow_schema(table))
         for reader, t in got.items():
@@ -580,9 +604,9 @@ def _files(ds: Path) -> int:
     return sum(1 for t in TABLES for _ in (ds / t).rglob("*.parquet"))
 
 
-def test_fleet_compact_keeps_every_row_in_fewer_files(serial_dataset, tmp_path):
+def test_fleet_compact_keeps_every_row_in_fewer_files(small_dataset, tmp_path):
     ds = tmp_path / "compacted"
-    shutil.copytree(serial_dataset, ds)
+    shutil.copytree(small_dataset, ds)
     before = _rows(ds)
     n = _files(ds)
     r = runner.invoke(app, ["fleet", "compact", str(ds), "--json"])
@@ -591,18 +615,18 @@ def test_fleet_compact_keeps_every_row_in_fewer_files(serial_dataset, tmp_path):
     assert _rows(ds) == before
     assert doc["files_after"] < doc["files_before"] and _files(ds) < n
     assert doc["bytes_after"] < doc["bytes_before"], doc
-    # one file per table, vehicle and month (the 6 days are in one month), and one manifest
+    # one file per table, vehicle and month (the fleet's days are in one month), and one manifest
     assert all(len(list(folder.glob("*.parquet"))) == 1 for t in TABLES for folder in (ds / t).glob("*/*"))
     assert len(list((ds / "_committed").glob("*.parquet"))) == 1
     again = runner.invoke(app, ["fleet", "compact", str(ds)])
     assert again.exit_code == 0 and "0 folders merged" in again.stdout and _rows(ds) == before
 
 
-def test_a_compaction_killed_after_its_commit_point_is_finished_by_the_next_run(serial_dataset, tmp_path):
+def test_a_compaction_killed_after_its_commit_point_is_finished_by_the_next_run(small_dataset, tmp_path):
     from logtool.fleet.compact import compact
 
     ds = tmp_path / "half-compacted"
-    shutil.copytree(serial_dataset, ds)
+    shutil.copytree(small_dataset, ds)
     before = _rows(ds)
     calls = []
     real = Dataset.recover_plan
@@ -668,11 +692,11 @@ def test_a_new_fleet_metric_is_one_row(fleet_dir, tmp_path, monkeypatch):
 
 
 # ----------------------------------------------------------------------------- progress and --json
-def test_fleet_ingest_shows_its_progress_and_prints_json(fleet_dir, tmp_path, monkeypatch):
+def test_fleet_ingest_shows_its_progress_and_prints_json(small_dir, tmp_path, monkeypatch):
     import logtool.cli.fleet as cli_fleet
 
     monkeypatch.setattr(cli_fleet, "stderr_is_terminal", lambda: True)
-    logs = sorted(fleet_dir.glob("sn1002/*.bin"))[:2]
+    logs = sorted(small_dir.glob("sn1002/*.bin"))[:2]
     r = runner.invoke(app, ["fleet", "ingest", *map(str, logs), "--out", str(tmp_path / "ds"),
                             "--scheduler", "synchronous", "--batch", "1", "--json"])
     assert r.exit_code == 0, r.stderr

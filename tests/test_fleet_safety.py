@@ -134,14 +134,13 @@ def test_two_concurrent_ingests_the_second_refuses_naming_the_first(fleet_logs, 
     assert len(read_table(ds, "SELECT * FROM flights")) == 2
 
 
-def test_a_stale_lock_of_a_dead_process_is_taken_over_with_a_warning(fleet_logs, tmp_path):
-    ds = tmp_path / "ds"
-    ingest(fleet_logs[:1], ds, scheduler="synchronous")
+def test_a_stale_lock_of_a_dead_process_is_taken_over_with_a_warning(reference, fleet_logs, tmp_path):
+    ds = _copy(reference, tmp_path)  # logs 0-3; the ingest below adds log 4
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     (ds / LOCK_NAME).write_text(json.dumps({"pid": dead.pid, "host": socket.gethostname(), "command": "fleet ingest",
                                             "started_utc": "2026-01-01T00:00:00+00:00"}))
-    r = runner.invoke(app, ["fleet", "ingest", str(fleet_logs[1]), "--out", str(ds), "--scheduler", "synchronous"])
+    r = runner.invoke(app, ["fleet", "ingest", str(fleet_logs[4]), "--out", str(ds), "--scheduler", "synchronous"])
     assert r.exit_code == 0, r.output
     assert f"taking over the lock of a run that is gone (pid {dead.pid}" in r.stderr
     assert not (ds / LOCK_NAME).exists()
@@ -429,8 +428,8 @@ def test_vehicle_names_are_kept_as_given_and_encoded_reversibly(fleet_logs, tmp_
 
 
 @pytest.mark.parametrize("name", ["ds[1]", "ds*", "ds?"])
-def test_a_dataset_path_with_glob_characters_reads_no_other(name, fleet_logs, tmp_path):
-    ingest(fleet_logs[:2], tmp_path / "ds1", scheduler="synchronous")  # what a glob of the name would match
+def test_a_dataset_path_with_glob_characters_reads_no_other(name, reference, fleet_logs, tmp_path):
+    shutil.copytree(reference, tmp_path / "ds1")  # a dataset a glob of the name would match (4 logs)
     ingest(fleet_logs[2:3], tmp_path / name, scheduler="synchronous")
     flights = read_table(tmp_path / name, "SELECT log_name FROM flights")["log_name"].tolist()
     assert flights == [fleet_logs[2].name]
