@@ -72,3 +72,22 @@ def pytest_collection_modifyitems(session, config, items):
              and not config.getoption("ignore_glob", default=None))
     if whole:
         config.stash[WHOLE_SUITE_COUNT] = len(items)
+
+
+def fleet_rows(ds, paths: bool = True) -> dict:
+    """Every table of fleet dataset ``ds``: its rows sorted, as plain text (the dataset's content whatever
+    its file layout), read through one connection (:func:`logtool.fleet.query.connect`, which scans the
+    dataset once); without ``paths``, the log's path and name left out (two copies of one log: either
+    may be kept)."""
+    from logtool.fleet.dataset import TABLES, columns
+    from logtool.fleet.query import connect
+
+    con = connect(ds)
+    try:
+        out = {}
+        for t in TABLES:
+            names = [n for n, _, _, _ in columns(t) if paths or n not in ("log_path", "log_name")]
+            out[t] = con.execute(f"SELECT {', '.join(names)} FROM {t} ORDER BY ALL").df().astype(str).values.tolist()
+        return out
+    finally:
+        con.close()

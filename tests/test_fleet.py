@@ -29,6 +29,8 @@ from logtool.fleet.trends import drift_test, metric_by_name
 from logtool.gpstime import gps_week_ms, parse_utc, utc_from_gps
 from logtool.sim.fleet import FleetConfig, plan_fleet, write_fleet
 
+from conftest import fleet_rows
+
 #: the fleet of the long tests (batches of 3 logs, runs killed at the 4th); the others take SMALL's
 FLEET = FleetConfig(vehicles=3, days=6, flights_per_day=1, seed=7)
 N_LOGS = 18
@@ -73,15 +75,7 @@ def small_dataset(small_dir, tmp_path_factory) -> Path:
     return _serial(small_dir, N_SMALL, tmp_path_factory, batch_size=1)
 
 
-def _rows(ds: Path, paths: bool = True) -> dict:
-    """Every table's rows, sorted, as plain text (the dataset's content, whatever the file layout);
-    without ``paths``, the log's path and name left out (two copies of one log: either may be kept)."""
-    out = {}
-    for t in TABLES:
-        names = [n for n, _, _, _ in columns(t) if paths or n not in ("log_path", "log_name")]
-        df = read_table(ds, f"SELECT {', '.join(names)} FROM {t} ORDER BY ALL")
-        out[t] = df.astype(str).values.tolist()
-    return out
+_rows = fleet_rows
 
 
 # ----------------------------------------------------------------------------- simulator

@@ -25,12 +25,14 @@ from typer.testing import CliRunner
 from logtool.cli import app
 from logtool.fleet.check import QUARANTINE, scan
 from logtool.fleet.repair import check
-from logtool.fleet.dataset import TABLES, Dataset, columns, folder_text, folder_value
+from logtool.fleet.dataset import Dataset, folder_text, folder_value
 from logtool.fleet.ingest import ingest
 from logtool.fleet.lock import LOCK_NAME
 from logtool.fleet.query import read_table
 from logtool.fleet.review import review_log
 from logtool.sim.fleet import FleetConfig, write_fleet
+
+from conftest import fleet_rows
 
 runner = CliRunner()
 ROOT = Path(__file__).resolve().parents[1]
@@ -53,12 +55,7 @@ def reference(fleet_logs, tmp_path_factory) -> Path:
     return ds
 
 
-def _rows(ds: Path) -> dict:
-    out = {}
-    for t in TABLES:
-        names = [n for n, _, _, _ in columns(t)]
-        out[t] = read_table(ds, f"SELECT {', '.join(names)} FROM {t} ORDER BY ALL").astype(str).values.tolist()
-    return out
+_rows = fleet_rows
 
 
 def _copy(reference: Path, tmp_path: Path) -> Path:
