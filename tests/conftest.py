@@ -35,8 +35,14 @@ FAST_REAL_LOG = "copter-3.6.4-auto-mission.bin"
 
 
 def one_fast(names, fast: str = FAST_REAL_LOG) -> list:
-    """``names`` as parameters, every one but ``fast`` marked ``long`` (a sweep whose fast form is one case)."""
-    return [pytest.param(n, id=n, marks=() if n == fast else pytest.mark.long) for n in names]
+    """``names`` as parameters, every one but ``fast`` marked ``long`` (a sweep whose fast form is one case).
+
+    A name may be a path: its file name is compared with ``fast`` and its stem is the case's id."""
+    def name(n):
+        return n.name if isinstance(n, Path) else n
+
+    return [pytest.param(n, id=n.stem if isinstance(n, Path) else n, marks=() if name(n) == fast else pytest.mark.long)
+            for n in names]
 
 
 #: the sample flights that stand for the 24 in a sample sweep's fast form, one per controller: the 24 are

@@ -13,6 +13,7 @@ import pytest
 from scipy import signal
 from typer.testing import CliRunner
 
+from conftest import one_fast
 from logtool.cli import app
 from logtool.sysid import loops as L
 
@@ -74,7 +75,9 @@ def test_json_contract(log, tmp_path):
     assert doc["preferred_loop"] in (None, "position", "velocity", "thrust")
 
 
-@pytest.mark.parametrize("log", [*SAMPLES, *SHARED_LOGS], ids=lambda p: p.stem)
+# every shared log but one in make test-long (a real-log sweep's fast form, conftest.one_fast): make test
+# identifies each of them in tests/test_identify_shared.py, and rebuilds the fits of the samples and of one here
+@pytest.mark.parametrize("log", [*(pytest.param(p, id=p.stem) for p in SAMPLES), *one_fast(SHARED_LOGS)])
 def test_every_fit_rebuilds_from_the_file(log, tmp_path):
     doc = _identify(log, tmp_path) if log.name != "copter-4.6.2-short.bin" else None
     if doc is None:
