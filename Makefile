@@ -46,8 +46,10 @@ demo: $(VENV)/.stamp-install
 	$(LOGTOOL) reproduce --no-timing --out $(DEMO_WORK)/reproduce
 	# --overwrite: reports/demo also holds the fleet dashboard (fleet/) and the screenshots, written below
 	$(LOGTOOL) report $(DEMO_WORK)/eval/results.json $(DEMO_WORK)/models/*.json $(DEMO_WORK)/reproduce/reproduce.json --out reports/demo --jobs 2 --fleet fleet --overwrite
-	# the fleet dashboard of the bundled flights (the index links to it)
-	$(LOGTOOL) fleet ingest sample_logs --out $(DEMO_WORK)/fleet --workers 2
+	# the fleet dashboard of the bundled flights (the index links to it); they have no GPS time and are
+	# dated by their files' times, which a clone sets: copies with fixed times give the same bytes
+	$(PY) scripts/demo_fleet_logs.py sample_logs $(DEMO_WORK)
+	$(LOGTOOL) fleet ingest $(DEMO_WORK)/sample_logs --out $(DEMO_WORK)/fleet --workers 2
 	# --parent-static: its pages load the report folder's BokehJS (the library once in reports/demo)
 	$(LOGTOOL) fleet report $(DEMO_WORK)/fleet --out reports/demo/fleet --parent-static
 	# screenshots of the index, a flight, an identification page and the fleet dashboard at 1400 px
