@@ -4,7 +4,8 @@ The root is a lazy command group, the pattern of click's "Lazily Loading
 Subcommands": :class:`LazyGroup` overrides ``list_commands`` and ``get_command``,
 listing the names of :data:`COMMANDS` and importing a command's module only when
 that command is parsed, so that ``logtool --help``, ``logtool CMD --help`` and a
-usage error cost the command line alone.  typer 0.29 bundles its own click (not
+usage error cost the command line alone.  typer (0.28, pinned below 0.29, whose
+pydantic import would add 0.13 s to a refused value) bundles its own click (not
 importable as ``click``), so the group subclasses ``typer.core.TyperGroup``, the
 class typer documents for ``Typer(cls=...)``; a command module's own one-command
 :func:`command_app` is turned into its click command by ``typer.main.get_command``,
@@ -101,7 +102,7 @@ def _parsers(callback) -> dict:
 
 
 class _HelpFlag:
-    """A ``--help`` whose value, when not given, is ``False`` (typer 0.29 leaves it ``None``).
+    """A ``--help`` whose value, when not given, is ``False`` (typer 0.29 leaves it ``None``; kept for it).
 
     typer checks every value but a plain boolean through pydantic, whose import
     (about 0.1 s) a ``--help`` or usage error would otherwise wait for.
@@ -232,7 +233,7 @@ class LazyGroup(LogtoolGroup):
             return super().main(args, prog_name, complete_var, standalone_mode, **extra)
         try:
             rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
-        except typer.TyperException as exc:  # click's errors derive from it in typer >= 0.29
+        except typer.TyperException as exc:  # click's errors derive from it in typer's bundled click
             if _is_help(exc):  # as click does: the help, exit 2
                 typer.echo(exc.format_message(), err=True)
                 sys.exit(EXIT_USAGE)
