@@ -87,7 +87,7 @@ PYTEST = $(PY) -m pytest -q $(1) || [ $$? -eq 5 ]
 # fixtures are built once, as in one process): the workers spend part of their time waiting on
 # the processes they start (the CLI, Dask workers, Chromium), and a third keeps both cores busy
 # (measured 2026-12-22 in a clone that had run: 2 min 50 s against 3 min 0 s with four, 3 min 27 s
-# against 4 min 28 s with two; `make test` from a fresh clone 3 min 59 s and 4 min 49 s, README's Tests section).
+# against 4 min 28 s with two; `make test` from a fresh clone 3 min 59 s to 4 min 56 s, README's Tests section).
 test: $(VENV)/.stamp-test
 	$(VENV)/bin/ruff check logtool tests benchmarks scripts
 	$(VENV)/bin/lint-imports
