@@ -38,10 +38,7 @@ def one_fast(names, fast: str = FAST_REAL_LOG) -> list:
     """``names`` as parameters, every one but ``fast`` marked ``long`` (a sweep whose fast form is one case).
 
     A name may be a path: its file name is compared with ``fast`` and its stem is the case's id."""
-    def name(n):
-        return n.name if isinstance(n, Path) else n
-
-    return [pytest.param(n, id=n.stem if isinstance(n, Path) else n, marks=() if name(n) == fast else pytest.mark.long)
+    return [pytest.param(n, id=getattr(n, "stem", n), marks=() if getattr(n, "name", n) == fast else pytest.mark.long)
             for n in names]
 
 

@@ -75,7 +75,6 @@ def small_dataset(small_dir, tmp_path_factory) -> Path:
     return _serial(small_dir, N_SMALL, tmp_path_factory, batch_size=1)
 
 
-_rows = fleet_rows
 
 
 # ----------------------------------------------------------------------------- simulator
@@ -132,8 +131,8 @@ def test_local_cluster_rows_equal_serial_rows_and_a_second_ingest_adds_none(flee
     shutil.copy(original.with_name(original.stem + ".truth.json"), copy.with_name("same-bytes.truth.json"))
     result = ingest([fleet_dir, copy], ds, workers=2, batch_size=3)
     assert (result.workers, result.committed, result.duplicates, result.batches) == (2, N_LOGS, 1, 7), result
-    rows = _rows(ds)
-    assert _rows(ds, paths=False) == _rows(serial_dataset, paths=False)
+    rows = fleet_rows(ds)
+    assert fleet_rows(ds, paths=False) == fleet_rows(serial_dataset, paths=False)
     assert len(rows["flights"]) == N_LOGS and len(rows["models"]) == N_LOGS
     # the same logs again (synchronous: nothing to schedule), and one under a new name: nothing added
     shutil.copy(next(fleet_dir.glob("sn1001/*.bin")), tmp_path / "renamed.bin")
@@ -141,7 +140,7 @@ def test_local_cluster_rows_equal_serial_rows_and_a_second_ingest_adds_none(flee
     # skipped unread by path, or hashed as a duplicate where the run above kept the copy's path
     assert (again.skipped + again.duplicates, again.committed) == (N_LOGS + 1, 0), again
     assert again.skipped >= N_LOGS - 1
-    assert _rows(ds) == rows
+    assert fleet_rows(ds) == rows
 
 
 _KILL = """
@@ -186,7 +185,7 @@ def test_a_run_killed_at_a_commit_resumes_to_the_same_dataset(point, committed, 
     assert any((ds / "_staging").iterdir())
     result = ingest([fleet_dir], ds, scheduler="synchronous")
     assert result.committed == N_LOGS - committed
-    assert _rows(ds) == _rows(serial_dataset)
+    assert fleet_rows(ds) == fleet_rows(serial_dataset)
     assert not any((ds / "_staging").iterdir())
 
 
@@ -242,8 +241,8 @@ def test_workers_that_cannot_see_the_dataset_send_their_fragments(fleet_dir, ser
     logs = sorted(fleet_dir.glob("sn1002/*.bin"))
     result = ingest(logs, tmp_path / "ds", scheduler="synchronous", batch_size=2)
     assert result.committed == len(logs) and sent == [True] * 3, sent
-    want = {t: [r for r in rows if "sn1002" in r] for t, rows in _rows(serial_dataset).items()}
-    assert _rows(tmp_path / "ds") == want
+    want = {t: [r for r in rows if "sn1002" in r] for t, rows in fleet_rows(serial_dataset).items()}
+    assert fleet_rows(tmp_path / "ds") == want
 
 
 def test_a_corrupt_log_is_one_failures_row_and_the_run_goes_on(small_dir, tmp_path):
@@ -601,19 +600,19 @@ def _files(ds: Path) -> int:
 def test_fleet_compact_keeps_every_row_in_fewer_files(small_dataset, tmp_path):
     ds = tmp_path / "compacted"
     shutil.copytree(small_dataset, ds)
-    before = _rows(ds)
+    before = fleet_rows(ds)
     n = _files(ds)
     r = runner.invoke(app, ["fleet", "compact", str(ds), "--json"])
     assert r.exit_code == 0, r.stderr
     doc = json.loads(r.stdout)
-    assert _rows(ds) == before
+    assert fleet_rows(ds) == before
     assert doc["files_after"] < doc["files_before"] and _files(ds) < n
     assert doc["bytes_after"] < doc["bytes_before"], doc
     # one file per table, vehicle and month (the fleet's days are in one month), and one manifest
     assert all(len(list(folder.glob("*.parquet"))) == 1 for t in TABLES for folder in (ds / t).glob("*/*"))
     assert len(list((ds / "_committed").glob("*.parquet"))) == 1
     again = runner.invoke(app, ["fleet", "compact", str(ds)])
-    assert again.exit_code == 0 and "0 folders merged" in again.stdout and _rows(ds) == before
+    assert again.exit_code == 0 and "0 folders merged" in again.stdout and fleet_rows(ds) == before
 
 
 def test_a_compaction_killed_after_its_commit_point_is_finished_by_the_next_run(small_dataset, tmp_path):
@@ -621,7 +620,7 @@ def test_a_compaction_killed_after_its_commit_point_is_finished_by_the_next_run(
 
     ds = tmp_path / "half-compacted"
     shutil.copytree(small_dataset, ds)
-    before = _rows(ds)
+    before = fleet_rows(ds)
     calls = []
     real = Dataset.recover_plan
 
@@ -638,7 +637,7 @@ def test_a_compaction_killed_after_its_commit_point_is_finished_by_the_next_run(
         Dataset.recover_plan = real
     assert any(p.name.startswith("compact-") for p in (ds / "_staging").iterdir())
     compact(ds)  # finishes the plan (deletes the replaced files), then compacts the rest
-    assert _rows(ds) == before and not any((ds / "_staging").iterdir())
+    assert fleet_rows(ds) == before and not any((ds / "_staging").iterdir())
 
 
 # ----------------------------------------------------------------------------- one row, one new metric

@@ -55,7 +55,6 @@ def reference(fleet_logs, tmp_path_factory) -> Path:
     return ds
 
 
-_rows = fleet_rows
 
 
 def _copy(reference: Path, tmp_path: Path) -> Path:
@@ -227,7 +226,7 @@ def _a_flights_file(ds: Path) -> Path:
 
 @pytest.mark.long  # ingests, damages and re-ingests a dataset on a Dask cluster (about 30 s)
 def test_a_truncated_parquet_file_then_fleet_check(reference, tmp_path):
-    want = _rows(reference)
+    want = fleet_rows(reference)
     ds = _copy(reference, tmp_path)
     victim = _a_flights_file(ds)
     data = victim.read_bytes()
@@ -244,12 +243,12 @@ def test_a_truncated_parquet_file_then_fleet_check(reference, tmp_path):
     fixed = runner.invoke(app, ["fleet", "check", str(ds), "--repair"])
     assert fixed.exit_code == 0, fixed.output
     assert (ds / QUARANTINE / victim.relative_to(ds)).is_file()
-    assert _rows(ds) == want
+    assert fleet_rows(ds) == want
     assert scan(Dataset(ds)).clean
 
 
 def test_ingest_into_a_damaged_dataset_heals_it(reference, fleet_logs, tmp_path):
-    want = _rows(reference)
+    want = fleet_rows(reference)
     ds = _copy(reference, tmp_path)
     victim = _a_flights_file(ds)
     victim.write_bytes(b"PAR1 not parquet")
@@ -257,11 +256,11 @@ def test_ingest_into_a_damaged_dataset_heals_it(reference, fleet_logs, tmp_path)
                             "--scheduler", "synchronous"])
     assert r.exit_code == 0, r.output
     assert "moved to _quarantine/" in r.stderr
-    assert _rows(ds) == want
+    assert fleet_rows(ds) == want
 
 
 def test_a_deleted_parquet_file_then_fleet_check(reference, tmp_path):
-    want = _rows(reference)
+    want = fleet_rows(reference)
     ds = _copy(reference, tmp_path)
     victim = _a_flights_file(ds)
     victim.unlink()
@@ -273,23 +272,23 @@ def test_a_deleted_parquet_file_then_fleet_check(reference, tmp_path):
     assert r.exit_code == 1 and "missing: " in r.stdout
     repaired = check(ds, repair=True)
     assert repaired.reingested == len(found.missing) and not repaired.gone
-    assert _rows(ds) == want and check(ds).clean
+    assert fleet_rows(ds) == want and check(ds).clean
 
 
 def test_a_deleted_parquet_file_is_restored_by_the_next_ingest(reference, fleet_logs, tmp_path):
-    want = _rows(reference)
+    want = fleet_rows(reference)
     ds = _copy(reference, tmp_path)
     _a_flights_file(ds).unlink()
     r = ingest(fleet_logs[:4], ds, scheduler="synchronous")
     assert r.committed >= 1
-    assert _rows(ds) == want
+    assert fleet_rows(ds) == want
 
 
 @pytest.mark.parametrize("table", ["events", "releases"])
 def test_a_deleted_events_or_releases_fragment_then_fleet_check(table, reference, tmp_path):
     """The manifest's row counts are the truth: a deleted events or releases fragment is found, a query warns,
     --repair reviews its logs again."""
-    want = _rows(reference)
+    want = fleet_rows(reference)
     ds = _copy(reference, tmp_path)
     victim = Dataset(ds).data_files(table)[0]
     lost_keys = set(pq.read_table(victim, columns=["log_hash"])["log_hash"].to_pylist())
@@ -304,11 +303,11 @@ def test_a_deleted_events_or_releases_fragment_then_fleet_check(table, reference
     assert json.loads(q.stdout)[0]["n"] < len(want[table])
     repaired = check(ds, repair=True)
     assert repaired.reingested == len(lost_keys) and not repaired.gone
-    assert _rows(ds) == want and check(ds).clean
+    assert fleet_rows(ds) == want and check(ds).clean
 
 
 def test_a_damaged_releases_fragment_then_fleet_check(reference, tmp_path):
-    want = _rows(reference)
+    want = fleet_rows(reference)
     ds = _copy(reference, tmp_path)
     victim = Dataset(ds).data_files("releases")[0]
     data = victim.read_bytes()
@@ -317,7 +316,7 @@ def test_a_damaged_releases_fragment_then_fleet_check(reference, tmp_path):
     assert [d["file"] for d in found.damaged] == [victim.relative_to(ds).as_posix()]
     assert found.missing and all(m["lost"].startswith("releases: 0 of ") for m in found.missing)
     check(ds, repair=True)
-    assert _rows(ds) == want and check(ds).clean
+    assert fleet_rows(ds) == want and check(ds).clean
     assert (ds / QUARANTINE / victim.relative_to(ds)).is_file()
 
 
@@ -348,7 +347,7 @@ def test_a_manifest_without_row_counts_is_checked_by_the_required_tables(referen
 
 
 def test_a_foreign_parquet_file_is_left_out_and_quarantined(reference, fleet_logs, tmp_path):
-    want = _rows(reference)
+    want = fleet_rows(reference)
     other = tmp_path / "other"
     ingest(fleet_logs[4:], other, scheduler="synchronous")
     ds = _copy(reference, tmp_path)
@@ -362,14 +361,14 @@ def test_a_foreign_parquet_file_is_left_out_and_quarantined(reference, fleet_log
     reasons = {Path(d["file"]).name: d["reason"] for d in found.damaged}
     assert "foreign" in reasons[stray.name] and "is not one of the table's" in reasons["wrong-schema.parquet"]
     check(ds, repair=True)
-    assert _rows(ds) == want and check(ds).clean
+    assert fleet_rows(ds) == want and check(ds).clean
     assert (ds / QUARANTINE / vehicle_month.relative_to(ds) / "wrong-schema.parquet").is_file()
 
 
 def test_a_copy_of_a_fragment_beside_it_is_left_out_and_quarantined(reference, tmp_path):
     """``cp x.parquet 'x copy.parquet'``: its rows are committed and in the right folder, but beyond the
     manifest's count; the copy (not named by its content) is left out, never counted twice."""
-    want = _rows(reference)
+    want = fleet_rows(reference)
     ds = _copy(reference, tmp_path)
     original = Dataset(ds).data_files("events")[0]
     shutil.copy(original, original.with_name("x copy.parquet"))
@@ -378,7 +377,7 @@ def test_a_copy_of_a_fragment_beside_it_is_left_out_and_quarantined(reference, t
         (original.with_name("x copy.parquet").relative_to(ds).as_posix(), "a copy:")] and not found.missing
     assert len(read_table(ds, "SELECT * FROM events")) == len(want["events"])
     check(ds, repair=True)
-    assert _rows(ds) == want and check(ds).clean and original.is_file()
+    assert fleet_rows(ds) == want and check(ds).clean and original.is_file()
 
 
 def test_a_damaged_manifest_and_schema_file_never_crash(reference, tmp_path):
